@@ -1,0 +1,68 @@
+"""The one telemetry type every driver produces (columnar, numpy arrays).
+
+A CAN log, a live bus and a SUMO co-simulation all end up as
+:class:`Telemetry` chunks: time-ordered samples of speed, battery power and the
+environment.  The segmenter (:mod:`drivers.segmenter`) turns them into
+:class:`gbe_filters.segment.Segment` objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+@dataclass
+class Telemetry:
+    """A chunk of time-ordered telemetry samples (all arrays of equal length).
+
+    Attributes
+    ----------
+    t : seconds (source clock), strictly increasing within a chunk
+    speed_ms : vehicle speed, m/s (>= 0)
+    power_w : battery power V*I, W, discharge positive
+    temperature_c : ambient temperature, deg C
+    grade_deg : road grade, degrees (uphill positive)
+    mass_kg : vehicle mass, kg
+    wind_ms : wind component along the heading, m/s, positive = headwind
+    hvac_w : HVAC power, W (NaN where unknown)
+    """
+
+    t: np.ndarray
+    speed_ms: np.ndarray
+    power_w: np.ndarray
+    temperature_c: np.ndarray
+    grade_deg: np.ndarray
+    mass_kg: np.ndarray
+    wind_ms: np.ndarray
+    hvac_w: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = None
+        for f in fields(self):
+            a = np.asarray(getattr(self, f.name), dtype=float)
+            if a.ndim == 0:
+                a = a.reshape(1)
+            setattr(self, f.name, a)
+            if n is None:
+                n = a.shape[0]
+            elif a.shape[0] != n:
+                raise ValueError(f"Telemetry field {f.name} has {a.shape[0]} samples, expected {n}")
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @classmethod
+    def empty(cls) -> "Telemetry":
+        z = np.zeros(0)
+        return cls(z, z, z, z, z, z, z, z)
+
+    @classmethod
+    def concat(cls, chunks: list["Telemetry"]) -> "Telemetry":
+        if not chunks:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(c, f.name) for c in chunks]) for f in fields(cls)))
+
+    def slice(self, start: int, stop: int) -> "Telemetry":
+        return Telemetry(*(getattr(self, f.name)[start:stop] for f in fields(self)))

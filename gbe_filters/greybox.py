@@ -1,0 +1,255 @@
+"""The grey-box energy model, paper Section III (eq 9, 10, 12; Table III).
+
+For a given speed x = v and environment (T, m, grade th, wind w) the unit-distance
+energy is (eq 10)
+
+    E = b_-1 / x + b_0 + b_1 x + b_2 x^2 + b_3 (x + w)^3
+
+with the coefficients linear in 21 sub-parameters (eq 12):
+
+    b_-1 = b_-11 + b_-12 T + ... + b_-16 T^5
+    b_0  = m (b_01 + b_02 T + b_03 sin th) + b_04 + b_05 w + b_06 w^2
+    b_1  = b_11 + b_12 w + b_13 w^2
+    b_2  = m (b_21 + b_22 T) + b_23 + b_24 w + b_25 w^2
+    b_3  = b_31
+
+So E = phi(v, env)^T theta with the regressor of :func:`regressor`.  The
+online estimators update theta through it.
+
+Two wind regimes (Section III): the *main* regime w >= -10 m/s uses b_3 = 0
+(the paper's second surrogate, built on physics); the *tail* regime
+w < -10 m/s keeps the cubic term.  Each regime has its own theta vector of the
+same 21 names (in the main regime b_31 is structurally zero and never
+excited).  The hysteresis band [-12, -10] is handled in training
+(:mod:`gbe_filters.training`), so the two surrogates agree at the switch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .inputs import check_environment
+
+PARAM_NAMES: tuple[str, ...] = (
+    "b_m1_1", "b_m1_2", "b_m1_3", "b_m1_4", "b_m1_5", "b_m1_6",
+    "b0_1", "b0_2", "b0_3", "b0_4", "b0_5", "b0_6",
+    "b1_1", "b1_2", "b1_3",
+    "b2_1", "b2_2", "b2_3", "b2_4", "b2_5",
+    "b3_1",
+)  # fmt: skip
+"""Sub-parameter names of Table III: ``b_m1_i`` is beta_{-1i}, ``b0_j`` beta_{0j} ..."""
+
+N_PARAMS = len(PARAM_NAMES)
+REGIMES = ("main", "tail")
+WIND_SWITCH_MS = -10.0
+"""Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
+
+# Which beta (0..3 for b_-1, b_0, b_1, b_2; 4 for b_3) each sub-parameter feeds.
+BETA_OF_PARAM = np.array([0] * 6 + [1] * 6 + [2] * 3 + [3] * 5 + [4])
+
+
+def beta_design(
+    temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
+) -> np.ndarray:
+    """Matrix A(env) with [b_-1, b_0, b_1, b_2, b_3] = A(env) @ theta, eq (12).
+
+    Returns an array of shape ``env_shape + (5, 21)``.
+    """
+    t = np.asarray(temperature, dtype=float)
+    m = np.asarray(mass, dtype=float)
+    s = np.sin(np.deg2rad(np.asarray(grade_deg, dtype=float)))
+    w = np.asarray(wind, dtype=float)
+    shape = np.broadcast_shapes(t.shape, m.shape, s.shape, w.shape)
+    t, m, s, w = (np.broadcast_to(a, shape) for a in (t, m, s, w))
+    a = np.zeros(shape + (5, N_PARAMS))
+    one = np.ones(shape)
+    for i in range(6):  # b_-1 = sum b_-1i T^(i-1)
+        a[..., 0, i] = t**i
+    a[..., 1, 6:12] = np.stack([m, m * t, m * s, one, w, w * w], axis=-1)  # b_0
+    a[..., 2, 12:15] = np.stack([one, w, w * w], axis=-1)  # b_1
+    a[..., 3, 15:20] = np.stack([m, m * t, one, w, w * w], axis=-1)  # b_2
+    a[..., 4, 20] = 1.0  # b_3
+    return a
+
+
+def speed_basis(speed: ArrayLike, wind: ArrayLike, tail: ArrayLike) -> np.ndarray:
+    """f(x, w) = [1/x, 1, x, x^2, (x+w)^3] of eq (10); the cubic is 0 outside the tail regime."""
+    v = np.asarray(speed, dtype=float)
+    w = np.asarray(wind, dtype=float)
+    tl = np.asarray(tail, dtype=bool)
+    shape = np.broadcast_shapes(v.shape, w.shape, tl.shape)
+    v, w, tl = (np.broadcast_to(a, shape) for a in (v, w, tl))
+    return np.stack([1.0 / v, np.ones(shape), v, v * v, np.where(tl, (v + w) ** 3, 0.0)], axis=-1)
+
+
+def is_tail(wind: ArrayLike, switch: float = WIND_SWITCH_MS) -> np.ndarray:
+    """True where the tail (cubic) surrogate applies, i.e. w < switch."""
+    return np.asarray(wind, dtype=float) < switch
+
+
+def regressor(
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    switch: float = WIND_SWITCH_MS,
+) -> np.ndarray:
+    """phi(v, env) with E_unit = phi^T theta (eq 10 with eq 12 substituted).
+
+    No validation (see :meth:`GreyBoxModel.regressor` for the checked form).
+    Shape ``broadcast_shape + (21,)``.  The last entry, (v+w)^3, is zero in the
+    main regime.
+    """
+    tail = is_tail(wind, switch)
+    f = speed_basis(speed, wind, tail)  # (..., 5)
+    a = beta_design(temperature, mass, grade_deg, wind)  # (..., 5, 21)
+    return np.einsum("...k,...kp->...p", f, a)
+
+
+class GreyBoxModel:
+    """A fitted grey-box model: theta and its covariance for each wind regime.
+
+    Parameters
+    ----------
+    theta : dict
+        Regime name (``"main"``, ``"tail"``) -> sub-parameter vector (21,).
+    cov : dict
+        Regime name -> covariance (21, 21) of theta (from the offline fit).
+    unit_distance_m : float
+        Distance d_u the energy refers to (500 m in the paper).
+    wind_switch_ms : float
+        Winds below this use the tail regime.
+    hysteresis_ms : tuple of float
+        Band in which tail-regime training data was blended with the main model.
+    metadata : dict
+        Training settings and provenance (kept in the model file).
+    """
+
+    def __init__(
+        self,
+        theta: dict[str, ArrayLike],
+        cov: dict[str, ArrayLike],
+        unit_distance_m: float = 500.0,
+        wind_switch_ms: float = WIND_SWITCH_MS,
+        hysteresis_ms: tuple[float, float] = (-12.0, -10.0),
+        metadata: dict | None = None,
+    ) -> None:
+        self.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
+        self.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
+        self.unit_distance_m = float(unit_distance_m)
+        self.wind_switch_ms = float(wind_switch_ms)
+        self.hysteresis_ms = (float(hysteresis_ms[0]), float(hysteresis_ms[1]))
+        self.metadata = dict(metadata or {})
+
+    # -- evaluation --------------------------------------------------------
+    def regressor(
+        self,
+        speed: ArrayLike,
+        temperature: ArrayLike,
+        mass: ArrayLike,
+        grade_deg: ArrayLike,
+        wind: ArrayLike,
+        allow_extrapolation: bool = False,
+    ) -> np.ndarray:
+        """Validated regressor phi (..., 21) for one unit distance."""
+        v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
+        return regressor(v, t, m, g, w, self.wind_switch_ms)
+
+    def regime(self, wind: ArrayLike) -> np.ndarray:
+        """Regime name per wind value (array of ``"main"``/``"tail"``)."""
+        return np.where(is_tail(wind, self.wind_switch_ms), "tail", "main")
+
+    def theta_at(self, wind: ArrayLike) -> np.ndarray:
+        """theta of the regime each wind value falls into, shape (..., 21)."""
+        tail = is_tail(wind, self.wind_switch_ms)[..., None]
+        return np.where(tail, self.theta["tail"], self.theta["main"])
+
+    def energy(
+        self,
+        speed: ArrayLike,
+        temperature: ArrayLike,
+        mass: ArrayLike,
+        grade_deg: ArrayLike,
+        wind: ArrayLike,
+        distance: float | None = None,
+        allow_extrapolation: bool = False,
+    ) -> np.ndarray:
+        """Predicted steady-state energy (J) for ``distance`` (default d_u)."""
+        v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
+        phi = regressor(v, t, m, g, w, self.wind_switch_ms)
+        e = np.einsum("...p,...p->...", phi, self.theta_at(w))
+        return e * self._scale(distance)
+
+    def energy_std(
+        self,
+        speed: ArrayLike,
+        temperature: ArrayLike,
+        mass: ArrayLike,
+        grade_deg: ArrayLike,
+        wind: ArrayLike,
+        distance: float | None = None,
+        allow_extrapolation: bool = False,
+    ) -> np.ndarray:
+        """Standard deviation (J) of the predicted energy from the theta covariance."""
+        v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
+        phi = regressor(v, t, m, g, w, self.wind_switch_ms)
+        tail = is_tail(w, self.wind_switch_ms)
+        var = np.where(
+            tail,
+            np.einsum("...p,pq,...q->...", phi, self.cov["tail"], phi),
+            np.einsum("...p,pq,...q->...", phi, self.cov["main"], phi),
+        )
+        return np.sqrt(np.maximum(var, 0.0)) * self._scale(distance)
+
+    def coefficients(
+        self, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
+    ) -> np.ndarray:
+        """[b_-1, b_0, b_1, b_2, b_3] per environment (eq 12), shape (..., 5)."""
+        a = beta_design(temperature, mass, grade_deg, wind)
+        beta = np.einsum("...kp,...p->...k", a, self.theta_at(np.asarray(wind, dtype=float)))
+        beta[..., 4] = np.where(is_tail(wind, self.wind_switch_ms), beta[..., 4], 0.0)
+        return beta
+
+    def _scale(self, distance: float | None) -> float:
+        return 1.0 if distance is None else float(distance) / self.unit_distance_m
+
+    # -- construction ------------------------------------------------------
+    def with_theta(self, regime: str, theta: ArrayLike, cov: ArrayLike | None = None) -> "GreyBoxModel":
+        """A copy with one regime's theta (and optionally covariance) replaced."""
+        if regime not in REGIMES:
+            raise ValueError(f"unknown regime {regime!r} (use one of {REGIMES})")
+        th = dict(self.theta)
+        cv = dict(self.cov)
+        th[regime] = np.asarray(theta, dtype=float)
+        if cov is not None:
+            cv[regime] = np.asarray(cov, dtype=float)
+        return GreyBoxModel(th, cv, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms, self.metadata)
+
+    def theta_dict(self, regime: str = "main") -> dict[str, float]:
+        """theta of one regime by sub-parameter name."""
+        return {n: float(x) for n, x in zip(PARAM_NAMES, self.theta[regime])}
+
+    def save(self, path) -> None:
+        """Write the model file (JSON, see :mod:`gbe_filters.modelfile`)."""
+        from .modelfile import save_model
+
+        save_model(self, path)
+
+    @classmethod
+    def load(cls, path) -> "GreyBoxModel":
+        """Read a model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
+        from .modelfile import load_model
+
+        return load_model(path)
+
+    @classmethod
+    def default(cls) -> "GreyBoxModel":
+        """The model shipped with the package (``gbe fit`` with its defaults)."""
+        from .modelfile import load_default_model
+
+        return load_default_model()
+
+    def __repr__(self) -> str:
+        return f"GreyBoxModel(unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})"

@@ -1,0 +1,82 @@
+"""Validation of numerical inputs at the library boundary (Table IV ranges)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .errors import InputError
+
+TABLE_IV_RANGES: dict[str, tuple[float, float]] = {
+    "temperature_c": (-20.0, 50.0),
+    "mass_kg": (1000.0, 1200.0),
+    "grade_deg": (-4.0, 4.0),
+    "wind_ms": (-20.0, 20.0),
+}
+"""Environment ranges of the paper's Table IV, the domain the model is trained on."""
+
+SPEED_RANGE_MS = (5.0, 44.0)
+"""Speed range of the training data (Section V)."""
+
+
+class ExtrapolationWarning(UserWarning):
+    """An environment outside the Table IV ranges was evaluated on request."""
+
+
+def as_float_arrays(**arrays: ArrayLike) -> dict[str, np.ndarray]:
+    """Convert to float arrays, broadcast them together and reject NaN/inf.
+
+    Raises
+    ------
+    InputError
+        If an input is not numeric, the shapes do not broadcast, or a value is
+        not finite.
+    """
+    out: dict[str, np.ndarray] = {}
+    for name, a in arrays.items():
+        try:
+            arr = np.asarray(a, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{name}: not numeric ({exc})") from None
+        out[name] = arr
+    try:
+        shapes = np.broadcast_shapes(*(a.shape for a in out.values()))
+    except ValueError:
+        desc = ", ".join(f"{k}{v.shape}" for k, v in out.items())
+        raise InputError(f"input shapes do not broadcast: {desc}") from None
+    for name, arr in out.items():
+        if not np.all(np.isfinite(arr)):
+            raise InputError(f"{name}: contains NaN or inf")
+        out[name] = np.broadcast_to(arr, shapes)
+    return out
+
+
+def check_environment(
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    allow_extrapolation: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validate (speed, environment) and return broadcast float arrays.
+
+    Speed must be > 0 (the 1/v term).  Environments outside Table IV raise
+    :class:`InputError` unless ``allow_extrapolation`` is set, in which case an
+    :class:`ExtrapolationWarning` is issued.
+    """
+    a = as_float_arrays(
+        speed=speed, temperature_c=temperature, mass_kg=mass, grade_deg=grade_deg, wind_ms=wind
+    )
+    if np.any(a["speed"] <= 0.0):
+        raise InputError("speed must be > 0 m/s (the model has a 1/v term)")
+    for name, (lo, hi) in TABLE_IV_RANGES.items():
+        x = a[name]
+        if x.size and (x.min() < lo - 1e-9 or x.max() > hi + 1e-9):
+            msg = f"{name} outside the Table IV range [{lo:g}, {hi:g}] (got {x.min():g}..{x.max():g})"
+            if not allow_extrapolation:
+                raise InputError(msg + "; pass allow_extrapolation=True to evaluate anyway")
+            warnings.warn(msg + "; extrapolating", ExtrapolationWarning, stacklevel=3)
+    return a["speed"], a["temperature_c"], a["mass_kg"], a["grade_deg"], a["wind_ms"]

@@ -1,0 +1,153 @@
+"""Model file: JSON with a schema version, sub-parameters by name and covariances.
+
+Layout (schema 1)::
+
+    {
+      "format": "gbe-filters/greybox-model",
+      "schema_version": 1,
+      "param_names": ["b_m1_1", ...],
+      "unit_distance_m": 500.0,
+      "wind_switch_ms": -10.0,
+      "hysteresis_ms": [-12.0, -10.0],
+      "regimes": {"main": {"theta": {name: value}, "cov": [[...]]}, "tail": {...}},
+      "metadata": {...}
+    }
+
+Floats are written with ``repr`` precision, so save/load round-trips exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelFileError
+from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel
+
+FORMAT = "gbe-filters/greybox-model"
+SCHEMA_VERSION = 1
+DEFAULT_MODEL_RESOURCE = "default_model.json"
+
+
+def model_to_dict(model: GreyBoxModel) -> dict:
+    """Serialisable dict of a model (see module docstring)."""
+    return {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "param_names": list(PARAM_NAMES),
+        "unit_distance_m": model.unit_distance_m,
+        "wind_switch_ms": model.wind_switch_ms,
+        "hysteresis_ms": list(model.hysteresis_ms),
+        "regimes": {
+            r: {
+                "theta": {n: float(x) for n, x in zip(PARAM_NAMES, model.theta[r])},
+                "cov": [[float(x) for x in row] for row in model.cov[r]],
+            }
+            for r in REGIMES
+        },
+        "metadata": model.metadata,
+    }
+
+
+def _fail(src: str, why: str) -> ModelFileError:
+    return ModelFileError(f"{src}: not a valid gbe-filters model file ({why})")
+
+
+def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
+    """Build a model from a parsed model file; raises :class:`ModelFileError`."""
+    if not isinstance(d, dict):
+        raise _fail(src, "top level is not a JSON object")
+    if d.get("format") != FORMAT:
+        raise _fail(src, f"format is {d.get('format')!r}, expected {FORMAT!r}")
+    ver = d.get("schema_version")
+    if ver != SCHEMA_VERSION:
+        raise ModelFileError(f"{src}: unknown model schema version {ver!r} (this version reads {SCHEMA_VERSION})")
+    if d.get("param_names") != list(PARAM_NAMES):
+        raise _fail(src, "param_names do not match the 21 sub-parameters of Table III")
+    regimes = d.get("regimes")
+    if not isinstance(regimes, dict) or set(regimes) != set(REGIMES):
+        raise _fail(src, f"regimes must be exactly {list(REGIMES)}")
+    theta, cov = {}, {}
+    for r in REGIMES:
+        block = regimes[r]
+        if not isinstance(block, dict) or not isinstance(block.get("theta"), dict):
+            raise _fail(src, f"regime {r!r} has no theta object")
+        th = block["theta"]
+        if set(th) != set(PARAM_NAMES):
+            raise _fail(src, f"regime {r!r}: theta names do not match Table III")
+        try:
+            theta[r] = np.array([float(th[n]) for n in PARAM_NAMES])
+            c = np.array(block.get("cov"), dtype=float)
+        except (TypeError, ValueError):
+            raise _fail(src, f"regime {r!r}: non-numeric theta or cov") from None
+        if c.shape != (N_PARAMS, N_PARAMS):
+            raise _fail(src, f"regime {r!r}: cov must be {N_PARAMS}x{N_PARAMS}, got shape {c.shape}")
+        if not (np.all(np.isfinite(theta[r])) and np.all(np.isfinite(c))):
+            raise _fail(src, f"regime {r!r}: NaN or inf in theta or cov")
+        if not np.allclose(c, c.T, rtol=1e-10, atol=0.0):
+            raise _fail(src, f"regime {r!r}: cov is not symmetric")
+        cov[r] = c
+    try:
+        ud = float(d.get("unit_distance_m", 500.0))
+        sw = float(d.get("wind_switch_ms", -10.0))
+        hy = tuple(float(x) for x in d.get("hysteresis_ms", (-12.0, -10.0)))
+    except (TypeError, ValueError):
+        raise _fail(src, "unit_distance_m, wind_switch_ms or hysteresis_ms is not numeric") from None
+    if not (math.isfinite(ud) and ud > 0) or len(hy) != 2:
+        raise _fail(src, "unit_distance_m must be > 0 and hysteresis_ms a pair")
+    meta = d.get("metadata", {})
+    if not isinstance(meta, dict):
+        raise _fail(src, "metadata is not an object")
+    return GreyBoxModel(theta, cov, ud, sw, hy, meta)  # type: ignore[arg-type]
+
+
+def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
+    """Write atomically (temp file + fsync + rename) so a crash never leaves half a file."""
+    path = Path(path)
+    text = json.dumps(model_to_dict(model), indent=1)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent or ".")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_model(path: str | os.PathLike) -> GreyBoxModel:
+    """Read a model file written by :func:`save_model` (or ``gbe fit``)."""
+    src = str(path)
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise ModelFileError(f"{src}: cannot read model file ({exc.strerror or exc})") from None
+    return _parse(raw, src)
+
+
+def _parse(raw: bytes, src: str) -> GreyBoxModel:
+    try:
+        d = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _fail(src, "not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise _fail(src, f"JSON error at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise _fail(src, "JSON nested too deeply") from None
+    return model_from_dict(d, src)
+
+
+def load_default_model() -> GreyBoxModel:
+    """The model shipped as package data (made by ``gbe fit`` with its defaults)."""
+    res = resources.files("gbe_filters.data").joinpath(DEFAULT_MODEL_RESOURCE)
+    return _parse(res.read_bytes(), f"<package>/{DEFAULT_MODEL_RESOURCE}")

@@ -1,0 +1,1 @@
+"""Log replay, paced playback, live streaming and the ``gbe`` command-line glue."""

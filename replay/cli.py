@@ -1,0 +1,63 @@
+"""The ``gbe`` command line.
+
+Each subcommand lives in its own module ``replay.cmd_<name>`` exposing
+``register(subparsers)``; heavy imports happen inside the command's ``run`` so
+that ``gbe --help`` stays fast.  Every user error becomes one line on stderr and
+exit code 2 -- never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from gbe_filters.errors import GbeError
+
+COMMAND_MODULES: tuple[str, ...] = (
+    "replay.cmd_fit",
+    "replay.cmd_validate",
+)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are a single line on stderr (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class CommandError(GbeError):
+    """A user error detected by a CLI command (bad combination of options ...)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="gbe", description="Grey-box EV energy model toolbox (gbe-filters).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    prog = f"gbe {args.command}"
+    try:
+        return int(args.func(args) or 0)
+    except GbeError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"{prog}: error: no such file: {exc.filename}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"{prog}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
