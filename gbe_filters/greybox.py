@@ -216,7 +216,7 @@ class GreyBoxModel:
         return 1.0 if distance is None else float(distance) / self.unit_distance_m
 
     # -- construction ------------------------------------------------------
-    def with_theta(self, regime: str, theta: ArrayLike, cov: ArrayLike | None = None) -> "GreyBoxModel":
+    def with_theta(self, regime: str, theta: ArrayLike, cov: ArrayLike | None = None) -> GreyBoxModel:
         """A copy with one regime's theta (and optionally covariance) replaced."""
         if regime not in REGIMES:
             raise ValueError(f"unknown regime {regime!r} (use one of {REGIMES})")
@@ -238,14 +238,14 @@ class GreyBoxModel:
         save_model(self, path)
 
     @classmethod
-    def load(cls, path) -> "GreyBoxModel":
+    def load(cls, path) -> GreyBoxModel:
         """Read a model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
         from .modelfile import load_model
 
         return load_model(path)
 
     @classmethod
-    def default(cls) -> "GreyBoxModel":
+    def default(cls) -> GreyBoxModel:
         """The model shipped with the package (``gbe fit`` with its defaults)."""
         from .modelfile import load_default_model
 

@@ -1,0 +1,36 @@
+"""Latin hypercube designs over the Table IV ranges (Section V)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import qmc
+
+from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+
+ENV_KEYS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
+
+
+def lhs(n: int, bounds: list[tuple[float, float]], rng: np.random.Generator) -> np.ndarray:
+    """``n`` Latin-hypercube points in the box ``bounds``, shape (n, len(bounds))."""
+    u = qmc.LatinHypercube(d=len(bounds), rng=rng).random(n)
+    lo = np.array([b[0] for b in bounds])
+    hi = np.array([b[1] for b in bounds])
+    return lo + u * (hi - lo)
+
+
+def environment_sets(
+    n: int, rng: np.random.Generator, wind: tuple[float, float] | None = None
+) -> dict[str, np.ndarray]:
+    """``n`` environment sets over Table IV (optionally a narrower wind range)."""
+    bounds = [TABLE_IV_RANGES[k] for k in ENV_KEYS]
+    if wind is not None:
+        bounds[3] = wind
+    pts = lhs(n, bounds, rng)
+    return {k: pts[:, i] for i, k in enumerate(ENV_KEYS)}
+
+
+def speed_sets(n_sets: int, n_points: int, rng: np.random.Generator) -> np.ndarray:
+    """Independent 1-D Latin-hypercube speed designs over 5-44 m/s, shape (n_sets, n_points)."""
+    lo, hi = SPEED_RANGE_MS
+    strata = (np.arange(n_points)[None, :] + rng.random((n_sets, n_points))) / n_points
+    return lo + (hi - lo) * rng.permuted(strata, axis=1)

@@ -1,0 +1,269 @@
+"""Offline training of the grey-box model, paper Section IV and Fig. 3 (S1-S5).
+
+S1  air-drag data sets: d * F_a(v, w) for winds in the tail range [-20, -10] m/s
+S2  RLS (lambda = 1) fit of a cubic in v_r = v + w per set; b_31 = mean cubic
+    coefficient over the sets (Section IV, "the mean value of fitted b_3")
+S3  energy data sets: environments by Latin hypercube over Table IV, speeds by
+    Latin hypercube over 5-44 m/s, output of the baseline (eq 5) plus
+    zero-mean Gaussian noise with standard deviation ``noise_rel`` times the
+    set's maximum output (our reading of "variance equal to 1% of maximum
+    output", which matches the paper's "peak about +-2%")
+S4  stochastic Kriging per set (:mod:`gbe_filters.kriging`) of
+    y_n = y - b_31 (x + w)^3 (eq 17) -> beta_j and its covariance C_j
+S5  sub-parameters from the betas.  ``s5="weighted"`` (default) treats each
+    set's beta vector as one vector measurement with covariance C_j -- a
+    vector-measurement RLS with lambda = 1, i.e. generalised least squares::
+
+        theta = (sum A_j^T C_j^-1 A_j)^-1 sum A_j^T C_j^-1 beta_j,
+        Cov(theta) = (sum A_j^T C_j^-1 A_j)^-1
+
+    where beta_j = A_j theta is eq (12) for set j.  ``s5="paper"`` is the
+    paper's form as printed: one unweighted RLS per beta component, which
+    ignores that 1/x, 1, x, x^2 are nearly collinear over 5-44 m/s and the
+    four components of each beta_j therefore strongly correlated.
+
+Wind regimes and hysteresis: the main regime (w >= -10) is trained on the sets
+with w >= -10 and b_3 = 0; the tail regime on the sets with w < -10.  Inside
+the hysteresis band [-12, -10] the tail model's training outputs are the mean
+of the observed data and the main model's prediction at the same inputs
+(Section IV, ``hysteresis="mean"``) -- or, with ``hysteresis="ramp"``, a
+weight that rises linearly from 0 at -12 to 1 at -10 -- so the tail model
+converges to the main one at the switch.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .greybox import N_PARAMS, REGIMES, GreyBoxModel, beta_design, regressor
+from .kriging import fit_kriging_batch
+from .physics import PAPER_VEHICLE, UNIT_DISTANCE_M, VehicleParams, baseline_energy, drag_force
+from .sampling import environment_sets, speed_sets
+
+N_SUB = N_PARAMS - 1  # sub-parameters fitted in S5 (all but b_31)
+TAIL_WIND = (-20.0, -10.0)
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Settings of :func:`fit_model` (every field is recorded in the model file)."""
+
+    n_sets: int = 400
+    n_points: int = 50
+    n_drag_sets: int = 20
+    noise_rel: float = 0.01
+    seed: int = 0
+    s5: Literal["weighted", "paper"] = "weighted"
+    hysteresis: Literal["mean", "ramp"] = "mean"
+    hysteresis_ms: tuple[float, float] = (-12.0, -10.0)
+    wind_switch_ms: float = -10.0
+    params: VehicleParams = field(default_factory=lambda: PAPER_VEHICLE)
+    unit_distance_m: float = UNIT_DISTANCE_M
+
+    def validate(self) -> None:
+        if self.n_sets < 8:
+            raise ValueError(f"n_sets must be >= 8 (got {self.n_sets})")
+        if self.n_points < 6:
+            raise ValueError(f"n_points must be >= 6 (got {self.n_points})")
+        if self.n_drag_sets < 1:
+            raise ValueError(f"n_drag_sets must be >= 1 (got {self.n_drag_sets})")
+        if not (np.isfinite(self.noise_rel) and self.noise_rel >= 0):
+            raise ValueError(f"noise_rel must be >= 0 (got {self.noise_rel})")
+        if self.s5 not in ("weighted", "paper"):
+            raise ValueError(f"s5 must be 'weighted' or 'paper' (got {self.s5!r})")
+        if self.hysteresis not in ("mean", "ramp"):
+            raise ValueError(f"hysteresis must be 'mean' or 'ramp' (got {self.hysteresis!r})")
+
+
+def rls_fit(phi: np.ndarray, y: np.ndarray, p0: float = 1e8) -> tuple[np.ndarray, np.ndarray]:
+    """Recursive least squares with lambda = 1 (eq 14-16) over the rows of ``phi``.
+
+    Columns are scaled to unit RMS internally (P0 = p0 * I in scaled units, an
+    uninformative start), so the result equals ordinary least squares to
+    within the prior's weight.  Returns (theta, P) with P in original units
+    (P = (Phi^T Phi)^-1 approximately: multiply by the residual variance for a
+    covariance).
+    """
+    scale = np.sqrt(np.mean(phi * phi, axis=0))
+    scale[scale == 0] = 1.0
+    u = phi / scale
+    k = u.shape[1]
+    th = np.zeros(k)
+    p = p0 * np.eye(k)
+    for row, yi in zip(u, y):
+        pu = p @ row
+        gain = pu / (1.0 + row @ pu)  # eq (15), lambda = 1
+        th = th + gain * (yi - row @ th)  # eq (14)
+        p = p - np.outer(gain, pu)  # eq (16) as it should read: (I - K phi^T) P
+        p = 0.5 * (p + p.T)
+    return th / scale, p / np.outer(scale, scale)
+
+
+def _noisy(y: np.ndarray, noise_rel: float, rng: np.random.Generator) -> np.ndarray:
+    """Add zero-mean Gaussian noise with std noise_rel * max|y| of each set (row)."""
+    sd = noise_rel * np.max(np.abs(y), axis=1, keepdims=True)
+    return y + sd * rng.standard_normal(y.shape)
+
+
+def fit_beta3(cfg: TrainingConfig, rng: np.random.Generator) -> tuple[float, float, np.ndarray]:
+    """S1-S2: b_31 from air-drag data sets in the tail wind range.
+
+    Returns (b_31, its variance, per-set cubic coefficients).
+    """
+    winds = environment_sets(cfg.n_drag_sets, rng, wind=TAIL_WIND)["wind_ms"]
+    v = speed_sets(cfg.n_drag_sets, cfg.n_points, rng)
+    y = cfg.unit_distance_m * drag_force(v, winds[:, None], cfg.params)  # S1
+    y = _noisy(y, cfg.noise_rel, rng)
+    a3 = np.empty(cfg.n_drag_sets)
+    for j in range(cfg.n_drag_sets):  # S2
+        vr = v[j] + winds[j]
+        phi = np.stack([np.ones_like(vr), vr, vr**2, vr**3], axis=1)
+        a3[j] = rls_fit(phi, y[j])[0][3]
+    var = float(np.var(a3, ddof=1) / a3.size) if a3.size > 1 else float(a3[0] ** 2 * 1e-4)
+    return float(np.mean(a3)), max(var, (1e-6 * abs(np.mean(a3))) ** 2), a3
+
+
+def _env_design(env: dict[str, np.ndarray]) -> np.ndarray:
+    """A_j of eq (12) restricted to [b_-1, b_0, b_1, b_2] and the 20 S5 sub-parameters."""
+    a = beta_design(env["temperature_c"], env["mass_kg"], env["grade_deg"], env["wind_ms"])
+    return a[:, :4, :N_SUB]
+
+
+def s5_weighted(a: np.ndarray, beta: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """GLS of the sub-parameters from per-set betas with covariances (vector-measurement RLS)."""
+    scale = np.sqrt(np.mean(a * a, axis=(0, 1)))
+    scale[scale == 0] = 1.0
+    u = a / scale
+    w = np.linalg.inv(cov)
+    w = 0.5 * (w + np.swapaxes(w, 1, 2))
+    h = np.einsum("skp,skl,slq->pq", u, w, u)
+    g = np.einsum("skp,skl,sl->p", u, w, beta)
+    hinv = np.linalg.inv(0.5 * (h + h.T))
+    th = hinv @ g
+    c = 0.5 * (hinv + hinv.T) / np.outer(scale, scale)
+    return th / scale, c
+
+
+def s5_paper(a: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's S5: one unweighted RLS (lambda = 1) per beta component."""
+    th = np.zeros(N_SUB)
+    c = np.zeros((N_SUB, N_SUB))
+    for k in range(4):
+        cols = np.flatnonzero(np.any(a[:, k, :] != 0, axis=0))
+        phi = a[:, k, cols]
+        est, p = rls_fit(phi, beta[:, k])
+        resid = beta[:, k] - phi @ est
+        dof = max(phi.shape[0] - cols.size, 1)
+        th[cols] = est
+        c[np.ix_(cols, cols)] = p * float(resid @ resid / dof)
+    return th, c
+
+
+def _kriging_sets(
+    v: np.ndarray, yn: np.ndarray, chunk: int, tick: Callable[[int], None] | None
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    betas, covs, sig, eta = [], [], [], []
+    for s in range(0, v.shape[0], chunk):
+        fits = fit_kriging_batch(v[s : s + chunk], yn[s : s + chunk])
+        betas += [f.beta for f in fits]
+        covs += [f.beta_cov for f in fits]
+        sig += [f.sigma for f in fits]
+        eta += [f.gamma2 / f.tau2 for f in fits]
+        if tick:
+            tick(len(fits))
+    summary = {"median_sigma": float(np.median(sig)), "median_noise_ratio": float(np.median(eta))}
+    return np.array(betas), np.array(covs), summary
+
+
+def _subset(env: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    return {k: x[mask] for k, x in env.items()}
+
+
+def fit_model(
+    cfg: TrainingConfig | None = None,
+    progress: Callable[[int, str], None] | None = None,
+) -> GreyBoxModel:
+    """Run S1-S5 and return the fitted :class:`GreyBoxModel`.
+
+    Parameters
+    ----------
+    cfg : TrainingConfig
+        Settings; seeds make every run reproducible.
+    progress : callable, optional
+        ``progress(n_done, stage)`` is called as environment sets complete
+        (the CLI connects a tqdm bar to it).
+    """
+    cfg = cfg or TrainingConfig()
+    cfg.validate()
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    tick = (lambda n: progress(n, "kriging")) if progress else None
+
+    b31, b31_var, _ = fit_beta3(cfg, rng)  # S1-S2
+
+    env = environment_sets(cfg.n_sets, rng)  # S3
+    v = speed_sets(cfg.n_sets, cfg.n_points, rng)
+    y_true = baseline_energy(
+        v, env["temperature_c"][:, None], env["mass_kg"][:, None], env["grade_deg"][:, None],
+        env["wind_ms"][:, None], cfg.params, cfg.unit_distance_m,
+    )  # fmt: skip
+    y = _noisy(y_true, cfg.noise_rel, rng)
+    tail = env["wind_ms"] < cfg.wind_switch_ms
+
+    theta: dict[str, np.ndarray] = {}
+    cov: dict[str, np.ndarray] = {}
+    kriging_info: dict[str, dict] = {}
+    for regime in REGIMES:
+        mask = tail if regime == "tail" else ~tail
+        if mask.sum() < 4:
+            raise ValueError(f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets")
+        e = _subset(env, mask)
+        vv, yy = v[mask], y[mask].copy()
+        if regime == "tail":
+            ww = e["wind_ms"][:, None]
+            lo, hi = cfg.hysteresis_ms
+            band = (e["wind_ms"] >= lo) & (e["wind_ms"] <= hi)
+            if band.any():
+                main_model = GreyBoxModel(theta | {"tail": theta["main"]}, cov | {"tail": cov["main"]})
+                phi = regressor(
+                    vv[band], e["temperature_c"][band, None], e["mass_kg"][band, None],
+                    e["grade_deg"][band, None], np.maximum(ww[band], cfg.wind_switch_ms),
+                )  # fmt: skip
+                phi[..., 20] = 0.0
+                e_main = phi @ theta["main"]
+                if cfg.hysteresis == "mean":
+                    alpha = np.full((int(band.sum()), 1), 0.5)
+                else:
+                    alpha = np.clip((ww[band] - lo) / (hi - lo), 0.0, 1.0)
+                yy[band] = (1.0 - alpha) * yy[band] + alpha * e_main
+                del main_model
+            yy = yy - b31 * (vv + ww) ** 3  # eq (17)
+        betas, covs, kinfo = _kriging_sets(vv, yy, 64, tick)  # S4
+        a = _env_design(e)
+        if cfg.s5 == "weighted":  # S5
+            th, c = s5_weighted(a, betas, covs)
+        else:
+            th, c = s5_paper(a, betas)
+        full_th = np.zeros(N_PARAMS)
+        full_c = np.zeros((N_PARAMS, N_PARAMS))
+        full_th[:N_SUB] = th
+        full_c[:N_SUB, :N_SUB] = c
+        full_th[20] = b31 if regime == "tail" else 0.0
+        full_c[20, 20] = b31_var
+        theta[regime], cov[regime] = full_th, full_c
+        kriging_info[regime] = kinfo | {"n_sets": int(mask.sum())}
+
+    meta = {
+        "created_by": "gbe fit",
+        "config": {k: v for k, v in asdict(cfg).items() if k != "params"} | {"params": cfg.params.to_dict()},
+        "b3_1_sets": cfg.n_drag_sets,
+        "kriging": kriging_info,
+        "train_seconds": round(time.perf_counter() - t0, 3),
+    }
+    meta["config"]["hysteresis_ms"] = list(cfg.hysteresis_ms)
+    return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta)

@@ -1,0 +1,40 @@
+"""``gbe validate``: grey-box vs baseline on a fresh test set; Tables VI and VII; plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("validate", help="validate a model against the physics baseline", description=__doc__)
+    p.add_argument("--model", help="model file (default: the model shipped with the package)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the test set")
+    p.add_argument("--n-test", type=int, default=5000, help="number of test points")
+    p.add_argument("--plots", metavar="DIR", help="write Fig. 4/5/8-style PNG plots into DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gbe_filters.greybox import GreyBoxModel
+    from gbe_filters.validation import format_report, validate
+
+    model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
+    if args.n_test < 10:
+        from replay.cli import CommandError
+
+        raise CommandError(f"--n-test must be >= 10 (got {args.n_test})")
+    rep = validate(model, seed=args.seed, n_test=args.n_test)
+    out = rep.to_dict()
+    if args.plots:
+        from gbe_filters.plots import validation_plots
+
+        out["plots"] = [str(p) for p in validation_plots(model, rep, args.plots)]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(format_report(rep))
+        for p in out.get("plots", []):
+            print(f"wrote {p}")
+    return 0
