@@ -1,0 +1,72 @@
+"""Model file: exact round trip, malformed files, shipped default = gbe fit defaults."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gbe_filters.errors import ModelFileError
+from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.modelfile import model_to_dict
+from gbe_filters.training import TrainingConfig, fit_model
+
+
+@pytest.fixture(scope="module")
+def model():
+    return fit_model(TrainingConfig(n_sets=40, n_points=20, seed=1))
+
+
+def test_round_trip_exact(model, tmp_path):
+    p = tmp_path / "m.json"
+    model.save(p)
+    back = GreyBoxModel.load(p)
+    for r in ("main", "tail"):
+        np.testing.assert_array_equal(back.theta[r], model.theta[r])
+        np.testing.assert_array_equal(back.cov[r], model.cov[r])
+    assert back.metadata == json.loads(json.dumps(model.metadata))
+    assert back.hysteresis_ms == model.hysteresis_ms
+
+
+@pytest.mark.parametrize(
+    "mutate, msg",
+    [
+        (lambda d: d.update(schema_version=99), "unknown model schema version"),
+        (lambda d: d.update(format="other"), "format"),
+        (lambda d: d["regimes"].pop("tail"), "regimes"),
+        (lambda d: d["regimes"]["main"]["theta"].pop("b0_1"), "theta names"),
+        (lambda d: d["regimes"]["main"]["theta"].update(b0_1="x"), "non-numeric"),
+        (lambda d: d["regimes"]["main"].update(cov=[[1.0]]), "cov must be"),
+        (lambda d: d["regimes"]["main"]["cov"][0].__setitem__(1, 5.0), "symmetric"),
+        (lambda d: d.update(param_names=["a"]), "param_names"),
+        (lambda d: d.update(unit_distance_m=-1), "unit_distance_m"),
+    ],
+)
+def test_malformed(model, tmp_path, mutate, msg):
+    d = model_to_dict(model)
+    mutate(d)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ModelFileError, match=msg):
+        GreyBoxModel.load(p)
+
+
+@pytest.mark.parametrize("raw", [b"", b"{", b"\xff\xfe\x00", b"[1, 2]", b"null", b"[" * 100000])
+def test_garbage_files(tmp_path, raw):
+    p = tmp_path / "g.json"
+    p.write_bytes(raw)
+    with pytest.raises(ModelFileError):
+        GreyBoxModel.load(p)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ModelFileError, match="cannot read"):
+        GreyBoxModel.load(tmp_path / "nope.json")
+
+
+def test_shipped_default_matches_gbe_fit_defaults():
+    shipped = GreyBoxModel.default()
+    fresh = fit_model(TrainingConfig())
+    for r in ("main", "tail"):
+        np.testing.assert_allclose(fresh.theta[r], shipped.theta[r], rtol=1e-7, atol=0)
+        np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-5, atol=1e-12 * np.abs(shipped.cov[r]).max())
+    assert shipped.metadata["config"]["n_sets"] == TrainingConfig().n_sets
