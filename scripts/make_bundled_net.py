@@ -89,7 +89,9 @@ def write_plain(tmp: Path) -> tuple[Path, Path]:
             nodes.append(f'  <node id="{node_id(i, j)}" x="{x:.1f}" y="{y:.1f}" z="0.00" type="{kind}"/>')
     top = HILL_TOP
     xyz[top["id"]] = (top["x"], top["y"], top["z"])
-    nodes.append(f'  <node id="{top["id"]}" x="{top["x"]:.1f}" y="{top["y"]:.1f}" z="{top["z"]:.2f}" type="priority"/>')
+    nodes.append(
+        f'  <node id="{top["id"]}" x="{top["x"]:.1f}" y="{top["y"]:.1f}" z="{top["z"]:.2f}" type="priority"/>'
+    )
     nodes.append("</nodes>")
     edges = ['<edges version="1.20">']
     for i in range(N):

@@ -1,0 +1,151 @@
+"""The two truth plants of the SUMO co-simulation: battery power from a driven speed profile.
+
+``physics``
+    The paper's baseline, eq (5) in force form, driven by SUMO's speed
+    profile: ``P = F(v, T, m, th, w) v + P_d(T) + dKE/dt`` with
+    ``F = m g (f cos th + sin th) + 0.5 C_D rho A v_r|v_r|`` (eq 1-3),
+    ``f = (c1 + c2 v^2)(1 - c3 T)`` (eq 2) and ``P_d`` from eq (11); the
+    kinetic term is the exact per-step change ``0.5 m (v_k^2 - v_{k-1}^2) / dt``
+    (the segmenter's kinetic-energy correction then removes it exactly).
+    Optional zero-mean Gaussian noise on the power, a recuperation efficiency
+    applied to negative power (1 = lossless, the default) and an ageing drift:
+    the rolling resistance (c1, c2) grows by ``ageing_per_km`` per km driven.
+
+``sumo``
+    SUMO's own electric model (emission class ``Energy``, battery device,
+    ``getElectricityConsumption``), a plant nobody here wrote.  Its vehicle
+    is configured from the paper preset wherever SUMO has the same parameter
+    (:func:`sumo_energy_params`); the rest stays at SUMO's defaults and is what
+    an estimator has to learn.  SUMO's model has no wind, so the wind's extra
+    drag is added with SUMO's own aerodynamic parameters and efficiencies
+    (:func:`sumo_wind_power`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gbe_filters.errors import InputError
+from gbe_filters.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
+from gbe_filters.wind import headwind
+
+SUMO_AIR_DENSITY = 1.2041
+"""Air density hard-coded in SUMO's Energy model (kg/m^3)."""
+
+SUMO_DEFAULT_EFFICIENCY = {"propulsionEfficiency": 0.98, "recuperationEfficiency": 0.96}
+"""SUMO 1.2x defaults of the parameters the paper preset does not set (measured from its output)."""
+
+PLANTS = ("physics", "sumo")
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Ambient conditions of a co-simulation run.
+
+    Attributes
+    ----------
+    temperature_c : ambient temperature (deg C)
+    mass_kg : vehicle mass (kg)
+    wind_speed_ms : wind speed (m/s, >= 0)
+    wind_from_deg : compass bearing the wind blows *from* (0 = north, 90 = east)
+    """
+
+    temperature_c: float = 15.0
+    mass_kg: float = 1000.0
+    wind_speed_ms: float = 0.0
+    wind_from_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        vals = (self.temperature_c, self.mass_kg, self.wind_speed_ms, self.wind_from_deg)
+        if not np.all(np.isfinite(vals)):
+            raise InputError("environment values must be finite")
+        if self.mass_kg <= 0:
+            raise InputError(f"mass must be > 0 kg, got {self.mass_kg}")
+        if self.wind_speed_ms < 0:
+            raise InputError(
+                f"wind speed must be >= 0 m/s (give the direction with wind_from), got {self.wind_speed_ms}"
+            )
+
+    def headwind(self, heading_deg: ArrayLike) -> np.ndarray:
+        """Wind component along the heading, positive = headwind (the model's w)."""
+        return headwind(self.wind_speed_ms, self.wind_from_deg, heading_deg)
+
+    def hvac_w(self, params: VehicleParams = PAPER_VEHICLE) -> float:
+        """HVAC power P_d at the ambient temperature (eq 11)."""
+        return float(hvac_power(self.temperature_c, params.hvac))
+
+
+def kinetic_power(speed: ArrayLike, prev_speed: ArrayLike, mass: ArrayLike, dt: float) -> np.ndarray:
+    """Exact rate of change of kinetic energy over a step: 0.5 m (v^2 - v_prev^2) / dt (W)."""
+    v, v0 = np.asarray(speed, dtype=float), np.asarray(prev_speed, dtype=float)
+    return 0.5 * np.asarray(mass, dtype=float) * (v * v - v0 * v0) / dt
+
+
+def physics_power(
+    speed: ArrayLike,
+    prev_speed: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    env: Environment,
+    dt: float,
+    params: VehicleParams = PAPER_VEHICLE,
+    rolling_scale: float = 1.0,
+    regen_efficiency: float = 1.0,
+) -> np.ndarray:
+    """Battery power (W, discharge +) of the physics plant, eq (5) in force form plus dKE/dt.
+
+    ``baseline_energy`` per metre is ``F + P_d / v``; times v it is the road-load
+    power ``F v + P_d`` (at v = 0 only the HVAC power remains).  ``rolling_scale``
+    multiplies c1 and c2 (ageing); negative total power is scaled by
+    ``regen_efficiency``.  Noise is added by the caller.
+    """
+    v = np.maximum(np.asarray(speed, dtype=float), 1e-6)
+    p = (
+        params
+        if rolling_scale == 1.0
+        else replace(params, c1=params.c1 * rolling_scale, c2=params.c2 * rolling_scale)
+    )
+    road = baseline_energy(v, env.temperature_c, env.mass_kg, grade_deg, wind, p, distance=1.0) * v
+    total = road + kinetic_power(speed, prev_speed, env.mass_kg, dt)
+    return np.where(total < 0.0, total * regen_efficiency, total)
+
+
+def sumo_energy_params(env: Environment, params: VehicleParams = PAPER_VEHICLE) -> dict[str, float]:
+    """SUMO Energy-model vType parameters taken from the paper preset.
+
+    mass, frontal area, drag coefficient, rolling coefficient
+    ``c1 (1 - c3 T)`` (eq 2 without the c2 v^2 term SUMO does not have) and the
+    constant auxiliary power = HVAC power at the ambient temperature (eq 11).
+    SUMO's drive-train and recuperation efficiencies, rotating mass, radial
+    drag and its air density stay at SUMO's values.
+    """
+    return {
+        "mass": env.mass_kg,
+        "frontSurfaceArea": params.area,
+        "airDragCoefficient": params.cd,
+        "rollDragCoefficient": params.c1 * (1.0 - params.c3 * env.temperature_c),
+        "constantPowerIntake": env.hvac_w(params),
+    }
+
+
+def sumo_wind_power(
+    speed: ArrayLike, wind: ArrayLike, base_power: ArrayLike, params: VehicleParams = PAPER_VEHICLE
+) -> np.ndarray:
+    """Extra battery power (W) for a wind that SUMO's Energy model does not know.
+
+    ``0.5 rho_SUMO C_D A ((v + w)|v + w| - v^2) v``, divided by SUMO's
+    propulsion efficiency where the plant is driving (``base_power > 0``) and
+    multiplied by its recuperation efficiency where it is recuperating.
+    """
+    v = np.asarray(speed, dtype=float)
+    vr = v + np.asarray(wind, dtype=float)
+    extra = 0.5 * SUMO_AIR_DENSITY * params.cd * params.area * (vr * np.abs(vr) - v * v) * v
+    eff = SUMO_DEFAULT_EFFICIENCY
+    return np.where(
+        np.asarray(base_power, dtype=float) > 0.0,
+        extra / eff["propulsionEfficiency"],
+        extra * eff["recuperationEfficiency"],
+    )
