@@ -73,14 +73,33 @@ def beta_design(
     return a
 
 
-def speed_basis(speed: ArrayLike, wind: ArrayLike, tail: ArrayLike) -> np.ndarray:
-    """f(x, w) = [1/x, 1, x, x^2, (x+w)^3] of eq (10); the cubic is 0 outside the tail regime."""
+TAIL_BASES = ("cubic", "signed-square")
+
+
+def tail_term(relative_speed: ArrayLike, tail_basis: str = "cubic") -> np.ndarray:
+    """The tail regime's extra term g(v_r).
+
+    ``"cubic"`` is the paper's (x + w)^3 (eq 10).  ``"signed-square"`` is
+    v_r |v_r|, the drag law itself (eq 3 with the physical sign): with it the
+    tail surrogate is exact up to cos(th) = 1 -- our option beside the paper's.
+    """
+    vr = np.asarray(relative_speed, dtype=float)
+    if tail_basis == "cubic":
+        return vr**3
+    if tail_basis == "signed-square":
+        return vr * np.abs(vr)
+    raise ValueError(f"unknown tail basis {tail_basis!r} (use one of {TAIL_BASES})")
+
+
+def speed_basis(speed: ArrayLike, wind: ArrayLike, tail: ArrayLike, tail_basis: str = "cubic") -> np.ndarray:
+    """f(x, w) = [1/x, 1, x, x^2, g(x+w)] of eq (10); g is 0 outside the tail regime."""
     v = np.asarray(speed, dtype=float)
     w = np.asarray(wind, dtype=float)
     tl = np.asarray(tail, dtype=bool)
     shape = np.broadcast_shapes(v.shape, w.shape, tl.shape)
     v, w, tl = (np.broadcast_to(a, shape) for a in (v, w, tl))
-    return np.stack([1.0 / v, np.ones(shape), v, v * v, np.where(tl, (v + w) ** 3, 0.0)], axis=-1)
+    g = np.where(tl, tail_term(v + w, tail_basis), 0.0)
+    return np.stack([1.0 / v, np.ones(shape), v, v * v, g], axis=-1)
 
 
 def is_tail(wind: ArrayLike, switch: float = WIND_SWITCH_MS) -> np.ndarray:
@@ -95,6 +114,7 @@ def regressor(
     grade_deg: ArrayLike,
     wind: ArrayLike,
     switch: float = WIND_SWITCH_MS,
+    tail_basis: str = "cubic",
 ) -> np.ndarray:
     """phi(v, env) with E_unit = phi^T theta (eq 10 with eq 12 substituted).
 
@@ -103,7 +123,7 @@ def regressor(
     main regime.
     """
     tail = is_tail(wind, switch)
-    f = speed_basis(speed, wind, tail)  # (..., 5)
+    f = speed_basis(speed, wind, tail, tail_basis)  # (..., 5)
     a = beta_design(temperature, mass, grade_deg, wind)  # (..., 5, 21)
     return np.einsum("...k,...kp->...p", f, a)
 
@@ -125,6 +145,8 @@ class GreyBoxModel:
         Band in which tail-regime training data was blended with the main model.
     metadata : dict
         Training settings and provenance (kept in the model file).
+    tail_basis : {"cubic", "signed-square"}
+        The tail regime's extra term (see :func:`tail_term`); the paper's cubic by default.
     """
 
     def __init__(
@@ -135,6 +157,7 @@ class GreyBoxModel:
         wind_switch_ms: float = WIND_SWITCH_MS,
         hysteresis_ms: tuple[float, float] = (-12.0, -10.0),
         metadata: dict | None = None,
+        tail_basis: str = "cubic",
     ) -> None:
         self.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
         self.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
@@ -142,6 +165,8 @@ class GreyBoxModel:
         self.wind_switch_ms = float(wind_switch_ms)
         self.hysteresis_ms = (float(hysteresis_ms[0]), float(hysteresis_ms[1]))
         self.metadata = dict(metadata or {})
+        tail_term(1.0, tail_basis)  # validates the name
+        self.tail_basis = tail_basis
 
     # -- evaluation --------------------------------------------------------
     def regressor(
@@ -155,7 +180,7 @@ class GreyBoxModel:
     ) -> np.ndarray:
         """Validated regressor phi (..., 21) for one unit distance."""
         v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
-        return regressor(v, t, m, g, w, self.wind_switch_ms)
+        return regressor(v, t, m, g, w, self.wind_switch_ms, self.tail_basis)
 
     def regime(self, wind: ArrayLike) -> np.ndarray:
         """Regime name per wind value (array of ``"main"``/``"tail"``)."""
@@ -178,7 +203,7 @@ class GreyBoxModel:
     ) -> np.ndarray:
         """Predicted steady-state energy (J) for ``distance`` (default d_u)."""
         v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
-        phi = regressor(v, t, m, g, w, self.wind_switch_ms)
+        phi = regressor(v, t, m, g, w, self.wind_switch_ms, self.tail_basis)
         e = np.einsum("...p,...p->...", phi, self.theta_at(w))
         return e * self._scale(distance)
 
@@ -194,7 +219,7 @@ class GreyBoxModel:
     ) -> np.ndarray:
         """Standard deviation (J) of the predicted energy from the theta covariance."""
         v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
-        phi = regressor(v, t, m, g, w, self.wind_switch_ms)
+        phi = regressor(v, t, m, g, w, self.wind_switch_ms, self.tail_basis)
         tail = is_tail(w, self.wind_switch_ms)
         var = np.where(
             tail,
@@ -225,7 +250,9 @@ class GreyBoxModel:
         th[regime] = np.asarray(theta, dtype=float)
         if cov is not None:
             cv[regime] = np.asarray(cov, dtype=float)
-        return GreyBoxModel(th, cv, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms, self.metadata)
+        return GreyBoxModel(
+            th, cv, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms, self.metadata, self.tail_basis
+        )
 
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""

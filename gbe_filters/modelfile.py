@@ -9,6 +9,7 @@ Layout (schema 1)::
       "unit_distance_m": 500.0,
       "wind_switch_ms": -10.0,
       "hysteresis_ms": [-12.0, -10.0],
+      "tail_basis": "cubic",
       "regimes": {"main": {"theta": {name: value}, "cov": [[...]]}, "tail": {...}},
       "metadata": {...}
     }
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelFileError
-from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel
+from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel
 
 FORMAT = "gbe-filters/greybox-model"
 SCHEMA_VERSION = 1
@@ -44,6 +45,7 @@ def model_to_dict(model: GreyBoxModel) -> dict:
         "unit_distance_m": model.unit_distance_m,
         "wind_switch_ms": model.wind_switch_ms,
         "hysteresis_ms": list(model.hysteresis_ms),
+        "tail_basis": model.tail_basis,
         "regimes": {
             r: {
                 "theta": {n: float(x) for n, x in zip(PARAM_NAMES, model.theta[r])},
@@ -101,10 +103,13 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
         raise _fail(src, "unit_distance_m, wind_switch_ms or hysteresis_ms is not numeric") from None
     if not (math.isfinite(ud) and ud > 0) or len(hy) != 2:
         raise _fail(src, "unit_distance_m must be > 0 and hysteresis_ms a pair")
+    tb = d.get("tail_basis", "cubic")
+    if tb not in TAIL_BASES:
+        raise _fail(src, f"tail_basis must be one of {list(TAIL_BASES)}, got {tb!r}")
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise _fail(src, "metadata is not an object")
-    return GreyBoxModel(theta, cov, ud, sw, hy, meta)  # type: ignore[arg-type]
+    return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb)  # type: ignore[arg-type]
 
 
 def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:

@@ -40,7 +40,7 @@ from typing import Literal
 
 import numpy as np
 
-from .greybox import N_PARAMS, REGIMES, GreyBoxModel, beta_design, regressor
+from .greybox import N_PARAMS, REGIMES, TAIL_BASES, GreyBoxModel, beta_design, regressor, tail_term
 from .kriging import fit_kriging_batch
 from .physics import PAPER_VEHICLE, UNIT_DISTANCE_M, VehicleParams, baseline_energy, drag_force
 from .sampling import environment_sets, speed_sets
@@ -62,6 +62,7 @@ class TrainingConfig:
     hysteresis: Literal["mean", "ramp"] = "mean"
     hysteresis_ms: tuple[float, float] = (-12.0, -10.0)
     wind_switch_ms: float = -10.0
+    tail_basis: Literal["cubic", "signed-square"] = "cubic"
     params: VehicleParams = field(default_factory=lambda: PAPER_VEHICLE)
     unit_distance_m: float = UNIT_DISTANCE_M
 
@@ -76,6 +77,8 @@ class TrainingConfig:
             raise ValueError(f"noise_rel must be >= 0 (got {self.noise_rel})")
         if self.s5 not in ("weighted", "paper"):
             raise ValueError(f"s5 must be 'weighted' or 'paper' (got {self.s5!r})")
+        if self.tail_basis not in TAIL_BASES:
+            raise ValueError(f"tail_basis must be one of {TAIL_BASES} (got {self.tail_basis!r})")
         if self.hysteresis not in ("mean", "ramp"):
             raise ValueError(f"hysteresis must be 'mean' or 'ramp' (got {self.hysteresis!r})")
 
@@ -113,7 +116,9 @@ def _noisy(y: np.ndarray, noise_rel: float, rng: np.random.Generator) -> np.ndar
 def fit_beta3(cfg: TrainingConfig, rng: np.random.Generator) -> tuple[float, float, np.ndarray]:
     """S1-S2: b_31 from air-drag data sets in the tail wind range.
 
-    Returns (b_31, its variance, per-set cubic coefficients).
+    Each set is fitted with [1, v_r, v_r^2, g(v_r)] (g the tail term, the
+    paper's cubic by default); b_31 is the mean coefficient of g.
+    Returns (b_31, its variance, per-set coefficients).
     """
     winds = environment_sets(cfg.n_drag_sets, rng, wind=TAIL_WIND)["wind_ms"]
     v = speed_sets(cfg.n_drag_sets, cfg.n_points, rng)
@@ -122,7 +127,7 @@ def fit_beta3(cfg: TrainingConfig, rng: np.random.Generator) -> tuple[float, flo
     a3 = np.empty(cfg.n_drag_sets)
     for j in range(cfg.n_drag_sets):  # S2
         vr = v[j] + winds[j]
-        phi = np.stack([np.ones_like(vr), vr, vr**2, vr**3], axis=1)
+        phi = np.stack([np.ones_like(vr), vr, vr**2, tail_term(vr, cfg.tail_basis)], axis=1)
         a3[j] = rls_fit(phi, y[j])[0][3]
     var = float(np.var(a3, ddof=1) / a3.size) if a3.size > 1 else float(a3[0] ** 2 * 1e-4)
     return float(np.mean(a3)), max(var, (1e-6 * abs(np.mean(a3))) ** 2), a3
@@ -229,7 +234,6 @@ def fit_model(
             lo, hi = cfg.hysteresis_ms
             band = (e["wind_ms"] >= lo) & (e["wind_ms"] <= hi)
             if band.any():
-                main_model = GreyBoxModel(theta | {"tail": theta["main"]}, cov | {"tail": cov["main"]})
                 phi = regressor(
                     vv[band], e["temperature_c"][band, None], e["mass_kg"][band, None],
                     e["grade_deg"][band, None], np.maximum(ww[band], cfg.wind_switch_ms),
@@ -241,8 +245,7 @@ def fit_model(
                 else:
                     alpha = np.clip((ww[band] - lo) / (hi - lo), 0.0, 1.0)
                 yy[band] = (1.0 - alpha) * yy[band] + alpha * e_main
-                del main_model
-            yy = yy - b31 * (vv + ww) ** 3  # eq (17)
+            yy = yy - b31 * tail_term(vv + ww, cfg.tail_basis)  # eq (17)
         betas, covs, kinfo = _kriging_sets(vv, yy, 64, tick)  # S4
         a = _env_design(e)
         if cfg.s5 == "weighted":  # S5
@@ -266,4 +269,4 @@ def fit_model(
         "train_seconds": round(time.perf_counter() - t0, 3),
     }
     meta["config"]["hysteresis_ms"] = list(cfg.hysteresis_ms)
-    return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta)
+    return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta, cfg.tail_basis)

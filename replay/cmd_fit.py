@@ -14,6 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=float, default=0.01, help="training noise std as a fraction of each set's max output (0 allowed)")
     p.add_argument("--s5", choices=("weighted", "paper"), default="weighted", help="S5: covariance-weighted GLS (default) or the paper's unweighted RLS")
     p.add_argument("--hysteresis", choices=("mean", "ramp"), default="mean", help="blend in the [-12,-10] band")
+    p.add_argument("--tail-basis", choices=("cubic", "signed-square"), default="cubic",
+                   help="tail-wind term: the paper's (v+w)^3 (default) or the drag law's v_r|v_r|")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="model.json", help="model file to write (default model.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -27,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = TrainingConfig(
         n_sets=args.sets, n_points=args.points, n_drag_sets=args.drag_sets, noise_rel=args.noise,
-        seed=args.seed, s5=args.s5, hysteresis=args.hysteresis,
+        seed=args.seed, s5=args.s5, hysteresis=args.hysteresis, tail_basis=args.tail_basis,
     )  # fmt: skip
     try:
         cfg.validate()

@@ -70,3 +70,17 @@ def test_shipped_default_matches_gbe_fit_defaults():
         np.testing.assert_allclose(fresh.theta[r], shipped.theta[r], rtol=1e-7, atol=0)
         np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-5, atol=1e-12 * np.abs(shipped.cov[r]).max())
     assert shipped.metadata["config"]["n_sets"] == TrainingConfig().n_sets
+
+
+def test_tail_basis_round_trip_and_validation(model, tmp_path):
+    from gbe_filters.greybox import GreyBoxModel as M
+
+    sq = M(model.theta, model.cov, tail_basis="signed-square")
+    p = tmp_path / "sq.json"
+    sq.save(p)
+    assert M.load(p).tail_basis == "signed-square"
+    d = model_to_dict(model)
+    d["tail_basis"] = "quartic"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ModelFileError, match="tail_basis"):
+        M.load(p)

@@ -88,3 +88,22 @@ def test_bad_config():
         fit_model(TrainingConfig(n_sets=2))
     with pytest.raises(ValueError):
         fit_model(TrainingConfig(noise_rel=-1))
+
+
+def test_signed_square_tail_option_is_better_in_the_tail():
+    cfg = dict(n_sets=240, n_points=40, seed=3)
+    cubic_rep = validate(fit_model(TrainingConfig(**cfg)), seed=11, n_test=3000)
+    sq_model = fit_model(TrainingConfig(tail_basis="signed-square", **cfg))
+    sq_rep = validate(sq_model, seed=11, n_test=3000)
+    cubic, sq = cubic_rep.summary, sq_rep.summary
+    assert sq_model.tail_basis == "signed-square"
+    assert sq["p99_rel_error"] < cubic["p99_rel_error"]
+
+    def tail_p99(rep):
+        d = rep.test
+        sel = d["keep"] & (d["wind_ms"] < -10)
+        return np.quantile(np.abs(d["pred"][sel] / d["truth"][sel] - 1), 0.99)
+
+    assert tail_p99(sq_rep) < 0.7 * tail_p99(cubic_rep)
+    cell = [r for r in sq["table_vii"] if r["wind_ms"] == -12.0][0]
+    assert abs(cell["greybox_vs_baseline"]) <= 0.005
