@@ -1,0 +1,270 @@
+"""Telemetry -> CAN frames with the project's DBC (``gbe_filters/data/gbe_sim.dbc``).
+
+The SUMO driver's way onto a bus: every telemetry sample becomes a
+``GBE_Drive`` (speed, acceleration, heading) and a ``GBE_Battery`` frame (pack
+voltage and current, positive = discharge); ``GBE_Environment`` (temperature,
+grade, headwind, HVAC power) and ``GBE_Vehicle`` (mass, distance since the
+previous ``GBE_Vehicle`` frame) follow every ``slow_period_s``.  Frames are
+encoded with cantools and come out as :class:`replay.candump.CanFrames`, so the
+same columns go to a candump ``-l`` log (:class:`CandumpWriter`, written
+atomically) or onto any python-can bus (:func:`send_frames`).
+
+Battery power is split into voltage and current with a simple pack model
+(open-circuit voltage and internal resistance, :class:`PackModel`): ``V = U0 -
+R I`` and ``V I = P``, so that ``V * I`` decoded from the frames is the plant's
+power up to the DBC's quantisation (0.01 V x 0.05 A).
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from gbe_filters.errors import GbeError
+from replay.candump import CanFrames
+
+from .telemetry import Telemetry
+
+GBE_SIM_DBC = "gbe_sim.dbc"
+DEFAULT_EPOCH_S = 1_700_000_000.0
+"""Wall-clock time of simulated t = 0 in written logs (candump timestamps are epoch seconds)."""
+
+
+class CanEncodeError(GbeError):
+    """The DBC lacks a message the encoder needs, or an output cannot be written."""
+
+
+def gbe_sim_dbc_path() -> Path:
+    """Path of the bundled DBC of the simulated vehicle."""
+    return Path(str(resources.files("gbe_filters.data").joinpath(GBE_SIM_DBC)))
+
+
+@dataclass(frozen=True)
+class PackModel:
+    """Battery pack as an open-circuit voltage behind an internal resistance."""
+
+    open_circuit_v: float = 360.0
+    resistance_ohm: float = 0.08
+
+    def split(self, power_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(voltage V, current A, discharge +) with ``V = U0 - R I`` and ``V I = P``."""
+        p = np.asarray(power_w, dtype=float)
+        u0, r = self.open_circuit_v, self.resistance_ohm
+        disc = np.maximum(u0 * u0 - 4.0 * r * p, 0.0)
+        current = (u0 - np.sqrt(disc)) / (2.0 * r)
+        return u0 - r * current, current
+
+
+class TelemetryEncoder:
+    """Encode telemetry (plus kinematics the model does not need) as CAN frames.
+
+    Parameters
+    ----------
+    dbc : path of the DBC (default: the bundled ``gbe_sim.dbc``).
+    slow_period_s : period of the environment and vehicle frames.
+    pack : voltage/current split of the battery power.
+    channel : interface name written into logs.
+    """
+
+    MESSAGES = ("GBE_Drive", "GBE_Battery", "GBE_Environment", "GBE_Vehicle")
+
+    def __init__(
+        self,
+        dbc: str | os.PathLike | None = None,
+        slow_period_s: float = 1.0,
+        pack: PackModel | None = None,
+        channel: str = "vcan0",
+    ) -> None:
+        import cantools
+
+        path = Path(dbc) if dbc is not None else gbe_sim_dbc_path()
+        try:
+            self.db = cantools.database.load_file(str(path))
+        except Exception as exc:  # cantools raises many kinds
+            raise CanEncodeError(
+                f"{path}: cannot load DBC ({str(exc).splitlines()[0] if str(exc) else exc})"
+            ) from None
+        names = {m.name for m in self.db.messages}
+        missing = [m for m in self.MESSAGES if m not in names]
+        if missing:
+            raise CanEncodeError(f"{path}: DBC lacks message(s) {', '.join(missing)}")
+        self.slow_period_s = float(slow_period_s)
+        self.pack = pack or PackModel()
+        self.channel = channel
+        self._counter = {"GBE_Drive": 0, "GBE_Battery": 0}
+        self._next_slow = -np.inf
+        self._odo_at_slow: float | None = None
+
+    def _encode(self, name: str, values: dict[str, float]) -> bytes:
+        msg = self.db.get_message_by_name(name)
+        clipped = {}
+        for sig in msg.signals:
+            if sig.name not in values:
+                continue
+            x = float(values[sig.name])
+            lo = sig.minimum if sig.minimum is not None else -np.inf
+            hi = sig.maximum if sig.maximum is not None else np.inf
+            clipped[sig.name] = min(max(x, lo), hi)
+        return msg.encode(clipped, padding=True)
+
+    def encode(
+        self,
+        tel: Telemetry,
+        accel_ms2: np.ndarray | None = None,
+        heading_deg: np.ndarray | None = None,
+        odometer_m: np.ndarray | None = None,
+    ) -> CanFrames:
+        """Frames for one telemetry chunk (call chunk after chunk: counters and slow frames carry on).
+
+        Within a sample the frames are 100 us apart so timestamps are strictly increasing.
+        """
+        n = len(tel)
+        acc = np.zeros(n) if accel_ms2 is None else np.asarray(accel_ms2, dtype=float)
+        head = np.zeros(n) if heading_deg is None else np.asarray(heading_deg, dtype=float)
+        if odometer_m is None:
+            odometer_m = np.cumsum(tel.speed_ms * np.diff(tel.t, prepend=tel.t[0] if n else 0.0))
+        volt, amp = self.pack.split(tel.power_w)
+        ts: list[float] = []
+        ids: list[int] = []
+        data: list[bytes] = []
+
+        def add(t: float, name: str, values: dict[str, float]) -> None:
+            ts.append(t)
+            ids.append(self.db.get_message_by_name(name).frame_id)
+            data.append(self._encode(name, values))
+
+        for k in range(n):
+            t = float(tel.t[k])
+            c = self._counter
+            add(t, "GBE_Drive", {"VehicleSpeed": tel.speed_ms[k] * 3.6, "Acceleration": acc[k],
+                                 "Heading": head[k] % 360.0, "DriveCounter": c["GBE_Drive"]})  # fmt: skip
+            add(t + 1e-4, "GBE_Battery", {"PackVoltage": volt[k], "PackCurrent": amp[k],
+                                          "BatteryCounter": c["GBE_Battery"]})  # fmt: skip
+            c["GBE_Drive"] = (c["GBE_Drive"] + 1) % 256
+            c["GBE_Battery"] = (c["GBE_Battery"] + 1) % 256
+            if t >= self._next_slow:
+                hv = tel.hvac_w[k]
+                add(t + 2e-4, "GBE_Environment", {"AmbientTemperature": tel.temperature_c[k], "RoadGrade": tel.grade_deg[k],
+                                                  "HeadwindSpeed": tel.wind_ms[k],
+                                                  "HvacPower": hv if np.isfinite(hv) else 0.0})  # fmt: skip
+                odo = float(odometer_m[k])
+                delta = 0.0 if self._odo_at_slow is None else odo - self._odo_at_slow
+                self._odo_at_slow = odo
+                add(t + 3e-4, "GBE_Vehicle", {"VehicleMass": tel.mass_kg[k], "OdometerDelta": delta})
+                self._next_slow = t + self.slow_period_s - 1e-9
+        m = len(ts)
+        buf = np.zeros((m, 8), np.uint8)
+        dlc = np.zeros(m, np.uint8)
+        for i, d in enumerate(data):
+            buf[i, : len(d)] = np.frombuffer(d, np.uint8)
+            dlc[i] = len(d)
+        return CanFrames(np.array(ts, dtype=float), np.array(ids, np.uint32), np.zeros(m, bool), dlc, buf,
+                         np.zeros(m, bool), np.zeros(m, np.int16), [self.channel],
+                         np.zeros(m, np.int64))  # fmt: skip
+
+
+def candump_lines(frames: CanFrames, epoch_s: float = DEFAULT_EPOCH_S) -> str:
+    """candump ``-l`` text for classical frames: ``(1700000012.345600) vcan0 100#0011...``."""
+    out = []
+    for i in range(len(frames)):
+        name = frames.channels[int(frames.channel[i])] if frames.channels else "vcan0"
+        cid = int(frames.can_id[i])
+        ident = f"{cid:08X}" if frames.extended[i] else f"{cid:03X}"
+        payload = bytes(frames.data[i, : int(frames.dlc[i])]).hex().upper()
+        out.append(f"({epoch_s + float(frames.t[i]):.6f}) {name} {ident}#{payload}\n")
+    return "".join(out)
+
+
+class CandumpWriter:
+    """Write a candump log atomically: a temp file next to the target, renamed on success.
+
+    Use as a context manager; on an exception the temp file is removed and the
+    target is left untouched (no half-written outputs).  ``.gz`` targets are
+    gzip-compressed (header time 0, so equal input gives identical bytes).
+    """
+
+    def __init__(self, path: str | os.PathLike, epoch_s: float = DEFAULT_EPOCH_S) -> None:
+        self.path = Path(path)
+        self.epoch_s = float(epoch_s)
+        self.frames_written = 0
+        self._tmp: str | None = None
+        self._raw: IO[bytes] | None = None
+        self._gz: gzip.GzipFile | None = None
+
+    def __enter__(self) -> CandumpWriter:
+        parent = self.path.parent
+        if not parent.is_dir():
+            raise CanEncodeError(f"cannot write {self.path}: no such directory {parent}")
+        fd, self._tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=parent)
+        self._raw = os.fdopen(fd, "wb")
+        if self.path.suffix == ".gz":
+            self._gz = gzip.GzipFile(filename="", mode="wb", fileobj=self._raw, compresslevel=9, mtime=0)
+        return self
+
+    def write(self, frames: CanFrames) -> None:
+        """Append frames (as candump lines)."""
+        if self._raw is None:
+            raise CanEncodeError("CandumpWriter.write outside its with-block")
+        data = candump_lines(frames, self.epoch_s).encode("ascii")
+        (self._gz or self._raw).write(data)
+        self.frames_written += len(frames)
+
+    def _close(self) -> None:
+        if self._gz is not None:
+            self._gz.close()  # does not close the underlying file
+            self._gz = None
+        if self._raw is not None:
+            self._raw.flush()
+            os.fsync(self._raw.fileno())
+            self._raw.close()
+            self._raw = None
+
+    def discard(self) -> None:
+        """Drop everything written so far (the target is not created or changed)."""
+        self._close()
+        if self._tmp and os.path.exists(self._tmp):
+            os.unlink(self._tmp)
+        self._tmp = None
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.discard()
+            return
+        self._close()
+        if self._tmp:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp makes 0600; a log is an ordinary file
+            os.replace(self._tmp, self.path)
+            self._tmp = None
+
+
+def send_frames(frames: CanFrames, bus, realtime: float = 0.0, t0_wall: float | None = None) -> int:
+    """Send frames onto a python-can bus; ``realtime`` > 0 paces them (1 = real time, 2 = twice as fast).
+
+    Returns the number of frames sent.  Pacing is relative to ``t0_wall``
+    (``time.monotonic()`` of simulated t = 0; default: the first frame now).
+    """
+    import can
+
+    if len(frames) == 0:
+        return 0
+    start = time.monotonic() if t0_wall is None else t0_wall
+    base = float(frames.t[0]) if t0_wall is None else 0.0
+    for i in range(len(frames)):
+        if realtime > 0:
+            delay = start + (float(frames.t[i]) - base) / realtime - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        n = int(frames.dlc[i])
+        bus.send(can.Message(timestamp=float(frames.t[i]), arbitration_id=int(frames.can_id[i]),
+                             is_extended_id=bool(frames.extended[i]), data=bytes(frames.data[i, :n])))  # fmt: skip
+    return len(frames)
