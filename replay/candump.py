@@ -1,0 +1,710 @@
+"""Fast, vectorised reader for candump ``-l`` logs (plain or gzip).
+
+A candump log line looks like::
+
+    (1436.000000) vcan0 1DB#0123456789ABCDEF        classical CAN, 0..8 bytes
+    (1436.000000) vcan0 12345678#DEAD              29-bit identifier (8 hex digits)
+    (1436.000000) can1 123##1001122...             CAN FD (flags nibble, 0..64 bytes)
+    (1436.000000) vcan0 123#R                      remote frame (skipped, counted)
+    (1436.000000) vcan0 123#00 R                   optional direction flag (R/T)
+
+The whole buffer is parsed with numpy: newline and delimiter positions are
+found once, every field is gathered into fixed-width byte matrices and decoded
+with lookup tables, so no Python code runs per line.  Lines that cannot be
+parsed are *counted by kind* (with the first few line numbers) and skipped,
+never raised:
+
+``malformed``       structure wrong: parentheses, spaces, ``#``, ID length, timestamp
+``truncated``       an unterminated last line that does not parse, odd number of hex digits
+``bad_hex``         non-hex character in the identifier or the data
+``bad_dlc``         more than 8 data bytes on a classical frame, invalid CAN FD length
+``time_backwards``  timestamp earlier than the latest one seen (frame dropped)
+``remote``, ``error_frame``  valid lines without signal data (skipped)
+``corrupt_file``    the gzip stream is damaged or cut off (reading stops there)
+
+Forward jumps larger than ``max_jump_s`` are counted separately
+(:attr:`LineStats.jumps`); those frames are kept.
+
+Timestamps are parsed exactly as ``float(text)`` would: the digits are read as
+integers and divided once by a power of ten (exact while the value times
+10**decimals stays below 2**53, i.e. up to 9e9 s at microsecond resolution).
+
+Other formats (ASC, BLF, TRC, CSV, ...) go through python-can's
+:class:`can.LogReader` (:func:`read_log`).
+"""
+
+from __future__ import annotations
+
+import gzip
+import math
+import os
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from gbe_filters.errors import GbeError
+
+BAD_KINDS: tuple[str, ...] = (
+    "malformed", "truncated", "bad_hex", "bad_dlc", "time_backwards", "remote", "error_frame", "corrupt_file",
+)  # fmt: skip
+"""Kinds of skipped lines, in report order."""
+
+FIRST_N = 5
+"""How many line numbers are kept per kind."""
+
+MAX_LINE = 512
+"""Longer lines are malformed (a CAN FD line is at most ~190 characters)."""
+
+DEFAULT_MAX_JUMP_S = 10.0
+"""A forward step in time larger than this is counted as a jump."""
+
+CAN_ERR_FLAG = 0x20000000
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+
+_HEX = np.full(256, 255, dtype=np.uint8)
+for _i, _c in enumerate(b"0123456789abcdef"):
+    _HEX[_c] = _i
+for _i, _c in enumerate(b"ABCDEF"):
+    _HEX[_c] = 10 + _i
+_DIGIT = np.full(256, 255, dtype=np.uint8)
+for _i in range(10):
+    _DIGIT[48 + _i] = _i
+_FD_OK = np.zeros(65, dtype=bool)
+_FD_OK[list(FD_LENGTHS)] = True
+_POW10F = 10.0 ** np.arange(19)
+_POW10U = 10 ** np.arange(19, dtype=np.uint64)
+
+_INT_W = 12  # integer digits of a timestamp (up to 1e12 s)
+_FRAC_W = 9  # fractional digits (nanoseconds)
+
+
+class LogError(GbeError):
+    """A log that cannot be opened or read at all (missing, unreadable, unknown format)."""
+
+
+@dataclass
+class LineStats:
+    """Counts of skipped lines by kind, with the first line numbers of each (1-based)."""
+
+    counts: dict[str, int] = field(default_factory=dict)
+    first: dict[str, list[int]] = field(default_factory=dict)
+    jumps: int = 0
+    first_jumps: list[int] = field(default_factory=list)
+
+    def add(self, kind: str, line_numbers: np.ndarray | list[int]) -> None:
+        """Count ``len(line_numbers)`` lines of ``kind``."""
+        n = len(line_numbers)
+        if not n:
+            return
+        self.counts[kind] = self.counts.get(kind, 0) + n
+        lst = self.first.setdefault(kind, [])
+        if len(lst) < FIRST_N:
+            lst.extend(int(x) for x in line_numbers[: FIRST_N - len(lst)])
+
+    def add_jumps(self, line_numbers: np.ndarray) -> None:
+        self.jumps += len(line_numbers)
+        if len(self.first_jumps) < FIRST_N:
+            self.first_jumps.extend(int(x) for x in line_numbers[: FIRST_N - len(self.first_jumps)])
+
+    def merge(self, other: LineStats) -> None:
+        for k in other.counts:
+            self.add(k, other.first.get(k, []))
+            self.counts[k] += other.counts[k] - len(other.first.get(k, []))
+        self.add_jumps(np.asarray(other.first_jumps))
+        self.jumps += other.jumps - len(other.first_jumps)
+
+    @property
+    def total(self) -> int:
+        return int(sum(self.counts.values()))
+
+    def to_dict(self) -> dict:
+        """JSON form: ``{"total": n, "kinds": {kind: {"count", "first_lines"}}, "time_jumps": {...}}``."""
+        kinds = {k: {"count": self.counts[k], "first_lines": list(self.first.get(k, []))}
+                 for k in BAD_KINDS + tuple(sorted(set(self.counts) - set(BAD_KINDS))) if k in self.counts}  # fmt: skip
+        return {"total": self.total, "kinds": kinds,
+                "time_jumps": {"count": self.jumps, "first_lines": list(self.first_jumps)}}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d: dict) -> LineStats:
+        s = cls()
+        for k, v in d.get("kinds", {}).items():
+            s.counts[k] = int(v["count"])
+            s.first[k] = [int(x) for x in v["first_lines"]]
+        s.jumps = int(d.get("time_jumps", {}).get("count", 0))
+        s.first_jumps = [int(x) for x in d.get("time_jumps", {}).get("first_lines", [])]
+        return s
+
+
+@dataclass
+class CanFrames:
+    """Parsed frames, columnar.
+
+    Attributes
+    ----------
+    t : float64 (n,) timestamps (s)
+    can_id : uint32 (n,) arbitration id (without flags)
+    extended : bool (n,) 29-bit identifier
+    dlc : uint8 (n,) number of data bytes
+    data : uint8 (n, 8) or (n, 64) when CAN FD frames are present; zero past ``dlc``
+    fd : bool (n,) CAN FD frame
+    channel : int16 (n,) index into ``channels``
+    channels : list of interface names
+    line : int64 (n,) 1-based line number in the log
+    """
+
+    t: np.ndarray
+    can_id: np.ndarray
+    extended: np.ndarray
+    dlc: np.ndarray
+    data: np.ndarray
+    fd: np.ndarray
+    channel: np.ndarray
+    channels: list[str]
+    line: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @classmethod
+    def empty(cls) -> CanFrames:
+        return cls(np.zeros(0), np.zeros(0, np.uint32), np.zeros(0, bool), np.zeros(0, np.uint8),
+                   np.zeros((0, 8), np.uint8), np.zeros(0, bool), np.zeros(0, np.int16), [],
+                   np.zeros(0, np.int64))  # fmt: skip
+
+    def take(self, idx: np.ndarray) -> CanFrames:
+        """Subset by index or boolean mask."""
+        return CanFrames(self.t[idx], self.can_id[idx], self.extended[idx], self.dlc[idx], self.data[idx],
+                         self.fd[idx], self.channel[idx], self.channels, self.line[idx])  # fmt: skip
+
+    @classmethod
+    def concat(cls, parts: list[CanFrames]) -> CanFrames:
+        """Join chunks (channel codes are remapped onto one name list; data padded to one width)."""
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return cls.empty()
+        names: list[str] = []
+        chans = []
+        for p in parts:
+            remap = np.array([names.index(n) if n in names else (names.append(n) or len(names) - 1)
+                              for n in p.channels] or [0], dtype=np.int16)  # fmt: skip
+            chans.append(remap[p.channel])
+        w = max(p.data.shape[1] for p in parts)
+        data = np.concatenate([np.pad(p.data, ((0, 0), (0, w - p.data.shape[1]))) for p in parts])
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "can_id", "extended", "dlc")),
+                   data, np.concatenate([p.fd for p in parts]), np.concatenate(chans), names,
+                   np.concatenate([p.line for p in parts]))  # fmt: skip
+
+
+_PAD = 16  # zero bytes before the buffer so that windows may start before it
+
+
+class _Windows:
+    """Fixed-width byte windows of a zero-padded buffer (gathering rows is a cheap memcpy)."""
+
+    def __init__(self, a: np.ndarray) -> None:
+        self.buf = np.concatenate([np.zeros(_PAD, np.uint8), a, np.zeros(144, np.uint8)])
+        self.w16 = sliding_window_view(self.buf, 16)
+        self._w128: np.ndarray | None = None
+
+    def rows(self, start: np.ndarray, width: int) -> np.ndarray:
+        """Bytes a[start + j], j < width, as an (n, width) matrix (zeros outside the buffer)."""
+        start = start + _PAD  # callers keep start within [-_PAD, len(a) + 2]
+        if width <= 16:
+            return self.w16[start][:, :width]
+        if self._w128 is None:
+            self._w128 = sliding_window_view(self.buf, 128)
+        return self._w128[start][:, :width]
+
+
+def _first_at_or_after(pos: np.ndarray, q: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """For each query q, the first position in sorted ``pos`` >= q, or -1 if none before ``limit``."""
+    if len(pos) == 0:
+        return np.full(len(q), -1, dtype=np.int64)
+    k = np.searchsorted(pos, q)
+    r = pos[np.minimum(k, len(pos) - 1)]
+    return np.where((k < len(pos)) & (r < limit), r, -1)
+
+
+def _mask_table(width: int, right: bool) -> np.ndarray:
+    """Row k: ``width`` bytes with the first (or last, ``right``) k set to 0xFF."""
+    cols = np.arange(width)
+    k = np.arange(width + 1)[:, None]
+    sel = cols >= width - k if right else cols < k
+    return np.where(sel, 0xFF, 0).astype(np.uint8)
+
+
+_ML16 = _mask_table(16, right=False)
+_MR16 = _mask_table(16, right=True)
+_MR8 = _mask_table(8, right=True)
+_U = np.uint64
+
+
+def _swar(x: np.ndarray, base: int) -> np.ndarray:
+    """Value of 8 digit bytes packed in a little-endian uint64 (byte 0 most significant).
+
+    Three multiply-shift steps combine digit pairs, then pairs of pairs ...
+    (SWAR), so there is no per-digit work.
+    """
+    x = ((x * _U(base * 256 + 1)) >> _U(8)) & _U(0x00FF00FF00FF00FF)
+    x = ((x * _U(base * base * 65536 + 1)) >> _U(16)) & _U(0x0000FFFF0000FFFF)
+    return (x * _U(base**4 * 2**32 + 1)) >> _U(32)
+
+
+def _decimal(rows: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 8|16) byte rows -> value of the masked decimal digits (uint64) and which rows had a non-digit."""
+    d = rows - np.uint8(48)
+    nondigit = ((d > 9).view(np.uint8) & mask).view(_U)
+    v = (d & mask).view(_U)
+    if rows.shape[1] == 8:
+        return _swar(v[:, 0], 10), nondigit[:, 0] != 0
+    value = _swar(v[:, 0], 10) * _U(10**8) + _swar(v[:, 1], 10)
+    return value, (nondigit[:, 0] | nondigit[:, 1]) != 0
+
+
+def _layout_guess(at: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> dict | None:
+    """Delimiter positions assuming every line has the first line's layout (the usual log), or None.
+
+    The guess is cheap (a few single-byte gathers); field validation later
+    checks every byte, and any line that fails sends the chunk to the general
+    path, so the result never depends on the guess.
+    """
+    p = _PAD
+    s0, e0 = int(starts[0]), int(ends[0])
+    line0 = at[s0 + p : e0 + p].tobytes()
+    c0, d0 = line0.find(b")"), line0.find(b".")
+    sp = line0.find(b" ", c0 + 2)
+    if c0 < 3 or not 0 < d0 < c0 or sp < 0:
+        return None
+    il0 = sp - c0 - 2
+    close, dot = starts + c0, starts + d0
+    sp2 = close + 2 + il0
+    ok = (at[close + p] == 41) & (at[dot + p] == 46) & (at[close + 1 + p] == 32) & (at[sp2 + p] == 32)
+    short = at[sp2 + 4 + p] == 35
+    hashp = np.where(short, sp2 + 4, sp2 + 9)
+    ok &= short | (at[hashp + p] == 35)
+    if not np.all(ok):
+        return None
+    return {"close": close, "dot": dot, "sp2": sp2, "hashp": hashp, "fend": ends}
+
+
+def _layout_search(a: np.ndarray, at: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+                   mark) -> dict:  # fmt: skip
+    """Delimiter positions of arbitrary lines (searchsorted over all delimiter bytes)."""
+    p = _PAD
+    close = _first_at_or_after(np.flatnonzero(a == 41), starts, ends)
+    mark("malformed", close < 0)
+    close = np.where(close < 0, starts, close)
+    spaces = np.flatnonzero(a == 32)
+    mark("malformed", at[close + 1 + p] != 32)
+    sp2 = _first_at_or_after(spaces, close + 2, ends)
+    mark("malformed", sp2 < 0)
+    sp2 = np.where(sp2 < 0, close + 2, sp2)
+    sp3 = _first_at_or_after(spaces, sp2 + 1, ends)
+    fend = np.where(sp3 < 0, ends, sp3)
+    has_dir = sp3 >= 0
+    if np.any(has_dir):  # optional " R" / " T" direction flag after the frame
+        dir_ch = at[sp3 + 1 + p] | 0x20
+        mark("malformed", has_dir & ((ends - sp3 != 2) | ((dir_ch != ord("r")) & (dir_ch != ord("t")))))
+    hashp = _first_at_or_after(np.flatnonzero(a == 35), sp2 + 1, fend)
+    mark("malformed", hashp < 0)
+    hashp = np.where(hashp < 0, sp2 + 1, hashp)
+    dot = _first_at_or_after(np.flatnonzero(a == 46), starts + 1, close)
+    dot = np.where(dot < 0, close, dot)
+    return {"close": close, "dot": dot, "sp2": sp2, "hashp": hashp, "fend": fend}
+
+
+def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_t: float = -math.inf,
+                max_jump_s: float = DEFAULT_MAX_JUMP_S, stats: LineStats | None = None,
+                terminated: bool = True) -> tuple[CanFrames, LineStats, float]:  # fmt: skip
+    """Parse complete candump lines.
+
+    Parameters
+    ----------
+    buf : bytes
+        Whole lines; the last one may lack its newline (then, unless
+        ``terminated``, it counts as ``truncated`` if it does not parse).
+    line_offset : int
+        Number of lines before ``buf`` (for line numbers).
+    prev_t : float
+        Latest timestamp seen before ``buf`` (for the backwards/jump checks).
+    max_jump_s : float
+        Forward steps larger than this are counted as jumps.
+    stats : LineStats, optional
+        Accumulator to add the counts to.
+
+    Returns
+    -------
+    frames, stats, latest timestamp
+    """
+    stats = LineStats() if stats is None else stats
+    a = np.frombuffer(buf, dtype=np.uint8)
+    n_bytes = len(a)
+    if n_bytes == 0:
+        return CanFrames.empty(), stats, prev_t
+    win = _Windows(a)
+    at = win.buf  # at[pos + _PAD] is a[pos], zero outside
+    nl = np.flatnonzero(a == 10)
+    unterminated = a[-1] != 10
+    ends = (np.concatenate([nl, [n_bytes]]) if unterminated else nl).astype(np.int64)
+    starts = np.concatenate([[0], nl + 1])[: len(ends)].astype(np.int64)
+    last_start = int(starts[-1])
+    for _ in range(2):  # strip a trailing carriage return and spaces
+        last = at[ends - 1 + _PAD]
+        ends = ends - ((ends > starts) & ((last == 13) | (last == 32)))
+    line_no = line_offset + 1 + np.arange(len(starts), dtype=np.int64)
+    length = ends - starts
+    keep = length > 0  # blank lines are ignored
+    if not np.all(keep):
+        starts, ends, line_no, length = starts[keep], ends[keep], line_no[keep], length[keep]
+    n = len(starts)
+    if n == 0:
+        return CanFrames.empty(), stats, prev_t
+    code = {k: i + 1 for i, k in enumerate(BAD_KINDS)}
+    lay = _layout_guess(at, starts, ends)
+    while True:
+        bad = np.zeros(n, dtype=np.int8)  # 0 = ok, else 1 + index into BAD_KINDS
+
+        def mark(kind: str, cond: np.ndarray, bad=bad) -> None:
+            if np.any(cond):
+                bad[(bad == 0) & cond] = code[kind]
+
+        mark("malformed", (length > MAX_LINE) | (at[starts + _PAD] != 40))
+        guessed = lay is not None
+        if lay is None:
+            lay = _layout_search(a, at, starts, ends, mark)
+        fields = _fields(win, starts, lay, mark)
+        if not guessed or not np.any(bad):
+            break
+        lay = None  # a line did not fit the guessed layout: redo the chunk the general way
+    ts, can_id, extended, nbytes, data, is_fd, iface_len = fields
+    if unterminated and not terminated and starts[-1] == last_start:
+        if bad[-1] != 0 and bad[-1] != code["remote"]:
+            bad[-1] = code["truncated"]
+    # time order among the good lines (a frame older than the newest seen is dropped)
+    ok = np.flatnonzero(bad == 0)
+    t_ok = ts[ok]
+    running = np.maximum.accumulate(np.concatenate([[prev_t], t_ok]))
+    before = running[:-1]
+    back = t_ok < before
+    if np.any(back):
+        bad[ok[back]] = code["time_backwards"]
+    jump = (t_ok - before > max_jump_s) & np.isfinite(before)
+    if np.any(jump):
+        stats.add_jumps(line_no[ok[jump & ~back]])
+    latest = float(running[-1])
+    if np.any(bad):
+        for i, k in enumerate(BAD_KINDS):
+            stats.add(k, line_no[bad == i + 1])
+        gi = np.flatnonzero(bad == 0)
+        ts, can_id, extended, nbytes, data, is_fd = (x[gi] for x in (ts, can_id, extended, nbytes, data, is_fd))
+        line_no, cstart, iface_len = line_no[gi], lay["close"][gi] + 2, iface_len[gi]
+    else:
+        cstart = lay["close"] + 2
+    channels, chan = _channels(win, cstart, iface_len)
+    frames = CanFrames(ts, can_id, extended, nbytes.astype(np.uint8), data, is_fd, chan, channels, line_no)
+    return frames, stats, latest
+
+
+def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
+    """Validate and decode every field given the delimiter positions (marks bad lines)."""
+    at, p = win.buf, _PAD
+    close, dot, sp2, hashp, fend = lay["close"], lay["dot"], lay["sp2"], lay["hashp"], lay["fend"]
+    iface_len = sp2 - close - 2
+    mark("malformed", (iface_len < 1) | (iface_len > 16))
+    iface = win.rows(close + 2, 16) == 32
+    mark("malformed", ((iface.view(np.uint8) & _ML16[np.clip(iface_len, 0, 16)]).view(_U) != 0).any(axis=1))
+    id_len = hashp - sp2 - 1
+    mark("malformed", (id_len != 3) & (id_len != 8))
+    # timestamp "(int.frac)": integers, then one division (== float(text))
+    int_len = dot - starts - 1
+    frac_len = np.clip(close - dot - 1, 0, None)
+    mark("malformed", (int_len < 1) | (int_len > _INT_W) | (frac_len > _FRAC_W))
+    fl = np.minimum(frac_len, _FRAC_W)
+    il = np.clip(int_len, 0, _INT_W)
+    wi = 8 if int(il.max()) <= 8 else 16  # 8 digits cover timestamps below ~3 years
+    ip, nd_i = _decimal(win.rows(dot - wi, wi), (_MR8 if wi == 8 else _MR16)[il])
+    wf = 8 if int(fl.max()) <= 8 else 16
+    frw, nd_f = _decimal(win.rows(dot + 1, wf), _ML16[fl][:, :wf])
+    mark("malformed", nd_i | nd_f)
+    frac = frw // _POW10U[wf - fl]
+    den = _POW10F[fl]
+    exact = int_len + fl <= 15  # numerator < 2**53: a single correctly rounded division
+    num = (ip * _POW10U[fl] + frac).astype(np.float64)
+    ts = np.where(exact, num / den, ip.astype(np.float64) + frac / den)
+    # identifier (3 or 8 hex digits)
+    nib = _HEX[win.rows(hashp - 8, 8)]
+    idm = _MR8[np.clip(id_len, 0, 8)]
+    mark("bad_hex", ((nib == 255).view(np.uint8) & idm).view(_U).ravel() != 0)
+    can_id = _swar((nib & idm).view(_U).ravel(), 16).astype(np.uint32)
+    extended = id_len == 8
+    # data: classical "#hex", FD "##Fhex", remote "#R[dlc]"
+    is_fd = (at[hashp + 1 + p] == 35) & (hashp + 1 < fend)
+    dstart = np.where(is_fd, hashp + 3, hashp + 1)
+    dlen = fend - dstart
+    remote = ~is_fd & (dlen >= 1) & ((at[dstart + p] | 0x20) == ord("r"))
+    if np.any(remote):
+        rdlc = at[dstart + 1 + p] - np.uint8(48)
+        mark("bad_dlc", remote & ((dlen > 2) | ((dlen == 2) & (rdlc > 8))))
+        mark("remote", remote)
+    any_fd = bool(np.any(is_fd))
+    if any_fd:
+        mark("malformed", is_fd & (dlen < 0))
+        mark("bad_hex", is_fd & (_HEX[at[hashp + 2 + p]] == 255))
+    mark("truncated", dlen % 2 == 1)
+    nbytes = np.clip(dlen, 0, None) // 2
+    mark("bad_dlc", (~is_fd & (nbytes > 8)) | (is_fd & ~_FD_OK[np.minimum(nbytes, 64)]) | (nbytes > 64))
+    nib = _HEX[win.rows(dstart, 16)]
+    dm = _ML16[2 * np.minimum(nbytes, 8)]
+    mark("bad_hex", ~is_fd & (((nib == 255).view(np.uint8) & dm).view(_U) != 0).any(axis=1))
+    lanes = (nib & dm).view(np.uint16)
+    data = (((lanes & 0xF) << 4) | (lanes >> 8)).astype(np.uint8)
+    if any_fd:
+        fi = np.flatnonzero(is_fd)
+        nibf = _HEX[win.rows(dstart[fi], 128)]
+        dmf = np.arange(128) < (2 * np.minimum(nbytes[fi], 64))[:, None]
+        badf = np.zeros(len(is_fd), dtype=bool)
+        badf[fi] = np.any(dmf & (nibf == 255), axis=1)
+        mark("bad_hex", badf)
+        nibf = np.where(dmf, nibf, 0)
+        data = np.pad(data, ((0, 0), (0, 56)))
+        data[fi] = (nibf[:, 0::2] << 4) | nibf[:, 1::2]
+    mark("error_frame", extended & ((can_id & CAN_ERR_FLAG) != 0))
+    return ts, can_id, extended, nbytes, data, is_fd, iface_len
+
+
+def _channels(win: _Windows, start: np.ndarray, length: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """Interface names of the good lines -> (names, code per line)."""
+    if len(start) == 0:
+        return [], np.zeros(0, dtype=np.int16)
+    mat = win.rows(start, 16)
+    n0 = int(length[0])
+    if np.all(length == n0) and np.all(mat[:, :n0] == mat[0, :n0]):  # the usual single-bus log
+        return [bytes(mat[0, :n0]).decode("utf-8", "replace")], np.zeros(len(start), dtype=np.int16)
+    mat = mat & _ML16[np.clip(length, 0, 16)]
+    keys = np.ascontiguousarray(mat).view("S16").ravel()
+    uniq, inv = np.unique(keys, return_inverse=True)
+    return [u.rstrip(b"\0").decode("utf-8", "replace") for u in uniq], inv.astype(np.int16).ravel()
+
+
+def _count_lines(buf: bytes) -> int:
+    """Number of lines in ``buf`` (a last line without newline counts)."""
+    return buf.count(b"\n") + (1 if buf and not buf.endswith(b"\n") else 0)
+
+
+def _open_bytes(path: str | os.PathLike):
+    """Open a log as a binary stream, transparently decompressing gzip (by magic bytes)."""
+    try:
+        fh = open(path, "rb")
+    except FileNotFoundError:
+        raise LogError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise LogError(f"{path}: is a directory, not a log file") from None
+    except OSError as exc:
+        raise LogError(f"{path}: cannot open ({exc.strerror or exc})") from None
+    magic = fh.read(2)
+    fh.seek(0)
+    if magic == b"\x1f\x8b":
+        return gzip.GzipFile(fileobj=fh, mode="rb")
+    return fh
+
+
+@dataclass
+class ReaderState:
+    """Position of a :class:`CandumpReader` (checkpointable: plain numbers)."""
+
+    offset: int = 0  # bytes of the (decompressed) stream consumed, at a line boundary
+    lines: int = 0  # lines consumed
+    prev_t: float = -math.inf
+
+    def to_dict(self) -> dict:
+        return {"offset": self.offset, "lines": self.lines, "prev_t": self.prev_t}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ReaderState:
+        return cls(int(d["offset"]), int(d["lines"]), float(d["prev_t"]))
+
+
+class CandumpReader:
+    """Chunked candump reader: iterate to get :class:`CanFrames` per chunk.
+
+    Results do not depend on ``chunk_bytes``.  ``state`` (see :class:`ReaderState`)
+    is the position after the last chunk yielded; pass it back to resume.
+
+    Parameters
+    ----------
+    path : path of a candump ``-l`` log, plain or gzip
+    chunk_bytes : decompressed bytes per chunk
+    max_jump_s : forward time steps larger than this are counted as jumps
+    state : where to resume (offset must be a line boundary written by this class)
+    stats : counts of skipped lines to continue
+    """
+
+    def __init__(self, path: str | os.PathLike, chunk_bytes: int = 8 << 20,
+                 max_jump_s: float = DEFAULT_MAX_JUMP_S, state: ReaderState | None = None,
+                 stats: LineStats | None = None) -> None:  # fmt: skip
+        self.path = path
+        self.chunk_bytes = max(int(chunk_bytes), 1024)
+        self.max_jump_s = max_jump_s
+        self.state = state or ReaderState()
+        self.stats = stats or LineStats()
+        self.bytes_read = 0
+
+    def _skip_to(self, fh, offset: int) -> None:
+        if offset <= 0:
+            return
+        if isinstance(fh, gzip.GzipFile):
+            left = offset
+            while left > 0:
+                got = fh.read(min(left, 16 << 20))
+                if not got:
+                    raise LogError(f"{self.path}: shorter than the resume position ({offset} bytes)")
+                left -= len(got)
+        else:
+            fh.seek(offset)
+
+    def __iter__(self) -> Iterator[CanFrames]:
+        st = self.state
+        with _open_bytes(self.path) as fh:
+            self._skip_to(fh, st.offset)
+            carry = b""
+            skipping = False  # inside an over-long line: drop bytes until its newline
+            while True:
+                try:
+                    chunk = fh.read(self.chunk_bytes)
+                except (EOFError, OSError, zlib.error) as exc:
+                    kind = "corrupt_file"
+                    self.stats.add(kind, [st.lines + 1])
+                    if carry:
+                        frames = self._parse(carry, terminated=False)
+                        st.offset += len(carry)
+                        yield frames
+                    del exc
+                    return
+                eof = not chunk
+                self.bytes_read += len(chunk)
+                if skipping:
+                    j = chunk.find(b"\n")
+                    if j < 0:
+                        st.offset += len(chunk)
+                        if eof:
+                            return
+                        continue
+                    st.offset += j + 1
+                    st.lines += 1
+                    chunk = chunk[j + 1 :]
+                    skipping = False
+                buf = carry + chunk
+                if eof:
+                    if buf:
+                        frames = self._parse(buf, terminated=False)
+                        st.offset += len(buf)
+                        yield frames
+                    return
+                cut = buf.rfind(b"\n")
+                if cut < 0:
+                    if len(buf) > 4 * MAX_LINE:  # no newline in sight: one malformed line, skip it
+                        self.stats.add("malformed", [st.lines + 1])
+                        st.offset += len(buf)
+                        carry, skipping = b"", True
+                    else:
+                        carry = buf
+                    continue
+                carry = buf[cut + 1 :]
+                frames = self._parse(buf[: cut + 1], terminated=True)
+                st.offset += cut + 1
+                yield frames
+                if len(carry) > 4 * MAX_LINE:
+                    self.stats.add("malformed", [st.lines + 1])
+                    st.offset += len(carry)
+                    carry, skipping = b"", True
+
+    def _parse(self, buf: bytes, terminated: bool) -> CanFrames:
+        st = self.state
+        frames, _, st.prev_t = parse_lines(buf, st.lines, st.prev_t, self.max_jump_s, self.stats, terminated)
+        st.lines += _count_lines(buf)
+        return frames
+
+
+def read_candump(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S,
+                 chunk_bytes: int = 64 << 20) -> tuple[CanFrames, LineStats]:  # fmt: skip
+    """Read a whole candump log (plain or gzip) into one :class:`CanFrames`.
+
+    Returns the frames and the counts of skipped lines; raises :class:`LogError`
+    only if the file cannot be opened.
+    """
+    reader = CandumpReader(path, chunk_bytes=chunk_bytes, max_jump_s=max_jump_s)
+    frames = CanFrames.concat(list(reader))
+    return frames, reader.stats
+
+
+PYTHON_CAN_SUFFIXES = (".asc", ".blf", ".trc", ".csv", ".mf4", ".db")
+"""Log formats read through python-can's :class:`can.LogReader`."""
+
+
+def is_candump(path: str | os.PathLike) -> bool:
+    """True unless the suffix (ignoring ``.gz``) names a python-can format."""
+    name = os.fspath(path).lower()
+    if name.endswith(".gz"):
+        name = name[:-3]
+    return not name.endswith(PYTHON_CAN_SUFFIXES)
+
+
+def frames_from_messages(messages, line_offset: int = 0) -> tuple[CanFrames, LineStats]:
+    """Columnar frames from python-can messages (error/remote frames counted and skipped)."""
+    stats = LineStats()
+    ts, ids, ext, dlc, fd, chans, lines, rows = [], [], [], [], [], [], [], []
+    names: dict[str, int] = {}
+    prev = -math.inf
+    for i, msg in enumerate(messages):
+        ln = line_offset + i + 1
+        if msg.is_error_frame:
+            stats.add("error_frame", [ln])
+            continue
+        if msg.is_remote_frame:
+            stats.add("remote", [ln])
+            continue
+        t = float(msg.timestamp)
+        if not math.isfinite(t) or t < prev:
+            stats.add("time_backwards" if math.isfinite(t) else "malformed", [ln])
+            continue
+        if t - prev > DEFAULT_MAX_JUMP_S and math.isfinite(prev):
+            stats.add_jumps(np.array([ln]))
+        prev = t
+        payload = bytes(msg.data or b"")[:64]
+        ts.append(t)
+        ids.append(msg.arbitration_id)
+        ext.append(bool(msg.is_extended_id))
+        dlc.append(len(payload))
+        fd.append(bool(msg.is_fd))
+        chans.append(names.setdefault(str(msg.channel), len(names)))
+        lines.append(ln)
+        rows.append(payload)
+    w = 64 if any(len(r) > 8 for r in rows) else 8
+    data = np.zeros((len(rows), w), dtype=np.uint8)
+    for i, r in enumerate(rows):
+        data[i, : len(r)] = np.frombuffer(r, dtype=np.uint8)
+    frames = CanFrames(np.array(ts, dtype=float), np.array(ids, dtype=np.uint32), np.array(ext, dtype=bool),
+                       np.array(dlc, dtype=np.uint8), data, np.array(fd, dtype=bool),
+                       np.array(chans, dtype=np.int16), list(names), np.array(lines, dtype=np.int64))  # fmt: skip
+    return frames, stats
+
+
+def read_log(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S) -> tuple[CanFrames, LineStats]:
+    """Read any CAN log: candump through the fast reader, others through ``can.LogReader``."""
+    if is_candump(path):
+        return read_candump(path, max_jump_s=max_jump_s)
+    if not os.path.exists(path):
+        raise LogError(f"{path}: no such file")
+    import can
+
+    try:
+        with can.LogReader(path) as reader:
+            return frames_from_messages(reader)
+    except GbeError:
+        raise
+    except Exception as exc:  # python-can readers raise many types on bad files
+        raise LogError(f"{path}: cannot read as {os.path.splitext(os.fspath(path))[1]} log "
+                       f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None  # fmt: skip
