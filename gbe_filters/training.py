@@ -28,7 +28,10 @@ the hysteresis band [-12, -10] the tail model's training outputs are the mean
 of the observed data and the main model's prediction at the same inputs
 (Section IV, ``hysteresis="mean"``) -- or, with ``hysteresis="ramp"``, a
 weight that rises linearly from 0 at -12 to 1 at -10 -- so the tail model
-converges to the main one at the switch.
+converges to the main one at the switch.  ``hysteresis="none"`` trains the
+tail model on the observed data alone; use it with ``tail_basis="signed-square"``,
+whose surrogate is exact on both sides of the switch, so blending in the
+main model (which has no sign change of the drag) would only add error.
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ class TrainingConfig:
     noise_rel: float = 0.01
     seed: int = 0
     s5: Literal["weighted", "paper"] = "weighted"
-    hysteresis: Literal["mean", "ramp"] = "mean"
+    hysteresis: Literal["auto", "mean", "ramp", "none"] = "auto"
     hysteresis_ms: tuple[float, float] = (-12.0, -10.0)
     wind_switch_ms: float = -10.0
     tail_basis: Literal["cubic", "signed-square"] = "cubic"
@@ -79,8 +82,15 @@ class TrainingConfig:
             raise ValueError(f"s5 must be 'weighted' or 'paper' (got {self.s5!r})")
         if self.tail_basis not in TAIL_BASES:
             raise ValueError(f"tail_basis must be one of {TAIL_BASES} (got {self.tail_basis!r})")
-        if self.hysteresis not in ("mean", "ramp"):
-            raise ValueError(f"hysteresis must be 'mean' or 'ramp' (got {self.hysteresis!r})")
+        if self.hysteresis not in ("auto", "mean", "ramp", "none"):
+            raise ValueError(f"hysteresis must be 'auto', 'mean', 'ramp' or 'none' (got {self.hysteresis!r})")
+
+    @property
+    def hysteresis_mode(self) -> str:
+        """``"auto"`` resolves to the paper's ``"mean"`` for the cubic tail, ``"none"`` for signed-square."""
+        if self.hysteresis != "auto":
+            return self.hysteresis
+        return "mean" if self.tail_basis == "cubic" else "none"
 
 
 def rls_fit(phi: np.ndarray, y: np.ndarray, p0: float = 1e8) -> tuple[np.ndarray, np.ndarray]:
@@ -233,14 +243,14 @@ def fit_model(
             ww = e["wind_ms"][:, None]
             lo, hi = cfg.hysteresis_ms
             band = (e["wind_ms"] >= lo) & (e["wind_ms"] <= hi)
-            if band.any():
+            if band.any() and cfg.hysteresis_mode != "none":
                 phi = regressor(
                     vv[band], e["temperature_c"][band, None], e["mass_kg"][band, None],
                     e["grade_deg"][band, None], np.maximum(ww[band], cfg.wind_switch_ms),
                 )  # fmt: skip
                 phi[..., 20] = 0.0
                 e_main = phi @ theta["main"]
-                if cfg.hysteresis == "mean":
+                if cfg.hysteresis_mode == "mean":
                     alpha = np.full((int(band.sum()), 1), 0.5)
                 else:
                     alpha = np.clip((ww[band] - lo) / (hi - lo), 0.0, 1.0)
@@ -269,4 +279,5 @@ def fit_model(
         "train_seconds": round(time.perf_counter() - t0, 3),
     }
     meta["config"]["hysteresis_ms"] = list(cfg.hysteresis_ms)
+    meta["config"]["hysteresis"] = cfg.hysteresis_mode
     return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta, cfg.tail_basis)

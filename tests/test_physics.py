@@ -7,8 +7,8 @@ from gbe_filters.errors import InputError
 from gbe_filters.greybox import GreyBoxModel, regressor
 from gbe_filters.inputs import ExtrapolationWarning, check_environment
 from gbe_filters.physics import (
-    G,
     PAPER_VEHICLE,
+    G,
     baseline_energy,
     drag_force,
     hvac_power,

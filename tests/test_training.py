@@ -104,6 +104,6 @@ def test_signed_square_tail_option_is_better_in_the_tail():
         sel = d["keep"] & (d["wind_ms"] < -10)
         return np.quantile(np.abs(d["pred"][sel] / d["truth"][sel] - 1), 0.99)
 
-    assert tail_p99(sq_rep) < 0.7 * tail_p99(cubic_rep)
+    assert tail_p99(sq_rep) < 0.5 * tail_p99(cubic_rep)
     cell = [r for r in sq["table_vii"] if r["wind_ms"] == -12.0][0]
     assert abs(cell["greybox_vs_baseline"]) <= 0.005
