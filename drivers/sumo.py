@@ -47,6 +47,8 @@ EGO_ID = "gbe_ego"
 EGO_TYPE = "gbe_ego_type"
 BACKGROUND_TYPE = "gbe_background_type"
 INSERT_TIMEOUT_S = 120.0
+ROUTE_CHECK_S = 1.0
+"""While on an edge, re-check every this many simulated seconds that the next route edge is still reachable."""
 
 
 @dataclass(frozen=True)
@@ -201,7 +203,6 @@ class SumoCosim:
         self._started = False
         self._ls = None
         self._rng = np.random.default_rng(self.config.seed)
-        self._succ_cache: dict[str, set[str]] = {}
 
     # -- life cycle --------------------------------------------------------
     def __enter__(self) -> SumoCosim:
@@ -354,7 +355,13 @@ class SumoCosim:
         max_time = (
             cfg.max_time_s if cfg.max_time_s is not None else INSERT_TIMEOUT_S + 600.0 + total_len / 2.0
         )
-        state = {"prev_v": 0.0, "route_index": -1, "departed": False, "t0": ls.simulation.getTime()}
+        state = {
+            "prev_v": 0.0,
+            "route_index": -1,
+            "departed": False,
+            "t0": ls.simulation.getTime(),
+            "next_check": 0.0,
+        }
         while True:
             rows: list[tuple] = []
             done = False
@@ -427,6 +434,10 @@ class SumoCosim:
         if idx != state["route_index"]:
             self._entered_edge(idx, t)
             state["route_index"] = idx
+            state["next_check"] = t + ROUTE_CHECK_S
+        elif t >= state["next_check"]:  # the next edge may close while the ego is on this one
+            self._check_next_edge(idx, t)
+            state["next_check"] = t + ROUTE_CHECK_S
         speed = v.getSpeed(EGO_ID)
         x, y, z = v.getPosition3D(EGO_ID)
         elec = v.getElectricityConsumption(EGO_ID) * 3600.0  # Wh/s -> W
@@ -441,6 +452,13 @@ class SumoCosim:
         edge = self.route[idx]
         if self.config.edge_speeds and edge in self.config.edge_speeds:
             self._ls.vehicle.setMaxSpeed(EGO_ID, float(self.config.edge_speeds[edge]))
+        self._check_next_edge(idx, t)
+
+    def _check_next_edge(self, idx: int, t: float) -> None:
+        """Fail if the next route edge can no longer be reached from route edge ``idx``."""
+        if not 0 <= idx < len(self.route):
+            return
+        edge = self.route[idx]
         if idx + 1 < len(self.route) and self.route[idx + 1] not in self._successors(edge):
             raise SumoError(
                 f"the route became invalid at t={t:.1f} s: edge {self.route[idx + 1]!r} can no longer be "
