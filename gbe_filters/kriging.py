@@ -112,14 +112,16 @@ class _Batch:
         self, lam: np.ndarray, ft: np.ndarray, yt: np.ndarray, log_eta: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """-2 log L (up to n log 2pi + n) for each set and eta; log_eta shape (S, G)."""
-        w = 1.0 / (lam[:, None, :] + np.exp(log_eta)[:, :, None])  # (S, G, n)
-        a = np.einsum("sik,sgi,sil->sgkl", ft, w, ft)
-        b = np.einsum("sik,sgi,si->sgk", ft, w, yt)
-        beta = np.linalg.solve(a, b[..., None])[..., 0]
-        r = yt[:, None, :] - np.einsum("sik,sgk->sgi", ft, beta)
-        q = np.einsum("sgi,sgi->sg", w, r * r)
+        d = lam[:, None, :] + np.exp(log_eta)[:, :, None]  # (S, G, n) eigenvalues of K
+        w = 1.0 / d
+        ftw = ft[:, None, :, :] * w[..., None]  # (S, G, n, 4)
+        a = np.swapaxes(ftw, -1, -2) @ ft[:, None, :, :]
+        b = np.swapaxes(ftw, -1, -2) @ yt[:, None, :, None]
+        beta = np.linalg.solve(a, b)[..., 0]
+        r = yt[:, None, :] - (ft[:, None, :, :] @ beta[..., None])[..., 0]
+        q = np.sum(w * r * r, axis=2)
         tau2 = np.maximum(q / self.n, 1e-24)
-        nll = self.n * np.log(tau2) + np.sum(np.log(lam[:, None, :] + np.exp(log_eta)[:, :, None]), axis=2)
+        nll = self.n * np.log(tau2) + np.sum(np.log(d), axis=2)
         return nll, beta, tau2, a
 
     def best_eta(self, log_sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,16 +154,19 @@ def fit_kriging_batch(x: ArrayLike, y: ArrayLike) -> list[KrigingFit]:
     # 1) coarse grid over log sigma (eta profiled at each point)
     grid = np.linspace(*LOG_SIGMA_BOUNDS, _N_SIGMA_GRID)
     nll_grid = np.empty((n_sets, grid.size))
+    le_grid = np.empty((n_sets, grid.size))
     for k, ls in enumerate(grid):
-        nll_grid[:, k], _ = bt.best_eta(np.full(n_sets, ls))
+        nll_grid[:, k], le_grid[:, k] = bt.best_eta(np.full(n_sets, ls))
     i = np.clip(np.argmin(nll_grid, axis=1), 1, grid.size - 2)
     # three bracketing points per set, refined by successive parabolic steps
     px = np.stack([grid[i - 1], grid[i], grid[i + 1]], axis=1)
     py = np.stack([nll_grid[rows, i - 1], nll_grid[rows, i], nll_grid[rows, i + 1]], axis=1)
+    pe = np.stack([le_grid[rows, i - 1], le_grid[rows, i], le_grid[rows, i + 1]], axis=1)
     for _ in range(_N_PARABOLIC):
         order = np.argsort(py, axis=1)
         px = np.take_along_axis(px, order, axis=1)
         py = np.take_along_axis(py, order, axis=1)
+        pe = np.take_along_axis(pe, order, axis=1)
         x0, x1, x2 = px[:, 0], px[:, 1], px[:, 2]
         y0, y1, y2 = py[:, 0], py[:, 1], py[:, 2]
         num = (x0 - x1) ** 2 * (y0 - y2) - (x0 - x2) ** 2 * (y0 - y1)
@@ -174,12 +179,11 @@ def fit_kriging_batch(x: ArrayLike, y: ArrayLike) -> list[KrigingFit]:
         near = np.min(np.abs(px - cand[:, None]), axis=1) < 1e-3 * (hi - lo + 1e-12)
         mid_side = np.where(np.abs(x1 - x0) > np.abs(x2 - x0), 0.5 * (x0 + x1), 0.5 * (x0 + x2))
         cand = np.where(near, mid_side, cand)
-        fc, _ = bt.best_eta(cand)
-        px[:, 2], py[:, 2] = cand, fc  # replace the worst point
+        fc, ec = bt.best_eta(cand)
+        px[:, 2], py[:, 2], pe[:, 2] = cand, fc, ec  # replace the worst point
     j = np.argmin(py, axis=1)
-    best_ls = px[rows, j]
+    best_ls, best_le = px[rows, j], pe[rows, j]
     # 3) final quantities at the optimum
-    _, best_le = bt.best_eta(best_ls)
     lam, ft, yt = bt.eig(best_ls)
     nll, beta_u, tau2_u, a = bt.profile(lam, ft, yt, best_le[:, None])
     nll, beta_u, tau2_u, a = nll[:, 0], beta_u[:, 0], tau2_u[:, 0], a[:, 0]

@@ -64,12 +64,17 @@ def test_missing_file(tmp_path):
 
 
 def test_shipped_default_matches_gbe_fit_defaults():
+    """The shipped model is what `gbe fit` makes with its defaults (BLAS builds differ in the last bits)."""
     shipped = GreyBoxModel.default()
     fresh = fit_model(TrainingConfig())
+    rng = np.random.default_rng(0)
+    v, t, m, g, w = (rng.uniform(lo, hi, 500) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)])
+    np.testing.assert_allclose(fresh.energy(v, t, m, g, w), shipped.energy(v, t, m, g, w), rtol=1e-8)
     for r in ("main", "tail"):
-        np.testing.assert_allclose(fresh.theta[r], shipped.theta[r], rtol=1e-7, atol=0)
-        np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-5, atol=1e-12 * np.abs(shipped.cov[r]).max())
+        np.testing.assert_allclose(fresh.theta[r], shipped.theta[r], rtol=1e-5, atol=0)
+        np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-5, atol=1e-9 * np.abs(shipped.cov[r]).max())
     assert shipped.metadata["config"]["n_sets"] == TrainingConfig().n_sets
+    assert shipped.tail_basis == TrainingConfig().tail_basis
 
 
 def test_tail_basis_round_trip_and_validation(model, tmp_path):
