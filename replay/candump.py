@@ -431,9 +431,9 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
     mark("malformed", nd_i | nd_f)
     frac = frw // _POW10U[wf - fl]
     den = _POW10F[fl]
-    exact = int_len + fl <= 15  # numerator < 2**53: a single correctly rounded division
-    num = (ip * _POW10U[fl] + frac).astype(np.float64)
-    ts = np.where(exact, num / den, ip.astype(np.float64) + frac / den)
+    num = ip * _POW10U[fl] + frac
+    exact = (int_len + fl <= 18) & (num < _U(2**53))  # one correctly rounded division of exact values
+    ts = np.where(exact, num.astype(np.float64) / den, ip.astype(np.float64) + frac / den)
     # identifier (3 or 8 hex digits)
     nib = _HEX[win.rows(hashp - 8, 8)]
     idm = _MR8[np.clip(id_len, 0, 8)]

@@ -1,0 +1,262 @@
+"""Telemetry -> unit-distance :class:`~gbe_filters.segment.Segment` (streaming, chunk-invariant).
+
+Battery power and speed are integrated with the trapezoid rule between
+consecutive samples (power and speed linear in between).  A segment ends
+exactly where the integrated distance reaches ``segment_m`` (default 500 m, the
+paper's unit distance d_u): the crossing interval is split at the time where
+the (quadratic) distance of the linearly varying speed hits the boundary, and
+every integral is split at the same point, so segment sums add up to the
+totals exactly.
+
+Steady-state correction (the model of eq (5)/(10) is steady-state): the
+battery energy of a segment is corrected by the change of kinetic energy,
+
+    E_steady = E_batt - 0.5 m (v_end^2 - v_start^2)                (default)
+
+with m the segment's mean mass.  Regeneration: ``E_batt`` is the *net* battery
+energy (discharge positive; energy recovered while braking counts negative and
+is also reported as ``regen_j``).  The kinetic-energy term assumes the energy
+of a speed change is bought and recovered at the battery without loss; set
+``eta_drive`` / ``eta_regen`` < 1 to charge a gain of kinetic energy as
+dKE / eta_drive and to credit a loss only as dKE * eta_regen.  Segments whose
+speed varies too much to count as steady -- relative range (v_max - v_min) /
+v_mean above ``max_speed_range`` -- or whose mean speed is below
+``min_speed_ms`` are flagged (``steady=False``) or dropped
+(``unsteady="drop"``); both are counted by reason.
+
+Time gaps longer than ``max_gap_s`` between samples are not integrated; the
+segment in progress is discarded (counted as ``broken``) and a new one starts
+after the gap.
+
+The state between chunks is a handful of floats (:meth:`Segmenter.state_dict`),
+and every accumulation is sequential, so feeding the telemetry in any chunking
+gives bit-identical segments and totals.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from gbe_filters.segment import Segment
+
+from .telemetry import Telemetry
+
+# integrated quantities, in this order in the cumulative vector
+_Q = ("dist", "energy", "regen", "time", "temp", "mass", "grade", "wind")
+
+
+@dataclass(frozen=True)
+class SegmenterConfig:
+    """Segmentation settings (see module docstring)."""
+
+    segment_m: float = 500.0
+    max_speed_range: float = 0.6
+    min_speed_ms: float = 1.0
+    unsteady: str = "flag"  # "flag" or "drop"
+    ke_correction: bool = True
+    eta_drive: float = 1.0
+    eta_regen: float = 1.0
+    max_gap_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        from gbe_filters.errors import InputError
+
+        if not (math.isfinite(self.segment_m) and self.segment_m > 0):
+            raise InputError(f"segment length must be > 0 m (got {self.segment_m})")
+        if self.unsteady not in ("flag", "drop"):
+            raise InputError(f"unsteady must be 'flag' or 'drop' (got {self.unsteady!r})")
+        if not (0 < self.eta_drive <= 1 and 0 < self.eta_regen <= 1):
+            raise InputError("eta_drive and eta_regen must be in (0, 1]")
+        if not (self.max_speed_range > 0 and self.max_gap_s > 0):
+            raise InputError("max_speed_range and max_gap_s must be > 0")
+
+
+@dataclass
+class SegmenterCounts:
+    """What the segmenter produced and rejected."""
+
+    segments: int = 0  # completed segments (steady or not)
+    steady: int = 0
+    rejected: dict[str, int] = field(default_factory=lambda: {"unsteady": 0, "slow": 0, "nonfinite": 0})
+    broken: int = 0  # partial segments discarded at a time gap
+    gaps: int = 0
+    gap_s: float = 0.0
+
+
+def kinetic_correction(mass: float, v_start: float, v_end: float, eta_drive: float = 1.0,
+                       eta_regen: float = 1.0) -> float:  # fmt: skip
+    """Battery energy attributed to the change of kinetic energy (J), to subtract from E_batt."""
+    dke = 0.5 * mass * (v_end * v_end - v_start * v_start)
+    return dke / eta_drive if dke > 0 else dke * eta_regen
+
+
+class Segmenter:
+    """Streaming segmenter: :meth:`push` telemetry chunks, get completed segments.
+
+    Attributes
+    ----------
+    totals : dict
+        Integrals over everything pushed (distance_m, energy_out_j net
+        discharge-positive, regen_j >= 0, duration_s), including the
+        unfinished last segment.
+    counts : SegmenterCounts
+    """
+
+    def __init__(self, config: SegmenterConfig | None = None) -> None:
+        self.config = config or SegmenterConfig()
+        self.counts = SegmenterCounts()
+        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w
+        self._cum = np.zeros(len(_Q))  # running integrals
+        self._seg: dict | None = None  # start of the segment in progress
+
+    # -- public --------------------------------------------------------------
+    @property
+    def totals(self) -> dict[str, float]:
+        c = self._cum
+        return {"distance_m": float(c[0]), "energy_out_j": float(c[1]), "regen_j": float(c[2]),
+                "duration_s": float(c[3])}  # fmt: skip
+
+    def partial(self) -> dict[str, float]:
+        """Distance and energy of the segment in progress (part of the totals)."""
+        if self._seg is None:
+            return {"distance_m": 0.0, "energy_j": 0.0}
+        c, s = self._cum, self._seg["cum"]
+        return {"distance_m": float(c[0] - s[0]), "energy_j": float(c[1] - s[1])}
+
+    def push(self, tel: Telemetry) -> list[Segment]:
+        """Integrate a chunk; return the segments completed in it (dropped ones excluded)."""
+        n = len(tel)
+        if n == 0:
+            return []
+        x = np.stack([tel.t, tel.speed_ms, tel.power_w, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms], axis=1)
+        if self._prev is not None:
+            x = np.concatenate([self._prev[None, :], x])
+        out: list[Segment] = []
+        dt = np.diff(x[:, 0])
+        gap = (dt > self.config.max_gap_s) | ~np.isfinite(dt) | (dt < 0)
+        cuts = np.flatnonzero(gap)
+        lo = 0
+        for c in list(cuts) + [None]:
+            hi = len(x) if c is None else c + 1
+            if hi - lo >= 1:
+                if self._seg is None:
+                    self._start(x[lo])
+                self._run(x[lo:hi], out)
+            if c is not None:  # interval c -> c+1 is a gap
+                self.counts.gaps += 1
+                self.counts.gap_s += float(dt[c]) if np.isfinite(dt[c]) else 0.0
+                if self._seg is not None and self._cum[0] > self._seg["cum"][0]:
+                    self.counts.broken += 1
+                self._seg = None
+                lo = c + 1
+        self._prev = x[-1].copy()
+        return out
+
+    # -- internals ------------------------------------------------------------
+    def _start(self, s: np.ndarray) -> None:
+        v = float(s[1])
+        self._seg = {"cum": self._cum.copy(), "t": float(s[0]), "v": v, "vmin": v, "vmax": v}
+
+    def _run(self, x: np.ndarray, out: list[Segment]) -> None:
+        """Integrate samples x[0..K] (x[0] already accounted as a sample) without gaps."""
+        if len(x) < 2:
+            return
+        cfg = self.config
+        t, v, p = x[:, 0], x[:, 1], x[:, 2]
+        dt = np.diff(t)
+        r = np.maximum(-p, 0.0)
+        ys = (v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6])
+        inc = np.stack([0.5 * (y[1:] + y[:-1]) * dt for y in ys], axis=1)  # (K, 8) trapezoids
+        cum = np.cumsum(np.concatenate([self._cum[None, :], inc]), axis=0)  # sequential: chunk-invariant
+        seg = self._seg
+        first = 0  # first sample index belonging to the segment in progress
+        while True:
+            boundary = seg["cum"][0] + cfg.segment_m
+            if not cum[-1, 0] >= boundary:
+                break
+            j = int(np.searchsorted(cum[:, 0], boundary, side="left"))
+            j = min(max(j, 1), len(x) - 1)
+            rem = boundary - cum[j - 1, 0]
+            h = dt[j - 1]
+            b = h * v[j - 1]
+            a = 0.5 * h * (v[j] - v[j - 1])
+            den = b + math.sqrt(max(b * b + 4.0 * a * rem, 0.0))
+            alpha = min(max(2.0 * rem / den, 0.0), 1.0) if den > 0 else 1.0
+            y0 = np.array([y[j - 1] for y in ys])
+            y1 = np.array([y[j] for y in ys])
+            at_b = cum[j - 1] + h * (y0 * alpha + 0.5 * (y1 - y0) * alpha * alpha)
+            at_b[0] = boundary
+            v_b = float(v[j - 1] + alpha * (v[j] - v[j - 1]))
+            t_b = float(t[j - 1] + alpha * h)
+            inside = v[first:j]
+            vmin = min(seg["vmin"], v_b, float(inside.min()) if len(inside) else math.inf)
+            vmax = max(seg["vmax"], v_b, float(inside.max()) if len(inside) else -math.inf)
+            self._emit(seg, at_b, v_b, vmin, vmax, out)
+            seg = {"cum": at_b, "t": t_b, "v": v_b, "vmin": v_b, "vmax": v_b}
+            first = j
+        rest = v[max(first, 1) :]
+        if len(rest):
+            seg["vmin"] = min(seg["vmin"], float(rest.min()))
+            seg["vmax"] = max(seg["vmax"], float(rest.max()))
+        self._seg = seg
+        self._cum = cum[-1].copy()
+
+    def _emit(self, seg: dict, end: np.ndarray, v_end: float, vmin: float, vmax: float,
+              out: list[Segment]) -> None:  # fmt: skip
+        cfg = self.config
+        d = end - seg["cum"]
+        dist, e_batt, regen, dur = (float(x) for x in d[:4])
+        temp, mass, grade, wind = (float(x) / dur if dur > 0 else math.nan for x in d[4:8])
+        speed = dist / dur if dur > 0 else math.nan
+        e = e_batt
+        if cfg.ke_correction:
+            e -= kinetic_correction(mass, seg["v"], v_end, cfg.eta_drive, cfg.eta_regen)
+        reason = None
+        vals = (dist, dur, speed, e, temp, mass, grade, wind)
+        if not all(math.isfinite(x) for x in vals):
+            reason = "nonfinite"
+        elif speed < cfg.min_speed_ms:
+            reason = "slow"
+        elif (vmax - vmin) / speed > cfg.max_speed_range:
+            reason = "unsteady"
+        self.counts.segments += 1
+        if reason is None:
+            self.counts.steady += 1
+        else:
+            self.counts.rejected[reason] += 1
+        if reason is not None and cfg.unsteady == "drop":
+            return
+        out.append(Segment(distance_m=dist, duration_s=dur, speed_ms=speed, energy_j=e, temperature_c=temp,
+                           mass_kg=mass, grade_deg=grade, wind_ms=wind, t_start=seg["t"], regen_j=regen,
+                           steady=reason is None))  # fmt: skip
+
+    # -- checkpointing --------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Plain-number state (JSON round-trips exactly)."""
+        seg = None
+        if self._seg is not None:
+            seg = {**self._seg, "cum": [float(x) for x in self._seg["cum"]]}
+        return {
+            "prev": None if self._prev is None else [float(x) for x in self._prev],
+            "cum": [float(x) for x in self._cum],
+            "seg": seg,
+            "counts": asdict(self.counts),
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        self._prev = None if d["prev"] is None else np.array(d["prev"], dtype=float)
+        self._cum = np.array(d["cum"], dtype=float)
+        seg = d["seg"]
+        self._seg = None if seg is None else {**seg, "cum": np.array(seg["cum"], dtype=float)}
+        c = d["counts"]
+        self.counts = SegmenterCounts(int(c["segments"]), int(c["steady"]), {k: int(v) for k, v in c["rejected"].items()},
+                                      int(c["broken"]), int(c["gaps"]), float(c["gap_s"]))  # fmt: skip
+
+
+def segment_telemetry(tel: Telemetry, config: SegmenterConfig | None = None) -> tuple[list[Segment], Segmenter]:
+    """One-shot segmentation of a whole telemetry record."""
+    seg = Segmenter(config)
+    return seg.push(tel), seg
