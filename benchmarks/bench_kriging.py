@@ -43,6 +43,7 @@ def run(quick: bool = False) -> dict:
         fit_kriging(x, y)  # warm-up
     ours = float(np.median([_median_ms(lambda x=x, y=y: fit_kriging(x, y), 1 if quick else 3) for x, y in sets]))
     rows = [{"name": "kriging fit, 1 set of 50 points (ours, with nugget MLE)", "median_ms": ours, "goal": "<= 5 ms"}]
+    ratio = None
     try:
         from pydacefit.corr import corr_gauss
         from pydacefit.dace import DACE
@@ -52,10 +53,11 @@ def run(quick: bool = False) -> dict:
             DACE(regr=regr_quadratic, corr=corr_gauss, theta=np.array([1.0]), thetaL=np.array([1e-5]), thetaU=np.array([100.0])).fit(x[:, None], y)
 
         theirs = float(np.median([_median_ms(lambda x=x, y=y: dace(x, y), 1 if quick else 3) for x, y in sets]))
-        rows.append({"name": "pydacefit DACE fit, same data (quadratic trend, fixed jitter)", "median_ms": theirs})
         ratio = theirs / ours
+        rows.append({"name": "pydacefit DACE fit, same data (quadratic trend, fixed jitter)", "median_ms": theirs})
+        rows.append({"name": "kriging fit speed vs pydacefit", "ratio": ratio, "goal": ">= 1 (no slower)"})
     except ImportError:
-        theirs, ratio = None, None
+        rows.append({"name": "kriging fit speed vs pydacefit", "ratio": None, "goal": "pydacefit not installed"})
     n_sets = 50 if quick else 1000
     t = time.perf_counter()
     fit_model(TrainingConfig(n_sets=n_sets))
@@ -82,6 +84,8 @@ def main() -> None:
         print(json.dumps(res))
         return
     for r in res["rows"]:
+        if "ratio" in r:
+            continue
         val = f"{r['median_ms']:.2f} ms" if "median_ms" in r else f"{r['seconds']:.2f} s"
         print(f"{r['name']:<70} {val:>10}  {r.get('goal', '')}")
     if res["ratio_vs_pydacefit"] is not None:
