@@ -1,0 +1,179 @@
+"""``gbe replay LOG``: decode a CAN log, cut it into segments and update the model online.
+
+candump ``-l`` logs (plain or ``.gz``) go through the fast vectorised reader;
+ASC, BLF, TRC, CSV ... through python-can.  Per-segment rows (time, distance,
+measured and predicted energy, innovation, theta) go to ``--out`` (written as
+``OUT.partial`` and renamed when the replay completes); ``--json`` prints one
+summary object.  With ``--checkpoint FILE`` the whole state (reader position,
+decoder, segmenter, estimator, CSV length) is saved atomically every N
+segments and at exit; ``--resume`` continues bit-identically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+
+from .can_setup import add_pipeline_args, positive_int
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="replay a CAN log through decode, segments and the online estimator",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("log", metavar="LOG", help="CAN log: candump -l (.log, .log.gz) or a python-can format")
+    add_pipeline_args(p)
+    p.add_argument("--out", default=None, metavar="CSV", help="per-segment estimates CSV")
+    p.add_argument("--chunk-bytes", type=positive_int, default=8 << 20, help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+def log_identity(path: str) -> dict:
+    """Size and SHA-256 of the first MiB: enough to tell a checkpoint's log from another."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 20)
+    return {"path": os.path.abspath(path), "size": os.path.getsize(path), "head_sha256": hashlib.sha256(head).hexdigest()}
+
+
+class _Frames:
+    """Chunks of frames from any log, with a resumable position."""
+
+    def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats) -> None:
+        from .candump import CandumpReader, ReaderState, is_candump, read_log
+
+        self.candump = is_candump(path)
+        if self.candump:
+            state = ReaderState.from_dict(position) if position else None
+            self.reader = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
+            self.stats = self.reader.stats
+        else:
+            frames, self.stats = read_log(path)
+            self.all = frames
+            self.next = int(position["frame"]) if position else 0
+            self.step = max(chunk_bytes // 40, 1)
+
+    def __iter__(self):
+        if self.candump:
+            yield from self.reader
+            return
+        while self.next < len(self.all):
+            import numpy as np
+
+            idx = np.arange(self.next, min(self.next + self.step, len(self.all)))
+            self.next = int(idx[-1]) + 1
+            yield self.all.take(idx)
+
+    def position(self) -> dict:
+        return self.reader.state.to_dict() if self.candump else {"frame": self.next}
+
+    def progress(self) -> int:
+        return self.reader.state.offset if self.candump else self.next
+
+
+def run(args: argparse.Namespace) -> int:
+    from .can_setup import build_pipeline, settings_of, text_summary
+    from .candump import LineStats, LogError
+    from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+    from .pipeline import format_rows
+
+    if not os.path.exists(args.log):
+        raise LogError(f"{args.log}: no such file")
+    if os.path.isdir(args.log):
+        raise LogError(f"{args.log}: is a directory, not a log file")
+    pipe = build_pipeline(args)
+    ident = log_identity(args.log)
+    settings = settings_of(args)
+    position = None
+    stats = LineStats()
+    out_bytes = 0
+    finished = False
+    if args.resume:
+        ck = load_checkpoint(args.checkpoint)
+        if ck.get("kind") != "replay":
+            raise CheckpointError(f"checkpoint {args.checkpoint} is not from gbe replay")
+        if ck.get("log") != ident:
+            raise CheckpointError(f"checkpoint {args.checkpoint} is for another log ({ck.get('log', {}).get('path')})")
+        if ck.get("settings") != settings:
+            diff = sorted(k for k in settings if settings[k] != (ck.get("settings") or {}).get(k))
+            raise CheckpointError(f"checkpoint {args.checkpoint} was made with other options ({', '.join(diff)})")
+        pipe.load_state_dict(ck["state"])
+        position = ck["position"]
+        stats = LineStats.from_dict(ck["line_stats"])
+        out_bytes = int(ck.get("out_bytes", 0))
+        finished = bool(ck.get("finished"))
+    frames = _Frames(args.log, args.chunk_bytes, position, stats)
+    partial = None if args.out is None else args.out + ".partial"
+    out_fh = None
+    if partial is not None and not finished:
+        if args.resume and os.path.exists(partial):
+            out_fh = open(partial, "r+", encoding="utf-8", newline="")
+            out_fh.truncate(out_bytes)
+            out_fh.seek(out_bytes)
+        else:
+            out_fh = open(partial, "w", encoding="utf-8", newline="")
+            out_fh.write(format_rows([], header=True))
+            out_fh.flush()
+
+    def checkpoint(done: bool) -> None:
+        if not args.checkpoint:
+            return
+        size = 0
+        if out_fh is not None:
+            out_fh.flush()
+            os.fsync(out_fh.fileno())
+            size = out_fh.tell()
+        save_checkpoint(args.checkpoint, {
+            "kind": "replay", "log": ident, "settings": settings, "position": frames.position(),
+            "line_stats": frames.stats.to_dict(), "state": pipe.state_dict(), "out_bytes": size,
+            "finished": done,
+        })  # fmt: skip
+
+    bar = None
+    if not args.quiet and not finished and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        total = ident["size"] if frames.candump and not args.log.endswith(".gz") else None
+        bar = tqdm(total=total, unit="B", unit_scale=True, desc="replay", file=sys.stderr)
+    t0 = time.perf_counter()
+    since = 0
+    try:
+        if not finished:
+            last = frames.progress()
+            for chunk in frames:
+                rows = pipe.feed(chunk)
+                if out_fh is not None and rows:
+                    out_fh.write(format_rows(rows))
+                since += len(rows)
+                if args.checkpoint and since >= args.checkpoint_every:
+                    checkpoint(False)
+                    since = 0
+                if bar is not None:
+                    bar.update(frames.progress() - last)
+                    last = frames.progress()
+            checkpoint(True)
+    except KeyboardInterrupt:
+        checkpoint(False)
+        if out_fh is not None:
+            out_fh.close()
+        print(f"gbe replay: interrupted; state saved to {args.checkpoint}" if args.checkpoint
+              else "gbe replay: interrupted", file=sys.stderr)  # fmt: skip
+        return 130
+    finally:
+        if bar is not None:
+            bar.close()
+    elapsed = time.perf_counter() - t0
+    if out_fh is not None:
+        out_fh.close()
+        os.replace(partial, args.out)
+    summary = pipe.summary(frames.stats)
+    summary["elapsed_s"] = elapsed
+    summary["frames_per_s"] = summary["frames"] / elapsed if elapsed > 0 and not finished else None
+    summary["log"] = args.log
+    if args.json:
+        print(json.dumps(summary))
+    elif not args.quiet:
+        print(text_summary(summary))
+    return 0
