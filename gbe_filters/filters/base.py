@@ -1,0 +1,801 @@
+"""Shared machinery of the online estimators (paper Section IV.A).
+
+Both estimators (:class:`~gbe_filters.filters.rls.RLS` and
+:class:`~gbe_filters.filters.kalman.KalmanEstimator`) follow one small protocol,
+in the spirit of scikit-learn's estimator API, so that replay, streaming, the
+comparison API and the router never care which one runs:
+
+* ``update(phi, y, noise_var=None) -> UpdateResult`` -- one scalar measurement
+  ``y = phi^T theta + noise`` (``noise_var=None`` weighs it as plain RLS does,
+  variance 1);
+* ``predict(phi) -> (mean, variance)`` -- ``phi^T theta`` and ``phi^T P phi``;
+* ``theta`` and ``P`` -- current estimate and covariance, in paper units;
+* ``state_dict()`` / ``from_state_dict()`` -- exact save and restore: a restored
+  estimator continues bit-identically;
+* ``update_batch(Phi, y, noise_var=None)`` -- many measurements at once in
+  information form (fleet logs, offline replays);
+* counters of accepted, rejected, saturated and variance-bounded updates.
+
+Numerics (documented choices)
+-----------------------------
+*Internal scaling.*  The 21 sub-parameters span eight orders of magnitude
+(``b_m1_1`` ~ 8.5e5, ``b_m1_6`` ~ 1e-2) and so do the regressor entries
+(``T^5/v`` up to ~6e7, ``m`` ~ 1e3).  Internally each sub-parameter j is
+measured in units of its prior standard deviation ``s_j = sqrt(P0_jj)``:
+``theta_s = theta / s``, ``phi_s = phi * s``, ``P_s = P / (s s^T)`` (so ``P0_s``
+is the prior *correlation* matrix, unit diagonal).  ``phi^T theta`` is
+unchanged; the public ``theta`` and ``P`` are converted back to paper units.
+
+*Square-root (Potter) form.*  The covariance is kept as a factor,
+``P_s = S S^T``, updated by Potter's square-root measurement update.  ``P`` is
+therefore symmetric and positive semi-definite *by construction* (no
+symmetrisation or Joseph form needed) and numerically conditioned like
+``sqrt(P)``; the update factor ``I - gamma f f^T / D`` has determinant
+``sqrt(lambda r / D) > 0``, so the rank -- positive definiteness on the active
+sub-parameters -- is preserved.  An update whose ``lambda r / D`` falls below
+``1e-28`` (a measurement so precise relative to the prior that the factor
+would become numerically singular) is rejected and counted.
+
+The uniform part of the forgetting is kept as a scalar,
+``P_s = kappa^2 S S^T`` (``kappa`` grows by ``lambda^-1/2`` per update and is
+folded back into ``S`` whenever the variance bound may bite or ``kappa``
+grows large), so an RLS update costs two matrix-vector products and one
+rank-1 update of ``S``.
+
+*Anti wind-up: per-parameter variance bound.*  With lambda < 1 and poorly
+exciting data (constant speed and environment), plain RLS inflates ``P`` by
+``1/lambda`` per update in every direction the data do not reach, without
+limit.  We bound each sub-parameter's variance by ``var_bound`` times its
+prior variance: the forgetting (and, for the Kalman filter, the process noise)
+of sub-parameter j is reduced -- row j of the factor is scaled by
+``d_j in [1, lambda^-1/2]`` -- just enough that ``P_jj`` stays within the
+bound.  This keeps ``P = D (P^+/lambda) D`` positive definite, never shrinks
+``P`` below the no-forgetting value, leaves well-excited directions
+(where ``P`` is small) with the full forgetting of the paper, and bounds every
+entry (``|P_ij| <= sqrt(P_ii P_jj)``).  It does not bind on exciting data, where
+the estimators equal textbook RLS / Kalman exactly.
+
+*Saturation (paper).*  Each sub-parameter stays within
+``theta_ref * (1 +- saturation)`` (``theta_ref`` = the prior value); the
+result says when it bit.  By default (``saturation_mode="project"``) a
+violating sub-parameter is set to its bound and the correlated ones are moved
+to their conditional mean given it (estimate projection in the metric of
+``P``), so the estimate stays consistent with the data; plain per-component
+clipping (``"clip"``) leaves the others where they were, which biases them
+when sub-parameters are strongly correlated (it made RLS erratic on the
+``ageing`` scenario).  A sub-parameter whose prior is 0 is pinned at 0 while
+saturation is on.
+
+*Rejection.*  NaN/inf in ``phi``, ``y`` or ``noise_var``, a non-positive
+``noise_var``, or an update that would make the factor singular or ``theta``
+non-finite is rejected: the state is not touched, the reason is counted.
+
+*Fixed sub-parameters.*  A sub-parameter with zero prior variance, or listed in
+``fixed``, is held at its prior value (its row and column of the factor are 0).
+In the main wind regime ``b3_1`` is fixed this way: its regressor entry
+``(v+w)^3`` is 0 there, so it is never excited.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.linalg import lapack
+
+from ..errors import GbeError, InputError
+
+DEFAULT_VAR_BOUND = 10.0
+"""Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
+
+DEFAULT_PRIOR_REL_STD = 0.03
+"""Default prior-uncertainty term of :func:`prior_from_model` (3% of each sub-parameter)."""
+
+MIN_Q2 = 1e-28
+"""Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""
+
+STATE_VERSION = 1
+
+
+class EstimatorStateError(GbeError):
+    """A state dict (checkpoint) that is malformed or of an unknown version."""
+
+
+class UpdateResult(NamedTuple):
+    """Outcome of one :meth:`Estimator.update`.
+
+    Attributes
+    ----------
+    accepted : bool
+        False if the update was rejected (state untouched).
+    innovation : float
+        ``y - phi^T theta`` before the update (NaN if the input was not finite).
+    innovation_var : float
+        Predicted variance of ``y``: ``phi^T P_pred phi + noise_var``.
+    saturated : bool
+        The saturation clipped at least one sub-parameter.
+    n_clipped : int
+        How many sub-parameters it clipped.
+    bounded : bool
+        The variance bound limited the forgetting / process noise.
+    reason : str or None
+        Why the update was rejected (``"nonfinite_input"``, ``"bad_noise_var"``,
+        ``"ill_conditioned"``, ``"nonfinite_state"``, ``"not_spd"``).
+    """
+
+    accepted: bool
+    innovation: float
+    innovation_var: float
+    saturated: bool = False
+    n_clipped: int = 0
+    bounded: bool = False
+    reason: str | None = None
+
+    @property
+    def rejected(self) -> bool:
+        """True if the update was rejected."""
+        return not self.accepted
+
+
+class BatchResult(NamedTuple):
+    """Outcome of :meth:`Estimator.update_batch`.
+
+    Attributes
+    ----------
+    n_used : int
+        Rows absorbed.
+    n_rejected : int
+        Rows skipped (NaN/inf or bad noise variance), counted.
+    saturated : bool
+        The saturation clipped at least one sub-parameter after the batch.
+    n_clipped : int
+        How many sub-parameters it clipped.
+    bounded : bool
+        The variance bound was reached, so the batch was absorbed without
+        forgetting the information held before it.
+    """
+
+    n_used: int
+    n_rejected: int
+    saturated: bool
+    n_clipped: int
+    bounded: bool
+
+
+SATURATION_MODES = ("project", "clip")
+
+REJECT_REASONS = ("nonfinite_input", "bad_noise_var", "ill_conditioned", "nonfinite_state", "not_spd")
+
+
+def _as_matrix(a: ArrayLike, n: int, name: str) -> np.ndarray:
+    try:
+        m = np.array(a, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: not numeric") from None
+    if m.shape != (n, n):
+        raise InputError(f"{name}: expected shape ({n}, {n}), got {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise InputError(f"{name}: contains NaN or inf")
+    return m
+
+
+def _as_vector(a: ArrayLike, n: int | None, name: str) -> np.ndarray:
+    try:
+        v = np.array(a, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: not numeric") from None
+    if v.ndim != 1 or (n is not None and v.shape[0] != n):
+        raise InputError(f"{name}: expected a 1-D array of length {n}, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{name}: contains NaN or inf")
+    return v
+
+
+def _check_lambda(forgetting: float) -> float:
+    lam = float(forgetting)
+    if not (0.0 < lam <= 1.0):
+        raise InputError(f"forgetting must be in (0, 1], got {forgetting!r}")
+    return lam
+
+
+def _cholesky_lower(a: np.ndarray) -> np.ndarray | None:
+    """Lower Cholesky factor of a symmetric matrix, or None if not positive definite."""
+    c, info = lapack.dpotrf(a, lower=1, clean=1, overwrite_a=0)
+    return c if info == 0 else None
+
+
+class Estimator:
+    """Base class: square-root estimator of ``y = phi^T theta + noise``.
+
+    Parameters
+    ----------
+    theta0 : array (n,)
+        Prior estimate (paper units).
+    P0 : array (n, n)
+        Prior covariance; must be symmetric positive definite on the
+        sub-parameters that are not fixed.
+    forgetting : float
+        lambda in (0, 1].
+    saturation : float or None
+        Each sub-parameter stays within ``theta0 * (1 +- saturation)``; None: off.
+    var_bound : float or None
+        Bound of each variance as a multiple of its prior variance (anti
+        wind-up, see the module docstring); None: off.
+    fixed : array of bool (n,) or sequence of int, optional
+        Sub-parameters held at ``theta0``.  Those with ``P0_jj == 0`` are fixed too.
+    saturation_mode : {"project", "clip"}
+        How the saturation band is enforced (see the module docstring).
+    """
+
+    kind: ClassVar[str] = "base"
+
+    def __init__(
+        self,
+        theta0: ArrayLike,
+        P0: ArrayLike,
+        forgetting: float = 1.0,
+        saturation: float | None = None,
+        var_bound: float | None = DEFAULT_VAR_BOUND,
+        fixed: ArrayLike | None = None,
+        saturation_mode: str = "project",
+    ) -> None:
+        th = _as_vector(theta0, None, "theta0")
+        n = th.shape[0]
+        p0 = _as_matrix(P0, n, "P0")
+        if not np.allclose(p0, p0.T, rtol=1e-10, atol=0.0):
+            raise InputError("P0 is not symmetric")
+        self._n = n
+        self._set_forgetting(forgetting)
+        if saturation is not None:
+            saturation = float(saturation)
+            if not (saturation >= 0.0 and math.isfinite(saturation)):
+                raise InputError(f"saturation must be a fraction >= 0 or None, got {saturation!r}")
+        if var_bound is not None:
+            var_bound = float(var_bound)
+            if not (var_bound >= 1.0 and math.isfinite(var_bound)):
+                raise InputError(
+                    f"var_bound must be >= 1 (a multiple of the prior variance) or None, got {var_bound!r}"
+                )
+        fx = np.zeros(n, dtype=bool)
+        if fixed is not None:
+            f = np.asarray(fixed)
+            if f.dtype == bool:
+                if f.shape != (n,):
+                    raise InputError(f"fixed: boolean mask must have shape ({n},)")
+                fx |= f
+            else:
+                try:
+                    fx[f.astype(int)] = True
+                except (IndexError, ValueError, TypeError):
+                    raise InputError("fixed: indices out of range or not integers") from None
+        diag = np.diag(p0).copy()
+        if np.any(diag < 0.0):
+            raise InputError("P0 has a negative variance on its diagonal")
+        fx |= diag == 0.0
+        active = ~fx
+        scale = np.where(active, np.sqrt(np.where(active, diag, 1.0)), 1.0)
+        ps = p0 / np.outer(scale, scale)
+        ps[fx, :] = 0.0
+        ps[:, fx] = 0.0
+        S = np.zeros((n, n))
+        if active.any():
+            L = _cholesky_lower(np.ascontiguousarray(ps[np.ix_(active, active)]))
+            if L is None:
+                raise InputError("P0 is not positive definite on the sub-parameters that are not fixed")
+            S[np.ix_(active, active)] = L
+        self._scale = scale
+        self._active = active
+        self._theta_ref = th.copy()
+        if saturation_mode not in SATURATION_MODES:
+            raise InputError(f"saturation_mode must be one of {SATURATION_MODES}, got {saturation_mode!r}")
+        self._sat_mode = saturation_mode
+        self._saturation = saturation
+        self._var_bound = var_bound
+        self._pmax = math.inf if var_bound is None else var_bound
+        self._M = np.column_stack([S, th / scale])  # [S | theta_s], P_s = kappa^2 S S^T
+        self._kappa = 1.0
+        self._mub = float(np.einsum("ij,ij->i", S, S).max(initial=0.0))
+        self._set_band()
+        self.n_updates = 0
+        self.n_saturated = 0
+        self.n_bounded = 0
+        self.rejected_by: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)
+
+    # -- configuration -------------------------------------------------------
+    def _set_forgetting(self, forgetting: float) -> None:
+        self._lam = _check_lambda(forgetting)
+        self._inv_lam = 1.0 / self._lam
+        self._inv_sqrt_lam = 1.0 / math.sqrt(self._lam)
+
+    def _set_band(self) -> None:
+        if self._saturation is None:
+            self._lo = self._hi = self._mid = self._half = None
+            return
+        half = self._saturation * np.abs(self._theta_ref)
+        self._lo = (self._theta_ref - half) / self._scale
+        self._hi = (self._theta_ref + half) / self._scale
+        self._mid = self._theta_ref / self._scale
+        self._half = half / self._scale
+
+    # -- public state --------------------------------------------------------
+    @property
+    def n_params(self) -> int:
+        """Number of sub-parameters n."""
+        return self._n
+
+    @property
+    def forgetting(self) -> float:
+        """Forgetting factor lambda."""
+        return self._lam
+
+    @property
+    def saturation(self) -> float | None:
+        """Saturation fraction (None: off)."""
+        return self._saturation
+
+    @property
+    def var_bound(self) -> float | None:
+        """Variance bound as a multiple of the prior variance (None: off)."""
+        return self._var_bound
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Current estimate, paper units (a copy)."""
+        return self._M[:, self._n] * self._scale
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current covariance, paper units (a copy); rows/columns of fixed sub-parameters are 0."""
+        S = self._M[:, : self._n]
+        return (S @ S.T) * (self._kappa**2 * np.outer(self._scale, self._scale))
+
+    @property
+    def theta_ref(self) -> np.ndarray:
+        """Prior value the saturation band is centred on (a copy)."""
+        return self._theta_ref.copy()
+
+    @property
+    def fixed(self) -> np.ndarray:
+        """Boolean mask of the sub-parameters held fixed (a copy)."""
+        return ~self._active
+
+    @property
+    def n_rejected(self) -> int:
+        """Total number of rejected updates."""
+        return sum(self.rejected_by.values())
+
+    def counters(self) -> dict[str, Any]:
+        """Accepted / rejected (by reason) / saturated / bounded update counts."""
+        return {
+            "n_updates": self.n_updates,
+            "n_rejected": self.n_rejected,
+            "rejected_by": dict(self.rejected_by),
+            "n_saturated": self.n_saturated,
+            "n_bounded": self.n_bounded,
+        }
+
+    # -- prediction ----------------------------------------------------------
+    def predict(self, phi: ArrayLike) -> tuple[Any, Any]:
+        """Mean ``phi^T theta`` and variance ``phi^T P phi`` for one or many regressors.
+
+        ``phi`` has shape (n,) or (..., n); the variance is that of the
+        estimate (parameter uncertainty), without measurement noise.
+        """
+        ph = np.asarray(phi, dtype=float)
+        if ph.shape[-1:] != (self._n,):
+            raise InputError(f"phi must have last dimension {self._n}, got shape {ph.shape}")
+        ps = ph * self._scale
+        fa = ps @ self._M
+        mean = fa[..., self._n]
+        f = fa[..., : self._n]
+        var = np.einsum("...i,...i->...", f, f) * self._kappa**2
+        if ph.ndim == 1:
+            return float(mean), float(var)
+        return mean, var
+
+    def predict_mean(self, phi: np.ndarray) -> float:
+        """``phi^T theta`` for one regressor (fast path of :meth:`predict`, no checks)."""
+        return float(np.dot(phi * self._scale, self._M[:, self._n]))
+
+    # -- helpers for the update steps -----------------------------------------
+    def _reject(self, reason: str, e: float = math.nan, var: float = math.nan) -> UpdateResult:
+        self.rejected_by[reason] += 1
+        return UpdateResult(False, e, var, False, 0, False, reason)
+
+    def _regressor(self, phi: ArrayLike) -> np.ndarray:
+        """Scaled regressor ``phi * s`` (shape checked; NaN/inf are caught later)."""
+        ph = phi if type(phi) is np.ndarray and phi.dtype == np.float64 else np.asarray(phi, dtype=float)
+        if ph.shape != (self._n,):
+            raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
+        return ph * self._scale
+
+    def _forget(self, M: np.ndarray, kappa: float, mub: float) -> tuple[np.ndarray, float, float, bool]:
+        """Forgetting ``P -> P / lambda`` with the per-parameter variance bound.
+
+        The uniform part is kept as the scalar ``kappa`` (``P_s = kappa^2 S S^T``),
+        so the common case costs nothing; ``mub`` is an upper bound of the
+        largest variance, and only when it may exceed the bound (or grows
+        large) are the exact variances computed and the factor rescaled row by
+        row.  Returns (M, kappa, mub, bounded); M is a new array when changed.
+        """
+        if self._lam == 1.0:
+            return M, kappa, mub, False
+        mub2 = mub * self._inv_lam
+        if mub2 <= self._pmax and mub2 < 1e200 and kappa < 1e100:
+            return M, kappa * self._inv_sqrt_lam, mub2, False
+        n = self._n
+        S = M[:, :n] * kappa
+        p = np.einsum("ij,ij->i", S, S)
+        with np.errstate(divide="ignore"):
+            d = np.sqrt(self._pmax / p)
+        np.clip(d, 1.0, self._inv_sqrt_lam, out=d)
+        bounded = bool(np.any((d < self._inv_sqrt_lam) & (p > 0.0)))
+        M2 = M.copy()
+        M2[:, :n] = S * d[:, None]
+        return M2, 1.0, float((p * d * d).max()), bounded
+
+    def _potter(
+        self, M: np.ndarray, kappa: float, mub: float, ps: np.ndarray, y: float, r: float
+    ) -> tuple[np.ndarray, float, float] | str:
+        """Potter square-root measurement update of ``P_s = kappa^2 S S^T`` (``M = [S | theta_s]``).
+
+        ``D = r + phi_s^T P_s phi_s`` (RLS passes ``r = lambda r_i``, eq 15).
+        Returns (new M, innovation e, D) or a rejection reason.
+        """
+        n = self._n
+        fa = np.dot(ps, M)  # [S^T phi_s, phi^T theta]
+        e = y - float(fa[n])
+        if not math.isfinite(e):  # NaN/inf anywhere in phi or y lands here (NaN*0 is NaN)
+            return "nonfinite_input"
+        k2 = kappa * kappa
+        f = fa[:n]
+        D = r + k2 * float(np.dot(f, f))
+        if not math.isfinite(D):
+            return "nonfinite_input"
+        q2 = r / D
+        if not q2 > MIN_Q2:
+            return "ill_conditioned"
+        # |step of theta_s,j| <= sqrt(P_s,jj) |e| / sqrt(D) (Cauchy-Schwarz): keep it finite.
+        if not abs(e) * math.sqrt(mub / D) < 1e300:
+            return "nonfinite_state"
+        K = np.dot(M[:, :n], f)
+        K *= k2 / D
+        w = fa * (1.0 / (1.0 + math.sqrt(q2)))
+        w[n] = -e
+        return M - K[:, None] * w, e, D  # S - gamma K f^T  and  theta + K e
+
+    def _saturate(self, M: np.ndarray) -> int:
+        """Apply the saturation band to theta_s (column n of M, in place); number of parameters held.
+
+        ``"project"``: the violating sub-parameters are set to their bound and
+        the others moved to the conditional mean given that (estimate
+        projection in the metric of P, growing the active set until no other
+        bound is crossed), so the estimate stays consistent with the data seen;
+        ``"clip"``: plain clipping, component by component.
+        """
+        if self._lo is None:
+            return 0
+        n = self._n
+        th = M[:, n]
+        mid, half = self._mid, self._half
+        J = np.abs(th - mid) > half
+        nclip = int(np.count_nonzero(J))
+        if not nclip:
+            return 0
+        if self._sat_mode == "project":
+            cand = th.copy()
+            S = M[:, :n]
+            bound = np.where(cand > mid, self._hi, self._lo)
+            for _ in range(n):
+                idx = np.flatnonzero(J)
+                SJ = S[idx]
+                try:
+                    mult = np.linalg.solve(SJ @ SJ.T, cand[idx] - bound[idx])
+                except np.linalg.LinAlgError:
+                    break
+                new = cand - S @ (SJ.T @ mult)
+                new[idx] = bound[idx]
+                more = (np.abs(new - mid) > half) & ~J
+                th[:] = new
+                if not more.any():
+                    break
+                bound[more] = np.where(new[more] > mid[more], self._hi[more], self._lo[more])
+                J |= more
+            nclip = int(np.count_nonzero(J))
+        np.clip(th, self._lo, self._hi, out=th)
+        return nclip
+
+    def _commit(self, M: np.ndarray, kappa: float, mub: float, bounded: bool) -> int:
+        nclip = self._saturate(M)
+        self._M = M
+        self._kappa = kappa
+        self._mub = mub
+        self.n_updates += 1
+        if nclip:
+            self.n_saturated += 1
+        if bounded:
+            self.n_bounded += 1
+        return nclip
+
+    def _noise(self, noise_var: float | None) -> float | str:
+        if noise_var is None:
+            return 1.0
+        r = float(noise_var)
+        if 0.0 < r < math.inf:
+            return r
+        return "bad_noise_var" if math.isfinite(r) else "nonfinite_input"
+
+    # -- protocol --------------------------------------------------------------
+    def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
+        """Absorb one measurement ``y = phi^T theta + noise`` (see subclasses)."""
+        raise NotImplementedError
+
+    def update_batch(self, Phi: ArrayLike, y: ArrayLike, noise_var: ArrayLike | None = None) -> BatchResult:
+        """Absorb many measurements at once, information form.
+
+        Equals ``len(y)`` sequential :meth:`update` calls (in exact arithmetic,
+        saturation applied once at the end) while the variance bound does not
+        bind: with ``Y = P^-1`` and ``b = Y theta``::
+
+            Y_N = lambda^N Y_0 + sum_i lambda^(N-i) phi_i phi_i^T / r_i
+            b_N = lambda^N b_0 + sum_i lambda^(N-i) phi_i y_i / r_i,   theta_N = Y_N^-1 b_N
+
+        If forgetting over the batch would take a variance past the bound, the
+        batch is absorbed without forgetting the information held before it
+        (``lambda^N -> 1`` for ``Y_0``, ``b_0``), which keeps ``P_N <= P_0``.
+        Rows with NaN/inf or a non-positive noise variance are skipped and
+        counted.  Subclasses with process noise override this.
+        """
+        Phi, yv, r = self._batch_inputs(Phi, y, noise_var)
+        ok = np.isfinite(yv) & np.isfinite(r) & (r > 0.0) & np.all(np.isfinite(Phi), axis=1)
+        n_bad = int((~ok).sum())
+        if n_bad:
+            self.rejected_by["nonfinite_input"] += n_bad
+            Phi, yv, r = Phi[ok], yv[ok], r[ok]
+        n = yv.shape[0]
+        a = self._active
+        if n == 0 or not a.any():
+            return BatchResult(0, n_bad, False, 0, False)
+        N = self._n
+        th_s = self._M[:, N]
+        Sa = self._M[np.ix_(a, np.append(a, False))] * self._kappa
+        tha = th_s[a]
+        y_eff = yv - Phi[:, ~a] @ (th_s[~a] * self._scale[~a]) if (~a).any() else yv
+        # Information of the data, exponentially weighted, accumulated in chunks.
+        lam = self._lam
+        na = int(a.sum())
+        Yd = np.zeros((na, na))
+        bd = np.zeros(na)
+        scale_a = self._scale[a]
+        chunk = 1 << 15
+        for start in range(0, n, chunk):
+            stop = min(n, start + chunk)
+            m = stop - start
+            w = 1.0 / r[start:stop]
+            if lam != 1.0:
+                w = w * lam ** np.arange(m - 1, -1, -1, dtype=float)
+                decay = lam**m
+                Yd *= decay
+                bd *= decay
+            Z = Phi[start:stop, a] * scale_a
+            Zw = Z * w[:, None]
+            Yd += Zw.T @ Z
+            bd += Zw.T @ y_eff[start:stop]
+        # Prior information from the current factor: Y0 = (S S^T)^-1 = S^-T S^-1.
+        Sinv = np.linalg.inv(Sa)
+        Y0 = Sinv.T @ Sinv
+        b0 = Y0 @ tha
+        bounded = False
+        decay_all = lam**n
+        res = self._solve_info(decay_all * Y0 + Yd, decay_all * b0 + bd)
+        if res is None or (self._var_bound is not None and float(res[2].max()) > self._pmax):
+            bounded = decay_all != 1.0
+            res = self._solve_info(Y0 + Yd, b0 + bd)
+        if res is None:
+            self.rejected_by["not_spd"] += n
+            return BatchResult(0, n_bad + n, False, 0, False)
+        th_a, S_a, p_a = res
+        M = np.zeros_like(self._M)
+        M[np.ix_(a, np.append(a, False))] = S_a
+        M[:, N] = th_s
+        M[a, N] = th_a
+        nclip = self._saturate(M)
+        self._M, self._kappa, self._mub = M, 1.0, float(p_a.max())
+        self.n_updates += n
+        if nclip:
+            self.n_saturated += 1
+        if bounded:
+            self.n_bounded += 1
+        return BatchResult(n, n_bad, nclip > 0, nclip, bounded)
+
+    def _batch_inputs(
+        self, Phi: ArrayLike, y: ArrayLike, noise_var: ArrayLike | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        Phi = np.asarray(Phi, dtype=float)
+        yv = np.asarray(y, dtype=float).reshape(-1)
+        if Phi.ndim != 2 or Phi.shape[1] != self._n or Phi.shape[0] != yv.shape[0]:
+            raise InputError(f"Phi must have shape (N, {self._n}) and y (N,); got {Phi.shape} and {yv.shape}")
+        r = (
+            np.ones_like(yv)
+            if noise_var is None
+            else np.broadcast_to(np.asarray(noise_var, dtype=float), yv.shape)
+        )
+        return Phi, yv, r
+
+    @staticmethod
+    def _solve_info(Y: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """theta = Y^-1 b and an upper factor S with S S^T = Y^-1 (None if Y is not SPD)."""
+        Y = 0.5 * (Y + Y.T)
+        L = _cholesky_lower(Y)
+        if L is None:
+            return None
+        Linv, info = lapack.dtrtri(L, lower=1)
+        if info != 0:
+            return None
+        S = Linv.T  # (L^-T)(L^-1) = Y^-1
+        th = S @ (Linv @ b)
+        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(S))):
+            return None
+        return th, S, np.einsum("ij,ij->i", S, S)
+
+    # -- save / restore ----------------------------------------------------------
+    def _config_dict(self) -> dict[str, Any]:
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        """Complete state as plain JSON-serialisable Python objects.
+
+        Floats keep full precision (Python's ``repr`` round-trips), so
+        :meth:`from_state_dict` restores an estimator that continues
+        bit-identically.
+        """
+        return {
+            "kind": self.kind,
+            "version": STATE_VERSION,
+            "n": self._n,
+            "forgetting": self._lam,
+            "saturation": self._saturation,
+            "saturation_mode": self._sat_mode,
+            "var_bound": self._var_bound,
+            "active": [bool(x) for x in self._active],
+            "scale": self._scale.tolist(),
+            "theta_ref": self._theta_ref.tolist(),
+            "theta_s": self._M[:, self._n].tolist(),
+            "S": self._M[:, : self._n].tolist(),
+            "kappa": self._kappa,
+            "mub": self._mub,
+            "config": self._config_dict(),
+            "counters": {
+                "n_updates": self.n_updates,
+                "n_saturated": self.n_saturated,
+                "n_bounded": self.n_bounded,
+                "rejected_by": dict(self.rejected_by),
+            },
+        }
+
+    @classmethod
+    def from_state_dict(cls, d: Any) -> Estimator:
+        """Restore an estimator saved by :meth:`state_dict`.
+
+        Called on :class:`Estimator` it dispatches on ``d["kind"]``.  Raises
+        :class:`EstimatorStateError` on a malformed dict.
+        """
+        if not isinstance(d, dict):
+            raise EstimatorStateError("estimator state is not a JSON object")
+        kind = d.get("kind")
+        target = _KINDS.get(kind) if cls is Estimator else cls
+        if target is None or target.kind != kind:
+            raise EstimatorStateError(f"estimator state of kind {kind!r} cannot be restored as {cls.kind!r}")
+        if d.get("version") != STATE_VERSION:
+            raise EstimatorStateError(f"unknown estimator state version {d.get('version')!r}")
+        try:
+            n = int(d["n"])
+            obj = target.__new__(target)
+            obj._n = n
+            obj._set_forgetting(float(d["forgetting"]))
+            sat = d["saturation"]
+            vb = d["var_bound"]
+            obj._saturation = None if sat is None else float(sat)
+            obj._sat_mode = str(d.get("saturation_mode", "project"))
+            if obj._sat_mode not in SATURATION_MODES:
+                raise ValueError(f"unknown saturation_mode {obj._sat_mode!r}")
+            obj._var_bound = None if vb is None else float(vb)
+            obj._pmax = math.inf if vb is None else float(vb)
+            obj._active = np.array(d["active"], dtype=bool)
+            obj._scale = np.array(d["scale"], dtype=float)
+            obj._theta_ref = np.array(d["theta_ref"], dtype=float)
+            th_s = np.array(d["theta_s"], dtype=float)
+            S = np.array(d["S"], dtype=float)
+            obj._kappa = float(d["kappa"])
+            obj._mub = float(d["mub"])
+            c = d["counters"]
+            obj.n_updates = int(c["n_updates"])
+            obj.n_saturated = int(c["n_saturated"])
+            obj.n_bounded = int(c["n_bounded"])
+            obj.rejected_by = dict.fromkeys(REJECT_REASONS, 0)
+            obj.rejected_by.update({str(k): int(v) for k, v in c["rejected_by"].items()})
+            obj._restore_config(d.get("config") or {})
+        except EstimatorStateError:
+            raise
+        except (KeyError, TypeError, ValueError, InputError) as exc:
+            raise EstimatorStateError(f"malformed estimator state ({type(exc).__name__}: {exc})") from None
+        shapes_ok = (
+            obj._active.shape == (n,) and obj._scale.shape == (n,) and obj._theta_ref.shape == (n,)
+            and th_s.shape == (n,) and S.shape == (n, n)
+        )  # fmt: skip
+        if not shapes_ok:
+            raise EstimatorStateError(f"malformed estimator state (array shapes do not match n = {n})")
+        arrays = (obj._scale, obj._theta_ref, th_s, S, np.array([obj._kappa, obj._mub]))
+        if not all(np.all(np.isfinite(x)) for x in arrays) or np.any(obj._scale <= 0) or obj._kappa <= 0:
+            raise EstimatorStateError("malformed estimator state (NaN/inf, non-positive scale or kappa)")
+        obj._M = np.column_stack([S, th_s])
+        obj._set_band()
+        return obj
+
+    def _restore_config(self, cfg: dict[str, Any]) -> None:
+        pass
+
+    def copy(self) -> Estimator:
+        """An independent copy (via the state dict)."""
+        return type(self).from_state_dict(self.state_dict())
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(n={self._n}, forgetting={self._lam:g}, saturation={self._saturation}, "
+            f"updates={self.n_updates}, rejected={self.n_rejected})"
+        )
+
+
+_KINDS: dict[str, type[Estimator]] = {}
+
+
+def register_kind(cls: type[Estimator]) -> type[Estimator]:
+    """Class decorator: make ``Estimator.from_state_dict`` find ``cls`` by its ``kind``."""
+    _KINDS[cls.kind] = cls
+    return cls
+
+
+def prior_from_model(
+    model: Any, regime: str = "main", prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Prior (theta0, P0, fixed) of one regime of a fitted :class:`~gbe_filters.greybox.GreyBoxModel`.
+
+    ``P0 = C_fit + diag((prior_rel_std * theta0)^2)``.
+
+    The offline covariance ``C_fit`` only measures the fit noise of the
+    training data: it says how well the nominal model is known, not how far a
+    real vehicle -- another unit of the series, an aged one, other tyres --
+    sits from it.  The prior-uncertainty term lets each sub-parameter move by
+    about ``prior_rel_std`` of its value (3% by default, "a few percent from
+    nominal") at the prior's weight, so that a 1% deviation (paper Fig. 6) is
+    learnt within tens of segments instead of being held back by a prior that
+    is far too confident.  ``prior_rel_std=None`` or 0 gives the bare fit
+    covariance.
+
+    In the main wind regime ``b3_1`` is fixed (its regressor ``(v+w)^3`` is 0
+    there).  If ``C_fit`` is singular on the remaining sub-parameters, a jitter
+    of 1e-12 of each variance is added.
+    """
+    from ..greybox import PARAM_NAMES
+
+    if regime not in model.theta:
+        raise InputError(f"unknown regime {regime!r}")
+    theta0 = np.array(model.theta[regime], dtype=float)
+    cov = np.array(model.cov[regime], dtype=float)
+    cov = 0.5 * (cov + cov.T)
+    rel = 0.0 if prior_rel_std is None else float(prior_rel_std)
+    if not (rel >= 0.0 and math.isfinite(rel)):
+        raise InputError(f"prior_rel_std must be >= 0, got {prior_rel_std!r}")
+    P0 = cov + np.diag((rel * theta0) ** 2)
+    fixed = np.zeros(theta0.shape[0], dtype=bool)
+    if regime == "main":
+        fixed[PARAM_NAMES.index("b3_1")] = True
+    active = ~fixed & (np.diag(P0) > 0.0)
+    if active.any():
+        d = np.sqrt(np.diag(P0)[active])
+        sub = P0[np.ix_(active, active)] / np.outer(d, d)
+        if _cholesky_lower(np.ascontiguousarray(sub)) is None:
+            P0 = P0 + np.diag(1e-12 * np.diag(P0))
+    return theta0, P0, fixed
