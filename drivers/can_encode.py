@@ -4,7 +4,7 @@ The SUMO driver's way onto a bus: every telemetry sample becomes a
 ``GBE_Drive`` (speed, acceleration, heading) and a ``GBE_Battery`` frame (pack
 voltage and current, positive = discharge); ``GBE_Environment`` (temperature,
 grade, headwind, HVAC power) and ``GBE_Vehicle`` (mass, distance since the
-previous ``GBE_Vehicle`` frame) follow every ``slow_period_s``.  Frames are
+previous ``GBE_Vehicle`` frame) precede them every ``slow_period_s``.  Frames are
 encoded with cantools and come out as :class:`replay.candump.CanFrames`, so the
 same columns go to a candump ``-l`` log (:class:`CandumpWriter`, written
 atomically) or onto any python-can bus (:func:`send_frames`).
@@ -17,17 +17,15 @@ power up to the DBC's quantisation (0.01 V x 0.05 A).
 
 from __future__ import annotations
 
-import gzip
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import IO
 
 import numpy as np
 
+from gbe_filters.atomic import AtomicWriter
 from gbe_filters.errors import GbeError
 from replay.candump import CanFrames
 
@@ -124,7 +122,9 @@ class TelemetryEncoder:
     ) -> CanFrames:
         """Frames for one telemetry chunk (call chunk after chunk: counters and slow frames carry on).
 
-        Within a sample the frames are 100 us apart so timestamps are strictly increasing.
+        Within a sample the frames are 100 us apart so timestamps are strictly increasing
+        (``GBE_Environment`` at t - 0.2 ms, ``GBE_Vehicle`` at t - 0.1 ms when due, then
+        ``GBE_Drive`` at t and ``GBE_Battery`` at t + 0.1 ms); samples must be > 0.4 ms apart.
         """
         n = len(tel)
         acc = np.zeros(n) if accel_ms2 is None else np.asarray(accel_ms2, dtype=float)
@@ -144,22 +144,22 @@ class TelemetryEncoder:
         for k in range(n):
             t = float(tel.t[k])
             c = self._counter
+            if t >= self._next_slow:  # slow frames just before the sample, so decoders hold them already
+                hv = tel.hvac_w[k]
+                add(t - 2e-4, "GBE_Environment", {"AmbientTemperature": tel.temperature_c[k],
+                                                  "RoadGrade": tel.grade_deg[k], "HeadwindSpeed": tel.wind_ms[k],
+                                                  "HvacPower": hv if np.isfinite(hv) else 0.0})  # fmt: skip
+                odo = float(odometer_m[k])
+                delta = 0.0 if self._odo_at_slow is None else odo - self._odo_at_slow
+                self._odo_at_slow = odo
+                add(t - 1e-4, "GBE_Vehicle", {"VehicleMass": tel.mass_kg[k], "OdometerDelta": delta})
+                self._next_slow = t + self.slow_period_s - 1e-9
             add(t, "GBE_Drive", {"VehicleSpeed": tel.speed_ms[k] * 3.6, "Acceleration": acc[k],
                                  "Heading": head[k] % 360.0, "DriveCounter": c["GBE_Drive"]})  # fmt: skip
             add(t + 1e-4, "GBE_Battery", {"PackVoltage": volt[k], "PackCurrent": amp[k],
                                           "BatteryCounter": c["GBE_Battery"]})  # fmt: skip
             c["GBE_Drive"] = (c["GBE_Drive"] + 1) % 256
             c["GBE_Battery"] = (c["GBE_Battery"] + 1) % 256
-            if t >= self._next_slow:
-                hv = tel.hvac_w[k]
-                add(t + 2e-4, "GBE_Environment", {"AmbientTemperature": tel.temperature_c[k], "RoadGrade": tel.grade_deg[k],
-                                                  "HeadwindSpeed": tel.wind_ms[k],
-                                                  "HvacPower": hv if np.isfinite(hv) else 0.0})  # fmt: skip
-                odo = float(odometer_m[k])
-                delta = 0.0 if self._odo_at_slow is None else odo - self._odo_at_slow
-                self._odo_at_slow = odo
-                add(t + 3e-4, "GBE_Vehicle", {"VehicleMass": tel.mass_kg[k], "OdometerDelta": delta})
-                self._next_slow = t + self.slow_period_s - 1e-9
         m = len(ts)
         buf = np.zeros((m, 8), np.uint8)
         dlc = np.zeros(m, np.uint8)
@@ -183,68 +183,21 @@ def candump_lines(frames: CanFrames, epoch_s: float = DEFAULT_EPOCH_S) -> str:
     return "".join(out)
 
 
-class CandumpWriter:
-    """Write a candump log atomically: a temp file next to the target, renamed on success.
+class CandumpWriter(AtomicWriter):
+    """Write a candump log atomically (:class:`gbe_filters.atomic.AtomicWriter`; ``.gz`` compresses).
 
-    Use as a context manager; on an exception the temp file is removed and the
-    target is left untouched (no half-written outputs).  ``.gz`` targets are
-    gzip-compressed (header time 0, so equal input gives identical bytes).
+    Use as a context manager; on an exception the target is left untouched.
     """
 
     def __init__(self, path: str | os.PathLike, epoch_s: float = DEFAULT_EPOCH_S) -> None:
-        self.path = Path(path)
+        super().__init__(path)
         self.epoch_s = float(epoch_s)
         self.frames_written = 0
-        self._tmp: str | None = None
-        self._raw: IO[bytes] | None = None
-        self._gz: gzip.GzipFile | None = None
 
-    def __enter__(self) -> CandumpWriter:
-        parent = self.path.parent
-        if not parent.is_dir():
-            raise CanEncodeError(f"cannot write {self.path}: no such directory {parent}")
-        fd, self._tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=parent)
-        self._raw = os.fdopen(fd, "wb")
-        if self.path.suffix == ".gz":
-            self._gz = gzip.GzipFile(filename="", mode="wb", fileobj=self._raw, compresslevel=9, mtime=0)
-        return self
-
-    def write(self, frames: CanFrames) -> None:
-        """Append frames (as candump lines)."""
-        if self._raw is None:
-            raise CanEncodeError("CandumpWriter.write outside its with-block")
-        data = candump_lines(frames, self.epoch_s).encode("ascii")
-        (self._gz or self._raw).write(data)
+    def write_frames(self, frames: CanFrames) -> None:
+        """Append frames as candump lines."""
+        self.write(candump_lines(frames, self.epoch_s).encode("ascii"))
         self.frames_written += len(frames)
-
-    def _close(self) -> None:
-        if self._gz is not None:
-            self._gz.close()  # does not close the underlying file
-            self._gz = None
-        if self._raw is not None:
-            self._raw.flush()
-            os.fsync(self._raw.fileno())
-            self._raw.close()
-            self._raw = None
-
-    def discard(self) -> None:
-        """Drop everything written so far (the target is not created or changed)."""
-        self._close()
-        if self._tmp and os.path.exists(self._tmp):
-            os.unlink(self._tmp)
-        self._tmp = None
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:
-            self.discard()
-            return
-        self._close()
-        if self._tmp:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp makes 0600; a log is an ordinary file
-            os.replace(self._tmp, self.path)
-            self._tmp = None
 
 
 def send_frames(frames: CanFrames, bus, realtime: float = 0.0, t0_wall: float | None = None) -> int:

@@ -165,7 +165,7 @@ def test_can_log_round_trip_decodes_to_the_telemetry(tmp_path):
             for tel in sim.telemetry():
                 tr = sim.trace
                 n = len(tel)
-                w.write(enc.encode(tel, tr.accel_ms2[-n:], tr.heading_deg[-n:], tr.odometer_m[-n:]))
+                w.write_frames(enc.encode(tel, tr.accel_ms2[-n:], tr.heading_deg[-n:], tr.odometer_m[-n:]))
         trace = sim.trace
     assert sim.stats["stopped_at_step_limit"] and len(trace) == 600
     db = cantools.database.load_file(str(gbe_sim_dbc_path()))
@@ -217,7 +217,7 @@ def test_frames_go_onto_a_python_can_bus():
 def test_candump_writer_leaves_no_file_on_failure(tmp_path):
     out = tmp_path / "x.log"
     with pytest.raises(RuntimeError), CandumpWriter(out) as w:
-        w.write(TelemetryEncoder().encode(run_cosim(SumoConfig(route=EAST_ROUTE, max_steps=5))[0]))
+        w.write_frames(TelemetryEncoder().encode(run_cosim(SumoConfig(route=EAST_ROUTE, max_steps=5))[0]))
         raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
 

@@ -1,0 +1,97 @@
+"""Atomic output files: written to a temp file next to the target, renamed only on success.
+
+A crash, an exception or Ctrl-C in the middle never leaves a half-written
+output: either the old target (or none) or the complete new one exists.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import tempfile
+from pathlib import Path
+from typing import IO
+
+from .errors import GbeError
+
+
+class OutputError(GbeError):
+    """An output file that cannot be created (missing directory, permissions ...)."""
+
+
+class AtomicWriter:
+    """Context manager writing ``path`` atomically (temp file, fsync, rename).
+
+    Parameters
+    ----------
+    path : target file
+    compress : gzip the content; None (default) = if ``path`` ends in ``.gz``.
+        The gzip header carries time 0, so equal content gives identical bytes.
+
+    On an exception inside the ``with`` block (or :meth:`discard`) the temp file
+    is removed and the target is left as it was.
+    """
+
+    def __init__(self, path: str | os.PathLike, compress: bool | None = None) -> None:
+        self.path = Path(path)
+        self.compress = self.path.suffix == ".gz" if compress is None else bool(compress)
+        self.bytes_written = 0
+        self._tmp: str | None = None
+        self._raw: IO[bytes] | None = None
+        self._gz: gzip.GzipFile | None = None
+
+    def __enter__(self) -> AtomicWriter:
+        parent = self.path.parent
+        if not parent.is_dir():
+            raise OutputError(f"cannot write {self.path}: no such directory {parent}")
+        try:
+            fd, self._tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=parent)
+        except OSError as exc:
+            raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._raw = os.fdopen(fd, "wb")
+        if self.compress:
+            self._gz = gzip.GzipFile(filename="", mode="wb", fileobj=self._raw, compresslevel=9, mtime=0)
+        return self
+
+    def write(self, data: bytes | str) -> None:
+        """Append bytes (or ASCII/UTF-8 text)."""
+        if self._raw is None:
+            raise OutputError(f"{self.path}: write outside the with-block")
+        b = data.encode("utf-8") if isinstance(data, str) else data
+        (self._gz or self._raw).write(b)
+        self.bytes_written += len(b)
+
+    def _close(self) -> None:
+        if self._gz is not None:
+            self._gz.close()  # does not close the underlying file
+            self._gz = None
+        if self._raw is not None:
+            self._raw.flush()
+            os.fsync(self._raw.fileno())
+            self._raw.close()
+            self._raw = None
+
+    def discard(self) -> None:
+        """Drop everything written so far (the target is not created or changed)."""
+        self._close()
+        if self._tmp and os.path.exists(self._tmp):
+            os.unlink(self._tmp)
+        self._tmp = None
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.discard()
+            return
+        self._close()
+        if self._tmp:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
+            os.replace(self._tmp, self.path)
+            self._tmp = None
+
+
+def write_atomic(path: str | os.PathLike, data: bytes | str, compress: bool | None = None) -> None:
+    """Write a whole file atomically (see :class:`AtomicWriter`)."""
+    with AtomicWriter(path, compress) as w:
+        w.write(data)
