@@ -87,11 +87,9 @@ class SignalExtractor:
         raw = self.raw(data)
         if self.is_float:
             vals = raw.astype(np.uint32).view(np.float32).astype(np.float64) if self.length == 32 else raw.view(np.float64)
-        elif self.signed:
-            v = raw.astype(np.int64) if self.length == 64 else raw.astype(np.int64)
-            if self.length < 64:
-                v = np.where(v >= (1 << (self.length - 1)), v - (1 << self.length), v)
-            vals = v.astype(np.float64)
+        elif self.signed:  # sign-extend: move the field's top bit to bit 63, arithmetic shift back
+            pad = np.uint64(64 - self.length)
+            vals = ((raw << pad).view(np.int64) >> pad.astype(np.int64)).astype(np.float64)
         else:
             vals = raw.astype(np.float64)
         return vals * self.scale + self.offset
@@ -181,13 +179,15 @@ class CanDecoder:
         self.stats = DecodeStats(signals={t.label: SignalCounts() for t in self.terms})
         # held state per term label: (sequence, time, value) of the latest valid value
         self.hold: dict[str, tuple[float, float, float]] = {}
+        self.seq = 0  # frames seen (stream order)
 
     # -- state ---------------------------------------------------------------
     def state_dict(self) -> dict:
-        return {"hold": {k: list(v) for k, v in self.hold.items()}, "stats": self.stats.to_dict()}
+        return {"hold": {k: list(v) for k, v in self.hold.items()}, "stats": self.stats.to_dict(), "seq": self.seq}
 
     def load_state_dict(self, d: dict) -> None:
         self.hold = {k: (float(a), float(b), float(c)) for k, (a, b, c) in d["hold"].items()}
+        self.seq = int(d["seq"])
         self.stats = DecodeStats.from_dict(d["stats"])
 
     # -- decoding ------------------------------------------------------------
@@ -222,7 +222,7 @@ class CanDecoder:
         st.invalid += int(np.count_nonzero(sel & ~inr))
         sel &= inr
         st.decoded += int(np.count_nonzero(sel))
-        return fr.line[sel].astype(np.float64), fr.t[sel], term.bound.spec.convert(vals[sel])
+        return fr.line[sel].astype(np.float64), fr.t[sel], term.bound.spec.convert(vals[sel])  # line = sequence
 
     @staticmethod
     def _slow(term: _Term, fr: CanFrames) -> np.ndarray:
@@ -243,6 +243,11 @@ class CanDecoder:
         st.frames += n
         if n == 0:
             return Telemetry.empty()
+        # stream order, counted here so that it does not depend on the source's line numbers
+        seq = self.seq + np.arange(n, dtype=np.int64)
+        self.seq += n
+        frames = CanFrames(frames.t, frames.can_id, frames.extended, frames.dlc, frames.data, frames.fd,
+                           frames.channel, frames.channels, seq)  # fmt: skip
         codes = _key_code(frames.can_id.astype(np.int64), frames.extended)
         need = np.isin(codes, self._needed)
         known = np.isin(codes, self._known)
