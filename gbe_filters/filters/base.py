@@ -20,27 +20,34 @@ Numerics (documented choices)
 -----------------------------
 *Internal scaling.*  The 21 sub-parameters span eight orders of magnitude
 (``b_m1_1`` ~ 8.5e5, ``b_m1_6`` ~ 1e-2) and so do the regressor entries
-(``T^5/v`` up to ~6e7, ``m`` ~ 1e3).  Internally each sub-parameter j is
-measured in units of its prior standard deviation ``s_j = sqrt(P0_jj)``:
-``theta_s = theta / s``, ``phi_s = phi * s``, ``P_s = P / (s s^T)`` (so ``P0_s``
-is the prior *correlation* matrix, unit diagonal).  ``phi^T theta`` is
-unchanged; the public ``theta`` and ``P`` are converted back to paper units.
+(``T^5/v`` up to ~6e7, ``m`` ~ 1e3).  Each sub-parameter j is measured in
+units of its prior standard deviation ``s_j = sqrt(P0_jj)``:
+``theta_s = theta / s``, ``phi_s = phi * s``, ``P_s = P / (s s^T)`` (``P0_s`` is
+the prior *correlation* matrix, unit diagonal).  Every step that is not
+invariant to this scaling -- Cholesky factorisations, inversions of the
+information form, the variance bound -- works on ``P_s``; the public
+``theta`` and ``P`` are in paper units.
 
 *Square-root (Potter) form.*  The covariance is kept as a factor,
-``P_s = S S^T``, updated by Potter's square-root measurement update.  ``P`` is
-therefore symmetric and positive semi-definite *by construction* (no
+``P_s = S_s S_s^T``, updated by Potter's square-root measurement update.  ``P``
+is therefore symmetric and positive semi-definite *by construction* (no
 symmetrisation or Joseph form needed) and numerically conditioned like
 ``sqrt(P)``; the update factor ``I - gamma f f^T / D`` has determinant
-``sqrt(lambda r / D) > 0``, so the rank -- positive definiteness on the active
+``sqrt(lambda r / D) > 0``, so the rank -- positive definiteness on the free
 sub-parameters -- is preserved.  An update whose ``lambda r / D`` falls below
 ``1e-28`` (a measurement so precise relative to the prior that the factor
-would become numerically singular) is rejected and counted.
+would become numerically singular) is rejected and counted.  The Potter step
+is invariant to a row scaling of the factor (row j of every quantity is
+multiplied by ``s_j``), so the factor is stored row-scaled,
+``S = diag(s) S_s`` with ``P = S S^T``, next to ``theta`` in one array
+``M = [S | theta]``; the hot path then needs no per-update unit conversion.
 
 The uniform part of the forgetting is kept as a scalar,
-``P_s = kappa^2 S S^T`` (``kappa`` grows by ``lambda^-1/2`` per update and is
+``P = kappa^2 S S^T`` (``kappa`` grows by ``lambda^-1/2`` per update and is
 folded back into ``S`` whenever the variance bound may bite or ``kappa``
-grows large), so an RLS update costs two matrix-vector products and one
-rank-1 update of ``S``.
+grows large), so an RLS update costs two matrix-vector products and one BLAS
+rank-1 update of ``M`` (``dger``), about 3x faster than filterpy's
+predict+update (``benchmarks/bench_estimators.py``).
 
 *Anti wind-up: per-parameter variance bound.*  With lambda < 1 and poorly
 exciting data (constant speed and environment), plain RLS inflates ``P`` by
@@ -83,7 +90,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 from ..errors import GbeError, InputError
 
@@ -97,6 +104,8 @@ MIN_Q2 = 1e-28
 """Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""
 
 STATE_VERSION = 1
+_F64 = np.dtype(np.float64)
+_dger = blas.dger
 
 
 class EstimatorStateError(GbeError):
@@ -294,7 +303,9 @@ class Estimator:
         self._saturation = saturation
         self._var_bound = var_bound
         self._pmax = math.inf if var_bound is None else var_bound
-        self._M = np.column_stack([S, th / scale])  # [S | theta_s], P_s = kappa^2 S S^T
+        # M = [diag(s) S_s | theta]: the factor is stored row-scaled, P = kappa^2 M_S M_S^T (see docs).
+        self._M = np.column_stack([S * scale[:, None], th])
+        self._smax = float(scale.max())
         self._kappa = 1.0
         self._mub = float(np.einsum("ij,ij->i", S, S).max(initial=0.0))
         self._set_band()
@@ -314,10 +325,10 @@ class Estimator:
             self._lo = self._hi = self._mid = self._half = None
             return
         half = self._saturation * np.abs(self._theta_ref)
-        self._lo = (self._theta_ref - half) / self._scale
-        self._hi = (self._theta_ref + half) / self._scale
-        self._mid = self._theta_ref / self._scale
-        self._half = half / self._scale
+        self._lo = self._theta_ref - half
+        self._hi = self._theta_ref + half
+        self._mid = self._theta_ref.copy()
+        self._half = half
 
     # -- public state --------------------------------------------------------
     @property
@@ -343,13 +354,13 @@ class Estimator:
     @property
     def theta(self) -> np.ndarray:
         """Current estimate, paper units (a copy)."""
-        return self._M[:, self._n] * self._scale
+        return self._M[:, self._n].copy()
 
     @property
     def P(self) -> np.ndarray:
         """Current covariance, paper units (a copy); rows/columns of fixed sub-parameters are 0."""
         S = self._M[:, : self._n]
-        return (S @ S.T) * (self._kappa**2 * np.outer(self._scale, self._scale))
+        return (S @ S.T) * self._kappa**2
 
     @property
     def theta_ref(self) -> np.ndarray:
@@ -386,8 +397,7 @@ class Estimator:
         ph = np.asarray(phi, dtype=float)
         if ph.shape[-1:] != (self._n,):
             raise InputError(f"phi must have last dimension {self._n}, got shape {ph.shape}")
-        ps = ph * self._scale
-        fa = ps @ self._M
+        fa = ph @ self._M
         mean = fa[..., self._n]
         f = fa[..., : self._n]
         var = np.einsum("...i,...i->...", f, f) * self._kappa**2
@@ -397,7 +407,7 @@ class Estimator:
 
     def predict_mean(self, phi: np.ndarray) -> float:
         """``phi^T theta`` for one regressor (fast path of :meth:`predict`, no checks)."""
-        return float(np.dot(phi * self._scale, self._M[:, self._n]))
+        return float(np.dot(phi, self._M[:, self._n]))
 
     # -- helpers for the update steps -----------------------------------------
     def _reject(self, reason: str, e: float = math.nan, var: float = math.nan) -> UpdateResult:
@@ -405,16 +415,16 @@ class Estimator:
         return UpdateResult(False, e, var, False, 0, False, reason)
 
     def _regressor(self, phi: ArrayLike) -> np.ndarray:
-        """Scaled regressor ``phi * s`` (shape checked; NaN/inf are caught later)."""
-        ph = phi if type(phi) is np.ndarray and phi.dtype == np.float64 else np.asarray(phi, dtype=float)
+        """Regressor as a float array (shape checked; NaN/inf are caught later)."""
+        ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
         if ph.shape != (self._n,):
             raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
-        return ph * self._scale
+        return ph
 
     def _forget(self, M: np.ndarray, kappa: float, mub: float) -> tuple[np.ndarray, float, float, bool]:
         """Forgetting ``P -> P / lambda`` with the per-parameter variance bound.
 
-        The uniform part is kept as the scalar ``kappa`` (``P_s = kappa^2 S S^T``),
+        The uniform part is kept as the scalar ``kappa`` (``P = kappa^2 S S^T``),
         so the common case costs nothing; ``mub`` is an upper bound of the
         largest variance, and only when it may exceed the bound (or grows
         large) are the exact variances computed and the factor rescaled row by
@@ -427,7 +437,7 @@ class Estimator:
             return M, kappa * self._inv_sqrt_lam, mub2, False
         n = self._n
         S = M[:, :n] * kappa
-        p = np.einsum("ij,ij->i", S, S)
+        p = np.einsum("ij,ij->i", S, S) / self._scale**2  # variances in scaled units
         with np.errstate(divide="ignore"):
             d = np.sqrt(self._pmax / p)
         np.clip(d, 1.0, self._inv_sqrt_lam, out=d)
@@ -439,10 +449,11 @@ class Estimator:
     def _potter(
         self, M: np.ndarray, kappa: float, mub: float, ps: np.ndarray, y: float, r: float
     ) -> tuple[np.ndarray, float, float] | str:
-        """Potter square-root measurement update of ``P_s = kappa^2 S S^T`` (``M = [S | theta_s]``).
+        """Potter square-root measurement update of ``P = kappa^2 S S^T`` (``M = [S | theta]``).
 
-        ``D = r + phi_s^T P_s phi_s`` (RLS passes ``r = lambda r_i``, eq 15).
-        Returns (new M, innovation e, D) or a rejection reason.
+        ``D = r + phi^T P phi`` (RLS passes ``r = lambda r_i``, eq 15).
+        Returns (M updated in place, innovation e, D) or a rejection reason
+        (M untouched).
         """
         n = self._n
         fa = np.dot(ps, M)  # [S^T phi_s, phi^T theta]
@@ -457,17 +468,19 @@ class Estimator:
         q2 = r / D
         if not q2 > MIN_Q2:
             return "ill_conditioned"
-        # |step of theta_s,j| <= sqrt(P_s,jj) |e| / sqrt(D) (Cauchy-Schwarz): keep it finite.
-        if not abs(e) * math.sqrt(mub / D) < 1e300:
+        # |step of theta_j| <= s_j sqrt(P_s,jj) |e| / sqrt(D) (Cauchy-Schwarz): keep it finite.
+        if not abs(e) * math.sqrt(mub / D) * self._smax < 1e300:
             return "nonfinite_state"
-        K = np.dot(M[:, :n], f)
-        K *= k2 / D
-        w = fa * (1.0 / (1.0 + math.sqrt(q2)))
-        w[n] = -e
-        return M - K[:, None] * w, e, D  # S - gamma K f^T  and  theta + K e
+        Sf = np.dot(M[:, :n], f)  # K = Sf * kappa^2 / D
+        fa *= 1.0 / (1.0 + math.sqrt(q2))
+        fa[n] = -e
+        # M -= K [gamma f, -e]^T, i.e. S - gamma K f^T and theta + K e; one BLAS rank-1
+        # update in place (nothing after this point can reject the update).
+        M = _dger(-k2 / D, fa, Sf, a=M.T, overwrite_a=1).T
+        return M, e, D
 
     def _saturate(self, M: np.ndarray) -> int:
-        """Apply the saturation band to theta_s (column n of M, in place); number of parameters held.
+        """Apply the saturation band to theta (column n of M, in place); number of parameters held.
 
         ``"project"``: the violating sub-parameters are set to their bound and
         the others moved to the conditional mean given that (estimate
@@ -559,16 +572,17 @@ class Estimator:
         if n == 0 or not a.any():
             return BatchResult(0, n_bad, False, 0, False)
         N = self._n
-        th_s = self._M[:, N]
-        Sa = self._M[np.ix_(a, np.append(a, False))] * self._kappa
-        tha = th_s[a]
-        y_eff = yv - Phi[:, ~a] @ (th_s[~a] * self._scale[~a]) if (~a).any() else yv
+        sc = self._scale
+        theta = self._M[:, N]
+        Sa = self._M[np.ix_(a, np.append(a, False))] * (self._kappa / sc[a][:, None])  # scaled factor
+        tha = theta[a] / sc[a]
+        y_eff = yv - Phi[:, ~a] @ theta[~a] if (~a).any() else yv
         # Information of the data, exponentially weighted, accumulated in chunks.
         lam = self._lam
         na = int(a.sum())
         Yd = np.zeros((na, na))
         bd = np.zeros(na)
-        scale_a = self._scale[a]
+        scale_a = sc[a]
         chunk = 1 << 15
         for start in range(0, n, chunk):
             stop = min(n, start + chunk)
@@ -598,9 +612,9 @@ class Estimator:
             return BatchResult(0, n_bad + n, False, 0, False)
         th_a, S_a, p_a = res
         M = np.zeros_like(self._M)
-        M[np.ix_(a, np.append(a, False))] = S_a
-        M[:, N] = th_s
-        M[a, N] = th_a
+        M[np.ix_(a, np.append(a, False))] = S_a * scale_a[:, None]
+        M[:, N] = theta
+        M[a, N] = th_a * scale_a
         nclip = self._saturate(M)
         self._M, self._kappa, self._mub = M, 1.0, float(p_a.max())
         self.n_updates += n
@@ -662,8 +676,8 @@ class Estimator:
             "active": [bool(x) for x in self._active],
             "scale": self._scale.tolist(),
             "theta_ref": self._theta_ref.tolist(),
-            "theta_s": self._M[:, self._n].tolist(),
-            "S": self._M[:, : self._n].tolist(),
+            "theta": self._M[:, self._n].tolist(),
+            "factor": self._M[:, : self._n].tolist(),
             "kappa": self._kappa,
             "mub": self._mub,
             "config": self._config_dict(),
@@ -706,8 +720,8 @@ class Estimator:
             obj._active = np.array(d["active"], dtype=bool)
             obj._scale = np.array(d["scale"], dtype=float)
             obj._theta_ref = np.array(d["theta_ref"], dtype=float)
-            th_s = np.array(d["theta_s"], dtype=float)
-            S = np.array(d["S"], dtype=float)
+            th_s = np.array(d["theta"], dtype=float)
+            S = np.array(d["factor"], dtype=float)
             obj._kappa = float(d["kappa"])
             obj._mub = float(d["mub"])
             c = d["counters"]
@@ -731,6 +745,7 @@ class Estimator:
         if not all(np.all(np.isfinite(x)) for x in arrays) or np.any(obj._scale <= 0) or obj._kappa <= 0:
             raise EstimatorStateError("malformed estimator state (NaN/inf, non-positive scale or kappa)")
         obj._M = np.column_stack([S, th_s])
+        obj._smax = float(obj._scale.max())
         obj._set_band()
         return obj
 

@@ -120,7 +120,8 @@ class KalmanEstimator(Estimator):
         if self._q is None:
             return self._forget(self._M, self._kappa, self._mub)
         n, q, a = self._n, self._q, self._aidx
-        S = self._M[:, :n] * self._kappa
+        sc = self._scale
+        S = self._M[:, :n] * (self._kappa / sc[:, None])  # scaled factor: P_s = S S^T
         d2 = np.full(n, self._inv_lam)
         c = np.ones(n)
         bounded = False
@@ -139,7 +140,7 @@ class KalmanEstimator(Estimator):
         if L is None:
             return None
         M = np.zeros_like(self._M)
-        M[np.ix_(a, a)] = L
+        M[np.ix_(a, a)] = L * sc[a][:, None]
         M[:, n] = self._M[:, n]
         return M, 1.0, float(np.einsum("ij,ij->i", L, L).max()), bounded
 
