@@ -47,6 +47,7 @@ EGO_ID = "gbe_ego"
 EGO_TYPE = "gbe_ego_type"
 BACKGROUND_TYPE = "gbe_background_type"
 INSERT_TIMEOUT_S = 120.0
+SUMO_VEHICLES = ("paper", "default")
 ROUTE_CHECK_S = 1.0
 """While on an edge, re-check every this many simulated seconds that the next route edge is still reachable."""
 
@@ -76,6 +77,8 @@ class SumoConfig:
     driver_sigma : Krauss driver imperfection of the ego (0 = perfect, SUMO default 0.5).
     max_time_s : fail if the ego has not arrived after this simulated time; None = automatic.
     params : the paper vehicle preset used by both plants.
+    sumo_vehicle : ``"paper"`` (SUMO plant configured from ``params`` where SUMO has the
+        parameter) or ``"default"`` (SUMO's default Energy vehicle, only the mass set).
     """
 
     net: str | os.PathLike | None = None
@@ -97,10 +100,13 @@ class SumoConfig:
     driver_sigma: float = 0.5
     max_time_s: float | None = None
     params: VehicleParams = PAPER_VEHICLE
+    sumo_vehicle: str = "paper"
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
             raise SumoError(f"unknown plant {self.plant!r} (use {' or '.join(PLANTS)})")
+        if self.sumo_vehicle not in SUMO_VEHICLES:
+            raise SumoError(f"unknown SUMO vehicle {self.sumo_vehicle!r} (use {' or '.join(SUMO_VEHICLES)})")
         if not (np.isfinite(self.step_s) and 0.001 <= self.step_s <= 5.0):
             raise SumoError(f"step length must be in [0.001, 5] s, got {self.step_s}")
         if self.max_steps is not None and self.max_steps < 1:
@@ -267,8 +273,10 @@ class SumoCosim:
     # -- set-up ------------------------------------------------------------
     def _vtypes_xml(self) -> str:
         cfg = self.config
-        ep = sumo_energy_params(cfg.env, cfg.params)
+        ep = sumo_energy_params(cfg.env, cfg.params, cfg.sumo_vehicle)
         mass = ep.pop("mass")
+        if cfg.sumo_vehicle == "default":
+            ep = {}  # leave SUMO's own defaults in place
         params = {
             "has.battery.device": "true",
             "device.battery.capacity": "1000000",  # Wh: never empty or full, so no clipping
@@ -491,17 +499,23 @@ class SumoCosim:
         phys = physics_power(v, v0, grade, wind, env, dt, cfg.params, scale, cfg.regen_efficiency)
         if cfg.noise_w > 0:
             phys = phys + self._rng.normal(0.0, cfg.noise_w, size=phys.shape)
-        sumo = elec + sumo_wind_power(v, wind, elec, cfg.params)
+        ep = sumo_energy_params(env, cfg.params, cfg.sumo_vehicle)
+        sumo = elec + sumo_wind_power(v, wind, elec, ep)
         idx = np.array([r[-1] for r in rows], dtype=float)
         self._trace.append(Trace(t, v, acc, grade, heading, x, y, z, odo, wind, phys, sumo, idx))
         self.stats["distance_m"] = float(odo[-1])
-        hvac = sumo_energy_params(env, cfg.params)["constantPowerIntake"]
+        hvac = ep["constantPowerIntake"]
         n = len(t)
         power = sumo if cfg.plant == "sumo" else phys
         full = np.full
         return Telemetry(
             t, v, power, full(n, env.temperature_c), grade, full(n, env.mass_kg), wind, full(n, hvac)
         )
+
+    @property
+    def last_trace(self) -> Trace:
+        """Kinematics of the telemetry chunk yielded last (same samples)."""
+        return self._trace[-1] if self._trace else Trace.concat([])
 
     @property
     def trace(self) -> Trace:

@@ -36,7 +36,11 @@ SUMO_AIR_DENSITY = 1.2041
 """Air density hard-coded in SUMO's Energy model (kg/m^3)."""
 
 SUMO_DEFAULT_EFFICIENCY = {"propulsionEfficiency": 0.98, "recuperationEfficiency": 0.96}
-"""SUMO 1.2x defaults of the parameters the paper preset does not set (measured from its output)."""
+"""SUMO 1.28 defaults of the parameters the paper preset does not set (measured from its output)."""
+
+SUMO_DEFAULT_VEHICLE = {"frontSurfaceArea": 2.6, "airDragCoefficient": 0.35, "rollDragCoefficient": 0.01,
+                        "constantPowerIntake": 100.0}  # fmt: skip
+"""SUMO 1.28's default Energy vehicle (measured: 101.1 kJ per 500 m at 13 m/s, 303.3 kJ at 30 m/s, 1000 kg)."""
 
 PLANTS = ("physics", "sumo")
 
@@ -113,15 +117,21 @@ def physics_power(
     return np.where(total < 0.0, total * regen_efficiency, total)
 
 
-def sumo_energy_params(env: Environment, params: VehicleParams = PAPER_VEHICLE) -> dict[str, float]:
-    """SUMO Energy-model vType parameters taken from the paper preset.
+def sumo_energy_params(
+    env: Environment, params: VehicleParams = PAPER_VEHICLE, vehicle: str = "paper"
+) -> dict[str, float]:
+    """SUMO Energy-model vType parameters of the SUMO plant.
 
-    mass, frontal area, drag coefficient, rolling coefficient
-    ``c1 (1 - c3 T)`` (eq 2 without the c2 v^2 term SUMO does not have) and the
-    constant auxiliary power = HVAC power at the ambient temperature (eq 11).
-    SUMO's drive-train and recuperation efficiencies, rotating mass, radial
-    drag and its air density stay at SUMO's values.
+    ``vehicle="paper"``: from the paper preset -- mass, frontal area, drag
+    coefficient, rolling coefficient ``c1 (1 - c3 T)`` (eq 2 without the c2 v^2
+    term SUMO does not have) and the constant auxiliary power = HVAC power at
+    the ambient temperature (eq 11).  SUMO's drive-train and recuperation
+    efficiencies, rotating mass, radial drag and its air density stay at SUMO's
+    values.  ``vehicle="default"``: SUMO's default Energy vehicle with the mass
+    set (its other values, :data:`SUMO_DEFAULT_VEHICLE`, are SUMO's own).
     """
+    if vehicle == "default":
+        return {"mass": env.mass_kg, **SUMO_DEFAULT_VEHICLE}
     return {
         "mass": env.mass_kg,
         "frontSurfaceArea": params.area,
@@ -132,17 +142,19 @@ def sumo_energy_params(env: Environment, params: VehicleParams = PAPER_VEHICLE) 
 
 
 def sumo_wind_power(
-    speed: ArrayLike, wind: ArrayLike, base_power: ArrayLike, params: VehicleParams = PAPER_VEHICLE
+    speed: ArrayLike, wind: ArrayLike, base_power: ArrayLike, energy_params: dict[str, float]
 ) -> np.ndarray:
     """Extra battery power (W) for a wind that SUMO's Energy model does not know.
 
-    ``0.5 rho_SUMO C_D A ((v + w)|v + w| - v^2) v``, divided by SUMO's
+    ``0.5 rho_SUMO C_D A ((v + w)|v + w| - v^2) v`` with the plant's C_D and A
+    (``energy_params`` from :func:`sumo_energy_params`), divided by SUMO's
     propulsion efficiency where the plant is driving (``base_power > 0``) and
     multiplied by its recuperation efficiency where it is recuperating.
     """
     v = np.asarray(speed, dtype=float)
     vr = v + np.asarray(wind, dtype=float)
-    extra = 0.5 * SUMO_AIR_DENSITY * params.cd * params.area * (vr * np.abs(vr) - v * v) * v
+    k = 0.5 * SUMO_AIR_DENSITY * energy_params["airDragCoefficient"] * energy_params["frontSurfaceArea"]
+    extra = k * (vr * np.abs(vr) - v * v) * v
     eff = SUMO_DEFAULT_EFFICIENCY
     return np.where(
         np.asarray(base_power, dtype=float) > 0.0,
