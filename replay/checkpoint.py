@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 
 from gbe_filters.errors import GbeError
@@ -60,35 +59,31 @@ def _fsync_dir(directory: Path) -> None:
 
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
     """Write ``payload`` atomically (temp + fsync + rename), keeping the previous file as ``.prev``."""
+    from gbe_filters.atomic import AtomicWriter
+
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
     body = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     text = f'{{"format":{json.dumps(FORMAT)},"version":{VERSION},"sha256":"{_digest(body)}","payload":{body}}}\n'
+    if _is_good(path):  # keep the current good checkpoint as FILE.prev (never a corrupt one), atomically
+        keep = prev_path(path)
+        link_tmp = Path(str(keep) + ".tmp")
+        try:
+            link_tmp.unlink(missing_ok=True)
+            os.link(path, link_tmp)
+            os.replace(link_tmp, keep)
+        except OSError:  # no hard links on this file system: copy instead
+            keep.write_bytes(path.read_bytes())
+    with AtomicWriter(path, compress=False) as w:
+        w.write(text)
+    _fsync_dir(path.parent if str(path.parent) else Path("."))
+
+
+def _is_good(path: Path) -> bool:
     try:
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=parent)
-    except OSError as exc:
-        raise CheckpointError(f"cannot write checkpoint {path}: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        if path.exists():
-            keep = prev_path(path)
-            link_tmp = str(keep) + ".tmp"
-            try:
-                if os.path.lexists(link_tmp):
-                    os.unlink(link_tmp)
-                os.link(path, link_tmp)
-                os.replace(link_tmp, keep)
-            except OSError:  # no hard links on this file system: copy instead
-                keep.write_bytes(path.read_bytes())
-        os.replace(tmp, path)
-        _fsync_dir(parent)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        load_checkpoint(path)
+    except CheckpointError:
+        return False
+    return True
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:

@@ -50,7 +50,7 @@ def write_log(path: str | Path, tel: Telemetry | None = None, **kw) -> Path:
     """Write a candump log (``.gz`` compresses) of ``tel`` (default :func:`synthetic_telemetry`)."""
     tel = synthetic_telemetry(**kw) if tel is None else tel
     with CandumpWriter(path) as w:
-        w.write(encode(tel))
+        w.write_frames(encode(tel))
     return Path(path)
 
 
