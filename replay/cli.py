@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "replay.cmd_replay",
     "replay.cmd_fit",
     "replay.cmd_validate",
+    "replay.cmd_sumo",
 )
 
 
