@@ -1,0 +1,64 @@
+"""PNG of routes over the network (the paper's Fig. 9 analogue)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .network import Network
+    from .router import Route
+
+COLOURS = ("tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple")
+
+
+def plot_routes(
+    network: Network,
+    routes: Mapping[str, Route],
+    path: str | os.PathLike,
+    title: str | None = None,
+    wind: tuple[float, float] | None = None,
+) -> None:
+    """Draw the network in grey and each route in colour; write a PNG to ``path``.
+
+    ``wind`` = (speed m/s, bearing it blows from) adds an arrow showing where it blows to.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    fig, ax = plt.subplots(figsize=(7, 7), dpi=110)
+    ax.add_collection(LineCollection(list(network.shapes), colors="0.8", linewidths=0.6, zorder=1))
+    for k, (name, r) in enumerate(routes.items()):
+        segs = [network.shapes[i] for i in r.index]
+        col = COLOURS[k % len(COLOURS)]
+        label = f"{name}: {r.energy_j / 1e3:.1f} kJ, {r.time_s:.0f} s, {r.distance_m / 1e3:.2f} km"
+        ax.add_collection(LineCollection(segs, colors=col, linewidths=3.0 - 1.0 * k, label=label, zorder=2 + k))
+        ax.plot(*segs[0][0], "o", color=col, zorder=5)
+        ax.plot(*segs[-1][-1], "s", color=col, zorder=5)
+    xy = np.concatenate(network.shapes)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = 0.03 * float(max(hi - lo)) + 1.0
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    if wind is not None and wind[0] > 0:
+        phi = np.deg2rad(wind[1])
+        span = float(max(hi - lo))
+        dx, dy = -np.sin(phi) * 0.08 * span, -np.cos(phi) * 0.08 * span
+        x0, y0 = hi[0] - 0.1 * span, hi[1] - 0.1 * span
+        ax.annotate("", xy=(x0 + dx / 2, y0 + dy / 2), xytext=(x0 - dx / 2, y0 - dy / 2),
+                    arrowprops={"arrowstyle": "->", "lw": 2})  # fmt: skip
+        ax.text(x0, y0 + 0.06 * span, f"wind {wind[0]:g} m/s", ha="center")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or network.name)
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    plt.close(fig)

@@ -1,0 +1,103 @@
+"""Shortest paths on edge weights that may be negative (regeneration downhill).
+
+Dijkstra needs non-negative arc weights, but a downhill edge can have a
+negative energy.  We use *potentials* (Johnson's reweighting): for any
+function pi on the vertices, the reduced weight of arc a -> b
+
+    c'(a, b) = c_b + pi(a) - pi(b)
+
+changes the cost of every route from s to t by the same ``pi(s) - pi(t)``, so
+the optimal route is unchanged -- for *any* pi; the only requirement is
+c' >= 0.
+
+* First choice, the gravity potential ``pi(e) = kappa z(head of e)``: the
+  model's gravity term of edge b is ``kappa_b dz_b`` (see :mod:`.cost`), and
+  z(head a) = z(tail b) on a connection, so
+  ``c'(a, b) = c_b - kappa dz_b`` is the edge's energy without gravity --
+  rolling, aero, HVAC -- non-negative for any sensible model.  Exact when
+  every edge has the same kappa (one wind regime, or equal b_03 in both).
+* If some reduced weight is still negative (edges in two regimes with
+  different b_03, a strange fitted model), a Bellman-Ford pass from a virtual
+  source on the reduced weights gives the correction potential (Johnson);
+  a cycle of negative total energy is reported as
+  :class:`~.errors.NegativeCycleError`.
+
+Weights are never clipped: after Johnson, only round-off (|c'| below 1e-9 of
+the largest weight) is set to zero; anything larger is an error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from .errors import NegativeCycleError, UnreachableError
+from .network import Network
+
+
+def bellman_ford_potential(network: Network, arc_weight: np.ndarray) -> np.ndarray:
+    """Johnson potential h <= 0 (distances from a virtual source joined to all vertices).
+
+    ``arc_weight + h[arc_tail] - h[arc_head] >= 0`` afterwards.  Vectorised
+    sweeps over all arcs; raises :class:`NegativeCycleError` when the weights
+    have a negative cycle.
+    """
+    n = network.n_edges
+    heads = network.succ_indices
+    order = np.argsort(heads, kind="stable")
+    h_sorted, t_sorted, w_sorted = heads[order], network.arc_tail[order], arc_weight[order]
+    starts = np.flatnonzero(np.r_[True, h_sorted[1:] != h_sorted[:-1]])
+    targets = h_sorted[starts]
+    h = np.zeros(n)
+    tol = 1e-12 * max(1.0, float(np.abs(arc_weight).max(initial=0.0)))
+    for _ in range(n + 1):
+        best = np.minimum.reduceat(h[t_sorted] + w_sorted, starts)
+        improved = best < h[targets] - tol
+        if not improved.any():
+            return h
+        h[targets[improved]] = best[improved]
+    bad = network.edge_ids[int(targets[np.flatnonzero(improved)[0]])]
+    raise NegativeCycleError(
+        f"the edge energies have a cycle of negative total energy (through edge {bad}); "
+        "the model generates energy on a closed loop -- check its coefficients"
+    )
+
+
+def reduced_arc_weights(network: Network, edge_cost: np.ndarray, potential: np.ndarray | None) -> np.ndarray:
+    """Non-negative arc weights equivalent to ``edge_cost`` (see the module docstring)."""
+    heads, tails = network.succ_indices, network.arc_tail
+    w = edge_cost[heads]
+    if potential is not None:
+        w = w + potential[tails] - potential[heads]
+    if w.size and w.min() < 0.0:
+        h = bellman_ford_potential(network, w)
+        w = w + h[tails] - h[heads]
+        tol = 1e-9 * float(np.abs(w).max())
+        if w.min() < -tol:  # pragma: no cover - guarded by the Bellman-Ford above
+            raise RuntimeError(f"reduced weights still negative after Johnson ({w.min():g})")
+        w = np.maximum(w, 0.0)  # round-off only (checked above)
+    return w
+
+
+def shortest_path(
+    network: Network,
+    edge_cost: np.ndarray,
+    src: int,
+    dst: int,
+    potential: np.ndarray | None = None,
+) -> np.ndarray:
+    """Edge indices of the route src -> dst minimising ``sum(edge_cost)`` (src and dst included).
+
+    ``potential`` (per edge, e.g. ``kappa * z[head]``) only speeds things up by
+    making fewer weights negative; the result does not depend on it.
+    """
+    if src == dst:
+        return np.array([src], dtype=np.int64)
+    w = reduced_arc_weights(network, edge_cost, potential)
+    dist, pred = dijkstra(network.csr(w), directed=True, indices=src, return_predecessors=True)
+    if not np.isfinite(dist[dst]):
+        raise UnreachableError(f"no route from {network.edge_ids[src]} to {network.edge_ids[dst]}")
+    path = [dst]
+    while path[-1] != src:
+        path.append(int(pred[path[-1]]))
+    return np.array(path[::-1], dtype=np.int64)

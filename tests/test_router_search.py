@@ -1,0 +1,172 @@
+"""Router: optimal routes (vs reference searches), v* bounds, wind, regeneration, updates, std."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from router_helpers import physics_router, random_network, reference_energy, two_way
+
+from drivers.sumo_net import bundled_net_path, bundled_routes
+from gbe_filters.errors import InputError
+from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.router import Environment, NegativeCycleError, Network, Router
+from gbe_filters.router.defaults import physics_model
+from gbe_filters.router.search import shortest_path
+from gbe_filters.router.speed import optimal_speed, unit_objective
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_route_energy_equals_reference_bellman_ford_on_random_hilly_graphs(seed):
+    rng = np.random.default_rng(seed)
+    net = random_network(rng)
+    r = physics_router(net, temperature_c=float(rng.uniform(-10, 35)), mass_kg=1100.0,
+                       wind_ms=float(rng.uniform(0, 15)), wind_from=float(rng.uniform(0, 360)))  # fmt: skip
+    assert r.costs.energy_j.min() < 0  # steep downhill edges regenerate
+    for _ in range(4):
+        s, t = (int(x) for x in rng.integers(0, net.n_edges, 2))
+        route = r.route(s, t)
+        assert route.energy_j == pytest.approx(reference_energy(net, r.costs.energy_j, s, t), rel=1e-9, abs=1e-6)
+        assert route.index[0] == s and route.index[-1] == t
+        # consecutive edges are connected
+        for a, b in zip(route.index[:-1], route.index[1:], strict=True):
+            assert b in net.succ_indices[net.succ_indptr[a]:net.succ_indptr[a + 1]]
+
+
+def test_johnson_fallback_when_regimes_have_different_grade_coefficients():
+    rng = np.random.default_rng(7)
+    net = random_network(rng, n_nodes=8, n_streets=14)
+    th = physics_model().theta["main"]
+    tail = th.copy()
+    tail[8] *= 1.3  # a tail-regime b_03 unlike the main one: the gravity potential is no longer exact
+    cov = np.eye(21)
+    model = GreyBoxModel({"main": th, "tail": tail}, {"main": cov, "tail": cov})
+    r = Router(net, model, Environment.make(15.0, 1000.0, 15.0, "N"))
+    assert len(set(np.round(r.costs.kappa, 6))) == 2  # both regimes present
+    reduced = r.costs.energy_j[net.succ_indices] + r._potential[net.arc_tail] - r._potential[net.succ_indices]
+    assert reduced.min() < 0  # so Bellman-Ford potentials are needed
+    for s, t in rng.integers(0, net.n_edges, size=(6, 2)):
+        assert r.route(int(s), int(t)).energy_j == pytest.approx(
+            reference_energy(net, r.costs.energy_j, int(s), int(t)), rel=1e-9, abs=1e-6)
+
+
+def test_negative_cycle_is_a_specific_error():
+    net = two_way([(0, 0), (100, 0), (100, 100)], [(0, 1, 10.0), (1, 2, 10.0), (2, 0, 10.0)])
+    with pytest.raises(NegativeCycleError, match="negative total energy"):
+        shortest_path(net, -np.ones(net.n_edges), 0, 3)
+
+
+def test_downhill_regeneration_is_used_not_clipped():
+    # two ways from 0 to 3: over a valley (down 100 m, up 100 m, 2 x 1000 m) or flat around (2 x 1200 m)
+    xy = [(0, 0), (1000, 0), (2000, 0), (1000, 1100), (-100, 0), (2100, 0)]
+    z = [100.0, 0.0, 100.0, 100.0, 100.0, 100.0]
+    streets = [(4, 0, 13.89), (0, 1, 13.89), (1, 2, 13.89), (0, 3, 13.89), (3, 2, 13.89), (2, 5, 13.89)]
+    net = two_way(xy, streets, z, stretch=[1.0, 1.0, 1.0, 1200 / np.hypot(1000, 1100), 1200 / np.hypot(1000, 1100), 1.0])
+    r = physics_router(net, temperature_c=20.0, mass_kg=1000.0)
+    down = net.index("0-1")
+    assert r.costs.energy_j[down] < 0  # 10 % downhill: regeneration beats the road load
+    route = r.route("4-0", "2-5")
+    assert route.edges == ("4-0", "0-1", "1-2", "2-5")  # the valley: gravity cancels, it is shorter
+    assert route.energy_j == pytest.approx(route.edge_energy_j.sum())
+    clipped = np.maximum(r.costs.energy_j, 0.0)  # what silently clipping would do
+    wrong = shortest_path(net, clipped, net.index("4-0"), net.index("2-5"))
+    assert [net.edge_ids[i] for i in wrong] != list(route.edges)
+
+
+def _wind_square() -> Network:
+    # O(0,0) -> Q(1000,1000) either north-then-east or east-then-north; each way has one fast
+    # (100 km/h) and one slow (30 km/h) leg, the fast leg facing north on one, east on the other
+    xy = [(0, -100), (0, 0), (0, 1000), (1000, 0), (1000, 1000), (1100, 1000)]
+    streets = [(0, 1, 13.89), (1, 2, 27.78), (2, 4, 8.33), (1, 3, 27.78), (3, 4, 8.33), (4, 5, 13.89)]
+    return two_way(xy, streets)
+
+
+@pytest.mark.parametrize(("wind_from", "expected_via"), [("N", 3), ("E", 2)])
+def test_wind_direction_flips_the_preferred_route(wind_from, expected_via):
+    net = _wind_square()
+    r = physics_router(net, temperature_c=15.0, mass_kg=1000.0, wind_ms=12.0, wind_from=wind_from)
+    route = r.route("0-1", "4-5")
+    assert route.edges[1] == f"1-{expected_via}"  # the fast leg runs with a crosswind, not into the wind
+    calm = physics_router(net, temperature_c=15.0, mass_kg=1000.0)
+    e = [calm.score(["0-1", f"1-{k}", f"{k}-4", "4-5"]).energy_j for k in (2, 3)]
+    assert e[0] == pytest.approx(e[1], rel=1e-9)  # without wind the two ways are equivalent
+
+
+def test_optimal_speeds_inside_bounds_and_match_a_fine_grid():
+    net = Network.from_sumo(bundled_net_path())
+    r = Router(net, physics_model(), Environment.make(-5.0, 1000.0, 10.0, "N"), speed_fraction=(0.6, 1.0))
+    c = r.costs
+    assert np.all(c.speed_ms >= 0.6 * net.speed_limit_ms - 1e-12)
+    assert np.all(c.speed_ms <= net.speed_limit_ms + 1e-12)
+    grid = c.lo_ms[:, None] + (c.hi_ms - c.lo_ms)[:, None] * np.linspace(0, 1, 4001)[None, :]
+    f = unit_objective(c.beta[:, None, :], grid, c.wind_ms[:, None])
+    got = unit_objective(c.beta, c.speed_ms, c.wind_ms)
+    assert np.all(got <= f.min(axis=1) + 1e-9 * np.abs(got))
+    interior = (c.speed_ms > c.lo_ms + 1e-6) & (c.speed_ms < c.hi_ms - 1e-6)
+    assert interior.any()  # some edges have an interior optimum (not just a bound)
+    r2 = Router(net, physics_model(), r.environment, speed_fraction=(0.8, 0.9))
+    assert np.all((r2.costs.speed_ms >= 0.8 * net.speed_limit_ms - 1e-12) & (r2.costs.speed_ms <= 0.9 * net.speed_limit_ms + 1e-12))
+
+
+@pytest.mark.parametrize("basis", ["cubic", "signed-square"])
+def test_speed_solver_is_exact_for_arbitrary_coefficients(basis):
+    rng = np.random.default_rng(3)
+    n = 400
+    beta = np.stack([rng.uniform(-1e5, 1e6, n), rng.normal(0, 1e4, n), rng.normal(0, 500, n),
+                     rng.normal(30, 60, n), rng.normal(0, 50, n)], axis=1)  # fmt: skip
+    w = rng.uniform(-20, 20, n)
+    lo = rng.uniform(3, 15, n)
+    hi = lo * rng.uniform(1.0, 2.0, n)
+    tp = rng.uniform(0, 1e5, n)
+    v = optimal_speed(beta, w, lo, hi, tp, basis)
+    grid = lo[:, None] + (hi - lo)[:, None] * np.linspace(0, 1, 20001)[None, :]
+    a = (beta[:, 0] + tp)[:, None]
+    best = unit_objective(beta[:, None, :], grid, w[:, None], a, basis).min(axis=1)
+    got = unit_objective(beta, v, w, beta[:, 0] + tp, basis)
+    assert np.all((v >= lo) & (v <= hi))
+    assert np.all(got <= best + 1e-9 * np.maximum(1.0, np.abs(best)))
+
+
+def test_update_model_and_environment_reweight_in_place():
+    net = Network.from_sumo(bundled_net_path())
+    r = physics_router(net, temperature_c=15.0, mass_kg=1000.0)
+    e0, v0 = r.costs.energy_j.copy(), r.costs.speed_ms.copy()
+    r.update_model(1.1 * r.model.theta["main"])  # every coefficient 10 % up: same v*, energies x 1.1
+    assert r.costs.energy_j == pytest.approx(1.1 * e0, rel=1e-9)
+    assert r.costs.speed_ms == pytest.approx(v0, rel=1e-9)
+    r.update_environment(temperature_c=-5.0)
+    assert np.all(r.costs.energy_j > 1.1 * e0)  # heater on: every edge costs more
+    with pytest.raises(InputError):
+        r.update_model(np.ones(5))
+    with pytest.raises(InputError):
+        r.update_environment(temperature_c=90.0)
+
+
+def test_local_field_applies_only_within_the_radius():
+    net = Network.from_sumo(bundled_net_path())
+    r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0)
+    origin = bundled_routes()["od_pairs"]["diagonal"]["from"]
+    r.update_environment(wind_ms=10.0, wind_from="N", center=origin, radius_m=1000.0)
+    c0 = np.asarray(r.network.midpoint_xy[r.network.index(origin)])
+    near = np.hypot(*(net.midpoint_xy - c0).T) <= 1000.0
+    ns = np.abs(np.cos(np.deg2rad(net.heading_deg))) > 0.9  # north-south edges feel the north wind
+    assert np.all(np.abs(r.costs.wind_ms[near & ns]) > 9.0)
+    assert np.all(r.costs.wind_ms[~near] == 0.0)
+    assert np.all(r.costs.temperature_c == -5.0)
+    r.clear_local_field()
+    assert np.all(r.costs.wind_ms == 0.0)
+
+
+def test_energy_std_matches_monte_carlo_over_theta():
+    net = Network.from_sumo(bundled_net_path())
+    od = bundled_routes()["od_pairs"]["over_hill"]
+    m = physics_model(rel_std=0.02)
+    r = Router(net, m, Environment.make(10.0, 1100.0, 5.0, "W"))
+    route = r.route(od["from"], od["to"])
+    rng = np.random.default_rng(0)
+    draws = rng.multivariate_normal(m.theta["main"], m.cov["main"], size=400)
+    energies = []
+    for th in draws:
+        r2 = Router(net, m.with_theta("main", th), r.environment)
+        energies.append(r2.score(route.edges, route.speeds_ms).energy_j)
+    assert np.std(energies) == pytest.approx(route.energy_std_j, rel=0.12)
+    assert route.energy_std_j > 0
