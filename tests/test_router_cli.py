@@ -1,0 +1,73 @@
+"""``gbe route`` on the bundled network: JSON output, plot, closed loop, one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from replay.cli import main
+
+KEYS = {"edges", "speeds_ms", "energy_j", "energy_std_j", "time_s", "distance_m"}
+
+
+def _run(capsys, *argv: str) -> tuple[int, str, str]:
+    rc = main(["route", *argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_route_json_table8_conditions_on_bundled_net(capsys):
+    rc, out, _ = _run(capsys, "--temp", "-5", "--mass", "1000", "--wind", "10", "--wind-from", "N", "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert KEYS <= set(d) and KEYS | {"improvement_pct"} <= set(d["simple_route"])
+    assert len(d["speeds_ms"]) == len(d["edges"])
+    assert d["energy_std_j"] > 0
+    # both scored by the grey-box model; the grey-box route is optimal for it, so it cannot lose
+    assert d["energy_j"] <= d["simple_route"]["energy_j"]
+    assert d["simple_route"]["improvement_pct"] == pytest.approx(
+        100 * (d["simple_route"]["energy_j"] - d["energy_j"]) / d["simple_route"]["energy_j"])
+
+
+def test_route_with_budget_pareto_and_plot(capsys, tmp_path):
+    png = tmp_path / "routes.png"
+    rc, out, _ = _run(capsys, "--wind", "8", "--wind-from", "NE", "--time-budget", "280", "--pareto", "6",
+                      "--plot", str(png), "--json")  # fmt: skip
+    assert rc == 0
+    d = json.loads(out)
+    assert d["time_s"] <= 280 * (1 + 1e-9)
+    assert d["budget"]["duality_gap_j"] >= 0
+    assert d["energy_j"] >= d["unconstrained_energy_j"]
+    assert len(d["pareto_front"]) >= 2
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_closed_loop_drives_both_routes_in_sumo(capsys):
+    rc, out, _ = _run(capsys, "--from", "f0f1", "--to", "f3f4", "--temp", "0", "--closed-loop", "--json")
+    assert rc == 0
+    d = json.loads(out)
+    for name in ("greybox", "simple"):
+        r = d["closed_loop"][name]
+        assert r["arrived"]
+        assert r["measured_energy_j"] > 0
+        # SUMO brakes at junctions and lights: never faster than planned at v*
+        assert r["measured_time_s"] >= 0.95 * r["planned_time_s"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--from", "nope", "--to", "f5e5"), "unknown edge 'nope'"),
+        (("--time-budget", "5"), "below the fastest possible time"),
+        (("--wind-from", "sideways", "--wind", "3"), "wind direction"),
+        (("--temp", "70"), "Table IV"),
+        (("--net", "missing.net.xml", "--from", "a", "--to", "b"), "no such network file"),
+        (("--model", "missing.json"), "cannot read model file"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
+    rc, out, err = _run(capsys, *argv)
+    assert rc == 2
+    assert out == ""
+    assert message in err and err.count("\n") == 1
