@@ -18,7 +18,6 @@ COMMAND_MODULES: tuple[str, ...] = (
     "replay.cmd_replay",
     "replay.cmd_fit",
     "replay.cmd_validate",
-    "replay.cmd_compare",
     "replay.cmd_route",
     "replay.cmd_sumo",
 )
