@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
+from gbe_filters.inputs import TABLE_IV_RANGES
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
 from gbe_filters.wind import headwind
 
@@ -66,6 +67,11 @@ class Environment:
         vals = (self.temperature_c, self.mass_kg, self.wind_speed_ms, self.wind_from_deg)
         if not np.all(np.isfinite(vals)):
             raise InputError("environment values must be finite")
+        lo, hi = TABLE_IV_RANGES["temperature_c"]
+        if not lo <= self.temperature_c <= hi:
+            raise InputError(
+                f"temperature {self.temperature_c} C is outside [{lo:g}, {hi:g}] C, the range of the HVAC law (eq 11)"
+            )
         if self.mass_kg <= 0:
             raise InputError(f"mass must be > 0 kg, got {self.mass_kg}")
         if self.wind_speed_ms < 0:

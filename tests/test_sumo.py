@@ -7,6 +7,7 @@ libsumo is one simulation per process: the fixture checks every test leaves it c
 from __future__ import annotations
 
 import gzip
+import json
 
 import can
 import cantools
@@ -20,6 +21,7 @@ from drivers.sumo import EGO_ID, SumoConfig, SumoCosim, SumoError, run_cosim
 from drivers.sumo_net import SumoNetError, bundled_net_path, bundled_route, check_net_file, parse_edge_list
 from drivers.sumo_plants import SUMO_AIR_DENSITY, Environment, physics_power, sumo_energy_params
 from gbe_filters.errors import GbeError, InputError
+from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force
 from gbe_filters.wind import headwind, parse_direction
 
@@ -301,3 +303,92 @@ def test_background_traffic_and_from_to_routing():
     tel, tr, stats = run_cosim(SumoConfig(from_edge="a0b0", to_edge="f5e5", background_vph=3600.0, seed=2))
     assert stats["arrived"] and stats["background_inserted"] > 20
     assert tr.odometer_m[-1] > 4500.0
+
+
+# -- gbe sumo ---------------------------------------------------------------------
+
+
+def _gbe(capsys, *argv):
+    from replay.cli import main
+
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_gbe_sumo_default_run_learns_the_sumo_plant(capsys, tmp_path):
+    """The issue's figure: paper prior -> SUMO's vehicle, <= 5% after 20 segments, default route >= 40 segments."""
+    out_csv = tmp_path / "est.csv"
+    code, out, err = _gbe(capsys, "sumo", "--plant", "sumo", "--json", "--out", str(out_csv))
+    assert code == 0 and err == ""
+    s = json.loads(out)
+    assert s["segments"] >= 40 and s["arrived"] and s["distance_m"] > 20e3
+    assert s["saturation"] is None and s["segments_after_warmup"] >= 10
+    assert s["mean_abs_rel_error_after_warmup"] <= 0.05
+    assert set(s["theta"]) == set(PARAM_NAMES) and s["energy_out_j"] > 0 and s["regen_j"] > 0
+    rows = out_csv.read_text().splitlines()
+    assert len(rows) == s["segments"] + 1 and rows[0].startswith("segment,")
+
+
+def test_gbe_sumo_can_log_closes_the_loop(capsys, tmp_path):
+    log = tmp_path / "drive.log"
+    code, out, _ = _gbe(capsys, "sumo", "--steps", "1500", "--can-log", str(log), "--via-can", "--json")
+    assert code == 0
+    via = json.loads(out)
+    code, out, _ = _gbe(capsys, "sumo", "--steps", "1500", "--json")
+    direct = json.loads(out)
+    assert via["stopped_at_step_limit"] and via["can_frames"] == len(log.read_text().splitlines())
+    assert via["segments"] == direct["segments"] >= 4
+    assert via["distance_m"] == pytest.approx(direct["distance_m"], rel=1e-5)
+    assert via["energy_out_j"] == pytest.approx(direct["energy_out_j"], rel=1e-4)
+    code, out, _ = _gbe(capsys, "replay", str(log), "--profile", "gbe-sim", "--json")
+    rep = json.loads(out)
+    assert code == 0 and rep["frames"] == via["can_frames"] and rep["bad_lines"]["total"] == 0
+    assert rep["distance_m"] == pytest.approx(via["distance_m"], rel=1e-9)
+
+
+def test_bundled_sample_log_is_a_sumo_drive():
+    from importlib import resources
+
+    data = resources.files("gbe_filters.data").joinpath("sample_drive.log.gz").read_bytes()
+    assert len(data) <= 5_000_000
+    lines = gzip.decompress(data).decode("ascii").splitlines()
+    db = cantools.database.load_file(str(gbe_sim_dbc_path()))
+    ids = {int(ln.split()[2].split("#")[0], 16) for ln in lines}
+    assert ids == {m.frame_id for m in db.messages}
+    t = [float(ln.split()[0][1:-1]) for ln in lines]
+    assert 180.0 <= t[-1] - t[0] <= 1800.0 and all(b > a for a, b in zip(t, t[1:], strict=False))
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--net", "missing.net.xml", "--route", "a"], "no such SUMO network"),
+        (["--route", "a0b0,zz"], "unknown edge 'zz'"),
+        (["--from", "a0b0"], "--from and --to"),
+        (["--wind", "5", "--wind-from", "up"], "wind direction"),
+        (["--plant", "sumo", "--temp", "-60"], "temperature"),
+    ],
+)
+def test_gbe_sumo_bad_input_is_one_line_exit_2_and_no_outputs(capsys, tmp_path, argv, match):
+    log, csv = tmp_path / "x.log", tmp_path / "x.csv"
+    code, out, err = _gbe(capsys, "sumo", *argv, "--can-log", str(log), "--out", str(csv), "--json")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and match in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_gbe_sumo_fault_mid_run_leaves_no_outputs(capsys, tmp_path, monkeypatch):
+    from drivers import sumo
+
+    real = sumo.SumoCosim._step
+
+    def failing(self, rows, state, max_time):
+        if self.stats["steps"] >= 900:  # after some CAN frames were already written
+            raise SumoError("the ego vehicle was teleported by SUMO at t=180.0 s (test)")
+        return real(self, rows, state, max_time)
+
+    monkeypatch.setattr(sumo.SumoCosim, "_step", failing)
+    log, csv = tmp_path / "x.log.gz", tmp_path / "x.csv"
+    code, out, err = _gbe(capsys, "sumo", "--can-log", str(log), "--out", str(csv))
+    assert code == 2 and "teleported" in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == [] and not libsumo.simulation.isLoaded()
