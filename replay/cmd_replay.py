@@ -19,6 +19,7 @@ import sys
 import time
 
 from .can_setup import add_pipeline_args, positive_int
+from .logreplay import LogFrames as _Frames  # shared with replay_logs (gbe fleet)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,41 +37,6 @@ def log_identity(path: str) -> dict:
     with open(path, "rb") as fh:
         head = fh.read(1 << 20)
     return {"path": os.path.abspath(path), "size": os.path.getsize(path), "head_sha256": hashlib.sha256(head).hexdigest()}
-
-
-class _Frames:
-    """Chunks of frames from any log, with a resumable position."""
-
-    def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats) -> None:
-        from .candump import CandumpReader, ReaderState, is_candump, read_log
-
-        self.candump = is_candump(path)
-        if self.candump:
-            state = ReaderState.from_dict(position) if position else None
-            self.reader = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
-            self.stats = self.reader.stats
-        else:
-            frames, self.stats = read_log(path)
-            self.all = frames
-            self.next = int(position["frame"]) if position else 0
-            self.step = max(chunk_bytes // 40, 1)
-
-    def __iter__(self):
-        if self.candump:
-            yield from self.reader
-            return
-        while self.next < len(self.all):
-            import numpy as np
-
-            idx = np.arange(self.next, min(self.next + self.step, len(self.all)))
-            self.next = int(idx[-1]) + 1
-            yield self.all.take(idx)
-
-    def position(self) -> dict:
-        return self.reader.state.to_dict() if self.candump else {"frame": self.next}
-
-    def progress(self) -> int:
-        return self.reader.state.offset if self.candump else self.next
 
 
 def run(args: argparse.Namespace) -> int:
