@@ -117,6 +117,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.add_argument(
         "--can-log", default=None, metavar="FILE", help="also write a candump -l log (.gz compresses)"
     )
+    o.add_argument("--can-interface", default=None, metavar="NAME",
+                   help="also send the frames onto a python-can bus (socketcan, virtual ...)")  # fmt: skip
+    o.add_argument("--can-channel", default="vcan0", metavar="CH", help="channel of --can-interface (default vcan0)")
+    o.add_argument("--realtime", type=nonneg_float, default=0.0, metavar="X",
+                   help="pace bus frames at X times real time (default 0: as fast as possible)")  # fmt: skip
     o.add_argument(
         "--via-can", action="store_true", help="estimate from the decoded CAN frames (gbe-sim profile)"
     )
@@ -159,13 +164,16 @@ def build_online(args: argparse.Namespace):
 
 
 class _CanLoop:
-    """SUMO telemetry -> CAN frames -> (log writer) -> decoded telemetry (for --via-can)."""
+    """SUMO telemetry -> CAN frames -> (log writer, bus) -> decoded telemetry (for --via-can)."""
 
-    def __init__(self, writer, decode: bool) -> None:
+    def __init__(self, writer, decode: bool, bus=None, realtime: float = 0.0) -> None:
         from drivers.can_encode import TelemetryEncoder
 
         self.encoder = TelemetryEncoder()
         self.writer = writer
+        self.bus = bus
+        self.realtime = realtime
+        self.t0_wall = time.monotonic()
         self.frames = 0
         self.decoder = None
         if decode:
@@ -181,7 +189,23 @@ class _CanLoop:
         self.frames += len(frames)
         if self.writer is not None:
             self.writer.write_frames(frames)
+        if self.bus is not None:
+            from drivers.can_encode import send_frames
+
+            send_frames(frames, self.bus, self.realtime, self.t0_wall)
         return tel if self.decoder is None else self.decoder.decode(frames)
+
+
+def open_bus(interface: str, channel: str):
+    """A python-can bus, or a one-line :class:`CanEncodeError`."""
+    import can
+
+    from drivers.can_encode import CanEncodeError
+
+    try:
+        return can.Bus(interface=interface, channel=channel)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+        raise CanEncodeError(f"cannot open CAN bus {interface}:{channel} ({exc})") from None
 
 
 def summarize(segmenter, tracker, sim, online, extra: dict[str, Any]) -> dict[str, Any]:
@@ -248,7 +272,12 @@ def run(args: argparse.Namespace) -> int:
             from drivers.can_encode import CandumpWriter
 
             writer = stack.enter_context(CandumpWriter(args.can_log))
-        loop = _CanLoop(writer, args.via_can) if (writer is not None or args.via_can) else None
+        bus = (
+            None
+            if args.can_interface is None
+            else stack.enter_context(open_bus(args.can_interface, args.can_channel))
+        )
+        loop = _CanLoop(writer, args.via_can, bus, args.realtime) if (writer or bus or args.via_can) else None
         for tel in sim.telemetry():
             feed = tel if loop is None else loop.feed(tel, sim.last_trace)
             rows.extend(tracker.process(s) for s in segmenter.push(feed))

@@ -392,3 +392,15 @@ def test_gbe_sumo_fault_mid_run_leaves_no_outputs(capsys, tmp_path, monkeypatch)
     code, out, err = _gbe(capsys, "sumo", "--can-log", str(log), "--out", str(csv))
     assert code == 2 and "teleported" in err and len(err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == [] and not libsumo.simulation.isLoaded()
+
+
+def test_gbe_sumo_sends_its_frames_onto_a_virtual_bus(capsys):
+    with can.Bus(interface="virtual", channel="gbe_sumo_cli") as rx:
+        code, out, _ = _gbe(capsys, "sumo", "--steps", "200", "--can-interface", "virtual", "--can-channel",
+                            "gbe_sumo_cli", "--json")  # fmt: skip
+        got = 0
+        while rx.recv(timeout=0.1) is not None:
+            got += 1
+    assert code == 0 and got == json.loads(out)["can_frames"] > 400
+    code, _, err = _gbe(capsys, "sumo", "--steps", "10", "--can-interface", "nosuch")
+    assert code == 2 and "cannot open CAN bus" in err and len(err.strip().splitlines()) == 1
