@@ -652,12 +652,17 @@ def is_candump(path: str | os.PathLike) -> bool:
     return not name.endswith(PYTHON_CAN_SUFFIXES)
 
 
-def frames_from_messages(messages, line_offset: int = 0) -> tuple[CanFrames, LineStats]:
-    """Columnar frames from python-can messages (error/remote frames counted and skipped)."""
-    stats = LineStats()
+def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None = None,
+                         prev_t: float = -math.inf) -> tuple[CanFrames, LineStats, float]:  # fmt: skip
+    """Columnar frames from python-can messages (error/remote frames counted and skipped).
+
+    Returns the frames, the skip counts (added to ``stats`` if given) and the
+    latest timestamp (pass it back as ``prev_t`` for the next batch).
+    """
+    stats = LineStats() if stats is None else stats
     ts, ids, ext, dlc, fd, chans, lines, rows = [], [], [], [], [], [], [], []
     names: dict[str, int] = {}
-    prev = -math.inf
+    prev = prev_t
     for i, msg in enumerate(messages):
         ln = line_offset + i + 1
         if msg.is_error_frame:
@@ -689,7 +694,7 @@ def frames_from_messages(messages, line_offset: int = 0) -> tuple[CanFrames, Lin
     frames = CanFrames(np.array(ts, dtype=float), np.array(ids, dtype=np.uint32), np.array(ext, dtype=bool),
                        np.array(dlc, dtype=np.uint8), data, np.array(fd, dtype=bool),
                        np.array(chans, dtype=np.int16), list(names), np.array(lines, dtype=np.int64))  # fmt: skip
-    return frames, stats
+    return frames, stats, prev
 
 
 def read_log(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S) -> tuple[CanFrames, LineStats]:
@@ -702,7 +707,8 @@ def read_log(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S) ->
 
     try:
         with can.LogReader(path) as reader:
-            return frames_from_messages(reader)
+            frames, stats, _ = frames_from_messages(reader)
+            return frames, stats
     except GbeError:
         raise
     except Exception as exc:  # python-can readers raise many types on bad files

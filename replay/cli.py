@@ -16,6 +16,8 @@ from gbe_filters.errors import GbeError
 
 COMMAND_MODULES: tuple[str, ...] = (
     "replay.cmd_replay",
+    "replay.cmd_play",
+    "replay.cmd_stream",
     "replay.cmd_fit",
     "replay.cmd_validate",
     "replay.cmd_route",

@@ -184,7 +184,8 @@ def test_frames_from_messages_counts_error_remote_and_backwards():
             can.Message(timestamp=2.0, is_error_frame=True),
             can.Message(timestamp=3.0, arbitration_id=2, is_remote_frame=True, dlc=2),
             can.Message(timestamp=0.5, arbitration_id=3, data=b"")]  # fmt: skip
-    frames, stats = frames_from_messages(msgs)
+    frames, stats, latest = frames_from_messages(msgs)
+    assert latest == 1.0
     assert len(frames) == 1 and stats.counts == {"error_frame": 1, "remote": 1, "time_backwards": 1}
 
 

@@ -1,0 +1,112 @@
+"""python-can glue for ``gbe play`` and ``gbe stream``: open a bus, messages from a log, paced sending.
+
+Any python-can interface works (``socketcan`` on ``vcan0``/``can0`` on Linux,
+``virtual`` in-process, vendor interfaces ...).  Opening or using a bus that
+fails raises :class:`BusError` (one line).
+
+Linux set-up for a virtual SocketCAN bus (root)::
+
+    modprobe vcan
+    ip link add dev vcan0 type vcan
+    ip link set up vcan0
+
+and can-utils interoperate directly: ``candump -l vcan0`` records what
+``gbe play LOG --interface socketcan --channel vcan0`` sends, and
+``canplayer -I LOG`` feeds ``gbe stream --interface socketcan --channel vcan0``.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from gbe_filters.errors import GbeError
+
+
+class BusError(GbeError):
+    """A CAN bus that cannot be opened or stops working."""
+
+
+def _why(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return text[:200]
+
+
+def open_bus(interface: str, channel: str, **kwargs):
+    """``can.Bus(interface=..., channel=...)`` with one-line errors."""
+    import can
+
+    try:
+        return can.Bus(interface=interface, channel=channel, **kwargs)
+    except (can.CanError, OSError, NotImplementedError, ValueError, ImportError, TypeError) as exc:
+        raise BusError(f"cannot open CAN bus {interface}:{channel} ({_why(exc)})") from None
+
+
+def iter_messages(path: str | os.PathLike) -> Iterator:
+    """``can.Message`` objects of a log, lazily for candump logs (fast reader), via python-can otherwise."""
+    import can
+
+    from .candump import CandumpReader, is_candump, read_log
+
+    def from_frames(fr):
+        for i in range(len(fr)):
+            n = int(fr.dlc[i])
+            yield can.Message(timestamp=float(fr.t[i]), arbitration_id=int(fr.can_id[i]),
+                              is_extended_id=bool(fr.extended[i]), is_fd=bool(fr.fd[i]),
+                              data=bytes(fr.data[i, :n]), dlc=n)  # fmt: skip
+
+    if is_candump(path):
+        for chunk in CandumpReader(path):
+            yield from from_frames(chunk)
+    else:
+        frames, _ = read_log(path)
+        yield from from_frames(frames)
+
+
+@dataclass
+class SendCounts:
+    """What a player did: ``attempted == sent + dropped``."""
+
+    attempted: int = 0
+    sent: int = 0
+    dropped: int = 0  # the bus refused the frame (queue full, error): counted, not retried
+    elapsed_s: float = 0.0
+
+
+def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
+         send_timeout: float | None = None, counts: SendCounts | None = None) -> SendCounts:  # fmt: skip
+    """Send messages onto ``bus``, paced by their timestamps like can-utils' canplayer.
+
+    ``speed`` > 0 plays that many times faster than recorded (python-can's
+    :class:`can.MessageSync` does the pacing); ``speed == 0`` sends as fast as
+    possible.  A frame the bus refuses is counted in ``dropped``.
+    """
+    import can
+
+    counts = counts or SendCounts()
+    t0 = time.perf_counter()
+    if speed > 0:
+        def scaled():
+            for m in messages:
+                m.timestamp = m.timestamp / speed
+                yield m
+
+        source = can.MessageSync(scaled(), timestamps=True, skip=60.0 / speed)
+    else:
+        source = messages
+    for msg in source:
+        if stop is not None and stop.is_set():
+            break
+        counts.attempted += 1
+        try:
+            if speed > 0:
+                msg.timestamp *= speed  # back to log time (kept by preserve_timestamps buses)
+            bus.send(msg, timeout=send_timeout)
+            counts.sent += 1
+        except can.CanError:
+            counts.dropped += 1
+    counts.elapsed_s = time.perf_counter() - t0
+    return counts

@@ -1,0 +1,197 @@
+"""Live-bus paths: paced playback, producer/consumer self-test, bursts, Ctrl-C, failing buses, vcan0."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+import pytest
+from can_fixtures import synthetic_telemetry, write_log
+
+from replay.bus import SendCounts, iter_messages, play
+from replay.checkpoint import load_checkpoint
+from replay.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    return write_log(tmp_path_factory.mktemp("s") / "drive.log.gz", synthetic_telemetry(duration_s=400.0, seed=4))
+
+
+def run(capsys, *argv) -> tuple[int, dict | None, str]:
+    try:
+        code = main([*map(str, argv)])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, (json.loads(out) if out.strip().startswith("{") else None), err
+
+
+def test_self_test_counts_match_and_estimates_equal_replay(capsys, log):
+    code, s, err = run(capsys, "stream", "--self-test", "--log", log, "--profile", "gbe-sim", "--json", "--quiet")
+    assert code == 0, err
+    st = s["self_test"]
+    assert st["frames_attempted"] == st["frames_received"] == s["frames"] > 0 and st["frames_lost"] == 0
+    code, r, _ = run(capsys, "replay", log, "--profile", "gbe-sim", "--json", "--quiet")
+    for k in ("frames_decoded", "distance_m", "energy_out_j", "segments", "theta", "mean_abs_rel_error"):
+        assert s[k] == r[k], k
+
+
+def test_burst_into_a_small_queue_counts_every_drop(capsys, log):
+    code, s, err = run(capsys, "stream", "--self-test", "--log", log, "--profile", "gbe-sim", "--rx-queue", "64",
+                       "--json", "--quiet")  # fmt: skip
+    st = s["self_test"]
+    assert code == 0, err
+    assert st["frames_attempted"] == st["frames_received"] + st["frames_dropped_counted"]
+    assert st["frames_lost"] == 0
+
+
+def test_paced_playback_keeps_the_recorded_timing(log):
+    msgs = list(iter_messages(log))[:600]  # about 12 s of log
+    span = msgs[-1].timestamp - msgs[0].timestamp
+    rx = can.Bus(interface="virtual", channel="gbe-play-test")
+    tx = can.Bus(interface="virtual", channel="gbe-play-test")
+    try:
+        counts = play(tx, iter(msgs), speed=20.0)
+        got = 0
+        while rx.recv(timeout=0.01) is not None:
+            got += 1
+    finally:
+        rx.shutdown()
+        tx.shutdown()
+    assert counts.sent == got == 600 and counts.dropped == 0
+    assert span / 20.0 * 0.9 <= counts.elapsed_s <= span / 20.0 + 2.0  # a bound, not a benchmark
+
+
+def test_gbe_play_command(capsys, log):
+    rx = can.Bus(interface="virtual", channel="gbe-play-cmd")
+    try:
+        code, s, err = run(capsys, "play", log, "--interface", "virtual", "--channel", "gbe-play-cmd", "--speed", "0", "--json")
+        n = 0
+        while rx.recv(timeout=0.01) is not None:
+            n += 1
+    finally:
+        rx.shutdown()
+    assert code == 0, err
+    assert s["frames_sent"] == n > 0
+    code, _, err = run(capsys, "play", log, "--interface", "no-such-interface", "--channel", "x")
+    assert code == 2 and "cannot open CAN bus" in err and err.count("\n") == 1
+    code, _, err = run(capsys, "play", log, "--interface", "virtual", "--channel", "x", "--speed", "-1")
+    assert code == 2
+
+
+class FlakyBus(can.BusABC):
+    """A bus whose recv fails: always, or the first ``fail`` times (counted per channel)."""
+
+    failures: dict[str, int] = {}
+
+    def __init__(self, channel, fail: int = 10**9, **kw):
+        super().__init__(channel=channel, **kw)
+        self.channel_info = str(channel)
+        self.fail = int(str(channel).split("-")[-1]) if str(channel).startswith("fail-") else fail
+
+    def send(self, msg, timeout=None):
+        pass
+
+    def _recv_internal(self, timeout):
+        n = FlakyBus.failures.get(self.channel_info, 0)
+        if n < self.fail:
+            FlakyBus.failures[self.channel_info] = n + 1
+            raise can.CanOperationError("device disappeared")
+        time.sleep(0.01)
+        return None, False
+
+
+@pytest.fixture
+def flaky(monkeypatch):
+    monkeypatch.setitem(can.interfaces.BACKENDS, "gbe-flaky", ("test_stream", "FlakyBus"))
+    monkeypatch.setattr(can.util, "VALID_INTERFACES", can.util.VALID_INTERFACES | {"gbe-flaky"})
+    FlakyBus.failures.clear()
+
+
+def test_bus_that_stays_down_exits_nonzero_with_state_saved(capsys, flaky, tmp_path):
+    ck = tmp_path / "s.ck"
+    code, _, err = run(capsys, "stream", "--interface", "gbe-flaky", "--channel", "dead", "--profile", "gbe-sim",
+                       "--checkpoint", ck, "--retries", "2", "--quiet")  # fmt: skip
+    assert code == 2 and "failed 3 times" in err and "device disappeared" in err and "state saved" in err
+    assert err.count("\n") == 1
+    assert load_checkpoint(ck)["kind"] == "stream"
+
+
+def test_bus_that_recovers_keeps_streaming(capsys, flaky):
+    code, s, err = run(capsys, "stream", "--interface", "gbe-flaky", "--channel", "fail-2", "--profile", "gbe-sim",
+                       "--retries", "3", "--idle-timeout", "0.3", "--json", "--quiet")  # fmt: skip
+    assert code == 0, err
+    assert FlakyBus.failures["fail-2"] == 2 and s["frames"] == 0
+
+
+def test_missing_channel_is_a_usage_error(capsys):
+    code, _, err = run(capsys, "stream", "--profile", "gbe-sim")
+    assert code == 2 and "--channel" in err
+
+
+def test_ctrl_c_stops_cleanly_with_state_saved(tmp_path):
+    ck = tmp_path / "c.ck"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-m", "replay", "stream", "--interface", "virtual", "--channel", "gbe-ctrl-c",
+                             "--profile", "gbe-sim", "--checkpoint", str(ck), "--json"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    line = proc.stderr.readline()
+    assert "listening" in line
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and json.loads(out)["frames"] == 0
+    assert load_checkpoint(ck)["kind"] == "stream"
+
+
+def test_threaded_producer_counts_are_consistent():
+    """play() from a thread into a bounded virtual queue: attempted = sent + dropped = received + dropped."""
+    rx = can.Bus(interface="virtual", channel="gbe-burst", rx_queue_size=10)
+    tx = can.Bus(interface="virtual", channel="gbe-burst")
+    counts = SendCounts()
+    msgs = [can.Message(arbitration_id=0x100, data=bytes(8), timestamp=i * 1e-3) for i in range(2000)]
+    th = threading.Thread(target=play, args=(tx, iter(msgs)), kwargs={"speed": 0.0, "send_timeout": 0.0, "counts": counts})
+    th.start()
+    got = 0
+    while th.is_alive() or True:
+        m = rx.recv(timeout=0.05)
+        if m is None and not th.is_alive():
+            break
+        got += m is not None
+    th.join()
+    rx.shutdown()
+    tx.shutdown()
+    assert counts.attempted == 2000 == counts.sent + counts.dropped
+    assert got == counts.sent
+
+
+@pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"), reason="no vcan0 (ip link add dev vcan0 type vcan)")
+def test_socketcan_vcan0_round_trip(capsys, log):
+    result = {}
+
+    def consume():
+        result["run"] = run(capsys, "stream", "--interface", "socketcan", "--channel", "vcan0", "--profile", "gbe-sim",
+                            "--idle-timeout", "1.0", "--json", "--quiet")  # fmt: skip
+
+    th = threading.Thread(target=consume)
+    th.start()
+    time.sleep(0.5)
+    bus = can.Bus(interface="socketcan", channel="vcan0")
+    try:
+        counts = play(bus, iter_messages(log), speed=0.0)
+    finally:
+        bus.shutdown()
+    th.join(timeout=60)
+    code, s, err = result["run"]
+    assert code == 0, err
+    assert s["frames"] == counts.sent
