@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "replay.cmd_stream",
     "replay.cmd_fit",
     "replay.cmd_validate",
+    "replay.cmd_compare",
     "replay.cmd_route",
     "replay.cmd_sumo",
 )

@@ -1,0 +1,126 @@
+"""compare_estimators and ``gbe compare`` (gbe_filters.compare, replay.cmd_compare)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gbe_filters.compare import SCENARIOS, compare_estimators, make_scenario, reference_model
+from gbe_filters.errors import InputError
+from gbe_filters.online import OnlineModel
+from replay.cli import main
+
+
+@pytest.fixture(scope="module")
+def model():
+    return reference_model()
+
+
+def test_fig6_learns_the_1pct_deviation_within_20_segments(model):
+    res = compare_estimators(("rls", "kf", "kf-rw", "paper"), "fig6", model=model, seed=0)
+    assert res.n_segments == 20
+    assert res.frozen_errors[-1] == pytest.approx(1 - 1 / 1.01)
+    for name, run in res.runs.items():
+        assert run.final_rel_error <= 0.0025, name
+        assert run.errors[0] == pytest.approx(res.frozen_errors[0])
+    assert res.runs["rls"].errors.tolist() == pytest.approx(res.runs["kf"].errors.tolist(), rel=1e-9)
+
+
+def test_ageing_small_tracks_the_ramp(model):
+    res = compare_estimators(("rls", "kf", "kf-rw"), "ageing", model=model, n_segments=3000, n_eval=10)
+    frozen = res.frozen_errors[-1]
+    assert frozen > 0.05  # +10% rolling resistance is ~6% energy on the grid
+    for run in res.runs.values():
+        assert run.final_rel_error < 0.8 * frozen
+    assert res.runs["rls"].final_rel_error == pytest.approx(res.runs["kf"].final_rel_error, rel=1e-6)
+    assert res.lag_segments("rls") > 0
+
+
+def test_mass_step_is_learnt_after_the_step(model):
+    res = compare_estimators(("rls", "kf-rw"), "mass-step", model=model, n_segments=4000, n_eval=8)
+    k = res.eval_at
+    run = res.runs["rls"]
+    assert np.all(run.errors[k < 1000] < 0.01)  # before the step (at segment 1000) nothing to learn
+    assert run.final_rel_error < 0.8 * res.frozen_errors[-1]
+
+
+def test_hvac_drift_is_followed(model):
+    res = compare_estimators(("rls", "kf-rw"), "hvac-drift", model=model, n_segments=3000, n_eval=6)
+    for run in res.runs.values():
+        assert run.final_rel_error < res.frozen_errors[-1]
+
+
+def test_result_table_dict_and_plot(model, tmp_path):
+    res = compare_estimators(("rls", "kf-rw"), "fig6", model=model, n_segments=10)
+    text = res.table()
+    assert "rls" in text and "kf-rw" in text and "fig6" in text
+    d = json.loads(json.dumps(res.to_dict()))
+    for name in ("rls", "kf-rw"):
+        m = d["estimators"][name]
+        assert {"final_rel_error", "segments_to_1pct", "update_us"} <= set(m)
+        assert m["update_us"] > 0 and len(m["curve"]["mean_rel_error"]) == 11
+    png = res.plot(tmp_path / "cmp.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_scenarios_are_reproducible_and_seeded(model):
+    a = make_scenario("hvac-drift", model, n_segments=50, seed=3)
+    b = make_scenario("hvac-drift", model, n_segments=50, seed=3)
+    c = make_scenario("hvac-drift", model, n_segments=50, seed=4)
+    assert np.array_equal(a.energy, b.energy) and not np.array_equal(a.energy, c.energy)
+    assert np.array_equal(a.grid[0], c.grid[0])  # fixed test grid
+    assert make_scenario("fig6", model, noise=0.0).energy == pytest.approx(1.01 * model.energy(*make_scenario(
+        "fig6", model, noise=0.0).env))  # fmt: skip
+    assert set(SCENARIOS) == {"fig6", "ageing", "mass-step", "hvac-drift"}
+
+
+def test_custom_estimators_and_errors(model):
+    res = compare_estimators(
+        {"slow": lambda m: OnlineModel(m, forgetting=1.0), "fast": "rls"}, "fig6", model=model
+    )
+    assert list(res.runs) == ["slow", "fast"]
+    with pytest.raises(InputError):
+        compare_estimators(("nope",), "fig6", model=model)
+    with pytest.raises(InputError):
+        compare_estimators(("rls",), "nope", model=model)
+    with pytest.raises(InputError):
+        compare_estimators(("rls",), "fig6", model=model, n_segments=0)
+
+
+def test_cli_compare_json(capsys, tmp_path):
+    rc = main(
+        [
+            "compare",
+            "--scenario",
+            "fig6",
+            "--estimators",
+            "rls,kf",
+            "--json",
+            "--plot",
+            str(tmp_path / "p.png"),
+        ]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["estimators"]) == {"rls", "kf"}
+    for m in out["estimators"].values():
+        assert m["final_rel_error"] <= 0.0025 and m["segments_to_1pct"] == 0 and m["update_us"] > 0
+    assert (tmp_path / "p.png").exists()
+
+
+def test_cli_compare_text_and_errors(capsys):
+    assert main(["compare", "--segments", "5", "--estimators", "kf-rw", "--saturation", "off"]) == 0
+    assert "kf-rw" in capsys.readouterr().out
+    for argv in (
+        ["compare", "--segments", "0"],
+        ["compare", "--estimators", "rls,ekf"],
+        ["compare", "--noise", "-1"],
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error" in err
+    with pytest.raises(SystemExit) as exc:
+        main(["compare", "--scenario", "nope"])
+    assert exc.value.code == 2

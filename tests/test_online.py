@@ -1,0 +1,172 @@
+"""OnlineModel: per-regime estimators fed by segments (gbe_filters.online)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from gbe_filters.errors import InputError
+from gbe_filters.filters import EstimatorStateError
+from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.online import OnlineModel
+from gbe_filters.segment import Segment
+
+ENV = {"temperature_c": 15.0, "mass_kg": 1130.0, "grade_deg": 0.0, "wind_ms": 5.0}
+
+
+@pytest.fixture(scope="module")
+def model() -> GreyBoxModel:
+    return GreyBoxModel.default()
+
+
+def seg(model: GreyBoxModel, v: float, factor: float = 1.01, dist: float = 500.0, **env) -> Segment:
+    e = {**ENV, **env}
+    energy = factor * float(model.energy(v, *e.values(), distance=dist))
+    return Segment(dist, dist / v, v, energy, **e)
+
+
+def grid_error(om: OnlineModel, model: GreyBoxModel, factor: float = 1.01, **env) -> float:
+    e = {**ENV, **env}
+    v = np.linspace(5, 44, 40)
+    truth = factor * model.energy(v, *e.values())
+    return float(np.abs(om.current_model().energy(v, *e.values()) / truth - 1).mean())
+
+
+@pytest.mark.parametrize("estimator", ["rls", "kf", "kf-rw"])
+def test_direct_path_learns_fig6_deviation(model, estimator):
+    om = OnlineModel(model, estimator=estimator)
+    rng = np.random.default_rng(0)
+    for v in rng.uniform(5, 44, 20):
+        res = om.update(seg(model, v, 1.01 * (1 + 0.005 * rng.standard_normal())))
+        assert res.status == "updated" and res.regime == "main"
+        assert res.innovation_j == pytest.approx(res.measured_j - res.predicted_j)
+    assert grid_error(om, model) <= 0.0025
+    assert om.n_updated == om.n_segments == 20
+    assert om.estimators["tail"].n_updates == 0
+
+
+def test_tail_wind_updates_the_tail_estimator(model):
+    om = OnlineModel(model)
+    before = om.estimators["main"].state_dict()
+    res = om.update(seg(model, 20.0, wind_ms=-15.0))
+    assert res.regime == "tail" and om.estimators["tail"].n_updates == 1
+    assert om.estimators["main"].state_dict() == before
+
+
+def test_predict_scales_with_distance(model):
+    om = OnlineModel(model)
+    m1, v1 = om.predict(seg(model, 13.0, dist=500.0))
+    m2, v2 = om.predict(seg(model, 13.0, dist=1000.0))
+    assert m2 == pytest.approx(2 * m1) and v2 == pytest.approx(4 * v1)
+    assert m1 == pytest.approx(float(model.energy(13.0, *ENV.values())))
+    with pytest.raises(InputError):
+        om.predict(seg(model, 13.0, temperature_c=60.0))
+
+
+@pytest.mark.parametrize(
+    "fields, reason",
+    [
+        ({"temperature_c": 60.0}, "out_of_range"),
+        ({"mass_kg": 900.0}, "out_of_range"),
+        ({"wind_ms": -25.0}, "out_of_range"),
+        ({"grade_deg": 5.0}, "out_of_range"),
+        ({"energy_j": math.nan}, "nonfinite"),
+        ({"wind_ms": math.inf}, "nonfinite"),
+        ({"distance_m": 0.0}, "bad_distance"),
+        ({"speed_ms": 1.0}, "speed_out_of_range"),
+        ({"speed_ms": -3.0}, "speed_out_of_range"),
+    ],
+)
+def test_unusable_segments_are_counted_and_skipped(model, fields, reason):
+    om = OnlineModel(model)
+    base = {"distance_m": 500.0, "duration_s": 40.0, "speed_ms": 12.5, "energy_j": 1.3e5, **ENV}
+    before = om.state_dict()["estimators"]
+    res = om.update(Segment(**{**base, **fields}))
+    assert res.status == "skipped" and res.reason == reason and not res.accepted
+    assert om.skipped[reason] == 1 and om.stats()["n_skipped"] == 1
+    assert om.state_dict()["estimators"] == before
+
+
+def test_unsteady_segments_skipped_only_on_request(model):
+    s = Segment(500.0, 40.0, 12.5, 1.3e5, **ENV, steady=False)
+    assert OnlineModel(model).update(s).status == "updated"
+    om = OnlineModel(model, skip_unsteady=True)
+    assert om.update(s).reason == "unsteady"
+
+
+def test_noise_var_override_changes_the_weight(model):
+    a, b = OnlineModel(model), OnlineModel(model)
+    s = seg(model, 15.0, 1.05)
+    a.update(s, noise_var=1e2)
+    b.update(s, noise_var=1e10)
+    pa, pb = a.predict(s)[0], b.predict(s)[0]
+    assert abs(pa - s.energy_j) < abs(pb - s.energy_j)
+
+
+def test_current_model_is_a_greybox_model_with_updated_theta(model):
+    om = OnlineModel(model)
+    for v in (8.0, 15.0, 25.0, 35.0):
+        om.update(seg(model, v))
+    cm = om.current_model()
+    assert isinstance(cm, GreyBoxModel)
+    assert not np.array_equal(cm.theta["main"], model.theta["main"])
+    assert np.array_equal(cm.theta["tail"], model.theta["tail"])
+    assert cm.metadata["online"]["n_updated"] == 4
+    assert np.allclose(cm.cov["main"], cm.cov["main"].T)
+
+
+@pytest.mark.parametrize("path", ["direct", "paper"])
+@pytest.mark.parametrize("estimator", ["rls", "kf-rw"])
+def test_state_round_trip_continues_bit_identically(model, path, estimator):
+    rng = np.random.default_rng(1)
+    speeds = rng.uniform(5, 44, 50)
+    winds = np.where(rng.uniform(size=50) < 0.3, -15.0, 5.0)
+    a = OnlineModel(model, estimator=estimator, update_path=path)
+    for v, w in zip(speeds[:25], winds[:25]):
+        a.update(seg(model, v, wind_ms=w))
+    a.update(Segment(500.0, 50.0, 10.0, 1e5, 99.0, 1130.0, 0.0, 5.0))  # a skip is part of the state too
+    b = OnlineModel.from_state_dict(json.loads(json.dumps(a.state_dict())))
+    for v, w in zip(speeds[25:], winds[25:]):
+        ra, rb = a.update(seg(model, v, wind_ms=w)), b.update(seg(model, v, wind_ms=w))
+        assert ra == rb
+    assert a.state_dict() == b.state_dict()
+    assert b.skipped["out_of_range"] == 1
+
+
+def test_malformed_online_state_is_a_clear_error(model):
+    d = OnlineModel(model).state_dict()
+    for bad in ({**d, "format": "x"}, {**d, "version": 7}, {**d, "config": {}}, {**d, "buffer": [[1.0]]}):
+        with pytest.raises(EstimatorStateError):
+            OnlineModel.from_state_dict(bad)
+
+
+def test_paper_path_refits_beta_by_kriging_and_learns(model):
+    om = OnlineModel(model, update_path="paper", paper_batch=20)
+    rng = np.random.default_rng(2)
+    results = [
+        om.update(seg(model, v, 1.01 * (1 + 0.005 * rng.standard_normal()))) for v in rng.uniform(5, 44, 20)
+    ]
+    assert all(r.status == "buffered" for r in results)
+    assert om.n_refits == 1 and results[-1].n_refits == 1
+    assert om.estimators["main"].n_updates == 4  # the four beta components of one set
+    assert grid_error(om, model) <= 0.0025 < grid_error(OnlineModel(model), model)
+
+
+def test_paper_path_drops_too_small_sets_on_environment_change(model):
+    om = OnlineModel(model, update_path="paper")
+    for v in (10.0, 20.0, 30.0):
+        om.update(seg(model, v))
+    om.update(seg(model, 15.0, temperature_c=30.0))  # new environment: the 3-point set is dropped
+    assert om.paper_skipped["too_few_points"] == 1 and om.n_refits == 0
+
+
+def test_bad_configuration_raises(model):
+    with pytest.raises(InputError):
+        OnlineModel(model, estimator="ekf")
+    with pytest.raises(InputError):
+        OnlineModel(model, update_path="x")
+    with pytest.raises(InputError):
+        OnlineModel(model, noise_rel=0.0)
