@@ -562,8 +562,9 @@ class Estimator:
         counted.  Subclasses with process noise override this.
         """
         Phi, yv, r = self._batch_inputs(Phi, y, noise_var)
-        ok = np.isfinite(yv) & np.isfinite(r) & (r > 0.0) & np.all(np.isfinite(Phi), axis=1)
-        n_bad = int((~ok).sum())
+        # NaN/inf anywhere in a row propagates into its row sum (one BLAS pass).
+        ok = np.isfinite(Phi @ np.ones(self._n)) & np.isfinite(yv) & np.isfinite(r) & (r > 0.0)
+        n_bad = int(ok.size - np.count_nonzero(ok))
         if n_bad:
             self.rejected_by["nonfinite_input"] += n_bad
             Phi, yv, r = Phi[ok], yv[ok], r[ok]
@@ -576,27 +577,32 @@ class Estimator:
         theta = self._M[:, N]
         Sa = self._M[np.ix_(a, np.append(a, False))] * (self._kappa / sc[a][:, None])  # scaled factor
         tha = theta[a] / sc[a]
-        y_eff = yv - Phi[:, ~a] @ theta[~a] if (~a).any() else yv
-        # Information of the data, exponentially weighted, accumulated in chunks.
+        fixed = ~a
+        y_eff = yv - Phi[:, fixed] @ theta[fixed] if fixed.any() else yv
+        # Information of the data, exponentially weighted, accumulated in chunks
+        # (all columns, fixed ones zeroed by their scale, active block taken at the end).
         lam = self._lam
-        na = int(a.sum())
-        Yd = np.zeros((na, na))
-        bd = np.zeros(na)
-        scale_a = sc[a]
-        chunk = 1 << 15
+        s_act = np.where(a, sc, 0.0)
+        Yd = np.zeros((N, N))
+        bd = np.zeros(N)
+        chunk = 1 << 14
         for start in range(0, n, chunk):
             stop = min(n, start + chunk)
             m = stop - start
             w = 1.0 / r[start:stop]
             if lam != 1.0:
-                w = w * lam ** np.arange(m - 1, -1, -1, dtype=float)
+                w *= lam ** np.arange(m - 1, -1, -1, dtype=float)
                 decay = lam**m
                 Yd *= decay
                 bd *= decay
-            Z = Phi[start:stop, a] * scale_a
-            Zw = Z * w[:, None]
-            Yd += Zw.T @ Z
-            bd += Zw.T @ y_eff[start:stop]
+            sw = np.sqrt(w)
+            Z = Phi[start:stop] * s_act
+            Z *= sw[:, None]
+            Yd += Z.T @ Z
+            bd += Z.T @ (y_eff[start:stop] * sw)
+        Yd = Yd[np.ix_(a, a)]
+        bd = bd[a]
+        scale_a = sc[a]
         # Prior information from the current factor: Y0 = (S S^T)^-1 = S^-T S^-1.
         Sinv = np.linalg.inv(Sa)
         Y0 = Sinv.T @ Sinv

@@ -1,0 +1,190 @@
+"""Update cost of the online estimators against filterpy (issue 3).
+
+* ``RLS.update`` (and the lean ``KalmanEstimator``) vs a plain filterpy
+  ``KalmanFilter`` predict+update loop with F = I, H = phi^T, fading memory
+  alpha = 1/sqrt(lambda), at state size 21, on the same random regressors;
+  the estimates are checked to be identical (relative difference <= 1e-9).
+  Goal: RLS >= 3x the updates/s of filterpy.
+* the batch information-form path ``RLS.update_batch`` in segments/s, checked
+  against the sequential result.  Goal: >= 1 M segments/s.
+
+Rounds are interleaved (filterpy, ours, filterpy, ...) and the best round of
+each is compared, so that load from other processes hits both alike.
+
+Usage: ``python benchmarks/bench_estimators.py [--quick] [--json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from filterpy.kalman import KalmanFilter  # noqa: E402
+
+from gbe_filters.filters import RLS, KalmanEstimator  # noqa: E402
+from gbe_filters.greybox import regressor  # noqa: E402
+
+N_PARAMS = 21
+LAMBDA = 0.9999
+
+
+def problem(n_updates: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(N_PARAMS, N_PARAMS))
+    P0 = A @ A.T / N_PARAMS + 0.1 * np.eye(N_PARAMS)
+    th0 = rng.normal(size=N_PARAMS)
+    Phi = rng.normal(size=(n_updates, N_PARAMS))
+    y = Phi @ rng.normal(size=N_PARAMS) + 0.1 * rng.normal(size=n_updates)
+    return th0, P0, Phi, y, 0.3
+
+
+def run_filterpy(th0, P0, Phi, y, r, q=None):
+    kf = KalmanFilter(dim_x=N_PARAMS, dim_z=1)
+    kf.F = np.eye(N_PARAMS)
+    kf.Q = np.zeros((N_PARAMS, N_PARAMS)) if q is None else q * np.eye(N_PARAMS)
+    kf.P = P0.copy()
+    kf.x = th0.reshape(-1, 1).copy()
+    kf.R = np.array([[r]])
+    kf.alpha = 1.0 / np.sqrt(LAMBDA) if q is None else 1.0
+    t = time.perf_counter()
+    for i in range(len(y)):
+        kf.predict()
+        kf.update(y[i], H=Phi[i][None, :])
+    return time.perf_counter() - t, kf.x.ravel(), kf.P
+
+
+def run_ours(est, Phi, y, r):
+    upd = est.update
+    t = time.perf_counter()
+    for i in range(len(y)):
+        upd(Phi[i], y[i], r)
+    return time.perf_counter() - t, est.theta, est.P
+
+
+def rel(a, b) -> float:
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+def bench_sequential(n_updates: int, rounds: int) -> dict:
+    th0, P0, Phi, y, r = problem(n_updates)
+    makers = {
+        "rls": lambda: RLS(th0, P0, forgetting=LAMBDA, var_bound=None),
+        "kf": lambda: KalmanEstimator(th0, P0, forgetting=LAMBDA, var_bound=None),
+    }
+    out = {}
+    for name, make in makers.items():
+        best_fp, best_ours = np.inf, np.inf
+        for _ in range(rounds):
+            t_fp, th_fp, P_fp = run_filterpy(th0, P0, Phi, y, r)
+            t_us, th_us, P_us = run_ours(make(), Phi, y, r)
+            best_fp, best_ours = min(best_fp, t_fp), min(best_ours, t_us)
+        out[name] = {
+            "filterpy_updates_per_s": n_updates / best_fp,
+            "ours_updates_per_s": n_updates / best_ours,
+            "ratio": best_fp / best_ours,
+            "rel_diff_theta": rel(th_us, th_fp),
+            "rel_diff_P": rel(P_us, P_fp),
+        }
+    # random-walk variant (not a speed goal): filterpy with the same Q
+    q = 1e-6
+    t_fp, th_fp, P_fp = run_filterpy(th0, P0, Phi[: n_updates // 4], y[: n_updates // 4], r, q=q)
+    est = KalmanEstimator(th0, P0, process_noise=q, var_bound=None)
+    t_us, th_us, P_us = run_ours(est, Phi[: n_updates // 4], y[: n_updates // 4], r)
+    out["kf-rw"] = {"ratio": t_fp / t_us, "rel_diff_theta": rel(th_us, th_fp), "rel_diff_P": rel(P_us, P_fp)}
+    return out
+
+
+def bench_batch(n_rows: int, rounds: int, n_check: int) -> dict:
+    rng = np.random.default_rng(1)
+    # realistic regressors: random segments over Table IV (main regime)
+    v = rng.uniform(5, 44, n_rows)
+    T = rng.uniform(-20, 50, n_rows)
+    m = rng.uniform(1000, 1200, n_rows)
+    g = rng.uniform(-4, 4, n_rows)
+    w = rng.uniform(-10, 20, n_rows)
+    t = time.perf_counter()
+    Phi = regressor(v, T, m, g, w)
+    t_phi = time.perf_counter() - t
+    from gbe_filters.compare import reference_model
+    from gbe_filters.filters import prior_from_model
+
+    model = reference_model()
+    th_true = model.theta["main"] * 1.01
+    y = Phi @ th_true
+    y = y * (1 + 0.005 * rng.standard_normal(n_rows))
+    r = (0.01 * np.maximum(np.abs(y), 2e4)) ** 2
+    theta0, P0, fixed = prior_from_model(model, "main")
+    best = np.inf
+    for _ in range(rounds):
+        est = RLS(theta0, P0, forgetting=LAMBDA, var_bound=None, fixed=fixed)
+        t = time.perf_counter()
+        res = est.update_batch(Phi, y, r)
+        best = min(best, time.perf_counter() - t)
+    assert res.n_used == n_rows
+    seq = RLS(theta0, P0, forgetting=LAMBDA, var_bound=None, fixed=fixed)
+    for i in range(n_check):
+        seq.update(Phi[i], y[i], r[i])
+    chk = RLS(theta0, P0, forgetting=LAMBDA, var_bound=None, fixed=fixed)
+    chk.update_batch(Phi[:n_check], y[:n_check], r[:n_check])
+    grid = Phi[:2000]
+    pred_err = float(np.abs(grid @ chk.theta / (grid @ seq.theta) - 1).max())
+    return {
+        "rows": n_rows,
+        "segments_per_s": n_rows / best,
+        "segments_per_s_incl_regressor": n_rows / (best + t_phi),
+        "check_rows": n_check,
+        "batch_vs_sequential_max_rel_prediction_diff": pred_err,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    n_upd, rounds, n_rows, n_check = (500, 2, 20_000, 2_000) if args.quick else (10_000, 5, 1_000_000, 20_000)
+    out = {
+        "sequential": bench_sequential(n_upd, rounds),
+        "batch": bench_batch(n_rows, 3 if not args.quick else 1, n_check),
+    }
+    seq = out["sequential"]
+    out["goals"] = {
+        "rls_ratio_ge_3": seq["rls"]["ratio"] >= 3.0,
+        "identical_estimates": all(
+            seq[k]["rel_diff_theta"] <= 1e-9 and seq[k]["rel_diff_P"] <= 1e-9 for k in seq
+        ),
+        "batch_ge_1M_per_s": out["batch"]["segments_per_s"] >= 1e6,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"sequential updates, state size {N_PARAMS}, {n_upd} updates, best of {rounds} interleaved rounds")
+    for k in ("rls", "kf"):
+        s = seq[k]
+        print(
+            f"  {k:6s} {s['ours_updates_per_s']:10.0f} upd/s  filterpy {s['filterpy_updates_per_s']:9.0f} upd/s  "
+            f"ratio {s['ratio']:.2f}x  rel diff theta {s['rel_diff_theta']:.1e} P {s['rel_diff_P']:.1e}"
+        )
+    s = seq["kf-rw"]
+    print(
+        f"  kf-rw  ratio {s['ratio']:.2f}x vs filterpy with Q  rel diff theta {s['rel_diff_theta']:.1e} P {s['rel_diff_P']:.1e}"
+    )
+    b = out["batch"]
+    print(
+        f"batch information form: {b['rows']} segments, {b['segments_per_s'] / 1e6:.2f} M segments/s "
+        f"({b['segments_per_s_incl_regressor'] / 1e6:.2f} M/s including the regressor); "
+        f"vs sequential on {b['check_rows']}: max rel prediction diff {b['batch_vs_sequential_max_rel_prediction_diff']:.1e}"
+    )
+    print("goals:", ", ".join(f"{k} {'OK' if v else 'NOT MET'}" for k, v in out["goals"].items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
