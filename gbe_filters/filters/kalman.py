@@ -93,6 +93,7 @@ class KalmanEstimator(Estimator):
 
     def _set_q(self, process_noise: ArrayLike | float | None) -> None:
         self._aidx = np.flatnonzero(self._active)
+        self._ixa = np.ix_(self._aidx, self._aidx)
         if process_noise is None:
             self._q = None
             return
@@ -116,33 +117,44 @@ class KalmanEstimator(Estimator):
         return None if self._q is None else self._q * self._scale**2
 
     def _predict_cov(self) -> tuple[np.ndarray, float, float, bool] | None:
-        """Prediction ``P = P / lambda + Q`` with the variance bound (None if not SPD)."""
+        """Prediction ``P = P / lambda + Q`` with the variance bound (None if not SPD).
+
+        With process noise the factor is rebuilt by a Cholesky factorisation of
+        the predicted covariance of the free sub-parameters (in paper units:
+        Cholesky is invariant to diagonal scaling up to rounding).
+        """
         if self._q is None:
             return self._forget(self._M, self._kappa, self._mub)
-        n, q, a = self._n, self._q, self._aidx
-        sc = self._scale
-        S = self._M[:, :n] * (self._kappa / sc[:, None])  # scaled factor: P_s = S S^T
-        d2 = np.full(n, self._inv_lam)
-        c = np.ones(n)
+        n, a, ix = self._n, self._aidx, self._ixa
+        sa = self._scale[a]
+        qa = self._q[a] * (sa * sa)  # paper units
+        Sa = self._M[a, :n]
+        Pa = Sa @ Sa.T
+        Pa *= self._kappa**2
+        p = np.diagonal(Pa) / (sa * sa)  # scaled variances
         bounded = False
-        if self._var_bound is not None:
-            p = np.einsum("ij,ij->i", S, S)
-            over = p * self._inv_lam + q > self._pmax
+        if self._var_bound is not None and float(p.max()) * self._inv_lam + float(self._q.max()) > self._pmax:
+            over = p * self._inv_lam + self._q[a] > self._pmax
             if over.any():
                 bounded = True
-                d2[over] = 1.0
+                d = np.where(over, 1.0, self._inv_sqrt_lam)
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    c[over] = np.nan_to_num(np.clip((self._pmax - p[over]) / q[over], 0.0, 1.0))
-        Sa = S[a] * np.sqrt(d2[a])[:, None]
-        Pa = Sa @ Sa.T
-        Pa[np.diag_indices_from(Pa)] += (c * q)[a]
+                    c = np.where(over, np.nan_to_num(np.clip((self._pmax - p) / self._q[a], 0.0, 1.0)), 1.0)
+                Pa *= np.outer(d, d)
+                qa = qa * c
+            else:
+                Pa *= self._inv_lam
+        else:
+            Pa *= self._inv_lam
+        Pa.reshape(-1)[:: Pa.shape[0] + 1] += qa  # diagonal (Pa is a fresh C-contiguous array)
         L = _cholesky_lower(Pa)
         if L is None:
             return None
-        M = np.zeros_like(self._M)
-        M[np.ix_(a, a)] = L * sc[a][:, None]
+        M = np.zeros((n, n + 1))
+        M[ix] = L
         M[:, n] = self._M[:, n]
-        return M, 1.0, float(np.einsum("ij,ij->i", L, L).max()), bounded
+        mub = float((np.einsum("ij,ij->i", L, L) / (sa * sa)).max())
+        return M, 1.0, mub, bounded
 
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
         """filterpy-equivalent ``predict(); update(y, R=noise_var, H=phi^T)``."""
@@ -186,6 +198,7 @@ class KalmanEstimator(Estimator):
     def _restore_config(self, cfg: dict[str, Any]) -> None:
         q = cfg.get("q_s")
         self._aidx = np.flatnonzero(self._active)
+        self._ixa = np.ix_(self._aidx, self._aidx)
         if q is None:
             self._q = None
             return
