@@ -253,6 +253,13 @@ def _swar(x: np.ndarray, base: int) -> np.ndarray:
     return (x * _U(base**4 * 2**32 + 1)) >> _U(32)
 
 
+def _mask_rows(table: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Per-line byte masks ``table[k]``; one broadcast row when every line has the same k."""
+    if len(k) and np.all(k == k[0]):
+        return table[int(k[0])][None, :]
+    return table[k]
+
+
 def _decimal(rows: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(n, 8|16) byte rows -> value of the masked decimal digits (uint64) and which rows had a non-digit."""
     d = rows - np.uint8(48)
@@ -379,7 +386,7 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
         if not guessed or not np.any(bad):
             break
         lay = None  # a line did not fit the guessed layout: redo the chunk the general way
-    ts, can_id, extended, nbytes, data, is_fd, iface_len = fields
+    ts, can_id, extended, nbytes, data, is_fd, iface_len, names = fields
     if unterminated and not terminated and starts[-1] == last_start:
         if bad[-1] != 0 and bad[-1] != code["remote"]:
             bad[-1] = code["truncated"]
@@ -400,10 +407,9 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
             stats.add(k, line_no[bad == i + 1])
         gi = np.flatnonzero(bad == 0)
         ts, can_id, extended, nbytes, data, is_fd = (x[gi] for x in (ts, can_id, extended, nbytes, data, is_fd))
-        line_no, cstart, iface_len = line_no[gi], lay["close"][gi] + 2, iface_len[gi]
-    else:
-        cstart = lay["close"] + 2
-    channels, chan = _channels(win, cstart, iface_len)
+        line_no, iface_len = line_no[gi], iface_len[gi]
+        names = names if len(names) == 1 else names[gi]
+    channels, chan = _channels(names, iface_len)
     frames = CanFrames(ts, can_id, extended, nbytes.astype(np.uint8), data, is_fd, chan, channels, line_no)
     return frames, stats, latest
 
@@ -414,8 +420,12 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
     close, dot, sp2, hashp, fend = lay["close"], lay["dot"], lay["sp2"], lay["hashp"], lay["fend"]
     iface_len = sp2 - close - 2
     mark("malformed", (iface_len < 1) | (iface_len > 16))
-    iface = win.rows(close + 2, 16) == 32
-    mark("malformed", ((iface.view(np.uint8) & _ML16[np.clip(iface_len, 0, 16)]).view(_U) != 0).any(axis=1))
+    iface = win.rows(close + 2, 16)
+    ifm = _mask_rows(_ML16, np.clip(iface_len, 0, 16))
+    named = iface & ifm
+    single = ifm.shape[0] == 1 and bool(np.all(named.view(_U) == named[0].view(_U)))
+    if not (single and not np.any(named[0] == 32)):  # one interface name without spaces: nothing to check
+        mark("malformed", (((iface == 32).view(np.uint8) & ifm).view(_U) != 0).any(axis=1))
     id_len = hashp - sp2 - 1
     mark("malformed", (id_len != 3) & (id_len != 8))
     # timestamp "(int.frac)": integers, then one division (== float(text))
@@ -425,9 +435,9 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
     fl = np.minimum(frac_len, _FRAC_W)
     il = np.clip(int_len, 0, _INT_W)
     wi = 8 if int(il.max()) <= 8 else 16  # 8 digits cover timestamps below ~3 years
-    ip, nd_i = _decimal(win.rows(dot - wi, wi), (_MR8 if wi == 8 else _MR16)[il])
+    ip, nd_i = _decimal(win.rows(dot - wi, wi), _mask_rows(_MR8 if wi == 8 else _MR16, il))
     wf = 8 if int(fl.max()) <= 8 else 16
-    frw, nd_f = _decimal(win.rows(dot + 1, wf), _ML16[fl][:, :wf])
+    frw, nd_f = _decimal(win.rows(dot + 1, wf), _mask_rows(_ML16, fl)[:, :wf])
     mark("malformed", nd_i | nd_f)
     frac = frw // _POW10U[wf - fl]
     den = _POW10F[fl]
@@ -436,7 +446,7 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
     ts = np.where(exact, num.astype(np.float64) / den, ip.astype(np.float64) + frac / den)
     # identifier (3 or 8 hex digits)
     nib = _HEX[win.rows(hashp - 8, 8)]
-    idm = _MR8[np.clip(id_len, 0, 8)]
+    idm = _mask_rows(_MR8, np.clip(id_len, 0, 8))
     mark("bad_hex", ((nib == 255).view(np.uint8) & idm).view(_U).ravel() != 0)
     can_id = _swar((nib & idm).view(_U).ravel(), 16).astype(np.uint32)
     extended = id_len == 8
@@ -472,19 +482,16 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
         data = np.pad(data, ((0, 0), (0, 56)))
         data[fi] = (nibf[:, 0::2] << 4) | nibf[:, 1::2]
     mark("error_frame", extended & ((can_id & CAN_ERR_FLAG) != 0))
-    return ts, can_id, extended, nbytes, data, is_fd, iface_len
+    return ts, can_id, extended, nbytes, data, is_fd, iface_len, (named if not single else named[:1])
 
 
-def _channels(win: _Windows, start: np.ndarray, length: np.ndarray) -> tuple[list[str], np.ndarray]:
-    """Interface names of the good lines -> (names, code per line)."""
-    if len(start) == 0:
+def _channels(names: np.ndarray, length: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """Interface names (masked 16-byte rows, or one row if all lines share it) -> (names, code per line)."""
+    if len(length) == 0:
         return [], np.zeros(0, dtype=np.int16)
-    mat = win.rows(start, 16)
-    n0 = int(length[0])
-    if np.all(length == n0) and np.all(mat[:, :n0] == mat[0, :n0]):  # the usual single-bus log
-        return [bytes(mat[0, :n0]).decode("utf-8", "replace")], np.zeros(len(start), dtype=np.int16)
-    mat = mat & _ML16[np.clip(length, 0, 16)]
-    keys = np.ascontiguousarray(mat).view("S16").ravel()
+    if len(names) == 1:  # the usual single-bus log
+        return [bytes(names[0, : int(length[0])]).decode("utf-8", "replace")], np.zeros(len(length), dtype=np.int16)
+    keys = np.ascontiguousarray(names).view("S16").ravel()
     uniq, inv = np.unique(keys, return_inverse=True)
     return [u.rstrip(b"\0").decode("utf-8", "replace") for u in uniq], inv.astype(np.int16).ravel()
 

@@ -22,10 +22,12 @@ import io
 import math
 from typing import Any
 
+import numpy as np
+
 from drivers.can_decode import CanDecoder
 from drivers.segmenter import Segmenter
 from gbe_filters.errors import GbeError
-from gbe_filters.greybox import PARAM_NAMES
+from gbe_filters.greybox import PARAM_NAMES, regressor
 from gbe_filters.segment import Segment
 
 from .candump import CanFrames, LineStats
@@ -60,13 +62,45 @@ class OnlineTracker:
         self.status: dict[str, int] = {}
         self.reasons: dict[str, int] = {}
 
-    def process(self, seg: Segment) -> dict[str, Any]:
+    def process_many(self, segs: list[Segment]) -> list[dict[str, Any]]:
+        """:meth:`process` for several segments, with the regressors computed in one vectorised call.
+
+        Identical results to processing them one by one (the regressor is
+        elementwise); used on the direct update path.
+        """
+        online = self.online
+        if online.config["update_path"] != "direct" or not segs:
+            return [self.process(s) for s in segs]
+        checked = [online._segment_values(s) if s.steady else (None, (), math.nan) for s in segs]
+        use = [i for i, (reason, vals, _) in enumerate(checked) if reason is None and vals]
+        phis = {}
+        if use:
+            cols = np.array([checked[i][1] for i in use], dtype=float).T
+            phi = regressor(*cols, switch=online.model.wind_switch_ms)
+            phis = {i: phi[k] for k, i in enumerate(use)}
+        return [self.process(s, prepared=(checked[i], phis.get(i))) for i, s in enumerate(segs)]
+
+    def process(self, seg: Segment, prepared: tuple | None = None) -> dict[str, Any]:
         """Predict, update (steady segments only) and return the CSV row of one segment."""
         from gbe_filters.errors import InputError
 
         self.n += 1
         theta_regime = "main"
-        if seg.steady:
+        if seg.steady and prepared is not None and prepared[1] is not None:
+            (_, vals, scale), phi = prepared
+            online = self.online
+            regime = online.regime_of(vals[4])
+            meas = float(seg.energy_j)
+            mean, var = online.estimators[regime].predict(phi)
+            pred, var = mean * scale, var * scale * scale
+            res = online.update_prepared(regime, phi, meas / scale)
+            status, reason = ("updated", None) if res.accepted else ("rejected", res.reason)
+        elif seg.steady and prepared is not None and prepared[0][0] is not None:
+            reason = prepared[0][0]
+            self.online.n_segments += 1
+            self.online.skipped[reason] += 1
+            status, regime, pred, meas, var = "skipped", None, math.nan, math.nan, math.nan
+        elif seg.steady:
             res = self.online.update(seg)
             status, reason, regime = res.status, res.reason, res.regime
             pred, meas = res.predicted_j, res.measured_j
@@ -153,7 +187,7 @@ class CanPipeline:
     def feed(self, frames: CanFrames) -> list[dict[str, Any]]:
         """Process a chunk of frames; return the CSV rows of the segments it completed."""
         tel = self.decoder.decode(frames)
-        return [self.tracker.process(s) for s in self.segmenter.push(tel)]
+        return self.tracker.process_many(self.segmenter.push(tel))
 
     def state_dict(self) -> dict:
         return {"decoder": self.decoder.state_dict(), "segmenter": self.segmenter.state_dict(),
