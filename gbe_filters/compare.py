@@ -35,8 +35,20 @@ Scenarios
     20,000 segments.
 
 Random-environment scenarios use a fixed test grid of 300 random points of
-Table IV (the same for every seed), without the near-singular points with
-``|E| < 30 kJ`` (the paper does not evaluate close-to-zero energies either).
+Table IV (the same for every seed), keeping only points whose model energy
+is at least 50 kJ per 500 m: relative errors of near-zero or negative
+(downhill, regenerating) energies are meaningless, and the paper does not
+evaluate close-to-zero energies either.
+
+Metrics per estimator: the mean relative error on the grid over the stream,
+``final_rel_error`` (after the last segment), ``segments_to_1pct`` (segments
+after which the error stays <= 1%; None if it is above 1% at the end), the
+same for the scenario's target, and ``update_us`` (mean cost of one segment's
+update, including the noise model).  Ramp scenarios also report the lag: the
+final error divided by the frozen model's error growth per segment.
+Estimators run once per regime: the forgetting or random walk applies per
+update of *that* regime, so the tail regime (w < -10 m/s, a quarter of the
+random segments) remembers four times as many stream segments.
 """
 
 from __future__ import annotations

@@ -68,7 +68,14 @@ DEFAULT_NOISE_REL = 0.01
 DEFAULT_NOISE_FLOOR_J = 20e3
 """Floor (J per unit distance) of the energy the relative noise applies to (near-zero energies downhill)."""
 DEFAULT_PROCESS_NOISE_REL = 1e-4
-"""Random-walk std per segment of the ``kf-rw`` estimator, in prior standard deviations."""
+"""Random-walk std per segment of the ``kf-rw`` estimator, in prior standard deviations.
+
+On the ``ageing`` scenario (rolling resistance +10% over 200,000 segments) it
+tracks with a lag of ~7,000 segments against ~21,600 for RLS with lambda =
+0.9999 (``gbe compare --scenario ageing``): forgetting gives every direction a
+memory of 1/(1-lambda) = 10^4 updates *of its regime* (13,000 stream segments
+for the main regime, 40,000 for the tail one), while the random walk's memory
+shrinks where the data are informative (about sqrt(R / (Q * information)))."""
 DEFAULT_ENV_TOL = {"temperature_c": 1.0, "mass_kg": 10.0, "grade_deg": 0.25, "wind_ms": 1.0}
 """Paper path: how far a segment's environment may differ from the collected set's first one."""
 
