@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "replay.cmd_compare",
     "replay.cmd_route",
     "replay.cmd_sumo",
+    "replay.cmd_fleet",
 )
 
 

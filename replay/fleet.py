@@ -1,0 +1,471 @@
+"""Fleet replay on Dask: group logs by vehicle, replay each vehicle on a worker, fuse the posteriors.
+
+* :func:`group_logs` -- logs (files or directories, searched recursively) ->
+  vehicles: a regular expression on the log's name (its path relative to the
+  directory given) picks the vehicle key (group ``vehicle`` if named, else
+  group 1, else the whole match); by default every file is its own vehicle.
+  A vehicle's logs are ordered by their first timestamp (then by name).
+* :func:`replay_vehicle` -- the Dask task: :func:`replay.logreplay.replay_logs`
+  (exactly the ``gbe replay`` pipeline) over one vehicle's logs with its own
+  estimator.  It is *pure*: it reads its logs, writes nothing and returns a
+  plain dict (summary, per-log bad lines, posterior theta and covariance per
+  regime, or the error), so Dask may run it again after a failure (``retries``)
+  or after its worker died (the scheduler reschedules tasks of a lost worker).
+  A user error in one vehicle's input (unreadable log ...) is returned as that
+  vehicle's ``error`` instead of failing the fleet.
+* :func:`run_dask` / :func:`run_sequential` -- all vehicles on a Dask cluster,
+  or one after another in this process (the reference the fleet must equal).
+* :func:`summarise` -- fleet prior (:func:`gbe_filters.fleet.fleet_prior`) and
+  outlier report (:func:`gbe_filters.fleet.outlier_report`) from the results;
+  :func:`write_outputs` writes them.
+
+Workers need gbe-filters installed and the logs at the same paths (a shared
+file system on a cluster); a ``LocalCluster`` on this machine has both.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import logging
+import math
+import os
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gbe_filters.errors import GbeError
+
+from .candump import PYTHON_CAN_SUFFIXES
+
+LOG_SUFFIXES = (".log", ".candump") + PYTHON_CAN_SUFFIXES
+"""File names taken from a directory (each also with ``.gz``)."""
+DEFAULT_RETRIES = 3
+TASK_PREFIX = "gbe-fleet-replay"
+
+
+class FleetInputError(GbeError):
+    """Bad fleet input: no logs, a log name the vehicle key does not match, a bad regex, no cluster."""
+
+
+# -- grouping ---------------------------------------------------------------------------
+def _is_log_name(name: str) -> bool:
+    n = name.lower()
+    if n.endswith(".gz"):
+        n = n[:-3]
+    return not name.startswith(".") and n.endswith(LOG_SUFFIXES)
+
+
+def find_logs(inputs: list[str | os.PathLike]) -> list[tuple[str, str]]:
+    """(absolute path, name the vehicle key is matched on) of every log; raises :class:`FleetInputError`."""
+    out: list[tuple[str, str]] = []
+    seen: set[str] = set()
+    for item in map(os.fspath, inputs):
+        if os.path.isdir(item):
+            found = sorted(
+                os.path.join(d, f) for d, _, files in os.walk(item) for f in files if _is_log_name(f)
+            )
+            if not found:
+                raise FleetInputError(f"{item}: no logs in this directory (looked for {', '.join(LOG_SUFFIXES)}[.gz])")
+            pairs = [(p, os.path.relpath(p, item)) for p in found]
+        elif os.path.isfile(item):
+            pairs = [(item, os.path.basename(item))]
+        else:
+            raise FleetInputError(f"{item}: no such file or directory")
+        for p, rel in pairs:
+            real = os.path.realpath(p)
+            if real not in seen:
+                seen.add(real)
+                out.append((os.path.abspath(p), rel.replace(os.sep, "/")))
+    if not out:
+        raise FleetInputError("no logs given")
+    return out
+
+
+def _strip_suffix(name: str) -> str:
+    n = name[:-3] if name.lower().endswith(".gz") else name
+    stem, ext = os.path.splitext(n)
+    return stem if ext else n
+
+
+def vehicle_of(name: str, pattern: re.Pattern | None) -> str:
+    """Vehicle key of a log name (see the module docstring); raises :class:`FleetInputError`."""
+    if pattern is None:
+        return _strip_suffix(name)
+    m = pattern.search(name)
+    if m is None:
+        raise FleetInputError(f"{name}: does not match --vehicle-key {pattern.pattern!r}")
+    if "vehicle" in pattern.groupindex:
+        key = m.group("vehicle")
+    elif pattern.groups:
+        key = m.group(1)
+    else:
+        key = m.group(0)
+    if not key:
+        raise FleetInputError(f"{name}: --vehicle-key {pattern.pattern!r} matches an empty vehicle key")
+    return key
+
+
+def compile_key(regex: str | None) -> re.Pattern | None:
+    """The ``--vehicle-key`` pattern; raises :class:`FleetInputError` on a bad regex."""
+    if regex is None:
+        return None
+    try:
+        return re.compile(regex)
+    except re.error as exc:
+        raise FleetInputError(f"--vehicle-key {regex!r} is not a valid regular expression ({exc})") from None
+
+
+def log_start(path: str) -> float:
+    """Timestamp of a log's first frame; inf if it has none or cannot be read.
+
+    An unreadable log sorts last here; its vehicle's task then reports the error.
+    """
+    from .candump import CandumpReader, is_candump
+
+    try:
+        if is_candump(path):
+            for frames in CandumpReader(path, chunk_bytes=1 << 16):
+                if len(frames):
+                    return float(frames.t[0])
+            return math.inf
+        import can
+
+        with can.LogReader(path) as reader:
+            for msg in reader:
+                return float(msg.timestamp)
+    except Exception:  # python-can readers raise many types on bad files; the replay task reports it
+        return math.inf
+    return math.inf
+
+
+def group_logs(inputs: list[str | os.PathLike], vehicle_key: str | None = None) -> dict[str, list[str]]:
+    """Vehicle key -> its logs in time order (vehicles sorted by key).
+
+    Without ``vehicle_key`` every file is a vehicle, keyed by its name without
+    the log suffix (by its path where two names collide).
+    """
+    pattern = compile_key(vehicle_key)
+    logs = find_logs(inputs)
+    keys = [vehicle_of(rel, pattern) for _, rel in logs]
+    if pattern is None:
+        dup = {k for k in keys if keys.count(k) > 1}
+        keys = [_strip_suffix(p) if k in dup else k for k, (p, _) in zip(keys, logs)]
+    groups: dict[str, list[str]] = {}
+    for k, (p, _) in zip(keys, logs):
+        groups.setdefault(k, []).append(p)
+    out = {}
+    for k in sorted(groups):
+        out[k] = sorted(groups[k], key=lambda p: (log_start(p), p))
+    return out
+
+
+# -- the task -----------------------------------------------------------------------------
+def _rows_csv(rows: list[dict]) -> str:
+    from .pipeline import format_rows
+
+    return format_rows(rows, header=True)
+
+
+def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows: bool = False) -> dict[str, Any]:
+    """Replay one vehicle's logs (in the order given) with its own estimator; pure and retry-safe.
+
+    Returns ``{"vehicle", "logs", "summary", "posterior", "rows_csv", "error"}``;
+    ``error`` is None or a one-line message (then the others are empty).
+    """
+    from gbe_filters.fleet import VehiclePosterior
+
+    from .logreplay import replay_logs
+
+    try:
+        res = replay_logs(logs, settings, keep_rows=keep_rows)
+    except GbeError as exc:
+        return {"vehicle": vehicle, "logs": [{"path": p} for p in logs], "summary": None, "posterior": None,
+                "rows_csv": None, "error": str(exc)}  # fmt: skip
+    return {
+        "vehicle": vehicle,
+        "logs": res.logs,
+        "summary": res.summary,
+        "posterior": VehiclePosterior.from_online(vehicle, res.online).to_dict(),
+        "rows_csv": _rows_csv(res.rows) if keep_rows else None,
+        "error": None,
+    }
+
+
+def absolute_settings(settings: dict[str, Any]) -> dict[str, Any]:
+    """Settings with file paths made absolute (workers may run elsewhere); a bundled profile name stays."""
+    out = dict(settings)
+    prof = out.get("profile")
+    if prof and os.path.exists(prof):
+        out["profile"] = os.path.abspath(prof)
+    if out.get("dbc"):
+        out["dbc"] = [os.path.abspath(x) for x in out["dbc"]]
+    if out.get("model"):
+        out["model"] = os.path.abspath(out["model"])
+    return out
+
+
+def check_settings(settings: dict[str, Any]) -> None:
+    """Build the pipeline once here, so a bad profile, DBC or model is a one-line error before any task runs."""
+    from .can_setup import build_pipeline
+    from .logreplay import pipeline_namespace
+
+    args = pipeline_namespace(settings)
+    args.resume, args.checkpoint = False, None
+    build_pipeline(args)
+
+
+def task_key(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows: bool) -> str:
+    """Deterministic Dask key of a vehicle task (changes when a log file changes)."""
+    from dask.base import tokenize
+
+    ident = []
+    for p in logs:
+        try:
+            st = os.stat(p)
+            ident.append((p, st.st_size, st.st_mtime_ns))
+        except OSError:
+            ident.append((p, None, None))
+    return f"{TASK_PREFIX}-{tokenize(vehicle, ident, sorted(settings.items()), keep_rows)}"
+
+
+def run_sequential(groups: dict[str, list[str]], settings: dict[str, Any], keep_rows: bool = False) -> list[dict]:
+    """Every vehicle in turn in this process (the reference for :func:`run_dask`)."""
+    return [replay_vehicle(v, logs, settings, keep_rows) for v, logs in groups.items()]
+
+
+def _error_record(vehicle: str, logs: list[str], exc: BaseException) -> dict[str, Any]:
+    msg = str(exc).splitlines()[0] if str(exc) else ""
+    return {"vehicle": vehicle, "logs": [{"path": p} for p in logs], "summary": None, "posterior": None,
+            "rows_csv": None, "error": f"task failed ({type(exc).__name__}: {msg})"}  # fmt: skip
+
+
+def run_dask(groups: dict[str, list[str]], settings: dict[str, Any], client, retries: int = DEFAULT_RETRIES,
+             keep_rows: bool = False, show_progress: bool = False) -> list[dict]:  # fmt: skip
+    """Every vehicle as one Dask task on ``client``'s cluster; results in vehicle order.
+
+    A task that raises is retried ``retries`` times; a task whose worker dies is
+    rescheduled by the scheduler (up to ``distributed.scheduler.allowed-failures``
+    times).  A task that still fails becomes that vehicle's ``error``.
+    """
+    from dask.distributed import progress, wait
+
+    vehicles = list(groups)
+    logs = [groups[v] for v in vehicles]
+    keys = [task_key(v, lg, settings, keep_rows) for v, lg in zip(vehicles, logs)]
+    futures = client.map(replay_vehicle, vehicles, logs, [settings] * len(vehicles), [keep_rows] * len(vehicles),
+                         key=keys, pure=True, retries=int(retries))  # fmt: skip
+    try:
+        if show_progress:
+            with contextlib.redirect_stdout(sys.stderr):  # Dask's text bar writes to stdout; stdout is for --json
+                progress(futures)
+                print(file=sys.stderr)
+        wait(futures)
+        out = []
+        for v, lg, fut in zip(vehicles, logs, futures):
+            if fut.status == "finished":
+                out.append(fut.result())
+            else:
+                out.append(_error_record(v, lg, fut.exception()))
+        return out
+    finally:
+        client.cancel(futures)
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool = True, timeout_s: float = 30.0):
+    """A Dask client: of a new ``LocalCluster`` (``workers`` single-threaded workers) or of ``scheduler``."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=timeout_s)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise FleetInputError(f"cannot connect to Dask scheduler {scheduler} ({type(exc).__name__}: {exc})") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    if workers < 1:
+        raise FleetInputError(f"--workers must be >= 1, got {workers}")
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
+                           dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+# -- fleet summary ------------------------------------------------------------------------
+@dataclass
+class FleetResult:
+    """Per-vehicle results, the fleet prior and the outlier report."""
+
+    vehicles: list[dict[str, Any]]
+    prior: Any = None  # gbe_filters.fleet.FleetPrior or None
+    outliers: list[Any] = field(default_factory=list)  # OutlierRow
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> list[dict[str, Any]]:
+        return [v for v in self.vehicles if v["error"] is None]
+
+    @property
+    def errors(self) -> list[dict[str, str]]:
+        return [{"vehicle": v["vehicle"], "error": v["error"]} for v in self.vehicles if v["error"] is not None]
+
+    def posteriors(self):
+        from gbe_filters.fleet import VehiclePosterior
+
+        return [VehiclePosterior.from_dict(v["posterior"]) for v in self.ok]
+
+
+def summarise(results: list[dict[str, Any]], base_model=None, spread: str = "dl", alpha: float = 0.01,
+              min_updates: int = 1, keep_outliers: bool = False,
+              settings: dict[str, Any] | None = None) -> FleetResult:  # fmt: skip
+    """Outlier report and fleet prior from :func:`run_dask` / :func:`run_sequential` results.
+
+    Vehicles flagged as outliers in a regime are left out of that regime's
+    prior unless ``keep_outliers`` (a dragging brake should not shape the prior
+    of new vehicles).
+    """
+    from gbe_filters.fleet import fleet_prior, outlier_report
+
+    res = FleetResult(list(results), settings=dict(settings or {}))
+    posts = res.posteriors()
+    if not posts:
+        raise FleetInputError("no vehicle was replayed successfully: " + "; ".join(
+            f"{e['vehicle']}: {e['error']}" for e in res.errors[:3]))  # fmt: skip
+    res.outliers = outlier_report(posts, spread=spread, alpha=alpha, min_updates=min_updates)
+    exclude: dict[str, set[str]] = {}
+    if not keep_outliers:
+        for o in res.outliers:
+            if o.flagged:
+                exclude.setdefault(o.regime, set()).add(o.vehicle)
+    res.prior = fleet_prior(posts, base_model, spread=spread, min_updates=min_updates, exclude=exclude)
+    return res
+
+
+VEHICLE_CSV_COLUMNS = ("vehicle", "logs", "frames", "segments", "segments_updated", "distance_m", "energy_out_j",
+                       "mean_abs_rel_error", "mean_abs_rel_error_after_warmup", "bad_lines", "d2_main", "df_main",
+                       "p_main", "outlier_main", "d2_tail", "p_tail", "outlier_tail", "error")  # fmt: skip
+
+
+def vehicle_rows(res: FleetResult) -> list[dict[str, Any]]:
+    """One flat row per vehicle (the ``vehicles.csv`` columns plus main-regime theta by name)."""
+    from gbe_filters.greybox import PARAM_NAMES
+
+    out_by = {(o.vehicle, o.regime): o for o in res.outliers}
+    rows = []
+    for v in res.vehicles:
+        s = v["summary"] or {}
+        row: dict[str, Any] = {"vehicle": v["vehicle"], "logs": len(v["logs"]), "error": v["error"] or ""}
+        for k in ("frames", "segments", "segments_updated", "distance_m", "energy_out_j", "mean_abs_rel_error",
+                  "mean_abs_rel_error_after_warmup"):  # fmt: skip
+            row[k] = s.get(k)
+        row["bad_lines"] = (s.get("bad_lines") or {}).get("total")
+        for r in ("main", "tail"):
+            o = out_by.get((v["vehicle"], r))
+            row[f"d2_{r}"] = None if o is None else o.d2
+            row[f"p_{r}"] = None if o is None else o.p_value
+            row[f"outlier_{r}"] = None if o is None else int(o.flagged)
+            if r == "main":
+                row["df_main"] = None if o is None else o.df
+        th = (v["posterior"] or {}).get("theta", {}).get("main", {})
+        row.update({f"theta_{n}": th.get(n) for n in PARAM_NAMES})
+        rows.append(row)
+    return rows
+
+
+def summary_dict(res: FleetResult, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ``gbe fleet --json`` object."""
+    prior = res.prior
+    out: dict[str, Any] = {
+        "vehicles": len(res.vehicles),
+        "vehicles_ok": len(res.ok),
+        "logs": sum(len(v["logs"]) for v in res.vehicles),
+        "frames": sum((v["summary"] or {}).get("frames", 0) for v in res.vehicles),
+        "segments": sum((v["summary"] or {}).get("segments", 0) for v in res.vehicles),
+        "errors": res.errors,
+        "fleet_prior": None if prior is None else {
+            "theta": prior.model.theta_dict("main"),
+            "theta_tail": prior.model.theta_dict("tail"),
+            "vehicles_used": prior.vehicles_used,
+            "metadata": prior.model.metadata.get("fleet_prior"),
+        },
+        "outliers": [o.to_dict() for o in res.outliers if o.flagged],
+        "per_vehicle": vehicle_rows(res),
+    }  # fmt: skip
+    out.update(extra or {})
+    return out
+
+
+def _json_default(x):
+    import numpy as np
+
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def write_outputs(res: FleetResult, out_dir: str | os.PathLike, summary: dict[str, Any]) -> dict[str, str]:
+    """Write ``fleet_prior.json`` (a model file), ``vehicles.csv``, ``vehicles.json``, ``fleet.json``
+    (the summary, with ``summary["outputs"]`` set to the paths) and, where rows were kept,
+    ``segments/<vehicle>.csv``; every file atomically."""
+    from gbe_filters.atomic import write_atomic
+    from gbe_filters.greybox import PARAM_NAMES
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FleetInputError(f"cannot create output directory {out} ({exc.strerror or exc})") from None
+    paths: dict[str, str] = {}
+
+    def write(name: str, text: str) -> None:
+        p = out / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(p, text)
+        paths[name] = str(p)
+
+    if res.prior is not None:
+        res.prior.save(out / "fleet_prior.json")
+        paths["fleet_prior.json"] = str(out / "fleet_prior.json")
+    rows = vehicle_rows(res)
+    buf = io.StringIO()
+    cols = VEHICLE_CSV_COLUMNS + tuple(f"theta_{n}" for n in PARAM_NAMES)
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k]) for k in cols})
+    write("vehicles.csv", buf.getvalue())
+    out_by: dict[str, list] = {}
+    for o in res.outliers:
+        out_by.setdefault(o.vehicle, []).append(o.to_dict())
+    per = [{**{k: v for k, v in rec.items() if k != "rows_csv"}, "outliers": out_by.get(rec["vehicle"], [])}
+           for rec in res.vehicles]  # fmt: skip
+    write("vehicles.json", json.dumps(per, default=_json_default))
+    for rec in res.vehicles:
+        if rec.get("rows_csv"):
+            write(f"segments/{_safe(rec['vehicle'])}.csv", rec["rows_csv"])
+    paths["fleet.json"] = str(out / "fleet.json")
+    summary["outputs"] = dict(paths)
+    write("fleet.json", json.dumps(summary, default=_json_default))
+    return paths
+
+
+def _safe(key: str) -> str:
+    """A vehicle key as a file name."""
+    s = re.sub(r"[^A-Za-z0-9._-]+", "_", key).strip("._")
+    return s or "vehicle"
