@@ -144,28 +144,63 @@ def bench_batch(n_rows: int, rounds: int, n_check: int) -> dict:
     }
 
 
+def run(quick: bool = False) -> dict:
+    """Measurements for ``python -m benchmarks`` (rows with ``name``, ``ratio`` and ``goal``)."""
+    n_upd, rounds, n_rows, n_check = (500, 2, 20_000, 2_000) if quick else (10_000, 5, 1_000_000, 20_000)
+    seq = bench_sequential(n_upd, rounds)
+    bat = bench_batch(n_rows, 1 if quick else 3, n_check)
+    ident = all(seq[k]["rel_diff_theta"] <= 1e-9 and seq[k]["rel_diff_P"] <= 1e-9 for k in seq)
+    rows = [
+        {
+            "name": f"RLS update vs filterpy KalmanFilter predict+update, n = {N_PARAMS} ({n_upd} updates)",
+            "updates_per_s": seq["rls"]["ours_updates_per_s"],
+            "ratio": seq["rls"]["ratio"],
+            "goal": ">= 3x, identical estimates",
+        },
+        {
+            "name": "filterpy KalmanFilter predict+update (same data)",
+            "updates_per_s": seq["rls"]["filterpy_updates_per_s"],
+        },
+        {
+            "name": "KalmanEstimator (lean, fading memory) vs filterpy",
+            "updates_per_s": seq["kf"]["ours_updates_per_s"],
+            "ratio": seq["kf"]["ratio"],
+        },
+        {"name": "KalmanEstimator random walk vs filterpy with the same Q", "ratio": seq["kf-rw"]["ratio"]},
+        {
+            "name": "max relative difference of theta and P vs filterpy (all three)",
+            "rel_diff": max(max(v["rel_diff_theta"], v["rel_diff_P"]) for v in seq.values()),
+            "goal": "<= 1e-9",
+        },
+        {
+            "name": f"RLS.update_batch information form ({bat['rows']} segments)",
+            "segments_per_s": bat["segments_per_s"],
+            "goal": ">= 1e6 segments/s",
+        },
+        {
+            "name": "same, including the regressor phi(v, env) of every segment",
+            "segments_per_s": bat["segments_per_s_incl_regressor"],
+        },
+    ]
+    goals = {
+        "rls_ratio_ge_3": seq["rls"]["ratio"] >= 3.0,
+        "identical_estimates": ident,
+        "batch_ge_1M_per_s": bat["segments_per_s"] >= 1e6,
+    }
+    return {"benchmark": "estimators", "rows": rows, "sequential": seq, "batch": bat, "goals": goals}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    n_upd, rounds, n_rows, n_check = (500, 2, 20_000, 2_000) if args.quick else (10_000, 5, 1_000_000, 20_000)
-    out = {
-        "sequential": bench_sequential(n_upd, rounds),
-        "batch": bench_batch(n_rows, 3 if not args.quick else 1, n_check),
-    }
-    seq = out["sequential"]
-    out["goals"] = {
-        "rls_ratio_ge_3": seq["rls"]["ratio"] >= 3.0,
-        "identical_estimates": all(
-            seq[k]["rel_diff_theta"] <= 1e-9 and seq[k]["rel_diff_P"] <= 1e-9 for k in seq
-        ),
-        "batch_ge_1M_per_s": out["batch"]["segments_per_s"] >= 1e6,
-    }
+    out = run(args.quick)
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"sequential updates, state size {N_PARAMS}, {n_upd} updates, best of {rounds} interleaved rounds")
+    seq, b = out["sequential"], out["batch"]
+    print(f"sequential updates, state size {N_PARAMS}, best of interleaved rounds")
     for k in ("rls", "kf"):
         s = seq[k]
         print(
@@ -174,13 +209,14 @@ def main(argv: list[str] | None = None) -> int:
         )
     s = seq["kf-rw"]
     print(
-        f"  kf-rw  ratio {s['ratio']:.2f}x vs filterpy with Q  rel diff theta {s['rel_diff_theta']:.1e} P {s['rel_diff_P']:.1e}"
+        f"  kf-rw  ratio {s['ratio']:.2f}x vs filterpy with Q  "
+        f"rel diff theta {s['rel_diff_theta']:.1e} P {s['rel_diff_P']:.1e}"
     )
-    b = out["batch"]
     print(
         f"batch information form: {b['rows']} segments, {b['segments_per_s'] / 1e6:.2f} M segments/s "
         f"({b['segments_per_s_incl_regressor'] / 1e6:.2f} M/s including the regressor); "
-        f"vs sequential on {b['check_rows']}: max rel prediction diff {b['batch_vs_sequential_max_rel_prediction_diff']:.1e}"
+        f"vs sequential on {b['check_rows']}: max rel prediction diff "
+        f"{b['batch_vs_sequential_max_rel_prediction_diff']:.1e}"
     )
     print("goals:", ", ".join(f"{k} {'OK' if v else 'NOT MET'}" for k, v in out["goals"].items()))
     return 0

@@ -256,6 +256,7 @@ class Estimator:
         if not np.allclose(p0, p0.T, rtol=1e-10, atol=0.0):
             raise InputError("P0 is not symmetric")
         self._n = n
+        self._shape = (n,)
         self._set_forgetting(forgetting)
         if saturation is not None:
             saturation = float(saturation)
@@ -417,7 +418,7 @@ class Estimator:
     def _regressor(self, phi: ArrayLike) -> np.ndarray:
         """Regressor as a float array (shape checked; NaN/inf are caught later)."""
         ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
-        if ph.shape != (self._n,):
+        if ph.shape != self._shape:
             raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
         return ph
 
@@ -714,6 +715,7 @@ class Estimator:
             n = int(d["n"])
             obj = target.__new__(target)
             obj._n = n
+            obj._shape = (n,)
             obj._set_forgetting(float(d["forgetting"]))
             sat = d["saturation"]
             vb = d["var_bound"]

@@ -22,11 +22,15 @@ rejection -- are described in :mod:`gbe_filters.filters.base`.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numpy as np
 from numpy.typing import ArrayLike
 
+from ..errors import InputError
 from .base import (
+    _F64,
     DEFAULT_PRIOR_REL_STD,
     DEFAULT_VAR_BOUND,
     Estimator,
@@ -71,16 +75,36 @@ class RLS(Estimator):
 
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
         """One step of eq (14)-(16); see :class:`~gbe_filters.filters.base.UpdateResult`."""
-        ps = self._regressor(phi)
-        r = self._noise(noise_var)
-        if type(r) is str:
-            return self._reject(r)
-        out = self._potter(self._M, self._kappa, self._mub, ps, float(y), self._lam * r)  # eq (14), (15)
+        # The hot path is written out (no helper calls) -- it is what the 3x-filterpy goal measures.
+        ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
+        if ph.shape != self._shape:
+            raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
+        if noise_var is None:
+            r = 1.0
+        else:
+            r = float(noise_var)
+            if not 0.0 < r < math.inf:
+                return self._reject("bad_noise_var" if math.isfinite(r) else "nonfinite_input")
+        out = self._potter(self._M, self._kappa, self._mub, ph, float(y), self._lam * r)  # eq (14), (15)
         if type(out) is str:
             return self._reject(out)
         M, e, D = out
-        M, kappa, mub, bounded = self._forget(M, self._kappa, self._mub)  # the 1/lambda of eq (16)
-        nclip = self._commit(M, kappa, mub, bounded)
+        # The 1/lambda of eq (16): a scalar unless the variance bound may bite.
+        kappa, mub = self._kappa, self._mub
+        bounded = False
+        if self._lam != 1.0:
+            mub2 = mub * self._inv_lam
+            if mub2 <= self._pmax and mub2 < 1e200 and kappa < 1e100:
+                kappa, mub = kappa * self._inv_sqrt_lam, mub2
+            else:
+                M, kappa, mub, bounded = self._forget(M, kappa, mub)
+        nclip = 0 if self._lo is None else self._saturate(M)
+        self._M, self._kappa, self._mub = M, kappa, mub
+        self.n_updates += 1
+        if nclip:
+            self.n_saturated += 1
+        if bounded:
+            self.n_bounded += 1
         return UpdateResult(True, e, D * self._inv_lam, nclip > 0, nclip, bounded, None)
 
     @classmethod
