@@ -133,6 +133,19 @@ class DecodeStats:
 
 
 @dataclass
+class _Rows:
+    """The frames of one id: time, length, payload and stream sequence number."""
+
+    t: np.ndarray
+    dlc: np.ndarray
+    data: np.ndarray
+    seq: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass
 class _Term:
     field: str
     bound: BoundSignal
@@ -191,7 +204,7 @@ class CanDecoder:
         self.stats = DecodeStats.from_dict(d["stats"])
 
     # -- decoding ------------------------------------------------------------
-    def _values(self, term: _Term, fr: CanFrames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _values(self, term: _Term, fr: _Rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(sequence, time, converted value) of the valid values of one term in frames of its id."""
         st = self.stats.signals[term.label]
         ext = term.ext
@@ -222,10 +235,10 @@ class CanDecoder:
         st.invalid += int(np.count_nonzero(sel & ~inr))
         sel &= inr
         st.decoded += int(np.count_nonzero(sel))
-        return fr.line[sel].astype(np.float64), fr.t[sel], term.bound.spec.convert(vals[sel])  # line = sequence
+        return fr.seq[sel].astype(np.float64), fr.t[sel], term.bound.spec.convert(vals[sel])
 
     @staticmethod
-    def _slow(term: _Term, fr: CanFrames) -> np.ndarray:
+    def _slow(term: _Term, fr: _Rows) -> np.ndarray:
         out = np.full(len(fr), np.nan)
         msg, name = term.bound.message, term.bound.signal.name
         for i in range(len(fr)):
@@ -246,8 +259,6 @@ class CanDecoder:
         # stream order, counted here so that it does not depend on the source's line numbers
         seq = self.seq + np.arange(n, dtype=np.int64)
         self.seq += n
-        frames = CanFrames(frames.t, frames.can_id, frames.extended, frames.dlc, frames.data, frames.fd,
-                           frames.channel, frames.channels, seq)  # fmt: skip
         codes = _key_code(frames.can_id.astype(np.int64), frames.extended)
         need = np.isin(codes, self._needed)
         known = np.isin(codes, self._known)
@@ -257,7 +268,7 @@ class CanDecoder:
         by_key = {}
         for key in self.needed:
             idx = np.flatnonzero(codes == _key_code(key[0], key[1]))
-            by_key[key] = frames.take(idx)
+            by_key[key] = _Rows(frames.t[idx], frames.dlc[idx], frames.data[idx], seq[idx])
         series = {t.label: self._values(t, by_key[t.key]) for t in self.terms}
         return self._resample(series)
 

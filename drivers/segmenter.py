@@ -172,12 +172,13 @@ class Segmenter:
         inc = np.stack([0.5 * (y[1:] + y[:-1]) * dt for y in ys], axis=1)  # (K, 8) trapezoids
         cum = np.cumsum(np.concatenate([self._cum[None, :], inc]), axis=0)  # sequential: chunk-invariant
         seg = self._seg
+        dist = np.ascontiguousarray(cum[:, 0])  # searchsorted on a strided column would copy it each time
         first = 0  # first sample index belonging to the segment in progress
         while True:
             boundary = seg["cum"][0] + cfg.segment_m
-            if not cum[-1, 0] >= boundary:
+            if not dist[-1] >= boundary:
                 break
-            j = int(np.searchsorted(cum[:, 0], boundary, side="left"))
+            j = int(np.searchsorted(dist, boundary, side="left"))
             j = min(max(j, 1), len(x) - 1)
             rem = boundary - cum[j - 1, 0]
             h = dt[j - 1]

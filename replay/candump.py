@@ -547,12 +547,15 @@ class CandumpReader:
     max_jump_s : forward time steps larger than this are counted as jumps
     state : where to resume (offset must be a line boundary written by this class)
     stats : counts of skipped lines to continue
+    prefetch : read and parse the next chunk in a background thread while the
+        caller works on this one (same results)
     """
 
     def __init__(self, path: str | os.PathLike, chunk_bytes: int = 8 << 20,
                  max_jump_s: float = DEFAULT_MAX_JUMP_S, state: ReaderState | None = None,
-                 stats: LineStats | None = None) -> None:  # fmt: skip
+                 stats: LineStats | None = None, prefetch: bool = False) -> None:  # fmt: skip
         self.path = path
+        self.prefetch = bool(prefetch)
         self.chunk_bytes = max(int(chunk_bytes), 1024)
         self.max_jump_s = max_jump_s
         self.state = state or ReaderState()
@@ -573,7 +576,32 @@ class CandumpReader:
             fh.seek(offset)
 
     def __iter__(self) -> Iterator[CanFrames]:
-        st = self.state
+        src = self._chunks(ReaderState(**vars(self.state)))
+        if self.prefetch:
+            src = _prefetch(src)
+        for frames, state, delta, nbytes in src:
+            self.state = state
+            self.stats.merge(delta)
+            self.bytes_read += nbytes
+            yield frames
+
+    def _chunks(self, st: ReaderState) -> Iterator[tuple[CanFrames, ReaderState, LineStats, int]]:
+        """(frames, position after them, skip counts in them, bytes read) per chunk."""
+        delta = LineStats()
+        nread = 0
+
+        def out(frames: CanFrames):
+            nonlocal delta, nread
+            item = (frames, ReaderState(**vars(st)), delta, nread)
+            delta, nread = LineStats(), 0
+            return item
+
+        def parse(buf: bytes, terminated: bool) -> CanFrames:
+            frames, _, st.prev_t = parse_lines(buf, st.lines, st.prev_t, self.max_jump_s, delta, terminated)
+            st.lines += _count_lines(buf)
+            st.offset += len(buf)
+            return frames
+
         with _open_bytes(self.path) as fh:
             self._skip_to(fh, st.offset)
             carry = b""
@@ -581,23 +609,18 @@ class CandumpReader:
             while True:
                 try:
                     chunk = fh.read(self.chunk_bytes)
-                except (EOFError, OSError, zlib.error) as exc:
-                    kind = "corrupt_file"
-                    self.stats.add(kind, [st.lines + 1])
-                    if carry:
-                        frames = self._parse(carry, terminated=False)
-                        st.offset += len(carry)
-                        yield frames
-                    del exc
+                except (EOFError, OSError, zlib.error):
+                    delta.add("corrupt_file", [st.lines + 1])
+                    yield out(parse(carry, terminated=False) if carry else CanFrames.empty())
                     return
+                nread += len(chunk)
                 eof = not chunk
-                self.bytes_read += len(chunk)
                 if skipping:
                     j = chunk.find(b"\n")
                     if j < 0:
                         st.offset += len(chunk)
                         if eof:
-                            return
+                            break
                         continue
                     st.offset += j + 1
                     st.lines += 1
@@ -606,33 +629,64 @@ class CandumpReader:
                 buf = carry + chunk
                 if eof:
                     if buf:
-                        frames = self._parse(buf, terminated=False)
-                        st.offset += len(buf)
-                        yield frames
-                    return
+                        yield out(parse(buf, terminated=False))
+                    break
                 cut = buf.rfind(b"\n")
-                if cut < 0:
-                    if len(buf) > 4 * MAX_LINE:  # no newline in sight: one malformed line, skip it
-                        self.stats.add("malformed", [st.lines + 1])
-                        st.offset += len(buf)
-                        carry, skipping = b"", True
-                    else:
-                        carry = buf
-                    continue
                 carry = buf[cut + 1 :]
-                frames = self._parse(buf[: cut + 1], terminated=True)
-                st.offset += cut + 1
-                yield frames
-                if len(carry) > 4 * MAX_LINE:
-                    self.stats.add("malformed", [st.lines + 1])
+                frames = parse(buf[: cut + 1], terminated=True) if cut >= 0 else None
+                if len(carry) > 4 * MAX_LINE:  # no newline in sight: one malformed line, skip it
+                    delta.add("malformed", [st.lines + 1])
                     st.offset += len(carry)
                     carry, skipping = b"", True
+                if frames is not None:
+                    yield out(frames)
+        if delta.total or delta.jumps or nread:
+            yield out(CanFrames.empty())
 
-    def _parse(self, buf: bytes, terminated: bool) -> CanFrames:
-        st = self.state
-        frames, _, st.prev_t = parse_lines(buf, st.lines, st.prev_t, self.max_jump_s, self.stats, terminated)
-        st.lines += _count_lines(buf)
-        return frames
+
+_END = object()
+
+
+def _prefetch(gen: Iterator, depth: int = 2) -> Iterator:
+    """Run ``gen`` in a background thread, ``depth`` items ahead (zlib and numpy release the GIL)."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(depth)
+    stop = threading.Event()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for item in gen:
+                if not put(item):
+                    return
+            put(_END)
+        except BaseException as exc:  # handed to the consumer, raised there
+            put(("__error__", exc))
+        finally:
+            gen.close()
+
+    th = threading.Thread(target=work, name="candump-prefetch", daemon=True)
+    th.start()
+    try:
+        while True:
+            item = q.get()
+            if item is _END:
+                return
+            if isinstance(item, tuple) and len(item) == 2 and item[0] == "__error__":
+                raise item[1]
+            yield item
+    finally:
+        stop.set()
 
 
 def read_candump(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S,

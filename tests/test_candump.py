@@ -193,3 +193,18 @@ def test_empty_and_whitespace_inputs():
     for buf in (b"", b"\n", b"\n\n\r\n"):
         frames, stats, latest = parse_lines(buf)
         assert len(frames) == 0 and stats.total == 0 and latest == -math.inf
+
+
+def test_prefetching_reader_gives_the_same_chunks_and_state(tmp_path):
+    text = log_text(duration_s=30.0)
+    p = write_text(tmp_path / "p.log.gz", text + "(1.0) vcan0 bad\n")
+    a = CandumpReader(p, chunk_bytes=4096)
+    b = CandumpReader(p, chunk_bytes=4096, prefetch=True)
+    pa, pb = list(a), list(b)
+    assert len(pa) == len(pb) > 3
+    for x, y in zip(pa, pb):
+        assert np.array_equal(x.t, y.t) and np.array_equal(x.data, y.data)
+    assert a.state == b.state and a.stats.to_dict() == b.stats.to_dict()
+    it = iter(CandumpReader(p, chunk_bytes=4096, prefetch=True))
+    next(it)
+    it.close()  # stopping early ends the background thread
