@@ -15,6 +15,7 @@ import sys
 from gbe_filters.errors import GbeError
 
 COMMAND_MODULES: tuple[str, ...] = (
+    "replay.cmd_demo",
     "replay.cmd_replay",
     "replay.cmd_play",
     "replay.cmd_stream",

@@ -163,7 +163,7 @@ def build_online(args: argparse.Namespace):
     return OnlineModel(load_model_arg(args.model), estimator=args.estimator, **kw)
 
 
-class _CanLoop:
+class CanLoop:
     """SUMO telemetry -> CAN frames -> (log writer, bus) -> decoded telemetry (for --via-can)."""
 
     def __init__(self, writer, decode: bool, bus=None, realtime: float = 0.0) -> None:
@@ -277,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
             if args.can_interface is None
             else stack.enter_context(open_bus(args.can_interface, args.can_channel))
         )
-        loop = _CanLoop(writer, args.via_can, bus, args.realtime) if (writer or bus or args.via_can) else None
+        loop = CanLoop(writer, args.via_can, bus, args.realtime) if (writer or bus or args.via_can) else None
         for tel in sim.telemetry():
             feed = tel if loop is None else loop.feed(tel, sim.last_trace)
             rows.extend(tracker.process(s) for s in segmenter.push(feed))

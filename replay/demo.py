@@ -1,0 +1,355 @@
+"""The end-to-end demo behind ``gbe demo`` (all on bundled data).
+
+1. load the shipped offline model (fit it if it is missing);
+2. run the SUMO co-simulation (libsumo) on the bundled network, physics plant
+   with an ageing drift (or SUMO's own Energy plant);
+3. a producer thread encodes the telemetry as CAN frames with the project's DBC
+   onto a python-can ``virtual`` bus (live streaming) and into a candump log;
+4. the consumer decodes the bus (gbe-sim profile) -> segments -> RLS and Kalman
+   updates side by side (plus the offline model, never updated, for reference);
+5. every few segments the router re-plans the remaining trip with the current
+   RLS coefficients;
+6. summary table, candump log, estimates CSV and PNG plots in the out-directory.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gbe_filters.errors import GbeError, InputError
+
+ESTIMATORS = ("rls", "kf", "kf-rw")
+TRACKED = ("b0_1", "b2_3", "b_m1_1", "b0_3")
+"""Sub-parameters plotted: rolling (b_01), drag (b_23), HVAC (b_-11), gravity (b_03)."""
+
+
+class DemoError(GbeError):
+    """The demo could not run (a fault of the simulation or the bus)."""
+
+
+@dataclass
+class DemoConfig:
+    """Options of :func:`run_demo`."""
+
+    out_dir: str | os.PathLike = "gbe-demo-out"
+    plant: str = "physics"
+    seed: int = 0
+    duration_s: float | None = None
+    ageing_per_km: float = 0.002
+    temperature_c: float = 5.0
+    mass_kg: float = 1100.0
+    wind_ms: float = 4.0
+    wind_from: str = "N"
+    replan_every: int = 10
+    channel: str | None = None
+    progress: bool = True
+
+
+@dataclass
+class _Shared:
+    """What the producer thread hands to the consumer."""
+
+    frames_sent: int = 0
+    done: threading.Event = field(default_factory=threading.Event)
+    error: BaseException | None = None
+    stats: dict = field(default_factory=dict)
+
+
+def _route_position(network, route: list[str]) -> tuple[np.ndarray, list[str]]:
+    lengths = np.array([network.length_m[network.index(e)] for e in route])
+    return np.cumsum(lengths), route
+
+
+def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
+    from drivers.can_encode import CandumpWriter
+    from drivers.sumo import SumoCosim
+
+    from .cmd_sumo import CanLoop
+
+    try:
+        with SumoCosim(sim_cfg) as sim, CandumpWriter(log_path) as writer:
+            loop = CanLoop(writer, decode=False, bus=bus)
+            for tel in sim.telemetry():
+                loop.feed(tel, sim.last_trace)
+                shared.frames_sent = loop.frames
+            shared.stats = dict(sim.stats)
+    except BaseException as exc:  # handed to the consumer, which reports it in one line
+        shared.error = exc
+    finally:
+        shared.done.set()
+
+
+def run_demo(cfg: DemoConfig) -> dict[str, Any]:
+    """Run the demo; return its summary (also written as ``summary.json``)."""
+    import can
+    from tqdm import tqdm
+
+    from drivers.can_decode import CanDecoder
+    from drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
+    from drivers.segmenter import Segmenter, SegmenterConfig
+    from drivers.sumo import SumoConfig
+    from drivers.sumo_net import bundled_net_path, bundled_route
+    from drivers.sumo_plants import Environment as SimEnv
+    from gbe_filters.atomic import write_atomic
+    from gbe_filters.online import OnlineModel
+    from gbe_filters.router import Environment as RouteEnv
+    from gbe_filters.router import Network, Router
+    from gbe_filters.wind import parse_direction
+
+    from .candump import LineStats, frames_from_messages
+    from .pipeline import CSV_COLUMNS, OnlineTracker
+
+    t_start = time.perf_counter()
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    model, model_source = _load_model()
+    wind_from = parse_direction(cfg.wind_from)
+    route = bundled_route()
+    step_s = 0.2
+    sim_cfg = SumoConfig(
+        plant=cfg.plant, seed=cfg.seed, ageing_per_km=cfg.ageing_per_km if cfg.plant == "physics" else 0.0,
+        env=SimEnv(temperature_c=cfg.temperature_c, mass_kg=cfg.mass_kg, wind_speed_ms=cfg.wind_ms,
+                   wind_from_deg=wind_from),
+        max_steps=None if cfg.duration_s is None else max(1, int(cfg.duration_s / step_s)), step_s=step_s,
+    )  # fmt: skip
+    network = Network.from_sumo(bundled_net_path())
+    cum_len, _ = _route_position(network, route)
+    router = Router(network, model, RouteEnv(temperature_c=cfg.temperature_c, mass_kg=cfg.mass_kg, wind_ms=cfg.wind_ms,
+                                             wind_from_deg=wind_from))  # fmt: skip
+    destination = route[-1]
+
+    plant_kw = {"saturation": None, "prior_rel_std": 0.3} if cfg.plant == "sumo" else {}
+    trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in ESTIMATORS}
+    offline = OnlineModel(model)  # never updated: the "before" reference
+    profile = load_profile("gbe-sim")
+    decoder = CanDecoder(profile, load_dbcs(resolve_dbc_paths(profile, None)))
+    segmenter = Segmenter(SegmenterConfig())
+
+    channel = cfg.channel or f"gbe-demo-{os.getpid()}"
+    rx = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    tx = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+    shared = _Shared()
+    log_path = out / "drive.log"
+    producer = threading.Thread(target=_producer, args=(sim_cfg, tx, log_path, shared), daemon=True, name="gbe-demo-producer")
+    rows: dict[str, list[dict]] = {n: [] for n in ESTIMATORS}
+    offline_pred: list[float] = []
+    plans: list[dict] = []
+    line_stats = LineStats()
+    prev_t = -math.inf
+    received = 0
+    n_expected = int(sum(network.length_m[network.index(e)] for e in route) // 500)
+    bar = tqdm(total=n_expected, desc="segments", unit="seg", disable=not cfg.progress, leave=False)
+
+    def replan(distance_m: float) -> None:
+        k = int(np.searchsorted(cum_len, distance_m % cum_len[-1], side="right"))
+        here = route[min(k, len(route) - 1)]
+        router.update_model(trackers["rls"].online.current_model())
+        r = router.route(here, destination)
+        plans.append({"segment": len(offline_pred), "from_edge": here, "energy_j": r.energy_j,
+                      "energy_std_j": r.energy_std_j, "time_s": r.time_s, "distance_m": r.distance_m,
+                      "edges": list(r.edges), "_route": r})  # fmt: skip
+
+    def consume(batch: list) -> None:
+        nonlocal prev_t
+        frames, _, prev_t = frames_from_messages(batch, received - len(batch), line_stats, prev_t)
+        for seg in segmenter.push(decoder.decode(frames)):
+            try:
+                offline_pred.append(offline.predict(seg)[0])
+            except InputError:
+                offline_pred.append(math.nan)
+            for name, tr in trackers.items():
+                rows[name].append(tr.process(seg))
+            bar.update(1)
+            if len(offline_pred) % cfg.replan_every == 0:
+                replan(segmenter.totals["distance_m"])
+
+    replan(0.0)
+    producer.start()
+    batch: list = []
+    try:
+        while True:
+            msg = rx.recv(timeout=0.05)
+            if msg is not None:
+                batch.append(msg)
+                received += 1
+                if len(batch) >= 2048:
+                    consume(batch)
+                    batch = []
+                continue
+            if batch:
+                consume(batch)
+                batch = []
+            if shared.done.is_set() and rx.recv(timeout=0.0) is None:
+                break
+    finally:
+        shared.done.wait(timeout=30)
+        producer.join(timeout=30)
+        rx.shutdown()
+        tx.shutdown()
+        bar.close()
+    if shared.error is not None:
+        if isinstance(shared.error, GbeError):
+            raise shared.error
+        raise DemoError(f"simulation failed: {type(shared.error).__name__}: {shared.error}") from None
+    elapsed = time.perf_counter() - t_start
+
+    summary = _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source)
+    _write_csv(out / "estimates.csv", rows, ("estimator",) + CSV_COLUMNS + ("offline_predicted_j",), offline_pred)
+    summary["plots"] = _plots(out, rows, offline_pred, plans, network, trackers, model)
+    summary["files"] = sorted(p.name for p in out.iterdir())
+    import json
+
+    write_atomic(out / "summary.json", json.dumps(summary, indent=1))
+    summary["files"] = sorted(p.name for p in out.iterdir())
+    return summary
+
+
+def _load_model():
+    from gbe_filters.errors import ModelFileError
+    from gbe_filters.greybox import GreyBoxModel
+
+    try:
+        return GreyBoxModel.default(), "shipped default model"
+    except (ModelFileError, FileNotFoundError):
+        from gbe_filters.training import fit_model
+
+        return fit_model(), "fitted now (no shipped model)"
+
+
+def _errors(pred: np.ndarray, meas: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.abs(pred - meas) / np.abs(meas)
+
+
+def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source) -> dict:
+    from .pipeline import WARMUP_SEGMENTS
+
+    n = len(offline_pred)
+    ref = rows[ESTIMATORS[0]]
+    meas = np.array([r["measured_j"] for r in ref], dtype=float)
+    used = np.array([r["status"] == "updated" for r in ref]) if n else np.zeros(0, bool)
+    after = np.arange(n) >= WARMUP_SEGMENTS
+    sel = used & after
+    off_err = _errors(np.array(offline_pred, dtype=float), meas)
+    est = {}
+    for name, rs in rows.items():
+        e = _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)
+        est[name] = {"mean_abs_rel_error_after_warmup": float(np.nanmean(e[sel])) if sel.any() else None,
+                     "segments_updated": int(sum(r["status"] == "updated" for r in rs))}  # fmt: skip
+    first, last = plans[0], plans[-1]
+    return {
+        "plant": cfg.plant,
+        "model": model_source,
+        "segments": n,
+        "segments_compared": int(sel.sum()),
+        "error_before_updating": float(np.nanmean(off_err[sel])) if sel.any() else None,
+        "estimators": est,
+        "distance_m": segmenter.totals["distance_m"],
+        "energy_out_j": segmenter.totals["energy_out_j"],
+        "frames_sent": shared.frames_sent,
+        "frames_received": received,
+        "frames_lost": shared.frames_sent - received,
+        "bad_frames": line_stats.to_dict()["total"],
+        "frames_per_s": received / elapsed if elapsed > 0 else None,
+        "elapsed_s": elapsed,
+        "sim": shared.stats,
+        "replans": len(plans),
+        "route_first_plan": {k: v for k, v in first.items() if k != "_route"},
+        "route_last_plan": {k: v for k, v in last.items() if k != "_route"},
+        "environment": {"temperature_c": cfg.temperature_c, "mass_kg": cfg.mass_kg, "wind_ms": cfg.wind_ms,
+                        "wind_from": cfg.wind_from, "ageing_per_km": cfg.ageing_per_km},  # fmt: skip
+    }
+
+
+def _write_csv(path: Path, rows, columns, offline_pred) -> None:
+    import io
+
+    from gbe_filters.atomic import write_atomic
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore")
+    w.writeheader()
+    for name, rs in rows.items():
+        for r, off in zip(rs, offline_pred):
+            w.writerow({**{k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()},
+                        "estimator": name, "offline_predicted_j": repr(float(off))})  # fmt: skip
+    write_atomic(path, buf.getvalue())
+
+
+def _plots(out: Path, rows, offline_pred, plans, network, trackers, model) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gbe_filters.greybox import PARAM_NAMES
+    from gbe_filters.router.plot import plot_routes
+
+    paths = []
+    ref = rows[ESTIMATORS[0]]
+    meas = np.array([r["measured_j"] for r in ref], dtype=float)
+    used = np.array([r["status"] == "updated" for r in ref], dtype=bool)
+    seg = np.arange(1, len(ref) + 1)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(seg[used], 100 * _errors(np.array(offline_pred, dtype=float), meas)[used], "k.", ms=4, label="offline model (not updated)")
+    for name, rs in rows.items():
+        e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)
+        ax.plot(seg[used], e[used], ".-", ms=4, lw=0.8, label=f"{name} (predicted before its update)")
+    ax.set(xlabel="segment (500 m)", ylabel="|relative error| (%)", title="prediction error over segments (steady segments)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "prediction_error.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    th0 = model.theta["main"]
+    for name, rs in rows.items():
+        for p in TRACKED:
+            i = PARAM_NAMES.index(p)
+            vals = np.array([r[f"theta_{p}"] for r in rs], dtype=float)
+            ax.plot(seg, 100 * (vals / th0[i] - 1), {"rls": "-", "kf": "--", "kf-rw": ":"}[name], label=f"{p} ({name})")
+    ax.set(xlabel="segment (500 m)", ylabel="change from offline value (%)", title="tracked sub-parameters")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    paths.append(out / "sub_parameters.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    routes = {"first plan": plans[0]["_route"], "last plan": plans[-1]["_route"]}
+    paths.append(out / "routes.png")
+    plot_routes(network, routes, paths[-1], title="eco-routes to the destination, re-planned as coefficients change")
+    return [str(p) for p in paths]
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The summary table printed by ``gbe demo``."""
+    pct = lambda x: "n/a" if x is None else f"{100 * x:.2f}%"  # noqa: E731
+    f, last = s["route_first_plan"], s["route_last_plan"]
+    lines = [
+        f"gbe demo: plant {s['plant']}, model: {s['model']}",
+        f"{'segments':<34}{s['segments']} ({s['segments_compared']} steady after warm-up compared)",
+        f"{'distance / net battery energy':<34}{s['distance_m'] / 1e3:.2f} km / {s['energy_out_j'] / 3.6e6:.3f} kWh",
+        f"{'model error before updating':<34}{pct(s['error_before_updating'])}  (offline model)",
+    ]
+    for name, e in s["estimators"].items():
+        lines.append(f"{'model error after updating, ' + name:<34}{pct(e['mean_abs_rel_error_after_warmup'])}"
+                     f"  ({e['segments_updated']} updates)")  # fmt: skip
+    lines += [
+        f"{'route, first plan':<34}{f['energy_j'] / 1e3:.1f} kJ, {f['time_s']:.0f} s, {f['distance_m'] / 1e3:.2f} km from {f['from_edge']}",
+        f"{'route, last plan':<34}{last['energy_j'] / 1e3:.1f} +- {last['energy_std_j'] / 1e3:.1f} kJ, {last['time_s']:.0f} s, "
+        f"{last['distance_m'] / 1e3:.2f} km from {last['from_edge']} ({s['replans']} plans)",
+        f"{'CAN frames':<34}{s['frames_received']} received of {s['frames_sent']} sent, lost {s['frames_lost']}, "
+        f"{s['frames_per_s']:.0f} frames/s",
+        f"{'elapsed':<34}{s['elapsed_s']:.1f} s",
+    ]  # fmt: skip
+    return "\n".join(lines)
