@@ -18,12 +18,14 @@ never raised:
 ``truncated``       an unterminated last line that does not parse, odd number of hex digits
 ``bad_hex``         non-hex character in the identifier or the data
 ``bad_dlc``         more than 8 data bytes on a classical frame, invalid CAN FD length
-``time_backwards``  timestamp earlier than the latest one seen (frame dropped)
+``time_backwards``  timestamp slightly earlier than the latest one kept (frame dropped)
 ``remote``, ``error_frame``  valid lines without signal data (skipped)
 ``corrupt_file``    the gzip stream is damaged or cut off (reading stops there)
 
-Forward jumps larger than ``max_jump_s`` are counted separately
-(:attr:`LineStats.jumps`); those frames are kept.
+Jumps of the clock by more than ``max_jump_s``, forward or backward (a
+reset, or a corrupt timestamp and the return from it), are counted separately
+(:attr:`LineStats.jumps`); those frames are kept and the segmenter treats the
+step as a gap (see :func:`time_order`).
 
 Timestamps are parsed exactly as ``float(text)`` would: the digits are read as
 integers and divided once by a power of ten (exact while the value times
@@ -57,6 +59,9 @@ FIRST_N = 5
 
 MAX_LINE = 512
 """Longer lines are malformed (a CAN FD line is at most ~190 characters)."""
+
+_MAX_STRIP = 4
+"""Trailing CR/space characters removed per line; a line of only these (at most 4) is blank and ignored."""
 
 DEFAULT_MAX_JUMP_S = 10.0
 """A forward step in time larger than this is counted as a jump."""
@@ -358,9 +363,12 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
     ends = (np.concatenate([nl, [n_bytes]]) if unterminated else nl).astype(np.int64)
     starts = np.concatenate([[0], nl + 1])[: len(ends)].astype(np.int64)
     last_start = int(starts[-1])
-    for _ in range(2):  # strip a trailing carriage return and spaces
+    for _ in range(_MAX_STRIP):  # strip trailing carriage returns and spaces
         last = at[ends - 1 + _PAD]
-        ends = ends - ((ends > starts) & ((last == 13) | (last == 32)))
+        strip = (ends > starts) & ((last == 13) | (last == 32))
+        if not np.any(strip):
+            break
+        ends = ends - strip
     line_no = line_offset + 1 + np.arange(len(starts), dtype=np.int64)
     length = ends - starts
     keep = length > 0  # blank lines are ignored
@@ -390,18 +398,12 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
     if unterminated and not terminated and starts[-1] == last_start:
         if bad[-1] != 0 and bad[-1] != code["remote"]:
             bad[-1] = code["truncated"]
-    # time order among the good lines (a frame older than the newest seen is dropped)
     ok = np.flatnonzero(bad == 0)
-    t_ok = ts[ok]
-    running = np.maximum.accumulate(np.concatenate([[prev_t], t_ok]))
-    before = running[:-1]
-    back = t_ok < before
+    back, jump, latest = time_order(ts[ok], prev_t, max_jump_s)
     if np.any(back):
         bad[ok[back]] = code["time_backwards"]
-    jump = (t_ok - before > max_jump_s) & np.isfinite(before)
     if np.any(jump):
-        stats.add_jumps(line_no[ok[jump & ~back]])
-    latest = float(running[-1])
+        stats.add_jumps(line_no[ok[jump]])
     if np.any(bad):
         for i, k in enumerate(BAD_KINDS):
             stats.add(k, line_no[bad == i + 1])
@@ -412,6 +414,36 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
     channels, chan = _channels(names, iface_len)
     frames = CanFrames(ts, can_id, extended, nbytes.astype(np.uint8), data, is_fd, chan, channels, line_no)
     return frames, stats, latest
+
+
+def time_order(t: np.ndarray, ref: float, max_jump_s: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Which frames go back in time (dropped) or jump (kept, counted); the reference after them.
+
+    Sequential rule, per frame, with ``ref`` the latest kept timestamp:
+    ``t >= ref`` is kept (a jump if ``t - ref > max_jump_s``); ``ref - t >
+    max_jump_s`` is a clock jump backwards (a reset, or the recovery from a
+    corrupt timestamp far in the future): kept and counted as a jump; otherwise
+    (slightly out of order) the frame is dropped as ``time_backwards``.
+    Vectorised with a running maximum unless a backwards jump occurs.
+    """
+    running = np.maximum.accumulate(np.concatenate([[ref], t]))
+    before = running[:-1]
+    if not np.any(before - t > max_jump_s):
+        back = t < before
+        jump = (t - before > max_jump_s) & np.isfinite(before)
+        return back, jump, float(running[-1])
+    back = np.zeros(len(t), dtype=bool)
+    jump = np.zeros(len(t), dtype=bool)
+    for i, x in enumerate(t.tolist()):  # exact sequential rule (only with clock jumps backwards)
+        if x >= ref:
+            jump[i] = x - ref > max_jump_s and ref != -math.inf
+            ref = x
+        elif ref - x > max_jump_s:
+            jump[i] = True
+            ref = x
+        else:
+            back[i] = True
+    return back, jump, float(ref)
 
 
 def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
@@ -482,6 +514,7 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
         data = np.pad(data, ((0, 0), (0, 56)))
         data[fi] = (nibf[:, 0::2] << 4) | nibf[:, 1::2]
     mark("error_frame", extended & ((can_id & CAN_ERR_FLAG) != 0))
+    can_id &= np.uint32(0x1FFFFFFF)  # as python-can: the 29-bit identifier without flag bits
     return ts, can_id, extended, nbytes, data, is_fd, iface_len, (named if not single else named[:1])
 
 
@@ -714,7 +747,8 @@ def is_candump(path: str | os.PathLike) -> bool:
 
 
 def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None = None,
-                         prev_t: float = -math.inf) -> tuple[CanFrames, LineStats, float]:  # fmt: skip
+                         prev_t: float = -math.inf, max_jump_s: float = DEFAULT_MAX_JUMP_S
+                         ) -> tuple[CanFrames, LineStats, float]:  # fmt: skip
     """Columnar frames from python-can messages (error/remote frames counted and skipped).
 
     Returns the frames, the skip counts (added to ``stats`` if given) and the
@@ -723,7 +757,6 @@ def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None
     stats = LineStats() if stats is None else stats
     ts, ids, ext, dlc, fd, chans, lines, rows = [], [], [], [], [], [], [], []
     names: dict[str, int] = {}
-    prev = prev_t
     for i, msg in enumerate(messages):
         ln = line_offset + i + 1
         if msg.is_error_frame:
@@ -733,12 +766,9 @@ def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None
             stats.add("remote", [ln])
             continue
         t = float(msg.timestamp)
-        if not math.isfinite(t) or t < prev:
-            stats.add("time_backwards" if math.isfinite(t) else "malformed", [ln])
+        if not math.isfinite(t):
+            stats.add("malformed", [ln])
             continue
-        if t - prev > DEFAULT_MAX_JUMP_S and math.isfinite(prev):
-            stats.add_jumps(np.array([ln]))
-        prev = t
         payload = bytes(msg.data or b"")[:64]
         ts.append(t)
         ids.append(msg.arbitration_id)
@@ -752,10 +782,15 @@ def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None
     data = np.zeros((len(rows), w), dtype=np.uint8)
     for i, r in enumerate(rows):
         data[i, : len(r)] = np.frombuffer(r, dtype=np.uint8)
-    frames = CanFrames(np.array(ts, dtype=float), np.array(ids, dtype=np.uint32), np.array(ext, dtype=bool),
+    line_no = np.array(lines, dtype=np.int64)
+    t_arr = np.array(ts, dtype=float)
+    back, jump, latest = time_order(t_arr, prev_t, max_jump_s)
+    stats.add("time_backwards", line_no[back])
+    stats.add_jumps(line_no[jump])
+    frames = CanFrames(t_arr, np.array(ids, dtype=np.uint32), np.array(ext, dtype=bool),
                        np.array(dlc, dtype=np.uint8), data, np.array(fd, dtype=bool),
-                       np.array(chans, dtype=np.int16), list(names), np.array(lines, dtype=np.int64))  # fmt: skip
-    return frames, stats, prev
+                       np.array(chans, dtype=np.int16), list(names), line_no).take(np.flatnonzero(~back))  # fmt: skip
+    return frames, stats, latest
 
 
 def read_log(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S) -> tuple[CanFrames, LineStats]:

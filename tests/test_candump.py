@@ -208,3 +208,17 @@ def test_prefetching_reader_gives_the_same_chunks_and_state(tmp_path):
     it = iter(CandumpReader(p, chunk_bytes=4096, prefetch=True))
     next(it)
     it.close()  # stopping early ends the background thread
+
+
+def test_clock_jump_backwards_is_kept_and_counted_a_small_step_back_dropped():
+    buf = (b"(1000.0) vcan0 001#01\n(1000.5) vcan0 001#02\n(99999.0) vcan0 001#03\n(1001.0) vcan0 001#04\n"
+           b"(1000.9) vcan0 001#05\n(1001.1) vcan0 001#06\n(5.0) vcan0 001#07\n(5.1) vcan0 001#08\n")  # fmt: skip
+    frames, stats, latest = parse_lines(buf)
+    assert [int(d[0]) for d in frames.data] == [1, 2, 3, 4, 6, 7, 8]
+    assert stats.counts == {"time_backwards": 1} and stats.first_jumps == [3, 4, 7]
+    assert latest == 5.1
+    # the same rule chunk by chunk
+    cut = len(b"".join(buf.splitlines(keepends=True)[:3]))
+    a, s1, la = parse_lines(buf[:cut])
+    b, _, lb = parse_lines(buf[cut:], line_offset=3, prev_t=la, stats=s1)
+    assert list(CanFrames.concat([a, b]).line) == list(frames.line) and lb == latest
