@@ -112,8 +112,9 @@ def _window(profile: Telemetry, start: int, n: int) -> Telemetry:
 
 
 def vehicle_trip(profile: Telemetry, vehicle: SynthVehicle, trip: int, trip_s: float,
-                 noise_w: float = 200.0) -> Telemetry:  # fmt: skip
-    """Telemetry of one trip: a window of the profile driven by this vehicle."""
+                 noise_w: float = 200.0, t0: float | None = None) -> Telemetry:  # fmt: skip
+    """Telemetry of one trip: a window of the profile driven by this vehicle, starting at ``t0``
+    (default ``trip * (trip_s + TRIP_GAP_S)``)."""
     from .sumo_plants import Environment, physics_power
 
     if len(profile) < 2:
@@ -129,7 +130,7 @@ def vehicle_trip(profile: Telemetry, vehicle: SynthVehicle, trip: int, trip_s: f
     params = PAPER_VEHICLE
     power = physics_power(w.speed_ms, prev, w.grade_deg, w.wind_ms, env, dt, params, vehicle.rolling_scale)
     power = power + vehicle.brake_drag_n * w.speed_ms + rng.normal(0.0, noise_w, n)
-    t0 = trip * (trip_s + TRIP_GAP_S)
+    t0 = trip * (trip_s + TRIP_GAP_S) if t0 is None else t0
     return Telemetry(w.t + t0, w.speed_ms, power, np.full(n, vehicle.temperature_c), w.grade_deg,
                      np.full(n, vehicle.mass_kg if vehicle.reported_mass_kg is None else vehicle.reported_mass_kg),
                      w.wind_ms,
@@ -138,13 +139,22 @@ def vehicle_trip(profile: Telemetry, vehicle: SynthVehicle, trip: int, trip_s: f
 
 def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], trips: int = 2,
                      trip_s: float = 600.0, profile: Telemetry | None = None, gz: bool = False,
-                     noise_w: float = 200.0) -> list[Path]:  # fmt: skip
+                     noise_w: float = 200.0, repeat: int = 1) -> list[Path]:  # fmt: skip
     """Write ``trips`` candump logs per vehicle into ``out_dir``; return their paths.
 
     Names are ``<key>_trip<NN>.log`` (``.log.gz`` with ``gz``), so
-    ``--vehicle-key '^(.+)_trip'`` groups them by vehicle.
+    ``--vehicle-key '^(.+)_trip'`` groups them by vehicle.  ``repeat`` > 1
+    writes each trip's frames that many times into its log, shifted in time by
+    ``trip_s`` + 60 s each (large logs for benchmarks: cantools encoding, ~35 us
+    a frame, happens once per trip).
     """
+    from dataclasses import replace
+
     from .can_encode import CandumpWriter, TelemetryEncoder
+
+    if trips < 1 or repeat < 1:
+        raise InputError("trips and repeat must be >= 1")
+    span = repeat * (trip_s + 60.0) + TRIP_GAP_S
 
     out = Path(out_dir)
     if not out.is_dir():
@@ -154,9 +164,10 @@ def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], t
     for veh in vehicles:
         enc = TelemetryEncoder()
         for j in range(trips):
-            tel = vehicle_trip(prof, veh, j, trip_s, noise_w)
+            frames = enc.encode(vehicle_trip(prof, veh, j, trip_s, noise_w, t0=j * span))
             path = out / f"{veh.key}_trip{j:02d}.log{'.gz' if gz else ''}"
             with CandumpWriter(path) as w:
-                w.write_frames(enc.encode(tel))
+                for k in range(repeat):
+                    w.write_frames(frames if k == 0 else replace(frames, t=frames.t + k * (trip_s + 60.0)))
             paths.append(path)
     return paths

@@ -45,6 +45,11 @@ from .candump import PYTHON_CAN_SUFFIXES
 LOG_SUFFIXES = (".log", ".candump") + PYTHON_CAN_SUFFIXES
 """File names taken from a directory (each also with ``.gz``)."""
 DEFAULT_RETRIES = 3
+CHUNK_BYTES = 1 << 20
+"""Bytes of log per chunk in a fleet task.  Results do not depend on it (the reader, decoder and
+segmenter are chunk-invariant, bit for bit); 1 MiB keeps a chunk's arrays in a core's L2 cache,
+which measured ~20% faster than ``gbe replay``'s 8 MiB here and degrades less when two workers
+share the machine's memory bandwidth."""
 TASK_PREFIX = "gbe-fleet-replay"
 
 
@@ -171,7 +176,8 @@ def _rows_csv(rows: list[dict]) -> str:
     return format_rows(rows, header=True)
 
 
-def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows: bool = False) -> dict[str, Any]:
+def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows: bool = False,
+                   chunk_bytes: int = CHUNK_BYTES) -> dict[str, Any]:  # fmt: skip
     """Replay one vehicle's logs (in the order given) with its own estimator; pure and retry-safe.
 
     Returns ``{"vehicle", "logs", "summary", "posterior", "rows_csv", "error"}``;
@@ -182,7 +188,7 @@ def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep
     from .logreplay import replay_logs
 
     try:
-        res = replay_logs(logs, settings, keep_rows=keep_rows)
+        res = replay_logs(logs, settings, keep_rows=keep_rows, chunk_bytes=chunk_bytes)
     except GbeError as exc:
         return {"vehicle": vehicle, "logs": [{"path": p} for p in logs], "summary": None, "posterior": None,
                 "rows_csv": None, "error": str(exc)}  # fmt: skip
