@@ -291,12 +291,19 @@ def _layout_guess(at: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> dict 
     if c0 < 3 or not 0 < d0 < c0 or sp < 0:
         return None
     il0 = sp - c0 - 2
+    if sp + 9 >= MAX_LINE:
+        return None
     close, dot = starts + c0, starts + d0
     sp2 = close + 2 + il0
-    ok = (at[close + p] == 41) & (at[dot + p] == 46) & (at[close + 1 + p] == 32) & (at[sp2 + p] == 32)
-    short = at[sp2 + 4 + p] == 35
+    last = len(at) - 1  # positions past the buffer read the zero padding (then the guess fails)
+
+    def byte(pos: np.ndarray) -> np.ndarray:
+        return at[np.minimum(pos + p, last)]
+
+    ok = (byte(close) == 41) & (byte(dot) == 46) & (byte(close + 1) == 32) & (byte(sp2) == 32) & (sp2 + 4 < ends)
+    short = byte(sp2 + 4) == 35
     hashp = np.where(short, sp2 + 4, sp2 + 9)
-    ok &= short | (at[hashp + p] == 35)
+    ok &= (short | (byte(hashp) == 35)) & (hashp < ends)
     if not np.all(ok):
         return None
     return {"close": close, "dot": dot, "sp2": sp2, "hashp": hashp, "fend": ends}

@@ -25,6 +25,19 @@ def base_lines(valid: list[bytes], n: int, rng: np.random.Generator, t0: float =
     return [b"(%.6f) %s" % (t0 + 1e-3 * i, body) for i, body in enumerate(bodies)]
 
 
+_PIECES = (b"(", b")", b" ", b"#", b"##", b".", b"R", b"T", b"\r", b"vcan0", b"can1", b"0", b"9", b"F", b"f", b"G",
+           b"123", b"12345678", b"0011223344556677", b"\xff", b"\t", b"-", b"e5")  # fmt: skip
+
+
+def structured_lines(rng: np.random.Generator, n: int) -> list[bytes]:
+    """Random lines built from candump's own delimiters and fields (hits the parser's layout paths)."""
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(0, 14))
+        out.append(b"".join(_PIECES[int(i)] * int(rng.integers(1, 4)) for i in rng.integers(0, len(_PIECES), k)))
+    return out
+
+
 def is_blank(line: bytes) -> bool:
     """The reader's rule: at most 4 characters, all CR or space."""
     return len(line) <= 4 and not line.strip(b"\r ")

@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 from can_fixtures import log_text, write_log
-from fuzz_can_lib import base_lines, check_buffer, is_blank, mutate_lines
+from fuzz_can_lib import base_lines, check_buffer, is_blank, mutate_lines, structured_lines
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -51,6 +51,15 @@ def test_mutated_real_lines(picks, seed):
 @given(st.text(alphabet=st.characters(codec="utf-8"), max_size=400))
 def test_random_text_lines(text):
     _outcome(text.encode("utf-8", "surrogatepass"))
+
+
+@HYP
+@given(st.integers(0, 2**32 - 1), st.integers(1, 60), st.integers(0, 3))
+def test_structured_random_lines(seed, n, n_valid):
+    rng = np.random.default_rng(seed)
+    lines = structured_lines(rng, n) + VALID_LINES[:n_valid]
+    rng.shuffle(lines)
+    _outcome(b"\n".join(lines))
 
 
 def test_100k_mutated_lines_whole_chunked_and_python_can(tmp_path):
@@ -167,3 +176,10 @@ def test_cli_on_hostile_logs(tmp_path, capsys):
         assert code == 0, (name, err)
         s = json.loads(out)
         assert s["frames"] >= 0 and np.isfinite(s["distance_m"])
+
+
+def test_long_first_line_layout_does_not_read_past_the_buffer():
+    # the layout guess takes delimiter offsets from the first line; shorter lines near the end must not overrun
+    first = b"(" + b"1" * 300 + b"." + b"5" * 8 + b") " + b"x" * 16 + b" 123#00"
+    for tail in (b"", b"\n(1", b"\n(1.0) a 1#", b"\n" + first[:30], b"\n(1.0)\n(2.0) b"):
+        _outcome(first + tail)
