@@ -3,7 +3,7 @@
 Every vehicle drives windows of one speed profile -- the bundled sample log's
 (``gbe_filters/data/sample_drive.log.gz``, made by ``gbe sumo --can-log``) when
 it is installed, else a synthetic drive of cruise phases joined by smooth
-ramps -- and its battery power comes from the physics plant of the SUMO driver
+ramps (:func:`replay.synthetic.synthetic_telemetry`) -- and its battery power comes from the physics plant of the SUMO driver
 (:func:`drivers.sumo_plants.physics_power`: the paper's baseline eq (5) plus
 the exact kinetic-energy rate) with the vehicle's own
 
@@ -58,18 +58,11 @@ def sample_log_path() -> Path | None:
 
 
 def synthetic_profile(duration_s: float = 1200.0, dt: float = 0.2, seed: int = 0) -> Telemetry:
-    """Cruise phases (8-30 m/s, 60 s) joined by 10 s cosine ramps, gentle grade, light headwind."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(0.0, duration_s, dt)
-    phase_s = 60.0
-    levels = rng.uniform(8.0, 30.0, int(duration_s // phase_s) + 2)
-    k = np.minimum((t // phase_s).astype(int), len(levels) - 2)
-    ramp = np.clip((t - k * phase_s - (phase_s - 10.0)) / 10.0, 0.0, 1.0)
-    w = 0.5 - 0.5 * np.cos(np.pi * ramp)
-    v = levels[k] * (1 - w) + levels[k + 1] * w
-    n = len(t)
-    return Telemetry(t, v, np.zeros(n), np.full(n, 15.0), 0.5 * np.sin(t / 40.0), np.full(n, 1100.0),
-                     np.full(n, 2.0) + np.sin(t / 97.0), np.full(n, np.nan))  # fmt: skip
+    """The synthetic drive of :func:`replay.synthetic.synthetic_telemetry` (cruise phases of 8-30 m/s
+    joined by smooth ramps, gentle hills, light headwind) as a speed profile."""
+    from replay.synthetic import synthetic_telemetry
+
+    return synthetic_telemetry(duration_s=duration_s, dt=dt, seed=seed)
 
 
 def sample_profile() -> Telemetry | None:
@@ -144,17 +137,17 @@ def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], t
 
     Names are ``<key>_trip<NN>.log`` (``.log.gz`` with ``gz``), so
     ``--vehicle-key '^(.+)_trip'`` groups them by vehicle.  ``repeat`` > 1
-    writes each trip's frames that many times into its log, shifted in time by
-    ``trip_s`` + 60 s each (large logs for benchmarks: cantools encoding, ~35 us
-    a frame, happens once per trip).
+    writes each trip's frames that many times into its log, back to back 60 s
+    apart (:func:`replay.synthetic.tile_frames`; large logs for benchmarks:
+    cantools encoding, ~35 us a frame, happens once per trip).
     """
-    from dataclasses import replace
+    from replay.synthetic import tile_frames
 
     from .can_encode import CandumpWriter, TelemetryEncoder
 
     if trips < 1 or repeat < 1:
         raise InputError("trips and repeat must be >= 1")
-    span = repeat * (trip_s + 60.0) + TRIP_GAP_S
+    span = repeat * (trip_s + 60.0) + TRIP_GAP_S  # a trip log covers at most this
 
     out = Path(out_dir)
     if not out.is_dir():
@@ -167,7 +160,6 @@ def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], t
             frames = enc.encode(vehicle_trip(prof, veh, j, trip_s, noise_w, t0=j * span))
             path = out / f"{veh.key}_trip{j:02d}.log{'.gz' if gz else ''}"
             with CandumpWriter(path) as w:
-                for k in range(repeat):
-                    w.write_frames(frames if k == 0 else replace(frames, t=frames.t + k * (trip_s + 60.0)))
+                w.write_frames(frames if repeat == 1 else tile_frames(frames, repeat, gap_s=60.0))
             paths.append(path)
     return paths

@@ -36,14 +36,9 @@ def _alpha(text: str) -> float:
     return x
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return x
+def _retries(text: str) -> int:
+    """argparse type: 0 (no retries) or a positive integer."""
+    return 0 if text.strip() == "0" else positive_int(text)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds to wait for --scheduler (default 30)")  # fmt: skip
     p.add_argument("--workers", type=positive_int, default=2, help="LocalCluster worker processes (default 2)")
     p.add_argument("--sequential", action="store_true", help="no Dask: replay the vehicles one by one in this process")
-    p.add_argument("--retries", type=_non_negative_int, default=3, help="Dask retries of a failed task (default 3)")
+    p.add_argument("--retries", type=_retries, default=3, help="Dask retries of a failed task (default 3)")
     p.add_argument("--out", default=None, metavar="DIR", help="write fleet_prior.json, vehicles.csv/.json, fleet.json here")
     p.add_argument("--segments", action="store_true", help="also write DIR/segments/<vehicle>.csv (needs --out)")
     p.add_argument("--spread", choices=("dl", "empirical", "none"), default="dl",
@@ -70,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--alpha", type=_alpha, default=0.01, help="outlier test level (chi-square; default 0.01)")
     p.add_argument("--keep-outliers", action="store_true",
                    help="keep vehicles flagged as outliers in the fleet prior (default: leave them out)")  # fmt: skip
-    p.add_argument("--min-updates", type=_non_negative_int, default=1,
+    p.add_argument("--min-updates", type=positive_int, default=1,
                    help="segments a vehicle must have updated in a regime to enter its fusion (default 1)")  # fmt: skip
     p.set_defaults(func=run)
 
