@@ -282,15 +282,18 @@ class CanDecoder:
             if term is cur:
                 continue
             s, t, v = series[term.label]
-            prev = self.hold.get(term.label, (-math.inf, math.nan, math.nan))
-            s_all = np.concatenate([[prev[0]], s])
-            t_all = np.concatenate([[prev[1]], t])
-            v_all = np.concatenate([[prev[2]], v])
-            k = np.searchsorted(s_all, seq_i, side="right") - 1  # latest value at or before the sample
-            val = v_all[k]
-            if term.field in _FAST_FIELDS:
-                val = np.where(t_i - t_all[k] > self.max_hold_s, np.inf, val)  # inf marks stale, NaN not yet seen
-            out[term.label] = val
+            if len(s) == len(seq_i) and np.array_equal(s, seq_i):  # the current's own frames (same message)
+                out[term.label] = v
+            else:
+                prev = self.hold.get(term.label, (-math.inf, math.nan, math.nan))
+                s_all = np.concatenate([[prev[0]], s])
+                t_all = np.concatenate([[prev[1]], t])
+                v_all = np.concatenate([[prev[2]], v])
+                k = np.searchsorted(s_all, seq_i, side="right") - 1  # latest value at or before the sample
+                val = v_all[k]
+                if term.field in _FAST_FIELDS:  # inf marks stale, NaN not yet seen
+                    val = np.where(t_i - t_all[k] > self.max_hold_s, np.inf, val)
+                out[term.label] = val
             if len(s):
                 self.hold[term.label] = (float(s[-1]), float(t[-1]), float(v[-1]))
         if len(seq_i):

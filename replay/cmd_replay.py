@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if os.path.isdir(args.log):
         raise LogError(f"{args.log}: is a directory, not a log file")
     pipe = build_pipeline(args)
+    pipe.tracker.keep_rows = args.out is not None  # rows are only needed for the CSV
     ident = log_identity(args.log)
     settings = settings_of(args)
     position = None

@@ -61,8 +61,9 @@ class OnlineTracker:
         self.sum_err_after = 0.0
         self.status: dict[str, int] = {}
         self.reasons: dict[str, int] = {}
+        self.keep_rows = True  # False: count and update only (no per-segment rows)
 
-    def process_many(self, segs: list[Segment]) -> list[dict[str, Any]]:
+    def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
         """:meth:`process` for several segments, with the regressors computed in one vectorised call.
 
         Identical results to processing them one by one (the regressor is
@@ -80,7 +81,7 @@ class OnlineTracker:
             phis = {i: phi[k] for k, i in enumerate(use)}
         return [self.process(s, prepared=(checked[i], phis.get(i))) for i, s in enumerate(segs)]
 
-    def process(self, seg: Segment, prepared: tuple | None = None) -> dict[str, Any]:
+    def process(self, seg: Segment, prepared: tuple | None = None) -> dict[str, Any] | None:
         """Predict, update (steady segments only) and return the CSV row of one segment."""
         from gbe_filters.errors import InputError
 
@@ -130,6 +131,8 @@ class OnlineTracker:
             if self.n_err > self.warmup:
                 self.n_err_after += 1
                 self.sum_err_after += err
+        if not self.keep_rows:
+            return None
         theta = self.online.estimators[theta_regime].theta
         row = {
             "segment": self.n, "t_start": seg.t_start, "duration_s": seg.duration_s, "distance_m": seg.distance_m,
@@ -185,7 +188,10 @@ class CanPipeline:
         self.tracker = tracker
 
     def feed(self, frames: CanFrames) -> list[dict[str, Any]]:
-        """Process a chunk of frames; return the CSV rows of the segments it completed."""
+        """Process a chunk of frames; return the CSV rows of the segments it completed.
+
+        With ``tracker.keep_rows = False`` the rows are not built (``None`` each).
+        """
         tel = self.decoder.decode(frames)
         return self.tracker.process_many(self.segmenter.push(tel))
 

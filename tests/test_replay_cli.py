@@ -83,13 +83,16 @@ def test_bad_lines_are_counted_and_replay_continues(capsys, drive, tmp_path):
     lines = gzip.decompress(drive[1].read_bytes()).decode().splitlines(keepends=True)
     lines[10] = "not a candump line\n"
     lines[20] = lines[20].replace("#", "#G")[:-2] + "\n"
-    lines.insert(30, "(1.0) vcan0 110#0000000000000000\n")  # backwards
+    t29 = float(lines[29][1:].split(")")[0])
+    lines.insert(30, f"({t29 - 1.0:.6f}) vcan0 110#0000000000000000\n")  # 1 s backwards: dropped
+    lines.insert(40, "(1.0) vcan0 110#0000000000000000\n")  # clock jump far back: kept, counted as a jump
     p = write_text(tmp_path / "bad.log", "".join(lines) + "\xff\xfe garbage")
     s = run_json(capsys, p, "--profile", "gbe-sim")
     kinds = s["bad_lines"]["kinds"]
     assert kinds["malformed"]["first_lines"] == [11]
     assert kinds["bad_hex"]["count"] == 1 and kinds["time_backwards"]["count"] == 1
     assert kinds["truncated"]["count"] == 1
+    assert s["bad_lines"]["time_jumps"]["count"] == 2 and s["time_gaps"]["count"] >= 2  # there and back
     assert s["segments_updated"] >= 30 and np.isfinite(s["energy_out_j"])
 
 
@@ -188,8 +191,28 @@ def test_checkpoint_of_another_log_or_other_options_is_refused(capsys, drive, tm
 
 @pytest.mark.skipif(not SAMPLE_LOG.exists(), reason="bundled sample log not built yet (gbe sumo --can-log)")
 def test_bundled_sample_log_replays_with_its_known_totals(capsys):
+    """Totals of gbe_filters/data/sample_drive.log.gz (scripts/make_sample_log.sh), and an independent check."""
+    import gzip
+
+    import can
+    import cantools
+
     s = run_json(capsys, SAMPLE_LOG, "--profile", "gbe-sim")
-    assert s["bad_lines"]["total"] == 0 and s["frames"] == s["frames_decoded"]
-    assert s["segments"] >= 10 and s["segments_updated"] >= 5
-    assert s["distance_m"] >= 500.0 * s["segments"]
-    assert np.isfinite(s["energy_out_j"]) and s["energy_out_j"] > 0
+    assert s["bad_lines"]["total"] == 0 and s["frames"] == s["frames_decoded"] == 13200
+    assert s["samples"] == 6000 and s["segments"] == 22
+    assert s["distance_m"] == pytest.approx(11368.478193, rel=1e-6)
+    assert s["energy_out_j"] == pytest.approx(4083980.98786, rel=1e-6)
+    assert s["regen_j"] == pytest.approx(2665826.34312, rel=1e-6)
+    # independent: python-can + cantools, each signal integrated on its own frame times
+    db = cantools.database.load_file(str(ROOT / "gbe_filters" / "data" / "gbe_sim.dbc"))
+    sp, pw = [], []
+    with gzip.open(SAMPLE_LOG, "rt") as fh:
+        for m in can.CanutilsLogReader(fh):
+            d = db.decode_message(m.arbitration_id, m.data)
+            if "VehicleSpeed" in d:
+                sp.append((m.timestamp, d["VehicleSpeed"] / 3.6))
+            elif "PackCurrent" in d:
+                pw.append((m.timestamp, d["PackVoltage"] * d["PackCurrent"]))
+    sp_a, pw_a = np.array(sp), np.array(pw)
+    assert s["distance_m"] == pytest.approx(np.trapezoid(sp_a[:, 1], sp_a[:, 0]), rel=1e-3)
+    assert s["energy_out_j"] == pytest.approx(np.trapezoid(pw_a[:, 1], pw_a[:, 0]), rel=1e-3)
