@@ -10,7 +10,8 @@
 2. Reader alone: :class:`replay.candump.CandumpReader` lines/s on the plain
    and the gzip log (goal >= 1.5 M lines/s) against ``CanutilsLogReader``.
 
-The baseline runs on a prefix of the log (it is slow); rates are per frame.
+The baseline runs on a prefix of the log (it is slow); rates are per frame,
+best of 2 runs each (the machine may be shared with other work).
 
 Usage: python benchmarks/bench_replay.py [--quick] [--json]
 """
@@ -138,13 +139,16 @@ def run(quick: bool = False) -> dict:
     base_frames = 15_000 if quick else 300_000
     with tempfile.TemporaryDirectory() as d:
         plain, gz, n_frames = make_log(Path(d), frames_wanted)
-        ours_s, summary = gbe_replay(gz)
-        ours_rate = summary["frames"] / ours_s
-        base_s, base_n, base_sum = baseline_replay(gz, base_frames)
-        base_rate = base_n / base_s
-        r_plain, _ = reader_rate(plain)
-        r_gz, _ = reader_rate(gz)
-        pc_rate = python_can_reader_rate(plain, base_frames)
+        repeat = 1 if quick else 2  # best of N for every measurement (the machine may be shared)
+        ours = [gbe_replay(gz) for _ in range(repeat)]
+        summary = ours[0][1]
+        ours_rate = summary["frames"] / min(s for s, _ in ours)
+        base = [baseline_replay(gz, base_frames) for _ in range(repeat)]
+        base_n, base_sum = base[0][1], base[0][2]
+        base_rate = base_n / min(b[0] for b in base)
+        r_plain = max(reader_rate(plain)[0] for _ in range(repeat))
+        r_gz = max(reader_rate(gz)[0] for _ in range(repeat))
+        pc_rate = max(python_can_reader_rate(plain, base_frames) for _ in range(repeat))
     rows = [
         {"name": f"gbe replay end to end ({summary['frames']} frames, gzip), frames/s", "frames_per_s": ours_rate,
          "ratio": ours_rate / base_rate, "goal": ">= 10x python-can + cantools + same segment/estimator code"},

@@ -278,6 +278,7 @@ class CanDecoder:
         seq_i, t_i, i_val = series[cur.label]
         # advance the held state of every term to the end of this chunk (after using it)
         out: dict[str, np.ndarray] = {}
+        searched: dict[tuple[int, bool], tuple[np.ndarray, np.ndarray]] = {}
         for term in self.terms:
             if term is cur:
                 continue
@@ -289,7 +290,12 @@ class CanDecoder:
                 s_all = np.concatenate([[prev[0]], s])
                 t_all = np.concatenate([[prev[1]], t])
                 v_all = np.concatenate([[prev[2]], v])
-                k = np.searchsorted(s_all, seq_i, side="right") - 1  # latest value at or before the sample
+                hit = searched.get(term.key)
+                if hit is not None and np.array_equal(hit[0], s_all):
+                    k = hit[1]  # another signal of the same frames: same positions
+                else:
+                    k = np.searchsorted(s_all, seq_i, side="right") - 1  # latest value at or before the sample
+                    searched[term.key] = (s_all, k)
                 val = v_all[k]
                 if term.field in _FAST_FIELDS:  # inf marks stale, NaN not yet seen
                     val = np.where(t_i - t_all[k] > self.max_hold_s, np.inf, val)

@@ -98,6 +98,7 @@ class LineStats:
     first: dict[str, list[int]] = field(default_factory=dict)
     jumps: int = 0
     first_jumps: list[int] = field(default_factory=list)
+    lines_seen: int = field(default=0, compare=False, repr=False)  # lines in the last buffer parsed
 
     def add(self, kind: str, line_numbers: np.ndarray | list[int]) -> None:
         """Count ``len(line_numbers)`` lines of ``kind``."""
@@ -213,12 +214,17 @@ class _Windows:
         self.buf = np.concatenate([np.zeros(_PAD, np.uint8), a, np.zeros(144, np.uint8)])
         self.w16 = sliding_window_view(self.buf, 16)
         self._w128: np.ndarray | None = None
+        self._w32: np.ndarray | None = None
 
     def rows(self, start: np.ndarray, width: int) -> np.ndarray:
         """Bytes a[start + j], j < width, as an (n, width) matrix (zeros outside the buffer)."""
         start = start + _PAD  # callers keep start within [-_PAD, len(a) + 2]
         if width <= 16:
             return self.w16[start][:, :width]
+        if width <= 32:
+            if self._w32 is None:
+                self._w32 = sliding_window_view(self.buf, 32)
+            return self._w32[start][:, :width]
         if self._w128 is None:
             self._w128 = sliding_window_view(self.buf, 128)
         return self._w128[start][:, :width]
@@ -296,9 +302,10 @@ def _layout_guess(at: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> dict 
     close, dot = starts + c0, starts + d0
     sp2 = close + 2 + il0
     last = len(at) - 1  # positions past the buffer read the zero padding (then the guess fails)
+    clip = int(starts[-1]) + sp + 10 + p > last
 
     def byte(pos: np.ndarray) -> np.ndarray:
-        return at[np.minimum(pos + p, last)]
+        return at[np.minimum(pos + p, last)] if clip else at[pos + p]
 
     ok = (byte(close) == 41) & (byte(dot) == 46) & (byte(close + 1) == 32) & (byte(sp2) == 32) & (sp2 + 4 < ends)
     short = byte(sp2 + 4) == 35
@@ -367,6 +374,7 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
     at = win.buf  # at[pos + _PAD] is a[pos], zero outside
     nl = np.flatnonzero(a == 10)
     unterminated = a[-1] != 10
+    stats.lines_seen = len(nl) + int(unterminated)
     ends = (np.concatenate([nl, [n_bytes]]) if unterminated else nl).astype(np.int64)
     starts = np.concatenate([[0], nl + 1])[: len(ends)].astype(np.int64)
     last_start = int(starts[-1])
@@ -453,6 +461,30 @@ def time_order(t: np.ndarray, ref: float, max_jump_s: float) -> tuple[np.ndarray
     return back, jump, float(ref)
 
 
+def _uniform_timestamps(win: _Windows, dot: np.ndarray, n_int: int, n_frac: int, mark) -> np.ndarray:
+    """Timestamps that all have ``n_int`` integer and ``n_frac`` fractional digits (the usual log).
+
+    The digits without the dot, right-aligned in 16 bytes, are one SWAR
+    number ``int * 10**n_frac + frac``; dividing it once by ``10**n_frac``
+    rounds exactly like ``float(text)`` while it is below 2**53.
+    """
+    n = len(dot)
+    raw = win.rows(dot - n_int, 32)[:, np.r_[0:n_int, n_int + 1 : n_int + 1 + n_frac]]
+    digits = np.zeros((n, 16), dtype=np.uint8)
+    digits[:, 16 - n_int - n_frac :] = raw - np.uint8(48)
+    nd = (digits > 9).view(_U)
+    mark("malformed", (nd[:, 0] | nd[:, 1]) != 0)
+    v = digits.view(_U)
+    num = _swar(v[:, 0], 10) * _U(10**8) + _swar(v[:, 1], 10)
+    den = float(10**n_frac)
+    ts = num.astype(np.float64) / den
+    big = num >= _U(2**53)
+    if np.any(big):  # beyond exact integers: integer and fraction apart
+        scale = _U(10**n_frac)
+        ts = np.where(big, (num // scale).astype(np.float64) + (num % scale).astype(np.float64) / den, ts)
+    return ts
+
+
 def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
     """Validate and decode every field given the delimiter positions (marks bad lines)."""
     at, p = win.buf, _PAD
@@ -473,16 +505,20 @@ def _fields(win: _Windows, starts: np.ndarray, lay: dict, mark) -> tuple:
     mark("malformed", (int_len < 1) | (int_len > _INT_W) | (frac_len > _FRAC_W))
     fl = np.minimum(frac_len, _FRAC_W)
     il = np.clip(int_len, 0, _INT_W)
-    wi = 8 if int(il.max()) <= 8 else 16  # 8 digits cover timestamps below ~3 years
-    ip, nd_i = _decimal(win.rows(dot - wi, wi), _mask_rows(_MR8 if wi == 8 else _MR16, il))
-    wf = 8 if int(fl.max()) <= 8 else 16
-    frw, nd_f = _decimal(win.rows(dot + 1, wf), _mask_rows(_ML16, fl)[:, :wf])
-    mark("malformed", nd_i | nd_f)
-    frac = frw // _POW10U[wf - fl]
-    den = _POW10F[fl]
-    num = ip * _POW10U[fl] + frac
-    exact = (int_len + fl <= 18) & (num < _U(2**53))  # one correctly rounded division of exact values
-    ts = np.where(exact, num.astype(np.float64) / den, ip.astype(np.float64) + frac / den)
+    i0, f0 = int(il[0]), int(fl[0])
+    if 0 < i0 and i0 + f0 <= 16 and np.all(il == i0) and np.all(fl == f0):
+        ts = _uniform_timestamps(win, dot, i0, f0, mark)
+    else:
+        wi = 8 if int(il.max()) <= 8 else 16  # 8 digits cover timestamps below ~3 years
+        ip, nd_i = _decimal(win.rows(dot - wi, wi), _mask_rows(_MR8 if wi == 8 else _MR16, il))
+        wf = 8 if int(fl.max()) <= 8 else 16
+        frw, nd_f = _decimal(win.rows(dot + 1, wf), _mask_rows(_ML16, fl)[:, :wf])
+        mark("malformed", nd_i | nd_f)
+        frac = frw // _POW10U[wf - fl]
+        den = _POW10F[fl]
+        num = ip * _POW10U[fl] + frac
+        exact = (int_len + fl <= 18) & (num < _U(2**53))  # one correctly rounded division of exact values
+        ts = np.where(exact, num.astype(np.float64) / den, ip.astype(np.float64) + frac / den)
     # identifier (3 or 8 hex digits)
     nib = _HEX[win.rows(hashp - 8, 8)]
     idm = _mask_rows(_MR8, np.clip(id_len, 0, 8))
@@ -534,11 +570,6 @@ def _channels(names: np.ndarray, length: np.ndarray) -> tuple[list[str], np.ndar
     keys = np.ascontiguousarray(names).view("S16").ravel()
     uniq, inv = np.unique(keys, return_inverse=True)
     return [u.rstrip(b"\0").decode("utf-8", "replace") for u in uniq], inv.astype(np.int16).ravel()
-
-
-def _count_lines(buf: bytes) -> int:
-    """Number of lines in ``buf`` (a last line without newline counts)."""
-    return buf.count(b"\n") + (1 if buf and not buf.endswith(b"\n") else 0)
 
 
 def _open_bytes(path: str | os.PathLike):
@@ -637,8 +668,9 @@ class CandumpReader:
             return item
 
         def parse(buf: bytes, terminated: bool) -> CanFrames:
+            delta.lines_seen = 0
             frames, _, st.prev_t = parse_lines(buf, st.lines, st.prev_t, self.max_jump_s, delta, terminated)
-            st.lines += _count_lines(buf)
+            st.lines += delta.lines_seen
             st.offset += len(buf)
             return frames
 
