@@ -63,6 +63,9 @@ MAX_LINE = 512
 _MAX_STRIP = 4
 """Trailing CR/space characters removed per line; a line of only these (at most 4) is blank and ignored."""
 
+DEFAULT_CHUNK_BYTES = 1 << 20
+"""Decompressed bytes per chunk: small enough for the per-line temporaries to stay in cache."""
+
 DEFAULT_MAX_JUMP_S = 10.0
 """A forward step in time larger than this is counted as a jump."""
 
@@ -622,7 +625,7 @@ class CandumpReader:
         caller works on this one (same results)
     """
 
-    def __init__(self, path: str | os.PathLike, chunk_bytes: int = 8 << 20,
+    def __init__(self, path: str | os.PathLike, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
                  max_jump_s: float = DEFAULT_MAX_JUMP_S, state: ReaderState | None = None,
                  stats: LineStats | None = None, prefetch: bool = False) -> None:  # fmt: skip
         self.path = path
@@ -762,7 +765,7 @@ def _prefetch(gen: Iterator, depth: int = 2) -> Iterator:
 
 
 def read_candump(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S,
-                 chunk_bytes: int = 64 << 20) -> tuple[CanFrames, LineStats]:  # fmt: skip
+                 chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> tuple[CanFrames, LineStats]:  # fmt: skip
     """Read a whole candump log (plain or gzip) into one :class:`CanFrames`.
 
     Returns the frames and the counts of skipped lines; raises :class:`LogError`

@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("log", metavar="LOG", help="CAN log: candump -l (.log, .log.gz) or a python-can format")
     add_pipeline_args(p)
     p.add_argument("--out", default=None, metavar="CSV", help="per-segment estimates CSV")
-    p.add_argument("--chunk-bytes", type=positive_int, default=8 << 20, help=argparse.SUPPRESS)
+    p.add_argument("--chunk-bytes", type=positive_int, default=1 << 20, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
