@@ -216,3 +216,21 @@ def test_bundled_sample_log_replays_with_its_known_totals(capsys):
     sp_a, pw_a = np.array(sp), np.array(pw)
     assert s["distance_m"] == pytest.approx(np.trapezoid(sp_a[:, 1], sp_a[:, 0]), rel=1e-3)
     assert s["energy_out_j"] == pytest.approx(np.trapezoid(pw_a[:, 1], pw_a[:, 0]), rel=1e-3)
+
+
+def test_python_can_formats_replay_like_candump(capsys, drive, tmp_path):
+    import gzip
+
+    import can
+
+    msgs = list(can.CanutilsLogReader(gzip.open(drive[1], "rt")))
+    asc = tmp_path / "drive.asc"
+    with can.ASCWriter(str(asc)) as w:
+        for m in msgs:
+            w.on_message_received(m)
+    a = run_json(capsys, asc, "--profile", "gbe-sim", "--checkpoint", tmp_path / "a.ck")
+    b = run_json(capsys, drive[1], "--profile", "gbe-sim")
+    assert a["frames"] == b["frames"] and a["segments"] == b["segments"]
+    assert a["distance_m"] == pytest.approx(b["distance_m"], rel=1e-6)  # ASC keeps fewer timestamp digits
+    r = run_json(capsys, asc, "--profile", "gbe-sim", "--checkpoint", tmp_path / "a.ck", "--resume")
+    assert r["segments"] == a["segments"]  # a finished checkpoint resumes to the same summary
