@@ -2,7 +2,7 @@
 
 A synthetic fleet (:mod:`drivers.fleet_synth`: vehicles of different masses
 and ageing on the bundled sample's speed profile) of 20 vehicles x 3 logs
-(60 logs, ~43 k frames each) is replayed
+(60 logs, ~80 k frames each) is replayed
 
 * sequentially in this process (:func:`replay.fleet.run_sequential`: what a
   user without Dask would run -- a loop of ``gbe replay`` over the vehicles), and
@@ -11,7 +11,7 @@ and ageing on the bundled sample's speed profile) of 20 vehicles x 3 logs
   workers' imports done before the clock starts (as on a running cluster);
   the cold figure (start-up included) is reported too.
 
-Both in the same run, best of ``repeats``; theta of every vehicle must agree
+Both in the same run, alternating, best of 3; theta of every vehicle must agree
 exactly.  Usage: ``python benchmarks/bench_fleet.py [--quick]``.
 """
 
@@ -71,7 +71,7 @@ def run(quick: bool = False) -> dict:
     from drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
     from replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
 
-    n_veh, trips, trip_s, repeat, repeats = (4, 1, 300.0, 1, 1) if quick else (20, 3, 600.0, 6, 2)
+    n_veh, trips, trip_s, repeat, repeats = (4, 1, 300.0, 1, 1) if quick else (20, 3, 600.0, 6, 3)
     settings = absolute_settings({"profile": "gbe-sim"})
     with tempfile.TemporaryDirectory(prefix="gbe-bench-fleet-") as tmp:
         t = time.perf_counter()

@@ -47,9 +47,8 @@ LOG_SUFFIXES = (".log", ".candump") + PYTHON_CAN_SUFFIXES
 DEFAULT_RETRIES = 3
 CHUNK_BYTES = 1 << 20
 """Bytes of log per chunk in a fleet task.  Results do not depend on it (the reader, decoder and
-segmenter are chunk-invariant, bit for bit); 1 MiB keeps a chunk's arrays in a core's L2 cache,
-which measured ~20% faster than ``gbe replay``'s 8 MiB here and degrades less when two workers
-share the machine's memory bandwidth."""
+segmenter are chunk-invariant, bit for bit); 1 MiB keeps a chunk's arrays closer to a core's
+cache than ``gbe replay``'s 8 MiB: about 10% less CPU time measured here."""
 TASK_PREFIX = "gbe-fleet-replay"
 
 
@@ -282,9 +281,28 @@ def run_dask(groups: dict[str, list[str]], settings: dict[str, Any], client, ret
         client.cancel(futures)
 
 
+def worker_environ() -> dict[str, Any]:
+    """Dask's environment for new worker processes, without ``MALLOC_TRIM_THRESHOLD_``.
+
+    Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` by default, which also
+    freezes glibc's mmap threshold at 128 KiB: every numpy temporary above it is
+    mapped and unmapped again.  The replay makes many such temporaries and ran
+    ~45% slower with it (2.15 s -> 3.1 s CPU on 6 logs here), so our
+    ``LocalCluster`` leaves it out.  On your own cluster, set
+    ``distributed.nanny.pre-spawn-environ`` the same way.
+    """
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return env
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool = True, timeout_s: float = 30.0):
-    """A Dask client: of a new ``LocalCluster`` (``workers`` single-threaded workers) or of ``scheduler``."""
+    """A Dask client: of a new ``LocalCluster`` (``workers`` single-threaded worker processes,
+    environment :func:`worker_environ`) or of ``scheduler``."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -299,16 +317,17 @@ def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool 
         return
     if workers < 1:
         raise FleetInputError(f"--workers must be >= 1, got {workers}")
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
-                           dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
-    try:
-        client = Client(cluster)
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):  # also for restarted workers
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
+                               dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
         try:
-            yield client
+            client = Client(cluster)
+            try:
+                yield client
+            finally:
+                client.close()
         finally:
-            client.close()
-    finally:
-        cluster.close()
+            cluster.close()
 
 
 # -- fleet summary ------------------------------------------------------------------------

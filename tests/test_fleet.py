@@ -267,6 +267,8 @@ def test_worker_killed_mid_run_results_complete_and_equal(sequential):
         par = run_dask(groups, settings, client, retries=2)
         th.join(5)
         pids_after = set(client.run(os.getpid).values())
+        # the restarted worker too runs without Dask's MALLOC_TRIM_THRESHOLD_ (it slows numpy temporaries down)
+        assert set(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == {None}
     assert killed and killed["tasks"], "the worker was not killed while it ran a task"
     assert killed["pid"] not in pids_after
     for a, b in zip(seq, par):
