@@ -57,9 +57,11 @@ pooled.  Without a common prior ``P_0^-1`` and ``theta_0`` drop out and
 The fleet prior for a *new* vehicle is the predictive distribution
 ``N(mu, Lambda^-1 + T)``: the uncertainty of the fleet mean plus the spread of
 the vehicles around it, so the prior is not over-confident.  Note that
-``gbe replay`` adds its own ``--prior-rel-std`` term on top of a model file's
-covariance (see :func:`~gbe_filters.filters.base.prior_from_model`); pass 0 to
-use the fleet covariance as it is.
+``gbe replay`` adds its prior-uncertainty term (3% of each sub-parameter, see
+:func:`~gbe_filters.filters.base.prior_from_model`) on top of any model file's
+covariance, so a replay started from the fleet prior is a little wider still
+(conservative); ``OnlineModel(prior, prior_rel_std=0)`` uses the fleet
+covariance as it is.
 
 *Outliers.*  For each vehicle the fleet is fused **without** it (leave one
 out, so an outlier cannot hide by inflating T), and its squared Mahalanobis
@@ -71,8 +73,11 @@ excited contribute ~0, so the test is conservative.
 Numerics: every computation runs on the free sub-parameters (those with a
 positive variance in all posteriors -- e.g. ``b3_1`` is fixed in the main
 regime) in units of their prior standard deviation (the sub-parameters span
-eight orders of magnitude); inverses of covariances go through ``eigh`` with
-eigenvalues floored at ``1e-14`` of the largest.
+eight orders of magnitude), centred on the common prior (or the median
+vehicle) so that no large information vectors cancel; inverses of
+covariances go through ``eigh`` with eigenvalues floored at ``1e-14`` of the
+largest.  With these, the fusion of three RLS posteriors matches one RLS over
+the pooled segments to ~4e-9 of a posterior standard deviation.
 
 Each regime is fused from the vehicles whose estimator accepted at least
 ``min_updates`` segments in it; a regime no vehicle updated keeps the common

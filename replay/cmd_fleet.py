@@ -88,7 +88,12 @@ def _text(summary: dict) -> str:
         )  # fmt: skip
     fp = summary["fleet_prior"]
     if fp:
-        used = ", ".join(f"{k} from {len(v)} vehicles" for k, v in fp["vehicles_used"].items())
+        excl = (fp["metadata"] or {}).get("excluded", {})
+        used = ", ".join(
+            (f"{r} from {len(v)} vehicles" if v else f"{r} kept from the prior (no vehicle updated it)")
+            + (f" (outliers left out: {', '.join(excl[r])})" if excl.get(r) else "")
+            for r, v in fp["vehicles_used"].items()
+        )
         where = summary.get("outputs", {}).get("fleet_prior.json")
         lines.append(f"fleet prior: {used}" + (f" -> {where}" if where else " (use --out DIR to write it)"))
     return "\n".join(lines)

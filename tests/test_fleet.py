@@ -317,3 +317,19 @@ def test_a_vehicle_with_an_unreadable_log_is_reported_not_fatal(fleet_dir, tmp_p
     assert s["vehicles"] == 2 and s["vehicles_ok"] == 1
     assert [e["vehicle"] for e in s["errors"]] == ["veh7"] and "cannot read" in s["errors"][0]["error"]
     assert cap.err.count("\n") == 1 and "veh7" in cap.err and "Traceback" not in cap.err
+
+
+def test_gbe_fleet_on_an_existing_scheduler(fleet_dir, sequential, capsys):
+    from dask.distributed import LocalCluster
+
+    groups, seq = sequential
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        code = main(["fleet", str(fleet_dir), "--profile", "gbe-sim", "--vehicle-key", KEY,
+                     "--scheduler", cluster.scheduler_address, "--json"])  # fmt: skip
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    s = json.loads(cap.out)
+    assert s["runner"] == f"Dask scheduler {cluster.scheduler_address}" and s["vehicles_ok"] == 6
+    theta = {r["vehicle"]: [r[f"theta_{n}"] for n in PARAM_NAMES] for r in s["per_vehicle"]}
+    for rec in seq:
+        assert theta[rec["vehicle"]] == list(_theta_cov(rec)[0]["main"])
