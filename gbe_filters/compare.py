@@ -63,7 +63,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, ModelFileError
-from .greybox import PARAM_NAMES, GreyBoxModel, regressor
+from .greybox import PARAM_NAMES, GreyBoxModel
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from .online import ESTIMATORS, OnlineModel
 from .physics import PAPER_VEHICLE, baseline_energy, hvac_power
@@ -475,9 +475,9 @@ def compare_estimators(
     if not items:
         raise InputError("no estimators to compare")
     v, t, m, g, w = sc.env
-    phi = regressor(v, t, m, g, w, switch=model.wind_switch_ms)
+    phi = model.phi(v, t, m, g, w)
     regimes = np.where(w < model.wind_switch_ms, "tail", "main")
-    gphi = regressor(*sc.grid, switch=model.wind_switch_ms)
+    gphi = model.phi(*sc.grid)
     gtail = sc.grid[4] < model.wind_switch_ms
     truths = {int(k): sc.truth_grid(int(k)) for k in sc.eval_at}
     frozen = np.array([_grid_errors(model.energy(*sc.grid), truths[int(k)])[0] for k in sc.eval_at])

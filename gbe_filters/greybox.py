@@ -180,7 +180,13 @@ class GreyBoxModel:
     ) -> np.ndarray:
         """Validated regressor phi (..., 21) for one unit distance."""
         v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
-        return regressor(v, t, m, g, w, self.wind_switch_ms, self.tail_basis)
+        return self.phi(v, t, m, g, w)
+
+    def phi(
+        self, speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
+    ) -> np.ndarray:
+        """Unchecked regressor (..., 21) with this model's wind switch and tail basis (hot paths)."""
+        return regressor(speed, temperature, mass, grade_deg, wind, self.wind_switch_ms, self.tail_basis)
 
     def regime(self, wind: ArrayLike) -> np.ndarray:
         """Regime name per wind value (array of ``"main"``/``"tail"``)."""
@@ -203,7 +209,7 @@ class GreyBoxModel:
     ) -> np.ndarray:
         """Predicted steady-state energy (J) for ``distance`` (default d_u)."""
         v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
-        phi = regressor(v, t, m, g, w, self.wind_switch_ms, self.tail_basis)
+        phi = self.phi(v, t, m, g, w)
         e = np.einsum("...p,...p->...", phi, self.theta_at(w))
         return e * self._scale(distance)
 
@@ -219,7 +225,7 @@ class GreyBoxModel:
     ) -> np.ndarray:
         """Standard deviation (J) of the predicted energy from the theta covariance."""
         v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
-        phi = regressor(v, t, m, g, w, self.wind_switch_ms, self.tail_basis)
+        phi = self.phi(v, t, m, g, w)
         tail = is_tail(w, self.wind_switch_ms)
         var = np.where(
             tail,

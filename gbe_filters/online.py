@@ -50,7 +50,7 @@ from .filters.base import (
 )
 from .filters.kalman import KalmanEstimator
 from .filters.rls import RLS
-from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel, beta_design, regressor
+from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel, beta_design
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from .segment import Segment
 
@@ -329,7 +329,7 @@ class OnlineModel:
         if reason is not None:
             raise InputError(f"segment not usable for prediction ({reason})")
         regime = self.regime_of(vals[4])
-        phi = regressor(*vals, switch=self.model.wind_switch_ms)
+        phi = self.model.phi(*vals)
         mean, var = self.estimators[regime].predict(phi)
         return mean * scale, var * scale * scale
 
@@ -385,7 +385,7 @@ class OnlineModel:
     ) -> SegmentUpdate:
         regime = self.regime_of(vals[4])
         est = self.estimators[regime]
-        phi = regressor(*vals, switch=self.model.wind_switch_ms)
+        phi = self.model.phi(*vals)
         pred, _ = est.predict(phi)
         if self.config["update_path"] == "paper":
             n_fits, sat = self._paper_collect(vals, y_unit)
@@ -487,7 +487,8 @@ class OnlineModel:
             **self.stats(),
         }
         return GreyBoxModel(
-            theta, cov, self.model.unit_distance_m, self.model.wind_switch_ms, self.model.hysteresis_ms, meta
+            theta, cov, self.model.unit_distance_m, self.model.wind_switch_ms, self.model.hysteresis_ms, meta,
+            self.model.tail_basis,
         )
 
     def stats(self) -> dict[str, Any]:

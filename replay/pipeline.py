@@ -27,7 +27,7 @@ import numpy as np
 from drivers.can_decode import CanDecoder
 from drivers.segmenter import Segmenter
 from gbe_filters.errors import GbeError
-from gbe_filters.greybox import PARAM_NAMES, regressor
+from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.segment import Segment
 
 from .candump import CanFrames, LineStats
@@ -77,7 +77,7 @@ class OnlineTracker:
         phis = {}
         if use:
             cols = np.array([checked[i][1] for i in use], dtype=float).T
-            phi = regressor(*cols, switch=online.model.wind_switch_ms)
+            phi = online.model.phi(*cols)
             phis = {i: phi[k] for k, i in enumerate(use)}
         return [self.process(s, prepared=(checked[i], phis.get(i))) for i, s in enumerate(segs)]
 

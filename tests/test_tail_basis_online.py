@@ -1,0 +1,24 @@
+"""The model's tail basis travels through the online path (predictions, current_model)."""
+
+import numpy as np
+
+from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.online import OnlineModel
+from gbe_filters.segment import Segment
+
+
+def test_signed_square_model_online_round_trip():
+    base = GreyBoxModel.default()
+    th = dict(base.theta)
+    th["tail"] = th["tail"].copy()
+    th["tail"][20] = 61.0  # a visible tail term
+    model = GreyBoxModel(th, base.cov, tail_basis="signed-square")
+    seg = Segment(distance_m=500, duration_s=500 / 6.0, speed_ms=6.0, energy_j=1e5, temperature_c=15,
+                  mass_kg=1100, grade_deg=0, wind_ms=-15.0)  # fmt: skip
+    online = OnlineModel(model, estimator="rls")
+    mean, _ = online.predict(seg)
+    assert np.isclose(mean, float(model.energy(6.0, 15, 1100, 0, -15.0)), rtol=1e-12)
+    cubic = GreyBoxModel(th, base.cov)
+    assert not np.isclose(mean, float(cubic.energy(6.0, 15, 1100, 0, -15.0)), rtol=1e-3)
+    online.update(seg)
+    assert online.current_model().tail_basis == "signed-square"
