@@ -41,8 +41,13 @@ def machine() -> dict:
     return info
 
 
+RUN_LAST = ("bench_fleet",)
+"""Benchmarks that start worker processes run last, so their shutdown does not slow the others."""
+
+
 def discover() -> list[str]:
-    return sorted(p.stem for p in HERE.glob("bench_*.py"))
+    names = sorted(p.stem for p in HERE.glob("bench_*.py"))
+    return [n for n in names if n not in RUN_LAST] + [n for n in names if n in RUN_LAST]
 
 
 def _fmt(v) -> str:

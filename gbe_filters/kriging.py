@@ -39,7 +39,7 @@ LOG_SIGMA_BOUNDS = (np.log(1e-1), np.log(1e4))
 LOG_ETA_BOUNDS = (np.log(1e-8), np.log(1e4))
 """Search range of the noise ratio eta = gamma^2 / tau^2."""
 
-_N_SIGMA_GRID = 7
+_N_SIGMA_GRID = 6
 _N_PARABOLIC = 3
 _ETA_GRID = np.linspace(*LOG_ETA_BOUNDS, 19)
 
