@@ -63,7 +63,9 @@ def markdown(results: list[dict], info: dict) -> str:
     ]
     for res in results:
         for row in res.get("rows", []):
-            value = next((f"{_fmt(row[k])} {k.split('_')[-1]}" for k in row if k not in ("name", "ratio", "goal") and isinstance(row[k], (int, float))), "")
+            nums = [k for k in row if k not in ("name", "ratio", "goal") and isinstance(row[k], (int, float))
+                    and not isinstance(row[k], bool)]  # fmt: skip
+            value = ", ".join(f"{k.replace('_per_', '/').replace('_', ' ')} {_fmt(row[k])}" for k in nums[-3:])
             ratio = f"{row['ratio']:.2f}x" if isinstance(row.get("ratio"), (int, float)) else ""
             lines.append(f"| {res.get('benchmark', '?')} | {row['name']} | {value} | {ratio} | {row.get('goal', '')} |")
     lines.append("")
