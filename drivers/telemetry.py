@@ -54,15 +54,15 @@ class Telemetry:
         return int(self.t.shape[0])
 
     @classmethod
-    def empty(cls) -> "Telemetry":
+    def empty(cls) -> Telemetry:
         z = np.zeros(0)
         return cls(z, z, z, z, z, z, z, z)
 
     @classmethod
-    def concat(cls, chunks: list["Telemetry"]) -> "Telemetry":
+    def concat(cls, chunks: list[Telemetry]) -> Telemetry:
         if not chunks:
             return cls.empty()
         return cls(*(np.concatenate([getattr(c, f.name) for c in chunks]) for f in fields(cls)))
 
-    def slice(self, start: int, stop: int) -> "Telemetry":
+    def slice(self, start: int, stop: int) -> Telemetry:
         return Telemetry(*(getattr(self, f.name)[start:stop] for f in fields(self)))
