@@ -50,7 +50,7 @@ from .filters.base import (
 )
 from .filters.kalman import KalmanEstimator
 from .filters.rls import RLS
-from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel, beta_design
+from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel, beta_design, tail_term
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from .segment import Segment
 
@@ -446,8 +446,8 @@ class OnlineModel:
         regime = self.regime_of(float(env[3]))
         est = self.estimators[regime]
         tail = regime == "tail"
-        if tail:  # eq (17): remove the fixed cubic term before Kriging
-            y = y - est.theta[PARAM_NAMES.index("b3_1")] * (v + a[:, 5]) ** 3
+        if tail:  # eq (17): remove the fixed tail term g(v + w) before Kriging
+            y = y - est.theta[PARAM_NAMES.index("b3_1")] * tail_term(v + a[:, 5], self.model.tail_basis)
         try:
             fit = fit_kriging(v, y)
             L = np.linalg.cholesky(0.5 * (fit.beta_cov + fit.beta_cov.T))

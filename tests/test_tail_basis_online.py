@@ -22,3 +22,23 @@ def test_signed_square_model_online_round_trip():
     assert not np.isclose(mean, float(cubic.energy(6.0, 15, 1100, 0, -15.0)), rtol=1e-3)
     online.update(seg)
     assert online.current_model().tail_basis == "signed-square"
+
+
+def test_signed_square_paper_path_removes_its_own_tail_term():
+    """Paper path (eq 17): the fixed tail term taken out before Kriging is the model's own g(v_r)."""
+    base = GreyBoxModel.default()
+    th = dict(base.theta)
+    th["tail"] = th["tail"].copy()
+    th["tail"][20] = 61.0
+    model = GreyBoxModel(th, base.cov, tail_basis="signed-square")
+    env = {"temperature_c": 15.0, "mass_kg": 1100.0, "grade_deg": 0.0, "wind_ms": -15.0}
+    online = OnlineModel(model, estimator="rls", update_path="paper", paper_batch=20)
+    speeds = np.linspace(6.0, 40.0, 20)
+    for v in speeds:  # exact data of the model itself: the refit must leave it where it is
+        e = float(model.energy(v, *env.values()))
+        online.update(Segment(500.0, 500.0 / v, v, e, **env))
+    assert online.n_refits == 1 and online.estimators["tail"].n_updates == 4
+    grid = np.linspace(5.0, 44.0, 40)
+    truth = model.energy(grid, *env.values())
+    err = np.abs(online.current_model().energy(grid, *env.values()) / truth - 1.0).max()
+    assert err < 1e-3
