@@ -708,13 +708,12 @@ class CandumpReader:
                     break
                 cut = buf.rfind(b"\n")
                 carry = buf[cut + 1 :]
-                frames = parse(buf[: cut + 1], terminated=True) if cut >= 0 else None
+                if cut >= 0:  # yielded before skipping starts: the state stays at a line boundary
+                    yield out(parse(buf[: cut + 1], terminated=True))
                 if len(carry) > 4 * MAX_LINE:  # no newline in sight: one malformed line, skip it
                     delta.add("malformed", [st.lines + 1])
                     st.offset += len(carry)
                     carry, skipping = b"", True
-                if frames is not None:
-                    yield out(frames)
         if delta.total or delta.jumps or nread:
             yield out(CanFrames.empty())
 

@@ -14,6 +14,7 @@ from can_fixtures import log_text, write_text
 from replay.candump import (
     CandumpReader,
     CanFrames,
+    LineStats,
     LogError,
     ReaderState,
     frames_from_messages,
@@ -222,3 +223,19 @@ def test_clock_jump_backwards_is_kept_and_counted_a_small_step_back_dropped():
     a, s1, la = parse_lines(buf[:cut])
     b, _, lb = parse_lines(buf[cut:], line_offset=3, prev_t=la, stats=s1)
     assert list(CanFrames.concat([a, b]).line) == list(frames.line) and lb == latest
+
+
+def test_resume_after_each_chunk_around_a_huge_line_equals_the_whole_read(tmp_path):
+    # the state yielded with a chunk must be a line boundary even when an over-long line starts in it
+    text = "(1.0) vcan0 001#01\n" + "A" * 10_000 + "(1.5) vcan0 003#03\n(2.0) vcan0 002#02\n"
+    p = write_text(tmp_path / "huge.log", text)
+    whole, wstats = read_candump(p, chunk_bytes=4096)
+    r = CandumpReader(p, chunk_bytes=4096)
+    first = []
+    for chunk in r:
+        first.append(chunk)
+        state = ReaderState.from_dict(r.state.to_dict())
+        rest = CandumpReader(p, chunk_bytes=4096, state=state, stats=LineStats.from_dict(r.stats.to_dict()))
+        got = CanFrames.concat(first + list(rest))
+        assert list(got.can_id) == [1, 2] and list(got.line) == [1, 3]
+        assert rest.stats.counts == wstats.counts == {"malformed": 1}
