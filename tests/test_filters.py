@@ -291,6 +291,25 @@ def test_malformed_state_is_a_clear_error():
         Estimator.from_state_dict("x")
 
 
+@pytest.mark.parametrize(
+    "patch",
+    [
+        {"kind": ["rls"]},  # unhashable
+        {"counters": {"n_updates": 0, "n_saturated": 0, "n_bounded": 0, "rejected_by": []}},
+        {"config": [1]},
+        {"saturation": -0.1},
+        {"saturation": float("nan")},
+        {"var_bound": 0.5},
+        {"forgetting": 1.5},
+    ],
+)
+def test_malformed_state_values_are_a_clear_error(patch):
+    """Every malformed checkpoint is an EstimatorStateError (one line in the CLI), not a traceback."""
+    for est in (RLS(np.zeros(2), np.eye(2), saturation=0.1), KalmanEstimator(np.zeros(2), np.eye(2))):
+        with pytest.raises(EstimatorStateError):
+            Estimator.from_state_dict({**est.state_dict(), **patch})
+
+
 # -- long-run numerics (issue 7; 1e6 in benchmarks/longrun_estimators.py) -----------
 @pytest.mark.parametrize(
     "make",

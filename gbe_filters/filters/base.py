@@ -209,6 +209,26 @@ def _check_lambda(forgetting: float) -> float:
     return lam
 
 
+def _check_saturation(saturation: float | None) -> float | None:
+    if saturation is None:
+        return None
+    sat = float(saturation)
+    if not (sat >= 0.0 and math.isfinite(sat)):
+        raise InputError(f"saturation must be a fraction >= 0 or None, got {saturation!r}")
+    return sat
+
+
+def _check_var_bound(var_bound: float | None) -> float | None:
+    if var_bound is None:
+        return None
+    vb = float(var_bound)
+    if not (vb >= 1.0 and math.isfinite(vb)):
+        raise InputError(
+            f"var_bound must be >= 1 (a multiple of the prior variance) or None, got {var_bound!r}"
+        )
+    return vb
+
+
 def _cholesky_lower(a: np.ndarray) -> np.ndarray | None:
     """Lower Cholesky factor of a symmetric matrix, or None if not positive definite."""
     c, info = lapack.dpotrf(a, lower=1, clean=1, overwrite_a=0)
@@ -258,16 +278,8 @@ class Estimator:
         self._n = n
         self._shape = (n,)
         self._set_forgetting(forgetting)
-        if saturation is not None:
-            saturation = float(saturation)
-            if not (saturation >= 0.0 and math.isfinite(saturation)):
-                raise InputError(f"saturation must be a fraction >= 0 or None, got {saturation!r}")
-        if var_bound is not None:
-            var_bound = float(var_bound)
-            if not (var_bound >= 1.0 and math.isfinite(var_bound)):
-                raise InputError(
-                    f"var_bound must be >= 1 (a multiple of the prior variance) or None, got {var_bound!r}"
-                )
+        saturation = _check_saturation(saturation)
+        var_bound = _check_var_bound(var_bound)
         fx = np.zeros(n, dtype=bool)
         if fixed is not None:
             f = np.asarray(fixed)
@@ -706,6 +718,8 @@ class Estimator:
         if not isinstance(d, dict):
             raise EstimatorStateError("estimator state is not a JSON object")
         kind = d.get("kind")
+        if not isinstance(kind, str):
+            raise EstimatorStateError(f"estimator state has no valid kind ({kind!r})")
         target = _KINDS.get(kind) if cls is Estimator else cls
         if target is None or target.kind != kind:
             raise EstimatorStateError(f"estimator state of kind {kind!r} cannot be restored as {cls.kind!r}")
@@ -717,14 +731,13 @@ class Estimator:
             obj._n = n
             obj._shape = (n,)
             obj._set_forgetting(float(d["forgetting"]))
-            sat = d["saturation"]
-            vb = d["var_bound"]
-            obj._saturation = None if sat is None else float(sat)
+            obj._saturation = _check_saturation(d["saturation"])
+            vb = _check_var_bound(d["var_bound"])
             obj._sat_mode = str(d.get("saturation_mode", "project"))
             if obj._sat_mode not in SATURATION_MODES:
                 raise ValueError(f"unknown saturation_mode {obj._sat_mode!r}")
-            obj._var_bound = None if vb is None else float(vb)
-            obj._pmax = math.inf if vb is None else float(vb)
+            obj._var_bound = vb
+            obj._pmax = math.inf if vb is None else vb
             obj._active = np.array(d["active"], dtype=bool)
             obj._scale = np.array(d["scale"], dtype=float)
             obj._theta_ref = np.array(d["theta_ref"], dtype=float)
@@ -738,10 +751,13 @@ class Estimator:
             obj.n_bounded = int(c["n_bounded"])
             obj.rejected_by = dict.fromkeys(REJECT_REASONS, 0)
             obj.rejected_by.update({str(k): int(v) for k, v in c["rejected_by"].items()})
-            obj._restore_config(d.get("config") or {})
+            cfg = d.get("config") or {}
+            if not isinstance(cfg, dict):
+                raise ValueError("config is not an object")
+            obj._restore_config(cfg)
         except EstimatorStateError:
             raise
-        except (KeyError, TypeError, ValueError, InputError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError, InputError) as exc:
             raise EstimatorStateError(f"malformed estimator state ({type(exc).__name__}: {exc})") from None
         shapes_ok = (
             obj._active.shape == (n,) and obj._scale.shape == (n,) and obj._theta_ref.shape == (n,)
