@@ -138,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
     producer = None
     counts = SendCounts()
     stop = threading.Event()
+    producer_error: list[BaseException] = []
     if args.self_test:
         log = _self_test_source(args)
         interface, channel = "virtual", args.channel or f"gbe-self-test-{os.getpid()}"
@@ -147,6 +148,8 @@ def run(args: argparse.Namespace) -> int:
         def produce() -> None:
             try:
                 play(tx, iter_messages(log), speed=max(args.speed, 0.0), stop=stop, send_timeout=0.0, counts=counts)
+            except BaseException as exc:  # reported by the main thread in one line
+                producer_error.append(exc)
             finally:
                 tx.shutdown()
 
@@ -206,6 +209,13 @@ def run(args: argparse.Namespace) -> int:
             bus.shutdown()
         except Exception:  # noqa: S110 - the bus may already be gone
             pass
+    if producer_error:
+        from gbe_filters.errors import GbeError
+
+        exc = producer_error[0]
+        if isinstance(exc, GbeError):
+            raise exc
+        raise BusError(f"self-test producer failed ({type(exc).__name__}: {exc})")
     summary = pipe.summary(consumer.stats)
     summary["frames_received"] = consumer.received
     if args.self_test:

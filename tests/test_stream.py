@@ -195,3 +195,11 @@ def test_socketcan_vcan0_round_trip(capsys, log):
     code, s, err = result["run"]
     assert code == 0, err
     assert s["frames"] == counts.sent
+
+
+def test_self_test_with_an_unreadable_log_is_a_one_line_error(capsys, tmp_path):
+    bad = tmp_path / "bad.blf"
+    bad.write_bytes(b"garbage garbage garbage garbage\n")
+    code, _, err = run(capsys, "stream", "--self-test", "--log", bad, "--profile", "gbe-sim", "--quiet")
+    assert code == 2 and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and "bad.blf" in err
