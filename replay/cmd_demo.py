@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 
@@ -26,8 +27,8 @@ def run(args: argparse.Namespace) -> int:
     from .cli import CommandError
     from .demo import DemoConfig, format_summary, run_demo
 
-    if args.duration is not None and not (args.duration > 0):
-        raise CommandError(f"--duration must be > 0, got {args.duration}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CommandError(f"--duration must be a finite number > 0, got {args.duration}")
     if args.replan_every < 1:
         raise CommandError(f"--replan-every must be >= 1, got {args.replan_every}")
     if not (0.0 <= args.ageing < 0.1):

@@ -34,3 +34,7 @@ def test_demo_end_to_end(tmp_path):
 def test_demo_bad_options(tmp_path):
     p = subprocess.run([sys.executable, "-m", "replay", "demo", "--duration", "-5"], capture_output=True, text=True)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    for bad in ("inf", "nan"):
+        p = subprocess.run([sys.executable, "-m", "replay", "demo", "--duration", bad, "--out-dir", str(tmp_path / "o")],
+                           capture_output=True, text=True)  # fmt: skip
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
