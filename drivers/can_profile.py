@@ -22,8 +22,8 @@ A profile is a small TOML file::
     wind_ms = 0.0
     grade_deg = 0.0
 
-Each field may also be a *list* of such tables whose values are summed (e.g.
-two HVAC consumers).  Per signal: ``message`` (name or frame id) to pick one
+Each field except ``current`` may also be a *list* of such tables whose values
+are summed (e.g. two HVAC consumers).  Per signal: ``message`` (name or frame id) to pick one
 of several messages carrying a signal of that name, ``scale`` (extra factor
 after the unit, e.g. 50 for "50 W/bit"), ``sign`` (+1/-1), ``valid = [lo, hi]``
 (decoded values outside are dropped and counted).
@@ -195,6 +195,8 @@ def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> 
         terms = v if isinstance(v, list) else [v]
         if not terms:
             raise ProfileError(f"{src}: signals.{name} is an empty list")
+        if name == "current" and len(terms) > 1:  # its frames are the sample times: a second one would be ignored
+            raise ProfileError(f"{src}: signals.current must be one signal (its frames are the telemetry samples)")
         signals[name] = [_spec(name, t, src) for t in terms]
     defaults = dict(DEFAULT_FALLBACKS)
     dd = d.get("defaults", {})

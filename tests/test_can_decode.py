@@ -222,6 +222,9 @@ def test_bundled_profiles_load_by_name():
         ("[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
          "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}\n"
          "[defaults]\nmass_kg='heavy'", "finite number"),
+        ("[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
+         "current=[{signal='c',unit='A',discharge='negative'},{signal='e',unit='A',discharge='negative'}]\n"
+         "temperature={signal='d',unit='degC'}", "current must be one signal"),
     ],
 )  # fmt: skip
 def test_profile_errors_are_one_line(text, match):
