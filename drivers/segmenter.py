@@ -84,6 +84,7 @@ class SegmenterCounts:
     broken: int = 0  # partial segments discarded at a time gap
     gaps: int = 0
     gap_s: float = 0.0
+    samples_nonfinite: int = 0  # telemetry samples with a NaN/inf field (e.g. V*I overflowing), dropped
 
 
 def kinetic_correction(mass: float, v_start: float, v_end: float, eta_drive: float = 1.0,
@@ -132,6 +133,12 @@ class Segmenter:
         if n == 0:
             return []
         x = np.stack([tel.t, tel.speed_ms, tel.power_w, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms], axis=1)
+        finite = np.all(np.isfinite(x), axis=1)
+        if not finite.all():  # never integrate a non-finite sample: it would poison every later total
+            self.counts.samples_nonfinite += int(np.count_nonzero(~finite))
+            x = x[finite]
+            if len(x) == 0:
+                return []
         if self._prev is not None:
             x = np.concatenate([self._prev[None, :], x])
         out: list[Segment] = []
@@ -254,7 +261,8 @@ class Segmenter:
         self._seg = None if seg is None else {**seg, "cum": np.array(seg["cum"], dtype=float)}
         c = d["counts"]
         self.counts = SegmenterCounts(int(c["segments"]), int(c["steady"]), {k: int(v) for k, v in c["rejected"].items()},
-                                      int(c["broken"]), int(c["gaps"]), float(c["gap_s"]))  # fmt: skip
+                                      int(c["broken"]), int(c["gaps"]), float(c["gap_s"]),
+                                      int(c.get("samples_nonfinite", 0)))  # fmt: skip
 
 
 def segment_telemetry(tel: Telemetry, config: SegmenterConfig | None = None) -> tuple[list[Segment], Segmenter]:

@@ -238,6 +238,7 @@ class CanPipeline:
         out.update({
             "segments_rejected_by": rejected_by,
             "segments_broken_by_gaps": sc.broken,
+            "samples_nonfinite": sc.samples_nonfinite,
             "time_gaps": {"count": sc.gaps, "total_s": sc.gap_s},
             "duration_s": tot["duration_s"],
             "partial_segment": self.segmenter.partial(),

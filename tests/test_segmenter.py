@@ -131,3 +131,17 @@ def test_bad_config_is_an_input_error():
     for kw in ({"segment_m": 0.0}, {"unsteady": "maybe"}, {"eta_drive": 1.5}, {"max_gap_s": -1.0}):
         with pytest.raises(InputError):
             SegmenterConfig(**kw)
+
+
+def test_non_finite_samples_are_dropped_and_counted_not_integrated():
+    t = np.arange(0.0, 200.0 + 1e-9, 0.5)
+    p = np.full(t.shape, 12e3)
+    p[[10, 11, 200]] = [np.inf, np.nan, -np.inf]  # e.g. V*I of huge float signals overflowing
+    segs, s = segment_telemetry(tel(t, 10.0, p))
+    assert s.counts.samples_nonfinite == 3
+    assert np.isfinite(s.totals["energy_out_j"]) and np.isfinite(s.totals["distance_m"])
+    assert all(np.isfinite(g.energy_j) for g in segs)
+    assert s.totals["distance_m"] == pytest.approx(2000.0)
+    restored = Segmenter()
+    restored.load_state_dict(json.loads(json.dumps(s.state_dict())))
+    assert restored.counts.samples_nonfinite == 3
