@@ -54,12 +54,17 @@ class DemoConfig:
     progress: bool = True
 
 
+class _Stopped(Exception):
+    """Raised in the producer when the consumer asks it to stop."""
+
+
 @dataclass
 class _Shared:
     """What the producer thread hands to the consumer."""
 
     frames_sent: int = 0
     done: threading.Event = field(default_factory=threading.Event)
+    stop: threading.Event = field(default_factory=threading.Event)
     error: BaseException | None = None
     stats: dict = field(default_factory=dict)
 
@@ -79,9 +84,13 @@ def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
         with SumoCosim(sim_cfg) as sim, CandumpWriter(log_path) as writer:
             loop = CanLoop(writer, decode=False, bus=bus)
             for tel in sim.telemetry():
+                if shared.stop.is_set():  # the consumer failed or was interrupted: discard the log
+                    raise _Stopped
                 loop.feed(tel, sim.last_trace)
                 shared.frames_sent = loop.frames
             shared.stats = dict(sim.stats)
+    except _Stopped:
+        pass
     except BaseException as exc:  # handed to the consumer, which reports it in one line
         shared.error = exc
     finally:
@@ -190,6 +199,9 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
                 batch = []
             if shared.done.is_set() and rx.recv(timeout=0.0) is None:
                 break
+    except BaseException:
+        shared.stop.set()
+        raise
     finally:
         shared.done.wait(timeout=30)
         producer.join(timeout=30)
