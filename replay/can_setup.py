@@ -74,6 +74,7 @@ def settings_of(args: argparse.Namespace) -> dict[str, Any]:
         "max_speed_range": args.max_speed_range,
         "unsteady": args.unsteady,
         "ke_correction": not args.no_ke_correction,
+        "csv_out": getattr(args, "out", None) is not None,  # resuming must not silently start a CSV half-way
     }
 
 

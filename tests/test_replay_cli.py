@@ -187,6 +187,9 @@ def test_checkpoint_of_another_log_or_other_options_is_refused(capsys, drive, tm
     other = write_log(tmp_path / "other.log", duration_s=100.0, seed=9)
     assert "another log" in fail(capsys, other, "--profile", "gbe-sim", "--checkpoint", ck, "--resume")
     assert "other options" in fail(capsys, log, "--profile", "gbe-sim", "--estimator", "kf", "--checkpoint", ck, "--resume")
+    # a CSV the first run did not write cannot start half-way through on resume
+    msg = fail(capsys, log, "--profile", "gbe-sim", "--out", tmp_path / "late.csv", "--checkpoint", ck, "--resume")
+    assert "other options" in msg and "csv_out" in msg
 
 
 @pytest.mark.skipif(not SAMPLE_LOG.exists(), reason="bundled sample log not built yet (gbe sumo --can-log)")
