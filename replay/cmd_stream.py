@@ -157,14 +157,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         interface, channel = args.interface, args.channel
         bus = open_bus(interface, channel)
-    if not args.quiet:
-        print(f"gbe stream: listening on {interface}:{channel}", file=sys.stderr, flush=True)
-    if producer is not None:
-        producer.start()
     failures = 0
     reason = None
     idle_since = time.monotonic()
-    try:
+    try:  # from here on Ctrl-C saves the state (announce only inside: a signal right after it is handled)
+        if not args.quiet:
+            print(f"gbe stream: listening on {interface}:{channel}", file=sys.stderr, flush=True)
+        if producer is not None:
+            producer.start()
         while True:
             try:
                 msg = bus.recv(timeout=0.05)
@@ -201,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
             print("gbe stream: interrupted, saving state", file=sys.stderr)
     finally:
         stop.set()
-        if producer is not None:
+        if producer is not None and producer.ident is not None:  # started
             producer.join(timeout=10)
         consumer.flush()
         consumer.save()
