@@ -15,7 +15,9 @@ battery energy of a segment is corrected by the change of kinetic energy,
 
 with m the segment's mean mass.  Regeneration: ``E_batt`` is the *net* battery
 energy (discharge positive; energy recovered while braking counts negative and
-is also reported as ``regen_j``).  The kinetic-energy term assumes the energy
+is also reported as ``regen_j``, the trapezoid of max(-P, 0) between samples --
+within an interval where P changes sign that is slightly more than the exact
+integral of a linear P; the net energy is exact).  The kinetic-energy term assumes the energy
 of a speed change is bought and recovered at the battery without loss; set
 ``eta_drive`` / ``eta_regen`` < 1 to charge a gain of kinetic energy as
 dKE / eta_drive and to credit a loss only as dKE * eta_regen.  Segments whose

@@ -39,8 +39,18 @@ class CommandError(GbeError):
     """A user error detected by a CLI command (bad combination of options ...)."""
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gbe-filters")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="gbe", description="Grey-box EV energy model toolbox (gbe-filters).")
+    parser.add_argument("--version", action="version", version=f"gbe-filters {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
