@@ -487,6 +487,9 @@ def compare_estimators(
     tracked_idx = {p: PARAM_NAMES.index(p) for p in _TRACKED.get(sc.name, ("b0_1",))}
     for name, spec in items:
         om = _build(spec, model, online_kwargs)
+        if (om.model.wind_switch_ms, om.model.tail_basis) != (model.wind_switch_ms, model.tail_basis):
+            raise InputError(f"estimator {name!r} wraps a model with another wind switch or tail basis than "
+                             f"the comparison's model; pass that model as model=")  # fmt: skip
         result.runs[name] = _run_one(name, om, sc, phi, regimes, gphi, gtail, truths, tracked_idx)
     return result
 

@@ -42,3 +42,17 @@ def test_signed_square_paper_path_removes_its_own_tail_term():
     truth = model.energy(grid, *env.values())
     err = np.abs(online.current_model().energy(grid, *env.values()) / truth - 1.0).max()
     assert err < 1e-3
+
+
+def test_compare_refuses_an_estimator_on_a_differently_structured_model():
+    import pytest
+
+    from gbe_filters.compare import compare_estimators
+    from gbe_filters.errors import InputError
+
+    base = GreyBoxModel.default()
+    other = GreyBoxModel(base.theta, base.cov, tail_basis="signed-square")
+    with pytest.raises(InputError, match="tail basis"):
+        compare_estimators({"x": OnlineModel(other)}, "fig6", model=base, n_segments=5)
+    res = compare_estimators({"x": OnlineModel(other)}, "fig6", model=other, n_segments=5)
+    assert res.to_dict()["estimators"]["x"]["final_rel_error"] < 0.02
