@@ -69,9 +69,9 @@ class _Shared:
     stats: dict = field(default_factory=dict)
 
 
-def _route_position(network, route: list[str]) -> tuple[np.ndarray, list[str]]:
-    lengths = np.array([network.length_m[network.index(e)] for e in route])
-    return np.cumsum(lengths), route
+def _cumulative_lengths(network, route: list[str]) -> np.ndarray:
+    """Distance along ``route`` at the end of each of its edges (m)."""
+    return np.cumsum([network.length_m[network.index(e)] for e in route])
 
 
 def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
@@ -131,7 +131,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
         max_steps=None if cfg.duration_s is None else max(1, int(cfg.duration_s / step_s)), step_s=step_s,
     )  # fmt: skip
     network = Network.from_sumo(bundled_net_path())
-    cum_len, _ = _route_position(network, route)
+    cum_len = _cumulative_lengths(network, route)
     router = Router(network, model, RouteEnv(temperature_c=cfg.temperature_c, mass_kg=cfg.mass_kg, wind_ms=cfg.wind_ms,
                                              wind_from_deg=wind_from))  # fmt: skip
     destination = route[-1]
@@ -155,7 +155,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     line_stats = LineStats()
     prev_t = -math.inf
     received = 0
-    n_expected = int(sum(network.length_m[network.index(e)] for e in route) // 500)
+    n_expected = int(cum_len[-1] // 500)
     bar = tqdm(total=n_expected, desc="segments", unit="seg", disable=not cfg.progress, leave=False)
 
     def replan(distance_m: float) -> None:
