@@ -1,13 +1,13 @@
 """gbe fleet on Dask: 2 worker processes vs the same vehicles replayed one by one in one process.
 
-A synthetic fleet (:mod:`drivers.fleet_synth`: vehicles of different masses
+A synthetic fleet (:mod:`gbe_filters.drivers.fleet_synth`: vehicles of different masses
 and ageing on the bundled sample's speed profile) of 20 vehicles x 3 logs
 (60 logs, ~80 k frames each) is replayed
 
-* sequentially in this process (:func:`replay.fleet.run_sequential`: what a
+* sequentially in this process (:func:`gbe_filters.replay.fleet.run_sequential`: what a
   user without Dask would run -- a loop of ``gbe replay`` over the vehicles), and
 * as one Dask task per vehicle on a ``LocalCluster`` of 2 single-threaded
-  worker processes (:func:`replay.fleet.run_dask`), the cluster started and its
+  worker processes (:func:`gbe_filters.replay.fleet.run_dask`), the cluster started and its
   workers' imports done before the clock starts (as on a running cluster);
   the cold figure (start-up included) is reported too.
 
@@ -31,9 +31,9 @@ if str(ROOT) not in sys.path:
 
 
 def _warm() -> bool:
-    import drivers.can_decode  # noqa: F401
+    import gbe_filters.drivers.can_decode  # noqa: F401
     import gbe_filters.fleet  # noqa: F401
-    import replay.logreplay  # noqa: F401
+    import gbe_filters.replay.logreplay  # noqa: F401
 
     return True
 
@@ -68,8 +68,8 @@ def _theta(results: list[dict]) -> list[list[float]]:
 
 
 def run(quick: bool = False) -> dict:
-    from drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
-    from replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
+    from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
+    from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
 
     n_veh, trips, trip_s, repeat, repeats = (4, 1, 300.0, 1, 1) if quick else (20, 3, 600.0, 6, 3)
     settings = absolute_settings({"profile": "gbe-sim"})

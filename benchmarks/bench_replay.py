@@ -7,7 +7,7 @@
    sample-and-hold loop, then **the same** segmenter and estimator code.
    Goal >= 10x (frames/s).  Both read the same gzip log of the simulated
    vehicle (``gbe_sim.dbc`` frames, about 2.2 frames per power sample).
-2. Reader alone: :class:`replay.candump.CandumpReader` lines/s on the plain
+2. Reader alone: :class:`gbe_filters.replay.candump.CandumpReader` lines/s on the plain
    and the gzip log (goal >= 1.5 M lines/s) against ``CanutilsLogReader``.
 
 The baseline runs on a prefix of the log (it is slow); rates are per frame,
@@ -30,8 +30,8 @@ from pathlib import Path
 
 def make_log(directory: Path, frames_wanted: int) -> tuple[Path, Path, int]:
     """A plain and a gzip candump log of about ``frames_wanted`` frames (tiled synthetic drive)."""
-    from drivers.can_encode import candump_lines
-    from replay.synthetic import encode_frames, synthetic_telemetry, tile_frames
+    from gbe_filters.drivers.can_encode import candump_lines
+    from gbe_filters.replay.synthetic import encode_frames, synthetic_telemetry, tile_frames
 
     base = encode_frames(synthetic_telemetry(duration_s=1800.0, seed=1))
     copies = max(1, -(-frames_wanted // len(base)))
@@ -45,7 +45,7 @@ def make_log(directory: Path, frames_wanted: int) -> tuple[Path, Path, int]:
 
 def gbe_replay(log: Path) -> tuple[float, dict]:
     """Seconds and summary of ``gbe replay LOG --profile gbe-sim --json`` run in-process."""
-    from replay.cli import main
+    from gbe_filters.replay.cli import main
 
     buf = io.StringIO()
     t = time.perf_counter()
@@ -63,12 +63,12 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
     import cantools
     import numpy as np
 
-    from drivers.can_profile import load_profile
-    from drivers.segmenter import Segmenter
-    from drivers.telemetry import Telemetry
+    from gbe_filters.drivers.can_profile import load_profile
+    from gbe_filters.drivers.segmenter import Segmenter
+    from gbe_filters.drivers.telemetry import Telemetry
     from gbe_filters.greybox import GreyBoxModel
     from gbe_filters.online import OnlineModel
-    from replay.pipeline import OnlineTracker
+    from gbe_filters.replay.pipeline import OnlineTracker
 
     t0 = time.perf_counter()
     db = cantools.database.load_file(str(load_profile("gbe-sim").dbc[0]))
@@ -103,7 +103,7 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
 
 
 def reader_rate(log: Path) -> tuple[float, int]:
-    from replay.candump import CandumpReader
+    from gbe_filters.replay.candump import CandumpReader
 
     t = time.perf_counter()
     n = sum(len(c) for c in CandumpReader(log))
@@ -128,9 +128,9 @@ def _warm_imports() -> None:
     import can  # noqa: F401
     import cantools  # noqa: F401
 
-    import drivers.can_decode  # noqa: F401
+    import gbe_filters.drivers.can_decode  # noqa: F401
     import gbe_filters.online  # noqa: F401
-    import replay.cmd_replay  # noqa: F401
+    import gbe_filters.replay.cmd_replay  # noqa: F401
 
 
 def run(quick: bool = False) -> dict:

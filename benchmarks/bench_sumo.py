@@ -29,7 +29,7 @@ def steady_energy_kj(speed_ms: float, vehicle: str) -> float:
     """SUMO plant energy per 500 m at a held speed on the flat straight ring road (kJ)."""
     import libsumo
 
-    from drivers.sumo import EGO_ID, SumoConfig, run_cosim
+    from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, run_cosim
 
     def hold(sim, t):
         libsumo.vehicle.setSpeedMode(EGO_ID, 0)
@@ -43,7 +43,7 @@ def steady_energy_kj(speed_ms: float, vehicle: str) -> float:
 
 def gbe_sumo(*argv: str) -> dict:
     """Run ``gbe sumo ... --json`` in-process and return its summary."""
-    from replay.cli import main
+    from gbe_filters.replay.cli import main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):

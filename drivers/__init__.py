@@ -1,5 +1,5 @@
 """Telemetry drivers: CAN (candump logs, live python-can buses) and SUMO (libsumo).
 
-Every driver turns its source into :class:`drivers.telemetry.Telemetry` samples;
+Every driver turns its source into :class:`gbe_filters.drivers.telemetry.Telemetry` samples;
 nothing downstream knows the source.
 """

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from replay.candump import CanFrames
+from gbe_filters.replay.candump import CanFrames
 
 from .can_profile import OPTIONAL_FIELDS, BoundSignal, CanProfile, ProfileError, bind_profile
 from .telemetry import Telemetry
@@ -162,7 +162,7 @@ class CanDecoder:
     Parameters
     ----------
     profile : the signal profile
-    dbcs : list of (path, cantools database) as from :func:`drivers.can_profile.load_dbcs`
+    dbcs : list of (path, cantools database) as from :func:`gbe_filters.drivers.can_profile.load_dbcs`
     max_hold_s : staleness limit of held speed and voltage
     """
 

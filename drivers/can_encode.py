@@ -5,7 +5,7 @@ The SUMO driver's way onto a bus: every telemetry sample becomes a
 voltage and current, positive = discharge); ``GBE_Environment`` (temperature,
 grade, headwind, HVAC power) and ``GBE_Vehicle`` (mass, distance since the
 previous ``GBE_Vehicle`` frame) precede them every ``slow_period_s``.  Frames are
-encoded with cantools and come out as :class:`replay.candump.CanFrames`, so the
+encoded with cantools and come out as :class:`gbe_filters.replay.candump.CanFrames`, so the
 same columns go to a candump ``-l`` log (:class:`CandumpWriter`, written
 atomically) or onto any python-can bus (:func:`send_frames`).
 
@@ -27,7 +27,7 @@ import numpy as np
 
 from gbe_filters.atomic import AtomicWriter
 from gbe_filters.errors import GbeError
-from replay.candump import CanFrames
+from gbe_filters.replay.candump import CanFrames
 
 from .telemetry import Telemetry
 

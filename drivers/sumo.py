@@ -2,13 +2,13 @@
 
 SUMO's car-following model and traffic lights shape the ego's speed; each
 step gives speed, acceleration, slope, heading and position, and one of the two
-plants of :mod:`drivers.sumo_plants` gives the battery power.  The output is
-:class:`drivers.telemetry.Telemetry` chunks, like every other driver, plus a
+plants of :mod:`gbe_filters.drivers.sumo_plants` gives the battery power.  The output is
+:class:`gbe_filters.drivers.telemetry.Telemetry` chunks, like every other driver, plus a
 :class:`Trace` of the kinematics.
 
 Example
 -------
->>> from drivers.sumo import SumoConfig, SumoCosim
+>>> from gbe_filters.drivers.sumo import SumoConfig, SumoCosim
 >>> with SumoCosim(SumoConfig(plant="sumo", max_steps=500)) as sim:   # doctest: +SKIP
 ...     chunks = list(sim.telemetry())
 
@@ -63,7 +63,7 @@ class SumoConfig:
         ``to_edge`` by SUMO's shortest path, or the bundled default route when
         the bundled net is used and no edges are given.
     plant : ``"physics"`` (eq 5 + dKE, noise, ageing) or ``"sumo"`` (SUMO's Energy model).
-    env : temperature, mass and wind (:class:`drivers.sumo_plants.Environment`).
+    env : temperature, mass and wind (:class:`gbe_filters.drivers.sumo_plants.Environment`).
     step_s : SUMO step length (s).
     max_steps : stop (normally) after this many steps; None = drive to the route's end.
     seed : seed of SUMO and of the plant noise / background traffic.

@@ -2,7 +2,7 @@
 
 A CAN log, a live bus and a SUMO co-simulation all end up as
 :class:`Telemetry` chunks: time-ordered samples of speed, battery power and the
-environment.  The segmenter (:mod:`drivers.segmenter`) turns them into
+environment.  The segmenter (:mod:`gbe_filters.drivers.segmenter`) turns them into
 :class:`gbe_filters.segment.Segment` objects.
 """
 

@@ -1,5 +1,5 @@
 import sys
 
-from replay.cli import main
+from gbe_filters.replay.cli import main
 
 sys.exit(main())

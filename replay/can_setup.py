@@ -86,10 +86,10 @@ def load_model_arg(path: str | None):
 
 
 def build_pipeline(args: argparse.Namespace):
-    """A fresh :class:`replay.pipeline.CanPipeline` from parsed options."""
-    from drivers.can_decode import CanDecoder
-    from drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
-    from drivers.segmenter import Segmenter, SegmenterConfig
+    """A fresh :class:`gbe_filters.replay.pipeline.CanPipeline` from parsed options."""
+    from gbe_filters.drivers.can_decode import CanDecoder
+    from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
+    from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.online import OnlineModel
 
     from .pipeline import CanPipeline, OnlineTracker

@@ -1,6 +1,6 @@
 """The ``gbe`` command line.
 
-Each subcommand lives in its own module ``replay.cmd_<name>`` exposing
+Each subcommand lives in its own module ``gbe_filters.replay.cmd_<name>`` exposing
 ``register(subparsers)``; heavy imports happen inside the command's ``run`` so
 that ``gbe --help`` stays fast.  Every user error becomes one line on stderr and
 exit code 2 -- never a traceback.
@@ -15,16 +15,16 @@ import sys
 from gbe_filters.errors import GbeError
 
 COMMAND_MODULES: tuple[str, ...] = (
-    "replay.cmd_demo",
-    "replay.cmd_replay",
-    "replay.cmd_play",
-    "replay.cmd_stream",
-    "replay.cmd_fit",
-    "replay.cmd_validate",
-    "replay.cmd_compare",
-    "replay.cmd_route",
-    "replay.cmd_sumo",
-    "replay.cmd_fleet",
+    "gbe_filters.replay.cmd_demo",
+    "gbe_filters.replay.cmd_replay",
+    "gbe_filters.replay.cmd_play",
+    "gbe_filters.replay.cmd_stream",
+    "gbe_filters.replay.cmd_fit",
+    "gbe_filters.replay.cmd_validate",
+    "gbe_filters.replay.cmd_compare",
+    "gbe_filters.replay.cmd_route",
+    "gbe_filters.replay.cmd_sumo",
+    "gbe_filters.replay.cmd_fleet",
 )
 
 

@@ -46,10 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _inputs(args: argparse.Namespace):
-    from replay.cli import CommandError
+    from gbe_filters.replay.cli import CommandError
 
     if args.net is None:
-        from drivers.sumo_net import bundled_net_path, bundled_routes
+        from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 
         net_path = bundled_net_path()
         od = bundled_routes().get("od_pairs", {}).get("diagonal", {})

@@ -132,10 +132,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def build_config(args: argparse.Namespace):
-    """The :class:`drivers.sumo.SumoConfig` of parsed options."""
-    from drivers.sumo import SumoConfig
-    from drivers.sumo_net import parse_edge_list
-    from drivers.sumo_plants import Environment
+    """The :class:`gbe_filters.drivers.sumo.SumoConfig` of parsed options."""
+    from gbe_filters.drivers.sumo import SumoConfig
+    from gbe_filters.drivers.sumo_net import parse_edge_list
+    from gbe_filters.drivers.sumo_plants import Environment
     from gbe_filters.wind import parse_direction
 
     env = Environment(temperature_c=args.temp, mass_kg=args.mass, wind_speed_ms=args.wind,
@@ -167,7 +167,7 @@ class CanLoop:
     """SUMO telemetry -> CAN frames -> (log writer, bus) -> decoded telemetry (for --via-can)."""
 
     def __init__(self, writer, decode: bool, bus=None, realtime: float = 0.0) -> None:
-        from drivers.can_encode import TelemetryEncoder
+        from gbe_filters.drivers.can_encode import TelemetryEncoder
 
         self.encoder = TelemetryEncoder()
         self.writer = writer
@@ -177,8 +177,8 @@ class CanLoop:
         self.frames = 0
         self.decoder = None
         if decode:
-            from drivers.can_decode import CanDecoder
-            from drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
+            from gbe_filters.drivers.can_decode import CanDecoder
+            from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
 
             profile = load_profile("gbe-sim")
             self.decoder = CanDecoder(profile, load_dbcs(resolve_dbc_paths(profile, None)))
@@ -190,7 +190,7 @@ class CanLoop:
         if self.writer is not None:
             self.writer.write_frames(frames)
         if self.bus is not None:
-            from drivers.can_encode import send_frames
+            from gbe_filters.drivers.can_encode import send_frames
 
             send_frames(frames, self.bus, self.realtime, self.t0_wall)
         return tel if self.decoder is None else self.decoder.decode(frames)
@@ -200,7 +200,7 @@ def open_bus(interface: str, channel: str):
     """A python-can bus, or a one-line :class:`CanEncodeError`."""
     import can
 
-    from drivers.can_encode import CanEncodeError
+    from gbe_filters.drivers.can_encode import CanEncodeError
 
     try:
         return can.Bus(interface=interface, channel=channel)
@@ -252,8 +252,8 @@ def summarize(segmenter, tracker, sim, online, extra: dict[str, Any]) -> dict[st
 def run(args: argparse.Namespace) -> int:
     import contextlib
 
-    from drivers.segmenter import Segmenter, SegmenterConfig
-    from drivers.sumo import SumoCosim
+    from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
+    from gbe_filters.drivers.sumo import SumoCosim
     from gbe_filters.atomic import write_atomic
 
     from .pipeline import OnlineTracker, format_rows
@@ -269,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
         sim = stack.enter_context(SumoCosim(config))
         writer = None
         if args.can_log is not None:
-            from drivers.can_encode import CandumpWriter
+            from gbe_filters.drivers.can_encode import CandumpWriter
 
             writer = stack.enter_context(CandumpWriter(args.can_log))
         bus = (

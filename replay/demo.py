@@ -75,8 +75,8 @@ def _cumulative_lengths(network, route: list[str]) -> np.ndarray:
 
 
 def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
-    from drivers.can_encode import CandumpWriter
-    from drivers.sumo import SumoCosim
+    from gbe_filters.drivers.can_encode import CandumpWriter
+    from gbe_filters.drivers.sumo import SumoCosim
 
     from .cmd_sumo import CanLoop
 
@@ -102,12 +102,12 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     import can
     from tqdm import tqdm
 
-    from drivers.can_decode import CanDecoder
-    from drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
-    from drivers.segmenter import Segmenter, SegmenterConfig
-    from drivers.sumo import SumoConfig
-    from drivers.sumo_net import bundled_net_path, bundled_route
-    from drivers.sumo_plants import Environment as SimEnv
+    from gbe_filters.drivers.can_decode import CanDecoder
+    from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
+    from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
+    from gbe_filters.drivers.sumo import SumoConfig
+    from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route
+    from gbe_filters.drivers.sumo_plants import Environment as SimEnv
     from gbe_filters.atomic import write_atomic
     from gbe_filters.online import OnlineModel
     from gbe_filters.router import Environment as RouteEnv

@@ -5,7 +5,7 @@
   directory given) picks the vehicle key (group ``vehicle`` if named, else
   group 1, else the whole match); by default every file is its own vehicle.
   A vehicle's logs are ordered by their first timestamp (then by name).
-* :func:`replay_vehicle` -- the Dask task: :func:`replay.logreplay.replay_logs`
+* :func:`replay_vehicle` -- the Dask task: :func:`gbe_filters.replay.logreplay.replay_logs`
   (exactly the ``gbe replay`` pipeline) over one vehicle's logs with its own
   estimator.  It is *pure*: it reads its logs, writes nothing and returns a
   plain dict (summary, per-log bad lines, posterior theta and covariance per

@@ -1,10 +1,10 @@
 """Library-level replay: one or more CAN logs through the ``gbe replay`` pipeline, no CLI.
 
 :func:`replay_logs` is what ``gbe replay`` does for one log, as a function:
-the same pipeline (:func:`replay.can_setup.build_pipeline` -> decoder ->
-segmenter -> :class:`replay.pipeline.OnlineTracker`), the same frame source
+the same pipeline (:func:`gbe_filters.replay.can_setup.build_pipeline` -> decoder ->
+segmenter -> :class:`gbe_filters.replay.pipeline.OnlineTracker`), the same frame source
 (:class:`LogFrames`, also used by ``gbe replay``) and the same summary
-(:meth:`replay.pipeline.CanPipeline.summary`).  Several logs of one vehicle
+(:meth:`gbe_filters.replay.pipeline.CanPipeline.summary`).  Several logs of one vehicle
 are fed one after the other into one pipeline, so its estimator carries on
 from log to log (time gaps between logs end the segment in progress, as a gap
 inside a log would).  ``gbe fleet`` runs it per vehicle on Dask workers.
@@ -32,7 +32,7 @@ class LogFrames:
     """Chunks of frames from any log, with a resumable position.
 
     candump ``-l`` logs (plain or gzip) stream through the fast
-    :class:`~replay.candump.CandumpReader`; other formats are read whole by
+    :class:`~gbe_filters.replay.candump.CandumpReader`; other formats are read whole by
     python-can and cut into chunks.
     """
 

@@ -1,7 +1,7 @@
 """frames -> telemetry -> segments -> online estimator: the CAN path shared by replay and stream.
 
-:class:`CanPipeline` chains :class:`drivers.can_decode.CanDecoder`,
-:class:`drivers.segmenter.Segmenter` and an :class:`OnlineTracker` (the
+:class:`CanPipeline` chains :class:`gbe_filters.drivers.can_decode.CanDecoder`,
+:class:`gbe_filters.drivers.segmenter.Segmenter` and an :class:`OnlineTracker` (the
 estimator plus its prediction-error bookkeeping).  Every stage is stateful and
 chunk-invariant, and :meth:`CanPipeline.state_dict` captures all of it, so a
 checkpointed run resumes bit-identically.
@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from drivers.can_decode import CanDecoder
-from drivers.segmenter import Segmenter
+from gbe_filters.drivers.can_decode import CanDecoder
+from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.errors import GbeError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.segment import Segment

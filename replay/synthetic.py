@@ -3,14 +3,14 @@
 A drive of cruise phases at different speeds joined by smooth cosine ramps;
 battery power from the paper's baseline (eq 5) plus the kinetic-energy rate
 ``m v dv/dt`` and noise.  Frames are encoded with ``gbe_sim.dbc`` by
-:mod:`drivers.can_encode` -- the same path as ``gbe sumo --can-log``.
+:mod:`gbe_filters.drivers.can_encode` -- the same path as ``gbe sumo --can-log``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from drivers.telemetry import Telemetry
+from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.physics import UNIT_DISTANCE_M, baseline_energy
 
 from .candump import CanFrames
@@ -40,7 +40,7 @@ def synthetic_telemetry(duration_s: float = 300.0, dt: float = 0.1, seed: int = 
 
 def encode_frames(tel: Telemetry) -> CanFrames:
     """CAN frames (gbe_sim.dbc) of a telemetry record."""
-    from drivers.can_encode import TelemetryEncoder
+    from gbe_filters.drivers.can_encode import TelemetryEncoder
 
     return TelemetryEncoder().encode(tel)
 

@@ -5,5 +5,5 @@
 # The gzip header has time 0, so the same SUMO version gives the same bytes.
 set -e
 cd "$(dirname "$0")/.."
-PYTHONPATH=. "${PYTHON:-python}" -m replay sumo --plant physics --step 0.1 --steps 6000 --seed 0 \
+PYTHONPATH=. "${PYTHON:-python}" -m gbe_filters.replay sumo --plant physics --step 0.1 --steps 6000 --seed 0 \
     --can-log gbe_filters/data/sample_drive.log.gz --json

@@ -12,7 +12,7 @@ import io
 
 import numpy as np
 
-from replay.candump import DEFAULT_MAX_JUMP_S, CandumpReader, CanFrames, parse_lines
+from gbe_filters.replay.candump import DEFAULT_MAX_JUMP_S, CandumpReader, CanFrames, parse_lines
 
 MUTATIONS = ("byte_flip", "random_byte", "delete", "insert_bytes", "truncate", "duplicate_char",
              "invalid_utf8", "swap_fields", "huge_line", "random_line", "keep")  # fmt: skip

@@ -11,8 +11,8 @@ from can_fixtures import encode, synthetic_telemetry
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.can_decode import CanDecoder, SignalExtractor
-from drivers.can_profile import (
+from gbe_filters.drivers.can_decode import CanDecoder, SignalExtractor
+from gbe_filters.drivers.can_profile import (
     DbcError,
     ProfileError,
     bind_profile,
@@ -21,8 +21,8 @@ from drivers.can_profile import (
     parse_profile,
     resolve_dbc_paths,
 )
-from drivers.telemetry import Telemetry
-from replay.candump import CanFrames
+from gbe_filters.drivers.telemetry import Telemetry
+from gbe_filters.replay.candump import CanFrames
 
 SIM_PROFILE = """
 name = "t"

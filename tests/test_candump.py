@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from can_fixtures import log_text, write_text
 
-from replay.candump import (
+from gbe_filters.replay.candump import (
     CandumpReader,
     CanFrames,
     LineStats,

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from replay.cli import main
+from gbe_filters.replay.cli import main
 
 
 def run_cli(*args):

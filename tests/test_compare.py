@@ -1,4 +1,4 @@
-"""compare_estimators and ``gbe compare`` (gbe_filters.compare, replay.cmd_compare)."""
+"""compare_estimators and ``gbe compare`` (gbe_filters.compare, gbe_filters.replay.cmd_compare)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from gbe_filters.compare import SCENARIOS, compare_estimators, make_scenario, reference_model
 from gbe_filters.errors import InputError
 from gbe_filters.online import OnlineModel
-from replay.cli import main
+from gbe_filters.replay.cli import main
 
 
 @pytest.fixture(scope="module")

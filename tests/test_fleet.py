@@ -1,7 +1,7 @@
 """Fleet: posterior fusion (hand-computed cases), outliers, grouping, Dask replay == sequential replay,
 ``gbe fleet`` end to end, a worker killed mid-run, bad input.
 
-Logs are tiny synthetic fleets (:mod:`drivers.fleet_synth`: the bundled sample's speed profile
+Logs are tiny synthetic fleets (:mod:`gbe_filters.drivers.fleet_synth`: the bundled sample's speed profile
 when installed, vehicles of different masses and ageing, one with a dragging brake).
 """
 
@@ -17,12 +17,12 @@ import time
 import numpy as np
 import pytest
 
-from drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
+from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
 from gbe_filters.filters.rls import RLS
 from gbe_filters.fleet import FleetError, VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
 from gbe_filters.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
-from replay.cli import main
-from replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
+from gbe_filters.replay.cli import main
+from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
 
 KEY = r"^(veh\d+)_"
 SETTINGS = {"profile": "gbe-sim"}

@@ -15,9 +15,9 @@ from fuzz_can_lib import base_lines, check_buffer, is_blank, mutate_lines, struc
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drivers.can_profile import DbcError, ProfileError, bind_profile, load_dbcs, load_profile, parse_profile
-from replay.candump import CandumpReader, parse_lines
-from replay.cli import main
+from gbe_filters.drivers.can_profile import DbcError, ProfileError, bind_profile, load_dbcs, load_profile, parse_profile
+from gbe_filters.replay.candump import CandumpReader, parse_lines
+from gbe_filters.replay.cli import main
 
 VALID_LINES = log_text(duration_s=120.0, dt=0.05).encode().splitlines()
 PROFILE_TEXT = load_profile("gbe-sim").dbc[0].with_name("gbe-sim.toml").read_text()

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from gbe_filters.errors import ModelFileError
 from gbe_filters.greybox import GreyBoxModel
 from gbe_filters.modelfile import _parse, model_to_dict
-from replay.cli import main
+from gbe_filters.replay.cli import main
 
 VALID = json.dumps(model_to_dict(GreyBoxModel.default())).encode()
 

@@ -15,8 +15,8 @@ import pytest
 from can_fixtures import synthetic_telemetry, write_log, write_text
 
 from gbe_filters.online import OnlineModel
-from replay.checkpoint import load_checkpoint
-from replay.cli import main
+from gbe_filters.replay.checkpoint import load_checkpoint
+from gbe_filters.replay.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_LOG = ROOT / "gbe_filters" / "data" / "sample_drive.log.gz"

@@ -7,7 +7,7 @@ import pytest
 from router_helpers import physics_router, random_network, simple_paths
 from scipy.optimize import minimize
 
-from drivers.sumo_net import bundled_net_path, bundled_routes
+from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from gbe_filters.router import BudgetInfeasibleError, Network
 
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from replay.cli import main
+from gbe_filters.replay.cli import main
 
 KEYS = {"edges", "speeds_ms", "energy_j", "energy_std_j", "time_s", "distance_m"}
 

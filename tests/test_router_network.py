@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from router_helpers import two_way
 
-from drivers.sumo_net import bundled_net_path
+from gbe_filters.drivers.sumo_net import bundled_net_path
 from gbe_filters.router import (
     Network,
     NetworkError,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from router_helpers import physics_router, random_network, reference_energy, two_way
 
-from drivers.sumo_net import bundled_net_path, bundled_routes
+from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from gbe_filters.errors import InputError
 from gbe_filters.greybox import GreyBoxModel
 from gbe_filters.router import Environment, NegativeCycleError, Network, Router

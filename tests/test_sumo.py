@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 import sumolib
 
-from drivers.can_encode import CandumpWriter, PackModel, TelemetryEncoder, gbe_sim_dbc_path, send_frames
-from drivers.sumo import EGO_ID, SumoConfig, SumoCosim, SumoError, run_cosim
-from drivers.sumo_net import SumoNetError, bundled_net_path, bundled_route, check_net_file, parse_edge_list
-from drivers.sumo_plants import SUMO_AIR_DENSITY, Environment, physics_power, sumo_energy_params
+from gbe_filters.drivers.can_encode import CandumpWriter, PackModel, TelemetryEncoder, gbe_sim_dbc_path, send_frames
+from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, SumoError, run_cosim
+from gbe_filters.drivers.sumo_net import SumoNetError, bundled_net_path, bundled_route, check_net_file, parse_edge_list
+from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, Environment, physics_power, sumo_energy_params
 from gbe_filters.errors import GbeError, InputError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force
@@ -309,7 +309,7 @@ def test_background_traffic_and_from_to_routing():
 
 
 def _gbe(capsys, *argv):
-    from replay.cli import main
+    from gbe_filters.replay.cli import main
 
     code = main(list(argv))
     out, err = capsys.readouterr()
@@ -378,7 +378,7 @@ def test_gbe_sumo_bad_input_is_one_line_exit_2_and_no_outputs(capsys, tmp_path, 
 
 
 def test_gbe_sumo_fault_mid_run_leaves_no_outputs(capsys, tmp_path, monkeypatch):
-    from drivers import sumo
+    from gbe_filters.drivers import sumo
 
     real = sumo.SumoCosim._step
 

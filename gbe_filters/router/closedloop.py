@@ -1,10 +1,10 @@
 """Closed loop in SUMO: drive planned routes with the physics plant (computer-in-the-loop check).
 
 Each route is driven by one ego vehicle in a libsumo co-simulation
-(:mod:`drivers.sumo`, the project's SUMO driver): SUMO's car-following model
+(:mod:`gbe_filters.drivers.sumo`, the project's SUMO driver): SUMO's car-following model
 and traffic lights shape the speed, the ego's maximum speed is set to the
 planned v* whenever it enters a route edge (``vehicle.setMaxSpeed``), and the
-physics plant (eq 5 in force form + dKE/dt, :mod:`drivers.sumo_plants`) gives
+physics plant (eq 5 in force form + dKE/dt, :mod:`gbe_filters.drivers.sumo_plants`) gives
 the battery power.  Measured energy = sum of power x step, measured time =
 simulated time from departure to arrival.
 
@@ -54,8 +54,8 @@ def drive_route(
     regen_efficiency: float = 1.0,
 ) -> DriveResult:
     """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on)."""
-    from drivers.sumo import SumoConfig, run_cosim
-    from drivers.sumo_plants import Environment as PlantEnvironment
+    from gbe_filters.drivers.sumo import SumoConfig, run_cosim
+    from gbe_filters.drivers.sumo_plants import Environment as PlantEnvironment
 
     env = router.environment
     cfg = SumoConfig(
