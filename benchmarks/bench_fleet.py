@@ -32,8 +32,9 @@ if str(ROOT) not in sys.path:
 
 def _warm() -> bool:
     import gbe_filters.drivers.can_decode  # noqa: F401
-    import gbe_filters.fleet  # noqa: F401
     import gbe_filters.replay.logreplay  # noqa: F401
+
+    import gbe_filters.fleet  # noqa: F401
 
     return True
 

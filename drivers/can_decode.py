@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from gbe_filters.replay.candump import CanFrames
 
 from .can_profile import OPTIONAL_FIELDS, BoundSignal, CanProfile, ProfileError, bind_profile

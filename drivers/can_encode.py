@@ -24,10 +24,10 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from gbe_filters.replay.candump import CanFrames
 
 from gbe_filters.atomic import AtomicWriter
 from gbe_filters.errors import GbeError
-from gbe_filters.replay.candump import CanFrames
 
 from .telemetry import Telemetry
 

@@ -90,6 +90,7 @@ def build_pipeline(args: argparse.Namespace):
     from gbe_filters.drivers.can_decode import CanDecoder
     from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
+
     from gbe_filters.online import OnlineModel
 
     from .pipeline import CanPipeline, OnlineTracker

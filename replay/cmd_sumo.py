@@ -136,6 +136,7 @@ def build_config(args: argparse.Namespace):
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import parse_edge_list
     from gbe_filters.drivers.sumo_plants import Environment
+
     from gbe_filters.wind import parse_direction
 
     env = Environment(temperature_c=args.temp, mass_kg=args.mass, wind_speed_ms=args.wind,
@@ -199,7 +200,6 @@ class CanLoop:
 def open_bus(interface: str, channel: str):
     """A python-can bus, or a one-line :class:`CanEncodeError`."""
     import can
-
     from gbe_filters.drivers.can_encode import CanEncodeError
 
     try:
@@ -254,6 +254,7 @@ def run(args: argparse.Namespace) -> int:
 
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.sumo import SumoCosim
+
     from gbe_filters.atomic import write_atomic
 
     from .pipeline import OnlineTracker, format_rows

@@ -100,14 +100,14 @@ def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
 def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     """Run the demo; return its summary (also written as ``summary.json``)."""
     import can
-    from tqdm import tqdm
-
     from gbe_filters.drivers.can_decode import CanDecoder
     from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route
     from gbe_filters.drivers.sumo_plants import Environment as SimEnv
+    from tqdm import tqdm
+
     from gbe_filters.atomic import write_atomic
     from gbe_filters.online import OnlineModel
     from gbe_filters.router import Environment as RouteEnv

@@ -23,9 +23,9 @@ import math
 from typing import Any
 
 import numpy as np
-
 from gbe_filters.drivers.can_decode import CanDecoder
 from gbe_filters.drivers.segmenter import Segmenter
+
 from gbe_filters.errors import GbeError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.segment import Segment

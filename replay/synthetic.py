@@ -9,8 +9,8 @@ battery power from the paper's baseline (eq 5) plus the kinetic-energy rate
 from __future__ import annotations
 
 import numpy as np
-
 from gbe_filters.drivers.telemetry import Telemetry
+
 from gbe_filters.physics import UNIT_DISTANCE_M, baseline_energy
 
 from .candump import CanFrames

@@ -27,7 +27,6 @@ def main() -> int:
     import numpy as np
     from can_fixtures import log_text
     from fuzz_can_lib import base_lines, check_buffer, mutate_lines, structured_lines
-
     from gbe_filters.drivers.can_profile import DbcError, ProfileError, load_dbcs, load_profile, parse_profile
     from gbe_filters.replay.candump import parse_lines
 

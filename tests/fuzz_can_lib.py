@@ -11,7 +11,6 @@ from __future__ import annotations
 import io
 
 import numpy as np
-
 from gbe_filters.replay.candump import DEFAULT_MAX_JUMP_S, CandumpReader, CanFrames, parse_lines
 
 MUTATIONS = ("byte_flip", "random_byte", "delete", "insert_bytes", "truncate", "duplicate_char",

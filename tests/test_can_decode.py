@@ -8,9 +8,6 @@ import cantools
 import numpy as np
 import pytest
 from can_fixtures import encode, synthetic_telemetry
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from gbe_filters.drivers.can_decode import CanDecoder, SignalExtractor
 from gbe_filters.drivers.can_profile import (
     DbcError,
@@ -23,6 +20,8 @@ from gbe_filters.drivers.can_profile import (
 )
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.replay.candump import CanFrames
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 SIM_PROFILE = """
 name = "t"

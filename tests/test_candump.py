@@ -10,7 +10,6 @@ import can
 import numpy as np
 import pytest
 from can_fixtures import log_text, write_text
-
 from gbe_filters.replay.candump import (
     CandumpReader,
     CanFrames,

@@ -16,13 +16,13 @@ import time
 
 import numpy as np
 import pytest
-
 from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
+from gbe_filters.replay.cli import main
+from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
+
 from gbe_filters.filters.rls import RLS
 from gbe_filters.fleet import FleetError, VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
 from gbe_filters.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
-from gbe_filters.replay.cli import main
-from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
 
 KEY = r"^(veh\d+)_"
 SETTINGS = {"profile": "gbe-sim"}

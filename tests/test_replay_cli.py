@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from can_fixtures import synthetic_telemetry, write_log, write_text
-
-from gbe_filters.online import OnlineModel
 from gbe_filters.replay.checkpoint import load_checkpoint
 from gbe_filters.replay.cli import main
+
+from gbe_filters.online import OnlineModel
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_LOG = ROOT / "gbe_filters" / "data" / "sample_drive.log.gz"

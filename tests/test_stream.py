@@ -14,7 +14,6 @@ from pathlib import Path
 import can
 import pytest
 from can_fixtures import synthetic_telemetry, write_log
-
 from gbe_filters.replay.bus import SendCounts, iter_messages, play
 from gbe_filters.replay.checkpoint import load_checkpoint
 from gbe_filters.replay.cli import main
