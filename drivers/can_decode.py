@@ -29,7 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from gbe_filters.replay.candump import CanFrames
 
-from .can_profile import OPTIONAL_FIELDS, BoundSignal, CanProfile, ProfileError, bind_profile
+from gbe_filters.errors import ProfileError
+
+from .can_profile import OPTIONAL_FIELDS, BoundSignal, CanProfile, bind_profile
 from .telemetry import Telemetry
 
 DEFAULT_MAX_HOLD_S = 2.0

@@ -27,7 +27,7 @@ import numpy as np
 from gbe_filters.replay.candump import CanFrames
 
 from gbe_filters.atomic import AtomicWriter
-from gbe_filters.errors import GbeError
+from gbe_filters.errors import CanEncodeError
 
 from .telemetry import Telemetry
 
@@ -35,9 +35,6 @@ GBE_SIM_DBC = "gbe_sim.dbc"
 DEFAULT_EPOCH_S = 1_700_000_000.0
 """Wall-clock time of simulated t = 0 in written logs (candump timestamps are epoch seconds)."""
 
-
-class CanEncodeError(GbeError):
-    """The DBC lacks a message the encoder needs, or an output cannot be written."""
 
 
 def gbe_sim_dbc_path() -> Path:

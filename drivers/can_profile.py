@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from gbe_filters.errors import GbeError
+from gbe_filters.errors import DbcError, ProfileError
 
 REQUIRED_FIELDS = ("speed", "voltage", "current", "temperature")
 OPTIONAL_FIELDS = ("hvac_power", "grade", "mass", "wind")
@@ -75,12 +75,6 @@ _TOP_KEYS = {"name", "description", "dbc", "dbc_hint", "signals", "defaults"}
 BUNDLED_PROFILES = ("gbe-sim", "leaf-ze1")
 
 
-class ProfileError(GbeError):
-    """A signal profile that is missing, unreadable or inconsistent with the DBCs."""
-
-
-class DbcError(GbeError):
-    """A DBC file that is missing or cannot be parsed."""
 
 
 @dataclass(frozen=True)

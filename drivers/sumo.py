@@ -35,9 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gbe_filters.errors import SumoError, SumoNetError
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams
 
-from .sumo_net import SumoError, SumoNetError, bundled_net_path, bundled_route, check_net_file
+from .sumo_net import bundled_net_path, bundled_route, check_net_file
 from .sumo_plants import PLANTS, Environment, physics_power, sumo_energy_params, sumo_wind_power
 from .telemetry import Telemetry
 

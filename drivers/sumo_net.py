@@ -19,19 +19,13 @@ from importlib import resources
 from pathlib import Path
 from xml.parsers import expat
 
-from gbe_filters.errors import GbeError
+from gbe_filters.errors import SumoNetError
 
 BUNDLED_NET = "gbe_town.net.xml.gz"
 BUNDLED_ROUTES = "gbe_town.routes.json"
 DEFAULT_ROUTE = "default"
 
 
-class SumoError(GbeError):
-    """A SUMO co-simulation that cannot start or cannot go on (one-line reason)."""
-
-
-class SumoNetError(SumoError):
-    """A SUMO network or route that is missing, unreadable or unusable."""
 
 
 def bundled_net_path() -> Path:

@@ -12,6 +12,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from gbe_filters.errors import InputError
+
 
 @dataclass
 class Telemetry:
@@ -48,7 +50,7 @@ class Telemetry:
             if n is None:
                 n = a.shape[0]
             elif a.shape[0] != n:
-                raise ValueError(f"Telemetry field {f.name} has {a.shape[0]} samples, expected {n}")
+                raise InputError(f"Telemetry field {f.name} has {a.shape[0]} samples, expected {n}")
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

@@ -12,11 +12,7 @@ import tempfile
 from pathlib import Path
 from typing import IO
 
-from .errors import GbeError
-
-
-class OutputError(GbeError):
-    """An output file that cannot be created (missing directory, permissions ...)."""
+from .errors import OutputError
 
 
 class AtomicWriter:

@@ -93,7 +93,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import GbeError, InputError
+from .errors import FleetError, InputError
 from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel
 
 SPREAD_METHODS = ("dl", "empirical", "none")
@@ -102,9 +102,6 @@ DEFAULT_ALPHA = 0.01
 DEFAULT_MIN_UPDATES = 1
 _EIG_FLOOR = 1e-14
 
-
-class FleetError(GbeError):
-    """Fleet posteriors that cannot be combined (none given, shapes differ, NaN ...)."""
 
 
 # -- linear algebra helpers ------------------------------------------------------------

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .errors import InputError
 from .inputs import check_environment
 
 PARAM_NAMES: tuple[str, ...] = (
@@ -88,7 +89,7 @@ def tail_term(relative_speed: ArrayLike, tail_basis: str = "cubic") -> np.ndarra
         return vr**3
     if tail_basis == "signed-square":
         return vr * np.abs(vr)
-    raise ValueError(f"unknown tail basis {tail_basis!r} (use one of {TAIL_BASES})")
+    raise InputError(f"unknown tail basis {tail_basis!r} (use one of {TAIL_BASES})")
 
 
 def speed_basis(speed: ArrayLike, wind: ArrayLike, tail: ArrayLike, tail_basis: str = "cubic") -> np.ndarray:
@@ -250,7 +251,7 @@ class GreyBoxModel:
     def with_theta(self, regime: str, theta: ArrayLike, cov: ArrayLike | None = None) -> GreyBoxModel:
         """A copy with one regime's theta (and optionally covariance) replaced."""
         if regime not in REGIMES:
-            raise ValueError(f"unknown regime {regime!r} (use one of {REGIMES})")
+            raise InputError(f"unknown regime {regime!r} (use one of {REGIMES})")
         th = dict(self.theta)
         cv = dict(self.cov)
         th[regime] = np.asarray(theta, dtype=float)

@@ -40,14 +40,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from gbe_filters.errors import EstimatorStateError
+
 from .errors import GbeError, InputError
-from .filters.base import (
-    DEFAULT_PRIOR_REL_STD,
-    DEFAULT_VAR_BOUND,
-    Estimator,
-    EstimatorStateError,
-    UpdateResult,
-)
+from .filters.base import DEFAULT_PRIOR_REL_STD, DEFAULT_VAR_BOUND, Estimator, UpdateResult
 from .filters.kalman import KalmanEstimator
 from .filters.rls import RLS
 from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel, beta_design, tail_term

@@ -44,6 +44,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .errors import InputError
+
 G = 9.81
 """Gravitational acceleration (m/s^2)."""
 
@@ -108,7 +110,7 @@ def hvac_power(temperature: ArrayLike, method: HvacMethod = "eq11") -> np.ndarra
             np.where(t < 35.0, 2.0 - 0.13 * t + 0.004 * t**2, -3.8 + 0.27 * t - 0.0027 * t**2),
         )
     else:
-        raise ValueError(f"unknown HVAC method {method!r} (use 'eq11' or 'table1')")
+        raise InputError(f"unknown HVAC method {method!r} (use 'eq11' or 'table1')")
     return 1000.0 * kw
 
 

@@ -43,6 +43,7 @@ from typing import Literal
 
 import numpy as np
 
+from .errors import InputError
 from .greybox import N_PARAMS, REGIMES, TAIL_BASES, GreyBoxModel, beta_design, regressor, tail_term
 from .kriging import fit_kriging_batch
 from .physics import PAPER_VEHICLE, UNIT_DISTANCE_M, VehicleParams, baseline_energy, drag_force
@@ -71,19 +72,19 @@ class TrainingConfig:
 
     def validate(self) -> None:
         if self.n_sets < 8:
-            raise ValueError(f"n_sets must be >= 8 (got {self.n_sets})")
+            raise InputError(f"n_sets must be >= 8 (got {self.n_sets})")
         if self.n_points < 6:
-            raise ValueError(f"n_points must be >= 6 (got {self.n_points})")
+            raise InputError(f"n_points must be >= 6 (got {self.n_points})")
         if self.n_drag_sets < 1:
-            raise ValueError(f"n_drag_sets must be >= 1 (got {self.n_drag_sets})")
+            raise InputError(f"n_drag_sets must be >= 1 (got {self.n_drag_sets})")
         if not (np.isfinite(self.noise_rel) and self.noise_rel >= 0):
-            raise ValueError(f"noise_rel must be >= 0 (got {self.noise_rel})")
+            raise InputError(f"noise_rel must be >= 0 (got {self.noise_rel})")
         if self.s5 not in ("weighted", "paper"):
-            raise ValueError(f"s5 must be 'weighted' or 'paper' (got {self.s5!r})")
+            raise InputError(f"s5 must be 'weighted' or 'paper' (got {self.s5!r})")
         if self.tail_basis not in TAIL_BASES:
-            raise ValueError(f"tail_basis must be one of {TAIL_BASES} (got {self.tail_basis!r})")
+            raise InputError(f"tail_basis must be one of {TAIL_BASES} (got {self.tail_basis!r})")
         if self.hysteresis not in ("auto", "mean", "ramp", "none"):
-            raise ValueError(f"hysteresis must be 'auto', 'mean', 'ramp' or 'none' (got {self.hysteresis!r})")
+            raise InputError(f"hysteresis must be 'auto', 'mean', 'ramp' or 'none' (got {self.hysteresis!r})")
 
     @property
     def hysteresis_mode(self) -> str:
@@ -236,7 +237,7 @@ def fit_model(
     for regime in REGIMES:
         mask = tail if regime == "tail" else ~tail
         if mask.sum() < 4:
-            raise ValueError(f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets")
+            raise InputError(f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets")
         e = _subset(env, mask)
         vv, yy = v[mask], y[mask].copy()
         if regime == "tail":

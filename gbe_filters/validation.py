@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .greybox import GreyBoxModel
 from .physics import PAPER_VEHICLE, VehicleParams, baseline_energy, simple_energy
 from .sampling import environment_sets
@@ -69,7 +70,7 @@ def validate(
 ) -> ValidationReport:
     """Compare ``model`` with the baseline on a fresh test set (its own seed)."""
     if n_test < 10:
-        raise ValueError(f"n_test must be >= 10 (got {n_test})")
+        raise InputError(f"n_test must be >= 10 (got {n_test})")
     rng = np.random.default_rng(seed)
     env = environment_sets(n_test, rng)
     v = 5.0 + 39.0 * rng.permuted((np.arange(n_test) + rng.random(n_test)) / n_test)

@@ -23,11 +23,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from gbe_filters.errors import GbeError
-
-
-class BusError(GbeError):
-    """A CAN bus that cannot be opened or stops working."""
+from gbe_filters.errors import BusError
 
 
 def _why(exc: BaseException) -> str:

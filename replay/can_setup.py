@@ -96,7 +96,7 @@ def build_pipeline(args: argparse.Namespace):
     from .pipeline import CanPipeline, OnlineTracker
 
     if args.resume and not args.checkpoint:
-        from .cli import CommandError
+        from gbe_filters.errors import CommandError
 
         raise CommandError("--resume needs --checkpoint FILE")
     profile = load_profile(args.profile)

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from gbe_filters.errors import GbeError
+from gbe_filters.errors import GbeError, LogError
 
 BAD_KINDS: tuple[str, ...] = (
     "malformed", "truncated", "bad_hex", "bad_dlc", "time_backwards", "remote", "error_frame", "corrupt_file",
@@ -88,9 +88,6 @@ _POW10U = 10 ** np.arange(19, dtype=np.uint64)
 _INT_W = 12  # integer digits of a timestamp (up to 1e12 s)
 _FRAC_W = 9  # fractional digits (nanoseconds)
 
-
-class LogError(GbeError):
-    """A log that cannot be opened or read at all (missing, unreadable, unknown format)."""
 
 
 @dataclass

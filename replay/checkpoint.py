@@ -24,14 +24,11 @@ import json
 import os
 from pathlib import Path
 
-from gbe_filters.errors import GbeError
+from gbe_filters.errors import CheckpointError
 
 FORMAT = "gbe-filters/checkpoint"
 VERSION = 1
 
-
-class CheckpointError(GbeError):
-    """A checkpoint that is missing, corrupt, truncated or from another run."""
 
 
 def _digest(payload_text: str) -> str:

@@ -35,9 +35,6 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-class CommandError(GbeError):
-    """A user error detected by a CLI command (bad combination of options ...)."""
-
 
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version

@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .cli import CommandError
+    from gbe_filters.errors import CommandError
+
     from .demo import DemoConfig, format_summary, run_demo
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):

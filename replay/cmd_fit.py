@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg.validate()
     except ValueError as exc:
-        from gbe_filters.replay.cli import CommandError
+        from gbe_filters.errors import CommandError
 
         raise CommandError(str(exc)) from None
     bar = tqdm(total=cfg.n_sets, desc="kriging sets", unit="set", file=sys.stderr, disable=args.quiet)

@@ -100,8 +100,9 @@ def _text(summary: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gbe_filters.errors import CommandError
+
     from .can_setup import load_model_arg
-    from .cli import CommandError
     from .fleet import (
         absolute_settings,
         check_settings,

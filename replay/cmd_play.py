@@ -37,8 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import os
 
-    from .bus import BusError, open_bus, play
-    from .candump import LogError
+    from gbe_filters.errors import BusError, LogError
+
+    from .bus import open_bus, play
 
     if not os.path.isfile(args.log):
         raise LogError(f"{args.log}: no such file")

@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _inputs(args: argparse.Namespace):
-    from gbe_filters.replay.cli import CommandError
+    from gbe_filters.errors import CommandError
 
     if args.net is None:
         from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes

@@ -105,7 +105,7 @@ class _Consumer:
 def _self_test_source(args):
     from importlib import resources
 
-    from .candump import LogError
+    from gbe_filters.errors import LogError
 
     path = args.log
     if path is None:
@@ -120,12 +120,14 @@ def _self_test_source(args):
 def run(args: argparse.Namespace) -> int:
     import can
 
-    from .bus import BusError, SendCounts, iter_messages, open_bus, play
+    from gbe_filters.errors import BusError, CheckpointError
+
+    from .bus import SendCounts, iter_messages, open_bus, play
     from .can_setup import build_pipeline, settings_of
-    from .checkpoint import CheckpointError, load_checkpoint
+    from .checkpoint import load_checkpoint
 
     if args.channel is None and not args.self_test:
-        from .cli import CommandError
+        from gbe_filters.errors import CommandError
 
         raise CommandError("--channel is required (or use --self-test)")
     pipe = build_pipeline(args)

@@ -200,7 +200,8 @@ class CanLoop:
 def open_bus(interface: str, channel: str):
     """A python-can bus, or a one-line :class:`CanEncodeError`."""
     import can
-    from gbe_filters.drivers.can_encode import CanEncodeError
+
+    from gbe_filters.errors import CanEncodeError
 
     try:
         return can.Bus(interface=interface, channel=channel)

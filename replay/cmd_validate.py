@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
 
     model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
     if args.n_test < 10:
-        from gbe_filters.replay.cli import CommandError
+        from gbe_filters.errors import CommandError
 
         raise CommandError(f"--n-test must be >= 10 (got {args.n_test})")
     rep = validate(model, seed=args.seed, n_test=args.n_test)

@@ -25,15 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from gbe_filters.errors import GbeError, InputError
+from gbe_filters.errors import DemoError, GbeError, InputError
 
 ESTIMATORS = ("rls", "kf", "kf-rw")
 TRACKED = ("b0_1", "b2_3", "b_m1_1", "b0_3")
 """Sub-parameters plotted: rolling (b_01), drag (b_23), HVAC (b_-11), gravity (b_03)."""
 
-
-class DemoError(GbeError):
-    """The demo could not run (a fault of the simulation or the bus)."""
 
 
 @dataclass

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gbe_filters.errors import GbeError
+from gbe_filters.errors import FleetInputError, GbeError
 
 from .candump import PYTHON_CAN_SUFFIXES
 
@@ -51,9 +51,6 @@ segmenter are chunk-invariant, bit for bit); 1 MiB keeps a chunk's arrays closer
 cache than ``gbe replay``'s 8 MiB: about 10% less CPU time measured here."""
 TASK_PREFIX = "gbe-fleet-replay"
 
-
-class FleetInputError(GbeError):
-    """Bad fleet input: no logs, a log name the vehicle key does not match, a bad regex, no cluster."""
 
 
 # -- grouping ---------------------------------------------------------------------------

@@ -119,8 +119,10 @@ def replay_logs(paths: list[str | os.PathLike], settings: dict[str, Any], keep_r
     Raises :class:`~gbe_filters.errors.GbeError` subclasses for a missing or
     unreadable log, profile, DBC or model; bad lines inside a log are counted.
     """
+    from gbe_filters.errors import LogError
+
     from .can_setup import build_pipeline
-    from .candump import LineStats, LogError
+    from .candump import LineStats
 
     args = pipeline_namespace(settings)
     args.resume, args.checkpoint = False, None

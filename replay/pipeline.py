@@ -207,7 +207,7 @@ class CanPipeline:
         except GbeError:
             raise
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            from .checkpoint import CheckpointError
+            from gbe_filters.errors import CheckpointError
 
             raise CheckpointError(f"checkpoint state is malformed ({type(exc).__name__}: {exc})") from None
 

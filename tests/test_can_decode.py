@@ -10,8 +10,6 @@ import pytest
 from can_fixtures import encode, synthetic_telemetry
 from gbe_filters.drivers.can_decode import CanDecoder, SignalExtractor
 from gbe_filters.drivers.can_profile import (
-    DbcError,
-    ProfileError,
     bind_profile,
     load_dbcs,
     load_profile,
@@ -22,6 +20,8 @@ from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.replay.candump import CanFrames
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from gbe_filters.errors import DbcError, ProfileError
 
 SIM_PROFILE = """
 name = "t"

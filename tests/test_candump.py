@@ -14,13 +14,14 @@ from gbe_filters.replay.candump import (
     CandumpReader,
     CanFrames,
     LineStats,
-    LogError,
     ReaderState,
     frames_from_messages,
     parse_lines,
     read_candump,
     read_log,
 )
+
+from gbe_filters.errors import LogError
 
 MIXED = """(1436.000000) vcan0 1DB#0123456789ABCDEF
 (1436.100000) vcan0 12345678#DEAD

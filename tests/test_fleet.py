@@ -20,8 +20,9 @@ from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fl
 from gbe_filters.replay.cli import main
 from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
 
+from gbe_filters.errors import FleetError
 from gbe_filters.filters.rls import RLS
-from gbe_filters.fleet import FleetError, VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
+from gbe_filters.fleet import VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
 from gbe_filters.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
 
 KEY = r"^(veh\d+)_"

@@ -22,17 +22,11 @@ from gbe_filters.drivers.can_encode import (
     gbe_sim_dbc_path,
     send_frames,
 )
-from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, SumoError, run_cosim
-from gbe_filters.drivers.sumo_net import (
-    SumoNetError,
-    bundled_net_path,
-    bundled_route,
-    check_net_file,
-    parse_edge_list,
-)
+from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, run_cosim
+from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route, check_net_file, parse_edge_list
 from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, Environment, physics_power, sumo_energy_params
 
-from gbe_filters.errors import GbeError, InputError
+from gbe_filters.errors import GbeError, InputError, SumoError, SumoNetError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force
 from gbe_filters.wind import headwind, parse_direction

@@ -3,12 +3,12 @@
 See :mod:`gbe_filters.filters.base` for the shared protocol and numerics.
 """
 
+from ..errors import EstimatorStateError
 from .base import (
     DEFAULT_PRIOR_REL_STD,
     DEFAULT_VAR_BOUND,
     BatchResult,
     Estimator,
-    EstimatorStateError,
     UpdateResult,
     prior_from_model,
 )

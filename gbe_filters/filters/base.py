@@ -92,7 +92,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import blas, lapack
 
-from ..errors import GbeError, InputError
+from ..errors import EstimatorStateError, InputError
 
 DEFAULT_VAR_BOUND = 10.0
 """Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
@@ -107,9 +107,6 @@ STATE_VERSION = 1
 _F64 = np.dtype(np.float64)
 _dger = blas.dger
 
-
-class EstimatorStateError(GbeError):
-    """A state dict (checkpoint) that is malformed or of an unknown version."""
 
 
 class UpdateResult(NamedTuple):
