@@ -77,7 +77,7 @@ def main() -> int:
     if args.local_radius is None:
         router = Router(network, environment=env)
     else:
-        router = Router(network, environment=env.updated(wind_ms=0.0))
+        router = Router(network, environment=env.updated(wind_speed_ms=0.0))
     pairs = pick_pairs(network, k, np.random.default_rng(args.seed), 3500.0, 5500.0)
     print(f"T = -5 C, m = 1000 kg, grade 0{' (elevations on)' if args.with_elevation else ''}, "
           f"wind 10 m/s from N{'' if args.local_radius is None else f' within {args.local_radius:g} m of the origin'}; "

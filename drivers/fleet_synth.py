@@ -108,7 +108,9 @@ def vehicle_trip(profile: Telemetry, vehicle: SynthVehicle, trip: int, trip_s: f
                  noise_w: float = 200.0, t0: float | None = None) -> Telemetry:  # fmt: skip
     """Telemetry of one trip: a window of the profile driven by this vehicle, starting at ``t0``
     (default ``trip * (trip_s + TRIP_GAP_S)``)."""
-    from .sumo_plants import Environment, physics_power
+    from gbe_filters.environment import Environment
+
+    from .sumo_plants import physics_power
 
     if len(profile) < 2:
         raise InputError("speed profile needs at least 2 samples")

@@ -35,11 +35,13 @@ from pathlib import Path
 
 import numpy as np
 
+from gbe_filters.environment import Environment
 from gbe_filters.errors import SumoError, SumoNetError
+from gbe_filters.inputs import TABLE_IV_RANGES
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams
 
 from .sumo_net import bundled_net_path, bundled_route, check_net_file
-from .sumo_plants import PLANTS, Environment, physics_power, sumo_energy_params, sumo_wind_power
+from .sumo_plants import PLANTS, physics_power, sumo_energy_params, sumo_wind_power
 from .telemetry import Telemetry
 
 __all__ = ["EGO_ID", "SumoConfig", "SumoCosim", "SumoError", "Trace", "run_cosim"]
@@ -64,7 +66,7 @@ class SumoConfig:
         ``to_edge`` by SUMO's shortest path, or the bundled default route when
         the bundled net is used and no edges are given.
     plant : ``"physics"`` (eq 5 + dKE, noise, ageing) or ``"sumo"`` (SUMO's Energy model).
-    env : temperature, mass and wind (:class:`gbe_filters.drivers.sumo_plants.Environment`).
+    env : temperature, mass and wind (:class:`gbe_filters.environment.Environment`).
     step_s : SUMO step length (s).
     max_steps : stop (normally) after this many steps; None = drive to the route's end.
     seed : seed of SUMO and of the plant noise / background traffic.
@@ -116,6 +118,11 @@ class SumoConfig:
             raise SumoError("noise, background traffic must be >= 0 and chunk length > 0")
         if not 0.0 <= self.regen_efficiency <= 1.0:
             raise SumoError(f"regen efficiency must be in [0, 1], got {self.regen_efficiency}")
+        lo, hi = TABLE_IV_RANGES["temperature_c"]
+        if not lo <= self.env.temperature_c <= hi:
+            raise SumoError(
+                f"temperature {self.env.temperature_c:g} C is outside [{lo:g}, {hi:g}] C, the range of the HVAC law (eq 11)"
+            )
         if not 0.0 <= self.driver_sigma <= 1.0:
             raise SumoError(f"driver sigma must be in [0, 1], got {self.driver_sigma}")
         if self.route is not None and (self.from_edge or self.to_edge):

@@ -23,15 +23,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from gbe_filters.errors import InputError
-from gbe_filters.inputs import TABLE_IV_RANGES
+from gbe_filters.environment import Environment
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
-from gbe_filters.wind import headwind
 
 SUMO_AIR_DENSITY = 1.2041
 """Air density hard-coded in SUMO's Energy model (kg/m^3)."""
@@ -44,48 +42,6 @@ SUMO_DEFAULT_VEHICLE = {"frontSurfaceArea": 2.6, "airDragCoefficient": 0.35, "ro
 """SUMO 1.28's default Energy vehicle (measured: 101.1 kJ per 500 m at 13 m/s, 303.3 kJ at 30 m/s, 1000 kg)."""
 
 PLANTS = ("physics", "sumo")
-
-
-@dataclass(frozen=True)
-class Environment:
-    """Ambient conditions of a co-simulation run.
-
-    Attributes
-    ----------
-    temperature_c : ambient temperature (deg C)
-    mass_kg : vehicle mass (kg)
-    wind_speed_ms : wind speed (m/s, >= 0)
-    wind_from_deg : compass bearing the wind blows *from* (0 = north, 90 = east)
-    """
-
-    temperature_c: float = 15.0
-    mass_kg: float = 1000.0
-    wind_speed_ms: float = 0.0
-    wind_from_deg: float = 0.0
-
-    def __post_init__(self) -> None:
-        vals = (self.temperature_c, self.mass_kg, self.wind_speed_ms, self.wind_from_deg)
-        if not np.all(np.isfinite(vals)):
-            raise InputError("environment values must be finite")
-        lo, hi = TABLE_IV_RANGES["temperature_c"]
-        if not lo <= self.temperature_c <= hi:
-            raise InputError(
-                f"temperature {self.temperature_c} C is outside [{lo:g}, {hi:g}] C, the range of the HVAC law (eq 11)"
-            )
-        if self.mass_kg <= 0:
-            raise InputError(f"mass must be > 0 kg, got {self.mass_kg}")
-        if self.wind_speed_ms < 0:
-            raise InputError(
-                f"wind speed must be >= 0 m/s (give the direction with wind_from), got {self.wind_speed_ms}"
-            )
-
-    def headwind(self, heading_deg: ArrayLike) -> np.ndarray:
-        """Wind component along the heading, positive = headwind (the model's w)."""
-        return headwind(self.wind_speed_ms, self.wind_from_deg, heading_deg)
-
-    def hvac_w(self, params: VehicleParams = PAPER_VEHICLE) -> float:
-        """HVAC power P_d at the ambient temperature (eq 11)."""
-        return float(hvac_power(self.temperature_c, params.hvac))
 
 
 def kinetic_power(speed: ArrayLike, prev_speed: ArrayLike, mass: ArrayLike, dt: float) -> np.ndarray:
@@ -143,7 +99,7 @@ def sumo_energy_params(
         "frontSurfaceArea": params.area,
         "airDragCoefficient": params.cd,
         "rollDragCoefficient": params.c1 * (1.0 - params.c3 * env.temperature_c),
-        "constantPowerIntake": env.hvac_w(params),
+        "constantPowerIntake": float(hvac_power(env.temperature_c, params.hvac)),
     }
 
 

@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "network": network.name,
         "model": source,
-        "environment": {"temperature_c": env.temperature_c, "mass_kg": env.mass_kg, "wind_ms": env.wind_ms,
+        "environment": {"temperature_c": env.temperature_c, "mass_kg": env.mass_kg, "wind_speed_ms": env.wind_speed_ms,
                         "wind_from_deg": env.wind_from_deg, "local_radius_m": args.local_radius},  # fmt: skip
         "from": origin,
         "to": destination,
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         from gbe_filters.router.plot import plot_routes
 
         plot_routes(network, {"grey-box": best, f"simple ({args.simple})": simple}, args.plot,
-                    wind=(env.wind_ms, env.wind_from_deg))  # fmt: skip
+                    wind=(env.wind_speed_ms, env.wind_from_deg))  # fmt: skip
     if args.json:
         print(json.dumps(out))
     else:

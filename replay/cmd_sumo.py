@@ -135,8 +135,8 @@ def build_config(args: argparse.Namespace):
     """The :class:`gbe_filters.drivers.sumo.SumoConfig` of parsed options."""
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import parse_edge_list
-    from gbe_filters.drivers.sumo_plants import Environment
 
+    from gbe_filters.environment import Environment
     from gbe_filters.wind import parse_direction
 
     env = Environment(temperature_c=args.temp, mass_kg=args.mass, wind_speed_ms=args.wind,

@@ -44,7 +44,7 @@ class DemoConfig:
     ageing_per_km: float = 0.002
     temperature_c: float = 5.0
     mass_kg: float = 1100.0
-    wind_ms: float = 4.0
+    wind_speed_ms: float = 4.0
     wind_from: str = "N"
     replan_every: int = 10
     channel: str | None = None
@@ -102,12 +102,11 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route
-    from gbe_filters.drivers.sumo_plants import Environment as SimEnv
     from tqdm import tqdm
 
     from gbe_filters.atomic import write_atomic
+    from gbe_filters.environment import Environment
     from gbe_filters.online import OnlineModel
-    from gbe_filters.router import Environment as RouteEnv
     from gbe_filters.router import Network, Router
     from gbe_filters.wind import parse_direction
 
@@ -118,19 +117,17 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model, model_source = _load_model()
-    wind_from = parse_direction(cfg.wind_from)
+    env = Environment(cfg.temperature_c, cfg.mass_kg, cfg.wind_speed_ms, parse_direction(cfg.wind_from))
     route = bundled_route()
     step_s = 0.2
     sim_cfg = SumoConfig(
         plant=cfg.plant, seed=cfg.seed, ageing_per_km=cfg.ageing_per_km if cfg.plant == "physics" else 0.0,
-        env=SimEnv(temperature_c=cfg.temperature_c, mass_kg=cfg.mass_kg, wind_speed_ms=cfg.wind_ms,
-                   wind_from_deg=wind_from),
+        env=env,
         max_steps=None if cfg.duration_s is None else max(1, int(cfg.duration_s / step_s)), step_s=step_s,
     )  # fmt: skip
     network = Network.from_sumo(bundled_net_path())
     cum_len = _cumulative_lengths(network, route)
-    router = Router(network, model, RouteEnv(temperature_c=cfg.temperature_c, mass_kg=cfg.mass_kg, wind_ms=cfg.wind_ms,
-                                             wind_from_deg=wind_from))  # fmt: skip
+    router = Router(network, model, env)
     destination = route[-1]
 
     plant_kw = {"saturation": None, "prior_rel_std": 0.3} if cfg.plant == "sumo" else {}
@@ -274,7 +271,7 @@ def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line
         "replans": len(plans),
         "route_first_plan": {k: v for k, v in first.items() if k != "_route"},
         "route_last_plan": {k: v for k, v in last.items() if k != "_route"},
-        "environment": {"temperature_c": cfg.temperature_c, "mass_kg": cfg.mass_kg, "wind_ms": cfg.wind_ms,
+        "environment": {"temperature_c": cfg.temperature_c, "mass_kg": cfg.mass_kg, "wind_speed_ms": cfg.wind_speed_ms,
                         "wind_from": cfg.wind_from, "ageing_per_km": cfg.ageing_per_km},  # fmt: skip
     }
 

@@ -36,7 +36,7 @@ def _best_speeds_on_path(r, path: np.ndarray, budget: float) -> float:
 def test_budget_route_is_feasible_and_within_its_gap_of_brute_force(seed):
     rng = np.random.default_rng(100 + seed)
     net = random_network(rng, n_nodes=6, n_streets=9, max_rise=0.03)
-    r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0, wind_ms=10.0, wind_from="N")
+    r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0, wind_speed_ms=10.0, wind_from="N")
     s = 0
     t = next(t for t in range(net.n_edges - 1, 0, -1) if len(simple_paths(net, s, t)) >= 3)
     paths = [np.array(p) for p in simple_paths(net, s, t)]
@@ -55,7 +55,7 @@ def test_budget_route_is_feasible_and_within_its_gap_of_brute_force(seed):
 def test_budget_on_bundled_net_is_on_the_pareto_front():
     net = Network.from_sumo(bundled_net_path())
     od = bundled_routes()["od_pairs"]["diagonal"]
-    r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0, wind_ms=10.0, wind_from="N")
+    r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0, wind_speed_ms=10.0, wind_from="N")
     free = r.route(od["from"], od["to"])
     t_min = r.fastest_time(od["from"], od["to"])
     budget = 0.5 * (free.time_s + t_min)

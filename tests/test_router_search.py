@@ -20,7 +20,7 @@ def test_route_energy_equals_reference_bellman_ford_on_random_hilly_graphs(seed)
     rng = np.random.default_rng(seed)
     net = random_network(rng)
     r = physics_router(net, temperature_c=float(rng.uniform(-10, 35)), mass_kg=1100.0,
-                       wind_ms=float(rng.uniform(0, 15)), wind_from=float(rng.uniform(0, 360)))  # fmt: skip
+                       wind_speed_ms=float(rng.uniform(0, 15)), wind_from=float(rng.uniform(0, 360)))  # fmt: skip
     assert r.costs.energy_j.min() < 0  # steep downhill edges regenerate
     for _ in range(4):
         s, t = (int(x) for x in rng.integers(0, net.n_edges, 2))
@@ -83,7 +83,7 @@ def _wind_square() -> Network:
 @pytest.mark.parametrize(("wind_from", "expected_via"), [("N", 3), ("E", 2)])
 def test_wind_direction_flips_the_preferred_route(wind_from, expected_via):
     net = _wind_square()
-    r = physics_router(net, temperature_c=15.0, mass_kg=1000.0, wind_ms=12.0, wind_from=wind_from)
+    r = physics_router(net, temperature_c=15.0, mass_kg=1000.0, wind_speed_ms=12.0, wind_from=wind_from)
     route = r.route("0-1", "4-5")
     assert route.edges[1] == f"1-{expected_via}"  # the fast leg runs with a crosswind, not into the wind
     calm = physics_router(net, temperature_c=15.0, mass_kg=1000.0)
@@ -145,7 +145,7 @@ def test_local_field_applies_only_within_the_radius():
     net = Network.from_sumo(bundled_net_path())
     r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0)
     origin = bundled_routes()["od_pairs"]["diagonal"]["from"]
-    r.update_environment(wind_ms=10.0, wind_from="N", center=origin, radius_m=1000.0)
+    r.update_environment(wind_speed_ms=10.0, wind_from="N", center=origin, radius_m=1000.0)
     c0 = np.asarray(r.network.midpoint_xy[r.network.index(origin)])
     near = np.hypot(*(net.midpoint_xy - c0).T) <= 1000.0
     ns = np.abs(np.cos(np.deg2rad(net.heading_deg))) > 0.9  # north-south edges feel the north wind

@@ -24,11 +24,12 @@ from gbe_filters.drivers.can_encode import (
 )
 from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, run_cosim
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route, check_net_file, parse_edge_list
-from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, Environment, physics_power, sumo_energy_params
+from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, physics_power, sumo_energy_params
 
+from gbe_filters.environment import Environment
 from gbe_filters.errors import GbeError, InputError, SumoError, SumoNetError
 from gbe_filters.greybox import PARAM_NAMES
-from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force
+from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force, hvac_power
 from gbe_filters.wind import headwind, parse_direction
 
 EAST_ROUTE = ["a0b0", "b0c0", "c0d0", "d0e0"]  # ring road, heading east, flat, 100 km/h
@@ -83,7 +84,7 @@ def test_sumo_plant_is_configured_from_the_paper_preset_and_matches_the_battery(
     assert used_wh == pytest.approx(charge[0] - charge[-1], rel=1e-3, abs=0.02)
     # cruising (a = 0) on the flat ring: road load with the paper's m, A, C_D, c1(1 - c3 T), HVAC
     ep = sumo_energy_params(env)
-    assert ep["constantPowerIntake"] == pytest.approx(env.hvac_w()) and ep["mass"] == 1100.0
+    assert ep["constantPowerIntake"] == pytest.approx(float(hvac_power(env.temperature_c))) and ep["mass"] == 1100.0
     cruise = (np.abs(tr.accel_ms2) < 1e-9) & (tr.speed_ms > 20.0)
     assert cruise.sum() > 20
     v = tr.speed_ms[cruise]
@@ -106,9 +107,9 @@ def test_physics_plant_is_eq5_force_form_plus_kinetic_energy():
     moving = tel.speed_ms > 0
     e5 = np.sum(baseline_energy(tel.speed_ms[moving], -5.0, 1000.0, tel.grade_deg[moving], tel.wind_ms[moving],
                                 distance=ds[moving]))  # fmt: skip
-    e5 += np.sum(~moving) * dt * env.hvac_w()
+    e5 += np.sum(~moving) * dt * float(hvac_power(env.temperature_c))
     assert np.sum(tel.power_w) * dt - ke == pytest.approx(e5, rel=1e-9)
-    assert np.all(tel.hvac_w == pytest.approx(env.hvac_w()))
+    assert np.all(tel.hvac_w == pytest.approx(float(hvac_power(env.temperature_c))))
 
 
 def test_physics_plant_noise_is_zero_mean_and_ageing_raises_consumption():
@@ -196,7 +197,7 @@ def test_can_log_round_trip_decodes_to_the_telemetry(tmp_path):
     assert np.array([d["DriveCounter"] for d in drive])[:300].tolist() == [k % 256 for k in range(300)]
     envf = got["GBE_Environment"][5]
     assert envf["AmbientTemperature"] == pytest.approx(15.0) and envf["HvacPower"] == pytest.approx(
-        Environment().hvac_w(), abs=1.0)  # fmt: skip
+        hvac_power(Environment().temperature_c), abs=1.0)  # fmt: skip
     odo = sum(v["OdometerDelta"] for v in got["GBE_Vehicle"])
     assert odo == pytest.approx(trace.odometer_m[590], abs=0.5)
 

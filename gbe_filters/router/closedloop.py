@@ -55,14 +55,13 @@ def drive_route(
 ) -> DriveResult:
     """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on)."""
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
-    from gbe_filters.drivers.sumo_plants import Environment as PlantEnvironment
 
     env = router.environment
     cfg = SumoConfig(
         net=net_path,
         route=list(route.edges),
         plant="physics",
-        env=PlantEnvironment(env.temperature_c, env.mass_kg, env.wind_ms, env.wind_from_deg),
+        env=env,
         step_s=step_s,
         seed=seed,
         noise_w=noise_w,

@@ -103,7 +103,7 @@ class Router:
     ----------
     network : :class:`~.network.Network`
     model : GreyBoxModel (default: the shipped default model, see :mod:`.defaults`)
-    environment : :class:`~.environment.Environment` (default 20 C, 1000 kg, no wind)
+    environment : :class:`~.environment.Environment` (default: :class:`gbe_filters.environment.Environment()`)
     speed_fraction : (lo, hi) -- the speed on an edge is chosen in [lo, hi] x limit
         (the paper's [0.6, 1.0])
     allow_extrapolation : accept temperature, mass or wind outside Table IV
@@ -134,8 +134,7 @@ class Router:
 
     # -- state --------------------------------------------------------------
     def _check_env(self, env: Environment) -> None:
-        env.check()
-        check_environment(1.0, env.temperature_c, env.mass_kg, 0.0, env.wind_ms, self.allow_extrapolation)
+        check_environment(1.0, env.temperature_c, env.mass_kg, 0.0, env.wind_speed_ms, self.allow_extrapolation)
 
     def reweight(self) -> None:
         """Recompute every edge's speed, energy and time (one vectorised pass)."""
@@ -192,7 +191,7 @@ class Router:
         the new conditions apply only to edges whose mid point is within
         ``radius_m`` of it -- the paper's local wind update -- and the base
         environment stays elsewhere.  ``fields`` are Environment fields
-        (``temperature_c``, ``mass_kg``, ``wind_ms``, ``wind_from`` as a name or
+        (``temperature_c``, ``mass_kg``, ``wind_speed_ms``, ``wind_from`` as a name or
         degrees) applied on top of ``env`` (default: the current one).  The
         mass is the vehicle's and applies everywhere.
         """
