@@ -113,7 +113,7 @@ def main() -> int:
         plot_routes(network, {"grey-box": c.greybox, "simple (fastest)": c.simple}, args.plot, wind=(10.0, 0.0))
         print(f"  wrote {args.plot}")
     if args.closed_loop:
-        from gbe_filters.router.closedloop import drive_routes
+        from gbe_filters.replay.closedloop import drive_routes
 
         if args.local_radius is not None:
             router.update_environment(env)

@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if args.pareto > 0:
         out["pareto_front"] = [p.to_dict() for p in router.pareto_front(origin, destination, args.pareto)]
     if args.closed_loop:
-        from gbe_filters.router.closedloop import drive_routes
+        from gbe_filters.replay.closedloop import drive_routes
 
         res = drive_routes(router, {"greybox": best, "simple": simple}, net_path)
         out["closed_loop"] = {k: r.to_dict() for k, r in res.items()}

@@ -4,7 +4,7 @@ Paper Section V.B-C.  Modules: :mod:`.network` (SUMO net -> arrays),
 :mod:`.elevation` (grades), :mod:`.environment` (wind, local field),
 :mod:`.speed` (v* per edge), :mod:`.cost` (edge weights), :mod:`.search`
 (Dijkstra with potentials), :mod:`.budget` (time budgets, Pareto front),
-:mod:`.router` (the :class:`Router`), :mod:`.plot`, :mod:`.closedloop`.
+:mod:`.router` (the :class:`Router`), :mod:`.plot`.
 """
 
 from .budget import BudgetResult, ParetoPoint

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .router import Route, Router
+    from gbe_filters.router import Route, Router
 
 
 @dataclass(frozen=True)
