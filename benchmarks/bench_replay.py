@@ -7,7 +7,7 @@
    sample-and-hold loop, then **the same** segmenter and estimator code.
    Goal >= 10x (frames/s).  Both read the same gzip log of the simulated
    vehicle (``gbe_sim.dbc`` frames, about 2.2 frames per power sample).
-2. Reader alone: :class:`gbe_filters.replay.candump.CandumpReader` lines/s on the plain
+2. Reader alone: :class:`gbe_filters.drivers.candump.CandumpReader` lines/s on the plain
    and the gzip log (goal >= 1.5 M lines/s) against ``CanutilsLogReader``.
 
 The baseline runs on a prefix of the log (it is slow); rates are per frame,
@@ -30,8 +30,8 @@ from pathlib import Path
 
 def make_log(directory: Path, frames_wanted: int) -> tuple[Path, Path, int]:
     """A plain and a gzip candump log of about ``frames_wanted`` frames (tiled synthetic drive)."""
-    from gbe_filters.drivers.can_encode import candump_lines
-    from gbe_filters.replay.synthetic import encode_frames, synthetic_telemetry, tile_frames
+    from gbe_filters.drivers.candump import candump_lines
+    from gbe_filters.drivers.synthetic import encode_frames, synthetic_telemetry, tile_frames
 
     base = encode_frames(synthetic_telemetry(duration_s=1800.0, seed=1))
     copies = max(1, -(-frames_wanted // len(base)))
@@ -103,7 +103,7 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
 
 
 def reader_rate(log: Path) -> tuple[float, int]:
-    from gbe_filters.replay.candump import CandumpReader
+    from gbe_filters.drivers.candump import CandumpReader
 
     t = time.perf_counter()
     n = sum(len(c) for c in CandumpReader(log))

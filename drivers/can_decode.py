@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from gbe_filters.replay.candump import CanFrames
+from gbe_filters.drivers.frames import CanFrames
 
 from gbe_filters.errors import ProfileError
 

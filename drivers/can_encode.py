@@ -5,7 +5,7 @@ The SUMO driver's way onto a bus: every telemetry sample becomes a
 voltage and current, positive = discharge); ``GBE_Environment`` (temperature,
 grade, headwind, HVAC power) and ``GBE_Vehicle`` (mass, distance since the
 previous ``GBE_Vehicle`` frame) precede them every ``slow_period_s``.  Frames are
-encoded with cantools and come out as :class:`gbe_filters.replay.candump.CanFrames`, so the
+encoded with cantools and come out as :class:`gbe_filters.drivers.frames.CanFrames`, so the
 same columns go to a candump ``-l`` log (:class:`CandumpWriter`, written
 atomically) or onto any python-can bus (:func:`send_frames`).
 
@@ -24,15 +24,13 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from gbe_filters.replay.candump import CanFrames
 
-from gbe_filters.atomic import AtomicWriter
 from gbe_filters.errors import CanEncodeError
 
+from .frames import CanFrames
 from .telemetry import Telemetry
 
 GBE_SIM_DBC = "gbe_sim.dbc"
-DEFAULT_EPOCH_S = 1_700_000_000.0
 """Wall-clock time of simulated t = 0 in written logs (candump timestamps are epoch seconds)."""
 
 
@@ -166,35 +164,6 @@ class TelemetryEncoder:
         return CanFrames(np.array(ts, dtype=float), np.array(ids, np.uint32), np.zeros(m, bool), dlc, buf,
                          np.zeros(m, bool), np.zeros(m, np.int16), [self.channel],
                          np.zeros(m, np.int64))  # fmt: skip
-
-
-def candump_lines(frames: CanFrames, epoch_s: float = DEFAULT_EPOCH_S) -> str:
-    """candump ``-l`` text for classical frames: ``(1700000012.345600) vcan0 100#0011...``."""
-    out = []
-    for i in range(len(frames)):
-        name = frames.channels[int(frames.channel[i])] if frames.channels else "vcan0"
-        cid = int(frames.can_id[i])
-        ident = f"{cid:08X}" if frames.extended[i] else f"{cid:03X}"
-        payload = bytes(frames.data[i, : int(frames.dlc[i])]).hex().upper()
-        out.append(f"({epoch_s + float(frames.t[i]):.6f}) {name} {ident}#{payload}\n")
-    return "".join(out)
-
-
-class CandumpWriter(AtomicWriter):
-    """Write a candump log atomically (:class:`gbe_filters.atomic.AtomicWriter`; ``.gz`` compresses).
-
-    Use as a context manager; on an exception the target is left untouched.
-    """
-
-    def __init__(self, path: str | os.PathLike, epoch_s: float = DEFAULT_EPOCH_S) -> None:
-        super().__init__(path)
-        self.epoch_s = float(epoch_s)
-        self.frames_written = 0
-
-    def write_frames(self, frames: CanFrames) -> None:
-        """Append frames as candump lines."""
-        self.write(candump_lines(frames, self.epoch_s).encode("ascii"))
-        self.frames_written += len(frames)
 
 
 def send_frames(frames: CanFrames, bus, realtime: float = 0.0, t0_wall: float | None = None) -> int:

@@ -3,7 +3,7 @@
 Every vehicle drives windows of one speed profile -- the bundled sample log's
 (``gbe_filters/data/sample_drive.log.gz``, made by ``gbe sumo --can-log``) when
 it is installed, else a synthetic drive of cruise phases joined by smooth
-ramps (:func:`gbe_filters.replay.synthetic.synthetic_telemetry`) -- and its battery power comes from the physics plant of the SUMO driver
+ramps (:func:`gbe_filters.drivers.synthetic.synthetic_telemetry`) -- and its battery power comes from the physics plant of the SUMO driver
 (:func:`gbe_filters.drivers.sumo_plants.physics_power`: the paper's baseline eq (5) plus
 the exact kinetic-energy rate) with the vehicle's own
 
@@ -58,9 +58,9 @@ def sample_log_path() -> Path | None:
 
 
 def synthetic_profile(duration_s: float = 1200.0, dt: float = 0.2, seed: int = 0) -> Telemetry:
-    """The synthetic drive of :func:`gbe_filters.replay.synthetic.synthetic_telemetry` (cruise phases of 8-30 m/s
+    """The synthetic drive of :func:`gbe_filters.drivers.synthetic.synthetic_telemetry` (cruise phases of 8-30 m/s
     joined by smooth ramps, gentle hills, light headwind) as a speed profile."""
-    from gbe_filters.replay.synthetic import synthetic_telemetry
+    from gbe_filters.drivers.synthetic import synthetic_telemetry
 
     return synthetic_telemetry(duration_s=duration_s, dt=dt, seed=seed)
 
@@ -70,7 +70,7 @@ def sample_profile() -> Telemetry | None:
     path = sample_log_path()
     if path is None:
         return None
-    from gbe_filters.replay.candump import read_candump
+    from gbe_filters.drivers.candump import read_candump
 
     from .can_decode import CanDecoder
     from .can_profile import load_dbcs, load_profile, resolve_dbc_paths
@@ -140,12 +140,12 @@ def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], t
     Names are ``<key>_trip<NN>.log`` (``.log.gz`` with ``gz``), so
     ``--vehicle-key '^(.+)_trip'`` groups them by vehicle.  ``repeat`` > 1
     writes each trip's frames that many times into its log, back to back 60 s
-    apart (:func:`gbe_filters.replay.synthetic.tile_frames`; large logs for benchmarks:
+    apart (:func:`gbe_filters.drivers.synthetic.tile_frames`; large logs for benchmarks:
     cantools encoding, ~35 us a frame, happens once per trip).
     """
-    from gbe_filters.replay.synthetic import tile_frames
-
-    from .can_encode import CandumpWriter, TelemetryEncoder
+    from gbe_filters.drivers.can_encode import TelemetryEncoder
+    from gbe_filters.drivers.candump import CandumpWriter
+    from gbe_filters.drivers.synthetic import tile_frames
 
     if trips < 1 or repeat < 1:
         raise InputError("trips and repeat must be >= 1")

@@ -44,8 +44,8 @@ def open_bus(interface: str, channel: str, **kwargs):
 def iter_messages(path: str | os.PathLike) -> Iterator:
     """``can.Message`` objects of a log, lazily for candump logs (fast reader), via python-can otherwise."""
     import can
-
-    from .candump import CandumpReader, is_candump, read_log
+    from gbe_filters.drivers.candump import CandumpReader
+    from gbe_filters.drivers.pycan_log import is_candump, read_log
 
     def from_frames(fr):
         for i in range(len(fr)):

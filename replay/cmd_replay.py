@@ -40,10 +40,11 @@ def log_identity(path: str) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gbe_filters.drivers.frames import LineStats
+
     from gbe_filters.errors import CheckpointError, LogError
 
     from .can_setup import build_pipeline, settings_of, text_summary
-    from .candump import LineStats
     from .checkpoint import load_checkpoint, save_checkpoint
     from .pipeline import format_rows
 

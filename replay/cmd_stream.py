@@ -52,7 +52,7 @@ class _Consumer:
     """Batches received messages into the CAN pipeline; counts everything."""
 
     def __init__(self, pipe, args) -> None:
-        from .candump import LineStats
+        from gbe_filters.drivers.frames import LineStats
 
         self.pipe = pipe
         self.args = args
@@ -71,7 +71,7 @@ class _Consumer:
             self.flush()
 
     def flush(self) -> None:
-        from .candump import frames_from_messages
+        from gbe_filters.drivers.pycan_log import frames_from_messages
 
         self.last_flush = time.monotonic()
         if not self.batch:

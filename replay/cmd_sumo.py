@@ -271,7 +271,7 @@ def run(args: argparse.Namespace) -> int:
         sim = stack.enter_context(SumoCosim(config))
         writer = None
         if args.can_log is not None:
-            from gbe_filters.drivers.can_encode import CandumpWriter
+            from gbe_filters.drivers.candump import CandumpWriter
 
             writer = stack.enter_context(CandumpWriter(args.can_log))
         bus = (

@@ -72,7 +72,7 @@ def _cumulative_lengths(network, route: list[str]) -> np.ndarray:
 
 
 def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
-    from gbe_filters.drivers.can_encode import CandumpWriter
+    from gbe_filters.drivers.candump import CandumpWriter
     from gbe_filters.drivers.sumo import SumoCosim
 
     from .cmd_sumo import CanLoop
@@ -99,6 +99,8 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     import can
     from gbe_filters.drivers.can_decode import CanDecoder
     from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
+    from gbe_filters.drivers.frames import LineStats
+    from gbe_filters.drivers.pycan_log import frames_from_messages
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route
@@ -110,7 +112,6 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     from gbe_filters.router import Network, Router
     from gbe_filters.wind import parse_direction
 
-    from .candump import LineStats, frames_from_messages
     from .pipeline import CSV_COLUMNS, OnlineTracker
 
     t_start = time.perf_counter()

@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gbe_filters.errors import FleetInputError, GbeError
+from gbe_filters.drivers.pycan_log import PYTHON_CAN_SUFFIXES
 
-from .candump import PYTHON_CAN_SUFFIXES
+from gbe_filters.errors import FleetInputError, GbeError
 
 LOG_SUFFIXES = (".log", ".candump") + PYTHON_CAN_SUFFIXES
 """File names taken from a directory (each also with ``.gz``)."""
@@ -126,7 +126,8 @@ def log_start(path: str) -> float:
 
     An unreadable log sorts last here; its vehicle's task then reports the error.
     """
-    from .candump import CandumpReader, is_candump
+    from gbe_filters.drivers.candump import CandumpReader
+    from gbe_filters.drivers.pycan_log import is_candump
 
     try:
         if is_candump(path):

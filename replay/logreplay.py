@@ -32,12 +32,13 @@ class LogFrames:
     """Chunks of frames from any log, with a resumable position.
 
     candump ``-l`` logs (plain or gzip) stream through the fast
-    :class:`~gbe_filters.replay.candump.CandumpReader`; other formats are read whole by
+    :class:`~gbe_filters.drivers.candump.CandumpReader`; other formats are read whole by
     python-can and cut into chunks.
     """
 
     def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats) -> None:
-        from .candump import CandumpReader, ReaderState, is_candump, read_log
+        from gbe_filters.drivers.candump import CandumpReader, ReaderState
+        from gbe_filters.drivers.pycan_log import is_candump, read_log
 
         self.candump = is_candump(path)
         if self.candump:
@@ -119,10 +120,11 @@ def replay_logs(paths: list[str | os.PathLike], settings: dict[str, Any], keep_r
     Raises :class:`~gbe_filters.errors.GbeError` subclasses for a missing or
     unreadable log, profile, DBC or model; bad lines inside a log are counted.
     """
+    from gbe_filters.drivers.frames import LineStats
+
     from gbe_filters.errors import LogError
 
     from .can_setup import build_pipeline
-    from .candump import LineStats
 
     args = pipeline_namespace(settings)
     args.resume, args.checkpoint = False, None

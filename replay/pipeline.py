@@ -24,13 +24,12 @@ from typing import Any
 
 import numpy as np
 from gbe_filters.drivers.can_decode import CanDecoder
+from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.segmenter import Segmenter
 
 from gbe_filters.errors import GbeError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.segment import Segment
-
-from .candump import CanFrames, LineStats
 
 WARMUP_SEGMENTS = 20
 """``mean_abs_rel_error_after_warmup`` counts segments after this many (issue 4)."""

@@ -1,14 +1,14 @@
-"""Synthetic CAN logs for the CAN tests (see :mod:`gbe_filters.replay.synthetic`): telemetry -> gbe_sim.dbc frames -> log."""
+"""Synthetic CAN logs for the CAN tests (see :mod:`gbe_filters.drivers.synthetic`): telemetry -> gbe_sim.dbc frames -> log."""
 
 from __future__ import annotations
 
 import gzip
 from pathlib import Path
 
-from gbe_filters.drivers.can_encode import CandumpWriter, candump_lines
+from gbe_filters.drivers.candump import CandumpWriter, candump_lines
+from gbe_filters.drivers.synthetic import encode_frames as encode
+from gbe_filters.drivers.synthetic import synthetic_telemetry
 from gbe_filters.drivers.telemetry import Telemetry
-from gbe_filters.replay.synthetic import encode_frames as encode
-from gbe_filters.replay.synthetic import synthetic_telemetry
 
 __all__ = ["encode", "log_text", "synthetic_telemetry", "write_log", "write_text"]
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 import io
 
 import numpy as np
-from gbe_filters.replay.candump import DEFAULT_MAX_JUMP_S, CandumpReader, CanFrames, parse_lines
+from gbe_filters.drivers.candump import CandumpReader
+from gbe_filters.drivers.candump_parse import parse_lines
+from gbe_filters.drivers.frames import DEFAULT_MAX_JUMP_S, CanFrames
 
 MUTATIONS = ("byte_flip", "random_byte", "delete", "insert_bytes", "truncate", "duplicate_char",
              "invalid_utf8", "swap_fields", "huge_line", "random_line", "keep")  # fmt: skip

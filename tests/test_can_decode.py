@@ -16,8 +16,8 @@ from gbe_filters.drivers.can_profile import (
     parse_profile,
     resolve_dbc_paths,
 )
+from gbe_filters.drivers.frames import CanFrames
 from gbe_filters.drivers.telemetry import Telemetry
-from gbe_filters.replay.candump import CanFrames
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

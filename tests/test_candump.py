@@ -10,16 +10,10 @@ import can
 import numpy as np
 import pytest
 from can_fixtures import log_text, write_text
-from gbe_filters.replay.candump import (
-    CandumpReader,
-    CanFrames,
-    LineStats,
-    ReaderState,
-    frames_from_messages,
-    parse_lines,
-    read_candump,
-    read_log,
-)
+from gbe_filters.drivers.candump import CandumpReader, ReaderState, read_candump
+from gbe_filters.drivers.candump_parse import parse_lines
+from gbe_filters.drivers.frames import CanFrames, LineStats
+from gbe_filters.drivers.pycan_log import frames_from_messages, read_log
 
 from gbe_filters.errors import LogError
 

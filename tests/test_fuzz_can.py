@@ -13,7 +13,8 @@ import pytest
 from can_fixtures import log_text, write_log
 from fuzz_can_lib import base_lines, check_buffer, is_blank, mutate_lines, structured_lines
 from gbe_filters.drivers.can_profile import bind_profile, load_dbcs, load_profile, parse_profile
-from gbe_filters.replay.candump import CandumpReader, parse_lines
+from gbe_filters.drivers.candump import CandumpReader
+from gbe_filters.drivers.candump_parse import parse_lines
 from gbe_filters.replay.cli import main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st

@@ -9,11 +9,11 @@ battery power from the paper's baseline (eq 5) plus the kinetic-energy rate
 from __future__ import annotations
 
 import numpy as np
-from gbe_filters.drivers.telemetry import Telemetry
 
 from gbe_filters.physics import UNIT_DISTANCE_M, baseline_energy
 
-from .candump import CanFrames
+from .frames import CanFrames
+from .telemetry import Telemetry
 
 
 def synthetic_telemetry(duration_s: float = 300.0, dt: float = 0.1, seed: int = 0, temperature_c: float = 15.0,
