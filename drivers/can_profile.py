@@ -44,33 +44,18 @@ from pathlib import Path
 
 from gbe_filters.errors import DbcError, ProfileError
 
+from .units import CONVERSION_KEYS, convert_values, parse_conversion
+from .units import UNITS as UNITS  # re-exported: the unit table lives in drivers/units.py
+
 REQUIRED_FIELDS = ("speed", "voltage", "current", "temperature")
 OPTIONAL_FIELDS = ("hvac_power", "grade", "mass", "wind")
 FIELDS = REQUIRED_FIELDS + OPTIONAL_FIELDS
-
-# unit -> (factor, offset) onto the telemetry unit: value_si = raw * factor + offset
-UNITS: dict[str, dict[str, tuple[float, float]]] = {
-    "speed": {"m/s": (1.0, 0.0), "km/h": (1 / 3.6, 0.0), "kph": (1 / 3.6, 0.0), "mph": (0.44704, 0.0)},
-    "voltage": {"V": (1.0, 0.0), "mV": (1e-3, 0.0), "kV": (1e3, 0.0)},
-    "current": {"A": (1.0, 0.0), "mA": (1e-3, 0.0), "kA": (1e3, 0.0)},
-    "temperature": {"degC": (1.0, 0.0), "C": (1.0, 0.0), "K": (1.0, -273.15), "degF": (5 / 9, -160 / 9)},
-    "hvac_power": {"W": (1.0, 0.0), "kW": (1e3, 0.0)},
-    "grade": {"deg": (1.0, 0.0), "rad": (180 / math.pi, 0.0), "percent": (math.nan, 0.0)},
-    "mass": {"kg": (1.0, 0.0), "t": (1e3, 0.0)},
-    "wind": {"m/s": (1.0, 0.0), "km/h": (1 / 3.6, 0.0)},
-}
-"""Accepted units per field (grade in percent is converted with atan)."""
 
 DEFAULT_FALLBACKS = {"mass_kg": 1100.0, "wind_ms": 0.0, "grade_deg": 0.0, "hvac_w": math.nan}
 """Fallback values of the optional fields (paper vehicle mass, still air, flat road, HVAC unknown)."""
 
 _FALLBACK_OF_FIELD = {"mass": "mass_kg", "wind": "wind_ms", "grade": "grade_deg", "hvac_power": "hvac_w"}
-_SIGN_WORDS = {
-    "current": ("discharge", {"positive": 1.0, "negative": -1.0}),
-    "wind": ("positive", {"headwind": 1.0, "tailwind": -1.0}),
-    "grade": ("positive", {"uphill": 1.0, "downhill": -1.0}),
-}
-_SPEC_KEYS = {"signal", "message", "unit", "scale", "sign", "valid", "discharge", "positive"}
+_SPEC_KEYS = {"signal", "message"} | CONVERSION_KEYS
 _TOP_KEYS = {"name", "description", "dbc", "dbc_hint", "signals", "defaults"}
 BUNDLED_PROFILES = ("gbe-sim", "leaf-ze1")
 
@@ -92,12 +77,7 @@ class SignalSpec:
 
     def convert(self, x):
         """Decoded DBC value(s) -> telemetry unit (numpy arrays welcome)."""
-        import numpy as np
-
-        x = np.asarray(x, dtype=float)
-        if self.percent_grade:
-            return self.factor * np.rad2deg(np.arctan(x / 100.0)) + self.offset
-        return x * self.factor + self.offset
+        return convert_values(x, self.factor, self.offset, self.percent_grade)
 
 
 @dataclass
@@ -123,45 +103,11 @@ def _spec(field_name: str, d: object, src: str) -> SignalSpec:
     sig = d.get("signal")
     if not isinstance(sig, str) or not sig:
         raise ProfileError(f"{where}: 'signal' (the DBC signal name) is required")
-    units = UNITS[field_name]
-    unit = d.get("unit")
-    if unit not in units:
-        raise ProfileError(f"{where}: unit {unit!r} not one of {', '.join(units)}")
-    factor, offset = units[unit]
-    percent = field_name == "grade" and unit == "percent"
-    if percent:
-        factor = 1.0
-    try:
-        scale = float(d.get("scale", 1.0))
-        sign = float(d.get("sign", 1.0))
-    except (TypeError, ValueError):
-        raise ProfileError(f"{where}: scale and sign must be numbers") from None
-    if not (math.isfinite(scale) and scale != 0.0) or sign not in (1.0, -1.0):
-        raise ProfileError(f"{where}: scale must be finite and non-zero, sign +1 or -1")
-    if field_name in _SIGN_WORDS:
-        key, words = _SIGN_WORDS[field_name]
-        word = d.get(key)
-        if word is None and field_name == "current":
-            raise ProfileError(f"{where}: say which sign is discharge: discharge = \"positive\" or \"negative\"")
-        if word is not None:
-            if word not in words:
-                raise ProfileError(f"{where}: {key} must be one of {', '.join(words)}")
-            sign *= words[word]
-    for k in ("discharge", "positive"):
-        if k in d and (field_name not in _SIGN_WORDS or _SIGN_WORDS[field_name][0] != k):
-            raise ProfileError(f"{where}: key {k!r} does not apply to {field_name}")
-    valid = d.get("valid", [-math.inf, math.inf])
-    try:
-        lo, hi = (float(x) for x in valid)
-    except (TypeError, ValueError):
-        raise ProfileError(f"{where}: valid must be [low, high]") from None
-    if not lo <= hi:
-        raise ProfileError(f"{where}: valid range [{lo}, {hi}] is empty")
+    conv = parse_conversion(field_name, d, where)
     msg = d.get("message")
     if msg is not None and not isinstance(msg, str | int) or isinstance(msg, bool):
         raise ProfileError(f"{where}: message must be a message name or frame id")
-    k = scale * sign
-    return SignalSpec(field_name, sig, msg, unit, factor * k, offset * k, percent, (lo, hi))
+    return SignalSpec(field_name, sig, msg, conv.unit, conv.factor, conv.offset, conv.percent_grade, conv.valid)
 
 
 def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> CanProfile:
