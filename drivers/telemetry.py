@@ -1,9 +1,17 @@
 """The one telemetry type every driver produces (columnar, numpy arrays).
 
-A CAN log, a live bus and a SUMO co-simulation all end up as
+A CAN log, a live bus, a SUMO co-simulation and a CSV log all end up as
 :class:`Telemetry` chunks: time-ordered samples of speed, battery power and the
 environment.  The segmenter (:mod:`gbe_filters.drivers.segmenter`) turns them into
 :class:`gbe_filters.segment.Segment` objects.
+
+Units and signs (the one place they are defined): SI units; ``power_w`` is
+the battery's terminal power V*I, **discharge positive** (regeneration and
+charging negative), and it *includes* every consumer: ``hvac_w`` (heating and
+air conditioning) and ``aux_w`` (the other auxiliaries: 12 V DC/DC, pumps,
+electronics) are measured parts of it, consumption positive, NaN where the
+source does not measure them.  ``wind_ms`` is the signed headwind (the
+component against the direction of travel), ``grade_deg`` is positive uphill.
 """
 
 from __future__ import annotations
@@ -28,7 +36,10 @@ class Telemetry:
     grade_deg : road grade, degrees (uphill positive)
     mass_kg : vehicle mass, kg
     wind_ms : wind component along the heading, m/s, positive = headwind
-    hvac_w : HVAC power, W (NaN where unknown)
+    hvac_w : HVAC power, W, consumption positive (NaN where unknown)
+    aux_w : other auxiliary power, W, consumption positive (NaN where unknown); optional:
+        omitted or None gives NaN for every sample, so the first eight fields
+        can be given positionally as before
     """
 
     t: np.ndarray
@@ -39,11 +50,15 @@ class Telemetry:
     mass_kg: np.ndarray
     wind_ms: np.ndarray
     hvac_w: np.ndarray
+    aux_w: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = None
         for f in fields(self):
-            a = np.asarray(getattr(self, f.name), dtype=float)
+            v = getattr(self, f.name)
+            if v is None:  # only aux_w may be omitted (t comes first, so n is known)
+                v = np.full(n, np.nan)
+            a = np.asarray(v, dtype=float)
             if a.ndim == 0:
                 a = a.reshape(1)
             setattr(self, f.name, a)
@@ -58,7 +73,7 @@ class Telemetry:
     @classmethod
     def empty(cls) -> Telemetry:
         z = np.zeros(0)
-        return cls(z, z, z, z, z, z, z, z)
+        return cls(z, z, z, z, z, z, z, z, z)
 
     @classmethod
     def concat(cls, chunks: list[Telemetry]) -> Telemetry:
