@@ -37,13 +37,13 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 from gbe_filters.errors import DbcError, ProfileError
 
+from .profile_file import bundled_profile_path as bundled_profile_path  # re-exported
+from .profile_file import field_table, find_profile, parse_toml, read_profile_text
 from .units import CONVERSION_KEYS, convert_values, parse_conversion
 from .units import UNITS as UNITS  # re-exported: the unit table lives in drivers/units.py
 
@@ -112,24 +112,8 @@ def _spec(field_name: str, d: object, src: str) -> SignalSpec:
 
 def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> CanProfile:
     """Parse profile TOML text; ``base`` is the directory relative DBC paths refer to."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProfileError(f"{src}: not valid TOML ({str(exc).splitlines()[0]})") from None
-    except RecursionError:
-        raise ProfileError(f"{src}: not valid TOML (nested too deeply)") from None
-    unknown = set(d) - _TOP_KEYS
-    if unknown:
-        raise ProfileError(f"{src}: unknown key(s) {', '.join(sorted(unknown))} (expected {', '.join(sorted(_TOP_KEYS))})")
-    sigs = d.get("signals")
-    if not isinstance(sigs, dict):
-        raise ProfileError(f"{src}: a [signals] table is required")
-    bad = set(sigs) - set(FIELDS)
-    if bad:
-        raise ProfileError(f"{src}: unknown field(s) {', '.join(sorted(bad))} in [signals] (fields: {', '.join(FIELDS)})")
-    missing = [f for f in REQUIRED_FIELDS if f not in sigs]
-    if missing:
-        raise ProfileError(f"{src}: [signals] lacks required field(s) {', '.join(missing)}")
+    d = parse_toml(text, src)
+    sigs = field_table(d, src, _TOP_KEYS, "signals", FIELDS, REQUIRED_FIELDS)
     signals: dict[str, list[SignalSpec]] = {}
     for name, v in sigs.items():
         terms = v if isinstance(v, list) else [v]
@@ -166,28 +150,11 @@ def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> 
     )
 
 
-def bundled_profile_path(name: str) -> Path:
-    """Path of a bundled profile (``gbe-sim`` -> ``gbe_filters/data/gbe-sim.toml``)."""
-    return Path(str(resources.files("gbe_filters.data").joinpath(f"{name}.toml")))
-
-
 def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
     """Load a profile by bundled name or by path; raises :class:`ProfileError`."""
     s = os.fspath(name_or_path)
-    path = Path(s)
-    if not path.exists() and s in BUNDLED_PROFILES:
-        path = bundled_profile_path(s)
-    if not path.exists():
-        raise ProfileError(f"no such profile: {s} (bundled profiles: {', '.join(BUNDLED_PROFILES)}; or give a .toml path)")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ProfileError(f"{s}: cannot read profile ({exc.strerror or exc})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ProfileError(f"{s}: profile is not UTF-8 text (byte {exc.start})") from None
-    return parse_profile(text, s, path.parent)
+    path = find_profile(s, BUNDLED_PROFILES)
+    return parse_profile(read_profile_text(path, s), s, path.parent)
 
 
 def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:

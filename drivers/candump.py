@@ -38,41 +38,22 @@ CSV, ...) go through python-can: :mod:`gbe_filters.drivers.pycan_log`.
 
 from __future__ import annotations
 
-import gzip
 import math
 import os
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 from gbe_filters.atomic import AtomicWriter
-from gbe_filters.errors import LogError
 
 from .candump_parse import MAX_LINE, parse_lines
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats
+from .logfile import LINES, OVERLONG, SKIPPED, LineBlocks, open_log_bytes, skip_to
 
 DEFAULT_CHUNK_BYTES = 1 << 20
 """Decompressed bytes per chunk: small enough for the per-line temporaries to stay in cache."""
 
 DEFAULT_EPOCH_S = 1_700_000_000.0
 """Epoch added to frame times by the writer (the encoder's frames start at t = 0)."""
-
-
-def _open_bytes(path: str | os.PathLike):
-    """Open a log as a binary stream, transparently decompressing gzip (by magic bytes)."""
-    try:
-        fh = open(path, "rb")
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{path}: is a directory, not a log file") from None
-    except OSError as exc:
-        raise LogError(f"{path}: cannot open ({exc.strerror or exc})") from None
-    magic = fh.read(2)
-    fh.seek(0)
-    if magic == b"\x1f\x8b":
-        return gzip.GzipFile(fileobj=fh, mode="rb")
-    return fh
 
 
 @dataclass
@@ -119,19 +100,6 @@ class CandumpReader:
         self.stats = stats or LineStats()
         self.bytes_read = 0
 
-    def _skip_to(self, fh, offset: int) -> None:
-        if offset <= 0:
-            return
-        if isinstance(fh, gzip.GzipFile):
-            left = offset
-            while left > 0:
-                got = fh.read(min(left, 16 << 20))
-                if not got:
-                    raise LogError(f"{self.path}: shorter than the resume position ({offset} bytes)")
-                left -= len(got)
-        else:
-            fh.seek(offset)
-
     def __iter__(self) -> Iterator[CanFrames]:
         src = self._chunks(ReaderState(**vars(self.state)))
         if self.prefetch:
@@ -160,43 +128,26 @@ class CandumpReader:
             st.offset += len(buf)
             return frames
 
-        with _open_bytes(self.path) as fh:
-            self._skip_to(fh, st.offset)
-            carry = b""
-            skipping = False  # inside an over-long line: drop bytes until its newline
-            while True:
-                try:
-                    chunk = fh.read(self.chunk_bytes)
-                except (EOFError, OSError, zlib.error):
-                    delta.add("corrupt_file", [st.lines + 1])
-                    yield out(parse(carry, terminated=False) if carry else CanFrames.empty())
-                    return
-                nread += len(chunk)
-                eof = not chunk
-                if skipping:
-                    j = chunk.find(b"\n")
-                    if j < 0:
-                        st.offset += len(chunk)
-                        if eof:
-                            break
-                        continue
-                    st.offset += j + 1
-                    st.lines += 1
-                    chunk = chunk[j + 1 :]
-                    skipping = False
-                buf = carry + chunk
-                if eof:
-                    if buf:
-                        yield out(parse(buf, terminated=False))
-                    break
-                cut = buf.rfind(b"\n")
-                carry = buf[cut + 1 :]
-                if cut >= 0:  # yielded before skipping starts: the state stays at a line boundary
-                    yield out(parse(buf[: cut + 1], terminated=True))
-                if len(carry) > 4 * MAX_LINE:  # no newline in sight: one malformed line, skip it
+        with open_log_bytes(self.path) as fh:
+            skip_to(fh, st.offset, self.path)
+            blocks = LineBlocks(fh, self.chunk_bytes, 4 * MAX_LINE)
+            seen = 0
+            for kind, data, n in blocks:
+                nread += blocks.bytes_read - seen
+                seen = blocks.bytes_read
+                if kind == LINES:
+                    yield out(parse(data, terminated=bool(n)))
+                elif kind == OVERLONG:  # one malformed line; the state stays at its start until the next yield
                     delta.add("malformed", [st.lines + 1])
-                    st.offset += len(carry)
-                    carry, skipping = b"", True
+                    st.offset += n
+                elif kind == SKIPPED:
+                    st.offset += n
+                    st.lines += data == b"\n"
+                else:  # CORRUPT
+                    delta.add("corrupt_file", [st.lines + 1])
+                    yield out(parse(data, terminated=False) if data else CanFrames.empty())
+                    return
+            nread += blocks.bytes_read - seen
         if delta.total or delta.jumps or nread:
             yield out(CanFrames.empty())
 
