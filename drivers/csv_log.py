@@ -22,7 +22,8 @@ numbers, 1-based, in :attr:`CsvLog.stats`, a :class:`LineStats`) and skipped,
 never raised:
 
 ``misaligned``      a field count other than the header's (or, without header, the profile's
-                    ``csv.fields`` / the first row's); one trailing empty field is accepted
+                    ``csv.fields`` / the first row's), plus up to ``csv.extra_fields`` unnamed
+                    fields at the end; one more, empty, field (a trailing delimiter) is accepted
 ``bad_number``      a required field's column is not a finite number (or the time not its format)
 ``out_of_range``    a required field's raw value is outside its ``valid`` range
 ``time_backwards``  time earlier than the latest row kept (a jump back by more than the gap
@@ -307,6 +308,7 @@ class CsvLog:
         else:
             accepted = fmt.fields or (len(first),)
         width = min(accepted)
+        accepted = tuple(sorted({a + k for a in accepted for k in range(fmt.extra_fields + 1)}))
         index: dict[str, list[int]] = {}
         missing: list[str] = []
         lacking: dict[str, str] = {}  # label -> what is lacking

@@ -11,6 +11,7 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
     encoding = "latin-1"          # any ASCII-compatible codec
     header = "auto"               # "auto" (a first line naming the columns is the header), "yes", "no"
     fields = [155, 158, 159]      # accepted field counts of a file without header (default: its first row's)
+    extra_fields = 1              # rows may carry this many unnamed fields after the last named one
     skip_lines = 0                # lines before the header (titles ...)
     comment = ""                  # lines starting with this are skipped (not counted)
 
@@ -89,7 +90,7 @@ MAX_FACTORS = 8
 MAX_INDEX = 1_000_000
 _SPEC_KEYS = CONVERSION_KEYS | {"column", "index", "product", "optional", "format"}
 _TOP_KEYS = {"name", "description", "csv", "segmenter", "columns", "grade", "defaults"}
-_CSV_KEYS = {"delimiter", "encoding", "header", "fields", "skip_lines", "comment", "quotechar"}
+_CSV_KEYS = {"delimiter", "encoding", "header", "fields", "extra_fields", "skip_lines", "comment", "quotechar"}
 _GRADE_KEYS = {"window_m", "mode", "max_step_m", "max_step_grade", "min_span_m", "max_lookahead_s"}
 _HEADER = {"auto": "auto", "yes": "yes", "no": "no", True: "yes", False: "no"}
 
@@ -127,6 +128,7 @@ class CsvFormat:
     encoding: str = "utf-8"
     header: str = "auto"
     fields: tuple[int, ...] = ()
+    extra_fields: int = 0
     skip_lines: int = 0
     comment: str = ""
     quotechar: str = '"'
@@ -268,13 +270,16 @@ def _csv_format(d: dict, src: str) -> CsvFormat:
     nf = t.get("fields", [])
     if not isinstance(nf, list) or not all(_is_int(x) and 1 <= x <= MAX_INDEX for x in nf):
         raise ProfileError(f"{src}: csv.fields must be a list of field counts (whole numbers >= 1)")
+    extra = t.get("extra_fields", 0)
+    if not _is_int(extra) or not 0 <= extra <= 1000:
+        raise ProfileError(f"{src}: csv.extra_fields must be a whole number 0..1000")
     skip = t.get("skip_lines", 0)
     if not _is_int(skip) or not 0 <= skip <= MAX_INDEX:
         raise ProfileError(f"{src}: csv.skip_lines must be a whole number >= 0")
     comment = t.get("comment", "")
     if not isinstance(comment, str) or "\n" in comment or "\r" in comment:
         raise ProfileError(f"{src}: csv.comment must be a string on one line")
-    return CsvFormat(delim, codecs.lookup(enc).name, _HEADER[header], tuple(nf), skip, comment, quote)
+    return CsvFormat(delim, codecs.lookup(enc).name, _HEADER[header], tuple(nf), extra, skip, comment, quote)
 
 
 def _grade_config(d: dict, src: str, max_gap_s: float) -> GradeConfig:

@@ -88,10 +88,10 @@ def leaf_row(d: Drive, k: int, version: int) -> list[str]:
 
 
 def leaf_text(d: Drive, version: int = 155, header: bool = True, rows: range | None = None) -> str:
-    """A LeafSpy log; version 159 rows end with a comma (one field more than the header), like the real ones."""
+    """A LeafSpy log; version 159 rows carry a 160th, unnamed value, like the real ones."""
     lines = [",".join(leaf_header(version))] if header else []
     for k in rows if rows is not None else range(len(d)):
-        lines.append(",".join(leaf_row(d, k, version)) + ("," if version == 159 else ""))
+        lines.append(",".join(leaf_row(d, k, version)) + (",0" if version == 159 else ""))
     return "\r\n".join(lines) + "\r\n"
 
 

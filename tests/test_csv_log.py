@@ -64,7 +64,7 @@ def test_leafspy_versions_agree_and_headerless_file_reads_by_index(tmp_path):
     for tel in tels[1:] + [bare]:
         assert same(tel, tels[0])
     bare159, r159 = read_csv_log(write(tmp_path / "bare159.csv", leaf_text(d, 159, header=False)), "leafspy")
-    assert r159.stats.total == 0 and same(bare159, tels[0])  # header-less 159-field rows with their trailing comma
+    assert r159.stats.total == 0 and same(bare159, tels[0])  # header-less 159-field rows with their 160th value
 
 
 def test_leafspy_misaligned_implausible_and_bad_rows_are_counted_by_line(tmp_path):
@@ -327,3 +327,15 @@ def test_state_after_the_last_chunk_resumes_to_nothing(tmp_path):
     assert sum(len(t) for t in reader) == 10
     again = CsvLog(path, simple(), state=json.loads(json.dumps(reader.state_dict())))
     assert list(again) == [] and again.rows == 10 and math.isfinite(again.prev_t)
+
+
+def test_trailing_delimiter_and_extra_unnamed_fields(tmp_path):
+    rows = ["t,v,p,T", "0,10,1,20,", "0.5,10,1,20,5", "1.0,10,1,20", "1.5,10,1,20,,"]
+    tel, r = read_csv_log(write(tmp_path / "t.csv", "\n".join(rows)), simple())
+    assert kinds(r) == {"misaligned": (2, [3, 5])} and tel.t.tolist() == [0.0, 1.0]
+    d = drive(10, seed=12)
+    lines = leaf_text(d, 155).split("\r\n")
+    lines[3] += ",7"  # a 156th value: accepted (extra_fields = 1)
+    lines[4] += ",7,8"  # two more: misaligned
+    tel, r = read_csv_log(write(tmp_path / "x.csv", "\r\n".join(lines)), "leafspy")
+    assert kinds(r) == {"misaligned": (1, [5])} and len(tel) == 9
