@@ -12,10 +12,12 @@
    gaps; LeafSpy ``P = V*I``, ``epoch time``, rows with an implausible value
    or the wrong field count dropped, steps over 30 s not integrated; speed
    below 0 (reversing) counts as 0.
-2. **Data facts** per set from the driver: distance, kWh/100 km, rows
+2. **Throughput**: rows/s of ``CsvLog`` alone against the reference (which
+   reads with ``csv.reader`` and converts per row, as one would by hand).
+3. **Data facts** per set from the driver: distance, kWh/100 km, rows
    skipped and why, HVAC and aux energy share, temperature range, gap
    statistics and what the default 5 s gap limit would lose.
-3. **Grade from elevation**, centred vs trailing (causal) window, several
+4. **Grade from elevation**, centred vs trailing (causal) window, several
    widths: per complete 500 m segment, the segment's grade (as the segmenter
    reports it) against the climb of the logged elevation over the segment,
    atan(dz / d) (RMS error, in % grade), and the R^2 of segment energy on
@@ -279,6 +281,23 @@ def grade_study(name: str, files: list[Path], variants: list[tuple[str, float]])
     return out
 
 
+def throughput(name: str, files: list[Path]) -> dict:
+    """Rows per second: CsvLog alone (telemetry with grade) vs the reference's plain csv-module read + integration."""
+    from gbe_filters.drivers.csv_log import CsvLog
+    from gbe_filters.drivers.csv_profile import load_csv_profile
+
+    prof_name, reference = SETS[name]
+    profile = load_csv_profile(prof_name)
+    t = time.perf_counter()
+    rows = sum(len(tel) for f in files for tel in CsvLog(f, profile))
+    ours = time.perf_counter() - t
+    t = time.perf_counter()
+    for f in files:
+        reference(f)
+    ref = time.perf_counter() - t
+    return {"rows": rows, "ours_rows_per_s": rows / ours, "reference_rows_per_s": rows / ref}
+
+
 def run(quick: bool = False) -> dict:
     if not DRIVES.is_dir():
         return {"benchmark": "drives", "skipped": f"no real data at {DRIVES} (set GBE_REALDATA)",
@@ -299,7 +318,8 @@ def run(quick: bool = False) -> dict:
         windows = {"tum-i3": (50.0, 100.0, 200.0, 400.0), "leafspy": (150.0, 300.0, 600.0)}[prof_name]
         variants = [(m, w) for m in ("centred", "trailing") for w in (windows[1:3] if quick else windows)]
         grade = grade_study(name, files, variants)
-        sets[name] = {"profile": prof_name, "files": per_file, "facts": facts, "grade": grade}
+        speed = throughput(name, files)
+        sets[name] = {"profile": prof_name, "files": per_file, "facts": facts, "grade": grade, "speed": speed}
         rows += [
             {"name": f"{name}: distance vs independent trapezoid, worst file ({worst_d['file']}), rel diff",
              "rel_diff": worst_d["rel_distance"], "goal": "<= 1% every file"},
@@ -311,6 +331,8 @@ def run(quick: bool = False) -> dict:
              "rows_skipped": facts["rows_skipped"], "fraction": facts["rows_skipped_frac"]},
             {"name": f"{name}: distance the default 5 s gap limit would drop (profile: {load_gap(prof_name)} s)",
              "fraction": facts["distance_lost_default_gap"]},
+            {"name": f"{name}: CsvLog rows/s (with grade) vs the reference's csv-module read + trapezoid",
+             "rows_per_s": speed["ours_rows_per_s"], "ratio": speed["ours_rows_per_s"] / speed["reference_rows_per_s"]},
         ]  # fmt: skip
         for g in grade:
             rows.append({"name": f"{name}: grade {g['mode']} {g['window_m']:.0f} m"
