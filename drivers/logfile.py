@@ -9,10 +9,13 @@ Failures to open are one-line :class:`LogError` s.
 from __future__ import annotations
 
 import gzip
+import logging
 import os
 import zlib
 
 from gbe_filters.errors import LogError
+
+log = logging.getLogger(__name__)
 
 
 def open_log_bytes(path: str | os.PathLike):
@@ -28,6 +31,7 @@ def open_log_bytes(path: str | os.PathLike):
     magic = fh.read(2)
     fh.seek(0)
     if magic == b"\x1f\x8b":
+        log.debug("%s: gzip", path)
         return gzip.GzipFile(fileobj=fh, mode="rb")
     return fh
 

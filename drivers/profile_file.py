@@ -7,12 +7,15 @@ bundled name.  Every failure is a one-line :class:`ProfileError`.
 
 from __future__ import annotations
 
+import logging
 import os
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 from gbe_filters.errors import ProfileError
+
+log = logging.getLogger(__name__)
 
 
 def bundled_profile_path(name: str) -> Path:
@@ -28,6 +31,7 @@ def find_profile(name_or_path: str | os.PathLike, bundled: tuple[str, ...]) -> P
         path = bundled_profile_path(s)
     if not path.exists():
         raise ProfileError(f"no such profile: {s} (bundled profiles: {', '.join(bundled)}; or give a .toml path)")
+    log.debug("profile %s: %s", s, path)
     return path
 
 
