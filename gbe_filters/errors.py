@@ -12,6 +12,7 @@ The tree::
     +-- InputError             numerical input: shape, NaN/inf, range, unknown name
     +-- ModelFileError         model file missing, malformed, unknown schema
     +-- EstimatorStateError    estimator / online-model state (checkpoint payload) malformed
+    +-- EstimatorCheckError    an object that does not follow the estimator protocol
     +-- OutputError            an output file that cannot be written
     +-- FleetError             fleet statistics that cannot be formed
     +-- LogError               a telemetry log that cannot be opened or read at all
@@ -51,6 +52,10 @@ class ModelFileError(GbeError):
 
 class EstimatorStateError(GbeError):
     """A state dict (checkpoint payload) that is malformed or of an unknown version."""
+
+
+class EstimatorCheckError(GbeError):
+    """An object that does not follow the estimator protocol (the message lists the failed checks)."""
 
 
 class OutputError(GbeError):

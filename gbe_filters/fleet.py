@@ -58,7 +58,7 @@ The fleet prior for a *new* vehicle is the predictive distribution
 ``N(mu, Lambda^-1 + T)``: the uncertainty of the fleet mean plus the spread of
 the vehicles around it, so the prior is not over-confident.  Note that
 ``gbe replay`` adds its prior-uncertainty term (3% of each sub-parameter, see
-:func:`~gbe_filters.filters.base.prior_from_model`) on top of any model file's
+:func:`~gbe_filters.filters.priors.prior_from_model`) on top of any model file's
 covariance, so a replay started from the fleet prior is a little wider still
 (conservative); ``OnlineModel(prior, prior_rel_std=0)`` uses the fleet
 covariance as it is.
@@ -303,15 +303,15 @@ class VehiclePosterior:
     @classmethod
     def from_online(cls, vehicle: str, online: Any) -> VehiclePosterior:
         """From an :class:`~gbe_filters.online.OnlineModel` (its prior: ``prior_from_model`` of its model)."""
-        from .filters.base import prior_from_model
+        from .filters.priors import prior_from_model
 
         theta, cov, nup, pt, pc = {}, {}, {}, {}, {}
         for r in REGIMES:
             est = online.estimators[r]
             theta[r] = np.array(est.theta, dtype=float)
             cov[r] = _sym(np.array(est.P, dtype=float))
-            nup[r] = int(est.n_updates)
-            t0, p0, _ = prior_from_model(online.model, r, online.config["prior_rel_std"])
+            nup[r] = int(online.estimator_counters(r)["n_updates"])
+            t0, p0, _ = prior_from_model(online.model, r, online.config.prior_rel_std)
             pt[r], pc[r] = t0, _sym(p0)
         return cls(str(vehicle), theta, cov, nup, pt, pc)
 

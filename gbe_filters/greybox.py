@@ -26,6 +26,8 @@ excited).  The hysteresis band [-12, -10] is handled in training
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -190,8 +192,12 @@ class GreyBoxModel:
         return regressor(speed, temperature, mass, grade_deg, wind, self.wind_switch_ms, self.tail_basis)
 
     def regime(self, wind: ArrayLike) -> np.ndarray:
-        """Regime name per wind value (array of ``"main"``/``"tail"``)."""
+        """Regime name per wind value (array of ``"main"``/``"tail"``), the rule of :func:`is_tail`."""
         return np.where(is_tail(wind, self.wind_switch_ms), "tail", "main")
+
+    def regime_of(self, wind: float) -> str:
+        """Regime name of one mean headwind (``"tail"`` below the wind switch, else ``"main"``)."""
+        return "tail" if bool(is_tail(wind, self.wind_switch_ms)) else "main"
 
     def theta_at(self, wind: ArrayLike) -> np.ndarray:
         """theta of the regime each wind value falls into, shape (..., 21)."""
@@ -257,9 +263,17 @@ class GreyBoxModel:
         th[regime] = np.asarray(theta, dtype=float)
         if cov is not None:
             cv[regime] = np.asarray(cov, dtype=float)
-        return GreyBoxModel(
-            th, cv, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms, self.metadata, self.tail_basis
-        )
+        return self.with_parameters(th, cv)
+
+    def with_parameters(
+        self, theta: dict[str, ArrayLike], cov: dict[str, ArrayLike], metadata: dict | None = None
+    ) -> GreyBoxModel:
+        """A copy with theta and covariance of both regimes replaced (everything else kept)."""
+        new = copy.copy(self)
+        new.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
+        new.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
+        new.metadata = dict(self.metadata if metadata is None else metadata)
+        return new
 
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""

@@ -1,104 +1,221 @@
 """Online updating of a fitted grey-box model from driven segments (paper Section IV).
 
 :class:`OnlineModel` holds one estimator per wind regime (``"main"`` / ``"tail"``,
-picked by the segment's mean wind through :meth:`GreyBoxModel.regime`) and
-updates it from :class:`~gbe_filters.segment.Segment` s.  It is what the replay,
-streaming and SUMO drivers and the comparison API use.
+picked by the segment's mean wind with :meth:`GreyBoxModel.regime_of`) and
+updates it from :class:`~gbe_filters.segment.Segment` s.  It is what replay,
+streaming, the SUMO co-simulation and the comparison API use; they go through
+its public methods only (:meth:`OnlineModel.step`, :meth:`OnlineModel.step_many`,
+:meth:`OnlineModel.update_regressor`), so any estimator that follows the
+protocol of :mod:`gbe_filters.filters.protocol` plugs in: a kind name of the
+registry (``"rls"``, ``"kf"``, ``"kf-rw"``, ``"none"``), a factory
+``(model, regime) -> estimator``, a mapping regime -> estimator, or one
+instance (used for the main regime; the tail regime then keeps its prior).
 
-Two update paths
-----------------
+Two update paths (:class:`OnlineConfig`)
+----------------------------------------
 ``update_path="direct"`` (default, live streaming)
     Each segment is one measurement of eq (10)/(12):
     ``y = E_seg * d_u / d_seg = phi(v, env)^T theta + noise`` with ``v`` the
     segment's mean speed and ``env`` its mean environment.  The measurement
-    variance is ``(noise_rel * max(|phi^T theta|, noise_floor_j))^2`` unless
-    ``noise_var`` is given.
-
+    variance is ``(noise_rel * max(|phi^T theta|, noise_floor_j))^2``.
 ``update_path="paper"`` (paper-faithful, Fig. 3 steps S3-S5)
-    Segments are collected while the environment stays the same (within
-    ``env_tol``); every ``paper_batch`` segments -- or when the environment
-    changes, if at least ``paper_min_points`` were collected -- beta is refitted
-    by stochastic Kriging (:func:`gbe_filters.kriging.fit_kriging`, basis
-    ``[1/v, 1, v, v^2]``, eq 17-20, after removing the fixed cubic term of the
-    tail regime, eq 17), and the sub-parameters are RLS-updated (S5) from
-    ``beta = A(env) theta`` (eq 12) with the Kriging covariance of beta as the
-    measurement covariance (whitened into 4 scalar updates, so lambda applies
-    per beta component).
+    Kriging refit of beta per collected environment, then RLS on the
+    sub-parameters: :mod:`gbe_filters.online_paper`.
 
-Segments that cannot be used -- NaN/inf, distance or duration <= 0, an
-environment outside Table IV, a mean speed outside ``speed_range`` (the
-steady-state model is fitted on 5-44 m/s), or (optionally) unsteady -- are
-counted by reason in :attr:`OnlineModel.skipped` and skipped; they never raise.
+Segments that cannot be used are counted by reason in :attr:`OnlineModel.skipped`
+and skipped -- they never raise: NaN/inf or distance/duration <= 0 (no
+prediction either), an environment outside the model's ranges or a mean speed
+outside ``speed_range`` (predicted, flagged ``extrapolated``, not used for an
+update unless ``update_outside_ranges``), or (optionally) unsteady.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike
 
-from gbe_filters.errors import EstimatorStateError
-
-from .errors import GbeError, InputError
-from .filters.base import DEFAULT_PRIOR_REL_STD, DEFAULT_VAR_BOUND, Estimator, UpdateResult
-from .filters.kalman import KalmanEstimator
-from .filters.rls import RLS
-from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel, beta_design, tail_term
+from .errors import EstimatorStateError, GbeError, InputError
+from .filters.frozen import FrozenPrior
+from .filters.priors import DEFAULT_PRIOR_REL_STD
+from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult
+from .filters.registry import (
+    DEFAULT_FORGETTING,
+    DEFAULT_PROCESS_NOISE_REL,
+    DEFAULT_SATURATION,
+    EstimatorSettings,
+    make_estimator,
+    restore_estimator,
+)
+from .filters.square_root import DEFAULT_VAR_BOUND
+from .greybox import N_PARAMS, REGIMES, GreyBoxModel
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from .online_paper import DEFAULT_ENV_TOL, PaperPath
 from .segment import Segment
 
-ESTIMATORS = ("rls", "kf", "kf-rw")
-"""Estimator names: RLS (eq 13-16), its Kalman equivalent, the random-walk Kalman filter."""
+logger = logging.getLogger(__name__)
 
 UPDATE_PATHS = ("direct", "paper")
 
-DEFAULT_FORGETTING = 0.9999
-"""The paper's lambda for model updating (Section IV.A)."""
-DEFAULT_SATURATION = 0.1
-"""The paper's saturation: +-10% of the prior sub-parameters."""
 DEFAULT_NOISE_REL = 0.01
 """Assumed relative measurement noise of one segment's energy (1 sigma)."""
 DEFAULT_NOISE_FLOOR_J = 20e3
 """Floor (J per unit distance) of the energy the relative noise applies to (near-zero energies downhill)."""
-DEFAULT_PROCESS_NOISE_REL = 1e-4
-"""Random-walk std per segment of the ``kf-rw`` estimator, in prior standard deviations.
-
-On the ``ageing`` scenario (rolling resistance +10% over 200,000 segments) it
-tracks with a lag of ~7,000 segments against ~21,600 for RLS with lambda =
-0.9999 (``gbe compare --scenario ageing``): forgetting gives every direction a
-memory of 1/(1-lambda) = 10^4 updates *of its regime* (13,000 stream segments
-for the main regime, 40,000 for the tail one), while the random walk's memory
-shrinks where the data are informative (about sqrt(R / (Q * information)))."""
-DEFAULT_ENV_TOL = {"temperature_c": 1.0, "mass_kg": 10.0, "grade_deg": 0.25, "wind_ms": 1.0}
-"""Paper path: how far a segment's environment may differ from the collected set's first one."""
 
 SKIP_REASONS = ("nonfinite", "bad_distance", "out_of_range", "speed_out_of_range", "unsteady")
+EXTRAPOLATION_REASONS = ("out_of_range", "speed_out_of_range")
+"""Skip reasons for which a prediction is still made (flagged ``extrapolated``)."""
 STATE_FORMAT = "gbe-filters/online-state"
-STATE_VERSION = 1
+STATE_VERSION = 2
+CUSTOM = "custom"
+"""``OnlineConfig.estimator`` of an OnlineModel built from estimator objects or a factory."""
 
 _ENV_FIELDS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
+
+EstimatorSpec = str | Estimator | Callable[[GreyBoxModel, str], Estimator] | Mapping[str, Estimator]
+"""What :class:`OnlineModel` accepts as its estimator (see the module docstring)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class OnlineConfig:
+    """Settings of an :class:`OnlineModel` (validated on construction; JSON-serialisable).
+
+    Attributes
+    ----------
+    estimator : str
+        Kind name of the registry (:func:`gbe_filters.filters.estimator_kinds`);
+        ``"custom"`` when the OnlineModel was given estimator objects.
+    forgetting, saturation, prior_rel_std, process_noise_rel, var_bound :
+        The estimator settings (:class:`~gbe_filters.filters.EstimatorSettings`).
+    noise_rel : float
+        Assumed relative noise (1 sigma) of a segment's energy.
+    noise_floor_j : float
+        Floor of the energy (J per unit distance) the relative noise applies to.
+    update_path : {"direct", "paper"}
+        See the module docstring.
+    speed_range : (float, float) or None
+        Mean speeds outside it are not used for updates (None: only ``v > 0``).
+    skip_unsteady : bool
+        Skip segments flagged ``steady=False``.
+    update_outside_ranges : bool
+        Also update from segments outside the model's ranges (extrapolated).
+    paper_batch, paper_min_points : int
+        Paper path: segments per Kriging refit, and the least a flushed set needs.
+    env_tol : dict
+        Paper path: tolerances of "the same environment".
+    """
+
+    estimator: str = "rls"
+    forgetting: float = DEFAULT_FORGETTING
+    saturation: float | None = DEFAULT_SATURATION
+    prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
+    process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL
+    var_bound: float | None = DEFAULT_VAR_BOUND
+    noise_rel: float = DEFAULT_NOISE_REL
+    noise_floor_j: float = DEFAULT_NOISE_FLOOR_J
+    update_path: str = "direct"
+    speed_range: tuple[float, float] | None = SPEED_RANGE_MS
+    skip_unsteady: bool = False
+    update_outside_ranges: bool = False
+    paper_batch: int = 20
+    paper_min_points: int = 8
+    env_tol: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_ENV_TOL))
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.estimator, str):
+            raise InputError(f"OnlineConfig.estimator must be a kind name, got {type(self.estimator).__name__}")
+        if self.update_path not in UPDATE_PATHS:
+            raise InputError(f"unknown update_path {self.update_path!r} (use 'direct' or 'paper')")
+        s = self.settings  # validates the estimator settings
+        for k in ("forgetting", "saturation", "prior_rel_std", "process_noise_rel", "var_bound"):
+            object.__setattr__(self, k, getattr(s, k))
+        for name, lo in (("noise_rel", 0.0), ("noise_floor_j", None)):
+            x = _finite(getattr(self, name), name)
+            if (lo is not None and not x > lo) or (lo is None and x < 0):
+                raise InputError(f"{name} must be {'> 0' if lo is not None else '>= 0'}, got {x!r}")
+            object.__setattr__(self, name, x)
+        if self.speed_range is not None:
+            try:
+                lo_v, hi_v = (float(x) for x in self.speed_range)
+            except (TypeError, ValueError):
+                raise InputError(f"speed_range must be (lo, hi) in m/s or None, got {self.speed_range!r}") from None
+            if not (0 <= lo_v < hi_v and math.isfinite(hi_v)):
+                raise InputError(f"speed_range must satisfy 0 <= lo < hi, got {self.speed_range!r}")
+            object.__setattr__(self, "speed_range", (lo_v, hi_v))
+        if not (isinstance(self.paper_batch, int) and isinstance(self.paper_min_points, int)) or not (
+            6 <= self.paper_min_points <= self.paper_batch
+        ):
+            raise InputError("paper path needs paper_batch >= paper_min_points >= 6 (4 coefficients + 2 hyper-parameters)")
+        tol = dict(self.env_tol)
+        if set(tol) != set(_ENV_FIELDS) or not all(_finite(v, "env_tol") >= 0 for v in tol.values()):
+            raise InputError(f"env_tol needs the keys {', '.join(_ENV_FIELDS)} with values >= 0")
+        object.__setattr__(self, "env_tol", {k: float(v) for k, v in tol.items()})
+
+    @property
+    def settings(self) -> EstimatorSettings:
+        """The estimator settings part (what the registry's factories take)."""
+        return EstimatorSettings(forgetting=self.forgetting, saturation=self.saturation,
+                                 prior_rel_std=self.prior_rel_std, process_noise_rel=self.process_noise_rel,
+                                 var_bound=self.var_bound)  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["speed_range"] = None if self.speed_range is None else list(self.speed_range)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], complete: bool = False) -> OnlineConfig:
+        """From :meth:`to_dict` output; ``complete``: every field must be given (a saved state)."""
+        if not isinstance(d, Mapping):
+            raise InputError(f"online settings must be a mapping, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError(f"unknown online setting(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+        if complete and set(d) != known:
+            raise InputError(f"online settings lack {', '.join(sorted(known - set(d)))}")
+        kw = dict(d)
+        if kw.get("speed_range") is not None:
+            kw["speed_range"] = tuple(kw["speed_range"])
+        return cls(**kw)
+
+
+def _finite(x: Any, name: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise InputError(f"{name} must be finite, got {x!r}")
+    return v
 
 
 @dataclass(frozen=True)
 class SegmentUpdate:
-    """What :meth:`OnlineModel.update` did with one segment.
+    """What :meth:`OnlineModel.step` did with one segment.
 
     Attributes
     ----------
     status : str
         ``"updated"``, ``"rejected"`` (the estimator refused it, state
-        untouched), ``"skipped"`` (unusable segment, counted) or ``"buffered"``
-        (paper path: collected for the next Kriging refit).
+        untouched), ``"skipped"`` (not usable for an update, counted),
+        ``"buffered"`` (paper path: collected for the next Kriging refit) or
+        ``"predicted"`` (asked for a prediction only).
     regime : str or None
         Wind regime of the segment.
     measured_j, predicted_j : float
-        Segment energy and the model's prediction before the update (J, for the
-        segment's own distance; NaN if skipped).
+        Segment energy and the model's prediction *before* the update (J, for
+        the segment's own distance; NaN where not available).
+    predicted_var_j2 : float
+        Variance of that prediction from the parameter uncertainty (J^2; NaN where not computed).
     reason : str or None
         Skip or rejection reason.
+    extrapolated : bool
+        The segment is outside the model's ranges (the prediction extrapolates).
     saturated : bool
         The saturation clipped a sub-parameter in this update.
     n_refits : int
@@ -111,10 +228,12 @@ class SegmentUpdate:
     regime: str | None
     measured_j: float = math.nan
     predicted_j: float = math.nan
+    predicted_var_j2: float = math.nan
     reason: str | None = None
+    extrapolated: bool = False
     saturated: bool = False
     n_refits: int = 0
-    result: UpdateResult | None = None
+    result: Any = None
 
     @property
     def accepted(self) -> bool:
@@ -127,33 +246,27 @@ class SegmentUpdate:
         return self.measured_j - self.predicted_j
 
 
-def make_estimator(
-    kind: str,
-    model: GreyBoxModel,
-    regime: str,
-    forgetting: float = DEFAULT_FORGETTING,
-    saturation: float | None = DEFAULT_SATURATION,
-    prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD,
-    process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL,
-    var_bound: float | None = DEFAULT_VAR_BOUND,
-) -> Estimator:
-    """One estimator for one regime of ``model``.
+class PreparedSegment(NamedTuple):
+    """A segment checked by :meth:`OnlineModel.prepare`: skip reason, (v, T, m, grade, w), d_seg / d_u, regressor."""
 
-    ``"rls"``: :class:`RLS` with ``forgetting``; ``"kf"``: :class:`KalmanEstimator`
-    with fading memory ``alpha = 1/sqrt(forgetting)`` (equivalent to RLS);
-    ``"kf-rw"``: :class:`KalmanEstimator` without forgetting and a random walk of
-    ``process_noise_rel`` prior standard deviations per segment.
-    """
-    common = {"prior_rel_std": prior_rel_std, "saturation": saturation, "var_bound": var_bound}
-    if kind == "rls":
-        return RLS.from_model(model, regime, forgetting=forgetting, **common)
-    if kind == "kf":
-        return KalmanEstimator.from_model(model, regime, forgetting=forgetting, **common)
-    if kind == "kf-rw":
-        return KalmanEstimator.from_model(
-            model, regime, forgetting=1.0, process_noise_rel=process_noise_rel, **common
-        )
-    raise InputError(f"unknown estimator {kind!r} (use one of {', '.join(ESTIMATORS)})")
+    reason: str | None
+    vals: tuple[float, ...]
+    scale: float
+    phi: np.ndarray | None
+
+
+def _is_estimator(obj: Any) -> bool:
+    return all(hasattr(obj, m) for m in PROTOCOL_MEMBERS)
+
+
+def _checked(est: Any, where: str) -> Any:
+    if not _is_estimator(est):
+        missing = [m for m in PROTOCOL_MEMBERS if not hasattr(est, m)]
+        raise InputError(f"{where} does not follow the estimator protocol (missing {', '.join(missing)})")
+    n = np.shape(est.theta)
+    if n != (N_PARAMS,):
+        raise InputError(f"{where} has theta of shape {n}, the grey-box model has {N_PARAMS} sub-parameters")
+    return est
 
 
 class OnlineModel:
@@ -162,103 +275,66 @@ class OnlineModel:
     Parameters
     ----------
     model : GreyBoxModel
-        The offline fit; its theta and covariance are the priors.
-    estimator : {"rls", "kf", "kf-rw"}
-        See :func:`make_estimator`.
-    forgetting : float
-        lambda (0.9999, the paper's value for updating); not used by ``kf-rw``.
-    saturation : float or None
-        +-fraction of the prior each sub-parameter may move (paper: 0.1).
-    prior_rel_std : float or None
-        Prior-uncertainty term added to the fit covariance
-        (see :func:`~gbe_filters.filters.base.prior_from_model`).
-    noise_rel : float
-        Assumed relative noise (1 sigma) of a segment's energy.
-    noise_floor_j : float
-        Energy (J per unit distance) below which the noise no longer shrinks.
-    process_noise_rel : float
-        ``kf-rw``: random-walk std per segment, in prior standard deviations.
-    var_bound : float or None
-        Anti wind-up bound, multiple of each prior variance.
-    update_path : {"direct", "paper"}
-        See the module docstring.
-    speed_range : (float, float) or None
-        Mean speeds outside it are skipped (None: only ``v > 0`` is required).
-    skip_unsteady : bool
-        Skip segments flagged ``steady=False``.
-    paper_batch, paper_min_points : int
-        Paper path: segments per Kriging refit, and the least a flushed set needs.
-    env_tol : dict, optional
-        Paper path: tolerances of "the same environment" (see ``DEFAULT_ENV_TOL``).
+        The offline fit; its theta and covariance are the priors, its ranges the validity.
+    config : OnlineConfig, optional
+        Settings (default :class:`OnlineConfig()`); ``**settings`` override single fields.
+    estimator : str, estimator, factory or mapping, optional
+        A kind name (sets ``config.estimator``), a factory ``(model, regime) ->
+        estimator``, a mapping regime -> estimator, or one estimator instance
+        (main regime; the tail regime keeps its prior).
     """
 
     def __init__(
-        self,
-        model: GreyBoxModel,
-        estimator: str = "rls",
-        forgetting: float = DEFAULT_FORGETTING,
-        saturation: float | None = DEFAULT_SATURATION,
-        prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD,
-        noise_rel: float = DEFAULT_NOISE_REL,
-        noise_floor_j: float = DEFAULT_NOISE_FLOOR_J,
-        process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL,
-        var_bound: float | None = DEFAULT_VAR_BOUND,
-        update_path: str = "direct",
-        speed_range: tuple[float, float] | None = SPEED_RANGE_MS,
-        skip_unsteady: bool = False,
-        paper_batch: int = 20,
-        paper_min_points: int = 8,
-        env_tol: dict[str, float] | None = None,
-    ) -> None:
-        if estimator not in ESTIMATORS:
-            raise InputError(f"unknown estimator {estimator!r} (use one of {', '.join(ESTIMATORS)})")
-        if update_path not in UPDATE_PATHS:
-            raise InputError(f"unknown update_path {update_path!r} (use 'direct' or 'paper')")
-        if not (float(noise_rel) > 0 and math.isfinite(float(noise_rel))):
-            raise InputError(f"noise_rel must be > 0, got {noise_rel!r}")
-        if not (float(noise_floor_j) >= 0 and math.isfinite(float(noise_floor_j))):
-            raise InputError(f"noise_floor_j must be >= 0, got {noise_floor_j!r}")
-        if paper_min_points < 6 or paper_batch < paper_min_points:
-            raise InputError(
-                "paper path needs paper_batch >= paper_min_points >= 6 (4 coefficients + 2 hyper-parameters)"
-            )
+        self, model: GreyBoxModel, config: OnlineConfig | None = None, *, estimator: EstimatorSpec | None = None,
+        **settings: Any,
+    ) -> None:  # fmt: skip
+        cfg = config or OnlineConfig()
+        if isinstance(estimator, str):
+            settings["estimator"] = estimator
+            estimator = None
+        elif estimator is not None:
+            settings["estimator"] = CUSTOM
+        if settings:
+            unknown = sorted(set(settings) - {f.name for f in fields(OnlineConfig)})
+            if unknown:
+                raise InputError(f"unknown online setting(s): {', '.join(unknown)}")
+            cfg = replace(cfg, **settings)
+        if cfg.estimator == CUSTOM and estimator is None:
+            raise InputError("OnlineConfig(estimator='custom') needs the estimator objects or factory")
         self.model = model
-        self.config: dict[str, Any] = {
-            "estimator": estimator,
-            "forgetting": float(forgetting),
-            "saturation": None if saturation is None else float(saturation),
-            "prior_rel_std": None if prior_rel_std is None else float(prior_rel_std),
-            "noise_rel": float(noise_rel),
-            "noise_floor_j": float(noise_floor_j),
-            "process_noise_rel": float(process_noise_rel),
-            "var_bound": None if var_bound is None else float(var_bound),
-            "update_path": update_path,
-            "speed_range": None if speed_range is None else [float(speed_range[0]), float(speed_range[1])],
-            "skip_unsteady": bool(skip_unsteady),
-            "paper_batch": int(paper_batch),
-            "paper_min_points": int(paper_min_points),
-            "env_tol": dict(DEFAULT_ENV_TOL if env_tol is None else env_tol),
-        }
-        cfg = self.config
-        self.estimators: dict[str, Estimator] = {
-            r: make_estimator(
-                estimator,
-                model,
-                r,
-                cfg["forgetting"],
-                cfg["saturation"],
-                cfg["prior_rel_std"],
-                cfg["process_noise_rel"],
-                cfg["var_bound"],
-            )  # fmt: skip
-            for r in REGIMES
-        }
+        self.config = cfg
+        self._spec = estimator
+        self.estimators: dict[str, Estimator] = self._build(estimator)
+        ranges = getattr(model, "ranges", None)
+        self.ranges: dict[str, tuple[float, float]] = dict(ranges) if ranges else dict(TABLE_IV_RANGES)
         self.n_segments = 0
         self.n_updated = 0
-        self.n_refits = 0
+        self.n_extrapolated = 0
         self.skipped: dict[str, int] = dict.fromkeys(SKIP_REASONS, 0)
-        self.paper_skipped: dict[str, int] = {"too_few_points": 0, "kriging_failed": 0, "rejected": 0}
-        self._buffer: list[list[float]] = []  # paper path: [v, y_unit, T, m, grade, w]
+        self._counts = {r: {"accepted": 0, "rejected_by": {}} for r in REGIMES}
+        self._paper = PaperPath(cfg.paper_batch, cfg.paper_min_points, cfg.env_tol, model.tail_basis)
+
+    def _build(self, spec: EstimatorSpec | None) -> dict[str, Estimator]:
+        model = self.model
+        if spec is None:
+            return {r: make_estimator(self.config.estimator, model, r, self.config.settings) for r in REGIMES}
+        if isinstance(spec, Mapping):
+            unknown = set(spec) - set(REGIMES)
+            if unknown:
+                raise InputError(f"estimator mapping has unknown regime(s) {sorted(unknown)} (use {REGIMES})")
+            out = {r: _checked(spec[r], f"estimator for regime {r!r}") for r in spec}
+        elif _is_estimator(spec):
+            out = {"main": _checked(spec, f"estimator {type(spec).__name__}")}
+        elif callable(spec):
+            out = {r: _checked(spec(model, r), f"estimator factory {getattr(spec, '__name__', spec)!r} (regime {r!r})")
+                   for r in REGIMES}  # fmt: skip
+        else:
+            raise InputError(f"estimator must be a kind name, an estimator, a factory or a mapping, got {spec!r}")
+        for r in REGIMES:
+            if r not in out:
+                logger.info("no estimator given for the %s regime: it keeps the offline prior", r)
+                out[r] = FrozenPrior.from_model(model, r, self.config.prior_rel_std)
+        return out
 
     # -- helpers ----------------------------------------------------------------
     @property
@@ -267,236 +343,225 @@ class OnlineModel:
 
     @property
     def estimator(self) -> str:
-        """Estimator name (``"rls"``, ``"kf"`` or ``"kf-rw"``)."""
-        return self.config["estimator"]
-
-    def _check_values(
-        self, speed: float, temperature: float, mass: float, grade: float, wind: float
-    ) -> str | None:
-        """Skip reason for a (speed, environment), or None if usable."""
-        vals = (speed, temperature, mass, grade, wind)
-        if not all(math.isfinite(x) for x in vals):
-            return "nonfinite"
-        for x, name in zip(vals[1:], _ENV_FIELDS):
-            lo, hi = TABLE_IV_RANGES[name]
-            if not (lo - 1e-9 <= x <= hi + 1e-9):
-                return "out_of_range"
-        sr = self.config["speed_range"]
-        if speed <= 0.0 or (sr is not None and not (sr[0] <= speed <= sr[1])):
-            return "speed_out_of_range"
-        return None
-
-    def _segment_values(self, seg: Segment) -> tuple[str | None, tuple[float, ...], float]:
-        """(skip reason, (v, T, m, grade, w), distance scale d_seg / d_u)."""
-        try:
-            vals = tuple(
-                float(x) for x in (seg.speed_ms, seg.temperature_c, seg.mass_kg, seg.grade_deg, seg.wind_ms)
-            )
-            dist, dur, energy = float(seg.distance_m), float(seg.duration_s), float(seg.energy_j)
-        except (TypeError, ValueError, AttributeError):
-            return "nonfinite", (), math.nan
-        if not (math.isfinite(dist) and math.isfinite(dur) and math.isfinite(energy)):
-            return "nonfinite", vals, math.nan
-        if dist <= 0.0 or dur <= 0.0:
-            return "bad_distance", vals, math.nan
-        reason = self._check_values(*vals)
-        if reason is None and self.config["skip_unsteady"] and not bool(getattr(seg, "steady", True)):
-            reason = "unsteady"
-        return reason, vals, dist / self.model.unit_distance_m
+        """Estimator kind name (``"custom"`` for estimator objects)."""
+        return self.config.estimator
 
     def regime_of(self, wind: float) -> str:
-        """``"tail"`` for winds below the model's switch, else ``"main"``."""
-        return "tail" if wind < self.model.wind_switch_ms else "main"
+        """The model's wind regime of a mean headwind (:meth:`GreyBoxModel.regime_of`)."""
+        return self.model.regime_of(wind)
+
+    def theta(self, regime: str = "main") -> np.ndarray:
+        """Current sub-parameters of one regime."""
+        return np.asarray(self.estimators[regime].theta, dtype=float)
 
     def noise_var(self, predicted_unit_j: float) -> float:
         """Measurement variance (J^2, unit distance) assumed for a segment predicted at ``predicted_unit_j``."""
-        e = max(abs(predicted_unit_j), self.config["noise_floor_j"])
-        return (self.config["noise_rel"] * e) ** 2
+        e = max(abs(predicted_unit_j), self.config.noise_floor_j)
+        return (self.config.noise_rel * e) ** 2
+
+    def _range_reason(self, vals: tuple[float, ...]) -> str | None:
+        """Why a finite (speed, environment) is outside the model's validity, or None."""
+        for x, name in zip(vals[1:], _ENV_FIELDS):
+            lo, hi = self.ranges[name]
+            if not (lo - 1e-9 <= x <= hi + 1e-9):
+                return "out_of_range"
+        sr = self.config.speed_range
+        if sr is not None and not (sr[0] <= vals[0] <= sr[1]):
+            return "speed_out_of_range"
+        return None
+
+    def check_segment(self, seg: Segment) -> tuple[str | None, tuple[float, ...], float]:
+        """(skip reason, (v, T, m, grade, w), distance scale d_seg / d_u) of a segment.
+
+        A segment with reason ``"nonfinite"`` or ``"bad_distance"``, or a mean
+        speed <= 0, cannot even be predicted (``vals`` is empty then).
+        """
+        try:
+            vals = tuple(float(x) for x in (seg.speed_ms, seg.temperature_c, seg.mass_kg, seg.grade_deg, seg.wind_ms))
+            dist, dur, energy = float(seg.distance_m), float(seg.duration_s), float(seg.energy_j)
+        except (TypeError, ValueError, AttributeError):
+            return "nonfinite", (), math.nan
+        if not (all(math.isfinite(x) for x in vals) and math.isfinite(dist) and math.isfinite(dur)
+                and math.isfinite(energy)):  # fmt: skip
+            return "nonfinite", (), math.nan
+        if dist <= 0.0 or dur <= 0.0:
+            return "bad_distance", (), math.nan
+        if vals[0] <= 0.0:
+            return "speed_out_of_range", (), math.nan
+        reason = self._range_reason(vals)
+        if reason is None and self.config.skip_unsteady and not bool(getattr(seg, "steady", True)):
+            reason = "unsteady"
+        return reason, vals, dist / self.model.unit_distance_m
 
     # -- prediction ---------------------------------------------------------------
     def predict(self, seg: Segment) -> tuple[float, float]:
         """Predicted energy (J) of the segment over its distance, and its variance (J^2).
 
-        The variance is that of the current estimate (parameter uncertainty).
-        Raises :class:`~gbe_filters.errors.InputError` for an unusable segment
-        (outside Table IV, NaN ...); :meth:`update` counts and skips those instead.
+        Outside the model's ranges the prediction extrapolates (see
+        :meth:`step` for the flag).  Raises
+        :class:`~gbe_filters.errors.InputError` only for a segment that cannot
+        be predicted (NaN/inf, distance or duration <= 0, speed <= 0).
         """
-        reason, vals, scale = self._segment_values(seg)
-        if reason is not None:
-            raise InputError(f"segment not usable for prediction ({reason})")
-        regime = self.regime_of(vals[4])
-        phi = self.model.phi(*vals)
-        mean, var = self.estimators[regime].predict(phi)
-        return mean * scale, var * scale * scale
-
-    def predict_values(
-        self,
-        speed: ArrayLike,
-        temperature: ArrayLike,
-        mass: ArrayLike,
-        grade_deg: ArrayLike,
-        wind: ArrayLike,
-        distance: float | None = None,
-    ) -> np.ndarray:
-        """Vectorised predicted energy (J) of the current model (see :meth:`GreyBoxModel.energy`)."""
-        return self.current_model().energy(speed, temperature, mass, grade_deg, wind, distance)
+        reason, vals, scale = self.check_segment(seg)
+        if not vals:
+            raise InputError(f"segment cannot be predicted ({reason})")
+        mean, var = self.estimators[self.regime_of(vals[4])].predict(self.model.phi(*vals))
+        return float(mean) * scale, float(var) * scale * scale
 
     # -- updating ---------------------------------------------------------------------
-    def update(self, seg: Segment, noise_var: float | None = None) -> SegmentUpdate:
-        """Update the model from one segment (direct or paper path).
+    def step(self, seg: Segment, *, update: bool = True, noise_var: float | None = None,
+             prepared: PreparedSegment | None = None) -> SegmentUpdate:  # fmt: skip
+        """Predict the segment, then (``update=True``) update the model from it.
 
-        ``noise_var``: measurement variance in J^2 of the unit-distance energy
-        (default from ``noise_rel``).  Never raises for a bad segment: it is
-        counted in :attr:`skipped` and reported.
+        The prediction is made *before* the update.  Never raises for a bad
+        segment: it is counted in :attr:`skipped` and reported.  ``noise_var``:
+        measurement variance in J^2 of the unit-distance energy (default from
+        ``noise_rel``).  ``prepared``: the segment's entry of :meth:`prepare`
+        (saves the regressor computation).
         """
-        self.n_segments += 1
-        reason, vals, scale = self._segment_values(seg)
-        if reason is not None:
-            self.skipped[reason] += 1
-            return SegmentUpdate("skipped", None, reason=reason)
-        y_unit = float(seg.energy_j) / scale
-        return self._update_unit(vals, y_unit, scale, noise_var)
+        if prepared is None:
+            prepared = self.prepare([seg])[0]
+        return self._step(seg, prepared, update, noise_var)
 
-    def update_values(
-        self,
-        speed: float,
-        temperature: float,
-        mass: float,
-        grade_deg: float,
-        wind: float,
-        energy_unit_j: float,
-        noise_var: float | None = None,
-    ) -> SegmentUpdate:
-        """As :meth:`update` for one unit-distance segment given by plain numbers."""
-        self.n_segments += 1
-        vals = (float(speed), float(temperature), float(mass), float(grade_deg), float(wind))
-        reason = "nonfinite" if not math.isfinite(float(energy_unit_j)) else self._check_values(*vals)
-        if reason is not None:
-            self.skipped[reason] += 1
-            return SegmentUpdate("skipped", None, reason=reason)
-        return self._update_unit(vals, float(energy_unit_j), 1.0, noise_var)
+    def prepare(self, segs: Sequence[Segment]) -> list[PreparedSegment]:
+        """Check the segments and compute their regressors in one vectorised call (for :meth:`step`)."""
+        checked = [self.check_segment(s) for s in segs]
+        use = [i for i, c in enumerate(checked) if c[1]]
+        phis: dict[int, np.ndarray] = {}
+        if use:
+            cols = np.array([checked[i][1] for i in use], dtype=float).T
+            phi = self.model.phi(*cols)
+            phis = {i: phi[k] for k, i in enumerate(use)}
+        return [PreparedSegment(*c, phis.get(i)) for i, c in enumerate(checked)]
 
-    def _update_unit(
-        self, vals: tuple[float, ...], y_unit: float, scale: float, noise_var: float | None
-    ) -> SegmentUpdate:
+    def step_many(self, segs: Sequence[Segment], update: bool | Sequence[bool] = True) -> list[SegmentUpdate]:
+        """:meth:`step` for several segments in order, regressors from one :meth:`prepare` (same results)."""
+        flags = [bool(update)] * len(segs) if isinstance(update, bool) else [bool(u) for u in update]
+        if len(flags) != len(segs):
+            raise InputError("step_many: one update flag per segment")
+        return [self._step(s, p, f, None) for s, p, f in zip(segs, self.prepare(segs), flags)]
+
+    def _step(self, seg: Segment, prepared: PreparedSegment, update: bool, noise_var: float | None) -> SegmentUpdate:
+        reason, vals, scale, phi = prepared
+        meas = _energy(seg)
+        if update:
+            self.n_segments += 1
+        if phi is None:
+            if update:
+                self.skipped[reason] += 1
+            return SegmentUpdate("skipped", None, meas, reason=reason)
         regime = self.regime_of(vals[4])
         est = self.estimators[regime]
-        phi = self.model.phi(*vals)
-        pred, _ = est.predict(phi)
-        if self.config["update_path"] == "paper":
-            n_fits, sat = self._paper_collect(vals, y_unit)
-            return SegmentUpdate("buffered", regime, y_unit * scale, pred * scale, None, sat, n_fits)
-        r = self.noise_var(pred) if noise_var is None else noise_var
-        res = est.update(phi, y_unit, r)
+        mean, var = est.predict(phi)
+        pred, pvar = float(mean) * scale, float(var) * scale * scale
+        extrap = reason in EXTRAPOLATION_REASONS
+        if extrap and update:
+            self.n_extrapolated += 1
+        if not update:
+            return SegmentUpdate("predicted", regime, meas, pred, pvar, extrapolated=extrap)
+        if reason is not None and not (extrap and self.config.update_outside_ranges):
+            self.skipped[reason] += 1
+            return SegmentUpdate("skipped", regime, meas, pred, pvar, reason, extrap)
+        y_unit = meas / scale
+        if self.config.update_path == "paper":
+            n_fits, sat, used = self._paper.collect(vals, y_unit, self.estimators, self.regime_of)
+            self.n_updated += used
+            return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)
+        r = self.noise_var(float(mean)) if noise_var is None else noise_var
+        res = self._update(regime, est, phi, y_unit, r)
         if not res.accepted:
-            return SegmentUpdate("rejected", regime, y_unit * scale, pred * scale, res.reason, False, 0, res)
+            return SegmentUpdate("rejected", regime, meas, pred, pvar, getattr(res, "reason", None) or "rejected",
+                                 extrap, False, 0, res)  # fmt: skip
         self.n_updated += 1
-        return SegmentUpdate("updated", regime, y_unit * scale, pred * scale, None, res.saturated, 0, res)
+        return SegmentUpdate("updated", regime, meas, pred, pvar, None, extrap, bool(getattr(res, "saturated", False)),
+                             0, res)  # fmt: skip
 
-    def update_prepared(self, regime: str, phi: np.ndarray, y_unit: float) -> UpdateResult:
-        """Direct-path update from an already validated regressor (fast path of the comparison API)."""
-        est = self.estimators[regime]
-        mean = est.predict_mean(phi)
-        res = est.update(phi, y_unit, self.noise_var(mean))
-        self.n_segments += 1
+    def _update(self, regime: str, est: Estimator, phi: np.ndarray, y_unit: float, r: float) -> Any:
+        res = est.update(phi, y_unit, r)
+        c = self._counts[regime]
         if res.accepted:
-            self.n_updated += 1
+            c["accepted"] += 1
+        else:
+            why = getattr(res, "reason", None) or "rejected"
+            c["rejected_by"][why] = c["rejected_by"].get(why, 0) + 1
         return res
 
-    # -- paper path (S3-S5) -------------------------------------------------------
-    def _same_env(self, vals: tuple[float, ...]) -> bool:
-        if not self._buffer:
-            return True
-        first = self._buffer[0]
-        tol = self.config["env_tol"]
-        return all(abs(vals[i + 1] - first[i + 2]) <= tol[name] for i, name in enumerate(_ENV_FIELDS))
+    def update(self, seg: Segment, noise_var: float | None = None) -> SegmentUpdate:
+        """:meth:`step` with ``update=True``."""
+        return self.step(seg, update=True, noise_var=noise_var)
 
-    def _paper_collect(self, vals: tuple[float, ...], y_unit: float) -> tuple[int, bool]:
-        n_fits, sat = 0, False
-        if not self._same_env(vals):
-            n_fits, sat = self.flush()
-        self._buffer.append([vals[0], y_unit, *vals[1:]])
-        if len(self._buffer) >= self.config["paper_batch"]:
-            k, s = self.flush()
-            n_fits += k
-            sat |= s
-        return n_fits, sat
+    def update_values(
+        self, speed: float, temperature: float, mass: float, grade_deg: float, wind: float, energy_unit_j: float,
+        noise_var: float | None = None,
+    ) -> SegmentUpdate:  # fmt: skip
+        """:meth:`update` for one unit-distance segment given by plain numbers."""
+        d = self.model.unit_distance_m
+        v = float(speed)
+        seg = Segment(distance_m=d, duration_s=d / v if v > 0 else math.nan, speed_ms=v, energy_j=float(energy_unit_j),
+                      temperature_c=float(temperature), mass_kg=float(mass), grade_deg=float(grade_deg),
+                      wind_ms=float(wind))  # fmt: skip
+        return self.step(seg, update=True, noise_var=noise_var)
+
+    def update_regressor(self, regime: str, phi: np.ndarray, y_unit: float, noise_var: float | None = None) -> Any:
+        """Direct-path update from an already computed regressor (callers that vectorise, e.g. comparisons).
+
+        ``phi`` must be this model's regressor of a usable segment; returns
+        the estimator's result.  Counted like :meth:`step`.
+        """
+        est = self.estimators[regime]
+        fast = getattr(est, "predict_mean", None)
+        mean = fast(phi) if fast is not None else est.predict(phi)[0]
+        r = self.noise_var(float(mean)) if noise_var is None else noise_var
+        res = self._update(regime, est, phi, y_unit, r)
+        self.n_segments += 1
+        self.n_updated += bool(res.accepted)
+        return res
 
     def flush(self) -> tuple[int, bool]:
-        """Paper path: refit beta from the collected segments and update (S4, S5).
+        """Paper path: refit beta from the segments collected so far (S4, S5); (refits, saturation bit)."""
+        n_fits, sat, used = self._paper.flush(self.estimators, self.regime_of)
+        self.n_updated += used
+        return n_fits, sat
 
-        Returns (number of refits done, whether the saturation bit).  A set with
-        fewer than ``paper_min_points`` segments is dropped and counted.
-        """
-        buf, self._buffer = self._buffer, []
-        if not buf:
-            return 0, False
-        if len(buf) < self.config["paper_min_points"]:
-            self.paper_skipped["too_few_points"] += 1
-            return 0, False
-        from .kriging import fit_kriging
+    @property
+    def n_refits(self) -> int:
+        return self._paper.n_refits
 
-        a = np.array(buf)
-        v, y = a[:, 0], a[:, 1]
-        env = a[:, 2:].mean(axis=0)
-        regime = self.regime_of(float(env[3]))
-        est = self.estimators[regime]
-        tail = regime == "tail"
-        if tail:  # eq (17): remove the fixed tail term g(v + w) before Kriging
-            y = y - est.theta[PARAM_NAMES.index("b3_1")] * tail_term(v + a[:, 5], self.model.tail_basis)
-        try:
-            fit = fit_kriging(v, y)
-            L = np.linalg.cholesky(0.5 * (fit.beta_cov + fit.beta_cov.T))
-        except (GbeError, np.linalg.LinAlgError):
-            self.paper_skipped["kriging_failed"] += 1
-            return 0, False
-        if not (np.all(np.isfinite(fit.beta)) and np.all(np.isfinite(L))):
-            self.paper_skipped["kriging_failed"] += 1
-            return 0, False
-        A = beta_design(*env)[:4]  # beta_k = A_k(env) theta, eq (12); beta_3 stays fixed
-        # Whiten: L^-1 beta = L^-1 A theta + unit-variance independent noise.
-        Linv = np.linalg.inv(L)
-        H = Linv @ A
-        z = Linv @ fit.beta
-        sat = False
-        for k in range(4):
-            res = est.update(H[k], float(z[k]), 1.0)
-            if not res.accepted:
-                self.paper_skipped["rejected"] += 1
-            sat |= res.saturated
-        self.n_refits += 1
-        self.n_updated += len(buf)
-        return 1, sat
+    @property
+    def paper_skipped(self) -> dict[str, int]:
+        return dict(self._paper.skipped)
 
     # -- output -------------------------------------------------------------------------
     def current_model(self) -> GreyBoxModel:
         """The updated model (theta and covariance of each regime), e.g. for the router."""
-        theta = {r: self.estimators[r].theta for r in REGIMES}
+        theta = {r: self.theta(r) for r in REGIMES}
         cov = {}
         for r in REGIMES:
-            P = self.estimators[r].P
+            P = np.asarray(self.estimators[r].P, dtype=float)
             cov[r] = 0.5 * (P + P.T)
         meta = dict(self.model.metadata)
-        meta["online"] = {
-            "estimator": self.estimator,
-            "update_path": self.config["update_path"],
-            **self.stats(),
-        }
-        return GreyBoxModel(
-            theta, cov, self.model.unit_distance_m, self.model.wind_switch_ms, self.model.hysteresis_ms, meta,
-            self.model.tail_basis,
-        )
+        meta["online"] = {"estimator": self.estimator, "update_path": self.config.update_path, **self.stats()}
+        return self.model.with_parameters(theta, cov, meta)
+
+    def estimator_counters(self, regime: str) -> dict[str, Any]:
+        """Update counts of one regime's estimator (its own ``counters()`` when it has one)."""
+        c = self._counts[regime]
+        own = {"n_updates": c["accepted"], "n_rejected": sum(c["rejected_by"].values()),
+               "rejected_by": dict(c["rejected_by"]), "n_saturated": 0, "n_bounded": 0}  # fmt: skip
+        counters = getattr(self.estimators[regime], "counters", None)
+        return {**own, **counters()} if callable(counters) else own
 
     def stats(self) -> dict[str, Any]:
-        """Counters: segments seen, updated, skipped by reason, estimator counters per regime."""
+        """Counters: segments seen, updated, skipped by reason, extrapolated, estimator counters per regime."""
         return {
             "n_segments": self.n_segments,
             "n_updated": self.n_updated,
             "n_skipped": sum(self.skipped.values()),
             "skipped": dict(self.skipped),
+            "n_extrapolated": self.n_extrapolated,
             "n_refits": self.n_refits,
-            "paper_skipped": dict(self.paper_skipped),
-            "estimators": {r: self.estimators[r].counters() for r in REGIMES},
+            "paper_skipped": self.paper_skipped,
+            "estimators": {r: self.estimator_counters(r) for r in REGIMES},
         }
 
     # -- save / restore ---------------------------------------------------------------
@@ -507,73 +572,69 @@ class OnlineModel:
         return {
             "format": STATE_FORMAT,
             "version": STATE_VERSION,
-            "config": {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.config.items()},
+            "config": self.config.to_dict(),
             "model": model_to_dict(self.model),
             "estimators": {r: self.estimators[r].state_dict() for r in REGIMES},
-            "counters": {
-                "n_segments": self.n_segments,
-                "n_updated": self.n_updated,
-                "n_refits": self.n_refits,
-                "skipped": dict(self.skipped),
-                "paper_skipped": dict(self.paper_skipped),
-            },
-            "buffer": [list(map(float, row)) for row in self._buffer],
+            "counters": {"n_segments": self.n_segments, "n_updated": self.n_updated,
+                         "n_extrapolated": self.n_extrapolated, "skipped": dict(self.skipped),
+                         "per_regime": {r: {"accepted": c["accepted"], "rejected_by": dict(c["rejected_by"])}
+                                        for r, c in self._counts.items()}},  # fmt: skip
+            "paper": self._paper.state_dict(),
         }
 
     @classmethod
-    def from_state_dict(cls, d: Any) -> OnlineModel:
-        """Restore from :meth:`state_dict`; raises :class:`EstimatorStateError` if malformed."""
+    def from_state_dict(cls, d: Any, *, estimator: EstimatorSpec | None = None) -> OnlineModel:
+        """Restore from :meth:`state_dict`; raises :class:`EstimatorStateError` if malformed.
+
+        A state of estimator objects (``config.estimator == "custom"``) needs
+        ``estimator``: the same factory, mapping or instance as before, whose
+        class restores each regime with its ``from_state_dict``.
+        """
         from .modelfile import model_from_dict
 
         if not isinstance(d, dict) or d.get("format") != STATE_FORMAT:
             raise EstimatorStateError("not a gbe-filters online-model state")
         if d.get("version") != STATE_VERSION:
-            raise EstimatorStateError(f"unknown online-model state version {d.get('version')!r}")
+            raise EstimatorStateError(f"unknown online-model state version {d.get('version')!r} (this version reads {STATE_VERSION})")
         try:
             model = model_from_dict(d["model"], "online state")
-            cfg = dict(d["config"])
-            sr = cfg.get("speed_range")
-            obj = cls(
-                model,
-                estimator=cfg["estimator"],
-                forgetting=cfg["forgetting"],
-                saturation=cfg["saturation"],
-                prior_rel_std=cfg["prior_rel_std"],
-                noise_rel=cfg["noise_rel"],
-                noise_floor_j=cfg["noise_floor_j"],
-                process_noise_rel=cfg["process_noise_rel"],
-                var_bound=cfg["var_bound"],
-                update_path=cfg["update_path"],
-                speed_range=None if sr is None else (sr[0], sr[1]),
-                skip_unsteady=cfg["skip_unsteady"],
-                paper_batch=cfg["paper_batch"],
-                paper_min_points=cfg["paper_min_points"],
-                env_tol=cfg["env_tol"],
-            )
-            obj.estimators = {r: Estimator.from_state_dict(d["estimators"][r]) for r in REGIMES}
+            cfg = OnlineConfig.from_dict(d["config"], complete=True)
+            custom = cfg.estimator == CUSTOM
+            if custom and estimator is None:
+                raise EstimatorStateError("this state was made with estimator objects: pass estimator= to restore it")
+            obj = cls(model, cfg, estimator=estimator if custom else None)
+            states = d["estimators"]
+            for r in REGIMES:
+                cls_r = type(obj.estimators[r])
+                restore = getattr(cls_r, "from_state_dict", None) if custom else restore_estimator
+                if restore is None:
+                    raise EstimatorStateError(f"estimator {cls_r.__name__} has no from_state_dict: cannot resume")
+                obj.estimators[r] = _checked(restore(states[r]), f"restored estimator of regime {r!r}")
             c = d["counters"]
-            obj.n_segments = int(c["n_segments"])
-            obj.n_updated = int(c["n_updated"])
-            obj.n_refits = int(c["n_refits"])
+            obj.n_segments, obj.n_updated = int(c["n_segments"]), int(c["n_updated"])
+            obj.n_extrapolated = int(c["n_extrapolated"])
             obj.skipped.update({str(k): int(v) for k, v in c["skipped"].items()})
-            obj.paper_skipped.update({str(k): int(v) for k, v in c["paper_skipped"].items()})
-            buf = [[float(x) for x in row] for row in d["buffer"]]
-            if any(len(row) != 6 for row in buf):
-                raise ValueError("buffer rows must have 6 values")
-            obj._buffer = buf
+            for r in REGIMES:
+                pr = c["per_regime"][r]
+                obj._counts[r] = {"accepted": int(pr["accepted"]),
+                                  "rejected_by": {str(k): int(v) for k, v in pr["rejected_by"].items()}}  # fmt: skip
+            obj._paper.load_state_dict(d["paper"])
         except EstimatorStateError:
             raise
         except (GbeError, KeyError, TypeError, ValueError, AttributeError) as exc:
             raise EstimatorStateError(f"malformed online-model state ({type(exc).__name__}: {exc})") from None
-        for r in REGIMES:
-            if obj.estimators[r].n_params != N_PARAMS:
-                raise EstimatorStateError(
-                    f"online-model state: regime {r!r} has the wrong number of parameters"
-                )
         return obj
 
     def __repr__(self) -> str:
-        return (
-            f"OnlineModel(estimator={self.estimator!r}, path={self.config['update_path']!r}, "
-            f"segments={self.n_segments}, updated={self.n_updated})"
-        )
+        return (f"OnlineModel(estimator={self.estimator!r}, path={self.config.update_path!r}, "
+                f"segments={self.n_segments}, updated={self.n_updated})")  # fmt: skip
+
+
+def _energy(seg: Segment) -> float:
+    try:
+        return float(seg.energy_j)
+    except (TypeError, ValueError, AttributeError):
+        return math.nan
+
+
+__all__ = ["OnlineConfig", "OnlineModel", "SegmentUpdate", "SKIP_REASONS", "UPDATE_PATHS", "UpdateResult"]

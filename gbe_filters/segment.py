@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import numpy as np
-
 
 @dataclass(frozen=True)
 class Segment:
@@ -48,12 +46,6 @@ class Segment:
     t_start: float = 0.0
     regen_j: float = 0.0
     steady: bool = True
-
-    def is_finite(self) -> bool:
-        """True if every numeric field is finite."""
-        vals = [self.distance_m, self.duration_s, self.speed_ms, self.energy_j,
-                self.temperature_c, self.mass_kg, self.grade_deg, self.wind_ms]  # fmt: skip
-        return bool(np.all(np.isfinite(vals)))
 
     def to_dict(self) -> dict:
         return asdict(self)

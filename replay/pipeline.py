@@ -22,13 +22,13 @@ import io
 import math
 from typing import Any
 
-import numpy as np
 from gbe_filters.drivers.can_decode import CanDecoder
 from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.segmenter import Segmenter
 
 from gbe_filters.errors import GbeError
 from gbe_filters.greybox import PARAM_NAMES
+from gbe_filters.online import SegmentUpdate
 from gbe_filters.segment import Segment
 
 WARMUP_SEGMENTS = 20
@@ -63,63 +63,24 @@ class OnlineTracker:
         self.keep_rows = True  # False: count and update only (no per-segment rows)
 
     def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
-        """:meth:`process` for several segments, with the regressors computed in one vectorised call.
+        """Predict every segment, update from the steady ones, and return their CSV rows.
 
-        Identical results to processing them one by one (the regressor is
-        elementwise); used on the direct update path.
+        The regressors are computed in one vectorised call
+        (:meth:`~gbe_filters.online.OnlineModel.step_many`); unsteady segments
+        are predicted only (``status = "unsteady"``).
         """
         online = self.online
-        if online.config["update_path"] != "direct" or not segs:
-            return [self.process(s) for s in segs]
-        checked = [online._segment_values(s) if s.steady else (None, (), math.nan) for s in segs]
-        use = [i for i, (reason, vals, _) in enumerate(checked) if reason is None and vals]
-        phis = {}
-        if use:
-            cols = np.array([checked[i][1] for i in use], dtype=float).T
-            phi = online.model.phi(*cols)
-            phis = {i: phi[k] for k, i in enumerate(use)}
-        return [self.process(s, prepared=(checked[i], phis.get(i))) for i, s in enumerate(segs)]
+        return [self._record(s, online.step(s, update=bool(s.steady), prepared=p))
+                for s, p in zip(segs, online.prepare(segs))]  # fmt: skip
 
-    def process(self, seg: Segment, prepared: tuple | None = None) -> dict[str, Any] | None:
-        """Predict, update (steady segments only) and return the CSV row of one segment."""
-        from gbe_filters.errors import InputError
+    def process(self, seg: Segment) -> dict[str, Any] | None:
+        """:meth:`process_many` for one segment."""
+        return self.process_many([seg])[0]
 
+    def _record(self, seg: Segment, up: SegmentUpdate) -> dict[str, Any] | None:
         self.n += 1
-        theta_regime = "main"
-        if seg.steady and prepared is not None and prepared[1] is not None:
-            (_, vals, scale), phi = prepared
-            online = self.online
-            regime = online.regime_of(vals[4])
-            meas = float(seg.energy_j)
-            mean, var = online.estimators[regime].predict(phi)
-            pred, var = mean * scale, var * scale * scale
-            res = online.update_prepared(regime, phi, meas / scale)
-            status, reason = ("updated", None) if res.accepted else ("rejected", res.reason)
-        elif seg.steady and prepared is not None and prepared[0][0] is not None:
-            reason = prepared[0][0]
-            self.online.n_segments += 1
-            self.online.skipped[reason] += 1
-            status, regime, pred, meas, var = "skipped", None, math.nan, math.nan, math.nan
-        elif seg.steady:
-            res = self.online.update(seg)
-            status, reason, regime = res.status, res.reason, res.regime
-            pred, meas = res.predicted_j, res.measured_j
-            var = math.nan
-        else:
-            status, reason, regime, meas = "unsteady", "unsteady", None, float(seg.energy_j)
-            try:
-                pred, var = self.online.predict(seg)
-                regime = self.online.regime_of(float(seg.wind_ms))
-            except InputError:
-                pred, var = math.nan, math.nan
-        if status == "skipped":
-            meas = float(seg.energy_j)
-            try:
-                pred, var = self.online.predict(seg)
-            except InputError:
-                pred = var = math.nan
-        if regime is not None:
-            theta_regime = regime
+        status, reason = (("unsteady", "unsteady") if up.status == "predicted" else (up.status, up.reason))
+        pred, meas, var = up.predicted_j, up.measured_j, up.predicted_var_j2
         self.status[status] = self.status.get(status, 0) + 1
         if reason:
             self.reasons[reason] = self.reasons.get(reason, 0) + 1
@@ -132,12 +93,12 @@ class OnlineTracker:
                 self.sum_err_after += err
         if not self.keep_rows:
             return None
-        theta = self.online.estimators[theta_regime].theta
+        theta = self.online.theta(up.regime or "main")
         row = {
             "segment": self.n, "t_start": seg.t_start, "duration_s": seg.duration_s, "distance_m": seg.distance_m,
             "speed_ms": seg.speed_ms, "temperature_c": seg.temperature_c, "mass_kg": seg.mass_kg,
             "grade_deg": seg.grade_deg, "wind_ms": seg.wind_ms, "steady": int(seg.steady), "status": status,
-            "reason": reason or "", "regime": regime or "", "measured_j": meas, "predicted_j": pred,
+            "reason": reason or "", "regime": up.regime or "", "measured_j": meas, "predicted_j": pred,
             "innovation_j": meas - pred, "predicted_std_j": math.sqrt(var) if var >= 0 else math.nan,
             "regen_j": seg.regen_j,
         }  # fmt: skip

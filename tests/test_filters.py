@@ -9,7 +9,7 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from gbe_filters.errors import InputError
-from gbe_filters.filters import RLS, Estimator, EstimatorStateError, KalmanEstimator, prior_from_model
+from gbe_filters.filters import RLS, EstimatorStateError, KalmanEstimator, prior_from_model, restore_estimator
 from gbe_filters.filters.health import check_state, longrun_health
 from gbe_filters.greybox import PARAM_NAMES, GreyBoxModel
 from gbe_filters.physics import physics_theta
@@ -266,7 +266,7 @@ def test_state_dict_round_trip_continues_bit_identically(make):
     a = make(th0, P0)
     for i in range(300):
         a.update(Phi[i], y[i], r[i])
-    b = Estimator.from_state_dict(json.loads(json.dumps(a.state_dict())))
+    b = restore_estimator(json.loads(json.dumps(a.state_dict())))
     assert type(b) is type(a)
     for i in range(300, 600):
         ra, rb = a.update(Phi[i], y[i], r[i]), b.update(Phi[i], y[i], r[i])
@@ -278,17 +278,17 @@ def test_state_dict_round_trip_continues_bit_identically(make):
 def test_malformed_state_is_a_clear_error():
     d = RLS(np.zeros(2), np.eye(2)).state_dict()
     with pytest.raises(EstimatorStateError):
-        Estimator.from_state_dict({**d, "version": 99})
+        restore_estimator({**d, "version": 99})
     with pytest.raises(EstimatorStateError):
-        Estimator.from_state_dict({**d, "kind": "nope"})
+        restore_estimator({**d, "kind": "nope"})
     with pytest.raises(EstimatorStateError):
-        Estimator.from_state_dict({**d, "theta": [1.0]})
+        restore_estimator({**d, "theta": [1.0]})
     with pytest.raises(EstimatorStateError):
-        Estimator.from_state_dict({**d, "factor": [[float("nan"), 0.0], [0.0, 1.0]]})
+        restore_estimator({**d, "factor": [[float("nan"), 0.0], [0.0, 1.0]]})
     with pytest.raises(EstimatorStateError):
         KalmanEstimator.from_state_dict(d)
     with pytest.raises(EstimatorStateError):
-        Estimator.from_state_dict("x")
+        restore_estimator("x")
 
 
 @pytest.mark.parametrize(
@@ -307,7 +307,7 @@ def test_malformed_state_values_are_a_clear_error(patch):
     """Every malformed checkpoint is an EstimatorStateError (one line in the CLI), not a traceback."""
     for est in (RLS(np.zeros(2), np.eye(2), saturation=0.1), KalmanEstimator(np.zeros(2), np.eye(2))):
         with pytest.raises(EstimatorStateError):
-            Estimator.from_state_dict({**est.state_dict(), **patch})
+            restore_estimator({**est.state_dict(), **patch})
 
 
 # -- long-run numerics (issue 7; 1e6 in benchmarks/longrun_estimators.py) -----------

@@ -11,6 +11,7 @@ import pytest
 from gbe_filters.errors import InputError
 from gbe_filters.filters import EstimatorStateError
 from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.inputs import ExtrapolationWarning
 from gbe_filters.online import OnlineModel
 from gbe_filters.segment import Segment
 
@@ -62,8 +63,16 @@ def test_predict_scales_with_distance(model):
     m2, v2 = om.predict(seg(model, 13.0, dist=1000.0))
     assert m2 == pytest.approx(2 * m1) and v2 == pytest.approx(4 * v1)
     assert m1 == pytest.approx(float(model.energy(13.0, *ENV.values())))
+    hot = Segment(500.0, 500.0 / 13.0, 13.0, 150e3, **{**ENV, "temperature_c": 60.0})  # outside the ranges
+    m_hot, _ = om.predict(hot)  # extrapolated, not refused
+    with pytest.warns(ExtrapolationWarning):
+        want = float(model.energy(13.0, 60.0, *list(ENV.values())[1:], allow_extrapolation=True))
+    assert m_hot == pytest.approx(want)
+    up = om.step(hot)
+    assert up.status == "skipped" and up.reason == "out_of_range" and up.extrapolated
+    assert up.predicted_j == pytest.approx(m_hot) and om.stats()["n_extrapolated"] == 1
     with pytest.raises(InputError):
-        om.predict(seg(model, 13.0, temperature_c=60.0))
+        om.predict(Segment(500.0, 0.0, 13.0, 150e3, **ENV))  # duration 0: nothing to predict
 
 
 @pytest.mark.parametrize(
@@ -138,7 +147,7 @@ def test_state_round_trip_continues_bit_identically(model, path, estimator):
 
 def test_malformed_online_state_is_a_clear_error(model):
     d = OnlineModel(model).state_dict()
-    for bad in ({**d, "format": "x"}, {**d, "version": 7}, {**d, "config": {}}, {**d, "buffer": [[1.0]]}):
+    for bad in ({**d, "format": "x"}, {**d, "version": 7}, {**d, "config": {}}, {**d, "paper": {**d["paper"], "buffer": [[1.0]]}}):
         with pytest.raises(EstimatorStateError):
             OnlineModel.from_state_dict(bad)
 

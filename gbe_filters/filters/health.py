@@ -25,7 +25,7 @@ import numpy as np
 
 from ..greybox import regressor
 from ..inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from .base import Estimator, _cholesky_lower
+from .square_root import SquareRootEstimator, _cholesky_lower
 
 
 @dataclass
@@ -66,7 +66,7 @@ class HealthReport:
         return d
 
 
-def check_state(est: Estimator) -> dict[str, Any]:
+def check_state(est: SquareRootEstimator) -> dict[str, Any]:
     """Symmetry, positive definiteness, variance bound, finiteness and saturation of one state."""
     P = est.P
     th = est.theta
@@ -97,7 +97,7 @@ def check_state(est: Estimator) -> dict[str, Any]:
 
 
 def longrun_health(
-    est: Estimator,
+    est: SquareRootEstimator,
     theta_true: np.ndarray,
     n_updates: int = 100_000,
     n_stretches: int = 5,

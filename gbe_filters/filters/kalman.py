@@ -18,7 +18,7 @@ As in filterpy's ``KalmanFilter``, the prediction is ``P = alpha^2 P + Q``
 
 Implementation choice (by benchmark, ``benchmarks/bench_estimators.py``): a
 lean square-root implementation sharing the numerics of
-:mod:`gbe_filters.filters.base`, tested against filterpy's ``KalmanFilter`` to
+:mod:`gbe_filters.filters.square_root`, tested against filterpy's ``KalmanFilter`` to
 1e-12 in ``tests/test_filters.py``; wrapping filterpy would cost its ~27 us per
 predict+update at n = 21 and keep ``P`` as a plain matrix.
 """
@@ -32,20 +32,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from .base import (
-    DEFAULT_PRIOR_REL_STD,
-    DEFAULT_VAR_BOUND,
-    BatchResult,
-    Estimator,
-    UpdateResult,
-    _cholesky_lower,
-    prior_from_model,
-    register_kind,
-)
+from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
+from .protocol import BatchResult, UpdateResult
+from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, _cholesky_lower, register_kind
 
 
 @register_kind
-class KalmanEstimator(Estimator):
+class KalmanEstimator(SquareRootEstimator):
     """Kalman filter with F = I, H = phi^T, fading memory and optional random walk.
 
     Parameters
@@ -64,7 +57,7 @@ class KalmanEstimator(Estimator):
     fixed : mask or indices, optional
         Sub-parameters held at their prior value.
     saturation_mode : {"project", "clip"}
-        How the band is enforced (see :mod:`gbe_filters.filters.base`).
+        How the band is enforced (see :mod:`gbe_filters.filters.square_root`).
     """
 
     kind = "kf"
@@ -220,7 +213,7 @@ class KalmanEstimator(Estimator):
         var_bound: float | None = DEFAULT_VAR_BOUND,
         saturation_mode: str = "project",
     ) -> KalmanEstimator:
-        """Kalman filter primed by a fitted model (see :func:`~gbe_filters.filters.base.prior_from_model`).
+        """Kalman filter primed by a fitted model (see :func:`~gbe_filters.filters.priors.prior_from_model`).
 
         ``process_noise_rel`` sets the random walk relative to the prior:
         ``Q = process_noise_rel^2 * diag(P0)``, i.e. each sub-parameter drifts

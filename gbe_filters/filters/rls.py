@@ -17,7 +17,7 @@ dimensionally wrong (``phi^T K`` is a scalar); the form above is the standard
 one.  Unlike the paper's ``P0 = 1e-10 I``, the prior comes from the offline
 fit (:meth:`RLS.from_model`).  The numerics -- internal scaling, Potter
 square-root form of eq (16), the anti wind-up variance bound, saturation and
-rejection -- are described in :mod:`gbe_filters.filters.base`.
+rejection -- are described in :mod:`gbe_filters.filters.square_root`.
 """
 
 from __future__ import annotations
@@ -29,19 +29,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from .base import (
-    _F64,
-    DEFAULT_PRIOR_REL_STD,
-    DEFAULT_VAR_BOUND,
-    Estimator,
-    UpdateResult,
-    prior_from_model,
-    register_kind,
-)
+from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
+from .protocol import UpdateResult
+from .square_root import _F64, DEFAULT_VAR_BOUND, SquareRootEstimator, register_kind
 
 
 @register_kind
-class RLS(Estimator):
+class RLS(SquareRootEstimator):
     """Recursive least squares with forgetting factor (eq 13-16) and saturation.
 
     Parameters
@@ -60,7 +54,7 @@ class RLS(Estimator):
     fixed : mask or indices, optional
         Sub-parameters held at their prior value.
     saturation_mode : {"project", "clip"}
-        How the band is enforced (see :mod:`gbe_filters.filters.base`).
+        How the band is enforced (see :mod:`gbe_filters.filters.square_root`).
 
     Examples
     --------
@@ -74,7 +68,7 @@ class RLS(Estimator):
     kind = "rls"
 
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
-        """One step of eq (14)-(16); see :class:`~gbe_filters.filters.base.UpdateResult`."""
+        """One step of eq (14)-(16); see :class:`~gbe_filters.filters.protocol.UpdateResult`."""
         # The hot path is written out (no helper calls) -- it is what the 3x-filterpy goal measures.
         ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
         if ph.shape != self._shape:
@@ -119,7 +113,7 @@ class RLS(Estimator):
         saturation_mode: str = "project",
     ) -> RLS:
         """RLS primed by a fitted model: theta and covariance of ``regime`` plus the
-        prior-uncertainty term of :func:`~gbe_filters.filters.base.prior_from_model`."""
+        prior-uncertainty term of :func:`~gbe_filters.filters.priors.prior_from_model`."""
         theta0, P0, fixed = prior_from_model(model, regime, prior_rel_std)
         return cls(
             theta0,

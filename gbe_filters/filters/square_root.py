@@ -1,20 +1,12 @@
-"""Shared machinery of the online estimators (paper Section IV.A).
+"""The square-root estimator core shared by RLS and the Kalman filters (paper Section IV.A).
 
-Both estimators (:class:`~gbe_filters.filters.rls.RLS` and
-:class:`~gbe_filters.filters.kalman.KalmanEstimator`) follow one small protocol,
-in the spirit of scikit-learn's estimator API, so that replay, streaming, the
-comparison API and the router never care which one runs:
-
-* ``update(phi, y, noise_var=None) -> UpdateResult`` -- one scalar measurement
-  ``y = phi^T theta + noise`` (``noise_var=None`` weighs it as plain RLS does,
-  variance 1);
-* ``predict(phi) -> (mean, variance)`` -- ``phi^T theta`` and ``phi^T P phi``;
-* ``theta`` and ``P`` -- current estimate and covariance, in paper units;
-* ``state_dict()`` / ``from_state_dict()`` -- exact save and restore: a restored
-  estimator continues bit-identically;
-* ``update_batch(Phi, y, noise_var=None)`` -- many measurements at once in
-  information form (fleet logs, offline replays);
-* counters of accepted, rejected, saturated and variance-bounded updates.
+:class:`SquareRootEstimator` implements the :class:`~gbe_filters.filters.protocol.Estimator`
+protocol for ``y = phi^T theta + noise``; :class:`~gbe_filters.filters.rls.RLS`
+and :class:`~gbe_filters.filters.kalman.KalmanEstimator` add their update
+step (eq 14-16, and its Kalman equivalents).  Beyond the protocol it offers
+``update_batch`` (information form, fleet logs and offline replays), counters
+of accepted, rejected, saturated and variance-bounded updates, and exact
+``state_dict`` / ``from_state_dict``.
 
 Numerics (documented choices)
 -----------------------------
@@ -86,19 +78,17 @@ In the main wind regime ``b3_1`` is fixed this way: its regressor entry
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import blas, lapack
 
 from ..errors import EstimatorStateError, InputError
+from .protocol import REJECT_REASONS, BatchResult, UpdateResult
 
 DEFAULT_VAR_BOUND = 10.0
 """Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
-
-DEFAULT_PRIOR_REL_STD = 0.03
-"""Default prior-uncertainty term of :func:`prior_from_model` (3% of each sub-parameter)."""
 
 MIN_Q2 = 1e-28
 """Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""
@@ -107,72 +97,7 @@ STATE_VERSION = 1
 _F64 = np.dtype(np.float64)
 _dger = blas.dger
 
-
-
-class UpdateResult(NamedTuple):
-    """Outcome of one :meth:`Estimator.update`.
-
-    Attributes
-    ----------
-    accepted : bool
-        False if the update was rejected (state untouched).
-    innovation : float
-        ``y - phi^T theta`` before the update (NaN if the input was not finite).
-    innovation_var : float
-        Predicted variance of ``y``: ``phi^T P_pred phi + noise_var``.
-    saturated : bool
-        The saturation clipped at least one sub-parameter.
-    n_clipped : int
-        How many sub-parameters it clipped.
-    bounded : bool
-        The variance bound limited the forgetting / process noise.
-    reason : str or None
-        Why the update was rejected (``"nonfinite_input"``, ``"bad_noise_var"``,
-        ``"ill_conditioned"``, ``"nonfinite_state"``, ``"not_spd"``).
-    """
-
-    accepted: bool
-    innovation: float
-    innovation_var: float
-    saturated: bool = False
-    n_clipped: int = 0
-    bounded: bool = False
-    reason: str | None = None
-
-    @property
-    def rejected(self) -> bool:
-        """True if the update was rejected."""
-        return not self.accepted
-
-
-class BatchResult(NamedTuple):
-    """Outcome of :meth:`Estimator.update_batch`.
-
-    Attributes
-    ----------
-    n_used : int
-        Rows absorbed.
-    n_rejected : int
-        Rows skipped (NaN/inf or bad noise variance), counted.
-    saturated : bool
-        The saturation clipped at least one sub-parameter after the batch.
-    n_clipped : int
-        How many sub-parameters it clipped.
-    bounded : bool
-        The variance bound was reached, so the batch was absorbed without
-        forgetting the information held before it.
-    """
-
-    n_used: int
-    n_rejected: int
-    saturated: bool
-    n_clipped: int
-    bounded: bool
-
-
 SATURATION_MODES = ("project", "clip")
-
-REJECT_REASONS = ("nonfinite_input", "bad_noise_var", "ill_conditioned", "nonfinite_state", "not_spd")
 
 
 def _as_matrix(a: ArrayLike, n: int, name: str) -> np.ndarray:
@@ -206,12 +131,16 @@ def _check_lambda(forgetting: float) -> float:
     return lam
 
 
-def _check_saturation(saturation: float | None) -> float | None:
+def check_saturation(saturation: float | None) -> float | None:
+    """The saturation fraction (>= 0, finite) or None (off): the one check of a saturation value."""
     if saturation is None:
         return None
-    sat = float(saturation)
+    try:
+        sat = float(saturation)
+    except (TypeError, ValueError):
+        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}") from None
     if not (sat >= 0.0 and math.isfinite(sat)):
-        raise InputError(f"saturation must be a fraction >= 0 or None, got {saturation!r}")
+        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}")
     return sat
 
 
@@ -232,7 +161,7 @@ def _cholesky_lower(a: np.ndarray) -> np.ndarray | None:
     return c if info == 0 else None
 
 
-class Estimator:
+class SquareRootEstimator:
     """Base class: square-root estimator of ``y = phi^T theta + noise``.
 
     Parameters
@@ -275,7 +204,7 @@ class Estimator:
         self._n = n
         self._shape = (n,)
         self._set_forgetting(forgetting)
-        saturation = _check_saturation(saturation)
+        saturation = check_saturation(saturation)
         var_bound = _check_var_bound(var_bound)
         fx = np.zeros(n, dtype=bool)
         if fixed is not None:
@@ -706,10 +635,10 @@ class Estimator:
         }
 
     @classmethod
-    def from_state_dict(cls, d: Any) -> Estimator:
+    def from_state_dict(cls, d: Any) -> SquareRootEstimator:
         """Restore an estimator saved by :meth:`state_dict`.
 
-        Called on :class:`Estimator` it dispatches on ``d["kind"]``.  Raises
+        Called on :class:`SquareRootEstimator` it dispatches on ``d["kind"]``.  Raises
         :class:`EstimatorStateError` on a malformed dict.
         """
         if not isinstance(d, dict):
@@ -717,7 +646,7 @@ class Estimator:
         kind = d.get("kind")
         if not isinstance(kind, str):
             raise EstimatorStateError(f"estimator state has no valid kind ({kind!r})")
-        target = _KINDS.get(kind) if cls is Estimator else cls
+        target = _KINDS.get(kind) if cls is SquareRootEstimator else cls
         if target is None or target.kind != kind:
             raise EstimatorStateError(f"estimator state of kind {kind!r} cannot be restored as {cls.kind!r}")
         if d.get("version") != STATE_VERSION:
@@ -728,7 +657,7 @@ class Estimator:
             obj._n = n
             obj._shape = (n,)
             obj._set_forgetting(float(d["forgetting"]))
-            obj._saturation = _check_saturation(d["saturation"])
+            obj._saturation = check_saturation(d["saturation"])
             vb = _check_var_bound(d["var_bound"])
             obj._sat_mode = str(d.get("saturation_mode", "project"))
             if obj._sat_mode not in SATURATION_MODES:
@@ -773,7 +702,7 @@ class Estimator:
     def _restore_config(self, cfg: dict[str, Any]) -> None:
         pass
 
-    def copy(self) -> Estimator:
+    def copy(self) -> SquareRootEstimator:
         """An independent copy (via the state dict)."""
         return type(self).from_state_dict(self.state_dict())
 
@@ -784,54 +713,10 @@ class Estimator:
         )
 
 
-_KINDS: dict[str, type[Estimator]] = {}
+_KINDS: dict[str, type[SquareRootEstimator]] = {}
 
 
-def register_kind(cls: type[Estimator]) -> type[Estimator]:
-    """Class decorator: make ``Estimator.from_state_dict`` find ``cls`` by its ``kind``."""
+def register_kind(cls: type[SquareRootEstimator]) -> type[SquareRootEstimator]:
+    """Class decorator: make ``SquareRootEstimator.from_state_dict`` find ``cls`` by its ``kind``."""
     _KINDS[cls.kind] = cls
     return cls
-
-
-def prior_from_model(
-    model: Any, regime: str = "main", prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Prior (theta0, P0, fixed) of one regime of a fitted :class:`~gbe_filters.greybox.GreyBoxModel`.
-
-    ``P0 = C_fit + diag((prior_rel_std * theta0)^2)``.
-
-    The offline covariance ``C_fit`` only measures the fit noise of the
-    training data: it says how well the nominal model is known, not how far a
-    real vehicle -- another unit of the series, an aged one, other tyres --
-    sits from it.  The prior-uncertainty term lets each sub-parameter move by
-    about ``prior_rel_std`` of its value (3% by default, "a few percent from
-    nominal") at the prior's weight, so that a 1% deviation (paper Fig. 6) is
-    learnt within tens of segments instead of being held back by a prior that
-    is far too confident.  ``prior_rel_std=None`` or 0 gives the bare fit
-    covariance.
-
-    In the main wind regime ``b3_1`` is fixed (its regressor ``(v+w)^3`` is 0
-    there).  If ``C_fit`` is singular on the remaining sub-parameters, a jitter
-    of 1e-12 of each variance is added.
-    """
-    from ..greybox import PARAM_NAMES
-
-    if regime not in model.theta:
-        raise InputError(f"unknown regime {regime!r}")
-    theta0 = np.array(model.theta[regime], dtype=float)
-    cov = np.array(model.cov[regime], dtype=float)
-    cov = 0.5 * (cov + cov.T)
-    rel = 0.0 if prior_rel_std is None else float(prior_rel_std)
-    if not (rel >= 0.0 and math.isfinite(rel)):
-        raise InputError(f"prior_rel_std must be >= 0, got {prior_rel_std!r}")
-    P0 = cov + np.diag((rel * theta0) ** 2)
-    fixed = np.zeros(theta0.shape[0], dtype=bool)
-    if regime == "main":
-        fixed[PARAM_NAMES.index("b3_1")] = True
-    active = ~fixed & (np.diag(P0) > 0.0)
-    if active.any():
-        d = np.sqrt(np.diag(P0)[active])
-        sub = P0[np.ix_(active, active)] / np.outer(d, d)
-        if _cholesky_lower(np.ascontiguousarray(sub)) is None:
-            P0 = P0 + np.diag(1e-12 * np.diag(P0))
-    return theta0, P0, fixed

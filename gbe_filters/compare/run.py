@@ -1,0 +1,175 @@
+"""``compare_estimators``: several online estimators on the same scenario stream, through the public API only.
+
+Each estimator is an :class:`~gbe_filters.online.OnlineModel`; the stream's
+regressors are computed once (vectorised) and fed with
+:meth:`OnlineModel.update_regressor` (the paper path with
+:meth:`OnlineModel.update_values` and :meth:`OnlineModel.flush`); the grid
+errors use :meth:`OnlineModel.theta`.  So any estimator that follows the
+protocol (:mod:`gbe_filters.filters.protocol`) can be compared.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..filters.registry import estimator_kinds
+from ..greybox import PARAM_NAMES, GreyBoxModel
+from ..online import OnlineModel, _is_estimator
+from .report import ComparisonResult, EstimatorRun
+from .scenarios import TRACKED, Scenario, make_scenario, reference_model
+
+PAPER_ESTIMATOR = "paper"
+"""Name of the paper-faithful path (Kriging refit + RLS, :class:`OnlineModel` ``update_path="paper"``)."""
+
+EstimatorSpec = str | OnlineModel | Callable[[GreyBoxModel], OnlineModel] | Any
+"""A kind name (or ``"paper"``), an :class:`OnlineModel`, a callable ``model -> OnlineModel``, or an
+estimator object (main regime; see :class:`OnlineModel`)."""
+
+
+def comparison_names() -> tuple[str, ...]:
+    """Estimator names ``compare_estimators`` (and ``gbe compare``) accept: the kinds and ``"paper"``."""
+    return (*estimator_kinds(), PAPER_ESTIMATOR)
+
+
+def _build(spec: EstimatorSpec, model: GreyBoxModel, online_kwargs: dict[str, Any]) -> OnlineModel:
+    if isinstance(spec, OnlineModel):
+        return spec
+    if isinstance(spec, str):
+        if spec == PAPER_ESTIMATOR:
+            return OnlineModel(model, estimator="rls", update_path="paper", **online_kwargs)
+        if spec in estimator_kinds():
+            return OnlineModel(model, estimator=spec, **online_kwargs)
+        raise InputError(f"unknown estimator {spec!r} (use {', '.join(comparison_names())})")
+    if _is_estimator(spec):
+        return OnlineModel(model, estimator=spec, **online_kwargs)
+    if callable(spec):
+        om = spec(model)
+        if not isinstance(om, OnlineModel):
+            raise InputError(f"estimator callable returned {type(om).__name__}, not an OnlineModel")
+        return om
+    raise InputError(f"cannot compare {spec!r}: give a name, an OnlineModel, a callable or an estimator")
+
+
+def _grid_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    rel = np.abs(pred - truth) / np.abs(truth)
+    return float(rel.mean()), float(rel.max())
+
+
+def compare_estimators(
+    estimators: Sequence[EstimatorSpec] | Mapping[str, EstimatorSpec] = ("rls", "kf", "kf-rw"),
+    scenario: str | Scenario = "fig6",
+    model: GreyBoxModel | None = None,
+    n_segments: int | None = None,
+    seed: int = 0,
+    noise: float | None = None,
+    n_eval: int = 200,
+    **online_kwargs: Any,
+) -> ComparisonResult:
+    """Run several estimators on the same segment stream and compare them.
+
+    Parameters
+    ----------
+    estimators : sequence or mapping
+        See :data:`EstimatorSpec`; a mapping gives them display names.
+    scenario : str or Scenario
+        One of :data:`~gbe_filters.compare.scenarios.SCENARIOS` or a prepared :class:`Scenario`.
+    model : GreyBoxModel, optional
+        Offline model (default :func:`reference_model`).
+    n_segments, seed, noise :
+        Scenario size, random seed and segment noise (relative, 1 sigma).
+    n_eval : int
+        Number of evaluation points along the stream.
+    **online_kwargs :
+        :class:`~gbe_filters.online.OnlineConfig` fields for estimators given by
+        name or as objects (``forgetting``, ``saturation``, ``prior_rel_std`` ...).
+
+    Returns
+    -------
+    ComparisonResult
+    """
+    model = reference_model() if model is None else model
+    sc = (
+        scenario
+        if isinstance(scenario, Scenario)
+        else make_scenario(scenario, model, n_segments, seed, noise, n_eval)
+    )
+    items = list(estimators.items()) if isinstance(estimators, Mapping) else [
+        (s if isinstance(s, str) else f"est{i}", s) for i, s in enumerate(estimators)
+    ]  # fmt: skip
+    if not items:
+        raise InputError("no estimators to compare")
+    v, t, m, g, w = sc.env
+    phi = model.phi(v, t, m, g, w)
+    regimes = model.regime(w)
+    gphi = model.phi(*sc.grid)
+    gtail = model.regime(sc.grid[4]) == "tail"
+    truths = {int(k): sc.truth_grid(int(k)) for k in sc.eval_at}
+    frozen = np.array([_grid_errors(model.energy(*sc.grid), truths[int(k)])[0] for k in sc.eval_at])
+    result = ComparisonResult(
+        sc.name, sc.description, sc.n_segments, sc.seed, sc.noise, sc.target, sc.eval_at, frozen, ramp=sc.ramp
+    )
+    tracked_idx = {p: PARAM_NAMES.index(p) for p in TRACKED.get(sc.name, ("b0_1",))}
+    for name, spec in items:
+        om = _build(spec, model, online_kwargs)
+        if (om.model.wind_switch_ms, om.model.tail_basis) != (model.wind_switch_ms, model.tail_basis):
+            raise InputError(f"estimator {name!r} wraps a model with another wind switch or tail basis than "
+                             f"the comparison's model; pass that model as model=")  # fmt: skip
+        result.runs[name] = _run_one(name, om, sc, phi, regimes, gphi, gtail, truths, tracked_idx)
+    return result
+
+
+def _run_one(
+    name: str,
+    om: OnlineModel,
+    sc: Scenario,
+    phi: np.ndarray,
+    regimes: np.ndarray,
+    gphi: np.ndarray,
+    gtail: np.ndarray,
+    truths: dict[int, np.ndarray],
+    tracked_idx: dict[str, int],
+) -> EstimatorRun:
+    errs, maxs = [], []
+    th0 = om.theta("main")
+    tracked: dict[str, list[float]] = {p: [] for p in tracked_idx}
+    paper = om.config.update_path == "paper"
+    v, t, m, g, w = sc.env
+    y = sc.energy
+    elapsed = 0.0
+    done = 0
+    perf = time.perf_counter
+    update = om.update_regressor
+
+    def evaluate(k: int) -> None:
+        th_m, th_t = om.theta("main"), om.theta("tail")
+        pred = np.where(gtail, gphi @ th_t, gphi @ th_m)
+        e, mx = _grid_errors(pred, truths[k])
+        errs.append(e)
+        maxs.append(mx)
+        for p, i in tracked_idx.items():
+            tracked[p].append(th_m[i] / th0[i] - 1.0 if th0[i] != 0 else th_m[i] - th0[i])
+
+    for k in sc.eval_at:
+        k = int(k)
+        t0 = perf()
+        if paper:
+            for i in range(done, k):
+                om.update_values(v[i], t[i], m[i], g[i], w[i], y[i])
+            if k == sc.n_segments:
+                om.flush()
+        else:
+            for i in range(done, k):
+                update(regimes[i], phi[i], y[i])
+        elapsed += perf() - t0
+        done = k
+        evaluate(k)
+    stats = om.stats()
+    return EstimatorRun(
+        name, np.array(errs), np.array(maxs), {p: np.array(a) for p, a in tracked.items()},
+        1e6 * elapsed / max(sc.n_segments, 1), stats, sc.eval_at, sc.target, sc.n_segments,
+    )  # fmt: skip

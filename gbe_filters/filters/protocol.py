@@ -1,0 +1,128 @@
+"""The estimator protocol: what replay, streaming, the comparison API and the router rely on.
+
+In the spirit of scikit-learn's estimator API, every online estimator of the
+sub-parameters -- :class:`~gbe_filters.filters.rls.RLS` (eq 13-16), its
+Kalman equivalent and the random-walk Kalman filter
+(:class:`~gbe_filters.filters.kalman.KalmanEstimator`), and any estimator a
+user writes -- is one object with five members:
+
+``update(phi, y, noise_var=None) -> UpdateResult``
+    Absorb one scalar measurement ``y = phi^T theta + noise`` (``noise_var``:
+    its variance; None = 1, plain RLS weighting).  A measurement the estimator
+    cannot use (NaN/inf, a non-positive variance, a numerically singular
+    step) is *rejected*: the state is left untouched and the result says so.
+``predict(phi) -> (mean, variance)``
+    ``phi^T theta`` and the variance of that estimate (``phi^T P phi`` for a
+    Gaussian estimator), for one regressor of shape ``(n,)``.
+``theta``
+    The current estimate, shape ``(n,)``, paper units.
+``P``
+    Its covariance, shape ``(n, n)``, symmetric positive semi-definite.
+``state_dict() -> dict``
+    The complete state as JSON-serialisable Python objects.
+
+Optional members the library uses when present: ``from_state_dict(d)``
+(a classmethod restoring a saved state exactly -- needed to resume a
+checkpoint), ``counters()`` (a dict of update counts for summaries),
+``predict_mean(phi)`` (a fast ``phi^T theta`` without the variance) and
+``n_params``.  :func:`~gbe_filters.filters.check.check_estimator` tests an
+object (or a factory) against this protocol.
+
+An estimator serves one wind regime of a :class:`~gbe_filters.greybox.GreyBoxModel`
+(``n = 21`` sub-parameters); :class:`~gbe_filters.online.OnlineModel` holds one
+per regime and builds them from a kind name (:mod:`gbe_filters.filters.registry`),
+a factory ``(model, regime) -> estimator``, or ready instances.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+REJECT_REASONS = ("nonfinite_input", "bad_noise_var", "ill_conditioned", "nonfinite_state", "not_spd")
+"""Why the built-in estimators reject an update (counted by reason)."""
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """The five members every online estimator has (see the module docstring)."""
+
+    @property
+    def theta(self) -> np.ndarray: ...
+
+    @property
+    def P(self) -> np.ndarray: ...
+
+    def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult: ...
+
+    def predict(self, phi: ArrayLike) -> tuple[float, float]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+
+PROTOCOL_MEMBERS = ("update", "predict", "theta", "P", "state_dict")
+"""Names of the protocol's members."""
+
+
+class UpdateResult(NamedTuple):
+    """Outcome of one ``update`` (:class:`Estimator` protocol).
+
+    Attributes
+    ----------
+    accepted : bool
+        False if the update was rejected (state untouched).
+    innovation : float
+        ``y - phi^T theta`` before the update (NaN if the input was not finite).
+    innovation_var : float
+        Predicted variance of ``y``: ``phi^T P_pred phi + noise_var``.
+    saturated : bool
+        The saturation clipped at least one sub-parameter.
+    n_clipped : int
+        How many sub-parameters it clipped.
+    bounded : bool
+        The variance bound limited the forgetting / process noise.
+    reason : str or None
+        Why the update was rejected (``"nonfinite_input"``, ``"bad_noise_var"``,
+        ``"ill_conditioned"``, ``"nonfinite_state"``, ``"not_spd"``).
+    """
+
+    accepted: bool
+    innovation: float
+    innovation_var: float
+    saturated: bool = False
+    n_clipped: int = 0
+    bounded: bool = False
+    reason: str | None = None
+
+    @property
+    def rejected(self) -> bool:
+        """True if the update was rejected."""
+        return not self.accepted
+
+
+class BatchResult(NamedTuple):
+    """Outcome of ``update_batch`` of the built-in estimators.
+
+    Attributes
+    ----------
+    n_used : int
+        Rows absorbed.
+    n_rejected : int
+        Rows skipped (NaN/inf or bad noise variance), counted.
+    saturated : bool
+        The saturation clipped at least one sub-parameter after the batch.
+    n_clipped : int
+        How many sub-parameters it clipped.
+    bounded : bool
+        The variance bound was reached, so the batch was absorbed without
+        forgetting the information held before it.
+    """
+
+    n_used: int
+    n_rejected: int
+    saturated: bool
+    n_clipped: int
+    bounded: bool
+

@@ -1,0 +1,175 @@
+"""The one list of estimator kinds, and how each is built from a fitted model and restored.
+
+A *kind* is a short name (``"rls"``, ``"kf"``, ``"kf-rw"``, ``"none"``) that the command
+line (``--estimator``), :class:`~gbe_filters.online.OnlineModel` and
+:func:`~gbe_filters.compare.compare_estimators` accept.  Each kind has a
+factory ``(model, regime, settings) -> estimator`` and a restore function
+(``state_dict -> estimator``); :func:`register_estimator` adds one (the
+library's own kinds register themselves here, a package may add more).
+
+``settings`` is a :class:`EstimatorSettings`: the knobs the built-in kinds
+share (forgetting, saturation, prior uncertainty, random walk, variance bound).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import EstimatorStateError, InputError
+from .priors import DEFAULT_PRIOR_REL_STD
+from .protocol import Estimator
+from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, check_saturation
+
+DEFAULT_FORGETTING = 0.9999
+"""The paper's lambda for model updating (Section IV.A)."""
+
+DEFAULT_SATURATION = 0.1
+"""The paper's saturation: +-10% of the prior sub-parameters."""
+
+DEFAULT_PROCESS_NOISE_REL = 1e-4
+"""Random-walk std per segment of the ``kf-rw`` estimator, in prior standard deviations.
+
+On the ``ageing`` scenario (rolling resistance +10% over 200,000 segments) it
+tracks with a lag of ~7,000 segments against ~21,600 for RLS with lambda =
+0.9999 (``gbe compare --scenario ageing``): forgetting gives every direction a
+memory of 1/(1 - lambda) updates, the random walk adds a fixed uncertainty.
+"""
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Settings the built-in estimator kinds share (validated on construction).
+
+    Attributes
+    ----------
+    forgetting : float
+        lambda in (0, 1] (the paper's 0.9999); ``kf-rw`` does not forget.
+    saturation : float or None
+        +-fraction of the prior each sub-parameter may move (paper: 0.1); None: off.
+    prior_rel_std : float or None
+        Prior-uncertainty term (:func:`~gbe_filters.filters.priors.prior_from_model`).
+    process_noise_rel : float
+        ``kf-rw``: random-walk std per update, in prior standard deviations.
+    var_bound : float or None
+        Anti wind-up bound, a multiple of each prior variance; None: off.
+    """
+
+    forgetting: float = DEFAULT_FORGETTING
+    saturation: float | None = DEFAULT_SATURATION
+    prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
+    process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL
+    var_bound: float | None = DEFAULT_VAR_BOUND
+
+    def __post_init__(self) -> None:
+        def num(name: str, ok: Callable[[float], bool], what: str, optional: bool = False) -> None:
+            v = getattr(self, name)
+            if v is None and optional:
+                return
+            try:
+                x = float(v)
+            except (TypeError, ValueError):
+                raise InputError(f"{name} must be {what}, got {v!r}") from None
+            if not (math.isfinite(x) and ok(x)):
+                raise InputError(f"{name} must be {what}, got {v!r}")
+            object.__setattr__(self, name, x)
+
+        num("forgetting", lambda x: 0.0 < x <= 1.0, "in (0, 1]")
+        object.__setattr__(self, "saturation", check_saturation(self.saturation))
+        num("prior_rel_std", lambda x: x >= 0.0, "a fraction >= 0 or None", optional=True)
+        num("process_noise_rel", lambda x: x >= 0.0, "a fraction >= 0")
+        num("var_bound", lambda x: x >= 1.0, "a multiple >= 1 of the prior variance, or None", optional=True)
+
+
+EstimatorFactory = Callable[[Any, str, EstimatorSettings], Estimator]
+"""``factory(model, regime, settings) -> estimator`` of a registered kind."""
+
+
+@dataclass(frozen=True)
+class EstimatorKind:
+    """A registered estimator kind: its factory, restore function and one-line description."""
+
+    name: str
+    description: str
+    factory: EstimatorFactory
+    restore: Callable[[dict[str, Any]], Estimator]
+
+
+_REGISTRY: dict[str, EstimatorKind] = {}
+
+
+def register_estimator(
+    name: str,
+    factory: EstimatorFactory,
+    description: str,
+    restore: Callable[[dict[str, Any]], Estimator] | None = None,
+) -> None:
+    """Add an estimator kind (``restore`` defaults to :meth:`SquareRootEstimator.from_state_dict`)."""
+    _REGISTRY[name] = EstimatorKind(name, description, factory, restore or SquareRootEstimator.from_state_dict)
+
+
+def estimator_kinds() -> tuple[str, ...]:
+    """Names of the registered kinds, in registration order (the CLI's ``--estimator`` choices)."""
+    _load_builtin()
+    return tuple(_REGISTRY)
+
+
+def describe_kinds() -> dict[str, str]:
+    """Kind name -> one-line description."""
+    _load_builtin()
+    return {k: v.description for k, v in _REGISTRY.items()}
+
+
+def make_estimator(
+    kind: str, model: Any, regime: str = "main", settings: EstimatorSettings | None = None
+) -> Estimator:
+    """An estimator of ``kind`` for one wind regime of ``model``, primed by its offline fit."""
+    _load_builtin()
+    entry = _REGISTRY.get(kind) if isinstance(kind, str) else None
+    if entry is None:
+        raise InputError(f"unknown estimator {kind!r} (use one of {', '.join(_REGISTRY)})")
+    return entry.factory(model, regime, settings or EstimatorSettings())
+
+
+def restore_estimator(d: Any) -> Estimator:
+    """An estimator of a registered kind from its ``state_dict`` (dispatch on ``d["kind"]``)."""
+    _load_builtin()
+    if not isinstance(d, dict):
+        raise EstimatorStateError("estimator state is not a JSON object")
+    entry = _REGISTRY.get(d.get("kind")) if isinstance(d.get("kind"), str) else None
+    if entry is None:  # e.g. "kf-rw" is stored as the class kind "kf"; unknown kinds are refused there
+        return SquareRootEstimator.from_state_dict(d)
+    return entry.restore(d)
+
+
+def _load_builtin() -> None:
+    if _REGISTRY:
+        return
+    from .frozen import FrozenPrior
+    from .kalman import KalmanEstimator
+    from .rls import RLS
+
+    def rls(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
+        return RLS.from_model(model, regime, forgetting=s.forgetting, prior_rel_std=s.prior_rel_std,
+                              saturation=s.saturation, var_bound=s.var_bound)  # fmt: skip
+
+    def kf(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
+        return KalmanEstimator.from_model(model, regime, forgetting=s.forgetting, prior_rel_std=s.prior_rel_std,
+                                          saturation=s.saturation, var_bound=s.var_bound)  # fmt: skip
+
+    def kf_rw(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
+        return KalmanEstimator.from_model(model, regime, forgetting=1.0, prior_rel_std=s.prior_rel_std,
+                                          saturation=s.saturation, var_bound=s.var_bound,
+                                          process_noise_rel=s.process_noise_rel)  # fmt: skip
+
+    register_estimator("rls", rls, "RLS with forgetting and saturation (eq 13-16)")
+    register_estimator("kf", kf, "Kalman filter with fading memory 1/sqrt(lambda): equivalent to RLS")
+    register_estimator("kf-rw", kf_rw, "random-walk Kalman filter (process noise per update, no forgetting)")
+
+    def none(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
+        return FrozenPrior.from_model(model, regime, prior_rel_std=s.prior_rel_std)
+
+    register_estimator("none", none, "the offline model, never updated (baseline for comparisons)",
+                       FrozenPrior.from_state_dict)  # fmt: skip
