@@ -32,9 +32,8 @@ if str(ROOT) not in sys.path:
 
 def _warm() -> bool:
     import gbe_filters.drivers.can_decode  # noqa: F401
-    import gbe_filters.replay.logreplay  # noqa: F401
-
     import gbe_filters.fleet  # noqa: F401
+    import gbe_filters.replay.logreplay  # noqa: F401
 
     return True
 
@@ -70,10 +69,11 @@ def _theta(results: list[dict]) -> list[list[float]]:
 
 def run(quick: bool = False) -> dict:
     from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
-    from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
+    from gbe_filters.replay.config import ReplayConfig
+    from gbe_filters.replay.fleet import dask_client, fleet_config, group_logs, run_dask, run_sequential
 
     n_veh, trips, trip_s, repeat, repeats = (4, 1, 300.0, 1, 1) if quick else (20, 3, 600.0, 6, 3)
-    settings = absolute_settings({"profile": "gbe-sim"})
+    settings = fleet_config(ReplayConfig())
     with tempfile.TemporaryDirectory(prefix="gbe-bench-fleet-") as tmp:
         t = time.perf_counter()
         vehicles = [SynthVehicle(f"veh{i:03d}", 1000.0 + 10.0 * (i % 21), 1.0 + 0.002 * i, seed=i) for i in range(n_veh)]

@@ -62,13 +62,13 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
     import can
     import cantools
     import numpy as np
+
     from gbe_filters.drivers.can_profile import load_profile
     from gbe_filters.drivers.segmenter import Segmenter
     from gbe_filters.drivers.telemetry import Telemetry
-    from gbe_filters.replay.pipeline import OnlineTracker
-
     from gbe_filters.greybox import GreyBoxModel
     from gbe_filters.online import OnlineModel
+    from gbe_filters.replay.tracker import OnlineTracker
 
     t0 = time.perf_counter()
     db = cantools.database.load_file(str(load_profile("gbe-sim").dbc[0]))
@@ -127,10 +127,10 @@ def _warm_imports() -> None:
     """Import what both pipelines use, so that neither timing includes module loading."""
     import can  # noqa: F401
     import cantools  # noqa: F401
-    import gbe_filters.drivers.can_decode  # noqa: F401
-    import gbe_filters.replay.cmd_replay  # noqa: F401
 
+    import gbe_filters.drivers.can_decode  # noqa: F401
     import gbe_filters.online  # noqa: F401
+    import gbe_filters.replay.cmd_replay  # noqa: F401
 
 
 def run(quick: bool = False) -> dict:

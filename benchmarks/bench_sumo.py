@@ -28,6 +28,7 @@ RING_EAST = ["a0b0", "b0c0", "c0d0", "d0e0", "e0f0"]
 def steady_energy_kj(speed_ms: float, vehicle: str) -> float:
     """SUMO plant energy per 500 m at a held speed on the flat straight ring road (kJ)."""
     import libsumo
+
     from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, run_cosim
 
     def hold(sim, t):

@@ -61,7 +61,7 @@ def independent(log: Path, ev_dbc: Path, car_dbc: Path) -> dict:
 
 
 def gbe_replay(log: Path, ev_dbc: Path, car_dbc: Path) -> tuple[int, dict | None, str]:
-    cmd = [sys.executable, "-m", "replay", "replay", str(log), "--dbc", str(ev_dbc), "--dbc", str(car_dbc),
+    cmd = [sys.executable, "-m", "gbe_filters.replay", "replay", str(log), "--dbc", str(ev_dbc), "--dbc", str(car_dbc),
            "--profile", "leaf-ze1", "--json"]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)

@@ -24,11 +24,12 @@ of known ids the profile does not use (``frames_unused``), and per signal
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
-from gbe_filters.drivers.frames import CanFrames
 
+from gbe_filters.drivers.frames import CanFrames
 from gbe_filters.errors import ProfileError
 
 from .can_profile import OPTIONAL_FIELDS, BoundSignal, CanProfile, bind_profile
@@ -340,3 +341,37 @@ class CanDecoder:
 def _key_code(can_id, extended):
     """One integer per (id, extended) pair for fast membership tests."""
     return np.asarray(can_id, dtype=np.int64) | (np.asarray(extended, dtype=np.int64) << 40)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DecoderConfig:
+    """How CAN frames become telemetry: the signal profile, its DBCs and the staleness limit.
+
+    Attributes
+    ----------
+    profile : bundled profile name (``gbe-sim``, ``leaf-ze1``) or path of a profile TOML.
+    dbc : DBC files; empty: the profile's own DBCs.
+    max_hold_s : staleness limit of held speed and voltage (s).
+    """
+
+    profile: str | os.PathLike = "gbe-sim"
+    dbc: tuple[str | os.PathLike, ...] = ()
+    max_hold_s: float = DEFAULT_MAX_HOLD_S
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dbc", tuple(os.fspath(p) for p in (self.dbc or ())))
+        if not (math.isfinite(float(self.max_hold_s)) and float(self.max_hold_s) > 0):
+            raise ProfileError(f"max_hold_s must be a finite number of seconds > 0, got {self.max_hold_s!r}")
+
+    def build(self) -> CanDecoder:
+        """Load the profile and DBCs and bind them into a fresh :class:`CanDecoder`."""
+        from .can_profile import load_dbcs, load_profile, resolve_dbc_paths
+
+        profile = load_profile(self.profile)
+        return CanDecoder(profile, load_dbcs(resolve_dbc_paths(profile, list(self.dbc))), self.max_hold_s)
+
+    def settings(self) -> dict:
+        """What a checkpoint must agree with (absolute DBC paths)."""
+        return {"profile": os.fspath(self.profile), "dbc": [os.path.abspath(p) for p in self.dbc],
+                "max_hold_s": float(self.max_hold_s)}  # fmt: skip
+

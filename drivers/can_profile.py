@@ -314,10 +314,10 @@ def bind_profile(profile: CanProfile, dbcs: list[tuple[str, object]]) -> dict[st
 
 
 def resolve_dbc_paths(profile: CanProfile, dbc_args: list[str] | None) -> list[str]:
-    """DBCs to use: the ones given on the command line, else the profile's defaults."""
+    """DBCs to use: the ones given, else the profile's defaults."""
     if dbc_args:
         return [os.fspath(p) for p in dbc_args]
     if not profile.dbc:
         hint = f" ({profile.dbc_hint})" if profile.dbc_hint else ""
-        raise ProfileError(f"profile {profile.name} ships no DBC: pass --dbc FILE{hint}")
+        raise ProfileError(f"profile {profile.name} ships no DBC: give the DBC file(s){hint}")
     return [os.fspath(p) for p in profile.dbc]

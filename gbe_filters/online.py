@@ -41,17 +41,17 @@ import numpy as np
 
 from .errors import EstimatorStateError, GbeError, InputError
 from .filters.frozen import FrozenPrior
-from .filters.priors import DEFAULT_PRIOR_REL_STD
 from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult
 from .filters.registry import (
     DEFAULT_FORGETTING,
+    DEFAULT_PRIOR_REL_STD,
     DEFAULT_PROCESS_NOISE_REL,
     DEFAULT_SATURATION,
+    DEFAULT_VAR_BOUND,
     EstimatorSettings,
     make_estimator,
     restore_estimator,
 )
-from .filters.square_root import DEFAULT_VAR_BOUND
 from .greybox import N_PARAMS, REGIMES, GreyBoxModel
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from .online_paper import DEFAULT_ENV_TOL, PaperPath
@@ -345,6 +345,11 @@ class OnlineModel:
     def estimator(self) -> str:
         """Estimator kind name (``"custom"`` for estimator objects)."""
         return self.config.estimator
+
+    @property
+    def estimator_spec(self) -> EstimatorSpec | None:
+        """The estimator objects or factory this model was built from (None for a kind name)."""
+        return self._spec
 
     def regime_of(self, wind: float) -> str:
         """The model's wind regime of a mean headwind (:meth:`GreyBoxModel.regime_of`)."""

@@ -1,8 +1,9 @@
-"""Validation plots of the Fig. 4, 5 and 8 kind (matplotlib, PNG)."""
+"""Validation plots of the Fig. 4, 5 and 8 kind: matplotlib Figures (no pyplot, no backend switch), or PNGs."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -10,27 +11,32 @@ from .greybox import GreyBoxModel
 from .physics import baseline_energy
 from .validation import ValidationReport
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
 TABLE_V = {"a": (0.3, 1035.0, 0.57, -14.3), "b": (41.3, 1184.0, 2.69, 3.0)}
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | Path, seed: int = 0) -> list[Path]:
     """Write fig4_scenarios.png, fig5_accuracy.png, fig8_surface.png into ``out_dir``."""
-    plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
     paths = []
+    for name, fig in validation_figures(model, rep, seed).items():
+        paths.append(out / f"{name}.png")
+        fig.savefig(paths[-1], dpi=110)
+    return paths
+
+
+def validation_figures(model: GreyBoxModel, rep: ValidationReport, seed: int = 0) -> dict[str, Figure]:
+    """The Fig. 4, 5 and 8 analogues as matplotlib Figures (no pyplot: the user's backend is untouched)."""
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(seed)
+    figs: dict[str, Figure] = {}
     # Fig. 4: observed data vs trained model for the two Table V scenarios
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2)
     v = np.linspace(5, 44, 200)
     for ax, (name, (t, m, g, w)) in zip(axes, TABLE_V.items()):
         obs_v = rng.uniform(5, 44, 50)
@@ -42,13 +48,12 @@ def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | 
         ax.title.set_fontsize(8)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(out / "fig4_scenarios.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    figs["fig4_scenarios"] = fig
     # Fig. 5: accuracy (predicted vs baseline, error histogram)
     d = rep.test
     k = d["keep"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2)
     axes[0].plot(d["truth"][k] / 1e3, d["pred"][k] / 1e3, ".", ms=2)
     lim = [d["truth"][k].min() / 1e3, d["truth"][k].max() / 1e3]
     axes[0].plot(lim, lim, "k--", lw=1)
@@ -59,20 +64,16 @@ def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | 
     axes[1].set(xlabel="relative error (%)", ylabel="count", title="error distribution")
     axes[1].legend(fontsize=8)
     fig.tight_layout()
-    paths.append(out / "fig5_accuracy.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    figs["fig5_accuracy"] = fig
     # Fig. 8: surface over speed and temperature (m=1200, grade 0, w=5, 100 m)
     vv, tt = np.meshgrid(np.linspace(5, 44, 60), np.linspace(5, 35, 40))
     e = model.energy(vv, tt, 1200.0, 0.0, 5.0, distance=100.0) / 1e3
-    fig = plt.figure(figsize=(7, 5))
+    fig = Figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(vv, tt, e, cmap="viridis")
     vopt = vv[0, np.argmin(e, axis=1)]
     ax.plot(vopt, tt[:, 0], e.min(axis=1), "r-", lw=2, label="optimal speed")
     ax.set(xlabel="speed (m/s)", ylabel="temperature (C)", zlabel="energy per 100 m (kJ)")
     ax.legend()
-    paths.append(out / "fig8_surface.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
-    return paths
+    figs["fig8_surface"] = fig
+    return figs

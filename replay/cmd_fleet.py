@@ -24,7 +24,8 @@ import json
 import sys
 import time
 
-from .can_setup import add_pipeline_args, positive_float, positive_int
+from .argtypes import positive_float, positive_int
+from .pipeline_args import add_pipeline_args
 
 _CLI_ONLY = ("--checkpoint", "--checkpoint-every", "--resume")
 
@@ -102,11 +103,10 @@ def _text(summary: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     from gbe_filters.errors import CommandError
 
-    from .can_setup import load_model_arg
     from .fleet import (
-        absolute_settings,
-        check_settings,
+        check_config,
         dask_client,
+        fleet_config,
         group_logs,
         run_dask,
         run_sequential,
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         summary_dict,
         write_outputs,
     )
-    from .logreplay import pipeline_option_names
+    from .pipeline_args import replay_config_from_args
 
     if args.checkpoint or args.resume:
         raise CommandError("--checkpoint/--resume belong to gbe replay; gbe fleet tasks are retried by Dask instead")
@@ -122,13 +122,13 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--segments needs --out DIR")
     if args.sequential and args.scheduler:
         raise CommandError("--sequential and --scheduler exclude each other")
-    settings = absolute_settings({k: getattr(args, k) for k in pipeline_option_names()})
-    check_settings(settings)
-    base_model = load_model_arg(settings.get("model"))
+    config = fleet_config(replay_config_from_args(args))
+    check_config(config)
+    base_model = config.load_model()
     groups = group_logs(args.logs, args.vehicle_key)
     t0 = time.perf_counter()
     if args.sequential:
-        results = run_sequential(groups, settings, keep_rows=args.segments)
+        results = run_sequential(groups, config, keep_rows=args.segments)
         runner = "sequential, 1 process"
     else:
         try:
@@ -138,10 +138,10 @@ def run(args: argparse.Namespace) -> int:
         show = not args.quiet and sys.stderr.isatty()
         with dask_client(args.scheduler, args.workers, timeout_s=args.connect_timeout) as client:
             runner = f"Dask scheduler {args.scheduler}" if args.scheduler else f"Dask LocalCluster, {args.workers} workers"
-            results = run_dask(groups, settings, client, retries=args.retries, keep_rows=args.segments, show_progress=show)
+            results = run_dask(groups, config, client, retries=args.retries, keep_rows=args.segments, show_progress=show)
     elapsed = time.perf_counter() - t0
     res = summarise(results, base_model, spread=args.spread, alpha=args.alpha, min_updates=args.min_updates,
-                    keep_outliers=args.keep_outliers, settings=settings)  # fmt: skip
+                    keep_outliers=args.keep_outliers, settings=config.settings())  # fmt: skip
     summary = summary_dict(res, {"elapsed_s": elapsed, "runner": runner, "spread": args.spread, "alpha": args.alpha})
     if args.out:
         try:

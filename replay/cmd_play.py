@@ -9,18 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
-
-def _speed(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"must be >= 0 (0 = as fast as possible), got {text!r}")
-    return x
+from .argtypes import nonneg_float
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("log", metavar="LOG", help="CAN log (candump -l, .gz, or a python-can format)")
     p.add_argument("--interface", required=True, help="python-can interface (socketcan, virtual, ...)")
     p.add_argument("--channel", required=True, help="channel (vcan0, can0, a virtual channel name ...)")
-    p.add_argument("--speed", type=_speed, default=1.0, help="playback speed factor (default 1; 0 = unpaced)")
+    p.add_argument("--speed", type=nonneg_float, default=1.0, help="playback speed factor (default 1; 0 = unpaced)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
@@ -37,16 +28,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import os
 
+    from gbe_filters.drivers.bus import open_bus
     from gbe_filters.errors import BusError, LogError
 
-    from .bus import open_bus, play
+    from .playback import iter_messages, play
 
     if not os.path.isfile(args.log):
         raise LogError(f"{args.log}: no such file")
     bus = open_bus(args.interface, args.channel)
     try:
-        from .bus import iter_messages
-
         counts = play(bus, iter_messages(args.log), speed=args.speed)
     except KeyboardInterrupt:
         print("gbe play: interrupted", file=sys.stderr)

@@ -23,12 +23,10 @@ import math
 import os
 import sys
 import threading
-import time
+from typing import Any
 
-from .can_setup import add_pipeline_args, positive_float, positive_int
-
-BATCH_FRAMES = 4096
-BATCH_SECONDS = 0.2
+from .argtypes import nonneg_float, positive_float, positive_int
+from .pipeline_args import add_pipeline_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_pipeline_args(p)
     p.add_argument("--self-test", action="store_true", help="play a log onto a virtual bus in a producer thread and consume it")
     p.add_argument("--log", default=None, help="self-test: log to play (default: the bundled sample log)")
-    p.add_argument("--speed", type=float, default=0.0, help="self-test: playback speed (0 = as fast as possible, default)")
+    p.add_argument("--speed", type=nonneg_float, default=0.0, help="self-test: playback speed (0 = as fast as possible, default)")
     p.add_argument("--rx-queue", type=int, default=0, help="self-test: consumer queue size (0 = unbounded)")
     p.add_argument("--idle-timeout", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds without frames (default: run until Ctrl-C)")  # fmt: skip
@@ -48,61 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-class _Consumer:
-    """Batches received messages into the CAN pipeline; counts everything."""
-
-    def __init__(self, pipe, args) -> None:
-        from gbe_filters.drivers.frames import LineStats
-
-        self.pipe = pipe
-        self.args = args
-        self.stats = LineStats()
-        self.prev_t = -math.inf
-        self.batch: list = []
-        self.received = 0
-        self.since_ck = 0
-        self.rows = 0
-        self.last_flush = time.monotonic()
-
-    def add(self, msg) -> None:
-        self.batch.append(msg)
-        self.received += 1
-        if len(self.batch) >= BATCH_FRAMES or time.monotonic() - self.last_flush > BATCH_SECONDS:
-            self.flush()
-
-    def flush(self) -> None:
-        from gbe_filters.drivers.pycan_log import frames_from_messages
-
-        self.last_flush = time.monotonic()
-        if not self.batch:
-            return
-        frames, _, self.prev_t = frames_from_messages(self.batch, self.received - len(self.batch), self.stats, self.prev_t)
-        self.batch = []
-        rows = self.pipe.feed(frames)
-        self.rows += len(rows)
-        if not (self.args.json or self.args.quiet):
-            for r in rows:
-                err = abs(r["innovation_j"] / r["measured_j"]) if r["measured_j"] else math.nan
-                print(f"segment {r['segment']}: t={r['t_start']:.1f} {r['distance_m']:.0f} m {r['speed_ms']:.1f} m/s "
-                      f"E={r['measured_j'] / 1e3:.1f} kJ predicted={r['predicted_j'] / 1e3:.1f} kJ "
-                      f"(|err| {100 * err:.1f}%) {r['status']}", flush=True)  # fmt: skip
-        self.since_ck += len(rows)
-        if self.args.checkpoint and self.since_ck >= self.args.checkpoint_every:
-            self.save()
-
-    def save(self) -> None:
-        from .can_setup import settings_of
-        from .checkpoint import save_checkpoint
-
-        if not self.args.checkpoint:
-            return
-        self.since_ck = 0
-        save_checkpoint(self.args.checkpoint, {"kind": "stream", "settings": settings_of(self.args),
-                                               "state": self.pipe.state_dict(), "line_stats": self.stats.to_dict(),
-                                               "finished": False})  # fmt: skip
-
-
-def _self_test_source(args):
+def _self_test_source(args: argparse.Namespace) -> str:
     from importlib import resources
 
     from gbe_filters.errors import LogError
@@ -117,120 +61,129 @@ def _self_test_source(args):
     return path
 
 
+class _Producer:
+    """Self-test: plays a log onto the virtual bus in a thread."""
+
+    def __init__(self, args: argparse.Namespace, channel: str) -> None:
+        from gbe_filters.drivers.bus import open_bus
+
+        from .playback import SendCounts
+
+        self.log = _self_test_source(args)
+        self.speed = max(args.speed, 0.0)
+        self.tx = open_bus("virtual", channel, preserve_timestamps=True)
+        self.counts = SendCounts()
+        self.stop = threading.Event()
+        self.error: list[BaseException] = []
+        self.thread = threading.Thread(target=self._produce, name="gbe-self-test-producer", daemon=True)
+
+    def _produce(self) -> None:
+        from .playback import iter_messages, play
+
+        try:
+            play(self.tx, iter_messages(self.log), speed=self.speed, stop=self.stop, send_timeout=0.0, counts=self.counts)
+        except BaseException as exc:  # reported by the main thread in one line
+            self.error.append(exc)
+        finally:
+            self.tx.shutdown()
+
+    def finish(self) -> None:
+        self.stop.set()
+        if self.thread.ident is not None:  # started
+            self.thread.join(timeout=10)
+
+    def raise_error(self) -> None:
+        from gbe_filters.errors import BusError, GbeError
+
+        if self.error:
+            exc = self.error[0]
+            if isinstance(exc, GbeError):
+                raise exc
+            raise BusError(f"self-test producer failed ({type(exc).__name__}: {exc})")
+
+
+def _print_rows(rows: list[dict[str, Any]]) -> None:
+    for r in rows:
+        err = abs(r["innovation_j"] / r["measured_j"]) if r["measured_j"] else math.nan
+        print(f"segment {r['segment']}: t={r['t_start']:.1f} {r['distance_m']:.0f} m {r['speed_ms']:.1f} m/s "
+              f"E={r['measured_j'] / 1e3:.1f} kJ predicted={r['predicted_j'] / 1e3:.1f} kJ "
+              f"(|err| {100 * err:.1f}%) {r['status']}", flush=True)  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
-    import can
+    from gbe_filters.drivers.bus import open_bus
+    from gbe_filters.errors import BusError, CheckpointError, CommandError
 
-    from gbe_filters.errors import BusError, CheckpointError
-
-    from .bus import SendCounts, iter_messages, open_bus, play
-    from .can_setup import build_pipeline, settings_of
-    from .checkpoint import load_checkpoint
+    from .checkpoint import load_checkpoint, save_checkpoint
+    from .pipeline import build_pipeline
+    from .pipeline_args import check_resume, checkpoint_settings, replay_config_from_args
+    from .stream import StreamConfig, stream
 
     if args.channel is None and not args.self_test:
-        from gbe_filters.errors import CommandError
-
         raise CommandError("--channel is required (or use --self-test)")
-    pipe = build_pipeline(args)
+    check_resume(args)
+    rcfg = replay_config_from_args(args)
+    settings = checkpoint_settings(rcfg, args)
+    pipe = build_pipeline(rcfg)
     if args.resume:
         ck = load_checkpoint(args.checkpoint)
-        if ck.get("settings") != settings_of(args):
+        if ck.get("settings") != settings:
             raise CheckpointError(f"checkpoint {args.checkpoint} was made with other options")
         pipe.tracker.load_state_dict(ck["state"]["tracker"])  # a live bus: only the estimator carries over
-    consumer = _Consumer(pipe, args)
-    producer = None
-    counts = SendCounts()
-    stop = threading.Event()
-    producer_error: list[BaseException] = []
-    if args.self_test:
-        log = _self_test_source(args)
-        interface, channel = "virtual", args.channel or f"gbe-self-test-{os.getpid()}"
-        bus = open_bus(interface, channel, rx_queue_size=max(args.rx_queue, 0))
-        tx = open_bus(interface, channel, preserve_timestamps=True)
+    interface, channel = ("virtual", args.channel or f"gbe-self-test-{os.getpid()}") if args.self_test else (
+        args.interface, args.channel)  # fmt: skip
+    cfg = StreamConfig(replay=rcfg, interface=interface, channel=channel, retries=max(args.retries, 0),
+                       idle_timeout_s=args.idle_timeout, max_frames=args.max_frames)  # fmt: skip
+    producer = _Producer(args, channel) if args.self_test else None
+    bus = open_bus(interface, channel, rx_queue_size=max(args.rx_queue, 0)) if args.self_test else open_bus(interface, channel)
+    since = [0]
 
-        def produce() -> None:
-            try:
-                play(tx, iter_messages(log), speed=max(args.speed, 0.0), stop=stop, send_timeout=0.0, counts=counts)
-            except BaseException as exc:  # reported by the main thread in one line
-                producer_error.append(exc)
-            finally:
-                tx.shutdown()
+    def save() -> None:
+        if args.checkpoint:
+            save_checkpoint(args.checkpoint, {"kind": "stream", "settings": settings, "state": pipe.state_dict(),
+                                              "finished": False})  # fmt: skip
 
-        producer = threading.Thread(target=produce, name="gbe-self-test-producer", daemon=True)
-    else:
-        interface, channel = args.interface, args.channel
-        bus = open_bus(interface, channel)
-    failures = 0
-    reason = None
-    idle_since = time.monotonic()
+    def on_rows(rows: list[dict[str, Any]]) -> None:
+        if not (args.json or args.quiet):
+            _print_rows(rows)
+        since[0] += len(rows)
+        if args.checkpoint and since[0] >= args.checkpoint_every:
+            since[0] = 0
+            save()
+
+    result = None
     try:  # from here on Ctrl-C saves the state (announce only inside: a signal right after it is handled)
         if not args.quiet:
             print(f"gbe stream: listening on {interface}:{channel}", file=sys.stderr, flush=True)
         if producer is not None:
-            producer.start()
-        while True:
-            try:
-                msg = bus.recv(timeout=0.05)
-                failures = 0
-            except (can.CanError, OSError) as exc:
-                failures += 1
-                if failures > args.retries:
-                    reason = f"CAN bus {interface}:{channel} failed {failures} times ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
-                    break
-                time.sleep(min(0.05 * 2**failures, 5.0))
-                try:
-                    bus.shutdown()
-                except Exception:  # a dead bus may fail to shut down too
-                    pass
-                try:
-                    bus = open_bus(interface, channel)
-                except BusError:
-                    pass
-                continue
-            now = time.monotonic()
-            if msg is not None:
-                consumer.add(msg)
-                idle_since = now
-                if args.max_frames and consumer.received >= args.max_frames:
-                    break
-                continue
-            consumer.flush()
-            if producer is not None and not producer.is_alive():
-                break  # the producer is done and the queue is empty
-            if args.idle_timeout and now - idle_since > args.idle_timeout:
-                break
+            producer.thread.start()
+        until = (lambda: not producer.thread.is_alive()) if producer is not None else None
+        result = stream(cfg, pipeline=pipe, bus=bus, until=until, on_rows=on_rows)
     except KeyboardInterrupt:
         if not args.quiet:
             print("gbe stream: interrupted, saving state", file=sys.stderr)
     finally:
-        stop.set()
-        if producer is not None and producer.ident is not None:  # started
-            producer.join(timeout=10)
-        consumer.flush()
-        consumer.save()
+        if producer is not None:
+            producer.finish()
+        save()
         try:
             bus.shutdown()
-        except Exception:  # noqa: S110 - the bus may already be gone
+        except Exception:  # noqa: BLE001 - the bus may already be gone
             pass
-    if producer_error:
-        from gbe_filters.errors import GbeError
-
-        exc = producer_error[0]
-        if isinstance(exc, GbeError):
-            raise exc
-        raise BusError(f"self-test producer failed ({type(exc).__name__}: {exc})")
-    summary = pipe.summary(consumer.stats)
-    summary["frames_received"] = consumer.received
-    if args.self_test:
-        lost = counts.attempted - counts.dropped - consumer.received
-        summary["self_test"] = {"frames_attempted": counts.attempted, "frames_sent": counts.sent,
-                                "frames_dropped_counted": counts.dropped, "frames_received": consumer.received,
-                                "frames_lost": lost}  # fmt: skip
+    if producer is not None:
+        producer.raise_error()
+    summary = result.summary if result is not None else {**pipe.summary(), "frames_received": None}
+    if producer is not None and result is not None:
+        c = producer.counts
+        summary["self_test"] = {"frames_attempted": c.attempted, "frames_sent": c.sent, "frames_dropped_counted": c.dropped,
+                                "frames_received": result.frames_received,
+                                "frames_lost": c.attempted - c.dropped - result.frames_received}  # fmt: skip
     if args.json:
         print(json.dumps(summary))
-    if reason is not None:
+    if result is not None and result.failure is not None:
         where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""
-        raise BusError(reason + where)
-    if args.self_test and summary["self_test"]["frames_lost"] != 0:
+        raise BusError(result.failure + where)
+    if "self_test" in summary and summary["self_test"]["frames_lost"] != 0:
         print(f"gbe stream: self-test lost {summary['self_test']['frames_lost']} frames", file=sys.stderr)
         return 1
-    return 0
+    return 0 if result is not None else 130

@@ -27,9 +27,15 @@ import numpy as np
 
 from gbe_filters.errors import DemoError, GbeError, InputError
 
-ESTIMATORS = ("rls", "kf", "kf-rw")
 TRACKED = ("b0_1", "b2_3", "b_m1_1", "b0_3")
 """Sub-parameters plotted: rolling (b_01), drag (b_23), HVAC (b_-11), gravity (b_03)."""
+
+
+def demo_estimators() -> tuple[str, ...]:
+    """The estimators the demo runs side by side: every registered kind but the frozen prior."""
+    from gbe_filters.filters.registry import estimator_kinds
+
+    return tuple(k for k in estimator_kinds() if k != "none")
 
 
 
@@ -75,7 +81,7 @@ def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
     from gbe_filters.drivers.candump import CandumpWriter
     from gbe_filters.drivers.sumo import SumoCosim
 
-    from .cmd_sumo import CanLoop
+    from .canloop import CanLoop
 
     try:
         with SumoCosim(sim_cfg) as sim, CandumpWriter(log_path) as writer:
@@ -97,22 +103,21 @@ def _producer(sim_cfg, bus, log_path: Path, shared: _Shared) -> None:
 def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     """Run the demo; return its summary (also written as ``summary.json``)."""
     import can
-    from gbe_filters.drivers.can_decode import CanDecoder
-    from gbe_filters.drivers.can_profile import load_dbcs, load_profile, resolve_dbc_paths
+    from tqdm import tqdm
+
+    from gbe_filters.atomic import write_atomic
+    from gbe_filters.drivers.can_decode import DecoderConfig
     from gbe_filters.drivers.frames import LineStats
     from gbe_filters.drivers.pycan_log import frames_from_messages
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route
-    from tqdm import tqdm
-
-    from gbe_filters.atomic import write_atomic
     from gbe_filters.environment import Environment
     from gbe_filters.online import OnlineModel
     from gbe_filters.router import Network, Router
     from gbe_filters.wind import parse_direction
 
-    from .pipeline import CSV_COLUMNS, OnlineTracker
+    from .tracker import CSV_COLUMNS, OnlineTracker
 
     t_start = time.perf_counter()
     out = Path(cfg.out_dir)
@@ -132,10 +137,9 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     destination = route[-1]
 
     plant_kw = {"saturation": None, "prior_rel_std": 0.3} if cfg.plant == "sumo" else {}
-    trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in ESTIMATORS}
+    trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in demo_estimators()}
     offline = OnlineModel(model)  # never updated: the "before" reference
-    profile = load_profile("gbe-sim")
-    decoder = CanDecoder(profile, load_dbcs(resolve_dbc_paths(profile, None)))
+    decoder = DecoderConfig(profile="gbe-sim").build()
     segmenter = Segmenter(SegmenterConfig())
 
     channel = cfg.channel or f"gbe-demo-{os.getpid()}"
@@ -144,7 +148,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     shared = _Shared()
     log_path = out / "drive.log"
     producer = threading.Thread(target=_producer, args=(sim_cfg, tx, log_path, shared), daemon=True, name="gbe-demo-producer")
-    rows: dict[str, list[dict]] = {n: [] for n in ESTIMATORS}
+    rows: dict[str, list[dict]] = {n: [] for n in trackers}
     offline_pred: list[float] = []
     plans: list[dict] = []
     line_stats = LineStats()
@@ -171,7 +175,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
             except InputError:
                 offline_pred.append(math.nan)
             for name, tr in trackers.items():
-                rows[name].append(tr.process(seg))
+                rows[name].append(tr.process(seg))  # one tracker per estimator, same segments
             bar.update(1)
             if len(offline_pred) % cfg.replan_every == 0:
                 replan(segmenter.totals["distance_m"])
@@ -238,10 +242,10 @@ def _errors(pred: np.ndarray, meas: np.ndarray) -> np.ndarray:
 
 
 def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source) -> dict:
-    from .pipeline import WARMUP_SEGMENTS
+    from .tracker import WARMUP_SEGMENTS
 
     n = len(offline_pred)
-    ref = rows[ESTIMATORS[0]]
+    ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
     used = np.array([r["status"] == "updated" for r in ref]) if n else np.zeros(0, bool)
     after = np.arange(n) >= WARMUP_SEGMENTS
@@ -293,20 +297,19 @@ def _write_csv(path: Path, rows, columns, offline_pred) -> None:
 
 
 def _plots(out: Path, rows, offline_pred, plans, network, trackers, model) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """prediction_error.png, sub_parameters.png, routes.png (matplotlib Figures: the backend is left alone)."""
+    from matplotlib.figure import Figure
 
     from gbe_filters.greybox import PARAM_NAMES
     from gbe_filters.router.plot import plot_routes
 
     paths = []
-    ref = rows[ESTIMATORS[0]]
+    ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
     used = np.array([r["status"] == "updated" for r in ref], dtype=bool)
     seg = np.arange(1, len(ref) + 1)
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
     ax.plot(seg[used], 100 * _errors(np.array(offline_pred, dtype=float), meas)[used], "k.", ms=4, label="offline model (not updated)")
     for name, rs in rows.items():
         e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)
@@ -316,21 +319,21 @@ def _plots(out: Path, rows, offline_pred, plans, network, trackers, model) -> li
     fig.tight_layout()
     paths.append(out / "prediction_error.png")
     fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
     th0 = model.theta["main"]
-    for name, rs in rows.items():
+    styles = ("-", "--", ":", "-.")
+    for k, (name, rs) in enumerate(rows.items()):
         for p in TRACKED:
             i = PARAM_NAMES.index(p)
             vals = np.array([r[f"theta_{p}"] for r in rs], dtype=float)
-            ax.plot(seg, 100 * (vals / th0[i] - 1), {"rls": "-", "kf": "--", "kf-rw": ":"}[name], label=f"{p} ({name})")
+            ax.plot(seg, 100 * (vals / th0[i] - 1), styles[k % len(styles)], label=f"{p} ({name})")
     ax.set(xlabel="segment (500 m)", ylabel="change from offline value (%)", title="tracked sub-parameters")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     paths.append(out / "sub_parameters.png")
     fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
 
     routes = {"first plan": plans[0]["_route"], "last plan": plans[-1]["_route"]}
     paths.append(out / "routes.png")

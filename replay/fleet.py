@@ -34,13 +34,14 @@ import math
 import os
 import re
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from gbe_filters.drivers.pycan_log import PYTHON_CAN_SUFFIXES
-
 from gbe_filters.errors import FleetInputError, GbeError
+
+from .config import ReplayConfig
 
 LOG_SUFFIXES = (".log", ".candump") + PYTHON_CAN_SUFFIXES
 """File names taken from a directory (each also with ``.gz``)."""
@@ -99,7 +100,7 @@ def vehicle_of(name: str, pattern: re.Pattern | None) -> str:
         return _strip_suffix(name)
     m = pattern.search(name)
     if m is None:
-        raise FleetInputError(f"{name}: does not match --vehicle-key {pattern.pattern!r}")
+        raise FleetInputError(f"{name}: does not match the vehicle key {pattern.pattern!r}")
     if "vehicle" in pattern.groupindex:
         key = m.group("vehicle")
     elif pattern.groups:
@@ -107,7 +108,7 @@ def vehicle_of(name: str, pattern: re.Pattern | None) -> str:
     else:
         key = m.group(0)
     if not key:
-        raise FleetInputError(f"{name}: --vehicle-key {pattern.pattern!r} matches an empty vehicle key")
+        raise FleetInputError(f"{name}: the vehicle key {pattern.pattern!r} matches an empty string")
     return key
 
 
@@ -118,7 +119,7 @@ def compile_key(regex: str | None) -> re.Pattern | None:
     try:
         return re.compile(regex)
     except re.error as exc:
-        raise FleetInputError(f"--vehicle-key {regex!r} is not a valid regular expression ({exc})") from None
+        raise FleetInputError(f"vehicle key {regex!r} is not a valid regular expression ({exc})") from None
 
 
 def log_start(path: str) -> float:
@@ -168,13 +169,12 @@ def group_logs(inputs: list[str | os.PathLike], vehicle_key: str | None = None) 
 
 # -- the task -----------------------------------------------------------------------------
 def _rows_csv(rows: list[dict]) -> str:
-    from .pipeline import format_rows
+    from .tracker import format_rows
 
     return format_rows(rows, header=True)
 
 
-def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows: bool = False,
-                   chunk_bytes: int = CHUNK_BYTES) -> dict[str, Any]:  # fmt: skip
+def replay_vehicle(vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: bool = False) -> dict[str, Any]:
     """Replay one vehicle's logs (in the order given) with its own estimator; pure and retry-safe.
 
     Returns ``{"vehicle", "logs", "summary", "posterior", "rows_csv", "error"}``;
@@ -185,7 +185,7 @@ def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep
     from .logreplay import replay_logs
 
     try:
-        res = replay_logs(logs, settings, keep_rows=keep_rows, chunk_bytes=chunk_bytes)
+        res = replay_logs(logs, config, keep_rows=keep_rows)
     except GbeError as exc:
         return {"vehicle": vehicle, "logs": [{"path": p} for p in logs], "summary": None, "posterior": None,
                 "rows_csv": None, "error": str(exc)}  # fmt: skip
@@ -199,31 +199,27 @@ def replay_vehicle(vehicle: str, logs: list[str], settings: dict[str, Any], keep
     }
 
 
-def absolute_settings(settings: dict[str, Any]) -> dict[str, Any]:
-    """Settings with file paths made absolute (workers may run elsewhere); a bundled profile name stays."""
-    out = dict(settings)
-    prof = out.get("profile")
-    if prof and os.path.exists(prof):
-        out["profile"] = os.path.abspath(prof)
-    if out.get("dbc"):
-        out["dbc"] = [os.path.abspath(x) for x in out["dbc"]]
-    if out.get("model"):
-        out["model"] = os.path.abspath(out["model"])
-    return out
+def fleet_config(config: ReplayConfig) -> ReplayConfig:
+    """``config`` for workers: file paths made absolute (workers may run elsewhere), 1 MiB chunks.
+
+    A bundled profile name stays a name.
+    """
+    prof = config.decoder.profile
+    profile = os.path.abspath(prof) if os.path.exists(prof) else prof
+    decoder = replace(config.decoder, profile=profile, dbc=tuple(os.path.abspath(x) for x in config.decoder.dbc))
+    model = None if config.model is None else os.path.abspath(config.model)
+    return replace(config, decoder=decoder, model=model, chunk_bytes=CHUNK_BYTES)
 
 
-def check_settings(settings: dict[str, Any]) -> None:
+def check_config(config: ReplayConfig) -> None:
     """Build the pipeline once here, so a bad profile, DBC or model is a one-line error before any task runs."""
-    from .can_setup import build_pipeline
-    from .logreplay import pipeline_namespace
+    from .pipeline import build_pipeline
 
-    args = pipeline_namespace(settings)
-    args.resume, args.checkpoint = False, None
-    build_pipeline(args)
+    build_pipeline(config)
 
 
-def task_key(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows: bool) -> str:
-    """Deterministic Dask key of a vehicle task (changes when a log file changes)."""
+def task_key(vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: bool) -> str:
+    """Deterministic Dask key of a vehicle task (changes when a log file or a setting changes)."""
     from dask.base import tokenize
 
     ident = []
@@ -233,12 +229,12 @@ def task_key(vehicle: str, logs: list[str], settings: dict[str, Any], keep_rows:
             ident.append((p, st.st_size, st.st_mtime_ns))
         except OSError:
             ident.append((p, None, None))
-    return f"{TASK_PREFIX}-{tokenize(vehicle, ident, sorted(settings.items()), keep_rows)}"
+    return f"{TASK_PREFIX}-{tokenize(vehicle, ident, json.dumps(config.settings(), sort_keys=True), keep_rows)}"
 
 
-def run_sequential(groups: dict[str, list[str]], settings: dict[str, Any], keep_rows: bool = False) -> list[dict]:
+def run_sequential(groups: dict[str, list[str]], config: ReplayConfig, keep_rows: bool = False) -> list[dict]:
     """Every vehicle in turn in this process (the reference for :func:`run_dask`)."""
-    return [replay_vehicle(v, logs, settings, keep_rows) for v, logs in groups.items()]
+    return [replay_vehicle(v, logs, config, keep_rows) for v, logs in groups.items()]
 
 
 def _error_record(vehicle: str, logs: list[str], exc: BaseException) -> dict[str, Any]:
@@ -247,7 +243,7 @@ def _error_record(vehicle: str, logs: list[str], exc: BaseException) -> dict[str
             "rows_csv": None, "error": f"task failed ({type(exc).__name__}: {msg})"}  # fmt: skip
 
 
-def run_dask(groups: dict[str, list[str]], settings: dict[str, Any], client, retries: int = DEFAULT_RETRIES,
+def run_dask(groups: dict[str, list[str]], config: ReplayConfig, client, retries: int = DEFAULT_RETRIES,
              keep_rows: bool = False, show_progress: bool = False) -> list[dict]:  # fmt: skip
     """Every vehicle as one Dask task on ``client``'s cluster; results in vehicle order.
 
@@ -259,8 +255,8 @@ def run_dask(groups: dict[str, list[str]], settings: dict[str, Any], client, ret
 
     vehicles = list(groups)
     logs = [groups[v] for v in vehicles]
-    keys = [task_key(v, lg, settings, keep_rows) for v, lg in zip(vehicles, logs)]
-    futures = client.map(replay_vehicle, vehicles, logs, [settings] * len(vehicles), [keep_rows] * len(vehicles),
+    keys = [task_key(v, lg, config, keep_rows) for v, lg in zip(vehicles, logs)]
+    futures = client.map(replay_vehicle, vehicles, logs, [config] * len(vehicles), [keep_rows] * len(vehicles),
                          key=keys, pure=True, retries=int(retries))  # fmt: skip
     try:
         if show_progress:
@@ -314,7 +310,7 @@ def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool 
             client.close()
         return
     if workers < 1:
-        raise FleetInputError(f"--workers must be >= 1, got {workers}")
+        raise FleetInputError(f"workers must be >= 1, got {workers}")
     with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):  # also for restarted workers
         cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
                                dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip

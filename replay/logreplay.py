@@ -1,31 +1,27 @@
-"""Library-level replay: one or more CAN logs through the ``gbe replay`` pipeline, no CLI.
+"""Library-level replay: one or more CAN logs through the pipeline, no CLI.
 
-:func:`replay_logs` is what ``gbe replay`` does for one log, as a function:
-the same pipeline (:func:`gbe_filters.replay.can_setup.build_pipeline` -> decoder ->
-segmenter -> :class:`gbe_filters.replay.pipeline.OnlineTracker`), the same frame source
+:func:`replay_logs` is what ``gbe replay`` does, as a function: the same
+pipeline (:func:`gbe_filters.replay.pipeline.build_pipeline` from a
+:class:`~gbe_filters.replay.config.ReplayConfig`), the same frame source
 (:class:`LogFrames`, also used by ``gbe replay``) and the same summary
-(:meth:`gbe_filters.replay.pipeline.CanPipeline.summary`).  Several logs of one vehicle
+(:func:`gbe_filters.replay.pipeline.summarize`).  Several logs of one vehicle
 are fed one after the other into one pipeline, so its estimator carries on
 from log to log (time gaps between logs end the segment in progress, as a gap
 inside a log would).  ``gbe fleet`` runs it per vehicle on Dask workers.
-
-Settings are the ``gbe replay`` options by their argparse names (``profile``,
-``dbc``, ``model``, ``estimator``, ``forgetting``, ``saturation``,
-``segment_m``, ``max_speed_range``, ``unsteady``, ``no_ke_correction``);
-options not given take the CLI's defaults.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 from dataclasses import dataclass, field
 from typing import Any
 
-from .can_setup import add_pipeline_args
+from gbe_filters.drivers.frames import LineStats
+from gbe_filters.errors import LogError
+from gbe_filters.online import EstimatorSpec
 
-NO_LIBRARY_OPTIONS = ("checkpoint", "checkpoint_every", "resume", "json", "quiet")
-"""CLI-only options of ``gbe replay`` that :func:`replay_logs` does not take."""
+from .config import ReplayConfig
+from .pipeline import build_pipeline
 
 
 class LogFrames:
@@ -69,31 +65,6 @@ class LogFrames:
         return self.reader.state.offset if self.candump else self.next
 
 
-def pipeline_option_names() -> tuple[str, ...]:
-    """argparse names of the ``gbe replay`` pipeline options :func:`replay_logs` accepts."""
-    p = argparse.ArgumentParser(add_help=False)
-    add_pipeline_args(p)
-    return tuple(a.dest for a in p._actions if a.dest not in NO_LIBRARY_OPTIONS)
-
-
-def pipeline_namespace(settings: dict[str, Any]) -> argparse.Namespace:
-    """The ``gbe replay`` options (defaults filled in) for a settings dict; ``profile`` is required."""
-    from gbe_filters.errors import InputError
-
-    names = pipeline_option_names()
-    unknown = sorted(set(settings) - set(names))
-    if unknown:
-        raise InputError(f"unknown replay setting(s) {', '.join(unknown)} (known: {', '.join(names)})")
-    if not settings.get("profile"):
-        raise InputError("replay settings need a profile")
-    p = argparse.ArgumentParser(add_help=False)
-    add_pipeline_args(p)
-    args = p.parse_args(["--profile", str(settings["profile"])])
-    for k, v in settings.items():
-        setattr(args, k, v)
-    return args
-
-
 @dataclass
 class ReplayResult:
     """Outcome of :func:`replay_logs`.
@@ -113,22 +84,21 @@ class ReplayResult:
     rows: list[dict[str, Any]] = field(default_factory=list)
 
 
-def replay_logs(paths: list[str | os.PathLike], settings: dict[str, Any], keep_rows: bool = False,
-                chunk_bytes: int = 8 << 20) -> ReplayResult:  # fmt: skip
-    """Replay logs in the given order through one ``gbe replay`` pipeline (see the module docstring).
+def replay_logs(
+    paths: list[str | os.PathLike], config: ReplayConfig | None = None, *, estimator: EstimatorSpec | None = None,
+    keep_rows: bool = False,
+) -> ReplayResult:  # fmt: skip
+    """Replay logs in the given order through one pipeline (see the module docstring).
 
-    Raises :class:`~gbe_filters.errors.GbeError` subclasses for a missing or
+    ``config`` defaults to :class:`ReplayConfig()` (the bundled gbe-sim
+    profile and model); ``estimator``: estimator objects or a factory instead
+    of ``config.online.estimator``.  Raises
+    :class:`~gbe_filters.errors.GbeError` subclasses for a missing or
     unreadable log, profile, DBC or model; bad lines inside a log are counted.
     """
-    from gbe_filters.drivers.frames import LineStats
-
-    from gbe_filters.errors import LogError
-
-    from .can_setup import build_pipeline
-
-    args = pipeline_namespace(settings)
-    args.resume, args.checkpoint = False, None
-    pipe = build_pipeline(args)
+    config = ReplayConfig() if config is None else config
+    pipe = build_pipeline(config, estimator=estimator)
+    pipe.tracker.keep_rows = keep_rows
     total = LineStats()
     logs, rows = [], []
     for path in map(os.fspath, paths):
@@ -137,7 +107,7 @@ def replay_logs(paths: list[str | os.PathLike], settings: dict[str, Any], keep_r
         if os.path.isdir(path):
             raise LogError(f"{path}: is a directory, not a log file")
         before = pipe.decoder.stats.frames
-        frames = LogFrames(path, chunk_bytes, None, LineStats())
+        frames = LogFrames(path, config.chunk_bytes, None, LineStats())
         for chunk in frames:
             out = pipe.feed(chunk)
             if keep_rows:

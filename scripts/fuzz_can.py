@@ -27,9 +27,9 @@ def main() -> int:
     import numpy as np
     from can_fixtures import log_text
     from fuzz_can_lib import base_lines, check_buffer, mutate_lines, structured_lines
+
     from gbe_filters.drivers.can_profile import load_dbcs, load_profile, parse_profile
     from gbe_filters.drivers.candump_parse import parse_lines
-
     from gbe_filters.errors import DbcError, ProfileError
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 
 import numpy as np
+
 from gbe_filters.drivers.candump import CandumpReader
 from gbe_filters.drivers.candump_parse import parse_lines
 from gbe_filters.drivers.frames import DEFAULT_MAX_JUMP_S, CanFrames

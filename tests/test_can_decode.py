@@ -8,6 +8,9 @@ import cantools
 import numpy as np
 import pytest
 from can_fixtures import encode, synthetic_telemetry
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from gbe_filters.drivers.can_decode import CanDecoder, SignalExtractor
 from gbe_filters.drivers.can_profile import (
     bind_profile,
@@ -18,9 +21,6 @@ from gbe_filters.drivers.can_profile import (
 )
 from gbe_filters.drivers.frames import CanFrames
 from gbe_filters.drivers.telemetry import Telemetry
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from gbe_filters.errors import DbcError, ProfileError
 
 SIM_PROFILE = """

@@ -10,11 +10,11 @@ import can
 import numpy as np
 import pytest
 from can_fixtures import log_text, write_text
+
 from gbe_filters.drivers.candump import CandumpReader, ReaderState, read_candump
 from gbe_filters.drivers.candump_parse import parse_lines
 from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.pycan_log import frames_from_messages, read_log
-
 from gbe_filters.errors import LogError
 
 MIXED = """(1436.000000) vcan0 1DB#0123456789ABCDEF

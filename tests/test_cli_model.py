@@ -5,11 +5,12 @@ import subprocess
 import sys
 
 import pytest
+
 from gbe_filters.replay.cli import main
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "replay", *args], capture_output=True, text=True, timeout=300)
+    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", *args], capture_output=True, text=True, timeout=300)
     return p.returncode, p.stdout, p.stderr
 
 

@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from gbe_filters.replay.cli import main
 
 from gbe_filters.compare import SCENARIOS, compare_estimators, make_scenario, reference_model
 from gbe_filters.errors import InputError
 from gbe_filters.online import OnlineModel
+from gbe_filters.replay.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from PIL import Image
 
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
-    p = subprocess.run([sys.executable, "-m", "replay", "demo", "--out-dir", str(out), "--json"],
+    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", "demo", "--out-dir", str(out), "--json"],
                        capture_output=True, text=True, timeout=600)  # fmt: skip
     assert p.returncode == 0, p.stderr[-2000:]
     s = json.loads(p.stdout)
@@ -32,9 +32,9 @@ def test_demo_end_to_end(tmp_path):
 
 
 def test_demo_bad_options(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "replay", "demo", "--duration", "-5"], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", "demo", "--duration", "-5"], capture_output=True, text=True)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
     for bad in ("inf", "nan"):
-        p = subprocess.run([sys.executable, "-m", "replay", "demo", "--duration", bad, "--out-dir", str(tmp_path / "o")],
+        p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", "demo", "--duration", bad, "--out-dir", str(tmp_path / "o")],
                            capture_output=True, text=True)  # fmt: skip
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr

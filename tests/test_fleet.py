@@ -16,17 +16,18 @@ import time
 
 import numpy as np
 import pytest
-from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
-from gbe_filters.replay.cli import main
-from gbe_filters.replay.fleet import absolute_settings, dask_client, group_logs, run_dask, run_sequential
 
+from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
 from gbe_filters.errors import FleetError
 from gbe_filters.filters.rls import RLS
 from gbe_filters.fleet import VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
 from gbe_filters.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
+from gbe_filters.replay.cli import main
+from gbe_filters.replay.config import ReplayConfig
+from gbe_filters.replay.fleet import dask_client, fleet_config, group_logs, run_dask, run_sequential
 
 KEY = r"^(veh\d+)_"
-SETTINGS = {"profile": "gbe-sim"}
+CONFIG = fleet_config(ReplayConfig())  # the bundled gbe-sim profile and model
 
 
 # -- fusion on hand-computed cases --------------------------------------------------------
@@ -165,7 +166,7 @@ def fleet_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def sequential(fleet_dir):
     groups = group_logs([fleet_dir], KEY)
-    return groups, run_sequential(groups, absolute_settings(SETTINGS))
+    return groups, run_sequential(groups, CONFIG)
 
 
 def _theta_cov(rec):
@@ -188,7 +189,7 @@ def test_grouping_by_key_and_time_order(fleet_dir, tmp_path):
 def test_dask_equals_sequential(sequential):
     groups, seq = sequential
     with dask_client(None, 2, processes=False) as client:
-        par = run_dask(groups, absolute_settings(SETTINGS), client)
+        par = run_dask(groups, CONFIG, client)
     assert [r["vehicle"] for r in par] == list(groups)
     for a, b in zip(seq, par):
         assert a["error"] is None and b["error"] is None
@@ -204,7 +205,7 @@ def test_vehicle_replay_is_gbe_replay(fleet_dir, sequential, capsys):
     log = fleet_dir / "veh2_trip00.log"
     assert main(["replay", str(log), "--profile", "gbe-sim", "--json", "--quiet"]) == 0
     ref = json.loads(capsys.readouterr().out)
-    rec = run_sequential({"veh2": [str(log)]}, absolute_settings(SETTINGS))[0]
+    rec = run_sequential({"veh2": [str(log)]}, CONFIG)[0]
     theta, _ = _theta_cov(rec)
     assert [ref["theta"][n] for n in PARAM_NAMES] == list(theta["main"])
     for k in ("frames", "segments", "distance_m", "energy_out_j", "mean_abs_rel_error"):
@@ -247,7 +248,7 @@ def test_gbe_fleet_cli_end_to_end(fleet_dir, sequential, tmp_path, capsys):
 def test_worker_killed_mid_run_results_complete_and_equal(sequential):
     """SIGKILL a worker process while it runs a vehicle: the scheduler reschedules, results equal."""
     groups, seq = sequential
-    settings = absolute_settings(SETTINGS)
+    settings = CONFIG
     killed: dict = {}
 
     def killer(client):

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from can_fixtures import log_text, write_log
 from fuzz_can_lib import base_lines, check_buffer, is_blank, mutate_lines, structured_lines
-from gbe_filters.drivers.can_profile import bind_profile, load_dbcs, load_profile, parse_profile
-from gbe_filters.drivers.candump import CandumpReader
-from gbe_filters.drivers.candump_parse import parse_lines
-from gbe_filters.replay.cli import main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from gbe_filters.drivers.can_profile import bind_profile, load_dbcs, load_profile, parse_profile
+from gbe_filters.drivers.candump import CandumpReader
+from gbe_filters.drivers.candump_parse import parse_lines
 from gbe_filters.errors import DbcError, ProfileError
+from gbe_filters.replay.cli import main
 
 VALID_LINES = log_text(duration_s=120.0, dt=0.05).encode().splitlines()
 PROFILE_TEXT = load_profile("gbe-sim").dbc[0].with_name("gbe-sim.toml").read_text()

@@ -5,13 +5,13 @@ Outcome is always: parsed, or ModelFileError / one-line error with exit 2 -- nev
 
 import json
 
-from gbe_filters.replay.cli import main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gbe_filters.errors import ModelFileError
 from gbe_filters.greybox import GreyBoxModel
 from gbe_filters.modelfile import _parse, model_to_dict
+from gbe_filters.replay.cli import main
 
 VALID = json.dumps(model_to_dict(GreyBoxModel.default())).encode()
 

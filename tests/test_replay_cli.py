@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from can_fixtures import synthetic_telemetry, write_log, write_text
-from gbe_filters.replay.checkpoint import load_checkpoint
-from gbe_filters.replay.cli import main
 
 from gbe_filters.online import OnlineModel
+from gbe_filters.replay.checkpoint import load_checkpoint
+from gbe_filters.replay.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_LOG = ROOT / "gbe_filters" / "data" / "sample_drive.log.gz"
@@ -142,7 +142,7 @@ def test_sigkill_midway_then_resume_gives_the_same_theta_and_p(capsys, drive, tm
     ref_ck = tmp_path / "ref.ck"
     run_json(capsys, log, "--profile", "gbe-sim", "--checkpoint", ref_ck)
     ck = tmp_path / "kill.ck"
-    cmd = [sys.executable, "-m", "replay", "replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(ck),
+    cmd = [sys.executable, "-m", "gbe_filters.replay", "replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(ck),
            "--checkpoint-every", "1", "--chunk-bytes", "2048", "--quiet", "--json"]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

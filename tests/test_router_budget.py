@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from router_helpers import physics_router, random_network, simple_paths
 from scipy.optimize import minimize
 
+from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from gbe_filters.router import BudgetInfeasibleError, Network
 
 

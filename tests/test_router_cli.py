@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+
 from gbe_filters.replay.cli import main
 
 KEYS = {"edges", "speeds_ms", "energy_j", "energy_std_j", "time_s", "distance_m"}

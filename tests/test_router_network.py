@@ -6,9 +6,9 @@ import gzip
 
 import numpy as np
 import pytest
-from gbe_filters.drivers.sumo_net import bundled_net_path
 from router_helpers import two_way
 
+from gbe_filters.drivers.sumo_net import bundled_net_path
 from gbe_filters.router import (
     Network,
     NetworkError,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from router_helpers import physics_router, random_network, reference_energy, two_way
 
+from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from gbe_filters.errors import InputError
 from gbe_filters.greybox import GreyBoxModel
 from gbe_filters.router import Environment, NegativeCycleError, Network, Router

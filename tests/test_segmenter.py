@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+
 from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig, kinetic_correction, segment_telemetry
 from gbe_filters.drivers.telemetry import Telemetry
-
 from gbe_filters.errors import InputError
 
 

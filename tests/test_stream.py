@@ -14,7 +14,8 @@ from pathlib import Path
 import can
 import pytest
 from can_fixtures import synthetic_telemetry, write_log
-from gbe_filters.replay.bus import SendCounts, iter_messages, play
+
+from gbe_filters.replay.playback import SendCounts, iter_messages, play
 from gbe_filters.replay.checkpoint import load_checkpoint
 from gbe_filters.replay.cli import main
 
@@ -141,15 +142,15 @@ def test_missing_channel_is_a_usage_error(capsys):
 def test_ctrl_c_stops_cleanly_with_state_saved(tmp_path):
     ck = tmp_path / "c.ck"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, "-m", "replay", "stream", "--interface", "virtual", "--channel", "gbe-ctrl-c",
+    proc = subprocess.Popen([sys.executable, "-m", "gbe_filters.replay", "stream", "--interface", "virtual", "--channel", "gbe-ctrl-c",
                              "--profile", "gbe-sim", "--checkpoint", str(ck), "--json"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     line = proc.stderr.readline()
     assert "listening" in line
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
-    assert "Traceback" not in err and json.loads(out)["frames"] == 0
+    assert proc.returncode == 130, err  # interrupted: 130, like every command
+    assert "Traceback" not in err and "not properly shut down" not in err and json.loads(out)["frames"] == 0
     assert load_checkpoint(ck)["kind"] == "stream"
 
 

@@ -15,12 +15,12 @@ import libsumo
 import numpy as np
 import pytest
 import sumolib
+
 from gbe_filters.drivers.can_encode import PackModel, TelemetryEncoder, gbe_sim_dbc_path, send_frames
 from gbe_filters.drivers.candump import CandumpWriter
 from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, run_cosim
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route, check_net_file, parse_edge_list
 from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, physics_power, sumo_energy_params
-
 from gbe_filters.environment import Environment
 from gbe_filters.errors import GbeError, InputError, SumoError, SumoNetError
 from gbe_filters.greybox import PARAM_NAMES

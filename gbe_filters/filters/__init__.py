@@ -3,40 +3,50 @@
 :mod:`.protocol` declares the :class:`Estimator` protocol every estimator
 follows (the library's and a user's); :func:`check_estimator` tests an object
 against it.  :mod:`.registry` is the one list of estimator kinds
-(``rls``, ``kf``, ``kf-rw``); :mod:`.square_root` holds the numerics the
-built-in kinds share, :mod:`.priors` the priors from the offline fit.
+(``rls``, ``kf``, ``kf-rw``, ``none``); :mod:`.square_root` holds the numerics
+the built-in kinds share, :mod:`.priors` the priors from the offline fit.
+
+Names are imported lazily (PEP 562): ``gbe --help`` reads the kinds from
+:mod:`.registry` without loading numpy and scipy.
 """
 
-from ..errors import EstimatorStateError
-from .check import check_estimator
-from .kalman import KalmanEstimator
-from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from .protocol import BatchResult, Estimator, UpdateResult
-from .registry import (
-    EstimatorSettings,
-    estimator_kinds,
-    make_estimator,
-    register_estimator,
-    restore_estimator,
-)
-from .rls import RLS
-from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator
+from __future__ import annotations
 
-__all__ = [
-    "DEFAULT_PRIOR_REL_STD",
-    "DEFAULT_VAR_BOUND",
-    "RLS",
-    "BatchResult",
-    "Estimator",
-    "EstimatorSettings",
-    "EstimatorStateError",
-    "KalmanEstimator",
-    "SquareRootEstimator",
-    "UpdateResult",
-    "check_estimator",
-    "estimator_kinds",
-    "make_estimator",
-    "prior_from_model",
-    "register_estimator",
-    "restore_estimator",
-]
+import importlib
+from typing import Any
+
+_EXPORTS: dict[str, str] = {
+    "DEFAULT_PRIOR_REL_STD": "registry",
+    "DEFAULT_VAR_BOUND": "registry",
+    "RLS": "rls",
+    "BatchResult": "protocol",
+    "Estimator": "protocol",
+    "EstimatorSettings": "registry",
+    "EstimatorStateError": "..errors",
+    "FrozenPrior": "frozen",
+    "KalmanEstimator": "kalman",
+    "SquareRootEstimator": "square_root",
+    "UpdateResult": "protocol",
+    "check_estimator": "check",
+    "estimator_kinds": "registry",
+    "make_estimator": "registry",
+    "prior_from_model": "priors",
+    "register_estimator": "registry",
+    "restore_estimator": "registry",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    mod = importlib.import_module(module if module.startswith("..") else f".{module}", __name__)
+    value = getattr(mod, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -12,10 +12,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from .registry import DEFAULT_PRIOR_REL_STD
 from .square_root import _cholesky_lower
-
-DEFAULT_PRIOR_REL_STD = 0.03
-"""Default prior-uncertainty term of :func:`prior_from_model` (3% of each sub-parameter)."""
 
 
 def prior_from_model(

@@ -16,12 +16,18 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import EstimatorStateError, InputError
-from .priors import DEFAULT_PRIOR_REL_STD
-from .protocol import Estimator
-from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, check_saturation
+
+if TYPE_CHECKING:  # pragma: no cover - light module: ``gbe --help`` lists the kinds without numpy/scipy
+    from .protocol import Estimator
+
+DEFAULT_PRIOR_REL_STD = 0.03
+"""Default prior-uncertainty term of :func:`~gbe_filters.filters.priors.prior_from_model` (3% of each sub-parameter)."""
+
+DEFAULT_VAR_BOUND = 10.0
+"""Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
 
 DEFAULT_FORGETTING = 0.9999
 """The paper's lambda for model updating (Section IV.A)."""
@@ -37,6 +43,19 @@ tracks with a lag of ~7,000 segments against ~21,600 for RLS with lambda =
 0.9999 (``gbe compare --scenario ageing``): forgetting gives every direction a
 memory of 1/(1 - lambda) updates, the random walk adds a fixed uncertainty.
 """
+
+
+def check_saturation(saturation: float | None) -> float | None:
+    """The saturation fraction (>= 0, finite) or None (off): the one check of a saturation value."""
+    if saturation is None:
+        return None
+    try:
+        sat = float(saturation)
+    except (TypeError, ValueError):
+        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}") from None
+    if not (sat >= 0.0 and math.isfinite(sat)):
+        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}")
+    return sat
 
 
 @dataclass(frozen=True)
@@ -83,7 +102,7 @@ class EstimatorSettings:
         num("var_bound", lambda x: x >= 1.0, "a multiple >= 1 of the prior variance, or None", optional=True)
 
 
-EstimatorFactory = Callable[[Any, str, EstimatorSettings], Estimator]
+EstimatorFactory = Callable[[Any, str, EstimatorSettings], "Estimator"]
 """``factory(model, regime, settings) -> estimator`` of a registered kind."""
 
 
@@ -107,19 +126,30 @@ def register_estimator(
     restore: Callable[[dict[str, Any]], Estimator] | None = None,
 ) -> None:
     """Add an estimator kind (``restore`` defaults to :meth:`SquareRootEstimator.from_state_dict`)."""
-    _REGISTRY[name] = EstimatorKind(name, description, factory, restore or SquareRootEstimator.from_state_dict)
+    if restore is None:
+        from .square_root import SquareRootEstimator
+
+        restore = SquareRootEstimator.from_state_dict
+    _REGISTRY[name] = EstimatorKind(name, description, factory, restore)
+
+
+BUILTIN_KINDS: dict[str, str] = {
+    "rls": "RLS with forgetting and saturation (eq 13-16)",
+    "kf": "Kalman filter with fading memory 1/sqrt(lambda): equivalent to RLS",
+    "kf-rw": "random-walk Kalman filter (process noise per update, no forgetting)",
+    "none": "the offline model, never updated (baseline for comparisons)",
+}
+"""The library's own kinds and their descriptions (registered on first use)."""
 
 
 def estimator_kinds() -> tuple[str, ...]:
-    """Names of the registered kinds, in registration order (the CLI's ``--estimator`` choices)."""
-    _load_builtin()
-    return tuple(_REGISTRY)
+    """Names of the kinds (the library's, then any registered), the CLI's ``--estimator`` choices."""
+    return tuple(dict.fromkeys([*BUILTIN_KINDS, *_REGISTRY]))
 
 
 def describe_kinds() -> dict[str, str]:
     """Kind name -> one-line description."""
-    _load_builtin()
-    return {k: v.description for k, v in _REGISTRY.items()}
+    return {**BUILTIN_KINDS, **{k: v.description for k, v in _REGISTRY.items()}}
 
 
 def make_estimator(
@@ -140,12 +170,14 @@ def restore_estimator(d: Any) -> Estimator:
         raise EstimatorStateError("estimator state is not a JSON object")
     entry = _REGISTRY.get(d.get("kind")) if isinstance(d.get("kind"), str) else None
     if entry is None:  # e.g. "kf-rw" is stored as the class kind "kf"; unknown kinds are refused there
+        from .square_root import SquareRootEstimator
+
         return SquareRootEstimator.from_state_dict(d)
     return entry.restore(d)
 
 
 def _load_builtin() -> None:
-    if _REGISTRY:
+    if "rls" in _REGISTRY:
         return
     from .frozen import FrozenPrior
     from .kalman import KalmanEstimator
@@ -164,12 +196,11 @@ def _load_builtin() -> None:
                                           saturation=s.saturation, var_bound=s.var_bound,
                                           process_noise_rel=s.process_noise_rel)  # fmt: skip
 
-    register_estimator("rls", rls, "RLS with forgetting and saturation (eq 13-16)")
-    register_estimator("kf", kf, "Kalman filter with fading memory 1/sqrt(lambda): equivalent to RLS")
-    register_estimator("kf-rw", kf_rw, "random-walk Kalman filter (process noise per update, no forgetting)")
+    register_estimator("rls", rls, BUILTIN_KINDS["rls"])
+    register_estimator("kf", kf, BUILTIN_KINDS["kf"])
+    register_estimator("kf-rw", kf_rw, BUILTIN_KINDS["kf-rw"])
 
     def none(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
         return FrozenPrior.from_model(model, regime, prior_rel_std=s.prior_rel_std)
 
-    register_estimator("none", none, "the offline model, never updated (baseline for comparisons)",
-                       FrozenPrior.from_state_dict)  # fmt: skip
+    register_estimator("none", none, BUILTIN_KINDS["none"], FrozenPrior.from_state_dict)

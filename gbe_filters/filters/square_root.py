@@ -86,9 +86,7 @@ from scipy.linalg import blas, lapack
 
 from ..errors import EstimatorStateError, InputError
 from .protocol import REJECT_REASONS, BatchResult, UpdateResult
-
-DEFAULT_VAR_BOUND = 10.0
-"""Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
+from .registry import DEFAULT_VAR_BOUND, check_saturation
 
 MIN_Q2 = 1e-28
 """Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""
@@ -129,19 +127,6 @@ def _check_lambda(forgetting: float) -> float:
     if not (0.0 < lam <= 1.0):
         raise InputError(f"forgetting must be in (0, 1], got {forgetting!r}")
     return lam
-
-
-def check_saturation(saturation: float | None) -> float | None:
-    """The saturation fraction (>= 0, finite) or None (off): the one check of a saturation value."""
-    if saturation is None:
-        return None
-    try:
-        sat = float(saturation)
-    except (TypeError, ValueError):
-        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}") from None
-    if not (sat >= 0.0 and math.isfinite(sat)):
-        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}")
-    return sat
 
 
 def _check_var_bound(var_bound: float | None) -> float | None:

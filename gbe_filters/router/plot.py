@@ -1,4 +1,4 @@
-"""PNG of routes over the network (the paper's Fig. 9 analogue)."""
+"""Routes over the network (the paper's Fig. 9 analogue): a matplotlib Figure or a PNG (no pyplot)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
     from .network import Network
     from .router import Route
 
@@ -22,17 +25,29 @@ def plot_routes(
     title: str | None = None,
     wind: tuple[float, float] | None = None,
 ) -> None:
-    """Draw the network in grey and each route in colour; write a PNG to ``path``.
+    """Write :func:`route_figure` as a PNG to ``path``."""
+    route_figure(network, routes, title, wind).savefig(path, format="png")
+
+
+def route_figure(
+    network: Network,
+    routes: Mapping[str, Route],
+    title: str | None = None,
+    wind: tuple[float, float] | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """Draw the network in grey and each route in colour, on ``ax`` or a new Figure (no pyplot).
 
     ``wind`` = (speed m/s, bearing it blows from) adds an arrow showing where it blows to.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots(figsize=(7, 7), dpi=110)
+    if ax is None:
+        fig = Figure(figsize=(7, 7), dpi=110)
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
     ax.add_collection(LineCollection(list(network.shapes), colors="0.8", linewidths=0.6, zorder=1))
     for k, (name, r) in enumerate(routes.items()):
         segs = [network.shapes[i] for i in r.index]
@@ -60,5 +75,4 @@ def plot_routes(
     ax.set_title(title or network.name)
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, format="png")
-    plt.close(fig)
+    return fig

@@ -1,8 +1,8 @@
-"""python-can glue for ``gbe play`` and ``gbe stream``: open a bus, messages from a log, paced sending.
+"""Playback of a log onto a python-can bus (``gbe play``, the stream self-test): messages, paced sending.
 
 Any python-can interface works (``socketcan`` on ``vcan0``/``can0`` on Linux,
-``virtual`` in-process, vendor interfaces ...).  Opening or using a bus that
-fails raises :class:`BusError` (one line).
+``virtual`` in-process, vendor interfaces ...); buses are opened with
+:func:`gbe_filters.drivers.bus.open_bus`.
 
 Linux set-up for a virtual SocketCAN bus (root)::
 
@@ -23,27 +23,11 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from gbe_filters.errors import BusError
-
-
-def _why(exc: BaseException) -> str:
-    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    return text[:200]
-
-
-def open_bus(interface: str, channel: str, **kwargs):
-    """``can.Bus(interface=..., channel=...)`` with one-line errors."""
-    import can
-
-    try:
-        return can.Bus(interface=interface, channel=channel, **kwargs)
-    except (can.CanError, OSError, NotImplementedError, ValueError, ImportError, TypeError) as exc:
-        raise BusError(f"cannot open CAN bus {interface}:{channel} ({_why(exc)})") from None
-
 
 def iter_messages(path: str | os.PathLike) -> Iterator:
     """``can.Message`` objects of a log, lazily for candump logs (fast reader), via python-can otherwise."""
     import can
+
     from gbe_filters.drivers.candump import CandumpReader
     from gbe_filters.drivers.pycan_log import is_candump, read_log
 

@@ -1,0 +1,100 @@
+"""Command-line options of the estimating pipeline, and the typed configuration built from them.
+
+Shared by ``gbe replay``, ``gbe stream`` and ``gbe fleet`` (``gbe sumo`` uses
+:func:`add_estimator_args` and :func:`online_config_from_args`).  The library
+never sees argparse: :func:`replay_config_from_args` is where the options
+become a :class:`~gbe_filters.replay.config.ReplayConfig`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from .argtypes import fraction_open, positive_float, positive_int, saturation
+
+
+def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1) -> None:
+    """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``."""
+    from gbe_filters.filters.registry import describe_kinds
+
+    kinds = describe_kinds()
+    p.add_argument("--model", default=None, help="model file (default: the bundled trained model)")
+    p.add_argument("--estimator", choices=tuple(kinds), default="rls",
+                   help="online estimator (default rls): " + "; ".join(f"{k}: {v}" for k, v in kinds.items()))  # fmt: skip
+    p.add_argument("--forgetting", type=fraction_open, default=None, help="forgetting factor lambda in (0, 1] (default 0.9999)")
+    p.add_argument("--saturation", type=saturation, default=saturation_default,
+                   help="+-fraction of the prior each sub-parameter may move, or 'off' (default 0.1)")  # fmt: skip
+
+
+def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
+    """``--segment-m``, ``--max-speed-range``, ``--unsteady``."""
+    p.add_argument("--segment-m", type=positive_float, default=500.0, help="segment length in m (default 500)")
+    p.add_argument("--max-speed-range", type=positive_float, default=0.6,
+                   help="segments with (v_max - v_min) / v_mean above this are unsteady (default 0.6)")  # fmt: skip
+    p.add_argument("--unsteady", choices=("flag", "drop"), default="flag",
+                   help="flag unsteady segments (predicted, not used to update) or drop them")  # fmt: skip
+
+
+def add_pipeline_args(p: argparse.ArgumentParser) -> None:
+    """Options of the decode -> segment -> estimate chain, checkpoints and output."""
+    p.add_argument("--profile", required=True, help="signal profile: bundled name (gbe-sim, leaf-ze1) or .toml path")
+    p.add_argument("--dbc", action="append", default=None, metavar="FILE",
+                   help="DBC file (repeat for several buses); default: the profile's DBCs")  # fmt: skip
+    add_estimator_args(p)
+    add_segmenter_args(p)
+    p.add_argument("--no-ke-correction", action="store_true", help="do not correct segment energy for kinetic-energy change")
+    p.add_argument("--checkpoint", default=None, metavar="FILE", help="save estimator state and position here (atomically)")
+    p.add_argument("--checkpoint-every", type=positive_int, default=10, metavar="N",
+                   help="checkpoint after every N completed segments (and at exit; default 10)")  # fmt: skip
+    p.add_argument("--resume", action="store_true", help="continue from --checkpoint FILE")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+
+
+def online_config_from_args(args: argparse.Namespace, **defaults: Any):
+    """The :class:`~gbe_filters.online.OnlineConfig` of the estimator options (``defaults`` fill unset ones)."""
+    from gbe_filters.online import OnlineConfig
+
+    kw: dict[str, Any] = {"estimator": args.estimator, **defaults}
+    if hasattr(args, "saturation"):
+        kw["saturation"] = args.saturation
+    if args.forgetting is not None:
+        kw["forgetting"] = args.forgetting
+    return OnlineConfig(**kw)
+
+
+def segmenter_config_from_args(args: argparse.Namespace, **extra: Any):
+    """The :class:`~gbe_filters.drivers.segmenter.SegmenterConfig` of the segmenter options."""
+    from gbe_filters.drivers.segmenter import SegmenterConfig
+
+    return SegmenterConfig(segment_m=args.segment_m, max_speed_range=args.max_speed_range, unsteady=args.unsteady,
+                           **extra)  # fmt: skip
+
+
+def replay_config_from_args(args: argparse.Namespace):
+    """The :class:`~gbe_filters.replay.config.ReplayConfig` of parsed pipeline options."""
+    from gbe_filters.drivers.can_decode import DecoderConfig
+
+    from .config import ReplayConfig
+
+    return ReplayConfig(
+        decoder=DecoderConfig(profile=args.profile, dbc=tuple(args.dbc or ())),
+        segmenter=segmenter_config_from_args(args, ke_correction=not args.no_ke_correction),
+        online=online_config_from_args(args),
+        model=args.model,
+        chunk_bytes=getattr(args, "chunk_bytes", None) or (1 << 20),
+    )
+
+
+def checkpoint_settings(config: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """What a checkpoint must agree with: the configuration's settings and whether a CSV is written."""
+    return {**config.settings(), "csv_out": getattr(args, "out", None) is not None}
+
+
+def check_resume(args: argparse.Namespace) -> None:
+    """``--resume`` needs ``--checkpoint``."""
+    if args.resume and not args.checkpoint:
+        from gbe_filters.errors import CommandError
+
+        raise CommandError("--resume needs --checkpoint FILE")

@@ -1,0 +1,215 @@
+"""Live estimation from a python-can bus, as a library function: :func:`stream`.
+
+Frames are received in batches (``batch_frames`` or ``batch_seconds``,
+whichever comes first), decoded with the profile, cut into segments and fed to
+the estimator -- the pipeline of :func:`~gbe_filters.replay.pipeline.build_pipeline`,
+so a stream and a replay of the same frames give the same segments.  A bus
+that errors is reopened with exponential back-off (``retries`` times, logged);
+if it stays down :func:`stream` returns with ``failure`` set (the state is
+intact: checkpoint it).  ``gbe stream`` is this function plus options,
+checkpoints and printing.
+
+Example::
+
+    from gbe_filters.replay import StreamConfig, stream
+
+    res = stream(StreamConfig(interface="socketcan", channel="vcan0", idle_timeout_s=5.0))
+    print(res.summary["segments"], res.online.current_model())
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from gbe_filters.drivers.bus import open_bus, why
+from gbe_filters.drivers.frames import LineStats
+from gbe_filters.drivers.pycan_log import frames_from_messages
+from gbe_filters.errors import BusError, InputError
+from gbe_filters.online import EstimatorSpec, OnlineModel
+
+from .config import ReplayConfig
+from .pipeline import CanPipeline, build_pipeline
+
+logger = logging.getLogger(__name__)
+
+RECV_TIMEOUT_S = 0.05
+"""How long one ``recv`` waits before the loop checks its stop conditions."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class StreamConfig:
+    """A live stream: the pipeline's configuration, the bus and when to stop.
+
+    Attributes
+    ----------
+    replay : the pipeline (decoder, segmenter, online model, model file).
+    interface, channel : python-can bus to listen on.
+    retries : reopen attempts of a failing bus (exponential back-off, at most 5 s apart).
+    idle_timeout_s : stop after this long without frames (None: until stopped).
+    max_frames : stop after this many frames (None: no limit).
+    batch_frames, batch_seconds : a batch is fed when it has this many frames or is this old.
+    """
+
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    interface: str = "virtual"
+    channel: str = "vcan0"
+    retries: int = 5
+    idle_timeout_s: float | None = None
+    max_frames: int | None = None
+    batch_frames: int = 4096
+    batch_seconds: float = 0.2
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.replay, ReplayConfig):
+            raise InputError(f"StreamConfig.replay must be a ReplayConfig, got {type(self.replay).__name__}")
+        if not (isinstance(self.retries, int) and self.retries >= 0):
+            raise InputError(f"retries must be an integer >= 0, got {self.retries!r}")
+        for name in ("idle_timeout_s", "batch_seconds"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(float(v)) and float(v) > 0):
+                raise InputError(f"{name} must be a finite number of seconds > 0, got {v!r}")
+        for name in ("max_frames", "batch_frames"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and v >= 1):
+                raise InputError(f"{name} must be an integer >= 1, got {v!r}")
+
+
+@dataclass
+class StreamResult:
+    """Outcome of :func:`stream`.
+
+    Attributes
+    ----------
+    summary : the pipeline summary (:func:`~gbe_filters.replay.pipeline.summarize`) plus ``frames_received``.
+    online : the final online model (``online.state_dict()`` continues it exactly).
+    pipeline : the pipeline (checkpoint it with ``pipeline.state_dict()``).
+    frames_received : frames taken off the bus.
+    failure : None, or why the bus was given up (after ``retries`` reopen attempts).
+    """
+
+    summary: dict[str, Any]
+    online: OnlineModel
+    pipeline: CanPipeline
+    frames_received: int
+    failure: str | None = None
+
+
+class _Batcher:
+    """Received messages -> frame chunks -> pipeline; counts everything."""
+
+    def __init__(self, pipe: CanPipeline, cfg: StreamConfig, on_rows: Callable[[list], None] | None) -> None:
+        self.pipe, self.cfg, self.on_rows = pipe, cfg, on_rows
+        self.stats = LineStats()
+        self.prev_t = -math.inf
+        self.batch: list = []
+        self.received = 0
+        self.last_flush = time.monotonic()
+
+    def add(self, msg: Any) -> None:
+        self.batch.append(msg)
+        self.received += 1
+        if len(self.batch) >= self.cfg.batch_frames or time.monotonic() - self.last_flush > self.cfg.batch_seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        self.last_flush = time.monotonic()
+        if not self.batch:
+            return
+        first = self.received - len(self.batch)
+        frames, _, self.prev_t = frames_from_messages(self.batch, first, self.stats, self.prev_t)
+        self.batch = []
+        rows = self.pipe.feed(frames)
+        if rows and self.on_rows is not None:
+            self.on_rows(rows)
+
+
+def stream(
+    config: StreamConfig | None = None,
+    *,
+    estimator: EstimatorSpec | None = None,
+    pipeline: CanPipeline | None = None,
+    bus: Any = None,
+    stop: threading.Event | None = None,
+    until: Callable[[], bool] | None = None,
+    on_rows: Callable[[list], None] | None = None,
+) -> StreamResult:
+    """Estimate from a live bus until a stop condition; see the module docstring.
+
+    Parameters
+    ----------
+    config : StreamConfig (default: ``StreamConfig()``).
+    estimator : estimator objects or a factory instead of ``config.replay.online.estimator``.
+    pipeline : a ready pipeline (e.g. restored from a checkpoint) instead of a fresh one.
+    bus : an open python-can bus to read (default: opened from ``config``; reopened on errors either way).
+    stop : set it (from another thread) to stop.
+    until : called when no frame is waiting; True stops (e.g. "the producer has finished").
+    on_rows : called with the CSV rows of the segments each batch completed.
+    """
+    import can
+
+    cfg = StreamConfig() if config is None else config
+    pipe = pipeline if pipeline is not None else build_pipeline(cfg.replay, estimator=estimator)
+    batcher = _Batcher(pipe, cfg, on_rows)
+    own_bus = bus is None
+    if bus is None:
+        bus = open_bus(cfg.interface, cfg.channel)
+    failures, failure = 0, None
+    idle_since = time.monotonic()
+    try:
+        while stop is None or not stop.is_set():
+            try:
+                msg = bus.recv(timeout=RECV_TIMEOUT_S)
+                failures = 0
+            except (can.CanError, OSError) as exc:
+                failures += 1
+                if failures > cfg.retries:
+                    failure = f"CAN bus {cfg.interface}:{cfg.channel} failed {failures} times ({why(exc)})"
+                    logger.error("%s: giving up", failure)
+                    break
+                logger.warning("CAN bus %s:%s error (%s); reopening, attempt %d of %d", cfg.interface, cfg.channel,
+                               why(exc), failures, cfg.retries)  # fmt: skip
+                time.sleep(min(0.05 * 2**failures, 5.0))
+                bus = _reopen(bus, cfg)
+                own_bus = True
+                continue
+            now = time.monotonic()
+            if msg is not None:
+                batcher.add(msg)
+                idle_since = now
+                if cfg.max_frames and batcher.received >= cfg.max_frames:
+                    break
+                continue
+            batcher.flush()
+            if until is not None and until():
+                break
+            if cfg.idle_timeout_s and now - idle_since > cfg.idle_timeout_s:
+                break
+    finally:
+        batcher.flush()
+        if own_bus:
+            _shutdown(bus)
+    summary = pipe.summary(batcher.stats)
+    summary["frames_received"] = batcher.received
+    return StreamResult(summary, pipe.tracker.online, pipe, batcher.received, failure)
+
+
+def _shutdown(bus: Any) -> None:
+    try:
+        bus.shutdown()
+    except Exception:  # noqa: BLE001 - a dead bus may fail to shut down too
+        logger.debug("bus shutdown failed", exc_info=True)
+
+
+def _reopen(bus: Any, cfg: StreamConfig) -> Any:
+    _shutdown(bus)
+    try:
+        return open_bus(cfg.interface, cfg.channel)
+    except BusError as exc:
+        logger.warning("%s", exc)
+        return bus  # the next recv fails again and counts as the next attempt
