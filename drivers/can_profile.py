@@ -35,6 +35,7 @@ a signal no DBC has) raise :class:`ProfileError` / :class:`DbcError`, one line e
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import tomllib
@@ -43,6 +44,8 @@ from importlib import resources
 from pathlib import Path
 
 from gbe_filters.errors import DbcError, ProfileError
+
+logger = logging.getLogger(__name__)
 
 REQUIRED_FIELDS = ("speed", "voltage", "current", "temperature")
 OPTIONAL_FIELDS = ("hvac_power", "grade", "mass", "wind")
@@ -241,7 +244,9 @@ def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ProfileError(f"{s}: profile is not UTF-8 text (byte {exc.start})") from None
-    return parse_profile(text, s, path.parent)
+    profile = parse_profile(text, s, path.parent)
+    logger.debug("loaded signal profile %s from %s", profile.name, path)
+    return profile
 
 
 def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
@@ -260,6 +265,7 @@ def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
             raise DbcError(f"{s}: cannot read DBC ({why[:200]})") from None
         if not getattr(db, "messages", None):
             raise DbcError(f"{s}: no CAN messages in this database")
+        logger.debug("loaded DBC %s (%d messages)", s, len(db.messages))
         out.append((s, db))
     return out
 

@@ -39,6 +39,7 @@ CSV, ...) go through python-can: :mod:`gbe_filters.drivers.pycan_log`.
 from __future__ import annotations
 
 import gzip
+import logging
 import math
 import os
 import zlib
@@ -50,6 +51,8 @@ from gbe_filters.errors import LogError
 
 from .candump_parse import MAX_LINE, parse_lines
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_CHUNK_BYTES = 1 << 20
 """Decompressed bytes per chunk: small enough for the per-line temporaries to stay in cache."""
@@ -169,6 +172,7 @@ class CandumpReader:
                     chunk = fh.read(self.chunk_bytes)
                 except (EOFError, OSError, zlib.error):
                     delta.add("corrupt_file", [st.lines + 1])
+                    logger.warning("%s: compressed stream damaged after line %d; reading stops there", self.path, st.lines)
                     yield out(parse(carry, terminated=False) if carry else CanFrames.empty())
                     return
                 nread += len(chunk)

@@ -21,6 +21,7 @@ Used by the fleet tests and ``benchmarks/bench_fleet.py``.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass
 from importlib import resources
@@ -32,6 +33,8 @@ from gbe_filters.errors import InputError
 from gbe_filters.physics import PAPER_VEHICLE, hvac_power
 
 from .telemetry import Telemetry
+
+logger = logging.getLogger(__name__)
 
 SAMPLE_LOG = "sample_drive.log.gz"
 TRIP_GAP_S = 1800.0
@@ -164,4 +167,5 @@ def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], t
             with CandumpWriter(path) as w:
                 w.write_frames(frames if repeat == 1 else tile_frames(frames, repeat, gap_s=60.0))
             paths.append(path)
+    logger.info("wrote %d synthetic logs of %d vehicles into %s", len(paths), len(vehicles), out_dir)
     return paths

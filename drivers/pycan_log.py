@@ -11,6 +11,7 @@ are counted and skipped like the candump reader's bad lines.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 
@@ -19,6 +20,8 @@ import numpy as np
 from gbe_filters.errors import GbeError, LogError
 
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats, time_order
+
+logger = logging.getLogger(__name__)
 
 PYTHON_CAN_SUFFIXES = (".asc", ".blf", ".trc", ".csv", ".mf4", ".db")
 """Log formats read through python-can's :class:`can.LogReader`."""
@@ -92,6 +95,7 @@ def read_log(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S) ->
     try:
         with can.LogReader(path) as reader:
             frames, stats, _ = frames_from_messages(reader)
+            logger.debug("read %s with python-can: %d frames, %d skipped", path, len(frames), stats.total)
             return frames, stats
     except GbeError:
         raise

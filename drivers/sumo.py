@@ -27,6 +27,7 @@ arriving in time.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -43,6 +44,8 @@ from gbe_filters.physics import PAPER_VEHICLE, VehicleParams
 from .sumo_net import bundled_net_path, bundled_route, check_net_file
 from .sumo_plants import PLANTS, physics_power, sumo_energy_params, sumo_wind_power
 from .telemetry import Telemetry
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["EGO_ID", "SumoConfig", "SumoCosim", "SumoError", "Trace", "run_cosim"]
 
@@ -256,6 +259,7 @@ class SumoCosim:
                 ) from None
         _ACTIVE.append(self)
         self._started = True
+        logger.info("SUMO started on %s (step %g s, seed %d, plant %s)", self.net_path, cfg.step_s, cfg.seed, cfg.plant)
         try:
             self.route = self._resolve_route()
             self._insert_ego()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import logging
 import os
 import zlib
 from importlib import resources
@@ -20,6 +21,8 @@ from pathlib import Path
 from xml.parsers import expat
 
 from gbe_filters.errors import SumoNetError
+
+logger = logging.getLogger(__name__)
 
 BUNDLED_NET = "gbe_town.net.xml.gz"
 BUNDLED_ROUTES = "gbe_town.routes.json"
@@ -94,4 +97,5 @@ def check_net_file(path: str | os.PathLike) -> Path:
         raise SumoNetError(f"{p}: not a SUMO network (root element <{state['root']}>, expected <net>)")
     if state["edges"] == 0:
         raise SumoNetError(f"{p}: SUMO network has no edges")
+    logger.debug("SUMO network %s looks complete", path)
     return p

@@ -7,12 +7,15 @@ output: either the old target (or none) or the complete new one exists.
 from __future__ import annotations
 
 import gzip
+import logging
 import os
 import tempfile
 from pathlib import Path
 from typing import IO
 
 from .errors import OutputError
+
+logger = logging.getLogger(__name__)
 
 
 class AtomicWriter:
@@ -85,6 +88,7 @@ class AtomicWriter:
             os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
             os.replace(self._tmp, self.path)
             self._tmp = None
+            logger.debug("wrote %s (%d bytes)", self.path, self.bytes_written)
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str, compress: bool | None = None) -> None:

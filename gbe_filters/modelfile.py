@@ -20,16 +20,17 @@ Floats are written with ``repr`` precision, so save/load round-trips exactly.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
-import tempfile
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 
 from .errors import ModelFileError
 from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel
+
+logger = logging.getLogger(__name__)
 
 FORMAT = "gbe-filters/greybox-model"
 SCHEMA_VERSION = 1
@@ -113,20 +114,11 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
 
 
 def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
-    """Write atomically (temp file + fsync + rename) so a crash never leaves half a file."""
-    path = Path(path)
-    text = json.dumps(model_to_dict(model), indent=1)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write atomically (:func:`~gbe_filters.atomic.write_atomic`) so a crash never leaves half a file."""
+    from .atomic import write_atomic
+
+    write_atomic(path, json.dumps(model_to_dict(model), indent=1), compress=False)
+    logger.info("wrote model file %s", path)
 
 
 def load_model(path: str | os.PathLike) -> GreyBoxModel:

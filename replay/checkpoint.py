@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from pathlib import Path
 
 from gbe_filters.errors import CheckpointError
+
+logger = logging.getLogger(__name__)
 
 FORMAT = "gbe-filters/checkpoint"
 VERSION = 1
@@ -72,6 +75,7 @@ def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
             keep.write_bytes(path.read_bytes())
     with AtomicWriter(path, compress=False) as w:
         w.write(text)
+    logger.debug("checkpoint saved to %s (%d bytes)", path, len(text))
     _fsync_dir(path.parent if str(path.parent) else Path("."))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
 from gbe_filters.errors import GbeError
@@ -48,16 +49,28 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="gbe", description="Grey-box EV energy model toolbox (gbe-filters).")
     parser.add_argument("--version", action="version", version=f"gbe-filters {_version()}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="log what the library does on stderr (-v: info, -vv: debug)")  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
     return parser
 
 
+def _configure_logging(verbose: int) -> None:
+    """The library only logs; the command line decides what is shown (errors, or more with -v)."""
+    level = (logging.ERROR, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    logging.basicConfig(level=level, format="gbe: %(name)s: %(message)s", stream=sys.stderr, force=True)
+    if verbose < 2:
+        for noisy in ("distributed", "asyncio", "matplotlib", "numba"):
+            logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = f"gbe {args.command}"
+    _configure_logging(args.verbose)
     try:
         return int(args.func(args) or 0)
     except GbeError as exc:

@@ -15,11 +15,14 @@ other.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+logger = logging.getLogger(__name__)
 
 if TYPE_CHECKING:  # pragma: no cover
     from gbe_filters.router import Route, Router
@@ -72,6 +75,8 @@ def drive_route(
     tel, trace, stats = run_cosim(cfg)
     energy = float(np.sum(tel.power_w) * step_s)
     elapsed = float(tel.t[-1] - tel.t[0] + step_s) if len(tel) else 0.0
+    logger.info("drove route %r in SUMO: %.0f m, %.1f kJ (planned %.1f kJ)", route.label,
+                float(stats.get("distance_m", 0.0)), energy / 1e3, route.energy_j / 1e3)
     return DriveResult(
         label=route.label,
         planned_energy_j=route.energy_j,

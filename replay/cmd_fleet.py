@@ -100,6 +100,17 @@ def _text(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _show_progress(futures: list) -> None:
+    """Dask's text progress bar, on stderr (it writes to stdout, which is for --json)."""
+    import contextlib
+
+    from dask.distributed import progress
+
+    with contextlib.redirect_stdout(sys.stderr):
+        progress(futures)
+        print(file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     from gbe_filters.errors import CommandError
 
@@ -138,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
         show = not args.quiet and sys.stderr.isatty()
         with dask_client(args.scheduler, args.workers, timeout_s=args.connect_timeout) as client:
             runner = f"Dask scheduler {args.scheduler}" if args.scheduler else f"Dask LocalCluster, {args.workers} workers"
-            results = run_dask(groups, config, client, retries=args.retries, keep_rows=args.segments, show_progress=show)
+            results = run_dask(groups, config, client, retries=args.retries, keep_rows=args.segments,
+                               on_submitted=_show_progress if show else None)  # fmt: skip
     elapsed = time.perf_counter() - t0
     res = summarise(results, base_model, spread=args.spread, alpha=args.alpha, min_updates=args.min_updates,
                     keep_outliers=args.keep_outliers, settings=config.settings())  # fmt: skip

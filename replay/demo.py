@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import os
 import threading
@@ -26,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from gbe_filters.errors import DemoError, GbeError, InputError
+
+logger = logging.getLogger(__name__)
 
 TRACKED = ("b0_1", "b2_3", "b_m1_1", "b0_3")
 """Sub-parameters plotted: rolling (b_01), drag (b_23), HVAC (b_-11), gravity (b_03)."""
@@ -213,6 +216,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
         raise DemoError(f"simulation failed: {type(shared.error).__name__}: {shared.error}") from None
     elapsed = time.perf_counter() - t_start
 
+    logger.info("demo: %d segments, %d frames received in %.1f s", len(offline_pred), received, elapsed)
     summary = _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source)
     _write_csv(out / "estimates.csv", rows, ("estimator",) + CSV_COLUMNS + ("offline_predicted_j",), offline_pred)
     summary["plots"] = _plots(out, rows, offline_pred, plans, network, trackers, model)

@@ -33,7 +33,7 @@ import logging
 import math
 import os
 import re
-import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -42,6 +42,8 @@ from gbe_filters.drivers.pycan_log import PYTHON_CAN_SUFFIXES
 from gbe_filters.errors import FleetInputError, GbeError
 
 from .config import ReplayConfig
+
+logger = logging.getLogger(__name__)
 
 LOG_SUFFIXES = (".log", ".candump") + PYTHON_CAN_SUFFIXES
 """File names taken from a directory (each also with ``.gz``)."""
@@ -244,14 +246,15 @@ def _error_record(vehicle: str, logs: list[str], exc: BaseException) -> dict[str
 
 
 def run_dask(groups: dict[str, list[str]], config: ReplayConfig, client, retries: int = DEFAULT_RETRIES,
-             keep_rows: bool = False, show_progress: bool = False) -> list[dict]:  # fmt: skip
+             keep_rows: bool = False, on_submitted: Callable[[list], None] | None = None) -> list[dict]:  # fmt: skip
     """Every vehicle as one Dask task on ``client``'s cluster; results in vehicle order.
 
     A task that raises is retried ``retries`` times; a task whose worker dies is
     rescheduled by the scheduler (up to ``distributed.scheduler.allowed-failures``
     times).  A task that still fails becomes that vehicle's ``error``.
+    ``on_submitted(futures)`` is called once the tasks are submitted (e.g. to show progress).
     """
-    from dask.distributed import progress, wait
+    from dask.distributed import wait
 
     vehicles = list(groups)
     logs = [groups[v] for v in vehicles]
@@ -259,10 +262,8 @@ def run_dask(groups: dict[str, list[str]], config: ReplayConfig, client, retries
     futures = client.map(replay_vehicle, vehicles, logs, [config] * len(vehicles), [keep_rows] * len(vehicles),
                          key=keys, pure=True, retries=int(retries))  # fmt: skip
     try:
-        if show_progress:
-            with contextlib.redirect_stdout(sys.stderr):  # Dask's text bar writes to stdout; stdout is for --json
-                progress(futures)
-                print(file=sys.stderr)
+        if on_submitted is not None:
+            on_submitted(futures)
         wait(futures)
         out = []
         for v, lg, fut in zip(vehicles, logs, futures):
@@ -270,6 +271,7 @@ def run_dask(groups: dict[str, list[str]], config: ReplayConfig, client, retries
                 out.append(fut.result())
             else:
                 out.append(_error_record(v, lg, fut.exception()))
+                logger.warning("fleet task of vehicle %s failed: %s", v, out[-1]["error"])
         return out
     finally:
         client.cancel(futures)

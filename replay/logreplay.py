@@ -12,6 +12,7 @@ inside a log would).  ``gbe fleet`` runs it per vehicle on Dask workers.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,6 +23,8 @@ from gbe_filters.online import EstimatorSpec
 
 from .config import ReplayConfig
 from .pipeline import build_pipeline
+
+logger = logging.getLogger(__name__)
 
 
 class LogFrames:
@@ -113,5 +116,6 @@ def replay_logs(
             if keep_rows:
                 rows.extend(out)
         total.merge(frames.stats)
+        logger.info("replayed %s: %d frames, %d bad lines", path, pipe.decoder.stats.frames - before, frames.stats.total)
         logs.append({"path": path, "frames": pipe.decoder.stats.frames - before, "bad_lines": frames.stats.to_dict()})
     return ReplayResult(pipe.summary(total), pipe.tracker.online, logs, rows)

@@ -17,11 +17,14 @@ and can-utils interoperate directly: ``candump -l vcan0`` records what
 
 from __future__ import annotations
 
+import logging
 import os
 import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+
+logger = logging.getLogger(__name__)
 
 
 def iter_messages(path: str | os.PathLike) -> Iterator:
@@ -89,4 +92,5 @@ def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
         except can.CanError:
             counts.dropped += 1
     counts.elapsed_s = time.perf_counter() - t0
+    logger.info("played %d frames (%d refused by the bus) in %.2f s", counts.sent, counts.dropped, counts.elapsed_s)
     return counts

@@ -15,9 +15,9 @@ import can
 import pytest
 from can_fixtures import synthetic_telemetry, write_log
 
-from gbe_filters.replay.playback import SendCounts, iter_messages, play
 from gbe_filters.replay.checkpoint import load_checkpoint
 from gbe_filters.replay.cli import main
+from gbe_filters.replay.playback import SendCounts, iter_messages, play
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,0 +1,94 @@
+"""The three folders install as one import package, ``gbe_filters`` (regular and editable installs).
+
+``drivers/`` and ``replay/`` become ``gbe_filters.drivers`` and
+``gbe_filters.replay``; nothing called ``drivers`` or ``replay`` lands in
+site-packages, so a user's own ``replay/`` or ``drivers/`` folder cannot
+shadow ours (or ours theirs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PROBE = """
+import json, sys
+import drivers, replay                       # the user's own folders
+import gbe_filters, gbe_filters.drivers.can_decode, gbe_filters.replay.cli
+print(json.dumps({"gbe_filters": gbe_filters.__file__, "drivers": gbe_filters.drivers.__file__,
+                  "replay": gbe_filters.replay.__file__, "user_drivers": drivers.MINE, "user_replay": replay.MINE}))
+"""
+
+
+def user_folder(tmp_path: Path) -> Path:
+    """A user's project with its own ``drivers/`` and ``replay/`` packages (which lack our modules)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    for name in ("drivers", "replay"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "__init__.py").write_text(f"MINE = {name!r}\n")
+    (tmp_path / "probe.py").write_text(PROBE)
+    return tmp_path
+
+
+def run_probe(folder: Path, env: dict | None = None) -> dict:
+    p = subprocess.run([sys.executable, "probe.py"], cwd=folder, capture_output=True, text=True, timeout=120, env=env)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+def test_editable_install_is_not_shadowed_by_a_users_folders_and_runs_the_demo(tmp_path):
+    folder = user_folder(tmp_path)
+    got = run_probe(folder)
+    assert got["user_drivers"] == "drivers" and got["user_replay"] == "replay"
+    assert Path(got["drivers"]).parent == ROOT / "drivers" and Path(got["replay"]).parent == ROOT / "replay"
+    gbe = Path(sys.executable).with_name("gbe")
+    cmd = [str(gbe)] if gbe.exists() else [sys.executable, "-m", "gbe_filters.replay"]
+    p = subprocess.run([*cmd, "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"], cwd=folder,
+                       capture_output=True, text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["segments"] > 0 and s["frames_lost"] == 0 and (folder / "out" / "summary.json").is_file()
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out),
+                        str(ROOT)], capture_output=True, text=True, timeout=600)  # fmt: skip
+    if p.returncode != 0 and "setuptools" in (p.stderr + p.stdout):
+        pytest.skip(f"cannot build a wheel offline here: {p.stderr.strip().splitlines()[-1:]}")
+    assert p.returncode == 0, p.stderr
+    (whl,) = out.glob("gbe_filters-*.whl")
+    return whl
+
+
+def test_wheel_holds_one_top_level_package(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"gbe_filters"}
+    for must in ("gbe_filters/drivers/can_decode.py", "gbe_filters/replay/cli.py", "gbe_filters/data/default_model.json",
+                 "gbe_filters/data/gbe_sim.dbc"):  # fmt: skip
+        assert must in names
+    entry = next(n for n in names if n.endswith("entry_points.txt"))
+    assert "gbe = gbe_filters.replay.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
+
+
+def test_regular_install_is_not_shadowed_by_a_users_folders(tmp_path, wheel):
+    target = tmp_path / "site"
+    p = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    installed = {x.name for x in target.iterdir() if not x.name.endswith(".dist-info")} - {"bin"}  # bin/: the gbe script
+    assert installed == {"gbe_filters"}
+    folder = user_folder(tmp_path / "user")
+    got = run_probe(folder, env={**os.environ, "PYTHONPATH": str(target)})
+    assert Path(got["gbe_filters"]).is_relative_to(target) and Path(got["drivers"]).is_relative_to(target)
+    assert got["user_drivers"] == "drivers" and got["user_replay"] == "replay"
