@@ -16,7 +16,14 @@ from can_fixtures import write_log
 
 from gbe_filters.compare import compare_estimators
 from gbe_filters.errors import EstimatorCheckError, InputError
-from gbe_filters.filters import RLS, FrozenPrior, KalmanEstimator, UpdateResult, check_estimator, prior_from_model
+from gbe_filters.filters import (
+    RLS,
+    FrozenPrior,
+    KalmanEstimator,
+    UpdateResult,
+    check_estimator,
+    prior_from_model,
+)
 from gbe_filters.greybox import GreyBoxModel
 from gbe_filters.online import OnlineModel
 from gbe_filters.replay.config import ReplayConfig
