@@ -113,6 +113,10 @@ class UnreachableError(RouterError):
     """No path from the origin to the destination."""
 
 
+class PlaceError(RouterError):
+    """A place (x/y or lon/lat) that cannot be snapped to an edge (too far, no projection ...)."""
+
+
 class BudgetInfeasibleError(RouterError):
     """A time budget below the fastest possible travel time."""
 

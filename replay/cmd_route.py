@@ -1,29 +1,58 @@
 """``gbe route``: energy-optimal route and speeds on a SUMO network (paper Section V.C).
 
-Plans the grey-box route (per-edge speeds v* in [0.6, 1] x limit) and the
-"simple model" route (eq 21 at the speed limits), scores both with the
-grey-box model and reports the saving -- the Table VIII analogue::
+Plans the grey-box route (per-edge speeds v* in [0.6, 1] x limit, at least the
+model's 5 m/s where the limit allows) and the "simple model" route (eq 21 at
+the speed limits), scores both with the grey-box model and reports the saving
+-- the Table VIII analogue::
 
     gbe route --temp -5 --mass 1000 --wind 10 --wind-from N --json
+    gbe route --net brunswick.net.xml.gz --from -29718951#3 --to 4611715#1
+    gbe route --net brunswick.net.xml.gz --from-lonlat 10.52,52.26 --to-lonlat 10.55,52.28 --geojson r.json
 
-Without ``--net`` the bundled "gbe town" network and its diagonal trip are used.
-``--time-budget`` adds an arrival-time constraint (route and speeds chosen
-together, with the Lagrangian duality gap), ``--closed-loop`` drives both
-routes in SUMO with the physics plant, ``--plot`` writes a PNG.
+Ends are edge ids (``--from``/``--to``; ids starting with ``-`` work after a
+space) or places snapped to the nearest edge open to cars: ``--from-xy X,Y``
+in network coordinates or ``--from-lonlat LON,LAT`` on nets with a projection
+(``--snap-radius``).  Lengths, times and energies include the internal
+junction lanes.  The saving is reported in kJ and in % of the simple route's
+energy without its gravity term (rolling, air drag, HVAC: never zero).
+
+Without ``--net`` the bundled "gbe town" network and its diagonal trip are
+used.  ``--time-budget`` adds an arrival-time constraint (route and speeds
+together; the comparison route is the simple model's best under the same
+budget), ``--regen-*`` bound regeneration (default lossless, the paper's),
+``--closed-loop`` drives both routes in SUMO with the physics plant,
+``--plot`` writes a PNG, ``--geojson`` the route in lon/lat.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+
+from .argtypes import accept_dash_values, coordinate_pair, edge_id
+
+
+def _nonneg(text: str) -> float:
+    x = float(text)
+    if not (x >= 0):
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return x
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("route", help="energy-optimal route and speeds on a SUMO network", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--net", help="SUMO .net.xml[.gz] (default: the bundled gbe town network)")
-    p.add_argument("--from", dest="origin", metavar="EDGE", help="origin edge id")
-    p.add_argument("--to", dest="destination", metavar="EDGE", help="destination edge id")
+    g = p.add_argument_group("trip ends (an edge id or a place for each end)")
+    g.add_argument("--from", dest="origin", type=edge_id, metavar="EDGE", help="origin edge id")
+    g.add_argument("--to", dest="destination", type=edge_id, metavar="EDGE", help="destination edge id")
+    g.add_argument("--from-xy", type=coordinate_pair, metavar="X,Y", help="origin place, network coordinates (m)")
+    g.add_argument("--to-xy", type=coordinate_pair, metavar="X,Y", help="destination place, network coordinates (m)")
+    g.add_argument("--from-lonlat", type=coordinate_pair, metavar="LON,LAT", help="origin place, WGS84 degrees")
+    g.add_argument("--to-lonlat", type=coordinate_pair, metavar="LON,LAT", help="destination place, WGS84 degrees")
+    g.add_argument("--snap-radius", type=float, default=200.0, metavar="M",
+                   help="largest distance of a place from its edge (default 200 m)")  # fmt: skip
     p.add_argument("--model", help="model file (default: the shipped model)")
     p.add_argument("--temp", type=float, default=20.0, help="ambient temperature, deg C (default 20)")
     p.add_argument("--mass", type=float, default=1000.0, help="vehicle mass, kg (default 1000)")
@@ -36,75 +65,126 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="speed range as fractions of each edge's limit (default 0.6 1.0)")  # fmt: skip
     p.add_argument("--simple", choices=("eq21", "fastest"), default="eq21",
                    help="comparison route: eq 21 energy at the limits (default) or the fastest route")  # fmt: skip
+    r = p.add_argument_group("regeneration (default: lossless, the paper's model)")
+    r.add_argument("--regen-efficiency", type=_nonneg, default=1.0, metavar="X",
+                   help="fraction of negative energy returned to the battery (0..1)")  # fmt: skip
+    r.add_argument("--regen-max-power", type=_nonneg, default=math.inf, metavar="W", help="regen power limit, W")
+    r.add_argument("--regen-cutoff", type=_nonneg, default=0.0, metavar="MS",
+                   help="no regeneration below this speed, m/s")  # fmt: skip
     p.add_argument("--flat", action="store_true", help="ignore elevations (grade 0, as in Table VIII)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept conditions outside Table IV")
     p.add_argument("--pareto", type=int, default=0, metavar="N", help="also report N energy-time trade-off points")
     p.add_argument("--closed-loop", action="store_true", help="drive both routes in SUMO (physics plant)")
     p.add_argument("--plot", metavar="FILE", help="write a PNG of the routes")
+    p.add_argument("--geojson", metavar="FILE", help="write the route as GeoJSON (lon/lat, per-edge speed, energy)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
+    accept_dash_values(p)
+
+
+def _end(args: argparse.Namespace, which: str, default: str | None):
+    """The edge id or Place of one trip end (exactly one way of giving it)."""
+    from gbe_filters.errors import CommandError
+    from gbe_filters.router import Place
+
+    edge = getattr(args, "origin" if which == "from" else "destination")
+    xy, ll = getattr(args, f"{which}_xy"), getattr(args, f"{which}_lonlat")
+    given = [x for x in (edge, xy, ll) if x is not None]
+    if len(given) > 1:
+        raise CommandError(f"give the {which} end once: --{which}, --{which}-xy or --{which}-lonlat")
+    if xy is not None:
+        return Place.xy(*xy)
+    if ll is not None:
+        return Place.lonlat(*ll)
+    return edge if edge is not None else default
 
 
 def _inputs(args: argparse.Namespace):
     from gbe_filters.errors import CommandError
 
-    if args.net is None:
+    od: dict = {}
+    net_path = args.net
+    if net_path is None:
         from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 
         net_path = bundled_net_path()
         od = bundled_routes().get("od_pairs", {}).get("diagonal", {})
-        origin = args.origin or od.get("from")
-        destination = args.destination or od.get("to")
-    else:
-        net_path, origin, destination = args.net, args.origin, args.destination
-    if not origin or not destination:
-        raise CommandError("--from and --to are required with --net")
+    origin, destination = _end(args, "from", od.get("from")), _end(args, "to", od.get("to"))
+    if origin is None or destination is None:
+        raise CommandError("give both trip ends with --net: --from/--from-xy/--from-lonlat and --to/...")
     return net_path, origin, destination
 
 
-def run(args: argparse.Namespace) -> int:
+def _router(args: argparse.Namespace, network, origin):
+    from gbe_filters.errors import CommandError
     from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.router import Environment, Network, Router
+    from gbe_filters.router import Environment, RegenLimits, Router
     from gbe_filters.router.defaults import default_model
-    from gbe_filters.router.router import saving_pct
 
-    net_path, origin, destination = _inputs(args)
-    network = Network.from_sumo(net_path, flat=args.flat)
     if args.model:
         model, source = GreyBoxModel.load(args.model), args.model
     else:
         model, source = default_model()
     env = Environment.make(args.temp, args.mass, args.wind, args.wind_from)
+    if not args.regen_efficiency <= 1.0:
+        raise CommandError(f"--regen-efficiency must be in [0, 1], got {args.regen_efficiency}")
+    regen = RegenLimits(args.regen_efficiency, args.regen_max_power or math.inf, args.regen_cutoff)
+    kw = {"speed_fraction": tuple(args.speed_range), "allow_extrapolation": args.allow_extrapolation,
+          "regen": regen, "snap_radius_m": args.snap_radius}  # fmt: skip
     if args.local_radius is None:
-        router = Router(network, model, env, speed_fraction=tuple(args.speed_range),
-                        allow_extrapolation=args.allow_extrapolation)  # fmt: skip
-    else:
-        router = Router(network, model, Environment(mass_kg=args.mass), speed_fraction=tuple(args.speed_range),
-                        allow_extrapolation=args.allow_extrapolation)  # fmt: skip
-        router.update_environment(env, center=origin, radius_m=args.local_radius)
-    cmp = router.compare(origin, destination, args.simple)
-    best, budget = cmp.greybox, None
+        return Router(network, model, env, **kw), source, env
+    router = Router(network, model, Environment(mass_kg=args.mass), **kw)
+    router.update_environment(env, center=origin, radius_m=args.local_radius)
+    return router, source, env
+
+
+def run(args: argparse.Namespace) -> int:
+    from gbe_filters.router import SAVING_BASIS, Network, Place
+    from gbe_filters.router.router import saving_pct
+
+    net_path, origin, destination = _inputs(args)
+    network = Network.from_sumo(net_path, flat=args.flat)
+    snaps = {k: None for k in ("from", "to")}
+    if isinstance(origin, Place) or isinstance(destination, Place):
+        from gbe_filters.router.places import snap
+
+        for k, end in (("from", origin), ("to", destination)):
+            if isinstance(end, Place):
+                snaps[k] = snap(network, end, args.snap_radius)
+    o = snaps["from"].edge_id if snaps["from"] else origin
+    d = snaps["to"].edge_id if snaps["to"] else destination
+    router, source, env = _router(args, network, o)
+    cmp = router.compare(o, d, args.simple)
+    best, budget, simple = cmp.greybox, None, cmp.simple
     if args.time_budget is not None:
-        budget = router.route_with_budget(origin, destination, args.time_budget)
+        budget = router.route_with_budget(o, d, args.time_budget)
         best = budget.route
-    simple = cmp.simple
-    imp = saving_pct(simple.energy_j, best.energy_j)
+        sb = router.simple_route_with_budget(o, d, args.time_budget, args.simple)
+        simple = sb.route
     out = {
         "network": network.name,
         "model": source,
         "environment": {"temperature_c": env.temperature_c, "mass_kg": env.mass_kg, "wind_speed_ms": env.wind_speed_ms,
                         "wind_from_deg": env.wind_from_deg, "local_radius_m": args.local_radius},  # fmt: skip
-        "from": origin,
-        "to": destination,
+        "regen": router.regen.to_dict(),
+        "from": o,
+        "to": d,
+        **{f"{k}_snap": s.to_dict() for k, s in snaps.items() if s is not None},
         **best.to_dict(),
-        "simple_route": {**simple.to_dict(), "mode": args.simple, "improvement_pct": imp},
+        "simple_route": {**simple.to_dict(), "mode": args.simple, "improvement_pct": saving_pct(simple, best),
+                         "saving_kj": (simple.energy_j - best.energy_j) / 1e3, "saving_basis": SAVING_BASIS},  # fmt: skip
         "simple_route_at_eco_speeds_energy_j": cmp.simple_at_eco_speeds.energy_j,
     }
     if budget is not None:
         out["budget"] = {k: v for k, v in budget.to_dict().items() if k not in best.to_dict()}
         out["unconstrained_energy_j"] = cmp.greybox.energy_j
+        out["simple_route"].update({"over_budget": sb.over_budget, "budget_constrained": sb.constrained})
     if args.pareto > 0:
-        out["pareto_front"] = [p.to_dict() for p in router.pareto_front(origin, destination, args.pareto)]
+        out["pareto_front"] = [p.to_dict() for p in router.pareto_front(o, d, args.pareto)]
+    if args.geojson:
+        from gbe_filters.router.geojson import write_geojson
+
+        write_geojson(args.geojson, network, best, {"network": network.name, "from": o, "to": d})
     if args.closed_loop:
         from gbe_filters.replay.closedloop import drive_routes
 
@@ -127,11 +207,21 @@ def _print(out: dict) -> None:
         return (f"{name:<8} {r['energy_j'] / 1e3:10.1f} kJ +- {r['energy_std_j'] / 1e3:.1f}  "
                 f"{r['time_s']:7.0f} s  {r['distance_m'] / 1e3:6.2f} km  {len(r['edges'])} edges")  # fmt: skip
 
+    for k in ("from", "to"):
+        if f"{k}_snap" in out:
+            s = out[f"{k}_snap"]
+            print(f"{k} {s['place']} -> edge {s['edge']} ({s['distance_m']:.1f} m away)")
     print(f"{out['network']}: {out['from']} -> {out['to']} (model {out['model']})")
     print(line("greybox", out))
-    print(line("simple", out["simple_route"]) + f"  (grey-box saves {out['simple_route']['improvement_pct']:.2f} %)")
+    sr = out["simple_route"]
+    print(line("simple", sr) + f"  (grey-box saves {sr['saving_kj']:.1f} kJ, {sr['improvement_pct']:.2f} %)"
+          + ("  [simple route over budget]" if sr.get("over_budget") else ""))  # fmt: skip
+    if out["edges_below_model_speed"]:
+        print(f"note: {len(out['edges_below_model_speed'])} edges have limits below the model's 5 m/s floor")
     if "budget" in out:
         b = out["budget"]
-        print(f"budget   {b['budget_s']:.0f} s: duality gap {b['duality_gap_j']:.1f} J ({b['duality_gap_pct']:.3f} %)")
+        print(f"budget   {b['budget_s']:.0f} s ({'binding' if b['budget_binding'] else 'not binding'}): "
+              f"at most {b['gap_upper_bound_j']:.1f} J ({b['gap_upper_bound_pct']:.3f} %) above the optimum")  # fmt: skip
     for k, r in out.get("closed_loop", {}).items():
-        print(f"SUMO {k:<8} measured {r['measured_energy_j'] / 1e3:10.1f} kJ  {r['measured_time_s']:7.0f} s")
+        print(f"SUMO {k:<8} measured {r['measured_energy_j'] / 1e3:10.1f} kJ  {r['measured_time_s']:7.0f} s  "
+              f"{r['distance_m'] / 1e3:6.2f} km")  # fmt: skip

@@ -25,8 +25,11 @@ def test_route_json_table8_conditions_on_bundled_net(capsys):
     assert d["energy_std_j"] > 0
     # both scored by the grey-box model; the grey-box route is optimal for it, so it cannot lose
     assert d["energy_j"] <= d["simple_route"]["energy_j"]
-    assert d["simple_route"]["improvement_pct"] == pytest.approx(
-        100 * (d["simple_route"]["energy_j"] - d["energy_j"]) / d["simple_route"]["energy_j"])
+    # on this flat-ish net the non-gravity energy of the simple route is close to its energy
+    sr = d["simple_route"]
+    assert sr["saving_kj"] == pytest.approx((sr["energy_j"] - d["energy_j"]) / 1e3)
+    assert 0 < sr["improvement_pct"] == pytest.approx(100 * sr["saving_kj"] * 1e3 / sr["energy_j"], rel=0.05)
+    assert "gravity" in sr["saving_basis"]
 
 
 def test_route_with_budget_pareto_and_plot(capsys, tmp_path):
@@ -36,7 +39,9 @@ def test_route_with_budget_pareto_and_plot(capsys, tmp_path):
     assert rc == 0
     d = json.loads(out)
     assert d["time_s"] <= 280 * (1 + 1e-9)
-    assert d["budget"]["duality_gap_j"] >= 0
+    assert d["budget"]["gap_upper_bound_j"] >= 0 and "upper bound" in d["budget"]["gap_meaning"]
+    # binding exactly when the route uses the whole budget
+    assert d["budget"]["budget_binding"] == (d["time_s"] >= 280 * (1 - 1e-6))
     assert d["energy_j"] >= d["unconstrained_energy_j"]
     assert len(d["pareto_front"]) >= 2
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

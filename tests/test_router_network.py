@@ -1,4 +1,4 @@
-"""Router network: SUMO reading, passenger filter, largest SCC, elevations -> grades."""
+"""Router network: SUMO reading, passenger filter, every component kept, internal lanes, elevations -> grades."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import gzip
 import numpy as np
 import pytest
 from gbe_filters.drivers.sumo_net import bundled_net_path
-from router_helpers import two_way
+from router_helpers import physics_router, two_way
 
 from gbe_filters.router import (
     Network,
@@ -75,24 +75,48 @@ def test_unreadable_and_missing_files_are_network_errors(tmp_path):
         Network.from_sumo(tmp_path / "missing.net.xml")
 
 
-def test_largest_scc_kept_and_dropped_edges_reported():
-    # square 0-1-2-3 of two-way streets plus a one-way spur 3 -> 4 (a dead end: not strongly connected)
+def _square_with_spur(spur_in: bool = False) -> Network:
+    """Square 0-1-2-3 of two-way streets plus a one-way spur 3 -> 4 (or 4 -> 3): not strongly connected."""
     xy = [(0, 0), (500, 0), (500, 500), (0, 500), (-300, 500)]
     base = two_way(xy, [(0, 1, 13.9), (1, 2, 13.9), (2, 3, 13.9), (3, 0, 13.9)])
-    ids = [*base.edge_ids, "3-4"]
-    tail = [*base.tail.tolist(), 3]
-    head = [*base.head.tolist(), 4]
+    spur = ("4-3", 4, 3) if spur_in else ("3-4", 3, 4)
+    ids = [*base.edge_ids, spur[0]]
+    tail = [*base.tail.tolist(), spur[1]]
+    head = [*base.head.tolist(), spur[2]]
     length = [*base.length_m.tolist(), 300.0]
     speed = [*base.speed_limit_ms.tolist(), 13.9]
-    net = Network.from_arrays(ids, tail, head, length, speed, xy)
-    assert net.n_edges == 8
-    assert net.report.edges_outside_largest_scc == 1
-    assert net.report.dropped_examples == ("3-4",)
-    assert net.report.components == 2
-    with pytest.raises(UnreachableError, match="outside the largest strongly connected component"):
-        net.index("3-4")
+    return Network.from_arrays(ids, tail, head, length, speed, xy)
+
+
+def test_every_component_is_kept_and_a_one_way_exit_is_routable():
+    net = _square_with_spur()
+    assert net.n_edges == 9  # the dead-end spur is kept: a trip may end there
+    assert net.report.components == 2 and net.report.largest_component_edges == 8
+    r = physics_router(net)
+    route = r.route("0-1", "3-4")
+    assert route.edges[0] == "0-1" and route.edges[-1] == "3-4"
+    assert set(zip(route.edges[:-1], route.edges[1:], strict=True)) <= {
+        (net.edge_ids[a], net.edge_ids[b]) for a, b in zip(net.arc_tail, net.succ_indices, strict=True)}
     with pytest.raises(UnknownEdgeError, match="unknown edge 'nope'"):
         net.index("nope")
+
+
+def test_refusal_says_there_is_no_path_and_names_the_nearest_alternatives():
+    net = _square_with_spur()
+    r = physics_router(net)
+    with pytest.raises(UnreachableError) as exc:
+        r.route("3-4", "0-1")  # the spur is a dead end: nothing can be reached from it
+    msg = str(exc.value)
+    assert msg.startswith("no path from edge 3-4 to edge 0-1")
+    assert "3-4 leads nowhere" in msg
+    # 3-0 (and 0-3) have the mid point (0, 250), the nearest to 3-4's (-150, 500) of the edges reaching 0-1
+    assert "nearest origin with a path to 0-1: 3-0 (292 m from 3-4)" in msg
+    net_in = _square_with_spur(spur_in=True)
+    with pytest.raises(UnreachableError) as exc:
+        physics_router(net_in).route("0-1", "4-3")  # an entry: nothing leads into it
+    msg = str(exc.value)
+    assert "nearest reachable destination: 3-0 (292 m from 4-3)" in msg
+    assert "no edge leads into 4-3" in msg
 
 
 def test_connection_must_join_edges_at_a_junction():
@@ -123,8 +147,11 @@ def test_elevation_spike_removed_grades_limited_and_rises_telescope():
 
 def test_bundled_network_loads_whole_with_hill_edges():
     net = Network.from_sumo(bundled_net_path())
-    assert net.report.edges_outside_largest_scc == 0
+    assert net.report.components == 1
     assert net.report.edges_not_for_vclass == 0
+    # every connection of the bundled net has its internal junction lane
+    assert net.report.connections_with_internal_lanes == net.n_connections
+    assert np.all(net.arcs.length_m > 0)
     assert np.abs(net.grade_sine).max() > 0.01  # the hill road goes up and down
     assert np.abs(net.grade_sine).max() < 0.05
     assert net.speed_limit_ms.min() == pytest.approx(30 / 3.6, abs=0.01)

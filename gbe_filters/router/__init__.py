@@ -4,22 +4,27 @@ Paper Section V.B-C.  Modules: :mod:`.network` (SUMO net -> arrays),
 :mod:`.elevation` (grades), :mod:`.environment` (wind, local field),
 :mod:`.speed` (v* per edge), :mod:`.cost` (edge weights), :mod:`.search`
 (Dijkstra with potentials), :mod:`.budget` (time budgets, Pareto front),
-:mod:`.router` (the :class:`Router`), :mod:`.plot`.
+:mod:`.router` (the :class:`Router`), :mod:`.places` (x/y and lon/lat
+snapped to edges), :mod:`.regen` (regeneration limits), :mod:`.geojson`,
+:mod:`.plot`.
 """
 
-from .budget import BudgetResult, ParetoPoint
+from .budget import BudgetResult, ParetoPoint, SimpleBudgetRoute
 from .environment import Environment
 from .errors import (
     BudgetInfeasibleError,
     NegativeCycleError,
     NetworkError,
     NoPassengerEdgesError,
+    PlaceError,
     RouterError,
     UnknownEdgeError,
     UnreachableError,
 )
 from .network import Network
-from .router import Comparison, Route, Router, saving_pct
+from .places import Place, Snap
+from .regen import RegenLimits
+from .router import SAVING_BASIS, Comparison, Route, Router, saving_pct
 
 __all__ = [
     "BudgetInfeasibleError",
@@ -31,9 +36,15 @@ __all__ = [
     "NetworkError",
     "NoPassengerEdgesError",
     "ParetoPoint",
+    "Place",
+    "PlaceError",
+    "RegenLimits",
     "Route",
     "Router",
     "RouterError",
+    "SAVING_BASIS",
+    "SimpleBudgetRoute",
+    "Snap",
     "UnknownEdgeError",
     "UnreachableError",
     "saving_pct",

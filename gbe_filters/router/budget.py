@@ -22,9 +22,18 @@ is a lower bound on the optimum for every mu (weak duality).  We
    the budget (bisection on a route-local mu, which makes the route use all
    the time it is allowed), and keep the best feasible one.
 
-The result reports the best lower bound ``max g(mu)`` and the remaining
-duality gap (energy - bound); the gap is where a better route *might* hide
-(non-supported Pareto points), never a constraint violation.
+The result reports the best lower bound ``max g(mu)`` and
+``gap_upper_bound_j = energy - bound``: the returned route's energy exceeds
+the true optimum by *at most* this much (a Lagrangian bound is not tight on a
+combinatorial problem: the route is often exactly optimal with a positive
+bound).  ``budget_binding`` is true only when the constraint is active, i.e.
+the returned route uses the whole budget (to 1e-6).
+
+The comparison route of a budget query (:func:`simple_with_budget`) is the
+simple model's best route *under the same budget*: its eq (21) route at the
+limits when that meets the budget, else the best one found by the same
+Lagrangian sweep on the simple model's energy + mu x time at the limits,
+else it is marked over budget.
 
 :func:`pareto_front` sweeps mu and returns the supported energy-time
 trade-off points.
@@ -37,10 +46,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .cost import simple_costs
 from .errors import BudgetInfeasibleError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .router import Route, Router
+
+
+GAP_MEANING = "upper bound: the route's energy exceeds the optimum under the budget by at most this (energy - Lagrangian lower bound)"
+BINDING_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -58,17 +72,33 @@ class BudgetResult:
     candidates: int
     unconstrained: bool
 
+    @property
+    def binding(self) -> bool:
+        """True when the budget is active: the route uses all of it."""
+        return self.route.time_s >= self.budget_s * (1.0 - BINDING_RTOL)
+
     def to_dict(self) -> dict:
         return {
             **self.route.to_dict(),
             "budget_s": self.budget_s,
             "mu_j_per_s": self.mu_j_per_s,
             "lower_bound_j": self.lower_bound_j,
-            "duality_gap_j": self.gap_j,
-            "duality_gap_pct": self.gap_pct,
+            "gap_upper_bound_j": self.gap_j,
+            "gap_upper_bound_pct": self.gap_pct,
+            "gap_meaning": GAP_MEANING,
             "fastest_time_s": self.fastest_time_s,
-            "budget_binding": not self.unconstrained,
+            "unconstrained_optimum_within_budget": self.unconstrained,
+            "budget_binding": self.binding,
         }
+
+
+@dataclass(frozen=True)
+class SimpleBudgetRoute:
+    """The simple model's comparison route for a budget, and whether it meets it."""
+
+    route: Route
+    over_budget: bool
+    constrained: bool  # False: the simple model's own route already met the budget
 
 
 @dataclass(frozen=True)
@@ -87,50 +117,67 @@ class ParetoPoint:
 
 def route_speeds_for_budget(
     router: Router, path: np.ndarray, budget_s: float, iters: int = 80
-) -> tuple[np.ndarray, float] | None:
+) -> tuple[np.ndarray, np.ndarray, float] | None:
     """Speeds on a fixed route minimising energy with time <= budget (None if it cannot make it).
 
-    Bisection on a route-local time price; returns the speeds and that price.
+    Bisection on a route-local time price; returns the edge speeds, the
+    internal-lane speeds and that price.
     """
-    c = router.costs
-    length = router.network.length_m[path]
-    if float((length / c.hi_ms[path]).sum()) > budget_s * (1 + 1e-12):
+    if router.path_time(path, router._fastest_seg_time()) > budget_s * (1 + 1e-12):
         return None
-    v, _, tt = c.priced(0.0, path)
-    if tt.sum() <= budget_s:
-        return v, 0.0
+    v, vi, tt = router.priced_speeds(path, 0.0)
+    if tt <= budget_s:
+        return v, vi, 0.0
     lo, hi = 0.0, 1.0
     while True:
-        v, _, tt = c.priced(hi, path)
-        if tt.sum() <= budget_s or hi > 1e12:
+        v, vi, tt = router.priced_speeds(path, hi)
+        if tt <= budget_s or hi > 1e12:
             break
         lo, hi = hi, hi * 4.0
-    if tt.sum() > budget_s:  # time price saturated: drive at the upper bounds
-        return c.hi_ms[path].copy(), hi
-    best = v
+    if tt > budget_s:  # time price saturated: drive at the upper bounds
+        n = router.network.n_edges
+        arcs = router.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
+        return router.costs.seg_hi_ms[path].copy(), router.costs.seg_hi_ms[n + arcs].copy(), hi
+    best = (v, vi)
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        v, _, tt = c.priced(mid, path)
-        if tt.sum() <= budget_s:
-            hi, best = mid, v
+        v, vi, tt = router.priced_speeds(path, mid)
+        if tt <= budget_s:
+            hi, best = mid, (v, vi)
         else:
             lo = mid
         if hi - lo <= 1e-10 * hi:
             break
-    return best, hi
+    return best[0], best[1], hi
 
 
 def _check_budget(router: Router, s: int, t: int, budget_s: float) -> float:
     if not np.isfinite(budget_s) or budget_s <= 0:
         raise BudgetInfeasibleError(f"time budget must be a positive number of seconds, got {budget_s}")
-    path = router.fastest_path(s, t)
-    t_min = float((router.network.length_m[path] / router.costs.hi_ms[path]).sum())
+    t_min = router.fastest_time(s, t)
     if budget_s < t_min * (1.0 - 1e-9):
         raise BudgetInfeasibleError(
             f"time budget {budget_s:.1f} s is below the fastest possible time {t_min:.1f} s "
             f"from {router.network.edge_ids[s]} to {router.network.edge_ids[t]}"
         )
     return t_min
+
+
+def _bisect_price(probe, budget_s: float, mu_hi: float, max_iter: int, rel_tol: float) -> tuple[float, int]:
+    """Geometric bisection of a time price on ``probe(mu) -> time``; returns the feasible price and iterations."""
+    mu_lo, it = 0.0, 0
+    while probe(mu_hi) > budget_s and mu_hi < 1e12:
+        mu_lo, mu_hi, it = mu_hi, mu_hi * 4.0, it + 1
+    for _ in range(max_iter):
+        if mu_lo > 0 and mu_hi / mu_lo - 1.0 <= rel_tol:
+            break
+        mid = np.sqrt(mu_lo * mu_hi) if mu_lo > 0 else 0.5 * mu_hi
+        it += 1
+        if probe(mid) <= budget_s:
+            mu_hi = mid
+        else:
+            mu_lo = mid
+    return mu_hi, it
 
 
 def solve_budget(
@@ -149,37 +196,65 @@ def solve_budget(
         path, lag = router.priced_path(s, t, mu)
         lower = max(lower, lag - mu * budget_s)
         paths.setdefault(tuple(path), path)
-        _, _, tt = router.costs.priced(mu, path)
-        return float(tt.sum())
+        return router.priced_speeds(path, mu)[2]
 
-    mu_lo, mu_hi = 0.0, max(1.0, base.energy_j / base.time_s)
-    it = 0
-    while probe(mu_hi) > budget_s and mu_hi < 1e12:
-        mu_lo, mu_hi, it = mu_hi, mu_hi * 4.0, it + 1
-    for _ in range(max_iter):
-        if mu_lo > 0 and mu_hi / mu_lo - 1.0 <= rel_tol:
-            break
-        mid = np.sqrt(mu_lo * mu_hi) if mu_lo > 0 else 0.5 * mu_hi
-        it += 1
-        if probe(mid) <= budget_s:
-            mu_hi = mid
-        else:
-            mu_lo = mid
-    paths.setdefault(tuple(router.fastest_path(s, t)), router.fastest_path(s, t))
+    mu, it = _bisect_price(probe, budget_s, max(1.0, abs(base.energy_j) / base.time_s), max_iter, rel_tol)
+    fast = router.fastest_path(s, t)
+    paths.setdefault(tuple(fast), fast)
     best = None
     for path in paths.values():
         sol = route_speeds_for_budget(router, path, budget_s)
         if sol is None:
             continue
-        cand = router.score(path, sol[0], label="budget")
+        cand = router.score(path, sol[0], label="budget", internal_speeds=sol[1])
         if best is None or cand.energy_j < best.energy_j:
             best = cand
     assert best is not None  # the fastest route at the upper bounds is always feasible
     gap = max(best.energy_j - lower, 0.0)
+    basis = best.non_gravity_energy_j
     return BudgetResult(
-        best, budget_s, mu_hi, lower, gap, 100.0 * gap / abs(best.energy_j) if best.energy_j else 0.0,
+        best, budget_s, mu, lower, gap, 100.0 * gap / basis if basis > 0 else 0.0,
         t_min, it, len(paths), False,
     )  # fmt: skip
+
+
+def simple_with_budget(
+    router: Router, s: int, t: int, budget_s: float, mode: str = "eq21", max_iter: int = 40
+) -> SimpleBudgetRoute:
+    """The simple model's best route at the limits with time <= ``budget_s`` (module docstring)."""
+    net = router.network
+    seg_t = router.costs.seg_length_m / router._segments["limit"]
+
+    def drive(path: np.ndarray) -> Route:
+        v, vi = router.limit_speeds(path)
+        return router.score(path, v, label=f"simple-{mode}", internal_speeds=vi)
+
+    first = drive(router.simple_path(s, t, mode))
+    if first.time_s <= budget_s * (1 + 1e-12):
+        return SimpleBudgetRoute(first, False, False)
+    if mode != "eq21":  # the fastest route is already as fast as the limits allow
+        return SimpleBudgetRoute(first, True, True)
+    found: dict[tuple[int, ...], float] = {}
+
+    def probe(mu: float) -> float:
+        path = router.simple_path(s, t, "eq21", mu)
+        tt = router.path_time(path, seg_t)
+        if tt <= budget_s * (1 + 1e-12):
+            found.setdefault(tuple(path), tt)
+        return tt
+
+    _bisect_price(probe, budget_s, 1.0, max_iter, 1e-4)
+    if not found:
+        return SimpleBudgetRoute(first, True, True)
+    edge, arc = simple_costs(net, router.environment.mass_kg)
+
+    def eq21(path: tuple[int, ...]) -> float:
+        p = np.asarray(path, dtype=np.int64)
+        arcs = net.arc_index(p[:-1], p[1:]) if p.size > 1 else np.zeros(0, dtype=np.int64)
+        return float(edge[p].sum() + arc[arcs].sum())
+
+    best = min(found, key=eq21)  # the simple model's own choice among routes that make it
+    return SimpleBudgetRoute(drive(np.asarray(best, dtype=np.int64)), False, True)
 
 
 def pareto_front(router: Router, s: int, t: int, n_points: int = 25) -> list[ParetoPoint]:
@@ -195,8 +270,8 @@ def pareto_front(router: Router, s: int, t: int, n_points: int = 25) -> list[Par
     pts = []
     for mu in mus:
         path, _ = router.priced_path(s, t, float(mu))
-        v, _, _ = router.costs.priced(float(mu), path)
-        r = router.score(path, v)
+        v, vi, _ = router.priced_speeds(path, float(mu))
+        r = router.score(path, v, internal_speeds=vi)
         pts.append(ParetoPoint(float(mu), r.time_s, r.energy_j, r.edges))
     pts.sort(key=lambda p: (p.time_s, p.energy_j))
     front: list[ParetoPoint] = []

@@ -1,21 +1,33 @@
-"""Edge weights from the current grey-box coefficients, all edges in one vectorised call.
+"""Segment weights from the current grey-box coefficients, all segments in one vectorised call.
 
-For edge e with length L, per-edge temperature T_e and headwind w_e (see
-:mod:`.environment`), grade sine s_e = dz_e / L (see :mod:`.elevation`) and the
-vehicle mass m, the coefficients
-``beta_e = [b_-1, b_0, b_1, b_2, b_3]`` come from eq (12) through
-:meth:`GreyBoxModel.coefficients`, the speed v*_e from :mod:`.speed` over
-``[lo_frac * limit, hi_frac * limit]`` and
+A *segment* is an edge or the internal junction lane(s) of an arc (see
+:mod:`.network`); the cost arrays hold the ``n`` edges first, then the ``m``
+arcs.  For a segment of length L with temperature T, headwind w (see
+:mod:`.environment`), grade sine s = dz / L (see :mod:`.elevation`; 0 on
+internal lanes) and the vehicle mass m, the coefficients
+``beta = [b_-1, b_0, b_1, b_2, b_3]`` come from eq (12), the speed v* from
+:mod:`.speed` over ``[lo, hi]`` and
 
-    energy_e = E(v*_e) * L / d_u   (eq 10 scaled from the unit distance),
-    time_e   = L / v*_e.
+    energy = E(v*) * L / d_u   (eq 10 scaled from the unit distance),
+    time   = L / v*,
 
-The gravity part of energy_e is ``m b_03 s_e L / d_u = kappa_e dz_e``
-with ``kappa_e = m b_03 / d_u`` (J per metre of rise) -- the handle for the
-exact potentials of :mod:`.search`.
+then bounded by the vehicle's :class:`~.regen.RegenLimits` (no free downhill).
 
-The "simple model" of eq (21) (fixed rolling coefficient, no HVAC, no wind)
-gives the comparison weights of :func:`simple_costs`, at the speed limit.
+Speed range: ``[lo_frac, hi_frac] x limit``, with ``lo`` raised to the model's
+validity floor (Table IV, 5 m/s) where the limit allows it; segments whose
+limit is below the floor are driven at their limit and *marked*
+(:attr:`EdgeCosts.below_model_speed`).
+
+The gravity part of an edge's energy is ``m b_03 s L / d_u = kappa dz`` with
+``kappa = m b_03 / d_u`` (J per metre of rise) -- the handle for the exact
+potentials of :mod:`.search`.  The "simple model" of eq (21) (fixed rolling
+coefficient, no HVAC, no wind) gives the comparison weights of
+:func:`simple_costs`, at the speed limit.
+
+Eq (12) is evaluated here term by term (:func:`coefficients`) rather than
+through the (5, 21) design of :func:`gbe_filters.greybox.beta_design`: the
+same numbers (tested), about 6x faster on 10k segments, which is most of a
+re-weight (``benchmarks/bench_router.py``).
 """
 
 from __future__ import annotations
@@ -25,48 +37,147 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..greybox import GreyBoxModel, is_tail
+from ..inputs import SPEED_RANGE_MS
 from ..physics import PAPER_VEHICLE, SIMPLE_ROLLING_COEFF, G, VehicleParams, simple_energy
 from .environment import Environment, LocalField, edge_conditions
 from .network import Network
+from .regen import RegenLimits
 from .speed import optimal_speed, unit_energy
 
 B03 = 8
 """Index of b_03 (the grade coefficient) in the 21-vector theta."""
 
+MODEL_MIN_SPEED_MS = SPEED_RANGE_MS[0]
+"""Lowest speed of the model's validity (Table IV)."""
+
+
+def coefficients(model: GreyBoxModel, temperature: np.ndarray, mass: float, wind: np.ndarray) -> np.ndarray:
+    """[b_-1, b_0 (no grade), b_1, b_2, b_3] per segment, eq (12), shape (k, 5).
+
+    Equal to ``model.coefficients(temperature, mass, 0, wind)``.
+    """
+    tail = is_tail(wind, model.wind_switch_ms)
+    th = np.where(tail[:, None], model.theta["tail"], model.theta["main"]) if tail.any() else model.theta["main"]
+    t = np.broadcast_to(np.asarray(temperature, dtype=float), wind.shape)
+    w2 = wind * wind
+    out = np.empty(wind.shape + (5,))
+    if th.ndim == 1:
+        th = th[None, :]
+    out[:, 0] = th[:, 0] + t * (th[:, 1] + t * (th[:, 2] + t * (th[:, 3] + t * (th[:, 4] + t * th[:, 5]))))
+    out[:, 1] = mass * (th[:, 6] + th[:, 7] * t) + th[:, 9] + th[:, 10] * wind + th[:, 11] * w2
+    out[:, 2] = th[:, 12] + th[:, 13] * wind + th[:, 14] * w2
+    out[:, 3] = mass * (th[:, 15] + th[:, 16] * t) + th[:, 17] + th[:, 18] * wind + th[:, 19] * w2
+    out[:, 4] = np.where(tail, th[:, 20], 0.0)
+    return out
+
+
+class _View:
+    """Read-only view of a segment array: its first ``n_edges`` entries (edges) or the rest (arcs)."""
+
+    def __init__(self, name: str, arcs: bool = False) -> None:
+        self.name, self.arcs = name, arcs
+
+    def __get__(self, obj, owner=None) -> np.ndarray:
+        a = getattr(obj, self.name)
+        return a[obj.n_edges :] if self.arcs else a[: obj.n_edges]
+
 
 @dataclass
 class EdgeCosts:
-    """Per-edge model inputs and weights (arrays of shape (n_edges,) unless noted)."""
+    """Per-segment model inputs and weights: arrays of shape (n + m,), edges then arcs.
 
-    temperature_c: np.ndarray
-    wind_ms: np.ndarray
+    The edge views (``energy_j``, ``speed_ms`` ...) are the first ``n_edges``
+    entries; ``arc_energy_j`` and ``arc_time_s`` the internal lanes of each arc.
+    """
+
+    n_edges: int
+    seg_temperature_c: np.ndarray
+    seg_wind_ms: np.ndarray
     mass_kg: float
-    beta: np.ndarray  # (n, 5)
-    lo_ms: np.ndarray
-    hi_ms: np.ndarray
+    seg_beta: np.ndarray  # (n + m, 5)
+    seg_lo_ms: np.ndarray
+    seg_hi_ms: np.ndarray
     scale: np.ndarray  # L / d_u
-    length_m: np.ndarray
+    seg_length_m: np.ndarray
     unit_distance_m: float
-    kappa: np.ndarray  # J per m of rise
-    speed_ms: np.ndarray
-    energy_j: np.ndarray
-    time_s: np.ndarray
+    seg_kappa: np.ndarray  # J per m of rise
+    seg_speed_ms: np.ndarray
+    seg_energy_j: np.ndarray  # bounded by ``regen``
+    seg_time_s: np.ndarray
+    below_model_speed: np.ndarray  # bool, limit below the model's floor
+    regen: RegenLimits
     tail_basis: str = "cubic"
+
+    # -- edge / arc views ------------------------------------------------------
+    energy_j = _View("seg_energy_j")
+    speed_ms = _View("seg_speed_ms")
+    time_s = _View("seg_time_s")
+    wind_ms = _View("seg_wind_ms")
+    temperature_c = _View("seg_temperature_c")
+    kappa = _View("seg_kappa")
+    beta = _View("seg_beta")
+    lo_ms = _View("seg_lo_ms")
+    hi_ms = _View("seg_hi_ms")
+    arc_energy_j = _View("seg_energy_j", arcs=True)
+    arc_time_s = _View("seg_time_s", arcs=True)
+
+    # -- evaluation ------------------------------------------------------------
+    def model_energy(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
+        """Lossless grey-box energy (J) of segments ``idx`` at speeds ``v``."""
+        return unit_energy(self.seg_beta[idx], v, self.seg_wind_ms[idx], self.tail_basis) * self.scale[idx]
+
+    def energy_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
+        """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regen bounded)."""
+        e = self.model_energy(v, idx)
+        return self.regen.bound(e, self.seg_length_m[idx] / v, v)
 
     def priced(
         self, mu: float, idx: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Speeds, energies and times minimising energy + mu * time per edge (all or ``idx``)."""
-        sl = slice(None) if idx is None else idx
+        """Speeds, energies and times minimising energy + mu * time per segment (all or ``idx``)."""
         if mu == 0.0 and idx is None:
-            return self.speed_ms, self.energy_j, self.time_s
-        beta, w = self.beta[sl], self.wind_ms[sl]
-        v = optimal_speed(beta, w, self.lo_ms[sl], self.hi_ms[sl], mu * self.unit_distance_m, self.tail_basis)
-        return v, unit_energy(beta, v, w, self.tail_basis) * self.scale[sl], self.length_m[sl] / v
+            return self.seg_speed_ms, self.seg_energy_j, self.seg_time_s
+        sl = slice(None) if idx is None else idx
+        return self._solve(sl, mu)
 
-    def energy_at(self, v: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """Grey-box energy (J) of edges ``idx`` driven at speeds ``v``."""
-        return unit_energy(self.beta[idx], v, self.wind_ms[idx], self.tail_basis) * self.scale[idx]
+    def _solve(self, sl, mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        beta, w, lo, hi = self.seg_beta[sl], self.seg_wind_ms[sl], self.seg_lo_ms[sl], self.seg_hi_ms[sl]
+        v = optimal_speed(beta, w, lo, hi, mu * self.unit_distance_m, self.tail_basis)
+        length = self.seg_length_m[sl]
+        e_model = unit_energy(beta, v, w, self.tail_basis) * self.scale[sl]
+        e = self.regen.bound(e_model, length / v, v)
+        if not self.regen.lossless:  # a power cap or cut-off can move the best speed: search the range
+            moved = np.flatnonzero((e_model < 0.0) & (e != self.regen.efficiency * e_model))
+            if moved.size:
+                v, e = v.copy(), e.copy()
+                v[moved], e[moved] = self._grid_best(sl, moved, v[moved], mu)
+        return v, e, length / v
+
+    def _grid_best(self, sl, rows: np.ndarray, v0: np.ndarray, mu: float, k: int = 65):
+        """Best of v0 and k speeds over [lo, hi] for energy (regen bounded) + mu * time."""
+        sel = np.arange(self.seg_length_m.shape[0])[sl][rows]
+        frac = np.linspace(0.0, 1.0, k)[None, :]
+        cand = np.concatenate([v0[:, None], self.seg_lo_ms[sel, None] + frac * (self.seg_hi_ms - self.seg_lo_ms)[sel, None]],
+                              axis=1)  # fmt: skip
+        em = unit_energy(self.seg_beta[sel][:, None, :], cand, self.seg_wind_ms[sel, None], self.tail_basis)
+        em = em * self.scale[sel, None]
+        tt = self.seg_length_m[sel, None] / cand
+        eb = self.regen.bound(em, tt, cand)
+        j = np.argmin(eb + mu * tt, axis=1)
+        r = np.arange(sel.size)
+        return cand[r, j], eb[r, j]
+
+
+def segment_arrays(network: Network) -> dict[str, np.ndarray]:
+    """Edges then arcs: length, limit, tangent, mid point, grade sine (0 on internal lanes)."""
+    a = network.arcs
+    return {
+        "length": np.concatenate([network.length_m, a.length_m]),
+        "limit": np.concatenate([network.speed_limit_ms, a.speed_limit_ms]),
+        "direction": np.concatenate([network.direction, a.direction]),
+        "midpoint": np.concatenate([network.midpoint_xy, a.midpoint_xy]),
+        "grade_sine": np.concatenate([network.grade_sine, np.zeros(network.n_connections)]),
+    }
 
 
 def edge_costs(
@@ -75,33 +186,31 @@ def edge_costs(
     env: Environment,
     local: LocalField | None = None,
     speed_fraction: tuple[float, float] = (0.6, 1.0),
+    regen: RegenLimits | None = None,
+    segments: dict[str, np.ndarray] | None = None,
 ) -> EdgeCosts:
-    """Re-weight every edge for ``model`` and the environment (one vectorised pass)."""
-    temp, wind = edge_conditions(network.direction, network.midpoint_xy, env, local)
-    beta = model.coefficients(temp, env.mass_kg, 0.0, wind)
-    lo = speed_fraction[0] * network.speed_limit_ms
-    hi = speed_fraction[1] * network.speed_limit_ms
+    """Re-weight every segment for ``model`` and the environment (one vectorised pass)."""
+    seg = segments if segments is not None else segment_arrays(network)
+    regen = regen or RegenLimits()
+    temp, wind = edge_conditions(seg["direction"], seg["midpoint"], env, local)
+    beta = coefficients(model, temp, env.mass_kg, wind)
+    limit = seg["limit"]
+    hi = speed_fraction[1] * limit
+    below = limit < MODEL_MIN_SPEED_MS
+    lo = np.minimum(np.maximum(speed_fraction[0] * limit, MODEL_MIN_SPEED_MS), hi)
+    lo = np.where(below, np.minimum(limit, hi), lo)
     tb = getattr(model, "tail_basis", "cubic")
-    v = optimal_speed(beta, wind, lo, hi, 0.0, tb)
-    scale = network.length_m / model.unit_distance_m
+    scale = seg["length"] / model.unit_distance_m
     b03 = np.where(is_tail(wind, model.wind_switch_ms), model.theta["tail"][B03], model.theta["main"][B03])
-    beta[:, 1] += env.mass_kg * b03 * network.grade_sine  # b_0's m b_03 sin(theta), eq (12)
-    return EdgeCosts(
-        temperature_c=temp,
-        wind_ms=wind,
-        mass_kg=env.mass_kg,
-        beta=beta,
-        lo_ms=lo,
-        hi_ms=hi,
-        scale=scale,
-        length_m=network.length_m,
-        unit_distance_m=model.unit_distance_m,
-        kappa=env.mass_kg * b03 / model.unit_distance_m,
-        speed_ms=v,
-        energy_j=unit_energy(beta, v, wind, tb) * scale,
-        time_s=network.length_m / v,
-        tail_basis=tb,
-    )
+    beta[:, 1] += env.mass_kg * b03 * seg["grade_sine"]  # b_0's m b_03 sin(theta), eq (12)
+    c = EdgeCosts(
+        n_edges=network.n_edges, seg_temperature_c=temp, seg_wind_ms=wind, mass_kg=env.mass_kg, seg_beta=beta,
+        seg_lo_ms=lo, seg_hi_ms=hi, scale=scale, seg_length_m=seg["length"], unit_distance_m=model.unit_distance_m,
+        seg_kappa=env.mass_kg * b03 / model.unit_distance_m, seg_speed_ms=lo, seg_energy_j=lo, seg_time_s=lo,
+        below_model_speed=below, regen=regen, tail_basis=tb,
+    )  # fmt: skip
+    c.seg_speed_ms, c.seg_energy_j, c.seg_time_s = c._solve(slice(None), 0.0)
+    return c
 
 
 def simple_costs(
@@ -109,10 +218,13 @@ def simple_costs(
     mass_kg: float,
     params: VehicleParams = PAPER_VEHICLE,
     rolling_coeff: float = SIMPLE_ROLLING_COEFF,
-) -> np.ndarray:
-    """Eq (21) energy (J) of every edge at its speed limit: no wind, no HVAC, fixed f_r.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq (21) energy (J) of every edge and every arc's internal lanes at their speed limits.
 
-    Its gravity part is ``m g dz`` (potential coefficient ``m g``).
+    No wind, no HVAC, fixed f_r.  The gravity part of an edge is ``m g dz``
+    (potential coefficient ``m g``); internal lanes have none.
     """
     flat = simple_energy(network.speed_limit_ms, mass_kg, 0.0, params, rolling_coeff, distance=network.length_m)
-    return flat + mass_kg * G * network.dz  # cos(theta) ~ 1 as in the grey-box
+    a = network.arcs
+    arc = simple_energy(a.speed_limit_ms, mass_kg, 0.0, params, rolling_coeff, distance=a.length_m)
+    return flat + mass_kg * G * network.dz, arc  # cos(theta) ~ 1 as in the grey-box

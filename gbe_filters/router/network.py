@@ -1,16 +1,23 @@
-"""The road network as arrays: SUMO edges a passenger car may use, their successors in CSR.
+"""The road network as arrays: SUMO edges a vehicle class may use, their successors in CSR.
 
 Vertices of the routing graph are SUMO *edges* and arcs are SUMO
-*connections* (edge -> edge), so turn restrictions are respected the way
-SUMO's own routers do.  A route is a list of edges; its cost is the sum of its
-edges' costs, from and to edge included (as ``sumolib``'s
-``getShortestPath`` with ``includeFromToCost=True``).
+*connections* (edge -> edge) that the vehicle class may use, so turn
+restrictions are respected the way SUMO's own routers do.  A route is a list of
+edges; its cost is the sum of its edges' costs, from and to edge included (as
+``sumolib``'s ``getShortestPath`` with ``includeFromToCost=True``), plus the
+cost of the *internal junction lanes* it drives between them.
 
 Per edge the network keeps length, speed limit, the mean unit tangent of its
 shape (for the wind component), mid point (for local fields), and the grade
-from the junction elevations (see :mod:`.elevation`).  Only the largest
-strongly connected component is kept, so every edge can reach every other
-one; what was dropped is in :attr:`Network.report`.
+from the junction elevations (see :mod:`.elevation`).  Per arc it keeps the
+internal lane chain SUMO drives through the junction (``via`` lanes of the
+connection; of several lane-to-lane connections the shortest chain, as
+sumolib's ``getInternalPath``): its length, speed limit and mean tangent.
+Internal lanes lie inside one junction, so they carry no rise.
+
+Every edge open to the vehicle class is kept, whatever strongly connected
+component it is in (a one-way entry can start a trip, an exit end one); a query
+between edges with no path says so (:mod:`.router`).
 """
 
 from __future__ import annotations
@@ -22,13 +29,13 @@ from functools import cached_property
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from .elevation import DEFAULT_MAX_GRADE, ElevationReport, condition_elevation, edge_grade_deg
-from .errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError, UnreachableError
+from .errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
+from .geo import GeoRef, georef_of
 
 PASSENGER = "passenger"
-SCC_DROPPED = "outside the largest strongly connected component"
 
 
 @dataclass(frozen=True)
@@ -36,19 +43,29 @@ class NetworkReport:
     """How the routing network was derived from its source."""
 
     source: str
+    vclass: str
     edges_in_source: int
     edges_not_for_vclass: int
-    edges_outside_largest_scc: int
-    components: int
     edges_kept: int
     connections_kept: int
-    dropped_examples: tuple[str, ...] = ()
+    connections_with_internal_lanes: int
+    components: int
+    largest_component_edges: int
     elevation: ElevationReport | None = None
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["dropped_examples"] = list(self.dropped_examples)
-        return d
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ArcGeometry:
+    """Internal junction lanes per arc, in CSR order (arrays of shape (n_connections,))."""
+
+    length_m: np.ndarray
+    speed_limit_ms: np.ndarray
+    direction: np.ndarray  # (m, 2) mean unit tangent (zero when there is no internal lane)
+    midpoint_xy: np.ndarray  # (m, 2)
+    via: tuple[tuple[str, ...], ...]  # internal edge ids driven, in order
 
 
 @dataclass(eq=False)
@@ -65,7 +82,9 @@ class Network:
     node_xy : (n_nodes, 2); node_z : (n_nodes,) conditioned junction elevation, m
     grade_deg : (n,) asin(dz / L) for display; the model uses :attr:`grade_sine`
     succ_indptr, succ_indices : CSR of the successor edges of each edge
-    shapes : tuple of (k, 2) arrays (for plotting)
+    arcs : :class:`ArcGeometry` of the internal lanes of each arc (CSR order)
+    shapes : tuple of (k, 2) arrays (plotting, snapping, GeoJSON)
+    geo : :class:`~.geo.GeoRef` of nets with a projection, else None
     """
 
     edge_ids: tuple[str, ...]
@@ -80,9 +99,11 @@ class Network:
     grade_deg: np.ndarray
     succ_indptr: np.ndarray
     succ_indices: np.ndarray
+    arcs: ArcGeometry
     shapes: tuple[np.ndarray, ...]
     report: NetworkReport
     name: str = "network"
+    geo: GeoRef | None = None
     excluded: dict[str, str] = field(default_factory=dict, repr=False)
     _index: dict[str, int] = field(default_factory=dict, repr=False)
 
@@ -102,6 +123,21 @@ class Network:
     def arc_tail(self) -> np.ndarray:
         """Source edge of every arc (row index of the CSR), shape (n_connections,)."""
         return np.repeat(np.arange(self.n_edges), np.diff(self.succ_indptr))
+
+    @cached_property
+    def _arc_keys(self) -> np.ndarray:
+        return self.arc_tail * self.n_edges + self.succ_indices  # sorted: CSR rows, heads sorted in a row
+
+    def arc_index(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Arc index of each connection a[i] -> b[i] (all must exist)."""
+        key = np.asarray(a, dtype=np.int64) * self.n_edges + np.asarray(b, dtype=np.int64)
+        k = np.searchsorted(self._arc_keys, key)
+        ok = (k < self.n_connections) & (self._arc_keys[np.minimum(k, self.n_connections - 1)] == key)
+        if not np.all(ok):
+            i = int(np.flatnonzero(~ok)[0])
+            raise NetworkError(f"no connection {self.edge_ids[int(np.atleast_1d(a)[i])]} -> "
+                               f"{self.edge_ids[int(np.atleast_1d(b)[i])]}")  # fmt: skip
+        return k
 
     @cached_property
     def dz(self) -> np.ndarray:
@@ -133,11 +169,6 @@ class Network:
         if k is not None:
             return k
         why = self.excluded.get(str(edge))
-        if why == SCC_DROPPED:
-            raise UnreachableError(
-                f"edge {edge!r} is outside the largest strongly connected component of {self.name}: "
-                "no route to or from the rest of the network"
-            )
         if why is not None:
             raise UnknownEdgeError(f"edge {edge!r} of {self.name} is {why}")
         raise UnknownEdgeError(f"unknown edge {edge!r} (not in {self.name})")
@@ -146,6 +177,18 @@ class Network:
         """The successor graph as a scipy CSR matrix (arc weights ``data``, default 1)."""
         d = np.ones(self.n_connections) if data is None else data
         return csr_matrix((d, self.succ_indices, self.succ_indptr), shape=(self.n_edges, self.n_edges))
+
+    @cached_property
+    def _reverse_csr(self) -> csr_matrix:
+        return self.csr().T.tocsr()
+
+    def reachable_from(self, src: int) -> np.ndarray:
+        """Indices of the edges a route from edge ``src`` can reach (``src`` included)."""
+        return np.sort(breadth_first_order(self.csr(), int(src), directed=True, return_predecessors=False))
+
+    def reaching(self, dst: int) -> np.ndarray:
+        """Indices of the edges from which a route reaches edge ``dst`` (``dst`` included)."""
+        return np.sort(breadth_first_order(self._reverse_csr, int(dst), directed=True, return_predecessors=False))
 
     # -- construction ------------------------------------------------------
     @classmethod
@@ -161,12 +204,17 @@ class Network:
         connections: Iterable[tuple[int | str, int | str]] | None = None,
         max_grade: float = DEFAULT_MAX_GRADE,
         name: str = "arrays",
+        internal_length_m: Sequence[float] | float = 0.0,
+        geo: GeoRef | None = None,
     ) -> Network:
         """A network from plain arrays (straight edges between junctions).
 
         ``connections`` are (from edge, to edge) pairs by index or id; the
         default allows every turn ``head[a] == tail[b]`` (U-turns included).
         Each connection must join the two edges at a common junction.
+        ``internal_length_m`` is the length of the junction lane of each
+        connection (one value for all, or one per connection in the order
+        given); its speed limit is the smaller of the two edges' limits.
         """
         ids = tuple(str(e) for e in edge_ids)
         if len(set(ids)) != len(ids):
@@ -200,8 +248,15 @@ class Network:
             pairs = [(a, int(b)) for a in range(n) for b in np.flatnonzero(t == h[a])]
         else:
             pairs = [(ref(a), ref(b)) for a, b in connections]
+        il = np.broadcast_to(np.asarray(internal_length_m, dtype=float), (len(pairs),))
+        if not np.all(np.isfinite(il) & (il >= 0)):
+            raise NetworkError("internal lane lengths must be finite and >= 0")
+        arcs = [
+            _Arc(a, b, float(lz), float(min(speed[a], speed[b])), xy[h[a]][None, :].repeat(2, 0), ())
+            for (a, b), lz in zip(pairs, il, strict=True)
+        ]
         shapes = [np.stack([xy[t[i]], xy[h[i]]]) for i in range(n)]
-        return _assemble(ids, t, h, length, speed, xy, z, pairs, shapes, max_grade, name, n, {})
+        return _assemble(ids, t, h, length, speed, xy, z, arcs, shapes, max_grade, name, n, {}, geo, PASSENGER)
 
     @classmethod
     def from_sumo(
@@ -213,10 +268,10 @@ class Network:
     ) -> Network:
         """Read a SUMO ``.net.xml`` / ``.net.xml.gz`` with sumolib.
 
-        Keeps the non-internal edges with a lane that allows ``vclass`` and the
-        connections between them that ``vclass`` may use, then the largest
-        strongly connected component.  ``flat=True`` ignores elevations
-        (grade 0 everywhere, as in the paper's case study).
+        Keeps the non-internal edges with a lane that allows ``vclass``, the
+        connections between them that ``vclass`` may use (sumolib's
+        ``getAllowedOutgoing``) and their internal lanes.  ``flat=True``
+        ignores elevations (grade 0 everywhere, as in the paper's case study).
         """
         net = _read_sumolib(path)
         all_edges = [e for e in net.getEdges(withInternal=False) if e.getFunction() == ""]
@@ -237,22 +292,56 @@ class Network:
 
         t = np.array([node(e.getFromNode()) for e in edges], dtype=np.int64)
         h = np.array([node(e.getToNode()) for e in edges], dtype=np.int64)
-        pairs = [
-            (i, idx[e2.getID()])
+        xyz = np.array(coords, dtype=float)
+        arcs = [
+            _internal_arc(net, i, idx[e2.getID()], conns, xyz[h[i], :2])
             for i, e in enumerate(edges)
-            for e2 in e.getAllowedOutgoing(vclass)
+            for e2, conns in e.getAllowedOutgoing(vclass).items()
             if e2.getID() in idx
         ]
-        xyz = np.array(coords, dtype=float)
         z = np.zeros(len(coords)) if flat else xyz[:, 2]
         shapes = [np.asarray(e.getShape(True), dtype=float).reshape(-1, 2) for e in edges]
         return _assemble(
             tuple(idx), t, h,
             np.array([e.getLength() for e in edges], dtype=float),
             np.array([e.getSpeed() for e in edges], dtype=float),
-            xyz[:, :2], z, pairs, shapes, max_grade, str(path), len(all_edges),
+            xyz[:, :2], z, arcs, shapes, max_grade, str(path), len(all_edges),
             {e.getID(): f"not open to vClass {vclass!r}" for e in all_edges if e.getID() not in idx},
+            georef_of(net), vclass,
         )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Arc:
+    a: int
+    b: int
+    length_m: float
+    speed_ms: float
+    shape: np.ndarray  # (k, 2)
+    via: tuple[str, ...]
+
+
+def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray) -> _Arc:
+    """The shortest internal lane chain of the lane-to-lane connections of one edge pair."""
+    best: _Arc | None = None
+    for c in conns:
+        lane_id = c.getViaLaneID()
+        length, speed, pts, via = 0.0, np.inf, [], []
+        while lane_id:
+            lane = net.getLane(lane_id)
+            length += lane.getLength()
+            speed = min(speed, lane.getSpeed())
+            pts.extend(lane.getShape())
+            via.append(lane.getEdge().getID())
+            out = lane.getOutgoing()
+            lane_id = out[0].getViaLaneID() if out else ""
+        if not via:
+            continue
+        if best is None or length < best.length_m:
+            best = _Arc(a, b, length, speed, np.asarray(pts, dtype=float).reshape(-1, 2), tuple(via))
+    if best is None:  # no internal lane (nets built without them): the junction costs nothing
+        best = _Arc(a, b, 0.0, float(conns[0].getFrom().getSpeed()), junction_xy[None, :].repeat(2, 0), ())
+    return best
 
 
 def _read_sumolib(path: str | os.PathLike):
@@ -262,12 +351,13 @@ def _read_sumolib(path: str | os.PathLike):
     if not os.path.isfile(p):
         raise NetworkError(f"no such network file: {p}")
     try:
-        return sumolib.net.readNet(p)
+        return sumolib.net.readNet(p, withInternal=True)
     except Exception as exc:  # sumolib raises SAX, gzip, KeyError ... on bad files
         raise NetworkError(f"{p}: cannot read SUMO network ({type(exc).__name__}: {exc})") from None
 
 
-def _direction_and_mid(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def direction_and_mid(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean unit tangent (chord / shape length) and the point half way along a polyline (k, 2)."""
     seg = np.diff(shape, axis=0)
     seglen = np.hypot(seg[:, 0], seg[:, 1])
     total = float(seglen.sum())
@@ -278,6 +368,18 @@ def _direction_and_mid(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (shape[-1] - shape[0]) / total, mid
 
 
+def _arc_geometry(arcs: list[_Arc]) -> ArcGeometry:
+    geo = [direction_and_mid(a.shape) for a in arcs]
+    m = len(arcs)
+    return ArcGeometry(
+        length_m=np.array([a.length_m for a in arcs], dtype=float),
+        speed_limit_ms=np.array([a.speed_ms for a in arcs], dtype=float),
+        direction=np.array([d for d, _ in geo], dtype=float).reshape(m, 2),
+        midpoint_xy=np.array([p for _, p in geo], dtype=float).reshape(m, 2),
+        via=tuple(a.via for a in arcs),
+    )
+
+
 def _assemble(
     ids: tuple[str, ...],
     t: np.ndarray,
@@ -286,71 +388,64 @@ def _assemble(
     speed: np.ndarray,
     xy: np.ndarray,
     z: np.ndarray,
-    pairs: list[tuple[int, int]],
+    arcs: list[_Arc],
     shapes: list[np.ndarray],
     max_grade: float,
     name: str,
     n_source: int,
     excluded: dict[str, str],
+    geo: GeoRef | None,
+    vclass: str,
 ) -> Network:
-    """Largest SCC, CSR successors, elevation conditioning, per-edge geometry."""
+    """CSR successors with their internal lanes, components, elevation conditioning, geometry."""
     n = len(ids)
-    pr = np.array(sorted(set(pairs)), dtype=np.int64).reshape(-1, 2)
+    uniq: dict[tuple[int, int], _Arc] = {}
+    for arc in arcs:
+        uniq.setdefault((arc.a, arc.b), arc)
+    arcs = [uniq[k] for k in sorted(uniq)]  # CSR order: by tail, then head
+    pr = np.array([(a.a, a.b) for a in arcs], dtype=np.int64).reshape(-1, 2)
     if pr.size and np.any(h[pr[:, 0]] != t[pr[:, 1]]):
         a, b = pr[np.flatnonzero(h[pr[:, 0]] != t[pr[:, 1]])[0]]
         raise NetworkError(f"connection {ids[a]} -> {ids[b]} does not join the edges at a common junction")
-    g = csr_matrix((np.ones(len(pr)), (pr[:, 0], pr[:, 1])), shape=(n, n))
-    ncomp, label = connected_components(g, directed=True, connection="strong")
-    big = np.argmax(np.bincount(label))
-    keep = np.flatnonzero(label == big)
-    dropped = [ids[i] for i in np.flatnonzero(label != big)]
-    remap = -np.ones(n, dtype=np.int64)
-    remap[keep] = np.arange(keep.size)
-    pr = remap[pr]
-    pr = pr[(pr >= 0).all(axis=1)]
-    order = np.lexsort((pr[:, 1], pr[:, 0]))
-    pr = pr[order]
-    m = keep.size
-    indptr = np.zeros(m + 1, dtype=np.int64)
+    indptr = np.zeros(n + 1, dtype=np.int64)
     np.add.at(indptr, pr[:, 0] + 1, 1)
     indptr = np.cumsum(indptr)
-    t, h, length, speed = t[keep], h[keep], length[keep], speed[keep]
-    # junctions: renumber the ones still in use
-    used = np.unique(np.concatenate([t, h]))
-    nmap = -np.ones(xy.shape[0], dtype=np.int64)
-    nmap[used] = np.arange(used.size)
-    t, h, xy, z = nmap[t], nmap[h], xy[used], z[used]
+    g = csr_matrix((np.ones(len(pr)), pr[:, 1], indptr), shape=(n, n))
+    ncomp, label = connected_components(g, directed=True, connection="strong")
     span = np.maximum(length, np.hypot(*(xy[h] - xy[t]).T))  # junction centre to centre
     zc, erep = condition_elevation(z, t, h, span, max_grade)
-    kept_shapes = tuple(shapes[i] if len(shapes[i]) >= 2 else np.stack([xy[t[k]], xy[h[k]]])
-                        for k, i in enumerate(keep))  # fmt: skip
-    geo = [_direction_and_mid(s) for s in kept_shapes]
+    shapes_t = tuple(s if len(s) >= 2 else np.stack([xy[t[k]], xy[h[k]]]) for k, s in enumerate(shapes))
+    g2 = [direction_and_mid(s) for s in shapes_t]
+    ageo = _arc_geometry(arcs)
     report = NetworkReport(
         source=name,
+        vclass=vclass,
         edges_in_source=n_source or n,
         edges_not_for_vclass=len(excluded),
-        edges_outside_largest_scc=len(dropped),
-        components=int(ncomp),
-        edges_kept=int(m),
+        edges_kept=int(n),
         connections_kept=int(pr.shape[0]),
-        dropped_examples=tuple(dropped[:10]),
+        connections_with_internal_lanes=int(np.count_nonzero(ageo.length_m > 0)),
+        components=int(ncomp),
+        largest_component_edges=int(np.bincount(label).max()),
         elevation=erep,
     )
     return Network(
-        edge_ids=tuple(ids[i] for i in keep),
+        edge_ids=ids,
         tail=t,
         head=h,
         length_m=length,
         speed_limit_ms=speed,
-        direction=np.array([d for d, _ in geo]).reshape(m, 2),
-        midpoint_xy=np.array([p for _, p in geo]).reshape(m, 2),
+        direction=np.array([d for d, _ in g2]).reshape(n, 2),
+        midpoint_xy=np.array([p for _, p in g2]).reshape(n, 2),
         node_xy=xy,
         node_z=zc,
         grade_deg=edge_grade_deg(zc, t, h, length),
         succ_indptr=indptr,
         succ_indices=pr[:, 1].copy(),
-        shapes=kept_shapes,
+        arcs=ageo,
+        shapes=shapes_t,
         report=report,
         name=os.path.basename(name),
-        excluded={**excluded, **dict.fromkeys(dropped, SCC_DROPPED)},
+        geo=geo,
+        excluded=excluded,
     )

@@ -31,17 +31,28 @@ from ..greybox import REGIMES, GreyBoxModel, is_tail, regressor
 from ..inputs import check_environment
 from ..physics import G
 from . import budget as _budget
-from .cost import B03, EdgeCosts, edge_costs, simple_costs
+from .cost import B03, MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
 from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from .network import Network
+from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
+from .regen import RegenLimits
 from .search import shortest_path
 
 Edge = str | int
+Endpoint = str | int | Place
 
 
 @dataclass(frozen=True)
 class Route:
-    """A route with its per-edge speeds, scored by the grey-box model."""
+    """A route with its per-edge speeds, scored by the grey-box model.
+
+    Totals (``energy_j``, ``time_s``, ``distance_m``) include the internal
+    junction lanes driven between the edges (``internal_*``).  Energies are
+    what the battery sees: the model's, with negative parts bounded by the
+    router's :class:`~.regen.RegenLimits`.  ``non_gravity_energy_j`` is the
+    lossless model energy without the gravity term (rolling, air drag, HVAC):
+    > 0 on any route, the denominator of :func:`saving_pct`.
+    """
 
     edges: tuple[str, ...]
     index: np.ndarray = field(repr=False)
@@ -52,17 +63,35 @@ class Route:
     time_s: float
     distance_m: float
     label: str = ""
+    arcs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64), repr=False)
+    internal_speeds_ms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    internal_energy_j: float = 0.0
+    internal_time_s: float = 0.0
+    internal_distance_m: float = 0.0
+    non_gravity_energy_j: float = float("nan")
+    below_model_speed: tuple[str, ...] = ()
+    internal_below_model_speed: int = 0
 
     def to_dict(self) -> dict:
-        """JSON-ready dict: edges, speeds_ms, energy_j, energy_std_j, time_s, distance_m."""
+        """JSON-ready dict (edges, speeds_ms, edge_energy_j, totals, internal lanes, model-speed marks)."""
         return {
             "edges": list(self.edges),
             "speeds_ms": [round(float(v), 4) for v in self.speeds_ms],
+            "edge_energy_j": [round(float(e), 2) for e in self.edge_energy_j],
             "energy_j": float(self.energy_j),
             "energy_std_j": float(self.energy_std_j),
             "time_s": float(self.time_s),
             "distance_m": float(self.distance_m),
+            "internal_distance_m": float(self.internal_distance_m),
+            "internal_energy_j": float(self.internal_energy_j),
+            "internal_time_s": float(self.internal_time_s),
+            "edges_below_model_speed": list(self.below_model_speed),
+            "internal_lanes_below_model_speed": int(self.internal_below_model_speed),
         }
+
+
+SAVING_BASIS = "the simple route's energy without its gravity term (rolling, air drag, HVAC; > 0 on any route)"
+"""What the saving percentage is relative to (it cannot vanish, unlike a net energy near zero)."""
 
 
 @dataclass(frozen=True)
@@ -74,16 +103,30 @@ class Comparison:
     simple_at_eco_speeds: Route
     improvement_pct: float
 
+    @property
+    def saving_j(self) -> float:
+        return self.simple.energy_j - self.greybox.energy_j
+
     def to_dict(self) -> dict:
         d = self.greybox.to_dict()
-        d["simple_route"] = {**self.simple.to_dict(), "improvement_pct": self.improvement_pct}
+        d["simple_route"] = {**self.simple.to_dict(), "improvement_pct": self.improvement_pct,
+                             "saving_kj": self.saving_j / 1e3, "saving_basis": SAVING_BASIS}  # fmt: skip
         d["simple_route_at_eco_speeds_energy_j"] = float(self.simple_at_eco_speeds.energy_j)
         return d
 
 
-def saving_pct(reference_j: float, candidate_j: float) -> float:
-    """Energy saved by ``candidate`` relative to ``reference``, % of |reference| (routes may regenerate net)."""
-    return 100.0 * (reference_j - candidate_j) / abs(reference_j) if reference_j else 0.0
+def saving_pct(reference: Route, candidate: Route) -> float:
+    """Energy saved by ``candidate`` against ``reference``, % of the reference's non-gravity energy.
+
+    The denominator is :data:`SAVING_BASIS`: both routes join the same two
+    edges, so their gravity terms cancel in the difference, and the rest
+    (rolling, air drag, HVAC) is strictly positive -- a route with a net
+    energy near zero (long downhill) no longer turns a few kJ into 85 %.
+    """
+    basis = reference.non_gravity_energy_j
+    if not (np.isfinite(basis) and basis > 0):
+        raise InputError(f"reference route has no positive non-gravity energy ({basis})")
+    return 100.0 * (reference.energy_j - candidate.energy_j) / basis
 
 
 def _as_model(model: GreyBoxModel | None) -> GreyBoxModel:
@@ -105,9 +148,11 @@ class Router:
     model : GreyBoxModel (default: the shipped default model, see :mod:`.defaults`)
     environment : :class:`~.environment.Environment` (default: :class:`gbe_filters.environment.Environment()`)
     speed_fraction : (lo, hi) -- the speed on an edge is chosen in [lo, hi] x limit
-        (the paper's [0.6, 1.0])
+        (the paper's [0.6, 1.0]), lo raised to the model's 5 m/s floor where the limit allows
     allow_extrapolation : accept temperature, mass or wind outside Table IV
         (grades beyond +-4 deg are always used as they are, see :mod:`.elevation`)
+    regen : :class:`~.regen.RegenLimits` of the vehicle (default: lossless, the paper's model)
+    snap_radius_m : largest distance of a :class:`~.places.Place` from its edge
     """
 
     def __init__(
@@ -118,18 +163,27 @@ class Router:
         *,
         speed_fraction: tuple[float, float] = (0.6, 1.0),
         allow_extrapolation: bool = False,
+        regen: RegenLimits | None = None,
+        snap_radius_m: float = DEFAULT_SNAP_RADIUS_M,
     ) -> None:
         lo, hi = (float(x) for x in speed_fraction)
         if not (0.0 < lo <= hi):
             raise InputError(f"speed_fraction must satisfy 0 < lo <= hi, got {speed_fraction}")
+        if regen is not None and not isinstance(regen, RegenLimits):
+            raise InputError(f"regen must be a RegenLimits, got {type(regen).__name__}")
+        if not snap_radius_m > 0:
+            raise InputError(f"snap radius must be > 0 m, got {snap_radius_m}")
         self.network = network
         self.speed_fraction = (lo, hi)
         self.allow_extrapolation = bool(allow_extrapolation)
+        self.regen = regen or RegenLimits()
+        self.snap_radius_m = float(snap_radius_m)
         self.model = _as_model(model)
         self.environment = environment or Environment()
         self._check_env(self.environment)
         self.local: LocalField | None = None
         self.costs: EdgeCosts
+        self._segments = segment_arrays(network)
         self.reweight()
 
     # -- state --------------------------------------------------------------
@@ -137,11 +191,19 @@ class Router:
         check_environment(1.0, env.temperature_c, env.mass_kg, 0.0, env.wind_speed_ms, self.allow_extrapolation)
 
     def reweight(self) -> None:
-        """Recompute every edge's speed, energy and time (one vectorised pass)."""
-        self.costs = edge_costs(self.network, self.model, self.environment, self.local, self.speed_fraction)
+        """Recompute every segment's speed, energy and time (one vectorised pass)."""
+        self.costs = edge_costs(self.network, self.model, self.environment, self.local, self.speed_fraction,
+                                self.regen, self._segments)  # fmt: skip
         kappa = self.costs.kappa
         self._kappa_ref = float(np.median(kappa)) if kappa.size else 0.0
         self._potential = self._kappa_ref * self.network.node_z[self.network.head]
+
+    def set_regen(self, regen: RegenLimits) -> None:
+        """New regeneration limits (e.g. from the vehicle description) and re-weight."""
+        if not isinstance(regen, RegenLimits):
+            raise InputError(f"regen must be a RegenLimits, got {type(regen).__name__}")
+        self.regen = regen
+        self.reweight()
 
     def update_model(
         self,
@@ -188,7 +250,7 @@ class Router:
 
         Without ``center`` the (base) environment changes everywhere and any
         local field is cleared.  With ``center`` (an edge or an (x, y) point)
-        the new conditions apply only to edges whose mid point is within
+        the new conditions apply only to segments whose mid point is within
         ``radius_m`` of it -- the paper's local wind update -- and the base
         environment stays elsewhere.  ``fields`` are Environment fields
         (``temperature_c``, ``mass_kg``, ``wind_speed_ms``, ``wind_from`` as a name or
@@ -217,11 +279,21 @@ class Router:
         if isinstance(center, str | int | np.integer):
             x, y = self.network.midpoint_xy[self.network.index(center)]
             return float(x), float(y)
+        if isinstance(center, Place):
+            return place_xy(self.network, center)
         try:
             x, y = (float(c) for c in center)  # type: ignore[union-attr]
         except (TypeError, ValueError):
             raise InputError(f"center must be an edge id or an (x, y) point, got {center!r}") from None
         return x, y
+
+    # -- places ---------------------------------------------------------------
+    def snap(self, place: Place) -> Snap:
+        """The edge nearest to ``place`` (within :attr:`snap_radius_m`), see :mod:`.places`."""
+        return snap(self.network, place, self.snap_radius_m)
+
+    def _edge(self, e: Endpoint) -> int:
+        return self.snap(e).edge if isinstance(e, Place) else self.network.index(e)
 
     # -- scoring ------------------------------------------------------------
     def _indices(self, edges: Sequence[Edge]) -> np.ndarray:
@@ -230,13 +302,19 @@ class Router:
             raise InputError("a route needs at least one edge")
         return idx
 
-    def energy_std(self, idx: np.ndarray, speeds: np.ndarray) -> float:
-        """Std (J) of a route's energy: sqrt(sum_r Phi_r^T P_r Phi_r), Phi_r = sum of L/d_u-scaled regressors."""
+    def energy_std(self, seg: np.ndarray, speeds: np.ndarray) -> float:
+        """Std (J) of a route's energy over its segments: sqrt(sum_r Phi_r^T P_r Phi_r).
+
+        Phi_r sums the L/d_u-scaled regressors of the segments in regime r, each
+        times the regen bound's slope (1, the efficiency, or 0 where capped).
+        """
         c = self.costs
-        w = c.wind_ms[idx]
-        phi = regressor(speeds, c.temperature_c[idx], c.mass_kg, 0.0, w, self.model.wind_switch_ms, c.tail_basis)
-        phi[:, B03] = c.mass_kg * self.network.grade_sine[idx]  # the m sin(theta) column of b_0
-        phi *= c.scale[idx, None]
+        w = c.seg_wind_ms[seg]
+        phi = regressor(speeds, c.seg_temperature_c[seg], c.mass_kg, 0.0, w, self.model.wind_switch_ms,
+                        c.tail_basis)  # fmt: skip
+        phi[:, B03] = c.mass_kg * self._segments["grade_sine"][seg]  # the m sin(theta) column of b_0
+        e_model = c.model_energy(speeds, seg)
+        phi *= (c.scale[seg] * self.regen.slope(e_model, c.seg_length_m[seg] / speeds, speeds))[:, None]
         tail = is_tail(w, self.model.wind_switch_ms)
         var = 0.0
         for r, sel in (("main", ~tail), ("tail", tail)):
@@ -245,50 +323,107 @@ class Router:
                 var += float(p @ self.model.cov[r] @ p)
         return float(np.sqrt(max(var, 0.0)))
 
-    def score(self, edges: Sequence[Edge] | np.ndarray, speeds: ArrayLike | None = None, label: str = "") -> Route:
-        """Grey-box energy, std, time and distance of ``edges`` driven at ``speeds`` (default v*)."""
+    def score(
+        self,
+        edges: Sequence[Edge] | np.ndarray,
+        speeds: ArrayLike | None = None,
+        label: str = "",
+        internal_speeds: ArrayLike | None = None,
+    ) -> Route:
+        """Energy, std, time and distance of ``edges`` driven at ``speeds`` (default v*).
+
+        The internal lanes between consecutive edges are driven at
+        ``internal_speeds`` (default their v*).
+        """
+        net, c = self.network, self.costs
         idx = np.asarray(edges, dtype=np.int64) if isinstance(edges, np.ndarray) else self._indices(edges)
-        if speeds is None:
-            v = self.costs.speed_ms[idx]
-        else:
-            v = np.broadcast_to(np.asarray(speeds, dtype=float), idx.shape).copy()
-            if not np.all(np.isfinite(v)) or np.any(v <= 0):
-                raise InputError("speeds must be finite and > 0")
-        e = self.costs.energy_at(v, idx)
-        length = self.network.length_m[idx]
+        arcs = net.arc_index(idx[:-1], idx[1:]) if idx.size > 1 else np.zeros(0, dtype=np.int64)
+        v = self._speeds(speeds, idx.shape, c.speed_ms[idx])
+        vi = self._speeds(internal_speeds, arcs.shape, c.seg_speed_ms[net.n_edges + arcs])
+        seg = np.concatenate([idx, net.n_edges + arcs])
+        vs = np.concatenate([v, vi])
+        e = c.energy_at(vs, seg)
+        length = c.seg_length_m[seg]
+        tt = length / vs
+        k = idx.size
+        gravity = float((c.kappa[idx] * net.dz[idx]).sum())
+        below = c.below_model_speed[seg] | (vs < MODEL_MIN_SPEED_MS * (1 - 1e-12))
         return Route(
-            edges=tuple(self.network.edge_ids[i] for i in idx),
-            index=idx,
-            speeds_ms=v,
-            edge_energy_j=e,
-            energy_j=float(e.sum()),
-            energy_std_j=self.energy_std(idx, v),
-            time_s=float((length / v).sum()),
-            distance_m=float(length.sum()),
-            label=label,
-        )
+            edges=tuple(net.edge_ids[i] for i in idx), index=idx, speeds_ms=v, edge_energy_j=e[:k],
+            energy_j=float(e.sum()), energy_std_j=self.energy_std(seg, vs), time_s=float(tt.sum()),
+            distance_m=float(length.sum()), label=label, arcs=arcs, internal_speeds_ms=vi,
+            internal_energy_j=float(e[k:].sum()), internal_time_s=float(tt[k:].sum()),
+            internal_distance_m=float(length[k:].sum()),
+            non_gravity_energy_j=float(c.model_energy(vs, seg).sum()) - gravity,
+            below_model_speed=tuple(net.edge_ids[i] for i in idx[below[:k]]),
+            internal_below_model_speed=int(np.count_nonzero(below[k:] & (length[k:] > 0))),
+        )  # fmt: skip
+
+    @staticmethod
+    def _speeds(speeds: ArrayLike | None, shape: tuple[int, ...], default: np.ndarray) -> np.ndarray:
+        if speeds is None:
+            return default
+        v = np.broadcast_to(np.asarray(speeds, dtype=float), shape).copy()
+        if not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise InputError("speeds must be finite and > 0")
+        return v
 
     # -- queries ------------------------------------------------------------
-    def _ends(self, origin: Edge, destination: Edge) -> tuple[int, int]:
-        return self.network.index(origin), self.network.index(destination)
+    def _ends(self, origin: Endpoint, destination: Endpoint) -> tuple[int, int]:
+        return self._edge(origin), self._edge(destination)
 
-    def route(self, origin: Edge, destination: Edge) -> Route:
-        """Energy-optimal route from ``origin`` to ``destination`` (both edges included)."""
+    def _search(self, s: int, t: int, seg_cost: np.ndarray, potential: np.ndarray | None) -> np.ndarray:
+        n = self.network.n_edges
+        return shortest_path(self.network, seg_cost[:n], s, t, potential, seg_cost[n:])
+
+    def route(self, origin: Endpoint, destination: Endpoint) -> Route:
+        """Energy-optimal route from ``origin`` to ``destination`` (edges or places; both ends included)."""
         s, t = self._ends(origin, destination)
-        path = shortest_path(self.network, self.costs.energy_j, s, t, self._potential)
+        path = self._search(s, t, self.costs.seg_energy_j, self._potential)
         return self.score(path, label="greybox")
 
-    def fastest_path(self, origin: Edge, destination: Edge) -> np.ndarray:
-        """Edge indices of the fastest route at ``hi`` x speed limit."""
+    def _fastest_seg_time(self) -> np.ndarray:
+        return self.costs.seg_length_m / self.costs.seg_hi_ms
+
+    def fastest_path(self, origin: Endpoint, destination: Endpoint) -> np.ndarray:
+        """Edge indices of the fastest route at ``hi`` x speed limit (internal lanes included)."""
         s, t = self._ends(origin, destination)
-        return shortest_path(self.network, self.network.length_m / self.costs.hi_ms, s, t)
+        return self._search(s, t, self._fastest_seg_time(), None)
 
-    def fastest_time(self, origin: Edge, destination: Edge) -> float:
-        """Shortest possible travel time (s), every edge at ``hi`` x its speed limit."""
+    def path_time(self, path: np.ndarray, seg_time: np.ndarray) -> float:
+        """Time of a path from per-segment times (edges and the internal lanes between them)."""
+        n = self.network.n_edges
+        arcs = self.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
+        return float(seg_time[path].sum() + seg_time[n + arcs].sum())
+
+    def fastest_time(self, origin: Endpoint, destination: Endpoint) -> float:
+        """Shortest possible travel time (s), every segment at ``hi`` x its speed limit."""
         path = self.fastest_path(origin, destination)
-        return float((self.network.length_m[path] / self.costs.hi_ms[path]).sum())
+        return self.path_time(path, self._fastest_seg_time())
 
-    def simple_route(self, origin: Edge, destination: Edge, mode: str = "eq21") -> Route:
+    def limit_speeds(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Speed limits of a path's edges and of the internal lanes between them."""
+        net = self.network
+        arcs = net.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
+        return net.speed_limit_ms[path], net.arcs.speed_limit_ms[arcs]
+
+    def simple_path(self, s: int, t: int, mode: str = "eq21", mu: float = 0.0) -> np.ndarray:
+        """Route of the simple model (edge indices): eq (21) energy + ``mu`` x time at the limits, or fastest."""
+        if mode == "eq21":
+            m = self.environment.mass_kg
+            edge, arc = simple_costs(self.network, m)
+            if mu:
+                net = self.network
+                edge = edge + mu * net.length_m / net.speed_limit_ms
+                arc = arc + mu * net.arcs.length_m / net.arcs.speed_limit_ms
+            return shortest_path(self.network, edge, s, t, m * G * self.network.node_z[self.network.head], arc)
+        if mode == "fastest":
+            n = self.network.n_edges
+            seg_t = self.costs.seg_length_m / self._segments["limit"]
+            return shortest_path(self.network, seg_t[:n], s, t, None, seg_t[n:])
+        raise InputError(f"unknown simple-route mode {mode!r} (use 'eq21' or 'fastest')")
+
+    def simple_route(self, origin: Endpoint, destination: Endpoint, mode: str = "eq21") -> Route:
         """Route a vehicle with the simple model would take, driven at the speed limits.
 
         ``mode="eq21"``: minimise the eq (21) energy at the limits (no wind, no
@@ -296,40 +431,53 @@ class Router:
         Scored by the grey-box model at the limit speeds.
         """
         s, t = self._ends(origin, destination)
-        if mode == "eq21":
-            m = self.environment.mass_kg
-            cost = simple_costs(self.network, m)
-            path = shortest_path(self.network, cost, s, t, m * G * self.network.node_z[self.network.head])
-        elif mode == "fastest":
-            path = self.fastest_path(origin, destination)
-        else:
-            raise InputError(f"unknown simple-route mode {mode!r} (use 'eq21' or 'fastest')")
-        return self.score(path, self.network.speed_limit_ms[path], label=f"simple-{mode}")
+        path = self.simple_path(s, t, mode)
+        v, vi = self.limit_speeds(path)
+        return self.score(path, v, label=f"simple-{mode}", internal_speeds=vi)
 
-    def compare(self, origin: Edge, destination: Edge, mode: str = "eq21") -> Comparison:
+    def compare(self, origin: Endpoint, destination: Endpoint, mode: str = "eq21") -> Comparison:
         """Grey-box route vs simple-model route, both scored by the grey-box model (Table VIII)."""
         gb = self.route(origin, destination)
         simple = self.simple_route(origin, destination, mode)
         eco = self.score(simple.index, label="simple-route-eco-speeds")
-        return Comparison(gb, simple, eco, saving_pct(simple.energy_j, gb.energy_j))
+        return Comparison(gb, simple, eco, saving_pct(simple, gb))
 
-    def route_with_budget(self, origin: Edge, destination: Edge, budget_s: float, **kwargs) -> _budget.BudgetResult:
+    def route_with_budget(
+        self, origin: Endpoint, destination: Endpoint, budget_s: float, **kwargs
+    ) -> _budget.BudgetResult:
         """Minimum energy subject to time <= ``budget_s`` (route and speeds together), see :mod:`.budget`."""
         s, t = self._ends(origin, destination)
         return _budget.solve_budget(self, s, t, float(budget_s), **kwargs)
 
-    def pareto_front(self, origin: Edge, destination: Edge, n_points: int = 25) -> list[_budget.ParetoPoint]:
+    def simple_route_with_budget(
+        self, origin: Endpoint, destination: Endpoint, budget_s: float, mode: str = "eq21"
+    ) -> _budget.SimpleBudgetRoute:
+        """The simple model's best route (at the limits) that meets ``budget_s``, see :mod:`.budget`."""
+        s, t = self._ends(origin, destination)
+        return _budget.simple_with_budget(self, s, t, float(budget_s), mode)
+
+    def pareto_front(self, origin: Endpoint, destination: Endpoint, n_points: int = 25) -> list[_budget.ParetoPoint]:
         """Energy-time trade-off (supported Pareto points), see :mod:`.budget`."""
         s, t = self._ends(origin, destination)
         return _budget.pareto_front(self, s, t, n_points)
 
     # -- used by .budget ------------------------------------------------------
     def priced_path(self, s: int, t: int, mu: float) -> tuple[np.ndarray, float]:
-        """Route minimising energy + mu * time with per-edge speeds re-optimised for mu.
+        """Route minimising energy + mu * time with per-segment speeds re-optimised for mu.
 
         Returns the edge indices and the minimum Lagrangian value (J).
         """
         _, e, tt = self.costs.priced(mu)
         lag = e + mu * tt
-        path = shortest_path(self.network, lag, s, t, self._potential)
-        return path, float(lag[path].sum())
+        path = self._search(s, t, lag, self._potential)
+        n = self.network.n_edges
+        arcs = self.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
+        return path, float(lag[path].sum() + lag[n + arcs].sum())
+
+    def priced_speeds(self, path: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Edge speeds, internal-lane speeds and time of ``path`` at time price ``mu``."""
+        n = self.network.n_edges
+        arcs = self.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
+        seg = np.concatenate([path, n + arcs])
+        v, _, tt = self.costs.priced(mu, seg)
+        return v[: path.size], v[path.size :], float(tt.sum())

@@ -22,6 +22,10 @@ c' >= 0.
   a cycle of negative total energy is reported as
   :class:`~.errors.NegativeCycleError`.
 
+Internal junction lanes: the arc a -> b costs ``c_b + i_ab`` where i_ab is
+the energy of the internal lanes of the connection (they lie inside one
+junction, rise 0, so the potentials need no change).
+
 Weights are never clipped: after Johnson, only round-off (|c'| below 1e-9 of
 the largest weight) is set to zero; anything larger is an error.
 """
@@ -33,6 +37,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .errors import NegativeCycleError, UnreachableError
 from .network import Network
+from .refusal import no_path_message
 
 
 def bellman_ford_potential(network: Network, arc_weight: np.ndarray) -> np.ndarray:
@@ -63,10 +68,14 @@ def bellman_ford_potential(network: Network, arc_weight: np.ndarray) -> np.ndarr
     )
 
 
-def reduced_arc_weights(network: Network, edge_cost: np.ndarray, potential: np.ndarray | None) -> np.ndarray:
-    """Non-negative arc weights equivalent to ``edge_cost`` (see the module docstring)."""
+def reduced_arc_weights(
+    network: Network, edge_cost: np.ndarray, potential: np.ndarray | None, arc_cost: np.ndarray | None = None
+) -> np.ndarray:
+    """Non-negative arc weights equivalent to ``edge_cost`` (+ ``arc_cost``), see the module docstring."""
     heads, tails = network.succ_indices, network.arc_tail
     w = edge_cost[heads]
+    if arc_cost is not None:
+        w = w + arc_cost
     if potential is not None:
         w = w + potential[tails] - potential[heads]
     if w.size and w.min() < 0.0:
@@ -79,25 +88,39 @@ def reduced_arc_weights(network: Network, edge_cost: np.ndarray, potential: np.n
     return w
 
 
+def _graph(network: Network, w: np.ndarray):
+    """The network's CSR matrix with arc weights ``w`` (structure built once per network)."""
+    g = network.__dict__.get("_search_csr")
+    if g is None:
+        g = network.__dict__["_search_csr"] = network.csr()
+        g.has_sorted_indices = True
+    g.data = w
+    return g
+
+
 def shortest_path(
     network: Network,
     edge_cost: np.ndarray,
     src: int,
     dst: int,
     potential: np.ndarray | None = None,
+    arc_cost: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Edge indices of the route src -> dst minimising ``sum(edge_cost)`` (src and dst included).
+    """Edge indices of the route src -> dst minimising ``sum(edge_cost)`` (+ arc costs), src and dst included.
 
     ``potential`` (per edge, e.g. ``kappa * z[head]``) only speeds things up by
-    making fewer weights negative; the result does not depend on it.
+    making fewer weights negative; the result does not depend on it.  Raises
+    :class:`UnreachableError` naming the nearest reachable alternative when
+    there is no path.
     """
     if src == dst:
         return np.array([src], dtype=np.int64)
-    w = reduced_arc_weights(network, edge_cost, potential)
-    dist, pred = dijkstra(network.csr(w), directed=True, indices=src, return_predecessors=True)
+    w = reduced_arc_weights(network, edge_cost, potential, arc_cost)
+    dist, pred = dijkstra(_graph(network, w), directed=True, indices=src, return_predecessors=True)
     if not np.isfinite(dist[dst]):
-        raise UnreachableError(f"no route from {network.edge_ids[src]} to {network.edge_ids[dst]}")
+        raise UnreachableError(no_path_message(network, src, dst, np.isfinite(dist)))
     path = [dst]
+    p = pred.tolist() if network.n_edges < 64 else pred
     while path[-1] != src:
-        path.append(int(pred[path[-1]]))
+        path.append(int(p[path[-1]]))
     return np.array(path[::-1], dtype=np.int64)

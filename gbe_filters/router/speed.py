@@ -79,6 +79,31 @@ def _convex_min(a, b1, b2, b3, w, lo, hi, iters: int = 60) -> np.ndarray:
     return v
 
 
+def _cubic_min(a, b1, b2, lo, hi) -> np.ndarray:
+    """Minimiser on [lo, hi] of a / v + b_1 v + b_2 v^2 with a > 0, b_2 > 0 (the main regime, b_3 = 0).
+
+    f is convex on v > 0 and f'(v) = 0 is the cubic 2 b_2 v^3 + b_1 v^2 - a = 0,
+    which has exactly one positive root (g(0) = -a < 0, g has at most one turning
+    point for v > 0).  Closed form (Cardano / trigonometric) plus two Newton
+    polishing steps, then clipped to the bounds: exact, no iteration count.
+    """
+    p2 = b1 / (2.0 * b2)  # v^3 + p2 v^2 + q = 0
+    q = -a / (2.0 * b2)
+    pp = -p2 * p2 / 3.0  # depressed: t^3 + pp t + qq = 0, v = t - p2 / 3
+    qq = 2.0 * p2**3 / 27.0 + q
+    disc = qq * qq / 4.0 + pp**3 / 27.0
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    one = np.cbrt(-qq / 2.0 + sq) + np.cbrt(-qq / 2.0 - sq)
+    r = np.sqrt(np.maximum(-pp / 3.0, 0.0))
+    arg = np.clip(np.divide(-qq / 2.0, r**3, out=np.zeros_like(r), where=r > 0), -1.0, 1.0)
+    three = 2.0 * r * np.cos(np.arccos(arg) / 3.0)  # the largest of three real roots
+    v = np.where(disc > 0.0, one, three) - p2 / 3.0
+    v = np.maximum(v, 1e-9)
+    for _ in range(2):  # Newton polish on g(v) = 2 b2 v^3 + b1 v^2 - a
+        v = v - (2.0 * b2 * v**3 + b1 * v * v - a) / (6.0 * b2 * v * v + 2.0 * b1 * v)
+    return np.clip(v, lo, hi)
+
+
 def _real_roots_in(coeffs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Real roots in (lo, hi) of polynomials (k, 5) (highest power first); NaN-padded (k, 4)."""
     k = coeffs.shape[0]
@@ -161,6 +186,17 @@ def optimal_speed(
         return v
     a = beta[:, 0] + time_price_unit
     b1, b2, b3 = beta[:, 2], beta[:, 3], beta[:, 4]
+    a = np.broadcast_to(a, lo.shape)
+    quad = (b3 == 0.0) & (a > 0.0) & (b2 > 0.0)
+    if quad.all():  # the main regime with physics-like coefficients: closed form
+        return _cubic_min(a, b1, b2, lo, hi)
+    if quad.any():
+        v = np.empty_like(lo, dtype=float)
+        v[quad] = _cubic_min(a[quad], b1[quad], b2[quad], lo[quad], hi[quad])
+        rest = ~quad
+        v[rest] = optimal_speed(beta[rest], wind[rest], lo[rest], hi[rest],
+                                np.broadcast_to(time_price_unit, lo.shape)[rest], tail_basis)  # fmt: skip
+        return v
     f2_lo = np.where(a >= 0.0, 2.0 * a / hi**3, 2.0 * a / lo**3) + 2.0 * b2
     f2_lo = f2_lo + 6.0 * np.minimum(b3 * (lo + wind), b3 * (hi + wind))
     convex = f2_lo > 0.0

@@ -1,0 +1,94 @@
+"""argparse types shared by the commands, and values that start with ``-`` (SUMO edge ids).
+
+SUMO names the opposite direction of an OSM way by a leading minus
+(``-29718951#3``, 44 % of Braunschweig's car edges).  argparse takes such a
+token for an option, so ``--from -29718951#3`` failed with "expected one
+argument".  Options whose ``type`` is one of the types below (marked
+``accepts_dash``) take such values in the space form as well as in the ``=``
+form: :func:`accept_dash_values` makes a parser rewrite ``--from -X`` into
+``--from=-X`` before parsing, for exactly those options, unless ``-X`` is
+itself one of the parser's options.  One mechanism for every command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Sequence
+
+
+def _accepts_dash(fn: Callable) -> Callable:
+    fn.accepts_dash = True  # type: ignore[attr-defined]
+    return fn
+
+
+@_accepts_dash
+def edge_id(text: str) -> str:
+    """argparse type: one SUMO edge id (may start with ``-``)."""
+    text = text.strip()
+    if not text:
+        raise argparse.ArgumentTypeError("empty edge id")
+    return text
+
+
+@_accepts_dash
+def edge_list(text: str) -> str:
+    """argparse type: edge ids separated by commas or spaces (the first may start with ``-``)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty route: give edge ids separated by commas or spaces")
+    return text
+
+
+@_accepts_dash
+def coordinate_pair(text: str) -> tuple[float, float]:
+    """argparse type: two finite numbers ``A,B`` (x,y in m or lon,lat in degrees; may be negative)."""
+    parts = [p for p in text.replace(";", ",").split(",")]
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers A,B, got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise argparse.ArgumentTypeError(f"coordinates must be finite, got {text!r}")
+    return a, b
+
+
+def _dash_options(parser: argparse.ArgumentParser) -> set[str]:
+    return {
+        flag
+        for action in parser._actions
+        if getattr(action.type, "accepts_dash", False) and action.nargs in (None, "?")
+        for flag in action.option_strings
+    }
+
+
+def join_dash_values(argv: Sequence[str], options: set[str], known: set[str]) -> list[str]:
+    """``[..., OPT, -VALUE, ...]`` -> ``[..., OPT=-VALUE, ...]`` for OPT in ``options`` (not for known flags)."""
+    out: list[str] = []
+    it = iter(range(len(argv)))
+    for i in it:
+        tok = argv[i]
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if tok in options and nxt is not None and nxt.startswith("-") and nxt not in known:
+            out.append(f"{tok}={nxt}")
+            next(it, None)
+        else:
+            out.append(tok)
+    return out
+
+
+def accept_dash_values(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Let ``parser``'s dash-accepting options (see the module docstring) take ``-VALUE`` after a space."""
+    original = parser.parse_known_args
+
+    def parse_known_args(args=None, namespace=None):
+        import sys
+
+        argv = list(sys.argv[1:] if args is None else args)
+        argv = join_dash_values(argv, _dash_options(parser), set(parser._option_string_actions))
+        return original(argv, namespace)
+
+    parser.parse_known_args = parse_known_args  # type: ignore[method-assign]
+    return parser
