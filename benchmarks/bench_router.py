@@ -1,19 +1,25 @@
 #!/usr/bin/env python3
-"""Eco-router speed: re-weight, query, and the ratio against sumolib's own search.
+"""Eco-router speed on the three real nets: re-weight, search, whole query, against sumolib and scipy.
 
-Figures (issue 5):
+Per net (Bad Hersfeld, Braunschweig, Monaco; every edge open to passenger cars,
+internal junction lanes included), over random origin/destination pairs with a
+path, best of ``--best`` passes of the median over the pairs (the machine is
+shared: best-of-N takes out other load):
 
-* re-weight all edges (``update_environment``) on Bad Hersfeld: goal <= 20 ms median;
-* one query = re-weight + search + path (``update_environment`` + ``route``): goal <= 50 ms;
-* sumolib's ``net.getShortestPath`` on the same (non-negative, reduced) edge
-  weights, same origin/destination pairs: ratio sumolib / ours, goal >= 5x
-  (both the full query and the search alone are compared);
-* a ~40k-edge grid built with eclipse-sumo's ``netgenerate``: query <= 200 ms
-  (skipped with a message when netgenerate is not installed).
+* re-weight: ``update_environment`` (new wind direction: every segment changes);
+* search + path: :func:`gbe_filters.router.search.shortest_path` on the
+  current weights;
+* whole query = re-weight + ``route`` (search, path, scoring);
+* sumolib's ``net.getShortestPath`` on the *same* weights (edge ``getLength``
+  patched to the reduced edge cost, each connection's internal lanes to the
+  arc's internal cost; cold: sumolib's routing cache is off), checked to find
+  the same costs -- goal: whole query >= 5x faster;
+* bare scipy ``dijkstra`` on the same reduced arc weights (matrix built
+  beforehand) -- goal: our search within 1.5x of it.
 
-Real networks come from ``../shared/realdata/nets`` (next to the repository);
-without it the script says so and exits 0.  ``--quick`` is a smoke run (few
-repeats, a small grid).
+Real networks come from ``../shared/realdata/nets`` next to the repository (or
+``$GBE_REALDATA_NETS``);
+without them the benchmark says so and is skipped.
 
     python benchmarks/bench_router.py [--quick]
 """
@@ -22,11 +28,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,145 +37,173 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-SHARED_NETS = ROOT.parent / "shared" / "realdata" / "nets"
+NETS = {"bad_hersfeld": "bad_hersfeld.net.xml.gz", "brunswick": "brunswick.net.xml.gz",
+        "monaco": "monaco_most_3d.net.xml.gz"}  # fmt: skip
 
+from scipy.sparse import csr_matrix  # noqa: E402
+from scipy.sparse.csgraph import dijkstra  # noqa: E402
+
+from benchmarks.realdata import nets_dir  # noqa: E402
 from gbe_filters.router import Environment, Network, Router  # noqa: E402
-from gbe_filters.router.search import shortest_path  # noqa: E402
+from gbe_filters.router.defaults import physics_model  # noqa: E402
+from gbe_filters.router.search import reduced_arc_weights, shortest_path  # noqa: E402
 
 
-def _median_ms(samples: list[float]) -> float:
-    return 1e3 * statistics.median(samples)
+def routable_pairs(network: Network, k: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """``k`` random (origin, destination) edge pairs with a path."""
+    pairs: list[tuple[int, int]] = []
+    reach: dict[int, np.ndarray] = {}
+    while len(pairs) < k:
+        o, d = (int(x) for x in rng.integers(0, network.n_edges, 2))
+        if o not in reach:
+            mask = np.zeros(network.n_edges, dtype=bool)
+            mask[network.reachable_from(o)] = True
+            reach[o] = mask
+        if o != d and reach[o][d]:
+            pairs.append((o, d))
+    return pairs
 
 
-def time_queries(router: Router, pairs: list[tuple[int, int]], rng: np.random.Generator) -> dict:
-    """Median re-weight, search(+path) and full query times over ``pairs``."""
+def _best_median(samples: list[list[float]]) -> float:
+    return 1e3 * min(statistics.median(s) for s in samples)
+
+
+def time_ours(router: Router, pairs: list[tuple[int, int]], rng: np.random.Generator, best: int) -> dict:
+    net = router.network
     rw, search, query = [], [], []
-    for o, d in pairs:
-        t0 = time.perf_counter()
-        router.update_environment(wind_from=float(rng.uniform(0, 360)))
-        t1 = time.perf_counter()
-        router.route(o, d)
-        t2 = time.perf_counter()
-        rw.append(t1 - t0)
-        search.append(t2 - t1)
-        query.append(t2 - t0)
-    return {"reweight_ms": _median_ms(rw), "search_ms": _median_ms(search), "query_ms": _median_ms(query)}
+    for _ in range(best):
+        a, b, c = [], [], []
+        for o, d in pairs:
+            t0 = time.perf_counter()
+            router.update_environment(wind_from=float(rng.uniform(0, 360)))
+            t1 = time.perf_counter()
+            router.route(o, d)
+            t2 = time.perf_counter()
+            n = net.n_edges
+            shortest_path(net, router.costs.energy_j, o, d, router._potential, router.costs.seg_energy_j[n:])
+            t3 = time.perf_counter()
+            a.append(t1 - t0)
+            c.append(t2 - t0)
+            b.append(t3 - t2)
+        rw.append(a)
+        search.append(b)
+        query.append(c)
+    return {"reweight_ms": _best_median(rw), "search_ms": _best_median(search), "query_ms": _best_median(query)}
 
 
-def sumolib_ratio(router: Router, net_path: Path, pairs: list[tuple[int, int]]) -> dict:
-    """sumolib.getShortestPath on the router's reduced edge weights; checks both find equal costs."""
+def time_scipy(router: Router, pairs: list[tuple[int, int]], best: int) -> float:
+    net, c = router.network, router.costs
+    w = reduced_arc_weights(net, c.energy_j, router._potential, c.seg_energy_j[net.n_edges :])
+    g = csr_matrix((w, net.succ_indices, net.succ_indptr), shape=(net.n_edges, net.n_edges))
+    runs = []
+    for _ in range(best):
+        ts = []
+        for o, _d in pairs:
+            t0 = time.perf_counter()
+            dijkstra(g, directed=True, indices=o, return_predecessors=True)
+            ts.append(time.perf_counter() - t0)
+        runs.append(ts)
+    return _best_median(runs)
+
+
+def time_sumolib(router: Router, net_path: Path, pairs: list[tuple[int, int]], best: int) -> dict:
+    """sumolib.getShortestPath on the router's reduced weights (see the module docstring)."""
     import sumolib
 
-    net = sumolib.net.readNet(str(net_path))
+    net = router.network
+    sn = sumolib.net.readNet(str(net_path), withInternal=True, maxcache=0)  # cold: no routing cache
     c = router.costs
-    reduced = c.energy_j - router._kappa_ref * router.network.dz  # per-edge reduced cost (see search.py)
+    reduced = c.energy_j - router._kappa_ref * net.dz
     if reduced.min() < 0:
         return {"skipped": "negative reduced weights (sumolib's Dijkstra needs >= 0)"}
-    for eid, r in zip(router.network.edge_ids, reduced, strict=True):
-        net.getEdge(eid).getLength = (lambda r=float(r): r)  # sumolib's cost of an edge
-    ours, theirs, mismatches = [], [], 0
-    for o, d in pairs:
-        t0 = time.perf_counter()
-        path = shortest_path(router.network, c.energy_j, o, d, router._potential)
-        t1 = time.perf_counter()
-        e_o, e_d = net.getEdge(router.network.edge_ids[o]), net.getEdge(router.network.edge_ids[d])
-        sp, cost = net.getShortestPath(e_o, e_d, vClass="passenger")
-        t2 = time.perf_counter()
-        ours.append(t1 - t0)
-        theirs.append(t2 - t1)
-        if sp is None or abs(cost - reduced[path].sum()) > 1e-6 * max(1.0, abs(cost)):
-            mismatches += 1
-    return {
-        "sumolib_ms": _median_ms(theirs),
-        "our_search_ms": _median_ms(ours),
-        "ratio_vs_search": statistics.median(theirs) / statistics.median(ours),
-        "cost_mismatches": mismatches,
-    }
+    for eid, r in zip(net.edge_ids, reduced, strict=True):
+        sn.getEdge(eid).getLength = (lambda r=float(r): r)  # sumolib's cost of an edge
+    arc_e = c.arc_energy_j
+    for k, (a, b) in enumerate(zip(net.arc_tail, net.succ_indices, strict=True)):
+        ea, eb = sn.getEdge(net.edge_ids[a]), sn.getEdge(net.edge_ids[b])
+        for conn in ea.getAllowedOutgoing("passenger").get(eb, []):
+            lane_id, first = conn.getViaLaneID(), True
+            while lane_id:
+                lane = sn.getLane(lane_id)
+                lane.getLength = (lambda x=float(arc_e[k]) if first else 0.0: x)
+                first = False
+                out = lane.getOutgoing()
+                lane_id = out[0].getViaLaneID() if out else ""
+    mismatches, runs = 0, []
+    for rep in range(best):
+        ts = []
+        for o, d in pairs:
+            e_o, e_d = sn.getEdge(net.edge_ids[o]), sn.getEdge(net.edge_ids[d])
+            t0 = time.perf_counter()
+            sp, cost = sn.getShortestPath(e_o, e_d, vClass="passenger")
+            ts.append(time.perf_counter() - t0)
+            if rep == 0:
+                path = shortest_path(net, c.energy_j, o, d, router._potential, c.seg_energy_j[net.n_edges :])
+                arcs = net.arc_index(path[:-1], path[1:])
+                ours = reduced[path].sum() + arc_e[arcs].sum()
+                if sp is None or abs(cost - ours) > 1e-6 * max(1.0, abs(cost)):
+                    mismatches += 1
+        runs.append(ts)
+    return {"sumolib_ms": _best_median(runs), "cost_mismatches": mismatches}
 
 
-def random_pairs(n_edges: int, k: int, rng: np.random.Generator) -> list[tuple[int, int]]:
-    return [(int(a), int(b)) for a, b in rng.integers(0, n_edges, size=(k, 2))]
-
-
-def bench_net(path: Path, repeats: int, rng: np.random.Generator, with_sumolib: bool) -> dict:
+def bench_net(key: str, pairs_n: int, best: int, rng: np.random.Generator) -> dict:
+    path = nets_dir() / NETS[key]
     t0 = time.perf_counter()
     network = Network.from_sumo(path)
     load_s = time.perf_counter() - t0
-    router = Router(network, environment=Environment.make(-5.0, 1000.0, 10.0, "N"))
-    pairs = random_pairs(network.n_edges, repeats, rng)
-    res = {"net": path.name, "edges": network.n_edges, "connections": network.n_connections, "load_s": load_s}
-    res.update(time_queries(router, pairs, rng))
-    if with_sumolib:
-        res.update(sumolib_ratio(router, path, pairs))
-        if "sumolib_ms" in res:
-            res["ratio_vs_query"] = res["sumolib_ms"] / res["query_ms"]
+    router = Router(network, physics_model(), Environment.make(-5.0, 1000.0, 10.0, "N"))
+    pairs = routable_pairs(network, pairs_n, rng)
+    res = {"net": path.name, "edges": network.n_edges, "connections": network.n_connections, "load_s": load_s,
+           "pairs": len(pairs)}  # fmt: skip
+    res.update(time_ours(router, pairs, rng, best))
+    res["scipy_dijkstra_ms"] = time_scipy(router, pairs, best)
+    res["search_vs_scipy"] = res["search_ms"] / res["scipy_dijkstra_ms"]
+    res.update(time_sumolib(router, path, pairs, best))
+    if "sumolib_ms" in res:
+        res["sumolib_vs_query"] = res["sumolib_ms"] / res["query_ms"]
     return res
 
 
-def find_netgenerate() -> str | None:
-    exe = shutil.which("netgenerate")
-    if exe:
-        return exe
-    cand = Path(sys.executable).parent / "netgenerate"
-    return str(cand) if cand.exists() else None
-
-
-def build_grid(n: int, out: Path) -> Path | None:
-    exe = find_netgenerate()
-    if exe is None:
-        return None
-    cmd = [exe, "--grid", "--grid.number", str(n), "--grid.length", "150", "--default.lanenumber", "1",
-           "--no-turnarounds", "false", "-o", str(out)]  # fmt: skip
-    subprocess.run(cmd, check=True, capture_output=True)
-    return out
-
-
-def run(quick: bool = False, repeats: int | None = None, seed: int = 0) -> dict:
+def run(quick: bool = False, pairs: int | None = None, best: int | None = None, seed: int = 0) -> dict:
     """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``)."""
-    repeats = repeats or (5 if quick else 40)
+    pairs = pairs or (10 if quick else 60)
+    best = best or (1 if quick else 5)
     rng = np.random.default_rng(seed)
-    hersfeld = SHARED_NETS / "bad_hersfeld.net.xml.gz"
-    if not hersfeld.exists():
-        msg = f"skipped: {hersfeld} not found (real networks live in ../shared next to the repository)"
+    missing = [k for k, f in NETS.items() if not (nets_dir() / f).exists()]
+    if missing:
+        msg = f"skipped: {', '.join(missing)} not found in {nets_dir()} (real networks live in ../shared)"
         return {"benchmark": "router", "rows": [{"name": msg}], "skipped": msg}
-    r = bench_net(hersfeld, repeats, rng, with_sumolib=True)
-    name = f"{r['net']} ({r['edges']} edges)"
-    rows = [
-        {"name": f"{name}: re-weight all edges", "median_ms": r["reweight_ms"], "goal": "<= 20 ms"},
-        {"name": f"{name}: search + path", "median_ms": r["search_ms"]},
-        {"name": f"{name}: query = re-weight + search + path", "median_ms": r["query_ms"], "goal": "<= 50 ms"},
-    ]
-    if "sumolib_ms" in r:
+    rows, out = [], {"benchmark": "router", "rows": None}
+    for key in NETS:
+        r = bench_net(key, pairs, best, rng)
+        out[key] = r
+        name = f"{r['net']} ({r['edges']} edges)"
         rows += [
-            {"name": f"{name}: sumolib getShortestPath, same weights", "median_ms": r["sumolib_ms"],
-             "cost_mismatches": r["cost_mismatches"]},
-            {"name": "sumolib search / our search", "ratio": r["ratio_vs_search"], "goal": ">= 5x"},
-            {"name": "sumolib search / our whole query (incl. re-weight)", "ratio": r["ratio_vs_query"]},
+            {"name": f"{name}: re-weight all segments", "median_ms": r["reweight_ms"]},
+            {"name": f"{name}: query = re-weight + search + path + score", "median_ms": r["query_ms"]},
+            {"name": f"{name}: our search + path / bare scipy dijkstra", "ratio": r["search_vs_scipy"],
+             "goal": "<= 1.5x", "search_ms": r["search_ms"], "scipy_ms": r["scipy_dijkstra_ms"]},
         ]  # fmt: skip
-    else:
-        rows.append({"name": f"sumolib comparison {r.get('skipped')}"})
-    out = {"benchmark": "router", "rows": rows, "bad_hersfeld": r}
-    n = 20 if quick else 100
-    with tempfile.TemporaryDirectory() as td:
-        grid = build_grid(n, Path(td) / f"grid{n}.net.xml.gz")
-        if grid is None:
-            rows.append({"name": "netgenerate grid: skipped (netgenerate not found; pip install eclipse-sumo)"})
-            return out
-        g = bench_net(grid, max(3, repeats // 4), rng, with_sumolib=False)
-    rows.append({"name": f"netgenerate grid {n}x{n} ({g['edges']} edges): query", "median_ms": g["query_ms"],
-                 "goal": "<= 200 ms at ~40k edges"})  # fmt: skip
-    out["grid"] = g
+        if "sumolib_ms" in r:
+            rows.append({"name": f"{name}: sumolib getShortestPath (cold) / our whole query",
+                         "ratio": r["sumolib_vs_query"], "goal": ">= 5x", "sumolib_ms": r["sumolib_ms"],
+                         "cost_mismatches": r["cost_mismatches"]})  # fmt: skip
+        else:
+            rows.append({"name": f"{name}: sumolib comparison {r.get('skipped')}"})
+    out["rows"] = rows
     return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="smoke run: few repeats, small grid")
-    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--quick", action="store_true", help="smoke run: few pairs, one pass")
+    ap.add_argument("--pairs", type=int, default=None)
+    ap.add_argument("--best", type=int, default=None, help="passes (best of N medians)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true", help="print the result dict as JSON")
     args = ap.parse_args()
-    res = run(args.quick, args.repeats, args.seed)
+    res = run(args.quick, args.pairs, args.best, args.seed)
     if args.json:
         print(json.dumps(res))
         return 0

@@ -73,15 +73,19 @@ class SumoConfig:
     noise_w : standard deviation of the physics plant's zero-mean power noise (W per step).
     ageing_per_km : physics plant rolling-resistance growth per km driven (0.001 = +0.1 %/km).
     regen_efficiency : physics plant factor on negative power (1 = lossless).
-    background_vph : background traffic, vehicles per hour on random routes (0 = none).
+    background_vph : background traffic, vehicles per hour on random routes between edges open to
+        passenger cars (0 = none).
     chunk_s : telemetry chunk length (s of simulated time).
     time_to_teleport : SUMO's jam teleport time (s); an ego teleport is a fault.
-    edge_speeds : optional per-edge maximum speed of the ego (m/s), e.g. a router's v*.
+    edge_speeds : optional per-edge maximum speed of the ego (m/s), e.g. a router's v*; internal
+        junction edges (ids starting with ``:``) may be given too and apply while the ego is on them.
     driver_sigma : Krauss driver imperfection of the ego (0 = perfect, SUMO default 0.5).
     max_time_s : fail if the ego has not arrived after this simulated time; None = automatic.
     params : the paper vehicle preset used by both plants.
     sumo_vehicle : ``"paper"`` (SUMO plant configured from ``params`` where SUMO has the
         parameter) or ``"default"`` (SUMO's default Energy vehicle, only the mass set).
+    arrival_speed : SUMO's ``arrivalSpeed`` of the ego: ``"current"`` (arrive at speed) or ``"0"``
+        (stop at the end of the route, so a trip starts and ends at rest).
     """
 
     net: str | os.PathLike | None = None
@@ -104,6 +108,7 @@ class SumoConfig:
     max_time_s: float | None = None
     params: VehicleParams = PAPER_VEHICLE
     sumo_vehicle: str = "paper"
+    arrival_speed: str = "current"
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
@@ -210,8 +215,9 @@ class SumoCosim:
         self.net_path: Path | None = None
         self.stats: dict = {
             "steps": 0, "sim_time_s": 0.0, "distance_m": 0.0, "arrived": False, "stopped_at_step_limit": False,
-            "background_inserted": 0, "background_teleports": 0,
+            "background_inserted": 0, "background_teleports": 0, "background_refused": 0,
         }  # fmt: skip
+        self._bg_edges: list[str] | None = None
         self._trace: list[Trace] = []
         self._tmpdir: tempfile.TemporaryDirectory | None = None
         self._started = False
@@ -351,7 +357,7 @@ class SumoCosim:
             try:
                 ls.route.add("gbe_ego_route", self.route)
                 ls.vehicle.add(EGO_ID, "gbe_ego_route", typeID=EGO_TYPE, depart="now", departSpeed="0",
-                               departLane="best")  # fmt: skip
+                               departLane="best", arrivalSpeed=self.config.arrival_speed)  # fmt: skip
             except Exception as exc:
                 raise SumoError(f"cannot insert the ego vehicle: {_sumo_message(err, exc)}") from None
 
@@ -454,6 +460,12 @@ class SumoCosim:
         elif t >= state["next_check"]:  # the next edge may close while the ego is on this one
             self._check_next_edge(idx, t)
             state["next_check"] = t + ROUTE_CHECK_S
+        if self.config.edge_speeds:
+            road = v.getRoadID(EGO_ID)
+            if road != state.get("road"):
+                state["road"] = road
+                if road.startswith(":") and road in self.config.edge_speeds:
+                    v.setMaxSpeed(EGO_ID, float(self.config.edge_speeds[road]))
         speed = v.getSpeed(EGO_ID)
         x, y, z = v.getPosition3D(EGO_ID)
         elec = v.getElectricityConsumption(EGO_ID) * 3600.0  # Wh/s -> W
@@ -481,6 +493,23 @@ class SumoCosim:
                 f"reached from {edge!r} (closed or disconnected)"
             )
 
+    def _passenger_edges(self) -> list[str]:
+        """Non-internal edges with a lane open to passenger cars (departure and arrival candidates)."""
+        if self._bg_edges is None:
+            ls = self._ls
+            out = []
+            for e in ls.edge.getIDList():
+                if e.startswith(":"):
+                    continue
+                for i in range(ls.edge.getLaneNumber(e)):
+                    lane = f"{e}_{i}"
+                    allowed, disallowed = ls.lane.getAllowed(lane), ls.lane.getDisallowed(lane)
+                    if (not allowed or "passenger" in allowed) and "passenger" not in disallowed:
+                        out.append(e)
+                        break
+            self._bg_edges = out
+        return self._bg_edges
+
     def _background(self, t: float) -> None:
         cfg = self.config
         if cfg.background_vph <= 0:
@@ -488,14 +517,22 @@ class SumoCosim:
         if self._rng.random() >= cfg.background_vph / 3600.0 * cfg.step_s:
             return
         ls = self._ls
-        edges = [e for e in ls.edge.getIDList() if not e.startswith(":")]
+        edges = self._passenger_edges()
+        if len(edges) < 2:
+            return
         a, b = self._rng.choice(len(edges), size=2, replace=False)
         found = ls.simulation.findRoute(edges[a], edges[b], vType=BACKGROUND_TYPE)
         if not found.edges:
+            self.stats["background_refused"] += 1
             return
-        n = self.stats["background_inserted"]
-        ls.route.add(f"gbe_bg_route_{n}", list(found.edges))
-        ls.vehicle.add(f"gbe_bg_{n}", f"gbe_bg_route_{n}", typeID=BACKGROUND_TYPE, depart="now")
+        n = self.stats["background_inserted"] + self.stats["background_refused"]
+        try:
+            ls.route.add(f"gbe_bg_route_{n}", list(found.edges))
+            ls.vehicle.add(f"gbe_bg_{n}", f"gbe_bg_route_{n}", typeID=BACKGROUND_TYPE, depart="now",
+                           departLane="best", departPos="base", departSpeed="0")  # fmt: skip
+        except Exception:  # libsumo.TraCIException: SUMO refuses this departure; the run goes on
+            self.stats["background_refused"] += 1
+            return
         self.stats["background_inserted"] += 1
 
     def _chunk(self, rows: list[tuple], dt: float) -> Telemetry:

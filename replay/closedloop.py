@@ -5,7 +5,9 @@ Each route is driven by one ego vehicle in a libsumo co-simulation
 and traffic lights shape the speed, the ego's maximum speed is set to the
 planned v* whenever it enters a route edge (``vehicle.setMaxSpeed``), and the
 physics plant (eq 5 in force form + dKE/dt, :mod:`gbe_filters.drivers.sumo_plants`) gives
-the battery power.  Measured energy = sum of power x step, measured time =
+the battery power.  The internal junction lanes get their planned speeds too
+(:func:`planned_speeds`), and the planned distance includes them, so planned
+and driven distances compare like for like.  Measured energy = sum of power x step, measured time =
 simulated time from departure to arrival.
 
 The paper's case study does the same with MATLAB and SUMO (Table VIII).
@@ -37,9 +39,33 @@ class DriveResult:
     distance_m: float
     arrived: bool
     steps: int
+    planned_distance_m: float = float("nan")
+
+    @property
+    def energy_error(self) -> float:
+        """(measured - planned) / planned energy."""
+        return (self.measured_energy_j - self.planned_energy_j) / self.planned_energy_j
+
+    @property
+    def distance_error(self) -> float:
+        """(driven - planned) / planned distance."""
+        return (self.distance_m - self.planned_distance_m) / self.planned_distance_m
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "energy_error": self.energy_error, "distance_error": self.distance_error}
+
+
+_LAST: dict = {}
+
+
+def planned_speeds(router: Router, route: Route) -> dict[str, float]:
+    """The ego's maximum speed per edge and per internal junction edge (``:J_...``) of a route."""
+    speeds = {e: float(v) for e, v in zip(route.edges, route.speeds_ms, strict=True)}
+    via = router.network.arcs.via
+    for arc, v in zip(route.arcs, route.internal_speeds_ms, strict=True):
+        for e in via[int(arc)]:
+            speeds[e] = float(v)
+    return speeds
 
 
 def drive_route(
@@ -51,9 +77,12 @@ def drive_route(
     seed: int = 0,
     driver_sigma: float = 0.0,
     noise_w: float = 0.0,
-    regen_efficiency: float = 1.0,
+    regen_efficiency: float | None = None,
 ) -> DriveResult:
-    """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on)."""
+    """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on).
+
+    ``regen_efficiency`` of the plant defaults to the router's :class:`~gbe_filters.router.RegenLimits`.
+    """
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
 
     env = router.environment
@@ -65,11 +94,13 @@ def drive_route(
         step_s=step_s,
         seed=seed,
         noise_w=noise_w,
-        regen_efficiency=regen_efficiency,
-        edge_speeds={e: float(v) for e, v in zip(route.edges, route.speeds_ms, strict=True)},
+        regen_efficiency=router.regen.efficiency if regen_efficiency is None else regen_efficiency,
+        edge_speeds=planned_speeds(router, route),
         driver_sigma=driver_sigma,
+        arrival_speed="0",  # start and end at rest, as the plan's kinetic energy balance assumes
     )
     tel, trace, stats = run_cosim(cfg)
+    _LAST["trace"] = trace
     energy = float(np.sum(tel.power_w) * step_s)
     elapsed = float(tel.t[-1] - tel.t[0] + step_s) if len(tel) else 0.0
     return DriveResult(
@@ -81,6 +112,7 @@ def drive_route(
         distance_m=float(stats.get("distance_m", 0.0)),
         arrived=bool(stats.get("arrived", False)),
         steps=int(stats.get("steps", 0)),
+        planned_distance_m=route.distance_m,
     )
 
 

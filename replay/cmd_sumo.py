@@ -29,6 +29,7 @@ import math
 import time
 from typing import Any
 
+from .argtypes import accept_dash_values, edge_id, edge_list
 from .can_setup import positive_float, positive_int, saturation_arg
 
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -62,11 +63,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     g = p.add_argument_group("simulation")
     g.add_argument("--net", default=None, help="SUMO network (.net.xml[.gz]); default: the bundled gbe town")
-    g.add_argument("--route", default=None, metavar="EDGES", help="edge ids to drive, comma separated")
-    g.add_argument(
-        "--from", dest="from_edge", default=None, metavar="EDGE", help="start edge (shortest path to --to)"
-    )
-    g.add_argument("--to", dest="to_edge", default=None, metavar="EDGE", help="destination edge")
+    g.add_argument("--route", type=edge_list, default=None, metavar="EDGES",
+                   help="edge ids to drive, comma separated (ids may start with '-')")  # fmt: skip
+    g.add_argument("--from", dest="from_edge", type=edge_id, default=None, metavar="EDGE",
+                   help="start edge (shortest path to --to)")  # fmt: skip
+    g.add_argument("--to", dest="to_edge", type=edge_id, default=None, metavar="EDGE", help="destination edge")
     g.add_argument(
         "--plant", choices=("physics", "sumo"), default="physics", help="truth plant (default physics)"
     )
@@ -129,6 +130,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     o.add_argument("--quiet", action="store_true", help="no summary text")
     p.set_defaults(func=run)
+    accept_dash_values(p)
 
 
 def build_config(args: argparse.Namespace):
@@ -245,6 +247,7 @@ def summarize(segmenter, tracker, sim, online, extra: dict[str, Any]) -> dict[st
         "stopped_at_step_limit": st["stopped_at_step_limit"],
         "background_inserted": st["background_inserted"],
         "background_teleports": st["background_teleports"],
+        "background_refused": st.get("background_refused", 0),
     })  # fmt: skip
     out.update(extra)
     return out

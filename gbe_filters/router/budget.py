@@ -223,7 +223,7 @@ def simple_with_budget(
 ) -> SimpleBudgetRoute:
     """The simple model's best route at the limits with time <= ``budget_s`` (module docstring)."""
     net = router.network
-    seg_t = router.costs.seg_length_m / router._segments["limit"]
+    seg_t = router.costs.seg_length_m / router._segments["limit"] + router.costs.seg_wait_s
 
     def drive(path: np.ndarray) -> Route:
         v, vi = router.limit_speeds(path)

@@ -12,6 +12,10 @@ internal lanes) and the vehicle mass m, the coefficients
     time   = L / v*,
 
 then bounded by the vehicle's :class:`~.regen.RegenLimits` (no free downhill).
+An arc through a traffic light adds its expected signal wait ``w_s`` (see
+:mod:`.network`) to its time and ``(b_-1 / d_u) w_s`` to its energy: b_-1 / d_u
+is the model's HVAC power (eq 10: its energy over L at v is
+``(b_-1 / d_u) L / v``), the one load that runs while the car stands.
 
 Speed range: ``[lo_frac, hi_frac] x limit``, with ``lo`` raised to the model's
 validity floor (Table IV, 5 m/s) where the limit allows it; segments whose
@@ -105,6 +109,7 @@ class EdgeCosts:
     seg_energy_j: np.ndarray  # bounded by ``regen``
     seg_time_s: np.ndarray
     below_model_speed: np.ndarray  # bool, limit below the model's floor
+    seg_wait_s: np.ndarray  # expected signal wait (arcs through traffic lights)
     regen: RegenLimits
     tail_basis: str = "cubic"
 
@@ -126,10 +131,18 @@ class EdgeCosts:
         """Lossless grey-box energy (J) of segments ``idx`` at speeds ``v``."""
         return unit_energy(self.seg_beta[idx], v, self.seg_wind_ms[idx], self.tail_basis) * self.scale[idx]
 
+    def wait_energy(self, idx: np.ndarray | slice) -> np.ndarray:
+        """HVAC energy (J) of the expected signal waits of segments ``idx``."""
+        return self.seg_beta[idx, 0] / self.unit_distance_m * self.seg_wait_s[idx]
+
+    def time_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
+        """Time (s) of segments ``idx`` at speeds ``v``, signal waits included."""
+        return self.seg_length_m[idx] / v + self.seg_wait_s[idx]
+
     def energy_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
-        """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regen bounded)."""
+        """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regen bounded, waits)."""
         e = self.model_energy(v, idx)
-        return self.regen.bound(e, self.seg_length_m[idx] / v, v)
+        return self.regen.bound(e, self.seg_length_m[idx] / v, v) + self.wait_energy(idx)
 
     def priced(
         self, mu: float, idx: np.ndarray | None = None
@@ -151,7 +164,7 @@ class EdgeCosts:
             if moved.size:
                 v, e = v.copy(), e.copy()
                 v[moved], e[moved] = self._grid_best(sl, moved, v[moved], mu)
-        return v, e, length / v
+        return v, e + self.wait_energy(sl), length / v + self.seg_wait_s[sl]
 
     def _grid_best(self, sl, rows: np.ndarray, v0: np.ndarray, mu: float, k: int = 65):
         """Best of v0 and k speeds over [lo, hi] for energy (regen bounded) + mu * time."""
@@ -177,6 +190,7 @@ def segment_arrays(network: Network) -> dict[str, np.ndarray]:
         "direction": np.concatenate([network.direction, a.direction]),
         "midpoint": np.concatenate([network.midpoint_xy, a.midpoint_xy]),
         "grade_sine": np.concatenate([network.grade_sine, np.zeros(network.n_connections)]),
+        "wait": np.concatenate([np.zeros(network.n_edges), network.arcs.signal_wait_s]),
     }
 
 
@@ -207,7 +221,7 @@ def edge_costs(
         n_edges=network.n_edges, seg_temperature_c=temp, seg_wind_ms=wind, mass_kg=env.mass_kg, seg_beta=beta,
         seg_lo_ms=lo, seg_hi_ms=hi, scale=scale, seg_length_m=seg["length"], unit_distance_m=model.unit_distance_m,
         seg_kappa=env.mass_kg * b03 / model.unit_distance_m, seg_speed_ms=lo, seg_energy_j=lo, seg_time_s=lo,
-        below_model_speed=below, regen=regen, tail_basis=tb,
+        below_model_speed=below, seg_wait_s=seg["wait"], regen=regen, tail_basis=tb,
     )  # fmt: skip
     c.seg_speed_ms, c.seg_energy_j, c.seg_time_s = c._solve(slice(None), 0.0)
     return c

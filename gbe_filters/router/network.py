@@ -13,7 +13,16 @@ from the junction elevations (see :mod:`.elevation`).  Per arc it keeps the
 internal lane chain SUMO drives through the junction (``via`` lanes of the
 connection; of several lane-to-lane connections the shortest chain, as
 sumolib's ``getInternalPath``): its length, speed limit and mean tangent.
-Internal lanes lie inside one junction, so they carry no rise.
+Internal lanes lie inside one junction, so they carry no rise.  An arc through
+a traffic light also keeps its *expected signal wait*: from the static program
+in the net (for actuated programs the phases' minimum durations: with no
+other traffic SUMO's detectors end every phase early), a car
+arriving at a uniformly random time of the cycle waits ``sum r_i^2 / (2 C)``
+over the red intervals r_i of its link (yellow counts as red) in a cycle of
+length C, plus, with the probability ``sum r_i / C`` of stopping, the time lost
+braking to a stop and accelerating back to the internal lane's limit
+(SUMO's passenger car: 4.5 m/s^2 and 2.6 m/s^2).  With the HVAC power that
+wait costs energy (:mod:`.cost`).
 
 Every edge open to the vehicle class is kept, whatever strongly connected
 component it is in (a one-way entry can start a trip, an exit end one); a query
@@ -66,6 +75,7 @@ class ArcGeometry:
     direction: np.ndarray  # (m, 2) mean unit tangent (zero when there is no internal lane)
     midpoint_xy: np.ndarray  # (m, 2)
     via: tuple[tuple[str, ...], ...]  # internal edge ids driven, in order
+    signal_wait_s: np.ndarray  # expected wait at a traffic light (0 elsewhere)
 
 
 @dataclass(eq=False)
@@ -319,6 +329,48 @@ class _Arc:
     speed_ms: float
     shape: np.ndarray  # (k, 2)
     via: tuple[str, ...]
+    wait_s: float = 0.0
+
+
+STOP_DECEL_MS2, START_ACCEL_MS2 = 4.5, 2.6
+"""SUMO's default passenger-car deceleration and acceleration (for the time lost stopping)."""
+
+
+def signal_wait(phases: Sequence[tuple[str, float]], link: int, speed_ms: float) -> float:
+    """Expected wait (s) of a car arriving at a random time at link ``link`` (network module docstring)."""
+    if link < 0 or not phases:
+        return 0.0
+    green = [st[link] in "GgOos" if link < len(st) else True for st, _ in phases]
+    dur = [float(d) for _, d in phases]
+    cycle = sum(dur)
+    if cycle <= 0 or all(green):
+        return 0.0
+    k = green.index(True) if any(green) else 0  # start the cycle at a green phase: red runs do not wrap
+    reds, run = [], 0.0
+    for i in range(len(dur)):
+        j = (k + i) % len(dur)
+        if green[j]:
+            if run:
+                reds.append(run)
+            run = 0.0
+        else:
+            run += dur[j]
+    if run:
+        reds.append(run)
+    p_stop = sum(reds) / cycle
+    lost = speed_ms * (0.5 / STOP_DECEL_MS2 + 0.5 / START_ACCEL_MS2)
+    return sum(r * r for r in reds) / (2.0 * cycle) + p_stop * lost
+
+
+def _phases(net, tls_id: str) -> list[tuple[str, float]]:
+    tls = net._id2tls.get(tls_id) if hasattr(net, "_id2tls") else None
+    progs = tls.getPrograms() if tls is not None else {}
+    if not progs:
+        return []
+    prog = progs[sorted(progs)[0]]
+    actuated = getattr(prog, "_type", "static") != "static"
+    return [(p.state, float(p.minDur if actuated and getattr(p, "minDur", -1) > 0 else p.duration))
+            for p in prog.getPhases()]  # fmt: skip
 
 
 def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray) -> _Arc:
@@ -338,7 +390,8 @@ def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray) -> _Arc:
         if not via:
             continue
         if best is None or length < best.length_m:
-            best = _Arc(a, b, length, speed, np.asarray(pts, dtype=float).reshape(-1, 2), tuple(via))
+            wait = signal_wait(_phases(net, c.getTLSID()), int(c.getTLLinkIndex()), speed) if c.getTLSID() else 0.0
+            best = _Arc(a, b, length, speed, np.asarray(pts, dtype=float).reshape(-1, 2), tuple(via), wait)
     if best is None:  # no internal lane (nets built without them): the junction costs nothing
         best = _Arc(a, b, 0.0, float(conns[0].getFrom().getSpeed()), junction_xy[None, :].repeat(2, 0), ())
     return best
@@ -351,7 +404,7 @@ def _read_sumolib(path: str | os.PathLike):
     if not os.path.isfile(p):
         raise NetworkError(f"no such network file: {p}")
     try:
-        return sumolib.net.readNet(p, withInternal=True)
+        return sumolib.net.readNet(p, withInternal=True, withPrograms=True)
     except Exception as exc:  # sumolib raises SAX, gzip, KeyError ... on bad files
         raise NetworkError(f"{p}: cannot read SUMO network ({type(exc).__name__}: {exc})") from None
 
@@ -377,6 +430,7 @@ def _arc_geometry(arcs: list[_Arc]) -> ArcGeometry:
         direction=np.array([d for d, _ in geo], dtype=float).reshape(m, 2),
         midpoint_xy=np.array([p for _, p in geo], dtype=float).reshape(m, 2),
         via=tuple(a.via for a in arcs),
+        signal_wait_s=np.array([a.wait_s for a in arcs], dtype=float),
     )
 
 

@@ -71,6 +71,7 @@ class Route:
     non_gravity_energy_j: float = float("nan")
     below_model_speed: tuple[str, ...] = ()
     internal_below_model_speed: int = 0
+    signal_wait_s: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready dict (edges, speeds_ms, edge_energy_j, totals, internal lanes, model-speed marks)."""
@@ -85,6 +86,7 @@ class Route:
             "internal_distance_m": float(self.internal_distance_m),
             "internal_energy_j": float(self.internal_energy_j),
             "internal_time_s": float(self.internal_time_s),
+            "signal_wait_s": float(self.signal_wait_s),
             "edges_below_model_speed": list(self.below_model_speed),
             "internal_lanes_below_model_speed": int(self.internal_below_model_speed),
         }
@@ -344,7 +346,7 @@ class Router:
         vs = np.concatenate([v, vi])
         e = c.energy_at(vs, seg)
         length = c.seg_length_m[seg]
-        tt = length / vs
+        tt = c.time_at(vs, seg)
         k = idx.size
         gravity = float((c.kappa[idx] * net.dz[idx]).sum())
         below = c.below_model_speed[seg] | (vs < MODEL_MIN_SPEED_MS * (1 - 1e-12))
@@ -354,7 +356,8 @@ class Router:
             distance_m=float(length.sum()), label=label, arcs=arcs, internal_speeds_ms=vi,
             internal_energy_j=float(e[k:].sum()), internal_time_s=float(tt[k:].sum()),
             internal_distance_m=float(length[k:].sum()),
-            non_gravity_energy_j=float(c.model_energy(vs, seg).sum()) - gravity,
+            non_gravity_energy_j=float(c.model_energy(vs, seg).sum() + c.wait_energy(seg).sum()) - gravity,
+            signal_wait_s=float(c.seg_wait_s[seg].sum()),
             below_model_speed=tuple(net.edge_ids[i] for i in idx[below[:k]]),
             internal_below_model_speed=int(np.count_nonzero(below[k:] & (length[k:] > 0))),
         )  # fmt: skip
@@ -383,7 +386,7 @@ class Router:
         return self.score(path, label="greybox")
 
     def _fastest_seg_time(self) -> np.ndarray:
-        return self.costs.seg_length_m / self.costs.seg_hi_ms
+        return self.costs.seg_length_m / self.costs.seg_hi_ms + self.costs.seg_wait_s
 
     def fastest_path(self, origin: Endpoint, destination: Endpoint) -> np.ndarray:
         """Edge indices of the fastest route at ``hi`` x speed limit (internal lanes included)."""
@@ -415,11 +418,11 @@ class Router:
             if mu:
                 net = self.network
                 edge = edge + mu * net.length_m / net.speed_limit_ms
-                arc = arc + mu * net.arcs.length_m / net.arcs.speed_limit_ms
+                arc = arc + mu * (net.arcs.length_m / net.arcs.speed_limit_ms + net.arcs.signal_wait_s)
             return shortest_path(self.network, edge, s, t, m * G * self.network.node_z[self.network.head], arc)
         if mode == "fastest":
             n = self.network.n_edges
-            seg_t = self.costs.seg_length_m / self._segments["limit"]
+            seg_t = self.costs.seg_length_m / self._segments["limit"] + self.costs.seg_wait_s
             return shortest_path(self.network, seg_t[:n], s, t, None, seg_t[n:])
         raise InputError(f"unknown simple-route mode {mode!r} (use 'eq21' or 'fastest')")
 
