@@ -43,7 +43,7 @@ NETS = {"bad_hersfeld": "bad_hersfeld.net.xml.gz", "brunswick": "brunswick.net.x
 from scipy.sparse import csr_matrix  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
 
-from benchmarks.realdata import nets_dir  # noqa: E402
+from benchmarks.realdata import nets_dir, print_rows  # noqa: E402
 from gbe_filters.router import Environment, Network, Router  # noqa: E402
 from gbe_filters.router.defaults import physics_model  # noqa: E402
 from gbe_filters.router.search import reduced_arc_weights, shortest_path  # noqa: E402
@@ -207,10 +207,7 @@ def main() -> int:
     if args.json:
         print(json.dumps(res))
         return 0
-    for row in res["rows"]:
-        vals = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
-                         for k, v in row.items() if k != "name")  # fmt: skip
-        print(f"{row['name']}{': ' + vals if vals else ''}")
+    print_rows(res)
     return 0
 
 

@@ -33,8 +33,16 @@ def headwind(direction: np.ndarray, env: Environment) -> np.ndarray:
     """Headwind w (m/s, positive against the motion) averaged along edges with mean tangents (n, 2).
 
     ``|u| W cos(from - heading)``: :func:`gbe_filters.wind.headwind` times the
-    straightness |u| <= 1 of the edge (chord / shape length).
+    straightness |u| <= 1 of the edge (chord / shape length).  With
+    heading = atan2(u_x, u_y) this is the dot product
+    ``W (u_x sin(from) + u_y cos(from))`` -- no per-edge trigonometry.
     """
+    phi = np.deg2rad(env.wind_from_deg)
+    return env.wind_speed_ms * (direction[:, 0] * np.sin(phi) + direction[:, 1] * np.cos(phi))
+
+
+def headwind_reference(direction: np.ndarray, env: Environment) -> np.ndarray:
+    """:func:`headwind` through :func:`gbe_filters.wind.headwind` and the edge bearings (for tests)."""
     straight = np.hypot(direction[:, 0], direction[:, 1])
     return straight * _headwind(env.wind_speed_ms, env.wind_from_deg, bearing(direction[:, 0], direction[:, 1]))
 

@@ -64,7 +64,7 @@ class RegenLimits:
         e = np.asarray(energy_j, dtype=float)
         if self.lossless:
             return e
-        regen = np.maximum(self.efficiency * e, -self.max_power_w * np.asarray(time_s, dtype=float))
+        regen = np.maximum(self.efficiency * e, self._cap(time_s))
         regen = np.where(np.asarray(speed_ms) < self.cutoff_speed_ms, 0.0, regen)
         return np.where(e < 0.0, regen, e)
 
@@ -73,10 +73,16 @@ class RegenLimits:
         e = np.asarray(energy_j, dtype=float)
         if self.lossless:
             return np.ones_like(e)
-        capped = (self.efficiency * e < -self.max_power_w * np.asarray(time_s)) | (
+        capped = (self.efficiency * e < self._cap(time_s)) | (
             np.asarray(speed_ms) < self.cutoff_speed_ms
         )
         return np.where(e < 0.0, np.where(capped, 0.0, self.efficiency), 1.0)
+
+    def _cap(self, time_s: np.ndarray) -> np.ndarray:
+        """Most negative energy the power limit allows in ``time_s`` (-inf without a limit)."""
+        if math.isinf(self.max_power_w):
+            return np.full(np.shape(time_s), -np.inf)
+        return -self.max_power_w * np.asarray(time_s, dtype=float)
 
     def to_dict(self) -> dict:
         return {"efficiency": self.efficiency, "max_power_w": self.max_power_w if math.isfinite(self.max_power_w)

@@ -87,6 +87,17 @@ def _cubic_min(a, b1, b2, lo, hi) -> np.ndarray:
     point for v > 0).  Closed form (Cardano / trigonometric) plus two Newton
     polishing steps, then clipped to the bounds: exact, no iteration count.
     """
+    g_lo = (2.0 * b2 * lo + b1) * lo * lo - a  # g = v^2 f'(v): same sign as f'
+    g_hi = (2.0 * b2 * hi + b1) * hi * hi - a
+    v = np.where(g_hi <= 0.0, hi, lo)  # bounds first: only interior optima need the cubic
+    inner = np.flatnonzero((g_lo < 0.0) & (g_hi > 0.0))
+    if inner.size:
+        v[inner] = np.clip(_cubic_root(a[inner], b1[inner], b2[inner]), lo[inner], hi[inner])
+    return v
+
+
+def _cubic_root(a, b1, b2) -> np.ndarray:
+    """The positive root of 2 b_2 v^3 + b_1 v^2 - a = 0 (a, b_2 > 0)."""
     p2 = b1 / (2.0 * b2)  # v^3 + p2 v^2 + q = 0
     q = -a / (2.0 * b2)
     pp = -p2 * p2 / 3.0  # depressed: t^3 + pp t + qq = 0, v = t - p2 / 3
@@ -97,11 +108,10 @@ def _cubic_min(a, b1, b2, lo, hi) -> np.ndarray:
     r = np.sqrt(np.maximum(-pp / 3.0, 0.0))
     arg = np.clip(np.divide(-qq / 2.0, r**3, out=np.zeros_like(r), where=r > 0), -1.0, 1.0)
     three = 2.0 * r * np.cos(np.arccos(arg) / 3.0)  # the largest of three real roots
-    v = np.where(disc > 0.0, one, three) - p2 / 3.0
-    v = np.maximum(v, 1e-9)
+    v = np.maximum(np.where(disc > 0.0, one, three) - p2 / 3.0, 1e-9)
     for _ in range(2):  # Newton polish on g(v) = 2 b2 v^3 + b1 v^2 - a
         v = v - (2.0 * b2 * v**3 + b1 * v * v - a) / (6.0 * b2 * v * v + 2.0 * b1 * v)
-    return np.clip(v, lo, hi)
+    return v
 
 
 def _real_roots_in(coeffs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -1,0 +1,157 @@
+#!/usr/bin/env python3
+"""Real trips through ``gbe route``: refusals on sumolib-routable pairs, closed-loop distance and energy.
+
+1. Refusals: per net (Bad Hersfeld, Braunschweig, Monaco), random pairs of
+   passenger edges that sumolib's ``getShortestPath(vClass="passenger")``
+   routes; each is asked of the CLI exactly as a user types it,
+   ``gbe route --net NET --from ID --to ID --json`` with the *space* form of the
+   ids (many start with ``-``).  The network file is read once per net (the
+   command's ``Network.from_sumo`` is memoised for the run; parsing, routing,
+   comparison and output are the command's own).  Goal: 0 refusals.
+2. Closed loop (Braunschweig, Bad Hersfeld, flat, 20 C, 1000 kg, no wind,
+   physics plant): random 2.5-5 km trips planned by the router and driven in
+   SUMO (``gbe_filters.replay.closedloop``).  Goals: driven distance within 1 %
+   of planned, measured energy within 3 % of planned.
+
+Real networks: ``../shared/realdata/nets`` or ``$GBE_REALDATA_NETS``; skipped without them.
+
+    python benchmarks/bench_router_trips.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import functools
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gbe_filters.replay.cli import main as gbe  # noqa: E402
+
+from benchmarks.realdata import nets_dir, print_rows  # noqa: E402
+from gbe_filters.router import Environment, Network, Router  # noqa: E402
+from gbe_filters.router.defaults import physics_model  # noqa: E402
+
+NETS = {"bad_hersfeld": "bad_hersfeld.net.xml.gz", "brunswick": "brunswick.net.xml.gz",
+        "monaco": "monaco_most_3d.net.xml.gz"}  # fmt: skip
+FLAT_NETS = ("brunswick", "bad_hersfeld")
+
+
+def sumolib_pairs(path: Path, k: int, rng: np.random.Generator) -> list[tuple[str, str]]:
+    """``k`` random (from, to) passenger edge ids that sumolib routes."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(path), maxcache=0)
+    edges = [e for e in net.getEdges(withInternal=False) if e.getFunction() == "" and e.allows("passenger")]
+    pairs: list[tuple[str, str]] = []
+    while len(pairs) < k:
+        a, b = (edges[int(i)] for i in rng.choice(len(edges), 2, replace=False))
+        if net.getShortestPath(a, b, vClass="passenger")[0] is not None:
+            pairs.append((a.getID(), b.getID()))
+    return pairs
+
+
+def refusals(key: str, k: int, rng: np.random.Generator) -> dict:
+    path = nets_dir() / NETS[key]
+    pairs = sumolib_pairs(path, k, rng)
+    refused, examples, dash = 0, [], 0
+    load = functools.lru_cache(maxsize=2)(Network.from_sumo.__func__)
+    orig = Network.from_sumo
+    Network.from_sumo = classmethod(lambda cls, p, **kw: load(cls, str(p), **kw))  # type: ignore[method-assign]
+    try:
+        for o, d in pairs:
+            dash += o.startswith("-") or d.startswith("-")
+            out, err = io.StringIO(), io.StringIO()
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                rc = gbe(["route", "--net", str(path), "--from", o, "--to", d, "--json"])
+            if rc != 0 or json.loads(out.getvalue())["edges"][0] != o:
+                refused += 1
+                examples.append(err.getvalue().strip()[:200])
+    finally:
+        Network.from_sumo = orig  # type: ignore[method-assign]
+    return {"net": path.name, "pairs": len(pairs), "pairs_with_dash_ids": dash, "refused": refused,
+            "examples": examples[:3]}  # fmt: skip
+
+
+def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
+    from gbe_filters.replay.closedloop import drive_route
+
+    path = nets_dir() / NETS[key]
+    net = Network.from_sumo(path, flat=True)
+    router = Router(net, physics_model(), Environment.make(20.0, 1000.0, 0.0, "N"))
+    trips = []
+    while len(trips) < k:
+        o, d = (int(x) for x in rng.integers(0, net.n_edges, 2))
+        if not 2500 < float(np.hypot(*(net.midpoint_xy[o] - net.midpoint_xy[d]))) < 5000:
+            continue
+        if d not in set(net.reachable_from(o).tolist()):
+            continue
+        route = router.route(o, d)
+        res = drive_route(router, route, path)
+        trips.append({"from": net.edge_ids[o], "to": net.edge_ids[d], "planned_m": route.distance_m,
+                      "internal_m": route.internal_distance_m, "driven_m": res.distance_m,
+                      "distance_error": res.distance_error, "planned_j": route.energy_j,
+                      "measured_j": res.measured_energy_j, "energy_error": res.energy_error,
+                      "planned_s": route.time_s, "measured_s": res.measured_time_s, "arrived": res.arrived})  # fmt: skip
+    de = np.array([t["distance_error"] for t in trips])
+    ee = np.array([t["energy_error"] for t in trips])
+    total = sum(t["measured_j"] for t in trips) / sum(t["planned_j"] for t in trips) - 1.0
+    return {"net": path.name, "trips": trips, "max_abs_distance_error": float(np.abs(de).max()),
+            "max_abs_energy_error": float(np.abs(ee).max()), "median_abs_energy_error": float(np.median(np.abs(ee))),
+            "within_3pct": int(np.count_nonzero(np.abs(ee) <= 0.03)), "total_energy_error": float(total)}  # fmt: skip
+
+
+def run(quick: bool = False, pairs: int | None = None, trips: int | None = None, seed: int = 0) -> dict:
+    """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``)."""
+    pairs = pairs or (10 if quick else 200)
+    trips = trips or (2 if quick else 8)
+    missing = [k for k, f in NETS.items() if not (nets_dir() / f).exists()]
+    if missing:
+        msg = f"skipped: {', '.join(missing)} not found in {nets_dir()} (real networks live in ../shared)"
+        return {"benchmark": "router_trips", "rows": [{"name": msg}], "skipped": msg}
+    rng = np.random.default_rng(seed)
+    rows, out = [], {"benchmark": "router_trips"}
+    for key in NETS:
+        r = refusals(key, pairs, rng)
+        out[f"refusals_{key}"] = r
+        rows.append({"name": f"{r['net']}: gbe route refusals on sumolib-routable pairs (space-form ids)",
+                     "pairs": r["pairs"], "with_dash_ids": r["pairs_with_dash_ids"], "refused": r["refused"],
+                     "goal": "0 refused"})  # fmt: skip
+    for key in FLAT_NETS:
+        c = closed_loop(key, trips, rng)
+        out[f"closed_loop_{key}"] = c
+        rows.append({"name": f"{c['net']}: closed loop, max |driven - planned| / planned distance",
+                     "max_abs_pct": 100 * c["max_abs_distance_error"], "goal": "<= 1 %"})  # fmt: skip
+        rows.append({"name": f"{c['net']}: closed loop energy vs planned ({len(c['trips'])} trips)",
+                     "max_abs_pct": 100 * c["max_abs_energy_error"],
+                     "median_abs_pct": 100 * c["median_abs_energy_error"], "within_3pct": c["within_3pct"],
+                     "total_pct": 100 * c["total_energy_error"], "goal": "<= 3 %"})  # fmt: skip
+    out["rows"] = rows
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--pairs", type=int, default=None)
+    ap.add_argument("--trips", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    res = run(args.quick, args.pairs, args.trips, args.seed)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print_rows(res)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
