@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -165,6 +168,29 @@ def bench_net(key: str, pairs_n: int, best: int, rng: np.random.Generator) -> di
     return res
 
 
+def find_netgenerate() -> str | None:
+    exe = shutil.which("netgenerate")
+    if exe:
+        return exe
+    cand = Path(sys.executable).parent / "netgenerate"
+    return str(cand) if cand.exists() else None
+
+
+def grid_query_ms(n: int, pairs_n: int, rng: np.random.Generator) -> dict | None:
+    """Whole-query time on an n x n netgenerate grid (None without netgenerate)."""
+    exe = find_netgenerate()
+    if exe is None:
+        return None
+    with tempfile.TemporaryDirectory() as td:
+        out = Path(td) / f"grid{n}.net.xml.gz"
+        subprocess.run([exe, "--grid", "--grid.number", str(n), "--grid.length", "150", "--default.lanenumber", "1",
+                        "--no-turnarounds", "false", "-o", str(out)], check=True, capture_output=True)  # fmt: skip
+        network = Network.from_sumo(out)
+    router = Router(network, physics_model(), Environment.make(-5.0, 1000.0, 10.0, "N"))
+    r = time_ours(router, routable_pairs(network, pairs_n, rng), rng, 1)
+    return {"edges": network.n_edges, **r}
+
+
 def run(quick: bool = False, pairs: int | None = None, best: int | None = None, seed: int = 0) -> dict:
     """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``)."""
     pairs = pairs or (10 if quick else 60)
@@ -191,6 +217,14 @@ def run(quick: bool = False, pairs: int | None = None, best: int | None = None, 
                          "cost_mismatches": r["cost_mismatches"]})  # fmt: skip
         else:
             rows.append({"name": f"{name}: sumolib comparison {r.get('skipped')}"})
+    n = 20 if quick else 100
+    g = grid_query_ms(n, max(3, pairs // 4), rng)
+    if g is None:
+        rows.append({"name": "netgenerate grid: skipped (netgenerate not found; pip install eclipse-sumo)"})
+    else:
+        out["grid"] = g
+        rows.append({"name": f"netgenerate grid {n}x{n} ({g['edges']} edges): whole query", "median_ms": g["query_ms"],
+                     "goal": "<= 200 ms at ~40k edges"})  # fmt: skip
     out["rows"] = rows
     return out
 

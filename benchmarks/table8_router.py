@@ -5,8 +5,8 @@ Paper (Section V.C, Graz): T = -5 C, m = 1000 kg, grade 0, wind 10 m/s from
 north; the grey-box route used 5.27 % less energy than the simple model's,
 both scored by the grey-box model, on one ~5 km trip.
 
-Here, on Braunschweig (default) or Monaco (largest strongly connected
-component, ``--flat`` by default as the paper's grade 0), for random trips
+Here, on Braunschweig (default) or Monaco (every edge open to cars,
+``--flat`` by default as the paper's grade 0), for random trips
 whose ends are 3.5-5.5 km apart (straight line):
 
 * the grey-box route with per-edge speeds v* in [0.6, 1] x limit;
@@ -33,9 +33,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-SHARED_NETS = ROOT.parent / "shared" / "realdata" / "nets"
 NETS = {"brunswick": "brunswick.net.xml.gz", "monaco": "monaco_most_3d.net.xml.gz"}
 
+from benchmarks.realdata import nets_dir  # noqa: E402
 from gbe_filters.router import Environment, Network, Router  # noqa: E402
 from gbe_filters.router.router import saving_pct  # noqa: E402
 
@@ -63,16 +63,15 @@ def main() -> int:
     ap.add_argument("--plot", metavar="FILE", help="PNG of the example trip (Fig. 9 analogue)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    path = SHARED_NETS / NETS[args.net]
+    path = nets_dir() / NETS[args.net]
     if not path.exists():
         print(f"skip: {path} not found (real networks live in ../shared next to the repository)")
         return 0
     k = args.pairs or (8 if args.quick else 60)
     network = Network.from_sumo(path, flat=not args.with_elevation)
     rep = network.report
-    print(f"{network.name}: {rep.edges_kept} passenger edges in the largest SCC "
-          f"({rep.edges_outside_largest_scc} dropped in {rep.components - 1} other components, "
-          f"{rep.edges_not_for_vclass} not for cars)")  # fmt: skip
+    print(f"{network.name}: {rep.edges_kept} passenger edges in {rep.components} strongly connected components "
+          f"(largest {rep.largest_component_edges}), {rep.edges_not_for_vclass} not for cars")  # fmt: skip
     env = Environment.make(-5.0, 1000.0, 10.0, "N")
     if args.local_radius is None:
         router = Router(network, environment=env)
@@ -91,7 +90,7 @@ def main() -> int:
     for mode, cs in results.items():
         imp = np.array([c.improvement_pct for c in cs])
         differ = np.array([c.greybox.edges != c.simple.edges for c in cs])
-        route_only = np.array([saving_pct(c.simple_at_eco_speeds.energy_j, c.greybox.energy_j) for c in cs])
+        route_only = np.array([saving_pct(c.simple_at_eco_speeds, c.greybox) for c in cs])
         print(f"simple={mode:<8} saving mean {imp.mean():5.2f} %, median {np.median(imp):5.2f} %, "
               f"max {imp.max():5.2f} %; routes differ on {differ.sum()}/{len(cs)} trips "
               f"(mean saving there {imp[differ].mean() if differ.any() else 0:5.2f} %); "
@@ -122,7 +121,8 @@ def main() -> int:
             print(f"  SUMO {name:8}: measured {r.measured_energy_j / 1e3:8.1f} kJ in {r.measured_time_s:5.0f} s "
                   f"(planned {r.planned_energy_j / 1e3:8.1f} kJ, {r.planned_time_s:5.0f} s), arrived {r.arrived}")  # fmt: skip
         g, s = res["grey-box"].measured_energy_j, res["simple"].measured_energy_j
-        print(f"  SUMO measured saving {saving_pct(s, g):.2f} %")
+        print(f"  SUMO measured saving {s / 1e3 - g / 1e3:.1f} kJ, {100 * (s - g) / c.simple.non_gravity_energy_j:.2f} % "
+              "of the simple route's planned non-gravity energy")  # fmt: skip
     print(f"median query time is in bench_router.py; {statistics.mean([len(c.greybox.edges) for c in cs]):.0f} "
           "edges per grey-box route on average")  # fmt: skip
     return 0
