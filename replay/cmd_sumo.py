@@ -28,7 +28,15 @@ import json
 import time
 from typing import Any
 
-from .argtypes import finite_float, nonneg_float, positive_float, positive_int
+from .argtypes import (
+    accept_dash_values,
+    edge_id,
+    edge_list,
+    finite_float,
+    nonneg_float,
+    positive_float,
+    positive_int,
+)
 from .pipeline_args import add_estimator_args, add_segmenter_args
 
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -43,11 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     g = p.add_argument_group("simulation")
     g.add_argument("--net", default=None, help="SUMO network (.net.xml[.gz]); default: the bundled gbe town")
-    g.add_argument("--route", default=None, metavar="EDGES", help="edge ids to drive, comma separated")
-    g.add_argument(
-        "--from", dest="from_edge", default=None, metavar="EDGE", help="start edge (shortest path to --to)"
-    )
-    g.add_argument("--to", dest="to_edge", default=None, metavar="EDGE", help="destination edge")
+    g.add_argument("--route", type=edge_list, default=None, metavar="EDGES",
+                   help="edge ids to drive, comma separated (ids may start with '-')")  # fmt: skip
+    g.add_argument("--from", dest="from_edge", type=edge_id, default=None, metavar="EDGE",
+                   help="start edge (shortest path to --to)")  # fmt: skip
+    g.add_argument("--to", dest="to_edge", type=edge_id, default=None, metavar="EDGE", help="destination edge")
     g.add_argument(
         "--plant", choices=("physics", "sumo"), default="physics", help="truth plant (default physics)"
     )
@@ -96,6 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     o.add_argument("--quiet", action="store_true", help="no summary text")
     p.set_defaults(func=run)
+    accept_dash_values(p)
 
 
 def build_config(args: argparse.Namespace):
@@ -180,7 +189,8 @@ def run(args: argparse.Namespace) -> int:
     st = sim.stats
     summary = {**summarize(segmenter, tracker), "net": str(sim.net_path), "route_edges": len(sim.route),
                **{k: st[k] for k in ("steps", "sim_time_s", "arrived", "stopped_at_step_limit", "background_inserted",
-                                     "background_teleports")}, **extra}  # fmt: skip
+                                     "background_teleports")},
+               "background_refused": st.get("background_refused", 0), **extra}  # fmt: skip
     if args.json:
         print(json.dumps(summary))
     elif not args.quiet:

@@ -170,7 +170,7 @@ def stream(
                 failures += 1
                 if failures > cfg.retries:
                     failure = f"CAN bus {cfg.interface}:{cfg.channel} failed {failures} times ({why(exc)})"
-                    logger.error("%s: giving up", failure)
+                    logger.warning("%s: giving up", failure)
                     break
                 logger.warning("CAN bus %s:%s error (%s); reopening, attempt %d of %d", cfg.interface, cfg.channel,
                                why(exc), failures, cfg.retries)  # fmt: skip
