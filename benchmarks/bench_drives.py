@@ -37,7 +37,7 @@ import csv
 import gzip
 import json
 import math
-import os
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -45,25 +45,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-
-def find_realdata() -> Path:
-    """``$GBE_REALDATA``, else ``../shared/realdata`` beside the repository (or beside its main checkout,
-    when this is a ``git worktree``)."""
-    if os.environ.get("GBE_REALDATA"):
-        return Path(os.environ["GBE_REALDATA"])
-    here = ROOT.parent / "shared" / "realdata"
-    git = ROOT / ".git"
-    if not here.is_dir() and git.is_file():  # a worktree: ".git" says "gitdir: MAIN/.git/worktrees/NAME"
-        text = git.read_text(errors="replace").strip()
-        if text.startswith("gitdir:"):
-            main = Path(text[len("gitdir:") :].strip()).resolve().parents[2]
-            return main.parent / "shared" / "realdata"
-    return here
-
-
-REALDATA = find_realdata()
-DRIVES = REALDATA / "drives"
+from benchmarks.realdata import drives_dir, print_rows  # noqa: E402
 
 # -- the independent reference (csv module + numpy; shares nothing with the driver) --------------
 I3_GAP_S = 1.0
@@ -299,13 +283,14 @@ def throughput(name: str, files: list[Path]) -> dict:
 
 
 def run(quick: bool = False) -> dict:
-    if not DRIVES.is_dir():
-        return {"benchmark": "drives", "skipped": f"no real data at {DRIVES} (set GBE_REALDATA)",
-                "rows": [{"name": f"skipped: no real data at {DRIVES}"}]}  # fmt: skip
+    drives = drives_dir()
+    if not drives.is_dir():
+        return {"benchmark": "drives", "skipped": f"no real data at {drives} (set GBE_REALDATA)",
+                "rows": [{"name": f"skipped: no real data at {drives}"}]}  # fmt: skip
     t0 = time.perf_counter()
     rows, sets = [], {}
     for name in SETS:
-        files = sorted((DRIVES / name).glob("*.csv*"))
+        files = sorted((drives / name).glob("*.csv*"))
         if quick:
             files = files[:2]
         if not files:
@@ -358,12 +343,9 @@ def main() -> None:
     if args.json:
         print(json.dumps(res, indent=1, default=float))
         return
-    for r in res["rows"]:
-        vals = ", ".join(f"{k} {v:.4g}" for k, v in r.items() if isinstance(v, float | int) and not isinstance(v, bool))
-        print(f"{r['name']}: {vals}")
+    print_rows(res)
     for name, s in res.get("sets", {}).items():
         print(f"\n{name} facts: " + json.dumps(s["facts"], default=float))
-
 
 if __name__ == "__main__":
     main()

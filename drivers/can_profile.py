@@ -35,6 +35,7 @@ a signal no DBC has) raise :class:`ProfileError` / :class:`DbcError`, one line e
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -46,6 +47,8 @@ from .profile_file import bundled_profile_path as bundled_profile_path  # re-exp
 from .profile_file import field_table, find_profile, parse_toml, read_profile_text
 from .units import CONVERSION_KEYS, convert_values, parse_conversion
 from .units import UNITS as UNITS  # re-exported: the unit table lives in drivers/units.py
+
+logger = logging.getLogger(__name__)
 
 REQUIRED_FIELDS = ("speed", "voltage", "current", "temperature")
 OPTIONAL_FIELDS = ("hvac_power", "grade", "mass", "wind")
@@ -154,7 +157,9 @@ def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
     """Load a profile by bundled name or by path; raises :class:`ProfileError`."""
     s = os.fspath(name_or_path)
     path = find_profile(s, BUNDLED_PROFILES)
-    return parse_profile(read_profile_text(path, s), s, path.parent)
+    profile = parse_profile(read_profile_text(path, s), s, path.parent)
+    logger.debug("loaded signal profile %s from %s", profile.name, path)
+    return profile
 
 
 def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
@@ -173,6 +178,7 @@ def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
             raise DbcError(f"{s}: cannot read DBC ({why[:200]})") from None
         if not getattr(db, "messages", None):
             raise DbcError(f"{s}: no CAN messages in this database")
+        logger.debug("loaded DBC %s (%d messages)", s, len(db.messages))
         out.append((s, db))
     return out
 
@@ -227,10 +233,10 @@ def bind_profile(profile: CanProfile, dbcs: list[tuple[str, object]]) -> dict[st
 
 
 def resolve_dbc_paths(profile: CanProfile, dbc_args: list[str] | None) -> list[str]:
-    """DBCs to use: the ones given on the command line, else the profile's defaults."""
+    """DBCs to use: the ones given, else the profile's defaults."""
     if dbc_args:
         return [os.fspath(p) for p in dbc_args]
     if not profile.dbc:
         hint = f" ({profile.dbc_hint})" if profile.dbc_hint else ""
-        raise ProfileError(f"profile {profile.name} ships no DBC: pass --dbc FILE{hint}")
+        raise ProfileError(f"profile {profile.name} ships no DBC: give the DBC file(s){hint}")
     return [os.fspath(p) for p in profile.dbc]

@@ -38,6 +38,7 @@ CSV, ...) go through python-can: :mod:`gbe_filters.drivers.pycan_log`.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from collections.abc import Iterator
@@ -48,6 +49,8 @@ from gbe_filters.atomic import AtomicWriter
 from .candump_parse import MAX_LINE, parse_lines
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats
 from .logfile import LINES, OVERLONG, SKIPPED, LineBlocks, open_log_bytes, skip_to
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_CHUNK_BYTES = 1 << 20
 """Decompressed bytes per chunk: small enough for the per-line temporaries to stay in cache."""
@@ -145,6 +148,7 @@ class CandumpReader:
                     st.lines += data == b"\n"
                 else:  # CORRUPT
                     delta.add("corrupt_file", [st.lines + 1])
+                    logger.warning("%s: compressed stream damaged after line %d; reading stops there", self.path, st.lines)
                     yield out(parse(data, terminated=False) if data else CanFrames.empty())
                     return
             nread += blocks.bytes_read - seen

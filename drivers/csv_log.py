@@ -66,7 +66,7 @@ from .frames import LineStats, time_order
 from .logfile import LINES, OVERLONG, SKIPPED, LineBlocks, open_log_bytes, skip_to
 from .telemetry import Telemetry
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 DEFAULT_CHUNK_BYTES = 1 << 20
 """Decompressed bytes per chunk."""
@@ -230,6 +230,7 @@ class CsvLog:
                     self.lines += data == b"\n"
                 else:  # CORRUPT: what was read is used, the rest is lost
                     self.stats.add("corrupt_file", [self.lines + 1])
+                    logger.warning("%s: compressed stream damaged after line %d; reading stops there", self.path, self.lines)
                     tel = self._block(data, enc, terminated=False) if data else Telemetry.empty()
                     yield from self._finish(tel)
                     return
@@ -336,7 +337,7 @@ class CsvLog:
                 missing.append(fname)
             missing.extend(s.label for s in gone)
         for lb in missing:
-            log.info("%s: no column for %s (profile %s): taken as unknown", self.path, lb, self.profile.name)
+            logger.info("%s: no column for %s (profile %s): taken as unknown", self.path, lb, self.profile.name)
         return Layout(header, accepted, index, sorted(set(missing)))
 
     def _find(self, ref, names: list[str] | None, width: int) -> int | None:

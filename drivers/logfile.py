@@ -15,7 +15,7 @@ import zlib
 
 from gbe_filters.errors import LogError
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 
 def open_log_bytes(path: str | os.PathLike):
@@ -31,7 +31,7 @@ def open_log_bytes(path: str | os.PathLike):
     magic = fh.read(2)
     fh.seek(0)
     if magic == b"\x1f\x8b":
-        log.debug("%s: gzip", path)
+        logger.debug("%s: gzip", path)
         return gzip.GzipFile(fileobj=fh, mode="rb")
     return fh
 

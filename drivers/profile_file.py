@@ -15,7 +15,7 @@ from pathlib import Path
 
 from gbe_filters.errors import ProfileError
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 
 def bundled_profile_path(name: str) -> Path:
@@ -31,7 +31,7 @@ def find_profile(name_or_path: str | os.PathLike, bundled: tuple[str, ...]) -> P
         path = bundled_profile_path(s)
     if not path.exists():
         raise ProfileError(f"no such profile: {s} (bundled profiles: {', '.join(bundled)}; or give a .toml path)")
-    log.debug("profile %s: %s", s, path)
+    logger.debug("profile %s: %s", s, path)
     return path
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib
-import sys
 from pathlib import Path
 
 from csv_fixtures import I3_SUMMER, I3_WINTER, drive, i3_bytes, leaf_text, write
@@ -14,9 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _bench(monkeypatch, realdata: Path):
     monkeypatch.setenv("GBE_REALDATA", str(realdata))
     monkeypatch.syspath_prepend(str(ROOT))
-    import benchmarks.bench_drives as bd
-
-    return importlib.reload(bd)
+    return importlib.import_module("benchmarks.bench_drives")
 
 
 def test_without_real_data_the_benchmark_says_so(monkeypatch, tmp_path):
@@ -49,4 +46,3 @@ def test_reference_integration_agrees_with_the_driver_on_synthetic_sets(monkeypa
     assert res["sets"]["bmw-i3-tum"]["facts"]["files_missing_columns"] == 1  # the summer trip has no heater
     modes = {(g["mode"], g["window_m"]) for g in res["sets"]["leaf-leafspy-cr"]["grade"]}
     assert ("centred", 300.0) in modes and ("trailing", 300.0) in modes
-    sys.modules.pop("benchmarks.bench_drives", None)

@@ -22,11 +22,11 @@ from csv_fixtures import (
     leaf_text,
     write,
 )
+
 from gbe_filters.drivers.csv_log import CsvLog, read_csv_log
 from gbe_filters.drivers.csv_profile import load_csv_profile, parse_csv_profile
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
-
 from gbe_filters.errors import CheckpointError, LogError
 
 FIELDS = ("t", "speed_ms", "power_w", "temperature_c", "grade_deg", "mass_kg", "wind_ms", "hvac_w", "aux_w")

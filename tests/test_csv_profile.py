@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from csv_fixtures import drive, leaf_text, write
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from gbe_filters.drivers.can_profile import load_profile
 from gbe_filters.drivers.csv_log import CsvLog, read_csv_log
 from gbe_filters.drivers.csv_profile import (
@@ -23,9 +26,6 @@ from gbe_filters.drivers.csv_profile import (
 )
 from gbe_filters.drivers.profile_file import bundled_profile_path
 from gbe_filters.drivers.telemetry import Telemetry
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-
 from gbe_filters.errors import ProfileError
 
 HYP = settings(max_examples=150, deadline=None, derandomize=True,

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+
 from gbe_filters.drivers.elevation import POINTS_PER_WINDOW, ElevationGrade, GradeConfig
 from gbe_filters.drivers.telemetry import Telemetry
-
 from gbe_filters.errors import InputError
 
 HILL_M, HILL_L = 20.0, 400.0  # z = 500 + 20 sin(s / 400): grades up to 5 %

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from gbe_filters.drivers.telemetry import Telemetry
 
+from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError
 
 

@@ -1,28 +1,52 @@
 """Online estimators of the 21 sub-parameters: RLS (paper Section IV.A) and Kalman filters.
 
-See :mod:`gbe_filters.filters.base` for the shared protocol and numerics.
+:mod:`.protocol` declares the :class:`Estimator` protocol every estimator
+follows (the library's and a user's); :func:`check_estimator` tests an object
+against it.  :mod:`.registry` is the one list of estimator kinds
+(``rls``, ``kf``, ``kf-rw``, ``none``); :mod:`.square_root` holds the numerics
+the built-in kinds share, :mod:`.priors` the priors from the offline fit.
+
+Names are imported lazily (PEP 562): ``gbe --help`` reads the kinds from
+:mod:`.registry` without loading numpy and scipy.
 """
 
-from ..errors import EstimatorStateError
-from .base import (
-    DEFAULT_PRIOR_REL_STD,
-    DEFAULT_VAR_BOUND,
-    BatchResult,
-    Estimator,
-    UpdateResult,
-    prior_from_model,
-)
-from .kalman import KalmanEstimator
-from .rls import RLS
+from __future__ import annotations
 
-__all__ = [
-    "DEFAULT_PRIOR_REL_STD",
-    "DEFAULT_VAR_BOUND",
-    "BatchResult",
-    "Estimator",
-    "EstimatorStateError",
-    "KalmanEstimator",
-    "RLS",
-    "UpdateResult",
-    "prior_from_model",
-]
+import importlib
+from typing import Any
+
+_EXPORTS: dict[str, str] = {
+    "DEFAULT_PRIOR_REL_STD": "registry",
+    "DEFAULT_VAR_BOUND": "registry",
+    "RLS": "rls",
+    "BatchResult": "protocol",
+    "Estimator": "protocol",
+    "EstimatorSettings": "registry",
+    "EstimatorStateError": "..errors",
+    "FrozenPrior": "frozen",
+    "KalmanEstimator": "kalman",
+    "SquareRootEstimator": "square_root",
+    "UpdateResult": "protocol",
+    "check_estimator": "check",
+    "estimator_kinds": "registry",
+    "make_estimator": "registry",
+    "prior_from_model": "priors",
+    "register_estimator": "registry",
+    "restore_estimator": "registry",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    mod = importlib.import_module(module if module.startswith("..") else f".{module}", __name__)
+    value = getattr(mod, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
