@@ -413,7 +413,7 @@ class SumoCosim:
         t = ls.simulation.getTime()
         self.stats["steps"] += 1
         self.stats["sim_time_s"] = t - state["t0"]
-        self._background(t)
+        self._background()
         if EGO_ID in ls.simulation.getStartingTeleportIDList():
             raise SumoError(
                 f"the ego vehicle was teleported by SUMO at t={t:.1f} s (stuck in a jam or blocked route)"
@@ -514,7 +514,7 @@ class SumoCosim:
             self._bg_edges = out
         return self._bg_edges
 
-    def _background(self, t: float) -> None:
+    def _background(self) -> None:
         cfg = self.config
         if cfg.background_vph <= 0:
             return

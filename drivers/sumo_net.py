@@ -74,7 +74,7 @@ def check_net_file(path: str | os.PathLike) -> Path:
         raise SumoNetError(f"no such SUMO network file: {p}")
     state = {"root": None, "edges": 0}
 
-    def start(name: str, attrs: dict) -> None:
+    def start(name: str, _attrs: dict) -> None:
         if state["root"] is None:
             state["root"] = name
         elif name == "edge":

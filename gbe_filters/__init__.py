@@ -1,5 +1,10 @@
 """gbe-filters: grey-box EV energy model with offline stochastic Kriging and online RLS/Kalman updating.
 
+Layers (the data flow, enforced by ``tests/test_architecture.py``):
+``gbe_filters.drivers`` (telemetry in: CAN, SUMO) -> the core ``gbe_filters``
+(model, fit, filters, router) -> ``gbe_filters.replay`` (log replay,
+streaming, the ``gbe`` command line).
+
 Public names are imported lazily (PEP 562), so that importing a submodule --
 or running ``gbe --help`` -- does not pull in every dependency.  Add an
 export by adding a line to ``_EXPORTS``.
@@ -7,27 +12,18 @@ export by adding a line to ``_EXPORTS``.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ._lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "RLS": "gbe_filters.filters",
     "KalmanEstimator": "gbe_filters.filters",
+    "check_estimator": "gbe_filters.filters",
+    "Environment": "gbe_filters.environment",
+    "GreyBoxModel": "gbe_filters.greybox",
+    "OnlineConfig": "gbe_filters.online",
     "OnlineModel": "gbe_filters.online",
     "compare_estimators": "gbe_filters.compare",
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'gbe_filters' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -48,8 +48,6 @@ REGIMES = ("main", "tail")
 WIND_SWITCH_MS = -10.0
 """Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
 
-# Which beta (0..3 for b_-1, b_0, b_1, b_2; 4 for b_3) each sub-parameter feeds.
-BETA_OF_PARAM = np.array([0] * 6 + [1] * 6 + [2] * 3 + [3] * 5 + [4])
 
 
 def beta_design(

@@ -110,14 +110,13 @@ def _print_rows(rows: list[dict[str, Any]]) -> None:
               f"(|err| {100 * err:.1f}%) {r['status']}", flush=True)  # fmt: skip
 
 
-def run(args: argparse.Namespace) -> int:
-    from gbe_filters.drivers.bus import open_bus
-    from gbe_filters.errors import BusError, CheckpointError, CommandError
+def _pipeline(args: argparse.Namespace):
+    """(ReplayConfig, checkpoint settings, pipeline), the estimator restored with ``--resume``."""
+    from gbe_filters.errors import CheckpointError, CommandError
 
-    from .checkpoint import load_checkpoint, save_checkpoint
+    from .checkpoint import load_checkpoint
     from .pipeline import build_pipeline
     from .pipeline_args import check_resume, checkpoint_settings, replay_config_from_args
-    from .stream import StreamConfig, stream
 
     if args.channel is None and not args.self_test:
         raise CommandError("--channel is required (or use --self-test)")
@@ -130,12 +129,33 @@ def run(args: argparse.Namespace) -> int:
         if ck.get("settings") != settings:
             raise CheckpointError(f"checkpoint {args.checkpoint} was made with other options")
         pipe.tracker.load_state_dict(ck["state"]["tracker"])  # a live bus: only the estimator carries over
+    return rcfg, settings, pipe
+
+
+def _summary(pipe: Any, result: Any, producer: _Producer | None) -> dict[str, Any]:
+    summary = result.summary if result is not None else {**pipe.summary(), "frames_received": None}
+    if producer is not None and result is not None:
+        c = producer.counts
+        summary["self_test"] = {"frames_attempted": c.attempted, "frames_sent": c.sent, "frames_dropped_counted": c.dropped,
+                                "frames_received": result.frames_received,
+                                "frames_lost": c.attempted - c.dropped - result.frames_received}  # fmt: skip
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    from gbe_filters.drivers.bus import open_bus
+    from gbe_filters.errors import BusError
+
+    from .checkpoint import save_checkpoint
+    from .stream import StreamConfig, stream
+
+    rcfg, settings, pipe = _pipeline(args)
     interface, channel = ("virtual", args.channel or f"gbe-self-test-{os.getpid()}") if args.self_test else (
         args.interface, args.channel)  # fmt: skip
     cfg = StreamConfig(replay=rcfg, interface=interface, channel=channel, retries=max(args.retries, 0),
                        idle_timeout_s=args.idle_timeout, max_frames=args.max_frames)  # fmt: skip
     producer = _Producer(args, channel) if args.self_test else None
-    bus = open_bus(interface, channel, rx_queue_size=max(args.rx_queue, 0)) if args.self_test else open_bus(interface, channel)
+    bus = open_bus(interface, channel, **({"rx_queue_size": max(args.rx_queue, 0)} if args.self_test else {}))
     since = [0]
 
     def save() -> None:
@@ -172,12 +192,7 @@ def run(args: argparse.Namespace) -> int:
             pass
     if producer is not None:
         producer.raise_error()
-    summary = result.summary if result is not None else {**pipe.summary(), "frames_received": None}
-    if producer is not None and result is not None:
-        c = producer.counts
-        summary["self_test"] = {"frames_attempted": c.attempted, "frames_sent": c.sent, "frames_dropped_counted": c.dropped,
-                                "frames_received": result.frames_received,
-                                "frames_lost": c.attempted - c.dropped - result.frames_received}  # fmt: skip
+    summary = _summary(pipe, result, producer)
     if args.json:
         print(json.dumps(summary))
     if result is not None and result.failure is not None:

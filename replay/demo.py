@@ -219,7 +219,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     logger.info("demo: %d segments, %d frames received in %.1f s", len(offline_pred), received, elapsed)
     summary = _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source)
     _write_csv(out / "estimates.csv", rows, ("estimator",) + CSV_COLUMNS + ("offline_predicted_j",), offline_pred)
-    summary["plots"] = _plots(out, rows, offline_pred, plans, network, trackers, model)
+    summary["plots"] = _plots(out, rows, offline_pred, plans, network, model)
     summary["files"] = sorted(p.name for p in out.iterdir())
     import json
 
@@ -300,7 +300,7 @@ def _write_csv(path: Path, rows, columns, offline_pred) -> None:
     write_atomic(path, buf.getvalue())
 
 
-def _plots(out: Path, rows, offline_pred, plans, network, trackers, model) -> list[str]:
+def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     """prediction_error.png, sub_parameters.png, routes.png (matplotlib Figures: the backend is left alone)."""
     from matplotlib.figure import Figure
 

@@ -12,41 +12,27 @@ Names are imported lazily (PEP 562): ``gbe --help`` reads the kinds from
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from .._lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
-    "DEFAULT_PRIOR_REL_STD": "registry",
-    "DEFAULT_VAR_BOUND": "registry",
-    "RLS": "rls",
-    "BatchResult": "protocol",
-    "Estimator": "protocol",
-    "EstimatorSettings": "registry",
-    "EstimatorStateError": "..errors",
-    "FrozenPrior": "frozen",
-    "KalmanEstimator": "kalman",
-    "SquareRootEstimator": "square_root",
-    "UpdateResult": "protocol",
-    "check_estimator": "check",
-    "estimator_kinds": "registry",
-    "make_estimator": "registry",
-    "prior_from_model": "priors",
-    "register_estimator": "registry",
-    "restore_estimator": "registry",
+    "DEFAULT_PRIOR_REL_STD": ".registry",
+    "DEFAULT_VAR_BOUND": ".registry",
+    "RLS": ".rls",
+    "BatchResult": ".protocol",
+    "Estimator": ".protocol",
+    "EstimatorSettings": ".registry",
+    "EstimatorStateError": "gbe_filters.errors",
+    "FrozenPrior": ".frozen",
+    "KalmanEstimator": ".kalman",
+    "SquareRootEstimator": ".square_root",
+    "UpdateResult": ".protocol",
+    "check_estimator": ".check",
+    "estimator_kinds": ".registry",
+    "make_estimator": ".registry",
+    "prior_from_model": ".priors",
+    "register_estimator": ".registry",
+    "restore_estimator": ".registry",
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    mod = importlib.import_module(module if module.startswith("..") else f".{module}", __name__)
-    value = getattr(mod, name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -9,9 +9,7 @@ snapped to edges), :mod:`.regen` (regeneration limits), :mod:`.geojson`,
 :mod:`.plot`.
 """
 
-from .budget import BudgetResult, ParetoPoint, SimpleBudgetRoute
-from .environment import Environment
-from .errors import (
+from ..errors import (
     BudgetInfeasibleError,
     NegativeCycleError,
     NetworkError,
@@ -21,6 +19,8 @@ from .errors import (
     UnknownEdgeError,
     UnreachableError,
 )
+from .budget import BudgetResult, ParetoPoint, SimpleBudgetRoute
+from .environment import Environment
 from .network import Network
 from .places import Place, Snap
 from .regen import RegenLimits

@@ -46,8 +46,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import BudgetInfeasibleError
 from .cost import simple_costs
-from .errors import BudgetInfeasibleError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .router import Route, Router

@@ -40,8 +40,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from ..errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
 from .elevation import DEFAULT_MAX_GRADE, ElevationReport, condition_elevation, edge_grade_deg
-from .errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
 from .geo import GeoRef, georef_of
 
 PASSENGER = "passenger"

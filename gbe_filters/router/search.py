@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from .errors import NegativeCycleError, UnreachableError
+from ..errors import NegativeCycleError, UnreachableError
 from .network import Network
 from .refusal import no_path_message
 
