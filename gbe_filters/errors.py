@@ -11,6 +11,7 @@ The tree::
     GbeError
     +-- InputError             numerical input: shape, NaN/inf, range, unknown name
     +-- ModelFileError         model file missing, malformed, unknown schema
+    +-- VehicleError           a vehicle file (TOML) or preset that is missing, malformed or non-physical
     +-- EstimatorStateError    estimator / online-model state (checkpoint payload) malformed
     +-- OutputError            an output file that cannot be written
     +-- FleetError             fleet statistics that cannot be formed
@@ -47,6 +48,10 @@ class InputError(GbeError):
 
 class ModelFileError(GbeError):
     """A model file that is missing, malformed or of an unknown schema version."""
+
+
+class VehicleError(GbeError):
+    """A vehicle file or preset that is missing, malformed (unknown key, missing field) or non-physical."""
 
 
 class EstimatorStateError(GbeError):

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 
 from .errors import InputError
 from .inputs import check_environment
+from .vehicle import PAPER, RANGE_KEYS, Vehicle
 
 PARAM_NAMES: tuple[str, ...] = (
     "b_m1_1", "b_m1_2", "b_m1_3", "b_m1_4", "b_m1_5", "b_m1_6",
@@ -148,6 +149,24 @@ class GreyBoxModel:
         Training settings and provenance (kept in the model file).
     tail_basis : {"cubic", "signed-square"}
         The tail regime's extra term (see :func:`tail_term`); the paper's cubic by default.
+    vehicle : Vehicle, optional
+        The vehicle the model describes (default: the paper's, :data:`gbe_filters.vehicle.PAPER`).
+    ranges : dict, optional
+        Validity ranges name -> (lo, hi) for ``temperature_c``, ``mass_kg``,
+        ``grade_deg``, ``wind_ms``, ``speed_ms`` (default: the vehicle's).
+    plant : str
+        What the training data came from: ``"physics"`` (the battery-side
+        baseline, :mod:`gbe_filters.battery`) or ``"fastsim"``.
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+    ranges : dict[str, tuple[float, float]]
+        The domain the model was trained on; :meth:`energy` and friends refuse
+        environments outside it unless ``allow_extrapolation`` is set (see
+        :func:`gbe_filters.inputs.check_environment`), and :meth:`in_range`
+        tells without raising.
+    plant : str
     """
 
     def __init__(
@@ -159,6 +178,9 @@ class GreyBoxModel:
         hysteresis_ms: tuple[float, float] = (-12.0, -10.0),
         metadata: dict | None = None,
         tail_basis: str = "cubic",
+        vehicle: Vehicle | None = None,
+        ranges: dict[str, tuple[float, float]] | None = None,
+        plant: str = "physics",
     ) -> None:
         self.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
         self.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
@@ -168,6 +190,13 @@ class GreyBoxModel:
         self.metadata = dict(metadata or {})
         tail_term(1.0, tail_basis)  # validates the name
         self.tail_basis = tail_basis
+        self.vehicle = PAPER if vehicle is None else vehicle
+        src = self.vehicle.ranges if ranges is None else ranges
+        missing = [k for k in RANGE_KEYS if k not in src]
+        if missing:
+            raise InputError(f"ranges lack {', '.join(missing)}")
+        self.ranges: dict[str, tuple[float, float]] = {k: (float(src[k][0]), float(src[k][1])) for k in RANGE_KEYS}
+        self.plant = str(plant)
 
     # -- evaluation --------------------------------------------------------
     def regressor(
@@ -180,8 +209,24 @@ class GreyBoxModel:
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
         """Validated regressor phi (..., 21) for one unit distance."""
-        v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
+        v, t, m, g, w = self._checked(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
         return self.phi(v, t, m, g, w)
+
+    def _checked(self, speed, temperature, mass, grade_deg, wind, allow_extrapolation):
+        return check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation, self.ranges)
+
+    def in_range(
+        self, speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
+    ) -> np.ndarray:
+        """True where (speed, environment) lies inside :attr:`ranges` (speed included); never raises for values."""
+        vals = dict(zip(RANGE_KEYS, (temperature, mass, grade_deg, wind, speed)))
+        arrs = {k: np.asarray(x, dtype=float) for k, x in vals.items()}
+        shape = np.broadcast_shapes(*(a.shape for a in arrs.values()))
+        ok = np.ones(shape, dtype=bool)
+        for k, a in arrs.items():
+            lo, hi = self.ranges[k]
+            ok &= (a >= lo - 1e-9) & (a <= hi + 1e-9)
+        return ok
 
     def phi(
         self, speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
@@ -209,7 +254,7 @@ class GreyBoxModel:
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
         """Predicted steady-state energy (J) for ``distance`` (default d_u)."""
-        v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
+        v, t, m, g, w = self._checked(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
         phi = self.phi(v, t, m, g, w)
         e = np.einsum("...p,...p->...", phi, self.theta_at(w))
         return e * self._scale(distance)
@@ -225,7 +270,7 @@ class GreyBoxModel:
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
         """Standard deviation (J) of the predicted energy from the theta covariance."""
-        v, t, m, g, w = check_environment(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
+        v, t, m, g, w = self._checked(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
         phi = self.phi(v, t, m, g, w)
         tail = is_tail(w, self.wind_switch_ms)
         var = np.where(
@@ -257,9 +302,21 @@ class GreyBoxModel:
         th[regime] = np.asarray(theta, dtype=float)
         if cov is not None:
             cv[regime] = np.asarray(cov, dtype=float)
+        return self.with_parameters(th, cv)
+
+    def with_parameters(
+        self, theta: dict[str, ArrayLike], cov: dict[str, ArrayLike], metadata: dict | None = None
+    ) -> GreyBoxModel:
+        """A copy with theta and covariance of both regimes (and optionally the metadata) replaced.
+
+        Everything else -- unit distance, wind switch, hysteresis, tail basis,
+        vehicle, ranges, plant -- is kept (what an online model's
+        ``current_model()`` should return).
+        """
         return GreyBoxModel(
-            th, cv, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms, self.metadata, self.tail_basis
-        )
+            theta, cov, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms,
+            self.metadata if metadata is None else metadata, self.tail_basis, self.vehicle, self.ranges, self.plant,
+        )  # fmt: skip
 
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""
@@ -286,4 +343,5 @@ class GreyBoxModel:
         return load_default_model()
 
     def __repr__(self) -> str:
-        return f"GreyBoxModel(unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})"
+        return (f"GreyBoxModel(vehicle={self.vehicle.name!r}, plant={self.plant!r}, "
+                f"unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})")  # fmt: skip

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -16,6 +17,9 @@ TABLE_IV_RANGES: dict[str, tuple[float, float]] = {
     "wind_ms": (-20.0, 20.0),
 }
 """Environment ranges of the paper's Table IV, the domain the model is trained on."""
+
+ENV_RANGE_KEYS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
+"""Environment names that :func:`check_environment` checks against a range."""
 
 SPEED_RANGE_MS = (5.0, 44.0)
 """Speed range of the training data (Section V)."""
@@ -60,22 +64,33 @@ def check_environment(
     grade_deg: ArrayLike,
     wind: ArrayLike,
     allow_extrapolation: bool = False,
+    ranges: Mapping[str, tuple[float, float]] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Validate (speed, environment) and return broadcast float arrays.
 
-    Speed must be > 0 (the 1/v term).  Environments outside Table IV raise
-    :class:`InputError` unless ``allow_extrapolation`` is set, in which case an
-    :class:`ExtrapolationWarning` is issued.
+    Speed must be > 0 (the 1/v term).  Environments outside ``ranges`` (name
+    -> (lo, hi) for ``temperature_c``, ``mass_kg``, ``grade_deg``,
+    ``wind_ms``; default Table IV, a model's own are
+    :attr:`GreyBoxModel.ranges <gbe_filters.greybox.GreyBoxModel.ranges>`)
+    raise :class:`InputError` unless ``allow_extrapolation`` is set, in which
+    case an :class:`ExtrapolationWarning` is issued.  Other keys of
+    ``ranges`` (``speed_ms``) are not checked here.
     """
     a = as_float_arrays(
         speed=speed, temperature_c=temperature, mass_kg=mass, grade_deg=grade_deg, wind_ms=wind
     )
     if np.any(a["speed"] <= 0.0):
         raise InputError("speed must be > 0 m/s (the model has a 1/v term)")
-    for name, (lo, hi) in TABLE_IV_RANGES.items():
+    rng = TABLE_IV_RANGES if ranges is None else ranges
+    table_iv = all(tuple(map(float, rng[k])) == TABLE_IV_RANGES[k] for k in ENV_RANGE_KEYS if k in rng)
+    what = "the Table IV range" if table_iv else "the model's range"
+    for name in ENV_RANGE_KEYS:
+        if name not in rng:
+            continue
+        lo, hi = rng[name]
         x = a[name]
         if x.size and (x.min() < lo - 1e-9 or x.max() > hi + 1e-9):
-            msg = f"{name} outside the Table IV range [{lo:g}, {hi:g}] (got {x.min():g}..{x.max():g})"
+            msg = f"{name} outside {what} [{lo:g}, {hi:g}] (got {x.min():g}..{x.max():g})"
             if not allow_extrapolation:
                 raise InputError(msg + "; pass allow_extrapolation=True to evaluate anyway")
             warnings.warn(msg + "; extrapolating", ExtrapolationWarning, stacklevel=3)

@@ -1,6 +1,7 @@
 """Model file: JSON with a schema version, sub-parameters by name and covariances.
 
-Layout (schema 1)::
+Layout (schema 2; schema 1 is the same without ``vehicle``, ``ranges`` and
+``plant`` and still loads, as a model of the paper vehicle)::
 
     {
       "format": "gbe-filters/greybox-model",
@@ -11,6 +12,10 @@ Layout (schema 1)::
       "hysteresis_ms": [-12.0, -10.0],
       "tail_basis": "cubic",
       "regimes": {"main": {"theta": {name: value}, "cov": [[...]]}, "tail": {...}},
+      "vehicle": {...},                  # gbe_filters.vehicle.Vehicle.to_dict()
+      "ranges": {"temperature_c": [lo, hi], "mass_kg": [...], "grade_deg": [...],
+                 "wind_ms": [...], "speed_ms": [...]},
+      "plant": "physics",                # or "fastsim"
       "metadata": {...}
     }
 
@@ -28,11 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelFileError
+from .errors import ModelFileError, VehicleError
 from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel
+from .vehicle import PAPER, RANGE_KEYS, Vehicle
 
 FORMAT = "gbe-filters/greybox-model"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+PLANTS = ("physics", "fastsim")
 DEFAULT_MODEL_RESOURCE = "default_model.json"
 
 
@@ -53,6 +61,9 @@ def model_to_dict(model: GreyBoxModel) -> dict:
             }
             for r in REGIMES
         },
+        "vehicle": model.vehicle.to_dict(),
+        "ranges": {k: [float(lo), float(hi)] for k, (lo, hi) in model.ranges.items()},
+        "plant": model.plant,
         "metadata": model.metadata,
     }
 
@@ -68,8 +79,10 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
     if d.get("format") != FORMAT:
         raise _fail(src, f"format is {d.get('format')!r}, expected {FORMAT!r}")
     ver = d.get("schema_version")
-    if ver != SCHEMA_VERSION:
-        raise ModelFileError(f"{src}: unknown model schema version {ver!r} (this version reads {SCHEMA_VERSION})")
+    if isinstance(ver, bool) or ver not in READABLE_VERSIONS:
+        raise ModelFileError(
+            f"{src}: unknown model schema version {ver!r} (this version reads {', '.join(map(str, READABLE_VERSIONS))})"
+        )
     if d.get("param_names") != list(PARAM_NAMES):
         raise _fail(src, "param_names do not match the 21 sub-parameters of Table III")
     regimes = d.get("regimes")
@@ -109,7 +122,33 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise _fail(src, "metadata is not an object")
-    return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb)  # type: ignore[arg-type]
+    vehicle, ranges, plant = _vehicle_block(d, src) if ver >= 2 else (PAPER, PAPER.ranges, "physics")
+    return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb, vehicle, ranges, plant)  # type: ignore[arg-type]
+
+
+def _vehicle_block(d: dict, src: str) -> tuple[Vehicle, dict[str, tuple[float, float]], str]:
+    """Schema 2: the vehicle, its ranges and the plant of a model file."""
+    try:
+        vehicle = Vehicle.from_dict(d.get("vehicle"))
+    except (VehicleError, TypeError) as exc:
+        raise _fail(src, f"vehicle: {exc}") from None
+    rg = d.get("ranges")
+    if not isinstance(rg, dict) or set(rg) != set(RANGE_KEYS):
+        raise _fail(src, f"ranges must name exactly {', '.join(RANGE_KEYS)}")
+    ranges: dict[str, tuple[float, float]] = {}
+    for k in RANGE_KEYS:
+        pair = rg[k]
+        try:
+            lo, hi = (float(x) for x in pair)
+        except (TypeError, ValueError):
+            raise _fail(src, f"ranges.{k} is not a pair of numbers") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise _fail(src, f"ranges.{k} must be finite with low < high")
+        ranges[k] = (lo, hi)
+    plant = d.get("plant")
+    if plant not in PLANTS:
+        raise _fail(src, f"plant must be one of {list(PLANTS)}, got {plant!r}")
+    return vehicle, ranges, plant
 
 
 def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:

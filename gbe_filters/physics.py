@@ -143,13 +143,22 @@ def baseline_energy(
     f = (c1 + c2 v^2)(1 - c3 T)  (eq 2), P_d from eq (11) or Table I.
     """
     v = np.asarray(speed, dtype=float)
+    force = road_load_force(v, temperature, mass, grade_deg, wind, params)
+    pd = hvac_power(np.asarray(temperature, dtype=float), hvac or params.hvac)
+    return (force + pd / v) * distance  # eq (4)-(5)
+
+
+def road_load_force(
+    speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike,
+    params: VehicleParams = PAPER_VEHICLE,
+) -> np.ndarray:  # fmt: skip
+    """Steady-state propulsion force F_p of eq (1): rolling (eq 2), gravity and drag (eq 3), in N."""
+    v = np.asarray(speed, dtype=float)
     t = np.asarray(temperature, dtype=float)
     m = np.asarray(mass, dtype=float)
     th = np.deg2rad(np.asarray(grade_deg, dtype=float))
     f = (params.c1 + params.c2 * v**2) * (1.0 - params.c3 * t)  # eq (2)
-    force = m * G * (f * np.cos(th) + np.sin(th)) + drag_force(v, wind, params)  # eq (1), (3)
-    pd = hvac_power(t, hvac or params.hvac)
-    return (force + pd / v) * distance  # eq (4)-(5)
+    return m * G * (f * np.cos(th) + np.sin(th)) + drag_force(v, wind, params)  # eq (1), (3)
 
 
 def simple_energy(

@@ -1,15 +1,28 @@
 """Offline training of the grey-box model, paper Section IV and Fig. 3 (S1-S5).
 
 S1  air-drag data sets: d * F_a(v, w) for winds in the tail range [-20, -10] m/s
+    (at the battery: divided by the vehicle's traction efficiency)
 S2  RLS (lambda = 1) fit of a cubic in v_r = v + w per set; b_31 = mean cubic
     coefficient over the sets (Section IV, "the mean value of fitted b_3")
-S3  energy data sets: environments by Latin hypercube over Table IV, speeds by
-    Latin hypercube over 5-44 m/s, output of the baseline (eq 5) plus
+S3  energy data sets: environments by Latin hypercube over the vehicle's
+    training ranges (Table IV for the paper vehicle), speeds by Latin
+    hypercube over its speed range (5-44 m/s), output of the plant -- the
+    battery-side baseline (eq 1-5 with the drivetrain, :mod:`gbe_filters.battery`;
+    eq 5 itself for the paper vehicle) or FASTSim
+    (:mod:`gbe_filters.fastsim_plant`) -- plus
     zero-mean Gaussian noise with standard deviation ``noise_rel`` times the
     set's maximum output (our reading of "variance equal to 1% of maximum
     output", which matches the paper's "peak about +-2%")
 S4  stochastic Kriging per set (:mod:`gbe_filters.kriging`) of
     y_n = y - b_31 (x + w)^3 (eq 17) -> beta_j and its covariance C_j
+    With a drivetrain (traction/regeneration split, :mod:`gbe_filters.battery`)
+    ``regen_sets="exclude"`` (default) trains on traction speeds only
+    (:func:`traction_sets`): the fit is then exact in traction (flat
+    roads, climbs, moderate descents) and extrapolates the traction law into
+    regeneration, where it over-predicts the recovered energy by a factor
+    about 1 / (eta_t eta_r).  ``"include"`` fits the least-squares compromise
+    over both, which is wrong everywhere (on the bundled presets 5-8% mean
+    error, 15-20% on the flat at 13 m/s); no polynomial of eq (12) has the kink.
 S5  sub-parameters from the betas.  ``s5="weighted"`` (default) treats each
     set's beta vector as one vector measurement with covariance C_j -- a
     vector-measurement RLS with lambda = 1, i.e. generalised least squares::
@@ -43,14 +56,19 @@ from typing import Literal
 
 import numpy as np
 
+from .battery import battery_energy, traction_speed_floor
 from .errors import InputError
 from .greybox import N_PARAMS, REGIMES, TAIL_BASES, GreyBoxModel, beta_design, regressor, tail_term
+from .hvac import HvacLaw
 from .kriging import fit_kriging_batch
-from .physics import PAPER_VEHICLE, UNIT_DISTANCE_M, VehicleParams, baseline_energy, drag_force
+from .physics import UNIT_DISTANCE_M, VehicleParams, drag_force
 from .sampling import environment_sets, speed_sets
+from .vehicle import PAPER, Vehicle
 
 N_SUB = N_PARAMS - 1  # sub-parameters fitted in S5 (all but b_31)
 TAIL_WIND = (-20.0, -10.0)
+PLANTS = ("physics", "fastsim")
+"""Where S3's training outputs come from: the battery-side baseline or FASTSim."""
 
 
 @dataclass(frozen=True)
@@ -67,8 +85,19 @@ class TrainingConfig:
     hysteresis_ms: tuple[float, float] = (-12.0, -10.0)
     wind_switch_ms: float = -10.0
     tail_basis: Literal["cubic", "signed-square"] = "cubic"
-    params: VehicleParams = field(default_factory=lambda: PAPER_VEHICLE)
+    params: VehicleParams | None = None
     unit_distance_m: float = UNIT_DISTANCE_M
+    vehicle: Vehicle = field(default_factory=lambda: PAPER)
+    plant: Literal["physics", "fastsim"] = "physics"
+    regen_sets: Literal["include", "exclude"] = "exclude"
+
+    def __post_init__(self) -> None:
+        if self.params is not None:  # the pre-vehicle API: road-load constants of a lossless paper-like car
+            p = self.params
+            veh = self.vehicle.with_changes(c1=p.c1, c2=p.c2, c3=p.c3, cd=p.cd, rho=p.rho, area_m2=p.area,
+                                            hvac=HvacLaw(p.hvac))  # fmt: skip
+            object.__setattr__(self, "vehicle", veh)
+        object.__setattr__(self, "params", self.vehicle.params)
 
     def validate(self) -> None:
         if self.n_sets < 8:
@@ -85,6 +114,10 @@ class TrainingConfig:
             raise InputError(f"tail_basis must be one of {TAIL_BASES} (got {self.tail_basis!r})")
         if self.hysteresis not in ("auto", "mean", "ramp", "none"):
             raise InputError(f"hysteresis must be 'auto', 'mean', 'ramp' or 'none' (got {self.hysteresis!r})")
+        if self.regen_sets not in ("include", "exclude"):
+            raise InputError(f"regen_sets must be 'include' or 'exclude' (got {self.regen_sets!r})")
+        if self.plant not in PLANTS:
+            raise InputError(f"plant must be one of {', '.join(PLANTS)} (got {self.plant!r})")
 
     @property
     def hysteresis_mode(self) -> str:
@@ -131,9 +164,12 @@ def fit_beta3(cfg: TrainingConfig, rng: np.random.Generator) -> tuple[float, flo
     paper's cubic by default); b_31 is the mean coefficient of g.
     Returns (b_31, its variance, per-set coefficients).
     """
-    winds = environment_sets(cfg.n_drag_sets, rng, wind=TAIL_WIND)["wind_ms"]
-    v = speed_sets(cfg.n_drag_sets, cfg.n_points, rng)
+    veh = cfg.vehicle
+    winds = environment_sets(cfg.n_drag_sets, rng, wind=TAIL_WIND, ranges=veh.ranges)["wind_ms"]
+    v = speed_sets(cfg.n_drag_sets, cfg.n_points, rng, veh.speed_ms)
     y = cfg.unit_distance_m * drag_force(v, winds[:, None], cfg.params)  # S1
+    if veh.eta_traction != 1.0:
+        y = y / veh.eta_traction
     y = _noisy(y, cfg.noise_rel, rng)
     a3 = np.empty(cfg.n_drag_sets)
     for j in range(cfg.n_drag_sets):  # S2
@@ -222,12 +258,12 @@ def fit_model(
 
     b31, b31_var, _ = fit_beta3(cfg, rng)  # S1-S2
 
-    env = environment_sets(cfg.n_sets, rng)  # S3
-    v = speed_sets(cfg.n_sets, cfg.n_points, rng)
-    y_true = baseline_energy(
-        v, env["temperature_c"][:, None], env["mass_kg"][:, None], env["grade_deg"][:, None],
-        env["wind_ms"][:, None], cfg.params, cfg.unit_distance_m,
-    )  # fmt: skip
+    veh = cfg.vehicle
+    env = environment_sets(cfg.n_sets, rng, ranges=veh.ranges)  # S3
+    v = speed_sets(cfg.n_sets, cfg.n_points, rng, veh.speed_ms)
+    if cfg.regen_sets == "exclude" and not veh.lossless:
+        env, v = traction_sets(env, v, veh)
+    y_true = plant_energy(cfg, v, env, progress)
     y = _noisy(y_true, cfg.noise_rel, rng)
     tail = env["wind_ms"] < cfg.wind_switch_ms
 
@@ -236,6 +272,11 @@ def fit_model(
     kriging_info: dict[str, dict] = {}
     for regime in REGIMES:
         mask = tail if regime == "tail" else ~tail
+        if regime == "tail" and mask.sum() < 4 and veh.wind_ms[0] >= cfg.wind_switch_ms:
+            # the vehicle's wind range never reaches the tail regime: it keeps the main surrogate
+            theta["tail"], cov["tail"] = theta["main"].copy(), cov["main"].copy()
+            kriging_info["tail"] = {"n_sets": 0, "copied_from": "main"}
+            continue
         if mask.sum() < 4:
             raise InputError(f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets")
         e = _subset(env, mask)
@@ -272,13 +313,52 @@ def fit_model(
         theta[regime], cov[regime] = full_th, full_c
         kriging_info[regime] = kinfo | {"n_sets": int(mask.sum())}
 
+    skip = ("params", "vehicle", "plant")
     meta = {
         "created_by": "gbe fit",
-        "config": {k: v for k, v in asdict(cfg).items() if k != "params"} | {"params": cfg.params.to_dict()},
+        "config": {k: v for k, v in asdict(cfg).items() if k not in skip} | {"params": cfg.params.to_dict()},
         "b3_1_sets": cfg.n_drag_sets,
         "kriging": kriging_info,
         "train_seconds": round(time.perf_counter() - t0, 3),
     }
     meta["config"]["hysteresis_ms"] = list(cfg.hysteresis_ms)
     meta["config"]["hysteresis"] = cfg.hysteresis_mode
-    return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta, cfg.tail_basis)
+    return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta, cfg.tail_basis,
+                        cfg.vehicle, cfg.vehicle.ranges, cfg.plant)  # fmt: skip
+
+
+MIN_TRACTION_SPAN = 0.4
+"""``regen_sets="exclude"``: a set is kept if its traction speeds span at least this fraction of the speed range."""
+
+
+def traction_sets(
+    env: dict[str, np.ndarray], v: np.ndarray, vehicle: Vehicle
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """S3 restricted to traction: each set's speed design mapped onto its traction speeds.
+
+    The wheel force grows with speed, so an environment's traction speeds
+    are [floor, v_max] (:func:`gbe_filters.battery.traction_speed_floor`);
+    the set's Latin-hypercube speeds are mapped affinely onto that interval,
+    and sets whose interval is shorter than :data:`MIN_TRACTION_SPAN` of the
+    speed range (steep descents) are dropped.
+    """
+    lo, hi = vehicle.speed_ms
+    cols = [env[k] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
+    floor = traction_speed_floor(*cols, (lo, hi), vehicle)
+    keep = np.isfinite(floor) & (hi - floor >= MIN_TRACTION_SPAN * (hi - lo))
+    f = floor[keep, None]
+    return _subset(env, keep), f + (v[keep] - lo) * (hi - f) / (hi - lo)
+
+
+def plant_energy(
+    cfg: TrainingConfig, v: np.ndarray, env: dict[str, np.ndarray],
+    progress: Callable[[int, str], None] | None = None,
+) -> np.ndarray:  # fmt: skip
+    """S3's noise-free training outputs (J per unit distance), shape of ``v`` (sets x points)."""
+    cols = [env[k][:, None] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
+    if cfg.plant == "fastsim":
+        from .fastsim_plant import cruise_energy
+
+        tick = (lambda n: progress(n, "fastsim")) if progress else None
+        return cruise_energy(cfg.vehicle, v, *cols, distance=cfg.unit_distance_m, progress=tick)
+    return battery_energy(v, *cols, cfg.vehicle, cfg.unit_distance_m)

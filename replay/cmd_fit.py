@@ -1,4 +1,12 @@
-"""``gbe fit``: offline training S1-S5 (paper Fig. 3) into a model file."""
+"""``gbe fit``: offline training S1-S5 (paper Fig. 3) into a model file.
+
+``--vehicle`` names a preset (``gbe vehicles`` lists them), a vehicle file
+(``.toml``) or ``fastsim:NAME`` (a FASTSim vehicle, NAME as
+``fastsim.Vehicle.list_resources()`` prints it); the training ranges and the
+plant's vehicle come from it and are recorded in the model file.
+``--plant fastsim`` trains from FASTSim cruises instead of the battery-side
+baseline (``pip install "gbe-filters[fastsim]"``).
+"""
 
 from __future__ import annotations
 
@@ -16,6 +24,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hysteresis", choices=("auto", "mean", "ramp", "none"), default="auto", help="blend in the [-12,-10] band (auto: mean for cubic, none for signed-square)")
     p.add_argument("--tail-basis", choices=("cubic", "signed-square"), default="cubic",
                    help="tail-wind term: the paper's (v+w)^3 (default) or the drag law's v_r|v_r|")
+    p.add_argument("--vehicle", default="paper", metavar="NAME|FILE.toml|fastsim:NAME",
+                   help="vehicle preset, vehicle file or FASTSim vehicle (default paper)")
+    p.add_argument("--plant", choices=("physics", "fastsim"), default=None,
+                   help="training plant: battery-side baseline (default) or FASTSim (default for fastsim: vehicles)")
+    p.add_argument("--regen-sets", choices=("include", "exclude"), default="exclude",
+                   help="with a drivetrain: fit only sets without regeneration (default: exact in traction) "
+                        "or all sets (a compromise everywhere)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="model.json", help="model file to write (default model.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -26,10 +41,14 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.vehicle_file import resolve_vehicle
 
+    vehicle = resolve_vehicle(args.vehicle)
+    plant = args.plant or ("fastsim" if args.vehicle.startswith("fastsim:") else "physics")
     cfg = TrainingConfig(
         n_sets=args.sets, n_points=args.points, n_drag_sets=args.drag_sets, noise_rel=args.noise,
         seed=args.seed, s5=args.s5, hysteresis=args.hysteresis, tail_basis=args.tail_basis,
+        vehicle=vehicle, plant=plant, regen_sets=args.regen_sets,
     )  # fmt: skip
     try:
         cfg.validate()
@@ -42,6 +61,6 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
     model.save(args.out)
     if not args.quiet:
-        print(f"wrote {args.out} ({cfg.n_sets} sets x {cfg.n_points} points, s5={cfg.s5}, "
-              f"{model.metadata['train_seconds']:.2f} s)", file=sys.stderr)  # fmt: skip
+        print(f"wrote {args.out} (vehicle {vehicle.name}, plant {plant}, {cfg.n_sets} sets x {cfg.n_points} points, "
+              f"s5={cfg.s5}, {model.metadata['train_seconds']:.2f} s)", file=sys.stderr)  # fmt: skip
     return 0

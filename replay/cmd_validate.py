@@ -1,4 +1,9 @@
-"""``gbe validate``: grey-box vs baseline on a fresh test set; Tables VI and VII; plots."""
+"""``gbe validate``: grey-box vs its own plant on a fresh test set; Tables VI and VII; plots.
+
+The test set spans the model's own ranges and the truth is the model's own
+vehicle and plant (recorded in the model file): the battery-side baseline, or
+FASTSim for a model trained with ``--plant fastsim``.
+"""
 
 from __future__ import annotations
 

@@ -1,0 +1,248 @@
+"""The vehicle: everything the battery-side baseline (eq 1-5 with a drivetrain) needs, and its ranges.
+
+:class:`Vehicle` is the typed description a vehicle file (TOML, see
+:mod:`gbe_filters.vehicle_file`) or a preset turns into.  It carries
+
+* the road load of eq (1)-(3): mass, C_D and A (and air density), the
+  rolling resistance in the paper's form ``f = (c1 + c2 v^2)(1 - c3 T)``
+  (eq 2; a constant coefficient is ``c2 = c3 = 0``) plus an optional
+  mass-independent force linear in speed (the B term of published road-load
+  coefficients, see :func:`gbe_filters.vehicle_file.road_load_to_rolling`);
+* the drivetrain between battery and wheel: efficiency in traction and in
+  regeneration, a regeneration power limit and a low-speed regen cut-off;
+* the auxiliary base power and the HVAC law (:class:`~gbe_filters.hvac.HvacLaw`);
+* the rotational-mass factor (kinetic energy ``0.5 * factor * m * v^2``; it
+  does not enter the steady-state model);
+* the environment ranges used for training and validity: temperature, grade,
+  wind and speed, and the mass range ``kerb_mass_kg + payload_kg``.
+
+:data:`PAPER` is the paper's car (Section II with c2 and C_D*rho*A inferred
+from Tables VI-VII, see :mod:`gbe_filters.physics`): lossless drivetrain, no
+auxiliary base power, eq (11), Table IV ranges.  With it every figure of the
+toolbox is what it was before vehicles existed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from .errors import VehicleError
+from .hvac import HvacLaw
+from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from .physics import PAPER_VEHICLE, VehicleParams
+
+RANGE_KEYS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms", "speed_ms")
+"""Names of :attr:`Vehicle.ranges` (``mass_kg`` is derived from kerb mass and payload)."""
+
+HVAC_TEMPERATURE_LIMITS_C = (-40.0, 60.0)
+"""Temperatures a vehicle's range may span at all (the paper's eq 11 is fitted on [-20, 50])."""
+
+
+def _num(name: str, x: Any) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise VehicleError(f"{name} must be a number (got {x!r})")
+    x = float(x)
+    if math.isnan(x):
+        raise VehicleError(f"{name} must be a number (got NaN)")
+    return x
+
+
+def _pair(name: str, x: Any) -> tuple[float, float]:
+    if not isinstance(x, (list, tuple)) or len(x) != 2:
+        raise VehicleError(f"{name} must be a pair [low, high] (got {x!r})")
+    lo, hi = _num(f"{name}[0]", x[0]), _num(f"{name}[1]", x[1])
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise VehicleError(f"{name} must be finite with low < high (got [{lo:g}, {hi:g}])")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """One vehicle (see module docstring).  Validated on construction (:class:`VehicleError`).
+
+    Attributes
+    ----------
+    name, description, source : str
+        Identity; ``source`` says where it came from (``preset:NAME``, a file path, ``fastsim:NAME``).
+    kerb_mass_kg : float
+        Kerb mass (kg, > 0).
+    payload_kg : (float, float)
+        Payload range (kg, >= 0): the mass range is kerb + payload.
+    rotational_mass_factor : float
+        Equivalent-mass factor of the rotating parts (>= 1).
+    cd, area_m2, rho : float
+        Drag coefficient, frontal area (m^2) and air density (kg/m^3) of eq (3).
+    c1, c2, c3 : float
+        Rolling resistance of eq (2), c2 in s^2/m^2, c3 in 1/K.
+    rolling_linear_n_per_ms : float
+        Mass-independent road-load force per unit speed (N per m/s), the B term of road-load data.
+    eta_traction, eta_regen : float
+        Battery-to-wheel efficiency while driving, wheel-to-battery while regenerating (0, 1].
+    regen_max_w : float
+        Largest power the battery accepts from regeneration (W, > 0; ``inf`` = no limit).
+    regen_min_speed_ms : float
+        Below this speed the brakes are friction only (m/s, >= 0).
+    aux_w : float
+        Auxiliary base power (12 V systems, electronics), W >= 0.
+    hvac : HvacLaw
+        Climate-system power against ambient temperature.
+    temperature_c, grade_deg, wind_ms, speed_ms : (float, float)
+        Training and validity ranges (deg C, degrees, m/s with headwind positive, m/s).
+    """
+
+    name: str = "paper"
+    description: str = ""
+    source: str = ""
+    kerb_mass_kg: float = 1000.0
+    payload_kg: tuple[float, float] = (0.0, 200.0)
+    rotational_mass_factor: float = 1.0
+    cd: float = PAPER_VEHICLE.cd
+    area_m2: float = PAPER_VEHICLE.area
+    rho: float = PAPER_VEHICLE.rho
+    c1: float = PAPER_VEHICLE.c1
+    c2: float = PAPER_VEHICLE.c2
+    c3: float = PAPER_VEHICLE.c3
+    rolling_linear_n_per_ms: float = 0.0
+    eta_traction: float = 1.0
+    eta_regen: float = 1.0
+    regen_max_w: float = math.inf
+    regen_min_speed_ms: float = 0.0
+    aux_w: float = 0.0
+    hvac: HvacLaw = field(default_factory=HvacLaw)
+    temperature_c: tuple[float, float] = TABLE_IV_RANGES["temperature_c"]
+    grade_deg: tuple[float, float] = TABLE_IV_RANGES["grade_deg"]
+    wind_ms: tuple[float, float] = TABLE_IV_RANGES["wind_ms"]
+    speed_ms: tuple[float, float] = SPEED_RANGE_MS
+
+    def __post_init__(self) -> None:
+        for f in ("name", "description", "source"):
+            if not isinstance(getattr(self, f), str):
+                raise VehicleError(f"{f} must be a string (got {getattr(self, f)!r})")
+        if not self.name.strip():
+            raise VehicleError("name must not be empty")
+        if not isinstance(self.hvac, HvacLaw):
+            raise VehicleError("hvac must be an HvacLaw")
+        for f in fields(self):
+            if f.type in ("float",):
+                object.__setattr__(self, f.name, _num(f.name, getattr(self, f.name)))
+        for f in ("payload_kg", "temperature_c", "grade_deg", "wind_ms", "speed_ms"):
+            object.__setattr__(self, f, _pair(f, getattr(self, f)))
+        self._check_physical()
+
+    def _check_physical(self) -> None:
+        finite = [f.name for f in fields(self) if f.type == "float" and f.name != "regen_max_w"]
+        for name in finite:
+            if not math.isfinite(getattr(self, name)):
+                raise VehicleError(f"{name} must be finite (got {getattr(self, name)})")
+        checks = [
+            (self.kerb_mass_kg > 0, "kerb_mass_kg must be > 0 kg"),
+            (self.payload_kg[0] >= 0, "payload_kg must be >= 0 kg"),
+            (self.rotational_mass_factor >= 1.0, "rotational_mass_factor must be >= 1"),
+            (self.cd > 0 and self.area_m2 > 0, "cd and area_m2 must be > 0"),
+            (0.5 <= self.rho <= 1.6, "rho must be an air density in [0.5, 1.6] kg/m^3"),
+            (self.c1 >= 0 and self.c2 >= 0, "rolling coefficients c1, c2 must be >= 0"),
+            (0 <= self.c3 < 0.02, "c3 must be in [0, 0.02) 1/K"),
+            (self.rolling_linear_n_per_ms >= 0, "rolling_linear_n_per_ms must be >= 0"),
+            (0 < self.eta_traction <= 1, "eta_traction must be in (0, 1]"),
+            (0 <= self.eta_regen <= 1, "eta_regen must be in [0, 1]"),
+            (self.regen_max_w > 0, "regen_max_w must be > 0 W"),
+            (self.regen_min_speed_ms >= 0, "regen_min_speed_ms must be >= 0 m/s"),
+            (self.aux_w >= 0, "aux_w must be >= 0 W"),
+            (self.speed_ms[0] > 0, "speed range must be > 0 m/s (the model has a 1/v term)"),
+            (-30.0 <= self.grade_deg[0] and self.grade_deg[1] <= 30.0, "grade range must lie in [-30, 30] degrees"),
+            (HVAC_TEMPERATURE_LIMITS_C[0] <= self.temperature_c[0] and self.temperature_c[1] <= HVAC_TEMPERATURE_LIMITS_C[1],
+             f"temperature range must lie in [{HVAC_TEMPERATURE_LIMITS_C[0]:g}, {HVAC_TEMPERATURE_LIMITS_C[1]:g}] C"),
+        ]  # fmt: skip
+        for ok, msg in checks:
+            if not ok:
+                raise VehicleError(f"vehicle {self.name!r}: {msg}")
+        f_max = (self.c1 + self.c2 * self.speed_ms[1] ** 2) * (1.0 - self.c3 * self.temperature_c[0])
+        if f_max > 0.1:
+            raise VehicleError(
+                f"vehicle {self.name!r}: rolling coefficient reaches {f_max:.3g} at {self.speed_ms[1]:g} m/s "
+                "(> 0.1: check the units of c2, s^2/m^2)"
+            )
+
+    # -- derived ------------------------------------------------------------
+    @property
+    def mass_range_kg(self) -> tuple[float, float]:
+        """Training and validity range of the mass: kerb mass + payload range."""
+        return (self.kerb_mass_kg + self.payload_kg[0], self.kerb_mass_kg + self.payload_kg[1])
+
+    @property
+    def ranges(self) -> dict[str, tuple[float, float]]:
+        """Environment ranges by name (:data:`RANGE_KEYS`), the domain the model is trained on and valid in."""
+        return {
+            "temperature_c": self.temperature_c,
+            "mass_kg": self.mass_range_kg,
+            "grade_deg": self.grade_deg,
+            "wind_ms": self.wind_ms,
+            "speed_ms": self.speed_ms,
+        }
+
+    @property
+    def params(self) -> VehicleParams:
+        """The road-load constants as the wheel-side physics of :mod:`gbe_filters.physics` takes them."""
+        hv = self.hvac.law if self.hvac.law in ("eq11", "table1") else "eq11"
+        return VehicleParams(self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv)
+
+    @property
+    def k_aero(self) -> float:
+        """0.5 C_D rho A (kg/m)."""
+        return 0.5 * self.cd * self.rho * self.area_m2
+
+    @property
+    def lossless(self) -> bool:
+        """True if the battery sees the wheel power unchanged (the paper's assumption)."""
+        return (self.eta_traction == 1.0 and self.eta_regen == 1.0 and math.isinf(self.regen_max_w)
+                and self.regen_min_speed_ms == 0.0)  # fmt: skip
+
+    def kinetic_mass(self, mass_kg: float) -> float:
+        """Equivalent mass of the kinetic energy: ``rotational_mass_factor * mass_kg``."""
+        return self.rotational_mass_factor * float(mass_kg)
+
+    def with_changes(self, **changes: Any) -> Vehicle:
+        """A validated copy with fields changed."""
+        return replace(self, **changes)
+
+    # -- serialisation ------------------------------------------------------
+    def to_dict(self) -> dict:
+        """Plain JSON-able dict (``regen_max_w`` = None for no limit); :meth:`from_dict` inverts it."""
+        d = asdict(self)
+        d["hvac"] = self.hvac.to_dict()
+        for k in ("payload_kg", "temperature_c", "grade_deg", "wind_ms", "speed_ms"):
+            d[k] = list(d[k])
+        d["regen_max_w"] = None if math.isinf(self.regen_max_w) else self.regen_max_w
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any) -> Vehicle:
+        """Inverse of :meth:`to_dict`; raises :class:`VehicleError` for unknown or malformed entries."""
+        if not isinstance(d, dict):
+            raise VehicleError("vehicle must be an object")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise VehicleError(f"unknown vehicle field(s): {', '.join(unknown)}")
+        kw = dict(d)
+        if "hvac" in kw:
+            h = kw["hvac"]
+            if not isinstance(h, dict):
+                raise VehicleError("hvac must be an object")
+            hk = {f.name for f in fields(HvacLaw)}
+            if set(h) - hk:
+                raise VehicleError(f"unknown hvac field(s): {', '.join(sorted(set(h) - hk))}")
+            kw["hvac"] = HvacLaw(**h)
+        if kw.get("regen_max_w", 0.0) is None:
+            kw["regen_max_w"] = math.inf
+        return cls(**kw)
+
+
+PAPER = Vehicle(
+    name="paper",
+    description="The paper's vehicle (Section II, Table IV): lossless, eq (11) HVAC, 1000-1200 kg",
+    source="preset:paper",
+)
+"""The paper vehicle: lossless, eq (11), Table IV ranges (mass 1000-1200 kg)."""
