@@ -41,7 +41,14 @@ from gbe_filters.inputs import TABLE_IV_RANGES
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams
 
 from .sumo_net import bundled_net_path, bundled_route, check_net_file
-from .sumo_plants import PLANTS, physics_power, sumo_energy_params, sumo_wind_power
+from .sumo_plants import (
+    DEFAULT_FASTSIM_VEHICLE,
+    PLANTS,
+    fastsim_trace_power,
+    physics_power,
+    sumo_energy_params,
+    sumo_wind_power,
+)
 from .telemetry import Telemetry
 
 __all__ = ["EGO_ID", "SumoConfig", "SumoCosim", "SumoError", "Trace", "run_cosim"]
@@ -65,7 +72,9 @@ class SumoConfig:
     route : edge ids to drive (may repeat edges: loops); None = ``from_edge`` ->
         ``to_edge`` by SUMO's shortest path, or the bundled default route when
         the bundled net is used and no edges are given.
-    plant : ``"physics"`` (eq 5 + dKE, noise, ageing) or ``"sumo"`` (SUMO's Energy model).
+    plant : ``"physics"`` (eq 5 + dKE, noise, ageing), ``"sumo"`` (SUMO's Energy model) or
+        ``"fastsim"`` (FASTSim over the whole trace; the telemetry comes when the route is done).
+    fastsim_vehicle : the FASTSim vehicle of the ``fastsim`` plant (``fastsim.Vehicle.list_resources()`` name).
     env : temperature, mass and wind (:class:`gbe_filters.environment.Environment`).
     step_s : SUMO step length (s).
     max_steps : stop (normally) after this many steps; None = drive to the route's end.
@@ -104,6 +113,7 @@ class SumoConfig:
     max_time_s: float | None = None
     params: VehicleParams = PAPER_VEHICLE
     sumo_vehicle: str = "paper"
+    fastsim_vehicle: str = DEFAULT_FASTSIM_VEHICLE
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
@@ -360,8 +370,29 @@ class SumoCosim:
         """Drive the route; yield a :class:`Telemetry` chunk every ``chunk_s`` simulated seconds.
 
         Raises :class:`SumoError` on a fault (see module docstring).  Stops at
-        the route's end or after ``max_steps`` steps.
+        the route's end or after ``max_steps`` steps.  With the ``fastsim``
+        plant every chunk comes at the end, once FASTSim has driven the trace.
         """
+        if self.config.plant == "fastsim":
+            yield from self._fastsim_chunks(list(self._drive()))
+        else:
+            yield from self._drive()
+
+    def _fastsim_chunks(self, chunks: list[Telemetry]) -> Iterator[Telemetry]:
+        """The drive's chunks with FASTSim's battery and HVAC power (``fastsim`` plant)."""
+        if not chunks:
+            return
+        tr = Trace.concat(self._trace)
+        power, hvac = fastsim_trace_power(tr.t, tr.speed_ms, tr.grade_deg, tr.wind_ms, self.config.env,
+                                          self.config.fastsim_vehicle)  # fmt: skip
+        k = 0
+        for c in chunks:
+            n = len(c)
+            c.power_w, c.hvac_w = power[k : k + n], hvac[k : k + n]
+            k += n
+            yield c
+
+    def _drive(self) -> Iterator[Telemetry]:
         if not self._started:
             self.start()
         cfg, ls = self.config, self._ls

@@ -11,6 +11,17 @@
     applied to negative power (1 = lossless, the default) and an ageing drift:
     the rolling resistance (c1, c2) grows by ``ageing_per_km`` per km driven.
 
+``fastsim``
+    FASTSim 3.1 (optional, :mod:`gbe_filters.fastsim_plant`) drives the
+    whole recorded speed and grade trace at the ambient temperature once the
+    route is done (its cabin and battery states run through the trip; hard
+    braking softened to what FASTSim can regenerate,
+    :func:`gbe_filters.fastsim_plant.soften_braking`, and accelerations
+    beyond its motor left to FASTSim's trace-miss handling); the
+    wind's extra drag, which FASTSim does not model, is added with the
+    FASTSim vehicle's C_D, A and air density and its traction efficiency
+    (:func:`fastsim_trace_power`).
+
 ``sumo``
     SUMO's own electric model (emission class ``Energy``, battery device,
     ``getElectricityConsumption``), a plant nobody here wrote.  Its vehicle
@@ -41,7 +52,8 @@ SUMO_DEFAULT_VEHICLE = {"frontSurfaceArea": 2.6, "airDragCoefficient": 0.35, "ro
                         "constantPowerIntake": 100.0}  # fmt: skip
 """SUMO 1.28's default Energy vehicle (measured: 101.1 kJ per 500 m at 13 m/s, 303.3 kJ at 30 m/s, 1000 kg)."""
 
-PLANTS = ("physics", "sumo")
+PLANTS = ("physics", "sumo", "fastsim")
+DEFAULT_FASTSIM_VEHICLE = "2016 Nissan Leaf 30 kWh thrml"
 
 
 def kinetic_power(speed: ArrayLike, prev_speed: ArrayLike, mass: ArrayLike, dt: float) -> np.ndarray:
@@ -123,3 +135,20 @@ def sumo_wind_power(
         extra / eff["propulsionEfficiency"],
         extra * eff["recuperationEfficiency"],
     )
+
+
+def fastsim_trace_power(
+    t: ArrayLike, speed: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike, env: Environment,
+    vehicle: str = DEFAULT_FASTSIM_VEHICLE,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Battery power and HVAC power (W) of FASTSim vehicle ``vehicle`` driving the trace (``fastsim`` plant)."""
+    from gbe_filters.fastsim_plant import fastsim_vehicle, regen_power_limit, run_cycle, soften_braking
+
+    soft = soften_braking(t, speed, env.mass_kg, regen_power_limit(vehicle))
+    run = run_cycle(vehicle, t, soft, env.temperature_c, grade_deg, env.mass_kg, allow_trace_miss=True)
+    rec = fastsim_vehicle(vehicle)
+    v = np.asarray(speed, dtype=float)
+    vr = v + np.asarray(wind, dtype=float)
+    extra = rec.k_aero * (vr * np.abs(vr) - v * v) * v
+    power = run["power_w"] + np.where(run["power_w"] > 0.0, extra / rec.eta_traction, extra * rec.eta_regen)
+    return power, run["hvac_w"]

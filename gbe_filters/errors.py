@@ -12,6 +12,7 @@ The tree::
     +-- InputError             numerical input: shape, NaN/inf, range, unknown name
     +-- ModelFileError         model file missing, malformed, unknown schema
     +-- VehicleError           a vehicle file (TOML) or preset that is missing, malformed or non-physical
+    +-- FastsimError           FASTSim (optional plant) not installed, unknown vehicle, or a run that fails
     +-- EstimatorStateError    estimator / online-model state (checkpoint payload) malformed
     +-- OutputError            an output file that cannot be written
     +-- FleetError             fleet statistics that cannot be formed
@@ -52,6 +53,10 @@ class ModelFileError(GbeError):
 
 class VehicleError(GbeError):
     """A vehicle file or preset that is missing, malformed (unknown key, missing field) or non-physical."""
+
+
+class FastsimError(GbeError):
+    """FASTSim is not installed, does not know the vehicle or cycle, or a simulation fails."""
 
 
 class EstimatorStateError(GbeError):

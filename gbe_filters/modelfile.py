@@ -35,12 +35,11 @@ import numpy as np
 
 from .errors import ModelFileError, VehicleError
 from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel
-from .vehicle import PAPER, RANGE_KEYS, Vehicle
+from .vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
 
 FORMAT = "gbe-filters/greybox-model"
 SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)
-PLANTS = ("physics", "fastsim")
 DEFAULT_MODEL_RESOURCE = "default_model.json"
 
 

@@ -63,12 +63,10 @@ from .hvac import HvacLaw
 from .kriging import fit_kriging_batch
 from .physics import UNIT_DISTANCE_M, VehicleParams, drag_force
 from .sampling import environment_sets, speed_sets
-from .vehicle import PAPER, Vehicle
+from .vehicle import PAPER, PLANTS, Vehicle
 
 N_SUB = N_PARAMS - 1  # sub-parameters fitted in S5 (all but b_31)
 TAIL_WIND = (-20.0, -10.0)
-PLANTS = ("physics", "fastsim")
-"""Where S3's training outputs come from: the battery-side baseline or FASTSim."""
 
 
 @dataclass(frozen=True)

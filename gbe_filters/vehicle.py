@@ -33,6 +33,9 @@ from .hvac import HvacLaw
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from .physics import PAPER_VEHICLE, VehicleParams
 
+PLANTS = ("physics", "fastsim")
+"""Where a model's training data come from: the battery-side baseline or FASTSim."""
+
 RANGE_KEYS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms", "speed_ms")
 """Names of :attr:`Vehicle.ranges` (``mass_kg`` is derived from kerb mass and payload)."""
 

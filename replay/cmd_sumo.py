@@ -34,6 +34,7 @@ from .can_setup import positive_float, positive_int, saturation_arg
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
     "physics": {"saturation": 0.1, "prior_rel_std": None},
     "sumo": {"saturation": None, "prior_rel_std": 0.3},
+    "fastsim": {"saturation": None, "prior_rel_std": 0.3},
 }
 """Estimator settings per plant when not given (None prior_rel_std = the library default)."""
 
@@ -68,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     g.add_argument("--to", dest="to_edge", default=None, metavar="EDGE", help="destination edge")
     g.add_argument(
-        "--plant", choices=("physics", "sumo"), default="physics", help="truth plant (default physics)"
+        "--plant", choices=("physics", "sumo", "fastsim"), default="physics",
+        help="truth plant (default physics; fastsim needs the [fastsim] extra)",
     )
     g.add_argument("--sumo-vehicle", choices=("paper", "default"), default="paper",
                    help="sumo plant: vehicle configured from the paper preset (default) or SUMO's default one")  # fmt: skip
