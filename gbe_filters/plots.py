@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .battery import battery_energy
 from .greybox import GreyBoxModel
-from .physics import baseline_energy
 from .validation import ValidationReport
 
 TABLE_V = {"a": (0.3, 1035.0, 0.57, -14.3), "b": (41.3, 1184.0, 2.69, 3.0)}
@@ -23,7 +23,13 @@ def _plt():
 
 
 def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | Path, seed: int = 0) -> list[Path]:
-    """Write fig4_scenarios.png, fig5_accuracy.png, fig8_surface.png into ``out_dir``."""
+    """Write fig4_scenarios.png, fig5_accuracy.png, fig8_surface.png into ``out_dir``.
+
+    The paper's scenario masses (Table V, Fig. 8: 1000-1200 kg) are shifted
+    by the model's lightest mass minus 1000 kg, so another vehicle's plots
+    stay inside its range; the observed points come from the model's own
+    battery-side baseline (none for a FASTSim-trained model).
+    """
     plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -31,13 +37,17 @@ def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | 
     paths = []
     # Fig. 4: observed data vs trained model for the two Table V scenarios
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    v = np.linspace(5, 44, 200)
-    for ax, (name, (t, m, g, w)) in zip(axes, TABLE_V.items()):
-        obs_v = rng.uniform(5, 44, 50)
-        obs = baseline_energy(obs_v, t, m, g, w)
-        obs = obs + 0.01 * np.abs(obs).max() * rng.standard_normal(obs.size)
-        ax.plot(obs_v, obs / 1e3, "o", ms=3, label="observed (baseline + noise)")
-        ax.plot(v, model.energy(v, t, m, g, w) / 1e3, "-", label="grey-box")
+    v_lo, v_hi = model.ranges["speed_ms"]
+    dm = model.ranges["mass_kg"][0] - 1000.0
+    v = np.linspace(v_lo, v_hi, 200)
+    for ax, (name, (t, m0, g, w)) in zip(axes, TABLE_V.items()):
+        m = m0 + dm
+        if model.plant == "physics":
+            obs_v = rng.uniform(v_lo, v_hi, 50)
+            obs = battery_energy(obs_v, t, m, g, w, model.vehicle)
+            obs = obs + 0.01 * np.abs(obs).max() * rng.standard_normal(obs.size)
+            ax.plot(obs_v, obs / 1e3, "o", ms=3, label="observed (baseline + noise)")
+        ax.plot(v, model.energy(v, t, m, g, w, allow_extrapolation=True) / 1e3, "-", label="grey-box")
         ax.set(title=f"scenario {name}: T={t} C, m={m:g} kg, grade={g} deg, w={w} m/s", xlabel="speed (m/s)", ylabel="energy per 500 m (kJ)")
         ax.title.set_fontsize(8)
         ax.legend(fontsize=8)
@@ -63,8 +73,8 @@ def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | 
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     # Fig. 8: surface over speed and temperature (m=1200, grade 0, w=5, 100 m)
-    vv, tt = np.meshgrid(np.linspace(5, 44, 60), np.linspace(5, 35, 40))
-    e = model.energy(vv, tt, 1200.0, 0.0, 5.0, distance=100.0) / 1e3
+    vv, tt = np.meshgrid(np.linspace(v_lo, v_hi, 60), np.linspace(5, 35, 40))
+    e = model.energy(vv, tt, 1200.0 + dm, 0.0, 5.0, distance=100.0, allow_extrapolation=True) / 1e3
     fig = plt.figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(vv, tt, e, cmap="viridis")

@@ -22,6 +22,7 @@ reproduced with columns Grey-Box, Baseline, Simple.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,7 @@ import numpy as np
 from .battery import battery_energy, traction_region
 from .errors import InputError
 from .greybox import GreyBoxModel
+from .inputs import ExtrapolationWarning
 from .physics import SIMPLE_ROLLING_COEFF, simple_energy
 from .sampling import environment_sets
 from .vehicle import PAPER, Vehicle
@@ -80,7 +82,9 @@ def paper_tables(model: GreyBoxModel, vehicle: Vehicle | None = None) -> tuple[l
     f_r = SIMPLE_ROLLING_COEFF if is_paper else veh.c1
 
     def row(t: float, w: float, paper: float) -> dict:
-        gb = float(model.energy(13.0, t, mass, 0.0, w, allow_extrapolation=True)) / 1e3
+        with warnings.catch_warnings():  # a cell outside a vehicle's ranges (e.g. w = -12) is shown all the same
+            warnings.simplefilter("ignore", ExtrapolationWarning)
+            gb = float(model.energy(13.0, t, mass, 0.0, w, allow_extrapolation=True)) / 1e3
         base = float(battery_energy(13.0, t, mass, 0.0, w, veh)) / 1e3
         simple = float(simple_energy(13.0, mass, 0.0, veh.params, f_r)) / 1e3
         return {"greybox_kj": gb, "baseline_kj": base, "simple_kj": simple,

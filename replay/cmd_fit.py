@@ -13,11 +13,17 @@ from __future__ import annotations
 import argparse
 import sys
 
+PHYSICS_SIZE = (400, 50)
+FASTSIM_SIZE = (120, 12)
+"""Default (sets, speeds per set): a FASTSim cruise takes ~50 ms, so its default is 1440 cruises (~1-2 min)."""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit", help="train the grey-box model offline (Kriging S1-S5)", description=__doc__)
-    p.add_argument("--sets", type=int, default=400, help="environment sets (Latin hypercube over Table IV)")
-    p.add_argument("--points", type=int, default=50, help="speeds per set (Latin hypercube over 5-44 m/s)")
+    p.add_argument("--sets", type=int, default=None,
+                   help="environment sets (Latin hypercube over the vehicle's ranges; default 400, fastsim 120)")
+    p.add_argument("--points", type=int, default=None,
+                   help="speeds per set (Latin hypercube over its speed range; default 50, fastsim 12)")
     p.add_argument("--drag-sets", type=int, default=20, help="air-drag data sets for b_31 (S1)")
     p.add_argument("--noise", type=float, default=0.01, help="training noise std as a fraction of each set's max output (0 allowed)")
     p.add_argument("--s5", choices=("weighted", "paper"), default="weighted", help="S5: covariance-weighted GLS (default) or the paper's unweighted RLS")
@@ -45,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
 
     vehicle = resolve_vehicle(args.vehicle)
     plant = args.plant or ("fastsim" if args.vehicle.startswith("fastsim:") else "physics")
+    sets, points = FASTSIM_SIZE if plant == "fastsim" else PHYSICS_SIZE
     cfg = TrainingConfig(
-        n_sets=args.sets, n_points=args.points, n_drag_sets=args.drag_sets, noise_rel=args.noise,
+        n_sets=sets if args.sets is None else args.sets, n_points=points if args.points is None else args.points, n_drag_sets=args.drag_sets, noise_rel=args.noise,
         seed=args.seed, s5=args.s5, hysteresis=args.hysteresis, tail_basis=args.tail_basis,
         vehicle=vehicle, plant=plant, regen_sets=args.regen_sets,
     )  # fmt: skip

@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="validate a model against the physics baseline", description=__doc__)
     p.add_argument("--model", help="model file (default: the model shipped with the package)")
     p.add_argument("--seed", type=int, default=1, help="seed of the test set")
-    p.add_argument("--n-test", type=int, default=5000, help="number of test points")
+    p.add_argument("--n-test", type=int, default=None,
+                   help="number of test points (default 5000; 400 for a FASTSim-trained model)")
     p.add_argument("--plots", metavar="DIR", help="write Fig. 4/5/8-style PNG plots into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -26,6 +27,8 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.validation import format_report, validate
 
     model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
+    if args.n_test is None:
+        args.n_test = 400 if model.plant == "fastsim" else 5000
     if args.n_test < 10:
         from gbe_filters.errors import CommandError
 

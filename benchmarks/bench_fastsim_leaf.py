@@ -1,0 +1,107 @@
+"""FASTSim Leaf 30 kWh as the plant: grey-box trained from FASTSim vs FASTSim (issue 12).
+
+1. ``gbe fit --vehicle "fastsim:2016 Nissan Leaf 30 kWh thrml"`` equivalent:
+   S1-S5 on FASTSim constant-speed cruises over the FASTSim plant's ranges
+   (:data:`gbe_filters.fastsim_plant.FASTSIM_RANGES`); the training time is
+   reported.
+2. Held-out constant-speed points (their own Latin hypercube, seed 1) within
+   the ranges: max / p99 / mean relative error (goal p99 <= 3%).
+3. UDDS and HWFET driven by FASTSim at -5, 10, 23 and 35 C (FASTSim's
+   mass, flat): the trace becomes telemetry (time, speed, battery power,
+   temperature), the online segmenter (:mod:`gbe_filters.drivers.segmenter`)
+   cuts it into 500 m segments, and the grey-box -- without updating --
+   predicts each segment at its mean speed (the last, partial segment over its
+   own distance); the trip energy predicted is compared with FASTSim's
+   (goal <= 3% at 23 C, <= 6% elsewhere).
+
+Skips cleanly (one row saying so) when FASTSim is not installed.
+
+Usage: python benchmarks/bench_fastsim_leaf.py [--quick] [--json]
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+VEHICLE = "2016 Nissan Leaf 30 kWh thrml"
+CYCLES = ("udds", "hwfet")
+TEMPERATURES = (-5.0, 10.0, 23.0, 35.0)
+
+
+def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> dict:
+    """Segment a FASTSim run with the online segmenter and predict its trip energy with the grey-box."""
+    from gbe_filters.drivers.segmenter import Segmenter
+    from gbe_filters.drivers.telemetry import Telemetry
+
+    n = run["t"].size
+    full = np.full
+    tel = Telemetry(run["t"], run["speed_ms"], run["power_w"], full(n, temperature_c), np.zeros(n),
+                    full(n, mass_kg), np.zeros(n), run["hvac_w"])  # fmt: skip
+    seg = Segmenter()
+    segments = seg.push(tel)
+    tot = seg.totals
+    pred = 0.0
+    out_of_range = 0
+    warnings.simplefilter("ignore")  # ExtrapolationWarning: counted below instead
+    for s in segments:
+        args = (s.speed_ms, s.temperature_c, s.mass_kg, s.grade_deg, s.wind_ms)
+        out_of_range += int(not bool(model.in_range(*args)))
+        pred += float(model.energy(*args, distance=s.distance_m, allow_extrapolation=True))
+    part = seg.partial()
+    dur = tot["duration_s"] - sum(s.duration_s for s in segments)
+    if part["distance_m"] > 1.0 and dur > 0:
+        v = part["distance_m"] / dur
+        pred += float(model.energy(v, temperature_c, mass_kg, 0.0, 0.0, distance=part["distance_m"],
+                                   allow_extrapolation=True))  # fmt: skip
+    measured = tot["energy_out_j"]
+    return {"measured_kwh": measured / 3.6e6, "predicted_kwh": pred / 3.6e6, "rel_error": pred / measured - 1.0,
+            "segments": len(segments) + (part["distance_m"] > 1.0), "segments_out_of_range": out_of_range,
+            "distance_km": tot["distance_m"] / 1e3}  # fmt: skip
+
+
+def run(quick: bool = False) -> dict:
+    try:
+        import fastsim  # noqa: F401
+    except ImportError:
+        return {"benchmark": "bench_fastsim_leaf", "skipped": True,
+                "rows": [{"name": "FASTSim Leaf benchmark skipped: fastsim not installed (pip install -e '.[fastsim]')"}]}  # fmt: skip
+    from gbe_filters.fastsim_plant import fastsim_vehicle, run_cycle, standard_cycle
+    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.validation import validate
+
+    veh = fastsim_vehicle(VEHICLE)
+    cfg = TrainingConfig(vehicle=veh, plant="fastsim", n_sets=8 if quick else 120, n_points=6 if quick else 12,
+                         n_drag_sets=4 if quick else 20, noise_rel=0.0)  # fmt: skip
+    t0 = time.perf_counter()
+    model = fit_model(cfg)
+    fit_s = time.perf_counter() - t0
+    rows: list[dict] = [{"name": f"gbe fit --vehicle fastsim:{VEHICLE} ({cfg.n_sets} sets x {cfg.n_points} cruises)",
+                         "fit_s": fit_s, "cruises": cfg.n_sets * cfg.n_points}]  # fmt: skip
+    n_test = 12 if quick else 400
+    t0 = time.perf_counter()
+    s = validate(model, seed=1, n_test=n_test).summary
+    rows.append({"name": f"held-out FASTSim cruises ({n_test}, seed 1) vs grey-box", "max_pct": 100 * s["max_rel_error"],
+                 "mean_pct": 100 * s["mean_rel_error"], "p99_pct": 100 * s["p99_rel_error"], "goal": "p99 <= 3%",
+                 "validate_s": time.perf_counter() - t0})  # fmt: skip
+    mass = veh.kerb_mass_kg
+    for cyc in CYCLES[:1] if quick else CYCLES:
+        t, v = standard_cycle(cyc)
+        for temp in TEMPERATURES[2:3] if quick else TEMPERATURES:
+            r = trip_prediction(model, run_cycle(VEHICLE, t, v, temp, 0.0, mass), temp, mass)
+            goal = "<= 3%" if temp == 23.0 else "<= 6%"
+            rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy, grey-box (mean-speed segments) vs FASTSim",
+                         **r, "error_pct": 100 * r["rel_error"], "goal": goal})  # fmt: skip
+    return {"benchmark": "bench_fastsim_leaf", "rows": rows}
+
+
+if __name__ == "__main__":
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks import script_main
+
+    script_main(run, __doc__)
