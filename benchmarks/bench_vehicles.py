@@ -21,7 +21,7 @@ from gbe_filters.vehicle_file import preset_names, resolve_vehicle
 def run(quick: bool = False) -> dict:
     rows = []
     for name in preset_names()[: 2 if quick else None]:
-        cfg = TrainingConfig(vehicle=resolve_vehicle(name), n_sets=40 if quick else 400, n_points=20 if quick else 50)
+        cfg = TrainingConfig(vehicle=resolve_vehicle(name), n_sets=80 if quick else 400, n_points=20 if quick else 50)
         t0 = time.perf_counter()
         model = fit_model(cfg)
         fit_s = time.perf_counter() - t0

@@ -66,6 +66,8 @@ from .sampling import environment_sets, speed_sets
 from .vehicle import PAPER, PLANTS, Vehicle
 
 N_SUB = N_PARAMS - 1  # sub-parameters fitted in S5 (all but b_31)
+MIN_REGIME_SETS = 8
+"""Fewest environment sets a wind regime is fitted from (4 betas each, 20 sub-parameters)."""
 TAIL_WIND = (-20.0, -10.0)
 
 
@@ -270,12 +272,12 @@ def fit_model(
     kriging_info: dict[str, dict] = {}
     for regime in REGIMES:
         mask = tail if regime == "tail" else ~tail
-        if regime == "tail" and mask.sum() < 4 and veh.wind_ms[0] >= cfg.wind_switch_ms:
+        if regime == "tail" and mask.sum() < MIN_REGIME_SETS and veh.wind_ms[0] >= cfg.wind_switch_ms:
             # the vehicle's wind range never reaches the tail regime: it keeps the main surrogate
             theta["tail"], cov["tail"] = theta["main"].copy(), cov["main"].copy()
             kriging_info["tail"] = {"n_sets": 0, "copied_from": "main"}
             continue
-        if mask.sum() < 4:
+        if mask.sum() < MIN_REGIME_SETS:
             raise InputError(f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets")
         e = _subset(env, mask)
         vv, yy = v[mask], y[mask].copy()

@@ -10,9 +10,10 @@ eq 5 itself for the paper vehicle) or FASTSim -- by region:
   drivetrain, wheel force >= 0 (traction): where the grey-box structure
   equals the baseline up to cos(th) = 1 (and the quintic fit of a
   parametrised HVAC law);
-* ``regen`` region -- main regime points where the wheel force is negative
-  (the drivetrain's traction/regeneration split: no polynomial of eq (12)
-  has the kink, see :mod:`gbe_filters.battery`);
+* ``regen`` region -- points (either regime) where the wheel force is
+  negative (the drivetrain's traction/regeneration split: no polynomial of
+  eq (12) has the kink, see :mod:`gbe_filters.battery`); ``other`` is the
+  rest in traction (tail regime, v + w < 0);
 * all points (both regimes): max, 99th percentile and mean.
 
 Points whose |E| is below 5% of the test set's maximum are left out (the
@@ -133,10 +134,10 @@ def validate(model: GreyBoxModel, seed: int = 1, n_test: int = 5000) -> Validati
     veh = model.vehicle
     traction = np.ones_like(main) if veh.lossless else traction_region(v, t, m, g, w, veh)
     exact = main & traction
-    regen = main & ~traction
+    regen = ~traction
     all_s = _stats(err[keep])
     ex_s = _stats(err[keep & exact])
-    tail_s = _stats(err[keep & ~main])
+    tail_s = _stats(err[keep & ~main & traction])
     rg_s = _stats(err[keep & regen])
     dr_s = _stats(err[keep & ~regen])
     t1 = None

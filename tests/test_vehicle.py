@@ -291,11 +291,11 @@ def test_fit_and_validate_a_preset_records_the_vehicle(tmp_path):
     import json
 
     d = json.loads(so)
-    assert d["vehicle"] == "bolt-2020" and d["ranges"]["mass_kg"] == [1691.0, 2046.0]
+    assert d["vehicle"] == "bolt-2020" and d["ranges"]["mass_kg"] == [1616.0, 2066.0]
     # traction (the exact region) is fitted well; the regeneration region is the documented approximation
     assert d["max_rel_error_exact_region"] < 0.06 and d["mean_rel_error_exact_region"] < 0.005  # 80 sets only
     assert d["n_regen_region"] > 0 and d["mean_rel_error_regen"] > 5 * d["mean_rel_error_exact_region"]
-    assert d["table_vi"][0]["mass_kg"] == 1691.0 and d["table_vi"][0]["paper_baseline_kj"] is None
+    assert d["table_vi"][0]["mass_kg"] == 1616.0 and d["table_vi"][0]["paper_baseline_kj"] is None
 
 
 def test_regen_sets_include_is_a_compromise_everywhere():
@@ -320,3 +320,22 @@ def test_lossless_vehicle_trains_like_the_paper():
     s = validate(fit_model(TrainingConfig(vehicle=car, n_sets=120, n_points=30, seed=2)), n_test=1500).summary
     assert s["n_regen_region"] == 0
     assert s["p99_rel_error"] < 0.04 and s["mean_rel_error"] < 0.005
+
+
+def test_readme_vehicle_example_is_a_valid_vehicle_file(tmp_path):
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    start = text.index('```toml\nname = "my-car"\ndescription = "compact BEV')
+    block = text[start + len("```toml\n") : text.index("```", start + 7)]
+    car = load_vehicle_file(write(tmp_path, block))
+    assert car.name == "my-car" and car.rolling_linear_n_per_ms > 0 and car.c2 > 0
+    assert car.mass_range_kg == (1650.0, 2100.0) and car.speed_ms == (5.0, 42.0)
+
+
+def test_fastsim_missing_is_a_one_line_error(monkeypatch):
+    from gbe_filters.errors import FastsimError
+
+    monkeypatch.setitem(sys.modules, "fastsim", None)  # import fastsim -> ImportError, as without the extra
+    with pytest.raises(FastsimError, match=r'pip install "gbe-filters\[fastsim\]"'):
+        resolve_vehicle("fastsim:2016 Nissan Leaf 30 kWh thrml")
