@@ -14,6 +14,7 @@ The tree::
     +-- VehicleError           a vehicle file (TOML) or preset that is missing, malformed or non-physical
     +-- FastsimError           FASTSim (optional plant) not installed, unknown vehicle, or a run that fails
     +-- EstimatorStateError    estimator / online-model state (checkpoint payload) malformed
+    +-- EstimatorCheckError    an object that does not follow the estimator protocol
     +-- OutputError            an output file that cannot be written
     +-- FleetError             fleet statistics that cannot be formed
     +-- LogError               a telemetry log that cannot be opened or read at all
@@ -61,6 +62,10 @@ class FastsimError(GbeError):
 
 class EstimatorStateError(GbeError):
     """A state dict (checkpoint payload) that is malformed or of an unknown version."""
+
+
+class EstimatorCheckError(GbeError):
+    """An object that does not follow the estimator protocol (the message lists the failed checks)."""
 
 
 class OutputError(GbeError):
@@ -121,6 +126,10 @@ class UnknownEdgeError(RouterError):
 
 class UnreachableError(RouterError):
     """No path from the origin to the destination."""
+
+
+class PlaceError(RouterError):
+    """A place (x/y or lon/lat) that cannot be snapped to an edge (too far, no projection ...)."""
 
 
 class BudgetInfeasibleError(RouterError):

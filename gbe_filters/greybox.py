@@ -26,6 +26,8 @@ excited).  The hysteresis band [-12, -10] is handled in training
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -47,8 +49,6 @@ REGIMES = ("main", "tail")
 WIND_SWITCH_MS = -10.0
 """Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
 
-# Which beta (0..3 for b_-1, b_0, b_1, b_2; 4 for b_3) each sub-parameter feeds.
-BETA_OF_PARAM = np.array([0] * 6 + [1] * 6 + [2] * 3 + [3] * 5 + [4])
 
 
 def beta_design(
@@ -235,8 +235,12 @@ class GreyBoxModel:
         return regressor(speed, temperature, mass, grade_deg, wind, self.wind_switch_ms, self.tail_basis)
 
     def regime(self, wind: ArrayLike) -> np.ndarray:
-        """Regime name per wind value (array of ``"main"``/``"tail"``)."""
+        """Regime name per wind value (array of ``"main"``/``"tail"``), the rule of :func:`is_tail`."""
         return np.where(is_tail(wind, self.wind_switch_ms), "tail", "main")
+
+    def regime_of(self, wind: float) -> str:
+        """Regime name of one mean headwind (``"tail"`` below the wind switch, else ``"main"``)."""
+        return "tail" if bool(is_tail(wind, self.wind_switch_ms)) else "main"
 
     def theta_at(self, wind: ArrayLike) -> np.ndarray:
         """theta of the regime each wind value falls into, shape (..., 21)."""
@@ -307,16 +311,16 @@ class GreyBoxModel:
     def with_parameters(
         self, theta: dict[str, ArrayLike], cov: dict[str, ArrayLike], metadata: dict | None = None
     ) -> GreyBoxModel:
-        """A copy with theta and covariance of both regimes (and optionally the metadata) replaced.
+        """A copy with theta and covariance of both regimes replaced (everything else kept).
 
-        Everything else -- unit distance, wind switch, hysteresis, tail basis,
-        vehicle, ranges, plant -- is kept (what an online model's
-        ``current_model()`` should return).
+        Unit distance, wind switch, hysteresis, tail basis, vehicle, ranges and
+        plant are kept (what an online model's ``current_model()`` returns).
         """
-        return GreyBoxModel(
-            theta, cov, self.unit_distance_m, self.wind_switch_ms, self.hysteresis_ms,
-            self.metadata if metadata is None else metadata, self.tail_basis, self.vehicle, self.ranges, self.plant,
-        )  # fmt: skip
+        new = copy.copy(self)
+        new.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
+        new.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
+        new.metadata = dict(self.metadata if metadata is None else metadata)
+        return new
 
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""

@@ -86,7 +86,6 @@ def test_fit_from_fastsim_and_validate_against_it(tmp_path):
 def test_sumo_fastsim_plant_powers_the_telemetry():
     pytest.importorskip("libsumo")
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
-
     from gbe_filters.environment import Environment
 
     env = Environment(temperature_c=-5.0, mass_kg=1700.0)
