@@ -11,6 +11,8 @@ The tree::
     GbeError
     +-- InputError             numerical input: shape, NaN/inf, range, unknown name
     +-- ModelFileError         model file missing, malformed, unknown schema
+    +-- VehicleError           a vehicle file (TOML) or preset that is missing, malformed or non-physical
+    +-- FastsimError           FASTSim (optional plant) not installed, unknown vehicle, or a run that fails
     +-- EstimatorStateError    estimator / online-model state (checkpoint payload) malformed
     +-- EstimatorCheckError    an object that does not follow the estimator protocol
     +-- OutputError            an output file that cannot be written
@@ -48,6 +50,14 @@ class InputError(GbeError):
 
 class ModelFileError(GbeError):
     """A model file that is missing, malformed or of an unknown schema version."""
+
+
+class VehicleError(GbeError):
+    """A vehicle file or preset that is missing, malformed (unknown key, missing field) or non-physical."""
+
+
+class FastsimError(GbeError):
+    """FASTSim is not installed, does not know the vehicle or cycle, or a simulation fails."""
 
 
 class EstimatorStateError(GbeError):
