@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 
 from .errors import InputError
 from .inputs import check_environment
+from .regen import LOSSLESS, RegenLimits
 from .vehicle import PAPER, RANGE_KEYS, Vehicle
 
 PARAM_NAMES: tuple[str, ...] = (
@@ -45,6 +46,11 @@ PARAM_NAMES: tuple[str, ...] = (
 """Sub-parameter names of Table III: ``b_m1_i`` is beta_{-1i}, ``b0_j`` beta_{0j} ..."""
 
 N_PARAMS = len(PARAM_NAMES)
+N_DEVICE = 6
+"""The first ``N_DEVICE`` sub-parameters (b_-1i) are the device terms: HVAC and auxiliaries, eq (11), Table III.
+
+They are energy the battery spends on devices; the rest is road load, which
+passes the drivetrain (the regeneration link of :mod:`gbe_filters.regen`)."""
 REGIMES = ("main", "tail")
 WIND_SWITCH_MS = -10.0
 """Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
@@ -197,6 +203,7 @@ class GreyBoxModel:
             raise InputError(f"ranges lack {', '.join(missing)}")
         self.ranges: dict[str, tuple[float, float]] = {k: (float(src[k][0]), float(src[k][1])) for k in RANGE_KEYS}
         self.plant = str(plant)
+        self.regen = _regen_link(self.vehicle, self.metadata)
 
     # -- evaluation --------------------------------------------------------
     def regressor(
@@ -257,10 +264,20 @@ class GreyBoxModel:
         distance: float | None = None,
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
-        """Predicted steady-state energy (J) for ``distance`` (default d_u)."""
+        """Predicted steady-state battery energy (J) for ``distance`` (default d_u).
+
+        E = phi^T theta (eq 10, 12), the road-load part passed through the
+        regeneration link :attr:`regen` (the identity for a lossless vehicle).
+        """
         v, t, m, g, w = self._checked(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
         phi = self.phi(v, t, m, g, w)
-        e = np.einsum("...p,...p->...", phi, self.theta_at(w))
+        th = self.theta_at(w)
+        if self.regen.lossless:
+            e = np.einsum("...p,...p->...", phi, th)
+        else:
+            dev = np.einsum("...p,...p->...", phi[..., :N_DEVICE], th[..., :N_DEVICE])
+            road = np.einsum("...p,...p->...", phi[..., N_DEVICE:], th[..., N_DEVICE:])
+            e = dev + self.regen.bound(road, self.unit_distance_m / v, v)
         return e * self._scale(distance)
 
     def energy_std(
@@ -273,9 +290,13 @@ class GreyBoxModel:
         distance: float | None = None,
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
-        """Standard deviation (J) of the predicted energy from the theta covariance."""
+        """Standard deviation (J) of the predicted energy from the theta covariance (linearised link)."""
         v, t, m, g, w = self._checked(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
         phi = self.phi(v, t, m, g, w)
+        if not self.regen.lossless:
+            road = np.einsum("...p,...p->...", phi[..., N_DEVICE:], self.theta_at(w)[..., N_DEVICE:])
+            phi = phi.copy()
+            phi[..., N_DEVICE:] *= self.regen.slope(road, self.unit_distance_m / v, v)[..., None]
         tail = is_tail(w, self.wind_switch_ms)
         var = np.where(
             tail,
@@ -283,6 +304,27 @@ class GreyBoxModel:
             np.einsum("...p,pq,...q->...", phi, self.cov["main"], phi),
         )
         return np.sqrt(np.maximum(var, 0.0)) * self._scale(distance)
+
+    def linearise(self, phi: np.ndarray, theta: np.ndarray, speed: float) -> tuple[np.ndarray, float]:
+        """One unit-distance regressor through the regeneration link, linearised at ``theta``.
+
+        Returns ``(phi_eff, offset)`` with ``E = phi_eff^T theta + offset`` at
+        ``theta`` and the same slope around it: in traction the regressor is
+        unchanged, in regeneration its road-load part is scaled by the link's
+        efficiency, where the power limit or the cut-off holds it is 0 and
+        the offset carries the bound.  The online update stays linear in the
+        sub-parameters.  Identity for a lossless link.
+        """
+        if self.regen.lossless:
+            return phi, 0.0
+        road = float(np.dot(phi[N_DEVICE:], theta[N_DEVICE:]))
+        t = self.unit_distance_m / speed
+        s = float(self.regen.slope(np.array(road), np.array(t), np.array(speed)))
+        if s == 1.0:
+            return phi, 0.0
+        out = phi.copy()
+        out[N_DEVICE:] *= s
+        return out, float(self.regen.bound(np.array(road), np.array(t), np.array(speed))) - s * road
 
     def coefficients(
         self, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
@@ -349,3 +391,17 @@ class GreyBoxModel:
     def __repr__(self) -> str:
         return (f"GreyBoxModel(vehicle={self.vehicle.name!r}, plant={self.plant!r}, "
                 f"unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})")  # fmt: skip
+
+
+def _regen_link(vehicle: Vehicle, metadata: dict) -> RegenLimits:
+    """The link a model applies: its vehicle's, unless the vehicle is lossless or the fit spanned regeneration.
+
+    A fit with ``regen_sets="include"`` put the least-squares compromise of
+    both slopes into the polynomial itself; linking it again would count the
+    drivetrain twice.
+    """
+    cfg = metadata.get("config") if isinstance(metadata, dict) else None
+    if vehicle.lossless or (isinstance(cfg, dict) and cfg.get("regen_sets") == "include"):
+        return LOSSLESS
+    return RegenLimits.from_vehicle(vehicle)
+

@@ -97,8 +97,9 @@ class OnlineConfig:
         Floor of the energy (J per unit distance) the relative noise applies to.
     update_path : {"direct", "paper"}
         See the module docstring.
-    speed_range : (float, float) or None
-        Mean speeds outside it are not used for updates (None: only ``v > 0``).
+    speed_range : (float, float), "model" or None
+        Mean speeds outside it are not used for updates (``"model"``, the
+        default: the model's own speed range; None: only ``v > 0``).
     skip_unsteady : bool
         Skip segments flagged ``steady=False``.
     update_outside_ranges : bool
@@ -118,7 +119,7 @@ class OnlineConfig:
     noise_rel: float = DEFAULT_NOISE_REL
     noise_floor_j: float = DEFAULT_NOISE_FLOOR_J
     update_path: str = "direct"
-    speed_range: tuple[float, float] | None = SPEED_RANGE_MS
+    speed_range: tuple[float, float] | str | None = "model"
     skip_unsteady: bool = False
     update_outside_ranges: bool = False
     paper_batch: int = 20
@@ -138,7 +139,7 @@ class OnlineConfig:
             if (lo is not None and not x > lo) or (lo is None and x < 0):
                 raise InputError(f"{name} must be {'> 0' if lo is not None else '>= 0'}, got {x!r}")
             object.__setattr__(self, name, x)
-        if self.speed_range is not None:
+        if self.speed_range is not None and self.speed_range != "model":
             try:
                 lo_v, hi_v = (float(x) for x in self.speed_range)
             except (TypeError, ValueError):
@@ -164,7 +165,7 @@ class OnlineConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        d["speed_range"] = None if self.speed_range is None else list(self.speed_range)
+        d["speed_range"] = self.speed_range if self.speed_range in (None, "model") else list(self.speed_range)
         return d
 
     @classmethod
@@ -179,7 +180,7 @@ class OnlineConfig:
         if complete and set(d) != known:
             raise InputError(f"online settings lack {', '.join(sorted(known - set(d)))}")
         kw = dict(d)
-        if kw.get("speed_range") is not None:
+        if kw.get("speed_range") not in (None, "model"):
             kw["speed_range"] = tuple(kw["speed_range"])
         return cls(**kw)
 
@@ -307,6 +308,8 @@ class OnlineModel:
         self.estimators: dict[str, Estimator] = self._build(estimator)
         ranges = getattr(model, "ranges", None)
         self.ranges: dict[str, tuple[float, float]] = dict(ranges) if ranges else dict(TABLE_IV_RANGES)
+        sr = cfg.speed_range
+        self.speed_range = (self.ranges.get("speed_ms", SPEED_RANGE_MS) if sr == "model" else sr)
         self.n_segments = 0
         self.n_updated = 0
         self.n_extrapolated = 0
@@ -370,7 +373,7 @@ class OnlineModel:
             lo, hi = self.ranges[name]
             if not (lo - 1e-9 <= x <= hi + 1e-9):
                 return "out_of_range"
-        sr = self.config.speed_range
+        sr = self.speed_range
         if sr is not None and not (sr[0] <= vals[0] <= sr[1]):
             return "speed_out_of_range"
         return None
@@ -410,8 +413,20 @@ class OnlineModel:
         reason, vals, scale = self.check_segment(seg)
         if not vals:
             raise InputError(f"segment cannot be predicted ({reason})")
-        mean, var = self.estimators[self.regime_of(vals[4])].predict(self.model.phi(*vals))
-        return float(mean) * scale, float(var) * scale * scale
+        est = self.estimators[self.regime_of(vals[4])]
+        phi, offset = self._link(self.model.phi(*vals), est, vals[0])
+        mean, var = est.predict(phi)
+        return (float(mean) + offset) * scale, float(var) * scale * scale
+
+    def _link(self, phi: np.ndarray, est: Estimator, speed: float) -> tuple[np.ndarray, float]:
+        """The regressor through the model's regeneration link, linearised at the estimator's theta.
+
+        ``E = phi_eff^T theta + offset`` (unit distance); the identity for a
+        lossless vehicle (the paper's), so its figures are unchanged.
+        """
+        if self.model.regen.lossless:
+            return phi, 0.0
+        return self.model.linearise(phi, np.asarray(est.theta, dtype=float), speed)
 
     # -- updating ---------------------------------------------------------------------
     def step(self, seg: Segment, *, update: bool = True, noise_var: float | None = None,
@@ -457,8 +472,10 @@ class OnlineModel:
             return SegmentUpdate("skipped", None, meas, reason=reason)
         regime = self.regime_of(vals[4])
         est = self.estimators[regime]
+        phi, offset = self._link(phi, est, vals[0])
         mean, var = est.predict(phi)
-        pred, pvar = float(mean) * scale, float(var) * scale * scale
+        mean = float(mean) + offset
+        pred, pvar = mean * scale, float(var) * scale * scale
         extrap = reason in EXTRAPOLATION_REASONS
         if extrap and update:
             self.n_extrapolated += 1
@@ -467,9 +484,9 @@ class OnlineModel:
         if reason is not None and not (extrap and self.config.update_outside_ranges):
             self.skipped[reason] += 1
             return SegmentUpdate("skipped", regime, meas, pred, pvar, reason, extrap)
-        y_unit = meas / scale
-        if self.config.update_path == "paper":
-            n_fits, sat, used = self._paper.collect(vals, y_unit, self.estimators, self.regime_of)
+        y_unit = meas / scale - offset
+        if self.config.update_path == "paper":  # Kriging refits beta of the raw energies (a lossless link, as the paper's)
+            n_fits, sat, used = self._paper.collect(vals, meas / scale, self.estimators, self.regime_of)
             self.n_updated += used
             return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)
         r = self.noise_var(float(mean)) if noise_var is None else noise_var

@@ -84,7 +84,7 @@ class TrainingConfig:
     hysteresis: Literal["auto", "mean", "ramp", "none"] = "auto"
     hysteresis_ms: tuple[float, float] = (-12.0, -10.0)
     wind_switch_ms: float = -10.0
-    tail_basis: Literal["cubic", "signed-square"] = "cubic"
+    tail_basis: Literal["auto", "cubic", "signed-square"] = "auto"
     params: VehicleParams | None = None
     unit_distance_m: float = UNIT_DISTANCE_M
     vehicle: Vehicle = field(default_factory=lambda: PAPER)
@@ -98,6 +98,8 @@ class TrainingConfig:
                                             hvac=HvacLaw(p.hvac))  # fmt: skip
             object.__setattr__(self, "vehicle", veh)
         object.__setattr__(self, "params", self.vehicle.params)
+        if self.tail_basis == "auto":  # the paper's cubic for a lossless car; the exact drag law behind a drivetrain
+            object.__setattr__(self, "tail_basis", "cubic" if self.vehicle.lossless else "signed-square")
 
     def validate(self) -> None:
         if self.n_sets < 8:

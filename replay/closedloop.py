@@ -84,7 +84,7 @@ def drive_route(
 ) -> DriveResult:
     """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on).
 
-    ``regen_efficiency`` of the plant defaults to the router's :class:`~gbe_filters.router.RegenLimits`.
+    ``regen_efficiency`` of the plant defaults to the router's :class:`~gbe_filters.regen.RegenLimits`.
     """
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
 

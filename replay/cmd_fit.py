@@ -28,8 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=float, default=0.01, help="training noise std as a fraction of each set's max output (0 allowed)")
     p.add_argument("--s5", choices=("weighted", "paper"), default="weighted", help="S5: covariance-weighted GLS (default) or the paper's unweighted RLS")
     p.add_argument("--hysteresis", choices=("auto", "mean", "ramp", "none"), default="auto", help="blend in the [-12,-10] band (auto: mean for cubic, none for signed-square)")
-    p.add_argument("--tail-basis", choices=("cubic", "signed-square"), default="cubic",
-                   help="tail-wind term: the paper's (v+w)^3 (default) or the drag law's v_r|v_r|")
+    p.add_argument("--tail-basis", choices=("auto", "cubic", "signed-square"), default="auto",
+                   help="tail-wind term: the paper's (v+w)^3 or the drag law's v_r|v_r| (default auto: the cubic for a "
+                        "lossless vehicle such as the paper's, signed-square behind a drivetrain)")
     p.add_argument("--vehicle", default="paper", metavar="NAME|FILE.toml|fastsim:NAME",
                    help="vehicle preset, vehicle file or FASTSim vehicle (default paper)")
     p.add_argument("--plant", choices=("physics", "fastsim"), default=None,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -61,8 +62,11 @@ def test_editable_install_is_not_shadowed_by_a_users_folders_and_runs_the_demo(t
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    src = tmp_path_factory.mktemp("src") / "gbe-filters"  # build from a copy: setuptools writes build/ beside the sources
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "venv", "build", "*.egg-info", "__pycache__",
+                                                             ".pytest_cache", ".hypothesis", "gbe-demo-out"))  # fmt: skip
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out),
-                        str(ROOT)], capture_output=True, text=True, timeout=600)  # fmt: skip
+                        str(src)], capture_output=True, text=True, timeout=600)  # fmt: skip
     if p.returncode != 0 and "setuptools" in (p.stderr + p.stdout):
         pytest.skip(f"cannot build a wheel offline here: {p.stderr.strip().splitlines()[-1:]}")
     assert p.returncode == 0, p.stderr

@@ -179,3 +179,32 @@ def test_bad_configuration_raises(model):
         OnlineModel(model, update_path="x")
     with pytest.raises(InputError):
         OnlineModel(model, noise_rel=0.0)
+
+
+def test_updates_through_the_regeneration_link_of_a_real_vehicle():
+    """A Leaf model learns +8 % rolling resistance from flat and downhill segments alike (traction and regen)."""
+    from gbe_filters.battery import battery_energy, traction_region
+    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.vehicle_file import load_preset
+
+    veh = load_preset("leaf-ze1-62")
+    leaf = fit_model(TrainingConfig(vehicle=veh, n_sets=120, n_points=30))
+    aged = veh.with_changes(c1=veh.c1 * 1.08)
+    rng = np.random.default_rng(7)
+    n = 600
+    v, t = rng.uniform(8, 30, n), rng.uniform(0, 30, n)
+    m, g = rng.uniform(*veh.mass_range_kg, n), rng.uniform(-3.5, 2.0, n)
+    truth = battery_energy(v, t, m, g, 0.0, aged)
+    regen = ~traction_region(v, t, m, g, 0.0, aged)
+    assert 0.2 < regen.mean() < 0.6
+    om = OnlineModel(leaf, estimator="kf", saturation=None)
+    before = np.array([om.predict(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0))[0]
+                       for i in range(n)])  # fmt: skip
+    for i in range(n):
+        assert om.update(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0)).status == "updated"
+    after = np.array([om.predict(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0))[0]
+                      for i in range(n)])  # fmt: skip
+    err_before, err_after = np.abs(before - truth), np.abs(after - truth)
+    assert err_after[regen].mean() < 0.4 * err_before[regen].mean()
+    assert err_after[~regen].mean() < 0.4 * err_before[~regen].mean()
+    assert om.speed_range == leaf.ranges["speed_ms"]

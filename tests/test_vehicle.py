@@ -292,13 +292,37 @@ def test_fit_and_validate_a_preset_records_the_vehicle(tmp_path):
 
     d = json.loads(so)
     assert d["vehicle"] == "bolt-2020" and d["ranges"]["mass_kg"] == [1616.0, 2066.0]
-    # traction (the exact region) is fitted well; the regeneration region is the documented approximation
+    # traction (the exact region) is fitted well, and the regeneration link carries it into regeneration
     assert d["max_rel_error_exact_region"] < 0.06 and d["mean_rel_error_exact_region"] < 0.005  # 80 sets only
-    assert d["n_regen_region"] > 0 and d["mean_rel_error_regen"] > 5 * d["mean_rel_error_exact_region"]
+    assert d["n_regen_region"] > 0 and d["mean_rel_error_regen"] < 0.02
+    assert model.regen.efficiency == pytest.approx(model.vehicle.eta_traction * model.vehicle.eta_regen)
     assert d["table_vi"][0]["mass_kg"] == 1616.0 and d["table_vi"][0]["paper_baseline_kj"] is None
 
 
+def test_the_regeneration_link_is_what_predicts_regeneration():
+    """The same traction fit without its link over-predicts recovered energy by about 1 / (eta_t eta_r)."""
+    from gbe_filters.battery import battery_energy, traction_region
+    from gbe_filters.regen import LOSSLESS
+    from gbe_filters.training import TrainingConfig, fit_model
+
+    veh = load_preset("leaf-ze1-62")
+    model = fit_model(TrainingConfig(vehicle=veh, n_sets=120, n_points=30))
+    rng = np.random.default_rng(4)
+    v, t = rng.uniform(8, 30, 400), rng.uniform(0, 30, 400)
+    m, g = rng.uniform(*veh.mass_range_kg, 400), rng.uniform(-4.0, -2.5, 400)  # steep descents: regeneration
+    regen = ~traction_region(v, t, m, g, 0.0, veh)
+    assert regen.mean() > 0.9
+    truth = battery_energy(v, t, m, g, 0.0, veh)[regen]
+    linked = model.energy(v, t, m, g, 0.0)[regen]
+    unlinked = model.with_parameters(model.theta, model.cov)
+    unlinked.regen = LOSSLESS
+    raw = unlinked.energy(v, t, m, g, 0.0)[regen]
+    err_linked, err_raw = np.abs(linked / truth - 1), np.abs(raw / truth - 1)
+    assert np.median(err_linked) < 0.01 and np.median(err_raw) > 0.15
+
+
 def test_regen_sets_include_is_a_compromise_everywhere():
+    """Fitting across regeneration (no link) loses to the traction fit plus the link in both regions."""
     from gbe_filters.training import TrainingConfig, fit_model
     from gbe_filters.validation import validate
 
@@ -307,7 +331,7 @@ def test_regen_sets_include_is_a_compromise_everywhere():
     ex = validate(fit_model(TrainingConfig(**cfg)), n_test=1500).summary
     inc = validate(fit_model(TrainingConfig(regen_sets="include", **cfg)), n_test=1500).summary
     assert inc["mean_rel_error_exact_region"] > 10 * ex["mean_rel_error_exact_region"]
-    assert inc["mean_rel_error_regen"] < ex["mean_rel_error_regen"]
+    assert inc["mean_rel_error_regen"] > ex["mean_rel_error_regen"]
 
 
 def test_lossless_vehicle_trains_like_the_paper():

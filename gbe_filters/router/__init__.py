@@ -19,11 +19,11 @@ from ..errors import (
     UnknownEdgeError,
     UnreachableError,
 )
+from ..regen import RegenLimits
 from .budget import BudgetResult, ParetoPoint, SimpleBudgetRoute
 from .environment import Environment
 from .network import Network
 from .places import Place, Snap
-from .regen import RegenLimits
 from .router import SAVING_BASIS, Comparison, Route, Router, saving_pct
 
 __all__ = [

@@ -11,7 +11,7 @@ internal lanes) and the vehicle mass m, the coefficients
     energy = E(v*) * L / d_u   (eq 10 scaled from the unit distance),
     time   = L / v*,
 
-then bounded by the vehicle's :class:`~.regen.RegenLimits` (no free downhill).
+then bounded by the vehicle's :class:`~gbe_filters.regen.RegenLimits` (no free downhill).
 An arc through a traffic light adds its expected signal wait ``w_s`` (see
 :mod:`.network`) to its time and ``(b_-1 / d_u) w_s`` to its energy: b_-1 / d_u
 is the model's HVAC power (eq 10: its energy over L at v is
@@ -43,9 +43,9 @@ import numpy as np
 from ..greybox import GreyBoxModel, is_tail
 from ..inputs import SPEED_RANGE_MS
 from ..physics import PAPER_VEHICLE, SIMPLE_ROLLING_COEFF, G, VehicleParams, simple_energy
+from ..regen import RegenLimits
 from .environment import Environment, LocalField, edge_conditions
 from .network import Network
-from .regen import RegenLimits
 from .speed import optimal_speed, unit_energy
 
 B03 = 8

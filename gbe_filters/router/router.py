@@ -30,12 +30,12 @@ from ..errors import InputError
 from ..greybox import REGIMES, GreyBoxModel, is_tail, regressor
 from ..inputs import check_environment
 from ..physics import G
+from ..regen import RegenLimits
 from . import budget as _budget
 from .cost import B03, MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
 from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from .network import Network
 from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
-from .regen import RegenLimits
 from .search import shortest_path
 
 Edge = str | int
@@ -49,7 +49,7 @@ class Route:
     Totals (``energy_j``, ``time_s``, ``distance_m``) include the internal
     junction lanes driven between the edges (``internal_*``).  Energies are
     what the battery sees: the model's, with negative parts bounded by the
-    router's :class:`~.regen.RegenLimits`.  ``non_gravity_energy_j`` is the
+    router's :class:`~gbe_filters.regen.RegenLimits`.  ``non_gravity_energy_j`` is the
     lossless model energy without the gravity term (rolling, air drag, HVAC):
     > 0 on any route, the denominator of :func:`saving_pct`.
     """
@@ -153,7 +153,7 @@ class Router:
         (the paper's [0.6, 1.0]), lo raised to the model's 5 m/s floor where the limit allows
     allow_extrapolation : accept temperature, mass or wind outside Table IV
         (grades beyond +-4 deg are always used as they are, see :mod:`.elevation`)
-    regen : :class:`~.regen.RegenLimits` of the vehicle (default: lossless, the paper's model)
+    regen : :class:`~gbe_filters.regen.RegenLimits` of the vehicle (default: lossless, the paper's model)
     snap_radius_m : largest distance of a :class:`~.places.Place` from its edge
     """
 

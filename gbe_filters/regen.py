@@ -1,34 +1,40 @@
-"""How much of a downhill edge's negative energy reaches the battery ("no free downhill").
+"""The regeneration link: how much of a negative road-load energy reaches the battery ("no free downhill").
 
-The grey-box model (eq 10, 12) is lossless: on a steep downhill edge its
-energy is negative and the whole of it counts as regenerated.  A real vehicle
-recovers only part of it: a regeneration efficiency, a power limit of the
-motor/battery, and no recuperation below a cut-off speed.  :class:`RegenLimits`
-is the router's hook for those three numbers; the default is the paper's
-lossless behaviour.  The vehicle description of issue 12 (``Vehicle``) is to
-feed it -- the router only needs these three fields.
+A grey-box model of a real vehicle is trained on the battery-side baseline in
+*traction* (:mod:`gbe_filters.battery`): there the battery sees the wheel
+energy divided by eta_t, so eq (10)/(12) holds exactly with every
+sub-parameter absorbing 1/eta_t.  Its road-load part -- everything but the
+device terms b_-1i (HVAC and auxiliaries, which never pass the drivetrain) --
+is then ``E_road,t = E_wheel / eta_t``.  Once the wheel energy turns negative
+(downhill, a pushing tailwind, braking) the battery sees
+``eta_r * E_wheel = eta_t * eta_r * E_road,t`` instead, at most the
+regeneration power limit, and nothing below the regeneration cut-off speed
+(friction brakes): a kink no polynomial of eq (12) has.  :class:`RegenLimits`
+applies it after the polynomial, to the road-load part only:
 
-For an edge (or internal lane) driven at speed v in time t = L / v with model
-energy E:
+* E_road >= 0: unchanged (traction);
+* E_road < 0: ``max(efficiency * E_road, -max_power_w * t)`` with t the time
+  driven, and 0 when v < ``cutoff_speed_ms``;
 
-* E >= 0: unchanged (traction);
-* E < 0: ``max(efficiency * E, -max_regen_power_w * t)``, and 0 when
-  v < ``cutoff_speed_ms``.
+``efficiency = eta_t * eta_r`` (:meth:`RegenLimits.from_vehicle`).  The
+paper's vehicle is lossless (efficiency 1, no limit, no cut-off): the link is
+the identity and every result is the paper's.
 
-The bound is monotone in E, so it never makes an edge cheaper than the
-lossless model: the gravity potentials of :mod:`.search` stay valid and the
-negative-edge handling stays exact.  A route's total is the sum of its bounded
-edges, so it is bounded the same way.
+The bound is monotone in E_road and never below it, so a router's edge never
+becomes cheaper than the lossless model: the gravity potentials of
+:mod:`gbe_filters.router.search` stay valid and the negative-edge handling
+stays exact.  A route's total is the sum of its bounded edges.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from .errors import InputError
 
 
 @dataclass(frozen=True)
@@ -54,13 +60,19 @@ class RegenLimits:
         if not (math.isfinite(self.cutoff_speed_ms) and self.cutoff_speed_ms >= 0):
             raise InputError(f"regen cut-off speed must be >= 0 m/s, got {self.cutoff_speed_ms}")
 
+    @classmethod
+    def from_vehicle(cls, vehicle: Any) -> RegenLimits:
+        """The link of a :class:`~gbe_filters.vehicle.Vehicle` (efficiency eta_t * eta_r, its limit and cut-off)."""
+        return cls(float(vehicle.eta_traction) * float(vehicle.eta_regen), float(vehicle.regen_max_w),
+                   float(vehicle.regen_min_speed_ms))  # fmt: skip
+
     @property
     def lossless(self) -> bool:
         """True for the paper's behaviour (every joule of negative energy is returned)."""
         return self.efficiency == 1.0 and self.max_power_w == math.inf and self.cutoff_speed_ms == 0.0
 
     def bound(self, energy_j: np.ndarray, time_s: np.ndarray, speed_ms: np.ndarray) -> np.ndarray:
-        """Energy (J) the battery sees for segments of model energy ``energy_j`` (see the module docstring)."""
+        """Battery energy (J) of road-load energies ``energy_j`` driven in ``time_s`` at ``speed_ms`` (module docstring)."""
         e = np.asarray(energy_j, dtype=float)
         if self.lossless:
             return e
@@ -69,7 +81,7 @@ class RegenLimits:
         return np.where(e < 0.0, regen, e)
 
     def slope(self, energy_j: np.ndarray, time_s: np.ndarray, speed_ms: np.ndarray) -> np.ndarray:
-        """d(bounded energy) / d(model energy) per segment: 1, ``efficiency`` or 0 (for the std)."""
+        """d(bounded energy) / d(road-load energy): 1, ``efficiency`` or 0 (linearisation, std)."""
         e = np.asarray(energy_j, dtype=float)
         if self.lossless:
             return np.ones_like(e)
@@ -87,3 +99,7 @@ class RegenLimits:
     def to_dict(self) -> dict:
         return {"efficiency": self.efficiency, "max_power_w": self.max_power_w if math.isfinite(self.max_power_w)
                 else None, "cutoff_speed_ms": self.cutoff_speed_ms}  # fmt: skip
+
+
+LOSSLESS = RegenLimits()
+"""The paper's link: every joule of negative road-load energy returns to the battery."""
