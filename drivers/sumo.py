@@ -40,6 +40,7 @@ from gbe_filters.environment import Environment
 from gbe_filters.errors import SumoError, SumoNetError
 from gbe_filters.inputs import TABLE_IV_RANGES
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams
+from gbe_filters.vehicle import Vehicle
 
 from .sumo_net import bundled_net_path, bundled_route, check_net_file
 from .sumo_plants import (
@@ -94,6 +95,7 @@ class SumoConfig:
     driver_sigma : Krauss driver imperfection of the ego (0 = perfect, SUMO default 0.5).
     max_time_s : fail if the ego has not arrived after this simulated time; None = automatic.
     params : the paper vehicle preset used by both plants.
+    vehicle : a vehicle with a drivetrain for the physics plant (None: the paper's lossless car, ``params``).
     sumo_vehicle : ``"paper"`` (SUMO plant configured from ``params`` where SUMO has the
         parameter) or ``"default"`` (SUMO's default Energy vehicle, only the mass set).
     arrival_speed : SUMO's ``arrivalSpeed`` of the ego: ``"current"`` (arrive at speed) or ``"0"``
@@ -119,6 +121,7 @@ class SumoConfig:
     driver_sigma: float = 0.5
     max_time_s: float | None = None
     params: VehicleParams = PAPER_VEHICLE
+    vehicle: Vehicle | None = None
     sumo_vehicle: str = "paper"
     fastsim_vehicle: str = DEFAULT_FASTSIM_VEHICLE
     arrival_speed: str = "current"
@@ -576,7 +579,7 @@ class SumoCosim:
         t, v, v0, acc, grade, heading, x, y, z, odo, elec = a.T
         wind = env.headwind(heading)
         scale = 1.0 + cfg.ageing_per_km * (odo[0] / 1000.0)
-        phys = physics_power(v, v0, grade, wind, env, dt, cfg.params, scale, cfg.regen_efficiency)
+        phys = physics_power(v, v0, grade, wind, env, dt, cfg.params, scale, cfg.regen_efficiency, cfg.vehicle)
         if cfg.noise_w > 0:
             phys = phys + self._rng.normal(0.0, cfg.noise_w, size=phys.shape)
         ep = sumo_energy_params(env, cfg.params, cfg.sumo_vehicle)

@@ -39,8 +39,10 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike
 
+from gbe_filters.battery import battery_force, device_power, wheel_force
 from gbe_filters.environment import Environment
 from gbe_filters.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
+from gbe_filters.vehicle import Vehicle
 
 SUMO_AIR_DENSITY = 1.2041
 """Air density hard-coded in SUMO's Energy model (kg/m^3)."""
@@ -72,14 +74,20 @@ def physics_power(
     params: VehicleParams = PAPER_VEHICLE,
     rolling_scale: float = 1.0,
     regen_efficiency: float = 1.0,
+    vehicle: Vehicle | None = None,
 ) -> np.ndarray:
     """Battery power (W, discharge +) of the physics plant, eq (5) in force form plus dKE/dt.
 
     ``baseline_energy`` per metre is ``F + P_d / v``; times v it is the road-load
     power ``F v + P_d`` (at v = 0 only the HVAC power remains).  ``rolling_scale``
     multiplies c1 and c2 (ageing); negative total power is scaled by
-    ``regen_efficiency``.  Noise is added by the caller.
+    ``regen_efficiency``.  With a ``vehicle`` that has a drivetrain the wheel
+    power (road load plus the kinetic term, rotating masses included) passes
+    its traction/regeneration split and the devices draw beside it
+    (:mod:`gbe_filters.battery`).  Noise is added by the caller.
     """
+    if vehicle is not None and not vehicle.lossless:
+        return _vehicle_power(speed, prev_speed, grade_deg, wind, env, dt, vehicle, rolling_scale)
     v = np.maximum(np.asarray(speed, dtype=float), 1e-6)
     p = (
         params
@@ -89,6 +97,17 @@ def physics_power(
     road = baseline_energy(v, env.temperature_c, env.mass_kg, grade_deg, wind, p, distance=1.0) * v
     total = road + kinetic_power(speed, prev_speed, env.mass_kg, dt)
     return np.where(total < 0.0, total * regen_efficiency, total)
+
+
+def _vehicle_power(speed: ArrayLike, prev_speed: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike, env: Environment,
+                   dt: float, vehicle: Vehicle, rolling_scale: float) -> np.ndarray:  # fmt: skip
+    """Battery power of a vehicle with a drivetrain: devices + split(wheel road load + m_eff dv/dt) (W)."""
+    veh = vehicle if rolling_scale == 1.0 else vehicle.with_changes(c1=vehicle.c1 * rolling_scale,
+                                                                    c2=vehicle.c2 * rolling_scale)  # fmt: skip
+    v = np.maximum(np.asarray(speed, dtype=float), 1e-6)
+    kin = kinetic_power(speed, prev_speed, env.mass_kg * veh.rotational_mass_factor, dt)
+    f_wheel = wheel_force(v, env.temperature_c, env.mass_kg, grade_deg, wind, veh) + kin / v
+    return battery_force(f_wheel, v, veh) * v + device_power(env.temperature_c, veh)
 
 
 def sumo_energy_params(

@@ -84,7 +84,9 @@ def drive_route(
 ) -> DriveResult:
     """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on).
 
-    ``regen_efficiency`` of the plant defaults to the router's :class:`~gbe_filters.regen.RegenLimits`.
+    The plant is the router's vehicle: a drivetrain's own split (:mod:`gbe_filters.battery`), or for
+    a lossless car (the paper's) the lossless physics with ``regen_efficiency`` (default: the
+    router's :class:`~gbe_filters.regen.RegenLimits` efficiency) on negative power.
     """
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
 
@@ -98,6 +100,7 @@ def drive_route(
         seed=seed,
         noise_w=noise_w,
         regen_efficiency=router.regen.efficiency if regen_efficiency is None else regen_efficiency,
+        vehicle=None if router.model.vehicle.lossless else router.model.vehicle,
         edge_speeds=planned_speeds(router, route),
         driver_sigma=driver_sigma,
         arrival_speed="0",  # start and end at rest, as the plan's kinetic energy balance assumes

@@ -27,8 +27,8 @@ budget), ``--regen-*`` bound regeneration (default lossless, the paper's),
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import math
 
 from .argtypes import accept_dash_values, coordinate_pair, edge_id
 
@@ -55,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="largest distance of a place from its edge (default 200 m)")  # fmt: skip
     p.add_argument("--model", help="model file (default: the shipped model)")
     p.add_argument("--temp", type=float, default=20.0, help="ambient temperature, deg C (default 20)")
-    p.add_argument("--mass", type=float, default=1000.0, help="vehicle mass, kg (default 1000)")
+    p.add_argument("--mass", type=float, default=None,
+                   help="vehicle mass, kg (default: the low end of the model's mass range, 1000 for the paper's car)")  # fmt: skip
     p.add_argument("--wind", type=float, default=0.0, metavar="MS", help="wind speed, m/s (default 0)")
     p.add_argument("--wind-from", default="N", metavar="DIR", help="where the wind blows from: N, NE ... or degrees")
     p.add_argument("--local-radius", type=float, metavar="M",
@@ -65,11 +66,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="speed range as fractions of each edge's limit (default 0.6 1.0)")  # fmt: skip
     p.add_argument("--simple", choices=("eq21", "fastest"), default="eq21",
                    help="comparison route: eq 21 energy at the limits (default) or the fastest route")  # fmt: skip
-    r = p.add_argument_group("regeneration (default: lossless, the paper's model)")
-    r.add_argument("--regen-efficiency", type=_nonneg, default=1.0, metavar="X",
-                   help="fraction of negative energy returned to the battery (0..1)")  # fmt: skip
-    r.add_argument("--regen-max-power", type=_nonneg, default=math.inf, metavar="W", help="regen power limit, W")
-    r.add_argument("--regen-cutoff", type=_nonneg, default=0.0, metavar="MS",
+    r = p.add_argument_group("regeneration (default: the model's vehicle; lossless for the paper's car)")
+    r.add_argument("--regen-efficiency", type=_nonneg, default=None, metavar="X",
+                   help="fraction of negative road-load energy returned to the battery (0..1)")  # fmt: skip
+    r.add_argument("--regen-max-power", type=_nonneg, default=None, metavar="W", help="regen power limit, W")
+    r.add_argument("--regen-cutoff", type=_nonneg, default=None, metavar="MS",
                    help="no regeneration below this speed, m/s")  # fmt: skip
     p.add_argument("--flat", action="store_true", help="ignore elevations (grade 0, as in Table VIII)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept conditions outside Table IV")
@@ -118,22 +119,26 @@ def _inputs(args: argparse.Namespace):
 def _router(args: argparse.Namespace, network, origin):
     from gbe_filters.errors import CommandError
     from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.router import Environment, RegenLimits, Router
+    from gbe_filters.router import Environment, Router
     from gbe_filters.router.defaults import default_model
 
     if args.model:
         model, source = GreyBoxModel.load(args.model), args.model
     else:
         model, source = default_model()
-    env = Environment.make(args.temp, args.mass, args.wind, args.wind_from)
-    if not args.regen_efficiency <= 1.0:
+    mass = model.ranges["mass_kg"][0] if args.mass is None else args.mass
+    env = Environment.make(args.temp, mass, args.wind, args.wind_from)
+    if args.regen_efficiency is not None and not args.regen_efficiency <= 1.0:
         raise CommandError(f"--regen-efficiency must be in [0, 1], got {args.regen_efficiency}")
-    regen = RegenLimits(args.regen_efficiency, args.regen_max_power or math.inf, args.regen_cutoff)
+    given = {"efficiency": args.regen_efficiency, "max_power_w": args.regen_max_power or None,
+             "cutoff_speed_ms": args.regen_cutoff}  # fmt: skip
+    given = {k: v for k, v in given.items() if v is not None}
+    regen = dataclasses.replace(model.regen, **given) if given else None  # None: the model's own link
     kw = {"speed_fraction": tuple(args.speed_range), "allow_extrapolation": args.allow_extrapolation,
           "regen": regen, "snap_radius_m": args.snap_radius}  # fmt: skip
     if args.local_radius is None:
         return Router(network, model, env, **kw), source, env
-    router = Router(network, model, Environment(mass_kg=args.mass), **kw)
+    router = Router(network, model, Environment(mass_kg=mass), **kw)
     router.update_environment(env, center=origin, radius_m=args.local_radius)
     return router, source, env
 

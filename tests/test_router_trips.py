@@ -142,15 +142,22 @@ def test_regen_limits_bound_negative_edges_and_keep_the_search_exact():
     e0 = lossless.costs.energy_j[down]
     assert e0 < 0
     half = Router(net, physics_model(), Environment(), regen=RegenLimits(efficiency=0.5))
-    assert half.costs.energy_j[down] == pytest.approx(0.5 * e0)
+    v = half.costs.speed_ms[down]
+    dev = float(half.costs.device_energy(np.array([v]), np.array([down]))[0])  # HVAC: drawn whatever the link does
+    road = float(half.costs.model_energy(np.array([v]), np.array([down]))[0]) - dev
+    assert dev > 0 and road < 0
+    assert half.costs.energy_j[down] == pytest.approx(dev + 0.5 * road)  # the link halves the road-load part only
     assert half.costs.energy_j[net.index("1-0")] == lossless.costs.energy_j[net.index("1-0")]  # uphill unchanged
     capped = Router(net, physics_model(), Environment(), regen=RegenLimits(max_power_w=5000.0))
     t = capped.costs.time_s[down]
-    assert capped.costs.energy_j[down] >= -5000.0 * t - 1e-6
+    v_c = capped.costs.speed_ms[down]
+    dev_c = float(capped.costs.device_energy(np.array([v_c]), np.array([down]))[0])
+    assert capped.costs.energy_j[down] >= dev_c - 5000.0 * t - 1e-6
     # with a power cap the best speed is slower (more time to recover): it beats v* of the lossless model
     assert capped.costs.speed_ms[down] < lossless.costs.speed_ms[down]
     cut = Router(net, physics_model(), Environment(), regen=RegenLimits(cutoff_speed_ms=20.0))
-    assert cut.costs.energy_j[down] == 0.0  # the street's speeds are all below the cut-off
+    v_k = cut.costs.speed_ms[down]  # the street's speeds are all below the cut-off: only the devices draw
+    assert cut.costs.energy_j[down] == pytest.approx(cut.costs.device_energy(np.array([v_k]), np.array([down]))[0])
     r = half.route("0-1", "1-2")
     assert r.energy_j == pytest.approx(half.costs.energy_j[[down, net.index("1-2")]].sum() + r.internal_energy_j)
     with pytest.raises(Exception, match="regen efficiency"):
@@ -218,3 +225,25 @@ def test_expected_signal_wait_from_the_program():
     assert w == pytest.approx(30.0**2 / (2 * 60.0))
     assert signal_wait(phases, 0, 10.0) == pytest.approx(w + 0.5 * 10.0 * (0.5 / 4.5 + 0.5 / 2.6))
     assert signal_wait([("GG", 10.0)], 1, 10.0) == 0.0 and math.isclose(signal_wait(phases, -1, 5.0), 0.0)
+
+
+def test_a_vehicle_models_router_takes_its_regeneration_link():
+    """A Leaf model routes with its own link (eta_t * eta_r, limit, cut-off) unless told otherwise."""
+    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.vehicle_file import load_preset
+
+    veh = load_preset("leaf-ze1-62")
+    leaf = fit_model(TrainingConfig(vehicle=veh, n_sets=80, n_points=30))
+    net = two_way([(0, 0), (1000, 0), (2000, 0)], [(0, 1, 13.9), (1, 2, 13.9)], node_z=[0.0, -60.0, -60.0])
+    env = Environment(20.0, veh.mass_range_kg[0])
+    r = Router(net, leaf, env)
+    assert r.regen == leaf.regen and not r.regen.lossless
+    assert r.regen.efficiency == pytest.approx(veh.eta_traction * veh.eta_regen)
+    free = Router(net, leaf, env, regen=RegenLimits())
+    down = net.index("0-1")
+    assert free.costs.energy_j[down] < r.costs.energy_j[down] < 0.0  # less comes back than the lossless model says
+    assert r.costs.energy_j[net.index("1-0")] == pytest.approx(free.costs.energy_j[net.index("1-0")])
+    r.set_regen(RegenLimits())
+    assert r.regen.lossless
+    r.set_regen(None)
+    assert r.regen == leaf.regen

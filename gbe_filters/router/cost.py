@@ -139,10 +139,25 @@ class EdgeCosts:
         """Time (s) of segments ``idx`` at speeds ``v``, signal waits included."""
         return self.seg_length_m[idx] / v + self.seg_wait_s[idx]
 
+    def device_energy(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
+        """Device (HVAC, auxiliary) energy (J) of segments ``idx`` at speeds ``v``: b_-1 / v over L / d_u."""
+        return self.seg_beta[idx, 0] / v * self.scale[idx]
+
+    def linked(self, e_model: np.ndarray, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
+        """Battery energy of model energies: devices plus the road-load part through the regeneration link."""
+        if self.regen.lossless:
+            return e_model
+        dev = self.device_energy(v, idx)
+        return dev + self.regen.bound(e_model - dev, self.seg_length_m[idx] / v, v)
+
+    def link_slope(self, e_model: np.ndarray, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
+        """d(battery energy) / d(road-load energy) of segments ``idx``: 1, the link's efficiency, or 0."""
+        dev = self.device_energy(v, idx)
+        return self.regen.slope(e_model - dev, self.seg_length_m[idx] / v, v)
+
     def energy_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
-        """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regen bounded, waits)."""
-        e = self.model_energy(v, idx)
-        return self.regen.bound(e, self.seg_length_m[idx] / v, v) + self.wait_energy(idx)
+        """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regeneration link, waits)."""
+        return self.linked(self.model_energy(v, idx), v, idx) + self.wait_energy(idx)
 
     def priced(
         self, mu: float, idx: np.ndarray | None = None
@@ -158,9 +173,10 @@ class EdgeCosts:
         v = optimal_speed(beta, w, lo, hi, mu * self.unit_distance_m, self.tail_basis)
         length = self.seg_length_m[sl]
         e_model = unit_energy(beta, v, w, self.tail_basis) * self.scale[sl]
-        e = self.regen.bound(e_model, length / v, v)
+        e = self.linked(e_model, v, sl)
         if not self.regen.lossless:  # a power cap or cut-off can move the best speed: search the range
-            moved = np.flatnonzero((e_model < 0.0) & (e != self.regen.efficiency * e_model))
+            road = e_model - self.device_energy(v, sl)
+            moved = np.flatnonzero((road < 0.0) & (self.regen.slope(road, length / v, v) != self.regen.efficiency))
             if moved.size:
                 v, e = v.copy(), e.copy()
                 v[moved], e[moved] = self._grid_best(sl, moved, v[moved], mu)
@@ -175,7 +191,8 @@ class EdgeCosts:
         em = unit_energy(self.seg_beta[sel][:, None, :], cand, self.seg_wind_ms[sel, None], self.tail_basis)
         em = em * self.scale[sel, None]
         tt = self.seg_length_m[sel, None] / cand
-        eb = self.regen.bound(em, tt, cand)
+        dev = self.seg_beta[sel, 0][:, None] / cand * self.scale[sel, None]
+        eb = dev + self.regen.bound(em - dev, tt, cand)
         j = np.argmin(eb + mu * tt, axis=1)
         r = np.arange(sel.size)
         return cand[r, j], eb[r, j]

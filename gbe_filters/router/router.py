@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from ..greybox import REGIMES, GreyBoxModel, is_tail, regressor
+from ..greybox import N_DEVICE, REGIMES, GreyBoxModel, is_tail, regressor
 from ..inputs import check_environment
 from ..physics import G
 from ..regen import RegenLimits
@@ -178,9 +178,10 @@ class Router:
         self.network = network
         self.speed_fraction = (lo, hi)
         self.allow_extrapolation = bool(allow_extrapolation)
-        self.regen = regen or RegenLimits()
         self.snap_radius_m = float(snap_radius_m)
         self.model = _as_model(model)
+        self._regen_override = regen
+        self.regen = regen or self.model.regen
         self.environment = environment or Environment()
         self._check_env(self.environment)
         self.local: LocalField | None = None
@@ -190,7 +191,8 @@ class Router:
 
     # -- state --------------------------------------------------------------
     def _check_env(self, env: Environment) -> None:
-        check_environment(1.0, env.temperature_c, env.mass_kg, 0.0, env.wind_speed_ms, self.allow_extrapolation)
+        check_environment(1.0, env.temperature_c, env.mass_kg, 0.0, env.wind_speed_ms, self.allow_extrapolation,
+                          self.model.ranges)  # fmt: skip
 
     def reweight(self) -> None:
         """Recompute every segment's speed, energy and time (one vectorised pass)."""
@@ -200,11 +202,12 @@ class Router:
         self._kappa_ref = float(np.median(kappa)) if kappa.size else 0.0
         self._potential = self._kappa_ref * self.network.node_z[self.network.head]
 
-    def set_regen(self, regen: RegenLimits) -> None:
-        """New regeneration limits (e.g. from the vehicle description) and re-weight."""
-        if not isinstance(regen, RegenLimits):
+    def set_regen(self, regen: RegenLimits | None) -> None:
+        """Other regeneration limits than the model's (None: back to the model's link) and re-weight."""
+        if regen is not None and not isinstance(regen, RegenLimits):
             raise InputError(f"regen must be a RegenLimits, got {type(regen).__name__}")
-        self.regen = regen
+        self._regen_override = regen
+        self.regen = regen or self.model.regen
         self.reweight()
 
     def update_model(
@@ -221,6 +224,7 @@ class Router:
         """
         if isinstance(model_or_theta, GreyBoxModel):
             self.model = model_or_theta
+            self.regen = self._regen_override or self.model.regen
         elif isinstance(model_or_theta, dict):
             m = self.model
             for r, th in model_or_theta.items():
@@ -316,7 +320,8 @@ class Router:
                         c.tail_basis)  # fmt: skip
         phi[:, B03] = c.mass_kg * self._segments["grade_sine"][seg]  # the m sin(theta) column of b_0
         e_model = c.model_energy(speeds, seg)
-        phi *= (c.scale[seg] * self.regen.slope(e_model, c.seg_length_m[seg] / speeds, speeds))[:, None]
+        phi *= c.scale[seg][:, None]
+        phi[:, N_DEVICE:] *= c.link_slope(e_model, speeds, seg)[:, None]  # the link acts on the road-load part
         tail = is_tail(w, self.model.wind_switch_ms)
         var = 0.0
         for r, sel in (("main", ~tail), ("tail", tail)):
