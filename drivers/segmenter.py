@@ -42,12 +42,16 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from gbe_filters.greybox import N_PARAMS
 from gbe_filters.segment import Segment
+from gbe_filters.trace import N_TRACE, TraceModel
 
 from .telemetry import Telemetry
 
 # integrated quantities, in this order in the cumulative vector
 _Q = ("dist", "energy", "regen", "time", "temp", "mass", "grade", "wind")
+REGRESSORS = ("trace", "mean-speed")
+"""Segment regressors: integrated along the speed trace (:mod:`gbe_filters.trace`) or the paper's mean speed."""
 
 
 @dataclass(frozen=True)
@@ -62,10 +66,13 @@ class SegmenterConfig:
     eta_drive: float = 1.0
     eta_regen: float = 1.0
     max_gap_s: float = 5.0
+    regressor: str = "trace"  # "trace" (with a TraceModel) or "mean-speed" (the paper's)
 
     def __post_init__(self) -> None:
         from gbe_filters.errors import InputError
 
+        if self.regressor not in REGRESSORS:
+            raise InputError(f"regressor must be one of {', '.join(REGRESSORS)} (got {self.regressor!r})")
         if not (math.isfinite(self.segment_m) and self.segment_m > 0):
             raise InputError(f"segment length must be > 0 m (got {self.segment_m})")
         if self.unsteady not in ("flag", "drop"):
@@ -108,11 +115,13 @@ class Segmenter:
     counts : SegmenterCounts
     """
 
-    def __init__(self, config: SegmenterConfig | None = None) -> None:
+    def __init__(self, config: SegmenterConfig | None = None, trace: TraceModel | None = None) -> None:
         self.config = config or SegmenterConfig()
+        self.trace = trace if self.config.regressor == "trace" else None
         self.counts = SegmenterCounts()
-        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w
+        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w, device power
         self._cum = np.zeros(len(_Q))  # running integrals
+        self._cum2 = np.zeros(N_TRACE + 1 if self.trace is not None else 0)  # trace integrals + measured time
         self._seg: dict | None = None  # start of the segment in progress
 
     # -- public --------------------------------------------------------------
@@ -134,8 +143,9 @@ class Segmenter:
         n = len(tel)
         if n == 0:
             return []
-        x = np.stack([tel.t, tel.speed_ms, tel.power_w, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms], axis=1)
-        finite = np.all(np.isfinite(x), axis=1)
+        x = np.stack([tel.t, tel.speed_ms, tel.power_w, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms,
+                      self._device_power(tel)], axis=1)  # fmt: skip
+        finite = np.all(np.isfinite(x[:, :7]), axis=1)  # the measured device power may be NaN (not measured)
         if not finite.all():  # never integrate a non-finite sample: it would poison every later total
             self.counts.samples_nonfinite += int(np.count_nonzero(~finite))
             x = x[finite]
@@ -165,9 +175,23 @@ class Segmenter:
         return out
 
     # -- internals ------------------------------------------------------------
+    def _device_power(self, tel: Telemetry) -> np.ndarray:
+        """Measured HVAC + auxiliary power per sample (NaN where the HVAC power is not measured).
+
+        A measured HVAC power without a measured auxiliary power takes the
+        vehicle's auxiliary base power beside it.
+        """
+        hv = np.asarray(tel.hvac_w, dtype=float)
+        if self.trace is None:
+            return np.full(hv.shape, np.nan)
+        aux = np.asarray(tel.aux_w, dtype=float) if tel.aux_w is not None else np.full(hv.shape, np.nan)
+        return hv + np.where(np.isfinite(aux), aux, self.trace.aux_w)
+
     def _start(self, s: np.ndarray) -> None:
         v = float(s[1])
         self._seg = {"cum": self._cum.copy(), "t": float(s[0]), "v": v, "vmin": v, "vmax": v}
+        if self.trace is not None:
+            self._seg["cum2"] = self._cum2.copy()
 
     def _run(self, x: np.ndarray, out: list[Segment]) -> None:
         """Integrate samples x[0..K] (x[0] already accounted as a sample) without gaps."""
@@ -180,6 +204,12 @@ class Segmenter:
         ys = (v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6])
         inc = np.stack([0.5 * (y[1:] + y[:-1]) * dt for y in ys], axis=1)  # (K, 8) trapezoids
         cum = np.cumsum(np.concatenate([self._cum[None, :], inc]), axis=0)  # sequential: chunk-invariant
+        rates = cum2 = None
+        if self.trace is not None:
+            rates = self.trace.interval_rates(t, v, x[:, 3], x[:, 4], x[:, 5], x[:, 6], x[:, 7])
+            rates = np.concatenate([rates, np.isfinite(rates[:, -1:]).astype(float)], axis=1)  # + measured time
+            rates[:, N_TRACE - 1] = np.nan_to_num(rates[:, N_TRACE - 1])
+            cum2 = np.cumsum(np.concatenate([self._cum2[None, :], rates * dt[:, None]]), axis=0)
         seg = self._seg
         dist = np.ascontiguousarray(cum[:, 0])  # searchsorted on a strided column would copy it each time
         first = 0  # first sample index belonging to the segment in progress
@@ -204,8 +234,11 @@ class Segmenter:
             inside = v[first:j]
             vmin = min(seg["vmin"], v_b, float(inside.min()) if len(inside) else math.inf)
             vmax = max(seg["vmax"], v_b, float(inside.max()) if len(inside) else -math.inf)
-            self._emit(seg, at_b, v_b, vmin, vmax, out)
+            at_b2 = None if cum2 is None else cum2[j - 1] + rates[j - 1] * (alpha * h)
+            self._emit(seg, at_b, v_b, vmin, vmax, out, at_b2)
             seg = {"cum": at_b, "t": t_b, "v": v_b, "vmin": v_b, "vmax": v_b}
+            if at_b2 is not None:
+                seg["cum2"] = at_b2
             first = j
         rest = v[max(first, 1) :]
         if len(rest):
@@ -213,16 +246,24 @@ class Segmenter:
             seg["vmax"] = max(seg["vmax"], float(rest.max()))
         self._seg = seg
         self._cum = cum[-1].copy()
+        if cum2 is not None:
+            self._cum2 = cum2[-1].copy()
 
     def _emit(self, seg: dict, end: np.ndarray, v_end: float, vmin: float, vmax: float,
-              out: list[Segment]) -> None:  # fmt: skip
+              out: list[Segment], end2: np.ndarray | None = None) -> None:  # fmt: skip
         cfg = self.config
         d = end - seg["cum"]
         dist, e_batt, regen, dur = (float(x) for x in d[:4])
         temp, mass, grade, wind = (float(x) / dur if dur > 0 else math.nan for x in d[4:8])
         speed = dist / dur if dur > 0 else math.nan
         e = e_batt
-        if cfg.ke_correction:
+        trace: dict = {}
+        if end2 is not None:  # the trace regressor carries the kinetic energy: no steady-state correction
+            d2 = end2 - seg["cum2"]
+            measured = d2[N_TRACE] >= (1.0 - 1e-9) * dur
+            trace = {"regressor": tuple(float(x) for x in d2[:N_PARAMS]), "known_j": float(d2[N_PARAMS]),
+                     "device_j": float(d2[N_PARAMS + 1]) if measured else math.nan}  # fmt: skip
+        elif cfg.ke_correction:
             e -= kinetic_correction(mass, seg["v"], v_end, cfg.eta_drive, cfg.eta_regen)
         reason = None
         vals = (dist, dur, speed, e, temp, mass, grade, wind)
@@ -241,7 +282,7 @@ class Segmenter:
             return
         out.append(Segment(distance_m=dist, duration_s=dur, speed_ms=speed, energy_j=e, temperature_c=temp,
                            mass_kg=mass, grade_deg=grade, wind_ms=wind, t_start=seg["t"], regen_j=regen,
-                           steady=reason is None))  # fmt: skip
+                           steady=reason is None, **trace))  # fmt: skip
 
     # -- checkpointing --------------------------------------------------------
     def state_dict(self) -> dict:
@@ -249,9 +290,12 @@ class Segmenter:
         seg = None
         if self._seg is not None:
             seg = {**self._seg, "cum": [float(x) for x in self._seg["cum"]]}
+            if "cum2" in self._seg:
+                seg["cum2"] = [float(x) for x in self._seg["cum2"]]
         return {
             "prev": None if self._prev is None else [float(x) for x in self._prev],
             "cum": [float(x) for x in self._cum],
+            "cum2": [float(x) for x in self._cum2],
             "seg": seg,
             "counts": asdict(self.counts),
         }
@@ -259,15 +303,23 @@ class Segmenter:
     def load_state_dict(self, d: dict) -> None:
         self._prev = None if d["prev"] is None else np.array(d["prev"], dtype=float)
         self._cum = np.array(d["cum"], dtype=float)
+        cum2 = np.array(d.get("cum2", []), dtype=float)
+        if cum2.shape != self._cum2.shape:
+            raise ValueError(f"segmenter state has {cum2.size} trace integrals, this segmenter {self._cum2.size}")
+        self._cum2 = cum2
         seg = d["seg"]
         self._seg = None if seg is None else {**seg, "cum": np.array(seg["cum"], dtype=float)}
+        if self._seg is not None and "cum2" in self._seg:
+            self._seg["cum2"] = np.array(self._seg["cum2"], dtype=float)
         c = d["counts"]
         self.counts = SegmenterCounts(int(c["segments"]), int(c["steady"]), {k: int(v) for k, v in c["rejected"].items()},
                                       int(c["broken"]), int(c["gaps"]), float(c["gap_s"]),
                                       int(c.get("samples_nonfinite", 0)))  # fmt: skip
 
 
-def segment_telemetry(tel: Telemetry, config: SegmenterConfig | None = None) -> tuple[list[Segment], Segmenter]:
+def segment_telemetry(
+    tel: Telemetry, config: SegmenterConfig | None = None, trace: TraceModel | None = None
+) -> tuple[list[Segment], Segmenter]:
     """One-shot segmentation of a whole telemetry record."""
-    seg = Segmenter(config)
+    seg = Segmenter(config, trace)
     return seg.push(tel), seg

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gbe_filters.physics import UNIT_DISTANCE_M, baseline_energy
+from gbe_filters.physics import UNIT_DISTANCE_M, baseline_energy, hvac_power
 
 from .frames import CanFrames
 from .telemetry import Telemetry
@@ -35,7 +35,7 @@ def synthetic_telemetry(duration_s: float = 300.0, dt: float = 0.1, seed: int = 
     wind = np.full(n, wind_ms)
     steady_w = baseline_energy(v, temp, mass, grade, wind) / UNIT_DISTANCE_M * v
     power = steady_w + mass * v * acc + rng.normal(0.0, noise_w, n)
-    return Telemetry(t, v, power, temp, grade, mass, wind, np.full(n, 500.0))
+    return Telemetry(t, v, power, temp, grade, mass, wind, hvac_power(temp))  # the HVAC power the plant drew (eq 11)
 
 
 def encode_frames(tel: Telemetry) -> CanFrames:

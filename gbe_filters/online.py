@@ -104,6 +104,9 @@ class OnlineConfig:
         Skip segments flagged ``steady=False``.
     update_outside_ranges : bool
         Also update from segments outside the model's ranges (extrapolated).
+    regressor : {"auto", "trace", "mean-speed"}
+        Use a segment's trace-integrated regressor when it has one (``auto``,
+        ``trace``), or always the paper's mean-speed regressor.
     paper_batch, paper_min_points : int
         Paper path: segments per Kriging refit, and the least a flushed set needs.
     env_tol : dict
@@ -122,6 +125,7 @@ class OnlineConfig:
     speed_range: tuple[float, float] | str | None = "model"
     skip_unsteady: bool = False
     update_outside_ranges: bool = False
+    regressor: str = "auto"
     paper_batch: int = 20
     paper_min_points: int = 8
     env_tol: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_ENV_TOL))
@@ -131,6 +135,8 @@ class OnlineConfig:
             raise InputError(f"OnlineConfig.estimator must be a kind name, got {type(self.estimator).__name__}")
         if self.update_path not in UPDATE_PATHS:
             raise InputError(f"unknown update_path {self.update_path!r} (use 'direct' or 'paper')")
+        if self.regressor not in ("auto", "trace", "mean-speed"):
+            raise InputError(f"unknown regressor {self.regressor!r} (use 'auto', 'trace' or 'mean-speed')")
         s = self.settings  # validates the estimator settings
         for k in ("forgetting", "saturation", "prior_rel_std", "process_noise_rel", "var_bound"):
             object.__setattr__(self, k, getattr(s, k))
@@ -248,12 +254,19 @@ class SegmentUpdate:
 
 
 class PreparedSegment(NamedTuple):
-    """A segment checked by :meth:`OnlineModel.prepare`: skip reason, (v, T, m, grade, w), d_seg / d_u, regressor."""
+    """A segment checked by :meth:`OnlineModel.prepare`.
+
+    Skip reason, (v, T, m, grade, w), d_seg / d_u, the unit-distance
+    regressor, the known unit-distance energy, and whether the regressor is
+    trace-integrated (the regeneration link already applied per interval).
+    """
 
     reason: str | None
     vals: tuple[float, ...]
     scale: float
     phi: np.ndarray | None
+    known: float = 0.0
+    traced: bool = False
 
 
 def _is_estimator(obj: Any) -> bool:
@@ -397,6 +410,8 @@ class OnlineModel:
         if vals[0] <= 0.0:
             return "speed_out_of_range", (), math.nan
         reason = self._range_reason(vals)
+        if reason == "speed_out_of_range" and getattr(seg, "regressor", None) is not None:
+            reason = None  # a trace-integrated segment holds at any mean speed (stops, stop-and-go)
         if reason is None and self.config.skip_unsteady and not bool(getattr(seg, "steady", True)):
             reason = "unsteady"
         return reason, vals, dist / self.model.unit_distance_m
@@ -410,13 +425,13 @@ class OnlineModel:
         :class:`~gbe_filters.errors.InputError` only for a segment that cannot
         be predicted (NaN/inf, distance or duration <= 0, speed <= 0).
         """
-        reason, vals, scale = self.check_segment(seg)
-        if not vals:
-            raise InputError(f"segment cannot be predicted ({reason})")
-        est = self.estimators[self.regime_of(vals[4])]
-        phi, offset = self._link(self.model.phi(*vals), est, vals[0])
+        p = self.prepare([seg])[0]
+        if p.phi is None:
+            raise InputError(f"segment cannot be predicted ({p.reason})")
+        est = self.estimators[self.regime_of(p.vals[4])]
+        phi, offset = (p.phi, p.known) if p.traced else self._link(p.phi, est, p.vals[0])
         mean, var = est.predict(phi)
-        return (float(mean) + offset) * scale, float(var) * scale * scale
+        return (float(mean) + offset) * p.scale, float(var) * p.scale * p.scale
 
     def _link(self, phi: np.ndarray, est: Estimator, speed: float) -> tuple[np.ndarray, float]:
         """The regressor through the model's regeneration link, linearised at the estimator's theta.
@@ -444,15 +459,35 @@ class OnlineModel:
         return self._step(seg, prepared, update, noise_var)
 
     def prepare(self, segs: Sequence[Segment]) -> list[PreparedSegment]:
-        """Check the segments and compute their regressors in one vectorised call (for :meth:`step`)."""
+        """Check the segments and compute their regressors (mean-speed ones in one vectorised call) for :meth:`step`.
+
+        A trace-integrated segment (``seg.regressor``, :mod:`gbe_filters.trace`)
+        brings its own regressor and known energy, used when the config's
+        ``regressor`` is ``"auto"`` or ``"trace"``.
+        """
         checked = [self.check_segment(s) for s in segs]
-        use = [i for i, c in enumerate(checked) if c[1]]
-        phis: dict[int, np.ndarray] = {}
-        if use:
-            cols = np.array([checked[i][1] for i in use], dtype=float).T
+        use_trace = self.config.regressor != "mean-speed"
+        out: list[PreparedSegment | None] = [None] * len(segs)
+        mean_speed = []
+        for i, (c, seg) in enumerate(zip(checked, segs)):
+            reg = getattr(seg, "regressor", None)
+            if c[1] and use_trace and reg is not None:
+                phi = np.asarray(reg, dtype=float) / c[2]
+                known = float(seg.known_j) / c[2]
+                if phi.shape != (N_PARAMS,) or not (np.all(np.isfinite(phi)) and math.isfinite(known)):
+                    out[i] = PreparedSegment("nonfinite", (), math.nan, None)
+                else:
+                    out[i] = PreparedSegment(*c, phi, known, True)
+            elif c[1]:
+                mean_speed.append(i)
+            else:
+                out[i] = PreparedSegment(*c, None)
+        if mean_speed:
+            cols = np.array([checked[i][1] for i in mean_speed], dtype=float).T
             phi = self.model.phi(*cols)
-            phis = {i: phi[k] for k, i in enumerate(use)}
-        return [PreparedSegment(*c, phis.get(i)) for i, c in enumerate(checked)]
+            for k, i in enumerate(mean_speed):
+                out[i] = PreparedSegment(*checked[i], phi[k])
+        return out  # type: ignore[return-value]
 
     def step_many(self, segs: Sequence[Segment], update: bool | Sequence[bool] = True) -> list[SegmentUpdate]:
         """:meth:`step` for several segments in order, regressors from one :meth:`prepare` (same results)."""
@@ -462,7 +497,7 @@ class OnlineModel:
         return [self._step(s, p, f, None) for s, p, f in zip(segs, self.prepare(segs), flags)]
 
     def _step(self, seg: Segment, prepared: PreparedSegment, update: bool, noise_var: float | None) -> SegmentUpdate:
-        reason, vals, scale, phi = prepared
+        reason, vals, scale, phi, known, traced = prepared
         meas = _energy(seg)
         if update:
             self.n_segments += 1
@@ -472,7 +507,7 @@ class OnlineModel:
             return SegmentUpdate("skipped", None, meas, reason=reason)
         regime = self.regime_of(vals[4])
         est = self.estimators[regime]
-        phi, offset = self._link(phi, est, vals[0])
+        phi, offset = (phi, known) if traced else self._link(phi, est, vals[0])
         mean, var = est.predict(phi)
         mean = float(mean) + offset
         pred, pvar = mean * scale, float(var) * scale * scale
@@ -485,7 +520,7 @@ class OnlineModel:
             self.skipped[reason] += 1
             return SegmentUpdate("skipped", regime, meas, pred, pvar, reason, extrap)
         y_unit = meas / scale - offset
-        if self.config.update_path == "paper":  # Kriging refits beta of the raw energies (a lossless link, as the paper's)
+        if self.config.update_path == "paper":  # Kriging refits beta of mean-speed points (the paper's S3-S5)
             n_fits, sat, used = self._paper.collect(vals, meas / scale, self.estimators, self.regime_of)
             self.n_updated += used
             return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)

@@ -7,6 +7,7 @@ source.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 
@@ -23,8 +24,10 @@ class Segment:
     speed_ms : float
         Mean speed = distance / duration (m/s).
     energy_j : float
-        Net battery energy delivered over the segment (J, discharge positive),
-        corrected for the change of kinetic energy (steady-state equivalent).
+        Net battery energy delivered over the segment (J, discharge positive).
+        Mean-speed segments (the paper's): corrected for the change of
+        kinetic energy (steady-state equivalent).  Trace-integrated segments
+        (``regressor`` set): the battery energy as measured.
     temperature_c, mass_kg, grade_deg, wind_ms : float
         Mean environment over the segment (wind positive = headwind).
     t_start : float
@@ -32,7 +35,17 @@ class Segment:
     regen_j : float
         Energy recovered (charging) within the segment, J >= 0 (informational).
     steady : bool
-        False if the speed varied too much to count as steady (flagged).
+        False if the speed varied too much to count as steady (flagged; a label
+        only for trace-integrated segments, which update either way).
+    regressor : tuple of 21 floats or None
+        Trace-integrated segments (:mod:`gbe_filters.trace`): the model's
+        power regressor integrated along the segment's speed trace, so that
+        ``energy_j = regressor^T theta + known_j``; None for mean-speed segments.
+    known_j : float
+        The known part of the energy: kinetic energy through the drivetrain,
+        regeneration held at the power limit, measured device energy (J).
+    device_j : float
+        Measured HVAC + auxiliary energy over the segment (J; NaN where not measured).
     """
 
     distance_m: float
@@ -46,6 +59,9 @@ class Segment:
     t_start: float = 0.0
     regen_j: float = 0.0
     steady: bool = True
+    regressor: tuple[float, ...] | None = None
+    known_j: float = 0.0
+    device_j: float = math.nan
 
     def to_dict(self) -> dict:
         return asdict(self)

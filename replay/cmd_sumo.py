@@ -148,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.drivers.bus import open_bus
     from gbe_filters.drivers.segmenter import Segmenter
     from gbe_filters.drivers.sumo import SumoCosim
+    from gbe_filters.trace import TraceModel
 
     from .canloop import CanLoop
     from .pipeline import summarize
@@ -157,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     config = build_config(args)
     online = build_online(args)
     tracker = OnlineTracker(online)
-    segmenter = Segmenter(segmenter_config_from_args(args))
+    segmenter = Segmenter(segmenter_config_from_args(args), TraceModel.from_model(online.model))
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:

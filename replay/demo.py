@@ -118,6 +118,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     from gbe_filters.environment import Environment
     from gbe_filters.online import OnlineModel
     from gbe_filters.router import Network, Router
+    from gbe_filters.trace import TraceModel
     from gbe_filters.wind import parse_direction
 
     from .tracker import CSV_COLUMNS, OnlineTracker
@@ -143,7 +144,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in demo_estimators()}
     offline = OnlineModel(model)  # never updated: the "before" reference
     decoder = DecoderConfig(profile="gbe-sim").build()
-    segmenter = Segmenter(SegmenterConfig())
+    segmenter = Segmenter(SegmenterConfig(), TraceModel.from_model(model))
 
     channel = cfg.channel or f"gbe-demo-{os.getpid()}"
     rx = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
@@ -251,7 +252,7 @@ def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line
     n = len(offline_pred)
     ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
-    used = np.array([r["status"] == "updated" for r in ref]) if n else np.zeros(0, bool)
+    used = np.array([r["status"] == "updated" and r["steady"] for r in ref]) if n else np.zeros(0, bool)
     after = np.arange(n) >= WARMUP_SEGMENTS
     sel = used & after
     off_err = _errors(np.array(offline_pred, dtype=float), meas)
@@ -310,7 +311,7 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     paths = []
     ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
-    used = np.array([r["status"] == "updated" for r in ref], dtype=bool)
+    used = np.array([r["status"] == "updated" and r["steady"] for r in ref], dtype=bool)
     seg = np.arange(1, len(ref) + 1)
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()

@@ -20,6 +20,7 @@ from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.errors import CheckpointError, GbeError
 from gbe_filters.online import EstimatorSpec, OnlineModel
+from gbe_filters.trace import TraceModel
 
 from .config import ReplayConfig
 from .tracker import OnlineTracker
@@ -67,8 +68,10 @@ class CanPipeline:
 
 def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = None) -> CanPipeline:
     """A fresh pipeline for ``config``; ``estimator``: estimator objects or a factory instead of the kind."""
-    online = OnlineModel(config.load_model(), config.online, estimator=estimator)
-    return CanPipeline(config.decoder.build(), Segmenter(config.segmenter), OnlineTracker(online))
+    model = config.load_model()
+    online = OnlineModel(model, config.online, estimator=estimator)
+    segmenter = Segmenter(config.segmenter, TraceModel.from_model(model))
+    return CanPipeline(config.decoder.build(), segmenter, OnlineTracker(online))
 
 
 def summarize(

@@ -33,7 +33,11 @@ def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
     p.add_argument("--max-speed-range", type=positive_float, default=0.6,
                    help="segments with (v_max - v_min) / v_mean above this are unsteady (default 0.6)")  # fmt: skip
     p.add_argument("--unsteady", choices=("flag", "drop"), default="flag",
-                   help="flag unsteady segments (predicted, not used to update) or drop them")  # fmt: skip
+                   help="flag unsteady segments (a label for trace segments; mean-speed ones are then predicted, "
+                        "not used to update) or drop them")  # fmt: skip
+    p.add_argument("--regressor", choices=("trace", "mean-speed"), default="trace",
+                   help="segment regressor: the model's power integrated along the speed trace (default) or the "
+                        "paper's mean-speed steady state")  # fmt: skip
 
 
 def add_pipeline_args(p: argparse.ArgumentParser) -> None:
@@ -69,7 +73,7 @@ def segmenter_config_from_args(args: argparse.Namespace, **extra: Any):
     from gbe_filters.drivers.segmenter import SegmenterConfig
 
     return SegmenterConfig(segment_m=args.segment_m, max_speed_range=args.max_speed_range, unsteady=args.unsteady,
-                           **extra)  # fmt: skip
+                           regressor=args.regressor, **extra)  # fmt: skip
 
 
 def replay_config_from_args(args: argparse.Namespace):

@@ -5,9 +5,9 @@ through its public API (:meth:`~gbe_filters.online.OnlineModel.prepare` and
 :meth:`~gbe_filters.online.OnlineModel.step`): the energy is predicted *before*
 the update (that is the error reported), then
 
-* steady segment: updated (the model may still skip it: outside its ranges,
-  speed out of range ...; counted by reason);
-* flagged unsteady segment: prediction only, no update (``status = "unsteady"``).
+* steady or trace-integrated segment: updated (the model may still skip it:
+  outside its ranges, speed out of range ...; counted by reason);
+* flagged unsteady mean-speed segment: prediction only, no update (``status = "unsteady"``).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from gbe_filters.greybox import PARAM_NAMES
@@ -25,10 +26,53 @@ WARMUP_SEGMENTS = 20
 """``mean_abs_rel_error_after_warmup`` counts segments after this many (issue 4)."""
 
 CSV_COLUMNS = (
-    "segment", "t_start", "duration_s", "distance_m", "speed_ms", "temperature_c", "mass_kg", "grade_deg",
-    "wind_ms", "steady", "status", "reason", "regime", "measured_j", "predicted_j", "innovation_j",
-    "predicted_std_j", "regen_j",
+    "segment", "log", "t_start", "duration_s", "distance_m", "speed_ms", "temperature_c", "mass_kg", "grade_deg",
+    "wind_ms", "steady", "status", "reason", "regime", "extrapolated", "measured_j", "predicted_j", "innovation_j",
+    "predicted_std_j", "regen_j", "known_j", "device_j",
 ) + tuple(f"theta_{n}" for n in PARAM_NAMES)  # fmt: skip
+
+
+@dataclass
+class ErrorStats:
+    """Prediction-error sums of a run or a trip (each prediction made before its segment's update).
+
+    ``mean_abs_rel_error`` is over the *steady* segments used for an update (the
+    steady-state figure the paper validates, comparable across regressors);
+    ``wape`` -- sum |predicted - measured| / sum |measured| -- over every
+    segment with a prediction (stop-and-go included); ``measured_j`` and
+    ``predicted_j`` sum the same segments.
+    """
+
+    n_rel: int = 0
+    sum_rel: float = 0.0
+    n_all: int = 0
+    abs_err_j: float = 0.0
+    abs_meas_j: float = 0.0
+    measured_j: float = 0.0
+    predicted_j: float = 0.0
+
+    def add(self, pred: float, meas: float, steady_update: bool) -> None:
+        if not (math.isfinite(pred) and math.isfinite(meas)):
+            return
+        self.n_all += 1
+        self.abs_err_j += abs(pred - meas)
+        self.abs_meas_j += abs(meas)
+        self.measured_j += meas
+        self.predicted_j += pred
+        if steady_update and meas != 0:
+            self.n_rel += 1
+            self.sum_rel += abs(pred - meas) / abs(meas)
+
+    @property
+    def mean_abs_rel_error(self) -> float | None:
+        return self.sum_rel / self.n_rel if self.n_rel else None
+
+    @property
+    def wape(self) -> float | None:
+        return self.abs_err_j / self.abs_meas_j if self.abs_meas_j > 0 else None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
 
 
 class OnlineTracker:
@@ -37,30 +81,34 @@ class OnlineTracker:
     Parameters
     ----------
     online : OnlineModel
-    warmup : segments before ``mean_abs_rel_error_after_warmup`` starts counting
+    warmup : segments before the ``..._after_warmup`` figures start counting
+
+    :meth:`start_trip` begins a new trip (e.g. the next input file): its
+    segments' errors and sums are kept apart as well (:attr:`trips`).
     """
 
     def __init__(self, online: OnlineModel, warmup: int = WARMUP_SEGMENTS) -> None:
         self.online = online
         self.warmup = int(warmup)
         self.n = 0  # segments seen
-        self.n_err = 0
-        self.sum_err = 0.0
-        self.n_err_after = 0
-        self.sum_err_after = 0.0
+        self.total = ErrorStats()
+        self.after = ErrorStats()  # after the warm-up
+        self.trips: list[dict[str, Any]] = []  # {"name", "stats": ErrorStats, "segments": int}
         self.status: dict[str, int] = {}
         self.reasons: dict[str, int] = {}
         self.keep_rows = True  # False: count and update only (no per-segment rows)
 
-    def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
-        """Predict every segment, update from the steady ones, and return their CSV rows.
+    def start_trip(self, name: str) -> None:
+        """Errors of the following segments also go to a new trip ``name``."""
+        self.trips.append({"name": str(name), "segments": 0, "stats": ErrorStats()})
 
-        The regressors are computed in one vectorised call
-        (:meth:`~gbe_filters.online.OnlineModel.step_many`); unsteady segments
-        are predicted only (``status = "unsteady"``).
+    def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
+        """Predict every segment, update from the steady and the trace-integrated ones, return their CSV rows.
+
+        Unsteady mean-speed segments are predicted only (``status = "unsteady"``).
         """
         online = self.online
-        return [self._record(s, online.step(s, update=bool(s.steady), prepared=p))
+        return [self._record(s, online.step(s, update=bool(s.steady) or p.traced, prepared=p))
                 for s, p in zip(segs, online.prepare(segs))]  # fmt: skip
 
     def process(self, seg: Segment) -> dict[str, Any] | None:
@@ -74,46 +122,54 @@ class OnlineTracker:
         self.status[status] = self.status.get(status, 0) + 1
         if reason:
             self.reasons[reason] = self.reasons.get(reason, 0) + 1
-        if status in ("updated", "rejected", "buffered") and math.isfinite(pred) and meas != 0 and math.isfinite(meas):
-            err = abs(pred - meas) / abs(meas)
-            self.n_err += 1
-            self.sum_err += err
-            if self.n_err > self.warmup:
-                self.n_err_after += 1
-                self.sum_err_after += err
+        steady_update = status in ("updated", "rejected", "buffered") and bool(seg.steady)
+        used = status in ("updated", "rejected", "buffered")
+        if used:
+            self.total.add(pred, meas, steady_update)
+            if self.total.n_all > self.warmup:
+                self.after.add(pred, meas, steady_update)
+        if self.trips:
+            trip = self.trips[-1]
+            trip["segments"] += 1
+            if used:
+                trip["stats"].add(pred, meas, steady_update)
         if not self.keep_rows:
             return None
         theta = self.online.theta(up.regime or "main")
         row = {
-            "segment": self.n, "t_start": seg.t_start, "duration_s": seg.duration_s, "distance_m": seg.distance_m,
+            "segment": self.n, "log": self.trips[-1]["name"] if self.trips else "", "t_start": seg.t_start,
+            "duration_s": seg.duration_s, "distance_m": seg.distance_m,
             "speed_ms": seg.speed_ms, "temperature_c": seg.temperature_c, "mass_kg": seg.mass_kg,
             "grade_deg": seg.grade_deg, "wind_ms": seg.wind_ms, "steady": int(seg.steady), "status": status,
-            "reason": reason or "", "regime": up.regime or "", "measured_j": meas, "predicted_j": pred,
+            "reason": reason or "", "regime": up.regime or "", "extrapolated": int(up.extrapolated),
+            "measured_j": meas, "predicted_j": pred,
             "innovation_j": meas - pred, "predicted_std_j": math.sqrt(var) if var >= 0 else math.nan,
-            "regen_j": seg.regen_j,
+            "regen_j": seg.regen_j, "known_j": seg.known_j, "device_j": seg.device_j,
         }  # fmt: skip
         row.update({f"theta_{n}": float(x) for n, x in zip(PARAM_NAMES, theta)})
         return row
 
     def errors(self) -> dict[str, float | int | None]:
-        def mean(s: float, n: int) -> float | None:
-            return s / n if n else None
-
-        return {"mean_abs_rel_error": mean(self.sum_err, self.n_err), "segments_with_error": self.n_err,
-                "mean_abs_rel_error_after_warmup": mean(self.sum_err_after, self.n_err_after),
-                "segments_after_warmup": self.n_err_after}  # fmt: skip
+        """The error figures of the run (see :class:`ErrorStats`)."""
+        return {"mean_abs_rel_error": self.total.mean_abs_rel_error, "segments_with_error": self.total.n_rel,
+                "mean_abs_rel_error_after_warmup": self.after.mean_abs_rel_error,
+                "segments_after_warmup": self.after.n_rel, "wape": self.total.wape,
+                "wape_after_warmup": self.after.wape, "segments_with_prediction": self.total.n_all}  # fmt: skip
 
     def state_dict(self) -> dict:
-        return {"online": self.online.state_dict(), "n": self.n, "n_err": self.n_err, "sum_err": self.sum_err,
-                "n_err_after": self.n_err_after, "sum_err_after": self.sum_err_after, "warmup": self.warmup,
-                "status": dict(self.status), "reasons": dict(self.reasons)}  # fmt: skip
+        return {"online": self.online.state_dict(), "n": self.n, "total": self.total.to_dict(),
+                "after": self.after.to_dict(), "warmup": self.warmup, "status": dict(self.status),
+                "reasons": dict(self.reasons),
+                "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips]}  # fmt: skip
 
     def load_state_dict(self, d: dict) -> None:
         self.online = OnlineModel.from_state_dict(d["online"], estimator=self.online.estimator_spec)
-        self.n, self.n_err, self.n_err_after = int(d["n"]), int(d["n_err"]), int(d["n_err_after"])
-        self.sum_err, self.sum_err_after = float(d["sum_err"]), float(d["sum_err_after"])
+        self.n = int(d["n"])
+        self.total, self.after = ErrorStats(**d["total"]), ErrorStats(**d["after"])
         self.warmup = int(d["warmup"])
         self.status, self.reasons = dict(d["status"]), dict(d["reasons"])
+        self.trips = [{"name": str(t["name"]), "segments": int(t["segments"]), "stats": ErrorStats(**t["stats"])}
+                      for t in d["trips"]]  # fmt: skip
 
 
 def format_rows(rows: list[dict[str, Any]], header: bool = False) -> str:

@@ -110,7 +110,7 @@ def test_decoded_telemetry_matches_the_encoded_one():
     assert np.allclose(out.temperature_c, 15.0, atol=0.01)
     assert np.allclose(out.mass_kg, 1100.0)
     assert np.allclose(out.wind_ms, 2.0, atol=0.01)
-    assert np.allclose(out.hvac_w, 500.0)
+    assert np.allclose(out.hvac_w, tel.hvac_w, atol=1.0)  # the plant's eq-11 HVAC power (943 W at 15 C)
 
 
 def test_decoding_is_chunk_invariant():

@@ -67,7 +67,7 @@ def test_summary_has_the_issue_keys_and_right_totals(capsys, drive, tmp_path):
     assert set(s["theta"]) >= {"b_m1_1", "b0_1", "b2_3"}
     rows = (tmp_path / "est.csv").read_text().splitlines()
     assert len(rows) == 1 + s["segments"]
-    assert rows[0].startswith("segment,t_start,duration_s,distance_m")
+    assert rows[0].startswith("segment,log,t_start,duration_s,distance_m")
     assert not (tmp_path / "est.csv.partial").exists()
 
 
