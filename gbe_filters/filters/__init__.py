@@ -3,8 +3,9 @@
 :mod:`.protocol` declares the :class:`Estimator` protocol every estimator
 follows (the library's and a user's); :func:`check_estimator` tests an object
 against it.  :mod:`.registry` is the one list of estimator kinds
-(``rls``, ``kf``, ``kf-rw``, ``none``); :mod:`.square_root` holds the numerics
-the built-in kinds share, :mod:`.priors` the priors from the offline fit.
+(``imm``, the default, ``rls``, ``kf``, ``kf-rw``, ``none``); :mod:`.imm` is the
+structured two-mode IMM, :mod:`.square_root` holds the numerics the paper's
+kinds share, :mod:`.priors` the priors from the offline fit.
 
 Names are imported lazily (PEP 562): ``gbe --help`` reads the kinds from
 :mod:`.registry` without loading numpy and scipy.
@@ -23,15 +24,21 @@ _EXPORTS: dict[str, str] = {
     "EstimatorSettings": ".registry",
     "EstimatorStateError": "gbe_filters.errors",
     "FrozenPrior": ".frozen",
+    "ImmCorrection": ".imm",
+    "ImmEstimator": ".imm",
+    "ImmSettings": ".imm",
     "KalmanEstimator": ".kalman",
     "SquareRootEstimator": ".square_root",
     "UpdateResult": ".protocol",
     "check_estimator": ".check",
+    "default_noise_model": ".registry",
     "estimator_kinds": ".registry",
     "make_estimator": ".registry",
+    "make_estimators": ".registry",
     "prior_from_model": ".priors",
     "register_estimator": ".registry",
     "restore_estimator": ".registry",
+    "restore_estimators": ".registry",
 }
 
 __all__ = sorted(_EXPORTS)

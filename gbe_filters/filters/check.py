@@ -23,6 +23,9 @@ The checks (names as reported):
                      regressors falls by at least half within 200 updates, ``theta``
                      stays finite and ``P`` positive semi-definite (skip with ``learns=False``,
                      e.g. for a frozen prior)
+``advance``          if the object has ``advance``: ``advance(0)`` changes nothing, ``advance(1)``
+                     keeps ``theta`` and does not shrink ``P``, a negative or NaN distance
+                     is refused (:class:`~gbe_filters.errors.GbeError`) with the state untouched
 ``state_dict``       ``state_dict()`` is JSON-serialisable (no NaN/inf)
 ``restore``          if the class has ``from_state_dict``: a restored copy has the same
                      ``theta``, ``P`` and continues with the same estimates
@@ -131,7 +134,7 @@ def check_estimator(
     rng = np.random.default_rng(seed)
     checks = [("state_not_shared", _check_not_shared), ("predict", _check_predict),
               ("update_result", _check_update_result), ("inputs_untouched", _check_inputs_untouched),
-              ("rejects_bad_input", _check_rejects), ("state_dict", _check_state_dict),
+              ("rejects_bad_input", _check_rejects), ("advance", _check_advance), ("state_dict", _check_state_dict),
               ("restore", _check_restore)]  # fmt: skip
     if learns:
         checks.insert(5, ("learns", _check_learns))
@@ -244,6 +247,40 @@ def _check_learns(est: Any, rng: np.random.Generator) -> tuple[bool, str]:
     e1 = err()
     if not e1 <= 0.5 * e0:
         return _fail(f"prediction error only fell from {e0:.4g} to {e1:.4g} on data 5% above the prior")
+    return True, ""
+
+
+def _check_advance(est: Any, rng: np.random.Generator) -> tuple[bool, str]:
+    adv = getattr(est, "advance", None)
+    if adv is None:
+        return True, "no advance (process noise, if any, per update)"
+    if not callable(adv):
+        return _fail("advance is not callable")
+    phi = _Probe(est, rng).phi()
+    est.update(phi, float(phi @ np.asarray(est.theta)) * 1.01 + 1e-3, 1.0)  # some state to advance
+    th0, P0 = _state(est)
+    adv(0.0)
+    th, P = _state(est)
+    if not (np.allclose(th, th0, rtol=1e-12, atol=0) and np.allclose(P, P0, rtol=1e-12, atol=0)):
+        return _fail("advance(0) changed theta or P")
+    for bad in (-1.0, math.nan):
+        try:
+            adv(bad)
+            return _fail(f"advance({bad}) was accepted")
+        except GbeError:
+            pass
+        th, P = _state(est)
+        if not (np.array_equal(th, th0) and np.array_equal(P, P0)):
+            return _fail(f"advance({bad}) changed theta or P")
+    adv(1.0)
+    th, P = _state(est)
+    scale = float(np.abs(th0).max()) or 1.0
+    if not np.allclose(th, th0, rtol=1e-9, atol=1e-12 * scale):
+        return _fail("advance(1) moved theta")
+    dP = 0.5 * ((P - P0) + (P - P0).T)
+    eig = np.linalg.eigvalsh(dP)
+    if eig.min() < -1e-9 * max(float(np.abs(P0).max()), 1e-300):
+        return _fail("advance(1) shrank P")
     return True, ""
 
 

@@ -24,22 +24,63 @@ user writes -- is one object with five members:
 Optional members the library uses when present: ``from_state_dict(d)``
 (a classmethod restoring a saved state exactly -- needed to resume a
 checkpoint), ``counters()`` (a dict of update counts for summaries),
-``predict_mean(phi)`` (a fast ``phi^T theta`` without the variance) and
-``n_params``.  :func:`~gbe_filters.filters.check.check_estimator` tests an
+``predict_mean(phi)`` (a fast ``phi^T theta`` without the variance),
+``n_params``, ``noise_model`` (a class attribute, ``"adaptive"`` or
+``"fixed"``: the segment noise model :class:`~gbe_filters.online.OnlineModel`
+picks for it under ``noise_model="auto"``) and
+
+``advance(distance_km) -> None``
+    The vehicle drove ``distance_km`` (>= 0) since the last call: let the
+    state's uncertainty grow accordingly (process noise per km driven, not per
+    accepted update).  ``OnlineModel`` calls it with each driven segment's
+    distance -- updated or not -- before predicting it.  It must leave
+    ``theta`` as it is (up to rounding), must not shrink ``P``, ``advance(0)``
+    is a no-op, and a negative or non-finite distance raises a
+    :class:`~gbe_filters.errors.GbeError` with the state untouched.
+    Estimators without it (the paper's RLS and Kalman filters) advance per
+    update, as before.  :func:`~gbe_filters.filters.check.check_estimator` tests an
 object (or a factory) against this protocol.
 
 An estimator serves one wind regime of a :class:`~gbe_filters.greybox.GreyBoxModel`
 (``n = 21`` sub-parameters); :class:`~gbe_filters.online.OnlineModel` holds one
 per regime and builds them from a kind name (:mod:`gbe_filters.filters.registry`),
-a factory ``(model, regime) -> estimator``, or ready instances.
+a factory ``(model, regime) -> estimator``, or ready instances.  The
+estimators of the two regimes may share state (the ``imm`` kind's two views of
+one correction); each still follows the protocol on its own, and a class
+whose views share state restores them together with an optional classmethod
+``from_state_dicts({regime: state}) -> {regime: estimator}``.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from ..errors import InputError
+
+_F64 = np.dtype(np.float64)
+
+
+def as_regressor(phi: ArrayLike, shape: tuple[int]) -> np.ndarray:
+    """``phi`` as a float array of ``shape`` (raises :class:`~gbe_filters.errors.InputError`; NaN/inf are the update's)."""
+    ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
+    if ph.shape != shape:
+        raise InputError(f"phi must have shape ({shape[0]},), got {ph.shape}")
+    return ph
+
+
+def measurement_variance(noise_var: float | None) -> float | str:
+    """The ``noise_var`` of an update (None: 1), or why it is rejected (``"bad_noise_var"``, ``"nonfinite_input"``)."""
+    if noise_var is None:
+        return 1.0
+    r = float(noise_var)
+    if 0.0 < r < math.inf:
+        return r
+    return "bad_noise_var" if math.isfinite(r) else "nonfinite_input"
+
 
 REJECT_REASONS = ("nonfinite_input", "bad_noise_var", "ill_conditioned", "nonfinite_state", "not_spd")
 """Why the built-in estimators reject an update (counted by reason)."""
@@ -64,6 +105,10 @@ class Estimator(Protocol):
 
 PROTOCOL_MEMBERS = ("update", "predict", "theta", "P", "state_dict")
 """Names of the protocol's members."""
+
+OPTIONAL_MEMBERS = ("from_state_dict", "from_state_dicts", "counters", "predict_mean", "n_params", "noise_model",
+                    "advance")  # fmt: skip
+"""Optional members the library uses when present (see the module docstring)."""
 
 
 class UpdateResult(NamedTuple):

@@ -1,11 +1,18 @@
 """The one list of estimator kinds, and how each is built from a fitted model and restored.
 
-A *kind* is a short name (``"rls"``, ``"kf"``, ``"kf-rw"``, ``"none"``) that the command
-line (``--estimator``), :class:`~gbe_filters.online.OnlineModel` and
+A *kind* is a short name (``"imm"``, the default, ``"rls"``, ``"kf"``, ``"kf-rw"``,
+``"none"``) that the command line (``--estimator``),
+:class:`~gbe_filters.online.OnlineModel` and
 :func:`~gbe_filters.compare.compare_estimators` accept.  Each kind has a
 factory ``(model, regime, settings) -> estimator`` and a restore function
 (``state_dict -> estimator``); :func:`register_estimator` adds one (the
 library's own kinds register themselves here, a package may add more).
+
+A kind whose regimes share state (``imm``: one correction for both wind
+regimes) also registers ``build_all(model, settings) -> {regime: estimator}``
+and ``restore_all({regime: state_dict}) -> {regime: estimator}``;
+:func:`make_estimators` and :func:`restore_estimators` (what ``OnlineModel``
+uses) call them, and fall back to the per-regime functions otherwise.
 
 ``settings`` is a :class:`EstimatorSettings`: the knobs the built-in kinds
 share (forgetting, saturation, prior uncertainty, random walk, variance bound).
@@ -14,13 +21,14 @@ share (forgetting, saturation, prior uncertainty, random walk, variance bound).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from ..errors import EstimatorStateError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover - light module: ``gbe --help`` lists the kinds without numpy/scipy
+    from .imm import ImmSettings
     from .protocol import Estimator
 
 DEFAULT_PRIOR_REL_STD = 0.03
@@ -28,6 +36,9 @@ DEFAULT_PRIOR_REL_STD = 0.03
 
 DEFAULT_VAR_BOUND = 10.0
 """Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
+
+DEFAULT_KIND = "imm"
+"""The estimator kind used when none is named (``OnlineModel``, ``--estimator``)."""
 
 DEFAULT_FORGETTING = 0.9999
 """The paper's lambda for model updating (Section IV.A)."""
@@ -74,6 +85,11 @@ class EstimatorSettings:
         ``kf-rw``: random-walk std per update, in prior standard deviations.
     var_bound : float or None
         Anti wind-up bound, a multiple of each prior variance; None: off.
+    imm : ImmSettings or None
+        Settings of the ``imm`` kind (:class:`~gbe_filters.filters.imm.ImmSettings`; None: its defaults).
+        Of the settings above only ``prior_rel_std`` applies to it: the prior
+        relative s.d. of each sub-parameter's own deviation around the
+        group-shaped correction (None: group corrections only).
     """
 
     forgetting: float = DEFAULT_FORGETTING
@@ -81,6 +97,7 @@ class EstimatorSettings:
     prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
     process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL
     var_bound: float | None = DEFAULT_VAR_BOUND
+    imm: ImmSettings | None = None
 
     def __post_init__(self) -> None:
         def num(name: str, ok: Callable[[float], bool], what: str, optional: bool = False) -> None:
@@ -100,10 +117,21 @@ class EstimatorSettings:
         num("prior_rel_std", lambda x: x >= 0.0, "a fraction >= 0 or None", optional=True)
         num("process_noise_rel", lambda x: x >= 0.0, "a fraction >= 0")
         num("var_bound", lambda x: x >= 1.0, "a multiple >= 1 of the prior variance, or None", optional=True)
+        if self.imm is not None:
+            from .imm import ImmSettings
+
+            if not isinstance(self.imm, ImmSettings):
+                raise InputError(f"imm must be ImmSettings or None, got {type(self.imm).__name__}")
 
 
 EstimatorFactory = Callable[[Any, str, EstimatorSettings], "Estimator"]
 """``factory(model, regime, settings) -> estimator`` of a registered kind."""
+
+JointFactory = Callable[[Any, EstimatorSettings], "dict[str, Estimator]"]
+"""``build_all(model, settings) -> {regime: estimator}`` of a kind whose regimes share state."""
+
+JointRestore = Callable[[Mapping[str, Any]], "dict[str, Estimator]"]
+"""``restore_all({regime: state_dict}) -> {regime: estimator}`` (shared state restored once)."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +142,9 @@ class EstimatorKind:
     description: str
     factory: EstimatorFactory
     restore: Callable[[dict[str, Any]], Estimator]
+    build_all: JointFactory | None = None
+    restore_all: JointRestore | None = None
+    noise_model: str = "fixed"
 
 
 _REGISTRY: dict[str, EstimatorKind] = {}
@@ -124,16 +155,29 @@ def register_estimator(
     factory: EstimatorFactory,
     description: str,
     restore: Callable[[dict[str, Any]], Estimator] | None = None,
+    *,
+    build_all: JointFactory | None = None,
+    restore_all: JointRestore | None = None,
+    noise_model: str = "fixed",
 ) -> None:
-    """Add an estimator kind (``restore`` defaults to :meth:`SquareRootEstimator.from_state_dict`)."""
+    """Add an estimator kind (``restore`` defaults to :meth:`SquareRootEstimator.from_state_dict`).
+
+    ``build_all`` / ``restore_all``: for kinds whose regimes share state (see the module docstring).
+    ``noise_model``: the segment noise model ``OnlineConfig(noise_model="auto")`` picks for the
+    kind (:mod:`gbe_filters.noise`: ``"adaptive"`` or ``"fixed"``).
+    """
+    if noise_model not in ("adaptive", "fixed"):
+        raise InputError(f"noise_model must be 'adaptive' or 'fixed', got {noise_model!r}")
     if restore is None:
         from .square_root import SquareRootEstimator
 
         restore = SquareRootEstimator.from_state_dict
-    _REGISTRY[name] = EstimatorKind(name, description, factory, restore)
+    _REGISTRY[name] = EstimatorKind(name, description, factory, restore, build_all, restore_all, noise_model)
 
 
 BUILTIN_KINDS: dict[str, str] = {
+    "imm": "structured scale corrections (HVAC, rolling, gravity, aero) shared by both wind regimes, "
+           "two-mode IMM (drift / change) advanced per km driven (the default)",
     "rls": "RLS with forgetting and saturation (eq 13-16)",
     "kf": "Kalman filter with fading memory 1/sqrt(lambda): equivalent to RLS",
     "kf-rw": "random-walk Kalman filter (process noise per update, no forgetting)",
@@ -152,15 +196,48 @@ def describe_kinds() -> dict[str, str]:
     return {**BUILTIN_KINDS, **{k: v.description for k, v in _REGISTRY.items()}}
 
 
-def make_estimator(
-    kind: str, model: Any, regime: str = "main", settings: EstimatorSettings | None = None
-) -> Estimator:
-    """An estimator of ``kind`` for one wind regime of ``model``, primed by its offline fit."""
+def _entry(kind: Any) -> EstimatorKind:
     _load_builtin()
     entry = _REGISTRY.get(kind) if isinstance(kind, str) else None
     if entry is None:
         raise InputError(f"unknown estimator {kind!r} (use one of {', '.join(_REGISTRY)})")
-    return entry.factory(model, regime, settings or EstimatorSettings())
+    return entry
+
+
+def default_noise_model(kind: str) -> str:
+    """The noise model of a kind under ``OnlineConfig(noise_model="auto")`` (unknown or custom kinds: ``"fixed"``)."""
+    _load_builtin()
+    entry = _REGISTRY.get(kind) if isinstance(kind, str) else None
+    return "fixed" if entry is None else entry.noise_model
+
+
+def make_estimator(
+    kind: str, model: Any, regime: str = "main", settings: EstimatorSettings | None = None
+) -> Estimator:
+    """An estimator of ``kind`` for one wind regime of ``model``, primed by its offline fit."""
+    return _entry(kind).factory(model, regime, settings or EstimatorSettings())
+
+
+def make_estimators(
+    kind: str, model: Any, settings: EstimatorSettings | None = None, regimes: Sequence[str] = ("main", "tail")
+) -> dict[str, Estimator]:
+    """Estimators of ``kind`` for the regimes of ``model`` (sharing state where the kind does)."""
+    entry = _entry(kind)
+    s = settings or EstimatorSettings()
+    if entry.build_all is not None:
+        built = entry.build_all(model, s)
+        return {r: built[r] for r in regimes}
+    return {r: entry.factory(model, r, s) for r in regimes}
+
+
+def restore_estimators(states: Mapping[str, Any]) -> dict[str, Estimator]:
+    """Estimators from ``{regime: state_dict}``; a kind with ``restore_all`` restores shared state once."""
+    _load_builtin()
+    kinds = {d.get("kind") if isinstance(d, dict) else None for d in states.values()}
+    entry = _REGISTRY.get(kinds.pop()) if len(kinds) == 1 else None
+    if entry is not None and entry.restore_all is not None:
+        return entry.restore_all(states)
+    return {r: restore_estimator(d) for r, d in states.items()}
 
 
 def restore_estimator(d: Any) -> Estimator:
@@ -180,8 +257,21 @@ def _load_builtin() -> None:
     if "rls" in _REGISTRY:
         return
     from .frozen import FrozenPrior
+    from .imm import ImmEstimator
     from .kalman import KalmanEstimator
     from .rls import RLS
+
+    def imm(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
+        return ImmEstimator.from_model(model, regime, s.imm, residual_std=s.prior_rel_std)
+
+    def imm_all(model: Any, s: EstimatorSettings) -> dict[str, Estimator]:
+        return dict(ImmEstimator.shared(model, s.imm, residual_std=s.prior_rel_std))
+
+    def imm_restore_all(states: Mapping[str, Any]) -> dict[str, Estimator]:
+        return dict(ImmEstimator.from_state_dicts(states))
+
+    register_estimator("imm", imm, BUILTIN_KINDS["imm"], ImmEstimator.from_state_dict, build_all=imm_all, restore_all=imm_restore_all,
+                       noise_model="adaptive")  # fmt: skip
 
     def rls(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
         return RLS.from_model(model, regime, forgetting=s.forgetting, prior_rel_std=s.prior_rel_std,

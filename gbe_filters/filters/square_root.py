@@ -85,7 +85,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg import blas, lapack
 
 from ..errors import EstimatorStateError, InputError
-from .protocol import REJECT_REASONS, BatchResult, UpdateResult
+from .protocol import REJECT_REASONS, BatchResult, UpdateResult, as_regressor, measurement_variance
 from .registry import DEFAULT_VAR_BOUND, check_saturation
 
 MIN_Q2 = 1e-28
@@ -340,10 +340,7 @@ class SquareRootEstimator:
 
     def _regressor(self, phi: ArrayLike) -> np.ndarray:
         """Regressor as a float array (shape checked; NaN/inf are caught later)."""
-        ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
-        if ph.shape != self._shape:
-            raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
-        return ph
+        return as_regressor(phi, self._shape)
 
     def _forget(self, M: np.ndarray, kappa: float, mub: float) -> tuple[np.ndarray, float, float, bool]:
         """Forgetting ``P -> P / lambda`` with the per-parameter variance bound.
@@ -457,12 +454,7 @@ class SquareRootEstimator:
         return nclip
 
     def _noise(self, noise_var: float | None) -> float | str:
-        if noise_var is None:
-            return 1.0
-        r = float(noise_var)
-        if 0.0 < r < math.inf:
-            return r
-        return "bad_noise_var" if math.isfinite(r) else "nonfinite_input"
+        return measurement_variance(noise_var)
 
     # -- protocol --------------------------------------------------------------
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
