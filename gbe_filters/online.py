@@ -7,9 +7,29 @@ streaming, the SUMO co-simulation and the comparison API use; they go through
 its public methods only (:meth:`OnlineModel.step`, :meth:`OnlineModel.step_many`,
 :meth:`OnlineModel.update_regressor`), so any estimator that follows the
 protocol of :mod:`gbe_filters.filters.protocol` plugs in: a kind name of the
-registry (``"rls"``, ``"kf"``, ``"kf-rw"``, ``"none"``), a factory
-``(model, regime) -> estimator``, a mapping regime -> estimator, or one
+registry (``"imm"``, the default, ``"rls"``, ``"kf"``, ``"kf-rw"``, ``"none"``), a
+factory ``(model, regime) -> estimator``, a mapping regime -> estimator, or one
 instance (used for the main regime; the tail regime then keeps its prior).
+Kinds whose regimes share state (``imm``: one correction of the vehicle for
+both wind regimes) are built and restored together
+(:func:`~gbe_filters.filters.registry.make_estimators`).
+
+Distance driven
+---------------
+Every segment passed to :meth:`OnlineModel.step` (or :meth:`~OnlineModel.step_many`,
+:meth:`~OnlineModel.update_regressor`) was driven, whether or not it updates
+the model: before its prediction each estimator with the protocol's optional
+``advance(distance_km)`` member is advanced by the segment's distance, so
+process noise grows per km driven, not per accepted update (:meth:`OnlineModel.advance`
+for distance without a segment).  :meth:`OnlineModel.predict` is a pure query.
+
+Measurement noise
+-----------------
+The variance of a segment's measurement comes from the noise model of
+:mod:`gbe_filters.noise` (``OnlineConfig.noise_model``): ``"adaptive"`` (the
+default with ``imm``) learns the relative scatter online with Student-t
+outlier weighting, ``"fixed"`` keeps ``noise_rel`` (the former 1 %, the
+default of the paper's estimators).
 
 Two update paths (:class:`OnlineConfig`)
 ----------------------------------------
@@ -17,7 +37,8 @@ Two update paths (:class:`OnlineConfig`)
     Each segment is one measurement of eq (10)/(12):
     ``y = E_seg * d_u / d_seg = phi(v, env)^T theta + noise`` with ``v`` the
     segment's mean speed and ``env`` its mean environment.  The measurement
-    variance is ``(noise_rel * max(|phi^T theta|, noise_floor_j))^2``.
+    variance is ``(sigma * max(|phi^T theta|, noise_floor_j))^2`` with ``sigma``
+    from the noise model.
 ``update_path="paper"`` (paper-faithful, Fig. 3 steps S3-S5)
     Kriging refit of beta per collected environment, then RLS on the
     sub-parameters: :mod:`gbe_filters.online_paper`.
@@ -41,36 +62,38 @@ import numpy as np
 
 from .errors import EstimatorStateError, GbeError, InputError
 from .filters.frozen import FrozenPrior
+from .filters.imm import ImmSettings
 from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult
 from .filters.registry import (
     DEFAULT_FORGETTING,
+    DEFAULT_KIND,
     DEFAULT_PRIOR_REL_STD,
     DEFAULT_PROCESS_NOISE_REL,
     DEFAULT_SATURATION,
     DEFAULT_VAR_BOUND,
     EstimatorSettings,
-    make_estimator,
-    restore_estimator,
+    default_noise_model,
+    make_estimators,
+    restore_estimators,
 )
 from .greybox import N_PARAMS, REGIMES, GreyBoxModel
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from .noise import DEFAULT_NOISE_FLOOR_J, DEFAULT_NOISE_REL, NOISE_MODELS, NoiseConfig, SegmentNoise
 from .online_paper import DEFAULT_ENV_TOL, PaperPath
 from .segment import Segment
 
 logger = logging.getLogger(__name__)
 
 UPDATE_PATHS = ("direct", "paper")
-
-DEFAULT_NOISE_REL = 0.01
-"""Assumed relative measurement noise of one segment's energy (1 sigma)."""
-DEFAULT_NOISE_FLOOR_J = 20e3
-"""Floor (J per unit distance) of the energy the relative noise applies to (near-zero energies downhill)."""
+DEFAULT_ESTIMATOR = DEFAULT_KIND
 
 SKIP_REASONS = ("nonfinite", "bad_distance", "out_of_range", "speed_out_of_range", "unsteady")
 EXTRAPOLATION_REASONS = ("out_of_range", "speed_out_of_range")
 """Skip reasons for which a prediction is still made (flagged ``extrapolated``)."""
 STATE_FORMAT = "gbe-filters/online-state"
-STATE_VERSION = 2
+STATE_VERSION = 3
+_V2_DEFAULTS = {"noise_model": "fixed"}
+"""Settings a version-2 state (before the noise model) lacks that are not the defaults: it ran with fixed noise."""
 CUSTOM = "custom"
 """``OnlineConfig.estimator`` of an OnlineModel built from estimator objects or a factory."""
 
@@ -87,14 +110,28 @@ class OnlineConfig:
     Attributes
     ----------
     estimator : str
-        Kind name of the registry (:func:`gbe_filters.filters.estimator_kinds`);
-        ``"custom"`` when the OnlineModel was given estimator objects.
+        Kind name of the registry (:func:`gbe_filters.filters.estimator_kinds`;
+        default ``"imm"``); ``"custom"`` when the OnlineModel was given estimator objects.
     forgetting, saturation, prior_rel_std, process_noise_rel, var_bound :
         The estimator settings (:class:`~gbe_filters.filters.EstimatorSettings`).
+    imm : mapping or None
+        Settings of the ``imm`` kind (fields of :class:`~gbe_filters.filters.imm.ImmSettings`,
+        e.g. ``{"prior_std": 0.3}``); None: its defaults.
+    noise_model : {"auto", "adaptive", "fixed"}
+        Segment noise model (:mod:`gbe_filters.noise`): learnt online or fixed;
+        ``"auto"`` (default) is the estimator kind's own choice -- ``adaptive``
+        for ``imm``, ``fixed`` for the paper's ``rls``/``kf``/``kf-rw`` (which
+        model no change: with a learnt noise a step change looks like noise
+        to them, and they stop tracking) and for estimator objects without a
+        ``noise_model`` attribute.
     noise_rel : float
-        Assumed relative noise (1 sigma) of a segment's energy.
+        ``fixed``: relative noise (1 sigma) of a segment's energy.
     noise_floor_j : float
         Floor of the energy (J per unit distance) the relative noise applies to.
+    noise_initial_rel, noise_prior_segments, noise_memory_segments, noise_dof :
+        ``adaptive``: starting guess, its weight in segments, memory in segments and
+        Student-t degrees of freedom (None: no outlier weighting); see
+        :class:`~gbe_filters.noise.NoiseConfig`.
     update_path : {"direct", "paper"}
         See the module docstring.
     speed_range : (float, float), "model" or None
@@ -110,14 +147,20 @@ class OnlineConfig:
         Paper path: tolerances of "the same environment".
     """
 
-    estimator: str = "rls"
+    estimator: str = DEFAULT_ESTIMATOR
     forgetting: float = DEFAULT_FORGETTING
     saturation: float | None = DEFAULT_SATURATION
     prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
     process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL
     var_bound: float | None = DEFAULT_VAR_BOUND
+    imm: Mapping[str, Any] | None = None
+    noise_model: str = "auto"
     noise_rel: float = DEFAULT_NOISE_REL
     noise_floor_j: float = DEFAULT_NOISE_FLOOR_J
+    noise_initial_rel: float = NoiseConfig.initial_rel
+    noise_prior_segments: float = NoiseConfig.prior_segments
+    noise_memory_segments: float = NoiseConfig.memory_segments
+    noise_dof: float | None = NoiseConfig.dof
     update_path: str = "direct"
     speed_range: tuple[float, float] | str | None = "model"
     skip_unsteady: bool = False
@@ -131,14 +174,21 @@ class OnlineConfig:
             raise InputError(f"OnlineConfig.estimator must be a kind name, got {type(self.estimator).__name__}")
         if self.update_path not in UPDATE_PATHS:
             raise InputError(f"unknown update_path {self.update_path!r} (use 'direct' or 'paper')")
+        if self.imm is not None:
+            if not isinstance(self.imm, Mapping):
+                raise InputError(f"imm settings must be a mapping of ImmSettings fields, got {type(self.imm).__name__}")
+            try:
+                object.__setattr__(self, "imm", ImmSettings(**self.imm).to_dict())
+            except TypeError as exc:
+                raise InputError(f"imm settings: {exc}") from None
         s = self.settings  # validates the estimator settings
         for k in ("forgetting", "saturation", "prior_rel_std", "process_noise_rel", "var_bound"):
             object.__setattr__(self, k, getattr(s, k))
-        for name, lo in (("noise_rel", 0.0), ("noise_floor_j", None)):
-            x = _finite(getattr(self, name), name)
-            if (lo is not None and not x > lo) or (lo is None and x < 0):
-                raise InputError(f"{name} must be {'> 0' if lo is not None else '>= 0'}, got {x!r}")
-            object.__setattr__(self, name, x)
+        if self.noise_model not in ("auto", *NOISE_MODELS):
+            raise InputError(f"unknown noise_model {self.noise_model!r} (use auto, {', '.join(NOISE_MODELS)})")
+        n = self.noise_config("adaptive")  # validates the noise settings
+        for k in ("rel", "floor_j", "initial_rel", "prior_segments", "memory_segments", "dof"):
+            object.__setattr__(self, f"noise_{k}", getattr(n, k))
         if self.speed_range is not None and self.speed_range != "model":
             try:
                 lo_v, hi_v = (float(x) for x in self.speed_range)
@@ -159,13 +209,23 @@ class OnlineConfig:
     @property
     def settings(self) -> EstimatorSettings:
         """The estimator settings part (what the registry's factories take)."""
+        imm = None if self.imm is None else ImmSettings(**self.imm)
         return EstimatorSettings(forgetting=self.forgetting, saturation=self.saturation,
                                  prior_rel_std=self.prior_rel_std, process_noise_rel=self.process_noise_rel,
-                                 var_bound=self.var_bound)  # fmt: skip
+                                 var_bound=self.var_bound, imm=imm)  # fmt: skip
+
+    def noise_config(self, model: str | None = None) -> NoiseConfig:
+        """The noise-model part (:class:`~gbe_filters.noise.NoiseConfig`); ``model`` resolves ``"auto"``."""
+        model = model or (self.noise_model if self.noise_model != "auto" else default_noise_model(self.estimator))
+        return NoiseConfig(model=model, rel=self.noise_rel, floor_j=self.noise_floor_j,
+                           initial_rel=self.noise_initial_rel, prior_segments=self.noise_prior_segments,
+                           memory_segments=self.noise_memory_segments, dof=self.noise_dof)  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["speed_range"] = self.speed_range if self.speed_range in (None, "model") else list(self.speed_range)
+        if self.imm is not None:
+            d["imm"] = ImmSettings(**self.imm).to_dict()
         return d
 
     @classmethod
@@ -306,6 +366,8 @@ class OnlineModel:
         self.config = cfg
         self._spec = estimator
         self.estimators: dict[str, Estimator] = self._build(estimator)
+        self.noise: SegmentNoise = cfg.noise_config(self._noise_model()).build()
+        self.distance_km = 0.0
         ranges = getattr(model, "ranges", None)
         self.ranges: dict[str, tuple[float, float]] = dict(ranges) if ranges else dict(TABLE_IV_RANGES)
         sr = cfg.speed_range
@@ -317,10 +379,20 @@ class OnlineModel:
         self._counts = {r: {"accepted": 0, "rejected_by": {}} for r in REGIMES}
         self._paper = PaperPath(cfg.paper_batch, cfg.paper_min_points, cfg.env_tol, model.tail_basis)
 
+    def _noise_model(self) -> str:
+        """The noise model ``config.noise_model`` names (``"auto"``: the kind's, or the estimator class's)."""
+        nm = self.config.noise_model
+        if nm != "auto":
+            return nm
+        if self.config.estimator != CUSTOM:
+            return default_noise_model(self.config.estimator)
+        own = getattr(type(self.estimators["main"]), "noise_model", "fixed")
+        return own if own in NOISE_MODELS else "fixed"
+
     def _build(self, spec: EstimatorSpec | None) -> dict[str, Estimator]:
         model = self.model
         if spec is None:
-            return {r: make_estimator(self.config.estimator, model, r, self.config.settings) for r in REGIMES}
+            return make_estimators(self.config.estimator, model, self.config.settings, REGIMES)
         if isinstance(spec, Mapping):
             unknown = set(spec) - set(REGIMES)
             if unknown:
@@ -363,9 +435,24 @@ class OnlineModel:
         return np.asarray(self.estimators[regime].theta, dtype=float)
 
     def noise_var(self, predicted_unit_j: float) -> float:
-        """Measurement variance (J^2, unit distance) assumed for a segment predicted at ``predicted_unit_j``."""
-        e = max(abs(predicted_unit_j), self.config.noise_floor_j)
-        return (self.config.noise_rel * e) ** 2
+        """Measurement variance (J^2, unit distance) the noise model assumes at ``predicted_unit_j`` (no outlier weight)."""
+        return self.noise.variance(predicted_unit_j)
+
+    def advance(self, distance_m: float) -> None:
+        """The vehicle drove ``distance_m`` (m): advance every estimator that has the protocol's ``advance``.
+
+        :meth:`step` calls it for each segment; call it directly for distance
+        driven without a segment.  Non-finite or non-positive distances are ignored.
+        """
+        d = float(distance_m)
+        if not (d > 0.0 and math.isfinite(d)):
+            return
+        d_km = d / 1000.0
+        self.distance_km += d_km
+        for est in self.estimators.values():
+            adv = getattr(est, "advance", None)
+            if adv is not None:
+                adv(d_km)
 
     def _range_reason(self, vals: tuple[float, ...]) -> str | None:
         """Why a finite (speed, environment) is outside the model's validity, or None."""
@@ -464,6 +551,10 @@ class OnlineModel:
     def _step(self, seg: Segment, prepared: PreparedSegment, update: bool, noise_var: float | None) -> SegmentUpdate:
         reason, vals, scale, phi = prepared
         meas = _energy(seg)
+        try:
+            self.advance(float(seg.distance_m))  # driven, whether or not it updates (module docstring)
+        except (TypeError, ValueError, AttributeError):
+            pass
         if update:
             self.n_segments += 1
         if phi is None:
@@ -489,8 +580,7 @@ class OnlineModel:
             n_fits, sat, used = self._paper.collect(vals, meas / scale, self.estimators, self.regime_of)
             self.n_updated += used
             return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)
-        r = self.noise_var(float(mean)) if noise_var is None else noise_var
-        res = self._update(regime, est, phi, y_unit, r)
+        res = self._update(regime, est, phi, y_unit, mean, float(var), noise_var, offset)
         if not res.accepted:
             return SegmentUpdate("rejected", regime, meas, pred, pvar, getattr(res, "reason", None) or "rejected",
                                  extrap, False, 0, res)  # fmt: skip
@@ -498,11 +588,20 @@ class OnlineModel:
         return SegmentUpdate("updated", regime, meas, pred, pvar, None, extrap, bool(getattr(res, "saturated", False)),
                              0, res)  # fmt: skip
 
-    def _update(self, regime: str, est: Estimator, phi: np.ndarray, y_unit: float, r: float) -> Any:
+    def _update(self, regime: str, est: Estimator, phi: np.ndarray, y_unit: float, mean: float, var: float,
+                noise_var: float | None, offset: float = 0.0) -> Any:  # fmt: skip
+        """One estimator update; the noise model gives the variance and learns from an accepted update.
+
+        ``mean``/``var``: the prediction of the unit-distance energy before the update (``offset``
+        included; ``y_unit`` is the measurement without it, as the estimator sees it).
+        """
+        r = self.noise.variance(mean, var, y_unit + offset) if noise_var is None else noise_var
         res = est.update(phi, y_unit, r)
         c = self._counts[regime]
         if res.accepted:
             c["accepted"] += 1
+            if noise_var is None:
+                self.noise.observe(mean, var, y_unit + offset)
         else:
             why = getattr(res, "reason", None) or "rejected"
             c["rejected_by"][why] = c["rejected_by"].get(why, 0) + 1
@@ -524,17 +623,22 @@ class OnlineModel:
                       wind_ms=float(wind))  # fmt: skip
         return self.step(seg, update=True, noise_var=noise_var)
 
-    def update_regressor(self, regime: str, phi: np.ndarray, y_unit: float, noise_var: float | None = None) -> Any:
+    def update_regressor(self, regime: str, phi: np.ndarray, y_unit: float, noise_var: float | None = None,
+                         distance_m: float | None = None) -> Any:  # fmt: skip
         """Direct-path update from an already computed regressor (callers that vectorise, e.g. comparisons).
 
-        ``phi`` must be this model's regressor of a usable segment; returns
-        the estimator's result.  Counted like :meth:`step`.
+        ``phi`` must be this model's regressor of a usable segment of
+        ``distance_m`` (default: the unit distance; the estimators are advanced
+        by it first); returns the estimator's result.  Counted like :meth:`step`.
         """
+        self.advance(self.model.unit_distance_m if distance_m is None else distance_m)
         est = self.estimators[regime]
-        fast = getattr(est, "predict_mean", None)
-        mean = fast(phi) if fast is not None else est.predict(phi)[0]
-        r = self.noise_var(float(mean)) if noise_var is None else noise_var
-        res = self._update(regime, est, phi, y_unit, r)
+        if noise_var is None:
+            mean, var = est.predict(phi)
+        else:
+            fast = getattr(est, "predict_mean", None)
+            mean, var = (fast(phi) if fast is not None else est.predict(phi)[0]), math.nan
+        res = self._update(regime, est, phi, y_unit, float(mean), float(var), noise_var)
         self.n_segments += 1
         self.n_updated += bool(res.accepted)
         return res
@@ -575,6 +679,8 @@ class OnlineModel:
 
     def stats(self) -> dict[str, Any]:
         """Counters: segments seen, updated, skipped by reason, extrapolated, estimator counters per regime."""
+        est = {r: self.estimator_counters(r) for r in REGIMES}
+        unobservable = sorted({g for c in est.values() for g in c.get("unobservable_groups", ())})
         return {
             "n_segments": self.n_segments,
             "n_updated": self.n_updated,
@@ -583,7 +689,10 @@ class OnlineModel:
             "n_extrapolated": self.n_extrapolated,
             "n_refits": self.n_refits,
             "paper_skipped": self.paper_skipped,
-            "estimators": {r: self.estimator_counters(r) for r in REGIMES},
+            "distance_km": self.distance_km,
+            "noise": self.noise.stats(),
+            "unobservable_groups": unobservable,
+            "estimators": est,
         }
 
     # -- save / restore ---------------------------------------------------------------
@@ -597,7 +706,8 @@ class OnlineModel:
             "config": self.config.to_dict(),
             "model": model_to_dict(self.model),
             "estimators": {r: self.estimators[r].state_dict() for r in REGIMES},
-            "counters": {"n_segments": self.n_segments, "n_updated": self.n_updated,
+            "noise": self.noise.state_dict(),
+            "counters": {"n_segments": self.n_segments, "n_updated": self.n_updated, "distance_km": self.distance_km,
                          "n_extrapolated": self.n_extrapolated, "skipped": dict(self.skipped),
                          "per_regime": {r: {"accepted": c["accepted"], "rejected_by": dict(c["rejected_by"])}
                                         for r, c in self._counts.items()}},  # fmt: skip
@@ -616,23 +726,26 @@ class OnlineModel:
 
         if not isinstance(d, dict) or d.get("format") != STATE_FORMAT:
             raise EstimatorStateError("not a gbe-filters online-model state")
-        if d.get("version") != STATE_VERSION:
-            raise EstimatorStateError(f"unknown online-model state version {d.get('version')!r} (this version reads {STATE_VERSION})")
+        version = d.get("version")
+        if version not in (2, STATE_VERSION):
+            raise EstimatorStateError(f"unknown online-model state version {version!r} (this version reads 2 and {STATE_VERSION})")
         try:
             model = model_from_dict(d["model"], "online state")
-            cfg = OnlineConfig.from_dict(d["config"], complete=True)
+            saved = d["config"]
+            if version == 2 and isinstance(saved, dict):  # before the noise model: it ran with fixed noise
+                known = {f.name for f in fields(OnlineConfig)}
+                saved = {**{k: getattr(OnlineConfig, k) for k in known - set(saved) if k != "env_tol"},
+                         **_V2_DEFAULTS, **saved}  # fmt: skip
+            cfg = OnlineConfig.from_dict(saved, complete=True)
             custom = cfg.estimator == CUSTOM
             if custom and estimator is None:
                 raise EstimatorStateError("this state was made with estimator objects: pass estimator= to restore it")
             obj = cls(model, cfg, estimator=estimator if custom else None)
-            states = d["estimators"]
-            for r in REGIMES:
-                cls_r = type(obj.estimators[r])
-                restore = getattr(cls_r, "from_state_dict", None) if custom else restore_estimator
-                if restore is None:
-                    raise EstimatorStateError(f"estimator {cls_r.__name__} has no from_state_dict: cannot resume")
-                obj.estimators[r] = _checked(restore(states[r]), f"restored estimator of regime {r!r}")
+            obj.estimators.update(obj._restore_estimators(d["estimators"], custom))
+            if version == STATE_VERSION:
+                obj.noise = SegmentNoise.from_state_dict(d["noise"])
             c = d["counters"]
+            obj.distance_km = float(c.get("distance_km", 0.0))
             obj.n_segments, obj.n_updated = int(c["n_segments"]), int(c["n_updated"])
             obj.n_extrapolated = int(c["n_extrapolated"])
             obj.skipped.update({str(k): int(v) for k, v in c["skipped"].items()})
@@ -646,6 +759,26 @@ class OnlineModel:
         except (GbeError, KeyError, TypeError, ValueError, AttributeError) as exc:
             raise EstimatorStateError(f"malformed online-model state ({type(exc).__name__}: {exc})") from None
         return obj
+
+    def _restore_estimators(self, states: Mapping[str, Any], custom: bool) -> dict[str, Estimator]:
+        """The regimes' estimators from their states: by kind, or (custom) by the classes built now."""
+        states = {r: states[r] for r in REGIMES}
+        if not custom:
+            out = restore_estimators(states)
+        else:
+            classes = {type(self.estimators[r]) for r in REGIMES}
+            joint = getattr(next(iter(classes)), "from_state_dicts", None) if len(classes) == 1 else None
+            if joint is not None:  # estimators that share state are restored together
+                out = joint(states)
+            else:
+                out = {}
+                for r in REGIMES:
+                    restore = getattr(type(self.estimators[r]), "from_state_dict", None)
+                    if restore is None:
+                        raise EstimatorStateError(
+                            f"estimator {type(self.estimators[r]).__name__} has no from_state_dict: cannot resume")
+                    out[r] = restore(states[r])
+        return {r: _checked(out[r], f"restored estimator of regime {r!r}") for r in REGIMES}
 
     def __repr__(self) -> str:
         return (f"OnlineModel(estimator={self.estimator!r}, path={self.config.update_path!r}, "

@@ -50,7 +50,7 @@ def test_direct_path_learns_fig6_deviation(model, estimator):
 
 
 def test_tail_wind_updates_the_tail_estimator(model):
-    om = OnlineModel(model)
+    om = OnlineModel(model, estimator="rls")  # one independent estimator per regime (imm shares: test_imm.py)
     before = om.estimators["main"].state_dict()
     res = om.update(seg(model, 20.0, wind_ms=-15.0))
     assert res.regime == "tail" and om.estimators["tail"].n_updates == 1
@@ -90,7 +90,7 @@ def test_predict_scales_with_distance(model):
     ],
 )
 def test_unusable_segments_are_counted_and_skipped(model, fields, reason):
-    om = OnlineModel(model)
+    om = OnlineModel(model, estimator="rls")  # no advance member: untouched (imm advances per km: test_imm.py)
     base = {"distance_m": 500.0, "duration_s": 40.0, "speed_ms": 12.5, "energy_j": 1.3e5, **ENV}
     before = om.state_dict()["estimators"]
     res = om.update(Segment(**{**base, **fields}))
@@ -116,7 +116,7 @@ def test_noise_var_override_changes_the_weight(model):
 
 
 def test_current_model_is_a_greybox_model_with_updated_theta(model):
-    om = OnlineModel(model)
+    om = OnlineModel(model, estimator="rls")  # the tail regime keeps its prior (imm shares the correction)
     for v in (8.0, 15.0, 25.0, 35.0):
         om.update(seg(model, v))
     cm = om.current_model()

@@ -61,7 +61,7 @@ def _grid_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
 
 
 def compare_estimators(
-    estimators: Sequence[EstimatorSpec] | Mapping[str, EstimatorSpec] = ("rls", "kf", "kf-rw"),
+    estimators: Sequence[EstimatorSpec] | Mapping[str, EstimatorSpec] = ("imm", "rls", "kf", "kf-rw"),
     scenario: str | Scenario = "fig6",
     model: GreyBoxModel | None = None,
     n_segments: int | None = None,
