@@ -11,7 +11,14 @@ import argparse
 import json
 
 SCENARIO_NAMES = ("fig6", "ageing", "mass-step", "hvac-drift")
-ESTIMATOR_NAMES = ("rls", "kf", "kf-rw", "paper")
+DEFAULT_ESTIMATORS = "imm,rls,kf,kf-rw"
+
+
+def estimator_names() -> tuple[str, ...]:
+    """What ``--estimators`` accepts: the registered kinds and ``paper`` (the paper-faithful path)."""
+    from gbe_filters.filters.registry import estimator_kinds
+
+    return (*estimator_kinds(), "paper")
 
 
 def _saturation(text: str) -> float | None:
@@ -31,8 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", choices=SCENARIO_NAMES, default="fig6", help="scenario (default fig6)")
     p.add_argument(
         "--estimators",
-        default="rls,kf,kf-rw",
-        help="comma-separated list of rls, kf, kf-rw, paper (default rls,kf,kf-rw)",
+        default=DEFAULT_ESTIMATORS,
+        help=f"comma-separated list of {', '.join(estimator_names())} (default {DEFAULT_ESTIMATORS})",
     )
     p.add_argument("--segments", type=int, help="number of segments (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the segment stream")
@@ -53,11 +60,10 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.greybox import GreyBoxModel
 
     names = [s.strip() for s in args.estimators.split(",") if s.strip()]
-    bad = [s for s in names if s not in ESTIMATOR_NAMES]
+    known = estimator_names()
+    bad = [s for s in names if s not in known]
     if not names or bad:
-        raise CommandError(
-            f"--estimators: unknown {', '.join(bad) or '(empty)'} (use {', '.join(ESTIMATOR_NAMES)})"
-        )
+        raise CommandError(f"--estimators: unknown {', '.join(bad) or '(empty)'} (use {', '.join(known)})")
     if args.segments is not None and args.segments < 1:
         raise CommandError(f"--segments must be >= 1 (got {args.segments})")
     if args.noise is not None and not (0.0 <= args.noise < 1.0):

@@ -14,8 +14,12 @@ candump ``-l`` log with the project's DBC (``--profile gbe-sim`` decodes it);
 telemetry (SUMO -> CAN -> decode -> estimator in one process).
 
 Defaults per plant: ``physics`` keeps the paper's +-10% saturation and the
-library's prior; ``sumo`` -- a vehicle far from the paper prior -- runs with
-saturation off and a prior that lets each sub-parameter move by 30%.
+library's prior; ``sumo`` -- a vehicle far from the paper prior (47% above it
+at 30 m/s) whose energy model has another structure than eq (5) -- runs with
+saturation off and a prior that lets each sub-parameter move by 30%; for the
+``imm`` estimator also group priors of 50% and a change mode of 10% per
+500 m entered with probability 0.1 (its residuals along the route are
+correlated: the "change" is frequent there).
 
 Outputs (``--can-log``, ``--out``) are written atomically at the end: a run
 that fails leaves none of them behind.
@@ -40,11 +44,12 @@ from .argtypes import (
 from .pipeline_args import add_estimator_args, add_segmenter_args
 
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "physics": {"saturation": 0.1, "prior_rel_std": None},
-    "sumo": {"saturation": None, "prior_rel_std": 0.3},
-    "fastsim": {"saturation": None, "prior_rel_std": 0.3},
+    "physics": {"saturation": 0.1, "prior_rel_std": None, "imm": None},
+    "sumo": {"saturation": None, "prior_rel_std": 0.3,
+             "imm": {"prior_std": 0.5, "change_std": 0.1, "p_enter_change": 0.1}},
+    "fastsim": {"saturation": None, "prior_rel_std": 0.3, "imm": None},
 }
-"""Estimator settings per plant when not given (None prior_rel_std = the library default)."""
+"""Estimator settings per plant when not given (None prior_rel_std = the library default; None imm = its defaults)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -137,6 +142,8 @@ def build_online(args: argparse.Namespace):
     prior = args.prior_rel_std if args.prior_rel_std is not None else defaults["prior_rel_std"]
     if prior is not None:
         kw["prior_rel_std"] = prior
+    if defaults["imm"] is not None:
+        kw["imm"] = defaults["imm"]
     model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
     return OnlineModel(model, online_config_from_args(args, **kw))
 

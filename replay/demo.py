@@ -139,9 +139,11 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     router = Router(network, model, env)
     destination = route[-1]
 
-    plant_kw = {"saturation": None, "prior_rel_std": 0.3} if cfg.plant == "sumo" else {}
+    from .cmd_sumo import PLANT_DEFAULTS
+
+    plant_kw = {k: v for k, v in PLANT_DEFAULTS["sumo"].items() if v is not None} if cfg.plant == "sumo" else {}
     trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in demo_estimators()}
-    offline = OnlineModel(model)  # never updated: the "before" reference
+    offline = OnlineModel(model, estimator="none")  # never updated: the "before" reference
     decoder = DecoderConfig(profile="gbe-sim").build()
     segmenter = Segmenter(SegmenterConfig())
 
@@ -163,7 +165,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     def replan(distance_m: float) -> None:
         k = int(np.searchsorted(cum_len, distance_m % cum_len[-1], side="right"))
         here = route[min(k, len(route) - 1)]
-        router.update_model(trackers["rls"].online.current_model())
+        router.update_model(next(iter(trackers.values())).online.current_model())  # the default estimator
         r = router.route(here, destination)
         plans.append({"segment": len(offline_pred), "from_edge": here, "energy_j": r.energy_j,
                       "energy_std_j": r.energy_std_j, "time_s": r.time_s, "distance_m": r.distance_m,
@@ -315,9 +317,11 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()
     ax.plot(seg[used], 100 * _errors(np.array(offline_pred, dtype=float), meas)[used], "k.", ms=4, label="offline model (not updated)")
-    for name, rs in rows.items():
-        e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)
-        ax.plot(seg[used], e[used], ".-", ms=4, lw=0.8, label=f"{name} (predicted before its update)")
+    for k, (name, rs) in enumerate(rows.items()):
+        e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)[used]
+        ax.plot(seg[used], e, ".", ms=3, color=f"C{k}")
+        ax.plot(seg[used], np.cumsum(e) / np.arange(1, e.size + 1), "-", lw=1.5, color=f"C{k}",
+                label=f"{name}: running mean (dots: each segment, predicted before its update)")  # fmt: skip
     ax.set(xlabel="segment (500 m)", ylabel="|relative error| (%)", title="prediction error over segments (steady segments)")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -332,7 +336,8 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
         for p in TRACKED:
             i = PARAM_NAMES.index(p)
             vals = np.array([r[f"theta_{p}"] for r in rs], dtype=float)
-            ax.plot(seg, 100 * (vals / th0[i] - 1), styles[k % len(styles)], label=f"{p} ({name})")
+            ax.plot(seg, 100 * (vals / th0[i] - 1), styles[TRACKED.index(p) % len(styles)], color=f"C{k}",
+                    label=f"{p} ({name})")  # fmt: skip
     ax.set(xlabel="segment (500 m)", ylabel="change from offline value (%)", title="tracked sub-parameters")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()

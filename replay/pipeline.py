@@ -115,6 +115,9 @@ def summarize(
         "prior_rel_std": online.config.prior_rel_std,
         "segment_m": segmenter.config.segment_m,
     })  # fmt: skip
+    st = online.stats()  # the learnt noise; the imm's group scales and the groups the data cannot inform
+    out.update({"noise": st["noise"], "unobservable_groups": st["unobservable_groups"],
+                "correction_groups": st["estimators"]["main"].get("groups")})  # fmt: skip
     if decoder is not None:
         ds = decoder.stats
         out.update({"frames_unknown": ds.frames_unknown, "frames_unused": ds.frames_unused, "samples": ds.samples,
@@ -140,4 +143,11 @@ def text_summary(s: dict[str, Any]) -> str:
         "mean |rel error| " + ("n/a" if err is None else f"{100 * err:.2f}%")
         + ", after warm-up " + ("n/a" if erw is None else f"{100 * erw:.2f}%"),
     ]  # fmt: skip
+    groups = s.get("correction_groups")
+    if groups:
+        lines.append("correction " + ", ".join(f"{g} x{v['scale']:.3f}" for g, v in groups.items())
+                     + (f"; not observable here (held at the prior): {', '.join(s['unobservable_groups'])}"
+                        if s.get("unobservable_groups") else ""))  # fmt: skip
+    if s.get("noise"):
+        lines.append(f"segment noise {100 * s['noise']['rel']:.2f}% ({s['noise']['model']})")
     return "\n".join(lines)

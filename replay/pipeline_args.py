@@ -16,12 +16,13 @@ from .argtypes import fraction_open, positive_float, positive_int, saturation
 
 def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1) -> None:
     """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``."""
-    from gbe_filters.filters.registry import describe_kinds
+    from gbe_filters.filters.registry import DEFAULT_KIND, describe_kinds
 
     kinds = describe_kinds()
     p.add_argument("--model", default=None, help="model file (default: the bundled trained model)")
-    p.add_argument("--estimator", choices=tuple(kinds), default="rls",
-                   help="online estimator (default rls): " + "; ".join(f"{k}: {v}" for k, v in kinds.items()))  # fmt: skip
+    p.add_argument("--estimator", choices=tuple(kinds), default=DEFAULT_KIND,
+                   help=f"online estimator (default {DEFAULT_KIND}): "
+                        + "; ".join(f"{k}: {v}" for k, v in kinds.items()))  # fmt: skip
     p.add_argument("--forgetting", type=fraction_open, default=None, help="forgetting factor lambda in (0, 1] (default 0.9999)")
     p.add_argument("--saturation", type=saturation, default=saturation_default,
                    help="+-fraction of the prior each sub-parameter may move, or 'off' (default 0.1)")  # fmt: skip

@@ -6,6 +6,8 @@ import sys
 
 from PIL import Image
 
+from gbe_filters.filters.registry import estimator_kinds
+
 
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
@@ -16,8 +18,12 @@ def test_demo_end_to_end(tmp_path):
     assert s["segments"] >= 40
     assert s["frames_sent"] > 10000 and s["frames_lost"] == 0 and s["bad_frames"] == 0
     assert s["segments_compared"] >= 10
-    for name in ("rls", "kf", "kf-rw"):
-        assert s["estimators"][name]["mean_abs_rel_error_after_warmup"] < s["error_before_updating"]
+    names = [k for k in estimator_kinds() if k != "none"]
+    assert set(s["estimators"]) == set(names)
+    err = {n: s["estimators"][n]["mean_abs_rel_error_after_warmup"] for n in names}
+    for name in names:
+        assert err[name] < s["error_before_updating"]
+    assert err["imm"] < err["rls"]  # the tracking estimator is visibly different from the paper's
     assert s["replans"] >= 2
     assert s["route_last_plan"]["energy_j"] > 0
     for name in ("drive.log", "estimates.csv", "summary.json", "prediction_error.png", "sub_parameters.png", "routes.png"):
@@ -26,7 +32,7 @@ def test_demo_end_to_end(tmp_path):
         assert im.size[0] > 300
     lines = (out / "estimates.csv").read_text().splitlines()
     assert lines[0].startswith("estimator,segment")
-    assert len(lines) == 1 + 3 * s["segments"]
+    assert len(lines) == 1 + len(names) * s["segments"]
     log = (out / "drive.log").read_text().splitlines()
     assert len(log) == s["frames_sent"] and log[0].startswith("(")
 
