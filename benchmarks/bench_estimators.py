@@ -7,6 +7,12 @@
   Goal: RLS >= 3x the updates/s of filterpy.
 * the batch information-form path ``RLS.update_batch`` in segments/s, checked
   against the sequential result.  Goal: >= 1 M segments/s.
+* the default estimator ``imm`` (one regime's view: 4 group corrections plus
+  21 residuals = state size 25, two modes), ``advance`` by one segment plus
+  ``update`` per step on realistic segments, against a filterpy
+  ``KalmanFilter`` predict+update loop of the same state size (25) and, for
+  reference, filterpy's ``IMMEstimator`` over two such KalmanFilters (what a
+  user would otherwise run for a two-mode IMM).  Goal: >= 2x the KalmanFilter.
 
 Rounds are interleaved (filterpy, ours, filterpy, ...) and the best round of
 each is compared, so that load from other processes hits both alike.
@@ -28,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from filterpy.kalman import KalmanFilter  # noqa: E402
 
-from gbe_filters.filters import RLS, KalmanEstimator  # noqa: E402
+from gbe_filters.filters import RLS, ImmEstimator, KalmanEstimator  # noqa: E402
 from gbe_filters.greybox import regressor  # noqa: E402
 
 N_PARAMS = 21
@@ -101,6 +107,90 @@ def bench_sequential(n_updates: int, rounds: int) -> dict:
     return out
 
 
+def imm_problem(n_updates: int, seed: int = 2):
+    """Realistic unit-distance segments (random Table IV environments, main regime) 1 % above the model."""
+    from gbe_filters.compare import reference_model
+
+    rng = np.random.default_rng(seed)
+    model = reference_model()
+    phi = regressor(rng.uniform(5, 44, n_updates), rng.uniform(-20, 50, n_updates), rng.uniform(1000, 1200, n_updates),
+                    rng.uniform(-4, 4, n_updates), rng.uniform(-10, 20, n_updates))  # fmt: skip
+    y = phi @ model.theta["main"] * 1.01 * (1 + 0.005 * rng.standard_normal(n_updates))
+    return model, phi, y, (0.005 * y) ** 2
+
+
+def run_imm(model, phi, y, r):
+    est = ImmEstimator.from_model(model, "main")
+    adv, upd = est.advance, est.update
+    t = time.perf_counter()
+    for i in range(len(y)):
+        adv(0.5)  # one 500 m segment driven (process noise and mode mixing) ...
+        upd(phi[i], y[i], r[i])  # ... and its measurement
+    return time.perf_counter() - t, est
+
+
+def run_filterpy_same_size(n: int, H: np.ndarray, y: np.ndarray, r: np.ndarray, q: float = 1e-8) -> float:
+    kf = KalmanFilter(dim_x=n, dim_z=1)
+    kf.F = np.eye(n)
+    kf.Q = q * np.eye(n)
+    kf.P = np.eye(n) * 1e-2
+    kf.x = np.zeros((n, 1))
+    t = time.perf_counter()
+    for i in range(len(y)):
+        kf.predict()
+        kf.update(y[i], R=r[i], H=H[i][None, :])
+    return time.perf_counter() - t
+
+
+def run_filterpy_imm(n: int, H: np.ndarray, y: np.ndarray, r: np.ndarray) -> float:
+    from filterpy.kalman import IMMEstimator
+
+    filters = []
+    for q in (1e-8, 4e-4):
+        kf = KalmanFilter(dim_x=n, dim_z=1)
+        kf.F = np.eye(n)
+        kf.Q = q * np.eye(n)
+        kf.P = np.eye(n) * 1e-2
+        kf.x = np.zeros((n, 1))
+        filters.append(kf)
+    imm = IMMEstimator(filters, np.array([0.98, 0.02]), np.array([[0.98, 0.02], [0.10, 0.90]]))
+    t = time.perf_counter()
+    for i in range(len(y)):
+        for f in filters:
+            f.H = H[i][None, :]
+            f.R = np.array([[r[i]]])
+        imm.predict()
+        imm.update(y[i])
+    return time.perf_counter() - t
+
+
+def bench_imm(n_updates: int, rounds: int) -> dict:
+    model, phi, y, r = imm_problem(n_updates)
+    est0 = ImmEstimator.from_model(model, "main")
+    n = est0.core.n_state
+    H = np.stack([est0.psi(p) for p in phi])  # the IMM's own regressors, for filterpy of the same state size
+    yr = y - phi @ model.theta["main"]
+    best_fp = best_us = best_imm = np.inf
+    for _ in range(rounds):  # interleaved rounds, best of each
+        best_fp = min(best_fp, run_filterpy_same_size(n, H, yr, r))
+        t_us, est = run_imm(model, phi, y, r)
+        best_us = min(best_us, t_us)
+    n_imm = max(n_updates // 5, 1)  # filterpy's IMM is slow: a fifth of the updates, per-update rates compared
+    for _ in range(max(1, rounds // 2)):
+        best_imm = min(best_imm, run_filterpy_imm(n, H[:n_imm], yr[:n_imm], r[:n_imm]))
+    truth = phi[:500] @ model.theta["main"] * 1.01
+    err = float(np.abs(phi[:500] @ est.theta - truth).sum() / np.abs(truth).sum())  # weighted: near-zero energies
+    return {
+        "state_size": n,
+        "imm_updates_per_s": n_updates / best_us,
+        "filterpy_kf_updates_per_s": n_updates / best_fp,
+        "filterpy_imm_updates_per_s": n_imm / best_imm,
+        "ratio_vs_kf": best_fp / best_us,
+        "ratio_vs_filterpy_imm": (best_imm / n_imm) / (best_us / n_updates),
+        "learnt_rel_error": err,
+    }
+
+
 def bench_batch(n_rows: int, rounds: int, n_check: int) -> dict:
     rng = np.random.default_rng(1)
     # realistic regressors: random segments over Table IV (main regime)
@@ -148,6 +238,7 @@ def run(quick: bool = False) -> dict:
     """Measurements for ``python -m benchmarks`` (rows with ``name``, ``ratio`` and ``goal``)."""
     n_upd, rounds, n_rows, n_check = (500, 2, 20_000, 2_000) if quick else (10_000, 5, 1_000_000, 20_000)
     seq = bench_sequential(n_upd, rounds)
+    imm = bench_imm(n_upd, rounds)
     bat = bench_batch(n_rows, 1 if quick else 3, n_check)
     ident = all(seq[k]["rel_diff_theta"] <= 1e-9 and seq[k]["rel_diff_P"] <= 1e-9 for k in seq)
     rows = [
@@ -168,6 +259,17 @@ def run(quick: bool = False) -> dict:
         },
         {"name": "KalmanEstimator random walk vs filterpy with the same Q", "ratio": seq["kf-rw"]["ratio"]},
         {
+            "name": f"imm (default) advance+update vs filterpy KalmanFilter predict+update, state size {imm['state_size']}",
+            "updates_per_s": imm["imm_updates_per_s"],
+            "ratio": imm["ratio_vs_kf"],
+            "goal": ">= 2x",
+        },
+        {
+            "name": "imm vs filterpy IMMEstimator over two KalmanFilters of that size",
+            "updates_per_s": imm["filterpy_imm_updates_per_s"],
+            "ratio": imm["ratio_vs_filterpy_imm"],
+        },
+        {
             "name": "max relative difference of theta and P vs filterpy (all three)",
             "rel_diff": max(max(v["rel_diff_theta"], v["rel_diff_P"]) for v in seq.values()),
             "goal": "<= 1e-9",
@@ -186,8 +288,10 @@ def run(quick: bool = False) -> dict:
         "rls_ratio_ge_3": seq["rls"]["ratio"] >= 3.0,
         "identical_estimates": ident,
         "batch_ge_1M_per_s": bat["segments_per_s"] >= 1e6,
+        "imm_ratio_ge_2": imm["ratio_vs_kf"] >= 2.0,
+        "imm_learns": imm["learnt_rel_error"] <= 0.0025,
     }
-    return {"benchmark": "estimators", "rows": rows, "sequential": seq, "batch": bat, "goals": goals}
+    return {"benchmark": "estimators", "rows": rows, "sequential": seq, "imm": imm, "batch": bat, "goals": goals}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,6 +315,13 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  kf-rw  ratio {s['ratio']:.2f}x vs filterpy with Q  "
         f"rel diff theta {s['rel_diff_theta']:.1e} P {s['rel_diff_P']:.1e}"
+    )
+    im = out["imm"]
+    print(
+        f"  imm    {im['imm_updates_per_s']:10.0f} upd/s  filterpy KF (n = {im['state_size']}) "
+        f"{im['filterpy_kf_updates_per_s']:9.0f} upd/s  ratio {im['ratio_vs_kf']:.2f}x; filterpy IMMEstimator "
+        f"{im['filterpy_imm_updates_per_s']:.0f} upd/s, ratio {im['ratio_vs_filterpy_imm']:.1f}x; "
+        f"learnt error {100 * im['learnt_rel_error']:.3f}%"
     )
     print(
         f"batch information form: {b['rows']} segments, {b['segments_per_s'] / 1e6:.2f} M segments/s "

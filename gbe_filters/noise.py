@@ -7,6 +7,8 @@ for near-zero energies downhill)::
 
     s = max(|E_pred|, floor_j),        r = (sigma s)^2                       (N1)
 
+(the adaptive model inflates ``r`` while ``sigma`` is still uncertain, N7).
+
 ``fixed`` (``NoiseConfig(model="fixed")``)
     ``sigma = rel`` for ever (the library's old default, 1 %).
 
@@ -39,12 +41,20 @@ for near-zero energies downhill)::
     at ``n = prior_segments`` pseudo-segments of ``initial_rel`` -- a cautious
     5 % -- so the first segments of a first trip move the model gently while
     the real scatter is being learnt; ``g = 1 - 1/memory_segments`` forgets
-    slowly.  The update itself uses ``r = sigma^2 s^2`` (N1); outliers in the
-    update are the estimator's business (the ``imm`` kind's Student-t modes).
+    slowly.  The update itself uses::
+
+        r = sigma^2 s^2 n / (n - 2)          (3 sigma^2 s^2 while n <= 3)        (N7)
+
+    the variance of the noise when its scale is itself estimated from ``n``
+    effective segments (a Student-t with ``n`` degrees of freedom): the first
+    segments of a first trip, when ``sigma`` is least known, move the model
+    least, and the factor fades to 1 as segments accumulate (1.004 at the
+    default memory).  Outliers in the update are the estimator's business
+    (the ``imm`` kind's Student-t modes).
 
 A :class:`~gbe_filters.online.OnlineModel` holds one noise model (the noise is
 a property of the vehicle's telemetry, not of the wind regime);
-``OnlineConfig(noise="adaptive" | "fixed")`` picks it, and its state is part of
+``OnlineConfig(noise_model="auto" | "adaptive" | "fixed")`` picks it, and its state is part of
 ``OnlineModel.state_dict()``.
 """
 
@@ -199,12 +209,12 @@ class FixedNoise(SegmentNoise):
 
 
 class AdaptiveNoise(SegmentNoise):
-    """``sigma`` learnt from Student-t-weighted innovations (N2)-(N6); see the module docstring."""
+    """``sigma`` learnt by a Student-t-weighted EM step per segment (N2)-(N7); see the module docstring."""
 
     def __init__(self, config: NoiseConfig) -> None:
         super().__init__(config)
-        self._n = config.prior_segments  # effective number of segments (N6)
-        self._m = config.prior_segments * config.initial_rel**2  # weighted sum of noise-variance terms (N6)
+        self._n = config.prior_segments  # effective number of segments (N5)
+        self._m = config.prior_segments * config.initial_rel**2  # sum of expected squared noises (N5)
         self._g = 1.0 - 1.0 / config.memory_segments
         self._lo2, self._hi2 = config.min_rel**2, config.max_rel**2
         self._sig2 = config.initial_rel**2
@@ -219,7 +229,7 @@ class AdaptiveNoise(SegmentNoise):
     def _terms(self, pred: float, pvar: float, y: float) -> tuple[float, float, float, float]:
         """(s, z^2, h, w) of one segment (N1)-(N3)."""
         s = self.scale(pred)
-        z = (y - pred) / s
+        z = float(y - pred) / s
         z2 = z * z if math.isfinite(z) else 0.0
         h = pvar / (s * s) if pvar >= 0.0 and math.isfinite(pvar) else 0.0
         dof = self.config.dof
@@ -231,7 +241,8 @@ class AdaptiveNoise(SegmentNoise):
     def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
                  measured_unit_j: float = math.nan) -> float:  # fmt: skip
         s = self.scale(predicted_unit_j)
-        return self._sig2 * s * s  # (N1)
+        n = self._n
+        return self._sig2 * s * s * (n / (n - 2.0) if n > 3.0 else 3.0)  # (N7)
 
     def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float) -> None:
         _, z2, h, w = self._terms(predicted_unit_j, predicted_var, measured_unit_j)
@@ -243,7 +254,7 @@ class AdaptiveNoise(SegmentNoise):
         self._m = g * self._m + u
         self._sig2 = min(max(self._m / self._n, self._lo2), self._hi2)  # M-step (N6)
         self.n_observed += 1
-        self.n_downweighted += w < 1.0
+        self.n_downweighted += int(w < 1.0)
 
     def stats(self) -> dict[str, Any]:
         return {"model": "adaptive", "rel": self.rel, "n_observed": self.n_observed,

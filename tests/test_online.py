@@ -208,3 +208,21 @@ def test_updates_through_the_regeneration_link_of_a_real_vehicle():
     assert err_after[regen].mean() < 0.4 * err_before[regen].mean()
     assert err_after[~regen].mean() < 0.4 * err_before[~regen].mean()
     assert om.speed_range == leaf.ranges["speed_ms"]
+
+
+def test_version_2_state_resumes_with_the_fixed_noise_it_ran_with(model):
+    om = OnlineModel(model, estimator="rls")
+    for v in (8.0, 15.0, 25.0):
+        om.update(seg(model, v))
+    d = json.loads(json.dumps(om.state_dict()))
+    new = ("imm", "noise_model", "noise_initial_rel", "noise_prior_segments", "noise_memory_segments", "noise_dof")
+    old = {**d, "version": 2, "config": {k: v for k, v in d["config"].items() if k not in new}}
+    del old["noise"]
+    del old["counters"]["distance_km"]
+    back = OnlineModel.from_state_dict(old)
+    assert back.estimator == "rls" and back.noise.config.model == "fixed"
+    for m_ in (om, back):
+        m_.update(seg(model, 30.0))
+    assert np.array_equal(back.theta(), om.theta())
+    with pytest.raises(EstimatorStateError):
+        OnlineModel.from_state_dict({**d, "version": 1})

@@ -254,6 +254,8 @@ class ImmCorrection:
         a = settings.p_enter_change
         self._set_state(np.zeros((2, m)), np.repeat(P0[None], 2, axis=0), [1.0 - a, a])
         self._kq = np.array([[settings.drift_std**2], [settings.change_std**2]])  # q_j per step, (2, 1)
+        self._per_km = 1.0 / settings.step_km
+        self._ab = (settings.p_enter_change, settings.p_leave_change)
         self._odometer_km = 0.0
         self.n_updates = 0
 
@@ -326,9 +328,8 @@ class ImmCorrection:
 
     def _advance(self, distance_km: float) -> None:
         """IMM mixing and mode-matched prediction over ``distance_km`` (``k = d / step_km`` steps)."""
-        s = self.settings
-        k = distance_km / s.step_km
-        p00, p01, p10, p11 = transition(s.p_enter_change, s.p_leave_change, k)
+        k = distance_km * self._per_km
+        p00, p01, p10, p11 = transition(*self._ab, k)  # Pi^k
         m0, m1 = self._mu
         c0 = p00 * m0 + p10 * m1  # predicted mode probabilities c_j = sum_i Pi_ij mu_i
         c1 = p01 * m0 + p11 * m1
