@@ -1,4 +1,4 @@
-"""``gbe demo``: SUMO -> CAN (virtual bus) -> RLS and Kalman side by side -> router, on bundled data."""
+"""``gbe demo``: SUMO -> CAN (virtual bus) -> the estimators side by side (imm, RLS, Kalman) -> router, on bundled data."""
 
 from __future__ import annotations
 

@@ -5,10 +5,11 @@
    with an ageing drift (or SUMO's own Energy plant);
 3. a producer thread encodes the telemetry as CAN frames with the project's DBC
    onto a python-can ``virtual`` bus (live streaming) and into a candump log;
-4. the consumer decodes the bus (gbe-sim profile) -> segments -> RLS and Kalman
-   updates side by side (plus the offline model, never updated, for reference);
+4. the consumer decodes the bus (gbe-sim profile) -> segments -> every
+   estimator kind side by side (the default ``imm``, the paper's RLS and Kalman
+   filters; plus the offline model, never updated, for reference);
 5. every few segments the router re-plans the remaining trip with the current
-   RLS coefficients;
+   coefficients of the default estimator;
 6. summary table, candump log, estimates CSV and PNG plots in the out-directory.
 """
 
