@@ -5,10 +5,11 @@
    with an ageing drift (or SUMO's own Energy plant);
 3. a producer thread encodes the telemetry as CAN frames with the project's DBC
    onto a python-can ``virtual`` bus (live streaming) and into a candump log;
-4. the consumer decodes the bus (gbe-sim profile) -> segments -> RLS and Kalman
-   updates side by side (plus the offline model, never updated, for reference);
+4. the consumer decodes the bus (gbe-sim profile) -> segments -> every
+   estimator kind side by side (the default ``imm``, the paper's RLS and Kalman
+   filters; plus the offline model, never updated, for reference);
 5. every few segments the router re-plans the remaining trip with the current
-   RLS coefficients;
+   coefficients of the default estimator;
 6. summary table, candump log, estimates CSV and PNG plots in the out-directory.
 """
 
@@ -140,9 +141,11 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     router = Router(network, model, env)
     destination = route[-1]
 
-    plant_kw = {"saturation": None, "prior_rel_std": 0.3} if cfg.plant == "sumo" else {}
+    from .cmd_sumo import PLANT_DEFAULTS
+
+    plant_kw = {k: v for k, v in PLANT_DEFAULTS["sumo"].items() if v is not None} if cfg.plant == "sumo" else {}
     trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in demo_estimators()}
-    offline = OnlineModel(model)  # never updated: the "before" reference
+    offline = OnlineModel(model, estimator="none")  # never updated: the "before" reference
     decoder = DecoderConfig(profile="gbe-sim").build()
     segmenter = Segmenter(SegmenterConfig(), TraceModel.from_model(model))
 
@@ -164,7 +167,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     def replan(distance_m: float) -> None:
         k = int(np.searchsorted(cum_len, distance_m % cum_len[-1], side="right"))
         here = route[min(k, len(route) - 1)]
-        router.update_model(trackers["rls"].online.current_model())
+        router.update_model(next(iter(trackers.values())).online.current_model())  # the default estimator
         r = router.route(here, destination)
         plans.append({"segment": len(offline_pred), "from_edge": here, "energy_j": r.energy_j,
                       "energy_std_j": r.energy_std_j, "time_s": r.time_s, "distance_m": r.distance_m,
@@ -252,7 +255,7 @@ def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line
     n = len(offline_pred)
     ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
-    used = np.array([r["status"] == "updated" and r["steady"] for r in ref]) if n else np.zeros(0, bool)
+    used = np.array([r["status"] == "updated" and bool(r["steady"]) for r in ref], dtype=bool) if n else np.zeros(0, bool)
     after = np.arange(n) >= WARMUP_SEGMENTS
     sel = used & after
     off_err = _errors(np.array(offline_pred, dtype=float), meas)
@@ -311,14 +314,16 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     paths = []
     ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
-    used = np.array([r["status"] == "updated" and r["steady"] for r in ref], dtype=bool)
+    used = np.array([r["status"] == "updated" and bool(r["steady"]) for r in ref], dtype=bool)
     seg = np.arange(1, len(ref) + 1)
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()
     ax.plot(seg[used], 100 * _errors(np.array(offline_pred, dtype=float), meas)[used], "k.", ms=4, label="offline model (not updated)")
-    for name, rs in rows.items():
-        e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)
-        ax.plot(seg[used], e[used], ".-", ms=4, lw=0.8, label=f"{name} (predicted before its update)")
+    for k, (name, rs) in enumerate(rows.items()):
+        e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)[used]
+        ax.plot(seg[used], e, ".", ms=3, color=f"C{k}")
+        ax.plot(seg[used], np.cumsum(e) / np.arange(1, e.size + 1), "-", lw=1.5, color=f"C{k}",
+                label=f"{name}: running mean (dots: each segment, predicted before its update)")  # fmt: skip
     ax.set(xlabel="segment (500 m)", ylabel="|relative error| (%)", title="prediction error over segments (steady segments)")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -333,7 +338,8 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
         for p in TRACKED:
             i = PARAM_NAMES.index(p)
             vals = np.array([r[f"theta_{p}"] for r in rs], dtype=float)
-            ax.plot(seg, 100 * (vals / th0[i] - 1), styles[k % len(styles)], label=f"{p} ({name})")
+            ax.plot(seg, 100 * (vals / th0[i] - 1), styles[TRACKED.index(p) % len(styles)], color=f"C{k}",
+                    label=f"{p} ({name})")  # fmt: skip
     ax.set(xlabel="segment (500 m)", ylabel="change from offline value (%)", title="tracked sub-parameters")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()

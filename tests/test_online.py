@@ -50,7 +50,7 @@ def test_direct_path_learns_fig6_deviation(model, estimator):
 
 
 def test_tail_wind_updates_the_tail_estimator(model):
-    om = OnlineModel(model)
+    om = OnlineModel(model, estimator="rls")  # one independent estimator per regime (imm shares: test_imm.py)
     before = om.estimators["main"].state_dict()
     res = om.update(seg(model, 20.0, wind_ms=-15.0))
     assert res.regime == "tail" and om.estimators["tail"].n_updates == 1
@@ -90,7 +90,7 @@ def test_predict_scales_with_distance(model):
     ],
 )
 def test_unusable_segments_are_counted_and_skipped(model, fields, reason):
-    om = OnlineModel(model)
+    om = OnlineModel(model, estimator="rls")  # no advance member: untouched (imm advances per km: test_imm.py)
     base = {"distance_m": 500.0, "duration_s": 40.0, "speed_ms": 12.5, "energy_j": 1.3e5, **ENV}
     before = om.state_dict()["estimators"]
     res = om.update(Segment(**{**base, **fields}))
@@ -116,7 +116,7 @@ def test_noise_var_override_changes_the_weight(model):
 
 
 def test_current_model_is_a_greybox_model_with_updated_theta(model):
-    om = OnlineModel(model)
+    om = OnlineModel(model, estimator="rls")  # the tail regime keeps its prior (imm shares the correction)
     for v in (8.0, 15.0, 25.0, 35.0):
         om.update(seg(model, v))
     cm = om.current_model()
@@ -208,3 +208,21 @@ def test_updates_through_the_regeneration_link_of_a_real_vehicle():
     assert err_after[regen].mean() < 0.4 * err_before[regen].mean()
     assert err_after[~regen].mean() < 0.4 * err_before[~regen].mean()
     assert om.speed_range == leaf.ranges["speed_ms"]
+
+
+def test_version_2_state_resumes_with_the_fixed_noise_it_ran_with(model):
+    om = OnlineModel(model, estimator="rls")
+    for v in (8.0, 15.0, 25.0):
+        om.update(seg(model, v))
+    d = json.loads(json.dumps(om.state_dict()))
+    new = ("imm", "noise_model", "noise_initial_rel", "noise_prior_segments", "noise_memory_segments", "noise_dof")
+    old = {**d, "version": 2, "config": {k: v for k, v in d["config"].items() if k not in new}}
+    del old["noise"]
+    del old["counters"]["distance_km"]
+    back = OnlineModel.from_state_dict(old)
+    assert back.estimator == "rls" and back.noise.config.model == "fixed"
+    for m_ in (om, back):
+        m_.update(seg(model, 30.0))
+    assert np.array_equal(back.theta(), om.theta())
+    with pytest.raises(EstimatorStateError):
+        OnlineModel.from_state_dict({**d, "version": 1})
