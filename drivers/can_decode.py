@@ -18,7 +18,11 @@ never arrive take the profile's defaults.
 Counted, never raised: frames of ids no DBC knows (``frames_unknown``), frames
 of known ids the profile does not use (``frames_unused``), and per signal
 ``short`` (frame too short for the signal), ``nan`` (non-finite value) and
-``invalid`` (outside the profile's ``valid`` range).
+``invalid`` (outside the profile's ``valid`` range, or, after conversion,
+outside the field's physical range
+:data:`~gbe_filters.drivers.can_profile.PHYSICAL_LIMITS` -- checked even when
+the profile has no ``valid`` range).  IEEE float signals of 16, 32 and 64 bits
+decode like cantools.
 """
 
 from __future__ import annotations
@@ -88,7 +92,12 @@ class SignalExtractor:
         """Scaled physical values (float64), like cantools ``decode(scaling=True, decode_choices=False)``."""
         raw = self.raw(data)
         if self.is_float:
-            vals = raw.astype(np.uint32).view(np.float32).astype(np.float64) if self.length == 32 else raw.view(np.float64)
+            width = {16: np.float16, 32: np.float32}.get(self.length)
+            if width is None:
+                vals = raw.view(np.float64)
+            else:
+                uint = np.uint16 if self.length == 16 else np.uint32
+                vals = raw.astype(uint).view(width).astype(np.float64)
         elif self.signed:  # sign-extend: move the field's top bit to bit 63, arithmetic shift back
             pad = np.uint64(64 - self.length)
             vals = ((raw << pad).view(np.int64) >> pad.astype(np.int64)).astype(np.float64)
@@ -234,10 +243,14 @@ class CanDecoder:
         sel &= finite
         lo, hi = term.bound.spec.valid
         inr = (vals >= lo) & (vals <= hi)
+        with np.errstate(over="ignore", invalid="ignore"):
+            conv = term.bound.spec.convert(np.where(sel & inr, vals, 0.0))
+        plo, phi = term.bound.spec.limits
+        inr &= (conv >= plo) & (conv <= phi)  # physical range, whatever the profile says
         st.invalid += int(np.count_nonzero(sel & ~inr))
         sel &= inr
         st.decoded += int(np.count_nonzero(sel))
-        return fr.seq[sel].astype(np.float64), fr.t[sel], term.bound.spec.convert(vals[sel])
+        return fr.seq[sel].astype(np.float64), fr.t[sel], conv[sel]
 
     @staticmethod
     def _slow(term: _Term, fr: _Rows) -> np.ndarray:

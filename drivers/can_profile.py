@@ -64,6 +64,23 @@ UNITS: dict[str, dict[str, tuple[float, float]]] = {
 }
 """Accepted units per field (grade in percent is converted with atan)."""
 
+PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {
+    "speed": (-150.0, 150.0),  # m/s (540 km/h; reverse allowed, clamped to 0 later)
+    "voltage": (0.0, 2000.0),  # V
+    "current": (-5000.0, 5000.0),  # A
+    "temperature": (-80.0, 100.0),  # degC, ambient
+    "hvac_power": (-50_000.0, 50_000.0),  # W
+    "grade": (-45.0, 45.0),  # deg
+    "mass": (50.0, 100_000.0),  # kg
+    "wind": (-100.0, 100.0),  # m/s
+}
+"""Physical range of each field in its telemetry unit: decoded values outside are dropped and counted
+(``invalid``) even when the profile gives no ``valid`` range, so one corrupt but finite value (a float32
+3e38 km/h) can never enter the integration."""
+
+SCALE_RANGE = (1e-9, 1e9)
+"""Magnitudes a profile ``scale`` may have."""
+
 DEFAULT_FALLBACKS = {"mass_kg": 1100.0, "wind_ms": 0.0, "grade_deg": 0.0, "hvac_w": math.nan}
 """Fallback values of the optional fields (paper vehicle mass, still air, flat road, HVAC unknown)."""
 
@@ -92,6 +109,11 @@ class SignalSpec:
     offset: float = 0.0
     percent_grade: bool = False
     valid: tuple[float, float] = (-math.inf, math.inf)
+
+    @property
+    def limits(self) -> tuple[float, float]:
+        """The physical range of this field (:data:`PHYSICAL_LIMITS`), in the telemetry unit."""
+        return PHYSICAL_LIMITS[self.field]
 
     def convert(self, x):
         """Decoded DBC value(s) -> telemetry unit (numpy arrays welcome)."""
@@ -139,8 +161,9 @@ def _spec(field_name: str, d: object, src: str) -> SignalSpec:
         sign = float(d.get("sign", 1.0))
     except (TypeError, ValueError):
         raise ProfileError(f"{where}: scale and sign must be numbers") from None
-    if not (math.isfinite(scale) and scale != 0.0) or sign not in (1.0, -1.0):
-        raise ProfileError(f"{where}: scale must be finite and non-zero, sign +1 or -1")
+    if not (math.isfinite(scale) and SCALE_RANGE[0] <= abs(scale) <= SCALE_RANGE[1]) or sign not in (1.0, -1.0):
+        raise ProfileError(f"{where}: scale must be finite with magnitude in [{SCALE_RANGE[0]:g}, {SCALE_RANGE[1]:g}], "
+                           "sign +1 or -1")  # fmt: skip
     if field_name in _SIGN_WORDS:
         key, words = _SIGN_WORDS[field_name]
         word = d.get(key)
@@ -228,18 +251,27 @@ def bundled_profile_path(name: str) -> Path:
     return Path(str(resources.files("gbe_filters.data").joinpath(f"{name}.toml")))
 
 
-def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
-    """Load a profile by bundled name or by path; raises :class:`ProfileError`."""
+def profile_path(name_or_path: str | os.PathLike) -> Path:
+    """The file a profile name or path refers to (a path first, then a bundled name); raises :class:`ProfileError`."""
     s = os.fspath(name_or_path)
     path = Path(s)
     if not path.exists() and s in BUNDLED_PROFILES:
         path = bundled_profile_path(s)
     if not path.exists():
         raise ProfileError(f"no such profile: {s} (bundled profiles: {', '.join(BUNDLED_PROFILES)}; or give a .toml path)")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ProfileError(f"{s}: cannot read profile ({exc.strerror or exc})") from None
+    return path
+
+
+def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
+    """Load a profile by bundled name or by path; raises :class:`ProfileError`.
+
+    Only a regular file of at most :data:`gbe_filters.fileio.MAX_SMALL_FILE_BYTES` is read.
+    """
+    from gbe_filters.fileio import read_limited
+
+    s = os.fspath(name_or_path)
+    path = profile_path(s)
+    raw = read_limited(path, "profile", ProfileError)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -258,6 +290,9 @@ def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
         s = os.fspath(p)
         if not os.path.isfile(s):
             raise DbcError(f"{s}: no such DBC file" if not os.path.exists(s) else f"{s}: not a file")
+        from gbe_filters.fileio import read_limited
+
+        read_limited(s, "DBC", DbcError)  # a regular file of bounded size, before cantools reads it
         try:
             db = cantools.database.load_file(s, strict=False)
         except Exception as exc:  # cantools raises many types (ParseError, KeyError, UnicodeDecodeError ...)

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 from gbe_filters.atomic import AtomicWriter
 from gbe_filters.errors import LogError
+from gbe_filters.fileio import open_regular
 
 from .candump_parse import MAX_LINE, parse_lines
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats
@@ -62,15 +63,12 @@ DEFAULT_EPOCH_S = 1_700_000_000.0
 
 
 def _open_bytes(path: str | os.PathLike):
-    """Open a log as a binary stream, transparently decompressing gzip (by magic bytes)."""
-    try:
-        fh = open(path, "rb")
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{path}: is a directory, not a log file") from None
-    except OSError as exc:
-        raise LogError(f"{path}: cannot open ({exc.strerror or exc})") from None
+    """Open a log as a binary stream, transparently decompressing gzip (by magic bytes).
+
+    Only regular files: a FIFO, a device (``/dev/zero``, ``/dev/urandom``) or a
+    directory is one :class:`LogError` line, never an endless read.
+    """
+    fh = open_regular(path, "log", LogError)
     magic = fh.read(2)
     fh.seek(0)
     if magic == b"\x1f\x8b":

@@ -30,6 +30,13 @@ Time gaps longer than ``max_gap_s`` between samples are not integrated; the
 segment in progress is discarded (counted as ``broken``) and a new one starts
 after the gap.
 
+Bounded work per input: samples outside physical limits
+(:data:`SAMPLE_LIMITS`: speed, power, temperature, mass, grade, wind) are
+dropped before integration and counted (``samples_out_of_range``), and
+``segment_m`` is bounded (:data:`SEGMENT_M_RANGE`), so one interval (at most
+``max_gap_s`` long) crosses at most ``150 m/s * max_gap_s / segment_m``
+segment boundaries whatever the values.
+
 The state between chunks is a handful of floats (:meth:`Segmenter.state_dict`),
 and every accumulation is sequential, so feeding the telemetry in any chunking
 gives bit-identical segments and totals.
@@ -49,6 +56,23 @@ from .telemetry import Telemetry
 # integrated quantities, in this order in the cumulative vector
 _Q = ("dist", "energy", "regen", "time", "temp", "mass", "grade", "wind")
 
+SEGMENT_M_RANGE = (1.0, 100_000.0)
+"""Segment lengths accepted (m)."""
+
+MAX_GAP_S_LIMIT = 3600.0
+"""Largest ``max_gap_s`` accepted (s)."""
+
+SAMPLE_LIMITS = np.array([
+    (-np.inf, np.inf),  # t (finite is checked separately)
+    (-150.0, 150.0),  # speed, m/s
+    (-1e7, 1e7),  # battery power, W (2000 V x 5000 A)
+    (-80.0, 100.0),  # temperature, degC
+    (50.0, 100_000.0),  # mass, kg
+    (-45.0, 45.0),  # grade, deg
+    (-100.0, 100.0),  # wind, m/s
+])  # fmt: skip
+"""Physical range of the sample columns (t, v, P, T, m, grade, wind): samples outside are dropped, counted."""
+
 
 @dataclass(frozen=True)
 class SegmenterConfig:
@@ -66,14 +90,15 @@ class SegmenterConfig:
     def __post_init__(self) -> None:
         from gbe_filters.errors import InputError
 
-        if not (math.isfinite(self.segment_m) and self.segment_m > 0):
-            raise InputError(f"segment length must be > 0 m (got {self.segment_m})")
+        lo, hi = SEGMENT_M_RANGE
+        if not (math.isfinite(self.segment_m) and lo <= self.segment_m <= hi):
+            raise InputError(f"segment length must be in [{lo:g}, {hi:g}] m (got {self.segment_m})")
         if self.unsteady not in ("flag", "drop"):
             raise InputError(f"unsteady must be 'flag' or 'drop' (got {self.unsteady!r})")
         if not (0 < self.eta_drive <= 1 and 0 < self.eta_regen <= 1):
             raise InputError("eta_drive and eta_regen must be in (0, 1]")
-        if not (self.max_speed_range > 0 and self.max_gap_s > 0):
-            raise InputError("max_speed_range and max_gap_s must be > 0")
+        if not (self.max_speed_range > 0 and 0 < self.max_gap_s <= MAX_GAP_S_LIMIT):
+            raise InputError(f"max_speed_range must be > 0 and max_gap_s in (0, {MAX_GAP_S_LIMIT:g}] s")
 
 
 @dataclass
@@ -87,6 +112,7 @@ class SegmenterCounts:
     gaps: int = 0
     gap_s: float = 0.0
     samples_nonfinite: int = 0  # telemetry samples with a NaN/inf field (e.g. V*I overflowing), dropped
+    samples_out_of_range: int = 0  # finite but outside SAMPLE_LIMITS (a corrupt value), dropped
 
 
 def kinetic_correction(mass: float, v_start: float, v_end: float, eta_drive: float = 1.0,
@@ -139,6 +165,12 @@ class Segmenter:
         if not finite.all():  # never integrate a non-finite sample: it would poison every later total
             self.counts.samples_nonfinite += int(np.count_nonzero(~finite))
             x = x[finite]
+            if len(x) == 0:
+                return []
+        inside = np.all((x >= SAMPLE_LIMITS[:, 0]) & (x <= SAMPLE_LIMITS[:, 1]), axis=1)
+        if not inside.all():  # one absurd finite value would make one interval cross ~1e35 boundaries
+            self.counts.samples_out_of_range += int(np.count_nonzero(~inside))
+            x = x[inside]
             if len(x) == 0:
                 return []
         if self._prev is not None:
@@ -264,7 +296,7 @@ class Segmenter:
         c = d["counts"]
         self.counts = SegmenterCounts(int(c["segments"]), int(c["steady"]), {k: int(v) for k, v in c["rejected"].items()},
                                       int(c["broken"]), int(c["gaps"]), float(c["gap_s"]),
-                                      int(c.get("samples_nonfinite", 0)))  # fmt: skip
+                                      int(c.get("samples_nonfinite", 0)), int(c.get("samples_out_of_range", 0)))  # fmt: skip
 
 
 def segment_telemetry(tel: Telemetry, config: SegmenterConfig | None = None) -> tuple[list[Segment], Segmenter]:

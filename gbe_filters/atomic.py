@@ -2,6 +2,10 @@
 
 A crash, an exception or Ctrl-C in the middle never leaves a half-written
 output: either the old target (or none) or the complete new one exists.
+A target that exists but is not a regular file (a device such as
+``/dev/full``, a FIFO, a directory) is refused before anything is written
+(:func:`check_output`), and so is a target that is one of the run's inputs
+(same file, by device and inode), so an output can never replace an input.
 """
 
 from __future__ import annotations
@@ -9,13 +13,48 @@ from __future__ import annotations
 import gzip
 import logging
 import os
+import stat
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import IO
 
 from .errors import OutputError
 
 logger = logging.getLogger(__name__)
+
+
+def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | None] = ()) -> None:
+    """Refuse (:class:`OutputError`) an output path that would harm something.
+
+    Refused: an existing target that is not a regular file (directory, device,
+    FIFO, socket), a target that is the same file as one of ``inputs`` (same
+    device and inode, through any path or link), and a missing directory.
+    """
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
+    if st is not None:
+        if not stat.S_ISREG(st.st_mode):
+            from .fileio import kind_of
+
+            raise OutputError(f"cannot write {p}: it is {kind_of(st.st_mode)}, not a regular file (refused)")
+        for q in inputs:
+            if q is None:
+                continue
+            try:
+                qs = os.stat(q)
+            except OSError:
+                continue
+            if (qs.st_dev, qs.st_ino) == (st.st_dev, st.st_ino):
+                raise OutputError(f"cannot write {p}: it is the input {os.fspath(q)} (refused, the input is kept)")
+    parent = p.parent
+    if not parent.is_dir():
+        raise OutputError(f"cannot write {p}: no such directory {parent}")
 
 
 class AtomicWriter:
@@ -40,9 +79,8 @@ class AtomicWriter:
         self._gz: gzip.GzipFile | None = None
 
     def __enter__(self) -> AtomicWriter:
+        check_output(self.path)
         parent = self.path.parent
-        if not parent.is_dir():
-            raise OutputError(f"cannot write {self.path}: no such directory {parent}")
         try:
             fd, self._tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=parent)
         except OSError as exc:

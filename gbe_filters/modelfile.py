@@ -36,6 +36,13 @@ FORMAT = "gbe-filters/greybox-model"
 SCHEMA_VERSION = 1
 DEFAULT_MODEL_RESOURCE = "default_model.json"
 
+MAX_ABS_VALUE = 1e15
+"""Largest magnitude of a theta or covariance entry on load (the trained model's are below 3e7).
+
+Values beyond it cannot come from a fit and would overflow the energy
+predictions (squared speeds times theta) into inf; such files are refused.
+"""
+
 
 def model_to_dict(model: GreyBoxModel) -> dict:
     """Serialisable dict of a model (see module docstring)."""
@@ -85,25 +92,29 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
         if set(th) != set(PARAM_NAMES):
             raise _fail(src, f"regime {r!r}: theta names do not match Table III")
         try:
-            theta[r] = np.array([float(th[n]) for n in PARAM_NAMES])
+            theta[r] = np.array([_number(th[n]) for n in PARAM_NAMES])
             c = np.array(block.get("cov"), dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise _fail(src, f"regime {r!r}: non-numeric theta or cov") from None
         if c.shape != (N_PARAMS, N_PARAMS):
             raise _fail(src, f"regime {r!r}: cov must be {N_PARAMS}x{N_PARAMS}, got shape {c.shape}")
         if not (np.all(np.isfinite(theta[r])) and np.all(np.isfinite(c))):
             raise _fail(src, f"regime {r!r}: NaN or inf in theta or cov")
+        if max(np.abs(theta[r]).max(), np.abs(c).max()) > MAX_ABS_VALUE:
+            raise _fail(src, f"regime {r!r}: theta or cov beyond +-{MAX_ABS_VALUE:g}")
         if not np.allclose(c, c.T, rtol=1e-10, atol=0.0):
             raise _fail(src, f"regime {r!r}: cov is not symmetric")
         cov[r] = c
     try:
-        ud = float(d.get("unit_distance_m", 500.0))
-        sw = float(d.get("wind_switch_ms", -10.0))
-        hy = tuple(float(x) for x in d.get("hysteresis_ms", (-12.0, -10.0)))
-    except (TypeError, ValueError):
+        ud = _number(d.get("unit_distance_m", 500.0))
+        sw = _number(d.get("wind_switch_ms", -10.0))
+        hy = tuple(_number(x) for x in d.get("hysteresis_ms", (-12.0, -10.0)))
+    except (TypeError, ValueError, OverflowError):
         raise _fail(src, "unit_distance_m, wind_switch_ms or hysteresis_ms is not numeric") from None
-    if not (math.isfinite(ud) and ud > 0) or len(hy) != 2:
-        raise _fail(src, "unit_distance_m must be > 0 and hysteresis_ms a pair")
+    if not (math.isfinite(ud) and 1.0 <= ud <= 1e5) or len(hy) != 2:
+        raise _fail(src, "unit_distance_m must be in [1, 1e5] m and hysteresis_ms a pair")
+    if not all(math.isfinite(x) and abs(x) <= 100.0 for x in (sw, *hy)):
+        raise _fail(src, "wind_switch_ms and hysteresis_ms must be finite wind speeds within +-100 m/s")
     tb = d.get("tail_basis", "cubic")
     if tb not in TAIL_BASES:
         raise _fail(src, f"tail_basis must be one of {list(TAIL_BASES)}, got {tb!r}")
@@ -111,6 +122,13 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
     if not isinstance(meta, dict):
         raise _fail(src, "metadata is not an object")
     return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb)  # type: ignore[arg-type]
+
+
+def _number(x: object) -> float:
+    """A JSON number as float (bools and strings refused; a huge integer raises OverflowError)."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        raise TypeError(f"not a number: {type(x).__name__}")
+    return float(x)
 
 
 def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
@@ -123,13 +141,10 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
 
 def load_model(path: str | os.PathLike) -> GreyBoxModel:
     """Read a model file written by :func:`save_model` (or ``gbe fit``)."""
+    from .fileio import read_limited
+
     src = str(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise ModelFileError(f"{src}: cannot read model file ({exc.strerror or exc})") from None
-    return _parse(raw, src)
+    return _parse(read_limited(path, "model file", ModelFileError), src)
 
 
 def _parse(raw: bytes, src: str) -> GreyBoxModel:
@@ -141,6 +156,8 @@ def _parse(raw: bytes, src: str) -> GreyBoxModel:
         raise _fail(src, f"JSON error at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
     except RecursionError:
         raise _fail(src, "JSON nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise _fail(src, f"unreadable number ({str(exc)[:100]})") from None
     return model_from_dict(d, src)
 
 

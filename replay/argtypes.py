@@ -23,6 +23,8 @@ from collections.abc import Callable, Sequence
 
 
 def _number(text: str) -> float:
+    if len(text) > 100:
+        raise argparse.ArgumentTypeError(f"not a number: {text[:30]!r}...")
     try:
         x = float(text)
     except ValueError:
@@ -53,14 +55,101 @@ def nonneg_float(text: str) -> float:
     return x
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1."""
+MAX_COUNT = 10**9
+"""Upper bound of every count option (segments, points, frames, steps ...): beyond it a run cannot finish."""
+
+
+def _integer(text: str, lo: int, hi: int) -> int:
+    t = text.strip()
+    if len(t) > 20:  # int() of a 100,000-digit string is slow and pointless
+        raise argparse.ArgumentTypeError(f"must be an integer in [{lo}, {hi}], got {text[:30]!r}...")
     try:
-        x = int(text)
+        x = int(t)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    if not lo <= x <= hi:
+        raise argparse.ArgumentTypeError(f"must be an integer in [{lo}, {hi}], got {text!r}")
+    return x
+
+
+def positive_int(text: str) -> int:
+    """An integer in [1, :data:`MAX_COUNT`]."""
+    return _integer(text, 1, MAX_COUNT)
+
+
+def nonneg_int(text: str) -> int:
+    """An integer in [0, :data:`MAX_COUNT`]."""
+    return _integer(text, 0, MAX_COUNT)
+
+
+def count_between(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type for an integer in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        return _integer(text, lo, hi)
+
+    parse.__name__ = f"integer_{lo}_{hi}"
+    return parse
+
+
+def seed(text: str) -> int:
+    """A random seed: an integer 0 <= s < 2**32 (what numpy and SUMO accept)."""
+    return _integer(text, 0, 2**32 - 1)
+
+
+def workers(text: str) -> int:
+    """A worker-process count: 1 .. 4 x the machine's CPUs (more only queue and exhaust memory)."""
+    import os
+
+    cap = 4 * (os.cpu_count() or 1)
+    return _integer(text, 1, cap)
+
+
+def float_between(lo: float, hi: float, what: str = "") -> Callable[[str], float]:
+    """An argparse type for a finite number in [lo, hi] (``what``: the unit, for the message)."""
+
+    def parse(text: str) -> float:
+        x = _number(text)
+        if not lo <= x <= hi:
+            unit = f" {what}" if what else ""
+            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}]{unit}, got {text!r}")
+        return x
+
+    parse.__name__ = f"number_{lo:g}_{hi:g}"
+    return parse
+
+
+def fraction(text: str) -> float:
+    """A fraction in [0, 1]."""
+    x = _number(text)
+    if not 0.0 <= x <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text!r}")
+    return x
+
+
+def duration(text: str) -> float:
+    """A duration in seconds: finite, > 0, at most a year."""
+    x = _number(text)
+    if not 0.0 < x <= 366 * 86400.0:
+        raise argparse.ArgumentTypeError(f"must be a duration in (0, 3.2e7] s, got {text!r}")
+    return x
+
+
+def segment_length(text: str) -> float:
+    """``--segment-m``: a length in :data:`gbe_filters.drivers.segmenter.SEGMENT_M_RANGE` (1 m .. 100 km)."""
+    from gbe_filters.drivers.segmenter import SEGMENT_M_RANGE
+
+    return float_between(*SEGMENT_M_RANGE, "m")(text)
+
+SPEED_RANGE = (1e-3, 1e4)
+"""Playback speed factors accepted besides 0 (unpaced)."""
+
+
+def playback_speed(text: str) -> float:
+    """A playback speed factor: 0 (as fast as possible) or in [1e-3, 1e4]."""
+    x = _number(text)
+    if x != 0 and not SPEED_RANGE[0] <= x <= SPEED_RANGE[1]:
+        raise argparse.ArgumentTypeError(f"must be 0 (unpaced) or in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], got {text!r}")
     return x
 
 

@@ -14,15 +14,25 @@ SHA-256 of the payload, so a truncated or corrupted file is a clear
 overwritten by a failed resume.
 
 Floats are written with ``repr`` precision (``json``), so a resumed run
-continues bit-identically.
+continues bit-identically.  Checkpoints larger than
+:data:`gbe_filters.fileio.MAX_SMALL_FILE_BYTES` and paths that are not regular
+files are refused without reading; a payload with the right checksum but wrong
+field types is a :class:`CheckpointError` too (:func:`restoring`).
+
+:class:`RunLock` keeps a second run off the same checkpoint or output: a lock
+file ``FILE.lock`` held with ``flock`` for the run's lifetime (the kernel
+drops it when the process dies, even by SIGKILL, so a stale lock file never
+blocks a later run).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from gbe_filters.errors import CheckpointError
@@ -30,9 +40,8 @@ from gbe_filters.errors import CheckpointError
 logger = logging.getLogger(__name__)
 
 FORMAT = "gbe-filters/checkpoint"
-VERSION = 1
-
-
+VERSION = 2
+"""Version 2 (issue 15): inputs identified by content hash, CSV by length and CRC-32, several logs."""
 
 def _digest(payload_text: str) -> str:
     return hashlib.sha256(payload_text.encode("utf-8")).hexdigest()
@@ -92,12 +101,14 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     path = Path(path)
     prev = prev_path(path)
     hint = f"; the previous good checkpoint is {prev} (resume with --checkpoint {prev})" if prev.exists() else ""
+    from gbe_filters.fileio import read_limited
+
+    if not path.exists():
+        raise CheckpointError(f"no checkpoint {path} to resume from{hint}")
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise CheckpointError(f"no checkpoint {path} to resume from{hint}") from None
-    except OSError as exc:
-        raise CheckpointError(f"cannot read checkpoint {path}: {exc.strerror or exc}{hint}") from None
+        raw = read_limited(path, "checkpoint", CheckpointError)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{exc}{hint}") from None
 
     def bad(why: str) -> CheckpointError:
         return CheckpointError(f"checkpoint {path} is corrupt or truncated ({why}){hint}")
@@ -121,3 +132,73 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     if _digest(body) != d.get("sha256"):
         raise bad("checksum mismatch")
     return payload
+
+
+@contextlib.contextmanager
+def restoring(path: str | os.PathLike) -> Iterator[None]:
+    """Turn any error while restoring a checkpoint's fields into one :class:`CheckpointError` line.
+
+    A payload can have a valid checksum and still hold the wrong types (hand
+    made, or from a buggy writer); whatever breaks while it is applied is
+    reported as such, never as a traceback.
+    """
+    try:
+        yield
+    except CheckpointError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - wrong types anywhere in the payload
+        from gbe_filters.errors import GbeError
+
+        if isinstance(exc, GbeError):
+            raise
+        raise CheckpointError(f"checkpoint {path} has malformed fields ({type(exc).__name__}: {str(exc)[:200]})") from None
+
+
+class RunLock:
+    """An exclusive lock on ``PATH.lock`` for one run; a second run on the same path fails at once.
+
+    Use as a context manager.  The lock file is removed when the run ends;
+    one left by a killed run is not locked any more and is simply taken over.
+    """
+
+    def __init__(self, path: str | os.PathLike, what: str = "output") -> None:
+        self.target = Path(path)
+        self.path = self.target.with_name(self.target.name + ".lock")
+        self.what = what
+        self._fd: int | None = None
+
+    def __enter__(self) -> RunLock:
+        import fcntl
+
+        from gbe_filters.atomic import check_output
+
+        check_output(self.path)
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise CheckpointError(f"cannot lock {self.what} {self.target}: {exc.strerror or exc}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise CheckpointError(f"{self.what} {self.target} is in use by another run (lock {self.path})") from None
+            try:  # the file may have been removed by the run that held it just before: lock the current one
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        os.close(self._fd)
+        self._fd = None

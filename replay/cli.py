@@ -3,7 +3,10 @@
 Each subcommand lives in its own module ``gbe_filters.replay.cmd_<name>`` exposing
 ``register(subparsers)``; heavy imports happen inside the command's ``run`` so
 that ``gbe --help`` stays fast.  Every user error becomes one line on stderr and
-exit code 2 -- never a traceback.
+exit code 2 -- never a traceback.  SIGINT and SIGTERM exit 130 and 143
+(:mod:`gbe_filters.replay.interrupts`); any other unexpected exception is a
+last-resort single line ``gbe CMD: internal error: TYPE: message`` and exit 1
+(``-v`` adds the traceback, for a bug report).
 """
 
 from __future__ import annotations
@@ -66,25 +69,53 @@ def _configure_logging(verbose: int) -> None:
             logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
 
 
+MAX_MESSAGE = 300
+"""Characters of an error message shown (a 200 MB log line is never echoed whole)."""
+
+
+def one_line(text: object) -> str:
+    """A message as one line of at most :data:`MAX_MESSAGE` characters."""
+    s = " ".join(str(text).split())
+    return s if len(s) <= MAX_MESSAGE else s[: MAX_MESSAGE - 3] + "..."
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    from .interrupts import Interrupted, install
+
+    install()
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except Interrupted as exc:
+        return exc.exit_code
     prog = f"gbe {args.command}"
     _configure_logging(args.verbose)
     try:
         return int(args.func(args) or 0)
     except GbeError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except FileNotFoundError as exc:
-        print(f"{prog}: error: no such file: {exc.filename}", file=sys.stderr)
+        print(f"{prog}: error: no such file: {one_line(exc.filename)}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"{prog}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        print(one_line(f"{prog}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")), file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except (Interrupted, KeyboardInterrupt) as exc:
         print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+        return exc.exit_code if isinstance(exc, Interrupted) else 130
+    except MemoryError:
+        print(f"{prog}: error: out of memory", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - the last resort: one line, never a traceback
+        logging.getLogger("gbe_filters.replay.cli").debug("internal error", exc_info=True)
+        if args.verbose:
+            import traceback
+
+            traceback.print_exc()
+        print(f"{prog}: internal error: {one_line(f'{type(exc).__name__}: {exc}')} (please report it; -v shows the traceback)",
+              file=sys.stderr)  # fmt: skip
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

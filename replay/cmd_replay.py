@@ -1,22 +1,35 @@
-"""``gbe replay LOG``: decode a CAN log, cut it into segments and update the model online.
+"""``gbe replay LOG [LOG ...]``: decode CAN logs, cut them into segments and update the model online.
 
 candump ``-l`` logs (plain or ``.gz``) go through the fast vectorised reader;
-ASC, BLF, TRC, CSV ... through python-can.  Per-segment rows (time, distance,
-measured and predicted energy, innovation, theta) go to ``--out`` (written as
-``OUT.partial`` and renamed when the replay completes); ``--json`` prints one
-summary object.  With ``--checkpoint FILE`` the whole state (reader position,
-decoder, segmenter, estimator, CSV length) is saved atomically every N
-segments and at exit; ``--resume`` continues bit-identically.
+ASC, BLF, TRC, CSV ... through python-can (streamed, bounded memory).
+Several logs are replayed in the given order through one pipeline (the
+estimator carries on; the time gap between logs ends the segment in
+progress).  Per-segment rows (time, distance, measured and predicted energy,
+innovation, theta) go to ``--out`` (written as ``OUT.partial`` and renamed
+when the replay completes); ``--json`` prints one summary object.
+
+With ``--checkpoint FILE`` the whole state (file and position in it, decoder,
+segmenter, estimator, CSV length and CRC) is saved atomically every N
+segments and at exit; ``--resume`` continues bit-identically.  The checkpoint
+records every input by absolute path, size and SHA-256 of its whole content
+(logs, profile, DBCs, model): a resume with any of them changed, moved or
+another ``--out`` is refused.  Ctrl-C (SIGINT) and SIGTERM finish the chunk
+in progress, save the state at that boundary and exit 130 / 143.
+
+An output (``--out``, ``--checkpoint``) may not be one of the inputs, a
+device, a FIFO or a directory; a second run on the same ``--out`` or
+``--checkpoint`` fails at once (lock file ``FILE.lock``).
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
 import time
+import zlib
+from contextlib import ExitStack
 from typing import Any
 
 from .argtypes import positive_int
@@ -24,126 +37,261 @@ from .pipeline_args import add_pipeline_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="replay a CAN log through decode, segments and the online estimator",
+    p = sub.add_parser("replay", help="replay CAN logs through decode, segments and the online estimator",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("log", metavar="LOG", help="CAN log: candump -l (.log, .log.gz) or a python-can format")
+    p.add_argument("logs", nargs="+", metavar="LOG",
+                   help="CAN log(s): candump -l (.log, .log.gz) or a python-can format; several are replayed in order")  # fmt: skip
     add_pipeline_args(p)
     p.add_argument("--out", default=None, metavar="CSV", help="per-segment estimates CSV")
     p.add_argument("--chunk-bytes", type=positive_int, default=1 << 20, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
-def log_identity(path: str) -> dict:
-    """Size and SHA-256 of the first MiB: enough to tell a checkpoint's log from another."""
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 20)
-    return {"path": os.path.abspath(path), "size": os.path.getsize(path), "head_sha256": hashlib.sha256(head).hexdigest()}
+def input_paths(config: Any) -> dict[str, Any]:
+    """The files a replay reads besides its logs: ``profile``, ``dbc`` (list) and ``model`` (None: bundled)."""
+    from gbe_filters.drivers.can_profile import load_profile, profile_path, resolve_dbc_paths
+
+    dec = config.decoder
+    profile = load_profile(dec.profile)
+    return {"profile": os.fspath(profile_path(dec.profile)), "dbc": resolve_dbc_paths(profile, list(dec.dbc)),
+            "model": None if config.model is None else os.fspath(config.model)}  # fmt: skip
+
+
+def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
+    """What a checkpoint records of its inputs: absolute path, size and whole-content SHA-256 of each."""
+    from gbe_filters.errors import DbcError, LogError, ModelFileError, ProfileError
+    from gbe_filters.fileio import file_identity
+
+    return {
+        "logs": [file_identity(p, "log", LogError) for p in logs],
+        "profile": file_identity(others["profile"], "profile", ProfileError),
+        "dbc": [file_identity(p, "DBC", DbcError) for p in others["dbc"]],
+        "model": None if others["model"] is None else file_identity(others["model"], "model file", ModelFileError),
+    }
+
+
+def compare_identities(old: Any, new: dict[str, Any], where: str) -> None:
+    """Raise :class:`CheckpointError` naming the first input that differs from the checkpoint's."""
+    from gbe_filters.errors import CheckpointError
+
+    if not isinstance(old, dict):
+        raise CheckpointError(f"checkpoint {where} records no inputs")
+    old_logs, new_logs = old.get("logs") or [], new["logs"]
+    if len(old_logs) != len(new_logs):
+        raise CheckpointError(f"checkpoint {where} is for {len(old_logs)} log(s), not {len(new_logs)}")
+    pairs = [("log", a, b) for a, b in zip(old_logs, new_logs)] + [("profile", old.get("profile"), new["profile"])]
+    old_dbc = old.get("dbc") or []
+    if len(old_dbc) != len(new["dbc"]):
+        raise CheckpointError(f"checkpoint {where} was made with other DBCs")
+    pairs += [("DBC", a, b) for a, b in zip(old_dbc, new["dbc"])] + [("model", old.get("model"), new["model"])]
+    for what, a, b in pairs:
+        if a == b:
+            continue
+        if a is None or b is None or not isinstance(a, dict):
+            raise CheckpointError(f"checkpoint {where} was made with another {what}")
+        if a.get("path") != b["path"]:
+            article = "another log" if what == "log" else f"another {what}"
+            raise CheckpointError(f"checkpoint {where} is for {article} ({a.get('path')}, not {b['path']})")
+        raise CheckpointError(f"{what} {b['path']} changed since checkpoint {where} was saved "
+                              f"(size {a.get('size')} -> {b['size']}, content hash differs); refused")  # fmt: skip
+
+
+class _Csv:
+    """``OUT.partial``: rows appended, length and CRC-32 kept for the checkpoint; renamed to ``OUT`` at the end."""
+
+    def __init__(self, out: str) -> None:
+        self.out = out
+        self.partial = out + ".partial"
+        self.fh = None
+        self.bytes = 0
+        self.crc = 0
+
+    def create(self) -> None:
+        from .tracker import format_rows
+
+        self.fh = open(self.partial, "wb")  # noqa: SIM115 - kept open for the run
+        self.write(format_rows([], header=True))
+
+    def write(self, text: str) -> None:
+        data = text.encode("utf-8")
+        self.fh.write(data)
+        self.bytes += len(data)
+        self.crc = zlib.crc32(data, self.crc)
+
+    def sync(self) -> dict[str, Any]:
+        if self.fh is not None:
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+        return {"path": os.path.abspath(self.out), "bytes": self.bytes, "crc32": self.crc}
+
+    def reopen(self, rec: dict[str, Any], where: str, finished: bool) -> None:
+        """Continue the checkpoint's CSV: ``OUT.partial`` must hold its first ``bytes`` unchanged (else refused)."""
+        from gbe_filters.errors import CheckpointError
+
+        if not isinstance(rec, dict) or rec.get("path") != os.path.abspath(self.out):
+            old = rec.get("path") if isinstance(rec, dict) else None
+            raise CheckpointError(f"checkpoint {where} wrote its CSV to {old}, not {os.path.abspath(self.out)}")
+        n, crc = int(rec["bytes"]), int(rec["crc32"])
+        target = self.partial
+        if finished and not os.path.exists(self.partial):
+            target = self.out  # the run had completed and renamed it
+        if not os.path.isfile(target):
+            raise CheckpointError(f"{self.partial} is missing: the rows before checkpoint {where} are lost; "
+                                  "refused (replay again without --resume)")  # fmt: skip
+        have, got = 0, 0
+        with open(target, "rb") as fh:
+            while have < n and (block := fh.read(min(1 << 20, n - have))):
+                got = zlib.crc32(block, got)
+                have += len(block)
+        if have < n or got != crc:
+            why = f"has {have} of {n} bytes" if have < n else "differs from what was written"
+            raise CheckpointError(f"{target} {why} at checkpoint {where}; refused (replay again without --resume)")
+        self.bytes, self.crc = n, crc
+        if target == self.out:
+            return
+        self.fh = open(self.partial, "r+b")  # noqa: SIM115
+        self.fh.truncate(n)  # rows written after the checkpoint are written again
+        self.fh.seek(n)
+
+    def close(self, commit: bool) -> None:
+        if self.fh is not None:
+            self.fh.close()
+            self.fh = None
+        if commit and os.path.exists(self.partial):
+            os.replace(self.partial, self.out)
+
+    def discard(self) -> None:
+        self.close(commit=False)
+        if os.path.exists(self.partial):
+            os.unlink(self.partial)
 
 
 class _Run:
-    """One ``gbe replay`` run: pipeline, frame source, CSV and checkpoints."""
+    """One ``gbe replay`` run: pipeline, logs in order, CSV, locks and checkpoints."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, stack: ExitStack) -> None:
         from gbe_filters.drivers.frames import LineStats
         from gbe_filters.errors import LogError
+        from gbe_filters.fileio import check_regular
 
-        from .logreplay import LogFrames
+        from .checkpoint import RunLock
         from .pipeline import build_pipeline
         from .pipeline_args import check_resume, checkpoint_settings, replay_config_from_args
 
-        if not os.path.exists(args.log):
-            raise LogError(f"{args.log}: no such file")
-        if os.path.isdir(args.log):
-            raise LogError(f"{args.log}: is a directory, not a log file")
         check_resume(args)
         self.args = args
+        self.logs = [os.fspath(p) for p in args.logs]
+        for p in self.logs:
+            check_regular(p, "log", LogError)
         config = replay_config_from_args(args)
+        others = input_paths(config)
+        check_outputs(args, self.logs + [others["profile"], *others["dbc"], others["model"]])
+        if args.out:
+            stack.enter_context(RunLock(args.out, "output"))
+        if args.checkpoint:
+            stack.enter_context(RunLock(args.checkpoint, "checkpoint"))
         self.pipe = build_pipeline(config)
+        self.chunk_bytes = config.chunk_bytes
         self.pipe.tracker.keep_rows = args.out is not None  # rows are only needed for the CSV
-        self.ident = log_identity(args.log)
         self.settings = checkpoint_settings(config, args)
-        position, stats, self.out_bytes, self.finished = None, LineStats(), 0, False
+        self.inputs = input_identities(self.logs, others) if args.checkpoint else None
+        self.file, self.position, self.finished = 0, None, False
+        self.stats = [LineStats() for _ in self.logs]
+        self.csv = None if args.out is None else _Csv(args.out)
+        self.frames = None
         if args.resume:
-            position, stats = self._resume()
-        self.frames = LogFrames(args.log, config.chunk_bytes, position, stats)
-        self.partial = None if args.out is None else args.out + ".partial"
-        self.out_fh = self._open_csv()
+            self._resume()
+        elif self.csv is not None:
+            self.csv.create()
 
-    def _resume(self) -> tuple[dict, Any]:
+    def _resume(self) -> None:
         from gbe_filters.drivers.frames import LineStats
         from gbe_filters.errors import CheckpointError
 
-        from .checkpoint import load_checkpoint
+        from .checkpoint import load_checkpoint, restoring
 
         a = self.args
         ck = load_checkpoint(a.checkpoint)
         if ck.get("kind") != "replay":
             raise CheckpointError(f"checkpoint {a.checkpoint} is not from gbe replay")
-        if ck.get("log") != self.ident:
-            raise CheckpointError(f"checkpoint {a.checkpoint} is for another log ({ck.get('log', {}).get('path')})")
+        compare_identities(ck.get("inputs"), self.inputs, a.checkpoint)
         if ck.get("settings") != self.settings:
-            old = ck.get("settings") or {}
+            old = ck.get("settings") if isinstance(ck.get("settings"), dict) else {}
             diff = sorted(k for k in self.settings if self.settings[k] != old.get(k))
             raise CheckpointError(f"checkpoint {a.checkpoint} was made with other options ({', '.join(diff)})")
-        self.pipe.load_state_dict(ck["state"])
-        self.out_bytes = int(ck.get("out_bytes", 0))
-        self.finished = bool(ck.get("finished"))
-        return ck["position"], LineStats.from_dict(ck["line_stats"])
-
-    def _open_csv(self):
-        from .tracker import format_rows
-
-        if self.partial is None or self.finished:
-            return None
-        if self.args.resume and os.path.exists(self.partial):
-            fh = open(self.partial, "r+", encoding="utf-8", newline="")
-            fh.truncate(self.out_bytes)
-            fh.seek(self.out_bytes)
-            return fh
-        fh = open(self.partial, "w", encoding="utf-8", newline="")
-        fh.write(format_rows([], header=True))
-        fh.flush()
-        return fh
+        with restoring(a.checkpoint):
+            self.pipe.load_state_dict(ck["state"])
+            pos = ck["position"]
+            self.file, self.position = int(pos["file"]), pos["reader"]
+            if not 0 <= self.file <= len(self.logs):
+                raise CheckpointError(f"checkpoint {a.checkpoint}: file index {self.file} out of range")
+            self.stats = [LineStats.from_dict(d) for d in ck["line_stats"]]
+            if len(self.stats) != len(self.logs):
+                raise CheckpointError(f"checkpoint {a.checkpoint}: line counts for {len(self.stats)} logs")
+            self.finished = bool(ck["finished"])
+            if self.csv is not None:
+                self.csv.reopen(ck["csv"], a.checkpoint, self.finished)
 
     def checkpoint(self, done: bool) -> None:
         from .checkpoint import save_checkpoint
 
         if not self.args.checkpoint:
             return
-        size = 0
-        if self.out_fh is not None:
-            self.out_fh.flush()
-            os.fsync(self.out_fh.fileno())
-            size = self.out_fh.tell()
+        position = {"file": self.file, "reader": None if self.frames is None else self.frames.position()}
         save_checkpoint(self.args.checkpoint, {
-            "kind": "replay", "log": self.ident, "settings": self.settings, "position": self.frames.position(),
-            "line_stats": self.frames.stats.to_dict(), "state": self.pipe.state_dict(), "out_bytes": size,
-            "finished": done,
+            "kind": "replay", "inputs": self.inputs, "settings": self.settings, "position": position,
+            "line_stats": [s.to_dict() for s in self.stats], "state": self.pipe.state_dict(),
+            "csv": None if self.csv is None else self.csv.sync(), "finished": done,
         })  # fmt: skip
 
-    def loop(self, bar) -> None:
+    def loop(self, bar, signals) -> None:
+        from .logreplay import LogFrames
         from .tracker import format_rows
 
         since = 0
-        last = self.frames.progress()
-        for chunk in self.frames:
-            rows = self.pipe.feed(chunk)
-            if self.out_fh is not None and rows:
-                self.out_fh.write(format_rows(rows))
-            since += len(rows)
-            if self.args.checkpoint and since >= self.args.checkpoint_every:
-                self.checkpoint(False)
-                since = 0
-            if bar is not None:
-                bar.update(self.frames.progress() - last)
-                last = self.frames.progress()
+        while self.file < len(self.logs):
+            self.frames = LogFrames(self.logs[self.file], self.chunk_bytes, self.position, self.stats[self.file])
+            last = self.frames.progress()
+            for chunk in self.frames:
+                rows = self.pipe.feed(chunk)
+                if self.csv is not None and rows:
+                    self.csv.write(format_rows(rows))
+                since += len(rows)
+                if self.args.checkpoint and since >= self.args.checkpoint_every:
+                    self.checkpoint(False)
+                    since = 0
+                if bar is not None:
+                    bar.update(self.frames.progress() - last)
+                    last = self.frames.progress()
+                signals.check()  # a consistent boundary: the chunk is fully processed
+            self.file, self.position, self.frames = self.file + 1, None, None
         self.checkpoint(True)
 
-    def close_csv(self, commit: bool) -> None:
-        if self.out_fh is not None:
-            self.out_fh.close()
-            if commit:
-                os.replace(self.partial, self.args.out)
+    def line_stats(self):
+        from gbe_filters.drivers.frames import LineStats
+
+        total = LineStats()
+        for s in self.stats:
+            total.merge(s)
+        return total
+
+
+def check_outputs(args: argparse.Namespace, inputs: list[str | None]) -> None:
+    """Every output path of a run: not an input, not a device/FIFO/directory, and not another output."""
+    from gbe_filters.atomic import check_output
+    from gbe_filters.errors import OutputError
+
+    outs = []
+    if getattr(args, "out", None):
+        outs += [args.out, args.out + ".partial", args.out + ".lock"]
+    if getattr(args, "checkpoint", None):
+        ck = args.checkpoint
+        outs += [ck, ck + ".prev", ck + ".prev.tmp", ck + ".lock"]
+    for o in outs:
+        check_output(o, inputs)
+    real = [os.path.realpath(o) for o in outs]
+    if len(set(real)) != len(real):
+        raise OutputError(f"--out and --checkpoint must be different files ({args.out}, {args.checkpoint})")
 
 
 def _progress_bar(r: _Run):
@@ -152,34 +300,47 @@ def _progress_bar(r: _Run):
         return None
     from tqdm import tqdm
 
-    total = r.ident["size"] if r.frames.candump and not a.log.endswith(".gz") else None
-    return tqdm(total=total, unit="B", unit_scale=True, desc="replay", file=sys.stderr)
+    from gbe_filters.drivers.pycan_log import is_candump
+
+    sized = all(is_candump(p) and not p.endswith(".gz") for p in r.logs)
+    total = sum(os.path.getsize(p) for p in r.logs) if sized else None
+    return tqdm(total=total, unit="B" if sized else "it", unit_scale=True, desc="replay", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:
+    from .interrupts import Interrupted, deferred
     from .pipeline import text_summary
 
-    r = _Run(args)
-    bar = _progress_bar(r)
-    t0 = time.perf_counter()
-    try:
-        if not r.finished:
-            r.loop(bar)
-    except KeyboardInterrupt:
-        r.checkpoint(False)
-        r.close_csv(commit=False)
-        print(f"gbe replay: interrupted; state saved to {args.checkpoint}" if args.checkpoint
-              else "gbe replay: interrupted", file=sys.stderr)  # fmt: skip
-        return 130
-    finally:
-        if bar is not None:
-            bar.close()
-    elapsed = time.perf_counter() - t0
-    r.close_csv(commit=True)
-    summary = r.pipe.summary(r.frames.stats)
+    with ExitStack() as stack:
+        r = _Run(args, stack)
+        bar = _progress_bar(r)
+        t0 = time.perf_counter()
+        done = False
+        try:
+            with deferred() as signals:
+                if not r.finished:
+                    r.loop(bar, signals)
+            done = True
+        except Interrupted as exc:
+            if exc.at_boundary:  # raised between chunks: the state is consistent, save it
+                r.checkpoint(False)
+            where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""
+            print(f"gbe replay: interrupted ({exc}){where}", file=sys.stderr)
+            return exc.exit_code
+        finally:
+            if bar is not None:
+                bar.close()
+            if r.csv is not None and not done:  # keep the partial CSV only for a resume
+                r.csv.close(commit=False) if args.checkpoint else r.csv.discard()
+        elapsed = time.perf_counter() - t0
+        if r.csv is not None:
+            r.csv.close(commit=True)
+    stats = r.line_stats()
+    summary = r.pipe.summary(stats)
     summary["elapsed_s"] = elapsed
     summary["frames_per_s"] = summary["frames"] / elapsed if elapsed > 0 and not r.finished else None
-    summary["log"] = args.log
+    summary["log"] = r.logs[0] if len(r.logs) == 1 else r.logs
+    summary["logs"] = [{"path": p, "bad_lines": s.to_dict()} for p, s in zip(r.logs, r.stats)]
     if args.json:
         print(json.dumps(summary))
     elif not args.quiet:

@@ -4,9 +4,20 @@ Frames are received in batches, decoded with the profile, cut into segments
 and fed to the estimator; each completed segment prints one line (``--json``:
 one summary object at the end instead).  ``--checkpoint FILE`` saves the
 estimator state atomically every N segments and at exit (``--resume`` starts
-from it).  Ctrl-C stops cleanly with the state saved.  A bus that errors or
-disappears is reopened with exponential back-off (``--retries``); if it stays
-down the state is saved and the command exits non-zero with a one-line reason.
+from it).  Ctrl-C (SIGINT) or SIGTERM stops after the batch in progress, saves
+the state and exits 130 / 143.  A bus that errors or disappears is reopened
+with exponential back-off (``--retries``); if it stays down the state is saved
+and the command exits non-zero with a one-line reason.
+
+Time base: ``--time-source frame`` (default) integrates over the timestamps
+the frames carry (``udp_multicast``: the sender's, so ``gbe play --speed X``
+at any X gives the log's distance and energy; ``socketcan``: the kernel's
+time on the bus); ``--time-source arrival`` over receive times (also the
+fallback, stated in the summary, when an interface gives no timestamps).
+Frames lost on the way (UDP, overflowing queues) are counted per frame id
+against its own period (``frames_lost``, ``loss_fraction`` in the summary; one
+line on stderr above ``--loss-warn``); a malformed datagram is counted and
+skipped (``datagrams_malformed``).
 
 ``--self-test`` runs a producer thread playing a log (default: the bundled
 sample log) onto python-can's in-process ``virtual`` bus and this consumer on
@@ -25,7 +36,7 @@ import sys
 import threading
 from typing import Any
 
-from .argtypes import nonneg_float, positive_float, positive_int
+from .argtypes import fraction, nonneg_int, playback_speed, positive_float, positive_int
 from .pipeline_args import add_pipeline_args
 
 
@@ -37,12 +48,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_pipeline_args(p)
     p.add_argument("--self-test", action="store_true", help="play a log onto a virtual bus in a producer thread and consume it")
     p.add_argument("--log", default=None, help="self-test: log to play (default: the bundled sample log)")
-    p.add_argument("--speed", type=nonneg_float, default=0.0, help="self-test: playback speed (0 = as fast as possible, default)")
-    p.add_argument("--rx-queue", type=int, default=0, help="self-test: consumer queue size (0 = unbounded)")
+    p.add_argument("--speed", type=playback_speed, default=0.0, help="self-test: playback speed (0 = as fast as possible, default)")
+    p.add_argument("--rx-queue", type=nonneg_int, default=0, help="self-test: consumer queue size (0 = unbounded)")
+    p.add_argument("--time-source", choices=("frame", "arrival"), default="frame",
+                   help="integrate over the frames' timestamps (default) or their arrival times")
+    p.add_argument("--loss-warn", type=fraction, default=0.01, metavar="F",
+                   help="one line on stderr when more than this fraction of frames was lost (default 0.01)")
     p.add_argument("--idle-timeout", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds without frames (default: run until Ctrl-C)")  # fmt: skip
     p.add_argument("--max-frames", type=positive_int, default=None, help="stop after this many frames")
-    p.add_argument("--retries", type=int, default=5, help="bus reopen attempts with exponential back-off (default 5)")
+    p.add_argument("--retries", type=nonneg_int, default=5, help="bus reopen attempts with exponential back-off (default 5)")
     p.set_defaults(func=run)
 
 
@@ -56,8 +71,9 @@ def _self_test_source(args: argparse.Namespace) -> str:
         path = str(resources.files("gbe_filters.data").joinpath("sample_drive.log.gz"))
         if not os.path.exists(path):
             raise LogError("no bundled sample log (gbe_filters/data/sample_drive.log.gz); pass --log LOG")
-    if not os.path.isfile(path):
-        raise LogError(f"{path}: no such file")
+    from gbe_filters.fileio import check_regular
+
+    check_regular(path, "log", LogError)
     return path
 
 
@@ -70,7 +86,7 @@ class _Producer:
         from .playback import SendCounts
 
         self.log = _self_test_source(args)
-        self.speed = max(args.speed, 0.0)
+        self.speed = args.speed
         self.tx = open_bus("virtual", channel, preserve_timestamps=True)
         self.counts = SendCounts()
         self.stop = threading.Event()
@@ -125,10 +141,15 @@ def _pipeline(args: argparse.Namespace):
     settings = checkpoint_settings(rcfg, args)
     pipe = build_pipeline(rcfg)
     if args.resume:
+        from .checkpoint import restoring
+
         ck = load_checkpoint(args.checkpoint)
+        if ck.get("kind") != "stream":
+            raise CheckpointError(f"checkpoint {args.checkpoint} is not from gbe stream")
         if ck.get("settings") != settings:
             raise CheckpointError(f"checkpoint {args.checkpoint} was made with other options")
-        pipe.tracker.load_state_dict(ck["state"]["tracker"])  # a live bus: only the estimator carries over
+        with restoring(args.checkpoint):
+            pipe.tracker.load_state_dict(ck["state"]["tracker"])  # a live bus: only the estimator carries over
     return rcfg, settings, pipe
 
 
@@ -143,19 +164,29 @@ def _summary(pipe: Any, result: Any, producer: _Producer | None) -> dict[str, An
 
 
 def run(args: argparse.Namespace) -> int:
+    from contextlib import ExitStack
+
     from gbe_filters.drivers.bus import open_bus
     from gbe_filters.errors import BusError
 
-    from .checkpoint import save_checkpoint
+    from .checkpoint import RunLock, save_checkpoint
+    from .cmd_replay import check_outputs, input_paths
+    from .interrupts import deferred
     from .stream import StreamConfig, stream
 
     rcfg, settings, pipe = _pipeline(args)
+    others = input_paths(rcfg)
+    check_outputs(args, [others["profile"], *others["dbc"], others["model"], args.log])
     interface, channel = ("virtual", args.channel or f"gbe-self-test-{os.getpid()}") if args.self_test else (
         args.interface, args.channel)  # fmt: skip
-    cfg = StreamConfig(replay=rcfg, interface=interface, channel=channel, retries=max(args.retries, 0),
-                       idle_timeout_s=args.idle_timeout, max_frames=args.max_frames)  # fmt: skip
+    cfg = StreamConfig(replay=rcfg, interface=interface, channel=channel, retries=args.retries,
+                       idle_timeout_s=args.idle_timeout, max_frames=args.max_frames,
+                       time_source=args.time_source)  # fmt: skip
+    stack = ExitStack()
+    if args.checkpoint:
+        stack.enter_context(RunLock(args.checkpoint, "checkpoint"))
     producer = _Producer(args, channel) if args.self_test else None
-    bus = open_bus(interface, channel, **({"rx_queue_size": max(args.rx_queue, 0)} if args.self_test else {}))
+    bus = open_bus(interface, channel, **({"rx_queue_size": args.rx_queue} if args.self_test else {}))
     since = [0]
 
     def save() -> None:
@@ -172,33 +203,41 @@ def run(args: argparse.Namespace) -> int:
             save()
 
     result = None
-    try:  # from here on Ctrl-C saves the state (announce only inside: a signal right after it is handled)
-        if not args.quiet:
-            print(f"gbe stream: listening on {interface}:{channel}", file=sys.stderr, flush=True)
-        if producer is not None:
-            producer.thread.start()
-        until = (lambda: not producer.thread.is_alive()) if producer is not None else None
-        result = stream(cfg, pipeline=pipe, bus=bus, until=until, on_rows=on_rows)
-    except KeyboardInterrupt:
-        if not args.quiet:
-            print("gbe stream: interrupted, saving state", file=sys.stderr)
-    finally:
-        if producer is not None:
-            producer.finish()
-        save()
+    stop = threading.Event()
+    with stack, deferred(on_signal=stop.set) as signals:  # a signal stops the loop after the batch in progress
         try:
-            bus.shutdown()
-        except Exception:  # noqa: BLE001 - the bus may already be gone
-            pass
+            if not args.quiet:
+                print(f"gbe stream: listening on {interface}:{channel}", file=sys.stderr, flush=True)
+            if producer is not None:
+                producer.thread.start()
+            until = (lambda: not producer.thread.is_alive()) if producer is not None else None
+            result = stream(cfg, pipeline=pipe, bus=bus, stop=stop, until=until, on_rows=on_rows)
+        finally:
+            if producer is not None:
+                producer.finish()
+            save()  # the pipeline has taken every batch whole: a consistent state
+            try:
+                bus.shutdown()
+            except Exception:  # noqa: BLE001 - the bus may already be gone
+                pass
     if producer is not None:
         producer.raise_error()
     summary = _summary(pipe, result, producer)
     if args.json:
         print(json.dumps(summary))
+    lost, frac = summary.get("frames_lost"), summary.get("loss_fraction")
+    if lost and frac is not None and frac > args.loss_warn:
+        print(f"gbe stream: {lost} frames lost on the way ({100 * frac:.1f}% of those sent, counted per frame id "
+              "against its period)", file=sys.stderr)  # fmt: skip
+    if signals.signum is not None:
+        if not args.quiet:
+            where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""
+            print(f"gbe stream: interrupted{where}", file=sys.stderr)
+        return signals.exit_code
     if result is not None and result.failure is not None:
         where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""
         raise BusError(result.failure + where)
     if "self_test" in summary and summary["self_test"]["frames_lost"] != 0:
         print(f"gbe stream: self-test lost {summary['self_test']['frames_lost']} frames", file=sys.stderr)
         return 1
-    return 0 if result is not None else 130
+    return 0

@@ -28,44 +28,41 @@ logger = logging.getLogger(__name__)
 
 
 class LogFrames:
-    """Chunks of frames from any log, with a resumable position.
+    """Chunks of frames from any log, with a resumable position, in bounded memory.
 
     candump ``-l`` logs (plain or gzip) stream through the fast
-    :class:`~gbe_filters.drivers.candump.CandumpReader`; other formats are read whole by
-    python-can and cut into chunks.
+    :class:`~gbe_filters.drivers.candump.CandumpReader`; python-can formats
+    through :class:`~gbe_filters.drivers.pycan_log.PycanReader` (about
+    ``chunk_bytes / 40`` messages per chunk).  Paths that are not regular
+    files (FIFO, device, directory) are refused before anything is read.
     """
 
     def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats) -> None:
         from gbe_filters.drivers.candump import CandumpReader, ReaderState
-        from gbe_filters.drivers.pycan_log import is_candump, read_log
+        from gbe_filters.drivers.pycan_log import PycanReader, PycanState, is_candump
+        from gbe_filters.fileio import check_regular
 
+        check_regular(path, "log", LogError)
         self.candump = is_candump(path)
         if self.candump:
             state = ReaderState.from_dict(position) if position else None
-            self.reader = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
-            self.stats = self.reader.stats
+            self.reader: Any = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
         else:
-            frames, self.stats = read_log(path)
-            self.all = frames
-            self.next = int(position["frame"]) if position else 0
-            self.step = max(chunk_bytes // 40, 1)
+            state = PycanState.from_dict(position) if position else None
+            self.reader = PycanReader(path, chunk_frames=max(chunk_bytes // 40, 1), state=state, stats=stats)
+
+    @property
+    def stats(self) -> LineStats:
+        return self.reader.stats
 
     def __iter__(self):
-        if self.candump:
-            yield from self.reader
-            return
-        import numpy as np
-
-        while self.next < len(self.all):
-            idx = np.arange(self.next, min(self.next + self.step, len(self.all)))
-            self.next = int(idx[-1]) + 1
-            yield self.all.take(idx)
+        yield from self.reader
 
     def position(self) -> dict:
-        return self.reader.state.to_dict() if self.candump else {"frame": self.next}
+        return self.reader.state.to_dict()
 
     def progress(self) -> int:
-        return self.reader.state.offset if self.candump else self.next
+        return self.reader.state.offset if self.candump else self.reader.state.messages
 
 
 @dataclass
@@ -105,10 +102,6 @@ def replay_logs(
     total = LineStats()
     logs, rows = [], []
     for path in map(os.fspath, paths):
-        if not os.path.exists(path):
-            raise LogError(f"{path}: no such file")
-        if os.path.isdir(path):
-            raise LogError(f"{path}: is a directory, not a log file")
         before = pipe.decoder.stats.frames
         frames = LogFrames(path, config.chunk_bytes, None, LineStats())
         for chunk in frames:

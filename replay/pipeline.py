@@ -108,6 +108,7 @@ def summarize(
         "segments_rejected_by": rejected_by,
         "segments_broken_by_gaps": sc.broken,
         "samples_nonfinite": sc.samples_nonfinite,
+        "samples_out_of_range": sc.samples_out_of_range,
         "time_gaps": {"count": sc.gaps, "total_s": sc.gap_s},
         "partial_segment": segmenter.partial(),
         "estimator": online.estimator,

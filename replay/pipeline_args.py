@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .argtypes import fraction_open, positive_float, positive_int, saturation
+from .argtypes import fraction_open, positive_float, positive_int, saturation, segment_length
 
 
 def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1) -> None:
@@ -29,7 +29,7 @@ def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any
 
 def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
     """``--segment-m``, ``--max-speed-range``, ``--unsteady``."""
-    p.add_argument("--segment-m", type=positive_float, default=500.0, help="segment length in m (default 500)")
+    p.add_argument("--segment-m", type=segment_length, default=500.0, help="segment length in m, 1 .. 100000 (default 500)")
     p.add_argument("--max-speed-range", type=positive_float, default=0.6,
                    help="segments with (v_max - v_min) / v_mean above this are unsteady (default 0.6)")  # fmt: skip
     p.add_argument("--unsteady", choices=("flag", "drop"), default="flag",

@@ -28,11 +28,10 @@ logger = logging.getLogger(__name__)
 
 
 def iter_messages(path: str | os.PathLike) -> Iterator:
-    """``can.Message`` objects of a log, lazily for candump logs (fast reader), via python-can otherwise."""
+    """``can.Message`` objects of a log, lazily (in chunks of frames, bounded memory), any format."""
     import can
 
-    from gbe_filters.drivers.candump import CandumpReader
-    from gbe_filters.drivers.pycan_log import is_candump, read_log
+    from .logreplay import LogFrames
 
     def from_frames(fr):
         for i in range(len(fr)):
@@ -41,12 +40,10 @@ def iter_messages(path: str | os.PathLike) -> Iterator:
                               is_extended_id=bool(fr.extended[i]), is_fd=bool(fr.fd[i]),
                               data=bytes(fr.data[i, :n]), dlc=n)  # fmt: skip
 
-    if is_candump(path):
-        for chunk in CandumpReader(path):
-            yield from from_frames(chunk)
-    else:
-        frames, _ = read_log(path)
-        yield from from_frames(frames)
+    from gbe_filters.drivers.frames import LineStats
+
+    for chunk in LogFrames(os.fspath(path), 1 << 20, None, LineStats()):
+        yield from from_frames(chunk)
 
 
 @dataclass

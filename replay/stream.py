@@ -9,6 +9,22 @@ if it stays down :func:`stream` returns with ``failure`` set (the state is
 intact: checkpoint it).  ``gbe stream`` is this function plus options,
 checkpoints and printing.
 
+Time base (``time_source``): ``"frame"`` (default) integrates over the
+timestamps the frames carry -- for ``udp_multicast`` the sender's timestamp
+packed in each datagram (``gbe play`` sends the log's times, so any playback
+speed gives the log's distance and energy), for ``virtual`` the sender's, for
+``socketcan`` the kernel's receive time on the bus.  ``"arrival"`` uses the
+time each frame is taken off the bus, and is the stated fallback when an
+interface delivers frames without a timestamp (``summary["time_source"]``
+says which was used).
+
+Loss: buses without delivery guarantees (UDP multicast, an overflowing
+receive queue) lose frames silently.  With frame time, :class:`LossCounter`
+counts them per frame id against that id's own period (a gap of k periods is
+k - 1 lost frames); ``summary["frames_lost"]`` and ``summary["loss_fraction"]``.
+A malformed datagram is counted (``datagrams_malformed``) and costs only
+itself: the bus is not reopened for it.
+
 Example::
 
     from gbe_filters.replay import StreamConfig, stream
@@ -41,6 +57,10 @@ logger = logging.getLogger(__name__)
 RECV_TIMEOUT_S = 0.05
 """How long one ``recv`` waits before the loop checks its stop conditions."""
 
+TIME_SOURCES = ("frame", "arrival")
+PERIOD_SAMPLES = 32
+"""Intervals per frame id from which its period is estimated."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class StreamConfig:
@@ -50,6 +70,8 @@ class StreamConfig:
     ----------
     replay : the pipeline (decoder, segmenter, online model, model file).
     interface, channel : python-can bus to listen on.
+    time_source : ``"frame"`` (the frames' timestamps) or ``"arrival"`` (receive time); see the module docstring.
+    gap_s : per-id intervals longer than this are pauses of the source, not lost frames.
     retries : reopen attempts of a failing bus (exponential back-off, at most 5 s apart).
     idle_timeout_s : stop after this long without frames (None: until stopped).
     max_frames : stop after this many frames (None: no limit).
@@ -64,8 +86,14 @@ class StreamConfig:
     max_frames: int | None = None
     batch_frames: int = 4096
     batch_seconds: float = 0.2
+    time_source: str = "frame"
+    gap_s: float = 5.0
 
     def __post_init__(self) -> None:
+        if self.time_source not in TIME_SOURCES:
+            raise InputError(f"time_source must be one of {', '.join(TIME_SOURCES)}, got {self.time_source!r}")
+        if not (math.isfinite(float(self.gap_s)) and float(self.gap_s) > 0):
+            raise InputError(f"gap_s must be a finite number of seconds > 0, got {self.gap_s!r}")
         if not isinstance(self.replay, ReplayConfig):
             raise InputError(f"StreamConfig.replay must be a ReplayConfig, got {type(self.replay).__name__}")
         if not (isinstance(self.retries, int) and self.retries >= 0):
@@ -100,6 +128,58 @@ class StreamResult:
     failure: str | None = None
 
 
+class LossCounter:
+    """Frames lost on the way, counted per frame id against that id's own period.
+
+    Each id's period is estimated from its first :data:`PERIOD_SAMPLES`
+    intervals (the median of those within 1.5x the shortest, so losses among
+    them do not bias it); after that an interval of ``k`` periods (rounded)
+    means ``k - 1`` frames of that id were lost.  Intervals up to then are
+    kept and judged once the period is known.  Intervals longer than
+    ``gap_s`` are pauses of the source (not losses); non-increasing times are
+    ignored.  Meaningful only on the frames' own timestamps.
+    """
+
+    def __init__(self, gap_s: float = 5.0) -> None:
+        import numpy as np
+
+        self.gap_s = float(gap_s)
+        self.lost = 0
+        self.last: dict[int, float] = {}
+        self.period: dict[int, float] = {}
+        self.early: dict[int, list[float]] = {}
+        self._np = np
+
+    def _count(self, dt, period: float) -> int:
+        np = self._np
+        dt = dt[(dt > 0) & (dt <= self.gap_s)]
+        k = np.rint(dt / period)
+        return int(np.sum(np.maximum(k - 1, 0)))
+
+    def add(self, t, key) -> None:
+        """Frames of one batch: times ``t`` and one integer ``key`` per frame (id and format)."""
+        np = self._np
+        if len(t) == 0:
+            return
+        order = np.argsort(key, kind="stable")
+        keys, starts = np.unique(key[order], return_index=True)
+        for k, lo, hi in zip(keys.tolist(), starts, list(starts[1:]) + [len(order)]):
+            tk = t[order[lo:hi]]
+            prev = self.last.get(k)
+            dt = np.diff(tk) if prev is None else np.diff(np.concatenate([[prev], tk]))
+            self.last[k] = float(tk[-1])
+            if k in self.period:
+                self.lost += self._count(dt, self.period[k])
+                continue
+            early = self.early.setdefault(k, [])
+            early.extend(float(x) for x in dt if 0 < x <= self.gap_s)
+            if len(early) >= PERIOD_SAMPLES:
+                e = np.array(early)
+                self.period[k] = float(np.median(e[e <= 1.5 * e.min()]))
+                self.lost += self._count(e, self.period[k])
+                del self.early[k]
+
+
 class _Batcher:
     """Received messages -> frame chunks -> pipeline; counts everything."""
 
@@ -110,6 +190,7 @@ class _Batcher:
         self.batch: list = []
         self.received = 0
         self.last_flush = time.monotonic()
+        self.loss = LossCounter(cfg.gap_s) if cfg.time_source == "frame" else None
 
     def add(self, msg: Any) -> None:
         self.batch.append(msg)
@@ -124,9 +205,69 @@ class _Batcher:
         first = self.received - len(self.batch)
         frames, _, self.prev_t = frames_from_messages(self.batch, first, self.stats, self.prev_t)
         self.batch = []
+        if self.loss is not None:
+            import numpy as np
+
+            self.loss.add(frames.t, frames.can_id.astype(np.int64) | (frames.extended.astype(np.int64) << 32))
         rows = self.pipe.feed(frames)
         if rows and self.on_rows is not None:
             self.on_rows(rows)
+
+
+class _Malformed(Exception):
+    """A datagram that is not a CAN message (counted, the bus stays open)."""
+
+
+class _Receiver:
+    """``recv(timeout)`` with the configured time base; UDP multicast datagrams unpacked here.
+
+    python-can's ``udp_multicast`` bus replaces each message's timestamp by
+    the receive time and raises on a malformed datagram; reading its socket
+    directly keeps the sender's timestamp and lets one bad datagram cost only
+    itself.  Other interfaces go through ``bus.recv``.
+    """
+
+    def __init__(self, bus: Any, interface: str, time_source: str) -> None:
+        self.bus, self.time_source = bus, time_source
+        self.fallback = False  # arrival time used because frames came without a timestamp
+        self.malformed = 0
+        self.interface = interface
+        self.attach(bus)
+
+    def attach(self, bus: Any) -> None:
+        """Read from ``bus`` (after a reopen)."""
+        self.bus = bus
+        self.udp = getattr(bus, "_multicast", None) if self.interface == "udp_multicast" else None
+
+    def recv(self, timeout: float) -> Any:
+        if self.udp is None:
+            msg = self.bus.recv(timeout=timeout)
+        else:
+            got = self.udp.recv(timeout)
+            if got is None:
+                return None
+            data, _, arrival = got
+            try:
+                from can.interfaces.udp_multicast.utils import unpack_message
+
+                msg = unpack_message(data, check=True)
+            except Exception:  # noqa: BLE001 - any undecodable datagram
+                self.malformed += 1
+                raise _Malformed from None
+            if self.time_source == "arrival":
+                msg.timestamp = arrival
+            return msg
+        if msg is not None and self.time_source == "arrival":
+            msg.timestamp = time.time()
+        elif msg is not None and not msg.timestamp:
+            self.fallback = True
+            msg.timestamp = time.time()
+        return msg
+
+    def describe(self) -> str:
+        if self.time_source == "arrival":
+            return "arrival"
+        return "arrival (fallback: the interface gave no timestamps)" if self.fallback else "frame"
 
 
 def stream(
@@ -161,11 +302,14 @@ def stream(
         bus = open_bus(cfg.interface, cfg.channel)
     failures, failure = 0, None
     idle_since = time.monotonic()
+    rx = _Receiver(bus, cfg.interface, cfg.time_source)
     try:
         while stop is None or not stop.is_set():
             try:
-                msg = bus.recv(timeout=RECV_TIMEOUT_S)
+                msg = rx.recv(RECV_TIMEOUT_S)
                 failures = 0
+            except _Malformed:
+                continue
             except (can.CanError, OSError) as exc:
                 failures += 1
                 if failures > cfg.retries:
@@ -176,6 +320,7 @@ def stream(
                                why(exc), failures, cfg.retries)  # fmt: skip
                 time.sleep(min(0.05 * 2**failures, 5.0))
                 bus = _reopen(bus, cfg)
+                rx.attach(bus)
                 own_bus = True
                 continue
             now = time.monotonic()
@@ -196,6 +341,11 @@ def stream(
             _shutdown(bus)
     summary = pipe.summary(batcher.stats)
     summary["frames_received"] = batcher.received
+    summary["time_source"] = rx.describe()
+    summary["datagrams_malformed"] = rx.malformed
+    lost = None if batcher.loss is None or rx.fallback else batcher.loss.lost
+    summary["frames_lost"] = lost
+    summary["loss_fraction"] = None if lost is None else lost / max(lost + batcher.received, 1)
     return StreamResult(summary, pipe.tracker.online, pipe, batcher.received, failure)
 
 

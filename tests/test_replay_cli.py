@@ -126,7 +126,7 @@ def test_resume_after_interrupt_equals_uninterrupted(capsys, drive, tmp_path):
             "--chunk-bytes", "20000", "--out", tmp_path / "part.csv"]  # fmt: skip
     run_json(capsys, log, *args)
     prev = load_checkpoint(tmp_path / "part.ck.prev")  # the checkpoint before the final one
-    assert not prev["finished"] and prev["position"]["lines"] > 0
+    assert not prev["finished"] and prev["position"]["reader"]["lines"] > 0
     (tmp_path / "part.ck").write_text((tmp_path / "part.ck.prev").read_text())
     # the CSV as it was then: the partial file plus rows written after the checkpoint
     (tmp_path / "part.csv.partial").write_text((tmp_path / "part.csv").read_text() + "junk after checkpoint\n")

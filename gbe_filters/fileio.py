@@ -1,0 +1,89 @@
+"""Reading inputs safely: only regular files, never an unbounded read, never a hang.
+
+Every file the toolbox reads (logs, model files, profiles, DBCs, checkpoints)
+is checked with :func:`check_regular` first: a FIFO would block the reader
+forever, ``/dev/zero`` or ``/dev/urandom`` would be read without end, a
+directory is not a file.  Small structured files (model, profile, DBC,
+checkpoint) are read whole with :func:`read_limited`, which refuses files
+above a stated limit (:data:`MAX_SMALL_FILE_BYTES`) instead of reading them.
+
+Every path is opened with ``O_NONBLOCK`` and checked again on the open
+descriptor (``fstat``), so a file swapped for a FIFO between the check and the
+open cannot hang the reader either.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import stat
+from pathlib import Path
+
+from .errors import GbeError, InputError
+
+MAX_SMALL_FILE_BYTES = 64 << 20
+"""Model files, profiles, DBCs and checkpoints larger than this (64 MiB) are refused, not read."""
+
+
+def kind_of(mode: int) -> str:
+    """A file type in words (``a FIFO``, ``a character device`` ...)."""
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):  # fmt: skip
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def check_regular(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError) -> os.stat_result:
+    """``os.stat`` of ``path``, raising ``error`` (one line) unless it is an existing regular file."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{os.fspath(path)}: cannot read {what} (no such file)") from None
+    except OSError as exc:
+        raise error(f"{os.fspath(path)}: cannot read {what} ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{os.fspath(path)}: is {kind_of(st.st_mode)}, not a regular {what}")
+    return st
+
+
+def open_regular(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError):
+    """Open a regular file for binary reading (non-blocking open, type checked on the descriptor)."""
+    check_regular(path, what, error)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise error(f"{os.fspath(path)}: cannot open {what} ({exc.strerror or exc})") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise error(f"{os.fspath(path)}: is {kind_of(st.st_mode)}, not a regular {what}")
+    return os.fdopen(fd, "rb")
+
+
+def read_limited(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError,
+                 max_bytes: int = MAX_SMALL_FILE_BYTES) -> bytes:  # fmt: skip
+    """The bytes of a regular file of at most ``max_bytes`` (larger: ``error``, without reading it)."""
+    with open_regular(path, what, error) as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise error(f"{os.fspath(path)}: {what} larger than {max_bytes >> 20} MiB, refused")
+    return data
+
+
+def sha256_file(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError) -> tuple[int, str]:
+    """(size, SHA-256 hex) of a regular file's whole content."""
+    h = hashlib.sha256()
+    n = 0
+    with open_regular(path, what, error) as fh:
+        while block := fh.read(1 << 20):
+            h.update(block)
+            n += len(block)
+    return n, h.hexdigest()
+
+
+def file_identity(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError) -> dict:
+    """``{"path": absolute path, "size": bytes, "sha256": hex}`` of a regular file (what a resume compares)."""
+    size, digest = sha256_file(path, what, error)
+    return {"path": str(Path(path).resolve()), "size": size, "sha256": digest}
