@@ -133,3 +133,27 @@ def write_atomic(path: str | os.PathLike, data: bytes | str, compress: bool | No
     """Write a whole file atomically (see :class:`AtomicWriter`)."""
     with AtomicWriter(path, compress) as w:
         w.write(data)
+
+
+FIGURE_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg")
+"""Formats :func:`save_figure` writes (by the path's suffix; no suffix: PNG)."""
+
+
+def save_figure(fig, path: str | os.PathLike, dpi: int = 110, inputs: Iterable[str | os.PathLike | None] = ()) -> Path:
+    """Render a matplotlib ``Figure`` and write it atomically (:func:`check_output` first).
+
+    The format comes from the suffix (one of :data:`FIGURE_FORMATS`, else
+    :class:`OutputError`); the figure is rendered to memory before the file is
+    touched, so a failed rendering never leaves a partial image.
+    """
+    import io
+
+    p = Path(path)
+    fmt = p.suffix.lower().lstrip(".") or "png"
+    if fmt not in FIGURE_FORMATS:
+        raise OutputError(f"cannot write {p}: unknown image format {fmt!r} (use {', '.join(FIGURE_FORMATS)})")
+    check_output(p, inputs)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=dpi)
+    write_atomic(p, buf.getvalue(), compress=False)
+    return p

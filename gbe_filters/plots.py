@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .atomic import save_figure
 from .greybox import GreyBoxModel
 from .physics import baseline_energy
 from .validation import ValidationReport
@@ -24,7 +25,7 @@ def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | 
     paths = []
     for name, fig in validation_figures(model, rep, seed).items():
         paths.append(out / f"{name}.png")
-        fig.savefig(paths[-1], dpi=110)
+        save_figure(fig, paths[-1])
     return paths
 
 

@@ -145,6 +145,26 @@ SPEED_RANGE = (1e-3, 1e4)
 """Playback speed factors accepted besides 0 (unpaced)."""
 
 
+temperature_c = float_between(-80.0, 100.0, "degC")
+"""An ambient temperature in degC (-80 .. 100)."""
+mass_kg = float_between(50.0, 100_000.0, "kg")
+"""A vehicle mass in kg (50 .. 100,000)."""
+wind_speed = float_between(0.0, 100.0, "m/s")
+"""An (unsigned) wind speed in m/s (0 .. 100)."""
+distance_m = float_between(0.0, 1e7, "m")
+"""A distance or radius in m (0 .. 10,000 km)."""
+time_budget = float_between(1e-3, 1e7, "s")
+"""A time budget in s."""
+power_w = float_between(0.0, 1e9, "W")
+"""A power limit in W (0 .. 1 GW)."""
+speed_ms = float_between(0.0, 150.0, "m/s")
+"""A vehicle speed in m/s (0 .. 150)."""
+noise_fraction = float_between(0.0, 10.0)
+"""A relative noise level (0 .. 10)."""
+step_s = float_between(1e-3, 60.0, "s")
+"""A simulation step length in s."""
+
+
 def playback_speed(text: str) -> float:
     """A playback speed factor: 0 (as fast as possible) or in [1e-3, 1e4]."""
     x = _number(text)

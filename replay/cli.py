@@ -64,6 +64,7 @@ def _configure_logging(verbose: int) -> None:
     """The library only logs; the command line decides what is shown (errors, or more with -v)."""
     level = (logging.ERROR, logging.INFO, logging.DEBUG)[min(verbose, 2)]
     logging.basicConfig(level=level, format="gbe: %(name)s: %(message)s", stream=sys.stderr, force=True)
+    logging.captureWarnings(True)  # library and numpy warnings are log records: shown with -v, not beside an error line
     if verbose < 2:
         for noisy in ("distributed", "asyncio", "matplotlib", "numba"):
             logging.getLogger(noisy).setLevel(max(level, logging.WARNING))

@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from .argtypes import fraction_open, noise_fraction, positive_int, seed
+
 SCENARIO_NAMES = ("fig6", "ageing", "mass-step", "hvac-drift")
 ESTIMATOR_NAMES = ("rls", "kf", "kf-rw", "paper")
 
@@ -34,13 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="rls,kf,kf-rw",
         help="comma-separated list of rls, kf, kf-rw, paper (default rls,kf,kf-rw)",
     )
-    p.add_argument("--segments", type=int, help="number of segments (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the segment stream")
-    p.add_argument("--noise", type=float, help="relative segment noise (default: the scenario's, 0.005)")
+    p.add_argument("--segments", type=positive_int, help="number of segments (default: the scenario's)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed of the segment stream")
+    p.add_argument("--noise", type=noise_fraction, help="relative segment noise (default: the scenario's, 0.005)")
     p.add_argument(
         "--saturation", type=_saturation, default=0.1, help="saturation fraction or 'off' (default 0.1)"
     )
-    p.add_argument("--forgetting", type=float, help="forgetting factor lambda (default 0.9999)")
+    p.add_argument("--forgetting", type=fraction_open, help="forgetting factor lambda (default 0.9999)")
     p.add_argument("--model", help="model file (default: the model shipped with the package)")
     p.add_argument("--plot", metavar="PNG", help="write the error / sub-parameter plot to PNG")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -7,17 +7,19 @@ import json
 import math
 import sys
 
+from .argtypes import duration, fraction, positive_int, seed
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="end-to-end demo on bundled data (SUMO, live CAN, estimators, router)",
                        description=__doc__)  # fmt: skip
     p.add_argument("--out-dir", default="gbe-demo-out", help="output directory (default ./gbe-demo-out)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds (default: the whole 34 km route)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=duration, default=None, metavar="S", help="simulated seconds (default: the whole 34 km route)")
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--plant", choices=("physics", "sumo"), default="physics", help="truth plant (default physics)")
-    p.add_argument("--ageing", type=float, default=0.002, metavar="PER_KM",
+    p.add_argument("--ageing", type=fraction, default=0.002, metavar="PER_KM",
                    help="physics plant: rolling-resistance growth per km (default 0.002 = +0.2%%/km)")  # fmt: skip
-    p.add_argument("--replan-every", type=int, default=10, metavar="N", help="re-plan the route every N segments")
+    p.add_argument("--replan-every", type=positive_int, default=10, metavar="N", help="re-plan the route every N segments")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -24,7 +24,7 @@ import json
 import sys
 import time
 
-from .argtypes import positive_float, positive_int
+from .argtypes import positive_float, positive_int, workers
 from .pipeline_args import add_pipeline_args
 
 _CLI_ONLY = ("--checkpoint", "--checkpoint-every", "--resume")
@@ -56,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="Dask scheduler to use (e.g. tcp://host:8786); default: a LocalCluster here")  # fmt: skip
     p.add_argument("--connect-timeout", type=positive_float, default=30.0, metavar="S",
                    help="seconds to wait for --scheduler (default 30)")  # fmt: skip
-    p.add_argument("--workers", type=positive_int, default=2, help="LocalCluster worker processes (default 2)")
+    p.add_argument("--workers", type=workers, default=2, help="LocalCluster worker processes (default 2, at most 4 x CPUs)")
     p.add_argument("--sequential", action="store_true", help="no Dask: replay the vehicles one by one in this process")
     p.add_argument("--retries", type=_retries, default=3, help="Dask retries of a failed task (default 3)")
     p.add_argument("--out", default=None, metavar="DIR", help="write fleet_prior.json, vehicles.csv/.json, fleet.json here")

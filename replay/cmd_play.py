@@ -3,15 +3,17 @@
 Like can-utils' ``canplayer``: frames are sent with their recorded spacing
 (python-can ``MessageSync``), ``--speed X`` plays X times faster, ``--speed 0``
 as fast as possible.  Frames the bus refuses are counted, not retried.
+On ``udp_multicast`` a sequence frame follows every 1000 frames
+(``--sequence N``), from which ``gbe stream`` counts exactly how many frames
+the network lost.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 
-from .argtypes import nonneg_float
+from .argtypes import nonneg_int, playback_speed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,32 +21,34 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("log", metavar="LOG", help="CAN log (candump -l, .gz, or a python-can format)")
     p.add_argument("--interface", required=True, help="python-can interface (socketcan, virtual, ...)")
     p.add_argument("--channel", required=True, help="channel (vcan0, can0, a virtual channel name ...)")
-    p.add_argument("--speed", type=nonneg_float, default=1.0, help="playback speed factor (default 1; 0 = unpaced)")
+    p.add_argument("--speed", type=playback_speed, default=1.0, help="playback speed factor, 1e-3 .. 1e4 (default 1; 0 = unpaced)")
+    p.add_argument("--sequence", type=nonneg_int, default=None, metavar="N",
+                   help="add a sequence frame (id 0x1FFFF1D5) after every N frames so gbe stream counts lost frames "
+                        "exactly (default: 1000 on udp_multicast, 0 = none elsewhere: never on a vehicle bus)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-
-    from gbe_filters.drivers.bus import open_bus
+    from gbe_filters.drivers.bus import open_bus, why
     from gbe_filters.errors import BusError, LogError
+    from gbe_filters.fileio import check_regular
 
     from .playback import iter_messages, play
 
-    if not os.path.isfile(args.log):
-        raise LogError(f"{args.log}: no such file")
+    check_regular(args.log, "log", LogError)
     bus = open_bus(args.interface, args.channel)
     try:
-        counts = play(bus, iter_messages(args.log), speed=args.speed)
-    except KeyboardInterrupt:
-        print("gbe play: interrupted", file=sys.stderr)
-        return 130
+        every = args.sequence if args.sequence is not None else (1000 if args.interface == "udp_multicast" else 0)
+        counts = play(bus, iter_messages(args.log), speed=args.speed, sequence_every=every)
     except OSError as exc:
         raise BusError(f"CAN bus {args.interface}:{args.channel} failed ({exc.strerror or exc})") from None
     finally:
-        bus.shutdown()
+        try:
+            bus.shutdown()
+        except Exception as exc:  # noqa: BLE001 - a failed bus may fail to shut down too
+            raise BusError(f"CAN bus {args.interface}:{args.channel}: shutdown failed ({why(exc)})") from None
     out = {"frames_sent": counts.sent, "frames_dropped": counts.dropped, "elapsed_s": counts.elapsed_s,
            "speed": args.speed}  # fmt: skip
     if args.json:

@@ -335,6 +335,10 @@ def run(args: argparse.Namespace) -> int:
         elapsed = time.perf_counter() - t0
         if r.csv is not None:
             r.csv.close(commit=True)
+    if signals.signum is not None:  # arrived during the last chunk: the run is complete and saved
+        print(f"gbe replay: interrupted ({signals.describe()}) after the last chunk; the replay is complete",
+              file=sys.stderr)  # fmt: skip
+        return signals.exit_code
     stats = r.line_stats()
     summary = r.pipe.summary(stats)
     summary["elapsed_s"] = elapsed

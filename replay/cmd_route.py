@@ -30,14 +30,21 @@ import argparse
 import json
 import math
 
-from .argtypes import accept_dash_values, coordinate_pair, edge_id
-
-
-def _nonneg(text: str) -> float:
-    x = float(text)
-    if not (x >= 0):
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return x
+from .argtypes import (
+    accept_dash_values,
+    coordinate_pair,
+    count_between,
+    distance_m,
+    edge_id,
+    float_between,
+    fraction,
+    mass_kg,
+    power_w,
+    speed_ms,
+    temperature_c,
+    time_budget,
+    wind_speed,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,29 +58,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--to-xy", type=coordinate_pair, metavar="X,Y", help="destination place, network coordinates (m)")
     g.add_argument("--from-lonlat", type=coordinate_pair, metavar="LON,LAT", help="origin place, WGS84 degrees")
     g.add_argument("--to-lonlat", type=coordinate_pair, metavar="LON,LAT", help="destination place, WGS84 degrees")
-    g.add_argument("--snap-radius", type=float, default=200.0, metavar="M",
+    g.add_argument("--snap-radius", type=distance_m, default=200.0, metavar="M",
                    help="largest distance of a place from its edge (default 200 m)")  # fmt: skip
     p.add_argument("--model", help="model file (default: the shipped model)")
-    p.add_argument("--temp", type=float, default=20.0, help="ambient temperature, deg C (default 20)")
-    p.add_argument("--mass", type=float, default=1000.0, help="vehicle mass, kg (default 1000)")
-    p.add_argument("--wind", type=float, default=0.0, metavar="MS", help="wind speed, m/s (default 0)")
+    p.add_argument("--temp", type=temperature_c, default=20.0, help="ambient temperature, deg C (default 20)")
+    p.add_argument("--mass", type=mass_kg, default=1000.0, help="vehicle mass, kg (default 1000)")
+    p.add_argument("--wind", type=wind_speed, default=0.0, metavar="MS", help="wind speed, m/s (default 0)")
     p.add_argument("--wind-from", default="N", metavar="DIR", help="where the wind blows from: N, NE ... or degrees")
-    p.add_argument("--local-radius", type=float, metavar="M",
+    p.add_argument("--local-radius", type=distance_m, metavar="M",
                    help="apply temp/wind only within M metres of the origin edge (paper: 2000); defaults elsewhere")  # fmt: skip
-    p.add_argument("--time-budget", type=float, metavar="S", help="arrival-time budget, s")
-    p.add_argument("--speed-range", type=float, nargs=2, default=(0.6, 1.0), metavar=("LO", "HI"),
+    p.add_argument("--time-budget", type=time_budget, metavar="S", help="arrival-time budget, s")
+    p.add_argument("--speed-range", type=float_between(0.01, 2.0), nargs=2, default=(0.6, 1.0), metavar=("LO", "HI"),
                    help="speed range as fractions of each edge's limit (default 0.6 1.0)")  # fmt: skip
     p.add_argument("--simple", choices=("eq21", "fastest"), default="eq21",
                    help="comparison route: eq 21 energy at the limits (default) or the fastest route")  # fmt: skip
     r = p.add_argument_group("regeneration (default: lossless, the paper's model)")
-    r.add_argument("--regen-efficiency", type=_nonneg, default=1.0, metavar="X",
+    r.add_argument("--regen-efficiency", type=fraction, default=1.0, metavar="X",
                    help="fraction of negative energy returned to the battery (0..1)")  # fmt: skip
-    r.add_argument("--regen-max-power", type=_nonneg, default=math.inf, metavar="W", help="regen power limit, W")
-    r.add_argument("--regen-cutoff", type=_nonneg, default=0.0, metavar="MS",
+    r.add_argument("--regen-max-power", type=power_w, default=math.inf, metavar="W", help="regen power limit, W")
+    r.add_argument("--regen-cutoff", type=speed_ms, default=0.0, metavar="MS",
                    help="no regeneration below this speed, m/s")  # fmt: skip
     p.add_argument("--flat", action="store_true", help="ignore elevations (grade 0, as in Table VIII)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept conditions outside Table IV")
-    p.add_argument("--pareto", type=int, default=0, metavar="N", help="also report N energy-time trade-off points")
+    p.add_argument("--pareto", type=count_between(0, 1000), default=0, metavar="N", help="also report N energy-time trade-off points")
     p.add_argument("--closed-loop", action="store_true", help="drive both routes in SUMO (physics plant)")
     p.add_argument("--plot", metavar="FILE", help="write a PNG of the routes")
     p.add_argument("--geojson", metavar="FILE", help="write the route as GeoJSON (lon/lat, per-edge speed, energy)")

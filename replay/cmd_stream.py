@@ -227,8 +227,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     lost, frac = summary.get("frames_lost"), summary.get("loss_fraction")
     if lost and frac is not None and frac > args.loss_warn:
-        print(f"gbe stream: {lost} frames lost on the way ({100 * frac:.1f}% of those sent, counted per frame id "
-              "against its period)", file=sys.stderr)  # fmt: skip
+        how = ("from the sender's sequence frames" if summary.get("loss_method") == "sequence"
+               else "per frame id against its period")  # fmt: skip
+        print(f"gbe stream: {lost} frames lost on the way ({100 * frac:.1f}% of those sent, counted {how})", file=sys.stderr)
     if signals.signum is not None:
         if not args.quiet:
             where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""

@@ -32,10 +32,17 @@ from .argtypes import (
     accept_dash_values,
     edge_id,
     edge_list,
-    finite_float,
-    nonneg_float,
-    positive_float,
+    float_between,
+    fraction,
+    mass_kg,
+    noise_fraction,
+    playback_speed,
     positive_int,
+    power_w,
+    seed,
+    step_s,
+    temperature_c,
+    wind_speed,
 )
 from .pipeline_args import add_estimator_args, add_segmenter_args
 
@@ -62,30 +69,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--sumo-vehicle", choices=("paper", "default"), default="paper",
                    help="sumo plant: vehicle configured from the paper preset (default) or SUMO's default one")  # fmt: skip
     g.add_argument(
-        "--temp", type=finite_float, default=15.0, metavar="C", help="ambient temperature (default 15)"
+        "--temp", type=temperature_c, default=15.0, metavar="C", help="ambient temperature (default 15)"
     )
     g.add_argument(
-        "--mass", type=positive_float, default=1000.0, metavar="KG", help="vehicle mass (default 1000)"
+        "--mass", type=mass_kg, default=1000.0, metavar="KG", help="vehicle mass (default 1000)"
     )
     g.add_argument(
-        "--wind", type=nonneg_float, default=0.0, metavar="MS", help="wind speed in m/s (default 0)"
+        "--wind", type=wind_speed, default=0.0, metavar="MS", help="wind speed in m/s (default 0)"
     )
     g.add_argument("--wind-from", default="N", metavar="DIR",
                    help="direction the wind blows from: N, NE, ENE ... or degrees (default N)")  # fmt: skip
     g.add_argument("--steps", type=positive_int, default=None, metavar="N", help="stop after N steps")
     g.add_argument(
-        "--step", type=positive_float, default=0.2, metavar="S", help="SUMO step length (default 0.2 s)"
+        "--step", type=step_s, default=0.2, metavar="S", help="SUMO step length (default 0.2 s)"
     )
-    g.add_argument("--seed", type=int, default=0, help="seed of SUMO, plant noise and traffic (default 0)")
-    g.add_argument("--noise", type=nonneg_float, default=200.0, metavar="W",
+    g.add_argument("--seed", type=seed, default=0, help="seed of SUMO, plant noise and traffic (default 0)")
+    g.add_argument("--noise", type=power_w, default=200.0, metavar="W",
                    help="physics plant: std of the zero-mean power noise per step (default 200 W)")  # fmt: skip
-    g.add_argument("--ageing", type=nonneg_float, default=0.0, metavar="PER_KM",
+    g.add_argument("--ageing", type=fraction, default=0.0, metavar="PER_KM",
                    help="physics plant: rolling-resistance growth per km (e.g. 0.001)")  # fmt: skip
-    g.add_argument("--traffic", type=nonneg_float, default=0.0, metavar="VPH",
+    g.add_argument("--traffic", type=float_between(0.0, 20_000.0, "vehicles/h"), default=0.0, metavar="VPH",
                    help="background vehicles per hour on random routes (default 0)")  # fmt: skip
     e = p.add_argument_group("estimation")
     add_estimator_args(e, saturation_default=argparse.SUPPRESS)  # default per plant: 0.1 physics, off sumo
-    e.add_argument("--prior-rel-std", type=nonneg_float, default=None, metavar="X",
+    e.add_argument("--prior-rel-std", type=noise_fraction, default=None, metavar="X",
                    help="prior uncertainty as a fraction of each sub-parameter (default: library's; 0.3 sumo)")  # fmt: skip
     add_segmenter_args(e)
     o = p.add_argument_group("output")
@@ -95,7 +102,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.add_argument("--can-interface", default=None, metavar="NAME",
                    help="also send the frames onto a python-can bus (socketcan, virtual ...)")  # fmt: skip
     o.add_argument("--can-channel", default="vcan0", metavar="CH", help="channel of --can-interface (default vcan0)")
-    o.add_argument("--realtime", type=nonneg_float, default=0.0, metavar="X",
+    o.add_argument("--realtime", type=playback_speed, default=0.0, metavar="X",
                    help="pace bus frames at X times real time (default 0: as fast as possible)")  # fmt: skip
     o.add_argument(
         "--via-can", action="store_true", help="estimate from the decoded CAN frames (gbe-sim profile)"

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from gbe_filters.atomic import save_figure
 from gbe_filters.errors import DemoError, GbeError, InputError
 
 logger = logging.getLogger(__name__)
@@ -322,7 +323,7 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / "prediction_error.png")
-    fig.savefig(paths[-1], dpi=110)
+    save_figure(fig, paths[-1])
 
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()
@@ -337,7 +338,7 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     paths.append(out / "sub_parameters.png")
-    fig.savefig(paths[-1], dpi=110)
+    save_figure(fig, paths[-1])
 
     routes = {"first plan": plans[0]["_route"], "last plan": plans[-1]["_route"]}
     paths.append(out / "routes.png")

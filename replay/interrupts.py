@@ -72,6 +72,9 @@ class Deferred:
     def exit_code(self) -> int:
         return 0 if self.signum is None else 128 + self.signum
 
+    def describe(self) -> str:
+        return "" if self.signum is None else signal.Signals(self.signum).name
+
     def check(self) -> None:
         """Raise :class:`Interrupted` if a signal was recorded (call at a consistent boundary)."""
         if self.signum is not None:

@@ -46,6 +46,18 @@ def iter_messages(path: str | os.PathLike) -> Iterator:
         yield from from_frames(chunk)
 
 
+SEQUENCE_ID = 0x1FFFF1D5
+"""Extended id of the sequence frames ``gbe play --sequence N`` adds (8 bytes: frames sent before it, little-endian)."""
+
+
+def sequence_message(sent: int, timestamp: float):
+    """The sequence frame that says ``sent`` log frames were sent before it."""
+    import can
+
+    return can.Message(timestamp=timestamp, arbitration_id=SEQUENCE_ID, is_extended_id=True,
+                       data=int(sent).to_bytes(8, "little"))  # fmt: skip
+
+
 @dataclass
 class SendCounts:
     """What a player did: ``attempted == sent + dropped``."""
@@ -57,12 +69,17 @@ class SendCounts:
 
 
 def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
-         send_timeout: float | None = None, counts: SendCounts | None = None) -> SendCounts:  # fmt: skip
+         send_timeout: float | None = None, counts: SendCounts | None = None,
+         sequence_every: int = 0) -> SendCounts:  # fmt: skip
     """Send messages onto ``bus``, paced by their timestamps like can-utils' canplayer.
 
     ``speed`` > 0 plays that many times faster than recorded (python-can's
     :class:`can.MessageSync` does the pacing); ``speed == 0`` sends as fast as
     possible.  A frame the bus refuses is counted in ``dropped``.
+    ``sequence_every`` > 0 adds a sequence frame (:data:`SEQUENCE_ID`) after
+    every that many frames and three at the end, so a receiver counts exactly
+    how many frames the bus lost (``gbe stream`` does); they are not counted in
+    ``attempted``/``sent``.
     """
     import can
 
@@ -88,6 +105,21 @@ def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
             counts.sent += 1
         except can.CanError:
             counts.dropped += 1
+        if sequence_every and counts.attempted % sequence_every == 0:
+            _send_sequence(bus, counts, msg.timestamp, send_timeout)
+    if sequence_every:
+        for _ in range(3):  # the last one may be lost too: send it thrice, a little apart
+            _send_sequence(bus, counts, 0.0, send_timeout)
+            time.sleep(0.01)
     counts.elapsed_s = time.perf_counter() - t0
     logger.info("played %d frames (%d refused by the bus) in %.2f s", counts.sent, counts.dropped, counts.elapsed_s)
     return counts
+
+
+def _send_sequence(bus, counts: SendCounts, timestamp: float, send_timeout: float | None) -> None:
+    import can
+
+    try:
+        bus.send(sequence_message(counts.sent, timestamp), timeout=send_timeout)
+    except can.CanError:
+        pass  # a lost sequence frame only delays the count to the next one

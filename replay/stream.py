@@ -19,9 +19,14 @@ interface delivers frames without a timestamp (``summary["time_source"]``
 says which was used).
 
 Loss: buses without delivery guarantees (UDP multicast, an overflowing
-receive queue) lose frames silently.  With frame time, :class:`LossCounter`
-counts them per frame id against that id's own period (a gap of k periods is
-k - 1 lost frames); ``summary["frames_lost"]`` and ``summary["loss_fraction"]``.
+receive queue) lose frames silently.  When the sender adds sequence frames
+(``gbe play``, id :data:`~gbe_filters.replay.playback.SEQUENCE_ID`: frames sent
+so far) the loss is exact: sent - received at the latest sequence frame
+(``loss_method = "sequence"``).  Otherwise, with frame time,
+:class:`LossCounter` counts losses per frame id against that id's own period
+(a gap of k periods is k - 1 lost frames; gaps longer than ``gap_s`` are
+pauses, so a burst loss longer than that is missed: ``loss_method =
+"periods"``).  ``summary["frames_lost"]`` and ``summary["loss_fraction"]``.
 A malformed datagram is counted (``datagrams_malformed``) and costs only
 itself: the bus is not reopened for it.
 
@@ -51,6 +56,7 @@ from gbe_filters.online import EstimatorSpec, OnlineModel
 
 from .config import ReplayConfig
 from .pipeline import CanPipeline, build_pipeline
+from .playback import SEQUENCE_ID
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +64,8 @@ RECV_TIMEOUT_S = 0.05
 """How long one ``recv`` waits before the loop checks its stop conditions."""
 
 TIME_SOURCES = ("frame", "arrival")
+UDP_RCVBUF = 32 << 20
+"""Receive buffer asked for a UDP multicast socket (the kernel caps it at net.core.rmem_max)."""
 PERIOD_SAMPLES = 32
 """Intervals per frame id from which its period is estimated."""
 
@@ -191,8 +199,12 @@ class _Batcher:
         self.received = 0
         self.last_flush = time.monotonic()
         self.loss = LossCounter(cfg.gap_s) if cfg.time_source == "frame" else None
+        self.seq_lost: int | None = None  # from the sender's sequence frames
 
     def add(self, msg: Any) -> None:
+        if msg.arbitration_id == SEQUENCE_ID and msg.is_extended_id and len(msg.data) == 8:
+            self.seq_lost = max(int.from_bytes(bytes(msg.data), "little") - self.received, 0)
+            return
         self.batch.append(msg)
         self.received += 1
         if len(self.batch) >= self.cfg.batch_frames or time.monotonic() - self.last_flush > self.cfg.batch_seconds:
@@ -238,6 +250,14 @@ class _Receiver:
         """Read from ``bus`` (after a reopen)."""
         self.bus = bus
         self.udp = getattr(bus, "_multicast", None) if self.interface == "udp_multicast" else None
+        sock = getattr(self.udp, "_socket", None)
+        if sock is not None:  # a deeper receive queue: fewer datagrams lost while a batch is processed
+            import socket
+
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
+            except OSError:
+                logger.debug("could not enlarge the UDP receive buffer", exc_info=True)
 
     def recv(self, timeout: float) -> Any:
         if self.udp is None:
@@ -344,6 +364,9 @@ def stream(
     summary["time_source"] = rx.describe()
     summary["datagrams_malformed"] = rx.malformed
     lost = None if batcher.loss is None or rx.fallback else batcher.loss.lost
+    summary["loss_method"] = None if lost is None else "periods"
+    if batcher.seq_lost is not None:
+        lost, summary["loss_method"] = batcher.seq_lost, "sequence"
     summary["frames_lost"] = lost
     summary["loss_fraction"] = None if lost is None else lost / max(lost + batcher.received, 1)
     return StreamResult(summary, pipe.tracker.online, pipe, batcher.received, failure)

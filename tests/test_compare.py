@@ -118,7 +118,11 @@ def test_cli_compare_text_and_errors(capsys):
         ["compare", "--estimators", "rls,ekf"],
         ["compare", "--noise", "-1"],
     ):
-        assert main(argv) == 2
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # refused by the argument type (replay/argtypes.py)
+            code = exc.code
+        assert code == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "error" in err
     with pytest.raises(SystemExit) as exc:

@@ -26,7 +26,9 @@ def plot_routes(
     wind: tuple[float, float] | None = None,
 ) -> None:
     """Write :func:`route_figure` as a PNG to ``path``."""
-    route_figure(network, routes, title, wind).savefig(path, format="png")
+    from gbe_filters.atomic import save_figure
+
+    save_figure(route_figure(network, routes, title, wind), path)
 
 
 def route_figure(
