@@ -220,8 +220,11 @@ class _Run:
             diff = sorted(k for k in self.settings if self.settings[k] != old.get(k))
             raise CheckpointError(f"checkpoint {a.checkpoint} was made with other options ({', '.join(diff)})")
         with restoring(a.checkpoint):
-            self.pipe.load_state_dict(ck["state"])
             pos = ck["position"]
+            if not (isinstance(pos, dict) and isinstance(pos.get("file"), int) and isinstance(ck["finished"], bool)
+                    and isinstance(pos.get("reader"), dict | None)):  # fmt: skip
+                raise CheckpointError(f"checkpoint {a.checkpoint}: position or finished flag of the wrong type")
+            self.pipe.load_state_dict(ck["state"])
             self.file, self.position = int(pos["file"]), pos["reader"]
             if not 0 <= self.file <= len(self.logs):
                 raise CheckpointError(f"checkpoint {a.checkpoint}: file index {self.file} out of range")

@@ -108,8 +108,9 @@ def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
         if sequence_every and counts.attempted % sequence_every == 0:
             _send_sequence(bus, counts, msg.timestamp, send_timeout)
     if sequence_every:
+        last_t = msg.timestamp if counts.attempted else 0.0
         for _ in range(3):  # the last one may be lost too: send it thrice, a little apart
-            _send_sequence(bus, counts, 0.0, send_timeout)
+            _send_sequence(bus, counts, last_t, send_timeout)
             time.sleep(0.01)
     counts.elapsed_s = time.perf_counter() - t0
     logger.info("played %d frames (%d refused by the bus) in %.2f s", counts.sent, counts.dropped, counts.elapsed_s)

@@ -242,6 +242,7 @@ class _Receiver:
     def __init__(self, bus: Any, interface: str, time_source: str) -> None:
         self.bus, self.time_source = bus, time_source
         self.fallback = False  # arrival time used because frames came without a timestamp
+        self.zeros = 0
         self.malformed = 0
         self.interface = interface
         self.attach(bus)
@@ -277,10 +278,12 @@ class _Receiver:
             if self.time_source == "arrival":
                 msg.timestamp = arrival
             return msg
-        if msg is not None and self.time_source == "arrival":
-            msg.timestamp = time.time()
-        elif msg is not None and not msg.timestamp:
-            self.fallback = True
+        if msg is None:
+            return None
+        if not self.fallback and self.time_source == "frame":
+            self.zeros = self.zeros + 1 if not msg.timestamp else 0
+            self.fallback = self.zeros >= 3  # several frames in a row without a time: the interface gives none
+        if self.time_source == "arrival" or self.fallback:
             msg.timestamp = time.time()
         return msg
 
