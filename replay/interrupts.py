@@ -22,20 +22,11 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 
+from gbe_filters.errors import Interrupted
+
+__all__ = ["HANDLED", "Deferred", "Interrupted", "deferred", "install"]
+
 HANDLED = (signal.SIGINT, signal.SIGTERM)
-
-
-class Interrupted(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error
-    """SIGINT or SIGTERM arrived; :attr:`exit_code` is ``128 + signum``."""
-
-    def __init__(self, signum: int, at_boundary: bool = False) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = int(signum)
-        self.at_boundary = at_boundary  # raised by Deferred.check(): the state is consistent
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + self.signum
 
 
 def _raise(signum: int, _frame) -> None:
