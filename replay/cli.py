@@ -66,6 +66,10 @@ def _configure_logging(verbose: int) -> None:
     logging.basicConfig(level=level, format="gbe: %(name)s: %(message)s", stream=sys.stderr, force=True)
     logging.captureWarnings(True)  # library and numpy warnings are log records: shown with -v, not beside an error line
     if verbose < 2:
+        import os
+
+        # dask configures its loggers when it is imported (later, by gbe fleet): tell it the level first
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error" if verbose == 0 else "warning")
         for noisy in ("distributed", "asyncio", "matplotlib", "numba"):
             logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
 

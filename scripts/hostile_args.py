@@ -201,7 +201,8 @@ def run_case(case: tuple[str, str, list[str]], timeout: float, keep: Path) -> di
     destroyed = sorted(k for k in before if after.get(k) != before[k] and k in protected(argv))
     asked = {Path(a).parts[0] for a in argv if a and not a.startswith("-")}
     stray = sorted(k for k in after if k not in before and not any(k == a or k.startswith(a + ".") for a in asked))
-    if any(argv[i - 1] in DIR_OUTPUTS for i, a in enumerate(argv) if a == "adir" and i):
+    dir_outputs = DIR_OUTPUTS | ({"--out"} if cmd == "fleet" else set())
+    if any(argv[i - 1] in dir_outputs for i, a in enumerate(argv) if a == "adir" and i):
         destroyed = [k for k in destroyed if k != "adir"]  # a directory given as an output directory is written into
     lines = [ln for ln in err.splitlines() if ln.strip()]
     res = {"command": cmd, "case": name, "exit": code, "traceback": "Traceback" in err, "hang": code == "hang",
