@@ -141,21 +141,3 @@ class FleetInputError(GbeError):
 class CommandError(GbeError):
     """A user error detected by a CLI command (bad combination of options ...)."""
 
-
-class Interrupted(BaseException):  # noqa: N818 - like KeyboardInterrupt: a request to stop, not an error
-    """SIGINT or SIGTERM arrived (not a :class:`GbeError`); ``exit_code`` is ``128 + signum``.
-
-    ``at_boundary``: raised between chunks by the command's own check, so the
-    state is consistent and may be saved (see :mod:`gbe_filters.replay.interrupts`).
-    """
-
-    def __init__(self, signum: int, at_boundary: bool = False) -> None:
-        import signal
-
-        super().__init__(signal.Signals(signum).name)
-        self.signum = int(signum)
-        self.at_boundary = at_boundary
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + self.signum

@@ -22,11 +22,26 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 
-from gbe_filters.errors import Interrupted
-
 __all__ = ["HANDLED", "Deferred", "Interrupted", "deferred", "install"]
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(KeyboardInterrupt):  # noqa: N818 - a KeyboardInterrupt that knows its signal: a request to stop, not an error
+    """SIGINT or SIGTERM arrived (a request to stop, not a ``GbeError``); ``exit_code`` is ``128 + signum``.
+
+    ``at_boundary``: raised between chunks by the command's own check, so the
+    state is consistent and may be saved (see :mod:`gbe_filters.replay.interrupts`).
+    """
+
+    def __init__(self, signum: int, at_boundary: bool = False) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+        self.at_boundary = at_boundary
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
 
 
 def _raise(signum: int, _frame) -> None:
