@@ -45,7 +45,7 @@ from gbe_filters.errors import DbcError, ProfileError
 
 from .profile_file import bundled_profile_path as bundled_profile_path  # re-exported
 from .profile_file import field_table, find_profile, parse_toml, read_profile_text
-from .units import CONVERSION_KEYS, convert_values, parse_conversion
+from .units import CONVERSION_KEYS, PHYSICAL_LIMITS, convert_values, parse_conversion
 from .units import UNITS as UNITS  # re-exported: the unit table lives in drivers/units.py
 
 logger = logging.getLogger(__name__)
@@ -77,6 +77,11 @@ class SignalSpec:
     offset: float = 0.0
     percent_grade: bool = False
     valid: tuple[float, float] = (-math.inf, math.inf)
+
+    @property
+    def limits(self) -> tuple[float, float]:
+        """The physical range of this field (:data:`~gbe_filters.drivers.units.PHYSICAL_LIMITS`), in the telemetry unit."""
+        return PHYSICAL_LIMITS[self.field]
 
     def convert(self, x):
         """Decoded DBC value(s) -> telemetry unit (numpy arrays welcome)."""
@@ -153,6 +158,11 @@ def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> 
     )
 
 
+def profile_path(name_or_path: str | os.PathLike) -> Path:
+    """The file a profile name or path refers to (a path first, then a bundled name); raises :class:`ProfileError`."""
+    return find_profile(os.fspath(name_or_path), BUNDLED_PROFILES)
+
+
 def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
     """Load a profile by bundled name or by path; raises :class:`ProfileError`."""
     s = os.fspath(name_or_path)
@@ -171,6 +181,9 @@ def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
         s = os.fspath(p)
         if not os.path.isfile(s):
             raise DbcError(f"{s}: no such DBC file" if not os.path.exists(s) else f"{s}: not a file")
+        from gbe_filters.fileio import read_limited
+
+        read_limited(s, "DBC", DbcError)  # a regular file of bounded size, before cantools reads it
         try:
             db = cantools.database.load_file(s, strict=False)
         except Exception as exc:  # cantools raises many types (ParseError, KeyError, UnicodeDecodeError ...)

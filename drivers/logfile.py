@@ -19,15 +19,14 @@ logger = logging.getLogger(__name__)
 
 
 def open_log_bytes(path: str | os.PathLike):
-    """Open a log as a binary stream, transparently decompressing gzip (by magic bytes)."""
-    try:
-        fh = open(path, "rb")
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{path}: is a directory, not a log file") from None
-    except OSError as exc:
-        raise LogError(f"{path}: cannot open ({exc.strerror or exc})") from None
+    """Open a log as a binary stream, transparently decompressing gzip (by magic bytes).
+
+    Only regular files: a FIFO, a device (``/dev/zero``, ``/dev/urandom``) or a
+    directory is one :class:`LogError` line, never an endless read.
+    """
+    from gbe_filters.fileio import open_regular
+
+    fh = open_regular(path, "log", LogError)
     magic = fh.read(2)
     fh.seek(0)
     if magic == b"\x1f\x8b":

@@ -36,11 +36,11 @@ def find_profile(name_or_path: str | os.PathLike, bundled: tuple[str, ...]) -> P
 
 
 def read_profile_text(path: Path, src: str) -> str:
-    """The profile file's text (UTF-8)."""
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ProfileError(f"{src}: cannot read profile ({exc.strerror or exc})") from None
+    """The profile file's text (UTF-8); only a regular file of at most
+    :data:`gbe_filters.fileio.MAX_SMALL_FILE_BYTES` is read."""
+    from gbe_filters.fileio import read_limited
+
+    raw = read_limited(path, "profile", ProfileError)
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -86,6 +86,35 @@ def convert_values(x, factor: float, offset: float, percent_grade: bool = False)
     return x * factor + offset
 
 
+PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {
+    "speed": (-150.0, 150.0),  # m/s (540 km/h; reverse allowed, clamped to 0 later)
+    "voltage": (0.0, 2000.0),  # V
+    "current": (-5000.0, 5000.0),  # A
+    "power": (-2e6, 2e6),  # W
+    "temperature": (-80.0, 100.0),  # degC, ambient
+    "hvac_power": (-50_000.0, 50_000.0),  # W
+    "aux_power": (-50_000.0, 50_000.0),  # W
+    "grade": (-45.0, 45.0),  # deg
+    "elevation": (-500.0, 9000.0),  # m
+    "mass": (50.0, 100_000.0),  # kg
+    "wind": (-100.0, 100.0),  # m/s
+}
+"""Physical range of each field in its telemetry unit: values outside are dropped and counted
+(``invalid``/``out_of_range``) even when the profile gives no ``valid`` range, so one corrupt but finite
+value (a float32 3e38 km/h) can never enter the integration."""
+
+SCALE_RANGE = (1e-9, 1e9)
+"""Magnitudes a profile ``scale`` may have."""
+
+
+def physical_range(field_name: str, valid: tuple[float, float]) -> tuple[float, float]:
+    """A profile's ``valid`` range cut to the field's :data:`PHYSICAL_LIMITS` (unchanged for unknown fields)."""
+    lim = PHYSICAL_LIMITS.get(field_name)
+    if lim is None:
+        return valid
+    return max(valid[0], lim[0]), min(valid[1], lim[1])
+
+
 def parse_conversion(field_name: str, d: dict, where: str) -> Conversion:
     """The unit, scale, sign and valid keys of a profile entry; raises :class:`ProfileError` (one line).
 
@@ -108,8 +137,9 @@ def parse_conversion(field_name: str, d: dict, where: str) -> Conversion:
         sign = float(d.get("sign", 1.0))
     except (TypeError, ValueError):
         raise ProfileError(f"{where}: scale and sign must be numbers") from None
-    if not (math.isfinite(scale) and scale != 0.0) or sign not in (1.0, -1.0):
-        raise ProfileError(f"{where}: scale must be finite and non-zero, sign +1 or -1")
+    if not (math.isfinite(scale) and SCALE_RANGE[0] <= abs(scale) <= SCALE_RANGE[1]) or sign not in (1.0, -1.0):
+        raise ProfileError(f"{where}: scale must be finite with magnitude in [{SCALE_RANGE[0]:g}, {SCALE_RANGE[1]:g}], "
+                           "sign +1 or -1")  # fmt: skip
     if field_name in SIGN_WORDS:
         key, words = SIGN_WORDS[field_name]
         word = d.get(key)

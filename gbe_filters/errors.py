@@ -150,3 +150,4 @@ class FleetInputError(GbeError):
 
 class CommandError(GbeError):
     """A user error detected by a CLI command (bad combination of options ...)."""
+

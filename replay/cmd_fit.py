@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .argtypes import count_between, noise_fraction, seed
+
 PHYSICS_SIZE = (400, 50)
 FASTSIM_SIZE = (120, 12)
 """Default (sets, speeds per set): a FASTSim cruise takes ~50 ms, so its default is 1440 cruises (~1-2 min)."""
@@ -20,12 +22,12 @@ FASTSIM_SIZE = (120, 12)
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit", help="train the grey-box model offline (Kriging S1-S5)", description=__doc__)
-    p.add_argument("--sets", type=int, default=None,
+    p.add_argument("--sets", type=count_between(8, 100_000), default=None,
                    help="environment sets (Latin hypercube over the vehicle's ranges; default 400, fastsim 120)")
-    p.add_argument("--points", type=int, default=None,
+    p.add_argument("--points", type=count_between(6, 100_000), default=None,
                    help="speeds per set (Latin hypercube over its speed range; default 50, fastsim 12)")
-    p.add_argument("--drag-sets", type=int, default=20, help="air-drag data sets for b_31 (S1)")
-    p.add_argument("--noise", type=float, default=0.01, help="training noise std as a fraction of each set's max output (0 allowed)")
+    p.add_argument("--drag-sets", type=count_between(1, 100_000), default=20, help="air-drag data sets for b_31 (S1)")
+    p.add_argument("--noise", type=noise_fraction, default=0.01, help="training noise std as a fraction of each set's max output (0 allowed)")
     p.add_argument("--s5", choices=("weighted", "paper"), default="weighted", help="S5: covariance-weighted GLS (default) or the paper's unweighted RLS")
     p.add_argument("--hysteresis", choices=("auto", "mean", "ramp", "none"), default="auto", help="blend in the [-12,-10] band (auto: mean for cubic, none for signed-square)")
     p.add_argument("--tail-basis", choices=("auto", "cubic", "signed-square"), default="auto",
@@ -38,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--regen-sets", choices=("include", "exclude"), default="exclude",
                    help="with a drivetrain: fit only sets without regeneration (default: exact in traction) "
                         "or all sets (a compromise everywhere)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--out", default="model.json", help="model file to write (default model.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -93,7 +93,7 @@ HOSTILE = [
     (GOOD.replace('column = "v", ', ""), "say which column"),
     (GOOD.replace('unit = "degC"', 'unit = "degC", valid = [10, -10]'), "is empty"),
     (GOOD.replace('unit = "degC"', 'unit = "degC", valid = "hot"'), "valid must be"),
-    (GOOD.replace('unit = "degC"', 'unit = "degC", scale = 0'), "scale must be finite and non-zero"),
+    (GOOD.replace('unit = "degC"', 'unit = "degC", scale = 0'), "scale must be finite with magnitude in"),
     (GOOD.replace('unit = "degC"', 'unit = "degC", scale = nan'), "scale must be finite"),
     (GOOD.replace('unit = "degC"', 'unit = "degC", sign = 2'), "sign \\+1 or -1"),
     (GOOD.replace('unit = "degC"', 'unit = "degC", positive = "up"'), "does not apply"),
