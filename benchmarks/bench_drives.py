@@ -18,7 +18,8 @@
    skipped and why, HVAC and aux energy share, temperature range, gap
    statistics and what the default 5 s gap limit would lose.
 4. **Grade from elevation**, centred vs trailing (causal) window, several
-   widths: per complete 500 m segment, the segment's grade (as the segmenter
+   widths, and (i3) **from the accelerometer** (:mod:`gbe_filters.drivers.accel_grade`):
+   per complete 500 m segment, the segment's grade (as the segmenter
    reports it) against the climb of the logged elevation over the segment,
    atan(dz / d) (RMS error, in % grade), and the R^2 of segment energy on
    segment grade.
@@ -231,7 +232,10 @@ def grade_study(name: str, files: list[Path], variants: list[tuple[str, float]])
     refs = {f: reference(f) for f in files}
     out = []
     for mode, window in variants:
-        prof = replace(base, grade=replace(base.grade, mode=mode, window_m=window))
+        if mode == "accelerometer":  # window in s: the grade from the longitudinal accelerometer
+            prof = replace(base, grade_source="acceleration", accel_grade=replace(base.accel_grade, window_s=window))
+        else:
+            prof = replace(base, grade_source="elevation", grade=replace(base.grade, mode=mode, window_m=window))
         err_t, err_d, g_seg, e_seg = [], [], [], []
         for f in files:
             tel = Telemetry.concat(list(CsvLog(f, prof)))
@@ -261,7 +265,9 @@ def grade_study(name: str, files: list[Path], variants: list[tuple[str, float]])
                     "rms_err_pct": float(np.sqrt(np.mean(et**2))) if len(et) else math.nan,
                     "rms_err_distance_weighted_pct": float(np.sqrt(np.mean(ed**2))) if len(ed) else math.nan,
                     "r2_energy_grade": r2, "wh_per_pct_grade": slope,
-                    "profile_default": (mode, window) == (base.grade.mode, base.grade.window_m)})  # fmt: skip
+                    "profile_default": (mode, window) == (("accelerometer", base.accel_grade.window_s)
+                                                          if base.grade_source == "acceleration"
+                                                          else (base.grade.mode, base.grade.window_m))})  # fmt: skip
     return out
 
 
@@ -302,6 +308,8 @@ def run(quick: bool = False) -> dict:
         prof_name = SETS[name][0]
         windows = {"tum-i3": (50.0, 100.0, 200.0, 400.0), "leafspy": (150.0, 300.0, 600.0)}[prof_name]
         variants = [(m, w) for m in ("centred", "trailing") for w in (windows[1:3] if quick else windows)]
+        if "acceleration" in load_csv_profile_cached(prof_name).columns:
+            variants.append(("accelerometer", load_csv_profile_cached(prof_name).accel_grade.window_s))
         grade = grade_study(name, files, variants)
         speed = throughput(name, files)
         sets[name] = {"profile": prof_name, "files": per_file, "facts": facts, "grade": grade, "speed": speed}
@@ -320,12 +328,19 @@ def run(quick: bool = False) -> dict:
              "rows_per_s": speed["ours_rows_per_s"], "ratio": speed["ours_rows_per_s"] / speed["reference_rows_per_s"]},
         ]  # fmt: skip
         for g in grade:
-            rows.append({"name": f"{name}: grade {g['mode']} {g['window_m']:.0f} m"
+            unit = "s" if g["mode"] == "accelerometer" else "m"
+            rows.append({"name": f"{name}: grade {g['mode']} {g['window_m']:.0f} {unit}"
                                  + (" (profile)" if g["profile_default"] else "")
                                  + ": RMS error vs climb/d in % grade (segmenter's, distance-weighted), R^2 energy~grade",
                          "rms_pct": g["rms_err_pct"], "rms_dw_pct": g["rms_err_distance_weighted_pct"],
                          "r2_energy_grade": g["r2_energy_grade"]})  # fmt: skip
     return {"benchmark": "drives", "rows": rows, "sets": sets, "seconds": time.perf_counter() - t0}
+
+
+def load_csv_profile_cached(profile_name: str):
+    from gbe_filters.drivers.csv_profile import load_csv_profile
+
+    return load_csv_profile(profile_name)
 
 
 def load_gap(profile_name: str) -> float:

@@ -60,6 +60,7 @@ import numpy as np
 
 from gbe_filters.errors import CheckpointError, LogError
 
+from .accel_grade import AccelerationGrade
 from .csv_profile import OPTIONAL, ColumnSpec, CsvProfile, load_csv_profile
 from .elevation import ElevationGrade
 from .frames import LineStats, time_order
@@ -155,6 +156,7 @@ class CsvLog:
     layout : :class:`Layout` once the first line is read (None before)
     rows : telemetry samples delivered
     grade : the :class:`ElevationGrade` stage (None if the profile has no elevation column)
+    accel_grade : the :class:`AccelerationGrade` stage (None if the profile has no acceleration column)
     """
 
     def __init__(self, path: str | os.PathLike, profile: CsvProfile | str | os.PathLike,
@@ -175,6 +177,7 @@ class CsvLog:
         self.prev_t = -math.inf
         self.done = False
         self.grade = ElevationGrade(p.grade) if "elevation" in p.columns else None
+        self.accel_grade = AccelerationGrade(p.accel_grade) if "acceleration" in p.columns else None
         if state is not None:
             self.load_state_dict(state)
 
@@ -186,6 +189,7 @@ class CsvLog:
             "done": self.done, "layout": None if self.layout is None else self.layout.to_dict(),
             "stats": self.stats.to_dict(), "field_counts": {k: dict(v) for k, v in self.field_counts.items()},
             "grade": None if self.grade is None else self.grade.state_dict(),
+            "accel_grade": None if self.accel_grade is None else self.accel_grade.state_dict(),
         }  # fmt: skip
 
     def load_state_dict(self, d: dict) -> None:
@@ -202,8 +206,23 @@ class CsvLog:
                 self.field_counts[k] = {kk: int(vv) for kk, vv in v.items()}
             if self.grade is not None:
                 self.grade.load_state_dict(d["grade"])
+            if self.accel_grade is not None:
+                self.accel_grade.load_state_dict(d["accel_grade"])
         except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             raise CheckpointError(f"{self.path}: reader state is malformed ({type(exc).__name__}: {exc})") from None
+
+    @property
+    def grade_source(self) -> str | None:
+        """Where this file's grade comes from: the profile's grade source if the file has its column, else
+        the other one it has (``"elevation"``, ``"acceleration"``), else None (a grade column or the default)."""
+        if self.layout is None:
+            return None
+        order = [self.profile.grade_source] + [k for k in ("elevation", "acceleration")
+                                               if k != self.profile.grade_source]  # fmt: skip
+        for k in order:
+            if k is not None and k in self.profile.columns and k not in self.layout.missing:
+                return k
+        return None
 
     @property
     def missing(self) -> list[str]:
@@ -407,9 +426,11 @@ class CsvLog:
         self.prev_t = ref
         idx = idx[pos[~rep]]
         tel = self._assemble(value, idx)
-        if self.grade is not None and "elevation" not in lay.missing:
-            z = self._field(value, "elevation", idx, math.nan)
-            tel = self.grade.push(tel, z)
+        source = self.grade_source
+        if source == "elevation":
+            tel = self.grade.push(tel, self._field(value, "elevation", idx, math.nan))
+        elif source == "acceleration":
+            tel = self.accel_grade.push(tel, self._field(value, "acceleration", idx, math.nan))
         self.rows += len(tel)
         return tel
 

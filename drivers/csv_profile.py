@@ -30,14 +30,17 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
     elevation   = { column = "Elv", index = 3, unit = "m", valid = [1, 9000] }
 
     [grade]                       # grade from the elevation column (see drivers/elevation.py)
-    window_m = 300.0
+    window_m = 300.0              # or from acceleration = { column = ..., unit = "m/s^2" }: window_s
 
     [defaults]                    # fields the log does not have
     mass_kg = 1595.0
 
 Fields: ``time``, ``speed``, ``temperature`` and either ``power`` or both
 ``voltage`` and ``current`` are required; ``hvac_power``, ``aux_power``,
-``elevation`` *or* ``grade``, ``mass``, ``wind`` are optional.  Per field a
+``grade`` *or* what to derive it from (``elevation``, :mod:`.elevation`;
+``acceleration``, a longitudinal accelerometer, :mod:`.accel_grade`; with
+both, ``[grade] source`` says which is used while a file has it -- a file
+without it falls back to the other), ``mass``, ``wind`` are optional.  Per field a
 table with
 
 ``column``  the header name (surrounding blanks ignored), or a list of alternative names
@@ -68,6 +71,7 @@ from pathlib import Path
 
 from gbe_filters.errors import ProfileError
 
+from .accel_grade import AccelGradeConfig
 from .can_profile import BUNDLED_PROFILES as CAN_BUNDLED_PROFILES
 from .elevation import GRADE_MODES, GradeConfig
 from .profile_file import field_table, find_profile, parse_toml, read_profile_text
@@ -78,7 +82,7 @@ BUNDLED_CSV_PROFILES = ("leafspy", "tum-i3")
 
 REQUIRED = ("time", "speed", "temperature")
 POWER_FIELDS = ("power", "voltage", "current")
-OPTIONAL = ("hvac_power", "aux_power", "elevation", "grade", "mass", "wind")
+OPTIONAL = ("hvac_power", "aux_power", "elevation", "acceleration", "grade", "mass", "wind")
 FIELDS = REQUIRED + POWER_FIELDS + OPTIONAL
 SUMMED = ("power", "hvac_power", "aux_power")
 """Fields that may be a list of terms (summed)."""
@@ -92,6 +96,8 @@ _SPEC_KEYS = CONVERSION_KEYS | {"column", "index", "product", "optional", "forma
 _TOP_KEYS = {"name", "description", "csv", "segmenter", "columns", "grade", "defaults"}
 _CSV_KEYS = {"delimiter", "encoding", "header", "fields", "extra_fields", "skip_lines", "comment", "quotechar"}
 _GRADE_KEYS = {"window_m", "mode", "max_step_m", "max_step_grade", "min_span_m", "max_lookahead_s"}
+_ACCEL_GRADE_KEYS = {"window_s", "min_span_s", "max_grade_deg"}
+GRADE_SOURCES = ("elevation", "acceleration")
 _HEADER = {"auto": "auto", "yes": "yes", "no": "no", True: "yes", False: "no"}
 
 
@@ -146,6 +152,8 @@ class CsvProfile:
     max_gap_s: float = 5.0
     grade: GradeConfig = field(default_factory=GradeConfig)
     description: str = ""
+    grade_source: str | None = None
+    accel_grade: AccelGradeConfig = field(default_factory=AccelGradeConfig)
 
     def segmenter_config(self, **overrides) -> SegmenterConfig:
         """A :class:`SegmenterConfig` with this profile's gap limit (``overrides`` win)."""
@@ -282,18 +290,33 @@ def _csv_format(d: dict, src: str) -> CsvFormat:
     return CsvFormat(delim, codecs.lookup(enc).name, _HEADER[header], tuple(nf), extra, skip, comment, quote)
 
 
-def _grade_config(d: dict, src: str, max_gap_s: float) -> GradeConfig:
-    t = _table(d, "grade", src, _GRADE_KEYS)
-    kw = {}
+def _grade_config(d: dict, src: str, max_gap_s: float,
+                  cols: dict) -> tuple[str | None, GradeConfig, AccelGradeConfig]:  # fmt: skip
+    """The ``[grade]`` table: the grade source (elevation or acceleration column) and each stage's settings."""
+    t = _table(d, "grade", src, _GRADE_KEYS | _ACCEL_GRADE_KEYS | {"source"})
+    have = [k for k in GRADE_SOURCES if k in cols]
+    source = t.get("source")
+    if source is None:
+        if len(have) > 1:
+            raise ProfileError(f"{src}: both elevation and acceleration columns: say which gives the grade "
+                               f"([grade] source = \"elevation\" or \"acceleration\")")  # fmt: skip
+        source = have[0] if have else None
+    elif source not in GRADE_SOURCES:
+        raise ProfileError(f"{src}: grade.source must be one of {', '.join(GRADE_SOURCES)}")
+    elif source not in cols:
+        raise ProfileError(f"{src}: grade.source is {source!r} but [columns] has no {source} column")
+    kw, akw = {}, {}
     for k, v in t.items():
+        if k == "source":
+            continue
         if k == "mode":
             if v not in GRADE_MODES:
                 raise ProfileError(f"{src}: grade.mode must be one of {', '.join(GRADE_MODES)}")
         elif isinstance(v, bool) or not isinstance(v, int | float):
             raise ProfileError(f"{src}: grade.{k} must be a number")
-        kw[k] = v if k == "mode" else float(v)
+        (akw if k in _ACCEL_GRADE_KEYS else kw)[k] = v if k == "mode" else float(v)
     try:
-        return GradeConfig(**kw, max_gap_s=max_gap_s)
+        return source, GradeConfig(**kw, max_gap_s=max_gap_s), AccelGradeConfig(**akw, max_gap_s=max_gap_s)
     except ValueError as exc:  # InputError: a setting out of range
         raise ProfileError(f"{src}: [grade] {exc}") from None
 
@@ -305,8 +328,9 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
     has_vi = "voltage" in cols or "current" in cols
     if ("power" in cols) == has_vi or (has_vi and not ("voltage" in cols and "current" in cols)):
         raise ProfileError(f"{src}: [columns] needs either power or both voltage and current")
-    if "elevation" in cols and "grade" in cols:
-        raise ProfileError(f"{src}: give grade or elevation, not both")
+    if "grade" in cols and any(k in cols for k in GRADE_SOURCES):
+        raise ProfileError(f"{src}: give a grade column or a column to derive it from (elevation, acceleration), "
+                           "not both")  # fmt: skip
     columns: dict[str, tuple[ColumnSpec, ...]] = {}
     for name in FIELDS:
         if name not in cols:
@@ -333,6 +357,7 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
     for key in ("name", "description"):
         if not isinstance(d.get(key, ""), str):
             raise ProfileError(f"{src}: {key} must be a string")
+    source, grade, accel_grade = _grade_config(d, src, float(gap), cols)
     return CsvProfile(
         name=d.get("name") or Path(src).stem,
         source=src,
@@ -340,8 +365,10 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
         format=_csv_format(d, src),
         defaults=defaults,
         max_gap_s=float(gap),
-        grade=_grade_config(d, src, float(gap)),
+        grade=grade,
         description=d.get("description", ""),
+        grade_source=source,
+        accel_grade=accel_grade,
     )
 
 

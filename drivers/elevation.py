@@ -47,6 +47,14 @@ POINTS_PER_WINDOW = 20
 """Profile points per window length (the bin width is ``window_m / POINTS_PER_WINDOW``)."""
 
 
+def check_numbers(obj: object, names: tuple[str, ...], positive: bool) -> None:
+    """Each named field of a settings object is a finite number, > 0 (``positive``) or >= 0 (raises InputError)."""
+    for name in names:
+        v = getattr(obj, name)
+        if not (isinstance(v, int | float) and math.isfinite(v) and (v > 0 if positive else v >= 0)):
+            raise InputError(f"{name} must be a finite number {'>' if positive else '>='} 0 (got {v!r})")
+
+
 @dataclass(frozen=True)
 class GradeConfig:
     """Grade-from-elevation settings (see the module docstring)."""
@@ -62,14 +70,8 @@ class GradeConfig:
     def __post_init__(self) -> None:
         if self.mode not in GRADE_MODES:
             raise InputError(f"grade mode must be one of {', '.join(GRADE_MODES)} (got {self.mode!r})")
-        for name in ("window_m", "max_lookahead_s", "max_gap_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name} must be a finite number > 0 (got {v!r})")
-        for name in ("max_step_m", "max_step_grade", "min_span_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise InputError(f"{name} must be a finite number >= 0 (got {v!r})")
+        check_numbers(self, ("window_m", "max_lookahead_s", "max_gap_s"), positive=True)
+        check_numbers(self, ("max_step_m", "max_step_grade", "min_span_m"), positive=False)
         if self.min_span_m > self.window_m:
             raise InputError(f"min_span_m ({self.min_span_m}) must not exceed window_m ({self.window_m})")
 

@@ -9,7 +9,7 @@ carries the same conversion keys::
 ``unit`` (one of :data:`UNITS` for that field), ``scale`` (an extra factor,
 e.g. 50 for "50 W per count"), ``sign`` (+1/-1), a sign word where a field has
 one (:data:`SIGN_WORDS`: ``discharge`` for current and power, ``positive`` for
-wind and grade) and ``valid = [lo, hi]``, the plausibility range of the *raw*
+wind, grade and acceleration) and ``valid = [lo, hi]``, the plausibility range of the *raw*
 value (before unit and scale).  :func:`parse_conversion` checks them and
 returns a :class:`Conversion`; ``value = sign * scale * (raw * factor + offset)``.
 """
@@ -37,6 +37,7 @@ UNITS: dict[str, dict[str, tuple[float, float]]] = {
     "elevation": {"m": (1.0, 0.0), "ft": (0.3048, 0.0), "km": (1e3, 0.0)},
     "mass": {"kg": (1.0, 0.0), "t": (1e3, 0.0)},
     "wind": {"m/s": (1.0, 0.0), "km/h": (1 / 3.6, 0.0)},
+    "acceleration": {"m/s^2": (1.0, 0.0), "m/s2": (1.0, 0.0), "g": (9.80665, 0.0)},
 }
 """Accepted units per field (grade in percent is converted with atan)."""
 
@@ -45,6 +46,7 @@ SIGN_WORDS: dict[str, tuple[str, dict[str, float]]] = {
     "power": ("discharge", {"positive": 1.0, "negative": -1.0}),
     "wind": ("positive", {"headwind": 1.0, "tailwind": -1.0}),
     "grade": ("positive", {"uphill": 1.0, "downhill": -1.0}),
+    "acceleration": ("positive", {"forward": 1.0, "backward": -1.0}),
 }
 """Fields with a sign word: (key, {word: sign}).  Current and power must say which sign is discharge."""
 
@@ -98,6 +100,7 @@ PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {
     "elevation": (-500.0, 9000.0),  # m
     "mass": (50.0, 100_000.0),  # kg
     "wind": (-100.0, 100.0),  # m/s
+    "acceleration": (-100.0, 100.0),  # m/s^2, longitudinal specific force (about 10 g)
 }
 """Physical range of each field in its telemetry unit: values outside are dropped and counted
 (``invalid``/``out_of_range``) even when the profile gives no ``valid`` range, so one corrupt but finite

@@ -43,7 +43,7 @@ def drive(n: int = 200, dt: float = 5.0, seed: int = 0) -> Drive:
     """A hilly stop-and-go drive with HVAC and aux loads (quantised as LeafSpy quantises them)."""
     rng = np.random.default_rng(seed)
     t = np.round(np.arange(n) * dt + rng.uniform(0, 0.08 * dt, n), 2)
-    v = np.clip(45 + 25 * np.sin(np.arange(n) / 15) + rng.normal(0, 3, n), 0, None)
+    v = np.clip(45 + 25 * np.sin(np.arange(n) / 15) + rng.normal(0, 3, n) * min(1.0, dt / 5.0), 0, None)  # 3 km/h per 5 s
     v[n // 3 : n // 3 + 5] = 0.0
     v = np.round(v, 1)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / 3.6 * np.diff(t))])
@@ -95,16 +95,26 @@ def leaf_text(d: Drive, version: int = 155, header: bool = True, rows: range | N
     return "\r\n".join(lines) + "\r\n"
 
 
-I3_SUMMER = ["Time [s]", "Velocity [km/h]", "Elevation [m]", "Throttle [%]", "Battery Voltage [V]",
-             "Battery Current [A]", "SoC [%]", "Heating Power CAN [kW]", "AirCon Power [kW]",
+I3_SUMMER = ["Time [s]", "Velocity [km/h]", "Elevation [m]", "Throttle [%]", "Longitudinal Acceleration [m/s^2]",
+             "Battery Voltage [V]", "Battery Current [A]", "SoC [%]", "Heating Power CAN [kW]", "AirCon Power [kW]",
              "Ambient Temperature [°C]"]  # fmt: skip
 I3_WITH_HEATER = I3_SUMMER + ["Heater Voltage [V]", "Heater Current [A]"]
 I3_WINTER = I3_WITH_HEATER + ["Temperature Vent right [°C] ", "Temperature Vent right [°C]"]
 
 
+def i3_specific_force(d: Drive) -> np.ndarray:
+    """What the i3's longitudinal accelerometer reads on the drive: dv/dt + g sin(grade of the elevation)."""
+    v = d.speed_kmh / 3.6
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(d.t))])
+    slope = 60.0 / 1500.0 * np.cos(s / 1500.0)  # of the profile 1000 + 60 sin(s / 1500) the elevation rounds
+    return np.gradient(v, d.t) + 9.80665 * np.sin(np.arctan(slope))
+
+
 def i3_bytes(d: Drive, columns: list[str], speed_name: str = "Velocity [km/h]") -> bytes:
     """A TUM i3 log: ';'-separated, Latin-1, current negative = discharge, heater as V x A."""
+    acc = i3_specific_force(d)
     value = {
+        "Longitudinal Acceleration [m/s^2]": lambda k: f"{acc[k]:.4f}",
         "Time [s]": lambda k: f"{d.t[k]:.2f}",
         "Velocity [km/h]": lambda k: f"{d.speed_kmh[k]:.2f}",
         "Elevation [m]": lambda k: f"{d.elevation_m[k]:.2f}",

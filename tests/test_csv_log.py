@@ -17,6 +17,7 @@ from csv_fixtures import (
     LEAF_VERSIONS,
     drive,
     i3_bytes,
+    i3_specific_force,
     leaf_header,
     leaf_row,
     leaf_text,
@@ -121,6 +122,19 @@ def test_i3_columns_by_name_sign_and_heater_product(tmp_path, columns):
     assert np.allclose(tel.hvac_w, d.ac_w + heater, atol=0.01)  # never the 5.32 kW "Heating Power CAN"
     assert np.isnan(tel.aux_w).all()  # the i3 logs no auxiliaries
     assert r.missing == ([] if "Heater Voltage [V]" in columns else ["hvac_power[1]"])
+    assert r.grade_source == "acceleration"  # the accelerometer's grade, not the logged elevation's
+    v = d.speed_kmh / 3.6
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(d.t))])
+    true = np.degrees(np.arctan(0.04 * np.cos(s / 1500.0)))
+    # the drive's instant stop reads beyond the profile's valid +-20 m/s^2: no grade for the 2 s behind it,
+    # nor for the first half second (too little window); every other sample has the climb's grade
+    bad = np.abs(i3_specific_force(d)) > 20.0
+    first = np.maximum(np.searchsorted(d.t, d.t - 2.0, side="right") - 1, 0)  # the sample at or before t - 2 s
+    blind = (d.t - d.t[0] < 0.5) | np.array([bad[j : i + 1].any() for i, j in enumerate(first)])
+    assert bad.any() and np.all(tel.grade_deg[blind] == 0.0)
+    assert r.accel_grade.counts["rows_default_grade"] == np.count_nonzero(blind)
+    err = tel.grade_deg[~blind] - true[~blind]
+    assert abs(err.mean()) < 0.05 and np.abs(err).max() < 0.5  # trailing 2 s window of a noisy speed
 
 
 def test_i3_misspelt_speed_header_and_missing_required_column(tmp_path):
