@@ -51,7 +51,7 @@ import numpy as np
 
 from gbe_filters.greybox import N_PARAMS
 from gbe_filters.segment import Segment
-from gbe_filters.trace import N_TRACE, TraceModel
+from gbe_filters.trace import DEVICE, GROSS, KINETIC, KNOWN, N_TRACE, REGEN_KNOWN, REGEN_REGRESSOR, TraceModel
 
 from .telemetry import Telemetry
 
@@ -243,8 +243,8 @@ class Segmenter:
         rates = cum2 = None
         if self.trace is not None:
             rates = self.trace.interval_rates(t, v, x[:, 3], x[:, 4], x[:, 5], x[:, 6], x[:, 7])
-            rates = np.concatenate([rates, np.isfinite(rates[:, -1:]).astype(float)], axis=1)  # + measured time
-            rates[:, N_TRACE - 1] = np.nan_to_num(rates[:, N_TRACE - 1])
+            rates = np.concatenate([rates, np.isfinite(rates[:, DEVICE : DEVICE + 1]).astype(float)], axis=1)  # + measured time
+            rates[:, DEVICE] = np.nan_to_num(rates[:, DEVICE])
             cum2 = np.cumsum(np.concatenate([self._cum2[None, :], rates * dt[:, None]]), axis=0)
         seg = self._seg
         dist = np.ascontiguousarray(cum[:, 0])  # searchsorted on a strided column would copy it each time
@@ -297,8 +297,11 @@ class Segmenter:
         if end2 is not None:  # the trace regressor carries the kinetic energy: no steady-state correction
             d2 = end2 - seg["cum2"]
             measured = d2[N_TRACE] >= (1.0 - 1e-9) * dur
-            trace = {"regressor": tuple(float(x) for x in d2[:N_PARAMS]), "known_j": float(d2[N_PARAMS]),
-                     "device_j": float(d2[N_PARAMS + 1]) if measured else math.nan}  # fmt: skip
+            trace = {"regressor": tuple(float(x) for x in d2[:N_PARAMS]), "known_j": float(d2[KNOWN]),
+                     "device_j": float(d2[DEVICE]) if measured else math.nan,
+                     "regen_regressor": tuple(float(x) for x in d2[REGEN_REGRESSOR]),
+                     "kinetic_j": float(d2[KINETIC]), "regen_known_j": float(d2[REGEN_KNOWN]),
+                     "gross_j": float(d2[GROSS]), "device_s": float(d2[N_TRACE])}  # fmt: skip
         elif cfg.ke_correction:
             e -= kinetic_correction(mass, seg["v"], v_end, cfg.eta_drive, cfg.eta_regen)
         reason = None

@@ -27,6 +27,7 @@ excited).  The hysteresis band [-12, -10] is handled in training
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -163,6 +164,14 @@ class GreyBoxModel:
     plant : str
         What the training data came from: ``"physics"`` (the battery-side
         baseline, :mod:`gbe_filters.battery`) or ``"fastsim"``.
+    link : dict, optional
+        Corrections learnt online on the drivetrain link (``{"kinetic_scale": s_k,
+        "regen_scale": s_r, "base_w": P_b}``, default 1, 1, 0;
+        :meth:`~gbe_filters.online.OnlineModel.current_model`): ``s_k``
+        multiplies the kinetic energy of a trace in traction
+        (:mod:`gbe_filters.trace`), ``s_r`` the regeneration efficiency of
+        :attr:`regen`, and ``P_b`` (W) is drawn beside a measured HVAC/aux power
+        (where the device terms are not measured it is part of ``b_m1_1``).
 
     Attributes
     ----------
@@ -187,6 +196,7 @@ class GreyBoxModel:
         vehicle: Vehicle | None = None,
         ranges: dict[str, tuple[float, float]] | None = None,
         plant: str = "physics",
+        link: dict[str, float] | None = None,
     ) -> None:
         self.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
         self.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
@@ -203,7 +213,8 @@ class GreyBoxModel:
             raise InputError(f"ranges lack {', '.join(missing)}")
         self.ranges: dict[str, tuple[float, float]] = {k: (float(src[k][0]), float(src[k][1])) for k in RANGE_KEYS}
         self.plant = str(plant)
-        self.regen = _regen_link(self.vehicle, self.metadata)
+        self.link = check_link(link)
+        self.regen = _regen_link(self.vehicle, self.metadata, self.link["regen_scale"])
 
     # -- evaluation --------------------------------------------------------
     def regressor(
@@ -364,6 +375,13 @@ class GreyBoxModel:
         new.metadata = dict(self.metadata if metadata is None else metadata)
         return new
 
+    def with_link(self, link: dict[str, float]) -> GreyBoxModel:
+        """A copy with other :attr:`link` corrections (and the regeneration link they give)."""
+        new = copy.copy(self)
+        new.link = check_link(link)
+        new.regen = _regen_link(self.vehicle, self.metadata, new.link["regen_scale"])
+        return new
+
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""
         return {n: float(x) for n, x in zip(PARAM_NAMES, self.theta[regime])}
@@ -393,15 +411,43 @@ class GreyBoxModel:
                 f"unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})")  # fmt: skip
 
 
-def _regen_link(vehicle: Vehicle, metadata: dict) -> RegenLimits:
+LINK_SCALE_RANGE = (0.1, 10.0)
+"""Accepted values of a learnt link scale."""
+LINK_BASE_RANGE_W = (-5000.0, 20000.0)
+"""Accepted values of a learnt base power (W)."""
+DEFAULT_LINK = {"kinetic_scale": 1.0, "regen_scale": 1.0, "base_w": 0.0}
+"""The link corrections of a model nobody updated."""
+
+
+def check_link(link: dict[str, float] | None) -> dict[str, float]:
+    """The link corrections checked, missing ones at :data:`DEFAULT_LINK` (raises InputError)."""
+    out = dict(DEFAULT_LINK)
+    if link is None:
+        return out
+    if not isinstance(link, dict) or set(link) - set(out):
+        raise InputError(f"link must be a mapping with keys among {', '.join(out)}")
+    for k, v in link.items():
+        lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
+        x = float(v) if isinstance(v, int | float) and not isinstance(v, bool) else math.nan
+        if not lo <= x <= hi:
+            raise InputError(f"link {k} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        out[k] = x
+    return out
+
+
+def _regen_link(vehicle: Vehicle, metadata: dict, regen_scale: float = 1.0) -> RegenLimits:
     """The link a model applies: its vehicle's, unless the vehicle is lossless or the fit spanned regeneration.
 
     A fit with ``regen_sets="include"`` put the least-squares compromise of
     both slopes into the polynomial itself; linking it again would count the
-    drivetrain twice.
+    drivetrain twice.  A learnt ``regen_scale`` multiplies the efficiency (at most 1).
     """
     cfg = metadata.get("config") if isinstance(metadata, dict) else None
     if vehicle.lossless or (isinstance(cfg, dict) and cfg.get("regen_sets") == "include"):
-        return LOSSLESS
-    return RegenLimits.from_vehicle(vehicle)
+        link = LOSSLESS
+    else:
+        link = RegenLimits.from_vehicle(vehicle)
+    if regen_scale == 1.0:
+        return link
+    return RegenLimits(min(1.0, link.efficiency * regen_scale), link.max_power_w, link.cutoff_speed_ms)
 

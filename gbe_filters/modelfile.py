@@ -16,6 +16,7 @@ Layout (schema 2; schema 1 is the same without ``vehicle``, ``ranges`` and
       "ranges": {"temperature_c": [lo, hi], "mass_kg": [...], "grade_deg": [...],
                  "wind_ms": [...], "speed_ms": [...]},
       "plant": "physics",                # or "fastsim"
+      "link": {"kinetic_scale": 1.1, "regen_scale": 0.9, "base_w": 300.0},   # optional: learnt online
       "metadata": {...}
     }
 
@@ -32,8 +33,8 @@ from importlib import resources
 
 import numpy as np
 
-from .errors import ModelFileError, VehicleError
-from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel
+from .errors import InputError, ModelFileError, VehicleError
+from .greybox import DEFAULT_LINK, N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel, check_link
 from .vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
 
 logger = logging.getLogger(__name__)
@@ -71,6 +72,7 @@ def model_to_dict(model: GreyBoxModel) -> dict:
         "vehicle": model.vehicle.to_dict(),
         "ranges": {k: [float(lo), float(hi)] for k, (lo, hi) in model.ranges.items()},
         "plant": model.plant,
+        **({"link": dict(model.link)} if model.link != DEFAULT_LINK else {}),
         "metadata": model.metadata,
     }
 
@@ -134,7 +136,11 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
     if not isinstance(meta, dict):
         raise _fail(src, "metadata is not an object")
     vehicle, ranges, plant = _vehicle_block(d, src) if ver >= 2 else (PAPER, PAPER.ranges, "physics")
-    return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb, vehicle, ranges, plant)  # type: ignore[arg-type]
+    try:
+        links = check_link(d.get("link"))
+    except InputError as exc:
+        raise _fail(src, str(exc)) from None
+    return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb, vehicle, ranges, plant, links)  # type: ignore[arg-type]
 
 
 def _vehicle_block(d: dict, src: str) -> tuple[Vehicle, dict[str, tuple[float, float]], str]:

@@ -8,6 +8,13 @@ for near-zero energies downhill)::
     s = max(|E_pred|, floor_j),        r = (sigma s)^2                       (N1)
 
 (the adaptive model inflates ``r`` while ``sigma`` is still uncertain, N7).
+For a trace-integrated segment the adaptive model scales by its *gross*
+energy instead, ``s = max(sum |E_interval|, floor_j)`` (``Segment.gross_j``):
+on a real drive the scatter of a segment grows with the energy through the
+battery either way -- a segment that accelerates and brakes back to the same
+speed has a small net energy and a large error -- so a relative noise on the
+net would call every stop-and-go segment an outlier and every cruise exact
+(on the BMW i3 drives the learnt sigma is 0.47 on the net, 0.08 on the gross).
 
 ``fixed`` (``NoiseConfig(model="fixed")``)
     ``sigma = rel`` for ever (the library's old default, 1 %).
@@ -157,8 +164,8 @@ class SegmentNoise:
     def __init__(self, config: NoiseConfig) -> None:
         self.config = config
 
-    def scale(self, predicted_unit_j: float) -> float:
-        """``s = max(|E_pred|, floor_j)`` (N1)."""
+    def scale(self, predicted_unit_j: float, gross_unit_j: float = math.nan) -> float:
+        """``s = max(|E_pred|, floor_j)`` (N1); the fixed model ignores ``gross_unit_j``."""
         return max(abs(predicted_unit_j), self.config.floor_j)
 
     @property
@@ -167,11 +174,15 @@ class SegmentNoise:
         raise NotImplementedError
 
     def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
-                 measured_unit_j: float = math.nan) -> float:  # fmt: skip
-        """Measurement variance (J^2) of the update from a segment predicted at ``predicted_unit_j``."""
+                 measured_unit_j: float = math.nan, gross_unit_j: float = math.nan) -> float:  # fmt: skip
+        """Measurement variance (J^2) of the update from a segment predicted at ``predicted_unit_j``.
+
+        ``gross_unit_j``: the segment's gross energy (trace-integrated segments; NaN: none).
+        """
         raise NotImplementedError
 
-    def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float) -> None:
+    def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float,
+                gross_unit_j: float = math.nan) -> None:  # fmt: skip
         """Learn from a segment whose update was accepted (prediction made before that update)."""
 
     def stats(self) -> dict[str, Any]:
@@ -204,7 +215,7 @@ class FixedNoise(SegmentNoise):
         return self.config.rel
 
     def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
-                 measured_unit_j: float = math.nan) -> float:  # fmt: skip
+                 measured_unit_j: float = math.nan, gross_unit_j: float = math.nan) -> float:  # fmt: skip
         return (self.config.rel * self.scale(predicted_unit_j)) ** 2
 
 
@@ -226,9 +237,14 @@ class AdaptiveNoise(SegmentNoise):
     def rel(self) -> float:
         return math.sqrt(self._sig2)
 
-    def _terms(self, pred: float, pvar: float, y: float) -> tuple[float, float, float, float]:
+    def scale(self, predicted_unit_j: float, gross_unit_j: float = math.nan) -> float:
+        """``s = max(|E_pred|, floor_j)`` (N1), or ``max(gross, floor_j)`` for a trace-integrated segment."""
+        g = float(gross_unit_j)
+        return max(g if math.isfinite(g) and g > 0.0 else abs(predicted_unit_j), self.config.floor_j)
+
+    def _terms(self, pred: float, pvar: float, y: float, gross: float = math.nan) -> tuple[float, float, float, float]:
         """(s, z^2, h, w) of one segment (N1)-(N3)."""
-        s = self.scale(pred)
+        s = self.scale(pred, gross)
         z = float(y - pred) / s
         z2 = z * z if math.isfinite(z) else 0.0
         h = pvar / (s * s) if pvar >= 0.0 and math.isfinite(pvar) else 0.0
@@ -239,13 +255,14 @@ class AdaptiveNoise(SegmentNoise):
         return s, z2, h, w
 
     def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
-                 measured_unit_j: float = math.nan) -> float:  # fmt: skip
-        s = self.scale(predicted_unit_j)
+                 measured_unit_j: float = math.nan, gross_unit_j: float = math.nan) -> float:  # fmt: skip
+        s = self.scale(predicted_unit_j, gross_unit_j)
         n = self._n
         return self._sig2 * s * s * (n / (n - 2.0) if n > 3.0 else 3.0)  # (N7)
 
-    def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float) -> None:
-        _, z2, h, w = self._terms(predicted_unit_j, predicted_var, measured_unit_j)
+    def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float,
+                gross_unit_j: float = math.nan) -> None:  # fmt: skip
+        _, z2, h, w = self._terms(predicted_unit_j, predicted_var, measured_unit_j, gross_unit_j)
         sig2 = self._sig2
         S = h + sig2  # (N2)
         u = w * (z2 * sig2 * sig2 / (S * S) + h * sig2 / S) / self._kappa  # E-step (N4)

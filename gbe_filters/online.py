@@ -76,7 +76,7 @@ from .filters.registry import (
     make_estimators,
     restore_estimators,
 )
-from .greybox import N_PARAMS, REGIMES, GreyBoxModel
+from .greybox import LINK_BASE_RANGE_W, LINK_SCALE_RANGE, N_PARAMS, REGIMES, GreyBoxModel
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from .noise import DEFAULT_NOISE_FLOOR_J, DEFAULT_NOISE_REL, NOISE_MODELS, NoiseConfig, SegmentNoise
 from .online_paper import DEFAULT_ENV_TOL, PaperPath
@@ -317,8 +317,11 @@ class PreparedSegment(NamedTuple):
     """A segment checked by :meth:`OnlineModel.prepare`.
 
     Skip reason, (v, T, m, grade, w), d_seg / d_u, the unit-distance
-    regressor, the known unit-distance energy, and whether the regressor is
-    trace-integrated (the regeneration link already applied per interval).
+    regressor, the known unit-distance energy, whether the regressor is
+    trace-integrated (the regeneration link already applied per interval)
+    and, for a trace-integrated segment, its split by traction/regeneration
+    (unit distance: regeneration regressor, traction kinetic energy,
+    regeneration known energy, time with measured devices, gross energy).
     """
 
     reason: str | None
@@ -327,6 +330,7 @@ class PreparedSegment(NamedTuple):
     phi: np.ndarray | None
     known: float = 0.0
     traced: bool = False
+    split: tuple | None = None
 
 
 def _is_estimator(obj: Any) -> bool:
@@ -467,9 +471,17 @@ class OnlineModel:
             if adv is not None:
                 adv(d_km)
 
-    def _range_reason(self, vals: tuple[float, ...]) -> str | None:
-        """Why a finite (speed, environment) is outside the model's validity, or None."""
+    def _range_reason(self, vals: tuple[float, ...], skip: tuple[str, ...] = ()) -> str | None:
+        """Why a finite (speed, environment) is outside the model's validity, or None (``skip``: fields not checked).
+
+        A trace-integrated segment is not checked for its mean grade: the
+        grade enters its regressor sample by sample through ``sin(grade)``,
+        in which eq (10)/(12) is linear (the potential energy), so a steep
+        segment is the model's own physics, not an extrapolation of the fit.
+        """
         for x, name in zip(vals[1:], _ENV_FIELDS):
+            if name in skip:
+                continue
             lo, hi = self.ranges[name]
             if not (lo - 1e-9 <= x <= hi + 1e-9):
                 return "out_of_range"
@@ -496,8 +508,9 @@ class OnlineModel:
             return "bad_distance", (), math.nan
         if vals[0] <= 0.0:
             return "speed_out_of_range", (), math.nan
-        reason = self._range_reason(vals)
-        if reason == "speed_out_of_range" and getattr(seg, "regressor", None) is not None:
+        traced = getattr(seg, "regressor", None) is not None and self.config.regressor != "mean-speed"
+        reason = self._range_reason(vals, skip=("grade_deg",) if traced else ())
+        if reason == "speed_out_of_range" and traced:
             reason = None  # a trace-integrated segment holds at any mean speed (stops, stop-and-go)
         if reason is None and self.config.skip_unsteady and not bool(getattr(seg, "steady", True)):
             reason = "unsteady"
@@ -515,10 +528,45 @@ class OnlineModel:
         p = self.prepare([seg])[0]
         if p.phi is None:
             raise InputError(f"segment cannot be predicted ({p.reason})")
-        est = self.estimators[self.regime_of(p.vals[4])]
-        phi, offset = (p.phi, p.known) if p.traced else self._link(p.phi, est, p.vals[0])
+        regime = self.regime_of(p.vals[4])
+        est = self.estimators[regime]
+        phi, offset, _ = self._regressor(p, est, regime)
         mean, var = est.predict(phi)
         return (float(mean) + offset) * p.scale, float(var) * p.scale * p.scale
+
+    def _regressor(self, p: PreparedSegment, est: Estimator, regime: str) -> tuple[np.ndarray, float, float]:
+        """(regressor, known unit-distance energy, gross energy or NaN) of a prepared segment for ``est``.
+
+        Mean-speed segments go through the regeneration link (linearised);
+        trace-integrated ones bring theirs, extended for an estimator with
+        link terms (:meth:`_link_terms`).
+        """
+        if not p.traced:
+            return (*self._link(p.phi, est, p.vals[0]), math.nan)
+        gross = p.split[4] if p.split is not None else math.nan
+        links = getattr(est, "link_terms", ())
+        if p.split is not None and links:
+            return (*self._link_terms(p.phi, p.known, p.split, regime, links), gross)
+        return p.phi, p.known, gross
+
+    def _link_terms(self, phi: np.ndarray, known: float, split: tuple, regime: str,
+                    links: Sequence[str]) -> tuple[np.ndarray, float]:  # fmt: skip
+        """The extended regressor of an estimator with link terms (``link_terms``); the known energy is unchanged.
+
+        Per link term the regressor of its correction: ``kinetic``, the
+        traction intervals' kinetic energy; ``regen``, the regeneration
+        intervals' energy at the offline prior (linearised: the road-load
+        groups still act on those intervals through ``phi``); ``base``, the
+        time with measured device power.  With no correction the prediction
+        is the one without link terms.
+        """
+        phi_r, kinetic, regen_known, device_s, _ = split
+        values = {"kinetic": kinetic, "regen": float(phi_r @ self.model.theta[regime]) + regen_known, "base": device_s}
+        try:
+            ext = [values[name] for name in links]
+        except KeyError as exc:
+            raise InputError(f"unknown link term {exc.args[0]!r} (known: {', '.join(values)})") from None
+        return np.concatenate([phi, ext]), known
 
     def _link(self, phi: np.ndarray, est: Estimator, speed: float) -> tuple[np.ndarray, float]:
         """The regressor through the model's regeneration link, linearised at the estimator's theta.
@@ -564,7 +612,7 @@ class OnlineModel:
                 if phi.shape != (N_PARAMS,) or not (np.all(np.isfinite(phi)) and math.isfinite(known)):
                     out[i] = PreparedSegment("nonfinite", (), math.nan, None)
                 else:
-                    out[i] = PreparedSegment(*c, phi, known, True)
+                    out[i] = PreparedSegment(*c, phi, known, True, _split(seg, c[2]))
             elif c[1]:
                 mean_speed.append(i)
             else:
@@ -584,7 +632,7 @@ class OnlineModel:
         return [self._step(s, p, f, None) for s, p, f in zip(segs, self.prepare(segs), flags)]
 
     def _step(self, seg: Segment, prepared: PreparedSegment, update: bool, noise_var: float | None) -> SegmentUpdate:
-        reason, vals, scale, phi, known, traced = prepared
+        reason, vals, scale, phi, known, traced, split = prepared
         meas = _energy(seg)
         try:
             self.advance(float(seg.distance_m))  # driven, whether or not it updates (module docstring)
@@ -598,7 +646,7 @@ class OnlineModel:
             return SegmentUpdate("skipped", None, meas, reason=reason)
         regime = self.regime_of(vals[4])
         est = self.estimators[regime]
-        phi, offset = (phi, known) if traced else self._link(phi, est, vals[0])
+        phi, offset, gross = self._regressor(prepared, est, regime)
         mean, var = est.predict(phi)
         mean = float(mean) + offset
         pred, pvar = mean * scale, float(var) * scale * scale
@@ -615,7 +663,7 @@ class OnlineModel:
             n_fits, sat, used = self._paper.collect(vals, meas / scale, self.estimators, self.regime_of)
             self.n_updated += used
             return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)
-        res = self._update(regime, est, phi, y_unit, mean, float(var), noise_var, offset)
+        res = self._update(regime, est, phi, y_unit, mean, float(var), noise_var, offset, gross)
         if not res.accepted:
             return SegmentUpdate("rejected", regime, meas, pred, pvar, getattr(res, "reason", None) or "rejected",
                                  extrap, False, 0, res)  # fmt: skip
@@ -624,19 +672,20 @@ class OnlineModel:
                              0, res)  # fmt: skip
 
     def _update(self, regime: str, est: Estimator, phi: np.ndarray, y_unit: float, mean: float, var: float,
-                noise_var: float | None, offset: float = 0.0) -> Any:  # fmt: skip
+                noise_var: float | None, offset: float = 0.0, gross: float = math.nan) -> Any:  # fmt: skip
         """One estimator update; the noise model gives the variance and learns from an accepted update.
 
         ``mean``/``var``: the prediction of the unit-distance energy before the update (``offset``
-        included; ``y_unit`` is the measurement without it, as the estimator sees it).
+        included; ``y_unit`` is the measurement without it, as the estimator sees it); ``gross``:
+        a trace-integrated segment's gross energy (noise scale).
         """
-        r = self.noise.variance(mean, var, y_unit + offset) if noise_var is None else noise_var
+        r = self.noise.variance(mean, var, y_unit + offset, gross) if noise_var is None else noise_var
         res = est.update(phi, y_unit, r)
         c = self._counts[regime]
         if res.accepted:
             c["accepted"] += 1
             if noise_var is None:
-                self.noise.observe(mean, var, y_unit + offset)
+                self.noise.observe(mean, var, y_unit + offset, gross)
         else:
             why = getattr(res, "reason", None) or "rejected"
             c["rejected_by"][why] = c["rejected_by"].get(why, 0) + 1
@@ -702,7 +751,15 @@ class OnlineModel:
             cov[r] = 0.5 * (P + P.T)
         meta = dict(self.model.metadata)
         meta["online"] = {"estimator": self.estimator, "update_path": self.config.update_path, **self.stats()}
-        return self.model.with_parameters(theta, cov, meta)
+        out = self.model.with_parameters(theta, cov, meta)
+        learnt = getattr(self.estimators["main"], "link_corrections", None)
+        if learnt:  # into the model: the trace's kinetic energy, the regeneration link, the base power
+            link = dict(self.model.link)
+            for k, v in learnt.items():
+                lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
+                link[k] = min(max(link[k] + v if k == "base_w" else link[k] * v, lo), hi)
+            out = out.with_link(link)
+        return out
 
     def estimator_counters(self, regime: str) -> dict[str, Any]:
         """Update counts of one regime's estimator (its own ``counters()`` when it has one)."""
@@ -818,6 +875,21 @@ class OnlineModel:
     def __repr__(self) -> str:
         return (f"OnlineModel(estimator={self.estimator!r}, path={self.config.update_path!r}, "
                 f"segments={self.n_segments}, updated={self.n_updated})")  # fmt: skip
+
+
+def _split(seg: Segment, scale: float) -> tuple | None:
+    """A trace-integrated segment's split by traction/regeneration at unit distance (None without one, or non-finite)."""
+    rr = getattr(seg, "regen_regressor", None)
+    if rr is None:
+        return None
+    try:
+        phi_r = np.asarray(rr, dtype=float) / scale
+        vals = tuple(float(getattr(seg, k)) / scale for k in ("kinetic_j", "regen_known_j", "device_s", "gross_j"))
+    except (TypeError, ValueError, AttributeError):
+        return None
+    if phi_r.shape != (N_PARAMS,) or not (np.all(np.isfinite(phi_r)) and all(math.isfinite(x) for x in vals[:3])):
+        return None
+    return (phi_r, *vals)
 
 
 def _energy(seg: Segment) -> float:

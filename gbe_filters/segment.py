@@ -46,6 +46,20 @@ class Segment:
         regeneration held at the power limit, measured device energy (J).
     device_j : float
         Measured HVAC + auxiliary energy over the segment (J; NaN where not measured).
+    regen_regressor : tuple of 21 floats or None
+        Trace-integrated segments: the part of ``regressor`` from the intervals the prior classifies as
+        regeneration (road-load power < 0).
+    kinetic_j : float
+        The part of ``known_j`` from the traction intervals' kinetic energy (J).
+    regen_known_j : float
+        The part of ``known_j`` from the regeneration intervals (J; their kinetic energy through the link,
+        or the power limit); the rest of ``known_j`` is measured device energy.
+    gross_j : float
+        Sum of ``|energy|`` over the segment's intervals at the prior (J): the energy through the battery
+        either way (scales the measurement noise); NaN for mean-speed segments.
+    device_s : float
+        Time within the segment with measured device power (s; there the model's device terms are out of
+        ``regressor``).
     """
 
     distance_m: float
@@ -62,6 +76,11 @@ class Segment:
     regressor: tuple[float, ...] | None = None
     known_j: float = 0.0
     device_j: float = math.nan
+    regen_regressor: tuple[float, ...] | None = None
+    kinetic_j: float = 0.0
+    regen_known_j: float = 0.0
+    gross_j: float = math.nan
+    device_s: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)

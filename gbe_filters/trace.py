@@ -27,7 +27,19 @@ change over the interval), classified traction/regeneration with the prior
            c = -P_max; below the cut-off: s = c = 0), k = m_eff a v / eta_t
 
 The segment's regressor is the sum over its intervals -- still linear in the
-learnt state, so every segment updates, steady or not.  When the telemetry
+learnt state, so every segment updates, steady or not.
+
+*The split by traction and regeneration.*  The sums are also kept apart for
+the intervals the prior classifies as regeneration (``q < 0``): their part of
+the regressor and of the known energy, and the traction intervals' kinetic
+energy ``k``.  An estimator with link terms (the ``imm`` kind's ``kinetic``,
+``regen`` and ``base`` groups) learns a scale on the traction kinetic energy
+(inertia and drivetrain losses in acceleration), a scale on the regenerated
+energy (regeneration efficiency, friction braking) and a base power, with the
+road-load groups acting on the traction intervals only; the others see the
+sums as before.  The gross energy ``sum |E_interval| dt`` at the prior (energy
+through the battery either way) scales the segment's measurement noise: the
+scatter of a real segment grows with the energy that flows, not with its net.  When the telemetry
 carries measured HVAC (and auxiliary) power, the device terms leave the
 regressor for those intervals and the measured energy enters ``c`` instead
 (its energy taken out of both the measurement and the model's HVAC terms).
@@ -43,8 +55,18 @@ import numpy as np
 from .greybox import N_DEVICE, N_PARAMS, is_tail, regressor
 from .regen import RegenLimits
 
-N_TRACE = N_PARAMS + 2
-"""Integrated quantities per interval: the 21 regressor entries, the known energy, the measured device energy."""
+KNOWN = N_PARAMS
+DEVICE = N_PARAMS + 1
+REGEN_REGRESSOR = slice(N_PARAMS + 2, 2 * N_PARAMS + 2)
+KINETIC = 2 * N_PARAMS + 2
+REGEN_KNOWN = 2 * N_PARAMS + 3
+GROSS = 2 * N_PARAMS + 4
+N_TRACE = 2 * N_PARAMS + 5
+"""Integrated quantities per interval (columns of :meth:`TraceModel.interval_rates`): the 21 regressor
+entries, the known energy (``KNOWN``), the measured device energy (``DEVICE``) and the split by
+traction/regeneration that link-aware estimators use: the regressor part of the regeneration intervals
+(``REGEN_REGRESSOR``, 21), the kinetic energy of the traction intervals (``KINETIC``), the known energy of
+the regeneration intervals (``REGEN_KNOWN``) and the gross energy ``|E|`` at the prior (``GROSS``)."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +81,8 @@ class TraceModel:
     eta_traction : the vehicle's traction efficiency (kinetic power at the battery in traction).
     rotational_mass_factor : m_eff / m.
     aux_w : the vehicle's auxiliary base power (W), known when the HVAC power is measured and aux is not.
+    kinetic_scale : the model's learnt scale of the kinetic energy in traction (``model.link``).
+    base_w : the model's learnt base power (W) beside a measured HVAC/aux power (``model.link``).
     """
 
     theta_main: tuple[float, ...]
@@ -70,6 +94,8 @@ class TraceModel:
     eta_traction: float = 1.0
     rotational_mass_factor: float = 1.0
     aux_w: float = 0.0
+    kinetic_scale: float = 1.0
+    base_w: float = 0.0
 
     @classmethod
     def from_model(cls, model) -> TraceModel:
@@ -78,7 +104,8 @@ class TraceModel:
         return cls(tuple(float(x) for x in model.theta["main"]), tuple(float(x) for x in model.theta["tail"]),
                    float(model.unit_distance_m), float(model.wind_switch_ms), model.tail_basis, model.regen,
                    float(veh.eta_traction) if not model.regen.lossless else 1.0,
-                   float(veh.rotational_mass_factor), float(veh.aux_w))  # fmt: skip
+                   float(veh.rotational_mass_factor), float(veh.aux_w),
+                   float(model.link["kinetic_scale"]), float(model.link["base_w"]))  # fmt: skip
 
     def power_basis(self, speed: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
                     wind: np.ndarray) -> np.ndarray:  # fmt: skip
@@ -94,11 +121,12 @@ class TraceModel:
         self, t: np.ndarray, speed: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
         wind: np.ndarray, device_w: np.ndarray,
     ) -> np.ndarray:  # fmt: skip
-        """Per interval between consecutive samples: the rates (K, N_TRACE) of regressor, known power, devices.
+        """Per interval between consecutive samples: the rates (K, N_TRACE) of the integrated quantities.
 
         ``device_w`` is the measured HVAC + auxiliary power per sample (NaN
         where not measured: the model's device terms apply there).  Rates
-        times the interval's duration are its contributions.
+        times the interval's duration are its contributions; the columns are
+        described at :data:`N_TRACE`.
         """
         v = np.asarray(speed, dtype=float)
         dt = np.diff(t)
@@ -117,15 +145,23 @@ class TraceModel:
         else:
             s = self.regen.slope(q, np.ones_like(q), vm)  # a rate: the power limit over one second
             c = self.regen.bound(q, np.ones_like(q), vm) - s * (q - k)
-        out = np.empty((len(dt), N_TRACE))
+        regen = q < 0.0  # the prior's classification (the link acts there)
+        if self.kinetic_scale != 1.0:  # the learnt scale of the traction intervals' kinetic energy
+            c = np.where(regen, c, c * self.kinetic_scale)
+        out = np.zeros((len(dt), N_TRACE))
         out[:, :N_DEVICE] = rate[:, :N_DEVICE]
         out[:, N_DEVICE:N_PARAMS] = rate[:, N_DEVICE:] * s[:, None]
-        out[:, N_PARAMS] = c
+        out[:, KNOWN] = c
+        out[regen, REGEN_REGRESSOR.start + N_DEVICE : REGEN_REGRESSOR.stop] = out[regen, N_DEVICE:N_PARAMS]
+        out[:, KINETIC] = np.where(regen, 0.0, c)
+        out[:, REGEN_KNOWN] = np.where(regen, c, 0.0)
         dev = np.asarray(device_w, dtype=float)
         measured = np.isfinite(dev[1:]) & np.isfinite(dev[:-1])
         dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
-        if measured.any():  # measured devices: known energy in, the model's device terms out
+        if measured.any():  # measured devices: known energy in (and the learnt base power), the model's terms out
             out[measured, :N_DEVICE] = 0.0
-            out[:, N_PARAMS] += dev_rate
-        out[:, N_PARAMS + 1] = np.where(measured, dev_rate, np.nan)
+            out[:, KNOWN] += dev_rate + np.where(measured, self.base_w, 0.0)
+        out[:, DEVICE] = np.where(measured, dev_rate, np.nan)
+        e0 = np.einsum("kp,kp->k", out[:, :N_PARAMS], th) + out[:, KNOWN]  # the interval's power at the prior
+        out[:, GROSS] = np.abs(e0)
         return out

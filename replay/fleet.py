@@ -204,13 +204,20 @@ def replay_vehicle(vehicle: str, logs: list[str], config: ReplayConfig, keep_row
 def fleet_config(config: ReplayConfig) -> ReplayConfig:
     """``config`` for workers: file paths made absolute (workers may run elsewhere), 1 MiB chunks.
 
-    A bundled profile name stays a name.
+    A bundled profile name stays a name.  The ``imm`` estimator runs without
+    its link groups (unless ``config.online.imm`` is given): the fleet fuses and
+    compares the vehicles' sub-parameters (theta, P), so each vehicle must
+    learn all of its deviation there -- a dragging brake learnt partly as less
+    regeneration and a higher base power would hide from the outlier report.
     """
     prof = config.decoder.profile
     profile = os.path.abspath(prof) if os.path.exists(prof) else prof
     decoder = replace(config.decoder, profile=profile, dbc=tuple(os.path.abspath(x) for x in config.decoder.dbc))
     model = None if config.model is None else os.path.abspath(config.model)
-    return replace(config, decoder=decoder, model=model, chunk_bytes=CHUNK_BYTES)
+    online = config.online
+    if online.estimator == "imm" and online.imm is None:
+        online = replace(online, imm={"link_groups": []})
+    return replace(config, decoder=decoder, model=model, chunk_bytes=CHUNK_BYTES, online=online)
 
 
 def check_config(config: ReplayConfig) -> None:

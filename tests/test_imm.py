@@ -104,9 +104,12 @@ def test_process_noise_grows_with_distance_not_with_updates(model):
         a.update(s)
         b.update(s)
         b.advance(2000.0)  # 2 km driven without a usable segment
-    va = np.diag(a.estimators["main"].core.cov)[:4]
-    vb = np.diag(b.estimators["main"].core.cov)[:4]
-    assert np.all(vb >= va) and vb.sum() > 1.1 * va.sum()
+    names = a.estimators["main"].group_names
+    G = len(names)
+    va = dict(zip(names, np.diag(a.estimators["main"].core.cov)[:G]))
+    vb = dict(zip(names, np.diag(b.estimators["main"].core.cov)[:G]))
+    assert all(vb[g] >= va[g] for g in names)
+    assert all(vb[g] > 1.1 * va[g] for g in ("rolling", "aero", "base"))  # the groups these segments inform
 
 
 def test_gravity_unobservable_on_a_flat_road_is_reported_not_drifted(model):
@@ -117,8 +120,14 @@ def test_gravity_unobservable_on_a_flat_road_is_reported_not_drifted(model):
     st_ = om.stats()
     g = st_["estimators"]["main"]["groups"]
     assert g["gravity"]["scale"] == 1.0  # exactly: no information, no cross-covariance
-    assert st_["unobservable_groups"] == ["gravity"]
-    assert not g["gravity"]["observable"] and g["rolling"]["observable"]
+    # mean-speed segments carry no link terms either: kinetic and regen stay unobservable too; and at one
+    # temperature the HVAC law's scale is a constant power, which the base power (wider prior) takes
+    assert st_["unobservable_groups"] == ["gravity", "hvac", "kinetic", "regen"]
+    assert not g["gravity"]["observable"] and g["rolling"]["observable"] and g["base"]["observable"]
+    seasons = OnlineModel(model)
+    for v, temp in zip(rng.uniform(6, 40, 200), rng.uniform(-15, 35, 200)):
+        seasons.update(seg(model, float(v), 1.04, temperature_c=float(temp)))
+    assert "hvac" not in seasons.stats()["unobservable_groups"]
     hilly = OnlineModel(model)
     for v, gr in zip(rng.uniform(6, 40, 200), rng.uniform(-4, 4, 200)):
         hilly.update(seg(model, float(v), 1.04, grade_deg=float(gr)))

@@ -137,3 +137,17 @@ def test_mean_speed_config_ignores_a_segments_trace(leaf):
 def test_paper_car_trace_model_is_lossless():
     tm = TraceModel.from_model(GreyBoxModel.default())
     assert tm.regen.lossless and tm.eta_traction == 1.0
+
+
+def test_steep_trace_segments_update_mean_speed_ones_are_extrapolated(leaf):
+    """A mean grade beyond the fit's range: a traced segment is the model's own physics (linear in sin(grade))."""
+    from dataclasses import replace
+
+    veh, model = leaf
+    seg = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(stop_and_go(veh, seed=4))[2]
+    steep = replace(seg, grade_deg=model.ranges["grade_deg"][1] + 2.0)
+    assert OnlineModel(model).step(steep).status == "updated"
+    up = OnlineModel(model, regressor="mean-speed").step(steep)
+    assert up.status == "skipped" and up.reason == "out_of_range" and up.extrapolated
+    hot = replace(seg, temperature_c=model.ranges["temperature_c"][1] + 5.0)  # temperature is still checked
+    assert OnlineModel(model).step(hot).reason == "out_of_range"

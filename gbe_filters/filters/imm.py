@@ -50,9 +50,11 @@ shrink the covariances of a group at its cap).
 ``sin(grade) = 0``) gets no information; its correction then stays exactly
 where it is (no cross-covariance builds up) and its variance at the cap.
 :meth:`ImmEstimator.counters` reports each group's scale, standard deviation
-and whether the data have informed it (``unobservable_groups``: conditional
-precision below twice the prior's, i.e. the data alone said less about it than
-the prior), so summaries say so instead of showing a drift.
+and whether the data have informed it (``unobservable_groups``: its
+conditional precision given the other groups, from the prior and the
+information ``sum psi psi^T / r`` of every update so far, is below twice the
+prior's -- the data alone said less about it than the prior), so summaries
+say so instead of showing a drift.
 
 Adding groups (e.g. drivetrain efficiency or regeneration once segments are
 trace-integrated) is a change of the group table: a group is a column of
@@ -75,7 +77,10 @@ from scipy.linalg import blas
 from ..errors import EstimatorStateError, InputError
 from .protocol import REJECT_REASONS, UpdateResult, as_regressor, measurement_variance
 
-STATE_VERSION = 1
+BASE_UNIT_W = 1000.0
+"""The ``base`` link group's unit: its correction is in kW."""
+STATE_VERSION = 2
+"""2: link groups (version-1 states, without them, still load)."""
 MODES = ("drift", "change")
 DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
     "hvac": ("b_m1_1", "b_m1_2", "b_m1_3", "b_m1_4", "b_m1_5", "b_m1_6"),
@@ -84,6 +89,22 @@ DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
     "aero": ("b0_4", "b0_5", "b0_6", "b1_1", "b1_2", "b1_3", "b2_3", "b2_4", "b2_5", "b3_1"),
 }
 """Correction groups (Table III): group name -> the sub-parameters it scales."""
+
+LINK_TERMS: dict[str, tuple[float, str]] = {
+    "kinetic": (1.0, "scale"),
+    "regen": (1.0, "scale"),
+    "base": (BASE_UNIT_W, "kW"),
+}
+"""Link groups (trace-integrated segments, :mod:`gbe_filters.trace`): name -> (regressor unit, what the
+correction is).  ``kinetic`` scales the traction intervals' kinetic energy
+(inertia, drivetrain losses in acceleration), ``regen`` the energy of the regeneration intervals
+(regeneration efficiency, friction braking), ``base`` adds a constant power in kW (auxiliaries beyond
+the vehicle's nominal base power): a change of the constant device sub-parameter ``b_m1_1`` by
+``1 kW * d_u`` per unit (its loading on theta), and over the time the device power was measured (where
+the model's device terms are out of the regressor) its own regressor entry."""
+DEFAULT_LINK_GROUPS = ("kinetic", "regen", "base")
+DEFAULT_GROUP_PRIOR_STD = {"base": 0.3}
+"""Prior standard deviations that differ from ``prior_std``: the base power's, in kW (300 W)."""
 
 DEFAULT_RESIDUAL_STD = 0.03
 """Prior relative s.d. of each sub-parameter's own deviation around the group-shaped correction."""
@@ -138,6 +159,14 @@ class ImmSettings:
         (30; None: Gaussian): gross outliers (a first segment 80 % off) are
         down-weighted per mode, and one outlier does not switch the mode (see
         :meth:`ImmCorrection.update`).
+    link_groups : sequence of str
+        Link groups of :data:`LINK_TERMS` (default all three; ``()``: the
+        sub-parameter groups only).  They are learnt from trace-integrated
+        segments (an extended regressor, :attr:`ImmEstimator.link_terms`) and
+        stay at zero for mean-speed ones.
+    group_prior_std : mapping
+        Prior standard deviation per group where it differs from ``prior_std``
+        (default :data:`DEFAULT_GROUP_PRIOR_STD`: the base power 0.3 kW).
     """
 
     groups: Mapping[str, Sequence[str]] = field(default_factory=lambda: dict(DEFAULT_GROUPS))
@@ -149,6 +178,8 @@ class ImmSettings:
     prior_std: float = 0.10
     var_cap: float = 1.0
     robust_dof: float | None = 30.0
+    link_groups: Sequence[str] = DEFAULT_LINK_GROUPS
+    group_prior_std: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_GROUP_PRIOR_STD))
 
     def __post_init__(self) -> None:
         g = self.groups
@@ -174,13 +205,38 @@ class ImmSettings:
         object.__setattr__(self, "var_cap", vc)
         if self.robust_dof is not None:
             object.__setattr__(self, "robust_dof", _pos("robust_dof", self.robust_dof))
+        links = self.link_groups
+        if isinstance(links, str) or not all(isinstance(x, str) for x in links):
+            raise InputError("link_groups must be a list of link group names")
+        links = tuple(links)
+        bad = [x for x in links if x not in LINK_TERMS]
+        if bad or len(set(links)) != len(links):
+            raise InputError(f"link_groups: unknown or repeated {bad or links} (known: {', '.join(LINK_TERMS)})")
+        clash = set(links) & set(groups)
+        if clash:
+            raise InputError(f"link group(s) {', '.join(sorted(clash))} clash with sub-parameter group names")
+        object.__setattr__(self, "link_groups", links)
+        gp = self.group_prior_std
+        if not isinstance(gp, Mapping):
+            raise InputError("group_prior_std must be a mapping group name -> standard deviation")
+        object.__setattr__(self, "group_prior_std", {str(k): _pos(f"group_prior_std[{k}]", v) for k, v in gp.items()})
+
+    @property
+    def all_groups(self) -> tuple[str, ...]:
+        """The sub-parameter groups, then the link groups (the order of the correction state)."""
+        return (*self.groups, *self.link_groups)
+
+    def prior_stds(self) -> np.ndarray:
+        """Prior standard deviation of each of :attr:`all_groups`."""
+        return np.array([self.group_prior_std.get(g, self.prior_std) for g in self.all_groups])
 
     def to_dict(self) -> dict[str, Any]:
         return {"groups": {k: list(v) for k, v in self.groups.items()}, "step_km": self.step_km,
                 "drift_std": self.drift_std, "change_std": self.change_std,
                 "p_enter_change": self.p_enter_change, "p_leave_change": self.p_leave_change,
                 "prior_std": self.prior_std, "var_cap": self.var_cap,
-                "robust_dof": self.robust_dof}  # fmt: skip
+                "robust_dof": self.robust_dof, "link_groups": list(self.link_groups),
+                "group_prior_std": dict(self.group_prior_std)}  # fmt: skip
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ImmSettings:
@@ -239,18 +295,23 @@ class ImmCorrection:
     untouched).
     """
 
-    def __init__(self, n_groups: int, settings: ImmSettings, residual_cov: ArrayLike | None = None) -> None:
+    def __init__(self, n_groups: int, settings: ImmSettings, residual_cov: ArrayLike | None = None,
+                 prior_std: ArrayLike | None = None) -> None:  # fmt: skip
         G = int(n_groups)
         self.settings = settings
         self._G = G
-        pv = settings.prior_std**2
+        sd = np.full(G, settings.prior_std) if prior_std is None else np.array(prior_std, dtype=float).reshape(-1)
+        if sd.shape != (G,) or not (np.isfinite(sd).all() and (sd > 0).all()):
+            raise InputError(f"prior_std must be {G} positive numbers")
+        pv = sd**2
+        self._pv = pv
         R = np.zeros((0, 0)) if residual_cov is None else np.array(residual_cov, dtype=float)
         m = G + R.shape[0]
         P0 = np.zeros((m, m))
-        P0[:G, :G] = np.diag(np.full(G, pv))
+        P0[:G, :G] = np.diag(pv)
         P0[G:, G:] = R
         self._m = m
-        self._cap = np.full(G, pv * settings.var_cap)
+        self._cap = pv * settings.var_cap
         a = settings.p_enter_change
         self._set_state(np.zeros((2, m)), np.repeat(P0[None], 2, axis=0), [1.0 - a, a])
         self._kq = np.array([[settings.drift_std**2], [settings.change_std**2]])  # q_j per step, (2, 1)
@@ -258,6 +319,7 @@ class ImmCorrection:
         self._ab = (settings.p_enter_change, settings.p_leave_change)
         self._odometer_km = 0.0
         self.n_updates = 0
+        self._info = np.zeros((G, G))  # the data's information on the groups, sum psi_g psi_h / r (observability)
 
     def _set_state(self, X: np.ndarray, P: np.ndarray, mu: list[float]) -> None:
         """Install mode means, covariances (C-contiguous, updated in place) and probabilities."""
@@ -403,6 +465,8 @@ class ImmCorrection:
         _dger(-1.0 / sw0, u0, u0, a=P0, overwrite_a=1)
         _dger(-1.0 / sw1, u1, u1, a=P1, overwrite_a=1)
         self._mu = [a0 / tot, a1 / tot]
+        g = psi[: self._G]
+        _dger(1.0 / r, g, g, a=self._info.T, overwrite_a=1)
         self.n_updates += 1
         return e_comb, var_comb
 
@@ -411,13 +475,22 @@ class ImmCorrection:
         """Per group: scale ``1 + c``, standard deviation, whether the data informed it; mode probabilities."""
         x, Pc = self.mean, self.cov
         var = np.diag(Pc)[: self._G]
-        try:  # conditional precision of each group given the rest: prior information + the data's excitation
-            lam = np.diag(np.linalg.inv(Pc))[: self._G]
+        # conditional precision of each group given the others under prior + all data seen (the process noise
+        # left out: it forgets, but says nothing about whether the data could tell the group apart)
+        lam_all = 0.5 * (self._info + self._info.T) + np.diag(1.0 / self._pv)
+        try:
+            lam = 1.0 / np.diag(np.linalg.inv(lam_all))
         except np.linalg.LinAlgError:
-            lam = 1.0 / np.maximum(var, 1e-300)
-        informed = lam * self.settings.prior_std**2 >= OBSERVED_INFO_RATIO
-        groups = {n: {"scale": 1.0 + float(x[i]), "std": math.sqrt(max(float(var[i]), 0.0)),
-                      "observable": bool(informed[i])} for i, n in enumerate(names)}  # fmt: skip
+            lam = 1.0 / self._pv
+        informed = lam * self._pv >= OBSERVED_INFO_RATIO
+        groups = {}
+        for i, n in enumerate(names):
+            unit, what = LINK_TERMS.get(n, (1.0, "scale"))
+            sd = math.sqrt(max(float(var[i]), 0.0))
+            if what == "scale":
+                groups[n] = {"scale": 1.0 + float(x[i]), "std": sd, "observable": bool(informed[i])}
+            else:  # an added power (kW state): report it in W
+                groups[n] = {"added_w": float(x[i]) * unit, "std_w": sd * unit, "observable": bool(informed[i])}
         return {
             "groups": groups,
             "unobservable_groups": [n for i, n in enumerate(names) if not informed[i]],
@@ -432,11 +505,13 @@ class ImmCorrection:
             "settings": self.settings.to_dict(),
             "n_groups": self._G,
             "n_state": self._m,
+            "prior_std": np.sqrt(self._pv).tolist(),
             "x": self._X.tolist(),
             "P": self._P.tolist(),
             "mu": list(self._mu),
             "odometer_km": self._odometer_km,
             "n_updates": self.n_updates,
+            "info": self._info.tolist(),
         }
 
     @classmethod
@@ -444,7 +519,8 @@ class ImmCorrection:
         G, m = int(d["n_groups"]), int(d["n_state"])
         if not 1 <= G <= m:
             raise ValueError(f"{G} groups in a state of length {m}")
-        obj = cls(G, ImmSettings.from_dict(d["settings"]), np.eye(m - G))
+        settings = {"link_groups": (), "group_prior_std": {}, **d["settings"]}  # a version-1 state had neither
+        obj = cls(G, ImmSettings.from_dict(settings), np.eye(m - G), d.get("prior_std"))
         X = np.array(d["x"], dtype=float)
         P = np.array(d["P"], dtype=float)
         mu = [float(x) for x in d["mu"]]
@@ -457,6 +533,11 @@ class ImmCorrection:
         obj._set_state(X, P, mu)
         obj._odometer_km = float(d["odometer_km"])
         obj.n_updates = int(d["n_updates"])
+        if "info" in d:  # (a version-1 state has none: observability restarts)
+            info = np.array(d["info"], dtype=float)
+            if info.shape != (G, G) or not np.isfinite(info).all():
+                raise ValueError("group information matrix has the wrong shape or NaN/inf")
+            obj._info = np.ascontiguousarray(info)
         return obj
 
 
@@ -491,7 +572,8 @@ class ImmEstimator:
     """The segment noise model it is meant for (``OnlineConfig(noise_model="auto")``)."""
 
     def __init__(self, theta0: ArrayLike, loading: ArrayLike, core: ImmCorrection,
-                 group_names: Sequence[str], regime: str = "main") -> None:  # fmt: skip
+                 group_names: Sequence[str], regime: str = "main", link_terms: Sequence[str] = (),
+                 unit_distance_m: float | None = None) -> None:  # fmt: skip
         th = np.array(theta0, dtype=float)
         T = np.array(loading, dtype=float)
         if th.ndim != 1 or not np.isfinite(th).all():
@@ -501,15 +583,37 @@ class ImmEstimator:
             raise InputError(f"loading must have shape ({n}, {core.n_state}), got {T.shape}")
         if len(group_names) != core.n_groups:
             raise InputError("one name per group")
+        links = tuple(str(x) for x in link_terms)
+        names = tuple(str(g) for g in group_names)
+        if any(x not in LINK_TERMS for x in links) or names[len(names) - len(links):] != links:
+            raise InputError("link terms must be known link groups and the last groups of the state")
         self._n = n
         self._shape = (n,)
         self._theta0 = th
         self._T = T
         self._A = th[:, None] * T  # L: psi = phi @ L, theta = theta0 + L x
-        self._B = np.ascontiguousarray(np.column_stack([self._A, th]))  # phi @ B = [psi, phi^T theta0]
-        self._G = core.n_state  # length of psi
+        m = core.n_state
+        g0 = core.n_groups - len(links)
+        self._unit_distance_m = None
+        if "base" in links:  # the base power moves b_m1_1 (the device law's constant, W * d_u) absolutely
+            if unit_distance_m is None or not (float(unit_distance_m) > 0 and math.isfinite(float(unit_distance_m))):
+                raise InputError("the base link group needs the model's unit distance")
+            self._unit_distance_m = float(unit_distance_m)
+            self._A[0, g0 + links.index("base")] = BASE_UNIT_W * self._unit_distance_m
+        # phi @ B = [psi, phi^T theta0]; an extended regressor's link entries (rows n..) are their corrections'
+        # regressors (times the unit)
+        B = np.zeros((n + len(links), m + 1))
+        B[:n, :m] = self._A
+        B[:n, m] = th
+        for i, name in enumerate(links):
+            B[n + i, g0 + i] = LINK_TERMS[name][0]
+        self._B_ext = B
+        self._B = np.ascontiguousarray(B[:n])
+        self._links = links
+        self._shape_ext = (n + len(links),)
+        self._G = m  # length of psi
         self._core = core
-        self._names = tuple(str(g) for g in group_names)
+        self._names = names
         self.regime = str(regime)
         self._odometer_km = core.odometer_km
         self.n_updates = 0
@@ -535,6 +639,7 @@ class ImmEstimator:
                 raise InputError(f"unknown regime {r!r}")
         T = group_loading(s.groups, PARAM_NAMES)
         n = T.shape[0]
+        T = np.hstack([T, np.zeros((n, len(s.link_groups)))])  # link groups: no loading on theta
         R = None
         if residual_std:
             rel = _pos("residual_std", residual_std)
@@ -544,9 +649,10 @@ class ImmEstimator:
             C = np.asarray(model.cov[ref], dtype=float) * np.outer(inv, inv)
             R = 0.5 * (C + C.T) + rel**2 * np.eye(n)
             T = np.hstack([T, np.eye(n)])
-        core = ImmCorrection(len(s.groups), s, R)
-        names = tuple(s.groups)
-        return {r: cls(np.asarray(model.theta[r], dtype=float), T, core, names, r) for r in regimes}
+        core = ImmCorrection(len(s.all_groups), s, R, s.prior_stds())
+        names = s.all_groups
+        return {r: cls(np.asarray(model.theta[r], dtype=float), T, core, names, r, s.link_groups,
+                       float(model.unit_distance_m)) for r in regimes}  # fmt: skip
 
     @classmethod
     def from_model(cls, model: Any, regime: str = "main", settings: ImmSettings | None = None,
@@ -569,13 +675,44 @@ class ImmEstimator:
         return self._names
 
     @property
+    def link_terms(self) -> tuple[str, ...]:
+        """Link groups learnt from an extended regressor (optional protocol member).
+
+        ``update``/``predict`` accept ``phi`` of ``n_params`` entries (the
+        protocol's) or of ``n_params + len(link_terms)``: the traction
+        intervals' sub-parameter regressor followed by, per link term, the
+        kinetic energy of the traction intervals (``kinetic``, J), the energy of
+        the regeneration intervals at the prior (``regen``, J) and the time the
+        device power was measured (``base``, s) -- what
+        :class:`~gbe_filters.online.OnlineModel` builds from a trace-integrated
+        segment: ``E = phi^T theta + known + kinetic c_k + regen c_r +
+        t_measured * 1 kW * c_b`` (and ``theta``'s ``b_m1_1`` carries ``c_b``
+        where the device terms are in ``phi``; the kinetic and regeneration
+        energies are part of the known energy, the corrections scale them).
+        """
+        return self._links
+
+    @property
+    def link_corrections(self) -> dict[str, float]:
+        """The learnt link corrections, in the terms of :attr:`GreyBoxModel.link <gbe_filters.greybox.GreyBoxModel>`:
+        ``kinetic_scale``, ``regen_scale`` (1 + c) and ``base_w`` (c_b in W; it is also in :attr:`theta`'s
+        ``b_m1_1``) for the link terms learnt."""
+        c = self._core.mean
+        g0 = self._core.n_groups - len(self._links)
+        out = {}
+        for i, n in enumerate(self._links):
+            x = float(c[g0 + i])
+            out["base_w" if n == "base" else f"{n}_scale"] = x * BASE_UNIT_W if n == "base" else 1.0 + x
+        return out
+
+    @property
     def correction(self) -> np.ndarray:
         """The group corrections ``c`` (combined estimate, a copy)."""
         return self._core.mean[: self._core.n_groups]
 
     @property
     def theta(self) -> np.ndarray:
-        """``theta0 * (1 + loading @ x)`` (a copy)."""
+        """``theta0 * (1 + loading @ x)`` (a copy; the base link group moves ``b_m1_1`` absolutely)."""
         return self._theta0 + self._A @ self._core.mean
 
     @property
@@ -590,16 +727,23 @@ class ImmEstimator:
         """The offline sub-parameters the correction scales (a copy)."""
         return self._theta0.copy()
 
+    def _matrix(self, width: int) -> np.ndarray:
+        if width == self._n:
+            return self._B
+        if width == self._shape_ext[0] and self._links:
+            return self._B_ext
+        extra = f" or {self._shape_ext[0]} (with the link terms {', '.join(self._links)})" if self._links else ""
+        raise InputError(f"phi must have last dimension {self._n}{extra}, got {width}")
+
     def psi(self, phi: np.ndarray) -> np.ndarray:
         """Regressor of the state: ``psi_g = sum_j phi_j theta0_j T[j, g]`` for a group, ``phi_j theta0_j`` for a residual."""
-        return phi @ self._A
+        ph = np.asarray(phi, dtype=float)
+        return ph @ self._matrix(ph.shape[-1])[:, : self._G]
 
     def predict(self, phi: ArrayLike) -> tuple[Any, Any]:
-        """Mean ``phi^T theta`` and variance ``psi^T P_c psi`` for one (n,) or many (..., n) regressors."""
+        """Mean ``phi^T theta`` and variance ``psi^T P_c psi`` for one (n,) or many (..., n) regressors (or extended)."""
         ph = np.asarray(phi, dtype=float)
-        if ph.shape[-1:] != (self._n,):
-            raise InputError(f"phi must have last dimension {self._n}, got shape {ph.shape}")
-        fa = ph @ self._B
+        fa = ph @ self._matrix(ph.shape[-1] if ph.ndim else 0)
         G = self._G
         if ph.ndim == 1:
             mean, var = self._core.predict(fa[:G])
@@ -610,7 +754,7 @@ class ImmEstimator:
 
     def predict_mean(self, phi: np.ndarray) -> float:
         """``phi^T theta`` for one regressor (no checks)."""
-        fa = phi @ self._B
+        fa = phi @ (self._B if phi.shape[0] == self._n else self._B_ext)
         m0, m1 = self._core._mu
         x0, x1 = (self._core._X @ fa[: self._G]).tolist()
         return float(fa[self._G]) + m0 * x0 + m1 * x1
@@ -629,11 +773,14 @@ class ImmEstimator:
 
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
         """Absorb ``y = phi^T theta0 + psi^T c + v`` (``v ~ N(0, noise_var)``) in both modes."""
-        ph = as_regressor(phi, self._shape)
+        if self._links and np.shape(phi) == self._shape_ext:
+            ph, B = as_regressor(phi, self._shape_ext), self._B_ext
+        else:
+            ph, B = as_regressor(phi, self._shape), self._B
         r = measurement_variance(noise_var)
         if type(r) is str:
             return self._reject(r)
-        fa = ph @ self._B  # [psi, phi^T theta0]
+        fa = ph @ B  # [psi, phi^T theta0]
         G = self._G
         yr = float(y) - float(fa[G])  # what the correction must explain: y - phi^T theta0
         if not math.isfinite(yr):
@@ -668,6 +815,8 @@ class ImmEstimator:
             "theta0": self._theta0.tolist(),
             "loading": self._T.tolist(),
             "group_names": list(self._names),
+            "link_terms": list(self._links),
+            "unit_distance_m": self._unit_distance_m,
             "odometer_km": self._odometer_km,
             "n_updates": self.n_updates,
             "rejected_by": dict(self.rejected_by),
@@ -679,12 +828,13 @@ class ImmEstimator:
         """Restore a view saved by :meth:`state_dict` (on its own correction state, or on ``core``)."""
         if not isinstance(d, dict) or d.get("kind") != cls.kind:
             raise EstimatorStateError("not an imm estimator state")
-        if d.get("version") != STATE_VERSION:
+        if d.get("version") not in (1, STATE_VERSION):
             raise EstimatorStateError(f"unknown imm estimator state version {d.get('version')!r}")
         try:
             if core is None:
                 core = ImmCorrection.from_state_dict(d["core"])
-            obj = cls(d["theta0"], d["loading"], core, d["group_names"], d["regime"])
+            obj = cls(d["theta0"], d["loading"], core, d["group_names"], d["regime"], d.get("link_terms", ()),
+                      d.get("unit_distance_m"))  # fmt: skip
             obj._odometer_km = float(d["odometer_km"])
             if not math.isfinite(obj._odometer_km):
                 raise ValueError("odometer is not finite")
