@@ -376,11 +376,18 @@ class DecoderConfig:
         if not (math.isfinite(float(self.max_hold_s)) and float(self.max_hold_s) > 0):
             raise ProfileError(f"max_hold_s must be a finite number of seconds > 0, got {self.max_hold_s!r}")
 
-    def build(self) -> CanDecoder:
-        """Load the profile and DBCs and bind them into a fresh :class:`CanDecoder`."""
+    def build(self, mass_kg: float | None = None) -> CanDecoder:
+        """Load the profile and DBCs and bind them into a fresh :class:`CanDecoder`.
+
+        ``mass_kg`` replaces the profile's default mass (used where the bus carries no mass signal).
+        """
+        from dataclasses import replace
+
         from .can_profile import load_dbcs, load_profile, resolve_dbc_paths
 
         profile = load_profile(self.profile)
+        if mass_kg is not None:
+            profile = replace(profile, defaults={**profile.defaults, "mass_kg": float(mass_kg)})
         return CanDecoder(profile, load_dbcs(resolve_dbc_paths(profile, list(self.dbc))), self.max_hold_s)
 
     def settings(self) -> dict:

@@ -163,6 +163,8 @@ noise_fraction = float_between(0.0, 10.0)
 """A relative noise level (0 .. 10)."""
 step_s = float_between(1e-3, 60.0, "s")
 """A simulation step length in s."""
+gap_s = float_between(1e-3, 3600.0, "s")
+"""A time-gap limit in s (the segmenter's ``max_gap_s`` range)."""
 
 
 def playback_speed(text: str) -> float:
@@ -192,6 +194,21 @@ def saturation(text: str) -> float | None:
         return check_saturation(_number(text))
     except InputError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def link_groups(text: str) -> tuple[str, ...]:
+    """``kinetic,regen,base`` (any subset, comma-separated) or ``none``: the ``imm`` estimator's link groups."""
+    from gbe_filters.filters.imm import LINK_TERMS
+
+    t = text.strip().lower()
+    if t == "none":
+        return ()
+    names = tuple(x.strip() for x in t.split(",") if x.strip())
+    bad = [x for x in names if x not in LINK_TERMS]
+    if not names or bad or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"give link groups among {', '.join(LINK_TERMS)} (comma-separated, each once) "
+                                         f"or none, got {text[:60]!r}")  # fmt: skip
+    return names
 
 
 def _accepts_dash(fn: Callable) -> Callable:

@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fleet", help="replay many vehicles' logs on Dask; fleet prior and outlier report",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("logs", nargs="+", metavar="LOG_OR_DIR", help="CAN logs, or directories searched for them")
-    add_pipeline_args(p)
+    add_pipeline_args(p, link_default="none: the fleet fuses and compares the sub-parameters")
     for a in p._actions:  # gbe replay's checkpoint options do not apply: Dask retries tasks instead
         if any(o in _CLI_ONLY for o in a.option_strings):
             a.help = argparse.SUPPRESS

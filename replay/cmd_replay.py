@@ -1,7 +1,15 @@
-"""``gbe replay LOG [LOG ...]``: decode CAN logs, cut them into segments and update the model online.
+"""``gbe replay LOG [LOG ...]``: replay a car's logs, cut them into segments and update the model online.
 
-candump ``-l`` logs (plain or ``.gz``) go through the fast vectorised reader;
-ASC, BLF, TRC, CSV ... through python-can (streamed, bounded memory).
+CAN logs with a CAN profile: candump ``-l`` logs (plain or ``.gz``) go
+through the fast vectorised reader; ASC, BLF, TRC, CSV ... through python-can
+(streamed, bounded memory).  Time-series logs (LeafSpy, the TUM BMW i3 set,
+any logger's CSV) with a CSV profile (``--profile leafspy``, ``tum-i3``, or
+a .toml).  ``--vehicle`` says which car (its model is fitted first unless
+``--model`` is given); ``--save-model OUT.json`` writes the updated model (its
+theta and covariance: the next run's prior); ``--plot FILE.png`` draws
+measured against predicted energy, per segment and cumulative, beside the
+frozen prior.  The JSON summary has one entry per input file under
+``trips``.
 Several logs are replayed in the given order through one pipeline (the
 estimator carries on; the time gap between logs ends the segment in
 progress).  Per-segment rows (time, distance, measured and predicted energy,
@@ -40,9 +48,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="replay CAN logs through decode, segments and the online estimator",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("logs", nargs="+", metavar="LOG",
-                   help="CAN log(s): candump -l (.log, .log.gz) or a python-can format; several are replayed in order")  # fmt: skip
+                   help="log(s) of one car, replayed in the given order: CAN (candump -l, .gz, python-can formats) "
+                        "or time-series CSV (with a CSV profile)")  # fmt: skip
     add_pipeline_args(p)
     p.add_argument("--out", default=None, metavar="CSV", help="per-segment estimates CSV")
+    p.add_argument("--save-model", default=None, metavar="OUT.json",
+                   help="write the updated model (theta and covariance) as a model file, the next run's prior")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="measured vs predicted energy per segment and cumulative, beside the baselines")
     p.add_argument("--chunk-bytes", type=positive_int, default=1 << 20, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
@@ -50,8 +63,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def input_paths(config: Any) -> dict[str, Any]:
     """The files a replay reads besides its logs: ``profile``, ``dbc`` (list) and ``model`` (None: bundled)."""
     from gbe_filters.drivers.can_profile import load_profile, profile_path, resolve_dbc_paths
+    from gbe_filters.drivers.csv_profile import BUNDLED_CSV_PROFILES, profile_kind
+    from gbe_filters.drivers.profile_file import find_profile
 
     dec = config.decoder
+    if profile_kind(dec.profile) == "csv":
+        return {"profile": os.fspath(find_profile(os.fspath(dec.profile), BUNDLED_CSV_PROFILES)), "dbc": [],
+                "model": None if config.model is None else os.fspath(config.model)}  # fmt: skip
     profile = load_profile(dec.profile)
     return {"profile": os.fspath(profile_path(dec.profile)), "dbc": resolve_dbc_paths(profile, list(dec.dbc)),
             "model": None if config.model is None else os.fspath(config.model)}  # fmt: skip
@@ -193,6 +211,8 @@ class _Run:
         self.pipe = build_pipeline(config)
         self.chunk_bytes = config.chunk_bytes
         self.pipe.tracker.keep_rows = args.out is not None  # rows are only needed for the CSV
+        if args.plot:
+            self.pipe.tracker.enable_plot()
         self.settings = checkpoint_settings(config, args)
         self.inputs = input_identities(self.logs, others) if args.checkpoint else None
         self.file, self.position, self.finished = 0, None, False
@@ -253,7 +273,11 @@ class _Run:
 
         since = 0
         while self.file < len(self.logs):
-            self.frames = LogFrames(self.logs[self.file], self.chunk_bytes, self.position, self.stats[self.file])
+            if self.position is None:  # a new file: a new trip in the summary
+                self.pipe.start_trip(os.path.basename(self.logs[self.file]))
+            self.frames = LogFrames(self.logs[self.file], self.chunk_bytes, self.position, self.stats[self.file],
+                                    self.pipe.csv_profile)  # fmt: skip
+            self.stats[self.file] = self.frames.stats  # a CSV reader restores its own counts from its position
             last = self.frames.progress()
             for chunk in self.frames:
                 rows = self.pipe.feed(chunk)
@@ -284,7 +308,7 @@ def check_outputs(args: argparse.Namespace, inputs: list[str | None]) -> None:
     from gbe_filters.atomic import check_output
     from gbe_filters.errors import OutputError
 
-    outs = []
+    outs = [x for x in (getattr(args, "save_model", None), getattr(args, "plot", None)) if x]
     if getattr(args, "out", None):
         outs += [args.out, args.out + ".partial", args.out + ".lock"]
     if getattr(args, "checkpoint", None):
@@ -345,11 +369,35 @@ def run(args: argparse.Namespace) -> int:
     stats = r.line_stats()
     summary = r.pipe.summary(stats)
     summary["elapsed_s"] = elapsed
-    summary["frames_per_s"] = summary["frames"] / elapsed if elapsed > 0 and not r.finished else None
+    if "frames" in summary:
+        summary["frames_per_s"] = summary["frames"] / elapsed if elapsed > 0 and not r.finished else None
     summary["log"] = r.logs[0] if len(r.logs) == 1 else r.logs
     summary["logs"] = [{"path": p, "bad_lines": s.to_dict()} for p, s in zip(r.logs, r.stats)]
+    if args.save_model:
+        save_model_file(r.pipe.online.current_model(), args.save_model, r.logs)
+        summary["saved_model"] = args.save_model
+    if args.plot:
+        from .replay_plot import replay_figure
+
+        summary["plot"] = os.fspath(save_plot(replay_figure(r.pipe.tracker.rows_for_plot(), summary), args.plot, r.logs))
     if args.json:
         print(json.dumps(summary))
     elif not args.quiet:
         print(text_summary(summary))
     return 0
+
+
+def save_model_file(model: Any, path: str, inputs: list[str]) -> None:
+    """Write the updated model atomically; the path may not be one of the inputs (or a device, a FIFO)."""
+    from gbe_filters.atomic import check_output
+
+    check_output(path, inputs)
+    model.save(path)
+
+
+def save_plot(fig: Any, path: str, inputs: list[str]) -> str:
+    """Write a figure atomically (PNG), refusing an input as the target."""
+    from gbe_filters.atomic import save_figure
+
+    save_figure(fig, path, inputs=inputs)
+    return path

@@ -20,6 +20,9 @@ Example::
 
 from __future__ import annotations
 
+import functools
+import logging
+import math
 import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -28,6 +31,8 @@ from gbe_filters.drivers.can_decode import DecoderConfig
 from gbe_filters.drivers.segmenter import SegmenterConfig
 from gbe_filters.errors import InputError
 from gbe_filters.online import OnlineConfig
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_CHUNK_BYTES = 1 << 20
 """Decompressed bytes of log per chunk (results do not depend on it)."""
@@ -40,9 +45,17 @@ class ReplayConfig:
     Attributes
     ----------
     decoder : DecoderConfig
+        Its ``profile`` is a CAN signal profile or a CSV profile
+        (:mod:`gbe_filters.drivers.csv_profile`: time-series logs such as
+        LeafSpy's); a CSV profile needs no DBC.
     segmenter : SegmenterConfig
     online : OnlineConfig
-    model : model file (JSON); None: the model shipped with the package.
+    model : model file (JSON); None: ``vehicle``'s model, else the model shipped with the package.
+    vehicle : a vehicle preset name, vehicle file or ``fastsim:NAME``; without ``model`` its model is
+        fitted on first use (``gbe fit --vehicle`` defaults, a few seconds); with ``model`` the model's
+        vehicle must be this one.
+    mass_kg : vehicle mass when the log has none (overrides the profile's default).
+    max_gap_s : time-gap limit of the segmenter; None: the CSV profile's, else the segmenter's.
     chunk_bytes : bytes of log per chunk (performance only).
     """
 
@@ -50,6 +63,9 @@ class ReplayConfig:
     segmenter: SegmenterConfig = field(default_factory=SegmenterConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
     model: str | os.PathLike | None = None
+    vehicle: str | os.PathLike | None = None
+    mass_kg: float | None = None
+    max_gap_s: float | None = None
     chunk_bytes: int = DEFAULT_CHUNK_BYTES
 
     def __post_init__(self) -> None:
@@ -58,12 +74,25 @@ class ReplayConfig:
                 raise InputError(f"ReplayConfig.{name} must be a {typ.__name__}, got {type(getattr(self, name)).__name__}")
         if not (isinstance(self.chunk_bytes, int) and self.chunk_bytes >= 1024):
             raise InputError(f"chunk_bytes must be an integer >= 1024, got {self.chunk_bytes!r}")
+        for name, lo, hi in (("mass_kg", 50.0, 100_000.0), ("max_gap_s", 1e-3, 3600.0)):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise InputError(f"{name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
 
     def load_model(self) -> Any:
-        """The model of :attr:`model`, or the bundled default."""
+        """The model: :attr:`model`, else :attr:`vehicle`'s fitted model, else the bundled default."""
         from gbe_filters.greybox import GreyBoxModel
 
-        return GreyBoxModel.load(self.model) if self.model is not None else GreyBoxModel.default()
+        if self.model is not None:
+            model = GreyBoxModel.load(self.model)
+            if self.vehicle is not None:
+                want = vehicle_model_spec(self.vehicle)
+                if model.vehicle.name != want.name:
+                    raise InputError(f"model {self.model} is of vehicle {model.vehicle.name!r}, not {want.name!r}")
+            return model
+        if self.vehicle is not None:
+            return fitted_vehicle_model(os.fspath(self.vehicle))
+        return GreyBoxModel.default()
 
     def settings(self) -> dict[str, Any]:
         """The settings a checkpoint must agree with to be resumed (absolute paths, plain values)."""
@@ -72,4 +101,34 @@ class ReplayConfig:
             "segmenter": asdict(self.segmenter),
             "online": self.online.to_dict(),
             "model": None if self.model is None else os.path.abspath(self.model),
+            "vehicle": None if self.vehicle is None else _vehicle_key(self.vehicle),
+            "mass_kg": self.mass_kg,
+            "max_gap_s": self.max_gap_s,
         }
+
+
+def _vehicle_key(vehicle: str | os.PathLike) -> str:
+    s = os.fspath(vehicle)
+    return os.path.abspath(s) if os.path.exists(s) else s
+
+
+def vehicle_model_spec(vehicle: str | os.PathLike) -> Any:
+    """The :class:`~gbe_filters.vehicle.Vehicle` of a preset name, vehicle file or ``fastsim:NAME``."""
+    from gbe_filters.vehicle_file import resolve_vehicle
+
+    return resolve_vehicle(os.fspath(vehicle))
+
+
+@functools.lru_cache(maxsize=8)
+def fitted_vehicle_model(vehicle: str) -> Any:
+    """The grey-box model of a vehicle with ``gbe fit --vehicle`` defaults (fitted once per process; deterministic)."""
+    import time
+
+    from gbe_filters.training import TrainingConfig, fit_model
+
+    veh = vehicle_model_spec(vehicle)
+    t0 = time.perf_counter()
+    cfg = TrainingConfig(vehicle=veh, plant="fastsim" if vehicle.startswith("fastsim:") else "physics")
+    model = fit_model(cfg)
+    logger.info("fitted the model of vehicle %s (%d sets, %.1f s)", veh.name, cfg.n_sets, time.perf_counter() - t0)
+    return model

@@ -28,23 +28,32 @@ logger = logging.getLogger(__name__)
 
 
 class LogFrames:
-    """Chunks of frames from any log, with a resumable position, in bounded memory.
+    """Chunks of frames (or of telemetry) from any log, with a resumable position, in bounded memory.
 
     candump ``-l`` logs (plain or gzip) stream through the fast
     :class:`~gbe_filters.drivers.candump.CandumpReader`; python-can formats
     through :class:`~gbe_filters.drivers.pycan_log.PycanReader` (about
-    ``chunk_bytes / 40`` messages per chunk).  Paths that are not regular
-    files (FIFO, device, directory) are refused before anything is read.
+    ``chunk_bytes / 40`` messages per chunk); with a CSV profile the file is a
+    time-series log read by :class:`~gbe_filters.drivers.csv_log.CsvLog`,
+    which yields telemetry.  Paths that are not regular files (FIFO, device,
+    directory) are refused before anything is read.
     """
 
-    def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats) -> None:
+    def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats, csv_profile: Any = None) -> None:
         from gbe_filters.drivers.candump import CandumpReader, ReaderState
         from gbe_filters.drivers.pycan_log import PycanReader, PycanState, is_candump
         from gbe_filters.fileio import check_regular
 
         check_regular(path, "log", LogError)
-        self.candump = is_candump(path)
-        if self.candump:
+        self.candump = csv_profile is None and is_candump(path)
+        self.csv = csv_profile is not None
+        if self.csv:
+            from gbe_filters.drivers.csv_log import CsvLog
+
+            self.reader: Any = CsvLog(path, csv_profile, chunk_bytes=chunk_bytes, state=position)
+            if position is None and stats is not None:
+                self.reader.stats = stats  # count into the caller's object
+        elif self.candump:
             state = ReaderState.from_dict(position) if position else None
             self.reader: Any = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
         else:
@@ -59,9 +68,11 @@ class LogFrames:
         yield from self.reader
 
     def position(self) -> dict:
-        return self.reader.state.to_dict()
+        return self.reader.state_dict() if self.csv else self.reader.state.to_dict()
 
     def progress(self) -> int:
+        if self.csv:
+            return self.reader.offset
         return self.reader.state.offset if self.candump else self.reader.state.messages
 
 
@@ -102,13 +113,16 @@ def replay_logs(
     total = LineStats()
     logs, rows = [], []
     for path in map(os.fspath, paths):
-        before = pipe.decoder.stats.frames
-        frames = LogFrames(path, config.chunk_bytes, None, LineStats())
+        before = pipe.decoder.stats.frames if pipe.decoder is not None else 0
+        frames = LogFrames(path, config.chunk_bytes, None, LineStats(), pipe.csv_profile)
+        pipe.start_trip(os.path.basename(path))
         for chunk in frames:
             out = pipe.feed(chunk)
             if keep_rows:
                 rows.extend(out)
         total.merge(frames.stats)
-        logger.info("replayed %s: %d frames, %d bad lines", path, pipe.decoder.stats.frames - before, frames.stats.total)
-        logs.append({"path": path, "frames": pipe.decoder.stats.frames - before, "bad_lines": frames.stats.to_dict()})
+        n = (pipe.decoder.stats.frames - before) if pipe.decoder is not None else frames.reader.rows
+        logger.info("replayed %s: %d %s, %d bad lines", path, n, "frames" if pipe.decoder else "rows", frames.stats.total)
+        logs.append({"path": path, "frames" if pipe.decoder is not None else "rows": n,
+                     "bad_lines": frames.stats.to_dict()})  # fmt: skip
     return ReplayResult(pipe.summary(total), pipe.tracker.online, logs, rows)

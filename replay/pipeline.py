@@ -1,7 +1,8 @@
-"""frames -> telemetry -> segments -> online estimator: the one pipeline of replay, stream and fleet.
+"""frames or time series -> telemetry -> segments -> online estimator: the one pipeline of replay, stream, fleet.
 
 :func:`build_pipeline` turns a :class:`~gbe_filters.replay.config.ReplayConfig`
-into a :class:`CanPipeline` -- :class:`~gbe_filters.drivers.can_decode.CanDecoder`,
+into a :class:`CanPipeline` -- a :class:`~gbe_filters.drivers.can_decode.CanDecoder`
+(CAN profiles; a CSV profile's reader delivers telemetry directly),
 :class:`~gbe_filters.drivers.segmenter.Segmenter` and an
 :class:`~gbe_filters.replay.tracker.OnlineTracker`.  Every stage is stateful
 and chunk-invariant, and :meth:`CanPipeline.state_dict` captures all of it, so
@@ -13,12 +14,14 @@ sumo, demo.
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from typing import Any
 
 from gbe_filters.drivers.can_decode import CanDecoder
 from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.segmenter import Segmenter
-from gbe_filters.errors import CheckpointError, GbeError
+from gbe_filters.drivers.telemetry import Telemetry
+from gbe_filters.errors import CheckpointError, GbeError, InputError
 from gbe_filters.online import EstimatorSpec, OnlineModel
 from gbe_filters.trace import TraceModel
 
@@ -29,31 +32,48 @@ logger = logging.getLogger(__name__)
 
 
 class CanPipeline:
-    """Decoder -> segmenter -> tracker, fed chunk by chunk."""
+    """(Decoder ->) segmenter -> tracker, fed chunk by chunk.
 
-    def __init__(self, decoder: CanDecoder, segmenter: Segmenter, tracker: OnlineTracker) -> None:
+    ``decoder`` is None for CSV profiles: their reader (:attr:`csv_profile`)
+    already yields :class:`~gbe_filters.drivers.telemetry.Telemetry`.
+    """
+
+    def __init__(self, decoder: CanDecoder | None, segmenter: Segmenter, tracker: OnlineTracker,
+                 csv_profile: Any = None) -> None:  # fmt: skip
         self.decoder = decoder
         self.segmenter = segmenter
         self.tracker = tracker
+        self.csv_profile = csv_profile
+
+    @property
+    def kind(self) -> str:
+        """``"can"`` (frames through the decoder) or ``"csv"`` (telemetry from a CSV reader)."""
+        return "can" if self.decoder is not None else "csv"
 
     @property
     def online(self) -> OnlineModel:
         return self.tracker.online
 
-    def feed(self, frames: CanFrames) -> list[dict[str, Any] | None]:
-        """Process a chunk of frames; return the CSV rows of the segments it completed.
+    def feed(self, chunk: CanFrames | Telemetry) -> list[dict[str, Any] | None]:
+        """Process a chunk of frames (or of telemetry); return the CSV rows of the segments it completed.
 
         With ``tracker.keep_rows = False`` the rows are not built (``None`` each).
         """
-        return self.tracker.process_many(self.segmenter.push(self.decoder.decode(frames)))
+        tel = chunk if isinstance(chunk, Telemetry) else self.decoder.decode(chunk)
+        return self.tracker.process_many(self.segmenter.push(tel))
+
+    def start_trip(self, name: str) -> None:
+        """The following segments form the trip ``name`` (e.g. the next log file) in the summary."""
+        self.tracker.start_trip(name, self.segmenter.totals)
 
     def state_dict(self) -> dict:
-        return {"decoder": self.decoder.state_dict(), "segmenter": self.segmenter.state_dict(),
-                "tracker": self.tracker.state_dict()}  # fmt: skip
+        return {"decoder": None if self.decoder is None else self.decoder.state_dict(),
+                "segmenter": self.segmenter.state_dict(), "tracker": self.tracker.state_dict()}  # fmt: skip
 
     def load_state_dict(self, d: dict) -> None:
         try:
-            self.decoder.load_state_dict(d["decoder"])
+            if self.decoder is not None:
+                self.decoder.load_state_dict(d["decoder"])
             self.segmenter.load_state_dict(d["segmenter"])
             self.tracker.load_state_dict(d["tracker"])
         except GbeError:
@@ -68,10 +88,25 @@ class CanPipeline:
 
 def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = None) -> CanPipeline:
     """A fresh pipeline for ``config``; ``estimator``: estimator objects or a factory instead of the kind."""
+    from gbe_filters.drivers.csv_profile import load_csv_profile, profile_kind
+
     model = config.load_model()
     online = OnlineModel(model, config.online, estimator=estimator)
-    segmenter = Segmenter(config.segmenter, TraceModel.from_model(model))
-    return CanPipeline(config.decoder.build(), segmenter, OnlineTracker(online))
+    seg_cfg = config.segmenter
+    decoder, csv_profile = None, None
+    if profile_kind(config.decoder.profile) == "csv":
+        if config.decoder.dbc:
+            raise InputError(f"profile {config.decoder.profile} is for CSV logs: it takes no DBC")
+        csv_profile = load_csv_profile(config.decoder.profile)
+        if config.mass_kg is not None:
+            csv_profile = csv_profile.with_defaults(mass_kg=config.mass_kg)
+        seg_cfg = replace(seg_cfg, max_gap_s=csv_profile.max_gap_s)
+    else:
+        decoder = config.decoder.build(mass_kg=config.mass_kg)
+    if config.max_gap_s is not None:
+        seg_cfg = replace(seg_cfg, max_gap_s=config.max_gap_s)
+    segmenter = Segmenter(seg_cfg, TraceModel.from_model(model))
+    return CanPipeline(decoder, segmenter, OnlineTracker(online), csv_profile)
 
 
 def summarize(
@@ -85,7 +120,11 @@ def summarize(
     the error figures, the counts by reason, and the decoder's counts.
     """
     sc, tot, online = segmenter.counts, segmenter.totals, tracker.online
-    rejected_by = {**sc.rejected, **{f"estimator_{k}": v for k, v in online.skipped.items()}}
+    traced = segmenter.trace is not None
+    # a trace-integrated segment updates whether steady or not: the segmenter's reasons are labels then
+    labels = {k: v for k, v in sc.rejected.items() if k != "nonfinite"} if traced else {}
+    rejected_by = {**{k: v for k, v in sc.rejected.items() if k not in labels},
+                   **{f"estimator_{k}": v for k, v in online.skipped.items()}}  # fmt: skip
     rejected_by["estimator_rejected"] = tracker.status.get("rejected", 0)
     model = online.current_model()
     out: dict[str, Any] = {}
@@ -109,6 +148,7 @@ def summarize(
     out.update(tracker.errors())
     out.update({
         "segments_rejected_by": rejected_by,
+        "segments_flagged": labels,
         "segments_broken_by_gaps": sc.broken,
         "samples_nonfinite": sc.samples_nonfinite,
         "samples_out_of_range": sc.samples_out_of_range,
@@ -118,7 +158,11 @@ def summarize(
         "saturation": online.config.saturation,
         "prior_rel_std": online.config.prior_rel_std,
         "segment_m": segmenter.config.segment_m,
+        "regressor": segmenter.config.regressor if traced else "mean-speed",
+        "vehicle": online.model.vehicle.name,
     })  # fmt: skip
+    if tracker.trips:
+        out["trips"] = tracker.trip_summaries(tot)
     st = online.stats()  # the learnt noise; the imm's group scales and the groups the data cannot inform
     out.update({"noise": st["noise"], "unobservable_groups": st["unobservable_groups"],
                 "correction_groups": st["estimators"]["main"].get("groups")})  # fmt: skip
@@ -143,15 +187,31 @@ def text_summary(s: dict[str, Any]) -> str:
         f"distance {s['distance_m'] / 1000:.3f} km, net battery energy {s['energy_out_j'] / 3.6e6:.4f} kWh "
         f"(regen {s['regen_j'] / 3.6e6:.4f} kWh)",
         f"segments {s['segments']} (updated {s['segments_updated']}, rejected {s['segments_rejected']}"
-        + (f", extrapolated {s['segments_extrapolated']}" if s.get("segments_extrapolated") else "") + ")",
+        + (f", extrapolated {s['segments_extrapolated']}" if s.get("segments_extrapolated") else "")
+        + "".join(f", {v} {k} (a label)" for k, v in (s.get("segments_flagged") or {}).items() if v) + ")",
         "mean |rel error| " + ("n/a" if err is None else f"{100 * err:.2f}%")
-        + ", after warm-up " + ("n/a" if erw is None else f"{100 * erw:.2f}%"),
+        + ", after warm-up " + ("n/a" if erw is None else f"{100 * erw:.2f}%")
+        + ("" if s.get("wape") is None else f"; WAPE {100 * s['wape']:.2f}% (sum |pred - meas| / sum |meas|)"),
     ]  # fmt: skip
+    trips = s.get("trips") or []
+    if len(trips) > 1:
+        later = [t for t in trips[1:] if t["segments_compared"]]
+        m = sum(t["measured_j"] for t in later)
+        p = sum(t["predicted_j"] for t in later)
+        errs = [abs(t["trip_error"]) for t in later if t["trip_error"] is not None]
+        if errs and m:
+            lines.append(f"trips {len(trips)}: after the first, mean |trip error| {100 * sum(errs) / len(errs):.2f}%, "
+                         f"energy-weighted {100 * sum(abs(t['predicted_j'] - t['measured_j']) for t in later) / sum(abs(t['measured_j']) for t in later):.2f}%, "
+                         f"total bias {100 * (p / m - 1):+.2f}%")  # fmt: skip
     groups = s.get("correction_groups")
     if groups:
-        lines.append("correction " + ", ".join(f"{g} x{v['scale']:.3f}" for g, v in groups.items())
+        lines.append("correction " + ", ".join(f"{g} x{v['scale']:.3f}" if "scale" in v else f"{g} {v['added_w']:+.0f} W"
+                                               for g, v in groups.items())
                      + (f"; not observable here (held at the prior): {', '.join(s['unobservable_groups'])}"
                         if s.get("unobservable_groups") else ""))  # fmt: skip
     if s.get("noise"):
         lines.append(f"segment noise {100 * s['noise']['rel']:.2f}% ({s['noise']['model']})")
+    for key, what in (("saved_model", "updated model"), ("plot", "plot")):
+        if s.get(key):
+            lines.append(f"{what} written to {s[key]}")
     return "\n".join(lines)

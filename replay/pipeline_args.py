@@ -11,11 +11,21 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .argtypes import fraction_open, positive_float, positive_int, saturation, segment_length
+from .argtypes import (
+    fraction_open,
+    gap_s,
+    link_groups,
+    mass_kg,
+    positive_float,
+    positive_int,
+    saturation,
+    segment_length,
+)
 
 
-def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1) -> None:
-    """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``."""
+def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1,
+                       link_default: str = "kinetic,regen,base") -> None:  # fmt: skip
+    """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``, ``--link-groups``."""
     from gbe_filters.filters.registry import DEFAULT_KIND, describe_kinds
 
     kinds = describe_kinds()
@@ -26,6 +36,9 @@ def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any
     p.add_argument("--forgetting", type=fraction_open, default=None, help="forgetting factor lambda in (0, 1] (default 0.9999)")
     p.add_argument("--saturation", type=saturation, default=saturation_default,
                    help="+-fraction of the prior each sub-parameter may move, or 'off' (default 0.1)")  # fmt: skip
+    p.add_argument("--link-groups", type=link_groups, default=None, metavar="LIST|none",
+                   help="imm: link groups learnt from trace-integrated segments, any of kinetic,regen,base or none "
+                        f"(default {link_default})")  # fmt: skip
 
 
 def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
@@ -41,13 +54,21 @@ def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
                         "paper's mean-speed steady state")  # fmt: skip
 
 
-def add_pipeline_args(p: argparse.ArgumentParser) -> None:
+def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = "kinetic,regen,base") -> None:
     """Options of the decode -> segment -> estimate chain, checkpoints and output."""
-    p.add_argument("--profile", required=True, help="signal profile: bundled name (gbe-sim, leaf-ze1) or .toml path")
+    p.add_argument("--profile", required=True,
+                   help="signal profile: a CAN profile (bundled gbe-sim, leaf-ze1) or a CSV profile for time-series "
+                        "logs (bundled leafspy, tum-i3), or a .toml path")  # fmt: skip
     p.add_argument("--dbc", action="append", default=None, metavar="FILE",
                    help="DBC file (repeat for several buses); default: the profile's DBCs")  # fmt: skip
-    add_estimator_args(p)
+    add_estimator_args(p, link_default=link_default)
+    p.add_argument("--vehicle", default=None, metavar="NAME|FILE.toml",
+                   help="the vehicle (gbe vehicles lists presets); without --model its model is fitted first (a few s)")
+    p.add_argument("--mass", type=mass_kg, default=None, metavar="KG",
+                   help="vehicle mass where the log has none (default: the profile's)")
     add_segmenter_args(p)
+    p.add_argument("--max-gap", type=gap_s, default=None, metavar="S",
+                   help="time gaps longer than this end a segment (default: the CSV profile's, else 5 s)")
     p.add_argument("--no-ke-correction", action="store_true", help="do not correct segment energy for kinetic-energy change")
     p.add_argument("--checkpoint", default=None, metavar="FILE", help="save estimator state and position here (atomically)")
     p.add_argument("--checkpoint-every", type=positive_int, default=10, metavar="N",
@@ -66,6 +87,13 @@ def online_config_from_args(args: argparse.Namespace, **defaults: Any):
         kw["saturation"] = args.saturation
     if args.forgetting is not None:
         kw["forgetting"] = args.forgetting
+    links = getattr(args, "link_groups", None)
+    if links is not None:
+        if args.estimator != "imm":
+            from gbe_filters.errors import CommandError
+
+            raise CommandError(f"--link-groups applies to --estimator imm, not {args.estimator}")
+        kw["imm"] = {**(kw.get("imm") or {}), "link_groups": list(links)}
     return OnlineConfig(**kw)
 
 
@@ -88,6 +116,9 @@ def replay_config_from_args(args: argparse.Namespace):
         segmenter=segmenter_config_from_args(args, ke_correction=not args.no_ke_correction),
         online=online_config_from_args(args),
         model=args.model,
+        vehicle=getattr(args, "vehicle", None),
+        mass_kg=getattr(args, "mass", None),
+        max_gap_s=getattr(args, "max_gap", None),
         chunk_bytes=getattr(args, "chunk_bytes", None) or (1 << 20),
     )
 

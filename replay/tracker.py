@@ -18,6 +18,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from gbe_filters.errors import GbeError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.online import OnlineModel, SegmentUpdate
 from gbe_filters.segment import Segment
@@ -97,10 +98,43 @@ class OnlineTracker:
         self.status: dict[str, int] = {}
         self.reasons: dict[str, int] = {}
         self.keep_rows = True  # False: count and update only (no per-segment rows)
+        self.reference: OnlineModel | None = None  # the frozen prior, predicting beside (for the plot)
+        self.plot_records: list[list] | None = None
 
-    def start_trip(self, name: str) -> None:
-        """Errors of the following segments also go to a new trip ``name``."""
-        self.trips.append({"name": str(name), "segments": 0, "stats": ErrorStats()})
+    def enable_plot(self) -> None:
+        """Keep, per segment, what :func:`~gbe_filters.replay.replay_plot.replay_figure` draws (and the prior's
+        prediction beside the estimator's)."""
+        self.reference = OnlineModel(self.online.model, estimator="none")
+        self.plot_records = []
+
+    def rows_for_plot(self) -> dict[str, Any]:
+        """Per segment (arrays): trip, distance, measured, predicted (before update), prior's prediction, steady."""
+        import numpy as np
+
+        rec = self.plot_records or []
+        cols = list(zip(*rec)) if rec else [[]] * 6
+        return {"trip": list(cols[0]), "distance_m": np.array(cols[1], float), "measured_j": np.array(cols[2], float),
+                "predicted_j": np.array(cols[3], float), "prior_j": np.array(cols[4], float),
+                "steady": np.array(cols[5], bool)}  # fmt: skip
+
+    def start_trip(self, name: str, totals: dict[str, float] | None = None) -> None:
+        """Errors of the following segments also go to a new trip ``name``; ``totals``: the segmenter's at its start."""
+        self.trips.append({"name": str(name), "segments": 0, "stats": ErrorStats(), "start": dict(totals or {})})
+
+    def trip_summaries(self, totals: dict[str, float]) -> list[dict[str, Any]]:
+        """Per trip: ``log``, distance and net battery energy driven (from the segmenter's totals), its segments,
+        and measured vs predicted energy over its complete segments (each prediction made before its update)."""
+        out = []
+        for i, t in enumerate(self.trips):
+            end = self.trips[i + 1]["start"] if i + 1 < len(self.trips) else totals
+            st: ErrorStats = t["stats"]
+            d = {k: float(end.get(k, 0.0)) - float(t["start"].get(k, 0.0)) for k in ("distance_m", "energy_out_j", "regen_j",
+                                                                                  "duration_s")}  # fmt: skip
+            out.append({"log": t["name"], **d, "segments": t["segments"], "segments_compared": st.n_all,
+                        "measured_j": st.measured_j, "predicted_j": st.predicted_j,
+                        "trip_error": st.predicted_j / st.measured_j - 1.0 if st.measured_j else None,
+                        "wape": st.wape, "mean_abs_rel_error": st.mean_abs_rel_error})  # fmt: skip
+        return out
 
     def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
         """Predict every segment, update from the steady and the trace-integrated ones, return their CSV rows.
@@ -133,6 +167,13 @@ class OnlineTracker:
             trip["segments"] += 1
             if used:
                 trip["stats"].add(pred, meas, steady_update)
+        if self.plot_records is not None and used:
+            try:
+                prior = self.reference.predict(seg)[0]
+            except GbeError:
+                prior = math.nan
+            self.plot_records.append([self.trips[-1]["name"] if self.trips else "", float(seg.distance_m), meas, pred,
+                                      prior, bool(seg.steady)])  # fmt: skip
         if not self.keep_rows:
             return None
         theta = self.online.theta(up.regime or "main")
@@ -160,7 +201,8 @@ class OnlineTracker:
         return {"online": self.online.state_dict(), "n": self.n, "total": self.total.to_dict(),
                 "after": self.after.to_dict(), "warmup": self.warmup, "status": dict(self.status),
                 "reasons": dict(self.reasons),
-                "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips]}  # fmt: skip
+                "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips],
+                "plot_records": self.plot_records}  # fmt: skip
 
     def load_state_dict(self, d: dict) -> None:
         self.online = OnlineModel.from_state_dict(d["online"], estimator=self.online.estimator_spec)
@@ -168,8 +210,12 @@ class OnlineTracker:
         self.total, self.after = ErrorStats(**d["total"]), ErrorStats(**d["after"])
         self.warmup = int(d["warmup"])
         self.status, self.reasons = dict(d["status"]), dict(d["reasons"])
-        self.trips = [{"name": str(t["name"]), "segments": int(t["segments"]), "stats": ErrorStats(**t["stats"])}
-                      for t in d["trips"]]  # fmt: skip
+        self.trips = [{"name": str(t["name"]), "segments": int(t["segments"]), "stats": ErrorStats(**t["stats"]),
+                       "start": {str(k): float(v) for k, v in t.get("start", {}).items()}} for t in d["trips"]]  # fmt: skip
+        rec = d.get("plot_records")
+        if rec is not None:
+            self.reference = OnlineModel(self.online.model, estimator="none")
+            self.plot_records = [[str(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), bool(r[5])] for r in rec]
 
 
 def format_rows(rows: list[dict[str, Any]], header: bool = False) -> str:

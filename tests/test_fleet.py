@@ -201,9 +201,9 @@ def test_dask_equals_sequential(sequential):
 
 
 def test_vehicle_replay_is_gbe_replay(fleet_dir, sequential, capsys):
-    """A one-log vehicle gives exactly the theta of ``gbe replay --json`` on that log."""
+    """A one-log vehicle gives exactly the theta of ``gbe replay --json`` on that log (the fleet's imm: no link groups)."""
     log = fleet_dir / "veh2_trip00.log"
-    assert main(["replay", str(log), "--profile", "gbe-sim", "--json", "--quiet"]) == 0
+    assert main(["replay", str(log), "--profile", "gbe-sim", "--json", "--quiet", "--link-groups", "none"]) == 0
     ref = json.loads(capsys.readouterr().out)
     rec = run_sequential({"veh2": [str(log)]}, CONFIG)[0]
     theta, _ = _theta_cov(rec)

@@ -1,0 +1,118 @@
+"""One car, many logs: ``gbe replay FILE... --vehicle V`` through one estimator, per-trip figures, the updated
+model as the next prior, the measured-vs-predicted plot (issue 13), on synthetic TUM i3 logs."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from csv_fixtures import I3_SUMMER, I3_WITH_HEATER, drive, i3_bytes, write
+
+from gbe_filters.baselines import running_mean, scale_factor, trip_errors
+from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.replay.cli import main
+from gbe_filters.replay.config import fitted_vehicle_model
+
+TRIP_KEYS = ("log", "distance_m", "energy_out_j", "segments", "measured_j", "predicted_j")
+
+
+@pytest.fixture(scope="module")
+def trips(tmp_path_factory):
+    d = tmp_path_factory.mktemp("i3")
+    paths = []
+    for k, cols in enumerate((I3_SUMMER, I3_WITH_HEATER, I3_SUMMER)):
+        paths.append(write(d / f"TripA0{k + 1}.csv.gz", i3_bytes(drive(4000, dt=0.1, seed=40 + k), cols), gz=True))
+    return paths
+
+
+def run(capsys, *argv) -> tuple[int, str, str]:
+    try:
+        code = main(["replay", *map(str, argv)])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_many_logs_one_estimator_trips_csv_model_and_plot(capsys, trips, tmp_path):
+    seg_csv, model, png = tmp_path / "seg.csv", tmp_path / "next.json", tmp_path / "replay.png"
+    code, out, err = run(capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
+                         "--out", seg_csv, "--save-model", model, "--plot", png)  # fmt: skip
+    assert code == 0, err
+    s = json.loads(out)
+    assert [t["log"] for t in s["trips"]] == [p.name for p in trips] and s["vehicle"] == "bmw-i3-60ah"
+    for t in s["trips"]:
+        assert all(k in t for k in TRIP_KEYS) and t["segments"] >= 5
+    assert sum(t["distance_m"] for t in s["trips"]) == pytest.approx(s["distance_m"], rel=1e-12)
+    assert sum(t["energy_out_j"] for t in s["trips"]) == pytest.approx(s["energy_out_j"], rel=1e-9)
+    with open(seg_csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {"log", "measured_j", "predicted_j"} <= set(rows[0])
+    for t in s["trips"]:  # the trip sums are the CSV's rows of that log (each prediction before its update)
+        mine = [r for r in rows if r["log"] == t["log"]]
+        assert len(mine) == t["segments"]
+        assert sum(float(r["measured_j"]) for r in mine) == pytest.approx(t["measured_j"], rel=1e-9)
+        assert sum(float(r["predicted_j"]) for r in mine) == pytest.approx(t["predicted_j"], rel=1e-9)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and s["plot"] == str(png)
+    nxt = GreyBoxModel.load(model)  # the updated model: a prior for the next run
+    prior = fitted_vehicle_model("bmw-i3-60ah")
+    assert nxt.vehicle.name == "bmw-i3-60ah" and not np.array_equal(nxt.theta["main"], prior.theta["main"])
+    assert nxt.metadata["online"]["n_updated"] == sum(t["segments"] for t in s["trips"])
+    code, out, err = run(capsys, trips[-1], "--profile", "tum-i3", "--model", model, "--estimator", "none", "--json", "--quiet")
+    assert code == 0, err
+    again = json.loads(out)
+    assert again["trips"][0]["segments"] == s["trips"][-1]["segments"]
+
+
+def test_the_files_run_through_one_estimator_in_the_given_order(capsys, trips):
+    """Replaying A, B, C continues one state: C's predictions differ from C replayed alone."""
+    code, out, err = run(capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet")
+    assert code == 0, err
+    chained = json.loads(out)["trips"][-1]
+    code, out, err = run(capsys, trips[-1], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet")
+    alone = json.loads(out)["trips"][0]
+    assert chained["measured_j"] == pytest.approx(alone["measured_j"], rel=1e-12)  # the same segments ...
+    assert chained["predicted_j"] != alone["predicted_j"]  # ... predicted by a model that learnt from A and B
+
+
+def test_bad_options_are_one_line_errors(capsys, trips, tmp_path):
+    for argv, msg in (
+        (["--link-groups", "brakes"], "give link groups among"),
+        (["--link-groups", "base", "--estimator", "rls"], "--link-groups applies to --estimator imm"),
+        (["--vehicle", "no-such-car"], "no-such-car"),
+        (["--save-model", trips[0]], ""),
+        (["--plot", trips[1]], ""),
+    ):
+        code, out, err = run(capsys, *trips, "--profile", "tum-i3", *argv)
+        assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, (argv, err)
+        assert msg in err
+    assert all(p.stat().st_size > 1000 for p in trips)  # inputs untouched
+
+
+def test_link_groups_option_reaches_the_estimator(capsys, trips):
+    code, out, err = run(capsys, trips[0], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
+                         "--link-groups", "none")  # fmt: skip
+    assert code == 0, err
+    groups = json.loads(out)["correction_groups"]
+    assert set(groups) == {"hvac", "rolling", "gravity", "aero"}
+    code, out, err = run(capsys, trips[0], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
+                         "--link-groups", "base,kinetic")  # fmt: skip
+    assert set(json.loads(out)["correction_groups"]) == {"hvac", "rolling", "gravity", "aero", "base", "kinetic"}
+
+
+# -- the baselines the real-drive benchmark compares with ------------------------------------------
+def test_baselines_predict_before_they_see_a_segment():
+    m = np.array([100.0, 120.0, 80.0, 100.0])
+    d = np.array([500.0, 500.0, 250.0, 500.0])
+    prior = np.array([90.0, 90.0, 45.0, 90.0])
+    rm = running_mean(m, d, prior)
+    assert rm.tolist() == [90.0, 100.0, 55.0, 300.0 / 1250.0 * 500.0]  # energy per metre before, times the length
+    sf = scale_factor(m, prior, forgetting=1.0, p0=1e14)  # (almost) no prior weight: least squares
+    assert sf[0] == 90.0 and sf[1] == pytest.approx(90.0 * 100.0 / 90.0, rel=1e-6)  # k learnt from segment 0 only
+    assert sf[2] == pytest.approx(45.0 * (100 * 90 + 120 * 90) / (90**2 + 90**2), rel=1e-6)
+    e = trip_errors(["a", "a", "b", "b"], m, prior)
+    assert e["trip_errors"] == pytest.approx([180 / 220 - 1, 135 / 180 - 1])
+    assert e["wape"] == pytest.approx((10 + 30 + 35 + 10) / 400)
+    assert running_mean(np.array([np.nan, 50.0]), np.array([500.0, 500.0]), np.array([40.0, 40.0])).tolist() == [40.0, 40.0]
