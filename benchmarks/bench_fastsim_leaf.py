@@ -8,11 +8,21 @@
    the ranges: max / p99 / mean relative error (goal p99 <= 3%).
 3. UDDS and HWFET driven by FASTSim at -5, 10, 23 and 35 C (FASTSim's
    mass, flat): the trace becomes telemetry (time, speed, battery power,
-   temperature), the online segmenter (:mod:`gbe_filters.drivers.segmenter`)
-   cuts it into 500 m segments, and the grey-box -- without updating --
-   predicts each segment at its mean speed (the last, partial segment over its
-   own distance); the trip energy predicted is compared with FASTSim's
-   (goal <= 3% at 23 C, <= 6% elsewhere).
+   temperature, FASTSim's HVAC power), the online segmenter
+   (:mod:`gbe_filters.drivers.segmenter`) cuts it into 500 m segments, and
+   the grey-box -- without updating -- predicts each segment (goal <= 3% at
+   23 C, <= 6% elsewhere) with the **trace-integrated** regressor
+   (:mod:`gbe_filters.trace`: the model's power along the speed trace, the
+   traction/regeneration split; over the complete segments, the trip energy
+   compared is theirs) and its own HVAC law; for reference also with
+   FASTSim's HVAC power as a known input, and with the paper's **mean-speed**
+   steady state (the last, partial segment over its own distance; the whole
+   trip).  At -5 and 10 C the two HVAC variants err in opposite directions:
+   FASTSim's cabin loses more heat at speed (at -5 C its steady HVAC power is
+   2.05 kW at 8 m/s, 2.65 kW at 15 m/s, 3.09 kW at 30 m/s), so part of the
+   HVAC power grows with speed and the fit puts it into the road-load terms -- the law then
+   misses it on the slow UDDS, and the measured power, taken out of the
+   device terms only, counts it twice.
 
 Skips cleanly (one row saying so) when FASTSim is not installed.
 
@@ -62,6 +72,25 @@ def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> d
             "distance_km": tot["distance_m"] / 1e3}  # fmt: skip
 
 
+def trace_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> dict:
+    """The trip over its complete segments, predicted with the trace-integrated regressor (no updating)."""
+    from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
+    from gbe_filters.drivers.telemetry import Telemetry
+    from gbe_filters.online import OnlineModel
+    from gbe_filters.trace import TraceModel
+
+    n = run["t"].size
+    full = np.full
+    tel = Telemetry(run["t"], run["speed_ms"], run["power_w"], full(n, temperature_c), np.zeros(n),
+                    full(n, mass_kg), np.zeros(n), run["hvac_w"])  # fmt: skip
+    segments = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(tel)
+    frozen = OnlineModel(model, estimator="none")
+    pred = sum(frozen.predict(s)[0] for s in segments)
+    measured = sum(s.energy_j for s in segments)
+    return {"measured_kwh": measured / 3.6e6, "predicted_kwh": pred / 3.6e6, "rel_error": pred / measured - 1.0,
+            "segments": len(segments)}  # fmt: skip
+
+
 def run(quick: bool = False) -> dict:
     try:
         import fastsim  # noqa: F401
@@ -90,10 +119,19 @@ def run(quick: bool = False) -> dict:
     for cyc in CYCLES[:1] if quick else CYCLES:
         t, v = standard_cycle(cyc)
         for temp in TEMPERATURES[2:3] if quick else TEMPERATURES:
-            r = trip_prediction(model, run_cycle(VEHICLE, t, v, temp, 0.0, mass), temp, mass)
+            drive = run_cycle(VEHICLE, t, v, temp, 0.0, mass)
             goal = "<= 3%" if temp == 23.0 else "<= 6%"
+            r = trace_prediction(model, {**drive, "hvac_w": np.full(drive["t"].size, np.nan)}, temp, mass)
+            rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy (complete segments), grey-box "
+                                 "(trace-integrated, its HVAC law) vs FASTSim", **r, "error_pct": 100 * r["rel_error"],
+                         "goal": goal})  # fmt: skip
+            r = trace_prediction(model, drive, temp, mass)
+            rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy (complete segments), grey-box "
+                                 "(trace-integrated, FASTSim's HVAC power as known) vs FASTSim", **r,
+                         "error_pct": 100 * r["rel_error"]})  # fmt: skip
+            r = trip_prediction(model, drive, temp, mass)
             rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy, grey-box (mean-speed segments) vs FASTSim",
-                         **r, "error_pct": 100 * r["rel_error"], "goal": goal})  # fmt: skip
+                         **r, "error_pct": 100 * r["rel_error"]})  # fmt: skip
     return {"benchmark": "bench_fastsim_leaf", "rows": rows}
 
 
