@@ -100,6 +100,8 @@ class OnlineTracker:
         self.keep_rows = True  # False: count and update only (no per-segment rows)
         self.reference: OnlineModel | None = None  # the frozen prior, predicting beside (for the plot)
         self.plot_records: list[list] | None = None
+        # where the HVAC/auxiliary energy came from: measured (a known input) or the model's law
+        self.hvac = {"segments_measured": 0, "segments_model_law": 0, "measured_j": 0.0, "measured_s": 0.0}
 
     def enable_plot(self) -> None:
         """Keep, per segment, what :func:`~gbe_filters.replay.replay_plot.replay_figure` draws (and the prior's
@@ -151,6 +153,13 @@ class OnlineTracker:
 
     def _record(self, seg: Segment, up: SegmentUpdate) -> dict[str, Any] | None:
         self.n += 1
+        hv = self.hvac
+        if seg.device_s > 0.0 and math.isfinite(seg.device_j):
+            hv["segments_measured"] += 1
+            hv["measured_j"] += float(seg.device_j)
+            hv["measured_s"] += float(seg.device_s)
+        else:
+            hv["segments_model_law"] += 1
         status, reason = (("unsteady", "unsteady") if up.status == "predicted" else (up.status, up.reason))
         pred, meas, var = up.predicted_j, up.measured_j, up.predicted_var_j2
         self.status[status] = self.status.get(status, 0) + 1
@@ -202,7 +211,7 @@ class OnlineTracker:
                 "after": self.after.to_dict(), "warmup": self.warmup, "status": dict(self.status),
                 "reasons": dict(self.reasons),
                 "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips],
-                "plot_records": self.plot_records}  # fmt: skip
+                "plot_records": self.plot_records, "hvac": dict(self.hvac)}  # fmt: skip
 
     def load_state_dict(self, d: dict) -> None:
         self.online = OnlineModel.from_state_dict(d["online"], estimator=self.online.estimator_spec)
@@ -212,6 +221,9 @@ class OnlineTracker:
         self.status, self.reasons = dict(d["status"]), dict(d["reasons"])
         self.trips = [{"name": str(t["name"]), "segments": int(t["segments"]), "stats": ErrorStats(**t["stats"]),
                        "start": {str(k): float(v) for k, v in t.get("start", {}).items()}} for t in d["trips"]]  # fmt: skip
+        hv = d.get("hvac")  # absent in checkpoints written before the HVAC report
+        if hv is not None:
+            self.hvac = {k: type(v)(hv[k]) for k, v in self.hvac.items()}
         rec = d.get("plot_records")
         if rec is not None:
             self.reference = OnlineModel(self.online.model, estimator="none")

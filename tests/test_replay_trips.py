@@ -102,6 +102,25 @@ def test_link_groups_option_reaches_the_estimator(capsys, trips):
     assert set(json.loads(out)["correction_groups"]) == {"hvac", "rolling", "gravity", "aero", "base", "kinetic"}
 
 
+def test_hvac_report_says_where_the_device_energy_came_from(capsys, trips, tmp_path):
+    """A log with HVAC columns feeds measured device energy (a known input); one without falls back to the law."""
+    bare = write(tmp_path / "TripX.csv.gz", i3_bytes(drive(4000, dt=0.1, seed=7),
+                                                      [c for c in I3_SUMMER if c != "AirCon Power [kW]"]), gz=True)  # fmt: skip
+    seg_csv = tmp_path / "seg.csv"
+    code, out, err = run(capsys, trips[1], bare, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
+                         "--out", seg_csv)  # fmt: skip
+    assert code == 0, err
+    s = json.loads(out)
+    with open(seg_csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    measured = [r for r in rows if r["device_j"] != "nan"]
+    hv = s["hvac"]
+    assert hv["source"] == "mixed" and hv["segments_measured"] == len(measured) > 0
+    assert {r["log"] for r in measured} == {trips[1].name}  # the bare log's segments use the model's law
+    assert hv["segments_model_law"] == s["trips"][1]["segments"] == len(rows) - len(measured)
+    assert hv["measured_j"] == pytest.approx(sum(float(r["device_j"]) for r in measured), rel=1e-9) and hv["measured_j"] > 0
+
+
 # -- the baselines the real-drive benchmark compares with ------------------------------------------
 def test_baselines_predict_before_they_see_a_segment():
     m = np.array([100.0, 120.0, 80.0, 100.0])
