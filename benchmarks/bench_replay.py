@@ -64,11 +64,12 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
     import numpy as np
 
     from gbe_filters.drivers.can_profile import load_profile
-    from gbe_filters.drivers.segmenter import Segmenter
+    from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.telemetry import Telemetry
     from gbe_filters.greybox import GreyBoxModel
     from gbe_filters.online import OnlineModel
     from gbe_filters.replay.tracker import OnlineTracker
+    from gbe_filters.trace import TraceModel
 
     t0 = time.perf_counter()
     db = cantools.database.load_file(str(load_profile("gbe-sim").dbc[0]))
@@ -94,8 +95,9 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
             else:
                 held.update({k: v for k, v in sig.items() if k in held})
     a = np.array(rows, dtype=float)
-    seg = Segmenter()
-    tracker = OnlineTracker(OnlineModel(GreyBoxModel.default()))
+    model = GreyBoxModel.default()
+    seg = Segmenter(SegmenterConfig(), TraceModel.from_model(model))  # what gbe replay runs: trace-integrated
+    tracker = OnlineTracker(OnlineModel(model))
     for s in seg.push(Telemetry(*a.T)):
         tracker.process(s)
     dt = time.perf_counter() - t0

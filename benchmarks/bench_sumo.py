@@ -6,9 +6,11 @@
    (the bundled trained model).  Measured in SUMO by holding the ego's speed
    on the straight ring road of the bundled network.
 2. ``gbe sumo --plant sumo`` with its defaults (bundled network, default
-   route): ``mean_abs_rel_error_after_warmup`` -- goal <= 5% -- next to the
-   same run with the prior frozen (saturation 1e-9) and with the paper's +-10%
-   saturation, and against SUMO's default vehicle.
+   route, the default estimator ``imm``): ``mean_abs_rel_error_after_warmup``
+   -- goal <= 5%, and no worse than the paper's estimators' 2.41% (issue 13)
+   -- next to the same run with ``rls``, with the prior frozen (``--estimator
+   none``), with ``rls`` and the paper's +-10% saturation, and against SUMO's
+   default vehicle.
 
 Usage: python benchmarks/bench_sumo.py [--quick] [--json]
 """
@@ -71,9 +73,11 @@ def run(quick: bool = False) -> dict:
         rows.append({"name": f"prior (bundled model), 500 m at {v:.0f} m/s", "energy_kJ": float(prior[k])})
     limit = ("--steps", "3000") if quick else ()
     runs = [
-        ("gbe sumo --plant sumo (defaults: saturation off, 30% prior)", ("--plant", "sumo"), "<= 0.05"),
-        ("same, prior frozen (--saturation 1e-9)", ("--plant", "sumo", "--saturation", "1e-9"), ""),
-        ("same, paper saturation +-10%", ("--plant", "sumo", "--saturation", "0.1"), ""),
+        ("gbe sumo --plant sumo (defaults: imm)", ("--plant", "sumo"), "<= 0.05; issue 13: <= 0.0241"),
+        ("same, --estimator rls (saturation off)", ("--plant", "sumo", "--estimator", "rls"), ""),
+        ("same, prior frozen (--estimator none)", ("--plant", "sumo", "--estimator", "none"), ""),
+        ("same, rls with the paper's +-10% saturation", ("--plant", "sumo", "--estimator", "rls", "--saturation", "0.1"),
+         ""),
         ("same, SUMO default vehicle", ("--plant", "sumo", "--sumo-vehicle", "default"), ""),
         ("gbe sumo --plant physics (defaults)", ("--plant", "physics"), ""),
     ]

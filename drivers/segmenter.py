@@ -237,15 +237,22 @@ class Segmenter:
         t, v, p = x[:, 0], x[:, 1], x[:, 2]
         dt = np.diff(t)
         r = np.maximum(-p, 0.0)
-        ys = (v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6])
-        inc = np.stack([0.5 * (y[1:] + y[:-1]) * dt for y in ys], axis=1)  # (K, 8) trapezoids
+        Y = np.stack((v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6]), axis=1)  # (K + 1, 8)
+        inc = 0.5 * (Y[1:] + Y[:-1]) * dt[:, None]  # (K, 8) trapezoids
         cum = np.cumsum(np.concatenate([self._cum[None, :], inc]), axis=0)  # sequential: chunk-invariant
         rates = cum2 = None
         if self.trace is not None:
-            rates = self.trace.interval_rates(t, v, x[:, 3], x[:, 4], x[:, 5], x[:, 6], x[:, 7])
-            rates = np.concatenate([rates, np.isfinite(rates[:, DEVICE : DEVICE + 1]).astype(float)], axis=1)  # + measured time
-            rates[:, DEVICE] = np.nan_to_num(rates[:, DEVICE])
-            cum2 = np.cumsum(np.concatenate([self._cum2[None, :], rates * dt[:, None]]), axis=0)
+            cols = [np.ascontiguousarray(x[:, c]) for c in range(3, 8)]
+            # row 0: the carried integrals; then each interval's contributions (rate x dt, one row per quantity)
+            c2 = np.empty((N_TRACE + 1, len(dt) + 1))
+            c2[:, 0] = self._cum2
+            rates = c2[:, 1:]
+            self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE])
+            dev = rates[DEVICE]
+            np.isfinite(dev, out=rates[N_TRACE])  # + measured time
+            dev[np.isnan(dev)] = 0.0
+            rates *= dt  # the contributions (c2 itself stays: cumsum writes a new array)
+            cum2 = np.cumsum(c2, axis=1).T  # sequential along the trace: chunk-invariant
         seg = self._seg
         dist = np.ascontiguousarray(cum[:, 0])  # searchsorted on a strided column would copy it each time
         first = 0  # first sample index belonging to the segment in progress
@@ -261,8 +268,7 @@ class Segmenter:
             a = 0.5 * h * (v[j] - v[j - 1])
             den = b + math.sqrt(max(b * b + 4.0 * a * rem, 0.0))
             alpha = min(max(2.0 * rem / den, 0.0), 1.0) if den > 0 else 1.0
-            y0 = np.array([y[j - 1] for y in ys])
-            y1 = np.array([y[j] for y in ys])
+            y0, y1 = Y[j - 1], Y[j]
             at_b = cum[j - 1] + h * (y0 * alpha + 0.5 * (y1 - y0) * alpha * alpha)
             at_b[0] = boundary
             v_b = float(v[j - 1] + alpha * (v[j] - v[j - 1]))
@@ -270,7 +276,7 @@ class Segmenter:
             inside = v[first:j]
             vmin = min(seg["vmin"], v_b, float(inside.min()) if len(inside) else math.inf)
             vmax = max(seg["vmax"], v_b, float(inside.max()) if len(inside) else -math.inf)
-            at_b2 = None if cum2 is None else cum2[j - 1] + rates[j - 1] * (alpha * h)
+            at_b2 = None if cum2 is None else cum2[j - 1] + rates[:, j - 1] * alpha
             self._emit(seg, at_b, v_b, vmin, vmax, out, at_b2)
             seg = {"cum": at_b, "t": t_b, "v": v_b, "vmin": v_b, "vmax": v_b}
             if at_b2 is not None:
@@ -297,9 +303,9 @@ class Segmenter:
         if end2 is not None:  # the trace regressor carries the kinetic energy: no steady-state correction
             d2 = end2 - seg["cum2"]
             measured = d2[N_TRACE] >= (1.0 - 1e-9) * dur
-            trace = {"regressor": tuple(float(x) for x in d2[:N_PARAMS]), "known_j": float(d2[KNOWN]),
+            trace = {"regressor": tuple(d2[:N_PARAMS].tolist()), "known_j": float(d2[KNOWN]),
                      "device_j": float(d2[DEVICE]) if measured else math.nan,
-                     "regen_regressor": tuple(float(x) for x in d2[REGEN_REGRESSOR]),
+                     "regen_regressor": tuple(d2[REGEN_REGRESSOR].tolist()),
                      "kinetic_j": float(d2[KINETIC]), "regen_known_j": float(d2[REGEN_KNOWN]),
                      "gross_j": float(d2[GROSS]), "device_s": float(d2[N_TRACE])}  # fmt: skip
         elif cfg.ke_correction:

@@ -258,7 +258,7 @@ class GreyBoxModel:
 
     def regime_of(self, wind: float) -> str:
         """Regime name of one mean headwind (``"tail"`` below the wind switch, else ``"main"``)."""
-        return "tail" if bool(is_tail(wind, self.wind_switch_ms)) else "main"
+        return "tail" if float(wind) < self.wind_switch_ms else "main"  # is_tail for one value
 
     def theta_at(self, wind: ArrayLike) -> np.ndarray:
         """theta of the regime each wind value falls into, shape (..., 21)."""

@@ -609,7 +609,7 @@ class OnlineModel:
             if c[1] and use_trace and reg is not None:
                 phi = np.asarray(reg, dtype=float) / c[2]
                 known = float(seg.known_j) / c[2]
-                if phi.shape != (N_PARAMS,) or not (np.all(np.isfinite(phi)) and math.isfinite(known)):
+                if phi.shape != (N_PARAMS,) or not (np.isfinite(phi).all() and math.isfinite(known)):
                     out[i] = PreparedSegment("nonfinite", (), math.nan, None)
                 else:
                     out[i] = PreparedSegment(*c, phi, known, True, _split(seg, c[2]))
@@ -887,7 +887,7 @@ def _split(seg: Segment, scale: float) -> tuple | None:
         vals = tuple(float(getattr(seg, k)) / scale for k in ("kinetic_j", "regen_known_j", "device_s", "gross_j"))
     except (TypeError, ValueError, AttributeError):
         return None
-    if phi_r.shape != (N_PARAMS,) or not (np.all(np.isfinite(phi_r)) and all(math.isfinite(x) for x in vals[:3])):
+    if phi_r.shape != (N_PARAMS,) or not (np.isfinite(phi_r).all() and all(math.isfinite(x) for x in vals[:3])):
         return None
     return (phi_r, *vals)
 

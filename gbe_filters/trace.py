@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .greybox import N_DEVICE, N_PARAMS, is_tail, regressor
+from .greybox import N_DEVICE, N_PARAMS, is_tail, tail_term
 from .regen import RegenLimits
 
 KNOWN = N_PARAMS
@@ -110,12 +110,50 @@ class TraceModel:
     def power_basis(self, speed: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
                     wind: np.ndarray) -> np.ndarray:  # fmt: skip
         """psi (n, 21): steady-state battery power in traction = psi^T theta (eq 10 in power form)."""
-        v = np.asarray(speed, dtype=float)
-        phi = regressor(np.maximum(v, 1e-9), temperature, mass, grade_deg, wind, self.wind_switch_ms, self.tail_basis)
-        psi = phi * (v / self.unit_distance_m)[:, None]
-        t = np.asarray(temperature, dtype=float)
-        psi[:, :N_DEVICE] = np.stack([t**i for i in range(N_DEVICE)], axis=1) / self.unit_distance_m  # P_d(T)
-        return psi
+        return self._power_basis_t(*(np.asarray(a, dtype=float) for a in (speed, temperature, mass, grade_deg,
+                                                                           wind))).T  # fmt: skip
+
+    def _power_basis_t(self, v: np.ndarray, t: np.ndarray, m: np.ndarray, grade_deg: np.ndarray,
+                       w: np.ndarray) -> np.ndarray:  # fmt: skip
+        """psi transposed, (21, n), row by row (eq 10 times v / d_u with eq 12's columns; C-contiguous rows).
+
+        Each column of eq (12) belongs to one power of the speed basis, so the
+        row is that column's environment term times ``v^k v / d_u``: b_-1i give
+        ``T^(i-1) / d_u`` (power at standstill too), b_0 ``* v``, b_1 ``* v^2``,
+        b_2 ``* v^3``, b_3 ``g(v + w) v`` in the tail regime, 0 in the main one.
+        """
+        d_u = self.unit_distance_m
+        n = v.shape[0]
+        out = np.empty((N_PARAMS, n))
+        out[0] = 1.0 / d_u  # b_-1i: T^(i-1) / d_u
+        for i in range(1, N_DEVICE):
+            np.multiply(out[i - 1], t, out=out[i])
+        u0 = v / d_u  # b_0 row factor
+        u1 = u0 * v  # b_1
+        u2 = u1 * v  # b_2
+        s = np.sin(np.deg2rad(grade_deg))
+        mt = m * t
+        ww = w * w
+        np.multiply(m, u0, out=out[6])  # b0_1 m
+        np.multiply(mt, u0, out=out[7])  # b0_2 m T
+        np.multiply(m * s, u0, out=out[8])  # b0_3 m sin(th)
+        out[9] = u0  # b0_4
+        np.multiply(w, u0, out=out[10])  # b0_5 w
+        np.multiply(ww, u0, out=out[11])  # b0_6 w^2
+        out[12] = u1  # b1_1
+        np.multiply(w, u1, out=out[13])  # b1_2 w
+        np.multiply(ww, u1, out=out[14])  # b1_3 w^2
+        np.multiply(m, u2, out=out[15])  # b2_1 m
+        np.multiply(mt, u2, out=out[16])  # b2_2 m T
+        out[17] = u2  # b2_3
+        np.multiply(w, u2, out=out[18])  # b2_4 w
+        np.multiply(ww, u2, out=out[19])  # b2_5 w^2
+        tail = is_tail(w, self.wind_switch_ms)  # b3: (v+w)^3 (or v_r|v_r|) in the tail regime only
+        if tail.any():
+            np.multiply(np.where(tail, tail_term(v + w, self.tail_basis), 0.0), u0, out=out[20])
+        else:
+            out[20] = 0.0
+        return out
 
     def interval_rates(
         self, t: np.ndarray, speed: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
@@ -126,42 +164,68 @@ class TraceModel:
         ``device_w`` is the measured HVAC + auxiliary power per sample (NaN
         where not measured: the model's device terms apply there).  Rates
         times the interval's duration are its contributions; the columns are
-        described at :data:`N_TRACE`.
+        described at :data:`N_TRACE`.  (A transposed view of
+        :meth:`interval_rates_t`, which the segmenter uses.)
         """
-        v = np.asarray(speed, dtype=float)
+        args = (np.asarray(a, dtype=float) for a in (t, speed, temperature, mass, grade_deg, wind, device_w))
+        return self.interval_rates_t(*args).T
+
+    def interval_rates_t(
+        self, t: np.ndarray, v: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
+        wind: np.ndarray, device_w: np.ndarray, out: np.ndarray | None = None,
+    ) -> np.ndarray:  # fmt: skip
+        """:meth:`interval_rates` transposed, (N_TRACE, K), float arrays in: one contiguous row per quantity.
+
+        ``out``: an (N_TRACE, K) array (rows may be views) to write into.
+        """
         dt = np.diff(t)
-        psi = self.power_basis(v, temperature, mass, grade_deg, wind)
-        rate = 0.5 * (psi[1:] + psi[:-1])  # trapezoid of psi
+        K = dt.shape[0]
+        psi = self._power_basis_t(v, temperature, mass, grade_deg, wind)
+        if out is None:
+            out = np.empty((N_TRACE, K))
+        rate = out[:N_PARAMS]
+        np.add(psi[:, 1:], psi[:, :-1], out=rate)
+        rate *= 0.5  # trapezoid of psi
         m = 0.5 * (mass[1:] + mass[:-1]) * self.rotational_mass_factor
         with np.errstate(divide="ignore", invalid="ignore"):
             p_kin = np.where(dt > 0, 0.5 * m * (v[1:] ** 2 - v[:-1] ** 2) / dt, 0.0)  # exact dKE over the interval
         k = p_kin / self.eta_traction
         tail = is_tail(0.5 * (wind[1:] + wind[:-1]), self.wind_switch_ms)
-        th = np.where(tail[:, None], np.asarray(self.theta_tail), np.asarray(self.theta_main))
-        q = np.einsum("kp,kp->k", rate[:, N_DEVICE:], th[:, N_DEVICE:]) + k  # road-load power at the battery (traction)
+        th_m = np.asarray(self.theta_main)
+        road = rate[N_DEVICE:]
+        q = th_m[N_DEVICE:] @ road  # road-load power at the battery (traction), at the prior
+        if tail.any():
+            th_t = np.asarray(self.theta_tail)
+            q = np.where(tail, th_t[N_DEVICE:] @ road, q)
+        q += k
         vm = 0.5 * (v[1:] + v[:-1])
-        if self.regen.lossless:
-            s, c = np.ones_like(q), k
-        else:
-            s = self.regen.slope(q, np.ones_like(q), vm)  # a rate: the power limit over one second
-            c = self.regen.bound(q, np.ones_like(q), vm) - s * (q - k)
         regen = q < 0.0  # the prior's classification (the link acts there)
+        if self.regen.lossless:
+            c = k.copy()
+        else:
+            one = np.ones_like(q)
+            sl = self.regen.slope(q, one, vm)  # a rate: the power limit over one second
+            c = self.regen.bound(q, one, vm) - sl * (q - k)
+            road *= sl
         if self.kinetic_scale != 1.0:  # the learnt scale of the traction intervals' kinetic energy
             c = np.where(regen, c, c * self.kinetic_scale)
-        out = np.zeros((len(dt), N_TRACE))
-        out[:, :N_DEVICE] = rate[:, :N_DEVICE]
-        out[:, N_DEVICE:N_PARAMS] = rate[:, N_DEVICE:] * s[:, None]
-        out[:, KNOWN] = c
-        out[regen, REGEN_REGRESSOR.start + N_DEVICE : REGEN_REGRESSOR.stop] = out[regen, N_DEVICE:N_PARAMS]
-        out[:, KINETIC] = np.where(regen, 0.0, c)
-        out[:, REGEN_KNOWN] = np.where(regen, c, 0.0)
-        dev = np.asarray(device_w, dtype=float)
+        rr = out[REGEN_REGRESSOR]
+        rr[:N_DEVICE] = 0.0
+        np.multiply(road, regen, out=rr[N_DEVICE:])
+        out[KINETIC] = np.where(regen, 0.0, c)
+        out[REGEN_KNOWN] = np.where(regen, c, 0.0)
+        dev = device_w
         measured = np.isfinite(dev[1:]) & np.isfinite(dev[:-1])
-        dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
         if measured.any():  # measured devices: known energy in (and the learnt base power), the model's terms out
-            out[measured, :N_DEVICE] = 0.0
-            out[:, KNOWN] += dev_rate + np.where(measured, self.base_w, 0.0)
-        out[:, DEVICE] = np.where(measured, dev_rate, np.nan)
-        e0 = np.einsum("kp,kp->k", out[:, :N_PARAMS], th) + out[:, KNOWN]  # the interval's power at the prior
-        out[:, GROSS] = np.abs(e0)
+            dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
+            rate[:N_DEVICE] *= ~measured
+            c = c + dev_rate + np.where(measured, self.base_w, 0.0)
+            out[DEVICE] = np.where(measured, dev_rate, np.nan)
+        else:
+            out[DEVICE] = np.nan
+        out[KNOWN] = c
+        e0 = th_m @ rate  # the interval's power at the prior
+        if tail.any():
+            e0 = np.where(tail, np.asarray(self.theta_tail) @ rate, e0)
+        out[GROSS] = np.abs(e0 + c)
         return out
