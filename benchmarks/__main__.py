@@ -65,7 +65,7 @@ def markdown(results: list[dict], info: dict) -> str:
         for row in res.get("rows", []):
             nums = [k for k in row if k not in ("name", "ratio", "goal") and isinstance(row[k], (int, float))
                     and not isinstance(row[k], bool)]  # fmt: skip
-            value = ", ".join(f"{k.replace('_per_', '/').replace('_', ' ')} {_fmt(row[k])}" for k in nums[-3:])
+            value = ", ".join(f"{k.replace('_per_', '/').replace('_', ' ')} {_fmt(row[k])}" for k in nums[-4:])
             ratio = f"{row['ratio']:.2f}x" if isinstance(row.get("ratio"), (int, float)) else ""
             lines.append(f"| {res.get('benchmark', '?')} | {row['name']} | {value} | {ratio} | {row.get('goal', '')} |")
     lines.append("")
