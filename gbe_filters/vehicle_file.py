@@ -67,6 +67,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import VehicleError
+from .fileio import read_limited
 from .hvac import HvacLaw
 from .physics import G
 from .vehicle import PAPER, Vehicle
@@ -230,8 +231,8 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
 def load_vehicle_file(path: str | os.PathLike) -> Vehicle:
     """Read a vehicle file (TOML)."""
     src = str(path)
-    try:
-        text = Path(path).read_bytes().decode("utf-8")
+    try:  # a regular file of bounded size only: a FIFO or a device is refused, never read without limit
+        text = read_limited(path, "vehicle file", VehicleError).decode("utf-8")
     except OSError as exc:
         raise VehicleError(f"{src}: cannot read vehicle file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:

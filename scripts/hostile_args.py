@@ -112,7 +112,7 @@ COMMANDS: dict[str, dict] = {
                "inputs": ["--log", "--model", "--profile", "--dbc"], "outputs": ["--checkpoint"], "checkpoints": True},
     "play": {"base": ["drive.log", "--interface", "virtual", "--channel", "hostile"], "numbers": ["--speed"],
              "inputs": ["LOG"], "outputs": [], "interfaces": ["--interface"]},
-    "fit": {"base": ["--sets", "4", "--points", "4", "--drag-sets", "2", "--out", "fit.json", "--quiet"],
+    "fit": {"base": ["--sets", "32", "--points", "6", "--drag-sets", "2", "--out", "fit.json", "--quiet"],
             "numbers": ["--sets", "--points", "--drag-sets", "--noise", "--seed"], "inputs": ["--vehicle"],
             "outputs": ["--out"]},
     "validate": {"base": ["--n-test", "20"], "numbers": ["--seed", "--n-test"], "inputs": ["--model"], "outputs": ["--plots"],

@@ -171,6 +171,18 @@ def test_not_toml_and_missing_file(tmp_path):
         resolve_vehicle("nope")
 
 
+def test_vehicle_file_that_is_not_a_regular_file_is_refused_unread(tmp_path):
+    """A FIFO, a device or a directory as a vehicle file: one line, never a read that blocks or has no end."""
+    import os
+
+    fifo = tmp_path / "car.toml"
+    os.mkfifo(fifo)
+    for path, kind in ((fifo, "FIFO"), ("/dev/zero", "character device"), (tmp_path, "directory")):
+        with pytest.raises(VehicleError, match=kind) as exc:
+            resolve_vehicle(path)
+        assert "\n" not in str(exc.value)
+
+
 def test_road_load_conversion_reproduces_the_coastdown(tmp_path):
     a_lbf, b_lbf_mph, c_lbf_mph2 = 30.0, 0.25, 0.0195
     text = GOOD_TOML.replace('model = "constant"\ncoefficient = 0.009',
