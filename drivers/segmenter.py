@@ -152,6 +152,7 @@ class Segmenter:
         self._cum = np.zeros(len(_Q))  # running integrals
         self._cum2 = np.zeros(N_TRACE + 1 if self.trace is not None else 0)  # trace integrals + measured time
         self._seg: dict | None = None  # start of the segment in progress
+        self._scratch: tuple[np.ndarray, np.ndarray] | None = None  # trace work buffers, reused across chunks
 
     # -- public --------------------------------------------------------------
     @property
@@ -243,8 +244,8 @@ class Segmenter:
         rates = cum2 = None
         if self.trace is not None:
             cols = [np.ascontiguousarray(x[:, c]) for c in range(3, 8)]
-            # row 0: the carried integrals; then each interval's contributions (rate x dt, one row per quantity)
-            c2 = np.empty((N_TRACE + 1, len(dt) + 1))
+            # column 0: the carried integrals; then each interval's contributions (rate x dt, one row per quantity)
+            c2, cs = self._trace_buffers(len(dt) + 1)
             c2[:, 0] = self._cum2
             rates = c2[:, 1:]
             self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE])
@@ -252,7 +253,7 @@ class Segmenter:
             np.isfinite(dev, out=rates[N_TRACE])  # + measured time
             dev[np.isnan(dev)] = 0.0
             rates *= dt  # the contributions (c2 itself stays: cumsum writes a new array)
-            cum2 = np.cumsum(c2, axis=1).T  # sequential along the trace: chunk-invariant
+            cum2 = np.cumsum(c2, axis=1, out=cs).T  # sequential along the trace: chunk-invariant
         seg = self._seg
         dist = np.ascontiguousarray(cum[:, 0])  # searchsorted on a strided column would copy it each time
         first = 0  # first sample index belonging to the segment in progress
@@ -290,6 +291,14 @@ class Segmenter:
         self._cum = cum[-1].copy()
         if cum2 is not None:
             self._cum2 = cum2[-1].copy()
+
+    def _trace_buffers(self, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """Views (N_TRACE + 1, width) of two work arrays kept between chunks (no fresh pages per chunk)."""
+        buf = self._scratch
+        if buf is None or buf[0].shape[1] < width:
+            cap = width + width // 4  # slack: the next chunk is usually about as long
+            buf = self._scratch = (np.empty((N_TRACE + 1, cap)), np.empty((N_TRACE + 1, cap)))
+        return buf[0][:, :width], buf[1][:, :width]
 
     def _emit(self, seg: dict, end: np.ndarray, v_end: float, vmin: float, vmax: float,
               out: list[Segment], end2: np.ndarray | None = None) -> None:  # fmt: skip
