@@ -69,6 +69,17 @@ traction/regeneration that link-aware estimators use: the regressor part of the 
 the regeneration intervals (``REGEN_KNOWN``) and the gross energy ``|E|`` at the prior (``GROSS``)."""
 
 
+def _rows_dot(theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``theta @ rows`` summed row by row in a fixed order: each column's value does not depend on how many
+    columns there are (a BLAS product's does, with its blocking), so the segmenter stays chunk-invariant."""
+    acc = rows[0] * theta[0]
+    tmp = np.empty_like(acc)
+    for i in range(1, len(theta)):
+        np.multiply(rows[i], theta[i], out=tmp)
+        acc += tmp
+    return acc
+
+
 @dataclass(frozen=True)
 class TraceModel:
     """What the segmenter needs of a model to integrate its regressor along a trace.
@@ -118,7 +129,8 @@ class TraceModel:
         """psi transposed, (21, n), row by row (eq 10 times v / d_u with eq 12's columns; C-contiguous rows).
 
         Each column of eq (12) belongs to one power of the speed basis, so the
-        row is that column's environment term times ``v^k v / d_u``: b_-1i give
+        row is that column's environment term times ``v^k v / d_u`` (``v^k`` at
+        ``max(v, 1e-9)``, as :func:`~gbe_filters.greybox.regressor` is evaluated): b_-1i give
         ``T^(i-1) / d_u`` (power at standstill too), b_0 ``* v``, b_1 ``* v^2``,
         b_2 ``* v^3``, b_3 ``g(v + w) v`` in the tail regime, 0 in the main one.
         """
@@ -128,9 +140,10 @@ class TraceModel:
         out[0] = 1.0 / d_u  # b_-1i: T^(i-1) / d_u
         for i in range(1, N_DEVICE):
             np.multiply(out[i - 1], t, out=out[i])
+        vf = np.maximum(v, 1e-9)  # the speed basis at v > 0 (a reversing sample: ~0 for the v^k, k >= 1)
         u0 = v / d_u  # b_0 row factor
-        u1 = u0 * v  # b_1
-        u2 = u1 * v  # b_2
+        u1 = u0 * vf  # b_1
+        u2 = u1 * vf  # b_2
         s = np.sin(np.deg2rad(grade_deg))
         mt = m * t
         ww = w * w
@@ -150,7 +163,7 @@ class TraceModel:
         np.multiply(ww, u2, out=out[19])  # b2_5 w^2
         tail = is_tail(w, self.wind_switch_ms)  # b3: (v+w)^3 (or v_r|v_r|) in the tail regime only
         if tail.any():
-            np.multiply(np.where(tail, tail_term(v + w, self.tail_basis), 0.0), u0, out=out[20])
+            np.multiply(np.where(tail, tail_term(vf + w, self.tail_basis), 0.0), u0, out=out[20])
         else:
             out[20] = 0.0
         return out
@@ -193,10 +206,10 @@ class TraceModel:
         tail = is_tail(0.5 * (wind[1:] + wind[:-1]), self.wind_switch_ms)
         th_m = np.asarray(self.theta_main)
         road = rate[N_DEVICE:]
-        q = th_m[N_DEVICE:] @ road  # road-load power at the battery (traction), at the prior
+        q = _rows_dot(th_m[N_DEVICE:], road)  # road-load power at the battery (traction), at the prior
         if tail.any():
             th_t = np.asarray(self.theta_tail)
-            q = np.where(tail, th_t[N_DEVICE:] @ road, q)
+            q = np.where(tail, _rows_dot(th_t[N_DEVICE:], road), q)
         q += k
         vm = 0.5 * (v[1:] + v[:-1])
         regen = q < 0.0  # the prior's classification (the link acts there)
@@ -218,14 +231,14 @@ class TraceModel:
         measured = np.isfinite(dev[1:]) & np.isfinite(dev[:-1])
         if measured.any():  # measured devices: known energy in (and the learnt base power), the model's terms out
             dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
-            rate[:N_DEVICE] *= ~measured
+            rate[:N_DEVICE, measured] = 0.0
             c = c + dev_rate + np.where(measured, self.base_w, 0.0)
             out[DEVICE] = np.where(measured, dev_rate, np.nan)
         else:
             out[DEVICE] = np.nan
         out[KNOWN] = c
-        e0 = th_m @ rate  # the interval's power at the prior
+        e0 = _rows_dot(th_m, rate)  # the interval's power at the prior
         if tail.any():
-            e0 = np.where(tail, np.asarray(self.theta_tail) @ rate, e0)
+            e0 = np.where(tail, _rows_dot(np.asarray(self.theta_tail), rate), e0)
         out[GROSS] = np.abs(e0 + c)
         return out

@@ -162,9 +162,10 @@ def summarize(
         "vehicle": online.model.vehicle.name,
     })  # fmt: skip
     hv = tracker.hvac  # measured HVAC/aux power is a known input; where it is not, the model's law is used
-    n_meas, n_law = hv["segments_measured"], hv["segments_model_law"]
-    out["hvac"] = {"source": "measured" if n_law == 0 and n_meas else "model law" if n_meas == 0 else "mixed",
-                   **hv}  # fmt: skip
+    n_meas, n_part, n_law = hv["segments_measured"], hv["segments_partly_measured"], hv["segments_model_law"]
+    source = "measured" if n_meas and not (n_part or n_law) else "model law" if not (n_meas or n_part) else "mixed"
+    # complete: False when resumed from a checkpoint older than this report (counted since the resume)
+    out["hvac"] = {"source": source, **hv, "complete": tracker.hvac_complete}
     if tracker.trips:
         out["trips"] = tracker.trip_summaries(tot)
     st = online.stats()  # the learnt noise; the imm's group scales and the groups the data cannot inform
@@ -216,9 +217,12 @@ def text_summary(s: dict[str, Any]) -> str:
     if s.get("noise"):
         lines.append(f"segment noise {100 * s['noise']['rel']:.2f}% ({s['noise']['model']})")
     hv = s.get("hvac")
-    if hv and hv["segments_measured"] + hv["segments_model_law"]:
+    if hv and hv["segments_measured"] + hv["segments_partly_measured"] + hv["segments_model_law"]:
+        part = hv["segments_partly_measured"]
         lines.append(f"HVAC and auxiliaries: measured (a known input) in {hv['segments_measured']} segments "
-                     f"({hv['measured_j'] / 3.6e6:.3f} kWh), the model's law in {hv['segments_model_law']}")  # fmt: skip
+                     f"({hv['measured_j'] / 3.6e6:.3f} kWh)" + (f", in part of {part}" if part else "")
+                     + f", the model's law in {hv['segments_model_law']}"
+                     + ("" if hv.get("complete", True) else " (since the resume)"))  # fmt: skip
     for key, what in (("saved_model", "updated model"), ("plot", "plot")):
         if s.get(key):
             lines.append(f"{what} written to {s[key]}")

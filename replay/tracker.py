@@ -101,7 +101,9 @@ class OnlineTracker:
         self.reference: OnlineModel | None = None  # the frozen prior, predicting beside (for the plot)
         self.plot_records: list[list] | None = None
         # where the HVAC/auxiliary energy came from: measured (a known input) or the model's law
-        self.hvac = {"segments_measured": 0, "segments_model_law": 0, "measured_j": 0.0, "measured_s": 0.0}
+        self.hvac = {"segments_measured": 0, "segments_partly_measured": 0, "segments_model_law": 0,
+                     "measured_j": 0.0, "measured_s": 0.0}  # fmt: skip
+        self.hvac_complete = True  # False after resuming a checkpoint written before the report existed
 
     def enable_plot(self) -> None:
         """Keep, per segment, what :func:`~gbe_filters.replay.replay_plot.replay_figure` draws (and the prior's
@@ -153,10 +155,13 @@ class OnlineTracker:
 
     def _record(self, seg: Segment, up: SegmentUpdate) -> dict[str, Any] | None:
         self.n += 1
-        hv = self.hvac
+        hv = self.hvac  # measured over the whole segment / over part of it (the law for the rest) / the law only
         if seg.device_s > 0.0 and math.isfinite(seg.device_j):
             hv["segments_measured"] += 1
             hv["measured_j"] += float(seg.device_j)
+            hv["measured_s"] += float(seg.device_s)
+        elif seg.device_s > 0.0:
+            hv["segments_partly_measured"] += 1
             hv["measured_s"] += float(seg.device_s)
         else:
             hv["segments_model_law"] += 1
@@ -211,7 +216,8 @@ class OnlineTracker:
                 "after": self.after.to_dict(), "warmup": self.warmup, "status": dict(self.status),
                 "reasons": dict(self.reasons),
                 "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips],
-                "plot_records": self.plot_records, "hvac": dict(self.hvac)}  # fmt: skip
+                "plot_records": self.plot_records, "hvac": dict(self.hvac),
+                "hvac_complete": self.hvac_complete}  # fmt: skip
 
     def load_state_dict(self, d: dict) -> None:
         self.online = OnlineModel.from_state_dict(d["online"], estimator=self.online.estimator_spec)
@@ -221,13 +227,27 @@ class OnlineTracker:
         self.status, self.reasons = dict(d["status"]), dict(d["reasons"])
         self.trips = [{"name": str(t["name"]), "segments": int(t["segments"]), "stats": ErrorStats(**t["stats"]),
                        "start": {str(k): float(v) for k, v in t.get("start", {}).items()}} for t in d["trips"]]  # fmt: skip
-        hv = d.get("hvac")  # absent in checkpoints written before the HVAC report
+        hv = d.get("hvac")  # absent in checkpoints written before the HVAC report: counted from here on
+        self.hvac_complete = hv is not None and bool(d.get("hvac_complete", True))
         if hv is not None:
-            self.hvac = {k: type(v)(hv[k]) for k, v in self.hvac.items()}
+            self.hvac = {k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k)
+                         for k, v in self.hvac.items()}  # fmt: skip
         rec = d.get("plot_records")
         if rec is not None:
             self.reference = OnlineModel(self.online.model, estimator="none")
             self.plot_records = [[str(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), bool(r[5])] for r in rec]
+
+
+def _count(x: Any, name: str) -> int:
+    if type(x) is not int or x < 0:
+        raise ValueError(f"hvac.{name} must be a count >= 0")
+    return x
+
+
+def _amount(x: Any, name: str) -> float:
+    if type(x) not in (int, float) or not (math.isfinite(x) and x >= 0):
+        raise ValueError(f"hvac.{name} must be a finite number >= 0")
+    return float(x)
 
 
 def format_rows(rows: list[dict[str, Any]], header: bool = False) -> str:

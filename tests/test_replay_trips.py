@@ -117,7 +117,9 @@ def test_hvac_report_says_where_the_device_energy_came_from(capsys, trips, tmp_p
     hv = s["hvac"]
     assert hv["source"] == "mixed" and hv["segments_measured"] == len(measured) > 0
     assert {r["log"] for r in measured} == {trips[1].name}  # the bare log's segments use the model's law
-    assert hv["segments_model_law"] == s["trips"][1]["segments"] == len(rows) - len(measured)
+    assert hv["segments_model_law"] + hv["segments_partly_measured"] == s["trips"][1]["segments"]
+    assert hv["segments_partly_measured"] == 0 and hv["complete"]
+    assert hv["segments_model_law"] == len(rows) - len(measured)
     assert hv["measured_j"] == pytest.approx(sum(float(r["device_j"]) for r in measured), rel=1e-9) and hv["measured_j"] > 0
 
 
@@ -135,3 +137,23 @@ def test_baselines_predict_before_they_see_a_segment():
     assert e["trip_errors"] == pytest.approx([180 / 220 - 1, 135 / 180 - 1])
     assert e["wape"] == pytest.approx((10 + 30 + 35 + 10) / 400)
     assert running_mean(np.array([np.nan, 50.0]), np.array([500.0, 500.0]), np.array([40.0, 40.0])).tolist() == [40.0, 40.0]
+
+
+def test_hvac_report_in_checkpoints():
+    """The report resumes with its counts; a checkpoint older than the report resumes with it marked incomplete;
+    wrong types in a hand-made state are refused."""
+    from gbe_filters.online import OnlineModel
+    from gbe_filters.replay.tracker import OnlineTracker
+
+    tr = OnlineTracker(OnlineModel(GreyBoxModel.default()))
+    tr.hvac.update(segments_measured=3, segments_model_law=2, measured_j=1.5e6, measured_s=90.0)
+    state = json.loads(json.dumps(tr.state_dict()))
+    back = OnlineTracker(OnlineModel(GreyBoxModel.default()))
+    back.load_state_dict(state)
+    assert back.hvac == tr.hvac and back.hvac_complete
+    old = {k: v for k, v in state.items() if k not in ("hvac", "hvac_complete")}
+    back.load_state_dict(old)
+    assert not back.hvac_complete
+    for bad in ({"segments_measured": 2.7}, {"segments_model_law": -5}, {"measured_j": "nan"}, {"measured_j": 1e400}):
+        with pytest.raises(ValueError, match="hvac"):
+            back.load_state_dict({**state, "hvac": {**state["hvac"], **bad}})

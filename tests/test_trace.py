@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -91,7 +92,10 @@ def test_trace_segments_are_chunk_invariant_and_resume_exactly(leaf):
     tel = stop_and_go(veh, seed=5, duration_s=600.0, measured_hvac=True)
     tm = TraceModel.from_model(model)
     whole = Segmenter(SegmenterConfig(), tm).push(tel)
-    for chunk in (7, 333, 1000):
+    def fields(segs):  # every field, exactly (NaN as a marker: NaN != NaN)
+        return [tuple("nan" if isinstance(x, float) and x != x else x for x in dataclasses.astuple(s)) for s in segs]
+
+    for chunk in (1, 2, 7, 333, 1000):
         seg = Segmenter(SegmenterConfig(), tm)
         parts = []
         for a in range(0, len(tel), chunk):
@@ -100,9 +104,9 @@ def test_trace_segments_are_chunk_invariant_and_resume_exactly(leaf):
                 state = json.loads(json.dumps(seg.state_dict()))
                 seg = Segmenter(SegmenterConfig(), tm)
                 seg.load_state_dict(state)
-        assert [s.regressor for s in parts] == [s.regressor for s in whole]
-        assert [s.known_j for s in parts] == [s.known_j for s in whole]
-        assert [s.energy_j for s in parts] == [s.energy_j for s in whole]
+        # bit for bit, the gross energy and the regeneration split too (a BLAS product over the chunk's
+        # intervals once made them depend on the chunk length in the last bit)
+        assert fields(parts) == fields(whole), chunk
 
 
 def test_online_model_learns_from_trace_segments_steady_or_not(leaf):
@@ -151,3 +155,29 @@ def test_steep_trace_segments_update_mean_speed_ones_are_extrapolated(leaf):
     assert up.status == "skipped" and up.reason == "out_of_range" and up.extrapolated
     hot = replace(seg, temperature_c=model.ranges["temperature_c"][1] + 5.0)  # temperature is still checked
     assert OnlineModel(model).step(hot).reason == "out_of_range"
+
+
+def test_power_basis_is_the_regressor_in_power_form_reversing_and_tail_included():
+    """psi = phi(max(v, 1e-9), env) v / d_u with the device rows T^i / d_u (the definition the rows implement)."""
+    from gbe_filters.greybox import regressor
+
+    model = GreyBoxModel.default()
+    tm = TraceModel.from_model(model)
+    rng = np.random.default_rng(4)
+    n = 400
+    v = np.concatenate([rng.uniform(-3.0, 40.0, n - 2), [0.0, -1.5]])  # reversing samples and a stop
+    T, m, g = rng.uniform(-20, 45, n), rng.uniform(1000, 1200, n), rng.uniform(-6, 6, n)
+    w = rng.uniform(-20, 20, n)  # both wind regimes
+    psi = tm.power_basis(v, T, m, g, w)
+    ref = regressor(np.maximum(v, 1e-9), T, m, g, w, model.wind_switch_ms, model.tail_basis) * (v / 500.0)[:, None]
+    ref[:, :N_DEVICE] = np.stack([T**i for i in range(N_DEVICE)], axis=1) / 500.0
+    scale = np.abs(ref).max(axis=0)  # per column (a cancellation in T^3 is relative to the column's size)
+    assert np.all(np.abs(psi - ref) <= 1e-12 * scale), np.max(np.abs(psi - ref) / np.where(scale > 0, scale, 1.0))
+
+
+def test_measured_devices_take_the_model_terms_out_even_where_temperature_is_unknown():
+    tm = TraceModel.from_model(GreyBoxModel.default())
+    t = np.array([0.0, 1.0, 2.0])
+    r = tm.interval_rates(t, np.array([10.0, 11.0, 12.0]), np.array([20.0, np.nan, 20.0]), np.full(3, 1100.0),
+                          np.zeros(3), np.zeros(3), np.array([500.0, 500.0, 500.0]))  # fmt: skip
+    assert np.all(r[:, :N_DEVICE] == 0.0)  # the measured power replaces the device terms (not NaN x 0)
