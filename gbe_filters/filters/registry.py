@@ -176,7 +176,8 @@ def register_estimator(
 
 
 BUILTIN_KINDS: dict[str, str] = {
-    "imm": "structured scale corrections (HVAC, rolling, gravity, aero) shared by both wind regimes, "
+    "imm": "structured scale corrections (HVAC, rolling, gravity, aero; on trace-integrated segments also "
+           "kinetic energy, regeneration and a base power) shared by both wind regimes, "
            "two-mode IMM (drift / change) advanced per km driven (the default)",
     "rls": "RLS with forgetting and saturation (eq 13-16)",
     "kf": "Kalman filter with fading memory 1/sqrt(lambda): equivalent to RLS",
