@@ -26,11 +26,17 @@ def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):
     ax1, ax2 = fig.subplots(2, 1)
     x = np.arange(1, len(m) + 1)
     ax1.plot(x, m / 3600.0, "k.", ms=3, label="measured")
+    trip = list(rec["trip"])
+    later = np.array([t != trip[0] for t in trip], dtype=bool) if trip else np.zeros(0, dtype=bool)
+    after = " after the first" if later.any() else ""  # as the summary: the first trip is the model's warm-up
     for (name, pred), style in zip(lines.items(), ("-", ":", "--", "-.")):
-        err = trip_errors(rec["trip"], m, pred)
+        err = trip_errors(trip, m, pred)
+        if later.any():
+            err["mean_abs_trip_error"] = trip_errors([t for t, k in zip(trip, later) if k], m[later],
+                                                     pred[later])["mean_abs_trip_error"]  # fmt: skip
         ax1.plot(x, pred / 3600.0, style, lw=0.8, label=f"{name}: WAPE {100 * err['wape']:.1f}%")
         ax2.plot(x, np.nancumsum(pred) / 3.6e6, style, lw=1.2,
-                 label=f"{name}: mean |trip error| {100 * err['mean_abs_trip_error']:.1f}%")  # fmt: skip
+                 label=f"{name}: mean |trip error|{after} {100 * err['mean_abs_trip_error']:.1f}%")  # fmt: skip
     ax2.plot(x, np.nancumsum(m) / 3.6e6, "k-", lw=2, label="measured")
     starts = [i for i in range(1, len(x)) if rec["trip"][i] != rec["trip"][i - 1]]
     for s in starts:
