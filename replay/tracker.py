@@ -229,8 +229,9 @@ class OnlineTracker:
                        "start": {str(k): float(v) for k, v in t.get("start", {}).items()}} for t in d["trips"]]  # fmt: skip
         hv = d.get("hvac")  # absent in checkpoints written before the HVAC report: counted from here on
         self.hvac_complete = hv is not None and bool(d.get("hvac_complete", True))
+        self.hvac = {k: 0 if isinstance(v, int) else 0.0 for k, v in self.hvac.items()}
         if hv is not None:
-            self.hvac = {k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k)
+            self.hvac = {k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k, k != "measured_j")
                          for k, v in self.hvac.items()}  # fmt: skip
         rec = d.get("plot_records")
         if rec is not None:
@@ -244,9 +245,9 @@ def _count(x: Any, name: str) -> int:
     return x
 
 
-def _amount(x: Any, name: str) -> float:
-    if type(x) not in (int, float) or not (math.isfinite(x) and x >= 0):
-        raise ValueError(f"hvac.{name} must be a finite number >= 0")
+def _amount(x: Any, name: str, nonnegative: bool = True) -> float:
+    if type(x) not in (int, float) or not (math.isfinite(x) and (x >= 0 or not nonnegative)):
+        raise ValueError(f"hvac.{name} must be a finite number" + (" >= 0" if nonnegative else ""))
     return float(x)
 
 

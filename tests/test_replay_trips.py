@@ -153,7 +153,8 @@ def test_hvac_report_in_checkpoints():
     assert back.hvac == tr.hvac and back.hvac_complete
     old = {k: v for k, v in state.items() if k not in ("hvac", "hvac_complete")}
     back.load_state_dict(old)
-    assert not back.hvac_complete
-    for bad in ({"segments_measured": 2.7}, {"segments_model_law": -5}, {"measured_j": "nan"}, {"measured_j": 1e400}):
+    assert not back.hvac_complete and back.hvac["segments_measured"] == 0  # counted from the resume on
+    for bad in ({"segments_measured": 2.7}, {"segments_model_law": -5}, {"measured_j": "nan"}, {"measured_j": 1e400},
+                {"measured_s": -1.0}):
         with pytest.raises(ValueError, match="hvac"):
             back.load_state_dict({**state, "hvac": {**state["hvac"], **bad}})
