@@ -9,9 +9,13 @@
    command's ``Network.from_sumo`` is memoised for the run; parsing, routing,
    comparison and output are the command's own).  Goal: 0 refusals.
 2. Closed loop (Braunschweig, Bad Hersfeld, flat, 20 C, 1000 kg, no wind,
-   physics plant): random 2.5-5 km trips planned by the router and driven in
-   SUMO (``gbe_filters.replay.closedloop``).  Goals: driven distance within 1 %
-   of planned, measured energy within 3 % of planned.
+   physics plant): random 2.5-5 km trips planned by the router for a
+   departure at 0 s (``Router.route(o, d, depart_s=0)``: the route driven
+   against the lights' programs, :mod:`gbe_filters.router.timing`) and driven
+   in SUMO departing then (``gbe_filters.replay.closedloop``).  Goals: driven
+   distance within 1 % of planned, measured energy within 3 % of planned.
+   The same trips against the departure-free plan (each light's expected
+   wait) are reported beside it.
 
 Real networks: ``../shared/realdata/nets`` or ``$GBE_REALDATA_NETS``; skipped without them.
 
@@ -92,19 +96,27 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
             continue
         if d not in set(net.reachable_from(o).tolist()):
             continue
-        route = router.route(o, d)
+        expected = router.route(o, d)
+        route = router.timed(expected, 0.0)
         res = drive_route(router, route, path)
         trips.append({"from": net.edge_ids[o], "to": net.edge_ids[d], "planned_m": route.distance_m,
                       "internal_m": route.internal_distance_m, "driven_m": res.distance_m,
                       "distance_error": res.distance_error, "planned_j": route.energy_j,
                       "measured_j": res.measured_energy_j, "energy_error": res.energy_error,
-                      "planned_s": route.time_s, "measured_s": res.measured_time_s, "arrived": res.arrived})  # fmt: skip
+                      "planned_s": route.time_s, "measured_s": res.measured_time_s, "arrived": res.arrived,
+                      "lights": int(route.departure.light_arcs.size), "stops": int(route.departure.stopped.sum()),
+                      "expected_plan_j": expected.energy_j, "expected_plan_s": expected.time_s,
+                      "expected_plan_energy_error": res.measured_energy_j / expected.energy_j - 1.0})  # fmt: skip
     de = np.array([t["distance_error"] for t in trips])
     ee = np.array([t["energy_error"] for t in trips])
+    xe = np.array([t["expected_plan_energy_error"] for t in trips])
     total = sum(t["measured_j"] for t in trips) / sum(t["planned_j"] for t in trips) - 1.0
     return {"net": path.name, "trips": trips, "max_abs_distance_error": float(np.abs(de).max()),
             "max_abs_energy_error": float(np.abs(ee).max()), "median_abs_energy_error": float(np.median(np.abs(ee))),
-            "within_3pct": int(np.count_nonzero(np.abs(ee) <= 0.03)), "total_energy_error": float(total)}  # fmt: skip
+            "within_3pct": int(np.count_nonzero(np.abs(ee) <= 0.03)), "total_energy_error": float(total),
+            "max_abs_time_error_s": float(max(abs(t["measured_s"] - t["planned_s"]) for t in trips)),
+            "expected_plan_max_abs_energy_error": float(np.abs(xe).max()),
+            "expected_plan_within_3pct": int(np.count_nonzero(np.abs(xe) <= 0.03))}  # fmt: skip
 
 
 def run(quick: bool = False, pairs: int | None = None, trips: int | None = None, seed: int = 0) -> dict:
@@ -128,10 +140,14 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
         out[f"closed_loop_{key}"] = c
         rows.append({"name": f"{c['net']}: closed loop, max |driven - planned| / planned distance",
                      "max_abs_pct": 100 * c["max_abs_distance_error"], "goal": "<= 1 %"})  # fmt: skip
-        rows.append({"name": f"{c['net']}: closed loop energy vs planned ({len(c['trips'])} trips)",
+        rows.append({"name": f"{c['net']}: closed loop energy vs planned for the departure ({len(c['trips'])} trips)",
                      "max_abs_pct": 100 * c["max_abs_energy_error"],
                      "median_abs_pct": 100 * c["median_abs_energy_error"], "within_3pct": c["within_3pct"],
-                     "total_pct": 100 * c["total_energy_error"], "goal": "<= 3 %"})  # fmt: skip
+                     "total_pct": 100 * c["total_energy_error"], "max_abs_time_error_s": c["max_abs_time_error_s"],
+                     "goal": "<= 3 %"})  # fmt: skip
+        rows.append({"name": f"{c['net']}: the same trips vs the departure-free plan (expected waits)",
+                     "max_abs_pct": 100 * c["expected_plan_max_abs_energy_error"],
+                     "within_3pct": c["expected_plan_within_3pct"]})  # fmt: skip
     out["rows"] = rows
     return out
 

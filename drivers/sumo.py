@@ -62,6 +62,8 @@ EGO_TYPE = "gbe_ego_type"
 BACKGROUND_TYPE = "gbe_background_type"
 INSERT_TIMEOUT_S = 120.0
 SUMO_VEHICLES = ("paper", "default")
+MAX_DEPART_S = 7 * 86400.0
+"""Latest departure (s of simulation time): a week of signal cycles before the ego starts."""
 ROUTE_CHECK_S = 1.0
 """While on an edge, re-check every this many simulated seconds that the next route edge is still reachable."""
 
@@ -100,6 +102,8 @@ class SumoConfig:
         parameter) or ``"default"`` (SUMO's default Energy vehicle, only the mass set).
     arrival_speed : SUMO's ``arrivalSpeed`` of the ego: ``"current"`` (arrive at speed) or ``"0"``
         (stop at the end of the route, so a trip starts and ends at rest).
+    depart_s : simulation time (s) at which the ego departs; the net's traffic lights run from 0
+        (a router's timed plan for the same departure, :meth:`gbe_filters.router.Router.timed`).
     """
 
     net: str | os.PathLike | None = None
@@ -125,6 +129,7 @@ class SumoConfig:
     sumo_vehicle: str = "paper"
     fastsim_vehicle: str = DEFAULT_FASTSIM_VEHICLE
     arrival_speed: str = "current"
+    depart_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
@@ -146,6 +151,8 @@ class SumoConfig:
             )
         if not 0.0 <= self.driver_sigma <= 1.0:
             raise SumoError(f"driver sigma must be in [0, 1], got {self.driver_sigma}")
+        if not (isinstance(self.depart_s, int | float) and 0.0 <= self.depart_s <= MAX_DEPART_S):
+            raise SumoError(f"departure time must be in [0, {MAX_DEPART_S:.0f}] s, got {self.depart_s!r}")
         if self.route is not None and (self.from_edge or self.to_edge):
             raise SumoError("give either a route (edge list) or --from/--to, not both")
         if (self.from_edge is None) != (self.to_edge is None):
@@ -281,6 +288,9 @@ class SumoCosim:
         logger.info("SUMO started on %s (step %g s, seed %d, plant %s)", self.net_path, cfg.step_s, cfg.seed, cfg.plant)
         try:
             self.route = self._resolve_route()
+            if cfg.depart_s > 0:  # the lights run from 0; the ego departs later
+                with _captured_stderr():
+                    libsumo.simulationStep(float(cfg.depart_s))
             self._insert_ego()
         except BaseException:
             self.close()

@@ -86,7 +86,8 @@ def drive_route(
 
     The plant is the router's vehicle: a drivetrain's own split (:mod:`gbe_filters.battery`), or for
     a lossless car (the paper's) the lossless physics with ``regen_efficiency`` (default: the
-    router's :class:`~gbe_filters.regen.RegenLimits` efficiency) on negative power.
+    router's :class:`~gbe_filters.regen.RegenLimits` efficiency) on negative power.  A route timed
+    for a departure (:meth:`~gbe_filters.router.Router.timed`) departs then; any other at 0.
     """
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
 
@@ -104,6 +105,7 @@ def drive_route(
         edge_speeds=planned_speeds(router, route),
         driver_sigma=driver_sigma,
         arrival_speed="0",  # start and end at rest, as the plan's kinetic energy balance assumes
+        depart_s=route.departure.depart_s if route.departure is not None else 0.0,
     )
     tel, trace, stats = run_cosim(cfg)
     _LAST["trace"] = trace

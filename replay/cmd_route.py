@@ -22,6 +22,15 @@ together; the comparison route is the simple model's best under the same
 budget), ``--regen-*`` bound regeneration (default lossless, the paper's),
 ``--closed-loop`` drives both routes in SUMO with the physics plant,
 ``--plot`` writes a PNG, ``--geojson`` the route in lon/lat.
+
+Traffic lights: the search books each light's expected wait (a car arriving
+at a random time of its cycle).  ``--depart S`` also drives the chosen
+routes against the lights' programs for a departure at S s of the net's
+simulation clock; the reported times, waits and energies are then that
+departure's (``departure`` in the JSON: per light the arrival, the wait and
+whether the car stops), and ``--closed-loop`` departs at S::
+
+    gbe route --net brunswick.net.xml.gz --from -7990940#3 --to 4747575#1 --depart 0 --closed-loop
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ from .argtypes import (
     accept_dash_values,
     coordinate_pair,
     count_between,
+    depart_s,
     distance_m,
     edge_id,
     float_between,
@@ -69,6 +79,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--local-radius", type=distance_m, metavar="M",
                    help="apply temp/wind only within M metres of the origin edge (paper: 2000); defaults elsewhere")  # fmt: skip
     p.add_argument("--time-budget", type=time_budget, metavar="S", help="arrival-time budget, s")
+    p.add_argument("--depart", type=depart_s, metavar="S",
+                   help="departure time, s on the net's simulation clock (SUMO's, lights from 0): the routes "
+                        "are also driven against the traffic-light programs for it; time, waits and energy "
+                        "are then that departure's (default: each light's expected wait)")  # fmt: skip
     p.add_argument("--speed-range", type=float_between(0.01, 2.0), nargs=2, default=(0.6, 1.0), metavar=("LO", "HI"),
                    help="speed range as fractions of each edge's limit (default 0.6 1.0)")  # fmt: skip
     p.add_argument("--simple", choices=("eq21", "fastest"), default="eq21",
@@ -166,13 +180,13 @@ def run(args: argparse.Namespace) -> int:
     o = snaps["from"].edge_id if snaps["from"] else origin
     d = snaps["to"].edge_id if snaps["to"] else destination
     router, source, env = _router(args, network, o)
-    cmp = router.compare(o, d, args.simple)
+    cmp = router.compare(o, d, args.simple, args.depart)
     best, budget, simple = cmp.greybox, None, cmp.simple
     if args.time_budget is not None:
         budget = router.route_with_budget(o, d, args.time_budget)
-        best = budget.route
+        best = budget.route if args.depart is None else router.timed(budget.route, args.depart)
         sb = router.simple_route_with_budget(o, d, args.time_budget, args.simple)
-        simple = sb.route
+        simple = sb.route if args.depart is None else router.timed(sb.route, args.depart)
     out = {
         "network": network.name,
         "model": source,
@@ -191,6 +205,9 @@ def run(args: argparse.Namespace) -> int:
         out["budget"] = {k: v for k, v in budget.to_dict().items() if k not in best.to_dict()}
         out["unconstrained_energy_j"] = cmp.greybox.energy_j
         out["simple_route"].update({"over_budget": sb.over_budget, "budget_constrained": sb.constrained})
+        if args.depart is not None:  # the budget was planned with expected waits; this departure's times
+            out["budget"]["meets_budget_at_departure"] = bool(best.time_s <= args.time_budget)
+            out["simple_route"]["meets_budget_at_departure"] = bool(simple.time_s <= args.time_budget)
     if args.pareto > 0:
         out["pareto_front"] = [p.to_dict() for p in router.pareto_front(o, d, args.pareto)]
     if args.geojson:
@@ -228,6 +245,10 @@ def _print(out: dict) -> None:
     sr = out["simple_route"]
     print(line("simple", sr) + f"  (grey-box saves {sr['saving_kj']:.1f} kJ, {sr['improvement_pct']:.2f} %)"
           + ("  [simple route over budget]" if sr.get("over_budget") else ""))  # fmt: skip
+    if "departure" in out:
+        dep = out["departure"]
+        print(f"departing at {dep['depart_s']:g} s: {dep['stops']} stops at {len(dep['lights'])} traffic lights, "
+              f"{dep['signal_wait_s']:.0f} s waiting")  # fmt: skip
     if out["edges_below_model_speed"]:
         print(f"note: {len(out['edges_below_model_speed'])} edges have limits below the model's 5 m/s floor")
     if "budget" in out:

@@ -120,7 +120,7 @@ COMMANDS: dict[str, dict] = {
     "compare": {"base": ["--segments", "20"], "numbers": ["--segments", "--seed", "--noise", "--forgetting", "--saturation"],
                 "inputs": ["--model"], "outputs": ["--plot"], "models": True},
     "route": {"base": ["--json"], "numbers": ["--temp", "--mass", "--wind", "--snap-radius", "--local-radius", "--time-budget",
-              "--regen-efficiency", "--regen-max-power", "--regen-cutoff", "--pareto"],
+              "--regen-efficiency", "--regen-max-power", "--regen-cutoff", "--pareto", "--depart"],
               "inputs": ["--model", "--net"], "outputs": ["--plot", "--geojson"], "models": True,
               "extra": [["--allow-extrapolation", "--temp", "1e308"], ["--allow-extrapolation", "--temp", "99"],
                         ["--speed-range", "nan", "1"], ["--speed-range", "0", "0"]]},

@@ -19,7 +19,7 @@ from gbe_filters.router.cost import coefficients
 from gbe_filters.router.defaults import physics_model
 from gbe_filters.router.environment import headwind, headwind_reference
 from gbe_filters.router.geo import GeoRef
-from gbe_filters.router.network import signal_wait
+from gbe_filters.router.signals import expected_wait as signal_wait
 from gbe_filters.router.speed import _convex_min, _cubic_min
 
 UTM32 = "+proj=utm +zone=32 +ellps=WGS84 +datum=WGS84 +units=m +no_defs"

@@ -14,15 +14,11 @@ internal lane chain SUMO drives through the junction (``via`` lanes of the
 connection; of several lane-to-lane connections the shortest chain, as
 sumolib's ``getInternalPath``): its length, speed limit and mean tangent.
 Internal lanes lie inside one junction, so they carry no rise.  An arc through
-a traffic light also keeps its *expected signal wait*: from the static program
-in the net (for actuated programs the phases' minimum durations: with no
-other traffic SUMO's detectors end every phase early), a car
-arriving at a uniformly random time of the cycle waits ``sum r_i^2 / (2 C)``
-over the red intervals r_i of its link (yellow counts as red) in a cycle of
-length C, plus, with the probability ``sum r_i / C`` of stopping, the time lost
-braking to a stop and accelerating back to the internal lane's limit
-(SUMO's passenger car: 4.5 m/s^2 and 2.6 m/s^2).  With the HVAC power that
-wait costs energy (:mod:`.cost`).
+a traffic light also keeps its light (:attr:`Network.signals`, the programs
+as :mod:`.signals` reads them), the connection's link index and the
+*expected signal wait* of a car arriving at a random time
+(:func:`.signals.expected_wait`); with the HVAC power that wait costs energy
+(:mod:`.cost`).
 
 Every edge open to the vehicle class is kept, whatever strongly connected
 component it is in (a one-way entry can start a trip, an exit end one); a query
@@ -43,6 +39,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 from ..errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
 from .elevation import DEFAULT_MAX_GRADE, ElevationReport, condition_elevation, edge_grade_deg
 from .geo import GeoRef, georef_of
+from .signals import SignalProgram, expected_wait, program_of
 
 PASSENGER = "passenger"
 
@@ -76,6 +73,9 @@ class ArcGeometry:
     midpoint_xy: np.ndarray  # (m, 2)
     via: tuple[tuple[str, ...], ...]  # internal edge ids driven, in order
     signal_wait_s: np.ndarray  # expected wait at a traffic light (0 elsewhere)
+    signal: np.ndarray  # index into Network.signals of the arc's traffic light, -1 for none
+    signal_link: np.ndarray  # the connection's link index in that program, -1 for none
+    link_state: np.ndarray  # SUMO's link state letter of the connection ("M" major, "m" minor, "=" equal, "s" stop ...)
 
 
 @dataclass(eq=False)
@@ -115,6 +115,7 @@ class Network:
     name: str = "network"
     geo: GeoRef | None = None
     excluded: dict[str, str] = field(default_factory=dict, repr=False)
+    signals: tuple[SignalProgram, ...] = ()
     _index: dict[str, int] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -300,11 +301,12 @@ class Network:
                 coords.append((float(c[0]), float(c[1]), float(c[2]) if len(c) > 2 else 0.0))
             return k
 
+        programs: dict = {}
         t = np.array([node(e.getFromNode()) for e in edges], dtype=np.int64)
         h = np.array([node(e.getToNode()) for e in edges], dtype=np.int64)
         xyz = np.array(coords, dtype=float)
         arcs = [
-            _internal_arc(net, i, idx[e2.getID()], conns, xyz[h[i], :2])
+            _internal_arc(net, i, idx[e2.getID()], conns, xyz[h[i], :2], programs)
             for i, e in enumerate(edges)
             for e2, conns in e.getAllowedOutgoing(vclass).items()
             if e2.getID() in idx
@@ -317,7 +319,7 @@ class Network:
             np.array([e.getSpeed() for e in edges], dtype=float),
             xyz[:, :2], z, arcs, shapes, max_grade, str(path), len(all_edges),
             {e.getID(): f"not open to vClass {vclass!r}" for e in all_edges if e.getID() not in idx},
-            georef_of(net), vclass,
+            georef_of(net), vclass, tuple(p for k, p in sorted(programs.values(), key=lambda kp: kp[0]) if k >= 0),
         )  # fmt: skip
 
 
@@ -330,51 +332,16 @@ class _Arc:
     shape: np.ndarray  # (k, 2)
     via: tuple[str, ...]
     wait_s: float = 0.0
+    signal: int = -1
+    link: int = -1
+    state: str = "M"
 
 
-STOP_DECEL_MS2, START_ACCEL_MS2 = 4.5, 2.6
-"""SUMO's default passenger-car deceleration and acceleration (for the time lost stopping)."""
+def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray, programs: dict) -> _Arc:
+    """The shortest internal lane chain of the lane-to-lane connections of one edge pair.
 
-
-def signal_wait(phases: Sequence[tuple[str, float]], link: int, speed_ms: float) -> float:
-    """Expected wait (s) of a car arriving at a random time at link ``link`` (network module docstring)."""
-    if link < 0 or not phases:
-        return 0.0
-    green = [st[link] in "GgOos" if link < len(st) else True for st, _ in phases]
-    dur = [float(d) for _, d in phases]
-    cycle = sum(dur)
-    if cycle <= 0 or all(green):
-        return 0.0
-    k = green.index(True) if any(green) else 0  # start the cycle at a green phase: red runs do not wrap
-    reds, run = [], 0.0
-    for i in range(len(dur)):
-        j = (k + i) % len(dur)
-        if green[j]:
-            if run:
-                reds.append(run)
-            run = 0.0
-        else:
-            run += dur[j]
-    if run:
-        reds.append(run)
-    p_stop = sum(reds) / cycle
-    lost = speed_ms * (0.5 / STOP_DECEL_MS2 + 0.5 / START_ACCEL_MS2)
-    return sum(r * r for r in reds) / (2.0 * cycle) + p_stop * lost
-
-
-def _phases(net, tls_id: str) -> list[tuple[str, float]]:
-    tls = net._id2tls.get(tls_id) if hasattr(net, "_id2tls") else None
-    progs = tls.getPrograms() if tls is not None else {}
-    if not progs:
-        return []
-    prog = progs[sorted(progs)[0]]
-    actuated = getattr(prog, "_type", "static") != "static"
-    return [(p.state, float(p.minDur if actuated and getattr(p, "minDur", -1) > 0 else p.duration))
-            for p in prog.getPhases()]  # fmt: skip
-
-
-def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray) -> _Arc:
-    """The shortest internal lane chain of the lane-to-lane connections of one edge pair."""
+    ``programs`` maps traffic-light ids to (index, :class:`~.signals.SignalProgram`), filled as met.
+    """
     best: _Arc | None = None
     for c in conns:
         lane_id = c.getViaLaneID()
@@ -390,11 +357,27 @@ def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray) -> _Arc:
         if not via:
             continue
         if best is None or length < best.length_m:
-            wait = signal_wait(_phases(net, c.getTLSID()), int(c.getTLLinkIndex()), speed) if c.getTLSID() else 0.0
-            best = _Arc(a, b, length, speed, np.asarray(pts, dtype=float).reshape(-1, 2), tuple(via), wait)
+            k, link, wait = _signal(net, c, speed, programs)
+            best = _Arc(a, b, length, speed, np.asarray(pts, dtype=float).reshape(-1, 2), tuple(via), wait, k, link,
+                        str(c.getState() or "M")[:1])
     if best is None:  # no internal lane (nets built without them): the junction costs nothing
         best = _Arc(a, b, 0.0, float(conns[0].getFrom().getSpeed()), junction_xy[None, :].repeat(2, 0), ())
     return best
+
+
+def _signal(net, conn, speed: float, programs: dict) -> tuple[int, int, float]:
+    """(program index, link index, expected wait) of a connection; (-1, -1, 0) without a traffic light."""
+    tls = conn.getTLSID()
+    if not tls:
+        return -1, -1, 0.0
+    if tls not in programs:
+        prog = program_of(net, tls)
+        programs[tls] = (sum(k >= 0 for k, _ in programs.values()), prog) if prog is not None else (-1, None)
+    k, prog = programs[tls]
+    if k < 0:
+        return -1, -1, 0.0
+    link = int(conn.getTLLinkIndex())
+    return k, link, expected_wait(prog, link, speed)
 
 
 def _read_sumolib(path: str | os.PathLike):
@@ -431,6 +414,9 @@ def _arc_geometry(arcs: list[_Arc]) -> ArcGeometry:
         midpoint_xy=np.array([p for _, p in geo], dtype=float).reshape(m, 2),
         via=tuple(a.via for a in arcs),
         signal_wait_s=np.array([a.wait_s for a in arcs], dtype=float),
+        signal=np.array([a.signal for a in arcs], dtype=np.int64),
+        signal_link=np.array([a.link for a in arcs], dtype=np.int64),
+        link_state=np.array([a.state for a in arcs], dtype="<U1"),
     )
 
 
@@ -450,6 +436,7 @@ def _assemble(
     excluded: dict[str, str],
     geo: GeoRef | None,
     vclass: str,
+    signals: tuple[SignalProgram, ...] = (),
 ) -> Network:
     """CSR successors with their internal lanes, components, elevation conditioning, geometry."""
     n = len(ids)
@@ -502,4 +489,5 @@ def _assemble(
         name=os.path.basename(name),
         geo=geo,
         excluded=excluded,
+        signals=signals,
     )

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -37,6 +38,7 @@ from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from .network import Network
 from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
 from .search import shortest_path
+from .timing import MAX_DEPART_S, TimedDrive, drive
 
 Edge = str | int
 Endpoint = str | int | Place
@@ -72,6 +74,7 @@ class Route:
     below_model_speed: tuple[str, ...] = ()
     internal_below_model_speed: int = 0
     signal_wait_s: float = 0.0
+    departure: TimedDrive | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (edges, speeds_ms, edge_energy_j, totals, internal lanes, model-speed marks)."""
@@ -89,6 +92,7 @@ class Route:
             "signal_wait_s": float(self.signal_wait_s),
             "edges_below_model_speed": list(self.below_model_speed),
             "internal_lanes_below_model_speed": int(self.internal_below_model_speed),
+            **({"departure": self.departure.to_dict()} if self.departure is not None else {}),
         }
 
 
@@ -376,6 +380,39 @@ class Router:
             raise InputError("speeds must be finite and > 0")
         return v
 
+    def timed(self, route: Route, depart_s: float = 0.0) -> Route:
+        """``route`` driven against the net's traffic-light programs, departing at ``depart_s``.
+
+        The search weights and :meth:`score` book each light's *expected* wait
+        (:func:`.signals.expected_wait`); for a known departure time (s on the
+        net's simulation clock, SUMO's ``begin`` is 0) the lights' phases are
+        known too (:mod:`.signals`, :mod:`.timing`).  The returned route keeps
+        the edges, speeds and road-load energies; its time is the drive's,
+        ``signal_wait_s`` the waits it meets, and the device (HVAC) energy
+        is the device power integrated over the drive instead of ``P L / v``
+        plus the expected waits.  :attr:`Route.departure` holds the drive.
+        """
+        try:
+            t0 = float(depart_s)
+        except (TypeError, ValueError):
+            raise InputError(f"depart_s must be a number of seconds, got {depart_s!r}") from None
+        if not 0.0 <= t0 <= MAX_DEPART_S:
+            raise InputError(f"depart_s must be in [0, {MAX_DEPART_S:.0f}] s, got {depart_s!r}")
+        net, c = self.network, self.costs
+        seg = np.empty(2 * route.index.size - 1, dtype=np.int64)
+        seg[0::2], seg[1::2] = route.index, net.n_edges + route.arcs
+        vs = np.empty(seg.size)
+        vs[0::2], vs[1::2] = route.speeds_ms, route.internal_speeds_ms
+        p_dev = c.seg_beta[seg, 0] / c.unit_distance_m
+        td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t0, device_w=p_dev)
+        booked = float(c.device_energy(vs, seg).sum() + c.wait_energy(seg).sum())
+        if route.departure is not None:  # re-timing a timed route: start from its booked device energy
+            booked = route.departure.device_energy_j
+        delta = td.device_energy_j - booked
+        return dataclasses.replace(route, energy_j=route.energy_j + delta, time_s=td.time_s,
+                                   non_gravity_energy_j=route.non_gravity_energy_j + delta,
+                                   signal_wait_s=float(td.wait_s.sum()), departure=td)  # fmt: skip
+
     # -- queries ------------------------------------------------------------
     def _ends(self, origin: Endpoint, destination: Endpoint) -> tuple[int, int]:
         return self._edge(origin), self._edge(destination)
@@ -384,11 +421,17 @@ class Router:
         n = self.network.n_edges
         return shortest_path(self.network, seg_cost[:n], s, t, potential, seg_cost[n:])
 
-    def route(self, origin: Endpoint, destination: Endpoint) -> Route:
-        """Energy-optimal route from ``origin`` to ``destination`` (edges or places; both ends included)."""
+    def route(self, origin: Endpoint, destination: Endpoint, depart_s: float | None = None) -> Route:
+        """Energy-optimal route from ``origin`` to ``destination`` (edges or places; both ends included).
+
+        ``depart_s``: also drive it against the lights for that departure (:meth:`timed`).
+        """
         s, t = self._ends(origin, destination)
         path = self._search(s, t, self.costs.seg_energy_j, self._potential)
-        return self.score(path, label="greybox")
+        return self._at(self.score(path, label="greybox"), depart_s)
+
+    def _at(self, route: Route, depart_s: float | None) -> Route:
+        return route if depart_s is None else self.timed(route, depart_s)
 
     def _fastest_seg_time(self) -> np.ndarray:
         return self.costs.seg_length_m / self.costs.seg_hi_ms + self.costs.seg_wait_s
@@ -431,23 +474,30 @@ class Router:
             return shortest_path(self.network, seg_t[:n], s, t, None, seg_t[n:])
         raise InputError(f"unknown simple-route mode {mode!r} (use 'eq21' or 'fastest')")
 
-    def simple_route(self, origin: Endpoint, destination: Endpoint, mode: str = "eq21") -> Route:
+    def simple_route(
+        self, origin: Endpoint, destination: Endpoint, mode: str = "eq21", depart_s: float | None = None
+    ) -> Route:
         """Route a vehicle with the simple model would take, driven at the speed limits.
 
         ``mode="eq21"``: minimise the eq (21) energy at the limits (no wind, no
         HVAC, fixed rolling coefficient); ``mode="fastest"``: minimise time.
-        Scored by the grey-box model at the limit speeds.
+        Scored by the grey-box model at the limit speeds (``depart_s``: for that departure, :meth:`timed`).
         """
         s, t = self._ends(origin, destination)
         path = self.simple_path(s, t, mode)
         v, vi = self.limit_speeds(path)
-        return self.score(path, v, label=f"simple-{mode}", internal_speeds=vi)
+        return self._at(self.score(path, v, label=f"simple-{mode}", internal_speeds=vi), depart_s)
 
-    def compare(self, origin: Endpoint, destination: Endpoint, mode: str = "eq21") -> Comparison:
-        """Grey-box route vs simple-model route, both scored by the grey-box model (Table VIII)."""
-        gb = self.route(origin, destination)
-        simple = self.simple_route(origin, destination, mode)
-        eco = self.score(simple.index, label="simple-route-eco-speeds")
+    def compare(
+        self, origin: Endpoint, destination: Endpoint, mode: str = "eq21", depart_s: float | None = None
+    ) -> Comparison:
+        """Grey-box route vs simple-model route, both scored by the grey-box model (Table VIII).
+
+        ``depart_s``: all three routes driven against the lights for that departure (:meth:`timed`).
+        """
+        gb = self.route(origin, destination, depart_s)
+        simple = self.simple_route(origin, destination, mode, depart_s)
+        eco = self._at(self.score(simple.index, label="simple-route-eco-speeds"), depart_s)
         return Comparison(gb, simple, eco, saving_pct(simple, gb))
 
     def route_with_budget(

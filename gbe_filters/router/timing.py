@@ -1,0 +1,224 @@
+"""A route driven against the traffic lights' clocks: waits, stops and time for one departure.
+
+:func:`drive` moves one car along a route's segments (edges and their
+internal junction lanes, :mod:`.network`) in steps of ``dt``, the way SUMO's
+Krauss car (no driver imperfection) drives it without other traffic:
+
+* on entering a segment its maximum speed becomes the segment's planned
+  speed (as ``vehicle.setMaxSpeed`` in the closed loop, :mod:`gbe_filters.replay.closedloop`);
+* it accelerates at ``accel`` (SUMO's passenger car: 2.6 m/s^2) and brakes at up to ``decel``
+  (4.5 m/s^2) to meet a lower lane limit ahead (``v <= sqrt(u^2 + 2 b d)``),
+  a light it must stop at (``v <= sqrt(2 b d)`` to the stop line) and the
+  route's end (arrival at rest);
+* a light stops it when its link is red or red-yellow, or yellow while the
+  car can still stop at ``decel``; an actuated light holds its green for the
+  car when it passes the detector (:class:`~.signals.SignalClock`);
+* it departs at rest from its length (5 m) into the first edge, as SUMO
+  inserts a car at ``departPos="base"``.
+
+The result (:class:`TimedDrive`) gives per light on the route the arrival
+time, the wait (time below 0.1 m/s in front of it) and whether the car stopped,
+and the whole drive's time against the cruise time ``sum L / v``.  The router
+turns it into a route's time and energy for that departure
+(:meth:`~.router.Router.timed`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import RouterError
+from .network import Network
+from .signals import GREEN, START_ACCEL_MS2, STOP_DECEL_MS2, SignalClock
+
+MAX_DEPART_S = 7 * 86400.0
+"""Latest departure a drive accepts (s on the net's clock): a week."""
+
+CAR_LENGTH_M = 5.0
+"""SUMO's default passenger-car length (its departure position, ``departPos="base"``)."""
+
+STOP_GAP_M = 1.0
+"""How far before the stop line a car stops at a red light (SUMO's ``jmStoplineGap``)."""
+
+STOPPED_MS = 0.1
+"""Speed below which the car counts as waiting (SUMO's halting threshold)."""
+
+QUEUE_M = 50.0
+"""A car halted this close before a light is waiting for it."""
+
+FOE_VISIBILITY_M = 4.5
+"""SUMO's default ``visibility`` of a connection: how far before a minor link a car sees its foes."""
+
+MINOR_STATES = frozenset("mg=Z")
+"""Link states without priority: the car approaches able to stop until it sees the foes."""
+
+STOP_STATES = frozenset("sw")
+"""Stop-sign link states: the car halts at the line once."""
+
+
+@dataclass(frozen=True)
+class TimedDrive:
+    """One departure's drive of a route (see module docstring).
+
+    Per light on the route (arrays in route order): ``light_arcs`` (arc
+    index), ``arrive_s`` (the car's first time within 1 m of the stop line
+    or past it), ``wait_s`` and ``stopped``.
+    """
+
+    depart_s: float
+    time_s: float
+    cruise_time_s: float
+    distance_m: float
+    light_arcs: np.ndarray
+    arrive_s: np.ndarray
+    wait_s: np.ndarray
+    stopped: np.ndarray
+    device_energy_j: float = float("nan")
+    profile: np.ndarray | None = None  # (steps, 3): t, position along the route, speed (``record=True``)
+    light_ids: tuple[str, ...] = ()
+
+    @property
+    def delay_s(self) -> float:
+        """Time beyond cruising every segment at its planned speed: stops, waits, speed changes."""
+        return self.time_s - self.cruise_time_s
+
+    def to_dict(self) -> dict:
+        return {"depart_s": self.depart_s, "time_s": self.time_s, "cruise_time_s": self.cruise_time_s,
+                "delay_s": self.delay_s, "signal_wait_s": float(self.wait_s.sum()),
+                "stops": int(np.count_nonzero(self.stopped)),
+                "lights": [{"tls": tls, "arrive_s": round(float(a), 2), "wait_s": round(float(w), 2), "stopped": bool(s)}
+                           for tls, a, w, s in zip(self.light_ids, self.arrive_s, self.wait_s, self.stopped,
+                                                   strict=True)]}  # fmt: skip
+
+
+def drive(
+    network: Network,
+    edges: np.ndarray,
+    arcs: np.ndarray,
+    speeds_ms: np.ndarray,
+    internal_speeds_ms: np.ndarray,
+    depart_s: float = 0.0,
+    *,
+    clock: SignalClock | None = None,
+    dt: float = 0.1,
+    accel: float = START_ACCEL_MS2,
+    decel: float = STOP_DECEL_MS2,
+    max_time_s: float | None = None,
+    device_w: np.ndarray | None = None,
+    record: bool = False,
+    step_s: float = 0.2,
+) -> TimedDrive:
+    """Drive edges ``edges`` (indices; ``arcs`` between them) departing at ``depart_s`` (module docstring).
+
+    ``device_w`` (optional): the device (HVAC) power on each segment, edges
+    and internal lanes interleaved (``e0, i0, e1, ..., e_last``); its integral over the drive is
+    :attr:`TimedDrive.device_energy_j`.  ``record=True`` keeps the drive's
+    (t, position, speed) rows in :attr:`TimedDrive.profile`.  ``step_s`` is
+    the simulator's step (the Krauss car's reaction time; gbe's SUMO driver
+    runs at 0.2 s): a car approaching a minor link reaches the point where it
+    sees the foes at ``sqrt((b s / 2)^2 + 2 b vis) - b s / 2``.
+    """
+    net, ga = network, network.arcs
+    k = len(edges)
+    length, vmax, vlim = np.empty(2 * k - 1), np.empty(2 * k - 1), np.empty(2 * k - 1)
+    length[0::2], vmax[0::2], vlim[0::2] = net.length_m[edges], speeds_ms, net.speed_limit_ms[edges]
+    if k > 1:
+        length[1::2], vmax[1::2], vlim[1::2] = ga.length_m[arcs], internal_speeds_ms, ga.speed_limit_ms[arcs]
+    vmax = np.minimum(vmax, vlim)
+    start = np.concatenate([[0.0], np.cumsum(length)])
+    total = float(start[-1])
+    cruise = float(np.sum(np.divide(length, vmax, out=np.zeros_like(length), where=length > 0)))
+    clock = SignalClock(net.signals) if clock is None else clock
+    b2 = 2.0 * decel
+    bs = 0.5 * decel * step_s  # Krauss: the safe speed to stop within d is sqrt(bs^2 + 2 b d) - bs
+    u_minor = math.sqrt(bs * bs + b2 * FOE_VISIBILITY_M) - bs
+    # junctions: stop line, kind, program, link, detector position, index among lights
+    junctions: list[tuple[float, str, int, int, float, int]] = []
+    n_l = 0
+    for i in range(k - 1):
+        a, line = int(arcs[i]), float(start[2 * i + 1])
+        p = int(ga.signal[a])
+        if p >= 0:
+            if not any(clock.programs[p].green(int(ga.signal_link[a]))):
+                raise RouterError(f"traffic light {clock.programs[p].tls_id!r} never gives link "
+                                  f"{int(ga.signal_link[a])} green: the route cannot pass it")  # fmt: skip
+            det = max(float(start[2 * i]), line - clock.programs[p].detector_gap_s * float(vlim[2 * i]))
+            junctions.append((line, "tls", p, int(ga.signal_link[a]), det, n_l))
+            n_l += 1
+        else:
+            st = str(ga.link_state[a])
+            kind = "stop" if st in STOP_STATES else "minor" if st in MINOR_STATES else ""
+            if kind:
+                junctions.append((line, kind, -1, -1, line, -1))
+    light_arcs = np.array([arcs[i] for i in range(k - 1) if ga.signal[int(arcs[i])] >= 0], dtype=np.int64)
+    arrive, wait = np.full(n_l, np.nan), np.zeros(n_l)
+    stopped = np.zeros(n_l, dtype=bool)
+    limit_t = max_time_s if max_time_s is not None else 10.0 * cruise + 3600.0
+    pdev = np.zeros(2 * k - 1) if device_w is None else np.asarray(device_w, dtype=float)
+    x = x0 = min(CAR_LENGTH_M, float(length[0]))
+    v, t, seg, cap, e_dev = 0.0, float(depart_s), 0, float(vmax[0]), 0.0
+    nj = 0  # next junction ahead
+    halted = False  # at a stop sign: stopped once already
+    rows: list[tuple[float, float, float]] = []
+    while x < total - 1e-6 and t - depart_s < limit_t:
+        look = (v + accel * dt) ** 2 / b2 + 1.0
+        rest = max(total - x, 0.0)
+        ahead = min(cap, float(vlim[seg]), math.sqrt(bs * bs + b2 * rest) - bs, rest / dt)  # at rest at the end
+        j = seg + 1
+        while j < len(length) and start[j] - x < look:  # lower lane limits ahead
+            ahead = min(ahead, math.sqrt(vlim[j] ** 2 + b2 * (start[j] - x)))
+            j += 1
+        must_stop = False
+        q = nj
+        while q < len(junctions) and junctions[q][0] - x < look + FOE_VISIBILITY_M + 1.0:
+            line, kind, p, link, _, _ = junctions[q]
+            gap = max(line - STOP_GAP_M - x, 0.0)
+            if kind == "tls":
+                st = clock.state(p, link, t - step_s)  # the car sees the light one step late
+                if st not in GREEN and (st != "y" or v * v <= b2 * gap + 1e-9):
+                    must_stop = True
+                elif st in MINOR_STATES:
+                    kind = "minor"
+            elif kind == "stop" and not (q == nj and halted):
+                must_stop = True
+            if must_stop:
+                ahead = min(ahead, math.sqrt(bs * bs + b2 * gap) - bs, gap / dt)  # stop at the line, not past it
+                break
+            if kind == "minor" and x < line - FOE_VISIBILITY_M:  # be able to stop until the foes are seen
+                ahead = min(ahead, math.sqrt(u_minor**2 + b2 * (line - FOE_VISIBILITY_M - x)))
+            q += 1
+        v_new = max(min(v + accel * dt, ahead), 0.0)
+        if not must_stop:
+            v_new = max(v_new, v - decel * dt)  # a limit ahead needs no harder braking than ``decel``
+        x_new = x + v_new * dt
+        if nj < len(junctions):
+            line, kind, p, link, det, li = junctions[nj]
+            if kind == "tls":
+                if x < det <= x_new:
+                    clock.hold(p, link, t + dt)
+                if v_new < STOPPED_MS and line - x_new < QUEUE_M:
+                    wait[li] += dt
+                    stopped[li] = True
+                if np.isnan(arrive[li]) and line - x_new <= 1.0:
+                    arrive[li] = t + dt
+            elif kind == "stop" and v_new < STOPPED_MS and line - x_new < 1.0 + STOP_GAP_M:
+                halted = True
+            if x_new >= line:
+                nj += 1
+                halted = False
+        e_dev += pdev[seg] * dt
+        x, v, t = x_new, v_new, t + dt
+        if record:
+            rows.append((t, x, v))
+        while seg + 1 < len(length) and x >= start[seg + 1]:
+            seg += 1
+            cap = float(vmax[seg])
+    if x < total - 1e-6:
+        raise RouterError(f"the timed drive did not reach the route's end within {limit_t:.0f} s")
+    return TimedDrive(float(depart_s), t - float(depart_s), cruise, total - x0, light_arcs, arrive, wait, stopped,
+                      e_dev if device_w is not None else float("nan"),
+                      np.array(rows, dtype=float).reshape(-1, 3) if record else None,
+                      tuple(clock.programs[p].tls_id for _, kind, p, _, _, _ in junctions if kind == "tls"))  # fmt: skip
