@@ -7,8 +7,10 @@ path, best of ``--best`` passes of the median over the pairs (the machine is
 shared: best-of-N takes out other load):
 
 * re-weight: ``update_environment`` (new wind direction: every segment changes);
-* search + path: :func:`gbe_filters.router.search.shortest_path` on the
-  current weights;
+* search + path: :func:`gbe_filters.router.search.dijkstra_path` on the
+  current weights (the router's ``energy_weights()``: the non-negative
+  reduced arc weights it keeps from one re-weight to the next and the
+  query after it computes, see the whole query);
 * whole query = re-weight + ``route`` (search, path, scoring);
 * sumolib's ``net.getShortestPath`` on the *same* weights (edge ``getLength``
   patched to the reduced edge cost, each connection's internal lanes to the
@@ -49,7 +51,7 @@ from scipy.sparse.csgraph import dijkstra  # noqa: E402
 from benchmarks.realdata import nets_dir, print_rows  # noqa: E402
 from gbe_filters.router import Environment, Network, Router  # noqa: E402
 from gbe_filters.router.defaults import physics_model  # noqa: E402
-from gbe_filters.router.search import reduced_arc_weights, shortest_path  # noqa: E402
+from gbe_filters.router.search import dijkstra_path, reduced_arc_weights, shortest_path  # noqa: E402
 
 
 def routable_pairs(network: Network, k: int, rng: np.random.Generator) -> list[tuple[int, int]]:
@@ -81,9 +83,9 @@ def time_ours(router: Router, pairs: list[tuple[int, int]], rng: np.random.Gener
             router.update_environment(wind_from=float(rng.uniform(0, 360)))
             t1 = time.perf_counter()
             router.route(o, d)
+            w = router.energy_weights()
             t2 = time.perf_counter()
-            n = net.n_edges
-            shortest_path(net, router.costs.energy_j, o, d, router._potential, router.costs.seg_energy_j[n:])
+            dijkstra_path(net, w, o, d)
             t3 = time.perf_counter()
             a.append(t1 - t0)
             c.append(t2 - t0)
@@ -96,7 +98,8 @@ def time_ours(router: Router, pairs: list[tuple[int, int]], rng: np.random.Gener
 
 def time_scipy(router: Router, pairs: list[tuple[int, int]], best: int) -> float:
     net, c = router.network, router.costs
-    w = reduced_arc_weights(net, c.energy_j, router._potential, c.seg_energy_j[net.n_edges :])
+    w = router.energy_weights()
+    assert np.array_equal(w, reduced_arc_weights(net, c.energy_j, router._potential, c.seg_energy_j[net.n_edges :]))
     g = csr_matrix((w, net.succ_indices, net.succ_indptr), shape=(net.n_edges, net.n_edges))
     runs = []
     for _ in range(best):

@@ -141,6 +141,24 @@ def test_update_model_and_environment_reweight_in_place():
         r.update_environment(temperature_c=90.0)
 
 
+def test_search_weights_are_kept_between_reweights_and_renewed_by_them():
+    net = Network.from_sumo(bundled_net_path())
+    r = physics_router(net, temperature_c=15.0, mass_kg=1000.0, wind_speed_ms=12.0, wind_from="N")
+    od = bundled_routes()["od_pairs"]["diagonal"]
+    s, t = net.index(od["from"]), net.index(od["to"])
+    w = r.energy_weights()
+    assert r.energy_weights() is w  # no re-weight: the same weights
+    for change in ({"wind_from": "S"}, {"temperature_c": -10.0}):
+        r.update_environment(**change)
+        assert r.energy_weights() is not w
+        w = r.energy_weights()
+        n = net.n_edges
+        ref = shortest_path(net, r.costs.energy_j, s, t, None, r.costs.seg_energy_j[n:])  # from scratch, no potential
+        assert np.array_equal(r.route(s, t).index, ref)
+    r.update_model(1.2 * r.model.theta["main"])
+    assert r.energy_weights() is not w
+
+
 def test_local_field_applies_only_within_the_radius():
     net = Network.from_sumo(bundled_net_path())
     r = physics_router(net, temperature_c=-5.0, mass_kg=1000.0)

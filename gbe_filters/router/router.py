@@ -37,7 +37,7 @@ from .cost import B03, MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays
 from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from .network import Network
 from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
-from .search import shortest_path
+from .search import dijkstra_path, reduced_arc_weights, shortest_path
 from .timing import MAX_DEPART_S, TimedDrive, drive
 
 Edge = str | int
@@ -205,6 +205,19 @@ class Router:
         kappa = self.costs.kappa
         self._kappa_ref = float(np.median(kappa)) if kappa.size else 0.0
         self._potential = self._kappa_ref * self.network.node_z[self.network.head]
+        self._energy_w: np.ndarray | None = None  # the search's arc weights of these energies, on first use
+
+    def energy_weights(self) -> np.ndarray:
+        """Non-negative arc weights of the current energies (:func:`.search.reduced_arc_weights`).
+
+        Computed on the first query after a re-weight and kept until the next:
+        queries between two re-weights only search.
+        """
+        if self._energy_w is None:
+            n = self.network.n_edges
+            e = self.costs.seg_energy_j
+            self._energy_w = reduced_arc_weights(self.network, e[:n], self._potential, e[n:])
+        return self._energy_w
 
     def set_regen(self, regen: RegenLimits | None) -> None:
         """Other regeneration limits than the model's (None: back to the model's link) and re-weight."""
@@ -427,7 +440,7 @@ class Router:
         ``depart_s``: also drive it against the lights for that departure (:meth:`timed`).
         """
         s, t = self._ends(origin, destination)
-        path = self._search(s, t, self.costs.seg_energy_j, self._potential)
+        path = dijkstra_path(self.network, self.energy_weights(), s, t)
         return self._at(self.score(path, label="greybox"), depart_s)
 
     def _at(self, route: Route, depart_s: float | None) -> Route:

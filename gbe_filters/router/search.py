@@ -115,12 +115,24 @@ def shortest_path(
     """
     if src == dst:
         return np.array([src], dtype=np.int64)
-    w = reduced_arc_weights(network, edge_cost, potential, arc_cost)
+    return dijkstra_path(network, reduced_arc_weights(network, edge_cost, potential, arc_cost), src, dst)
+
+
+def dijkstra_path(network: Network, w: np.ndarray, src: int, dst: int) -> np.ndarray:
+    """Edge indices of the least-cost route src -> dst on non-negative arc weights ``w`` (CSR order).
+
+    ``w`` as :func:`reduced_arc_weights` returns them (a router keeps them
+    from one re-weight to the next, :meth:`~.router.Router.route`).  Raises
+    :class:`UnreachableError` naming the nearest reachable alternative when
+    there is no path.
+    """
+    if src == dst:
+        return np.array([src], dtype=np.int64)
     dist, pred = dijkstra(_graph(network, w), directed=True, indices=src, return_predecessors=True)
-    if not np.isfinite(dist[dst]):
+    if not dist[dst] < np.inf:
         raise UnreachableError(no_path_message(network, src, dst, np.isfinite(dist)))
     path = [dst]
-    p = pred.tolist() if network.n_edges < 64 else pred
+    step = pred.item
     while path[-1] != src:
-        path.append(int(p[path[-1]]))
+        path.append(step(path[-1]))
     return np.array(path[::-1], dtype=np.int64)
