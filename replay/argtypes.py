@@ -164,10 +164,10 @@ noise_fraction = float_between(0.0, 10.0)
 step_s = float_between(1e-3, 60.0, "s")
 """A simulation step length in s."""
 gap_s = float_between(1e-3, 3600.0, "s")
+"""A time-gap limit in s (the segmenter's ``max_gap_s`` range)."""
 
 depart_s = float_between(0.0, 7 * 86400.0, "s")
 """A departure on a net's simulation clock (at most a week)."""
-"""A time-gap limit in s (the segmenter's ``max_gap_s`` range)."""
 
 
 def playback_speed(text: str) -> float:

@@ -247,8 +247,12 @@ def _print(out: dict) -> None:
           + ("  [simple route over budget]" if sr.get("over_budget") else ""))  # fmt: skip
     if "departure" in out:
         dep = out["departure"]
-        print(f"departing at {dep['depart_s']:g} s: {dep['stops']} stops at {len(dep['lights'])} traffic lights, "
-              f"{dep['signal_wait_s']:.0f} s waiting")  # fmt: skip
+        lo, hi = dep.get("time_range_s", (out["time_s"], out["time_s"]))
+        n = dep["stops"]
+        print(f"departing at {dep['depart_s']:g} s: {n} stop{'' if n == 1 else 's'} at {len(dep['lights'])} traffic lights, "
+              f"{dep['signal_wait_s']:.0f} s waiting"
+              + (f" (a light turns as the car arrives: {lo:.0f}-{hi:.0f} s departing "
+                 f"{dep['spread_s']:g} s earlier or later)" if hi - lo > 5.0 else ""))  # fmt: skip
     if out["edges_below_model_speed"]:
         print(f"note: {len(out['edges_below_model_speed'])} edges have limits below the model's 5 m/s floor")
     if "budget" in out:

@@ -38,6 +38,7 @@ def test_actuated_green_holds_for_the_car_and_shifts_the_cycle():
     clock.hold(0, 0, 4.0)  # the car passes the detector at 4 s: green until 4 + max-gap
     assert clock.state(0, 0, 6.9) == "G" and clock.state(0, 0, 7.1) == "y"
     assert clock.state(0, 1, 10.5) == "G"  # the rest of the cycle moved by 2 s
+    assert clock.state(0, 1, 13.5) == "G" and clock.state(0, 1, 15.5) == "y"  # unshifted: "y" at 13.5
     assert clock.state(0, 0, 16.0 + 2.0 + 0.5) == "G"  # next cycle
     clock.hold(0, 1, 7.5)  # the car's link is red in this phase: no hold
     assert clock.state(0, 0, 7.6) == "y"
@@ -51,6 +52,10 @@ def test_actuated_hold_is_capped_at_the_phase_maximum():
     clock = SignalClock([prog])
     clock.hold(0, 0, 4.5)  # would hold to 7.5; the phase may last 6 s
     assert clock.state(0, 0, 5.9) == "G" and clock.state(0, 0, 6.1) == "r"
+    again = SignalClock([prog])
+    again.hold(0, 0, 4.5)
+    again.hold(0, 0, 5.5)  # a second detection during the hold: still at most 6 s
+    assert again.state(0, 0, 5.9) == "G" and again.state(0, 0, 6.1) == "r" and again.state(0, 0, 7.9) == "r"
 
 
 def test_expected_wait_accepts_a_program_or_phase_list():
@@ -107,9 +112,66 @@ def test_red_light_wait_is_the_rest_of_the_red():
     assert late.time_s < td.time_s - 15.0
 
 
+def _time_at(td, x: float) -> float:
+    p = td.profile
+    return float(np.interp(x, p[:, 1], p[:, 0]))
+
+
+def test_actuated_light_holds_green_for_the_car_at_its_detector():
+    v = 10.0
+    free = _drive(_with_light(_line(), SignalProgram("g", ("G",), (60.0,), (60.0,))), v=v, record=True)
+    t_det = _time_at(free, 400.0 - 2.0 * 13.89)  # detector 2 s at the lane's limit before the line
+    phases = (("rG", t_det - 3.0), ("Gr", 3.5), ("yr", 3.0), ("rG", 20.0))  # link 0 green until t_det + 0.5
+    states, dur = tuple(p for p, _ in phases), tuple(d for _, d in phases)
+    act = SignalProgram("a", states, dur, (dur[0], 50.0, 3.0, 20.0), actuated=True)
+    held = _drive(_with_light(_line(), act), v=v)
+    fixed = _drive(_with_light(_line(), SignalProgram("f", states, dur, dur)), v=v)
+    assert held.stopped.tolist() == [False] and fixed.stopped.tolist() == [True]
+    assert fixed.time_s > held.time_s + 10.0
+
+
+def test_yellow_stops_a_car_that_can_brake_and_not_one_that_cannot():
+    free = _drive(_with_light(_line(), SignalProgram("g", ("G",), (60.0,), (60.0,))), record=True)
+    t_far, t_near = _time_at(free, 400.0 - 40.0), _time_at(free, 400.0 - 8.0)  # stopping distance ~ 21 m + reaction
+
+    def with_yellow_at(t_y: float):
+        prog = SignalProgram("y", ("G", "y", "r"), (t_y, 3.0, 40.0), (t_y, 3.0, 40.0))
+        return _drive(_with_light(_line(), prog), record=True)
+
+    assert with_yellow_at(t_far).stopped.tolist() == [True]
+    assert with_yellow_at(t_near).stopped.tolist() == [False]
+
+
+def test_a_car_at_the_line_starts_one_step_after_green():
+    prog = SignalProgram("r", ("r", "G"), (60.0, 60.0), (60.0, 60.0))  # red until 60 s
+    for step in (0.0, 0.2, 0.5):
+        td = _drive(_with_light(_line(), prog), record=True, step_s=step)
+        p = td.profile
+        moving = p[(p[:, 0] > 40.0) & (p[:, 2] > 0.05), 0]
+        assert moving[0] == pytest.approx(60.0 + step, abs=0.11)
+
+
+def test_a_short_first_edge_does_not_run_the_red_light():
+    prog = SignalProgram("r", ("r", "G"), (60.0, 60.0), (60.0, 60.0))
+    for first in (0.2, 4.0, 6.5):
+        td = _drive(_with_light(_line(lengths=(first, 300.0)), prog), record=True)
+        assert td.stopped.tolist() == [True] and td.wait_s[0] > 50.0
+        assert td.profile[td.profile[:, 0] < 60.0, 1].max() <= first  # it waits at the line
+
+
+def test_drive_rejects_bad_steps_and_passes_several_junctions_in_one_step():
+    net = _with_light(_line(), FIXED)
+    for bad in ({"dt": 0.0}, {"dt": -1.0}, {"decel": 0.0}, {"accel": math.nan}, {"step_s": -0.1}):
+        with pytest.raises(InputError):
+            _drive(net, **bad)
+    short = _line(lengths=(100.0, 0.1), internal=0.1)  # the internal lane and the last edge within one step
+    td = _drive(_with_light(short, SignalProgram("g", ("G",), (60.0,), (60.0,))), dt=1.0)
+    assert np.all(np.isfinite(td.arrive_s))
+
+
 def test_a_link_that_is_never_green_is_refused():
     net = _with_light(_line(), SignalProgram("x", ("rG",), (30.0,), (30.0,)))
-    with pytest.raises(RouterError, match="never gives link 0 green"):
+    with pytest.raises(RouterError, match="gives link 0 no green per cycle"):
         _drive(net)
 
 
@@ -139,9 +201,19 @@ def test_router_timed_route_books_the_device_power_over_the_drive():
     assert timed.energy_j - route.energy_j == pytest.approx(p_dev[0] * timed.time_s - booked, rel=1e-3)
     assert timed.signal_wait_s == pytest.approx(float(timed.departure.wait_s.sum()))
     assert timed.edges == route.edges and np.array_equal(timed.speeds_ms, route.speeds_ms)
+    # lossless car: only device energy moved, so the non-gravity energy moved by as much; the parts add up
+    assert timed.non_gravity_energy_j - route.non_gravity_energy_j == pytest.approx(timed.energy_j - route.energy_j)
+    assert float(timed.edge_energy_j.sum()) + timed.internal_energy_j == pytest.approx(timed.energy_j)
+    assert timed.internal_time_s < timed.time_s
     again = router.timed(timed, 0.0)  # re-timing a timed route is the same as timing it once
     assert again.energy_j == pytest.approx(timed.energy_j) and again.time_s == timed.time_s
     assert router.route("a", "b", depart_s=24.5).time_s < timed.time_s
+    # the spread: at 40 s the car meets the green well inside it; at 46 s it arrives as the light turns
+    calm, edge = router.timed(route, 40.0), router.timed(route, 46.0)
+    assert calm.departure_range[1] - calm.departure_range[0] < 0.5
+    lo, hi, e_lo, e_hi, spread = edge.departure_range
+    assert spread == 1.5 and lo <= edge.time_s <= hi and hi - lo > 30.0 and e_hi > e_lo
+    assert router.timed(route, 46.0, spread_s=0.0).departure_range is None
     d = timed.to_dict()["departure"]
     assert d["lights"][0]["tls"] == "j" and d["stops"] == 1 and json.dumps(d)
     for bad in (-1.0, math.nan, math.inf, "soon", 1e9):

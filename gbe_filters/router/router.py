@@ -75,6 +75,7 @@ class Route:
     internal_below_model_speed: int = 0
     signal_wait_s: float = 0.0
     departure: TimedDrive | None = field(default=None, repr=False)
+    departure_range: tuple[float, float, float, float, float] | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (edges, speeds_ms, edge_energy_j, totals, internal lanes, model-speed marks)."""
@@ -92,8 +93,29 @@ class Route:
             "signal_wait_s": float(self.signal_wait_s),
             "edges_below_model_speed": list(self.below_model_speed),
             "internal_lanes_below_model_speed": int(self.internal_below_model_speed),
-            **({"departure": self.departure.to_dict()} if self.departure is not None else {}),
+            **({"departure": {**self.departure.to_dict(), **_range_dict(self.departure_range)}}
+               if self.departure is not None else {}),
         }
+
+
+DEPARTURE_SPREAD_S = 1.5
+"""How much earlier and later :meth:`Router.timed` also departs (the car's timing is good to a second or two)."""
+
+
+def _range_dict(span: tuple[float, float, float, float, float] | None) -> dict:
+    if span is None:
+        return {}
+    return {"spread_s": span[4], "time_range_s": [span[0], span[1]], "energy_range_j": [span[2], span[3]]}
+
+
+def _seconds(x, name: str, hi: float) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number of seconds, got {x!r}") from None
+    if not 0.0 <= v <= hi:
+        raise InputError(f"{name} must be in [0, {hi:.0f}] s, got {x!r}")
+    return v + 0.0  # no -0
 
 
 SAVING_BASIS = "the simple route's energy without its gravity term (rolling, air drag, HVAC; > 0 on any route)"
@@ -205,7 +227,7 @@ class Router:
         kappa = self.costs.kappa
         self._kappa_ref = float(np.median(kappa)) if kappa.size else 0.0
         self._potential = self._kappa_ref * self.network.node_z[self.network.head]
-        self._energy_w: np.ndarray | None = None  # the search's arc weights of these energies, on first use
+        self._energy_w: tuple[EdgeCosts, np.ndarray] | None = None  # the search's arc weights, on first use
 
     def energy_weights(self) -> np.ndarray:
         """Non-negative arc weights of the current energies (:func:`.search.reduced_arc_weights`).
@@ -213,11 +235,13 @@ class Router:
         Computed on the first query after a re-weight and kept until the next:
         queries between two re-weights only search.
         """
-        if self._energy_w is None:
+        if self._energy_w is None or self._energy_w[0] is not self.costs:
             n = self.network.n_edges
             e = self.costs.seg_energy_j
-            self._energy_w = reduced_arc_weights(self.network, e[:n], self._potential, e[n:])
-        return self._energy_w
+            w = reduced_arc_weights(self.network, e[:n], self._potential, e[n:])
+            w.flags.writeable = False
+            self._energy_w = (self.costs, w)
+        return self._energy_w[1]
 
     def set_regen(self, regen: RegenLimits | None) -> None:
         """Other regeneration limits than the model's (None: back to the model's link) and re-weight."""
@@ -393,7 +417,7 @@ class Router:
             raise InputError("speeds must be finite and > 0")
         return v
 
-    def timed(self, route: Route, depart_s: float = 0.0) -> Route:
+    def timed(self, route: Route, depart_s: float = 0.0, spread_s: float = DEPARTURE_SPREAD_S) -> Route:
         """``route`` driven against the net's traffic-light programs, departing at ``depart_s``.
 
         The search weights and :meth:`score` book each light's *expected* wait
@@ -404,27 +428,42 @@ class Router:
         ``signal_wait_s`` the waits it meets, and the device (HVAC) energy
         is the device power integrated over the drive instead of ``P L / v``
         plus the expected waits.  :attr:`Route.departure` holds the drive.
+
+        A light that turns while the car arrives makes the plan a knife edge
+        (a second later the car waits a whole red).  The route is also driven
+        departing ``spread_s`` earlier and later: :attr:`Route.departure_range`
+        holds the (min, max) time and energy of the three drives (0: none).
         """
-        try:
-            t0 = float(depart_s)
-        except (TypeError, ValueError):
-            raise InputError(f"depart_s must be a number of seconds, got {depart_s!r}") from None
-        if not 0.0 <= t0 <= MAX_DEPART_S:
-            raise InputError(f"depart_s must be in [0, {MAX_DEPART_S:.0f}] s, got {depart_s!r}")
+        t0 = _seconds(depart_s, "depart_s", MAX_DEPART_S)
+        spread = _seconds(spread_s, "spread_s", 600.0)
         net, c = self.network, self.costs
-        seg = np.empty(2 * route.index.size - 1, dtype=np.int64)
+        k = route.index.size
+        seg = np.empty(2 * k - 1, dtype=np.int64)
         seg[0::2], seg[1::2] = route.index, net.n_edges + route.arcs
         vs = np.empty(seg.size)
         vs[0::2], vs[1::2] = route.speeds_ms, route.internal_speeds_ms
+        road = c.linked(c.model_energy(vs, seg), vs, seg) - c.device_energy(vs, seg)  # as planned
         p_dev = c.seg_beta[seg, 0] / c.unit_distance_m
-        td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t0, device_w=p_dev)
-        booked = float(c.device_energy(vs, seg).sum() + c.wait_energy(seg).sum())
-        if route.departure is not None:  # re-timing a timed route: start from its booked device energy
-            booked = route.departure.device_energy_j
-        delta = td.device_energy_j - booked
-        return dataclasses.replace(route, energy_j=route.energy_j + delta, time_s=td.time_s,
-                                   non_gravity_energy_j=route.non_gravity_energy_j + delta,
-                                   signal_wait_s=float(td.wait_s.sum()), departure=td)  # fmt: skip
+
+        def run(t: float) -> tuple[TimedDrive, np.ndarray]:
+            td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t, device_w=p_dev)
+            return td, road + td.segment_device_j  # the device power over the time the car spends there
+
+        td, e = run(t0)
+        span = None
+        if spread > 0:
+            others = [run(t) for t in (max(t0 - spread, 0.0), t0 + spread)]
+            times = [td.time_s] + [d.time_s for d, _ in others]
+            energies = [float(e.sum())] + [float(x.sum()) for _, x in others]
+            span = (min(times), max(times), min(energies), max(energies), spread)
+        gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
+        lossless_dev = c.model_energy(vs, seg) - c.device_energy(vs, seg) + td.segment_device_j
+        return dataclasses.replace(
+            route, edge_energy_j=e[0::2], energy_j=float(e.sum()), time_s=td.time_s,
+            internal_energy_j=float(e[1::2].sum()), internal_time_s=float(td.segment_time_s[1::2].sum()),
+            non_gravity_energy_j=float(lossless_dev.sum()) - gravity,
+            signal_wait_s=float(td.wait_s.sum()), departure=td, departure_range=span,
+        )  # fmt: skip
 
     # -- queries ------------------------------------------------------------
     def _ends(self, origin: Endpoint, destination: Endpoint) -> tuple[int, int]:

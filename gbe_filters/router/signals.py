@@ -166,6 +166,7 @@ class SignalClock:
         self._cum = [np.concatenate([[0.0], np.cumsum(p.durations_s)]) for p in self.programs]
         self._shift = [0.0] * len(self.programs)
         self._hold: list[tuple[int, float]] = [(-1, -np.inf)] * len(self.programs)
+        self._hold_start = [0.0] * len(self.programs)
 
     def phase(self, k: int, t: float) -> tuple[int, float, float]:
         """(phase index, its start, its end) of program ``k`` at time ``t``."""
@@ -193,9 +194,9 @@ class SignalClock:
         st = p.states[j]
         if 0 <= link < len(st) and st[link] not in GREEN:
             return
-        if start == -np.inf:  # already holding: extend the hold
+        if start == -np.inf:  # already holding: extend the hold, still within the phase's maximum
             ph, until = self._hold[k]
-            new = t + p.max_gap_s
+            new = min(t + p.max_gap_s, self._hold_start[k] + p.max_durations_s[ph])
             if new > until:
                 self._hold[k] = (ph, new)
                 self._shift[k] += new - until
@@ -203,4 +204,5 @@ class SignalClock:
         new_end = min(max(end, t + p.max_gap_s), start + p.max_durations_s[j])
         if new_end > end:
             self._hold[k] = (j, new_end)
+            self._hold_start[k] = start
             self._shift[k] += new_end - end

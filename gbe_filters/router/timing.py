@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import RouterError
+from ..errors import InputError, RouterError
 from .network import Network
 from .signals import GREEN, START_ACCEL_MS2, STOP_DECEL_MS2, SignalClock
 
@@ -52,8 +52,9 @@ QUEUE_M = 50.0
 FOE_VISIBILITY_M = 4.5
 """SUMO's default ``visibility`` of a connection: how far before a minor link a car sees its foes."""
 
-MINOR_STATES = frozenset("mg=Z")
-"""Link states without priority: the car approaches able to stop until it sees the foes."""
+MINOR_STATES = frozenset("mg=Zos")
+"""Link states without priority: the car approaches able to stop until it sees the foes (at a light a
+green ``s`` arrow counts as one, a stop of its own is not modelled)."""
 
 STOP_STATES = frozenset("sw")
 """Stop-sign link states: the car halts at the line once."""
@@ -79,6 +80,8 @@ class TimedDrive:
     device_energy_j: float = float("nan")
     profile: np.ndarray | None = None  # (steps, 3): t, position along the route, speed (``record=True``)
     light_ids: tuple[str, ...] = ()
+    segment_time_s: np.ndarray | None = None  # per segment (e0, i0, e1, ...): time the car spent on it
+    segment_device_j: np.ndarray | None = None  # per segment: device energy drawn on it (with ``device_w``)
 
     @property
     def delay_s(self) -> float:
@@ -121,6 +124,9 @@ def drive(
     runs at 0.2 s): a car approaching a minor link reaches the point where it
     sees the foes at ``sqrt((b s / 2)^2 + 2 b vis) - b s / 2``.
     """
+    for name, val, lo in (("dt", dt, 1e-3), ("accel", accel, 1e-3), ("decel", decel, 1e-3), ("step_s", step_s, 0.0)):
+        if not (isinstance(val, int | float) and lo <= val <= 60.0):
+            raise InputError(f"{name} must be a number in [{lo:g}, 60], got {val!r}")
     net, ga = network, network.arcs
     k = len(edges)
     length, vmax, vlim = np.empty(2 * k - 1), np.empty(2 * k - 1), np.empty(2 * k - 1)
@@ -142,9 +148,12 @@ def drive(
         a, line = int(arcs[i]), float(start[2 * i + 1])
         p = int(ga.signal[a])
         if p >= 0:
-            if not any(clock.programs[p].green(int(ga.signal_link[a]))):
-                raise RouterError(f"traffic light {clock.programs[p].tls_id!r} never gives link "
-                                  f"{int(ga.signal_link[a])} green: the route cannot pass it")  # fmt: skip
+            prog, link = clock.programs[p], int(ga.signal_link[a])
+            green_s = sum(d for g, d in zip(prog.green(link), prog.durations_s, strict=True) if g)
+            if green_s < dt and prog.cycle_s > 0:
+                raise RouterError(f"traffic light {prog.tls_id!r} gives link {link} "
+                                  f"{'no' if green_s == 0 else f'only {green_s:g} s of'} green per cycle: "
+                                  "the route cannot pass it")  # fmt: skip
             det = max(float(start[2 * i]), line - clock.programs[p].detector_gap_s * float(vlim[2 * i]))
             junctions.append((line, "tls", p, int(ga.signal_link[a]), det, n_l))
             n_l += 1
@@ -156,12 +165,15 @@ def drive(
     light_arcs = np.array([arcs[i] for i in range(k - 1) if ga.signal[int(arcs[i])] >= 0], dtype=np.int64)
     arrive, wait = np.full(n_l, np.nan), np.zeros(n_l)
     stopped = np.zeros(n_l, dtype=bool)
+    seg_t, seg_dev = np.zeros(2 * k - 1), np.zeros(2 * k - 1)
     limit_t = max_time_s if max_time_s is not None else 10.0 * cruise + 3600.0
     pdev = np.zeros(2 * k - 1) if device_w is None else np.asarray(device_w, dtype=float)
     x = x0 = min(CAR_LENGTH_M, float(length[0]))
     v, t, seg, cap, e_dev = 0.0, float(depart_s), 0, float(vmax[0]), 0.0
+    t0 = t
     nj = 0  # next junction ahead
     halted = False  # at a stop sign: stopped once already
+    braking_for = -1  # the light it brakes for (a yellow it could stop at stays a stop)
     rows: list[tuple[float, float, float]] = []
     while x < total - 1e-6 and t - depart_s < limit_t:
         look = (v + accel * dt) ** 2 / b2 + 1.0
@@ -173,15 +185,18 @@ def drive(
             j += 1
         must_stop = False
         q = nj
-        while q < len(junctions) and junctions[q][0] - x < look + FOE_VISIBILITY_M + 1.0:
+        while q < len(junctions) and junctions[q][0] - x < look + v + FOE_VISIBILITY_M + 1.0:
             line, kind, p, link, _, _ = junctions[q]
             gap = max(line - STOP_GAP_M - x, 0.0)
             if kind == "tls":
-                st = clock.state(p, link, t - step_s)  # the car sees the light one step late
-                if st not in GREEN and (st != "y" or v * v <= b2 * gap + 1e-9):
-                    must_stop = True
-                elif st in MINOR_STATES:
-                    kind = "minor"
+                st = clock.state(p, link, max(t - step_s, t0))  # the car sees the light one step late
+                if st in GREEN:
+                    braking_for = -1
+                    if st in MINOR_STATES:
+                        kind = "minor"
+                elif st != "y" or braking_for == q or v * v <= b2 * gap + 1e-9:
+                    must_stop = True  # red, or yellow while it can still stop (then it keeps stopping)
+                    braking_for = q
             elif kind == "stop" and not (q == nj and halted):
                 must_stop = True
             if must_stop:
@@ -194,7 +209,7 @@ def drive(
         if not must_stop:
             v_new = max(v_new, v - decel * dt)  # a limit ahead needs no harder braking than ``decel``
         x_new = x + v_new * dt
-        if nj < len(junctions):
+        while nj < len(junctions):  # the junction ahead, and any this step passes
             line, kind, p, link, det, li = junctions[nj]
             if kind == "tls":
                 if x < det <= x_new:
@@ -206,10 +221,13 @@ def drive(
                     arrive[li] = t + dt
             elif kind == "stop" and v_new < STOPPED_MS and line - x_new < 1.0 + STOP_GAP_M:
                 halted = True
-            if x_new >= line:
-                nj += 1
-                halted = False
+            if not x_new > line:  # a car standing on the line has not passed it
+                break
+            nj += 1
+            halted = False
         e_dev += pdev[seg] * dt
+        seg_t[seg] += dt
+        seg_dev[seg] += pdev[seg] * dt
         x, v, t = x_new, v_new, t + dt
         if record:
             rows.append((t, x, v))
@@ -221,4 +239,5 @@ def drive(
     return TimedDrive(float(depart_s), t - float(depart_s), cruise, total - x0, light_arcs, arrive, wait, stopped,
                       e_dev if device_w is not None else float("nan"),
                       np.array(rows, dtype=float).reshape(-1, 3) if record else None,
-                      tuple(clock.programs[p].tls_id for _, kind, p, _, _, _ in junctions if kind == "tls"))  # fmt: skip
+                      tuple(clock.programs[p].tls_id for _, kind, p, _, _, _ in junctions if kind == "tls"),
+                      seg_t, seg_dev if device_w is not None else None)  # fmt: skip
