@@ -188,3 +188,41 @@ def test_energy_std_matches_monte_carlo_over_theta():
         energies.append(r2.score(route.edges, route.speeds_ms).energy_j)
     assert np.std(energies) == pytest.approx(route.energy_std_j, rel=0.12)
     assert route.energy_std_j > 0
+
+
+@pytest.mark.parametrize("basis", ["cubic", "signed-square"])
+def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
+    """Router.energy_std builds phi column by column; the reference sums greybox.regressor per segment."""
+    from gbe_filters.greybox import N_DEVICE, is_tail, regressor
+    from gbe_filters.regen import RegenLimits
+    from gbe_filters.router.cost import B03
+
+    net = Network.from_sumo(bundled_net_path())
+    rng = np.random.default_rng(3)
+    m = physics_model(rel_std=0.03)
+    m.tail_basis = basis
+    model = GreyBoxModel(m.theta, {k: np.eye(21) for k in m.cov}, metadata={}, tail_basis=basis)
+    mixed = 0
+    od = bundled_routes()["od_pairs"]["diagonal"]
+    lossy = RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0)
+    for wind, frm, regen in ((1.5, "NE", None), (14.0, "N", lossy), (14.0, "E", lossy), (14.0, "S", None)):
+        r = Router(net, model, Environment.make(-3.0, 1200.0, wind, frm), regen=regen, allow_extrapolation=True)
+        route = r.route(od["from"], od["to"])
+        c = r.costs
+        seg = np.concatenate([route.index, net.n_edges + route.arcs])
+        v = np.concatenate([route.speeds_ms, route.internal_speeds_ms])
+        w = c.seg_wind_ms[seg]
+        phi = regressor(v, c.seg_temperature_c[seg], c.mass_kg, 0.0, w, model.wind_switch_ms, basis)
+        phi[:, B03] = c.mass_kg * r._segments["grade_sine"][seg]
+        phi *= c.scale[seg][:, None]
+        phi[:, N_DEVICE:] *= c.link_slope(c.model_energy(v, seg), v, seg)[:, None]
+        tail = is_tail(w, model.wind_switch_ms)
+        scale = np.sqrt((phi**2).mean(axis=0))
+        scale[scale == 0] = 1.0  # every (non-zero) column weighs in the variance
+        for k in model.cov:
+            model.cov[k][...] = np.cov(rng.normal(size=(21, 60))) / np.outer(scale, scale)
+        var = sum(float(p @ model.cov[k] @ p) for k, sel in (("main", ~tail), ("tail", tail)) if sel.any()
+                  for p in [phi[sel].sum(axis=0)])  # fmt: skip
+        mixed += bool(tail.any() and (~tail).any())
+        assert r.energy_std(seg, v) == pytest.approx(np.sqrt(var), rel=1e-12)
+    assert mixed  # a route with segments in both regimes (tailwind below the -10 m/s switch) was checked

@@ -28,12 +28,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from ..greybox import N_DEVICE, REGIMES, GreyBoxModel, is_tail, regressor
+from ..greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
 from ..inputs import check_environment
 from ..physics import G
 from ..regen import RegenLimits
 from . import budget as _budget
-from .cost import B03, MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
+from .cost import MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
 from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from .network import Network
 from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
@@ -356,14 +356,30 @@ class Router:
         times the regen bound's slope (1, the efficiency, or 0 where capped).
         """
         c = self.costs
-        w = c.seg_wind_ms[seg]
-        phi = regressor(speeds, c.seg_temperature_c[seg], c.mass_kg, 0.0, w, self.model.wind_switch_ms,
-                        c.tail_basis)  # fmt: skip
-        phi[:, B03] = c.mass_kg * self._segments["grade_sine"][seg]  # the m sin(theta) column of b_0
-        e_model = c.model_energy(speeds, seg)
-        phi *= c.scale[seg][:, None]
-        phi[:, N_DEVICE:] *= c.link_slope(e_model, speeds, seg)[:, None]  # the link acts on the road-load part
+        w, t, m = c.seg_wind_ms[seg], c.seg_temperature_c[seg], c.mass_kg
+        k = c.scale[seg]
+        kr = k * c.link_slope(c.model_energy(speeds, seg), speeds, seg)  # the link acts on the road-load part
         tail = is_tail(w, self.model.wind_switch_ms)
+        # phi (eq 10 with eq 12) column by column, each times L / d_u: the same numbers as
+        # regressor(...) with b_03's m sin(theta) from the grade sine (tested), ~5x faster on a route
+        phi = np.empty((seg.size, N_PARAMS))
+        phi[:, 0] = k / speeds  # b_-1i T^i: the device terms, not through the link
+        for i in range(1, N_DEVICE):
+            phi[:, i] = phi[:, i - 1] * t
+        mk = m * kr
+        phi[:, 6], phi[:, 8], phi[:, 9] = mk, mk * self._segments["grade_sine"][seg], kr
+        phi[:, 7] = phi[:, 6] * t
+        phi[:, 10] = kr * w
+        phi[:, 11] = phi[:, 10] * w
+        phi[:, 12] = kr * speeds
+        phi[:, 13] = phi[:, 12] * w
+        phi[:, 14] = phi[:, 13] * w
+        phi[:, 17] = phi[:, 12] * speeds
+        phi[:, 15] = m * phi[:, 17]
+        phi[:, 16] = phi[:, 15] * t
+        phi[:, 18] = phi[:, 17] * w
+        phi[:, 19] = phi[:, 18] * w
+        phi[:, 20] = np.where(tail, kr * tail_term(speeds + w, c.tail_basis), 0.0)
         var = 0.0
         for r, sel in (("main", ~tail), ("tail", tail)):
             if sel.any():

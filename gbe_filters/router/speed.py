@@ -36,7 +36,9 @@ def unit_objective(
 ) -> np.ndarray:
     """f(v) of the module docstring (a defaults to b_-1; b_0 left out)."""
     a = beta[..., 0] if a is None else a
-    return a / v + beta[..., 2] * v + beta[..., 3] * v * v + beta[..., 4] * tail_term(v + wind, tail_basis)
+    f = a / v + beta[..., 2] * v + beta[..., 3] * v * v
+    b3 = beta[..., 4]
+    return f + b3 * tail_term(v + wind, tail_basis) if b3.any() else f  # b_3 = 0 outside the tail regime
 
 
 def unit_energy(beta: np.ndarray, v: np.ndarray, wind: np.ndarray, tail_basis: str = "cubic") -> np.ndarray:
