@@ -473,7 +473,8 @@ class SumoCosim:
             state["departed"] = True
         if EGO_ID in ls.simulation.getArrivedIDList():
             last = len(self.route) - 1
-            if state["route_index"] == last:
+            # a last edge shorter than one step's travel is entered and left within the step
+            if state["route_index"] == last or state.get("to_end_m", np.inf) <= state["prev_v"] * cfg.step_s + 1.0:
                 self.stats["arrived"] = True
                 return True
             edge = self.route[max(state["route_index"], 0)]
@@ -515,6 +516,8 @@ class SumoCosim:
                 if road.startswith(":") and road in self.config.edge_speeds:
                     v.setMaxSpeed(EGO_ID, float(self.config.edge_speeds[road]))
         speed = v.getSpeed(EGO_ID)
+        if idx == len(self.route) - 2:  # on the second-to-last edge: how far to the route's end
+            state["to_end_m"] = v.getDrivingDistance(EGO_ID, self.route[-1], ls.lane.getLength(f"{self.route[-1]}_0"))
         x, y, z = v.getPosition3D(EGO_ID)
         elec = v.getElectricityConsumption(EGO_ID) * 3600.0  # Wh/s -> W
         rows.append((t, speed, state["prev_v"], v.getAcceleration(EGO_ID), v.getSlope(EGO_ID), v.getAngle(EGO_ID),

@@ -306,3 +306,24 @@ def test_closed_loop_departs_when_the_plan_says_and_matches_it(tmp_path, lights)
         assert route.departure.light_arcs.size >= 2
         assert abs(res.measured_time_s - route.time_s) < 3.0  # the lights' phases were predicted, not averaged
         assert abs(res.energy_error) < 0.01
+
+
+def test_closed_loop_arrives_on_a_last_edge_shorter_than_one_step():
+    """Regression (Braunschweig, found by the 20-trip closed loop): the last edge is 0.2 m long, the ego
+    entered and left it within one step and was reported as removed before the end of its route."""
+    pytest.importorskip("libsumo")
+    import os
+    from pathlib import Path
+
+    from gbe_filters.replay.closedloop import drive_route
+
+    nets = os.environ.get("GBE_REALDATA_NETS") or Path(__file__).resolve().parents[2] / "shared" / "realdata" / "nets"
+    path = Path(nets) / "brunswick.net.xml.gz"
+    if not path.exists():
+        pytest.skip(f"{path} not found (real networks live in ../shared)")
+    net = Network.from_sumo(path, flat=True)
+    assert net.length_m[net.index("951227873#2")] < 0.5
+    router = physics_router(net, temperature_c=20.0, mass_kg=1000.0)
+    route = router.route("511308710#3", "951227873#2", depart_s=0.0)
+    res = drive_route(router, route, path)
+    assert res.arrived and abs(res.distance_error) < 0.01
