@@ -5,7 +5,10 @@ least ``benchmark`` and ``rows`` (a list of dicts with ``name`` and, for a
 ratio row, ``ratio`` and ``goal``).  Ratios are measured in the same run
 against the library a user would otherwise pick.
 
-Usage: python -m benchmarks [--quick] [--only NAME ...]
+Usage: python -m benchmarks [--quick] [--only NAME ...] [--update]
+
+``--update`` keeps the other benchmarks' entries of the existing results file
+and replaces only those run (each entry records when it ran, ``ran_at``).
 """
 
 from __future__ import annotations
@@ -78,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--only", nargs="*", help="benchmark module names (e.g. bench_kriging)")
     ap.add_argument("--out", default=str(HERE / "results.json"))
+    ap.add_argument("--update", action="store_true",
+                    help="keep the other benchmarks' results in --out, replace those run")  # fmt: skip
     args = ap.parse_args(argv)
     sys.path.insert(0, str(HERE.parent))
     names = args.only or discover()
@@ -89,9 +94,15 @@ def main(argv: list[str] | None = None) -> int:
         res = mod.run(quick=args.quick)
         res.setdefault("benchmark", name)
         res["wall_s"] = round(time.perf_counter() - t, 2)
+        res["ran_at"] = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
         results.append(res)
     info = machine()
     out = Path(args.out)
+    if args.update and out.exists():
+        ran = {r["benchmark"]: r for r in results}
+        old = json.loads(out.read_text()).get("results", [])
+        kept = [ran.pop(r["benchmark"], r) for r in old]
+        results = kept + list(ran.values())
     out.write_text(json.dumps({"machine": info, "quick": args.quick, "results": results}, indent=1))
     md = markdown(results, info)
     out.with_suffix(".md").write_text(md + "\n")

@@ -15,7 +15,9 @@
    in SUMO departing then (``gbe_filters.replay.closedloop``).  Goals: driven
    distance within 1 % of planned, measured energy within 3 % of planned.
    The same trips against the departure-free plan (each light's expected
-   wait) are reported beside it.
+   wait) are reported beside it, and how many plans sit on a light's switch
+   (their time moves > 5 s when departing 1.5 s earlier or later:
+   ``Route.departure_range``).
 
 Real networks: ``../shared/realdata/nets`` or ``$GBE_REALDATA_NETS``; skipped without them.
 
@@ -45,6 +47,8 @@ from gbe_filters.router.defaults import physics_model  # noqa: E402
 NETS = {"bad_hersfeld": "bad_hersfeld.net.xml.gz", "brunswick": "brunswick.net.xml.gz",
         "monaco": "monaco_most_3d.net.xml.gz"}  # fmt: skip
 FLAT_NETS = ("brunswick", "bad_hersfeld")
+KNIFE_EDGE_S = 5.0
+"""A plan whose time moves more than this when departing 1.5 s earlier or later sits on a light's switch."""
 
 
 def sumolib_pairs(path: Path, k: int, rng: np.random.Generator) -> list[tuple[str, str]]:
@@ -105,6 +109,8 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
                       "measured_j": res.measured_energy_j, "energy_error": res.energy_error,
                       "planned_s": route.time_s, "measured_s": res.measured_time_s, "arrived": res.arrived,
                       "lights": int(route.departure.light_arcs.size), "stops": int(route.departure.stopped.sum()),
+                      "planned_range_s": list(route.departure_range[:2]), "planned_range_j": list(route.departure_range[2:4]),
+                      "knife_edge": bool(route.departure_range[1] - route.departure_range[0] > KNIFE_EDGE_S),
                       "expected_plan_j": expected.energy_j, "expected_plan_s": expected.time_s,
                       "expected_plan_energy_error": res.measured_energy_j / expected.energy_j - 1.0})  # fmt: skip
     de = np.array([t["distance_error"] for t in trips])
@@ -115,6 +121,9 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
             "max_abs_energy_error": float(np.abs(ee).max()), "median_abs_energy_error": float(np.median(np.abs(ee))),
             "within_3pct": int(np.count_nonzero(np.abs(ee) <= 0.03)), "total_energy_error": float(total),
             "max_abs_time_error_s": float(max(abs(t["measured_s"] - t["planned_s"]) for t in trips)),
+            "knife_edge_trips": int(sum(t["knife_edge"] for t in trips)),
+            "max_abs_energy_error_not_knife_edge": float(max([abs(t["energy_error"]) for t in trips if not t["knife_edge"]],
+                                                              default=float("nan"))),
             "expected_plan_max_abs_energy_error": float(np.abs(xe).max()),
             "expected_plan_within_3pct": int(np.count_nonzero(np.abs(xe) <= 0.03))}  # fmt: skip
 
@@ -141,10 +150,12 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
         rows.append({"name": f"{c['net']}: closed loop, max |driven - planned| / planned distance",
                      "max_abs_pct": 100 * c["max_abs_distance_error"], "goal": "<= 1 %"})  # fmt: skip
         rows.append({"name": f"{c['net']}: closed loop energy vs planned for the departure ({len(c['trips'])} trips)",
-                     "max_abs_pct": 100 * c["max_abs_energy_error"],
-                     "median_abs_pct": 100 * c["median_abs_energy_error"], "within_3pct": c["within_3pct"],
+                     "max_abs_pct": 100 * c["max_abs_energy_error"], "within_3pct": c["within_3pct"],
                      "total_pct": 100 * c["total_energy_error"], "max_abs_time_error_s": c["max_abs_time_error_s"],
                      "goal": "<= 3 %"})  # fmt: skip
+        rows.append({"name": f"{c['net']}: knife-edge plans (a light turns as the car arrives: time range > 5 s)",
+                     "trips": c["knife_edge_trips"],
+                     "max_abs_pct_of_the_others": 100 * c["max_abs_energy_error_not_knife_edge"]})  # fmt: skip
         rows.append({"name": f"{c['net']}: the same trips vs the departure-free plan (expected waits)",
                      "max_abs_pct": 100 * c["expected_plan_max_abs_energy_error"],
                      "within_3pct": c["expected_plan_within_3pct"]})  # fmt: skip

@@ -47,8 +47,8 @@ def pick_pairs(network: Network, k: int, rng: np.random.Generator, lo_m: float, 
         if len(pairs) == k:
             break
         o, d = (int(x) for x in rng.integers(0, network.n_edges, 2))
-        if lo_m <= float(np.hypot(*(mid[o] - mid[d]))) <= hi_m:
-            pairs.append((o, d))
+        if lo_m <= float(np.hypot(*(mid[o] - mid[d]))) <= hi_m and d in set(network.reachable_from(o).tolist()):
+            pairs.append((o, d))  # every component is kept: only pairs with a path
     return pairs
 
 
@@ -116,12 +116,18 @@ def main() -> int:
 
         if args.local_radius is not None:
             router.update_environment(env)
-        res = drive_routes(router, {"grey-box": c.greybox, "simple": c.simple}, path)
+        # both routes planned for the closed loop's departure at 0 s (the lights' phases, router.timed)
+        timed = {"grey-box": router.timed(c.greybox, 0.0), "simple": router.timed(c.simple, 0.0)}
+        res = drive_routes(router, timed, path)
         for name, r in res.items():
             print(f"  SUMO {name:8}: measured {r.measured_energy_j / 1e3:8.1f} kJ in {r.measured_time_s:5.0f} s "
-                  f"(planned {r.planned_energy_j / 1e3:8.1f} kJ, {r.planned_time_s:5.0f} s), arrived {r.arrived}")  # fmt: skip
+                  f"(planned for the departure {r.planned_energy_j / 1e3:8.1f} kJ, {r.planned_time_s:5.0f} s; "
+                  f"error {100 * r.energy_error:+.2f} %), arrived {r.arrived}")  # fmt: skip
         g, s = res["grey-box"].measured_energy_j, res["simple"].measured_energy_j
-        print(f"  SUMO measured saving {s / 1e3 - g / 1e3:.1f} kJ, {100 * (s - g) / c.simple.non_gravity_energy_j:.2f} % "
+        basis = timed["simple"].non_gravity_energy_j
+        planned = timed["simple"].energy_j - timed["grey-box"].energy_j
+        print(f"  saving planned for the departure {planned / 1e3:.1f} kJ ({100 * planned / basis:.2f} %), "
+              f"measured in SUMO {(s - g) / 1e3:.1f} kJ ({100 * (s - g) / basis:.2f} %) "
               "of the simple route's planned non-gravity energy")  # fmt: skip
     print(f"median query time is in bench_router.py; {statistics.mean([len(c.greybox.edges) for c in cs]):.0f} "
           "edges per grey-box route on average")  # fmt: skip

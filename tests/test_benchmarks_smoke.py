@@ -23,3 +23,21 @@ def test_benchmark_quick(name, tmp_path):
     assert res["rows"], "a benchmark must report at least one row"
     assert all("name" in r for r in res["rows"])
     assert (tmp_path / "r.md").read_text().startswith("| benchmark")
+
+
+def test_update_replaces_only_the_benchmarks_run(tmp_path):
+    out = tmp_path / "r.json"
+    old = {"machine": {}, "quick": False, "results": [
+        {"benchmark": "kriging", "rows": [{"name": "kept as it was"}]},
+        {"benchmark": "router_trips", "rows": [{"name": "stale"}]}]}  # fmt: skip
+    out.write_text(json.dumps(old))
+    p = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "--quick", "--only", "bench_router_trips", "--update", "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+    res = json.loads(out.read_text())["results"]
+    assert [r["benchmark"] for r in res] == ["kriging", "router_trips"]
+    assert res[0]["rows"] == [{"name": "kept as it was"}]
+    assert res[1]["rows"] != [{"name": "stale"}] and "ran_at" in res[1]
+    assert "kept as it was" in (tmp_path / "r.md").read_text()
