@@ -238,9 +238,12 @@ class Segmenter:
         t, v, p = x[:, 0], x[:, 1], x[:, 2]
         dt = np.diff(t)
         r = np.maximum(-p, 0.0)
-        Y = np.stack((v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6]), axis=1)  # (K + 1, 8)
-        inc = 0.5 * (Y[1:] + Y[:-1]) * dt[:, None]  # (K, 8) trapezoids
-        cum = np.cumsum(np.concatenate([self._cum[None, :], inc]), axis=0)  # sequential: chunk-invariant
+        # quantities in rows (8, K + 1): the running sums are contiguous (a column-wise cumsum is 5x slower)
+        Y = np.stack((v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6]))
+        cum = np.empty_like(Y)
+        cum[:, 0] = self._cum
+        np.multiply(0.5 * (Y[:, 1:] + Y[:, :-1]), dt, out=cum[:, 1:])  # trapezoids
+        np.cumsum(cum, axis=1, out=cum)  # sequential along time: chunk-invariant
         rates = cum2 = None
         if self.trace is not None:
             cols = [np.ascontiguousarray(x[:, c]) for c in range(3, 8)]
@@ -255,7 +258,7 @@ class Segmenter:
             rates *= dt  # the contributions (c2 itself stays: cumsum writes a new array)
             cum2 = np.cumsum(c2, axis=1, out=cs).T  # sequential along the trace: chunk-invariant
         seg = self._seg
-        dist = np.ascontiguousarray(cum[:, 0])  # searchsorted on a strided column would copy it each time
+        dist = cum[0]
         first = 0  # first sample index belonging to the segment in progress
         while True:
             boundary = seg["cum"][0] + cfg.segment_m
@@ -263,14 +266,14 @@ class Segmenter:
                 break
             j = int(np.searchsorted(dist, boundary, side="left"))
             j = min(max(j, 1), len(x) - 1)
-            rem = boundary - cum[j - 1, 0]
+            rem = boundary - cum[0, j - 1]
             h = dt[j - 1]
             b = h * v[j - 1]
             a = 0.5 * h * (v[j] - v[j - 1])
             den = b + math.sqrt(max(b * b + 4.0 * a * rem, 0.0))
             alpha = min(max(2.0 * rem / den, 0.0), 1.0) if den > 0 else 1.0
-            y0, y1 = Y[j - 1], Y[j]
-            at_b = cum[j - 1] + h * (y0 * alpha + 0.5 * (y1 - y0) * alpha * alpha)
+            y0, y1 = Y[:, j - 1], Y[:, j]
+            at_b = cum[:, j - 1] + h * (y0 * alpha + 0.5 * (y1 - y0) * alpha * alpha)
             at_b[0] = boundary
             v_b = float(v[j - 1] + alpha * (v[j] - v[j - 1]))
             t_b = float(t[j - 1] + alpha * h)
@@ -288,7 +291,7 @@ class Segmenter:
             seg["vmin"] = min(seg["vmin"], float(rest.min()))
             seg["vmax"] = max(seg["vmax"], float(rest.max()))
         self._seg = seg
-        self._cum = cum[-1].copy()
+        self._cum = cum[:, -1].copy()
         if cum2 is not None:
             self._cum2 = cum2[-1].copy()
 
