@@ -23,10 +23,16 @@ eigen-decomposition), after which ``K^-1``, ``log det K`` and the GLS for *every
 eta cost O(n) each -- so the eta search is a vectorised grid plus a parabolic
 refinement, and only the 1-D sigma search needs eigen-decompositions (a coarse
 grid, then successive parabolic interpolation).  Everything is batched over environment sets.
+
+The fit runs with one BLAS thread (threadpoolctl, for the call only): its
+linear algebra is many small (50 x 50) batched problems, which a threaded
+OpenBLAS makes about 2x slower at every batch size on a 2-core machine
+(``benchmarks/bench_kriging.py``).
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,11 +149,32 @@ class _Batch:
         return nll2[rows, j], cand[rows, j]
 
 
+_BLAS: list = []
+
+
+def _one_blas_thread():
+    """A context with one BLAS thread (restored afterwards); a no-op without threadpoolctl."""
+    if not _BLAS:
+        try:
+            from threadpoolctl import ThreadpoolController
+
+            _BLAS.append(ThreadpoolController())
+        except Exception:  # noqa: BLE001 - not installed or no BLAS found: run as is
+            _BLAS.append(None)
+    ctl = _BLAS[0]
+    return ctl.limit(limits=1, user_api="blas") if ctl is not None else contextlib.nullcontext()
+
+
 def fit_kriging_batch(x: ArrayLike, y: ArrayLike) -> list[KrigingFit]:
     """Fit one stochastic Kriging model per row of ``x``/``y`` (n_sets, n_points)."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     _check(x, y)
+    with _one_blas_thread():
+        return _fit_batch(x, y)
+
+
+def _fit_batch(x: np.ndarray, y: np.ndarray) -> list[KrigingFit]:
     bt = _Batch(x, y)
     n_sets = x.shape[0]
     rows = np.arange(n_sets)

@@ -82,3 +82,20 @@ def test_bad_input():
         fit_kriging(np.ones(10), np.ones(10))
     with pytest.raises(InputError):
         fit_kriging(np.linspace(5, 40, 10), np.ones(9))
+
+
+def test_fit_runs_with_one_blas_thread_and_restores_the_callers():
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from gbe_filters import kriging
+
+    def blas_threads():
+        return [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+
+    before = blas_threads()
+    with kriging._one_blas_thread():
+        inside = blas_threads()
+    assert all(n == 1 for n in inside)
+    rng = np.random.default_rng(0)
+    x = np.sort(rng.uniform(5.0, 30.0, 50))
+    kriging.fit_kriging(x, 3.0 / x + 0.1 * x + rng.normal(0.0, 0.01, 50))
+    assert blas_threads() == before
