@@ -327,3 +327,42 @@ def test_closed_loop_arrives_on_a_last_edge_shorter_than_one_step():
     route = router.route("511308710#3", "951227873#2", depart_s=0.0)
     res = drive_route(router, route, path)
     assert res.arrived and abs(res.distance_error) < 0.01
+
+
+def test_speed_changes_cost_what_a_lossy_split_loses():
+    from gbe_filters.router.timing import Drivetrain, kinetic_energy_j
+
+    prog = SignalProgram("r", ("r", "G"), (60.0, 60.0), (60.0, 60.0))  # one stop at the light
+    td = _drive(_with_light(_line(), prog), record=True)
+    none = np.zeros(3)
+    assert not kinetic_energy_j(td, none, 1500.0, Drivetrain(), 3).any()  # lossless: free
+    train = Drivetrain(eta_t=0.9, eta_r=0.8, mass_factor=1.05)
+    kin = kinetic_energy_j(td, none, 1500.0, train, 3)
+    half_mv2 = 0.5 * 1.05 * 1500.0 * 13.89**2
+    # two starts (depart, green) and two stops (light, end): 2 (1/eta_t - eta_r) of the kinetic energy
+    assert kin.sum() == pytest.approx(2 * half_mv2 * (1 / 0.9 - 0.8), rel=0.01)
+    assert kin[0] > 0  # charged where the speed changes: the first edge holds a start and a stop
+    capped = kinetic_energy_j(td, none, 1500.0, dataclasses.replace(train, regen_max_w=5000.0), 3)
+    cut = kinetic_energy_j(td, none, 1500.0, dataclasses.replace(train, regen_min_speed_ms=50.0), 3)
+    assert kin.sum() < capped.sum() < cut.sum() == pytest.approx(2 * half_mv2 / 0.9, rel=0.01)
+
+
+def test_closed_loop_of_a_lossy_car_matches_its_timed_plan():
+    """A drivetrain with losses pays for every stop and slow junction; the steady model alone misses it."""
+    pytest.importorskip("libsumo")
+    from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
+    from gbe_filters.replay.closedloop import drive_route
+    from gbe_filters.router import Environment, Router
+    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.vehicle_file import load_preset as preset
+
+    model = fit_model(TrainingConfig(vehicle=preset("leaf-ze1-62"), n_sets=120, n_points=30, seed=1))
+    net = Network.from_sumo(bundled_net_path(), flat=True)
+    router = Router(net, model, Environment.make(20.0, 1800.0, 0.0, "N"))
+    od = bundled_routes()["od_pairs"]["diagonal"]
+    steady = router.route(od["from"], od["to"])
+    timed = router.timed(steady, 0.0)
+    res = drive_route(router, timed, bundled_net_path())
+    assert res.arrived and not router.drivetrain().lossless
+    assert abs(res.energy_error) < 0.02
+    assert res.measured_energy_j > 1.05 * steady.energy_j  # the departure-free plan has no speed changes

@@ -38,7 +38,7 @@ from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from .network import Network
 from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
 from .search import dijkstra_path, reduced_arc_weights, shortest_path
-from .timing import MAX_DEPART_S, TimedDrive, drive
+from .timing import MAX_DEPART_S, Drivetrain, TimedDrive, drive, kinetic_energy_j
 
 Edge = str | int
 Endpoint = str | int | Place
@@ -433,6 +433,13 @@ class Router:
             raise InputError("speeds must be finite and > 0")
         return v
 
+    def drivetrain(self) -> Drivetrain:
+        """The split a timed drive's speed changes pass through: the model's vehicle with the router's regen limits."""
+        veh, reg = self.model.vehicle, self.regen
+        eta_t = float(veh.eta_traction)
+        return Drivetrain(eta_t, reg.efficiency / eta_t, float(reg.max_power_w), float(reg.cutoff_speed_ms),
+                          float(veh.rotational_mass_factor))  # fmt: skip
+
     def timed(self, route: Route, depart_s: float = 0.0, spread_s: float = DEPARTURE_SPREAD_S) -> Route:
         """``route`` driven against the net's traffic-light programs, departing at ``depart_s``.
 
@@ -444,6 +451,10 @@ class Router:
         ``signal_wait_s`` the waits it meets, and the device (HVAC) energy
         is the device power integrated over the drive instead of ``P L / v``
         plus the expected waits.  :attr:`Route.departure` holds the drive.
+        With a lossy drivetrain (:meth:`drivetrain`) every speed change of the
+        drive costs what its split loses (:func:`.timing.kinetic_energy_j`):
+        the steady-speed model has no kinetic energy, and a real car pays for
+        each stop and slow junction.
 
         A light that turns while the car arrives makes the plan a knife edge
         (a second later the car waits a whole red).  The route is also driven
@@ -458,12 +469,18 @@ class Router:
         seg[0::2], seg[1::2] = route.index, net.n_edges + route.arcs
         vs = np.empty(seg.size)
         vs[0::2], vs[1::2] = route.speeds_ms, route.internal_speeds_ms
-        road = c.linked(c.model_energy(vs, seg), vs, seg) - c.device_energy(vs, seg)  # as planned
+        e_model, e_dev = c.model_energy(vs, seg), c.device_energy(vs, seg)
+        road = c.linked(e_model, vs, seg) - e_dev  # as planned
         p_dev = c.seg_beta[seg, 0] / c.unit_distance_m
+        train = self.drivetrain()
+        length = c.seg_length_m[seg]
+        f_road = train.eta_t * np.divide(e_model - e_dev, length, out=np.zeros_like(length), where=length > 0)
 
         def run(t: float) -> tuple[TimedDrive, np.ndarray]:
-            td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t, device_w=p_dev)
-            return td, road + td.segment_device_j  # the device power over the time the car spends there
+            td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t, device_w=p_dev,
+                       record=not train.lossless)  # fmt: skip
+            kin = kinetic_energy_j(td, f_road, c.mass_kg, train, seg.size)
+            return td, road + td.segment_device_j + kin  # devices over the time spent, speed changes' losses
 
         td, e = run(t0)
         span = None
@@ -473,7 +490,7 @@ class Router:
             energies = [float(e.sum())] + [float(x.sum()) for _, x in others]
             span = (min(times), max(times), min(energies), max(energies), spread)
         gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
-        lossless_dev = c.model_energy(vs, seg) - c.device_energy(vs, seg) + td.segment_device_j
+        lossless_dev = e_model - e_dev + td.segment_device_j + kinetic_energy_j(td, f_road, c.mass_kg, train, seg.size)
         return dataclasses.replace(
             route, edge_energy_j=e[0::2], energy_j=float(e.sum()), time_s=td.time_s,
             internal_energy_j=float(e[1::2].sum()), internal_time_s=float(td.segment_time_s[1::2].sum()),

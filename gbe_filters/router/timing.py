@@ -82,6 +82,7 @@ class TimedDrive:
     light_ids: tuple[str, ...] = ()
     segment_time_s: np.ndarray | None = None  # per segment (e0, i0, e1, ...): time the car spent on it
     segment_device_j: np.ndarray | None = None  # per segment: device energy drawn on it (with ``device_w``)
+    segment_start_m: np.ndarray | None = None  # per segment: where it starts along the route
 
     @property
     def delay_s(self) -> float:
@@ -240,4 +241,63 @@ def drive(
                       e_dev if device_w is not None else float("nan"),
                       np.array(rows, dtype=float).reshape(-1, 3) if record else None,
                       tuple(clock.programs[p].tls_id for _, kind, p, _, _, _ in junctions if kind == "tls"),
-                      seg_t, seg_dev if device_w is not None else None)  # fmt: skip
+                      seg_t, seg_dev if device_w is not None else None, start[:-1].copy())  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Drivetrain:
+    """The battery-side split a drive's speed changes pass through (:mod:`gbe_filters.battery`).
+
+    ``eta_t`` traction, ``eta_r`` regeneration efficiency, ``regen_max_w`` and
+    ``regen_min_speed_ms`` the regeneration limits, ``mass_factor`` the
+    rotating masses.  The paper's lossless car returns every joule of kinetic
+    energy: its speed changes cost nothing over a trip from rest to rest.
+    """
+
+    eta_t: float = 1.0
+    eta_r: float = 1.0
+    regen_max_w: float = math.inf
+    regen_min_speed_ms: float = 0.0
+    mass_factor: float = 1.0
+
+    @property
+    def lossless(self) -> bool:
+        return (self.eta_t == 1.0 and self.eta_r == 1.0 and self.regen_max_w == math.inf
+                and self.regen_min_speed_ms == 0.0)  # fmt: skip
+
+    def battery_w(self, force_n: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Battery power (W) of a wheel force at speed v: traction / eta_t, regeneration eta_r, limit, cut-off."""
+        regen = np.maximum(self.eta_r * force_n * v, -self.regen_max_w)
+        regen = np.where(v >= self.regen_min_speed_ms, regen, 0.0) if self.regen_min_speed_ms > 0 else regen
+        return np.where(force_n >= 0.0, force_n * v / self.eta_t, regen)
+
+
+def kinetic_energy_j(
+    td: TimedDrive, road_force_n: np.ndarray, mass_kg: float, train: Drivetrain, n_segments: int
+) -> np.ndarray:
+    """Battery energy (J) of a recorded drive's speed changes, per segment (e0, i0, e1, ...).
+
+    Each step's wheel force is the segment's steady road-load force
+    ``road_force_n`` plus ``m_eff dv/dt`` (the physics plant's
+    ``0.5 m (v^2 - v_prev^2) / dt``); what the split makes of the sum, less
+    what it makes of the road load alone, is the speed change's cost --
+    ``1 / eta_t`` of the kinetic energy gained, ``eta_r`` of the energy
+    braked (none below the cut-off, at most the regeneration limit).
+    Zero for a lossless drivetrain.
+    """
+    out = np.zeros(n_segments)
+    prof = td.profile
+    if train.lossless or prof is None or len(prof) < 2:
+        return out
+    t, x, v = prof[:, 0], prof[:, 1], prof[:, 2]
+    t0 = np.concatenate([[td.depart_s], t[:-1]])
+    v0 = np.concatenate([[0.0], v[:-1]])
+    x0 = np.concatenate([[x[0] - v[0] * (t[0] - td.depart_s)], x[:-1]])
+    dt = t - t0
+    seg = np.clip(np.searchsorted(td.segment_start_m, x0, side="right") - 1, 0, n_segments - 1)
+    vv = np.maximum(v, 1e-6)
+    f_road = road_force_n[seg]
+    f_kin = train.mass_factor * mass_kg * (v * v - v0 * v0) / (2.0 * dt * vv)
+    de = (train.battery_w(f_road + f_kin, vv) - train.battery_w(f_road, vv)) * dt
+    np.add.at(out, seg, de)
+    return out
