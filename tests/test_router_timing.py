@@ -360,9 +360,40 @@ def test_closed_loop_of_a_lossy_car_matches_its_timed_plan():
     net = Network.from_sumo(bundled_net_path(), flat=True)
     router = Router(net, model, Environment.make(20.0, 1800.0, 0.0, "N"))
     od = bundled_routes()["od_pairs"]["diagonal"]
-    steady = router.route(od["from"], od["to"])
-    timed = router.timed(steady, 0.0)
+    expected = router.route(od["from"], od["to"])  # departure-free: expected speed changes (router.kinetic)
+    timed = router.timed(expected, 0.0)
     res = drive_route(router, timed, bundled_net_path())
     assert res.arrived and not router.drivetrain().lossless
     assert abs(res.energy_error) < 0.02
-    assert res.measured_energy_j > 1.05 * steady.energy_j  # the departure-free plan has no speed changes
+    kin0, kin_arcs = router.costs.route_kinetic(net, expected.index, expected.arcs, expected.speeds_ms,
+                                                expected.internal_speeds_ms)  # fmt: skip
+    kinetic = kin0 + kin_arcs.sum()
+    assert kinetic > 0.05 * expected.energy_j  # what a steady-state plan would leave out
+    # the departure-free plan expects the speed changes (no road load while braking, no light phases)
+    assert abs(res.measured_energy_j / expected.energy_j - 1) < 0.05
+    assert abs(res.measured_energy_j / (expected.energy_j - kinetic) - 1) > 0.10
+
+
+def test_expected_speed_change_losses_follow_the_limits():
+    from gbe_filters.router.kinetic import arc_kinetic_j, end_kinetic_j, unrecovered_j
+    from gbe_filters.router.timing import Drivetrain
+
+    v = np.array([14.0])
+    free = Drivetrain()
+    assert not arc_kinetic_j(free, 1500.0, v, np.array([5.0]), v, np.array([0.3]), np.array([np.inf])).any()
+    cut = Drivetrain(regen_min_speed_ms=3.0)
+    assert unrecovered_j(cut, 1000.0, v, np.array([0.0]))[0] == pytest.approx(0.5 * 1000.0 * 9.0)  # below 3 m/s
+    assert np.isfinite(unrecovered_j(cut, 1000.0, v, np.array([0.0]))).all()
+    cap = Drivetrain(regen_max_w=20e3)  # limit binds above 20 kW / (1000 kg 4.5 m/s^2) = 4.44 m/s
+    vc = 20e3 / (1000.0 * 4.5)
+    lost = 0.5 * 1000.0 * 14.0**2 - 0.5 * 1000.0 * vc**2 - 20e3 / 4.5 * (14.0 - vc)
+    assert unrecovered_j(cap, 1000.0, v, np.array([0.0]))[0] == pytest.approx(lost)
+    assert end_kinetic_j(dataclasses.replace(cap, eta_r=0.8), 1000.0, 14.0) == pytest.approx(0.8 * lost)
+    lossy = Drivetrain(eta_t=0.9, eta_r=0.8)
+    one = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.0]), np.array([np.inf]))[0]
+    assert one == pytest.approx((1 / 0.9 - 0.8) * 0.5 * 1000.0 * (14.0**2 - 5.0**2))  # slow turn, back to speed
+    light = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.5]), np.array([np.inf]))[0]
+    assert light == pytest.approx(one + 0.5 * (1 / 0.9 - 0.8) * 0.5 * 1000.0 * 25.0)  # stops half the time
+    short = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.0]), np.array([np.inf]),
+                          np.array([10.0]), np.array([10.0]))[0]  # fmt: skip
+    assert short < one  # 10 m edges: never at 14 m/s

@@ -159,7 +159,11 @@ def test_regen_limits_bound_negative_edges_and_keep_the_search_exact():
     v_k = cut.costs.speed_ms[down]  # the street's speeds are all below the cut-off: only the devices draw
     assert cut.costs.energy_j[down] == pytest.approx(cut.costs.device_energy(np.array([v_k]), np.array([down]))[0])
     r = half.route("0-1", "1-2")
-    assert r.energy_j == pytest.approx(half.costs.energy_j[[down, net.index("1-2")]].sum() + r.internal_energy_j)
+    assert r.energy_j == pytest.approx(r.edge_energy_j.sum() + r.internal_energy_j)
+    assert r.edge_energy_j[1] == pytest.approx(half.costs.energy_j[net.index("1-2")])
+    # the lossy link also loses on speed changes (router.kinetic): the start from rest costs (1 - 0.5) of 0.5 m v^2
+    start = r.edge_energy_j[0] - half.costs.energy_j[down]
+    assert start == pytest.approx(0.5 * 0.5 * half.costs.mass_kg * r.speeds_ms[0] ** 2)
     with pytest.raises(Exception, match="regen efficiency"):
         RegenLimits(efficiency=1.5)
     assert RegenLimits().lossless and RegenLimits().to_dict()["max_power_w"] is None

@@ -45,8 +45,10 @@ from ..inputs import SPEED_RANGE_MS
 from ..physics import PAPER_VEHICLE, SIMPLE_ROLLING_COEFF, G, VehicleParams, simple_energy
 from ..regen import RegenLimits
 from .environment import Environment, LocalField, edge_conditions
+from .kinetic import arc_kinetic_j, end_kinetic_j, junction_arrays, start_kinetic_j
 from .network import Network
 from .speed import optimal_speed, unit_energy
+from .timing import Drivetrain
 
 B03 = 8
 """Index of b_03 (the grade coefficient) in the 21-vector theta."""
@@ -112,6 +114,9 @@ class EdgeCosts:
     seg_wait_s: np.ndarray  # expected signal wait (arcs through traffic lights)
     regen: RegenLimits
     tail_basis: str = "cubic"
+    train: Drivetrain | None = None  # the drivetrain whose speed-change losses the arcs carry (None: lossless)
+    seg_kinetic_j: np.ndarray | None = None  # expected speed-change energy per segment at v* (:mod:`.kinetic`)
+    junctions: dict | None = None  # per arc p_stop / slow_to (:func:`.kinetic.junction_arrays`)
 
     # -- edge / arc views ------------------------------------------------------
     energy_j = _View("seg_energy_j")
@@ -155,6 +160,18 @@ class EdgeCosts:
         dev = self.device_energy(v, idx)
         return self.regen.slope(e_model - dev, self.seg_length_m[idx] / v, v)
 
+    def route_kinetic(self, network: Network, edges: np.ndarray, arcs: np.ndarray, v: np.ndarray,
+                      vi: np.ndarray) -> tuple[float, np.ndarray]:  # fmt: skip
+        """Expected speed-change energy of a route at its speeds: (start from rest, per arc), J (:mod:`.kinetic`)."""
+        if self.train is None:
+            return 0.0, np.zeros(arcs.shape)
+        j = self.junctions
+        per_arc = arc_kinetic_j(self.train, self.mass_kg, v[:-1], vi, v[1:], j["p_stop"][arcs], j["slow_to"][arcs],
+                                network.length_m[edges[:-1]], network.length_m[edges[1:]])  # fmt: skip
+        ends = start_kinetic_j(self.train, self.mass_kg, float(v[0])) + end_kinetic_j(self.train, self.mass_kg,
+                                                                                        float(v[-1]))  # fmt: skip
+        return ends, per_arc
+
     def energy_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
         """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regeneration link, waits)."""
         return self.linked(self.model_energy(v, idx), v, idx) + self.wait_energy(idx)
@@ -180,7 +197,8 @@ class EdgeCosts:
             if moved.size:
                 v, e = v.copy(), e.copy()
                 v[moved], e[moved] = self._grid_best(sl, moved, v[moved], mu)
-        return v, e + self.wait_energy(sl), length / v + self.seg_wait_s[sl]
+        kin = 0.0 if self.seg_kinetic_j is None else self.seg_kinetic_j[sl]  # at v*, fixed under a time price
+        return v, e + self.wait_energy(sl) + kin, length / v + self.seg_wait_s[sl]
 
     def _grid_best(self, sl, rows: np.ndarray, v0: np.ndarray, mu: float, k: int = 65):
         """Best of v0 and k speeds over [lo, hi] for energy (regen bounded) + mu * time."""
@@ -219,8 +237,12 @@ def edge_costs(
     speed_fraction: tuple[float, float] = (0.6, 1.0),
     regen: RegenLimits | None = None,
     segments: dict[str, np.ndarray] | None = None,
+    train: Drivetrain | None = None,
 ) -> EdgeCosts:
-    """Re-weight every segment for ``model`` and the environment (one vectorised pass)."""
+    """Re-weight every segment for ``model`` and the environment (one vectorised pass).
+
+    ``train``: a lossy drivetrain's expected speed-change energy is added to the arcs (:mod:`.kinetic`).
+    """
     seg = segments if segments is not None else segment_arrays(network)
     regen = regen or RegenLimits()
     temp, wind = edge_conditions(seg["direction"], seg["midpoint"], env, local)
@@ -241,6 +263,17 @@ def edge_costs(
         below_model_speed=below, seg_wait_s=seg["wait"], regen=regen, tail_basis=tb,
     )  # fmt: skip
     c.seg_speed_ms, c.seg_energy_j, c.seg_time_s = c._solve(slice(None), 0.0)
+    if train is not None and not train.lossless:  # a lossy drivetrain pays for speed changes (.kinetic)
+        if "junctions" not in seg:  # static per network: kept in the router's segment arrays
+            seg["junctions"] = junction_arrays(network)
+        c.train, c.junctions = train, seg["junctions"]
+        n, v = network.n_edges, c.seg_speed_ms
+        kin = np.zeros_like(v)
+        tail, head = network.arc_tail, network.succ_indices
+        kin[n:] = arc_kinetic_j(train, env.mass_kg, v[tail], v[n:], v[head], c.junctions["p_stop"],
+                                c.junctions["slow_to"], network.length_m[tail], network.length_m[head])  # fmt: skip
+        c.seg_kinetic_j = kin
+        c.seg_energy_j = c.seg_energy_j + kin
     return c
 
 

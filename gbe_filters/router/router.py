@@ -223,7 +223,7 @@ class Router:
     def reweight(self) -> None:
         """Recompute every segment's speed, energy and time (one vectorised pass)."""
         self.costs = edge_costs(self.network, self.model, self.environment, self.local, self.speed_fraction,
-                                self.regen, self._segments)  # fmt: skip
+                                self.regen, self._segments, self.drivetrain())  # fmt: skip
         kappa = self.costs.kappa
         self._kappa_ref = float(np.median(kappa)) if kappa.size else 0.0
         self._potential = self._kappa_ref * self.network.node_z[self.network.head]
@@ -407,6 +407,9 @@ class Router:
         seg = np.concatenate([idx, net.n_edges + arcs])
         vs = np.concatenate([v, vi])
         e = c.energy_at(vs, seg)
+        kin0, kin_arcs = c.route_kinetic(net, idx, arcs, v, vi)  # a lossy drivetrain's speed changes
+        e[0] += kin0
+        e[idx.size :] += kin_arcs
         length = c.seg_length_m[seg]
         tt = c.time_at(vs, seg)
         k = idx.size
@@ -418,7 +421,8 @@ class Router:
             distance_m=float(length.sum()), label=label, arcs=arcs, internal_speeds_ms=vi,
             internal_energy_j=float(e[k:].sum()), internal_time_s=float(tt[k:].sum()),
             internal_distance_m=float(length[k:].sum()),
-            non_gravity_energy_j=float(c.model_energy(vs, seg).sum() + c.wait_energy(seg).sum()) - gravity,
+            non_gravity_energy_j=float(c.model_energy(vs, seg).sum() + c.wait_energy(seg).sum()) - gravity
+            + kin0 + float(kin_arcs.sum()),
             signal_wait_s=float(c.seg_wait_s[seg].sum()),
             below_model_speed=tuple(net.edge_ids[i] for i in idx[below[:k]]),
             internal_below_model_speed=int(np.count_nonzero(below[k:] & (length[k:] > 0))),

@@ -60,6 +60,12 @@ STOP_STATES = frozenset("sw")
 """Stop-sign link states: the car halts at the line once."""
 
 
+def minor_link_speed(decel: float = STOP_DECEL_MS2, step_s: float = 0.2) -> float:
+    """Speed (m/s) at which the car reaches the point where it sees a minor link's foes (see :func:`drive`)."""
+    bs = 0.5 * decel * step_s
+    return math.sqrt(bs * bs + 2.0 * decel * FOE_VISIBILITY_M) - bs
+
+
 @dataclass(frozen=True)
 class TimedDrive:
     """One departure's drive of a route (see module docstring).
@@ -141,7 +147,7 @@ def drive(
     clock = SignalClock(net.signals) if clock is None else clock
     b2 = 2.0 * decel
     bs = 0.5 * decel * step_s  # Krauss: the safe speed to stop within d is sqrt(bs^2 + 2 b d) - bs
-    u_minor = math.sqrt(bs * bs + b2 * FOE_VISIBILITY_M) - bs
+    u_minor = minor_link_speed(decel, step_s)
     # junctions: stop line, kind, program, link, detector position, index among lights
     junctions: list[tuple[float, str, int, int, float, int]] = []
     n_l = 0
