@@ -18,6 +18,10 @@
    wait) are reported beside it, and how many plans sit on a light's switch
    (their time moves > 5 s when departing 1.5 s earlier or later:
    ``Route.departure_range``).
+3. The same closed loop with a lossy drivetrain (a model fitted for the
+   ``leaf-ze1-62`` preset in the run, 1800 kg): measured energy against the
+   plan for the departure, the departure-free plan and the steady-state
+   energies alone (what the router booked before speed changes had a cost).
 
 Real networks: ``../shared/realdata/nets`` or ``$GBE_REALDATA_NETS``; skipped without them.
 
@@ -128,6 +132,45 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
             "expected_plan_within_3pct": int(np.count_nonzero(np.abs(xe) <= 0.03))}  # fmt: skip
 
 
+LOSSY_VEHICLE = "leaf-ze1-62"
+
+
+def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
+    """Closed loop with a lossy drivetrain: a model fitted for ``LOSSY_VEHICLE`` (20 C, 1800 kg)."""
+    from gbe_filters.replay.closedloop import drive_route
+    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.vehicle_file import load_preset
+
+    path = nets_dir() / NETS[key]
+    net = Network.from_sumo(path, flat=True)
+    model = fit_model(TrainingConfig(vehicle=load_preset(LOSSY_VEHICLE), n_sets=200, n_points=30, seed=1))
+    router = Router(net, model, Environment.make(20.0, 1800.0, 0.0, "N"))
+    trips = []
+    while len(trips) < k:
+        o, d = (int(x) for x in rng.integers(0, net.n_edges, 2))
+        if not 2500 < float(np.hypot(*(net.midpoint_xy[o] - net.midpoint_xy[d]))) < 5000:
+            continue
+        if d not in set(net.reachable_from(o).tolist()):
+            continue
+        expected = router.route(o, d)
+        timed = router.timed(expected, 0.0)
+        res = drive_route(router, timed, path)
+        kin0, kin_arcs = router.costs.route_kinetic(net, expected.index, expected.arcs, expected.speeds_ms,
+                                                    expected.internal_speeds_ms)  # fmt: skip
+        steady = expected.energy_j - kin0 - float(kin_arcs.sum())
+        trips.append({"from": net.edge_ids[o], "to": net.edge_ids[d], "measured_j": res.measured_energy_j,
+                      "timed_j": timed.energy_j, "expected_j": expected.energy_j, "steady_j": steady,
+                      "timed_error": res.energy_error, "expected_error": res.measured_energy_j / expected.energy_j - 1,
+                      "steady_error": res.measured_energy_j / steady - 1})  # fmt: skip
+
+    def span(key: str) -> list[float]:
+        x = [100 * t[key] for t in trips]
+        return [min(x), max(x)]
+
+    return {"net": path.name, "vehicle": LOSSY_VEHICLE, "trips": trips, "timed_pct": span("timed_error"),
+            "expected_pct": span("expected_error"), "steady_pct": span("steady_error")}
+
+
 def run(quick: bool = False, pairs: int | None = None, trips: int | None = None, seed: int = 0) -> dict:
     """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``)."""
     pairs = pairs or (10 if quick else 200)
@@ -159,6 +202,15 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
         rows.append({"name": f"{c['net']}: the same trips vs the departure-free plan (expected waits)",
                      "max_abs_pct": 100 * c["expected_plan_max_abs_energy_error"],
                      "within_3pct": c["expected_plan_within_3pct"]})  # fmt: skip
+    for key in FLAT_NETS:
+        c = lossy_closed_loop(key, max(2, trips * 3 // 4), rng)
+        out[f"lossy_closed_loop_{key}"] = c
+        rows.append({"name": f"{c['net']}: lossy car ({c['vehicle']}), closed loop energy vs plan for the departure, "
+                             f"{len(c['trips'])} trips", "min_pct": c["timed_pct"][0], "max_pct": c["timed_pct"][1]})
+        rows.append({"name": f"{c['net']}: lossy car, vs the departure-free plan (expected speed changes)",
+                     "min_pct": c["expected_pct"][0], "max_pct": c["expected_pct"][1]})
+        rows.append({"name": f"{c['net']}: lossy car, vs the steady-state energies alone (no speed changes)",
+                     "min_pct": c["steady_pct"][0], "max_pct": c["steady_pct"][1]})  # fmt: skip
     out["rows"] = rows
     return out
 
