@@ -19,7 +19,8 @@ energy without its gravity term (rolling, air drag, HVAC: never zero).
 Without ``--net`` the bundled "gbe town" network and its diagonal trip are
 used.  ``--time-budget`` adds an arrival-time constraint (route and speeds
 together; the comparison route is the simple model's best under the same
-budget), ``--regen-*`` bound regeneration (default lossless, the paper's),
+budget), ``--regen-*`` bound regeneration (default: the model's vehicle, lossless for the
+paper's car; a lossy link also prices every speed change, :mod:`gbe_filters.router.kinetic`),
 ``--closed-loop`` drives both routes in SUMO with the physics plant,
 ``--plot`` writes a PNG, ``--geojson`` the route in lon/lat.
 
@@ -87,7 +88,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="speed range as fractions of each edge's limit (default 0.6 1.0)")  # fmt: skip
     p.add_argument("--simple", choices=("eq21", "fastest"), default="eq21",
                    help="comparison route: eq 21 energy at the limits (default) or the fastest route")  # fmt: skip
-    r = p.add_argument_group("regeneration (default: the model's vehicle; lossless for the paper's car)")
+    r = p.add_argument_group("regeneration (default: the model's vehicle; lossless for the paper's car; "
+                             "a lossy link also prices speed changes: stops, turns, slow junctions)")
     r.add_argument("--regen-efficiency", type=fraction, default=None, metavar="X",
                    help="fraction of negative road-load energy returned to the battery (0..1)")  # fmt: skip
     r.add_argument("--regen-max-power", type=power_w, default=None, metavar="W", help="regen power limit, W")

@@ -388,7 +388,11 @@ def test_expected_speed_change_losses_follow_the_limits():
     vc = 20e3 / (1000.0 * 4.5)
     lost = 0.5 * 1000.0 * 14.0**2 - 0.5 * 1000.0 * vc**2 - 20e3 / 4.5 * (14.0 - vc)
     assert unrecovered_j(cap, 1000.0, v, np.array([0.0]))[0] == pytest.approx(lost)
-    assert end_kinetic_j(dataclasses.replace(cap, eta_r=0.8), 1000.0, 14.0) == pytest.approx(0.8 * lost)
+    # the cap is on the battery's power eta_r m a v (as the plant): integrate min(0.8 m a v, 20 kW) over the stop
+    cap8 = dataclasses.replace(cap, eta_r=0.8)
+    vv = np.linspace(0.0, 14.0, 200_001)
+    battery = float(np.sum(np.minimum(0.8 * 1000.0 * 4.5 * vv, 20e3)[:-1] / 4.5 * np.diff(vv)))
+    assert end_kinetic_j(cap8, 1000.0, 14.0) == pytest.approx(0.8 * 0.5 * 1000.0 * 14.0**2 - battery, rel=1e-4)
     lossy = Drivetrain(eta_t=0.9, eta_r=0.8)
     one = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.0]), np.array([np.inf]))[0]
     assert one == pytest.approx((1 / 0.9 - 0.8) * 0.5 * 1000.0 * (14.0**2 - 5.0**2))  # slow turn, back to speed

@@ -53,7 +53,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from .router import Route, Router
 
 
-GAP_MEANING = "upper bound: the route's energy exceeds the optimum under the budget by at most this (energy - Lagrangian lower bound)"
+GAP_MEANING = ("upper bound: the route's energy exceeds the optimum under the budget by at most this (energy - Lagrangian "
+               "lower bound); with a lossy drivetrain the arcs' speed-change energy is priced at the unbudgeted "
+               "speeds, which makes the bound approximate")  # fmt: skip
 BINDING_RTOL = 1e-6
 
 

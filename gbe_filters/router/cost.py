@@ -168,9 +168,13 @@ class EdgeCosts:
         j = self.junctions
         per_arc = arc_kinetic_j(self.train, self.mass_kg, v[:-1], vi, v[1:], j["p_stop"][arcs], j["slow_to"][arcs],
                                 network.length_m[edges[:-1]], network.length_m[edges[1:]])  # fmt: skip
-        ends = start_kinetic_j(self.train, self.mass_kg, float(v[0])) + end_kinetic_j(self.train, self.mass_kg,
-                                                                                        float(v[-1]))  # fmt: skip
-        return ends, per_arc
+        return self.end_kinetic(float(v[0]), float(v[-1])), per_arc
+
+    def end_kinetic(self, v_first: float, v_last: float) -> float:
+        """Speed-change energy of a route's start from rest and stop at its end (J; 0 when lossless)."""
+        if self.train is None:
+            return 0.0
+        return start_kinetic_j(self.train, self.mass_kg, v_first) + end_kinetic_j(self.train, self.mass_kg, v_last)
 
     def energy_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
         """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regeneration link, waits)."""

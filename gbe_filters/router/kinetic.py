@@ -66,8 +66,9 @@ def junction_arrays(network: Network) -> dict[str, np.ndarray]:
 def unrecovered_j(train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndarray, decel: float = STOP_DECEL_MS2):
     """Kinetic energy (J, at the wheel) a brake from v1 to v2 at ``decel`` cannot regenerate.
 
-    Below the cut-off speed nothing is regenerated; above ``P_max / (m_eff decel)``
-    the power limit caps it (:class:`.timing.Drivetrain`).  Zero without limits.
+    Below the cut-off speed nothing is regenerated; above ``P_max / (eta_r m_eff decel)``
+    the power limit caps what reaches the battery (:class:`.timing.Drivetrain`, as the
+    plant).  Zero without limits.
     """
     m = train.mass_factor * mass_kg
     v1, v2 = np.asarray(v1, dtype=float), np.asarray(v2, dtype=float)
@@ -75,10 +76,12 @@ def unrecovered_j(train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndar
     if train.regen_max_w == np.inf and train.regen_min_speed_ms == 0.0:
         return np.zeros(np.shape(drop))
     lo = np.maximum(v2, train.regen_min_speed_ms)
-    vc = train.regen_max_w / (m * decel)  # above it the power limit binds
+    # the limit caps the battery's power eta_r m decel v: it binds above vc (battery side, as the plant)
+    cap_w = train.regen_max_w / train.eta_r if train.eta_r > 0 else np.inf  # the cap at the wheel
+    vc = cap_w / (m * decel)
     top = np.minimum(v1, vc)
     below = 0.5 * m * np.maximum(top * top - lo * lo, 0.0) * (top > lo)
-    above = (train.regen_max_w / decel * np.maximum(v1 - np.maximum(lo, vc), 0.0) if np.isfinite(vc)
+    above = (cap_w / decel * np.maximum(v1 - np.maximum(lo, vc), 0.0) if np.isfinite(vc)
              else np.zeros(np.shape(drop)))  # fmt: skip
     return np.maximum(drop - below - above, 0.0)
 

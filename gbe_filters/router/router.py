@@ -614,12 +614,13 @@ class Router:
 
         Returns the edge indices and the minimum Lagrangian value (J).
         """
-        _, e, tt = self.costs.priced(mu)
+        v, e, tt = self.costs.priced(mu)
         lag = e + mu * tt
         path = self._search(s, t, lag, self._potential)
         n = self.network.n_edges
         arcs = self.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
-        return path, float(lag[path].sum() + lag[n + arcs].sum())
+        ends = self.costs.end_kinetic(float(v[path[0]]), float(v[path[-1]]))  # start and stop: fixed ends
+        return path, float(lag[path].sum() + lag[n + arcs].sum()) + ends
 
     def priced_speeds(self, path: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray, float]:
         """Edge speeds, internal-lane speeds and time of ``path`` at time price ``mu``."""
