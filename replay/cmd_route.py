@@ -247,6 +247,9 @@ def _print(out: dict) -> None:
     sr = out["simple_route"]
     print(line("simple", sr) + f"  (grey-box saves {sr['saving_kj']:.1f} kJ, {sr['improvement_pct']:.2f} %)"
           + ("  [simple route over budget]" if sr.get("over_budget") else ""))  # fmt: skip
+    if out.get("speed_change_energy_j", 0.0) > 0.0:
+        print(f"speed changes (lossy drivetrain): {out['speed_change_energy_j'] / 1e3:.1f} kJ grey-box, "
+              f"{sr.get('speed_change_energy_j', 0.0) / 1e3:.1f} kJ simple (in the energies above)")  # fmt: skip
     if "departure" in out:
         dep = out["departure"]
         lo, hi = dep.get("time_range_s", (out["time_s"], out["time_s"]))

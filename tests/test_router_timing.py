@@ -214,6 +214,7 @@ def test_router_timed_route_books_the_device_power_over_the_drive():
     lo, hi, e_lo, e_hi, spread = edge.departure_range
     assert spread == 1.5 and lo <= edge.time_s <= hi and hi - lo > 30.0 and e_hi > e_lo
     assert router.timed(route, 46.0, spread_s=0.0).departure_range is None
+    assert timed.speed_change_energy_j == 0.0 == route.speed_change_energy_j  # the paper's car is lossless
     d = timed.to_dict()["departure"]
     assert d["lights"][0]["tls"] == "j" and d["stops"] == 1 and json.dumps(d)
     for bad in (-1.0, math.nan, math.inf, "soon", 1e9):
@@ -368,6 +369,7 @@ def test_closed_loop_of_a_lossy_car_matches_its_timed_plan():
     kin0, kin_arcs = router.costs.route_kinetic(net, expected.index, expected.arcs, expected.speeds_ms,
                                                 expected.internal_speeds_ms)  # fmt: skip
     kinetic = kin0 + kin_arcs.sum()
+    assert expected.speed_change_energy_j == pytest.approx(kinetic) and timed.speed_change_energy_j > 0
     assert kinetic > 0.05 * expected.energy_j  # what a steady-state plan would leave out
     # the departure-free plan expects the speed changes (no road load while braking, no light phases)
     assert abs(res.measured_energy_j / expected.energy_j - 1) < 0.05

@@ -53,7 +53,9 @@ class Route:
     what the battery sees: the model's, with negative parts bounded by the
     router's :class:`~gbe_filters.regen.RegenLimits`.  ``non_gravity_energy_j`` is the
     lossless model energy without the gravity term (rolling, air drag, HVAC):
-    > 0 on any route, the denominator of :func:`saving_pct`.
+    > 0 on any route, the denominator of :func:`saving_pct`.  ``speed_change_energy_j``
+    is the part a lossy drivetrain loses on speed changes (:mod:`.kinetic`, in
+    ``energy_j``; 0 for a lossless car).
     """
 
     edges: tuple[str, ...]
@@ -76,6 +78,7 @@ class Route:
     signal_wait_s: float = 0.0
     departure: TimedDrive | None = field(default=None, repr=False)
     departure_range: tuple[float, float, float, float, float] | None = field(default=None, repr=False)
+    speed_change_energy_j: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready dict (edges, speeds_ms, edge_energy_j, totals, internal lanes, model-speed marks)."""
@@ -91,6 +94,7 @@ class Route:
             "internal_energy_j": float(self.internal_energy_j),
             "internal_time_s": float(self.internal_time_s),
             "signal_wait_s": float(self.signal_wait_s),
+            "speed_change_energy_j": float(self.speed_change_energy_j),
             "edges_below_model_speed": list(self.below_model_speed),
             "internal_lanes_below_model_speed": int(self.internal_below_model_speed),
             **({"departure": {**self.departure.to_dict(), **_range_dict(self.departure_range)}}
@@ -423,7 +427,7 @@ class Router:
             internal_distance_m=float(length[k:].sum()),
             non_gravity_energy_j=float(c.model_energy(vs, seg).sum() + c.wait_energy(seg).sum()) - gravity
             + kin0 + float(kin_arcs.sum()),
-            signal_wait_s=float(c.seg_wait_s[seg].sum()),
+            signal_wait_s=float(c.seg_wait_s[seg].sum()), speed_change_energy_j=kin0 + float(kin_arcs.sum()),
             below_model_speed=tuple(net.edge_ids[i] for i in idx[below[:k]]),
             internal_below_model_speed=int(np.count_nonzero(below[k:] & (length[k:] > 0))),
         )  # fmt: skip
@@ -480,10 +484,13 @@ class Router:
         length = c.seg_length_m[seg]
         f_road = train.eta_t * np.divide(e_model - e_dev, length, out=np.zeros_like(length), where=length > 0)
 
+        kinetic: dict[float, float] = {}
+
         def run(t: float) -> tuple[TimedDrive, np.ndarray]:
             td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t, device_w=p_dev,
                        record=not train.lossless)  # fmt: skip
             kin = kinetic_energy_j(td, f_road, c.mass_kg, train, seg.size)
+            kinetic[t] = float(kin.sum())
             return td, road + td.segment_device_j + kin  # devices over the time spent, speed changes' losses
 
         td, e = run(t0)
@@ -494,12 +501,13 @@ class Router:
             energies = [float(e.sum())] + [float(x.sum()) for _, x in others]
             span = (min(times), max(times), min(energies), max(energies), spread)
         gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
-        lossless_dev = e_model - e_dev + td.segment_device_j + kinetic_energy_j(td, f_road, c.mass_kg, train, seg.size)
+        lossless_dev = e_model - e_dev + td.segment_device_j
         return dataclasses.replace(
             route, edge_energy_j=e[0::2], energy_j=float(e.sum()), time_s=td.time_s,
             internal_energy_j=float(e[1::2].sum()), internal_time_s=float(td.segment_time_s[1::2].sum()),
-            non_gravity_energy_j=float(lossless_dev.sum()) - gravity,
+            non_gravity_energy_j=float(lossless_dev.sum()) + kinetic[t0] - gravity,
             signal_wait_s=float(td.wait_s.sum()), departure=td, departure_range=span,
+            speed_change_energy_j=kinetic[t0],
         )  # fmt: skip
 
     # -- queries ------------------------------------------------------------
