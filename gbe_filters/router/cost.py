@@ -12,6 +12,9 @@ internal lanes) and the vehicle mass m, the coefficients
     time   = L / v*,
 
 then bounded by the vehicle's :class:`~gbe_filters.regen.RegenLimits` (no free downhill).
+With a lossy drivetrain each arc also carries the expected energy its speed
+changes lose (:mod:`.kinetic`, at v*; ``seg_kinetic_j``), and a route scored
+at other speeds gets its own (:meth:`EdgeCosts.route_kinetic`).
 An arc through a traffic light adds its expected signal wait ``w_s`` (see
 :mod:`.network`) to its time and ``(b_-1 / d_u) w_s`` to its energy: b_-1 / d_u
 is the model's HVAC power (eq 10: its energy over L at v is
