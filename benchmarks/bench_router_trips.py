@@ -91,6 +91,18 @@ def refusals(key: str, k: int, rng: np.random.Generator) -> dict:
             "examples": examples[:3]}  # fmt: skip
 
 
+def trip_pairs(net: Network, k: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """``k`` random (from, to) edges 2.5-5 km apart with a path between them."""
+    pairs: list[tuple[int, int]] = []
+    while len(pairs) < k:
+        o, d = (int(x) for x in rng.integers(0, net.n_edges, 2))
+        if 2500 < float(np.hypot(*(net.midpoint_xy[o] - net.midpoint_xy[d]))) < 5000 and d in set(
+            net.reachable_from(o).tolist()
+        ):
+            pairs.append((o, d))
+    return pairs
+
+
 def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
     from gbe_filters.replay.closedloop import drive_route
 
@@ -98,12 +110,7 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
     net = Network.from_sumo(path, flat=True)
     router = Router(net, physics_model(), Environment.make(20.0, 1000.0, 0.0, "N"))
     trips = []
-    while len(trips) < k:
-        o, d = (int(x) for x in rng.integers(0, net.n_edges, 2))
-        if not 2500 < float(np.hypot(*(net.midpoint_xy[o] - net.midpoint_xy[d]))) < 5000:
-            continue
-        if d not in set(net.reachable_from(o).tolist()):
-            continue
+    for o, d in trip_pairs(net, k, rng):
         expected = router.route(o, d)
         route = router.timed(expected, 0.0)
         res = drive_route(router, route, path)
@@ -146,12 +153,7 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
     model = fit_model(TrainingConfig(vehicle=load_preset(LOSSY_VEHICLE), n_sets=200, n_points=30, seed=1))
     router = Router(net, model, Environment.make(20.0, 1800.0, 0.0, "N"))
     trips = []
-    while len(trips) < k:
-        o, d = (int(x) for x in rng.integers(0, net.n_edges, 2))
-        if not 2500 < float(np.hypot(*(net.midpoint_xy[o] - net.midpoint_xy[d]))) < 5000:
-            continue
-        if d not in set(net.reachable_from(o).tolist()):
-            continue
+    for o, d in trip_pairs(net, k, rng):
         expected = router.route(o, d)
         timed = router.timed(expected, 0.0)
         res = drive_route(router, timed, path)
