@@ -322,11 +322,43 @@ def fit_model(
         "b3_1_sets": cfg.n_drag_sets,
         "kriging": kriging_info,
         "train_seconds": round(time.perf_counter() - t0, 3),
+        "made_with": build_environment(),
     }
     meta["config"]["hysteresis_ms"] = list(cfg.hysteresis_ms)
     meta["config"]["hysteresis"] = cfg.hysteresis_mode
     return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta, cfg.tail_basis,
                         cfg.vehicle, cfg.vehicle.ranges, cfg.plant)  # fmt: skip
+
+
+def build_environment() -> dict[str, str]:
+    """The package versions (and BLAS) a fit was made with, for its metadata (``made_with``).
+
+    The Kriging hyper-parameter grid is searched by an argmin; where two grid points tie to the last
+    bits, another numpy/scipy/BLAS build may choose the other one, and the fitted θ moves by far less
+    than its own standard error (``tests/test_modelfile.py`` bounds it). Recording the versions says
+    which build a shipped or saved model came from.
+    """
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    import scipy
+
+    def dist_version(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:  # a source tree that is not installed
+            return "unknown"
+
+    out = {"gbe_filters": dist_version("gbe-filters"), "python": platform.python_version(),
+           "numpy": np.__version__, "scipy": scipy.__version__}  # fmt: skip
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [f"{i.get('internal_api')} {i.get('version')}" for i in threadpool_info() if i.get("user_api") == "blas"]
+        out["blas"] = ", ".join(sorted(set(blas))) or "unknown"
+    except ImportError:  # threadpoolctl is a dependency; a stripped environment still fits
+        out["blas"] = "unknown"
+    return out
 
 
 MIN_TRACTION_SPAN = 0.4

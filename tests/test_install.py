@@ -96,3 +96,82 @@ def test_regular_install_is_not_shadowed_by_a_users_folders(tmp_path, wheel):
     got = run_probe(folder, env={**os.environ, "PYTHONPATH": str(target)})
     assert Path(got["gbe_filters"]).is_relative_to(target) and Path(got["drivers"]).is_relative_to(target)
     assert got["user_drivers"] == "drivers" and got["user_replay"] == "replay"
+
+
+def source_modules() -> list[str]:
+    """Every module of the source tree under its installed name (``drivers/x.py`` -> ``gbe_filters.drivers.x``)."""
+    names = []
+    for folder, prefix in (("gbe_filters", "gbe_filters"), ("drivers", "gbe_filters.drivers"),
+                           ("replay", "gbe_filters.replay")):  # fmt: skip
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            parts = list(path.relative_to(ROOT / folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            if parts and parts[-1] == "__main__":
+                continue  # importing it runs the command line; `python -m` is run below instead
+            names.append(".".join([prefix, *parts]))
+    return names
+
+
+IMPORT_ALL = """
+import importlib, json, sys
+out = {}
+for name in json.loads(sys.argv[1]):
+    try:
+        out[name] = importlib.import_module(name).__file__
+    except Exception as exc:  # reported, with its module, by the assertion in the test
+        out[name] = "FAILED: " + type(exc).__name__ + ": " + str(exc)
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def fresh_venv(tmp_path_factory, wheel) -> Path:
+    """A new venv holding only the wheel; its dependencies are this test run's (no network needed).
+
+    The running environment's site-packages is put on the venv's path by a ``.pth`` line, which adds
+    the folder but runs none of its own ``.pth`` files: the editable install's finder stays off, so
+    ``gbe_filters`` can only come from the wheel.
+    """
+    venv = tmp_path_factory.mktemp("venv") / "fresh"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    py = venv / "bin" / "python"
+    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    deps = subprocess.run([sys.executable, "-c", "import numpy, os; print(os.path.dirname(os.path.dirname(numpy.__file__)))"],
+                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    Path(site, "zz_test_dependencies.pth").write_text(deps + "\n")
+    p = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "-q", str(wheel)],
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    return venv
+
+
+def test_wheel_in_a_fresh_venv_imports_every_module_and_runs_compare_and_demo(fresh_venv, tmp_path):
+    py, gbe = fresh_venv / "bin" / "python", fresh_venv / "bin" / "gbe"
+    names = source_modules()
+    assert {"gbe_filters.compare", "gbe_filters.drivers.candump", "gbe_filters.replay.cli"} <= set(names)
+    p = subprocess.run([str(py), "-c", IMPORT_ALL, json.dumps(names)], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=600)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    failed = {k: v for k, v in got.items() if v.startswith("FAILED")}
+    assert not failed, failed
+    outside = {k: v for k, v in got.items() if not Path(v).is_relative_to(fresh_venv)}
+    assert not outside, f"modules not imported from the wheel: {outside}"
+    p = subprocess.run([str(py), "-c", "from gbe_filters import compare_estimators, OnlineModel, GreyBoxModel"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    p = subprocess.run([str(gbe), "compare", "--scenario", "fig6", "--segments", "10", "--json"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert set(json.loads(p.stdout)["estimators"]) >= {"imm", "rls", "kf"}
+    p = subprocess.run([str(gbe), "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["segments"] > 0 and s["frames_lost"] == 0 and (tmp_path / "out" / "summary.json").is_file()
+    p = subprocess.run([str(py), "-m", "gbe_filters.replay", "--help"], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120)  # fmt: skip
+    assert p.returncode == 0 and "demo" in p.stdout, p.stderr

@@ -45,7 +45,10 @@ def test_the_split_adds_up_to_the_known_energy_and_the_regressor(leaf):
     assert np.all(r[regen, KINETIC] == 0.0) and not np.any((r[:, KINETIC] != 0.0) & (r[:, REGEN_KNOWN] != 0.0))
     th = model.theta["main"]
     e = r[:, :N_PARAMS] @ th + r[:, KNOWN]
-    np.testing.assert_allclose(r[:, GROSS], np.abs(e), rtol=1e-12)
+    # a sum of terms that can cancel: its rounding error scales with the terms, not with the sum
+    # (rtol 1e-12 of the sum failed by 9e-13 J on a 0.46 J interval of ~2 kJ terms on a fresh machine)
+    scale = np.abs(r[:, :N_PARAMS]) @ np.abs(th) + np.abs(r[:, KNOWN])
+    assert np.all(np.abs(r[:, GROSS] - np.abs(e)) <= 1e-12 * scale)
     seg = _segments(model, tel)[3]  # the segment carries the sums
     assert seg.gross_j >= abs(seg.energy_j) * 0.99 and seg.device_s == pytest.approx(seg.duration_s)
     assert len(seg.regen_regressor) == N_PARAMS

@@ -1,6 +1,7 @@
 """Model file: exact round trip, malformed files, shipped default = gbe fit defaults."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -64,17 +65,33 @@ def test_missing_file(tmp_path):
 
 
 def test_shipped_default_matches_gbe_fit_defaults():
-    """The shipped model is what `gbe fit` makes with its defaults (BLAS builds differ in the last bits)."""
+    """The shipped model is what `gbe fit` makes with its defaults, to the accuracy the fit has.
+
+    The fit's Kriging step picks its hyper-parameters by an argmin over a grid; another numpy, scipy or
+    BLAS build changes the last bits, and where two grid points nearly tie the argmin can flip. The
+    fitted θ then moves, but by a tiny fraction of its own standard error: the bound here is 1 % of the
+    fit's stated uncertainty, σ_E = √(φᵀPφ) for energies and √P_ii for each θ_i (measured: 1.5e-5 σ on
+    numpy 2.4.6 / scipy 1.17.1 against the shipped build). A last-bit comparison (rtol 1e-8) would test
+    the machine, not the fit.
+    """
     shipped = GreyBoxModel.default()
     fresh = fit_model(TrainingConfig())
     rng = np.random.default_rng(0)
     v, t, m, g, w = (rng.uniform(lo, hi, 500) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)])
-    np.testing.assert_allclose(fresh.energy(v, t, m, g, w), shipped.energy(v, t, m, g, w), rtol=1e-8)
+    sigma = shipped.energy_std(v, t, m, g, w)
+    assert np.all(sigma > 0)
+    dev = np.abs(fresh.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / sigma
+    assert dev.max() <= 0.01, f"fit moved by {dev.max():.3g} of its own standard error"
     for r in ("main", "tail"):
-        np.testing.assert_allclose(fresh.theta[r], shipped.theta[r], rtol=1e-5, atol=0)
-        np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-5, atol=1e-9 * np.abs(shipped.cov[r]).max())
-    assert shipped.metadata["config"]["n_sets"] == TrainingConfig().n_sets
+        std = np.sqrt(np.diag(shipped.cov[r]))
+        free = std > 0
+        assert np.all(np.abs(fresh.theta[r] - shipped.theta[r])[free] <= 0.01 * std[free]), r
+        np.testing.assert_array_equal(fresh.theta[r][~free], shipped.theta[r][~free])  # fixed by construction
+        np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-3, atol=1e-6 * np.abs(shipped.cov[r]).max())
+    assert shipped.metadata["config"] == fresh.metadata["config"]
     assert shipped.tail_basis == TrainingConfig().tail_basis
+    made = shipped.metadata["made_with"]  # which build made the shipped file
+    assert set(made) >= {"gbe_filters", "python", "numpy", "scipy", "blas"} and all(made.values())
 
 
 def test_tail_basis_round_trip_and_validation(model, tmp_path):
@@ -89,3 +106,15 @@ def test_tail_basis_round_trip_and_validation(model, tmp_path):
     p.write_text(json.dumps(d))
     with pytest.raises(ModelFileError, match="tail_basis"):
         M.load(p)
+
+
+def test_schema_1_file_loads_as_the_paper_vehicle_and_predicts_as_the_shipped_fit():
+    """A model file from before vehicles (schema 1, the previously shipped default) still loads."""
+    old = GreyBoxModel.load(Path(__file__).parent / "data" / "model_schema1.json")
+    assert old.vehicle.name == "paper" and old.plant == "physics"
+    shipped = GreyBoxModel.default()
+    assert old.ranges == shipped.ranges
+    rng = np.random.default_rng(3)
+    v, t, m, g, w = (rng.uniform(lo, hi, 200) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)])
+    dev = np.abs(old.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / shipped.energy_std(v, t, m, g, w)
+    assert dev.max() <= 0.01  # the same fit, made on another build (see the test above)

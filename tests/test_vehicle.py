@@ -251,7 +251,7 @@ def test_model_carries_vehicle_and_ranges(tmp_path):
     assert ok.tolist() == [True, False, False]
     kept = model.with_parameters(model.theta, model.cov)
     assert kept.vehicle is leaf and kept.ranges == model.ranges and kept.plant == "physics"
-    assert base.vehicle is PAPER
+    assert base.vehicle == PAPER  # the shipped file (schema 2) carries the paper vehicle
 
 
 def test_hvac_law_values():
@@ -358,10 +358,10 @@ def test_lossless_vehicle_trains_like_the_paper():
     assert s["p99_rel_error"] < 0.04 and s["mean_rel_error"] < 0.005
 
 
-def test_readme_vehicle_example_is_a_valid_vehicle_file(tmp_path):
+def test_documented_vehicle_example_is_a_valid_vehicle_file(tmp_path):
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "own-car.md").read_text()
     start = text.index('```toml\nname = "my-car"\ndescription = "compact BEV')
     block = text[start + len("```toml\n") : text.index("```", start + 7)]
     car = load_vehicle_file(write(tmp_path, block))

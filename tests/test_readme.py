@@ -1,0 +1,87 @@
+"""Every command the README shows runs as shown (a README that shows a command is a promise).
+
+The README's fenced blocks are run in order, in one working folder laid out like the repository
+root (``gbe_filters/`` and ``../shared`` are links to the real ones): each ``bash`` block as one
+``set -euo pipefail`` script, each ``python`` block as a script. A block that reads
+``../shared/realdata`` skips when it is absent (CI has it). The first block -- the two install
+commands -- is what ``.ci/run`` runs; the test checks that it runs them verbatim.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SHARED = ROOT.parent / "shared"
+
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```\n", re.S | re.M)
+
+
+def blocks(path: Path = README) -> list[tuple[str, str, int]]:
+    """(language, text, first line number) of each fenced block of ``path``."""
+    text = path.read_text()
+    return [(m.group(1), m.group(2), text.count("\n", 0, m.start()) + 1) for m in FENCE.finditer(text)]
+
+
+def runnable() -> list[tuple[str, str, int]]:
+    return [b for b in blocks()[1:] if b[0] in ("bash", "python")]
+
+
+def test_readme_starts_with_the_two_commands_ci_runs():
+    text = README.read_text()
+    lang, first, line = blocks()[0]
+    assert text.index("```") < text.index("\n## "), "the README must start with its two commands"
+    commands = first.strip().splitlines()
+    assert lang == "bash" and len(commands) == 2, first
+    assert commands[0].endswith("&& gbe demo") and commands[1].endswith("pytest -q")
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    for command in commands:
+        assert any(line == command or line.startswith(command + " || exit 1") for line in ci), (
+            f".ci/run does not run the README's command as written: {command}"
+        )
+
+
+def test_every_readme_block_is_run_here():
+    """No block of another kind slips past the runner (toml and text blocks are not commands)."""
+    kinds = {lang for lang, _, _ in blocks()[1:]}
+    assert kinds <= {"bash", "python", "toml", "text", ""}, kinds
+    assert runnable(), "the README shows commands"
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    """A folder laid out like the repository root, so that README paths resolve as written."""
+    base = tmp_path_factory.mktemp("readme")
+    work = base / "gbe-filters"
+    work.mkdir()
+    (work / "gbe_filters").symlink_to(ROOT / "gbe_filters")
+    if SHARED.is_dir():
+        (base / "shared").symlink_to(SHARED)
+    return work
+
+
+def run_env() -> dict[str, str]:
+    bin_dir = str(Path(sys.executable).parent)  # this environment's gbe
+    return {**os.environ, "MPLBACKEND": "Agg", "PATH": bin_dir + os.pathsep + os.environ.get("PATH", "")}
+
+
+@pytest.mark.parametrize("block", runnable(), ids=lambda b: f"line{b[2]}-{b[0]}")
+def test_readme_block_runs_as_shown(block, workdir):
+    lang, text, line = block
+    if "../shared/realdata" in text and not (SHARED / "realdata").is_dir():
+        pytest.skip("needs ../shared/realdata")
+    if lang == "bash":
+        cmd = ["bash", "-c", "set -euo pipefail\n" + text]
+    else:
+        cmd = [sys.executable, "-c", text]
+    p = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=900, env=run_env(),
+                       stdin=subprocess.DEVNULL)  # fmt: skip
+    assert p.returncode == 0, f"README block at line {line} failed (exit {p.returncode}):\n{p.stderr[-3000:]}"
+    assert "internal error" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-3000:]
