@@ -66,11 +66,20 @@ def markdown(results: list[dict], info: dict) -> str:
     ]
     for res in results:
         for row in res.get("rows", []):
-            nums = [k for k in row if k not in ("name", "ratio", "goal") and isinstance(row[k], (int, float))
-                    and not isinstance(row[k], bool)]  # fmt: skip
-            value = ", ".join(f"{k.replace('_per_', '/').replace('_', ' ')} {_fmt(row[k])}" for k in nums[-4:])
+            nums = [
+                k
+                for k in row
+                if k not in ("name", "ratio", "goal")
+                and isinstance(row[k], (int, float))
+                and not isinstance(row[k], bool)
+            ]
+            value = ", ".join(
+                f"{k.replace('_per_', '/').replace('_', ' ')} {_fmt(row[k])}" for k in nums[-4:]
+            )
             ratio = f"{row['ratio']:.2f}x" if isinstance(row.get("ratio"), (int, float)) else ""
-            lines.append(f"| {res.get('benchmark', '?')} | {row['name']} | {value} | {ratio} | {row.get('goal', '')} |")
+            lines.append(
+                f"| {res.get('benchmark', '?')} | {row['name']} | {value} | {ratio} | {row.get('goal', '')} |"
+            )
     lines.append("")
     lines.append("Machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
     return "\n".join(lines)
@@ -81,8 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--only", nargs="*", help="benchmark module names (e.g. bench_kriging)")
     ap.add_argument("--out", default=str(HERE / "results.json"))
-    ap.add_argument("--update", action="store_true",
-                    help="keep the other benchmarks' results in --out, replace those run")  # fmt: skip
+    ap.add_argument(
+        "--update", action="store_true", help="keep the other benchmarks' results in --out, replace those run"
+    )
     args = ap.parse_args(argv)
     sys.path.insert(0, str(HERE.parent))
     names = args.only or discover()

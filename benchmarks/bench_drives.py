@@ -54,7 +54,12 @@ from benchmarks.realdata import drives_dir, print_rows  # noqa: E402
 I3_GAP_S = 1.0
 LEAF_GAP_S = 30.0
 LEAF_FIELDS = (155, 158, 159)  # header versions; rows may have one field more ("some rows 160")
-LEAF_PLAUSIBLE = {"Speed": (-30, 200), "Pack Volts": (250, 420), "Pack Amps": (-300, 400), "Ambient": (-40, 140)}
+LEAF_PLAUSIBLE = {
+    "Speed": (-30, 200),
+    "Pack Volts": (250, 420),
+    "Pack Amps": (-300, 400),
+    "Ambient": (-40, 140),
+}
 LEAF_BARE_INDEX = {"Elv": 3, "Speed": 4, "Pack Volts": 8, "Pack Amps": 9, "Ambient": 130, "epoch time": 134}
 
 
@@ -74,7 +79,13 @@ def reference_i3(path: Path) -> dict:
     head = [h.strip() for h in rows[0]]
     col = {h: i for i, h in reversed(list(enumerate(head)))}
     speed = next(i for i, h in enumerate(head) if h.startswith("Velocity [km/h]"))
-    want = [col["Time [s]"], speed, col["Battery Voltage [V]"], col["Battery Current [A]"], col["Elevation [m]"]]
+    want = [
+        col["Time [s]"],
+        speed,
+        col["Battery Voltage [V]"],
+        col["Battery Current [A]"],
+        col["Elevation [m]"],
+    ]
     data = np.array([[float(r[i]) for i in want] for r in rows[1:] if r], dtype=float)
     t, v, volt, amp, z = data.T
     v_ms = np.maximum(v, 0.0) / 3.6
@@ -118,7 +129,14 @@ def reference_leaf(path: Path) -> dict:
         z.append(x["Elv"] if x["Elv"] > 0 else math.nan)
     t, v, p = np.array(t), np.array(v), np.array(p)
     dist, energy = _integrate(t, v, p, LEAF_GAP_S)
-    return {"distance_m": dist, "energy_j": energy, "rows": len(t), "skipped": skipped, "t": t, "z": np.array(z)}
+    return {
+        "distance_m": dist,
+        "energy_j": energy,
+        "rows": len(t),
+        "skipped": skipped,
+        "t": t,
+        "z": np.array(z),
+    }
 
 
 SETS = {"bmw-i3-tum": ("tum-i3", reference_i3), "leaf-leafspy-cr": ("leafspy", reference_leaf)}
@@ -148,11 +166,22 @@ def driver_file(path: Path, profile) -> dict:
         return float(np.sum(np.where(ok & where, 0.5 * np.nan_to_num(y[1:] + y[:-1]) * dt, 0.0)))
 
     still = (tel.speed_ms[1:] == 0) & (tel.speed_ms[:-1] == 0)
-    return {"totals": seg.totals, "segments": segments, "counts": seg.counts, "stats": reader.stats,
-            "rows": reader.rows, "distance_default_gap_m": default_gap.totals["distance_m"],
-            "hvac_j": integral(tel.hvac_w), "aux_j": integral(tel.aux_w), "standstill_j": integral(tel.power_w, still),
-            "temp": (float(tel.temperature_c.min()), float(tel.temperature_c.max())) if len(tel) else (math.nan,) * 2,
-            "gaps": dt[dt > profile.max_gap_s].tolist(), "missing": reader.missing}  # fmt: skip
+    return {
+        "totals": seg.totals,
+        "segments": segments,
+        "counts": seg.counts,
+        "stats": reader.stats,
+        "rows": reader.rows,
+        "distance_default_gap_m": default_gap.totals["distance_m"],
+        "hvac_j": integral(tel.hvac_w),
+        "aux_j": integral(tel.aux_w),
+        "standstill_j": integral(tel.power_w, still),
+        "temp": (float(tel.temperature_c.min()), float(tel.temperature_c.max()))
+        if len(tel)
+        else (math.nan,) * 2,
+        "gaps": dt[dt > profile.max_gap_s].tolist(),
+        "missing": reader.missing,
+    }
 
 
 def _rel(a: float, b: float) -> float:
@@ -170,10 +199,17 @@ def compare_set(name: str, files: list[Path]) -> tuple[list[dict], dict]:
         d, r = driver_file(f, profile), reference(f)
         drv.append(d)
         refs.append(r)
-        per_file.append({"file": f.name, "distance_m": d["totals"]["distance_m"], "ref_distance_m": r["distance_m"],
-                         "energy_j": d["totals"]["energy_out_j"], "ref_energy_j": r["energy_j"],
-                         "rel_distance": _rel(d["totals"]["distance_m"], r["distance_m"]),
-                         "rel_energy": _rel(d["totals"]["energy_out_j"], r["energy_j"])})  # fmt: skip
+        per_file.append(
+            {
+                "file": f.name,
+                "distance_m": d["totals"]["distance_m"],
+                "ref_distance_m": r["distance_m"],
+                "energy_j": d["totals"]["energy_out_j"],
+                "ref_energy_j": r["energy_j"],
+                "rel_distance": _rel(d["totals"]["distance_m"], r["distance_m"]),
+                "rel_energy": _rel(d["totals"]["energy_out_j"], r["energy_j"]),
+            }
+        )
     dist = sum(d["totals"]["distance_m"] for d in drv)
     energy = sum(d["totals"]["energy_out_j"] for d in drv)
     kinds: dict[str, int] = {}
@@ -184,21 +220,29 @@ def compare_set(name: str, files: list[Path]) -> tuple[list[dict], dict]:
     rows = sum(d["rows"] for d in drv)
     gaps = [g for d in drv for g in d["gaps"]]
     facts = {
-        "files": len(files), "rows": rows, "distance_km": dist / 1e3, "net_kwh": energy / 3.6e6,
+        "files": len(files),
+        "rows": rows,
+        "distance_km": dist / 1e3,
+        "net_kwh": energy / 3.6e6,
         "kwh_per_100km": energy / 3.6e6 / (dist / 1e5) if dist else math.nan,
-        "rows_skipped": skipped, "rows_skipped_frac": skipped / (rows + skipped) if rows + skipped else 0.0,
+        "rows_skipped": skipped,
+        "rows_skipped_frac": skipped / (rows + skipped) if rows + skipped else 0.0,
         "skipped_by_kind": kinds,
         "hvac_share": sum(d["hvac_j"] for d in drv) / energy if energy else math.nan,
         "aux_share": sum(d["aux_j"] for d in drv) / energy if energy else math.nan,
         "temp_c": (min(d["temp"][0] for d in drv), max(d["temp"][1] for d in drv)),
         "standstill_share": sum(d["standstill_j"] for d in drv) / energy if energy else math.nan,
-        "time_jumps": sum(d["stats"].jumps for d in drv), "gaps_s": sum(d["counts"].gap_s for d in drv),
+        "time_jumps": sum(d["stats"].jumps for d in drv),
+        "gaps_s": sum(d["counts"].gap_s for d in drv),
         "gap_s_median_max": (float(np.median(gaps)), float(np.max(gaps))) if gaps else (0.0, 0.0),
-        "distance_lost_default_gap": 1 - sum(d["distance_default_gap_m"] for d in drv) / dist if dist else math.nan,
-        "segments": sum(d["counts"].segments for d in drv), "steady": sum(d["counts"].steady for d in drv),
+        "distance_lost_default_gap": 1 - sum(d["distance_default_gap_m"] for d in drv) / dist
+        if dist
+        else math.nan,
+        "segments": sum(d["counts"].segments for d in drv),
+        "steady": sum(d["counts"].steady for d in drv),
         "files_missing_columns": sum(bool(d["missing"]) for d in drv),
         "reference_rows_skipped": sum(r.get("skipped", 0) for r in refs),
-    }  # fmt: skip
+    }
     return per_file, facts
 
 
@@ -233,9 +277,13 @@ def grade_study(name: str, files: list[Path], variants: list[tuple[str, float]])
     out = []
     for mode, window in variants:
         if mode == "accelerometer":  # window in s: the grade from the longitudinal accelerometer
-            prof = replace(base, grade_source="acceleration", accel_grade=replace(base.accel_grade, window_s=window))
+            prof = replace(
+                base, grade_source="acceleration", accel_grade=replace(base.accel_grade, window_s=window)
+            )
         else:
-            prof = replace(base, grade_source="elevation", grade=replace(base.grade, mode=mode, window_m=window))
+            prof = replace(
+                base, grade_source="elevation", grade=replace(base.grade, mode=mode, window_m=window)
+            )
         err_t, err_d, g_seg, e_seg = [], [], [], []
         for f in files:
             tel = Telemetry.concat(list(CsvLog(f, prof)))
@@ -243,15 +291,21 @@ def grade_study(name: str, files: list[Path], variants: list[tuple[str, float]])
             dt = np.diff(tel.t)
             ok = (dt > 0) & (dt <= prof.max_gap_s)
             slope_v = np.tan(np.radians(tel.grade_deg)) * tel.speed_ms
-            climb = np.concatenate([[0.0], np.cumsum(np.where(ok, 0.5 * (slope_v[1:] + slope_v[:-1]) * dt, 0.0))])
-            dist = np.concatenate([[0.0], np.cumsum(np.where(ok, 0.5 * (tel.speed_ms[1:] + tel.speed_ms[:-1]) * dt, 0.0))])
+            climb = np.concatenate(
+                [[0.0], np.cumsum(np.where(ok, 0.5 * (slope_v[1:] + slope_v[:-1]) * dt, 0.0))]
+            )
+            dist = np.concatenate(
+                [[0.0], np.cumsum(np.where(ok, 0.5 * (tel.speed_ms[1:] + tel.speed_ms[:-1]) * dt, 0.0))]
+            )
             t, z = refs[f]["t"], refs[f]["z"]
             good = np.isfinite(z)
             for sg in segs:
                 t0, t1 = sg.t_start, sg.t_start + sg.duration_s
                 if not good.any() or t0 < t[good][0] or t1 > t[good][-1]:
                     continue
-                truth = float(np.interp(t1, t[good], z[good]) - np.interp(t0, t[good], z[good])) / sg.distance_m
+                truth = (
+                    float(np.interp(t1, t[good], z[good]) - np.interp(t0, t[good], z[good])) / sg.distance_m
+                )
                 d_climb = np.interp(t1, tel.t, climb) - np.interp(t0, tel.t, climb)
                 d_dist = np.interp(t1, tel.t, dist) - np.interp(t0, tel.t, dist)
                 err_t.append(100 * (math.tan(math.radians(sg.grade_deg)) - truth))
@@ -261,13 +315,23 @@ def grade_study(name: str, files: list[Path], variants: list[tuple[str, float]])
         et, ed = np.array(err_t), np.array(err_d)
         ed = ed[np.isfinite(ed)]
         r2, slope = _fit(np.array(g_seg), np.array(e_seg) / 3600)
-        out.append({"mode": mode, "window_m": window, "segments": len(et),
-                    "rms_err_pct": float(np.sqrt(np.mean(et**2))) if len(et) else math.nan,
-                    "rms_err_distance_weighted_pct": float(np.sqrt(np.mean(ed**2))) if len(ed) else math.nan,
-                    "r2_energy_grade": r2, "wh_per_pct_grade": slope,
-                    "profile_default": (mode, window) == (("accelerometer", base.accel_grade.window_s)
-                                                          if base.grade_source == "acceleration"
-                                                          else (base.grade.mode, base.grade.window_m))})  # fmt: skip
+        out.append(
+            {
+                "mode": mode,
+                "window_m": window,
+                "segments": len(et),
+                "rms_err_pct": float(np.sqrt(np.mean(et**2))) if len(et) else math.nan,
+                "rms_err_distance_weighted_pct": float(np.sqrt(np.mean(ed**2))) if len(ed) else math.nan,
+                "r2_energy_grade": r2,
+                "wh_per_pct_grade": slope,
+                "profile_default": (mode, window)
+                == (
+                    ("accelerometer", base.accel_grade.window_s)
+                    if base.grade_source == "acceleration"
+                    else (base.grade.mode, base.grade.window_m)
+                ),
+            }
+        )
     return out
 
 
@@ -291,8 +355,11 @@ def throughput(name: str, files: list[Path]) -> dict:
 def run(quick: bool = False) -> dict:
     drives = drives_dir()
     if not drives.is_dir():
-        return {"benchmark": "drives", "skipped": f"no real data at {drives} (set GBE_REALDATA)",
-                "rows": [{"name": f"skipped: no real data at {drives}"}]}  # fmt: skip
+        return {
+            "benchmark": "drives",
+            "skipped": f"no real data at {drives} (set GBE_REALDATA)",
+            "rows": [{"name": f"skipped: no real data at {drives}"}],
+        }
     t0 = time.perf_counter()
     rows, sets = [], {}
     for name in SETS:
@@ -314,26 +381,48 @@ def run(quick: bool = False) -> dict:
         speed = throughput(name, files)
         sets[name] = {"profile": prof_name, "files": per_file, "facts": facts, "grade": grade, "speed": speed}
         rows += [
-            {"name": f"{name}: distance vs independent trapezoid, worst file ({worst_d['file']}), rel diff",
-             "rel_diff": worst_d["rel_distance"], "goal": "<= 1% every file"},
-            {"name": f"{name}: net energy vs independent trapezoid, worst file ({worst_e['file']}), rel diff",
-             "rel_diff": worst_e["rel_energy"], "goal": "<= 1% every file"},
-            {"name": f"{name}: {facts['files']} files, {facts['distance_km']:.1f} km, {facts['net_kwh']:.1f} kWh net",
-             "kwh_per_100km": facts["kwh_per_100km"], "hvac_share": facts["hvac_share"]},
-            {"name": f"{name}: rows skipped (of {facts['rows'] + facts['rows_skipped']})",
-             "rows_skipped": facts["rows_skipped"], "fraction": facts["rows_skipped_frac"]},
-            {"name": f"{name}: distance the default 5 s gap limit would drop (profile: {load_gap(prof_name)} s)",
-             "fraction": facts["distance_lost_default_gap"]},
-            {"name": f"{name}: CsvLog rows/s (with grade) vs the reference's csv-module read + trapezoid",
-             "rows_per_s": speed["ours_rows_per_s"], "ratio": speed["ours_rows_per_s"] / speed["reference_rows_per_s"]},
-        ]  # fmt: skip
+            {
+                "name": f"{name}: distance vs independent trapezoid, worst file ({worst_d['file']}), rel diff",
+                "rel_diff": worst_d["rel_distance"],
+                "goal": "<= 1% every file",
+            },
+            {
+                "name": f"{name}: net energy vs independent trapezoid, worst file ({worst_e['file']}), rel diff",
+                "rel_diff": worst_e["rel_energy"],
+                "goal": "<= 1% every file",
+            },
+            {
+                "name": f"{name}: {facts['files']} files, {facts['distance_km']:.1f} km, {facts['net_kwh']:.1f} kWh net",
+                "kwh_per_100km": facts["kwh_per_100km"],
+                "hvac_share": facts["hvac_share"],
+            },
+            {
+                "name": f"{name}: rows skipped (of {facts['rows'] + facts['rows_skipped']})",
+                "rows_skipped": facts["rows_skipped"],
+                "fraction": facts["rows_skipped_frac"],
+            },
+            {
+                "name": f"{name}: distance the default 5 s gap limit would drop (profile: {load_gap(prof_name)} s)",
+                "fraction": facts["distance_lost_default_gap"],
+            },
+            {
+                "name": f"{name}: CsvLog rows/s (with grade) vs the reference's csv-module read + trapezoid",
+                "rows_per_s": speed["ours_rows_per_s"],
+                "ratio": speed["ours_rows_per_s"] / speed["reference_rows_per_s"],
+            },
+        ]
         for g in grade:
             unit = "s" if g["mode"] == "accelerometer" else "m"
-            rows.append({"name": f"{name}: grade {g['mode']} {g['window_m']:.0f} {unit}"
-                                 + (" (profile)" if g["profile_default"] else "")
-                                 + ": RMS error vs climb/d in % grade (segmenter's, distance-weighted), R^2 energy~grade",
-                         "rms_pct": g["rms_err_pct"], "rms_dw_pct": g["rms_err_distance_weighted_pct"],
-                         "r2_energy_grade": g["r2_energy_grade"]})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{name}: grade {g['mode']} {g['window_m']:.0f} {unit}"
+                    + (" (profile)" if g["profile_default"] else "")
+                    + ": RMS error vs climb/d in % grade (segmenter's, distance-weighted), R^2 energy~grade",
+                    "rms_pct": g["rms_err_pct"],
+                    "rms_dw_pct": g["rms_err_distance_weighted_pct"],
+                    "r2_energy_grade": g["r2_energy_grade"],
+                }
+            )
     return {"benchmark": "drives", "rows": rows, "sets": sets, "seconds": time.perf_counter() - t0}
 
 
@@ -361,6 +450,7 @@ def main() -> None:
     print_rows(res)
     for name, s in res.get("sets", {}).items():
         print(f"\n{name} facts: " + json.dumps(s["facts"], default=float))
+
 
 if __name__ == "__main__":
     main()

@@ -113,8 +113,13 @@ def imm_problem(n_updates: int, seed: int = 2):
 
     rng = np.random.default_rng(seed)
     model = reference_model()
-    phi = regressor(rng.uniform(5, 44, n_updates), rng.uniform(-20, 50, n_updates), rng.uniform(1000, 1200, n_updates),
-                    rng.uniform(-4, 4, n_updates), rng.uniform(-10, 20, n_updates))  # fmt: skip
+    phi = regressor(
+        rng.uniform(5, 44, n_updates),
+        rng.uniform(-20, 50, n_updates),
+        rng.uniform(1000, 1200, n_updates),
+        rng.uniform(-4, 4, n_updates),
+        rng.uniform(-10, 20, n_updates),
+    )
     y = phi @ model.theta["main"] * 1.01 * (1 + 0.005 * rng.standard_normal(n_updates))
     return model, phi, y, (0.005 * y) ** 2
 
@@ -175,11 +180,15 @@ def bench_imm(n_updates: int, rounds: int) -> dict:
         best_fp = min(best_fp, run_filterpy_same_size(n, H, yr, r))
         t_us, est = run_imm(model, phi, y, r)
         best_us = min(best_us, t_us)
-    n_imm = max(n_updates // 5, 1)  # filterpy's IMM is slow: a fifth of the updates, per-update rates compared
+    n_imm = max(
+        n_updates // 5, 1
+    )  # filterpy's IMM is slow: a fifth of the updates, per-update rates compared
     for _ in range(max(1, rounds // 2)):
         best_imm = min(best_imm, run_filterpy_imm(n, H[:n_imm], yr[:n_imm], r[:n_imm]))
     truth = phi[:500] @ model.theta["main"] * 1.01
-    err = float(np.abs(phi[:500] @ est.theta - truth).sum() / np.abs(truth).sum())  # weighted: near-zero energies
+    err = float(
+        np.abs(phi[:500] @ est.theta - truth).sum() / np.abs(truth).sum()
+    )  # weighted: near-zero energies
     return {
         "state_size": n,
         "imm_updates_per_s": n_updates / best_us,
@@ -291,7 +300,14 @@ def run(quick: bool = False) -> dict:
         "imm_ratio_ge_2": imm["ratio_vs_kf"] >= 2.0,
         "imm_learns": imm["learnt_rel_error"] <= 0.0025,
     }
-    return {"benchmark": "estimators", "rows": rows, "sequential": seq, "imm": imm, "batch": bat, "goals": goals}
+    return {
+        "benchmark": "estimators",
+        "rows": rows,
+        "sequential": seq,
+        "imm": imm,
+        "batch": bat,
+        "goals": goals,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

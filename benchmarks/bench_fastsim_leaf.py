@@ -48,8 +48,16 @@ def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> d
 
     n = run["t"].size
     full = np.full
-    tel = Telemetry(run["t"], run["speed_ms"], run["power_w"], full(n, temperature_c), np.zeros(n),
-                    full(n, mass_kg), np.zeros(n), run["hvac_w"])  # fmt: skip
+    tel = Telemetry(
+        run["t"],
+        run["speed_ms"],
+        run["power_w"],
+        full(n, temperature_c),
+        np.zeros(n),
+        full(n, mass_kg),
+        np.zeros(n),
+        run["hvac_w"],
+    )
     seg = Segmenter()
     segments = seg.push(tel)
     tot = seg.totals
@@ -64,12 +72,20 @@ def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> d
     dur = tot["duration_s"] - sum(s.duration_s for s in segments)
     if part["distance_m"] > 1.0 and dur > 0:
         v = part["distance_m"] / dur
-        pred += float(model.energy(v, temperature_c, mass_kg, 0.0, 0.0, distance=part["distance_m"],
-                                   allow_extrapolation=True))  # fmt: skip
+        pred += float(
+            model.energy(
+                v, temperature_c, mass_kg, 0.0, 0.0, distance=part["distance_m"], allow_extrapolation=True
+            )
+        )
     measured = tot["energy_out_j"]
-    return {"measured_kwh": measured / 3.6e6, "predicted_kwh": pred / 3.6e6, "rel_error": pred / measured - 1.0,
-            "segments": len(segments) + (part["distance_m"] > 1.0), "segments_out_of_range": out_of_range,
-            "distance_km": tot["distance_m"] / 1e3}  # fmt: skip
+    return {
+        "measured_kwh": measured / 3.6e6,
+        "predicted_kwh": pred / 3.6e6,
+        "rel_error": pred / measured - 1.0,
+        "segments": len(segments) + (part["distance_m"] > 1.0),
+        "segments_out_of_range": out_of_range,
+        "distance_km": tot["distance_m"] / 1e3,
+    }
 
 
 def trace_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> dict:
@@ -81,40 +97,77 @@ def trace_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> 
 
     n = run["t"].size
     full = np.full
-    tel = Telemetry(run["t"], run["speed_ms"], run["power_w"], full(n, temperature_c), np.zeros(n),
-                    full(n, mass_kg), np.zeros(n), run["hvac_w"])  # fmt: skip
+    tel = Telemetry(
+        run["t"],
+        run["speed_ms"],
+        run["power_w"],
+        full(n, temperature_c),
+        np.zeros(n),
+        full(n, mass_kg),
+        np.zeros(n),
+        run["hvac_w"],
+    )
     segments = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(tel)
     frozen = OnlineModel(model, estimator="none")
     pred = sum(frozen.predict(s)[0] for s in segments)
     measured = sum(s.energy_j for s in segments)
-    return {"measured_kwh": measured / 3.6e6, "predicted_kwh": pred / 3.6e6, "rel_error": pred / measured - 1.0,
-            "segments": len(segments)}  # fmt: skip
+    return {
+        "measured_kwh": measured / 3.6e6,
+        "predicted_kwh": pred / 3.6e6,
+        "rel_error": pred / measured - 1.0,
+        "segments": len(segments),
+    }
 
 
 def run(quick: bool = False) -> dict:
     try:
         import fastsim  # noqa: F401
     except ImportError:
-        return {"benchmark": "bench_fastsim_leaf", "skipped": True,
-                "rows": [{"name": "FASTSim Leaf benchmark skipped: fastsim not installed (pip install -e '.[fastsim]')"}]}  # fmt: skip
+        return {
+            "benchmark": "bench_fastsim_leaf",
+            "skipped": True,
+            "rows": [
+                {
+                    "name": "FASTSim Leaf benchmark skipped: fastsim not installed (pip install -e '.[fastsim]')"
+                }
+            ],
+        }
     from gbe_filters.fastsim_plant import fastsim_vehicle, run_cycle, standard_cycle
     from gbe_filters.training import TrainingConfig, fit_model
     from gbe_filters.validation import validate
 
     veh = fastsim_vehicle(VEHICLE)
-    cfg = TrainingConfig(vehicle=veh, plant="fastsim", n_sets=8 if quick else 120, n_points=6 if quick else 12,
-                         n_drag_sets=4 if quick else 20, noise_rel=0.0)  # fmt: skip
+    cfg = TrainingConfig(
+        vehicle=veh,
+        plant="fastsim",
+        n_sets=8 if quick else 120,
+        n_points=6 if quick else 12,
+        n_drag_sets=4 if quick else 20,
+        noise_rel=0.0,
+    )
     t0 = time.perf_counter()
     model = fit_model(cfg)
     fit_s = time.perf_counter() - t0
-    rows: list[dict] = [{"name": f"gbe fit --vehicle fastsim:{VEHICLE} ({cfg.n_sets} sets x {cfg.n_points} cruises)",
-                         "fit_s": fit_s, "cruises": cfg.n_sets * cfg.n_points}]  # fmt: skip
+    rows: list[dict] = [
+        {
+            "name": f"gbe fit --vehicle fastsim:{VEHICLE} ({cfg.n_sets} sets x {cfg.n_points} cruises)",
+            "fit_s": fit_s,
+            "cruises": cfg.n_sets * cfg.n_points,
+        }
+    ]
     n_test = 12 if quick else 400
     t0 = time.perf_counter()
     s = validate(model, seed=1, n_test=n_test).summary
-    rows.append({"name": f"held-out FASTSim cruises ({n_test}, seed 1) vs grey-box", "max_pct": 100 * s["max_rel_error"],
-                 "mean_pct": 100 * s["mean_rel_error"], "p99_pct": 100 * s["p99_rel_error"], "goal": "p99 <= 3%",
-                 "validate_s": time.perf_counter() - t0})  # fmt: skip
+    rows.append(
+        {
+            "name": f"held-out FASTSim cruises ({n_test}, seed 1) vs grey-box",
+            "max_pct": 100 * s["max_rel_error"],
+            "mean_pct": 100 * s["mean_rel_error"],
+            "p99_pct": 100 * s["p99_rel_error"],
+            "goal": "p99 <= 3%",
+            "validate_s": time.perf_counter() - t0,
+        }
+    )
     mass = veh.kerb_mass_kg
     for cyc in CYCLES[:1] if quick else CYCLES:
         t, v = standard_cycle(cyc)
@@ -122,16 +175,32 @@ def run(quick: bool = False) -> dict:
             drive = run_cycle(VEHICLE, t, v, temp, 0.0, mass)
             goal = "<= 3%" if temp == 23.0 else "<= 6%"
             r = trace_prediction(model, {**drive, "hvac_w": np.full(drive["t"].size, np.nan)}, temp, mass)
-            rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy (complete segments), grey-box "
-                                 "(trace-integrated, its HVAC law) vs FASTSim", **r, "error_pct": 100 * r["rel_error"],
-                         "goal": goal})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{cyc.upper()} at {temp:g} C: trip energy (complete segments), grey-box "
+                    "(trace-integrated, its HVAC law) vs FASTSim",
+                    **r,
+                    "error_pct": 100 * r["rel_error"],
+                    "goal": goal,
+                }
+            )
             r = trace_prediction(model, drive, temp, mass)
-            rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy (complete segments), grey-box "
-                                 "(trace-integrated, FASTSim's HVAC power as known) vs FASTSim", **r,
-                         "error_pct": 100 * r["rel_error"]})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{cyc.upper()} at {temp:g} C: trip energy (complete segments), grey-box "
+                    "(trace-integrated, FASTSim's HVAC power as known) vs FASTSim",
+                    **r,
+                    "error_pct": 100 * r["rel_error"],
+                }
+            )
             r = trip_prediction(model, drive, temp, mass)
-            rows.append({"name": f"{cyc.upper()} at {temp:g} C: trip energy, grey-box (mean-speed segments) vs FASTSim",
-                         **r, "error_pct": 100 * r["rel_error"]})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{cyc.upper()} at {temp:g} C: trip energy, grey-box (mean-speed segments) vs FASTSim",
+                    **r,
+                    "error_pct": 100 * r["rel_error"],
+                }
+            )
     return {"benchmark": "bench_fastsim_leaf", "rows": rows}
 
 

@@ -76,8 +76,13 @@ def run(quick: bool = False) -> dict:
     settings = fleet_config(ReplayConfig())
     with tempfile.TemporaryDirectory(prefix="gbe-bench-fleet-") as tmp:
         t = time.perf_counter()
-        vehicles = [SynthVehicle(f"veh{i:03d}", 1000.0 + 10.0 * (i % 21), 1.0 + 0.002 * i, seed=i) for i in range(n_veh)]
-        paths = write_fleet_logs(tmp, vehicles, trips=trips, trip_s=trip_s, profile=base_profile(), repeat=repeat)
+        vehicles = [
+            SynthVehicle(f"veh{i:03d}", 1000.0 + 10.0 * (i % 21), 1.0 + 0.002 * i, seed=i)
+            for i in range(n_veh)
+        ]
+        paths = write_fleet_logs(
+            tmp, vehicles, trips=trips, trip_s=trip_s, profile=base_profile(), repeat=repeat
+        )
         gen_s = time.perf_counter() - t
         groups = group_logs([tmp], r"^(veh\d+)_")
         size_mb = sum(os.path.getsize(p) for p in paths) / 1e6
@@ -105,21 +110,41 @@ def run(quick: bool = False) -> dict:
     spin_ratio = min(a for a, _ in spin) / min(b for _, b in spin)
     return {
         "benchmark": "fleet",
-        "logs": len(paths), "vehicles": len(groups), "frames": frames, "log_mb": round(size_mb, 1),
-        "generate_s": round(gen_s, 2), "cluster_start_s": round(start_s, 2), "worker_warmup_s": round(warm_s, 2),
-        "sequential_s": [round(x, 3) for x in seq_s], "dask_s": [round(x, 3) for x in par_s],
-        "theta_equal": equal, "cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0],
+        "logs": len(paths),
+        "vehicles": len(groups),
+        "frames": frames,
+        "log_mb": round(size_mb, 1),
+        "generate_s": round(gen_s, 2),
+        "cluster_start_s": round(start_s, 2),
+        "worker_warmup_s": round(warm_s, 2),
+        "sequential_s": [round(x, 3) for x in seq_s],
+        "dask_s": [round(x, 3) for x in par_s],
+        "theta_equal": equal,
+        "cpus": os.cpu_count(),
+        "load_avg_1min": os.getloadavg()[0],
         "spin_s": [[round(a, 3), round(b, 3)] for a, b in spin],
         "rows": [
-            {"name": f"gbe fleet, 2 Dask workers vs 1 process ({len(paths)} logs, {len(groups)} vehicles)",
-             "dask_s": best_par, "sequential_s": best_seq, "ratio": best_seq / best_par, "goal": ">= 1.7x"},
-            {"name": "same, cold: LocalCluster start-up and worker imports included",
-             "dask_s": cold, "ratio": best_seq / cold, "goal": ""},
-            {"name": "reference: pure-Python CPU tasks on the same 2 workers (what the machine allows now)",
-             "ratio": spin_ratio, "goal": ""},
+            {
+                "name": f"gbe fleet, 2 Dask workers vs 1 process ({len(paths)} logs, {len(groups)} vehicles)",
+                "dask_s": best_par,
+                "sequential_s": best_seq,
+                "ratio": best_seq / best_par,
+                "goal": ">= 1.7x",
+            },
+            {
+                "name": "same, cold: LocalCluster start-up and worker imports included",
+                "dask_s": cold,
+                "ratio": best_seq / cold,
+                "goal": "",
+            },
+            {
+                "name": "reference: pure-Python CPU tasks on the same 2 workers (what the machine allows now)",
+                "ratio": spin_ratio,
+                "goal": "",
+            },
             {"name": "theta per vehicle identical to sequential replay", "equal": int(equal), "goal": "1"},
         ],
-    }  # fmt: skip
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,8 +41,16 @@ def run(quick: bool = False) -> dict:
     sets = [_data(rng) for _ in range(5 if quick else 40)]
     for x, y in sets[:2]:
         fit_kriging(x, y)  # warm-up
-    ours = float(np.median([_median_ms(lambda x=x, y=y: fit_kriging(x, y), 1 if quick else 3) for x, y in sets]))
-    rows = [{"name": "kriging fit, 1 set of 50 points (ours, with nugget MLE)", "median_ms": ours, "goal": "<= 5 ms"}]
+    ours = float(
+        np.median([_median_ms(lambda x=x, y=y: fit_kriging(x, y), 1 if quick else 3) for x, y in sets])
+    )
+    rows = [
+        {
+            "name": "kriging fit, 1 set of 50 points (ours, with nugget MLE)",
+            "median_ms": ours,
+            "goal": "<= 5 ms",
+        }
+    ]
     ratio = None
     try:
         from pydacefit.corr import corr_gauss
@@ -50,19 +58,37 @@ def run(quick: bool = False) -> dict:
         from pydacefit.regr import regr_quadratic
 
         def dace(x, y):
-            DACE(regr=regr_quadratic, corr=corr_gauss, theta=np.array([1.0]), thetaL=np.array([1e-5]), thetaU=np.array([100.0])).fit(x[:, None], y)
+            DACE(
+                regr=regr_quadratic,
+                corr=corr_gauss,
+                theta=np.array([1.0]),
+                thetaL=np.array([1e-5]),
+                thetaU=np.array([100.0]),
+            ).fit(x[:, None], y)
 
-        theirs = float(np.median([_median_ms(lambda x=x, y=y: dace(x, y), 1 if quick else 3) for x, y in sets]))
+        theirs = float(
+            np.median([_median_ms(lambda x=x, y=y: dace(x, y), 1 if quick else 3) for x, y in sets])
+        )
         ratio = theirs / ours
-        rows.append({"name": "pydacefit DACE fit, same data (quadratic trend, fixed jitter)", "median_ms": theirs})
+        rows.append(
+            {"name": "pydacefit DACE fit, same data (quadratic trend, fixed jitter)", "median_ms": theirs}
+        )
         rows.append({"name": "kriging fit speed vs pydacefit", "ratio": ratio, "goal": ">= 1 (no slower)"})
     except ImportError:
-        rows.append({"name": "kriging fit speed vs pydacefit", "ratio": None, "goal": "pydacefit not installed"})
+        rows.append(
+            {"name": "kriging fit speed vs pydacefit", "ratio": None, "goal": "pydacefit not installed"}
+        )
     n_sets = 50 if quick else 1000
     t = time.perf_counter()
     fit_model(TrainingConfig(n_sets=n_sets))
     total = time.perf_counter() - t
-    rows.append({"name": f"S1-S5 training, {n_sets} environment sets x 50 points", "seconds": total, "goal": "<= 10 s for 1000"})
+    rows.append(
+        {
+            "name": f"S1-S5 training, {n_sets} environment sets x 50 points",
+            "seconds": total,
+            "goal": "<= 10 s for 1000",
+        }
+    )
     return {
         "benchmark": "kriging",
         "rows": rows,

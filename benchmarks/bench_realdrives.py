@@ -58,11 +58,21 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.realdata import drives_dir, print_rows  # noqa: E402
 
 SETS = {
-    "bmw-i3-tum": {"vehicle": "bmw-i3-60ah", "profile": "tum-i3", "glob": "Trip*.csv*", "goal_trip": 0.06,
-                   "goal_wape": 0.20},
-    "leaf-leafspy-cr": {"vehicle": "leaf-2013-24", "profile": "leafspy", "glob": "*.csv*", "goal_trip": 0.12,
-                        "goal_wape": 0.35},
-}  # fmt: skip
+    "bmw-i3-tum": {
+        "vehicle": "bmw-i3-60ah",
+        "profile": "tum-i3",
+        "glob": "Trip*.csv*",
+        "goal_trip": 0.06,
+        "goal_wape": 0.20,
+    },
+    "leaf-leafspy-cr": {
+        "vehicle": "leaf-2013-24",
+        "profile": "leafspy",
+        "glob": "*.csv*",
+        "goal_trip": 0.12,
+        "goal_wape": 0.35,
+    },
+}
 ESTIMATORS = ("imm", "rls", "kf-rw")
 GOAL_BIAS = 0.03
 GOAL_IMPROVEMENT = 0.20
@@ -87,10 +97,15 @@ def replay(files: list[Path], vehicle: str, profile: str, estimator: str) -> tup
     from gbe_filters.replay.config import ReplayConfig
     from gbe_filters.replay.logreplay import replay_logs
 
-    cfg = ReplayConfig(decoder=DecoderConfig(profile=profile), online=OnlineConfig(estimator=estimator),
-                       vehicle=vehicle)  # fmt: skip
+    cfg = ReplayConfig(
+        decoder=DecoderConfig(profile=profile), online=OnlineConfig(estimator=estimator), vehicle=vehicle
+    )
     res = replay_logs([str(f) for f in files], cfg, keep_rows=True)
-    rows = [r for r in res.rows if r is not None and math.isfinite(r["predicted_j"]) and math.isfinite(r["measured_j"])]
+    rows = [
+        r
+        for r in res.rows
+        if r is not None and math.isfinite(r["predicted_j"]) and math.isfinite(r["measured_j"])
+    ]
     return rows, res.summary
 
 
@@ -109,9 +124,15 @@ def figures(trip: list[str], measured: np.ndarray, predicted: np.ndarray) -> dic
             per_p[t] += p
     ew = sum(abs(per_p[t] - per_m[t]) for t in per_m) / sum(abs(v) for v in per_m.values())
     wape_all = float(np.abs(predicted - measured).sum() / np.abs(measured).sum())
-    return {"mean_abs_trip_error": f["mean_abs_trip_error"], "energy_weighted_trip_error": ew,
-            "total_bias": f["total_bias"], "wape": f["wape"], "wape_all": wape_all,
-            "trips": len(f["trips"]) + 1, "trip_errors": dict(zip(f["trips"], f["trip_errors"]))}  # fmt: skip
+    return {
+        "mean_abs_trip_error": f["mean_abs_trip_error"],
+        "energy_weighted_trip_error": ew,
+        "total_bias": f["total_bias"],
+        "wape": f["wape"],
+        "wape_all": wape_all,
+        "trips": len(f["trips"]) + 1,
+        "trip_errors": dict(zip(f["trips"], f["trip_errors"])),
+    }
 
 
 def evaluate(files: list[Path], vehicle: str, profile: str, estimators=ESTIMATORS) -> dict:
@@ -135,7 +156,9 @@ def evaluate(files: list[Path], vehicle: str, profile: str, estimators=ESTIMATOR
         if [(r["log"], r["segment"]) for r in rows] != key:
             raise RuntimeError(f"{est}: not the same complete segments as the frozen prior")
         out["methods"][est] = figures(trip, m, np.array([r["predicted_j"] for r in rows]))
-        out["summaries"][est] = {k: summ.get(k) for k in ("noise", "correction_groups", "unobservable_groups")}
+        out["summaries"][est] = {
+            k: summ.get(k) for k in ("noise", "correction_groups", "unobservable_groups")
+        }
     return out
 
 
@@ -172,8 +195,11 @@ def _pct(x: float) -> float:
 def run(quick: bool = False) -> dict:
     drives = drives_dir()
     if not drives.is_dir():
-        return {"benchmark": "realdrives", "skipped": f"no real data at {drives} (set GBE_REALDATA)",
-                "rows": [{"name": f"skipped: no real data at {drives}"}]}  # fmt: skip
+        return {
+            "benchmark": "realdrives",
+            "skipped": f"no real data at {drives} (set GBE_REALDATA)",
+            "rows": [{"name": f"skipped: no real data at {drives}"}],
+        }
     t0 = time.perf_counter()
     rows, sets = [], {}
     for name, spec in SETS.items():
@@ -188,26 +214,50 @@ def run(quick: bool = False) -> dict:
         sets[name] = ev
         meth = ev["methods"]
         imm = meth["imm"]
-        rows.append({"name": f"{name}: {len(files)} files, {ev['distance_km']:.0f} km, {ev['segments']} complete segments, "
-                             f"one estimator ({spec['vehicle']}, {spec['profile']})"})  # fmt: skip
+        rows.append(
+            {
+                "name": f"{name}: {len(files)} files, {ev['distance_km']:.0f} km, {ev['segments']} complete segments, "
+                f"one estimator ({spec['vehicle']}, {spec['profile']})"
+            }
+        )
         for k, f in meth.items():
-            rows.append({"name": f"{name}: {k}: trips after the first", "mean_abs_trip_error_pct": _pct(f["mean_abs_trip_error"]),
-                         "energy_weighted_pct": _pct(f["energy_weighted_trip_error"]), "bias_pct": _pct(f["total_bias"]),
-                         "wape_pct": _pct(f["wape"])})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{name}: {k}: trips after the first",
+                    "mean_abs_trip_error_pct": _pct(f["mean_abs_trip_error"]),
+                    "energy_weighted_pct": _pct(f["energy_weighted_trip_error"]),
+                    "bias_pct": _pct(f["total_bias"]),
+                    "wape_pct": _pct(f["wape"]),
+                }
+            )
         rows += [
-            {"name": f"{name}: imm mean |trip error| (goal <= {_pct(spec['goal_trip']):.0f}%)",
-             "pct": _pct(imm["mean_abs_trip_error"]), "ok": imm["mean_abs_trip_error"] <= spec["goal_trip"]},
-            {"name": f"{name}: imm total bias (goal within +-3%)", "pct": _pct(imm["total_bias"]),
-             "ok": abs(imm["total_bias"]) <= GOAL_BIAS},
-            {"name": f"{name}: imm segment WAPE (goal <= {_pct(spec['goal_wape']):.0f}%)", "pct": _pct(imm["wape"]),
-             "ok": imm["wape"] <= spec["goal_wape"]},
-        ]  # fmt: skip
+            {
+                "name": f"{name}: imm mean |trip error| (goal <= {_pct(spec['goal_trip']):.0f}%)",
+                "pct": _pct(imm["mean_abs_trip_error"]),
+                "ok": imm["mean_abs_trip_error"] <= spec["goal_trip"],
+            },
+            {
+                "name": f"{name}: imm total bias (goal within +-3%)",
+                "pct": _pct(imm["total_bias"]),
+                "ok": abs(imm["total_bias"]) <= GOAL_BIAS,
+            },
+            {
+                "name": f"{name}: imm segment WAPE (goal <= {_pct(spec['goal_wape']):.0f}%)",
+                "pct": _pct(imm["wape"]),
+                "ok": imm["wape"] <= spec["goal_wape"],
+            },
+        ]
         for b in ("frozen prior", "running mean", "one scale factor x prior"):
             gt = 1.0 - imm["mean_abs_trip_error"] / meth[b]["mean_abs_trip_error"]
             gw = 1.0 - imm["wape"] / meth[b]["wape"]
-            rows.append({"name": f"{name}: imm vs {b}: relative improvement (goal >= 20% in both)",
-                         "trip_pct": _pct(gt), "wape_pct": _pct(gw),
-                         "ok": gt >= GOAL_IMPROVEMENT and gw >= GOAL_IMPROVEMENT})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{name}: imm vs {b}: relative improvement (goal >= 20% in both)",
+                    "trip_pct": _pct(gt),
+                    "wape_pct": _pct(gw),
+                    "ok": gt >= GOAL_IMPROVEMENT and gw >= GOAL_IMPROVEMENT,
+                }
+            )
     if "bmw-i3-tum" in sets and not quick:
         i3 = [drives / "bmw-i3-tum" / n for n in sets["bmw-i3-tum"]["order"]]
         limits = {}
@@ -215,12 +265,20 @@ def run(quick: bool = False) -> dict:
             for grade in ("acceleration", "elevation"):
                 sub, prof = subsampled_i3(i3, 50, grade, Path(tmp))
                 rws, _ = replay(sub, "bmw-i3-60ah", prof, "imm")
-                f = figures([r["log"] for r in rws], np.array([r["measured_j"] for r in rws]),
-                            np.array([r["predicted_j"] for r in rws]))  # fmt: skip
+                f = figures(
+                    [r["log"] for r in rws],
+                    np.array([r["measured_j"] for r in rws]),
+                    np.array([r["predicted_j"] for r in rws]),
+                )
                 limits[grade] = f
-                rows.append({"name": f"bmw-i3-tum subsampled to 5 s rows, grade from {grade}: imm (data limits)",
-                             "mean_abs_trip_error_pct": _pct(f["mean_abs_trip_error"]), "bias_pct": _pct(f["total_bias"]),
-                             "wape_pct": _pct(f["wape"])})  # fmt: skip
+                rows.append(
+                    {
+                        "name": f"bmw-i3-tum subsampled to 5 s rows, grade from {grade}: imm (data limits)",
+                        "mean_abs_trip_error_pct": _pct(f["mean_abs_trip_error"]),
+                        "bias_pct": _pct(f["total_bias"]),
+                        "wape_pct": _pct(f["wape"]),
+                    }
+                )
         sets["bmw-i3-tum"]["subsampled_5s"] = limits
     return {"benchmark": "realdrives", "rows": rows, "sets": sets, "seconds": time.perf_counter() - t0}
 

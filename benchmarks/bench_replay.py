@@ -74,8 +74,14 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
     t0 = time.perf_counter()
     db = cantools.database.load_file(str(load_profile("gbe-sim").dbc[0]))
     ids = {m.frame_id for m in db.messages}
-    held = {"VehicleSpeed": np.nan, "AmbientTemperature": np.nan, "RoadGrade": 0.0, "HeadwindSpeed": 0.0,
-            "VehicleMass": 1100.0, "HvacPower": np.nan}  # fmt: skip
+    held = {
+        "VehicleSpeed": np.nan,
+        "AmbientTemperature": np.nan,
+        "RoadGrade": 0.0,
+        "HeadwindSpeed": 0.0,
+        "VehicleMass": 1100.0,
+        "HvacPower": np.nan,
+    }
     rows = []
     n = 0
     with gzip.open(log, "rt") if log.suffix == ".gz" else open(log) as fh:
@@ -89,9 +95,18 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
             sig = db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
             if "PackCurrent" in sig:
                 if not (np.isnan(held["VehicleSpeed"]) or np.isnan(held["AmbientTemperature"])):
-                    rows.append((msg.timestamp, held["VehicleSpeed"] / 3.6, sig["PackVoltage"] * sig["PackCurrent"],
-                                 held["AmbientTemperature"], held["RoadGrade"], held["VehicleMass"],
-                                 held["HeadwindSpeed"], held["HvacPower"]))  # fmt: skip
+                    rows.append(
+                        (
+                            msg.timestamp,
+                            held["VehicleSpeed"] / 3.6,
+                            sig["PackVoltage"] * sig["PackCurrent"],
+                            held["AmbientTemperature"],
+                            held["RoadGrade"],
+                            held["VehicleMass"],
+                            held["HeadwindSpeed"],
+                            held["HvacPower"],
+                        )
+                    )
             else:
                 held.update({k: v for k, v in sig.items() if k in held})
     a = np.array(rows, dtype=float)
@@ -152,18 +167,37 @@ def run(quick: bool = False) -> dict:
         r_gz = max(reader_rate(gz)[0] for _ in range(repeat))
         pc_rate = max(python_can_reader_rate(plain, base_frames) for _ in range(repeat))
     rows = [
-        {"name": f"gbe replay end to end ({summary['frames']} frames, gzip), frames/s", "frames_per_s": ours_rate,
-         "ratio": ours_rate / base_rate, "goal": ">= 10x python-can + cantools + same segment/estimator code"},
-        {"name": f"python-can CanutilsLogReader + cantools decode_message pipeline ({base_n} frames), frames/s",
-         "frames_per_s": base_rate},
-        {"name": "CandumpReader alone, plain log, lines/s", "lines_per_s": r_plain, "ratio": r_plain / pc_rate,
-         "goal": ">= 1.5 M lines/s"},
-        {"name": "CandumpReader alone, gzip log, lines/s", "lines_per_s": r_gz, "ratio": r_gz / pc_rate,
-         "goal": ">= 1.5 M lines/s"},
+        {
+            "name": f"gbe replay end to end ({summary['frames']} frames, gzip), frames/s",
+            "frames_per_s": ours_rate,
+            "ratio": ours_rate / base_rate,
+            "goal": ">= 10x python-can + cantools + same segment/estimator code",
+        },
+        {
+            "name": f"python-can CanutilsLogReader + cantools decode_message pipeline ({base_n} frames), frames/s",
+            "frames_per_s": base_rate,
+        },
+        {
+            "name": "CandumpReader alone, plain log, lines/s",
+            "lines_per_s": r_plain,
+            "ratio": r_plain / pc_rate,
+            "goal": ">= 1.5 M lines/s",
+        },
+        {
+            "name": "CandumpReader alone, gzip log, lines/s",
+            "lines_per_s": r_gz,
+            "ratio": r_gz / pc_rate,
+            "goal": ">= 1.5 M lines/s",
+        },
         {"name": "python-can CanutilsLogReader alone, plain log, lines/s", "lines_per_s": pc_rate},
-    ]  # fmt: skip
-    return {"benchmark": "bench_replay", "rows": rows, "frames": n_frames,
-            "replay_segments": summary["segments"], "baseline_segments": base_sum["segments"]}  # fmt: skip
+    ]
+    return {
+        "benchmark": "bench_replay",
+        "rows": rows,
+        "frames": n_frames,
+        "replay_segments": summary["segments"],
+        "baseline_segments": base_sum["segments"],
+    }
 
 
 def main() -> None:

@@ -42,8 +42,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-NETS = {"bad_hersfeld": "bad_hersfeld.net.xml.gz", "brunswick": "brunswick.net.xml.gz",
-        "monaco": "monaco_most_3d.net.xml.gz"}  # fmt: skip
+NETS = {
+    "bad_hersfeld": "bad_hersfeld.net.xml.gz",
+    "brunswick": "brunswick.net.xml.gz",
+    "monaco": "monaco_most_3d.net.xml.gz",
+}
 
 from scipy.sparse import csr_matrix  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
@@ -93,13 +96,19 @@ def time_ours(router: Router, pairs: list[tuple[int, int]], rng: np.random.Gener
         rw.append(a)
         search.append(b)
         query.append(c)
-    return {"reweight_ms": _best_median(rw), "search_ms": _best_median(search), "query_ms": _best_median(query)}
+    return {
+        "reweight_ms": _best_median(rw),
+        "search_ms": _best_median(search),
+        "query_ms": _best_median(query),
+    }
 
 
 def time_scipy(router: Router, pairs: list[tuple[int, int]], best: int) -> float:
     net, c = router.network, router.costs
     w = router.energy_weights()
-    assert np.array_equal(w, reduced_arc_weights(net, c.energy_j, router._potential, c.seg_energy_j[net.n_edges :]))
+    assert np.array_equal(
+        w, reduced_arc_weights(net, c.energy_j, router._potential, c.seg_energy_j[net.n_edges :])
+    )
     g = csr_matrix((w, net.succ_indices, net.succ_indptr), shape=(net.n_edges, net.n_edges))
     runs = []
     for _ in range(best):
@@ -123,7 +132,7 @@ def time_sumolib(router: Router, net_path: Path, pairs: list[tuple[int, int]], b
     if reduced.min() < 0:
         return {"skipped": "negative reduced weights (sumolib's Dijkstra needs >= 0)"}
     for eid, r in zip(net.edge_ids, reduced, strict=True):
-        sn.getEdge(eid).getLength = (lambda r=float(r): r)  # sumolib's cost of an edge
+        sn.getEdge(eid).getLength = lambda r=float(r): r  # sumolib's cost of an edge
     arc_e = c.arc_energy_j
     for k, (a, b) in enumerate(zip(net.arc_tail, net.succ_indices, strict=True)):
         ea, eb = sn.getEdge(net.edge_ids[a]), sn.getEdge(net.edge_ids[b])
@@ -131,7 +140,8 @@ def time_sumolib(router: Router, net_path: Path, pairs: list[tuple[int, int]], b
             lane_id, first = conn.getViaLaneID(), True
             while lane_id:
                 lane = sn.getLane(lane_id)
-                lane.getLength = (lambda x=float(arc_e[k]) if first else 0.0: x)
+                length = float(arc_e[k]) if first else 0.0
+                lane.getLength = lambda x=length: x
                 first = False
                 out = lane.getOutgoing()
                 lane_id = out[0].getViaLaneID() if out else ""
@@ -160,8 +170,13 @@ def bench_net(key: str, pairs_n: int, best: int, rng: np.random.Generator) -> di
     load_s = time.perf_counter() - t0
     router = Router(network, physics_model(), Environment.make(-5.0, 1000.0, 10.0, "N"))
     pairs = routable_pairs(network, pairs_n, rng)
-    res = {"net": path.name, "edges": network.n_edges, "connections": network.n_connections, "load_s": load_s,
-           "pairs": len(pairs)}  # fmt: skip
+    res = {
+        "net": path.name,
+        "edges": network.n_edges,
+        "connections": network.n_connections,
+        "load_s": load_s,
+        "pairs": len(pairs),
+    }
     res.update(time_ours(router, pairs, rng, best))
     res["scipy_dijkstra_ms"] = time_scipy(router, pairs, best)
     res["search_vs_scipy"] = res["search_ms"] / res["scipy_dijkstra_ms"]
@@ -186,8 +201,24 @@ def grid_query_ms(n: int, pairs_n: int, rng: np.random.Generator) -> dict | None
         return None
     with tempfile.TemporaryDirectory() as td:
         out = Path(td) / f"grid{n}.net.xml.gz"
-        subprocess.run([exe, "--grid", "--grid.number", str(n), "--grid.length", "150", "--default.lanenumber", "1",
-                        "--no-turnarounds", "false", "-o", str(out)], check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            [
+                exe,
+                "--grid",
+                "--grid.number",
+                str(n),
+                "--grid.length",
+                "150",
+                "--default.lanenumber",
+                "1",
+                "--no-turnarounds",
+                "false",
+                "-o",
+                str(out),
+            ],
+            check=True,
+            capture_output=True,
+        )
         network = Network.from_sumo(out)
     router = Router(network, physics_model(), Environment.make(-5.0, 1000.0, 10.0, "N"))
     r = time_ours(router, routable_pairs(network, pairs_n, rng), rng, 1)
@@ -211,13 +242,24 @@ def run(quick: bool = False, pairs: int | None = None, best: int | None = None, 
         rows += [
             {"name": f"{name}: re-weight all segments", "median_ms": r["reweight_ms"]},
             {"name": f"{name}: query = re-weight + search + path + score", "median_ms": r["query_ms"]},
-            {"name": f"{name}: our search + path / bare scipy dijkstra", "ratio": r["search_vs_scipy"],
-             "goal": "<= 1.5x", "search_ms": r["search_ms"], "scipy_ms": r["scipy_dijkstra_ms"]},
-        ]  # fmt: skip
+            {
+                "name": f"{name}: our search + path / bare scipy dijkstra",
+                "ratio": r["search_vs_scipy"],
+                "goal": "<= 1.5x",
+                "search_ms": r["search_ms"],
+                "scipy_ms": r["scipy_dijkstra_ms"],
+            },
+        ]
         if "sumolib_ms" in r:
-            rows.append({"name": f"{name}: sumolib getShortestPath (cold) / our whole query",
-                         "ratio": r["sumolib_vs_query"], "goal": ">= 5x", "sumolib_ms": r["sumolib_ms"],
-                         "cost_mismatches": r["cost_mismatches"]})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{name}: sumolib getShortestPath (cold) / our whole query",
+                    "ratio": r["sumolib_vs_query"],
+                    "goal": ">= 5x",
+                    "sumolib_ms": r["sumolib_ms"],
+                    "cost_mismatches": r["cost_mismatches"],
+                }
+            )
         else:
             rows.append({"name": f"{name}: sumolib comparison {r.get('skipped')}"})
     n = 20 if quick else 100
@@ -226,8 +268,13 @@ def run(quick: bool = False, pairs: int | None = None, best: int | None = None, 
         rows.append({"name": "netgenerate grid: skipped (netgenerate not found; pip install eclipse-sumo)"})
     else:
         out["grid"] = g
-        rows.append({"name": f"netgenerate grid {n}x{n} ({g['edges']} edges): whole query", "median_ms": g["query_ms"],
-                     "goal": "<= 200 ms at ~40k edges"})  # fmt: skip
+        rows.append(
+            {
+                "name": f"netgenerate grid {n}x{n} ({g['edges']} edges): whole query",
+                "median_ms": g["query_ms"],
+                "goal": "<= 200 ms at ~40k edges",
+            }
+        )
     out["rows"] = rows
     return out
 

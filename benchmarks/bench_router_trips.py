@@ -48,8 +48,11 @@ from gbe_filters.replay.cli import main as gbe  # noqa: E402
 from gbe_filters.router import Environment, Network, Router  # noqa: E402
 from gbe_filters.router.defaults import physics_model  # noqa: E402
 
-NETS = {"bad_hersfeld": "bad_hersfeld.net.xml.gz", "brunswick": "brunswick.net.xml.gz",
-        "monaco": "monaco_most_3d.net.xml.gz"}  # fmt: skip
+NETS = {
+    "bad_hersfeld": "bad_hersfeld.net.xml.gz",
+    "brunswick": "brunswick.net.xml.gz",
+    "monaco": "monaco_most_3d.net.xml.gz",
+}
 FLAT_NETS = ("brunswick", "bad_hersfeld")
 KNIFE_EDGE_S = 5.0
 """A plan whose time moves more than this when departing 1.5 s earlier or later sits on a light's switch."""
@@ -87,8 +90,13 @@ def refusals(key: str, k: int, rng: np.random.Generator) -> dict:
                 examples.append(err.getvalue().strip()[:200])
     finally:
         Network.from_sumo = orig  # type: ignore[method-assign]
-    return {"net": path.name, "pairs": len(pairs), "pairs_with_dash_ids": dash, "refused": refused,
-            "examples": examples[:3]}  # fmt: skip
+    return {
+        "net": path.name,
+        "pairs": len(pairs),
+        "pairs_with_dash_ids": dash,
+        "refused": refused,
+        "examples": examples[:3],
+    }
 
 
 def trip_pairs(net: Network, k: int, rng: np.random.Generator) -> list[tuple[int, int]]:
@@ -114,29 +122,50 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
         expected = router.route(o, d)
         route = router.timed(expected, 0.0)
         res = drive_route(router, route, path)
-        trips.append({"from": net.edge_ids[o], "to": net.edge_ids[d], "planned_m": route.distance_m,
-                      "internal_m": route.internal_distance_m, "driven_m": res.distance_m,
-                      "distance_error": res.distance_error, "planned_j": route.energy_j,
-                      "measured_j": res.measured_energy_j, "energy_error": res.energy_error,
-                      "planned_s": route.time_s, "measured_s": res.measured_time_s, "arrived": res.arrived,
-                      "lights": int(route.departure.light_arcs.size), "stops": int(route.departure.stopped.sum()),
-                      "planned_range_s": list(route.departure_range[:2]), "planned_range_j": list(route.departure_range[2:4]),
-                      "knife_edge": bool(route.departure_range[1] - route.departure_range[0] > KNIFE_EDGE_S),
-                      "expected_plan_j": expected.energy_j, "expected_plan_s": expected.time_s,
-                      "expected_plan_energy_error": res.measured_energy_j / expected.energy_j - 1.0})  # fmt: skip
+        trips.append(
+            {
+                "from": net.edge_ids[o],
+                "to": net.edge_ids[d],
+                "planned_m": route.distance_m,
+                "internal_m": route.internal_distance_m,
+                "driven_m": res.distance_m,
+                "distance_error": res.distance_error,
+                "planned_j": route.energy_j,
+                "measured_j": res.measured_energy_j,
+                "energy_error": res.energy_error,
+                "planned_s": route.time_s,
+                "measured_s": res.measured_time_s,
+                "arrived": res.arrived,
+                "lights": int(route.departure.light_arcs.size),
+                "stops": int(route.departure.stopped.sum()),
+                "planned_range_s": list(route.departure_range[:2]),
+                "planned_range_j": list(route.departure_range[2:4]),
+                "knife_edge": bool(route.departure_range[1] - route.departure_range[0] > KNIFE_EDGE_S),
+                "expected_plan_j": expected.energy_j,
+                "expected_plan_s": expected.time_s,
+                "expected_plan_energy_error": res.measured_energy_j / expected.energy_j - 1.0,
+            }
+        )
     de = np.array([t["distance_error"] for t in trips])
     ee = np.array([t["energy_error"] for t in trips])
     xe = np.array([t["expected_plan_energy_error"] for t in trips])
     total = sum(t["measured_j"] for t in trips) / sum(t["planned_j"] for t in trips) - 1.0
-    return {"net": path.name, "trips": trips, "max_abs_distance_error": float(np.abs(de).max()),
-            "max_abs_energy_error": float(np.abs(ee).max()), "median_abs_energy_error": float(np.median(np.abs(ee))),
-            "within_3pct": int(np.count_nonzero(np.abs(ee) <= 0.03)), "total_energy_error": float(total),
-            "max_abs_time_error_s": float(max(abs(t["measured_s"] - t["planned_s"]) for t in trips)),
-            "knife_edge_trips": int(sum(t["knife_edge"] for t in trips)),
-            "max_abs_energy_error_not_knife_edge": float(max([abs(t["energy_error"]) for t in trips if not t["knife_edge"]],
-                                                              default=float("nan"))),
-            "expected_plan_max_abs_energy_error": float(np.abs(xe).max()),
-            "expected_plan_within_3pct": int(np.count_nonzero(np.abs(xe) <= 0.03))}  # fmt: skip
+    return {
+        "net": path.name,
+        "trips": trips,
+        "max_abs_distance_error": float(np.abs(de).max()),
+        "max_abs_energy_error": float(np.abs(ee).max()),
+        "median_abs_energy_error": float(np.median(np.abs(ee))),
+        "within_3pct": int(np.count_nonzero(np.abs(ee) <= 0.03)),
+        "total_energy_error": float(total),
+        "max_abs_time_error_s": float(max(abs(t["measured_s"] - t["planned_s"]) for t in trips)),
+        "knife_edge_trips": int(sum(t["knife_edge"] for t in trips)),
+        "max_abs_energy_error_not_knife_edge": float(
+            max([abs(t["energy_error"]) for t in trips if not t["knife_edge"]], default=float("nan"))
+        ),
+        "expected_plan_max_abs_energy_error": float(np.abs(xe).max()),
+        "expected_plan_within_3pct": int(np.count_nonzero(np.abs(xe) <= 0.03)),
+    }
 
 
 LOSSY_VEHICLE = "leaf-ze1-62"
@@ -157,20 +186,36 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
         expected = router.route(o, d)
         timed = router.timed(expected, 0.0)
         res = drive_route(router, timed, path)
-        kin0, kin_arcs = router.costs.route_kinetic(net, expected.index, expected.arcs, expected.speeds_ms,
-                                                    expected.internal_speeds_ms)  # fmt: skip
+        kin0, kin_arcs = router.costs.route_kinetic(
+            net, expected.index, expected.arcs, expected.speeds_ms, expected.internal_speeds_ms
+        )
         steady = expected.energy_j - kin0 - float(kin_arcs.sum())
-        trips.append({"from": net.edge_ids[o], "to": net.edge_ids[d], "measured_j": res.measured_energy_j,
-                      "timed_j": timed.energy_j, "expected_j": expected.energy_j, "steady_j": steady,
-                      "timed_error": res.energy_error, "expected_error": res.measured_energy_j / expected.energy_j - 1,
-                      "steady_error": res.measured_energy_j / steady - 1})  # fmt: skip
+        trips.append(
+            {
+                "from": net.edge_ids[o],
+                "to": net.edge_ids[d],
+                "measured_j": res.measured_energy_j,
+                "timed_j": timed.energy_j,
+                "expected_j": expected.energy_j,
+                "steady_j": steady,
+                "timed_error": res.energy_error,
+                "expected_error": res.measured_energy_j / expected.energy_j - 1,
+                "steady_error": res.measured_energy_j / steady - 1,
+            }
+        )
 
     def span(key: str) -> list[float]:
         x = [100 * t[key] for t in trips]
         return [min(x), max(x)]
 
-    return {"net": path.name, "vehicle": LOSSY_VEHICLE, "trips": trips, "timed_pct": span("timed_error"),
-            "expected_pct": span("expected_error"), "steady_pct": span("steady_error")}
+    return {
+        "net": path.name,
+        "vehicle": LOSSY_VEHICLE,
+        "trips": trips,
+        "timed_pct": span("timed_error"),
+        "expected_pct": span("expected_error"),
+        "steady_pct": span("steady_error"),
+    }
 
 
 def run(quick: bool = False, pairs: int | None = None, trips: int | None = None, seed: int = 0) -> dict:
@@ -186,33 +231,74 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
     for key in NETS:
         r = refusals(key, pairs, rng)
         out[f"refusals_{key}"] = r
-        rows.append({"name": f"{r['net']}: gbe route refusals on sumolib-routable pairs (space-form ids)",
-                     "pairs": r["pairs"], "with_dash_ids": r["pairs_with_dash_ids"], "refused": r["refused"],
-                     "goal": "0 refused"})  # fmt: skip
+        rows.append(
+            {
+                "name": f"{r['net']}: gbe route refusals on sumolib-routable pairs (space-form ids)",
+                "pairs": r["pairs"],
+                "with_dash_ids": r["pairs_with_dash_ids"],
+                "refused": r["refused"],
+                "goal": "0 refused",
+            }
+        )
     for key in FLAT_NETS:
         c = closed_loop(key, trips, rng)
         out[f"closed_loop_{key}"] = c
-        rows.append({"name": f"{c['net']}: closed loop, max |driven - planned| / planned distance",
-                     "max_abs_pct": 100 * c["max_abs_distance_error"], "goal": "<= 1 %"})  # fmt: skip
-        rows.append({"name": f"{c['net']}: closed loop energy vs planned for the departure ({len(c['trips'])} trips)",
-                     "max_abs_pct": 100 * c["max_abs_energy_error"], "within_3pct": c["within_3pct"],
-                     "total_pct": 100 * c["total_energy_error"], "max_abs_time_error_s": c["max_abs_time_error_s"],
-                     "goal": "<= 3 %"})  # fmt: skip
-        rows.append({"name": f"{c['net']}: knife-edge plans (a light turns as the car arrives: time range > 5 s)",
-                     "trips": c["knife_edge_trips"],
-                     "max_abs_pct_of_the_others": 100 * c["max_abs_energy_error_not_knife_edge"]})  # fmt: skip
-        rows.append({"name": f"{c['net']}: the same trips vs the departure-free plan (expected waits)",
-                     "max_abs_pct": 100 * c["expected_plan_max_abs_energy_error"],
-                     "within_3pct": c["expected_plan_within_3pct"]})  # fmt: skip
+        rows.append(
+            {
+                "name": f"{c['net']}: closed loop, max |driven - planned| / planned distance",
+                "max_abs_pct": 100 * c["max_abs_distance_error"],
+                "goal": "<= 1 %",
+            }
+        )
+        rows.append(
+            {
+                "name": f"{c['net']}: closed loop energy vs planned for the departure ({len(c['trips'])} trips)",
+                "max_abs_pct": 100 * c["max_abs_energy_error"],
+                "within_3pct": c["within_3pct"],
+                "total_pct": 100 * c["total_energy_error"],
+                "max_abs_time_error_s": c["max_abs_time_error_s"],
+                "goal": "<= 3 %",
+            }
+        )
+        rows.append(
+            {
+                "name": f"{c['net']}: knife-edge plans (a light turns as the car arrives: time range > 5 s)",
+                "trips": c["knife_edge_trips"],
+                "max_abs_pct_of_the_others": 100 * c["max_abs_energy_error_not_knife_edge"],
+            }
+        )
+        rows.append(
+            {
+                "name": f"{c['net']}: the same trips vs the departure-free plan (expected waits)",
+                "max_abs_pct": 100 * c["expected_plan_max_abs_energy_error"],
+                "within_3pct": c["expected_plan_within_3pct"],
+            }
+        )
     for key in FLAT_NETS:
         c = lossy_closed_loop(key, max(2, trips * 3 // 4), rng)
         out[f"lossy_closed_loop_{key}"] = c
-        rows.append({"name": f"{c['net']}: lossy car ({c['vehicle']}), closed loop energy vs plan for the departure, "
-                             f"{len(c['trips'])} trips", "min_pct": c["timed_pct"][0], "max_pct": c["timed_pct"][1]})
-        rows.append({"name": f"{c['net']}: lossy car, vs the departure-free plan (expected speed changes)",
-                     "min_pct": c["expected_pct"][0], "max_pct": c["expected_pct"][1]})
-        rows.append({"name": f"{c['net']}: lossy car, vs the steady-state energies alone (no speed changes)",
-                     "min_pct": c["steady_pct"][0], "max_pct": c["steady_pct"][1]})  # fmt: skip
+        rows.append(
+            {
+                "name": f"{c['net']}: lossy car ({c['vehicle']}), closed loop energy vs plan for the departure, "
+                f"{len(c['trips'])} trips",
+                "min_pct": c["timed_pct"][0],
+                "max_pct": c["timed_pct"][1],
+            }
+        )
+        rows.append(
+            {
+                "name": f"{c['net']}: lossy car, vs the departure-free plan (expected speed changes)",
+                "min_pct": c["expected_pct"][0],
+                "max_pct": c["expected_pct"][1],
+            }
+        )
+        rows.append(
+            {
+                "name": f"{c['net']}: lossy car, vs the steady-state energies alone (no speed changes)",
+                "min_pct": c["steady_pct"][0],
+                "max_pct": c["steady_pct"][1],
+            }
+        )
     out["rows"] = rows
     return out
 

@@ -66,9 +66,14 @@ def run(quick: bool = False) -> dict:
     ):
         for k, v in enumerate((13.0, 30.0)):
             e = steady_energy_kj(v, vehicle)
-            rows.append({"name": f"{label}, 500 m at {v:.0f} m/s", "energy_kJ": e,
-                         "prior_rel_diff": float(prior[k] / e - 1.0),
-                         "goal": "issue: 101 / 306 kJ" if vehicle == "default" else ""})  # fmt: skip
+            rows.append(
+                {
+                    "name": f"{label}, 500 m at {v:.0f} m/s",
+                    "energy_kJ": e,
+                    "prior_rel_diff": float(prior[k] / e - 1.0),
+                    "goal": "issue: 101 / 306 kJ" if vehicle == "default" else "",
+                }
+            )
     for k, v in enumerate((13.0, 30.0)):
         rows.append({"name": f"prior (bundled model), 500 m at {v:.0f} m/s", "energy_kJ": float(prior[k])})
     limit = ("--steps", "3000") if quick else ()
@@ -76,16 +81,26 @@ def run(quick: bool = False) -> dict:
         ("gbe sumo --plant sumo (defaults: imm)", ("--plant", "sumo"), "<= 0.05; issue 13: <= 0.0241"),
         ("same, --estimator rls (saturation off)", ("--plant", "sumo", "--estimator", "rls"), ""),
         ("same, prior frozen (--estimator none)", ("--plant", "sumo", "--estimator", "none"), ""),
-        ("same, rls with the paper's +-10% saturation", ("--plant", "sumo", "--estimator", "rls", "--saturation", "0.1"),
-         ""),
+        (
+            "same, rls with the paper's +-10% saturation",
+            ("--plant", "sumo", "--estimator", "rls", "--saturation", "0.1"),
+            "",
+        ),
         ("same, SUMO default vehicle", ("--plant", "sumo", "--sumo-vehicle", "default"), ""),
         ("gbe sumo --plant physics (defaults)", ("--plant", "physics"), ""),
     ]
     for name, argv, goal in runs:
         s = gbe_sumo(*argv, *limit)
-        rows.append({"name": name, "segments": s["segments"], "segments_after_warmup": s["segments_after_warmup"],
-                     "mean_abs_rel_error": s["mean_abs_rel_error"],
-                     "after_warmup_rel_error": s["mean_abs_rel_error_after_warmup"], "goal": goal})  # fmt: skip
+        rows.append(
+            {
+                "name": name,
+                "segments": s["segments"],
+                "segments_after_warmup": s["segments_after_warmup"],
+                "mean_abs_rel_error": s["mean_abs_rel_error"],
+                "after_warmup_rel_error": s["mean_abs_rel_error_after_warmup"],
+                "goal": goal,
+            }
+        )
     return {"benchmark": "sumo", "quick": quick, "rows": rows}
 
 

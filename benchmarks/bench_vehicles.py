@@ -21,17 +21,36 @@ from gbe_filters.vehicle_file import preset_names, resolve_vehicle
 def run(quick: bool = False) -> dict:
     rows = []
     for name in preset_names()[: 2 if quick else None]:
-        cfg = TrainingConfig(vehicle=resolve_vehicle(name), n_sets=80 if quick else 400, n_points=20 if quick else 50)
+        cfg = TrainingConfig(
+            vehicle=resolve_vehicle(name), n_sets=80 if quick else 400, n_points=20 if quick else 50
+        )
         t0 = time.perf_counter()
         model = fit_model(cfg)
         fit_s = time.perf_counter() - t0
         s = validate(model, seed=1, n_test=500 if quick else 5000).summary
-        pct = {k: 100 * s[k] for k in ("max_rel_error_exact_region", "mean_rel_error_exact_region", "p99_rel_error",
-                                        "mean_rel_error", "p99_rel_error_regen", "mean_rel_error_regen",
-                                        "p99_rel_error_no_regen", "mean_rel_error_no_regen") if s[k] == s[k]}  # fmt: skip
-        rows.append({"name": f"{name}: gbe fit ({cfg.n_sets} sets) + gbe validate", "n_regen_region": s["n_regen_region"],
-                     **{f"{k}_pct": v for k, v in pct.items()}, "fit_s": fit_s,
-                     "goal": "fit <= 5 s; exact max <= 1.5%, p99 <= 2.5%, mean <= 0.3%"})  # fmt: skip
+        pct = {
+            k: 100 * s[k]
+            for k in (
+                "max_rel_error_exact_region",
+                "mean_rel_error_exact_region",
+                "p99_rel_error",
+                "mean_rel_error",
+                "p99_rel_error_regen",
+                "mean_rel_error_regen",
+                "p99_rel_error_no_regen",
+                "mean_rel_error_no_regen",
+            )
+            if s[k] == s[k]
+        }
+        rows.append(
+            {
+                "name": f"{name}: gbe fit ({cfg.n_sets} sets) + gbe validate",
+                "n_regen_region": s["n_regen_region"],
+                **{f"{k}_pct": v for k, v in pct.items()},
+                "fit_s": fit_s,
+                "goal": "fit <= 5 s; exact max <= 1.5%, p99 <= 2.5%, mean <= 0.3%",
+            }
+        )
     return {"benchmark": "bench_vehicles", "rows": rows}
 
 

@@ -39,6 +39,7 @@ def nets_dir() -> Path:
 def print_rows(res: dict) -> None:
     """Print a benchmark result's rows, one line each (``name: key value, ...``)."""
     for row in res["rows"]:
-        vals = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
-                         for k, v in row.items() if k != "name")  # fmt: skip
+        vals = ", ".join(
+            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items() if k != "name"
+        )
         print(f"{row['name']}{': ' + vals if vals else ''}")

@@ -64,13 +64,27 @@ def final_state(ck: Path) -> tuple[list, list]:
     from gbe_filters.replay.checkpoint import load_checkpoint
 
     online = OnlineModel.from_state_dict(load_checkpoint(ck)["state"]["tracker"]["online"])
-    return ([online.estimators[r].theta.tolist() for r in ("main", "tail")],
-            [online.estimators[r].P.tolist() for r in ("main", "tail")])  # fmt: skip
+    return (
+        [online.estimators[r].theta.tolist() for r in ("main", "tail")],
+        [online.estimators[r].P.tolist() for r in ("main", "tail")],
+    )
 
 
 def replay_cmd(log: Path, ck: Path, out: Path, every: int) -> list[str]:
-    return GBE + ["replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(ck), "--out", str(out),
-                  "--checkpoint-every", str(every), "--quiet", "--json"]  # fmt: skip
+    return GBE + [
+        "replay",
+        str(log),
+        "--profile",
+        "gbe-sim",
+        "--checkpoint",
+        str(ck),
+        "--out",
+        str(out),
+        "--checkpoint-every",
+        str(every),
+        "--quiet",
+        "--json",
+    ]
 
 
 def signals(args: argparse.Namespace) -> dict:
@@ -91,8 +105,12 @@ def signals(args: argparse.Namespace) -> dict:
             for p in work.glob("t.*"):
                 p.unlink()
             delay = rng.uniform(0.3, 0.9 * ref_s)
-            proc = subprocess.Popen(replay_cmd(log, ck, csv, args.every), env=ENV, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.PIPE)  # fmt: skip
+            proc = subprocess.Popen(
+                replay_cmd(log, ck, csv, args.every),
+                env=ENV,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+            )
             time.sleep(delay)
             proc.send_signal(sig)
             _, err = proc.communicate()
@@ -106,23 +124,41 @@ def signals(args: argparse.Namespace) -> dict:
                     break
             same = r.returncode == 0 and (final_state(ck), csv.read_bytes()) == ref
             ok += same
-            rows.append({"signal": signal.Signals(sig).name, "trial": trial, "delay_s": round(delay, 3),
-                         "exit": code, "resume_exit": r.returncode, "identical": same,
-                         "stderr": err.decode()[-200:].strip()})  # fmt: skip
+            rows.append(
+                {
+                    "signal": signal.Signals(sig).name,
+                    "trial": trial,
+                    "delay_s": round(delay, 3),
+                    "exit": code,
+                    "resume_exit": r.returncode,
+                    "identical": same,
+                    "stderr": err.decode()[-200:].strip(),
+                }
+            )
             if not same:
-                print(f"  {signal.Signals(sig).name} trial {trial}: NOT identical ({rows[-1]})", file=sys.stderr)
+                print(
+                    f"  {signal.Signals(sig).name} trial {trial}: NOT identical ({rows[-1]})", file=sys.stderr
+                )
         print(f"{signal.Signals(sig).name}: {ok}/{args.trials} identical", file=sys.stderr)
     exits = {}
     for r in rows:
         exits.setdefault(r["signal"], set()).add(r["exit"])
-    return {"benchmark": "signals", "frames": n, "uninterrupted_s": ref_s, "trials": args.trials,
-            "identical": {s: sum(r["identical"] for r in rows if r["signal"] == s) for s in ("SIGINT", "SIGTERM", "SIGKILL")},
-            "exit_codes": {k: sorted(v) for k, v in exits.items()}, "rows": rows}  # fmt: skip
+    return {
+        "benchmark": "signals",
+        "frames": n,
+        "uninterrupted_s": ref_s,
+        "trials": args.trials,
+        "identical": {
+            s: sum(r["identical"] for r in rows if r["signal"] == s) for s in ("SIGINT", "SIGTERM", "SIGKILL")
+        },
+        "exit_codes": {k: sorted(v) for k, v in exits.items()},
+        "rows": rows,
+    }
 
 
 # -- bounded work -------------------------------------------------------------------------------
 
-FLOAT_DBC = '''VERSION ""
+FLOAT_DBC = """VERSION ""
 NS_ :
 BS_:
 BU_: VCU BMS ENV GBE
@@ -134,16 +170,16 @@ BO_ 272 GBE_Battery: 8 BMS
 BO_ 288 GBE_Environment: 8 ENV
  SG_ AmbientTemperature : 0|16@1- (0.01,0) [-327.68|327.67] "degC" GBE
 SIG_VALTYPE_ 256 VehicleSpeed : 1;
-'''
+"""
 
-FLOAT_PROFILE = '''name = "float-speed"
+FLOAT_PROFILE = """name = "float-speed"
 dbc = ["float_speed.dbc"]
 [signals]
 speed = {{ signal = "VehicleSpeed", unit = "km/h"{scale} }}
 voltage = {{ signal = "PackVoltage", unit = "V" }}
 current = {{ signal = "PackCurrent", unit = "A", discharge = "positive" }}
 temperature = {{ signal = "AmbientTemperature", unit = "degC" }}
-'''
+"""
 
 
 def make_float_logs(directory: Path) -> dict[str, Path]:
@@ -178,14 +214,18 @@ def timed(cmd: list[str], repeat: int, timeout: float) -> dict:
     for _ in range(repeat):
         t = time.perf_counter()
         try:
-            r = subprocess.run(["/usr/bin/time", "-v"] + cmd, env=ENV, capture_output=True, text=True, timeout=timeout)
+            r = subprocess.run(
+                ["/usr/bin/time", "-v"] + cmd, env=ENV, capture_output=True, text=True, timeout=timeout
+            )
         except subprocess.TimeoutExpired:
             return {"seconds": None, "peak_mb": None, "exit": "timeout", "stdout": ""}
         dt = time.perf_counter() - t
         m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", r.stderr)
         best_s, best_mb = min(best_s, dt), min(best_mb, int(m.group(1)) / 1024 if m else float("inf"))
         out, code = r.stdout, r.returncode
-        err = "\n".join(line for line in r.stderr.splitlines() if not line.startswith("\t") and "Command" not in line)
+        err = "\n".join(
+            line for line in r.stderr.splitlines() if not line.startswith("\t") and "Command" not in line
+        )
     return {"seconds": best_s, "peak_mb": best_mb, "exit": code, "stdout": out, "stderr": err.strip()[:300]}
 
 
@@ -196,19 +236,31 @@ def bounded(args: argparse.Namespace) -> dict:
     base = GBE + ["replay", "--json", "--quiet"]
     cases = {
         "clean (float32 speed profile)": base + [str(logs["clean"]), "--profile", str(work / "float.toml")],
-        "one float32 3e38 km/h frame, no valid range": base + [str(logs["f3e38"]), "--profile", str(work / "float.toml")],
-        "--segment-m 1e-300": base + [str(logs["clean"]), "--profile", str(work / "float.toml"), "--segment-m", "1e-300"],
+        "one float32 3e38 km/h frame, no valid range": base
+        + [str(logs["f3e38"]), "--profile", str(work / "float.toml")],
+        "--segment-m 1e-300": base
+        + [str(logs["clean"]), "--profile", str(work / "float.toml"), "--segment-m", "1e-300"],
         "profile scale = 1e308": base + [str(logs["clean"]), "--profile", str(work / "float_scale.toml")],
-        "profile scale = 1e9 (largest accepted)": base + [str(logs["clean"]), "--profile", str(work / "float_scale_max.toml")],
-    }  # fmt: skip
+        "profile scale = 1e9 (largest accepted)": base
+        + [str(logs["clean"]), "--profile", str(work / "float_scale_max.toml")],
+    }
     rows = []
     for name, cmd in cases.items():
         r = timed(cmd, args.repeat, timeout=600)
         s = json.loads(r["stdout"]) if r["exit"] == 0 and r["stdout"].strip() else {}
         sig = s.get("signals", {}).get("speed", {})
-        rows.append({"name": name, "seconds": r["seconds"], "peak_mb": r["peak_mb"], "exit": r["exit"],
-                     "segments": s.get("segments"), "speed_invalid": sig.get("invalid"),
-                     "samples_out_of_range": s.get("samples_out_of_range"), "message": r.get("stderr", "")})  # fmt: skip
+        rows.append(
+            {
+                "name": name,
+                "seconds": r["seconds"],
+                "peak_mb": r["peak_mb"],
+                "exit": r["exit"],
+                "segments": s.get("segments"),
+                "speed_invalid": sig.get("invalid"),
+                "samples_out_of_range": s.get("samples_out_of_range"),
+                "message": r.get("stderr", ""),
+            }
+        )
         print(rows[-1], file=sys.stderr)
     return {"benchmark": "bounded", "repeat": args.repeat, "rows": rows}
 
@@ -232,9 +284,15 @@ def formats(args: argparse.Namespace) -> dict:
             for chunk in CandumpReader(log):
                 for i in range(len(chunk)):
                     k = int(chunk.dlc[i])
-                    w.on_message_received(can.Message(timestamp=float(chunk.t[i]), arbitration_id=int(chunk.can_id[i]),
-                                                      is_extended_id=bool(chunk.extended[i]),
-                                                      data=bytes(chunk.data[i, :k]), dlc=k))  # fmt: skip
+                    w.on_message_received(
+                        can.Message(
+                            timestamp=float(chunk.t[i]),
+                            arbitration_id=int(chunk.can_id[i]),
+                            is_extended_id=bool(chunk.extended[i]),
+                            data=bytes(chunk.data[i, :k]),
+                            dlc=k,
+                        )
+                    )
         r = timed(base_replay(path), args.repeat, 3600)
         rows.append({"format": ext, "frames": n, "bytes": path.stat().st_size, **r})
         print({k: v for k, v in rows[-1].items() if k not in ("stdout",)}, file=sys.stderr)
@@ -260,8 +318,11 @@ class Netns:
 
     def __enter__(self) -> Netns:
         subprocess.run(["ip", "netns", "add", self.name], check=True, capture_output=True)
-        for cmd in (["ip", "link", "set", "lo", "up"], ["ip", "link", "set", "lo", "multicast", "on"],
-                    ["ip", "route", "add", "224.0.0.0/4", "dev", "lo"]):  # fmt: skip
+        for cmd in (
+            ["ip", "link", "set", "lo", "up"],
+            ["ip", "link", "set", "lo", "multicast", "on"],
+            ["ip", "route", "add", "224.0.0.0/4", "dev", "lo"],
+        ):
             subprocess.run(self.wrap(cmd), check=True, capture_output=True)
         return self
 
@@ -290,22 +351,61 @@ def netns_available() -> str | None:
 
 def udp_run(ns: Netns, log: Path, speed: float, bad_datagram: bool = False, idle_s: float = 4.0) -> dict:
     """``gbe stream`` (udp_multicast) fed by ``gbe play`` inside ``ns``; both JSON summaries."""
-    stream = subprocess.Popen(ns.wrap(GBE + ["stream", "--interface", "udp_multicast", "--channel", GROUP, "--profile",
-                                            "gbe-sim", "--json", "--idle-timeout", str(idle_s)]),
-                              env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    stream = subprocess.Popen(
+        ns.wrap(
+            GBE
+            + [
+                "stream",
+                "--interface",
+                "udp_multicast",
+                "--channel",
+                GROUP,
+                "--profile",
+                "gbe-sim",
+                "--json",
+                "--idle-timeout",
+                str(idle_s),
+            ]
+        ),
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert "listening" in stream.stderr.readline()
-    player = subprocess.Popen(ns.wrap(GBE + ["play", str(log), "--interface", "udp_multicast", "--channel", GROUP,
-                                            "--speed", str(speed), "--json"]),
-                              env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    player = subprocess.Popen(
+        ns.wrap(
+            GBE
+            + [
+                "play",
+                str(log),
+                "--interface",
+                "udp_multicast",
+                "--channel",
+                GROUP,
+                "--speed",
+                str(speed),
+                "--json",
+            ]
+        ),
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     if bad_datagram:
         time.sleep(1.0)
-        code = ("import socket; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
-                f"s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1); s.sendto(b'not msgpack', ('{GROUP}', 43113))")
+        code = (
+            "import socket; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
+            f"s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1); s.sendto(b'not msgpack', ('{GROUP}', 43113))"
+        )
         subprocess.run(ns.wrap([sys.executable, "-c", code]), check=True)
     p_out, p_err = player.communicate(timeout=3600)
     s_out, s_err = stream.communicate(timeout=3600)
     if player.returncode != 0 or stream.returncode != 0:
-        raise RuntimeError(f"play exit {player.returncode}: {p_err[-300:]}; stream exit {stream.returncode}: {s_err[-300:]}")
+        raise RuntimeError(
+            f"play exit {player.returncode}: {p_err[-300:]}; stream exit {stream.returncode}: {s_err[-300:]}"
+        )
     return {"play": json.loads(p_out), "stream": json.loads(s_out), "stream_stderr": s_err.strip()[-300:]}
 
 
@@ -329,21 +429,39 @@ def udp(args: argparse.Namespace) -> dict:
     rows = []
     with Netns() as ns:
         for log, speed in plan:
-            ref = json.loads(subprocess.run(base_replay(log), env=ENV, capture_output=True, text=True, check=True).stdout)
+            ref = json.loads(
+                subprocess.run(base_replay(log), env=ENV, capture_output=True, text=True, check=True).stdout
+            )
             r = udp_run(ns, log, speed)
             st, pl = r["stream"], r["play"]
             true_lost = pl["frames_sent"] - st["frames_received"] - st["datagrams_malformed"]
-            rows.append({"log": log.name, "speed": speed, "frames_sent": pl["frames_sent"],
-                         "frames_received": st["frames_received"], "true_lost": true_lost, "counted_lost": st["frames_lost"],
-                         "loss_count_error": (st["frames_lost"] - true_lost) / true_lost if true_lost else None,
-                         "distance_rel": st["distance_m"] / ref["distance_m"] - 1,
-                         "energy_rel": st["energy_out_j"] / ref["energy_out_j"] - 1, "time_source": st["time_source"],
-                         "stream_stderr": r["stream_stderr"]})  # fmt: skip
+            rows.append(
+                {
+                    "log": log.name,
+                    "speed": speed,
+                    "frames_sent": pl["frames_sent"],
+                    "frames_received": st["frames_received"],
+                    "true_lost": true_lost,
+                    "counted_lost": st["frames_lost"],
+                    "loss_count_error": (st["frames_lost"] - true_lost) / true_lost if true_lost else None,
+                    "distance_rel": st["distance_m"] / ref["distance_m"] - 1,
+                    "energy_rel": st["energy_out_j"] / ref["energy_out_j"] - 1,
+                    "time_source": st["time_source"],
+                    "stream_stderr": r["stream_stderr"],
+                }
+            )
             print(rows[-1], file=sys.stderr)
         r = udp_run(ns, short, 10.0, bad_datagram=True)
-        rows.append({"log": short.name, "speed": 10.0, "malformed_datagram": True,
-                     "frames_sent": r["play"]["frames_sent"], "frames_received": r["stream"]["frames_received"],
-                     "datagrams_malformed": r["stream"]["datagrams_malformed"]})  # fmt: skip
+        rows.append(
+            {
+                "log": short.name,
+                "speed": 10.0,
+                "malformed_datagram": True,
+                "frames_sent": r["play"]["frames_sent"],
+                "frames_received": r["stream"]["frames_received"],
+                "datagrams_malformed": r["stream"]["datagrams_malformed"],
+            }
+        )
         print(rows[-1], file=sys.stderr)
     return {"benchmark": "udp", "rows": rows}
 

@@ -29,8 +29,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 REALDATA = Path(os.environ.get("GBE_REALDATA", ROOT.parent / "shared" / "realdata"))
-LEAF_LOGS = ("leaf_ze1_62kWh_EV-CANepluseco.log.gz", "leaf_ze1_62kWh_EV-CANeplus2.log.gz",
-             "leaf_ze1_62kWh_EV-CANeplus3.log.gz")  # fmt: skip
+LEAF_LOGS = (
+    "leaf_ze1_62kWh_EV-CANepluseco.log.gz",
+    "leaf_ze1_62kWh_EV-CANeplus2.log.gz",
+    "leaf_ze1_62kWh_EV-CANeplus3.log.gz",
+)
 OTHER_LOGS = ("kona_comp_can_heating.log.gz",)
 
 
@@ -56,13 +59,29 @@ def independent(log: Path, ev_dbc: Path, car_dbc: Path) -> dict:
     def trapz(t, y):
         return sum(0.5 * (y[i] + y[i - 1]) * (t[i] - t[i - 1]) for i in range(1, len(t)))
 
-    return {"distance_m": trapz(speed_t, speed_v), "energy_out_j": trapz(pw_t, pw_v),
-            "speed_frames": len(speed_t), "battery_frames": len(pw_t)}  # fmt: skip
+    return {
+        "distance_m": trapz(speed_t, speed_v),
+        "energy_out_j": trapz(pw_t, pw_v),
+        "speed_frames": len(speed_t),
+        "battery_frames": len(pw_t),
+    }
 
 
 def gbe_replay(log: Path, ev_dbc: Path, car_dbc: Path) -> tuple[int, dict | None, str]:
-    cmd = [sys.executable, "-m", "gbe_filters.replay", "replay", str(log), "--dbc", str(ev_dbc), "--dbc", str(car_dbc),
-           "--profile", "leaf-ze1", "--json"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "gbe_filters.replay",
+        "replay",
+        str(log),
+        "--dbc",
+        str(ev_dbc),
+        "--dbc",
+        str(car_dbc),
+        "--profile",
+        "leaf-ze1",
+        "--json",
+    ]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     return p.returncode, (json.loads(p.stdout) if p.returncode == 0 else None), p.stderr
@@ -85,8 +104,21 @@ def main() -> int:
         row = {"log": name, "exit": code, "crash": "Traceback" in err}
         ok &= code == 0 and not row["crash"]
         if s is not None:
-            row.update({k: s[k] for k in ("frames", "frames_decoded", "frames_unknown", "distance_m", "energy_out_j",
-                                          "regen_j", "segments", "bad_lines")})  # fmt: skip
+            row.update(
+                {
+                    k: s[k]
+                    for k in (
+                        "frames",
+                        "frames_decoded",
+                        "frames_unknown",
+                        "distance_m",
+                        "energy_out_j",
+                        "regen_j",
+                        "segments",
+                        "bad_lines",
+                    )
+                }
+            )
             row["bad_lines"] = row["bad_lines"]["total"]
         if name in LEAF_LOGS and s is not None:
             ref = independent(log, ev, car)
@@ -100,12 +132,16 @@ def main() -> int:
         print(json.dumps({"ok": ok, "results": results}, indent=1))
     else:
         for r in results:
-            line = f"{r['log']}: exit {r['exit']}, frames {r.get('frames')} (decoded {r.get('frames_decoded')})"
+            line = (
+                f"{r['log']}: exit {r['exit']}, frames {r.get('frames')} (decoded {r.get('frames_decoded')})"
+            )
             if "independent" in r:
                 ind = r["independent"]
-                line += (f", distance {r['distance_m']:.2f} m vs {ind['distance_m']:.2f} m ({100 * r['distance_m_rel_diff']:+.3f}%)"
-                         f", net energy {r['energy_out_j'] / 1e3:.2f} kJ vs {ind['energy_out_j'] / 1e3:.2f} kJ"
-                         f" ({100 * r['energy_out_j_rel_diff']:+.3f}%)")  # fmt: skip
+                line += (
+                    f", distance {r['distance_m']:.2f} m vs {ind['distance_m']:.2f} m ({100 * r['distance_m_rel_diff']:+.3f}%)"
+                    f", net energy {r['energy_out_j'] / 1e3:.2f} kJ vs {ind['energy_out_j'] / 1e3:.2f} kJ"
+                    f" ({100 * r['energy_out_j_rel_diff']:+.3f}%)"
+                )
             print(line)
         print("OK: within 1%, no crash" if ok else "FAILED")
     return 0 if ok else 1

@@ -131,7 +131,9 @@ class AccelerationGrade:
             aa = np.concatenate([[self._prev_a], a0])
             okk = np.concatenate([h[:, 3].astype(bool), ok])
             inc = 0.5 * (aa[1:] + aa[:-1]) * np.diff(np.concatenate([[h[-1, 0]], t]))
-            A = np.concatenate([h[:-1, 1], np.cumsum(np.concatenate([[h[-1, 1]], inc]))])  # sequential: chunk-invariant
+            A = np.concatenate(
+                [h[:-1, 1], np.cumsum(np.concatenate([[h[-1, 1]], inc]))]
+            )  # sequential: chunk-invariant
         else:
             tt, vv, okk = t, v, ok
             inc = 0.5 * (a0[1:] + a0[:-1]) * np.diff(t)
@@ -144,7 +146,9 @@ class AccelerationGrade:
         As = np.interp(start, tt, A)
         # a sample's window is valid when every acceleration in it is (count of invalid ones in the window)
         bad = np.cumsum(~okk)
-        j = np.maximum(np.searchsorted(tt, start, side="right") - 1, 0)  # the sample at or before the window start
+        j = np.maximum(
+            np.searchsorted(tt, start, side="right") - 1, 0
+        )  # the sample at or before the window start
         clean = (bad[k:] - np.where(j > 0, bad[np.maximum(j - 1, 0)], 0)) == 0
         use = (span >= cfg.min_span_s - 1e-12) & clean
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -156,14 +160,20 @@ class AccelerationGrade:
         # keep the samples a later window can reach (and one before)
         keep_from = int(np.searchsorted(tt, tt[-1] - cfg.window_s, side="right")) - 1
         keep_from = max(keep_from, 0)
-        self._hist = np.column_stack([tt[keep_from:], A[keep_from:], vv[keep_from:], okk[keep_from:].astype(float)])
+        self._hist = np.column_stack(
+            [tt[keep_from:], A[keep_from:], vv[keep_from:], okk[keep_from:].astype(float)]
+        )
         self._prev_a = float(a0[-1])
 
     # -- checkpointing --------------------------------------------------------
     def state_dict(self) -> dict:
         """Plain-number state (JSON round-trips exactly)."""
-        return {"t0": self._t0, "hist": self._hist.tolist(), "prev_a": self._prev_a,
-                "counts": dict(self.counts)}  # fmt: skip
+        return {
+            "t0": self._t0,
+            "hist": self._hist.tolist(),
+            "prev_a": self._prev_a,
+            "counts": dict(self.counts),
+        }
 
     def load_state_dict(self, d: dict) -> None:
         self._t0 = float(d["t0"])

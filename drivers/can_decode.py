@@ -131,8 +131,18 @@ class DecodeStats:
     signals: dict[str, SignalCounts] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in ("frames", "frames_decoded", "frames_unknown", "frames_unused",
-                                            "samples", "samples_waiting", "samples_stale")}  # fmt: skip
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "frames",
+                "frames_decoded",
+                "frames_unknown",
+                "frames_unused",
+                "samples",
+                "samples_waiting",
+                "samples_stale",
+            )
+        }
         d["signals"] = {k: vars(v).copy() for k, v in self.signals.items()}
         return d
 
@@ -177,8 +187,9 @@ class CanDecoder:
     max_hold_s : staleness limit of held speed and voltage
     """
 
-    def __init__(self, profile: CanProfile, dbcs: list[tuple[str, object]],
-                 max_hold_s: float = DEFAULT_MAX_HOLD_S) -> None:  # fmt: skip
+    def __init__(
+        self, profile: CanProfile, dbcs: list[tuple[str, object]], max_hold_s: float = DEFAULT_MAX_HOLD_S
+    ) -> None:
         self.profile = profile
         self.max_hold_s = float(max_hold_s)
         bound = bind_profile(profile, dbcs)
@@ -187,10 +198,18 @@ class CanDecoder:
             for i, b in enumerate(bsigs):
                 mux, mux_ids = None, ()
                 if b.signal.multiplexer_ids:
-                    mux_sig = next((s for s in b.message.signals if s.is_multiplexer
-                                    and s.name == b.signal.multiplexer_signal), None)  # fmt: skip
+                    mux_sig = next(
+                        (
+                            s
+                            for s in b.message.signals
+                            if s.is_multiplexer and s.name == b.signal.multiplexer_signal
+                        ),
+                        None,
+                    )
                     if mux_sig is None or mux_sig.multiplexer_ids:
-                        raise ProfileError(f"profile {profile.name}: signal {b.signal.name!r} uses nested multiplexing (not supported)")
+                        raise ProfileError(
+                            f"profile {profile.name}: signal {b.signal.name!r} uses nested multiplexing (not supported)"
+                        )
                     mux, mux_ids = SignalExtractor(mux_sig), tuple(int(x) for x in b.signal.multiplexer_ids)
                 label = fname if len(bsigs) == 1 else f"{fname}[{i}]"
                 key = (int(b.message.frame_id), bool(b.message.is_extended_frame))
@@ -207,7 +226,11 @@ class CanDecoder:
 
     # -- state ---------------------------------------------------------------
     def state_dict(self) -> dict:
-        return {"hold": {k: list(v) for k, v in self.hold.items()}, "stats": self.stats.to_dict(), "seq": self.seq}
+        return {
+            "hold": {k: list(v) for k, v in self.hold.items()},
+            "stats": self.stats.to_dict(),
+            "seq": self.seq,
+        }
 
     def load_state_dict(self, d: dict) -> None:
         self.hold = {k: (float(a), float(b), float(c)) for k, (a, b, c) in d["hold"].items()}
@@ -233,7 +256,11 @@ class CanDecoder:
             vals = self._slow(term, fr)
         sel = ~short
         if term.mux is not None:
-            mv = term.mux.raw(fr.data) if term.mux.bytes_needed <= fr.data.shape[1] else np.zeros(len(fr), np.uint64)
+            mv = (
+                term.mux.raw(fr.data)
+                if term.mux.bytes_needed <= fr.data.shape[1]
+                else np.zeros(len(fr), np.uint64)
+            )
             chosen = np.isin(mv.astype(np.int64), term.mux_ids)
             st.not_selected += int(np.count_nonzero(sel & ~chosen))
             sel &= chosen
@@ -309,7 +336,9 @@ class CanDecoder:
                 if hit is not None and np.array_equal(hit[0], s_all):
                     k = hit[1]  # another signal of the same frames: same positions
                 else:
-                    k = np.searchsorted(s_all, seq_i, side="right") - 1  # latest value at or before the sample
+                    k = (
+                        np.searchsorted(s_all, seq_i, side="right") - 1
+                    )  # latest value at or before the sample
                     searched[term.key] = (s_all, k)
                 val = v_all[k]
                 if term.field in _FAST_FIELDS:  # inf marks stale, NaN not yet seen
@@ -334,11 +363,20 @@ class CanDecoder:
         ok = ~(waiting | stale)
         st.samples += int(np.count_nonzero(ok))
         d = self.profile.defaults
-        fallback = {"hvac_power": d["hvac_w"], "grade": d["grade_deg"], "mass": d["mass_kg"], "wind": d["wind_ms"]}
+        fallback = {
+            "hvac_power": d["hvac_w"],
+            "grade": d["grade_deg"],
+            "mass": d["mass_kg"],
+            "wind": d["wind_ms"],
+        }
         opt = {}
         for fname in OPTIONAL_FIELDS:
             v = field_sum(fname)
-            opt[fname] = np.full(int(ok.sum()), fallback[fname]) if v is None else np.where(np.isnan(v[ok]), fallback[fname], v[ok])
+            opt[fname] = (
+                np.full(int(ok.sum()), fallback[fname])
+                if v is None
+                else np.where(np.isnan(v[ok]), fallback[fname], v[ok])
+            )
         return Telemetry(
             t=t_i[ok],
             speed_ms=np.maximum(speed[ok], 0.0),
@@ -392,6 +430,8 @@ class DecoderConfig:
 
     def settings(self) -> dict:
         """What a checkpoint must agree with (absolute DBC paths)."""
-        return {"profile": os.fspath(self.profile), "dbc": [os.path.abspath(p) for p in self.dbc],
-                "max_hold_s": float(self.max_hold_s)}  # fmt: skip
-
+        return {
+            "profile": os.fspath(self.profile),
+            "dbc": [os.path.abspath(p) for p in self.dbc],
+            "max_hold_s": float(self.max_hold_s),
+        }

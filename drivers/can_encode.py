@@ -34,7 +34,6 @@ GBE_SIM_DBC = "gbe_sim.dbc"
 """Wall-clock time of simulated t = 0 in written logs (candump timestamps are epoch seconds)."""
 
 
-
 def gbe_sim_dbc_path() -> Path:
     """Path of the bundled DBC of the simulated vehicle."""
     return Path(str(resources.files("gbe_filters.data").joinpath(GBE_SIM_DBC)))
@@ -141,18 +140,36 @@ class TelemetryEncoder:
             c = self._counter
             if t >= self._next_slow:  # slow frames just before the sample, so decoders hold them already
                 hv = tel.hvac_w[k]
-                add(t - 2e-4, "GBE_Environment", {"AmbientTemperature": tel.temperature_c[k],
-                                                  "RoadGrade": tel.grade_deg[k], "HeadwindSpeed": tel.wind_ms[k],
-                                                  "HvacPower": hv if np.isfinite(hv) else 0.0})  # fmt: skip
+                add(
+                    t - 2e-4,
+                    "GBE_Environment",
+                    {
+                        "AmbientTemperature": tel.temperature_c[k],
+                        "RoadGrade": tel.grade_deg[k],
+                        "HeadwindSpeed": tel.wind_ms[k],
+                        "HvacPower": hv if np.isfinite(hv) else 0.0,
+                    },
+                )
                 odo = float(odometer_m[k])
                 delta = 0.0 if self._odo_at_slow is None else odo - self._odo_at_slow
                 self._odo_at_slow = odo
                 add(t - 1e-4, "GBE_Vehicle", {"VehicleMass": tel.mass_kg[k], "OdometerDelta": delta})
                 self._next_slow = t + self.slow_period_s - 1e-9
-            add(t, "GBE_Drive", {"VehicleSpeed": tel.speed_ms[k] * 3.6, "Acceleration": acc[k],
-                                 "Heading": head[k] % 360.0, "DriveCounter": c["GBE_Drive"]})  # fmt: skip
-            add(t + 1e-4, "GBE_Battery", {"PackVoltage": volt[k], "PackCurrent": amp[k],
-                                          "BatteryCounter": c["GBE_Battery"]})  # fmt: skip
+            add(
+                t,
+                "GBE_Drive",
+                {
+                    "VehicleSpeed": tel.speed_ms[k] * 3.6,
+                    "Acceleration": acc[k],
+                    "Heading": head[k] % 360.0,
+                    "DriveCounter": c["GBE_Drive"],
+                },
+            )
+            add(
+                t + 1e-4,
+                "GBE_Battery",
+                {"PackVoltage": volt[k], "PackCurrent": amp[k], "BatteryCounter": c["GBE_Battery"]},
+            )
             c["GBE_Drive"] = (c["GBE_Drive"] + 1) % 256
             c["GBE_Battery"] = (c["GBE_Battery"] + 1) % 256
         m = len(ts)
@@ -161,9 +178,17 @@ class TelemetryEncoder:
         for i, d in enumerate(data):
             buf[i, : len(d)] = np.frombuffer(d, np.uint8)
             dlc[i] = len(d)
-        return CanFrames(np.array(ts, dtype=float), np.array(ids, np.uint32), np.zeros(m, bool), dlc, buf,
-                         np.zeros(m, bool), np.zeros(m, np.int16), [self.channel],
-                         np.zeros(m, np.int64))  # fmt: skip
+        return CanFrames(
+            np.array(ts, dtype=float),
+            np.array(ids, np.uint32),
+            np.zeros(m, bool),
+            dlc,
+            buf,
+            np.zeros(m, bool),
+            np.zeros(m, np.int16),
+            [self.channel],
+            np.zeros(m, np.int64),
+        )
 
 
 def send_frames(frames: CanFrames, bus, realtime: float = 0.0, t0_wall: float | None = None) -> int:
@@ -184,6 +209,12 @@ def send_frames(frames: CanFrames, bus, realtime: float = 0.0, t0_wall: float | 
             if delay > 0:
                 time.sleep(delay)
         n = int(frames.dlc[i])
-        bus.send(can.Message(timestamp=float(frames.t[i]), arbitration_id=int(frames.can_id[i]),
-                             is_extended_id=bool(frames.extended[i]), data=bytes(frames.data[i, :n])))  # fmt: skip
+        bus.send(
+            can.Message(
+                timestamp=float(frames.t[i]),
+                arbitration_id=int(frames.can_id[i]),
+                is_extended_id=bool(frames.extended[i]),
+                data=bytes(frames.data[i, :n]),
+            )
+        )
     return len(frames)

@@ -63,8 +63,6 @@ _TOP_KEYS = {"name", "description", "dbc", "dbc_hint", "signals", "defaults"}
 BUNDLED_PROFILES = ("gbe-sim", "leaf-ze1")
 
 
-
-
 @dataclass(frozen=True)
 class SignalSpec:
     """One DBC signal feeding a telemetry field: value = sign * scale * (raw * factor + offset)."""
@@ -104,7 +102,7 @@ class CanProfile:
 def _spec(field_name: str, d: object, src: str) -> SignalSpec:
     where = f"{src}: signals.{field_name}"
     if not isinstance(d, dict):
-        raise ProfileError(f"{where} must be a table like {{ signal = \"Name\", unit = \"...\" }}")
+        raise ProfileError(f'{where} must be a table like {{ signal = "Name", unit = "..." }}')
     unknown = set(d) - _SPEC_KEYS
     if unknown:
         raise ProfileError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
@@ -115,7 +113,9 @@ def _spec(field_name: str, d: object, src: str) -> SignalSpec:
     msg = d.get("message")
     if msg is not None and not isinstance(msg, str | int) or isinstance(msg, bool):
         raise ProfileError(f"{where}: message must be a message name or frame id")
-    return SignalSpec(field_name, sig, msg, conv.unit, conv.factor, conv.offset, conv.percent_grade, conv.valid)
+    return SignalSpec(
+        field_name, sig, msg, conv.unit, conv.factor, conv.offset, conv.percent_grade, conv.valid
+    )
 
 
 def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> CanProfile:
@@ -127,8 +127,12 @@ def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> 
         terms = v if isinstance(v, list) else [v]
         if not terms:
             raise ProfileError(f"{src}: signals.{name} is an empty list")
-        if name == "current" and len(terms) > 1:  # its frames are the sample times: a second one would be ignored
-            raise ProfileError(f"{src}: signals.current must be one signal (its frames are the telemetry samples)")
+        if (
+            name == "current" and len(terms) > 1
+        ):  # its frames are the sample times: a second one would be ignored
+            raise ProfileError(
+                f"{src}: signals.current must be one signal (its frames are the telemetry samples)"
+            )
         signals[name] = [_spec(name, t, src) for t in terms]
     defaults = dict(DEFAULT_FALLBACKS)
     dd = d.get("defaults", {})
@@ -235,11 +239,15 @@ def bind_profile(profile: CanProfile, dbcs: list[tuple[str, object]]) -> dict[st
                             hits.append(BoundSignal(spec, path, msg, sig))
             if not hits:
                 extra = f" in message {spec.message}" if spec.message is not None else ""
-                raise ProfileError(f"profile {profile.name}: signal {spec.signal!r} ({fname}){extra} is in none of the DBCs ({names})")
+                raise ProfileError(
+                    f"profile {profile.name}: signal {spec.signal!r} ({fname}){extra} is in none of the DBCs ({names})"
+                )
             ids = {(h.message.frame_id, h.message.name) for h in hits}
             if len(ids) > 1:
                 where = ", ".join(f"{n} (0x{i:X})" for i, n in sorted(ids))
-                raise ProfileError(f"profile {profile.name}: signal {spec.signal!r} ({fname}) is in several messages: {where}; set message = ...")
+                raise ProfileError(
+                    f"profile {profile.name}: signal {spec.signal!r} ({fname}) is in several messages: {where}; set message = ..."
+                )
             bound.append(hits[0])
         out[fname] = bound
     return out

@@ -92,9 +92,15 @@ class CandumpReader:
         caller works on this one (same results)
     """
 
-    def __init__(self, path: str | os.PathLike, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
-                 max_jump_s: float = DEFAULT_MAX_JUMP_S, state: ReaderState | None = None,
-                 stats: LineStats | None = None, prefetch: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+        max_jump_s: float = DEFAULT_MAX_JUMP_S,
+        state: ReaderState | None = None,
+        stats: LineStats | None = None,
+        prefetch: bool = False,
+    ) -> None:
         self.path = path
         self.prefetch = bool(prefetch)
         self.chunk_bytes = max(int(chunk_bytes), 1024)
@@ -140,7 +146,9 @@ class CandumpReader:
                 seen = blocks.bytes_read
                 if kind == LINES:
                     yield out(parse(data, terminated=bool(n)))
-                elif kind == OVERLONG:  # one malformed line; the state stays at its start until the next yield
+                elif (
+                    kind == OVERLONG
+                ):  # one malformed line; the state stays at its start until the next yield
                     delta.add("malformed", [st.lines + 1])
                     st.offset += n
                 elif kind == SKIPPED:
@@ -148,7 +156,11 @@ class CandumpReader:
                     st.lines += data == b"\n"
                 else:  # CORRUPT
                     delta.add("corrupt_file", [st.lines + 1])
-                    logger.warning("%s: compressed stream damaged after line %d; reading stops there", self.path, st.lines)
+                    logger.warning(
+                        "%s: compressed stream damaged after line %d; reading stops there",
+                        self.path,
+                        st.lines,
+                    )
                     yield out(parse(data, terminated=False) if data else CanFrames.empty())
                     return
             nread += blocks.bytes_read - seen
@@ -201,8 +213,9 @@ def _prefetch(gen: Iterator, depth: int = 2) -> Iterator:
         stop.set()
 
 
-def read_candump(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S,
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> tuple[CanFrames, LineStats]:  # fmt: skip
+def read_candump(
+    path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> tuple[CanFrames, LineStats]:
     """Read a whole candump log (plain or gzip) into one :class:`CanFrames`.
 
     Returns the frames and the counts of skipped lines; raises :class:`LogError`

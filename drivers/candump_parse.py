@@ -145,7 +145,13 @@ def _layout_guess(at: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> dict 
     def byte(pos: np.ndarray) -> np.ndarray:
         return at[np.minimum(pos + p, last)] if clip else at[pos + p]
 
-    ok = (byte(close) == 41) & (byte(dot) == 46) & (byte(close + 1) == 32) & (byte(sp2) == 32) & (sp2 + 4 < ends)
+    ok = (
+        (byte(close) == 41)
+        & (byte(dot) == 46)
+        & (byte(close + 1) == 32)
+        & (byte(sp2) == 32)
+        & (sp2 + 4 < ends)
+    )
     short = byte(sp2 + 4) == 35
     hashp = np.where(short, sp2 + 4, sp2 + 9)
     ok &= (short | (byte(hashp) == 35)) & (hashp < ends)
@@ -154,8 +160,7 @@ def _layout_guess(at: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> dict 
     return {"close": close, "dot": dot, "sp2": sp2, "hashp": hashp, "fend": ends}
 
 
-def _layout_search(a: np.ndarray, at: np.ndarray, starts: np.ndarray, ends: np.ndarray,
-                   mark) -> dict:  # fmt: skip
+def _layout_search(a: np.ndarray, at: np.ndarray, starts: np.ndarray, ends: np.ndarray, mark) -> dict:
     """Delimiter positions of arbitrary lines (searchsorted over all delimiter bytes)."""
     p = _PAD
     close = _first_at_or_after(np.flatnonzero(a == 41), starts, ends)
@@ -180,9 +185,14 @@ def _layout_search(a: np.ndarray, at: np.ndarray, starts: np.ndarray, ends: np.n
     return {"close": close, "dot": dot, "sp2": sp2, "hashp": hashp, "fend": fend}
 
 
-def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_t: float = -math.inf,
-                max_jump_s: float = DEFAULT_MAX_JUMP_S, stats: LineStats | None = None,
-                terminated: bool = True) -> tuple[CanFrames, LineStats, float]:  # fmt: skip
+def parse_lines(
+    buf: bytes | bytearray | memoryview,
+    line_offset: int = 0,
+    prev_t: float = -math.inf,
+    max_jump_s: float = DEFAULT_MAX_JUMP_S,
+    stats: LineStats | None = None,
+    terminated: bool = True,
+) -> tuple[CanFrames, LineStats, float]:
     """Parse complete candump lines.
 
     Parameters
@@ -261,7 +271,9 @@ def parse_lines(buf: bytes | bytearray | memoryview, line_offset: int = 0, prev_
         for i, k in enumerate(BAD_KINDS):
             stats.add(k, line_no[bad == i + 1])
         gi = np.flatnonzero(bad == 0)
-        ts, can_id, extended, nbytes, data, is_fd = (x[gi] for x in (ts, can_id, extended, nbytes, data, is_fd))
+        ts, can_id, extended, nbytes, data, is_fd = (
+            x[gi] for x in (ts, can_id, extended, nbytes, data, is_fd)
+        )
         line_no, iface_len = line_no[gi], iface_len[gi]
         names = names if len(names) == 1 else names[gi]
     channels, chan = _channels(names, iface_len)
@@ -374,7 +386,9 @@ def _channels(names: np.ndarray, length: np.ndarray) -> tuple[list[str], np.ndar
     if len(length) == 0:
         return [], np.zeros(0, dtype=np.int16)
     if len(names) == 1:  # the usual single-bus log
-        return [bytes(names[0, : int(length[0])]).decode("utf-8", "replace")], np.zeros(len(length), dtype=np.int16)
+        return [bytes(names[0, : int(length[0])]).decode("utf-8", "replace")], np.zeros(
+            len(length), dtype=np.int16
+        )
     keys = np.ascontiguousarray(names).view("S16").ravel()
     uniq, inv = np.unique(keys, return_inverse=True)
     return [u.rstrip(b"\0").decode("utf-8", "replace") for u in uniq], inv.astype(np.int16).ravel()

@@ -75,8 +75,16 @@ DEFAULT_CHUNK_BYTES = 1 << 20
 MAX_LINE_BYTES = 1 << 16
 """A longer line (no newline within this many bytes) is skipped as ``malformed``."""
 
-CSV_KINDS = ("misaligned", "bad_number", "out_of_range", "time_backwards", "time_repeated", "malformed",
-             "bad_encoding", "corrupt_file")  # fmt: skip
+CSV_KINDS = (
+    "misaligned",
+    "bad_number",
+    "out_of_range",
+    "time_backwards",
+    "time_repeated",
+    "malformed",
+    "bad_encoding",
+    "corrupt_file",
+)
 """Kinds of skipped rows, in report order."""
 
 _UTF8_BOM = b"\xef\xbb\xbf"
@@ -92,12 +100,21 @@ class Layout:
     missing: list[str]  # spec labels (and fields) the file does not have
 
     def to_dict(self) -> dict:
-        return {"header": self.header, "n_fields": list(self.n_fields), "index": self.index, "missing": self.missing}
+        return {
+            "header": self.header,
+            "n_fields": list(self.n_fields),
+            "index": self.index,
+            "missing": self.missing,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> Layout:
-        return cls(bool(d["header"]), tuple(int(x) for x in d["n_fields"]),
-                   {k: [int(i) for i in v] for k, v in d["index"].items()}, [str(x) for x in d["missing"]])  # fmt: skip
+        return cls(
+            bool(d["header"]),
+            tuple(int(x) for x in d["n_fields"]),
+            {k: [int(i) for i in v] for k, v in d["index"].items()},
+            [str(x) for x in d["missing"]],
+        )
 
 
 def _split(line: str, fmt) -> list[str] | None:
@@ -159,9 +176,14 @@ class CsvLog:
     accel_grade : the :class:`AccelerationGrade` stage (None if the profile has no acceleration column)
     """
 
-    def __init__(self, path: str | os.PathLike, profile: CsvProfile | str | os.PathLike,
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, state: dict | None = None,
-                 max_line_bytes: int = MAX_LINE_BYTES) -> None:  # fmt: skip
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        profile: CsvProfile | str | os.PathLike,
+        chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+        state: dict | None = None,
+        max_line_bytes: int = MAX_LINE_BYTES,
+    ) -> None:
         self.path = path
         self.profile = profile if isinstance(profile, CsvProfile) else load_csv_profile(profile)
         self.chunk_bytes = max(int(chunk_bytes), 1)
@@ -185,18 +207,26 @@ class CsvLog:
     def state_dict(self) -> dict:
         """Position and everything needed to continue exactly (plain JSON values; NaN/inf as JSON's)."""
         return {
-            "profile": self.profile.name, "offset": self.offset, "lines": self.lines, "prev_t": self.prev_t, "rows": self.rows,
-            "done": self.done, "layout": None if self.layout is None else self.layout.to_dict(),
-            "stats": self.stats.to_dict(), "field_counts": {k: dict(v) for k, v in self.field_counts.items()},
+            "profile": self.profile.name,
+            "offset": self.offset,
+            "lines": self.lines,
+            "prev_t": self.prev_t,
+            "rows": self.rows,
+            "done": self.done,
+            "layout": None if self.layout is None else self.layout.to_dict(),
+            "stats": self.stats.to_dict(),
+            "field_counts": {k: dict(v) for k, v in self.field_counts.items()},
             "grade": None if self.grade is None else self.grade.state_dict(),
             "accel_grade": None if self.accel_grade is None else self.accel_grade.state_dict(),
-        }  # fmt: skip
+        }
 
     def load_state_dict(self, d: dict) -> None:
         """Continue from a :meth:`state_dict` (raises :class:`CheckpointError` if it is malformed or another profile's)."""
         if not isinstance(d, dict) or d.get("profile") != self.profile.name:
             got = d.get("profile") if isinstance(d, dict) else None
-            raise CheckpointError(f"{self.path}: reader state is for profile {got!r}, not {self.profile.name!r}")
+            raise CheckpointError(
+                f"{self.path}: reader state is for profile {got!r}, not {self.profile.name!r}"
+            )
         try:
             self.offset, self.lines, self.rows = int(d["offset"]), int(d["lines"]), int(d["rows"])
             self.prev_t, self.done = float(d["prev_t"]), bool(d["done"])
@@ -209,7 +239,9 @@ class CsvLog:
             if self.accel_grade is not None:
                 self.accel_grade.load_state_dict(d["accel_grade"])
         except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-            raise CheckpointError(f"{self.path}: reader state is malformed ({type(exc).__name__}: {exc})") from None
+            raise CheckpointError(
+                f"{self.path}: reader state is malformed ({type(exc).__name__}: {exc})"
+            ) from None
 
     @property
     def grade_source(self) -> str | None:
@@ -217,8 +249,9 @@ class CsvLog:
         the other one it has (``"elevation"``, ``"acceleration"``), else None (a grade column or the default)."""
         if self.layout is None:
             return None
-        order = [self.profile.grade_source] + [k for k in ("elevation", "acceleration")
-                                               if k != self.profile.grade_source]  # fmt: skip
+        order = [self.profile.grade_source] + [
+            k for k in ("elevation", "acceleration") if k != self.profile.grade_source
+        ]
         for k in order:
             if k is not None and k in self.profile.columns and k not in self.layout.missing:
                 return k
@@ -241,7 +274,9 @@ class CsvLog:
                     tel = self._block(data, enc, terminated=bool(n))
                     if len(tel):
                         yield tel
-                elif kind == OVERLONG:  # one malformed line; the position stays at its start until the next yield
+                elif (
+                    kind == OVERLONG
+                ):  # one malformed line; the position stays at its start until the next yield
                     self.stats.add("malformed", [self.lines + 1])
                     self.offset += n
                 elif kind == SKIPPED:
@@ -249,7 +284,11 @@ class CsvLog:
                     self.lines += data == b"\n"
                 else:  # CORRUPT: what was read is used, the rest is lost
                     self.stats.add("corrupt_file", [self.lines + 1])
-                    logger.warning("%s: compressed stream damaged after line %d; reading stops there", self.path, self.lines)
+                    logger.warning(
+                        "%s: compressed stream damaged after line %d; reading stops there",
+                        self.path,
+                        self.lines,
+                    )
                     tel = self._block(data, enc, terminated=False) if data else Telemetry.empty()
                     yield from self._finish(tel)
                     return
@@ -305,7 +344,9 @@ class CsvLog:
                 if self.layout.header:
                     continue
             n = len(fields)
-            if n not in self.layout.n_fields and not (n - 1 in self.layout.n_fields and not fields[-1].strip()):
+            if n not in self.layout.n_fields and not (
+                n - 1 in self.layout.n_fields and not fields[-1].strip()
+            ):
                 bad["misaligned"].append(ln)
                 continue
             rows.append(fields)
@@ -356,7 +397,9 @@ class CsvLog:
                 missing.append(fname)
             missing.extend(s.label for s in gone)
         for lb in missing:
-            logger.info("%s: no column for %s (profile %s): taken as unknown", self.path, lb, self.profile.name)
+            logger.info(
+                "%s: no column for %s (profile %s): taken as unknown", self.path, lb, self.profile.name
+            )
         return Layout(header, accepted, index, sorted(set(missing)))
 
     def _find(self, ref, names: list[str] | None, width: int) -> int | None:
@@ -447,7 +490,9 @@ class CsvLog:
         if "power" in self.profile.columns:
             power = self._field(value, "power", idx, math.nan)
         else:
-            power = self._field(value, "voltage", idx, math.nan) * self._field(value, "current", idx, math.nan)
+            power = self._field(value, "voltage", idx, math.nan) * self._field(
+                value, "current", idx, math.nan
+            )
         return Telemetry(
             t=self._field(value, "time", idx, math.nan),
             speed_ms=np.maximum(self._field(value, "speed", idx, math.nan), 0.0),
@@ -461,8 +506,9 @@ class CsvLog:
         )
 
 
-def read_csv_log(path: str | os.PathLike, profile: CsvProfile | str | os.PathLike,
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> tuple[Telemetry, CsvLog]:  # fmt: skip
+def read_csv_log(
+    path: str | os.PathLike, profile: CsvProfile | str | os.PathLike, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> tuple[Telemetry, CsvLog]:
     """Read a whole CSV log into one :class:`Telemetry`; returns it and the reader (stats, layout)."""
     reader = CsvLog(path, profile, chunk_bytes=chunk_bytes)
     tel = Telemetry.concat(list(reader))

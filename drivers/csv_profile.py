@@ -94,7 +94,16 @@ MAX_FACTORS = 8
 MAX_INDEX = 1_000_000
 _SPEC_KEYS = CONVERSION_KEYS | {"column", "index", "product", "optional", "format"}
 _TOP_KEYS = {"name", "description", "csv", "segmenter", "columns", "grade", "defaults"}
-_CSV_KEYS = {"delimiter", "encoding", "header", "fields", "extra_fields", "skip_lines", "comment", "quotechar"}
+_CSV_KEYS = {
+    "delimiter",
+    "encoding",
+    "header",
+    "fields",
+    "extra_fields",
+    "skip_lines",
+    "comment",
+    "quotechar",
+}
 _GRADE_KEYS = {"window_m", "mode", "max_step_m", "max_step_grade", "min_span_m", "max_lookahead_s"}
 _ACCEL_GRADE_KEYS = {"window_s", "min_span_s", "max_grade_deg"}
 GRADE_SOURCES = ("elevation", "acceleration")
@@ -194,13 +203,13 @@ def _ref_parts(column: object, index: object, where: str) -> ColumnRef:
     if index is not None and not (_is_int(index) and 0 <= index <= MAX_INDEX):
         raise ProfileError(f"{where}: index must be a whole number 0..{MAX_INDEX} (0 = first column)")
     if not names and index is None:
-        raise ProfileError(f"{where}: say which column: column = \"Header name\" and/or index = N")
+        raise ProfileError(f'{where}: say which column: column = "Header name" and/or index = N')
     return ColumnRef(names, index)
 
 
 def _column_spec(fname: str, d: object, where: str, in_list: bool) -> ColumnSpec:
     if not isinstance(d, dict):
-        raise ProfileError(f"{where} must be a table like {{ column = \"Name\", unit = \"...\" }}")
+        raise ProfileError(f'{where} must be a table like {{ column = "Name", unit = "..." }}')
     unknown = set(d) - _SPEC_KEYS
     if unknown:
         raise ProfileError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
@@ -221,7 +230,9 @@ def _column_spec(fname: str, d: object, where: str, in_list: bool) -> ColumnSpec
     fmt = d.get("format")
     if fmt is not None:
         if fname != "time" or not isinstance(fmt, str) or "%" not in fmt:
-            raise ProfileError(f"{where}: format (a strptime pattern like \"%m/%d/%Y %H:%M:%S\") applies to time only")
+            raise ProfileError(
+                f'{where}: format (a strptime pattern like "%m/%d/%Y %H:%M:%S") applies to time only'
+            )
         if "unit" in d or "product" in d:
             raise ProfileError(f"{where}: a time given by format has no unit and no product")
         d = {**d, "unit": "s"}
@@ -249,7 +260,9 @@ def _table(d: dict, key: str, src: str, allowed: set[str]) -> dict:
         raise ProfileError(f"{src}: [{key}] must be a table")
     unknown = set(t) - allowed
     if unknown:
-        raise ProfileError(f"{src}: unknown key(s) {', '.join(sorted(unknown))} in [{key}] (keys: {', '.join(sorted(allowed))})")
+        raise ProfileError(
+            f"{src}: unknown key(s) {', '.join(sorted(unknown))} in [{key}] (keys: {', '.join(sorted(allowed))})"
+        )
     return t
 
 
@@ -267,14 +280,16 @@ def _csv_format(d: dict, src: str) -> CsvFormat:
         raise ProfileError(f"{src}: csv.delimiter and csv.quotechar must differ")
     enc = t.get("encoding", "utf-8")
     try:
-        ok = isinstance(enc, str) and "\n,;\t\"".encode(codecs.lookup(enc).name) == b"\n,;\t\""
+        ok = isinstance(enc, str) and '\n,;\t"'.encode(codecs.lookup(enc).name) == b'\n,;\t"'
     except (LookupError, UnicodeError):
         ok = False
     if not ok:
-        raise ProfileError(f"{src}: csv.encoding {enc!r} is not a known ASCII-compatible encoding (e.g. utf-8, latin-1)")
+        raise ProfileError(
+            f"{src}: csv.encoding {enc!r} is not a known ASCII-compatible encoding (e.g. utf-8, latin-1)"
+        )
     header = t.get("header", "auto")
     if not isinstance(header, str | bool) or header not in _HEADER:
-        raise ProfileError(f"{src}: csv.header must be \"auto\", \"yes\" or \"no\"")
+        raise ProfileError(f'{src}: csv.header must be "auto", "yes" or "no"')
     nf = t.get("fields", [])
     if not isinstance(nf, list) or not all(_is_int(x) and 1 <= x <= MAX_INDEX for x in nf):
         raise ProfileError(f"{src}: csv.fields must be a list of field counts (whole numbers >= 1)")
@@ -290,16 +305,19 @@ def _csv_format(d: dict, src: str) -> CsvFormat:
     return CsvFormat(delim, codecs.lookup(enc).name, _HEADER[header], tuple(nf), extra, skip, comment, quote)
 
 
-def _grade_config(d: dict, src: str, max_gap_s: float,
-                  cols: dict) -> tuple[str | None, GradeConfig, AccelGradeConfig]:  # fmt: skip
+def _grade_config(
+    d: dict, src: str, max_gap_s: float, cols: dict
+) -> tuple[str | None, GradeConfig, AccelGradeConfig]:
     """The ``[grade]`` table: the grade source (elevation or acceleration column) and each stage's settings."""
     t = _table(d, "grade", src, _GRADE_KEYS | _ACCEL_GRADE_KEYS | {"source"})
     have = [k for k in GRADE_SOURCES if k in cols]
     source = t.get("source")
     if source is None:
         if len(have) > 1:
-            raise ProfileError(f"{src}: both elevation and acceleration columns: say which gives the grade "
-                               f"([grade] source = \"elevation\" or \"acceleration\")")  # fmt: skip
+            raise ProfileError(
+                f"{src}: both elevation and acceleration columns: say which gives the grade "
+                f'([grade] source = "elevation" or "acceleration")'
+            )
         source = have[0] if have else None
     elif source not in GRADE_SOURCES:
         raise ProfileError(f"{src}: grade.source must be one of {', '.join(GRADE_SOURCES)}")
@@ -329,8 +347,9 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
     if ("power" in cols) == has_vi or (has_vi and not ("voltage" in cols and "current" in cols)):
         raise ProfileError(f"{src}: [columns] needs either power or both voltage and current")
     if "grade" in cols and any(k in cols for k in GRADE_SOURCES):
-        raise ProfileError(f"{src}: give a grade column or a column to derive it from (elevation, acceleration), "
-                           "not both")  # fmt: skip
+        raise ProfileError(
+            f"{src}: give a grade column or a column to derive it from (elevation, acceleration), not both"
+        )
     columns: dict[str, tuple[ColumnSpec, ...]] = {}
     for name in FIELDS:
         if name not in cols:
@@ -339,7 +358,9 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
         where = f"{src}: columns.{name}"
         if isinstance(v, list):
             if name not in SUMMED:
-                raise ProfileError(f"{where} must be one column (only {', '.join(SUMMED)} may be a list, summed)")
+                raise ProfileError(
+                    f"{where} must be one column (only {', '.join(SUMMED)} may be a list, summed)"
+                )
             if not v:
                 raise ProfileError(f"{where} is an empty list")
             specs = [_column_spec(name, x, f"{where}[{i}]", True) for i, x in enumerate(v)]
@@ -396,6 +417,8 @@ def profile_kind(name_or_path: str | os.PathLike) -> str:
     d = parse_toml(read_profile_text(path, s), s)
     has_cols, has_sigs = isinstance(d.get("columns"), dict), isinstance(d.get("signals"), dict)
     if has_cols == has_sigs:
-        raise ProfileError(f"{s}: a profile has either a [columns] table (CSV logs) or a [signals] table (CAN), "
-                           + ("not both" if has_cols else "found neither"))  # fmt: skip
+        raise ProfileError(
+            f"{s}: a profile has either a [columns] table (CSV logs) or a [signals] table (CAN), "
+            + ("not both" if has_cols else "found neither")
+        )
     return "csv" if has_cols else "can"

@@ -187,7 +187,11 @@ class ElevationGrade:
             self.counts["steps_removed"] += int(np.count_nonzero(art))
             steps = np.where(art, 0.0, dz)
             base = st.zc if have else zv[0]
-            zc = np.cumsum(np.concatenate([[base], steps]))[1:] if have else np.cumsum(np.concatenate([[base], steps]))
+            zc = (
+                np.cumsum(np.concatenate([[base], steps]))[1:]
+                if have
+                else np.cumsum(np.concatenate([[base], steps]))
+            )
             bins = np.floor(sv / (cfg.window_m / POINTS_PER_WINDOW)).astype(np.int64)
             new = bins > np.concatenate([[st.bin], bins[:-1]])
             self._pts_s = np.concatenate([self._pts_s, sv[new]])
@@ -203,8 +207,12 @@ class ElevationGrade:
             st.z_raw, st.s_z, st.zc = float(zv[-1]), float(sv[-1]), float(zc[-1])
         st.s, st.t, st.v = float(s[-1]), float(t[-1]), float(v[-1])
         p = self._pend
-        self._pend = _Pending(Telemetry.concat([p.tel, tel]), np.concatenate([p.ps, s]),
-                              np.concatenate([p.tail_s, tail_s]), np.concatenate([p.tail_z, tail_z]))  # fmt: skip
+        self._pend = _Pending(
+            Telemetry.concat([p.tel, tel]),
+            np.concatenate([p.ps, s]),
+            np.concatenate([p.tail_s, tail_s]),
+            np.concatenate([p.tail_z, tail_z]),
+        )
         return self._emit(final=False)
 
     def _emit(self, final: bool) -> Telemetry:
@@ -217,8 +225,10 @@ class ElevationGrade:
             j = np.arange(n)
         else:
             h = 0.5 * cfg.window_m
-            j = np.minimum(np.searchsorted(p.ps, p.ps + h, side="left"),
-                           np.searchsorted(p.tel.t, p.tel.t + cfg.max_lookahead_s, side="left"))  # fmt: skip
+            j = np.minimum(
+                np.searchsorted(p.ps, p.ps + h, side="left"),
+                np.searchsorted(p.tel.t, p.tel.t + cfg.max_lookahead_s, side="left"),
+            )
         r = n if final else int(np.count_nonzero(j < n))  # j is non-decreasing: the ready rows are a prefix
         if r == 0:
             return Telemetry.empty()
@@ -277,7 +287,9 @@ class ElevationGrade:
         if self.config.mode == "trailing":  # a later sample's window ends at its last valid elevation
             reach = min(self._st.s, self._st.s_z) - self.config.window_m
         else:  # a waiting or later sample's window starts at its own distance - w/2
-            reach = (float(self._pend.ps[0]) if len(self._pend.ps) else self._st.s) - 0.5 * self.config.window_m
+            reach = (
+                float(self._pend.ps[0]) if len(self._pend.ps) else self._st.s
+            ) - 0.5 * self.config.window_m
         k = int(np.searchsorted(self._pts_s, reach, side="right")) - 1  # last point at or before the reach
         if k > 0:
             self._pts_s, self._pts_z = self._pts_s[k:], self._pts_z[k:]
@@ -289,14 +301,20 @@ class ElevationGrade:
         return {
             "stretch": None if self._st is None else vars(self._st).copy(),
             "points": [self._pts_s.tolist(), self._pts_z.tolist()],
-            "pending": {"tel": {f.name: getattr(p.tel, f.name).tolist() for f in fields(Telemetry)},
-                        **{k: getattr(p, k).tolist() for k in _PENDING_KEYS}},  # fmt: skip
+            "pending": {
+                "tel": {f.name: getattr(p.tel, f.name).tolist() for f in fields(Telemetry)},
+                **{k: getattr(p, k).tolist() for k in _PENDING_KEYS},
+            },
             "counts": dict(self.counts),
         }
 
     def load_state_dict(self, d: dict) -> None:
         st = d["stretch"]
-        self._st = None if st is None else _Stretch(**{k: (int(v) if k == "bin" else float(v)) for k, v in st.items()})
+        self._st = (
+            None
+            if st is None
+            else _Stretch(**{k: (int(v) if k == "bin" else float(v)) for k, v in st.items()})
+        )
         self._pts_s = np.array(d["points"][0], dtype=float)
         self._pts_z = np.array(d["points"][1], dtype=float)
         pd = d["pending"]

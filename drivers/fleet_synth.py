@@ -103,12 +103,26 @@ def _window(profile: Telemetry, start: int, n: int) -> Telemetry:
     idx = (start + np.arange(n)) % m
     dt = np.diff(profile.t, append=profile.t[-1] + np.median(np.diff(profile.t)))
     t = np.concatenate([[0.0], np.cumsum(dt[idx][:-1])])
-    return Telemetry(t, profile.speed_ms[idx], profile.power_w[idx], profile.temperature_c[idx],
-                     profile.grade_deg[idx], profile.mass_kg[idx], profile.wind_ms[idx], profile.hvac_w[idx])  # fmt: skip
+    return Telemetry(
+        t,
+        profile.speed_ms[idx],
+        profile.power_w[idx],
+        profile.temperature_c[idx],
+        profile.grade_deg[idx],
+        profile.mass_kg[idx],
+        profile.wind_ms[idx],
+        profile.hvac_w[idx],
+    )
 
 
-def vehicle_trip(profile: Telemetry, vehicle: SynthVehicle, trip: int, trip_s: float,
-                 noise_w: float = 200.0, t0: float | None = None) -> Telemetry:  # fmt: skip
+def vehicle_trip(
+    profile: Telemetry,
+    vehicle: SynthVehicle,
+    trip: int,
+    trip_s: float,
+    noise_w: float = 200.0,
+    t0: float | None = None,
+) -> Telemetry:
     """Telemetry of one trip: a window of the profile driven by this vehicle, starting at ``t0``
     (default ``trip * (trip_s + TRIP_GAP_S)``)."""
     from gbe_filters.environment import Environment
@@ -129,15 +143,28 @@ def vehicle_trip(profile: Telemetry, vehicle: SynthVehicle, trip: int, trip_s: f
     power = physics_power(w.speed_ms, prev, w.grade_deg, w.wind_ms, env, dt, params, vehicle.rolling_scale)
     power = power + vehicle.brake_drag_n * w.speed_ms + rng.normal(0.0, noise_w, n)
     t0 = trip * (trip_s + TRIP_GAP_S) if t0 is None else t0
-    return Telemetry(w.t + t0, w.speed_ms, power, np.full(n, vehicle.temperature_c), w.grade_deg,
-                     np.full(n, vehicle.mass_kg if vehicle.reported_mass_kg is None else vehicle.reported_mass_kg),
-                     w.wind_ms,
-                     np.full(n, float(hvac_power(vehicle.temperature_c, params.hvac))))  # fmt: skip
+    return Telemetry(
+        w.t + t0,
+        w.speed_ms,
+        power,
+        np.full(n, vehicle.temperature_c),
+        w.grade_deg,
+        np.full(n, vehicle.mass_kg if vehicle.reported_mass_kg is None else vehicle.reported_mass_kg),
+        w.wind_ms,
+        np.full(n, float(hvac_power(vehicle.temperature_c, params.hvac))),
+    )
 
 
-def write_fleet_logs(out_dir: str | os.PathLike, vehicles: list[SynthVehicle], trips: int = 2,
-                     trip_s: float = 600.0, profile: Telemetry | None = None, gz: bool = False,
-                     noise_w: float = 200.0, repeat: int = 1) -> list[Path]:  # fmt: skip
+def write_fleet_logs(
+    out_dir: str | os.PathLike,
+    vehicles: list[SynthVehicle],
+    trips: int = 2,
+    trip_s: float = 600.0,
+    profile: Telemetry | None = None,
+    gz: bool = False,
+    noise_w: float = 200.0,
+    repeat: int = 1,
+) -> list[Path]:
     """Write ``trips`` candump logs per vehicle into ``out_dir``; return their paths.
 
     Names are ``<key>_trip<NN>.log`` (``.log.gz`` with ``gz``), so

@@ -15,8 +15,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 BAD_KINDS: tuple[str, ...] = (
-    "malformed", "truncated", "bad_hex", "bad_dlc", "time_backwards", "remote", "error_frame", "corrupt_file",
-)  # fmt: skip
+    "malformed",
+    "truncated",
+    "bad_hex",
+    "bad_dlc",
+    "time_backwards",
+    "remote",
+    "error_frame",
+    "corrupt_file",
+)
 """Kinds of skipped lines, in report order."""
 
 FIRST_N = 5
@@ -64,10 +71,16 @@ class LineStats:
 
     def to_dict(self) -> dict:
         """JSON form: ``{"total": n, "kinds": {kind: {"count", "first_lines"}}, "time_jumps": {...}}``."""
-        kinds = {k: {"count": self.counts[k], "first_lines": list(self.first.get(k, []))}
-                 for k in BAD_KINDS + tuple(sorted(set(self.counts) - set(BAD_KINDS))) if k in self.counts}  # fmt: skip
-        return {"total": self.total, "kinds": kinds,
-                "time_jumps": {"count": self.jumps, "first_lines": list(self.first_jumps)}}  # fmt: skip
+        kinds = {
+            k: {"count": self.counts[k], "first_lines": list(self.first.get(k, []))}
+            for k in BAD_KINDS + tuple(sorted(set(self.counts) - set(BAD_KINDS)))
+            if k in self.counts
+        }
+        return {
+            "total": self.total,
+            "kinds": kinds,
+            "time_jumps": {"count": self.jumps, "first_lines": list(self.first_jumps)},
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> LineStats:
@@ -112,14 +125,31 @@ class CanFrames:
 
     @classmethod
     def empty(cls) -> CanFrames:
-        return cls(np.zeros(0), np.zeros(0, np.uint32), np.zeros(0, bool), np.zeros(0, np.uint8),
-                   np.zeros((0, 8), np.uint8), np.zeros(0, bool), np.zeros(0, np.int16), [],
-                   np.zeros(0, np.int64))  # fmt: skip
+        return cls(
+            np.zeros(0),
+            np.zeros(0, np.uint32),
+            np.zeros(0, bool),
+            np.zeros(0, np.uint8),
+            np.zeros((0, 8), np.uint8),
+            np.zeros(0, bool),
+            np.zeros(0, np.int16),
+            [],
+            np.zeros(0, np.int64),
+        )
 
     def take(self, idx: np.ndarray) -> CanFrames:
         """Subset by index or boolean mask."""
-        return CanFrames(self.t[idx], self.can_id[idx], self.extended[idx], self.dlc[idx], self.data[idx],
-                         self.fd[idx], self.channel[idx], self.channels, self.line[idx])  # fmt: skip
+        return CanFrames(
+            self.t[idx],
+            self.can_id[idx],
+            self.extended[idx],
+            self.dlc[idx],
+            self.data[idx],
+            self.fd[idx],
+            self.channel[idx],
+            self.channels,
+            self.line[idx],
+        )
 
     @classmethod
     def concat(cls, parts: list[CanFrames]) -> CanFrames:
@@ -130,14 +160,22 @@ class CanFrames:
         names: list[str] = []
         chans = []
         for p in parts:
-            remap = np.array([names.index(n) if n in names else (names.append(n) or len(names) - 1)
-                              for n in p.channels] or [0], dtype=np.int16)  # fmt: skip
+            remap = np.array(
+                [names.index(n) if n in names else (names.append(n) or len(names) - 1) for n in p.channels]
+                or [0],
+                dtype=np.int16,
+            )
             chans.append(remap[p.channel])
         w = max(p.data.shape[1] for p in parts)
         data = np.concatenate([np.pad(p.data, ((0, 0), (0, w - p.data.shape[1]))) for p in parts])
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "can_id", "extended", "dlc")),
-                   data, np.concatenate([p.fd for p in parts]), np.concatenate(chans), names,
-                   np.concatenate([p.line for p in parts]))  # fmt: skip
+        return cls(
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "can_id", "extended", "dlc")),
+            data,
+            np.concatenate([p.fd for p in parts]),
+            np.concatenate(chans),
+            names,
+            np.concatenate([p.line for p in parts]),
+        )
 
 
 def time_order(t: np.ndarray, ref: float, max_jump_s: float) -> tuple[np.ndarray, np.ndarray, float]:

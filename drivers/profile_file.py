@@ -30,7 +30,9 @@ def find_profile(name_or_path: str | os.PathLike, bundled: tuple[str, ...]) -> P
     if not path.exists() and s in bundled:
         path = bundled_profile_path(s)
     if not path.exists():
-        raise ProfileError(f"no such profile: {s} (bundled profiles: {', '.join(bundled)}; or give a .toml path)")
+        raise ProfileError(
+            f"no such profile: {s} (bundled profiles: {', '.join(bundled)}; or give a .toml path)"
+        )
     logger.debug("profile %s: %s", s, path)
     return path
 
@@ -57,18 +59,23 @@ def parse_toml(text: str, src: str) -> dict:
         raise ProfileError(f"{src}: not valid TOML (nested too deeply)") from None
 
 
-def field_table(d: dict, src: str, top_keys: set[str], table: str, fields: tuple[str, ...],
-                required: tuple[str, ...]) -> dict:  # fmt: skip
+def field_table(
+    d: dict, src: str, top_keys: set[str], table: str, fields: tuple[str, ...], required: tuple[str, ...]
+) -> dict:
     """Check a parsed profile's top-level keys and its field table (``[signals]``, ``[columns]``); return the table."""
     unknown = set(d) - top_keys
     if unknown:
-        raise ProfileError(f"{src}: unknown key(s) {', '.join(sorted(unknown))} (expected {', '.join(sorted(top_keys))})")
+        raise ProfileError(
+            f"{src}: unknown key(s) {', '.join(sorted(unknown))} (expected {', '.join(sorted(top_keys))})"
+        )
     t = d.get(table)
     if not isinstance(t, dict):
         raise ProfileError(f"{src}: a [{table}] table is required")
     bad = set(t) - set(fields)
     if bad:
-        raise ProfileError(f"{src}: unknown field(s) {', '.join(sorted(bad))} in [{table}] (fields: {', '.join(fields)})")
+        raise ProfileError(
+            f"{src}: unknown field(s) {', '.join(sorted(bad))} in [{table}] (fields: {', '.join(fields)})"
+        )
     missing = [f for f in required if f not in t]
     if missing:
         raise ProfileError(f"{src}: [{table}] lacks required field(s) {', '.join(missing)}")

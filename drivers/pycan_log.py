@@ -63,9 +63,14 @@ DEFAULT_CHUNK_FRAMES = 25_000
 """Messages per chunk of :class:`PycanReader` (bounded memory: a few MB per chunk)."""
 
 
-def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None = None,
-                         prev_t: float = -math.inf, max_jump_s: float = DEFAULT_MAX_JUMP_S,
-                         line_numbers: list[int] | None = None) -> tuple[CanFrames, LineStats, float]:  # fmt: skip
+def frames_from_messages(
+    messages,
+    line_offset: int = 0,
+    stats: LineStats | None = None,
+    prev_t: float = -math.inf,
+    max_jump_s: float = DEFAULT_MAX_JUMP_S,
+    line_numbers: list[int] | None = None,
+) -> tuple[CanFrames, LineStats, float]:
     """Columnar frames from python-can messages (error/remote frames counted and skipped).
 
     Returns the frames, the skip counts (added to ``stats`` if given) and the
@@ -110,9 +115,17 @@ def frames_from_messages(messages, line_offset: int = 0, stats: LineStats | None
     back, jump, latest = time_order(t_arr, prev_t, max_jump_s)
     stats.add("time_backwards", line_no[back])
     stats.add_jumps(line_no[jump])
-    frames = CanFrames(t_arr, np.array(ids, dtype=np.uint32), np.array(ext, dtype=bool),
-                       np.array(dlc, dtype=np.uint8), data, np.array(fd, dtype=bool),
-                       np.array(chans, dtype=np.int16), list(names), line_no).take(np.flatnonzero(~back))  # fmt: skip
+    frames = CanFrames(
+        t_arr,
+        np.array(ids, dtype=np.uint32),
+        np.array(ext, dtype=bool),
+        np.array(dlc, dtype=np.uint8),
+        data,
+        np.array(fd, dtype=bool),
+        np.array(chans, dtype=np.int16),
+        list(names),
+        line_no,
+    ).take(np.flatnonzero(~back))
     return frames, stats, latest
 
 
@@ -200,9 +213,14 @@ class PycanReader:
     stats : counts of skipped lines to continue
     """
 
-    def __init__(self, path: str | os.PathLike, chunk_frames: int = DEFAULT_CHUNK_FRAMES,
-                 max_jump_s: float = DEFAULT_MAX_JUMP_S, state: PycanState | None = None,
-                 stats: LineStats | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        chunk_frames: int = DEFAULT_CHUNK_FRAMES,
+        max_jump_s: float = DEFAULT_MAX_JUMP_S,
+        state: PycanState | None = None,
+        stats: LineStats | None = None,
+    ) -> None:
         self.path = os.fspath(path)
         self.suffix = _suffix(path)
         self.chunk_frames = max(int(chunk_frames), 1)
@@ -229,8 +247,10 @@ class PycanReader:
             raise
         except Exception as exc:  # noqa: BLE001 - python-can readers raise many types on bad files
             if n == 0:
-                raise LogError(f"{self.path}: cannot read as {self.suffix} log ({type(exc).__name__}: "
-                               f"{str(exc).splitlines()[0][:200] if str(exc) else ''})") from None  # fmt: skip
+                raise LogError(
+                    f"{self.path}: cannot read as {self.suffix} log ({type(exc).__name__}: "
+                    f"{str(exc).splitlines()[0][:200] if str(exc) else ''})"
+                ) from None
             stats.add("corrupt_file", [n + 1])
             logger.warning("%s: unreadable after message %d; reading stops there", self.path, n)
 
@@ -268,7 +288,12 @@ class PycanReader:
                     break
                 except (OSError, EOFError, gzip.BadGzipFile) as exc:  # damaged gzip stream
                     stats.add("corrupt_file", [lines.line + 1])
-                    logger.warning("%s: stream damaged after line %d (%s); reading stops there", self.path, lines.line, exc)
+                    logger.warning(
+                        "%s: stream damaged after line %d (%s); reading stops there",
+                        self.path,
+                        lines.line,
+                        exc,
+                    )
                     lines.pending = []
                     break
                 except Exception as exc:  # noqa: BLE001 - python-can raised on one line: count it, go on after it
@@ -276,7 +301,9 @@ class PycanReader:
                         prelude = [t for _, t in lines.pending[:-1]][:_PRELUDE_MAX]
                     *skipped, (ln, _) = lines.pending or [(lines.line, "")]
                     dropped(skipped)
-                    kind = "bad_hex" if isinstance(exc, binascii.Error) or "base 16" in str(exc) else "malformed"
+                    kind = (
+                        "bad_hex" if isinstance(exc, binascii.Error) or "base 16" in str(exc) else "malformed"
+                    )
                     stats.add("truncated" if lines.unterminated else kind, [ln])
                     lines.pending = []
                     lines.prelude = list(prelude)

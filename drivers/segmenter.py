@@ -66,15 +66,17 @@ SEGMENT_M_RANGE = (1.0, 100_000.0)
 MAX_GAP_S_LIMIT = 3600.0
 """Largest ``max_gap_s`` accepted (s)."""
 
-SAMPLE_LIMITS = np.array([
-    (-np.inf, np.inf),  # t (finite is checked separately)
-    (-150.0, 150.0),  # speed, m/s
-    (-1e7, 1e7),  # battery power, W (2000 V x 5000 A)
-    (-80.0, 100.0),  # temperature, degC
-    (50.0, 100_000.0),  # mass, kg
-    (-45.0, 45.0),  # grade, deg
-    (-100.0, 100.0),  # wind, m/s
-])  # fmt: skip
+SAMPLE_LIMITS = np.array(
+    [
+        (-np.inf, np.inf),  # t (finite is checked separately)
+        (-150.0, 150.0),  # speed, m/s
+        (-1e7, 1e7),  # battery power, W (2000 V x 5000 A)
+        (-80.0, 100.0),  # temperature, degC
+        (50.0, 100_000.0),  # mass, kg
+        (-45.0, 45.0),  # grade, deg
+        (-100.0, 100.0),  # wind, m/s
+    ]
+)
 """Physical range of the sample columns (t, v, P, T, m, grade, wind): samples outside are dropped, counted."""
 
 DEVICE_POWER_LIMIT_W = 1e6
@@ -125,8 +127,9 @@ class SegmenterCounts:
     samples_out_of_range: int = 0  # finite but outside SAMPLE_LIMITS (a corrupt value), dropped
 
 
-def kinetic_correction(mass: float, v_start: float, v_end: float, eta_drive: float = 1.0,
-                       eta_regen: float = 1.0) -> float:  # fmt: skip
+def kinetic_correction(
+    mass: float, v_start: float, v_end: float, eta_drive: float = 1.0, eta_regen: float = 1.0
+) -> float:
     """Battery energy attributed to the change of kinetic energy (J), to subtract from E_batt."""
     dke = 0.5 * mass * (v_end * v_end - v_start * v_start)
     return dke / eta_drive if dke > 0 else dke * eta_regen
@@ -158,8 +161,12 @@ class Segmenter:
     @property
     def totals(self) -> dict[str, float]:
         c = self._cum
-        return {"distance_m": float(c[0]), "energy_out_j": float(c[1]), "regen_j": float(c[2]),
-                "duration_s": float(c[3])}  # fmt: skip
+        return {
+            "distance_m": float(c[0]),
+            "energy_out_j": float(c[1]),
+            "regen_j": float(c[2]),
+            "duration_s": float(c[3]),
+        }
 
     def partial(self) -> dict[str, float]:
         """Distance and energy of the segment in progress (part of the totals)."""
@@ -173,8 +180,19 @@ class Segmenter:
         n = len(tel)
         if n == 0:
             return []
-        x = np.stack([tel.t, tel.speed_ms, tel.power_w, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms,
-                      self._device_power(tel)], axis=1)  # fmt: skip
+        x = np.stack(
+            [
+                tel.t,
+                tel.speed_ms,
+                tel.power_w,
+                tel.temperature_c,
+                tel.mass_kg,
+                tel.grade_deg,
+                tel.wind_ms,
+                self._device_power(tel),
+            ],
+            axis=1,
+        )
         finite = np.all(np.isfinite(x[:, :7]), axis=1)  # the measured device power may be NaN (not measured)
         if not finite.all():  # never integrate a non-finite sample: it would poison every later total
             self.counts.samples_nonfinite += int(np.count_nonzero(~finite))
@@ -303,8 +321,16 @@ class Segmenter:
             buf = self._scratch = (np.empty((N_TRACE + 1, cap)), np.empty((N_TRACE + 1, cap)))
         return buf[0][:, :width], buf[1][:, :width]
 
-    def _emit(self, seg: dict, end: np.ndarray, v_end: float, vmin: float, vmax: float,
-              out: list[Segment], end2: np.ndarray | None = None) -> None:  # fmt: skip
+    def _emit(
+        self,
+        seg: dict,
+        end: np.ndarray,
+        v_end: float,
+        vmin: float,
+        vmax: float,
+        out: list[Segment],
+        end2: np.ndarray | None = None,
+    ) -> None:
         cfg = self.config
         d = end - seg["cum"]
         dist, e_batt, regen, dur = (float(x) for x in d[:4])
@@ -315,11 +341,16 @@ class Segmenter:
         if end2 is not None:  # the trace regressor carries the kinetic energy: no steady-state correction
             d2 = end2 - seg["cum2"]
             measured = d2[N_TRACE] >= (1.0 - 1e-9) * dur
-            trace = {"regressor": tuple(d2[:N_PARAMS].tolist()), "known_j": float(d2[KNOWN]),
-                     "device_j": float(d2[DEVICE]) if measured else math.nan,
-                     "regen_regressor": tuple(d2[REGEN_REGRESSOR].tolist()),
-                     "kinetic_j": float(d2[KINETIC]), "regen_known_j": float(d2[REGEN_KNOWN]),
-                     "gross_j": float(d2[GROSS]), "device_s": float(d2[N_TRACE])}  # fmt: skip
+            trace = {
+                "regressor": tuple(d2[:N_PARAMS].tolist()),
+                "known_j": float(d2[KNOWN]),
+                "device_j": float(d2[DEVICE]) if measured else math.nan,
+                "regen_regressor": tuple(d2[REGEN_REGRESSOR].tolist()),
+                "kinetic_j": float(d2[KINETIC]),
+                "regen_known_j": float(d2[REGEN_KNOWN]),
+                "gross_j": float(d2[GROSS]),
+                "device_s": float(d2[N_TRACE]),
+            }
         elif cfg.ke_correction:
             e -= kinetic_correction(mass, seg["v"], v_end, cfg.eta_drive, cfg.eta_regen)
         reason = None
@@ -337,9 +368,22 @@ class Segmenter:
             self.counts.rejected[reason] += 1
         if reason is not None and cfg.unsteady == "drop":
             return
-        out.append(Segment(distance_m=dist, duration_s=dur, speed_ms=speed, energy_j=e, temperature_c=temp,
-                           mass_kg=mass, grade_deg=grade, wind_ms=wind, t_start=seg["t"], regen_j=regen,
-                           steady=reason is None, **trace))  # fmt: skip
+        out.append(
+            Segment(
+                distance_m=dist,
+                duration_s=dur,
+                speed_ms=speed,
+                energy_j=e,
+                temperature_c=temp,
+                mass_kg=mass,
+                grade_deg=grade,
+                wind_ms=wind,
+                t_start=seg["t"],
+                regen_j=regen,
+                steady=reason is None,
+                **trace,
+            )
+        )
 
     # -- checkpointing --------------------------------------------------------
     def state_dict(self) -> dict:
@@ -362,16 +406,25 @@ class Segmenter:
         self._cum = np.array(d["cum"], dtype=float)
         cum2 = np.array(d.get("cum2", []), dtype=float)
         if cum2.shape != self._cum2.shape:
-            raise ValueError(f"segmenter state has {cum2.size} trace integrals, this segmenter {self._cum2.size}")
+            raise ValueError(
+                f"segmenter state has {cum2.size} trace integrals, this segmenter {self._cum2.size}"
+            )
         self._cum2 = cum2
         seg = d["seg"]
         self._seg = None if seg is None else {**seg, "cum": np.array(seg["cum"], dtype=float)}
         if self._seg is not None and "cum2" in self._seg:
             self._seg["cum2"] = np.array(self._seg["cum2"], dtype=float)
         c = d["counts"]
-        self.counts = SegmenterCounts(int(c["segments"]), int(c["steady"]), {k: int(v) for k, v in c["rejected"].items()},
-                                      int(c["broken"]), int(c["gaps"]), float(c["gap_s"]),
-                                      int(c.get("samples_nonfinite", 0)), int(c.get("samples_out_of_range", 0)))  # fmt: skip
+        self.counts = SegmenterCounts(
+            int(c["segments"]),
+            int(c["steady"]),
+            {k: int(v) for k, v in c["rejected"].items()},
+            int(c["broken"]),
+            int(c["gaps"]),
+            float(c["gap_s"]),
+            int(c.get("samples_nonfinite", 0)),
+            int(c.get("samples_out_of_range", 0)),
+        )
 
 
 def segment_telemetry(

@@ -237,9 +237,15 @@ class SumoCosim:
         self.route: list[str] = []
         self.net_path: Path | None = None
         self.stats: dict = {
-            "steps": 0, "sim_time_s": 0.0, "distance_m": 0.0, "arrived": False, "stopped_at_step_limit": False,
-            "background_inserted": 0, "background_teleports": 0, "background_refused": 0,
-        }  # fmt: skip
+            "steps": 0,
+            "sim_time_s": 0.0,
+            "distance_m": 0.0,
+            "arrived": False,
+            "stopped_at_step_limit": False,
+            "background_inserted": 0,
+            "background_teleports": 0,
+            "background_refused": 0,
+        }
         self._bg_edges: list[str] | None = None
         self._trace: list[Trace] = []
         self._tmpdir: tempfile.TemporaryDirectory | None = None
@@ -271,10 +277,23 @@ class SumoCosim:
         add = Path(self._tmpdir.name) / "gbe_vtypes.add.xml"
         add.write_text(self._vtypes_xml())
         args = [
-            "sumo", "-n", str(self.net_path), "-a", str(add), "--step-length", repr(float(cfg.step_s)),
-            "--seed", str(int(cfg.seed) % 2**31), "--time-to-teleport", repr(float(cfg.time_to_teleport)),
-            "--no-step-log", "--no-warnings", "--duration-log.disable", "--device.battery.track-fuel", "false",
-        ]  # fmt: skip
+            "sumo",
+            "-n",
+            str(self.net_path),
+            "-a",
+            str(add),
+            "--step-length",
+            repr(float(cfg.step_s)),
+            "--seed",
+            str(int(cfg.seed) % 2**31),
+            "--time-to-teleport",
+            repr(float(cfg.time_to_teleport)),
+            "--no-step-log",
+            "--no-warnings",
+            "--duration-log.disable",
+            "--device.battery.track-fuel",
+            "false",
+        ]
         with _captured_stderr() as err:
             try:
                 libsumo.start(args)
@@ -285,7 +304,13 @@ class SumoCosim:
                 ) from None
         _ACTIVE.append(self)
         self._started = True
-        logger.info("SUMO started on %s (step %g s, seed %d, plant %s)", self.net_path, cfg.step_s, cfg.seed, cfg.plant)
+        logger.info(
+            "SUMO started on %s (step %g s, seed %d, plant %s)",
+            self.net_path,
+            cfg.step_s,
+            cfg.seed,
+            cfg.plant,
+        )
         try:
             self.route = self._resolve_route()
             if cfg.depart_s > 0:  # the lights run from 0; the ego departs later
@@ -383,8 +408,15 @@ class SumoCosim:
         with _captured_stderr() as err:
             try:
                 ls.route.add("gbe_ego_route", self.route)
-                ls.vehicle.add(EGO_ID, "gbe_ego_route", typeID=EGO_TYPE, depart="now", departSpeed="0",
-                               departLane="best", arrivalSpeed=self.config.arrival_speed)  # fmt: skip
+                ls.vehicle.add(
+                    EGO_ID,
+                    "gbe_ego_route",
+                    typeID=EGO_TYPE,
+                    depart="now",
+                    departSpeed="0",
+                    departLane="best",
+                    arrivalSpeed=self.config.arrival_speed,
+                )
             except Exception as exc:
                 raise SumoError(f"cannot insert the ego vehicle: {_sumo_message(err, exc)}") from None
 
@@ -406,8 +438,9 @@ class SumoCosim:
         if not chunks:
             return
         tr = Trace.concat(self._trace)
-        power, hvac = fastsim_trace_power(tr.t, tr.speed_ms, tr.grade_deg, tr.wind_ms, self.config.env,
-                                          self.config.fastsim_vehicle)  # fmt: skip
+        power, hvac = fastsim_trace_power(
+            tr.t, tr.speed_ms, tr.grade_deg, tr.wind_ms, self.config.env, self.config.fastsim_vehicle
+        )
         k = 0
         for c in chunks:
             n = len(c)
@@ -474,7 +507,10 @@ class SumoCosim:
         if EGO_ID in ls.simulation.getArrivedIDList():
             last = len(self.route) - 1
             # a last edge shorter than one step's travel is entered and left within the step
-            if state["route_index"] == last or state.get("to_end_m", np.inf) <= state["prev_v"] * cfg.step_s + 1.0:
+            if (
+                state["route_index"] == last
+                or state.get("to_end_m", np.inf) <= state["prev_v"] * cfg.step_s + 1.0
+            ):
                 self.stats["arrived"] = True
                 return True
             edge = self.route[max(state["route_index"], 0)]
@@ -517,11 +553,27 @@ class SumoCosim:
                     v.setMaxSpeed(EGO_ID, float(self.config.edge_speeds[road]))
         speed = v.getSpeed(EGO_ID)
         if idx == len(self.route) - 2:  # on the second-to-last edge: how far to the route's end
-            state["to_end_m"] = v.getDrivingDistance(EGO_ID, self.route[-1], ls.lane.getLength(f"{self.route[-1]}_0"))
+            state["to_end_m"] = v.getDrivingDistance(
+                EGO_ID, self.route[-1], ls.lane.getLength(f"{self.route[-1]}_0")
+            )
         x, y, z = v.getPosition3D(EGO_ID)
         elec = v.getElectricityConsumption(EGO_ID) * 3600.0  # Wh/s -> W
-        rows.append((t, speed, state["prev_v"], v.getAcceleration(EGO_ID), v.getSlope(EGO_ID), v.getAngle(EGO_ID),
-                     x, y, z, v.getDistance(EGO_ID), elec, idx))  # fmt: skip
+        rows.append(
+            (
+                t,
+                speed,
+                state["prev_v"],
+                v.getAcceleration(EGO_ID),
+                v.getSlope(EGO_ID),
+                v.getAngle(EGO_ID),
+                x,
+                y,
+                z,
+                v.getDistance(EGO_ID),
+                elec,
+                idx,
+            )
+        )
         state["prev_v"] = speed
 
     def _entered_edge(self, idx: int, t: float) -> None:
@@ -579,8 +631,15 @@ class SumoCosim:
         n = self.stats["background_inserted"] + self.stats["background_refused"]
         try:
             ls.route.add(f"gbe_bg_route_{n}", list(found.edges))
-            ls.vehicle.add(f"gbe_bg_{n}", f"gbe_bg_route_{n}", typeID=BACKGROUND_TYPE, depart="now",
-                           departLane="best", departPos="base", departSpeed="0")  # fmt: skip
+            ls.vehicle.add(
+                f"gbe_bg_{n}",
+                f"gbe_bg_route_{n}",
+                typeID=BACKGROUND_TYPE,
+                depart="now",
+                departLane="best",
+                departPos="base",
+                departSpeed="0",
+            )
         except Exception:  # libsumo.TraCIException: SUMO refuses this departure; the run goes on
             self.stats["background_refused"] += 1
             return
@@ -592,7 +651,9 @@ class SumoCosim:
         t, v, v0, acc, grade, heading, x, y, z, odo, elec = a.T
         wind = env.headwind(heading)
         scale = 1.0 + cfg.ageing_per_km * (odo[0] / 1000.0)
-        phys = physics_power(v, v0, grade, wind, env, dt, cfg.params, scale, cfg.regen_efficiency, cfg.vehicle)
+        phys = physics_power(
+            v, v0, grade, wind, env, dt, cfg.params, scale, cfg.regen_efficiency, cfg.vehicle
+        )
         if cfg.noise_w > 0:
             phys = phys + self._rng.normal(0.0, cfg.noise_w, size=phys.shape)
         ep = sumo_energy_params(env, cfg.params, cfg.sumo_vehicle)

@@ -29,8 +29,6 @@ BUNDLED_ROUTES = "gbe_town.routes.json"
 DEFAULT_ROUTE = "default"
 
 
-
-
 def bundled_net_path() -> Path:
     """Path of the bundled network (a real file inside the installed package)."""
     return Path(str(resources.files("gbe_filters.data").joinpath(BUNDLED_NET)))

@@ -50,8 +50,12 @@ SUMO_AIR_DENSITY = 1.2041
 SUMO_DEFAULT_EFFICIENCY = {"propulsionEfficiency": 0.98, "recuperationEfficiency": 0.96}
 """SUMO 1.28 defaults of the parameters the paper preset does not set (measured from its output)."""
 
-SUMO_DEFAULT_VEHICLE = {"frontSurfaceArea": 2.6, "airDragCoefficient": 0.35, "rollDragCoefficient": 0.01,
-                        "constantPowerIntake": 100.0}  # fmt: skip
+SUMO_DEFAULT_VEHICLE = {
+    "frontSurfaceArea": 2.6,
+    "airDragCoefficient": 0.35,
+    "rollDragCoefficient": 0.01,
+    "constantPowerIntake": 100.0,
+}
 """SUMO 1.28's default Energy vehicle (measured: 101.1 kJ per 500 m at 13 m/s, 303.3 kJ at 30 m/s, 1000 kg)."""
 
 PLANTS = ("physics", "sumo", "fastsim")
@@ -99,11 +103,22 @@ def physics_power(
     return np.where(total < 0.0, total * regen_efficiency, total)
 
 
-def _vehicle_power(speed: ArrayLike, prev_speed: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike, env: Environment,
-                   dt: float, vehicle: Vehicle, rolling_scale: float) -> np.ndarray:  # fmt: skip
+def _vehicle_power(
+    speed: ArrayLike,
+    prev_speed: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    env: Environment,
+    dt: float,
+    vehicle: Vehicle,
+    rolling_scale: float,
+) -> np.ndarray:
     """Battery power of a vehicle with a drivetrain: devices + split(wheel road load + m_eff dv/dt) (W)."""
-    veh = vehicle if rolling_scale == 1.0 else vehicle.with_changes(c1=vehicle.c1 * rolling_scale,
-                                                                    c2=vehicle.c2 * rolling_scale)  # fmt: skip
+    veh = (
+        vehicle
+        if rolling_scale == 1.0
+        else vehicle.with_changes(c1=vehicle.c1 * rolling_scale, c2=vehicle.c2 * rolling_scale)
+    )
     v = np.maximum(np.asarray(speed, dtype=float), 1e-6)
     kin = kinetic_power(speed, prev_speed, env.mass_kg * veh.rotational_mass_factor, dt)
     f_wheel = wheel_force(v, env.temperature_c, env.mass_kg, grade_deg, wind, veh) + kin / v
@@ -157,9 +172,13 @@ def sumo_wind_power(
 
 
 def fastsim_trace_power(
-    t: ArrayLike, speed: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike, env: Environment,
+    t: ArrayLike,
+    speed: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    env: Environment,
     vehicle: str = DEFAULT_FASTSIM_VEHICLE,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+) -> tuple[np.ndarray, np.ndarray]:
     """Battery power and HVAC power (W) of FASTSim vehicle ``vehicle`` driving the trace (``fastsim`` plant)."""
     from gbe_filters.fastsim_plant import fastsim_vehicle, regen_power_limit, run_cycle, soften_braking
 

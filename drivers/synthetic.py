@@ -16,8 +16,15 @@ from .frames import CanFrames
 from .telemetry import Telemetry
 
 
-def synthetic_telemetry(duration_s: float = 300.0, dt: float = 0.1, seed: int = 0, temperature_c: float = 15.0,
-                        mass_kg: float = 1100.0, wind_ms: float = 2.0, noise_w: float = 200.0) -> Telemetry:  # fmt: skip
+def synthetic_telemetry(
+    duration_s: float = 300.0,
+    dt: float = 0.1,
+    seed: int = 0,
+    temperature_c: float = 15.0,
+    mass_kg: float = 1100.0,
+    wind_ms: float = 2.0,
+    noise_w: float = 200.0,
+) -> Telemetry:
     """Cruise phases of 60 s (8-30 m/s) joined by 10 s ramps; gentle +-0.5 deg hills."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration_s, dt)
@@ -35,7 +42,9 @@ def synthetic_telemetry(duration_s: float = 300.0, dt: float = 0.1, seed: int = 
     wind = np.full(n, wind_ms)
     steady_w = baseline_energy(v, temp, mass, grade, wind) / UNIT_DISTANCE_M * v
     power = steady_w + mass * v * acc + rng.normal(0.0, noise_w, n)
-    return Telemetry(t, v, power, temp, grade, mass, wind, hvac_power(temp))  # the HVAC power the plant drew (eq 11)
+    return Telemetry(
+        t, v, power, temp, grade, mass, wind, hvac_power(temp)
+    )  # the HVAC power the plant drew (eq 11)
 
 
 def encode_frames(tel: Telemetry) -> CanFrames:

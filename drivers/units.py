@@ -140,14 +140,19 @@ def parse_conversion(field_name: str, d: dict, where: str) -> Conversion:
         sign = float(d.get("sign", 1.0))
     except (TypeError, ValueError):
         raise ProfileError(f"{where}: scale and sign must be numbers") from None
-    if not (math.isfinite(scale) and SCALE_RANGE[0] <= abs(scale) <= SCALE_RANGE[1]) or sign not in (1.0, -1.0):
-        raise ProfileError(f"{where}: scale must be finite with magnitude in [{SCALE_RANGE[0]:g}, {SCALE_RANGE[1]:g}], "
-                           "sign +1 or -1")  # fmt: skip
+    if not (math.isfinite(scale) and SCALE_RANGE[0] <= abs(scale) <= SCALE_RANGE[1]) or sign not in (
+        1.0,
+        -1.0,
+    ):
+        raise ProfileError(
+            f"{where}: scale must be finite with magnitude in [{SCALE_RANGE[0]:g}, {SCALE_RANGE[1]:g}], "
+            "sign +1 or -1"
+        )
     if field_name in SIGN_WORDS:
         key, words = SIGN_WORDS[field_name]
         word = d.get(key)
         if word is None and field_name in _MUST_SAY_SIGN:
-            raise ProfileError(f"{where}: say which sign is discharge: discharge = \"positive\" or \"negative\"")
+            raise ProfileError(f'{where}: say which sign is discharge: discharge = "positive" or "negative"')
         if word is not None:
             if not isinstance(word, str) or word not in words:
                 raise ProfileError(f"{where}: {key} must be one of {', '.join(words)}")

@@ -11,14 +11,20 @@ from collections.abc import Callable
 from typing import Any
 
 
-def lazy_exports(package: str, exports: dict[str, str], namespace: dict[str, Any]) -> tuple[Callable, Callable]:
+def lazy_exports(
+    package: str, exports: dict[str, str], namespace: dict[str, Any]
+) -> tuple[Callable, Callable]:
     """``__getattr__`` and ``__dir__`` for a package whose ``exports`` map name -> module (relative or absolute)."""
 
     def __getattr__(name: str) -> Any:
         module = exports.get(name)
         if module is None:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        mod = importlib.import_module(module, package) if module.startswith(".") else importlib.import_module(module)
+        mod = (
+            importlib.import_module(module, package)
+            if module.startswith(".")
+            else importlib.import_module(module)
+        )
         value = getattr(mod, name)
         namespace[name] = value
         return value

@@ -51,7 +51,9 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
             except OSError:
                 continue
             if (qs.st_dev, qs.st_ino) == (st.st_dev, st.st_ino):
-                raise OutputError(f"cannot write {p}: it is the input {os.fspath(q)} (refused, the input is kept)")
+                raise OutputError(
+                    f"cannot write {p}: it is the input {os.fspath(q)} (refused, the input is kept)"
+                )
     parent = p.parent
     if not parent.is_dir():
         raise OutputError(f"cannot write {p}: no such directory {parent}")
@@ -139,7 +141,9 @@ FIGURE_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg")
 """Formats :func:`save_figure` writes (by the path's suffix; no suffix: PNG)."""
 
 
-def save_figure(fig, path: str | os.PathLike, dpi: int = 110, inputs: Iterable[str | os.PathLike | None] = ()) -> Path:
+def save_figure(
+    fig, path: str | os.PathLike, dpi: int = 110, inputs: Iterable[str | os.PathLike | None] = ()
+) -> Path:
     """Render a matplotlib ``Figure`` and write it atomically (:func:`check_output` first).
 
     The format comes from the suffix (one of :data:`FIGURE_FORMATS`, else

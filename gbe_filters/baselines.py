@@ -39,8 +39,9 @@ def running_mean(measured_j: ArrayLike, distance_m: ArrayLike, prior_j: ArrayLik
     return np.where(np.isfinite(pred) & (cd > 0), pred, prior)
 
 
-def scale_factor(measured_j: ArrayLike, prior_j: ArrayLike, forgetting: float = 0.999, p0: float = 1.0,
-                 unit_j: float = 1e5) -> np.ndarray:  # fmt: skip
+def scale_factor(
+    measured_j: ArrayLike, prior_j: ArrayLike, forgetting: float = 0.999, p0: float = 1.0, unit_j: float = 1e5
+) -> np.ndarray:
     """k * prior with k by scalar RLS with forgetting (k_0 = 1, variance ``p0``), predicted before each update."""
     y = np.asarray(measured_j, dtype=float) / unit_j
     x = np.asarray(prior_j, dtype=float) / unit_j

@@ -41,9 +41,13 @@ from .vehicle import PAPER, Vehicle
 
 
 def wheel_force(
-    speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike,
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
     vehicle: Vehicle = PAPER,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """Steady-state propulsion force at the wheel, eq (1)-(3) plus the speed-linear road-load term (N)."""
     v = np.asarray(speed, dtype=float)
     force = road_load_force(v, temperature, mass, grade_deg, wind, vehicle.params)
@@ -93,9 +97,13 @@ def battery_energy(
 
 
 def battery_power(
-    speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike,
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
     vehicle: Vehicle = PAPER,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """Steady-state battery power (W) at ``speed`` (>= 0; at standstill only the devices draw)."""
     v = np.asarray(speed, dtype=float)
     fb = battery_force(wheel_force(v, temperature, mass, grade_deg, wind, vehicle), v, vehicle)
@@ -103,17 +111,26 @@ def battery_power(
 
 
 def traction_region(
-    speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike,
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
     vehicle: Vehicle = PAPER,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """True where the wheel force is >= 0 (the battery energy is then exactly polynomial in v)."""
     return wheel_force(speed, temperature, mass, grade_deg, wind, vehicle) >= 0.0
 
 
 def traction_speed_floor(
-    temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike,
-    speed_range: tuple[float, float], vehicle: Vehicle = PAPER, iterations: int = 40,
-) -> np.ndarray:  # fmt: skip
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    speed_range: tuple[float, float],
+    vehicle: Vehicle = PAPER,
+    iterations: int = 40,
+) -> np.ndarray:
     """Lowest speed in ``speed_range`` with wheel force >= 0 per environment (NaN if none).
 
     The steady-state wheel force grows with speed (rolling, drag and the

@@ -59,9 +59,7 @@ class Environment:
         if vals[1] <= 0.0:
             raise InputError(f"mass must be > 0 kg, got {vals[1]:g}")
         if vals[2] < 0.0:
-            raise InputError(
-                f"wind speed must be >= 0 m/s (its direction is wind_from_deg), got {vals[2]:g}"
-            )
+            raise InputError(f"wind speed must be >= 0 m/s (its direction is wind_from_deg), got {vals[2]:g}")
         for f, v in zip(FIELDS, vals):
             object.__setattr__(self, f, v)
         object.__setattr__(self, "wind_from_deg", vals[3] % 360.0)
@@ -85,7 +83,9 @@ class Environment:
                 changes["wind_from_deg"] = parse_direction(wf)
         unknown = set(changes) - set(FIELDS)
         if unknown:
-            raise InputError(f"unknown environment field(s): {', '.join(sorted(unknown))} (known: {', '.join(FIELDS)})")
+            raise InputError(
+                f"unknown environment field(s): {', '.join(sorted(unknown))} (known: {', '.join(FIELDS)})"
+            )
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
 
     def headwind(self, heading_deg: ArrayLike) -> np.ndarray:

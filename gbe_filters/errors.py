@@ -150,4 +150,3 @@ class FleetInputError(GbeError):
 
 class CommandError(GbeError):
     """A user error detected by a CLI command (bad combination of options ...)."""
-

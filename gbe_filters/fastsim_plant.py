@@ -85,14 +85,18 @@ def _fastsim():
     try:
         import fastsim
     except ImportError:
-        raise FastsimError('FASTSim is not installed: pip install "gbe-filters[fastsim]" (fastsim 3.1)') from None
+        raise FastsimError(
+            'FASTSim is not installed: pip install "gbe-filters[fastsim]" (fastsim 3.1)'
+        ) from None
     return fastsim
 
 
 def resource_names() -> list[str]:
     """FASTSim's bundled vehicles, as ``fastsim.Vehicle.list_resources()`` names them (without ``.yaml``)."""
     fs = _fastsim()
-    return [str(p)[: -len(".yaml")] if str(p).endswith(".yaml") else str(p) for p in fs.Vehicle.list_resources()]
+    return [
+        str(p)[: -len(".yaml")] if str(p).endswith(".yaml") else str(p) for p in fs.Vehicle.list_resources()
+    ]
 
 
 def _base_name(name: str) -> str:
@@ -130,16 +134,29 @@ def fastsim_vehicle(name: str) -> Vehicle:
     bev = d.get("pt_type", {}).get("BEV")
     if bev is None:
         raise FastsimError(f"FASTSim vehicle {name!r} is not a battery-electric vehicle")
-    eta = _scalar_eff(bev["res"].get("eff_interp"), 0.97) * _scalar_eff(bev["transmission"].get("eff_interp"), 0.98)
+    eta = _scalar_eff(bev["res"].get("eff_interp"), 0.97) * _scalar_eff(
+        bev["transmission"].get("eff_interp"), 0.98
+    )
     em = bev["em"].get("eff_interp_achieved", {}).get("data", {}).get("values")
     eta *= max(em) if em else 0.93
     return Vehicle(
-        name=f"fastsim:{name}", description=f"FASTSim 3.1 vehicle {name}", source=f"fastsim:{name}",
-        kerb_mass_kg=float(d["mass_kilograms"]), payload_kg=FASTSIM_PAYLOAD_KG, cd=float(ch["drag_coef"]),
-        area_m2=float(ch["frontal_area_square_meters"]), rho=1.2, c1=float(ch["wheel_rr_coef"]), c2=0.0, c3=0.0,
-        eta_traction=min(eta, 1.0), eta_regen=min(eta, 1.0), aux_w=float(d.get("pwr_aux_base_watts", 0.0)),
-        hvac=HvacLaw("none"), **FASTSIM_RANGES,
-    )  # fmt: skip
+        name=f"fastsim:{name}",
+        description=f"FASTSim 3.1 vehicle {name}",
+        source=f"fastsim:{name}",
+        kerb_mass_kg=float(d["mass_kilograms"]),
+        payload_kg=FASTSIM_PAYLOAD_KG,
+        cd=float(ch["drag_coef"]),
+        area_m2=float(ch["frontal_area_square_meters"]),
+        rho=1.2,
+        c1=float(ch["wheel_rr_coef"]),
+        c2=0.0,
+        c3=0.0,
+        eta_traction=min(eta, 1.0),
+        eta_regen=min(eta, 1.0),
+        aux_w=float(d.get("pwr_aux_base_watts", 0.0)),
+        hvac=HvacLaw("none"),
+        **FASTSIM_RANGES,
+    )
 
 
 def _scalar_eff(x: Any, default: float) -> float:
@@ -157,9 +174,15 @@ def _fastsim_name(vehicle: Vehicle) -> str:
 
 
 def run_cycle(
-    name: str, time_s: ArrayLike, speed_ms: ArrayLike, temperature_c: ArrayLike, grade_deg: ArrayLike = 0.0,
-    mass_kg: float | None = None, drag_scale: float = 1.0, allow_trace_miss: bool = False,
-) -> dict[str, np.ndarray]:  # fmt: skip
+    name: str,
+    time_s: ArrayLike,
+    speed_ms: ArrayLike,
+    temperature_c: ArrayLike,
+    grade_deg: ArrayLike = 0.0,
+    mass_kg: float | None = None,
+    drag_scale: float = 1.0,
+    allow_trace_miss: bool = False,
+) -> dict[str, np.ndarray]:
     """Drive FASTSim vehicle ``name`` over a trace; returns per-step arrays.
 
     Keys: ``t``, ``speed_ms`` (achieved), ``power_w`` (battery terminal
@@ -181,11 +204,16 @@ def run_cycle(
     if drag_scale != 1.0:
         d["chassis"]["drag_coef"] = float(d["chassis"]["drag_coef"]) * drag_scale
     try:
-        cyc = fs.Cycle.from_dict({
-            "init_elev_meters": 0.0, "time_seconds": t.tolist(), "speed_meters_per_second": v.tolist(),
-            "grade": grade.tolist(), "temp_amb_air_kelvin": (temp + 273.15).tolist(),
-            "pwr_solar_load_watts": [0.0] * n,
-        })  # fmt: skip
+        cyc = fs.Cycle.from_dict(
+            {
+                "init_elev_meters": 0.0,
+                "time_seconds": t.tolist(),
+                "speed_meters_per_second": v.tolist(),
+                "grade": grade.tolist(),
+                "temp_amb_air_kelvin": (temp + 273.15).tolist(),
+                "pwr_solar_load_watts": [0.0] * n,
+            }
+        )
         params = None
         if allow_trace_miss:
             sp = fs.SimParams.default().to_dict()
@@ -199,8 +227,12 @@ def run_cycle(
         first = next((ln for ln in lines if "exceed" in ln or "speed" in ln), lines[0] if lines else "")
         raise FastsimError(f"FASTSim run of {name!r} failed: {first[:200]}") from None
     hv = df[HVAC_KEY].to_numpy(dtype=float) if HVAC_KEY in df.columns else np.zeros(n)
-    return {"t": t, "speed_ms": df[SPEED_KEY].to_numpy(dtype=float), "power_w": df[POWER_KEY].to_numpy(dtype=float),
-            "hvac_w": hv}  # fmt: skip
+    return {
+        "t": t,
+        "speed_ms": df[SPEED_KEY].to_numpy(dtype=float),
+        "power_w": df[POWER_KEY].to_numpy(dtype=float),
+        "hvac_w": hv,
+    }
 
 
 def cycle_energy(run: dict[str, np.ndarray], start: int = 0) -> float:
@@ -209,7 +241,9 @@ def cycle_energy(run: dict[str, np.ndarray], start: int = 0) -> float:
     return float(np.sum(run["power_w"][start + 1 :] * dt[start:]))
 
 
-def _cruise(name: str, v: float, t_c: float, m: float, g: float, w: float, cfg: CruiseConfig, dist: float) -> float:
+def _cruise(
+    name: str, v: float, t_c: float, m: float, g: float, w: float, cfg: CruiseConfig, dist: float
+) -> float:
     ramp = v / cfg.accel_ms2
     n = int(math.ceil((ramp + cfg.warmup_s + cfg.window_s) / cfg.dt_s)) + 1
     t = np.arange(n) * cfg.dt_s
@@ -223,10 +257,16 @@ def _cruise(name: str, v: float, t_c: float, m: float, g: float, w: float, cfg: 
 
 
 def cruise_energy(
-    vehicle: Vehicle, speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike,
-    wind: ArrayLike, distance: float = 500.0, progress: Callable[[int], None] | None = None,
+    vehicle: Vehicle,
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    distance: float = 500.0,
+    progress: Callable[[int], None] | None = None,
     config: CruiseConfig | None = None,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """Steady-state battery energy (J per ``distance``) of FASTSim cruises, one run per point (module docstring).
 
     Arguments broadcast; ``vehicle`` is a :func:`fastsim_vehicle` record.
@@ -235,7 +275,9 @@ def cruise_energy(
     """
     name = _fastsim_name(vehicle)
     cfg = config or CruiseConfig()
-    arrs = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (speed, temperature, mass, grade_deg, wind)))
+    arrs = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (speed, temperature, mass, grade_deg, wind))
+    )
     shape = arrs[0].shape
     flat = [a.reshape(-1) for a in arrs]
     out = np.empty(flat[0].size)
@@ -254,8 +296,9 @@ def regen_power_limit(name: str) -> float:
     return float(min(bev["em"]["pwr_out_max_watts"], bev["res"]["pwr_out_max_watts"]))
 
 
-def soften_braking(t: ArrayLike, speed: ArrayLike, mass_kg: float, regen_limit_w: float,
-                   share: float = 0.8) -> np.ndarray:  # fmt: skip
+def soften_braking(
+    t: ArrayLike, speed: ArrayLike, mass_kg: float, regen_limit_w: float, share: float = 0.8
+) -> np.ndarray:
     """A speed trace whose decelerations FASTSim 3.1 can regenerate.
 
     FASTSim 3.1's BEV stops with an error when a deceleration asks the motor

@@ -27,15 +27,21 @@ MAX_SMALL_FILE_BYTES = 64 << 20
 
 def kind_of(mode: int) -> str:
     """A file type in words (``a FIFO``, ``a character device`` ...)."""
-    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                       (stat.S_ISSOCK, "a socket")):  # fmt: skip
+    for test, name in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
 
 
-def check_regular(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError) -> os.stat_result:
+def check_regular(
+    path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError
+) -> os.stat_result:
     """``os.stat`` of ``path``, raising ``error`` (one line) unless it is an existing regular file."""
     try:
         st = os.stat(path)
@@ -62,8 +68,12 @@ def open_regular(path: str | os.PathLike, what: str = "file", error: type[GbeErr
     return os.fdopen(fd, "rb")
 
 
-def read_limited(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError,
-                 max_bytes: int = MAX_SMALL_FILE_BYTES) -> bytes:  # fmt: skip
+def read_limited(
+    path: str | os.PathLike,
+    what: str = "file",
+    error: type[GbeError] = InputError,
+    max_bytes: int = MAX_SMALL_FILE_BYTES,
+) -> bytes:
     """The bytes of a regular file of at most ``max_bytes`` (larger: ``error``, without reading it)."""
     with open_regular(path, what, error) as fh:
         data = fh.read(max_bytes + 1)
@@ -72,7 +82,9 @@ def read_limited(path: str | os.PathLike, what: str = "file", error: type[GbeErr
     return data
 
 
-def sha256_file(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError) -> tuple[int, str]:
+def sha256_file(
+    path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError
+) -> tuple[int, str]:
     """(size, SHA-256 hex) of a regular file's whole content."""
     h = hashlib.sha256()
     n = 0

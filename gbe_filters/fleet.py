@@ -103,7 +103,6 @@ DEFAULT_MIN_UPDATES = 1
 _EIG_FLOOR = 1e-14
 
 
-
 # -- linear algebra helpers ------------------------------------------------------------
 def _sym(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a + a.T)
@@ -477,15 +476,19 @@ def fleet_prior(
                     "vehicles": fusions[r].n,
                     "common_prior": fusions[r].common_prior,
                     "heterogeneity_q_minus_df": fusions[r].q_trace,
-                }  # fmt: skip
+                }
             )
             for r in REGIMES
         },
     }
     kw: dict[str, Any] = {}
     if base_model is not None:
-        kw = {"unit_distance_m": base_model.unit_distance_m, "wind_switch_ms": base_model.wind_switch_ms,
-              "hysteresis_ms": base_model.hysteresis_ms, "tail_basis": base_model.tail_basis}  # fmt: skip
+        kw = {
+            "unit_distance_m": base_model.unit_distance_m,
+            "wind_switch_ms": base_model.wind_switch_ms,
+            "hysteresis_ms": base_model.hysteresis_ms,
+            "tail_basis": base_model.tail_basis,
+        }
     return FleetPrior(GreyBoxModel(theta, cov, metadata=meta, **kw), fusions, used)
 
 
@@ -518,10 +521,16 @@ class OutlierRow:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "vehicle": self.vehicle, "regime": self.regime, "d2": self.d2, "df": self.df,
-            "p_value": self.p_value, "threshold": self.threshold, "flagged": self.flagged,
-            "leave_one_out": self.leave_one_out, "top": [[n, z] for n, z in self.top],
-        }  # fmt: skip
+            "vehicle": self.vehicle,
+            "regime": self.regime,
+            "d2": self.d2,
+            "df": self.df,
+            "p_value": self.p_value,
+            "threshold": self.threshold,
+            "flagged": self.flagged,
+            "leave_one_out": self.leave_one_out,
+            "top": [[n, z] for n, z in self.top],
+        }
 
 
 def mahalanobis2(theta: ArrayLike, cov: ArrayLike, ref: Fusion) -> tuple[float, np.ndarray]:

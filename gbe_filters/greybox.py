@@ -38,12 +38,28 @@ from .regen import LOSSLESS, RegenLimits
 from .vehicle import PAPER, RANGE_KEYS, Vehicle
 
 PARAM_NAMES: tuple[str, ...] = (
-    "b_m1_1", "b_m1_2", "b_m1_3", "b_m1_4", "b_m1_5", "b_m1_6",
-    "b0_1", "b0_2", "b0_3", "b0_4", "b0_5", "b0_6",
-    "b1_1", "b1_2", "b1_3",
-    "b2_1", "b2_2", "b2_3", "b2_4", "b2_5",
+    "b_m1_1",
+    "b_m1_2",
+    "b_m1_3",
+    "b_m1_4",
+    "b_m1_5",
+    "b_m1_6",
+    "b0_1",
+    "b0_2",
+    "b0_3",
+    "b0_4",
+    "b0_5",
+    "b0_6",
+    "b1_1",
+    "b1_2",
+    "b1_3",
+    "b2_1",
+    "b2_2",
+    "b2_3",
+    "b2_4",
+    "b2_5",
     "b3_1",
-)  # fmt: skip
+)
 """Sub-parameter names of Table III: ``b_m1_i`` is beta_{-1i}, ``b0_j`` beta_{0j} ..."""
 
 N_PARAMS = len(PARAM_NAMES)
@@ -57,10 +73,7 @@ WIND_SWITCH_MS = -10.0
 """Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
 
 
-
-def beta_design(
-    temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
-) -> np.ndarray:
+def beta_design(temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike) -> np.ndarray:
     """Matrix A(env) with [b_-1, b_0, b_1, b_2, b_3] = A(env) @ theta, eq (12).
 
     Returns an array of shape ``env_shape + (5, 21)``.
@@ -211,7 +224,9 @@ class GreyBoxModel:
         missing = [k for k in RANGE_KEYS if k not in src]
         if missing:
             raise InputError(f"ranges lack {', '.join(missing)}")
-        self.ranges: dict[str, tuple[float, float]] = {k: (float(src[k][0]), float(src[k][1])) for k in RANGE_KEYS}
+        self.ranges: dict[str, tuple[float, float]] = {
+            k: (float(src[k][0]), float(src[k][1])) for k in RANGE_KEYS
+        }
         self.plant = str(plant)
         self.link = check_link(link)
         self.regen = _regen_link(self.vehicle, self.metadata, self.link["regen_scale"])
@@ -407,8 +422,10 @@ class GreyBoxModel:
         return load_default_model()
 
     def __repr__(self) -> str:
-        return (f"GreyBoxModel(vehicle={self.vehicle.name!r}, plant={self.plant!r}, "
-                f"unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})")  # fmt: skip
+        return (
+            f"GreyBoxModel(vehicle={self.vehicle.name!r}, plant={self.plant!r}, "
+            f"unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})"
+        )
 
 
 LINK_SCALE_RANGE = (0.1, 10.0)
@@ -450,4 +467,3 @@ def _regen_link(vehicle: Vehicle, metadata: dict, regen_scale: float = 1.0) -> R
     if regen_scale == 1.0:
         return link
     return RegenLimits(min(1.0, link.efficiency * regen_scale), link.max_power_w, link.cutoff_speed_ms)
-

@@ -82,7 +82,9 @@ def _check(x: np.ndarray, y: np.ndarray) -> None:
     if x.ndim != 2 or y.shape != x.shape:
         raise InputError(f"x and y must both have shape (n_sets, n_points); got {x.shape} and {y.shape}")
     if x.shape[1] < 6:
-        raise InputError(f"need at least 6 points per set for 4 coefficients and 2 hyper-parameters, got {x.shape[1]}")
+        raise InputError(
+            f"need at least 6 points per set for 4 coefficients and 2 hyper-parameters, got {x.shape[1]}"
+        )
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise InputError("x and y must be finite")
     if np.any(x <= 0):
@@ -226,7 +228,14 @@ def _fit_batch(x: np.ndarray, y: np.ndarray) -> list[KrigingFit]:
     n = bt.n
     loglik = -0.5 * (nll + n * np.log(2.0 * np.pi) + n) - n * np.log(bt.yscale)
     return [
-        KrigingFit(beta[k], 0.5 * (cov[k] + cov[k].T), float(tau2[k]), float(gamma2[k]), float(sigma[k]), float(loglik[k]))
+        KrigingFit(
+            beta[k],
+            0.5 * (cov[k] + cov[k].T),
+            float(tau2[k]),
+            float(gamma2[k]),
+            float(sigma[k]),
+            float(loglik[k]),
+        )
         for k in range(n_sets)
     ]
 

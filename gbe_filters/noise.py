@@ -135,11 +135,15 @@ class NoiseConfig:
         for k in ("rel", "initial_rel", "prior_segments", "min_rel", "max_rel"):
             object.__setattr__(self, k, _num(k, getattr(self, k), 0.0))
         object.__setattr__(self, "floor_j", _num("floor_j", self.floor_j, 0.0, lo_open=False))
-        object.__setattr__(self, "memory_segments", _num("memory_segments", self.memory_segments, 1.0, lo_open=False))
+        object.__setattr__(
+            self, "memory_segments", _num("memory_segments", self.memory_segments, 1.0, lo_open=False)
+        )
         object.__setattr__(self, "dof", _num("dof", self.dof, 0.0, optional=True))
         if not self.min_rel <= self.initial_rel <= self.max_rel:
-            raise InputError(f"need min_rel <= initial_rel <= max_rel, got {self.min_rel}, {self.initial_rel}, "
-                             f"{self.max_rel}")  # fmt: skip
+            raise InputError(
+                f"need min_rel <= initial_rel <= max_rel, got {self.min_rel}, {self.initial_rel}, "
+                f"{self.max_rel}"
+            )
 
     def build(self) -> SegmentNoise:
         """A fresh noise model of these settings."""
@@ -173,16 +177,26 @@ class SegmentNoise:
         """The current relative standard deviation ``sigma``."""
         raise NotImplementedError
 
-    def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
-                 measured_unit_j: float = math.nan, gross_unit_j: float = math.nan) -> float:  # fmt: skip
+    def variance(
+        self,
+        predicted_unit_j: float,
+        predicted_var: float = math.nan,
+        measured_unit_j: float = math.nan,
+        gross_unit_j: float = math.nan,
+    ) -> float:
         """Measurement variance (J^2) of the update from a segment predicted at ``predicted_unit_j``.
 
         ``gross_unit_j``: the segment's gross energy (trace-integrated segments; NaN: none).
         """
         raise NotImplementedError
 
-    def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float,
-                gross_unit_j: float = math.nan) -> None:  # fmt: skip
+    def observe(
+        self,
+        predicted_unit_j: float,
+        predicted_var: float,
+        measured_unit_j: float,
+        gross_unit_j: float = math.nan,
+    ) -> None:
         """Learn from a segment whose update was accepted (prediction made before that update)."""
 
     def stats(self) -> dict[str, Any]:
@@ -214,8 +228,13 @@ class FixedNoise(SegmentNoise):
     def rel(self) -> float:
         return self.config.rel
 
-    def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
-                 measured_unit_j: float = math.nan, gross_unit_j: float = math.nan) -> float:  # fmt: skip
+    def variance(
+        self,
+        predicted_unit_j: float,
+        predicted_var: float = math.nan,
+        measured_unit_j: float = math.nan,
+        gross_unit_j: float = math.nan,
+    ) -> float:
         return (self.config.rel * self.scale(predicted_unit_j)) ** 2
 
 
@@ -242,7 +261,9 @@ class AdaptiveNoise(SegmentNoise):
         g = float(gross_unit_j)
         return max(g if math.isfinite(g) and g > 0.0 else abs(predicted_unit_j), self.config.floor_j)
 
-    def _terms(self, pred: float, pvar: float, y: float, gross: float = math.nan) -> tuple[float, float, float, float]:
+    def _terms(
+        self, pred: float, pvar: float, y: float, gross: float = math.nan
+    ) -> tuple[float, float, float, float]:
         """(s, z^2, h, w) of one segment (N1)-(N3)."""
         s = self.scale(pred, gross)
         z = float(y - pred) / s
@@ -254,14 +275,24 @@ class AdaptiveNoise(SegmentNoise):
             w = min(1.0, (dof + 1.0) / (dof + z2 / (h + self._sig2)))  # (N3)
         return s, z2, h, w
 
-    def variance(self, predicted_unit_j: float, predicted_var: float = math.nan,
-                 measured_unit_j: float = math.nan, gross_unit_j: float = math.nan) -> float:  # fmt: skip
+    def variance(
+        self,
+        predicted_unit_j: float,
+        predicted_var: float = math.nan,
+        measured_unit_j: float = math.nan,
+        gross_unit_j: float = math.nan,
+    ) -> float:
         s = self.scale(predicted_unit_j, gross_unit_j)
         n = self._n
         return self._sig2 * s * s * (n / (n - 2.0) if n > 3.0 else 3.0)  # (N7)
 
-    def observe(self, predicted_unit_j: float, predicted_var: float, measured_unit_j: float,
-                gross_unit_j: float = math.nan) -> None:  # fmt: skip
+    def observe(
+        self,
+        predicted_unit_j: float,
+        predicted_var: float,
+        measured_unit_j: float,
+        gross_unit_j: float = math.nan,
+    ) -> None:
         _, z2, h, w = self._terms(predicted_unit_j, predicted_var, measured_unit_j, gross_unit_j)
         sig2 = self._sig2
         S = h + sig2  # (N2)
@@ -274,12 +305,22 @@ class AdaptiveNoise(SegmentNoise):
         self.n_downweighted += int(w < 1.0)
 
     def stats(self) -> dict[str, Any]:
-        return {"model": "adaptive", "rel": self.rel, "n_observed": self.n_observed,
-                "n_downweighted": self.n_downweighted}  # fmt: skip
+        return {
+            "model": "adaptive",
+            "rel": self.rel,
+            "n_observed": self.n_observed,
+            "n_downweighted": self.n_downweighted,
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "n": self._n, "m": self._m, "sig2": self._sig2,
-                "n_observed": self.n_observed, "n_downweighted": self.n_downweighted}  # fmt: skip
+        return {
+            **super().state_dict(),
+            "n": self._n,
+            "m": self._m,
+            "sig2": self._sig2,
+            "n_observed": self.n_observed,
+            "n_downweighted": self.n_downweighted,
+        }
 
     def _load(self, d: dict[str, Any]) -> None:
         n, m, sig2 = float(d["n"]), float(d["m"]), float(d["sig2"])
@@ -290,5 +331,12 @@ class AdaptiveNoise(SegmentNoise):
         self.n_downweighted = int(d["n_downweighted"])
 
 
-__all__ = ["DEFAULT_NOISE_FLOOR_J", "DEFAULT_NOISE_REL", "NOISE_MODELS", "AdaptiveNoise", "FixedNoise",
-           "NoiseConfig", "SegmentNoise"]  # fmt: skip
+__all__ = [
+    "DEFAULT_NOISE_FLOOR_J",
+    "DEFAULT_NOISE_REL",
+    "NOISE_MODELS",
+    "AdaptiveNoise",
+    "FixedNoise",
+    "NoiseConfig",
+    "SegmentNoise",
+]

@@ -175,14 +175,18 @@ class OnlineConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.estimator, str):
-            raise InputError(f"OnlineConfig.estimator must be a kind name, got {type(self.estimator).__name__}")
+            raise InputError(
+                f"OnlineConfig.estimator must be a kind name, got {type(self.estimator).__name__}"
+            )
         if self.update_path not in UPDATE_PATHS:
             raise InputError(f"unknown update_path {self.update_path!r} (use 'direct' or 'paper')")
         if self.regressor not in ("auto", "trace", "mean-speed"):
             raise InputError(f"unknown regressor {self.regressor!r} (use 'auto', 'trace' or 'mean-speed')")
         if self.imm is not None:
             if not isinstance(self.imm, Mapping):
-                raise InputError(f"imm settings must be a mapping of ImmSettings fields, got {type(self.imm).__name__}")
+                raise InputError(
+                    f"imm settings must be a mapping of ImmSettings fields, got {type(self.imm).__name__}"
+                )
             try:
                 object.__setattr__(self, "imm", ImmSettings(**self.imm).to_dict())
             except TypeError as exc:
@@ -191,7 +195,9 @@ class OnlineConfig:
         for k in ("forgetting", "saturation", "prior_rel_std", "process_noise_rel", "var_bound"):
             object.__setattr__(self, k, getattr(s, k))
         if self.noise_model not in ("auto", *NOISE_MODELS):
-            raise InputError(f"unknown noise_model {self.noise_model!r} (use auto, {', '.join(NOISE_MODELS)})")
+            raise InputError(
+                f"unknown noise_model {self.noise_model!r} (use auto, {', '.join(NOISE_MODELS)})"
+            )
         n = self.noise_config("adaptive")  # validates the noise settings
         for k in ("rel", "floor_j", "initial_rel", "prior_segments", "memory_segments", "dof"):
             object.__setattr__(self, f"noise_{k}", getattr(n, k))
@@ -199,14 +205,18 @@ class OnlineConfig:
             try:
                 lo_v, hi_v = (float(x) for x in self.speed_range)
             except (TypeError, ValueError):
-                raise InputError(f"speed_range must be (lo, hi) in m/s or None, got {self.speed_range!r}") from None
+                raise InputError(
+                    f"speed_range must be (lo, hi) in m/s or None, got {self.speed_range!r}"
+                ) from None
             if not (0 <= lo_v < hi_v and math.isfinite(hi_v)):
                 raise InputError(f"speed_range must satisfy 0 <= lo < hi, got {self.speed_range!r}")
             object.__setattr__(self, "speed_range", (lo_v, hi_v))
         if not (isinstance(self.paper_batch, int) and isinstance(self.paper_min_points, int)) or not (
             6 <= self.paper_min_points <= self.paper_batch
         ):
-            raise InputError("paper path needs paper_batch >= paper_min_points >= 6 (4 coefficients + 2 hyper-parameters)")
+            raise InputError(
+                "paper path needs paper_batch >= paper_min_points >= 6 (4 coefficients + 2 hyper-parameters)"
+            )
         tol = dict(self.env_tol)
         if set(tol) != set(_ENV_FIELDS) or not all(_finite(v, "env_tol") >= 0 for v in tol.values()):
             raise InputError(f"env_tol needs the keys {', '.join(_ENV_FIELDS)} with values >= 0")
@@ -216,16 +226,29 @@ class OnlineConfig:
     def settings(self) -> EstimatorSettings:
         """The estimator settings part (what the registry's factories take)."""
         imm = None if self.imm is None else ImmSettings(**self.imm)
-        return EstimatorSettings(forgetting=self.forgetting, saturation=self.saturation,
-                                 prior_rel_std=self.prior_rel_std, process_noise_rel=self.process_noise_rel,
-                                 var_bound=self.var_bound, imm=imm)  # fmt: skip
+        return EstimatorSettings(
+            forgetting=self.forgetting,
+            saturation=self.saturation,
+            prior_rel_std=self.prior_rel_std,
+            process_noise_rel=self.process_noise_rel,
+            var_bound=self.var_bound,
+            imm=imm,
+        )
 
     def noise_config(self, model: str | None = None) -> NoiseConfig:
         """The noise-model part (:class:`~gbe_filters.noise.NoiseConfig`); ``model`` resolves ``"auto"``."""
-        model = model or (self.noise_model if self.noise_model != "auto" else default_noise_model(self.estimator))
-        return NoiseConfig(model=model, rel=self.noise_rel, floor_j=self.noise_floor_j,
-                           initial_rel=self.noise_initial_rel, prior_segments=self.noise_prior_segments,
-                           memory_segments=self.noise_memory_segments, dof=self.noise_dof)  # fmt: skip
+        model = model or (
+            self.noise_model if self.noise_model != "auto" else default_noise_model(self.estimator)
+        )
+        return NoiseConfig(
+            model=model,
+            rel=self.noise_rel,
+            floor_j=self.noise_floor_j,
+            initial_rel=self.noise_initial_rel,
+            prior_segments=self.noise_prior_segments,
+            memory_segments=self.noise_memory_segments,
+            dof=self.noise_dof,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -242,7 +265,9 @@ class OnlineConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise InputError(f"unknown online setting(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+            raise InputError(
+                f"unknown online setting(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})"
+            )
         if complete and set(d) != known:
             raise InputError(f"online settings lack {', '.join(sorted(known - set(d)))}")
         kw = dict(d)
@@ -363,9 +388,13 @@ class OnlineModel:
     """
 
     def __init__(
-        self, model: GreyBoxModel, config: OnlineConfig | None = None, *, estimator: EstimatorSpec | None = None,
+        self,
+        model: GreyBoxModel,
+        config: OnlineConfig | None = None,
+        *,
+        estimator: EstimatorSpec | None = None,
         **settings: Any,
-    ) -> None:  # fmt: skip
+    ) -> None:
         cfg = config or OnlineConfig()
         if isinstance(estimator, str):
             settings["estimator"] = estimator
@@ -388,7 +417,7 @@ class OnlineModel:
         ranges = getattr(model, "ranges", None)
         self.ranges: dict[str, tuple[float, float]] = dict(ranges) if ranges else dict(TABLE_IV_RANGES)
         sr = cfg.speed_range
-        self.speed_range = (self.ranges.get("speed_ms", SPEED_RANGE_MS) if sr == "model" else sr)
+        self.speed_range = self.ranges.get("speed_ms", SPEED_RANGE_MS) if sr == "model" else sr
         self.n_segments = 0
         self.n_updated = 0
         self.n_extrapolated = 0
@@ -418,10 +447,16 @@ class OnlineModel:
         elif _is_estimator(spec):
             out = {"main": _checked(spec, f"estimator {type(spec).__name__}")}
         elif callable(spec):
-            out = {r: _checked(spec(model, r), f"estimator factory {getattr(spec, '__name__', spec)!r} (regime {r!r})")
-                   for r in REGIMES}  # fmt: skip
+            out = {
+                r: _checked(
+                    spec(model, r), f"estimator factory {getattr(spec, '__name__', spec)!r} (regime {r!r})"
+                )
+                for r in REGIMES
+            }
         else:
-            raise InputError(f"estimator must be a kind name, an estimator, a factory or a mapping, got {spec!r}")
+            raise InputError(
+                f"estimator must be a kind name, an estimator, a factory or a mapping, got {spec!r}"
+            )
         for r in REGIMES:
             if r not in out:
                 logger.info("no estimator given for the %s regime: it keeps the offline prior", r)
@@ -497,12 +532,18 @@ class OnlineModel:
         speed <= 0, cannot even be predicted (``vals`` is empty then).
         """
         try:
-            vals = tuple(float(x) for x in (seg.speed_ms, seg.temperature_c, seg.mass_kg, seg.grade_deg, seg.wind_ms))
+            vals = tuple(
+                float(x) for x in (seg.speed_ms, seg.temperature_c, seg.mass_kg, seg.grade_deg, seg.wind_ms)
+            )
             dist, dur, energy = float(seg.distance_m), float(seg.duration_s), float(seg.energy_j)
         except (TypeError, ValueError, AttributeError):
             return "nonfinite", (), math.nan
-        if not (all(math.isfinite(x) for x in vals) and math.isfinite(dist) and math.isfinite(dur)
-                and math.isfinite(energy)):  # fmt: skip
+        if not (
+            all(math.isfinite(x) for x in vals)
+            and math.isfinite(dist)
+            and math.isfinite(dur)
+            and math.isfinite(energy)
+        ):
             return "nonfinite", (), math.nan
         if dist <= 0.0 or dur <= 0.0:
             return "bad_distance", (), math.nan
@@ -549,8 +590,9 @@ class OnlineModel:
             return (*self._link_terms(p.phi, p.known, p.split, regime, links), gross)
         return p.phi, p.known, gross
 
-    def _link_terms(self, phi: np.ndarray, known: float, split: tuple, regime: str,
-                    links: Sequence[str]) -> tuple[np.ndarray, float]:  # fmt: skip
+    def _link_terms(
+        self, phi: np.ndarray, known: float, split: tuple, regime: str, links: Sequence[str]
+    ) -> tuple[np.ndarray, float]:
         """The extended regressor of an estimator with link terms (``link_terms``); the known energy is unchanged.
 
         Per link term the regressor of its correction: ``kinetic``, the
@@ -561,7 +603,11 @@ class OnlineModel:
         is the one without link terms.
         """
         phi_r, kinetic, regen_known, device_s, _ = split
-        values = {"kinetic": kinetic, "regen": float(phi_r @ self.model.theta[regime]) + regen_known, "base": device_s}
+        values = {
+            "kinetic": kinetic,
+            "regen": float(phi_r @ self.model.theta[regime]) + regen_known,
+            "base": device_s,
+        }
         try:
             ext = [values[name] for name in links]
         except KeyError as exc:
@@ -579,8 +625,14 @@ class OnlineModel:
         return self.model.linearise(phi, np.asarray(est.theta, dtype=float), speed)
 
     # -- updating ---------------------------------------------------------------------
-    def step(self, seg: Segment, *, update: bool = True, noise_var: float | None = None,
-             prepared: PreparedSegment | None = None) -> SegmentUpdate:  # fmt: skip
+    def step(
+        self,
+        seg: Segment,
+        *,
+        update: bool = True,
+        noise_var: float | None = None,
+        prepared: PreparedSegment | None = None,
+    ) -> SegmentUpdate:
         """Predict the segment, then (``update=True``) update the model from it.
 
         The prediction is made *before* the update.  Never raises for a bad
@@ -631,7 +683,9 @@ class OnlineModel:
             raise InputError("step_many: one update flag per segment")
         return [self._step(s, p, f, None) for s, p, f in zip(segs, self.prepare(segs), flags)]
 
-    def _step(self, seg: Segment, prepared: PreparedSegment, update: bool, noise_var: float | None) -> SegmentUpdate:
+    def _step(
+        self, seg: Segment, prepared: PreparedSegment, update: bool, noise_var: float | None
+    ) -> SegmentUpdate:
         reason, vals, scale, phi, known, traced, split = prepared
         meas = _energy(seg)
         try:
@@ -665,14 +719,35 @@ class OnlineModel:
             return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)
         res = self._update(regime, est, phi, y_unit, mean, float(var), noise_var, offset, gross)
         if not res.accepted:
-            return SegmentUpdate("rejected", regime, meas, pred, pvar, getattr(res, "reason", None) or "rejected",
-                                 extrap, False, 0, res)  # fmt: skip
+            return SegmentUpdate(
+                "rejected",
+                regime,
+                meas,
+                pred,
+                pvar,
+                getattr(res, "reason", None) or "rejected",
+                extrap,
+                False,
+                0,
+                res,
+            )
         self.n_updated += 1
-        return SegmentUpdate("updated", regime, meas, pred, pvar, None, extrap, bool(getattr(res, "saturated", False)),
-                             0, res)  # fmt: skip
+        return SegmentUpdate(
+            "updated", regime, meas, pred, pvar, None, extrap, bool(getattr(res, "saturated", False)), 0, res
+        )
 
-    def _update(self, regime: str, est: Estimator, phi: np.ndarray, y_unit: float, mean: float, var: float,
-                noise_var: float | None, offset: float = 0.0, gross: float = math.nan) -> Any:  # fmt: skip
+    def _update(
+        self,
+        regime: str,
+        est: Estimator,
+        phi: np.ndarray,
+        y_unit: float,
+        mean: float,
+        var: float,
+        noise_var: float | None,
+        offset: float = 0.0,
+        gross: float = math.nan,
+    ) -> Any:
         """One estimator update; the noise model gives the variance and learns from an accepted update.
 
         ``mean``/``var``: the prediction of the unit-distance energy before the update (``offset``
@@ -696,19 +771,38 @@ class OnlineModel:
         return self.step(seg, update=True, noise_var=noise_var)
 
     def update_values(
-        self, speed: float, temperature: float, mass: float, grade_deg: float, wind: float, energy_unit_j: float,
+        self,
+        speed: float,
+        temperature: float,
+        mass: float,
+        grade_deg: float,
+        wind: float,
+        energy_unit_j: float,
         noise_var: float | None = None,
-    ) -> SegmentUpdate:  # fmt: skip
+    ) -> SegmentUpdate:
         """:meth:`update` for one unit-distance segment given by plain numbers."""
         d = self.model.unit_distance_m
         v = float(speed)
-        seg = Segment(distance_m=d, duration_s=d / v if v > 0 else math.nan, speed_ms=v, energy_j=float(energy_unit_j),
-                      temperature_c=float(temperature), mass_kg=float(mass), grade_deg=float(grade_deg),
-                      wind_ms=float(wind))  # fmt: skip
+        seg = Segment(
+            distance_m=d,
+            duration_s=d / v if v > 0 else math.nan,
+            speed_ms=v,
+            energy_j=float(energy_unit_j),
+            temperature_c=float(temperature),
+            mass_kg=float(mass),
+            grade_deg=float(grade_deg),
+            wind_ms=float(wind),
+        )
         return self.step(seg, update=True, noise_var=noise_var)
 
-    def update_regressor(self, regime: str, phi: np.ndarray, y_unit: float, noise_var: float | None = None,
-                         distance_m: float | None = None) -> Any:  # fmt: skip
+    def update_regressor(
+        self,
+        regime: str,
+        phi: np.ndarray,
+        y_unit: float,
+        noise_var: float | None = None,
+        distance_m: float | None = None,
+    ) -> Any:
         """Direct-path update from an already computed regressor (callers that vectorise, e.g. comparisons).
 
         ``phi`` must be this model's regressor of a usable segment of
@@ -764,8 +858,13 @@ class OnlineModel:
     def estimator_counters(self, regime: str) -> dict[str, Any]:
         """Update counts of one regime's estimator (its own ``counters()`` when it has one)."""
         c = self._counts[regime]
-        own = {"n_updates": c["accepted"], "n_rejected": sum(c["rejected_by"].values()),
-               "rejected_by": dict(c["rejected_by"]), "n_saturated": 0, "n_bounded": 0}  # fmt: skip
+        own = {
+            "n_updates": c["accepted"],
+            "n_rejected": sum(c["rejected_by"].values()),
+            "rejected_by": dict(c["rejected_by"]),
+            "n_saturated": 0,
+            "n_bounded": 0,
+        }
         counters = getattr(self.estimators[regime], "counters", None)
         return {**own, **counters()} if callable(counters) else own
 
@@ -799,10 +898,17 @@ class OnlineModel:
             "model": model_to_dict(self.model),
             "estimators": {r: self.estimators[r].state_dict() for r in REGIMES},
             "noise": self.noise.state_dict(),
-            "counters": {"n_segments": self.n_segments, "n_updated": self.n_updated, "distance_km": self.distance_km,
-                         "n_extrapolated": self.n_extrapolated, "skipped": dict(self.skipped),
-                         "per_regime": {r: {"accepted": c["accepted"], "rejected_by": dict(c["rejected_by"])}
-                                        for r, c in self._counts.items()}},  # fmt: skip
+            "counters": {
+                "n_segments": self.n_segments,
+                "n_updated": self.n_updated,
+                "distance_km": self.distance_km,
+                "n_extrapolated": self.n_extrapolated,
+                "skipped": dict(self.skipped),
+                "per_regime": {
+                    r: {"accepted": c["accepted"], "rejected_by": dict(c["rejected_by"])}
+                    for r, c in self._counts.items()
+                },
+            },
             "paper": self._paper.state_dict(),
         }
 
@@ -820,18 +926,25 @@ class OnlineModel:
             raise EstimatorStateError("not a gbe-filters online-model state")
         version = d.get("version")
         if version not in (2, STATE_VERSION):
-            raise EstimatorStateError(f"unknown online-model state version {version!r} (this version reads 2 and {STATE_VERSION})")
+            raise EstimatorStateError(
+                f"unknown online-model state version {version!r} (this version reads 2 and {STATE_VERSION})"
+            )
         try:
             model = model_from_dict(d["model"], "online state")
             saved = d["config"]
             if version == 2 and isinstance(saved, dict):  # before the noise model: it ran with fixed noise
                 known = {f.name for f in fields(OnlineConfig)}
-                saved = {**{k: getattr(OnlineConfig, k) for k in known - set(saved) if k != "env_tol"},
-                         **_V2_DEFAULTS, **saved}  # fmt: skip
+                saved = {
+                    **{k: getattr(OnlineConfig, k) for k in known - set(saved) if k != "env_tol"},
+                    **_V2_DEFAULTS,
+                    **saved,
+                }
             cfg = OnlineConfig.from_dict(saved, complete=True)
             custom = cfg.estimator == CUSTOM
             if custom and estimator is None:
-                raise EstimatorStateError("this state was made with estimator objects: pass estimator= to restore it")
+                raise EstimatorStateError(
+                    "this state was made with estimator objects: pass estimator= to restore it"
+                )
             obj = cls(model, cfg, estimator=estimator if custom else None)
             obj.estimators.update(obj._restore_estimators(d["estimators"], custom))
             if version == STATE_VERSION:
@@ -843,8 +956,10 @@ class OnlineModel:
             obj.skipped.update({str(k): int(v) for k, v in c["skipped"].items()})
             for r in REGIMES:
                 pr = c["per_regime"][r]
-                obj._counts[r] = {"accepted": int(pr["accepted"]),
-                                  "rejected_by": {str(k): int(v) for k, v in pr["rejected_by"].items()}}  # fmt: skip
+                obj._counts[r] = {
+                    "accepted": int(pr["accepted"]),
+                    "rejected_by": {str(k): int(v) for k, v in pr["rejected_by"].items()},
+                }
             obj._paper.load_state_dict(d["paper"])
         except EstimatorStateError:
             raise
@@ -868,13 +983,16 @@ class OnlineModel:
                     restore = getattr(type(self.estimators[r]), "from_state_dict", None)
                     if restore is None:
                         raise EstimatorStateError(
-                            f"estimator {type(self.estimators[r]).__name__} has no from_state_dict: cannot resume")
+                            f"estimator {type(self.estimators[r]).__name__} has no from_state_dict: cannot resume"
+                        )
                     out[r] = restore(states[r])
         return {r: _checked(out[r], f"restored estimator of regime {r!r}") for r in REGIMES}
 
     def __repr__(self) -> str:
-        return (f"OnlineModel(estimator={self.estimator!r}, path={self.config.update_path!r}, "
-                f"segments={self.n_segments}, updated={self.n_updated})")  # fmt: skip
+        return (
+            f"OnlineModel(estimator={self.estimator!r}, path={self.config.update_path!r}, "
+            f"segments={self.n_segments}, updated={self.n_updated})"
+        )
 
 
 def _split(seg: Segment, scale: float) -> tuple | None:
@@ -884,10 +1002,14 @@ def _split(seg: Segment, scale: float) -> tuple | None:
         return None
     try:
         phi_r = np.asarray(rr, dtype=float) / scale
-        vals = tuple(float(getattr(seg, k)) / scale for k in ("kinetic_j", "regen_known_j", "device_s", "gross_j"))
+        vals = tuple(
+            float(getattr(seg, k)) / scale for k in ("kinetic_j", "regen_known_j", "device_s", "gross_j")
+        )
     except (TypeError, ValueError, AttributeError):
         return None
-    if phi_r.shape != (N_PARAMS,) or not (np.isfinite(phi_r).all() and all(math.isfinite(x) for x in vals[:3])):
+    if phi_r.shape != (N_PARAMS,) or not (
+        np.isfinite(phi_r).all() and all(math.isfinite(x) for x in vals[:3])
+    ):
         return None
     return (phi_r, *vals)
 

@@ -59,7 +59,11 @@ class PaperPath:
         return all(abs(vals[i + 1] - first[i + 2]) <= self.env_tol[name] for i, name in enumerate(ENV_FIELDS))
 
     def collect(
-        self, vals: tuple[float, ...], y_unit: float, estimators: Mapping[str, Any], regime_of: Callable[[float], str]
+        self,
+        vals: tuple[float, ...],
+        y_unit: float,
+        estimators: Mapping[str, Any],
+        regime_of: Callable[[float], str],
     ) -> tuple[int, bool, int]:
         """Add a segment (``vals`` = v, T, m, grade, w); refit when due.
 
@@ -74,7 +78,9 @@ class PaperPath:
             n_fits, sat, used = n_fits + k, sat | s, used + u
         return n_fits, sat, used
 
-    def flush(self, estimators: Mapping[str, Any], regime_of: Callable[[float], str]) -> tuple[int, bool, int]:
+    def flush(
+        self, estimators: Mapping[str, Any], regime_of: Callable[[float], str]
+    ) -> tuple[int, bool, int]:
         """Refit beta from the collected segments and update the regime's estimator (S4, S5).
 
         Returns (refits done, saturation bit, segments absorbed).  A set with
@@ -119,8 +125,11 @@ class PaperPath:
         return 1, sat, len(buf)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"buffer": [list(map(float, row)) for row in self.buffer], "skipped": dict(self.skipped),
-                "n_refits": self.n_refits}  # fmt: skip
+        return {
+            "buffer": [list(map(float, row)) for row in self.buffer],
+            "skipped": dict(self.skipped),
+            "n_refits": self.n_refits,
+        }
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
         buf = [[float(x) for x in row] for row in d["buffer"]]

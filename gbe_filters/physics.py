@@ -149,9 +149,13 @@ def baseline_energy(
 
 
 def road_load_force(
-    speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike,
+    speed: ArrayLike,
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
     params: VehicleParams = PAPER_VEHICLE,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """Steady-state propulsion force F_p of eq (1): rolling (eq 2), gravity and drag (eq 3), in N."""
     v = np.asarray(speed, dtype=float)
     t = np.asarray(temperature, dtype=float)

@@ -18,7 +18,9 @@ if TYPE_CHECKING:  # pragma: no cover
 TABLE_V = {"a": (0.3, 1035.0, 0.57, -14.3), "b": (41.3, 1184.0, 2.69, 3.0)}
 
 
-def validation_plots(model: GreyBoxModel, rep: ValidationReport, out_dir: str | Path, seed: int = 0) -> list[Path]:
+def validation_plots(
+    model: GreyBoxModel, rep: ValidationReport, out_dir: str | Path, seed: int = 0
+) -> list[Path]:
     """Write fig4_scenarios.png, fig5_accuracy.png, fig8_surface.png into ``out_dir``.
 
     The paper's scenario masses (Table V, Fig. 8: 1000-1200 kg) are shifted
@@ -55,7 +57,11 @@ def validation_figures(model: GreyBoxModel, rep: ValidationReport, seed: int = 0
             obs = obs + 0.01 * np.abs(obs).max() * rng.standard_normal(obs.size)
             ax.plot(obs_v, obs / 1e3, "o", ms=3, label="observed (baseline + noise)")
         ax.plot(v, model.energy(v, t, m, g, w, allow_extrapolation=True) / 1e3, "-", label="grey-box")
-        ax.set(title=f"scenario {name}: T={t} C, m={m:g} kg, grade={g} deg, w={w} m/s", xlabel="speed (m/s)", ylabel="energy per 500 m (kJ)")
+        ax.set(
+            title=f"scenario {name}: T={t} C, m={m:g} kg, grade={g} deg, w={w} m/s",
+            xlabel="speed (m/s)",
+            ylabel="energy per 500 m (kJ)",
+        )
         ax.title.set_fontsize(8)
         ax.legend(fontsize=8)
     fig.tight_layout()

@@ -63,8 +63,11 @@ class RegenLimits:
     @classmethod
     def from_vehicle(cls, vehicle: Any) -> RegenLimits:
         """The link of a :class:`~gbe_filters.vehicle.Vehicle` (efficiency eta_t * eta_r, its limit and cut-off)."""
-        return cls(float(vehicle.eta_traction) * float(vehicle.eta_regen), float(vehicle.regen_max_w),
-                   float(vehicle.regen_min_speed_ms))  # fmt: skip
+        return cls(
+            float(vehicle.eta_traction) * float(vehicle.eta_regen),
+            float(vehicle.regen_max_w),
+            float(vehicle.regen_min_speed_ms),
+        )
 
     @property
     def lossless(self) -> bool:
@@ -85,9 +88,7 @@ class RegenLimits:
         e = np.asarray(energy_j, dtype=float)
         if self.lossless:
             return np.ones_like(e)
-        capped = (self.efficiency * e < self._cap(time_s)) | (
-            np.asarray(speed_ms) < self.cutoff_speed_ms
-        )
+        capped = (self.efficiency * e < self._cap(time_s)) | (np.asarray(speed_ms) < self.cutoff_speed_ms)
         return np.where(e < 0.0, np.where(capped, 0.0, self.efficiency), 1.0)
 
     def _cap(self, time_s: np.ndarray) -> np.ndarray:
@@ -97,8 +98,11 @@ class RegenLimits:
         return -self.max_power_w * np.asarray(time_s, dtype=float)
 
     def to_dict(self) -> dict:
-        return {"efficiency": self.efficiency, "max_power_w": self.max_power_w if math.isfinite(self.max_power_w)
-                else None, "cutoff_speed_ms": self.cutoff_speed_ms}  # fmt: skip
+        return {
+            "efficiency": self.efficiency,
+            "max_power_w": self.max_power_w if math.isfinite(self.max_power_w) else None,
+            "cutoff_speed_ms": self.cutoff_speed_ms,
+        }
 
 
 LOSSLESS = RegenLimits()

@@ -112,20 +112,36 @@ class TraceModel:
     def from_model(cls, model) -> TraceModel:
         """The trace model of a :class:`~gbe_filters.greybox.GreyBoxModel` (its prior, structure and vehicle)."""
         veh = model.vehicle
-        return cls(tuple(float(x) for x in model.theta["main"]), tuple(float(x) for x in model.theta["tail"]),
-                   float(model.unit_distance_m), float(model.wind_switch_ms), model.tail_basis, model.regen,
-                   float(veh.eta_traction) if not model.regen.lossless else 1.0,
-                   float(veh.rotational_mass_factor), float(veh.aux_w),
-                   float(model.link["kinetic_scale"]), float(model.link["base_w"]))  # fmt: skip
+        return cls(
+            tuple(float(x) for x in model.theta["main"]),
+            tuple(float(x) for x in model.theta["tail"]),
+            float(model.unit_distance_m),
+            float(model.wind_switch_ms),
+            model.tail_basis,
+            model.regen,
+            float(veh.eta_traction) if not model.regen.lossless else 1.0,
+            float(veh.rotational_mass_factor),
+            float(veh.aux_w),
+            float(model.link["kinetic_scale"]),
+            float(model.link["base_w"]),
+        )
 
-    def power_basis(self, speed: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
-                    wind: np.ndarray) -> np.ndarray:  # fmt: skip
+    def power_basis(
+        self,
+        speed: np.ndarray,
+        temperature: np.ndarray,
+        mass: np.ndarray,
+        grade_deg: np.ndarray,
+        wind: np.ndarray,
+    ) -> np.ndarray:
         """psi (n, 21): steady-state battery power in traction = psi^T theta (eq 10 in power form)."""
-        return self._power_basis_t(*(np.asarray(a, dtype=float) for a in (speed, temperature, mass, grade_deg,
-                                                                           wind))).T  # fmt: skip
+        return self._power_basis_t(
+            *(np.asarray(a, dtype=float) for a in (speed, temperature, mass, grade_deg, wind))
+        ).T
 
-    def _power_basis_t(self, v: np.ndarray, t: np.ndarray, m: np.ndarray, grade_deg: np.ndarray,
-                       w: np.ndarray) -> np.ndarray:  # fmt: skip
+    def _power_basis_t(
+        self, v: np.ndarray, t: np.ndarray, m: np.ndarray, grade_deg: np.ndarray, w: np.ndarray
+    ) -> np.ndarray:
         """psi transposed, (21, n), row by row (eq 10 times v / d_u with eq 12's columns; C-contiguous rows).
 
         Each column of eq (12) belongs to one power of the speed basis, so the
@@ -169,9 +185,15 @@ class TraceModel:
         return out
 
     def interval_rates(
-        self, t: np.ndarray, speed: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
-        wind: np.ndarray, device_w: np.ndarray,
-    ) -> np.ndarray:  # fmt: skip
+        self,
+        t: np.ndarray,
+        speed: np.ndarray,
+        temperature: np.ndarray,
+        mass: np.ndarray,
+        grade_deg: np.ndarray,
+        wind: np.ndarray,
+        device_w: np.ndarray,
+    ) -> np.ndarray:
         """Per interval between consecutive samples: the rates (K, N_TRACE) of the integrated quantities.
 
         ``device_w`` is the measured HVAC + auxiliary power per sample (NaN
@@ -184,9 +206,16 @@ class TraceModel:
         return self.interval_rates_t(*args).T
 
     def interval_rates_t(
-        self, t: np.ndarray, v: np.ndarray, temperature: np.ndarray, mass: np.ndarray, grade_deg: np.ndarray,
-        wind: np.ndarray, device_w: np.ndarray, out: np.ndarray | None = None,
-    ) -> np.ndarray:  # fmt: skip
+        self,
+        t: np.ndarray,
+        v: np.ndarray,
+        temperature: np.ndarray,
+        mass: np.ndarray,
+        grade_deg: np.ndarray,
+        wind: np.ndarray,
+        device_w: np.ndarray,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
         """:meth:`interval_rates` transposed, (N_TRACE, K), float arrays in: one contiguous row per quantity.
 
         ``out``: an (N_TRACE, K) array (rows may be views) to write into.
@@ -201,7 +230,9 @@ class TraceModel:
         rate *= 0.5  # trapezoid of psi
         m = 0.5 * (mass[1:] + mass[:-1]) * self.rotational_mass_factor
         with np.errstate(divide="ignore", invalid="ignore"):
-            p_kin = np.where(dt > 0, 0.5 * m * (v[1:] ** 2 - v[:-1] ** 2) / dt, 0.0)  # exact dKE over the interval
+            p_kin = np.where(
+                dt > 0, 0.5 * m * (v[1:] ** 2 - v[:-1] ** 2) / dt, 0.0
+            )  # exact dKE over the interval
         k = p_kin / self.eta_traction
         tail = is_tail(0.5 * (wind[1:] + wind[:-1]), self.wind_switch_ms)
         th_m = np.asarray(self.theta_main)
@@ -229,7 +260,9 @@ class TraceModel:
         out[REGEN_KNOWN] = np.where(regen, c, 0.0)
         dev = device_w
         measured = np.isfinite(dev[1:]) & np.isfinite(dev[:-1])
-        if measured.any():  # measured devices: known energy in (and the learnt base power), the model's terms out
+        if (
+            measured.any()
+        ):  # measured devices: known energy in (and the learnt base power), the model's terms out
             dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
             rate[:N_DEVICE, measured] = 0.0
             c = c + dev_rate + np.where(measured, self.base_w, 0.0)

@@ -94,11 +94,14 @@ class TrainingConfig:
     def __post_init__(self) -> None:
         if self.params is not None:  # the pre-vehicle API: road-load constants of a lossless paper-like car
             p = self.params
-            veh = self.vehicle.with_changes(c1=p.c1, c2=p.c2, c3=p.c3, cd=p.cd, rho=p.rho, area_m2=p.area,
-                                            hvac=HvacLaw(p.hvac))  # fmt: skip
+            veh = self.vehicle.with_changes(
+                c1=p.c1, c2=p.c2, c3=p.c3, cd=p.cd, rho=p.rho, area_m2=p.area, hvac=HvacLaw(p.hvac)
+            )
             object.__setattr__(self, "vehicle", veh)
         object.__setattr__(self, "params", self.vehicle.params)
-        if self.tail_basis == "auto":  # the paper's cubic for a lossless car; the exact drag law behind a drivetrain
+        if (
+            self.tail_basis == "auto"
+        ):  # the paper's cubic for a lossless car; the exact drag law behind a drivetrain
             object.__setattr__(self, "tail_basis", "cubic" if self.vehicle.lossless else "signed-square")
 
     def validate(self) -> None:
@@ -280,7 +283,9 @@ def fit_model(
             kriging_info["tail"] = {"n_sets": 0, "copied_from": "main"}
             continue
         if mask.sum() < MIN_REGIME_SETS:
-            raise InputError(f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets")
+            raise InputError(
+                f"too few environment sets in the {regime} regime ({int(mask.sum())}); raise n_sets"
+            )
         e = _subset(env, mask)
         vv, yy = v[mask], y[mask].copy()
         if regime == "tail":
@@ -289,9 +294,12 @@ def fit_model(
             band = (e["wind_ms"] >= lo) & (e["wind_ms"] <= hi)
             if band.any() and cfg.hysteresis_mode != "none":
                 phi = regressor(
-                    vv[band], e["temperature_c"][band, None], e["mass_kg"][band, None],
-                    e["grade_deg"][band, None], np.maximum(ww[band], cfg.wind_switch_ms),
-                )  # fmt: skip
+                    vv[band],
+                    e["temperature_c"][band, None],
+                    e["mass_kg"][band, None],
+                    e["grade_deg"][band, None],
+                    np.maximum(ww[band], cfg.wind_switch_ms),
+                )
                 phi[..., 20] = 0.0
                 e_main = phi @ theta["main"]
                 if cfg.hysteresis_mode == "mean":
@@ -326,8 +334,18 @@ def fit_model(
     }
     meta["config"]["hysteresis_ms"] = list(cfg.hysteresis_ms)
     meta["config"]["hysteresis"] = cfg.hysteresis_mode
-    return GreyBoxModel(theta, cov, cfg.unit_distance_m, cfg.wind_switch_ms, cfg.hysteresis_ms, meta, cfg.tail_basis,
-                        cfg.vehicle, cfg.vehicle.ranges, cfg.plant)  # fmt: skip
+    return GreyBoxModel(
+        theta,
+        cov,
+        cfg.unit_distance_m,
+        cfg.wind_switch_ms,
+        cfg.hysteresis_ms,
+        meta,
+        cfg.tail_basis,
+        cfg.vehicle,
+        cfg.vehicle.ranges,
+        cfg.plant,
+    )
 
 
 def build_environment() -> dict[str, str]:
@@ -349,12 +367,20 @@ def build_environment() -> dict[str, str]:
         except PackageNotFoundError:  # a source tree that is not installed
             return "unknown"
 
-    out = {"gbe_filters": dist_version("gbe-filters"), "python": platform.python_version(),
-           "numpy": np.__version__, "scipy": scipy.__version__}  # fmt: skip
+    out = {
+        "gbe_filters": dist_version("gbe-filters"),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+    }
     try:
         from threadpoolctl import threadpool_info
 
-        blas = [f"{i.get('internal_api')} {i.get('version')}" for i in threadpool_info() if i.get("user_api") == "blas"]
+        blas = [
+            f"{i.get('internal_api')} {i.get('version')}"
+            for i in threadpool_info()
+            if i.get("user_api") == "blas"
+        ]
         out["blas"] = ", ".join(sorted(set(blas))) or "unknown"
     except ImportError:  # threadpoolctl is a dependency; a stripped environment still fits
         out["blas"] = "unknown"
@@ -385,9 +411,11 @@ def traction_sets(
 
 
 def plant_energy(
-    cfg: TrainingConfig, v: np.ndarray, env: dict[str, np.ndarray],
+    cfg: TrainingConfig,
+    v: np.ndarray,
+    env: dict[str, np.ndarray],
     progress: Callable[[int, str], None] | None = None,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """S3's noise-free training outputs (J per unit distance), shape of ``v`` (sets x points)."""
     cols = [env[k][:, None] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
     if cfg.plant == "fastsim":

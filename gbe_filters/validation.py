@@ -60,7 +60,12 @@ def _errors(pred: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def _stats(err: np.ndarray) -> dict:
     if err.size == 0:
         return {"max": float("nan"), "p99": float("nan"), "mean": float("nan"), "n": 0}
-    return {"max": float(err.max()), "p99": float(np.quantile(err, 0.99)), "mean": float(err.mean()), "n": int(err.size)}
+    return {
+        "max": float(err.max()),
+        "p99": float(np.quantile(err, 0.99)),
+        "mean": float(err.mean()),
+        "n": int(err.size),
+    }
 
 
 def table_mass(vehicle: Vehicle) -> float:
@@ -83,14 +88,21 @@ def paper_tables(model: GreyBoxModel, vehicle: Vehicle | None = None) -> tuple[l
     f_r = SIMPLE_ROLLING_COEFF if is_paper else veh.c1
 
     def row(t: float, w: float, paper: float) -> dict:
-        with warnings.catch_warnings():  # a cell outside a vehicle's ranges (e.g. w = -12) is shown all the same
+        with (
+            warnings.catch_warnings()
+        ):  # a cell outside a vehicle's ranges (e.g. w = -12) is shown all the same
             warnings.simplefilter("ignore", ExtrapolationWarning)
             gb = float(model.energy(13.0, t, mass, 0.0, w, allow_extrapolation=True)) / 1e3
         base = float(battery_energy(13.0, t, mass, 0.0, w, veh)) / 1e3
         simple = float(simple_energy(13.0, mass, 0.0, veh.params, f_r)) / 1e3
-        return {"greybox_kj": gb, "baseline_kj": base, "simple_kj": simple,
-                "paper_baseline_kj": paper if is_paper else None, "greybox_vs_baseline": gb / base - 1.0,
-                "mass_kg": mass}  # fmt: skip
+        return {
+            "greybox_kj": gb,
+            "baseline_kj": base,
+            "simple_kj": simple,
+            "paper_baseline_kj": paper if is_paper else None,
+            "greybox_vs_baseline": gb / base - 1.0,
+            "mass_kg": mass,
+        }
 
     vi = [{"temperature_c": t} | row(t, 0.0, p) for t, p in TABLE_VI]
     vii = [{"wind_ms": w} | row(15.0, w, p) for w, p in TABLE_VII]
@@ -144,8 +156,12 @@ def validate(model: GreyBoxModel, seed: int = 1, n_test: int = 5000) -> Validati
     if model.plant == "physics" and veh.hvac.law == "eq11":
         err1, keep1 = _errors(pred, plant_truth(model, pts, hvac="table1"))
         t1_s = _stats(err1[keep1])
-        t1 = {"max_rel_error": t1_s["max"], "p99_rel_error": t1_s["p99"], "mean_rel_error": t1_s["mean"],
-              "n_excluded": int((~keep1).sum())}  # fmt: skip
+        t1 = {
+            "max_rel_error": t1_s["max"],
+            "p99_rel_error": t1_s["p99"],
+            "mean_rel_error": t1_s["mean"],
+            "n_excluded": int((~keep1).sum()),
+        }
     vi, vii = paper_tables(model)
     summary = {
         "n_test": int(n_test),
@@ -190,17 +206,25 @@ def format_report(rep: ValidationReport) -> str:
         f"mean {pct(s['mean_rel_error_exact_region'])}",
     ]
     if s["n_regen_region"]:
-        lines.append(f"regeneration region (wheel force < 0, n={s['n_regen_region']}): max "
-                     f"{pct(s['max_rel_error_regen'])}, p99 {pct(s['p99_rel_error_regen'])}, "
-                     f"mean {pct(s['mean_rel_error_regen'])}")  # fmt: skip
-    lines.append(f"all points: max {pct(s['max_rel_error'])}, p99 {pct(s['p99_rel_error'])}, mean {pct(s['mean_rel_error'])}")
+        lines.append(
+            f"regeneration region (wheel force < 0, n={s['n_regen_region']}): max "
+            f"{pct(s['max_rel_error_regen'])}, p99 {pct(s['p99_rel_error_regen'])}, "
+            f"mean {pct(s['mean_rel_error_regen'])}"
+        )
+    lines.append(
+        f"all points: max {pct(s['max_rel_error'])}, p99 {pct(s['p99_rel_error'])}, mean {pct(s['mean_rel_error'])}"
+    )
     if s["n_regen_region"]:
-        lines.append(f"all points but the regeneration region: p99 {pct(s['p99_rel_error_no_regen'])}, "
-                     f"mean {pct(s['mean_rel_error_no_regen'])}")  # fmt: skip
+        lines.append(
+            f"all points but the regeneration region: p99 {pct(s['p99_rel_error_no_regen'])}, "
+            f"mean {pct(s['mean_rel_error_no_regen'])}"
+        )
     if s["table1_baseline"] is not None:
         t1 = s["table1_baseline"]
-        lines.append(f"vs Table-I baseline: max {pct(t1['max_rel_error'])}, p99 {pct(t1['p99_rel_error'])}, "
-                     f"mean {pct(t1['mean_rel_error'])}")  # fmt: skip
+        lines.append(
+            f"vs Table-I baseline: max {pct(t1['max_rel_error'])}, p99 {pct(t1['p99_rel_error'])}, "
+            f"mean {pct(t1['mean_rel_error'])}"
+        )
     mass = s["table_vi"][0]["mass_kg"]
     lines += [
         "",
@@ -208,11 +232,18 @@ def format_report(rep: ValidationReport) -> str:
         f"{'T (C)':>8} {'Grey-Box':>10} {'Baseline':>10} {'Simple':>10} {'paper Base':>11}",
     ]
     for r in s["table_vi"]:
-        lines.append(f"{r['temperature_c']:8.1f} {r['greybox_kj']:8.1f}kJ {r['baseline_kj']:8.1f}kJ "
-                     f"{r['simple_kj']:8.1f}kJ {kj(r['paper_baseline_kj'])}")  # fmt: skip
-    lines += ["", f"Table VII (T=15 C, m={mass:g} kg, grade 0, 500 m at 13 m/s)",
-              f"{'w (m/s)':>8} {'Grey-Box':>10} {'Baseline':>10} {'Simple':>10} {'paper Base':>11}"]  # fmt: skip
+        lines.append(
+            f"{r['temperature_c']:8.1f} {r['greybox_kj']:8.1f}kJ {r['baseline_kj']:8.1f}kJ "
+            f"{r['simple_kj']:8.1f}kJ {kj(r['paper_baseline_kj'])}"
+        )
+    lines += [
+        "",
+        f"Table VII (T=15 C, m={mass:g} kg, grade 0, 500 m at 13 m/s)",
+        f"{'w (m/s)':>8} {'Grey-Box':>10} {'Baseline':>10} {'Simple':>10} {'paper Base':>11}",
+    ]
     for r in s["table_vii"]:
-        lines.append(f"{r['wind_ms']:8.1f} {r['greybox_kj']:8.1f}kJ {r['baseline_kj']:8.1f}kJ "
-                     f"{r['simple_kj']:8.1f}kJ {kj(r['paper_baseline_kj'])}")  # fmt: skip
+        lines.append(
+            f"{r['wind_ms']:8.1f} {r['greybox_kj']:8.1f}kJ {r['baseline_kj']:8.1f}kJ "
+            f"{r['simple_kj']:8.1f}kJ {kj(r['paper_baseline_kj'])}"
+        )
     return "\n".join(lines)

@@ -154,10 +154,16 @@ class Vehicle:
             (self.regen_min_speed_ms >= 0, "regen_min_speed_ms must be >= 0 m/s"),
             (self.aux_w >= 0, "aux_w must be >= 0 W"),
             (self.speed_ms[0] > 0, "speed range must be > 0 m/s (the model has a 1/v term)"),
-            (-30.0 <= self.grade_deg[0] and self.grade_deg[1] <= 30.0, "grade range must lie in [-30, 30] degrees"),
-            (HVAC_TEMPERATURE_LIMITS_C[0] <= self.temperature_c[0] and self.temperature_c[1] <= HVAC_TEMPERATURE_LIMITS_C[1],
-             f"temperature range must lie in [{HVAC_TEMPERATURE_LIMITS_C[0]:g}, {HVAC_TEMPERATURE_LIMITS_C[1]:g}] C"),
-        ]  # fmt: skip
+            (
+                -30.0 <= self.grade_deg[0] and self.grade_deg[1] <= 30.0,
+                "grade range must lie in [-30, 30] degrees",
+            ),
+            (
+                HVAC_TEMPERATURE_LIMITS_C[0] <= self.temperature_c[0]
+                and self.temperature_c[1] <= HVAC_TEMPERATURE_LIMITS_C[1],
+                f"temperature range must lie in [{HVAC_TEMPERATURE_LIMITS_C[0]:g}, {HVAC_TEMPERATURE_LIMITS_C[1]:g}] C",
+            ),
+        ]
         for ok, msg in checks:
             if not ok:
                 raise VehicleError(f"vehicle {self.name!r}: {msg}")
@@ -199,8 +205,12 @@ class Vehicle:
     @property
     def lossless(self) -> bool:
         """True if the battery sees the wheel power unchanged (the paper's assumption)."""
-        return (self.eta_traction == 1.0 and self.eta_regen == 1.0 and math.isinf(self.regen_max_w)
-                and self.regen_min_speed_ms == 0.0)  # fmt: skip
+        return (
+            self.eta_traction == 1.0
+            and self.eta_regen == 1.0
+            and math.isinf(self.regen_max_w)
+            and self.regen_min_speed_ms == 0.0
+        )
 
     def kinetic_mass(self, mass_kg: float) -> float:
         """Equivalent mass of the kinetic energy: ``rotational_mass_factor * mass_kg``."""

@@ -86,13 +86,28 @@ _SECTIONS: dict[str, tuple[set[str], set[str]]] = {
     # section: (required keys, optional keys)
     "mass": ({"kerb_kg", "payload_kg"}, {"rotational_factor"}),
     "aero": (set(), {"cd", "frontal_area_m2", "cda_m2", "air_density"}),
-    "rolling": ({"model"}, {"coefficient", "c1", "c2", "c3", "a_n", "b_n_per_ms", "c_n_per_ms2", "a_lbf",
-                            "b_lbf_per_mph", "c_lbf_per_mph2", "test_mass_kg", "test_temperature_c"}),
+    "rolling": (
+        {"model"},
+        {
+            "coefficient",
+            "c1",
+            "c2",
+            "c3",
+            "a_n",
+            "b_n_per_ms",
+            "c_n_per_ms2",
+            "a_lbf",
+            "b_lbf_per_mph",
+            "c_lbf_per_mph2",
+            "test_mass_kg",
+            "test_temperature_c",
+        },
+    ),
     "drivetrain": ({"eta_traction", "eta_regen"}, {"regen_max_kw", "regen_min_speed_kmh"}),
     "auxiliary": (set(), {"base_w"}),
     "hvac": ({"law"}, {"setpoint_c", "heating_w_per_k", "cooling_w_per_k", "base_w", "smoothing_k"}),
     "ranges": (set(), {"temperature_c", "grade_deg", "wind_ms", "speed_ms"}),
-}  # fmt: skip
+}
 _REQUIRED_SECTIONS = ("mass", "aero", "rolling", "drivetrain", "hvac")
 _TOP = {"name", "description"}
 
@@ -104,9 +119,14 @@ def _number(src: str, key: str, x: Any) -> float:
 
 
 def road_load_to_rolling(
-    a_n: float, b_n_per_ms: float, c_n_per_ms2: float, test_mass_kg: float, k_aero: float,
-    c3: float = 0.0, test_temperature_c: float = 20.0,
-) -> dict[str, float]:  # fmt: skip
+    a_n: float,
+    b_n_per_ms: float,
+    c_n_per_ms2: float,
+    test_mass_kg: float,
+    k_aero: float,
+    c3: float = 0.0,
+    test_temperature_c: float = 20.0,
+) -> dict[str, float]:
     """Road-load coefficients F = A + B v + C v^2 (SI) -> rolling fields of :class:`Vehicle` (module docstring)."""
     if not (a_n >= 0 and b_n_per_ms >= 0 and c_n_per_ms2 > 0 and test_mass_kg > 0):
         raise VehicleError("road-load coefficients need A >= 0, B >= 0, C > 0 and a test mass > 0")
@@ -123,7 +143,9 @@ def road_load_to_rolling(
 def _check_keys(src: str, d: dict) -> None:
     unknown = sorted(map(repr, set(d) - _TOP - set(_SECTIONS)))
     if unknown:
-        raise VehicleError(f"{src}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(_TOP | set(_SECTIONS)))})")
+        raise VehicleError(
+            f"{src}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(_TOP | set(_SECTIONS)))})"
+        )
     if "name" not in d:
         raise VehicleError(f"{src}: missing key 'name'")
     for sec in _REQUIRED_SECTIONS:
@@ -137,7 +159,9 @@ def _check_keys(src: str, d: dict) -> None:
             raise VehicleError(f"{src}: [{sec}] must be a table")
         bad = sorted(map(repr, set(body) - req - opt))
         if bad:
-            raise VehicleError(f"{src}: unknown key(s) in [{sec}]: {', '.join(bad)} (known: {', '.join(sorted(req | opt))})")
+            raise VehicleError(
+                f"{src}: unknown key(s) in [{sec}]: {', '.join(bad)} (known: {', '.join(sorted(req | opt))})"
+            )
         miss = sorted(req - set(body))
         if miss:
             raise VehicleError(f"{src}: missing key(s) in [{sec}]: {', '.join(miss)}")
@@ -156,8 +180,11 @@ def _aero(src: str, a: dict) -> dict[str, float]:
     for k in ("cd", "frontal_area_m2"):
         if k not in a:
             raise VehicleError(f"{src}: missing key(s) in [aero]: {k} (or give cda_m2)")
-    return {"cd": _number(src, "aero.cd", a["cd"]), "area_m2": _number(src, "aero.frontal_area_m2", a["frontal_area_m2"]),
-            "rho": rho}  # fmt: skip
+    return {
+        "cd": _number(src, "aero.cd", a["cd"]),
+        "area_m2": _number(src, "aero.frontal_area_m2", a["frontal_area_m2"]),
+        "rho": rho,
+    }
 
 
 def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> dict[str, float]:
@@ -165,9 +192,21 @@ def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> dict[str, floa
     allowed = {
         "paper": ({"c1", "c2", "c3"}, set()),
         "constant": ({"coefficient"}, set()),
-        "road-load": (set(), {"a_n", "b_n_per_ms", "c_n_per_ms2", "a_lbf", "b_lbf_per_mph", "c_lbf_per_mph2",
-                              "test_mass_kg", "c3", "test_temperature_c"}),
-    }  # fmt: skip
+        "road-load": (
+            set(),
+            {
+                "a_n",
+                "b_n_per_ms",
+                "c_n_per_ms2",
+                "a_lbf",
+                "b_lbf_per_mph",
+                "c_lbf_per_mph2",
+                "test_mass_kg",
+                "c3",
+                "test_temperature_c",
+            },
+        ),
+    }
     if model not in allowed:
         raise VehicleError(f"{src}: rolling.model must be one of {', '.join(allowed)} (got {model!r})")
     req, opt = allowed[model]
@@ -187,12 +226,20 @@ def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> dict[str, floa
     if all(k in num for k in si) and not any(k in num for k in imp):
         a, b, c = (num[k] for k in si)
     elif all(k in num for k in imp) and not any(k in num for k in si):
-        a, b, c = num["a_lbf"] * LBF_N, num["b_lbf_per_mph"] * LBF_N / MPH_MS, num["c_lbf_per_mph2"] * LBF_N / MPH_MS**2
+        a, b, c = (
+            num["a_lbf"] * LBF_N,
+            num["b_lbf_per_mph"] * LBF_N / MPH_MS,
+            num["c_lbf_per_mph2"] * LBF_N / MPH_MS**2,
+        )
     else:
-        raise VehicleError(f"{src}: [rolling] road-load needs a_n, b_n_per_ms, c_n_per_ms2 or a_lbf, b_lbf_per_mph, "
-                           "c_lbf_per_mph2 (one complete set)")  # fmt: skip
+        raise VehicleError(
+            f"{src}: [rolling] road-load needs a_n, b_n_per_ms, c_n_per_ms2 or a_lbf, b_lbf_per_mph, "
+            "c_lbf_per_mph2 (one complete set)"
+        )
     test_mass = num.get("test_mass_kg", kerb_kg + EPA_TEST_MASS_ADD_KG)
-    return road_load_to_rolling(a, b, c, test_mass, k_aero, num.get("c3", 0.0), num.get("test_temperature_c", 20.0))
+    return road_load_to_rolling(
+        a, b, c, test_mass, k_aero, num.get("c3", 0.0), num.get("test_temperature_c", 20.0)
+    )
 
 
 def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
@@ -215,12 +262,25 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
         hvac = HvacLaw(**hv)
         ranges = {k: tuple(v) if isinstance(v, list) else v for k, v in d.get("ranges", {}).items()}
         return Vehicle(
-            name=name, description=desc, source=src, kerb_mass_kg=kerb, payload_kg=mass["payload_kg"],
-            rotational_mass_factor=mass.get("rotational_factor", 1.0), **aero, **rolling,
-            eta_traction=dt["eta_traction"], eta_regen=dt["eta_regen"], regen_max_w=1000.0 * regen_kw,
-            regen_min_speed_ms=_number(src, "drivetrain.regen_min_speed_kmh", dt.get("regen_min_speed_kmh", 0.0)) / 3.6,
-            aux_w=d.get("auxiliary", {}).get("base_w", 0.0), hvac=hvac, **ranges,
-        )  # fmt: skip
+            name=name,
+            description=desc,
+            source=src,
+            kerb_mass_kg=kerb,
+            payload_kg=mass["payload_kg"],
+            rotational_mass_factor=mass.get("rotational_factor", 1.0),
+            **aero,
+            **rolling,
+            eta_traction=dt["eta_traction"],
+            eta_regen=dt["eta_regen"],
+            regen_max_w=1000.0 * regen_kw,
+            regen_min_speed_ms=_number(
+                src, "drivetrain.regen_min_speed_kmh", dt.get("regen_min_speed_kmh", 0.0)
+            )
+            / 3.6,
+            aux_w=d.get("auxiliary", {}).get("base_w", 0.0),
+            hvac=hvac,
+            **ranges,
+        )
     except VehicleError as exc:
         msg = str(exc)
         raise VehicleError(msg if msg.startswith(src) else f"{src}: {msg}") from None
@@ -258,7 +318,9 @@ def load_preset(name: str) -> Vehicle:
     """A bundled preset by name (``gbe vehicles`` lists them)."""
     names = preset_names()
     if name not in names:
-        raise VehicleError(f"unknown vehicle preset {name!r} (presets: {', '.join(names)}; or give a .toml file)")
+        raise VehicleError(
+            f"unknown vehicle preset {name!r} (presets: {', '.join(names)}; or give a .toml file)"
+        )
     res = _preset_root().joinpath(f"{name}.toml")
     try:
         d = tomllib.loads(res.read_text(encoding="utf-8"))

@@ -141,6 +141,7 @@ def segment_length(text: str) -> float:
 
     return float_between(*SEGMENT_M_RANGE, "m")(text)
 
+
 SPEED_RANGE = (1e-3, 1e4)
 """Playback speed factors accepted besides 0 (unpaced)."""
 
@@ -174,7 +175,9 @@ def playback_speed(text: str) -> float:
     """A playback speed factor: 0 (as fast as possible) or in [1e-3, 1e4]."""
     x = _number(text)
     if x != 0 and not SPEED_RANGE[0] <= x <= SPEED_RANGE[1]:
-        raise argparse.ArgumentTypeError(f"must be 0 (unpaced) or in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"must be 0 (unpaced) or in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], got {text!r}"
+        )
     return x
 
 
@@ -209,8 +212,10 @@ def link_groups(text: str) -> tuple[str, ...]:
     names = tuple(x.strip() for x in t.split(",") if x.strip())
     bad = [x for x in names if x not in LINK_TERMS]
     if not names or bad or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"give link groups among {', '.join(LINK_TERMS)} (comma-separated, each once) "
-                                         f"or none, got {text[:60]!r}")  # fmt: skip
+        raise argparse.ArgumentTypeError(
+            f"give link groups among {', '.join(LINK_TERMS)} (comma-separated, each once) "
+            f"or none, got {text[:60]!r}"
+        )
     return names
 
 

@@ -29,7 +29,9 @@ class CanLoop:
     realtime : pace bus frames at this many times real time (0: as fast as possible).
     """
 
-    def __init__(self, writer: Any = None, decode: bool = False, bus: Any = None, realtime: float = 0.0) -> None:
+    def __init__(
+        self, writer: Any = None, decode: bool = False, bus: Any = None, realtime: float = 0.0
+    ) -> None:
         self.encoder = TelemetryEncoder()
         self.writer = writer
         self.bus = bus

@@ -43,6 +43,7 @@ FORMAT = "gbe-filters/checkpoint"
 VERSION = 2
 """Version 2 (issue 15): inputs identified by content hash, CSV by length and CRC-32, several logs."""
 
+
 def _digest(payload_text: str) -> str:
     return hashlib.sha256(payload_text.encode("utf-8")).hexdigest()
 
@@ -72,7 +73,9 @@ def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
 
     path = Path(path)
     body = json.dumps(payload, sort_keys=True, separators=(",", ":"))
-    text = f'{{"format":{json.dumps(FORMAT)},"version":{VERSION},"sha256":"{_digest(body)}","payload":{body}}}\n'
+    text = (
+        f'{{"format":{json.dumps(FORMAT)},"version":{VERSION},"sha256":"{_digest(body)}","payload":{body}}}\n'
+    )
     if _is_good(path):  # keep the current good checkpoint as FILE.prev (never a corrupt one), atomically
         keep = prev_path(path)
         link_tmp = Path(str(keep) + ".tmp")
@@ -100,7 +103,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     """Read and verify a checkpoint; raises :class:`CheckpointError` (one line) if unusable."""
     path = Path(path)
     prev = prev_path(path)
-    hint = f"; the previous good checkpoint is {prev} (resume with --checkpoint {prev})" if prev.exists() else ""
+    hint = (
+        f"; the previous good checkpoint is {prev} (resume with --checkpoint {prev})" if prev.exists() else ""
+    )
     from gbe_filters.fileio import read_limited
 
     if not path.exists():
@@ -124,7 +129,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise bad("not a gbe-filters checkpoint")
     if d.get("version") != VERSION:
-        raise CheckpointError(f"checkpoint {path}: unknown version {d.get('version')!r} (this version reads {VERSION})")
+        raise CheckpointError(
+            f"checkpoint {path}: unknown version {d.get('version')!r} (this version reads {VERSION})"
+        )
     payload = d.get("payload")
     if not isinstance(payload, dict):
         raise bad("no payload")
@@ -151,7 +158,9 @@ def restoring(path: str | os.PathLike) -> Iterator[None]:
 
         if isinstance(exc, GbeError):
             raise
-        raise CheckpointError(f"checkpoint {path} has malformed fields ({type(exc).__name__}: {str(exc)[:200]})") from None
+        raise CheckpointError(
+            f"checkpoint {path} has malformed fields ({type(exc).__name__}: {str(exc)[:200]})"
+        ) from None
 
 
 class RunLock:
@@ -177,12 +186,16 @@ class RunLock:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             except OSError as exc:
-                raise CheckpointError(f"cannot lock {self.what} {self.target}: {exc.strerror or exc}") from None
+                raise CheckpointError(
+                    f"cannot lock {self.what} {self.target}: {exc.strerror or exc}"
+                ) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 os.close(fd)
-                raise CheckpointError(f"{self.what} {self.target} is in use by another run (lock {self.path})") from None
+                raise CheckpointError(
+                    f"{self.what} {self.target} is in use by another run (lock {self.path})"
+                ) from None
             try:  # the file may have been removed by the run that held it just before: lock the current one
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:

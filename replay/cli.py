@@ -40,7 +40,6 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -53,8 +52,13 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="gbe", description="Grey-box EV energy model toolbox (gbe-filters).")
     parser.add_argument("--version", action="version", version=f"gbe-filters {_version()}")
-    parser.add_argument("-v", "--verbose", action="count", default=0,
-                        help="log what the library does on stderr (-v: info, -vv: debug)")  # fmt: skip
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="log what the library does on stderr (-v: info, -vv: debug)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
@@ -65,7 +69,9 @@ def _configure_logging(verbose: int) -> None:
     """The library only logs; the command line decides what is shown (errors, or more with -v)."""
     level = (logging.ERROR, logging.INFO, logging.DEBUG)[min(verbose, 2)]
     logging.basicConfig(level=level, format="gbe: %(name)s: %(message)s", stream=sys.stderr, force=True)
-    logging.captureWarnings(True)  # library and numpy warnings are log records: shown with -v, not beside an error line
+    logging.captureWarnings(
+        True
+    )  # library and numpy warnings are log records: shown with -v, not beside an error line
     if verbose < 2:
         import os
 
@@ -105,7 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: error: no such file: {one_line(exc.filename)}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(one_line(f"{prog}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")), file=sys.stderr)
+        print(
+            one_line(f"{prog}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")),
+            file=sys.stderr,
+        )
         return 2
     except (Interrupted, KeyboardInterrupt) as exc:
         print(f"{prog}: interrupted", file=sys.stderr)
@@ -119,8 +128,10 @@ def main(argv: list[str] | None = None) -> int:
             import traceback
 
             traceback.print_exc()
-        print(f"{prog}: internal error: {one_line(f'{type(exc).__name__}: {exc}')} (please report it; -v shows the traceback)",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"{prog}: internal error: {one_line(f'{type(exc).__name__}: {exc}')} (please report it; -v shows the traceback)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -111,8 +111,13 @@ def drive_route(
     _LAST["trace"] = trace
     energy = float(np.sum(tel.power_w) * step_s)
     elapsed = float(tel.t[-1] - tel.t[0] + step_s) if len(tel) else 0.0
-    logger.info("drove route %r in SUMO: %.0f m, %.1f kJ (planned %.1f kJ)", route.label,
-                float(stats.get("distance_m", 0.0)), energy / 1e3, route.energy_j / 1e3)
+    logger.info(
+        "drove route %r in SUMO: %.0f m, %.1f kJ (planned %.1f kJ)",
+        route.label,
+        float(stats.get("distance_m", 0.0)),
+        energy / 1e3,
+        route.energy_j / 1e3,
+    )
     return DriveResult(
         label=route.label,
         planned_energy_j=route.energy_j,

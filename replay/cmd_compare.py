@@ -45,7 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--segments", type=positive_int, help="number of segments (default: the scenario's)")
     p.add_argument("--seed", type=seed, default=0, help="random seed of the segment stream")
-    p.add_argument("--noise", type=noise_fraction, help="relative segment noise (default: the scenario's, 0.005)")
+    p.add_argument(
+        "--noise", type=noise_fraction, help="relative segment noise (default: the scenario's, 0.005)"
+    )
     p.add_argument(
         "--saturation", type=_saturation, default=0.1, help="saturation fraction or 'off' (default 0.1)"
     )

@@ -22,24 +22,65 @@ FASTSIM_SIZE = (120, 12)
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit", help="train the grey-box model offline (Kriging S1-S5)", description=__doc__)
-    p.add_argument("--sets", type=count_between(8, 100_000), default=None,
-                   help="environment sets (Latin hypercube over the vehicle's ranges; default 400, fastsim 120)")
-    p.add_argument("--points", type=count_between(6, 100_000), default=None,
-                   help="speeds per set (Latin hypercube over its speed range; default 50, fastsim 12)")
-    p.add_argument("--drag-sets", type=count_between(1, 100_000), default=20, help="air-drag data sets for b_31 (S1)")
-    p.add_argument("--noise", type=noise_fraction, default=0.01, help="training noise std as a fraction of each set's max output (0 allowed)")
-    p.add_argument("--s5", choices=("weighted", "paper"), default="weighted", help="S5: covariance-weighted GLS (default) or the paper's unweighted RLS")
-    p.add_argument("--hysteresis", choices=("auto", "mean", "ramp", "none"), default="auto", help="blend in the [-12,-10] band (auto: mean for cubic, none for signed-square)")
-    p.add_argument("--tail-basis", choices=("auto", "cubic", "signed-square"), default="auto",
-                   help="tail-wind term: the paper's (v+w)^3 or the drag law's v_r|v_r| (default auto: the cubic for a "
-                        "lossless vehicle such as the paper's, signed-square behind a drivetrain)")
-    p.add_argument("--vehicle", default="paper", metavar="NAME|FILE.toml|fastsim:NAME",
-                   help="vehicle preset, vehicle file or FASTSim vehicle (default paper)")
-    p.add_argument("--plant", choices=("physics", "fastsim"), default=None,
-                   help="training plant: battery-side baseline (default) or FASTSim (default for fastsim: vehicles)")
-    p.add_argument("--regen-sets", choices=("include", "exclude"), default="exclude",
-                   help="with a drivetrain: fit only sets without regeneration (default: exact in traction) "
-                        "or all sets (a compromise everywhere)")
+    p.add_argument(
+        "--sets",
+        type=count_between(8, 100_000),
+        default=None,
+        help="environment sets (Latin hypercube over the vehicle's ranges; default 400, fastsim 120)",
+    )
+    p.add_argument(
+        "--points",
+        type=count_between(6, 100_000),
+        default=None,
+        help="speeds per set (Latin hypercube over its speed range; default 50, fastsim 12)",
+    )
+    p.add_argument(
+        "--drag-sets", type=count_between(1, 100_000), default=20, help="air-drag data sets for b_31 (S1)"
+    )
+    p.add_argument(
+        "--noise",
+        type=noise_fraction,
+        default=0.01,
+        help="training noise std as a fraction of each set's max output (0 allowed)",
+    )
+    p.add_argument(
+        "--s5",
+        choices=("weighted", "paper"),
+        default="weighted",
+        help="S5: covariance-weighted GLS (default) or the paper's unweighted RLS",
+    )
+    p.add_argument(
+        "--hysteresis",
+        choices=("auto", "mean", "ramp", "none"),
+        default="auto",
+        help="blend in the [-12,-10] band (auto: mean for cubic, none for signed-square)",
+    )
+    p.add_argument(
+        "--tail-basis",
+        choices=("auto", "cubic", "signed-square"),
+        default="auto",
+        help="tail-wind term: the paper's (v+w)^3 or the drag law's v_r|v_r| (default auto: the cubic for a "
+        "lossless vehicle such as the paper's, signed-square behind a drivetrain)",
+    )
+    p.add_argument(
+        "--vehicle",
+        default="paper",
+        metavar="NAME|FILE.toml|fastsim:NAME",
+        help="vehicle preset, vehicle file or FASTSim vehicle (default paper)",
+    )
+    p.add_argument(
+        "--plant",
+        choices=("physics", "fastsim"),
+        default=None,
+        help="training plant: battery-side baseline (default) or FASTSim (default for fastsim: vehicles)",
+    )
+    p.add_argument(
+        "--regen-sets",
+        choices=("include", "exclude"),
+        default="exclude",
+        help="with a drivetrain: fit only sets without regeneration (default: exact in traction) "
+        "or all sets (a compromise everywhere)",
+    )
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--out", default="model.json", help="model file to write (default model.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -56,10 +97,18 @@ def run(args: argparse.Namespace) -> int:
     plant = args.plant or ("fastsim" if args.vehicle.startswith("fastsim:") else "physics")
     sets, points = FASTSIM_SIZE if plant == "fastsim" else PHYSICS_SIZE
     cfg = TrainingConfig(
-        n_sets=sets if args.sets is None else args.sets, n_points=points if args.points is None else args.points, n_drag_sets=args.drag_sets, noise_rel=args.noise,
-        seed=args.seed, s5=args.s5, hysteresis=args.hysteresis, tail_basis=args.tail_basis,
-        vehicle=vehicle, plant=plant, regen_sets=args.regen_sets,
-    )  # fmt: skip
+        n_sets=sets if args.sets is None else args.sets,
+        n_points=points if args.points is None else args.points,
+        n_drag_sets=args.drag_sets,
+        noise_rel=args.noise,
+        seed=args.seed,
+        s5=args.s5,
+        hysteresis=args.hysteresis,
+        tail_basis=args.tail_basis,
+        vehicle=vehicle,
+        plant=plant,
+        regen_sets=args.regen_sets,
+    )
     try:
         cfg.validate()
     except ValueError as exc:
@@ -71,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
     model.save(args.out)
     if not args.quiet:
-        print(f"wrote {args.out} (vehicle {vehicle.name}, plant {plant}, {cfg.n_sets} sets x {cfg.n_points} points, "
-              f"s5={cfg.s5}, {model.metadata['train_seconds']:.2f} s)", file=sys.stderr)  # fmt: skip
+        print(
+            f"wrote {args.out} (vehicle {vehicle.name}, plant {plant}, {cfg.n_sets} sets x {cfg.n_points} points, "
+            f"s5={cfg.s5}, {model.metadata['train_seconds']:.2f} s)",
+            file=sys.stderr,
+        )
     return 0

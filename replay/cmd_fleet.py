@@ -43,31 +43,73 @@ def _retries(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fleet", help="replay many vehicles' logs on Dask; fleet prior and outlier report",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = sub.add_parser(
+        "fleet",
+        help="replay many vehicles' logs on Dask; fleet prior and outlier report",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("logs", nargs="+", metavar="LOG_OR_DIR", help="CAN logs, or directories searched for them")
     add_pipeline_args(p, link_default="none: the fleet fuses and compares the sub-parameters")
     for a in p._actions:  # gbe replay's checkpoint options do not apply: Dask retries tasks instead
         if any(o in _CLI_ONLY for o in a.option_strings):
             a.help = argparse.SUPPRESS
-    p.add_argument("--vehicle-key", default=None, metavar="REGEX",
-                   help="regex on the log name giving the vehicle (group 'vehicle' or 1); default: one per file")  # fmt: skip
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="Dask scheduler to use (e.g. tcp://host:8786); default: a LocalCluster here")  # fmt: skip
-    p.add_argument("--connect-timeout", type=positive_float, default=30.0, metavar="S",
-                   help="seconds to wait for --scheduler (default 30)")  # fmt: skip
-    p.add_argument("--workers", type=workers, default=2, help="LocalCluster worker processes (default 2, at most 4 x CPUs)")
-    p.add_argument("--sequential", action="store_true", help="no Dask: replay the vehicles one by one in this process")
+    p.add_argument(
+        "--vehicle-key",
+        default=None,
+        metavar="REGEX",
+        help="regex on the log name giving the vehicle (group 'vehicle' or 1); default: one per file",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Dask scheduler to use (e.g. tcp://host:8786); default: a LocalCluster here",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=positive_float,
+        default=30.0,
+        metavar="S",
+        help="seconds to wait for --scheduler (default 30)",
+    )
+    p.add_argument(
+        "--workers",
+        type=workers,
+        default=2,
+        help="LocalCluster worker processes (default 2, at most 4 x CPUs)",
+    )
+    p.add_argument(
+        "--sequential", action="store_true", help="no Dask: replay the vehicles one by one in this process"
+    )
     p.add_argument("--retries", type=_retries, default=3, help="Dask retries of a failed task (default 3)")
-    p.add_argument("--out", default=None, metavar="DIR", help="write fleet_prior.json, vehicles.csv/.json, fleet.json here")
-    p.add_argument("--segments", action="store_true", help="also write DIR/segments/<vehicle>.csv (needs --out)")
-    p.add_argument("--spread", choices=("dl", "empirical", "none"), default="dl",
-                   help="between-vehicle spread added to the prior: DerSimonian-Laird (default), empirical, none")  # fmt: skip
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write fleet_prior.json, vehicles.csv/.json, fleet.json here",
+    )
+    p.add_argument(
+        "--segments", action="store_true", help="also write DIR/segments/<vehicle>.csv (needs --out)"
+    )
+    p.add_argument(
+        "--spread",
+        choices=("dl", "empirical", "none"),
+        default="dl",
+        help="between-vehicle spread added to the prior: DerSimonian-Laird (default), empirical, none",
+    )
     p.add_argument("--alpha", type=_alpha, default=0.01, help="outlier test level (chi-square; default 0.01)")
-    p.add_argument("--keep-outliers", action="store_true",
-                   help="keep vehicles flagged as outliers in the fleet prior (default: leave them out)")  # fmt: skip
-    p.add_argument("--min-updates", type=positive_int, default=1,
-                   help="segments a vehicle must have updated in a regime to enter its fusion (default 1)")  # fmt: skip
+    p.add_argument(
+        "--keep-outliers",
+        action="store_true",
+        help="keep vehicles flagged as outliers in the fleet prior (default: leave them out)",
+    )
+    p.add_argument(
+        "--min-updates",
+        type=positive_int,
+        default=1,
+        help="segments a vehicle must have updated in a regime to enter its fusion (default 1)",
+    )
     p.set_defaults(func=run)
 
 
@@ -81,12 +123,15 @@ def _text(summary: dict) -> str:
     for r in summary["per_vehicle"]:
         err = r["mean_abs_rel_error"]
         d2 = "" if r["d2_main"] is None else f"{r['d2_main']:.1f}/{r['df_main']}"
-        flag = "" if r["outlier_main"] is None else ("YES" if r["outlier_main"] or r["outlier_tail"] else "no")
+        flag = (
+            "" if r["outlier_main"] is None else ("YES" if r["outlier_main"] or r["outlier_tail"] else "no")
+        )
         lines.append(
             f"{r['vehicle']:<24} {r['logs']:>4} {r['segments'] if r['segments'] is not None else '-':>8} "
             f"{r['segments_updated'] if r['segments_updated'] is not None else '-':>7} "
-            f"{'' if err is None else f'{100 * err:.2f}%':>9} {d2:>12}  {flag}" + (f"  error: {r['error']}" if r["error"] else "")
-        )  # fmt: skip
+            f"{'' if err is None else f'{100 * err:.2f}%':>9} {d2:>12}  {flag}"
+            + (f"  error: {r['error']}" if r["error"] else "")
+        )
     fp = summary["fleet_prior"]
     if fp:
         excl = (fp["metadata"] or {}).get("excluded", {})
@@ -128,7 +173,9 @@ def run(args: argparse.Namespace) -> int:
     from .pipeline_args import replay_config_from_args
 
     if args.checkpoint or args.resume:
-        raise CommandError("--checkpoint/--resume belong to gbe replay; gbe fleet tasks are retried by Dask instead")
+        raise CommandError(
+            "--checkpoint/--resume belong to gbe replay; gbe fleet tasks are retried by Dask instead"
+        )
     if args.segments and not args.out:
         raise CommandError("--segments needs --out DIR")
     if args.sequential and args.scheduler:
@@ -145,16 +192,37 @@ def run(args: argparse.Namespace) -> int:
         try:
             import dask.distributed  # noqa: F401
         except ImportError:
-            raise CommandError("gbe fleet needs Dask: pip install 'gbe-filters[fleet]' (or use --sequential)") from None
+            raise CommandError(
+                "gbe fleet needs Dask: pip install 'gbe-filters[fleet]' (or use --sequential)"
+            ) from None
         show = not args.quiet and sys.stderr.isatty()
         with dask_client(args.scheduler, args.workers, timeout_s=args.connect_timeout) as client:
-            runner = f"Dask scheduler {args.scheduler}" if args.scheduler else f"Dask LocalCluster, {args.workers} workers"
-            results = run_dask(groups, config, client, retries=args.retries, keep_rows=args.segments,
-                               on_submitted=_show_progress if show else None)  # fmt: skip
+            runner = (
+                f"Dask scheduler {args.scheduler}"
+                if args.scheduler
+                else f"Dask LocalCluster, {args.workers} workers"
+            )
+            results = run_dask(
+                groups,
+                config,
+                client,
+                retries=args.retries,
+                keep_rows=args.segments,
+                on_submitted=_show_progress if show else None,
+            )
     elapsed = time.perf_counter() - t0
-    res = summarise(results, base_model, spread=args.spread, alpha=args.alpha, min_updates=args.min_updates,
-                    keep_outliers=args.keep_outliers, settings=config.settings())  # fmt: skip
-    summary = summary_dict(res, {"elapsed_s": elapsed, "runner": runner, "spread": args.spread, "alpha": args.alpha})
+    res = summarise(
+        results,
+        base_model,
+        spread=args.spread,
+        alpha=args.alpha,
+        min_updates=args.min_updates,
+        keep_outliers=args.keep_outliers,
+        settings=config.settings(),
+    )
+    summary = summary_dict(
+        res, {"elapsed_s": elapsed, "runner": runner, "spread": args.spread, "alpha": args.alpha}
+    )
     if args.out:
         try:
             write_outputs(res, args.out, summary)  # sets summary["outputs"]

@@ -17,14 +17,26 @@ from .argtypes import nonneg_int, playback_speed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("play", help="play a CAN log onto a python-can bus (like canplayer)", description=__doc__)
+    p = sub.add_parser(
+        "play", help="play a CAN log onto a python-can bus (like canplayer)", description=__doc__
+    )
     p.add_argument("log", metavar="LOG", help="CAN log (candump -l, .gz, or a python-can format)")
     p.add_argument("--interface", required=True, help="python-can interface (socketcan, virtual, ...)")
     p.add_argument("--channel", required=True, help="channel (vcan0, can0, a virtual channel name ...)")
-    p.add_argument("--speed", type=playback_speed, default=1.0, help="playback speed factor, 1e-3 .. 1e4 (default 1; 0 = unpaced)")
-    p.add_argument("--sequence", type=nonneg_int, default=None, metavar="N",
-                   help="add a sequence frame (id 0x1FFFF1D5) after every N frames so gbe stream counts lost frames "
-                        "exactly (default: 1000 on udp_multicast, 0 = none elsewhere: never on a vehicle bus)")  # fmt: skip
+    p.add_argument(
+        "--speed",
+        type=playback_speed,
+        default=1.0,
+        help="playback speed factor, 1e-3 .. 1e4 (default 1; 0 = unpaced)",
+    )
+    p.add_argument(
+        "--sequence",
+        type=nonneg_int,
+        default=None,
+        metavar="N",
+        help="add a sequence frame (id 0x1FFFF1D5) after every N frames so gbe stream counts lost frames "
+        "exactly (default: 1000 on udp_multicast, 0 = none elsewhere: never on a vehicle bus)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
@@ -40,7 +52,9 @@ def run(args: argparse.Namespace) -> int:
     check_regular(args.log, "log", LogError)
     bus = open_bus(args.interface, args.channel)
     try:
-        every = args.sequence if args.sequence is not None else (1000 if args.interface == "udp_multicast" else 0)
+        every = (
+            args.sequence if args.sequence is not None else (1000 if args.interface == "udp_multicast" else 0)
+        )
         counts = play(bus, iter_messages(args.log), speed=args.speed, sequence_every=every)
     except OSError as exc:
         raise BusError(f"CAN bus {args.interface}:{args.channel} failed ({exc.strerror or exc})") from None
@@ -49,8 +63,12 @@ def run(args: argparse.Namespace) -> int:
             bus.shutdown()
         except Exception as exc:  # noqa: BLE001 - a failed bus may fail to shut down too
             raise BusError(f"CAN bus {args.interface}:{args.channel}: shutdown failed ({why(exc)})") from None
-    out = {"frames_sent": counts.sent, "frames_dropped": counts.dropped, "elapsed_s": counts.elapsed_s,
-           "speed": args.speed}  # fmt: skip
+    out = {
+        "frames_sent": counts.sent,
+        "frames_dropped": counts.dropped,
+        "elapsed_s": counts.elapsed_s,
+        "speed": args.speed,
+    }
     if args.json:
         print(json.dumps(out))
     elif not args.quiet:

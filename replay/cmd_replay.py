@@ -45,17 +45,33 @@ from .pipeline_args import add_pipeline_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="replay CAN logs through decode, segments and the online estimator",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("logs", nargs="+", metavar="LOG",
-                   help="log(s) of one car, replayed in the given order: CAN (candump -l, .gz, python-can formats) "
-                        "or time-series CSV (with a CSV profile)")  # fmt: skip
+    p = sub.add_parser(
+        "replay",
+        help="replay CAN logs through decode, segments and the online estimator",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "logs",
+        nargs="+",
+        metavar="LOG",
+        help="log(s) of one car, replayed in the given order: CAN (candump -l, .gz, python-can formats) "
+        "or time-series CSV (with a CSV profile)",
+    )
     add_pipeline_args(p)
     p.add_argument("--out", default=None, metavar="CSV", help="per-segment estimates CSV")
-    p.add_argument("--save-model", default=None, metavar="OUT.json",
-                   help="write the updated model (theta and covariance) as a model file, the next run's prior")
-    p.add_argument("--plot", default=None, metavar="FILE.png",
-                   help="measured vs predicted energy per segment and cumulative, beside the baselines")
+    p.add_argument(
+        "--save-model",
+        default=None,
+        metavar="OUT.json",
+        help="write the updated model (theta and covariance) as a model file, the next run's prior",
+    )
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE.png",
+        help="measured vs predicted energy per segment and cumulative, beside the baselines",
+    )
     p.add_argument("--chunk-bytes", type=positive_int, default=1 << 20, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
@@ -68,11 +84,17 @@ def input_paths(config: Any) -> dict[str, Any]:
 
     dec = config.decoder
     if profile_kind(dec.profile) == "csv":
-        return {"profile": os.fspath(find_profile(os.fspath(dec.profile), BUNDLED_CSV_PROFILES)), "dbc": [],
-                "model": None if config.model is None else os.fspath(config.model)}  # fmt: skip
+        return {
+            "profile": os.fspath(find_profile(os.fspath(dec.profile), BUNDLED_CSV_PROFILES)),
+            "dbc": [],
+            "model": None if config.model is None else os.fspath(config.model),
+        }
     profile = load_profile(dec.profile)
-    return {"profile": os.fspath(profile_path(dec.profile)), "dbc": resolve_dbc_paths(profile, list(dec.dbc)),
-            "model": None if config.model is None else os.fspath(config.model)}  # fmt: skip
+    return {
+        "profile": os.fspath(profile_path(dec.profile)),
+        "dbc": resolve_dbc_paths(profile, list(dec.dbc)),
+        "model": None if config.model is None else os.fspath(config.model),
+    }
 
 
 def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
@@ -84,7 +106,9 @@ def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
         "logs": [file_identity(p, "log", LogError) for p in logs],
         "profile": file_identity(others["profile"], "profile", ProfileError),
         "dbc": [file_identity(p, "DBC", DbcError) for p in others["dbc"]],
-        "model": None if others["model"] is None else file_identity(others["model"], "model file", ModelFileError),
+        "model": None
+        if others["model"] is None
+        else file_identity(others["model"], "model file", ModelFileError),
     }
 
 
@@ -97,11 +121,15 @@ def compare_identities(old: Any, new: dict[str, Any], where: str) -> None:
     old_logs, new_logs = old.get("logs") or [], new["logs"]
     if len(old_logs) != len(new_logs):
         raise CheckpointError(f"checkpoint {where} is for {len(old_logs)} log(s), not {len(new_logs)}")
-    pairs = [("log", a, b) for a, b in zip(old_logs, new_logs)] + [("profile", old.get("profile"), new["profile"])]
+    pairs = [("log", a, b) for a, b in zip(old_logs, new_logs)] + [
+        ("profile", old.get("profile"), new["profile"])
+    ]
     old_dbc = old.get("dbc") or []
     if len(old_dbc) != len(new["dbc"]):
         raise CheckpointError(f"checkpoint {where} was made with other DBCs")
-    pairs += [("DBC", a, b) for a, b in zip(old_dbc, new["dbc"])] + [("model", old.get("model"), new["model"])]
+    pairs += [("DBC", a, b) for a, b in zip(old_dbc, new["dbc"])] + [
+        ("model", old.get("model"), new["model"])
+    ]
     for what, a, b in pairs:
         if a == b:
             continue
@@ -110,8 +138,10 @@ def compare_identities(old: Any, new: dict[str, Any], where: str) -> None:
         if a.get("path") != b["path"]:
             article = "another log" if what == "log" else f"another {what}"
             raise CheckpointError(f"checkpoint {where} is for {article} ({a.get('path')}, not {b['path']})")
-        raise CheckpointError(f"{what} {b['path']} changed since checkpoint {where} was saved "
-                              f"(size {a.get('size')} -> {b['size']}, content hash differs); refused")  # fmt: skip
+        raise CheckpointError(
+            f"{what} {b['path']} changed since checkpoint {where} was saved "
+            f"(size {a.get('size')} -> {b['size']}, content hash differs); refused"
+        )
 
 
 class _Csv:
@@ -148,14 +178,18 @@ class _Csv:
 
         if not isinstance(rec, dict) or rec.get("path") != os.path.abspath(self.out):
             old = rec.get("path") if isinstance(rec, dict) else None
-            raise CheckpointError(f"checkpoint {where} wrote its CSV to {old}, not {os.path.abspath(self.out)}")
+            raise CheckpointError(
+                f"checkpoint {where} wrote its CSV to {old}, not {os.path.abspath(self.out)}"
+            )
         n, crc = int(rec["bytes"]), int(rec["crc32"])
         target = self.partial
         if finished and not os.path.exists(self.partial):
             target = self.out  # the run had completed and renamed it
         if not os.path.isfile(target):
-            raise CheckpointError(f"{self.partial} is missing: the rows before checkpoint {where} are lost; "
-                                  "refused (replay again without --resume)")  # fmt: skip
+            raise CheckpointError(
+                f"{self.partial} is missing: the rows before checkpoint {where} are lost; "
+                "refused (replay again without --resume)"
+            )
         have, got = 0, 0
         with open(target, "rb") as fh:
             while have < n and (block := fh.read(min(1 << 20, n - have))):
@@ -163,7 +197,9 @@ class _Csv:
                 have += len(block)
         if have < n or got != crc:
             why = f"has {have} of {n} bytes" if have < n else "differs from what was written"
-            raise CheckpointError(f"{target} {why} at checkpoint {where}; refused (replay again without --resume)")
+            raise CheckpointError(
+                f"{target} {why} at checkpoint {where}; refused (replay again without --resume)"
+            )
         self.bytes, self.crc = n, crc
         if target == self.out:
             return
@@ -238,12 +274,20 @@ class _Run:
         if ck.get("settings") != self.settings:
             old = ck.get("settings") if isinstance(ck.get("settings"), dict) else {}
             diff = sorted(k for k in self.settings if self.settings[k] != old.get(k))
-            raise CheckpointError(f"checkpoint {a.checkpoint} was made with other options ({', '.join(diff)})")
+            raise CheckpointError(
+                f"checkpoint {a.checkpoint} was made with other options ({', '.join(diff)})"
+            )
         with restoring(a.checkpoint):
             pos = ck["position"]
-            if not (isinstance(pos, dict) and isinstance(pos.get("file"), int) and isinstance(ck["finished"], bool)
-                    and isinstance(pos.get("reader"), dict | None)):  # fmt: skip
-                raise CheckpointError(f"checkpoint {a.checkpoint}: position or finished flag of the wrong type")
+            if not (
+                isinstance(pos, dict)
+                and isinstance(pos.get("file"), int)
+                and isinstance(ck["finished"], bool)
+                and isinstance(pos.get("reader"), dict | None)
+            ):
+                raise CheckpointError(
+                    f"checkpoint {a.checkpoint}: position or finished flag of the wrong type"
+                )
             self.pipe.load_state_dict(ck["state"])
             self.file, self.position = int(pos["file"]), pos["reader"]
             if not 0 <= self.file <= len(self.logs):
@@ -261,11 +305,19 @@ class _Run:
         if not self.args.checkpoint:
             return
         position = {"file": self.file, "reader": None if self.frames is None else self.frames.position()}
-        save_checkpoint(self.args.checkpoint, {
-            "kind": "replay", "inputs": self.inputs, "settings": self.settings, "position": position,
-            "line_stats": [s.to_dict() for s in self.stats], "state": self.pipe.state_dict(),
-            "csv": None if self.csv is None else self.csv.sync(), "finished": done,
-        })  # fmt: skip
+        save_checkpoint(
+            self.args.checkpoint,
+            {
+                "kind": "replay",
+                "inputs": self.inputs,
+                "settings": self.settings,
+                "position": position,
+                "line_stats": [s.to_dict() for s in self.stats],
+                "state": self.pipe.state_dict(),
+                "csv": None if self.csv is None else self.csv.sync(),
+                "finished": done,
+            },
+        )
 
     def loop(self, bar, signals) -> None:
         from .logreplay import LogFrames
@@ -275,9 +327,16 @@ class _Run:
         while self.file < len(self.logs):
             if self.position is None:  # a new file: a new trip in the summary
                 self.pipe.start_trip(os.path.basename(self.logs[self.file]))
-            self.frames = LogFrames(self.logs[self.file], self.chunk_bytes, self.position, self.stats[self.file],
-                                    self.pipe.csv_profile)  # fmt: skip
-            self.stats[self.file] = self.frames.stats  # a CSV reader restores its own counts from its position
+            self.frames = LogFrames(
+                self.logs[self.file],
+                self.chunk_bytes,
+                self.position,
+                self.stats[self.file],
+                self.pipe.csv_profile,
+            )
+            self.stats[self.file] = (
+                self.frames.stats
+            )  # a CSV reader restores its own counts from its position
             last = self.frames.progress()
             for chunk in self.frames:
                 rows = self.pipe.feed(chunk)
@@ -363,8 +422,10 @@ def run(args: argparse.Namespace) -> int:
         if r.csv is not None:
             r.csv.close(commit=True)
     if signals.signum is not None:  # arrived during the last chunk: the run is complete and saved
-        print(f"gbe replay: interrupted ({signals.describe()}) after the last chunk; the replay is complete",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"gbe replay: interrupted ({signals.describe()}) after the last chunk; the replay is complete",
+            file=sys.stderr,
+        )
         return signals.exit_code
     stats = r.line_stats()
     summary = r.pipe.summary(stats)
@@ -379,7 +440,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from .replay_plot import replay_figure
 
-        summary["plot"] = os.fspath(save_plot(replay_figure(r.pipe.tracker.rows_for_plot(), summary), args.plot, r.logs))
+        summary["plot"] = os.fspath(
+            save_plot(replay_figure(r.pipe.tracker.rows_for_plot(), summary), args.plot, r.logs)
+        )
     if args.json:
         print(json.dumps(summary))
     elif not args.quiet:

@@ -59,48 +59,109 @@ from .argtypes import (
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("route", help="energy-optimal route and speeds on a SUMO network", description=__doc__,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = sub.add_parser(
+        "route",
+        help="energy-optimal route and speeds on a SUMO network",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--net", help="SUMO .net.xml[.gz] (default: the bundled gbe town network)")
     g = p.add_argument_group("trip ends (an edge id or a place for each end)")
     g.add_argument("--from", dest="origin", type=edge_id, metavar="EDGE", help="origin edge id")
     g.add_argument("--to", dest="destination", type=edge_id, metavar="EDGE", help="destination edge id")
-    g.add_argument("--from-xy", type=coordinate_pair, metavar="X,Y", help="origin place, network coordinates (m)")
-    g.add_argument("--to-xy", type=coordinate_pair, metavar="X,Y", help="destination place, network coordinates (m)")
-    g.add_argument("--from-lonlat", type=coordinate_pair, metavar="LON,LAT", help="origin place, WGS84 degrees")
-    g.add_argument("--to-lonlat", type=coordinate_pair, metavar="LON,LAT", help="destination place, WGS84 degrees")
-    g.add_argument("--snap-radius", type=distance_m, default=200.0, metavar="M",
-                   help="largest distance of a place from its edge (default 200 m)")  # fmt: skip
+    g.add_argument(
+        "--from-xy", type=coordinate_pair, metavar="X,Y", help="origin place, network coordinates (m)"
+    )
+    g.add_argument(
+        "--to-xy", type=coordinate_pair, metavar="X,Y", help="destination place, network coordinates (m)"
+    )
+    g.add_argument(
+        "--from-lonlat", type=coordinate_pair, metavar="LON,LAT", help="origin place, WGS84 degrees"
+    )
+    g.add_argument(
+        "--to-lonlat", type=coordinate_pair, metavar="LON,LAT", help="destination place, WGS84 degrees"
+    )
+    g.add_argument(
+        "--snap-radius",
+        type=distance_m,
+        default=200.0,
+        metavar="M",
+        help="largest distance of a place from its edge (default 200 m)",
+    )
     p.add_argument("--model", help="model file (default: the shipped model)")
     p.add_argument("--temp", type=temperature_c, default=20.0, help="ambient temperature, deg C (default 20)")
-    p.add_argument("--mass", type=mass_kg, default=None,
-                   help="vehicle mass, kg (default: the low end of the model's mass range, 1000 for the paper's car)")  # fmt: skip
+    p.add_argument(
+        "--mass",
+        type=mass_kg,
+        default=None,
+        help="vehicle mass, kg (default: the low end of the model's mass range, 1000 for the paper's car)",
+    )
     p.add_argument("--wind", type=wind_speed, default=0.0, metavar="MS", help="wind speed, m/s (default 0)")
-    p.add_argument("--wind-from", default="N", metavar="DIR", help="where the wind blows from: N, NE ... or degrees")
-    p.add_argument("--local-radius", type=distance_m, metavar="M",
-                   help="apply temp/wind only within M metres of the origin edge (paper: 2000); defaults elsewhere")  # fmt: skip
+    p.add_argument(
+        "--wind-from", default="N", metavar="DIR", help="where the wind blows from: N, NE ... or degrees"
+    )
+    p.add_argument(
+        "--local-radius",
+        type=distance_m,
+        metavar="M",
+        help="apply temp/wind only within M metres of the origin edge (paper: 2000); defaults elsewhere",
+    )
     p.add_argument("--time-budget", type=time_budget, metavar="S", help="arrival-time budget, s")
-    p.add_argument("--depart", type=depart_s, metavar="S",
-                   help="departure time, s on the net's simulation clock (SUMO's, lights from 0): the routes "
-                        "are also driven against the traffic-light programs for it; time, waits and energy "
-                        "are then that departure's (default: each light's expected wait)")  # fmt: skip
-    p.add_argument("--speed-range", type=float_between(0.01, 2.0), nargs=2, default=(0.6, 1.0), metavar=("LO", "HI"),
-                   help="speed range as fractions of each edge's limit (default 0.6 1.0)")  # fmt: skip
-    p.add_argument("--simple", choices=("eq21", "fastest"), default="eq21",
-                   help="comparison route: eq 21 energy at the limits (default) or the fastest route")  # fmt: skip
-    r = p.add_argument_group("regeneration (default: the model's vehicle; lossless for the paper's car; "
-                             "a lossy link also prices speed changes: stops, turns, slow junctions)")
-    r.add_argument("--regen-efficiency", type=fraction, default=None, metavar="X",
-                   help="fraction of negative road-load energy returned to the battery (0..1)")  # fmt: skip
+    p.add_argument(
+        "--depart",
+        type=depart_s,
+        metavar="S",
+        help="departure time, s on the net's simulation clock (SUMO's, lights from 0): the routes "
+        "are also driven against the traffic-light programs for it; time, waits and energy "
+        "are then that departure's (default: each light's expected wait)",
+    )
+    p.add_argument(
+        "--speed-range",
+        type=float_between(0.01, 2.0),
+        nargs=2,
+        default=(0.6, 1.0),
+        metavar=("LO", "HI"),
+        help="speed range as fractions of each edge's limit (default 0.6 1.0)",
+    )
+    p.add_argument(
+        "--simple",
+        choices=("eq21", "fastest"),
+        default="eq21",
+        help="comparison route: eq 21 energy at the limits (default) or the fastest route",
+    )
+    r = p.add_argument_group(
+        "regeneration (default: the model's vehicle; lossless for the paper's car; "
+        "a lossy link also prices speed changes: stops, turns, slow junctions)"
+    )
+    r.add_argument(
+        "--regen-efficiency",
+        type=fraction,
+        default=None,
+        metavar="X",
+        help="fraction of negative road-load energy returned to the battery (0..1)",
+    )
     r.add_argument("--regen-max-power", type=power_w, default=None, metavar="W", help="regen power limit, W")
-    r.add_argument("--regen-cutoff", type=speed_ms, default=None, metavar="MS",
-                   help="no regeneration below this speed, m/s")  # fmt: skip
+    r.add_argument(
+        "--regen-cutoff",
+        type=speed_ms,
+        default=None,
+        metavar="MS",
+        help="no regeneration below this speed, m/s",
+    )
     p.add_argument("--flat", action="store_true", help="ignore elevations (grade 0, as in Table VIII)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept conditions outside Table IV")
-    p.add_argument("--pareto", type=count_between(0, 1000), default=0, metavar="N", help="also report N energy-time trade-off points")
+    p.add_argument(
+        "--pareto",
+        type=count_between(0, 1000),
+        default=0,
+        metavar="N",
+        help="also report N energy-time trade-off points",
+    )
     p.add_argument("--closed-loop", action="store_true", help="drive both routes in SUMO (physics plant)")
     p.add_argument("--plot", metavar="FILE", help="write a PNG of the routes")
-    p.add_argument("--geojson", metavar="FILE", help="write the route as GeoJSON (lon/lat, per-edge speed, energy)")
+    p.add_argument(
+        "--geojson", metavar="FILE", help="write the route as GeoJSON (lon/lat, per-edge speed, energy)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
     accept_dash_values(p)
@@ -153,12 +214,19 @@ def _router(args: argparse.Namespace, network, origin):
     env = Environment.make(args.temp, mass, args.wind, args.wind_from)
     if args.regen_efficiency is not None and not args.regen_efficiency <= 1.0:
         raise CommandError(f"--regen-efficiency must be in [0, 1], got {args.regen_efficiency}")
-    given = {"efficiency": args.regen_efficiency, "max_power_w": args.regen_max_power or None,
-             "cutoff_speed_ms": args.regen_cutoff}  # fmt: skip
+    given = {
+        "efficiency": args.regen_efficiency,
+        "max_power_w": args.regen_max_power or None,
+        "cutoff_speed_ms": args.regen_cutoff,
+    }
     given = {k: v for k, v in given.items() if v is not None}
     regen = dataclasses.replace(model.regen, **given) if given else None  # None: the model's own link
-    kw = {"speed_fraction": tuple(args.speed_range), "allow_extrapolation": args.allow_extrapolation,
-          "regen": regen, "snap_radius_m": args.snap_radius}  # fmt: skip
+    kw = {
+        "speed_fraction": tuple(args.speed_range),
+        "allow_extrapolation": args.allow_extrapolation,
+        "regen": regen,
+        "snap_radius_m": args.snap_radius,
+    }
     if args.local_radius is None:
         return Router(network, model, env, **kw), source, env
     router = Router(network, model, Environment(mass_kg=mass), **kw)
@@ -192,15 +260,25 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "network": network.name,
         "model": source,
-        "environment": {"temperature_c": env.temperature_c, "mass_kg": env.mass_kg, "wind_speed_ms": env.wind_speed_ms,
-                        "wind_from_deg": env.wind_from_deg, "local_radius_m": args.local_radius},  # fmt: skip
+        "environment": {
+            "temperature_c": env.temperature_c,
+            "mass_kg": env.mass_kg,
+            "wind_speed_ms": env.wind_speed_ms,
+            "wind_from_deg": env.wind_from_deg,
+            "local_radius_m": args.local_radius,
+        },
         "regen": router.regen.to_dict(),
         "from": o,
         "to": d,
         **{f"{k}_snap": s.to_dict() for k, s in snaps.items() if s is not None},
         **best.to_dict(),
-        "simple_route": {**simple.to_dict(), "mode": args.simple, "improvement_pct": saving_pct(simple, best),
-                         "saving_kj": (simple.energy_j - best.energy_j) / 1e3, "saving_basis": SAVING_BASIS},  # fmt: skip
+        "simple_route": {
+            **simple.to_dict(),
+            "mode": args.simple,
+            "improvement_pct": saving_pct(simple, best),
+            "saving_kj": (simple.energy_j - best.energy_j) / 1e3,
+            "saving_basis": SAVING_BASIS,
+        },
         "simple_route_at_eco_speeds_energy_j": cmp.simple_at_eco_speeds.energy_j,
     }
     if budget is not None:
@@ -224,8 +302,12 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from gbe_filters.router.plot import plot_routes
 
-        plot_routes(network, {"grey-box": best, f"simple ({args.simple})": simple}, args.plot,
-                    wind=(env.wind_speed_ms, env.wind_from_deg))  # fmt: skip
+        plot_routes(
+            network,
+            {"grey-box": best, f"simple ({args.simple})": simple},
+            args.plot,
+            wind=(env.wind_speed_ms, env.wind_from_deg),
+        )
     if args.json:
         print(json.dumps(out))
     else:
@@ -235,8 +317,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _print(out: dict) -> None:
     def line(name: str, r: dict) -> str:
-        return (f"{name:<8} {r['energy_j'] / 1e3:10.1f} kJ +- {r['energy_std_j'] / 1e3:.1f}  "
-                f"{r['time_s']:7.0f} s  {r['distance_m'] / 1e3:6.2f} km  {len(r['edges'])} edges")  # fmt: skip
+        return (
+            f"{name:<8} {r['energy_j'] / 1e3:10.1f} kJ +- {r['energy_std_j'] / 1e3:.1f}  "
+            f"{r['time_s']:7.0f} s  {r['distance_m'] / 1e3:6.2f} km  {len(r['edges'])} edges"
+        )
 
     for k in ("from", "to"):
         if f"{k}_snap" in out:
@@ -245,25 +329,40 @@ def _print(out: dict) -> None:
     print(f"{out['network']}: {out['from']} -> {out['to']} (model {out['model']})")
     print(line("greybox", out))
     sr = out["simple_route"]
-    print(line("simple", sr) + f"  (grey-box saves {sr['saving_kj']:.1f} kJ, {sr['improvement_pct']:.2f} %)"
-          + ("  [simple route over budget]" if sr.get("over_budget") else ""))  # fmt: skip
+    print(
+        line("simple", sr)
+        + f"  (grey-box saves {sr['saving_kj']:.1f} kJ, {sr['improvement_pct']:.2f} %)"
+        + ("  [simple route over budget]" if sr.get("over_budget") else "")
+    )
     if out.get("speed_change_energy_j", 0.0) > 0.0:
-        print(f"speed changes (lossy drivetrain): {out['speed_change_energy_j'] / 1e3:.1f} kJ grey-box, "
-              f"{sr.get('speed_change_energy_j', 0.0) / 1e3:.1f} kJ simple (in the energies above)")  # fmt: skip
+        print(
+            f"speed changes (lossy drivetrain): {out['speed_change_energy_j'] / 1e3:.1f} kJ grey-box, "
+            f"{sr.get('speed_change_energy_j', 0.0) / 1e3:.1f} kJ simple (in the energies above)"
+        )
     if "departure" in out:
         dep = out["departure"]
         lo, hi = dep.get("time_range_s", (out["time_s"], out["time_s"]))
         n = dep["stops"]
-        print(f"departing at {dep['depart_s']:g} s: {n} stop{'' if n == 1 else 's'} at {len(dep['lights'])} traffic lights, "
-              f"{dep['signal_wait_s']:.0f} s waiting"
-              + (f" (a light turns as the car arrives: {lo:.0f}-{hi:.0f} s departing "
-                 f"{dep['spread_s']:g} s earlier or later)" if hi - lo > 5.0 else ""))  # fmt: skip
+        print(
+            f"departing at {dep['depart_s']:g} s: {n} stop{'' if n == 1 else 's'} at {len(dep['lights'])} traffic lights, "
+            f"{dep['signal_wait_s']:.0f} s waiting"
+            + (
+                f" (a light turns as the car arrives: {lo:.0f}-{hi:.0f} s departing "
+                f"{dep['spread_s']:g} s earlier or later)"
+                if hi - lo > 5.0
+                else ""
+            )
+        )
     if out["edges_below_model_speed"]:
         print(f"note: {len(out['edges_below_model_speed'])} edges have limits below the model's 5 m/s floor")
     if "budget" in out:
         b = out["budget"]
-        print(f"budget   {b['budget_s']:.0f} s ({'binding' if b['budget_binding'] else 'not binding'}): "
-              f"at most {b['gap_upper_bound_j']:.1f} J ({b['gap_upper_bound_pct']:.3f} %) above the optimum")  # fmt: skip
+        print(
+            f"budget   {b['budget_s']:.0f} s ({'binding' if b['budget_binding'] else 'not binding'}): "
+            f"at most {b['gap_upper_bound_j']:.1f} J ({b['gap_upper_bound_pct']:.3f} %) above the optimum"
+        )
     for k, r in out.get("closed_loop", {}).items():
-        print(f"SUMO {k:<8} measured {r['measured_energy_j'] / 1e3:10.1f} kJ  {r['measured_time_s']:7.0f} s  "
-              f"{r['distance_m'] / 1e3:6.2f} km")  # fmt: skip
+        print(
+            f"SUMO {k:<8} measured {r['measured_energy_j'] / 1e3:10.1f} kJ  {r['measured_time_s']:7.0f} s  "
+            f"{r['distance_m'] / 1e3:6.2f} km"
+        )

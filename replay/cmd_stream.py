@@ -41,23 +41,63 @@ from .pipeline_args import add_pipeline_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("stream", help="estimate online from a live CAN bus", description=__doc__,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--interface", default="virtual", help="python-can interface (socketcan, virtual, ...; default virtual)")
-    p.add_argument("--channel", default=None, help="bus channel (vcan0, can0, ...; self-test: a private virtual channel)")
+    p = sub.add_parser(
+        "stream",
+        help="estimate online from a live CAN bus",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--interface",
+        default="virtual",
+        help="python-can interface (socketcan, virtual, ...; default virtual)",
+    )
+    p.add_argument(
+        "--channel", default=None, help="bus channel (vcan0, can0, ...; self-test: a private virtual channel)"
+    )
     add_pipeline_args(p)
-    p.add_argument("--self-test", action="store_true", help="play a log onto a virtual bus in a producer thread and consume it")
+    p.add_argument(
+        "--self-test",
+        action="store_true",
+        help="play a log onto a virtual bus in a producer thread and consume it",
+    )
     p.add_argument("--log", default=None, help="self-test: log to play (default: the bundled sample log)")
-    p.add_argument("--speed", type=playback_speed, default=0.0, help="self-test: playback speed (0 = as fast as possible, default)")
-    p.add_argument("--rx-queue", type=nonneg_int, default=0, help="self-test: consumer queue size (0 = unbounded)")
-    p.add_argument("--time-source", choices=("frame", "arrival"), default="frame",
-                   help="integrate over the frames' timestamps (default) or their arrival times")
-    p.add_argument("--loss-warn", type=fraction, default=0.01, metavar="F",
-                   help="one line on stderr when more than this fraction of frames was lost (default 0.01)")
-    p.add_argument("--idle-timeout", type=positive_float, default=None, metavar="S",
-                   help="stop after S seconds without frames (default: run until Ctrl-C)")  # fmt: skip
+    p.add_argument(
+        "--speed",
+        type=playback_speed,
+        default=0.0,
+        help="self-test: playback speed (0 = as fast as possible, default)",
+    )
+    p.add_argument(
+        "--rx-queue", type=nonneg_int, default=0, help="self-test: consumer queue size (0 = unbounded)"
+    )
+    p.add_argument(
+        "--time-source",
+        choices=("frame", "arrival"),
+        default="frame",
+        help="integrate over the frames' timestamps (default) or their arrival times",
+    )
+    p.add_argument(
+        "--loss-warn",
+        type=fraction,
+        default=0.01,
+        metavar="F",
+        help="one line on stderr when more than this fraction of frames was lost (default 0.01)",
+    )
+    p.add_argument(
+        "--idle-timeout",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds without frames (default: run until Ctrl-C)",
+    )
     p.add_argument("--max-frames", type=positive_int, default=None, help="stop after this many frames")
-    p.add_argument("--retries", type=nonneg_int, default=5, help="bus reopen attempts with exponential back-off (default 5)")
+    p.add_argument(
+        "--retries",
+        type=nonneg_int,
+        default=5,
+        help="bus reopen attempts with exponential back-off (default 5)",
+    )
     p.set_defaults(func=run)
 
 
@@ -97,7 +137,14 @@ class _Producer:
         from .playback import iter_messages, play
 
         try:
-            play(self.tx, iter_messages(self.log), speed=self.speed, stop=self.stop, send_timeout=0.0, counts=self.counts)
+            play(
+                self.tx,
+                iter_messages(self.log),
+                speed=self.speed,
+                stop=self.stop,
+                send_timeout=0.0,
+                counts=self.counts,
+            )
         except BaseException as exc:  # reported by the main thread in one line
             self.error.append(exc)
         finally:
@@ -121,9 +168,12 @@ class _Producer:
 def _print_rows(rows: list[dict[str, Any]]) -> None:
     for r in rows:
         err = abs(r["innovation_j"] / r["measured_j"]) if r["measured_j"] else math.nan
-        print(f"segment {r['segment']}: t={r['t_start']:.1f} {r['distance_m']:.0f} m {r['speed_ms']:.1f} m/s "
-              f"E={r['measured_j'] / 1e3:.1f} kJ predicted={r['predicted_j'] / 1e3:.1f} kJ "
-              f"(|err| {100 * err:.1f}%) {r['status']}", flush=True)  # fmt: skip
+        print(
+            f"segment {r['segment']}: t={r['t_start']:.1f} {r['distance_m']:.0f} m {r['speed_ms']:.1f} m/s "
+            f"E={r['measured_j'] / 1e3:.1f} kJ predicted={r['predicted_j'] / 1e3:.1f} kJ "
+            f"(|err| {100 * err:.1f}%) {r['status']}",
+            flush=True,
+        )
 
 
 def _pipeline(args: argparse.Namespace):
@@ -149,7 +199,9 @@ def _pipeline(args: argparse.Namespace):
         if ck.get("settings") != settings:
             raise CheckpointError(f"checkpoint {args.checkpoint} was made with other options")
         with restoring(args.checkpoint):
-            pipe.tracker.load_state_dict(ck["state"]["tracker"])  # a live bus: only the estimator carries over
+            pipe.tracker.load_state_dict(
+                ck["state"]["tracker"]
+            )  # a live bus: only the estimator carries over
     return rcfg, settings, pipe
 
 
@@ -157,9 +209,13 @@ def _summary(pipe: Any, result: Any, producer: _Producer | None) -> dict[str, An
     summary = result.summary if result is not None else {**pipe.summary(), "frames_received": None}
     if producer is not None and result is not None:
         c = producer.counts
-        summary["self_test"] = {"frames_attempted": c.attempted, "frames_sent": c.sent, "frames_dropped_counted": c.dropped,
-                                "frames_received": result.frames_received,
-                                "frames_lost": c.attempted - c.dropped - result.frames_received}  # fmt: skip
+        summary["self_test"] = {
+            "frames_attempted": c.attempted,
+            "frames_sent": c.sent,
+            "frames_dropped_counted": c.dropped,
+            "frames_received": result.frames_received,
+            "frames_lost": c.attempted - c.dropped - result.frames_received,
+        }
     return summary
 
 
@@ -177,11 +233,20 @@ def run(args: argparse.Namespace) -> int:
     rcfg, settings, pipe = _pipeline(args)
     others = input_paths(rcfg)
     check_outputs(args, [others["profile"], *others["dbc"], others["model"], args.log])
-    interface, channel = ("virtual", args.channel or f"gbe-self-test-{os.getpid()}") if args.self_test else (
-        args.interface, args.channel)  # fmt: skip
-    cfg = StreamConfig(replay=rcfg, interface=interface, channel=channel, retries=args.retries,
-                       idle_timeout_s=args.idle_timeout, max_frames=args.max_frames,
-                       time_source=args.time_source)  # fmt: skip
+    interface, channel = (
+        ("virtual", args.channel or f"gbe-self-test-{os.getpid()}")
+        if args.self_test
+        else (args.interface, args.channel)
+    )
+    cfg = StreamConfig(
+        replay=rcfg,
+        interface=interface,
+        channel=channel,
+        retries=args.retries,
+        idle_timeout_s=args.idle_timeout,
+        max_frames=args.max_frames,
+        time_source=args.time_source,
+    )
     stack = ExitStack()
     if args.checkpoint:
         stack.enter_context(RunLock(args.checkpoint, "checkpoint"))
@@ -191,8 +256,10 @@ def run(args: argparse.Namespace) -> int:
 
     def save() -> None:
         if args.checkpoint:
-            save_checkpoint(args.checkpoint, {"kind": "stream", "settings": settings, "state": pipe.state_dict(),
-                                              "finished": False})  # fmt: skip
+            save_checkpoint(
+                args.checkpoint,
+                {"kind": "stream", "settings": settings, "state": pipe.state_dict(), "finished": False},
+            )
 
     def on_rows(rows: list[dict[str, Any]]) -> None:
         if not (args.json or args.quiet):
@@ -204,7 +271,10 @@ def run(args: argparse.Namespace) -> int:
 
     result = None
     stop = threading.Event()
-    with stack, deferred(on_signal=stop.set) as signals:  # a signal stops the loop after the batch in progress
+    with (
+        stack,
+        deferred(on_signal=stop.set) as signals,
+    ):  # a signal stops the loop after the batch in progress
         try:
             if not args.quiet:
                 print(f"gbe stream: listening on {interface}:{channel}", file=sys.stderr, flush=True)
@@ -227,9 +297,15 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     lost, frac = summary.get("frames_lost"), summary.get("loss_fraction")
     if lost and frac is not None and frac > args.loss_warn:
-        how = ("from the sender's sequence frames" if summary.get("loss_method") == "sequence"
-               else "per frame id against its period")  # fmt: skip
-        print(f"gbe stream: {lost} frames lost on the way ({100 * frac:.1f}% of those sent, counted {how})", file=sys.stderr)
+        how = (
+            "from the sender's sequence frames"
+            if summary.get("loss_method") == "sequence"
+            else "per frame id against its period"
+        )
+        print(
+            f"gbe stream: {lost} frames lost on the way ({100 * frac:.1f}% of those sent, counted {how})",
+            file=sys.stderr,
+        )
     if signals.signum is not None:
         if not args.quiet:
             where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""

@@ -52,65 +52,120 @@ from .pipeline_args import add_estimator_args, add_segmenter_args
 
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
     "physics": {"saturation": 0.1, "prior_rel_std": None, "imm": None},
-    "sumo": {"saturation": None, "prior_rel_std": 0.3,
-             "imm": {"prior_std": 0.5, "change_std": 0.1, "p_enter_change": 0.1}},
+    "sumo": {
+        "saturation": None,
+        "prior_rel_std": 0.3,
+        "imm": {"prior_std": 0.5, "change_std": 0.1, "p_enter_change": 0.1},
+    },
     "fastsim": {"saturation": None, "prior_rel_std": 0.3, "imm": None},
 }
 """Estimator settings per plant when not given (None prior_rel_std = the library default; None imm = its defaults)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sumo", help="SUMO co-simulation (libsumo) with online estimation",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = sub.add_parser(
+        "sumo",
+        help="SUMO co-simulation (libsumo) with online estimation",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     g = p.add_argument_group("simulation")
     g.add_argument("--net", default=None, help="SUMO network (.net.xml[.gz]); default: the bundled gbe town")
-    g.add_argument("--route", type=edge_list, default=None, metavar="EDGES",
-                   help="edge ids to drive, comma separated (ids may start with '-')")  # fmt: skip
-    g.add_argument("--from", dest="from_edge", type=edge_id, default=None, metavar="EDGE",
-                   help="start edge (shortest path to --to)")  # fmt: skip
-    g.add_argument("--to", dest="to_edge", type=edge_id, default=None, metavar="EDGE", help="destination edge")
     g.add_argument(
-        "--plant", choices=("physics", "sumo", "fastsim"), default="physics",
+        "--route",
+        type=edge_list,
+        default=None,
+        metavar="EDGES",
+        help="edge ids to drive, comma separated (ids may start with '-')",
+    )
+    g.add_argument(
+        "--from",
+        dest="from_edge",
+        type=edge_id,
+        default=None,
+        metavar="EDGE",
+        help="start edge (shortest path to --to)",
+    )
+    g.add_argument(
+        "--to", dest="to_edge", type=edge_id, default=None, metavar="EDGE", help="destination edge"
+    )
+    g.add_argument(
+        "--plant",
+        choices=("physics", "sumo", "fastsim"),
+        default="physics",
         help="truth plant (default physics; fastsim needs the [fastsim] extra)",
     )
-    g.add_argument("--sumo-vehicle", choices=("paper", "default"), default="paper",
-                   help="sumo plant: vehicle configured from the paper preset (default) or SUMO's default one")  # fmt: skip
+    g.add_argument(
+        "--sumo-vehicle",
+        choices=("paper", "default"),
+        default="paper",
+        help="sumo plant: vehicle configured from the paper preset (default) or SUMO's default one",
+    )
     g.add_argument(
         "--temp", type=temperature_c, default=15.0, metavar="C", help="ambient temperature (default 15)"
     )
+    g.add_argument("--mass", type=mass_kg, default=1000.0, metavar="KG", help="vehicle mass (default 1000)")
+    g.add_argument("--wind", type=wind_speed, default=0.0, metavar="MS", help="wind speed in m/s (default 0)")
     g.add_argument(
-        "--mass", type=mass_kg, default=1000.0, metavar="KG", help="vehicle mass (default 1000)"
+        "--wind-from",
+        default="N",
+        metavar="DIR",
+        help="direction the wind blows from: N, NE, ENE ... or degrees (default N)",
     )
-    g.add_argument(
-        "--wind", type=wind_speed, default=0.0, metavar="MS", help="wind speed in m/s (default 0)"
-    )
-    g.add_argument("--wind-from", default="N", metavar="DIR",
-                   help="direction the wind blows from: N, NE, ENE ... or degrees (default N)")  # fmt: skip
     g.add_argument("--steps", type=positive_int, default=None, metavar="N", help="stop after N steps")
-    g.add_argument(
-        "--step", type=step_s, default=0.2, metavar="S", help="SUMO step length (default 0.2 s)"
-    )
+    g.add_argument("--step", type=step_s, default=0.2, metavar="S", help="SUMO step length (default 0.2 s)")
     g.add_argument("--seed", type=seed, default=0, help="seed of SUMO, plant noise and traffic (default 0)")
-    g.add_argument("--noise", type=power_w, default=200.0, metavar="W",
-                   help="physics plant: std of the zero-mean power noise per step (default 200 W)")  # fmt: skip
-    g.add_argument("--ageing", type=fraction, default=0.0, metavar="PER_KM",
-                   help="physics plant: rolling-resistance growth per km (e.g. 0.001)")  # fmt: skip
-    g.add_argument("--traffic", type=float_between(0.0, 20_000.0, "vehicles/h"), default=0.0, metavar="VPH",
-                   help="background vehicles per hour on random routes (default 0)")  # fmt: skip
+    g.add_argument(
+        "--noise",
+        type=power_w,
+        default=200.0,
+        metavar="W",
+        help="physics plant: std of the zero-mean power noise per step (default 200 W)",
+    )
+    g.add_argument(
+        "--ageing",
+        type=fraction,
+        default=0.0,
+        metavar="PER_KM",
+        help="physics plant: rolling-resistance growth per km (e.g. 0.001)",
+    )
+    g.add_argument(
+        "--traffic",
+        type=float_between(0.0, 20_000.0, "vehicles/h"),
+        default=0.0,
+        metavar="VPH",
+        help="background vehicles per hour on random routes (default 0)",
+    )
     e = p.add_argument_group("estimation")
     add_estimator_args(e, saturation_default=argparse.SUPPRESS)  # default per plant: 0.1 physics, off sumo
-    e.add_argument("--prior-rel-std", type=noise_fraction, default=None, metavar="X",
-                   help="prior uncertainty as a fraction of each sub-parameter (default: library's; 0.3 sumo)")  # fmt: skip
+    e.add_argument(
+        "--prior-rel-std",
+        type=noise_fraction,
+        default=None,
+        metavar="X",
+        help="prior uncertainty as a fraction of each sub-parameter (default: library's; 0.3 sumo)",
+    )
     add_segmenter_args(e)
     o = p.add_argument_group("output")
     o.add_argument(
         "--can-log", default=None, metavar="FILE", help="also write a candump -l log (.gz compresses)"
     )
-    o.add_argument("--can-interface", default=None, metavar="NAME",
-                   help="also send the frames onto a python-can bus (socketcan, virtual ...)")  # fmt: skip
-    o.add_argument("--can-channel", default="vcan0", metavar="CH", help="channel of --can-interface (default vcan0)")
-    o.add_argument("--realtime", type=playback_speed, default=0.0, metavar="X",
-                   help="pace bus frames at X times real time (default 0: as fast as possible)")  # fmt: skip
+    o.add_argument(
+        "--can-interface",
+        default=None,
+        metavar="NAME",
+        help="also send the frames onto a python-can bus (socketcan, virtual ...)",
+    )
+    o.add_argument(
+        "--can-channel", default="vcan0", metavar="CH", help="channel of --can-interface (default vcan0)"
+    )
+    o.add_argument(
+        "--realtime",
+        type=playback_speed,
+        default=0.0,
+        metavar="X",
+        help="pace bus frames at X times real time (default 0: as fast as possible)",
+    )
     o.add_argument(
         "--via-can", action="store_true", help="estimate from the decoded CAN frames (gbe-sim profile)"
     )
@@ -128,13 +183,28 @@ def build_config(args: argparse.Namespace):
     from gbe_filters.environment import Environment
     from gbe_filters.wind import parse_direction
 
-    env = Environment(temperature_c=args.temp, mass_kg=args.mass, wind_speed_ms=args.wind,
-                      wind_from_deg=parse_direction(args.wind_from))  # fmt: skip
+    env = Environment(
+        temperature_c=args.temp,
+        mass_kg=args.mass,
+        wind_speed_ms=args.wind,
+        wind_from_deg=parse_direction(args.wind_from),
+    )
     route = None if args.route is None else parse_edge_list(args.route)
-    return SumoConfig(net=args.net, route=route, from_edge=args.from_edge, to_edge=args.to_edge, plant=args.plant,
-                      env=env, step_s=args.step, max_steps=args.steps, seed=args.seed, noise_w=args.noise,
-                      ageing_per_km=args.ageing, background_vph=args.traffic,
-                      sumo_vehicle=args.sumo_vehicle)  # fmt: skip
+    return SumoConfig(
+        net=args.net,
+        route=route,
+        from_edge=args.from_edge,
+        to_edge=args.to_edge,
+        plant=args.plant,
+        env=env,
+        step_s=args.step,
+        max_steps=args.steps,
+        seed=args.seed,
+        noise_w=args.noise,
+        ageing_per_km=args.ageing,
+        background_vph=args.traffic,
+        sumo_vehicle=args.sumo_vehicle,
+    )
 
 
 def build_online(args: argparse.Namespace):
@@ -195,19 +265,43 @@ def run(args: argparse.Namespace) -> int:
             write_atomic(args.out, format_rows(rows, header=True))
         # the CAN log is committed when the with-block ends without an exception
     elapsed = time.perf_counter() - t0
-    extra: dict[str, Any] = {"plant": args.plant, "sumo_vehicle": args.sumo_vehicle, "environment": {
-        "temperature_c": args.temp, "mass_kg": args.mass, "wind_ms": args.wind,
-        "wind_from_deg": config.env.wind_from_deg}, "seed": args.seed, "step_s": args.step,
-        "via_can": bool(args.via_can), "elapsed_s": elapsed}  # fmt: skip
+    extra: dict[str, Any] = {
+        "plant": args.plant,
+        "sumo_vehicle": args.sumo_vehicle,
+        "environment": {
+            "temperature_c": args.temp,
+            "mass_kg": args.mass,
+            "wind_ms": args.wind,
+            "wind_from_deg": config.env.wind_from_deg,
+        },
+        "seed": args.seed,
+        "step_s": args.step,
+        "via_can": bool(args.via_can),
+        "elapsed_s": elapsed,
+    }
     if loop is not None:
         extra["can_frames"] = loop.frames
     if args.can_log is not None:
         extra["can_log"] = args.can_log
     st = sim.stats
-    summary = {**summarize(segmenter, tracker), "net": str(sim.net_path), "route_edges": len(sim.route),
-               **{k: st[k] for k in ("steps", "sim_time_s", "arrived", "stopped_at_step_limit", "background_inserted",
-                                     "background_teleports")},
-               "background_refused": st.get("background_refused", 0), **extra}  # fmt: skip
+    summary = {
+        **summarize(segmenter, tracker),
+        "net": str(sim.net_path),
+        "route_edges": len(sim.route),
+        **{
+            k: st[k]
+            for k in (
+                "steps",
+                "sim_time_s",
+                "arrived",
+                "stopped_at_step_limit",
+                "background_inserted",
+                "background_teleports",
+            )
+        },
+        "background_refused": st.get("background_refused", 0),
+        **extra,
+    }
     if args.json:
         print(json.dumps(summary))
     elif not args.quiet:
@@ -219,6 +313,8 @@ def text_summary(s: dict[str, Any]) -> str:
     """Human-readable summary lines: the simulation, then the estimation (:func:`~.pipeline.text_summary`)."""
     from .pipeline import text_summary as estimation_lines
 
-    head = (f"plant {s['plant']}, {s['route_edges']} edges, {s['sim_time_s']:.0f} s simulated in {s['steps']} steps"
-            + ("" if s["arrived"] else " (stopped before the end of the route)"))  # fmt: skip
+    head = (
+        f"plant {s['plant']}, {s['route_edges']} edges, {s['sim_time_s']:.0f} s simulated in {s['steps']} steps"
+        + ("" if s["arrived"] else " (stopped before the end of the route)")
+    )
     return head + "\n" + estimation_lines(s)

@@ -17,8 +17,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="validate a model against the physics baseline", description=__doc__)
     p.add_argument("--model", help="model file (default: the model shipped with the package)")
     p.add_argument("--seed", type=seed, default=1, help="seed of the test set")
-    p.add_argument("--n-test", type=count_between(10, 10_000_000), default=None,
-                   help="number of test points (default 5000; 400 for a FASTSim-trained model)")
+    p.add_argument(
+        "--n-test",
+        type=count_between(10, 10_000_000),
+        default=None,
+        help="number of test points (default 5000; 400 for a FASTSim-trained model)",
+    )
     p.add_argument("--plots", metavar="DIR", help="write Fig. 4/5/8-style PNG plots into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)

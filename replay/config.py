@@ -69,9 +69,15 @@ class ReplayConfig:
     chunk_bytes: int = DEFAULT_CHUNK_BYTES
 
     def __post_init__(self) -> None:
-        for name, typ in (("decoder", DecoderConfig), ("segmenter", SegmenterConfig), ("online", OnlineConfig)):
+        for name, typ in (
+            ("decoder", DecoderConfig),
+            ("segmenter", SegmenterConfig),
+            ("online", OnlineConfig),
+        ):
             if not isinstance(getattr(self, name), typ):
-                raise InputError(f"ReplayConfig.{name} must be a {typ.__name__}, got {type(getattr(self, name)).__name__}")
+                raise InputError(
+                    f"ReplayConfig.{name} must be a {typ.__name__}, got {type(getattr(self, name)).__name__}"
+                )
         if not (isinstance(self.chunk_bytes, int) and self.chunk_bytes >= 1024):
             raise InputError(f"chunk_bytes must be an integer >= 1024, got {self.chunk_bytes!r}")
         for name, lo, hi in (("mass_kg", 50.0, 100_000.0), ("max_gap_s", 1e-3, 3600.0)):
@@ -88,7 +94,9 @@ class ReplayConfig:
             if self.vehicle is not None:
                 want = vehicle_model_spec(self.vehicle)
                 if model.vehicle.name != want.name:
-                    raise InputError(f"model {self.model} is of vehicle {model.vehicle.name!r}, not {want.name!r}")
+                    raise InputError(
+                        f"model {self.model} is of vehicle {model.vehicle.name!r}, not {want.name!r}"
+                    )
             return model
         if self.vehicle is not None:
             return fitted_vehicle_model(os.fspath(self.vehicle))
@@ -130,5 +138,7 @@ def fitted_vehicle_model(vehicle: str) -> Any:
     t0 = time.perf_counter()
     cfg = TrainingConfig(vehicle=veh, plant="fastsim" if vehicle.startswith("fastsim:") else "physics")
     model = fit_model(cfg)
-    logger.info("fitted the model of vehicle %s (%d sets, %.1f s)", veh.name, cfg.n_sets, time.perf_counter() - t0)
+    logger.info(
+        "fitted the model of vehicle %s (%d sets, %.1f s)", veh.name, cfg.n_sets, time.perf_counter() - t0
+    )
     return model

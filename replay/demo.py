@@ -43,7 +43,6 @@ def demo_estimators() -> tuple[str, ...]:
     return tuple(k for k in estimator_kinds() if k != "none")
 
 
-
 @dataclass
 class DemoConfig:
     """Options of :func:`run_demo`."""
@@ -133,10 +132,13 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     route = bundled_route()
     step_s = 0.2
     sim_cfg = SumoConfig(
-        plant=cfg.plant, seed=cfg.seed, ageing_per_km=cfg.ageing_per_km if cfg.plant == "physics" else 0.0,
+        plant=cfg.plant,
+        seed=cfg.seed,
+        ageing_per_km=cfg.ageing_per_km if cfg.plant == "physics" else 0.0,
         env=env,
-        max_steps=None if cfg.duration_s is None else max(1, int(cfg.duration_s / step_s)), step_s=step_s,
-    )  # fmt: skip
+        max_steps=None if cfg.duration_s is None else max(1, int(cfg.duration_s / step_s)),
+        step_s=step_s,
+    )
     network = Network.from_sumo(bundled_net_path())
     cum_len = _cumulative_lengths(network, route)
     router = Router(network, model, env)
@@ -144,8 +146,12 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
 
     from .cmd_sumo import PLANT_DEFAULTS
 
-    plant_kw = {k: v for k, v in PLANT_DEFAULTS["sumo"].items() if v is not None} if cfg.plant == "sumo" else {}
-    trackers = {name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in demo_estimators()}
+    plant_kw = (
+        {k: v for k, v in PLANT_DEFAULTS["sumo"].items() if v is not None} if cfg.plant == "sumo" else {}
+    )
+    trackers = {
+        name: OnlineTracker(OnlineModel(model, estimator=name, **plant_kw)) for name in demo_estimators()
+    }
     offline = OnlineModel(model, estimator="none")  # never updated: the "before" reference
     decoder = DecoderConfig(profile="gbe-sim").build()
     segmenter = Segmenter(SegmenterConfig(), TraceModel.from_model(model))
@@ -155,7 +161,9 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     tx = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
     shared = _Shared()
     log_path = out / "drive.log"
-    producer = threading.Thread(target=_producer, args=(sim_cfg, tx, log_path, shared), daemon=True, name="gbe-demo-producer")
+    producer = threading.Thread(
+        target=_producer, args=(sim_cfg, tx, log_path, shared), daemon=True, name="gbe-demo-producer"
+    )
     rows: dict[str, list[dict]] = {n: [] for n in trackers}
     offline_pred: list[float] = []
     plans: list[dict] = []
@@ -170,9 +178,18 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
         here = route[min(k, len(route) - 1)]
         router.update_model(next(iter(trackers.values())).online.current_model())  # the default estimator
         r = router.route(here, destination)
-        plans.append({"segment": len(offline_pred), "from_edge": here, "energy_j": r.energy_j,
-                      "energy_std_j": r.energy_std_j, "time_s": r.time_s, "distance_m": r.distance_m,
-                      "edges": list(r.edges), "_route": r})  # fmt: skip
+        plans.append(
+            {
+                "segment": len(offline_pred),
+                "from_edge": here,
+                "energy_j": r.energy_j,
+                "energy_std_j": r.energy_std_j,
+                "time_s": r.time_s,
+                "distance_m": r.distance_m,
+                "edges": list(r.edges),
+                "_route": r,
+            }
+        )
 
     def consume(batch: list) -> None:
         nonlocal prev_t
@@ -222,8 +239,12 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     elapsed = time.perf_counter() - t_start
 
     logger.info("demo: %d segments, %d frames received in %.1f s", len(offline_pred), received, elapsed)
-    summary = _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source)
-    _write_csv(out / "estimates.csv", rows, ("estimator",) + CSV_COLUMNS + ("offline_predicted_j",), offline_pred)
+    summary = _summarize(
+        cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source
+    )
+    _write_csv(
+        out / "estimates.csv", rows, ("estimator",) + CSV_COLUMNS + ("offline_predicted_j",), offline_pred
+    )
     summary["plots"] = _plots(out, rows, offline_pred, plans, network, model)
     summary["files"] = sorted(p.name for p in out.iterdir())
     import json
@@ -250,21 +271,29 @@ def _errors(pred: np.ndarray, meas: np.ndarray) -> np.ndarray:
         return np.abs(pred - meas) / np.abs(meas)
 
 
-def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source) -> dict:
+def _summarize(
+    cfg, rows, offline_pred, plans, segmenter, shared, received, line_stats, elapsed, model_source
+) -> dict:
     from .tracker import WARMUP_SEGMENTS
 
     n = len(offline_pred)
     ref = next(iter(rows.values()))
     meas = np.array([r["measured_j"] for r in ref], dtype=float)
-    used = np.array([r["status"] == "updated" and bool(r["steady"]) for r in ref], dtype=bool) if n else np.zeros(0, bool)
+    used = (
+        np.array([r["status"] == "updated" and bool(r["steady"]) for r in ref], dtype=bool)
+        if n
+        else np.zeros(0, bool)
+    )
     after = np.arange(n) >= WARMUP_SEGMENTS
     sel = used & after
     off_err = _errors(np.array(offline_pred, dtype=float), meas)
     est = {}
     for name, rs in rows.items():
         e = _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)
-        est[name] = {"mean_abs_rel_error_after_warmup": float(np.nanmean(e[sel])) if sel.any() else None,
-                     "segments_updated": int(sum(r["status"] == "updated" for r in rs))}  # fmt: skip
+        est[name] = {
+            "mean_abs_rel_error_after_warmup": float(np.nanmean(e[sel])) if sel.any() else None,
+            "segments_updated": int(sum(r["status"] == "updated" for r in rs)),
+        }
     first, last = plans[0], plans[-1]
     return {
         "plant": cfg.plant,
@@ -285,8 +314,13 @@ def _summarize(cfg, rows, offline_pred, plans, segmenter, shared, received, line
         "replans": len(plans),
         "route_first_plan": {k: v for k, v in first.items() if k != "_route"},
         "route_last_plan": {k: v for k, v in last.items() if k != "_route"},
-        "environment": {"temperature_c": cfg.temperature_c, "mass_kg": cfg.mass_kg, "wind_speed_ms": cfg.wind_speed_ms,
-                        "wind_from": cfg.wind_from, "ageing_per_km": cfg.ageing_per_km},  # fmt: skip
+        "environment": {
+            "temperature_c": cfg.temperature_c,
+            "mass_kg": cfg.mass_kg,
+            "wind_speed_ms": cfg.wind_speed_ms,
+            "wind_from": cfg.wind_from,
+            "ageing_per_km": cfg.ageing_per_km,
+        },
     }
 
 
@@ -300,8 +334,13 @@ def _write_csv(path: Path, rows, columns, offline_pred) -> None:
     w.writeheader()
     for name, rs in rows.items():
         for r, off in zip(rs, offline_pred):
-            w.writerow({**{k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()},
-                        "estimator": name, "offline_predicted_j": repr(float(off))})  # fmt: skip
+            w.writerow(
+                {
+                    **{k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()},
+                    "estimator": name,
+                    "offline_predicted_j": repr(float(off)),
+                }
+            )
     write_atomic(path, buf.getvalue())
 
 
@@ -319,13 +358,29 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     seg = np.arange(1, len(ref) + 1)
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()
-    ax.plot(seg[used], 100 * _errors(np.array(offline_pred, dtype=float), meas)[used], "k.", ms=4, label="offline model (not updated)")
+    ax.plot(
+        seg[used],
+        100 * _errors(np.array(offline_pred, dtype=float), meas)[used],
+        "k.",
+        ms=4,
+        label="offline model (not updated)",
+    )
     for k, (name, rs) in enumerate(rows.items()):
         e = 100 * _errors(np.array([r["predicted_j"] for r in rs], dtype=float), meas)[used]
         ax.plot(seg[used], e, ".", ms=3, color=f"C{k}")
-        ax.plot(seg[used], np.cumsum(e) / np.arange(1, e.size + 1), "-", lw=1.5, color=f"C{k}",
-                label=f"{name}: running mean (dots: each segment, predicted before its update)")  # fmt: skip
-    ax.set(xlabel="segment (500 m)", ylabel="|relative error| (%)", title="prediction error over segments (steady segments)")
+        ax.plot(
+            seg[used],
+            np.cumsum(e) / np.arange(1, e.size + 1),
+            "-",
+            lw=1.5,
+            color=f"C{k}",
+            label=f"{name}: running mean (dots: each segment, predicted before its update)",
+        )
+    ax.set(
+        xlabel="segment (500 m)",
+        ylabel="|relative error| (%)",
+        title="prediction error over segments (steady segments)",
+    )
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / "prediction_error.png")
@@ -339,8 +394,13 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
         for p in TRACKED:
             i = PARAM_NAMES.index(p)
             vals = np.array([r[f"theta_{p}"] for r in rs], dtype=float)
-            ax.plot(seg, 100 * (vals / th0[i] - 1), styles[TRACKED.index(p) % len(styles)], color=f"C{k}",
-                    label=f"{p} ({name})")  # fmt: skip
+            ax.plot(
+                seg,
+                100 * (vals / th0[i] - 1),
+                styles[TRACKED.index(p) % len(styles)],
+                color=f"C{k}",
+                label=f"{p} ({name})",
+            )
     ax.set(xlabel="segment (500 m)", ylabel="change from offline value (%)", title="tracked sub-parameters")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
@@ -349,7 +409,9 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
 
     routes = {"first plan": plans[0]["_route"], "last plan": plans[-1]["_route"]}
     paths.append(out / "routes.png")
-    plot_routes(network, routes, paths[-1], title="eco-routes to the destination, re-planned as coefficients change")
+    plot_routes(
+        network, routes, paths[-1], title="eco-routes to the destination, re-planned as coefficients change"
+    )
     return [str(p) for p in paths]
 
 
@@ -364,8 +426,10 @@ def format_summary(s: dict[str, Any]) -> str:
         f"{'model error before updating':<34}{pct(s['error_before_updating'])}  (offline model)",
     ]
     for name, e in s["estimators"].items():
-        lines.append(f"{'model error after updating, ' + name:<34}{pct(e['mean_abs_rel_error_after_warmup'])}"
-                     f"  ({e['segments_updated']} updates)")  # fmt: skip
+        lines.append(
+            f"{'model error after updating, ' + name:<34}{pct(e['mean_abs_rel_error_after_warmup'])}"
+            f"  ({e['segments_updated']} updates)"
+        )
     lines += [
         f"{'route, first plan':<34}{f['energy_j'] / 1e3:.1f} kJ, {f['time_s']:.0f} s, {f['distance_m'] / 1e3:.2f} km from {f['from_edge']}",
         f"{'route, last plan':<34}{last['energy_j'] / 1e3:.1f} +- {last['energy_std_j'] / 1e3:.1f} kJ, {last['time_s']:.0f} s, "
@@ -373,5 +437,5 @@ def format_summary(s: dict[str, Any]) -> str:
         f"{'CAN frames':<34}{s['frames_received']} received of {s['frames_sent']} sent, lost {s['frames_lost']}, "
         f"{s['frames_per_s']:.0f} frames/s",
         f"{'elapsed':<34}{s['elapsed_s']:.1f} s",
-    ]  # fmt: skip
+    ]
     return "\n".join(lines)

@@ -55,7 +55,6 @@ cache than ``gbe replay``'s 8 MiB: about 10% less CPU time measured here."""
 TASK_PREFIX = "gbe-fleet-replay"
 
 
-
 # -- grouping ---------------------------------------------------------------------------
 def _is_log_name(name: str) -> bool:
     n = name.lower()
@@ -74,7 +73,9 @@ def find_logs(inputs: list[str | os.PathLike]) -> list[tuple[str, str]]:
                 os.path.join(d, f) for d, _, files in os.walk(item) for f in files if _is_log_name(f)
             )
             if not found:
-                raise FleetInputError(f"{item}: no logs in this directory (looked for {', '.join(LOG_SUFFIXES)}[.gz])")
+                raise FleetInputError(
+                    f"{item}: no logs in this directory (looked for {', '.join(LOG_SUFFIXES)}[.gz])"
+                )
             pairs = [(p, os.path.relpath(p, item)) for p in found]
         elif os.path.isfile(item):
             pairs = [(item, os.path.basename(item))]
@@ -176,7 +177,9 @@ def _rows_csv(rows: list[dict]) -> str:
     return format_rows(rows, header=True)
 
 
-def replay_vehicle(vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: bool = False) -> dict[str, Any]:
+def replay_vehicle(
+    vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: bool = False
+) -> dict[str, Any]:
     """Replay one vehicle's logs (in the order given) with its own estimator; pure and retry-safe.
 
     Returns ``{"vehicle", "logs", "summary", "posterior", "rows_csv", "error"}``;
@@ -189,8 +192,14 @@ def replay_vehicle(vehicle: str, logs: list[str], config: ReplayConfig, keep_row
     try:
         res = replay_logs(logs, config, keep_rows=keep_rows)
     except GbeError as exc:
-        return {"vehicle": vehicle, "logs": [{"path": p} for p in logs], "summary": None, "posterior": None,
-                "rows_csv": None, "error": str(exc)}  # fmt: skip
+        return {
+            "vehicle": vehicle,
+            "logs": [{"path": p} for p in logs],
+            "summary": None,
+            "posterior": None,
+            "rows_csv": None,
+            "error": str(exc),
+        }
     return {
         "vehicle": vehicle,
         "logs": res.logs,
@@ -212,7 +221,9 @@ def fleet_config(config: ReplayConfig) -> ReplayConfig:
     """
     prof = config.decoder.profile
     profile = os.path.abspath(prof) if os.path.exists(prof) else prof
-    decoder = replace(config.decoder, profile=profile, dbc=tuple(os.path.abspath(x) for x in config.decoder.dbc))
+    decoder = replace(
+        config.decoder, profile=profile, dbc=tuple(os.path.abspath(x) for x in config.decoder.dbc)
+    )
     model = None if config.model is None else os.path.abspath(config.model)
     online = config.online
     if online.estimator == "imm" and online.imm is None:
@@ -238,7 +249,9 @@ def task_key(vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: boo
             ident.append((p, st.st_size, st.st_mtime_ns))
         except OSError:
             ident.append((p, None, None))
-    return f"{TASK_PREFIX}-{tokenize(vehicle, ident, json.dumps(config.settings(), sort_keys=True), keep_rows)}"
+    return (
+        f"{TASK_PREFIX}-{tokenize(vehicle, ident, json.dumps(config.settings(), sort_keys=True), keep_rows)}"
+    )
 
 
 def run_sequential(groups: dict[str, list[str]], config: ReplayConfig, keep_rows: bool = False) -> list[dict]:
@@ -248,12 +261,24 @@ def run_sequential(groups: dict[str, list[str]], config: ReplayConfig, keep_rows
 
 def _error_record(vehicle: str, logs: list[str], exc: BaseException) -> dict[str, Any]:
     msg = str(exc).splitlines()[0] if str(exc) else ""
-    return {"vehicle": vehicle, "logs": [{"path": p} for p in logs], "summary": None, "posterior": None,
-            "rows_csv": None, "error": f"task failed ({type(exc).__name__}: {msg})"}  # fmt: skip
+    return {
+        "vehicle": vehicle,
+        "logs": [{"path": p} for p in logs],
+        "summary": None,
+        "posterior": None,
+        "rows_csv": None,
+        "error": f"task failed ({type(exc).__name__}: {msg})",
+    }
 
 
-def run_dask(groups: dict[str, list[str]], config: ReplayConfig, client, retries: int = DEFAULT_RETRIES,
-             keep_rows: bool = False, on_submitted: Callable[[list], None] | None = None) -> list[dict]:  # fmt: skip
+def run_dask(
+    groups: dict[str, list[str]],
+    config: ReplayConfig,
+    client,
+    retries: int = DEFAULT_RETRIES,
+    keep_rows: bool = False,
+    on_submitted: Callable[[list], None] | None = None,
+) -> list[dict]:
     """Every vehicle as one Dask task on ``client``'s cluster; results in vehicle order.
 
     A task that raises is retried ``retries`` times; a task whose worker dies is
@@ -266,8 +291,16 @@ def run_dask(groups: dict[str, list[str]], config: ReplayConfig, client, retries
     vehicles = list(groups)
     logs = [groups[v] for v in vehicles]
     keys = [task_key(v, lg, config, keep_rows) for v, lg in zip(vehicles, logs)]
-    futures = client.map(replay_vehicle, vehicles, logs, [config] * len(vehicles), [keep_rows] * len(vehicles),
-                         key=keys, pure=True, retries=int(retries))  # fmt: skip
+    futures = client.map(
+        replay_vehicle,
+        vehicles,
+        logs,
+        [config] * len(vehicles),
+        [keep_rows] * len(vehicles),
+        key=keys,
+        pure=True,
+        retries=int(retries),
+    )
     try:
         if on_submitted is not None:
             on_submitted(futures)
@@ -302,7 +335,9 @@ def worker_environ() -> dict[str, Any]:
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool = True, timeout_s: float = 30.0):
+def dask_client(
+    scheduler: str | None = None, workers: int = 2, processes: bool = True, timeout_s: float = 30.0
+):
     """A Dask client: of a new ``LocalCluster`` (``workers`` single-threaded worker processes,
     environment :func:`worker_environ`) or of ``scheduler``."""
     import dask
@@ -312,7 +347,9 @@ def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool 
         try:
             client = Client(scheduler, timeout=timeout_s)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise FleetInputError(f"cannot connect to Dask scheduler {scheduler} ({type(exc).__name__}: {exc})") from None
+            raise FleetInputError(
+                f"cannot connect to Dask scheduler {scheduler} ({type(exc).__name__}: {exc})"
+            ) from None
         try:
             yield client
         finally:
@@ -320,9 +357,16 @@ def dask_client(scheduler: str | None = None, workers: int = 2, processes: bool 
         return
     if workers < 1:
         raise FleetInputError(f"workers must be >= 1, got {workers}")
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):  # also for restarted workers
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
-                               dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+    with dask.config.set(
+        {"distributed.nanny.pre-spawn-environ": worker_environ()}
+    ):  # also for restarted workers
+        cluster = LocalCluster(
+            n_workers=int(workers),
+            threads_per_worker=1,
+            processes=processes,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
         try:
             client = Client(cluster)
             try:
@@ -349,7 +393,9 @@ class FleetResult:
 
     @property
     def errors(self) -> list[dict[str, str]]:
-        return [{"vehicle": v["vehicle"], "error": v["error"]} for v in self.vehicles if v["error"] is not None]
+        return [
+            {"vehicle": v["vehicle"], "error": v["error"]} for v in self.vehicles if v["error"] is not None
+        ]
 
     def posteriors(self):
         from gbe_filters.fleet import VehiclePosterior
@@ -357,9 +403,15 @@ class FleetResult:
         return [VehiclePosterior.from_dict(v["posterior"]) for v in self.ok]
 
 
-def summarise(results: list[dict[str, Any]], base_model=None, spread: str = "dl", alpha: float = 0.01,
-              min_updates: int = 1, keep_outliers: bool = False,
-              settings: dict[str, Any] | None = None) -> FleetResult:  # fmt: skip
+def summarise(
+    results: list[dict[str, Any]],
+    base_model=None,
+    spread: str = "dl",
+    alpha: float = 0.01,
+    min_updates: int = 1,
+    keep_outliers: bool = False,
+    settings: dict[str, Any] | None = None,
+) -> FleetResult:
     """Outlier report and fleet prior from :func:`run_dask` / :func:`run_sequential` results.
 
     Vehicles flagged as outliers in a regime are left out of that regime's
@@ -371,8 +423,10 @@ def summarise(results: list[dict[str, Any]], base_model=None, spread: str = "dl"
     res = FleetResult(list(results), settings=dict(settings or {}))
     posts = res.posteriors()
     if not posts:
-        raise FleetInputError("no vehicle was replayed successfully: " + "; ".join(
-            f"{e['vehicle']}: {e['error']}" for e in res.errors[:3]))  # fmt: skip
+        raise FleetInputError(
+            "no vehicle was replayed successfully: "
+            + "; ".join(f"{e['vehicle']}: {e['error']}" for e in res.errors[:3])
+        )
     res.outliers = outlier_report(posts, spread=spread, alpha=alpha, min_updates=min_updates)
     exclude: dict[str, set[str]] = {}
     if not keep_outliers:
@@ -383,9 +437,26 @@ def summarise(results: list[dict[str, Any]], base_model=None, spread: str = "dl"
     return res
 
 
-VEHICLE_CSV_COLUMNS = ("vehicle", "logs", "frames", "segments", "segments_updated", "distance_m", "energy_out_j",
-                       "mean_abs_rel_error", "mean_abs_rel_error_after_warmup", "bad_lines", "d2_main", "df_main",
-                       "p_main", "outlier_main", "d2_tail", "p_tail", "outlier_tail", "error")  # fmt: skip
+VEHICLE_CSV_COLUMNS = (
+    "vehicle",
+    "logs",
+    "frames",
+    "segments",
+    "segments_updated",
+    "distance_m",
+    "energy_out_j",
+    "mean_abs_rel_error",
+    "mean_abs_rel_error_after_warmup",
+    "bad_lines",
+    "d2_main",
+    "df_main",
+    "p_main",
+    "outlier_main",
+    "d2_tail",
+    "p_tail",
+    "outlier_tail",
+    "error",
+)
 
 
 def vehicle_rows(res: FleetResult) -> list[dict[str, Any]]:
@@ -397,8 +468,15 @@ def vehicle_rows(res: FleetResult) -> list[dict[str, Any]]:
     for v in res.vehicles:
         s = v["summary"] or {}
         row: dict[str, Any] = {"vehicle": v["vehicle"], "logs": len(v["logs"]), "error": v["error"] or ""}
-        for k in ("frames", "segments", "segments_updated", "distance_m", "energy_out_j", "mean_abs_rel_error",
-                  "mean_abs_rel_error_after_warmup"):  # fmt: skip
+        for k in (
+            "frames",
+            "segments",
+            "segments_updated",
+            "distance_m",
+            "energy_out_j",
+            "mean_abs_rel_error",
+            "mean_abs_rel_error_after_warmup",
+        ):
             row[k] = s.get(k)
         row["bad_lines"] = (s.get("bad_lines") or {}).get("total")
         for r in ("main", "tail"):
@@ -424,7 +502,9 @@ def summary_dict(res: FleetResult, extra: dict[str, Any] | None = None) -> dict[
         "frames": sum((v["summary"] or {}).get("frames", 0) for v in res.vehicles),
         "segments": sum((v["summary"] or {}).get("segments", 0) for v in res.vehicles),
         "errors": res.errors,
-        "fleet_prior": None if prior is None else {
+        "fleet_prior": None
+        if prior is None
+        else {
             "theta": prior.model.theta_dict("main"),
             "theta_tail": prior.model.theta_dict("tail"),
             "vehicles_used": prior.vehicles_used,
@@ -432,7 +512,7 @@ def summary_dict(res: FleetResult, extra: dict[str, Any] | None = None) -> dict[
         },
         "outliers": [o.to_dict() for o in res.outliers if o.flagged],
         "per_vehicle": vehicle_rows(res),
-    }  # fmt: skip
+    }
     out.update(extra or {})
     return out
 
@@ -476,13 +556,20 @@ def write_outputs(res: FleetResult, out_dir: str | os.PathLike, summary: dict[st
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k]) for k in cols})
+        w.writerow(
+            {
+                k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k])
+                for k in cols
+            }
+        )
     write("vehicles.csv", buf.getvalue())
     out_by: dict[str, list] = {}
     for o in res.outliers:
         out_by.setdefault(o.vehicle, []).append(o.to_dict())
-    per = [{**{k: v for k, v in rec.items() if k != "rows_csv"}, "outliers": out_by.get(rec["vehicle"], [])}
-           for rec in res.vehicles]  # fmt: skip
+    per = [
+        {**{k: v for k, v in rec.items() if k != "rows_csv"}, "outliers": out_by.get(rec["vehicle"], [])}
+        for rec in res.vehicles
+    ]
     write("vehicles.json", json.dumps(per, default=_json_default))
     for rec in res.vehicles:
         if rec.get("rows_csv"):

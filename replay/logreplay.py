@@ -39,7 +39,9 @@ class LogFrames:
     directory) are refused before anything is read.
     """
 
-    def __init__(self, path: str, chunk_bytes: int, position: dict | None, stats, csv_profile: Any = None) -> None:
+    def __init__(
+        self, path: str, chunk_bytes: int, position: dict | None, stats, csv_profile: Any = None
+    ) -> None:
         from gbe_filters.drivers.candump import CandumpReader, ReaderState
         from gbe_filters.drivers.pycan_log import PycanReader, PycanState, is_candump
         from gbe_filters.fileio import check_regular
@@ -96,9 +98,12 @@ class ReplayResult:
 
 
 def replay_logs(
-    paths: list[str | os.PathLike], config: ReplayConfig | None = None, *, estimator: EstimatorSpec | None = None,
+    paths: list[str | os.PathLike],
+    config: ReplayConfig | None = None,
+    *,
+    estimator: EstimatorSpec | None = None,
     keep_rows: bool = False,
-) -> ReplayResult:  # fmt: skip
+) -> ReplayResult:
     """Replay logs in the given order through one pipeline (see the module docstring).
 
     ``config`` defaults to :class:`ReplayConfig()` (the bundled gbe-sim
@@ -122,7 +127,18 @@ def replay_logs(
                 rows.extend(out)
         total.merge(frames.stats)
         n = (pipe.decoder.stats.frames - before) if pipe.decoder is not None else frames.reader.rows
-        logger.info("replayed %s: %d %s, %d bad lines", path, n, "frames" if pipe.decoder else "rows", frames.stats.total)
-        logs.append({"path": path, "frames" if pipe.decoder is not None else "rows": n,
-                     "bad_lines": frames.stats.to_dict()})  # fmt: skip
+        logger.info(
+            "replayed %s: %d %s, %d bad lines",
+            path,
+            n,
+            "frames" if pipe.decoder else "rows",
+            frames.stats.total,
+        )
+        logs.append(
+            {
+                "path": path,
+                "frames" if pipe.decoder is not None else "rows": n,
+                "bad_lines": frames.stats.to_dict(),
+            }
+        )
     return ReplayResult(pipe.summary(total), pipe.tracker.online, logs, rows)

@@ -38,8 +38,13 @@ class CanPipeline:
     already yields :class:`~gbe_filters.drivers.telemetry.Telemetry`.
     """
 
-    def __init__(self, decoder: CanDecoder | None, segmenter: Segmenter, tracker: OnlineTracker,
-                 csv_profile: Any = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        decoder: CanDecoder | None,
+        segmenter: Segmenter,
+        tracker: OnlineTracker,
+        csv_profile: Any = None,
+    ) -> None:
         self.decoder = decoder
         self.segmenter = segmenter
         self.tracker = tracker
@@ -67,8 +72,11 @@ class CanPipeline:
         self.tracker.start_trip(name, self.segmenter.totals)
 
     def state_dict(self) -> dict:
-        return {"decoder": None if self.decoder is None else self.decoder.state_dict(),
-                "segmenter": self.segmenter.state_dict(), "tracker": self.tracker.state_dict()}  # fmt: skip
+        return {
+            "decoder": None if self.decoder is None else self.decoder.state_dict(),
+            "segmenter": self.segmenter.state_dict(),
+            "tracker": self.tracker.state_dict(),
+        }
 
     def load_state_dict(self, d: dict) -> None:
         try:
@@ -110,9 +118,11 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
 
 
 def summarize(
-    segmenter: Segmenter, tracker: OnlineTracker, decoder: CanDecoder | None = None,
+    segmenter: Segmenter,
+    tracker: OnlineTracker,
+    decoder: CanDecoder | None = None,
     line_stats: LineStats | None = None,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """The summary of an estimating run: segmentation, estimation (and decoding, when frames were decoded).
 
     The first keys are the ones every command reports (``distance_m``,
@@ -123,59 +133,85 @@ def summarize(
     traced = segmenter.trace is not None
     # a trace-integrated segment updates whether steady or not: the segmenter's reasons are labels then
     labels = {k: v for k, v in sc.rejected.items() if k != "nonfinite"} if traced else {}
-    rejected_by = {**{k: v for k, v in sc.rejected.items() if k not in labels},
-                   **{f"estimator_{k}": v for k, v in online.skipped.items()}}  # fmt: skip
+    rejected_by = {
+        **{k: v for k, v in sc.rejected.items() if k not in labels},
+        **{f"estimator_{k}": v for k, v in online.skipped.items()},
+    }
     rejected_by["estimator_rejected"] = tracker.status.get("rejected", 0)
     model = online.current_model()
     out: dict[str, Any] = {}
     if decoder is not None:
         ds = decoder.stats
-        out.update({"frames": ds.frames, "frames_decoded": ds.frames_decoded,
-                    "bad_lines": (line_stats or LineStats()).to_dict()})  # fmt: skip
-    out.update({
-        "distance_m": tot["distance_m"],
-        "energy_out_j": tot["energy_out_j"],
-        "regen_j": tot["regen_j"],
-        "duration_s": tot["duration_s"],
-        "segments": sc.segments,
-        "segments_steady": sc.steady,
-        "segments_rejected": int(sum(rejected_by.values())),
-        "segments_updated": tracker.status.get("updated", 0),
-        "segments_extrapolated": online.n_extrapolated,
-        "theta": model.theta_dict("main"),
-        "theta_tail": model.theta_dict("tail"),
-    })  # fmt: skip
+        out.update(
+            {
+                "frames": ds.frames,
+                "frames_decoded": ds.frames_decoded,
+                "bad_lines": (line_stats or LineStats()).to_dict(),
+            }
+        )
+    out.update(
+        {
+            "distance_m": tot["distance_m"],
+            "energy_out_j": tot["energy_out_j"],
+            "regen_j": tot["regen_j"],
+            "duration_s": tot["duration_s"],
+            "segments": sc.segments,
+            "segments_steady": sc.steady,
+            "segments_rejected": int(sum(rejected_by.values())),
+            "segments_updated": tracker.status.get("updated", 0),
+            "segments_extrapolated": online.n_extrapolated,
+            "theta": model.theta_dict("main"),
+            "theta_tail": model.theta_dict("tail"),
+        }
+    )
     out.update(tracker.errors())
-    out.update({
-        "segments_rejected_by": rejected_by,
-        "segments_flagged": labels,
-        "segments_broken_by_gaps": sc.broken,
-        "samples_nonfinite": sc.samples_nonfinite,
-        "samples_out_of_range": sc.samples_out_of_range,
-        "time_gaps": {"count": sc.gaps, "total_s": sc.gap_s},
-        "partial_segment": segmenter.partial(),
-        "estimator": online.estimator,
-        "saturation": online.config.saturation,
-        "prior_rel_std": online.config.prior_rel_std,
-        "segment_m": segmenter.config.segment_m,
-        "regressor": segmenter.config.regressor if traced else "mean-speed",
-        "vehicle": online.model.vehicle.name,
-    })  # fmt: skip
+    out.update(
+        {
+            "segments_rejected_by": rejected_by,
+            "segments_flagged": labels,
+            "segments_broken_by_gaps": sc.broken,
+            "samples_nonfinite": sc.samples_nonfinite,
+            "samples_out_of_range": sc.samples_out_of_range,
+            "time_gaps": {"count": sc.gaps, "total_s": sc.gap_s},
+            "partial_segment": segmenter.partial(),
+            "estimator": online.estimator,
+            "saturation": online.config.saturation,
+            "prior_rel_std": online.config.prior_rel_std,
+            "segment_m": segmenter.config.segment_m,
+            "regressor": segmenter.config.regressor if traced else "mean-speed",
+            "vehicle": online.model.vehicle.name,
+        }
+    )
     hv = tracker.hvac  # measured HVAC/aux power is a known input; where it is not, the model's law is used
     n_meas, n_part, n_law = hv["segments_measured"], hv["segments_partly_measured"], hv["segments_model_law"]
-    source = "measured" if n_meas and not (n_part or n_law) else "model law" if not (n_meas or n_part) else "mixed"
+    source = (
+        "measured" if n_meas and not (n_part or n_law) else "model law" if not (n_meas or n_part) else "mixed"
+    )
     # complete: False when resumed from a checkpoint older than this report (counted since the resume)
     out["hvac"] = {"source": source, **hv, "complete": tracker.hvac_complete}
     if tracker.trips:
         out["trips"] = tracker.trip_summaries(tot)
     st = online.stats()  # the learnt noise; the imm's group scales and the groups the data cannot inform
-    out.update({"noise": st["noise"], "unobservable_groups": st["unobservable_groups"],
-                "correction_groups": st["estimators"]["main"].get("groups")})  # fmt: skip
+    out.update(
+        {
+            "noise": st["noise"],
+            "unobservable_groups": st["unobservable_groups"],
+            "correction_groups": st["estimators"]["main"].get("groups"),
+        }
+    )
     if decoder is not None:
         ds = decoder.stats
-        out.update({"frames_unknown": ds.frames_unknown, "frames_unused": ds.frames_unused, "samples": ds.samples,
-                    "samples_waiting": ds.samples_waiting, "samples_stale": ds.samples_stale,
-                    "signals": ds.to_dict()["signals"], "profile": decoder.profile.name})  # fmt: skip
+        out.update(
+            {
+                "frames_unknown": ds.frames_unknown,
+                "frames_unused": ds.frames_unused,
+                "samples": ds.samples,
+                "samples_waiting": ds.samples_waiting,
+                "samples_stale": ds.samples_stale,
+                "signals": ds.to_dict()["signals"],
+                "profile": decoder.profile.name,
+            }
+        )
     return out
 
 
@@ -185,19 +221,26 @@ def text_summary(s: dict[str, Any]) -> str:
     lines = []
     if "frames" in s:
         bad = s["bad_lines"]
-        lines.append(f"frames {s['frames']} (decoded {s['frames_decoded']}, unknown id {s['frames_unknown']}), "
-                     f"bad lines {bad['total']}"
-                     + (f" {({k: v['count'] for k, v in bad['kinds'].items()})}" if bad["total"] else ""))  # fmt: skip
+        lines.append(
+            f"frames {s['frames']} (decoded {s['frames_decoded']}, unknown id {s['frames_unknown']}), "
+            f"bad lines {bad['total']}"
+            + (f" { ({k: v['count'] for k, v in bad['kinds'].items()}) }" if bad["total"] else "")
+        )
     lines += [
         f"distance {s['distance_m'] / 1000:.3f} km, net battery energy {s['energy_out_j'] / 3.6e6:.4f} kWh "
         f"(regen {s['regen_j'] / 3.6e6:.4f} kWh)",
         f"segments {s['segments']} (updated {s['segments_updated']}, rejected {s['segments_rejected']}"
         + (f", extrapolated {s['segments_extrapolated']}" if s.get("segments_extrapolated") else "")
-        + "".join(f", {v} {k} (a label)" for k, v in (s.get("segments_flagged") or {}).items() if v) + ")",
-        "mean |rel error| " + ("n/a" if err is None else f"{100 * err:.2f}%")
-        + ", after warm-up " + ("n/a" if erw is None else f"{100 * erw:.2f}%")
-        + ("" if s.get("wape") is None else f"; WAPE {100 * s['wape']:.2f}% (sum |pred - meas| / sum |meas|)"),
-    ]  # fmt: skip
+        + "".join(f", {v} {k} (a label)" for k, v in (s.get("segments_flagged") or {}).items() if v)
+        + ")",
+        "mean |rel error| "
+        + ("n/a" if err is None else f"{100 * err:.2f}%")
+        + ", after warm-up "
+        + ("n/a" if erw is None else f"{100 * erw:.2f}%")
+        + (
+            "" if s.get("wape") is None else f"; WAPE {100 * s['wape']:.2f}% (sum |pred - meas| / sum |meas|)"
+        ),
+    ]
     trips = s.get("trips") or []
     if len(trips) > 1:
         later = [t for t in trips[1:] if t["segments_compared"]]
@@ -205,24 +248,37 @@ def text_summary(s: dict[str, Any]) -> str:
         p = sum(t["predicted_j"] for t in later)
         errs = [abs(t["trip_error"]) for t in later if t["trip_error"] is not None]
         if errs and m:
-            lines.append(f"trips {len(trips)}: after the first, mean |trip error| {100 * sum(errs) / len(errs):.2f}%, "
-                         f"energy-weighted {100 * sum(abs(t['predicted_j'] - t['measured_j']) for t in later) / sum(abs(t['measured_j']) for t in later):.2f}%, "
-                         f"total bias {100 * (p / m - 1):+.2f}%")  # fmt: skip
+            lines.append(
+                f"trips {len(trips)}: after the first, mean |trip error| {100 * sum(errs) / len(errs):.2f}%, "
+                f"energy-weighted {100 * sum(abs(t['predicted_j'] - t['measured_j']) for t in later) / sum(abs(t['measured_j']) for t in later):.2f}%, "
+                f"total bias {100 * (p / m - 1):+.2f}%"
+            )
     groups = s.get("correction_groups")
     if groups:
-        lines.append("correction " + ", ".join(f"{g} x{v['scale']:.3f}" if "scale" in v else f"{g} {v['added_w']:+.0f} W"
-                                               for g, v in groups.items())
-                     + (f"; not observable here (held at the prior): {', '.join(s['unobservable_groups'])}"
-                        if s.get("unobservable_groups") else ""))  # fmt: skip
+        lines.append(
+            "correction "
+            + ", ".join(
+                f"{g} x{v['scale']:.3f}" if "scale" in v else f"{g} {v['added_w']:+.0f} W"
+                for g, v in groups.items()
+            )
+            + (
+                f"; not observable here (held at the prior): {', '.join(s['unobservable_groups'])}"
+                if s.get("unobservable_groups")
+                else ""
+            )
+        )
     if s.get("noise"):
         lines.append(f"segment noise {100 * s['noise']['rel']:.2f}% ({s['noise']['model']})")
     hv = s.get("hvac")
     if hv and hv["segments_measured"] + hv["segments_partly_measured"] + hv["segments_model_law"]:
         part = hv["segments_partly_measured"]
-        lines.append(f"HVAC and auxiliaries: measured (a known input) in {hv['segments_measured']} segments "
-                     f"({hv['measured_j'] / 3.6e6:.3f} kWh)" + (f", in part of {part}" if part else "")
-                     + f", the model's law in {hv['segments_model_law']}"
-                     + ("" if hv.get("complete", True) else " (since the resume)"))  # fmt: skip
+        lines.append(
+            f"HVAC and auxiliaries: measured (a known input) in {hv['segments_measured']} segments "
+            f"({hv['measured_j'] / 3.6e6:.3f} kWh)"
+            + (f", in part of {part}" if part else "")
+            + f", the model's law in {hv['segments_model_law']}"
+            + ("" if hv.get("complete", True) else " (since the resume)")
+        )
     for key, what in (("saved_model", "updated model"), ("plot", "plot")):
         if s.get(key):
             lines.append(f"{what} written to {s[key]}")

@@ -23,56 +23,128 @@ from .argtypes import (
 )
 
 
-def add_estimator_args(p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1,
-                       link_default: str = "kinetic,regen,base") -> None:  # fmt: skip
+def add_estimator_args(
+    p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1, link_default: str = "kinetic,regen,base"
+) -> None:
     """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``, ``--link-groups``."""
     from gbe_filters.filters.registry import DEFAULT_KIND, describe_kinds
 
     kinds = describe_kinds()
     p.add_argument("--model", default=None, help="model file (default: the bundled trained model)")
-    p.add_argument("--estimator", choices=tuple(kinds), default=DEFAULT_KIND,
-                   help=f"online estimator (default {DEFAULT_KIND}): "
-                        + "; ".join(f"{k}: {v}" for k, v in kinds.items()))  # fmt: skip
-    p.add_argument("--forgetting", type=fraction_open, default=None, help="forgetting factor lambda in (0, 1] (default 0.9999)")
-    p.add_argument("--saturation", type=saturation, default=saturation_default,
-                   help="+-fraction of the prior each sub-parameter may move, or 'off' (default 0.1)")  # fmt: skip
-    p.add_argument("--link-groups", type=link_groups, default=None, metavar="LIST|none",
-                   help="imm: link groups learnt from trace-integrated segments, any of kinetic,regen,base or none "
-                        f"(default {link_default})")  # fmt: skip
+    p.add_argument(
+        "--estimator",
+        choices=tuple(kinds),
+        default=DEFAULT_KIND,
+        help=f"online estimator (default {DEFAULT_KIND}): "
+        + "; ".join(f"{k}: {v}" for k, v in kinds.items()),
+    )
+    p.add_argument(
+        "--forgetting",
+        type=fraction_open,
+        default=None,
+        help="forgetting factor lambda in (0, 1] (default 0.9999)",
+    )
+    p.add_argument(
+        "--saturation",
+        type=saturation,
+        default=saturation_default,
+        help="+-fraction of the prior each sub-parameter may move, or 'off' (default 0.1)",
+    )
+    p.add_argument(
+        "--link-groups",
+        type=link_groups,
+        default=None,
+        metavar="LIST|none",
+        help="imm: link groups learnt from trace-integrated segments, any of kinetic,regen,base or none "
+        f"(default {link_default})",
+    )
 
 
 def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
     """``--segment-m``, ``--max-speed-range``, ``--unsteady``."""
-    p.add_argument("--segment-m", type=segment_length, default=500.0, help="segment length in m, 1 .. 100000 (default 500)")
-    p.add_argument("--max-speed-range", type=positive_float, default=0.6,
-                   help="segments with (v_max - v_min) / v_mean above this are unsteady (default 0.6)")  # fmt: skip
-    p.add_argument("--unsteady", choices=("flag", "drop"), default="flag",
-                   help="flag unsteady segments (a label for trace segments; mean-speed ones are then predicted, "
-                        "not used to update) or drop them")  # fmt: skip
-    p.add_argument("--regressor", choices=("trace", "mean-speed"), default="trace",
-                   help="segment regressor: the model's power integrated along the speed trace (default) or the "
-                        "paper's mean-speed steady state")  # fmt: skip
+    p.add_argument(
+        "--segment-m",
+        type=segment_length,
+        default=500.0,
+        help="segment length in m, 1 .. 100000 (default 500)",
+    )
+    p.add_argument(
+        "--max-speed-range",
+        type=positive_float,
+        default=0.6,
+        help="segments with (v_max - v_min) / v_mean above this are unsteady (default 0.6)",
+    )
+    p.add_argument(
+        "--unsteady",
+        choices=("flag", "drop"),
+        default="flag",
+        help="flag unsteady segments (a label for trace segments; mean-speed ones are then predicted, "
+        "not used to update) or drop them",
+    )
+    p.add_argument(
+        "--regressor",
+        choices=("trace", "mean-speed"),
+        default="trace",
+        help="segment regressor: the model's power integrated along the speed trace (default) or the "
+        "paper's mean-speed steady state",
+    )
 
 
 def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = "kinetic,regen,base") -> None:
     """Options of the decode -> segment -> estimate chain, checkpoints and output."""
-    p.add_argument("--profile", required=True,
-                   help="signal profile: a CAN profile (bundled gbe-sim, leaf-ze1) or a CSV profile for time-series "
-                        "logs (bundled leafspy, tum-i3), or a .toml path")  # fmt: skip
-    p.add_argument("--dbc", action="append", default=None, metavar="FILE",
-                   help="DBC file (repeat for several buses); default: the profile's DBCs")  # fmt: skip
+    p.add_argument(
+        "--profile",
+        required=True,
+        help="signal profile: a CAN profile (bundled gbe-sim, leaf-ze1) or a CSV profile for time-series "
+        "logs (bundled leafspy, tum-i3), or a .toml path",
+    )
+    p.add_argument(
+        "--dbc",
+        action="append",
+        default=None,
+        metavar="FILE",
+        help="DBC file (repeat for several buses); default: the profile's DBCs",
+    )
     add_estimator_args(p, link_default=link_default)
-    p.add_argument("--vehicle", default=None, metavar="NAME|FILE.toml",
-                   help="the vehicle (gbe vehicles lists presets); without --model its model is fitted first (a few s)")
-    p.add_argument("--mass", type=mass_kg, default=None, metavar="KG",
-                   help="vehicle mass where the log has none (default: the profile's)")
+    p.add_argument(
+        "--vehicle",
+        default=None,
+        metavar="NAME|FILE.toml",
+        help="the vehicle (gbe vehicles lists presets); without --model its model is fitted first (a few s)",
+    )
+    p.add_argument(
+        "--mass",
+        type=mass_kg,
+        default=None,
+        metavar="KG",
+        help="vehicle mass where the log has none (default: the profile's)",
+    )
     add_segmenter_args(p)
-    p.add_argument("--max-gap", type=gap_s, default=None, metavar="S",
-                   help="time gaps longer than this end a segment (default: the CSV profile's, else 5 s)")
-    p.add_argument("--no-ke-correction", action="store_true", help="do not correct segment energy for kinetic-energy change")
-    p.add_argument("--checkpoint", default=None, metavar="FILE", help="save estimator state and position here (atomically)")
-    p.add_argument("--checkpoint-every", type=positive_int, default=10, metavar="N",
-                   help="checkpoint after every N completed segments (and at exit; default 10)")  # fmt: skip
+    p.add_argument(
+        "--max-gap",
+        type=gap_s,
+        default=None,
+        metavar="S",
+        help="time gaps longer than this end a segment (default: the CSV profile's, else 5 s)",
+    )
+    p.add_argument(
+        "--no-ke-correction",
+        action="store_true",
+        help="do not correct segment energy for kinetic-energy change",
+    )
+    p.add_argument(
+        "--checkpoint",
+        default=None,
+        metavar="FILE",
+        help="save estimator state and position here (atomically)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=positive_int,
+        default=10,
+        metavar="N",
+        help="checkpoint after every N completed segments (and at exit; default 10)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint FILE")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output on stderr")
@@ -101,8 +173,13 @@ def segmenter_config_from_args(args: argparse.Namespace, **extra: Any):
     """The :class:`~gbe_filters.drivers.segmenter.SegmenterConfig` of the segmenter options."""
     from gbe_filters.drivers.segmenter import SegmenterConfig
 
-    return SegmenterConfig(segment_m=args.segment_m, max_speed_range=args.max_speed_range, unsteady=args.unsteady,
-                           regressor=args.regressor, **extra)  # fmt: skip
+    return SegmenterConfig(
+        segment_m=args.segment_m,
+        max_speed_range=args.max_speed_range,
+        unsteady=args.unsteady,
+        regressor=args.regressor,
+        **extra,
+    )
 
 
 def replay_config_from_args(args: argparse.Namespace):

@@ -36,9 +36,14 @@ def iter_messages(path: str | os.PathLike) -> Iterator:
     def from_frames(fr):
         for i in range(len(fr)):
             n = int(fr.dlc[i])
-            yield can.Message(timestamp=float(fr.t[i]), arbitration_id=int(fr.can_id[i]),
-                              is_extended_id=bool(fr.extended[i]), is_fd=bool(fr.fd[i]),
-                              data=bytes(fr.data[i, :n]), dlc=n)  # fmt: skip
+            yield can.Message(
+                timestamp=float(fr.t[i]),
+                arbitration_id=int(fr.can_id[i]),
+                is_extended_id=bool(fr.extended[i]),
+                is_fd=bool(fr.fd[i]),
+                data=bytes(fr.data[i, :n]),
+                dlc=n,
+            )
 
     from gbe_filters.drivers.frames import LineStats
 
@@ -54,8 +59,12 @@ def sequence_message(sent: int, timestamp: float):
     """The sequence frame that says ``sent`` log frames were sent before it."""
     import can
 
-    return can.Message(timestamp=timestamp, arbitration_id=SEQUENCE_ID, is_extended_id=True,
-                       data=int(sent).to_bytes(8, "little"))  # fmt: skip
+    return can.Message(
+        timestamp=timestamp,
+        arbitration_id=SEQUENCE_ID,
+        is_extended_id=True,
+        data=int(sent).to_bytes(8, "little"),
+    )
 
 
 @dataclass
@@ -68,9 +77,15 @@ class SendCounts:
     elapsed_s: float = 0.0
 
 
-def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
-         send_timeout: float | None = None, counts: SendCounts | None = None,
-         sequence_every: int = 0) -> SendCounts:  # fmt: skip
+def play(
+    bus,
+    messages,
+    speed: float = 1.0,
+    stop: threading.Event | None = None,
+    send_timeout: float | None = None,
+    counts: SendCounts | None = None,
+    sequence_every: int = 0,
+) -> SendCounts:
     """Send messages onto ``bus``, paced by their timestamps like can-utils' canplayer.
 
     ``speed`` > 0 plays that many times faster than recorded (python-can's
@@ -86,6 +101,7 @@ def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
     counts = counts or SendCounts()
     t0 = time.perf_counter()
     if speed > 0:
+
         def scaled():
             for m in messages:
                 m.timestamp = m.timestamp / speed
@@ -113,7 +129,9 @@ def play(bus, messages, speed: float = 1.0, stop: threading.Event | None = None,
             _send_sequence(bus, counts, last_t, send_timeout)
             time.sleep(0.01)
     counts.elapsed_s = time.perf_counter() - t0
-    logger.info("played %d frames (%d refused by the bus) in %.2f s", counts.sent, counts.dropped, counts.elapsed_s)
+    logger.info(
+        "played %d frames (%d refused by the bus) in %.2f s", counts.sent, counts.dropped, counts.elapsed_s
+    )
     return counts
 
 

@@ -20,8 +20,12 @@ def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):
     from matplotlib.figure import Figure
 
     m, p, prior, d = rec["measured_j"], rec["predicted_j"], rec["prior_j"], rec["distance_m"]
-    lines = {f"estimator ({(summary or {}).get('estimator', 'online')})": p, "frozen prior": prior,
-             "running mean": running_mean(m, d, prior), "one scale factor x prior": scale_factor(m, prior)}  # fmt: skip
+    lines = {
+        f"estimator ({(summary or {}).get('estimator', 'online')})": p,
+        "frozen prior": prior,
+        "running mean": running_mean(m, d, prior),
+        "one scale factor x prior": scale_factor(m, prior),
+    }
     fig = Figure(figsize=(11, 7))
     ax1, ax2 = fig.subplots(2, 1)
     x = np.arange(1, len(m) + 1)
@@ -32,17 +36,29 @@ def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):
     for (name, pred), style in zip(lines.items(), ("-", ":", "--", "-.")):
         err = trip_errors(trip, m, pred)
         if later.any():
-            err["mean_abs_trip_error"] = trip_errors([t for t, k in zip(trip, later) if k], m[later],
-                                                     pred[later])["mean_abs_trip_error"]  # fmt: skip
+            err["mean_abs_trip_error"] = trip_errors(
+                [t for t, k in zip(trip, later) if k], m[later], pred[later]
+            )["mean_abs_trip_error"]
         ax1.plot(x, pred / 3600.0, style, lw=0.8, label=f"{name}: WAPE {100 * err['wape']:.1f}%")
-        ax2.plot(x, np.nancumsum(pred) / 3.6e6, style, lw=1.2,
-                 label=f"{name}: mean |trip error|{after} {100 * err['mean_abs_trip_error']:.1f}%")  # fmt: skip
+        ax2.plot(
+            x,
+            np.nancumsum(pred) / 3.6e6,
+            style,
+            lw=1.2,
+            label=f"{name}: mean |trip error|{after} {100 * err['mean_abs_trip_error']:.1f}%",
+        )
     ax2.plot(x, np.nancumsum(m) / 3.6e6, "k-", lw=2, label="measured")
     starts = [i for i in range(1, len(x)) if rec["trip"][i] != rec["trip"][i - 1]]
     for s in starts:
         ax2.axvline(s + 0.5, color="0.85", lw=0.6)
-    ax1.set(ylabel="energy per segment (Wh)", title="measured vs predicted (each prediction before its update)")
-    ax2.set(xlabel="segment", ylabel="cumulative energy (kWh)", title=f"{len(starts) + 1 if len(x) else 0} trip(s)")
+    ax1.set(
+        ylabel="energy per segment (Wh)", title="measured vs predicted (each prediction before its update)"
+    )
+    ax2.set(
+        xlabel="segment",
+        ylabel="cumulative energy (kWh)",
+        title=f"{len(starts) + 1 if len(x) else 0} trip(s)",
+    )
     ax1.legend(fontsize=7, ncol=2)
     ax2.legend(fontsize=7)
     fig.tight_layout()

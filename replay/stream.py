@@ -99,7 +99,9 @@ class StreamConfig:
 
     def __post_init__(self) -> None:
         if self.time_source not in TIME_SOURCES:
-            raise InputError(f"time_source must be one of {', '.join(TIME_SOURCES)}, got {self.time_source!r}")
+            raise InputError(
+                f"time_source must be one of {', '.join(TIME_SOURCES)}, got {self.time_source!r}"
+            )
         if not (math.isfinite(float(self.gap_s)) and float(self.gap_s) > 0):
             raise InputError(f"gap_s must be a finite number of seconds > 0, got {self.gap_s!r}")
         if not isinstance(self.replay, ReplayConfig):
@@ -207,7 +209,10 @@ class _Batcher:
             return
         self.batch.append(msg)
         self.received += 1
-        if len(self.batch) >= self.cfg.batch_frames or time.monotonic() - self.last_flush > self.cfg.batch_seconds:
+        if (
+            len(self.batch) >= self.cfg.batch_frames
+            or time.monotonic() - self.last_flush > self.cfg.batch_seconds
+        ):
             self.flush()
 
     def flush(self) -> None:
@@ -282,7 +287,9 @@ class _Receiver:
             return None
         if not self.fallback and self.time_source == "frame":
             self.zeros = self.zeros + 1 if not msg.timestamp else 0
-            self.fallback = self.zeros >= 3  # several frames in a row without a time: the interface gives none
+            self.fallback = (
+                self.zeros >= 3
+            )  # several frames in a row without a time: the interface gives none
         if self.time_source == "arrival" or self.fallback:
             msg.timestamp = time.time()
         return msg
@@ -339,8 +346,14 @@ def stream(
                     failure = f"CAN bus {cfg.interface}:{cfg.channel} failed {failures} times ({why(exc)})"
                     logger.warning("%s: giving up", failure)
                     break
-                logger.warning("CAN bus %s:%s error (%s); reopening, attempt %d of %d", cfg.interface, cfg.channel,
-                               why(exc), failures, cfg.retries)  # fmt: skip
+                logger.warning(
+                    "CAN bus %s:%s error (%s); reopening, attempt %d of %d",
+                    cfg.interface,
+                    cfg.channel,
+                    why(exc),
+                    failures,
+                    cfg.retries,
+                )
                 time.sleep(min(0.05 * 2**failures, 5.0))
                 bus = _reopen(bus, cfg)
                 rx.attach(bus)

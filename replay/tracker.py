@@ -27,10 +27,29 @@ WARMUP_SEGMENTS = 20
 """``mean_abs_rel_error_after_warmup`` counts segments after this many (issue 4)."""
 
 CSV_COLUMNS = (
-    "segment", "log", "t_start", "duration_s", "distance_m", "speed_ms", "temperature_c", "mass_kg", "grade_deg",
-    "wind_ms", "steady", "status", "reason", "regime", "extrapolated", "measured_j", "predicted_j", "innovation_j",
-    "predicted_std_j", "regen_j", "known_j", "device_j",
-) + tuple(f"theta_{n}" for n in PARAM_NAMES)  # fmt: skip
+    "segment",
+    "log",
+    "t_start",
+    "duration_s",
+    "distance_m",
+    "speed_ms",
+    "temperature_c",
+    "mass_kg",
+    "grade_deg",
+    "wind_ms",
+    "steady",
+    "status",
+    "reason",
+    "regime",
+    "extrapolated",
+    "measured_j",
+    "predicted_j",
+    "innovation_j",
+    "predicted_std_j",
+    "regen_j",
+    "known_j",
+    "device_j",
+) + tuple(f"theta_{n}" for n in PARAM_NAMES)
 
 
 @dataclass
@@ -101,8 +120,13 @@ class OnlineTracker:
         self.reference: OnlineModel | None = None  # the frozen prior, predicting beside (for the plot)
         self.plot_records: list[list] | None = None
         # where the HVAC/auxiliary energy came from: measured (a known input) or the model's law
-        self.hvac = {"segments_measured": 0, "segments_partly_measured": 0, "segments_model_law": 0,
-                     "measured_j": 0.0, "measured_s": 0.0}  # fmt: skip
+        self.hvac = {
+            "segments_measured": 0,
+            "segments_partly_measured": 0,
+            "segments_model_law": 0,
+            "measured_j": 0.0,
+            "measured_s": 0.0,
+        }
         self.hvac_complete = True  # False after resuming a checkpoint written before the report existed
 
     def enable_plot(self) -> None:
@@ -117,13 +141,20 @@ class OnlineTracker:
 
         rec = self.plot_records or []
         cols = list(zip(*rec)) if rec else [[]] * 6
-        return {"trip": list(cols[0]), "distance_m": np.array(cols[1], float), "measured_j": np.array(cols[2], float),
-                "predicted_j": np.array(cols[3], float), "prior_j": np.array(cols[4], float),
-                "steady": np.array(cols[5], bool)}  # fmt: skip
+        return {
+            "trip": list(cols[0]),
+            "distance_m": np.array(cols[1], float),
+            "measured_j": np.array(cols[2], float),
+            "predicted_j": np.array(cols[3], float),
+            "prior_j": np.array(cols[4], float),
+            "steady": np.array(cols[5], bool),
+        }
 
     def start_trip(self, name: str, totals: dict[str, float] | None = None) -> None:
         """Errors of the following segments also go to a new trip ``name``; ``totals``: the segmenter's at its start."""
-        self.trips.append({"name": str(name), "segments": 0, "stats": ErrorStats(), "start": dict(totals or {})})
+        self.trips.append(
+            {"name": str(name), "segments": 0, "stats": ErrorStats(), "start": dict(totals or {})}
+        )
 
     def trip_summaries(self, totals: dict[str, float]) -> list[dict[str, Any]]:
         """Per trip: ``log``, distance and net battery energy driven (from the segmenter's totals), its segments,
@@ -132,12 +163,23 @@ class OnlineTracker:
         for i, t in enumerate(self.trips):
             end = self.trips[i + 1]["start"] if i + 1 < len(self.trips) else totals
             st: ErrorStats = t["stats"]
-            d = {k: float(end.get(k, 0.0)) - float(t["start"].get(k, 0.0)) for k in ("distance_m", "energy_out_j", "regen_j",
-                                                                                  "duration_s")}  # fmt: skip
-            out.append({"log": t["name"], **d, "segments": t["segments"], "segments_compared": st.n_all,
-                        "measured_j": st.measured_j, "predicted_j": st.predicted_j,
-                        "trip_error": st.predicted_j / st.measured_j - 1.0 if st.measured_j else None,
-                        "wape": st.wape, "mean_abs_rel_error": st.mean_abs_rel_error})  # fmt: skip
+            d = {
+                k: float(end.get(k, 0.0)) - float(t["start"].get(k, 0.0))
+                for k in ("distance_m", "energy_out_j", "regen_j", "duration_s")
+            }
+            out.append(
+                {
+                    "log": t["name"],
+                    **d,
+                    "segments": t["segments"],
+                    "segments_compared": st.n_all,
+                    "measured_j": st.measured_j,
+                    "predicted_j": st.predicted_j,
+                    "trip_error": st.predicted_j / st.measured_j - 1.0 if st.measured_j else None,
+                    "wape": st.wape,
+                    "mean_abs_rel_error": st.mean_abs_rel_error,
+                }
+            )
         return out
 
     def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
@@ -146,8 +188,10 @@ class OnlineTracker:
         Unsteady mean-speed segments are predicted only (``status = "unsteady"``).
         """
         online = self.online
-        return [self._record(s, online.step(s, update=bool(s.steady) or p.traced, prepared=p))
-                for s, p in zip(segs, online.prepare(segs))]  # fmt: skip
+        return [
+            self._record(s, online.step(s, update=bool(s.steady) or p.traced, prepared=p))
+            for s, p in zip(segs, online.prepare(segs))
+        ]
 
     def process(self, seg: Segment) -> dict[str, Any] | None:
         """:meth:`process_many` for one segment."""
@@ -155,7 +199,9 @@ class OnlineTracker:
 
     def _record(self, seg: Segment, up: SegmentUpdate) -> dict[str, Any] | None:
         self.n += 1
-        hv = self.hvac  # measured over the whole segment / over part of it (the law for the rest) / the law only
+        hv = (
+            self.hvac
+        )  # measured over the whole segment / over part of it (the law for the rest) / the law only
         if seg.device_s > 0.0 and math.isfinite(seg.device_j):
             hv["segments_measured"] += 1
             hv["measured_j"] += float(seg.device_j)
@@ -165,7 +211,7 @@ class OnlineTracker:
             hv["measured_s"] += float(seg.device_s)
         else:
             hv["segments_model_law"] += 1
-        status, reason = (("unsteady", "unsteady") if up.status == "predicted" else (up.status, up.reason))
+        status, reason = ("unsteady", "unsteady") if up.status == "predicted" else (up.status, up.reason)
         pred, meas, var = up.predicted_j, up.measured_j, up.predicted_var_j2
         self.status[status] = self.status.get(status, 0) + 1
         if reason:
@@ -186,38 +232,72 @@ class OnlineTracker:
                 prior = self.reference.predict(seg)[0]
             except GbeError:
                 prior = math.nan
-            self.plot_records.append([self.trips[-1]["name"] if self.trips else "", float(seg.distance_m), meas, pred,
-                                      prior, bool(seg.steady)])  # fmt: skip
+            self.plot_records.append(
+                [
+                    self.trips[-1]["name"] if self.trips else "",
+                    float(seg.distance_m),
+                    meas,
+                    pred,
+                    prior,
+                    bool(seg.steady),
+                ]
+            )
         if not self.keep_rows:
             return None
         theta = self.online.theta(up.regime or "main")
         row = {
-            "segment": self.n, "log": self.trips[-1]["name"] if self.trips else "", "t_start": seg.t_start,
-            "duration_s": seg.duration_s, "distance_m": seg.distance_m,
-            "speed_ms": seg.speed_ms, "temperature_c": seg.temperature_c, "mass_kg": seg.mass_kg,
-            "grade_deg": seg.grade_deg, "wind_ms": seg.wind_ms, "steady": int(seg.steady), "status": status,
-            "reason": reason or "", "regime": up.regime or "", "extrapolated": int(up.extrapolated),
-            "measured_j": meas, "predicted_j": pred,
-            "innovation_j": meas - pred, "predicted_std_j": math.sqrt(var) if var >= 0 else math.nan,
-            "regen_j": seg.regen_j, "known_j": seg.known_j, "device_j": seg.device_j,
-        }  # fmt: skip
+            "segment": self.n,
+            "log": self.trips[-1]["name"] if self.trips else "",
+            "t_start": seg.t_start,
+            "duration_s": seg.duration_s,
+            "distance_m": seg.distance_m,
+            "speed_ms": seg.speed_ms,
+            "temperature_c": seg.temperature_c,
+            "mass_kg": seg.mass_kg,
+            "grade_deg": seg.grade_deg,
+            "wind_ms": seg.wind_ms,
+            "steady": int(seg.steady),
+            "status": status,
+            "reason": reason or "",
+            "regime": up.regime or "",
+            "extrapolated": int(up.extrapolated),
+            "measured_j": meas,
+            "predicted_j": pred,
+            "innovation_j": meas - pred,
+            "predicted_std_j": math.sqrt(var) if var >= 0 else math.nan,
+            "regen_j": seg.regen_j,
+            "known_j": seg.known_j,
+            "device_j": seg.device_j,
+        }
         row.update({f"theta_{n}": float(x) for n, x in zip(PARAM_NAMES, theta)})
         return row
 
     def errors(self) -> dict[str, float | int | None]:
         """The error figures of the run (see :class:`ErrorStats`)."""
-        return {"mean_abs_rel_error": self.total.mean_abs_rel_error, "segments_with_error": self.total.n_rel,
-                "mean_abs_rel_error_after_warmup": self.after.mean_abs_rel_error,
-                "segments_after_warmup": self.after.n_rel, "wape": self.total.wape,
-                "wape_after_warmup": self.after.wape, "segments_with_prediction": self.total.n_all}  # fmt: skip
+        return {
+            "mean_abs_rel_error": self.total.mean_abs_rel_error,
+            "segments_with_error": self.total.n_rel,
+            "mean_abs_rel_error_after_warmup": self.after.mean_abs_rel_error,
+            "segments_after_warmup": self.after.n_rel,
+            "wape": self.total.wape,
+            "wape_after_warmup": self.after.wape,
+            "segments_with_prediction": self.total.n_all,
+        }
 
     def state_dict(self) -> dict:
-        return {"online": self.online.state_dict(), "n": self.n, "total": self.total.to_dict(),
-                "after": self.after.to_dict(), "warmup": self.warmup, "status": dict(self.status),
-                "reasons": dict(self.reasons),
-                "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips],
-                "plot_records": self.plot_records, "hvac": dict(self.hvac),
-                "hvac_complete": self.hvac_complete}  # fmt: skip
+        return {
+            "online": self.online.state_dict(),
+            "n": self.n,
+            "total": self.total.to_dict(),
+            "after": self.after.to_dict(),
+            "warmup": self.warmup,
+            "status": dict(self.status),
+            "reasons": dict(self.reasons),
+            "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips],
+            "plot_records": self.plot_records,
+            "hvac": dict(self.hvac),
+            "hvac_complete": self.hvac_complete,
+        }
 
     def load_state_dict(self, d: dict) -> None:
         self.online = OnlineModel.from_state_dict(d["online"], estimator=self.online.estimator_spec)
@@ -225,18 +305,29 @@ class OnlineTracker:
         self.total, self.after = ErrorStats(**d["total"]), ErrorStats(**d["after"])
         self.warmup = int(d["warmup"])
         self.status, self.reasons = dict(d["status"]), dict(d["reasons"])
-        self.trips = [{"name": str(t["name"]), "segments": int(t["segments"]), "stats": ErrorStats(**t["stats"]),
-                       "start": {str(k): float(v) for k, v in t.get("start", {}).items()}} for t in d["trips"]]  # fmt: skip
+        self.trips = [
+            {
+                "name": str(t["name"]),
+                "segments": int(t["segments"]),
+                "stats": ErrorStats(**t["stats"]),
+                "start": {str(k): float(v) for k, v in t.get("start", {}).items()},
+            }
+            for t in d["trips"]
+        ]
         hv = d.get("hvac")  # absent in checkpoints written before the HVAC report: counted from here on
         self.hvac_complete = hv is not None and bool(d.get("hvac_complete", True))
         self.hvac = {k: 0 if isinstance(v, int) else 0.0 for k, v in self.hvac.items()}
         if hv is not None:
-            self.hvac = {k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k, k != "measured_j")
-                         for k, v in self.hvac.items()}  # fmt: skip
+            self.hvac = {
+                k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k, k != "measured_j")
+                for k, v in self.hvac.items()
+            }
         rec = d.get("plot_records")
         if rec is not None:
             self.reference = OnlineModel(self.online.model, estimator="none")
-            self.plot_records = [[str(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), bool(r[5])] for r in rec]
+            self.plot_records = [
+                [str(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), bool(r[5])] for r in rec
+            ]
 
 
 def _count(x: Any, name: str) -> int:

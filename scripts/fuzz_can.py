@@ -62,13 +62,21 @@ def main() -> int:
         profile_text = (ROOT / "gbe_filters" / "data" / "gbe-sim.toml").read_text()
         for _ in range(args.blobs):
             blob = rng.integers(0, 256, int(rng.integers(0, 4000)), dtype=np.uint8).tobytes()
-            for kind in ("blob:log", "blob:structured_log", "blob:dbc", "blob:profile", "blob:mutated_profile"):
+            for kind in (
+                "blob:log",
+                "blob:structured_log",
+                "blob:dbc",
+                "blob:profile",
+                "blob:mutated_profile",
+            ):
                 tried[kind] = tried.get(kind, 0) + 1
                 try:
                     if kind == "blob:log":
                         parse_lines(blob, terminated=False)
                     elif kind == "blob:structured_log":
-                        parse_lines(b"\n".join(structured_lines(rng, int(rng.integers(1, 50)))), terminated=False)
+                        parse_lines(
+                            b"\n".join(structured_lines(rng, int(rng.integers(1, 50)))), terminated=False
+                        )
                     elif kind == "blob:dbc":
                         p = tmp / "f.dbc"
                         p.write_bytes(blob)
@@ -77,15 +85,21 @@ def main() -> int:
                         parse_profile(blob.decode("utf-8", "replace"), "fuzz")
                     else:
                         i = int(rng.integers(0, len(profile_text)))
-                        parse_profile(profile_text[:i] + blob[:20].decode("latin-1") + profile_text[i + 3 :], "fuzz")
+                        parse_profile(
+                            profile_text[:i] + blob[:20].decode("latin-1") + profile_text[i + 3 :], "fuzz"
+                        )
                         load_profile("gbe-sim")
                 except (DbcError, ProfileError) as exc:
                     if "\n" in str(exc):
                         crashes.append(f"{kind}: multi-line error {exc!r}")
                 except Exception:
                     crashes.append(f"{kind}: " + traceback.format_exc(limit=3))
-    res = {"inputs_tried": tried, "line_outcomes": outcomes, "crashes": len(crashes),
-           "seconds": time.perf_counter() - t0}  # fmt: skip
+    res = {
+        "inputs_tried": tried,
+        "line_outcomes": outcomes,
+        "crashes": len(crashes),
+        "seconds": time.perf_counter() - t0,
+    }
     if args.json:
         print(json.dumps(res, indent=1))
     else:

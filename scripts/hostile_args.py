@@ -39,7 +39,9 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]), MPLBACKEND="Agg")
+ENV = dict(
+    os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]), MPLBACKEND="Agg"
+)
 NUMBERS = ("-1", "0", "1e308", "1e-300", "nan", "inf", "-inf", "", "abc", "1" * 100)
 
 
@@ -58,10 +60,18 @@ def make_inputs(d: Path) -> dict[str, str]:
     shutil.copy(data / "gbe-sim.toml", d / "profile.toml")
     model = json.loads((d / "model.json").read_text())
     bad_models = {
-        "model_hugeint": json.dumps(model).replace(str(next(iter(model["regimes"]["main"]["theta"].values()))), "9" * 5000, 1),
-        "model_nan": json.dumps(model).replace(str(next(iter(model["regimes"]["main"]["theta"].values()))), "NaN", 1),
-        "model_1e300": json.dumps(model).replace(str(next(iter(model["regimes"]["main"]["theta"].values()))), "1e300", 1),
-        "model_string": json.dumps(model).replace(str(next(iter(model["regimes"]["main"]["theta"].values()))), '"x"', 1),
+        "model_hugeint": json.dumps(model).replace(
+            str(next(iter(model["regimes"]["main"]["theta"].values()))), "9" * 5000, 1
+        ),
+        "model_nan": json.dumps(model).replace(
+            str(next(iter(model["regimes"]["main"]["theta"].values()))), "NaN", 1
+        ),
+        "model_1e300": json.dumps(model).replace(
+            str(next(iter(model["regimes"]["main"]["theta"].values()))), "1e300", 1
+        ),
+        "model_string": json.dumps(model).replace(
+            str(next(iter(model["regimes"]["main"]["theta"].values()))), '"x"', 1
+        ),
         "model_bool_ud": json.dumps({**model, "unit_distance_m": True}),
     }
     for name, text in bad_models.items():
@@ -72,12 +82,21 @@ def make_inputs(d: Path) -> dict[str, str]:
     os.mkfifo(d / "fifo")
     for name, minor in (("zero", 5), ("full", 7), ("urandom", 9)):
         os.mknod(d / f"dev_{name}", 0o666 | stat.S_IFCHR, os.makedev(1, minor))
-    for i, payload in enumerate([{"kind": "replay", "inputs": 5}, {"kind": "replay", "inputs": {"logs": "x"}},
-                                 {"kind": "replay", "inputs": None, "settings": []}, {"kind": 7},
-                                 {"kind": "stream", "settings": {}, "state": {"tracker": 3}},
-                                 {"kind": "replay", "inputs": {"logs": [], "dbc": 1}}, []]):  # fmt: skip
+    for i, payload in enumerate(
+        [
+            {"kind": "replay", "inputs": 5},
+            {"kind": "replay", "inputs": {"logs": "x"}},
+            {"kind": "replay", "inputs": None, "settings": []},
+            {"kind": 7},
+            {"kind": "stream", "settings": {}, "state": {"tracker": 3}},
+            {"kind": "replay", "inputs": {"logs": [], "dbc": 1}},
+            [],
+        ]
+    ):
         body = json.dumps(payload, sort_keys=True, separators=(",", ":"))
-        (d / f"ck{i}.ck").write_text(f'{{"format":"{FORMAT}","version":{VERSION},"sha256":"{_digest(body)}","payload":{body}}}\n')
+        (d / f"ck{i}.ck").write_text(
+            f'{{"format":"{FORMAT}","version":{VERSION},"sha256":"{_digest(body)}","payload":{body}}}\n'
+        )
     return {p.name: str(p) for p in d.iterdir()}
 
 
@@ -97,42 +116,150 @@ def fingerprint(d: Path) -> dict[str, str]:
 
 BAD_INPUTS = ("fifo", "dev_zero", "dev_urandom", "adir", "missing", "empty.txt", "garbage.bin")
 BAD_OUTPUTS = ("fifo", "dev_full", "adir", "drive.log", "model.json", "nodir/x")
-MODELS = BAD_INPUTS + ("model_hugeint.json", "model_nan.json", "model_1e300.json", "model_string.json", "model_bool_ud.json")
+MODELS = BAD_INPUTS + (
+    "model_hugeint.json",
+    "model_nan.json",
+    "model_1e300.json",
+    "model_string.json",
+    "model_bool_ud.json",
+)
 
 COMMANDS: dict[str, dict] = {
-    "replay": {"base": ["drive.log", "--profile", "gbe-sim"], "numbers": ["--forgetting", "--saturation", "--segment-m",
-               "--max-speed-range", "--checkpoint-every", "--chunk-bytes", "--mass", "--max-gap"],
-               "inputs": ["LOG", "--profile", "--dbc", "--model", "--vehicle"],
-               "outputs": ["--out", "--checkpoint", "--save-model", "--plot"], "checkpoints": True,
-               "extra": [["--link-groups", ""], ["--link-groups", "nan"], ["--link-groups", "base,base"],
-                         ["--link-groups", "base", "--estimator", "rls"], ["--regressor", "nan"],
-                         ["--vehicle", "no-such-car"], ["--vehicle", "paper", "--model", "drive.log"]]},
-    "stream": {"base": ["--self-test", "--log", "drive.log", "--profile", "gbe-sim", "--idle-timeout", "1", "--quiet"],
-               "numbers": ["--speed", "--rx-queue", "--idle-timeout", "--max-frames", "--retries", "--loss-warn", "--segment-m"],
-               "inputs": ["--log", "--model", "--profile", "--dbc"], "outputs": ["--checkpoint"], "checkpoints": True},
-    "play": {"base": ["drive.log", "--interface", "virtual", "--channel", "hostile"], "numbers": ["--speed"],
-             "inputs": ["LOG"], "outputs": [], "interfaces": ["--interface"]},
-    "fit": {"base": ["--sets", "32", "--points", "6", "--drag-sets", "2", "--out", "fit.json", "--quiet"],
-            "numbers": ["--sets", "--points", "--drag-sets", "--noise", "--seed"], "inputs": ["--vehicle"],
-            "outputs": ["--out"]},
-    "validate": {"base": ["--n-test", "20"], "numbers": ["--seed", "--n-test"], "inputs": ["--model"], "outputs": ["--plots"],
-                 "models": True},
-    "compare": {"base": ["--segments", "20"], "numbers": ["--segments", "--seed", "--noise", "--forgetting", "--saturation"],
-                "inputs": ["--model"], "outputs": ["--plot"], "models": True},
-    "route": {"base": ["--json"], "numbers": ["--temp", "--mass", "--wind", "--snap-radius", "--local-radius", "--time-budget",
-              "--regen-efficiency", "--regen-max-power", "--regen-cutoff", "--pareto", "--depart"],
-              "inputs": ["--model", "--net"], "outputs": ["--plot", "--geojson"], "models": True,
-              "extra": [["--allow-extrapolation", "--temp", "1e308"], ["--allow-extrapolation", "--temp", "99"],
-                        ["--speed-range", "nan", "1"], ["--speed-range", "0", "0"]]},
-    "sumo": {"base": ["--steps", "20", "--json"], "numbers": ["--temp", "--mass", "--wind", "--steps", "--step", "--seed",
-             "--noise", "--ageing", "--traffic", "--prior-rel-std", "--realtime", "--segment-m"],
-             "inputs": ["--net", "--model"], "outputs": ["--out", "--can-log"], "models": True},
-    "fleet": {"base": ["drive.log", "--profile", "gbe-sim", "--workers", "1"], "numbers": ["--workers", "--retries", "--alpha",
-              "--min-updates", "--connect-timeout", "--segment-m"], "inputs": ["LOG", "--model"], "outputs": ["--out"],
-              "extra": [["--workers", "100000"]]},
-    "demo": {"base": ["--duration", "20", "--out-dir", "demo_out"], "numbers": ["--duration", "--seed", "--ageing", "--replan-every"],
-             "inputs": [], "outputs": ["--out-dir"]},
-}  # fmt: skip
+    "replay": {
+        "base": ["drive.log", "--profile", "gbe-sim"],
+        "numbers": [
+            "--forgetting",
+            "--saturation",
+            "--segment-m",
+            "--max-speed-range",
+            "--checkpoint-every",
+            "--chunk-bytes",
+            "--mass",
+            "--max-gap",
+        ],
+        "inputs": ["LOG", "--profile", "--dbc", "--model", "--vehicle"],
+        "outputs": ["--out", "--checkpoint", "--save-model", "--plot"],
+        "checkpoints": True,
+        "extra": [
+            ["--link-groups", ""],
+            ["--link-groups", "nan"],
+            ["--link-groups", "base,base"],
+            ["--link-groups", "base", "--estimator", "rls"],
+            ["--regressor", "nan"],
+            ["--vehicle", "no-such-car"],
+            ["--vehicle", "paper", "--model", "drive.log"],
+        ],
+    },
+    "stream": {
+        "base": [
+            "--self-test",
+            "--log",
+            "drive.log",
+            "--profile",
+            "gbe-sim",
+            "--idle-timeout",
+            "1",
+            "--quiet",
+        ],
+        "numbers": [
+            "--speed",
+            "--rx-queue",
+            "--idle-timeout",
+            "--max-frames",
+            "--retries",
+            "--loss-warn",
+            "--segment-m",
+        ],
+        "inputs": ["--log", "--model", "--profile", "--dbc"],
+        "outputs": ["--checkpoint"],
+        "checkpoints": True,
+    },
+    "play": {
+        "base": ["drive.log", "--interface", "virtual", "--channel", "hostile"],
+        "numbers": ["--speed"],
+        "inputs": ["LOG"],
+        "outputs": [],
+        "interfaces": ["--interface"],
+    },
+    "fit": {
+        "base": ["--sets", "32", "--points", "6", "--drag-sets", "2", "--out", "fit.json", "--quiet"],
+        "numbers": ["--sets", "--points", "--drag-sets", "--noise", "--seed"],
+        "inputs": ["--vehicle"],
+        "outputs": ["--out"],
+    },
+    "validate": {
+        "base": ["--n-test", "20"],
+        "numbers": ["--seed", "--n-test"],
+        "inputs": ["--model"],
+        "outputs": ["--plots"],
+        "models": True,
+    },
+    "compare": {
+        "base": ["--segments", "20"],
+        "numbers": ["--segments", "--seed", "--noise", "--forgetting", "--saturation"],
+        "inputs": ["--model"],
+        "outputs": ["--plot"],
+        "models": True,
+    },
+    "route": {
+        "base": ["--json"],
+        "numbers": [
+            "--temp",
+            "--mass",
+            "--wind",
+            "--snap-radius",
+            "--local-radius",
+            "--time-budget",
+            "--regen-efficiency",
+            "--regen-max-power",
+            "--regen-cutoff",
+            "--pareto",
+            "--depart",
+        ],
+        "inputs": ["--model", "--net"],
+        "outputs": ["--plot", "--geojson"],
+        "models": True,
+        "extra": [
+            ["--allow-extrapolation", "--temp", "1e308"],
+            ["--allow-extrapolation", "--temp", "99"],
+            ["--speed-range", "nan", "1"],
+            ["--speed-range", "0", "0"],
+        ],
+    },
+    "sumo": {
+        "base": ["--steps", "20", "--json"],
+        "numbers": [
+            "--temp",
+            "--mass",
+            "--wind",
+            "--steps",
+            "--step",
+            "--seed",
+            "--noise",
+            "--ageing",
+            "--traffic",
+            "--prior-rel-std",
+            "--realtime",
+            "--segment-m",
+        ],
+        "inputs": ["--net", "--model"],
+        "outputs": ["--out", "--can-log"],
+        "models": True,
+    },
+    "fleet": {
+        "base": ["drive.log", "--profile", "gbe-sim", "--workers", "1"],
+        "numbers": ["--workers", "--retries", "--alpha", "--min-updates", "--connect-timeout", "--segment-m"],
+        "inputs": ["LOG", "--model"],
+        "outputs": ["--out"],
+        "extra": [["--workers", "100000"]],
+    },
+    "demo": {
+        "base": ["--duration", "20", "--out-dir", "demo_out"],
+        "numbers": ["--duration", "--seed", "--ageing", "--replan-every"],
+        "inputs": [],
+        "outputs": ["--out-dir"],
+    },
+}
 
 
 def replace_opt(base: list[str], opt: str, value: str) -> list[str]:
@@ -166,7 +293,9 @@ def cases(only: list[str] | None) -> list[tuple[str, str, list[str]]]:
             out.append((cmd, "--out X --checkpoint X", base + ["--out", "same.x", "--checkpoint", "same.x"]))
         if spec.get("checkpoints"):
             for i in range(7):
-                out.append((cmd, f"--resume hand-made ck{i}", base + ["--checkpoint", f"ck{i}.ck", "--resume"]))
+                out.append(
+                    (cmd, f"--resume hand-made ck{i}", base + ["--checkpoint", f"ck{i}.ck", "--resume"])
+                )
             for v in ("fifo", "dev_zero", "dev_urandom", "adir"):
                 out.append((cmd, f"--resume --checkpoint {v}", base + ["--checkpoint", v, "--resume"]))
         for opt in spec.get("interfaces", []):
@@ -197,23 +326,47 @@ def run_case(case: tuple[str, str, list[str]], timeout: float, keep: Path) -> di
     make_inputs(d)
     before = fingerprint(d)
     try:
-        r = subprocess.run([sys.executable, "-m", "gbe_filters.replay", cmd, *argv], cwd=d, env=ENV, capture_output=True,
-                           text=True, timeout=timeout, stdin=subprocess.DEVNULL)  # fmt: skip
+        r = subprocess.run(
+            [sys.executable, "-m", "gbe_filters.replay", cmd, *argv],
+            cwd=d,
+            env=ENV,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            stdin=subprocess.DEVNULL,
+        )
         code, err = r.returncode, r.stderr
     except subprocess.TimeoutExpired as exc:
-        code, err = "hang", (exc.stderr or b"").decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
+        code, err = (
+            "hang",
+            (exc.stderr or b"").decode(errors="replace")
+            if isinstance(exc.stderr, bytes)
+            else (exc.stderr or ""),
+        )
     after = fingerprint(d)
     destroyed = sorted(k for k in before if after.get(k) != before[k] and k in protected(argv))
     asked = {Path(a).parts[0] for a in argv if a and not a.startswith("-")}
-    stray = sorted(k for k in after if k not in before and not any(k == a or k.startswith(a + ".") for a in asked))
+    stray = sorted(
+        k for k in after if k not in before and not any(k == a or k.startswith(a + ".") for a in asked)
+    )
     dir_outputs = DIR_OUTPUTS | ({"--out"} if cmd == "fleet" else set())
     if any(argv[i - 1] in dir_outputs for i, a in enumerate(argv) if a == "adir" and i):
-        destroyed = [k for k in destroyed if k != "adir"]  # a directory given as an output directory is written into
+        destroyed = [
+            k for k in destroyed if k != "adir"
+        ]  # a directory given as an output directory is written into
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    res = {"command": cmd, "case": name, "exit": code, "traceback": "Traceback" in err, "hang": code == "hang",
-           "destroyed": destroyed, "stray": stray, "noisy": code not in (0, "hang") and len(lines) > 1,
-           "internal": "internal error" in err,
-           "stderr": err.strip()[-300:]}  # fmt: skip
+    res = {
+        "command": cmd,
+        "case": name,
+        "exit": code,
+        "traceback": "Traceback" in err,
+        "hang": code == "hang",
+        "destroyed": destroyed,
+        "stray": stray,
+        "noisy": code not in (0, "hang") and len(lines) > 1,
+        "internal": "internal error" in err,
+        "stderr": err.strip()[-300:],
+    }
     shutil.rmtree(d, ignore_errors=True)
     return res
 
@@ -236,15 +389,26 @@ def main() -> int:
             results.append(r)
             bad = r["traceback"] or r["hang"] or r["destroyed"] or r["stray"] or r["noisy"] or r["internal"]
             if bad:
-                print(f"{r['command']} {r['case']}: {json.dumps({k: r[k] for k in ('exit', 'traceback', 'hang', 'destroyed', 'stray', 'noisy')})}"
-                      f" {r['stderr'][-200:]!r}", file=sys.stderr)  # fmt: skip
+                print(
+                    f"{r['command']} {r['case']}: {json.dumps({k: r[k] for k in ('exit', 'traceback', 'hang', 'destroyed', 'stray', 'noisy')})}"
+                    f" {r['stderr'][-200:]!r}",
+                    file=sys.stderr,
+                )
     shutil.rmtree(keep, ignore_errors=True)
-    summary = {"cases": len(results), "tracebacks": sum(r["traceback"] for r in results),
-               "hangs": sum(r["hang"] for r in results), "destroyed": sum(bool(r["destroyed"]) for r in results),
-               "stray_files": sum(bool(r["stray"]) for r in results), "noisy": sum(r["noisy"] for r in results),
-               "internal_errors": sum(r["internal"] for r in results),
-               "exit_codes": {str(k): sum(r["exit"] == k for r in results) for k in sorted({r["exit"] for r in results}, key=str)},
-               "per_command": {c: sum(r["command"] == c for r in results) for c in COMMANDS}}  # fmt: skip
+    summary = {
+        "cases": len(results),
+        "tracebacks": sum(r["traceback"] for r in results),
+        "hangs": sum(r["hang"] for r in results),
+        "destroyed": sum(bool(r["destroyed"]) for r in results),
+        "stray_files": sum(bool(r["stray"]) for r in results),
+        "noisy": sum(r["noisy"] for r in results),
+        "internal_errors": sum(r["internal"] for r in results),
+        "exit_codes": {
+            str(k): sum(r["exit"] == k for r in results)
+            for k in sorted({r["exit"] for r in results}, key=str)
+        },
+        "per_command": {c: sum(r["command"] == c for r in results) for c in COMMANDS},
+    }
     print(json.dumps({"summary": summary, "results": results} if args.json else summary, indent=1))
     return 0 if not (summary["tracebacks"] or summary["hangs"] or summary["destroyed"]) else 1
 

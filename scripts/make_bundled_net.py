@@ -40,9 +40,29 @@ TLS_ROWS = (2, 3)  # interior arterial rows whose interior crossings get traffic
 
 # The default route: waypoint junctions, joined along grid lines.
 DEFAULT_WAYPOINTS = [
-    "a0", "f0", "f5", "a5", "a4", "f4", "f3", "a3", "a2", "f2", "f1", "a1", "a0",
-    "b0", "b5", "c5", "c0", "d0", "d5", "e5", "e0", "a0",
-]  # fmt: skip
+    "a0",
+    "f0",
+    "f5",
+    "a5",
+    "a4",
+    "f4",
+    "f3",
+    "a3",
+    "a2",
+    "f2",
+    "f1",
+    "a1",
+    "a0",
+    "b0",
+    "b5",
+    "c5",
+    "c0",
+    "d0",
+    "d5",
+    "e5",
+    "e0",
+    "a0",
+]
 
 HILL_WAYPOINTS = ["f0", "f1", "g2", "f3", "f5", "a5", "a0", "f0"]
 
@@ -147,11 +167,25 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as td:
         nod, edg = write_plain(Path(td))
         cmd = [
-            find_netconvert(), "--node-files", str(nod), "--edge-files", str(edg),
-            "--output-file", str(net), "--no-turnarounds", "--offset.disable-normalization",
-            "--tls.default-type", "static", "--tls.cycle.time", "60",
-            "--no-warnings", "--output.street-names", "false", "--precision", "2",
-        ]  # fmt: skip
+            find_netconvert(),
+            "--node-files",
+            str(nod),
+            "--edge-files",
+            str(edg),
+            "--output-file",
+            str(net),
+            "--no-turnarounds",
+            "--offset.disable-normalization",
+            "--tls.default-type",
+            "static",
+            "--tls.cycle.time",
+            "60",
+            "--no-warnings",
+            "--output.street-names",
+            "false",
+            "--precision",
+            "2",
+        ]
         subprocess.run(cmd, check=True)
     edges = route_edges(DEFAULT_WAYPOINTS)
     routes = {

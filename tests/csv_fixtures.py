@@ -13,10 +13,25 @@ from pathlib import Path
 
 import numpy as np
 
-LEAF_COLUMNS = {0: "Date/Time", 1: "Lat", 2: "Long", 3: "Elv", 4: "Speed", 5: "Gids", 8: "Pack Volts",
-                9: "Pack Amps", 123: "Odo(km)", 130: "Ambient", 134: "epoch time", 135: "Motor Pwr(100w)",
-                136: "Aux Pwr(100w)", 137: "A/C Pwr(250w)", 139: "Est Pwr A/C(50w)", 140: "Est Pwr Htr(250w)",
-                141: "Plug State"}  # fmt: skip
+LEAF_COLUMNS = {
+    0: "Date/Time",
+    1: "Lat",
+    2: "Long",
+    3: "Elv",
+    4: "Speed",
+    5: "Gids",
+    8: "Pack Volts",
+    9: "Pack Amps",
+    123: "Odo(km)",
+    130: "Ambient",
+    134: "epoch time",
+    135: "Motor Pwr(100w)",
+    136: "Aux Pwr(100w)",
+    137: "A/C Pwr(250w)",
+    139: "Est Pwr A/C(50w)",
+    140: "Est Pwr Htr(250w)",
+    141: "Plug State",
+}
 LEAF_VERSIONS = (155, 158, 159)
 EPOCH0 = 1_500_000_000
 
@@ -43,14 +58,25 @@ def drive(n: int = 200, dt: float = 5.0, seed: int = 0) -> Drive:
     """A hilly stop-and-go drive with HVAC and aux loads (quantised as LeafSpy quantises them)."""
     rng = np.random.default_rng(seed)
     t = np.round(np.arange(n) * dt + rng.uniform(0, 0.08 * dt, n), 2)
-    v = np.clip(45 + 25 * np.sin(np.arange(n) / 15) + rng.normal(0, 3, n) * min(1.0, dt / 5.0), 0, None)  # 3 km/h per 5 s
+    v = np.clip(
+        45 + 25 * np.sin(np.arange(n) / 15) + rng.normal(0, 3, n) * min(1.0, dt / 5.0), 0, None
+    )  # 3 km/h per 5 s
     v[n // 3 : n // 3 + 5] = 0.0
     v = np.round(v, 1)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / 3.6 * np.diff(t))])
     elev = np.round(1000 + 60 * np.sin(s / 1500.0))
     amps = np.round(20 + 0.8 * (v - 40) + rng.normal(0, 5, n), 3)
-    return Drive(t, v, np.round(380 - 0.05 * amps, 2), amps, np.round(22 + rng.normal(0, 0.5, n), 1), elev,
-                 50.0 * rng.integers(0, 30, n), 250.0 * rng.integers(0, 4, n), 100.0 * rng.integers(1, 4, n))  # fmt: skip
+    return Drive(
+        t,
+        v,
+        np.round(380 - 0.05 * amps, 2),
+        amps,
+        np.round(22 + rng.normal(0, 0.5, n), 1),
+        elev,
+        50.0 * rng.integers(0, 30, n),
+        250.0 * rng.integers(0, 4, n),
+        100.0 * rng.integers(1, 4, n),
+    )
 
 
 def leaf_header(version: int) -> list[str]:
@@ -95,9 +121,19 @@ def leaf_text(d: Drive, version: int = 155, header: bool = True, rows: range | N
     return "\r\n".join(lines) + "\r\n"
 
 
-I3_SUMMER = ["Time [s]", "Velocity [km/h]", "Elevation [m]", "Throttle [%]", "Longitudinal Acceleration [m/s^2]",
-             "Battery Voltage [V]", "Battery Current [A]", "SoC [%]", "Heating Power CAN [kW]", "AirCon Power [kW]",
-             "Ambient Temperature [°C]"]  # fmt: skip
+I3_SUMMER = [
+    "Time [s]",
+    "Velocity [km/h]",
+    "Elevation [m]",
+    "Throttle [%]",
+    "Longitudinal Acceleration [m/s^2]",
+    "Battery Voltage [V]",
+    "Battery Current [A]",
+    "SoC [%]",
+    "Heating Power CAN [kW]",
+    "AirCon Power [kW]",
+    "Ambient Temperature [°C]",
+]
 I3_WITH_HEATER = I3_SUMMER + ["Heater Voltage [V]", "Heater Current [A]"]
 I3_WINTER = I3_WITH_HEATER + ["Temperature Vent right [°C] ", "Temperature Vent right [°C]"]
 

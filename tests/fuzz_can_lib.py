@@ -16,8 +16,19 @@ from gbe_filters.drivers.candump import CandumpReader
 from gbe_filters.drivers.candump_parse import parse_lines
 from gbe_filters.drivers.frames import DEFAULT_MAX_JUMP_S, CanFrames
 
-MUTATIONS = ("byte_flip", "random_byte", "delete", "insert_bytes", "truncate", "duplicate_char",
-             "invalid_utf8", "swap_fields", "huge_line", "random_line", "keep")  # fmt: skip
+MUTATIONS = (
+    "byte_flip",
+    "random_byte",
+    "delete",
+    "insert_bytes",
+    "truncate",
+    "duplicate_char",
+    "invalid_utf8",
+    "swap_fields",
+    "huge_line",
+    "random_line",
+    "keep",
+)
 
 
 def base_lines(valid: list[bytes], n: int, rng: np.random.Generator, t0: float = 1000.0) -> list[bytes]:
@@ -27,8 +38,31 @@ def base_lines(valid: list[bytes], n: int, rng: np.random.Generator, t0: float =
     return [b"(%.6f) %s" % (t0 + 1e-3 * i, body) for i, body in enumerate(bodies)]
 
 
-_PIECES = (b"(", b")", b" ", b"#", b"##", b".", b"R", b"T", b"\r", b"vcan0", b"can1", b"0", b"9", b"F", b"f", b"G",
-           b"123", b"12345678", b"0011223344556677", b"\xff", b"\t", b"-", b"e5")  # fmt: skip
+_PIECES = (
+    b"(",
+    b")",
+    b" ",
+    b"#",
+    b"##",
+    b".",
+    b"R",
+    b"T",
+    b"\r",
+    b"vcan0",
+    b"can1",
+    b"0",
+    b"9",
+    b"F",
+    b"f",
+    b"G",
+    b"123",
+    b"12345678",
+    b"0011223344556677",
+    b"\xff",
+    b"\t",
+    b"-",
+    b"e5",
+)
 
 
 def structured_lines(rng: np.random.Generator, n: int) -> list[bytes]:
@@ -36,7 +70,9 @@ def structured_lines(rng: np.random.Generator, n: int) -> list[bytes]:
     out = []
     for _ in range(n):
         k = int(rng.integers(0, 14))
-        out.append(b"".join(_PIECES[int(i)] * int(rng.integers(1, 4)) for i in rng.integers(0, len(_PIECES), k)))
+        out.append(
+            b"".join(_PIECES[int(i)] * int(rng.integers(1, 4)) for i in rng.integers(0, len(_PIECES), k))
+        )
     return out
 
 
@@ -45,8 +81,9 @@ def is_blank(line: bytes) -> bool:
     return len(line) <= 4 and not line.strip(b"\r ")
 
 
-def mutate_lines(lines: list[bytes], rng: np.random.Generator, kinds: tuple[str, ...] = MUTATIONS
-                 ) -> tuple[list[bytes], dict[str, int]]:  # fmt: skip
+def mutate_lines(
+    lines: list[bytes], rng: np.random.Generator, kinds: tuple[str, ...] = MUTATIONS
+) -> tuple[list[bytes], dict[str, int]]:
     """One random mutation per line (``keep`` leaves it); returns the lines and the count per kind."""
     n = len(lines)
     pick = rng.integers(0, len(kinds), n)
@@ -84,8 +121,13 @@ def mutate_lines(lines: list[bytes], rng: np.random.Generator, kinds: tuple[str,
     return out, counts
 
 
-def check_buffer(buf: bytes, chunk_bytes: int, tmp_path, python_can_sample: int = 500,
-                 rng: np.random.Generator | None = None) -> dict[str, int]:  # fmt: skip
+def check_buffer(
+    buf: bytes,
+    chunk_bytes: int,
+    tmp_path,
+    python_can_sample: int = 500,
+    rng: np.random.Generator | None = None,
+) -> dict[str, int]:
     """Parse ``buf`` whole and chunked; assert the invariants; return the outcome counts."""
     lines = buf.split(b"\n")
     if lines and lines[-1] == b"":
@@ -108,6 +150,7 @@ def check_buffer(buf: bytes, chunk_bytes: int, tmp_path, python_can_sample: int 
         import can
 
         rng = rng or np.random.default_rng(0)
+
         def comparable(k: int) -> bool:  # python-can reads FD flags as decimal and splits on any whitespace
             raw = lines[int(frames.line[k]) - 1]
             return not frames.fd[k] and raw.isascii() and len(raw.decode().split()) == len(raw.split(b" "))

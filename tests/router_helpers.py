@@ -33,7 +33,9 @@ def two_way(
     return Network.from_arrays(ids, tail, head, length, speed, xy, node_z)
 
 
-def random_network(rng: np.random.Generator, n_nodes: int = 7, n_streets: int = 11, max_rise: float = 0.12) -> Network:
+def random_network(
+    rng: np.random.Generator, n_nodes: int = 7, n_streets: int = 11, max_rise: float = 0.12
+) -> Network:
     """Random connected two-way network with hills (edges up to ``max_rise`` grade) and mixed limits."""
     xy = rng.uniform(0.0, 2000.0, size=(n_nodes, 2))
     streets = {(i, i + 1) for i in range(n_nodes - 1)}  # a spanning chain keeps it connected
@@ -54,7 +56,11 @@ def reference_energy(network: Network, edge_cost: np.ndarray, src: int, dst: int
     n = network.n_edges
     dist = [np.inf] * n
     dist[src] = float(edge_cost[src])
-    arcs = [(a, int(b)) for a in range(n) for b in network.succ_indices[network.succ_indptr[a]:network.succ_indptr[a + 1]]]
+    arcs = [
+        (a, int(b))
+        for a in range(n)
+        for b in network.succ_indices[network.succ_indptr[a] : network.succ_indptr[a + 1]]
+    ]
     for _ in range(n):
         changed = False
         for a, b in arcs:
@@ -77,7 +83,7 @@ def simple_paths(network: Network, src: int, dst: int, max_len: int = 10) -> lis
             return
         if len(path) >= max_len:
             return
-        for b in network.succ_indices[network.succ_indptr[e]:network.succ_indptr[e + 1]]:
+        for b in network.succ_indices[network.succ_indptr[e] : network.succ_indptr[e + 1]]:
             if int(b) not in used:
                 used.add(int(b))
                 path.append(int(b))

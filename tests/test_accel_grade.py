@@ -21,8 +21,12 @@ def hill_drive(n: int = 3000, dt: float = 0.1, seed: int = 0, noise: float = 0.3
     v = 15.0 + 5.0 * np.sin(t / 20.0)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
     grade = np.degrees(np.arctan(0.06 * np.sin(s / 400.0)))  # +-3.4 deg
-    a = np.gradient(v, t) + STANDARD_GRAVITY * np.sin(np.radians(grade)) + rng.normal(0.0, noise, n)  # vibration
-    tel = Telemetry(t, v, np.zeros(n), np.full(n, 15.0), np.zeros(n), np.full(n, 1500.0), np.zeros(n), np.full(n, np.nan))
+    a = (
+        np.gradient(v, t) + STANDARD_GRAVITY * np.sin(np.radians(grade)) + rng.normal(0.0, noise, n)
+    )  # vibration
+    tel = Telemetry(
+        t, v, np.zeros(n), np.full(n, 15.0), np.zeros(n), np.full(n, 1500.0), np.zeros(n), np.full(n, np.nan)
+    )
     return tel, a, grade
 
 
@@ -71,7 +75,9 @@ def test_gaps_start_a_new_stretch_and_bad_accelerations_keep_the_default():
 
 def test_grades_are_clipped_and_settings_checked():
     tel, a, _ = hill_drive(n=100)
-    out = AccelerationGrade(AccelGradeConfig(max_grade_deg=10.0)).push(tel, np.full(100, 50.0))  # a knocked sensor
+    out = AccelerationGrade(AccelGradeConfig(max_grade_deg=10.0)).push(
+        tel, np.full(100, 50.0)
+    )  # a knocked sensor
     assert np.nanmax(out.grade_deg) == pytest.approx(10.0)
     for bad in ({"window_s": 0.0}, {"min_span_s": 5.0}, {"max_grade_deg": 60.0}, {"max_gap_s": math.inf}):
         with pytest.raises(InputError):

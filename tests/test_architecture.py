@@ -54,13 +54,19 @@ def imported(module: str, path: Path) -> list[tuple[int, str]]:
             else:
                 name = node.module or ""
             out.append((node.lineno, name))
-            out += [(node.lineno, f"{name}.{a.name}") for a in node.names if layer(f"{name}.{a.name}") != "core"
-                    and layer(name) == "core" and name == "gbe_filters"]  # fmt: skip
+            out += [
+                (node.lineno, f"{name}.{a.name}")
+                for a in node.names
+                if layer(f"{name}.{a.name}") != "core" and layer(name) == "core" and name == "gbe_filters"
+            ]
     return out
 
 
-ALLOWED = {"core": {"core", "external"}, "drivers": {"core", "drivers", "external"},
-           "replay": {"core", "drivers", "replay", "external"}}  # fmt: skip
+ALLOWED = {
+    "core": {"core", "external"},
+    "drivers": {"core", "drivers", "external"},
+    "replay": {"core", "drivers", "replay", "external"},
+}
 
 
 def test_there_are_modules_in_every_layer():
@@ -87,7 +93,9 @@ def test_the_layering_check_sees_a_violation(tmp_path):
 
 def library_modules() -> list[tuple[str, Path]]:
     """Every module but the command-line ones (replay/cli.py, replay/cmd_*.py, __main__)."""
-    return [(m, p) for m, p in modules() if not (p.name.startswith("cmd_") or p.name in ("cli.py", "__main__.py"))]
+    return [
+        (m, p) for m, p in modules() if not (p.name.startswith("cmd_") or p.name in ("cli.py", "__main__.py"))
+    ]
 
 
 def calls(path: Path) -> list[tuple[int, str]]:
@@ -116,8 +124,13 @@ def test_every_exception_class_is_defined_in_the_error_module():
     defined = {}
     for module, path in modules():
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.ClassDef) and not node.name.startswith("_") and any(
-                isinstance(b, ast.Name) and (b.id.endswith("Error") or b.id.endswith("Exception")) for b in node.bases
+            if (
+                isinstance(node, ast.ClassDef)
+                and not node.name.startswith("_")
+                and any(
+                    isinstance(b, ast.Name) and (b.id.endswith("Error") or b.id.endswith("Exception"))
+                    for b in node.bases
+                )
             ):
                 defined[node.name] = module
     assert defined, "no exception classes found at all"

@@ -27,7 +27,9 @@ def test_reference_integration_agrees_with_the_driver_on_synthetic_sets(monkeypa
     i3.mkdir(parents=True)
     leaf.mkdir(parents=True)
     write(i3 / "TripA01.csv.gz", i3_bytes(drive(3000, dt=0.1, seed=1), I3_SUMMER), gz=True)
-    write(i3 / "TripB01.csv.gz", i3_bytes(drive(3000, dt=0.1, seed=2), I3_WINTER, "Velocity [km/h]]]"), gz=True)
+    write(
+        i3 / "TripB01.csv.gz", i3_bytes(drive(3000, dt=0.1, seed=2), I3_WINTER, "Velocity [km/h]]]"), gz=True
+    )
     d = drive(400, seed=3)
     d.t[200:] += 300.0  # a logging pause
     text = leaf_text(d, 159).split("\r\n")

@@ -16,8 +16,11 @@ def test_benchmark_quick(name, tmp_path):
     out = tmp_path / "r.json"
     p = subprocess.run(
         [sys.executable, "-m", "benchmarks", "--quick", "--only", name, "--out", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     res = json.loads(out.read_text())["results"][0]
     assert res["rows"], "a benchmark must report at least one row"
@@ -27,14 +30,32 @@ def test_benchmark_quick(name, tmp_path):
 
 def test_update_replaces_only_the_benchmarks_run(tmp_path):
     out = tmp_path / "r.json"
-    old = {"machine": {}, "quick": False, "results": [
-        {"benchmark": "kriging", "rows": [{"name": "kept as it was"}]},
-        {"benchmark": "router_trips", "rows": [{"name": "stale"}]}]}  # fmt: skip
+    old = {
+        "machine": {},
+        "quick": False,
+        "results": [
+            {"benchmark": "kriging", "rows": [{"name": "kept as it was"}]},
+            {"benchmark": "router_trips", "rows": [{"name": "stale"}]},
+        ],
+    }
     out.write_text(json.dumps(old))
     p = subprocess.run(
-        [sys.executable, "-m", "benchmarks", "--quick", "--only", "bench_router_trips", "--update", "--out", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "benchmarks",
+            "--quick",
+            "--only",
+            "bench_router_trips",
+            "--update",
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     res = json.loads(out.read_text())["results"]
     assert [r["benchmark"] for r in res] == ["kriging", "router_trips"]

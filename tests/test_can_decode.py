@@ -40,9 +40,17 @@ def _dbc(signals: str, frame_id: int = 100, length: int = 8, extra: str = "") ->
 
 def _frames(data: np.ndarray, can_id: int = 100, t0: float = 0.0) -> CanFrames:
     n = len(data)
-    return CanFrames(t0 + np.arange(n) * 0.01, np.full(n, can_id, np.uint32), np.zeros(n, bool),
-                     np.full(n, data.shape[1], np.uint8), data.astype(np.uint8), np.zeros(n, bool),
-                     np.zeros(n, np.int16), ["vcan0"], np.arange(1, n + 1))  # fmt: skip
+    return CanFrames(
+        t0 + np.arange(n) * 0.01,
+        np.full(n, can_id, np.uint32),
+        np.zeros(n, bool),
+        np.full(n, data.shape[1], np.uint8),
+        data.astype(np.uint8),
+        np.zeros(n, bool),
+        np.zeros(n, np.int16),
+        ["vcan0"],
+        np.arange(1, n + 1),
+    )
 
 
 @st.composite
@@ -71,10 +79,18 @@ def test_vectorised_extraction_equals_cantools(sig_line, payloads):
     assert np.allclose(got, want, rtol=1e-12, atol=0.0), (sig_line, got, want)
 
 
-@pytest.mark.parametrize("line, valtype", [(' SG_ F : 0|32@1- (1,0) [0|0] "" A', 1), (' SG_ F : 32|32@1- (0.5,3) [0|0] "" A', 1),
-                                            (' SG_ F : 0|64@1- (2,1) [0|0] "" A', 2)])  # fmt: skip
+@pytest.mark.parametrize(
+    "line, valtype",
+    [
+        (' SG_ F : 0|32@1- (1,0) [0|0] "" A', 1),
+        (' SG_ F : 32|32@1- (0.5,3) [0|0] "" A', 1),
+        (' SG_ F : 0|64@1- (2,1) [0|0] "" A', 2),
+    ],
+)
 def test_float_signals_equal_cantools(line, valtype):
-    msg = cantools.database.load_string(_dbc(line, extra=f"SIG_VALTYPE_ 100 F : {valtype};"), "dbc", strict=False).messages[0]
+    msg = cantools.database.load_string(
+        _dbc(line, extra=f"SIG_VALTYPE_ 100 F : {valtype};"), "dbc", strict=False
+    ).messages[0]
     rng = np.random.default_rng(3)
     payloads = [np.float64(x).tobytes() for x in rng.normal(0, 1e3, 10)]
     payloads += [np.array([x, y], np.float32).tobytes() for x, y in rng.normal(0, 1e3, (10, 2))]
@@ -132,9 +148,17 @@ def test_decoding_is_chunk_invariant():
 def test_unknown_unused_short_and_invalid_frames_are_counted(tmp_path):
     frames = encode(synthetic_telemetry(duration_s=10.0))
     n = len(frames)
-    extra = CanFrames(np.full(3, 20.0), np.array([0x7FF, 0x100, 0x110], np.uint32), np.zeros(3, bool),
-                      np.array([8, 1, 8], np.uint8), np.zeros((3, 8), np.uint8), np.zeros(3, bool),
-                      np.zeros(3, np.int16), ["vcan0"], np.arange(3))  # fmt: skip
+    extra = CanFrames(
+        np.full(3, 20.0),
+        np.array([0x7FF, 0x100, 0x110], np.uint32),
+        np.zeros(3, bool),
+        np.array([8, 1, 8], np.uint8),
+        np.zeros((3, 8), np.uint8),
+        np.zeros(3, bool),
+        np.zeros(3, np.int16),
+        ["vcan0"],
+        np.arange(3),
+    )
     all_frames = CanFrames.concat([frames, extra])
     all_frames.line = np.arange(1, len(all_frames) + 1)
     dec = _decoder()
@@ -145,7 +169,8 @@ def test_unknown_unused_short_and_invalid_frames_are_counted(tmp_path):
     assert s.frames_unused == 0  # every gbe_sim message is used by the profile
     assert s.signals["speed"].short == 1  # 1-byte GBE_Drive frame
     prof_text = SIM_PROFILE.format(dbc=load_profile("gbe-sim").dbc[0]).replace(
-        'unit = "V" }', 'unit = "V", valid = [400.0, 500.0] }')  # fmt: skip
+        'unit = "V" }', 'unit = "V", valid = [400.0, 500.0] }'
+    )
     prof = parse_profile(prof_text, "t.toml")
     dec2 = CanDecoder(prof, load_dbcs([load_profile("gbe-sim").dbc[0]]))
     out = dec2.decode(frames)
@@ -155,11 +180,18 @@ def test_unknown_unused_short_and_invalid_frames_are_counted(tmp_path):
 
 def test_nan_float_signal_is_counted(tmp_path):
     dbc = tmp_path / "f.dbc"
-    dbc.write_text(_dbc(' SG_ V : 0|16@1+ (0.01,0) [0|0] "" A\n SG_ I : 16|32@1- (1,0) [0|0] "" A\n'
-                        ' SG_ S : 48|8@1+ (1,0) [0|0] "" A\n SG_ T : 56|8@1- (1,0) [0|0] "" A',
-                        extra="SIG_VALTYPE_ 100 I : 1;"))  # fmt: skip
-    prof = parse_profile('[signals]\nspeed={signal="S",unit="m/s"}\nvoltage={signal="V",unit="V"}\n'
-                         'current={signal="I",unit="A",discharge="positive"}\ntemperature={signal="T",unit="degC"}\n', "f")  # fmt: skip
+    dbc.write_text(
+        _dbc(
+            ' SG_ V : 0|16@1+ (0.01,0) [0|0] "" A\n SG_ I : 16|32@1- (1,0) [0|0] "" A\n'
+            ' SG_ S : 48|8@1+ (1,0) [0|0] "" A\n SG_ T : 56|8@1- (1,0) [0|0] "" A',
+            extra="SIG_VALTYPE_ 100 I : 1;",
+        )
+    )
+    prof = parse_profile(
+        '[signals]\nspeed={signal="S",unit="m/s"}\nvoltage={signal="V",unit="V"}\n'
+        'current={signal="I",unit="A",discharge="positive"}\ntemperature={signal="T",unit="degC"}\n',
+        "f",
+    )
     dec = CanDecoder(prof, load_dbcs([dbc]))
     rows = []
     for cur in (10.0, math.nan, 20.0):
@@ -175,15 +207,25 @@ def test_nan_float_signal_is_counted(tmp_path):
 
 def test_multiplexed_signal(tmp_path):
     dbc = tmp_path / "m.dbc"
-    dbc.write_text(_dbc(' SG_ Mux M : 0|8@1+ (1,0) [0|0] "" A\n SG_ V m1 : 8|16@1+ (0.1,0) [0|0] "" A\n'
-                        ' SG_ I m2 : 8|16@1- (0.1,0) [0|0] "" A\n SG_ S : 24|16@1+ (0.01,0) [0|0] "" A\n'
-                        ' SG_ T : 40|8@1- (1,0) [0|0] "" A'))  # fmt: skip
-    prof = parse_profile('[signals]\nspeed={signal="S",unit="m/s"}\nvoltage={signal="V",unit="V"}\n'
-                         'current={signal="I",unit="A",discharge="negative"}\ntemperature={signal="T",unit="degC"}\n', "m")  # fmt: skip
+    dbc.write_text(
+        _dbc(
+            ' SG_ Mux M : 0|8@1+ (1,0) [0|0] "" A\n SG_ V m1 : 8|16@1+ (0.1,0) [0|0] "" A\n'
+            ' SG_ I m2 : 8|16@1- (0.1,0) [0|0] "" A\n SG_ S : 24|16@1+ (0.01,0) [0|0] "" A\n'
+            ' SG_ T : 40|8@1- (1,0) [0|0] "" A'
+        )
+    )
+    prof = parse_profile(
+        '[signals]\nspeed={signal="S",unit="m/s"}\nvoltage={signal="V",unit="V"}\n'
+        'current={signal="I",unit="A",discharge="negative"}\ntemperature={signal="T",unit="degC"}\n',
+        "m",
+    )
     db = cantools.database.load_file(str(dbc), strict=False)
     msg = db.messages[0]
-    payloads = [msg.encode({"Mux": 1, "V": 350.0, "S": 10.0, "T": 20}), msg.encode({"Mux": 2, "I": -100.0, "S": 10.0, "T": 20}),
-                msg.encode({"Mux": 2, "I": -50.0, "S": 12.0, "T": 20})]  # fmt: skip
+    payloads = [
+        msg.encode({"Mux": 1, "V": 350.0, "S": 10.0, "T": 20}),
+        msg.encode({"Mux": 2, "I": -100.0, "S": 10.0, "T": 20}),
+        msg.encode({"Mux": 2, "I": -50.0, "S": 12.0, "T": 20}),
+    ]
     dec = CanDecoder(prof, load_dbcs([dbc]))
     out = dec.decode(_frames(np.frombuffer(b"".join(payloads), np.uint8).reshape(-1, 8)))
     assert np.allclose(out.power_w, [35000.0, 17500.0]) and np.allclose(out.speed_ms, [10.0, 12.0])
@@ -212,20 +254,35 @@ def test_bundled_profiles_load_by_name():
         ("x = 1\n[signals]\n", "unknown key"),
         ("[signals]\nspeed = {signal='a', unit='km/h'}\n", "lacks required"),
         ("[signals]\nsped = {signal='a', unit='km/h'}\n", "unknown field"),
-        ("[signals]\nspeed={signal='a',unit='furlong/fortnight'}\nvoltage={signal='b',unit='V'}\n"
-         "current={signal='c',unit='A',discharge='positive'}\ntemperature={signal='d',unit='degC'}", "unit"),
-        ("[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
-         "current={signal='c',unit='A'}\ntemperature={signal='d',unit='degC'}", "which sign is discharge"),
-        ("[signals]\nspeed={signal='a',unit='m/s',valid=[2,1]}\nvoltage={signal='b',unit='V'}\n"
-         "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}", "empty"),
-        ("[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
-         "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}\n"
-         "[defaults]\nmass_kg='heavy'", "finite number"),
-        ("[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
-         "current=[{signal='c',unit='A',discharge='negative'},{signal='e',unit='A',discharge='negative'}]\n"
-         "temperature={signal='d',unit='degC'}", "current must be one signal"),
+        (
+            "[signals]\nspeed={signal='a',unit='furlong/fortnight'}\nvoltage={signal='b',unit='V'}\n"
+            "current={signal='c',unit='A',discharge='positive'}\ntemperature={signal='d',unit='degC'}",
+            "unit",
+        ),
+        (
+            "[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
+            "current={signal='c',unit='A'}\ntemperature={signal='d',unit='degC'}",
+            "which sign is discharge",
+        ),
+        (
+            "[signals]\nspeed={signal='a',unit='m/s',valid=[2,1]}\nvoltage={signal='b',unit='V'}\n"
+            "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}",
+            "empty",
+        ),
+        (
+            "[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
+            "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}\n"
+            "[defaults]\nmass_kg='heavy'",
+            "finite number",
+        ),
+        (
+            "[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
+            "current=[{signal='c',unit='A',discharge='negative'},{signal='e',unit='A',discharge='negative'}]\n"
+            "temperature={signal='d',unit='degC'}",
+            "current must be one signal",
+        ),
     ],
-)  # fmt: skip
+)
 def test_profile_errors_are_one_line(text, match):
     with pytest.raises(ProfileError, match=match) as e:
         parse_profile(text, "p.toml")
@@ -251,7 +308,9 @@ def test_signal_missing_from_dbc_and_ambiguous_signal(tmp_path):
     prof = parse_profile(SIM_PROFILE.format(dbc=dbc), "x")
     with pytest.raises(ProfileError, match="several messages"):
         bind_profile(prof, load_dbcs([dbc, other]))
-    prof = parse_profile(SIM_PROFILE.format(dbc=dbc).replace('unit = "km/h"', 'unit = "km/h", message = "GBE_Drive"'), "x")
+    prof = parse_profile(
+        SIM_PROFILE.format(dbc=dbc).replace('unit = "km/h"', 'unit = "km/h", message = "GBE_Drive"'), "x"
+    )
     assert bind_profile(prof, load_dbcs([dbc, other]))["speed"][0].message.frame_id == 0x100
 
 

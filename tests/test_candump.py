@@ -84,8 +84,13 @@ def test_synthetic_log_matches_python_can_and_epoch_timestamps_are_exact():
 
 
 def test_timestamp_widths_and_precision_vary():
-    lines = ["(0.5) a 001#", "(12.25) a 001#", "(123456789.123456789) a 001#", "(999999999999.000001) can0 001#01",
-             "(1000000000000.0) can0 001#01"]  # fmt: skip
+    lines = [
+        "(0.5) a 001#",
+        "(12.25) a 001#",
+        "(123456789.123456789) a 001#",
+        "(999999999999.000001) can0 001#01",
+        "(1000000000000.0) can0 001#01",
+    ]
     frames, stats, _ = parse_lines(("\n".join(lines) + "\n").encode())
     assert list(frames.t) == [0.5, 12.25, 123456789.123456789, 999999999999.000001]
     assert stats.counts == {"malformed": 1}  # 13 integer digits
@@ -160,8 +165,10 @@ def test_missing_and_directory_paths_raise_log_error(tmp_path):
 
 
 def test_other_formats_go_through_python_can(tmp_path):
-    msgs = [can.Message(timestamp=10.0 + i * 0.01, arbitration_id=0x110 + (i % 3), data=bytes([i % 256] * 8))
-            for i in range(50)]  # fmt: skip
+    msgs = [
+        can.Message(timestamp=10.0 + i * 0.01, arbitration_id=0x110 + (i % 3), data=bytes([i % 256] * 8))
+        for i in range(50)
+    ]
     path = tmp_path / "x.asc"
     with can.ASCWriter(str(path)) as w:
         for m in msgs:
@@ -175,10 +182,12 @@ def test_other_formats_go_through_python_can(tmp_path):
 
 
 def test_frames_from_messages_counts_error_remote_and_backwards():
-    msgs = [can.Message(timestamp=1.0, arbitration_id=1, data=b"\x01"),
-            can.Message(timestamp=2.0, is_error_frame=True),
-            can.Message(timestamp=3.0, arbitration_id=2, is_remote_frame=True, dlc=2),
-            can.Message(timestamp=0.5, arbitration_id=3, data=b"")]  # fmt: skip
+    msgs = [
+        can.Message(timestamp=1.0, arbitration_id=1, data=b"\x01"),
+        can.Message(timestamp=2.0, is_error_frame=True),
+        can.Message(timestamp=3.0, arbitration_id=2, is_remote_frame=True, dlc=2),
+        can.Message(timestamp=0.5, arbitration_id=3, data=b""),
+    ]
     frames, stats, latest = frames_from_messages(msgs)
     assert latest == 1.0
     assert len(frames) == 1 and stats.counts == {"error_frame": 1, "remote": 1, "time_backwards": 1}
@@ -206,8 +215,10 @@ def test_prefetching_reader_gives_the_same_chunks_and_state(tmp_path):
 
 
 def test_clock_jump_backwards_is_kept_and_counted_a_small_step_back_dropped():
-    buf = (b"(1000.0) vcan0 001#01\n(1000.5) vcan0 001#02\n(99999.0) vcan0 001#03\n(1001.0) vcan0 001#04\n"
-           b"(1000.9) vcan0 001#05\n(1001.1) vcan0 001#06\n(5.0) vcan0 001#07\n(5.1) vcan0 001#08\n")  # fmt: skip
+    buf = (
+        b"(1000.0) vcan0 001#01\n(1000.5) vcan0 001#02\n(99999.0) vcan0 001#03\n(1001.0) vcan0 001#04\n"
+        b"(1000.9) vcan0 001#05\n(1001.1) vcan0 001#06\n(5.0) vcan0 001#07\n(5.1) vcan0 001#08\n"
+    )
     frames, stats, latest = parse_lines(buf)
     assert [int(d[0]) for d in frames.data] == [1, 2, 3, 4, 6, 7, 8]
     assert stats.counts == {"time_backwards": 1} and stats.first_jumps == [3, 4, 7]

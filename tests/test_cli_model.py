@@ -10,7 +10,9 @@ from gbe_filters.replay.cli import main
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", *args], capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "gbe_filters.replay", *args], capture_output=True, text=True, timeout=300
+    )
     return p.returncode, p.stdout, p.stderr
 
 
@@ -19,10 +21,19 @@ def test_fit_then_validate_json(tmp_path):
     rc, _, err = run_cli("fit", "--sets", "60", "--points", "25", "--seed", "2", "--out", str(out), "--quiet")
     assert rc == 0, err
     assert err == ""
-    rc, so, err = run_cli("validate", "--model", str(out), "--n-test", "500", "--json", "--plots", str(tmp_path / "p"))
+    rc, so, err = run_cli(
+        "validate", "--model", str(out), "--n-test", "500", "--json", "--plots", str(tmp_path / "p")
+    )
     assert rc == 0, err
     d = json.loads(so)
-    for key in ("max_rel_error", "p99_rel_error", "mean_rel_error", "max_rel_error_exact_region", "n_test", "n_excluded"):
+    for key in (
+        "max_rel_error",
+        "p99_rel_error",
+        "mean_rel_error",
+        "max_rel_error_exact_region",
+        "n_test",
+        "n_excluded",
+    ):
         assert isinstance(d[key], (int, float))
     assert d["n_test"] == 500
     assert 0 < d["mean_rel_error"] < d["max_rel_error"] < 1

@@ -71,8 +71,9 @@ def test_scenarios_are_reproducible_and_seeded(model):
     c = make_scenario("hvac-drift", model, n_segments=50, seed=4)
     assert np.array_equal(a.energy, b.energy) and not np.array_equal(a.energy, c.energy)
     assert np.array_equal(a.grid[0], c.grid[0])  # fixed test grid
-    assert make_scenario("fig6", model, noise=0.0).energy == pytest.approx(1.01 * model.energy(*make_scenario(
-        "fig6", model, noise=0.0).env))  # fmt: skip
+    assert make_scenario("fig6", model, noise=0.0).energy == pytest.approx(
+        1.01 * model.energy(*make_scenario("fig6", model, noise=0.0).env)
+    )
     assert set(SCENARIOS) == {"fig6", "ageing", "mass-step", "hvac-drift"}
 
 

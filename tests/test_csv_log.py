@@ -38,7 +38,9 @@ def kinds(reader: CsvLog) -> dict[str, tuple[int, list[int]]]:
 
 
 def same(a: Telemetry, b: Telemetry) -> bool:
-    return len(a) == len(b) and all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) for f in FIELDS)
+    return len(a) == len(b) and all(
+        np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) for f in FIELDS
+    )
 
 
 # -- LeafSpy --------------------------------------------------------------------
@@ -51,7 +53,9 @@ def test_leafspy_each_header_version_gives_the_values_in_si_units(tmp_path, vers
     assert np.allclose(tel.speed_ms, d.speed_kmh / 3.6)
     assert np.allclose(tel.power_w, d.volts * d.amps)  # Pack Amps positive = discharge
     assert np.allclose(tel.temperature_c, d.ambient_c, atol=1e-4)  # degF -> degC
-    assert np.allclose(tel.hvac_w, d.ac_w + d.heater_w)  # Est Pwr A/C(50w) + Est Pwr Htr(250w), not A/C Pwr too
+    assert np.allclose(
+        tel.hvac_w, d.ac_w + d.heater_w
+    )  # Est Pwr A/C(50w) + Est Pwr Htr(250w), not A/C Pwr too
     assert np.allclose(tel.aux_w, d.aux_w)
     assert np.all(tel.mass_kg == 1595.0) and np.all(tel.wind_ms == 0.0)
     assert np.all(np.abs(tel.grade_deg) < 10) and np.ptp(tel.grade_deg) > 0.5  # grade from Elv: hilly
@@ -65,7 +69,9 @@ def test_leafspy_versions_agree_and_headerless_file_reads_by_index(tmp_path):
     for tel in tels[1:] + [bare]:
         assert same(tel, tels[0])
     bare159, r159 = read_csv_log(write(tmp_path / "bare159.csv", leaf_text(d, 159, header=False)), "leafspy")
-    assert r159.stats.total == 0 and same(bare159, tels[0])  # header-less 159-field rows with their 160th value
+    assert r159.stats.total == 0 and same(
+        bare159, tels[0]
+    )  # header-less 159-field rows with their 160th value
 
 
 def test_leafspy_misaligned_implausible_and_bad_rows_are_counted_by_line(tmp_path):
@@ -78,9 +84,15 @@ def test_leafspy_misaligned_implausible_and_bad_rows_are_counted_by_line(tmp_pat
     rows[19] = rows[20] = leaf_row(d, 17, 155)  # an earlier time, twice: backwards
     text = ",".join(leaf_header(155)) + "\n" + "".join(",".join(r) + "\n" for r in rows)
     tel, r = read_csv_log(write(tmp_path / "bad.csv", text), "leafspy")
-    assert kinds(r) == {"misaligned": (1, [7]), "bad_number": (1, [12]), "out_of_range": (1, [10]),
-                        "time_backwards": (2, [21, 22])}  # fmt: skip
-    assert r.field_counts["aux_power"]["bad_number"] == 1 and r.field_counts["temperature"]["out_of_range"] == 1
+    assert kinds(r) == {
+        "misaligned": (1, [7]),
+        "bad_number": (1, [12]),
+        "out_of_range": (1, [10]),
+        "time_backwards": (2, [21, 22]),
+    }
+    assert (
+        r.field_counts["aux_power"]["bad_number"] == 1 and r.field_counts["temperature"]["out_of_range"] == 1
+    )
     assert r.field_counts["current"]["bad_number"] == 1 and r.field_counts["speed"]["values"] == 39
     assert len(tel) == len(d) - 5
     assert np.isnan(tel.aux_w).sum() == 1 and np.isfinite(tel.hvac_w).all()
@@ -111,7 +123,9 @@ def test_negative_speed_is_clamped_and_elevation_without_fix_is_unknown(tmp_path
 
 
 # -- BMW i3 (TUM) ------------------------------------------------------------------
-@pytest.mark.parametrize("columns", [I3_SUMMER, I3_WITH_HEATER, I3_WINTER], ids=["no-heater", "heater", "winter"])
+@pytest.mark.parametrize(
+    "columns", [I3_SUMMER, I3_WITH_HEATER, I3_WINTER], ids=["no-heater", "heater", "winter"]
+)
 def test_i3_columns_by_name_sign_and_heater_product(tmp_path, columns):
     d = drive(300, dt=0.1, seed=6)
     tel, r = read_csv_log(write(tmp_path / "trip.csv", i3_bytes(d, columns)), "tum-i3")
@@ -129,7 +143,9 @@ def test_i3_columns_by_name_sign_and_heater_product(tmp_path, columns):
     # the drive's instant stop reads beyond the profile's valid +-20 m/s^2: no grade for the 2 s behind it,
     # nor for the first half second (too little window); every other sample has the climb's grade
     bad = np.abs(i3_specific_force(d)) > 20.0
-    first = np.maximum(np.searchsorted(d.t, d.t - 2.0, side="right") - 1, 0)  # the sample at or before t - 2 s
+    first = np.maximum(
+        np.searchsorted(d.t, d.t - 2.0, side="right") - 1, 0
+    )  # the sample at or before t - 2 s
     blind = (d.t - d.t[0] < 0.5) | np.array([bad[j : i + 1].any() for i, j in enumerate(first)])
     assert bad.any() and np.all(tel.grade_deg[blind] == 0.0)
     assert r.accel_grade.counts["rows_default_grade"] == np.count_nonzero(blind)
@@ -148,7 +164,9 @@ def test_i3_misspelt_speed_header_and_missing_required_column(tmp_path):
 
 def test_duplicate_header_name_is_an_error_only_when_the_profile_uses_it(tmp_path):
     d = drive(20, dt=0.1, seed=8)
-    tel, _ = read_csv_log(write(tmp_path / "w.csv", i3_bytes(d, I3_WINTER)), "tum-i3")  # duplicated vent column
+    tel, _ = read_csv_log(
+        write(tmp_path / "w.csv", i3_bytes(d, I3_WINTER)), "tum-i3"
+    )  # duplicated vent column
     assert len(tel) == 20
     dup = I3_SUMMER + ["AirCon Power [kW]"]
     with pytest.raises(LogError, match="appears 2 times"):
@@ -178,7 +196,9 @@ def simple(delim: str = ",", enc: str = "utf-8", extra: str = ""):
 
 def simple_text(n: int, start: float = 0.0, delim: str = ",") -> str:
     rows = [delim.join(["t", "v", "p", "T"])]
-    rows += [delim.join([f"{start + 0.5 * k:.1f}", f"{10 + k % 7}", f"{5 + k % 3}.5", "20"]) for k in range(n)]
+    rows += [
+        delim.join([f"{start + 0.5 * k:.1f}", f"{10 + k % 7}", f"{5 + k % 3}.5", "20"]) for k in range(n)
+    ]
     return "\n".join(rows) + "\n"
 
 
@@ -241,8 +261,12 @@ def test_bad_encoding_quotes_bom_blank_and_comment_lines(tmp_path):
     assert r.layout.header  # the BOM does not hide the first column name
     assert kinds(r) == {"bad_encoding": (1, [3]), "malformed": (1, [5])}
     assert tel.t.tolist() == [0.0, 1.0, 2.0, 2.5]
-    commented = parse_csv_profile(SIMPLE.format(delim=",", enc="utf-8", extra="").replace(
-        'encoding = "utf-8"', 'encoding = "utf-8"\ncomment = "#"\nskip_lines = 1'), "c.toml")  # fmt: skip
+    commented = parse_csv_profile(
+        SIMPLE.format(delim=",", enc="utf-8", extra="").replace(
+            'encoding = "utf-8"', 'encoding = "utf-8"\ncomment = "#"\nskip_lines = 1'
+        ),
+        "c.toml",
+    )
     text = "logger v1.2\n# a comment\n" + simple_text(3)
     tel, r = read_csv_log(write(tmp_path / "c.csv", text), commented)
     assert r.stats.total == 0 and len(tel) == 3
@@ -275,7 +299,9 @@ def test_unreadable_files_raise_one_line_log_errors(tmp_path):
     with pytest.raises(LogError, match="is a directory"):
         read_csv_log(tmp_path, simple())
     wrong = write(tmp_path / "w.csv", "a,b,c\n1,2,3\n")
-    with pytest.raises(LogError, match=r"no header row .* no column 't' \(no index\) for time"):  # names nothing: data, but no index
+    with pytest.raises(
+        LogError, match=r"no header row .* no column 't' \(no index\) for time"
+    ):  # names nothing: data, but no index
         read_csv_log(wrong, simple())
     empty, r = read_csv_log(write(tmp_path / "empty.csv", ""), simple())
     assert len(empty) == 0 and r.layout is None
@@ -286,7 +312,8 @@ def test_unreadable_files_raise_one_line_log_errors(tmp_path):
 
 
 def test_datetime_text_time_and_index_only_columns(tmp_path):
-    prof = parse_csv_profile("""
+    prof = parse_csv_profile(
+        """
 [csv]
 header = "no"
 [columns]
@@ -296,9 +323,13 @@ voltage = { index = 2, unit = "V" }
 current = { index = 3, unit = "A", discharge = "negative" }
 temperature = { index = 4, unit = "K" }
 mass = { index = 5, unit = "t", valid = [0.5, 5] }
-""", "dt.toml")
-    text = "2020-01-01 00:00:00,36,400,-10,293.15,1.5\n2020-01-01 00:00:01,36,400,-12,293.15,9\n" \
-           "2020-01-01 00:00:0x,36,400,-12,293.15,1.5\n2020-01-01 00:00:03,72,400,5,293.15,1.6\n"  # fmt: skip
+""",
+        "dt.toml",
+    )
+    text = (
+        "2020-01-01 00:00:00,36,400,-10,293.15,1.5\n2020-01-01 00:00:01,36,400,-12,293.15,9\n"
+        "2020-01-01 00:00:0x,36,400,-12,293.15,1.5\n2020-01-01 00:00:03,72,400,5,293.15,1.6\n"
+    )
     tel, r = read_csv_log(write(tmp_path / "d.csv", text), prof)
     assert kinds(r) == {"bad_number": (1, [3])}
     assert tel.t.tolist() == [1577836800.0, 1577836801.0, 1577836803.0]
@@ -307,7 +338,16 @@ mass = { index = 5, unit = "t", valid = [0.5, 5] }
 
 
 def test_repeated_time_is_dropped_and_a_clock_reset_is_a_jump(tmp_path):
-    rows = ["t,v,p,T", "0,10,1,20", "0.5,10,1,20", "0.5,11,1,20", "1.0,10,1,20", "0.9,10,1,20", "-100,10,1,20", "-99.5,10,1,20"]
+    rows = [
+        "t,v,p,T",
+        "0,10,1,20",
+        "0.5,10,1,20",
+        "0.5,11,1,20",
+        "1.0,10,1,20",
+        "0.9,10,1,20",
+        "-100,10,1,20",
+        "-99.5,10,1,20",
+    ]
     tel, r = read_csv_log(write(tmp_path / "r.csv", "\n".join(rows)), simple())
     assert kinds(r) == {"time_repeated": (1, [4]), "time_backwards": (1, [6])}
     assert tel.t.tolist() == [0.0, 0.5, 1.0, -100.0, -99.5] and r.stats.jumps == 1
@@ -332,7 +372,9 @@ def test_huge_file_streams_in_bounded_memory(tmp_path):
     tracemalloc.stop()
     assert reader.rows == n and reader.stats.total == 0
     assert biggest < 3_000 and peak < size / 3
-    assert seg.totals["distance_m"] == pytest.approx(sum(10 + k % 13 for k in range(n)) * 0.1 - 0.05 * (10 + 10 + (n - 1) % 13), rel=1e-9)
+    assert seg.totals["distance_m"] == pytest.approx(
+        sum(10 + k % 13 for k in range(n)) * 0.1 - 0.05 * (10 + 10 + (n - 1) % 13), rel=1e-9
+    )
 
 
 def test_state_after_the_last_chunk_resumes_to_nothing(tmp_path):

@@ -28,8 +28,12 @@ from gbe_filters.drivers.profile_file import bundled_profile_path
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import ProfileError
 
-HYP = settings(max_examples=150, deadline=None, derandomize=True,
-               suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])  # fmt: skip
+HYP = settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 GOOD = """
 name = "g"
@@ -61,7 +65,12 @@ def test_bundled_profiles_load_with_their_settings():
 
 
 def test_profile_kind_tells_csv_from_can(tmp_path):
-    assert [profile_kind(n) for n in ("leafspy", "tum-i3", "gbe-sim", "leaf-ze1")] == ["csv", "csv", "can", "can"]
+    assert [profile_kind(n) for n in ("leafspy", "tum-i3", "gbe-sim", "leaf-ze1")] == [
+        "csv",
+        "csv",
+        "can",
+        "can",
+    ]
     (tmp_path / "c.toml").write_text(GOOD)
     can_text = load_profile("gbe-sim").dbc[0].with_name("gbe-sim.toml").read_text()
     (tmp_path / "k.toml").write_text(can_text)
@@ -69,8 +78,12 @@ def test_profile_kind_tells_csv_from_can(tmp_path):
     (tmp_path / "both.toml").write_text(GOOD + "\n[signals]\n")
     (tmp_path / "none.toml").write_text('name = "x"\n')
     (tmp_path / "bad.toml").write_text("[columns\n")
-    for f, msg in (("both.toml", "not both"), ("none.toml", "found neither"), ("bad.toml", "not valid TOML"),
-                   ("missing.toml", "no such profile")):  # fmt: skip
+    for f, msg in (
+        ("both.toml", "not both"),
+        ("none.toml", "found neither"),
+        ("bad.toml", "not valid TOML"),
+        ("missing.toml", "no such profile"),
+    ):
         with pytest.raises(ProfileError, match=msg):
             profile_kind(tmp_path / f)
 
@@ -80,7 +93,10 @@ HOSTILE = [
     ("[columns]\nfoo = 1", "unknown field"),
     (GOOD + "\n[extra]\n", "unknown key"),
     (GOOD.replace('time = { column = "t", unit = "s" }\n', ""), "lacks required field.*time"),
-    (GOOD.replace('voltage = { column = "U", unit = "V" }\n', ""), "either power or both voltage and current"),
+    (
+        GOOD.replace('voltage = { column = "U", unit = "V" }\n', ""),
+        "either power or both voltage and current",
+    ),
     (GOOD + 'power = { column = "P", unit = "W", discharge = "positive" }', "either power or both"),
     (GOOD.replace(', discharge = "negative"', ""), "say which sign is discharge"),
     (GOOD.replace('discharge = "negative"', 'discharge = ["negative"]'), "discharge must be one of"),
@@ -100,7 +116,10 @@ HOSTILE = [
     (GOOD.replace('unit = "degC"', 'unit = "degC", optional = true'), "optional applies to a term"),
     (GOOD.replace('unit = "degC"', 'unit = "degC", format = "%H"'), "applies to time only"),
     (GOOD.replace('unit = "s" }', 'unit = "s", format = "%H" }'), "no unit and no product"),
-    (GOOD.replace('{ column = "v", unit = "km/h" }', '[{ column = "v", unit = "km/h" }]'), "must be one column"),
+    (
+        GOOD.replace('{ column = "v", unit = "km/h" }', '[{ column = "v", unit = "km/h" }]'),
+        "must be one column",
+    ),
     (GOOD + "hvac_power = []", "empty list"),
     (GOOD + 'hvac_power = [{ column = "a", unit = "W", optional = true }]', "at least one term"),
     (GOOD + 'hvac_power = { product = ["a"], unit = "W" }', "list of 2 to 8"),
@@ -136,7 +155,7 @@ HOSTILE = [
     (GOOD + "[defaults]\nhvac_w = inf", "hvac_w must be a finite number or nan"),
     (GOOD + "[defaults]\nspeed = 1", "unknown key"),
     (GOOD + "[defaults]\nmass_kg = '1500'", "must be a number"),
-    ('name = 5\n' + GOOD.replace('name = "g"', ""), "name must be a string"),
+    ("name = 5\n" + GOOD.replace('name = "g"', ""), "name must be a string"),
     ("[columns\n", "not valid TOML"),
     ("a = " + "[" * 5000 + "]" * 5000, "not valid TOML"),
 ]
@@ -166,7 +185,14 @@ def test_nan_hvac_default_and_named_bundled_files(tmp_path):
 def test_mutated_profile_text_is_a_profile_or_one_profile_error(seed, n_mut):
     rng = np.random.default_rng(seed)
     text = list(bundled_profile_path("leafspy").read_text())
-    alphabet = list('[]{}=,"\'.-+0123456789 \nabcxyz_#') + ["nan", "inf", "true", "column", "index", "product"]
+    alphabet = list("[]{}=,\"'.-+0123456789 \nabcxyz_#") + [
+        "nan",
+        "inf",
+        "true",
+        "column",
+        "index",
+        "product",
+    ]
     for _ in range(n_mut):
         k = int(rng.integers(0, len(text)))
         op = rng.integers(0, 3)

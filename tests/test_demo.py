@@ -11,8 +11,12 @@ from gbe_filters.filters.registry import estimator_kinds
 
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
-    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", "demo", "--out-dir", str(out), "--json"],
-                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "gbe_filters.replay", "demo", "--out-dir", str(out), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     s = json.loads(p.stdout)
     assert s["segments"] >= 40
@@ -26,7 +30,14 @@ def test_demo_end_to_end(tmp_path):
     assert err["imm"] < err["rls"]  # the tracking estimator is visibly different from the paper's
     assert s["replans"] >= 2
     assert s["route_last_plan"]["energy_j"] > 0
-    for name in ("drive.log", "estimates.csv", "summary.json", "prediction_error.png", "sub_parameters.png", "routes.png"):
+    for name in (
+        "drive.log",
+        "estimates.csv",
+        "summary.json",
+        "prediction_error.png",
+        "sub_parameters.png",
+        "routes.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     with Image.open(out / "routes.png") as im:
         assert im.size[0] > 300
@@ -38,9 +49,25 @@ def test_demo_end_to_end(tmp_path):
 
 
 def test_demo_bad_options(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", "demo", "--duration", "-5"], capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "gbe_filters.replay", "demo", "--duration", "-5"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
     for bad in ("inf", "nan"):
-        p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", "demo", "--duration", bad, "--out-dir", str(tmp_path / "o")],
-                           capture_output=True, text=True)  # fmt: skip
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "gbe_filters.replay",
+                "demo",
+                "--duration",
+                bad,
+                "--out-dir",
+                str(tmp_path / "o"),
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr

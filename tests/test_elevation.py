@@ -117,8 +117,13 @@ def test_memory_is_bounded_by_the_lookahead_not_the_input():
 
 
 def test_invalid_settings_and_inputs():
-    for bad in ({"mode": "future"}, {"window_m": 0.0}, {"max_step_m": -1.0}, {"window_m": 10.0, "min_span_m": 20.0},
-                {"max_lookahead_s": float("inf")}):  # fmt: skip
+    for bad in (
+        {"mode": "future"},
+        {"window_m": 0.0},
+        {"max_step_m": -1.0},
+        {"window_m": 10.0, "min_span_m": 20.0},
+        {"max_lookahead_s": float("inf")},
+    ):
         with pytest.raises(InputError):
             GradeConfig(**bad)
     tel, z, _ = road(n=10)

@@ -27,7 +27,11 @@ def test_vehicle_record_from_fastsim_file():
     assert LEAF in resource_names()
     v = resolve_vehicle(f"fastsim:{LEAF}")
     assert v == fastsim_vehicle(LEAF) and v.source == f"fastsim:{LEAF}"
-    assert v.kerb_mass_kg == pytest.approx(1636.03) and v.cd == pytest.approx(0.315) and v.c1 == pytest.approx(0.008)
+    assert (
+        v.kerb_mass_kg == pytest.approx(1636.03)
+        and v.cd == pytest.approx(0.315)
+        and v.c1 == pytest.approx(0.008)
+    )
     assert 0.85 < v.eta_traction < 0.95 and v.aux_w == 250.0
     assert v.ranges["grade_deg"] == FASTSIM_RANGES["grade_deg"]
     with pytest.raises(FastsimError, match="unknown FASTSim vehicle"):
@@ -74,7 +78,9 @@ def test_fit_from_fastsim_and_validate_against_it(tmp_path):
     from gbe_filters.validation import validate
 
     veh = fastsim_vehicle(LEAF)
-    model = fit_model(TrainingConfig(vehicle=veh, plant="fastsim", n_sets=10, n_points=6, n_drag_sets=4, noise_rel=0.0))
+    model = fit_model(
+        TrainingConfig(vehicle=veh, plant="fastsim", n_sets=10, n_points=6, n_drag_sets=4, noise_rel=0.0)
+    )
     assert model.plant == "fastsim" and model.ranges["wind_ms"] == FASTSIM_RANGES["wind_ms"]
     model.save(tmp_path / "fs.json")
     loaded = GreyBoxModel.load(tmp_path / "fs.json")
@@ -92,6 +98,15 @@ def test_sumo_fastsim_plant_powers_the_telemetry():
     tel, trace, stats = run_cosim(SumoConfig(plant="fastsim", env=env, max_steps=1500, noise_w=0.0))
     assert len(tel) == len(trace) > 1000
     assert np.all(np.isfinite(tel.power_w)) and tel.hvac_w.mean() > 500.0  # the cabin heater runs at -5 C
-    ref = run_cycle(LEAF, trace.t, soften_braking(trace.t, trace.speed_ms, 1700.0, 80e3), -5.0, trace.grade_deg, 1700.0,
-                    allow_trace_miss=True)  # fmt: skip
-    np.testing.assert_allclose(tel.power_w, ref["power_w"], rtol=1e-9, atol=1e-6)  # no wind: FASTSim's power as is
+    ref = run_cycle(
+        LEAF,
+        trace.t,
+        soften_braking(trace.t, trace.speed_ms, 1700.0, 80e3),
+        -5.0,
+        trace.grade_deg,
+        1700.0,
+        allow_trace_miss=True,
+    )
+    np.testing.assert_allclose(
+        tel.power_w, ref["power_w"], rtol=1e-9, atol=1e-6
+    )  # no wind: FASTSim's power as is

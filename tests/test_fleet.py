@@ -75,7 +75,9 @@ def test_common_prior_is_counted_once():
     assert f.cov[0, 0] == pytest.approx(1 / 3.25, rel=1e-12)
     # a vehicle that learnt nothing (posterior = prior) adds nothing
     g = fuse_posteriors([[post_mean], [0.0]], [[[post_var]], [[4.0]]], [0.0], [[4.0]], spread="none")
-    assert g.mean[0] == pytest.approx(post_mean, rel=1e-12) and g.cov[0, 0] == pytest.approx(post_var, rel=1e-12)
+    assert g.mean[0] == pytest.approx(post_mean, rel=1e-12) and g.cov[0, 0] == pytest.approx(
+        post_var, rel=1e-12
+    )
     # counted n times instead (no common prior) it would be 3x over-confident about the prior
     h = fuse_posteriors([[0.0]] * 3, [[[4.0]]] * 3, [0.0], [[4.0]], spread="none")
     assert h.cov[0, 0] == pytest.approx(4.0, rel=1e-12)
@@ -92,8 +94,13 @@ def test_common_prior_fusion_equals_one_rls_over_all_segments():
     for scale in (1.0, 1.02, 0.99):
         est = _rls(model)
         k = 60
-        phi = regressor(rng.uniform(5, 40, k), rng.uniform(-10, 35, k), rng.uniform(1000, 1200, k),
-                        rng.uniform(-3, 3, k), rng.uniform(-5, 5, k))  # fmt: skip
+        phi = regressor(
+            rng.uniform(5, 40, k),
+            rng.uniform(-10, 35, k),
+            rng.uniform(1000, 1200, k),
+            rng.uniform(-3, 3, k),
+            rng.uniform(-5, 5, k),
+        )
         y = phi @ (model.theta["main"] * scale) * (1 + 0.01 * rng.standard_normal(k))
         for p, yy in zip(phi, y):
             r = (0.01 * yy) ** 2
@@ -101,19 +108,27 @@ def test_common_prior_fusion_equals_one_rls_over_all_segments():
             pooled.update(p, yy, r)
         vehicles.append(est)
     prior = _rls(model)
-    f = fuse_posteriors(np.stack([e.theta for e in vehicles]), np.stack([e.P for e in vehicles]),
-                        prior.theta, prior.P, spread="none")  # fmt: skip
+    f = fuse_posteriors(
+        np.stack([e.theta for e in vehicles]),
+        np.stack([e.P for e in vehicles]),
+        prior.theta,
+        prior.P,
+        spread="none",
+    )
     std = np.sqrt(np.diag(pooled.P))
     a = std > 0
     assert np.max(np.abs(f.mean - pooled.theta)[a] / std[a]) < 1e-6
     np.testing.assert_allclose(f.cov, pooled.P, rtol=1e-5, atol=1e-9 * np.abs(pooled.P).max())
-    assert f.mean[PARAM_NAMES.index("b3_1")] == pooled.theta[PARAM_NAMES.index("b3_1")]  # fixed: passed through
+    assert (
+        f.mean[PARAM_NAMES.index("b3_1")] == pooled.theta[PARAM_NAMES.index("b3_1")]
+    )  # fixed: passed through
 
 
 # -- outliers ---------------------------------------------------------------------------------
 def _posterior(key, theta, cov, n=50):
-    return VehiclePosterior(key, {r: theta.copy() for r in REGIMES}, {r: cov.copy() for r in REGIMES},
-                            {"main": n, "tail": 0})  # fmt: skip
+    return VehiclePosterior(
+        key, {r: theta.copy() for r in REGIMES}, {r: cov.copy() for r in REGIMES}, {"main": n, "tail": 0}
+    )
 
 
 def test_outlier_flagged_on_a_constructed_fleet():
@@ -177,13 +192,18 @@ def _theta_cov(rec):
 def test_grouping_by_key_and_time_order(fleet_dir, tmp_path):
     groups = group_logs([fleet_dir], KEY)
     assert list(groups) == [v.key for v in VEHICLES]
-    assert all([os.path.basename(p) for p in g] == [f"{k}_trip00.log", f"{k}_trip01.log"] for k, g in groups.items())
+    assert all(
+        [os.path.basename(p) for p in g] == [f"{k}_trip00.log", f"{k}_trip01.log"] for k, g in groups.items()
+    )
     # names in the opposite order of time: the first timestamp decides
     shutil.copy(fleet_dir / "veh0_trip01.log", tmp_path / "veh0_a.log")
     shutil.copy(fleet_dir / "veh0_trip00.log", tmp_path / "veh0_b.log")
     g = group_logs([tmp_path], r"^(?P<vehicle>veh\d+)_")
     assert [os.path.basename(p) for p in g["veh0"]] == ["veh0_b.log", "veh0_a.log"]
-    assert list(group_logs([tmp_path / "veh0_a.log", tmp_path])) == ["veh0_a", "veh0_b"]  # one per file, deduplicated
+    assert list(group_logs([tmp_path / "veh0_a.log", tmp_path])) == [
+        "veh0_a",
+        "veh0_b",
+    ]  # one per file, deduplicated
 
 
 def test_dask_equals_sequential(sequential):
@@ -203,7 +223,9 @@ def test_dask_equals_sequential(sequential):
 def test_vehicle_replay_is_gbe_replay(fleet_dir, sequential, capsys):
     """A one-log vehicle gives exactly the theta of ``gbe replay --json`` on that log (the fleet's imm: no link groups)."""
     log = fleet_dir / "veh2_trip00.log"
-    assert main(["replay", str(log), "--profile", "gbe-sim", "--json", "--quiet", "--link-groups", "none"]) == 0
+    assert (
+        main(["replay", str(log), "--profile", "gbe-sim", "--json", "--quiet", "--link-groups", "none"]) == 0
+    )
     ref = json.loads(capsys.readouterr().out)
     rec = run_sequential({"veh2": [str(log)]}, CONFIG)[0]
     theta, _ = _theta_cov(rec)
@@ -214,8 +236,22 @@ def test_vehicle_replay_is_gbe_replay(fleet_dir, sequential, capsys):
 
 def test_gbe_fleet_cli_end_to_end(fleet_dir, sequential, tmp_path, capsys):
     out = tmp_path / "out"
-    code = main(["fleet", str(fleet_dir), "--profile", "gbe-sim", "--vehicle-key", KEY, "--workers", "2",
-                 "--out", str(out), "--segments", "--json"])  # fmt: skip
+    code = main(
+        [
+            "fleet",
+            str(fleet_dir),
+            "--profile",
+            "gbe-sim",
+            "--vehicle-key",
+            KEY,
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+            "--segments",
+            "--json",
+        ]
+    )
     cap = capsys.readouterr()
     assert code == 0, cap.err
     s = json.loads(cap.out)
@@ -233,15 +269,30 @@ def test_gbe_fleet_cli_end_to_end(fleet_dir, sequential, tmp_path, capsys):
     assert len(csv_lines) == 7 and csv_lines[0].startswith("vehicle,logs,frames")
     seg = (out / "segments" / "veh0.csv").read_text().splitlines()
     assert len(seg) - 1 == per["veh0"]["summary"]["segments"]
-    assert json.loads((out / "fleet.json").read_text())["outputs"]["fleet_prior.json"] == str(out / "fleet_prior.json")
+    assert json.loads((out / "fleet.json").read_text())["outputs"]["fleet_prior.json"] == str(
+        out / "fleet_prior.json"
+    )
     # the fleet prior leaves the flagged vehicle out and is a model file gbe replay accepts
     prior = GreyBoxModel.load(out / "fleet_prior.json")
     meta = prior.metadata["fleet_prior"]
     assert meta["regimes"]["main"]["vehicles"] == 5 and meta["excluded"]["main"] == ["veh9"]
     assert s["fleet_prior"]["vehicles_used"]["main"] == [f"veh{i}" for i in range(5)]
     assert not np.array_equal(prior.theta["main"], GreyBoxModel.default().theta["main"])
-    assert main(["replay", str(fleet_dir / "veh1_trip01.log"), "--profile", "gbe-sim", "--json", "--quiet",
-                 "--model", str(out / "fleet_prior.json")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "replay",
+                str(fleet_dir / "veh1_trip01.log"),
+                "--profile",
+                "gbe-sim",
+                "--json",
+                "--quiet",
+                "--model",
+                str(out / "fleet_prior.json"),
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["segments_updated"] > 10
 
 
@@ -254,7 +305,11 @@ def test_worker_killed_mid_run_results_complete_and_equal(sequential):
     def killer(client):
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not killed:
-            busy = {w: ks for w, ks in client.processing().items() if any(str(k).startswith("gbe-fleet") for k in ks)}
+            busy = {
+                w: ks
+                for w, ks in client.processing().items()
+                if any(str(k).startswith("gbe-fleet") for k in ks)
+            }
             if busy:
                 victim = sorted(busy)[0]
                 pid = client.run(os.getpid, workers=[victim])[victim]
@@ -293,13 +348,20 @@ def test_worker_killed_mid_run_results_complete_and_equal(sequential):
         (["{dir}", "--profile", "gbe-sim", "--model", "{missing}"], "cannot read model"),
         (["{dir}", "--profile", "gbe-sim", "--segments"], "--segments needs --out"),
         (["{dir}", "--profile", "gbe-sim", "--checkpoint", "x.json"], "gbe replay"),
-        (["{dir}", "--profile", "gbe-sim", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "1"], "cannot connect"),
+        (
+            ["{dir}", "--profile", "gbe-sim", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "1"],
+            "cannot connect",
+        ),
         (["{dir}", "--profile", "gbe-sim", "--alpha", "2"], "alpha"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, words, fleet_dir, tmp_path, capsys):
     (tmp_path / "empty").mkdir()
-    subs = {"{missing}": str(tmp_path / "nope.log"), "{empty}": str(tmp_path / "empty"), "{dir}": str(fleet_dir)}
+    subs = {
+        "{missing}": str(tmp_path / "nope.log"),
+        "{empty}": str(tmp_path / "empty"),
+        "{dir}": str(fleet_dir),
+    }
     try:
         code = main(["fleet", *[subs.get(a, a) for a in argv]])
     except SystemExit as exc:  # argparse
@@ -312,7 +374,9 @@ def test_bad_input_is_one_line_and_exit_2(argv, words, fleet_dir, tmp_path, caps
 def test_a_vehicle_with_an_unreadable_log_is_reported_not_fatal(fleet_dir, tmp_path, capsys):
     (tmp_path / "veh7_trip00.blf").write_bytes(b"this is no BLF log")
     shutil.copy(fleet_dir / "veh0_trip00.log", tmp_path / "veh0_trip00.log")
-    code = main(["fleet", str(tmp_path), "--profile", "gbe-sim", "--vehicle-key", KEY, "--sequential", "--json"])
+    code = main(
+        ["fleet", str(tmp_path), "--profile", "gbe-sim", "--vehicle-key", KEY, "--sequential", "--json"]
+    )
     cap = capsys.readouterr()
     assert code == 0
     s = json.loads(cap.out)
@@ -326,8 +390,19 @@ def test_gbe_fleet_on_an_existing_scheduler(fleet_dir, sequential, capsys):
 
     groups, seq = sequential
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
-        code = main(["fleet", str(fleet_dir), "--profile", "gbe-sim", "--vehicle-key", KEY,
-                     "--scheduler", cluster.scheduler_address, "--json"])  # fmt: skip
+        code = main(
+            [
+                "fleet",
+                str(fleet_dir),
+                "--profile",
+                "gbe-sim",
+                "--vehicle-key",
+                KEY,
+                "--scheduler",
+                cluster.scheduler_address,
+                "--json",
+            ]
+        )
     cap = capsys.readouterr()
     assert code == 0, cap.err
     s = json.loads(cap.out)

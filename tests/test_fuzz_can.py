@@ -143,10 +143,44 @@ def test_profile_as_invalid_utf8_file(tmp_path):
 
 # -- CLI arguments ----------------------------------------------------------------------
 
-ARG_POOL = ["replay", "play", "stream", "--profile", "gbe-sim", "leaf-ze1", "--dbc", "--json", "--quiet", "--segment-m",
-            "--estimator", "rls", "kf", "--checkpoint", "--resume", "--out", "--interface", "virtual", "--channel",
-            "--speed", "--self-test", "--max-speed-range", "--saturation", "off", "-5", "nan", "inf", "1e309", "0",
-            "\udcff\udcfe", "é", "", "--", "-", "--checkpoint-every", "--idle-timeout"]  # fmt: skip
+ARG_POOL = [
+    "replay",
+    "play",
+    "stream",
+    "--profile",
+    "gbe-sim",
+    "leaf-ze1",
+    "--dbc",
+    "--json",
+    "--quiet",
+    "--segment-m",
+    "--estimator",
+    "rls",
+    "kf",
+    "--checkpoint",
+    "--resume",
+    "--out",
+    "--interface",
+    "virtual",
+    "--channel",
+    "--speed",
+    "--self-test",
+    "--max-speed-range",
+    "--saturation",
+    "off",
+    "-5",
+    "nan",
+    "inf",
+    "1e309",
+    "0",
+    "\udcff\udcfe",
+    "é",
+    "",
+    "--",
+    "-",
+    "--checkpoint-every",
+    "--idle-timeout",
+]
 
 
 @HYP
@@ -168,9 +202,13 @@ def test_random_cli_arguments(tmp_path, capsys, monkeypatch, argv):
 def test_cli_on_hostile_logs(tmp_path, capsys):
     log = write_log(tmp_path / "ok.log", duration_s=60.0)
     data = log.read_bytes()
-    cases = {"empty.log": b"", "binary.log": bytes(range(256)) * 50, "cut.log": data[: len(data) // 3],
-             "utf8.log": data.replace(b"vcan0", "vcän0\udcff".encode("utf-8", "surrogateescape"), 50),
-             "fake.log.gz": b"\x1f\x8b" + data[:100]}  # fmt: skip
+    cases = {
+        "empty.log": b"",
+        "binary.log": bytes(range(256)) * 50,
+        "cut.log": data[: len(data) // 3],
+        "utf8.log": data.replace(b"vcan0", "vcän0\udcff".encode("utf-8", "surrogateescape"), 50),
+        "fake.log.gz": b"\x1f\x8b" + data[:100],
+    }
     for name, raw in cases.items():
         (tmp_path / name).write_bytes(raw)
         code = main(["replay", str(tmp_path / name), "--profile", "gbe-sim", "--json", "--quiet"])

@@ -61,7 +61,23 @@ def test_replaced_field(key, value):
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     args=st.lists(
-        st.sampled_from(["--sets", "--points", "--noise", "--seed", "--s5", "--n-test", "-1", "0", "nan", "x", "1e9", "--json", "weighted"]),
+        st.sampled_from(
+            [
+                "--sets",
+                "--points",
+                "--noise",
+                "--seed",
+                "--s5",
+                "--n-test",
+                "-1",
+                "0",
+                "nan",
+                "x",
+                "1e9",
+                "--json",
+                "weighted",
+            ]
+        ),
         max_size=4,
     ),
     cmd=st.sampled_from(["fit", "validate"]),

@@ -47,11 +47,15 @@ def test_check_estimator_passes(model, regime, residual_std):
 @given(a=st.floats(0.001, 0.5), b=st.floats(0.001, 0.5), k1=st.floats(0.0, 8.0), k2=st.floats(0.0, 8.0))
 def test_transition_is_a_markov_semigroup(a, b, k1, k2):
     p = np.array([[1 - a, a], [b, 1 - b]])
+
     def mat(k: float) -> np.ndarray:
         t = transition(a, b, k)
         return np.array([[t[0], t[1]], [t[2], t[3]]])
+
     assert np.allclose(mat(k1).sum(axis=1), 1.0)
-    assert np.allclose(mat(k1) @ mat(k2), mat(k1 + k2), atol=1e-12)  # advancing d1 then d2 = advancing d1 + d2
+    assert np.allclose(
+        mat(k1) @ mat(k2), mat(k1 + k2), atol=1e-12
+    )  # advancing d1 then d2 = advancing d1 + d2
     assert np.allclose(mat(3.0), np.linalg.matrix_power(p, 3), atol=1e-12)
     assert np.allclose(mat(0.0), np.eye(2))
 
@@ -88,7 +92,9 @@ def test_advance_is_per_km_and_counted_once_for_shared_views(model):
     om.advance(1500.0)  # both views are told; the shared state advances once
     assert core.odometer_km == pytest.approx(1.5) and om.distance_km == pytest.approx(1.5)
     assert np.array_equal(om.theta("main"), th0)
-    assert np.all(np.diag(om.estimators["main"].P) >= np.diag(P0) * (1 - 1e-12))  # never shrinks (at the cap here)
+    assert np.all(
+        np.diag(om.estimators["main"].P) >= np.diag(P0) * (1 - 1e-12)
+    )  # never shrinks (at the cap here)
     out = om.update(Segment(500.0, 40.0, 12.5, 1.3e5, **{**ENV, "temperature_c": 60.0}))  # outside: skipped
     assert out.status == "skipped" and core.odometer_km == pytest.approx(2.0)  # but driven
     assert np.array_equal(om.theta("main"), th0)
@@ -161,8 +167,13 @@ def test_long_run_keeps_covariances_symmetric_and_positive(model):
     est = ImmEstimator.from_model(model, "main")
     rng = np.random.default_rng(2)
     n = 20000
-    phi = model.phi(rng.uniform(5, 44, n), rng.uniform(-20, 50, n), rng.uniform(1000, 1200, n),
-                    rng.uniform(-4, 4, n), rng.uniform(-10, 20, n))  # fmt: skip
+    phi = model.phi(
+        rng.uniform(5, 44, n),
+        rng.uniform(-20, 50, n),
+        rng.uniform(1000, 1200, n),
+        rng.uniform(-4, 4, n),
+        rng.uniform(-10, 20, n),
+    )
     y = phi @ model.theta["main"] * (1 + 0.005 * rng.standard_normal(n))
     for i in range(n):
         est.advance(0.5)
@@ -177,8 +188,10 @@ def test_long_run_keeps_covariances_symmetric_and_positive(model):
 
 def test_online_state_resumes_bit_identically_with_one_shared_state(model):
     rng = np.random.default_rng(4)
-    segs = [seg(model, float(v), 1.03 * (1 + 0.01 * rng.standard_normal()), wind_ms=float(w))
-            for v, w in zip(rng.uniform(6, 40, 80), rng.uniform(-16, 10, 80))]  # fmt: skip
+    segs = [
+        seg(model, float(v), 1.03 * (1 + 0.01 * rng.standard_normal()), wind_ms=float(w))
+        for v, w in zip(rng.uniform(6, 40, 80), rng.uniform(-16, 10, 80))
+    ]
     a = OnlineModel(model)
     for s in segs[:40]:
         a.update(s)
@@ -205,7 +218,12 @@ def test_custom_shared_views_resume_through_from_state_dicts(model):
 
 def test_malformed_state_is_refused(model):
     d = ImmEstimator.from_model(model).state_dict()
-    for bad in ({**d, "version": 99}, {**d, "core": {**d["core"], "x": [[math.nan] * 25] * 2}},
-                {**d, "core": {**d["core"], "n_state": 3}}, {**d, "loading": "x"}, "not a dict"):  # fmt: skip
+    for bad in (
+        {**d, "version": 99},
+        {**d, "core": {**d["core"], "x": [[math.nan] * 25] * 2}},
+        {**d, "core": {**d["core"], "n_state": 3}},
+        {**d, "loading": "x"},
+        "not a dict",
+    ):
         with pytest.raises(EstimatorStateError):
             ImmEstimator.from_state_dict(bad)

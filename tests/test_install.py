@@ -40,7 +40,9 @@ def user_folder(tmp_path: Path) -> Path:
 
 
 def run_probe(folder: Path, env: dict | None = None) -> dict:
-    p = subprocess.run([sys.executable, "probe.py"], cwd=folder, capture_output=True, text=True, timeout=120, env=env)
+    p = subprocess.run(
+        [sys.executable, "probe.py"], cwd=folder, capture_output=True, text=True, timeout=120, env=env
+    )
     assert p.returncode == 0, p.stderr
     return json.loads(p.stdout)
 
@@ -52,8 +54,14 @@ def test_editable_install_is_not_shadowed_by_a_users_folders_and_runs_the_demo(t
     assert Path(got["drivers"]).parent == ROOT / "drivers" and Path(got["replay"]).parent == ROOT / "replay"
     gbe = Path(sys.executable).with_name("gbe")
     cmd = [str(gbe)] if gbe.exists() else [sys.executable, "-m", "gbe_filters.replay"]
-    p = subprocess.run([*cmd, "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"], cwd=folder,
-                       capture_output=True, text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})  # fmt: skip
+    p = subprocess.run(
+        [*cmd, "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["segments"] > 0 and s["frames_lost"] == 0 and (folder / "out" / "summary.json").is_file()
@@ -62,11 +70,41 @@ def test_editable_install_is_not_shadowed_by_a_users_folders_and_runs_the_demo(t
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    src = tmp_path_factory.mktemp("src") / "gbe-filters"  # build from a copy: setuptools writes build/ beside the sources
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "venv", "build", "*.egg-info", "__pycache__",
-                                                             ".pytest_cache", ".hypothesis", "gbe-demo-out"))  # fmt: skip
-    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out),
-                        str(src)], capture_output=True, text=True, timeout=600)  # fmt: skip
+    src = (
+        tmp_path_factory.mktemp("src") / "gbe-filters"
+    )  # build from a copy: setuptools writes build/ beside the sources
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".git",
+            ".venv",
+            "venv",
+            "build",
+            "*.egg-info",
+            "__pycache__",
+            ".pytest_cache",
+            ".hypothesis",
+            "gbe-demo-out",
+        ),
+    )
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(out),
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if p.returncode != 0 and "setuptools" in (p.stderr + p.stdout):
         pytest.skip(f"cannot build a wheel offline here: {p.stderr.strip().splitlines()[-1:]}")
     assert p.returncode == 0, p.stderr
@@ -78,8 +116,12 @@ def test_wheel_holds_one_top_level_package(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert tops == {"gbe_filters"}
-    for must in ("gbe_filters/drivers/can_decode.py", "gbe_filters/replay/cli.py", "gbe_filters/data/default_model.json",
-                 "gbe_filters/data/gbe_sim.dbc"):  # fmt: skip
+    for must in (
+        "gbe_filters/drivers/can_decode.py",
+        "gbe_filters/replay/cli.py",
+        "gbe_filters/data/default_model.json",
+        "gbe_filters/data/gbe_sim.dbc",
+    ):
         assert must in names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     assert "gbe = gbe_filters.replay.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
@@ -87,10 +129,16 @@ def test_wheel_holds_one_top_level_package(wheel):
 
 def test_regular_install_is_not_shadowed_by_a_users_folders(tmp_path, wheel):
     target = tmp_path / "site"
-    p = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
-                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
-    installed = {x.name for x in target.iterdir() if not x.name.endswith(".dist-info")} - {"bin"}  # bin/: the gbe script
+    installed = {x.name for x in target.iterdir() if not x.name.endswith(".dist-info")} - {
+        "bin"
+    }  # bin/: the gbe script
     assert installed == {"gbe_filters"}
     folder = user_folder(tmp_path / "user")
     got = run_probe(folder, env={**os.environ, "PYTHONPATH": str(target)})
@@ -101,8 +149,11 @@ def test_regular_install_is_not_shadowed_by_a_users_folders(tmp_path, wheel):
 def source_modules() -> list[str]:
     """Every module of the source tree under its installed name (``drivers/x.py`` -> ``gbe_filters.drivers.x``)."""
     names = []
-    for folder, prefix in (("gbe_filters", "gbe_filters"), ("drivers", "gbe_filters.drivers"),
-                           ("replay", "gbe_filters.replay")):  # fmt: skip
+    for folder, prefix in (
+        ("gbe_filters", "gbe_filters"),
+        ("drivers", "gbe_filters.drivers"),
+        ("replay", "gbe_filters.replay"),
+    ):
         for path in sorted((ROOT / folder).rglob("*.py")):
             parts = list(path.relative_to(ROOT / folder).with_suffix("").parts)
             if parts[-1] == "__init__":
@@ -136,13 +187,25 @@ def fresh_venv(tmp_path_factory, wheel) -> Path:
     venv = tmp_path_factory.mktemp("venv") / "fresh"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-    deps = subprocess.run([sys.executable, "-c", "import numpy, os; print(os.path.dirname(os.path.dirname(numpy.__file__)))"],
-                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    deps = subprocess.run(
+        [sys.executable, "-c", "import numpy, os; print(os.path.dirname(os.path.dirname(numpy.__file__)))"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     Path(site, "zz_test_dependencies.pth").write_text(deps + "\n")
-    p = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "-q", str(wheel)],
-                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "-q", str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     return venv
 
@@ -151,27 +214,54 @@ def test_wheel_in_a_fresh_venv_imports_every_module_and_runs_compare_and_demo(fr
     py, gbe = fresh_venv / "bin" / "python", fresh_venv / "bin" / "gbe"
     names = source_modules()
     assert {"gbe_filters.compare", "gbe_filters.drivers.candump", "gbe_filters.replay.cli"} <= set(names)
-    p = subprocess.run([str(py), "-c", IMPORT_ALL, json.dumps(names)], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=600)  # fmt: skip
+    p = subprocess.run(
+        [str(py), "-c", IMPORT_ALL, json.dumps(names)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     got = json.loads(p.stdout)
     failed = {k: v for k, v in got.items() if v.startswith("FAILED")}
     assert not failed, failed
     outside = {k: v for k, v in got.items() if not Path(v).is_relative_to(fresh_venv)}
     assert not outside, f"modules not imported from the wheel: {outside}"
-    p = subprocess.run([str(py), "-c", "from gbe_filters import compare_estimators, OnlineModel, GreyBoxModel"],
-                       cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
+    p = subprocess.run(
+        [str(py), "-c", "from gbe_filters import compare_estimators, OnlineModel, GreyBoxModel"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    p = subprocess.run([str(gbe), "compare", "--scenario", "fig6", "--segments", "10", "--json"], cwd=tmp_path,
-                       capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+    p = subprocess.run(
+        [str(gbe), "compare", "--scenario", "fig6", "--segments", "10", "--json"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert p.returncode == 0, p.stderr
     assert set(json.loads(p.stdout)["estimators"]) >= {"imm", "rls", "kf"}
-    p = subprocess.run([str(gbe), "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"], cwd=tmp_path,
-                       capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+    p = subprocess.run(
+        [str(gbe), "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["segments"] > 0 and s["frames_lost"] == 0 and (tmp_path / "out" / "summary.json").is_file()
-    p = subprocess.run([str(py), "-m", "gbe_filters.replay", "--help"], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=120)  # fmt: skip
+    p = subprocess.run(
+        [str(py), "-m", "gbe_filters.replay", "--help"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0 and "demo" in p.stdout, p.stderr

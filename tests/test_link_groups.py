@@ -36,13 +36,23 @@ def test_the_split_adds_up_to_the_known_energy_and_the_regressor(leaf):
     tel = stop_and_go(veh, seed=1, measured_hvac=True)
     tm = TraceModel.from_model(model)
     dev = tel.hvac_w + veh.aux_w
-    r = tm.interval_rates(tel.t, tel.speed_ms, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms, dev)
+    r = tm.interval_rates(
+        tel.t, tel.speed_ms, tel.temperature_c, tel.mass_kg, tel.grade_deg, tel.wind_ms, dev
+    )
     # known = kinetic (traction) + regeneration's known part + measured devices, interval by interval
-    np.testing.assert_allclose(r[:, KINETIC] + r[:, REGEN_KNOWN] + r[:, DEVICE], r[:, KNOWN], rtol=0, atol=1e-6)
-    regen = np.any(r[:, REGEN_REGRESSOR] != 0.0, axis=1)  # regeneration below the power limit, above the cut-off
+    np.testing.assert_allclose(
+        r[:, KINETIC] + r[:, REGEN_KNOWN] + r[:, DEVICE], r[:, KNOWN], rtol=0, atol=1e-6
+    )
+    regen = np.any(
+        r[:, REGEN_REGRESSOR] != 0.0, axis=1
+    )  # regeneration below the power limit, above the cut-off
     assert 0 < regen.sum() < len(r)  # both kinds of interval occur
-    np.testing.assert_array_equal(r[regen, REGEN_REGRESSOR], r[regen, :N_PARAMS])  # (measured devices: no device terms)
-    assert np.all(r[regen, KINETIC] == 0.0) and not np.any((r[:, KINETIC] != 0.0) & (r[:, REGEN_KNOWN] != 0.0))
+    np.testing.assert_array_equal(
+        r[regen, REGEN_REGRESSOR], r[regen, :N_PARAMS]
+    )  # (measured devices: no device terms)
+    assert np.all(r[regen, KINETIC] == 0.0) and not np.any(
+        (r[:, KINETIC] != 0.0) & (r[:, REGEN_KNOWN] != 0.0)
+    )
     th = model.theta["main"]
     e = r[:, :N_PARAMS] @ th + r[:, KNOWN]
     # a sum of terms that can cancel: its rounding error scales with the terms, not with the sum
@@ -85,7 +95,9 @@ def test_base_group_learns_an_unknown_constant_load(leaf):
     om, err, err_plain = _learn(model, veh, range(10, 16), extra_w=600.0)
     lc = om.estimators["main"].link_corrections
     assert lc["base_w"] == pytest.approx(600.0, abs=60.0)
-    assert lc["kinetic_scale"] == pytest.approx(1.0, abs=0.05) and lc["regen_scale"] == pytest.approx(1.0, abs=0.05)
+    assert lc["kinetic_scale"] == pytest.approx(1.0, abs=0.05) and lc["regen_scale"] == pytest.approx(
+        1.0, abs=0.05
+    )
     groups = om.stats()["estimators"]["main"]["groups"]
     assert groups["base"]["observable"] and not groups["hvac"]["observable"]  # measured HVAC: the law is out
     assert err < 0.5 * err_plain
@@ -114,7 +126,9 @@ def test_the_updated_model_carries_the_link_corrections(leaf, tmp_path):
         for s in _segments(model, tel):
             om.step(s)
     saved = om.current_model()
-    assert saved.link["kinetic_scale"] > 1.1 and saved.link["regen_scale"] < 0.95 and saved.link["base_w"] > 250
+    assert (
+        saved.link["kinetic_scale"] > 1.1 and saved.link["regen_scale"] < 0.95 and saved.link["base_w"] > 250
+    )
     assert saved.regen.efficiency == pytest.approx(model.regen.efficiency * saved.link["regen_scale"])
     path = tmp_path / "m.json"
     saved.save(path)
@@ -141,7 +155,13 @@ def test_link_file_values_are_checked():
     assert "link" not in d  # a model nobody updated writes no link block (files stay as they were)
     d["link"] = {"kinetic_scale": 1.2, "regen_scale": 0.8, "base_w": 350.0}
     assert model_from_dict(d).link == d["link"]
-    for bad in ({"kinetic_scale": 0.0}, {"regen_scale": math.inf}, {"base_w": 1e9}, {"other": 1.0}, {"base_w": True}):
+    for bad in (
+        {"kinetic_scale": 0.0},
+        {"regen_scale": math.inf},
+        {"base_w": 1e9},
+        {"other": 1.0},
+        {"base_w": True},
+    ):
         with pytest.raises(ModelFileError, match="link"):
             model_from_dict({**d, "link": bad})
     with pytest.raises(InputError):
@@ -158,8 +178,12 @@ def test_extended_regressor_shapes_and_settings():
     none = ImmEstimator.from_model(m, settings=ImmSettings(link_groups=()))
     with pytest.raises(InputError, match="last dimension 21, got 24"):
         none.predict(np.zeros(N_PARAMS + 3))
-    for bad in ({"link_groups": ("kinetic", "kinetic")}, {"link_groups": ("brakes",)}, {"link_groups": "base"},
-                {"group_prior_std": {"base": 0.0}}):  # fmt: skip
+    for bad in (
+        {"link_groups": ("kinetic", "kinetic")},
+        {"link_groups": ("brakes",)},
+        {"link_groups": "base"},
+        {"group_prior_std": {"base": 0.0}},
+    ):
         with pytest.raises(InputError):
             ImmSettings(**bad)
 
@@ -183,4 +207,6 @@ def test_noise_scales_with_the_gross_energy_for_trace_segments():
     # a segment that accelerates and brakes back: net 30 kJ, 400 kJ through the battery either way
     assert adaptive.variance(30e3, gross_unit_j=400e3) == pytest.approx(adaptive.variance(400e3))
     assert adaptive.variance(30e3) == pytest.approx(adaptive.variance(30e3, gross_unit_j=math.nan))
-    assert fixed.variance(30e3, gross_unit_j=400e3) == fixed.variance(30e3)  # the paper's relative noise on the net
+    assert fixed.variance(30e3, gross_unit_j=400e3) == fixed.variance(
+        30e3
+    )  # the paper's relative noise on the net

@@ -77,7 +77,9 @@ def test_shipped_default_matches_gbe_fit_defaults():
     shipped = GreyBoxModel.default()
     fresh = fit_model(TrainingConfig())
     rng = np.random.default_rng(0)
-    v, t, m, g, w = (rng.uniform(lo, hi, 500) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)])
+    v, t, m, g, w = (
+        rng.uniform(lo, hi, 500) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)]
+    )
     sigma = shipped.energy_std(v, t, m, g, w)
     assert np.all(sigma > 0)
     dev = np.abs(fresh.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / sigma
@@ -87,7 +89,9 @@ def test_shipped_default_matches_gbe_fit_defaults():
         free = std > 0
         assert np.all(np.abs(fresh.theta[r] - shipped.theta[r])[free] <= 0.01 * std[free]), r
         np.testing.assert_array_equal(fresh.theta[r][~free], shipped.theta[r][~free])  # fixed by construction
-        np.testing.assert_allclose(fresh.cov[r], shipped.cov[r], rtol=1e-3, atol=1e-6 * np.abs(shipped.cov[r]).max())
+        np.testing.assert_allclose(
+            fresh.cov[r], shipped.cov[r], rtol=1e-3, atol=1e-6 * np.abs(shipped.cov[r]).max()
+        )
     assert shipped.metadata["config"] == fresh.metadata["config"]
     assert shipped.tail_basis == TrainingConfig().tail_basis
     made = shipped.metadata["made_with"]  # which build made the shipped file
@@ -115,6 +119,10 @@ def test_schema_1_file_loads_as_the_paper_vehicle_and_predicts_as_the_shipped_fi
     shipped = GreyBoxModel.default()
     assert old.ranges == shipped.ranges
     rng = np.random.default_rng(3)
-    v, t, m, g, w = (rng.uniform(lo, hi, 200) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)])
-    dev = np.abs(old.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / shipped.energy_std(v, t, m, g, w)
+    v, t, m, g, w = (
+        rng.uniform(lo, hi, 200) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)]
+    )
+    dev = np.abs(old.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / shipped.energy_std(
+        v, t, m, g, w
+    )
     assert dev.max() <= 0.01  # the same fit, made on another build (see the test above)

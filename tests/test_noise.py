@@ -145,9 +145,13 @@ def test_a_noisy_first_trip_is_not_worse_than_the_frozen_prior(model, bias):
 
 def test_a_first_trip_on_the_prior_costs_little(model):
     """With the prior exact no estimator can gain; learning the 25 % scatter keeps the loss small."""
-    d = [wape(OnlineModel(model), s) - wape(OnlineModel(model, estimator="none"), s)
-         for s in (trip(model, seed, 0.0, 0.25) for seed in range(20))]  # fmt: skip
-    fixed = [wape(OnlineModel(model, noise_model="fixed"), s) - wape(OnlineModel(model, estimator="none"), s)
-             for s in (trip(model, seed, 0.0, 0.25) for seed in range(20))]  # fmt: skip
+    d = [
+        wape(OnlineModel(model), s) - wape(OnlineModel(model, estimator="none"), s)
+        for s in (trip(model, seed, 0.0, 0.25) for seed in range(20))
+    ]
+    fixed = [
+        wape(OnlineModel(model, noise_model="fixed"), s) - wape(OnlineModel(model, estimator="none"), s)
+        for s in (trip(model, seed, 0.0, 0.25) for seed in range(20))
+    ]
     assert np.mean(d) < 0.015 and np.mean(d) < np.mean(fixed) / 3
     assert all(math.isfinite(x) for x in d)

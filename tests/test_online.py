@@ -90,7 +90,9 @@ def test_predict_scales_with_distance(model):
     ],
 )
 def test_unusable_segments_are_counted_and_skipped(model, fields, reason):
-    om = OnlineModel(model, estimator="rls")  # no advance member: untouched (imm advances per km: test_imm.py)
+    om = OnlineModel(
+        model, estimator="rls"
+    )  # no advance member: untouched (imm advances per km: test_imm.py)
     base = {"distance_m": 500.0, "duration_s": 40.0, "speed_ms": 12.5, "energy_j": 1.3e5, **ENV}
     before = om.state_dict()["estimators"]
     res = om.update(Segment(**{**base, **fields}))
@@ -147,7 +149,12 @@ def test_state_round_trip_continues_bit_identically(model, path, estimator):
 
 def test_malformed_online_state_is_a_clear_error(model):
     d = OnlineModel(model).state_dict()
-    for bad in ({**d, "format": "x"}, {**d, "version": 7}, {**d, "config": {}}, {**d, "paper": {**d["paper"], "buffer": [[1.0]]}}):
+    for bad in (
+        {**d, "format": "x"},
+        {**d, "version": 7},
+        {**d, "config": {}},
+        {**d, "paper": {**d["paper"], "buffer": [[1.0]]}},
+    ):
         with pytest.raises(EstimatorStateError):
             OnlineModel.from_state_dict(bad)
 
@@ -198,12 +205,16 @@ def test_updates_through_the_regeneration_link_of_a_real_vehicle():
     regen = ~traction_region(v, t, m, g, 0.0, aged)
     assert 0.2 < regen.mean() < 0.6
     om = OnlineModel(leaf, estimator="kf", saturation=None)
-    before = np.array([om.predict(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0))[0]
-                       for i in range(n)])  # fmt: skip
+    before = np.array(
+        [om.predict(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0))[0] for i in range(n)]
+    )
     for i in range(n):
-        assert om.update(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0)).status == "updated"
-    after = np.array([om.predict(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0))[0]
-                      for i in range(n)])  # fmt: skip
+        assert (
+            om.update(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0)).status == "updated"
+        )
+    after = np.array(
+        [om.predict(Segment(500.0, 500.0 / v[i], v[i], truth[i], t[i], m[i], g[i], 0.0))[0] for i in range(n)]
+    )
     err_before, err_after = np.abs(before - truth), np.abs(after - truth)
     assert err_after[regen].mean() < 0.4 * err_before[regen].mean()
     assert err_after[~regen].mean() < 0.4 * err_before[~regen].mean()
@@ -215,7 +226,14 @@ def test_version_2_state_resumes_with_the_fixed_noise_it_ran_with(model):
     for v in (8.0, 15.0, 25.0):
         om.update(seg(model, v))
     d = json.loads(json.dumps(om.state_dict()))
-    new = ("imm", "noise_model", "noise_initial_rel", "noise_prior_segments", "noise_memory_segments", "noise_dof")
+    new = (
+        "imm",
+        "noise_model",
+        "noise_initial_rel",
+        "noise_prior_segments",
+        "noise_memory_segments",
+        "noise_dof",
+    )
     old = {**d, "version": 2, "config": {k: v for k, v in d["config"].items() if k not in new}}
     del old["noise"]
     del old["counters"]["distance_km"]

@@ -87,8 +87,11 @@ def factory(model: GreyBoxModel, regime: str) -> TextbookKF:
 
 
 def test_builtin_and_user_estimators_pass_check_estimator(model):
-    for make in (lambda: factory(model, "main"), lambda: RLS.from_model(model, forgetting=0.9999),
-                 lambda: KalmanEstimator.from_model(model, process_noise_rel=1e-4)):  # fmt: skip
+    for make in (
+        lambda: factory(model, "main"),
+        lambda: RLS.from_model(model, forgetting=0.9999),
+        lambda: KalmanEstimator.from_model(model, process_noise_rel=1e-4),
+    ):
         rep = check_estimator(make)
         assert rep.passed and rep.n_params == 21, str(rep)
     assert check_estimator(FrozenPrior.from_model(model), learns=False).passed
@@ -125,8 +128,13 @@ class _Lazy(TextbookKF):
 
 @pytest.mark.parametrize(
     "cls, check",
-    [(_Missing, "members"), (_WrongMean, "predict"), (_TakesNaN, "rejects_bad_input"), (_Shares, "state_not_shared"),
-     (_Lazy, "learns")],  # fmt: skip
+    [
+        (_Missing, "members"),
+        (_WrongMean, "predict"),
+        (_TakesNaN, "rejects_bad_input"),
+        (_Shares, "state_not_shared"),
+        (_Lazy, "learns"),
+    ],
 )
 def test_check_estimator_names_what_is_broken(model, cls, check):
     theta0, P0, _ = prior_from_model(model, "main")
@@ -140,7 +148,9 @@ def test_online_model_takes_a_factory_an_instance_or_a_mapping(model):
     om = OnlineModel(model, estimator=factory)
     assert om.estimator == "custom" and isinstance(om.estimators["tail"], TextbookKF)
     single = OnlineModel(model, estimator=factory(model, "main"))
-    assert isinstance(single.estimators["main"], TextbookKF) and isinstance(single.estimators["tail"], FrozenPrior)
+    assert isinstance(single.estimators["main"], TextbookKF) and isinstance(
+        single.estimators["tail"], FrozenPrior
+    )
     mapped = OnlineModel(model, estimator={"main": factory(model, "main"), "tail": factory(model, "tail")})
     assert all(isinstance(e, TextbookKF) for e in mapped.estimators.values())
     with pytest.raises(InputError, match="protocol"):
@@ -150,8 +160,13 @@ def test_online_model_takes_a_factory_an_instance_or_a_mapping(model):
 
 
 def test_compare_estimators_runs_a_user_estimator(model):
-    res = compare_estimators({"mine": lambda m: OnlineModel(m, estimator=factory), "rls": "rls"}, "fig6",
-                             model=model, n_segments=20, seed=0)  # fmt: skip
+    res = compare_estimators(
+        {"mine": lambda m: OnlineModel(m, estimator=factory), "rls": "rls"},
+        "fig6",
+        model=model,
+        n_segments=20,
+        seed=0,
+    )
     mine, rls = res.runs["mine"], res.runs["rls"]
     assert mine.final_rel_error < 0.5 * res.frozen_errors[-1]
     assert mine.stats["n_updated"] == 20 and mine.stats["estimators"]["main"]["n_updates"] == 20
@@ -196,16 +211,26 @@ def test_stream_runs_a_user_estimator_from_a_live_bus(log):
     channel = "gbe-plugin-stream"
     rx = open_bus("virtual", channel)
     tx = open_bus("virtual", channel, preserve_timestamps=True)
-    producer = threading.Thread(target=lambda: (play(tx, iter_messages(log), speed=0.0), tx.shutdown()), daemon=True)
+    producer = threading.Thread(
+        target=lambda: (play(tx, iter_messages(log), speed=0.0), tx.shutdown()), daemon=True
+    )
     producer.start()
     try:
-        res = stream(StreamConfig(interface="virtual", channel=channel), estimator=factory, bus=rx,
-                     until=lambda: not producer.is_alive())  # fmt: skip
+        res = stream(
+            StreamConfig(interface="virtual", channel=channel),
+            estimator=factory,
+            bus=rx,
+            until=lambda: not producer.is_alive(),
+        )
     finally:
         producer.join(timeout=30)
         rx.shutdown()
     ref = replay_logs([log], ReplayConfig(), estimator=factory).summary
     assert res.failure is None and res.frames_received == ref["frames"]
-    assert res.summary["segments"] == ref["segments"] and res.summary["segments_updated"] == ref["segments_updated"]
+    assert (
+        res.summary["segments"] == ref["segments"]
+        and res.summary["segments_updated"] == ref["segments_updated"]
+    )
     assert res.online.estimators["main"].theta == pytest.approx(
-        replay_logs([log], ReplayConfig(), estimator=factory).online.estimators["main"].theta, rel=1e-12)
+        replay_logs([log], ReplayConfig(), estimator=factory).online.estimators["main"].theta, rel=1e-12
+    )

@@ -81,7 +81,8 @@ def test_readme_block_runs_as_shown(block, workdir):
         cmd = ["bash", "-c", "set -euo pipefail\n" + text]
     else:
         cmd = [sys.executable, "-c", text]
-    p = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=900, env=run_env(),
-                       stdin=subprocess.DEVNULL)  # fmt: skip
+    p = subprocess.run(
+        cmd, cwd=workdir, capture_output=True, text=True, timeout=900, env=run_env(), stdin=subprocess.DEVNULL
+    )
     assert p.returncode == 0, f"README block at line {line} failed (exit {p.returncode}):\n{p.stderr[-3000:]}"
     assert "internal error" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-3000:]

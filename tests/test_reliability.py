@@ -47,18 +47,37 @@ GBE = [sys.executable, "-m", "gbe_filters.replay"]
 @pytest.fixture(scope="module")
 def log(tmp_path_factory) -> Path:
     """A 40-minute synthetic drive as a plain candump log (about 53,000 frames)."""
-    return write_log(tmp_path_factory.mktemp("rel") / "drive.log", synthetic_telemetry(duration_s=2400.0, seed=5))
+    return write_log(
+        tmp_path_factory.mktemp("rel") / "drive.log", synthetic_telemetry(duration_s=2400.0, seed=5)
+    )
 
 
 def replay_args(log: Path, d: Path, *extra) -> list[str]:
-    return ["replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(d / "r.ck"), "--out", str(d / "r.csv"),
-            "--checkpoint-every", "2", "--chunk-bytes", "4096", "--quiet", "--json", *map(str, extra)]  # fmt: skip
+    return [
+        "replay",
+        str(log),
+        "--profile",
+        "gbe-sim",
+        "--checkpoint",
+        str(d / "r.ck"),
+        "--out",
+        str(d / "r.csv"),
+        "--checkpoint-every",
+        "2",
+        "--chunk-bytes",
+        "4096",
+        "--quiet",
+        "--json",
+        *map(str, extra),
+    ]
 
 
 def state(ck: Path) -> tuple[list, list]:
     online = OnlineModel.from_state_dict(load_checkpoint(ck)["state"]["tracker"]["online"])
-    return ([online.estimators[r].theta.tolist() for r in ("main", "tail")],
-            [online.estimators[r].P.tolist() for r in ("main", "tail")])  # fmt: skip
+    return (
+        [online.estimators[r].theta.tolist() for r in ("main", "tail")],
+        [online.estimators[r].P.tolist() for r in ("main", "tail")],
+    )
 
 
 def one_line_error(capsys, argv: list[str], code: int = 2) -> str:
@@ -84,7 +103,9 @@ def reference(log, tmp_path_factory):
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGKILL, -9)])
 def test_signal_mid_run_then_resume_is_bit_identical(log, reference, tmp_path, sig, code):
-    proc = subprocess.Popen(GBE + replay_args(log, tmp_path), env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        GBE + replay_args(log, tmp_path), env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     deadline = time.monotonic() + 60
     while not (tmp_path / "r.ck").exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.002)
@@ -94,10 +115,16 @@ def test_signal_mid_run_then_resume_is_bit_identical(log, reference, tmp_path, s
     assert b"Traceback" not in err
     if sig != signal.SIGKILL:
         assert not load_checkpoint(tmp_path / "r.ck")["finished"]
-    r = subprocess.run(GBE + replay_args(log, tmp_path, "--resume"), env=ENV, capture_output=True, timeout=120)
+    r = subprocess.run(
+        GBE + replay_args(log, tmp_path, "--resume"), env=ENV, capture_output=True, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     assert (state(tmp_path / "r.ck"), (tmp_path / "r.csv").read_bytes()) == reference
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.ck", "r.ck.prev", "r.csv"]  # no lock, temp or partial left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "r.ck",
+        "r.ck.prev",
+        "r.csv",
+    ]  # no lock, temp or partial left
 
 
 def test_signal_inside_a_chunk_is_saved_at_the_chunk_boundary(log, reference, tmp_path, monkeypatch, capsys):
@@ -126,9 +153,25 @@ def test_signal_inside_a_chunk_is_saved_at_the_chunk_boundary(log, reference, tm
 
 def test_stream_saves_on_sigterm_and_exits_143(tmp_path):
     ck = tmp_path / "s.ck"
-    proc = subprocess.Popen(GBE + ["stream", "--interface", "virtual", "--channel", "gbe-term", "--profile", "gbe-sim",
-                                   "--checkpoint", str(ck), "--json"],
-                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        GBE
+        + [
+            "stream",
+            "--interface",
+            "virtual",
+            "--channel",
+            "gbe-term",
+            "--profile",
+            "gbe-sim",
+            "--checkpoint",
+            str(ck),
+            "--json",
+        ],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert "listening" in proc.stderr.readline()
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=30)
@@ -147,10 +190,13 @@ def test_output_equal_to_an_input_is_refused_and_the_input_kept(log, tmp_path, c
         assert "is the input" in err
     link = tmp_path / "alias.log"
     os.link(log, link)  # the same file under another name
-    assert "is the input" in one_line_error(capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(link)])
+    assert "is the input" in one_line_error(
+        capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(link)]
+    )
     same = tmp_path / "same"
     assert "different files" in one_line_error(
-        capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(same), "--checkpoint", str(same)])
+        capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(same), "--checkpoint", str(same)]
+    )
     assert log.read_bytes() == before
 
 
@@ -162,7 +208,9 @@ def test_fifo_directory_and_device_outputs_are_refused_without_stray_files(log, 
         os.mknod(tmp_path / "full", 0o666 | stat.S_IFCHR, os.makedev(1, 7))
         targets.append("full")
     for name in targets:
-        err = one_line_error(capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(tmp_path / name)])
+        err = one_line_error(
+            capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(tmp_path / name)]
+        )
         assert "refused" in err or "not a regular file" in err
     assert not stat.S_ISREG(os.stat(tmp_path / "fifo").st_mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(targets)
@@ -177,7 +225,9 @@ def test_fifo_directory_and_device_outputs_are_refused_without_stray_files(log, 
 def test_a_second_run_on_the_same_out_fails_at_once(log, tmp_path, capsys):
     with RunLock(tmp_path / "r.csv"):
         t = time.monotonic()
-        err = one_line_error(capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(tmp_path / "r.csv")])
+        err = one_line_error(
+            capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(tmp_path / "r.csv")]
+        )
         assert "in use by another run" in err and time.monotonic() - t < 10
     assert not (tmp_path / "r.csv.lock").exists()
     with RunLock(tmp_path / "x"):  # a lock left by a killed run is not held: taken over
@@ -215,7 +265,9 @@ def test_changed_log_dbc_or_csv_is_refused_on_resume(log, tmp_path, capsys):
     data[-100] ^= 1
     mine.write_bytes(bytes(data))
     text = dbc.read_text()
-    dbc.write_text(text.replace("Battery current", "Battery kurrent"))  # edited in place: same path, same size
+    dbc.write_text(
+        text.replace("Battery current", "Battery kurrent")
+    )  # edited in place: same path, same size
     err = one_line_error(capsys, argv)
     assert "DBC" in err and "changed since checkpoint" in err
     dbc.write_text(text)
@@ -240,7 +292,16 @@ def test_relative_profile_that_resolves_elsewhere_is_refused(log, tmp_path, caps
         (tmp_path / sub).mkdir()
         shutil.copy(ROOT / "gbe_filters" / "data" / "gbe-sim.toml", tmp_path / sub / "p.toml")
         shutil.copy(ROOT / "gbe_filters" / "data" / "gbe_sim.dbc", tmp_path / sub / "gbe_sim.dbc")
-    argv = ["replay", str(log), "--profile", "p.toml", "--checkpoint", str(tmp_path / "c.ck"), "--checkpoint-every", "1000"]
+    argv = [
+        "replay",
+        str(log),
+        "--profile",
+        "p.toml",
+        "--checkpoint",
+        str(tmp_path / "c.ck"),
+        "--checkpoint-every",
+        "1000",
+    ]
     monkeypatch.chdir(tmp_path / "a")
     assert main(argv + ["--quiet"]) == 0
     monkeypatch.chdir(tmp_path / "b")
@@ -254,13 +315,21 @@ def test_hand_made_checkpoints_with_valid_checksums_are_one_line_errors(log, tmp
     good = tmp_path / "good.ck"
     assert main(["replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(good), "--quiet"]) == 0
     payload = load_checkpoint(good)
-    bad = [{**payload, "state": 5}, {**payload, "position": "x"}, {**payload, "line_stats": [{"kinds": 3}]},
-           {**payload, "inputs": 7}, {**payload, "position": {"file": 99, "reader": None}},
-           {**payload, "state": {**payload["state"], "segmenter": {"prev": "x"}}}, {**payload, "finished": []}]  # fmt: skip
+    bad = [
+        {**payload, "state": 5},
+        {**payload, "position": "x"},
+        {**payload, "line_stats": [{"kinds": 3}]},
+        {**payload, "inputs": 7},
+        {**payload, "position": {"file": 99, "reader": None}},
+        {**payload, "state": {**payload["state"], "segmenter": {"prev": "x"}}},
+        {**payload, "finished": []},
+    ]
     for i, p in enumerate(bad):
         ck = tmp_path / f"bad{i}.ck"
         save_checkpoint(ck, p)
-        one_line_error(capsys, ["replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(ck), "--resume"])
+        one_line_error(
+            capsys, ["replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(ck), "--resume"]
+        )
 
 
 # -- special files are never read ------------------------------------------------------------------------------
@@ -268,14 +337,22 @@ def test_hand_made_checkpoints_with_valid_checksums_are_one_line_errors(log, tmp
 
 def test_fifo_and_devices_as_inputs_are_one_line_errors_not_hangs(tmp_path):
     os.mkfifo(tmp_path / "fifo")
-    cases = [["replay", "fifo", "--profile", "gbe-sim"], ["replay", "/dev/zero", "--profile", "gbe-sim"],
-             ["replay", "/dev/urandom", "--profile", "gbe-sim"], ["validate", "--model", "/dev/zero"],
-             ["replay", "x.log", "--profile", "/dev/zero"], ["play", "fifo", "--interface", "virtual", "--channel", "x"],
-             ["validate", "--model", "fifo"]]  # fmt: skip
+    cases = [
+        ["replay", "fifo", "--profile", "gbe-sim"],
+        ["replay", "/dev/zero", "--profile", "gbe-sim"],
+        ["replay", "/dev/urandom", "--profile", "gbe-sim"],
+        ["validate", "--model", "/dev/zero"],
+        ["replay", "x.log", "--profile", "/dev/zero"],
+        ["play", "fifo", "--interface", "virtual", "--channel", "x"],
+        ["validate", "--model", "fifo"],
+    ]
     (tmp_path / "x.log").write_text("")
     for argv in cases:
         r = subprocess.run(GBE + argv, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=60)
-        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, (argv, r.stderr)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, (
+            argv,
+            r.stderr,
+        )
         assert "not a regular" in r.stderr, r.stderr
 
 
@@ -293,17 +370,21 @@ def test_oversize_model_file_is_refused_without_reading_it(tmp_path):
 # -- bounded work per input -------------------------------------------------------------------------------------
 
 
-FLOAT_DBC = 'VERSION ""\nNS_ :\nBS_:\nBU_: A\nBO_ 256 D: 8 A\n SG_ V : 0|32@1- (1,0) [0|0] "km/h" A\n' \
-            'BO_ 272 B: 8 A\n SG_ U : 0|16@1+ (0.01,0) [0|0] "V" A\n SG_ I : 16|16@1- (0.05,0) [0|0] "A" A\n' \
-            'BO_ 288 E: 8 A\n SG_ T : 0|16@1- (0.01,0) [0|0] "degC" A\nSIG_VALTYPE_ 256 V : 1;\n'  # fmt: skip
+FLOAT_DBC = (
+    'VERSION ""\nNS_ :\nBS_:\nBU_: A\nBO_ 256 D: 8 A\n SG_ V : 0|32@1- (1,0) [0|0] "km/h" A\n'
+    'BO_ 272 B: 8 A\n SG_ U : 0|16@1+ (0.01,0) [0|0] "V" A\n SG_ I : 16|16@1- (0.05,0) [0|0] "A" A\n'
+    'BO_ 288 E: 8 A\n SG_ T : 0|16@1- (0.01,0) [0|0] "degC" A\nSIG_VALTYPE_ 256 V : 1;\n'
+)
 
 
 def _float_profile(d: Path, scale: str = "") -> Path:
     (d / "f.dbc").write_text(FLOAT_DBC)
     p = d / "f.toml"
-    p.write_text(f'name = "f"\ndbc = ["f.dbc"]\n[signals]\nspeed = {{ signal = "V", unit = "km/h"{scale} }}\n'
-                 'voltage = { signal = "U", unit = "V" }\ncurrent = { signal = "I", unit = "A", discharge = "positive" }\n'
-                 'temperature = { signal = "T", unit = "degC" }\n')  # fmt: skip
+    p.write_text(
+        f'name = "f"\ndbc = ["f.dbc"]\n[signals]\nspeed = {{ signal = "V", unit = "km/h"{scale} }}\n'
+        'voltage = { signal = "U", unit = "V" }\ncurrent = { signal = "I", unit = "A", discharge = "positive" }\n'
+        'temperature = { signal = "T", unit = "degC" }\n'
+    )
     return p
 
 
@@ -328,7 +409,9 @@ def test_one_float32_3e38_frame_is_counted_not_integrated(tmp_path, capsys):
     runs = {}
     for bad in (None, 3e38):
         t = time.perf_counter()
-        assert main(["replay", str(_float_log(tmp_path, bad)), "--profile", str(prof), "--json", "--quiet"]) == 0
+        assert (
+            main(["replay", str(_float_log(tmp_path, bad)), "--profile", str(prof), "--json", "--quiet"]) == 0
+        )
         runs[bad] = (time.perf_counter() - t, json.loads(capsys.readouterr().out))
     clean, hit = runs[None][1], runs[3e38][1]
     assert hit["signals"]["speed"]["invalid"] == 1 and clean["signals"]["speed"]["invalid"] == 0
@@ -338,8 +421,12 @@ def test_one_float32_3e38_frame_is_counted_not_integrated(tmp_path, capsys):
 
 def test_segment_length_and_profile_scale_are_bounded(log, tmp_path, capsys):
     for v in ("1e-300", "0.01", "1e9"):
-        assert "segment-m" in one_line_error(capsys, ["replay", str(log), "--profile", "gbe-sim", "--segment-m", v])
-    assert "scale" in one_line_error(capsys, ["replay", str(log), "--profile", str(_float_profile(tmp_path, ", scale = 1e308"))])
+        assert "segment-m" in one_line_error(
+            capsys, ["replay", str(log), "--profile", "gbe-sim", "--segment-m", v]
+        )
+    assert "scale" in one_line_error(
+        capsys, ["replay", str(log), "--profile", str(_float_profile(tmp_path, ", scale = 1e308"))]
+    )
     with pytest.raises(InputError):
         SegmenterConfig(segment_m=1e-300)
 
@@ -349,8 +436,16 @@ def test_segmenter_drops_out_of_range_samples_and_bounds_its_work():
     t = np.arange(n) * 0.1
     v = np.full(n, 20.0)
     v[1000] = 1e30  # finite, absurd: once 2e28 segment boundaries in one interval
-    tel = Telemetry(t=t, speed_ms=v, power_w=np.full(n, 2e4), temperature_c=np.full(n, 15.0), grade_deg=np.zeros(n),
-                    mass_kg=np.full(n, 1000.0), wind_ms=np.zeros(n), hvac_w=np.full(n, np.nan))  # fmt: skip
+    tel = Telemetry(
+        t=t,
+        speed_ms=v,
+        power_w=np.full(n, 2e4),
+        temperature_c=np.full(n, 15.0),
+        grade_deg=np.zeros(n),
+        mass_kg=np.full(n, 1000.0),
+        wind_ms=np.zeros(n),
+        hvac_w=np.full(n, np.nan),
+    )
     seg = Segmenter()
     out = seg.push(tel)
     assert seg.counts.samples_out_of_range == 1
@@ -375,17 +470,27 @@ def test_float16_signals_decode_like_cantools():
 @pytest.fixture(scope="module")
 def messages():
     fr = encode(synthetic_telemetry(duration_s=120.0, seed=7))
-    return fr, [can.Message(timestamp=1.7e9 + float(fr.t[i]), arbitration_id=int(fr.can_id[i]), is_extended_id=False,
-                            data=bytes(fr.data[i, : fr.dlc[i]])) for i in range(len(fr))]  # fmt: skip
+    return fr, [
+        can.Message(
+            timestamp=1.7e9 + float(fr.t[i]),
+            arbitration_id=int(fr.can_id[i]),
+            is_extended_id=False,
+            data=bytes(fr.data[i, : fr.dlc[i]]),
+        )
+        for i in range(len(fr))
+    ]
 
 
-@pytest.mark.parametrize("ext, bad_line, kind", [
-    ("csv", "1700000000.5,0xZZ,0,0,0,8,AAAAAAAAAAA=\n", "bad_hex"),
-    ("csv", "1700000000.5,0x100,0,0,0\n", "malformed"),
-    ("asc", " 12.000000 1  1ZZ             Rx   d 8 00 00 00 00 00 00 00 00\n", "bad_hex"),
-    ("trc", "    999        12.000 DT  1      0100 Rx -  8    00 GG\n", "malformed"),
-    ("asc", "1.0 1 " + "7" * 10_000 + " Rx d 8\n", "malformed"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "ext, bad_line, kind",
+    [
+        ("csv", "1700000000.5,0xZZ,0,0,0,8,AAAAAAAAAAA=\n", "bad_hex"),
+        ("csv", "1700000000.5,0x100,0,0,0\n", "malformed"),
+        ("asc", " 12.000000 1  1ZZ             Rx   d 8 00 00 00 00 00 00 00 00\n", "bad_hex"),
+        ("trc", "    999        12.000 DT  1      0100 Rx -  8    00 GG\n", "malformed"),
+        ("asc", "1.0 1 " + "7" * 10_000 + " Rx d 8\n", "malformed"),
+    ],
+)
 def test_one_bad_line_is_counted_and_never_rejects_the_log(tmp_path, messages, ext, bad_line, kind):
     fr, msgs = messages
     path = tmp_path / f"x.{ext}"
@@ -430,8 +535,10 @@ def test_loss_counter_counts_per_id_against_its_period():
     lc = LossCounter()
     for chunk in np.array_split(order[keep[order]], 7):
         lc.add(t[chunk], key[chunk])
-    assert lc.lost == int(np.count_nonzero(~keep[order][: np.flatnonzero(keep[order])[-1]])) or abs(
-        lc.lost - np.count_nonzero(~keep)) <= 2  # the very last frames of an id cannot be known lost
+    assert (
+        lc.lost == int(np.count_nonzero(~keep[order][: np.flatnonzero(keep[order])[-1]]))
+        or abs(lc.lost - np.count_nonzero(~keep)) <= 2
+    )  # the very last frames of an id cannot be known lost
 
 
 def test_stream_takes_the_frames_time_base_and_counts_sequence_loss():
@@ -441,8 +548,15 @@ def test_stream_takes_the_frames_time_base_and_counts_sequence_loss():
     from gbe_filters.replay.stream import StreamConfig, stream
 
     fr = encode(synthetic_telemetry(duration_s=300.0, seed=8))
-    msgs = [can.Message(timestamp=float(fr.t[i]), arbitration_id=int(fr.can_id[i]), is_extended_id=False,
-                        data=bytes(fr.data[i, : fr.dlc[i]])) for i in range(len(fr))]  # fmt: skip
+    msgs = [
+        can.Message(
+            timestamp=float(fr.t[i]),
+            arbitration_id=int(fr.can_id[i]),
+            is_extended_id=False,
+            data=bytes(fr.data[i, : fr.dlc[i]]),
+        )
+        for i in range(len(fr))
+    ]
     rx = can.Bus(interface="virtual", channel="gbe-seq", preserve_timestamps=True)
     tx = can.Bus(interface="virtual", channel="gbe-seq", preserve_timestamps=True)
     rng = np.random.default_rng(3)
@@ -453,11 +567,17 @@ def test_stream_takes_the_frames_time_base_and_counts_sequence_loss():
                 tx.send(msg, timeout)
 
     counts = SendCounts()
-    th = threading.Thread(target=play, args=(Lossy(), iter(msgs)),
-                          kwargs={"speed": 0.0, "counts": counts, "sequence_every": 100})  # fmt: skip
+    th = threading.Thread(
+        target=play,
+        args=(Lossy(), iter(msgs)),
+        kwargs={"speed": 0.0, "counts": counts, "sequence_every": 100},
+    )
     th.start()
-    res = stream(StreamConfig(interface="virtual", channel="gbe-seq", idle_timeout_s=1.0), bus=rx,
-                 until=lambda: not th.is_alive())  # fmt: skip
+    res = stream(
+        StreamConfig(interface="virtual", channel="gbe-seq", idle_timeout_s=1.0),
+        bus=rx,
+        until=lambda: not th.is_alive(),
+    )
     th.join()
     tx.shutdown()
     rx.shutdown()
@@ -507,26 +627,34 @@ def test_udp_multicast_in_a_network_namespace(tmp_path):
     if why:
         pytest.skip(why)
     log = write_log(tmp_path / "short.log", synthetic_telemetry(duration_s=60.0, seed=4))
-    ref = json.loads(subprocess.run(base_replay(log), env=ENV, capture_output=True, text=True, check=True).stdout)
+    ref = json.loads(
+        subprocess.run(base_replay(log), env=ENV, capture_output=True, text=True, check=True).stdout
+    )
     with Netns() as ns:
         r = udp_run(ns, log, 20.0, bad_datagram=True, idle_s=3.0)
     st = r["stream"]
     assert st["datagrams_malformed"] == 1 and st["frames_received"] == r["play"]["frames_sent"]
     assert st["frames_lost"] == 0 and st["time_source"] == "frame"
-    assert abs(st["distance_m"] / ref["distance_m"] - 1) < 1e-3 and abs(st["energy_out_j"] / ref["energy_out_j"] - 1) < 1e-3
+    assert (
+        abs(st["distance_m"] / ref["distance_m"] - 1) < 1e-3
+        and abs(st["energy_out_j"] / ref["energy_out_j"] - 1) < 1e-3
+    )
 
 
 # -- every argument checked ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("fn, bad, good", [
-    (argtypes.seed, ["-1", "4294967296", "1.5", "", "9" * 50], ["0", "4294967295"]),
-    (argtypes.positive_int, ["0", "-3", "1e3", "1" * 30], ["1", "1000000000"]),
-    (argtypes.playback_speed, ["1e-308", "-1", "nan", "inf", "1e5"], ["0", "0.001", "50"]),
-    (argtypes.fraction, ["-0.1", "1.5", "nan"], ["0", "1"]),
-    (argtypes.duration, ["0", "-1", "inf", "1e300"], ["0.5", "3600"]),
-    (argtypes.segment_length, ["1e-300", "0.5", "1e6", "nan"], ["1", "500", "100000"]),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "fn, bad, good",
+    [
+        (argtypes.seed, ["-1", "4294967296", "1.5", "", "9" * 50], ["0", "4294967295"]),
+        (argtypes.positive_int, ["0", "-3", "1e3", "1" * 30], ["1", "1000000000"]),
+        (argtypes.playback_speed, ["1e-308", "-1", "nan", "inf", "1e5"], ["0", "0.001", "50"]),
+        (argtypes.fraction, ["-0.1", "1.5", "nan"], ["0", "1"]),
+        (argtypes.duration, ["0", "-1", "inf", "1e300"], ["0.5", "3600"]),
+        (argtypes.segment_length, ["1e-300", "0.5", "1e6", "nan"], ["1", "500", "100000"]),
+    ],
+)
 def test_argument_types_refuse_hostile_values(fn, bad, good):
     for text in bad:
         with pytest.raises(argparse.ArgumentTypeError):
@@ -551,9 +679,11 @@ def test_negative_seed_is_a_one_line_error(capsys, cmd):
 def test_bad_model_values_are_refused_on_load(tmp_path, capsys, edit):
     d = json.loads((ROOT / "gbe_filters" / "data" / "default_model.json").read_text())
     name = next(iter(d["regimes"]["main"]["theta"]))
-    text = json.dumps(d).replace(f'"{name}": {d["regimes"]["main"]["theta"][name]!r}',
-                                 f'"{name}": ' + {"huge_int": "9" * 5000, "nan": "NaN", "1e300": "1e300",
-                                                  "string": '"x"'}[edit], 1)  # fmt: skip
+    text = json.dumps(d).replace(
+        f'"{name}": {d["regimes"]["main"]["theta"][name]!r}',
+        f'"{name}": ' + {"huge_int": "9" * 5000, "nan": "NaN", "1e300": "1e300", "string": '"x"'}[edit],
+        1,
+    )
     path = tmp_path / "m.json"
     path.write_text(text)
     for cmd in (["validate", "--n-test", "10"], ["compare", "--segments", "5"], ["route", "--json"]):
@@ -599,4 +729,6 @@ def _patched_import(module, fn):
 
 def test_play_with_an_unusable_interface_is_one_line(log, capsys):
     for iface in ("kvaser", "nonexistent"):
-        assert "cannot open CAN bus" in one_line_error(capsys, ["play", str(log), "--interface", iface, "--channel", "0"])
+        assert "cannot open CAN bus" in one_line_error(
+            capsys, ["play", str(log), "--interface", iface, "--channel", "0"]
+        )

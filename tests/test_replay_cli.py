@@ -20,8 +20,19 @@ from gbe_filters.replay.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_LOG = ROOT / "gbe_filters" / "data" / "sample_drive.log.gz"
-ISSUE_KEYS = ("frames", "frames_decoded", "bad_lines", "distance_m", "energy_out_j", "regen_j", "segments",
-              "segments_rejected", "theta", "mean_abs_rel_error", "mean_abs_rel_error_after_warmup")  # fmt: skip
+ISSUE_KEYS = (
+    "frames",
+    "frames_decoded",
+    "bad_lines",
+    "distance_m",
+    "energy_out_j",
+    "regen_j",
+    "segments",
+    "segments_rejected",
+    "theta",
+    "mean_abs_rel_error",
+    "mean_abs_rel_error_after_warmup",
+)
 
 
 @pytest.fixture(scope="module")
@@ -101,12 +112,16 @@ def test_user_errors_are_one_line_exit_2(capsys, drive, tmp_path):
     assert "no such file" in fail(capsys, tmp_path / "missing.log", "--profile", "gbe-sim")
     assert "no such profile" in fail(capsys, log, "--profile", "no-such-profile")
     assert "ships no DBC" in fail(capsys, log, "--profile", "leaf-ze1")
-    assert "none of the DBCs" in fail(capsys, log, "--profile", "leaf-ze1", "--dbc", ROOT / "gbe_filters/data/gbe_sim.dbc")
+    assert "none of the DBCs" in fail(
+        capsys, log, "--profile", "leaf-ze1", "--dbc", ROOT / "gbe_filters/data/gbe_sim.dbc"
+    )
     junk = write_text(tmp_path / "junk.dbc", b"\x00\x01 definitely not a DBC")
     assert "cannot read DBC" in fail(capsys, log, "--profile", "gbe-sim", "--dbc", junk)
     assert "no such DBC" in fail(capsys, log, "--profile", "gbe-sim", "--dbc", tmp_path / "none.dbc")
     assert "--resume needs --checkpoint" in fail(capsys, log, "--profile", "gbe-sim", "--resume")
-    assert "no checkpoint" in fail(capsys, log, "--profile", "gbe-sim", "--resume", "--checkpoint", tmp_path / "ck")
+    assert "no checkpoint" in fail(
+        capsys, log, "--profile", "gbe-sim", "--resume", "--checkpoint", tmp_path / "ck"
+    )
     bad_model = write_text(tmp_path / "m.json", "{}")
     assert "model" in fail(capsys, log, "--profile", "gbe-sim", "--model", bad_model)
     assert "--segment-m" in fail(capsys, log, "--profile", "gbe-sim", "--segment-m", "-5")
@@ -119,17 +134,38 @@ def _final_state(ck: Path) -> OnlineModel:
 
 def test_resume_after_interrupt_equals_uninterrupted(capsys, drive, tmp_path):
     log = drive[1]
-    full = run_json(capsys, log, "--profile", "gbe-sim", "--checkpoint", tmp_path / "full.ck", "--out", tmp_path / "full.csv")
+    full = run_json(
+        capsys,
+        log,
+        "--profile",
+        "gbe-sim",
+        "--checkpoint",
+        tmp_path / "full.ck",
+        "--out",
+        tmp_path / "full.csv",
+    )
     # simulate an interrupted run: stop the reader after a few chunks by truncating the log copy? No:
     # run the same log with a checkpoint, then resume from a checkpoint saved mid-way by copying it.
-    args = ["--profile", "gbe-sim", "--checkpoint", tmp_path / "part.ck", "--checkpoint-every", "3",
-            "--chunk-bytes", "20000", "--out", tmp_path / "part.csv"]  # fmt: skip
+    args = [
+        "--profile",
+        "gbe-sim",
+        "--checkpoint",
+        tmp_path / "part.ck",
+        "--checkpoint-every",
+        "3",
+        "--chunk-bytes",
+        "20000",
+        "--out",
+        tmp_path / "part.csv",
+    ]
     run_json(capsys, log, *args)
     prev = load_checkpoint(tmp_path / "part.ck.prev")  # the checkpoint before the final one
     assert not prev["finished"] and prev["position"]["reader"]["lines"] > 0
     (tmp_path / "part.ck").write_text((tmp_path / "part.ck.prev").read_text())
     # the CSV as it was then: the partial file plus rows written after the checkpoint
-    (tmp_path / "part.csv.partial").write_text((tmp_path / "part.csv").read_text() + "junk after checkpoint\n")
+    (tmp_path / "part.csv.partial").write_text(
+        (tmp_path / "part.csv").read_text() + "junk after checkpoint\n"
+    )
     resumed = run_json(capsys, log, *args, "--resume")
     for k in ("frames", "distance_m", "energy_out_j", "segments", "mean_abs_rel_error"):
         assert resumed[k] == full[k], k
@@ -142,8 +178,23 @@ def test_sigkill_midway_then_resume_gives_the_same_theta_and_p(capsys, drive, tm
     ref_ck = tmp_path / "ref.ck"
     run_json(capsys, log, "--profile", "gbe-sim", "--checkpoint", ref_ck)
     ck = tmp_path / "kill.ck"
-    cmd = [sys.executable, "-m", "gbe_filters.replay", "replay", str(log), "--profile", "gbe-sim", "--checkpoint", str(ck),
-           "--checkpoint-every", "1", "--chunk-bytes", "2048", "--quiet", "--json"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "gbe_filters.replay",
+        "replay",
+        str(log),
+        "--profile",
+        "gbe-sim",
+        "--checkpoint",
+        str(ck),
+        "--checkpoint-every",
+        "1",
+        "--chunk-bytes",
+        "2048",
+        "--quiet",
+        "--json",
+    ]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
@@ -161,7 +212,10 @@ def test_sigkill_midway_then_resume_gives_the_same_theta_and_p(capsys, drive, tm
     for r in ("main", "tail"):
         np.testing.assert_allclose(b.estimators[r].theta, a.estimators[r].theta, rtol=1e-12, atol=0)
         np.testing.assert_allclose(b.estimators[r].P, a.estimators[r].P, rtol=1e-12, atol=1e-300)
-    assert json.loads(resumed.stdout)["segments"] == load_checkpoint(ref_ck)["state"]["segmenter"]["counts"]["segments"]
+    assert (
+        json.loads(resumed.stdout)["segments"]
+        == load_checkpoint(ref_ck)["state"]["segmenter"]["counts"]["segments"]
+    )
 
 
 def test_corrupt_checkpoint_is_a_clear_error_and_prev_is_kept(capsys, drive, tmp_path):
@@ -177,7 +231,9 @@ def test_corrupt_checkpoint_is_a_clear_error_and_prev_is_kept(capsys, drive, tmp
         assert (tmp_path / "c.ck.prev").read_bytes() == good_prev
     # a fresh run over the corrupt file does not rotate it into .prev
     run_json(capsys, log, "--profile", "gbe-sim", "--checkpoint", ck, "--checkpoint-every", "1000")
-    assert load_checkpoint(tmp_path / "c.ck.prev")["finished"] is False or load_checkpoint(tmp_path / "c.ck.prev")
+    assert load_checkpoint(tmp_path / "c.ck.prev")["finished"] is False or load_checkpoint(
+        tmp_path / "c.ck.prev"
+    )
 
 
 def test_checkpoint_of_another_log_or_other_options_is_refused(capsys, drive, tmp_path):
@@ -186,9 +242,13 @@ def test_checkpoint_of_another_log_or_other_options_is_refused(capsys, drive, tm
     run_json(capsys, log, "--profile", "gbe-sim", "--checkpoint", ck)
     other = write_log(tmp_path / "other.log", duration_s=100.0, seed=9)
     assert "another log" in fail(capsys, other, "--profile", "gbe-sim", "--checkpoint", ck, "--resume")
-    assert "other options" in fail(capsys, log, "--profile", "gbe-sim", "--estimator", "kf", "--checkpoint", ck, "--resume")
+    assert "other options" in fail(
+        capsys, log, "--profile", "gbe-sim", "--estimator", "kf", "--checkpoint", ck, "--resume"
+    )
     # a CSV the first run did not write cannot start half-way through on resume
-    msg = fail(capsys, log, "--profile", "gbe-sim", "--out", tmp_path / "late.csv", "--checkpoint", ck, "--resume")
+    msg = fail(
+        capsys, log, "--profile", "gbe-sim", "--out", tmp_path / "late.csv", "--checkpoint", ck, "--resume"
+    )
     assert "other options" in msg and "csv_out" in msg
 
 

@@ -23,7 +23,9 @@ def trips(tmp_path_factory):
     d = tmp_path_factory.mktemp("i3")
     paths = []
     for k, cols in enumerate((I3_SUMMER, I3_WITH_HEATER, I3_SUMMER)):
-        paths.append(write(d / f"TripA0{k + 1}.csv.gz", i3_bytes(drive(4000, dt=0.1, seed=40 + k), cols), gz=True))
+        paths.append(
+            write(d / f"TripA0{k + 1}.csv.gz", i3_bytes(drive(4000, dt=0.1, seed=40 + k), cols), gz=True)
+        )
     return paths
 
 
@@ -38,8 +40,22 @@ def run(capsys, *argv) -> tuple[int, str, str]:
 
 def test_many_logs_one_estimator_trips_csv_model_and_plot(capsys, trips, tmp_path):
     seg_csv, model, png = tmp_path / "seg.csv", tmp_path / "next.json", tmp_path / "replay.png"
-    code, out, err = run(capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
-                         "--out", seg_csv, "--save-model", model, "--plot", png)  # fmt: skip
+    code, out, err = run(
+        capsys,
+        *trips,
+        "--profile",
+        "tum-i3",
+        "--vehicle",
+        "bmw-i3-60ah",
+        "--json",
+        "--quiet",
+        "--out",
+        seg_csv,
+        "--save-model",
+        model,
+        "--plot",
+        png,
+    )
     assert code == 0, err
     s = json.loads(out)
     assert [t["log"] for t in s["trips"]] == [p.name for p in trips] and s["vehicle"] == "bmw-i3-60ah"
@@ -60,7 +76,9 @@ def test_many_logs_one_estimator_trips_csv_model_and_plot(capsys, trips, tmp_pat
     prior = fitted_vehicle_model("bmw-i3-60ah")
     assert nxt.vehicle.name == "bmw-i3-60ah" and not np.array_equal(nxt.theta["main"], prior.theta["main"])
     assert nxt.metadata["online"]["n_updated"] == sum(t["segments"] for t in s["trips"])
-    code, out, err = run(capsys, trips[-1], "--profile", "tum-i3", "--model", model, "--estimator", "none", "--json", "--quiet")
+    code, out, err = run(
+        capsys, trips[-1], "--profile", "tum-i3", "--model", model, "--estimator", "none", "--json", "--quiet"
+    )
     assert code == 0, err
     again = json.loads(out)
     assert again["trips"][0]["segments"] == s["trips"][-1]["segments"]
@@ -68,10 +86,14 @@ def test_many_logs_one_estimator_trips_csv_model_and_plot(capsys, trips, tmp_pat
 
 def test_the_files_run_through_one_estimator_in_the_given_order(capsys, trips):
     """Replaying A, B, C continues one state: C's predictions differ from C replayed alone."""
-    code, out, err = run(capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet")
+    code, out, err = run(
+        capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet"
+    )
     assert code == 0, err
     chained = json.loads(out)["trips"][-1]
-    code, out, err = run(capsys, trips[-1], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet")
+    code, out, err = run(
+        capsys, trips[-1], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet"
+    )
     alone = json.loads(out)["trips"][0]
     assert chained["measured_j"] == pytest.approx(alone["measured_j"], rel=1e-12)  # the same segments ...
     assert chained["predicted_j"] != alone["predicted_j"]  # ... predicted by a model that learnt from A and B
@@ -92,23 +114,64 @@ def test_bad_options_are_one_line_errors(capsys, trips, tmp_path):
 
 
 def test_link_groups_option_reaches_the_estimator(capsys, trips):
-    code, out, err = run(capsys, trips[0], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
-                         "--link-groups", "none")  # fmt: skip
+    code, out, err = run(
+        capsys,
+        trips[0],
+        "--profile",
+        "tum-i3",
+        "--vehicle",
+        "bmw-i3-60ah",
+        "--json",
+        "--quiet",
+        "--link-groups",
+        "none",
+    )
     assert code == 0, err
     groups = json.loads(out)["correction_groups"]
     assert set(groups) == {"hvac", "rolling", "gravity", "aero"}
-    code, out, err = run(capsys, trips[0], "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
-                         "--link-groups", "base,kinetic")  # fmt: skip
-    assert set(json.loads(out)["correction_groups"]) == {"hvac", "rolling", "gravity", "aero", "base", "kinetic"}
+    code, out, err = run(
+        capsys,
+        trips[0],
+        "--profile",
+        "tum-i3",
+        "--vehicle",
+        "bmw-i3-60ah",
+        "--json",
+        "--quiet",
+        "--link-groups",
+        "base,kinetic",
+    )
+    assert set(json.loads(out)["correction_groups"]) == {
+        "hvac",
+        "rolling",
+        "gravity",
+        "aero",
+        "base",
+        "kinetic",
+    }
 
 
 def test_hvac_report_says_where_the_device_energy_came_from(capsys, trips, tmp_path):
     """A log with HVAC columns feeds measured device energy (a known input); one without falls back to the law."""
-    bare = write(tmp_path / "TripX.csv.gz", i3_bytes(drive(4000, dt=0.1, seed=7),
-                                                      [c for c in I3_SUMMER if c != "AirCon Power [kW]"]), gz=True)  # fmt: skip
+    bare = write(
+        tmp_path / "TripX.csv.gz",
+        i3_bytes(drive(4000, dt=0.1, seed=7), [c for c in I3_SUMMER if c != "AirCon Power [kW]"]),
+        gz=True,
+    )
     seg_csv = tmp_path / "seg.csv"
-    code, out, err = run(capsys, trips[1], bare, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet",
-                         "--out", seg_csv)  # fmt: skip
+    code, out, err = run(
+        capsys,
+        trips[1],
+        bare,
+        "--profile",
+        "tum-i3",
+        "--vehicle",
+        "bmw-i3-60ah",
+        "--json",
+        "--quiet",
+        "--out",
+        seg_csv,
+    )
     assert code == 0, err
     s = json.loads(out)
     with open(seg_csv, newline="") as fh:
@@ -120,7 +183,10 @@ def test_hvac_report_says_where_the_device_energy_came_from(capsys, trips, tmp_p
     assert hv["segments_model_law"] + hv["segments_partly_measured"] == s["trips"][1]["segments"]
     assert hv["segments_partly_measured"] == 0 and hv["complete"]
     assert hv["segments_model_law"] == len(rows) - len(measured)
-    assert hv["measured_j"] == pytest.approx(sum(float(r["device_j"]) for r in measured), rel=1e-9) and hv["measured_j"] > 0
+    assert (
+        hv["measured_j"] == pytest.approx(sum(float(r["device_j"]) for r in measured), rel=1e-9)
+        and hv["measured_j"] > 0
+    )
 
 
 # -- the baselines the real-drive benchmark compares with ------------------------------------------
@@ -129,14 +195,23 @@ def test_baselines_predict_before_they_see_a_segment():
     d = np.array([500.0, 500.0, 250.0, 500.0])
     prior = np.array([90.0, 90.0, 45.0, 90.0])
     rm = running_mean(m, d, prior)
-    assert rm.tolist() == [90.0, 100.0, 55.0, 300.0 / 1250.0 * 500.0]  # energy per metre before, times the length
+    assert rm.tolist() == [
+        90.0,
+        100.0,
+        55.0,
+        300.0 / 1250.0 * 500.0,
+    ]  # energy per metre before, times the length
     sf = scale_factor(m, prior, forgetting=1.0, p0=1e14)  # (almost) no prior weight: least squares
-    assert sf[0] == 90.0 and sf[1] == pytest.approx(90.0 * 100.0 / 90.0, rel=1e-6)  # k learnt from segment 0 only
+    assert sf[0] == 90.0 and sf[1] == pytest.approx(
+        90.0 * 100.0 / 90.0, rel=1e-6
+    )  # k learnt from segment 0 only
     assert sf[2] == pytest.approx(45.0 * (100 * 90 + 120 * 90) / (90**2 + 90**2), rel=1e-6)
     e = trip_errors(["a", "a", "b", "b"], m, prior)
     assert e["trip_errors"] == pytest.approx([180 / 220 - 1, 135 / 180 - 1])
     assert e["wape"] == pytest.approx((10 + 30 + 35 + 10) / 400)
-    assert running_mean(np.array([np.nan, 50.0]), np.array([500.0, 500.0]), np.array([40.0, 40.0])).tolist() == [40.0, 40.0]
+    assert running_mean(
+        np.array([np.nan, 50.0]), np.array([500.0, 500.0]), np.array([40.0, 40.0])
+    ).tolist() == [40.0, 40.0]
 
 
 def test_hvac_report_in_checkpoints():
@@ -154,7 +229,12 @@ def test_hvac_report_in_checkpoints():
     old = {k: v for k, v in state.items() if k not in ("hvac", "hvac_complete")}
     back.load_state_dict(old)
     assert not back.hvac_complete and back.hvac["segments_measured"] == 0  # counted from the resume on
-    for bad in ({"segments_measured": 2.7}, {"segments_model_law": -5}, {"measured_j": "nan"}, {"measured_j": 1e400},
-                {"measured_s": -1.0}):
+    for bad in (
+        {"segments_measured": 2.7},
+        {"segments_model_law": -5},
+        {"measured_j": "nan"},
+        {"measured_j": 1e400},
+        {"measured_s": -1.0},
+    ):
         with pytest.raises(ValueError, match="hvac"):
             back.load_state_dict({**state, "hvac": {**state["hvac"], **bad}})

@@ -66,7 +66,9 @@ def test_budget_on_bundled_net_is_on_the_pareto_front():
     times = [p.time_s for p in front]
     energies = [p.energy_j for p in front]
     assert times == sorted(times) and energies == sorted(energies, reverse=True)  # a trade-off curve
-    assert front[-1].energy_j == pytest.approx(free.energy_j) and front[-1].time_s == pytest.approx(free.time_s)
+    assert front[-1].energy_j == pytest.approx(free.energy_j) and front[-1].time_s == pytest.approx(
+        free.time_s
+    )
     for p in front:  # no supported point meets the budget with less energy (beyond the gap)
         if p.time_s <= budget:
             assert p.energy_j >= res.route.energy_j - res.gap_j - 1e-6 * p.energy_j

@@ -35,8 +35,20 @@ def test_route_json_table8_conditions_on_bundled_net(capsys):
 
 def test_route_with_budget_pareto_and_plot(capsys, tmp_path):
     png = tmp_path / "routes.png"
-    rc, out, _ = _run(capsys, "--wind", "8", "--wind-from", "NE", "--time-budget", "280", "--pareto", "6",
-                      "--plot", str(png), "--json")  # fmt: skip
+    rc, out, _ = _run(
+        capsys,
+        "--wind",
+        "8",
+        "--wind-from",
+        "NE",
+        "--time-budget",
+        "280",
+        "--pareto",
+        "6",
+        "--plot",
+        str(png),
+        "--json",
+    )
     assert rc == 0
     d = json.loads(out)
     assert d["time_s"] <= 280 * (1 + 1e-9)

@@ -96,7 +96,8 @@ def test_every_component_is_kept_and_a_one_way_exit_is_routable():
     route = r.route("0-1", "3-4")
     assert route.edges[0] == "0-1" and route.edges[-1] == "3-4"
     assert set(zip(route.edges[:-1], route.edges[1:], strict=True)) <= {
-        (net.edge_ids[a], net.edge_ids[b]) for a, b in zip(net.arc_tail, net.succ_indices, strict=True)}
+        (net.edge_ids[a], net.edge_ids[b]) for a, b in zip(net.arc_tail, net.succ_indices, strict=True)
+    }
     with pytest.raises(UnknownEdgeError, match="unknown edge 'nope'"):
         net.index("nope")
 
@@ -121,8 +122,15 @@ def test_refusal_says_there_is_no_path_and_names_the_nearest_alternatives():
 
 def test_connection_must_join_edges_at_a_junction():
     with pytest.raises(NetworkError, match="common junction"):
-        Network.from_arrays(["a", "b"], [0, 2], [1, 3], [10.0, 10.0], [10.0, 10.0],
-                            [(0, 0), (10, 0), (20, 0), (30, 0)], connections=[("a", "b")])  # fmt: skip
+        Network.from_arrays(
+            ["a", "b"],
+            [0, 2],
+            [1, 3],
+            [10.0, 10.0],
+            [10.0, 10.0],
+            [(0, 0), (10, 0), (20, 0), (30, 0)],
+            connections=[("a", "b")],
+        )
 
 
 def test_elevation_spike_removed_grades_limited_and_rises_telescope():
@@ -138,8 +146,15 @@ def test_elevation_spike_removed_grades_limited_and_rises_telescope():
     assert grade.max() <= 0.15 + 1e-5
     assert rep.raw_max_abs_grade == pytest.approx(0.40)
     # grades come from junction elevations, so a route's rises sum to its end-to-end rise
-    net = Network.from_arrays([f"e{i}" for i in range(8)], tail, head, span, np.full(8, 10.0),
-                              [(100.0 * i, 0.0) for i in range(5)], z)  # fmt: skip
+    net = Network.from_arrays(
+        [f"e{i}" for i in range(8)],
+        tail,
+        head,
+        span,
+        np.full(8, 10.0),
+        [(100.0 * i, 0.0) for i in range(5)],
+        z,
+    )
     route = [0, 1, 2, 3]
     rise = float((net.grade_sine[route] * net.length_m[route]).sum())
     assert rise == pytest.approx(net.node_z[4] - net.node_z[0], abs=1e-9)

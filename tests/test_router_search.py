@@ -19,17 +19,24 @@ from gbe_filters.router.speed import optimal_speed, unit_objective
 def test_route_energy_equals_reference_bellman_ford_on_random_hilly_graphs(seed):
     rng = np.random.default_rng(seed)
     net = random_network(rng)
-    r = physics_router(net, temperature_c=float(rng.uniform(-10, 35)), mass_kg=1100.0,
-                       wind_speed_ms=float(rng.uniform(0, 15)), wind_from=float(rng.uniform(0, 360)))  # fmt: skip
+    r = physics_router(
+        net,
+        temperature_c=float(rng.uniform(-10, 35)),
+        mass_kg=1100.0,
+        wind_speed_ms=float(rng.uniform(0, 15)),
+        wind_from=float(rng.uniform(0, 360)),
+    )
     assert r.costs.energy_j.min() < 0  # steep downhill edges regenerate
     for _ in range(4):
         s, t = (int(x) for x in rng.integers(0, net.n_edges, 2))
         route = r.route(s, t)
-        assert route.energy_j == pytest.approx(reference_energy(net, r.costs.energy_j, s, t), rel=1e-9, abs=1e-6)
+        assert route.energy_j == pytest.approx(
+            reference_energy(net, r.costs.energy_j, s, t), rel=1e-9, abs=1e-6
+        )
         assert route.index[0] == s and route.index[-1] == t
         # consecutive edges are connected
         for a, b in zip(route.index[:-1], route.index[1:], strict=True):
-            assert b in net.succ_indices[net.succ_indptr[a]:net.succ_indptr[a + 1]]
+            assert b in net.succ_indices[net.succ_indptr[a] : net.succ_indptr[a + 1]]
 
 
 def test_johnson_fallback_when_regimes_have_different_grade_coefficients():
@@ -46,7 +53,8 @@ def test_johnson_fallback_when_regimes_have_different_grade_coefficients():
     assert reduced.min() < 0  # so Bellman-Ford potentials are needed
     for s, t in rng.integers(0, net.n_edges, size=(6, 2)):
         assert r.route(int(s), int(t)).energy_j == pytest.approx(
-            reference_energy(net, r.costs.energy_j, int(s), int(t)), rel=1e-9, abs=1e-6)
+            reference_energy(net, r.costs.energy_j, int(s), int(t)), rel=1e-9, abs=1e-6
+        )
 
 
 def test_negative_cycle_is_a_specific_error():
@@ -60,7 +68,9 @@ def test_downhill_regeneration_is_used_not_clipped():
     xy = [(0, 0), (1000, 0), (2000, 0), (1000, 1100), (-100, 0), (2100, 0)]
     z = [100.0, 0.0, 100.0, 100.0, 100.0, 100.0]
     streets = [(4, 0, 13.89), (0, 1, 13.89), (1, 2, 13.89), (0, 3, 13.89), (3, 2, 13.89), (2, 5, 13.89)]
-    net = two_way(xy, streets, z, stretch=[1.0, 1.0, 1.0, 1200 / np.hypot(1000, 1100), 1200 / np.hypot(1000, 1100), 1.0])
+    net = two_way(
+        xy, streets, z, stretch=[1.0, 1.0, 1.0, 1200 / np.hypot(1000, 1100), 1200 / np.hypot(1000, 1100), 1.0]
+    )
     r = physics_router(net, temperature_c=20.0, mass_kg=1000.0)
     down = net.index("0-1")
     assert r.costs.energy_j[down] < 0  # 10 % downhill: regeneration beats the road load
@@ -104,15 +114,26 @@ def test_optimal_speeds_inside_bounds_and_match_a_fine_grid():
     interior = (c.speed_ms > c.lo_ms + 1e-6) & (c.speed_ms < c.hi_ms - 1e-6)
     assert interior.any()  # some edges have an interior optimum (not just a bound)
     r2 = Router(net, physics_model(), r.environment, speed_fraction=(0.8, 0.9))
-    assert np.all((r2.costs.speed_ms >= 0.8 * net.speed_limit_ms - 1e-12) & (r2.costs.speed_ms <= 0.9 * net.speed_limit_ms + 1e-12))
+    assert np.all(
+        (r2.costs.speed_ms >= 0.8 * net.speed_limit_ms - 1e-12)
+        & (r2.costs.speed_ms <= 0.9 * net.speed_limit_ms + 1e-12)
+    )
 
 
 @pytest.mark.parametrize("basis", ["cubic", "signed-square"])
 def test_speed_solver_is_exact_for_arbitrary_coefficients(basis):
     rng = np.random.default_rng(3)
     n = 400
-    beta = np.stack([rng.uniform(-1e5, 1e6, n), rng.normal(0, 1e4, n), rng.normal(0, 500, n),
-                     rng.normal(30, 60, n), rng.normal(0, 50, n)], axis=1)  # fmt: skip
+    beta = np.stack(
+        [
+            rng.uniform(-1e5, 1e6, n),
+            rng.normal(0, 1e4, n),
+            rng.normal(0, 500, n),
+            rng.normal(30, 60, n),
+            rng.normal(0, 50, n),
+        ],
+        axis=1,
+    )
     w = rng.uniform(-20, 20, n)
     lo = rng.uniform(3, 15, n)
     hi = lo * rng.uniform(1.0, 2.0, n)
@@ -153,7 +174,9 @@ def test_search_weights_are_kept_between_reweights_and_renewed_by_them():
         assert r.energy_weights() is not w
         w = r.energy_weights()
         n = net.n_edges
-        ref = shortest_path(net, r.costs.energy_j, s, t, None, r.costs.seg_energy_j[n:])  # from scratch, no potential
+        ref = shortest_path(
+            net, r.costs.energy_j, s, t, None, r.costs.seg_energy_j[n:]
+        )  # from scratch, no potential
         assert np.array_equal(r.route(s, t).index, ref)
     r.update_model(1.2 * r.model.theta["main"])
     assert r.energy_weights() is not w
@@ -206,7 +229,9 @@ def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
     od = bundled_routes()["od_pairs"]["diagonal"]
     lossy = RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0)
     for wind, frm, regen in ((1.5, "NE", None), (14.0, "N", lossy), (14.0, "E", lossy), (14.0, "S", None)):
-        r = Router(net, model, Environment.make(-3.0, 1200.0, wind, frm), regen=regen, allow_extrapolation=True)
+        r = Router(
+            net, model, Environment.make(-3.0, 1200.0, wind, frm), regen=regen, allow_extrapolation=True
+        )
         route = r.route(od["from"], od["to"])
         c = r.costs
         seg = np.concatenate([route.index, net.n_edges + route.arcs])
@@ -221,8 +246,12 @@ def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
         scale[scale == 0] = 1.0  # every (non-zero) column weighs in the variance
         for k in model.cov:
             model.cov[k][...] = np.cov(rng.normal(size=(21, 60))) / np.outer(scale, scale)
-        var = sum(float(p @ model.cov[k] @ p) for k, sel in (("main", ~tail), ("tail", tail)) if sel.any()
-                  for p in [phi[sel].sum(axis=0)])  # fmt: skip
+        var = sum(
+            float(p @ model.cov[k] @ p)
+            for k, sel in (("main", ~tail), ("tail", tail))
+            if sel.any()
+            for p in [phi[sel].sum(axis=0)]
+        )
         mixed += bool(tail.any() and (~tail).any())
         assert r.energy_std(seg, v) == pytest.approx(np.sqrt(var), rel=1e-12)
     assert mixed  # a route with segments in both regimes (tailwind below the -10 m/s switch) was checked

@@ -32,7 +32,9 @@ def test_clock_counts_phases_from_the_offset_as_sumo_does():
 
 
 def test_actuated_green_holds_for_the_car_and_shifts_the_cycle():
-    prog = SignalProgram("a", ("Gr", "yr", "rG", "ry"), (5.0, 3.0, 5.0, 3.0), (50.0, 3.0, 50.0, 3.0), actuated=True)
+    prog = SignalProgram(
+        "a", ("Gr", "yr", "rG", "ry"), (5.0, 3.0, 5.0, 3.0), (50.0, 3.0, 50.0, 3.0), actuated=True
+    )
     clock = SignalClock([prog])
     assert clock.state(0, 0, 4.9) == "G" and clock.state(0, 0, 5.1) == "y"  # no car: minimum durations
     clock.hold(0, 0, 4.0)  # the car passes the detector at 4 s: green until 4 + max-gap
@@ -69,8 +71,16 @@ def test_expected_wait_accepts_a_program_or_phase_list():
 def _line(lengths=(400.0, 300.0), limit=13.89, internal=10.0) -> Network:
     """Three junctions in a row, two edges one way (a light can sit between them)."""
     x = np.concatenate([[0.0], np.cumsum(lengths)])
-    return Network.from_arrays(["a", "b"], [0, 1], [1, 2], list(lengths), [limit, limit],
-                               [(float(v), 0.0) for v in x], connections=[("a", "b")], internal_length_m=internal)  # fmt: skip
+    return Network.from_arrays(
+        ["a", "b"],
+        [0, 1],
+        [1, 2],
+        list(lengths),
+        [limit, limit],
+        [(float(v), 0.0) for v in x],
+        connections=[("a", "b")],
+        internal_length_m=internal,
+    )
 
 
 def _with_light(net: Network, prog: SignalProgram, link: int = 0) -> Network:
@@ -132,7 +142,10 @@ def test_actuated_light_holds_green_for_the_car_at_its_detector():
 
 def test_yellow_stops_a_car_that_can_brake_and_not_one_that_cannot():
     free = _drive(_with_light(_line(), SignalProgram("g", ("G",), (60.0,), (60.0,))), record=True)
-    t_far, t_near = _time_at(free, 400.0 - 40.0), _time_at(free, 400.0 - 8.0)  # stopping distance ~ 21 m + reaction
+    t_far, t_near = (
+        _time_at(free, 400.0 - 40.0),
+        _time_at(free, 400.0 - 8.0),
+    )  # stopping distance ~ 21 m + reaction
 
     def with_yellow_at(t_y: float):
         prog = SignalProgram("y", ("G", "y", "r"), (t_y, 3.0, 40.0), (t_y, 3.0, 40.0))
@@ -183,7 +196,9 @@ def test_minor_link_slows_the_car_to_see_its_foes():
     assert t0.time_s < t1.time_s < t2.time_s
     near = t1.profile[(t1.profile[:, 1] > 380.0) & (t1.profile[:, 1] < 400.0), 2]
     assert near.size and near.min() < 7.0  # slows to see the foes 4.5 m ahead (free: 13.89 m/s)
-    assert t2.profile[(t2.profile[:, 1] > 390.0) & (t2.profile[:, 1] < 401.0), 2].min() < 0.1  # halts at the stop sign
+    assert (
+        t2.profile[(t2.profile[:, 1] > 390.0) & (t2.profile[:, 1] < 401.0), 2].min() < 0.1
+    )  # halts at the stop sign
 
 
 def test_router_timed_route_books_the_device_power_over_the_drive():
@@ -202,7 +217,9 @@ def test_router_timed_route_books_the_device_power_over_the_drive():
     assert timed.signal_wait_s == pytest.approx(float(timed.departure.wait_s.sum()))
     assert timed.edges == route.edges and np.array_equal(timed.speeds_ms, route.speeds_ms)
     # lossless car: only device energy moved, so the non-gravity energy moved by as much; the parts add up
-    assert timed.non_gravity_energy_j - route.non_gravity_energy_j == pytest.approx(timed.energy_j - route.energy_j)
+    assert timed.non_gravity_energy_j - route.non_gravity_energy_j == pytest.approx(
+        timed.energy_j - route.energy_j
+    )
     assert float(timed.edge_energy_j.sum()) + timed.internal_energy_j == pytest.approx(timed.energy_j)
     assert timed.internal_time_s < timed.time_s
     again = router.timed(timed, 0.0)  # re-timing a timed route is the same as timing it once
@@ -251,9 +268,12 @@ def _lights_net(tmp_path) -> tuple[object, list[str]]:
     for k, tls in enumerate(logic):
         head = f'<tlLogic id="{tls}" type="static" programID="0" offset="0">'
         if k % 2:  # actuated: minDur / maxDur on the long phases
-            block = text[text.index(head):text.index("</tlLogic>", text.index(head))]
-            new = re.sub(r'<phase duration="(2\d)"', lambda m, k=k: f'<phase duration="{m.group(1)}" minDur="{5 + k}" maxDur="40"',
-                         block.replace(head, f'<tlLogic id="{tls}" type="actuated" programID="0" offset="{3 * k}">'))  # fmt: skip
+            block = text[text.index(head) : text.index("</tlLogic>", text.index(head))]
+            new = re.sub(
+                r'<phase duration="(2\d)"',
+                lambda m, k=k: f'<phase duration="{m.group(1)}" minDur="{5 + k}" maxDur="40"',
+                block.replace(head, f'<tlLogic id="{tls}" type="actuated" programID="0" offset="{3 * k}">'),
+            )
             text = text.replace(block, new)
         else:
             text = text.replace(head, head.replace('offset="0"', f'offset="{7 * k + 1}"'))
@@ -305,7 +325,9 @@ def test_closed_loop_departs_when_the_plan_says_and_matches_it(tmp_path, lights)
         res = drive_route(router, route, path)
         assert res.arrived
         assert route.departure.light_arcs.size >= 2
-        assert abs(res.measured_time_s - route.time_s) < 3.0  # the lights' phases were predicted, not averaged
+        assert (
+            abs(res.measured_time_s - route.time_s) < 3.0
+        )  # the lights' phases were predicted, not averaged
         assert abs(res.energy_error) < 0.01
 
 
@@ -318,7 +340,10 @@ def test_closed_loop_arrives_on_a_last_edge_shorter_than_one_step():
 
     from gbe_filters.replay.closedloop import drive_route
 
-    nets = os.environ.get("GBE_REALDATA_NETS") or Path(__file__).resolve().parents[2] / "shared" / "realdata" / "nets"
+    nets = (
+        os.environ.get("GBE_REALDATA_NETS")
+        or Path(__file__).resolve().parents[2] / "shared" / "realdata" / "nets"
+    )
     path = Path(nets) / "brunswick.net.xml.gz"
     if not path.exists():
         pytest.skip(f"{path} not found (real networks live in ../shared)")
@@ -366,8 +391,9 @@ def test_closed_loop_of_a_lossy_car_matches_its_timed_plan():
     res = drive_route(router, timed, bundled_net_path())
     assert res.arrived and not router.drivetrain().lossless
     assert abs(res.energy_error) < 0.02
-    kin0, kin_arcs = router.costs.route_kinetic(net, expected.index, expected.arcs, expected.speeds_ms,
-                                                expected.internal_speeds_ms)  # fmt: skip
+    kin0, kin_arcs = router.costs.route_kinetic(
+        net, expected.index, expected.arcs, expected.speeds_ms, expected.internal_speeds_ms
+    )
     kinetic = kin0 + kin_arcs.sum()
     assert expected.speed_change_energy_j == pytest.approx(kinetic) and timed.speed_change_energy_j > 0
     assert kinetic > 0.05 * expected.energy_j  # what a steady-state plan would leave out
@@ -384,7 +410,9 @@ def test_expected_speed_change_losses_follow_the_limits():
     free = Drivetrain()
     assert not arc_kinetic_j(free, 1500.0, v, np.array([5.0]), v, np.array([0.3]), np.array([np.inf])).any()
     cut = Drivetrain(regen_min_speed_ms=3.0)
-    assert unrecovered_j(cut, 1000.0, v, np.array([0.0]))[0] == pytest.approx(0.5 * 1000.0 * 9.0)  # below 3 m/s
+    assert unrecovered_j(cut, 1000.0, v, np.array([0.0]))[0] == pytest.approx(
+        0.5 * 1000.0 * 9.0
+    )  # below 3 m/s
     assert np.isfinite(unrecovered_j(cut, 1000.0, v, np.array([0.0]))).all()
     cap = Drivetrain(regen_max_w=20e3)  # limit binds above 20 kW / (1000 kg 4.5 m/s^2) = 4.44 m/s
     vc = 20e3 / (1000.0 * 4.5)
@@ -394,12 +422,25 @@ def test_expected_speed_change_losses_follow_the_limits():
     cap8 = dataclasses.replace(cap, eta_r=0.8)
     vv = np.linspace(0.0, 14.0, 200_001)
     battery = float(np.sum(np.minimum(0.8 * 1000.0 * 4.5 * vv, 20e3)[:-1] / 4.5 * np.diff(vv)))
-    assert end_kinetic_j(cap8, 1000.0, 14.0) == pytest.approx(0.8 * 0.5 * 1000.0 * 14.0**2 - battery, rel=1e-4)
+    assert end_kinetic_j(cap8, 1000.0, 14.0) == pytest.approx(
+        0.8 * 0.5 * 1000.0 * 14.0**2 - battery, rel=1e-4
+    )
     lossy = Drivetrain(eta_t=0.9, eta_r=0.8)
     one = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.0]), np.array([np.inf]))[0]
-    assert one == pytest.approx((1 / 0.9 - 0.8) * 0.5 * 1000.0 * (14.0**2 - 5.0**2))  # slow turn, back to speed
+    assert one == pytest.approx(
+        (1 / 0.9 - 0.8) * 0.5 * 1000.0 * (14.0**2 - 5.0**2)
+    )  # slow turn, back to speed
     light = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.5]), np.array([np.inf]))[0]
     assert light == pytest.approx(one + 0.5 * (1 / 0.9 - 0.8) * 0.5 * 1000.0 * 25.0)  # stops half the time
-    short = arc_kinetic_j(lossy, 1000.0, v, np.array([5.0]), v, np.array([0.0]), np.array([np.inf]),
-                          np.array([10.0]), np.array([10.0]))[0]  # fmt: skip
+    short = arc_kinetic_j(
+        lossy,
+        1000.0,
+        v,
+        np.array([5.0]),
+        v,
+        np.array([0.0]),
+        np.array([np.inf]),
+        np.array([10.0]),
+        np.array([10.0]),
+    )[0]
     assert short < one  # 10 m edges: never at 14 m/s

@@ -68,7 +68,9 @@ def test_join_dash_values_only_for_marked_options_and_not_for_flags():
 
 def test_route_cli_takes_dash_ids_after_a_space_and_writes_lonlat_geojson(dash_net, tmp_path, capsys):
     gj = tmp_path / "route.geojson"
-    rc = main(["route", "--net", str(dash_net), "--from", "-7#1", "--to", "7#1", "--geojson", str(gj), "--json"])
+    rc = main(
+        ["route", "--net", str(dash_net), "--from", "-7#1", "--to", "7#1", "--geojson", str(gj), "--json"]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["edges"] == ["-7#1", "7#1"] and d["from"] == "-7#1"
@@ -103,7 +105,18 @@ def test_places_snap_to_the_nearest_edge_in_xy_and_lonlat_and_far_ones_are_refus
         r.snap(Place.xy(500.0, 50.0))
     route = r.route(Place.xy(1.0, 10.0), Place.xy(-1.0, 90.0))
     assert route.edges[0] in ("7#1", "-7#1")
-    rc = main(["route", "--net", str(dash_net), "--from-xy", "-2,5", "--to-lonlat", f"{float(lon)},{float(lat)}", "--json"])
+    rc = main(
+        [
+            "route",
+            "--net",
+            str(dash_net),
+            "--from-xy",
+            "-2,5",
+            "--to-lonlat",
+            f"{float(lon)},{float(lat)}",
+            "--json",
+        ]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["from_snap"]["distance_m"] == pytest.approx(2.0) and d["to_snap"]["distance_m"] < 0.01
@@ -123,8 +136,15 @@ def test_lonlat_needs_a_projection():
 
 def test_internal_lanes_count_in_distance_time_and_energy():
     xy = [(0, 0), (500, 0), (1000, 0)]
-    kw = dict(edge_ids=["a", "b"], tail=[0, 1], head=[1, 2], length_m=[500.0, 500.0], speed_limit_ms=[13.9, 13.9],
-              node_xy=xy, connections=[("a", "b")])  # fmt: skip
+    kw = dict(
+        edge_ids=["a", "b"],
+        tail=[0, 1],
+        head=[1, 2],
+        length_m=[500.0, 500.0],
+        speed_limit_ms=[13.9, 13.9],
+        node_xy=xy,
+        connections=[("a", "b")],
+    )
     bare = physics_router(Network.from_arrays(**kw)).route("a", "b")
     with_lane = physics_router(Network.from_arrays(**kw, internal_length_m=20.0)).route("a", "b")
     assert with_lane.internal_distance_m == 20.0
@@ -143,11 +163,17 @@ def test_regen_limits_bound_negative_edges_and_keep_the_search_exact():
     assert e0 < 0
     half = Router(net, physics_model(), Environment(), regen=RegenLimits(efficiency=0.5))
     v = half.costs.speed_ms[down]
-    dev = float(half.costs.device_energy(np.array([v]), np.array([down]))[0])  # HVAC: drawn whatever the link does
+    dev = float(
+        half.costs.device_energy(np.array([v]), np.array([down]))[0]
+    )  # HVAC: drawn whatever the link does
     road = float(half.costs.model_energy(np.array([v]), np.array([down]))[0]) - dev
     assert dev > 0 and road < 0
-    assert half.costs.energy_j[down] == pytest.approx(dev + 0.5 * road)  # the link halves the road-load part only
-    assert half.costs.energy_j[net.index("1-0")] == lossless.costs.energy_j[net.index("1-0")]  # uphill unchanged
+    assert half.costs.energy_j[down] == pytest.approx(
+        dev + 0.5 * road
+    )  # the link halves the road-load part only
+    assert (
+        half.costs.energy_j[net.index("1-0")] == lossless.costs.energy_j[net.index("1-0")]
+    )  # uphill unchanged
     capped = Router(net, physics_model(), Environment(), regen=RegenLimits(max_power_w=5000.0))
     t = capped.costs.time_s[down]
     v_c = capped.costs.speed_ms[down]
@@ -157,7 +183,9 @@ def test_regen_limits_bound_negative_edges_and_keep_the_search_exact():
     assert capped.costs.speed_ms[down] < lossless.costs.speed_ms[down]
     cut = Router(net, physics_model(), Environment(), regen=RegenLimits(cutoff_speed_ms=20.0))
     v_k = cut.costs.speed_ms[down]  # the street's speeds are all below the cut-off: only the devices draw
-    assert cut.costs.energy_j[down] == pytest.approx(cut.costs.device_energy(np.array([v_k]), np.array([down]))[0])
+    assert cut.costs.energy_j[down] == pytest.approx(
+        cut.costs.device_energy(np.array([v_k]), np.array([down]))[0]
+    )
     r = half.route("0-1", "1-2")
     assert r.energy_j == pytest.approx(r.edge_energy_j.sum() + r.internal_energy_j)
     assert r.edge_energy_j[1] == pytest.approx(half.costs.energy_j[net.index("1-2")])
@@ -181,8 +209,11 @@ def test_speeds_below_the_model_floor_are_clamped_or_marked():
 
 
 def test_saving_basis_cannot_vanish_on_a_downhill_trip():
-    net = two_way([(0, 0), (1000, 0), (2000, 0), (1000, 800)],
-                  [(0, 1, 13.9), (1, 2, 13.9), (0, 3, 22.2), (3, 2, 22.2)], node_z=[100.0, 0.0, 0.0, 0.0])  # fmt: skip
+    net = two_way(
+        [(0, 0), (1000, 0), (2000, 0), (1000, 800)],
+        [(0, 1, 13.9), (1, 2, 13.9), (0, 3, 22.2), (3, 2, 22.2)],
+        node_z=[100.0, 0.0, 0.0, 0.0],
+    )
     cmp = physics_router(net).compare("0-1", "1-2")
     assert cmp.simple.non_gravity_energy_j > 0
     assert cmp.simple.non_gravity_energy_j > abs(cmp.simple.energy_j)  # net energy is near zero or negative
@@ -216,7 +247,9 @@ def test_closed_form_speed_and_fast_coefficients_equal_the_reference():
     assert np.abs(_cubic_min(a, b1, b2, lo, hi) - ref).max() <= 1e-9 * hi.max()
     m = physics_model()
     t, w = rng.uniform(-20, 40, n), rng.uniform(-15, 15, n)
-    assert np.allclose(coefficients(m, t, 1300.0, w), m.coefficients(t, 1300.0, 0.0, w), rtol=1e-12, atol=1e-9)
+    assert np.allclose(
+        coefficients(m, t, 1300.0, w), m.coefficients(t, 1300.0, 0.0, w), rtol=1e-12, atol=1e-9
+    )
     d = rng.normal(size=(n, 2)) / rng.uniform(1, 2, (n, 1))
     env = Environment.make(10.0, 1000.0, 7.0, 123.0)
     assert np.allclose(headwind(d, env), headwind_reference(d, env), atol=1e-12)
@@ -245,7 +278,9 @@ def test_a_vehicle_models_router_takes_its_regeneration_link():
     assert r.regen.efficiency == pytest.approx(veh.eta_traction * veh.eta_regen)
     free = Router(net, leaf, env, regen=RegenLimits())
     down = net.index("0-1")
-    assert free.costs.energy_j[down] < r.costs.energy_j[down] < 0.0  # less comes back than the lossless model says
+    assert (
+        free.costs.energy_j[down] < r.costs.energy_j[down] < 0.0
+    )  # less comes back than the lossless model says
     assert r.costs.energy_j[net.index("1-0")] == pytest.approx(free.costs.energy_j[net.index("1-0")])
     r.set_regen(RegenLimits())
     assert r.regen.lossless

@@ -32,15 +32,20 @@ def test_constant_cruise_gives_exact_unit_segments():
         assert g.energy_j == pytest.approx(600e3, rel=1e-12)
         assert g.t_start == pytest.approx(50.0 * k, abs=1e-9)
         assert g.steady and g.regen_j == 0.0
-    assert s.totals["distance_m"] == pytest.approx(2000.0) and s.totals["energy_out_j"] == pytest.approx(2.4e6)
+    assert s.totals["distance_m"] == pytest.approx(2000.0) and s.totals["energy_out_j"] == pytest.approx(
+        2.4e6
+    )
 
 
 def test_boundary_inside_an_interval_is_split_exactly():
     # two samples 100 s apart, speed 0 -> 10 m/s linearly: d(t) = t^2 / 20, 500 m at t = 100 s
     # with 250 m segments: boundary at t = sqrt(5000) = 70.71 s; power linear 0 -> 20 kW: E(t) = 100 t^2
-    segs, s = segment_telemetry(tel([0.0, 100.0], [0.0, 10.0], [0.0, 20e3]),
-                                SegmenterConfig(segment_m=250.0, ke_correction=False, max_speed_range=1e9,
-                                                min_speed_ms=0.0, max_gap_s=1e3))  # fmt: skip
+    segs, s = segment_telemetry(
+        tel([0.0, 100.0], [0.0, 10.0], [0.0, 20e3]),
+        SegmenterConfig(
+            segment_m=250.0, ke_correction=False, max_speed_range=1e9, min_speed_ms=0.0, max_gap_s=1e3
+        ),
+    )
     tb = np.sqrt(5000.0)
     assert len(segs) == 2
     assert segs[0].duration_s == pytest.approx(tb, rel=1e-12)
@@ -63,7 +68,9 @@ def test_kinetic_energy_correction_against_hand_integration():
     # steady part only (sampling the step of m a v at t = 20 s costs ~55 J)
     assert g.energy_j == pytest.approx(e_batt - 0.5 * m * (20.0**2 - 10.0**2), abs=100.0)
     assert g.energy_j == pytest.approx(5e3 * 30.0, abs=100.0)
-    raw, _ = segment_telemetry(tel(t, v, p, mass=m), SegmenterConfig(segment_m=500.0, max_speed_range=1e9, ke_correction=False))
+    raw, _ = segment_telemetry(
+        tel(t, v, p, mass=m), SegmenterConfig(segment_m=500.0, max_speed_range=1e9, ke_correction=False)
+    )
     assert raw[0].energy_j == pytest.approx(e_batt, abs=100.0)
 
 

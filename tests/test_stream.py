@@ -24,7 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def log(tmp_path_factory):
-    return write_log(tmp_path_factory.mktemp("s") / "drive.log.gz", synthetic_telemetry(duration_s=400.0, seed=4))
+    return write_log(
+        tmp_path_factory.mktemp("s") / "drive.log.gz", synthetic_telemetry(duration_s=400.0, seed=4)
+    )
 
 
 def run(capsys, *argv) -> tuple[int, dict | None, str]:
@@ -37,7 +39,9 @@ def run(capsys, *argv) -> tuple[int, dict | None, str]:
 
 
 def test_self_test_counts_match_and_estimates_equal_replay(capsys, log):
-    code, s, err = run(capsys, "stream", "--self-test", "--log", log, "--profile", "gbe-sim", "--json", "--quiet")
+    code, s, err = run(
+        capsys, "stream", "--self-test", "--log", log, "--profile", "gbe-sim", "--json", "--quiet"
+    )
     assert code == 0, err
     st = s["self_test"]
     assert st["frames_attempted"] == st["frames_received"] == s["frames"] > 0 and st["frames_lost"] == 0
@@ -47,8 +51,19 @@ def test_self_test_counts_match_and_estimates_equal_replay(capsys, log):
 
 
 def test_burst_into_a_small_queue_counts_every_drop(capsys, log):
-    code, s, err = run(capsys, "stream", "--self-test", "--log", log, "--profile", "gbe-sim", "--rx-queue", "64",
-                       "--json", "--quiet")  # fmt: skip
+    code, s, err = run(
+        capsys,
+        "stream",
+        "--self-test",
+        "--log",
+        log,
+        "--profile",
+        "gbe-sim",
+        "--rx-queue",
+        "64",
+        "--json",
+        "--quiet",
+    )
     st = s["self_test"]
     assert code == 0, err
     assert st["frames_attempted"] == st["frames_received"] + st["frames_dropped_counted"]
@@ -75,7 +90,18 @@ def test_paced_playback_keeps_the_recorded_timing(log):
 def test_gbe_play_command(capsys, log):
     rx = can.Bus(interface="virtual", channel="gbe-play-cmd")
     try:
-        code, s, err = run(capsys, "play", log, "--interface", "virtual", "--channel", "gbe-play-cmd", "--speed", "0", "--json")
+        code, s, err = run(
+            capsys,
+            "play",
+            log,
+            "--interface",
+            "virtual",
+            "--channel",
+            "gbe-play-cmd",
+            "--speed",
+            "0",
+            "--json",
+        )
         n = 0
         while rx.recv(timeout=0.01) is not None:
             n += 1
@@ -120,16 +146,43 @@ def flaky(monkeypatch):
 
 def test_bus_that_stays_down_exits_nonzero_with_state_saved(capsys, flaky, tmp_path):
     ck = tmp_path / "s.ck"
-    code, _, err = run(capsys, "stream", "--interface", "gbe-flaky", "--channel", "dead", "--profile", "gbe-sim",
-                       "--checkpoint", ck, "--retries", "2", "--quiet")  # fmt: skip
+    code, _, err = run(
+        capsys,
+        "stream",
+        "--interface",
+        "gbe-flaky",
+        "--channel",
+        "dead",
+        "--profile",
+        "gbe-sim",
+        "--checkpoint",
+        ck,
+        "--retries",
+        "2",
+        "--quiet",
+    )
     assert code == 2 and "failed 3 times" in err and "device disappeared" in err and "state saved" in err
     assert err.count("\n") == 1
     assert load_checkpoint(ck)["kind"] == "stream"
 
 
 def test_bus_that_recovers_keeps_streaming(capsys, flaky):
-    code, s, err = run(capsys, "stream", "--interface", "gbe-flaky", "--channel", "fail-2", "--profile", "gbe-sim",
-                       "--retries", "3", "--idle-timeout", "0.3", "--json", "--quiet")  # fmt: skip
+    code, s, err = run(
+        capsys,
+        "stream",
+        "--interface",
+        "gbe-flaky",
+        "--channel",
+        "fail-2",
+        "--profile",
+        "gbe-sim",
+        "--retries",
+        "3",
+        "--idle-timeout",
+        "0.3",
+        "--json",
+        "--quiet",
+    )
     assert code == 0, err
     assert FlakyBus.failures["fail-2"] == 2 and s["frames"] == 0
 
@@ -142,9 +195,27 @@ def test_missing_channel_is_a_usage_error(capsys):
 def test_ctrl_c_stops_cleanly_with_state_saved(tmp_path):
     ck = tmp_path / "c.ck"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, "-m", "gbe_filters.replay", "stream", "--interface", "virtual", "--channel", "gbe-ctrl-c",
-                             "--profile", "gbe-sim", "--checkpoint", str(ck), "--json"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gbe_filters.replay",
+            "stream",
+            "--interface",
+            "virtual",
+            "--channel",
+            "gbe-ctrl-c",
+            "--profile",
+            "gbe-sim",
+            "--checkpoint",
+            str(ck),
+            "--json",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stderr.readline()
     assert "listening" in line
     proc.send_signal(signal.SIGINT)
@@ -160,7 +231,9 @@ def test_threaded_producer_counts_are_consistent():
     tx = can.Bus(interface="virtual", channel="gbe-burst")
     counts = SendCounts()
     msgs = [can.Message(arbitration_id=0x100, data=bytes(8), timestamp=i * 1e-3) for i in range(2000)]
-    th = threading.Thread(target=play, args=(tx, iter(msgs)), kwargs={"speed": 0.0, "send_timeout": 0.0, "counts": counts})
+    th = threading.Thread(
+        target=play, args=(tx, iter(msgs)), kwargs={"speed": 0.0, "send_timeout": 0.0, "counts": counts}
+    )
     th.start()
     got = 0
     while th.is_alive() or True:
@@ -175,13 +248,27 @@ def test_threaded_producer_counts_are_consistent():
     assert got == counts.sent
 
 
-@pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"), reason="no vcan0 (ip link add dev vcan0 type vcan)")
+@pytest.mark.skipif(
+    not os.path.exists("/sys/class/net/vcan0"), reason="no vcan0 (ip link add dev vcan0 type vcan)"
+)
 def test_socketcan_vcan0_round_trip(capsys, log):
     result = {}
 
     def consume():
-        result["run"] = run(capsys, "stream", "--interface", "socketcan", "--channel", "vcan0", "--profile", "gbe-sim",
-                            "--idle-timeout", "1.0", "--json", "--quiet")  # fmt: skip
+        result["run"] = run(
+            capsys,
+            "stream",
+            "--interface",
+            "socketcan",
+            "--channel",
+            "vcan0",
+            "--profile",
+            "gbe-sim",
+            "--idle-timeout",
+            "1.0",
+            "--json",
+            "--quiet",
+        )
 
     th = threading.Thread(target=consume)
     th.start()

@@ -52,7 +52,9 @@ def test_bundled_network_is_small_varied_and_its_default_route_is_long_enough():
     assert min(limits_kmh) <= 30 and max(limits_kmh) >= 100 and len(limits_kmh) >= 5
     assert len(net.getTrafficLights()) >= 4
     assert all(e.allows("passenger") for e in edges)
-    grades = [(e.getToNode().getCoord3D()[2] - e.getFromNode().getCoord3D()[2]) / e.getLength() for e in edges]
+    grades = [
+        (e.getToNode().getCoord3D()[2] - e.getFromNode().getCoord3D()[2]) / e.getLength() for e in edges
+    ]
     assert min(grades) < -0.02 and max(grades) > 0.02  # the hill road
     route = bundled_route()
     assert sum(net.getEdge(e).getLength() for e in route) >= 40 * 500.0
@@ -79,12 +81,18 @@ def test_sumo_plant_is_configured_from_the_paper_preset_and_matches_the_battery(
     assert used_wh == pytest.approx(charge[0] - charge[-1], rel=1e-3, abs=0.02)
     # cruising (a = 0) on the flat ring: road load with the paper's m, A, C_D, c1(1 - c3 T), HVAC
     ep = sumo_energy_params(env)
-    assert ep["constantPowerIntake"] == pytest.approx(float(hvac_power(env.temperature_c))) and ep["mass"] == 1100.0
+    assert (
+        ep["constantPowerIntake"] == pytest.approx(float(hvac_power(env.temperature_c)))
+        and ep["mass"] == 1100.0
+    )
     cruise = (np.abs(tr.accel_ms2) < 1e-9) & (tr.speed_ms > 20.0)
     assert cruise.sum() > 20
     v = tr.speed_ms[cruise]
-    road = (ep["rollDragCoefficient"] * 9.81 * 1100.0 * v + 0.5 * SUMO_AIR_DENSITY * PAPER_VEHICLE.area
-            * PAPER_VEHICLE.cd * v**3 + ep["constantPowerIntake"])  # fmt: skip
+    road = (
+        ep["rollDragCoefficient"] * 9.81 * 1100.0 * v
+        + 0.5 * SUMO_AIR_DENSITY * PAPER_VEHICLE.area * PAPER_VEHICLE.cd * v**3
+        + ep["constantPowerIntake"]
+    )
     eff = road / tr.sumo_w[cruise]  # SUMO's propulsion efficiency, the part the estimator must learn
     assert np.allclose(eff, eff.mean(), rtol=2e-3) and 0.8 < eff.mean() < 1.0
 
@@ -100,8 +108,16 @@ def test_physics_plant_is_eq5_force_form_plus_kinetic_energy():
     ke = 0.5 * env.mass_kg * (tel.speed_ms[-1] ** 2 - 0.0)
     ds = tel.speed_ms * dt
     moving = tel.speed_ms > 0
-    e5 = np.sum(baseline_energy(tel.speed_ms[moving], -5.0, 1000.0, tel.grade_deg[moving], tel.wind_ms[moving],
-                                distance=ds[moving]))  # fmt: skip
+    e5 = np.sum(
+        baseline_energy(
+            tel.speed_ms[moving],
+            -5.0,
+            1000.0,
+            tel.grade_deg[moving],
+            tel.wind_ms[moving],
+            distance=ds[moving],
+        )
+    )
     e5 += np.sum(~moving) * dt * float(hvac_power(env.temperature_c))
     assert np.sum(tel.power_w) * dt - ke == pytest.approx(e5, rel=1e-9)
     assert np.all(tel.hvac_w == pytest.approx(float(hvac_power(env.temperature_c))))
@@ -192,7 +208,8 @@ def test_can_log_round_trip_decodes_to_the_telemetry(tmp_path):
     assert np.array([d["DriveCounter"] for d in drive])[:300].tolist() == [k % 256 for k in range(300)]
     envf = got["GBE_Environment"][5]
     assert envf["AmbientTemperature"] == pytest.approx(15.0) and envf["HvacPower"] == pytest.approx(
-        hvac_power(Environment().temperature_c), abs=1.0)  # fmt: skip
+        hvac_power(Environment().temperature_c), abs=1.0
+    )
     odo = sum(v["OdometerDelta"] for v in got["GBE_Vehicle"])
     assert odo == pytest.approx(trace.odometer_m[590], abs=0.5)
 
@@ -207,9 +224,10 @@ def test_frames_go_onto_a_python_can_bus():
     enc = TelemetryEncoder()
     with SumoCosim(SumoConfig(route=EAST_ROUTE, max_steps=50)) as sim:
         frames = [enc.encode(t) for t in sim.telemetry()]
-    with can.Bus(interface="virtual", channel="gbe_sumo_test", receive_own_messages=False) as rx, can.Bus(
-        interface="virtual", channel="gbe_sumo_test"
-    ) as tx:
+    with (
+        can.Bus(interface="virtual", channel="gbe_sumo_test", receive_own_messages=False) as rx,
+        can.Bus(interface="virtual", channel="gbe_sumo_test") as tx,
+    ):
         sent = sum(send_frames(f, tx) for f in frames)
         got = []
         while (m := rx.recv(timeout=0.2)) is not None:
@@ -262,8 +280,13 @@ def test_bad_routes_are_one_line_errors(kwargs, match):
 
 
 def test_bad_settings_are_one_line_errors():
-    for kw in ({"plant": "magic"}, {"step_s": 0.0}, {"max_steps": 0}, {"route": ["a0b0"], "from_edge": "a0b0"},
-               {"from_edge": "a0b0"}):  # fmt: skip
+    for kw in (
+        {"plant": "magic"},
+        {"step_s": 0.0},
+        {"max_steps": 0},
+        {"route": ["a0b0"], "from_edge": "a0b0"},
+        {"from_edge": "a0b0"},
+    ):
         with pytest.raises(GbeError):
             SumoConfig(**kw)
     with pytest.raises(InputError):
@@ -279,7 +302,11 @@ def _close_edge(edge):
 @pytest.mark.parametrize(
     ("hook", "extra", "match"),
     [
-        (lambda s, t: t > 5 and libsumo.vehicle.setSpeed(EGO_ID, 0.0), {"time_to_teleport": 3.0}, "teleported"),
+        (
+            lambda s, t: t > 5 and libsumo.vehicle.setSpeed(EGO_ID, 0.0),
+            {"time_to_teleport": 3.0},
+            "teleported",
+        ),
         (lambda s, t: t > 5 and libsumo.vehicle.remove(EGO_ID), {}, "removed"),
         (lambda s, t: 2 < t < 2.3 and _close_edge("c0d0"), {}, "route became invalid"),
         (lambda s, t: 30 < t < 30.3 and _close_edge("c0d0"), {}, "route became invalid"),
@@ -398,8 +425,17 @@ def test_gbe_sumo_fault_mid_run_leaves_no_outputs(capsys, tmp_path, monkeypatch)
 
 def test_gbe_sumo_sends_its_frames_onto_a_virtual_bus(capsys):
     with can.Bus(interface="virtual", channel="gbe_sumo_cli") as rx:
-        code, out, _ = _gbe(capsys, "sumo", "--steps", "200", "--can-interface", "virtual", "--can-channel",
-                            "gbe_sumo_cli", "--json")  # fmt: skip
+        code, out, _ = _gbe(
+            capsys,
+            "sumo",
+            "--steps",
+            "200",
+            "--can-interface",
+            "virtual",
+            "--can-channel",
+            "gbe_sumo_cli",
+            "--json",
+        )
         got = 0
         while rx.recv(timeout=0.1) is not None:
             got += 1

@@ -13,8 +13,16 @@ def test_signed_square_model_online_round_trip():
     th["tail"] = th["tail"].copy()
     th["tail"][20] = 61.0  # a visible tail term
     model = GreyBoxModel(th, base.cov, tail_basis="signed-square")
-    seg = Segment(distance_m=500, duration_s=500 / 6.0, speed_ms=6.0, energy_j=1e5, temperature_c=15,
-                  mass_kg=1100, grade_deg=0, wind_ms=-15.0)  # fmt: skip
+    seg = Segment(
+        distance_m=500,
+        duration_s=500 / 6.0,
+        speed_ms=6.0,
+        energy_j=1e5,
+        temperature_c=15,
+        mass_kg=1100,
+        grade_deg=0,
+        wind_ms=-15.0,
+    )
     online = OnlineModel(model, estimator="rls")
     mean, _ = online.predict(seg)
     assert np.isclose(mean, float(model.energy(6.0, 15, 1100, 0, -15.0)), rtol=1e-12)

@@ -18,8 +18,14 @@ from gbe_filters.training import TrainingConfig, fit_model
 from gbe_filters.vehicle_file import load_preset
 
 
-def stop_and_go(vehicle, seed: int = 0, duration_s: float = 1500.0, dt: float = 0.2, measured_hvac: bool = False,
-                temperature_c: float = 10.0) -> Telemetry:  # fmt: skip
+def stop_and_go(
+    vehicle,
+    seed: int = 0,
+    duration_s: float = 1500.0,
+    dt: float = 0.2,
+    measured_hvac: bool = False,
+    temperature_c: float = 10.0,
+) -> Telemetry:
     """Accelerate, cruise, brake to a stop, wait -- repeated; battery power from the vehicle's own physics."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration_s, dt)
@@ -27,8 +33,15 @@ def stop_and_go(vehicle, seed: int = 0, duration_s: float = 1500.0, dt: float = 
     i = 0
     while i < len(t):
         top, acc, dec = rng.uniform(8, 22), rng.uniform(1.0, 2.0), rng.uniform(1.0, 2.5)
-        up, cruise, down, wait = int(top / acc / dt), int(rng.uniform(5, 40) / dt), int(top / dec / dt), int(rng.uniform(2, 15) / dt)
-        prof = np.concatenate([np.linspace(0, top, up), np.full(cruise, top), np.linspace(top, 0, down), np.zeros(wait)])
+        up, cruise, down, wait = (
+            int(top / acc / dt),
+            int(rng.uniform(5, 40) / dt),
+            int(top / dec / dt),
+            int(rng.uniform(2, 15) / dt),
+        )
+        prof = np.concatenate(
+            [np.linspace(0, top, up), np.full(cruise, top), np.linspace(top, 0, down), np.zeros(wait)]
+        )
         v[i : i + len(prof)] = prof[: len(t) - i]
         i += len(prof)
     n = len(t)
@@ -37,7 +50,10 @@ def stop_and_go(vehicle, seed: int = 0, duration_s: float = 1500.0, dt: float = 
     temp = np.full(n, temperature_c)
     wind = np.zeros(n)
     acc = np.gradient(v, t)
-    f = wheel_force(np.maximum(v, 1e-6), temp, m, grade, wind, vehicle) + m * vehicle.rotational_mass_factor * acc
+    f = (
+        wheel_force(np.maximum(v, 1e-6), temp, m, grade, wind, vehicle)
+        + m * vehicle.rotational_mass_factor * acc
+    )
     dev = device_power(temp, vehicle)
     power = battery_force(f, np.maximum(v, 1e-6), vehicle) * v + dev
     hvac = (dev - vehicle.aux_w) if measured_hvac else np.full(n, np.nan)
@@ -53,9 +69,24 @@ def leaf():
 def _errors(segs, model):
     th = model.theta["main"]
     trace = np.array([(np.dot(s.regressor, th) + s.known_j) / s.energy_j - 1 for s in segs])
-    mean = np.array([float(model.energy(s.speed_ms, s.temperature_c, s.mass_kg, s.grade_deg, s.wind_ms,
-                                        distance=s.distance_m, allow_extrapolation=True)) / s.energy_j - 1
-                     for s in segs])  # fmt: skip
+    mean = np.array(
+        [
+            float(
+                model.energy(
+                    s.speed_ms,
+                    s.temperature_c,
+                    s.mass_kg,
+                    s.grade_deg,
+                    s.wind_ms,
+                    distance=s.distance_m,
+                    allow_extrapolation=True,
+                )
+            )
+            / s.energy_j
+            - 1
+            for s in segs
+        ]
+    )
     return np.abs(trace), np.abs(mean)
 
 
@@ -65,7 +96,9 @@ def test_trace_regressor_is_exact_where_the_mean_speed_one_is_not(leaf):
     tel = stop_and_go(veh)
     segs = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(tel)
     assert len(segs) >= 10 and all(s.regressor is not None for s in segs)
-    big = np.array([abs(s.energy_j) > 20e3 for s in segs])  # relative errors of near-zero energies mean little
+    big = np.array(
+        [abs(s.energy_j) > 20e3 for s in segs]
+    )  # relative errors of near-zero energies mean little
     trace, mean = _errors(segs, model)
     assert np.mean(trace[big]) < 0.01 and np.max(trace[big]) < 0.03
     assert np.mean(mean[big]) > 5 * np.mean(trace[big])
@@ -79,11 +112,15 @@ def test_measured_hvac_replaces_the_models_device_terms(leaf):
     segs = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(tel)
     for s in segs:
         assert np.allclose(s.regressor[:N_DEVICE], 0.0)  # the model's HVAC terms leave the regressor ...
-        assert s.device_j == pytest.approx(s.duration_s * float(device_power(-5.0, veh)), rel=1e-9)  # ... measured in
+        assert s.device_j == pytest.approx(
+            s.duration_s * float(device_power(-5.0, veh)), rel=1e-9
+        )  # ... measured in
     trace, _ = _errors(segs, model)
     big = np.array([abs(s.energy_j) > 20e3 for s in segs])
     assert np.mean(trace[big]) < 0.01
-    unknown = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(stop_and_go(veh, seed=3, temperature_c=-5.0))
+    unknown = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(
+        stop_and_go(veh, seed=3, temperature_c=-5.0)
+    )
     assert all(np.isnan(s.device_j) and np.any(np.asarray(s.regressor[:N_DEVICE]) != 0) for s in unknown)
 
 
@@ -92,8 +129,12 @@ def test_trace_segments_are_chunk_invariant_and_resume_exactly(leaf):
     tel = stop_and_go(veh, seed=5, duration_s=600.0, measured_hvac=True)
     tm = TraceModel.from_model(model)
     whole = Segmenter(SegmenterConfig(), tm).push(tel)
+
     def fields(segs):  # every field, exactly (NaN as a marker: NaN != NaN)
-        return [tuple("nan" if isinstance(x, float) and x != x else x for x in dataclasses.astuple(s)) for s in segs]
+        return [
+            tuple("nan" if isinstance(x, float) and x != x else x for x in dataclasses.astuple(s))
+            for s in segs
+        ]
 
     for chunk in (1, 2, 7, 333, 1000):
         seg = Segmenter(SegmenterConfig(), tm)
@@ -126,12 +167,17 @@ def test_online_model_learns_from_trace_segments_steady_or_not(leaf):
     first, last = np.nanmean(errs[:10]), np.nanmean(errs[-20:])
     assert last < 0.5 * first
     frozen = OnlineModel(model, estimator="none")
-    assert np.nanmean([abs(frozen.predict(s)[0] / s.energy_j - 1) for s in segs[-20:] if abs(s.energy_j) > 20e3]) > last
+    assert (
+        np.nanmean([abs(frozen.predict(s)[0] / s.energy_j - 1) for s in segs[-20:] if abs(s.energy_j) > 20e3])
+        > last
+    )
 
 
 def test_mean_speed_config_ignores_a_segments_trace(leaf):
     veh, model = leaf
-    seg = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(stop_and_go(veh, seed=2, duration_s=400.0))[0]
+    seg = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(
+        stop_and_go(veh, seed=2, duration_s=400.0)
+    )[0]
     om = OnlineModel(model, regressor="mean-speed")
     p = om.prepare([seg])[0]
     assert not p.traced and p.known == 0.0
@@ -169,15 +215,27 @@ def test_power_basis_is_the_regressor_in_power_form_reversing_and_tail_included(
     T, m, g = rng.uniform(-20, 45, n), rng.uniform(1000, 1200, n), rng.uniform(-6, 6, n)
     w = rng.uniform(-20, 20, n)  # both wind regimes
     psi = tm.power_basis(v, T, m, g, w)
-    ref = regressor(np.maximum(v, 1e-9), T, m, g, w, model.wind_switch_ms, model.tail_basis) * (v / 500.0)[:, None]
+    ref = (
+        regressor(np.maximum(v, 1e-9), T, m, g, w, model.wind_switch_ms, model.tail_basis)
+        * (v / 500.0)[:, None]
+    )
     ref[:, :N_DEVICE] = np.stack([T**i for i in range(N_DEVICE)], axis=1) / 500.0
     scale = np.abs(ref).max(axis=0)  # per column (a cancellation in T^3 is relative to the column's size)
-    assert np.all(np.abs(psi - ref) <= 1e-12 * scale), np.max(np.abs(psi - ref) / np.where(scale > 0, scale, 1.0))
+    assert np.all(np.abs(psi - ref) <= 1e-12 * scale), np.max(
+        np.abs(psi - ref) / np.where(scale > 0, scale, 1.0)
+    )
 
 
 def test_measured_devices_take_the_model_terms_out_even_where_temperature_is_unknown():
     tm = TraceModel.from_model(GreyBoxModel.default())
     t = np.array([0.0, 1.0, 2.0])
-    r = tm.interval_rates(t, np.array([10.0, 11.0, 12.0]), np.array([20.0, np.nan, 20.0]), np.full(3, 1100.0),
-                          np.zeros(3), np.zeros(3), np.array([500.0, 500.0, 500.0]))  # fmt: skip
+    r = tm.interval_rates(
+        t,
+        np.array([10.0, 11.0, 12.0]),
+        np.array([20.0, np.nan, 20.0]),
+        np.full(3, 1100.0),
+        np.zeros(3),
+        np.zeros(3),
+        np.array([500.0, 500.0, 500.0]),
+    )
     assert np.all(r[:, :N_DEVICE] == 0.0)  # the measured power replaces the device terms (not NaN x 0)

@@ -70,7 +70,9 @@ def test_seed_reproducible():
 
 
 def test_beta3_from_drag_data():
-    b31, var, per_set = fit_beta3(TrainingConfig(n_drag_sets=8, n_points=40, noise_rel=0.0), np.random.default_rng(0))
+    b31, var, per_set = fit_beta3(
+        TrainingConfig(n_drag_sets=8, n_points=40, noise_rel=0.0), np.random.default_rng(0)
+    )
     assert b31 > 0 and var > 0 and per_set.size == 8
     assert np.std(per_set) < abs(b31)
 

@@ -96,7 +96,9 @@ def test_paper_preset_file_is_the_paper_vehicle():
 
 def test_paper_battery_energy_is_eq5_bit_for_bit():
     rng = np.random.default_rng(0)
-    v, t, m, g, w = (rng.uniform(lo, hi, 2000) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)])
+    v, t, m, g, w = (
+        rng.uniform(lo, hi, 2000) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)]
+    )
     np.testing.assert_array_equal(battery_energy(v, t, m, g, w, PAPER), baseline_energy(v, t, m, g, w))
 
 
@@ -104,17 +106,27 @@ def test_battery_split_hand_computed(tmp_path):
     car = load_vehicle_file(write(tmp_path, GOOD_TOML))
     v, t, m = 20.0, 10.0, 1600.0
     k = 0.5 * 0.3 * 1.225 * 2.2
-    hv = 100.0 + 100.0 * 8.0 * np.logaddexp(0.0, (21.0 - t) / 8.0) + 50.0 * 8.0 * np.logaddexp(0.0, (t - 21.0) / 8.0)
+    hv = (
+        100.0
+        + 100.0 * 8.0 * np.logaddexp(0.0, (21.0 - t) / 8.0)
+        + 50.0 * 8.0 * np.logaddexp(0.0, (t - 21.0) / 8.0)
+    )
     # climbing 2 deg: traction, divided by eta_traction
     th = np.deg2rad(2.0)
     f_up = m * G * (0.009 * np.cos(th) + np.sin(th)) + k * v * v
-    assert battery_energy(v, t, m, 2.0, 0.0, car) == pytest.approx((f_up / 0.9 + (300.0 + hv) / v) * 500.0, rel=1e-12)
+    assert battery_energy(v, t, m, 2.0, 0.0, car) == pytest.approx(
+        (f_up / 0.9 + (300.0 + hv) / v) * 500.0, rel=1e-12
+    )
     # descending 2 deg: regeneration at eta_regen (8 kW, below the 40 kW limit)
     f_dn = m * G * (0.009 * np.cos(th) - np.sin(th)) + k * v * v
     assert f_dn < 0 and -f_dn * 0.8 * v < 40e3
-    assert battery_energy(v, t, m, -2.0, 0.0, car) == pytest.approx((f_dn * 0.8 + (300.0 + hv) / v) * 500.0, rel=1e-12)
+    assert battery_energy(v, t, m, -2.0, 0.0, car) == pytest.approx(
+        (f_dn * 0.8 + (300.0 + hv) / v) * 500.0, rel=1e-12
+    )
     # steep fast descent: the battery takes at most 40 kW
-    assert battery_power(30.0, t, m, -8.0, 0.0, car) == pytest.approx(-40e3 + 300.0 + float(car.hvac.power(t)))
+    assert battery_power(30.0, t, m, -8.0, 0.0, car) == pytest.approx(
+        -40e3 + 300.0 + float(car.hvac.power(t))
+    )
     # below the 10 km/h cut-off the brakes are friction only
     assert battery_power(2.0, t, m, -3.0, 0.0, car) == pytest.approx(300.0 + float(car.hvac.power(t)))
 
@@ -122,7 +134,10 @@ def test_battery_split_hand_computed(tmp_path):
 def test_vehicle_file_fields(tmp_path):
     car = load_vehicle_file(write(tmp_path, GOOD_TOML))
     assert car.mass_range_kg == (1575.0, 1900.0)
-    assert car.ranges["temperature_c"] == (-15.0, 40.0) and car.ranges["grade_deg"] == TABLE_IV_RANGES["grade_deg"]
+    assert (
+        car.ranges["temperature_c"] == (-15.0, 40.0)
+        and car.ranges["grade_deg"] == TABLE_IV_RANGES["grade_deg"]
+    )
     assert car.regen_max_w == 40e3 and car.regen_min_speed_ms == pytest.approx(10 / 3.6)
     assert car.kinetic_mass(1600.0) == pytest.approx(1680.0)
     assert not car.lossless
@@ -133,7 +148,10 @@ def test_vehicle_file_fields(tmp_path):
     "edit, match",
     [
         (("[mass]", "colour = 'red'\n[mass]"), "unknown key"),
-        (("rotational_factor = 1.05", "rotational_factor = 1.05\nwheels = 4"), r"unknown key\(s\) in \[mass\]: 'wheels'"),
+        (
+            ("rotational_factor = 1.05", "rotational_factor = 1.05\nwheels = 4"),
+            r"unknown key\(s\) in \[mass\]: 'wheels'",
+        ),
         (("kerb_kg = 1500.0\n", ""), r"missing key\(s\) in \[mass\]: kerb_kg"),
         (("[drivetrain]\neta_traction = 0.9\neta_regen = 0.8\n", "[x_drivetrain_gone]\n"), "unknown key"),
         (("eta_traction = 0.9", "eta_traction = 1.2"), r"eta_traction must be in \(0, 1\]"),
@@ -143,12 +161,12 @@ def test_vehicle_file_fields(tmp_path):
         (("payload_kg = [75.0, 400.0]", "payload_kg = [400.0, 75.0]"), "low < high"),
         (("cd = 0.3", "cd = 0.0"), "cd and area_m2 must be > 0"),
         (("coefficient = 0.009", "coefficient = 0.009\nc2 = 1e-5"), "does not take c2"),
-        (("model = \"constant\"", "model = \"magic\""), "rolling.model must be one of"),
-        (("law = \"parametric\"", "law = \"eq12\""), "hvac law must be one of"),
+        (('model = "constant"', 'model = "magic"'), "rolling.model must be one of"),
+        (('law = "parametric"', 'law = "eq12"'), "hvac law must be one of"),
         (("heating_w_per_k = 100.0", "heating_w_per_k = -1.0"), "heating_w_per_k must be >= 0"),
         (("speed_ms = [5.0, 40.0]", "speed_ms = [0.0, 40.0]"), r"speed range must be > 0"),
         (("frontal_area_m2 = 2.2", "frontal_area_m2 = 2.2\ncda_m2 = 0.6"), "not both"),
-        (("name = \"my-car\"", "title = \"my-car\""), "unknown key"),
+        (('name = "my-car"', 'title = "my-car"'), "unknown key"),
         (("regen_max_kw = 40.0", "regen_max_kw = 0.0"), "regen_max_w must be > 0"),
     ],
 )
@@ -185,16 +203,19 @@ def test_vehicle_file_that_is_not_a_regular_file_is_refused_unread(tmp_path):
 
 def test_road_load_conversion_reproduces_the_coastdown(tmp_path):
     a_lbf, b_lbf_mph, c_lbf_mph2 = 30.0, 0.25, 0.0195
-    text = GOOD_TOML.replace('model = "constant"\ncoefficient = 0.009',
-                             f'model = "road-load"\na_lbf = {a_lbf}\nb_lbf_per_mph = {b_lbf_mph}\n'
-                             f'c_lbf_per_mph2 = {c_lbf_mph2}\ntest_mass_kg = 1650.0')  # fmt: skip
+    text = GOOD_TOML.replace(
+        'model = "constant"\ncoefficient = 0.009',
+        f'model = "road-load"\na_lbf = {a_lbf}\nb_lbf_per_mph = {b_lbf_mph}\n'
+        f"c_lbf_per_mph2 = {c_lbf_mph2}\ntest_mass_kg = 1650.0",
+    )
     car = load_vehicle_file(write(tmp_path, text))
     v = np.linspace(5.0, 40.0, 8)
     coast = (a_lbf * LBF_N) + (b_lbf_mph * LBF_N / MPH_MS) * v + (c_lbf_mph2 * LBF_N / MPH_MS**2) * v * v
     np.testing.assert_allclose(wheel_force(v, 20.0, 1650.0, 0.0, 0.0, car), coast, rtol=1e-9)
     # the same coefficients in SI give the same vehicle
-    si = road_load_to_rolling(a_lbf * LBF_N, b_lbf_mph * LBF_N / MPH_MS, c_lbf_mph2 * LBF_N / MPH_MS**2, 1650.0,
-                              car.k_aero)  # fmt: skip
+    si = road_load_to_rolling(
+        a_lbf * LBF_N, b_lbf_mph * LBF_N / MPH_MS, c_lbf_mph2 * LBF_N / MPH_MS**2, 1650.0, car.k_aero
+    )
     assert si["c1"] == pytest.approx(car.c1) and si["c2"] == pytest.approx(car.c2)
     with pytest.raises(VehicleError, match="below the aerodynamic drag"):
         road_load_to_rolling(130.0, 1.0, 0.1, 1650.0, car.k_aero)
@@ -273,7 +294,9 @@ def test_vehicle_from_dict_rejects_unknown_fields():
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "gbe_filters.replay", *args], capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "gbe_filters.replay", *args], capture_output=True, text=True, timeout=300
+    )
     return p.returncode, p.stdout, p.stderr
 
 
@@ -287,14 +310,18 @@ def test_gbe_vehicles_lists_presets():
 @pytest.mark.parametrize("edit", [("eta_traction = 0.9", "eta_traction = 1.5"), ("[mass]", "[masses]")])
 def test_gbe_fit_bad_vehicle_file_exit_2(tmp_path, edit):
     p = write(tmp_path, GOOD_TOML.replace(*edit, 1))
-    rc, _, err = run_cli("fit", "--vehicle", str(p), "--sets", "20", "--quiet", "--out", str(tmp_path / "m.json"))
+    rc, _, err = run_cli(
+        "fit", "--vehicle", str(p), "--sets", "20", "--quiet", "--out", str(tmp_path / "m.json")
+    )
     assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "m.json").exists()
 
 
 def test_fit_and_validate_a_preset_records_the_vehicle(tmp_path):
     out = tmp_path / "bolt.json"
-    rc, _, err = run_cli("fit", "--vehicle", "bolt-2020", "--sets", "80", "--points", "30", "--quiet", "--out", str(out))
+    rc, _, err = run_cli(
+        "fit", "--vehicle", "bolt-2020", "--sets", "80", "--points", "30", "--quiet", "--out", str(out)
+    )
     assert rc == 0, err
     model = GreyBoxModel.load(out)
     assert model.vehicle == load_preset("bolt-2020") and model.ranges == load_preset("bolt-2020").ranges
@@ -351,8 +378,9 @@ def test_lossless_vehicle_trains_like_the_paper():
     from gbe_filters.training import TrainingConfig, fit_model
     from gbe_filters.validation import validate
 
-    car = load_preset("model3-2022-rwd").with_changes(eta_traction=1.0, eta_regen=1.0, regen_max_w=math.inf,
-                                                      regen_min_speed_ms=0.0)  # fmt: skip
+    car = load_preset("model3-2022-rwd").with_changes(
+        eta_traction=1.0, eta_regen=1.0, regen_max_w=math.inf, regen_min_speed_ms=0.0
+    )
     s = validate(fit_model(TrainingConfig(vehicle=car, n_sets=120, n_points=30, seed=2)), n_test=1500).summary
     assert s["n_regen_region"] == 0
     assert s["p99_rel_error"] < 0.04 and s["mean_rel_error"] < 0.005

@@ -98,9 +98,11 @@ def compare_estimators(
         if isinstance(scenario, Scenario)
         else make_scenario(scenario, model, n_segments, seed, noise, n_eval)
     )
-    items = list(estimators.items()) if isinstance(estimators, Mapping) else [
-        (s if isinstance(s, str) else f"est{i}", s) for i, s in enumerate(estimators)
-    ]  # fmt: skip
+    items = (
+        list(estimators.items())
+        if isinstance(estimators, Mapping)
+        else [(s if isinstance(s, str) else f"est{i}", s) for i, s in enumerate(estimators)]
+    )
     if not items:
         raise InputError("no estimators to compare")
     v, t, m, g, w = sc.env
@@ -117,8 +119,10 @@ def compare_estimators(
     for name, spec in items:
         om = _build(spec, model, online_kwargs)
         if (om.model.wind_switch_ms, om.model.tail_basis) != (model.wind_switch_ms, model.tail_basis):
-            raise InputError(f"estimator {name!r} wraps a model with another wind switch or tail basis than "
-                             f"the comparison's model; pass that model as model=")  # fmt: skip
+            raise InputError(
+                f"estimator {name!r} wraps a model with another wind switch or tail basis than "
+                f"the comparison's model; pass that model as model="
+            )
         result.runs[name] = _run_one(name, om, sc, phi, regimes, gphi, gtail, truths, tracked_idx)
     return result
 
@@ -170,6 +174,13 @@ def _run_one(
         evaluate(k)
     stats = om.stats()
     return EstimatorRun(
-        name, np.array(errs), np.array(maxs), {p: np.array(a) for p, a in tracked.items()},
-        1e6 * elapsed / max(sc.n_segments, 1), stats, sc.eval_at, sc.target, sc.n_segments,
-    )  # fmt: skip
+        name,
+        np.array(errs),
+        np.array(maxs),
+        {p: np.array(a) for p, a in tracked.items()},
+        1e6 * elapsed / max(sc.n_segments, 1),
+        stats,
+        sc.eval_at,
+        sc.target,
+        sc.n_segments,
+    )

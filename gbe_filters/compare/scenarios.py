@@ -235,6 +235,16 @@ def make_scenario(
     energy = true_seg + noise * np.abs(true_seg) * rng.standard_normal(n)
     n_ev = n if name == "fig6" else n_eval
     return Scenario(
-        name, tuple(np.asarray(a, dtype=float) for a in env), energy, grid, truth_grid, _eval_points(n, n_ev),
-        noise, seed, float(dflt["target"]), change_at, ramp, desc,
-    )  # fmt: skip
+        name,
+        tuple(np.asarray(a, dtype=float) for a in env),
+        energy,
+        grid,
+        truth_grid,
+        _eval_points(n, n_ev),
+        noise,
+        seed,
+        float(dflt["target"]),
+        change_at,
+        ramp,
+        desc,
+    )

@@ -112,7 +112,9 @@ def check_estimator(
     res = rep.results
     obj = fresh()
     missing = [m for m in PROTOCOL_MEMBERS if not hasattr(obj, m)]
-    not_callable = [m for m in ("update", "predict", "state_dict") if hasattr(obj, m) and not callable(getattr(obj, m))]
+    not_callable = [
+        m for m in ("update", "predict", "state_dict") if hasattr(obj, m) and not callable(getattr(obj, m))
+    ]
     if missing or not_callable:
         res["members"] = _fail(f"missing {missing}, not callable {not_callable}")
         return _finish(rep, raise_on_failure)
@@ -132,10 +134,16 @@ def check_estimator(
         return _finish(rep, raise_on_failure)
     res["shapes"] = (True, "")
     rng = np.random.default_rng(seed)
-    checks = [("state_not_shared", _check_not_shared), ("predict", _check_predict),
-              ("update_result", _check_update_result), ("inputs_untouched", _check_inputs_untouched),
-              ("rejects_bad_input", _check_rejects), ("advance", _check_advance), ("state_dict", _check_state_dict),
-              ("restore", _check_restore)]  # fmt: skip
+    checks = [
+        ("state_not_shared", _check_not_shared),
+        ("predict", _check_predict),
+        ("update_result", _check_update_result),
+        ("inputs_untouched", _check_inputs_untouched),
+        ("rejects_bad_input", _check_rejects),
+        ("advance", _check_advance),
+        ("state_dict", _check_state_dict),
+        ("restore", _check_restore),
+    ]
     if learns:
         checks.insert(5, ("learns", _check_learns))
     for name, fn in checks:
@@ -208,9 +216,14 @@ def _check_rejects(est: Any, rng: np.random.Generator) -> tuple[bool, str]:
     good = probe.phi()
     bad_phi = good.copy()
     bad_phi[0] = math.nan
-    cases = [("NaN regressor", bad_phi, 1.0, 1.0), ("inf measurement", good, math.inf, 1.0),
-             ("NaN measurement", good, math.nan, 1.0), ("zero variance", good, 1.0, 0.0),
-             ("negative variance", good, 1.0, -1.0), ("NaN variance", good, 1.0, math.nan)]  # fmt: skip
+    cases = [
+        ("NaN regressor", bad_phi, 1.0, 1.0),
+        ("inf measurement", good, math.inf, 1.0),
+        ("NaN measurement", good, math.nan, 1.0),
+        ("zero variance", good, 1.0, 0.0),
+        ("negative variance", good, 1.0, -1.0),
+        ("NaN variance", good, 1.0, math.nan),
+    ]
     for label, phi, y, r in cases:
         before = _state(est)
         try:

@@ -27,14 +27,20 @@ class FrozenPrior:
     def __init__(self, theta0: ArrayLike, P0: ArrayLike) -> None:
         th = np.array(theta0, dtype=float)
         P = np.array(P0, dtype=float)
-        if th.ndim != 1 or P.shape != (th.shape[0],) * 2 or not (np.all(np.isfinite(th)) and np.all(np.isfinite(P))):
+        if (
+            th.ndim != 1
+            or P.shape != (th.shape[0],) * 2
+            or not (np.all(np.isfinite(th)) and np.all(np.isfinite(P)))
+        ):
             raise InputError("FrozenPrior: theta0 must be (n,) and P0 (n, n), finite")
         self._theta = th
         self._P = 0.5 * (P + P.T)
         self.n_frozen = 0
 
     @classmethod
-    def from_model(cls, model: Any, regime: str = "main", prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD) -> FrozenPrior:
+    def from_model(
+        cls, model: Any, regime: str = "main", prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
+    ) -> FrozenPrior:
         """The prior of one regime of a fitted model (:func:`~gbe_filters.filters.priors.prior_from_model`)."""
         theta0, P0, _ = prior_from_model(model, regime, prior_rel_std)
         return cls(theta0, P0)
@@ -70,8 +76,13 @@ class FrozenPrior:
         return {"n_updates": 0, "n_rejected": self.n_frozen, "rejected_by": {"frozen": self.n_frozen}}
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "version": STATE_VERSION, "theta": self._theta.tolist(), "P": self._P.tolist(),
-                "n_frozen": self.n_frozen}  # fmt: skip
+        return {
+            "kind": self.kind,
+            "version": STATE_VERSION,
+            "theta": self._theta.tolist(),
+            "P": self._P.tolist(),
+            "n_frozen": self.n_frozen,
+        }
 
     @classmethod
     def from_state_dict(cls, d: Any) -> FrozenPrior:

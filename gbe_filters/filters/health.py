@@ -151,7 +151,20 @@ def longrun_health(
         done += m
     final = abs(est.predict(phi)[0] / y_true - 1.0)
     return HealthReport(
-        n_updates, accepted, est.n_rejected, est.n_bounded, est.n_saturated, counts["checks"],
-        counts["sym"], counts["spd"], counts["bound"], counts["finite"], counts["band"],
-        max_ratio, float(min_eig), max_cond, float(final), time.perf_counter() - t0,
-    )  # fmt: skip
+        n_updates,
+        accepted,
+        est.n_rejected,
+        est.n_bounded,
+        est.n_saturated,
+        counts["checks"],
+        counts["sym"],
+        counts["spd"],
+        counts["bound"],
+        counts["finite"],
+        counts["band"],
+        max_ratio,
+        float(min_eig),
+        max_cond,
+        float(final),
+        time.perf_counter() - t0,
+    )

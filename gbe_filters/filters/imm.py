@@ -125,8 +125,10 @@ def _pos(name: str, x: Any, *, allow_zero: bool = False, upper: float = math.inf
         raise InputError(f"{name} must be a number, got {x!r}") from None
     ok = (v >= 0.0 if allow_zero else v > 0.0) and v <= upper and math.isfinite(v)
     if not ok:
-        raise InputError(f"{name} must be {'>= 0' if allow_zero else '> 0'}"
-                         f"{'' if upper == math.inf else f' and <= {upper:g}'}, got {x!r}")  # fmt: skip
+        raise InputError(
+            f"{name} must be {'>= 0' if allow_zero else '> 0'}"
+            f"{'' if upper == math.inf else f' and <= {upper:g}'}, got {x!r}"
+        )
     return v
 
 
@@ -197,7 +199,9 @@ class ImmSettings:
         for k in ("p_enter_change", "p_leave_change"):
             object.__setattr__(self, k, _pos(k, getattr(self, k), upper=1.0))
         if self.p_enter_change + self.p_leave_change > 1.0:
-            raise InputError("p_enter_change + p_leave_change must be <= 1 (a transition matrix with a real k-th power)")
+            raise InputError(
+                "p_enter_change + p_leave_change must be <= 1 (a transition matrix with a real k-th power)"
+            )
         object.__setattr__(self, "prior_std", _pos("prior_std", self.prior_std))
         vc = _pos("var_cap", self.var_cap)
         if vc < 1.0:
@@ -211,7 +215,9 @@ class ImmSettings:
         links = tuple(links)
         bad = [x for x in links if x not in LINK_TERMS]
         if bad or len(set(links)) != len(links):
-            raise InputError(f"link_groups: unknown or repeated {bad or links} (known: {', '.join(LINK_TERMS)})")
+            raise InputError(
+                f"link_groups: unknown or repeated {bad or links} (known: {', '.join(LINK_TERMS)})"
+            )
         clash = set(links) & set(groups)
         if clash:
             raise InputError(f"link group(s) {', '.join(sorted(clash))} clash with sub-parameter group names")
@@ -219,7 +225,9 @@ class ImmSettings:
         gp = self.group_prior_std
         if not isinstance(gp, Mapping):
             raise InputError("group_prior_std must be a mapping group name -> standard deviation")
-        object.__setattr__(self, "group_prior_std", {str(k): _pos(f"group_prior_std[{k}]", v) for k, v in gp.items()})
+        object.__setattr__(
+            self, "group_prior_std", {str(k): _pos(f"group_prior_std[{k}]", v) for k, v in gp.items()}
+        )
 
     @property
     def all_groups(self) -> tuple[str, ...]:
@@ -231,12 +239,19 @@ class ImmSettings:
         return np.array([self.group_prior_std.get(g, self.prior_std) for g in self.all_groups])
 
     def to_dict(self) -> dict[str, Any]:
-        return {"groups": {k: list(v) for k, v in self.groups.items()}, "step_km": self.step_km,
-                "drift_std": self.drift_std, "change_std": self.change_std,
-                "p_enter_change": self.p_enter_change, "p_leave_change": self.p_leave_change,
-                "prior_std": self.prior_std, "var_cap": self.var_cap,
-                "robust_dof": self.robust_dof, "link_groups": list(self.link_groups),
-                "group_prior_std": dict(self.group_prior_std)}  # fmt: skip
+        return {
+            "groups": {k: list(v) for k, v in self.groups.items()},
+            "step_km": self.step_km,
+            "drift_std": self.drift_std,
+            "change_std": self.change_std,
+            "p_enter_change": self.p_enter_change,
+            "p_leave_change": self.p_leave_change,
+            "prior_std": self.prior_std,
+            "var_cap": self.var_cap,
+            "robust_dof": self.robust_dof,
+            "link_groups": list(self.link_groups),
+            "group_prior_std": dict(self.group_prior_std),
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ImmSettings:
@@ -295,12 +310,21 @@ class ImmCorrection:
     untouched).
     """
 
-    def __init__(self, n_groups: int, settings: ImmSettings, residual_cov: ArrayLike | None = None,
-                 prior_std: ArrayLike | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        n_groups: int,
+        settings: ImmSettings,
+        residual_cov: ArrayLike | None = None,
+        prior_std: ArrayLike | None = None,
+    ) -> None:
         G = int(n_groups)
         self.settings = settings
         self._G = G
-        sd = np.full(G, settings.prior_std) if prior_std is None else np.array(prior_std, dtype=float).reshape(-1)
+        sd = (
+            np.full(G, settings.prior_std)
+            if prior_std is None
+            else np.array(prior_std, dtype=float).reshape(-1)
+        )
         if sd.shape != (G,) or not (np.isfinite(sd).all() and (sd > 0).all()):
             raise InputError(f"prior_std must be {G} positive numbers")
         pv = sd**2
@@ -319,7 +343,9 @@ class ImmCorrection:
         self._ab = (settings.p_enter_change, settings.p_leave_change)
         self._odometer_km = 0.0
         self.n_updates = 0
-        self._info = np.zeros((G, G))  # the data's information on the groups, sum psi_g psi_h / r (observability)
+        self._info = np.zeros(
+            (G, G)
+        )  # the data's information on the groups, sum psi_g psi_h / r (observability)
 
     def _set_state(self, X: np.ndarray, P: np.ndarray, mu: list[float]) -> None:
         """Install mode means, covariances (C-contiguous, updated in place) and probabilities."""
@@ -490,7 +516,11 @@ class ImmCorrection:
             if what == "scale":
                 groups[n] = {"scale": 1.0 + float(x[i]), "std": sd, "observable": bool(informed[i])}
             else:  # an added power (kW state): report it in W
-                groups[n] = {"added_w": float(x[i]) * unit, "std_w": sd * unit, "observable": bool(informed[i])}
+                groups[n] = {
+                    "added_w": float(x[i]) * unit,
+                    "std_w": sd * unit,
+                    "observable": bool(informed[i]),
+                }
         return {
             "groups": groups,
             "unobservable_groups": [n for i, n in enumerate(names) if not informed[i]],
@@ -519,14 +549,20 @@ class ImmCorrection:
         G, m = int(d["n_groups"]), int(d["n_state"])
         if not 1 <= G <= m:
             raise ValueError(f"{G} groups in a state of length {m}")
-        settings = {"link_groups": (), "group_prior_std": {}, **d["settings"]}  # a version-1 state had neither
+        settings = {
+            "link_groups": (),
+            "group_prior_std": {},
+            **d["settings"],
+        }  # a version-1 state had neither
         obj = cls(G, ImmSettings.from_dict(settings), np.eye(m - G), d.get("prior_std"))
         X = np.array(d["x"], dtype=float)
         P = np.array(d["P"], dtype=float)
         mu = [float(x) for x in d["mu"]]
         if X.shape != (2, m) or P.shape != (2, m, m) or len(mu) != 2:
             raise ValueError(f"array shapes do not match a state of length {m} and 2 modes")
-        if not (np.isfinite(X).all() and np.isfinite(P).all() and all(math.isfinite(v) and v >= 0 for v in mu)):
+        if not (
+            np.isfinite(X).all() and np.isfinite(P).all() and all(math.isfinite(v) and v >= 0 for v in mu)
+        ):
             raise ValueError("NaN/inf or negative mode probability")
         if not np.allclose(P, np.swapaxes(P, 1, 2), rtol=1e-9, atol=1e-12 * float(np.abs(P).max() or 1.0)):
             raise ValueError("covariances are not symmetric")
@@ -571,9 +607,16 @@ class ImmEstimator:
     noise_model: ClassVar[str] = "adaptive"
     """The segment noise model it is meant for (``OnlineConfig(noise_model="auto")``)."""
 
-    def __init__(self, theta0: ArrayLike, loading: ArrayLike, core: ImmCorrection,
-                 group_names: Sequence[str], regime: str = "main", link_terms: Sequence[str] = (),
-                 unit_distance_m: float | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        theta0: ArrayLike,
+        loading: ArrayLike,
+        core: ImmCorrection,
+        group_names: Sequence[str],
+        regime: str = "main",
+        link_terms: Sequence[str] = (),
+        unit_distance_m: float | None = None,
+    ) -> None:
         th = np.array(theta0, dtype=float)
         T = np.array(loading, dtype=float)
         if th.ndim != 1 or not np.isfinite(th).all():
@@ -585,7 +628,7 @@ class ImmEstimator:
             raise InputError("one name per group")
         links = tuple(str(x) for x in link_terms)
         names = tuple(str(g) for g in group_names)
-        if any(x not in LINK_TERMS for x in links) or names[len(names) - len(links):] != links:
+        if any(x not in LINK_TERMS for x in links) or names[len(names) - len(links) :] != links:
             raise InputError("link terms must be known link groups and the last groups of the state")
         self._n = n
         self._shape = (n,)
@@ -596,7 +639,9 @@ class ImmEstimator:
         g0 = core.n_groups - len(links)
         self._unit_distance_m = None
         if "base" in links:  # the base power moves b_m1_1 (the device law's constant, W * d_u) absolutely
-            if unit_distance_m is None or not (float(unit_distance_m) > 0 and math.isfinite(float(unit_distance_m))):
+            if unit_distance_m is None or not (
+                float(unit_distance_m) > 0 and math.isfinite(float(unit_distance_m))
+            ):
                 raise InputError("the base link group needs the model's unit distance")
             self._unit_distance_m = float(unit_distance_m)
             self._A[0, g0 + links.index("base")] = BASE_UNIT_W * self._unit_distance_m
@@ -621,8 +666,13 @@ class ImmEstimator:
 
     # -- construction ------------------------------------------------------------------
     @classmethod
-    def shared(cls, model: Any, settings: ImmSettings | None = None, regimes: Sequence[str] | None = None,
-               residual_std: float | None = DEFAULT_RESIDUAL_STD) -> dict[str, ImmEstimator]:  # fmt: skip
+    def shared(
+        cls,
+        model: Any,
+        settings: ImmSettings | None = None,
+        regimes: Sequence[str] | None = None,
+        residual_std: float | None = DEFAULT_RESIDUAL_STD,
+    ) -> dict[str, ImmEstimator]:
         """One view per regime of ``model`` on one shared correction state.
 
         ``residual_std``: prior relative standard deviation of each
@@ -651,12 +701,27 @@ class ImmEstimator:
             T = np.hstack([T, np.eye(n)])
         core = ImmCorrection(len(s.all_groups), s, R, s.prior_stds())
         names = s.all_groups
-        return {r: cls(np.asarray(model.theta[r], dtype=float), T, core, names, r, s.link_groups,
-                       float(model.unit_distance_m)) for r in regimes}  # fmt: skip
+        return {
+            r: cls(
+                np.asarray(model.theta[r], dtype=float),
+                T,
+                core,
+                names,
+                r,
+                s.link_groups,
+                float(model.unit_distance_m),
+            )
+            for r in regimes
+        }
 
     @classmethod
-    def from_model(cls, model: Any, regime: str = "main", settings: ImmSettings | None = None,
-                   residual_std: float | None = DEFAULT_RESIDUAL_STD) -> ImmEstimator:  # fmt: skip
+    def from_model(
+        cls,
+        model: Any,
+        regime: str = "main",
+        settings: ImmSettings | None = None,
+        residual_std: float | None = DEFAULT_RESIDUAL_STD,
+    ) -> ImmEstimator:
         """A view of one regime on a correction state of its own (not shared)."""
         return cls.shared(model, settings, (regime,), residual_std)[regime]
 
@@ -732,7 +797,9 @@ class ImmEstimator:
             return self._B
         if width == self._shape_ext[0] and self._links:
             return self._B_ext
-        extra = f" or {self._shape_ext[0]} (with the link terms {', '.join(self._links)})" if self._links else ""
+        extra = (
+            f" or {self._shape_ext[0]} (with the link terms {', '.join(self._links)})" if self._links else ""
+        )
         raise InputError(f"phi must have last dimension {self._n}{extra}, got {width}")
 
     def psi(self, phi: np.ndarray) -> np.ndarray:
@@ -802,8 +869,14 @@ class ImmEstimator:
 
     def counters(self) -> dict[str, Any]:
         """Update counts of this view plus the shared state's group report (scales, observability, modes)."""
-        return {"n_updates": self.n_updates, "n_rejected": self.n_rejected, "rejected_by": dict(self.rejected_by),
-                "n_saturated": 0, "n_bounded": 0, **self._core.group_report(self._names)}  # fmt: skip
+        return {
+            "n_updates": self.n_updates,
+            "n_rejected": self.n_rejected,
+            "rejected_by": dict(self.rejected_by),
+            "n_saturated": 0,
+            "n_bounded": 0,
+            **self._core.group_report(self._names),
+        }
 
     # -- save / restore ---------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -833,8 +906,15 @@ class ImmEstimator:
         try:
             if core is None:
                 core = ImmCorrection.from_state_dict(d["core"])
-            obj = cls(d["theta0"], d["loading"], core, d["group_names"], d["regime"], d.get("link_terms", ()),
-                      d.get("unit_distance_m"))  # fmt: skip
+            obj = cls(
+                d["theta0"],
+                d["loading"],
+                core,
+                d["group_names"],
+                d["regime"],
+                d.get("link_terms", ()),
+                d.get("unit_distance_m"),
+            )
             obj._odometer_km = float(d["odometer_km"])
             if not math.isfinite(obj._odometer_km):
                 raise ValueError("odometer is not finite")
@@ -843,7 +923,9 @@ class ImmEstimator:
         except EstimatorStateError:
             raise
         except (KeyError, TypeError, ValueError, AttributeError, InputError) as exc:
-            raise EstimatorStateError(f"malformed imm estimator state ({type(exc).__name__}: {exc})") from None
+            raise EstimatorStateError(
+                f"malformed imm estimator state ({type(exc).__name__}: {exc})"
+            ) from None
         return obj
 
     @classmethod
@@ -861,5 +943,7 @@ class ImmEstimator:
 
     def __repr__(self) -> str:
         mu = self._core._mu
-        return (f"ImmEstimator(regime={self.regime!r}, groups={len(self._names)}, updates={self.n_updates}, "
-                f"p_change={mu[1]:.3g})")  # fmt: skip
+        return (
+            f"ImmEstimator(regime={self.regime!r}, groups={len(self._names)}, updates={self.n_updates}, "
+            f"p_change={mu[1]:.3g})"
+        )

@@ -106,8 +106,15 @@ class Estimator(Protocol):
 PROTOCOL_MEMBERS = ("update", "predict", "theta", "P", "state_dict")
 """Names of the protocol's members."""
 
-OPTIONAL_MEMBERS = ("from_state_dict", "from_state_dicts", "counters", "predict_mean", "n_params", "noise_model",
-                    "advance")  # fmt: skip
+OPTIONAL_MEMBERS = (
+    "from_state_dict",
+    "from_state_dicts",
+    "counters",
+    "predict_mean",
+    "n_params",
+    "noise_model",
+    "advance",
+)
 """Optional members the library uses when present (see the module docstring)."""
 
 
@@ -170,4 +177,3 @@ class BatchResult(NamedTuple):
     saturated: bool
     n_clipped: int
     bounded: bool
-

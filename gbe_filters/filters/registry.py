@@ -177,8 +177,8 @@ def register_estimator(
 
 BUILTIN_KINDS: dict[str, str] = {
     "imm": "structured scale corrections (HVAC, rolling, gravity, aero; on trace-integrated segments also "
-           "kinetic energy, regeneration and a base power) shared by both wind regimes, "
-           "two-mode IMM (drift / change) advanced per km driven (the default)",
+    "kinetic energy, regeneration and a base power) shared by both wind regimes, "
+    "two-mode IMM (drift / change) advanced per km driven (the default)",
     "rls": "RLS with forgetting and saturation (eq 13-16)",
     "kf": "Kalman filter with fading memory 1/sqrt(lambda): equivalent to RLS",
     "kf-rw": "random-walk Kalman filter (process noise per update, no forgetting)",
@@ -220,7 +220,10 @@ def make_estimator(
 
 
 def make_estimators(
-    kind: str, model: Any, settings: EstimatorSettings | None = None, regimes: Sequence[str] = ("main", "tail")
+    kind: str,
+    model: Any,
+    settings: EstimatorSettings | None = None,
+    regimes: Sequence[str] = ("main", "tail"),
 ) -> dict[str, Estimator]:
     """Estimators of ``kind`` for the regimes of ``model`` (sharing state where the kind does)."""
     entry = _entry(kind)
@@ -271,21 +274,46 @@ def _load_builtin() -> None:
     def imm_restore_all(states: Mapping[str, Any]) -> dict[str, Estimator]:
         return dict(ImmEstimator.from_state_dicts(states))
 
-    register_estimator("imm", imm, BUILTIN_KINDS["imm"], ImmEstimator.from_state_dict, build_all=imm_all, restore_all=imm_restore_all,
-                       noise_model="adaptive")  # fmt: skip
+    register_estimator(
+        "imm",
+        imm,
+        BUILTIN_KINDS["imm"],
+        ImmEstimator.from_state_dict,
+        build_all=imm_all,
+        restore_all=imm_restore_all,
+        noise_model="adaptive",
+    )
 
     def rls(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
-        return RLS.from_model(model, regime, forgetting=s.forgetting, prior_rel_std=s.prior_rel_std,
-                              saturation=s.saturation, var_bound=s.var_bound)  # fmt: skip
+        return RLS.from_model(
+            model,
+            regime,
+            forgetting=s.forgetting,
+            prior_rel_std=s.prior_rel_std,
+            saturation=s.saturation,
+            var_bound=s.var_bound,
+        )
 
     def kf(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
-        return KalmanEstimator.from_model(model, regime, forgetting=s.forgetting, prior_rel_std=s.prior_rel_std,
-                                          saturation=s.saturation, var_bound=s.var_bound)  # fmt: skip
+        return KalmanEstimator.from_model(
+            model,
+            regime,
+            forgetting=s.forgetting,
+            prior_rel_std=s.prior_rel_std,
+            saturation=s.saturation,
+            var_bound=s.var_bound,
+        )
 
     def kf_rw(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
-        return KalmanEstimator.from_model(model, regime, forgetting=1.0, prior_rel_std=s.prior_rel_std,
-                                          saturation=s.saturation, var_bound=s.var_bound,
-                                          process_noise_rel=s.process_noise_rel)  # fmt: skip
+        return KalmanEstimator.from_model(
+            model,
+            regime,
+            forgetting=1.0,
+            prior_rel_std=s.prior_rel_std,
+            saturation=s.saturation,
+            var_bound=s.var_bound,
+            process_noise_rel=s.process_noise_rel,
+        )
 
     register_estimator("rls", rls, BUILTIN_KINDS["rls"])
     register_estimator("kf", kf, BUILTIN_KINDS["kf"])

@@ -663,9 +663,12 @@ class SquareRootEstimator:
         except (KeyError, TypeError, ValueError, AttributeError, InputError) as exc:
             raise EstimatorStateError(f"malformed estimator state ({type(exc).__name__}: {exc})") from None
         shapes_ok = (
-            obj._active.shape == (n,) and obj._scale.shape == (n,) and obj._theta_ref.shape == (n,)
-            and th_s.shape == (n,) and S.shape == (n, n)
-        )  # fmt: skip
+            obj._active.shape == (n,)
+            and obj._scale.shape == (n,)
+            and obj._theta_ref.shape == (n,)
+            and th_s.shape == (n,)
+            and S.shape == (n, n)
+        )
         if not shapes_ok:
             raise EstimatorStateError(f"malformed estimator state (array shapes do not match n = {n})")
         arrays = (obj._scale, obj._theta_ref, th_s, S, np.array([obj._kappa, obj._mub]))

@@ -53,9 +53,11 @@ if TYPE_CHECKING:  # pragma: no cover
     from .router import Route, Router
 
 
-GAP_MEANING = ("upper bound: the route's energy exceeds the optimum under the budget by at most this (energy - Lagrangian "
-               "lower bound); with a lossy drivetrain the arcs' speed-change energy is priced at the unbudgeted "
-               "speeds, which makes the bound approximate")  # fmt: skip
+GAP_MEANING = (
+    "upper bound: the route's energy exceeds the optimum under the budget by at most this (energy - Lagrangian "
+    "lower bound); with a lossy drivetrain the arcs' speed-change energy is priced at the unbudgeted "
+    "speeds, which makes the bound approximate"
+)
 BINDING_RTOL = 1e-6
 
 
@@ -113,8 +115,12 @@ class ParetoPoint:
     edges: tuple[str, ...]
 
     def to_dict(self) -> dict:
-        return {"mu_j_per_s": self.mu_j_per_s, "time_s": self.time_s, "energy_j": self.energy_j,
-                "n_edges": len(self.edges)}  # fmt: skip
+        return {
+            "mu_j_per_s": self.mu_j_per_s,
+            "time_s": self.time_s,
+            "energy_j": self.energy_j,
+            "n_edges": len(self.edges),
+        }
 
 
 def route_speeds_for_budget(
@@ -215,9 +221,17 @@ def solve_budget(
     gap = max(best.energy_j - lower, 0.0)
     basis = best.non_gravity_energy_j
     return BudgetResult(
-        best, budget_s, mu, lower, gap, 100.0 * gap / basis if basis > 0 else 0.0,
-        t_min, it, len(paths), False,
-    )  # fmt: skip
+        best,
+        budget_s,
+        mu,
+        lower,
+        gap,
+        100.0 * gap / basis if basis > 0 else 0.0,
+        t_min,
+        it,
+        len(paths),
+        False,
+    )
 
 
 def simple_with_budget(

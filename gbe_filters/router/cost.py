@@ -66,7 +66,11 @@ def coefficients(model: GreyBoxModel, temperature: np.ndarray, mass: float, wind
     Equal to ``model.coefficients(temperature, mass, 0, wind)``.
     """
     tail = is_tail(wind, model.wind_switch_ms)
-    th = np.where(tail[:, None], model.theta["tail"], model.theta["main"]) if tail.any() else model.theta["main"]
+    th = (
+        np.where(tail[:, None], model.theta["tail"], model.theta["main"])
+        if tail.any()
+        else model.theta["main"]
+    )
     t = np.broadcast_to(np.asarray(temperature, dtype=float), wind.shape)
     w2 = wind * wind
     out = np.empty(wind.shape + (5,))
@@ -117,8 +121,12 @@ class EdgeCosts:
     seg_wait_s: np.ndarray  # expected signal wait (arcs through traffic lights)
     regen: RegenLimits
     tail_basis: str = "cubic"
-    train: Drivetrain | None = None  # the drivetrain whose speed-change losses the arcs carry (None: lossless)
-    seg_kinetic_j: np.ndarray | None = None  # expected speed-change energy per segment at v* (:mod:`.kinetic`)
+    train: Drivetrain | None = (
+        None  # the drivetrain whose speed-change losses the arcs carry (None: lossless)
+    )
+    seg_kinetic_j: np.ndarray | None = (
+        None  # expected speed-change energy per segment at v* (:mod:`.kinetic`)
+    )
     junctions: dict | None = None  # per arc p_stop / slow_to (:func:`.kinetic.junction_arrays`)
 
     # -- edge / arc views ------------------------------------------------------
@@ -163,29 +171,39 @@ class EdgeCosts:
         dev = self.device_energy(v, idx)
         return self.regen.slope(e_model - dev, self.seg_length_m[idx] / v, v)
 
-    def route_kinetic(self, network: Network, edges: np.ndarray, arcs: np.ndarray, v: np.ndarray,
-                      vi: np.ndarray) -> tuple[float, np.ndarray]:  # fmt: skip
+    def route_kinetic(
+        self, network: Network, edges: np.ndarray, arcs: np.ndarray, v: np.ndarray, vi: np.ndarray
+    ) -> tuple[float, np.ndarray]:
         """Expected speed-change energy of a route at its speeds: (start from rest, per arc), J (:mod:`.kinetic`)."""
         if self.train is None:
             return 0.0, np.zeros(arcs.shape)
         j = self.junctions
-        per_arc = arc_kinetic_j(self.train, self.mass_kg, v[:-1], vi, v[1:], j["p_stop"][arcs], j["slow_to"][arcs],
-                                network.length_m[edges[:-1]], network.length_m[edges[1:]])  # fmt: skip
+        per_arc = arc_kinetic_j(
+            self.train,
+            self.mass_kg,
+            v[:-1],
+            vi,
+            v[1:],
+            j["p_stop"][arcs],
+            j["slow_to"][arcs],
+            network.length_m[edges[:-1]],
+            network.length_m[edges[1:]],
+        )
         return self.end_kinetic(float(v[0]), float(v[-1])), per_arc
 
     def end_kinetic(self, v_first: float, v_last: float) -> float:
         """Speed-change energy of a route's start from rest and stop at its end (J; 0 when lossless)."""
         if self.train is None:
             return 0.0
-        return start_kinetic_j(self.train, self.mass_kg, v_first) + end_kinetic_j(self.train, self.mass_kg, v_last)
+        return start_kinetic_j(self.train, self.mass_kg, v_first) + end_kinetic_j(
+            self.train, self.mass_kg, v_last
+        )
 
     def energy_at(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
         """Battery energy (J) of segments ``idx`` at speeds ``v`` (model energy, regeneration link, waits)."""
         return self.linked(self.model_energy(v, idx), v, idx) + self.wait_energy(idx)
 
-    def priced(
-        self, mu: float, idx: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def priced(self, mu: float, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Speeds, energies and times minimising energy + mu * time per segment (all or ``idx``)."""
         if mu == 0.0 and idx is None:
             return self.seg_speed_ms, self.seg_energy_j, self.seg_time_s
@@ -200,7 +218,9 @@ class EdgeCosts:
         e = self.linked(e_model, v, sl)
         if not self.regen.lossless:  # a power cap or cut-off can move the best speed: search the range
             road = e_model - self.device_energy(v, sl)
-            moved = np.flatnonzero((road < 0.0) & (self.regen.slope(road, length / v, v) != self.regen.efficiency))
+            moved = np.flatnonzero(
+                (road < 0.0) & (self.regen.slope(road, length / v, v) != self.regen.efficiency)
+            )
             if moved.size:
                 v, e = v.copy(), e.copy()
                 v[moved], e[moved] = self._grid_best(sl, moved, v[moved], mu)
@@ -211,8 +231,10 @@ class EdgeCosts:
         """Best of v0 and k speeds over [lo, hi] for energy (regen bounded) + mu * time."""
         sel = np.arange(self.seg_length_m.shape[0])[sl][rows]
         frac = np.linspace(0.0, 1.0, k)[None, :]
-        cand = np.concatenate([v0[:, None], self.seg_lo_ms[sel, None] + frac * (self.seg_hi_ms - self.seg_lo_ms)[sel, None]],
-                              axis=1)  # fmt: skip
+        cand = np.concatenate(
+            [v0[:, None], self.seg_lo_ms[sel, None] + frac * (self.seg_hi_ms - self.seg_lo_ms)[sel, None]],
+            axis=1,
+        )
         em = unit_energy(self.seg_beta[sel][:, None, :], cand, self.seg_wind_ms[sel, None], self.tail_basis)
         em = em * self.scale[sel, None]
         tt = self.seg_length_m[sel, None] / cand
@@ -264,11 +286,25 @@ def edge_costs(
     b03 = np.where(is_tail(wind, model.wind_switch_ms), model.theta["tail"][B03], model.theta["main"][B03])
     beta[:, 1] += env.mass_kg * b03 * seg["grade_sine"]  # b_0's m b_03 sin(theta), eq (12)
     c = EdgeCosts(
-        n_edges=network.n_edges, seg_temperature_c=temp, seg_wind_ms=wind, mass_kg=env.mass_kg, seg_beta=beta,
-        seg_lo_ms=lo, seg_hi_ms=hi, scale=scale, seg_length_m=seg["length"], unit_distance_m=model.unit_distance_m,
-        seg_kappa=env.mass_kg * b03 / model.unit_distance_m, seg_speed_ms=lo, seg_energy_j=lo, seg_time_s=lo,
-        below_model_speed=below, seg_wait_s=seg["wait"], regen=regen, tail_basis=tb,
-    )  # fmt: skip
+        n_edges=network.n_edges,
+        seg_temperature_c=temp,
+        seg_wind_ms=wind,
+        mass_kg=env.mass_kg,
+        seg_beta=beta,
+        seg_lo_ms=lo,
+        seg_hi_ms=hi,
+        scale=scale,
+        seg_length_m=seg["length"],
+        unit_distance_m=model.unit_distance_m,
+        seg_kappa=env.mass_kg * b03 / model.unit_distance_m,
+        seg_speed_ms=lo,
+        seg_energy_j=lo,
+        seg_time_s=lo,
+        below_model_speed=below,
+        seg_wait_s=seg["wait"],
+        regen=regen,
+        tail_basis=tb,
+    )
     c.seg_speed_ms, c.seg_energy_j, c.seg_time_s = c._solve(slice(None), 0.0)
     if train is not None and not train.lossless:  # a lossy drivetrain pays for speed changes (.kinetic)
         if "junctions" not in seg:  # static per network: kept in the router's segment arrays
@@ -277,8 +313,17 @@ def edge_costs(
         n, v = network.n_edges, c.seg_speed_ms
         kin = np.zeros_like(v)
         tail, head = network.arc_tail, network.succ_indices
-        kin[n:] = arc_kinetic_j(train, env.mass_kg, v[tail], v[n:], v[head], c.junctions["p_stop"],
-                                c.junctions["slow_to"], network.length_m[tail], network.length_m[head])  # fmt: skip
+        kin[n:] = arc_kinetic_j(
+            train,
+            env.mass_kg,
+            v[tail],
+            v[n:],
+            v[head],
+            c.junctions["p_stop"],
+            c.junctions["slow_to"],
+            network.length_m[tail],
+            network.length_m[head],
+        )
         c.seg_kinetic_j = kin
         c.seg_energy_j = c.seg_energy_j + kin
     return c
@@ -295,7 +340,9 @@ def simple_costs(
     No wind, no HVAC, fixed f_r.  The gravity part of an edge is ``m g dz``
     (potential coefficient ``m g``); internal lanes have none.
     """
-    flat = simple_energy(network.speed_limit_ms, mass_kg, 0.0, params, rolling_coeff, distance=network.length_m)
+    flat = simple_energy(
+        network.speed_limit_ms, mass_kg, 0.0, params, rolling_coeff, distance=network.length_m
+    )
     a = network.arcs
     arc = simple_energy(a.speed_limit_ms, mass_kg, 0.0, params, rolling_coeff, distance=a.length_m)
     return flat + mass_kg * G * network.dz, arc  # cos(theta) ~ 1 as in the grey-box

@@ -16,7 +16,9 @@ def physics_model(rel_std: float = PHYSICS_REL_STD) -> GreyBoxModel:
     """Grey-box model with the exact physics theta (:func:`physics_theta`) and a small diagonal covariance."""
     th = physics_theta()
     cov = np.diag((rel_std * np.abs(th)) ** 2)
-    return GreyBoxModel({"main": th, "tail": th}, {"main": cov, "tail": cov}, metadata={"source": "physics_theta"})
+    return GreyBoxModel(
+        {"main": th, "tail": th}, {"main": cov, "tail": cov}, metadata={"source": "physics_theta"}
+    )
 
 
 def default_model() -> tuple[GreyBoxModel, str]:

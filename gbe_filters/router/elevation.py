@@ -76,7 +76,9 @@ def edge_grade_deg(z: np.ndarray, tail: np.ndarray, head: np.ndarray, length: np
     return np.rad2deg(np.arcsin(np.clip(s, -1.0, 1.0)))
 
 
-def _undirected(a: np.ndarray, b: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _undirected(
+    a: np.ndarray, b: np.ndarray, length: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One segment per junction pair (shortest span), self-loops removed."""
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     keep = lo != hi
@@ -146,7 +148,9 @@ def condition_elevation(
     raw_g = np.abs(z[hb] - z[ta]) / span
     has_z = bool(np.any(z != z.flat[0])) if z.size else False
     if not has_z or ta.size == 0:
-        rep = ElevationReport(has_z, max_grade, 0, 0, float(raw_g.max(initial=0.0)), float(raw_g.max(initial=0.0)), 0.0, 0)
+        rep = ElevationReport(
+            has_z, max_grade, 0, 0, float(raw_g.max(initial=0.0)), float(raw_g.max(initial=0.0)), 0.0, 0
+        )
         return z, rep
     z0 = z.copy()
     a, b, length = _undirected(ta, hb, span)

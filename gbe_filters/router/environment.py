@@ -44,7 +44,9 @@ def headwind(direction: np.ndarray, env: Environment) -> np.ndarray:
 def headwind_reference(direction: np.ndarray, env: Environment) -> np.ndarray:
     """:func:`headwind` through :func:`gbe_filters.wind.headwind` and the edge bearings (for tests)."""
     straight = np.hypot(direction[:, 0], direction[:, 1])
-    return straight * _headwind(env.wind_speed_ms, env.wind_from_deg, bearing(direction[:, 0], direction[:, 1]))
+    return straight * _headwind(
+        env.wind_speed_ms, env.wind_from_deg, bearing(direction[:, 0], direction[:, 1])
+    )
 
 
 @dataclass(frozen=True)

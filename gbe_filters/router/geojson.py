@@ -24,7 +24,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 def _lonlat(network: Network, xy: np.ndarray) -> list[list[float]]:
     lon, lat = network.geo.to_lonlat(xy[:, 0], xy[:, 1])
-    return [[round(float(a), 7), round(float(b), 7)] for a, b in zip(np.atleast_1d(lon), np.atleast_1d(lat), strict=True)]
+    return [
+        [round(float(a), 7), round(float(b), 7)]
+        for a, b in zip(np.atleast_1d(lon), np.atleast_1d(lat), strict=True)
+    ]
 
 
 def route_geojson(network: Network, route: Route, properties: dict | None = None) -> dict:
@@ -32,30 +35,48 @@ def route_geojson(network: Network, route: Route, properties: dict | None = None
     if network.geo is None:
         raise PlaceError(f"{network.name} has no geo projection: GeoJSON needs lon/lat")
     shapes = [network.shapes[i] for i in route.index]
-    line = np.concatenate([s if k == 0 else s[1:] if np.allclose(s[0], shapes[k - 1][-1]) else s
-                           for k, s in enumerate(shapes)])  # fmt: skip
+    line = np.concatenate(
+        [s if k == 0 else s[1:] if np.allclose(s[0], shapes[k - 1][-1]) else s for k, s in enumerate(shapes)]
+    )
     props = {
-        "label": route.label, "energy_j": route.energy_j, "time_s": route.time_s, "distance_m": route.distance_m,
-        "internal_distance_m": route.internal_distance_m, "edges": list(route.edges),
+        "label": route.label,
+        "energy_j": route.energy_j,
+        "time_s": route.time_s,
+        "distance_m": route.distance_m,
+        "internal_distance_m": route.internal_distance_m,
+        "edges": list(route.edges),
         "speeds_ms": [round(float(v), 4) for v in route.speeds_ms],
         "edge_energy_j": [round(float(e), 2) for e in route.edge_energy_j],
         **(properties or {}),
-    }  # fmt: skip
-    feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": _lonlat(network, line)},
-              "properties": props}]  # fmt: skip
-    for k, i in enumerate(route.index):
-        feats.append({
+    }
+    feats = [
+        {
             "type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": _lonlat(network, network.shapes[i])},
-            "properties": {"edge": network.edge_ids[i], "order": k, "length_m": float(network.length_m[i]),
-                           "speed_limit_ms": float(network.speed_limit_ms[i]),
-                           "speed_ms": round(float(route.speeds_ms[k]), 4),
-                           "energy_j": round(float(route.edge_energy_j[k]), 2)},
-        })  # fmt: skip
+            "geometry": {"type": "LineString", "coordinates": _lonlat(network, line)},
+            "properties": props,
+        }
+    ]
+    for k, i in enumerate(route.index):
+        feats.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": _lonlat(network, network.shapes[i])},
+                "properties": {
+                    "edge": network.edge_ids[i],
+                    "order": k,
+                    "length_m": float(network.length_m[i]),
+                    "speed_limit_ms": float(network.speed_limit_ms[i]),
+                    "speed_ms": round(float(route.speeds_ms[k]), 4),
+                    "energy_j": round(float(route.edge_energy_j[k]), 2),
+                },
+            }
+        )
     return {"type": "FeatureCollection", "features": feats}
 
 
-def write_geojson(path: str | os.PathLike, network: Network, route: Route, properties: dict | None = None) -> None:
+def write_geojson(
+    path: str | os.PathLike, network: Network, route: Route, properties: dict | None = None
+) -> None:
     """Write :func:`route_geojson` to ``path``."""
     doc = route_geojson(network, route, properties)
     with open(path, "w", encoding="utf-8") as fh:

@@ -54,7 +54,11 @@ def junction_arrays(network: Network) -> dict[str, np.ndarray]:
         prog = network.signals[int(a.signal[k])]
         green = prog.green(int(a.signal_link[k]))
         cycle = prog.cycle_s
-        p_stop[k] = sum(d for g, d in zip(green, prog.durations_s, strict=True) if not g) / cycle if cycle > 0 else 0.0
+        p_stop[k] = (
+            sum(d for g, d in zip(green, prog.durations_s, strict=True) if not g) / cycle
+            if cycle > 0
+            else 0.0
+        )
     state = a.link_state
     slow_to = np.full(network.n_connections, np.inf)
     unsignalled = a.signal < 0
@@ -63,7 +67,9 @@ def junction_arrays(network: Network) -> dict[str, np.ndarray]:
     return {"p_stop": p_stop, "slow_to": slow_to}
 
 
-def unrecovered_j(train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndarray, decel: float = STOP_DECEL_MS2):
+def unrecovered_j(
+    train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndarray, decel: float = STOP_DECEL_MS2
+):
     """Kinetic energy (J, at the wheel) a brake from v1 to v2 at ``decel`` cannot regenerate.
 
     Below the cut-off speed nothing is regenerated; above ``P_max / (eta_r m_eff decel)``
@@ -81,15 +87,25 @@ def unrecovered_j(train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndar
     vc = cap_w / (m * decel)
     top = np.minimum(v1, vc)
     below = 0.5 * m * np.maximum(top * top - lo * lo, 0.0) * (top > lo)
-    above = (cap_w / decel * np.maximum(v1 - np.maximum(lo, vc), 0.0) if np.isfinite(vc)
-             else np.zeros(np.shape(drop)))  # fmt: skip
+    above = (
+        cap_w / decel * np.maximum(v1 - np.maximum(lo, vc), 0.0)
+        if np.isfinite(vc)
+        else np.zeros(np.shape(drop))
+    )
     return np.maximum(drop - below - above, 0.0)
 
 
 def arc_kinetic_j(
-    train: Drivetrain, mass_kg: float, v_a: np.ndarray, v_i: np.ndarray, v_b: np.ndarray,
-    p_stop: np.ndarray, slow_to: np.ndarray, reach_a_m: np.ndarray | None = None, reach_b_m: np.ndarray | None = None,
-) -> np.ndarray:  # fmt: skip
+    train: Drivetrain,
+    mass_kg: float,
+    v_a: np.ndarray,
+    v_i: np.ndarray,
+    v_b: np.ndarray,
+    p_stop: np.ndarray,
+    slow_to: np.ndarray,
+    reach_a_m: np.ndarray | None = None,
+    reach_b_m: np.ndarray | None = None,
+) -> np.ndarray:
     """Expected battery energy (J) of the speed changes of each arc (module docstring).
 
     ``reach_a_m`` / ``reach_b_m`` (the lengths of the edges before and after): the car
@@ -108,7 +124,9 @@ def arc_kinetic_j(
     gains = np.maximum(i2 - a2, 0.0) + np.maximum(b2 - i2, 0.0)
     gains = gains + p_stop * approach2 + np.maximum(approach2 - slow_to * slow_to, 0.0)
     low = np.sqrt(np.minimum(approach2, slow_to * slow_to))  # slowest point before the internal lane
-    lost = (1.0 - p_stop) * unrecovered_j(train, mass_kg, v_a, low) + p_stop * unrecovered_j(train, mass_kg, v_a, 0.0)
+    lost = (1.0 - p_stop) * unrecovered_j(train, mass_kg, v_a, low) + p_stop * unrecovered_j(
+        train, mass_kg, v_a, 0.0
+    )
     lost = lost + unrecovered_j(train, mass_kg, v_i, v_b)
     return k * half_m * gains + train.eta_r * lost
 

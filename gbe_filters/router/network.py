@@ -75,7 +75,9 @@ class ArcGeometry:
     signal_wait_s: np.ndarray  # expected wait at a traffic light (0 elsewhere)
     signal: np.ndarray  # index into Network.signals of the arc's traffic light, -1 for none
     signal_link: np.ndarray  # the connection's link index in that program, -1 for none
-    link_state: np.ndarray  # SUMO's link state letter of the connection ("M" major, "m" minor, "=" equal, "s" stop ...)
+    link_state: (
+        np.ndarray
+    )  # SUMO's link state letter of the connection ("M" major, "m" minor, "=" equal, "s" stop ...)
 
 
 @dataclass(eq=False)
@@ -146,8 +148,10 @@ class Network:
         ok = (k < self.n_connections) & (self._arc_keys[np.minimum(k, self.n_connections - 1)] == key)
         if not np.all(ok):
             i = int(np.flatnonzero(~ok)[0])
-            raise NetworkError(f"no connection {self.edge_ids[int(np.atleast_1d(a)[i])]} -> "
-                               f"{self.edge_ids[int(np.atleast_1d(b)[i])]}")  # fmt: skip
+            raise NetworkError(
+                f"no connection {self.edge_ids[int(np.atleast_1d(a)[i])]} -> "
+                f"{self.edge_ids[int(np.atleast_1d(b)[i])]}"
+            )
         return k
 
     @cached_property
@@ -199,7 +203,9 @@ class Network:
 
     def reaching(self, dst: int) -> np.ndarray:
         """Indices of the edges from which a route reaches edge ``dst`` (``dst`` included)."""
-        return np.sort(breadth_first_order(self._reverse_csr, int(dst), directed=True, return_predecessors=False))
+        return np.sort(
+            breadth_first_order(self._reverse_csr, int(dst), directed=True, return_predecessors=False)
+        )
 
     # -- construction ------------------------------------------------------
     @classmethod
@@ -267,7 +273,9 @@ class Network:
             for (a, b), lz in zip(pairs, il, strict=True)
         ]
         shapes = [np.stack([xy[t[i]], xy[h[i]]]) for i in range(n)]
-        return _assemble(ids, t, h, length, speed, xy, z, arcs, shapes, max_grade, name, n, {}, geo, PASSENGER)
+        return _assemble(
+            ids, t, h, length, speed, xy, z, arcs, shapes, max_grade, name, n, {}, geo, PASSENGER
+        )
 
     @classmethod
     def from_sumo(
@@ -314,13 +322,23 @@ class Network:
         z = np.zeros(len(coords)) if flat else xyz[:, 2]
         shapes = [np.asarray(e.getShape(True), dtype=float).reshape(-1, 2) for e in edges]
         return _assemble(
-            tuple(idx), t, h,
+            tuple(idx),
+            t,
+            h,
             np.array([e.getLength() for e in edges], dtype=float),
             np.array([e.getSpeed() for e in edges], dtype=float),
-            xyz[:, :2], z, arcs, shapes, max_grade, str(path), len(all_edges),
+            xyz[:, :2],
+            z,
+            arcs,
+            shapes,
+            max_grade,
+            str(path),
+            len(all_edges),
             {e.getID(): f"not open to vClass {vclass!r}" for e in all_edges if e.getID() not in idx},
-            georef_of(net), vclass, tuple(p for k, p in sorted(programs.values(), key=lambda kp: kp[0]) if k >= 0),
-        )  # fmt: skip
+            georef_of(net),
+            vclass,
+            tuple(p for k, p in sorted(programs.values(), key=lambda kp: kp[0]) if k >= 0),
+        )
 
 
 @dataclass(frozen=True)
@@ -358,8 +376,18 @@ def _internal_arc(net, a: int, b: int, conns, junction_xy: np.ndarray, programs:
             continue
         if best is None or length < best.length_m:
             k, link, wait = _signal(net, c, speed, programs)
-            best = _Arc(a, b, length, speed, np.asarray(pts, dtype=float).reshape(-1, 2), tuple(via), wait, k, link,
-                        str(c.getState() or "M")[:1])
+            best = _Arc(
+                a,
+                b,
+                length,
+                speed,
+                np.asarray(pts, dtype=float).reshape(-1, 2),
+                tuple(via),
+                wait,
+                k,
+                link,
+                str(c.getState() or "M")[:1],
+            )
     if best is None:  # no internal lane (nets built without them): the junction costs nothing
         best = _Arc(a, b, 0.0, float(conns[0].getFrom().getSpeed()), junction_xy[None, :].repeat(2, 0), ())
     return best

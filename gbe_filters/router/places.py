@@ -63,8 +63,13 @@ class Snap:
     y: float
 
     def to_dict(self) -> dict:
-        return {"place": str(self.place), "edge": self.edge_id, "distance_m": round(self.distance_m, 2),
-                "x": round(self.x, 2), "y": round(self.y, 2)}  # fmt: skip
+        return {
+            "place": str(self.place),
+            "edge": self.edge_id,
+            "distance_m": round(self.distance_m, 2),
+            "x": round(self.x, 2),
+            "y": round(self.y, 2),
+        }
 
 
 def _segments(network: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -82,7 +87,9 @@ def place_xy(network: Network, place: Place) -> tuple[float, float]:
     if place.kind == "xy":
         return place.a, place.b
     if network.geo is None:
-        raise PlaceError(f"{network.name} has no geo projection: give places as x,y (--from-xy) instead of lon/lat")
+        raise PlaceError(
+            f"{network.name} has no geo projection: give places as x,y (--from-xy) instead of lon/lat"
+        )
     x, y = network.geo.to_xy(place.a, place.b)
     return float(x), float(y)
 

@@ -55,7 +55,9 @@ def route_figure(
         segs = [network.shapes[i] for i in r.index]
         col = COLOURS[k % len(COLOURS)]
         label = f"{name}: {r.energy_j / 1e3:.1f} kJ, {r.time_s:.0f} s, {r.distance_m / 1e3:.2f} km"
-        ax.add_collection(LineCollection(segs, colors=col, linewidths=3.0 - 1.0 * k, label=label, zorder=2 + k))
+        ax.add_collection(
+            LineCollection(segs, colors=col, linewidths=3.0 - 1.0 * k, label=label, zorder=2 + k)
+        )
         ax.plot(*segs[0][0], "o", color=col, zorder=5)
         ax.plot(*segs[-1][-1], "s", color=col, zorder=5)
     xy = np.concatenate(network.shapes)
@@ -68,8 +70,12 @@ def route_figure(
         span = float(max(hi - lo))
         dx, dy = -np.sin(phi) * 0.08 * span, -np.cos(phi) * 0.08 * span
         x0, y0 = hi[0] - 0.1 * span, hi[1] - 0.1 * span
-        ax.annotate("", xy=(x0 + dx / 2, y0 + dy / 2), xytext=(x0 - dx / 2, y0 - dy / 2),
-                    arrowprops={"arrowstyle": "->", "lw": 2})  # fmt: skip
+        ax.annotate(
+            "",
+            xy=(x0 + dx / 2, y0 + dy / 2),
+            xytext=(x0 - dx / 2, y0 - dy / 2),
+            arrowprops={"arrowstyle": "->", "lw": 2},
+        )
         ax.text(x0, y0 + 0.06 * span, f"wind {wind[0]:g} m/s", ha="center")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")

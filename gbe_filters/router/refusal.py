@@ -40,7 +40,9 @@ def no_path_message(network: Network, src: int, dst: int, reached: np.ndarray | 
         hints.append(f"edge {ids[src]} leads nowhere (no connection out of it)")
     orig = _nearest(network, network.reaching(dst), src, dst)
     if orig is not None:
-        hints.append(f"nearest origin with a path to {ids[dst]}: {ids[orig[0]]} ({orig[1]:.0f} m from {ids[src]})")
+        hints.append(
+            f"nearest origin with a path to {ids[dst]}: {ids[orig[0]]} ({orig[1]:.0f} m from {ids[src]})"
+        )
     else:
         hints.append(f"no edge leads into {ids[dst]}")
     return f"{msg}; " + "; ".join(hints)

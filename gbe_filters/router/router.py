@@ -97,8 +97,11 @@ class Route:
             "speed_change_energy_j": float(self.speed_change_energy_j),
             "edges_below_model_speed": list(self.below_model_speed),
             "internal_lanes_below_model_speed": int(self.internal_below_model_speed),
-            **({"departure": {**self.departure.to_dict(), **_range_dict(self.departure_range)}}
-               if self.departure is not None else {}),
+            **(
+                {"departure": {**self.departure.to_dict(), **_range_dict(self.departure_range)}}
+                if self.departure is not None
+                else {}
+            ),
         }
 
 
@@ -122,7 +125,9 @@ def _seconds(x, name: str, hi: float) -> float:
     return v + 0.0  # no -0
 
 
-SAVING_BASIS = "the simple route's energy without its gravity term (rolling, air drag, HVAC; > 0 on any route)"
+SAVING_BASIS = (
+    "the simple route's energy without its gravity term (rolling, air drag, HVAC; > 0 on any route)"
+)
 """What the saving percentage is relative to (it cannot vanish, unlike a net energy near zero)."""
 
 
@@ -141,8 +146,12 @@ class Comparison:
 
     def to_dict(self) -> dict:
         d = self.greybox.to_dict()
-        d["simple_route"] = {**self.simple.to_dict(), "improvement_pct": self.improvement_pct,
-                             "saving_kj": self.saving_j / 1e3, "saving_basis": SAVING_BASIS}  # fmt: skip
+        d["simple_route"] = {
+            **self.simple.to_dict(),
+            "improvement_pct": self.improvement_pct,
+            "saving_kj": self.saving_j / 1e3,
+            "saving_basis": SAVING_BASIS,
+        }
         d["simple_route_at_eco_speeds_energy_j"] = float(self.simple_at_eco_speeds.energy_j)
         return d
 
@@ -221,13 +230,28 @@ class Router:
 
     # -- state --------------------------------------------------------------
     def _check_env(self, env: Environment) -> None:
-        check_environment(1.0, env.temperature_c, env.mass_kg, 0.0, env.wind_speed_ms, self.allow_extrapolation,
-                          self.model.ranges)  # fmt: skip
+        check_environment(
+            1.0,
+            env.temperature_c,
+            env.mass_kg,
+            0.0,
+            env.wind_speed_ms,
+            self.allow_extrapolation,
+            self.model.ranges,
+        )
 
     def reweight(self) -> None:
         """Recompute every segment's speed, energy and time (one vectorised pass)."""
-        self.costs = edge_costs(self.network, self.model, self.environment, self.local, self.speed_fraction,
-                                self.regen, self._segments, self.drivetrain())  # fmt: skip
+        self.costs = edge_costs(
+            self.network,
+            self.model,
+            self.environment,
+            self.local,
+            self.speed_fraction,
+            self.regen,
+            self._segments,
+            self.drivetrain(),
+        )
         kappa = self.costs.kappa
         self._kappa_ref = float(np.median(kappa)) if kappa.size else 0.0
         self._potential = self._kappa_ref * self.network.node_z[self.network.head]
@@ -420,17 +444,29 @@ class Router:
         gravity = float((c.kappa[idx] * net.dz[idx]).sum())
         below = c.below_model_speed[seg] | (vs < MODEL_MIN_SPEED_MS * (1 - 1e-12))
         return Route(
-            edges=tuple(net.edge_ids[i] for i in idx), index=idx, speeds_ms=v, edge_energy_j=e[:k],
-            energy_j=float(e.sum()), energy_std_j=self.energy_std(seg, vs), time_s=float(tt.sum()),
-            distance_m=float(length.sum()), label=label, arcs=arcs, internal_speeds_ms=vi,
-            internal_energy_j=float(e[k:].sum()), internal_time_s=float(tt[k:].sum()),
+            edges=tuple(net.edge_ids[i] for i in idx),
+            index=idx,
+            speeds_ms=v,
+            edge_energy_j=e[:k],
+            energy_j=float(e.sum()),
+            energy_std_j=self.energy_std(seg, vs),
+            time_s=float(tt.sum()),
+            distance_m=float(length.sum()),
+            label=label,
+            arcs=arcs,
+            internal_speeds_ms=vi,
+            internal_energy_j=float(e[k:].sum()),
+            internal_time_s=float(tt[k:].sum()),
             internal_distance_m=float(length[k:].sum()),
-            non_gravity_energy_j=float(c.model_energy(vs, seg).sum() + c.wait_energy(seg).sum()) - gravity
-            + kin0 + float(kin_arcs.sum()),
-            signal_wait_s=float(c.seg_wait_s[seg].sum()), speed_change_energy_j=kin0 + float(kin_arcs.sum()),
+            non_gravity_energy_j=float(c.model_energy(vs, seg).sum() + c.wait_energy(seg).sum())
+            - gravity
+            + kin0
+            + float(kin_arcs.sum()),
+            signal_wait_s=float(c.seg_wait_s[seg].sum()),
+            speed_change_energy_j=kin0 + float(kin_arcs.sum()),
             below_model_speed=tuple(net.edge_ids[i] for i in idx[below[:k]]),
             internal_below_model_speed=int(np.count_nonzero(below[k:] & (length[k:] > 0))),
-        )  # fmt: skip
+        )
 
     @staticmethod
     def _speeds(speeds: ArrayLike | None, shape: tuple[int, ...], default: np.ndarray) -> np.ndarray:
@@ -445,8 +481,13 @@ class Router:
         """The split a timed drive's speed changes pass through: the model's vehicle with the router's regen limits."""
         veh, reg = self.model.vehicle, self.regen
         eta_t = float(veh.eta_traction)
-        return Drivetrain(eta_t, reg.efficiency / eta_t, float(reg.max_power_w), float(reg.cutoff_speed_ms),
-                          float(veh.rotational_mass_factor))  # fmt: skip
+        return Drivetrain(
+            eta_t,
+            reg.efficiency / eta_t,
+            float(reg.max_power_w),
+            float(reg.cutoff_speed_ms),
+            float(veh.rotational_mass_factor),
+        )
 
     def timed(self, route: Route, depart_s: float = 0.0, spread_s: float = DEPARTURE_SPREAD_S) -> Route:
         """``route`` driven against the net's traffic-light programs, departing at ``depart_s``.
@@ -487,8 +528,16 @@ class Router:
         kinetic: dict[float, float] = {}
 
         def run(t: float) -> tuple[TimedDrive, np.ndarray]:
-            td = drive(net, route.index, route.arcs, route.speeds_ms, route.internal_speeds_ms, t, device_w=p_dev,
-                       record=not train.lossless)  # fmt: skip
+            td = drive(
+                net,
+                route.index,
+                route.arcs,
+                route.speeds_ms,
+                route.internal_speeds_ms,
+                t,
+                device_w=p_dev,
+                record=not train.lossless,
+            )
             kin = kinetic_energy_j(td, f_road, c.mass_kg, train, seg.size)
             kinetic[t] = float(kin.sum())
             return td, road + td.segment_device_j + kin  # devices over the time spent, speed changes' losses
@@ -503,12 +552,18 @@ class Router:
         gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
         lossless_dev = e_model - e_dev + td.segment_device_j
         return dataclasses.replace(
-            route, edge_energy_j=e[0::2], energy_j=float(e.sum()), time_s=td.time_s,
-            internal_energy_j=float(e[1::2].sum()), internal_time_s=float(td.segment_time_s[1::2].sum()),
+            route,
+            edge_energy_j=e[0::2],
+            energy_j=float(e.sum()),
+            time_s=td.time_s,
+            internal_energy_j=float(e[1::2].sum()),
+            internal_time_s=float(td.segment_time_s[1::2].sum()),
             non_gravity_energy_j=float(lossless_dev.sum()) + kinetic[t0] - gravity,
-            signal_wait_s=float(td.wait_s.sum()), departure=td, departure_range=span,
+            signal_wait_s=float(td.wait_s.sum()),
+            departure=td,
+            departure_range=span,
             speed_change_energy_j=kinetic[t0],
-        )  # fmt: skip
+        )
 
     # -- queries ------------------------------------------------------------
     def _ends(self, origin: Endpoint, destination: Endpoint) -> tuple[int, int]:
@@ -564,7 +619,9 @@ class Router:
                 net = self.network
                 edge = edge + mu * net.length_m / net.speed_limit_ms
                 arc = arc + mu * (net.arcs.length_m / net.arcs.speed_limit_ms + net.arcs.signal_wait_s)
-            return shortest_path(self.network, edge, s, t, m * G * self.network.node_z[self.network.head], arc)
+            return shortest_path(
+                self.network, edge, s, t, m * G * self.network.node_z[self.network.head], arc
+            )
         if mode == "fastest":
             n = self.network.n_edges
             seg_t = self.costs.seg_length_m / self._segments["limit"] + self.costs.seg_wait_s
@@ -611,7 +668,9 @@ class Router:
         s, t = self._ends(origin, destination)
         return _budget.simple_with_budget(self, s, t, float(budget_s), mode)
 
-    def pareto_front(self, origin: Endpoint, destination: Endpoint, n_points: int = 25) -> list[_budget.ParetoPoint]:
+    def pareto_front(
+        self, origin: Endpoint, destination: Endpoint, n_points: int = 25
+    ) -> list[_budget.ParetoPoint]:
         """Energy-time trade-off (supported Pareto points), see :mod:`.budget`."""
         s, t = self._ends(origin, destination)
         return _budget.pareto_front(self, s, t, n_points)

@@ -78,10 +78,16 @@ class SignalProgram:
         return [st[link] in GREEN if 0 <= link < len(st) else True for st in self.states]
 
     def to_dict(self) -> dict:
-        return {"tls_id": self.tls_id, "states": list(self.states), "durations_s": list(self.durations_s),
-                "max_durations_s": list(self.max_durations_s), "offset_s": self.offset_s,
-                "actuated": self.actuated, "max_gap_s": self.max_gap_s,
-                "detector_gap_s": self.detector_gap_s}  # fmt: skip
+        return {
+            "tls_id": self.tls_id,
+            "states": list(self.states),
+            "durations_s": list(self.durations_s),
+            "max_durations_s": list(self.max_durations_s),
+            "offset_s": self.offset_s,
+            "actuated": self.actuated,
+            "max_gap_s": self.max_gap_s,
+            "detector_gap_s": self.detector_gap_s,
+        }
 
 
 def program_of(net, tls_id: str) -> SignalProgram | None:
@@ -108,8 +114,16 @@ def program_of(net, tls_id: str) -> SignalProgram | None:
         cum = np.concatenate([[0.0], np.cumsum([float(p.duration) for p in phases])])
         j0 = int(np.searchsorted(cum, (-offset) % cum[-1], side="right")) - 1 if cum[-1] > 0 else 0
         offset = -float(sum(dur[: min(j0, len(dur) - 1)]))
-    return SignalProgram(tls_id, tuple(p.state for p in phases), tuple(dur), tuple(hold), offset, actuated,
-                         _num(params.get("max-gap"), MAX_GAP_S), _num(params.get("detector-gap"), DETECTOR_GAP_S))
+    return SignalProgram(
+        tls_id,
+        tuple(p.state for p in phases),
+        tuple(dur),
+        tuple(hold),
+        offset,
+        actuated,
+        _num(params.get("max-gap"), MAX_GAP_S),
+        _num(params.get("detector-gap"), DETECTOR_GAP_S),
+    )
 
 
 def _num(x, default: float) -> float:
@@ -120,7 +134,9 @@ def _num(x, default: float) -> float:
     return v if np.isfinite(v) else default
 
 
-def expected_wait(program: SignalProgram | Sequence[tuple[str, float]] | None, link: int, speed_ms: float) -> float:
+def expected_wait(
+    program: SignalProgram | Sequence[tuple[str, float]] | None, link: int, speed_ms: float
+) -> float:
     """Expected wait (s) of a car arriving at a random time at link ``link`` (module docstring).
 
     ``program`` may also be a plain list of ``(state, duration)`` phases.

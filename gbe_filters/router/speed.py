@@ -159,7 +159,9 @@ def _signed_square_speed(beta, wind, lo, hi, time_price_unit) -> np.ndarray:
         pb[:, 2] += sign * 2.0 * b3 * wind
         pb[:, 3] += sign * b3
         pb[:, 4] = 0.0
-        v = np.where(ok, optimal_speed(pb, wind, np.where(ok, plo, lo), np.where(ok, phi, hi), time_price_unit), np.nan)
+        v = np.where(
+            ok, optimal_speed(pb, wind, np.where(ok, plo, lo), np.where(ok, phi, hi), time_price_unit), np.nan
+        )
         f = np.where(ok, unit_objective(beta, np.where(ok, v, 1.0), wind, a, "signed-square"), np.inf)
         better = f < best_f
         best_v, best_f = np.where(better, v, best_v), np.where(better, f, best_f)
@@ -206,8 +208,14 @@ def optimal_speed(
         v = np.empty_like(lo, dtype=float)
         v[quad] = _cubic_min(a[quad], b1[quad], b2[quad], lo[quad], hi[quad])
         rest = ~quad
-        v[rest] = optimal_speed(beta[rest], wind[rest], lo[rest], hi[rest],
-                                np.broadcast_to(time_price_unit, lo.shape)[rest], tail_basis)  # fmt: skip
+        v[rest] = optimal_speed(
+            beta[rest],
+            wind[rest],
+            lo[rest],
+            hi[rest],
+            np.broadcast_to(time_price_unit, lo.shape)[rest],
+            tail_basis,
+        )
         return v
     f2_lo = np.where(a >= 0.0, 2.0 * a / hi**3, 2.0 * a / lo**3) + 2.0 * b2
     f2_lo = f2_lo + 6.0 * np.minimum(b3 * (lo + wind), b3 * (hi + wind))
@@ -220,9 +228,15 @@ def optimal_speed(
     if nc.size:
         w = wind[nc]
         coeffs = np.stack(
-            [3.0 * b3[nc], 2.0 * b2[nc] + 6.0 * b3[nc] * w, b1[nc] + 3.0 * b3[nc] * w * w,
-             np.zeros(nc.size), -a[nc]], axis=1,
-        )  # fmt: skip
+            [
+                3.0 * b3[nc],
+                2.0 * b2[nc] + 6.0 * b3[nc] * w,
+                b1[nc] + 3.0 * b3[nc] * w * w,
+                np.zeros(nc.size),
+                -a[nc],
+            ],
+            axis=1,
+        )
         cand = np.concatenate([lo[nc, None], hi[nc, None], _real_roots_in(coeffs, lo[nc], hi[nc])], axis=1)
         sub = beta[nc][:, None, :]
         vals = unit_objective(sub, np.where(np.isnan(cand), 1.0, cand), w[:, None], a[nc, None])

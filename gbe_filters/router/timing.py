@@ -96,12 +96,18 @@ class TimedDrive:
         return self.time_s - self.cruise_time_s
 
     def to_dict(self) -> dict:
-        return {"depart_s": self.depart_s, "time_s": self.time_s, "cruise_time_s": self.cruise_time_s,
-                "delay_s": self.delay_s, "signal_wait_s": float(self.wait_s.sum()),
-                "stops": int(np.count_nonzero(self.stopped)),
-                "lights": [{"tls": tls, "arrive_s": round(float(a), 2), "wait_s": round(float(w), 2), "stopped": bool(s)}
-                           for tls, a, w, s in zip(self.light_ids, self.arrive_s, self.wait_s, self.stopped,
-                                                   strict=True)]}  # fmt: skip
+        return {
+            "depart_s": self.depart_s,
+            "time_s": self.time_s,
+            "cruise_time_s": self.cruise_time_s,
+            "delay_s": self.delay_s,
+            "signal_wait_s": float(self.wait_s.sum()),
+            "stops": int(np.count_nonzero(self.stopped)),
+            "lights": [
+                {"tls": tls, "arrive_s": round(float(a), 2), "wait_s": round(float(w), 2), "stopped": bool(s)}
+                for tls, a, w, s in zip(self.light_ids, self.arrive_s, self.wait_s, self.stopped, strict=True)
+            ],
+        }
 
 
 def drive(
@@ -131,7 +137,12 @@ def drive(
     runs at 0.2 s): a car approaching a minor link reaches the point where it
     sees the foes at ``sqrt((b s / 2)^2 + 2 b vis) - b s / 2``.
     """
-    for name, val, lo in (("dt", dt, 1e-3), ("accel", accel, 1e-3), ("decel", decel, 1e-3), ("step_s", step_s, 0.0)):
+    for name, val, lo in (
+        ("dt", dt, 1e-3),
+        ("accel", accel, 1e-3),
+        ("decel", decel, 1e-3),
+        ("step_s", step_s, 0.0),
+    ):
         if not (isinstance(val, int | float) and lo <= val <= 60.0):
             raise InputError(f"{name} must be a number in [{lo:g}, 60], got {val!r}")
     net, ga = network, network.arcs
@@ -158,9 +169,11 @@ def drive(
             prog, link = clock.programs[p], int(ga.signal_link[a])
             green_s = sum(d for g, d in zip(prog.green(link), prog.durations_s, strict=True) if g)
             if green_s < dt and prog.cycle_s > 0:
-                raise RouterError(f"traffic light {prog.tls_id!r} gives link {link} "
-                                  f"{'no' if green_s == 0 else f'only {green_s:g} s of'} green per cycle: "
-                                  "the route cannot pass it")  # fmt: skip
+                raise RouterError(
+                    f"traffic light {prog.tls_id!r} gives link {link} "
+                    f"{'no' if green_s == 0 else f'only {green_s:g} s of'} green per cycle: "
+                    "the route cannot pass it"
+                )
             det = max(float(start[2 * i]), line - clock.programs[p].detector_gap_s * float(vlim[2 * i]))
             junctions.append((line, "tls", p, int(ga.signal_link[a]), det, n_l))
             n_l += 1
@@ -185,7 +198,9 @@ def drive(
     while x < total - 1e-6 and t - depart_s < limit_t:
         look = (v + accel * dt) ** 2 / b2 + 1.0
         rest = max(total - x, 0.0)
-        ahead = min(cap, float(vlim[seg]), math.sqrt(bs * bs + b2 * rest) - bs, rest / dt)  # at rest at the end
+        ahead = min(
+            cap, float(vlim[seg]), math.sqrt(bs * bs + b2 * rest) - bs, rest / dt
+        )  # at rest at the end
         j = seg + 1
         while j < len(length) and start[j] - x < look:  # lower lane limits ahead
             ahead = min(ahead, math.sqrt(vlim[j] ** 2 + b2 * (start[j] - x)))
@@ -207,7 +222,9 @@ def drive(
             elif kind == "stop" and not (q == nj and halted):
                 must_stop = True
             if must_stop:
-                ahead = min(ahead, math.sqrt(bs * bs + b2 * gap) - bs, gap / dt)  # stop at the line, not past it
+                ahead = min(
+                    ahead, math.sqrt(bs * bs + b2 * gap) - bs, gap / dt
+                )  # stop at the line, not past it
                 break
             if kind == "minor" and x < line - FOE_VISIBILITY_M:  # be able to stop until the foes are seen
                 ahead = min(ahead, math.sqrt(u_minor**2 + b2 * (line - FOE_VISIBILITY_M - x)))
@@ -243,11 +260,22 @@ def drive(
             cap = float(vmax[seg])
     if x < total - 1e-6:
         raise RouterError(f"the timed drive did not reach the route's end within {limit_t:.0f} s")
-    return TimedDrive(float(depart_s), t - float(depart_s), cruise, total - x0, light_arcs, arrive, wait, stopped,
-                      e_dev if device_w is not None else float("nan"),
-                      np.array(rows, dtype=float).reshape(-1, 3) if record else None,
-                      tuple(clock.programs[p].tls_id for _, kind, p, _, _, _ in junctions if kind == "tls"),
-                      seg_t, seg_dev if device_w is not None else None, start[:-1].copy())  # fmt: skip
+    return TimedDrive(
+        float(depart_s),
+        t - float(depart_s),
+        cruise,
+        total - x0,
+        light_arcs,
+        arrive,
+        wait,
+        stopped,
+        e_dev if device_w is not None else float("nan"),
+        np.array(rows, dtype=float).reshape(-1, 3) if record else None,
+        tuple(clock.programs[p].tls_id for _, kind, p, _, _, _ in junctions if kind == "tls"),
+        seg_t,
+        seg_dev if device_w is not None else None,
+        start[:-1].copy(),
+    )
 
 
 @dataclass(frozen=True)
@@ -268,8 +296,12 @@ class Drivetrain:
 
     @property
     def lossless(self) -> bool:
-        return (self.eta_t == 1.0 and self.eta_r == 1.0 and self.regen_max_w == math.inf
-                and self.regen_min_speed_ms == 0.0)  # fmt: skip
+        return (
+            self.eta_t == 1.0
+            and self.eta_r == 1.0
+            and self.regen_max_w == math.inf
+            and self.regen_min_speed_ms == 0.0
+        )
 
     def battery_w(self, force_n: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Battery power (W) of a wheel force at speed v: traction / eta_t, regeneration eta_r, limit, cut-off."""
