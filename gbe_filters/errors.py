@@ -15,6 +15,7 @@ The tree::
     +-- FastsimError           FASTSim (optional plant) not installed, unknown vehicle, or a run that fails
     +-- EstimatorStateError    estimator / online-model state (checkpoint payload) malformed
     +-- EstimatorCheckError    an object that does not follow the estimator protocol
+    +-- EstimatorError         an estimator (e.g. a plug-in's) that fails while it runs, or cannot be loaded
     +-- OutputError            an output file that cannot be written
     +-- FleetError             fleet statistics that cannot be formed
     +-- LogError               a telemetry log that cannot be opened or read at all
@@ -66,6 +67,10 @@ class EstimatorStateError(GbeError):
 
 class EstimatorCheckError(GbeError):
     """An object that does not follow the estimator protocol (the message lists the failed checks)."""
+
+
+class EstimatorError(GbeError):
+    """An estimator that raised while it ran (``advance``, ``predict``, ``update``), or a plug-in that cannot load."""
 
 
 class OutputError(GbeError):

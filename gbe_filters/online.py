@@ -8,7 +8,7 @@ its public methods only (:meth:`OnlineModel.step`, :meth:`OnlineModel.step_many`
 :meth:`OnlineModel.update_regressor`), so any estimator that follows the
 protocol of :mod:`gbe_filters.filters.protocol` plugs in: a kind name of the
 registry (``"imm"``, the default, ``"rls"``, ``"kf"``, ``"kf-rw"``, ``"none"``), a
-factory ``(model, regime) -> estimator``, a mapping regime -> estimator, or one
+factory ``(model, regime, settings) -> estimator``, a mapping regime -> estimator, or one
 instance (used for the main regime; the tail regime then keeps its prior).
 Kinds whose regimes share state (``imm``: one correction of the vehicle for
 both wind regimes) are built and restored together
@@ -60,7 +60,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .errors import EstimatorStateError, GbeError, InputError
+from .errors import EstimatorError, EstimatorStateError, GbeError, InputError
 from .filters.frozen import FrozenPrior
 from .filters.imm import ImmSettings
 from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult
@@ -72,6 +72,7 @@ from .filters.registry import (
     DEFAULT_SATURATION,
     DEFAULT_VAR_BOUND,
     EstimatorSettings,
+    check_factory,
     default_noise_model,
     make_estimators,
     restore_estimators,
@@ -99,7 +100,9 @@ CUSTOM = "custom"
 
 _ENV_FIELDS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
 
-EstimatorSpec = str | Estimator | Callable[[GreyBoxModel, str], Estimator] | Mapping[str, Estimator]
+EstimatorSpec = (
+    str | Estimator | Callable[[GreyBoxModel, str, EstimatorSettings], Estimator] | Mapping[str, Estimator]
+)
 """What :class:`OnlineModel` accepts as its estimator (see the module docstring)."""
 
 
@@ -382,8 +385,9 @@ class OnlineModel:
     config : OnlineConfig, optional
         Settings (default :class:`OnlineConfig()`); ``**settings`` override single fields.
     estimator : str, estimator, factory or mapping, optional
-        A kind name (sets ``config.estimator``), a factory ``(model, regime) ->
-        estimator``, a mapping regime -> estimator, or one estimator instance
+        A kind name (sets ``config.estimator``), a factory ``(model, regime, settings) ->
+        estimator`` (``settings``: :class:`~gbe_filters.filters.EstimatorSettings`, the
+        config's), a mapping regime -> estimator, or one estimator instance
         (main regime; the tail regime keeps its prior).
     """
 
@@ -447,9 +451,11 @@ class OnlineModel:
         elif _is_estimator(spec):
             out = {"main": _checked(spec, f"estimator {type(spec).__name__}")}
         elif callable(spec):
+            name = getattr(spec, "__qualname__", type(spec).__name__)
+            check_factory(spec, "OnlineModel(estimator=...)")
             out = {
                 r: _checked(
-                    spec(model, r), f"estimator factory {getattr(spec, '__name__', spec)!r} (regime {r!r})"
+                    spec(model, r, self.config.settings), f"estimator factory {name!r} (regime {r!r})"
                 )
                 for r in REGIMES
             }
@@ -504,7 +510,14 @@ class OnlineModel:
         for est in self.estimators.values():
             adv = getattr(est, "advance", None)
             if adv is not None:
-                adv(d_km)
+                try:
+                    adv(d_km)
+                except GbeError:
+                    raise
+                except Exception as exc:  # a plug-in's bug: one line naming it, never a silent "updated"
+                    raise EstimatorError(
+                        f"estimator {type(est).__name__}.advance({d_km:g} km) failed: {type(exc).__name__}: {exc}"
+                    ) from exc
 
     def _range_reason(self, vals: tuple[float, ...], skip: tuple[str, ...] = ()) -> str | None:
         """Why a finite (speed, environment) is outside the model's validity, or None (``skip``: fields not checked).
@@ -689,9 +702,10 @@ class OnlineModel:
         reason, vals, scale, phi, known, traced, split = prepared
         meas = _energy(seg)
         try:
-            self.advance(float(seg.distance_m))  # driven, whether or not it updates (module docstring)
-        except (TypeError, ValueError, AttributeError):
-            pass
+            driven = float(seg.distance_m)
+        except (TypeError, ValueError, AttributeError):  # a malformed segment drove no known distance
+            driven = math.nan
+        self.advance(driven)  # driven, whether or not it updates (module docstring); estimator errors surface
         if update:
             self.n_segments += 1
         if phi is None:
@@ -971,7 +985,7 @@ class OnlineModel:
         """The regimes' estimators from their states: by kind, or (custom) by the classes built now."""
         states = {r: states[r] for r in REGIMES}
         if not custom:
-            out = restore_estimators(states)
+            out = restore_estimators(states, kind=self.config.estimator)
         else:
             classes = {type(self.estimators[r]) for r in REGIMES}
             joint = getattr(next(iter(classes)), "from_state_dicts", None) if len(classes) == 1 else None

@@ -78,9 +78,7 @@ def test_scenarios_are_reproducible_and_seeded(model):
 
 
 def test_custom_estimators_and_errors(model):
-    res = compare_estimators(
-        {"slow": lambda m: OnlineModel(m, forgetting=1.0), "fast": "rls"}, "fig6", model=model
-    )
+    res = compare_estimators({"slow": OnlineModel(model, forgetting=1.0), "fast": "rls"}, "fig6", model=model)
     assert list(res.runs) == ["slow", "fast"]
     with pytest.raises(InputError):
         compare_estimators(("nope",), "fig6", model=model)

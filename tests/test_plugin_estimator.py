@@ -1,6 +1,6 @@
 """A user-written estimator plugs into every path: check_estimator, OnlineModel, compare, replay, stream.
 
-``TextbookKF`` below is what a third party would write: a plain Kalman filter
+``TextbookKF`` (``textbook_kf.py``) is what a third party would write: a plain Kalman filter
 on the sub-parameters with the five protocol members (and ``from_state_dict``
 to resume checkpoints), nothing inherited from the library.
 """
@@ -13,6 +13,7 @@ import threading
 import numpy as np
 import pytest
 from can_fixtures import write_log
+from textbook_kf import TextbookKF
 
 from gbe_filters.compare import compare_estimators
 from gbe_filters.errors import EstimatorCheckError, InputError
@@ -31,57 +32,13 @@ from gbe_filters.replay.logreplay import replay_logs
 from gbe_filters.replay.stream import StreamConfig, stream
 
 
-class TextbookKF:
-    """theta_k = theta_(k-1) (no process noise); y = phi^T theta + v, v ~ N(0, r)."""
-
-    def __init__(self, theta0, P0) -> None:
-        self._theta = np.array(theta0, dtype=float)
-        self._P = np.array(P0, dtype=float)
-        self.seen = 0
-
-    @property
-    def theta(self) -> np.ndarray:
-        return self._theta.copy()
-
-    @property
-    def P(self) -> np.ndarray:
-        return self._P.copy()
-
-    def predict(self, phi):
-        phi = np.asarray(phi, dtype=float)
-        return float(phi @ self._theta), float(phi @ self._P @ phi)
-
-    def update(self, phi, y, noise_var=None):
-        phi = np.asarray(phi, dtype=float)
-        r = 1.0 if noise_var is None else float(noise_var)
-        if not (np.all(np.isfinite(phi)) and np.isfinite(y) and np.isfinite(r) and r > 0):
-            return UpdateResult(False, float("nan"), float("nan"), reason="bad_input")
-        Pphi = self._P @ phi
-        s = float(phi @ Pphi) + r
-        k = Pphi / s
-        e = float(y) - float(phi @ self._theta)
-        self._theta = self._theta + k * e
-        P = self._P - np.outer(k, Pphi)
-        self._P = 0.5 * (P + P.T)
-        self.seen += 1
-        return UpdateResult(True, e, s)
-
-    def state_dict(self) -> dict:
-        return {"theta": self._theta.tolist(), "P": self._P.tolist(), "seen": self.seen}
-
-    @classmethod
-    def from_state_dict(cls, d: dict) -> TextbookKF:
-        obj = cls(d["theta"], d["P"])
-        obj.seen = int(d["seen"])
-        return obj
-
-
 @pytest.fixture(scope="module")
 def model() -> GreyBoxModel:
     return GreyBoxModel.default()
 
 
-def factory(model: GreyBoxModel, regime: str) -> TextbookKF:
+def factory(model: GreyBoxModel, regime: str, settings=None) -> TextbookKF:
+    """The one factory signature: (model, regime, settings) -> estimator."""
     theta0, P0, _ = prior_from_model(model, regime)
     return TextbookKF(theta0, P0)
 
@@ -154,14 +111,14 @@ def test_online_model_takes_a_factory_an_instance_or_a_mapping(model):
     mapped = OnlineModel(model, estimator={"main": factory(model, "main"), "tail": factory(model, "tail")})
     assert all(isinstance(e, TextbookKF) for e in mapped.estimators.values())
     with pytest.raises(InputError, match="protocol"):
-        OnlineModel(model, estimator=lambda m, r: object())
+        OnlineModel(model, estimator=lambda m, r, s: object())
     with pytest.raises(InputError, match="sub-parameters"):
-        OnlineModel(model, estimator=lambda m, r: TextbookKF(np.zeros(3), np.eye(3)))
+        OnlineModel(model, estimator=lambda m, r, s: TextbookKF(np.zeros(3), np.eye(3)))
 
 
 def test_compare_estimators_runs_a_user_estimator(model):
     res = compare_estimators(
-        {"mine": lambda m: OnlineModel(m, estimator=factory), "rls": "rls"},
+        {"mine": factory, "rls": "rls"},
         "fig6",
         model=model,
         n_segments=20,

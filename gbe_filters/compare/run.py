@@ -26,9 +26,11 @@ from .scenarios import TRACKED, Scenario, make_scenario, reference_model
 PAPER_ESTIMATOR = "paper"
 """Name of the paper-faithful path (Kriging refit + RLS, :class:`OnlineModel` ``update_path="paper"``)."""
 
-EstimatorSpec = str | OnlineModel | Callable[[GreyBoxModel], OnlineModel] | Any
-"""A kind name (or ``"paper"``), an :class:`OnlineModel`, a callable ``model -> OnlineModel``, or an
-estimator object (main regime; see :class:`OnlineModel`)."""
+EstimatorSpec = str | OnlineModel | Callable[[GreyBoxModel, str, Any], Any] | Any
+"""A kind name (or ``"paper"``), an :class:`OnlineModel`, an estimator factory ``(model, regime,
+settings) -> estimator`` (the one factory signature, as ``OnlineModel(estimator=...)`` and
+:func:`~gbe_filters.filters.register_estimator` take it), or an estimator object (main regime;
+see :class:`OnlineModel`)."""
 
 
 def comparison_names() -> tuple[str, ...]:
@@ -45,14 +47,12 @@ def _build(spec: EstimatorSpec, model: GreyBoxModel, online_kwargs: dict[str, An
         if spec in estimator_kinds():
             return OnlineModel(model, estimator=spec, **online_kwargs)
         raise InputError(f"unknown estimator {spec!r} (use {', '.join(comparison_names())})")
-    if _is_estimator(spec):
+    if _is_estimator(spec) or callable(spec):  # an estimator, or a factory (model, regime, settings)
         return OnlineModel(model, estimator=spec, **online_kwargs)
-    if callable(spec):
-        om = spec(model)
-        if not isinstance(om, OnlineModel):
-            raise InputError(f"estimator callable returned {type(om).__name__}, not an OnlineModel")
-        return om
-    raise InputError(f"cannot compare {spec!r}: give a name, an OnlineModel, a callable or an estimator")
+    raise InputError(
+        f"cannot compare {spec!r}: give a kind name, an OnlineModel, an estimator or a factory "
+        "(model, regime, settings) -> estimator"
+    )
 
 
 def _grid_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[float, float]:

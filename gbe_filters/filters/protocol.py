@@ -44,7 +44,7 @@ object (or a factory) against this protocol.
 An estimator serves one wind regime of a :class:`~gbe_filters.greybox.GreyBoxModel`
 (``n = 21`` sub-parameters); :class:`~gbe_filters.online.OnlineModel` holds one
 per regime and builds them from a kind name (:mod:`gbe_filters.filters.registry`),
-a factory ``(model, regime) -> estimator``, or ready instances.  The
+a factory ``(model, regime, settings) -> estimator``, or ready instances.  The
 estimators of the two regimes may share state (the ``imm`` kind's two views of
 one correction); each still follows the protocol on its own, and a class
 whose views share state restores them together with an optional classmethod

@@ -16,20 +16,55 @@ uses) call them, and fall back to the per-regime functions otherwise.
 
 ``settings`` is a :class:`EstimatorSettings`: the knobs the built-in kinds
 share (forgetting, saturation, prior uncertainty, random walk, variance bound).
+
+One factory signature everywhere: ``factory(model, regime, settings) -> estimator``
+is what :func:`register_estimator` takes, what ``OnlineModel(model,
+estimator=factory)``, :func:`~gbe_filters.compare.compare_estimators`,
+:func:`~gbe_filters.replay.replay_logs` and the fleet call, and what a plug-in's
+entry point names.
+
+Plug-ins: a package makes its estimator a ``--estimator NAME`` choice of every
+``gbe`` command by declaring an entry point in the group :data:`ENTRY_POINT_GROUP`
+(``gbe_filters.estimators``), e.g. in its ``pyproject.toml``::
+
+    [project.entry-points."gbe_filters.estimators"]
+    textbook-kf = "my_package.kf:TextbookKF"
+
+The entry point's object is a class with ``from_model(model, regime, settings)``
+(and ``from_state_dict`` to resume checkpoints; its docstring's first line is the
+description; an optional ``noise_model`` class attribute), or a factory function
+``(model, regime, settings) -> estimator`` (``restore``/``description``/``noise_model``
+attributes optional). Entry points are listed without importing them (``gbe --help``
+stays fast) and loaded when their kind is first used; one that fails to load, or
+that names a built-in kind, is refused with a one-line :class:`EstimatorError`
+when chosen. Registering a name that exists is an error unless ``replace=True``.
 """
 
 from __future__ import annotations
 
+import inspect
+import logging
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from ..errors import EstimatorStateError, InputError
+from ..errors import EstimatorError, EstimatorStateError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover - light module: ``gbe --help`` lists the kinds without numpy/scipy
     from .imm import ImmSettings
     from .protocol import Estimator
+
+logger = logging.getLogger(__name__)
+
+ENTRY_POINT_GROUP = "gbe_filters.estimators"
+"""The entry-point group through which installed packages add estimator kinds."""
+
+RESERVED_NAMES = ("custom", "paper")
+"""Names that are not kinds: ``custom`` (estimator objects) and ``paper`` (``gbe compare``'s Kriging path)."""
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*\Z")
 
 DEFAULT_PRIOR_REL_STD = 0.03
 """Default prior-uncertainty term of :func:`~gbe_filters.filters.priors.prior_from_model` (3% of each sub-parameter)."""
@@ -148,6 +183,8 @@ class EstimatorKind:
 
 
 _REGISTRY: dict[str, EstimatorKind] = {}
+_BUILTIN_LOADED = False
+_PLUGIN_FAILURES: dict[str, str] = {}
 
 
 def register_estimator(
@@ -159,20 +196,148 @@ def register_estimator(
     build_all: JointFactory | None = None,
     restore_all: JointRestore | None = None,
     noise_model: str = "fixed",
+    replace: bool = False,
 ) -> None:
     """Add an estimator kind (``restore`` defaults to :meth:`SquareRootEstimator.from_state_dict`).
 
-    ``build_all`` / ``restore_all``: for kinds whose regimes share state (see the module docstring).
-    ``noise_model``: the segment noise model ``OnlineConfig(noise_model="auto")`` picks for the
-    kind (:mod:`gbe_filters.noise`: ``"adaptive"`` or ``"fixed"``).
+    Parameters
+    ----------
+    name : str
+        The kind's name (letters, digits, ``_ . + -``; not ``custom`` or ``paper``).
+    factory : callable
+        ``factory(model, regime, settings) -> estimator`` (checked: it must accept three arguments).
+    description : str
+        One line, shown by ``gbe ... --help``.
+    restore : callable, optional
+        ``restore(state_dict) -> estimator``, for checkpoints.
+    build_all, restore_all : callable, optional
+        For kinds whose regimes share state (see the module docstring).
+    noise_model : {"fixed", "adaptive"}
+        The segment noise model ``OnlineConfig(noise_model="auto")`` picks for the kind.
+    replace : bool
+        Replace an existing kind of that name (default: an existing name is an error).
+
+    Raises
+    ------
+    InputError
+        A bad name or noise model, a factory of another signature, or a name that exists.
     """
+    _load_builtin()
+    _add(name, factory, description, restore, build_all, restore_all, noise_model, replace)
+
+
+def _add(
+    name: str,
+    factory: EstimatorFactory,
+    description: str,
+    restore: Callable[[dict[str, Any]], Estimator] | None,
+    build_all: JointFactory | None,
+    restore_all: JointRestore | None,
+    noise_model: str,
+    replace: bool,
+) -> None:
+    if not isinstance(name, str) or not _NAME.match(name) or name in RESERVED_NAMES:
+        raise InputError(
+            f"estimator kind name must be letters, digits and _ . + - (not {', '.join(RESERVED_NAMES)}), "
+            f"got {name!r}"
+        )
     if noise_model not in ("adaptive", "fixed"):
         raise InputError(f"noise_model must be 'adaptive' or 'fixed', got {noise_model!r}")
+    check_factory(factory, f"estimator kind {name!r}")
+    if name in _REGISTRY and not replace:
+        raise InputError(
+            f"estimator kind {name!r} is already registered ({_REGISTRY[name].description}); "
+            "pass replace=True to replace it"
+        )
     if restore is None:
         from .square_root import SquareRootEstimator
 
         restore = SquareRootEstimator.from_state_dict
     _REGISTRY[name] = EstimatorKind(name, description, factory, restore, build_all, restore_all, noise_model)
+
+
+def check_factory(factory: Any, what: str) -> None:
+    """Refuse (one line) a factory that cannot be called as ``factory(model, regime, settings)``."""
+    if not callable(factory):
+        raise InputError(f"{what}: the factory must be callable as factory(model, regime, settings)")
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):  # builtins and C callables without a signature: trust them
+        return
+    try:
+        sig.bind(None, "main", None)
+    except TypeError:
+        name = getattr(factory, "__qualname__", type(factory).__name__)
+        raise InputError(
+            f"{what}: the factory {name}{sig} cannot be called as factory(model, regime, settings) -> estimator"
+        ) from None
+
+
+def _entry_points() -> dict[str, Any]:
+    """The installed plug-ins' entry points by name (not loaded)."""
+    from importlib.metadata import entry_points
+
+    out: dict[str, Any] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        out.setdefault(ep.name, ep)  # the first one found wins, as importlib.metadata orders them
+    return out
+
+
+def _load_plugin(name: str) -> None:
+    """Register the installed plug-in ``name`` (if there is one and it is not loaded yet)."""
+    if name in _REGISTRY or name in _PLUGIN_FAILURES:
+        return
+    ep = _entry_points().get(name)
+    if ep is None:
+        return
+    if name in BUILTIN_KINDS or name in RESERVED_NAMES:
+        _PLUGIN_FAILURES[name] = f"the plug-in {ep.value} names the built-in kind {name!r}"
+        return
+    try:
+        obj = ep.load()
+        if isinstance(obj, EstimatorKind):
+            kind = obj
+        elif inspect.isclass(obj):
+            make = getattr(obj, "from_model", None)
+            if make is None:
+                raise InputError(f"{obj.__qualname__} has no from_model(model, regime, settings)")
+            restore = getattr(obj, "from_state_dict", None) or _cannot_resume(name)
+            kind = EstimatorKind(
+                name, _first_line(obj), make, restore, noise_model=getattr(obj, "noise_model", "fixed")
+            )
+        else:
+            description = getattr(obj, "description", None) or _first_line(obj)
+            restore = getattr(obj, "restore", None) or _cannot_resume(name)
+            kind = EstimatorKind(
+                name, description, obj, restore, noise_model=getattr(obj, "noise_model", "fixed")
+            )
+        _add(
+            name,
+            kind.factory,
+            kind.description,
+            kind.restore,
+            kind.build_all,
+            kind.restore_all,
+            kind.noise_model,
+            False,
+        )
+    except Exception as exc:  # a broken third-party package: refused when chosen, never a traceback
+        _PLUGIN_FAILURES[name] = f"the plug-in {ep.value} cannot be loaded: {type(exc).__name__}: {exc}"
+        logger.warning("estimator plug-in %s: %s", name, _PLUGIN_FAILURES[name])
+
+
+def _cannot_resume(name: str) -> Callable[[dict[str, Any]], Estimator]:
+    def restore(d: dict[str, Any]) -> Estimator:
+        raise EstimatorStateError(
+            f"estimator plug-in {name!r} has no from_state_dict: its state cannot be resumed"
+        )
+
+    return restore
+
+
+def _first_line(obj: Any) -> str:
+    doc = inspect.getdoc(obj) or ""
+    return doc.strip().splitlines()[0] if doc.strip() else f"plug-in {getattr(obj, '__qualname__', obj)}"
 
 
 BUILTIN_KINDS: dict[str, str] = {
@@ -188,26 +353,40 @@ BUILTIN_KINDS: dict[str, str] = {
 
 
 def estimator_kinds() -> tuple[str, ...]:
-    """Names of the kinds (the library's, then any registered), the CLI's ``--estimator`` choices."""
-    return tuple(dict.fromkeys([*BUILTIN_KINDS, *_REGISTRY]))
+    """Names of the kinds -- the library's, the registered, the installed plug-ins' -- the ``--estimator`` choices.
+
+    Plug-ins are listed by their entry-point names, without importing them.
+    """
+    plugins = [n for n in _entry_points() if n not in BUILTIN_KINDS and n not in RESERVED_NAMES]
+    return tuple(dict.fromkeys([*BUILTIN_KINDS, *_REGISTRY, *plugins]))
 
 
 def describe_kinds() -> dict[str, str]:
-    """Kind name -> one-line description."""
-    return {**BUILTIN_KINDS, **{k: v.description for k, v in _REGISTRY.items()}}
+    """Kind name -> one-line description (an installed plug-in not loaded yet: its entry point)."""
+    out = {**BUILTIN_KINDS, **{k: v.description for k, v in _REGISTRY.items()}}
+    for k, ep in _entry_points().items():
+        if k not in out and k not in RESERVED_NAMES:
+            out[k] = f"plug-in {ep.value}"
+    return out
 
 
 def _entry(kind: Any) -> EstimatorKind:
     _load_builtin()
+    if isinstance(kind, str):
+        _load_plugin(kind)
+        if kind in _PLUGIN_FAILURES and kind not in _REGISTRY:
+            raise EstimatorError(f"estimator {kind!r}: {_PLUGIN_FAILURES[kind]}")
     entry = _REGISTRY.get(kind) if isinstance(kind, str) else None
     if entry is None:
-        raise InputError(f"unknown estimator {kind!r} (use one of {', '.join(_REGISTRY)})")
+        raise InputError(f"unknown estimator {kind!r} (use one of {', '.join(estimator_kinds())})")
     return entry
 
 
 def default_noise_model(kind: str) -> str:
     """The noise model of a kind under ``OnlineConfig(noise_model="auto")`` (unknown or custom kinds: ``"fixed"``)."""
     _load_builtin()
+    if isinstance(kind, str):
+        _load_plugin(kind)
     entry = _REGISTRY.get(kind) if isinstance(kind, str) else None
     return "fixed" if entry is None else entry.noise_model
 
@@ -234,13 +413,22 @@ def make_estimators(
     return {r: entry.factory(model, r, s) for r in regimes}
 
 
-def restore_estimators(states: Mapping[str, Any]) -> dict[str, Estimator]:
-    """Estimators from ``{regime: state_dict}``; a kind with ``restore_all`` restores shared state once."""
+def restore_estimators(states: Mapping[str, Any], kind: str | None = None) -> dict[str, Estimator]:
+    """Estimators from ``{regime: state_dict}``; a kind with ``restore_all`` restores shared state once.
+
+    The states name their class kind (``d["kind"]``, as the library's estimators write it);
+    a state without one (a plug-in's) is restored by the registered ``kind`` it ran as.
+    """
     _load_builtin()
-    kinds = {d.get("kind") if isinstance(d, dict) else None for d in states.values()}
-    entry = _REGISTRY.get(kinds.pop()) if len(kinds) == 1 else None
-    if entry is not None and entry.restore_all is not None:
-        return entry.restore_all(states)
+    named = {d.get("kind") if isinstance(d, dict) else None for d in states.values()}
+    if kind is not None and None in named:
+        entry = _entry(kind)
+        if entry.restore_all is not None:
+            return entry.restore_all(states)
+        return {r: entry.restore(d) for r, d in states.items()}
+    entry_ = _REGISTRY.get(named.pop()) if len(named) == 1 else None  # type: ignore[arg-type]
+    if entry_ is not None and entry_.restore_all is not None:
+        return entry_.restore_all(states)
     return {r: restore_estimator(d) for r, d in states.items()}
 
 
@@ -258,8 +446,10 @@ def restore_estimator(d: Any) -> Estimator:
 
 
 def _load_builtin() -> None:
-    if "rls" in _REGISTRY:
+    global _BUILTIN_LOADED
+    if _BUILTIN_LOADED:
         return
+    _BUILTIN_LOADED = True
     from .frozen import FrozenPrior
     from .imm import ImmEstimator
     from .kalman import KalmanEstimator
@@ -274,14 +464,15 @@ def _load_builtin() -> None:
     def imm_restore_all(states: Mapping[str, Any]) -> dict[str, Estimator]:
         return dict(ImmEstimator.from_state_dicts(states))
 
-    register_estimator(
+    _add(
         "imm",
         imm,
         BUILTIN_KINDS["imm"],
         ImmEstimator.from_state_dict,
-        build_all=imm_all,
-        restore_all=imm_restore_all,
-        noise_model="adaptive",
+        imm_all,
+        imm_restore_all,
+        "adaptive",
+        False,
     )
 
     def rls(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
@@ -315,11 +506,11 @@ def _load_builtin() -> None:
             process_noise_rel=s.process_noise_rel,
         )
 
-    register_estimator("rls", rls, BUILTIN_KINDS["rls"])
-    register_estimator("kf", kf, BUILTIN_KINDS["kf"])
-    register_estimator("kf-rw", kf_rw, BUILTIN_KINDS["kf-rw"])
+    _add("rls", rls, BUILTIN_KINDS["rls"], None, None, None, "fixed", False)
+    _add("kf", kf, BUILTIN_KINDS["kf"], None, None, None, "fixed", False)
+    _add("kf-rw", kf_rw, BUILTIN_KINDS["kf-rw"], None, None, None, "fixed", False)
 
     def none(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
         return FrozenPrior.from_model(model, regime, prior_rel_std=s.prior_rel_std)
 
-    register_estimator("none", none, BUILTIN_KINDS["none"], FrozenPrior.from_state_dict)
+    _add("none", none, BUILTIN_KINDS["none"], FrozenPrior.from_state_dict, None, None, "fixed", False)
