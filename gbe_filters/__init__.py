@@ -15,14 +15,28 @@ from __future__ import annotations
 from ._lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
-    "RLS": "gbe_filters.filters",
-    "KalmanEstimator": "gbe_filters.filters",
-    "check_estimator": "gbe_filters.filters",
-    "Environment": "gbe_filters.environment",
+    # the model and its inputs
     "GreyBoxModel": "gbe_filters.greybox",
+    "Environment": "gbe_filters.environment",
+    "Vehicle": "gbe_filters.vehicle",
+    "Segment": "gbe_filters.segment",
+    # online estimation: the model that runs them, the estimators, the plug-in seam
     "OnlineConfig": "gbe_filters.online",
     "OnlineModel": "gbe_filters.online",
+    "ImmEstimator": "gbe_filters.filters",
+    "RLS": "gbe_filters.filters",
+    "KalmanEstimator": "gbe_filters.filters",
+    "FrozenPrior": "gbe_filters.filters",
+    "EstimatorSettings": "gbe_filters.filters",
+    "UpdateResult": "gbe_filters.filters",
+    "check_estimator": "gbe_filters.filters",
+    "register_estimator": "gbe_filters.filters",
+    "prior_from_model": "gbe_filters.filters",
+    # comparisons and routing
     "compare_estimators": "gbe_filters.compare",
+    "Router": "gbe_filters.router",
+    # every user-facing error derives from this one
+    "GbeError": "gbe_filters.errors",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -121,6 +121,7 @@ def test_wheel_holds_one_top_level_package(wheel):
         "gbe_filters/replay/cli.py",
         "gbe_filters/data/default_model.json",
         "gbe_filters/data/gbe_sim.dbc",
+        "gbe_filters/py.typed",  # PEP 561: type checkers use the package's own hints
     ):
         assert must in names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
