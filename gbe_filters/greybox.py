@@ -441,8 +441,10 @@ def check_link(link: dict[str, float] | None) -> dict[str, float]:
     out = dict(DEFAULT_LINK)
     if link is None:
         return out
-    if not isinstance(link, dict) or set(link) - set(out):
+    if not isinstance(link, dict):
         raise InputError(f"link must be a mapping with keys among {', '.join(out)}")
+    if set(link) - set(out):
+        raise InputError(f"link: unknown key {sorted(set(link) - set(out))[0]!r} (keys: {', '.join(out)})")
     for k, v in link.items():
         lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
         x = float(v) if isinstance(v, int | float) and not isinstance(v, bool) else math.nan

@@ -1,11 +1,10 @@
 """Model file: JSON with a schema version, sub-parameters by name and covariances.
 
-Layout (schema 2; schema 1 is the same without ``vehicle``, ``ranges`` and
-``plant`` and still loads, as a model of the paper vehicle)::
+Layout (schema 3)::
 
     {
       "format": "gbe-filters/greybox-model",
-      "schema_version": 1,
+      "schema_version": 3,
       "param_names": ["b_m1_1", ...],
       "unit_distance_m": 500.0,
       "wind_switch_ms": -10.0,
@@ -21,6 +20,23 @@ Layout (schema 2; schema 1 is the same without ``vehicle``, ``ranges`` and
     }
 
 Floats are written with ``repr`` precision, so save/load round-trips exactly.
+
+Schema policy (see ``CHANGELOG.md``): every field that changes what a model
+predicts bumps the version; every older version stays readable (the tests
+load a golden file of each, ``tests/data/model_schema<N>.json``); a key this
+version does not know -- at the top level, in a regime or in ``link`` -- is
+refused with a one-line :class:`ModelFileError` naming it (``metadata`` is
+free-form).  The versions:
+
+- **1** (0.1.0): the paper vehicle's model: ``param_names``,
+  ``unit_distance_m``, ``wind_switch_ms``, ``hysteresis_ms``, ``tail_basis``,
+  ``regimes``, ``metadata``.  Loads as a model of the paper vehicle.
+- **2**: + ``vehicle``, ``ranges`` (the model's validity), ``plant``.  A
+  schema-2 file may carry ``link`` (written before schema 3 named it) and it
+  is read as schema 3 reads it.
+- **3**: + ``link`` (optional: corrections of the trace-integrated regressor
+  learnt online; absent = no correction).  A reader of schema 2 ignored it
+  silently, so files that carry it say 3.
 """
 
 from __future__ import annotations
@@ -40,8 +56,28 @@ from .vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
 logger = logging.getLogger(__name__)
 
 FORMAT = "gbe-filters/greybox-model"
-SCHEMA_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+
+_KEYS_V1 = frozenset(
+    {
+        "format",
+        "schema_version",
+        "param_names",
+        "unit_distance_m",
+        "wind_switch_ms",
+        "hysteresis_ms",
+        "tail_basis",
+        "regimes",
+        "metadata",
+    }
+)
+KNOWN_KEYS: dict[int, frozenset[str]] = {
+    1: _KEYS_V1,
+    2: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
+    3: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
+}
+"""The top-level keys each schema version has (anything else is refused)."""
 DEFAULT_MODEL_RESOURCE = "default_model.json"
 
 MAX_ABS_VALUE = 1e15
@@ -92,6 +128,13 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
         raise ModelFileError(
             f"{src}: unknown model schema version {ver!r} (this version reads {', '.join(map(str, READABLE_VERSIONS))})"
         )
+    unknown = sorted(set(d) - KNOWN_KEYS[ver])
+    if unknown:
+        raise _fail(
+            src,
+            f"unknown key {unknown[0]!r} for schema {ver}"
+            + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else ""),
+        )
     if d.get("param_names") != list(PARAM_NAMES):
         raise _fail(src, "param_names do not match the 21 sub-parameters of Table III")
     regimes = d.get("regimes")
@@ -102,6 +145,8 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
         block = regimes[r]
         if not isinstance(block, dict) or not isinstance(block.get("theta"), dict):
             raise _fail(src, f"regime {r!r} has no theta object")
+        if set(block) - {"theta", "cov"}:
+            raise _fail(src, f"regime {r!r}: unknown key {sorted(set(block) - {'theta', 'cov'})[0]!r}")
         th = block["theta"]
         if set(th) != set(PARAM_NAMES):
             raise _fail(src, f"regime {r!r}: theta names do not match Table III")

@@ -40,6 +40,12 @@ def test_round_trip_exact(model, tmp_path):
         (lambda d: d["regimes"]["main"]["cov"][0].__setitem__(1, 5.0), "symmetric"),
         (lambda d: d.update(param_names=["a"]), "param_names"),
         (lambda d: d.update(unit_distance_m=-1), "unit_distance_m"),
+        (lambda d: d.update(wind_ms_max=20.0), "unknown key 'wind_ms_max' for schema 3"),
+        (lambda d: d.update(a=1, b=2), "unknown key 'a' for schema 3 \\(and 1 more\\)"),
+        (lambda d: d["regimes"]["main"].update(mean=[0.0]), "regime 'main': unknown key 'mean'"),
+        (lambda d: d.update(link={"kinetic_scale": 1.0, "drag": 1.0}), "link: unknown key 'drag'"),
+        (lambda d: d["vehicle"].update(colour="red"), "unknown vehicle field"),
+        (lambda d: d.update(schema_version=1), "unknown key 'plant' for schema 1"),
     ],
 )
 def test_malformed(model, tmp_path, mutate, msg):
@@ -110,6 +116,52 @@ def test_tail_basis_round_trip_and_validation(model, tmp_path):
     p.write_text(json.dumps(d))
     with pytest.raises(ModelFileError, match="tail_basis"):
         M.load(p)
+
+
+GOLDEN = Path(__file__).parent / "data"
+
+
+def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_shipped_fit():
+    """Every schema version this release reads has a golden file, and each predicts as the shipped model.
+
+    ``model_schema1.json`` (0.1.0's shipped default), ``model_schema2.json`` and ``model_schema3.json``
+    are frozen copies of the default model as each version wrote it; a schema bump adds one.
+    """
+    from gbe_filters.modelfile import READABLE_VERSIONS, SCHEMA_VERSION
+
+    shipped = GreyBoxModel.default()
+    assert (
+        json.loads((GOLDEN.parent.parent / "gbe_filters" / "data" / "default_model.json").read_text())[
+            "schema_version"
+        ]
+        == SCHEMA_VERSION
+    )  # the shipped file is written by this version
+    rng = np.random.default_rng(3)
+    v, t, m, g, w = (
+        rng.uniform(lo, hi, 200) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)]
+    )
+    for ver in READABLE_VERSIONS:
+        path = GOLDEN / f"model_schema{ver}.json"
+        assert json.loads(path.read_text())["schema_version"] == ver
+        old = GreyBoxModel.load(path)
+        assert old.vehicle.name == "paper" and old.plant == "physics" and old.ranges == shipped.ranges
+        dev = np.abs(old.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / shipped.energy_std(
+            v, t, m, g, w
+        )
+        assert dev.max() <= 0.01, ver  # the same fit, made on another build (see the test above)
+
+
+def test_a_schema_2_file_with_a_link_block_reads_it_as_schema_3(tmp_path):
+    """Schema-2 files written before the bump could carry ``link``: it is read, not dropped."""
+    d = json.loads((GOLDEN / "model_schema2.json").read_text())
+    d["link"] = {"kinetic_scale": 1.1, "regen_scale": 0.9, "base_w": 300.0}
+    p = tmp_path / "v2link.json"
+    p.write_text(json.dumps(d))
+    m = GreyBoxModel.load(p)
+    assert m.link == d["link"]
+    m.save(tmp_path / "v3.json")
+    back = json.loads((tmp_path / "v3.json").read_text())
+    assert back["schema_version"] == 3 and back["link"] == d["link"]
 
 
 def test_schema_1_file_loads_as_the_paper_vehicle_and_predicts_as_the_shipped_fit():
