@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from gbe_filters.checks import number
 from gbe_filters.errors import InputError
 
 from .telemetry import Telemetry
@@ -50,9 +51,7 @@ POINTS_PER_WINDOW = 20
 def check_numbers(obj: object, names: tuple[str, ...], positive: bool) -> None:
     """Each named field of a settings object is a finite number, > 0 (``positive``) or >= 0 (raises InputError)."""
     for name in names:
-        v = getattr(obj, name)
-        if not (isinstance(v, int | float) and math.isfinite(v) and (v > 0 if positive else v >= 0)):
-            raise InputError(f"{name} must be a finite number {'>' if positive else '>='} 0 (got {v!r})")
+        number(getattr(obj, name), name, lo=0.0, lo_open=positive)
 
 
 @dataclass(frozen=True)

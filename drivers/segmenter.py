@@ -50,6 +50,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from gbe_filters.greybox import N_PARAMS
+from gbe_filters.physics import UNIT_DISTANCE_M
 from gbe_filters.segment import Segment
 from gbe_filters.trace import DEVICE, GROSS, KINETIC, KNOWN, N_TRACE, REGEN_KNOWN, REGEN_REGRESSOR, TraceModel
 
@@ -87,7 +88,7 @@ DEVICE_POWER_LIMIT_W = 1e6
 class SegmenterConfig:
     """Segmentation settings (see module docstring)."""
 
-    segment_m: float = 500.0
+    segment_m: float = UNIT_DISTANCE_M  # one segment = the model's unit distance (paper: 500 m)
     max_speed_range: float = 0.6
     min_speed_ms: float = 1.0
     unsteady: str = "flag"  # "flag" or "drop"

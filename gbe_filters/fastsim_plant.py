@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike
 
 from .errors import FastsimError
 from .hvac import HvacLaw
+from .physics import UNIT_DISTANCE_M
 from .vehicle import Vehicle
 
 log = logging.getLogger(__name__)
@@ -263,7 +264,7 @@ def cruise_energy(
     mass: ArrayLike,
     grade_deg: ArrayLike,
     wind: ArrayLike,
-    distance: float = 500.0,
+    distance: float = UNIT_DISTANCE_M,
     progress: Callable[[int], None] | None = None,
     config: CruiseConfig | None = None,
 ) -> np.ndarray:

@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike
 
 from .errors import InputError
 from .inputs import check_environment
+from .physics import UNIT_DISTANCE_M
 from .regen import LOSSLESS, RegenLimits
 from .vehicle import PAPER, RANGE_KEYS, Vehicle
 
@@ -201,7 +202,7 @@ class GreyBoxModel:
         self,
         theta: dict[str, ArrayLike],
         cov: dict[str, ArrayLike],
-        unit_distance_m: float = 500.0,
+        unit_distance_m: float = UNIT_DISTANCE_M,
         wind_switch_ms: float = WIND_SWITCH_MS,
         hysteresis_ms: tuple[float, float] = (-12.0, -10.0),
         metadata: dict | None = None,

@@ -51,6 +51,7 @@ import numpy as np
 
 from .errors import InputError, ModelFileError, VehicleError
 from .greybox import DEFAULT_LINK, N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel, check_link
+from .physics import UNIT_DISTANCE_M
 from .vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
 
 logger = logging.getLogger(__name__)
@@ -165,7 +166,7 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
             raise _fail(src, f"regime {r!r}: cov is not symmetric")
         cov[r] = c
     try:
-        ud = _number(d.get("unit_distance_m", 500.0))
+        ud = _number(d.get("unit_distance_m", UNIT_DISTANCE_M))
         sw = _number(d.get("wind_switch_ms", -10.0))
         hy = tuple(_number(x) for x in d.get("hysteresis_ms", (-12.0, -10.0)))
     except (TypeError, ValueError, OverflowError):

@@ -60,10 +60,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .checks import number
 from .errors import EstimatorError, EstimatorStateError, GbeError, InputError
 from .filters.frozen import FrozenPrior
 from .filters.imm import ImmSettings
-from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult
+from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult, is_estimator
 from .filters.registry import (
     DEFAULT_FORGETTING,
     DEFAULT_KIND,
@@ -221,7 +222,7 @@ class OnlineConfig:
                 "paper path needs paper_batch >= paper_min_points >= 6 (4 coefficients + 2 hyper-parameters)"
             )
         tol = dict(self.env_tol)
-        if set(tol) != set(_ENV_FIELDS) or not all(_finite(v, "env_tol") >= 0 for v in tol.values()):
+        if set(tol) != set(_ENV_FIELDS) or not all(number(v, "env_tol") >= 0 for v in tol.values()):
             raise InputError(f"env_tol needs the keys {', '.join(_ENV_FIELDS)} with values >= 0")
         object.__setattr__(self, "env_tol", {k: float(v) for k, v in tol.items()})
 
@@ -277,16 +278,6 @@ class OnlineConfig:
         if kw.get("speed_range") not in (None, "model"):
             kw["speed_range"] = tuple(kw["speed_range"])
         return cls(**kw)
-
-
-def _finite(x: Any, name: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {x!r}") from None
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {x!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -361,12 +352,8 @@ class PreparedSegment(NamedTuple):
     split: tuple | None = None
 
 
-def _is_estimator(obj: Any) -> bool:
-    return all(hasattr(obj, m) for m in PROTOCOL_MEMBERS)
-
-
 def _checked(est: Any, where: str) -> Any:
-    if not _is_estimator(est):
+    if not is_estimator(est):
         missing = [m for m in PROTOCOL_MEMBERS if not hasattr(est, m)]
         raise InputError(f"{where} does not follow the estimator protocol (missing {', '.join(missing)})")
     n = np.shape(est.theta)
@@ -448,7 +435,7 @@ class OnlineModel:
             if unknown:
                 raise InputError(f"estimator mapping has unknown regime(s) {sorted(unknown)} (use {REGIMES})")
             out = {r: _checked(spec[r], f"estimator for regime {r!r}") for r in spec}
-        elif _is_estimator(spec):
+        elif is_estimator(spec):
             out = {"main": _checked(spec, f"estimator {type(spec).__name__}")}
         elif callable(spec):
             name = getattr(spec, "__qualname__", type(spec).__name__)

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .greybox import N_DEVICE, N_PARAMS, is_tail, tail_term
+from .physics import UNIT_DISTANCE_M
 from .regen import RegenLimits
 
 KNOWN = N_PARAMS
@@ -98,7 +99,7 @@ class TraceModel:
 
     theta_main: tuple[float, ...]
     theta_tail: tuple[float, ...]
-    unit_distance_m: float = 500.0
+    unit_distance_m: float = UNIT_DISTANCE_M
     wind_switch_ms: float = -10.0
     tail_basis: str = "cubic"
     regen: RegenLimits = RegenLimits()

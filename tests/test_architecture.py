@@ -140,3 +140,28 @@ def test_every_exception_class_is_defined_in_the_error_module():
 
     for name in defined:
         assert issubclass(getattr(errors, name), errors.GbeError), name
+
+
+def private_imports(path: Path) -> list[tuple[int, str]]:
+    """(line, name) of every ``_private`` name a file imports from one of our modules."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("gbe_filters")):
+            out += [
+                (node.lineno, a.name)
+                for a in node.names
+                if a.name.startswith("_") and a.name != "__version__"
+            ]
+    return out
+
+
+@pytest.mark.parametrize("module, path", modules(), ids=[m for m, _ in modules()])
+def test_no_private_name_is_used_outside_its_module(module, path):
+    """A name with a leading underscore is its module's own: other modules use a public one."""
+    assert not private_imports(path), f"{module} imports private names: {private_imports(path)}"
+
+
+def test_the_private_import_check_sees_one(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("from .square_root import _cholesky_lower\nfrom numpy import _core\n")
+    assert private_imports(bad) == [(1, "_cholesky_lower")]

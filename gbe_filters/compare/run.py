@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..filters.protocol import is_estimator
 from ..filters.registry import estimator_kinds
 from ..greybox import PARAM_NAMES, GreyBoxModel
-from ..online import OnlineModel, _is_estimator
+from ..online import OnlineModel
 from .report import ComparisonResult, EstimatorRun
 from .scenarios import TRACKED, Scenario, make_scenario, reference_model
 
@@ -47,7 +48,7 @@ def _build(spec: EstimatorSpec, model: GreyBoxModel, online_kwargs: dict[str, An
         if spec in estimator_kinds():
             return OnlineModel(model, estimator=spec, **online_kwargs)
         raise InputError(f"unknown estimator {spec!r} (use {', '.join(comparison_names())})")
-    if _is_estimator(spec) or callable(spec):  # an estimator, or a factory (model, regime, settings)
+    if is_estimator(spec) or callable(spec):  # an estimator, or a factory (model, regime, settings)
         return OnlineModel(model, estimator=spec, **online_kwargs)
     raise InputError(
         f"cannot compare {spec!r}: give a kind name, an OnlineModel, an estimator or a factory "

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..greybox import regressor
 from ..inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from .square_root import SquareRootEstimator, _cholesky_lower
+from .square_root import SquareRootEstimator, cholesky_lower
 
 
 @dataclass
@@ -74,7 +74,7 @@ def check_state(est: SquareRootEstimator) -> dict[str, Any]:
     scale = est._scale
     Ps = P[np.ix_(a, a)] / np.outer(scale[a], scale[a])
     sym = bool(np.array_equal(P, P.T) or np.abs(P - P.T).max() <= 1e-12 * np.abs(P).max())
-    spd = _cholesky_lower(np.ascontiguousarray(Ps)) is not None
+    spd = cholesky_lower(np.ascontiguousarray(Ps)) is not None
     eig = np.linalg.eigvalsh(0.5 * (Ps + Ps.T)) if a.any() else np.array([1.0])
     ratio = float(np.diag(Ps).max()) if a.any() else 0.0
     bound = est.var_bound

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike
 from ..errors import InputError
 from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
 from .protocol import BatchResult, UpdateResult
-from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, _cholesky_lower, register_kind
+from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, cholesky_lower, register_kind
 
 
 @register_kind
@@ -140,7 +140,7 @@ class KalmanEstimator(SquareRootEstimator):
         else:
             Pa *= self._inv_lam
         Pa.reshape(-1)[:: Pa.shape[0] + 1] += qa  # diagonal (Pa is a fresh C-contiguous array)
-        L = _cholesky_lower(Pa)
+        L = cholesky_lower(Pa)
         if L is None:
             return None
         M = np.zeros((n, n + 1))

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from .registry import DEFAULT_PRIOR_REL_STD
-from .square_root import _cholesky_lower
+from .square_root import cholesky_lower
 
 
 def prior_from_model(
@@ -55,6 +55,6 @@ def prior_from_model(
     if active.any():
         d = np.sqrt(np.diag(P0)[active])
         sub = P0[np.ix_(active, active)] / np.outer(d, d)
-        if _cholesky_lower(np.ascontiguousarray(sub)) is None:
+        if cholesky_lower(np.ascontiguousarray(sub)) is None:
             P0 = P0 + np.diag(1e-12 * np.diag(P0))
     return theta0, P0, fixed

@@ -61,12 +61,13 @@ from numpy.typing import ArrayLike
 
 from ..errors import InputError
 
-_F64 = np.dtype(np.float64)
+F64 = np.dtype(np.float64)
+"""float64, the dtype the estimators keep their state in (a regressor of it is used without a copy)."""
 
 
 def as_regressor(phi: ArrayLike, shape: tuple[int]) -> np.ndarray:
     """``phi`` as a float array of ``shape`` (raises :class:`~gbe_filters.errors.InputError`; NaN/inf are the update's)."""
-    ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
+    ph = phi if type(phi) is np.ndarray and phi.dtype is F64 else np.asarray(phi, dtype=float)
     if ph.shape != shape:
         raise InputError(f"phi must have shape ({shape[0]},), got {ph.shape}")
     return ph
@@ -104,6 +105,13 @@ class Estimator(Protocol):
 
 
 PROTOCOL_MEMBERS = ("update", "predict", "theta", "P", "state_dict")
+
+
+def is_estimator(obj: Any) -> bool:
+    """Whether ``obj`` has the five members of the protocol (:data:`PROTOCOL_MEMBERS`)."""
+    return all(hasattr(obj, m) for m in PROTOCOL_MEMBERS)
+
+
 """Names of the protocol's members."""
 
 OPTIONAL_MEMBERS = (

@@ -50,6 +50,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from ..checks import optional_number
 from ..errors import EstimatorError, EstimatorStateError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover - light module: ``gbe --help`` lists the kinds without numpy/scipy
@@ -93,15 +94,7 @@ memory of 1/(1 - lambda) updates, the random walk adds a fixed uncertainty.
 
 def check_saturation(saturation: float | None) -> float | None:
     """The saturation fraction (>= 0, finite) or None (off): the one check of a saturation value."""
-    if saturation is None:
-        return None
-    try:
-        sat = float(saturation)
-    except (TypeError, ValueError):
-        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}") from None
-    if not (sat >= 0.0 and math.isfinite(sat)):
-        raise InputError(f"saturation must be a fraction >= 0 or None (off), got {saturation!r}")
-    return sat
+    return optional_number(saturation, "saturation", lo=0.0, must="a fraction >= 0")
 
 
 @dataclass(frozen=True)

@@ -30,8 +30,8 @@ from numpy.typing import ArrayLike
 
 from ..errors import InputError
 from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from .protocol import UpdateResult
-from .square_root import _F64, DEFAULT_VAR_BOUND, SquareRootEstimator, register_kind
+from .protocol import F64, UpdateResult
+from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, register_kind
 
 
 @register_kind
@@ -70,7 +70,7 @@ class RLS(SquareRootEstimator):
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
         """One step of eq (14)-(16); see :class:`~gbe_filters.filters.protocol.UpdateResult`."""
         # The hot path is written out (no helper calls) -- it is what the 3x-filterpy goal measures.
-        ph = phi if type(phi) is np.ndarray and phi.dtype is _F64 else np.asarray(phi, dtype=float)
+        ph = phi if type(phi) is np.ndarray and phi.dtype is F64 else np.asarray(phi, dtype=float)
         if ph.shape != self._shape:
             raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
         if noise_var is None:

@@ -84,6 +84,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import blas, lapack
 
+from ..checks import number, optional_number
 from ..errors import EstimatorStateError, InputError
 from .protocol import REJECT_REASONS, BatchResult, UpdateResult, as_regressor, measurement_variance
 from .registry import DEFAULT_VAR_BOUND, check_saturation
@@ -92,7 +93,6 @@ MIN_Q2 = 1e-28
 """Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""
 
 STATE_VERSION = 1
-_F64 = np.dtype(np.float64)
 _dger = blas.dger
 
 SATURATION_MODES = ("project", "clip")
@@ -123,24 +123,14 @@ def _as_vector(a: ArrayLike, n: int | None, name: str) -> np.ndarray:
 
 
 def _check_lambda(forgetting: float) -> float:
-    lam = float(forgetting)
-    if not (0.0 < lam <= 1.0):
-        raise InputError(f"forgetting must be in (0, 1], got {forgetting!r}")
-    return lam
+    return number(forgetting, "forgetting", lo=0.0, hi=1.0, lo_open=True)
 
 
 def _check_var_bound(var_bound: float | None) -> float | None:
-    if var_bound is None:
-        return None
-    vb = float(var_bound)
-    if not (vb >= 1.0 and math.isfinite(vb)):
-        raise InputError(
-            f"var_bound must be >= 1 (a multiple of the prior variance) or None, got {var_bound!r}"
-        )
-    return vb
+    return optional_number(var_bound, "var_bound", lo=1.0, must=">= 1 (a multiple of the prior variance)")
 
 
-def _cholesky_lower(a: np.ndarray) -> np.ndarray | None:
+def cholesky_lower(a: np.ndarray) -> np.ndarray | None:
     """Lower Cholesky factor of a symmetric matrix, or None if not positive definite."""
     c, info = lapack.dpotrf(a, lower=1, clean=1, overwrite_a=0)
     return c if info == 0 else None
@@ -214,7 +204,7 @@ class SquareRootEstimator:
         ps[:, fx] = 0.0
         S = np.zeros((n, n))
         if active.any():
-            L = _cholesky_lower(np.ascontiguousarray(ps[np.ix_(active, active)]))
+            L = cholesky_lower(np.ascontiguousarray(ps[np.ix_(active, active)]))
             if L is None:
                 raise InputError("P0 is not positive definite on the sub-parameters that are not fixed")
             S[np.ix_(active, active)] = L
@@ -564,7 +554,7 @@ class SquareRootEstimator:
     def _solve_info(Y: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """theta = Y^-1 b and an upper factor S with S S^T = Y^-1 (None if Y is not SPD)."""
         Y = 0.5 * (Y + Y.T)
-        L = _cholesky_lower(Y)
+        L = cholesky_lower(Y)
         if L is None:
             return None
         Linv, info = lapack.dtrtri(L, lower=1)

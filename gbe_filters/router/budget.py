@@ -131,7 +131,7 @@ def route_speeds_for_budget(
     Bisection on a route-local time price; returns the edge speeds, the
     internal-lane speeds and that price.
     """
-    if router.path_time(path, router._fastest_seg_time()) > budget_s * (1 + 1e-12):
+    if router.path_time(path, router.fastest_segment_times()) > budget_s * (1 + 1e-12):
         return None
     v, vi, tt = router.priced_speeds(path, 0.0)
     if tt <= budget_s:
@@ -239,7 +239,7 @@ def simple_with_budget(
 ) -> SimpleBudgetRoute:
     """The simple model's best route at the limits with time <= ``budget_s`` (module docstring)."""
     net = router.network
-    seg_t = router.costs.seg_length_m / router._segments["limit"] + router.costs.seg_wait_s
+    seg_t = router.costs.seg_length_m / router.segment_limits_ms + router.costs.seg_wait_s
 
     def drive(path: np.ndarray) -> Route:
         v, vi = router.limit_speeds(path)

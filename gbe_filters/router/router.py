@@ -585,13 +585,19 @@ class Router:
     def _at(self, route: Route, depart_s: float | None) -> Route:
         return route if depart_s is None else self.timed(route, depart_s)
 
-    def _fastest_seg_time(self) -> np.ndarray:
+    @property
+    def segment_limits_ms(self) -> np.ndarray:
+        """Speed limit (m/s) of every segment: the edges, then the arcs (connections)."""
+        return self._segments["limit"]
+
+    def fastest_segment_times(self) -> np.ndarray:
+        """Time (s) to drive each segment (edges, then arcs) at ``hi`` x its limit, waits included."""
         return self.costs.seg_length_m / self.costs.seg_hi_ms + self.costs.seg_wait_s
 
     def fastest_path(self, origin: Endpoint, destination: Endpoint) -> np.ndarray:
         """Edge indices of the fastest route at ``hi`` x speed limit (internal lanes included)."""
         s, t = self._ends(origin, destination)
-        return self._search(s, t, self._fastest_seg_time(), None)
+        return self._search(s, t, self.fastest_segment_times(), None)
 
     def path_time(self, path: np.ndarray, seg_time: np.ndarray) -> float:
         """Time of a path from per-segment times (edges and the internal lanes between them)."""
@@ -602,7 +608,7 @@ class Router:
     def fastest_time(self, origin: Endpoint, destination: Endpoint) -> float:
         """Shortest possible travel time (s), every segment at ``hi`` x its speed limit."""
         path = self.fastest_path(origin, destination)
-        return self.path_time(path, self._fastest_seg_time())
+        return self.path_time(path, self.fastest_segment_times())
 
     def limit_speeds(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Speed limits of a path's edges and of the internal lanes between them."""
