@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gbe_filters.compare import reference_model  # noqa: E402
 from gbe_filters.filters import RLS, KalmanEstimator  # noqa: E402
 from gbe_filters.filters.health import longrun_health  # noqa: E402
-from gbe_filters.filters.registry import DEFAULT_PROCESS_NOISE_REL  # noqa: E402
+from gbe_filters.filters.settings import DEFAULT_PROCESS_NOISE_REL  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,51 +27,50 @@ excited).  The hysteresis band [-12, -10] is handled in training
 from __future__ import annotations
 
 import copy
-import math
+import os
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import modelfile
 from .errors import InputError
 from .inputs import check_environment
+from .parameters import (
+    DEFAULT_LINK,
+    LINK_BASE_RANGE_W,
+    LINK_SCALE_RANGE,
+    N_DEVICE,
+    N_PARAMS,
+    PARAM_NAMES,
+    REGIMES,
+    TAIL_BASES,
+    WIND_SWITCH_MS,
+    check_link,
+)
 from .physics import UNIT_DISTANCE_M
 from .regen import LOSSLESS, RegenLimits
 from .vehicle import PAPER, RANGE_KEYS, Vehicle
 
-PARAM_NAMES: tuple[str, ...] = (
-    "b_m1_1",
-    "b_m1_2",
-    "b_m1_3",
-    "b_m1_4",
-    "b_m1_5",
-    "b_m1_6",
-    "b0_1",
-    "b0_2",
-    "b0_3",
-    "b0_4",
-    "b0_5",
-    "b0_6",
-    "b1_1",
-    "b1_2",
-    "b1_3",
-    "b2_1",
-    "b2_2",
-    "b2_3",
-    "b2_4",
-    "b2_5",
-    "b3_1",
-)
-"""Sub-parameter names of Table III: ``b_m1_i`` is beta_{-1i}, ``b0_j`` beta_{0j} ..."""
-
-N_PARAMS = len(PARAM_NAMES)
-N_DEVICE = 6
-"""The first ``N_DEVICE`` sub-parameters (b_-1i) are the device terms: HVAC and auxiliaries, eq (11), Table III.
-
-They are energy the battery spends on devices; the rest is road load, which
-passes the drivetrain (the regeneration link of :mod:`gbe_filters.regen`)."""
-REGIMES = ("main", "tail")
-WIND_SWITCH_MS = -10.0
-"""Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
+__all__ = [
+    "GreyBoxModel",
+    "beta_design",
+    "is_tail",
+    "regressor",
+    "speed_basis",
+    "tail_term",
+    # the parameters' names and bounds (defined in :mod:`gbe_filters.parameters`)
+    "DEFAULT_LINK",
+    "LINK_BASE_RANGE_W",
+    "LINK_SCALE_RANGE",
+    "N_DEVICE",
+    "N_PARAMS",
+    "PARAM_NAMES",
+    "REGIMES",
+    "TAIL_BASES",
+    "WIND_SWITCH_MS",
+    "check_link",
+]
 
 
 def beta_design(temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike) -> np.ndarray:
@@ -94,9 +93,6 @@ def beta_design(temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, w
     a[..., 3, 15:20] = np.stack([m, m * t, one, w, w * w], axis=-1)  # b_2
     a[..., 4, 20] = 1.0  # b_3
     return a
-
-
-TAIL_BASES = ("cubic", "signed-square")
 
 
 def tail_term(relative_speed: ArrayLike, tail_basis: str = "cubic") -> np.ndarray:
@@ -402,57 +398,34 @@ class GreyBoxModel:
         """theta of one regime by sub-parameter name."""
         return {n: float(x) for n, x in zip(PARAM_NAMES, self.theta[regime])}
 
-    def save(self, path) -> None:
-        """Write the model file (JSON, see :mod:`gbe_filters.modelfile`)."""
-        from .modelfile import save_model
-
-        save_model(self, path)
+    def to_dict(self) -> dict[str, Any]:
+        """The model as a model file's JSON object (:func:`gbe_filters.modelfile.model_to_dict`)."""
+        return modelfile.model_to_dict(self)
 
     @classmethod
-    def load(cls, path) -> GreyBoxModel:
-        """Read a model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
-        from .modelfile import load_model
+    def from_dict(cls, d: object, src: str = "model") -> GreyBoxModel:
+        """The model of a parsed model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
+        return cls(**modelfile.model_fields(d, src))
 
-        return load_model(path)
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the model file (JSON, atomically; see :mod:`gbe_filters.modelfile`)."""
+        modelfile.save_model(self, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> GreyBoxModel:
+        """Read a model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
+        return cls(**modelfile.read_model_file(path))
 
     @classmethod
     def default(cls) -> GreyBoxModel:
         """The model shipped with the package (``gbe fit`` with its defaults)."""
-        from .modelfile import load_default_model
-
-        return load_default_model()
+        return cls(**modelfile.read_default_model())
 
     def __repr__(self) -> str:
         return (
             f"GreyBoxModel(vehicle={self.vehicle.name!r}, plant={self.plant!r}, "
             f"unit_distance_m={self.unit_distance_m:g}, regimes={list(REGIMES)})"
         )
-
-
-LINK_SCALE_RANGE = (0.1, 10.0)
-"""Accepted values of a learnt link scale."""
-LINK_BASE_RANGE_W = (-5000.0, 20000.0)
-"""Accepted values of a learnt base power (W)."""
-DEFAULT_LINK = {"kinetic_scale": 1.0, "regen_scale": 1.0, "base_w": 0.0}
-"""The link corrections of a model nobody updated."""
-
-
-def check_link(link: dict[str, float] | None) -> dict[str, float]:
-    """The link corrections checked, missing ones at :data:`DEFAULT_LINK` (raises InputError)."""
-    out = dict(DEFAULT_LINK)
-    if link is None:
-        return out
-    if not isinstance(link, dict):
-        raise InputError(f"link must be a mapping with keys among {', '.join(out)}")
-    if set(link) - set(out):
-        raise InputError(f"link: unknown key {sorted(set(link) - set(out))[0]!r} (keys: {', '.join(out)})")
-    for k, v in link.items():
-        lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
-        x = float(v) if isinstance(v, int | float) and not isinstance(v, bool) else math.nan
-        if not lo <= x <= hi:
-            raise InputError(f"link {k} must be a number in [{lo:g}, {hi:g}], got {v!r}")
-        out[k] = x
-    return out
 
 
 def _regen_link(vehicle: Vehicle, metadata: dict, regen_scale: float = 1.0) -> RegenLimits:

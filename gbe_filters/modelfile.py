@@ -46,13 +46,17 @@ import logging
 import math
 import os
 from importlib import resources
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import InputError, ModelFileError, VehicleError
-from .greybox import DEFAULT_LINK, N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, GreyBoxModel, check_link
+from .parameters import DEFAULT_LINK, N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, check_link
 from .physics import UNIT_DISTANCE_M
 from .vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
+
+if TYPE_CHECKING:  # pragma: no cover - the model module imports this one, not the other way round
+    from .greybox import GreyBoxModel
 
 logger = logging.getLogger(__name__)
 
@@ -118,8 +122,11 @@ def _fail(src: str, why: str) -> ModelFileError:
     return ModelFileError(f"{src}: not a valid gbe-filters model file ({why})")
 
 
-def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
-    """Build a model from a parsed model file; raises :class:`ModelFileError`."""
+def model_fields(d: object, src: str = "model") -> dict[str, Any]:
+    """The checked fields of a parsed model file: the keyword arguments of :class:`~gbe_filters.greybox.GreyBoxModel`.
+
+    ``GreyBoxModel.from_dict(d)`` builds the model from them. Raises :class:`ModelFileError`.
+    """
     if not isinstance(d, dict):
         raise _fail(src, "top level is not a JSON object")
     if d.get("format") != FORMAT:
@@ -186,7 +193,19 @@ def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
         links = check_link(d.get("link"))
     except InputError as exc:
         raise _fail(src, str(exc)) from None
-    return GreyBoxModel(theta, cov, ud, sw, hy, meta, tb, vehicle, ranges, plant, links)  # type: ignore[arg-type]
+    return {
+        "theta": theta,
+        "cov": cov,
+        "unit_distance_m": ud,
+        "wind_switch_ms": sw,
+        "hysteresis_ms": hy,
+        "metadata": meta,
+        "tail_basis": tb,
+        "vehicle": vehicle,
+        "ranges": ranges,
+        "plant": plant,
+        "link": links,
+    }
 
 
 def _vehicle_block(d: dict, src: str) -> tuple[Vehicle, dict[str, tuple[float, float]], str]:
@@ -229,15 +248,16 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
     logger.info("wrote model file %s", path)
 
 
-def load_model(path: str | os.PathLike) -> GreyBoxModel:
-    """Read a model file written by :func:`save_model` (or ``gbe fit``)."""
+def read_model_file(path: str | os.PathLike) -> dict[str, Any]:
+    """The checked fields (:func:`model_fields`) of a model file written by :func:`save_model` or ``gbe fit``."""
     from .fileio import read_limited
 
     src = str(path)
-    return _parse(read_limited(path, "model file", ModelFileError), src)
+    return parse_model_file(read_limited(path, "model file", ModelFileError), src)
 
 
-def _parse(raw: bytes, src: str) -> GreyBoxModel:
+def parse_model_file(raw: bytes, src: str) -> dict[str, Any]:
+    """The checked fields of a model file's bytes (``src`` names it in errors)."""
     try:
         d = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
@@ -248,10 +268,10 @@ def _parse(raw: bytes, src: str) -> GreyBoxModel:
         raise _fail(src, "JSON nested too deeply") from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits
         raise _fail(src, f"unreadable number ({str(exc)[:100]})") from None
-    return model_from_dict(d, src)
+    return model_fields(d, src)
 
 
-def load_default_model() -> GreyBoxModel:
-    """The model shipped as package data (made by ``gbe fit`` with its defaults)."""
+def read_default_model() -> dict[str, Any]:
+    """The checked fields of the model shipped as package data (made by ``gbe fit`` with its defaults)."""
     res = resources.files("gbe_filters.data").joinpath(DEFAULT_MODEL_RESOURCE)
-    return _parse(res.read_bytes(), f"<package>/{DEFAULT_MODEL_RESOURCE}")
+    return parse_model_file(res.read_bytes(), f"<package>/{DEFAULT_MODEL_RESOURCE}")

@@ -65,7 +65,8 @@ from .errors import EstimatorError, EstimatorStateError, GbeError, InputError
 from .filters.frozen import FrozenPrior
 from .filters.imm import ImmSettings
 from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult, is_estimator
-from .filters.registry import (
+from .filters.registry import check_factory, default_noise_model, make_estimators, restore_estimators
+from .filters.settings import (
     DEFAULT_FORGETTING,
     DEFAULT_KIND,
     DEFAULT_PRIOR_REL_STD,
@@ -73,10 +74,6 @@ from .filters.registry import (
     DEFAULT_SATURATION,
     DEFAULT_VAR_BOUND,
     EstimatorSettings,
-    check_factory,
-    default_noise_model,
-    make_estimators,
-    restore_estimators,
 )
 from .greybox import LINK_BASE_RANGE_W, LINK_SCALE_RANGE, N_PARAMS, REGIMES, GreyBoxModel
 from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
@@ -890,13 +887,11 @@ class OnlineModel:
     # -- save / restore ---------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Complete state (JSON-serialisable); :meth:`from_state_dict` continues bit-identically."""
-        from .modelfile import model_to_dict
-
         return {
             "format": STATE_FORMAT,
             "version": STATE_VERSION,
             "config": self.config.to_dict(),
-            "model": model_to_dict(self.model),
+            "model": self.model.to_dict(),
             "estimators": {r: self.estimators[r].state_dict() for r in REGIMES},
             "noise": self.noise.state_dict(),
             "counters": {
@@ -921,8 +916,6 @@ class OnlineModel:
         ``estimator``: the same factory, mapping or instance as before, whose
         class restores each regime with its ``from_state_dict``.
         """
-        from .modelfile import model_from_dict
-
         if not isinstance(d, dict) or d.get("format") != STATE_FORMAT:
             raise EstimatorStateError("not a gbe-filters online-model state")
         version = d.get("version")
@@ -931,7 +924,7 @@ class OnlineModel:
                 f"unknown online-model state version {version!r} (this version reads 2 and {STATE_VERSION})"
             )
         try:
-            model = model_from_dict(d["model"], "online state")
+            model = GreyBoxModel.from_dict(d["model"], "online state")
             saved = d["config"]
             if version == 2 and isinstance(saved, dict):  # before the noise model: it ran with fixed noise
                 known = {f.name for f in fields(OnlineConfig)}

@@ -194,7 +194,7 @@ def saturation(text: str) -> float | None:
     if text.strip().lower() in ("off", "none"):
         return None
     from gbe_filters.errors import InputError
-    from gbe_filters.filters.registry import check_saturation
+    from gbe_filters.filters.settings import check_saturation
 
     try:
         return check_saturation(_number(text))

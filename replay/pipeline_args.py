@@ -27,7 +27,8 @@ def add_estimator_args(
     p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1, link_default: str = "kinetic,regen,base"
 ) -> None:
     """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``, ``--link-groups``."""
-    from gbe_filters.filters.registry import DEFAULT_KIND, describe_kinds
+    from gbe_filters.filters.registry import describe_kinds
+    from gbe_filters.filters.settings import DEFAULT_KIND
 
     kinds = describe_kinds()
     p.add_argument("--model", default=None, help="model file (default: the bundled trained model)")

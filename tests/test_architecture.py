@@ -38,9 +38,9 @@ def layer(module: str) -> str:
     return "external"
 
 
-def imported(module: str, path: Path) -> list[tuple[int, str]]:
-    """(line, absolute module name) of every import in a file, relative ones resolved."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+def imported(module: str, path: Path, tree: ast.Module | None = None) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in a file (or its parsed ``tree``), relative ones resolved."""
+    tree = tree or ast.parse(path.read_text(encoding="utf-8"))
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     out = []
     for node in ast.walk(tree):
@@ -165,3 +165,62 @@ def test_the_private_import_check_sees_one(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("from .square_root import _cholesky_lower\nfrom numpy import _core\n")
     assert private_imports(bad) == [(1, "_cholesky_lower")]
+
+
+def runtime_graph(mods: dict[str, Path]) -> dict[str, set[str]]:
+    """Module -> our modules it imports at run time (function-local imports count; ``if TYPE_CHECKING:`` not)."""
+    graph = {}
+    for m, p in mods.items():
+        tree = ast.parse(p.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):  # drop the type-only blocks before resolving the imports
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                node.body = []
+        deps = set()
+        for _, name in imported(m, p, tree):
+            while name and name not in mods:
+                name = name.rpartition(".")[0]
+            if name and name != m and not m.startswith(name + "."):  # a package's own __init__: not an edge
+                deps.add(name)
+        graph[m] = deps
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycles_not_even_through_function_local_imports():
+    """A cycle broken only by importing inside a function is still a cycle: there is none."""
+    assert cycles(runtime_graph(dict(modules()))) == []
+
+
+def test_the_cycle_check_sees_one():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]

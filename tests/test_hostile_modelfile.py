@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from gbe_filters.errors import ModelFileError
 from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.modelfile import _parse, model_to_dict
+from gbe_filters.modelfile import model_to_dict, parse_model_file
 from gbe_filters.replay.cli import main
 
 VALID = json.dumps(model_to_dict(GreyBoxModel.default())).encode()
@@ -24,7 +24,7 @@ json_values = st.recursive(
 
 def _outcome(raw: bytes) -> str:
     try:
-        _parse(raw, "fuzz")
+        parse_model_file(raw, "fuzz")
     except ModelFileError as exc:
         assert "\n" not in str(exc)
         return "error"

@@ -13,7 +13,7 @@ from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
 from gbe_filters.errors import InputError, ModelFileError
 from gbe_filters.filters.imm import ImmEstimator, ImmSettings
 from gbe_filters.greybox import N_PARAMS, GreyBoxModel
-from gbe_filters.modelfile import model_from_dict, model_to_dict
+from gbe_filters.modelfile import model_to_dict
 from gbe_filters.noise import NoiseConfig
 from gbe_filters.online import OnlineModel
 from gbe_filters.trace import DEVICE, GROSS, KINETIC, KNOWN, REGEN_KNOWN, REGEN_REGRESSOR, TraceModel
@@ -154,7 +154,7 @@ def test_link_file_values_are_checked():
     d = model_to_dict(m)
     assert "link" not in d  # a model nobody updated writes no link block (files stay as they were)
     d["link"] = {"kinetic_scale": 1.2, "regen_scale": 0.8, "base_w": 350.0}
-    assert model_from_dict(d).link == d["link"]
+    assert GreyBoxModel.from_dict(d).link == d["link"]
     for bad in (
         {"kinetic_scale": 0.0},
         {"regen_scale": math.inf},
@@ -163,7 +163,7 @@ def test_link_file_values_are_checked():
         {"base_w": True},
     ):
         with pytest.raises(ModelFileError, match="link"):
-            model_from_dict({**d, "link": bad})
+            GreyBoxModel.from_dict({**d, "link": bad})
     with pytest.raises(InputError):
         m.with_link({"kinetic_scale": -1.0})
 

@@ -358,13 +358,13 @@ def test_fifo_and_devices_as_inputs_are_one_line_errors_not_hangs(tmp_path):
 
 def test_oversize_model_file_is_refused_without_reading_it(tmp_path):
     from gbe_filters.fileio import MAX_SMALL_FILE_BYTES
-    from gbe_filters.modelfile import load_model
+    from gbe_filters.modelfile import read_model_file
 
     big = tmp_path / "big.json"
     with open(big, "wb") as fh:
         fh.truncate(MAX_SMALL_FILE_BYTES + 1)  # sparse: no disk used
     with pytest.raises(ModelFileError, match="larger than"):
-        load_model(big)
+        read_model_file(big)
 
 
 # -- bounded work per input -------------------------------------------------------------------------------------

@@ -16,12 +16,12 @@ from __future__ import annotations
 from .._lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
-    "DEFAULT_PRIOR_REL_STD": ".registry",
-    "DEFAULT_VAR_BOUND": ".registry",
+    "DEFAULT_PRIOR_REL_STD": ".settings",
+    "DEFAULT_VAR_BOUND": ".settings",
     "RLS": ".rls",
     "BatchResult": ".protocol",
     "Estimator": ".protocol",
-    "EstimatorSettings": ".registry",
+    "EstimatorSettings": ".settings",
     "EstimatorStateError": "gbe_filters.errors",
     "FrozenPrior": ".frozen",
     "ImmCorrection": ".imm",

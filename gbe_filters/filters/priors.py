@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from .registry import DEFAULT_PRIOR_REL_STD
+from .settings import DEFAULT_PRIOR_REL_STD
 from .square_root import cholesky_lower
 
 

@@ -44,17 +44,17 @@ from __future__ import annotations
 
 import inspect
 import logging
-import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from ..checks import optional_number
 from ..errors import EstimatorError, EstimatorStateError, InputError
+from .settings import (  # the settings' home; re-exported here, where the kinds use them
+    EstimatorSettings,
+)
 
 if TYPE_CHECKING:  # pragma: no cover - light module: ``gbe --help`` lists the kinds without numpy/scipy
-    from .imm import ImmSettings
     from .protocol import Estimator
 
 logger = logging.getLogger(__name__)
@@ -66,91 +66,6 @@ RESERVED_NAMES = ("custom", "paper")
 """Names that are not kinds: ``custom`` (estimator objects) and ``paper`` (``gbe compare``'s Kriging path)."""
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*\Z")
-
-DEFAULT_PRIOR_REL_STD = 0.03
-"""Default prior-uncertainty term of :func:`~gbe_filters.filters.priors.prior_from_model` (3% of each sub-parameter)."""
-
-DEFAULT_VAR_BOUND = 10.0
-"""Default bound of each sub-parameter's variance, as a multiple of its prior variance."""
-
-DEFAULT_KIND = "imm"
-"""The estimator kind used when none is named (``OnlineModel``, ``--estimator``)."""
-
-DEFAULT_FORGETTING = 0.9999
-"""The paper's lambda for model updating (Section IV.A)."""
-
-DEFAULT_SATURATION = 0.1
-"""The paper's saturation: +-10% of the prior sub-parameters."""
-
-DEFAULT_PROCESS_NOISE_REL = 1e-4
-"""Random-walk std per segment of the ``kf-rw`` estimator, in prior standard deviations.
-
-On the ``ageing`` scenario (rolling resistance +10% over 200,000 segments) it
-tracks with a lag of ~7,000 segments against ~21,600 for RLS with lambda =
-0.9999 (``gbe compare --scenario ageing``): forgetting gives every direction a
-memory of 1/(1 - lambda) updates, the random walk adds a fixed uncertainty.
-"""
-
-
-def check_saturation(saturation: float | None) -> float | None:
-    """The saturation fraction (>= 0, finite) or None (off): the one check of a saturation value."""
-    return optional_number(saturation, "saturation", lo=0.0, must="a fraction >= 0")
-
-
-@dataclass(frozen=True)
-class EstimatorSettings:
-    """Settings the built-in estimator kinds share (validated on construction).
-
-    Attributes
-    ----------
-    forgetting : float
-        lambda in (0, 1] (the paper's 0.9999); ``kf-rw`` does not forget.
-    saturation : float or None
-        +-fraction of the prior each sub-parameter may move (paper: 0.1); None: off.
-    prior_rel_std : float or None
-        Prior-uncertainty term (:func:`~gbe_filters.filters.priors.prior_from_model`).
-    process_noise_rel : float
-        ``kf-rw``: random-walk std per update, in prior standard deviations.
-    var_bound : float or None
-        Anti wind-up bound, a multiple of each prior variance; None: off.
-    imm : ImmSettings or None
-        Settings of the ``imm`` kind (:class:`~gbe_filters.filters.imm.ImmSettings`; None: its defaults).
-        Of the settings above only ``prior_rel_std`` applies to it: the prior
-        relative s.d. of each sub-parameter's own deviation around the
-        group-shaped correction (None: group corrections only).
-    """
-
-    forgetting: float = DEFAULT_FORGETTING
-    saturation: float | None = DEFAULT_SATURATION
-    prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
-    process_noise_rel: float = DEFAULT_PROCESS_NOISE_REL
-    var_bound: float | None = DEFAULT_VAR_BOUND
-    imm: ImmSettings | None = None
-
-    def __post_init__(self) -> None:
-        def num(name: str, ok: Callable[[float], bool], what: str, optional: bool = False) -> None:
-            v = getattr(self, name)
-            if v is None and optional:
-                return
-            try:
-                x = float(v)
-            except (TypeError, ValueError):
-                raise InputError(f"{name} must be {what}, got {v!r}") from None
-            if not (math.isfinite(x) and ok(x)):
-                raise InputError(f"{name} must be {what}, got {v!r}")
-            object.__setattr__(self, name, x)
-
-        num("forgetting", lambda x: 0.0 < x <= 1.0, "in (0, 1]")
-        object.__setattr__(self, "saturation", check_saturation(self.saturation))
-        num("prior_rel_std", lambda x: x >= 0.0, "a fraction >= 0 or None", optional=True)
-        num("process_noise_rel", lambda x: x >= 0.0, "a fraction >= 0")
-        num("var_bound", lambda x: x >= 1.0, "a multiple >= 1 of the prior variance, or None", optional=True)
-        if self.imm is not None:
-            from .imm import ImmSettings
-
-            if not isinstance(self.imm, ImmSettings):
-                raise InputError(f"imm must be ImmSettings or None, got {type(self.imm).__name__}")
-
 
 EstimatorFactory = Callable[[Any, str, EstimatorSettings], "Estimator"]
 """``factory(model, regime, settings) -> estimator`` of a registered kind."""

@@ -87,7 +87,7 @@ from scipy.linalg import blas, lapack
 from ..checks import number, optional_number
 from ..errors import EstimatorStateError, InputError
 from .protocol import REJECT_REASONS, BatchResult, UpdateResult, as_regressor, measurement_variance
-from .registry import DEFAULT_VAR_BOUND, check_saturation
+from .settings import DEFAULT_VAR_BOUND, check_saturation
 
 MIN_Q2 = 1e-28
 """Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""
