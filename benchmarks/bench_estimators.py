@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from filterpy.kalman import KalmanFilter  # noqa: E402
 
 from gbe_filters.filters import RLS, ImmEstimator, KalmanEstimator  # noqa: E402
-from gbe_filters.greybox import regressor  # noqa: E402
+from gbe_filters.model.greybox import regressor  # noqa: E402
 
 N_PARAMS = 21
 LAMBDA = 0.9999

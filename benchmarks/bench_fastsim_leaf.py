@@ -2,7 +2,7 @@
 
 1. ``gbe fit --vehicle "fastsim:2016 Nissan Leaf 30 kWh thrml"`` equivalent:
    S1-S5 on FASTSim constant-speed cruises over the FASTSim plant's ranges
-   (:data:`gbe_filters.fastsim_plant.FASTSIM_RANGES`); the training time is
+   (:data:`gbe_filters.fit.fastsim_plant.FASTSIM_RANGES`); the training time is
    reported.
 2. Held-out constant-speed points (their own Latin hypercube, seed 1) within
    the ranges: max / p99 / mean relative error (goal p99 <= 3%).
@@ -12,7 +12,7 @@
    (:mod:`gbe_filters.drivers.segmenter`) cuts it into 500 m segments, and
    the grey-box -- without updating -- predicts each segment (goal <= 3% at
    23 C, <= 6% elsewhere) with the **trace-integrated** regressor
-   (:mod:`gbe_filters.trace`: the model's power along the speed trace, the
+   (:mod:`gbe_filters.model.trace`: the model's power along the speed trace, the
    traction/regeneration split; over the complete segments, the trip energy
    compared is theirs) and its own HVAC law; for reference also with
    FASTSim's HVAC power as a known input, and with the paper's **mean-speed**
@@ -92,8 +92,8 @@ def trace_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> 
     """The trip over its complete segments, predicted with the trace-integrated regressor (no updating)."""
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.telemetry import Telemetry
-    from gbe_filters.online import OnlineModel
-    from gbe_filters.trace import TraceModel
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.trace import TraceModel
 
     n = run["t"].size
     full = np.full
@@ -132,9 +132,9 @@ def run(quick: bool = False) -> dict:
                 }
             ],
         }
-    from gbe_filters.fastsim_plant import fastsim_vehicle, run_cycle, standard_cycle
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.validation import validate
+    from gbe_filters.fit.fastsim_plant import fastsim_vehicle, run_cycle, standard_cycle
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.fit.validation import validate
 
     veh = fastsim_vehicle(VEHICLE)
     cfg = TrainingConfig(

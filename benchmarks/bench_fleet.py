@@ -32,7 +32,7 @@ if str(ROOT) not in sys.path:
 
 def _warm() -> bool:
     import gbe_filters.drivers.can_decode  # noqa: F401
-    import gbe_filters.fleet  # noqa: F401
+    import gbe_filters.filters.fleet  # noqa: F401
     import gbe_filters.replay.logreplay  # noqa: F401
 
     return True

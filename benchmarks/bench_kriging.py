@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from gbe_filters.kriging import basis, fit_kriging
-from gbe_filters.training import TrainingConfig, fit_model
+from gbe_filters.fit.kriging import basis, fit_kriging
+from gbe_filters.fit.training import TrainingConfig, fit_model
 
 
 def _data(rng: np.random.Generator, n: int = 50) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ estimator, exactly as ``gbe replay FILE... --vehicle V --profile P`` does
 Methods, on the same complete segments:
 
 * the estimators ``imm`` (the default), ``rls``, ``kf-rw``;
-* the three baselines of the issue (:mod:`gbe_filters.baselines`): the frozen
+* the three baselines of the issue (:mod:`gbe_filters.filters.baselines`): the frozen
   prior (``--estimator none``), a running mean of the energy per metre, one
   RLS scale factor on the prior (lambda 0.999).
 
@@ -93,7 +93,7 @@ def chronological(files: list[Path], profile: str) -> list[Path]:
 def replay(files: list[Path], vehicle: str, profile: str, estimator: str) -> tuple[list[dict], dict]:
     """Per complete segment (log, measured, predicted before the update, distance) and the summary."""
     from gbe_filters.drivers.can_decode import DecoderConfig
-    from gbe_filters.online import OnlineConfig
+    from gbe_filters.filters.online import OnlineConfig
     from gbe_filters.replay.config import ReplayConfig
     from gbe_filters.replay.logreplay import replay_logs
 
@@ -111,7 +111,7 @@ def replay(files: list[Path], vehicle: str, profile: str, estimator: str) -> tup
 
 def figures(trip: list[str], measured: np.ndarray, predicted: np.ndarray) -> dict:
     """The issue's figures over the trips after the first (and the WAPE over all segments)."""
-    from gbe_filters.baselines import trip_errors
+    from gbe_filters.filters.baselines import trip_errors
 
     first = trip[0] if trip else None
     later = np.array([t != first for t in trip])
@@ -137,7 +137,7 @@ def figures(trip: list[str], measured: np.ndarray, predicted: np.ndarray) -> dic
 
 def evaluate(files: list[Path], vehicle: str, profile: str, estimators=ESTIMATORS) -> dict:
     """Every method's figures on one set (see the module docstring)."""
-    from gbe_filters.baselines import running_mean, scale_factor
+    from gbe_filters.filters.baselines import running_mean, scale_factor
 
     out: dict = {"methods": {}, "summaries": {}}
     prior_rows, s = replay(files, vehicle, profile, "none")

@@ -66,10 +66,10 @@ def baseline_replay(log: Path, max_frames: int) -> tuple[float, int, dict]:
     from gbe_filters.drivers.can_profile import load_profile
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.telemetry import Telemetry
-    from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.greybox import GreyBoxModel
+    from gbe_filters.model.trace import TraceModel
     from gbe_filters.replay.tracker import OnlineTracker
-    from gbe_filters.trace import TraceModel
 
     t0 = time.perf_counter()
     db = cantools.database.load_file(str(load_profile("gbe-sim").dbc[0]))
@@ -146,7 +146,7 @@ def _warm_imports() -> None:
     import cantools  # noqa: F401
 
     import gbe_filters.drivers.can_decode  # noqa: F401
-    import gbe_filters.online  # noqa: F401
+    import gbe_filters.filters.online  # noqa: F401
     import gbe_filters.replay.cmd_replay  # noqa: F401
 
 

@@ -173,9 +173,9 @@ LOSSY_VEHICLE = "leaf-ze1-62"
 
 def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
     """Closed loop with a lossy drivetrain: a model fitted for ``LOSSY_VEHICLE`` (20 C, 1800 kg)."""
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.vehicle_file import load_preset
     from gbe_filters.replay.closedloop import drive_route
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.vehicle_file import load_preset
 
     path = nets_dir() / NETS[key]
     net = Network.from_sumo(path, flat=True)

@@ -56,7 +56,7 @@ def gbe_sumo(*argv: str) -> dict:
 
 
 def run(quick: bool = False) -> dict:
-    from gbe_filters.greybox import GreyBoxModel
+    from gbe_filters.model.greybox import GreyBoxModel
 
     rows: list[dict] = []
     prior = GreyBoxModel.default().energy(np.array([13.0, 30.0]), 15.0, 1000.0, 0.0, 0.0) / 1e3

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import time
 
-from gbe_filters.training import TrainingConfig, fit_model
-from gbe_filters.validation import validate
-from gbe_filters.vehicle_file import preset_names, resolve_vehicle
+from gbe_filters.fit.training import TrainingConfig, fit_model
+from gbe_filters.fit.validation import validate
+from gbe_filters.model.vehicle_file import preset_names, resolve_vehicle
 
 
 def run(quick: bool = False) -> dict:

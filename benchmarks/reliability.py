@@ -60,7 +60,7 @@ def make_log(directory: Path, frames_wanted: int, name: str = "big.log") -> tupl
 
 def final_state(ck: Path) -> tuple[list, list]:
     """theta and P of both regimes in a checkpoint (as exact floats)."""
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.filters.online import OnlineModel
     from gbe_filters.replay.checkpoint import load_checkpoint
 
     online = OnlineModel.from_state_dict(load_checkpoint(ck)["state"]["tracker"]["online"])

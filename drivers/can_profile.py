@@ -185,7 +185,7 @@ def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
         s = os.fspath(p)
         if not os.path.isfile(s):
             raise DbcError(f"{s}: no such DBC file" if not os.path.exists(s) else f"{s}: not a file")
-        from gbe_filters.fileio import read_limited
+        from gbe_filters.files.fileio import read_limited
 
         read_limited(s, "DBC", DbcError)  # a regular file of bounded size, before cantools reads it
         try:

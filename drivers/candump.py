@@ -44,7 +44,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from gbe_filters.atomic import AtomicWriter
+from gbe_filters.files.atomic import AtomicWriter
 
 from .candump_parse import MAX_LINE, parse_lines
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats
@@ -239,7 +239,7 @@ def candump_lines(frames: CanFrames, epoch_s: float = DEFAULT_EPOCH_S) -> str:
 
 
 class CandumpWriter(AtomicWriter):
-    """Write a candump log atomically (:class:`gbe_filters.atomic.AtomicWriter`; ``.gz`` compresses).
+    """Write a candump log atomically (:class:`gbe_filters.files.atomic.AtomicWriter`; ``.gz`` compresses).
 
     Use as a context manager; on an exception the target is left untouched.
     """

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from gbe_filters.errors import InputError
-from gbe_filters.physics import PAPER_VEHICLE, hvac_power
+from gbe_filters.model.physics import PAPER_VEHICLE, hvac_power
 
 from .telemetry import Telemetry
 
@@ -125,7 +125,7 @@ def vehicle_trip(
 ) -> Telemetry:
     """Telemetry of one trip: a window of the profile driven by this vehicle, starting at ``t0``
     (default ``trip * (trip_s + TRIP_GAP_S)``)."""
-    from gbe_filters.environment import Environment
+    from gbe_filters.model.environment import Environment
 
     from .sumo_plants import physics_power
 

@@ -24,7 +24,7 @@ def open_log_bytes(path: str | os.PathLike):
     Only regular files: a FIFO, a device (``/dev/zero``, ``/dev/urandom``) or a
     directory is one :class:`LogError` line, never an endless read.
     """
-    from gbe_filters.fileio import open_regular
+    from gbe_filters.files.fileio import open_regular
 
     fh = open_regular(path, "log", LogError)
     magic = fh.read(2)

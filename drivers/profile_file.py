@@ -39,8 +39,8 @@ def find_profile(name_or_path: str | os.PathLike, bundled: tuple[str, ...]) -> P
 
 def read_profile_text(path: Path, src: str) -> str:
     """The profile file's text (UTF-8); only a regular file of at most
-    :data:`gbe_filters.fileio.MAX_SMALL_FILE_BYTES` is read."""
-    from gbe_filters.fileio import read_limited
+    :data:`gbe_filters.files.fileio.MAX_SMALL_FILE_BYTES` is read."""
+    from gbe_filters.files.fileio import read_limited
 
     raw = read_limited(path, "profile", ProfileError)
     try:

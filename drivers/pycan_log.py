@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gbe_filters.errors import GbeError, LogError
-from gbe_filters.fileio import open_regular
+from gbe_filters.files.fileio import open_regular
 
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats, time_order
 

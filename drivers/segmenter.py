@@ -1,4 +1,4 @@
-"""Telemetry -> unit-distance :class:`~gbe_filters.segment.Segment` (streaming, chunk-invariant).
+"""Telemetry -> unit-distance :class:`~gbe_filters.model.segment.Segment` (streaming, chunk-invariant).
 
 Battery power and speed are integrated with the trapezoid rule between
 consecutive samples (power and speed linear in between).  A segment ends
@@ -49,17 +49,26 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from gbe_filters.greybox import N_PARAMS
-from gbe_filters.physics import UNIT_DISTANCE_M
-from gbe_filters.segment import Segment
-from gbe_filters.trace import DEVICE, GROSS, KINETIC, KNOWN, N_TRACE, REGEN_KNOWN, REGEN_REGRESSOR, TraceModel
+from gbe_filters.model.greybox import N_PARAMS
+from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.segment import Segment
+from gbe_filters.model.trace import (
+    DEVICE,
+    GROSS,
+    KINETIC,
+    KNOWN,
+    N_TRACE,
+    REGEN_KNOWN,
+    REGEN_REGRESSOR,
+    TraceModel,
+)
 
 from .telemetry import Telemetry
 
 # integrated quantities, in this order in the cumulative vector
 _Q = ("dist", "energy", "regen", "time", "temp", "mass", "grade", "wind")
 REGRESSORS = ("trace", "mean-speed")
-"""Segment regressors: integrated along the speed trace (:mod:`gbe_filters.trace`) or the paper's mean speed."""
+"""Segment regressors: integrated along the speed trace (:mod:`gbe_filters.model.trace`) or the paper's mean speed."""
 
 SEGMENT_M_RANGE = (1.0, 100_000.0)
 """Segment lengths accepted (m)."""

@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gbe_filters.environment import Environment
 from gbe_filters.errors import SumoError, SumoNetError
-from gbe_filters.inputs import TABLE_IV_RANGES
-from gbe_filters.physics import PAPER_VEHICLE, VehicleParams
-from gbe_filters.vehicle import Vehicle
+from gbe_filters.model.environment import Environment
+from gbe_filters.model.inputs import TABLE_IV_RANGES
+from gbe_filters.model.physics import PAPER_VEHICLE, VehicleParams
+from gbe_filters.model.vehicle import Vehicle
 
 from .sumo_net import bundled_net_path, bundled_route, check_net_file
 from .sumo_plants import (
@@ -81,7 +81,7 @@ class SumoConfig:
     plant : ``"physics"`` (eq 5 + dKE, noise, ageing), ``"sumo"`` (SUMO's Energy model) or
         ``"fastsim"`` (FASTSim over the whole trace; the telemetry comes when the route is done).
     fastsim_vehicle : the FASTSim vehicle of the ``fastsim`` plant (``fastsim.Vehicle.list_resources()`` name).
-    env : temperature, mass and wind (:class:`gbe_filters.environment.Environment`).
+    env : temperature, mass and wind (:class:`gbe_filters.model.environment.Environment`).
     step_s : SUMO step length (s).
     max_steps : stop (normally) after this many steps; None = drive to the route's end.
     seed : seed of SUMO and of the plant noise / background traffic.

@@ -12,11 +12,11 @@
     the rolling resistance (c1, c2) grows by ``ageing_per_km`` per km driven.
 
 ``fastsim``
-    FASTSim 3.1 (optional, :mod:`gbe_filters.fastsim_plant`) drives the
+    FASTSim 3.1 (optional, :mod:`gbe_filters.fit.fastsim_plant`) drives the
     whole recorded speed and grade trace at the ambient temperature once the
     route is done (its cabin and battery states run through the trip; hard
     braking softened to what FASTSim can regenerate,
-    :func:`gbe_filters.fastsim_plant.soften_braking`, and accelerations
+    :func:`gbe_filters.fit.fastsim_plant.soften_braking`, and accelerations
     beyond its motor left to FASTSim's trace-miss handling); the
     wind's extra drag, which FASTSim does not model, is added with the
     FASTSim vehicle's C_D, A and air density and its traction efficiency
@@ -39,10 +39,10 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike
 
-from gbe_filters.battery import battery_force, device_power, wheel_force
-from gbe_filters.environment import Environment
-from gbe_filters.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
-from gbe_filters.vehicle import Vehicle
+from gbe_filters.model.battery import battery_force, device_power, wheel_force
+from gbe_filters.model.environment import Environment
+from gbe_filters.model.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
+from gbe_filters.model.vehicle import Vehicle
 
 SUMO_AIR_DENSITY = 1.2041
 """Air density hard-coded in SUMO's Energy model (kg/m^3)."""
@@ -88,7 +88,7 @@ def physics_power(
     ``regen_efficiency``.  With a ``vehicle`` that has a drivetrain the wheel
     power (road load plus the kinetic term, rotating masses included) passes
     its traction/regeneration split and the devices draw beside it
-    (:mod:`gbe_filters.battery`).  Noise is added by the caller.
+    (:mod:`gbe_filters.model.battery`).  Noise is added by the caller.
     """
     if vehicle is not None and not vehicle.lossless:
         return _vehicle_power(speed, prev_speed, grade_deg, wind, env, dt, vehicle, rolling_scale)
@@ -180,7 +180,7 @@ def fastsim_trace_power(
     vehicle: str = DEFAULT_FASTSIM_VEHICLE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Battery power and HVAC power (W) of FASTSim vehicle ``vehicle`` driving the trace (``fastsim`` plant)."""
-    from gbe_filters.fastsim_plant import fastsim_vehicle, regen_power_limit, run_cycle, soften_braking
+    from gbe_filters.fit.fastsim_plant import fastsim_vehicle, regen_power_limit, run_cycle, soften_braking
 
     soft = soften_braking(t, speed, env.mass_kg, regen_power_limit(vehicle))
     run = run_cycle(vehicle, t, soft, env.temperature_c, grade_deg, env.mass_kg, allow_trace_miss=True)

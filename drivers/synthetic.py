@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gbe_filters.physics import UNIT_DISTANCE_M, baseline_energy, hvac_power
+from gbe_filters.model.physics import UNIT_DISTANCE_M, baseline_energy, hvac_power
 
 from .frames import CanFrames
 from .telemetry import Telemetry

@@ -3,7 +3,7 @@
 A CAN log, a live bus, a SUMO co-simulation and a CSV log all end up as
 :class:`Telemetry` chunks: time-ordered samples of speed, battery power and the
 environment.  The segmenter (:mod:`gbe_filters.drivers.segmenter`) turns them into
-:class:`gbe_filters.segment.Segment` objects.
+:class:`gbe_filters.model.segment.Segment` objects.
 
 Units and signs (the one place they are defined): SI units; ``power_w`` is
 the battery's terminal power V*I, **discharge positive** (regeneration and

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 
 def describe(

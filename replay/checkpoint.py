@@ -15,7 +15,7 @@ overwritten by a failed resume.
 
 Floats are written with ``repr`` precision (``json``), so a resumed run
 continues bit-identically.  Checkpoints larger than
-:data:`gbe_filters.fileio.MAX_SMALL_FILE_BYTES` and paths that are not regular
+:data:`gbe_filters.files.fileio.MAX_SMALL_FILE_BYTES` and paths that are not regular
 files are refused without reading; a payload with the right checksum but wrong
 field types is a :class:`CheckpointError` too (:func:`restoring`).
 
@@ -69,7 +69,7 @@ def _fsync_dir(directory: Path) -> None:
 
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
     """Write ``payload`` atomically (temp + fsync + rename), keeping the previous file as ``.prev``."""
-    from gbe_filters.atomic import AtomicWriter
+    from gbe_filters.files.atomic import AtomicWriter
 
     path = Path(path)
     body = json.dumps(payload, sort_keys=True, separators=(",", ":"))
@@ -106,7 +106,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     hint = (
         f"; the previous good checkpoint is {prev} (resume with --checkpoint {prev})" if prev.exists() else ""
     )
-    from gbe_filters.fileio import read_limited
+    from gbe_filters.files.fileio import read_limited
 
     if not path.exists():
         raise CheckpointError(f"no checkpoint {path} to resume from{hint}")
@@ -179,7 +179,7 @@ class RunLock:
     def __enter__(self) -> RunLock:
         import fcntl
 
-        from gbe_filters.atomic import check_output
+        from gbe_filters.files.atomic import check_output
 
         check_output(self.path)
         while True:

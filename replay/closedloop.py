@@ -84,9 +84,9 @@ def drive_route(
 ) -> DriveResult:
     """Drive ``route`` at its planned speeds in SUMO with the physics plant (traffic lights on).
 
-    The plant is the router's vehicle: a drivetrain's own split (:mod:`gbe_filters.battery`), or for
+    The plant is the router's vehicle: a drivetrain's own split (:mod:`gbe_filters.model.battery`), or for
     a lossless car (the paper's) the lossless physics with ``regen_efficiency`` (default: the
-    router's :class:`~gbe_filters.regen.RegenLimits` efficiency) on negative power.  A route timed
+    router's :class:`~gbe_filters.model.regen.RegenLimits` efficiency) on negative power.  A route timed
     for a departure (:meth:`~gbe_filters.router.Router.timed`) departs then; any other at 0.
     """
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim

@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from gbe_filters.compare import compare_estimators, reference_model
     from gbe_filters.errors import CommandError
-    from gbe_filters.greybox import GreyBoxModel
+    from gbe_filters.model.greybox import GreyBoxModel
 
     names = [s.strip() for s in args.estimators.split(",") if s.strip()]
     known = estimator_names()

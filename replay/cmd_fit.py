@@ -90,8 +90,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.vehicle_file import resolve_vehicle
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.vehicle_file import resolve_vehicle
 
     vehicle = resolve_vehicle(args.vehicle)
     plant = args.plant or ("fastsim" if args.vehicle.startswith("fastsim:") else "physics")

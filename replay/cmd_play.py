@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from gbe_filters.drivers.bus import open_bus, why
     from gbe_filters.errors import BusError, LogError
-    from gbe_filters.fileio import check_regular
+    from gbe_filters.files.fileio import check_regular
 
     from .playback import iter_messages, play
 

@@ -100,7 +100,7 @@ def input_paths(config: Any) -> dict[str, Any]:
 def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
     """What a checkpoint records of its inputs: absolute path, size and whole-content SHA-256 of each."""
     from gbe_filters.errors import DbcError, LogError, ModelFileError, ProfileError
-    from gbe_filters.fileio import file_identity
+    from gbe_filters.files.fileio import file_identity
 
     return {
         "logs": [file_identity(p, "log", LogError) for p in logs],
@@ -226,7 +226,7 @@ class _Run:
     def __init__(self, args: argparse.Namespace, stack: ExitStack) -> None:
         from gbe_filters.drivers.frames import LineStats
         from gbe_filters.errors import LogError
-        from gbe_filters.fileio import check_regular
+        from gbe_filters.files.fileio import check_regular
 
         from .checkpoint import RunLock
         from .pipeline import build_pipeline
@@ -364,8 +364,8 @@ class _Run:
 
 def check_outputs(args: argparse.Namespace, inputs: list[str | None]) -> None:
     """Every output path of a run: not an input, not a device/FIFO/directory, and not another output."""
-    from gbe_filters.atomic import check_output
     from gbe_filters.errors import OutputError
+    from gbe_filters.files.atomic import check_output
 
     outs = [x for x in (getattr(args, "save_model", None), getattr(args, "plot", None)) if x]
     if getattr(args, "out", None):
@@ -452,7 +452,7 @@ def run(args: argparse.Namespace) -> int:
 
 def save_model_file(model: Any, path: str, inputs: list[str]) -> None:
     """Write the updated model atomically; the path may not be one of the inputs (or a device, a FIFO)."""
-    from gbe_filters.atomic import check_output
+    from gbe_filters.files.atomic import check_output
 
     check_output(path, inputs)
     model.save(path)
@@ -460,7 +460,7 @@ def save_model_file(model: Any, path: str, inputs: list[str]) -> None:
 
 def save_plot(fig: Any, path: str, inputs: list[str]) -> str:
     """Write a figure atomically (PNG), refusing an input as the target."""
-    from gbe_filters.atomic import save_figure
+    from gbe_filters.files.atomic import save_figure
 
     save_figure(fig, path, inputs=inputs)
     return path

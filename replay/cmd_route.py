@@ -202,7 +202,7 @@ def _inputs(args: argparse.Namespace):
 
 def _router(args: argparse.Namespace, network, origin):
     from gbe_filters.errors import CommandError
-    from gbe_filters.greybox import GreyBoxModel
+    from gbe_filters.model.greybox import GreyBoxModel
     from gbe_filters.router import Environment, Router
     from gbe_filters.router.defaults import default_model
 

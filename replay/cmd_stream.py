@@ -111,7 +111,7 @@ def _self_test_source(args: argparse.Namespace) -> str:
         path = str(resources.files("gbe_filters.data").joinpath("sample_drive.log.gz"))
         if not os.path.exists(path):
             raise LogError("no bundled sample log (gbe_filters/data/sample_drive.log.gz); pass --log LOG")
-    from gbe_filters.fileio import check_regular
+    from gbe_filters.files.fileio import check_regular
 
     check_regular(path, "log", LogError)
     return path

@@ -180,8 +180,8 @@ def build_config(args: argparse.Namespace):
     """The :class:`gbe_filters.drivers.sumo.SumoConfig` of parsed options."""
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import parse_edge_list
-    from gbe_filters.environment import Environment
-    from gbe_filters.wind import parse_direction
+    from gbe_filters.model.environment import Environment
+    from gbe_filters.model.wind import parse_direction
 
     env = Environment(
         temperature_c=args.temp,
@@ -209,8 +209,8 @@ def build_config(args: argparse.Namespace):
 
 def build_online(args: argparse.Namespace):
     """The online model of parsed options, with the plant's defaults filled in."""
-    from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.greybox import GreyBoxModel
 
     from .pipeline_args import online_config_from_args
 
@@ -228,11 +228,11 @@ def build_online(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     import contextlib
 
-    from gbe_filters.atomic import write_atomic
     from gbe_filters.drivers.bus import open_bus
     from gbe_filters.drivers.segmenter import Segmenter
     from gbe_filters.drivers.sumo import SumoCosim
-    from gbe_filters.trace import TraceModel
+    from gbe_filters.files.atomic import write_atomic
+    from gbe_filters.model.trace import TraceModel
 
     from .canloop import CanLoop
     from .pipeline import summarize

@@ -29,8 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.validation import format_report, validate
+    from gbe_filters.fit.validation import format_report, validate
+    from gbe_filters.model.greybox import GreyBoxModel
 
     model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
     if args.n_test is None:
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     rep = validate(model, seed=args.seed, n_test=args.n_test)
     out = rep.to_dict()
     if args.plots:
-        from gbe_filters.plots import validation_plots
+        from gbe_filters.fit.plots import validation_plots
 
         out["plots"] = [str(p) for p in validation_plots(model, rep, args.plots)]
     if args.json:

@@ -28,7 +28,7 @@ def _row(v) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gbe_filters.vehicle_file import load_preset, preset_names, resolve_vehicle
+    from gbe_filters.model.vehicle_file import load_preset, preset_names, resolve_vehicle
 
     if args.vehicle is not None:
         v = resolve_vehicle(args.vehicle)

@@ -5,13 +5,13 @@ command line from its options (:mod:`gbe_filters.replay.pipeline_args`):
 
 * :class:`~gbe_filters.drivers.can_decode.DecoderConfig` -- profile, DBCs (decoder);
 * :class:`~gbe_filters.drivers.segmenter.SegmenterConfig` -- segment length, steadiness, gaps;
-* :class:`~gbe_filters.online.OnlineConfig` -- estimator kind and settings;
+* :class:`~gbe_filters.filters.online.OnlineConfig` -- estimator kind and settings;
 * :class:`ReplayConfig` -- the three above, the model file and the chunk size.
 
 Example::
 
     from gbe_filters.drivers.can_decode import DecoderConfig
-    from gbe_filters.online import OnlineConfig
+    from gbe_filters.filters.online import OnlineConfig
     from gbe_filters.replay import ReplayConfig, replay_logs
 
     cfg = ReplayConfig(decoder=DecoderConfig(profile="gbe-sim"), online=OnlineConfig(estimator="kf-rw"))
@@ -30,7 +30,7 @@ from typing import Any
 from gbe_filters.drivers.can_decode import DecoderConfig
 from gbe_filters.drivers.segmenter import SegmenterConfig
 from gbe_filters.errors import InputError
-from gbe_filters.online import OnlineConfig
+from gbe_filters.filters.online import OnlineConfig
 
 logger = logging.getLogger(__name__)
 
@@ -87,7 +87,7 @@ class ReplayConfig:
 
     def load_model(self) -> Any:
         """The model: :attr:`model`, else :attr:`vehicle`'s fitted model, else the bundled default."""
-        from gbe_filters.greybox import GreyBoxModel
+        from gbe_filters.model.greybox import GreyBoxModel
 
         if self.model is not None:
             model = GreyBoxModel.load(self.model)
@@ -121,8 +121,8 @@ def _vehicle_key(vehicle: str | os.PathLike) -> str:
 
 
 def vehicle_model_spec(vehicle: str | os.PathLike) -> Any:
-    """The :class:`~gbe_filters.vehicle.Vehicle` of a preset name, vehicle file or ``fastsim:NAME``."""
-    from gbe_filters.vehicle_file import resolve_vehicle
+    """The :class:`~gbe_filters.model.vehicle.Vehicle` of a preset name, vehicle file or ``fastsim:NAME``."""
+    from gbe_filters.model.vehicle_file import resolve_vehicle
 
     return resolve_vehicle(os.fspath(vehicle))
 
@@ -132,7 +132,7 @@ def fitted_vehicle_model(vehicle: str) -> Any:
     """The grey-box model of a vehicle with ``gbe fit --vehicle`` defaults (fitted once per process; deterministic)."""
     import time
 
-    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.fit.training import TrainingConfig, fit_model
 
     veh = vehicle_model_spec(vehicle)
     t0 = time.perf_counter()

@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from gbe_filters.atomic import save_figure
 from gbe_filters.errors import DemoError, GbeError, InputError
+from gbe_filters.files.atomic import save_figure
 
 logger = logging.getLogger(__name__)
 
@@ -109,18 +109,18 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     import can
     from tqdm import tqdm
 
-    from gbe_filters.atomic import write_atomic
     from gbe_filters.drivers.can_decode import DecoderConfig
     from gbe_filters.drivers.frames import LineStats
     from gbe_filters.drivers.pycan_log import frames_from_messages
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
     from gbe_filters.drivers.sumo import SumoConfig
     from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route
-    from gbe_filters.environment import Environment
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.files.atomic import write_atomic
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.environment import Environment
+    from gbe_filters.model.trace import TraceModel
+    from gbe_filters.model.wind import parse_direction
     from gbe_filters.router import Network, Router
-    from gbe_filters.trace import TraceModel
-    from gbe_filters.wind import parse_direction
 
     from .tracker import CSV_COLUMNS, OnlineTracker
 
@@ -256,12 +256,12 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
 
 def _load_model():
     from gbe_filters.errors import ModelFileError
-    from gbe_filters.greybox import GreyBoxModel
+    from gbe_filters.model.greybox import GreyBoxModel
 
     try:
         return GreyBoxModel.default(), "shipped default model"
     except (ModelFileError, FileNotFoundError):
-        from gbe_filters.training import fit_model
+        from gbe_filters.fit.training import fit_model
 
         return fit_model(), "fitted now (no shipped model)"
 
@@ -327,7 +327,7 @@ def _summarize(
 def _write_csv(path: Path, rows, columns, offline_pred) -> None:
     import io
 
-    from gbe_filters.atomic import write_atomic
+    from gbe_filters.files.atomic import write_atomic
 
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore")
@@ -348,7 +348,7 @@ def _plots(out: Path, rows, offline_pred, plans, network, model) -> list[str]:
     """prediction_error.png, sub_parameters.png, routes.png (matplotlib Figures: the backend is left alone)."""
     from matplotlib.figure import Figure
 
-    from gbe_filters.greybox import PARAM_NAMES
+    from gbe_filters.model.greybox import PARAM_NAMES
     from gbe_filters.router.plot import plot_routes
 
     paths = []

@@ -15,8 +15,8 @@
   vehicle's ``error`` instead of failing the fleet.
 * :func:`run_dask` / :func:`run_sequential` -- all vehicles on a Dask cluster,
   or one after another in this process (the reference the fleet must equal).
-* :func:`summarise` -- fleet prior (:func:`gbe_filters.fleet.fleet_prior`) and
-  outlier report (:func:`gbe_filters.fleet.outlier_report`) from the results;
+* :func:`summarise` -- fleet prior (:func:`gbe_filters.filters.fleet.fleet_prior`) and
+  outlier report (:func:`gbe_filters.filters.fleet.outlier_report`) from the results;
   :func:`write_outputs` writes them.
 
 Workers need gbe-filters installed and the logs at the same paths (a shared
@@ -185,7 +185,7 @@ def replay_vehicle(
     Returns ``{"vehicle", "logs", "summary", "posterior", "rows_csv", "error"}``;
     ``error`` is None or a one-line message (then the others are empty).
     """
-    from gbe_filters.fleet import VehiclePosterior
+    from gbe_filters.filters.fleet import VehiclePosterior
 
     from .logreplay import replay_logs
 
@@ -383,7 +383,7 @@ class FleetResult:
     """Per-vehicle results, the fleet prior and the outlier report."""
 
     vehicles: list[dict[str, Any]]
-    prior: Any = None  # gbe_filters.fleet.FleetPrior or None
+    prior: Any = None  # gbe_filters.filters.fleet.FleetPrior or None
     outliers: list[Any] = field(default_factory=list)  # OutlierRow
     settings: dict[str, Any] = field(default_factory=dict)
 
@@ -398,7 +398,7 @@ class FleetResult:
         ]
 
     def posteriors(self):
-        from gbe_filters.fleet import VehiclePosterior
+        from gbe_filters.filters.fleet import VehiclePosterior
 
         return [VehiclePosterior.from_dict(v["posterior"]) for v in self.ok]
 
@@ -418,7 +418,7 @@ def summarise(
     prior unless ``keep_outliers`` (a dragging brake should not shape the prior
     of new vehicles).
     """
-    from gbe_filters.fleet import fleet_prior, outlier_report
+    from gbe_filters.filters.fleet import fleet_prior, outlier_report
 
     res = FleetResult(list(results), settings=dict(settings or {}))
     posts = res.posteriors()
@@ -461,7 +461,7 @@ VEHICLE_CSV_COLUMNS = (
 
 def vehicle_rows(res: FleetResult) -> list[dict[str, Any]]:
     """One flat row per vehicle (the ``vehicles.csv`` columns plus main-regime theta by name)."""
-    from gbe_filters.greybox import PARAM_NAMES
+    from gbe_filters.model.greybox import PARAM_NAMES
 
     out_by = {(o.vehicle, o.regime): o for o in res.outliers}
     rows = []
@@ -531,8 +531,8 @@ def write_outputs(res: FleetResult, out_dir: str | os.PathLike, summary: dict[st
     """Write ``fleet_prior.json`` (a model file), ``vehicles.csv``, ``vehicles.json``, ``fleet.json``
     (the summary, with ``summary["outputs"]`` set to the paths) and, where rows were kept,
     ``segments/<vehicle>.csv``; every file atomically."""
-    from gbe_filters.atomic import write_atomic
-    from gbe_filters.greybox import PARAM_NAMES
+    from gbe_filters.files.atomic import write_atomic
+    from gbe_filters.model.greybox import PARAM_NAMES
 
     out = Path(out_dir)
     try:

@@ -4,7 +4,7 @@ Two modes:
 
 * everywhere (installed by :func:`gbe_filters.replay.cli.main`):
   :func:`install` makes both signals raise :class:`Interrupted`, so ``with``
-  blocks unwind (an :class:`~gbe_filters.atomic.AtomicWriter` discards its temp
+  blocks unwind (an :class:`~gbe_filters.files.atomic.AtomicWriter` discards its temp
   file) and the command exits ``128 + signal`` (130 for Ctrl-C, 143 for SIGTERM);
 * inside a loop that keeps a checkpoint (``gbe replay``, ``gbe stream``):
   :func:`deferred` only *records* the signal.  The loop finishes the chunk or

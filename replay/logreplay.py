@@ -19,7 +19,7 @@ from typing import Any
 
 from gbe_filters.drivers.frames import LineStats
 from gbe_filters.errors import LogError
-from gbe_filters.online import EstimatorSpec
+from gbe_filters.filters.online import EstimatorSpec
 
 from .config import ReplayConfig
 from .pipeline import build_pipeline
@@ -44,7 +44,7 @@ class LogFrames:
     ) -> None:
         from gbe_filters.drivers.candump import CandumpReader, ReaderState
         from gbe_filters.drivers.pycan_log import PycanReader, PycanState, is_candump
-        from gbe_filters.fileio import check_regular
+        from gbe_filters.files.fileio import check_regular
 
         check_regular(path, "log", LogError)
         self.candump = csv_profile is None and is_candump(path)
@@ -85,7 +85,7 @@ class ReplayResult:
     Attributes
     ----------
     summary : the ``gbe replay --json`` summary over all logs (``bad_lines`` merged).
-    online : the final :class:`~gbe_filters.online.OnlineModel` (its ``state_dict()``
+    online : the final :class:`~gbe_filters.filters.online.OnlineModel` (its ``state_dict()``
         continues the estimator exactly).
     logs : per log: ``path``, ``frames`` (decoded from it), ``bad_lines``.
     rows : per-segment CSV rows (only with ``keep_rows``).

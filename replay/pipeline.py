@@ -22,8 +22,8 @@ from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import CheckpointError, GbeError, InputError
-from gbe_filters.online import EstimatorSpec, OnlineModel
-from gbe_filters.trace import TraceModel
+from gbe_filters.filters.online import EstimatorSpec, OnlineModel
+from gbe_filters.model.trace import TraceModel
 
 from .config import ReplayConfig
 from .tracker import OnlineTracker

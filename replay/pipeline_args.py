@@ -152,8 +152,8 @@ def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = "kinetic,r
 
 
 def online_config_from_args(args: argparse.Namespace, **defaults: Any):
-    """The :class:`~gbe_filters.online.OnlineConfig` of the estimator options (``defaults`` fill unset ones)."""
-    from gbe_filters.online import OnlineConfig
+    """The :class:`~gbe_filters.filters.online.OnlineConfig` of the estimator options (``defaults`` fill unset ones)."""
+    from gbe_filters.filters.online import OnlineConfig
 
     kw: dict[str, Any] = {"estimator": args.estimator, **defaults}
     if hasattr(args, "saturation"):

@@ -2,7 +2,7 @@
 
 The predictions are each made before the segment's update (what a driver
 would have been told); the frozen prior, the running mean and one scale
-factor (:mod:`gbe_filters.baselines`) are drawn beside the estimator's.
+factor (:mod:`gbe_filters.filters.baselines`) are drawn beside the estimator's.
 Built as a :class:`matplotlib.figure.Figure` without pyplot.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from gbe_filters.baselines import running_mean, scale_factor, trip_errors
+from gbe_filters.filters.baselines import running_mean, scale_factor, trip_errors
 
 
 def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):

@@ -52,7 +52,7 @@ from gbe_filters.drivers.bus import open_bus, why
 from gbe_filters.drivers.frames import LineStats
 from gbe_filters.drivers.pycan_log import frames_from_messages
 from gbe_filters.errors import BusError, InputError
-from gbe_filters.online import EstimatorSpec, OnlineModel
+from gbe_filters.filters.online import EstimatorSpec, OnlineModel
 
 from .config import ReplayConfig
 from .pipeline import CanPipeline, build_pipeline

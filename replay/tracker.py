@@ -1,8 +1,8 @@
 """Per-segment bookkeeping of an online model: prediction before update, errors, CSV rows.
 
-:class:`OnlineTracker` feeds segments to an :class:`~gbe_filters.online.OnlineModel`
-through its public API (:meth:`~gbe_filters.online.OnlineModel.prepare` and
-:meth:`~gbe_filters.online.OnlineModel.step`): the energy is predicted *before*
+:class:`OnlineTracker` feeds segments to an :class:`~gbe_filters.filters.online.OnlineModel`
+through its public API (:meth:`~gbe_filters.filters.online.OnlineModel.prepare` and
+:meth:`~gbe_filters.filters.online.OnlineModel.step`): the energy is predicted *before*
 the update (that is the error reported), then
 
 * steady or trace-integrated segment: updated (the model may still skip it:
@@ -19,9 +19,9 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from gbe_filters.errors import GbeError
-from gbe_filters.greybox import PARAM_NAMES
-from gbe_filters.online import OnlineModel, SegmentUpdate
-from gbe_filters.segment import Segment
+from gbe_filters.filters.online import OnlineModel, SegmentUpdate
+from gbe_filters.model.greybox import PARAM_NAMES
+from gbe_filters.model.segment import Segment
 
 WARMUP_SEGMENTS = 20
 """``mean_abs_rel_error_after_warmup`` counts segments after this many (issue 4)."""
@@ -96,7 +96,7 @@ class ErrorStats:
 
 
 class OnlineTracker:
-    """Feed segments to an :class:`~gbe_filters.online.OnlineModel` and track prediction errors.
+    """Feed segments to an :class:`~gbe_filters.filters.online.OnlineModel` and track prediction errors.
 
     Parameters
     ----------

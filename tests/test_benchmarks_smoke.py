@@ -34,8 +34,8 @@ def test_update_replaces_only_the_benchmarks_run(tmp_path):
         "machine": {},
         "quick": False,
         "results": [
-            {"benchmark": "kriging", "rows": [{"name": "kept as it was"}]},
-            {"benchmark": "router_trips", "rows": [{"name": "stale"}]},
+            {"benchmark": "kriging", "rows": [{"name": "stale"}]},
+            {"benchmark": "router_trips", "rows": [{"name": "kept as it was"}]},
         ],
     }
     out.write_text(json.dumps(old))
@@ -46,7 +46,7 @@ def test_update_replaces_only_the_benchmarks_run(tmp_path):
             "benchmarks",
             "--quick",
             "--only",
-            "bench_router_trips",
+            "bench_kriging",  # a quick one: what is tested is the merge, not the benchmark
             "--update",
             "--out",
             str(out),
@@ -59,6 +59,6 @@ def test_update_replaces_only_the_benchmarks_run(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     res = json.loads(out.read_text())["results"]
     assert [r["benchmark"] for r in res] == ["kriging", "router_trips"]
-    assert res[0]["rows"] == [{"name": "kept as it was"}]
-    assert res[1]["rows"] != [{"name": "stale"}] and "ran_at" in res[1]
+    assert res[1]["rows"] == [{"name": "kept as it was"}]
+    assert res[0]["rows"] != [{"name": "stale"}] and "ran_at" in res[0]
     assert "kept as it was" in (tmp_path / "r.md").read_text()

@@ -63,8 +63,8 @@ def test_describe():
 def test_settings_use_it():
     """The estimators' and the online model's settings refuse through the one validator."""
     from gbe_filters.filters import RLS
-    from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.greybox import GreyBoxModel
 
     m = GreyBoxModel.default()
     with pytest.raises(InputError, match=r"forgetting must be in \(0, 1\], got '0.99'"):

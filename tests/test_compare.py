@@ -9,7 +9,7 @@ import pytest
 
 from gbe_filters.compare import SCENARIOS, compare_estimators, make_scenario, reference_model
 from gbe_filters.errors import InputError
-from gbe_filters.online import OnlineModel
+from gbe_filters.filters.online import OnlineModel
 from gbe_filters.replay.cli import main
 
 

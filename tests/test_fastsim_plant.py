@@ -6,7 +6,7 @@ import pytest
 fastsim = pytest.importorskip("fastsim")
 
 from gbe_filters.errors import FastsimError  # noqa: E402
-from gbe_filters.fastsim_plant import (  # noqa: E402
+from gbe_filters.fit.fastsim_plant import (  # noqa: E402
     FASTSIM_RANGES,
     CruiseConfig,
     cruise_energy,
@@ -17,7 +17,7 @@ from gbe_filters.fastsim_plant import (  # noqa: E402
     soften_braking,
     standard_cycle,
 )
-from gbe_filters.vehicle_file import resolve_vehicle  # noqa: E402
+from gbe_filters.model.vehicle_file import resolve_vehicle  # noqa: E402
 
 LEAF = "2016 Nissan Leaf 30 kWh thrml"
 SHORT = CruiseConfig(warmup_s=60.0, window_s=120.0)
@@ -73,9 +73,9 @@ def test_soften_braking_keeps_decelerations_within_the_regen_limit():
 
 
 def test_fit_from_fastsim_and_validate_against_it(tmp_path):
-    from gbe_filters.greybox import GreyBoxModel
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.validation import validate
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.fit.validation import validate
+    from gbe_filters.model.greybox import GreyBoxModel
 
     veh = fastsim_vehicle(LEAF)
     model = fit_model(
@@ -92,7 +92,7 @@ def test_fit_from_fastsim_and_validate_against_it(tmp_path):
 def test_sumo_fastsim_plant_powers_the_telemetry():
     pytest.importorskip("libsumo")
     from gbe_filters.drivers.sumo import SumoConfig, run_cosim
-    from gbe_filters.environment import Environment
+    from gbe_filters.model.environment import Environment
 
     env = Environment(temperature_c=-5.0, mass_kg=1700.0)
     tel, trace, stats = run_cosim(SumoConfig(plant="fastsim", env=env, max_steps=1500, noise_w=0.0))

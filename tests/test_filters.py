@@ -11,8 +11,8 @@ from filterpy.kalman import KalmanFilter
 from gbe_filters.errors import InputError
 from gbe_filters.filters import RLS, EstimatorStateError, KalmanEstimator, prior_from_model, restore_estimator
 from gbe_filters.filters.health import check_state, longrun_health
-from gbe_filters.greybox import PARAM_NAMES, GreyBoxModel
-from gbe_filters.physics import physics_theta
+from gbe_filters.model.greybox import PARAM_NAMES, GreyBoxModel
+from gbe_filters.model.physics import physics_theta
 
 
 def rel(a: np.ndarray, b: np.ndarray) -> float:

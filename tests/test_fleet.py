@@ -19,9 +19,9 @@ import pytest
 
 from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
 from gbe_filters.errors import FleetError
+from gbe_filters.filters.fleet import VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
 from gbe_filters.filters.rls import RLS
-from gbe_filters.fleet import VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
-from gbe_filters.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
+from gbe_filters.model.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
 from gbe_filters.replay.cli import main
 from gbe_filters.replay.config import ReplayConfig
 from gbe_filters.replay.fleet import dask_client, fleet_config, group_logs, run_dask, run_sequential

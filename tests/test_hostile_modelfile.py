@@ -9,8 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gbe_filters.errors import ModelFileError
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.modelfile import model_to_dict, parse_model_file
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.modelfile import model_to_dict, parse_model_file
 from gbe_filters.replay.cli import main
 
 VALID = json.dumps(model_to_dict(GreyBoxModel.default())).encode()

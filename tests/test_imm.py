@@ -14,9 +14,9 @@ from gbe_filters.compare import compare_estimators
 from gbe_filters.errors import EstimatorStateError, GbeError, InputError
 from gbe_filters.filters import check_estimator, estimator_kinds
 from gbe_filters.filters.imm import DEFAULT_GROUPS, ImmEstimator, ImmSettings, transition
-from gbe_filters.greybox import PARAM_NAMES, GreyBoxModel
-from gbe_filters.online import OnlineModel
-from gbe_filters.segment import Segment
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.model.greybox import PARAM_NAMES, GreyBoxModel
+from gbe_filters.model.segment import Segment
 
 ENV = {"temperature_c": 15.0, "mass_kg": 1100.0, "grade_deg": 0.0, "wind_ms": 0.0}
 

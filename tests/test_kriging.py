@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gbe_filters.errors import InputError
-from gbe_filters.kriging import basis, fit_kriging, fit_kriging_batch, predict_mean
+from gbe_filters.fit.kriging import basis, fit_kriging, fit_kriging_batch, predict_mean
 
 
 def _gp_sample(seed, n=250, sigma=1.0, tau2=4.0, gamma2=1.0, beta=(2000.0, 50.0, -3.0, 0.2)):
@@ -86,7 +86,7 @@ def test_bad_input():
 
 def test_fit_runs_with_one_blas_thread_and_restores_the_callers():
     threadpoolctl = pytest.importorskip("threadpoolctl")
-    from gbe_filters import kriging
+    from gbe_filters.fit import kriging
 
     def blas_threads():
         return [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]

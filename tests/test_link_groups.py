@@ -12,13 +12,13 @@ from test_trace import stop_and_go
 from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
 from gbe_filters.errors import InputError, ModelFileError
 from gbe_filters.filters.imm import ImmEstimator, ImmSettings
-from gbe_filters.greybox import N_PARAMS, GreyBoxModel
-from gbe_filters.modelfile import model_to_dict
-from gbe_filters.noise import NoiseConfig
-from gbe_filters.online import OnlineModel
-from gbe_filters.trace import DEVICE, GROSS, KINETIC, KNOWN, REGEN_KNOWN, REGEN_REGRESSOR, TraceModel
-from gbe_filters.training import TrainingConfig, fit_model
-from gbe_filters.vehicle_file import load_preset
+from gbe_filters.filters.noise import NoiseConfig
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.fit.training import TrainingConfig, fit_model
+from gbe_filters.model.greybox import N_PARAMS, GreyBoxModel
+from gbe_filters.model.modelfile import model_to_dict
+from gbe_filters.model.trace import DEVICE, GROSS, KINETIC, KNOWN, REGEN_KNOWN, REGEN_REGRESSOR, TraceModel
+from gbe_filters.model.vehicle_file import load_preset
 
 
 @pytest.fixture(scope="module")

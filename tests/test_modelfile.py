@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from gbe_filters.errors import ModelFileError
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.modelfile import model_to_dict
-from gbe_filters.training import TrainingConfig, fit_model
+from gbe_filters.fit.training import TrainingConfig, fit_model
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.modelfile import model_to_dict
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +105,7 @@ def test_shipped_default_matches_gbe_fit_defaults():
 
 
 def test_tail_basis_round_trip_and_validation(model, tmp_path):
-    from gbe_filters.greybox import GreyBoxModel as M
+    from gbe_filters.model.greybox import GreyBoxModel as M
 
     sq = M(model.theta, model.cov, tail_basis="signed-square")
     p = tmp_path / "sq.json"
@@ -127,7 +127,7 @@ def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_shipped
     ``model_schema1.json`` (0.1.0's shipped default), ``model_schema2.json`` and ``model_schema3.json``
     are frozen copies of the default model as each version wrote it; a schema bump adds one.
     """
-    from gbe_filters.modelfile import READABLE_VERSIONS, SCHEMA_VERSION
+    from gbe_filters.model.modelfile import READABLE_VERSIONS, SCHEMA_VERSION
 
     shipped = GreyBoxModel.default()
     assert (

@@ -1,4 +1,4 @@
-"""Segment noise models (gbe_filters.noise) and their wiring into OnlineModel."""
+"""Segment noise models (gbe_filters.filters.noise) and their wiring into OnlineModel."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from gbe_filters.errors import EstimatorStateError, InputError
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.noise import AdaptiveNoise, FixedNoise, NoiseConfig, SegmentNoise, consistency
-from gbe_filters.online import OnlineConfig, OnlineModel
-from gbe_filters.segment import Segment
+from gbe_filters.filters.noise import AdaptiveNoise, FixedNoise, NoiseConfig, SegmentNoise, consistency
+from gbe_filters.filters.online import OnlineConfig, OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.segment import Segment
 
 E = 150e3  # a typical unit-distance energy (J)
 

@@ -1,4 +1,4 @@
-"""OnlineModel: per-regime estimators fed by segments (gbe_filters.online)."""
+"""OnlineModel: per-regime estimators fed by segments (gbe_filters.filters.online)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 
 from gbe_filters.errors import InputError
 from gbe_filters.filters import EstimatorStateError
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.inputs import ExtrapolationWarning
-from gbe_filters.online import OnlineModel
-from gbe_filters.segment import Segment
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.inputs import ExtrapolationWarning
+from gbe_filters.model.segment import Segment
 
 ENV = {"temperature_c": 15.0, "mass_kg": 1130.0, "grade_deg": 0.0, "wind_ms": 5.0}
 
@@ -190,9 +190,9 @@ def test_bad_configuration_raises(model):
 
 def test_updates_through_the_regeneration_link_of_a_real_vehicle():
     """A Leaf model learns +8 % rolling resistance from flat and downhill segments alike (traction and regen)."""
-    from gbe_filters.battery import battery_energy, traction_region
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.vehicle_file import load_preset
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.battery import battery_energy, traction_region
+    from gbe_filters.model.vehicle_file import load_preset
 
     veh = load_preset("leaf-ze1-62")
     leaf = fit_model(TrainingConfig(vehicle=veh, n_sets=120, n_points=30))

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from gbe_filters.errors import InputError
-from gbe_filters.greybox import GreyBoxModel, regressor
-from gbe_filters.inputs import ExtrapolationWarning, check_environment
-from gbe_filters.physics import (
+from gbe_filters.model.greybox import GreyBoxModel, regressor
+from gbe_filters.model.inputs import ExtrapolationWarning, check_environment
+from gbe_filters.model.physics import (
     PAPER_VEHICLE,
     G,
     baseline_energy,

@@ -25,8 +25,8 @@ from gbe_filters.filters import (
     check_estimator,
     prior_from_model,
 )
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.online import OnlineModel
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.replay.config import ReplayConfig
 from gbe_filters.replay.logreplay import replay_logs
 from gbe_filters.replay.stream import StreamConfig, stream

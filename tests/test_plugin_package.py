@@ -22,8 +22,8 @@ import pytest
 
 from gbe_filters.errors import EstimatorError, InputError
 from gbe_filters.filters import RLS, registry
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.online import OnlineModel
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
 
 SAMPLE = Path(__file__).resolve().parents[1] / "gbe_filters" / "data" / "sample_drive.log.gz"
 

@@ -35,10 +35,10 @@ def test_every_exported_name_resolves_and_has_a_docstring(package):
 def test_the_main_types_are_top_level_exports():
     import gbe_filters
     from gbe_filters.filters.imm import ImmEstimator
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.segment import Segment
+    from gbe_filters.model.vehicle import Vehicle
     from gbe_filters.router import Router
-    from gbe_filters.segment import Segment
-    from gbe_filters.vehicle import Vehicle
 
     for obj in (ImmEstimator, OnlineModel, Router, Segment, Vehicle):
         assert getattr(gbe_filters, obj.__name__) is obj and obj.__name__ in gbe_filters.__all__

@@ -34,7 +34,7 @@ from gbe_filters.drivers.pycan_log import PycanReader, read_log
 from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError, ModelFileError, OutputError
-from gbe_filters.online import OnlineModel
+from gbe_filters.filters.online import OnlineModel
 from gbe_filters.replay import argtypes
 from gbe_filters.replay.checkpoint import RunLock, load_checkpoint
 from gbe_filters.replay.cli import main
@@ -217,7 +217,7 @@ def test_fifo_directory_and_device_outputs_are_refused_without_stray_files(log, 
     if "full" in targets:
         assert stat.S_ISCHR(os.stat(tmp_path / "full").st_mode)
     with pytest.raises(OutputError, match="not a regular file"):
-        from gbe_filters.atomic import write_atomic
+        from gbe_filters.files.atomic import write_atomic
 
         write_atomic(tmp_path / "fifo", b"x")
 
@@ -357,8 +357,8 @@ def test_fifo_and_devices_as_inputs_are_one_line_errors_not_hangs(tmp_path):
 
 
 def test_oversize_model_file_is_refused_without_reading_it(tmp_path):
-    from gbe_filters.fileio import MAX_SMALL_FILE_BYTES
-    from gbe_filters.modelfile import read_model_file
+    from gbe_filters.files.fileio import MAX_SMALL_FILE_BYTES
+    from gbe_filters.model.modelfile import read_model_file
 
     big = tmp_path / "big.json"
     with open(big, "wb") as fh:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from can_fixtures import synthetic_telemetry, write_log, write_text
 
-from gbe_filters.online import OnlineModel
+from gbe_filters.filters.online import OnlineModel
 from gbe_filters.replay.checkpoint import load_checkpoint
 from gbe_filters.replay.cli import main
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from csv_fixtures import I3_SUMMER, I3_WITH_HEATER, drive, i3_bytes, write
 
-from gbe_filters.baselines import running_mean, scale_factor, trip_errors
-from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.filters.baselines import running_mean, scale_factor, trip_errors
+from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.replay.cli import main
 from gbe_filters.replay.config import fitted_vehicle_model
 
@@ -217,7 +217,7 @@ def test_baselines_predict_before_they_see_a_segment():
 def test_hvac_report_in_checkpoints():
     """The report resumes with its counts; a checkpoint older than the report resumes with it marked incomplete;
     wrong types in a hand-made state are refused."""
-    from gbe_filters.online import OnlineModel
+    from gbe_filters.filters.online import OnlineModel
     from gbe_filters.replay.tracker import OnlineTracker
 
     tr = OnlineTracker(OnlineModel(GreyBoxModel.default()))

@@ -8,7 +8,7 @@ from router_helpers import physics_router, random_network, reference_energy, two
 
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from gbe_filters.errors import InputError
-from gbe_filters.greybox import GreyBoxModel
+from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.router import Environment, NegativeCycleError, Network, Router
 from gbe_filters.router.defaults import physics_model
 from gbe_filters.router.search import shortest_path
@@ -216,8 +216,8 @@ def test_energy_std_matches_monte_carlo_over_theta():
 @pytest.mark.parametrize("basis", ["cubic", "signed-square"])
 def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
     """Router.energy_std builds phi column by column; the reference sums greybox.regressor per segment."""
-    from gbe_filters.greybox import N_DEVICE, is_tail, regressor
-    from gbe_filters.regen import RegenLimits
+    from gbe_filters.model.greybox import N_DEVICE, is_tail, regressor
+    from gbe_filters.model.regen import RegenLimits
     from gbe_filters.router.cost import B03
 
     net = Network.from_sumo(bundled_net_path())

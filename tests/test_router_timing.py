@@ -377,10 +377,10 @@ def test_closed_loop_of_a_lossy_car_matches_its_timed_plan():
     """A drivetrain with losses pays for every stop and slow junction; the steady model alone misses it."""
     pytest.importorskip("libsumo")
     from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.vehicle_file import load_preset as preset
     from gbe_filters.replay.closedloop import drive_route
     from gbe_filters.router import Environment, Router
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.vehicle_file import load_preset as preset
 
     model = fit_model(TrainingConfig(vehicle=preset("leaf-ze1-62"), n_sets=120, n_points=30, seed=1))
     net = Network.from_sumo(bundled_net_path(), flat=True)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from router_helpers import physics_router, two_way
 
-from gbe_filters.environment import Environment
+from gbe_filters.model.environment import Environment
 from gbe_filters.replay.argtypes import accept_dash_values, edge_id, join_dash_values
 from gbe_filters.replay.cli import main
 from gbe_filters.router import Network, Place, PlaceError, RegenLimits, Router
@@ -266,8 +266,8 @@ def test_expected_signal_wait_from_the_program():
 
 def test_a_vehicle_models_router_takes_its_regeneration_link():
     """A Leaf model routes with its own link (eta_t * eta_r, limit, cut-off) unless told otherwise."""
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.vehicle_file import load_preset
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.vehicle_file import load_preset
 
     veh = load_preset("leaf-ze1-62")
     leaf = fit_model(TrainingConfig(vehicle=veh, n_sets=80, n_points=30))

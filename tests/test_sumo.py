@@ -21,11 +21,11 @@ from gbe_filters.drivers.candump import CandumpWriter
 from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, run_cosim
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route, check_net_file, parse_edge_list
 from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, physics_power, sumo_energy_params
-from gbe_filters.environment import Environment
 from gbe_filters.errors import GbeError, InputError, SumoError, SumoNetError
-from gbe_filters.greybox import PARAM_NAMES
-from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force, hvac_power
-from gbe_filters.wind import headwind, parse_direction
+from gbe_filters.model.environment import Environment
+from gbe_filters.model.greybox import PARAM_NAMES
+from gbe_filters.model.physics import PAPER_VEHICLE, baseline_energy, drag_force, hvac_power
+from gbe_filters.model.wind import headwind, parse_direction
 
 EAST_ROUTE = ["a0b0", "b0c0", "c0d0", "d0e0"]  # ring road, heading east, flat, 100 km/h
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.online import OnlineModel
-from gbe_filters.segment import Segment
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.segment import Segment
 
 
 def test_signed_square_model_online_round_trip():

@@ -1,4 +1,4 @@
-"""Trace-integrated segments (gbe_filters.trace, drivers.segmenter): the regressor integrated along the trace."""
+"""Trace-integrated segments (gbe_filters.model.trace, drivers.segmenter): the regressor integrated along the trace."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import json
 import numpy as np
 import pytest
 
-from gbe_filters.battery import battery_force, device_power, wheel_force
 from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
 from gbe_filters.drivers.telemetry import Telemetry
-from gbe_filters.greybox import N_DEVICE, GreyBoxModel
-from gbe_filters.online import OnlineModel
-from gbe_filters.trace import TraceModel
-from gbe_filters.training import TrainingConfig, fit_model
-from gbe_filters.vehicle_file import load_preset
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.fit.training import TrainingConfig, fit_model
+from gbe_filters.model.battery import battery_force, device_power, wheel_force
+from gbe_filters.model.greybox import N_DEVICE, GreyBoxModel
+from gbe_filters.model.trace import TraceModel
+from gbe_filters.model.vehicle_file import load_preset
 
 
 def stop_and_go(
@@ -205,7 +205,7 @@ def test_steep_trace_segments_update_mean_speed_ones_are_extrapolated(leaf):
 
 def test_power_basis_is_the_regressor_in_power_form_reversing_and_tail_included():
     """psi = phi(max(v, 1e-9), env) v / d_u with the device rows T^i / d_u (the definition the rows implement)."""
-    from gbe_filters.greybox import regressor
+    from gbe_filters.model.greybox import regressor
 
     model = GreyBoxModel.default()
     tm = TraceModel.from_model(model)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.physics import physics_theta
-from gbe_filters.training import TrainingConfig, fit_beta3, fit_model, rls_fit
-from gbe_filters.validation import validate
+from gbe_filters.fit.training import TrainingConfig, fit_beta3, fit_model, rls_fit
+from gbe_filters.fit.validation import validate
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.physics import physics_theta
 
 
 @pytest.fixture(scope="module")

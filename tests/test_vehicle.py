@@ -8,14 +8,14 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from gbe_filters.battery import battery_energy, battery_power, traction_speed_floor, wheel_force
 from gbe_filters.errors import InputError, VehicleError
-from gbe_filters.greybox import GreyBoxModel
-from gbe_filters.hvac import HvacLaw
-from gbe_filters.inputs import TABLE_IV_RANGES, check_environment
-from gbe_filters.physics import G, baseline_energy
-from gbe_filters.vehicle import PAPER, Vehicle
-from gbe_filters.vehicle_file import (
+from gbe_filters.model.battery import battery_energy, battery_power, traction_speed_floor, wheel_force
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.hvac import HvacLaw
+from gbe_filters.model.inputs import TABLE_IV_RANGES, check_environment
+from gbe_filters.model.physics import G, baseline_energy
+from gbe_filters.model.vehicle import PAPER, Vehicle
+from gbe_filters.model.vehicle_file import (
     LBF_N,
     MPH_MS,
     load_preset,
@@ -340,9 +340,9 @@ def test_fit_and_validate_a_preset_records_the_vehicle(tmp_path):
 
 def test_the_regeneration_link_is_what_predicts_regeneration():
     """The same traction fit without its link over-predicts recovered energy by about 1 / (eta_t eta_r)."""
-    from gbe_filters.battery import battery_energy, traction_region
-    from gbe_filters.regen import LOSSLESS
-    from gbe_filters.training import TrainingConfig, fit_model
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.battery import battery_energy, traction_region
+    from gbe_filters.model.regen import LOSSLESS
 
     veh = load_preset("leaf-ze1-62")
     model = fit_model(TrainingConfig(vehicle=veh, n_sets=120, n_points=30))
@@ -362,8 +362,8 @@ def test_the_regeneration_link_is_what_predicts_regeneration():
 
 def test_regen_sets_include_is_a_compromise_everywhere():
     """Fitting across regeneration (no link) loses to the traction fit plus the link in both regions."""
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.validation import validate
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.fit.validation import validate
 
     car = load_preset("leaf-2013-24")
     cfg = {"vehicle": car, "n_sets": 80, "n_points": 30, "seed": 5}
@@ -375,8 +375,8 @@ def test_regen_sets_include_is_a_compromise_everywhere():
 
 def test_lossless_vehicle_trains_like_the_paper():
     """A drivetrain-free variant of a heavy preset is fitted within the paper's figures: the split is the cause."""
-    from gbe_filters.training import TrainingConfig, fit_model
-    from gbe_filters.validation import validate
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.fit.validation import validate
 
     car = load_preset("model3-2022-rwd").with_changes(
         eta_traction=1.0, eta_regen=1.0, regen_max_w=math.inf, regen_min_speed_ms=0.0

@@ -181,7 +181,7 @@ class ComparisonResult:
     def plot(self, path: str | Path) -> Path:
         """Write :meth:`figure` as a PNG; returns the path."""
         path = Path(path)
-        from gbe_filters.atomic import save_figure
+        from gbe_filters.files.atomic import save_figure
 
         save_figure(self.figure(), path)
         return path

@@ -1,6 +1,6 @@
 """``compare_estimators``: several online estimators on the same scenario stream, through the public API only.
 
-Each estimator is an :class:`~gbe_filters.online.OnlineModel`; the stream's
+Each estimator is an :class:`~gbe_filters.filters.online.OnlineModel`; the stream's
 regressors are computed once (vectorised) and fed with
 :meth:`OnlineModel.update_regressor` (the paper path with
 :meth:`OnlineModel.update_values` and :meth:`OnlineModel.flush`); the grid
@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from ..filters.protocol import is_estimator
-from ..filters.registry import estimator_kinds
-from ..greybox import PARAM_NAMES, GreyBoxModel
-from ..online import OnlineModel
-from .report import ComparisonResult, EstimatorRun
-from .scenarios import TRACKED, Scenario, make_scenario, reference_model
+from gbe_filters.compare.report import ComparisonResult, EstimatorRun
+from gbe_filters.compare.scenarios import TRACKED, Scenario, make_scenario, reference_model
+from gbe_filters.errors import InputError
+from gbe_filters.filters.online import OnlineModel
+from gbe_filters.filters.protocol import is_estimator
+from gbe_filters.filters.registry import estimator_kinds
+from gbe_filters.model.greybox import PARAM_NAMES, GreyBoxModel
 
 PAPER_ESTIMATOR = "paper"
 """Name of the paper-faithful path (Kriging refit + RLS, :class:`OnlineModel` ``update_path="paper"``)."""
@@ -86,7 +86,7 @@ def compare_estimators(
     n_eval : int
         Number of evaluation points along the stream.
     **online_kwargs :
-        :class:`~gbe_filters.online.OnlineConfig` fields for estimators given by
+        :class:`~gbe_filters.filters.online.OnlineConfig` fields for estimators given by
         name or as objects (``forgetting``, ``saturation``, ``prior_rel_std`` ...).
 
     Returns

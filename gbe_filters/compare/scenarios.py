@@ -1,6 +1,6 @@
 """The built-in comparison scenarios: a segment stream with a known, changing truth.
 
-Several online estimators (:class:`~gbe_filters.online.OnlineModel` s) run on
+Several online estimators (:class:`~gbe_filters.filters.online.OnlineModel` s) run on
 the same stream of unit-distance segments (:mod:`gbe_filters.compare.run`);
 at fixed points of the stream the prediction of each is compared with the
 truth on a fixed test grid.
@@ -52,10 +52,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, ModelFileError
-from ..greybox import GreyBoxModel
-from ..inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from ..physics import PAPER_VEHICLE, baseline_energy, hvac_power
+from gbe_filters.errors import InputError, ModelFileError
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from gbe_filters.model.physics import PAPER_VEHICLE, baseline_energy, hvac_power
 
 SCENARIOS = ("fig6", "ageing", "mass-step", "hvac-drift")
 FIG6_ENV = (15.0, 1130.0, 0.0, 5.0)
@@ -82,7 +82,7 @@ def reference_model() -> GreyBoxModel:
     try:
         return GreyBoxModel.default()
     except ModelFileError:
-        from ..physics import physics_theta
+        from gbe_filters.model.physics import physics_theta
 
         th = physics_theta()
         cov = np.diag((1e-3 * np.abs(th)) ** 2)

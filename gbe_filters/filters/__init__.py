@@ -13,7 +13,7 @@ Names are imported lazily (PEP 562): ``gbe --help`` reads the kinds from
 
 from __future__ import annotations
 
-from .._lazy import lazy_exports
+from gbe_filters._lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "DEFAULT_PRIOR_REL_STD": ".settings",

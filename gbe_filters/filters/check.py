@@ -42,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import EstimatorCheckError, GbeError
-from .protocol import PROTOCOL_MEMBERS
+from gbe_filters.errors import EstimatorCheckError, GbeError
+from gbe_filters.filters.protocol import PROTOCOL_MEMBERS
 
 
 @dataclass

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import EstimatorStateError, InputError
-from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from .protocol import UpdateResult
+from gbe_filters.errors import EstimatorStateError, InputError
+from gbe_filters.filters.priors import DEFAULT_PRIOR_REL_STD, prior_from_model
+from gbe_filters.filters.protocol import UpdateResult
 
 STATE_VERSION = 1
 

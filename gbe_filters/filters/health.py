@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ..greybox import regressor
-from ..inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from .square_root import SquareRootEstimator, cholesky_lower
+from gbe_filters.filters.square_root import SquareRootEstimator, cholesky_lower
+from gbe_filters.model.greybox import regressor
+from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 
 
 @dataclass

@@ -19,7 +19,7 @@ regressor form (eq 10, 12) the measurement is linear in ``c``::
 *Shared by both wind regimes.*  ``c`` describes the vehicle, not the wind, so
 one correction state serves both regimes: :meth:`ImmEstimator.shared` builds
 one :class:`ImmCorrection` and one :class:`ImmEstimator` view per regime on
-it (what :class:`~gbe_filters.online.OnlineModel` does for ``"imm"``); each
+it (what :class:`~gbe_filters.filters.online.OnlineModel` does for ``"imm"``); each
 view has its regime's ``theta0`` and follows the estimator protocol.
 
 *Two modes (interacting multiple models).*  ``c`` follows a random walk whose
@@ -74,8 +74,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import blas
 
-from ..errors import EstimatorStateError, InputError
-from .protocol import REJECT_REASONS, UpdateResult, as_regressor, measurement_variance
+from gbe_filters.errors import EstimatorStateError, InputError
+from gbe_filters.filters.protocol import REJECT_REASONS, UpdateResult, as_regressor, measurement_variance
 
 BASE_UNIT_W = 1000.0
 """The ``base`` link group's unit: its correction is in kW."""
@@ -95,7 +95,7 @@ LINK_TERMS: dict[str, tuple[float, str]] = {
     "regen": (1.0, "scale"),
     "base": (BASE_UNIT_W, "kW"),
 }
-"""Link groups (trace-integrated segments, :mod:`gbe_filters.trace`): name -> (regressor unit, what the
+"""Link groups (trace-integrated segments, :mod:`gbe_filters.model.trace`): name -> (regressor unit, what the
 correction is).  ``kinetic`` scales the traction intervals' kinetic energy
 (inertia, drivetrain losses in acceleration), ``regen`` the energy of the regeneration intervals
 (regeneration efficiency, friction braking), ``base`` adds a constant power in kW (auxiliaries beyond
@@ -680,7 +680,7 @@ class ImmEstimator:
         covariance is ``residual_std^2 I`` plus the main regime's offline fit
         covariance in relative units); None or 0: group corrections only.
         """
-        from ..greybox import PARAM_NAMES, REGIMES
+        from gbe_filters.model.greybox import PARAM_NAMES, REGIMES
 
         s = settings or ImmSettings()
         regimes = tuple(regimes or REGIMES)
@@ -749,7 +749,7 @@ class ImmEstimator:
         kinetic energy of the traction intervals (``kinetic``, J), the energy of
         the regeneration intervals at the prior (``regen``, J) and the time the
         device power was measured (``base``, s) -- what
-        :class:`~gbe_filters.online.OnlineModel` builds from a trace-integrated
+        :class:`~gbe_filters.filters.online.OnlineModel` builds from a trace-integrated
         segment: ``E = phi^T theta + known + kinetic c_k + regen c_r +
         t_measured * 1 kW * c_b`` (and ``theta``'s ``b_m1_1`` carries ``c_b``
         where the device terms are in ``phi``; the kinetic and regeneration
@@ -759,7 +759,7 @@ class ImmEstimator:
 
     @property
     def link_corrections(self) -> dict[str, float]:
-        """The learnt link corrections, in the terms of :attr:`GreyBoxModel.link <gbe_filters.greybox.GreyBoxModel>`:
+        """The learnt link corrections, in the terms of :attr:`GreyBoxModel.link <gbe_filters.model.greybox.GreyBoxModel>`:
         ``kinetic_scale``, ``regen_scale`` (1 + c) and ``base_w`` (c_b in W; it is also in :attr:`theta`'s
         ``b_m1_1``) for the link terms learnt."""
         c = self._core.mean

@@ -11,15 +11,15 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from .settings import DEFAULT_PRIOR_REL_STD
-from .square_root import cholesky_lower
+from gbe_filters.errors import InputError
+from gbe_filters.filters.settings import DEFAULT_PRIOR_REL_STD
+from gbe_filters.filters.square_root import cholesky_lower
 
 
 def prior_from_model(
     model: Any, regime: str = "main", prior_rel_std: float | None = DEFAULT_PRIOR_REL_STD
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Prior (theta0, P0, fixed) of one regime of a fitted :class:`~gbe_filters.greybox.GreyBoxModel`.
+    """Prior (theta0, P0, fixed) of one regime of a fitted :class:`~gbe_filters.model.greybox.GreyBoxModel`.
 
     ``P0 = C_fit + diag((prior_rel_std * theta0)^2)``.
 
@@ -37,7 +37,7 @@ def prior_from_model(
     there).  If ``C_fit`` is singular on the remaining sub-parameters, a jitter
     of 1e-12 of each variance is added.
     """
-    from ..greybox import PARAM_NAMES
+    from gbe_filters.model.greybox import PARAM_NAMES
 
     if regime not in model.theta:
         raise InputError(f"unknown regime {regime!r}")

@@ -26,7 +26,7 @@ Optional members the library uses when present: ``from_state_dict(d)``
 checkpoint), ``counters()`` (a dict of update counts for summaries),
 ``predict_mean(phi)`` (a fast ``phi^T theta`` without the variance),
 ``n_params``, ``noise_model`` (a class attribute, ``"adaptive"`` or
-``"fixed"``: the segment noise model :class:`~gbe_filters.online.OnlineModel`
+``"fixed"``: the segment noise model :class:`~gbe_filters.filters.online.OnlineModel`
 picks for it under ``noise_model="auto"``) and
 
 ``advance(distance_km) -> None``
@@ -41,8 +41,8 @@ picks for it under ``noise_model="auto"``) and
     update, as before.  :func:`~gbe_filters.filters.check.check_estimator` tests an
 object (or a factory) against this protocol.
 
-An estimator serves one wind regime of a :class:`~gbe_filters.greybox.GreyBoxModel`
-(``n = 21`` sub-parameters); :class:`~gbe_filters.online.OnlineModel` holds one
+An estimator serves one wind regime of a :class:`~gbe_filters.model.greybox.GreyBoxModel`
+(``n = 21`` sub-parameters); :class:`~gbe_filters.filters.online.OnlineModel` holds one
 per regime and builds them from a kind name (:mod:`gbe_filters.filters.registry`),
 a factory ``(model, regime, settings) -> estimator``, or ready instances.  The
 estimators of the two regimes may share state (the ``imm`` kind's two views of
@@ -59,7 +59,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import InputError
+from gbe_filters.errors import InputError
 
 F64 = np.dtype(np.float64)
 """float64, the dtype the estimators keep their state in (a regressor of it is used without a copy)."""

@@ -2,7 +2,7 @@
 
 A *kind* is a short name (``"imm"``, the default, ``"rls"``, ``"kf"``, ``"kf-rw"``,
 ``"none"``) that the command line (``--estimator``),
-:class:`~gbe_filters.online.OnlineModel` and
+:class:`~gbe_filters.filters.online.OnlineModel` and
 :func:`~gbe_filters.compare.compare_estimators` accept.  Each kind has a
 factory ``(model, regime, settings) -> estimator`` and a restore function
 (``state_dict -> estimator``); :func:`register_estimator` adds one (the
@@ -49,13 +49,11 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from ..errors import EstimatorError, EstimatorStateError, InputError
-from .settings import (  # the settings' home; re-exported here, where the kinds use them
-    EstimatorSettings,
-)
+from gbe_filters.errors import EstimatorError, EstimatorStateError, InputError
+from gbe_filters.filters.settings import EstimatorSettings
 
 if TYPE_CHECKING:  # pragma: no cover - light module: ``gbe --help`` lists the kinds without numpy/scipy
-    from .protocol import Estimator
+    from gbe_filters.filters.protocol import Estimator
 
 logger = logging.getLogger(__name__)
 
@@ -158,7 +156,7 @@ def _add(
             "pass replace=True to replace it"
         )
     if restore is None:
-        from .square_root import SquareRootEstimator
+        from gbe_filters.filters.square_root import SquareRootEstimator
 
         restore = SquareRootEstimator.from_state_dict
     _REGISTRY[name] = EstimatorKind(name, description, factory, restore, build_all, restore_all, noise_model)
@@ -347,7 +345,7 @@ def restore_estimator(d: Any) -> Estimator:
         raise EstimatorStateError("estimator state is not a JSON object")
     entry = _REGISTRY.get(d.get("kind")) if isinstance(d.get("kind"), str) else None
     if entry is None:  # e.g. "kf-rw" is stored as the class kind "kf"; unknown kinds are refused there
-        from .square_root import SquareRootEstimator
+        from gbe_filters.filters.square_root import SquareRootEstimator
 
         return SquareRootEstimator.from_state_dict(d)
     return entry.restore(d)
@@ -358,10 +356,10 @@ def _load_builtin() -> None:
     if _BUILTIN_LOADED:
         return
     _BUILTIN_LOADED = True
-    from .frozen import FrozenPrior
-    from .imm import ImmEstimator
-    from .kalman import KalmanEstimator
-    from .rls import RLS
+    from gbe_filters.filters.frozen import FrozenPrior
+    from gbe_filters.filters.imm import ImmEstimator
+    from gbe_filters.filters.kalman import KalmanEstimator
+    from gbe_filters.filters.rls import RLS
 
     def imm(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
         return ImmEstimator.from_model(model, regime, s.imm, residual_std=s.prior_rel_std)

@@ -28,10 +28,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import InputError
-from .priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from .protocol import F64, UpdateResult
-from .square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, register_kind
+from gbe_filters.errors import InputError
+from gbe_filters.filters.priors import DEFAULT_PRIOR_REL_STD, prior_from_model
+from gbe_filters.filters.protocol import F64, UpdateResult
+from gbe_filters.filters.square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, register_kind
 
 
 @register_kind

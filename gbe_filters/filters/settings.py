@@ -10,11 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from ..checks import number, optional_number
-from ..errors import InputError
+from gbe_filters.checks import number, optional_number
+from gbe_filters.errors import InputError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .imm import ImmSettings
+    from gbe_filters.filters.imm import ImmSettings
 
 DEFAULT_PRIOR_REL_STD = 0.03
 """Default prior-uncertainty term of :func:`~gbe_filters.filters.priors.prior_from_model` (3% of each sub-parameter)."""
@@ -90,7 +90,7 @@ class EstimatorSettings:
         )
         object.__setattr__(self, "var_bound", vb)
         if self.imm is not None:
-            from .imm import ImmSettings  # numpy: only when an imm setting is given
+            from gbe_filters.filters.imm import ImmSettings  # numpy: only when an imm setting is given
 
             if not isinstance(self.imm, ImmSettings):
                 raise InputError(f"imm must be ImmSettings or None, got {type(self.imm).__name__}")

@@ -84,10 +84,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import blas, lapack
 
-from ..checks import number, optional_number
-from ..errors import EstimatorStateError, InputError
-from .protocol import REJECT_REASONS, BatchResult, UpdateResult, as_regressor, measurement_variance
-from .settings import DEFAULT_VAR_BOUND, check_saturation
+from gbe_filters.checks import number, optional_number
+from gbe_filters.errors import EstimatorStateError, InputError
+from gbe_filters.filters.protocol import (
+    REJECT_REASONS,
+    BatchResult,
+    UpdateResult,
+    as_regressor,
+    measurement_variance,
+)
+from gbe_filters.filters.settings import DEFAULT_VAR_BOUND, check_saturation
 
 MIN_Q2 = 1e-28
 """Smallest admissible ``lambda r / D`` of an update (see the module docstring)."""

@@ -9,7 +9,7 @@ snapped to edges), :mod:`.regen` (regeneration limits), :mod:`.geojson`,
 :mod:`.plot`.
 """
 
-from ..errors import (
+from gbe_filters.errors import (
     BudgetInfeasibleError,
     NegativeCycleError,
     NetworkError,
@@ -19,12 +19,12 @@ from ..errors import (
     UnknownEdgeError,
     UnreachableError,
 )
-from ..regen import RegenLimits
-from .budget import BudgetResult, ParetoPoint, SimpleBudgetRoute
-from .environment import Environment
-from .network import Network
-from .places import Place, Snap
-from .router import SAVING_BASIS, Comparison, Route, Router, saving_pct
+from gbe_filters.model.regen import RegenLimits
+from gbe_filters.router.budget import BudgetResult, ParetoPoint, SimpleBudgetRoute
+from gbe_filters.router.environment import Environment
+from gbe_filters.router.network import Network
+from gbe_filters.router.places import Place, Snap
+from gbe_filters.router.router import SAVING_BASIS, Comparison, Route, Router, saving_pct
 
 __all__ = [
     "BudgetInfeasibleError",

@@ -46,11 +46,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import BudgetInfeasibleError
-from .cost import simple_costs
+from gbe_filters.errors import BudgetInfeasibleError
+from gbe_filters.router.cost import simple_costs
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .router import Route, Router
+    from gbe_filters.router.router import Route, Router
 
 
 GAP_MEANING = (

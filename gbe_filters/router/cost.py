@@ -11,7 +11,7 @@ internal lanes) and the vehicle mass m, the coefficients
     energy = E(v*) * L / d_u   (eq 10 scaled from the unit distance),
     time   = L / v*,
 
-then bounded by the vehicle's :class:`~gbe_filters.regen.RegenLimits` (no free downhill).
+then bounded by the vehicle's :class:`~gbe_filters.model.regen.RegenLimits` (no free downhill).
 With a lossy drivetrain each arc also carries the expected energy its speed
 changes lose (:mod:`.kinetic`, at v*; ``seg_kinetic_j``), and a route scored
 at other speeds gets its own (:meth:`EdgeCosts.route_kinetic`).
@@ -32,7 +32,7 @@ coefficient, no HVAC, no wind) gives the comparison weights of
 :func:`simple_costs`, at the speed limit.
 
 Eq (12) is evaluated here term by term (:func:`coefficients`) rather than
-through the (5, 21) design of :func:`gbe_filters.greybox.beta_design`: the
+through the (5, 21) design of :func:`gbe_filters.model.greybox.beta_design`: the
 same numbers (tested), about 6x faster on 10k segments, which is most of a
 re-weight (``benchmarks/bench_router.py``).
 """
@@ -43,15 +43,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..greybox import GreyBoxModel, is_tail
-from ..inputs import SPEED_RANGE_MS
-from ..physics import PAPER_VEHICLE, SIMPLE_ROLLING_COEFF, G, VehicleParams, simple_energy
-from ..regen import RegenLimits
-from .environment import Environment, LocalField, edge_conditions
-from .kinetic import arc_kinetic_j, end_kinetic_j, junction_arrays, start_kinetic_j
-from .network import Network
-from .speed import optimal_speed, unit_energy
-from .timing import Drivetrain
+from gbe_filters.model.greybox import GreyBoxModel, is_tail
+from gbe_filters.model.inputs import SPEED_RANGE_MS
+from gbe_filters.model.physics import PAPER_VEHICLE, SIMPLE_ROLLING_COEFF, G, VehicleParams, simple_energy
+from gbe_filters.model.regen import RegenLimits
+from gbe_filters.router.environment import Environment, LocalField, edge_conditions
+from gbe_filters.router.kinetic import arc_kinetic_j, end_kinetic_j, junction_arrays, start_kinetic_j
+from gbe_filters.router.network import Network
+from gbe_filters.router.speed import optimal_speed, unit_energy
+from gbe_filters.router.timing import Drivetrain
 
 B03 = 8
 """Index of b_03 (the grade coefficient) in the 21-vector theta."""

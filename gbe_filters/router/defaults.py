@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ModelFileError
-from ..greybox import GreyBoxModel
-from ..physics import physics_theta
+from gbe_filters.errors import ModelFileError
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.physics import physics_theta
 
 PHYSICS_REL_STD = 0.01
 """Relative std of each sub-parameter of the physics stand-in model (1 %)."""

@@ -1,6 +1,6 @@
 """The environment over the network: per-edge temperature and headwind (paper Section V.C).
 
-The environment is :class:`gbe_filters.environment.Environment` (wind as a
+The environment is :class:`gbe_filters.model.environment.Environment` (wind as a
 speed and the compass direction it blows *from*: ``wind_from="N"`` is the
 paper's "north to south").  On an
 edge with mean tangent u = chord / shape length (x east, y north) the model's
@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..environment import Environment
-from ..wind import bearing
-from ..wind import headwind as _headwind
+from gbe_filters.model.environment import Environment
+from gbe_filters.model.wind import bearing
+from gbe_filters.model.wind import headwind as _headwind
 
 DEFAULT_LOCAL_RADIUS_M = 2000.0
 """Radius of the local field, as in the paper's case study."""
@@ -32,7 +32,7 @@ DEFAULT_LOCAL_RADIUS_M = 2000.0
 def headwind(direction: np.ndarray, env: Environment) -> np.ndarray:
     """Headwind w (m/s, positive against the motion) averaged along edges with mean tangents (n, 2).
 
-    ``|u| W cos(from - heading)``: :func:`gbe_filters.wind.headwind` times the
+    ``|u| W cos(from - heading)``: :func:`gbe_filters.model.wind.headwind` times the
     straightness |u| <= 1 of the edge (chord / shape length).  With
     heading = atan2(u_x, u_y) this is the dot product
     ``W (u_x sin(from) + u_y cos(from))`` -- no per-edge trigonometry.
@@ -42,7 +42,7 @@ def headwind(direction: np.ndarray, env: Environment) -> np.ndarray:
 
 
 def headwind_reference(direction: np.ndarray, env: Environment) -> np.ndarray:
-    """:func:`headwind` through :func:`gbe_filters.wind.headwind` and the edge bearings (for tests)."""
+    """:func:`headwind` through :func:`gbe_filters.model.wind.headwind` and the edge bearings (for tests)."""
     straight = np.hypot(direction[:, 0], direction[:, 1])
     return straight * _headwind(
         env.wind_speed_ms, env.wind_from_deg, bearing(direction[:, 0], direction[:, 1])

@@ -12,7 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import InputError
+from gbe_filters.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import PlaceError
+from gbe_filters.errors import PlaceError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .network import Network
-    from .router import Route
+    from gbe_filters.router.network import Network
+    from gbe_filters.router.router import Route
 
 
 def _lonlat(network: Network, xy: np.ndarray) -> list[list[float]]:

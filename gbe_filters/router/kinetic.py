@@ -32,9 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .network import Network
-from .signals import START_ACCEL_MS2, STOP_DECEL_MS2
-from .timing import MINOR_STATES, STOP_STATES, Drivetrain, minor_link_speed
+from gbe_filters.router.network import Network
+from gbe_filters.router.signals import START_ACCEL_MS2, STOP_DECEL_MS2
+from gbe_filters.router.timing import MINOR_STATES, STOP_STATES, Drivetrain, minor_link_speed
 
 
 def loss_factor(train: Drivetrain) -> float:

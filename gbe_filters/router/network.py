@@ -36,10 +36,15 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from ..errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
-from .elevation import DEFAULT_MAX_GRADE, ElevationReport, condition_elevation, edge_grade_deg
-from .geo import GeoRef, georef_of
-from .signals import SignalProgram, expected_wait, program_of
+from gbe_filters.errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
+from gbe_filters.router.elevation import (
+    DEFAULT_MAX_GRADE,
+    ElevationReport,
+    condition_elevation,
+    edge_grade_deg,
+)
+from gbe_filters.router.geo import GeoRef, georef_of
+from gbe_filters.router.signals import SignalProgram, expected_wait, program_of
 
 PASSENGER = "passenger"
 

@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import PlaceError
+from gbe_filters.errors import PlaceError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .network import Network
+    from gbe_filters.router.network import Network
 
 DEFAULT_SNAP_RADIUS_M = 200.0
 """Largest distance from a place to its edge."""

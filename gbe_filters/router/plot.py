@@ -12,8 +12,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .network import Network
-    from .router import Route
+    from gbe_filters.router.network import Network
+    from gbe_filters.router.router import Route
 
 COLOURS = ("tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple")
 
@@ -26,7 +26,7 @@ def plot_routes(
     wind: tuple[float, float] | None = None,
 ) -> None:
     """Write :func:`route_figure` as a PNG to ``path``."""
-    from gbe_filters.atomic import save_figure
+    from gbe_filters.files.atomic import save_figure
 
     save_figure(route_figure(network, routes, title, wind), path)
 

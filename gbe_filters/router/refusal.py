@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .network import Network
+    from gbe_filters.router.network import Network
 
 
 def _nearest(network: Network, candidates: np.ndarray, to: int, exclude: int) -> tuple[int, float] | None:

@@ -27,18 +27,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import InputError
-from ..greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
-from ..inputs import check_environment
-from ..physics import G
-from ..regen import RegenLimits
-from . import budget as _budget
-from .cost import MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
-from .environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
-from .network import Network
-from .places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
-from .search import dijkstra_path, reduced_arc_weights, shortest_path
-from .timing import MAX_DEPART_S, Drivetrain, TimedDrive, drive, kinetic_energy_j
+from gbe_filters.errors import InputError
+from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
+from gbe_filters.model.inputs import check_environment
+from gbe_filters.model.physics import G
+from gbe_filters.model.regen import RegenLimits
+from gbe_filters.router import budget as _budget
+from gbe_filters.router.cost import MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
+from gbe_filters.router.environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
+from gbe_filters.router.network import Network
+from gbe_filters.router.places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
+from gbe_filters.router.search import dijkstra_path, reduced_arc_weights, shortest_path
+from gbe_filters.router.timing import MAX_DEPART_S, Drivetrain, TimedDrive, drive, kinetic_energy_j
 
 Edge = str | int
 Endpoint = str | int | Place
@@ -51,7 +51,7 @@ class Route:
     Totals (``energy_j``, ``time_s``, ``distance_m``) include the internal
     junction lanes driven between the edges (``internal_*``).  Energies are
     what the battery sees: the model's, with negative parts bounded by the
-    router's :class:`~gbe_filters.regen.RegenLimits`.  ``non_gravity_energy_j`` is the
+    router's :class:`~gbe_filters.model.regen.RegenLimits`.  ``non_gravity_energy_j`` is the
     lossless model energy without the gravity term (rolling, air drag, HVAC):
     > 0 on any route, the denominator of :func:`saving_pct`.  ``speed_change_energy_j``
     is the part a lossy drivetrain loses on speed changes (:mod:`.kinetic`, in
@@ -172,7 +172,7 @@ def saving_pct(reference: Route, candidate: Route) -> float:
 
 def _as_model(model: GreyBoxModel | None) -> GreyBoxModel:
     if model is None:
-        from .defaults import default_model
+        from gbe_filters.router.defaults import default_model
 
         return default_model()[0]
     if not isinstance(model, GreyBoxModel):
@@ -187,12 +187,12 @@ class Router:
     ----------
     network : :class:`~.network.Network`
     model : GreyBoxModel (default: the shipped default model, see :mod:`.defaults`)
-    environment : :class:`~.environment.Environment` (default: :class:`gbe_filters.environment.Environment()`)
+    environment : :class:`~.environment.Environment` (default: :class:`gbe_filters.model.environment.Environment()`)
     speed_fraction : (lo, hi) -- the speed on an edge is chosen in [lo, hi] x limit
         (the paper's [0.6, 1.0]), lo raised to the model's 5 m/s floor where the limit allows
     allow_extrapolation : accept temperature, mass or wind outside Table IV
         (grades beyond +-4 deg are always used as they are, see :mod:`.elevation`)
-    regen : :class:`~gbe_filters.regen.RegenLimits` of the vehicle (default: lossless, the paper's model)
+    regen : :class:`~gbe_filters.model.regen.RegenLimits` of the vehicle (default: lossless, the paper's model)
     snap_radius_m : largest distance of a :class:`~.places.Place` from its edge
     """
 

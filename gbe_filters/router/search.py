@@ -35,9 +35,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from ..errors import NegativeCycleError, UnreachableError
-from .network import Network
-from .refusal import no_path_message
+from gbe_filters.errors import NegativeCycleError, UnreachableError
+from gbe_filters.router.network import Network
+from gbe_filters.router.refusal import no_path_message
 
 
 def bellman_ford_potential(network: Network, arc_weight: np.ndarray) -> np.ndarray:

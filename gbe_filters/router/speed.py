@@ -20,7 +20,7 @@ in (lo, hi) of the quartic ``v^2 f'(v)`` (companion-matrix eigenvalues), so
 the result is exact for any coefficients.
 
 With the tail basis ``"signed-square"`` (b_3 v_r|v_r|, see
-:func:`gbe_filters.greybox.tail_term`) the interval is split at v = -w and
+:func:`gbe_filters.model.greybox.tail_term`) the interval is split at v = -w and
 each piece, a quadratic in (v + w), is solved as above.
 """
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..greybox import tail_term
+from gbe_filters.model.greybox import tail_term
 
 
 def unit_objective(

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, RouterError
-from .network import Network
-from .signals import GREEN, START_ACCEL_MS2, STOP_DECEL_MS2, SignalClock
+from gbe_filters.errors import InputError, RouterError
+from gbe_filters.router.network import Network
+from gbe_filters.router.signals import GREEN, START_ACCEL_MS2, STOP_DECEL_MS2, SignalClock
 
 MAX_DEPART_S = 7 * 86400.0
 """Latest departure a drive accepts (s on the net's clock): a week."""
@@ -280,7 +280,7 @@ def drive(
 
 @dataclass(frozen=True)
 class Drivetrain:
-    """The battery-side split a drive's speed changes pass through (:mod:`gbe_filters.battery`).
+    """The battery-side split a drive's speed changes pass through (:mod:`gbe_filters.model.battery`).
 
     ``eta_t`` traction, ``eta_r`` regeneration efficiency, ``regen_max_w`` and
     ``regen_min_speed_ms`` the regeneration limits, ``mass_factor`` the

@@ -1,7 +1,7 @@
 """The model's parameters: the 21 sub-parameters of Table III, the wind regimes, the link corrections.
 
-The names every other module of the model shares (:mod:`gbe_filters.greybox`
-computes with them, :mod:`gbe_filters.modelfile` reads and writes them); no
+The names every other module of the model shares (:mod:`gbe_filters.model.greybox`
+computes with them, :mod:`gbe_filters.model.modelfile` reads and writes them); no
 numpy, so light modules can use them.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 PARAM_NAMES: tuple[str, ...] = (
     "b_m1_1",
@@ -41,13 +41,13 @@ N_DEVICE = 6
 """The first ``N_DEVICE`` sub-parameters (b_-1i) are the device terms: HVAC and auxiliaries, eq (11), Table III.
 
 They are energy the battery spends on devices; the rest is road load, which
-passes the drivetrain (the regeneration link of :mod:`gbe_filters.regen`)."""
+passes the drivetrain (the regeneration link of :mod:`gbe_filters.model.regen`)."""
 REGIMES = ("main", "tail")
 WIND_SWITCH_MS = -10.0
 """Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""
 
 TAIL_BASES = ("cubic", "signed-square")
-"""The tail regime's extra term g(v_r): the paper's cubic (x + w)^3, or a signed square (:func:`~gbe_filters.greybox.tail_term`)."""
+"""The tail regime's extra term g(v_r): the paper's cubic (x + w)^3, or a signed square (:func:`~gbe_filters.model.greybox.tail_term`)."""
 
 LINK_SCALE_RANGE = (0.1, 10.0)
 """Accepted values of a learnt link scale."""

@@ -2,7 +2,7 @@
 
 :class:`OnlineModel` holds one estimator per wind regime (``"main"`` / ``"tail"``,
 picked by the segment's mean wind with :meth:`GreyBoxModel.regime_of`) and
-updates it from :class:`~gbe_filters.segment.Segment` s.  It is what replay,
+updates it from :class:`~gbe_filters.model.segment.Segment` s.  It is what replay,
 streaming, the SUMO co-simulation and the comparison API use; they go through
 its public methods only (:meth:`OnlineModel.step`, :meth:`OnlineModel.step_many`,
 :meth:`OnlineModel.update_regressor`), so any estimator that follows the
@@ -26,7 +26,7 @@ for distance without a segment).  :meth:`OnlineModel.predict` is a pure query.
 Measurement noise
 -----------------
 The variance of a segment's measurement comes from the noise model of
-:mod:`gbe_filters.noise` (``OnlineConfig.noise_model``): ``"adaptive"`` (the
+:mod:`gbe_filters.filters.noise` (``OnlineConfig.noise_model``): ``"adaptive"`` (the
 default with ``imm``) learns the relative scatter online with Student-t
 outlier weighting, ``"fixed"`` keeps ``noise_rel`` (the former 1 %, the
 default of the paper's estimators).
@@ -41,7 +41,7 @@ Two update paths (:class:`OnlineConfig`)
     from the noise model.
 ``update_path="paper"`` (paper-faithful, Fig. 3 steps S3-S5)
     Kriging refit of beta per collected environment, then RLS on the
-    sub-parameters: :mod:`gbe_filters.online_paper`.
+    sub-parameters: :mod:`gbe_filters.filters.online_paper`.
 
 Segments that cannot be used are counted by reason in :attr:`OnlineModel.skipped`
 and skipped -- they never raise: NaN/inf or distance/duration <= 0 (no
@@ -60,13 +60,26 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .checks import number
-from .errors import EstimatorError, EstimatorStateError, GbeError, InputError
-from .filters.frozen import FrozenPrior
-from .filters.imm import ImmSettings
-from .filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult, is_estimator
-from .filters.registry import check_factory, default_noise_model, make_estimators, restore_estimators
-from .filters.settings import (
+from gbe_filters.checks import number
+from gbe_filters.errors import EstimatorError, EstimatorStateError, GbeError, InputError
+from gbe_filters.filters.frozen import FrozenPrior
+from gbe_filters.filters.imm import ImmSettings
+from gbe_filters.filters.noise import (
+    DEFAULT_NOISE_FLOOR_J,
+    DEFAULT_NOISE_REL,
+    NOISE_MODELS,
+    NoiseConfig,
+    SegmentNoise,
+)
+from gbe_filters.filters.online_paper import DEFAULT_ENV_TOL, PaperPath
+from gbe_filters.filters.protocol import PROTOCOL_MEMBERS, Estimator, UpdateResult, is_estimator
+from gbe_filters.filters.registry import (
+    check_factory,
+    default_noise_model,
+    make_estimators,
+    restore_estimators,
+)
+from gbe_filters.filters.settings import (
     DEFAULT_FORGETTING,
     DEFAULT_KIND,
     DEFAULT_PRIOR_REL_STD,
@@ -75,11 +88,9 @@ from .filters.settings import (
     DEFAULT_VAR_BOUND,
     EstimatorSettings,
 )
-from .greybox import LINK_BASE_RANGE_W, LINK_SCALE_RANGE, N_PARAMS, REGIMES, GreyBoxModel
-from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from .noise import DEFAULT_NOISE_FLOOR_J, DEFAULT_NOISE_REL, NOISE_MODELS, NoiseConfig, SegmentNoise
-from .online_paper import DEFAULT_ENV_TOL, PaperPath
-from .segment import Segment
+from gbe_filters.model.greybox import LINK_BASE_RANGE_W, LINK_SCALE_RANGE, N_PARAMS, REGIMES, GreyBoxModel
+from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from gbe_filters.model.segment import Segment
 
 logger = logging.getLogger(__name__)
 
@@ -119,7 +130,7 @@ class OnlineConfig:
         Settings of the ``imm`` kind (fields of :class:`~gbe_filters.filters.imm.ImmSettings`,
         e.g. ``{"prior_std": 0.3}``); None: its defaults.
     noise_model : {"auto", "adaptive", "fixed"}
-        Segment noise model (:mod:`gbe_filters.noise`): learnt online or fixed;
+        Segment noise model (:mod:`gbe_filters.filters.noise`): learnt online or fixed;
         ``"auto"`` (default) is the estimator kind's own choice -- ``adaptive``
         for ``imm``, ``fixed`` for the paper's ``rls``/``kf``/``kf-rw`` (which
         model no change: with a learnt noise a step change looks like noise
@@ -132,7 +143,7 @@ class OnlineConfig:
     noise_initial_rel, noise_prior_segments, noise_memory_segments, noise_dof :
         ``adaptive``: starting guess, its weight in segments, memory in segments and
         Student-t degrees of freedom (None: no outlier weighting); see
-        :class:`~gbe_filters.noise.NoiseConfig`.
+        :class:`~gbe_filters.filters.noise.NoiseConfig`.
     update_path : {"direct", "paper"}
         See the module docstring.
     speed_range : (float, float), "model" or None
@@ -237,7 +248,7 @@ class OnlineConfig:
         )
 
     def noise_config(self, model: str | None = None) -> NoiseConfig:
-        """The noise-model part (:class:`~gbe_filters.noise.NoiseConfig`); ``model`` resolves ``"auto"``."""
+        """The noise-model part (:class:`~gbe_filters.filters.noise.NoiseConfig`); ``model`` resolves ``"auto"``."""
         model = model or (
             self.noise_model if self.noise_model != "auto" else default_noise_model(self.estimator)
         )
@@ -645,7 +656,7 @@ class OnlineModel:
     def prepare(self, segs: Sequence[Segment]) -> list[PreparedSegment]:
         """Check the segments and compute their regressors (mean-speed ones in one vectorised call) for :meth:`step`.
 
-        A trace-integrated segment (``seg.regressor``, :mod:`gbe_filters.trace`)
+        A trace-integrated segment (``seg.regressor``, :mod:`gbe_filters.model.trace`)
         brings its own regressor and known energy, used when the config's
         ``regressor`` is ``"auto"`` or ``"trace"``.
         """

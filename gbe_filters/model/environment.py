@@ -11,7 +11,7 @@ an unsigned wind speed; ``wind_ms`` is always the model's ``w`` of eq (3),
 the wind component along the vehicle's heading, **positive = headwind**
 (relative air speed ``v + w``), as carried by
 :class:`~gbe_filters.drivers.telemetry.Telemetry`,
-:class:`~gbe_filters.segment.Segment` and the router's per-edge costs.
+:class:`~gbe_filters.model.segment.Segment` and the router's per-edge costs.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
-from .wind import headwind, parse_direction
+from gbe_filters.errors import InputError
+from gbe_filters.model.wind import headwind, parse_direction
 
 FIELDS = ("temperature_c", "mass_kg", "wind_speed_ms", "wind_from_deg")
 

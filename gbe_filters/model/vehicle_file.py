@@ -1,4 +1,4 @@
-"""Vehicle files (TOML) and the bundled presets -> :class:`~gbe_filters.vehicle.Vehicle`.
+"""Vehicle files (TOML) and the bundled presets -> :class:`~gbe_filters.model.vehicle.Vehicle`.
 
 A vehicle file::
 
@@ -34,7 +34,7 @@ A vehicle file::
 
     [hvac]
     law = "parametric"               # "eq11" | "table1" | "parametric" | "none"
-    setpoint_c = 21.0                # parametric law: see gbe_filters.hvac
+    setpoint_c = 21.0                # parametric law: see gbe_filters.model.hvac
     heating_w_per_k = 100.0
     cooling_w_per_k = 60.0
     base_w = 150.0
@@ -66,11 +66,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .errors import VehicleError
-from .fileio import read_limited
-from .hvac import HvacLaw
-from .physics import G
-from .vehicle import PAPER, Vehicle
+from gbe_filters.errors import VehicleError
+from gbe_filters.files.fileio import read_limited
+from gbe_filters.model.hvac import HvacLaw
+from gbe_filters.model.physics import G
+from gbe_filters.model.vehicle import PAPER, Vehicle
 
 LBF_N = 4.4482216152605
 """Newton per pound-force."""
@@ -337,7 +337,7 @@ def resolve_vehicle(spec: str | os.PathLike | Vehicle | None) -> Vehicle:
         return spec
     s = str(spec)
     if s.startswith("fastsim:"):
-        from .fastsim_plant import fastsim_vehicle
+        from gbe_filters.fit.fastsim_plant import fastsim_vehicle
 
         return fastsim_vehicle(s[len("fastsim:") :])
     if s == DEFAULT_PRESET:

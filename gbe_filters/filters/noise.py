@@ -59,7 +59,7 @@ net would call every stop-and-go segment an outlier and every cruise exact
     default memory).  Outliers in the update are the estimator's business
     (the ``imm`` kind's Student-t modes).
 
-A :class:`~gbe_filters.online.OnlineModel` holds one noise model (the noise is
+A :class:`~gbe_filters.filters.online.OnlineModel` holds one noise model (the noise is
 a property of the vehicle's telemetry, not of the wind regime);
 ``OnlineConfig(noise_model="auto" | "adaptive" | "fixed")`` picks it, and its state is part of
 ``OnlineModel.state_dict()``.
@@ -73,7 +73,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import EstimatorStateError, InputError
+from gbe_filters.errors import EstimatorStateError, InputError
 
 NOISE_MODELS = ("adaptive", "fixed")
 DEFAULT_NOISE_REL = 0.01

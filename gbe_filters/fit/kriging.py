@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 LOG_SIGMA_BOUNDS = (np.log(1e-1), np.log(1e4))
 """Search range of sigma for speeds scaled to [0, 1] over the set's span."""

@@ -11,7 +11,7 @@ Layout (schema 3)::
       "hysteresis_ms": [-12.0, -10.0],
       "tail_basis": "cubic",
       "regimes": {"main": {"theta": {name: value}, "cov": [[...]]}, "tail": {...}},
-      "vehicle": {...},                  # gbe_filters.vehicle.Vehicle.to_dict()
+      "vehicle": {...},                  # gbe_filters.model.vehicle.Vehicle.to_dict()
       "ranges": {"temperature_c": [lo, hi], "mass_kg": [...], "grade_deg": [...],
                  "wind_ms": [...], "speed_ms": [...]},
       "plant": "physics",                # or "fastsim"
@@ -50,13 +50,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import InputError, ModelFileError, VehicleError
-from .parameters import DEFAULT_LINK, N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, check_link
-from .physics import UNIT_DISTANCE_M
-from .vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
+from gbe_filters.errors import InputError, ModelFileError, VehicleError
+from gbe_filters.model.parameters import DEFAULT_LINK, N_PARAMS, PARAM_NAMES, REGIMES, TAIL_BASES, check_link
+from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.vehicle import PAPER, PLANTS, RANGE_KEYS, Vehicle
 
 if TYPE_CHECKING:  # pragma: no cover - the model module imports this one, not the other way round
-    from .greybox import GreyBoxModel
+    from gbe_filters.model.greybox import GreyBoxModel
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def _fail(src: str, why: str) -> ModelFileError:
 
 
 def model_fields(d: object, src: str = "model") -> dict[str, Any]:
-    """The checked fields of a parsed model file: the keyword arguments of :class:`~gbe_filters.greybox.GreyBoxModel`.
+    """The checked fields of a parsed model file: the keyword arguments of :class:`~gbe_filters.model.greybox.GreyBoxModel`.
 
     ``GreyBoxModel.from_dict(d)`` builds the model from them. Raises :class:`ModelFileError`.
     """
@@ -241,8 +241,8 @@ def _number(x: object) -> float:
 
 
 def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
-    """Write atomically (:func:`~gbe_filters.atomic.write_atomic`) so a crash never leaves half a file."""
-    from .atomic import write_atomic
+    """Write atomically (:func:`~gbe_filters.files.atomic.write_atomic`) so a crash never leaves half a file."""
+    from gbe_filters.files.atomic import write_atomic
 
     write_atomic(path, json.dumps(model_to_dict(model), indent=1), compress=False)
     logger.info("wrote model file %s", path)
@@ -250,7 +250,7 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
 
 def read_model_file(path: str | os.PathLike) -> dict[str, Any]:
     """The checked fields (:func:`model_fields`) of a model file written by :func:`save_model` or ``gbe fit``."""
-    from .fileio import read_limited
+    from gbe_filters.files.fileio import read_limited
 
     src = str(path)
     return parse_model_file(read_limited(path, "model file", ModelFileError), src)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 COMPASS_POINTS: tuple[str, ...] = (
     "N",

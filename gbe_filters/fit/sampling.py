@@ -7,7 +7,7 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.stats import qmc
 
-from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 
 ENV_KEYS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
 

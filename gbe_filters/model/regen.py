@@ -1,7 +1,7 @@
 """The regeneration link: how much of a negative road-load energy reaches the battery ("no free downhill").
 
 A grey-box model of a real vehicle is trained on the battery-side baseline in
-*traction* (:mod:`gbe_filters.battery`): there the battery sees the wheel
+*traction* (:mod:`gbe_filters.model.battery`): there the battery sees the wheel
 energy divided by eta_t, so eq (10)/(12) holds exactly with every
 sub-parameter absorbing 1/eta_t.  Its road-load part -- everything but the
 device terms b_-1i (HVAC and auxiliaries, which never pass the drivetrain) --
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class RegenLimits:
 
     @classmethod
     def from_vehicle(cls, vehicle: Any) -> RegenLimits:
-        """The link of a :class:`~gbe_filters.vehicle.Vehicle` (efficiency eta_t * eta_r, its limit and cut-off)."""
+        """The link of a :class:`~gbe_filters.model.vehicle.Vehicle` (efficiency eta_t * eta_r, its limit and cut-off)."""
         return cls(
             float(vehicle.eta_traction) * float(vehicle.eta_regen),
             float(vehicle.regen_max_w),

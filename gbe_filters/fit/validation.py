@@ -3,7 +3,7 @@
 Reports the relative error on a fresh Latin-hypercube test set over the
 model's ranges (:attr:`GreyBoxModel.ranges`: Table IV and 5-44 m/s for the
 paper vehicle), against the plant the model was trained on -- the
-battery-side baseline of the model's vehicle (:mod:`gbe_filters.battery`,
+battery-side baseline of the model's vehicle (:mod:`gbe_filters.model.battery`,
 eq 5 itself for the paper vehicle) or FASTSim -- by region:
 
 * ``exact`` region -- w >= -10 m/s and v + w >= 0 and, for a vehicle with a
@@ -12,7 +12,7 @@ eq 5 itself for the paper vehicle) or FASTSim -- by region:
   parametrised HVAC law);
 * ``regen`` region -- points (either regime) where the wheel force is
   negative (the drivetrain's traction/regeneration split: no polynomial of
-  eq (12) has the kink, see :mod:`gbe_filters.battery`); ``other`` is the
+  eq (12) has the kink, see :mod:`gbe_filters.model.battery`); ``other`` is the
   rest in traction (tail regime, v + w < 0);
 * all points (both regimes): max, 99th percentile and mean.
 
@@ -28,13 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .battery import battery_energy, traction_region
-from .errors import InputError
-from .greybox import GreyBoxModel
-from .inputs import ExtrapolationWarning
-from .physics import SIMPLE_ROLLING_COEFF, simple_energy
-from .sampling import environment_sets
-from .vehicle import PAPER, Vehicle
+from gbe_filters.errors import InputError
+from gbe_filters.fit.sampling import environment_sets
+from gbe_filters.model.battery import battery_energy, traction_region
+from gbe_filters.model.greybox import GreyBoxModel
+from gbe_filters.model.inputs import ExtrapolationWarning
+from gbe_filters.model.physics import SIMPLE_ROLLING_COEFF, simple_energy
+from gbe_filters.model.vehicle import PAPER, Vehicle
 
 SINGULAR_FRACTION = 0.05
 TABLE_VI = [(15.0, 131.2), (-5.0, 177.7)]
@@ -122,12 +122,12 @@ def plant_truth(model: GreyBoxModel, pts: dict[str, np.ndarray], hvac: str | Non
     """Energy per unit distance of the model's own plant at the test points (J)."""
     args = (pts["speed"], pts["temperature_c"], pts["mass_kg"], pts["grade_deg"], pts["wind_ms"])
     if model.plant == "fastsim":
-        from .fastsim_plant import cruise_energy
+        from gbe_filters.fit.fastsim_plant import cruise_energy
 
         return cruise_energy(model.vehicle, *args, distance=model.unit_distance_m)
     veh = model.vehicle
     if hvac is not None:
-        from .hvac import HvacLaw
+        from gbe_filters.model.hvac import HvacLaw
 
         veh = veh.with_changes(hvac=HvacLaw(hvac))
     return battery_energy(*args, veh, model.unit_distance_m)

@@ -3,13 +3,13 @@
 Segments are collected while the environment stays the same (within
 ``env_tol``); every ``batch`` segments -- or when the environment changes, if
 at least ``min_points`` were collected -- beta is refitted by stochastic
-Kriging (:func:`gbe_filters.kriging.fit_kriging`, basis ``[1/v, 1, v, v^2]``,
+Kriging (:func:`gbe_filters.fit.kriging.fit_kriging`, basis ``[1/v, 1, v, v^2]``,
 eq 17-20, after removing the fixed tail term of the tail regime, eq 17), and
 the sub-parameters are updated (S5) from ``beta = A(env) theta`` (eq 12) with
 the Kriging covariance of beta as the measurement covariance, whitened into 4
 scalar updates so that lambda applies per beta component.
 
-:class:`PaperPath` holds the collected set; :class:`~gbe_filters.online.OnlineModel`
+:class:`PaperPath` holds the collected set; :class:`~gbe_filters.filters.online.OnlineModel`
 (``update_path="paper"``) drives it with its estimators.
 """
 
@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import GbeError
-from .greybox import PARAM_NAMES, beta_design, tail_term
+from gbe_filters.errors import GbeError
+from gbe_filters.model.greybox import PARAM_NAMES, beta_design, tail_term
 
 ENV_FIELDS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
 """Environment fields of a collected row ``[v, y_unit, T, m, grade, w]``, after v and y."""
@@ -92,7 +92,7 @@ class PaperPath:
         if len(buf) < self.min_points:
             self.skipped["too_few_points"] += 1
             return 0, False, 0
-        from .kriging import fit_kriging
+        from gbe_filters.fit.kriging import fit_kriging
 
         a = np.array(buf)
         v, y = a[:, 0], a[:, 1]

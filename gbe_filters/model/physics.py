@@ -44,7 +44,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 G = 9.81
 """Gravitational acceleration (m/s^2)."""
@@ -185,7 +185,7 @@ def physics_theta(params: VehicleParams = PAPER_VEHICLE, distance: float = UNIT_
 
     Table II gives the term of each order of v; with cos(th) = 1 and the HVAC
     law of eq (11) the 21 sub-parameters (order of
-    :data:`gbe_filters.greybox.PARAM_NAMES`) are::
+    :data:`gbe_filters.model.greybox.PARAM_NAMES`) are::
 
         b_-1i = d * P_d coefficients (eq 11)
         b_01 = g c1 d,  b_02 = -g c1 c3 d,  b_03 = g d,  b_06 = k d
@@ -194,7 +194,7 @@ def physics_theta(params: VehicleParams = PAPER_VEHICLE, distance: float = UNIT_
         all others (b_04, b_05, b_11, b_13, b_24, b_25, b_31) = 0
 
     with k = 0.5 C_D rho A.  Useful as a reference and for fast tests; the
-    trained model comes from :mod:`gbe_filters.training`.
+    trained model comes from :mod:`gbe_filters.fit.training`.
     """
     d = float(distance)
     k = params.k_aero

@@ -19,7 +19,7 @@ import os
 import stat
 from pathlib import Path
 
-from .errors import GbeError, InputError
+from gbe_filters.errors import GbeError, InputError
 
 MAX_SMALL_FILE_BYTES = 64 << 20
 """Model files, profiles, DBCs and checkpoints larger than this (64 MiB) are refused, not read."""

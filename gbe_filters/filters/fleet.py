@@ -1,11 +1,11 @@
 """Fleet prior and outlier report: combine many vehicles' online posteriors.
 
 Every vehicle of a fleet runs its own online estimator (paper Section IV,
-:class:`~gbe_filters.online.OnlineModel`) and ends with a posterior
+:class:`~gbe_filters.filters.online.OnlineModel`) and ends with a posterior
 ``N(theta_i, P_i)`` per wind regime.  This module turns those posteriors into
 
 * a **fleet prior** for new vehicles of the same type -- a
-  :class:`~gbe_filters.greybox.GreyBoxModel` whose model file ``gbe replay
+  :class:`~gbe_filters.model.greybox.GreyBoxModel` whose model file ``gbe replay
   --model`` accepts -- and
 * a per-vehicle **outlier report**: vehicles whose coefficients sit far from
   the rest of the fleet (a dragging brake, a heavier body than the mass signal
@@ -93,8 +93,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import FleetError, InputError
-from .greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel
+from gbe_filters.errors import FleetError, InputError
+from gbe_filters.model.greybox import N_PARAMS, PARAM_NAMES, REGIMES, GreyBoxModel
 
 SPREAD_METHODS = ("dl", "empirical", "none")
 DEFAULT_ALPHA = 0.01
@@ -301,8 +301,8 @@ class VehiclePosterior:
 
     @classmethod
     def from_online(cls, vehicle: str, online: Any) -> VehiclePosterior:
-        """From an :class:`~gbe_filters.online.OnlineModel` (its prior: ``prior_from_model`` of its model)."""
-        from .filters.priors import prior_from_model
+        """From an :class:`~gbe_filters.filters.online.OnlineModel` (its prior: ``prior_from_model`` of its model)."""
+        from gbe_filters.filters.priors import prior_from_model
 
         theta, cov, nup, pt, pc = {}, {}, {}, {}, {}
         for r in REGIMES:
@@ -317,7 +317,7 @@ class VehiclePosterior:
     @classmethod
     def from_state_dict(cls, vehicle: str, state: dict) -> VehiclePosterior:
         """From an :meth:`OnlineModel.state_dict` (e.g. a ``gbe stream`` checkpoint payload)."""
-        from .online import OnlineModel
+        from gbe_filters.filters.online import OnlineModel
 
         return cls.from_online(vehicle, OnlineModel.from_state_dict(state))
 

@@ -12,7 +12,7 @@ power at every instant:
 * the kinetic power ``m_eff a v`` (rotating masses in ``m_eff``), known from the
   trace; the potential energy is already in ``psi`` (the m sin(th) term of b_0);
 * the drivetrain: the model's road-load part is battery-side *in traction*
-  (a traction-trained model absorbs 1/eta_t, :mod:`gbe_filters.regen`), so
+  (a traction-trained model absorbs 1/eta_t, :mod:`gbe_filters.model.regen`), so
   the road-load power at the battery is ``q = psi_road^T theta + m_eff a v / eta_t``
   in traction and passes the regeneration link (``eta_t eta_r``, power limit,
   cut-off) when ``q < 0``.
@@ -52,9 +52,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .greybox import N_DEVICE, N_PARAMS, is_tail, tail_term
-from .physics import UNIT_DISTANCE_M
-from .regen import RegenLimits
+from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, is_tail, tail_term
+from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.regen import RegenLimits
 
 KNOWN = N_PARAMS
 DEVICE = N_PARAMS + 1
@@ -111,7 +111,7 @@ class TraceModel:
 
     @classmethod
     def from_model(cls, model) -> TraceModel:
-        """The trace model of a :class:`~gbe_filters.greybox.GreyBoxModel` (its prior, structure and vehicle)."""
+        """The trace model of a :class:`~gbe_filters.model.greybox.GreyBoxModel` (its prior, structure and vehicle)."""
         veh = model.vehicle
         return cls(
             tuple(float(x) for x in model.theta["main"]),
@@ -147,7 +147,7 @@ class TraceModel:
 
         Each column of eq (12) belongs to one power of the speed basis, so the
         row is that column's environment term times ``v^k v / d_u`` (``v^k`` at
-        ``max(v, 1e-9)``, as :func:`~gbe_filters.greybox.regressor` is evaluated): b_-1i give
+        ``max(v, 1e-9)``, as :func:`~gbe_filters.model.greybox.regressor` is evaluated): b_-1i give
         ``T^(i-1) / d_u`` (power at standstill too), b_0 ``* v``, b_1 ``* v^2``,
         b_2 ``* v^3``, b_3 ``g(v + w) v`` in the tail regime, 0 in the main one.
         """

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
+from gbe_filters.errors import InputError
 
 TABLE_IV_RANGES: dict[str, tuple[float, float]] = {
     "temperature_c": (-20.0, 50.0),
@@ -71,7 +71,7 @@ def check_environment(
     Speed must be > 0 (the 1/v term).  Environments outside ``ranges`` (name
     -> (lo, hi) for ``temperature_c``, ``mass_kg``, ``grade_deg``,
     ``wind_ms``; default Table IV, a model's own are
-    :attr:`GreyBoxModel.ranges <gbe_filters.greybox.GreyBoxModel.ranges>`)
+    :attr:`GreyBoxModel.ranges <gbe_filters.model.greybox.GreyBoxModel.ranges>`)
     raise :class:`InputError` unless ``allow_extrapolation`` is set, in which
     case an :class:`ExtrapolationWarning` is issued.  Other keys of
     ``ranges`` (``speed_ms``) are not checked here.

@@ -38,7 +38,7 @@ class Segment:
         False if the speed varied too much to count as steady (flagged; a label
         only for trace-integrated segments, which update either way).
     regressor : tuple of 21 floats or None
-        Trace-integrated segments (:mod:`gbe_filters.trace`): the model's
+        Trace-integrated segments (:mod:`gbe_filters.model.trace`): the model's
         power regressor integrated along the segment's speed trace, so that
         ``energy_j = regressor^T theta + known_j``; None for mean-speed segments.
     known_j : float

@@ -21,7 +21,7 @@ Two wind regimes (Section III): the *main* regime w >= -10 m/s uses b_3 = 0
 w < -10 m/s keeps the cubic term.  Each regime has its own theta vector of the
 same 21 names (in the main regime b_31 is structurally zero and never
 excited).  The hysteresis band [-12, -10] is handled in training
-(:mod:`gbe_filters.training`), so the two surrogates agree at the switch.
+(:mod:`gbe_filters.fit.training`), so the two surrogates agree at the switch.
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import modelfile
-from .errors import InputError
-from .inputs import check_environment
-from .parameters import (
+from gbe_filters.errors import InputError
+from gbe_filters.model import modelfile
+from gbe_filters.model.inputs import check_environment
+from gbe_filters.model.parameters import (
     DEFAULT_LINK,
     LINK_BASE_RANGE_W,
     LINK_SCALE_RANGE,
@@ -48,9 +48,9 @@ from .parameters import (
     WIND_SWITCH_MS,
     check_link,
 )
-from .physics import UNIT_DISTANCE_M
-from .regen import LOSSLESS, RegenLimits
-from .vehicle import PAPER, RANGE_KEYS, Vehicle
+from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.regen import LOSSLESS, RegenLimits
+from gbe_filters.model.vehicle import PAPER, RANGE_KEYS, Vehicle
 
 __all__ = [
     "GreyBoxModel",
@@ -59,7 +59,7 @@ __all__ = [
     "regressor",
     "speed_basis",
     "tail_term",
-    # the parameters' names and bounds (defined in :mod:`gbe_filters.parameters`)
+    # the parameters' names and bounds (defined in :mod:`gbe_filters.model.parameters`)
     "DEFAULT_LINK",
     "LINK_BASE_RANGE_W",
     "LINK_SCALE_RANGE",
@@ -167,19 +167,19 @@ class GreyBoxModel:
     tail_basis : {"cubic", "signed-square"}
         The tail regime's extra term (see :func:`tail_term`); the paper's cubic by default.
     vehicle : Vehicle, optional
-        The vehicle the model describes (default: the paper's, :data:`gbe_filters.vehicle.PAPER`).
+        The vehicle the model describes (default: the paper's, :data:`gbe_filters.model.vehicle.PAPER`).
     ranges : dict, optional
         Validity ranges name -> (lo, hi) for ``temperature_c``, ``mass_kg``,
         ``grade_deg``, ``wind_ms``, ``speed_ms`` (default: the vehicle's).
     plant : str
         What the training data came from: ``"physics"`` (the battery-side
-        baseline, :mod:`gbe_filters.battery`) or ``"fastsim"``.
+        baseline, :mod:`gbe_filters.model.battery`) or ``"fastsim"``.
     link : dict, optional
         Corrections learnt online on the drivetrain link (``{"kinetic_scale": s_k,
         "regen_scale": s_r, "base_w": P_b}``, default 1, 1, 0;
-        :meth:`~gbe_filters.online.OnlineModel.current_model`): ``s_k``
+        :meth:`~gbe_filters.filters.online.OnlineModel.current_model`): ``s_k``
         multiplies the kinetic energy of a trace in traction
-        (:mod:`gbe_filters.trace`), ``s_r`` the regeneration efficiency of
+        (:mod:`gbe_filters.model.trace`), ``s_r`` the regeneration efficiency of
         :attr:`regen`, and ``P_b`` (W) is drawn beside a measured HVAC/aux power
         (where the device terms are not measured it is part of ``b_m1_1``).
 
@@ -189,7 +189,7 @@ class GreyBoxModel:
     ranges : dict[str, tuple[float, float]]
         The domain the model was trained on; :meth:`energy` and friends refuse
         environments outside it unless ``allow_extrapolation`` is set (see
-        :func:`gbe_filters.inputs.check_environment`), and :meth:`in_range`
+        :func:`gbe_filters.model.inputs.check_environment`), and :meth:`in_range`
         tells without raising.
     plant : str
     """
@@ -399,7 +399,7 @@ class GreyBoxModel:
         return {n: float(x) for n, x in zip(PARAM_NAMES, self.theta[regime])}
 
     def to_dict(self) -> dict[str, Any]:
-        """The model as a model file's JSON object (:func:`gbe_filters.modelfile.model_to_dict`)."""
+        """The model as a model file's JSON object (:func:`gbe_filters.model.modelfile.model_to_dict`)."""
         return modelfile.model_to_dict(self)
 
     @classmethod
@@ -408,7 +408,7 @@ class GreyBoxModel:
         return cls(**modelfile.model_fields(d, src))
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the model file (JSON, atomically; see :mod:`gbe_filters.modelfile`)."""
+        """Write the model file (JSON, atomically; see :mod:`gbe_filters.model.modelfile`)."""
         modelfile.save_model(self, path)
 
     @classmethod

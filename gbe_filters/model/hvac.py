@@ -24,8 +24,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import VehicleError
-from .physics import hvac_power
+from gbe_filters.errors import VehicleError
+from gbe_filters.model.physics import hvac_power
 
 HVAC_LAWS = ("eq11", "table1", "parametric", "none")
 HvacLawName = Literal["eq11", "table1", "parametric", "none"]

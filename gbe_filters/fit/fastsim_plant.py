@@ -50,10 +50,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import FastsimError
-from .hvac import HvacLaw
-from .physics import UNIT_DISTANCE_M
-from .vehicle import Vehicle
+from gbe_filters.errors import FastsimError
+from gbe_filters.model.hvac import HvacLaw
+from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
 

@@ -7,15 +7,15 @@ S2  RLS (lambda = 1) fit of a cubic in v_r = v + w per set; b_31 = mean cubic
 S3  energy data sets: environments by Latin hypercube over the vehicle's
     training ranges (Table IV for the paper vehicle), speeds by Latin
     hypercube over its speed range (5-44 m/s), output of the plant -- the
-    battery-side baseline (eq 1-5 with the drivetrain, :mod:`gbe_filters.battery`;
+    battery-side baseline (eq 1-5 with the drivetrain, :mod:`gbe_filters.model.battery`;
     eq 5 itself for the paper vehicle) or FASTSim
-    (:mod:`gbe_filters.fastsim_plant`) -- plus
+    (:mod:`gbe_filters.fit.fastsim_plant`) -- plus
     zero-mean Gaussian noise with standard deviation ``noise_rel`` times the
     set's maximum output (our reading of "variance equal to 1% of maximum
     output", which matches the paper's "peak about +-2%")
-S4  stochastic Kriging per set (:mod:`gbe_filters.kriging`) of
+S4  stochastic Kriging per set (:mod:`gbe_filters.fit.kriging`) of
     y_n = y - b_31 (x + w)^3 (eq 17) -> beta_j and its covariance C_j
-    With a drivetrain (traction/regeneration split, :mod:`gbe_filters.battery`)
+    With a drivetrain (traction/regeneration split, :mod:`gbe_filters.model.battery`)
     ``regen_sets="exclude"`` (default) trains on traction speeds only
     (:func:`traction_sets`): the fit is then exact in traction (flat
     roads, climbs, moderate descents) and extrapolates the traction law into
@@ -56,14 +56,22 @@ from typing import Literal
 
 import numpy as np
 
-from .battery import battery_energy, traction_speed_floor
-from .errors import InputError
-from .greybox import N_PARAMS, REGIMES, TAIL_BASES, GreyBoxModel, beta_design, regressor, tail_term
-from .hvac import HvacLaw
-from .kriging import fit_kriging_batch
-from .physics import UNIT_DISTANCE_M, VehicleParams, drag_force
-from .sampling import environment_sets, speed_sets
-from .vehicle import PAPER, PLANTS, Vehicle
+from gbe_filters.errors import InputError
+from gbe_filters.fit.kriging import fit_kriging_batch
+from gbe_filters.fit.sampling import environment_sets, speed_sets
+from gbe_filters.model.battery import battery_energy, traction_speed_floor
+from gbe_filters.model.greybox import (
+    N_PARAMS,
+    REGIMES,
+    TAIL_BASES,
+    GreyBoxModel,
+    beta_design,
+    regressor,
+    tail_term,
+)
+from gbe_filters.model.hvac import HvacLaw
+from gbe_filters.model.physics import UNIT_DISTANCE_M, VehicleParams, drag_force
+from gbe_filters.model.vehicle import PAPER, PLANTS, Vehicle
 
 N_SUB = N_PARAMS - 1  # sub-parameters fitted in S5 (all but b_31)
 MIN_REGIME_SETS = 8
@@ -397,7 +405,7 @@ def traction_sets(
     """S3 restricted to traction: each set's speed design mapped onto its traction speeds.
 
     The wheel force grows with speed, so an environment's traction speeds
-    are [floor, v_max] (:func:`gbe_filters.battery.traction_speed_floor`);
+    are [floor, v_max] (:func:`gbe_filters.model.battery.traction_speed_floor`);
     the set's Latin-hypercube speeds are mapped affinely onto that interval,
     and sets whose interval is shorter than :data:`MIN_TRACTION_SPAN` of the
     speed range (steep descents) are dropped.
@@ -419,7 +427,7 @@ def plant_energy(
     """S3's noise-free training outputs (J per unit distance), shape of ``v`` (sets x points)."""
     cols = [env[k][:, None] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
     if cfg.plant == "fastsim":
-        from .fastsim_plant import cruise_energy
+        from gbe_filters.fit.fastsim_plant import cruise_energy
 
         tick = (lambda n: progress(n, "fastsim")) if progress else None
         return cruise_energy(cfg.vehicle, v, *cols, distance=cfg.unit_distance_m, progress=tick)

@@ -7,10 +7,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .atomic import save_figure
-from .battery import battery_energy
-from .greybox import GreyBoxModel
-from .validation import ValidationReport
+from gbe_filters.files.atomic import save_figure
+from gbe_filters.fit.validation import ValidationReport
+from gbe_filters.model.battery import battery_energy
+from gbe_filters.model.greybox import GreyBoxModel
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure

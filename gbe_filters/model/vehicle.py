@@ -1,23 +1,23 @@
 """The vehicle: everything the battery-side baseline (eq 1-5 with a drivetrain) needs, and its ranges.
 
 :class:`Vehicle` is the typed description a vehicle file (TOML, see
-:mod:`gbe_filters.vehicle_file`) or a preset turns into.  It carries
+:mod:`gbe_filters.model.vehicle_file`) or a preset turns into.  It carries
 
 * the road load of eq (1)-(3): mass, C_D and A (and air density), the
   rolling resistance in the paper's form ``f = (c1 + c2 v^2)(1 - c3 T)``
   (eq 2; a constant coefficient is ``c2 = c3 = 0``) plus an optional
   mass-independent force linear in speed (the B term of published road-load
-  coefficients, see :func:`gbe_filters.vehicle_file.road_load_to_rolling`);
+  coefficients, see :func:`gbe_filters.model.vehicle_file.road_load_to_rolling`);
 * the drivetrain between battery and wheel: efficiency in traction and in
   regeneration, a regeneration power limit and a low-speed regen cut-off;
-* the auxiliary base power and the HVAC law (:class:`~gbe_filters.hvac.HvacLaw`);
+* the auxiliary base power and the HVAC law (:class:`~gbe_filters.model.hvac.HvacLaw`);
 * the rotational-mass factor (kinetic energy ``0.5 * factor * m * v^2``; it
   does not enter the steady-state model);
 * the environment ranges used for training and validity: temperature, grade,
   wind and speed, and the mass range ``kerb_mass_kg + payload_kg``.
 
 :data:`PAPER` is the paper's car (Section II with c2 and C_D*rho*A inferred
-from Tables VI-VII, see :mod:`gbe_filters.physics`): lossless drivetrain, no
+from Tables VI-VII, see :mod:`gbe_filters.model.physics`): lossless drivetrain, no
 auxiliary base power, eq (11), Table IV ranges.  With it every figure of the
 toolbox is what it was before vehicles existed.
 """
@@ -28,10 +28,10 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from .errors import VehicleError
-from .hvac import HvacLaw
-from .inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from .physics import PAPER_VEHICLE, VehicleParams
+from gbe_filters.errors import VehicleError
+from gbe_filters.model.hvac import HvacLaw
+from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from gbe_filters.model.physics import PAPER_VEHICLE, VehicleParams
 
 PLANTS = ("physics", "fastsim")
 """Where a model's training data come from: the battery-side baseline or FASTSim."""
@@ -193,7 +193,7 @@ class Vehicle:
 
     @property
     def params(self) -> VehicleParams:
-        """The road-load constants as the wheel-side physics of :mod:`gbe_filters.physics` takes them."""
+        """The road-load constants as the wheel-side physics of :mod:`gbe_filters.model.physics` takes them."""
         hv = self.hvac.law if self.hvac.law in ("eq11", "table1") else "eq11"
         return VehicleParams(self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv)
 

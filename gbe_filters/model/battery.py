@@ -1,6 +1,6 @@
 """Battery-side baseline: eq (1)-(5) with a drivetrain between battery and wheel.
 
-The paper's baseline (eq 5, :func:`gbe_filters.physics.baseline_energy`) is
+The paper's baseline (eq 5, :func:`gbe_filters.model.physics.baseline_energy`) is
 the energy at the wheel plus the HVAC energy, with regeneration counted as
 fully recovered.  What a battery (and its CAN current sensor) sees is
 
@@ -25,7 +25,7 @@ grades steeper than the rolling and drag forces, or a tailwind pushing -- the
 battery sees eta_r P_w instead of P_w / eta_t: a kink in the energy as a
 function of grade, speed, mass and wind that no polynomial of eq (12) has.
 Regeneration limits and the low-speed cut-off add further kinks.  The
-validation (:mod:`gbe_filters.validation`) therefore reports the traction
+validation (:mod:`gbe_filters.fit.validation`) therefore reports the traction
 region (exact up to cos th = 1 and the quintic HVAC fit) apart from the
 regeneration region, where the fitted polynomial is a least-squares
 compromise between the two slopes.
@@ -36,8 +36,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .physics import UNIT_DISTANCE_M, road_load_force
-from .vehicle import PAPER, Vehicle
+from gbe_filters.model.physics import UNIT_DISTANCE_M, road_load_force
+from gbe_filters.model.vehicle import PAPER, Vehicle
 
 
 def wheel_force(
@@ -88,7 +88,7 @@ def battery_energy(
     """Steady-state battery energy (J, discharge positive) to drive ``distance`` at constant speed.
 
     Eq (1)-(5) with the drivetrain of the module docstring; equals
-    :func:`gbe_filters.physics.baseline_energy` for a lossless vehicle with
+    :func:`gbe_filters.model.physics.baseline_energy` for a lossless vehicle with
     the paper's laws.
     """
     v = np.asarray(speed, dtype=float)

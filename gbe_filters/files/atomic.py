@@ -19,7 +19,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import IO
 
-from .errors import OutputError
+from gbe_filters.errors import OutputError
 
 logger = logging.getLogger(__name__)
 
@@ -40,7 +40,7 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
         raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
     if st is not None:
         if not stat.S_ISREG(st.st_mode):
-            from .fileio import kind_of
+            from gbe_filters.files.fileio import kind_of
 
             raise OutputError(f"cannot write {p}: it is {kind_of(st.st_mode)}, not a regular file (refused)")
         for q in inputs:
