@@ -87,7 +87,8 @@ class CandumpReader:
     chunk_bytes : decompressed bytes per chunk
     max_jump_s : forward time steps larger than this are counted as jumps
     state : where to resume (offset must be a line boundary written by this class)
-    stats : counts of skipped lines to continue
+    stats : LineStats
+        Counts of skipped lines to continue.
     prefetch : read and parse the next chunk in a background thread while the
         caller works on this one (same results)
     """

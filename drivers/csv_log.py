@@ -21,6 +21,7 @@ Rows that cannot be used are **counted by kind** (with their first line
 numbers, 1-based, in :attr:`CsvLog.stats`, a :class:`LineStats`) and skipped,
 never raised:
 
+==================  =========================================================================
 ``misaligned``      a field count other than the header's (or, without header, the profile's
                     ``csv.fields`` / the first row's), plus up to ``csv.extra_fields`` unnamed
                     fields at the end; one more, empty, field (a trailing delimiter) is accepted
@@ -32,6 +33,7 @@ never raised:
 ``malformed``       an unbalanced quote, or a line longer than ``max_line_bytes``
 ``bad_encoding``    bytes that are not text in the profile's encoding
 ``corrupt_file``    the gzip stream is damaged or cut off (reading stops there)
+==================  =========================================================================
 
 Steps forward in time longer than the profile's ``max_gap_s`` are counted as
 time jumps (:attr:`LineStats.jumps`); the segmenter cuts there.  Optional

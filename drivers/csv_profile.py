@@ -37,23 +37,25 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
 
 Fields: ``time``, ``speed``, ``temperature`` and either ``power`` or both
 ``voltage`` and ``current`` are required; ``hvac_power``, ``aux_power``,
-``grade`` *or* what to derive it from (``elevation``, :mod:`.elevation`;
+``grade`` *or* what to derive it from (``elevation``, :mod:`~gbe_filters.drivers.elevation`;
 ``acceleration``, a longitudinal accelerometer, :mod:`.accel_grade`; with
 both, ``[grade] source`` says which is used while a file has it -- a file
 without it falls back to the other), ``mass``, ``wind`` are optional.  Per field a
 table with
 
-``column``  the header name (surrounding blanks ignored), or a list of alternative names
-``index``   0-based column number: used when the file has no header (or no ``column`` is given)
-``product`` instead of one column: a list of 2-8 columns (names, indices or ``{column, index}``
-            tables) whose product is the raw value (the i3's heater voltage x current)
-``unit``, ``scale``, ``sign``, ``valid``, and the sign words ``discharge`` (current, power) and
-            ``positive`` (grade, wind), exactly as in CAN profiles (:mod:`.units`); ``valid`` is the
-            plausibility range of the raw value (a product's raw value is the product)
-``format``  time only: a ``strptime`` format for date-time text (naive times are taken as UTC);
-            otherwise time is a number in ``unit`` (relative seconds or Unix epoch seconds alike)
-``optional`` in a list (``power``, ``hvac_power``, ``aux_power``: the terms are summed): a term whose
-            column a file lacks is left out instead of making the whole field unknown
+============  ==========================================================================================
+``column``    the header name (surrounding blanks ignored), or a list of alternative names
+``index``     0-based column number: used when the file has no header (or no ``column`` is given)
+``product``   instead of one column: a list of 2-8 columns (names, indices or ``{column, index}``
+              tables) whose product is the raw value (the i3's heater voltage x current)
+``unit``      with ``scale``, ``sign``, ``valid``, and the sign words ``discharge`` (current, power) and
+              ``positive`` (grade, wind): exactly as in CAN profiles (:mod:`.units`); ``valid`` is the
+              plausibility range of the raw value (a product's raw value is the product)
+``format``    time only: a ``strptime`` format for date-time text (naive times are taken as UTC);
+              otherwise time is a number in ``unit`` (relative seconds or Unix epoch seconds alike)
+``optional``  in a list (``power``, ``hvac_power``, ``aux_power``: the terms are summed): a term whose
+              column a file lacks is left out instead of making the whole field unknown
+============  ==========================================================================================
 
 A required field's column missing from a file is a :class:`LogError` for that
 file; an optional field's makes the field unknown (its default) for that

@@ -13,12 +13,14 @@ Bad lines of the text formats (ASC, TRC, CSV; plain or gzip) are counted by
 kind like the candump path and never reject the log: python-can reads the
 file through a line proxy that knows each line's number, so
 
-``malformed``  a frame line python-can dropped silently, raised on, or longer
-               than :data:`MAX_TEXT_LINE` characters (skipped without being held)
-``bad_hex``    a frame line whose identifier or data is not hex/base64
-``truncated``  an unterminated last line that does not parse
+================  ==================================================================
+``malformed``     a frame line python-can dropped silently, raised on, or longer
+                  than :data:`MAX_TEXT_LINE` characters (skipped without being held)
+``bad_hex``       a frame line whose identifier or data is not hex/base64
+``truncated``     an unterminated last line that does not parse
 ``corrupt_file``  a binary log (BLF, MF4, SQLite) python-can cannot read on from
-               there (reading stops, like a damaged gzip stream)
+                  there (reading stops, like a damaged gzip stream)
+================  ==================================================================
 
 After a line python-can raised on, a fresh python-can reader continues after
 that line, primed with the header lines of the file.
@@ -210,7 +212,8 @@ class PycanReader:
     chunk_frames : messages per chunk
     max_jump_s : time steps larger than this are counted as jumps
     state : where to resume (:class:`PycanState`; the messages before it are re-read and skipped)
-    stats : counts of skipped lines to continue
+    stats : LineStats
+        Counts of skipped lines to continue.
     """
 
     def __init__(

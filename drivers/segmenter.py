@@ -77,7 +77,7 @@ SAMPLE_LIMITS = np.array(
         (-100.0, 100.0),  # wind, m/s
     ]
 )
-"""Physical range of the sample columns (t, v, P, T, m, grade, wind): samples outside are dropped, counted."""
+"""Physical range of the sample columns (t, v, P, T, m, grade, wind); samples outside are dropped, counted."""
 
 DEVICE_POWER_LIMIT_W = 1e6
 """A measured HVAC + auxiliary power beyond this is taken as not measured (the model's device terms apply)."""

@@ -62,14 +62,16 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
 class AtomicWriter:
     """Context manager writing ``path`` atomically (temp file, fsync, rename).
 
-    Parameters
-    ----------
-    path : target file
-    compress : gzip the content; None (default) = if ``path`` ends in ``.gz``.
-        The gzip header carries time 0, so equal content gives identical bytes.
-
     On an exception inside the ``with`` block (or :meth:`discard`) the temp file
     is removed and the target is left as it was.
+
+    Parameters
+    ----------
+    path
+        Target file.
+    compress
+        Gzip the content; None (default) = if ``path`` ends in ``.gz``.
+        The gzip header carries time 0, so equal content gives identical bytes.
     """
 
     def __init__(self, path: str | os.PathLike, compress: bool | None = None) -> None:

@@ -2,7 +2,7 @@
 
 The paper's baseline (eq 5, :func:`gbe_filters.physics.baseline_energy`) is
 the energy at the wheel plus the HVAC energy, with regeneration counted as
-fully recovered.  What a battery (and its CAN current sensor) sees is
+fully recovered.  What a battery (and its CAN current sensor) sees is::
 
     F_w  = m g (f cos th + sin th) + 0.5 C_D rho A v_r|v_r| + b v          eq (1)-(3)
     P_w  = F_w v                                                           wheel power
@@ -19,8 +19,8 @@ Where the grey-box is exact and where it approximates
 -----------------------------------------------------
 In traction (F_w >= 0) the battery energy is eq (5) divided by eta_t plus the
 constant P_aux d / v: the grey-box structure of eq (10)/(12) holds exactly with
-every sub-parameter divided by eta_t and b_-11 raised by P_aux d (the
-speed-linear term goes to b_11).  Once the wheel power changes sign -- downhill
+every sub-parameter divided by eta_t and ``b_-11`` raised by ``P_aux d`` (the
+speed-linear term goes to ``b_11``).  Once the wheel power changes sign -- downhill
 grades steeper than the rolling and drag forces, or a tailwind pushing -- the
 battery sees eta_r P_w instead of P_w / eta_t: a kink in the energy as a
 function of grade, speed, mass and wind that no polynomial of eq (12) has.

@@ -34,7 +34,7 @@ brakes, so the grade range is [0, 4] degrees and the wind range keeps the
 wheel force positive; the speed range stops below the motor's power limit on
 the steepest climbs.  The temperature range is [-5, 35] C: FASTSim's cabin
 heats below its set-point and cools above it with a kink in between, which
-the grey-box's quintic in T (b_-1i) follows to 2.9% of the power at 5 m/s
+the grey-box's quintic in T (``b_-1i``) follows to 2.9% of the power at 5 m/s
 over [-5, 35] but only to 4.4% over [-10, 40].
 """
 

@@ -286,10 +286,18 @@ class VehiclePosterior:
 
     Attributes
     ----------
-    vehicle : vehicle key.
-    theta, cov : regime -> (21,), (21, 21) posterior.
-    n_updates : regime -> accepted segment updates.
-    prior_theta, prior_cov : regime -> the prior the estimator started from (None if unknown).
+    vehicle
+        Vehicle key.
+    theta
+        Regime -> (21,) posterior mean.
+    cov
+        Regime -> (21, 21) posterior covariance.
+    n_updates
+        Regime -> accepted segment updates.
+    prior_theta
+        Regime -> the prior mean the estimator started from (None if unknown).
+    prior_cov
+        Regime -> the prior covariance the estimator started from (None if unknown).
     """
 
     vehicle: str
@@ -392,7 +400,8 @@ class FleetPrior:
 
     Attributes
     ----------
-    model : GreyBoxModel -- theta = fleet mean, cov = predictive covariance, per regime.
+    model : GreyBoxModel
+        Per regime, theta = the fleet mean and cov = the predictive covariance.
     fusions : regime -> Fusion (None where no vehicle updated the regime).
     vehicles_used : regime -> vehicle keys fused.
     """

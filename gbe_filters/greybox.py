@@ -1,11 +1,11 @@
 """The grey-box energy model, paper Section III (eq 9, 10, 12; Table III).
 
 For a given speed x = v and environment (T, m, grade th, wind w) the unit-distance
-energy is (eq 10)
+energy is (eq 10)::
 
     E = b_-1 / x + b_0 + b_1 x + b_2 x^2 + b_3 (x + w)^3
 
-with the coefficients linear in 21 sub-parameters (eq 12):
+with the coefficients linear in 21 sub-parameters (eq 12)::
 
     b_-1 = b_-11 + b_-12 T + ... + b_-16 T^5
     b_0  = m (b_01 + b_02 T + b_03 sin th) + b_04 + b_05 w + b_06 w^2
@@ -64,7 +64,7 @@ PARAM_NAMES: tuple[str, ...] = (
 
 N_PARAMS = len(PARAM_NAMES)
 N_DEVICE = 6
-"""The first ``N_DEVICE`` sub-parameters (b_-1i) are the device terms: HVAC and auxiliaries, eq (11), Table III.
+"""The first ``N_DEVICE`` sub-parameters (``b_-1i``) are the device terms: HVAC and auxiliaries, eq (11), Table III.
 
 They are energy the battery spends on devices; the rest is road load, which
 passes the drivetrain (the regeneration link of :mod:`gbe_filters.regen`)."""
@@ -74,7 +74,7 @@ WIND_SWITCH_MS = -10.0
 
 
 def beta_design(temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike) -> np.ndarray:
-    """Matrix A(env) with [b_-1, b_0, b_1, b_2, b_3] = A(env) @ theta, eq (12).
+    """Matrix A(env) with ``[b_-1, b_0, b_1, b_2, b_3] = A(env) @ theta``, eq (12).
 
     Returns an array of shape ``env_shape + (5, 21)``.
     """
@@ -102,7 +102,7 @@ def tail_term(relative_speed: ArrayLike, tail_basis: str = "cubic") -> np.ndarra
     """The tail regime's extra term g(v_r).
 
     ``"cubic"`` is the paper's (x + w)^3 (eq 10).  ``"signed-square"`` is
-    v_r |v_r|, the drag law itself (eq 3 with the physical sign): with it the
+    ``v_r |v_r|``, the drag law itself (eq 3 with the physical sign): with it the
     tail surrogate is exact up to cos(th) = 1 -- our option beside the paper's.
     """
     vr = np.asarray(relative_speed, dtype=float)
@@ -355,7 +355,7 @@ class GreyBoxModel:
     def coefficients(
         self, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
     ) -> np.ndarray:
-        """[b_-1, b_0, b_1, b_2, b_3] per environment (eq 12), shape (..., 5)."""
+        """``[b_-1, b_0, b_1, b_2, b_3]`` per environment (eq 12), shape (..., 5)."""
         a = beta_design(temperature, mass, grade_deg, wind)
         beta = np.einsum("...kp,...p->...k", a, self.theta_at(np.asarray(wind, dtype=float)))
         beta[..., 4] = np.where(is_tail(wind, self.wind_switch_ms), beta[..., 4], 0.0)

@@ -11,7 +11,7 @@ heats and cools towards a cabin set-point; :class:`HvacLaw` with
 with ``S(x) = s log(1 + exp(x / s))`` a smoothed ``max(x, 0)`` of width
 ``s = smoothing_k`` kelvin (the controller's dead band and the gradual switch
 from heating to ventilation to cooling).  The grey-box represents P_d by a
-quintic in T (eq 12, b_-1i), so a smooth law is what it can follow: with
+quintic in T (eq 12, ``b_-1i``), so a smooth law is what it can follow: with
 ``s`` >= 5 K the quintic fit over [-20, 50] C stays within about 2% of the
 law's range (``tests/test_vehicle.py`` measures it per preset).
 """

@@ -119,7 +119,7 @@ HVAC_EQ11_COEFFS_W = 1000.0 * np.array([1.7, -0.07, -1e-4, 9.6e-5, 2.6e-7, -2.8e
 
 
 def drag_force(speed: ArrayLike, wind: ArrayLike, params: VehicleParams = PAPER_VEHICLE) -> np.ndarray:
-    """Aerodynamic force of eq (3) with the physical sign: 0.5 C_D rho A v_r |v_r|.
+    """Aerodynamic force of eq (3) with the physical sign: ``0.5 C_D rho A v_r |v_r|``.
 
     A tailwind faster than the car (v_r < 0) pushes it (negative force).
     """

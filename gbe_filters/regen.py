@@ -4,7 +4,7 @@ A grey-box model of a real vehicle is trained on the battery-side baseline in
 *traction* (:mod:`gbe_filters.battery`): there the battery sees the wheel
 energy divided by eta_t, so eq (10)/(12) holds exactly with every
 sub-parameter absorbing 1/eta_t.  Its road-load part -- everything but the
-device terms b_-1i (HVAC and auxiliaries, which never pass the drivetrain) --
+device terms ``b_-1i`` (HVAC and auxiliaries, which never pass the drivetrain) --
 is then ``E_road,t = E_wheel / eta_t``.  Once the wheel energy turns negative
 (downhill, a pushing tailwind, braking) the battery sees
 ``eta_r * E_wheel = eta_t * eta_r * E_road,t`` instead, at most the

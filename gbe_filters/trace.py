@@ -8,9 +8,9 @@ power at every instant:
 
 * the *power regressor* ``psi(v, env) = phi(v, env) v / d_u`` -- eq (10) in
   power form (energy per unit distance times distance per second); the
-  device terms b_-1i give ``T^(i-1) / d_u`` (power drawn at standstill too);
+  device terms ``b_-1i`` give ``T^(i-1) / d_u`` (power drawn at standstill too);
 * the kinetic power ``m_eff a v`` (rotating masses in ``m_eff``), known from the
-  trace; the potential energy is already in ``psi`` (the m sin(th) term of b_0);
+  trace; the potential energy is already in ``psi`` (the m sin(th) term of ``b_0``);
 * the drivetrain: the model's road-load part is battery-side *in traction*
   (a traction-trained model absorbs 1/eta_t, :mod:`gbe_filters.regen`), so
   the road-load power at the battery is ``q = psi_road^T theta + m_eff a v / eta_t``
@@ -146,9 +146,9 @@ class TraceModel:
 
         Each column of eq (12) belongs to one power of the speed basis, so the
         row is that column's environment term times ``v^k v / d_u`` (``v^k`` at
-        ``max(v, 1e-9)``, as :func:`~gbe_filters.greybox.regressor` is evaluated): b_-1i give
-        ``T^(i-1) / d_u`` (power at standstill too), b_0 ``* v``, b_1 ``* v^2``,
-        b_2 ``* v^3``, b_3 ``g(v + w) v`` in the tail regime, 0 in the main one.
+        ``max(v, 1e-9)``, as :func:`~gbe_filters.greybox.regressor` is evaluated): ``b_-1i`` give
+        ``T^(i-1) / d_u`` (power at standstill too), ``b_0 * v``, ``b_1 * v^2``,
+        ``b_2 * v^3``, ``b_3 g(v + w) v`` in the tail regime, 0 in the main one.
         """
         d_u = self.unit_distance_m
         n = v.shape[0]

@@ -16,7 +16,7 @@ eq 5 itself for the paper vehicle) or FASTSim -- by region:
   rest in traction (tail regime, v + w < 0);
 * all points (both regimes): max, 99th percentile and mean.
 
-Points whose |E| is below 5% of the test set's maximum are left out (the
+Points whose ``|E|`` is below 5% of the test set's maximum are left out (the
 paper's "singular cases", Section V.A) and counted.  Tables VI and VII are
 reproduced with columns Grey-Box, Baseline, Simple.
 """

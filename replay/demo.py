@@ -33,7 +33,7 @@ from gbe_filters.errors import DemoError, GbeError, InputError
 logger = logging.getLogger(__name__)
 
 TRACKED = ("b0_1", "b2_3", "b_m1_1", "b0_3")
-"""Sub-parameters plotted: rolling (b_01), drag (b_23), HVAC (b_-11), gravity (b_03)."""
+"""Sub-parameters plotted: rolling (``b_01``), drag (``b_23``), HVAC (``b_-11``), gravity (``b_03``)."""
 
 
 def demo_estimators() -> tuple[str, ...]:

@@ -58,7 +58,7 @@ class ErrorStats:
 
     ``mean_abs_rel_error`` is over the *steady* segments used for an update (the
     steady-state figure the paper validates, comparable across regressors);
-    ``wape`` -- sum |predicted - measured| / sum |measured| -- over every
+    ``wape`` -- ``sum |predicted - measured| / sum |measured|`` -- over every
     segment with a prediction (stop-and-go included); ``measured_j`` and
     ``predicted_j`` sum the same segments.
     """
@@ -98,13 +98,14 @@ class ErrorStats:
 class OnlineTracker:
     """Feed segments to an :class:`~gbe_filters.online.OnlineModel` and track prediction errors.
 
+    :meth:`start_trip` begins a new trip (e.g. the next input file): its
+    segments' errors and sums are kept apart as well (:attr:`trips`).
+
     Parameters
     ----------
     online : OnlineModel
-    warmup : segments before the ``..._after_warmup`` figures start counting
-
-    :meth:`start_trip` begins a new trip (e.g. the next input file): its
-    segments' errors and sums are kept apart as well (:attr:`trips`).
+    warmup
+        Segments before the ``..._after_warmup`` figures start counting.
     """
 
     def __init__(self, online: OnlineModel, warmup: int = WARMUP_SEGMENTS) -> None:

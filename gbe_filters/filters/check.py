@@ -9,26 +9,28 @@ Each check runs on a fresh copy (a zero-argument factory is called again,
 an instance is deep-copied), so the object passed in is never changed.
 The checks (names as reported):
 
-``members``          the five protocol members exist (:data:`~.protocol.PROTOCOL_MEMBERS`)
-``shapes``           ``theta`` is (n,) finite, ``P`` is (n, n) finite, symmetric, positive semi-definite
-``state_not_shared`` changing the returned ``theta`` / ``P`` arrays does not change the estimator
-``predict``          ``predict(phi)`` gives a finite mean equal to ``phi . theta`` and a variance >= 0
-``update_result``    ``update`` returns a result with a boolean ``accepted``
-``inputs_untouched`` ``update`` and ``predict`` do not modify the regressor passed in
-``rejects_bad_input`` NaN/inf regressors or measurements and non-positive variances are rejected
-                     (``accepted`` False) or raise a :class:`~gbe_filters.errors.GbeError`,
-                     and leave ``theta`` and ``P`` exactly as they were
-``learns``           on noise-free data from a vehicle 5 % above the estimate (every
-                     sub-parameter scaled by 1.05), the prediction error on held-out
-                     regressors falls by at least half within 200 updates, ``theta``
-                     stays finite and ``P`` positive semi-definite (skip with ``learns=False``,
-                     e.g. for a frozen prior)
-``advance``          if the object has ``advance``: ``advance(0)`` changes nothing, ``advance(1)``
-                     keeps ``theta`` and does not shrink ``P``, a negative or NaN distance
-                     is refused (:class:`~gbe_filters.errors.GbeError`) with the state untouched
-``state_dict``       ``state_dict()`` is JSON-serialisable (no NaN/inf)
-``restore``          if the class has ``from_state_dict``: a restored copy has the same
-                     ``theta``, ``P`` and continues with the same estimates
+=====================  ===================================================================================
+``members``            the five protocol members exist (:data:`~.protocol.PROTOCOL_MEMBERS`)
+``shapes``             ``theta`` is (n,) finite, ``P`` is (n, n) finite, symmetric, positive semi-definite
+``state_not_shared``   changing the returned ``theta`` / ``P`` arrays does not change the estimator
+``predict``            ``predict(phi)`` gives a finite mean equal to ``phi . theta`` and a variance >= 0
+``update_result``      ``update`` returns a result with a boolean ``accepted``
+``inputs_untouched``   ``update`` and ``predict`` do not modify the regressor passed in
+``rejects_bad_input``  NaN/inf regressors or measurements and non-positive variances are rejected
+                       (``accepted`` False) or raise a :class:`~gbe_filters.errors.GbeError`,
+                       and leave ``theta`` and ``P`` exactly as they were
+``learns``             on noise-free data from a vehicle 5 % above the estimate (every
+                       sub-parameter scaled by 1.05), the prediction error on held-out
+                       regressors falls by at least half within 200 updates, ``theta``
+                       stays finite and ``P`` positive semi-definite (skip with ``learns=False``,
+                       e.g. for a frozen prior)
+``advance``            if the object has ``advance``: ``advance(0)`` changes nothing, ``advance(1)``
+                       keeps ``theta`` and does not shrink ``P``, a negative or NaN distance
+                       is refused (:class:`~gbe_filters.errors.GbeError`) with the state untouched
+``state_dict``         ``state_dict()`` is JSON-serialisable (no NaN/inf)
+``restore``            if the class has ``from_state_dict``: a restored copy has the same
+                       ``theta``, ``P`` and continues with the same estimates
+=====================  ===================================================================================
 """
 
 from __future__ import annotations

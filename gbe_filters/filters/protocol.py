@@ -38,8 +38,10 @@ picks for it under ``noise_model="auto"``) and
     is a no-op, and a negative or non-finite distance raises a
     :class:`~gbe_filters.errors.GbeError` with the state untouched.
     Estimators without it (the paper's RLS and Kalman filters) advance per
-    update, as before.  :func:`~gbe_filters.filters.check.check_estimator` tests an
-object (or a factory) against this protocol.
+    update, as before.
+
+:func:`~gbe_filters.filters.check.check_estimator` tests an object (or a factory)
+against this protocol.
 
 An estimator serves one wind regime of a :class:`~gbe_filters.greybox.GreyBoxModel`
 (``n = 21`` sub-parameters); :class:`~gbe_filters.online.OnlineModel` holds one

@@ -3,7 +3,7 @@
 A *segment* is an edge or the internal junction lane(s) of an arc (see
 :mod:`.network`); the cost arrays hold the ``n`` edges first, then the ``m``
 arcs.  For a segment of length L with temperature T, headwind w (see
-:mod:`.environment`), grade sine s = dz / L (see :mod:`.elevation`; 0 on
+:mod:`~gbe_filters.router.environment`), grade sine s = dz / L (see :mod:`~gbe_filters.router.elevation`; 0 on
 internal lanes) and the vehicle mass m, the coefficients
 ``beta = [b_-1, b_0, b_1, b_2, b_3]`` come from eq (12), the speed v* from
 :mod:`.speed` over ``[lo, hi]`` and
@@ -16,7 +16,7 @@ With a lossy drivetrain each arc also carries the expected energy its speed
 changes lose (:mod:`.kinetic`, at v*; ``seg_kinetic_j``), and a route scored
 at other speeds gets its own (:meth:`EdgeCosts.route_kinetic`).
 An arc through a traffic light adds its expected signal wait ``w_s`` (see
-:mod:`.network`) to its time and ``(b_-1 / d_u) w_s`` to its energy: b_-1 / d_u
+:mod:`.network`) to its time and ``(b_-1 / d_u) w_s`` to its energy: ``b_-1 / d_u``
 is the model's HVAC power (eq 10: its energy over L at v is
 ``(b_-1 / d_u) L / v``), the one load that runs while the car stands.
 
@@ -61,7 +61,7 @@ MODEL_MIN_SPEED_MS = SPEED_RANGE_MS[0]
 
 
 def coefficients(model: GreyBoxModel, temperature: np.ndarray, mass: float, wind: np.ndarray) -> np.ndarray:
-    """[b_-1, b_0 (no grade), b_1, b_2, b_3] per segment, eq (12), shape (k, 5).
+    """``[b_-1, b_0 (no grade), b_1, b_2, b_3]`` per segment, eq (12), shape (k, 5).
 
     Equal to ``model.coefficients(temperature, mass, 0, wind)``.
     """
@@ -156,7 +156,7 @@ class EdgeCosts:
         return self.seg_length_m[idx] / v + self.seg_wait_s[idx]
 
     def device_energy(self, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:
-        """Device (HVAC, auxiliary) energy (J) of segments ``idx`` at speeds ``v``: b_-1 / v over L / d_u."""
+        """Device (HVAC, auxiliary) energy (J) of segments ``idx`` at speeds ``v``: ``b_-1 / v`` over ``L / d_u``."""
         return self.seg_beta[idx, 0] / v * self.scale[idx]
 
     def linked(self, e_model: np.ndarray, v: np.ndarray, idx: np.ndarray | slice) -> np.ndarray:

@@ -134,7 +134,7 @@ def condition_elevation(
     node_z : (n_nodes,) raw junction elevations, m
     tail, head : (n_edges,) junction index at the start / end of each edge
     span_m : (n_edges,) run of each edge, m (> 0): junction centre to centre
-    max_grade : steepest |dz / L| kept
+    max_grade : steepest ``|dz / L|`` kept
     tol_m : allowed excess rise per edge at convergence, m
 
     Returns

@@ -33,7 +33,7 @@ def headwind(direction: np.ndarray, env: Environment) -> np.ndarray:
     """Headwind w (m/s, positive against the motion) averaged along edges with mean tangents (n, 2).
 
     ``|u| W cos(from - heading)``: :func:`gbe_filters.wind.headwind` times the
-    straightness |u| <= 1 of the edge (chord / shape length).  With
+    straightness ``|u| <= 1`` of the edge (chord / shape length).  With
     heading = atan2(u_x, u_y) this is the dot product
     ``W (u_x sin(from) + u_y cos(from))`` -- no per-edge trigonometry.
     """

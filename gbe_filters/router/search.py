@@ -26,7 +26,7 @@ Internal junction lanes: the arc a -> b costs ``c_b + i_ab`` where i_ab is
 the energy of the internal lanes of the connection (they lie inside one
 junction, rise 0, so the potentials need no change).
 
-Weights are never clipped: after Johnson, only round-off (|c'| below 1e-9 of
+Weights are never clipped: after Johnson, only round-off (``|c'|`` below 1e-9 of
 the largest weight) is set to zero; anything larger is an error.
 """
 

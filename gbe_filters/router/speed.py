@@ -1,11 +1,11 @@
 """Energy-optimal cruising speed per edge, vectorised (paper Section V.B, eq 10).
 
-Per unit distance the grey-box energy is (eq 10)
+Per unit distance the grey-box energy is (eq 10)::
 
     E(v) = b_-1 / v + b_0 + b_1 v + b_2 v^2 + b_3 (v + w)^3,
 
 and a time price mu (J/s) adds ``mu d_u / v``.  So the speed that minimises
-energy + mu * time over ``[lo, hi]`` minimises
+energy + mu * time over ``[lo, hi]`` minimises::
 
     f(v) = a / v + b_1 v + b_2 v^2 + b_3 (v + w)^3,   a = b_-1 + mu d_u
 
@@ -34,7 +34,7 @@ from ..greybox import tail_term
 def unit_objective(
     beta: np.ndarray, v: np.ndarray, wind: np.ndarray, a: np.ndarray | None = None, tail_basis: str = "cubic"
 ) -> np.ndarray:
-    """f(v) of the module docstring (a defaults to b_-1; b_0 left out)."""
+    """f(v) of the module docstring (a defaults to ``b_-1``; ``b_0`` left out)."""
     a = beta[..., 0] if a is None else a
     f = a / v + beta[..., 2] * v + beta[..., 3] * v * v
     b3 = beta[..., 4]
@@ -142,7 +142,7 @@ def _real_roots_in(coeffs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nda
 
 
 def _signed_square_speed(beta, wind, lo, hi, time_price_unit) -> np.ndarray:
-    """Optimal speed with the tail term b_3 v_r|v_r|: best of the two pieces v + w >= 0 and <= 0.
+    """Optimal speed with the tail term ``b_3 v_r|v_r|``: best of the two pieces v + w >= 0 and <= 0.
 
     On each piece the term is +-b_3 (v + w)^2, i.e. a shift of b_1 and b_2, so
     each piece is a cubic-free problem for :func:`optimal_speed`.
@@ -180,7 +180,7 @@ def optimal_speed(
 
     Parameters
     ----------
-    beta : (n, 5) coefficients [b_-1, b_0, b_1, b_2, b_3] (eq 12) per edge
+    beta : (n, 5) coefficients ``[b_-1, b_0, b_1, b_2, b_3]`` (eq 12) per edge
     wind : (n,) headwind w, m/s
     lo, hi : (n,) speed bounds, m/s, 0 < lo <= hi
     time_price_unit : mu * d_u (J m / s): a time price mu in J/s per unit distance
