@@ -9,7 +9,7 @@ cost of the *internal junction lanes* it drives between them.
 
 Per edge the network keeps length, speed limit, the mean unit tangent of its
 shape (for the wind component), mid point (for local fields), and the grade
-from the junction elevations (see :mod:`.elevation`).  Per arc it keeps the
+from the junction elevations (see :mod:`~gbe_filters.router.elevation`).  Per arc it keeps the
 internal lane chain SUMO drives through the junction (``via`` lanes of the
 connection; of several lane-to-lane connections the shortest chain, as
 sumolib's ``getInternalPath``): its length, speed limit and mean tangent.
@@ -22,7 +22,7 @@ as :mod:`.signals` reads them), the connection's link index and the
 
 Every edge open to the vehicle class is kept, whatever strongly connected
 component it is in (a one-way entry can start a trip, an exit end one); a query
-between edges with no path says so (:mod:`.router`).
+between edges with no path says so (:mod:`~gbe_filters.router.router`).
 """
 
 from __future__ import annotations

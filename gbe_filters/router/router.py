@@ -191,7 +191,7 @@ class Router:
     speed_fraction : (lo, hi) -- the speed on an edge is chosen in [lo, hi] x limit
         (the paper's [0.6, 1.0]), lo raised to the model's 5 m/s floor where the limit allows
     allow_extrapolation : accept temperature, mass or wind outside Table IV
-        (grades beyond +-4 deg are always used as they are, see :mod:`.elevation`)
+        (grades beyond +-4 deg are always used as they are, see :mod:`~gbe_filters.router.elevation`)
     regen : :class:`~gbe_filters.regen.RegenLimits` of the vehicle (default: lossless, the paper's model)
     snap_radius_m : largest distance of a :class:`~.places.Place` from its edge
     """
