@@ -3,10 +3,12 @@
 Every driver turns its source into :class:`~gbe_filters.drivers.telemetry.Telemetry`
 samples; nothing downstream knows the source.  Frame types and the candump
 reader/writer (:mod:`.frames`, :mod:`.candump`, :mod:`.pycan_log`), the
-decoder (:class:`DecoderConfig`), the CSV reader and its profiles
-(:class:`CsvLog`, :func:`load_csv_profile`, :func:`profile_kind`), the
-segmenter (:class:`SegmenterConfig`) and :func:`open_bus` are the public
-entry points.
+decoder (:class:`~gbe_filters.drivers.can_decode.DecoderConfig`), the CSV
+reader and its profiles (:class:`~gbe_filters.drivers.csv_log.CsvLog`,
+:func:`~gbe_filters.drivers.csv_profile.load_csv_profile`,
+:func:`~gbe_filters.drivers.csv_profile.profile_kind`), the segmenter
+(:class:`~gbe_filters.drivers.segmenter.SegmenterConfig`) and
+:func:`~gbe_filters.drivers.bus.open_bus` are the public entry points.
 """
 
 from __future__ import annotations

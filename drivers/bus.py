@@ -22,7 +22,7 @@ def why(exc: BaseException) -> str:
 
 
 def open_bus(interface: str, channel: str, **kwargs: Any):
-    """``can.Bus(interface=..., channel=..., **kwargs)`` with one-line errors (:class:`BusError`)."""
+    """``can.Bus(interface=..., channel=..., **kwargs)`` with one-line errors (:class:`~gbe_filters.errors.BusError`)."""
     import can
 
     try:

@@ -1,4 +1,4 @@
-"""Decode the profile's CAN signals (vectorised) and resample them into :class:`Telemetry`.
+"""Decode the profile's CAN signals (vectorised) and resample them into :class:`~gbe_filters.drivers.telemetry.Telemetry`.
 
 Only the frames the profile needs are decoded.  For each bound signal the bit
 layout is taken from its cantools definition (start bit, length, byte order,
@@ -178,7 +178,7 @@ class _Term:
 
 
 class CanDecoder:
-    """Decode frames chunk by chunk into :class:`Telemetry` (stateful, chunk-invariant).
+    """Decode frames chunk by chunk into :class:`~gbe_filters.drivers.telemetry.Telemetry` (stateful, chunk-invariant).
 
     Parameters
     ----------

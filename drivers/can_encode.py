@@ -6,7 +6,7 @@ voltage and current, positive = discharge); ``GBE_Environment`` (temperature,
 grade, headwind, HVAC power) and ``GBE_Vehicle`` (mass, distance since the
 previous ``GBE_Vehicle`` frame) precede them every ``slow_period_s``.  Frames are
 encoded with cantools and come out as :class:`gbe_filters.drivers.frames.CanFrames`, so the
-same columns go to a candump ``-l`` log (:class:`CandumpWriter`, written
+same columns go to a candump ``-l`` log (:class:`~gbe_filters.drivers.candump.CandumpWriter`, written
 atomically) or onto any python-can bus (:func:`send_frames`).
 
 Battery power is split into voltage and current with a simple pack model

@@ -30,7 +30,7 @@ after the unit, e.g. 50 for "50 W/bit"), ``sign`` (+1/-1), ``valid = [lo, hi]``
 
 Bundled profiles are addressed by name (``gbe-sim``, ``leaf-ze1``) or any
 profile by path.  Errors (missing or unreadable file, bad TOML, unknown keys,
-a signal no DBC has) raise :class:`ProfileError` / :class:`DbcError`, one line each.
+a signal no DBC has) raise :class:`~gbe_filters.errors.ProfileError` / :class:`~gbe_filters.errors.DbcError`, one line each.
 """
 
 from __future__ import annotations
@@ -163,12 +163,12 @@ def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> 
 
 
 def profile_path(name_or_path: str | os.PathLike) -> Path:
-    """The file a profile name or path refers to (a path first, then a bundled name); raises :class:`ProfileError`."""
+    """The file a profile name or path refers to (a path first, then a bundled name); raises :class:`~gbe_filters.errors.ProfileError`."""
     return find_profile(os.fspath(name_or_path), BUNDLED_PROFILES)
 
 
 def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
-    """Load a profile by bundled name or by path; raises :class:`ProfileError`."""
+    """Load a profile by bundled name or by path; raises :class:`~gbe_filters.errors.ProfileError`."""
     s = os.fspath(name_or_path)
     path = find_profile(s, BUNDLED_PROFILES)
     profile = parse_profile(read_profile_text(path, s), s, path.parent)
@@ -177,7 +177,7 @@ def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
 
 
 def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
-    """Load DBC (or other cantools) databases, ``strict=False``; raises :class:`DbcError`."""
+    """Load DBC (or other cantools) databases, ``strict=False``; raises :class:`~gbe_filters.errors.DbcError`."""
     import cantools
 
     out = []
@@ -223,7 +223,7 @@ def _message_matches(msg, want: str | int | None) -> bool:
 
 
 def bind_profile(profile: CanProfile, dbcs: list[tuple[str, object]]) -> dict[str, list[BoundSignal]]:
-    """Resolve every profile signal in the DBCs; raises :class:`ProfileError` if one is missing or ambiguous."""
+    """Resolve every profile signal in the DBCs; raises :class:`~gbe_filters.errors.ProfileError` if one is missing or ambiguous."""
     names = ", ".join(Path(p).name for p, _ in dbcs) or "no DBC"
     out: dict[str, list[BoundSignal]] = {}
     for fname, specs in profile.signals.items():

@@ -76,7 +76,7 @@ class ReaderState:
 
 
 class CandumpReader:
-    """Chunked candump reader: iterate to get :class:`CanFrames` per chunk.
+    """Chunked candump reader: iterate to get :class:`~gbe_filters.drivers.frames.CanFrames` per chunk.
 
     Results do not depend on ``chunk_bytes``.  ``state`` (see :class:`ReaderState`)
     is the position after the last chunk yielded; pass it back to resume.
@@ -217,9 +217,9 @@ def _prefetch(gen: Iterator, depth: int = 2) -> Iterator:
 def read_candump(
     path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S, chunk_bytes: int = DEFAULT_CHUNK_BYTES
 ) -> tuple[CanFrames, LineStats]:
-    """Read a whole candump log (plain or gzip) into one :class:`CanFrames`.
+    """Read a whole candump log (plain or gzip) into one :class:`~gbe_filters.drivers.frames.CanFrames`.
 
-    Returns the frames and the counts of skipped lines; raises :class:`LogError`
+    Returns the frames and the counts of skipped lines; raises :class:`~gbe_filters.errors.LogError`
     only if the file cannot be opened.
     """
     reader = CandumpReader(path, chunk_bytes=chunk_bytes, max_jump_s=max_jump_s)

@@ -1,6 +1,6 @@
 """The vectorised candump ``-l`` line parser behind :class:`~gbe_filters.drivers.candump.CandumpReader`.
 
-:func:`parse_lines` turns a buffer of whole lines into :class:`CanFrames` with
+:func:`parse_lines` turns a buffer of whole lines into :class:`~gbe_filters.drivers.frames.CanFrames` with
 numpy only: newline and delimiter positions are found once, every field is
 gathered into fixed-width byte matrices and decoded with lookup tables, so no
 Python code runs per line.  Bad lines are counted by kind (see

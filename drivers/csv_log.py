@@ -1,4 +1,4 @@
-"""Delimited time-series logs (CSV, plain or gzip) read through a CSV profile into :class:`Telemetry`.
+"""Delimited time-series logs (CSV, plain or gzip) read through a CSV profile into :class:`~gbe_filters.drivers.telemetry.Telemetry`.
 
 One row per sample, one header line naming the columns (or none), e.g. a
 LeafSpy Pro log (comma, °F ambient, Unix time) or a BMW i3 log of the TUM
@@ -18,7 +18,7 @@ and plausibility ranges; the first line decides whether the file has a header
 each field to a column -- by name with a header, by index without.
 
 Rows that cannot be used are **counted by kind** (with their first line
-numbers, 1-based, in :attr:`CsvLog.stats`, a :class:`LineStats`) and skipped,
+numbers, 1-based, in :attr:`CsvLog.stats`, a :class:`~gbe_filters.drivers.frames.LineStats`) and skipped,
 never raised:
 
 ==================  =========================================================================
@@ -42,7 +42,7 @@ value are unknown for that row (their default; NaN for HVAC/aux), counted per
 field in :attr:`CsvLog.field_counts`.  Blank lines, comment lines and the
 profile's ``skip_lines`` are skipped silently.  Speed is clamped at 0 (a
 reversing car, as the CAN decoder does).  Only a file that cannot be opened,
-or whose header lacks a required column, raises (:class:`LogError`).
+or whose header lacks a required column, raises (:class:`~gbe_filters.errors.LogError`).
 
 :class:`CsvLog` is resumable: :meth:`CsvLog.state_dict` after any chunk,
 passed back as ``state``, continues bit-identically.
@@ -158,24 +158,24 @@ def _times(strings: list[str], fmt: str) -> np.ndarray:
 
 
 class CsvLog:
-    """Chunked reader of a CSV log: iterate to get :class:`Telemetry` chunks.
+    """Chunked reader of a CSV log: iterate to get :class:`~gbe_filters.drivers.telemetry.Telemetry` chunks.
 
     Parameters
     ----------
     path : the log, plain or gzip
-    profile : a :class:`CsvProfile`, or a bundled name / path for :func:`load_csv_profile`
+    profile : a :class:`~gbe_filters.drivers.csv_profile.CsvProfile`, or a bundled name / path for :func:`~gbe_filters.drivers.csv_profile.load_csv_profile`
     chunk_bytes : decompressed bytes read per chunk (results do not depend on it)
     state : a :meth:`state_dict` to resume from (same file, same profile)
     max_line_bytes : longer lines are skipped as ``malformed``
 
     Attributes
     ----------
-    stats : :class:`LineStats` of the skipped rows (kinds :data:`CSV_KINDS`) and time jumps
+    stats : :class:`~gbe_filters.drivers.frames.LineStats` of the skipped rows (kinds :data:`CSV_KINDS`) and time jumps
     field_counts : per profile column (label): ``values`` used, ``bad_number``, ``out_of_range``
     layout : :class:`Layout` once the first line is read (None before)
     rows : telemetry samples delivered
-    grade : the :class:`ElevationGrade` stage (None if the profile has no elevation column)
-    accel_grade : the :class:`AccelerationGrade` stage (None if the profile has no acceleration column)
+    grade : the :class:`~gbe_filters.drivers.elevation.ElevationGrade` stage (None if the profile has no elevation column)
+    accel_grade : the :class:`~gbe_filters.drivers.accel_grade.AccelerationGrade` stage (None if the profile has no acceleration column)
     """
 
     def __init__(
@@ -223,7 +223,7 @@ class CsvLog:
         }
 
     def load_state_dict(self, d: dict) -> None:
-        """Continue from a :meth:`state_dict` (raises :class:`CheckpointError` if it is malformed or another profile's)."""
+        """Continue from a :meth:`state_dict` (raises :class:`~gbe_filters.errors.CheckpointError` if it is malformed or another profile's)."""
         if not isinstance(d, dict) or d.get("profile") != self.profile.name:
             got = d.get("profile") if isinstance(d, dict) else None
             raise CheckpointError(
@@ -511,7 +511,7 @@ class CsvLog:
 def read_csv_log(
     path: str | os.PathLike, profile: CsvProfile | str | os.PathLike, chunk_bytes: int = DEFAULT_CHUNK_BYTES
 ) -> tuple[Telemetry, CsvLog]:
-    """Read a whole CSV log into one :class:`Telemetry`; returns it and the reader (stats, layout)."""
+    """Read a whole CSV log into one :class:`~gbe_filters.drivers.telemetry.Telemetry`; returns it and the reader (stats, layout)."""
     reader = CsvLog(path, profile, chunk_bytes=chunk_bytes)
     tel = Telemetry.concat(list(reader))
     return tel, reader

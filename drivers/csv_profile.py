@@ -57,9 +57,9 @@ table with
               column a file lacks is left out instead of making the whole field unknown
 ============  ==========================================================================================
 
-A required field's column missing from a file is a :class:`LogError` for that
+A required field's column missing from a file is a :class:`~gbe_filters.errors.LogError` for that
 file; an optional field's makes the field unknown (its default) for that
-file.  Errors in the profile itself raise :class:`ProfileError`, one line.
+file.  Errors in the profile itself raise :class:`~gbe_filters.errors.ProfileError`, one line.
 Bundled: ``leafspy`` and ``tum-i3`` (by name; any other profile by path).
 """
 
@@ -167,7 +167,7 @@ class CsvProfile:
     accel_grade: AccelGradeConfig = field(default_factory=AccelGradeConfig)
 
     def segmenter_config(self, **overrides) -> SegmenterConfig:
-        """A :class:`SegmenterConfig` with this profile's gap limit (``overrides`` win)."""
+        """A :class:`~gbe_filters.drivers.segmenter.SegmenterConfig` with this profile's gap limit (``overrides`` win)."""
         return SegmenterConfig(**{"max_gap_s": self.max_gap_s, **overrides})
 
     def with_defaults(self, **values: float) -> CsvProfile:
@@ -342,7 +342,7 @@ def _grade_config(
 
 
 def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
-    """Parse CSV-profile TOML text; raises :class:`ProfileError`."""
+    """Parse CSV-profile TOML text; raises :class:`~gbe_filters.errors.ProfileError`."""
     d = parse_toml(text, src)
     cols = field_table(d, src, _TOP_KEYS, "columns", FIELDS, REQUIRED)
     has_vi = "voltage" in cols or "current" in cols
@@ -396,7 +396,7 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
 
 
 def load_csv_profile(name_or_path: str | os.PathLike) -> CsvProfile:
-    """Load a CSV profile by bundled name (``leafspy``, ``tum-i3``) or by path; raises :class:`ProfileError`."""
+    """Load a CSV profile by bundled name (``leafspy``, ``tum-i3``) or by path; raises :class:`~gbe_filters.errors.ProfileError`."""
     s = os.fspath(name_or_path)
     path = find_profile(s, BUNDLED_CSV_PROFILES)
     return parse_csv_profile(read_profile_text(path, s), s)
@@ -407,7 +407,7 @@ def profile_kind(name_or_path: str | os.PathLike) -> str:
 
     A bundled name answers directly; a file is a CSV profile if it has a
     ``[columns]`` table and a CAN profile if it has ``[signals]``.  Raises
-    :class:`ProfileError` (missing file, bad TOML, neither or both tables).
+    :class:`~gbe_filters.errors.ProfileError` (missing file, bad TOML, neither or both tables).
     """
     s = os.fspath(name_or_path)
     if not Path(s).exists():

@@ -3,7 +3,7 @@
 Shared by the line-oriented log readers (:mod:`.candump`, :mod:`.csv_log`):
 :func:`open_log_bytes`, :func:`skip_to` and :class:`LineBlocks` (bounded
 chunks of whole lines, over-long lines and damaged streams as events).
-Failures to open are one-line :class:`LogError` s.
+Failures to open are one-line :class:`~gbe_filters.errors.LogError` s.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ def open_log_bytes(path: str | os.PathLike):
     """Open a log as a binary stream, transparently decompressing gzip (by magic bytes).
 
     Only regular files: a FIFO, a device (``/dev/zero``, ``/dev/urandom``) or a
-    directory is one :class:`LogError` line, never an endless read.
+    directory is one :class:`~gbe_filters.errors.LogError` line, never an endless read.
     """
     from gbe_filters.fileio import open_regular
 

@@ -2,7 +2,7 @@
 
 A profile is addressed by a bundled name (``gbe-sim``, ``leafspy``: the file
 ``gbe_filters/data/NAME.toml``) or by a path; a path that exists wins over a
-bundled name.  Every failure is a one-line :class:`ProfileError`.
+bundled name.  Every failure is a one-line :class:`~gbe_filters.errors.ProfileError`.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def read_profile_text(path: Path, src: str) -> str:
 
 
 def parse_toml(text: str, src: str) -> dict:
-    """TOML text -> dict; invalid TOML is a :class:`ProfileError` naming ``src``."""
+    """TOML text -> dict; invalid TOML is a :class:`~gbe_filters.errors.ProfileError` naming ``src``."""
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -1,4 +1,4 @@
-"""python-can log formats (ASC, BLF, TRC, CSV, MF4, SQLite) and python-can messages as :class:`CanFrames`.
+"""python-can log formats (ASC, BLF, TRC, CSV, MF4, SQLite) and python-can messages as :class:`~gbe_filters.drivers.frames.CanFrames`.
 
 A python-can ASC line looks like::
 
@@ -204,7 +204,7 @@ class _Lines:
 
 
 class PycanReader:
-    """Chunked, resumable reader of python-can log formats: iterate to get :class:`CanFrames` per chunk.
+    """Chunked, resumable reader of python-can log formats: iterate to get :class:`~gbe_filters.drivers.frames.CanFrames` per chunk.
 
     Parameters
     ----------

@@ -14,9 +14,9 @@ Example
 
 libsumo is one simulation per process: a :class:`SumoCosim` owns it from
 :meth:`SumoCosim.start` to :meth:`SumoCosim.close` (the context manager does
-both); starting a second one while the first is open raises :class:`SumoError`.
+both); starting a second one while the first is open raises :class:`~gbe_filters.errors.SumoError`.
 
-Faults (one-line :class:`SumoError`, never a crash): a missing or malformed
+Faults (one-line :class:`~gbe_filters.errors.SumoError`, never a crash): a missing or malformed
 network (checked before libsumo, which would segfault on truncated XML),
 unknown or unconnected route edges, an unreachable destination, the ego
 vehicle teleported or removed by SUMO, a route that becomes invalid while
@@ -422,9 +422,9 @@ class SumoCosim:
 
     # -- running -----------------------------------------------------------
     def telemetry(self) -> Iterator[Telemetry]:
-        """Drive the route; yield a :class:`Telemetry` chunk every ``chunk_s`` simulated seconds.
+        """Drive the route; yield a :class:`~gbe_filters.drivers.telemetry.Telemetry` chunk every ``chunk_s`` simulated seconds.
 
-        Raises :class:`SumoError` on a fault (see module docstring).  Stops at
+        Raises :class:`~gbe_filters.errors.SumoError` on a fault (see module docstring).  Stops at
         the route's end or after ``max_steps`` steps.  With the ``fastsim``
         plant every chunk comes at the end, once FASTSim has driven the trace.
         """

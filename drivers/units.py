@@ -119,7 +119,7 @@ def physical_range(field_name: str, valid: tuple[float, float]) -> tuple[float, 
 
 
 def parse_conversion(field_name: str, d: dict, where: str) -> Conversion:
-    """The unit, scale, sign and valid keys of a profile entry; raises :class:`ProfileError` (one line).
+    """The unit, scale, sign and valid keys of a profile entry; raises :class:`~gbe_filters.errors.ProfileError` (one line).
 
     Parameters
     ----------

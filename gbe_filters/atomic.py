@@ -25,7 +25,7 @@ logger = logging.getLogger(__name__)
 
 
 def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | None] = ()) -> None:
-    """Refuse (:class:`OutputError`) an output path that would harm something.
+    """Refuse (:class:`~gbe_filters.errors.OutputError`) an output path that would harm something.
 
     Refused: an existing target that is not a regular file (directory, device,
     FIFO, socket), a target that is the same file as one of ``inputs`` (same
@@ -149,7 +149,7 @@ def save_figure(
     """Render a matplotlib ``Figure`` and write it atomically (:func:`check_output` first).
 
     The format comes from the suffix (one of :data:`FIGURE_FORMATS`, else
-    :class:`OutputError`); the figure is rendered to memory before the file is
+    :class:`~gbe_filters.errors.OutputError`); the figure is rendered to memory before the file is
     touched, so a failed rendering never leaves a partial image.
     """
     import io

@@ -119,7 +119,7 @@ def vehicle_dict(name: str) -> dict[str, Any]:
 
 
 def fastsim_vehicle(name: str) -> Vehicle:
-    """A :class:`Vehicle` record of the FASTSim vehicle ``name`` with the FASTSim plant's ranges.
+    """A :class:`~gbe_filters.vehicle.Vehicle` record of the FASTSim vehicle ``name`` with the FASTSim plant's ranges.
 
     Mass, C_D, frontal area, rolling coefficient and auxiliary power are the
     file's; the air density is FASTSim's constant 1.2 kg/m^3; the traction
@@ -190,7 +190,7 @@ def run_cycle(
     ``grade_deg`` may be per step or scalars.  ``allow_trace_miss`` lets
     FASTSim fall behind a trace its motor cannot follow (FASTSim's
     ``trace_miss_opts = "Allow"``; the default is FASTSim's error).  Raises
-    :class:`FastsimError` with FASTSim's reason if the run fails.
+    :class:`~gbe_filters.errors.FastsimError` with FASTSim's reason if the run fails.
     """
     fs = _fastsim()
     t = np.asarray(time_s, dtype=float)

@@ -348,7 +348,7 @@ class VehiclePosterior:
 
     @classmethod
     def from_dict(cls, d: dict) -> VehiclePosterior:
-        """Inverse of :meth:`to_dict`; raises :class:`FleetError` if malformed."""
+        """Inverse of :meth:`to_dict`; raises :class:`~gbe_filters.errors.FleetError` if malformed."""
         try:
 
             def vec(x: dict) -> np.ndarray:

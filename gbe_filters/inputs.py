@@ -72,7 +72,7 @@ def check_environment(
     -> (lo, hi) for ``temperature_c``, ``mass_kg``, ``grade_deg``,
     ``wind_ms``; default Table IV, a model's own are
     :attr:`GreyBoxModel.ranges <gbe_filters.greybox.GreyBoxModel.ranges>`)
-    raise :class:`InputError` unless ``allow_extrapolation`` is set, in which
+    raise :class:`~gbe_filters.errors.InputError` unless ``allow_extrapolation`` is set, in which
     case an :class:`ExtrapolationWarning` is issued.  Other keys of
     ``ranges`` (``speed_ms``) are not checked here.
     """

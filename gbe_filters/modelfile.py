@@ -25,7 +25,7 @@ Schema policy (see ``CHANGELOG.md``): every field that changes what a model
 predicts bumps the version; every older version stays readable (the tests
 load a golden file of each, ``tests/data/model_schema<N>.json``); a key this
 version does not know -- at the top level, in a regime or in ``link`` -- is
-refused with a one-line :class:`ModelFileError` naming it (``metadata`` is
+refused with a one-line :class:`~gbe_filters.errors.ModelFileError` naming it (``metadata`` is
 free-form).  The versions:
 
 - **1** (0.1.0): the paper vehicle's model: ``param_names``,
@@ -118,7 +118,7 @@ def _fail(src: str, why: str) -> ModelFileError:
 
 
 def model_from_dict(d: object, src: str = "model") -> GreyBoxModel:
-    """Build a model from a parsed model file; raises :class:`ModelFileError`."""
+    """Build a model from a parsed model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
     if not isinstance(d, dict):
         raise _fail(src, "top level is not a JSON object")
     if d.get("format") != FORMAT:

@@ -207,7 +207,7 @@ class SegmentNoise:
 
     @staticmethod
     def from_state_dict(d: Any) -> SegmentNoise:
-        """Restore a noise model saved by :meth:`state_dict` (raises :class:`EstimatorStateError`)."""
+        """Restore a noise model saved by :meth:`state_dict` (raises :class:`~gbe_filters.errors.EstimatorStateError`)."""
         if not isinstance(d, dict) or d.get("version") != STATE_VERSION:
             raise EstimatorStateError("not a noise-model state of this version")
         try:

@@ -113,10 +113,10 @@ class OnlineConfig:
     Attributes
     ----------
     estimator : str
-        Kind name of the registry (:func:`gbe_filters.filters.estimator_kinds`;
+        Kind name of the registry (:func:`~gbe_filters.filters.registry.estimator_kinds`;
         default ``"imm"``); ``"custom"`` when the OnlineModel was given estimator objects.
     forgetting, saturation, prior_rel_std, process_noise_rel, var_bound :
-        The estimator settings (:class:`~gbe_filters.filters.EstimatorSettings`).
+        The estimator settings (:class:`~gbe_filters.filters.registry.EstimatorSettings`).
     imm : mapping or None
         Settings of the ``imm`` kind (fields of :class:`~gbe_filters.filters.imm.ImmSettings`,
         e.g. ``{"prior_std": 0.3}``); None: its defaults.
@@ -386,7 +386,7 @@ class OnlineModel:
         Settings (default :class:`OnlineConfig()`); ``**settings`` override single fields.
     estimator : str, estimator, factory or mapping, optional
         A kind name (sets ``config.estimator``), a factory ``(model, regime, settings) ->
-        estimator`` (``settings``: :class:`~gbe_filters.filters.EstimatorSettings`, the
+        estimator`` (``settings``: :class:`~gbe_filters.filters.registry.EstimatorSettings`, the
         config's), a mapping regime -> estimator, or one estimator instance
         (main regime; the tail regime keeps its prior).
     """
@@ -928,7 +928,7 @@ class OnlineModel:
 
     @classmethod
     def from_state_dict(cls, d: Any, *, estimator: EstimatorSpec | None = None) -> OnlineModel:
-        """Restore from :meth:`state_dict`; raises :class:`EstimatorStateError` if malformed.
+        """Restore from :meth:`state_dict`; raises :class:`~gbe_filters.errors.EstimatorStateError` if malformed.
 
         A state of estimator objects (``config.estimator == "custom"``) needs
         ``estimator``: the same factory, mapping or instance as before, whose

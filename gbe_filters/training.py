@@ -245,7 +245,7 @@ def fit_model(
     cfg: TrainingConfig | None = None,
     progress: Callable[[int, str], None] | None = None,
 ) -> GreyBoxModel:
-    """Run S1-S5 and return the fitted :class:`GreyBoxModel`.
+    """Run S1-S5 and return the fitted :class:`~gbe_filters.greybox.GreyBoxModel`.
 
     Parameters
     ----------

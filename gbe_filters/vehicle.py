@@ -63,7 +63,7 @@ def _pair(name: str, x: Any) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class Vehicle:
-    """One vehicle (see module docstring).  Validated on construction (:class:`VehicleError`).
+    """One vehicle (see module docstring).  Validated on construction (:class:`~gbe_filters.errors.VehicleError`).
 
     Attributes
     ----------
@@ -232,7 +232,7 @@ class Vehicle:
 
     @classmethod
     def from_dict(cls, d: Any) -> Vehicle:
-        """Inverse of :meth:`to_dict`; raises :class:`VehicleError` for unknown or malformed entries."""
+        """Inverse of :meth:`to_dict`; raises :class:`~gbe_filters.errors.VehicleError` for unknown or malformed entries."""
         if not isinstance(d, dict):
             raise VehicleError("vehicle must be an object")
         known = {f.name for f in fields(cls)}

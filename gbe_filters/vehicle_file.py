@@ -127,7 +127,7 @@ def road_load_to_rolling(
     c3: float = 0.0,
     test_temperature_c: float = 20.0,
 ) -> dict[str, float]:
-    """Road-load coefficients F = A + B v + C v^2 (SI) -> rolling fields of :class:`Vehicle` (module docstring)."""
+    """Road-load coefficients F = A + B v + C v^2 (SI) -> rolling fields of :class:`~gbe_filters.vehicle.Vehicle` (module docstring)."""
     if not (a_n >= 0 and b_n_per_ms >= 0 and c_n_per_ms2 > 0 and test_mass_kg > 0):
         raise VehicleError("road-load coefficients need A >= 0, B >= 0, C > 0 and a test mass > 0")
     denom = test_mass_kg * G * (1.0 - c3 * test_temperature_c)
@@ -243,7 +243,7 @@ def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> dict[str, floa
 
 
 def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
-    """Build a :class:`Vehicle` from a parsed vehicle file (module docstring); raises :class:`VehicleError`."""
+    """Build a :class:`~gbe_filters.vehicle.Vehicle` from a parsed vehicle file (module docstring); raises :class:`~gbe_filters.errors.VehicleError`."""
     if not isinstance(d, dict):
         raise VehicleError(f"{src}: not a table")
     _check_keys(src, d)
@@ -330,7 +330,7 @@ def load_preset(name: str) -> Vehicle:
 
 
 def resolve_vehicle(spec: str | os.PathLike | Vehicle | None) -> Vehicle:
-    """A :class:`Vehicle` from a preset name, a ``.toml`` path, ``fastsim:NAME`` or a Vehicle (None: ``paper``)."""
+    """A :class:`~gbe_filters.vehicle.Vehicle` from a preset name, a ``.toml`` path, ``fastsim:NAME`` or a Vehicle (None: ``paper``)."""
     if spec is None:
         return PAPER
     if isinstance(spec, Vehicle):

@@ -1,10 +1,13 @@
 """Log replay, paced playback, live streaming and the ``gbe`` command-line glue (``gbe_filters.replay``).
 
 The library side -- usable from Python without the command line:
-:class:`ReplayConfig` and :func:`replay_logs` (logs through the pipeline),
-:class:`StreamConfig` and :func:`stream` (a live python-can bus),
-:func:`build_pipeline` / :func:`summarize` (the one pipeline and summary),
-:func:`drive_routes` (closed loop in SUMO).  ``cli`` and ``cmd_*`` turn
+:class:`~gbe_filters.replay.config.ReplayConfig` and
+:func:`~gbe_filters.replay.logreplay.replay_logs` (logs through the pipeline),
+:class:`~gbe_filters.replay.stream.StreamConfig` and
+:func:`~gbe_filters.replay.stream.stream` (a live python-can bus),
+:func:`~gbe_filters.replay.pipeline.build_pipeline` /
+:func:`~gbe_filters.replay.pipeline.summarize` (the one pipeline and summary),
+:func:`~gbe_filters.replay.closedloop.drive_routes` (closed loop in SUMO).  ``cli`` and ``cmd_*`` turn
 command-line options into these.
 """
 

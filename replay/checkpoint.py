@@ -10,14 +10,14 @@ file is renamed over ``FILE`` and the directory fsync'ed.  A crash at any point
 leaves ``FILE`` either the old or the new complete checkpoint, and ``FILE.prev``
 the previous good one.  Reading checks the format, the version and the
 SHA-256 of the payload, so a truncated or corrupted file is a clear
-:class:`CheckpointError` (naming ``FILE.prev`` when it exists) -- it is never
+:class:`~gbe_filters.errors.CheckpointError` (naming ``FILE.prev`` when it exists) -- it is never
 overwritten by a failed resume.
 
 Floats are written with ``repr`` precision (``json``), so a resumed run
 continues bit-identically.  Checkpoints larger than
 :data:`gbe_filters.fileio.MAX_SMALL_FILE_BYTES` and paths that are not regular
 files are refused without reading; a payload with the right checksum but wrong
-field types is a :class:`CheckpointError` too (:func:`restoring`).
+field types is a :class:`~gbe_filters.errors.CheckpointError` too (:func:`restoring`).
 
 :class:`RunLock` keeps a second run off the same checkpoint or output: a lock
 file ``FILE.lock`` held with ``flock`` for the run's lifetime (the kernel
@@ -100,7 +100,7 @@ def _is_good(path: Path) -> bool:
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
-    """Read and verify a checkpoint; raises :class:`CheckpointError` (one line) if unusable."""
+    """Read and verify a checkpoint; raises :class:`~gbe_filters.errors.CheckpointError` (one line) if unusable."""
     path = Path(path)
     prev = prev_path(path)
     hint = (
@@ -143,7 +143,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
 
 @contextlib.contextmanager
 def restoring(path: str | os.PathLike) -> Iterator[None]:
-    """Turn any error while restoring a checkpoint's fields into one :class:`CheckpointError` line.
+    """Turn any error while restoring a checkpoint's fields into one :class:`~gbe_filters.errors.CheckpointError` line.
 
     A payload can have a valid checksum and still hold the wrong types (hand
     made, or from a buggy writer); whatever breaks while it is applied is

@@ -113,7 +113,7 @@ def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
 
 
 def compare_identities(old: Any, new: dict[str, Any], where: str) -> None:
-    """Raise :class:`CheckpointError` naming the first input that differs from the checkpoint's."""
+    """Raise :class:`~gbe_filters.errors.CheckpointError` naming the first input that differs from the checkpoint's."""
     from gbe_filters.errors import CheckpointError
 
     if not isinstance(old, dict):

@@ -64,7 +64,7 @@ def _is_log_name(name: str) -> bool:
 
 
 def find_logs(inputs: list[str | os.PathLike]) -> list[tuple[str, str]]:
-    """(absolute path, name the vehicle key is matched on) of every log; raises :class:`FleetInputError`."""
+    """(absolute path, name the vehicle key is matched on) of every log; raises :class:`~gbe_filters.errors.FleetInputError`."""
     out: list[tuple[str, str]] = []
     seen: set[str] = set()
     for item in map(os.fspath, inputs):
@@ -98,7 +98,7 @@ def _strip_suffix(name: str) -> str:
 
 
 def vehicle_of(name: str, pattern: re.Pattern | None) -> str:
-    """Vehicle key of a log name (see the module docstring); raises :class:`FleetInputError`."""
+    """Vehicle key of a log name (see the module docstring); raises :class:`~gbe_filters.errors.FleetInputError`."""
     if pattern is None:
         return _strip_suffix(name)
     m = pattern.search(name)
@@ -116,7 +116,7 @@ def vehicle_of(name: str, pattern: re.Pattern | None) -> str:
 
 
 def compile_key(regex: str | None) -> re.Pattern | None:
-    """The ``--vehicle-key`` pattern; raises :class:`FleetInputError` on a bad regex."""
+    """The ``--vehicle-key`` pattern; raises :class:`~gbe_filters.errors.FleetInputError` on a bad regex."""
     if regex is None:
         return None
     try:

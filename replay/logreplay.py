@@ -106,7 +106,7 @@ def replay_logs(
 ) -> ReplayResult:
     """Replay logs in the given order through one pipeline (see the module docstring).
 
-    ``config`` defaults to :class:`ReplayConfig()` (the bundled gbe-sim
+    ``config`` defaults to :class:`~gbe_filters.replay.config.ReplayConfig()` (the bundled gbe-sim
     profile and model); ``estimator``: estimator objects or a factory instead
     of ``config.online.estimator``.  Raises
     :class:`~gbe_filters.errors.GbeError` subclasses for a missing or

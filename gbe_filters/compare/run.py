@@ -24,13 +24,13 @@ from .report import ComparisonResult, EstimatorRun
 from .scenarios import TRACKED, Scenario, make_scenario, reference_model
 
 PAPER_ESTIMATOR = "paper"
-"""Name of the paper-faithful path (Kriging refit + RLS, :class:`OnlineModel` ``update_path="paper"``)."""
+"""Name of the paper-faithful path (Kriging refit + RLS, :class:`~gbe_filters.online.OnlineModel` ``update_path="paper"``)."""
 
 EstimatorSpec = str | OnlineModel | Callable[[GreyBoxModel, str, Any], Any] | Any
-"""A kind name (or ``"paper"``), an :class:`OnlineModel`, an estimator factory ``(model, regime,
+"""A kind name (or ``"paper"``), an :class:`~gbe_filters.online.OnlineModel`, an estimator factory ``(model, regime,
 settings) -> estimator`` (the one factory signature, as ``OnlineModel(estimator=...)`` and
-:func:`~gbe_filters.filters.register_estimator` take it), or an estimator object (main regime;
-see :class:`OnlineModel`)."""
+:func:`~gbe_filters.filters.registry.register_estimator` take it), or an estimator object (main regime;
+see :class:`~gbe_filters.online.OnlineModel`)."""
 
 
 def comparison_names() -> tuple[str, ...]:
@@ -77,9 +77,9 @@ def compare_estimators(
     estimators : sequence or mapping
         See :data:`EstimatorSpec`; a mapping gives them display names.
     scenario : str or Scenario
-        One of :data:`~gbe_filters.compare.scenarios.SCENARIOS` or a prepared :class:`Scenario`.
+        One of :data:`~gbe_filters.compare.scenarios.SCENARIOS` or a prepared :class:`~gbe_filters.compare.scenarios.Scenario`.
     model : GreyBoxModel, optional
-        Offline model (default :func:`reference_model`).
+        Offline model (default :func:`~gbe_filters.compare.scenarios.reference_model`).
     n_segments, seed, noise :
         Scenario size, random seed and segment noise (relative, 1 sigma).
     n_eval : int

@@ -1,7 +1,7 @@
 """Online estimators of the 21 sub-parameters: RLS (paper Section IV.A) and Kalman filters.
 
-:mod:`.protocol` declares the :class:`Estimator` protocol every estimator
-follows (the library's and a user's); :func:`check_estimator` tests an object
+:mod:`.protocol` declares the :class:`~gbe_filters.filters.protocol.Estimator` protocol every estimator
+follows (the library's and a user's); :func:`~gbe_filters.filters.check.check_estimator` tests an object
 against it.  :mod:`.registry` is the one list of estimator kinds
 (``imm``, the default, ``rls``, ``kf``, ``kf-rw``, ``none``); :mod:`.imm` is the
 structured two-mode IMM, :mod:`.square_root` holds the numerics the paper's

@@ -102,7 +102,7 @@ def check_estimator(
 ) -> CheckReport:
     """Run the protocol checks (module docstring) on an estimator or a zero-argument factory.
 
-    Returns the :class:`CheckReport`; raises :class:`EstimatorCheckError` if a
+    Returns the :class:`CheckReport`; raises :class:`~gbe_filters.errors.EstimatorCheckError` if a
     check fails (unless ``raise_on_failure=False``).
     """
     is_factory = callable(estimator) and not all(hasattr(estimator, m) for m in PROTOCOL_MEMBERS)

@@ -3,7 +3,7 @@
 A *kind* is a short name (``"imm"``, the default, ``"rls"``, ``"kf"``, ``"kf-rw"``,
 ``"none"``) that the command line (``--estimator``),
 :class:`~gbe_filters.online.OnlineModel` and
-:func:`~gbe_filters.compare.compare_estimators` accept.  Each kind has a
+:func:`~gbe_filters.compare.run.compare_estimators` accept.  Each kind has a
 factory ``(model, regime, settings) -> estimator`` and a restore function
 (``state_dict -> estimator``); :func:`register_estimator` adds one (the
 library's own kinds register themselves here, a package may add more).
@@ -19,8 +19,8 @@ share (forgetting, saturation, prior uncertainty, random walk, variance bound).
 
 One factory signature everywhere: ``factory(model, regime, settings) -> estimator``
 is what :func:`register_estimator` takes, what ``OnlineModel(model,
-estimator=factory)``, :func:`~gbe_filters.compare.compare_estimators`,
-:func:`~gbe_filters.replay.replay_logs` and the fleet call, and what a plug-in's
+estimator=factory)``, :func:`~gbe_filters.compare.run.compare_estimators`,
+:func:`~gbe_filters.replay.logreplay.replay_logs` and the fleet call, and what a plug-in's
 entry point names.
 
 Plug-ins: a package makes its estimator a ``--estimator NAME`` choice of every
@@ -36,7 +36,7 @@ description; an optional ``noise_model`` class attribute), or a factory function
 ``(model, regime, settings) -> estimator`` (``restore``/``description``/``noise_model``
 attributes optional). Entry points are listed without importing them (``gbe --help``
 stays fast) and loaded when their kind is first used; one that fails to load, or
-that names a built-in kind, is refused with a one-line :class:`EstimatorError`
+that names a built-in kind, is refused with a one-line :class:`~gbe_filters.errors.EstimatorError`
 when chosen. Registering a name that exists is an error unless ``replace=True``.
 """
 

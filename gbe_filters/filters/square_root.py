@@ -616,7 +616,7 @@ class SquareRootEstimator:
         """Restore an estimator saved by :meth:`state_dict`.
 
         Called on :class:`SquareRootEstimator` it dispatches on ``d["kind"]``.  Raises
-        :class:`EstimatorStateError` on a malformed dict.
+        :class:`~gbe_filters.errors.EstimatorStateError` on a malformed dict.
         """
         if not isinstance(d, dict):
             raise EstimatorStateError("estimator state is not a JSON object")

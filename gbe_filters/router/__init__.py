@@ -4,7 +4,7 @@ Paper Section V.B-C.  Modules: :mod:`.network` (SUMO net -> arrays),
 :mod:`.elevation` (grades), :mod:`.environment` (wind, local field),
 :mod:`.speed` (v* per edge), :mod:`.cost` (edge weights), :mod:`.search`
 (Dijkstra with potentials), :mod:`.budget` (time budgets, Pareto front),
-:mod:`.router` (the :class:`Router`), :mod:`.places` (x/y and lon/lat
+:mod:`.router` (the :class:`~gbe_filters.router.router.Router`), :mod:`.places` (x/y and lon/lat
 snapped to edges), :mod:`~gbe_filters.regen` (regeneration limits), :mod:`.geojson`,
 :mod:`.plot`.
 """

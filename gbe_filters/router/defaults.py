@@ -13,7 +13,7 @@ PHYSICS_REL_STD = 0.01
 
 
 def physics_model(rel_std: float = PHYSICS_REL_STD) -> GreyBoxModel:
-    """Grey-box model with the exact physics theta (:func:`physics_theta`) and a small diagonal covariance."""
+    """Grey-box model with the exact physics theta (:func:`~gbe_filters.physics.physics_theta`) and a small diagonal covariance."""
     th = physics_theta()
     cov = np.diag((rel_std * np.abs(th)) ** 2)
     return GreyBoxModel(

@@ -175,7 +175,7 @@ class Network:
         return np.rad2deg(np.arctan2(self.direction[:, 0], self.direction[:, 1])) % 360.0
 
     def index(self, edge: str | int) -> int:
-        """Index of an edge id; raises :class:`UnknownEdgeError`."""
+        """Index of an edge id; raises :class:`~gbe_filters.errors.UnknownEdgeError`."""
         if isinstance(edge, int | np.integer) and not isinstance(edge, bool):
             if 0 <= int(edge) < self.n_edges:
                 return int(edge)

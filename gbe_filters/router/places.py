@@ -3,7 +3,7 @@
 The nearest edge is the one whose shape passes closest to the point (point to
 polyline distance over every shape segment, vectorised); every edge of a
 :class:`~.network.Network` already allows its vehicle class.  A point farther
-than ``max_distance_m`` from every edge is refused (:class:`PlaceError`), so a
+than ``max_distance_m`` from every edge is refused (:class:`~gbe_filters.errors.PlaceError`), so a
 typo in a coordinate does not silently route from the far side of the map.
 """
 

@@ -287,7 +287,7 @@ class Router:
     ) -> None:
         """Swap in new coefficients and re-weight.
 
-        ``model_or_theta`` is a :class:`GreyBoxModel`, a 21-vector theta for
+        ``model_or_theta`` is a :class:`~gbe_filters.greybox.GreyBoxModel`, a 21-vector theta for
         ``regime`` (optionally with its covariance ``cov``), or a dict regime ->
         theta.
         """

@@ -44,7 +44,7 @@ def bellman_ford_potential(network: Network, arc_weight: np.ndarray) -> np.ndarr
     """Johnson potential h <= 0 (distances from a virtual source joined to all vertices).
 
     ``arc_weight + h[arc_tail] - h[arc_head] >= 0`` afterwards.  Vectorised
-    sweeps over all arcs; raises :class:`NegativeCycleError` when the weights
+    sweeps over all arcs; raises :class:`~gbe_filters.errors.NegativeCycleError` when the weights
     have a negative cycle.
     """
     n = network.n_edges
@@ -110,7 +110,7 @@ def shortest_path(
 
     ``potential`` (per edge, e.g. ``kappa * z[head]``) only speeds things up by
     making fewer weights negative; the result does not depend on it.  Raises
-    :class:`UnreachableError` naming the nearest reachable alternative when
+    :class:`~gbe_filters.errors.UnreachableError` naming the nearest reachable alternative when
     there is no path.
     """
     if src == dst:
@@ -123,7 +123,7 @@ def dijkstra_path(network: Network, w: np.ndarray, src: int, dst: int) -> np.nda
 
     ``w`` as :func:`reduced_arc_weights` returns them (a router keeps them
     from one re-weight to the next, :meth:`~.router.Router.route`).  Raises
-    :class:`UnreachableError` naming the nearest reachable alternative when
+    :class:`~gbe_filters.errors.UnreachableError` naming the nearest reachable alternative when
     there is no path.
     """
     if src == dst:
