@@ -37,27 +37,29 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
 
 Fields: ``time``, ``speed``, ``temperature`` and either ``power`` or both
 ``voltage`` and ``current`` are required; ``hvac_power``, ``aux_power``,
-``grade`` *or* what to derive it from (``elevation``, :mod:`.elevation`;
+``grade`` *or* what to derive it from (``elevation``, :mod:`~gbe_filters.drivers.elevation`;
 ``acceleration``, a longitudinal accelerometer, :mod:`.accel_grade`; with
 both, ``[grade] source`` says which is used while a file has it -- a file
 without it falls back to the other), ``mass``, ``wind`` are optional.  Per field a
 table with
 
-``column``  the header name (surrounding blanks ignored), or a list of alternative names
-``index``   0-based column number: used when the file has no header (or no ``column`` is given)
-``product`` instead of one column: a list of 2-8 columns (names, indices or ``{column, index}``
-            tables) whose product is the raw value (the i3's heater voltage x current)
-``unit``, ``scale``, ``sign``, ``valid``, and the sign words ``discharge`` (current, power) and
-            ``positive`` (grade, wind), exactly as in CAN profiles (:mod:`.units`); ``valid`` is the
-            plausibility range of the raw value (a product's raw value is the product)
-``format``  time only: a ``strptime`` format for date-time text (naive times are taken as UTC);
-            otherwise time is a number in ``unit`` (relative seconds or Unix epoch seconds alike)
-``optional`` in a list (``power``, ``hvac_power``, ``aux_power``: the terms are summed): a term whose
-            column a file lacks is left out instead of making the whole field unknown
+============  ==========================================================================================
+``column``    the header name (surrounding blanks ignored), or a list of alternative names
+``index``     0-based column number: used when the file has no header (or no ``column`` is given)
+``product``   instead of one column: a list of 2-8 columns (names, indices or ``{column, index}``
+              tables) whose product is the raw value (the i3's heater voltage x current)
+``unit``      with ``scale``, ``sign``, ``valid``, and the sign words ``discharge`` (current, power) and
+              ``positive`` (grade, wind): exactly as in CAN profiles (:mod:`.units`); ``valid`` is the
+              plausibility range of the raw value (a product's raw value is the product)
+``format``    time only: a ``strptime`` format for date-time text (naive times are taken as UTC);
+              otherwise time is a number in ``unit`` (relative seconds or Unix epoch seconds alike)
+``optional``  in a list (``power``, ``hvac_power``, ``aux_power``: the terms are summed): a term whose
+              column a file lacks is left out instead of making the whole field unknown
+============  ==========================================================================================
 
-A required field's column missing from a file is a :class:`LogError` for that
+A required field's column missing from a file is a :class:`~gbe_filters.errors.LogError` for that
 file; an optional field's makes the field unknown (its default) for that
-file.  Errors in the profile itself raise :class:`ProfileError`, one line.
+file.  Errors in the profile itself raise :class:`~gbe_filters.errors.ProfileError`, one line.
 Bundled: ``leafspy`` and ``tum-i3`` (by name; any other profile by path).
 """
 
@@ -165,7 +167,7 @@ class CsvProfile:
     accel_grade: AccelGradeConfig = field(default_factory=AccelGradeConfig)
 
     def segmenter_config(self, **overrides) -> SegmenterConfig:
-        """A :class:`SegmenterConfig` with this profile's gap limit (``overrides`` win)."""
+        """A :class:`~gbe_filters.drivers.segmenter.SegmenterConfig` with this profile's gap limit (``overrides`` win)."""
         return SegmenterConfig(**{"max_gap_s": self.max_gap_s, **overrides})
 
     def with_defaults(self, **values: float) -> CsvProfile:
@@ -340,7 +342,7 @@ def _grade_config(
 
 
 def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
-    """Parse CSV-profile TOML text; raises :class:`ProfileError`."""
+    """Parse CSV-profile TOML text; raises :class:`~gbe_filters.errors.ProfileError`."""
     d = parse_toml(text, src)
     cols = field_table(d, src, _TOP_KEYS, "columns", FIELDS, REQUIRED)
     has_vi = "voltage" in cols or "current" in cols
@@ -394,7 +396,7 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
 
 
 def load_csv_profile(name_or_path: str | os.PathLike) -> CsvProfile:
-    """Load a CSV profile by bundled name (``leafspy``, ``tum-i3``) or by path; raises :class:`ProfileError`."""
+    """Load a CSV profile by bundled name (``leafspy``, ``tum-i3``) or by path; raises :class:`~gbe_filters.errors.ProfileError`."""
     s = os.fspath(name_or_path)
     path = find_profile(s, BUNDLED_CSV_PROFILES)
     return parse_csv_profile(read_profile_text(path, s), s)
@@ -405,7 +407,7 @@ def profile_kind(name_or_path: str | os.PathLike) -> str:
 
     A bundled name answers directly; a file is a CSV profile if it has a
     ``[columns]`` table and a CAN profile if it has ``[signals]``.  Raises
-    :class:`ProfileError` (missing file, bad TOML, neither or both tables).
+    :class:`~gbe_filters.errors.ProfileError` (missing file, bad TOML, neither or both tables).
     """
     s = os.fspath(name_or_path)
     if not Path(s).exists():

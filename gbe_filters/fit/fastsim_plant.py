@@ -34,7 +34,7 @@ brakes, so the grade range is [0, 4] degrees and the wind range keeps the
 wheel force positive; the speed range stops below the motor's power limit on
 the steepest climbs.  The temperature range is [-5, 35] C: FASTSim's cabin
 heats below its set-point and cools above it with a kink in between, which
-the grey-box's quintic in T (b_-1i) follows to 2.9% of the power at 5 m/s
+the grey-box's quintic in T (``b_-1i``) follows to 2.9% of the power at 5 m/s
 over [-5, 35] but only to 4.4% over [-10, 40].
 """
 
@@ -120,7 +120,7 @@ def vehicle_dict(name: str) -> dict[str, Any]:
 
 
 def fastsim_vehicle(name: str) -> Vehicle:
-    """A :class:`Vehicle` record of the FASTSim vehicle ``name`` with the FASTSim plant's ranges.
+    """A :class:`~gbe_filters.model.vehicle.Vehicle` record of the FASTSim vehicle ``name`` with the FASTSim plant's ranges.
 
     Mass, C_D, frontal area, rolling coefficient and auxiliary power are the
     file's; the air density is FASTSim's constant 1.2 kg/m^3; the traction
@@ -191,7 +191,7 @@ def run_cycle(
     ``grade_deg`` may be per step or scalars.  ``allow_trace_miss`` lets
     FASTSim fall behind a trace its motor cannot follow (FASTSim's
     ``trace_miss_opts = "Allow"``; the default is FASTSim's error).  Raises
-    :class:`FastsimError` with FASTSim's reason if the run fails.
+    :class:`~gbe_filters.errors.FastsimError` with FASTSim's reason if the run fails.
     """
     fs = _fastsim()
     t = np.asarray(time_s, dtype=float)

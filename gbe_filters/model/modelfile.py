@@ -25,7 +25,7 @@ Schema policy (see ``CHANGELOG.md``): every field that changes what a model
 predicts bumps the version; every older version stays readable (the tests
 load a golden file of each, ``tests/data/model_schema<N>.json``); a key this
 version does not know -- at the top level, in a regime or in ``link`` -- is
-refused with a one-line :class:`ModelFileError` naming it (``metadata`` is
+refused with a one-line :class:`~gbe_filters.errors.ModelFileError` naming it (``metadata`` is
 free-form).  The versions:
 
 - **1** (0.1.0): the paper vehicle's model: ``param_names``,
@@ -125,7 +125,7 @@ def _fail(src: str, why: str) -> ModelFileError:
 def model_fields(d: object, src: str = "model") -> dict[str, Any]:
     """The checked fields of a parsed model file: the keyword arguments of :class:`~gbe_filters.model.greybox.GreyBoxModel`.
 
-    ``GreyBoxModel.from_dict(d)`` builds the model from them. Raises :class:`ModelFileError`.
+    ``GreyBoxModel.from_dict(d)`` builds the model from them. Raises :class:`~gbe_filters.errors.ModelFileError`.
     """
     if not isinstance(d, dict):
         raise _fail(src, "top level is not a JSON object")

@@ -38,7 +38,7 @@ PARAM_NAMES: tuple[str, ...] = (
 
 N_PARAMS = len(PARAM_NAMES)
 N_DEVICE = 6
-"""The first ``N_DEVICE`` sub-parameters (b_-1i) are the device terms: HVAC and auxiliaries, eq (11), Table III.
+"""The first ``N_DEVICE`` sub-parameters (``b_-1i``) are the device terms: HVAC and auxiliaries, eq (11), Table III.
 
 They are energy the battery spends on devices; the rest is road load, which
 passes the drivetrain (the regeneration link of :mod:`gbe_filters.model.regen`)."""
