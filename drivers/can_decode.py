@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -38,6 +40,9 @@ from gbe_filters.errors import ProfileError
 
 from .can_profile import OPTIONAL_FIELDS, BoundSignal, CanProfile, bind_profile
 from .telemetry import Telemetry
+
+if TYPE_CHECKING:
+    from cantools.database.can import Database
 
 DEFAULT_MAX_HOLD_S = 2.0
 """Speed and voltage older than this at a current sample make the sample stale (dropped)."""
@@ -148,7 +153,7 @@ class DecodeStats:
 
     @classmethod
     def from_dict(cls, d: dict) -> DecodeStats:
-        s = cls(**{k: int(v) for k, v in d.items() if k != "signals"})
+        s = cls(**cast(dict[str, Any], {k: int(v) for k, v in d.items() if k != "signals"}))  # the int counts
         s.signals = {k: SignalCounts(**v) for k, v in d.get("signals", {}).items()}
         return s
 
@@ -188,12 +193,17 @@ class CanDecoder:
     """
 
     def __init__(
-        self, profile: CanProfile, dbcs: list[tuple[str, object]], max_hold_s: float = DEFAULT_MAX_HOLD_S
+        self,
+        profile: CanProfile,
+        dbcs: Sequence[tuple[str, Database]],
+        max_hold_s: float = DEFAULT_MAX_HOLD_S,
     ) -> None:
         self.profile = profile
         self.max_hold_s = float(max_hold_s)
         bound = bind_profile(profile, dbcs)
         self.terms: list[_Term] = []
+        mux: SignalExtractor | None
+        mux_ids: tuple[int, ...]
         for fname, bsigs in bound.items():
             for i, b in enumerate(bsigs):
                 mux, mux_ids = None, ()
@@ -285,7 +295,8 @@ class CanDecoder:
         msg, name = term.bound.message, term.bound.signal.name
         for i in range(len(fr)):
             try:
-                v = msg.decode(bytes(fr.data[i, : fr.dlc[i]]), decode_choices=False)
+                # a plain (not container) message: decode() gives the signal dict
+                v = cast("dict[str, Any]", msg.decode(bytes(fr.data[i, : fr.dlc[i]]), decode_choices=False))
                 out[i] = float(v[name])
             except Exception:  # a frame cantools cannot decode counts as short
                 pass
@@ -355,7 +366,10 @@ class CanDecoder:
                 return None
             return np.sum([out[lb] for lb in labels], axis=0) if len(labels) > 1 else out[labels[0]]
 
-        speed, volt, temp = field_sum("speed"), field_sum("voltage"), field_sum("temperature")
+        # required fields (parse_profile checks that each has a signal): never None
+        speed = cast(np.ndarray, field_sum("speed"))
+        volt = cast(np.ndarray, field_sum("voltage"))
+        temp = cast(np.ndarray, field_sum("temperature"))
         stale = np.isinf(speed) | np.isinf(volt)
         waiting = np.isnan(speed) | np.isnan(volt) | np.isnan(temp)
         st.samples_waiting += int(np.count_nonzero(waiting))
@@ -371,11 +385,11 @@ class CanDecoder:
         }
         opt = {}
         for fname in OPTIONAL_FIELDS:
-            v = field_sum(fname)
+            opt_v = field_sum(fname)  # not ``v``: an array above, this may be None
             opt[fname] = (
                 np.full(int(ok.sum()), fallback[fname])
-                if v is None
-                else np.where(np.isnan(v[ok]), fallback[fname], v[ok])
+                if opt_v is None
+                else np.where(np.isnan(opt_v[ok]), fallback[fname], opt_v[ok])
             )
         return Telemetry(
             t=t_i[ok],

@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from gbe_filters.errors import CanEncodeError
 
 from .frames import CanFrames
 from .telemetry import Telemetry
+
+if TYPE_CHECKING:
+    from cantools.database.can import Database
 
 GBE_SIM_DBC = "gbe_sim.dbc"
 """Wall-clock time of simulated t = 0 in written logs (candump timestamps are epoch seconds)."""
@@ -79,7 +83,8 @@ class TelemetryEncoder:
 
         path = Path(dbc) if dbc is not None else gbe_sim_dbc_path()
         try:
-            self.db = cantools.database.load_file(str(path))
+            # a DBC: a CAN database (a diagnostics one would fail on .messages below)
+            self.db = cast("Database", cantools.database.load_file(str(path)))
         except Exception as exc:  # cantools raises many kinds
             raise CanEncodeError(
                 f"{path}: cannot load DBC ({str(exc).splitlines()[0] if str(exc) else exc})"

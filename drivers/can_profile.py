@@ -38,8 +38,10 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 from gbe_filters.errors import DbcError, ProfileError
 
@@ -47,6 +49,9 @@ from .profile_file import bundled_profile_path as bundled_profile_path  # re-exp
 from .profile_file import field_table, find_profile, parse_toml, read_profile_text
 from .units import CONVERSION_KEYS, PHYSICAL_LIMITS, convert_values, parse_conversion
 from .units import UNITS as UNITS  # re-exported: the unit table lives in drivers/units.py
+
+if TYPE_CHECKING:
+    from cantools.database.can import Database, Message, Signal
 
 logger = logging.getLogger(__name__)
 
@@ -176,11 +181,11 @@ def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
     return profile
 
 
-def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
+def load_dbcs(paths: Sequence[str | os.PathLike]) -> list[tuple[str, Database]]:
     """Load DBC (or other cantools) databases, ``strict=False``; raises :class:`DbcError`."""
     import cantools
 
-    out = []
+    out: list[tuple[str, Database]] = []
     for p in paths:
         s = os.fspath(p)
         if not os.path.isfile(s):
@@ -195,6 +200,7 @@ def load_dbcs(paths: list[str | os.PathLike]) -> list[tuple[str, object]]:
             raise DbcError(f"{s}: cannot read DBC ({why[:200]})") from None
         if not getattr(db, "messages", None):
             raise DbcError(f"{s}: no CAN messages in this database")
+        db = cast("Database", db)  # it has messages: a CAN database, not a diagnostics one
         logger.debug("loaded DBC %s (%d messages)", s, len(db.messages))
         out.append((s, db))
     return out
@@ -206,8 +212,8 @@ class BoundSignal:
 
     spec: SignalSpec
     dbc: str
-    message: object  # cantools Message
-    signal: object  # cantools Signal
+    message: Message  # cantools Message
+    signal: Signal  # cantools Signal
 
 
 def _message_matches(msg, want: str | int | None) -> bool:
@@ -222,7 +228,7 @@ def _message_matches(msg, want: str | int | None) -> bool:
         return msg.name == w
 
 
-def bind_profile(profile: CanProfile, dbcs: list[tuple[str, object]]) -> dict[str, list[BoundSignal]]:
+def bind_profile(profile: CanProfile, dbcs: Sequence[tuple[str, Database]]) -> dict[str, list[BoundSignal]]:
     """Resolve every profile signal in the DBCs; raises :class:`ProfileError` if one is missing or ambiguous."""
     names = ", ".join(Path(p).name for p, _ in dbcs) or "no DBC"
     out: dict[str, list[BoundSignal]] = {}
@@ -253,7 +259,7 @@ def bind_profile(profile: CanProfile, dbcs: list[tuple[str, object]]) -> dict[st
     return out
 
 
-def resolve_dbc_paths(profile: CanProfile, dbc_args: list[str] | None) -> list[str]:
+def resolve_dbc_paths(profile: CanProfile, dbc_args: Sequence[str | os.PathLike] | None) -> list[str]:
     """DBCs to use: the ones given, else the profile's defaults."""
     if dbc_args:
         return [os.fspath(p) for p in dbc_args]
