@@ -33,6 +33,7 @@ import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -250,7 +251,7 @@ class SumoCosim:
         self._trace: list[Trace] = []
         self._tmpdir: tempfile.TemporaryDirectory | None = None
         self._started = False
-        self._ls = None
+        self._ls: Any = None  # the libsumo module once started (untyped)
         self._rng = np.random.default_rng(self.config.seed)
 
     # -- life cycle --------------------------------------------------------
@@ -372,6 +373,7 @@ class SumoCosim:
 
     def _resolve_route(self) -> list[str]:
         cfg, ls = self.config, self._ls
+        assert self.net_path is not None  # set by start(), the only caller
         known = set(ls.edge.getIDList())
         if cfg.route is not None:
             edges = list(cfg.route)

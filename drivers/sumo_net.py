@@ -18,6 +18,7 @@ import os
 import zlib
 from importlib import resources
 from pathlib import Path
+from typing import Any
 from xml.parsers import expat
 
 from gbe_filters.errors import SumoNetError
@@ -70,7 +71,7 @@ def check_net_file(path: str | os.PathLike) -> Path:
     p = Path(path)
     if not p.is_file():
         raise SumoNetError(f"no such SUMO network file: {p}")
-    state = {"root": None, "edges": 0}
+    state: dict[str, Any] = {"root": None, "edges": 0}
 
     def start(name: str, _attrs: dict) -> None:
         if state["root"] is None:

@@ -62,7 +62,9 @@ PLANTS = ("physics", "sumo", "fastsim")
 DEFAULT_FASTSIM_VEHICLE = "2016 Nissan Leaf 30 kWh thrml"
 
 
-def kinetic_power(speed: ArrayLike, prev_speed: ArrayLike, mass: ArrayLike, dt: float) -> np.ndarray:
+def kinetic_power(
+    speed: ArrayLike, prev_speed: ArrayLike, mass: ArrayLike, dt: float | np.ndarray
+) -> np.ndarray:
     """Exact rate of change of kinetic energy over a step: 0.5 m (v^2 - v_prev^2) / dt (W)."""
     v, v0 = np.asarray(speed, dtype=float), np.asarray(prev_speed, dtype=float)
     return 0.5 * np.asarray(mass, dtype=float) * (v * v - v0 * v0) / dt
@@ -74,7 +76,7 @@ def physics_power(
     grade_deg: ArrayLike,
     wind: ArrayLike,
     env: Environment,
-    dt: float,
+    dt: float | np.ndarray,  # a step, or one per sample
     params: VehicleParams = PAPER_VEHICLE,
     rolling_scale: float = 1.0,
     regen_efficiency: float = 1.0,
@@ -109,7 +111,7 @@ def _vehicle_power(
     grade_deg: ArrayLike,
     wind: ArrayLike,
     env: Environment,
-    dt: float,
+    dt: float | np.ndarray,  # a step, or one per sample
     vehicle: Vehicle,
     rolling_scale: float,
 ) -> np.ndarray:
