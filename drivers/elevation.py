@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Any, cast
 
 import numpy as np
 
@@ -218,6 +219,7 @@ class ElevationGrade:
     def _emit(self, final: bool) -> Telemetry:
         """Emit the waiting samples whose lookahead is complete (all of them if ``final``)."""
         cfg, st, p = self.config, self._st, self._pend
+        assert st is not None  # both callers, flush() and _extend(), have a stretch in progress
         n = len(p.tel)
         if n == 0:
             return Telemetry.empty()
@@ -313,7 +315,9 @@ class ElevationGrade:
         self._st = (
             None
             if st is None
-            else _Stretch(**{k: (int(v) if k == "bin" else float(v)) for k, v in st.items()})
+            else _Stretch(
+                **cast(dict[str, Any], {k: (int(v) if k == "bin" else float(v)) for k, v in st.items()})
+            )
         )
         self._pts_s = np.array(d["points"][0], dtype=float)
         self._pts_z = np.array(d["points"][1], dtype=float)

@@ -161,15 +161,18 @@ class CanFrames:
         chans = []
         for p in parts:
             remap = np.array(
-                [names.index(n) if n in names else (names.append(n) or len(names) - 1) for n in p.channels]
+                [
+                    names.index(n) if n in names else (names.append(n) or len(names) - 1)  # type: ignore[func-returns-value]  # append-or idiom
+                    for n in p.channels
+                ]
                 or [0],
                 dtype=np.int16,
             )
             chans.append(remap[p.channel])
         w = max(p.data.shape[1] for p in parts)
         data = np.concatenate([np.pad(p.data, ((0, 0), (0, w - p.data.shape[1]))) for p in parts])
-        return cls(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "can_id", "extended", "dlc")),
+        return cls(  # type: ignore[call-arg]  # mypy cannot count the starred generator: 4 arrays
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "can_id", "extended", "dlc")),  # type: ignore[arg-type]
             data,
             np.concatenate([p.fd for p in parts]),
             np.concatenate(chans),

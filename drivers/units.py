@@ -157,9 +157,9 @@ def parse_conversion(field_name: str, d: dict, where: str) -> Conversion:
             if not isinstance(word, str) or word not in words:
                 raise ProfileError(f"{where}: {key} must be one of {', '.join(words)}")
             sign *= words[word]
-    for k in ("discharge", "positive"):
-        if k in d and (field_name not in SIGN_WORDS or SIGN_WORDS[field_name][0] != k):
-            raise ProfileError(f"{where}: key {k!r} does not apply to {field_name}")
+    for sign_key in ("discharge", "positive"):  # not ``k``: that name is the float gain below
+        if sign_key in d and (field_name not in SIGN_WORDS or SIGN_WORDS[field_name][0] != sign_key):
+            raise ProfileError(f"{where}: key {sign_key!r} does not apply to {field_name}")
     valid = d.get("valid", [-math.inf, math.inf])
     try:
         lo, hi = (float(x) for x in valid)

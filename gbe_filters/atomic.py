@@ -17,7 +17,7 @@ import stat
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
-from typing import IO
+from typing import IO, Self
 
 from .errors import OutputError
 
@@ -80,7 +80,7 @@ class AtomicWriter:
         self._raw: IO[bytes] | None = None
         self._gz: gzip.GzipFile | None = None
 
-    def __enter__(self) -> AtomicWriter:
+    def __enter__(self) -> Self:
         check_output(self.path)
         parent = self.path.parent
         try:

@@ -16,6 +16,8 @@ online estimators' (``predicted_j`` of a replay):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -63,7 +65,7 @@ def trip_errors(trip: ArrayLike, measured_j: ArrayLike, predicted_j: ArrayLike) 
     Trips are the distinct labels of ``trip`` in order of appearance; a trip's
     error is ``sum(predicted) / sum(measured) - 1`` over its segments.
     """
-    labels = list(dict.fromkeys(trip))
+    labels = list(dict.fromkeys(cast("Iterable[Any]", trip)))  # trip labels: a sequence, not a scalar
     tr = np.asarray(trip, dtype=object)
     m, p = np.asarray(measured_j, dtype=float), np.asarray(predicted_j, dtype=float)
     ok = np.isfinite(m) & np.isfinite(p)

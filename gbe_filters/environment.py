@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -86,7 +87,10 @@ class Environment:
             raise InputError(
                 f"unknown environment field(s): {', '.join(sorted(unknown))} (known: {', '.join(FIELDS)})"
             )
-        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+        kept = cast(
+            dict[str, Any], {k: v for k, v in changes.items() if v is not None}
+        )  # checked by __post_init__
+        return replace(self, **kept)
 
     def headwind(self, heading_deg: ArrayLike) -> np.ndarray:
         """The model's ``w`` for a vehicle heading ``heading_deg`` (positive = headwind)."""

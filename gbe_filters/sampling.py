@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import cast
 
 import numpy as np
 from scipy.stats import qmc
@@ -28,7 +29,7 @@ def environment_sets(
 ) -> dict[str, np.ndarray]:
     """``n`` environment sets over ``ranges`` (default Table IV; optionally another wind range)."""
     src = TABLE_IV_RANGES if ranges is None else ranges
-    bounds = [tuple(src[k]) for k in ENV_KEYS]
+    bounds = cast(list[tuple[float, float]], [tuple(src[k]) for k in ENV_KEYS])  # (low, high) pairs
     if wind is not None:
         bounds[3] = wind
     pts = lhs(n, bounds, rng)

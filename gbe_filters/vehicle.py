@@ -127,9 +127,9 @@ class Vehicle:
             raise VehicleError("name must not be empty")
         if not isinstance(self.hvac, HvacLaw):
             raise VehicleError("hvac must be an HvacLaw")
-        for f in fields(self):
-            if f.type in ("float",):
-                object.__setattr__(self, f.name, _num(f.name, getattr(self, f.name)))
+        for fld in fields(self):  # not ``f``: that name is a str above
+            if fld.type in ("float",):
+                object.__setattr__(self, fld.name, _num(fld.name, getattr(self, fld.name)))
         for f in ("payload_kg", "temperature_c", "grade_deg", "wind_ms", "speed_ms"):
             object.__setattr__(self, f, _pair(f, getattr(self, f)))
         self._check_physical()

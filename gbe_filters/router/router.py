@@ -551,6 +551,7 @@ class Router:
             span = (min(times), max(times), min(energies), max(energies), spread)
         gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
         lossless_dev = e_model - e_dev + td.segment_device_j
+        assert td.segment_time_s is not None  # drive() always sets it
         return dataclasses.replace(
             route,
             edge_energy_j=e[0::2],

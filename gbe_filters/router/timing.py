@@ -332,6 +332,7 @@ def kinetic_energy_j(
     v0 = np.concatenate([[0.0], v[:-1]])
     x0 = np.concatenate([[x[0] - v[0] * (t[0] - td.depart_s)], x[:-1]])
     dt = t - t0
+    assert td.segment_start_m is not None  # drive() always sets it
     seg = np.clip(np.searchsorted(td.segment_start_m, x0, side="right") - 1, 0, n_segments - 1)
     vv = np.maximum(v, 1e-6)
     f_road = road_force_n[seg]
