@@ -41,8 +41,9 @@ from __future__ import annotations
 import logging
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass
+from typing import TypeVar
 
 from gbe_filters.atomic import AtomicWriter
 
@@ -119,7 +120,7 @@ class CandumpReader:
             self.bytes_read += nbytes
             yield frames
 
-    def _chunks(self, st: ReaderState) -> Iterator[tuple[CanFrames, ReaderState, LineStats, int]]:
+    def _chunks(self, st: ReaderState) -> Generator[tuple[CanFrames, ReaderState, LineStats, int]]:
         """(frames, position after them, skip counts in them, bytes read) per chunk."""
         delta = LineStats()
         nread = 0
@@ -169,9 +170,10 @@ class CandumpReader:
 
 
 _END = object()
+_T = TypeVar("_T")
 
 
-def _prefetch(gen: Iterator, depth: int = 2) -> Iterator:
+def _prefetch(gen: Generator[_T], depth: int = 2) -> Generator[_T]:
     """Run ``gen`` in a background thread, ``depth`` items ahead (zlib and numpy release the GIL)."""
     import queue
     import threading

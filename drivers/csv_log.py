@@ -55,6 +55,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from typing import cast
 
 import numpy as np
 
@@ -423,12 +424,14 @@ class CsvLog:
         for i in idx:
             x = _numbers(cols[i])
             out = x if out is None else out * x
+        out = cast(np.ndarray, out)  # a spec has at least one column
         out[~np.isfinite(out)] = np.nan
         return out
 
     def _telemetry(self, rows: list[list[str]], lines: np.ndarray) -> Telemetry:
         """Rows of accepted shape -> telemetry of the usable ones (counting the others)."""
         lay, prof = self.layout, self.profile
+        assert lay is not None  # read() resolves the layout before it has rows
         needed = sorted({i for v in lay.index.values() for i in v})
         cols = {i: [r[i] for r in rows] for i in needed}
         n = len(rows)
@@ -471,8 +474,10 @@ class CsvLog:
         tel = self._assemble(value, idx)
         source = self.grade_source
         if source == "elevation":
+            assert self.grade is not None  # the profile has an elevation column
             tel = self.grade.push(tel, self._field(value, "elevation", idx, math.nan))
         elif source == "acceleration":
+            assert self.accel_grade is not None  # the profile has an acceleration column
             tel = self.accel_grade.push(tel, self._field(value, "acceleration", idx, math.nan))
         self.rows += len(tel)
         return tel

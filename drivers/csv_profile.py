@@ -68,6 +68,7 @@ import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, TypeGuard, cast
 
 from gbe_filters.errors import ProfileError
 
@@ -177,7 +178,7 @@ class CsvProfile:
 
 
 # -- parsing ------------------------------------------------------------------
-def _is_int(x: object) -> bool:
+def _is_int(x: object) -> TypeGuard[int]:
     return isinstance(x, int) and not isinstance(x, bool)
 
 
@@ -199,12 +200,12 @@ def _ref_parts(column: object, index: object, where: str) -> ColumnRef:
         alts = column if isinstance(column, list) else [column]
         if not alts or not all(isinstance(a, str) and a.strip() for a in alts):
             raise ProfileError(f"{where}: column must be a non-empty header name or a list of them")
-        names = tuple(a.strip() for a in alts)
+        names = tuple(cast(str, a).strip() for a in alts)  # all str: checked above
     if index is not None and not (_is_int(index) and 0 <= index <= MAX_INDEX):
         raise ProfileError(f"{where}: index must be a whole number 0..{MAX_INDEX} (0 = first column)")
     if not names and index is None:
         raise ProfileError(f'{where}: say which column: column = "Header name" and/or index = N')
-    return ColumnRef(names, index)
+    return ColumnRef(names, cast(int | None, index))  # None or an int in range: checked above
 
 
 def _column_spec(fname: str, d: object, where: str, in_list: bool) -> ColumnSpec:
@@ -323,7 +324,8 @@ def _grade_config(
         raise ProfileError(f"{src}: grade.source must be one of {', '.join(GRADE_SOURCES)}")
     elif source not in cols:
         raise ProfileError(f"{src}: grade.source is {source!r} but [columns] has no {source} column")
-    kw, akw = {}, {}
+    kw: dict[str, Any] = {}
+    akw: dict[str, Any] = {}
     for k, v in t.items():
         if k == "source":
             continue

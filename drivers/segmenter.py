@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -212,7 +213,7 @@ class Segmenter:
         dt = np.diff(x[:, 0])
         gap = (dt > self.config.max_gap_s) | ~np.isfinite(dt) | (dt < 0)
         cuts = np.flatnonzero(gap)
-        lo = 0
+        lo: int | np.integer = 0
         for c in list(cuts) + [None]:
             hi = len(x) if c is None else c + 1
             if hi - lo >= 1:
@@ -269,13 +270,14 @@ class Segmenter:
             c2, cs = self._trace_buffers(len(dt) + 1)
             c2[:, 0] = self._cum2
             rates = c2[:, 1:]
-            self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE])
+            self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE])  # type: ignore[misc]  # *cols: the 5 columns
             dev = rates[DEVICE]
             np.isfinite(dev, out=rates[N_TRACE])  # + measured time
             dev[np.isnan(dev)] = 0.0
             rates *= dt  # the contributions (c2 itself stays: cumsum writes a new array)
             cum2 = np.cumsum(c2, axis=1, out=cs).T  # sequential along the trace: chunk-invariant
         seg = self._seg
+        assert seg is not None  # process() starts a segment before it runs samples
         dist = cum[0]
         first = 0  # first sample index belonging to the segment in progress
         while True:
@@ -298,7 +300,9 @@ class Segmenter:
             inside = v[first:j]
             vmin = min(seg["vmin"], v_b, float(inside.min()) if len(inside) else math.inf)
             vmax = max(seg["vmax"], v_b, float(inside.max()) if len(inside) else -math.inf)
-            at_b2 = None if cum2 is None else cum2[j - 1] + rates[:, j - 1] * alpha
+            at_b2 = (
+                None if cum2 is None else cum2[j - 1] + cast(np.ndarray, rates)[:, j - 1] * alpha
+            )  # set with cum2
             self._emit(seg, at_b, v_b, vmin, vmax, out, at_b2)
             seg = {"cum": at_b, "t": t_b, "v": v_b, "vmin": v_b, "vmax": v_b}
             if at_b2 is not None:
