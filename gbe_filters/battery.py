@@ -33,6 +33,8 @@ compromise between the two slopes.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -138,7 +140,10 @@ def traction_speed_floor(
     an interval [floor, v_max]; the floor is found by bisection.
     """
     lo_v, hi_v = (float(x) for x in speed_range)
-    env = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (temperature, mass, grade_deg, wind)))
+    env = cast(  # the 4 environment arrays, one shape
+        tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (temperature, mass, grade_deg, wind))),
+    )
     lo = np.full(env[0].shape, lo_v)
     hi = np.full(env[0].shape, hi_v)
     ok_lo = wheel_force(lo, *env, vehicle) >= 0.0

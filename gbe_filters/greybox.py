@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -199,8 +200,8 @@ class GreyBoxModel:
 
     def __init__(
         self,
-        theta: dict[str, ArrayLike],
-        cov: dict[str, ArrayLike],
+        theta: Mapping[str, ArrayLike],
+        cov: Mapping[str, ArrayLike],
         unit_distance_m: float = 500.0,
         wind_switch_ms: float = WIND_SWITCH_MS,
         hysteresis_ms: tuple[float, float] = (-12.0, -10.0),
@@ -377,7 +378,7 @@ class GreyBoxModel:
         return self.with_parameters(th, cv)
 
     def with_parameters(
-        self, theta: dict[str, ArrayLike], cov: dict[str, ArrayLike], metadata: dict | None = None
+        self, theta: Mapping[str, ArrayLike], cov: Mapping[str, ArrayLike], metadata: dict | None = None
     ) -> GreyBoxModel:
         """A copy with theta and covariance of both regimes replaced (everything else kept).
 

@@ -52,7 +52,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -170,6 +170,7 @@ def fit_beta3(cfg: TrainingConfig, rng: np.random.Generator) -> tuple[float, flo
     Returns (b_31, its variance, per-set coefficients).
     """
     veh = cfg.vehicle
+    assert cfg.params is not None  # TrainingConfig.__post_init__ sets it
     winds = environment_sets(cfg.n_drag_sets, rng, wind=TAIL_WIND, ranges=veh.ranges)["wind_ms"]
     v = speed_sets(cfg.n_drag_sets, cfg.n_points, rng, veh.speed_ms)
     y = cfg.unit_distance_m * drag_force(v, winds[:, None], cfg.params)  # S1
@@ -324,7 +325,8 @@ def fit_model(
         kriging_info[regime] = kinfo | {"n_sets": int(mask.sum())}
 
     skip = ("params", "vehicle", "plant")
-    meta = {
+    assert cfg.params is not None  # TrainingConfig.__post_init__ sets it
+    meta: dict[str, Any] = {
         "created_by": "gbe fit",
         "config": {k: v for k, v in asdict(cfg).items() if k not in skip} | {"params": cfg.params.to_dict()},
         "b3_1_sets": cfg.n_drag_sets,
@@ -403,8 +405,8 @@ def traction_sets(
     speed range (steep descents) are dropped.
     """
     lo, hi = vehicle.speed_ms
-    cols = [env[k] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
-    floor = traction_speed_floor(*cols, (lo, hi), vehicle)
+    t, m, g, w = (env[k] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms"))  # named: typed arity
+    floor = traction_speed_floor(t, m, g, w, (lo, hi), vehicle)
     keep = np.isfinite(floor) & (hi - floor >= MIN_TRACTION_SPAN * (hi - lo))
     f = floor[keep, None]
     return _subset(env, keep), f + (v[keep] - lo) * (hi - f) / (hi - lo)
@@ -417,10 +419,12 @@ def plant_energy(
     progress: Callable[[int, str], None] | None = None,
 ) -> np.ndarray:
     """S3's noise-free training outputs (J per unit distance), shape of ``v`` (sets x points)."""
-    cols = [env[k][:, None] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
+    t, m, g, w = (
+        env[k][:, None] for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
+    )  # named: typed arity
     if cfg.plant == "fastsim":
         from .fastsim_plant import cruise_energy
 
         tick = (lambda n: progress(n, "fastsim")) if progress else None
-        return cruise_energy(cfg.vehicle, v, *cols, distance=cfg.unit_distance_m, progress=tick)
-    return battery_energy(v, *cols, cfg.vehicle, cfg.unit_distance_m)
+        return cruise_energy(cfg.vehicle, v, t, m, g, w, distance=cfg.unit_distance_m, progress=tick)
+    return battery_energy(v, t, m, g, w, cfg.vehicle, cfg.unit_distance_m)

@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -58,6 +58,9 @@ from ..inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from ..physics import PAPER_VEHICLE, baseline_energy, hvac_power
 
 SCENARIOS = ("fig6", "ageing", "mass-step", "hvac-drift")
+
+EnvArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # speed, T, m, grade, wind
+
 FIG6_ENV = (15.0, 1130.0, 0.0, 5.0)
 """T, m, grade, wind of the paper's Fig. 6 co-simulation."""
 
@@ -102,9 +105,9 @@ class Scenario:
     """
 
     name: str
-    env: tuple[np.ndarray, ...]
+    env: EnvArrays
     energy: np.ndarray
-    grid: tuple[np.ndarray, ...]
+    grid: EnvArrays
     truth_grid: Callable[[int], np.ndarray]
     eval_at: np.ndarray
     noise: float
@@ -119,9 +122,7 @@ class Scenario:
         return int(self.energy.shape[0])
 
 
-def _random_env(
-    rng: np.random.Generator, n: int, mass: tuple[float, float] | None = None
-) -> tuple[np.ndarray, ...]:
+def _random_env(rng: np.random.Generator, n: int, mass: tuple[float, float] | None = None) -> EnvArrays:
     t = rng.uniform(*TABLE_IV_RANGES["temperature_c"], n)
     m = rng.uniform(*(mass or TABLE_IV_RANGES["mass_kg"]), n)
     g = rng.uniform(*TABLE_IV_RANGES["grade_deg"], n)
@@ -130,10 +131,10 @@ def _random_env(
     return v, t, m, g, w
 
 
-def _random_grid(model: GreyBoxModel, mass: tuple[float, float] | None = None) -> tuple[np.ndarray, ...]:
+def _random_grid(model: GreyBoxModel, mass: tuple[float, float] | None = None) -> EnvArrays:
     grid = _random_env(np.random.default_rng(_GRID_SEED), 300, mass)
     keep = model.energy(*grid) >= _MIN_GRID_ENERGY_J
-    return tuple(a[keep] for a in grid)
+    return cast(EnvArrays, tuple(a[keep] for a in grid))
 
 
 def _eval_points(n: int, n_eval: int) -> np.ndarray:
@@ -167,9 +168,9 @@ def make_scenario(
     if name == "fig6":
         t, m, g, w = FIG6_ENV
         v = rng.uniform(*SPEED_RANGE_MS, n)
-        env = (v, *(np.full(n, x) for x in FIG6_ENV))
+        env = cast(EnvArrays, (v, *(np.full(n, x) for x in FIG6_ENV)))
         gv = np.linspace(*SPEED_RANGE_MS, 40)
-        grid = (gv, *(np.full(gv.shape, x) for x in FIG6_ENV))
+        grid = cast(EnvArrays, (gv, *(np.full(gv.shape, x) for x in FIG6_ENV)))
         e0 = model.energy(*grid)
 
         def truth_grid(k: int) -> np.ndarray:
@@ -184,7 +185,7 @@ def make_scenario(
         e0 = model.energy(*grid)
         no_roll = replace(par, c1=0.0, c2=0.0)
 
-        def delta(x: tuple[np.ndarray, ...], a: Any) -> np.ndarray:
+        def delta(x: EnvArrays, a: Any) -> np.ndarray:
             # Rolling resistance is linear in (c1, c2): E(a c) - E(c) = (a - 1) [E(c) - E(0)].
             return (a - 1.0) * (baseline_energy(*x, params=par) - baseline_energy(*x, params=no_roll))
 
@@ -203,7 +204,7 @@ def make_scenario(
         extra = 150.0
         e0 = model.energy(*grid)
 
-        def dmass(x: tuple[np.ndarray, ...]) -> np.ndarray:
+        def dmass(x: EnvArrays) -> np.ndarray:
             v, t, m, g, w = x
             return baseline_energy(v, t, m + extra, g, w, params=par) - baseline_energy(
                 v, t, m, g, w, params=par
@@ -222,7 +223,7 @@ def make_scenario(
         ramp = True
         e0 = model.energy(*grid)
 
-        def dhvac(x: tuple[np.ndarray, ...]) -> np.ndarray:
+        def dhvac(x: EnvArrays) -> np.ndarray:
             return hvac_power(x[1]) * model.unit_distance_m / x[0]
 
         grid_h = dhvac(grid)
@@ -236,7 +237,7 @@ def make_scenario(
     n_ev = n if name == "fig6" else n_eval
     return Scenario(
         name,
-        tuple(np.asarray(a, dtype=float) for a in env),
+        cast(EnvArrays, tuple(np.asarray(a, dtype=float) for a in env)),
         energy,
         grid,
         truth_grid,
