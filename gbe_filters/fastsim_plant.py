@@ -155,7 +155,7 @@ def fastsim_vehicle(name: str) -> Vehicle:
         eta_regen=min(eta, 1.0),
         aux_w=float(d.get("pwr_aux_base_watts", 0.0)),
         hvac=HvacLaw("none"),
-        **FASTSIM_RANGES,
+        **FASTSIM_RANGES,  # type: ignore[arg-type]  # its keys are the four range fields (pairs)
     )
 
 
@@ -283,7 +283,7 @@ def cruise_energy(
     out = np.empty(flat[0].size)
     per_row = shape[-1] if len(shape) > 1 else 1
     for i in range(out.size):
-        out[i] = _cruise(name, *(float(a[i]) for a in flat), cfg, distance)
+        out[i] = _cruise(name, *(float(a[i]) for a in flat), cfg, distance)  # type: ignore[call-arg, arg-type]  # 5 floats
         if progress is not None and (i + 1) % per_row == 0:
             progress(1)
     log.debug("FASTSim %s: %d cruises", name, out.size)

@@ -171,7 +171,7 @@ def simple_energy(
     grade_deg: ArrayLike,
     params: VehicleParams = PAPER_VEHICLE,
     rolling_coeff: float = SIMPLE_ROLLING_COEFF,
-    distance: float = UNIT_DISTANCE_M,
+    distance: float | np.ndarray = UNIT_DISTANCE_M,  # one, or one per speed
 ) -> np.ndarray:
     """The "simple model" of eq (21): fixed rolling coefficient, no HVAC, no wind."""
     v = np.asarray(speed, dtype=float)

@@ -64,7 +64,7 @@ import os
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NotRequired, TypedDict
 
 from .errors import VehicleError
 from .fileio import read_limited
@@ -112,6 +112,21 @@ _REQUIRED_SECTIONS = ("mass", "aero", "rolling", "drivetrain", "hvac")
 _TOP = {"name", "description"}
 
 
+class RollingFields(TypedDict):
+    """The rolling-resistance fields of :class:`Vehicle` a vehicle file's [rolling] section gives."""
+
+    c1: float
+    c2: float
+    c3: float
+    rolling_linear_n_per_ms: NotRequired[float]
+
+
+class _AeroFields(TypedDict):
+    cd: float
+    area_m2: float
+    rho: float
+
+
 def _number(src: str, key: str, x: Any) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise VehicleError(f"{src}: {key} must be a number (got {x!r})")
@@ -126,7 +141,7 @@ def road_load_to_rolling(
     k_aero: float,
     c3: float = 0.0,
     test_temperature_c: float = 20.0,
-) -> dict[str, float]:
+) -> RollingFields:
     """Road-load coefficients F = A + B v + C v^2 (SI) -> rolling fields of :class:`Vehicle` (module docstring)."""
     if not (a_n >= 0 and b_n_per_ms >= 0 and c_n_per_ms2 > 0 and test_mass_kg > 0):
         raise VehicleError("road-load coefficients need A >= 0, B >= 0, C > 0 and a test mass > 0")
@@ -167,7 +182,7 @@ def _check_keys(src: str, d: dict) -> None:
             raise VehicleError(f"{src}: missing key(s) in [{sec}]: {', '.join(miss)}")
 
 
-def _aero(src: str, a: dict) -> dict[str, float]:
+def _aero(src: str, a: dict) -> _AeroFields:
     rho = _number(src, "aero.air_density", a.get("air_density", PAPER.rho))
     if "cda_m2" in a:
         if "frontal_area_m2" in a:
@@ -187,7 +202,7 @@ def _aero(src: str, a: dict) -> dict[str, float]:
     }
 
 
-def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> dict[str, float]:
+def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> RollingFields:
     model = r["model"]
     allowed = {
         "paper": ({"c1", "c2", "c3"}, set()),
@@ -260,7 +275,9 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
         regen_kw = _number(src, "drivetrain.regen_max_kw", dt.get("regen_max_kw", math.inf))
         hv = dict(d["hvac"])
         hvac = HvacLaw(**hv)
-        ranges = {k: tuple(v) if isinstance(v, list) else v for k, v in d.get("ranges", {}).items()}
+        ranges: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in d.get("ranges", {}).items()
+        }
         return Vehicle(
             name=name,
             description=desc,

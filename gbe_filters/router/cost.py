@@ -40,6 +40,7 @@ re-weight (``benchmarks/bench_router.py``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 
@@ -177,7 +178,7 @@ class EdgeCosts:
         """Expected speed-change energy of a route at its speeds: (start from rest, per arc), J (:mod:`.kinetic`)."""
         if self.train is None:
             return 0.0, np.zeros(arcs.shape)
-        j = self.junctions
+        j = cast(dict, self.junctions)  # edge_costs() sets it with train
         per_arc = arc_kinetic_j(
             self.train,
             self.mass_kg,
@@ -265,14 +266,14 @@ def edge_costs(
     local: LocalField | None = None,
     speed_fraction: tuple[float, float] = (0.6, 1.0),
     regen: RegenLimits | None = None,
-    segments: dict[str, np.ndarray] | None = None,
+    segments: dict[str, Any] | None = None,  # arrays, and the per-arc junction arrays once built
     train: Drivetrain | None = None,
 ) -> EdgeCosts:
     """Re-weight every segment for ``model`` and the environment (one vectorised pass).
 
     ``train``: a lossy drivetrain's expected speed-change energy is added to the arcs (:mod:`.kinetic`).
     """
-    seg = segments if segments is not None else segment_arrays(network)
+    seg: dict[str, Any] = segments if segments is not None else segment_arrays(network)
     regen = regen or RegenLimits()
     temp, wind = edge_conditions(seg["direction"], seg["midpoint"], env, local)
     beta = coefficients(model, temp, env.mass_kg, wind)

@@ -30,6 +30,8 @@ lossless drivetrain every term is zero.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from .network import Network
@@ -68,7 +70,7 @@ def junction_arrays(network: Network) -> dict[str, np.ndarray]:
 
 
 def unrecovered_j(
-    train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndarray, decel: float = STOP_DECEL_MS2
+    train: Drivetrain, mass_kg: float, v1: np.ndarray, v2: np.ndarray | float, decel: float = STOP_DECEL_MS2
 ):
     """Kinetic energy (J, at the wheel) a brake from v1 to v2 at ``decel`` cannot regenerate.
 
@@ -118,7 +120,7 @@ def arc_kinetic_j(
     a2, i2, b2 = v_a * v_a, v_i * v_i, v_b * v_b
     if reach_a_m is not None:  # a short edge is left, or entered, below its speed (half of it to speed up)
         a2 = np.minimum(a2, i2 + START_ACCEL_MS2 * reach_a_m)
-        b2 = np.minimum(b2, i2 + START_ACCEL_MS2 * reach_b_m)
+        b2 = np.minimum(b2, i2 + START_ACCEL_MS2 * cast(np.ndarray, reach_b_m))  # given with reach_a_m
         v_a = np.sqrt(a2)
     approach2 = np.minimum(a2, i2)
     gains = np.maximum(i2 - a2, 0.0) + np.maximum(b2 - i2, 0.0)
