@@ -87,8 +87,9 @@ prior (or the base model given).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -172,7 +173,7 @@ def _check_stack(thetas: ArrayLike, covs: ArrayLike) -> tuple[np.ndarray, np.nda
 def _spread(z: np.ndarray, W: list[np.ndarray], method: str) -> tuple[np.ndarray, float]:
     """Between-vehicle spread T (scaled units) and the heterogeneity indicator."""
     n, p = z.shape
-    S = sum(W)
+    S = cast(np.ndarray, sum(W))  # W: one matrix per vehicle, at least one
     Sinv = _inv_cov(S)
     m = Sinv @ sum(Wi @ zi for Wi, zi in zip(W, z))
     d = z - m
@@ -416,13 +417,25 @@ def _posts(posteriors: list[VehiclePosterior]) -> list[VehiclePosterior]:
     return posts
 
 
+def _fusion_meta(f: Fusion | None) -> dict[str, Any]:
+    """A regime's entry of the fleet prior's metadata."""
+    if f is None:
+        return {"fused": False, "vehicles": 0}
+    return {
+        "fused": True,
+        "vehicles": f.n,
+        "common_prior": f.common_prior,
+        "heterogeneity_q_minus_df": f.q_trace,
+    }
+
+
 def fleet_prior(
     posteriors: list[VehiclePosterior],
     base_model: GreyBoxModel | None = None,
     spread: str = "dl",
     min_updates: int = DEFAULT_MIN_UPDATES,
     common_prior: bool = True,
-    exclude: dict[str, set[str] | list[str]] | None = None,
+    exclude: Mapping[str, set[str] | list[str]] | None = None,
 ) -> FleetPrior:
     """Fleet prior for new vehicles of the same type (see the module docstring).
 
@@ -443,7 +456,8 @@ def fleet_prior(
     FleetPrior
     """
     posts = _posts(posteriors)
-    theta, cov, fusions, used = {}, {}, {}, {}
+    theta, cov, used = {}, {}, {}
+    fusions: dict[str, Fusion | None] = {}
     excl = {r: set((exclude or {}).get(r, ())) for r in REGIMES}
     for r in REGIMES:
         sel = [p for p in _used(posts, r, max(int(min_updates), 0)) if p.vehicle not in excl[r]]
@@ -467,19 +481,7 @@ def fleet_prior(
         "spread": spread,
         "min_updates": int(min_updates),
         "excluded": {r: sorted(excl[r]) for r in REGIMES},
-        "regimes": {
-            r: (
-                {"fused": False, "vehicles": 0}
-                if fusions[r] is None
-                else {
-                    "fused": True,
-                    "vehicles": fusions[r].n,
-                    "common_prior": fusions[r].common_prior,
-                    "heterogeneity_q_minus_df": fusions[r].q_trace,
-                }
-            )
-            for r in REGIMES
-        },
+        "regimes": {r: _fusion_meta(fusions[r]) for r in REGIMES},
     }
     kw: dict[str, Any] = {}
     if base_model is not None:

@@ -56,7 +56,7 @@ import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypedDict, cast
 
 import numpy as np
 
@@ -361,6 +361,13 @@ class PreparedSegment(NamedTuple):
     split: tuple | None = None
 
 
+class _RegimeCounts(TypedDict):
+    """Update counts of one regime's estimator, kept by :class:`OnlineModel`."""
+
+    accepted: int
+    rejected_by: dict[str, int]
+
+
 def _is_estimator(obj: Any) -> bool:
     return all(hasattr(obj, m) for m in PROTOCOL_MEMBERS)
 
@@ -421,12 +428,15 @@ class OnlineModel:
         ranges = getattr(model, "ranges", None)
         self.ranges: dict[str, tuple[float, float]] = dict(ranges) if ranges else dict(TABLE_IV_RANGES)
         sr = cfg.speed_range
-        self.speed_range = self.ranges.get("speed_ms", SPEED_RANGE_MS) if sr == "model" else sr
+        # OnlineConfig leaves (lo, hi), "model" or None: "model" is replaced here
+        self.speed_range = cast(
+            tuple[float, float] | None, self.ranges.get("speed_ms", SPEED_RANGE_MS) if sr == "model" else sr
+        )
         self.n_segments = 0
         self.n_updated = 0
         self.n_extrapolated = 0
         self.skipped: dict[str, int] = dict.fromkeys(SKIP_REASONS, 0)
-        self._counts = {r: {"accepted": 0, "rejected_by": {}} for r in REGIMES}
+        self._counts: dict[str, _RegimeCounts] = {r: {"accepted": 0, "rejected_by": {}} for r in REGIMES}
         self._paper = PaperPath(cfg.paper_batch, cfg.paper_min_points, cfg.env_tol, model.tail_basis)
 
     def _noise_model(self) -> str:
@@ -595,13 +605,14 @@ class OnlineModel:
         trace-integrated ones bring theirs, extended for an estimator with
         link terms (:meth:`_link_terms`).
         """
+        phi = cast(np.ndarray, p.phi)  # callers have skipped the segments without a regressor
         if not p.traced:
-            return (*self._link(p.phi, est, p.vals[0]), math.nan)
+            return (*self._link(phi, est, p.vals[0]), math.nan)
         gross = p.split[4] if p.split is not None else math.nan
         links = getattr(est, "link_terms", ())
         if p.split is not None and links:
-            return (*self._link_terms(p.phi, p.known, p.split, regime, links), gross)
-        return p.phi, p.known, gross
+            return (*self._link_terms(phi, p.known, p.split, regime, links), gross)
+        return phi, p.known, gross
 
     def _link_terms(
         self, phi: np.ndarray, known: float, split: tuple, regime: str, links: Sequence[str]
@@ -709,6 +720,7 @@ class OnlineModel:
         if update:
             self.n_segments += 1
         if phi is None:
+            assert reason is not None  # prepare() gives a segment without a regressor a skip reason
             if update:
                 self.skipped[reason] += 1
             return SegmentUpdate("skipped", None, meas, reason=reason)

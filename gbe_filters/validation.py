@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from .inputs import ExtrapolationWarning
 from .physics import SIMPLE_ROLLING_COEFF, simple_energy
 from .sampling import environment_sets
 from .vehicle import PAPER, Vehicle
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .hvac import HvacLawName
 
 SINGULAR_FRACTION = 0.05
 TABLE_VI = [(15.0, 131.2), (-5.0, 177.7)]
@@ -118,7 +122,9 @@ def test_points(ranges: dict[str, tuple[float, float]], n_test: int, seed: int) 
     return {"speed": v, **env}
 
 
-def plant_truth(model: GreyBoxModel, pts: dict[str, np.ndarray], hvac: str | None = None) -> np.ndarray:
+def plant_truth(
+    model: GreyBoxModel, pts: dict[str, np.ndarray], hvac: HvacLawName | None = None
+) -> np.ndarray:
     """Energy per unit distance of the model's own plant at the test points (J)."""
     args = (pts["speed"], pts["temperature_c"], pts["mass_kg"], pts["grade_deg"], pts["wind_ms"])
     if model.plant == "fastsim":

@@ -33,7 +33,7 @@ import logging
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -63,11 +63,11 @@ def _is_log_name(name: str) -> bool:
     return not name.startswith(".") and n.endswith(LOG_SUFFIXES)
 
 
-def find_logs(inputs: list[str | os.PathLike]) -> list[tuple[str, str]]:
+def find_logs(inputs: Sequence[str | os.PathLike[str]]) -> list[tuple[str, str]]:
     """(absolute path, name the vehicle key is matched on) of every log; raises :class:`FleetInputError`."""
     out: list[tuple[str, str]] = []
     seen: set[str] = set()
-    for item in map(os.fspath, inputs):
+    for item in map(os.fspath, inputs):  # type: ignore[arg-type]  # mypy cannot resolve the overload over a union
         if os.path.isdir(item):
             found = sorted(
                 os.path.join(d, f) for d, _, files in os.walk(item) for f in files if _is_log_name(f)
@@ -242,7 +242,7 @@ def task_key(vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: boo
     """Deterministic Dask key of a vehicle task (changes when a log file or a setting changes)."""
     from dask.base import tokenize
 
-    ident = []
+    ident: list[tuple[str, int | None, int | None]] = []
     for p in logs:
         try:
             st = os.stat(p)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,10 +58,10 @@ class LogFrames:
                 self.reader.stats = stats  # count into the caller's object
         elif self.candump:
             state = ReaderState.from_dict(position) if position else None
-            self.reader: Any = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
+            self.reader = CandumpReader(path, chunk_bytes=chunk_bytes, state=state, stats=stats)
         else:
-            state = PycanState.from_dict(position) if position else None
-            self.reader = PycanReader(path, chunk_frames=max(chunk_bytes // 40, 1), state=state, stats=stats)
+            pstate = PycanState.from_dict(position) if position else None  # not ``state``: another type
+            self.reader = PycanReader(path, chunk_frames=max(chunk_bytes // 40, 1), state=pstate, stats=stats)
 
     @property
     def stats(self) -> LineStats:
@@ -98,7 +99,7 @@ class ReplayResult:
 
 
 def replay_logs(
-    paths: list[str | os.PathLike],
+    paths: Sequence[str | os.PathLike[str]],
     config: ReplayConfig | None = None,
     *,
     estimator: EstimatorSpec | None = None,
@@ -117,7 +118,7 @@ def replay_logs(
     pipe.tracker.keep_rows = keep_rows
     total = LineStats()
     logs, rows = [], []
-    for path in map(os.fspath, paths):
+    for path in map(os.fspath, paths):  # type: ignore[arg-type]  # mypy cannot resolve the overload over a union
         before = pipe.decoder.stats.frames if pipe.decoder is not None else 0
         frames = LogFrames(path, config.chunk_bytes, None, LineStats(), pipe.csv_profile)
         pipe.start_trip(os.path.basename(path))

@@ -127,9 +127,11 @@ def longrun_health(
     y_true = 0.0
     while done < n_updates:
         v = rng.uniform(*SPEED_RANGE_MS)
-        env = [rng.uniform(*TABLE_IV_RANGES[k]) for k in ("temperature_c", "mass_kg", "grade_deg")]
+        t_c, m_kg, g_deg = (
+            rng.uniform(*TABLE_IV_RANGES[k]) for k in ("temperature_c", "mass_kg", "grade_deg")
+        )
         w = rng.uniform(-10.0, TABLE_IV_RANGES["wind_ms"][1])
-        phi = regressor(v, *env, w)
+        phi = regressor(v, t_c, m_kg, g_deg, w)
         last = done + stretch >= n_updates
         y_true = float(phi @ theta_true) * ((1.0 + change) if last else 1.0)
         r = (noise_rel * y_true) ** 2

@@ -845,7 +845,7 @@ class ImmEstimator:
         else:
             ph, B = as_regressor(phi, self._shape), self._B
         r = measurement_variance(noise_var)
-        if type(r) is str:
+        if isinstance(r, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(r)
         fa = ph @ B  # [psi, phi^T theta0]
         G = self._G
@@ -853,7 +853,7 @@ class ImmEstimator:
         if not math.isfinite(yr):
             return self._reject("nonfinite_input")
         out = self._core.update(fa[:G], yr, r)
-        if type(out) is str:
+        if isinstance(out, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(out)
         self.n_updates += 1
         return UpdateResult(True, out[0], out[1], False, 0, False, None)

@@ -153,14 +153,14 @@ class KalmanEstimator(SquareRootEstimator):
         """filterpy-equivalent ``predict(); update(y, R=noise_var, H=phi^T)``."""
         ps = self._regressor(phi)
         r = self._noise(noise_var)
-        if type(r) is str:
+        if isinstance(r, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(r)
         pred = self._predict_cov()
         if pred is None:
             return self._reject("not_spd")
         M, kappa, mub, bounded = pred
         out = self._potter(M, kappa, mub, ps, float(y), r)
-        if type(out) is str:
+        if isinstance(out, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(out)
         M, e, D = out
         nclip = self._commit(M, kappa, mub, bounded)

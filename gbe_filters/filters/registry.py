@@ -48,7 +48,7 @@ import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from ..errors import EstimatorError, EstimatorStateError, InputError
 
@@ -437,7 +437,9 @@ def restore_estimator(d: Any) -> Estimator:
     _load_builtin()
     if not isinstance(d, dict):
         raise EstimatorStateError("estimator state is not a JSON object")
-    entry = _REGISTRY.get(d.get("kind")) if isinstance(d.get("kind"), str) else None
+    entry = (
+        _REGISTRY.get(cast(str, d.get("kind"))) if isinstance(d.get("kind"), str) else None
+    )  # a str: checked
     if entry is None:  # e.g. "kf-rw" is stored as the class kind "kf"; unknown kinds are refused there
         from .square_root import SquareRootEstimator
 

@@ -80,7 +80,7 @@ class RLS(SquareRootEstimator):
             if not 0.0 < r < math.inf:
                 return self._reject("bad_noise_var" if math.isfinite(r) else "nonfinite_input")
         out = self._potter(self._M, self._kappa, self._mub, ph, float(y), self._lam * r)  # eq (14), (15)
-        if type(out) is str:
+        if isinstance(out, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(out)
         M, e, D = out
         # The 1/lambda of eq (16): a scalar unless the variance bound may bite.

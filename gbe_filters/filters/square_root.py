@@ -411,6 +411,8 @@ class SquareRootEstimator:
         """
         if self._lo is None:
             return 0
+        # _set_band() sets _lo, _hi, _mid and _half together
+        assert self._hi is not None and self._mid is not None and self._half is not None
         n = self._n
         th = M[:, n]
         mid, half = self._mid, self._half

@@ -23,6 +23,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 def _lonlat(network: Network, xy: np.ndarray) -> list[list[float]]:
+    assert network.geo is not None  # route_geojson() has checked
     lon, lat = network.geo.to_lonlat(xy[:, 0], xy[:, 1])
     return [
         [round(float(a), 7), round(float(b), 7)]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -49,7 +49,7 @@ def route_figure(
         fig = Figure(figsize=(7, 7), dpi=110)
         ax = fig.subplots()
     else:
-        fig = ax.figure
+        fig = cast(Figure, ax.figure)  # an Axes of a top-level Figure (a SubFigure has no tight_layout)
     ax.add_collection(LineCollection(list(network.shapes), colors="0.8", linewidths=0.6, zorder=1))
     for k, (name, r) in enumerate(routes.items()):
         segs = [network.shapes[i] for i in r.index]
