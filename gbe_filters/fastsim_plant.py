@@ -264,7 +264,7 @@ def cruise_energy(
     grade_deg: ArrayLike,
     wind: ArrayLike,
     distance: float = 500.0,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,  # its return value is ignored
     config: CruiseConfig | None = None,
 ) -> np.ndarray:
     """Steady-state battery energy (J per ``distance``) of FASTSim cruises, one run per point (module docstring).

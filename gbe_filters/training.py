@@ -223,7 +223,7 @@ def s5_paper(a: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _kriging_sets(
-    v: np.ndarray, yn: np.ndarray, chunk: int, tick: Callable[[int], None] | None
+    v: np.ndarray, yn: np.ndarray, chunk: int, tick: Callable[[int], object] | None
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     betas, covs, sig, eta = [], [], [], []
     for s in range(0, v.shape[0], chunk):
@@ -244,7 +244,7 @@ def _subset(env: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarra
 
 def fit_model(
     cfg: TrainingConfig | None = None,
-    progress: Callable[[int, str], None] | None = None,
+    progress: Callable[[int, str], object] | None = None,  # its return value is ignored
 ) -> GreyBoxModel:
     """Run S1-S5 and return the fitted :class:`GreyBoxModel`.
 
@@ -416,7 +416,7 @@ def plant_energy(
     cfg: TrainingConfig,
     v: np.ndarray,
     env: dict[str, np.ndarray],
-    progress: Callable[[int, str], None] | None = None,
+    progress: Callable[[int, str], object] | None = None,  # its return value is ignored
 ) -> np.ndarray:
     """S3's noise-free training outputs (J per unit distance), shape of ``v`` (sets x points)."""
     t, m, g, w = (

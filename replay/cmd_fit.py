@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Literal
 
 from .argtypes import count_between, noise_fraction, seed
 
@@ -94,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.vehicle_file import resolve_vehicle
 
     vehicle = resolve_vehicle(args.vehicle)
-    plant = args.plant or ("fastsim" if args.vehicle.startswith("fastsim:") else "physics")
+    plant: Literal["physics", "fastsim"] = args.plant or (
+        "fastsim" if args.vehicle.startswith("fastsim:") else "physics"
+    )  # --plant has these choices
     sets, points = FASTSIM_SIZE if plant == "fastsim" else PHYSICS_SIZE
     cfg = TrainingConfig(
         n_sets=sets if args.sets is None else args.sets,

@@ -38,10 +38,13 @@ import sys
 import time
 import zlib
 from contextlib import ExitStack
-from typing import Any
+from typing import TYPE_CHECKING, Any, BinaryIO, cast
 
 from .argtypes import positive_int
 from .pipeline_args import add_pipeline_args
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .logreplay import LogFrames
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -150,7 +153,7 @@ class _Csv:
     def __init__(self, out: str) -> None:
         self.out = out
         self.partial = out + ".partial"
-        self.fh = None
+        self.fh: BinaryIO | None = None
         self.bytes = 0
         self.crc = 0
 
@@ -162,6 +165,7 @@ class _Csv:
 
     def write(self, text: str) -> None:
         data = text.encode("utf-8")
+        assert self.fh is not None  # create() or reopen() has opened it
         self.fh.write(data)
         self.bytes += len(data)
         self.crc = zlib.crc32(data, self.crc)
@@ -254,7 +258,7 @@ class _Run:
         self.file, self.position, self.finished = 0, None, False
         self.stats = [LineStats() for _ in self.logs]
         self.csv = None if args.out is None else _Csv(args.out)
-        self.frames = None
+        self.frames: LogFrames | None = None
         if args.resume:
             self._resume()
         elif self.csv is not None:
@@ -270,9 +274,11 @@ class _Run:
         ck = load_checkpoint(a.checkpoint)
         if ck.get("kind") != "replay":
             raise CheckpointError(f"checkpoint {a.checkpoint} is not from gbe replay")
-        compare_identities(ck.get("inputs"), self.inputs, a.checkpoint)
+        compare_identities(
+            ck.get("inputs"), cast(dict[str, Any], self.inputs), a.checkpoint
+        )  # set with --checkpoint
         if ck.get("settings") != self.settings:
-            old = ck.get("settings") if isinstance(ck.get("settings"), dict) else {}
+            old = cast(dict, ck.get("settings")) if isinstance(ck.get("settings"), dict) else {}
             diff = sorted(k for k in self.settings if self.settings[k] != old.get(k))
             raise CheckpointError(
                 f"checkpoint {a.checkpoint} was made with other options ({', '.join(diff)})"
@@ -340,8 +346,8 @@ class _Run:
             last = self.frames.progress()
             for chunk in self.frames:
                 rows = self.pipe.feed(chunk)
-                if self.csv is not None and rows:
-                    self.csv.write(format_rows(rows))
+                if self.csv is not None and rows:  # with a CSV the tracker keeps rows: none is None
+                    self.csv.write(format_rows(cast("list[dict[str, Any]]", rows)))
                 since += len(rows)
                 if self.args.checkpoint and since >= self.args.checkpoint_every:
                     self.checkpoint(False)

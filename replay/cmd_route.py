@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from typing import TYPE_CHECKING
 
 from .argtypes import (
     accept_dash_values,
@@ -56,6 +57,9 @@ from .argtypes import (
     time_budget,
     wind_speed,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gbe_filters.router.places import Snap
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -240,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
 
     net_path, origin, destination = _inputs(args)
     network = Network.from_sumo(net_path, flat=args.flat)
-    snaps = {k: None for k in ("from", "to")}
+    snaps: dict[str, Snap | None] = {k: None for k in ("from", "to")}
     if isinstance(origin, Place) or isinstance(destination, Place):
         from gbe_filters.router.places import snap
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from typing import Any
+from typing import Any, cast
 
 from .argtypes import (
     accept_dash_values,
@@ -260,7 +260,8 @@ def run(args: argparse.Namespace) -> int:
         loop = CanLoop(writer, args.via_can, bus, args.realtime) if (writer or bus or args.via_can) else None
         for tel in sim.telemetry():
             feed = tel if loop is None else loop.feed(tel, sim.last_trace)
-            rows.extend(tracker.process_many(segmenter.push(feed)))
+            # the tracker keeps rows (keep_rows is left True): none is None
+            rows.extend(cast("list[dict[str, Any]]", tracker.process_many(segmenter.push(feed))))
         if args.out is not None:
             write_atomic(args.out, format_rows(rows, header=True))
         # the CAN log is committed when the with-block ends without an exception

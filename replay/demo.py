@@ -23,7 +23,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -200,7 +200,8 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
             except InputError:
                 offline_pred.append(math.nan)
             for name, tr in trackers.items():
-                rows[name].append(tr.process(seg))  # one tracker per estimator, same segments
+                # one tracker per estimator, same segments; it keeps rows (keep_rows left True): never None
+                rows[name].append(cast("dict[str, Any]", tr.process(seg)))
             bar.update(1)
             if len(offline_pred) % cfg.replan_every == 0:
                 replan(segmenter.totals["distance_m"])

@@ -16,7 +16,7 @@ import logging
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from gbe_filters.drivers.frames import LineStats
 from gbe_filters.errors import LogError
@@ -117,15 +117,16 @@ def replay_logs(
     pipe = build_pipeline(config, estimator=estimator)
     pipe.tracker.keep_rows = keep_rows
     total = LineStats()
-    logs, rows = [], []
+    logs: list[dict[str, Any]] = []
+    rows: list[dict[str, Any]] = []
     for path in map(os.fspath, paths):  # type: ignore[arg-type]  # mypy cannot resolve the overload over a union
         before = pipe.decoder.stats.frames if pipe.decoder is not None else 0
         frames = LogFrames(path, config.chunk_bytes, None, LineStats(), pipe.csv_profile)
         pipe.start_trip(os.path.basename(path))
         for chunk in frames:
             out = pipe.feed(chunk)
-            if keep_rows:
-                rows.extend(out)
+            if keep_rows:  # the tracker built every row
+                rows.extend(cast("list[dict[str, Any]]", out))
         total.merge(frames.stats)
         n = (pipe.decoder.stats.frames - before) if pipe.decoder is not None else frames.reader.rows
         logger.info(

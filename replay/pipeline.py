@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 from gbe_filters.drivers.can_decode import CanDecoder
 from gbe_filters.drivers.frames import CanFrames, LineStats
@@ -64,7 +64,8 @@ class CanPipeline:
 
         With ``tracker.keep_rows = False`` the rows are not built (``None`` each).
         """
-        tel = chunk if isinstance(chunk, Telemetry) else self.decoder.decode(chunk)
+        # frames come only to a pipeline with a decoder (a CSV one is fed telemetry)
+        tel = chunk if isinstance(chunk, Telemetry) else cast(CanDecoder, self.decoder).decode(chunk)
         return self.tracker.process_many(self.segmenter.push(tel))
 
     def start_trip(self, name: str) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -140,7 +141,7 @@ class OnlineTracker:
         import numpy as np
 
         rec = self.plot_records or []
-        cols = list(zip(*rec)) if rec else [[]] * 6
+        cols: list[Sequence[Any]] = list(zip(*rec)) if rec else [[]] * 6
         return {
             "trip": list(cols[0]),
             "distance_m": np.array(cols[1], float),
@@ -228,6 +229,7 @@ class OnlineTracker:
             if used:
                 trip["stats"].add(pred, meas, steady_update)
         if self.plot_records is not None and used:
+            assert self.reference is not None  # set with plot_records
             try:
                 prior = self.reference.predict(seg)[0]
             except GbeError:
