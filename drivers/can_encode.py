@@ -83,13 +83,13 @@ class TelemetryEncoder:
 
         path = Path(dbc) if dbc is not None else gbe_sim_dbc_path()
         try:
-            # a DBC: a CAN database (a diagnostics one would fail on .messages below)
+            # a CAN database once it has the messages below (a diagnostics one, .cdd, has none)
             self.db = cast("Database", cantools.database.load_file(str(path)))
         except Exception as exc:  # cantools raises many kinds
             raise CanEncodeError(
                 f"{path}: cannot load DBC ({str(exc).splitlines()[0] if str(exc) else exc})"
             ) from None
-        names = {m.name for m in self.db.messages}
+        names = {m.name for m in getattr(self.db, "messages", ())}
         missing = [m for m in self.MESSAGES if m not in names]
         if missing:
             raise CanEncodeError(f"{path}: DBC lacks message(s) {', '.join(missing)}")

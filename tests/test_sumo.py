@@ -22,7 +22,7 @@ from gbe_filters.drivers.sumo import EGO_ID, SumoConfig, SumoCosim, run_cosim
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_route, check_net_file, parse_edge_list
 from gbe_filters.drivers.sumo_plants import SUMO_AIR_DENSITY, physics_power, sumo_energy_params
 from gbe_filters.environment import Environment
-from gbe_filters.errors import GbeError, InputError, SumoError, SumoNetError
+from gbe_filters.errors import CanEncodeError, GbeError, InputError, SumoError, SumoNetError
 from gbe_filters.greybox import PARAM_NAMES
 from gbe_filters.physics import PAPER_VEHICLE, baseline_energy, drag_force, hvac_power
 from gbe_filters.wind import headwind, parse_direction
@@ -212,6 +212,18 @@ def test_can_log_round_trip_decodes_to_the_telemetry(tmp_path):
     )
     odo = sum(v["OdometerDelta"] for v in got["GBE_Vehicle"])
     assert odo == pytest.approx(trace.odometer_m[590], abs=0.5)
+
+
+@pytest.mark.filterwarnings("ignore:cantools.database.diagnostics.Database is deprecated")
+def test_encoder_refuses_a_diagnostics_database_with_a_one_line_error(tmp_path):
+    # cantools loads a .cdd as a diagnostics database, which has no CAN messages (was an AttributeError)
+    cdd = tmp_path / "ecu.cdd"
+    cdd.write_text(
+        '<?xml version="1.0" encoding="utf-8"?>\n<CANDELA><ECUDOC><ECU><VAR><DIAGINST></DIAGINST></VAR>'
+        "</ECU><DATATYPES></DATATYPES></ECUDOC></CANDELA>"
+    )
+    with pytest.raises(CanEncodeError, match=r"ecu\.cdd: DBC lacks message\(s\) GBE_Drive, GBE_Battery"):
+        TelemetryEncoder(dbc=cdd)
 
 
 def test_pack_model_split_multiplies_back_to_the_power():
