@@ -47,7 +47,7 @@ import logging
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from gbe_filters.errors import EstimatorError, EstimatorStateError, InputError
 from gbe_filters.filters.settings import EstimatorSettings
@@ -343,7 +343,9 @@ def restore_estimator(d: Any) -> Estimator:
     _load_builtin()
     if not isinstance(d, dict):
         raise EstimatorStateError("estimator state is not a JSON object")
-    entry = _REGISTRY.get(d.get("kind")) if isinstance(d.get("kind"), str) else None
+    entry = (
+        _REGISTRY.get(cast(str, d.get("kind"))) if isinstance(d.get("kind"), str) else None
+    )  # a str: checked
     if entry is None:  # e.g. "kf-rw" is stored as the class kind "kf"; unknown kinds are refused there
         from gbe_filters.filters.square_root import SquareRootEstimator
 

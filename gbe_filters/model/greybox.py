@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -196,8 +197,8 @@ class GreyBoxModel:
 
     def __init__(
         self,
-        theta: dict[str, ArrayLike],
-        cov: dict[str, ArrayLike],
+        theta: Mapping[str, ArrayLike],
+        cov: Mapping[str, ArrayLike],
         unit_distance_m: float = UNIT_DISTANCE_M,
         wind_switch_ms: float = WIND_SWITCH_MS,
         hysteresis_ms: tuple[float, float] = (-12.0, -10.0),
@@ -374,7 +375,7 @@ class GreyBoxModel:
         return self.with_parameters(th, cv)
 
     def with_parameters(
-        self, theta: dict[str, ArrayLike], cov: dict[str, ArrayLike], metadata: dict | None = None
+        self, theta: Mapping[str, ArrayLike], cov: Mapping[str, ArrayLike], metadata: dict | None = None
     ) -> GreyBoxModel:
         """A copy with theta and covariance of both regimes replaced (everything else kept).
 
