@@ -226,16 +226,21 @@ def grid_query_ms(n: int, pairs_n: int, rng: np.random.Generator) -> dict | None
 
 
 def run(quick: bool = False, pairs: int | None = None, best: int | None = None, seed: int = 0) -> dict:
-    """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``)."""
+    """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``).
+
+    ``quick`` (the tests' smoke run) times one network, Monaco (the smallest: sumolib reads it in ~3 s
+    against ~10 s for the others), with few pairs and one pass.
+    """
     pairs = pairs or (10 if quick else 60)
     best = best or (1 if quick else 5)
+    nets = ("monaco",) if quick else tuple(NETS)
     rng = np.random.default_rng(seed)
     missing = [k for k, f in NETS.items() if not (nets_dir() / f).exists()]
     if missing:
         msg = f"skipped: {', '.join(missing)} not found in {nets_dir()} (real networks live in ../shared)"
         return {"benchmark": "router", "rows": [{"name": msg}], "skipped": msg}
     rows, out = [], {"benchmark": "router", "rows": None}
-    for key in NETS:
+    for key in nets:
         r = bench_net(key, pairs, best, rng)
         out[key] = r
         name = f"{r['net']} ({r['edges']} edges)"

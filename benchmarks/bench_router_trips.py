@@ -111,11 +111,17 @@ def trip_pairs(net: Network, k: int, rng: np.random.Generator) -> list[tuple[int
     return pairs
 
 
+@functools.lru_cache(maxsize=2)
+def flat_network(key: str) -> Network:
+    """The flat network of ``key``, read once for both closed loops (the routers do not change it)."""
+    return Network.from_sumo(nets_dir() / NETS[key], flat=True)
+
+
 def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
     from gbe_filters.replay.closedloop import drive_route
 
     path = nets_dir() / NETS[key]
-    net = Network.from_sumo(path, flat=True)
+    net = flat_network(key)
     router = Router(net, physics_model(), Environment.make(20.0, 1000.0, 0.0, "N"))
     trips = []
     for o, d in trip_pairs(net, k, rng):
@@ -178,7 +184,7 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
     from gbe_filters.replay.closedloop import drive_route
 
     path = nets_dir() / NETS[key]
-    net = Network.from_sumo(path, flat=True)
+    net = flat_network(key)
     model = fit_model(TrainingConfig(vehicle=load_preset(LOSSY_VEHICLE), n_sets=200, n_points=30, seed=1))
     router = Router(net, model, Environment.make(20.0, 1800.0, 0.0, "N"))
     trips = []
@@ -219,16 +225,23 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
 
 
 def run(quick: bool = False, pairs: int | None = None, trips: int | None = None, seed: int = 0) -> dict:
-    """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``)."""
+    """All figures as ``{"benchmark", "rows", ...}`` (see ``python -m benchmarks``).
+
+    ``quick`` (the smoke run of the tests) uses Monaco (the smallest) for the refusals and Braunschweig
+    for the closed loops: reading a real network with sumolib takes 3-10 s, and the full run reads each
+    of the three several times.
+    """
     pairs = pairs or (10 if quick else 200)
-    trips = trips or (2 if quick else 8)
+    trips = trips or (1 if quick else 8)
+    nets = ("monaco",) if quick else tuple(NETS)
+    flat_nets = ("brunswick",) if quick else FLAT_NETS
     missing = [k for k, f in NETS.items() if not (nets_dir() / f).exists()]
     if missing:
         msg = f"skipped: {', '.join(missing)} not found in {nets_dir()} (real networks live in ../shared)"
         return {"benchmark": "router_trips", "rows": [{"name": msg}], "skipped": msg}
     rng = np.random.default_rng(seed)
     rows, out = [], {"benchmark": "router_trips"}
-    for key in NETS:
+    for key in nets:
         r = refusals(key, pairs, rng)
         out[f"refusals_{key}"] = r
         rows.append(
@@ -240,7 +253,7 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
                 "goal": "0 refused",
             }
         )
-    for key in FLAT_NETS:
+    for key in flat_nets:
         c = closed_loop(key, trips, rng)
         out[f"closed_loop_{key}"] = c
         rows.append(
@@ -274,8 +287,8 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
                 "within_3pct": c["expected_plan_within_3pct"],
             }
         )
-    for key in FLAT_NETS:
-        c = lossy_closed_loop(key, max(2, trips * 3 // 4), rng)
+    for key in flat_nets:
+        c = lossy_closed_loop(key, max(1 if quick else 2, trips * 3 // 4), rng)
         out[f"lossy_closed_loop_{key}"] = c
         rows.append(
             {
