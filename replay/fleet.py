@@ -437,9 +437,7 @@ def summarise(
     return res
 
 
-VEHICLE_CSV_COLUMNS = (
-    "vehicle",
-    "logs",
+_SUMMARY_COLUMNS = (
     "frames",
     "segments",
     "segments_updated",
@@ -447,6 +445,13 @@ VEHICLE_CSV_COLUMNS = (
     "energy_out_j",
     "mean_abs_rel_error",
     "mean_abs_rel_error_after_warmup",
+)
+"""The columns of ``vehicles.csv`` copied from each vehicle's replay summary."""
+
+VEHICLE_CSV_COLUMNS = (
+    "vehicle",
+    "logs",
+    *_SUMMARY_COLUMNS,
     "bad_lines",
     "d2_main",
     "df_main",
@@ -468,15 +473,7 @@ def vehicle_rows(res: FleetResult) -> list[dict[str, Any]]:
     for v in res.vehicles:
         s = v["summary"] or {}
         row: dict[str, Any] = {"vehicle": v["vehicle"], "logs": len(v["logs"]), "error": v["error"] or ""}
-        for k in (
-            "frames",
-            "segments",
-            "segments_updated",
-            "distance_m",
-            "energy_out_j",
-            "mean_abs_rel_error",
-            "mean_abs_rel_error_after_warmup",
-        ):
+        for k in _SUMMARY_COLUMNS:
             row[k] = s.get(k)
         row["bad_lines"] = (s.get("bad_lines") or {}).get("total")
         for r in ("main", "tail"):

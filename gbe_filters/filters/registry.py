@@ -383,25 +383,22 @@ def _load_builtin() -> None:
         False,
     )
 
-    def rls(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
-        return RLS.from_model(
-            model,
-            regime,
-            forgetting=s.forgetting,
-            prior_rel_std=s.prior_rel_std,
-            saturation=s.saturation,
-            var_bound=s.var_bound,
-        )
+    def forgetting_kind(cls: Any) -> EstimatorFactory:
+        """``rls`` and ``kf`` (equivalent up to numerics): forgetting, saturation, prior, variance bound."""
 
-    def kf(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
-        return KalmanEstimator.from_model(
-            model,
-            regime,
-            forgetting=s.forgetting,
-            prior_rel_std=s.prior_rel_std,
-            saturation=s.saturation,
-            var_bound=s.var_bound,
-        )
+        def make(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
+            return cls.from_model(
+                model,
+                regime,
+                forgetting=s.forgetting,
+                prior_rel_std=s.prior_rel_std,
+                saturation=s.saturation,
+                var_bound=s.var_bound,
+            )
+
+        return make
+
+    rls, kf = forgetting_kind(RLS), forgetting_kind(KalmanEstimator)
 
     def kf_rw(model: Any, regime: str, s: EstimatorSettings) -> Estimator:
         return KalmanEstimator.from_model(

@@ -82,27 +82,22 @@ EPA_TEST_MASS_ADD_KG = 136.0
 PRESET_DIR = "vehicles"
 DEFAULT_PRESET = "paper"
 
+_ROLLING_MODELS: dict[str, tuple[set[str], set[str]]] = {
+    # rolling.model: (required keys, optional keys)
+    "paper": ({"c1", "c2", "c3"}, set()),
+    "constant": ({"coefficient"}, set()),
+    "road-load": (
+        set(),
+        {"a_n", "b_n_per_ms", "c_n_per_ms2", "a_lbf", "b_lbf_per_mph", "c_lbf_per_mph2"}
+        | {"test_mass_kg", "c3", "test_temperature_c"},
+    ),
+}
+
 _SECTIONS: dict[str, tuple[set[str], set[str]]] = {
     # section: (required keys, optional keys)
     "mass": ({"kerb_kg", "payload_kg"}, {"rotational_factor"}),
     "aero": (set(), {"cd", "frontal_area_m2", "cda_m2", "air_density"}),
-    "rolling": (
-        {"model"},
-        {
-            "coefficient",
-            "c1",
-            "c2",
-            "c3",
-            "a_n",
-            "b_n_per_ms",
-            "c_n_per_ms2",
-            "a_lbf",
-            "b_lbf_per_mph",
-            "c_lbf_per_mph2",
-            "test_mass_kg",
-            "test_temperature_c",
-        },
-    ),
+    "rolling": ({"model"}, set().union(*(req | opt for req, opt in _ROLLING_MODELS.values()))),
     "drivetrain": ({"eta_traction", "eta_regen"}, {"regen_max_kw", "regen_min_speed_kmh"}),
     "auxiliary": (set(), {"base_w"}),
     "hvac": ({"law"}, {"setpoint_c", "heating_w_per_k", "cooling_w_per_k", "base_w", "smoothing_k"}),
@@ -204,24 +199,7 @@ def _aero(src: str, a: dict) -> _AeroFields:
 
 def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> RollingFields:
     model = r["model"]
-    allowed = {
-        "paper": ({"c1", "c2", "c3"}, set()),
-        "constant": ({"coefficient"}, set()),
-        "road-load": (
-            set(),
-            {
-                "a_n",
-                "b_n_per_ms",
-                "c_n_per_ms2",
-                "a_lbf",
-                "b_lbf_per_mph",
-                "c_lbf_per_mph2",
-                "test_mass_kg",
-                "c3",
-                "test_temperature_c",
-            },
-        ),
-    }
+    allowed = _ROLLING_MODELS
     if model not in allowed:
         raise VehicleError(f"{src}: rolling.model must be one of {', '.join(allowed)} (got {model!r})")
     req, opt = allowed[model]
