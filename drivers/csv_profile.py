@@ -72,7 +72,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeGuard, cast
 
-from gbe_filters.errors import ProfileError
+from gbe_filters.checks import number
+from gbe_filters.errors import InputError, ProfileError
 
 from .accel_grade import AccelGradeConfig
 from .can_profile import BUNDLED_PROFILES as CAN_BUNDLED_PROFILES
@@ -246,15 +247,18 @@ def _column_spec(fname: str, d: object, where: str, in_list: bool) -> ColumnSpec
 def _default_value(k: str, v: object, where: str) -> float:
     if k not in CSV_DEFAULTS:
         raise ProfileError(f"{where}: unknown default {k!r} (defaults: {', '.join(CSV_DEFAULTS)})")
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ProfileError(f"{where}.{k} must be a number")
-    v = float(v)
-    if k in ("hvac_w", "aux_w"):
-        if not (math.isnan(v) or math.isfinite(v)):
-            raise ProfileError(f"{where}.{k} must be a finite number or nan (unknown)")
-    elif not math.isfinite(v) or (k == "mass_kg" and v <= 0):
-        raise ProfileError(f"{where}.{k} must be a finite number" + (" > 0" if k == "mass_kg" else ""))
-    return v
+    if k in ("hvac_w", "aux_w") and isinstance(v, float) and math.isnan(v):
+        return v  # nan: unknown (the log's column, else nothing)
+    must = "a finite number or nan (unknown)" if k in ("hvac_w", "aux_w") else None
+    return _number(f"{where}.{k}", v, lo=0.0 if k == "mass_kg" else None, lo_open=True, must=must)
+
+
+def _number(name: str, v: object, **bounds: Any) -> float:
+    """A number of a profile (:func:`gbe_filters.checks.number`), refused as a :class:`ProfileError`."""
+    try:
+        return number(v, name, **bounds)
+    except InputError as exc:
+        raise ProfileError(str(exc)) from None
 
 
 def _table(d: dict, key: str, src: str, allowed: set[str]) -> dict:
@@ -334,9 +338,7 @@ def _grade_config(
         if k == "mode":
             if v not in GRADE_MODES:
                 raise ProfileError(f"{src}: grade.mode must be one of {', '.join(GRADE_MODES)}")
-        elif isinstance(v, bool) or not isinstance(v, int | float):
-            raise ProfileError(f"{src}: grade.{k} must be a number")
-        (akw if k in _ACCEL_GRADE_KEYS else kw)[k] = v if k == "mode" else float(v)
+        (akw if k in _ACCEL_GRADE_KEYS else kw)[k] = v if k == "mode" else _number(f"{src}: grade.{k}", v)
     try:
         return source, GradeConfig(**kw, max_gap_s=max_gap_s), AccelGradeConfig(**akw, max_gap_s=max_gap_s)
     except ValueError as exc:  # InputError: a setting out of range
@@ -374,8 +376,7 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
         else:
             columns[name] = (replace(_column_spec(name, v, where, False), label=name),)
     gap = _table(d, "segmenter", src, {"max_gap_s"}).get("max_gap_s", 5.0)
-    if isinstance(gap, bool) or not isinstance(gap, int | float) or not (math.isfinite(gap) and gap > 0):
-        raise ProfileError(f"{src}: segmenter.max_gap_s must be a number > 0")
+    gap = _number(f"{src}: segmenter.max_gap_s", gap, lo=0.0, lo_open=True)
     defaults = dict(CSV_DEFAULTS)
     for k, v in _table(d, "defaults", src, set(CSV_DEFAULTS)).items():
         defaults[k] = _default_value(k, v, f"{src}: defaults")

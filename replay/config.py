@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import functools
 import logging
-import math
 import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from gbe_filters.checks import optional_number
 from gbe_filters.drivers.can_decode import DecoderConfig
 from gbe_filters.drivers.segmenter import SegmenterConfig
 from gbe_filters.errors import InputError
@@ -80,10 +80,8 @@ class ReplayConfig:
                 )
         if not (isinstance(self.chunk_bytes, int) and self.chunk_bytes >= 1024):
             raise InputError(f"chunk_bytes must be an integer >= 1024, got {self.chunk_bytes!r}")
-        for name, lo, hi in (("mass_kg", 50.0, 100_000.0), ("max_gap_s", 1e-3, 3600.0)):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
-                raise InputError(f"{name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        optional_number(self.mass_kg, "mass_kg", lo=50.0, hi=100_000.0)
+        optional_number(self.max_gap_s, "max_gap_s", lo=1e-3, hi=3600.0)
 
     def load_model(self) -> Any:
         """The model: :attr:`model`, else :attr:`vehicle`'s fitted model, else the bundled default."""

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from gbe_filters.model.parameters import UNIT_DISTANCE_M
+
 from .argtypes import (
     fraction_open,
     gap_s,
@@ -66,8 +68,8 @@ def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
     p.add_argument(
         "--segment-m",
         type=segment_length,
-        default=500.0,
-        help="segment length in m, 1 .. 100000 (default 500)",
+        default=UNIT_DISTANCE_M,
+        help=f"segment length in m, 1 .. 100000 (default {UNIT_DISTANCE_M:g}, the model's unit distance)",
     )
     p.add_argument(
         "--max-speed-range",

@@ -11,6 +11,9 @@ import math
 
 from gbe_filters.errors import InputError
 
+UNIT_DISTANCE_M = 500.0
+"""The paper's unit distance d_u (Section II.A): the model gives the energy to drive it; a segment is one."""
+
 PARAM_NAMES: tuple[str, ...] = (
     "b_m1_1",
     "b_m1_2",

@@ -45,12 +45,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
+from gbe_filters.model.parameters import UNIT_DISTANCE_M
 
 G = 9.81
 """Gravitational acceleration (m/s^2)."""
 
-UNIT_DISTANCE_M = 500.0
-"""The paper's unit distance d_u (Section II.A)."""
 
 HvacMethod = Literal["eq11", "table1"]
 
