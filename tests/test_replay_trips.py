@@ -114,33 +114,12 @@ def test_bad_options_are_one_line_errors(capsys, trips, tmp_path):
 
 
 def test_link_groups_option_reaches_the_estimator(capsys, trips):
-    code, out, err = run(
-        capsys,
-        trips[0],
-        "--profile",
-        "tum-i3",
-        "--vehicle",
-        "bmw-i3-60ah",
-        "--json",
-        "--quiet",
-        "--link-groups",
-        "none",
-    )
+    i3 = ("--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet", "--link-groups")
+    code, out, err = run(capsys, trips[0], *i3, "none")
     assert code == 0, err
     groups = json.loads(out)["correction_groups"]
     assert set(groups) == {"hvac", "rolling", "gravity", "aero"}
-    code, out, err = run(
-        capsys,
-        trips[0],
-        "--profile",
-        "tum-i3",
-        "--vehicle",
-        "bmw-i3-60ah",
-        "--json",
-        "--quiet",
-        "--link-groups",
-        "base,kinetic",
-    )
+    code, out, err = run(capsys, trips[0], *i3, "base,kinetic")
     assert set(json.loads(out)["correction_groups"]) == {
         "hvac",
         "rolling",
