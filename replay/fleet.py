@@ -192,14 +192,7 @@ def replay_vehicle(
     try:
         res = replay_logs(logs, config, keep_rows=keep_rows)
     except GbeError as exc:
-        return {
-            "vehicle": vehicle,
-            "logs": [{"path": p} for p in logs],
-            "summary": None,
-            "posterior": None,
-            "rows_csv": None,
-            "error": str(exc),
-        }
+        return _error_record(vehicle, logs, str(exc))
     return {
         "vehicle": vehicle,
         "logs": res.logs,
@@ -259,16 +252,21 @@ def run_sequential(groups: dict[str, list[str]], config: ReplayConfig, keep_rows
     return [replay_vehicle(v, logs, config, keep_rows) for v, logs in groups.items()]
 
 
-def _error_record(vehicle: str, logs: list[str], exc: BaseException) -> dict[str, Any]:
-    msg = str(exc).splitlines()[0] if str(exc) else ""
+def _error_record(vehicle: str, logs: list[str], error: str) -> dict[str, Any]:
+    """A vehicle's result that failed: its logs, no summary or posterior, the error in one line."""
     return {
         "vehicle": vehicle,
         "logs": [{"path": p} for p in logs],
         "summary": None,
         "posterior": None,
         "rows_csv": None,
-        "error": f"task failed ({type(exc).__name__}: {msg})",
+        "error": error,
     }
+
+
+def _task_failure(exc: BaseException | None) -> str:
+    msg = str(exc).splitlines()[0] if str(exc) else ""
+    return f"task failed ({type(exc).__name__}: {msg})"
 
 
 def run_dask(
@@ -310,7 +308,7 @@ def run_dask(
             if fut.status == "finished":
                 out.append(fut.result())
             else:
-                out.append(_error_record(v, lg, fut.exception()))
+                out.append(_error_record(v, lg, _task_failure(fut.exception())))
                 logger.warning("fleet task of vehicle %s failed: %s", v, out[-1]["error"])
         return out
     finally:
