@@ -41,23 +41,28 @@ CYCLES = ("udds", "hwfet")
 TEMPERATURES = (-5.0, 10.0, 23.0, 35.0)
 
 
-def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> dict:
-    """Segment a FASTSim run with the online segmenter and predict its trip energy with the grey-box."""
-    from gbe_filters.drivers.segmenter import Segmenter
+def run_telemetry(run: dict, temperature_c: float, mass_kg: float):
+    """A FASTSim run as telemetry: its speed, battery and HVAC power; flat, still air, one temperature and mass."""
     from gbe_filters.drivers.telemetry import Telemetry
 
     n = run["t"].size
-    full = np.full
-    tel = Telemetry(
+    return Telemetry(
         run["t"],
         run["speed_ms"],
         run["power_w"],
-        full(n, temperature_c),
+        np.full(n, temperature_c),
         np.zeros(n),
-        full(n, mass_kg),
+        np.full(n, mass_kg),
         np.zeros(n),
         run["hvac_w"],
     )
+
+
+def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> dict:
+    """Segment a FASTSim run with the online segmenter and predict its trip energy with the grey-box."""
+    from gbe_filters.drivers.segmenter import Segmenter
+
+    tel = run_telemetry(run, temperature_c, mass_kg)
     seg = Segmenter()
     segments = seg.push(tel)
     tot = seg.totals
@@ -91,22 +96,10 @@ def trip_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> d
 def trace_prediction(model, run: dict, temperature_c: float, mass_kg: float) -> dict:
     """The trip over its complete segments, predicted with the trace-integrated regressor (no updating)."""
     from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
-    from gbe_filters.drivers.telemetry import Telemetry
     from gbe_filters.filters.online import OnlineModel
     from gbe_filters.model.trace import TraceModel
 
-    n = run["t"].size
-    full = np.full
-    tel = Telemetry(
-        run["t"],
-        run["speed_ms"],
-        run["power_w"],
-        full(n, temperature_c),
-        np.zeros(n),
-        full(n, mass_kg),
-        np.zeros(n),
-        run["hvac_w"],
-    )
+    tel = run_telemetry(run, temperature_c, mass_kg)
     segments = Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(tel)
     frozen = OnlineModel(model, estimator="none")
     pred = sum(frozen.predict(s)[0] for s in segments)
