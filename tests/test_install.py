@@ -237,24 +237,16 @@ def test_wheel_in_a_fresh_venv_imports_every_module_and_runs_compare_and_demo(fr
     )
     assert p.returncode == 0, p.stderr
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    p = subprocess.run(
-        [str(gbe), "compare", "--scenario", "fig6", "--segments", "10", "--json"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=env,
-    )
+
+    def run_gbe(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [str(gbe), *args], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env
+        )
+
+    p = run_gbe("compare", "--scenario", "fig6", "--segments", "10", "--json")
     assert p.returncode == 0, p.stderr
     assert set(json.loads(p.stdout)["estimators"]) >= {"imm", "rls", "kf"}
-    p = subprocess.run(
-        [str(gbe), "demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=env,
-    )
+    p = run_gbe("demo", "--duration", "120", "--out-dir", "out", "--json", "--quiet")
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["segments"] > 0 and s["frames_lost"] == 0 and (tmp_path / "out" / "summary.json").is_file()
