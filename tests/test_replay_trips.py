@@ -38,17 +38,16 @@ def run(capsys, *argv) -> tuple[int, str, str]:
     return code, out, err
 
 
+I3 = ("--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet")
+"""The arguments of a replay of the i3 trips as the i3's own model, with a JSON summary."""
+
+
 def test_many_logs_one_estimator_trips_csv_model_and_plot(capsys, trips, tmp_path):
     seg_csv, model, png = tmp_path / "seg.csv", tmp_path / "next.json", tmp_path / "replay.png"
     code, out, err = run(
         capsys,
         *trips,
-        "--profile",
-        "tum-i3",
-        "--vehicle",
-        "bmw-i3-60ah",
-        "--json",
-        "--quiet",
+        *I3,
         "--out",
         seg_csv,
         "--save-model",
@@ -114,12 +113,11 @@ def test_bad_options_are_one_line_errors(capsys, trips, tmp_path):
 
 
 def test_link_groups_option_reaches_the_estimator(capsys, trips):
-    i3 = ("--profile", "tum-i3", "--vehicle", "bmw-i3-60ah", "--json", "--quiet", "--link-groups")
-    code, out, err = run(capsys, trips[0], *i3, "none")
+    code, out, err = run(capsys, trips[0], *I3, "--link-groups", "none")
     assert code == 0, err
     groups = json.loads(out)["correction_groups"]
     assert set(groups) == {"hvac", "rolling", "gravity", "aero"}
-    code, out, err = run(capsys, trips[0], *i3, "base,kinetic")
+    code, out, err = run(capsys, trips[0], *I3, "--link-groups", "base,kinetic")
     assert set(json.loads(out)["correction_groups"]) == {
         "hvac",
         "rolling",
@@ -138,19 +136,7 @@ def test_hvac_report_says_where_the_device_energy_came_from(capsys, trips, tmp_p
         gz=True,
     )
     seg_csv = tmp_path / "seg.csv"
-    code, out, err = run(
-        capsys,
-        trips[1],
-        bare,
-        "--profile",
-        "tum-i3",
-        "--vehicle",
-        "bmw-i3-60ah",
-        "--json",
-        "--quiet",
-        "--out",
-        seg_csv,
-    )
+    code, out, err = run(capsys, trips[1], bare, *I3, "--out", seg_csv)
     assert code == 0, err
     s = json.loads(out)
     with open(seg_csv, newline="") as fh:
