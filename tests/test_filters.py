@@ -331,3 +331,20 @@ def test_long_run_health_on_poorly_exciting_data(make):
     assert rep.final_rel_error <= 1e-3  # converged to the changed truth at the last stretch
     c = check_state(est)
     assert c["spd"] and c["in_band"] and c["finite"]
+
+
+def test_state_restores_the_class_that_declares_its_kind_not_a_subclass_inheriting_it():
+    """Dispatch on ``kind`` goes through the class hierarchy: a user's ``class Mine(RLS)`` does not take over."""
+    from gbe_filters.filters.square_root import SquareRootEstimator
+
+    class Mine(RLS):  # inherits kind "rls" without declaring it
+        pass
+
+    state = RLS(np.zeros(2), np.eye(2), forgetting=0.99).state_dict()
+    back = SquareRootEstimator.from_state_dict(state)
+    assert type(back) is RLS and back.forgetting == 0.99
+    assert type(Mine.from_state_dict(state)) is Mine  # asked for explicitly, it is the subclass
+    kf = KalmanEstimator(np.zeros(2), np.eye(2), process_noise=1e-3).state_dict()
+    assert type(restore_estimator(kf)) is KalmanEstimator
+    with pytest.raises(EstimatorStateError, match="kind 'ukf'"):
+        SquareRootEstimator.from_state_dict({**state, "kind": "ukf"})

@@ -38,11 +38,9 @@ from gbe_filters.filters.square_root import (
     DEFAULT_VAR_BOUND,
     SquareRootEstimator,
     cholesky_lower,
-    register_kind,
 )
 
 
-@register_kind
 class KalmanEstimator(SquareRootEstimator):
     """Kalman filter with F = I, H = phi^T, fading memory and optional random walk.
 

@@ -31,10 +31,9 @@ from numpy.typing import ArrayLike
 from gbe_filters.errors import InputError
 from gbe_filters.filters.priors import DEFAULT_PRIOR_REL_STD, prior_from_model
 from gbe_filters.filters.protocol import F64, UpdateResult
-from gbe_filters.filters.square_root import DEFAULT_VAR_BOUND, SquareRootEstimator, register_kind
+from gbe_filters.filters.square_root import DEFAULT_VAR_BOUND, SquareRootEstimator
 
 
-@register_kind
 class RLS(SquareRootEstimator):
     """Recursive least squares with forgetting factor (eq 13-16) and saturation.
 

@@ -621,7 +621,7 @@ class SquareRootEstimator:
         kind = d.get("kind")
         if not isinstance(kind, str):
             raise EstimatorStateError(f"estimator state has no valid kind ({kind!r})")
-        target = _KINDS.get(kind) if cls is SquareRootEstimator else cls
+        target = _subclass_of_kind(kind) if cls is SquareRootEstimator else cls
         if target is None or target.kind != kind:
             raise EstimatorStateError(f"estimator state of kind {kind!r} cannot be restored as {cls.kind!r}")
         if d.get("version") != STATE_VERSION:
@@ -691,10 +691,16 @@ class SquareRootEstimator:
         )
 
 
-_KINDS: dict[str, type[SquareRootEstimator]] = {}
+def _subclass_of_kind(kind: str) -> type[SquareRootEstimator] | None:
+    """The subclass that declares ``kind`` itself (breadth first; subclasses inheriting a kind do not count).
 
-
-def register_kind(cls: type[SquareRootEstimator]) -> type[SquareRootEstimator]:
-    """Class decorator: make ``SquareRootEstimator.from_state_dict`` find ``cls`` by its ``kind``."""
-    _KINDS[cls.kind] = cls
-    return cls
+    The class hierarchy is the lookup: there is no second registry beside
+    :mod:`gbe_filters.filters.registry`, whose kinds name factories, not state classes.
+    """
+    todo = list(SquareRootEstimator.__subclasses__())
+    while todo:
+        c = todo.pop(0)
+        if c.__dict__.get("kind") == kind:
+            return c
+        todo.extend(c.__subclasses__())
+    return None
