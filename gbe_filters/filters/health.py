@@ -71,7 +71,7 @@ def check_state(est: SquareRootEstimator) -> dict[str, Any]:
     P = est.P
     th = est.theta
     a = ~est.fixed
-    scale = est._scale
+    scale = est.prior_scale
     Ps = P[np.ix_(a, a)] / np.outer(scale[a], scale[a])
     sym = bool(np.array_equal(P, P.T) or np.abs(P - P.T).max() <= 1e-12 * np.abs(P).max())
     spd = cholesky_lower(np.ascontiguousarray(Ps)) is not None

@@ -293,6 +293,11 @@ class SquareRootEstimator:
         return ~self._active
 
     @property
+    def prior_scale(self) -> np.ndarray:
+        """Each sub-parameter's prior standard deviation (1 where fixed): the units the factor is kept in (a copy)."""
+        return self._scale.copy()
+
+    @property
     def n_rejected(self) -> int:
         """Total number of rejected updates."""
         return sum(self.rejected_by.values())
