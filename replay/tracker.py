@@ -61,7 +61,9 @@ class ErrorStats:
     steady-state figure the paper validates, comparable across regressors);
     ``wape`` -- ``sum |predicted - measured| / sum |measured|`` -- over every
     segment with a prediction (stop-and-go included); ``measured_j`` and
-    ``predicted_j`` sum the same segments.
+    ``predicted_j`` sum the same segments.  Segments outside the model's ranges
+    count too: their prediction is made (flagged extrapolated) even when the
+    model does not learn from them.
     """
 
     n_rel: int = 0
@@ -155,7 +157,13 @@ class OnlineTracker:
     def start_trip(self, name: str, totals: dict[str, float] | None = None) -> None:
         """Errors of the following segments also go to a new trip ``name``; ``totals``: the segmenter's at its start."""
         self.trips.append(
-            {"name": str(name), "segments": 0, "stats": ErrorStats(), "start": dict(totals or {})}
+            {
+                "name": str(name),
+                "segments": 0,
+                "extrapolated": 0,
+                "stats": ErrorStats(),
+                "start": dict(totals or {}),
+            }
         )
 
     def trip_summaries(self, totals: dict[str, float]) -> list[dict[str, Any]]:
@@ -175,6 +183,7 @@ class OnlineTracker:
                     **d,
                     "segments": t["segments"],
                     "segments_compared": st.n_all,
+                    "segments_extrapolated": t["extrapolated"],
                     "measured_j": st.measured_j,
                     "predicted_j": st.predicted_j,
                     "trip_error": st.predicted_j / st.measured_j - 1.0 if st.measured_j else None,
@@ -219,7 +228,9 @@ class OnlineTracker:
         if reason:
             self.reasons[reason] = self.reasons.get(reason, 0) + 1
         steady_update = status in ("updated", "rejected", "buffered") and bool(seg.steady)
-        used = status in ("updated", "rejected", "buffered")
+        # an extrapolated segment the model may not learn from is still predicted: it counts in every total
+        extrap = status == "skipped" and bool(up.extrapolated)
+        used = status in ("updated", "rejected", "buffered") or extrap
         if used:
             self.total.add(pred, meas, steady_update)
             if self.total.n_all > self.warmup:
@@ -227,6 +238,7 @@ class OnlineTracker:
         if self.trips:
             trip = self.trips[-1]
             trip["segments"] += 1
+            trip["extrapolated"] += int(extrap)
             if used:
                 trip["stats"].add(pred, meas, steady_update)
         if self.plot_records is not None and used:
@@ -312,6 +324,7 @@ class OnlineTracker:
             {
                 "name": str(t["name"]),
                 "segments": int(t["segments"]),
+                "extrapolated": int(t.get("extrapolated", 0)),  # absent in checkpoints before it was counted
                 "stats": ErrorStats(**t["stats"]),
                 "start": {str(k): float(v) for k, v in t.get("start", {}).items()},
             }

@@ -203,3 +203,20 @@ def test_hvac_report_in_checkpoints():
     ):
         with pytest.raises(ValueError, match="hvac"):
             back.load_state_dict({**state, "hvac": {**state["hvac"], **bad}})
+
+
+def test_extrapolated_segments_are_predicted_counted_and_in_every_total(capsys, trips):
+    """Outside the model's ranges a prediction is still made, flagged and summed: never 0 J against 0 J (issue 22)."""
+    code, out, err = run(capsys, *trips, *I3, "--mass", "3000")  # the i3 model spans 1245-1695 kg
+    assert code == 0, err
+    s = json.loads(out)
+    assert s["segments"] > 10 and s["segments_extrapolated"] == s["segments"]
+    for t in s["trips"]:
+        assert t["segments"] > 0 and t["segments_compared"] == t["segments"], t
+        assert t["segments_extrapolated"] == t["segments"], t
+        assert t["measured_j"] > 0 and t["predicted_j"] > 0 and t["trip_error"] is not None, t
+    assert s["segments_with_prediction"] == s["segments"]
+    within = json.loads(run(capsys, *trips, *I3)[1])
+    assert all(t["segments_extrapolated"] == 0 for t in within["trips"])
+    # heavier than the model knows: the extrapolated predictions are larger than the in-range ones
+    assert sum(t["predicted_j"] for t in s["trips"]) > sum(t["predicted_j"] for t in within["trips"])
