@@ -431,7 +431,8 @@ class DecoderConfig:
     def build(self, mass_kg: float | None = None) -> CanDecoder:
         """Load the profile and DBCs and bind them into a fresh :class:`CanDecoder`.
 
-        ``mass_kg`` replaces the profile's default mass (used where the bus carries no mass signal).
+        ``mass_kg``: the mass where the bus carries no mass signal (a replay passes ``--mass`` or the model's
+        vehicle's driving mass; without it the library's placeholder, 1100 kg).
         """
         from dataclasses import replace
 

@@ -18,7 +18,6 @@ A profile is a small TOML file::
     wind        = { signal = "HeadwindSpeed", unit = "m/s", positive = "headwind" }  # optional
 
     [defaults]                     # used where an optional field has no signal (or no value yet)
-    mass_kg = 1100.0
     wind_ms = 0.0
     grade_deg = 0.0
 
@@ -141,6 +140,10 @@ def parse_profile(text: str, src: str = "profile", base: Path | None = None) -> 
         signals[name] = [_spec(name, t, src) for t in terms]
     defaults = dict(DEFAULT_FALLBACKS)
     dd = d.get("defaults", {})
+    if isinstance(dd, dict) and "mass_kg" in dd:
+        raise ProfileError(
+            f"{src}: defaults.mass_kg: a profile describes a log's format, not a car: the mass comes from the log's column, --mass or the model's vehicle (--vehicle)"
+        )
     if not isinstance(dd, dict) or set(dd) - set(DEFAULT_FALLBACKS):
         raise ProfileError(f"{src}: [defaults] may only set {', '.join(DEFAULT_FALLBACKS)}")
     for k, v in dd.items():

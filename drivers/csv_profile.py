@@ -32,8 +32,8 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
     [grade]                       # grade from the elevation column (see drivers/elevation.py)
     window_m = 300.0              # or from acceleration = { column = ..., unit = "m/s^2" }: window_s
 
-    [defaults]                    # fields the log does not have
-    mass_kg = 1595.0
+    [defaults]                    # fields the log does not have (not the mass: a profile is not a car)
+    wind_ms = 0.0
 
 Fields: ``time``, ``speed``, ``temperature`` and either ``power`` or both
 ``voltage`` and ``current`` are required; ``hvac_power``, ``aux_power``,
@@ -92,7 +92,11 @@ SUMMED = ("power", "hvac_power", "aux_power")
 """Fields that may be a list of terms (summed)."""
 
 CSV_DEFAULTS = {"mass_kg": 1100.0, "wind_ms": 0.0, "grade_deg": 0.0, "hvac_w": math.nan, "aux_w": math.nan}
-"""Values of the fields a log does not have (paper vehicle mass, still air, flat road, HVAC/aux unknown)."""
+"""Values of the fields a log does not have (still air, flat road, HVAC/aux unknown).
+
+``mass_kg`` is not a profile's to set (a profile describes a file format, not a
+car): the replay sets it with :meth:`CsvProfile.with_defaults` from ``--mass`` or
+the model's vehicle (:attr:`~gbe_filters.model.vehicle.Vehicle.driving_mass_kg`)."""
 
 MAX_FACTORS = 8
 MAX_INDEX = 1_000_000
@@ -378,7 +382,12 @@ def parse_csv_profile(text: str, src: str = "profile") -> CsvProfile:
     gap = _table(d, "segmenter", src, {"max_gap_s"}).get("max_gap_s", 5.0)
     gap = _number(f"{src}: segmenter.max_gap_s", gap, lo=0.0, lo_open=True)
     defaults = dict(CSV_DEFAULTS)
-    for k, v in _table(d, "defaults", src, set(CSV_DEFAULTS)).items():
+    table = _table(d, "defaults", src, set(CSV_DEFAULTS))
+    if "mass_kg" in table:
+        raise ProfileError(
+            f"{src}: defaults.mass_kg: a profile describes a log's format, not a car: the mass comes from the log's column, --mass or the model's vehicle (--vehicle)"
+        )
+    for k, v in table.items():
         defaults[k] = _default_value(k, v, f"{src}: defaults")
     for key in ("name", "description"):
         if not isinstance(d.get(key, ""), str):

@@ -54,7 +54,7 @@ class ReplayConfig:
     vehicle : a vehicle preset name, vehicle file or ``fastsim:NAME``; without ``model`` its model is
         fitted on first use (``gbe fit --vehicle`` defaults, a few seconds); with ``model`` the model's
         vehicle must be this one.
-    mass_kg : vehicle mass when the log has none (overrides the profile's default).
+    mass_kg : vehicle mass when the log has none (default: the model's vehicle's driving mass).
     max_gap_s : time-gap limit of the segmenter; None: the CSV profile's, else the segmenter's.
     chunk_bytes : bytes of log per chunk (performance only).
     """

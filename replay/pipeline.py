@@ -103,15 +103,15 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
     online = OnlineModel(model, config.online, estimator=estimator)
     seg_cfg = config.segmenter
     decoder, csv_profile = None, None
+    # the mass of rows without one: the log's column > --mass > the model's own vehicle (never the profile's)
+    mass = config.mass_kg if config.mass_kg is not None else model.vehicle.driving_mass_kg
     if profile_kind(config.decoder.profile) == "csv":
         if config.decoder.dbc:
             raise InputError(f"profile {config.decoder.profile} is for CSV logs: it takes no DBC")
-        csv_profile = load_csv_profile(config.decoder.profile)
-        if config.mass_kg is not None:
-            csv_profile = csv_profile.with_defaults(mass_kg=config.mass_kg)
+        csv_profile = load_csv_profile(config.decoder.profile).with_defaults(mass_kg=mass)
         seg_cfg = replace(seg_cfg, max_gap_s=csv_profile.max_gap_s)
     else:
-        decoder = config.decoder.build(mass_kg=config.mass_kg)
+        decoder = config.decoder.build(mass_kg=mass)
     if config.max_gap_s is not None:
         seg_cfg = replace(seg_cfg, max_gap_s=config.max_gap_s)
     segmenter = Segmenter(seg_cfg, TraceModel.from_model(model))

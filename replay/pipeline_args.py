@@ -120,7 +120,7 @@ def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = "kinetic,r
         type=mass_kg,
         default=None,
         metavar="KG",
-        help="vehicle mass where the log has none (default: the profile's)",
+        help="vehicle mass where the log has none (default: the model's vehicle, kerb + a 75 kg driver)",
     )
     add_segmenter_args(p)
     p.add_argument(

@@ -272,8 +272,14 @@ def test_bundled_profiles_load_by_name():
         (
             "[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
             "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}\n"
-            "[defaults]\nmass_kg='heavy'",
+            "[defaults]\nwind_ms='heavy'",
             "finite number",
+        ),
+        (
+            "[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"
+            "current={signal='c',unit='A',discharge='negative'}\ntemperature={signal='d',unit='degC'}\n"
+            "[defaults]\nmass_kg=1500",
+            "defaults.mass_kg: a profile describes a log's format, not a car",
         ),
         (
             "[signals]\nspeed={signal='a',unit='m/s'}\nvoltage={signal='b',unit='V'}\n"

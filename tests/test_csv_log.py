@@ -25,7 +25,7 @@ from csv_fixtures import (
 )
 
 from gbe_filters.drivers.csv_log import CsvLog, read_csv_log
-from gbe_filters.drivers.csv_profile import load_csv_profile, parse_csv_profile
+from gbe_filters.drivers.csv_profile import CSV_DEFAULTS, load_csv_profile, parse_csv_profile
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import CheckpointError, LogError
@@ -57,7 +57,9 @@ def test_leafspy_each_header_version_gives_the_values_in_si_units(tmp_path, vers
         tel.hvac_w, d.ac_w + d.heater_w
     )  # Est Pwr A/C(50w) + Est Pwr Htr(250w), not A/C Pwr too
     assert np.allclose(tel.aux_w, d.aux_w)
-    assert np.all(tel.mass_kg == 1595.0) and np.all(tel.wind_ms == 0.0)
+    # no mass column and a profile sets none (it is not a car): the library's placeholder, which a replay
+    # replaces with --mass or the model's vehicle
+    assert np.all(tel.mass_kg == CSV_DEFAULTS["mass_kg"]) and np.all(tel.wind_ms == 0.0)
     assert np.all(np.abs(tel.grade_deg) < 10) and np.ptp(tel.grade_deg) > 0.5  # grade from Elv: hilly
 
 

@@ -56,10 +56,15 @@ def test_bundled_profiles_load_with_their_settings():
     assert i3.columns["current"][0].conv.factor == -1.0  # negative = discharge
     assert len(i3.columns["hvac_power"][1].refs) == 2 and i3.columns["hvac_power"][1].optional
     assert i3.columns["speed"][0].refs[0].names == ("Velocity [km/h]", "Velocity [km/h]]]")
-    assert i3.defaults["mass_kg"] == 1320.0 and leaf.defaults["mass_kg"] == 1595.0
+    # a profile is not a car: the mass of rows without one comes from --mass or the model's vehicle,
+    # whose driving mass (kerb + a 75 kg driver) is what the two profiles used to carry
+    from gbe_filters.model.vehicle_file import load_preset
+
+    assert load_preset("bmw-i3-60ah").driving_mass_kg == 1320.0
+    assert load_preset("leaf-2013-24").driving_mass_kg == 1595.0
     assert i3.segmenter_config(segment_m=250.0).max_gap_s == 1.0
     heavier = i3.with_defaults(mass_kg=1500.0)
-    assert heavier.defaults["mass_kg"] == 1500.0 and i3.defaults["mass_kg"] == 1320.0
+    assert heavier.defaults["mass_kg"] == 1500.0 and i3.defaults["mass_kg"] != 1500.0
     with pytest.raises(ProfileError, match="mass_kg"):
         i3.with_defaults(mass_kg=-1.0)
 
@@ -150,11 +155,11 @@ HOSTILE = [
     (GOOD + "[grade]\nwindow_m = -5", "window_m must be"),
     (GOOD + "[grade]\nwindow_m = 10\nmin_span_m = 20", "must not exceed"),
     (GOOD + "[grade]\nmax_step_m = true", "grade.max_step_m must be a finite number, got True"),
-    (GOOD + "[defaults]\nmass_kg = 0", "mass_kg must be a finite number > 0"),
+    (GOOD + "[defaults]\nmass_kg = 1500", "defaults.mass_kg: a profile describes a log's format, not a car"),
     (GOOD + "[defaults]\nwind_ms = nan", "wind_ms must be a finite number"),
     (GOOD + "[defaults]\nhvac_w = inf", "hvac_w must be a finite number or nan"),
     (GOOD + "[defaults]\nspeed = 1", "unknown key"),
-    (GOOD + "[defaults]\nmass_kg = '1500'", "mass_kg must be a finite number > 0, got '1500'"),
+    (GOOD + "[defaults]\ngrade_deg = '1.5'", "grade_deg must be a finite number, got '1.5'"),
     ("name = 5\n" + GOOD.replace('name = "g"', ""), "name must be a string"),
     ("[columns\n", "not valid TOML"),
     ("a = " + "[" * 5000 + "]" * 5000, "not valid TOML"),

@@ -220,3 +220,20 @@ def test_extrapolated_segments_are_predicted_counted_and_in_every_total(capsys, 
     assert all(t["segments_extrapolated"] == 0 for t in within["trips"])
     # heavier than the model knows: the extrapolated predictions are larger than the in-range ones
     assert sum(t["predicted_j"] for t in s["trips"]) > sum(t["predicted_j"] for t in within["trips"])
+
+
+def test_the_mass_comes_from_mass_or_the_models_vehicle_never_the_profile(capsys, trips, tmp_path):
+    """Rows without a mass column: ``--mass`` > the model's own vehicle (kerb + a driver); a profile is not a car."""
+
+    def masses(*argv) -> list[float]:
+        out = tmp_path / "seg.csv"
+        code, _, err = run(capsys, trips[0], "--profile", "tum-i3", "--quiet", "--out", out, *argv)
+        assert code == 0, err
+        with out.open() as fh:
+            m = [float(r["mass_kg"]) for r in csv.DictReader(fh)]  # segment means of the rows' masses
+        assert m
+        return [min(m), max(m)]
+
+    assert masses("--vehicle", "bmw-i3-60ah") == pytest.approx([1320.0] * 2, rel=1e-12)  # 1245 kg + 75 kg
+    assert masses("--vehicle", "bmw-i3-60ah", "--mass", "1500") == pytest.approx([1500.0] * 2, rel=1e-12)
+    assert masses() == pytest.approx([1075.0] * 2, rel=1e-12)  # the default model: the paper's car, 1000 + 75

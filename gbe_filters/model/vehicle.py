@@ -43,6 +43,10 @@ HVAC_TEMPERATURE_LIMITS_C = (-40.0, 60.0)
 """Temperatures a vehicle's range may span at all (the paper's eq 11 is fitted on [-20, 50])."""
 
 
+DRIVER_KG = 75.0
+"""One driver, as in the EU "mass in running order" (kerb mass + 75 kg)."""
+
+
 def _num(name: str, x: Any) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise VehicleError(f"{name} must be a number (got {x!r})")
@@ -175,6 +179,17 @@ class Vehicle:
             )
 
     # -- derived ------------------------------------------------------------
+    @property
+    def driving_mass_kg(self) -> float:
+        """The mass a log without a mass column is driven at: kerb mass + one 75 kg driver, within the range.
+
+        The EU "mass in running order" convention (kerb + 75 kg driver); the
+        replay's mass when neither the log nor ``--mass`` gives one (a log
+        profile describes a file format, not a car).
+        """
+        lo, hi = self.mass_range_kg
+        return min(max(self.kerb_mass_kg + DRIVER_KG, lo), hi)
+
     @property
     def mass_range_kg(self) -> tuple[float, float]:
         """Training and validity range of the mass: kerb mass + payload range."""
