@@ -112,7 +112,8 @@ def plugin_path(tmp_path_factory) -> Path:
 
 
 def gbe(plugin_path: Path, *args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_path), os.environ.get("PYTHONPATH", "")])}
+    path = [str(plugin_path), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}  # no empty entry: it would add the cwd
     return subprocess.run(
         [sys.executable, "-m", "gbe_filters.replay", *args],
         capture_output=True,
