@@ -50,6 +50,7 @@ from typing import cast
 
 import numpy as np
 
+from gbe_filters.model.device import WARMUP_PARK_S
 from gbe_filters.model.greybox import N_PARAMS
 from gbe_filters.model.physics import UNIT_DISTANCE_M
 from gbe_filters.model.segment import Segment
@@ -162,11 +163,12 @@ class Segmenter:
         self.config = config or SegmenterConfig()
         self.trace = trace if self.config.regressor == "trace" else None
         self.counts = SegmenterCounts()
-        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w, device power
+        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w, device power, cabin
         self._cum = np.zeros(len(_Q))  # running integrals
         self._cum2 = np.zeros(N_TRACE + 1 if self.trace is not None else 0)  # trace integrals + measured time
         self._seg: dict | None = None  # start of the segment in progress
         self._scratch: tuple[np.ndarray, np.ndarray] | None = None  # trace work buffers, reused across chunks
+        self._warm: tuple[float, float] | None = None  # cabin warm-up of the trip: (start time, energy J)
 
     # -- public --------------------------------------------------------------
     @property
@@ -201,6 +203,7 @@ class Segmenter:
                 tel.grade_deg,
                 tel.wind_ms,
                 self._device_power(tel),
+                tel.cabin_c if tel.cabin_c is not None else np.full(n, np.nan),
             ],
             axis=1,
         )
@@ -219,6 +222,8 @@ class Segmenter:
                 return []
         if self._prev is not None:
             x = np.concatenate([self._prev[None, :], x])
+        else:  # the stream's first sample: a trip starts (warm-up from the cabin's logged temperature)
+            self._begin_warmup(x[0], parked=False)
         out: list[Segment] = []
         dt = np.diff(x[:, 0])
         gap = (dt > self.config.max_gap_s) | ~np.isfinite(dt) | (dt < 0)
@@ -226,6 +231,8 @@ class Segmenter:
         lo: int | np.integer = 0
         for c in list(cuts) + [None]:
             hi = len(x) if c is None else c + 1
+            if lo > 0 and np.isfinite(dt[lo - 1]) and dt[lo - 1] >= WARMUP_PARK_S:
+                self._begin_warmup(x[lo], parked=True)  # after a long park the cabin is at ambient
             if hi - lo >= 1:
                 if self._seg is None:
                     self._start(x[lo])
@@ -253,6 +260,32 @@ class Segmenter:
         aux = np.asarray(tel.aux_w, dtype=float) if tel.aux_w is not None else np.full(hv.shape, np.nan)
         return hv + np.where(np.isfinite(aux), aux, self.trace.aux_w)
 
+    def _begin_warmup(self, s: np.ndarray, parked: bool) -> None:
+        """A trip starts at sample ``s``: the cabin warm-up still to draw (device-law vehicles).
+
+        The cabin's start temperature is the logged one (column 8), else the
+        ambient after a park of at least :data:`WARMUP_PARK_S`, else the set-point (none).
+        """
+        tr = self.trace
+        if tr is None or tr.device is None or tr.warmup.capacity_j_per_k == 0.0:
+            return
+        cabin = float(s[8])
+        if not math.isfinite(cabin) and parked:
+            cabin = float(s[3])
+        total = tr.warmup.energy_j(cabin, tr.device.setpoint_c)
+        self._warm = (float(s[0]), total) if total > 0.0 else None
+
+    def _warmup_rate(self, t: np.ndarray, dt: np.ndarray) -> np.ndarray | None:
+        """Warm-up power (W) per interval of the samples at times ``t`` (None when no warm-up is due)."""
+        if self._warm is None or self.trace is None:
+            return None
+        t0, total = self._warm
+        drawn = self.trace.warmup.drawn_j(total, t - t0)
+        if drawn[0] >= total:
+            return None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(dt > 0, np.diff(drawn) / dt, 0.0)
+
     def _start(self, s: np.ndarray) -> None:
         v = float(s[1])
         self._seg = {"cum": self._cum.copy(), "t": float(s[0]), "v": v, "vmin": v, "vmax": v}
@@ -275,12 +308,14 @@ class Segmenter:
         np.cumsum(cum, axis=1, out=cum)  # sequential along time: chunk-invariant
         rates = cum2 = None
         if self.trace is not None:
-            cols = [np.ascontiguousarray(x[:, c]) for c in range(3, 8)]
+            cols = [np.ascontiguousarray(x[:, c]) for c in range(3, 8)]  # T, m, grade, wind, device power
             # column 0: the carried integrals; then each interval's contributions (rate x dt, one row per quantity)
             c2, cs = self._trace_buffers(len(dt) + 1)
             c2[:, 0] = self._cum2
             rates = c2[:, 1:]
-            self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE])  # type: ignore[misc]  # *cols: the 5 columns
+            self.trace.interval_rates_t(  # type: ignore[misc]  # *cols: the 5 columns
+                t, v, *cols, out=rates[:N_TRACE], warmup_w=self._warmup_rate(t, dt)
+            )
             dev = rates[DEVICE]
             np.isfinite(dev, out=rates[N_TRACE])  # + measured time
             dev[np.isnan(dev)] = 0.0
@@ -413,10 +448,15 @@ class Segmenter:
             "cum2": [float(x) for x in self._cum2],
             "seg": seg,
             "counts": asdict(self.counts),
+            "warm": None if self._warm is None else list(self._warm),
         }
 
     def load_state_dict(self, d: dict) -> None:
         self._prev = None if d["prev"] is None else np.array(d["prev"], dtype=float)
+        if self._prev is not None and self._prev.size == 8:  # a state from before the cabin column
+            self._prev = np.append(self._prev, np.nan)
+        warm = d.get("warm")
+        self._warm = None if warm is None else (float(warm[0]), float(warm[1]))
         self._cum = np.array(d["cum"], dtype=float)
         cum2 = np.array(d.get("cum2", []), dtype=float)
         if cum2.shape != self._cum2.shape:

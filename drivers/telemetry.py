@@ -40,6 +40,9 @@ class Telemetry:
     aux_w : other auxiliary power, W, consumption positive (NaN where unknown); optional:
         omitted or None gives NaN for every sample, so the first eight fields
         can be given positionally as before
+    cabin_c : cabin air temperature, deg C (NaN where unknown); optional like ``aux_w``.  Only its
+        value at a trip's start is used: the cabin warm-up of a device-law vehicle
+        (:mod:`gbe_filters.model.device`)
     """
 
     t: np.ndarray
@@ -51,12 +54,13 @@ class Telemetry:
     wind_ms: np.ndarray
     hvac_w: np.ndarray
     aux_w: np.ndarray | None = None
+    cabin_c: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = None
         for f in fields(self):
             v = getattr(self, f.name)
-            if v is None:  # only aux_w may be omitted (t comes first, so n is known)
+            if v is None:  # only the optional fields may be omitted (t comes first, so n is known)
                 v = np.full(n, np.nan)
             a = np.asarray(v, dtype=float)
             if a.ndim == 0:

@@ -84,7 +84,12 @@ def test_fit_from_fastsim_and_validate_against_it(tmp_path):
     assert model.plant == "fastsim" and model.ranges["wind_ms"] == FASTSIM_RANGES["wind_ms"]
     model.save(tmp_path / "fs.json")
     loaded = GreyBoxModel.load(tmp_path / "fs.json")
-    assert loaded.plant == "fastsim" and loaded.vehicle == veh
+    # the fit identifies the drivetrain and fits the HVAC law and warm-up to FASTSim's cabin
+    assert loaded.plant == "fastsim" and loaded.vehicle == model.vehicle
+    tv = model.vehicle
+    assert tv.device is not None and tv.hvac.law == "none" and tv.device.setpoint_c == pytest.approx(22.0)
+    assert 0.75 < tv.eta_traction * tv.eta_regen < 0.9 < tv.eta_traction  # FASTSim regenerates at ~0.82
+    assert 50e3 < tv.warmup.capacity_j_per_k < 90e3  # FASTSim's cabin: 74.8 kJ/K
     s = validate(loaded, n_test=10).summary
     assert s["plant"] == "fastsim" and s["mean_rel_error"] < 0.05
 
@@ -110,3 +115,35 @@ def test_sumo_fastsim_plant_powers_the_telemetry():
     np.testing.assert_allclose(
         tel.power_w, ref["power_w"], rtol=1e-9, atol=1e-6
     )  # no wind: FASTSim's power as is
+
+
+def test_fastsim_mapping_keeps_battery_losses_out_and_the_wheels_inertia_in():
+    from gbe_filters.fit.fastsim_plant import rotational_mass_factor, vehicle_dict
+
+    d = vehicle_dict(LEAF)
+    ch = d["chassis"]
+    expect = 1.0 + ch["num_wheels"] * ch["wheel_inertia_kilogram_square_meters"] / (
+        ch["wheel_radius_meters"] ** 2 * d["mass_kilograms"]
+    )
+    assert rotational_mass_factor(LEAF) == pytest.approx(expect) and 1.01 < expect < 1.03
+    v = fastsim_vehicle(LEAF)
+    assert v.rotational_mass_factor == pytest.approx(expect)
+    # transmission x peak motor efficiency: the battery's internal efficiency (0.985) is not at the terminal
+    assert v.eta_traction == pytest.approx(0.98 * 0.95)
+
+
+def test_drivetrain_identified_from_acceleration_and_braking_runs():
+    from gbe_filters.fit.fastsim_plant import drivetrain_samples
+
+    d = drivetrain_samples(fastsim_vehicle(LEAF))
+    assert 0.88 < d["eta_traction"] < 0.95  # motor map 0.93-0.95 at driving power, transmission 0.98
+    assert 0.78 < d["regen_efficiency"] < 0.86  # what FASTSim's regeneration returns, wheel to terminal
+
+
+def test_device_samples_see_the_standing_cabin_and_forced_convection():
+    from gbe_filters.fit.fastsim_plant import device_samples
+
+    t, v, p = device_samples(fastsim_vehicle(LEAF), (-5.0, 23.0), (0.0, 3.0, 8.0, 28.0), SHORT)
+    cold = dict(zip(v[t == -5.0], p[t == -5.0]))
+    assert cold[0.0] > cold[28.0] > cold[8.0] > cold[3.0] > 500.0  # standing: its own, larger conductance
+    assert np.all(p[t == 23.0] < 100.0)  # at the set-point the HVAC idles

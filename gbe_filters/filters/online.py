@@ -602,7 +602,8 @@ class OnlineModel:
         """
         phi = cast(np.ndarray, p.phi)  # callers have skipped the segments without a regressor
         if not p.traced:
-            return (*self._link(phi, est, p.vals[0]), math.nan)
+            phi_eff, offset = self._link(phi, est, p.vals[0])
+            return phi_eff, offset + p.known, math.nan  # p.known: a device law's energy (0 without one)
         gross = p.split[4] if p.split is not None else math.nan
         links = getattr(est, "link_terms", ())
         if p.split is not None and links:
@@ -691,8 +692,9 @@ class OnlineModel:
         if mean_speed:
             cols = np.array([checked[i][1] for i in mean_speed], dtype=float).T
             phi = self.model.phi(*cols)
+            dev = self.model.device_energy(cols[0], cols[1])  # a device law's energy (0 without one)
             for k, i in enumerate(mean_speed):
-                out[i] = PreparedSegment(*checked[i], phi[k])
+                out[i] = PreparedSegment(*checked[i], phi[k], float(dev[k]))
         return out  # type: ignore[return-value]
 
     def step_many(self, segs: Sequence[Segment], update: bool | Sequence[bool] = True) -> list[SegmentUpdate]:

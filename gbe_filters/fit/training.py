@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -270,6 +270,11 @@ def fit_model(
     rng = np.random.default_rng(cfg.seed)
     tick = (lambda n: progress(n, "kriging")) if progress else None
 
+    if cfg.plant == "fastsim" and cfg.vehicle.device is None:
+        # drivetrain, HVAC law and warm-up identified from FASTSim runs; propulsion trained without HVAC
+        from gbe_filters.fit.fastsim_plant import training_vehicle
+
+        cfg = replace(cfg, vehicle=training_vehicle(cfg.vehicle), params=None)
     b31, b31_var, _ = fit_beta3(cfg, rng)  # S1-S2
 
     veh = cfg.vehicle
@@ -434,5 +439,15 @@ def plant_energy(
         from gbe_filters.fit.fastsim_plant import cruise_energy
 
         tick = (lambda n: progress(n, "fastsim")) if progress else None
-        return cruise_energy(cfg.vehicle, v, t, m, g, w, distance=cfg.unit_distance_m, progress=tick)
+        return cruise_energy(
+            cfg.vehicle,
+            v,
+            t,
+            m,
+            g,
+            w,
+            distance=cfg.unit_distance_m,
+            progress=tick,
+            propulsion=cfg.vehicle.device is not None,  # a device law carries the HVAC and aux power
+        )
     return battery_energy(v, t, m, g, w, cfg.vehicle, cfg.unit_distance_m)

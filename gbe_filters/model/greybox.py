@@ -291,7 +291,8 @@ class GreyBoxModel:
         """Predicted steady-state battery energy (J) for ``distance`` (default d_u).
 
         E = phi^T theta (eq 10, 12), the road-load part passed through the
-        regeneration link :attr:`regen` (the identity for a lossless vehicle).
+        regeneration link :attr:`regen` (the identity for a lossless vehicle),
+        plus the device law's energy where the vehicle has one (:meth:`device_energy`).
         """
         v, t, m, g, w = self._checked(speed, temperature, mass, grade_deg, wind, allow_extrapolation)
         phi = self.phi(v, t, m, g, w)
@@ -302,7 +303,19 @@ class GreyBoxModel:
             dev = np.einsum("...p,...p->...", phi[..., :N_DEVICE], th[..., :N_DEVICE])
             road = np.einsum("...p,...p->...", phi[..., N_DEVICE:], th[..., N_DEVICE:])
             e = dev + self.regen.bound(road, self.unit_distance_m / v, v)
-        return e * self._scale(distance)
+        return (e + self.device_energy(v, t)) * self._scale(distance)
+
+    def device_energy(self, speed: ArrayLike, temperature: ArrayLike) -> np.ndarray:
+        """Unit-distance energy (J) of a device law (HVAC law + auxiliary base power) at steady ``speed``; 0 without one.
+
+        A vehicle with a device law (:mod:`gbe_filters.model.device`) keeps its HVAC and auxiliary power out
+        of the sub-parameters: ``(aux_w + P_hvac(T, v)) d_u / v`` is added to ``phi^T theta``.
+        """
+        veh = self.vehicle
+        v = np.asarray(speed, dtype=float)
+        if veh.device is None:
+            return np.zeros(np.broadcast_shapes(v.shape, np.shape(temperature)))
+        return (veh.aux_w + veh.device.power(temperature, v)) * self.unit_distance_m / v
 
     def energy_std(
         self,

@@ -44,6 +44,15 @@ carries measured HVAC (and auxiliary) power, the device terms leave the
 regressor for those intervals and the measured energy enters ``c`` instead
 (its energy taken out of both the measurement and the model's HVAC terms).
 For the paper's lossless car (eta 1, no limit) ``s`` is 1 everywhere.
+
+*A vehicle with a device law* (:mod:`gbe_filters.model.device`, our
+extension): its road-load sub-parameters were trained on propulsion alone,
+so ``b_-1i`` are a propulsion term and draw nothing while the car stands
+(``v`` below the law's stop speed).  The HVAC power is the law's,
+``P_hvac(T, v)`` per sample, plus the vehicle's auxiliary base power, in the
+known energy ``c`` -- at standstill too; where the HVAC power is measured the
+measurement replaces the law (and ``b_-1i`` stay: they are not HVAC).  A
+cabin warm-up (``warmup_w``, the segmenter's) is added where the law applies.
 """
 
 from __future__ import annotations
@@ -52,6 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, is_tail, tail_term
 from gbe_filters.model.physics import UNIT_DISTANCE_M
 from gbe_filters.model.regen import RegenLimits
@@ -95,6 +105,8 @@ class TraceModel:
     aux_w : the vehicle's auxiliary base power (W), known when the HVAC power is measured and aux is not.
     kinetic_scale : the model's learnt scale of the kinetic energy in traction (``model.link``).
     base_w : the model's learnt base power (W) beside a measured HVAC/aux power (``model.link``).
+    device : the vehicle's device law, or None (the HVAC power is in ``b_-1i``).
+    warmup : the vehicle's cabin warm-up (device-law vehicles; drawn by the segmenter's trips).
     """
 
     theta_main: tuple[float, ...]
@@ -108,6 +120,8 @@ class TraceModel:
     aux_w: float = 0.0
     kinetic_scale: float = 1.0
     base_w: float = 0.0
+    device: DeviceLaw | None = None
+    warmup: WarmUp = WarmUp()
 
     @classmethod
     def from_model(cls, model) -> TraceModel:
@@ -125,6 +139,8 @@ class TraceModel:
             float(veh.aux_w),
             float(model.link["kinetic_scale"]),
             float(model.link["base_w"]),
+            veh.device,
+            veh.warmup,
         )
 
     def power_basis(
@@ -155,6 +171,8 @@ class TraceModel:
         n = v.shape[0]
         out = np.empty((N_PARAMS, n))
         out[0] = 1.0 / d_u  # b_-1i: T^(i-1) / d_u
+        if self.device is not None:  # a propulsion term: nothing while standing (the law has its own value)
+            out[0] = np.where(v < self.device.stop_speed_ms, 0.0, 1.0 / d_u)
         for i in range(1, N_DEVICE):
             np.multiply(out[i - 1], t, out=out[i])
         vf = np.maximum(v, 1e-9)  # the speed basis at v > 0 (a reversing sample: ~0 for the v^k, k >= 1)
@@ -216,10 +234,12 @@ class TraceModel:
         wind: np.ndarray,
         device_w: np.ndarray,
         out: np.ndarray | None = None,
+        warmup_w: np.ndarray | None = None,
     ) -> np.ndarray:
         """:meth:`interval_rates` transposed, (N_TRACE, K), float arrays in: one contiguous row per quantity.
 
-        ``out``: an (N_TRACE, K) array (rows may be views) to write into.
+        ``out``: an (N_TRACE, K) array (rows may be views) to write into.  ``warmup_w``: cabin warm-up
+        power per interval (W; device-law vehicles, where the HVAC power is not measured).
         """
         dt = np.diff(t)
         K = dt.shape[0]
@@ -261,7 +281,15 @@ class TraceModel:
         out[REGEN_KNOWN] = np.where(regen, c, 0.0)
         dev = device_w
         measured = np.isfinite(dev[1:]) & np.isfinite(dev[:-1])
-        if (
+        if self.device is not None:  # the law (and aux) where not measured, the measurement where it is
+            law = self.device.power(temperature, v)
+            law_rate = 0.5 * (law[1:] + law[:-1]) + self.aux_w
+            if warmup_w is not None:
+                law_rate = law_rate + warmup_w
+            dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
+            c = c + np.where(measured, dev_rate + self.base_w, law_rate)
+            out[DEVICE] = np.where(measured, dev_rate, np.nan)
+        elif (
             measured.any()
         ):  # measured devices: known energy in (and the learnt base power), the model's terms out
             dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from gbe_filters.errors import VehicleError
+from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.hvac import HvacLaw
 from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from gbe_filters.model.physics import PAPER_VEHICLE, VehicleParams
@@ -94,7 +95,12 @@ class Vehicle:
     aux_w : float
         Auxiliary base power (12 V systems, electronics), W >= 0.
     hvac : HvacLaw
-        Climate-system power against ambient temperature.
+        Climate-system power against ambient temperature (inside the road-load polynomial's ``b_-1i``).
+    device : DeviceLaw or None
+        HVAC power as its own law in temperature and speed (:mod:`gbe_filters.model.device`); when set,
+        the road-load sub-parameters carry no HVAC (``hvac`` is then ``none``).
+    warmup : WarmUp
+        Cabin warm-up energy per kelvin below the set-point (0: none).
     temperature_c, grade_deg, wind_ms, speed_ms : (float, float)
         Training and validity ranges (deg C, degrees, m/s with headwind positive, m/s).
     """
@@ -118,6 +124,8 @@ class Vehicle:
     regen_min_speed_ms: float = 0.0
     aux_w: float = 0.0
     hvac: HvacLaw = field(default_factory=HvacLaw)
+    device: DeviceLaw | None = None
+    warmup: WarmUp = field(default_factory=WarmUp)
     temperature_c: tuple[float, float] = TABLE_IV_RANGES["temperature_c"]
     grade_deg: tuple[float, float] = TABLE_IV_RANGES["grade_deg"]
     wind_ms: tuple[float, float] = TABLE_IV_RANGES["wind_ms"]
@@ -131,6 +139,14 @@ class Vehicle:
             raise VehicleError("name must not be empty")
         if not isinstance(self.hvac, HvacLaw):
             raise VehicleError("hvac must be an HvacLaw")
+        if self.device is not None and not isinstance(self.device, DeviceLaw):
+            raise VehicleError("device must be a DeviceLaw")
+        if self.device is not None and self.hvac.law != "none":
+            raise VehicleError(
+                "a vehicle with a device law has hvac law 'none' (the HVAC power is the device law's)"
+            )
+        if not isinstance(self.warmup, WarmUp):
+            raise VehicleError("warmup must be a WarmUp")
         for fld in fields(self):  # not ``f``: that name is a str above
             if fld.type in ("float",):
                 object.__setattr__(self, fld.name, _num(fld.name, getattr(self, fld.name)))
@@ -191,6 +207,19 @@ class Vehicle:
         return min(max(self.kerb_mass_kg + DRIVER_KG, lo), hi)
 
     @property
+    def setpoint_c(self) -> float:
+        """The cabin set-point (deg C) of the device law, else of the HVAC law."""
+        return self.device.setpoint_c if self.device is not None else self.hvac.setpoint_c
+
+    def device_power(self, temperature: Any, speed: Any) -> Any:
+        """HVAC power (W) of the device law at ``temperature``, ``speed`` (0 without a device law)."""
+        import numpy as np
+
+        if self.device is None:
+            return np.zeros(np.broadcast_shapes(np.shape(temperature), np.shape(speed)))
+        return self.device.power(temperature, speed)
+
+    @property
     def mass_range_kg(self) -> tuple[float, float]:
         """Training and validity range of the mass: kerb mass + payload range."""
         return (self.kerb_mass_kg + self.payload_kg[0], self.kerb_mass_kg + self.payload_kg[1])
@@ -240,6 +269,14 @@ class Vehicle:
         """Plain JSON-able dict (``regen_max_w`` = None for no limit); :meth:`from_dict` inverts it."""
         d = asdict(self)
         d["hvac"] = self.hvac.to_dict()
+        if self.warmup == WarmUp():  # the default (no warm-up): files without it read back the same
+            del d["warmup"]
+        else:
+            d["warmup"] = self.warmup.to_dict()
+        if self.device is None:
+            del d["device"]
+        else:
+            d["device"] = self.device.to_dict()
         for k in ("payload_kg", "temperature_c", "grade_deg", "wind_ms", "speed_ms"):
             d[k] = list(d[k])
         d["regen_max_w"] = None if math.isinf(self.regen_max_w) else self.regen_max_w
@@ -263,6 +300,13 @@ class Vehicle:
             if set(h) - hk:
                 raise VehicleError(f"unknown hvac field(s): {', '.join(sorted(set(h) - hk))}")
             kw["hvac"] = HvacLaw(**h)
+        if "device" in kw:
+            kw["device"] = None if kw["device"] is None else DeviceLaw.from_dict(kw["device"])
+        if "warmup" in kw:
+            w = kw["warmup"]
+            if not isinstance(w, dict) or set(w) - {"capacity_j_per_k", "power_w"}:
+                raise VehicleError("warmup must be an object with capacity_j_per_k and power_w")
+            kw["warmup"] = WarmUp(**w)
         if kw.get("regen_max_w", 0.0) is None:
             kw["regen_max_w"] = math.inf
         return cls(**kw)

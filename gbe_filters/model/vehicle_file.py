@@ -40,6 +40,18 @@ A vehicle file::
     base_w = 150.0
     smoothing_k = 6.0
 
+    [device]                         # optional: HVAC power as its own law in T and speed
+    setpoint_c = 22.0                # (gbe_filters.model.device; then [hvac] law = "none")
+    temperature_coeffs = [70.0, 0.2, -10.0, 2.3]   # a_h W/K, b_h W/K^2, a_c W/K, b_c W/K^2 at U = 1
+    speed_knots_ms = [1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 18.0, 28.0]   # optional (these)
+    speed_shape = [0.19, 0.36, 0.54, 0.81, 1.0, 1.19, 1.32, 1.48] # optional (all 1)
+    standstill_shape = 1.8           # optional (1)
+    smoothing_k = 1.0                # optional (1 K)
+
+    [warmup]                         # optional: cabin warm-up from a cold start
+    capacity_kj_per_k = 75.0         # electrical kJ per kelvin below the set-point
+    power_kw = 4.0                   # optional (4 kW), drawn on top of the law until spent
+
     [ranges]                         # optional, defaults: Table IV and 5-44 m/s
     temperature_c = [-20.0, 50.0]
     grade_deg = [-4.0, 4.0]
@@ -68,6 +80,7 @@ from typing import Any, NotRequired, TypedDict
 
 from gbe_filters.errors import VehicleError
 from gbe_filters.files.fileio import read_limited
+from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.hvac import HvacLaw
 from gbe_filters.model.physics import G
 from gbe_filters.model.vehicle import PAPER, Vehicle
@@ -102,6 +115,11 @@ _SECTIONS: dict[str, tuple[set[str], set[str]]] = {
     "auxiliary": (set(), {"base_w"}),
     "hvac": ({"law"}, {"setpoint_c", "heating_w_per_k", "cooling_w_per_k", "base_w", "smoothing_k"}),
     "ranges": (set(), {"temperature_c", "grade_deg", "wind_ms", "speed_ms"}),
+    "device": (
+        {"setpoint_c", "temperature_coeffs"},
+        {"smoothing_k", "speed_knots_ms", "speed_shape", "standstill_shape", "stop_speed_ms"},
+    ),
+    "warmup": ({"capacity_kj_per_k"}, {"power_kw"}),
 }
 _REQUIRED_SECTIONS = ("mass", "aero", "rolling", "drivetrain", "hvac")
 _TOP = {"name", "description"}
@@ -253,6 +271,12 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
         regen_kw = _number(src, "drivetrain.regen_max_kw", dt.get("regen_max_kw", math.inf))
         hv = dict(d["hvac"])
         hvac = HvacLaw(**hv)
+        device = DeviceLaw.from_dict(dict(d["device"])) if "device" in d else None
+        wu = d.get("warmup", {})
+        warmup = WarmUp(
+            1000.0 * _number(src, "warmup.capacity_kj_per_k", wu.get("capacity_kj_per_k", 0.0)),
+            1000.0 * _number(src, "warmup.power_kw", wu.get("power_kw", 4.0)),
+        )
         ranges: dict[str, Any] = {
             k: tuple(v) if isinstance(v, list) else v for k, v in d.get("ranges", {}).items()
         }
@@ -274,6 +298,8 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
             / 3.6,
             aux_w=d.get("auxiliary", {}).get("base_w", 0.0),
             hvac=hvac,
+            device=device,
+            warmup=warmup,
             **ranges,
         )
     except VehicleError as exc:

@@ -286,6 +286,11 @@ def edge_costs(
     scale = seg["length"] / model.unit_distance_m
     b03 = np.where(is_tail(wind, model.wind_switch_ms), model.theta["tail"][B03], model.theta["main"][B03])
     beta[:, 1] += env.mass_kg * b03 * seg["grade_sine"]  # b_0's m b_03 sin(theta), eq (12)
+    veh = model.vehicle
+    if veh.device is not None:
+        # a device law (HVAC in T and v, beside the sub-parameters): folded into b_-1 as the constant power
+        # at each segment's top speed -- its change within the segment's speed band is not searched over
+        beta[:, 0] += model.unit_distance_m * (veh.aux_w + veh.device.power(temp, np.maximum(hi, 0.1)))
     c = EdgeCosts(
         n_edges=network.n_edges,
         seg_temperature_c=temp,
