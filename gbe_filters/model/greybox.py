@@ -27,6 +27,7 @@ excited).  The hysteresis band [-12, -10] is handled in training
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 from collections.abc import Mapping
 from typing import Any
@@ -443,4 +444,4 @@ def _regen_link(vehicle: Vehicle, metadata: dict, regen_scale: float = 1.0) -> R
         link = RegenLimits.from_vehicle(vehicle)
     if regen_scale == 1.0:
         return link
-    return RegenLimits(min(1.0, link.efficiency * regen_scale), link.max_power_w, link.cutoff_speed_ms)
+    return dataclasses.replace(link, efficiency=min(1.0, link.efficiency * regen_scale))  # the taper kept

@@ -9,7 +9,8 @@
   mass-independent force linear in speed (the B term of published road-load
   coefficients, see :func:`gbe_filters.model.vehicle_file.road_load_to_rolling`);
 * the drivetrain between battery and wheel: efficiency in traction and in
-  regeneration, a regeneration power limit and a low-speed regen cut-off;
+  regeneration, a regeneration power limit (optionally tapering with the state
+  of charge, :mod:`gbe_filters.model.regen`) and a low-speed regen cut-off;
 * the auxiliary base power and the HVAC law (:class:`~gbe_filters.model.hvac.HvacLaw`);
 * the rotational-mass factor (kinetic energy ``0.5 * factor * m * v^2``; it
   does not enter the steady-state model);
@@ -91,6 +92,11 @@ class Vehicle:
         Largest power the battery accepts from regeneration (W, > 0; ``inf`` = no limit).
     regen_min_speed_ms : float
         Below this speed the brakes are friction only (m/s, >= 0).
+    regen_soc_taper_pct : (float, float) or None
+        State of charge (percent, 0 <= start < end <= 100) over which the regeneration power limit falls
+        linearly to ``regen_soc_taper_fraction`` of itself (needs a finite ``regen_max_w``); None = no taper.
+    regen_soc_taper_fraction : float
+        Fraction in [0, 1] of the regeneration power limit left at the taper's end and above.
     aux_w : float
         Auxiliary base power (12 V systems, electronics), W >= 0.
     hvac : HvacLaw
@@ -116,6 +122,8 @@ class Vehicle:
     eta_regen: float = 1.0
     regen_max_w: float = math.inf
     regen_min_speed_ms: float = 0.0
+    regen_soc_taper_pct: tuple[float, float] | None = None
+    regen_soc_taper_fraction: float = 0.0
     aux_w: float = 0.0
     hvac: HvacLaw = field(default_factory=HvacLaw)
     temperature_c: tuple[float, float] = TABLE_IV_RANGES["temperature_c"]
@@ -136,6 +144,10 @@ class Vehicle:
                 object.__setattr__(self, fld.name, _num(fld.name, getattr(self, fld.name)))
         for f in ("payload_kg", "temperature_c", "grade_deg", "wind_ms", "speed_ms"):
             object.__setattr__(self, f, _pair(f, getattr(self, f)))
+        if self.regen_soc_taper_pct is not None:
+            object.__setattr__(
+                self, "regen_soc_taper_pct", _pair("regen_soc_taper_pct", self.regen_soc_taper_pct)
+            )
         self._check_physical()
 
     def _check_physical(self) -> None:
@@ -156,6 +168,16 @@ class Vehicle:
             (0 <= self.eta_regen <= 1, "eta_regen must be in [0, 1]"),
             (self.regen_max_w > 0, "regen_max_w must be > 0 W"),
             (self.regen_min_speed_ms >= 0, "regen_min_speed_ms must be >= 0 m/s"),
+            (
+                self.regen_soc_taper_pct is None
+                or 0.0 <= self.regen_soc_taper_pct[0] < self.regen_soc_taper_pct[1] <= 100.0,
+                "regen_soc_taper_pct must be [start, end] with 0 <= start < end <= 100 (%)",
+            ),
+            (
+                self.regen_soc_taper_pct is None or math.isfinite(self.regen_max_w),
+                "a regen SOC taper scales the regen power limit: give regen_max_w (regen_max_kw)",
+            ),
+            (0 <= self.regen_soc_taper_fraction <= 1, "regen_soc_taper_fraction must be in [0, 1]"),
             (self.aux_w >= 0, "aux_w must be >= 0 W"),
             (self.speed_ms[0] > 0, "speed range must be > 0 m/s (the model has a 1/v term)"),
             (
@@ -237,12 +259,20 @@ class Vehicle:
 
     # -- serialisation ------------------------------------------------------
     def to_dict(self) -> dict:
-        """Plain JSON-able dict (``regen_max_w`` = None for no limit); :meth:`from_dict` inverts it."""
+        """Plain JSON-able dict (``regen_max_w`` = None for no limit); :meth:`from_dict` inverts it.
+
+        The SOC taper's two keys are written only for a vehicle that has one, so a model file of a
+        vehicle without it is what it was before the taper existed (and readable by older versions).
+        """
         d = asdict(self)
         d["hvac"] = self.hvac.to_dict()
         for k in ("payload_kg", "temperature_c", "grade_deg", "wind_ms", "speed_ms"):
             d[k] = list(d[k])
         d["regen_max_w"] = None if math.isinf(self.regen_max_w) else self.regen_max_w
+        if self.regen_soc_taper_pct is None:
+            del d["regen_soc_taper_pct"], d["regen_soc_taper_fraction"]
+        else:
+            d["regen_soc_taper_pct"] = list(self.regen_soc_taper_pct)
         return d
 
     @classmethod

@@ -28,6 +28,8 @@ A vehicle file::
     eta_regen = 0.85                 # wheel -> battery, [0, 1]
     regen_max_kw = 50.0              # optional (default: no limit)
     regen_min_speed_kmh = 8.0        # optional (default 0)
+    regen_soc_taper_pct = [90.0, 98.0]   # optional: the regen limit falls linearly over this SOC (%) ...
+    regen_soc_taper_fraction = 0.0       # ... to this fraction of regen_max_kw (default 0; needs regen_max_kw)
 
     [auxiliary]
     base_w = 250.0                   # optional (default 0)
@@ -98,7 +100,10 @@ _SECTIONS: dict[str, tuple[set[str], set[str]]] = {
     "mass": ({"kerb_kg", "payload_kg"}, {"rotational_factor"}),
     "aero": (set(), {"cd", "frontal_area_m2", "cda_m2", "air_density"}),
     "rolling": ({"model"}, set().union(*(req | opt for req, opt in _ROLLING_MODELS.values()))),
-    "drivetrain": ({"eta_traction", "eta_regen"}, {"regen_max_kw", "regen_min_speed_kmh"}),
+    "drivetrain": (
+        {"eta_traction", "eta_regen"},
+        {"regen_max_kw", "regen_min_speed_kmh", "regen_soc_taper_pct", "regen_soc_taper_fraction"},
+    ),
     "auxiliary": (set(), {"base_w"}),
     "hvac": ({"law"}, {"setpoint_c", "heating_w_per_k", "cooling_w_per_k", "base_w", "smoothing_k"}),
     "ranges": (set(), {"temperature_c", "grade_deg", "wind_ms", "speed_ms"}),
@@ -235,6 +240,23 @@ def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> RollingFields:
     )
 
 
+def _taper(src: str, dt: dict) -> tuple[float, float] | None:
+    """The [drivetrain] SOC taper of the regen limit, ``[start, end]`` in percent (None: no taper)."""
+    if "regen_soc_taper_pct" not in dt:
+        if "regen_soc_taper_fraction" in dt:
+            raise VehicleError(
+                f"{src}: drivetrain.regen_soc_taper_fraction needs regen_soc_taper_pct = [start, end]"
+            )
+        return None
+    t = dt["regen_soc_taper_pct"]
+    if not isinstance(t, list) or len(t) != 2:
+        raise VehicleError(f"{src}: drivetrain.regen_soc_taper_pct must be [start, end] in % (got {t!r})")
+    return (
+        _number(src, "drivetrain.regen_soc_taper_pct[0]", t[0]),
+        _number(src, "drivetrain.regen_soc_taper_pct[1]", t[1]),
+    )
+
+
 def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
     """Build a :class:`~gbe_filters.model.vehicle.Vehicle` from a parsed vehicle file (module docstring); raises :class:`~gbe_filters.errors.VehicleError`."""
     if not isinstance(d, dict):
@@ -272,6 +294,10 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
                 src, "drivetrain.regen_min_speed_kmh", dt.get("regen_min_speed_kmh", 0.0)
             )
             / 3.6,
+            regen_soc_taper_pct=_taper(src, dt),
+            regen_soc_taper_fraction=_number(
+                src, "drivetrain.regen_soc_taper_fraction", dt.get("regen_soc_taper_fraction", 0.0)
+            ),
             aux_w=d.get("auxiliary", {}).get("base_w", 0.0),
             hvac=hvac,
             **ranges,
