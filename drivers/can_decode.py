@@ -382,6 +382,7 @@ class CanDecoder:
             "grade": d["grade_deg"],
             "mass": d["mass_kg"],
             "wind": d["wind_ms"],
+            "soc": math.nan,  # unknown (no profile default: a state of charge is not a constant)
         }
         opt = {}
         for fname in OPTIONAL_FIELDS:
@@ -400,6 +401,7 @@ class CanDecoder:
             mass_kg=opt["mass"],
             wind_ms=opt["wind"],
             hvac_w=opt["hvac_power"],
+            soc_pct=opt["soc"],
         )
 
 

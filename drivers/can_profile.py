@@ -13,6 +13,7 @@ A profile is a small TOML file::
     current     = { signal = "PackCurrent", unit = "A", discharge = "positive" }
     temperature = { signal = "AmbientTemperature", unit = "degC" }
     hvac_power  = { signal = "HvacPower", unit = "W" }                 # optional
+    soc         = { signal = "StateOfCharge", unit = "%" }             # optional: battery state of charge
     grade       = { signal = "RoadGrade", unit = "deg" }               # optional
     mass        = { signal = "VehicleMass", unit = "kg" }              # optional
     wind        = { signal = "HeadwindSpeed", unit = "m/s", positive = "headwind" }  # optional
@@ -55,7 +56,7 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 REQUIRED_FIELDS = ("speed", "voltage", "current", "temperature")
-OPTIONAL_FIELDS = ("hvac_power", "grade", "mass", "wind")
+OPTIONAL_FIELDS = ("hvac_power", "grade", "mass", "wind", "soc")
 FIELDS = REQUIRED_FIELDS + OPTIONAL_FIELDS
 
 DEFAULT_FALLBACKS = {"mass_kg": 1100.0, "wind_ms": 0.0, "grade_deg": 0.0, "hvac_w": math.nan}

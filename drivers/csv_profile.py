@@ -27,6 +27,7 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
     hvac_power  = [ { column = "Est Pwr A/C(50w)", index = 139, unit = "W", scale = 50 },
                     { column = "Est Pwr Htr(250w)", index = 140, unit = "W", scale = 250 } ]
     aux_power   = { column = "Aux Pwr(100w)", index = 136, unit = "W", scale = 100 }
+    soc         = { column = "SOC", index = 6, unit = "%", scale = 1e-4, valid = [0, 1000000] }
     elevation   = { column = "Elv", index = 3, unit = "m", valid = [1, 9000] }
 
     [grade]                       # grade from the elevation column (see drivers/elevation.py)
@@ -37,6 +38,8 @@ A CSV profile is a TOML file like a CAN profile (:mod:`.can_profile`), with a
 
 Fields: ``time``, ``speed``, ``temperature`` and either ``power`` or both
 ``voltage`` and ``current`` are required; ``hvac_power``, ``aux_power``,
+``soc`` (the battery's state of charge, unit ``%`` or ``fraction``, kept in percent; it tapers
+the regeneration limit of a vehicle that has a taper, :mod:`gbe_filters.model.regen`),
 ``grade`` *or* what to derive it from (``elevation``, :mod:`~gbe_filters.drivers.elevation`;
 ``acceleration``, a longitudinal accelerometer, :mod:`.accel_grade`; with
 both, ``[grade] source`` says which is used while a file has it -- a file
@@ -86,7 +89,7 @@ BUNDLED_CSV_PROFILES = ("leafspy", "tum-i3")
 
 REQUIRED = ("time", "speed", "temperature")
 POWER_FIELDS = ("power", "voltage", "current")
-OPTIONAL = ("hvac_power", "aux_power", "elevation", "acceleration", "grade", "mass", "wind")
+OPTIONAL = ("hvac_power", "aux_power", "soc", "elevation", "acceleration", "grade", "mass", "wind")
 FIELDS = REQUIRED + POWER_FIELDS + OPTIONAL
 SUMMED = ("power", "hvac_power", "aux_power")
 """Fields that may be a list of terms (summed)."""

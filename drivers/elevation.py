@@ -55,6 +55,10 @@ def check_numbers(obj: object, names: tuple[str, ...], positive: bool) -> None:
         number(getattr(obj, name), name, lo=0.0, lo_open=positive)
 
 
+_OPTIONAL_TEL = ("aux_w", "soc_pct")
+"""Telemetry fields a pending-buffer checkpoint may lack (NaN: unknown)."""
+
+
 @dataclass(frozen=True)
 class GradeConfig:
     """Grade-from-elevation settings (see the module docstring)."""
@@ -321,6 +325,12 @@ class ElevationGrade:
         self._pts_s = np.array(d["points"][0], dtype=float)
         self._pts_z = np.array(d["points"][1], dtype=float)
         pd = d["pending"]
-        tel = Telemetry(**{f.name: np.array(pd["tel"][f.name], dtype=float) for f in fields(Telemetry)})
+        tel = Telemetry(  # the optional fields may be absent (a checkpoint written before soc_pct existed)
+            **{
+                f.name: np.array(pd["tel"][f.name], dtype=float)
+                for f in fields(Telemetry)
+                if f.name in pd["tel"] or f.name not in _OPTIONAL_TEL
+            }
+        )
         self._pend = _Pending(tel, *(np.array(pd[k], dtype=float) for k in _PENDING_KEYS))
         self.counts = {k: int(v) for k, v in d["counts"].items()}

@@ -12,6 +12,8 @@ air conditioning) and ``aux_w`` (the other auxiliaries: 12 V DC/DC, pumps,
 electronics) are measured parts of it, consumption positive, NaN where the
 source does not measure them.  ``wind_ms`` is the signed headwind (the
 component against the direction of travel), ``grade_deg`` is positive uphill.
+``soc_pct`` is the battery's state of charge in percent (0-100) as its
+management system reports it, NaN where unknown.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ class Telemetry:
     aux_w : other auxiliary power, W, consumption positive (NaN where unknown); optional:
         omitted or None gives NaN for every sample, so the first eight fields
         can be given positionally as before
+    soc_pct : battery state of charge, percent 0-100 (NaN where unknown); optional like ``aux_w``
     """
 
     t: np.ndarray
@@ -51,12 +54,13 @@ class Telemetry:
     wind_ms: np.ndarray
     hvac_w: np.ndarray
     aux_w: np.ndarray | None = None
+    soc_pct: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = None
         for f in fields(self):
             v = getattr(self, f.name)
-            if v is None:  # only aux_w may be omitted (t comes first, so n is known)
+            if v is None:  # only aux_w and soc_pct may be omitted (t comes first, so n is known)
                 v = np.full(n, np.nan)
             a = np.asarray(v, dtype=float)
             if a.ndim == 0:
@@ -73,7 +77,7 @@ class Telemetry:
     @classmethod
     def empty(cls) -> Telemetry:
         z = np.zeros(0)
-        return cls(z, z, z, z, z, z, z, z, z)
+        return cls(z, z, z, z, z, z, z, z, z, z)
 
     @classmethod
     def concat(cls, chunks: list[Telemetry]) -> Telemetry:

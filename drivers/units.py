@@ -38,8 +38,9 @@ UNITS: dict[str, dict[str, tuple[float, float]]] = {
     "mass": {"kg": (1.0, 0.0), "t": (1e3, 0.0)},
     "wind": {"m/s": (1.0, 0.0), "km/h": (1 / 3.6, 0.0)},
     "acceleration": {"m/s^2": (1.0, 0.0), "m/s2": (1.0, 0.0), "g": (9.80665, 0.0)},
+    "soc": {"%": (1.0, 0.0), "percent": (1.0, 0.0), "fraction": (100.0, 0.0)},
 }
-"""Accepted units per field (grade in percent is converted with atan)."""
+"""Accepted units per field (grade in percent is converted with atan; a state of charge is kept in percent)."""
 
 SIGN_WORDS: dict[str, tuple[str, dict[str, float]]] = {
     "current": ("discharge", {"positive": 1.0, "negative": -1.0}),
@@ -101,6 +102,7 @@ PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {
     "mass": (50.0, 100_000.0),  # kg
     "wind": (-100.0, 100.0),  # m/s
     "acceleration": (-100.0, 100.0),  # m/s^2, longitudinal specific force (about 10 g)
+    "soc": (0.0, 100.0),  # %, state of charge
 }
 """Physical range of each field in its telemetry unit: values outside are dropped and counted
 (``invalid``/``out_of_range``) even when the profile gives no ``valid`` range, so one corrupt but finite
