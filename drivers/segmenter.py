@@ -37,6 +37,11 @@ dropped before integration and counted (``samples_out_of_range``), and
 ``max_gap_s`` long) crosses at most ``150 m/s * max_gap_s / segment_m``
 segment boundaries whatever the values.
 
+The battery's state of charge (``Telemetry.soc_pct``, NaN where unknown; a
+value outside 0-100 % is taken as unknown, never as a reason to drop the
+sample) is carried per sample to the trace model, where it tapers the
+regeneration limit of a vehicle with a taper (:mod:`gbe_filters.model.regen`).
+
 The state between chunks is a handful of floats (:meth:`Segmenter.state_dict`),
 and every accumulation is sequential, so feeding the telemetry in any chunking
 gives bit-identical segments and totals.
@@ -92,6 +97,12 @@ SAMPLE_LIMITS = np.array(
 
 DEVICE_POWER_LIMIT_W = 1e6
 """A measured HVAC + auxiliary power beyond this is taken as not measured (the model's device terms apply)."""
+
+SOC_RANGE_PCT = (0.0, 100.0)
+"""A state of charge outside this range (percent) is taken as unknown (no taper)."""
+
+N_COLUMNS = 9
+"""Columns of the sample matrix: t, v, P, T, m, grade, wind, device power, state of charge."""
 
 
 @dataclass(frozen=True)
@@ -162,7 +173,7 @@ class Segmenter:
         self.config = config or SegmenterConfig()
         self.trace = trace if self.config.regressor == "trace" else None
         self.counts = SegmenterCounts()
-        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w, device power
+        self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w, device power, SOC
         self._cum = np.zeros(len(_Q))  # running integrals
         self._cum2 = np.zeros(N_TRACE + 1 if self.trace is not None else 0)  # trace integrals + measured time
         self._seg: dict | None = None  # start of the segment in progress
@@ -201,6 +212,9 @@ class Segmenter:
                 tel.grade_deg,
                 tel.wind_ms,
                 self._device_power(tel),
+                np.asarray(tel.soc_pct, dtype=float)
+                if tel.soc_pct is not None
+                else np.full(len(tel.t), np.nan),
             ],
             axis=1,
         )
@@ -212,6 +226,7 @@ class Segmenter:
                 return []
         inside = np.all((x[:, :7] >= SAMPLE_LIMITS[:, 0]) & (x[:, :7] <= SAMPLE_LIMITS[:, 1]), axis=1)
         x[np.abs(x[:, 7]) > DEVICE_POWER_LIMIT_W, 7] = np.nan  # an absurd measured device power: not measured
+        x[~((x[:, 8] >= SOC_RANGE_PCT[0]) & (x[:, 8] <= SOC_RANGE_PCT[1])), 8] = np.nan  # SOC: unknown
         if not inside.all():  # one absurd finite value would make one interval cross ~1e35 boundaries
             self.counts.samples_out_of_range += int(np.count_nonzero(~inside))
             x = x[inside]
@@ -280,7 +295,8 @@ class Segmenter:
             c2, cs = self._trace_buffers(len(dt) + 1)
             c2[:, 0] = self._cum2
             rates = c2[:, 1:]
-            self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE])  # type: ignore[misc]  # *cols: the 5 columns
+            soc = np.ascontiguousarray(x[:, 8])
+            self.trace.interval_rates_t(t, v, *cols, out=rates[:N_TRACE], soc_pct=soc)  # type: ignore[misc]  # *cols: the 5 columns
             dev = rates[DEVICE]
             np.isfinite(dev, out=rates[N_TRACE])  # + measured time
             dev[np.isnan(dev)] = 0.0
@@ -416,7 +432,12 @@ class Segmenter:
         }
 
     def load_state_dict(self, d: dict) -> None:
-        self._prev = None if d["prev"] is None else np.array(d["prev"], dtype=float)
+        prev = None if d["prev"] is None else np.array(d["prev"], dtype=float)
+        if prev is not None and prev.shape == (N_COLUMNS - 1,):  # a state from before the SOC column
+            prev = np.append(prev, np.nan)
+        if prev is not None and prev.shape != (N_COLUMNS,):
+            raise ValueError(f"segmenter state has {prev.size} sample columns, this segmenter {N_COLUMNS}")
+        self._prev = prev
         self._cum = np.array(d["cum"], dtype=float)
         cum2 = np.array(d.get("cum2", []), dtype=float)
         if cum2.shape != self._cum2.shape:

@@ -44,6 +44,13 @@ carries measured HVAC (and auxiliary) power, the device terms leave the
 regressor for those intervals and the measured energy enters ``c`` instead
 (its energy taken out of both the measurement and the model's HVAC terms).
 For the paper's lossless car (eta 1, no limit) ``s`` is 1 everywhere.
+
+*State of charge.*  Where the telemetry carries the battery's state of charge,
+the interval's mean SOC tapers the link's power limit (``P_max`` above) for a
+vehicle with a taper (:mod:`gbe_filters.model.regen`): near full charge the
+prior classifies more regeneration intervals as held at the limit, whose
+energy then enters ``c`` and leaves the regressor.  Unknown SOC (no column,
+NaN at either end of the interval) is no taper.
 """
 
 from __future__ import annotations
@@ -194,17 +201,21 @@ class TraceModel:
         grade_deg: np.ndarray,
         wind: np.ndarray,
         device_w: np.ndarray,
+        soc_pct: np.ndarray | None = None,
     ) -> np.ndarray:
         """Per interval between consecutive samples: the rates (K, N_TRACE) of the integrated quantities.
 
         ``device_w`` is the measured HVAC + auxiliary power per sample (NaN
-        where not measured: the model's device terms apply there).  Rates
+        where not measured: the model's device terms apply there); ``soc_pct``
+        the battery's state of charge per sample in percent (None or NaN:
+        unknown, the regeneration limit is not tapered).  Rates
         times the interval's duration are its contributions; the columns are
         described at :data:`N_TRACE`.  (A transposed view of
         :meth:`interval_rates_t`, which the segmenter uses.)
         """
         args = (np.asarray(a, dtype=float) for a in (t, speed, temperature, mass, grade_deg, wind, device_w))
-        return self.interval_rates_t(*args).T
+        soc = None if soc_pct is None else np.asarray(soc_pct, dtype=float)
+        return self.interval_rates_t(*args, soc_pct=soc).T
 
     def interval_rates_t(
         self,
@@ -216,10 +227,12 @@ class TraceModel:
         wind: np.ndarray,
         device_w: np.ndarray,
         out: np.ndarray | None = None,
+        soc_pct: np.ndarray | None = None,
     ) -> np.ndarray:
         """:meth:`interval_rates` transposed, (N_TRACE, K), float arrays in: one contiguous row per quantity.
 
-        ``out``: an (N_TRACE, K) array (rows may be views) to write into.
+        ``out``: an (N_TRACE, K) array (rows may be views) to write into.  ``soc_pct``: the state of
+        charge per sample, percent (None = unknown: no taper of the regeneration limit).
         """
         dt = np.diff(t)
         K = dt.shape[0]
@@ -249,8 +262,11 @@ class TraceModel:
             c = k.copy()
         else:
             one = np.ones_like(q)
-            sl = self.regen.slope(q, one, vm)  # a rate: the power limit over one second
-            c = self.regen.bound(q, one, vm) - sl * (q - k)
+            soc = None  # the interval's state of charge (NaN where either end is unknown): the limit's taper
+            if soc_pct is not None and self.regen.soc_taper_pct is not None:
+                soc = 0.5 * (soc_pct[1:] + soc_pct[:-1])
+            sl = self.regen.slope(q, one, vm, soc)  # a rate: the power limit over one second
+            c = self.regen.bound(q, one, vm, soc) - sl * (q - k)
             road *= sl
         if self.kinetic_scale != 1.0:  # the learnt scale of the traction intervals' kinetic energy
             c = np.where(regen, c, c * self.kinetic_scale)
