@@ -20,6 +20,7 @@ LEAF_COLUMNS = {
     3: "Elv",
     4: "Speed",
     5: "Gids",
+    6: "SOC",
     8: "Pack Volts",
     9: "Pack Amps",
     123: "Odo(km)",
@@ -49,6 +50,7 @@ class Drive:
     ac_w: np.ndarray
     heater_w: np.ndarray
     aux_w: np.ndarray
+    soc_pct: np.ndarray | None = None  # battery state of charge, % (None: the logs write 0)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -76,6 +78,7 @@ def drive(n: int = 200, dt: float = 5.0, seed: int = 0) -> Drive:
         50.0 * rng.integers(0, 30, n),
         250.0 * rng.integers(0, 4, n),
         100.0 * rng.integers(1, 4, n),
+        np.round(70.0 - 10.0 * s / max(s[-1], 1.0), 4),  # below every preset's regen taper
     )
 
 
@@ -101,6 +104,7 @@ def leaf_row(d: Drive, k: int, version: int) -> list[str]:
     row[1] = row[2] = "0 0.0"
     row[3] = f"{d.elevation_m[k]:.0f}"
     row[4] = f"{d.speed_kmh[k]:.1f}"
+    row[6] = f"{d.soc_pct[k] * 1e4:.0f}" if d.soc_pct is not None else "0"  # percent x 10000
     row[8] = f"{d.volts[k]:.2f}"
     row[9] = f"{d.amps[k]:.3f}"
     row[20] = "none"
@@ -159,6 +163,7 @@ def i3_bytes(d: Drive, columns: list[str], speed_name: str = "Velocity [km/h]") 
         "Heating Power CAN [kW]": lambda k: "5.32",  # unreliable: must not be used
         "AirCon Power [kW]": lambda k: f"{d.ac_w[k] / 1000:.2f}",
         "Ambient Temperature [°C]": lambda k: f"{d.ambient_c[k]:.1f}",
+        "SoC [%]": lambda k: f"{d.soc_pct[k]:.1f}" if d.soc_pct is not None else "1",
         "Heater Voltage [V]": lambda k: f"{d.volts[k]:.2f}" if d.heater_w[k] else "0",
         "Heater Current [A]": lambda k: f"{d.heater_w[k] / d.volts[k]:.6f}" if d.heater_w[k] else "0",
     }

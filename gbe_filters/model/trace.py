@@ -213,9 +213,11 @@ class TraceModel:
         described at :data:`N_TRACE`.  (A transposed view of
         :meth:`interval_rates_t`, which the segmenter uses.)
         """
-        args = (np.asarray(a, dtype=float) for a in (t, speed, temperature, mass, grade_deg, wind, device_w))
+        tt, v, temp, m, g, w, dev = (
+            np.asarray(a, dtype=float) for a in (t, speed, temperature, mass, grade_deg, wind, device_w)
+        )
         soc = None if soc_pct is None else np.asarray(soc_pct, dtype=float)
-        return self.interval_rates_t(*args, soc_pct=soc).T
+        return self.interval_rates_t(tt, v, temp, m, g, w, dev, soc_pct=soc).T
 
     def interval_rates_t(
         self,
