@@ -12,6 +12,8 @@ air conditioning) and ``aux_w`` (the other auxiliaries: 12 V DC/DC, pumps,
 electronics) are measured parts of it, consumption positive, NaN where the
 source does not measure them.  ``wind_ms`` is the signed headwind (the
 component against the direction of travel), ``grade_deg`` is positive uphill.
+``soc_pct`` is the battery's state of charge in percent (0-100) as its
+management system reports it, NaN where unknown.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class Telemetry:
     cabin_c : cabin air temperature, deg C (NaN where unknown); optional like ``aux_w``.  Only its
         value at a trip's start is used: the cabin warm-up of a device-law vehicle
         (:mod:`gbe_filters.model.device`)
+    soc_pct : battery state of charge, percent 0-100 (NaN where unknown); optional like ``aux_w``
     """
 
     t: np.ndarray
@@ -55,6 +58,7 @@ class Telemetry:
     hvac_w: np.ndarray
     aux_w: np.ndarray | None = None
     cabin_c: np.ndarray | None = None
+    soc_pct: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = None
@@ -77,7 +81,7 @@ class Telemetry:
     @classmethod
     def empty(cls) -> Telemetry:
         z = np.zeros(0)
-        return cls(z, z, z, z, z, z, z, z, z)
+        return cls(z, z, z, z, z, z, z, z, z, z)
 
     @classmethod
     def concat(cls, chunks: list[Telemetry]) -> Telemetry:

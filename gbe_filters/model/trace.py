@@ -53,6 +53,13 @@ so ``b_-1i`` are a propulsion term and draw nothing while the car stands
 known energy ``c`` -- at standstill too; where the HVAC power is measured the
 measurement replaces the law (and ``b_-1i`` stay: they are not HVAC).  A
 cabin warm-up (``warmup_w``, the segmenter's) is added where the law applies.
+
+*State of charge.*  Where the telemetry carries the battery's state of charge,
+the interval's mean SOC tapers the link's power limit (``P_max`` above) for a
+vehicle with a taper (:mod:`gbe_filters.model.regen`): near full charge the
+prior classifies more regeneration intervals as held at the limit, whose
+energy then enters ``c`` and leaves the regressor.  Unknown SOC (no column,
+NaN at either end of the interval) is no taper.
 """
 
 from __future__ import annotations
@@ -212,17 +219,23 @@ class TraceModel:
         grade_deg: np.ndarray,
         wind: np.ndarray,
         device_w: np.ndarray,
+        soc_pct: np.ndarray | None = None,
     ) -> np.ndarray:
         """Per interval between consecutive samples: the rates (K, N_TRACE) of the integrated quantities.
 
         ``device_w`` is the measured HVAC + auxiliary power per sample (NaN
-        where not measured: the model's device terms apply there).  Rates
+        where not measured: the model's device terms apply there); ``soc_pct``
+        the battery's state of charge per sample in percent (None or NaN:
+        unknown, the regeneration limit is not tapered).  Rates
         times the interval's duration are its contributions; the columns are
         described at :data:`N_TRACE`.  (A transposed view of
         :meth:`interval_rates_t`, which the segmenter uses.)
         """
-        args = (np.asarray(a, dtype=float) for a in (t, speed, temperature, mass, grade_deg, wind, device_w))
-        return self.interval_rates_t(*args).T
+        tt, v, temp, m, g, w, dev = (
+            np.asarray(a, dtype=float) for a in (t, speed, temperature, mass, grade_deg, wind, device_w)
+        )
+        soc = None if soc_pct is None else np.asarray(soc_pct, dtype=float)
+        return self.interval_rates_t(tt, v, temp, m, g, w, dev, soc_pct=soc).T
 
     def interval_rates_t(
         self,
@@ -235,11 +248,13 @@ class TraceModel:
         device_w: np.ndarray,
         out: np.ndarray | None = None,
         warmup_w: np.ndarray | None = None,
+        soc_pct: np.ndarray | None = None,
     ) -> np.ndarray:
         """:meth:`interval_rates` transposed, (N_TRACE, K), float arrays in: one contiguous row per quantity.
 
         ``out``: an (N_TRACE, K) array (rows may be views) to write into.  ``warmup_w``: cabin warm-up
-        power per interval (W; device-law vehicles, where the HVAC power is not measured).
+        power per interval (W; device-law vehicles, where the HVAC power is not measured).  ``soc_pct``:
+        the state of charge per sample, percent (None = unknown: no taper of the regeneration limit).
         """
         dt = np.diff(t)
         K = dt.shape[0]
@@ -269,8 +284,11 @@ class TraceModel:
             c = k.copy()
         else:
             one = np.ones_like(q)
-            sl = self.regen.slope(q, one, vm)  # a rate: the power limit over one second
-            c = self.regen.bound(q, one, vm) - sl * (q - k)
+            soc = None  # the interval's state of charge (NaN where either end is unknown): the limit's taper
+            if soc_pct is not None and self.regen.soc_taper_pct is not None:
+                soc = 0.5 * (soc_pct[1:] + soc_pct[:-1])
+            sl = self.regen.slope(q, one, vm, soc)  # a rate: the power limit over one second
+            c = self.regen.bound(q, one, vm, soc) - sl * (q - k)
             road *= sl
         if self.kinetic_scale != 1.0:  # the learnt scale of the traction intervals' kinetic energy
             c = np.where(regen, c, c * self.kinetic_scale)
