@@ -272,7 +272,7 @@ def test_model_carries_vehicle_and_ranges(tmp_path):
     assert ok.tolist() == [True, False, False]
     kept = model.with_parameters(model.theta, model.cov)
     assert kept.vehicle is leaf and kept.ranges == model.ranges and kept.plant == "physics"
-    assert base.vehicle == PAPER  # the shipped file (schema 3) carries the paper vehicle
+    assert base.vehicle == PAPER  # the shipped file carries the paper vehicle
 
 
 def test_hvac_law_values():

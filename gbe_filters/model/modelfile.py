@@ -1,10 +1,10 @@
 """Model file: JSON with a schema version, sub-parameters by name and covariances.
 
-Layout (schema 3)::
+Layout (schema 4)::
 
     {
       "format": "gbe-filters/greybox-model",
-      "schema_version": 3,
+      "schema_version": 4,
       "param_names": ["b_m1_1", ...],
       "unit_distance_m": 500.0,
       "wind_switch_ms": -10.0,
@@ -37,6 +37,13 @@ free-form).  The versions:
 - **3**: + ``link`` (optional: corrections of the trace-integrated regressor
   learnt online; absent = no correction).  A reader of schema 2 ignored it
   silently, so files that carry it say 3.
+- **4**: the vehicle may carry a device law and a cabin warm-up
+  (``vehicle.device``, ``vehicle.warmup``; :mod:`gbe_filters.model.device`):
+  the HVAC power beside the sub-parameters, which then carry no HVAC; and a
+  regeneration limit that tapers with the state of charge
+  (``vehicle.regen_soc_taper_pct``, ``vehicle.regen_soc_taper_fraction``).  A
+  file of an older schema with any of them is refused
+  (:data:`SCHEMA_4_VEHICLE_KEYS`).
 """
 
 from __future__ import annotations
@@ -61,8 +68,8 @@ if TYPE_CHECKING:  # pragma: no cover - the model module imports this one, not t
 logger = logging.getLogger(__name__)
 
 FORMAT = "gbe-filters/greybox-model"
-SCHEMA_VERSION = 3
-READABLE_VERSIONS = (1, 2, 3)
+SCHEMA_VERSION = 4
+READABLE_VERSIONS = (1, 2, 3, 4)
 
 _KEYS_V1 = frozenset(
     {
@@ -81,9 +88,12 @@ KNOWN_KEYS: dict[int, frozenset[str]] = {
     1: _KEYS_V1,
     2: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
     3: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
+    4: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
 }
 """The top-level keys each schema version has (anything else is refused)."""
 DEFAULT_MODEL_RESOURCE = "default_model.json"
+SCHEMA_4_VEHICLE_KEYS = frozenset({"device", "warmup", "regen_soc_taper_pct", "regen_soc_taper_fraction"})
+"""Vehicle fields that schema 4 added: each changes predictions, so an older file carrying one is refused."""
 
 MAX_ABS_VALUE = 1e15
 """Largest magnitude of a theta or covariance entry on load (the trained model's are below 3e7).
@@ -188,6 +198,10 @@ def model_fields(d: object, src: str = "model") -> dict[str, Any]:
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise _fail(src, "metadata is not an object")
+    veh_d = d.get("vehicle")
+    if ver < 4 and isinstance(veh_d, dict) and (SCHEMA_4_VEHICLE_KEYS & set(veh_d)):
+        key = sorted(SCHEMA_4_VEHICLE_KEYS & set(veh_d))[0]
+        raise _fail(src, f"vehicle.{key} needs schema 4 (the file says {ver})")
     vehicle, ranges, plant = _vehicle_block(d, src) if ver >= 2 else (PAPER, PAPER.ranges, "physics")
     try:
         links = check_link(d.get("link"))
