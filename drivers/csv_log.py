@@ -37,8 +37,8 @@ never raised:
 
 Steps forward in time longer than the profile's ``max_gap_s`` are counted as
 time jumps (:attr:`LineStats.jumps`); the segmenter cuts there.  Optional
-fields (HVAC, aux, state of charge, elevation, grade, mass, wind) with a bad or implausible
-value are unknown for that row (their default; NaN for HVAC/aux/SOC), counted per
+fields (HVAC, aux, state of charge, cabin temperature, elevation, grade, mass, wind) with a bad or
+implausible value are unknown for that row (their default; NaN for HVAC/aux/SOC/cabin), counted per
 field in :attr:`CsvLog.field_counts`.  Blank lines, comment lines and the
 profile's ``skip_lines`` are skipped silently.  Speed is clamped at 0 (a
 reversing car, as the CAN decoder does).  Only a file that cannot be opened,
@@ -511,6 +511,7 @@ class CsvLog:
             hvac_w=self._field(value, "hvac_power", idx, d["hvac_w"]),
             aux_w=self._field(value, "aux_power", idx, d["aux_w"]),
             soc_pct=self._field(value, "soc", idx, math.nan),
+            cabin_c=self._field(value, "cabin_temperature", idx, math.nan),
         )
 
 

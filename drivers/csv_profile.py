@@ -40,6 +40,8 @@ Fields: ``time``, ``speed``, ``temperature`` and either ``power`` or both
 ``voltage`` and ``current`` are required; ``hvac_power``, ``aux_power``,
 ``soc`` (the battery's state of charge, unit ``%`` or ``fraction``, kept in percent; it tapers
 the regeneration limit of a vehicle that has a taper, :mod:`gbe_filters.model.regen`),
+``cabin_temperature`` (the cabin's air temperature, units as ``temperature``: its value when a trip
+starts starts the cabin warm-up of a vehicle with an HVAC law, :mod:`gbe_filters.model.device`),
 ``grade`` *or* what to derive it from (``elevation``, :mod:`~gbe_filters.drivers.elevation`;
 ``acceleration``, a longitudinal accelerometer, :mod:`.accel_grade`; with
 both, ``[grade] source`` says which is used while a file has it -- a file
@@ -89,7 +91,17 @@ BUNDLED_CSV_PROFILES = ("leafspy", "tum-i3")
 
 REQUIRED = ("time", "speed", "temperature")
 POWER_FIELDS = ("power", "voltage", "current")
-OPTIONAL = ("hvac_power", "aux_power", "soc", "elevation", "acceleration", "grade", "mass", "wind")
+OPTIONAL = (
+    "hvac_power",
+    "aux_power",
+    "soc",
+    "cabin_temperature",
+    "elevation",
+    "acceleration",
+    "grade",
+    "mass",
+    "wind",
+)
 FIELDS = REQUIRED + POWER_FIELDS + OPTIONAL
 SUMMED = ("power", "hvac_power", "aux_power")
 """Fields that may be a list of terms (summed)."""

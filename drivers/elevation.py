@@ -55,7 +55,7 @@ def check_numbers(obj: object, names: tuple[str, ...], positive: bool) -> None:
         number(getattr(obj, name), name, lo=0.0, lo_open=positive)
 
 
-_OPTIONAL_TEL = ("aux_w", "soc_pct")
+_OPTIONAL_TEL = ("aux_w", "soc_pct", "cabin_c")
 """Telemetry fields a pending-buffer checkpoint may lack (NaN: unknown)."""
 
 

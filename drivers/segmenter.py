@@ -55,7 +55,7 @@ from typing import cast
 
 import numpy as np
 
-from gbe_filters.model.device import WARMUP_PARK_S
+from gbe_filters.model.device import WARMUP_LOOKAHEAD_S, WARMUP_PARK_S
 from gbe_filters.model.greybox import N_PARAMS
 from gbe_filters.model.physics import UNIT_DISTANCE_M
 from gbe_filters.model.segment import Segment
@@ -180,6 +180,7 @@ class Segmenter:
         self._seg: dict | None = None  # start of the segment in progress
         self._scratch: tuple[np.ndarray, np.ndarray] | None = None  # trace work buffers, reused across chunks
         self._warm: tuple[float, float] | None = None  # cabin warm-up of the trip: (start time, energy J)
+        self._warm_wait: float | None = None  # a trip's start while its cabin reading is awaited
 
     # -- public --------------------------------------------------------------
     @property
@@ -248,6 +249,8 @@ class Segmenter:
             hi = len(x) if c is None else c + 1
             if lo > 0 and np.isfinite(dt[lo - 1]) and dt[lo - 1] >= WARMUP_PARK_S:
                 self._begin_warmup(x[lo], parked=True)  # after a long park the cabin is at ambient
+            if self._warm_wait is not None:
+                self._find_cabin(x[lo:hi])
             if hi - lo >= 1:
                 if self._seg is None:
                     self._start(x[lo])
@@ -282,13 +285,32 @@ class Segmenter:
         ambient after a park of at least :data:`WARMUP_PARK_S`, else the set-point (none).
         """
         tr = self.trace
+        self._warm_wait = None
         if tr is None or tr.device is None or tr.warmup.capacity_j_per_k == 0.0:
             return
         cabin = float(s[9])
         if not math.isfinite(cabin) and parked:
             cabin = float(s[3])
+        if not math.isfinite(cabin):  # the log may read the cabin a little later: wait for it
+            self._warm, self._warm_wait = None, float(s[0])
+            return
         total = tr.warmup.energy_j(cabin, tr.device.setpoint_c)
         self._warm = (float(s[0]), total) if total > 0.0 else None
+
+    def _find_cabin(self, x: np.ndarray) -> None:
+        """The first cabin reading within :data:`WARMUP_LOOKAHEAD_S` of a trip's start starts its warm-up (there)."""
+        t0 = self._warm_wait
+        if t0 is None or self.trace is None or self.trace.device is None:
+            return
+        near = x[:, 0] <= t0 + WARMUP_LOOKAHEAD_S
+        hit = np.flatnonzero(near & np.isfinite(x[:, 9]))
+        if hit.size:
+            row = x[hit[0]]
+            total = self.trace.warmup.energy_j(float(row[9]), self.trace.device.setpoint_c)
+            self._warm = (float(row[0]), total) if total > 0.0 else None
+            self._warm_wait = None
+        elif not near[-1]:
+            self._warm_wait = None  # no reading near the start: the set-point (no warm-up)
 
     def _warmup_rate(self, t: np.ndarray, dt: np.ndarray) -> np.ndarray | None:
         """Warm-up power (W) per interval of the samples at times ``t`` (None when no warm-up is due)."""
@@ -465,6 +487,7 @@ class Segmenter:
             "seg": seg,
             "counts": asdict(self.counts),
             "warm": None if self._warm is None else list(self._warm),
+            "warm_wait": self._warm_wait,
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -478,6 +501,8 @@ class Segmenter:
         self._prev = prev
         warm = d.get("warm")
         self._warm = None if warm is None else (float(warm[0]), float(warm[1]))
+        wait = d.get("warm_wait")
+        self._warm_wait = None if wait is None else float(wait)
         self._cum = np.array(d["cum"], dtype=float)
         cum2 = np.array(d.get("cum2", []), dtype=float)
         if cum2.shape != self._cum2.shape:

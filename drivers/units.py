@@ -39,6 +39,12 @@ UNITS: dict[str, dict[str, tuple[float, float]]] = {
     "wind": {"m/s": (1.0, 0.0), "km/h": (1 / 3.6, 0.0)},
     "acceleration": {"m/s^2": (1.0, 0.0), "m/s2": (1.0, 0.0), "g": (9.80665, 0.0)},
     "soc": {"%": (1.0, 0.0), "percent": (1.0, 0.0), "fraction": (100.0, 0.0)},
+    "cabin_temperature": {
+        "degC": (1.0, 0.0),
+        "C": (1.0, 0.0),
+        "K": (1.0, -273.15),
+        "degF": (5 / 9, -160 / 9),
+    },
 }
 """Accepted units per field (grade in percent is converted with atan; a state of charge is kept in percent)."""
 
@@ -103,6 +109,7 @@ PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {
     "wind": (-100.0, 100.0),  # m/s
     "acceleration": (-100.0, 100.0),  # m/s^2, longitudinal specific force (about 10 g)
     "soc": (0.0, 100.0),  # %, state of charge
+    "cabin_temperature": (-80.0, 100.0),  # degC, cabin air
 }
 """Physical range of each field in its telemetry unit: values outside are dropped and counted
 (``invalid``/``out_of_range``) even when the profile gives no ``valid`` range, so one corrupt but finite

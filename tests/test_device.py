@@ -232,3 +232,33 @@ def test_long_park_starts_a_warm_up_from_ambient():
     first_after = next(i for i, s in enumerate(parked) if s.t_start > t[-1])
     assert np.all(diff[:first_after] == 0.0) and diff[first_after] > 0.0
     assert float(np.sum(diff)) == pytest.approx(70e3 * 27.0, rel=1e-9)
+
+
+def test_a_csv_cabin_column_starts_the_warm_up(tmp_path):
+    from gbe_filters.drivers.csv_log import read_csv_log
+    from gbe_filters.drivers.csv_profile import parse_csv_profile
+
+    prof = parse_csv_profile(
+        '[columns]\ntime={column="t",unit="s"}\nspeed={column="v",unit="m/s"}\n'
+        'power={column="p",unit="W",discharge="positive"}\ntemperature={column="T",unit="degF"}\n'
+        'cabin_temperature={column="cab",unit="degF",valid=[-40,180]}\n',
+        "p.toml",
+    )
+    t, v = drive(duration_s=900.0)
+    rows = "\n".join(f"{a},{b},5000,23,{23 if i else 'x'}" for i, (a, b) in enumerate(zip(t, v)))
+    path = tmp_path / "c.csv"
+    path.write_text("t,v,p,T,cab\n" + rows + "\n")
+    tel, reader = read_csv_log(path, prof)
+    assert np.isnan(tel.cabin_c[0]) and tel.cabin_c[1] == pytest.approx(-5.0)  # 23 F
+    assert reader.field_counts["cabin_temperature"]["bad_number"] == 1
+    # the first row has no reading: the first one within 60 s of the trip's start counts (the warm-up starts there)
+    model = law_model()
+    plain = sum(s.known_j for s in segments(dataclasses.replace(tel, cabin_c=None), model)[0])
+    assert sum(s.known_j for s in segments(tel, model)[0]) - plain == pytest.approx(70e3 * 27.0, rel=1e-9)
+    late = tel.cabin_c.copy()
+    late[t < 61.0] = np.nan  # the first reading after the look-ahead: the set-point assumed, no warm-up
+    assert sum(
+        s.known_j for s in segments(dataclasses.replace(tel, cabin_c=late), model)[0]
+    ) == pytest.approx(plain, rel=1e-12)
+    chunked = [s.known_j for s in segments(tel, model, chunks=400)[0]]  # chunks of ~4 rows: the wait spans chunks
+    assert chunked == pytest.approx([s.known_j for s in segments(tel, model)[0]], rel=1e-12)

@@ -37,7 +37,8 @@ Cabin warm-up: a cabin that starts below its set-point must first be heated.
 (electrical joules per kelvin: the cabin's heat capacity over the heater's
 efficiency) at ``power_w`` on top of the law from the trip's start until it
 is spent.  The cabin's start temperature comes from the log where it has one
-(:attr:`gbe_filters.drivers.telemetry.Telemetry.cabin_c`), else the ambient
+(:attr:`gbe_filters.drivers.telemetry.Telemetry.cabin_c`; its first reading
+within :data:`WARMUP_LOOKAHEAD_S` of the trip's start, the warm-up starting there), else the ambient
 temperature after a pause in the telemetry of at least :data:`WARMUP_PARK_S`,
 else the set-point (no warm-up).
 """
@@ -67,6 +68,9 @@ WARMUP_PARK_S = 7200.0
 Two hours: the time constant of a parked cabin is its heat capacity over its standing
 conductance (FASTSim's 2016 Leaf: 75 kJ/K over ~136 W/K, about 9 minutes), so after two
 hours the cabin has reached ambient whatever it started at (sunshine aside)."""
+
+WARMUP_LOOKAHEAD_S = 60.0
+"""A trip whose first sample has no cabin temperature takes the first reading within this many seconds (s)."""
 
 
 def _finite(name: str, x: Any) -> float:
