@@ -64,6 +64,9 @@ from gbe_filters.model.trace import (
     GROSS,
     KINETIC,
     KNOWN,
+    LAW,
+    LAW_MEASURED,
+    LAW_MEASURED_J,
     N_TRACE,
     REGEN_KNOWN,
     REGEN_REGRESSOR,
@@ -438,6 +441,10 @@ class Segmenter:
                 "gross_j": float(d2[GROSS]),
                 "device_s": float(d2[N_TRACE]),
             }
+            if self.trace is not None and self.trace.device is not None:
+                trace["law_regressor"] = tuple(d2[LAW].tolist())
+                trace["law_measured_regressor"] = tuple(d2[LAW_MEASURED].tolist())
+                trace["law_measured_j"] = float(d2[LAW_MEASURED_J])
         elif cfg.ke_correction:
             e -= kinetic_correction(mass, seg["v"], v_end, cfg.eta_drive, cfg.eta_regen)
         reason = None
@@ -504,7 +511,7 @@ class Segmenter:
         wait = d.get("warm_wait")
         self._warm_wait = None if wait is None else float(wait)
         self._cum = np.array(d["cum"], dtype=float)
-        cum2 = np.array(d.get("cum2", []), dtype=float)
+        cum2 = _with_law_rows(np.array(d.get("cum2", []), dtype=float), self._cum2.size)
         if cum2.shape != self._cum2.shape:
             raise ValueError(
                 f"segmenter state has {cum2.size} trace integrals, this segmenter {self._cum2.size}"
@@ -513,7 +520,7 @@ class Segmenter:
         seg = d["seg"]
         self._seg = None if seg is None else {**seg, "cum": np.array(seg["cum"], dtype=float)}
         if self._seg is not None and "cum2" in self._seg:
-            self._seg["cum2"] = np.array(self._seg["cum2"], dtype=float)
+            self._seg["cum2"] = _with_law_rows(np.array(self._seg["cum2"], dtype=float), self._cum2.size)
         c = d["counts"]
         self.counts = SegmenterCounts(
             int(c["segments"]),
@@ -525,6 +532,17 @@ class Segmenter:
             int(c.get("samples_nonfinite", 0)),
             int(c.get("samples_out_of_range", 0)),
         )
+
+
+_LAW_ROWS = LAW_MEASURED_J + 1 - LAW.start
+"""Trace integrals added for the device law (a checkpoint written before them has none: zeros)."""
+
+
+def _with_law_rows(cum2: np.ndarray, size: int) -> np.ndarray:
+    """Trace integrals of a checkpoint written before the device-law rows, with those rows (0) inserted."""
+    if size and cum2.size == size - _LAW_ROWS:
+        return np.concatenate([cum2[: LAW.start], np.zeros(_LAW_ROWS), cum2[LAW.start :]])
+    return cum2
 
 
 def segment_telemetry(

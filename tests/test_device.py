@@ -260,5 +260,37 @@ def test_a_csv_cabin_column_starts_the_warm_up(tmp_path):
     assert sum(
         s.known_j for s in segments(dataclasses.replace(tel, cabin_c=late), model)[0]
     ) == pytest.approx(plain, rel=1e-12)
-    chunked = [s.known_j for s in segments(tel, model, chunks=400)[0]]  # chunks of ~4 rows: the wait spans chunks
+    chunked = [
+        s.known_j for s in segments(tel, model, chunks=400)[0]
+    ]  # chunks of ~4 rows: the wait spans chunks
     assert chunked == pytest.approx([s.known_j for s in segments(tel, model)[0]], rel=1e-12)
+
+
+def test_the_law_learns_online_from_measured_hvac_and_predicts_unmeasured_stretches_with_it():
+    """A car whose heater draws 30 % more than its law: measured stretches teach the law, law stretches use it."""
+    from gbe_filters.filters.online import OnlineModel
+
+    model = law_model()
+    true = dataclasses.replace(LAW, temperature_coeffs=tuple(1.3 * g for g in LAW.temperature_coeffs))
+    t, v = drive(duration_s=2400.0, stop_s=60.0)
+    measured = segments(telemetry(t, v, -5.0, hvac=true.power(-5.0, v)), model)[0]
+    unmeasured = segments(telemetry(t, v, -5.0), model)[0]
+    assert all(s.law_measured_j > 0 and s.law_regressor == (0.0,) * 4 for s in measured)
+    online = OnlineModel(model, estimator="rls")
+    before = [online.predict(s)[0] for s in unmeasured]
+    for s in measured:
+        online.update(s)
+    after = [online.predict(s)[0] for s in unmeasured]
+    heater = [float(np.dot(LAW.temperature_coeffs, s.law_regressor)) for s in unmeasured]  # the law's energy
+    gain = np.array(after) - np.array(before)
+    assert online.law is not None and online.law.n_updates == len(measured)
+    assert np.allclose(gain, 0.3 * np.array(heater), rtol=0.05)  # the law learnt the 30 %
+    learnt = online.current_model().vehicle.device
+    assert learnt is not None and learnt.power(-5.0, 8.0) == pytest.approx(true.power(-5.0, 8.0), rel=0.05)
+    # the state continues exactly; a frozen model ("none") does not learn
+    again = OnlineModel.from_state_dict(online.state_dict())
+    assert [again.predict(s)[0] for s in unmeasured] == after
+    frozen = OnlineModel(model, estimator="none")
+    for s in measured:
+        frozen.update(s)
+    assert frozen.law is not None and frozen.law.n_updates == 0

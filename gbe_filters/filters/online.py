@@ -62,6 +62,7 @@ import numpy as np
 
 from gbe_filters.checks import number
 from gbe_filters.errors import EstimatorError, EstimatorStateError, GbeError, InputError
+from gbe_filters.filters.device_law import DeviceLawLearner
 from gbe_filters.filters.frozen import FrozenPrior
 from gbe_filters.filters.imm import ImmSettings
 from gbe_filters.filters.noise import (
@@ -433,6 +434,25 @@ class OnlineModel:
         self.skipped: dict[str, int] = dict.fromkeys(SKIP_REASONS, 0)
         self._counts: dict[str, _RegimeCounts] = {r: {"accepted": 0, "rejected_by": {}} for r in REGIMES}
         self._paper = PaperPath(cfg.paper_batch, cfg.paper_min_points, cfg.env_tol, model.tail_basis)
+        device = getattr(getattr(model, "vehicle", None), "device", None)
+        # a device law learns from measured HVAC power, in its own group (frozen with estimator "none")
+        self.law: DeviceLawLearner | None = (
+            DeviceLawLearner(device.temperature_coeffs) if device is not None else None
+        )
+
+    def _law_offset(self, seg: Segment, scale: float) -> float:
+        """Unit-distance correction of a segment's law energy by the learnt law (0 without one)."""
+        if self.law is None or scale <= 0:
+            return 0.0
+        return self.law.correction_j(getattr(seg, "law_regressor", None)) / scale
+
+    def _learn_law(self, seg: Segment) -> None:
+        """The device law learns from the segment's measured HVAC power (after the segment was predicted)."""
+        if self.law is None or self.config.estimator == "none":
+            return
+        phi = getattr(seg, "law_measured_regressor", None)
+        if phi is not None:
+            self.law.update(phi, float(getattr(seg, "law_measured_j", math.nan)))
 
     def _noise_model(self) -> str:
         """The noise model ``config.noise_model`` names (``"auto"``: the kind's, or the estimator class's)."""
@@ -590,6 +610,7 @@ class OnlineModel:
         regime = self.regime_of(p.vals[4])
         est = self.estimators[regime]
         phi, offset, _ = self._regressor(p, est, regime)
+        offset += self._law_offset(seg, p.scale)
         mean, var = est.predict(phi)
         return (float(mean) + offset) * p.scale, float(var) * p.scale * p.scale
 
@@ -724,9 +745,12 @@ class OnlineModel:
         regime = self.regime_of(vals[4])
         est = self.estimators[regime]
         phi, offset, gross = self._regressor(prepared, est, regime)
+        offset += self._law_offset(seg, scale)
         mean, var = est.predict(phi)
         mean = float(mean) + offset
         pred, pvar = mean * scale, float(var) * scale * scale
+        if update:
+            self._learn_law(seg)
         extrap = reason in EXTRAPOLATION_REASONS
         if extrap and update:
             self.n_extrapolated += 1
@@ -876,6 +900,12 @@ class OnlineModel:
                 lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
                 link[k] = min(max(link[k] + v if k == "base_w" else link[k] * v, lo), hi)
             out = out.with_link(link)
+        if self.law is not None and self.law.n_updates:  # the learnt device law into the model's vehicle
+            veh = out.vehicle
+            assert veh.device is not None  # the learner exists for a device-law vehicle only
+            g = [float(x) for x in self.law.g]
+            law = replace(veh.device, temperature_coeffs=(g[0], g[1], g[2], g[3]))
+            out = out.with_vehicle(veh.with_changes(device=law))
         return out
 
     def estimator_counters(self, regime: str) -> dict[str, Any]:
@@ -907,6 +937,7 @@ class OnlineModel:
             "noise": self.noise.stats(),
             "unobservable_groups": unobservable,
             "estimators": est,
+            **({"device_law": self.law.stats()} if self.law is not None else {}),
         }
 
     # -- save / restore ---------------------------------------------------------------
@@ -931,6 +962,7 @@ class OnlineModel:
                 },
             },
             "paper": self._paper.state_dict(),
+            **({"law": self.law.state_dict()} if self.law is not None else {}),
         }
 
     @classmethod
@@ -980,6 +1012,8 @@ class OnlineModel:
                     "rejected_by": {str(k): int(v) for k, v in pr["rejected_by"].items()},
                 }
             obj._paper.load_state_dict(d["paper"])
+            if obj.law is not None and "law" in d:
+                obj.law = DeviceLawLearner.from_state_dict(d["law"])
         except EstimatorStateError:
             raise
         except (GbeError, KeyError, TypeError, ValueError, AttributeError) as exc:

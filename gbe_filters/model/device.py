@@ -153,6 +153,14 @@ class DeviceLaw:
         r = ramps(temperature, self.setpoint_c, self.smoothing_k)
         return np.maximum(r @ np.asarray(self.temperature_coeffs), 0.0)
 
+    def basis(self, temperature: ArrayLike, speed: ArrayLike) -> np.ndarray:
+        """``U(v) [H, H^2, C, C^2]``, shape (..., 4): the law is ``max(basis @ temperature_coeffs, 0)``.
+
+        Linear in the coefficients: what an online estimator learns them through.
+        """
+        r = ramps(temperature, self.setpoint_c, self.smoothing_k)
+        return self.shape(speed)[..., None] * r
+
     def power(self, temperature: ArrayLike, speed: ArrayLike) -> np.ndarray:
         """HVAC power (W) at ambient ``temperature`` (deg C) and ``speed`` (m/s), broadcast."""
         return self.shape(speed) * self.temperature_power(temperature)

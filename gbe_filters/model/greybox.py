@@ -409,6 +409,13 @@ class GreyBoxModel:
         new.regen = _regen_link(self.vehicle, self.metadata, new.link["regen_scale"])
         return new
 
+    def with_vehicle(self, vehicle: Vehicle) -> GreyBoxModel:
+        """A copy describing another :class:`~gbe_filters.model.vehicle.Vehicle` (e.g. a learnt device law); ranges kept."""
+        new = copy.copy(self)
+        new.vehicle = vehicle
+        new.regen = _regen_link(vehicle, self.metadata, self.link["regen_scale"])
+        return new
+
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""
         return {n: float(x) for n, x in zip(PARAM_NAMES, self.theta[regime])}

@@ -60,6 +60,13 @@ class Segment:
     device_s : float
         Time within the segment with measured device power (s; there the model's device terms are out of
         ``regressor``).
+    law_regressor, law_measured_regressor : tuple of 4 floats or None
+        A device-law vehicle's law basis ``U(v) [H, H^2, C, C^2]`` integrated over the segment where the
+        law applies (its energy at the vehicle's coefficients is in ``known_j``) and where the HVAC power
+        is measured (:mod:`gbe_filters.model.device`); None without a law.
+    law_measured_j : float
+        The measured HVAC energy over the measured part (J; device energy less the vehicle's auxiliary
+        power): what the law is learnt from.
     """
 
     distance_m: float
@@ -81,6 +88,9 @@ class Segment:
     regen_known_j: float = 0.0
     gross_j: float = math.nan
     device_s: float = 0.0
+    law_regressor: tuple[float, ...] | None = None
+    law_measured_regressor: tuple[float, ...] | None = None
+    law_measured_j: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)

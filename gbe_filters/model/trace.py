@@ -79,12 +79,20 @@ REGEN_REGRESSOR = slice(N_PARAMS + 2, 2 * N_PARAMS + 2)
 KINETIC = 2 * N_PARAMS + 2
 REGEN_KNOWN = 2 * N_PARAMS + 3
 GROSS = 2 * N_PARAMS + 4
-N_TRACE = 2 * N_PARAMS + 5
+LAW = slice(2 * N_PARAMS + 5, 2 * N_PARAMS + 9)
+LAW_MEASURED = slice(2 * N_PARAMS + 9, 2 * N_PARAMS + 13)
+LAW_MEASURED_J = 2 * N_PARAMS + 13
+N_TRACE = 2 * N_PARAMS + 14
 """Integrated quantities per interval (columns of :meth:`TraceModel.interval_rates`): the 21 regressor
 entries, the known energy (``KNOWN``), the measured device energy (``DEVICE``) and the split by
 traction/regeneration that link-aware estimators use: the regressor part of the regeneration intervals
 (``REGEN_REGRESSOR``, 21), the kinetic energy of the traction intervals (``KINETIC``), the known energy of
-the regeneration intervals (``REGEN_KNOWN``) and the gross energy ``|E|`` at the prior (``GROSS``)."""
+the regeneration intervals (``REGEN_KNOWN``) and the gross energy ``|E|`` at the prior (``GROSS``).  A
+device-law vehicle's law, linear in its temperature coefficients ``g``
+(:meth:`~gbe_filters.model.device.DeviceLaw.basis`): ``U(v) [H, H^2, C, C^2]`` where the law applies
+(``LAW``, 4; its energy at the vehicle's ``g`` is in ``KNOWN``) and where the HVAC power is measured
+(``LAW_MEASURED``, 4), with the measured HVAC energy there (``LAW_MEASURED_J``: measured device power less
+the vehicle's auxiliary power): what the online model learns the law from.  0 without a law."""
 
 
 def _rows_dot(theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -307,6 +315,11 @@ class TraceModel:
             dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
             c = c + np.where(measured, dev_rate + self.base_w, law_rate)
             out[DEVICE] = np.where(measured, dev_rate, np.nan)
+            basis = self.device.basis(temperature, v).T  # (4, n)
+            b_rate = 0.5 * (basis[:, 1:] + basis[:, :-1])
+            np.multiply(b_rate, ~measured, out=out[LAW])
+            np.multiply(b_rate, measured, out=out[LAW_MEASURED])
+            out[LAW_MEASURED_J] = np.where(measured, dev_rate - self.aux_w, 0.0)
         elif (
             measured.any()
         ):  # measured devices: known energy in (and the learnt base power), the model's terms out
@@ -316,6 +329,10 @@ class TraceModel:
             out[DEVICE] = np.where(measured, dev_rate, np.nan)
         else:
             out[DEVICE] = np.nan
+        if self.device is None:
+            out[LAW] = 0.0
+            out[LAW_MEASURED] = 0.0
+            out[LAW_MEASURED_J] = 0.0
         out[KNOWN] = c
         e0 = _rows_dot(th_m, rate)  # the interval's power at the prior
         if tail.any():
