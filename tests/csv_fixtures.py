@@ -137,6 +137,7 @@ I3_SUMMER = [
     "Heating Power CAN [kW]",
     "AirCon Power [kW]",
     "Ambient Temperature [°C]",
+    "Cabin Temperature Sensor [°C]",  # in every trip of the TUM set
 ]
 I3_WITH_HEATER = I3_SUMMER + ["Heater Voltage [V]", "Heater Current [A]"]
 I3_WINTER = I3_WITH_HEATER + ["Temperature Vent right [°C] ", "Temperature Vent right [°C]"]
@@ -163,6 +164,7 @@ def i3_bytes(d: Drive, columns: list[str], speed_name: str = "Velocity [km/h]") 
         "Heating Power CAN [kW]": lambda k: "5.32",  # unreliable: must not be used
         "AirCon Power [kW]": lambda k: f"{d.ac_w[k] / 1000:.2f}",
         "Ambient Temperature [°C]": lambda k: f"{d.ambient_c[k]:.1f}",
+        "Cabin Temperature Sensor [°C]": lambda k: f"{d.ambient_c[k] + 2.0:.1f}",
         "SoC [%]": lambda k: f"{d.soc_pct[k]:.1f}" if d.soc_pct is not None else "1",
         "Heater Voltage [V]": lambda k: f"{d.volts[k]:.2f}" if d.heater_w[k] else "0",
         "Heater Current [A]": lambda k: f"{d.heater_w[k] / d.volts[k]:.6f}" if d.heater_w[k] else "0",
