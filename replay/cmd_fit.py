@@ -128,4 +128,14 @@ def run(args: argparse.Namespace) -> int:
             f"s5={cfg.s5}, {model.metadata['train_seconds']:.2f} s)",
             file=sys.stderr,
         )
+        tv = model.vehicle
+        if tv.device is not None:  # what the fit identified beside the sub-parameters (FASTSim)
+            print(
+                f"identified: traction efficiency {tv.eta_traction:.3f}, regeneration {tv.eta_traction * tv.eta_regen:.3f} "
+                f"(wheel to battery); HVAC law around {tv.device.setpoint_c:g} C: "
+                f"{float(tv.device.power(-5.0, 0.0)):.0f} W standing / {float(tv.device.power(-5.0, 15.0)):.0f} W at "
+                f"15 m/s at -5 C; cabin warm-up {tv.warmup.capacity_j_per_k / 1e3:.1f} kJ/K at "
+                f"{tv.warmup.power_w / 1e3:.1f} kW",
+                file=sys.stderr,
+            )
     return 0

@@ -32,10 +32,16 @@ a steady descent whose regeneration exceeds the battery's current charge
 limit stops the simulation with an error instead of blending in friction
 brakes, so the grade range is [0, 4] degrees and the wind range keeps the
 wheel force positive; the speed range stops below the motor's power limit on
-the steepest climbs.  The temperature range is [-5, 35] C: FASTSim's cabin
-heats below its set-point and cools above it with a kink in between, which
-the grey-box's quintic in T (``b_-1i``) follows to 2.9% of the power at 5 m/s
-over [-5, 35] but only to 4.4% over [-10, 40].
+the steepest climbs.  The temperature range is [-5, 35] C.
+
+What a fit identifies beside the sub-parameters (:func:`training_vehicle`,
+issue 22): the drivetrain from acceleration and braking runs
+(:func:`drivetrain_samples`), the HVAC power as a law in temperature and
+speed with its own standstill value (:func:`device_samples`,
+:mod:`gbe_filters.model.device`) and the cabin warm-up
+(:func:`warmup_samples`).  The sub-parameters are then trained on propulsion
+alone (``cruise_energy(..., propulsion=True)``): battery power less HVAC and
+auxiliary power.
 """
 
 from __future__ import annotations

@@ -229,19 +229,6 @@ class Vehicle:
         return min(max(self.kerb_mass_kg + DRIVER_KG, lo), hi)
 
     @property
-    def setpoint_c(self) -> float:
-        """The cabin set-point (deg C) of the device law, else of the HVAC law."""
-        return self.device.setpoint_c if self.device is not None else self.hvac.setpoint_c
-
-    def device_power(self, temperature: Any, speed: Any) -> Any:
-        """HVAC power (W) of the device law at ``temperature``, ``speed`` (0 without a device law)."""
-        import numpy as np
-
-        if self.device is None:
-            return np.zeros(np.broadcast_shapes(np.shape(temperature), np.shape(speed)))
-        return self.device.power(temperature, speed)
-
-    @property
     def mass_range_kg(self) -> tuple[float, float]:
         """Training and validity range of the mass: kerb mass + payload range."""
         return (self.kerb_mass_kg + self.payload_kg[0], self.kerb_mass_kg + self.payload_kg[1])
