@@ -70,6 +70,8 @@ def test_law_round_trips_and_refuses_bad_fields_in_one_line():
         ({"speed_shape": (1.0,) * 3}, "equally many"),
         ({"smoothing_k": 0.0}, "smoothing_k"),
         ({"setpoint_c": float("nan")}, "finite"),
+        ({"temperature_coeffs": (1e300, 0.0, 0.0, 0.0)}, "within"),
+        ({"setpoint_c": 90.0}, "setpoint_c"),
     ):
         with pytest.raises(VehicleError, match=match) as exc:
             dataclasses.replace(LAW, **bad)

@@ -141,6 +141,26 @@ class DeviceLaw:
             raise VehicleError("device speed_shape and standstill_shape must be >= 0")
         if self.smoothing_k <= 0 or self.stop_speed_ms < 0:
             raise VehicleError("device smoothing_k must be > 0 K and stop_speed_ms >= 0 m/s")
+        # physical bounds: a car's HVAC, not a power station (keeps every prediction finite)
+        bounds = (
+            (-40.0 <= self.setpoint_c <= 60.0, "setpoint_c must lie in [-40, 60] C"),
+            (
+                self.smoothing_k <= 20.0 and self.stop_speed_ms <= 5.0,
+                "smoothing_k must be <= 20 K and stop_speed_ms <= 5 m/s",
+            ),
+            (
+                max(map(abs, self.temperature_coeffs)) <= 1e5,
+                "temperature_coeffs must lie within +-1e5 (W/K, W/K^2)",
+            ),
+            (k[-1] <= 100.0, "speed_knots_ms must be <= 100 m/s"),
+            (
+                max(u) <= 100.0 and self.standstill_shape <= 100.0,
+                "speed_shape and standstill_shape must be <= 100",
+            ),
+        )
+        for ok, msg in bounds:
+            if not ok:
+                raise VehicleError(f"device {msg}")
 
     def shape(self, speed: ArrayLike) -> np.ndarray:
         """``U(v)``: piecewise linear on the knots, flat outside them, ``standstill_shape`` below the stop speed."""
@@ -215,8 +235,8 @@ class WarmUp:
             self, "capacity_j_per_k", _finite("warmup capacity_j_per_k", self.capacity_j_per_k)
         )
         object.__setattr__(self, "power_w", _finite("warmup power_w", self.power_w))
-        if self.capacity_j_per_k < 0 or self.power_w <= 0:
-            raise VehicleError("warmup capacity_j_per_k must be >= 0 J/K and power_w > 0 W")
+        if not (0 <= self.capacity_j_per_k <= 1e7 and 0 < self.power_w <= 1e6):
+            raise VehicleError("warmup capacity_j_per_k must be in [0, 1e7] J/K and power_w in (0, 1e6] W")
 
     def energy_j(self, cabin_start_c: float, setpoint_c: float) -> float:
         """Warm-up energy (J) of a cabin starting at ``cabin_start_c`` (0 at or above the set-point, or unknown)."""
