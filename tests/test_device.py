@@ -296,3 +296,26 @@ def test_the_law_learns_online_from_measured_hvac_and_predicts_unmeasured_stretc
     for s in measured:
         frozen.update(s)
     assert frozen.law is not None and frozen.law.n_updates == 0
+
+
+def test_the_law_does_not_learn_from_a_cold_cabin_warming_up():
+    """Measured HVAC while the cabin warms (its start temperature logged) is warm-up, not the steady law."""
+    model = law_model()
+    t, v = drive(duration_s=1500.0)
+    hv = LAW.power(-5.0, v)
+    warming = np.where(t < 160.0, 12e3, 0.0) + hv  # the heater at full power for the first 160 s
+    cold = segments(telemetry(t, v, -5.0, hvac=warming, cabin=np.full(t.size, -5.0)), model)[0]
+    steady = segments(telemetry(t, v, -5.0, hvac=hv), model)[0]
+    from gbe_filters.filters.online import OnlineModel
+
+    a, b = OnlineModel(model, estimator="rls"), OnlineModel(model, estimator="rls")
+    for s in cold:
+        a.update(s)
+    for s in steady:
+        b.update(s)
+    assert a.law is not None and b.law is not None
+    # the warm-up's 1.9 MJ did not pull the law up: both learnt the same law to within 2 %
+    assert a.law.g @ np.array([27.0, 27.0**2, 0.0, 0.0]) == pytest.approx(
+        b.law.g @ np.array([27.0, 27.0**2, 0.0, 0.0]), rel=0.02
+    )
+    assert sum(s.law_measured_j for s in cold) < sum(s.law_measured_j for s in steady)

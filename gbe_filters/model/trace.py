@@ -318,8 +318,10 @@ class TraceModel:
             basis = self.device.basis(temperature, v).T  # (4, n)
             b_rate = 0.5 * (basis[:, 1:] + basis[:, :-1])
             np.multiply(b_rate, ~measured, out=out[LAW])
-            np.multiply(b_rate, measured, out=out[LAW_MEASURED])
-            out[LAW_MEASURED_J] = np.where(measured, dev_rate - self.aux_w, 0.0)
+            # the law learns from measured stretches at the set-point: not while a cold cabin warms up
+            learn = measured if warmup_w is None else measured & ~(warmup_w > 0.0)
+            np.multiply(b_rate, learn, out=out[LAW_MEASURED])
+            out[LAW_MEASURED_J] = np.where(learn, dev_rate - self.aux_w, 0.0)
         elif (
             measured.any()
         ):  # measured devices: known energy in (and the learnt base power), the model's terms out
