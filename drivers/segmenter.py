@@ -178,7 +178,8 @@ class Segmenter:
         self.trace = trace if self.config.regressor == "trace" else None
         self.counts = SegmenterCounts()
         self._prev: np.ndarray | None = None  # last sample: t, v, p, T, m, g, w, device power, SOC, cabin
-        self._cum = np.zeros(len(_Q))  # running integrals
+        self._cum = np.zeros(len(_Q))  # running integrals (since the last rebase)
+        self._base = np.zeros(len(_Q))  # the integrals before the last rebase (totals = base + running)
         self._cum2 = np.zeros(N_TRACE + 1 if self.trace is not None else 0)  # trace integrals + measured time
         self._seg: dict | None = None  # start of the segment in progress
         self._scratch: tuple[np.ndarray, np.ndarray] | None = None  # trace work buffers, reused across chunks
@@ -188,13 +189,29 @@ class Segmenter:
     # -- public --------------------------------------------------------------
     @property
     def totals(self) -> dict[str, float]:
-        c = self._cum
+        c = self._base + self._cum
         return {
             "distance_m": float(c[0]),
             "energy_out_j": float(c[1]),
             "regen_j": float(c[2]),
             "duration_s": float(c[3]),
         }
+
+    def rebase(self) -> None:
+        """Start the running integrals again at 0 (totals kept): a new log is a new stream.
+
+        The segments are differences of the running integrals; restarted at each log, a log's segments
+        are computed as a fresh segmenter computes them, to the last bit (so a replay of several logs
+        and one replay per log, continued from the saved model, predict the same).  A segment in
+        progress is moved along (a new log starts after a time gap, which ends it anyway).
+        """
+        if self._seg is not None:
+            self._seg["cum"] = self._seg["cum"] - self._cum
+            if "cum2" in self._seg:
+                self._seg["cum2"] = self._seg["cum2"] - self._cum2
+        self._base = self._base + self._cum
+        self._cum = np.zeros_like(self._cum)
+        self._cum2 = np.zeros_like(self._cum2)
 
     def partial(self) -> dict[str, float]:
         """Distance and energy of the segment in progress (part of the totals)."""
@@ -490,6 +507,7 @@ class Segmenter:
         return {
             "prev": None if self._prev is None else [float(x) for x in self._prev],
             "cum": [float(x) for x in self._cum],
+            "base": [float(x) for x in self._base],
             "cum2": [float(x) for x in self._cum2],
             "seg": seg,
             "counts": asdict(self.counts),
@@ -511,6 +529,7 @@ class Segmenter:
         wait = d.get("warm_wait")
         self._warm_wait = None if wait is None else float(wait)
         self._cum = np.array(d["cum"], dtype=float)
+        self._base = np.array(d.get("base", np.zeros(len(_Q))), dtype=float)  # before rebasing: none
         cum2 = _with_law_rows(np.array(d.get("cum2", []), dtype=float), self._cum2.size)
         if cum2.shape != self._cum2.shape:
             raise ValueError(

@@ -6,7 +6,10 @@ through the fast vectorised reader; ASC, BLF, TRC, CSV ... through python-can
 any logger's CSV) with a CSV profile (``--profile leafspy``, ``tum-i3``, or
 a .toml).  ``--vehicle`` says which car (its model is fitted first unless
 ``--model`` is given); ``--save-model OUT.json`` writes the updated model (its
-theta and covariance: the next run's prior); ``--plot FILE.png`` draws
+theta and covariance) with the complete online state beside it: ``--model
+OUT.json`` with the same estimator options continues that state exactly (day
+by day gives what one replay over all days gives; ``continued_model_state``
+in the JSON says so), with other options it is the next run's prior; ``--plot FILE.png`` draws
 measured against predicted energy, per segment and cumulative, beside the
 frozen prior.  The JSON summary has one entry per input file under
 ``trips``.
@@ -67,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--save-model",
         default=None,
         metavar="OUT.json",
-        help="write the updated model (theta and covariance) as a model file, the next run's prior",
+        help="write the updated model (theta and covariance) as a model file with the online state beside it: "
+        "--model OUT.json with the same estimator options continues it exactly, with others it is the prior",
     )
     p.add_argument(
         "--plot",
@@ -440,8 +444,9 @@ def run(args: argparse.Namespace) -> int:
         summary["frames_per_s"] = summary["frames"] / elapsed if elapsed > 0 and not r.finished else None
     summary["log"] = r.logs[0] if len(r.logs) == 1 else r.logs
     summary["logs"] = [{"path": p, "bad_lines": s.to_dict()} for p, s in zip(r.logs, r.stats)]
+    summary["continued_model_state"] = r.pipe.continued
     if args.save_model:
-        save_model_file(r.pipe.online.current_model(), args.save_model, r.logs)
+        save_model_file(r.pipe.online.current_model(), args.save_model, r.logs, r.pipe.online.state_dict())
         summary["saved_model"] = args.save_model
     if args.plot:
         from .replay_plot import replay_figure
@@ -456,12 +461,15 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def save_model_file(model: Any, path: str, inputs: list[str]) -> None:
-    """Write the updated model atomically; the path may not be one of the inputs (or a device, a FIFO)."""
+def save_model_file(model: Any, path: str, inputs: list[str], online_state: dict | None = None) -> None:
+    """Write the updated model atomically; the path may not be one of the inputs (or a device, a FIFO).
+
+    ``online_state``: the replay's online state, kept in the file so that ``--model`` continues it.
+    """
     from gbe_filters.files.atomic import check_output
 
     check_output(path, inputs)
-    model.save(path)
+    model.save(path, online_state)
 
 
 def save_plot(fig: Any, path: str, inputs: list[str]) -> str:

@@ -100,6 +100,14 @@ class ReplayConfig:
             return fitted_vehicle_model(os.fspath(self.vehicle))
         return GreyBoxModel.default()
 
+    def online_state(self) -> dict | None:
+        """The online state :attr:`model` carries (written by ``gbe replay --save-model``), or None."""
+        if self.model is None:
+            return None
+        from gbe_filters.model.modelfile import read_online_state
+
+        return read_online_state(self.model)
+
     def settings(self) -> dict[str, Any]:
         """The settings a checkpoint must agree with to be resumed (absolute paths, plain values)."""
         return {

@@ -49,6 +49,7 @@ class CanPipeline:
         self.segmenter = segmenter
         self.tracker = tracker
         self.csv_profile = csv_profile
+        self.continued = False  # the online state of a model saved by a replay is continued (build_pipeline)
 
     @property
     def kind(self) -> str:
@@ -71,6 +72,7 @@ class CanPipeline:
     def start_trip(self, name: str) -> None:
         """The following segments form the trip ``name`` (e.g. the next log file) in the summary."""
         self.tracker.start_trip(name, self.segmenter.totals)
+        self.segmenter.rebase()  # the log's segments as a fresh segmenter computes them
 
     def state_dict(self) -> dict:
         return {
@@ -100,7 +102,18 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
     from gbe_filters.drivers.csv_profile import load_csv_profile, profile_kind
 
     model = config.load_model()
-    online = OnlineModel(model, config.online, estimator=estimator)
+    state = config.online_state() if estimator is None else None
+    online = OnlineModel.from_state_dict(state) if state is not None else None
+    continued = online is not None and online.config == config.online
+    if online is not None and continued:  # a model saved by a replay: continue its online state exactly
+        model = online.model  # the prior it started from (the segmenter's too)
+    else:  # a fresh online model; a saved state with other estimator settings starts from the learnt model
+        online = OnlineModel(model, config.online, estimator=estimator)
+        if state is not None:
+            logger.info(
+                "%s: its online state has other estimator settings; starting from its learnt model",
+                config.model,
+            )
     seg_cfg = config.segmenter
     decoder, csv_profile = None, None
     # the mass of rows without one: the log's column > --mass > the model's own vehicle (never the profile's)
@@ -115,7 +128,9 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
     if config.max_gap_s is not None:
         seg_cfg = replace(seg_cfg, max_gap_s=config.max_gap_s)
     segmenter = Segmenter(seg_cfg, TraceModel.from_model(model))
-    return CanPipeline(decoder, segmenter, OnlineTracker(online), csv_profile)
+    pipe = CanPipeline(decoder, segmenter, OnlineTracker(online), csv_profile)
+    pipe.continued = continued
+    return pipe
 
 
 def summarize(

@@ -237,3 +237,35 @@ def test_the_mass_comes_from_mass_or_the_models_vehicle_never_the_profile(capsys
     assert masses("--vehicle", "bmw-i3-60ah") == pytest.approx([1320.0] * 2, rel=1e-12)  # 1245 kg + 75 kg
     assert masses("--vehicle", "bmw-i3-60ah", "--mass", "1500") == pytest.approx([1500.0] * 2, rel=1e-12)
     assert masses() == pytest.approx([1075.0] * 2, rel=1e-12)  # the default model: the paper's car, 1000 + 75
+
+
+def test_day_by_day_with_the_saved_model_predicts_what_one_replay_predicts(capsys, trips, tmp_path):
+    """``--save-model`` keeps the online state: replaying one log a day continues exactly (issue 23)."""
+
+    def predicted(csv_path):
+        with open(csv_path, newline="") as fh:
+            return [(r["log"], float(r["predicted_j"])) for r in csv.DictReader(fh)]
+
+    whole = tmp_path / "whole.csv"
+    code, out, err = run(capsys, *trips, *I3, "--out", whole)
+    assert code == 0, err
+    rows, model = [], None
+    for k, log in enumerate(trips):
+        seg, nxt = tmp_path / f"day{k}.csv", tmp_path / f"m{k}.json"
+        code, out, err = run(
+            capsys, log, *I3, "--out", seg, "--save-model", nxt, *(["--model", model] if model else [])
+        )
+        assert code == 0, err
+        assert json.loads(out)["continued_model_state"] is (model is not None)
+        rows += predicted(seg)
+        model = nxt
+    # bit-identical, segment by segment (the segmenter restarts its running integrals at each log)
+    one = predicted(whole)
+    assert [r[0] for r in rows] == [r[0] for r in one]
+    assert [r[1] for r in rows] == [r[1] for r in one]
+    # with other estimator options the saved file is a prior (its learnt theta), not a continuation
+    code, out, err = run(
+        capsys, trips[-1], "--profile", "tum-i3", "--model", model, "--estimator", "rls", "--json", "--quiet"
+    )
+    assert code == 0, err
+    assert json.loads(out)["continued_model_state"] is False

@@ -429,9 +429,12 @@ class GreyBoxModel:
         """The model of a parsed model file; raises :class:`~gbe_filters.errors.ModelFileError`."""
         return cls(**modelfile.model_fields(d, src))
 
-    def save(self, path: str | os.PathLike) -> None:
-        """Write the model file (JSON, atomically; see :mod:`gbe_filters.model.modelfile`)."""
-        modelfile.save_model(self, path)
+    def save(self, path: str | os.PathLike, online_state: dict | None = None) -> None:
+        """Write the model file (JSON, atomically; see :mod:`gbe_filters.model.modelfile`).
+
+        ``online_state``: the state of the online model that learnt this one, to be continued from it.
+        """
+        modelfile.save_model(self, path, online_state)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> GreyBoxModel:

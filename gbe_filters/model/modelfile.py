@@ -37,7 +37,9 @@ free-form).  The versions:
 - **3**: + ``link`` (optional: corrections of the trace-integrated regressor
   learnt online; absent = no correction).  A reader of schema 2 ignored it
   silently, so files that carry it say 3.
-- **4**: the vehicle may carry a device law and a cabin warm-up
+- **4**: optional ``online_state``: the complete state of the online model that learnt it
+  (``gbe replay --save-model``), with which ``gbe replay --model`` continues exactly where the
+  replay that saved it stopped.  The vehicle may carry a device law and a cabin warm-up
   (``vehicle.device``, ``vehicle.warmup``; :mod:`gbe_filters.model.device`):
   the HVAC power beside the sub-parameters, which then carry no HVAC; and a
   regeneration limit that tapers with the state of charge
@@ -88,7 +90,7 @@ KNOWN_KEYS: dict[int, frozenset[str]] = {
     1: _KEYS_V1,
     2: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
     3: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
-    4: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
+    4: _KEYS_V1 | {"vehicle", "ranges", "plant", "link", "online_state"},
 }
 """The top-level keys each schema version has (anything else is refused)."""
 DEFAULT_MODEL_RESOURCE = "default_model.json"
@@ -254,12 +256,33 @@ def _number(x: object) -> float:
     return float(x)
 
 
-def save_model(model: GreyBoxModel, path: str | os.PathLike) -> None:
-    """Write atomically (:func:`~gbe_filters.files.atomic.write_atomic`) so a crash never leaves half a file."""
+def save_model(model: GreyBoxModel, path: str | os.PathLike, online_state: dict | None = None) -> None:
+    """Write atomically (:func:`~gbe_filters.files.atomic.write_atomic`) so a crash never leaves half a file.
+
+    ``online_state``: an online model's complete state
+    (:meth:`~gbe_filters.filters.online.OnlineModel.state_dict`), kept beside the learnt model so that a
+    replay given this file continues it exactly (:func:`read_online_state`).
+    """
     from gbe_filters.files.atomic import write_atomic
 
-    write_atomic(path, json.dumps(model_to_dict(model), indent=1), compress=False)
+    d = model_to_dict(model)
+    if online_state is not None:
+        d["online_state"] = online_state
+    write_atomic(path, json.dumps(d, indent=1), compress=False)
     logger.info("wrote model file %s", path)
+
+
+def read_online_state(path: str | os.PathLike) -> dict | None:
+    """The online state a model file carries (``gbe replay --save-model``), or None; the file is checked as a model file."""
+    from gbe_filters.files.fileio import read_limited
+
+    src = str(path)
+    raw = read_limited(path, "model file", ModelFileError)
+    parse_model_file(raw, src)
+    state = json.loads(raw.decode("utf-8")).get("online_state")
+    if state is not None and not isinstance(state, dict):
+        raise _fail(src, "online_state is not an object")
+    return state
 
 
 def read_model_file(path: str | os.PathLike) -> dict[str, Any]:
