@@ -181,6 +181,7 @@ def summarize(
         }
     )
     out.update(tracker.errors())
+    out["consistency"] = tracker.consistency_report()
     out.update(
         {
             "segments_rejected_by": rejected_by,
@@ -285,6 +286,13 @@ def text_summary(s: dict[str, Any]) -> str:
         )
     if s.get("noise"):
         lines.append(f"segment noise {100 * s['noise']['rel']:.2f}% ({s['noise']['model']})")
+    c = s.get("consistency")
+    if c and c.get("segments"):
+        lines.append(
+            f"predictive std (parameters + segment noise), {c['over']}: the 90% interval covers "
+            f"{100 * c['coverage_90']:.1f}% of {c['segments']} segments, mean NIS {c['nis_mean']:.2f} (nominal 1)"
+            + ("" if c["consistent"] else "  -- WARNING: inconsistent (coverage outside 80-97%)")
+        )
     hv = s.get("hvac")
     if hv and hv["segments_measured"] + hv["segments_partly_measured"] + hv["segments_model_law"]:
         part = hv["segments_partly_measured"]

@@ -47,10 +47,17 @@ CSV_COLUMNS = (
     "predicted_j",
     "innovation_j",
     "predicted_std_j",
+    "parameter_std_j",
     "regen_j",
     "known_j",
     "device_j",
 ) + tuple(f"theta_{n}" for n in PARAM_NAMES)
+
+
+Z90 = 1.6448536269514722
+"""The standard normal's 95 % quantile: +-Z90 sigma is the central 90 % interval."""
+COVERAGE_OK = (0.80, 0.97)
+"""A 90 % interval covering a fraction of segments outside this range is reported as inconsistent."""
 
 
 @dataclass
@@ -132,6 +139,9 @@ class OnlineTracker:
             "measured_s": 0.0,
         }
         self.hvac_complete = True  # False after resuming a checkpoint written before the report existed
+        # consistency of the predictive distribution over the segments after the first trip (or all, one trip)
+        self.consistency = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
+        self.consistency_first = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
 
     def enable_plot(self) -> None:
         """Keep, per segment, what :func:`~gbe_filters.replay.replay_plot.replay_figure` draws (and the prior's
@@ -224,6 +234,7 @@ class OnlineTracker:
             hv["segments_model_law"] += 1
         status, reason = ("unsteady", "unsteady") if up.status == "predicted" else (up.status, up.reason)
         pred, meas, var = up.predicted_j, up.measured_j, up.predicted_var_j2
+        total_var = up.predictive_var_j2
         self.status[status] = self.status.get(status, 0) + 1
         if reason:
             self.reasons[reason] = self.reasons.get(reason, 0) + 1
@@ -235,6 +246,12 @@ class OnlineTracker:
             self.total.add(pred, meas, steady_update)
             if self.total.n_all > self.warmup:
                 self.after.add(pred, meas, steady_update)
+        if used and total_var > 0 and math.isfinite(total_var) and math.isfinite(meas - pred):
+            c = self.consistency if len(self.trips) > 1 else self.consistency_first
+            z2 = (meas - pred) ** 2 / total_var
+            c["segments"] += 1
+            c["nis_sum"] += z2
+            c["inside_90"] += int(z2 <= Z90 * Z90)
         if self.trips:
             trip = self.trips[-1]
             trip["segments"] += 1
@@ -279,13 +296,33 @@ class OnlineTracker:
             "measured_j": meas,
             "predicted_j": pred,
             "innovation_j": meas - pred,
-            "predicted_std_j": math.sqrt(var) if var >= 0 else math.nan,
+            "predicted_std_j": math.sqrt(total_var) if total_var >= 0 else math.nan,
+            "parameter_std_j": math.sqrt(var) if var >= 0 else math.nan,
             "regen_j": seg.regen_j,
             "known_j": seg.known_j,
             "device_j": seg.device_j,
         }
         row.update({f"theta_{n}": float(x) for n, x in zip(PARAM_NAMES, theta)})
         return row
+
+    def consistency_report(self) -> dict[str, Any]:
+        """How well the predictive distribution covers the measurements (segments after the first trip).
+
+        ``coverage_90``: the fraction of segments whose measured energy lies inside the 90 % interval
+        ``predicted_j +- 1.645 predicted_std_j`` (nominal 0.90); ``nis_mean``: the mean normalised
+        innovation squared ``(measured - predicted)^2 / predicted_std_j^2`` (nominal 1); ``consistent``:
+        coverage within [0.80, 0.97].  With a single trip, over all its segments.
+        """
+        c = self.consistency if self.consistency["segments"] else self.consistency_first
+        n = c["segments"]
+        cov = c["inside_90"] / n if n else None
+        return {
+            "segments": n,
+            "over": "trips after the first" if c is self.consistency else "all segments",
+            "coverage_90": cov,
+            "nis_mean": c["nis_sum"] / n if n else None,
+            "consistent": None if cov is None else bool(COVERAGE_OK[0] <= cov <= COVERAGE_OK[1]),
+        }
 
     def errors(self) -> dict[str, float | int | None]:
         """The error figures of the run (see :class:`ErrorStats`)."""
@@ -312,6 +349,7 @@ class OnlineTracker:
             "plot_records": self.plot_records,
             "hvac": dict(self.hvac),
             "hvac_complete": self.hvac_complete,
+            "consistency": [dict(self.consistency), dict(self.consistency_first)],
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -338,6 +376,16 @@ class OnlineTracker:
                 k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k, k != "measured_j")
                 for k, v in self.hvac.items()
             }
+        cons = d.get("consistency")  # absent in checkpoints written before it: counted from here on
+        if cons is not None:
+            self.consistency, self.consistency_first = (
+                {
+                    "segments": int(c["segments"]),
+                    "nis_sum": float(c["nis_sum"]),
+                    "inside_90": int(c["inside_90"]),
+                }
+                for c in cons
+            )
         rec = d.get("plot_records")
         if rec is not None:
             self.reference = OnlineModel(self.online.model, estimator="none")

@@ -244,3 +244,29 @@ def test_version_2_state_resumes_with_the_fixed_noise_it_ran_with(model):
     assert np.array_equal(back.theta(), om.theta())
     with pytest.raises(EstimatorStateError):
         OnlineModel.from_state_dict({**d, "version": 1})
+
+
+def test_the_predictive_std_covers_what_it_claims_on_data_with_that_noise():
+    """Segments with 5 % Gaussian noise, a model that knows it (fixed noise 5 %): the 90 % interval covers ~90 %.
+
+    ``predictive_var_j2`` is the variance of the measured energy: parameter uncertainty plus segment noise; the
+    parameter part alone (the former ``predicted_std_j``) covers far less.
+    """
+    from gbe_filters.model.segment import Segment
+
+    model = GreyBoxModel.default()
+    online = OnlineModel(model, estimator="none", noise_model="fixed", noise_rel=0.05, regressor="mean-speed")
+    rng = np.random.default_rng(11)
+    inside = inside_param = 0
+    n = 600
+    for _ in range(n):
+        v, t, m = rng.uniform(8, 30), rng.uniform(-10, 35), rng.uniform(1000, 1200)
+        e = float(model.energy(v, t, m, 0.0, 0.0))
+        seg = Segment(500.0, 500.0 / v, v, e * (1 + 0.05 * rng.standard_normal()), t, m, 0.0, 0.0)
+        up = online.step(seg, update=False)
+        z = abs(up.measured_j - up.predicted_j)
+        inside += z <= 1.6448536 * math.sqrt(up.predictive_var_j2)
+        inside_param += z <= 1.6448536 * math.sqrt(up.predicted_var_j2)
+        assert up.noise_var_j2 == pytest.approx((0.05 * up.predicted_j) ** 2, rel=1e-9)
+    assert 0.86 <= inside / n <= 0.94  # binomial sd 1.2 %
+    assert inside_param / n < 0.5

@@ -269,3 +269,23 @@ def test_day_by_day_with_the_saved_model_predicts_what_one_replay_predicts(capsy
     )
     assert code == 0, err
     assert json.loads(out)["continued_model_state"] is False
+
+
+def test_replay_reports_the_consistency_of_its_predictive_std(capsys, trips, tmp_path):
+    seg = tmp_path / "seg.csv"
+    code, out, err = run(capsys, *trips, *I3, "--out", seg)
+    assert code == 0, err
+    c = json.loads(out)["consistency"]
+    with open(seg, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    later = [r for r in rows if r["log"] != trips[0].name]
+    z2 = [
+        (float(r["measured_j"]) - float(r["predicted_j"])) ** 2 / float(r["predicted_std_j"]) ** 2
+        for r in later
+    ]
+    assert c["over"] == "trips after the first" and c["segments"] == len(later)
+    assert c["nis_mean"] == pytest.approx(float(np.mean(z2)), rel=1e-9)
+    assert c["coverage_90"] == pytest.approx(float(np.mean(np.array(z2) <= 1.6448536269514722**2)), rel=1e-12)
+    assert all(float(r["predicted_std_j"]) >= float(r["parameter_std_j"]) > 0 for r in rows)
+    code, out, err = run(capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah")
+    assert "the 90% interval covers" in out

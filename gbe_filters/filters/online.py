@@ -307,6 +307,10 @@ class SegmentUpdate:
         the segment's own distance; NaN where not available).
     predicted_var_j2 : float
         Variance of that prediction from the parameter uncertainty (J^2; NaN where not computed).
+    noise_var_j2 : float
+        The learnt segment noise's variance for this segment (J^2, the noise model's before it learnt from
+        the segment; NaN where not computed): :attr:`predictive_var_j2` is the variance of the *measured*
+        energy the prediction is for.
     reason : str or None
         Skip or rejection reason.
     extrapolated : bool
@@ -329,6 +333,12 @@ class SegmentUpdate:
     saturated: bool = False
     n_refits: int = 0
     result: Any = None
+    noise_var_j2: float = math.nan
+
+    @property
+    def predictive_var_j2(self) -> float:
+        """Variance of the measured energy predicted (J^2): parameter uncertainty plus the segment noise."""
+        return self.predicted_var_j2 + self.noise_var_j2
 
     @property
     def accepted(self) -> bool:
@@ -749,21 +759,29 @@ class OnlineModel:
         mean, var = est.predict(phi)
         mean = float(mean) + offset
         pred, pvar = mean * scale, float(var) * scale * scale
+        r_unit = self.noise.variance(mean, float(var), math.nan, gross) if noise_var is None else noise_var
+        nvar = (
+            float(r_unit) * scale * scale
+        )  # the segment noise the measurement carries (before it is learnt)
         if update:
             self._learn_law(seg)
         extrap = reason in EXTRAPOLATION_REASONS
         if extrap and update:
             self.n_extrapolated += 1
         if not update:
-            return SegmentUpdate("predicted", regime, meas, pred, pvar, extrapolated=extrap)
+            return SegmentUpdate(
+                "predicted", regime, meas, pred, pvar, extrapolated=extrap, noise_var_j2=nvar
+            )
         if reason is not None and not (extrap and self.config.update_outside_ranges):
             self.skipped[reason] += 1
-            return SegmentUpdate("skipped", regime, meas, pred, pvar, reason, extrap)
+            return SegmentUpdate("skipped", regime, meas, pred, pvar, reason, extrap, noise_var_j2=nvar)
         y_unit = meas / scale - offset
         if self.config.update_path == "paper":  # Kriging refits beta of mean-speed points (the paper's S3-S5)
             n_fits, sat, used = self._paper.collect(vals, meas / scale, self.estimators, self.regime_of)
             self.n_updated += used
-            return SegmentUpdate("buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits)
+            return SegmentUpdate(
+                "buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits, noise_var_j2=nvar
+            )
         res = self._update(regime, est, phi, y_unit, mean, float(var), noise_var, offset, gross)
         if not res.accepted:
             return SegmentUpdate(
@@ -777,10 +795,21 @@ class OnlineModel:
                 False,
                 0,
                 res,
+                nvar,
             )
         self.n_updated += 1
         return SegmentUpdate(
-            "updated", regime, meas, pred, pvar, None, extrap, bool(getattr(res, "saturated", False)), 0, res
+            "updated",
+            regime,
+            meas,
+            pred,
+            pvar,
+            None,
+            extrap,
+            bool(getattr(res, "saturated", False)),
+            0,
+            res,
+            nvar,
         )
 
     def _update(
