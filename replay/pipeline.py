@@ -208,6 +208,7 @@ def summarize(
     out["hvac"] = {"source": source, **hv, "complete": tracker.hvac_complete}
     if tracker.trips:
         out["trips"] = tracker.trip_summaries(tot)
+        out["trip_ahead"] = tracker.trip_ahead_report(out["trips"])
     st = online.stats()  # the learnt noise; the imm's group scales and the groups the data cannot inform
     out.update(
         {
@@ -286,6 +287,13 @@ def text_summary(s: dict[str, Any]) -> str:
         )
     if s.get("noise"):
         lines.append(f"segment noise {100 * s['noise']['rel']:.2f}% ({s['noise']['model']})")
+    ta = s.get("trip_ahead")
+    if ta and ta.get("trips") and ta.get("energy_weighted_error") is not None:
+        lines.append(
+            f"trips predicted ahead (before they start, nothing learnt inside), {ta['trips']} after the first: "
+            f"energy-weighted error {100 * ta['energy_weighted_error']:.1f}%, bias {100 * ta['bias']:+.1f}%, "
+            f"90% interval covers {100 * ta['coverage_90']:.0f}%"
+        )
     c = s.get("consistency")
     if c and c.get("segments"):
         lines.append(

@@ -12,12 +12,15 @@ the update (that is the error reported), then
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
+
+import numpy as np
 
 from gbe_filters.errors import GbeError
 from gbe_filters.filters.online import OnlineModel, SegmentUpdate
@@ -140,6 +143,7 @@ class OnlineTracker:
         }
         self.hvac_complete = True  # False after resuming a checkpoint written before the report existed
         # consistency of the predictive distribution over the segments after the first trip (or all, one trip)
+        self.ahead: OnlineModel | None = None  # the trip in progress's frozen copy (trip-ahead prediction)
         self.consistency = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
         self.consistency_first = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
 
@@ -165,7 +169,13 @@ class OnlineTracker:
         }
 
     def start_trip(self, name: str, totals: dict[str, float] | None = None) -> None:
-        """Errors of the following segments also go to a new trip ``name``; ``totals``: the segmenter's at its start."""
+        """Errors of the following segments also go to a new trip ``name``; ``totals``: the segmenter's at its start.
+
+        The trip is also predicted *ahead*: by a copy of the online model as it stands now, which learns
+        nothing inside the trip (``predicted_ahead_j``, ``predicted_ahead_std_j`` of :meth:`trip_summaries`).
+        """
+        self._close_ahead()
+        self.ahead = copy.deepcopy(self.online)  # (any estimator, also a plug-in without a saved state)
         self.trips.append(
             {
                 "name": str(name),
@@ -173,8 +183,36 @@ class OnlineTracker:
                 "extrapolated": 0,
                 "stats": ErrorStats(),
                 "start": dict(totals or {}),
+                "ahead": {"regressors": {}, "offset_j": 0.0, "noise_var_j2": 0.0, "segments": 0},
             }
         )
+
+    def _close_ahead(self) -> None:
+        """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""
+        if self.ahead is not None and self.trips and "regressors" in self.trips[-1].get("ahead", {}):
+            a = self.trips[-1]["ahead"]
+            mean, var = self.ahead.predict_sum(
+                {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
+            )
+            self.trips[-1]["ahead"] = {"predicted_j": mean, "var_j2": var, "segments": a["segments"]}
+        self.ahead = None
+
+    def _add_ahead(self, seg: Segment) -> None:
+        """A segment of the trip in progress, predicted by the trip's frozen copy (its terms summed)."""
+        if self.ahead is None or not self.trips:
+            return
+        a = self.trips[-1].get("ahead")
+        if a is None or "regressors" not in a:
+            return
+        terms = self.ahead.segment_terms(seg)
+        if terms is None:
+            return
+        regime, phi, offset, nvar = terms
+        acc = a["regressors"].get(regime)
+        a["regressors"][regime] = phi if acc is None else np.asarray(acc) + phi
+        a["offset_j"] += offset
+        a["noise_var_j2"] += nvar
+        a["segments"] += 1
 
     def trip_summaries(self, totals: dict[str, float]) -> list[dict[str, Any]]:
         """Per trip: ``log``, distance and net battery energy driven (from the segmenter's totals), its segments,
@@ -183,6 +221,7 @@ class OnlineTracker:
         for i, t in enumerate(self.trips):
             end = self.trips[i + 1]["start"] if i + 1 < len(self.trips) else totals
             st: ErrorStats = t["stats"]
+            ahead_j, ahead_var = self._ahead_of(t)
             d = {
                 k: float(end.get(k, 0.0)) - float(t["start"].get(k, 0.0))
                 for k in ("distance_m", "energy_out_j", "regen_j", "duration_s")
@@ -199,9 +238,47 @@ class OnlineTracker:
                     "trip_error": st.predicted_j / st.measured_j - 1.0 if st.measured_j else None,
                     "wape": st.wape,
                     "mean_abs_rel_error": st.mean_abs_rel_error,
+                    "predicted_ahead_j": ahead_j,
+                    "predicted_ahead_std_j": math.sqrt(ahead_var)
+                    if ahead_var is not None and ahead_var >= 0
+                    else None,
                 }
             )
         return out
+
+    def _ahead_of(self, t: dict[str, Any]) -> tuple[float | None, float | None]:
+        """A trip's ahead prediction (J) and its variance (J^2); None where it has none (no segment predicted)."""
+        a = t.get("ahead")
+        if not a or not a.get("segments"):
+            return None, None
+        if "regressors" in a:  # the trip in progress
+            if self.ahead is None:
+                return None, None
+            return self.ahead.predict_sum(
+                {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
+            )
+        return float(a["predicted_j"]), float(a["var_j2"])
+
+    def trip_ahead_report(self, trips: list[dict[str, Any]]) -> dict[str, Any]:
+        """Trip-ahead figures over the trips after the first (each predicted before it started).
+
+        ``energy_weighted_error`` = sum |P - M| / sum |M| over those trips (P the trip-ahead prediction, M the
+        measured energy of the same complete segments), ``bias`` = sum (P - M) / sum |M|, ``coverage_90`` the
+        fraction of trips whose M lies within P +- 1.645 std.
+        """
+        later = [t for t in trips[1:] if t["predicted_ahead_j"] is not None and t["segments_compared"]]
+        if not later:
+            return {"trips": 0}
+        m = np.array([t["measured_j"] for t in later])
+        p = np.array([t["predicted_ahead_j"] for t in later])
+        sd = np.array([t["predicted_ahead_std_j"] or 0.0 for t in later])
+        den = float(np.abs(m).sum())
+        return {
+            "trips": len(later),
+            "energy_weighted_error": float(np.abs(p - m).sum()) / den if den else None,
+            "bias": float((p - m).sum()) / den if den else None,
+            "coverage_90": float(np.mean(np.abs(p - m) <= Z90 * sd)),
+        }
 
     def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:
         """Predict every segment, update from the steady and the trace-integrated ones, return their CSV rows.
@@ -258,6 +335,7 @@ class OnlineTracker:
             trip["extrapolated"] += int(extrap)
             if used:
                 trip["stats"].add(pred, meas, steady_update)
+                self._add_ahead(seg)
         if self.plot_records is not None and used:
             assert self.reference is not None  # set with plot_records
             try:
@@ -345,7 +423,10 @@ class OnlineTracker:
             "warmup": self.warmup,
             "status": dict(self.status),
             "reasons": dict(self.reasons),
-            "trips": [{**t, "stats": t["stats"].to_dict()} for t in self.trips],
+            "trips": [
+                {**t, "stats": t["stats"].to_dict(), "ahead": _plain(t.get("ahead"))} for t in self.trips
+            ],
+            "ahead_state": None if self.ahead is None else self.ahead.state_dict(),
             "plot_records": self.plot_records,
             "hvac": dict(self.hvac),
             "hvac_complete": self.hvac_complete,
@@ -365,9 +446,14 @@ class OnlineTracker:
                 "extrapolated": int(t.get("extrapolated", 0)),  # absent in checkpoints before it was counted
                 "stats": ErrorStats(**t["stats"]),
                 "start": {str(k): float(v) for k, v in t.get("start", {}).items()},
+                "ahead": _ahead_from(t.get("ahead")),
             }
             for t in d["trips"]
         ]
+        st = d.get("ahead_state")  # absent in checkpoints written before trip-ahead predictions
+        self.ahead = (
+            None if st is None else OnlineModel.from_state_dict(st, estimator=self.online.estimator_spec)
+        )
         hv = d.get("hvac")  # absent in checkpoints written before the HVAC report: counted from here on
         self.hvac_complete = hv is not None and bool(d.get("hvac_complete", True))
         self.hvac = {k: 0 if isinstance(v, int) else 0.0 for k, v in self.hvac.items()}
@@ -392,6 +478,34 @@ class OnlineTracker:
             self.plot_records = [
                 [str(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), bool(r[5])] for r in rec
             ]
+
+
+def _plain(a: Any) -> Any:
+    """A trip's ahead accumulators as JSON (arrays to lists)."""
+    if not isinstance(a, dict):
+        return a
+    return {
+        k: ({r: np.asarray(x).tolist() for r, x in v.items()} if k == "regressors" else v)
+        for k, v in a.items()
+    }
+
+
+def _ahead_from(a: Any) -> dict[str, Any]:
+    """A trip's ahead accumulators from a checkpoint (an empty, closed one when absent)."""
+    if not isinstance(a, dict):
+        return {"predicted_j": 0.0, "var_j2": 0.0, "segments": 0}
+    if "regressors" in a:
+        return {
+            "regressors": {str(r): np.asarray(x, dtype=float) for r, x in a["regressors"].items()},
+            "offset_j": float(a["offset_j"]),
+            "noise_var_j2": float(a["noise_var_j2"]),
+            "segments": int(a["segments"]),
+        }
+    return {
+        "predicted_j": float(a["predicted_j"]),
+        "var_j2": float(a["var_j2"]),
+        "segments": int(a["segments"]),
+    }
 
 
 def _count(x: Any, name: str) -> int:

@@ -270,3 +270,22 @@ def test_the_predictive_std_covers_what_it_claims_on_data_with_that_noise():
         assert up.noise_var_j2 == pytest.approx((0.05 * up.predicted_j) ** 2, rel=1e-9)
     assert 0.86 <= inside / n <= 0.94  # binomial sd 1.2 %
     assert inside_param / n < 0.5
+
+
+def test_a_trips_parameter_variance_adds_its_segments_correlated():
+    """Two identical segments: the sum's parameter variance is 4x one's (same parameters), the noise's 2x."""
+    from gbe_filters.model.segment import Segment
+
+    model = GreyBoxModel.default()
+    online = OnlineModel(model, estimator="rls", regressor="mean-speed")
+    seg = Segment(500.0, 40.0, 12.5, 150e3, 10.0, 1100.0, 0.0, 0.0)
+    regime, phi, offset, nvar = online.segment_terms(seg)
+    one_mean, one_var = online.predict_sum({regime: phi}, offset, 0.0)
+    two_mean, two_var = online.predict_sum({regime: 2 * phi}, 2 * offset, 2 * nvar)
+    up = online.step(seg, update=False)
+    assert one_mean == pytest.approx(up.predicted_j, rel=1e-12) and one_var == pytest.approx(
+        up.predicted_var_j2, rel=1e-12
+    )
+    assert nvar == pytest.approx(up.noise_var_j2, rel=1e-12)
+    assert two_mean == pytest.approx(2 * one_mean, rel=1e-12)
+    assert two_var == pytest.approx(4 * one_var + 2 * nvar, rel=1e-12)

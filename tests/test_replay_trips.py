@@ -289,3 +289,24 @@ def test_replay_reports_the_consistency_of_its_predictive_std(capsys, trips, tmp
     assert all(float(r["predicted_std_j"]) >= float(r["parameter_std_j"]) > 0 for r in rows)
     code, out, err = run(capsys, *trips, "--profile", "tum-i3", "--vehicle", "bmw-i3-60ah")
     assert "the 90% interval covers" in out
+
+
+def test_each_trip_is_predicted_ahead_by_the_model_as_it_stood_before_it(capsys, trips):
+    """``predicted_ahead_j``: nothing learnt inside the trip. The first trip's is the frozen prior's prediction."""
+    code, out, err = run(capsys, *trips, *I3)
+    assert code == 0, err
+    s = json.loads(out)
+    code, out, err = run(capsys, trips[0], *I3, "--estimator", "none")
+    frozen = json.loads(out)["trips"][0]
+    first, later = s["trips"][0], s["trips"][1:]
+    assert first["predicted_ahead_j"] == pytest.approx(frozen["predicted_j"], rel=1e-9)
+    assert first["predicted_ahead_j"] != pytest.approx(
+        first["predicted_j"], rel=1e-6
+    )  # in-trip learning differs
+    assert all(t["predicted_ahead_std_j"] > 0 for t in s["trips"])
+    ta = s["trip_ahead"]
+    m = np.array([t["measured_j"] for t in later])
+    p = np.array([t["predicted_ahead_j"] for t in later])
+    assert ta["trips"] == len(later) and ta["energy_weighted_error"] == pytest.approx(
+        float(np.abs(p - m).sum() / np.abs(m).sum()), rel=1e-12
+    )

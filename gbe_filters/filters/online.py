@@ -624,6 +624,38 @@ class OnlineModel:
         mean, var = est.predict(phi)
         return (float(mean) + offset) * p.scale, float(var) * p.scale * p.scale
 
+    def segment_terms(self, seg: Segment) -> tuple[str, np.ndarray, float, float] | None:
+        """A segment's prediction as terms that add up over a trip: (regime, regressor, offset J, noise variance J^2).
+
+        ``regressor`` is the estimator's regressor times the segment's distance scale, so that the trip's
+        energy is ``sum over regimes est.predict(sum of regressors)[0] + sum of offsets`` and its
+        parameter variance ``est.predict(sum of regressors)[1]`` -- the segments' parameter errors are
+        the same parameters' and add up correlated (:meth:`predict_sum`).  None for a segment that cannot
+        be predicted.
+        """
+        p = self.prepare([seg])[0]
+        if p.phi is None:
+            return None
+        regime = self.regime_of(p.vals[4])
+        est = self.estimators[regime]
+        phi, offset, gross = self._regressor(p, est, regime)
+        offset += self._law_offset(seg, p.scale)
+        mean, var = est.predict(phi)
+        nvar = (
+            float(self.noise.variance(float(mean) + offset, float(var), math.nan, gross)) * p.scale * p.scale
+        )
+        return regime, np.asarray(phi, dtype=float) * p.scale, offset * p.scale, nvar
+
+    def predict_sum(
+        self, regressors: Mapping[str, np.ndarray], offset_j: float = 0.0, noise_var_j2: float = 0.0
+    ) -> tuple[float, float]:
+        """Energy (J) and variance (J^2) of summed :meth:`segment_terms` (a trip): mean, parameter + noise variance."""
+        mean, var = float(offset_j), float(noise_var_j2)
+        for regime, phi in regressors.items():
+            m, v = self.estimators[regime].predict(np.asarray(phi, dtype=float))
+            mean, var = mean + float(m), var + float(v)
+        return mean, var
+
     def _regressor(self, p: PreparedSegment, est: Estimator, regime: str) -> tuple[np.ndarray, float, float]:
         """(regressor, known unit-distance energy, gross energy or NaN) of a prepared segment for ``est``.
 
