@@ -144,6 +144,11 @@ class OnlineTracker:
         self.hvac_complete = True  # False after resuming a checkpoint written before the report existed
         # consistency of the predictive distribution over the segments after the first trip (or all, one trip)
         self.ahead: OnlineModel | None = None  # the trip in progress's frozen copy (trip-ahead prediction)
+        self.structure = {
+            "trips": 0,
+            "sum_excess": 0.0,
+            "sum_p2": 0.0,
+        }  # the trip-level structure term so far
         self.consistency = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
         self.consistency_first = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
 
@@ -183,9 +188,27 @@ class OnlineTracker:
                 "extrapolated": 0,
                 "stats": ErrorStats(),
                 "start": dict(totals or {}),
-                "ahead": {"regressors": {}, "offset_j": 0.0, "noise_var_j2": 0.0, "segments": 0},
+                "ahead": {
+                    "regressors": {},
+                    "offset_j": 0.0,
+                    "noise_var_j2": 0.0,
+                    "segments": 0,
+                    "structure_rel2": self._structure_rel2(),  # known before the trip: causal
+                },
             }
         )
+
+    def _structure_rel2(self) -> float:
+        """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far.
+
+        An error shared along a whole trip (traffic, wind, tyres, the driver) is neither parameter
+        uncertainty nor independent segment noise.  Over the finished trips
+        ``sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter
+        and noise variance, M measured): energy-weighted, so that a short trip whose net energy is near 0
+        cannot dominate it; 0 before two trips were finished.
+        """
+        n, p2 = self.structure["trips"], self.structure["sum_p2"]
+        return self.structure["sum_excess"] / p2 if n >= 2 and p2 > 0 else 0.0
 
     def _close_ahead(self) -> None:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""
@@ -194,7 +217,18 @@ class OnlineTracker:
             mean, var = self.ahead.predict_sum(
                 {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
             )
-            self.trips[-1]["ahead"] = {"predicted_j": mean, "var_j2": var, "segments": a["segments"]}
+            s2 = float(a.get("structure_rel2", 0.0))
+            self.trips[-1]["ahead"] = {
+                "predicted_j": mean,
+                "var_j2": var + s2 * mean * mean,
+                "segments": a["segments"],
+                "structure_rel2": s2,
+            }
+            meas = self.trips[-1]["stats"].measured_j
+            if a["segments"] and mean != 0.0 and math.isfinite(meas):  # the trip teaches the structure term
+                self.structure["trips"] += 1
+                self.structure["sum_excess"] += max((mean - meas) ** 2 - var, 0.0)
+                self.structure["sum_p2"] += mean * mean
         self.ahead = None
 
     def _add_ahead(self, seg: Segment) -> None:
@@ -242,6 +276,9 @@ class OnlineTracker:
                     "predicted_ahead_std_j": math.sqrt(ahead_var)
                     if ahead_var is not None and ahead_var >= 0
                     else None,
+                    "predicted_ahead_structure_rel": math.sqrt(
+                        float((t.get("ahead") or {}).get("structure_rel2", 0.0))
+                    ),
                 }
             )
         return out
@@ -254,9 +291,10 @@ class OnlineTracker:
         if "regressors" in a:  # the trip in progress
             if self.ahead is None:
                 return None, None
-            return self.ahead.predict_sum(
+            mean, var = self.ahead.predict_sum(
                 {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
             )
+            return mean, var + float(a.get("structure_rel2", 0.0)) * mean * mean
         return float(a["predicted_j"]), float(a["var_j2"])
 
     def trip_ahead_report(self, trips: list[dict[str, Any]]) -> dict[str, Any]:
@@ -427,6 +465,7 @@ class OnlineTracker:
                 {**t, "stats": t["stats"].to_dict(), "ahead": _plain(t.get("ahead"))} for t in self.trips
             ],
             "ahead_state": None if self.ahead is None else self.ahead.state_dict(),
+            "structure": dict(self.structure),
             "plot_records": self.plot_records,
             "hvac": dict(self.hvac),
             "hvac_complete": self.hvac_complete,
@@ -450,6 +489,12 @@ class OnlineTracker:
             }
             for t in d["trips"]
         ]
+        sd = d.get("structure", {"trips": 0, "sum_excess": 0.0, "sum_p2": 0.0})
+        self.structure = {
+            "trips": int(sd["trips"]),
+            "sum_excess": float(sd["sum_excess"]),
+            "sum_p2": float(sd["sum_p2"]),
+        }
         st = d.get("ahead_state")  # absent in checkpoints written before trip-ahead predictions
         self.ahead = (
             None if st is None else OnlineModel.from_state_dict(st, estimator=self.online.estimator_spec)
@@ -500,11 +545,13 @@ def _ahead_from(a: Any) -> dict[str, Any]:
             "offset_j": float(a["offset_j"]),
             "noise_var_j2": float(a["noise_var_j2"]),
             "segments": int(a["segments"]),
+            "structure_rel2": float(a.get("structure_rel2", 0.0)),
         }
     return {
         "predicted_j": float(a["predicted_j"]),
         "var_j2": float(a["var_j2"]),
         "segments": int(a["segments"]),
+        "structure_rel2": float(a.get("structure_rel2", 0.0)),
     }
 
 

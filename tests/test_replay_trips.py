@@ -310,3 +310,17 @@ def test_each_trip_is_predicted_ahead_by_the_model_as_it_stood_before_it(capsys,
     assert ta["trips"] == len(later) and ta["energy_weighted_error"] == pytest.approx(
         float(np.abs(p - m).sum() / np.abs(m).sum()), rel=1e-12
     )
+
+
+def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys, trips):
+    """sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the finished trips (0 before two)."""
+    code, out, err = run(capsys, *trips, *I3)
+    assert code == 0, err
+    t = json.loads(out)["trips"]
+    assert t[0]["predicted_ahead_structure_rel"] == 0.0 == t[1]["predicted_ahead_structure_rel"]
+    excess = sum(
+        max((x["predicted_ahead_j"] - x["measured_j"]) ** 2 - x["predicted_ahead_std_j"] ** 2, 0.0)
+        for x in t[:2]
+    )
+    p2 = sum(x["predicted_ahead_j"] ** 2 for x in t[:2])
+    assert t[2]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(excess / p2, rel=1e-9, abs=1e-15)
