@@ -300,8 +300,8 @@ class OnlineTracker:
     def trip_ahead_report(self, trips: list[dict[str, Any]]) -> dict[str, Any]:
         """Trip-ahead figures over the trips after the first (each predicted before it started).
 
-        ``energy_weighted_error`` = sum |P - M| / sum |M| over those trips (P the trip-ahead prediction, M the
-        measured energy of the same complete segments), ``bias`` = sum (P - M) / sum |M|, ``coverage_90`` the
+        ``energy_weighted_error`` = ``sum |P - M| / sum |M|`` over those trips (P the trip-ahead prediction, M
+        the measured energy of the same complete segments), ``bias`` = ``sum (P - M) / sum |M|``, ``coverage_90`` the
         fraction of trips whose M lies within P +- 1.645 std.
         """
         later = [t for t in trips[1:] if t["predicted_ahead_j"] is not None and t["segments_compared"]]
