@@ -64,6 +64,7 @@ SETS = {
         "glob": "Trip*.csv*",
         "goal_trip": 0.06,
         "goal_wape": 0.20,
+        "goal_trip_ahead": 0.05,
     },
     "leaf-leafspy-cr": {
         "vehicle": "leaf-2013-24",
@@ -71,6 +72,7 @@ SETS = {
         "glob": "*.csv*",
         "goal_trip": 0.12,
         "goal_wape": 0.35,
+        "goal_trip_ahead": 0.10,
     },
 }
 ESTIMATORS = ("imm", "rls", "kf-rw")
@@ -107,6 +109,32 @@ def replay(files: list[Path], vehicle: str, profile: str, estimator: str) -> tup
         if r is not None and math.isfinite(r["predicted_j"]) and math.isfinite(r["measured_j"])
     ]
     return rows, res.summary
+
+
+def trip_ahead_baselines(trip: list[str], measured: np.ndarray, prior: np.ndarray, dist: np.ndarray) -> dict:
+    """Trip-ahead baselines over the trips after the first (each trip predicted from the trips before it only).
+
+    The frozen prior; one scale factor on the prior fitted to the previous trips (sum M / sum P_prior);
+    the previous trips' energy per metre times the trip's distance.  Energy-weighted error and bias.
+    """
+    names = list(dict.fromkeys(trip))
+    m_t = np.array([measured[[t == n for t in trip]].sum() for n in names])
+    p_t = np.array([prior[[t == n for t in trip]].sum() for n in names])
+    d_t = np.array([dist[[t == n for t in trip]].sum() for n in names])
+    cm, cp, cd = np.cumsum(m_t)[:-1], np.cumsum(p_t)[:-1], np.cumsum(d_t)[:-1]  # the trips before trip k >= 1
+    preds = {
+        "frozen prior": p_t[1:],
+        "one scale factor on the previous trips": p_t[1:] * cm / cp,
+        "previous trips' energy per km": d_t[1:] * cm / cd,
+    }
+    den = np.abs(m_t[1:]).sum()
+    return {
+        k: {
+            "energy_weighted": float(np.abs(p - m_t[1:]).sum() / den),
+            "bias": float((p - m_t[1:]).sum() / den),
+        }
+        for k, p in preds.items()
+    }
 
 
 def figures(trip: list[str], measured: np.ndarray, predicted: np.ndarray) -> dict:
@@ -151,13 +179,15 @@ def evaluate(files: list[Path], vehicle: str, profile: str, estimators=ESTIMATOR
     out["methods"]["frozen prior"] = figures(trip, m, prior)
     out["methods"]["running mean"] = figures(trip, m, running_mean(m, dist, prior))
     out["methods"]["one scale factor x prior"] = figures(trip, m, scale_factor(m, prior))
+    out["trip_ahead_baselines"] = trip_ahead_baselines(trip, m, prior, dist)
     for est in estimators:
         rows, summ = replay(files, vehicle, profile, est)
         if [(r["log"], r["segment"]) for r in rows] != key:
             raise RuntimeError(f"{est}: not the same complete segments as the frozen prior")
         out["methods"][est] = figures(trip, m, np.array([r["predicted_j"] for r in rows]))
         out["summaries"][est] = {
-            k: summ.get(k) for k in ("noise", "correction_groups", "unobservable_groups")
+            k: summ.get(k)
+            for k in ("noise", "correction_groups", "unobservable_groups", "trip_ahead", "consistency")
         }
     return out
 
@@ -247,6 +277,40 @@ def run(quick: bool = False) -> dict:
                 "ok": imm["wape"] <= spec["goal_wape"],
             },
         ]
+        ta, cons = ev["summaries"]["imm"]["trip_ahead"], ev["summaries"]["imm"]["consistency"]
+        rows.append(
+            {
+                "name": f"{name}: imm, each trip predicted before it starts (trip-ahead), trips after the first",
+                "energy_weighted_pct": _pct(ta["energy_weighted_error"]),
+                "bias_pct": _pct(ta["bias"]),
+                "coverage_90_pct": _pct(ta["coverage_90"]),
+                "goal": f"<= {_pct(spec['goal_trip_ahead']):.0f}%, bias within +-3%, coverage 80-97%",
+                "ok": ta["energy_weighted_error"] <= spec["goal_trip_ahead"]
+                and abs(ta["bias"]) <= GOAL_BIAS
+                and 0.80 <= ta["coverage_90"] <= 0.97,
+            }
+        )
+        for b, f in ev["trip_ahead_baselines"].items():
+            gain = 1.0 - ta["energy_weighted_error"] / f["energy_weighted"]
+            rows.append(
+                {
+                    "name": f"{name}: trip-ahead baseline, {b}: energy-weighted, bias; imm's improvement",
+                    "energy_weighted_pct": _pct(f["energy_weighted"]),
+                    "bias_pct": _pct(f["bias"]),
+                    "improvement_pct": _pct(gain),
+                    "goal": "improvement >= 30%",
+                    "ok": gain >= 0.30,
+                }
+            )
+        rows.append(
+            {
+                "name": f"{name}: imm segments after the first trip: 90% interval coverage, mean NIS",
+                "coverage_90_pct": _pct(cons["coverage_90"]),
+                "nis_mean": cons["nis_mean"],
+                "goal": "coverage 85-95%",
+                "ok": 0.85 <= cons["coverage_90"] <= 0.95,
+            }
+        )
         for b in ("frozen prior", "running mean", "one scale factor x prior"):
             gt = 1.0 - imm["mean_abs_trip_error"] / meth[b]["mean_abs_trip_error"]
             gw = 1.0 - imm["wape"] / meth[b]["wape"]
