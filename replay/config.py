@@ -85,28 +85,26 @@ class ReplayConfig:
 
     def load_model(self) -> Any:
         """The model: :attr:`model`, else :attr:`vehicle`'s fitted model, else the bundled default."""
+        return self.load_model_and_state()[0]
+
+    def load_model_and_state(self) -> tuple[Any, dict | None]:
+        """:meth:`load_model`, and the online state the model file carries (``gbe replay --save-model``) or None."""
         from gbe_filters.model.greybox import GreyBoxModel
+        from gbe_filters.model.modelfile import read_model_and_state
 
         if self.model is not None:
-            model = GreyBoxModel.load(self.model)
+            fields, state = read_model_and_state(self.model)
+            model = GreyBoxModel(**fields)
             if self.vehicle is not None:
                 want = vehicle_model_spec(self.vehicle)
                 if model.vehicle.name != want.name:
                     raise InputError(
                         f"model {self.model} is of vehicle {model.vehicle.name!r}, not {want.name!r}"
                     )
-            return model
+            return model, state
         if self.vehicle is not None:
-            return fitted_vehicle_model(os.fspath(self.vehicle))
-        return GreyBoxModel.default()
-
-    def online_state(self) -> dict | None:
-        """The online state :attr:`model` carries (written by ``gbe replay --save-model``), or None."""
-        if self.model is None:
-            return None
-        from gbe_filters.model.modelfile import read_online_state
-
-        return read_online_state(self.model)
+            return fitted_vehicle_model(os.fspath(self.vehicle)), None
+        return GreyBoxModel.default(), None
 
     def settings(self) -> dict[str, Any]:
         """The settings a checkpoint must agree with to be resumed (absolute paths, plain values)."""

@@ -21,7 +21,7 @@ from gbe_filters.drivers.can_decode import CanDecoder
 from gbe_filters.drivers.frames import CanFrames, LineStats
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
-from gbe_filters.errors import CheckpointError, GbeError, InputError
+from gbe_filters.errors import CheckpointError, EstimatorStateError, GbeError, InputError, ModelFileError
 from gbe_filters.filters.online import EstimatorSpec, OnlineModel
 from gbe_filters.model.trace import TraceModel
 
@@ -101,9 +101,13 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
     """A fresh pipeline for ``config``; ``estimator``: estimator objects or a factory instead of the kind."""
     from gbe_filters.drivers.csv_profile import load_csv_profile, profile_kind
 
-    model = config.load_model()
-    state = config.online_state() if estimator is None else None
-    online = OnlineModel.from_state_dict(state) if state is not None else None
+    model, state = config.load_model_and_state()
+    if estimator is not None:  # estimator objects given: a saved state is not theirs
+        state = None
+    try:
+        online = OnlineModel.from_state_dict(state) if state is not None else None
+    except EstimatorStateError as exc:
+        raise ModelFileError(f"{config.model}: its online_state cannot be continued ({exc})") from None
     continued = online is not None and online.config == config.online
     if online is not None and continued:  # a model saved by a replay: continue its online state exactly
         model = online.model  # the prior it started from (the segmenter's too)

@@ -324,3 +324,18 @@ def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys
     )
     p2 = sum(x["predicted_ahead_j"] ** 2 for x in t[:2])
     assert t[2]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(excess / p2, rel=1e-9, abs=1e-15)
+
+
+def test_a_damaged_online_state_is_a_one_line_error_naming_the_file(capsys, trips, tmp_path):
+    m = tmp_path / "m.json"
+    code, out, err = run(capsys, trips[0], *I3, "--save-model", m)
+    assert code == 0, err
+    d = json.loads(m.read_text())
+    for bad, msg in (
+        ({"format": "x"}, "its online_state cannot be continued"),
+        ([1], "online_state is not an object"),
+    ):
+        d["online_state"] = bad
+        m.write_text(json.dumps(d))
+        code, out, err = run(capsys, trips[1], *I3, "--model", m)
+        assert code == 2 and err.count("\n") == 1 and str(m) in err and msg in err, err

@@ -518,7 +518,7 @@ def rotational_mass_factor(name: str) -> float:
     return 1.0 + n * inertia / (r * r * float(d["mass_kilograms"]))
 
 
-def training_vehicle(vehicle: Vehicle, progress: Callable[[str], object] | None = None) -> Vehicle:
+def training_vehicle(vehicle: Vehicle) -> Vehicle:
     """The FASTSim record with what is identified from FASTSim runs: drivetrain, HVAC law, cabin warm-up.
 
     * ``eta_traction`` and ``eta_regen`` from :func:`drivetrain_samples`
@@ -538,19 +538,15 @@ def training_vehicle(vehicle: Vehicle, progress: Callable[[str], object] | None 
     from gbe_filters.model.hvac import HvacLaw
 
     name = _fastsim_name(vehicle)
-    say = progress or (lambda stage: None)
-    say("drivetrain")
     dtr = drivetrain_samples(vehicle)
     eta_t = min(max(dtr["eta_traction"], 0.5), 1.0)
     eta_r = min(max(dtr["regen_efficiency"] / eta_t, 0.0), 1.0)
     changes: dict[str, Any] = {"eta_traction": eta_t, "eta_regen": eta_r}
     if _hvac_params(vehicle_dict(name)) is not None:
-        say("hvac law")
         t, v, p = device_samples(vehicle)
         sp = setpoint_c(vehicle)
         fits = [fit_device_law(t, v, p, setpoint_c=sp, smoothing_k=s) for s in (0.5, 1.0, 2.0, 4.0)]
         law = min(fits, key=lambda f: f[1])[0]
-        say("warm-up")
         dk, de, t90 = warmup_samples(vehicle)
         cap = max(float(dk @ de / (dk @ dk)), 0.0)
         ok = t90 > 0

@@ -261,7 +261,7 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike, online_state: dict 
 
     ``online_state``: an online model's complete state
     (:meth:`~gbe_filters.filters.online.OnlineModel.state_dict`), kept beside the learnt model so that a
-    replay given this file continues it exactly (:func:`read_online_state`).
+    replay given this file continues it exactly (:func:`read_model_and_state`).
     """
     from gbe_filters.files.atomic import write_atomic
 
@@ -272,17 +272,21 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike, online_state: dict 
     logger.info("wrote model file %s", path)
 
 
-def read_online_state(path: str | os.PathLike) -> dict | None:
-    """The online state a model file carries (``gbe replay --save-model``), or None; the file is checked as a model file."""
+def read_model_and_state(path: str | os.PathLike) -> tuple[dict[str, Any], dict | None]:
+    """The checked fields (:func:`model_fields`) of a model file and the online state it carries (or None), read once.
+
+    The state is what ``gbe replay --save-model`` kept beside the learnt model; it is checked where it is
+    restored (:meth:`~gbe_filters.filters.online.OnlineModel.from_state_dict`).
+    """
     from gbe_filters.files.fileio import read_limited
 
     src = str(path)
-    raw = read_limited(path, "model file", ModelFileError)
-    parse_model_file(raw, src)
-    state = json.loads(raw.decode("utf-8")).get("online_state")
+    d = _decode(read_limited(path, "model file", ModelFileError), src)
+    fields = model_fields(d, src)
+    state = d.get("online_state")
     if state is not None and not isinstance(state, dict):
         raise _fail(src, "online_state is not an object")
-    return state
+    return fields, state
 
 
 def read_model_file(path: str | os.PathLike) -> dict[str, Any]:
@@ -295,8 +299,13 @@ def read_model_file(path: str | os.PathLike) -> dict[str, Any]:
 
 def parse_model_file(raw: bytes, src: str) -> dict[str, Any]:
     """The checked fields of a model file's bytes (``src`` names it in errors)."""
+    return model_fields(_decode(raw, src), src)
+
+
+def _decode(raw: bytes, src: str) -> Any:
+    """A model file's bytes as JSON (``src`` names it in errors)."""
     try:
-        d = json.loads(raw.decode("utf-8"))
+        return json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise _fail(src, "not UTF-8 text") from None
     except json.JSONDecodeError as exc:
@@ -305,7 +314,6 @@ def parse_model_file(raw: bytes, src: str) -> dict[str, Any]:
         raise _fail(src, "JSON nested too deeply") from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits
         raise _fail(src, f"unreadable number ({str(exc)[:100]})") from None
-    return model_fields(d, src)
 
 
 def read_default_model() -> dict[str, Any]:
