@@ -303,7 +303,7 @@ def text_summary(s: dict[str, Any]) -> str:
         lines.append(
             f"predictive std (parameters + segment noise), {c['over']}: the 90% interval covers "
             f"{100 * c['coverage_90']:.1f}% of {c['segments']} segments, mean NIS {c['nis_mean']:.2f} (nominal 1)"
-            + ("" if c["consistent"] else "  -- WARNING: inconsistent (coverage outside 80-97%)")
+            + ("  -- WARNING: inconsistent (coverage outside 80-97%)" if c["consistent"] is False else "")
         )
     hv = s.get("hvac")
     if hv and hv["segments_measured"] + hv["segments_partly_measured"] + hv["segments_model_law"]:

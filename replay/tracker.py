@@ -61,6 +61,8 @@ Z90 = 1.6448536269514722
 """The standard normal's 95 % quantile: +-Z90 sigma is the central 90 % interval."""
 COVERAGE_OK = (0.80, 0.97)
 """A 90 % interval covering a fraction of segments outside this range is reported as inconsistent."""
+MIN_CONSISTENCY_SEGMENTS = 30
+"""Fewest segments the coverage is judged on (binomial sd at 90 %: 5.5 points at 30 segments)."""
 
 
 @dataclass
@@ -427,7 +429,8 @@ class OnlineTracker:
         ``coverage_90``: the fraction of segments whose measured energy lies inside the 90 % interval
         ``predicted_j +- 1.645 predicted_std_j`` (nominal 0.90); ``nis_mean``: the mean normalised
         innovation squared ``(measured - predicted)^2 / predicted_std_j^2`` (nominal 1); ``consistent``:
-        coverage within [0.80, 0.97].  With a single trip, over all its segments.
+        coverage within [0.80, 0.97] (None below :data:`MIN_CONSISTENCY_SEGMENTS`).  With a single trip, over
+        all its segments.
         """
         c = self.consistency if self.consistency["segments"] else self.consistency_first
         n = c["segments"]
@@ -437,7 +440,10 @@ class OnlineTracker:
             "over": "trips after the first" if c is self.consistency else "all segments",
             "coverage_90": cov,
             "nis_mean": c["nis_sum"] / n if n else None,
-            "consistent": None if cov is None else bool(COVERAGE_OK[0] <= cov <= COVERAGE_OK[1]),
+            # judged from MIN_CONSISTENCY_SEGMENTS on (one segment's "coverage" is 0 or 1)
+            "consistent": None
+            if cov is None or n < MIN_CONSISTENCY_SEGMENTS
+            else bool(COVERAGE_OK[0] <= cov <= COVERAGE_OK[1]),
         }
 
     def errors(self) -> dict[str, float | int | None]:

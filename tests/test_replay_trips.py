@@ -339,3 +339,10 @@ def test_a_damaged_online_state_is_a_one_line_error_naming_the_file(capsys, trip
         m.write_text(json.dumps(d))
         code, out, err = run(capsys, trips[1], *I3, "--model", m)
         assert code == 2 and err.count("\n") == 1 and str(m) in err and msg in err, err
+
+
+def test_consistency_is_not_judged_on_a_handful_of_segments(capsys, trips):
+    code, out, err = run(capsys, trips[0], *I3, "--segment-m", "2000")
+    assert code == 0, err
+    c = json.loads(out)["consistency"]
+    assert 0 < c["segments"] < 30 and c["consistent"] is None
