@@ -446,7 +446,7 @@ def run(args: argparse.Namespace) -> int:
     summary["logs"] = [{"path": p, "bad_lines": s.to_dict()} for p, s in zip(r.logs, r.stats)]
     summary["continued_model_state"] = r.pipe.continued
     if args.save_model:
-        save_model_file(r.pipe.online.current_model(), args.save_model, r.logs, r.pipe.online.state_dict())
+        save_model_file(r.pipe.current_model(), args.save_model, r.logs, r.pipe.online.state_dict())
         summary["saved_model"] = args.save_model
     if args.plot:
         from .replay_plot import replay_figure

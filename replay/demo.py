@@ -176,7 +176,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     def replan(distance_m: float) -> None:
         k = int(np.searchsorted(cum_len, distance_m % cum_len[-1], side="right"))
         here = route[min(k, len(route) - 1)]
-        router.update_model(next(iter(trackers.values())).online.current_model())  # the default estimator
+        router.update_model(next(iter(trackers.values())).current_model())  # the default estimator
         r = router.route(here, destination)
         plans.append(
             {

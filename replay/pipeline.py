@@ -23,6 +23,7 @@ from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import CheckpointError, EstimatorStateError, GbeError, InputError, ModelFileError
 from gbe_filters.filters.online import EstimatorSpec, OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.model.trace import TraceModel
 
 from .config import ReplayConfig
@@ -68,6 +69,10 @@ class CanPipeline:
         # frames come only to a pipeline with a decoder (a CSV one is fed telemetry)
         tel = chunk if isinstance(chunk, Telemetry) else cast(CanDecoder, self.decoder).decode(chunk)
         return self.tracker.process_many(self.segmenter.push(tel))
+
+    def current_model(self) -> GreyBoxModel:
+        """The model as learnt so far, with its predictive terms (:meth:`OnlineTracker.current_model`)."""
+        return self.tracker.current_model()
 
     def start_trip(self, name: str) -> None:
         """The following segments form the trip ``name`` (e.g. the next log file) in the summary."""
@@ -297,6 +302,11 @@ def text_summary(s: dict[str, Any]) -> str:
             f"trips predicted ahead (before they start, nothing learnt inside), {ta['trips']} after the first: "
             f"energy-weighted error {100 * ta['energy_weighted_error']:.1f}%, bias {100 * ta['bias']:+.1f}%, "
             f"90% interval covers {100 * ta['coverage_90']:.0f}%"
+            + (
+                f", median error {100 * ta['median_error_1kwh']:.1f}% over the {ta['trips_1kwh']} trips >= 1 kWh"
+                if ta.get("median_error_1kwh") is not None
+                else ""
+            )
         )
     c = s.get("consistency")
     if c and c.get("segments"):

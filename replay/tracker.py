@@ -24,7 +24,7 @@ import numpy as np
 
 from gbe_filters.errors import GbeError
 from gbe_filters.filters.online import OnlineModel, SegmentUpdate
-from gbe_filters.model.greybox import PARAM_NAMES
+from gbe_filters.model.greybox import PARAM_NAMES, GreyBoxModel
 from gbe_filters.model.segment import Segment
 
 WARMUP_SEGMENTS = 20
@@ -61,6 +61,8 @@ Z90 = 1.6448536269514722
 """The standard normal's 95 % quantile: +-Z90 sigma is the central 90 % interval."""
 COVERAGE_OK = (0.80, 0.97)
 """A 90 % interval covering a fraction of segments outside this range is reported as inconsistent."""
+MEDIAN_TRIP_MIN_J = 3.6e6
+"""The trips the median trip-ahead error is taken over: at least 1 kWh measured."""
 MIN_CONSISTENCY_SEGMENTS = 30
 """Fewest segments the coverage is judged on (binomial sd at 90 %: 5.5 points at 30 segments)."""
 
@@ -200,6 +202,15 @@ class OnlineTracker:
             }
         )
 
+    def current_model(self) -> GreyBoxModel:
+        """The online model's :meth:`~gbe_filters.filters.online.OnlineModel.current_model`, its ``predictive``
+        metadata with the trip-level structure term learnt so far (``trip_structure_rel``, relative std)."""
+        model = self.online.current_model()
+        pred = dict(model.metadata.get("predictive", {}))
+        pred["trip_structure_rel"] = math.sqrt(self._structure_rel2())
+        model.metadata["predictive"] = pred
+        return model
+
     def _structure_rel2(self) -> float:
         """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far.
 
@@ -304,7 +315,9 @@ class OnlineTracker:
 
         ``energy_weighted_error`` = ``sum |P - M| / sum |M|`` over those trips (P the trip-ahead prediction, M
         the measured energy of the same complete segments), ``bias`` = ``sum (P - M) / sum |M|``, ``coverage_90`` the
-        fraction of trips whose M lies within P +- 1.645 std.
+        fraction of trips whose M lies within P +- 1.645 std, ``median_error_1kwh`` the median of ``|P / M - 1|``
+        over the trips of at least :data:`MEDIAN_TRIP_MIN_J` (1 kWh) measured (``trips_1kwh`` of them; a trip of
+        near-zero net energy -- downhill, or short -- has a relative error without meaning).
         """
         later = [t for t in trips[1:] if t["predicted_ahead_j"] is not None and t["segments_compared"]]
         if not later:
@@ -313,11 +326,14 @@ class OnlineTracker:
         p = np.array([t["predicted_ahead_j"] for t in later])
         sd = np.array([t["predicted_ahead_std_j"] or 0.0 for t in later])
         den = float(np.abs(m).sum())
+        big = np.abs(m) >= MEDIAN_TRIP_MIN_J
         return {
             "trips": len(later),
             "energy_weighted_error": float(np.abs(p - m).sum()) / den if den else None,
             "bias": float((p - m).sum()) / den if den else None,
             "coverage_90": float(np.mean(np.abs(p - m) <= Z90 * sd)),
+            "median_error_1kwh": float(np.median(np.abs(p[big] / m[big] - 1.0))) if big.any() else None,
+            "trips_1kwh": int(big.sum()),
         }
 
     def process_many(self, segs: list[Segment]) -> list[dict[str, Any] | None]:

@@ -10,6 +10,7 @@ import pytest
 from test_trace import stop_and_go
 
 from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
+from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError, ModelFileError
 from gbe_filters.filters.imm import ImmEstimator, ImmSettings
 from gbe_filters.filters.noise import NoiseConfig
@@ -210,3 +211,26 @@ def test_noise_scales_with_the_gross_energy_for_trace_segments():
     assert fixed.variance(30e3, gross_unit_j=400e3) == fixed.variance(
         30e3
     )  # the paper's relative noise on the net
+
+
+def test_the_learnt_models_energy_is_what_the_online_model_predicts_at_steady_speed(leaf):
+    """``GreyBoxModel.energy()`` of ``current_model()`` includes the learnt base power and the link corrections.
+
+    At a steady speed (no kinetic term) in traction the two agree to rounding; downhill in regeneration the
+    online prediction is the regeneration link linearised at the trace's prior, the model's the link itself.
+    """
+    veh, model = leaf
+    om, _, _ = _learn(model, veh, range(10, 16), extra_w=600.0)
+    cm = om.current_model()
+    assert cm.link["base_w"] > 400.0
+    t = np.arange(0.0, 900.0, 0.2)
+    n = len(t)
+    for v0, grade, tol in ((15.0, 0.0, 1e-12), (8.0, 2.0, 1e-12), (20.0, -3.0, 1e-4)):
+        tel = Telemetry(t, np.full(n, v0), np.full(n, 5e3), np.full(n, 10.0), np.full(n, grade),
+                        np.full(n, 1600.0), np.zeros(n), np.full(n, np.nan))  # fmt: skip
+        seg = _segments(model, tel)[1]
+        online = om.predict(seg)[0]
+        api = float(cm.energy(v0, 10.0, 1600.0, grade, 0.0, distance=seg.distance_m))
+        prior = float(model.energy(v0, 10.0, 1600.0, grade, 0.0, distance=seg.distance_m))
+        assert api == pytest.approx(online, rel=tol)
+        assert abs(prior / online - 1) > 0.05  # the learnt 600 W is in both, not in the prior

@@ -310,6 +310,9 @@ def test_each_trip_is_predicted_ahead_by_the_model_as_it_stood_before_it(capsys,
     assert ta["trips"] == len(later) and ta["energy_weighted_error"] == pytest.approx(
         float(np.abs(p - m).sum() / np.abs(m).sum()), rel=1e-12
     )
+    big = np.abs(m) >= 3.6e6
+    assert ta["trips_1kwh"] == big.sum() > 0  # the synthetic trips are 4 km: ~0.5 kWh or more each
+    assert ta["median_error_1kwh"] == pytest.approx(float(np.median(np.abs(p[big] / m[big] - 1))), rel=1e-12)
 
 
 def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys, trips):
@@ -346,3 +349,17 @@ def test_consistency_is_not_judged_on_a_handful_of_segments(capsys, trips):
     assert code == 0, err
     c = json.loads(out)["consistency"]
     assert 0 < c["segments"] < 30 and c["consistent"] is None
+
+
+def test_the_saved_model_carries_the_predictive_terms_the_router_adds(capsys, trips, tmp_path):
+    """``--save-model``: the learnt segment noise, the mean segment length and the trip structure term."""
+    m = tmp_path / "m.json"
+    code, out, err = run(capsys, *trips, *I3, "--save-model", m)
+    assert code == 0, err
+    s = json.loads(out)
+    pred = GreyBoxModel.load(m).metadata["predictive"]
+    rel = s["noise"]["rel"]
+    assert rel <= pred["segment_noise_rel"] <= rel * np.sqrt(3.0)  # sigma with its small-sample inflation
+    assert pred["segment_length_m"] == pytest.approx(s["distance_m"] / s["segments"], rel=0.05)
+    # the structure term as the last trip was predicted ahead with it (learnt from the trips finished before)
+    assert pred["trip_structure_rel"] == s["trips"][-1]["predicted_ahead_structure_rel"]

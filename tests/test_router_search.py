@@ -255,3 +255,51 @@ def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
         mixed += bool(tail.any() and (~tail).any())
         assert r.energy_std(seg, v) == pytest.approx(np.sqrt(var), rel=1e-12)
     assert mixed  # a route with segments in both regimes (tailwind below the -10 m/s switch) was checked
+
+
+def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_term():
+    """A model with an online model's ``predictive`` terms: the route's std is the std of a *measured* drive."""
+    net = Network.from_sumo(bundled_net_path())
+    od = bundled_routes()["od_pairs"]["over_hill"]
+    m = physics_model(rel_std=0.02)
+    env = Environment.make(10.0, 1100.0, 5.0, "W")
+    plain = Router(net, m, env).route(od["from"], od["to"])
+    assert plain.energy_std_j == plain.parameter_std_j > 0  # a fitted prior: the parameter part only
+    learnt = m.with_parameters(
+        m.theta, m.cov, {"predictive": {"segment_noise_rel": 0.08, "segment_length_m": 500.0}}
+    )
+    r = Router(net, learnt, env)
+    route = r.score(plain.edges, plain.speeds_ms)
+    assert route.parameter_std_j == pytest.approx(plain.parameter_std_j, rel=1e-12)
+    seg_e = np.concatenate([route.edge_energy_j, [route.internal_energy_j]])  # what the noise scales with
+    assert np.abs(seg_e).sum() >= abs(route.energy_j) - 1e-6
+    noise2 = route.energy_std_j**2 - route.parameter_std_j**2
+    # independent 500 m segments: (r G)^2 L / D with G at least the route's net energy
+    assert noise2 >= (0.08 * abs(route.energy_j)) ** 2 * 500.0 / route.distance_m * (1 - 1e-9)
+    both = Router(
+        net,
+        m.with_parameters(
+            m.theta,
+            m.cov,
+            {
+                "predictive": {
+                    "segment_noise_rel": 0.08,
+                    "segment_length_m": 500.0,
+                    "trip_structure_rel": 0.05,
+                }
+            },
+        ),
+        env,
+    ).score(plain.edges, plain.speeds_ms)
+    assert both.energy_std_j**2 == pytest.approx(
+        route.energy_std_j**2 + (0.05 * route.energy_j) ** 2, rel=1e-9
+    )
+    for bad in (
+        {"segment_noise_rel": "x"},
+        {"segment_noise_rel": -1.0},
+        {"trip_structure_rel": float("nan")},
+    ):
+        odd = Router(net, m.with_parameters(m.theta, m.cov, {"predictive": bad}), env)
+        assert odd.score(plain.edges, plain.speeds_ms).energy_std_j == pytest.approx(
+            plain.energy_std_j, rel=1e-12
+        )

@@ -953,6 +953,7 @@ class OnlineModel:
             cov[r] = 0.5 * (P + P.T)
         meta = dict(self.model.metadata)
         meta["online"] = {"estimator": self.estimator, "update_path": self.config.update_path, **self.stats()}
+        meta["predictive"] = self.predictive_terms()
         out = self.model.with_parameters(theta, cov, meta)
         learnt = getattr(self.estimators["main"], "link_corrections", None)
         if learnt:  # into the model: the trace's kinetic energy, the regeneration link, the base power
@@ -968,6 +969,25 @@ class OnlineModel:
             law = replace(veh.device, temperature_coeffs=(g[0], g[1], g[2], g[3]))
             out = out.with_vehicle(veh.with_changes(device=law))
         return out
+
+    def predictive_terms(self) -> dict[str, float]:
+        """What a prediction off the online path needs beside theta's covariance (the router's ``energy_std_j``).
+
+        ``segment_noise_rel``: the relative std of one segment's measured energy about its prediction, as the
+        noise model uses it (relative to the segment's gross energy, with the small-sample inflation);
+        ``segment_length_m``: the mean distance of the segments it was learnt on (0 before any).  Segments'
+        noises are independent, so over a drive of gross energy G and distance D they add up to
+        ``segment_noise_rel * G * sqrt(segment_length_m / D)``.
+        """
+        n = self.n_segments
+        scale = max(
+            1.0e6, 10.0 * self.noise.config.floor_j
+        )  # above the floor the variance is (sigma s)^2 x inflation
+        rel = math.sqrt(max(self.noise.variance(scale), 0.0)) / scale
+        return {
+            "segment_noise_rel": float(rel),
+            "segment_length_m": float(self.distance_km * 1000.0 / n) if n else 0.0,
+        }
 
     def estimator_counters(self, regime: str) -> dict[str, Any]:
         """Update counts of one regime's estimator (its own ``counters()`` when it has one)."""

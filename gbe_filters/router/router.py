@@ -4,10 +4,12 @@
 :mod:`.cost`) for the current environment and answers queries:
 
 * :meth:`Router.route` -- the energy-optimal route with per-edge speeds v*,
-  its energy, time, distance and the energy's standard deviation from the
-  coefficient covariance (Phi = sum over the route's edges of the regressor
-  scaled by L / d_u, var = Phi^T P Phi per wind regime; exact for the
-  linear-in-theta model);
+  its energy, time, distance and the std of the energy a drive of it will
+  measure (:meth:`Router.predictive_std`): the coefficient covariance's part
+  (Phi = sum over the route's edges of the regressor scaled by L / d_u,
+  var = Phi^T P Phi per wind regime; exact for the linear-in-theta model,
+  the edges' errors correlated through the shared theta), plus the segment
+  noise and the trip-level structure term an online model learnt;
 * :meth:`Router.simple_route` / :meth:`Router.compare` -- the paper's Table VIII
   comparison: the route of the "simple model" (eq 21, driven at the speed
   limits) against the grey-box route, both scored by the grey-box model;
@@ -55,7 +57,11 @@ class Route:
     lossless model energy without the gravity term (rolling, air drag, HVAC):
     > 0 on any route, the denominator of :func:`saving_pct`.  ``speed_change_energy_j``
     is the part a lossy drivetrain loses on speed changes (:mod:`.kinetic`, in
-    ``energy_j``; 0 for a lossless car).
+    ``energy_j``; 0 for a lossless car).  ``energy_std_j`` is the std of the energy a drive
+    of the route will measure (:meth:`Router.predictive_std`); ``parameter_std_j`` its
+    coefficient-covariance part alone.  Neither holds the driver's or the traffic's departures
+    from the planned speeds, nor an error of the environment (temperature, wind) the route
+    was weighted for.
     """
 
     edges: tuple[str, ...]
@@ -79,6 +85,7 @@ class Route:
     departure: TimedDrive | None = field(default=None, repr=False)
     departure_range: tuple[float, float, float, float, float] | None = field(default=None, repr=False)
     speed_change_energy_j: float = 0.0
+    parameter_std_j: float = float("nan")
 
     def to_dict(self) -> dict:
         """JSON-ready dict (edges, speeds_ms, edge_energy_j, totals, internal lanes, model-speed marks)."""
@@ -88,6 +95,7 @@ class Route:
             "edge_energy_j": [round(float(e), 2) for e in self.edge_energy_j],
             "energy_j": float(self.energy_j),
             "energy_std_j": float(self.energy_std_j),
+            "parameter_std_j": float(self.parameter_std_j),
             "time_s": float(self.time_s),
             "distance_m": float(self.distance_m),
             "internal_distance_m": float(self.internal_distance_m),
@@ -103,6 +111,15 @@ class Route:
                 else {}
             ),
         }
+
+
+def _finite_nonneg(x: object) -> float:
+    """``x`` as a float when it is a finite number >= 0, else 0 (a hand-edited model file cannot break a route)."""
+    try:
+        v = float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return 0.0
+    return v if np.isfinite(v) and v >= 0 else 0.0
 
 
 DEPARTURE_SPREAD_S = 1.5
@@ -415,6 +432,31 @@ class Router:
                 var += float(p @ self.model.cov[r] @ p)
         return float(np.sqrt(max(var, 0.0)))
 
+    def predictive_std(
+        self, parameter_std_j: float, segment_energy_j: np.ndarray, distance_m: float
+    ) -> float:
+        """Std (J) of the energy a drive of these segments will *measure*: parameters, segment noise, trip structure.
+
+        ``sqrt(parameter_std_j^2 + (r G)^2 L / D + (s E)^2)`` with the model's ``metadata["predictive"]``
+        (written by an online model, :meth:`~gbe_filters.filters.online.OnlineModel.predictive_terms`):
+        ``r`` the learnt relative noise of one segment of mean length ``L`` about its gross energy, the
+        segments' noises independent over the distance ``D`` (G approximated by the sum of the segments'
+        absolute energies), and ``s`` the trip-level structure term learnt from trips predicted ahead
+        (one error shared along a whole drive, E the route's energy).  A model without that metadata (a
+        fitted prior) gives the parameter part only.
+        """
+        pred = self.model.metadata.get("predictive")
+        var = parameter_std_j**2
+        if isinstance(pred, dict):
+            r = _finite_nonneg(pred.get("segment_noise_rel"))
+            length = _finite_nonneg(pred.get("segment_length_m"))
+            s = _finite_nonneg(pred.get("trip_structure_rel"))
+            gross = float(np.abs(segment_energy_j).sum())
+            if r > 0 and length > 0 and distance_m > 0:
+                var += (r * gross) ** 2 * min(length / distance_m, 1.0)
+            var += (s * float(np.sum(segment_energy_j))) ** 2
+        return float(np.sqrt(var))
+
     def score(
         self,
         edges: Sequence[Edge] | np.ndarray,
@@ -435,6 +477,7 @@ class Router:
         seg = np.concatenate([idx, net.n_edges + arcs])
         vs = np.concatenate([v, vi])
         e = c.energy_at(vs, seg)
+        param_std = self.energy_std(seg, vs)
         kin0, kin_arcs = c.route_kinetic(net, idx, arcs, v, vi)  # a lossy drivetrain's speed changes
         e[0] += kin0
         e[idx.size :] += kin_arcs
@@ -449,7 +492,8 @@ class Router:
             speeds_ms=v,
             edge_energy_j=e[:k],
             energy_j=float(e.sum()),
-            energy_std_j=self.energy_std(seg, vs),
+            energy_std_j=self.predictive_std(param_std, e, float(length.sum())),
+            parameter_std_j=param_std,
             time_s=float(tt.sum()),
             distance_m=float(length.sum()),
             label=label,
