@@ -33,7 +33,6 @@ Usage: python benchmarks/bench_drives.py [--quick] [--json]
 
 from __future__ import annotations
 
-import argparse
 import csv
 import gzip
 import json
@@ -48,7 +47,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.realdata import drives_dir, print_rows  # noqa: E402
+from benchmarks.realdata import bench_main, drives_dir, skipped  # noqa: E402
 
 # -- the independent reference (csv module + numpy; shares nothing with the driver) --------------
 I3_GAP_S = 1.0
@@ -355,11 +354,7 @@ def throughput(name: str, files: list[Path]) -> dict:
 def run(quick: bool = False) -> dict:
     drives = drives_dir()
     if not drives.is_dir():
-        return {
-            "benchmark": "drives",
-            "skipped": f"no real data at {drives} (set GBE_REALDATA)",
-            "rows": [{"name": f"skipped: no real data at {drives}"}],
-        }
+        return skipped("drives", drives)
     t0 = time.perf_counter()
     rows, sets = [], {}
     for name in SETS:
@@ -438,18 +433,13 @@ def load_gap(profile_name: str) -> float:
     return load_csv_profile(profile_name).max_gap_s
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
-    res = run(quick=args.quick)
-    if args.json:
-        print(json.dumps(res, indent=1, default=float))
-        return
-    print_rows(res)
+def _facts(res: dict) -> None:
     for name, s in res.get("sets", {}).items():
         print(f"\n{name} facts: " + json.dumps(s["facts"], default=float))
+
+
+def main() -> None:
+    bench_main(run, __doc__, after=_facts)
 
 
 if __name__ == "__main__":

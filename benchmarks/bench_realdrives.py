@@ -40,9 +40,7 @@ Usage: python benchmarks/bench_realdrives.py [--quick] [--json]
 
 from __future__ import annotations
 
-import argparse
 import gzip
-import json
 import math
 import re
 import sys
@@ -55,7 +53,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.realdata import drives_dir, print_rows  # noqa: E402
+from benchmarks.realdata import bench_main, drives_dir, skipped  # noqa: E402
 
 SETS = {
     "bmw-i3-tum": {
@@ -225,11 +223,7 @@ def _pct(x: float) -> float:
 def run(quick: bool = False) -> dict:
     drives = drives_dir()
     if not drives.is_dir():
-        return {
-            "benchmark": "realdrives",
-            "skipped": f"no real data at {drives} (set GBE_REALDATA)",
-            "rows": [{"name": f"skipped: no real data at {drives}"}],
-        }
+        return skipped("realdrives", drives)
     t0 = time.perf_counter()
     rows, sets = [], {}
     for name, spec in SETS.items():
@@ -348,15 +342,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="four files per set, the default estimator only")
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
-    res = run(quick=args.quick)
-    if args.json:
-        print(json.dumps(res, indent=1, default=float))
-        return
-    print_rows(res)
+    bench_main(run, __doc__, "four files per set, the default estimator only")
 
 
 if __name__ == "__main__":

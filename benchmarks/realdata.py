@@ -43,3 +43,31 @@ def print_rows(res: dict) -> None:
             f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items() if k != "name"
         )
         print(f"{row['name']}{': ' + vals if vals else ''}")
+
+
+def skipped(benchmark: str, folder: Path) -> dict:
+    """The result of a benchmark whose real data are not at ``folder``."""
+    return {
+        "benchmark": benchmark,
+        "skipped": f"no real data at {folder} (set GBE_REALDATA)",
+        "rows": [{"name": f"skipped: no real data at {folder}"}],
+    }
+
+
+def bench_main(run, doc: str, quick_help: str = "", after=None) -> None:
+    """``python benchmarks/bench_X.py [--quick] [--json]``: run ``run(quick)`` and print its rows (or JSON);
+    ``after(result)`` prints more below the rows."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help=quick_help or None)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    res = run(quick=args.quick)
+    if args.json:
+        print(json.dumps(res, indent=1, default=float))
+        return
+    print_rows(res)
+    if after is not None:
+        after(res)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -61,22 +61,49 @@ def _grid_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(rel.mean()), float(rel.max())
 
 
+LOG_COMPARISON_GROUP = "gbe_filters.log_comparison"
+"""Entry-point group of the runner of comparisons on logs (``compare_estimators(logs=...)``).
+
+The core reads no logs: the package's replay layer registers
+``gbe_filters.replay.compare_logs:compare_estimators_on_logs`` under the name ``logs``."""
+
+
+def _log_runner() -> Callable[..., Any]:
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=LOG_COMPARISON_GROUP, name="logs"):
+        return cast(Callable[..., Any], ep.load())
+    raise InputError(
+        f"comparisons on logs need the entry point 'logs' of {LOG_COMPARISON_GROUP} (reinstall gbe-filters)"
+    )
+
+
 def compare_estimators(
-    estimators: Sequence[EstimatorSpec] | Mapping[str, EstimatorSpec] = ("imm", "rls", "kf", "kf-rw"),
+    estimators: Sequence[EstimatorSpec] | Mapping[str, EstimatorSpec] | None = None,
     scenario: str | Scenario = "fig6",
     model: GreyBoxModel | None = None,
     n_segments: int | None = None,
     seed: int = 0,
     noise: float | None = None,
     n_eval: int = 200,
+    *,
+    logs: Sequence[Any] | None = None,
     **online_kwargs: Any,
-) -> ComparisonResult:
+) -> Any:
     """Run several estimators on the same segment stream and compare them.
+
+    With ``logs=`` (one car's log files, in order) the stream is those logs' segments:
+    ``compare_estimators(["imm", "rls"], logs=files, profile="tum-i3", vehicle="bmw-i3-60ah")`` returns
+    a :class:`~gbe_filters.replay.compare_logs.LogComparison` (segment WAPE, trip-ahead error, coverage
+    ...; :func:`~gbe_filters.replay.compare_logs.compare_estimators_on_logs` takes the keywords:
+    ``profile``, ``vehicle``, ``model``, ``config``, ``workers``, ``timing`` and OnlineConfig fields).
+    ``scenario``, ``n_segments``, ``seed``, ``noise`` and ``n_eval`` are for scenarios.
 
     Parameters
     ----------
     estimators : sequence or mapping
-        See :data:`EstimatorSpec`; a mapping gives them display names.
+        See :data:`EstimatorSpec`; a mapping gives them display names.  Default: ``imm``, ``rls``,
+        ``kf``, ``kf-rw`` (on logs also ``none``).
     scenario : str or Scenario
         One of :data:`~gbe_filters.compare.scenarios.SCENARIOS` or a prepared :class:`~gbe_filters.compare.scenarios.Scenario`.
     model : GreyBoxModel, optional
@@ -91,8 +118,14 @@ def compare_estimators(
 
     Returns
     -------
-    ComparisonResult
+    ComparisonResult (LogComparison with ``logs``)
     """
+    if logs is not None:
+        if (scenario, n_segments, seed, noise, n_eval) != ("fig6", None, 0, None, 200):
+            raise InputError("scenario, n_segments, seed, noise and n_eval are for scenarios, not with logs=")
+        return _log_runner()(logs, estimators, model=model, **online_kwargs)
+    if estimators is None:
+        estimators = ("imm", "rls", "kf", "kf-rw")
     model = reference_model() if model is None else model
     sc = (
         scenario
