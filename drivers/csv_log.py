@@ -22,9 +22,10 @@ numbers, 1-based, in :attr:`CsvLog.stats`, a :class:`~gbe_filters.drivers.frames
 never raised:
 
 ==================  =========================================================================
-``misaligned``      a field count other than the header's (or, without header, the profile's
-                    ``csv.fields`` / the first row's), plus up to ``csv.extra_fields`` unnamed
-                    fields at the end; one more, empty, field (a trailing delimiter) is accepted
+``misaligned``      too few fields to hold every column the profile reads, or more than
+                    :data:`MAX_TRAILING_FIELDS` beyond the header's (without header: beyond the
+                    profile's largest ``csv.fields`` / the first row's); unnamed trailing fields
+                    (a logger's newer version appends columns) and a trailing delimiter are fine
 ``bad_number``      a required field's column is not a finite number (or the time not its format)
 ``out_of_range``    a required field's raw value is outside its ``valid`` range
 ``time_backwards``  time earlier than the latest row kept (a jump back by more than the gap
@@ -34,6 +35,9 @@ never raised:
 ``bad_encoding``    bytes that are not text in the profile's encoding
 ``corrupt_file``    the gzip stream is damaged or cut off (reading stops there)
 ==================  =========================================================================
+
+A header line that reappears inside the file (a logger restarted, an app updated) is taken as
+the new header, with its own columns: the rows after it are read by its names.
 
 Steps forward in time longer than the profile's ``max_gap_s`` are counted as
 time jumps (:attr:`LineStats.jumps`); the segmenter cuts there.  Optional
@@ -78,6 +82,10 @@ DEFAULT_CHUNK_BYTES = 1 << 20
 MAX_LINE_BYTES = 1 << 16
 """A longer line (no newline within this many bytes) is skipped as ``malformed``."""
 
+MAX_TRAILING_FIELDS = 32
+"""Unnamed fields a row may carry beyond its header's (or the profile's field count without header);
+a profile's ``csv.extra_fields`` raises the bound."""
+
 CSV_KINDS = (
     "misaligned",
     "bad_number",
@@ -98,9 +106,19 @@ class Layout:
     """Where each profile column is in this file (resolved at its first line)."""
 
     header: bool
-    n_fields: tuple[int, ...]  # accepted field counts
+    n_fields: tuple[int, ...]  # the header's field count, or the profile's counts without header
     index: dict[str, list[int]]  # spec label -> column index per factor
     missing: list[str]  # spec labels (and fields) the file does not have
+    trailing: int = MAX_TRAILING_FIELDS  # unnamed fields accepted beyond n_fields
+
+    def __post_init__(self) -> None:
+        need = max((i for v in self.index.values() for i in v), default=-1) + 1
+        self.fields_range = (max(need, 1), max(self.n_fields, default=need) + self.trailing)
+
+    def accepts(self, n: int) -> bool:
+        """A row of ``n`` fields holds every column read and at most :data:`MAX_TRAILING_FIELDS` unnamed more."""
+        lo, hi = self.fields_range
+        return lo <= n <= hi
 
     def to_dict(self) -> dict:
         return {
@@ -108,6 +126,7 @@ class Layout:
             "n_fields": list(self.n_fields),
             "index": self.index,
             "missing": self.missing,
+            "trailing": self.trailing,
         }
 
     @classmethod
@@ -117,6 +136,7 @@ class Layout:
             tuple(int(x) for x in d["n_fields"]),
             {k: [int(i) for i in v] for k, v in d["index"].items()},
             [str(x) for x in d["missing"]],
+            int(d.get("trailing", MAX_TRAILING_FIELDS)),
         )
 
 
@@ -201,6 +221,8 @@ class CsvLog:
         self.lines = 0  # lines consumed
         self.prev_t = -math.inf
         self.done = False
+        self._wanted = {n for s in self.specs for r in s.refs for n in r.names}  # the names a header may have
+        self._heads = set(self._wanted)  # a row starting with one of these is a header
         self.grade = ElevationGrade(p.grade) if "elevation" in p.columns else None
         self.accel_grade = AccelerationGrade(p.accel_grade) if "acceleration" in p.columns else None
         if state is not None:
@@ -321,6 +343,7 @@ class CsvLog:
         fmt = self.profile.format
         rows: list[list[str]] = []
         nums: list[int] = []
+        parts: list[Telemetry] = []
         bad: dict[str, list[int]] = {"bad_encoding": [], "malformed": [], "misaligned": []}
         for k, raw in enumerate(buf_lines):
             ln = first_line + k
@@ -346,33 +369,59 @@ class CsvLog:
                 self.layout = self._resolve(fields)
                 if self.layout.header:
                     continue
-            n = len(fields)
-            if n not in self.layout.n_fields and not (
-                n - 1 in self.layout.n_fields and not fields[-1].strip()
-            ):
+            elif self._is_header(fields):  # a header again: the rows before it are read by the old one
+                if rows:
+                    parts.append(self._telemetry(rows, np.asarray(nums, dtype=np.int64)))
+                    rows, nums = [], []
+                self.layout = self._resolve(fields, header=True)
+                logger.info(
+                    "%s: line %d is a header again (%d fields): read by it from here",
+                    self.path,
+                    ln,
+                    len(fields),
+                )
+                continue
+            if not self.layout.accepts(len(fields)):
                 bad["misaligned"].append(ln)
                 continue
             rows.append(fields)
             nums.append(ln)
         for kind, lns in bad.items():
             self.stats.add(kind, lns)
-        if not rows:
+        if rows:
+            parts.append(self._telemetry(rows, np.asarray(nums, dtype=np.int64)))
+        if not parts:
             return Telemetry.empty()
-        return self._telemetry(rows, np.asarray(nums, dtype=np.int64))
+        return parts[0] if len(parts) == 1 else Telemetry.concat(parts)
+
+    def _is_header(self, fields: list[str]) -> bool:
+        """Does this row name the profile's columns (a header line inside the file)?"""
+        if self.profile.format.header == "no" or not self._wanted:
+            return False
+        f0 = fields[0].strip()
+        if f0 in self._heads:
+            return True
+        try:
+            float(f0)
+            return False  # a number: data
+        except ValueError:
+            pass
+        hits = self._wanted.intersection(f.strip() for f in fields)
+        return len(hits) >= min(2, len(self._wanted))
 
     # -- columns ---------------------------------------------------------------
-    def _resolve(self, first: list[str]) -> Layout:
+    def _resolve(self, first: list[str], header: bool | None = None) -> Layout:
         """Header or data? Then the column index of every profile column (LogError if a required one lacks)."""
         fmt = self.profile.format
         names = [f.strip() for f in first]
-        wanted = {n for s in self.specs for r in s.refs for n in r.names}
-        header = fmt.header == "yes" or (fmt.header == "auto" and bool(wanted & set(names)))
+        wanted = self._wanted
+        if header is None:
+            header = fmt.header == "yes" or (fmt.header == "auto" and bool(wanted & set(names)))
         if header:
             accepted: tuple[int, ...] = (len(first),)
         else:
             accepted = fmt.fields or (len(first),)
         width = min(accepted)
-        accepted = tuple(sorted({a + k for a in accepted for k in range(fmt.extra_fields + 1)}))
         index: dict[str, list[int]] = {}
         missing: list[str] = []
         lacking: dict[str, str] = {}  # label -> what is lacking
@@ -403,7 +452,9 @@ class CsvLog:
             logger.info(
                 "%s: no column for %s (profile %s): taken as unknown", self.path, lb, self.profile.name
             )
-        return Layout(header, accepted, index, sorted(set(missing)))
+        return Layout(
+            header, accepted, index, sorted(set(missing)), max(MAX_TRAILING_FIELDS, fmt.extra_fields)
+        )
 
     def _find(self, ref, names: list[str] | None, width: int) -> int | None:
         if names is not None and ref.names:

@@ -70,9 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     logs = p.add_argument_group("on logs (instead of a scenario)")
     logs.add_argument("--logs", nargs="+", metavar="FILE", help="one car's logs, replayed in this order")
-    logs.add_argument(
-        "--profile", help="signal profile of the logs, as gbe replay takes it (needed with --logs)"
-    )
+    logs.add_argument("--profile", help="signal profile of the logs, as gbe replay takes it (default auto)")
     logs.add_argument("--dbc", action="append", default=None, metavar="FILE", help="DBC file (CAN profiles)")
     logs.add_argument("--vehicle", metavar="NAME|FILE.toml", help="the vehicle (gbe vehicles lists presets)")
     logs.add_argument("--mass", type=mass_kg, default=None, metavar="KG", help="mass where the log has none")
@@ -159,8 +157,9 @@ def run_logs(args: argparse.Namespace) -> int:
     given = [f"--{k}" for k in SCENARIO_ONLY if getattr(args, k) is not None]
     if given:
         raise CommandError(f"{', '.join(given)}: for scenarios, not with --logs")
-    if not args.profile:
-        raise CommandError("--logs needs --profile (the logs' signal profile, as gbe replay takes it)")
+    from .pipeline_args import resolve_profile
+
+    args.profile = resolve_profile(args.profile or "auto", list(args.logs))
     names = [s.strip() for s in (args.estimators or ",".join(DEFAULT_LOG_ESTIMATORS)).split(",") if s.strip()]
     from gbe_filters.filters.registry import estimator_kinds
 

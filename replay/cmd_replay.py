@@ -79,6 +79,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE.png",
         help="measured vs predicted energy per segment and cumulative, beside the baselines",
     )
+    p.add_argument(
+        "--skip-unusable",
+        action="store_true",
+        help="a log from which nothing usable is read is a warning, not an error (exit 0)",
+    )
     p.add_argument("--chunk-bytes", type=positive_int, default=1 << 20, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
@@ -245,6 +250,7 @@ class _Run:
         self.logs = [os.fspath(p) for p in args.logs]
         for p in self.logs:
             check_regular(p, "log", LogError)
+        self.profile_auto = args.profile == "auto"
         config = replay_config_from_args(args)
         others = input_paths(config)
         check_outputs(args, self.logs + [others["profile"], *others["dbc"], others["model"]])
@@ -261,6 +267,9 @@ class _Run:
         self.inputs = input_identities(self.logs, others) if args.checkpoint else None
         self.file, self.position, self.finished = 0, None, False
         self.stats = [LineStats() for _ in self.logs]
+        self.file_rows: list[int | None] = [None for _ in self.logs]  # rows (frames decoded) read per file
+        self.unusable: list[str] = []  # files from which nothing usable was read (this run)
+        self._decoded = 0
         self.csv = None if args.out is None else _Csv(args.out)
         self.frames: LogFrames | None = None
         if args.resume:
@@ -360,8 +369,50 @@ class _Run:
                     bar.update(self.frames.progress() - last)
                     last = self.frames.progress()
                 signals.check()  # a consistent boundary: the chunk is fully processed
+            self._file_done(self.file)
             self.file, self.position, self.frames = self.file + 1, None, None
         self.checkpoint(True)
+
+    def _file_done(self, i: int) -> None:
+        """Loss is loud: a file that lost more than 1 % of its rows says so; one with nothing usable is kept
+        for the end (an error unless ``--skip-unusable``)."""
+        from gbe_filters.drivers.csv_detect import closest_csv_profile
+
+        assert self.frames is not None
+        kept = self.frames.reader.rows if self.frames.csv else self._decoded_since(i)
+        self.file_rows[i] = kept
+        st = self.stats[i]
+        lost = st.total
+        name = self.logs[i]
+        kinds = ", ".join(
+            f"{k} {n} (first at line {st.first.get(k, ['?'])[0]})"
+            for k, n in sorted(st.counts.items(), key=lambda x: -x[1])
+        )
+        what = "rows" if self.frames.csv else "frames decoded"
+        if kept == 0:
+            hint = ""
+            if self.frames.csv:
+                other = closest_csv_profile(name, other_than=self.pipe.csv_profile.name)
+                hint = f"; it looks like profile {other}" if other else ""
+            self.unusable.append(
+                f"{name}: nothing usable read with profile {self.args.profile} (0 {what}"
+                + (f"; skipped: {kinds}" if lost else "")
+                + f"){hint}"
+            )
+            if self.args.skip_unusable:  # else it is the run's error, at its end
+                print(f"gbe replay: warning: {self.unusable[-1]}", file=sys.stderr)
+        elif lost > 0.01 * (kept + lost):
+            print(
+                f"gbe replay: warning: {name}: {lost} of {kept + lost} rows skipped "
+                f"({100 * lost / (kept + lost):.1f}%): {kinds}",
+                file=sys.stderr,
+            )
+
+    def _decoded_since(self, i: int) -> int:
+        dec = self.pipe.decoder
+        n = dec.stats.frames_decoded if dec is not None else 0
+        before, self._decoded = self._decoded, n
+        return n - before
 
     def line_stats(self):
         from gbe_filters.drivers.frames import LineStats
@@ -445,6 +496,8 @@ def run(args: argparse.Namespace) -> int:
     summary["log"] = r.logs[0] if len(r.logs) == 1 else r.logs
     summary["logs"] = [{"path": p, "bad_lines": s.to_dict()} for p, s in zip(r.logs, r.stats)]
     summary["continued_model_state"] = r.pipe.continued
+    summary["profile"] = args.profile
+    summary["profile_auto"] = r.profile_auto
     if args.save_model:
         save_model_file(r.pipe.current_model(), args.save_model, r.logs, r.pipe.online.state_dict())
         summary["saved_model"] = args.save_model
@@ -454,11 +507,35 @@ def run(args: argparse.Namespace) -> int:
         summary["plot"] = os.fspath(
             save_plot(replay_figure(r.pipe.tracker.rows_for_plot(), summary), args.plot, r.logs)
         )
+    summary["unusable_logs"] = list(r.unusable)
     if args.json:
         print(json.dumps(summary))
-    elif not args.quiet:
+    else:
         print(text_summary(summary))
+    hint = range_hint(summary)
+    if hint:
+        print(f"gbe replay: warning: {hint}", file=sys.stderr)
+    if r.unusable and not args.skip_unusable:
+        for u in r.unusable:
+            print(f"gbe replay: error: {u}", file=sys.stderr)
+        return 2
     return 0
+
+
+def range_hint(summary: dict[str, Any]) -> str | None:
+    """Most segments outside the model's ranges: which ranges, and what to pass."""
+    o = summary.get("outside_ranges") or {}
+    n, total = int(o.get("segments", 0)), int(summary.get("segments", 0))
+    if not total or n <= 0.5 * total:
+        return None
+    fields = ", ".join(
+        f"{k} {v['range'][0]:g}..{v['range'][1]:g} ({v['segments']} segments)"
+        for k, v in o.get("by_field", {}).items()
+    )
+    return (
+        f"{n} of {total} segments lie outside the model's ranges ({fields}): the model is of vehicle "
+        f"{summary.get('vehicle')!r}; is that the car? pass --vehicle NAME (gbe vehicles) or its --model"
+    )
 
 
 def save_model_file(model: Any, path: str, inputs: list[str], online_state: dict | None = None) -> None:

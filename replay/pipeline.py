@@ -191,6 +191,12 @@ def summarize(
     )
     out.update(tracker.errors())
     out["consistency"] = tracker.consistency_report()
+    out["outside_ranges"] = {
+        "segments": tracker.reasons.get("out_of_range", 0),
+        "by_field": {
+            k: {"segments": v, "range": list(online.ranges[k])} for k, v in sorted(tracker.outside.items())
+        },
+    }
     out.update(
         {
             "segments_rejected_by": rejected_by,
@@ -253,6 +259,8 @@ def text_summary(s: dict[str, Any]) -> str:
             f"bad lines {bad['total']}"
             + (f" { ({k: v['count'] for k, v in bad['kinds'].items()}) }" if bad["total"] else "")
         )
+    if s.get("profile_auto"):
+        lines.append(f"profile {s.get('profile')} (chosen from the logs' header: --profile auto)")
     lines += [
         f"distance {s['distance_m'] / 1000:.3f} km, net battery energy {s['energy_out_j'] / 3.6e6:.4f} kWh "
         f"(regen {s['regen_j'] / 3.6e6:.4f} kWh)",
@@ -325,7 +333,42 @@ def text_summary(s: dict[str, Any]) -> str:
             + f", the model's law in {hv['segments_model_law']}"
             + ("" if hv.get("complete", True) else " (since the resume)")
         )
+    o = s.get("outside_ranges") or {}
+    if o.get("segments"):
+        lines.append(
+            f"outside the model's ranges: {o['segments']} segments ("
+            + ", ".join(
+                f"{k} {v['range'][0]:g}..{v['range'][1]:g}: {v['segments']}" for k, v in o["by_field"].items()
+            )
+            + "), predicted, not learnt from"
+        )
+    if trips:
+        lines += trip_table(trips)
     for key, what in (("saved_model", "updated model"), ("plot", "plot")):
         if s.get(key):
             lines.append(f"{what} written to {s[key]}")
     return "\n".join(lines)
+
+
+def trip_table(trips: list[dict[str, Any]]) -> list[str]:
+    """Per trip: km, kWh and Wh/km driven, the energy predicted before the trip and its error (text lines).
+
+    ``measured`` and ``ahead`` are over the trip's complete segments (``measured_j``, ``predicted_ahead_j``);
+    km and kWh over everything driven (``distance_m``, ``energy_out_j``).
+    """
+    w = max(len("trip"), *(len(str(t["log"])) for t in trips))
+    out = [
+        f"{'trip':<{w}}  {'km':>7}  {'kWh':>7}  {'Wh/km':>6}  {'measured':>8}  {'ahead':>7}  {'error':>7}  (kWh)"
+    ]
+    for t in trips:
+        km, kwh = t["distance_m"] / 1000.0, t["energy_out_j"] / 3.6e6
+        m, p = t.get("measured_j"), t.get("predicted_ahead_j")
+        err = f"{100 * (p / m - 1):+.1f}%" if p is not None and m else "-"
+        out.append(
+            f"{str(t['log']):<{w}}  {km:7.2f}  {kwh:7.3f}  "
+            + (f"{1000 * kwh / km:6.0f}" if km > 0.05 else f"{'-':>6}")
+            + f"  {(m or 0.0) / 3.6e6:8.3f}  "
+            + (f"{p / 3.6e6:7.3f}" if p is not None else f"{'-':>7}")
+            + f"  {err:>7}"
+        )
+    return out

@@ -97,9 +97,10 @@ def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = "kinetic,r
     """Options of the decode -> segment -> estimate chain, checkpoints and output."""
     p.add_argument(
         "--profile",
-        required=True,
+        default="auto",
         help="signal profile: a CAN profile (bundled gbe-sim, leaf-ze1) or a CSV profile for time-series "
-        "logs (bundled leafspy, tum-i3), or a .toml path",
+        "logs (bundled leafspy, tum-i3), or a .toml path; auto (default): the CSV profile the logs' header "
+        "(or header-less LeafSpy rows) matches -- CAN logs need theirs named",
     )
     p.add_argument(
         "--dbc",
@@ -185,12 +186,47 @@ def segmenter_config_from_args(args: argparse.Namespace, **extra: Any):
     )
 
 
+def resolve_profile(profile: str, logs: list[str] | None) -> str:
+    """``--profile auto``: the bundled CSV profile every log matches (:mod:`gbe_filters.drivers.csv_detect`);
+    any other value as given.  CommandError for a CAN log, logs of two profiles or no logs to look at."""
+    import os
+
+    from gbe_filters.drivers.csv_detect import detect_csv_profile, looks_like_can_log
+    from gbe_filters.errors import CommandError, ProfileError
+
+    if profile != "auto":
+        return profile
+    files = [f for f in logs or () if os.path.isfile(f)]
+    if not files or len(files) != len(logs or ()):
+        raise CommandError("--profile auto needs log files to look at: name the profile (--profile NAME)")
+    found: dict[str, str] = {}
+    for f in files:
+        try:
+            found[f] = detect_csv_profile(f)
+        except ProfileError:
+            if looks_like_can_log(f):
+                raise CommandError(
+                    f"--profile auto: {f} is a CAN log: name its signal profile (bundled gbe-sim, leaf-ze1, "
+                    "or a .toml with its DBC)"
+                ) from None
+            raise
+    names = sorted(set(found.values()))
+    if len(names) > 1:
+        a, b = (next(f for f, n in found.items() if n == x) for x in names[:2])
+        raise CommandError(
+            f"--profile auto: the logs are of different profiles ({a}: {found[a]}, {b}: {found[b]}); "
+            "replay them apart or name one"
+        )
+    return names[0]
+
+
 def replay_config_from_args(args: argparse.Namespace):
     """The :class:`~gbe_filters.replay.config.ReplayConfig` of parsed pipeline options."""
     from gbe_filters.drivers.can_decode import DecoderConfig
 
     from .config import ReplayConfig
 
+    args.profile = resolve_profile(args.profile, getattr(args, "logs", None))
     return ReplayConfig(
         decoder=DecoderConfig(profile=args.profile, dbc=tuple(args.dbc or ())),
         segmenter=segmenter_config_from_args(args, ke_correction=not args.no_ke_correction),

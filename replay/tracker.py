@@ -146,6 +146,9 @@ class OnlineTracker:
             "measured_s": 0.0,
         }
         self.hvac_complete = True  # False after resuming a checkpoint written before the report existed
+        self.outside: dict[
+            str, int
+        ] = {}  # segments whose mean environment is outside the model's ranges, by field
         # consistency of the predictive distribution over the segments after the first trip (or all, one trip)
         self.ahead: OnlineModel | None = None  # the trip in progress's frozen copy (trip-ahead prediction)
         self.structure = {
@@ -379,6 +382,9 @@ class OnlineTracker:
             self.total.add(pred, meas, steady_update)
             if self.total.n_all > self.warmup:
                 self.after.add(pred, meas, steady_update)
+        if reason == "out_of_range":
+            for name in self.online.outside_ranges(seg):
+                self.outside[name] = self.outside.get(name, 0) + 1
         if used and total_var > 0 and math.isfinite(total_var) and math.isfinite(meas - pred):
             c = self.consistency if len(self.trips) > 1 else self.consistency_first
             z2 = (meas - pred) ** 2 / total_var
@@ -492,6 +498,7 @@ class OnlineTracker:
             "hvac": dict(self.hvac),
             "hvac_complete": self.hvac_complete,
             "consistency": [dict(self.consistency), dict(self.consistency_first)],
+            "outside": dict(self.outside),
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -529,6 +536,7 @@ class OnlineTracker:
                 k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k, k != "measured_j")
                 for k, v in self.hvac.items()
             }
+        self.outside = {str(k): _count(v, k) for k, v in (d.get("outside") or {}).items()}
         cons = d.get("consistency")  # absent in checkpoints written before it: counted from here on
         if cons is not None:
             self.consistency, self.consistency_first = (

@@ -33,7 +33,7 @@ def test_reference_integration_agrees_with_the_driver_on_synthetic_sets(monkeypa
     d = drive(400, seed=3)
     d.t[200:] += 300.0  # a logging pause
     text = leaf_text(d, 159).split("\r\n")
-    text[50] = text[50].replace(",", ",,", 3)  # a misaligned row
+    text[50] = text[50].replace(",", ",,", 3)  # three fields inserted: the row's columns shift
     write(leaf / "Log_1.csv.gz", "\r\n".join(text), gz=True)
     write(leaf / "Log_2.csv.gz", leaf_text(drive(300, seed=4), 155, header=False), gz=True)
     res = _bench(monkeypatch, tmp_path).run(quick=True)
@@ -43,7 +43,9 @@ def test_reference_integration_agrees_with_the_driver_on_synthetic_sets(monkeypa
         assert max(max(f["rel_distance"], f["rel_energy"]) for f in s["files"]) < 1e-9
         assert all(f["distance_m"] > 1000 for f in s["files"])
     facts = res["sets"]["leaf-leafspy-cr"]["facts"]
-    assert facts["skipped_by_kind"] == {"misaligned": 1} and facts["reference_rows_skipped"] == 1
+    # 158 fields fit the 155-field header plus trailing fields, so the row is read by position: its shifted
+    # columns hold text where numbers belong, and it is skipped as such (the reference skips it too)
+    assert facts["skipped_by_kind"] == {"bad_number": 1} and facts["reference_rows_skipped"] == 1
     assert facts["time_jumps"] == 1 and 0.1 < facts["hvac_share"] < 1 and facts["aux_share"] > 0
     assert res["sets"]["bmw-i3-tum"]["facts"]["files_missing_columns"] == 1  # the summer trip has no heater
     modes = {(g["mode"], g["window_m"]) for g in res["sets"]["leaf-leafspy-cr"]["grade"]}

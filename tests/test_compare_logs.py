@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from cli_run import gbe
 from csv_fixtures import I3_SUMMER, I3_WITH_HEATER, drive, i3_bytes, write
 from test_plugin_estimator import factory as textbook_factory
 
@@ -20,7 +21,6 @@ from gbe_filters.compare import compare_estimators
 from gbe_filters.drivers.can_decode import DecoderConfig
 from gbe_filters.errors import InputError
 from gbe_filters.filters import registry
-from gbe_filters.replay.cli import main
 from gbe_filters.replay.compare_logs import METRICS, LogComparison, compare_logs
 from gbe_filters.replay.config import ReplayConfig
 
@@ -43,13 +43,7 @@ def five(trips) -> LogComparison:
     return compare_logs(trips, FIVE, config=CONFIG, workers=1)
 
 
-def run(capsys, *argv) -> tuple[int, str, str]:
-    try:
-        code = main([*map(str, argv)])
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+run = gbe
 
 
 def _figures(summary: dict) -> dict:
@@ -78,7 +72,9 @@ def test_each_estimator_has_the_figures_of_its_own_gbe_replay(capsys, trips, fiv
         alone, together = _figures(json.loads(out)), _figures(five.runs[name].summary)
         assert alone.keys() == together.keys()
         for k, v in alone.items():
-            assert (together[k] is None) if v is None else together[k] == pytest.approx(v, rel=1e-12, abs=1e-12), (
+            assert (
+                (together[k] is None) if v is None else together[k] == pytest.approx(v, rel=1e-12, abs=1e-12)
+            ), (
                 name,
                 k,
             )
@@ -141,7 +137,7 @@ def test_cli_table_json_csv_and_plot(capsys, trips, tmp_path):
 @pytest.mark.parametrize(
     "extra, words",
     [
-        (("--logs", "X", "--estimators", "rls"), "--profile"),
+        (("--logs", "X", "--estimators", "rls"), "--profile auto"),
         (("--logs", "X", "--profile", "tum-i3", "--segments", "5"), "--segments"),
         (("--logs", "X", "--profile", "tum-i3", "--estimators", "rls,paper"), "paper"),
         (("--logs", "X", "--profile", "tum-i3", "--estimators", "rls,rls"), "twice"),

@@ -24,7 +24,7 @@ from csv_fixtures import (
     write,
 )
 
-from gbe_filters.drivers.csv_log import CsvLog, read_csv_log
+from gbe_filters.drivers.csv_log import MAX_TRAILING_FIELDS, CsvLog, read_csv_log
 from gbe_filters.drivers.csv_profile import CSV_DEFAULTS, load_csv_profile, parse_csv_profile
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
@@ -388,12 +388,17 @@ def test_state_after_the_last_chunk_resumes_to_nothing(tmp_path):
 
 
 def test_trailing_delimiter_and_extra_unnamed_fields(tmp_path):
-    rows = ["t,v,p,T", "0,10,1,20,", "0.5,10,1,20,5", "1.0,10,1,20", "1.5,10,1,20,,"]
+    """Unnamed trailing fields (a newer logger appends columns) are read, up to MAX_TRAILING_FIELDS;
+    a row too short to hold every column read, or longer than that, is misaligned."""
+    rows = ["t,v,p,T", "0,10,1,20,", "0.5,10,1,20,5", "1.0,10,1,20", "1.5,10,1,20,,", "2.0,10,1"]
+    rows.append("2.5,10,1,20" + ",9" * (MAX_TRAILING_FIELDS + 1))
+    rows.append("3.0,10,1,20" + ",9" * MAX_TRAILING_FIELDS)
     tel, r = read_csv_log(write(tmp_path / "t.csv", "\n".join(rows)), simple())
-    assert kinds(r) == {"misaligned": (2, [3, 5])} and tel.t.tolist() == [0.0, 1.0]
+    assert kinds(r) == {"misaligned": (2, [6, 7])} and tel.t.tolist() == [0.0, 0.5, 1.0, 1.5, 3.0]
     d = drive(10, seed=12)
     lines = leaf_text(d, 155).split("\r\n")
-    lines[3] += ",7"  # a 156th value: accepted (extra_fields = 1)
-    lines[4] += ",7,8"  # two more: misaligned
+    lines[3] += ",7"  # a 156th value
+    lines[4] += ",7,8"  # two more
+    lines[5] = ",".join(lines[5].split(",")[:100])  # cut short before the columns read (Ambient, epoch time)
     tel, r = read_csv_log(write(tmp_path / "x.csv", "\r\n".join(lines)), "leafspy")
-    assert kinds(r) == {"misaligned": (1, [5])} and len(tel) == 9
+    assert kinds(r) == {"misaligned": (1, [6])} and len(tel) == 9

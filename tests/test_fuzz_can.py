@@ -209,13 +209,23 @@ def test_cli_on_hostile_logs(tmp_path, capsys):
         "utf8.log": data.replace(b"vcan0", "vcän0\udcff".encode("utf-8", "surrogateescape"), 50),
         "fake.log.gz": b"\x1f\x8b" + data[:100],
     }
+    usable = {
+        "cut.log",
+        "utf8.log",
+    }  # frames that decode; the others give nothing: an error, the summary still out
     for name, raw in cases.items():
         (tmp_path / name).write_bytes(raw)
-        code = main(["replay", str(tmp_path / name), "--profile", "gbe-sim", "--json", "--quiet"])
+        argv = ["replay", str(tmp_path / name), "--profile", "gbe-sim", "--json", "--quiet"]
+        code = main(argv)
         out, err = capsys.readouterr()
-        assert code == 0, (name, err)
         s = json.loads(out)
         assert s["frames"] >= 0 and np.isfinite(s["distance_m"])
+        if name in usable:
+            assert code == 0 and not s["unusable_logs"], (name, err)
+        else:
+            assert code == 2 and err.count("\n") == 1 and name in err and "nothing usable" in err, (name, err)
+            assert main([*argv, "--skip-unusable"]) == 0  # said to skip such files: a warning
+            assert "warning" in capsys.readouterr().err
 
 
 def test_long_first_line_layout_does_not_read_past_the_buffer():

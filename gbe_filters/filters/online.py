@@ -573,6 +573,20 @@ class OnlineModel:
             return "speed_out_of_range"
         return None
 
+    def outside_ranges(self, seg: Segment) -> list[str]:
+        """The environment fields (``temperature_c``, ``mass_kg``, ``grade_deg``, ``wind_ms``) of a segment's means
+        that lie outside the model's ranges (what ``out_of_range`` means for it); [] for one that cannot be checked."""
+        try:
+            vals = [float(getattr(seg, k)) for k in ("temperature_c", "mass_kg", "grade_deg", "wind_ms")]
+        except (TypeError, ValueError, AttributeError):
+            return []
+        out = []
+        for x, name in zip(vals, _ENV_FIELDS):
+            lo, hi = self.ranges[name]
+            if math.isfinite(x) and not (lo - 1e-9 <= x <= hi + 1e-9):
+                out.append(name)
+        return out
+
     def check_segment(self, seg: Segment) -> tuple[str | None, tuple[float, ...], float]:
         """(skip reason, (v, T, m, grade, w), distance scale d_seg / d_u) of a segment.
 
