@@ -27,7 +27,9 @@ never raised:
                     profile's largest ``csv.fields`` / the first row's); unnamed trailing fields
                     (a logger's newer version appends columns) and a trailing delimiter are fine
 ``bad_number``      a required field's column is not a finite number (or the time not its format)
-``out_of_range``    a required field's raw value is outside its ``valid`` range
+``out_of_range``    a required field's raw value is outside its ``valid`` range (the ambient
+                    temperature: only beyond :data:`TEMPERATURE_HOLD_S` after its last reading,
+                    which a row without one takes, counted as ``held``)
 ``time_backwards``  time earlier than the latest row kept (a jump back by more than the gap
                     limit is a clock reset: kept, and counted as a time jump)
 ``time_repeated``   the same time as the row before
@@ -81,6 +83,9 @@ DEFAULT_CHUNK_BYTES = 1 << 20
 
 MAX_LINE_BYTES = 1 << 16
 """A longer line (no newline within this many bytes) is skipped as ``malformed``."""
+
+TEMPERATURE_HOLD_S = 900.0
+"""A row without an ambient reading takes the last one from at most this long before (a quarter of an hour)."""
 
 MAX_TRAILING_FIELDS = 32
 """Unnamed fields a row may carry beyond its header's (or the profile's field count without header);
@@ -220,6 +225,7 @@ class CsvLog:
         self.offset = 0  # bytes of the decompressed stream consumed (at a line boundary)
         self.lines = 0  # lines consumed
         self.prev_t = -math.inf
+        self._temp_last = (-math.inf, math.nan)  # (time, value) of the last ambient reading
         self.done = False
         self._wanted = {n for s in self.specs for r in s.refs for n in r.names}  # the names a header may have
         self._heads = set(self._wanted)  # a row starting with one of these is a header
@@ -236,6 +242,7 @@ class CsvLog:
             "offset": self.offset,
             "lines": self.lines,
             "prev_t": self.prev_t,
+            "temp_last": list(self._temp_last),
             "rows": self.rows,
             "done": self.done,
             "layout": None if self.layout is None else self.layout.to_dict(),
@@ -255,6 +262,8 @@ class CsvLog:
         try:
             self.offset, self.lines, self.rows = int(d["offset"]), int(d["lines"]), int(d["rows"])
             self.prev_t, self.done = float(d["prev_t"]), bool(d["done"])
+            tl = d.get("temp_last", [-math.inf, math.nan])  # absent in states written before the hold
+            self._temp_last = (float(tl[0]), float(tl[1]))
             self.layout = None if d["layout"] is None else Layout.from_dict(d["layout"])
             self.stats = LineStats.from_dict(d["stats"])
             for k, v in d["field_counts"].items():
@@ -492,6 +501,7 @@ class CsvLog:
         value: dict[str, np.ndarray] = {}  # spec label -> converted value (NaN = unknown)
         bad_num = np.zeros(n, dtype=bool)
         bad_range = np.zeros(n, dtype=bool)
+        held: tuple[str, np.ndarray, np.ndarray] | None = None  # the ambient temperature's unread rows
         for s in self.specs:
             if s.label not in lay.index:
                 continue
@@ -504,10 +514,17 @@ class CsvLog:
             fc["values"] += int(n - np.count_nonzero(nan | out))
             if s.field in OPTIONAL:
                 value[s.label] = np.where(nan | out, np.nan, s.conv.convert(raw))
+            elif s.field == "temperature":  # held over a short gap (below), not a reason to drop the row
+                value[s.label] = np.where(nan | out, np.nan, s.conv.convert(raw))
+                held = (s.label, nan, out)
             else:
                 bad_num |= nan
                 bad_range |= out & ~bad_num
                 value[s.label] = s.conv.convert(raw)
+        if held is not None:
+            lost_num, lost_range = self._hold_temperature(value, held, value[prof.columns["time"][0].label])
+            bad_range |= lost_range & ~bad_num
+            bad_num |= lost_num
         self.stats.add("bad_number", lines[bad_num])
         self.stats.add("out_of_range", lines[bad_range & ~bad_num])
         keep &= ~(bad_num | bad_range)
@@ -534,6 +551,39 @@ class CsvLog:
             tel = self.accel_grade.push(tel, self._field(value, "acceleration", idx, math.nan))
         self.rows += len(tel)
         return tel
+
+    def _hold_temperature(
+        self, value: dict[str, np.ndarray], held: tuple[str, np.ndarray, np.ndarray], t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The last ambient reading over rows without one, for up to :data:`TEMPERATURE_HOLD_S`.
+
+        The ambient temperature drifts by a kelvin or two in a quarter of an hour, and a logger's
+        sensor drops out for a row or a few ("no reading"): the row's speed and power are still good.
+        Returns the rows that stay unknown (no reading within the hold): (bad number, out of range).
+        """
+        label, nan, out = held
+        temp = value[label]
+        bad = nan | out
+        if not bad.any():
+            if len(temp):
+                k = int(np.flatnonzero(np.isfinite(t))[-1]) if np.isfinite(t).any() else -1
+                if k >= 0:
+                    self._temp_last = (float(t[k]), float(temp[k]))
+            return np.zeros_like(bad), np.zeros_like(bad)
+        ok = ~bad & np.isfinite(t)
+        pos = np.maximum.accumulate(np.where(ok, np.arange(len(temp)), -1))
+        last_t = np.where(pos >= 0, t[np.maximum(pos, 0)], self._temp_last[0])
+        last_v = np.where(pos >= 0, temp[np.maximum(pos, 0)], self._temp_last[1])
+        fill = bad & np.isfinite(t) & (t - last_t <= TEMPERATURE_HOLD_S) & np.isfinite(last_v)
+        temp[fill] = last_v[fill]
+        self.field_counts[label]["held"] = self.field_counts[label].get("held", 0) + int(
+            np.count_nonzero(fill)
+        )
+        if ok.any():
+            k = int(np.flatnonzero(ok)[-1])
+            self._temp_last = (float(t[k]), float(temp[k]))
+        lost = bad & ~fill
+        return lost & nan, lost & out
 
     def _field(self, value: dict[str, np.ndarray], fname: str, idx: np.ndarray, default: float) -> np.ndarray:
         """A field's value on the kept rows: the sum of its terms present in this file, else ``default``."""

@@ -24,7 +24,7 @@ from csv_fixtures import (
     write,
 )
 
-from gbe_filters.drivers.csv_log import MAX_TRAILING_FIELDS, CsvLog, read_csv_log
+from gbe_filters.drivers.csv_log import MAX_TRAILING_FIELDS, TEMPERATURE_HOLD_S, CsvLog, read_csv_log
 from gbe_filters.drivers.csv_profile import CSV_DEFAULTS, load_csv_profile, parse_csv_profile
 from gbe_filters.drivers.segmenter import Segmenter
 from gbe_filters.drivers.telemetry import Telemetry
@@ -80,7 +80,7 @@ def test_leafspy_misaligned_implausible_and_bad_rows_are_counted_by_line(tmp_pat
     d = drive(40, seed=3)
     rows = [leaf_row(d, k, 155) for k in range(len(d))]
     rows[5] = rows[5][:130] + ["-4010", "4008", "-4013"] * 30 + rows[5][130:]  # misaligned: 245 fields
-    rows[8][130] = "203"  # ambient 203 F: no reading
+    rows[8][130] = "203"  # ambient 203 F: no reading -- the row keeps the last reading (issue 24)
     rows[10][9] = "na"  # Pack Amps not a number
     rows[12][136] = "x"  # aux not a number: the row stays, aux unknown
     rows[19] = rows[20] = leaf_row(d, 17, 155)  # an earlier time, twice: backwards
@@ -89,14 +89,16 @@ def test_leafspy_misaligned_implausible_and_bad_rows_are_counted_by_line(tmp_pat
     assert kinds(r) == {
         "misaligned": (1, [7]),
         "bad_number": (1, [12]),
-        "out_of_range": (1, [10]),
         "time_backwards": (2, [21, 22]),
     }
     assert (
         r.field_counts["aux_power"]["bad_number"] == 1 and r.field_counts["temperature"]["out_of_range"] == 1
     )
+    assert r.field_counts["temperature"]["held"] == 1
+    k = int(np.argmin(np.abs(tel.t - (EPOCH0 + d.t[8]))))
+    assert tel.temperature_c[k] == tel.temperature_c[k - 1]  # row 8 holds row 7's reading
     assert r.field_counts["current"]["bad_number"] == 1 and r.field_counts["speed"]["values"] == 39
-    assert len(tel) == len(d) - 5
+    assert len(tel) == len(d) - 4
     assert np.isnan(tel.aux_w).sum() == 1 and np.isfinite(tel.hvac_w).all()
     assert np.all(np.diff(tel.t) > 0) and np.all(tel.temperature_c < 40)
 
@@ -402,3 +404,28 @@ def test_trailing_delimiter_and_extra_unnamed_fields(tmp_path):
     lines[5] = ",".join(lines[5].split(",")[:100])  # cut short before the columns read (Ambient, epoch time)
     tel, r = read_csv_log(write(tmp_path / "x.csv", "\r\n".join(lines)), "leafspy")
     assert kinds(r) == {"misaligned": (1, [6])} and len(tel) == 9
+
+
+def test_a_missing_ambient_reading_holds_the_last_one_for_a_quarter_of_an_hour(tmp_path):
+    """LeafSpy's 'no reading' (203 F) keeps the row; beyond TEMPERATURE_HOLD_S without one the rows go."""
+    d = drive(400, seed=30)
+    rows = [leaf_row(d, k, 155) for k in range(len(d))]
+    for k in range(100, 110):  # a short gap without a reading: held
+        rows[k][130] = "203"
+    for k in range(200, 400):  # a long one: held for a quarter of an hour, then unknown
+        rows[k][130] = "188"
+    text = ",".join(leaf_header(155)) + "\n" + "".join(",".join(r) + "\n" for r in rows)
+    t = np.array([float(r[134]) for r in rows])
+    held = np.flatnonzero(t[200:] - t[199] <= TEMPERATURE_HOLD_S) + 200
+    gone = np.arange(held[-1] + 1, 400)
+    assert 0 < len(gone) < 200 and t[109] - t[99] < TEMPERATURE_HOLD_S
+    for chunk in (1024, 1 << 20):  # chunk-invariant: the hold's state crosses chunks
+        tel, r = read_csv_log(write(tmp_path / "amb.csv", text), "leafspy", chunk_bytes=chunk)
+        assert (
+            r.stats.counts == {"out_of_range": len(gone)} and r.stats.first["out_of_range"][0] == gone[0] + 2
+        )
+        assert r.field_counts["temperature"]["held"] == 10 + len(held)
+        k = np.searchsorted(tel.t, t[[99, 105, 199, held[-1]]])
+        assert tel.temperature_c[k[1]] == tel.temperature_c[k[0]]
+        assert tel.temperature_c[k[3]] == tel.temperature_c[k[2]]
+        assert len(tel) == 400 - len(gone)
