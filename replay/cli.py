@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gbe_filters.replay.cmd_stream",
     "gbe_filters.replay.cmd_fit",
     "gbe_filters.replay.cmd_validate",
+    "gbe_filters.replay.cmd_model",
     "gbe_filters.replay.cmd_vehicles",
     "gbe_filters.replay.cmd_compare",
     "gbe_filters.replay.cmd_route",

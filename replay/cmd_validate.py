@@ -2,7 +2,9 @@
 
 The test set spans the model's own ranges and the truth is the model's own
 vehicle and plant (recorded in the model file): the battery-side baseline, or
-FASTSim for a model trained with ``--plant fastsim``.
+FASTSim for a model trained with ``--plant fastsim``.  A model learnt online
+(``gbe replay --save-model``) is compared with the same plant, and the report
+says so: it differs from it by what it learnt from the real car.
 """
 
 from __future__ import annotations
@@ -41,6 +43,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--n-test must be >= 10 (got {args.n_test})")
     rep = validate(model, seed=args.seed, n_test=args.n_test)
     out = rep.to_dict()
+    note = learnt_note(model)
+    if note:
+        out["learnt"] = note
     if args.plots:
         from gbe_filters.fit.plots import validation_plots
 
@@ -48,7 +53,26 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out))
     else:
+        if note:
+            print(note["note"])
         print(format_report(rep))
         for p in out.get("plots", []):
             print(f"wrote {p}")
     return 0
+
+
+def learnt_note(model) -> dict | None:
+    """For a model learnt online: what the comparison is, and why it differs from its plant."""
+    online = model.metadata.get("online") if isinstance(model.metadata, dict) else None
+    if not isinstance(online, dict):
+        return None
+    n, km = online.get("n_updated"), online.get("distance_km")
+    where = f"{n} segments" + (f", {km:.0f} km" if isinstance(km, int | float) else "")
+    text = (
+        f"This model was learnt online ({online.get('estimator')}, {where}) from logs of the real car. It is "
+        f"compared below with the physics plant of its vehicle ({model.vehicle.name}), which the offline fit "
+        "started from: the differences are what it learnt from the car (tyres, drag, HVAC, a base power "
+        "the plant does not have), not fit errors. To test a learnt model, replay logs it has not seen: "
+        "gbe replay LOGS --model MODEL --estimator none."
+    )
+    return {"estimator": online.get("estimator"), "segments": n, "distance_km": km, "note": text}
