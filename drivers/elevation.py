@@ -6,10 +6,14 @@ metres, LeafSpy a GPS ``Elv`` in whole metres every 5 s (0 = no fix).  A
 grade per sample is formed in three steps, all along the distance travelled
 (the trapezoid of speed, as the segmenter integrates it):
 
-1. **De-spiking.**  Between consecutive valid elevations a step larger than
-   ``max_step_m + max_step_grade * ds`` is an artefact: it is removed (the
-   cleaned profile stays where it was), so a jump and the return from it both
-   vanish and a lasting offset is not climbed.  Counted (``steps_removed``).
+1. **De-spiking.**  A valid elevation farther from the last accepted one than
+   ``max_step_m`` plus a road's climb over the distance between them
+   (:data:`MAX_ROAD_GRADE`, or ``max_step_grade`` if larger) is a spike: the
+   sample is replaced by the last good level plus its own climb, and the next
+   good sample climbs from the last good one, so the road's climb on both sides
+   is kept (``spikes_replaced``).  When a spike goes on for more than
+   :data:`SPIKE_MAX_M` of road it is a lasting offset: its step is not climbed,
+   the climb along it is (``steps_removed``).
 2. **A profile with bounded memory.**  The first valid sample of every
    distance bin of ``window_m / 20`` becomes a point of a piecewise-linear
    elevation profile; a standstill adds nothing.
@@ -45,6 +49,12 @@ from gbe_filters.errors import InputError
 from .telemetry import Telemetry
 
 GRADE_MODES = ("centred", "trailing")
+MAX_ROAD_GRADE = 0.15
+"""A climb of up to 15 % of the road between two samples is the road's (the steep end of public roads)."""
+SPIKE_MAX_M = 100.0
+"""Road over which samples beyond the step limit are a spike (not used); beyond it, a lasting offset.
+
+Elevation artefacts (a GPS fix jumping, a barometer's glitch) last a few seconds: 100 m at town speed."""
 POINTS_PER_WINDOW = 20
 """Profile points per window length (the bin width is ``window_m / POINTS_PER_WINDOW``)."""
 
@@ -92,6 +102,10 @@ class _Stretch:
     zc: float = math.nan  # its cleaned elevation
     bin: int = -1  # bin of the latest profile point
     s_first: float = math.nan  # distance of the stretch's first profile point
+    spike_z: float = math.nan  # raw elevation of the first sample of the spike in progress (NaN: none)
+    spike_s: float = math.nan  # its distance
+    spike_last_z: float = math.nan  # the latest sample rejected as a spike, and its distance
+    spike_last_s: float = math.nan
 
 
 _PENDING_KEYS = ("ps", "tail_s", "tail_z")
@@ -116,13 +130,13 @@ class ElevationGrade:
 
     Attributes
     ----------
-    counts : ``steps_removed`` (elevation artefacts), ``rows_default_grade``
+    counts : ``spikes_replaced`` and ``steps_removed`` (elevation artefacts), ``rows_default_grade``
         (samples that kept their incoming grade), ``rows`` (samples emitted)
     """
 
     def __init__(self, config: GradeConfig | None = None) -> None:
         self.config = config or GradeConfig()
-        self.counts = {"rows": 0, "steps_removed": 0, "rows_default_grade": 0}
+        self.counts = {"rows": 0, "steps_removed": 0, "spikes_replaced": 0, "rows_default_grade": 0}
         self._st: _Stretch | None = None  # None: no stretch in progress
         self._pend = _Pending()
         self._pts_s = np.zeros(0)
@@ -182,20 +196,9 @@ class ElevationGrade:
         valid = np.isfinite(z)
         zv, sv = z[valid], s[valid]
         zc = np.zeros(0)
+        prev_s_z, prev_zc = st.s_z, st.zc  # the last accepted sample before this chunk
         if len(zv):
-            have = not math.isnan(st.z_raw)
-            z0 = np.concatenate([[st.z_raw], zv]) if have else zv
-            s0 = np.concatenate([[st.s_z], sv]) if have else sv
-            dz, ds = np.diff(z0), np.diff(s0)
-            art = np.abs(dz) > cfg.max_step_m + cfg.max_step_grade * ds
-            self.counts["steps_removed"] += int(np.count_nonzero(art))
-            steps = np.where(art, 0.0, dz)
-            base = st.zc if have else zv[0]
-            zc = (
-                np.cumsum(np.concatenate([[base], steps]))[1:]
-                if have
-                else np.cumsum(np.concatenate([[base], steps]))
-            )
+            zc = self._clean(zv, sv)
             bins = np.floor(sv / (cfg.window_m / POINTS_PER_WINDOW)).astype(np.int64)
             new = bins > np.concatenate([[st.bin], bins[:-1]])
             self._pts_s = np.concatenate([self._pts_s, sv[new]])
@@ -205,10 +208,8 @@ class ElevationGrade:
             st.bin = int(bins[-1])
         # the last valid (s, z_clean) at or before each sample
         k = np.cumsum(valid) - 1
-        tail_s = np.where(k >= 0, sv[np.maximum(k, 0)] if len(sv) else np.nan, st.s_z)
-        tail_z = np.where(k >= 0, zc[np.maximum(k, 0)] if len(zc) else np.nan, st.zc)
-        if len(zv):
-            st.z_raw, st.s_z, st.zc = float(zv[-1]), float(sv[-1]), float(zc[-1])
+        tail_s = np.where(k >= 0, sv[np.maximum(k, 0)] if len(sv) else np.nan, prev_s_z)
+        tail_z = np.where(k >= 0, zc[np.maximum(k, 0)] if len(zc) else np.nan, prev_zc)
         st.s, st.t, st.v = float(s[-1]), float(t[-1]), float(v[-1])
         p = self._pend
         self._pend = _Pending(
@@ -218,6 +219,61 @@ class ElevationGrade:
             np.concatenate([p.tail_z, tail_z]),
         )
         return self._emit(final=False)
+
+    def _clean(self, zv: np.ndarray, sv: np.ndarray) -> np.ndarray:
+        """De-spiking (module docstring, step 1): the cleaned elevation of each valid sample.
+
+        Each sample is compared with the last one accepted: within ``max_step_m`` plus a road's climb
+        (``max(max_step_grade, MAX_ROAD_GRADE) * ds``) it is accepted and its climb kept; beyond, it is a
+        spike: it takes the last good level plus its own climb since the spike began, and the next good
+        sample climbs from the last good one -- unless the spike goes on beyond :data:`SPIKE_MAX_M`, which
+        makes it a lasting offset: its step is not climbed, the climb along it is.
+        """
+        cfg, st = self.config, self._st
+        assert st is not None
+        have = not math.isnan(st.z_raw)
+        z0 = np.concatenate([[st.z_raw], zv]) if have else zv
+        s0 = np.concatenate([[st.s_z], sv]) if have else sv
+        dz, ds = np.diff(z0), np.diff(s0)
+        if math.isnan(st.spike_z) and np.all(np.abs(dz) <= cfg.max_step_m + cfg.max_step_grade * ds):
+            base = st.zc if have else zv[0]  # the common case: no artefact, every climb kept
+            zc = (
+                np.cumsum(np.concatenate([[base], dz]))[1:]
+                if have
+                else np.cumsum(np.concatenate([[base], dz]))
+            )
+            st.z_raw, st.s_z, st.zc = float(zv[-1]), float(sv[-1]), float(zc[-1])
+            return zc
+        zc = np.empty(len(zv))
+        ref_z, ref_s, ref_c = st.z_raw, st.s_z, st.zc
+        r_z, r_s, q_z, q_s = st.spike_z, st.spike_s, st.spike_last_z, st.spike_last_s
+
+        def near(a: float, sa: float, b: float, sb: float) -> bool:  # within a road's climb of each other
+            return abs(a - b) <= cfg.max_step_m + max(cfg.max_step_grade, MAX_ROAD_GRADE) * abs(sa - sb)
+
+        for i in range(len(zv)):
+            zi, si = float(zv[i]), float(sv[i])
+            if math.isnan(ref_z):
+                ref_z, ref_s, ref_c = zi, si, zi
+            elif near(zi, si, ref_z, ref_s):
+                ref_c += zi - ref_z
+                ref_z, ref_s, r_z, r_s = zi, si, math.nan, math.nan
+            else:
+                if math.isnan(r_z) or not near(zi, si, q_z, q_s):  # a new level: a spike begins
+                    r_z, r_s = zi, si
+                q_z, q_s = zi, si
+                if si - r_s <= SPIKE_MAX_M:  # the spike's own climb on the last good level, ref kept
+                    zc[i] = ref_c + (zi - r_z)
+                    self.counts["spikes_replaced"] = self.counts.get("spikes_replaced", 0) + 1
+                    continue
+                # a lasting offset: its step is not climbed, the climb along the new level is
+                ref_c += zi - r_z
+                ref_z, ref_s, r_z, r_s = zi, si, math.nan, math.nan
+                self.counts["steps_removed"] += 1
+            zc[i] = ref_c
+        st.z_raw, st.s_z, st.zc = ref_z, ref_s, ref_c
+        st.spike_z, st.spike_s, st.spike_last_z, st.spike_last_s = r_z, r_s, q_z, q_s
+        return zc
 
     def _emit(self, final: bool) -> Telemetry:
         """Emit the waiting samples whose lookahead is complete (all of them if ``final``)."""

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from gbe_filters.drivers.elevation import POINTS_PER_WINDOW, ElevationGrade, GradeConfig
+from gbe_filters.drivers.elevation import POINTS_PER_WINDOW, SPIKE_MAX_M, ElevationGrade, GradeConfig
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError
 
@@ -64,11 +64,30 @@ def test_jumps_are_removed_and_counted():
     tel, z, s = road(seed=1)
     clean, _ = run(tel, z)
     zz = z.copy()
-    zz[3000:3020] += 30.0  # a spike and its return
-    zz[4500:] -= 25.0  # a lasting offset
+    zz[3000:3020] += 30.0  # a spike (35 m of road) and its return: replaced
+    zz[4500:] -= 25.0  # a lasting offset: not climbed
     got, g = run(tel, zz)
-    assert g.counts["steps_removed"] == 3
-    assert np.abs(got.grade_deg - clean.grade_deg).max() < 0.05
+    assert g.counts["spikes_replaced"] == 20 + int(np.count_nonzero(s[4500:] - s[4500] <= SPIKE_MAX_M))
+    assert g.counts["steps_removed"] == 1
+    assert np.abs(got.grade_deg - clean.grade_deg).max() < 0.02
+
+
+def test_a_spike_between_sparse_samples_keeps_the_climb_on_both_sides():
+    """LeafSpy: one row per 5 s (~70 m at speed); a spiked row must not take the climb beside it with it."""
+    tel, z, s = road(n=600, dt=5.0, seed=4, stop=(10, 12))
+    zs = np.round(z)  # whole metres
+    cfg = {"window_m": 300.0, "max_step_m": 5.0, "max_step_grade": 0.15, "min_span_m": 50.0,
+           "max_lookahead_s": 120.0, "max_gap_s": 30.0}  # fmt: skip
+    clean, _ = run(tel, zs, **cfg)
+    spiked = zs.copy()
+    spiked[200] += 40.0
+    got, g = run(tel, spiked, **cfg)
+    assert g.counts["spikes_replaced"] == 1 and g.counts["steps_removed"] == 0
+    # the grade the segmenter integrates: the same climb as without the spike, row by row
+    ds = np.diff(s)
+    dz = lambda t: np.sin(np.radians(0.5 * (t.grade_deg[1:] + t.grade_deg[:-1]))) * ds  # noqa: E731
+    assert abs(dz(got).sum() - dz(clean).sum()) < 0.1  # metres over the drive (removing both steps: 1 m)
+    assert np.abs(np.cumsum(dz(got)) - np.cumsum(dz(clean))).max() < 0.5
 
 
 def test_gap_starts_a_new_stretch_and_missing_elevation_keeps_the_default():
