@@ -38,6 +38,11 @@ never raised:
 ``corrupt_file``    the gzip stream is damaged or cut off (reading stops there)
 ==================  =========================================================================
 
+and ``speed_negative`` (no forward speed read), ``speed_zero_moving`` (speed 0 while the car
+regenerates and descends; both :mod:`.plausibility`).
+Rows kept with a corrected speed (negative, or stuck on a standing car) are counted in
+:attr:`CsvLog.checks` (``checks.flags``, :mod:`.plausibility`).
+
 A header line that reappears inside the file (a logger restarted, an app updated) is taken as
 the new header, with its own columns: the rows after it are read by its names.
 
@@ -46,8 +51,7 @@ time jumps (:attr:`LineStats.jumps`); the segmenter cuts there.  Optional
 fields (HVAC, aux, state of charge, cabin temperature, elevation, grade, mass, wind) with a bad or
 implausible value are unknown for that row (their default; NaN for HVAC/aux/SOC/cabin), counted per
 field in :attr:`CsvLog.field_counts`.  Blank lines, comment lines and the
-profile's ``skip_lines`` are skipped silently.  Speed is clamped at 0 (a
-reversing car, as the CAN decoder does).  Only a file that cannot be opened,
+profile's ``skip_lines`` are skipped silently.  Only a file that cannot be opened,
 or whose header lacks a required column, raises (:class:`~gbe_filters.errors.LogError`).
 
 :class:`CsvLog` is resumable: :meth:`CsvLog.state_dict` after any chunk,
@@ -74,6 +78,7 @@ from .csv_profile import OPTIONAL, ColumnSpec, CsvProfile, load_csv_profile
 from .elevation import ElevationGrade
 from .frames import LineStats, time_order
 from .logfile import LINES, OVERLONG, SKIPPED, LineBlocks, open_log_bytes, skip_to
+from .plausibility import SpeedChecks
 from .telemetry import Telemetry
 
 logger = logging.getLogger(__name__)
@@ -93,6 +98,8 @@ a profile's ``csv.extra_fields`` raises the bound."""
 
 CSV_KINDS = (
     "misaligned",
+    "speed_negative",
+    "speed_zero_moving",
     "bad_number",
     "out_of_range",
     "time_backwards",
@@ -231,6 +238,7 @@ class CsvLog:
         self._heads = set(self._wanted)  # a row starting with one of these is a header
         self.grade = ElevationGrade(p.grade) if "elevation" in p.columns else None
         self.accel_grade = AccelerationGrade(p.accel_grade) if "acceleration" in p.columns else None
+        self.checks = SpeedChecks()
         if state is not None:
             self.load_state_dict(state)
 
@@ -250,6 +258,7 @@ class CsvLog:
             "field_counts": {k: dict(v) for k, v in self.field_counts.items()},
             "grade": None if self.grade is None else self.grade.state_dict(),
             "accel_grade": None if self.accel_grade is None else self.accel_grade.state_dict(),
+            "speed_checks": self.checks.state_dict(),
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -272,6 +281,8 @@ class CsvLog:
                 self.grade.load_state_dict(d["grade"])
             if self.accel_grade is not None:
                 self.accel_grade.load_state_dict(d["accel_grade"])
+            if d.get("speed_checks") is not None:  # absent in states written before the checks
+                self.checks.load_state_dict(d["speed_checks"])
         except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             raise CheckpointError(
                 f"{self.path}: reader state is malformed ({type(exc).__name__}: {exc})"
@@ -542,6 +553,17 @@ class CsvLog:
         self.prev_t = ref
         idx = idx[pos[~rep]]
         tel = self._assemble(value, idx)
+        has_z = any(sp.label in value for sp in prof.columns.get("elevation", ()))
+        tel, drops = self.checks.apply(  # the speed as read (negative included)
+            tel,
+            tel.speed_ms,
+            self._field(value, "elevation", idx, math.nan) if has_z else None,
+            lines[idx],
+        )
+        if drops:
+            for kind, mask in drops.items():
+                self.stats.add(kind, lines[idx[mask]])
+            idx = idx[~(drops["speed_negative"] | drops["speed_zero_moving"])]
         source = self.grade_source
         if source == "elevation":
             assert self.grade is not None  # the profile has an elevation column
@@ -603,7 +625,7 @@ class CsvLog:
             )
         return Telemetry(
             t=self._field(value, "time", idx, math.nan),
-            speed_ms=np.maximum(self._field(value, "speed", idx, math.nan), 0.0),
+            speed_ms=self._field(value, "speed", idx, math.nan),  # checked (negative: 0) by SpeedChecks
             power_w=power,
             temperature_c=self._field(value, "temperature", idx, math.nan),
             grade_deg=self._field(value, "grade", idx, d["grade_deg"]),

@@ -87,8 +87,10 @@ MAX_MESSAGE = 300
 
 
 def one_line(text: object) -> str:
-    """A message as one line of at most :data:`MAX_MESSAGE` characters."""
+    """A message as one line of at most :data:`MAX_MESSAGE` characters (undecodable bytes of a file name,
+    Python's surrogate escapes, written as ``\\udcff``: any stream can print it)."""
     s = " ".join(str(text).split())
+    s = s.encode("utf-8", "backslashreplace").decode("utf-8")
     return s if len(s) <= MAX_MESSAGE else s[: MAX_MESSAGE - 3] + "..."
 
 

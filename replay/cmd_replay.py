@@ -268,6 +268,9 @@ class _Run:
         self.file, self.position, self.finished = 0, None, False
         self.stats = [LineStats() for _ in self.logs]
         self.file_rows: list[int | None] = [None for _ in self.logs]  # rows (frames decoded) read per file
+        self.sample_flags: list[dict | None] = [
+            None for _ in self.logs
+        ]  # CSV rows kept with a corrected speed
         self.unusable: list[str] = []  # files from which nothing usable was read (this run)
         self._decoded = 0
         self.csv = None if args.out is None else _Csv(args.out)
@@ -381,6 +384,14 @@ class _Run:
         assert self.frames is not None
         kept = self.frames.reader.rows if self.frames.csv else self._decoded_since(i)
         self.file_rows[i] = kept
+        if self.frames.csv:
+            flags = self.frames.reader.checks.flags
+            self.sample_flags[i] = flags.to_dict()
+            if flags.total > 0.01 * max(kept, 1):
+                what = ", ".join(
+                    f"{k} {n} (first at line {flags.first[k][0]})" for k, n in flags.counts.items()
+                )
+                warn(f"{self.logs[i]}: {flags.total} rows with a speed corrected: {what}")
         st = self.stats[i]
         lost = st.total
         name = self.logs[i]
@@ -400,13 +411,9 @@ class _Run:
                 + f"){hint}"
             )
             if self.args.skip_unusable:  # else it is the run's error, at its end
-                print(f"gbe replay: warning: {self.unusable[-1]}", file=sys.stderr)
+                warn(self.unusable[-1])
         elif lost > 0.01 * (kept + lost):
-            print(
-                f"gbe replay: warning: {name}: {lost} of {kept + lost} rows skipped "
-                f"({100 * lost / (kept + lost):.1f}%): {kinds}",
-                file=sys.stderr,
-            )
+            warn(f"{name}: {lost} of {kept + lost} rows skipped ({100 * lost / (kept + lost):.1f}%): {kinds}")
 
     def _decoded_since(self, i: int) -> int:
         dec = self.pipe.decoder
@@ -494,7 +501,10 @@ def run(args: argparse.Namespace) -> int:
     if "frames" in summary:
         summary["frames_per_s"] = summary["frames"] / elapsed if elapsed > 0 and not r.finished else None
     summary["log"] = r.logs[0] if len(r.logs) == 1 else r.logs
-    summary["logs"] = [{"path": p, "bad_lines": s.to_dict()} for p, s in zip(r.logs, r.stats)]
+    summary["logs"] = [
+        {"path": p, "bad_lines": s.to_dict(), **({"sample_flags": f} if f is not None else {})}
+        for p, s, f in zip(r.logs, r.stats, r.sample_flags)
+    ]
     summary["continued_model_state"] = r.pipe.continued
     summary["profile"] = args.profile
     summary["profile_auto"] = r.profile_auto
@@ -514,12 +524,21 @@ def run(args: argparse.Namespace) -> int:
         print(text_summary(summary))
     hint = range_hint(summary)
     if hint:
-        print(f"gbe replay: warning: {hint}", file=sys.stderr)
+        warn(hint)
     if r.unusable and not args.skip_unusable:
+        from .cli import one_line
+
         for u in r.unusable:
-            print(f"gbe replay: error: {u}", file=sys.stderr)
+            print(f"gbe replay: error: {one_line(u)}", file=sys.stderr)
         return 2
     return 0
+
+
+def warn(message: str) -> None:
+    """One warning line on stderr (``gbe replay: warning: ...``)."""
+    from .cli import one_line
+
+    print(f"gbe replay: warning: {one_line(message)}", file=sys.stderr)
 
 
 def range_hint(summary: dict[str, Any]) -> str | None:

@@ -333,6 +333,16 @@ def text_summary(s: dict[str, Any]) -> str:
             + f", the model's law in {hv['segments_model_law']}"
             + ("" if hv.get("complete", True) else " (since the resume)")
         )
+    fixed: dict[str, int] = {}
+    for lg in s.get("logs") or []:
+        for k, v in ((lg.get("sample_flags") or {}).get("kinds") or {}).items():
+            fixed[k] = fixed.get(k, 0) + int(v["count"])
+    if fixed:
+        lines.append(
+            "rows kept with a corrected speed: "
+            + ", ".join(f"{k} {v}" for k, v in fixed.items())
+            + " (gbe_filters.drivers.plausibility)"
+        )
     o = s.get("outside_ranges") or {}
     if o.get("segments"):
         lines.append(

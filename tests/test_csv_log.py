@@ -117,12 +117,13 @@ def test_leafspy_gaps_are_time_jumps_and_the_profile_gap_limit_reaches_the_segme
     assert strict.counts.gaps > 100 and strict.totals["distance_m"] < 0.7 * seg.totals["distance_m"]
 
 
-def test_negative_speed_is_clamped_and_elevation_without_fix_is_unknown(tmp_path):
+def test_negative_speed_is_dropped_and_elevation_without_fix_is_unknown(tmp_path):
     d = drive(80, seed=5)
-    d.speed_kmh[10:13] = -3.6  # reversing
+    d.speed_kmh[10:13] = -3.6  # LeafSpy's no reading (also while driving)
     d.elevation_m[30:40] = 0.0  # no GPS fix
     tel, r = read_csv_log(write(tmp_path / "a.csv", leaf_text(d)), "leafspy")
-    assert len(tel) == 80 and np.all(tel.speed_ms[10:13] == 0.0)
+    assert len(tel) == 77 and kinds(r) == {"speed_negative": (3, [12, 13, 14])}
+    assert np.all(tel.speed_ms >= 0.0)
     assert r.field_counts["elevation"]["out_of_range"] == 10 and np.isfinite(tel.grade_deg).all()
 
 

@@ -111,3 +111,9 @@ def test_leaf_rows_of_many_widths_in_one_file(capsys, files):
     assert code == 0 and err == ""
     s = json.loads(out)
     assert s["logs"][0]["bad_lines"]["total"] == 0 and s["distance_m"] > 1000
+
+
+def test_an_undecodable_file_name_is_one_printable_error_line(capsys):
+    """Found by test_fuzz_can's random arguments once --profile became optional: the name reached stderr."""
+    code, _, err = run(capsys, "replay", "\udcff\udcfe")
+    assert code == 2 and err == "gbe replay: error: \\udcff\\udcfe: cannot read log (no such file)\n"
