@@ -106,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
     if given:
         raise CommandError(f"{', '.join(given)}: for comparisons on logs (--logs FILE...)")
     args.scenario = args.scenario or "fig6"
+    from gbe_filters.files.atomic import check_outputs
+
+    check_outputs({"--plot": args.plot}, [args.model])
     args.seed = 0 if args.seed is None else args.seed
     names = [s.strip() for s in (args.estimators or DEFAULT_ESTIMATORS).split(",") if s.strip()]
     known = estimator_names()
@@ -147,7 +150,7 @@ def run_logs(args: argparse.Namespace) -> int:
     """``gbe compare --logs``: the estimators on one car's logs (:func:`~gbe_filters.replay.compare_logs.compare_logs`)."""
 
     from gbe_filters.drivers.can_decode import DecoderConfig
-    from gbe_filters.files.atomic import check_output, write_atomic
+    from gbe_filters.files.atomic import check_outputs, write_atomic
     from gbe_filters.filters.online import OnlineConfig
 
     from .compare_logs import compare_logs
@@ -185,11 +188,7 @@ def run_logs(args: argparse.Namespace) -> int:
         mass_kg=args.mass,
         max_gap_s=args.max_gap,
     )
-    for out in (args.csv, args.plot):
-        if out:
-            check_output(out, [*args.logs, args.model, args.vehicle])
-    if args.csv and args.plot and os.path.realpath(args.csv) == os.path.realpath(args.plot):
-        raise CommandError("--csv and --plot name the same file")
+    check_outputs({"--csv": args.csv, "--plot": args.plot}, [*args.logs, args.model, args.vehicle])
     estimators = {n: n for n in names}
     workers = args.workers or max(1, min(len(names), os.cpu_count() or 1))
     cfg_links = None if args.link_groups is None else {"link_groups": list(args.link_groups)}

@@ -118,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
         from gbe_filters.errors import CommandError
 
         raise CommandError(str(exc)) from None
+    from gbe_filters.files.atomic import check_outputs
+
+    check_outputs({"--out": args.out}, [args.vehicle])  # refused before the fit, not after it
     bar = tqdm(total=cfg.n_sets, desc="kriging sets", unit="set", file=sys.stderr, disable=args.quiet)
     model = fit_model(cfg, progress=lambda n, _stage: bar.update(n))
     bar.close()

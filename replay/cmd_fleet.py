@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -182,6 +183,18 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--sequential and --scheduler exclude each other")
     config = fleet_config(replay_config_from_args(args))
     check_config(config)
+    if args.out and os.path.isdir(args.out):  # what the fleet writes into --out must not be one of its inputs
+        from gbe_filters.files.atomic import check_outputs
+
+        from .cmd_replay import input_paths
+
+        others = input_paths(config)
+        names = ("fleet_prior.json", "vehicles.csv", "vehicles.json", "fleet.json")
+        check_outputs(
+            {f"--out {os.path.join(args.out, n)}": os.path.join(args.out, n) for n in names},
+            [*(p for p in args.logs if os.path.isfile(p)), others["profile"], *others["dbc"], others["model"],
+             others["vehicle"]],
+        )  # fmt: skip
     base_model = config.load_model()
     groups = group_logs(args.logs, args.vehicle_key)
     t0 = time.perf_counter()

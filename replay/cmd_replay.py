@@ -95,23 +95,29 @@ def input_paths(config: Any) -> dict[str, Any]:
     from gbe_filters.drivers.profile_file import find_profile
 
     dec = config.decoder
+    veh = config.vehicle
+    vehicle = (
+        os.fspath(veh) if veh is not None and os.path.isfile(os.fspath(veh)) else None
+    )  # a file, not a preset
     if profile_kind(dec.profile) == "csv":
         return {
             "profile": os.fspath(find_profile(os.fspath(dec.profile), BUNDLED_CSV_PROFILES)),
             "dbc": [],
             "model": None if config.model is None else os.fspath(config.model),
+            "vehicle": vehicle,
         }
     profile = load_profile(dec.profile)
     return {
         "profile": os.fspath(profile_path(dec.profile)),
         "dbc": resolve_dbc_paths(profile, list(dec.dbc)),
         "model": None if config.model is None else os.fspath(config.model),
+        "vehicle": vehicle,
     }
 
 
 def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
     """What a checkpoint records of its inputs: absolute path, size and whole-content SHA-256 of each."""
-    from gbe_filters.errors import DbcError, LogError, ModelFileError, ProfileError
+    from gbe_filters.errors import DbcError, InputError, LogError, ModelFileError, ProfileError
     from gbe_filters.files.fileio import file_identity
 
     return {
@@ -121,6 +127,9 @@ def input_identities(logs: list[str], others: dict[str, Any]) -> dict[str, Any]:
         "model": None
         if others["model"] is None
         else file_identity(others["model"], "model file", ModelFileError),
+        "vehicle": None
+        if others.get("vehicle") is None
+        else file_identity(others["vehicle"], "vehicle file", InputError),
     }
 
 
@@ -140,7 +149,8 @@ def compare_identities(old: Any, new: dict[str, Any], where: str) -> None:
     if len(old_dbc) != len(new["dbc"]):
         raise CheckpointError(f"checkpoint {where} was made with other DBCs")
     pairs += [("DBC", a, b) for a, b in zip(old_dbc, new["dbc"])] + [
-        ("model", old.get("model"), new["model"])
+        ("model", old.get("model"), new["model"]),
+        ("vehicle file", old.get("vehicle"), new.get("vehicle")),  # a checkpoint without one: a preset
     ]
     for what, a, b in pairs:
         if a == b:
@@ -253,7 +263,9 @@ class _Run:
         self.profile_auto = args.profile == "auto"
         config = replay_config_from_args(args)
         others = input_paths(config)
-        check_outputs(args, self.logs + [others["profile"], *others["dbc"], others["model"]])
+        check_outputs(
+            args, self.logs + [others["profile"], *others["dbc"], others["model"], others["vehicle"]]
+        )
         if args.out:
             stack.enter_context(RunLock(args.out, "output"))
         if args.checkpoint:

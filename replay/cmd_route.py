@@ -239,10 +239,12 @@ def _router(args: argparse.Namespace, network, origin):
 
 
 def run(args: argparse.Namespace) -> int:
+    from gbe_filters.files.atomic import check_outputs
     from gbe_filters.router import SAVING_BASIS, Network, Place
     from gbe_filters.router.router import saving_pct
 
     net_path, origin, destination = _inputs(args)
+    check_outputs({"--geojson": args.geojson, "--plot": args.plot}, [args.model, net_path])
     network = Network.from_sumo(net_path, flat=args.flat)
     snaps: dict[str, Snap | None] = {k: None for k in ("from", "to")}
     if isinstance(origin, Place) or isinstance(destination, Place):

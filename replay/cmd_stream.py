@@ -232,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
 
     rcfg, settings, pipe = _pipeline(args)
     others = input_paths(rcfg)
-    check_outputs(args, [others["profile"], *others["dbc"], others["model"], args.log])
+    check_outputs(args, [others["profile"], *others["dbc"], others["model"], others["vehicle"], args.log])
     interface, channel = (
         ("virtual", args.channel or f"gbe-self-test-{os.getpid()}")
         if args.self_test

@@ -231,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.drivers.bus import open_bus
     from gbe_filters.drivers.segmenter import Segmenter
     from gbe_filters.drivers.sumo import SumoCosim
-    from gbe_filters.files.atomic import write_atomic
+    from gbe_filters.files.atomic import check_outputs, write_atomic
     from gbe_filters.model.trace import TraceModel
 
     from .canloop import CanLoop
@@ -239,6 +239,10 @@ def run(args: argparse.Namespace) -> int:
     from .pipeline_args import segmenter_config_from_args
     from .tracker import OnlineTracker, format_rows
 
+    check_outputs(  # never onto an input, never two outputs on one file
+        {"--out": args.out, "--can-log": args.can_log},
+        [args.model, args.net, getattr(args, "sumo_vehicle", None)],
+    )
     config = build_config(args)
     online = build_online(args)
     tracker = OnlineTracker(online)

@@ -24,6 +24,25 @@ from gbe_filters.errors import OutputError
 logger = logging.getLogger(__name__)
 
 
+def check_outputs(
+    outputs: dict[str, str | os.PathLike | None], inputs: Iterable[str | os.PathLike | None] = ()
+) -> None:
+    """:func:`check_output` for every output of a command (option name -> path; None: not asked for),
+    and no two of them on one file: OutputError naming both options."""
+    ins = list(inputs)
+    seen: dict[str, str] = {}
+    for opt, path in outputs.items():
+        if path is None:
+            continue
+        check_output(path, ins)
+        real = os.path.realpath(path)
+        if real in seen:
+            raise OutputError(
+                f"{seen[real]} and {opt} name the same file {os.fspath(path)} (one would be lost)"
+            )
+        seen[real] = opt
+
+
 def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | None] = ()) -> None:
     """Refuse (:class:`~gbe_filters.errors.OutputError`) an output path that would harm something.
 

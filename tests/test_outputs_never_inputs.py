@@ -1,0 +1,95 @@
+"""No command may destroy an input (issue 26): an output on an input, or two outputs on one file, is a
+one-line error (exit 2) before anything is written, and the input is kept byte for byte."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from cli_run import gbe
+
+DATA = Path(__file__).resolve().parents[1] / "gbe_filters" / "data"
+LOG = DATA / "sample_drive.log.gz"
+
+
+@pytest.fixture
+def car(tmp_path) -> Path:
+    p = tmp_path / "car.toml"
+    shutil.copy(DATA / "vehicles" / "leaf-ze1-62.toml", p)
+    return p
+
+
+@pytest.fixture
+def model(tmp_path) -> Path:
+    p = tmp_path / "m.json"
+    shutil.copy(DATA / "default_model.json", p)
+    return p
+
+
+def refused(capsys, victim: Path, *argv) -> str:
+    before = victim.read_bytes()
+    code, _, err = gbe(capsys, *argv)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert victim.read_bytes() == before, "the input was changed"
+    return err
+
+
+@pytest.mark.parametrize("opt", ["--out", "--save-model", "--checkpoint"])
+def test_replay_never_writes_onto_its_vehicle_file(capsys, car, opt):
+    err = refused(capsys, car, "replay", LOG, "--profile", "gbe-sim", "--vehicle", car, opt, car)
+    assert "car.toml" in err
+
+
+def test_fit_never_writes_onto_its_vehicle_file(capsys, car):
+    refused(capsys, car, "fit", "--vehicle", car, "--out", car, "--sets", "10", "--points", "10")
+
+
+@pytest.mark.parametrize("opt", ["--out", "--can-log"])
+def test_sumo_never_writes_onto_its_model(capsys, model, opt):
+    refused(capsys, model, "sumo", "--model", model, opt, model, "--steps", "10")
+
+
+def test_sumo_two_outputs_on_one_file(capsys, tmp_path):
+    x = tmp_path / "x"
+    x.write_text("keep")
+    err = refused(capsys, x, "sumo", "--out", x, "--can-log", x, "--steps", "10")
+    assert "--out" in err and "--can-log" in err
+
+
+def test_route_never_writes_onto_its_model_or_net(capsys, model, tmp_path):
+    net = tmp_path / "n.net.xml.gz"
+    shutil.copy(DATA / "gbe_town.net.xml.gz", net)
+    refused(capsys, model, "route", "--from", "a0b0", "--to", "f5e5", "--model", model, "--geojson", model)
+    refused(capsys, net, "route", "--net", net, "--from", "a0b0", "--to", "f5e5", "--plot", net)
+    x = tmp_path / "x.png"
+    x.write_bytes(b"keep")
+    err = refused(capsys, x, "route", "--from", "a0b0", "--to", "f5e5", "--geojson", x, "--plot", x)
+    assert "--geojson" in err and "--plot" in err
+
+
+def test_compare_never_writes_onto_its_model(capsys, tmp_path, model):
+    png = tmp_path / "m.png"
+    shutil.copy(model, png)
+    refused(capsys, png, "compare", "--model", png, "--plot", png, "--segments", "5")
+
+
+def test_fleet_never_writes_onto_its_model(capsys, tmp_path, model):
+    out = tmp_path / "out"
+    out.mkdir()
+    prior = out / "fleet_prior.json"
+    shutil.copy(model, prior)
+    refused(
+        capsys, prior, "fleet", LOG, "--profile", "gbe-sim", "--model", prior, "--out", out, "--sequential"
+    )
+
+
+def test_resume_refuses_an_edited_vehicle_file(capsys, car, tmp_path):
+    ck = tmp_path / "ck.json"
+    code, _, err = gbe(capsys, "replay", LOG, "--profile", "gbe-sim", "--vehicle", car, "--checkpoint", ck,
+                       "--json", "--quiet")  # fmt: skip
+    assert code == 0, err
+    car.write_text(car.read_text().replace("Nissan", "Nissan (edited)", 1))
+    code, _, err = gbe(capsys, "replay", LOG, "--profile", "gbe-sim", "--vehicle", car, "--checkpoint", ck,
+                       "--resume", "--json", "--quiet")  # fmt: skip
+    assert code == 2 and "vehicle file" in err and "changed" in err
