@@ -59,10 +59,11 @@ from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError
 from gbe_filters.filters.online import EstimatorSpec
 from gbe_filters.filters.registry import estimator_kinds
+from gbe_filters.model.curve import REFERENCE_SPEEDS_KMH, consumption_change
 
 from .config import ReplayConfig
 from .logreplay import LogFrames
-from .pipeline import CanPipeline, build_pipeline, summarize
+from .pipeline import build_pipeline, summarize
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -92,8 +93,6 @@ TIMING_SEGMENTS = 300
 """Segments (the first of the logs) each estimator is timed on."""
 TIMING_REPEATS = 5
 """Timed repetitions per estimator, in turns; the median is reported."""
-REFERENCE_SPEEDS_KMH = (50.0, 90.0)
-"""Speeds of the learnt-consumption curves (flat road, no wind, 15 C, the vehicle's driving mass)."""
 SAME_REL = 1e-9
 """Two estimators whose every trip-ahead and segment figure agree to this are reported as the same."""
 
@@ -317,27 +316,6 @@ def _config(config: ReplayConfig, kind: str, imm: Mapping[str, Any] | None) -> R
     return replace(config, online=online)
 
 
-Env = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-
-
-def _reference(pipe: CanPipeline) -> tuple[Any, Env]:
-    """The prior and the reference environment of the learnt-consumption curves (inside the model's ranges)."""
-    prior = pipe.online.model
-    rng = prior.ranges
-    v = np.array(REFERENCE_SPEEDS_KMH) / 3.6
-    t = float(np.clip(15.0, *rng["temperature_c"]))
-    m = float(np.clip(prior.vehicle.driving_mass_kg, *rng["mass_kg"]))
-    env: Env = (v, np.full_like(v, t), np.full_like(v, m), np.zeros_like(v), np.zeros_like(v))
-    return prior, env
-
-
-def _corrections(pipe: CanPipeline, ref: tuple[Any, Env]) -> dict[str, float]:
-    prior, env = ref
-    e0 = prior.energy(*env, allow_extrapolation=True)
-    e = pipe.online.current_model().energy(*env, allow_extrapolation=True)
-    return {f"{v:g}_kmh": float(x / y - 1.0) for v, x, y in zip(REFERENCE_SPEEDS_KMH, e, e0)}
-
-
 def _replay_group(
     paths: Sequence[str],
     configs: Mapping[str, ReplayConfig],
@@ -362,7 +340,6 @@ def _replay_group(
     kept: list[Any] = []
     for g in groups:
         lead = pipes[g[0]]
-        refs = {n: _reference(pipes[n]) for n in g}
         corr: dict[str, list[dict[str, float]]] = {n: [] for n in g}
         total = LineStats()
         for path in map(os.fspath, paths):
@@ -370,7 +347,7 @@ def _replay_group(
             name = os.path.basename(path)
             for n in g:  # CanPipeline.start_trip, for every tracker on the one segmenter
                 pipes[n].tracker.start_trip(name, lead.segmenter.totals)
-                corr[n].append(_corrections(pipes[n], refs[n]))
+                corr[n].append(consumption_change(pipes[n].online.current_model(), pipes[n].online.model))
             lead.segmenter.rebase()
             for chunk in frames:
                 tel = chunk if isinstance(chunk, Telemetry) else lead.decoder.decode(chunk)  # type: ignore[union-attr]

@@ -16,7 +16,8 @@ from gbe_filters.filters.baselines import running_mean, scale_factor, trip_error
 
 
 def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):
-    """Two panels: energy per segment (Wh), cumulative energy (kWh) with trip boundaries."""
+    """Energy per segment (Wh), cumulative energy (kWh) with trip boundaries, and -- over several trips -- the
+    learnt consumption change at 50 and 90 km/h against the prior, trip by trip (%)."""
     from matplotlib.figure import Figure
 
     m, p, prior, d = rec["measured_j"], rec["predicted_j"], rec["prior_j"], rec["distance_m"]
@@ -26,8 +27,11 @@ def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):
         "running mean": running_mean(m, d, prior),
         "one scale factor x prior": scale_factor(m, prior),
     }
-    fig = Figure(figsize=(11, 7))
-    ax1, ax2 = fig.subplots(2, 1)
+    corr = rec.get("corrections") or []
+    corr = corr if len(corr) > 1 else []  # one trip: nothing learnt before it
+    fig = Figure(figsize=(11, 10 if corr else 7))
+    axes = fig.subplots(3 if corr else 2, 1)
+    ax1, ax2 = axes[0], axes[1]
     x = np.arange(1, len(m) + 1)
     ax1.plot(x, m / 3600.0, "k.", ms=3, label="measured")
     trip = list(rec["trip"])
@@ -61,5 +65,17 @@ def replay_figure(rec: dict[str, Any], summary: dict[str, Any] | None = None):
     )
     ax1.legend(fontsize=7, ncol=2)
     ax2.legend(fontsize=7)
+    if corr:  # how the learnt consumption moved, trip by trip (the model as it stood before each)
+        ax3 = axes[2]
+        k = np.arange(1, len(corr) + 1)
+        for key, style in (("50_kmh", "o-"), ("90_kmh", "s--")):
+            ax3.plot(k, [100 * c[key] for c in corr], style, ms=3, lw=1.0, label=key.replace("_kmh", " km/h"))
+        ax3.axhline(0.0, color="0.6", lw=0.6)
+        ax3.set(
+            xlabel="trip (the model as it stood before it)",
+            ylabel="learnt consumption change vs prior (%)",
+            title="flat road, no wind, 15 C, the vehicle's driving mass",
+        )
+        ax3.legend(fontsize=7)
     fig.tight_layout()
     return fig

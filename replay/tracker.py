@@ -137,6 +137,8 @@ class OnlineTracker:
         self.keep_rows = True  # False: count and update only (no per-segment rows)
         self.reference: OnlineModel | None = None  # the frozen prior, predicting beside (for the plot)
         self.plot_records: list[list] | None = None
+        # with a plot: per trip, the learnt consumption change at its start (gbe_filters.model.curve)
+        self.trip_corrections: list[dict[str, Any]] | None = None
         # where the HVAC/auxiliary energy came from: measured (a known input) or the model's law
         self.hvac = {
             "segments_measured": 0,
@@ -164,6 +166,7 @@ class OnlineTracker:
         prediction beside the estimator's)."""
         self.reference = OnlineModel(self.online.model, estimator="none")
         self.plot_records = []
+        self.trip_corrections = []
 
     def rows_for_plot(self) -> dict[str, Any]:
         """Per segment (arrays): trip, distance, measured, predicted (before update), prior's prediction, steady."""
@@ -178,6 +181,7 @@ class OnlineTracker:
             "predicted_j": np.array(cols[3], float),
             "prior_j": np.array(cols[4], float),
             "steady": np.array(cols[5], bool),
+            "corrections": list(self.trip_corrections or []),  # per trip, at its start
         }
 
     def start_trip(self, name: str, totals: dict[str, float] | None = None) -> None:
@@ -187,6 +191,11 @@ class OnlineTracker:
         nothing inside the trip (``predicted_ahead_j``, ``predicted_ahead_std_j`` of :meth:`trip_summaries`).
         """
         self._close_ahead()
+        if self.trip_corrections is not None:
+            from gbe_filters.model.curve import consumption_change
+
+            change = consumption_change(self.online.current_model(), self.online.model)
+            self.trip_corrections.append({"trip": str(name), **change})
         self.ahead = copy.deepcopy(self.online)  # (any estimator, also a plug-in without a saved state)
         self.trips.append(
             {
@@ -495,6 +504,7 @@ class OnlineTracker:
             "ahead_state": None if self.ahead is None else self.ahead.state_dict(),
             "structure": dict(self.structure),
             "plot_records": self.plot_records,
+            "trip_corrections": self.trip_corrections,
             "hvac": dict(self.hvac),
             "hvac_complete": self.hvac_complete,
             "consistency": [dict(self.consistency), dict(self.consistency_first)],
@@ -553,6 +563,12 @@ class OnlineTracker:
             self.plot_records = [
                 [str(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), bool(r[5])] for r in rec
             ]
+            tc = d.get("trip_corrections")  # absent in checkpoints written before the panel
+            self.trip_corrections = (
+                []
+                if tc is None
+                else [{k: (str(v) if k == "trip" else float(v)) for k, v in c.items()} for c in tc]
+            )
 
 
 def _plain(a: Any) -> Any:

@@ -363,3 +363,39 @@ def test_the_saved_model_carries_the_predictive_terms_the_router_adds(capsys, tr
     assert pred["segment_length_m"] == pytest.approx(s["distance_m"] / s["segments"], rel=0.05)
     # the structure term as the last trip was predicted ahead with it (learnt from the trips finished before)
     assert pred["trip_structure_rel"] == s["trips"][-1]["predicted_ahead_structure_rel"]
+
+
+def test_the_replay_plot_shows_the_learnt_consumption_trip_by_trip(trips):
+    """Issue 24: how the learnt corrections moved, from a replay's own --plot (a third panel)."""
+    from gbe_filters.drivers.can_decode import DecoderConfig
+    from gbe_filters.model.curve import consumption_change
+    from gbe_filters.replay.config import ReplayConfig
+    from gbe_filters.replay.pipeline import build_pipeline
+    from gbe_filters.replay.replay_plot import replay_figure
+
+    cfg = ReplayConfig(decoder=DecoderConfig(profile="tum-i3"), vehicle="bmw-i3-60ah")
+    pipe = build_pipeline(cfg)
+    pipe.tracker.enable_plot()
+    from gbe_filters.drivers.frames import LineStats
+    from gbe_filters.replay.logreplay import LogFrames
+
+    models = []
+    for p in trips:
+        models.append(pipe.online.current_model())
+        pipe.start_trip(p.name)
+        for chunk in LogFrames(str(p), cfg.chunk_bytes, None, LineStats(), pipe.csv_profile):
+            pipe.feed(chunk)
+    rec = pipe.tracker.rows_for_plot()
+    corr = rec["corrections"]
+    assert [c["trip"] for c in corr] == [p.name for p in trips]
+    assert corr[0]["50_kmh"] == 0.0 and corr[0]["90_kmh"] == 0.0  # before the first trip: the prior
+    for c, m in zip(corr, models):
+        assert c["50_kmh"] == pytest.approx(
+            consumption_change(m, pipe.online.model)["50_kmh"], rel=1e-12, abs=1e-15
+        )
+    assert corr[-1]["50_kmh"] != 0.0  # learnt from the trips before
+    fig = replay_figure(rec, {"estimator": "imm"})
+    assert len(fig.axes) == 3 and "(%)" in fig.axes[2].get_ylabel()
+    again = type(pipe.tracker)(pipe.online)
+    again.load_state_dict(pipe.tracker.state_dict())  # a checkpoint keeps them (a resumed plot has them all)
+    assert again.rows_for_plot()["corrections"] == corr

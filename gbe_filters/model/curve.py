@@ -132,3 +132,24 @@ def consumption_curve(
     return ConsumptionCurve(
         model.vehicle.name, m, v, t, e * per_km, sd * per_km, np.asarray(ex, bool), learnt
     )
+
+
+REFERENCE_SPEEDS_KMH = (50.0, 90.0)
+"""Speeds of :func:`consumption_change` (town and country road)."""
+
+
+def consumption_change(model: GreyBoxModel, prior: GreyBoxModel) -> dict[str, float]:
+    """How much the learnt ``model`` changed the consumption against ``prior``: ``{"50_kmh": rel, "90_kmh": rel}``.
+
+    At :data:`REFERENCE_SPEEDS_KMH` on a flat road without wind, at 15 C (clipped to the prior's
+    temperature range) and the vehicle's driving mass (clipped to its mass range): what a replay's and
+    a comparison's plot of the learnt corrections over time draws.
+    """
+    t = float(np.clip(15.0, *prior.ranges["temperature_c"]))
+    m = float(np.clip(prior.vehicle.driving_mass_kg, *prior.ranges["mass_kg"]))
+    a = consumption_curve(model, speeds_kmh=REFERENCE_SPEEDS_KMH, temperatures_c=(t,), mass_kg=m)
+    b = consumption_curve(prior, speeds_kmh=REFERENCE_SPEEDS_KMH, temperatures_c=(t,), mass_kg=m)
+    return {
+        f"{v:g}_kmh": float(x / y - 1.0)
+        for v, x, y in zip(REFERENCE_SPEEDS_KMH, a.wh_per_km[0], b.wh_per_km[0])
+    }
