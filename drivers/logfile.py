@@ -31,15 +31,119 @@ def open_log_bytes(path: str | os.PathLike):
     fh.seek(0)
     if magic == b"\x1f\x8b":
         logger.debug("%s: gzip", path)
-        return gzip.GzipFile(fileobj=fh, mode="rb")
+        return GzipStream(fh, path)
     return fh
+
+
+class GzipStream:
+    """A gzip file's content, decompressed by :mod:`zlib`, that gives up every byte before damage.
+
+    :class:`gzip.GzipFile` raises on the read that meets a damaged block, a cut-off end or trailing
+    garbage, and the bytes that read decompressed are lost with it (a whole small log).  Here the
+    compressed file is fed in pieces of :data:`PIECE` bytes; at damage the piece is fed again byte by
+    byte from the decompressor's state before it, so the content up to the damaged byte is delivered,
+    and only the *next* read raises :class:`OSError` naming the damage (what
+    :class:`LineBlocks` reports as ``CORRUPT``).  What is delivered does not depend on the sizes read.
+    Concatenated members are read one after the other; trailing zero padding is ignored.
+    """
+
+    PIECE = 1 << 16
+
+    def __init__(self, raw, path: str | os.PathLike = "") -> None:
+        self.raw = raw
+        self.path = path
+        self._d = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        self._buf = bytearray()
+        self._done = False
+        self.damage: str | None = None  # what stopped the stream (None: it ended well)
+        self._fed = False  # the member in progress has been fed data
+
+    def __enter__(self) -> GzipStream:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.raw.close()
+
+    def read(self, n: int = -1) -> bytes:
+        while (n < 0 or len(self._buf) < n) and not self._done:
+            self._fill()
+        if not self._buf and self.damage is not None:
+            raise OSError(f"{self.path}: {self.damage}")
+        k = len(self._buf) if n < 0 else min(n, len(self._buf))
+        out = bytes(self._buf[:k])
+        del self._buf[:k]
+        return out
+
+    def readline(self, limit: int = -1) -> bytes:
+        """One line (with its newline), or at most ``limit`` bytes of it; b"" at the end."""
+        while not self._done:
+            j = self._buf.find(b"\n")
+            if j >= 0 or (0 <= limit <= len(self._buf)):
+                break
+            self._fill()
+        j = self._buf.find(b"\n")
+        k = j + 1 if j >= 0 else len(self._buf)
+        if limit >= 0:
+            k = min(k, limit)
+        if k == 0 and self.damage is not None:
+            raise OSError(f"{self.path}: {self.damage}")
+        out = bytes(self._buf[:k])
+        del self._buf[:k]
+        return out
+
+    def _fill(self) -> None:
+        piece = self.raw.read(self.PIECE)
+        if not piece:
+            if self._fed and not self._d.eof:
+                self.damage = "the compressed stream is cut off"
+            self._done = True
+            return
+        self._feed(piece)
+
+    def _feed(self, data: bytes) -> None:
+        while data:
+            before = self._d.copy()
+            try:
+                self._buf += self._d.decompress(data)
+                self._fed = True
+            except zlib.error:  # salvage: byte by byte from the state before this piece, up to the damage
+                for i in range(len(data)):
+                    try:
+                        self._buf += before.decompress(data[i : i + 1])
+                    except zlib.error:
+                        break
+                self._stop("the compressed stream is damaged")
+                return
+            if not self._d.eof:
+                return
+            data = self._d.unused_data or self.raw.read(self.PIECE)  # after a member: another, or the end
+            self._d, self._fed = zlib.decompressobj(16 + zlib.MAX_WBITS), False
+            if not data:
+                self._done = True
+                return
+            if not data.startswith(b"\x1f\x8b"):
+                while data and not data.strip(b"\x00"):  # zero padding to the end is fine
+                    data = self.raw.read(self.PIECE)
+                if data:
+                    self._stop("trailing garbage after the compressed data")
+                else:
+                    self._done = True
+                return
+
+    def _stop(self, why: str) -> None:
+        self.damage = why
+        self._done = True
+        logger.warning("%s: %s; the content before it is read", self.path, why)
 
 
 def skip_to(fh, offset: int, path: str | os.PathLike) -> None:
     """Move a stream from :func:`open_log_bytes` to ``offset`` bytes of (decompressed) content."""
     if offset <= 0:
         return
-    if isinstance(fh, gzip.GzipFile):
+    if isinstance(fh, GzipStream | gzip.GzipFile):
         left = offset
         while left > 0:
             got = fh.read(min(left, 16 << 20))

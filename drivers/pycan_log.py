@@ -43,6 +43,7 @@ from gbe_filters.errors import GbeError, LogError
 from gbe_filters.files.fileio import open_regular
 
 from .frames import DEFAULT_MAX_JUMP_S, CanFrames, LineStats, time_order
+from .logfile import GzipStream
 
 logger = logging.getLogger(__name__)
 
@@ -265,7 +266,7 @@ class PycanReader:
         raw = open_regular(self.path, "log", LogError)
         magic = raw.read(2)
         raw.seek(0)
-        fh = gzip.GzipFile(fileobj=raw, mode="rb") if magic == b"\x1f\x8b" else raw
+        fh = GzipStream(raw, self.path) if magic == b"\x1f\x8b" else raw  # the lines before damage are kept
         prelude: list[str] | None = None
         lines = _Lines(fh, [])
 
