@@ -14,12 +14,12 @@ interval coverage and NIS, updates, time per update) as text, ``--json`` or ``--
 from __future__ import annotations
 
 import argparse
-import json
 import os
 
 from gbe_filters.errors import CommandError
 
 from .argtypes import fraction_open, gap_s, link_groups, mass_kg, noise_fraction, positive_int, seed
+from .jsonout import dumps
 
 SCENARIO_NAMES = ("fig6", "ageing", "mass-step", "hvac-drift")
 DEFAULT_ESTIMATORS = "imm,rls,kf,kf-rw"
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         out["plot"] = str(res.plot(args.plot))
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
     else:
         print(res.table())
         if args.plot:
@@ -200,7 +200,7 @@ def run_logs(args: argparse.Namespace) -> int:
     if args.plot:
         out_d["plot"] = os.fspath(res.plot(args.plot))
     if args.json:
-        print(json.dumps(out_d))
+        print(dumps(out_d))
     else:
         print(res.table())
         for k in ("csv", "plot"):

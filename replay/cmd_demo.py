@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 
 from .argtypes import duration, fraction, positive_int, seed
+from .jsonout import dumps
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     )
     s = run_demo(cfg)
     if args.json:
-        print(json.dumps(s))
+        print(dumps(s))
     else:
         print(format_summary(s))
         print(f"wrote {args.out_dir}/: {', '.join(s['files'])}", file=sys.stderr)

@@ -20,12 +20,12 @@ Needs the ``fleet`` extra: ``pip install gbe-filters[fleet]``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 
 from .argtypes import positive_float, positive_int, workers
+from .jsonout import dumps
 from .pipeline_args import add_pipeline_args
 
 _CLI_ONLY = ("--checkpoint", "--checkpoint-every", "--resume")
@@ -244,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
     for e in res.errors:
         print(f"gbe fleet: vehicle {e['vehicle']}: {e['error']}", file=sys.stderr)
     if args.json:
-        print(json.dumps(summary, default=float))
+        print(dumps(summary, default=float))
     elif not args.quiet:
         print(_text(summary))
     return 0

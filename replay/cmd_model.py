@@ -9,9 +9,9 @@ its energy at steady speeds on a flat road without wind, with the std of the mod
 from __future__ import annotations
 
 import argparse
-import json
 
 from .argtypes import mass_kg
+from .jsonout import dumps
 
 
 def _numbers(text: str) -> list[float]:
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         out["plot"] = str(save_figure(curve.figure(), args.plot, inputs=[args.model]))
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     if curve.learnt:
         km = curve.learnt.get("distance_km")

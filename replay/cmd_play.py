@@ -11,9 +11,9 @@ the network lost.
 from __future__ import annotations
 
 import argparse
-import json
 
 from .argtypes import nonneg_int, playback_speed
+from .jsonout import dumps
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         "speed": args.speed,
     }
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
     elif not args.quiet:
         print(f"sent {counts.sent} frames in {counts.elapsed_s:.2f} s ({counts.dropped} refused by the bus)")
     return 0

@@ -35,7 +35,6 @@ device, a FIFO or a directory; a second run on the same ``--out`` or
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -44,6 +43,7 @@ from contextlib import ExitStack
 from typing import TYPE_CHECKING, Any, BinaryIO, cast
 
 from .argtypes import positive_int
+from .jsonout import dumps
 from .pipeline_args import add_pipeline_args
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -249,7 +249,7 @@ class _Run:
     def __init__(self, args: argparse.Namespace, stack: ExitStack) -> None:
         from gbe_filters.drivers.frames import LineStats
         from gbe_filters.errors import LogError
-        from gbe_filters.files.fileio import check_regular
+        from gbe_filters.files.fileio import check_distinct, check_regular
 
         from .checkpoint import RunLock
         from .pipeline import build_pipeline
@@ -260,6 +260,7 @@ class _Run:
         self.logs = [os.fspath(p) for p in args.logs]
         for p in self.logs:
             check_regular(p, "log", LogError)
+        check_distinct(self.logs)  # the same log twice (or through a link) would be learnt from twice
         self.profile_auto = args.profile == "auto"
         config = replay_config_from_args(args)
         others = input_paths(config)
@@ -443,21 +444,33 @@ class _Run:
 
 
 def check_outputs(args: argparse.Namespace, inputs: list[str | None]) -> None:
-    """Every output path of a run: not an input, not a device/FIFO/directory, and not another output."""
-    from gbe_filters.errors import OutputError
-    from gbe_filters.files.atomic import check_output
+    """Every output path of a run (and its side files): not an input, not a device/FIFO/directory, and not
+    another output (:func:`gbe_filters.files.atomic.check_outputs`, naming the two options)."""
+    from gbe_filters.files.atomic import check_outputs as check
 
-    outs = [x for x in (getattr(args, "save_model", None), getattr(args, "plot", None)) if x]
+    outs: dict[str, str | None] = {
+        "--save-model": getattr(args, "save_model", None),
+        "--plot": getattr(args, "plot", None),
+    }
     if getattr(args, "out", None):
-        outs += [args.out, args.out + ".partial", args.out + ".lock"]
+        outs.update(
+            {
+                "--out": args.out,
+                "--out (.partial)": args.out + ".partial",
+                "--out (.lock)": args.out + ".lock",
+            }
+        )
     if getattr(args, "checkpoint", None):
         ck = args.checkpoint
-        outs += [ck, ck + ".prev", ck + ".prev.tmp", ck + ".lock"]
-    for o in outs:
-        check_output(o, inputs)
-    real = [os.path.realpath(o) for o in outs]
-    if len(set(real)) != len(real):
-        raise OutputError(f"--out and --checkpoint must be different files ({args.out}, {args.checkpoint})")
+        outs.update(
+            {
+                "--checkpoint": ck,
+                "--checkpoint (.prev)": ck + ".prev",
+                "--checkpoint (.prev.tmp)": ck + ".prev.tmp",
+                "--checkpoint (.lock)": ck + ".lock",
+            }
+        )
+    check(outs, inputs)
 
 
 def _progress_bar(r: _Run):
@@ -531,7 +544,7 @@ def run(args: argparse.Namespace) -> int:
         )
     summary["unusable_logs"] = list(r.unusable)
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
     else:
         print(text_summary(summary))
     hint = range_hint(summary)

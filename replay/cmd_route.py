@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from typing import TYPE_CHECKING
 
 from .argtypes import (
@@ -57,6 +56,7 @@ from .argtypes import (
     time_budget,
     wind_speed,
 )
+from .jsonout import dumps
 
 if TYPE_CHECKING:  # pragma: no cover
     from gbe_filters.router.places import Snap
@@ -315,7 +315,7 @@ def run(args: argparse.Namespace) -> int:
             wind=(env.wind_speed_ms, env.wind_from_deg),
         )
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
     else:
         _print(out)
     return 0

@@ -29,7 +29,6 @@ refused by the bus (counted drops).  The producer keeps the log timestamps
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -37,6 +36,7 @@ import threading
 from typing import Any
 
 from .argtypes import fraction, nonneg_int, playback_speed, positive_float, positive_int
+from .jsonout import dumps
 from .pipeline_args import add_pipeline_args
 
 
@@ -294,7 +294,7 @@ def run(args: argparse.Namespace) -> int:
         producer.raise_error()
     summary = _summary(pipe, result, producer)
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
     lost, frac = summary.get("frames_lost"), summary.get("loss_fraction")
     if lost and frac is not None and frac > args.loss_warn:
         how = (

@@ -28,7 +28,6 @@ that fails leaves none of them behind.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from typing import Any, cast
 
@@ -48,6 +47,7 @@ from .argtypes import (
     temperature_c,
     wind_speed,
 )
+from .jsonout import dumps
 from .pipeline_args import add_estimator_args, add_segmenter_args
 
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -308,7 +308,7 @@ def run(args: argparse.Namespace) -> int:
         **extra,
     }
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
     elif not args.quiet:
         print(text_summary(summary))
     return 0

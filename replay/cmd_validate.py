@@ -10,9 +10,9 @@ says so: it differs from it by what it learnt from the real car.
 from __future__ import annotations
 
 import argparse
-import json
 
 from .argtypes import count_between, seed
+from .jsonout import dumps
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
         out["plots"] = [str(p) for p in validation_plots(model, rep, args.plots)]
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
     else:
         if note:
             print(note["note"])

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from .jsonout import dumps
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("vehicles", help="list the vehicle presets (or show one vehicle)", description=__doc__)
@@ -33,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     if args.vehicle is not None:
         v = resolve_vehicle(args.vehicle)
         d = v.to_dict() | {"ranges": {k: list(r) for k, r in v.ranges.items()}}
-        print(json.dumps(d, indent=None if args.json else 1))
+        print(dumps(d, indent=None if args.json else 1))
         return 0
     vehicles = [load_preset(n) for n in preset_names()]
     if args.json:

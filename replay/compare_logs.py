@@ -462,6 +462,9 @@ def compare_logs(
     paths = [os.fspath(p) for p in logs]
     if not paths:
         raise InputError("no logs to compare on")
+    from gbe_filters.files.fileio import check_distinct
+
+    check_distinct(paths)
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise InputError(f"workers must be an integer >= 1, got {workers!r}")
     items: list[tuple[str, EstimatorSpec]] = (

@@ -40,6 +40,7 @@ from typing import Any
 
 from gbe_filters.drivers.pycan_log import PYTHON_CAN_SUFFIXES
 from gbe_filters.errors import FleetInputError, GbeError
+from gbe_filters.files.fileio import check_regular
 
 from .config import ReplayConfig
 
@@ -82,10 +83,13 @@ def find_logs(inputs: Sequence[str | os.PathLike[str]]) -> list[tuple[str, str]]
         else:
             raise FleetInputError(f"{item}: no such file or directory")
         for p, rel in pairs:
+            check_regular(p, "log", FleetInputError)  # a FIFO or a link to a device is refused, never read
             real = os.path.realpath(p)
-            if real not in seen:
-                seen.add(real)
-                out.append((os.path.abspath(p), rel.replace(os.sep, "/")))
+            if real in seen:
+                logger.warning("%s: the same log as one given before: replayed once", p)
+                continue
+            seen.add(real)
+            out.append((os.path.abspath(p), rel.replace(os.sep, "/")))
     if not out:
         raise FleetInputError("no logs given")
     return out
@@ -566,9 +570,10 @@ def write_outputs(res: FleetResult, out_dir: str | os.PathLike, summary: dict[st
         for rec in res.vehicles
     ]
     write("vehicles.json", json.dumps(per, default=_json_default))
+    names = file_names([rec["vehicle"] for rec in res.vehicles])
     for rec in res.vehicles:
         if rec.get("rows_csv"):
-            write(f"segments/{_safe(rec['vehicle'])}.csv", rec["rows_csv"])
+            write(f"segments/{names[rec['vehicle']]}.csv", rec["rows_csv"])
     paths["fleet.json"] = str(out / "fleet.json")
     summary["outputs"] = dict(paths)
     write("fleet.json", json.dumps(summary, default=_json_default))
@@ -579,3 +584,20 @@ def _safe(key: str) -> str:
     """A vehicle key as a file name."""
     s = re.sub(r"[^A-Za-z0-9._-]+", "_", key).strip("._")
     return s or "vehicle"
+
+
+def file_names(keys: Sequence[str]) -> dict[str, str]:
+    """A file name per vehicle key, unique: keys that make the same :func:`_safe` name (``car 1``, ``car+1``,
+    ``car_1``) each get a short hash of the key appended, case-insensitively (for case-folding disks)."""
+    import hashlib
+
+    by: dict[str, list[str]] = {}
+    for k in dict.fromkeys(keys):
+        by.setdefault(_safe(k).lower(), []).append(k)
+    out = {}
+    for group in by.values():
+        for k in group:
+            out[k] = (
+                _safe(k) if len(group) == 1 else f"{_safe(k)}-{hashlib.sha256(k.encode()).hexdigest()[:8]}"
+            )
+    return out

@@ -79,3 +79,33 @@ def test_validate_says_what_a_learnt_model_is_compared_with(capsys, model, tmp_p
     assert "not fit errors" in out and "--estimator none" in out
     code, out, _ = gbe(capsys, "validate", "--n-test", "50")
     assert code == 0 and "learnt online" not in out
+
+
+def test_json_outputs_are_strict_json(capsys):
+    """Issue 26: gbe validate --json printed NaN, which no JSON parser takes."""
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+
+    code, out, _ = gbe(capsys, "validate", "--n-test", "50", "--json")
+    assert code == 0 and strict(out)
+    code, out, _ = gbe(
+        capsys, "replay", "gbe_filters/data/sample_drive.log.gz", "--profile", "gbe-sim", "--json"
+    )
+    assert code == 0 and strict(out)
+
+
+def test_a_mean_on_a_range_bound_is_inside_it(model):
+    """Issue 26: 1000 kg on the bound, averaged to 999.9999999964 kg, was out of range."""
+    from types import SimpleNamespace
+
+    from gbe_filters.filters.online import OnlineModel
+
+    lo = model.ranges["mass_kg"][0]
+    m = lo * (1 - 3.6e-12)
+    assert model.in_range(20.0, 15.0, m, 0.0, 0.0)
+    assert np.isfinite(model.energy(20.0, 15.0, m, 0.0, 0.0))  # no extrapolation error
+    seg = SimpleNamespace(temperature_c=15.0, mass_kg=m, grade_deg=0.0, wind_ms=0.0)
+    assert OnlineModel(model).outside_ranges(seg) == []
+    seg.mass_kg = lo - 0.5  # half a kilogram below: outside
+    assert OnlineModel(model).outside_ranges(seg) == ["mass_kg"]

@@ -93,3 +93,28 @@ def test_resume_refuses_an_edited_vehicle_file(capsys, car, tmp_path):
     code, _, err = gbe(capsys, "replay", LOG, "--profile", "gbe-sim", "--vehicle", car, "--checkpoint", ck,
                        "--resume", "--json", "--quiet")  # fmt: skip
     assert code == 2 and "vehicle file" in err and "changed" in err
+
+
+@pytest.mark.parametrize(
+    "args", [("--from-xy", "1e308,1e308"), ("--from-xy", "-1e300,5"), ("--from-xy", "50000,5000")]
+)
+def test_places_far_outside_the_network_are_refused(capsys, args):
+    """Issue 26: 8,000 km away snapped with a NaN distance and was routed (exit 0)."""
+    code, out, err = gbe(capsys, "route", *args, "--to", "f5e5", "--json")
+    assert code == 2 and "lies outside" in err and out == "" and len(err.strip().splitlines()) == 1
+
+
+def test_snap_never_gives_a_nan_distance():
+    import math
+
+    from gbe_filters.drivers.sumo_net import bundled_net_path
+    from gbe_filters.errors import PlaceError
+    from gbe_filters.router import Network, Place
+    from gbe_filters.router.places import snap
+
+    net = Network.from_sumo(bundled_net_path())
+    for x, y in ((1e308, 1e308), (math.inf, 0.0), (-30000.0, 100.0)):
+        with pytest.raises(PlaceError, match="outside"):
+            snap(net, Place.xy(x, y) if math.isfinite(x) else Place.xy(1e308, 1e308))
+    s = snap(net, Place.xy(100.0, 0.0))
+    assert math.isfinite(s.distance_m) and s.distance_m < 200

@@ -194,8 +194,12 @@ def test_output_equal_to_an_input_is_refused_and_the_input_kept(log, tmp_path, c
         capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(link)]
     )
     same = tmp_path / "same"
-    assert "different files" in one_line_error(
+    assert "--out and --checkpoint name the same file" in one_line_error(
         capsys, ["replay", str(log), "--profile", "gbe-sim", "--out", str(same), "--checkpoint", str(same)]
+    )
+    png = tmp_path / "x.png"  # the message names the two options that collide (issue 26: it named --out)
+    assert "--save-model and --plot name the same file" in one_line_error(
+        capsys, ["replay", str(log), "--profile", "gbe-sim", "--save-model", str(png), "--plot", str(png)]
     )
     assert log.read_bytes() == before
 

@@ -15,7 +15,7 @@ import logging
 import os
 import stat
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import IO, Self
 
@@ -25,7 +25,7 @@ logger = logging.getLogger(__name__)
 
 
 def check_outputs(
-    outputs: dict[str, str | os.PathLike | None], inputs: Iterable[str | os.PathLike | None] = ()
+    outputs: Mapping[str, str | os.PathLike | None], inputs: Iterable[str | os.PathLike | None] = ()
 ) -> None:
     """:func:`check_output` for every output of a command (option name -> path; None: not asked for),
     and no two of them on one file: OutputError naming both options."""

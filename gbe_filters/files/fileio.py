@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import os
 import stat
+from collections.abc import Sequence
 from pathlib import Path
 
 from gbe_filters.errors import GbeError, InputError
@@ -99,3 +100,18 @@ def file_identity(path: str | os.PathLike, what: str = "file", error: type[GbeEr
     """``{"path": absolute path, "size": bytes, "sha256": hex}`` of a regular file (what a resume compares)."""
     size, digest = sha256_file(path, what, error)
     return {"path": str(Path(path).resolve()), "size": size, "sha256": digest}
+
+
+def check_distinct(paths: Sequence[str | os.PathLike], what: str = "log") -> None:
+    """Refuse (InputError) a file given twice (the same file through another path or a link)."""
+    seen: dict[tuple[int, int], str] = {}
+    for p in paths:
+        try:
+            st = os.stat(p)
+        except OSError:
+            continue  # reported by the reader, in one line
+        key = (st.st_dev, st.st_ino)
+        if key in seen:
+            same = "" if os.fspath(p) == seen[key] else f" (as {seen[key]})"
+            raise InputError(f"{what} {os.fspath(p)} is given twice{same}: each is replayed once")
+        seen[key] = os.fspath(p)

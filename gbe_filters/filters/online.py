@@ -91,6 +91,7 @@ from gbe_filters.filters.settings import (
 )
 from gbe_filters.model.greybox import LINK_BASE_RANGE_W, LINK_SCALE_RANGE, N_PARAMS, REGIMES, GreyBoxModel
 from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
+from gbe_filters.model.parameters import range_tol
 from gbe_filters.model.segment import Segment
 
 logger = logging.getLogger(__name__)
@@ -566,7 +567,8 @@ class OnlineModel:
             if name in skip:
                 continue
             lo, hi = self.ranges[name]
-            if not (lo - 1e-9 <= x <= hi + 1e-9):
+            tol = range_tol(lo, hi)
+            if not (lo - tol <= x <= hi + tol):
                 return "out_of_range"
         sr = self.speed_range
         if sr is not None and not (sr[0] <= vals[0] <= sr[1]):
@@ -583,7 +585,8 @@ class OnlineModel:
         out = []
         for x, name in zip(vals, _ENV_FIELDS):
             lo, hi = self.ranges[name]
-            if math.isfinite(x) and not (lo - 1e-9 <= x <= hi + 1e-9):
+            tol = range_tol(lo, hi)
+            if math.isfinite(x) and not (lo - tol <= x <= hi + tol):
                 out.append(name)
         return out
 

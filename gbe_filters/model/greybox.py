@@ -49,6 +49,7 @@ from gbe_filters.model.parameters import (
     TAIL_BASES,
     WIND_SWITCH_MS,
     check_link,
+    range_tol,
 )
 from gbe_filters.model.physics import UNIT_DISTANCE_M
 from gbe_filters.model.regen import LOSSLESS, RegenLimits
@@ -257,7 +258,8 @@ class GreyBoxModel:
         ok = np.ones(shape, dtype=bool)
         for k, a in arrs.items():
             lo, hi = self.ranges[k]
-            ok &= (a >= lo - 1e-9) & (a <= hi + 1e-9)
+            tol = range_tol(lo, hi)
+            ok &= (a >= lo - tol) & (a <= hi + tol)
         return ok
 
     def phi(

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
+from gbe_filters.model.parameters import range_tol
 
 TABLE_IV_RANGES: dict[str, tuple[float, float]] = {
     "temperature_c": (-20.0, 50.0),
@@ -89,7 +90,8 @@ def check_environment(
             continue
         lo, hi = rng[name]
         x = a[name]
-        if x.size and (x.min() < lo - 1e-9 or x.max() > hi + 1e-9):
+        tol = range_tol(lo, hi)
+        if x.size and (x.min() < lo - tol or x.max() > hi + tol):
             msg = f"{name} outside {what} [{lo:g}, {hi:g}] (got {x.min():g}..{x.max():g})"
             if not allow_extrapolation:
                 raise InputError(msg + "; pass allow_extrapolation=True to evaluate anyway")

@@ -76,3 +76,13 @@ def check_link(link: dict[str, float] | None) -> dict[str, float]:
             raise InputError(f"link {k} must be a number in [{lo:g}, {hi:g}], got {v!r}")
         out[k] = x
     return out
+
+
+RANGE_REL_TOL = 1e-9
+"""Relative tolerance of a range bound: a mean of values on the bound (1000 kg averaged to
+999.9999999964 kg over a segment) is inside."""
+
+
+def range_tol(lo: float, hi: float) -> float:
+    """The absolute tolerance of the range ``[lo, hi]`` (:data:`RANGE_REL_TOL` of its larger bound, at least 1e-9)."""
+    return RANGE_REL_TOL * max(1.0, abs(float(lo)), abs(float(hi)))

@@ -4,7 +4,10 @@ The nearest edge is the one whose shape passes closest to the point (point to
 polyline distance over every shape segment, vectorised); every edge of a
 :class:`~.network.Network` already allows its vehicle class.  A point farther
 than ``max_distance_m`` from every edge is refused (:class:`~gbe_filters.errors.PlaceError`), so a
-typo in a coordinate does not silently route from the far side of the map.
+typo in a coordinate does not silently route from the far side of the map; a point outside the
+box of the network's edges grown by :data:`OUTSIDE_MARGIN_M` (or the radius, if larger), or not
+finite (a projection that overflowed), is refused before any distance is computed, so no distance
+is ever NaN.
 """
 
 from __future__ import annotations
@@ -82,6 +85,10 @@ def _segments(network: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return cached
 
 
+OUTSIDE_MARGIN_M = 10_000.0
+"""How far beyond the box of a network's edges a place is still looked at (and then refused by the radius)."""
+
+
 def place_xy(network: Network, place: Place) -> tuple[float, float]:
     """Network x, y of a place (lon/lat needs a network with a projection)."""
     if place.kind == "xy":
@@ -98,6 +105,15 @@ def snap(network: Network, place: Place, max_distance_m: float = DEFAULT_SNAP_RA
     """The edge nearest to ``place`` (see the module docstring)."""
     x, y = place_xy(network, place)
     p0, p1, owner = _segments(network)
+    margin = max(max_distance_m, OUTSIDE_MARGIN_M)
+    lo = np.minimum(p0.min(axis=0), p1.min(axis=0))
+    hi = np.maximum(p0.max(axis=0), p1.max(axis=0))
+    inside = lo[0] - margin <= x <= hi[0] + margin and lo[1] - margin <= y <= hi[1] + margin
+    if not (np.isfinite(x) and np.isfinite(y) and inside):
+        raise PlaceError(  # before any arithmetic that could overflow into a NaN distance
+            f"{place} lies outside {network.name}: its edges span x {lo[0]:.0f}..{hi[0]:.0f} m, "
+            f"y {lo[1]:.0f}..{hi[1]:.0f} m (a place may lie {margin / 1000:g} km beyond)"
+        )
     d = p1 - p0
     dd = np.einsum("ij,ij->i", d, d)
     q = np.array([x, y])
