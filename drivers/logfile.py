@@ -48,6 +48,12 @@ class GzipStream:
     """
 
     PIECE = 1 << 16
+    MAX_RATIO = 200
+    """Decompressed bytes per compressed byte beyond which (after :attr:`RATIO_AFTER`) the stream is a bomb.
+
+    Logs compress 5-30 times (candump about 8, CSV 10-25); 2 MB of gzipped blank lines give 2 GB."""
+    RATIO_AFTER = 16 << 20
+    """Decompressed bytes before the ratio is judged (small files may compress better)."""
 
     def __init__(self, raw, path: str | os.PathLike = "") -> None:
         self.raw = raw
@@ -57,6 +63,8 @@ class GzipStream:
         self._done = False
         self.damage: str | None = None  # what stopped the stream (None: it ended well)
         self._fed = False  # the member in progress has been fed data
+        self._n_in = 0  # compressed bytes read
+        self._n_out = 0  # bytes decompressed
 
     def __enter__(self) -> GzipStream:
         return self
@@ -101,7 +109,12 @@ class GzipStream:
                 self.damage = "the compressed stream is cut off"
             self._done = True
             return
+        self._n_in += len(piece)
+        before = len(self._buf)
         self._feed(piece)
+        self._n_out += len(self._buf) - before
+        if self._n_out > self.RATIO_AFTER and self._n_out > self.MAX_RATIO * self._n_in:
+            self._stop(f"decompresses over {self.MAX_RATIO} times (a decompression bomb): read no further")
 
     def _feed(self, data: bytes) -> None:
         while data:

@@ -190,6 +190,11 @@ def _pipeline(args: argparse.Namespace):
     rcfg = replay_config_from_args(args)
     settings = checkpoint_settings(rcfg, args)
     pipe = build_pipeline(rcfg)
+    if pipe.csv_profile is not None:  # a bus carries CAN frames; a CSV profile would read nothing (0 km)
+        raise CommandError(
+            f"--profile {args.profile} is for time-series CSV logs; a bus carries CAN frames: give a CAN "
+            "profile (bundled gbe-sim, leaf-ze1, or a .toml with its DBC)"
+        )
     if args.resume:
         from .checkpoint import restoring
 

@@ -240,8 +240,13 @@ def replay_config_from_args(args: argparse.Namespace):
 
 
 def checkpoint_settings(config: Any, args: argparse.Namespace) -> dict[str, Any]:
-    """What a checkpoint must agree with: the configuration's settings and whether a CSV is written."""
-    return {**config.settings(), "csv_out": getattr(args, "out", None) is not None}
+    """What a checkpoint must agree with: the configuration's settings, whether a CSV is written and whether
+    a plot is drawn (its per-segment records are in the checkpoint only when it was made with ``--plot``)."""
+    return {
+        **config.settings(),
+        "csv_out": getattr(args, "out", None) is not None,
+        "plot": getattr(args, "plot", None) is not None,
+    }
 
 
 def check_resume(args: argparse.Namespace) -> None:

@@ -98,3 +98,24 @@ def test_a_damaged_csv_gz_keeps_its_rows(tmp_path):
         for chunk in (4096, 1 << 20):
             tel, r = read_csv_log(p, "tum-i3", chunk_bytes=chunk)
             assert r.stats.counts["corrupt_file"] == 1 and len(tel) == len(want), (kind, chunk)
+
+
+def test_a_decompression_bomb_is_read_no_further_than_the_ratio_allows(tmp_path, candump):
+    """2 MB of gzipped blank lines inflate to 2 GB: the stream stops once the ratio passes MAX_RATIO."""
+    co = zlib.compressobj(9, zlib.DEFLATED, 31)
+    p = tmp_path / "bomb.log.gz"
+    with open(p, "wb") as fh:
+        for _ in range(60):
+            fh.write(co.compress(b"\n" * (10 << 20)))
+        fh.write(co.flush())
+    stream, n = open_log_bytes(p), 0
+    with pytest.raises(OSError, match="decompression bomb"):
+        while piece := stream.read(1 << 20):
+            n += len(piece)
+    assert (
+        GzipStream.RATIO_AFTER <= n <= GzipStream.RATIO_AFTER + 64 * GzipStream.PIECE * GzipStream.MAX_RATIO
+    )
+    ok = tmp_path / "ok.gz"  # a long real log (about 8 times smaller compressed) is read whole
+    big = candump * (2 * GzipStream.RATIO_AFTER // len(candump))
+    ok.write_bytes(gzip.compress(big))
+    assert open_log_bytes(ok).read() == big

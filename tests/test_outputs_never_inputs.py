@@ -118,3 +118,21 @@ def test_snap_never_gives_a_nan_distance():
             snap(net, Place.xy(x, y) if math.isfinite(x) else Place.xy(1e308, 1e308))
     s = snap(net, Place.xy(100.0, 0.0))
     assert math.isfinite(s.distance_m) and s.distance_m < 200
+
+
+def test_stream_refuses_a_csv_profile(capsys):
+    """Issue 26: gbe stream --self-test --log L1 --profile leafspy exited 0 with 0 km."""
+    code, _, err = gbe(capsys, "stream", "--self-test", "--log", LOG, "--profile", "leafspy", "--json")
+    assert code == 2 and "CSV logs" in err and "CAN profile" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_checkpoint_records_whether_it_draws_the_plot(capsys, tmp_path):
+    """Issue 26: a resume with --plot of a checkpoint made without drew only the segments after the resume."""
+    ck = tmp_path / "ck.json"
+    code, _, err = gbe(capsys, "replay", LOG, "--profile", "gbe-sim", "--checkpoint", ck, "--json", "--quiet")
+    assert code == 0, err
+    argv = ("replay", LOG, "--profile", "gbe-sim", "--checkpoint", ck, "--resume", "--json", "--quiet")
+    code, _, err = gbe(capsys, *argv, "--plot", tmp_path / "p.png")
+    assert code == 2 and "other options (plot)" in err
+    code, _, err = gbe(capsys, *argv)
+    assert code == 0, err

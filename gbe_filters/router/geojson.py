@@ -78,7 +78,7 @@ def route_geojson(network: Network, route: Route, properties: dict | None = None
 def write_geojson(
     path: str | os.PathLike, network: Network, route: Route, properties: dict | None = None
 ) -> None:
-    """Write :func:`route_geojson` to ``path``."""
-    doc = route_geojson(network, route, properties)
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh)
+    """Write :func:`route_geojson` to ``path``, atomically (a full disk leaves the old file, not half a new one)."""
+    from gbe_filters.files.atomic import write_atomic
+
+    write_atomic(path, json.dumps(route_geojson(network, route, properties)), compress=False)
