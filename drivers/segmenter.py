@@ -135,8 +135,12 @@ class SegmenterConfig:
             raise InputError(f"unsteady must be 'flag' or 'drop' (got {self.unsteady!r})")
         if not (0 < self.eta_drive <= 1 and 0 < self.eta_regen <= 1):
             raise InputError("eta_drive and eta_regen must be in (0, 1]")
-        if not (self.max_speed_range > 0 and 0 < self.max_gap_s <= MAX_GAP_S_LIMIT):
-            raise InputError(f"max_speed_range must be > 0 and max_gap_s in (0, {MAX_GAP_S_LIMIT:g}] s")
+        if not self.max_speed_range > 0:
+            raise InputError(f"max_speed_range must be > 0 (got {self.max_speed_range})")
+        if not 0 < self.max_gap_s <= MAX_GAP_S_LIMIT:  # a CSV profile's [segmenter] max_gap_s, or --max-gap
+            raise InputError(
+                f"max_gap_s (the time-gap limit) must be in (0, {MAX_GAP_S_LIMIT:g}] s, got {self.max_gap_s:g}"
+            )
 
 
 @dataclass

@@ -136,3 +136,14 @@ def test_a_checkpoint_records_whether_it_draws_the_plot(capsys, tmp_path):
     assert code == 2 and "other options (plot)" in err
     code, _, err = gbe(capsys, *argv)
     assert code == 0, err
+
+
+def test_a_bad_gap_limit_is_blamed_on_the_gap_limit(capsys, tmp_path):
+    """Issue 26: a profile's max_gap_s = 1e308 was reported as a bad max_speed_range."""
+    text = (DATA / "leafspy.toml").read_text()
+    prof = tmp_path / "p.toml"
+    prof.write_text(text.replace("max_gap_s = 30.0", "max_gap_s = 1e308", 1))
+    log = tmp_path / "l.csv"
+    log.write_text("x\n")
+    code, _, err = gbe(capsys, "replay", log, "--profile", prof)
+    assert code == 2 and "max_gap_s" in err and "max_speed_range" not in err
