@@ -92,7 +92,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="M",
         help="largest distance of a place from its edge (default 200 m)",
     )
-    p.add_argument("--model", help="model file (default: the shipped model)")
+    p.add_argument("--model", help="model file (default: the shipped model, or --vehicle's)")
+    p.add_argument(
+        "--vehicle",
+        metavar="NAME|FILE.toml",
+        help="route for this vehicle (gbe vehicles lists presets): its model is fitted first (a few s) unless "
+        "--model is given, which must then be of this vehicle; the default mass is its driving mass",
+    )
     p.add_argument("--temp", type=temperature_c, default=20.0, help="ambient temperature, deg C (default 20)")
     p.add_argument(
         "--mass",
@@ -210,11 +216,28 @@ def _router(args: argparse.Namespace, network, origin):
     from gbe_filters.router import Environment, Router
     from gbe_filters.router.defaults import default_model
 
+    vehicle = getattr(args, "vehicle", None)
     if args.model:
         model, source = GreyBoxModel.load(args.model), args.model
+        if vehicle is not None:
+            from .config import vehicle_model_spec
+
+            want = vehicle_model_spec(vehicle).name
+            if model.vehicle.name != want:
+                raise CommandError(f"--model {args.model} is of vehicle {model.vehicle.name!r}, not {want!r}")
+    elif vehicle is not None:
+        from .config import fitted_vehicle_model
+
+        model, source = fitted_vehicle_model(vehicle), f"vehicle {vehicle} (fitted)"
     else:
         model, source = default_model()
-    mass = model.ranges["mass_kg"][0] if args.mass is None else args.mass
+    if args.mass is not None:
+        mass = args.mass
+    elif vehicle is not None:  # the car with its driver, inside the model's range
+        lo, hi = model.ranges["mass_kg"]
+        mass = min(max(model.vehicle.driving_mass_kg, lo), hi)
+    else:
+        mass = model.ranges["mass_kg"][0]
     env = Environment.make(args.temp, mass, args.wind, args.wind_from)
     if args.regen_efficiency is not None and not args.regen_efficiency <= 1.0:
         raise CommandError(f"--regen-efficiency must be in [0, 1], got {args.regen_efficiency}")
@@ -244,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.router.router import saving_pct
 
     net_path, origin, destination = _inputs(args)
-    check_outputs({"--geojson": args.geojson, "--plot": args.plot}, [args.model, net_path])
+    check_outputs({"--geojson": args.geojson, "--plot": args.plot}, [args.model, net_path, args.vehicle])
     network = Network.from_sumo(net_path, flat=args.flat)
     snaps: dict[str, Snap | None] = {k: None for k in ("from", "to")}
     if isinstance(origin, Place) or isinstance(destination, Place):
@@ -266,6 +289,7 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "network": network.name,
         "model": source,
+        "vehicle": router.model.vehicle.name,
         "environment": {
             "temperature_c": env.temperature_c,
             "mass_kg": env.mass_kg,
