@@ -372,6 +372,8 @@ class CsvLog:
                 continue
             if raw.endswith(b"\r"):
                 raw = raw[:-1]
+            if raw.startswith(_UTF8_BOM):  # a concatenated export: each part starts with its BOM
+                raw = raw[len(_UTF8_BOM) :]
             if ln <= fmt.skip_lines:
                 continue
             try:

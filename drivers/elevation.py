@@ -106,6 +106,8 @@ class _Stretch:
     spike_s: float = math.nan  # its distance
     spike_last_z: float = math.nan  # the latest sample rejected as a spike, and its distance
     spike_last_s: float = math.nan
+    last_s: float = math.nan  # the latest valid sample (a spike's too): distance and cleaned elevation
+    last_zc: float = math.nan
 
 
 _PENDING_KEYS = ("ps", "tail_s", "tail_z")
@@ -196,7 +198,8 @@ class ElevationGrade:
         valid = np.isfinite(z)
         zv, sv = z[valid], s[valid]
         zc = np.zeros(0)
-        prev_s_z, prev_zc = st.s_z, st.zc  # the last accepted sample before this chunk
+        # the last valid sample before this chunk (a spike's too), as inside a chunk
+        prev_s_z, prev_zc = (st.s_z, st.zc) if math.isnan(st.last_s) else (st.last_s, st.last_zc)
         if len(zv):
             zc = self._clean(zv, sv)
             bins = np.floor(sv / (cfg.window_m / POINTS_PER_WINDOW)).astype(np.int64)
@@ -210,6 +213,8 @@ class ElevationGrade:
         k = np.cumsum(valid) - 1
         tail_s = np.where(k >= 0, sv[np.maximum(k, 0)] if len(sv) else np.nan, prev_s_z)
         tail_z = np.where(k >= 0, zc[np.maximum(k, 0)] if len(zc) else np.nan, prev_zc)
+        if len(zv):
+            st.last_s, st.last_zc = float(sv[-1]), float(zc[-1])
         st.s, st.t, st.v = float(s[-1]), float(t[-1]), float(v[-1])
         p = self._pend
         self._pend = _Pending(

@@ -132,7 +132,12 @@ class GzipStream:
                 return
             if not self._d.eof:
                 return
-            data = self._d.unused_data or self.raw.read(self.PIECE)  # after a member: another, or the end
+            data = self._d.unused_data  # after a member: another, or the end
+            while len(data) < 2:  # the magic may straddle a piece boundary (cat a.gz b.gz)
+                more = self.raw.read(self.PIECE)
+                if not more:
+                    break
+                data += more
             self._d, self._fed = zlib.decompressobj(16 + zlib.MAX_WBITS), False
             if not data:
                 self._done = True

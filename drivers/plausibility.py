@@ -115,7 +115,7 @@ class SpeedChecks:
         if elevation_m is not None:
             z = np.asarray(elevation_m, dtype=float)
             dz = z - np.concatenate([[self._prev_z], z[:-1]])
-            self._prev_z = float(z[-1]) if np.isfinite(z[-1]) else self._prev_z
+            self._prev_z = float(z[-1])  # NaN too: the next row's change is unknown, as inside a chunk
         zero_moving = (v == 0.0) & (tel.power_w < -REGEN_AT_REST_W)
         if zero_moving.any():
             zero_moving &= (dz <= -ELEVATION_MOVING_M) if dz is not None else False

@@ -331,6 +331,20 @@ class _Run:
             if len(self.stats) != len(self.logs):
                 raise CheckpointError(f"checkpoint {a.checkpoint}: line counts for {len(self.stats)} logs")
             self.finished = bool(ck["finished"])
+            files = ck.get("files")  # absent in checkpoints written before the per-file reports
+            if isinstance(files, dict):
+                rows, flags = list(files["rows"]), list(files["sample_flags"])
+                if len(rows) != len(self.logs) or len(flags) != len(self.logs):
+                    raise CheckpointError(
+                        f"checkpoint {a.checkpoint}: per-file results for another number of logs"
+                    )
+                self.file_rows, self.sample_flags = rows, flags
+                self.unusable = [str(u) for u in files["unusable"]]
+                self._decoded = int(files["decoded"])
+            elif (
+                self.pipe.decoder is not None
+            ):  # an older checkpoint: the frames of this log are not split off
+                self._decoded = self.pipe.decoder.stats.frames_decoded
             if self.csv is not None:
                 self.csv.reopen(ck["csv"], a.checkpoint, self.finished)
 
@@ -350,6 +364,12 @@ class _Run:
                 "line_stats": [s.to_dict() for s in self.stats],
                 "state": self.pipe.state_dict(),
                 "csv": None if self.csv is None else self.csv.sync(),
+                "files": {  # per-file results of the logs replayed so far (a resume reports them too)
+                    "rows": self.file_rows,
+                    "sample_flags": self.sample_flags,
+                    "unusable": self.unusable,
+                    "decoded": self._decoded,
+                },
                 "finished": done,
             },
         )
