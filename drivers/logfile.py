@@ -106,7 +106,7 @@ class GzipStream:
         piece = self.raw.read(self.PIECE)
         if not piece:
             if self._fed and not self._d.eof:
-                self.damage = "the compressed stream is cut off"
+                self._stop("the compressed stream is cut off")
             self._done = True
             return
         self._n_in += len(piece)
