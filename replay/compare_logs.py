@@ -321,10 +321,11 @@ def _replay_group(
     configs: Mapping[str, ReplayConfig],
     specs: Mapping[str, EstimatorSpec | None],
     keep_segments: int = 0,
-) -> tuple[dict[str, dict[str, Any]], list[Any]]:
+) -> tuple[dict[str, dict[str, Any]], list[Any], list[str]]:
     """Several estimators over the logs, each log read and segmented once (per group of equal segmenters).
 
-    Returns per estimator ``{"summary", "corrections"}`` and the first ``keep_segments`` segments.
+    Returns per estimator ``{"summary", "corrections"}``, the first ``keep_segments`` segments, and the logs
+    from which nothing usable was read (no row, no decoded frame).
     """
     pipes = {n: build_pipeline(configs[n], estimator=specs.get(n)) for n in configs}
     groups: list[list[str]] = []
@@ -338,12 +339,14 @@ def _replay_group(
             groups.append([n])
     out: dict[str, dict[str, Any]] = {}
     kept: list[Any] = []
+    unusable: list[str] = []
     for g in groups:
         lead = pipes[g[0]]
         corr: dict[str, list[dict[str, float]]] = {n: [] for n in g}
         total = LineStats()
         for path in map(os.fspath, paths):
             frames = LogFrames(path, configs[g[0]].chunk_bytes, None, LineStats(), lead.csv_profile)
+            decoded = lead.decoder.stats.frames_decoded if lead.decoder is not None else 0
             name = os.path.basename(path)
             for n in g:  # CanPipeline.start_trip, for every tracker on the one segmenter
                 pipes[n].tracker.start_trip(name, lead.segmenter.totals)
@@ -357,6 +360,9 @@ def _replay_group(
                 for n in g:
                     pipes[n].tracker.process_many(segs)
             total.merge(frames.stats)
+            n_read = frames.reader.rows if frames.csv else lead.decoder.stats.frames_decoded - decoded  # type: ignore[union-attr]
+            if not n_read and g is groups[0]:
+                unusable.append(path)
         for n in g:
             est = pipes[n].online.stats()["estimators"]
             out[n] = {
@@ -365,11 +371,20 @@ def _replay_group(
                 "frozen": sum(int((c.get("rejected_by") or {}).get("frozen", 0)) for c in est.values()),
             }
         keep_segments = 0  # the first group's segments are the timing sample
-    return out, kept
+    return out, kept, unusable
 
 
 def _worker(paths: list[str], configs: dict[str, ReplayConfig]) -> dict[str, dict[str, Any]]:
     return _replay_group(paths, configs, {})[0]
+
+
+def _refuse_unusable(unusable: list[str], n_logs: int, profile: str) -> None:
+    if unusable:
+        raise InputError(
+            f"{unusable[0]}: nothing usable read with profile {profile}"
+            + (f" ({len(unusable)} of {n_logs} logs)" if len(unusable) > 1 else "")
+            + "; a comparison needs every log's data: check --profile (gbe replay names the closest one)"
+        )
 
 
 def time_updates(
@@ -455,7 +470,8 @@ def compare_logs(
     Raises
     ------
     InputError
-        No logs, no estimators, an unknown name, ``workers < 1``.
+        No logs, no estimators, an unknown name, ``workers < 1``, a log given twice, or a log from which
+        nothing usable is read.
     """
     t0 = time.perf_counter()
     config = ReplayConfig() if config is None else config
@@ -509,12 +525,14 @@ def compare_logs(
         if remote:
             with ProcessPoolExecutor(max_workers=n_proc) as pool:
                 futs = [pool.submit(_worker, paths, {n: configs[n] for n in g}) for g in remote]
-                res, sample = _replay_group(paths, local, specs, TIMING_SEGMENTS if timing else 0)
+                res, sample, unusable = _replay_group(paths, local, specs, TIMING_SEGMENTS if timing else 0)
+                _refuse_unusable(unusable, len(paths), str(config.decoder.profile))
                 results.update(res)
                 for f in futs:
                     results.update(f.result())
         else:
-            res, sample = _replay_group(paths, local, specs, TIMING_SEGMENTS if timing else 0)
+            res, sample, unusable = _replay_group(paths, local, specs, TIMING_SEGMENTS if timing else 0)
+            _refuse_unusable(unusable, len(paths), str(config.decoder.profile))
             results.update(res)
         us = time_updates(configs, specs, sample) if timing else {}
     finally:

@@ -151,6 +151,15 @@ def test_cli_errors_are_one_line(capsys, extra, words):
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1, err
 
 
+def test_a_log_with_nothing_usable_is_an_error_not_an_empty_table(capsys, trips, tmp_path):
+    """The issue-24 rule for comparisons too: a wrong profile gives no silent table of dashes."""
+    code, out, err = run(
+        capsys, "compare", "--logs", *trips, "--profile", "leafspy", "--estimators", "rls,none"
+    )
+    assert code == 2 and out == "" and "nothing usable read with profile leafspy (4 of 4 logs)" in err
+    assert len(err.strip().splitlines()) == 1
+
+
 def test_an_output_on_an_input_is_refused(capsys, trips, tmp_path):
     before = trips[0].read_bytes()
     code, _, err = run(capsys, "compare", "--logs", *trips, *I3, "--estimators", "none", "--csv", trips[0])

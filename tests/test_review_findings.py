@@ -73,10 +73,9 @@ def test_a_concatenated_export_with_byte_order_marks_reads_both_parts(tmp_path):
     bom = b"\xef\xbb\xbf"
     one, _ = read_csv_log(write(tmp_path / "one.csv", bom + part), "tum-i3")
     both, r = read_csv_log(write(tmp_path / "two.csv", bom + part + bom + part), "tum-i3")
-    assert r.stats.total == 0 or set(r.stats.counts) <= {
-        "time_backwards"
-    }  # the second part repeats the times
-    assert len(both) >= len(one) and len(one) == 500
+    # both parts read whole; the second part's clock starts again: a reset, counted as a time jump at its header
+    assert len(one) == 500 and len(both) == 1000 and r.stats.total == 0
+    assert r.stats.jumps == 1 and r.stats.first_jumps == [503]
 
 
 def test_a_resumed_replay_reports_the_logs_before_the_resume(capsys, tmp_path):
