@@ -131,18 +131,61 @@ def vehicle_model_spec(vehicle: str | os.PathLike) -> Any:
     return resolve_vehicle(os.fspath(vehicle))
 
 
+FIT_CACHE_FORMAT = "gbe-fit-1"
+
+
+def _fit_cache_entry(cfg: Any) -> Any:
+    """The cache file of a fit (None: cache off): keyed by every training setting, the vehicle's
+    whole description, FASTSim's version for its plant and the source of the fitting code."""
+    from gbe_filters.files.cache import cache_dir, cache_key
+
+    d = cache_dir("fits")
+    if d is None:
+        return None
+    extra = ""
+    if cfg.plant == "fastsim":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            extra = version("fastsim")
+        except PackageNotFoundError:
+            extra = "none"
+    key = cache_key(FIT_CACHE_FORMAT, repr(cfg), extra, modules=("gbe_filters", "gbe_filters.drivers"))
+    return d / f"{key}.json"
+
+
 @functools.lru_cache(maxsize=8)
-def fitted_vehicle_model(vehicle: str) -> Any:
-    """The grey-box model of a vehicle with ``gbe fit --vehicle`` defaults (fitted once per process; deterministic)."""
+def fitted_vehicle_model(vehicle: str, use_cache: bool = True) -> Any:
+    """The grey-box model of a vehicle with ``gbe fit --vehicle`` defaults (deterministic).
+
+    Fitted once per process, and kept in the user's cache (:mod:`gbe_filters.files.cache`) so that the
+    next process loads it in milliseconds; the key changes with the vehicle's description, the training
+    settings and the fitting code, so an edited vehicle file or a new version refits.
+    """
     import time
 
     from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.greybox import GreyBoxModel
 
     veh = vehicle_model_spec(vehicle)
     t0 = time.perf_counter()
     cfg = TrainingConfig(vehicle=veh, plant="fastsim" if vehicle.startswith("fastsim:") else "physics")
+    entry = _fit_cache_entry(cfg) if use_cache else None
+    if entry is not None and entry.is_file():
+        try:
+            model = GreyBoxModel.load(entry)
+        except Exception as exc:  # a damaged entry: fit again and replace it
+            logger.debug("fit cache entry %s not usable (%s): refitting", entry, exc)
+        else:
+            logger.info("model of vehicle %s from the cache (%.2f s)", veh.name, time.perf_counter() - t0)
+            return model
     model = fit_model(cfg)
     logger.info(
         "fitted the model of vehicle %s (%d sets, %.1f s)", veh.name, cfg.n_sets, time.perf_counter() - t0
     )
+    if entry is not None:
+        try:
+            model.save(entry)
+        except Exception as exc:  # a full disk must not fail the command: the model is fitted
+            logger.debug("could not write fit cache entry %s (%s)", entry, exc)
     return model
