@@ -217,33 +217,64 @@ class EdgeCosts:
         length = self.seg_length_m[sl]
         e_model = unit_energy(beta, v, w, self.tail_basis) * self.scale[sl]
         e = self.linked(e_model, v, sl)
-        if not self.regen.lossless:  # a power cap or cut-off can move the best speed: search the range
-            road = e_model - self.device_energy(v, sl)
-            moved = np.flatnonzero(
-                (road < 0.0) & (self.regen.slope(road, length / v, v) != self.regen.efficiency)
-            )
+        if not self.regen.lossless:  # the battery's best speed where the link bends the energy curve
+            moved = self._linked_rows(sl, e_model - self.device_energy(v, sl), length, v)
             if moved.size:
                 v, e = v.copy(), e.copy()
                 v[moved], e[moved] = self._grid_best(sl, moved, v[moved], mu)
         kin = 0.0 if self.seg_kinetic_j is None else self.seg_kinetic_j[sl]  # at v*, fixed under a time price
         return v, e + self.wait_energy(sl) + kin, length / v + self.seg_wait_s[sl]
 
-    def _grid_best(self, sl, rows: np.ndarray, v0: np.ndarray, mu: float, k: int = 65):
-        """Best of v0 and k speeds over [lo, hi] for energy (regen bounded) + mu * time."""
-        sel = np.arange(self.seg_length_m.shape[0])[sl][rows]
+    def _linked_rows(self, sl, road: np.ndarray, length: np.ndarray, v: np.ndarray, k: int = 9) -> np.ndarray:
+        """Rows of ``sl`` whose battery energy is not the lossless curve near v*: a negative road-load
+        energy at v* or at any of ``k`` speeds over [lo, hi] (the link's efficiency, power cap or cut-off
+        then weighs it), so that the lossless v* need not be the battery's best speed."""
+        neg = road < 0.0
+        sel = np.arange(self.seg_length_m.shape[0])[sl]
         frac = np.linspace(0.0, 1.0, k)[None, :]
-        cand = np.concatenate(
-            [v0[:, None], self.seg_lo_ms[sel, None] + frac * (self.seg_hi_ms - self.seg_lo_ms)[sel, None]],
-            axis=1,
-        )
+        lo, hi = self.seg_lo_ms[sel, None], self.seg_hi_ms[sel, None]
+        cand = lo + frac * (hi - lo)
+        em = unit_energy(self.seg_beta[sel][:, None, :], cand, self.seg_wind_ms[sel, None], self.tail_basis)
+        dev = self.seg_beta[sel, 0][:, None] / cand
+        neg |= np.any(em - dev < 0.0, axis=1)
+        return np.flatnonzero(neg)
+
+    def _battery(self, sel: np.ndarray, cand: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+        """Battery energy (regeneration bounded) and energy + mu * time of segments ``sel`` at speeds ``cand``."""
         em = unit_energy(self.seg_beta[sel][:, None, :], cand, self.seg_wind_ms[sel, None], self.tail_basis)
         em = em * self.scale[sel, None]
         tt = self.seg_length_m[sel, None] / cand
         dev = self.seg_beta[sel, 0][:, None] / cand * self.scale[sel, None]
         eb = dev + self.regen.bound(em - dev, tt, cand)
-        j = np.argmin(eb + mu * tt, axis=1)
+        return eb, eb + mu * tt
+
+    def _grid_best(self, sl, rows: np.ndarray, v0: np.ndarray, mu: float, k: int = 65, iters: int = 40):
+        """Speed minimising battery energy + mu * time over [lo, hi]: the best of v0 and ``k`` grid speeds,
+        refined by a golden-section search between the best grid speed's neighbours (kept only where it
+        improves: the curve may bend at the link's kinks)."""
+        sel = np.arange(self.seg_length_m.shape[0])[sl][rows]
+        lo, hi = self.seg_lo_ms[sel], self.seg_hi_ms[sel]
+        frac = np.linspace(0.0, 1.0, k)[None, :]
+        grid = lo[:, None] + frac * (hi - lo)[:, None]
+        cand = np.concatenate([v0[:, None], grid], axis=1)
+        eb, obj = self._battery(sel, cand, mu)
+        j = np.argmin(obj, axis=1)
         r = np.arange(sel.size)
-        return cand[r, j], eb[r, j]
+        best_v, best_e, best_o = cand[r, j], eb[r, j], obj[r, j]
+        g = np.argmin(obj[:, 1:], axis=1)  # best grid point: bracket with its neighbours
+        a = grid[r, np.maximum(g - 1, 0)]
+        b = grid[r, np.minimum(g + 1, k - 1)]
+        phi = (np.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(iters):
+            c, d = b - phi * (b - a), a + phi * (b - a)
+            _, oc = self._battery(sel, c[:, None], mu)
+            _, od = self._battery(sel, d[:, None], mu)
+            left = oc[:, 0] <= od[:, 0]
+            b, a = np.where(left, d, b), np.where(left, a, c)
+        vr = (a + b) / 2.0
+        er, orf = self._battery(sel, vr[:, None], mu)
+        better = orf[:, 0] < best_o
+        return np.where(better, vr, best_v), np.where(better, er[:, 0], best_e)
 
 
 def segment_arrays(network: Network) -> dict[str, np.ndarray]:
