@@ -340,7 +340,7 @@ class SumoCosim:
     # -- set-up ------------------------------------------------------------
     def _vtypes_xml(self) -> str:
         cfg = self.config
-        ep = sumo_energy_params(cfg.env, cfg.params, cfg.sumo_vehicle)
+        ep = sumo_energy_params(cfg.env, cfg.params, cfg.sumo_vehicle, cfg.vehicle)
         mass = ep.pop("mass")
         if cfg.sumo_vehicle == "default":
             ep = {}  # leave SUMO's own defaults in place
@@ -658,7 +658,7 @@ class SumoCosim:
         )
         if cfg.noise_w > 0:
             phys = phys + self._rng.normal(0.0, cfg.noise_w, size=phys.shape)
-        ep = sumo_energy_params(env, cfg.params, cfg.sumo_vehicle)
+        ep = sumo_energy_params(env, cfg.params, cfg.sumo_vehicle, cfg.vehicle)
         sumo = elec + sumo_wind_power(v, wind, elec, ep)
         idx = np.array([r[-1] for r in rows], dtype=float)
         self._trace.append(Trace(t, v, acc, grade, heading, x, y, z, odo, wind, phys, sumo, idx))

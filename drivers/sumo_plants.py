@@ -128,7 +128,10 @@ def _vehicle_power(
 
 
 def sumo_energy_params(
-    env: Environment, params: VehicleParams = PAPER_VEHICLE, vehicle: str = "paper"
+    env: Environment,
+    params: VehicleParams = PAPER_VEHICLE,
+    vehicle: str = "paper",
+    spec: Vehicle | None = None,
 ) -> dict[str, float]:
     """SUMO Energy-model vType parameters of the SUMO plant.
 
@@ -139,9 +142,30 @@ def sumo_energy_params(
     efficiencies, rotating mass, radial drag and its air density stay at SUMO's
     values.  ``vehicle="default"``: SUMO's default Energy vehicle with the mass
     set (its other values, :data:`SUMO_DEFAULT_VEHICLE`, are SUMO's own).
+
+    ``spec`` (``gbe sumo --vehicle``): the vType of that vehicle file -- its frontal
+    area, drag and rolling coefficients, its auxiliary plus climate power at the
+    ambient temperature as SUMO's constant power intake (SUMO has no speed-dependent
+    consumer: a device law is taken at its moving shape 1), and, for a vehicle
+    with a drivetrain, its traction and regeneration efficiencies as SUMO's
+    ``propulsionEfficiency`` and ``recuperationEfficiency``.
     """
     if vehicle == "default":
         return {"mass": env.mass_kg, **SUMO_DEFAULT_VEHICLE}
+    if spec is not None:
+        aux = float(device_power(env.temperature_c, spec))
+        if spec.device is not None:
+            aux += float(spec.device.temperature_power(env.temperature_c))
+        out = {
+            "mass": env.mass_kg,
+            "frontSurfaceArea": spec.area_m2,
+            "airDragCoefficient": spec.cd,
+            "rollDragCoefficient": spec.c1 * (1.0 - spec.c3 * env.temperature_c),
+            "constantPowerIntake": aux,
+        }
+        if not spec.lossless:
+            out |= {"propulsionEfficiency": spec.eta_traction, "recuperationEfficiency": spec.eta_regen}
+        return out
     return {
         "mass": env.mass_kg,
         "frontSurfaceArea": params.area,

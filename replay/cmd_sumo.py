@@ -104,7 +104,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument(
         "--temp", type=temperature_c, default=15.0, metavar="C", help="ambient temperature (default 15)"
     )
-    g.add_argument("--mass", type=mass_kg, default=1000.0, metavar="KG", help="vehicle mass (default 1000)")
+    g.add_argument(
+        "--vehicle",
+        metavar="NAME|FILE.toml|fastsim:NAME",
+        help="drive this vehicle (gbe vehicles lists presets): the physics plant is its physics, the sumo "
+        "plant a vType from its file, the fastsim plant its FASTSim record; its model is fitted first "
+        "(cached) unless --model is given, which must then be of this vehicle",
+    )
+    g.add_argument(
+        "--mass",
+        type=mass_kg,
+        default=None,
+        metavar="KG",
+        help="vehicle mass (default: --vehicle's driving mass, else 1000)",
+    )
     g.add_argument("--wind", type=wind_speed, default=0.0, metavar="MS", help="wind speed in m/s (default 0)")
     g.add_argument(
         "--wind-from",
@@ -183,9 +196,10 @@ def build_config(args: argparse.Namespace):
     from gbe_filters.model.environment import Environment
     from gbe_filters.model.wind import parse_direction
 
+    spec = _vehicle_spec(args)
     env = Environment(
         temperature_c=args.temp,
-        mass_kg=args.mass,
+        mass_kg=_mass(args, spec),
         wind_speed_ms=args.wind,
         wind_from_deg=parse_direction(args.wind_from),
     )
@@ -204,7 +218,44 @@ def build_config(args: argparse.Namespace):
         ageing_per_km=args.ageing,
         background_vph=args.traffic,
         sumo_vehicle=args.sumo_vehicle,
+        **_vehicle_config(args, spec),
     )
+
+
+def _vehicle_spec(args: argparse.Namespace):
+    """The :class:`~gbe_filters.model.vehicle.Vehicle` of ``--vehicle`` (None without)."""
+    if getattr(args, "vehicle", None) is None:
+        return None
+    from .config import vehicle_model_spec
+
+    return vehicle_model_spec(args.vehicle)
+
+
+def _mass(args: argparse.Namespace, spec) -> float:
+    if args.mass is not None:
+        return float(args.mass)
+    return float(spec.driving_mass_kg) if spec is not None else 1000.0
+
+
+def _vehicle_config(args: argparse.Namespace, spec) -> dict[str, Any]:
+    """SumoConfig fields of ``--vehicle``: its physics for the physics plant, its vType for the sumo plant,
+    its FASTSim record for the fastsim plant."""
+    from gbe_filters.errors import CommandError
+
+    if spec is None:
+        return {}
+    out: dict[str, Any] = {"params": spec.params, "vehicle": spec}
+    if args.plant == "fastsim":
+        if not args.vehicle.startswith("fastsim:"):
+            raise CommandError(
+                f"--plant fastsim drives a FASTSim vehicle: give --vehicle fastsim:NAME, not {args.vehicle!r}"
+            )
+        out["fastsim_vehicle"] = args.vehicle.split(":", 1)[1]
+    if args.plant == "sumo" and args.sumo_vehicle == "default":
+        raise CommandError(
+            "--sumo-vehicle default is SUMO's own car; with --vehicle the vType is the vehicle's"
+        )
+    return out
 
 
 def build_online(args: argparse.Namespace):
@@ -221,7 +272,21 @@ def build_online(args: argparse.Namespace):
         kw["prior_rel_std"] = prior
     if defaults["imm"] is not None:
         kw["imm"] = defaults["imm"]
-    model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
+    vehicle = getattr(args, "vehicle", None)
+    if args.model:
+        model = GreyBoxModel.load(args.model)
+        if vehicle is not None:
+            from gbe_filters.errors import CommandError
+
+            want = _vehicle_spec(args).name
+            if model.vehicle.name != want:
+                raise CommandError(f"--model {args.model} is of vehicle {model.vehicle.name!r}, not {want!r}")
+    elif vehicle is not None:
+        from .config import fitted_vehicle_model
+
+        model = fitted_vehicle_model(vehicle)
+    else:
+        model = GreyBoxModel.default()
     return OnlineModel(model, online_config_from_args(args, **kw))
 
 
@@ -241,7 +306,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs(  # never onto an input, never two outputs on one file
         {"--out": args.out, "--can-log": args.can_log},
-        [args.model, args.net, getattr(args, "sumo_vehicle", None)],
+        [args.model, args.net, getattr(args, "sumo_vehicle", None), getattr(args, "vehicle", None)],
     )
     config = build_config(args)
     online = build_online(args)
@@ -273,9 +338,10 @@ def run(args: argparse.Namespace) -> int:
     extra: dict[str, Any] = {
         "plant": args.plant,
         "sumo_vehicle": args.sumo_vehicle,
+        "vehicle": online.model.vehicle.name,
         "environment": {
             "temperature_c": args.temp,
-            "mass_kg": args.mass,
+            "mass_kg": config.env.mass_kg,
             "wind_ms": args.wind,
             "wind_from_deg": config.env.wind_from_deg,
         },

@@ -30,3 +30,86 @@ def test_a_model_of_another_vehicle_is_refused(capsys):
     code, _, err = gbe(capsys, "route", "--from", "a0b0", "--to", "f5e5", "--vehicle", "leaf-ze1-62",
                        "--model", "gbe_filters/data/default_model.json")  # fmt: skip
     assert code == 2 and "is of vehicle 'paper', not 'leaf-ze1-62'" in err
+
+
+# -- the fit is cached across processes, keyed by the vehicle's contents ----------------------------
+
+
+def test_a_vehicle_fit_is_cached_and_an_edited_vehicle_file_refits(tmp_path, monkeypatch):
+    from importlib import resources
+
+    import numpy as np
+
+    from gbe_filters.fit import training
+
+    monkeypatch.setenv("GBE_CACHE_DIR", str(tmp_path / "cache"))
+    src = resources.files("gbe_filters.data").joinpath("vehicles/zoe-ze50.toml").read_text()
+    car = tmp_path / "car.toml"
+    car.write_text(src)
+    fitted_vehicle_model.cache_clear()
+    fresh = fitted_vehicle_model(str(car))
+    entries = list((tmp_path / "cache" / "fits").glob("*.json"))
+    assert len(entries) == 1
+    fitted_vehicle_model.cache_clear()
+
+    def no_fit(*a, **k):
+        raise AssertionError("fitted again")
+
+    monkeypatch.setattr(training, "fit_model", no_fit)
+    cached = fitted_vehicle_model(str(car))  # another process would do the same: no lru entry
+    v, t = np.linspace(5, 30, 11), np.linspace(-5, 35, 11)
+    m, g, w = np.full(11, 1700.0), np.linspace(-3, 3, 11), np.zeros(11)
+    assert np.array_equal(cached.energy(v, t, m, g, w), fresh.energy(v, t, m, g, w))
+    assert cached.to_dict() == fresh.to_dict()
+    monkeypatch.undo()
+    monkeypatch.setenv("GBE_CACHE_DIR", str(tmp_path / "cache"))
+    assert "kerb_kg = 1577.0" in src
+    car.write_text(src.replace("kerb_kg = 1577.0", "kerb_kg = 1600.0", 1))
+    fitted_vehicle_model.cache_clear()
+    refit = fitted_vehicle_model(str(car))
+    assert len(list((tmp_path / "cache" / "fits").glob("*.json"))) == 2
+    assert refit.vehicle.kerb_mass_kg == 1600.0 != fresh.vehicle.kerb_mass_kg
+    fitted_vehicle_model.cache_clear()
+
+
+# -- gbe sumo drives the given vehicle ---------------------------------------------------------------
+
+
+def test_sumo_drives_the_given_vehicle_at_its_driving_mass(capsys):
+    code, out, err = gbe(capsys, "sumo", "--vehicle", "leaf-ze1-62", "--steps", "3000", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    spec = fitted_vehicle_model("leaf-ze1-62").vehicle
+    assert d["vehicle"] == "leaf-ze1-62" and d["environment"]["mass_kg"] == spec.driving_mass_kg
+    assert d["segments"] > 0 and d["segments_extrapolated"] == 0
+    code, out, err = gbe(capsys, "sumo", "--steps", "3000", "--json")
+    paper = json.loads(out)
+    assert paper["vehicle"] == "paper" and paper["environment"]["mass_kg"] == 1000.0
+    assert d["energy_out_j"] > 1.3 * paper["energy_out_j"]
+
+
+def test_the_sumo_plant_vtype_comes_from_the_vehicle_file():
+    import argparse
+
+    from gbe_filters.drivers.sumo import SumoCosim
+    from gbe_filters.replay.cli import build_parser
+    from gbe_filters.replay.cmd_sumo import build_config
+
+    args = build_parser().parse_args(["sumo", "--vehicle", "leaf-ze1-62", "--plant", "sumo", "--temp", "-5"])
+    assert isinstance(args, argparse.Namespace)
+    cfg = build_config(args)
+    xml = SumoCosim(cfg)._vtypes_xml()
+    spec = cfg.vehicle
+    assert f'key="airDragCoefficient" value="{float(spec.cd)!r}"' in xml
+    assert f'key="frontSurfaceArea" value="{float(spec.area_m2)!r}"' in xml
+    assert f'key="propulsionEfficiency" value="{float(spec.eta_traction)!r}"' in xml
+    assert f'mass="{spec.driving_mass_kg!r}"' in xml
+
+
+def test_sumo_vehicle_options_that_contradict_are_refused(capsys):
+    code, _, err = gbe(
+        capsys, "sumo", "--vehicle", "leaf-ze1-62", "--model", "gbe_filters/data/default_model.json"
+    )
+    assert code == 2 and "is of vehicle 'paper', not 'leaf-ze1-62'" in err
+    code, _, err = gbe(capsys, "sumo", "--vehicle", "leaf-ze1-62", "--plant", "fastsim")
+    assert code == 2 and "give --vehicle fastsim:NAME" in err
