@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gbe_filters.replay.cmd_vehicles",
     "gbe_filters.replay.cmd_compare",
     "gbe_filters.replay.cmd_route",
+    "gbe_filters.replay.cmd_net",
     "gbe_filters.replay.cmd_sumo",
     "gbe_filters.replay.cmd_fleet",
 )

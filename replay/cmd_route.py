@@ -22,7 +22,19 @@ together; the comparison route is the simple model's best under the same
 budget), ``--regen-*`` bound regeneration (default: the model's vehicle, lossless for the
 paper's car; a lossy link also prices every speed change, :mod:`gbe_filters.router.kinetic`),
 ``--closed-loop`` drives both routes in SUMO with the physics plant,
-``--plot`` writes a PNG, ``--geojson`` the route in lon/lat.
+``--plot`` writes a PNG zoomed to the routes, ``--geojson`` every route of
+the query (eco, simple, fastest, budget, Pareto points) with both ends in
+lon/lat, ``--rou`` the routes as a SUMO route file.
+
+Batches: ``--od trips.csv`` routes every row of an origin-destination file
+(edge ids, x/y or lon/lat per end, optional per-row ``time_budget_s`` and
+``depart_s``) with the network and the model loaded once, and ``--out``
+writes the per-trip table (CSV or JSON); ``--geojson`` and ``--rou`` then
+hold every trip's routes.  A compiled copy of each network is kept in the
+user's cache, so the next command on the same net starts in well under a
+second (``--no-cache`` reads it afresh)::
+
+    gbe route --net brunswick.net.xml.gz --od trips.csv --out trips.csv --rou trips.rou.xml
 
 Traffic lights: the search books each light's expected wait (a car arriving
 at a random time of its cycle).  ``--depart S`` also drives the chosen
@@ -59,7 +71,10 @@ from .argtypes import (
 from .jsonout import dumps
 
 if TYPE_CHECKING:  # pragma: no cover
-    from gbe_filters.router.places import Snap
+    from gbe_filters.router import Route, Router
+
+if TYPE_CHECKING:  # pragma: no cover
+    pass
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -172,6 +187,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--geojson", metavar="FILE", help="write the route as GeoJSON (lon/lat, per-edge speed, energy)"
     )
+    p.add_argument(
+        "--rou",
+        metavar="FILE.rou.xml",
+        help="write the planned routes as a SUMO route file (planned speeds as vehicle params)",
+    )
+    b = p.add_argument_group("batches (the network and the model loaded once)")
+    b.add_argument(
+        "--od",
+        metavar="FILE.csv",
+        help="route every trip of an OD file (columns id, from/to edge ids, from_x/from_y ..., "
+        "from_lon/from_lat ..., time_budget_s, depart_s; see docs/router.md)",
+    )
+    b.add_argument("--out", metavar="FILE", help="--od: write the per-trip table, CSV (.csv) or JSON (.json)")
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="read the net (and fit --vehicle) afresh, without the compiled cache (~/.cache/gbe-filters)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
     accept_dash_values(p)
@@ -194,26 +227,34 @@ def _end(args: argparse.Namespace, which: str, default: str | None):
     return edge if edge is not None else default
 
 
-def _inputs(args: argparse.Namespace):
+def _net_path(args: argparse.Namespace) -> str:
+    if args.net is not None:
+        return args.net
+    from gbe_filters.drivers.sumo_net import bundled_net_path
+
+    return str(bundled_net_path())
+
+
+def _single_ends(args: argparse.Namespace):
     from gbe_filters.errors import CommandError
 
     od: dict = {}
-    net_path = args.net
-    if net_path is None:
-        from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
+    if args.net is None:
+        from gbe_filters.drivers.sumo_net import bundled_routes
 
-        net_path = bundled_net_path()
         od = bundled_routes().get("od_pairs", {}).get("diagonal", {})
     origin, destination = _end(args, "from", od.get("from")), _end(args, "to", od.get("to"))
     if origin is None or destination is None:
-        raise CommandError("give both trip ends with --net: --from/--from-xy/--from-lonlat and --to/...")
-    return net_path, origin, destination
+        raise CommandError(
+            "give both trip ends with --net: --from/--from-xy/--from-lonlat and --to/..., or a file of them with --od"
+        )
+    return origin, destination
 
 
-def _router(args: argparse.Namespace, network, origin):
+def _model(args: argparse.Namespace):
+    """The model to route with and where it came from (--model, --vehicle's fit, or the shipped one)."""
     from gbe_filters.errors import CommandError
     from gbe_filters.model.greybox import GreyBoxModel
-    from gbe_filters.router import Environment, Router
     from gbe_filters.router.defaults import default_model
 
     vehicle = getattr(args, "vehicle", None)
@@ -225,15 +266,21 @@ def _router(args: argparse.Namespace, network, origin):
             want = vehicle_model_spec(vehicle).name
             if model.vehicle.name != want:
                 raise CommandError(f"--model {args.model} is of vehicle {model.vehicle.name!r}, not {want!r}")
-    elif vehicle is not None:
+        return model, source
+    if vehicle is not None:
         from .config import fitted_vehicle_model
 
-        model, source = fitted_vehicle_model(vehicle), f"vehicle {vehicle} (fitted)"
-    else:
-        model, source = default_model()
+        return fitted_vehicle_model(vehicle, use_cache=not args.no_cache), f"vehicle {vehicle} (fitted)"
+    return default_model()
+
+
+def _router(args: argparse.Namespace, network, model, origin):
+    from gbe_filters.errors import CommandError
+    from gbe_filters.router import Environment, Router
+
     if args.mass is not None:
         mass = args.mass
-    elif vehicle is not None:  # the car with its driver, inside the model's range
+    elif getattr(args, "vehicle", None) is not None:  # the car with its driver, inside the model's range
         lo, hi = model.ranges["mass_kg"]
         mass = min(max(model.vehicle.driving_mass_kg, lo), hi)
     else:
@@ -255,37 +302,51 @@ def _router(args: argparse.Namespace, network, origin):
         "snap_radius_m": args.snap_radius,
     }
     if args.local_radius is None:
-        return Router(network, model, env, **kw), source, env
+        return Router(network, model, env, **kw), env
     router = Router(network, model, Environment(mass_kg=mass), **kw)
     router.update_environment(env, center=origin, radius_m=args.local_radius)
-    return router, source, env
+    return router, env
 
 
-def run(args: argparse.Namespace) -> int:
-    from gbe_filters.files.atomic import check_outputs
-    from gbe_filters.router import SAVING_BASIS, Network, Place
+@dataclasses.dataclass
+class _Query:
+    """One query's JSON object and the routes it computed (for the GeoJSON, the plot, the route file)."""
+
+    out: dict
+    routes: dict[str, Route]  # (budget,) eco, simple, fastest, pareto-1 ...
+    snaps: dict
+    router: Router
+    best: Route  # the planned route: the budget's when a budget is given, else the eco route
+    simple: Route
+
+
+def _query(args, network, model, source, origin, destination, *, budget_s, depart_s, router=None) -> _Query:
+    """Everything one trip's query computes: the JSON object of ``gbe route --json`` and its routes."""
+    from gbe_filters.router import SAVING_BASIS, Place
     from gbe_filters.router.router import saving_pct
 
-    net_path, origin, destination = _inputs(args)
-    check_outputs({"--geojson": args.geojson, "--plot": args.plot}, [args.model, net_path, args.vehicle])
-    network = Network.from_sumo(net_path, flat=args.flat)
-    snaps: dict[str, Snap | None] = {k: None for k in ("from", "to")}
+    snaps: dict = {}
     if isinstance(origin, Place) or isinstance(destination, Place):
-        from gbe_filters.router.places import snap
+        from gbe_filters.router.places import snap_ends
 
-        for k, end in (("from", origin), ("to", destination)):
-            if isinstance(end, Place):
-                snaps[k] = snap(network, end, args.snap_radius)
-    o = snaps["from"].edge_id if snaps["from"] else origin
-    d = snaps["to"].edge_id if snaps["to"] else destination
-    router, source, env = _router(args, network, o)
-    cmp = router.compare(o, d, args.simple, args.depart)
+        o_end = origin if isinstance(origin, Place) else network.index(origin)
+        d_end = destination if isinstance(destination, Place) else network.index(destination)
+        oi, di, snaps = snap_ends(network, o_end, d_end, args.snap_radius)
+        o, d = network.edge_ids[oi], network.edge_ids[di]
+    else:
+        o, d = origin, destination
+    if router is None:
+        router, env = _router(args, network, model, o)
+    else:
+        env = router.environment
+    cmp = router.compare(o, d, args.simple, depart_s)
     best, budget, simple = cmp.greybox, None, cmp.simple
-    if args.time_budget is not None:
-        budget = router.route_with_budget(o, d, args.time_budget)
-        best = budget.route if args.depart is None else router.timed(budget.route, args.depart)
-        sb = router.simple_route_with_budget(o, d, args.time_budget, args.simple)
-        simple = sb.route if args.depart is None else router.timed(sb.route, args.depart)
+    fastest = cmp.simple if args.simple == "fastest" else router.simple_route(o, d, "fastest", depart_s)
+    if budget_s is not None:
+        budget = router.route_with_budget(o, d, budget_s)
+        best = budget.route if depart_s is None else router.timed(budget.route, depart_s)
+        sb = router.simple_route_with_budget(o, d, budget_s, args.simple)
+        simple = sb.route if depart_s is None else router.timed(sb.route, depart_s)
     out = {
         "network": network.name,
         "model": source,
@@ -300,7 +361,7 @@ def run(args: argparse.Namespace) -> int:
         "regen": router.regen.to_dict(),
         "from": o,
         "to": d,
-        **{f"{k}_snap": s.to_dict() for k, s in snaps.items() if s is not None},
+        **{f"{k}_snap": s.to_dict() for k, s in snaps.items()},
         **best.to_dict(),
         "simple_route": {
             **simple.to_dict(),
@@ -310,38 +371,144 @@ def run(args: argparse.Namespace) -> int:
             "saving_basis": SAVING_BASIS,
         },
         "simple_route_at_eco_speeds_energy_j": cmp.simple_at_eco_speeds.energy_j,
+        "fastest_route": fastest.to_dict(),
     }
+    routes = {"eco": best, "simple": simple}
+    if args.simple != "fastest":
+        routes["fastest"] = fastest
     if budget is not None:
         out["budget"] = {k: v for k, v in budget.to_dict().items() if k not in best.to_dict()}
         out["unconstrained_energy_j"] = cmp.greybox.energy_j
         out["simple_route"].update({"over_budget": sb.over_budget, "budget_constrained": sb.constrained})
-        if args.depart is not None:  # the budget was planned with expected waits; this departure's times
-            out["budget"]["meets_budget_at_departure"] = bool(best.time_s <= args.time_budget)
-            out["simple_route"]["meets_budget_at_departure"] = bool(simple.time_s <= args.time_budget)
+        if depart_s is not None:  # the budget was planned with expected waits; this departure's times
+            out["budget"]["meets_budget_at_departure"] = bool(best.time_s <= budget_s)
+            out["simple_route"]["meets_budget_at_departure"] = bool(simple.time_s <= budget_s)
+        routes = {"budget": best, "eco": cmp.greybox, **{k: v for k, v in routes.items() if k != "eco"}}
     if args.pareto > 0:
-        out["pareto_front"] = [p.to_dict() for p in router.pareto_front(o, d, args.pareto)]
-    if args.geojson:
-        from gbe_filters.router.geojson import write_geojson
+        front = router.pareto_front(o, d, args.pareto)
+        out["pareto_front"] = [p.to_dict() for p in front]
+        routes |= {f"pareto-{k}": p.route for k, p in enumerate(front, 1) if p.route is not None}
+    return _Query(out, routes, snaps, router, best, simple)
 
-        write_geojson(args.geojson, network, best, {"network": network.name, "from": o, "to": d})
+
+def run(args: argparse.Namespace) -> int:
+    from gbe_filters.errors import CommandError
+    from gbe_filters.files.atomic import check_outputs
+
+    net_path = _net_path(args)
+    outputs = {"--geojson": args.geojson, "--plot": args.plot, "--rou": args.rou, "--out": args.out}
+    check_outputs(outputs, [args.model, net_path, args.vehicle, args.od])
+    if args.od is None and args.out is not None:
+        raise CommandError("--out writes the table of an --od batch; a single query prints (--json) instead")
+    if args.od is not None:
+        from .odfile import read_od
+
+        rows = read_od(args.od)  # refused before the net is read
+        single = {
+            "--plot": args.plot,
+            "--closed-loop": args.closed_loop or None,
+            "--from": args.origin,
+            "--to": args.destination,
+            "--from-xy": args.from_xy,
+            "--to-xy": args.to_xy,
+            "--from-lonlat": args.from_lonlat,
+            "--to-lonlat": args.to_lonlat,
+        }
+        for opt, v in single.items():
+            if v is not None:
+                raise CommandError(f"{opt} is for one query; with --od the trips come from the file")
+    else:
+        origin, destination = _single_ends(args)
+    from gbe_filters.router.netcache import load_network
+
+    network = load_network(net_path, flat=args.flat, use_cache=not args.no_cache)
+    model, source = _model(args)
+    if args.od is not None:
+        return _batch(args, network, model, source, rows)
+    q = _query(
+        args, network, model, source, origin, destination, budget_s=args.time_budget, depart_s=args.depart
+    )
+    out = q.out
+    if args.geojson:
+        from gbe_filters.router.geojson import routes_geojson, write_geojson
+
+        write_geojson(args.geojson, routes_geojson(network, q.routes, {"network": network.name}, q.snaps))
+    if args.rou:
+        from gbe_filters.router.rou import write_routes
+
+        write_routes(
+            args.rou,
+            list(q.routes.items()),
+            mass_kg=out["environment"]["mass_kg"],
+            depart_s=args.depart or 0.0,
+            comment=f"gbe route on {network.name}: {out['from']} -> {out['to']}",
+        )
     if args.closed_loop:
         from gbe_filters.replay.closedloop import drive_routes
 
-        res = drive_routes(router, {"greybox": best, "simple": simple}, net_path)
+        res = drive_routes(q.router, {"greybox": q.best, "simple": q.simple}, net_path)
         out["closed_loop"] = {k: r.to_dict() for k, r in res.items()}
     if args.plot:
+        from gbe_filters.router.geojson import end_points
         from gbe_filters.router.plot import plot_routes
 
         plot_routes(
             network,
-            {"grey-box": best, f"simple ({args.simple})": simple},
+            {"grey-box": q.best, f"simple ({args.simple})": q.simple},
             args.plot,
-            wind=(env.wind_speed_ms, env.wind_from_deg),
+            wind=(out["environment"]["wind_speed_ms"], out["environment"]["wind_from_deg"]),
+            ends=end_points(network, q.best, q.snaps),
         )
     if args.json:
         print(dumps(out))
     else:
         _print(out)
+    return 0
+
+
+def _batch(args: argparse.Namespace, network, model, source, trips) -> int:
+    """``--od``: every trip routed (:mod:`.routebatch`), the outputs written, the table printed."""
+    import sys
+
+    from gbe_filters.files.atomic import write_atomic
+
+    from .routebatch import csv_table, route_batch, table_lines
+
+    res = route_batch(args, network, model, source, trips, _query, _router)
+    doc, rows = res.doc, res.doc["rows"]
+    if res.failed:
+        first = "; ".join(f"{i}: {m}" for i, m in res.failed[:3])
+        print(
+            f"gbe route: {len(res.failed)} of {len(rows)} trips not routed (kept with their error): {first}"
+            + (" ..." if len(res.failed) > 3 else ""),
+            file=sys.stderr,
+        )
+    if args.geojson:
+        from gbe_filters.router.geojson import write_geojson
+
+        write_geojson(args.geojson, {"type": "FeatureCollection", "features": res.features})
+    if args.rou:
+        from gbe_filters.router.rou import write_routes
+
+        mass = next(r["environment"]["mass_kg"] for r in rows if "error" not in r)
+        write_routes(
+            args.rou,
+            res.vehicles,
+            mass_kg=mass,
+            depart_s=args.depart or 0.0,
+            comment=f"gbe route --od {args.od}",
+        )
+    if args.out:
+        text = dumps(doc) + "\n" if str(args.out).lower().endswith(".json") else csv_table(rows)
+        write_atomic(args.out, text)
+    if args.json:
+        print(dumps(doc))
+    elif args.out:
+        print(
+            f"{network.name}: {doc['routed']} of {doc['trips']} trips routed in {doc['seconds']:.2f} s -> {args.out}"
+        )
+    else:
+        print("\n".join(table_lines(rows)))
     return 0
 
 
@@ -364,6 +531,8 @@ def _print(out: dict) -> None:
         + f"  (grey-box saves {sr['saving_kj']:.1f} kJ, {sr['improvement_pct']:.2f} %)"
         + ("  [simple route over budget]" if sr.get("over_budget") else "")
     )
+    if sr.get("mode") != "fastest":
+        print(line("fastest", out["fastest_route"]))
     if out.get("speed_change_energy_j", 0.0) > 0.0:
         print(
             f"speed changes (lossy drivetrain): {out['speed_change_energy_j'] / 1e3:.1f} kJ grey-box, "

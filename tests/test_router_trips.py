@@ -75,15 +75,27 @@ def test_route_cli_takes_dash_ids_after_a_space_and_writes_lonlat_geojson(dash_n
     d = json.loads(capsys.readouterr().out)
     assert d["edges"] == ["-7#1", "7#1"] and d["from"] == "-7#1"
     doc = json.loads(gj.read_text())
-    assert doc["type"] == "FeatureCollection" and len(doc["features"]) == 3
-    line = doc["features"][0]
-    assert line["geometry"]["type"] == "LineString"
+    assert doc["type"] == "FeatureCollection"
+    lines = {f["properties"]["route"]: f for f in doc["features"] if "edges" in f["properties"]}
+    assert list(lines) == ["eco", "simple", "fastest"]  # every route the query computed
+    line = lines["eco"]
+    assert line["geometry"]["type"] == "LineString" and line["properties"]["energy_j"] == pytest.approx(
+        d["energy_j"]
+    )
+    assert line["properties"]["energy_std_j"] == pytest.approx(d["energy_std_j"])
+    assert lines["fastest"]["properties"]["time_s"] == pytest.approx(d["fastest_route"]["time_s"])
     lon, lat = line["geometry"]["coordinates"][0]
     # x = 0 is 500 km east of the UTM 32 false origin minus 500 km: the central meridian 9 E; y = 5800 km north
     assert lon == pytest.approx(9.0, abs=1e-6) and lat == pytest.approx(52.351, abs=0.001)
-    assert [f["properties"]["edge"] for f in doc["features"][1:]] == ["-7#1", "7#1"]
-    assert doc["features"][1]["properties"]["speed_ms"] == pytest.approx(d["speeds_ms"][0])
-    assert doc["features"][2]["properties"]["energy_j"] == pytest.approx(d["edge_energy_j"][1], abs=0.01)
+    ends = {f["properties"]["end"]: f for f in doc["features"] if f["geometry"]["type"] == "Point"}
+    assert (
+        ends["origin"]["properties"]["edge"] == "-7#1" and ends["destination"]["properties"]["edge"] == "7#1"
+    )
+    assert ends["origin"]["geometry"]["coordinates"] == line["geometry"]["coordinates"][0]
+    per_edge = [f for f in doc["features"] if "order" in f["properties"]]
+    assert [f["properties"]["edge"] for f in per_edge] == ["-7#1", "7#1"]
+    assert per_edge[0]["properties"]["speed_ms"] == pytest.approx(d["speeds_ms"][0])
+    assert per_edge[1]["properties"]["energy_j"] == pytest.approx(d["edge_energy_j"][1], abs=0.01)
 
 
 def test_sumo_cli_parses_dash_ids_after_a_space():

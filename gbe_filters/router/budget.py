@@ -41,7 +41,7 @@ trade-off points.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -113,6 +113,7 @@ class ParetoPoint:
     time_s: float
     energy_j: float
     edges: tuple[str, ...]
+    route: Route | None = field(default=None, compare=False, repr=False)  # the point's scored route
 
     def to_dict(self) -> dict:
         return {
@@ -288,7 +289,7 @@ def pareto_front(router: Router, s: int, t: int, n_points: int = 25) -> list[Par
         path, _ = router.priced_path(s, t, float(mu))
         v, vi, _ = router.priced_speeds(path, float(mu))
         r = router.score(path, v, internal_speeds=vi)
-        pts.append(ParetoPoint(float(mu), r.time_s, r.energy_j, r.edges))
+        pts.append(ParetoPoint(float(mu), r.time_s, r.energy_j, r.edges, r))
     pts.sort(key=lambda p: (p.time_s, p.energy_j))
     front: list[ParetoPoint] = []
     for p in pts:

@@ -24,11 +24,12 @@ def plot_routes(
     path: str | os.PathLike,
     title: str | None = None,
     wind: tuple[float, float] | None = None,
+    ends: Mapping[str, tuple[float, float]] | None = None,
 ) -> None:
     """Write :func:`route_figure` as a PNG to ``path``."""
     from gbe_filters.files.atomic import save_figure
 
-    save_figure(route_figure(network, routes, title, wind), path)
+    save_figure(route_figure(network, routes, title, wind, ends=ends), path)
 
 
 def route_figure(
@@ -37,10 +38,17 @@ def route_figure(
     title: str | None = None,
     wind: tuple[float, float] | None = None,
     ax: Axes | None = None,
+    ends: Mapping[str, tuple[float, float]] | None = None,
+    zoom: bool = True,
 ) -> Figure:
     """Draw the network in grey and each route in colour, on ``ax`` or a new Figure (no pyplot).
 
-    ``wind`` = (speed m/s, bearing it blows from) adds an arrow showing where it blows to.
+    The view is zoomed to the routes (and ``ends``) with a margin of a fifth of their extent, at
+    least 150 m (``zoom=False``: the whole network).  The origin is marked with a black circle
+    (A), the destination with a black star (B): ``ends`` = ``{"origin": (x, y), "destination":
+    (x, y)}`` (default the first route's first and last edge).  The legend sits below the map,
+    where it cannot hide a route.  ``wind`` = (speed m/s, bearing it blows from) adds an arrow
+    showing where it blows to.
     """
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
@@ -58,10 +66,27 @@ def route_figure(
         ax.add_collection(
             LineCollection(segs, colors=col, linewidths=3.0 - 1.0 * k, label=label, zorder=2 + k)
         )
-        ax.plot(*segs[0][0], "o", color=col, zorder=5)
-        ax.plot(*segs[-1][-1], "s", color=col, zorder=5)
+    first = next(iter(routes.values()), None)
+    if ends is None and first is not None:
+        ends = {
+            "origin": tuple(network.shapes[first.index[0]][0]),
+            "destination": tuple(network.shapes[first.index[-1]][-1]),
+        }
+    for end, (marker, size, letter) in {"origin": ("o", 9, "A"), "destination": ("*", 15, "B")}.items():
+        if ends and end in ends:
+            x, y = ends[end]
+            ax.plot(x, y, marker, color="black", markersize=size, zorder=6, label=f"{letter}: {end}")
+            ax.annotate(letter, (x, y), xytext=(6, 6), textcoords="offset points", fontsize=11, weight="bold")
     xy = np.concatenate(network.shapes)
     lo, hi = xy.min(axis=0), xy.max(axis=0)
+    if zoom and routes:
+        pts = [network.shapes[i] for r in routes.values() for i in r.index]
+        if ends:
+            pts.append(np.asarray(list(ends.values()), dtype=float).reshape(-1, 2))
+        rxy = np.concatenate(pts)
+        rlo, rhi = rxy.min(axis=0), rxy.max(axis=0)
+        centre, half = (rlo + rhi) / 2, max(float(max(rhi - rlo)) / 2 * 1.2, 150.0)
+        lo, hi = np.maximum(centre - half, lo - half), np.minimum(centre + half, hi + half)
     pad = 0.03 * float(max(hi - lo)) + 1.0
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
@@ -81,6 +106,6 @@ def route_figure(
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title or network.name)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=1, frameon=False)
     fig.tight_layout()
     return fig

@@ -38,7 +38,7 @@ from gbe_filters.router import budget as _budget
 from gbe_filters.router.cost import MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
 from gbe_filters.router.environment import DEFAULT_LOCAL_RADIUS_M, Environment, LocalField
 from gbe_filters.router.network import Network
-from gbe_filters.router.places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap
+from gbe_filters.router.places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap, snap_ends
 from gbe_filters.router.search import dijkstra_path, reduced_arc_weights, shortest_path
 from gbe_filters.router.timing import MAX_DEPART_S, Drivetrain, TimedDrive, drive, kinetic_energy_j
 
@@ -612,7 +612,18 @@ class Router:
 
     # -- queries ------------------------------------------------------------
     def _ends(self, origin: Endpoint, destination: Endpoint) -> tuple[int, int]:
-        return self._edge(origin), self._edge(destination)
+        if isinstance(origin, Place) or isinstance(destination, Place):  # snapped together: a route exists
+            o = origin if isinstance(origin, Place) else self.network.index(origin)
+            d = destination if isinstance(destination, Place) else self.network.index(destination)
+            s, t, _ = snap_ends(self.network, o, d, self.snap_radius_m)
+            return s, t
+        return self.network.index(origin), self.network.index(destination)
+
+    def snap_ends(self, origin: Endpoint, destination: Endpoint) -> tuple[int, int, dict[str, Snap]]:
+        """Edge indices of both ends and the snaps of those given as places (:func:`.places.snap_ends`)."""
+        o = origin if isinstance(origin, Place) else self.network.index(origin)
+        d = destination if isinstance(destination, Place) else self.network.index(destination)
+        return snap_ends(self.network, o, d, self.snap_radius_m)
 
     def _search(self, s: int, t: int, seg_cost: np.ndarray, potential: np.ndarray | None) -> np.ndarray:
         n = self.network.n_edges
