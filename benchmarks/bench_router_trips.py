@@ -166,11 +166,32 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
         "total_energy_error": float(total),
         "max_abs_time_error_s": float(max(abs(t["measured_s"] - t["planned_s"]) for t in trips)),
         "knife_edge_trips": int(sum(t["knife_edge"] for t in trips)),
+        **_misses(trips),
         "max_abs_energy_error_not_knife_edge": float(
             max([abs(t["energy_error"]) for t in trips if not t["knife_edge"]], default=float("nan"))
         ),
         "expected_plan_max_abs_energy_error": float(np.abs(xe).max()),
         "expected_plan_within_3pct": int(np.count_nonzero(np.abs(xe) <= 0.03)),
+    }
+
+
+MISS_S = 5.0
+"""A timed plan misses when the drive's time is more than this off the plan's."""
+
+
+def _misses(trips: list[dict]) -> dict:
+    """Timed plans against the drive: misses (> MISS_S off), how many of them their plan flagged as knife
+    edges and held within its time range (+-2 s), and how many other plans were flagged."""
+    miss = [t for t in trips if abs(t["measured_s"] - t["planned_s"]) > MISS_S]
+    rest = [t for t in trips if abs(t["measured_s"] - t["planned_s"]) <= MISS_S]
+    return {
+        "misses": len(miss),
+        "misses_flagged": sum(t["knife_edge"] for t in miss),
+        "misses_within_range": sum(
+            t["planned_range_s"][0] - 2.0 <= t["measured_s"] <= t["planned_range_s"][1] + 2.0 for t in miss
+        ),
+        "others_flagged": sum(t["knife_edge"] for t in rest),
+        "others": len(rest),
     }
 
 
@@ -200,6 +221,10 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
             {
                 "from": net.edge_ids[o],
                 "to": net.edge_ids[d],
+                "planned_s": timed.time_s,
+                "measured_s": res.measured_time_s,
+                "planned_range_s": list(timed.departure_range[:2]),
+                "knife_edge": bool(timed.departure_range[1] - timed.departure_range[0] > KNIFE_EDGE_S),
                 "measured_j": res.measured_energy_j,
                 "timed_j": timed.energy_j,
                 "expected_j": expected.energy_j,
@@ -219,8 +244,21 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
         "vehicle": LOSSY_VEHICLE,
         "trips": trips,
         "timed_pct": span("timed_error"),
+        **_misses(trips),
         "expected_pct": span("expected_error"),
         "steady_pct": span("steady_error"),
+    }
+
+
+def _miss_row(c: dict, what: str) -> dict:
+    return {
+        "name": f"{c['net']}: {what} missing the drive by > {MISS_S:g} s: flagged knife edge, within the "
+        "plan's time range (goal: all)",
+        "misses": c["misses"],
+        "flagged": c["misses_flagged"],
+        "within_range": c["misses_within_range"],
+        "others_flagged": c["others_flagged"],
+        "others": c["others"],
     }
 
 
@@ -275,11 +313,12 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
         )
         rows.append(
             {
-                "name": f"{c['net']}: knife-edge plans (a light turns as the car arrives: time range > 5 s)",
+                "name": f"{c['net']}: knife-edge plans (time range > 5 s within the timing uncertainty)",
                 "trips": c["knife_edge_trips"],
                 "max_abs_pct_of_the_others": 100 * c["max_abs_energy_error_not_knife_edge"],
             }
         )
+        rows.append(_miss_row(c, "timed plans"))
         rows.append(
             {
                 "name": f"{c['net']}: the same trips vs the departure-free plan (expected waits)",
@@ -298,6 +337,7 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
                 "max_pct": c["timed_pct"][1],
             }
         )
+        rows.append(_miss_row(c, "lossy car, timed plans"))
         rows.append(
             {
                 "name": f"{c['net']}: lossy car, vs the departure-free plan (expected speed changes)",

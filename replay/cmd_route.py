@@ -141,6 +141,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "are then that departure's (default: each light's expected wait)",
     )
     p.add_argument(
+        "--timing-drift",
+        type=float_between(0.0, 0.5),
+        default=None,
+        metavar="X",
+        help="with --depart: how far a real drive's pace may be off the plan's, as a fraction of the time "
+        "driven (default 0.02; SUMO's own car keeps to about 0.003); plans whose time moves > 5 s within it "
+        "are flagged knife_edge",
+    )
+    p.add_argument(
         "--speed-range",
         type=float_between(0.01, 2.0),
         nargs=2,
@@ -301,6 +310,8 @@ def _router(args: argparse.Namespace, network, model, origin):
         "regen": regen,
         "snap_radius_m": args.snap_radius,
     }
+    if getattr(args, "timing_drift", None) is not None:
+        kw["timing_drift"] = args.timing_drift
     if args.local_radius is None:
         return Router(network, model, env, **kw), env
     router = Router(network, model, Environment(mass_kg=mass), **kw)
@@ -546,9 +557,10 @@ def _print(out: dict) -> None:
             f"departing at {dep['depart_s']:g} s: {n} stop{'' if n == 1 else 's'} at {len(dep['lights'])} traffic lights, "
             f"{dep['signal_wait_s']:.0f} s waiting"
             + (
-                f" (a light turns as the car arrives: {lo:.0f}-{hi:.0f} s departing "
-                f"{dep['spread_s']:g} s earlier or later)"
-                if hi - lo > 5.0
+                f"; KNIFE EDGE: a light turns as the car arrives, {lo:.0f}-{hi:.0f} s and "
+                f"{dep['energy_range_j'][0] / 1e3:.1f}-{dep['energy_range_j'][1] / 1e3:.1f} kJ "
+                f"arriving up to {dep['timing_uncertainty_s']:.1f} s earlier or later"
+                if dep.get("knife_edge")
                 else ""
             )
         )

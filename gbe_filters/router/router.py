@@ -83,7 +83,7 @@ class Route:
     internal_below_model_speed: int = 0
     signal_wait_s: float = 0.0
     departure: TimedDrive | None = field(default=None, repr=False)
-    departure_range: tuple[float, float, float, float, float] | None = field(default=None, repr=False)
+    departure_range: tuple[float, float, float, float, float, float] | None = field(default=None, repr=False)
     speed_change_energy_j: float = 0.0
     parameter_std_j: float = float("nan")
 
@@ -125,11 +125,31 @@ def _finite_nonneg(x: object) -> float:
 DEPARTURE_SPREAD_S = 1.5
 """How much earlier and later :meth:`Router.timed` also departs (the car's timing is good to a second or two)."""
 
+TIMING_DRIFT = 0.02
+"""How far, as a fraction of the time driven, a real drive's arrivals at the lights may run ahead of or behind
+the plan's (:meth:`Router.timed`): the plan's car keeps its speeds exactly, a car in SUMO or on the road
+does not (car-following, minor links, the driver) -- a 2 % pace error is 2 s per 100 s."""
 
-def _range_dict(span: tuple[float, float, float, float, float] | None) -> dict:
+KNIFE_EDGE_S = 5.0
+"""A timed plan whose time moves more than this within its timing uncertainty is a knife edge."""
+
+
+def _check_drift(x: object) -> float:
+    if not (isinstance(x, int | float) and not isinstance(x, bool) and 0.0 <= x <= 0.5):
+        raise InputError(f"timing drift must be a fraction in [0, 0.5], got {x!r}")
+    return float(x)
+
+
+def _range_dict(span: tuple[float, float, float, float, float, float] | None) -> dict:
     if span is None:
         return {}
-    return {"spread_s": span[4], "time_range_s": [span[0], span[1]], "energy_range_j": [span[2], span[3]]}
+    return {
+        "spread_s": span[4],
+        "timing_uncertainty_s": span[5],
+        "time_range_s": [span[0], span[1]],
+        "energy_range_j": [span[2], span[3]],
+        "knife_edge": bool(span[1] - span[0] > KNIFE_EDGE_S),
+    }
 
 
 def _seconds(x, name: str, hi: float) -> float:
@@ -223,6 +243,7 @@ class Router:
         allow_extrapolation: bool = False,
         regen: RegenLimits | None = None,
         snap_radius_m: float = DEFAULT_SNAP_RADIUS_M,
+        timing_drift: float = TIMING_DRIFT,
     ) -> None:
         lo, hi = (float(x) for x in speed_fraction)
         if not (0.0 < lo <= hi):
@@ -231,6 +252,8 @@ class Router:
             raise InputError(f"regen must be a RegenLimits, got {type(regen).__name__}")
         if not snap_radius_m > 0:
             raise InputError(f"snap radius must be > 0 m, got {snap_radius_m}")
+        _check_drift(timing_drift)
+        self.timing_drift = float(timing_drift)
         self.network = network
         self.speed_fraction = (lo, hi)
         self.allow_extrapolation = bool(allow_extrapolation)
@@ -533,7 +556,13 @@ class Router:
             float(veh.rotational_mass_factor),
         )
 
-    def timed(self, route: Route, depart_s: float = 0.0, spread_s: float = DEPARTURE_SPREAD_S) -> Route:
+    def timed(
+        self,
+        route: Route,
+        depart_s: float = 0.0,
+        spread_s: float = DEPARTURE_SPREAD_S,
+        drift: float | None = None,
+    ) -> Route:
         """``route`` driven against the net's traffic-light programs, departing at ``depart_s``.
 
         The search weights and :meth:`score` book each light's *expected* wait
@@ -550,12 +579,21 @@ class Router:
         each stop and slow junction.
 
         A light that turns while the car arrives makes the plan a knife edge
-        (a second later the car waits a whole red).  The route is also driven
-        departing ``spread_s`` earlier and later: :attr:`Route.departure_range`
-        holds the (min, max) time and energy of the three drives (0: none).
+        (a second later the car waits a whole red).  A real drive's arrivals differ from the plan's by
+        its departure (``spread_s``) and by a pace error that grows along the drive (``drift`` times the
+        time driven; default the router's ``timing_drift``, :data:`TIMING_DRIFT`).  The route is therefore also driven departing ``spread_s``
+        and ``D = spread_s + drift * T`` earlier and later (T the planned drive's time; the lights'
+        clocks run backwards before 0 for these drives): every light then sees an arrival as far off
+        as the last one may be.  A drive counts where a light's outcome changes (the car stops in one
+        and not the other, or waits longer or shorter than the shift explains); a light it stops at
+        either way only absorbs the shift, which is no change of the trip's time.
+        :attr:`Route.departure_range` holds the (min, max) time and energy over the plan and those
+        drives, ``spread_s`` and ``D`` (None when both are 0); the JSON's ``knife_edge`` is true when the
+        time range is wider than :data:`KNIFE_EDGE_S`.
         """
         t0 = _seconds(depart_s, "depart_s", MAX_DEPART_S)
         spread = _seconds(spread_s, "spread_s", 600.0)
+        drift = self.timing_drift if drift is None else _check_drift(drift)
         net, c = self.network, self.costs
         k = route.index.size
         seg = np.empty(2 * k - 1, dtype=np.int64)
@@ -588,11 +626,20 @@ class Router:
 
         td, e = run(t0)
         span = None
-        if spread > 0:
-            others = [run(t) for t in (max(t0 - spread, 0.0), t0 + spread)]
-            times = [td.time_s] + [d.time_s for d, _ in others]
-            energies = [float(e.sum())] + [float(x.sum()) for _, x in others]
-            span = (min(times), max(times), min(energies), max(energies), spread)
+        far = spread + float(drift) * td.time_s
+        if far > 0:
+            times, energies = [td.time_s], [float(e.sum())]
+            for off in sorted({-spread, spread, -far, far} - {0.0}):
+                d, x = run(t0 + off)
+                # a light the car stops at either way only absorbs the shift (a longer or shorter wait):
+                # the outcome changes where the car stops in one drive and not the other, or waits longer
+                # or shorter than the shift explains (it met another phase)
+                dw = d.wait_s - td.wait_s
+                changed = (d.stopped != td.stopped) | (np.abs(dw) > abs(off) + 1.0)
+                if np.any(changed):
+                    times.append(d.time_s - float(dw[~changed].sum()))
+                    energies.append(float(x.sum()))
+            span = (min(times), max(times), min(energies), max(energies), spread, far)
         gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
         lossless_dev = e_model - e_dev + td.segment_device_j
         assert td.segment_time_s is not None  # drive() always sets it
