@@ -51,7 +51,24 @@ def _version() -> str:
         return "unknown"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_name(module: str) -> str:
+    return module.rsplit(".", 1)[1].removeprefix("cmd_")
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand an argument list names (its first word after the global options), if it is one."""
+    for a in argv:
+        if a in ("-v", "--verbose") or (a.startswith("-v") and set(a[1:]) == {"v"}):
+            continue
+        if a.startswith("-"):
+            return None
+        return a if any(_command_name(m) == a for m in COMMAND_MODULES) else None
+    return None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``gbe`` parser; with ``command`` only that subcommand's module is imported and registered
+    (what a run needs: the others' imports and option tables cost a fresh process a tenth of a second)."""
     parser = OneLineParser(prog="gbe", description="Grey-box EV energy model toolbox (gbe-filters).")
     parser.add_argument("--version", action="version", version=f"gbe-filters {_version()}")
     parser.add_argument(
@@ -63,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+        if command is None or _command_name(name) == command:
+            importlib.import_module(name).register(sub)
     return parser
 
 
@@ -100,8 +118,9 @@ def main(argv: list[str] | None = None) -> int:
 
     install()
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
+        words = list(sys.argv[1:] if argv is None else argv)
+        parser = build_parser(_command_of(words))
+        args = parser.parse_args(words)
     except Interrupted as exc:
         return exc.exit_code
     prog = f"gbe {args.command}"

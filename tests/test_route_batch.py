@@ -349,3 +349,14 @@ def test_net_info_gives_the_extent_counts_and_the_largest_connected_part(capsys,
     assert code == 0 and "extent lon 9.000000" in out
     code, out, err = gbe(capsys, "net", "info", os.devnull)
     assert code == 2 and "Traceback" not in err
+
+
+def test_a_command_run_builds_only_its_own_parser_and_help_lists_them_all():
+    from gbe_filters.replay.cli import _command_of, build_parser
+
+    assert _command_of(["-vv", "route", "--from", "a"]) == "route"
+    assert _command_of(["--help"]) is None and _command_of(["nosuch", "x"]) is None
+    only = build_parser("route")
+    names = only._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    assert set(names) == {"route"}
+    assert {"route", "net", "replay", "fleet"} <= set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]

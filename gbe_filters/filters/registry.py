@@ -179,14 +179,27 @@ def check_factory(factory: Any, what: str) -> None:
         ) from None
 
 
-def _entry_points() -> dict[str, Any]:
-    """The installed plug-ins' entry points by name (not loaded)."""
-    from importlib.metadata import entry_points
+_ENTRY_POINTS: dict[tuple[str, ...], dict[str, Any]] = {}
 
-    out: dict[str, Any] = {}
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        out.setdefault(ep.name, ep)  # the first one found wins, as importlib.metadata orders them
-    return out
+
+def _entry_points() -> dict[str, Any]:
+    """The installed plug-ins' entry points by name (not loaded).
+
+    Scanning the installed distributions takes tens of milliseconds and every command's parser asks
+    (the ``--estimator`` help): the scan is kept per ``sys.path``, so a path added later is scanned.
+    """
+    import sys
+
+    key = tuple(sys.path)
+    found = _ENTRY_POINTS.get(key)
+    if found is None:
+        from importlib.metadata import entry_points
+
+        found = {}
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            found.setdefault(ep.name, ep)  # the first one found wins, as importlib.metadata orders them
+        _ENTRY_POINTS[key] = found
+    return dict(found)
 
 
 def _load_plugin(name: str) -> None:
