@@ -35,6 +35,7 @@ a signal no DBC has) raise :class:`~gbe_filters.errors.ProfileError` / :class:`~
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import os
@@ -185,6 +186,12 @@ def load_profile(name_or_path: str | os.PathLike) -> CanProfile:
     return profile
 
 
+_DBC_CACHE: dict[tuple[str, str], Database] = {}
+"""Parsed databases by (real path, SHA-256 of the bytes read): read-only once parsed (the decoder
+only looks messages up), so a fleet's thousands of pipelines parse each DBC once (6 ms each)."""
+_DBC_CACHE_SIZE = 16
+
+
 def load_dbcs(paths: Sequence[str | os.PathLike]) -> list[tuple[str, Database]]:
     """Load DBC (or other cantools) databases, ``strict=False``; raises :class:`~gbe_filters.errors.DbcError`."""
     import cantools
@@ -196,7 +203,11 @@ def load_dbcs(paths: Sequence[str | os.PathLike]) -> list[tuple[str, Database]]:
             raise DbcError(f"{s}: no such DBC file" if not os.path.exists(s) else f"{s}: not a file")
         from gbe_filters.files.fileio import read_limited
 
-        read_limited(s, "DBC", DbcError)  # a regular file of bounded size, before cantools reads it
+        data = read_limited(s, "DBC", DbcError)  # a regular file of bounded size, before cantools reads it
+        key = (os.path.realpath(s), hashlib.sha256(data).hexdigest())
+        if key in _DBC_CACHE:  # the same file with the same bytes (a fleet builds a pipeline per vehicle)
+            out.append((s, _DBC_CACHE[key]))
+            continue
         try:
             db = cantools.database.load_file(s, strict=False)
         except Exception as exc:  # cantools raises many types (ParseError, KeyError, UnicodeDecodeError ...)
@@ -206,6 +217,9 @@ def load_dbcs(paths: Sequence[str | os.PathLike]) -> list[tuple[str, Database]]:
             raise DbcError(f"{s}: no CAN messages in this database")
         db = cast("Database", db)  # it has messages: a CAN database, not a diagnostics one
         logger.debug("loaded DBC %s (%d messages)", s, len(db.messages))
+        if len(_DBC_CACHE) >= _DBC_CACHE_SIZE:
+            _DBC_CACHE.pop(next(iter(_DBC_CACHE)))
+        _DBC_CACHE[key] = db
         out.append((s, db))
     return out
 

@@ -19,7 +19,14 @@ import pytest
 
 from gbe_filters.drivers.fleet_synth import SynthVehicle, base_profile, write_fleet_logs
 from gbe_filters.errors import FleetError
-from gbe_filters.filters.fleet import VehiclePosterior, fleet_prior, fuse_posteriors, outlier_report
+from gbe_filters.filters.fleet import (
+    VehiclePosterior,
+    fleet_prior,
+    fuse_posteriors,
+    leave_one_out_fusions,
+    mahalanobis2,
+    outlier_report,
+)
 from gbe_filters.filters.rls import RLS
 from gbe_filters.model.greybox import PARAM_NAMES, REGIMES, GreyBoxModel, regressor
 from gbe_filters.replay.cli import main
@@ -410,3 +417,113 @@ def test_gbe_fleet_on_an_existing_scheduler(fleet_dir, sequential, capsys):
     theta = {r["vehicle"]: [r[f"theta_{n}"] for n in PARAM_NAMES] for r in s["per_vehicle"]}
     for rec in seq:
         assert theta[rec["vehicle"]] == list(_theta_cov(rec)[0]["main"])
+
+
+# -- leave one out: downdated sums against the old fusion of the n - 1 others ----------------------
+def _old_leave_one_out(posts, regime, spread, common_prior=True):
+    """The former O(n^2) outlier reference: ``fuse_posteriors`` of the other n - 1 vehicles, for each vehicle."""
+    out = []
+    for i in range(len(posts)):
+        others = posts[:i] + posts[i + 1 :]
+        prior = None
+        if common_prior and all(p.prior_theta is not None for p in others):
+            t0, c0 = others[0].prior_theta[regime], others[0].prior_cov[regime]
+            if all(
+                np.array_equal(p.prior_theta[regime], t0) and np.array_equal(p.prior_cov[regime], c0)
+                for p in others
+            ):
+                prior = (t0, c0)
+        out.append(
+            fuse_posteriors(
+                np.stack([p.theta[regime] for p in others]),
+                np.stack([p.cov[regime] for p in others]),
+                None if prior is None else prior[0],
+                None if prior is None else prior[1],
+                spread,
+            )
+        )
+    return out
+
+
+def _conditioned_fleet(n, seed, with_prior=True, outlier=4.0):
+    """n vehicles with full, moderately conditioned posterior covariances (in prior units) around a
+    common prior, a spread between them, vehicle 0 off by ``outlier`` prior std; b3_1 fixed."""
+    model = GreyBoxModel.default()
+    rng = np.random.default_rng(seed)
+    th0 = model.theta["main"]
+    sd = 0.01 * np.abs(th0) + 1e-6
+    fixed = PARAM_NAMES.index("b3_1")
+    posts = []
+    for i in range(n):
+        a = rng.standard_normal((len(th0), len(th0)))
+        c = (a @ a.T / len(th0) + 0.3 * np.eye(len(th0))) * 0.05 * np.outer(sd, sd)
+        c[fixed, :] = c[:, fixed] = 0.0
+        th = th0 + sd * (
+            0.4 * rng.standard_normal(len(th0))
+            + (outlier if i == 0 else 0.0) * (np.arange(len(th0)) % 3 == 0)
+        )
+        th[fixed] = th0[fixed]
+        pc = np.diag(sd**2)
+        pc[fixed, fixed] = 0.0
+        pt = {r: th0.copy() for r in REGIMES} if with_prior else None
+        posts.append(
+            VehiclePosterior(
+                f"v{i}",
+                {r: th.copy() for r in REGIMES},
+                {r: c.copy() for r in REGIMES},
+                {"main": 5, "tail": 0},
+                pt,
+                {r: pc.copy() for r in REGIMES} if with_prior else None,
+            )
+        )
+    return posts
+
+
+@pytest.mark.parametrize("spread", ["dl", "empirical", "none"])
+@pytest.mark.parametrize("with_prior", [True, False])
+def test_leave_one_out_equals_the_old_quadratic_fusion(spread, with_prior):
+    posts = _conditioned_fleet(12, seed=3, with_prior=with_prior)
+    new = leave_one_out_fusions(posts, "main", spread)
+    old = _old_leave_one_out(posts, "main", spread)
+    assert any(np.abs(f.between).max() > 0 for f in old) == (spread != "none")  # the spread is exercised
+    for a, b in zip(new, old):
+        assert a.n == b.n == 11 and np.array_equal(a.active, b.active) and a.common_prior == b.common_prior
+        for x, y in ((a.mean, b.mean), (a.cov_mean, b.cov_mean), (a.between, b.between), (a.cov, b.cov)):
+            np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9 * np.abs(y).max())
+        assert a.q_trace == pytest.approx(b.q_trace, rel=1e-9, abs=1e-9)
+    rows = outlier_report(posts, spread=spread)
+    for row, p, ref in zip(rows, posts, old):
+        d2, _ = mahalanobis2(p.theta["main"], p.cov["main"], ref)
+        assert row.d2 == pytest.approx(d2, rel=1e-9)
+    assert rows[0].flagged and rows[0].vehicle == "v0"
+
+
+def test_leave_one_out_where_removing_a_vehicle_changes_the_structure():
+    posts = _conditioned_fleet(8, seed=5)
+    # v1 alone has a zero variance in b0_1 (so without v1 it is free), v2 started from another prior
+    j = PARAM_NAMES.index("b0_1")
+    posts[1].cov["main"][j, :] = posts[1].cov["main"][:, j] = 0.0
+    posts[2].prior_theta["main"] = posts[2].prior_theta["main"] * 1.001
+    new = leave_one_out_fusions(posts, "main", "dl")
+    old = _old_leave_one_out(posts, "main", "dl")
+    assert old[1].active[j] and not old[0].active[j]  # the structure does change
+    assert old[2].common_prior and not old[0].common_prior
+    for a, b in zip(new, old):
+        assert np.array_equal(a.active, b.active) and a.common_prior == b.common_prior
+        np.testing.assert_allclose(a.mean, b.mean, rtol=1e-9)
+        np.testing.assert_allclose(a.cov, b.cov, rtol=1e-9, atol=1e-9 * np.abs(b.cov).max())
+
+
+def test_outlier_report_does_not_fuse_the_fleet_again_per_vehicle(monkeypatch):
+    """The report sums the fleet once and downdates it: no fusion of n - 1 vehicles per vehicle (O(n^2))."""
+    import gbe_filters.filters.fleet as fleet_mod
+
+    calls = []
+    real = fleet_mod.fuse_posteriors
+    monkeypatch.setattr(
+        fleet_mod, "fuse_posteriors", lambda *a, **k: calls.append(len(a[0])) or real(*a, **k)
+    )
+    posts = _conditioned_fleet(30, seed=7)
+    rows = outlier_report(posts)
+    assert len(rows) == 30 and rows[0].flagged
+    assert calls == []  # the old report fused 29 vehicles 30 times
