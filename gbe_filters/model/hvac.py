@@ -37,6 +37,16 @@ def smooth_ramp(x: ArrayLike, width: float) -> np.ndarray:
     return width * np.logaddexp(0.0, z)
 
 
+HVAC_LIMITS = {
+    "setpoint_c": 60.0,
+    "heating_w_per_k": 10_000.0,
+    "cooling_w_per_k": 10_000.0,
+    "base_w": 100_000.0,
+    "smoothing_k": 100.0,
+}
+"""Largest magnitude of each parameter of a parametric law (a bus's HVAC draws below 100 kW)."""
+
+
 @dataclass(frozen=True)
 class HvacLaw:
     """Auxiliary-device power as a function of ambient temperature (see module docstring).
@@ -76,6 +86,9 @@ class HvacLaw:
                 raise VehicleError(f"hvac {name} must be >= 0 (got {getattr(self, name):g})")
         if self.smoothing_k <= 0:
             raise VehicleError(f"hvac smoothing_k must be > 0 K (got {self.smoothing_k:g})")
+        for name, hi in HVAC_LIMITS.items():  # finite is not enough: 1e300 W/K makes every model NaN
+            if abs(getattr(self, name)) > hi:
+                raise VehicleError(f"hvac {name} must be within +-{hi:g} (got {getattr(self, name):g})")
 
     def power(self, temperature: ArrayLike) -> np.ndarray:
         """P_d in W at ambient temperature ``temperature`` (deg C)."""

@@ -183,6 +183,9 @@ def model_fields(d: object, src: str = "model") -> dict[str, Any]:
             raise _fail(src, f"regime {r!r}: theta or cov beyond +-{MAX_ABS_VALUE:g}")
         if not np.allclose(c, c.T, rtol=1e-10, atol=0.0):
             raise _fail(src, f"regime {r!r}: cov is not symmetric")
+        why = covariance_problem(c)
+        if why is not None:
+            raise _fail(src, f"regime {r!r}: cov {why}")
         cov[r] = c
     try:
         ud = _number(d.get("unit_distance_m", UNIT_DISTANCE_M))
@@ -200,6 +203,8 @@ def model_fields(d: object, src: str = "model") -> dict[str, Any]:
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise _fail(src, "metadata is not an object")
+    if not isinstance(meta.get("config", {}), dict):
+        raise _fail(src, "metadata.config is not an object")
     veh_d = d.get("vehicle")
     if ver < 4 and isinstance(veh_d, dict) and (SCHEMA_4_VEHICLE_KEYS & set(veh_d)):
         key = sorted(SCHEMA_4_VEHICLE_KEYS & set(veh_d))[0]
@@ -236,9 +241,11 @@ def _vehicle_block(d: dict, src: str) -> tuple[Vehicle, dict[str, tuple[float, f
     ranges: dict[str, tuple[float, float]] = {}
     for k in RANGE_KEYS:
         pair = rg[k]
-        try:
-            lo, hi = (float(x) for x in pair)
-        except (TypeError, ValueError):
+        try:  # a list of two numbers: a string "56" is not the pair [5, 6]
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise TypeError(k)
+            lo, hi = (_number(x) for x in pair)
+        except (TypeError, ValueError, OverflowError):
             raise _fail(src, f"ranges.{k} is not a pair of numbers") from None
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise _fail(src, f"ranges.{k} must be finite with low < high")
@@ -247,6 +254,34 @@ def _vehicle_block(d: dict, src: str) -> tuple[Vehicle, dict[str, tuple[float, f
     if plant not in PLANTS:
         raise _fail(src, f"plant must be one of {list(PLANTS)}, got {plant!r}")
     return vehicle, ranges, plant
+
+
+MIN_CORRELATION_EIGENVALUE = 1e-12
+"""Smallest eigenvalue a covariance's correlation matrix (over the sub-parameters with a variance) may
+have on load; the trained and learnt models' are above 1e-7, a rank-deficient one is ~1e-16."""
+
+
+def covariance_problem(c: np.ndarray) -> str | None:
+    """What makes ``c`` (symmetric, finite) unusable as a covariance, or None.
+
+    A negative variance, no variance at all, a sub-parameter of zero variance with non-zero
+    covariances, or a matrix that is not positive definite over the sub-parameters that have a
+    variance (its correlation matrix's smallest eigenvalue below :data:`MIN_CORRELATION_EIGENVALUE`,
+    e.g. rank 1).  A zero row and column (a fixed sub-parameter) is allowed.
+    """
+    var = np.diag(c)
+    if np.any(var < 0.0):
+        return "has a negative variance"
+    free = var > 0.0
+    if not free.any():
+        return "is zero"
+    if np.any(c[~free] != 0.0):
+        return "has covariances of a sub-parameter with zero variance"
+    s = np.sqrt(var[free])
+    low = float(np.linalg.eigvalsh(c[np.ix_(free, free)] / np.outer(s, s)).min())
+    if not low > MIN_CORRELATION_EIGENVALUE:
+        return f"is not positive definite (smallest correlation eigenvalue {low:.2g})"
+    return None
 
 
 def _number(x: object) -> float:
@@ -266,6 +301,13 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike, online_state: dict 
     from gbe_filters.files.atomic import write_atomic
 
     d = model_to_dict(model)
+    bad = sum(
+        int(np.count_nonzero(~np.isfinite(np.asarray(a, dtype=float))))
+        for r in REGIMES
+        for a in (model.theta[r], model.cov[r])
+    )
+    if bad:  # a file no reader would take (and a NaN is not JSON): nothing is written
+        raise ModelFileError(f"{path}: not written: the model has {bad} non-finite numbers (NaN or inf)")
     if online_state is not None:
         d["online_state"] = online_state
     write_atomic(path, json.dumps(d, indent=1), compress=False)

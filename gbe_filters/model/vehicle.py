@@ -49,10 +49,31 @@ DRIVER_KG = 75.0
 """One driver, as in the EU "mass in running order" (kerb mass + 75 kg)."""
 
 
+UPPER_LIMITS: dict[str, tuple[float, str]] = {
+    "kerb_mass_kg": (100_000.0, " kg"),
+    "rotational_mass_factor": (3.0, ""),
+    "cd": (3.0, ""),
+    "area_m2": (30.0, " m^2"),
+    "rolling_linear_n_per_ms": (10_000.0, " N/(m/s)"),
+    "regen_max_w": (10e6, " W"),
+    "regen_min_speed_ms": (50.0, " m/s"),
+    "aux_w": (100_000.0, " W"),
+}
+"""Largest physical value of a vehicle's numbers (finite is not enough: a 1e300 field, or a kerb mass of
+2^63 - 1 kg, gives a model of NaNs or a singular fit); a 100 t truck is inside."""
+MIN_RANGE_WIDTH = {"temperature_c": 1.0, "grade_deg": 0.1, "wind_ms": 0.1, "speed_ms": 1.0}
+"""Narrowest validity range the fit can sample (a 1e-9 m/s wide speed range makes its design singular)."""
+
+
 def _num(name: str, x: Any) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise VehicleError(f"{name} must be a number (got {x!r})")
-    x = float(x)
+    try:
+        x = float(x)
+    except OverflowError:  # an integer of hundreds of digits
+        raise VehicleError(
+            f"{name} must be a number of physical size (got an integer of {len(str(abs(x)))} digits)"
+        ) from None
     if math.isnan(x):
         raise VehicleError(f"{name} must be a number (got NaN)")
     return x
@@ -205,6 +226,27 @@ class Vehicle:
                 and self.temperature_c[1] <= HVAC_TEMPERATURE_LIMITS_C[1],
                 f"temperature range must lie in [{HVAC_TEMPERATURE_LIMITS_C[0]:g}, {HVAC_TEMPERATURE_LIMITS_C[1]:g}] C",
             ),
+        ]
+        checks += [
+            (getattr(self, name) <= hi, f"{name} must be <= {hi:g}{unit}")
+            for name, (hi, unit) in UPPER_LIMITS.items()
+            if name != "regen_max_w" or math.isfinite(self.regen_max_w)
+        ]
+        checks += [
+            (self.payload_kg[1] <= UPPER_LIMITS["kerb_mass_kg"][0], "payload_kg must be <= 100000 kg"),
+            (self.speed_ms[1] <= 100.0, "speed range must lie below 100 m/s"),
+            (-60.0 <= self.wind_ms[0] and self.wind_ms[1] <= 60.0, "wind range must lie in [-60, 60] m/s"),
+            (
+                1.0 - self.c3 * self.temperature_c[1] > 0.0,
+                "1 - c3 T must stay > 0 over the temperature range",
+            ),
+        ]
+        checks += [
+            (
+                getattr(self, name)[1] - getattr(self, name)[0] >= w,
+                f"{name} range must be at least {w:g} wide",
+            )
+            for name, w in MIN_RANGE_WIDTH.items()
         ]
         for ok, msg in checks:
             if not ok:

@@ -148,6 +148,8 @@ class _AeroFields(TypedDict):
 def _number(src: str, key: str, x: Any) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise VehicleError(f"{src}: {key} must be a number (got {x!r})")
+    if abs(x) > 10**15 or not math.isfinite(x):  # 400-digit integers and 1e300 are no vehicle's figures
+        raise VehicleError(f"{src}: {key} must be a finite number of physical size (got {str(x)[:40]})")
     return float(x)
 
 
@@ -163,6 +165,10 @@ def road_load_to_rolling(
     """Road-load coefficients F = A + B v + C v^2 (SI) -> rolling fields of :class:`~gbe_filters.model.vehicle.Vehicle` (module docstring)."""
     if not (a_n >= 0 and b_n_per_ms >= 0 and c_n_per_ms2 > 0 and test_mass_kg > 0):
         raise VehicleError("road-load coefficients need A >= 0, B >= 0, C > 0 and a test mass > 0")
+    if not (0.0 <= c3 < 0.02 and -40.0 <= test_temperature_c <= 60.0 and 1.0 - c3 * test_temperature_c > 0.0):
+        raise VehicleError(
+            "road-load c3 must be in [0, 0.02) 1/K and test_temperature_c in [-40, 60] C with 1 - c3 T > 0"
+        )
     denom = test_mass_kg * G * (1.0 - c3 * test_temperature_c)
     c2 = (c_n_per_ms2 - k_aero) / denom
     if c2 < -1e-12:
@@ -290,7 +296,9 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
         k_aero = 0.5 * aero["cd"] * aero["rho"] * aero["area_m2"]
         rolling = _rolling(src, d["rolling"], kerb, k_aero)
         dt = d["drivetrain"]
-        regen_kw = _number(src, "drivetrain.regen_max_kw", dt.get("regen_max_kw", math.inf))
+        regen_kw = (
+            _number(src, "drivetrain.regen_max_kw", dt["regen_max_kw"]) if "regen_max_kw" in dt else math.inf
+        )
         hv = dict(d["hvac"])
         hvac = HvacLaw(**hv)
         device = DeviceLaw.from_dict(dict(d["device"])) if "device" in d else None
@@ -348,6 +356,8 @@ def load_vehicle_file(path: str | os.PathLike) -> Vehicle:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VehicleError(f"{src}: TOML error: {exc}") from None
+    except RecursionError:
+        raise VehicleError(f"{src}: TOML error: nested too deeply") from None
     return vehicle_from_toml_dict(d, src)
 
 
