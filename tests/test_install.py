@@ -125,7 +125,7 @@ def test_wheel_holds_one_top_level_package(wheel):
     ):
         assert must in names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
-    assert "gbe = gbe_filters.replay.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
+    assert "gbe = gbe_filters.replay.entry:main" in zipfile.ZipFile(wheel).read(entry).decode()
 
 
 def test_regular_install_is_not_shadowed_by_a_users_folders(tmp_path, wheel):
