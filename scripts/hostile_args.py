@@ -16,7 +16,10 @@ Option kinds, per command: numbers (negative, zero, huge, 1e-300, NaN, inf,
 empty, wrong type, a 100-digit integer), input paths (FIFO, ``/dev/zero``-like
 and ``/dev/urandom``-like device nodes made with ``mknod`` in the scratch
 directory, a directory, a missing file, an empty file, garbage, a model with a
-huge integer / NaN / 1e300), output paths (FIFO, a ``/dev/full``-like node, a
+huge integer / NaN / 1e300, and issue 26's: vehicle files nested 50,000 deep, with a 400-digit or
+2^63-1 kerb mass, ``speed_ms = [5, 1e300]`` or 1e-9 wide or ``"56"``, a 1e300 HVAC field,
+``1 - c3 T = 0``; model files with a negative, zero or rank-1 covariance, ``metadata.config = "x"``,
+``ranges.speed_ms = "56"``, nested 50,000 deep; the vehicle file as an output), output paths (FIFO, a ``/dev/full``-like node, a
 directory, an input of the same run, a missing directory), hand-made
 checkpoints with a valid checksum and wrong field types, and interfaces.
 Devices are made in the scratch directory, never written under /dev.
@@ -74,8 +77,28 @@ def make_inputs(d: Path) -> dict[str, str]:
         ),
         "model_bool_ud": json.dumps({**model, "unit_distance_m": True}),
     }
+    main_cov = model["regimes"]["main"]["cov"]
+    sd = [abs(main_cov[i][i]) ** 0.5 for i in range(len(main_cov))]
+    covs = {  # issue 26: covariances that are not positive definite
+        "model_cov_negative": [
+            [-x if i == j else x for j, x in enumerate(row)] for i, row in enumerate(main_cov)
+        ],
+        "model_cov_zero": [[0.0] * len(main_cov) for _ in main_cov],
+        "model_cov_rank1": [[a * b for b in sd] for a in sd],
+    }
+    for name, cov in covs.items():
+        bad_models[name] = json.dumps(
+            {**model, "regimes": {**model["regimes"], "main": {**model["regimes"]["main"], "cov": cov}}}
+        )
+    bad_models["model_config_x"] = json.dumps({**model, "metadata": {**model["metadata"], "config": "x"}})
+    bad_models["model_speed_56"] = json.dumps({**model, "ranges": {**model["ranges"], "speed_ms": "56"}})
+    bad_models["model_deep"] = "[" * 50_000 + "]" * 50_000
     for name, text in bad_models.items():
         (d / f"{name}.json").write_text(text)
+    leaf = (data / "vehicles" / "leaf-2013-24.toml").read_text()
+    for name, (old, new) in BAD_VEHICLE_EDITS.items():
+        (d / f"{name}.toml").write_text(leaf + new if old is None else leaf.replace(old, new, 1))
+    shutil.copy(data / "vehicles" / "leaf-2013-24.toml", d / "car.toml")
     (d / "empty.txt").write_text("")
     (d / "garbage.bin").write_bytes(os.urandom(4096))
     (d / "adir").mkdir()
@@ -114,6 +137,22 @@ def fingerprint(d: Path) -> dict[str, str]:
     return out
 
 
+BAD_VEHICLE_EDITS: dict[
+    str, tuple[str | None, str]
+] = {  # issue 26: (text of the Leaf preset, its replacement)
+    "veh_deep": (None, "\n[x]\ny = " + "[" * 50_000 + "]" * 50_000 + "\n"),
+    "veh_int400": ("kerb_kg = 1520.0", "kerb_kg = " + "9" * 400),
+    "veh_kerb_2_63": ("kerb_kg = 1520.0", "kerb_kg = 9223372036854775807"),
+    "veh_speed_1e300": ("speed_ms = [5.0, 40.0]", "speed_ms = [5, 1e300]"),
+    "veh_speed_narrow": ("speed_ms = [5.0, 40.0]", "speed_ms = [5.0, 5.000000001]"),
+    "veh_speed_56": ("speed_ms = [5.0, 40.0]", 'speed_ms = "56"'),
+    "veh_heat_1e300": ("heating_w_per_k = 100.0", "heating_w_per_k = 1e300"),
+    "veh_c3_zero": (
+        'model = "constant"\ncoefficient = 0.008',
+        'model = "road-load"\na_n = 150.0\nb_n_per_ms = 1.0\nc_n_per_ms2 = 0.5\nc3 = 0.05\ntest_temperature_c = 20.0',
+    ),
+}
+VEHICLES = tuple(f"{name}.toml" for name in BAD_VEHICLE_EDITS)
 BAD_INPUTS = ("fifo", "dev_zero", "dev_urandom", "adir", "missing", "empty.txt", "garbage.bin")
 BAD_OUTPUTS = ("fifo", "dev_full", "adir", "drive.log", "model.json", "nodir/x")
 MODELS = BAD_INPUTS + (
@@ -122,6 +161,12 @@ MODELS = BAD_INPUTS + (
     "model_1e300.json",
     "model_string.json",
     "model_bool_ud.json",
+    "model_cov_negative.json",
+    "model_cov_zero.json",
+    "model_cov_rank1.json",
+    "model_config_x.json",
+    "model_speed_56.json",
+    "model_deep.json",
 )
 
 COMMANDS: dict[str, dict] = {
@@ -148,6 +193,9 @@ COMMANDS: dict[str, dict] = {
             ["--regressor", "nan"],
             ["--vehicle", "no-such-car"],
             ["--vehicle", "paper", "--model", "drive.log"],
+            ["--vehicle", "car.toml", "--out", "car.toml"],
+            ["--vehicle", "car.toml", "--save-model", "car.toml"],
+            ["--vehicle", "car.toml", "--checkpoint", "car.toml"],
         ],
     },
     "stream": {
@@ -186,6 +234,7 @@ COMMANDS: dict[str, dict] = {
         "numbers": ["--sets", "--points", "--drag-sets", "--noise", "--seed"],
         "inputs": ["--vehicle"],
         "outputs": ["--out"],
+        "extra": [["--vehicle", "car.toml", "--out", "car.toml"]],
     },
     "validate": {
         "base": ["--n-test", "20"],
@@ -283,7 +332,7 @@ def cases(only: list[str] | None) -> list[tuple[str, str, list[str]]]:
             for v in NUMBERS:
                 out.append((cmd, f"{opt}={v!r}", replace_opt(base, opt, v)))
         for opt in spec["inputs"]:
-            values = MODELS if opt == "--model" else BAD_INPUTS
+            values = MODELS if opt == "--model" else BAD_INPUTS + (VEHICLES if opt == "--vehicle" else ())
             for v in values:
                 out.append((cmd, f"{opt} {v}", replace_opt(base, opt, v)))
         for opt in spec["outputs"]:
@@ -410,7 +459,8 @@ def main() -> int:
         "per_command": {c: sum(r["command"] == c for r in results) for c in COMMANDS},
     }
     print(json.dumps({"summary": summary, "results": results} if args.json else summary, indent=1))
-    return 0 if not (summary["tracebacks"] or summary["hangs"] or summary["destroyed"]) else 1
+    failed = summary["tracebacks"] or summary["hangs"] or summary["destroyed"] or summary["internal_errors"]
+    return 0 if not failed else 1
 
 
 if __name__ == "__main__":
