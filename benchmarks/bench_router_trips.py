@@ -15,9 +15,11 @@
    in SUMO departing then (``gbe_filters.replay.closedloop``).  Goals: driven
    distance within 1 % of planned, measured energy within 3 % of planned.
    The same trips against the departure-free plan (each light's expected
-   wait) are reported beside it, and how many plans sit on a light's switch
-   (their time moves > 5 s when departing 1.5 s earlier or later:
-   ``Route.departure_range``).
+   wait) are reported beside it, how many plans sit on a light's switch
+   (knife edges: their time moves > 5 s within 1.5 s + 0.5 % of the drive,
+   ``Route.departure_range``), and of the plans the drive misses by > 5 s how
+   many were flagged and how many lie within the plan's time range (1.5 s +
+   2 % of the drive, the default ``--timing-drift``).
 3. The same closed loop with a lossy drivetrain (a model fitted for the
    ``leaf-ze1-62`` preset in the run, 1800 kg): measured energy against the
    plan for the departure, the departure-free plan and the steady-state
@@ -54,8 +56,6 @@ NETS = {
     "monaco": "monaco_most_3d.net.xml.gz",
 }
 FLAT_NETS = ("brunswick", "bad_hersfeld")
-KNIFE_EDGE_S = 5.0
-"""A plan whose time moves more than this when departing 1.5 s earlier or later sits on a light's switch."""
 
 
 def sumolib_pairs(path: Path, k: int, rng: np.random.Generator) -> list[tuple[str, str]]:
@@ -146,7 +146,7 @@ def closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
                 "stops": int(route.departure.stopped.sum()),
                 "planned_range_s": list(route.departure_range[:2]),
                 "planned_range_j": list(route.departure_range[2:4]),
-                "knife_edge": bool(route.departure_range[1] - route.departure_range[0] > KNIFE_EDGE_S),
+                "knife_edge": bool(route.departure_range.knife_edge),
                 "expected_plan_j": expected.energy_j,
                 "expected_plan_s": expected.time_s,
                 "expected_plan_energy_error": res.measured_energy_j / expected.energy_j - 1.0,
@@ -224,7 +224,7 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
                 "planned_s": timed.time_s,
                 "measured_s": res.measured_time_s,
                 "planned_range_s": list(timed.departure_range[:2]),
-                "knife_edge": bool(timed.departure_range[1] - timed.departure_range[0] > KNIFE_EDGE_S),
+                "knife_edge": bool(timed.departure_range.knife_edge),
                 "measured_j": res.measured_energy_j,
                 "timed_j": timed.energy_j,
                 "expected_j": expected.energy_j,
@@ -253,7 +253,7 @@ def lossy_closed_loop(key: str, k: int, rng: np.random.Generator) -> dict:
 def _miss_row(c: dict, what: str) -> dict:
     return {
         "name": f"{c['net']}: {what} missing the drive by > {MISS_S:g} s: flagged knife edge, within the "
-        "plan's time range (goal: all)",
+        "plan's time range at 2 % pace error (goal: all)",
         "misses": c["misses"],
         "flagged": c["misses_flagged"],
         "within_range": c["misses_within_range"],
@@ -313,7 +313,7 @@ def run(quick: bool = False, pairs: int | None = None, trips: int | None = None,
         )
         rows.append(
             {
-                "name": f"{c['net']}: knife-edge plans (time range > 5 s within the timing uncertainty)",
+                "name": f"{c['net']}: knife-edge plans (time moves > 5 s within 1.5 s + 0.5 % of the drive)",
                 "trips": c["knife_edge_trips"],
                 "max_abs_pct_of_the_others": 100 * c["max_abs_energy_error_not_knife_edge"],
             }

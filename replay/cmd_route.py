@@ -262,7 +262,6 @@ def _single_ends(args: argparse.Namespace):
 
 def _model(args: argparse.Namespace):
     """The model to route with and where it came from (--model, --vehicle's fit, or the shipped one)."""
-    from gbe_filters.errors import CommandError
     from gbe_filters.model.greybox import GreyBoxModel
     from gbe_filters.router.defaults import default_model
 
@@ -270,11 +269,9 @@ def _model(args: argparse.Namespace):
     if args.model:
         model, source = GreyBoxModel.load(args.model), args.model
         if vehicle is not None:
-            from .config import vehicle_model_spec
+            from .config import check_model_vehicle
 
-            want = vehicle_model_spec(vehicle).name
-            if model.vehicle.name != want:
-                raise CommandError(f"--model {args.model} is of vehicle {model.vehicle.name!r}, not {want!r}")
+            check_model_vehicle(model, vehicle, args.model)
         return model, source
     if vehicle is not None:
         from .config import fitted_vehicle_model

@@ -276,11 +276,9 @@ def build_online(args: argparse.Namespace):
     if args.model:
         model = GreyBoxModel.load(args.model)
         if vehicle is not None:
-            from gbe_filters.errors import CommandError
+            from .config import check_model_vehicle
 
-            want = _vehicle_spec(args).name
-            if model.vehicle.name != want:
-                raise CommandError(f"--model {args.model} is of vehicle {model.vehicle.name!r}, not {want!r}")
+            check_model_vehicle(model, vehicle, args.model)
     elif vehicle is not None:
         from .config import fitted_vehicle_model
 

@@ -96,11 +96,7 @@ class ReplayConfig:
             fields, state = read_model_and_state(self.model)
             model = GreyBoxModel(**fields)
             if self.vehicle is not None:
-                want = vehicle_model_spec(self.vehicle)
-                if model.vehicle.name != want.name:
-                    raise InputError(
-                        f"model {self.model} is of vehicle {model.vehicle.name!r}, not {want.name!r}"
-                    )
+                check_model_vehicle(model, os.fspath(self.vehicle), self.model)
             return model, state
         if self.vehicle is not None:
             return fitted_vehicle_model(os.fspath(self.vehicle)), None
@@ -122,6 +118,26 @@ class ReplayConfig:
 def _vehicle_key(vehicle: str | os.PathLike) -> str:
     s = os.fspath(vehicle)
     return os.path.abspath(s) if os.path.exists(s) else s
+
+
+def check_model_vehicle(model: Any, vehicle: str, model_path: str | os.PathLike) -> None:
+    """Refuse (InputError) a model that is not of ``vehicle`` (``--vehicle`` with ``--model``): another name,
+    or the same name describing another car (:meth:`~gbe_filters.model.vehicle.Vehicle.differences`: an
+    edited vehicle file, a preset of another version), named field by field."""
+    want = vehicle_model_spec(vehicle)
+    got = model.vehicle
+    if got.name != want.name:
+        raise InputError(f"--model {os.fspath(model_path)} is of vehicle {got.name!r}, not {want.name!r}")
+    diff = want.differences(got, identified=vehicle.startswith("fastsim:"))
+    if diff:
+        shown = ", ".join(
+            f"{k} {getattr(got, k, '?')!r} in the model, {getattr(want, k, '?')!r} in {vehicle}"
+            for k in diff[:3]
+        )
+        raise InputError(
+            f"--model {os.fspath(model_path)} is of another {want.name!r} than --vehicle {vehicle}: {shown}"
+            + (f" (and {len(diff) - 3} more)" if len(diff) > 3 else "")
+        )
 
 
 def vehicle_model_spec(vehicle: str | os.PathLike) -> Any:

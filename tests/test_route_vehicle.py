@@ -113,3 +113,48 @@ def test_sumo_vehicle_options_that_contradict_are_refused(capsys):
     assert code == 2 and "is of vehicle 'paper', not 'leaf-ze1-62'" in err
     code, _, err = gbe(capsys, "sumo", "--vehicle", "leaf-ze1-62", "--plant", "fastsim")
     assert code == 2 and "give --vehicle fastsim:NAME" in err
+
+
+def test_vehicle_with_model_compares_the_car_not_only_its_name(tmp_path, capsys, monkeypatch):
+    """An edited vehicle file of the same name is another car: replay, route and sumo refuse the model."""
+    from importlib import resources
+
+    monkeypatch.setenv("GBE_CACHE_DIR", str(tmp_path / "cache"))
+    src = resources.files("gbe_filters.data").joinpath("vehicles/zoe-ze50.toml").read_text()
+    car, heavier = tmp_path / "car.toml", tmp_path / "heavier.toml"
+    car.write_text(src)
+    heavier.write_text(src.replace("kerb_kg = 1577.0", "kerb_kg = 1650.0", 1))
+    model = tmp_path / "m.json"
+    fitted_vehicle_model.cache_clear()
+    fitted_vehicle_model(str(car)).save(model)
+    code, out, err = gbe(capsys, "route", "--vehicle", car, "--model", model, "--json")
+    assert code == 0, err  # the same car: accepted
+    for argv in (
+        ["route", "--vehicle", heavier, "--model", model],
+        ["sumo", "--vehicle", heavier, "--model", model, "--steps", "10"],
+    ):
+        code, _, err = gbe(capsys, *argv)
+        assert (
+            code == 2
+            and "is of another 'zoe-ze50'" in err
+            and "kerb_mass_kg 1577.0 in the model, 1650.0" in err
+        )
+    log = resources.files("gbe_filters.data").joinpath("sample_drive.log.gz")
+    code, _, err = gbe(capsys, "replay", log, "--profile", "gbe-sim", "--vehicle", heavier, "--model", model)
+    assert code == 2 and "kerb_mass_kg" in err
+    fitted_vehicle_model.cache_clear()
+
+
+def test_a_learnt_device_law_is_not_a_different_car():
+    from dataclasses import replace
+
+    from gbe_filters.model.device import DeviceLaw
+    from gbe_filters.model.hvac import HvacLaw
+    from gbe_filters.model.vehicle_file import resolve_vehicle
+
+    law = DeviceLaw(setpoint_c=21.0, temperature_coeffs=(70.0, 0.0, 60.0, 0.0))
+    v = resolve_vehicle("leaf-ze1-62").with_changes(device=law, hvac=HvacLaw("none"))
+    learnt = v.with_changes(device=replace(v.device, temperature_coeffs=(1.0, 2.0, 3.0, 4.0)))
+    assert v.differences(learnt) == []
+    assert v.differences(v.with_changes(cd=v.cd * 1.1)) == ["cd"]
+    assert v.differences(v.with_changes(eta_regen=0.5), identified=True) == []

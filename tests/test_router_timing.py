@@ -228,10 +228,12 @@ def test_router_timed_route_books_the_device_power_over_the_drive():
     # the spread: at 40 s the car meets the green well inside it; at 46 s it arrives as the light turns
     calm, edge = router.timed(route, 40.0), router.timed(route, 46.0)
     assert calm.departure_range[1] - calm.departure_range[0] < 0.5
-    lo, hi, e_lo, e_hi, spread, far = edge.departure_range
+    lo, hi, e_lo, e_hi, spread, far, knife = edge.departure_range
     assert spread == 1.5 and lo <= edge.time_s <= hi and hi - lo > 30.0 and e_hi > e_lo
     assert far == pytest.approx(1.5 + 0.02 * edge.time_s)  # the pace error grows with the drive
-    assert edge.to_dict()["departure"]["knife_edge"] and not calm.to_dict()["departure"]["knife_edge"]
+    assert (
+        knife and edge.to_dict()["departure"]["knife_edge"] and not calm.to_dict()["departure"]["knife_edge"]
+    )
     assert router.timed(route, 46.0, spread_s=0.0, drift=0.0).departure_range is None
     # a light switching within the pace error of a long drive is caught though the departure is exact
     assert router.timed(route, 46.0, spread_s=0.0).departure_range[1] - lo > 30.0

@@ -292,6 +292,26 @@ class Vehicle:
         hv = self.hvac.law if self.hvac.law in ("eq11", "table1") else "eq11"
         return VehicleParams(self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv)
 
+    def differences(self, other: Vehicle, identified: bool = False) -> list[str]:
+        """The fields in which ``other`` describes another car than this one (empty: the same car).
+
+        Compared: every field of :meth:`to_dict` but ``source`` and ``description`` (where a description
+        came from), and but what a model learns or identifies on purpose: the device law's
+        ``temperature_coeffs`` (learnt online from measured HVAC rows).  ``identified=True`` (a FASTSim
+        record, whose drivetrain, HVAC law and warm-up :func:`~gbe_filters.fit.training.fit_model`
+        identifies from the plant's runs) leaves out ``eta_traction``, ``eta_regen``,
+        ``rotational_mass_factor``, ``hvac``, ``device`` and ``warmup`` too.
+        """
+        skip = {"source", "description"}
+        if identified:
+            skip |= {"eta_traction", "eta_regen", "rotational_mass_factor", "hvac", "device", "warmup"}
+        a, b = self.to_dict(), other.to_dict()
+        for d in (a, b):
+            dev = d.get("device")
+            if isinstance(dev, dict):
+                d["device"] = {k: v for k, v in dev.items() if k != "temperature_coeffs"}
+        return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k) != b.get(k))
+
     @property
     def k_aero(self) -> float:
         """0.5 C_D rho A (kg/m)."""

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -83,7 +84,7 @@ class Route:
     internal_below_model_speed: int = 0
     signal_wait_s: float = 0.0
     departure: TimedDrive | None = field(default=None, repr=False)
-    departure_range: tuple[float, float, float, float, float, float] | None = field(default=None, repr=False)
+    departure_range: DepartureRange | None = field(default=None, repr=False)
     speed_change_energy_j: float = 0.0
     parameter_std_j: float = float("nan")
 
@@ -131,7 +132,27 @@ the plan's (:meth:`Router.timed`): the plan's car keeps its speeds exactly, a ca
 does not (car-following, minor links, the driver) -- a 2 % pace error is 2 s per 100 s."""
 
 KNIFE_EDGE_S = 5.0
-"""A timed plan whose time moves more than this within its timing uncertainty is a knife edge."""
+"""A timed plan whose time moves more than this within :data:`KNIFE_DRIFT` is a knife edge."""
+
+KNIFE_DRIFT = 0.005
+"""The pace error within which a plan that changes is a knife edge: its time moves even if the drive
+keeps to the plan about as closely as SUMO's own car does (0.1-0.3 % of the time driven, measured in
+``bench_router_trips``), with a margin."""
+
+
+class DepartureRange(NamedTuple):
+    """What a timed plan may turn into (:meth:`Router.timed`): the (min, max) time and energy over its
+    timing uncertainty, that uncertainty (``spread_s`` departure, ``uncertainty_s`` at the last light),
+    and whether the plan is a knife edge (its time moves by more than :data:`KNIFE_EDGE_S` within
+    ``spread_s`` and a :data:`KNIFE_DRIFT` pace error)."""
+
+    time_lo_s: float
+    time_hi_s: float
+    energy_lo_j: float
+    energy_hi_j: float
+    spread_s: float
+    uncertainty_s: float
+    knife_edge: bool
 
 
 def _check_drift(x: object) -> float:
@@ -140,15 +161,15 @@ def _check_drift(x: object) -> float:
     return float(x)
 
 
-def _range_dict(span: tuple[float, float, float, float, float, float] | None) -> dict:
+def _range_dict(span: DepartureRange | None) -> dict:
     if span is None:
         return {}
     return {
-        "spread_s": span[4],
-        "timing_uncertainty_s": span[5],
-        "time_range_s": [span[0], span[1]],
-        "energy_range_j": [span[2], span[3]],
-        "knife_edge": bool(span[1] - span[0] > KNIFE_EDGE_S),
+        "spread_s": span.spread_s,
+        "timing_uncertainty_s": span.uncertainty_s,
+        "time_range_s": [span.time_lo_s, span.time_hi_s],
+        "energy_range_j": [span.energy_lo_j, span.energy_hi_j],
+        "knife_edge": bool(span.knife_edge),
     }
 
 
@@ -587,9 +608,11 @@ class Router:
         as the last one may be.  A drive counts where a light's outcome changes (the car stops in one
         and not the other, or waits longer or shorter than the shift explains); a light it stops at
         either way only absorbs the shift, which is no change of the trip's time.
-        :attr:`Route.departure_range` holds the (min, max) time and energy over the plan and those
-        drives, ``spread_s`` and ``D`` (None when both are 0); the JSON's ``knife_edge`` is true when the
-        time range is wider than :data:`KNIFE_EDGE_S`.
+        :attr:`Route.departure_range` (a :class:`DepartureRange`) holds the (min, max) time and energy
+        over the plan and those drives, ``spread_s`` and ``D`` (None when both are 0), and
+        ``knife_edge``: the time moves by more than :data:`KNIFE_EDGE_S` already within ``spread_s`` and
+        a :data:`KNIFE_DRIFT` pace error (drives at ``spread_s + KNIFE_DRIFT * T``), a plan likely to
+        change even in a simulation that follows it closely.
         """
         t0 = _seconds(depart_s, "depart_s", MAX_DEPART_S)
         spread = _seconds(spread_s, "spread_s", 600.0)
@@ -628,8 +651,10 @@ class Router:
         span = None
         far = spread + float(drift) * td.time_s
         if far > 0:
+            near = spread + min(KNIFE_DRIFT, float(drift)) * td.time_s
             times, energies = [td.time_s], [float(e.sum())]
-            for off in sorted({-spread, spread, -far, far} - {0.0}):
+            knife = False
+            for off in sorted({-spread, spread, -near, near, -far, far} - {0.0}):
                 d, x = run(t0 + off)
                 # a light the car stops at either way only absorbs the shift (a longer or shorter wait):
                 # the outcome changes where the car stops in one drive and not the other, or waits longer
@@ -637,9 +662,11 @@ class Router:
                 dw = d.wait_s - td.wait_s
                 changed = (d.stopped != td.stopped) | (np.abs(dw) > abs(off) + 1.0)
                 if np.any(changed):
-                    times.append(d.time_s - float(dw[~changed].sum()))
+                    t_off = d.time_s - float(dw[~changed].sum())
+                    times.append(t_off)
                     energies.append(float(x.sum()))
-            span = (min(times), max(times), min(energies), max(energies), spread, far)
+                    knife |= abs(off) <= near * (1 + 1e-12) and abs(t_off - td.time_s) > KNIFE_EDGE_S
+            span = DepartureRange(min(times), max(times), min(energies), max(energies), spread, far, knife)
         gravity = float((c.kappa[route.index] * net.dz[route.index]).sum())
         lossless_dev = e_model - e_dev + td.segment_device_j
         assert td.segment_time_s is not None  # drive() always sets it
