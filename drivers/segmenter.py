@@ -37,6 +37,41 @@ dropped before integration and counted (``samples_out_of_range``), and
 ``max_gap_s`` long) crosses at most ``150 m/s * max_gap_s / segment_m``
 segment boundaries whatever the values.
 
+Sampling variance of the measured energy (``Segment.sampling_var_j2``): the
+trapezoid of instantaneous power samples is itself an estimate of the energy,
+whose error grows with the spacing of the samples and the power's variation
+between them (on LeafSpy's rows, 4-14 s apart, it is a large part of a 500 m
+segment's scatter).  Its variance is the *estimation variance* of a line
+integral from point samples (geostatistics: Matheron; Journel & Huijbregts,
+*Mining Geostatistics*, ch. III): for a process with stationary increments and
+variogram ``gamma(u) = 1/2 E[(P(t + u) - P(t))^2]``, the error of the
+trapezoid over one interval of length ``h`` has the variance
+
+    Var(e) = 2 int_0^h u gamma(u) du - h^2 gamma(h) / 2                  (S1)
+
+(0 for a linear power, ``h^2 gamma / 2`` for power uncorrelated at the
+spacing, ``D h^3 / 12`` for a random walk).  For a power-law variogram
+``gamma(u) = A u^beta`` (a fractional Brownian motion, ``0 <= beta <= 2``)
+it is ``c(beta) h^2 gamma(h)`` with
+
+    c(beta) = (2 - beta) / (2 (beta + 2))                                (S2)
+
+The segment's own samples give both: ``gamma(h_i)`` by the interval's squared
+increment ``(P_i - P_(i-1))^2 / 2`` (the successive-difference estimator of
+systematic sampling) and ``beta`` by the ratio of the mean squared lag-2 and
+lag-1 increments, ``beta = ln(m_2 / m_1) / (mean ln span_2 - mean ln span_1)``
+(``ln 2`` for even spacing), clipped to [0, 2]; where it cannot be estimated
+(no lag-2 pair, no variation) ``beta = 0`` (the largest ``c`` of a
+non-decreasing variogram).  Summed over the segment's intervals, the errors
+taken as independent between intervals::
+
+    sampling_var_j2 = c(beta) sum_i h_i^2 (P_i - P_(i-1))^2 / 2          (S3)
+
+An interval split at a segment boundary gives each side its share of the
+interval's terms in proportion to time.  Dense samples give a negligible
+variance (10 Hz: ``h = 0.1 s``), two samples 10 s apart across a power step a
+large one.  Nothing here is fitted to any vehicle or logger.
+
 The battery's state of charge (``Telemetry.soc_pct``, NaN where unknown; a
 value outside 0-100 % is taken as unknown, never as a reason to drop the
 sample) is carried per sample to the trace model, where it tapers the
@@ -107,6 +142,56 @@ SOC_RANGE_PCT = (0.0, 100.0)
 
 N_COLUMNS = 10
 """Columns of the sample matrix: t, v, P, T, m, grade, wind, device power, state of charge, cabin temperature."""
+
+N_SAMPLING = 7
+"""Per-interval sums behind a segment's sampling variance (S3): h^2 dP^2 / 2; lag-1 dP^2, count, ln h; lag-2
+squared increment, count, ln span."""
+
+
+def sampling_c(beta: float) -> float:
+    """``c(beta) = (2 - beta) / (2 (beta + 2))`` (S2): trapezoid error variance per ``h^2 gamma(h)``.
+
+    Parameters
+    ----------
+    beta : float
+        Exponent of a power-law variogram ``gamma(u) = A u^beta``, clipped to [0, 2].
+
+    Returns
+    -------
+    float
+        1/2 for a power uncorrelated at the sample spacing (``beta = 0``), 1/6 for a random walk
+        (``beta = 1``), 0 for a smooth (linear) power (``beta = 2``).
+    """
+    b = min(max(float(beta), 0.0), 2.0)
+    return (2.0 - b) / (2.0 * (b + 2.0))
+
+
+def sampling_variance(sums: np.ndarray | list[float]) -> float:
+    """A segment's sampling variance (J^2) from its per-interval sums (see the module docstring, S1-S3).
+
+    Parameters
+    ----------
+    sums : array of :data:`N_SAMPLING` floats
+        Over the segment's intervals: ``sum h^2 dP^2 / 2``; ``sum dP^2``, the number of intervals with
+        ``h > 0`` and ``sum ln h`` over them; ``sum (P_i - P_(i-2))^2``, the number of such lag-2 pairs and
+        ``sum ln (h_i + h_(i-1))`` over them.
+
+    Returns
+    -------
+    float
+        ``c(beta) sum h^2 dP^2 / 2`` with ``beta`` from the lag-2 / lag-1 ratio (0 where it cannot be estimated).
+    """
+    q, s1, n1, l1, s2, n2, l2 = (float(x) for x in sums)
+    if not (q > 0.0 and math.isfinite(q)):
+        return 0.0
+    beta = 0.0
+    if n1 > 0.0 and n2 > 0.0 and s1 > 0.0 and s2 > 0.0:
+        dl = l2 / n2 - l1 / n1
+        if dl > 1e-9:
+            beta = math.log((s2 / n2) / (s1 / n1)) / dl
+    if not math.isfinite(beta):
+        beta = 0.0
+    return sampling_c(beta) * q
 
 
 @dataclass(frozen=True)
@@ -185,6 +270,10 @@ class Segmenter:
         self._cum = np.zeros(len(_Q))  # running integrals (since the last rebase)
         self._base = np.zeros(len(_Q))  # the integrals before the last rebase (totals = base + running)
         self._cum2 = np.zeros(N_TRACE + 1 if self.trace is not None else 0)  # trace integrals + measured time
+        self._cumq = np.zeros(N_SAMPLING)  # running sums behind the sampling variance (S3)
+        self._pp: tuple[float, float] | None = (
+            None  # (t, P) of the sample before the last, same gap-free stretch
+        )
         self._seg: dict | None = None  # start of the segment in progress
         self._scratch: tuple[np.ndarray, np.ndarray] | None = None  # trace work buffers, reused across chunks
         self._warm: tuple[float, float] | None = None  # cabin warm-up of the trip: (start time, energy J)
@@ -213,9 +302,11 @@ class Segmenter:
             self._seg["cum"] = self._seg["cum"] - self._cum
             if "cum2" in self._seg:
                 self._seg["cum2"] = self._seg["cum2"] - self._cum2
+            self._seg["cumq"] = self._seg["cumq"] - self._cumq
         self._base = self._base + self._cum
         self._cum = np.zeros_like(self._cum)
         self._cum2 = np.zeros_like(self._cum2)
+        self._cumq = np.zeros_like(self._cumq)
 
     def partial(self) -> dict[str, float]:
         """Distance and energy of the segment in progress (part of the totals)."""
@@ -260,9 +351,13 @@ class Segmenter:
             x = x[inside]
             if len(x) == 0:
                 return []
+        pp = self._pp  # the sample before x[0] (the carried one) in its stretch: lag-2 pairs across chunks
         if self._prev is not None:
             x = np.concatenate([self._prev[None, :], x])
-        else:  # the stream's first sample: a trip starts (warm-up from the cabin's logged temperature)
+        else:
+            pp = (
+                None  # the stream's first sample: a trip starts (warm-up from the cabin's logged temperature)
+            )
             self._begin_warmup(x[0], parked=False)
         out: list[Segment] = []
         dt = np.diff(x[:, 0])
@@ -278,7 +373,7 @@ class Segmenter:
             if hi - lo >= 1:
                 if self._seg is None:
                     self._start(x[lo])
-                self._run(x[lo:hi], out)
+                self._run(x[lo:hi], out, pp if lo == 0 else None)
             if c is not None:  # interval c -> c+1 is a gap
                 self.counts.gaps += 1
                 self.counts.gap_s += float(dt[c]) if np.isfinite(dt[c]) else 0.0
@@ -287,6 +382,7 @@ class Segmenter:
                 self._seg = None
                 lo = c + 1
         self._prev = x[-1].copy()
+        self._pp = (float(x[-2, 0]), float(x[-2, 2])) if len(x) >= 2 and not gap[-1] else None
         return out
 
     # -- internals ------------------------------------------------------------
@@ -349,17 +445,32 @@ class Segmenter:
 
     def _start(self, s: np.ndarray) -> None:
         v = float(s[1])
-        self._seg = {"cum": self._cum.copy(), "t": float(s[0]), "v": v, "vmin": v, "vmax": v}
+        self._seg = {
+            "cum": self._cum.copy(),
+            "cumq": self._cumq.copy(),
+            "t": float(s[0]),
+            "v": v,
+            "vmin": v,
+            "vmax": v,
+        }
         if self.trace is not None:
             self._seg["cum2"] = self._cum2.copy()
 
-    def _run(self, x: np.ndarray, out: list[Segment]) -> None:
-        """Integrate samples x[0..K] (x[0] already accounted as a sample) without gaps."""
+    def _run(self, x: np.ndarray, out: list[Segment], pp: tuple[float, float] | None = None) -> None:
+        """Integrate samples x[0..K] (x[0] already accounted as a sample) without gaps.
+
+        ``pp``: (t, P) of the sample before x[0] in the same gap-free stretch (None: x[0] starts it).
+        """
         if len(x) < 2:
             return
         cfg = self.config
         t, v, p = x[:, 0], x[:, 1], x[:, 2]
         dt = np.diff(t)
+        Z = _sampling_terms(t, p, dt, pp)  # per interval (N_SAMPLING, K)
+        cumq = np.empty((N_SAMPLING, len(t)))
+        cumq[:, 0] = self._cumq
+        cumq[:, 1:] = Z
+        np.cumsum(cumq, axis=1, out=cumq)  # sequential along time: chunk-invariant
         r = np.maximum(-p, 0.0)
         # quantities in rows (8, K + 1): the running sums are contiguous (a column-wise cumsum is 5x slower)
         Y = np.stack((v, p, r, np.ones_like(t), x[:, 3], x[:, 4], x[:, 5], x[:, 6]))
@@ -410,8 +521,9 @@ class Segmenter:
             at_b2 = (
                 None if cum2 is None else cum2[j - 1] + cast(np.ndarray, rates)[:, j - 1] * alpha
             )  # set with cum2
-            self._emit(seg, at_b, v_b, vmin, vmax, out, at_b2)
-            seg = {"cum": at_b, "t": t_b, "v": v_b, "vmin": v_b, "vmax": v_b}
+            at_bq = cumq[:, j - 1] + Z[:, j - 1] * alpha  # the split interval's terms in proportion to time
+            self._emit(seg, at_b, v_b, vmin, vmax, out, at_b2, at_bq)
+            seg = {"cum": at_b, "cumq": at_bq, "t": t_b, "v": v_b, "vmin": v_b, "vmax": v_b}
             if at_b2 is not None:
                 seg["cum2"] = at_b2
             first = j
@@ -421,6 +533,7 @@ class Segmenter:
             seg["vmax"] = max(seg["vmax"], float(rest.max()))
         self._seg = seg
         self._cum = cum[:, -1].copy()
+        self._cumq = cumq[:, -1].copy()
         if cum2 is not None:
             self._cum2 = cum2[-1].copy()
 
@@ -441,9 +554,11 @@ class Segmenter:
         vmax: float,
         out: list[Segment],
         end2: np.ndarray | None = None,
+        endq: np.ndarray | None = None,
     ) -> None:
         cfg = self.config
         d = end - seg["cum"]
+        qvar = sampling_variance(endq - seg["cumq"]) if endq is not None else 0.0
         dist, e_batt, regen, dur = (float(x) for x in d[:4])
         temp, mass, grade, wind = (float(x) / dur if dur > 0 else math.nan for x in d[4:8])
         speed = dist / dur if dur > 0 else math.nan
@@ -496,6 +611,7 @@ class Segmenter:
                 t_start=seg["t"],
                 regen_j=regen,
                 steady=reason is None,
+                sampling_var_j2=qvar,
                 **trace,
             )
         )
@@ -505,7 +621,11 @@ class Segmenter:
         """Plain-number state (JSON round-trips exactly)."""
         seg = None
         if self._seg is not None:
-            seg = {**self._seg, "cum": [float(x) for x in self._seg["cum"]]}
+            seg = {
+                **self._seg,
+                "cum": [float(x) for x in self._seg["cum"]],
+                "cumq": [float(x) for x in self._seg["cumq"]],
+            }
             if "cum2" in self._seg:
                 seg["cum2"] = [float(x) for x in self._seg["cum2"]]
         return {
@@ -513,6 +633,8 @@ class Segmenter:
             "cum": [float(x) for x in self._cum],
             "base": [float(x) for x in self._base],
             "cum2": [float(x) for x in self._cum2],
+            "cumq": [float(x) for x in self._cumq],
+            "pp": None if self._pp is None else list(self._pp),
             "seg": seg,
             "counts": asdict(self.counts),
             "warm": None if self._warm is None else list(self._warm),
@@ -540,8 +662,18 @@ class Segmenter:
                 f"segmenter state has {cum2.size} trace integrals, this segmenter {self._cum2.size}"
             )
         self._cum2 = cum2
+        # a state from before the sampling variance: its sums start now (the segment in progress: from here)
+        self._cumq = np.array(d.get("cumq", np.zeros(N_SAMPLING)), dtype=float)
+        if self._cumq.shape != (N_SAMPLING,):
+            raise ValueError(
+                f"segmenter state has {self._cumq.size} sampling sums, this segmenter {N_SAMPLING}"
+            )
+        pp = d.get("pp")
+        self._pp = None if pp is None else (float(pp[0]), float(pp[1]))
         seg = d["seg"]
         self._seg = None if seg is None else {**seg, "cum": np.array(seg["cum"], dtype=float)}
+        if self._seg is not None:
+            self._seg["cumq"] = np.array(self._seg.get("cumq", self._cumq), dtype=float)
         if self._seg is not None and "cum2" in self._seg:
             self._seg["cum2"] = _with_law_rows(np.array(self._seg["cum2"], dtype=float), self._cum2.size)
         c = d["counts"]
@@ -566,6 +698,38 @@ def _with_law_rows(cum2: np.ndarray, size: int) -> np.ndarray:
     if size and cum2.size == size - _LAW_ROWS:
         return np.concatenate([cum2[: LAW.start], np.zeros(_LAW_ROWS), cum2[LAW.start :]])
     return cum2
+
+
+def _sampling_terms(
+    t: np.ndarray, p: np.ndarray, dt: np.ndarray, pp: tuple[float, float] | None
+) -> np.ndarray:
+    """Per interval of the gap-free samples (t, p), the :data:`N_SAMPLING` terms of the sampling variance (S3).
+
+    Rows: ``h^2 dP^2 / 2``; ``dP^2``, 1 and ``ln h`` where ``h > 0``; ``(P_i - P_(i-2))^2``, 1 and
+    ``ln (h_i + h_(i-1))`` where both intervals are ``> 0`` (the first interval's pair uses ``pp``, the
+    sample before ``t[0]``, when there is one).
+    """
+    dp = np.diff(p)
+    pos = dt > 0.0
+    Z = np.zeros((N_SAMPLING, len(dt)))
+    Z[0] = 0.5 * dt * dt * dp * dp
+    Z[1] = np.where(pos, dp * dp, 0.0)
+    Z[2] = pos
+    Z[3] = np.log(np.where(pos, dt, 1.0))
+    d2 = np.empty(len(dt))
+    h0 = np.empty(len(dt))  # the interval before each interval
+    d2[1:] = p[2:] - p[:-2]
+    h0[1:] = dt[:-1]
+    if pp is not None:
+        d2[0] = p[1] - pp[1]
+        h0[0] = t[0] - pp[0]
+    else:
+        d2[0], h0[0] = 0.0, 0.0
+    ok = pos & (h0 > 0.0)
+    Z[4] = np.where(ok, d2 * d2, 0.0)
+    Z[5] = ok
+    Z[6] = np.log(np.where(ok, dt + h0, 1.0))
+    return Z
 
 
 def segment_telemetry(

@@ -51,6 +51,7 @@ CSV_COLUMNS = (
     "innovation_j",
     "predicted_std_j",
     "parameter_std_j",
+    "sampling_std_j",
     "regen_j",
     "known_j",
     "device_j",
@@ -228,9 +229,9 @@ class OnlineTracker:
 
         An error shared along a whole trip (traffic, wind, tyres, the driver) is neither parameter
         uncertainty nor independent segment noise.  Over the finished trips
-        ``sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter
-        and noise variance, M measured): energy-weighted, so that a short trip whose net energy is near 0
-        cannot dominate it; 0 before two trips were finished.
+        ``sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter,
+        noise and sampling variance, M measured): energy-weighted, so that a short trip whose net energy is
+        near 0 cannot dominate it; 0 before two trips were finished.
         """
         n, p2 = self.structure["trips"], self.structure["sum_p2"]
         return self.structure["sum_excess"] / p2 if n >= 2 and p2 > 0 else 0.0
@@ -447,6 +448,7 @@ class OnlineTracker:
             "innovation_j": meas - pred,
             "predicted_std_j": math.sqrt(total_var) if total_var >= 0 else math.nan,
             "parameter_std_j": math.sqrt(var) if var >= 0 else math.nan,
+            "sampling_std_j": math.sqrt(up.sampling_var_j2) if up.sampling_var_j2 >= 0 else math.nan,
             "regen_j": seg.regen_j,
             "known_j": seg.known_j,
             "device_j": seg.device_j,

@@ -31,6 +31,19 @@ default with ``imm``) learns the relative scatter online with Student-t
 outlier weighting, ``"fixed"`` keeps ``noise_rel`` (the former 1 %, the
 default of the paper's estimators).
 
+A segment that knows the sampling variance ``q`` of its own measurement
+(``Segment.sampling_var_j2``: the trapezoid of sparse power samples,
+:mod:`gbe_filters.drivers.segmenter`) adds it to the *predictive* variance of
+the measured energy, ``var(P) + r + q`` (:attr:`SegmentUpdate.predictive_var_j2`,
+and summed over a trip's segments in :meth:`OnlineModel.segment_terms`); the
+update's variance stays the learnt noise's ``r``.  Measured on the shared real
+drives (Leaf at LeafSpy's 4-14 s rows, the i3 cut to 5 s rows): with ``q`` in
+the update's variance the segments of high power variation -- which the model
+under-predicts -- count less and every trip-ahead prediction moved low (bias
+-4 to -7 %); learning the noise net of ``q`` left the low-``q`` segments'
+interval too narrow; the predictive variance with ``q`` on top of the noise
+learnt as before covered the segments' 90 % interval 91-94 % (83-85 % without).
+
 Two update paths (:class:`OnlineConfig`)
 ----------------------------------------
 ``update_path="direct"`` (default, live streaming)
@@ -56,6 +69,7 @@ import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
+from functools import partial
 from typing import Any, NamedTuple, TypedDict, cast
 
 import numpy as np
@@ -312,6 +326,9 @@ class SegmentUpdate:
         The learnt segment noise's variance for this segment (J^2, the noise model's before it learnt from
         the segment; NaN where not computed): :attr:`predictive_var_j2` is the variance of the *measured*
         energy the prediction is for.
+    sampling_var_j2 : float
+        The segment's own sampling variance (J^2, ``Segment.sampling_var_j2``; 0 where unknown or where the
+        caller gave the noise variance): what the measurement adds by being a trapezoid of samples.
     reason : str or None
         Skip or rejection reason.
     extrapolated : bool
@@ -335,11 +352,12 @@ class SegmentUpdate:
     n_refits: int = 0
     result: Any = None
     noise_var_j2: float = math.nan
+    sampling_var_j2: float = 0.0
 
     @property
     def predictive_var_j2(self) -> float:
-        """Variance of the measured energy predicted (J^2): parameter uncertainty plus the segment noise."""
-        return self.predicted_var_j2 + self.noise_var_j2
+        """Variance of the measured energy predicted (J^2): parameter uncertainty, segment noise, sampling."""
+        return self.predicted_var_j2 + self.noise_var_j2 + self.sampling_var_j2
 
     @property
     def accepted(self) -> bool:
@@ -644,6 +662,9 @@ class OnlineModel:
     def segment_terms(self, seg: Segment) -> tuple[str, np.ndarray, float, float] | None:
         """A segment's prediction as terms that add up over a trip: (regime, regressor, offset J, noise variance J^2).
 
+        The noise variance is the learnt segment noise's plus the segment's own sampling variance
+        (``Segment.sampling_var_j2``): a trip's measured energy is the sum of its segments' measurements.
+
         ``regressor`` is the estimator's regressor times the segment's distance scale, so that the trip's
         energy is ``sum over regimes est.predict(sum of regressors)[0] + sum of offsets`` and its
         parameter variance ``est.predict(sum of regressors)[1]`` -- the segments' parameter errors are
@@ -661,6 +682,7 @@ class OnlineModel:
         nvar = (
             float(self.noise.variance(float(mean) + offset, float(var), math.nan, gross)) * p.scale * p.scale
         )
+        nvar += _sampling_var(seg)  # a trip's measured energy is the sum of its segments' measurements
         return regime, np.asarray(phi, dtype=float) * p.scale, offset * p.scale, nvar
 
     def predict_sum(
@@ -812,54 +834,37 @@ class OnlineModel:
         nvar = (
             float(r_unit) * scale * scale
         )  # the segment noise the measurement carries (before it is learnt)
+        qvar = _sampling_var(seg) if noise_var is None else 0.0  # the measurement's own sampling variance
         if update:
             self._learn_law(seg)
         extrap = reason in EXTRAPOLATION_REASONS
         if extrap and update:
             self.n_extrapolated += 1
+        made = partial(
+            SegmentUpdate,
+            regime=regime,
+            measured_j=meas,
+            predicted_j=pred,
+            predicted_var_j2=pvar,
+            extrapolated=extrap,
+            noise_var_j2=nvar,
+            sampling_var_j2=qvar,
+        )
         if not update:
-            return SegmentUpdate(
-                "predicted", regime, meas, pred, pvar, extrapolated=extrap, noise_var_j2=nvar
-            )
+            return made("predicted")
         if reason is not None and not (extrap and self.config.update_outside_ranges):
             self.skipped[reason] += 1
-            return SegmentUpdate("skipped", regime, meas, pred, pvar, reason, extrap, noise_var_j2=nvar)
+            return made("skipped", reason=reason)
         y_unit = meas / scale - offset
         if self.config.update_path == "paper":  # Kriging refits beta of mean-speed points (the paper's S3-S5)
             n_fits, sat, used = self._paper.collect(vals, meas / scale, self.estimators, self.regime_of)
             self.n_updated += used
-            return SegmentUpdate(
-                "buffered", regime, meas, pred, pvar, None, extrap, sat, n_fits, noise_var_j2=nvar
-            )
+            return made("buffered", saturated=sat, n_refits=n_fits)
         res = self._update(regime, est, phi, y_unit, mean, float(var), noise_var, offset, gross)
         if not res.accepted:
-            return SegmentUpdate(
-                "rejected",
-                regime,
-                meas,
-                pred,
-                pvar,
-                getattr(res, "reason", None) or "rejected",
-                extrap,
-                False,
-                0,
-                res,
-                nvar,
-            )
+            return made("rejected", reason=getattr(res, "reason", None) or "rejected", result=res)
         self.n_updated += 1
-        return SegmentUpdate(
-            "updated",
-            regime,
-            meas,
-            pred,
-            pvar,
-            None,
-            extrap,
-            bool(getattr(res, "saturated", False)),
-            0,
-            res,
-            nvar,
-        )
+        return made("updated", saturated=bool(getattr(res, "saturated", False)), result=res)
 
     def _update(
         self,
@@ -877,7 +882,8 @@ class OnlineModel:
 
         ``mean``/``var``: the prediction of the unit-distance energy before the update (``offset``
         included; ``y_unit`` is the measurement without it, as the estimator sees it); ``gross``:
-        a trace-integrated segment's gross energy (noise scale).
+        a trace-integrated segment's gross energy (noise scale).  The segment's sampling variance is not
+        part of ``r`` (module docstring, *Measurement noise*).
         """
         r = self.noise.variance(mean, var, y_unit + offset, gross) if noise_var is None else noise_var
         res = est.update(phi, y_unit, r)
@@ -1163,6 +1169,15 @@ def _split(seg: Segment, scale: float) -> tuple | None:
     ):
         return None
     return (phi_r, *vals)
+
+
+def _sampling_var(seg: Segment) -> float:
+    """A segment's own sampling variance (J^2; 0 where it has none, or a non-finite or negative one)."""
+    try:
+        q = float(getattr(seg, "sampling_var_j2", 0.0))
+    except (TypeError, ValueError):
+        return 0.0
+    return q if q > 0.0 and math.isfinite(q) else 0.0
 
 
 def _energy(seg: Segment) -> float:

@@ -67,6 +67,11 @@ class Segment:
     law_measured_j : float
         The measured HVAC energy over the measured part (J; device energy less the vehicle's auxiliary
         power): what the law is learnt from.
+    sampling_var_j2 : float
+        Variance (J^2) of ``energy_j`` as an estimate of the true energy from the power's samples alone: the
+        trapezoid of instantaneous power samples misses what the power did between them
+        (:mod:`gbe_filters.drivers.segmenter`, S1-S3: the estimation variance of a line integral from point
+        samples, from the segment's own samples).  0 where unknown (a segment not made from samples).
     """
 
     distance_m: float
@@ -91,6 +96,7 @@ class Segment:
     law_regressor: tuple[float, ...] | None = None
     law_measured_regressor: tuple[float, ...] | None = None
     law_measured_j: float = 0.0
+    sampling_var_j2: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
