@@ -231,10 +231,16 @@ class OnlineTracker:
         uncertainty nor independent segment noise.  Over the finished trips
         ``sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter,
         noise and sampling variance, M measured): energy-weighted, so that a short trip whose net energy is
-        near 0 cannot dominate it; 0 before two trips were finished.
+        near 0 cannot dominate it; 0 before two trips were finished.  The next trip's error is predicted from
+        an estimate of ``n`` trips, not from the true ``sigma_s``: its predictive distribution is a Student-t
+        with ``n`` degrees of freedom, whose variance is ``sigma_s^2 n / (n - 2)`` (3 ``sigma_s^2`` while
+        ``n <= 3``) -- the empirical-Bayes inflation the segment noise uses (noise (N7)); it fades as trips
+        accumulate (1.13 after 17).
         """
         n, p2 = self.structure["trips"], self.structure["sum_p2"]
-        return self.structure["sum_excess"] / p2 if n >= 2 and p2 > 0 else 0.0
+        if n < 2 or not p2 > 0:
+            return 0.0
+        return self.structure["sum_excess"] / p2 * (n / (n - 2.0) if n > 3 else 3.0)
 
     def _close_ahead(self) -> None:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""

@@ -316,7 +316,8 @@ def test_each_trip_is_predicted_ahead_by_the_model_as_it_stood_before_it(capsys,
 
 
 def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys, trips):
-    """sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the finished trips (0 before two)."""
+    """sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the finished trips (0 before two), inflated as a
+    Student-t predictive of n trips: x n / (n - 2), x 3 while n <= 3 (here n = 2)."""
     code, out, err = run(capsys, *trips, *I3)
     assert code == 0, err
     t = json.loads(out)["trips"]
@@ -326,7 +327,7 @@ def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys
         for x in t[:2]
     )
     p2 = sum(x["predicted_ahead_j"] ** 2 for x in t[:2])
-    assert t[2]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(excess / p2, rel=1e-9, abs=1e-15)
+    assert t[2]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(3.0 * excess / p2, rel=1e-9, abs=1e-15)
 
 
 def test_a_damaged_online_state_is_a_one_line_error_naming_the_file(capsys, trips, tmp_path):
