@@ -51,6 +51,7 @@ CSV_COLUMNS = (
     "innovation_j",
     "predicted_std_j",
     "parameter_std_j",
+    "sampling_std_j",
     "regen_j",
     "known_j",
     "device_j",
@@ -228,12 +229,18 @@ class OnlineTracker:
 
         An error shared along a whole trip (traffic, wind, tyres, the driver) is neither parameter
         uncertainty nor independent segment noise.  Over the finished trips
-        ``sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter
-        and noise variance, M measured): energy-weighted, so that a short trip whose net energy is near 0
-        cannot dominate it; 0 before two trips were finished.
+        ``sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter,
+        noise and sampling variance, M measured): energy-weighted, so that a short trip whose net energy is
+        near 0 cannot dominate it; 0 before two trips were finished.  The next trip's error is predicted from
+        an estimate of ``n`` trips, not from the true ``sigma_s``: its predictive distribution is a Student-t
+        with ``n`` degrees of freedom, whose variance is ``sigma_s^2 n / (n - 2)`` (3 ``sigma_s^2`` while
+        ``n <= 3``) -- the empirical-Bayes inflation the segment noise uses (noise (N7)); it fades as trips
+        accumulate (1.13 after 17).
         """
         n, p2 = self.structure["trips"], self.structure["sum_p2"]
-        return self.structure["sum_excess"] / p2 if n >= 2 and p2 > 0 else 0.0
+        if n < 2 or not p2 > 0:
+            return 0.0
+        return self.structure["sum_excess"] / p2 * (n / (n - 2.0) if n > 3 else 3.0)
 
     def _close_ahead(self) -> None:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""
@@ -447,6 +454,7 @@ class OnlineTracker:
             "innovation_j": meas - pred,
             "predicted_std_j": math.sqrt(total_var) if total_var >= 0 else math.nan,
             "parameter_std_j": math.sqrt(var) if var >= 0 else math.nan,
+            "sampling_std_j": math.sqrt(up.sampling_var_j2) if up.sampling_var_j2 >= 0 else math.nan,
             "regen_j": seg.regen_j,
             "known_j": seg.known_j,
             "device_j": seg.device_j,
