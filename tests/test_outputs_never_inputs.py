@@ -3,6 +3,7 @@ one-line error (exit 2) before anything is written, and the input is kept byte f
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -147,3 +148,28 @@ def test_a_bad_gap_limit_is_blamed_on_the_gap_limit(capsys, tmp_path):
     log.write_text("x\n")
     code, _, err = gbe(capsys, "replay", log, "--profile", prof)
     assert code == 2 and "max_gap_s" in err and "max_speed_range" not in err
+
+
+def test_a_writer_killed_outright_leaves_a_temp_file_that_the_next_run_removes(tmp_path):
+    """gbe sumo --can-log x.gz under SIGKILL: its temp file (named with its pid) is gone after the next run."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    log = tmp_path / "x.log.gz"
+    cmd = [sys.executable, "-m", "gbe_filters.replay", "sumo", "--can-log", str(log), "--quiet"]
+    p = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob("x.log.gz.*.tmp")) and time.monotonic() < deadline and p.poll() is None:
+        time.sleep(0.05)
+    stale = list(tmp_path.glob("x.log.gz.*.tmp"))
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert len(stale) == 1 and stale[0].name.split(".")[3] == str(p.pid)  # x.log.gz.<pid>.<random>.tmp
+    assert stale[0].exists() and not log.exists()
+    alive = tmp_path / f"x.log.gz.{os.getpid()}.abc.tmp"  # a living writer's (this process) is never touched
+    alive.write_text("")
+    done = subprocess.run([*cmd, "--steps", "200"], cwd=tmp_path, capture_output=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert log.exists() and not stale[0].exists() and alive.exists()

@@ -2,7 +2,9 @@
 
 A crash, an exception or Ctrl-C in the middle never leaves a half-written
 output: either the old target (or none) or the complete new one exists.
-A target that exists but is not a regular file (a device such as
+A writer killed outright (SIGKILL) cannot remove its temp file; its name carries the writer's process
+id, and the next writer of the same target removes those whose process is gone
+(:func:`remove_stale_temps`).  A target that exists but is not a regular file (a device such as
 ``/dev/full``, a FIFO, a directory) is refused before anything is written
 (:func:`check_output`), and so is a target that is one of the run's inputs
 (same file, by device and inode), so an output can never replace an input.
@@ -78,6 +80,45 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
         raise OutputError(f"cannot write {p}: no such directory {parent}")
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process (PermissionError): alive
+        return True
+    return True
+
+
+def remove_stale_temps(path: str | os.PathLike) -> int:
+    """Remove the temp files that writers of ``path`` killed outright (SIGKILL, power loss) left behind.
+
+    A writer's temp file is ``NAME.<pid>.<random>.tmp`` next to the target; one whose process is gone
+    is stale and removed (a living process's, or one of another format, is never touched).  Returns how
+    many were removed (logged).
+    """
+    p = Path(path)
+    removed = 0
+    try:
+        names = os.listdir(p.parent)
+    except OSError:
+        return 0
+    prefix = p.name + "."
+    for name in names:
+        if not (name.startswith(prefix) and name.endswith(".tmp")):
+            continue
+        pid = name[len(prefix) :].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        try:
+            os.unlink(p.parent / name)
+        except OSError:
+            continue
+        removed += 1
+        logger.info("removed %s, left by a writer of %s that was killed", p.parent / name, p.name)
+    return removed
+
+
 class AtomicWriter:
     """Context manager writing ``path`` atomically (temp file, fsync, rename).
 
@@ -104,8 +145,11 @@ class AtomicWriter:
     def __enter__(self) -> Self:
         check_output(self.path)
         parent = self.path.parent
+        remove_stale_temps(self.path)
         try:
-            fd, self._tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=parent)
+            fd, self._tmp = tempfile.mkstemp(
+                prefix=f"{self.path.name}.{os.getpid()}.", suffix=".tmp", dir=parent
+            )
         except OSError as exc:
             raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self._raw = os.fdopen(fd, "wb")
