@@ -430,6 +430,10 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.router.netcache import load_network
 
     network = load_network(net_path, flat=args.flat, use_cache=not args.no_cache)
+    if args.geojson and network.geo is None:
+        from gbe_filters.errors import PlaceError
+
+        raise PlaceError(f"{network.name} has no geo projection: --geojson needs lon/lat (use --plot or --rou)")
     model, source = _model(args)
     if args.od is not None:
         return _batch(args, network, model, source, rows)

@@ -99,6 +99,11 @@ def make_inputs(d: Path) -> dict[str, str]:
     for name, (old, new) in BAD_VEHICLE_EDITS.items():
         (d / f"{name}.toml").write_text(leaf + new if old is None else leaf.replace(old, new, 1))
     shutil.copy(data / "vehicles" / "leaf-2013-24.toml", d / "car.toml")
+    shutil.copy(data / "gbe_town.net.xml.gz", d / "town.net.xml.gz")
+    (d / "od.csv").write_text(
+        "id,from,to,from_x,from_y\nok,a0b0,f5e5,,\nfar,,f5e5,1e9,1e9\nnone,a0b0,nosuch,,\n"
+    )
+    (d / "od_bad.csv").write_text("id,from,to,from_x\n1,a0b0,,abc\n")
     (d / "empty.txt").write_text("")
     (d / "garbage.bin").write_bytes(os.urandom(4096))
     (d / "adir").mkdir()
@@ -242,6 +247,7 @@ COMMANDS: dict[str, dict] = {
         "inputs": ["--model"],
         "outputs": ["--plots"],
         "models": True,
+        "extra": [["--json"]],
     },
     "compare": {
         "base": ["--segments", "20"],
@@ -265,10 +271,20 @@ COMMANDS: dict[str, dict] = {
             "--pareto",
             "--depart",
         ],
-        "inputs": ["--model", "--net"],
-        "outputs": ["--plot", "--geojson"],
+        "inputs": ["--model", "--net", "--od", "--vehicle"],
+        "outputs": ["--plot", "--geojson", "--rou"],
         "models": True,
         "extra": [
+            ["--from-xy", "1e308,1e308", "--to", "f5e5"],  # issue 26: places far away
+            ["--from-lonlat", "90,0", "--to", "f5e5"],
+            ["--from", "a0b0", "--to-xy", "-1e12,5"],
+            ["--od", "od.csv"],  # trips that cannot be routed are counted, not fatal
+            ["--od", "od_bad.csv"],
+            ["--od", "od.csv", "--out", "od.csv"],  # an output onto the OD file
+            ["--od", "od.csv", "--out", "x.csv", "--rou", "x.csv"],  # two outputs on one file
+            ["--od", "od.csv", "--geojson", "x.geojson"],  # the bundled net has no projection
+            ["--vehicle", "car.toml", "--geojson", "car.toml"],
+            ["--vehicle", "car.toml", "--model", "model.json"],  # a model of another car
             ["--allow-extrapolation", "--temp", "1e308"],
             ["--allow-extrapolation", "--temp", "99"],
             ["--speed-range", "nan", "1"],
@@ -291,9 +307,31 @@ COMMANDS: dict[str, dict] = {
             "--realtime",
             "--segment-m",
         ],
-        "inputs": ["--net", "--model"],
+        "inputs": ["--net", "--model", "--vehicle"],
         "outputs": ["--out", "--can-log"],
         "models": True,
+        "extra": [
+            ["--vehicle", "car.toml", "--out", "car.toml"],
+            ["--vehicle", "car.toml", "--can-log", "car.toml"],
+            ["--vehicle", "car.toml", "--plant", "fastsim"],
+            ["--vehicle", "car.toml", "--plant", "sumo", "--sumo-vehicle", "default"],
+            ["--out", "x.csv", "--can-log", "x.csv"],
+        ],
+    },
+    "net": {
+        "base": ["info"],
+        "numbers": [],
+        "inputs": [],
+        "outputs": [],
+        "extra": [
+            ["town.net.xml.gz", "--json"],
+            ["town.net.xml.gz", "--vclass", "bicycle"],
+            ["town.net.xml.gz", "--vclass", ""],
+            *(
+                [v]
+                for v in ("fifo", "dev_zero", "dev_urandom", "adir", "missing", "empty.txt", "garbage.bin")
+            ),
+        ],
     },
     "fleet": {
         "base": ["drive.log", "--profile", "gbe-sim", "--workers", "1"],

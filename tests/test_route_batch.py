@@ -360,3 +360,11 @@ def test_a_command_run_builds_only_its_own_parser_and_help_lists_them_all():
     names = only._subparsers._group_actions[0].choices  # type: ignore[union-attr]
     assert set(names) == {"route"}
     assert {"route", "net", "replay", "fleet"} <= set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+
+
+def test_geojson_on_a_net_without_projection_is_refused_before_routing(tmp_path, capsys, cache):
+    od = tmp_path / "od.csv"
+    od.write_text("from,to\na0b0,b0c0\n")
+    for argv in (["--od", od], ["--from", "a0b0", "--to", "b0c0"]):
+        code, _, err = gbe(capsys, "route", *argv, "--geojson", tmp_path / "x.geojson")
+        assert code == 2 and "has no geo projection" in err and not (tmp_path / "x.geojson").exists()
