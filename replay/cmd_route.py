@@ -433,7 +433,9 @@ def run(args: argparse.Namespace) -> int:
     if args.geojson and network.geo is None:
         from gbe_filters.errors import PlaceError
 
-        raise PlaceError(f"{network.name} has no geo projection: --geojson needs lon/lat (use --plot or --rou)")
+        raise PlaceError(
+            f"{network.name} has no geo projection: --geojson needs lon/lat (use --plot or --rou)"
+        )
     model, source = _model(args)
     if args.od is not None:
         return _batch(args, network, model, source, rows)
