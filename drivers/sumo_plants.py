@@ -183,13 +183,14 @@ def sumo_wind_power(
     ``0.5 rho_SUMO C_D A ((v + w)|v + w| - v^2) v`` with the plant's C_D and A
     (``energy_params`` from :func:`sumo_energy_params`), divided by SUMO's
     propulsion efficiency where the plant is driving (``base_power > 0``) and
-    multiplied by its recuperation efficiency where it is recuperating.
+    multiplied by its recuperation efficiency where it is recuperating (the vType's, from
+    ``energy_params``, where it sets them: ``gbe sumo --vehicle``; else SUMO's defaults).
     """
     v = np.asarray(speed, dtype=float)
     vr = v + np.asarray(wind, dtype=float)
     k = 0.5 * SUMO_AIR_DENSITY * energy_params["airDragCoefficient"] * energy_params["frontSurfaceArea"]
     extra = k * (vr * np.abs(vr) - v * v) * v
-    eff = SUMO_DEFAULT_EFFICIENCY
+    eff = {k: float(energy_params.get(k, v)) for k, v in SUMO_DEFAULT_EFFICIENCY.items()}  # the vType's own
     return np.where(
         np.asarray(base_power, dtype=float) > 0.0,
         extra / eff["propulsionEfficiency"],

@@ -387,6 +387,7 @@ def _query(args, network, model, source, origin, destination, *, budget_s, depar
     if budget is not None:
         out["budget"] = {k: v for k, v in budget.to_dict().items() if k not in best.to_dict()}
         out["unconstrained_energy_j"] = cmp.greybox.energy_j
+        out["unconstrained_route"] = cmp.greybox.to_dict()  # the eco route without the budget
         out["simple_route"].update({"over_budget": sb.over_budget, "budget_constrained": sb.constrained})
         if depart_s is not None:  # the budget was planned with expected waits; this departure's times
             out["budget"]["meets_budget_at_departure"] = bool(best.time_s <= budget_s)
@@ -427,6 +428,8 @@ def run(args: argparse.Namespace) -> int:
                 raise CommandError(f"{opt} is for one query; with --od the trips come from the file")
     else:
         origin, destination = _single_ends(args)
+        if args.timing_drift is not None and args.depart is None:
+            raise CommandError("--timing-drift is the pace error of a timed plan: give --depart too")
     from gbe_filters.router.netcache import load_network
 
     network = load_network(net_path, flat=args.flat, use_cache=not args.no_cache)
@@ -510,7 +513,7 @@ def _batch(args: argparse.Namespace, network, model, source, trips) -> int:
             res.vehicles,
             mass_kg=mass,
             depart_s=args.depart or 0.0,
-            comment=f"gbe route --od {args.od}",
+            comment=f"gbe route, OD file {args.od}",
         )
     if args.out:
         text = dumps(doc) + "\n" if str(args.out).lower().endswith(".json") else csv_table(rows)

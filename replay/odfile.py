@@ -11,8 +11,10 @@ Columns: ``id`` (optional; default the row number, unique), ``from`` / ``to``
 (edge ids), ``from_x``, ``from_y``, ``to_x``, ``to_y``, ``from_lon``,
 ``from_lat``, ``to_lon``, ``to_lat``, and optionally ``time_budget_s`` and
 ``depart_s`` (empty: the command's ``--time-budget`` / ``--depart``).  Empty
-lines and lines starting with ``#`` are skipped.  An unknown column, a cell
-that is not a number, an end given twice or not at all, or a repeated id is
+lines and lines starting with ``#`` are skipped, and so are trailing empty fields (a
+spreadsheet's trailing commas).  An unknown column, a cell that is not a
+number, an end given twice or not at all, a repeated id or one SUMO would
+refuse in a route file (spaces, control characters, ``|\\'";,<>&``) is
 refused with the line number, before any route is searched.
 """
 
@@ -84,53 +86,82 @@ def _end(path: str, line: int, row: dict[str, str], which: str) -> tuple[str, ob
     return kind, (a, b)
 
 
+SUMO_BAD_ID_CHARS = frozenset(" \t|\\'\";,<>&")
+"""Characters SUMO refuses in a vehicle or route id (the id becomes ``<id>.<route>`` in ``--rou`` files)."""
+
+
+def _check_id(p: str, line: int, rid: str) -> str:
+    bad = sorted({c for c in rid if c in SUMO_BAD_ID_CHARS or not c.isprintable()})
+    if bad:
+        raise InputError(
+            f"{p}:{line}: id {rid[:40]!r} holds {', '.join(repr(c) for c in bad)} "
+            "(SUMO ids allow no spaces, control characters or any of |\\'\";,<>&)"
+        )
+    if len(rid) > 200:
+        raise InputError(f"{p}:{line}: id longer than 200 characters")
+    return rid
+
+
 def read_od(path: str | os.PathLike) -> list[OdRow]:
     """The trips of an OD file (see the module docstring); :class:`~gbe_filters.errors.InputError` on a bad one."""
-    p = os.fspath(path)
+    p = os.fspath(path).encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     raw = read_limited(path, "OD file", InputError, max_bytes=64 << 20)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    lines = [
-        (k, ln) for k, ln in enumerate(text.splitlines(), 1) if ln.strip() and not ln.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise InputError(f"{p}: no header line (expected columns such as id,from,to)")
-    reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
-    try:
-        header = [h.strip().lower() for h in next(reader)]
-    except csv.Error as exc:
-        raise InputError(f"{p}:{lines[0][0]}: {exc}") from None
-    unknown = [h for h in header if h not in COLUMNS]
-    if unknown:
-        raise InputError(f"{p}:{lines[0][0]}: unknown column {unknown[0]!r} (columns: {', '.join(COLUMNS)})")
-    if len(set(header)) != len(header):
-        dup = next(h for h in header if header.count(h) > 1)
-        raise InputError(f"{p}:{lines[0][0]}: column {dup!r} given twice")
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header: list[str] | None = None
     rows: list[OdRow] = []
     ids: set[str] = set()
-    for (line, _), cells in zip(lines[1:], reader, strict=False):
-        if len(cells) > len(header):
-            raise InputError(f"{p}:{line}: {len(cells)} fields, the header has {len(header)}")
-        row = dict(zip(header, cells, strict=False))
-        rid = row.get("id", "").strip() or str(len(rows) + 1)
-        if rid in ids:
-            raise InputError(f"{p}:{line}: id {rid!r} given twice")
-        ids.add(rid)
-        tb, dep = row.get("time_budget_s", "").strip(), row.get("depart_s", "").strip()
-        rows.append(
-            OdRow(
-                rid,
-                line,
-                _end(p, line, row, "from"),
-                _end(p, line, row, "to"),
-                _number(p, line, "time_budget_s", tb, 1e-3, 1e7) if tb else None,
-                _number(p, line, "depart_s", dep, 0.0, 7 * 86400.0) if dep else None,
+    hline = 0
+    try:
+        for cells in reader:
+            line = reader.line_num
+            if not any(c.strip() for c in cells) or cells[0].lstrip().startswith("#"):
+                continue  # blank lines and comments
+            if header is None:
+                header, hline = _header(p, line, cells), line
+                continue
+            while len(cells) > len(header) and not cells[-1].strip():
+                cells = cells[:-1]  # trailing empty fields (a spreadsheet's trailing commas)
+            if len(cells) > len(header):
+                raise InputError(f"{p}:{line}: {len(cells)} fields, the header has {len(header)}")
+            row = dict(zip(header, cells, strict=False))
+            rid = _check_id(p, line, row.get("id", "").strip() or str(len(rows) + 1))
+            if rid in ids:
+                raise InputError(f"{p}:{line}: id {rid!r} given twice")
+            ids.add(rid)
+            tb, dep = row.get("time_budget_s", "").strip(), row.get("depart_s", "").strip()
+            rows.append(
+                OdRow(
+                    rid,
+                    line,
+                    _end(p, line, row, "from"),
+                    _end(p, line, row, "to"),
+                    _number(p, line, "time_budget_s", tb, 1e-3, 1e7) if tb else None,
+                    _number(p, line, "depart_s", dep, 0.0, 7 * 86400.0) if dep else None,
+                )
             )
-        )
-        if len(rows) > MAX_OD_ROWS:
-            raise InputError(f"{p}: more than {MAX_OD_ROWS} trips (split the file)")
+            if len(rows) > MAX_OD_ROWS:
+                raise InputError(f"{p}: more than {MAX_OD_ROWS} trips (split the file)")
+    except csv.Error as exc:
+        raise InputError(f"{p}:{reader.line_num}: {exc}") from None
+    if header is None:
+        raise InputError(f"{p}: no header line (expected columns such as id,from,to)")
     if not rows:
-        raise InputError(f"{p}: a header but no trips")
+        raise InputError(f"{p}:{hline}: a header but no trips")
     return rows
+
+
+def _header(p: str, line: int, cells: list[str]) -> list[str]:
+    header = [h.strip().lower() for h in cells]
+    while header and not header[-1]:
+        header.pop()  # trailing commas
+    unknown = [h for h in header if h not in COLUMNS]
+    if unknown:
+        raise InputError(f"{p}:{line}: unknown column {unknown[0][:40]!r} (columns: {', '.join(COLUMNS)})")
+    if len(set(header)) != len(header):
+        dup = next(h for h in header if header.count(h) > 1)
+        raise InputError(f"{p}:{line}: column {dup!r} given twice")
+    return header

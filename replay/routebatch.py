@@ -47,7 +47,7 @@ def _end(kind: str, value):
 def _section(out: dict, name: str) -> dict | None:
     """The route object of one route name in a query's JSON."""
     if name == "eco":
-        return out if "budget" not in out else None
+        return out if "budget" not in out else out.get("unconstrained_route")
     if name == "budget":
         return out if "budget" in out else None
     return out.get("simple_route" if name == "simple" else "fastest_route")

@@ -168,8 +168,17 @@ def test_a_writer_killed_outright_leaves_a_temp_file_that_the_next_run_removes(t
     p.wait()
     assert len(stale) == 1 and stale[0].name.split(".")[3] == str(p.pid)  # x.log.gz.<pid>.<random>.tmp
     assert stale[0].exists() and not log.exists()
-    alive = tmp_path / f"x.log.gz.{os.getpid()}.abc.tmp"  # a living writer's (this process) is never touched
-    alive.write_text("")
+    alive = tmp_path / f"x.log.gz.{os.getpid()}.abcdefgh.tmp"  # a living writer's (this process)
+    others = [tmp_path / n for n in ("x.log.gz.20240101.tmp", "x.log.gz.99999999999999999999.abcdefgh.tmp",
+                                     "x.log.gz.2024.55555.abcdefgh.tmp", "x.log.gz.\u00b2.abcdefgh.tmp")]  # fmt: skip
+    for f in (alive, *others):  # a user's file, an odd pid, the temp of a target x.log.gz.2024
+        f.write_text("keep")
+    old = time.time() - 7200
+    for f in (stale[0], alive, *others):
+        os.utime(f, (old, old))
+    young = tmp_path / "x.log.gz.4194000.abcdefgh.tmp"  # a dead pid, but written a moment ago (another host?)
+    young.write_text("")
     done = subprocess.run([*cmd, "--steps", "200"], cwd=tmp_path, capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert log.exists() and not stale[0].exists() and alive.exists()
+    assert log.exists() and not stale[0].exists()
+    assert alive.exists() and young.exists() and all(f.exists() for f in others)

@@ -368,3 +368,56 @@ def test_geojson_on_a_net_without_projection_is_refused_before_routing(tmp_path,
     for argv in (["--od", od], ["--from", "a0b0", "--to", "b0c0"]):
         code, _, err = gbe(capsys, "route", *argv, "--geojson", tmp_path / "x.geojson")
         assert code == 2 and "has no geo projection" in err and not (tmp_path / "x.geojson").exists()
+
+
+def test_budget_rows_keep_their_eco_columns_and_odd_ids_are_refused(tmp_path, capsys, cache):
+    (a, b), (c, d) = _pairs(2)
+    od = tmp_path / "od.csv"
+    od.write_text(f"id,from,to,time_budget_s,\nx,{a},{b},2000,\ny,{c},{d},,\n")  # a trailing comma too
+    out = tmp_path / "o.csv"
+    code, _, err = gbe(capsys, "route", "--od", od, "--out", out)
+    assert code == 0, err
+    x, y = list(csv.DictReader(io.StringIO(out.read_text())))
+    code, js, _ = gbe(capsys, "route", "--from", a, "--to", b, "--time-budget", "2000", "--json")
+    single = json.loads(js)
+    assert (
+        float(x["eco_energy_j"])
+        == single["unconstrained_energy_j"]
+        == single["unconstrained_route"]["energy_j"]
+    )
+    assert float(x["budget_energy_j"]) == single["energy_j"] and y["budget_energy_j"] == ""
+    for rid in ('"a b"', '"x;y"', '"q\x01r"'):
+        od.write_text(f"id,from,to\n{rid},{a},{b}\n")
+        code, _, err = gbe(capsys, "route", "--od", od, "--rou", tmp_path / "r.rou.xml")
+        assert code == 2 and f"{od}:2: id" in err and not (tmp_path / "r.rou.xml").exists()
+    code, _, err = gbe(capsys, "route", "--timing-drift", "0.01")
+    assert code == 2 and "give --depart too" in err
+
+
+def test_route_file_comments_stay_well_formed_xml(tmp_path):
+    import xml.dom.minidom
+
+    from gbe_filters.router.rou import routes_xml
+
+    r = physics_router(Network.from_sumo(TOWN)).route("a0b0", "f5e5")
+    text = routes_xml([("eco", r)], mass_kg=1000.0, comment="trips---v2.csv \x01 t\udcff.csv --")
+    xml.dom.minidom.parseString(text.encode())
+    assert "--" not in text.split("<!--", 1)[1].split("-->", 1)[0]
+
+
+def test_a_net_rewritten_while_it_is_read_is_not_cached(tmp_path, cache, monkeypatch):
+    import shutil
+
+    net = tmp_path / "town.net.xml.gz"
+    shutil.copy(TOWN, net)
+    read = Network.from_sumo.__func__  # type: ignore[attr-defined]
+
+    def rewrite_during_read(cls, path, **kw):
+        out = read(cls, path, **kw)
+        with open(path, "ab") as fh:  # netconvert writing the file meanwhile
+            fh.write(b"\0")
+        return out
+
+    monkeypatch.setattr(Network, "from_sumo", classmethod(rewrite_during_read))
+    load_network(net)
+    assert not list((cache / "nets").glob("*.npz"))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from cli_run import gbe
 
 from gbe_filters.replay.config import fitted_vehicle_model
@@ -158,3 +159,17 @@ def test_a_learnt_device_law_is_not_a_different_car():
     assert v.differences(learnt) == []
     assert v.differences(v.with_changes(cd=v.cd * 1.1)) == ["cd"]
     assert v.differences(v.with_changes(eta_regen=0.5), identified=True) == []
+
+
+def test_the_sumo_plants_wind_extra_passes_the_vtypes_own_efficiencies():
+    import numpy as np
+
+    from gbe_filters.drivers.sumo_plants import SUMO_DEFAULT_EFFICIENCY, sumo_wind_power
+
+    ep = {"airDragCoefficient": 0.3, "frontSurfaceArea": 2.3}
+    own = {**ep, "propulsionEfficiency": 0.9, "recuperationEfficiency": 0.8}
+    v, w = np.array([20.0, 20.0]), np.array([5.0, -5.0])
+    base = np.array([10_000.0, -10_000.0])  # driving, recuperating
+    default, lossy = sumo_wind_power(v, w, base, ep), sumo_wind_power(v, w, base, own)
+    assert lossy[0] == pytest.approx(default[0] * SUMO_DEFAULT_EFFICIENCY["propulsionEfficiency"] / 0.9)
+    assert lossy[1] == pytest.approx(default[1] * 0.8 / SUMO_DEFAULT_EFFICIENCY["recuperationEfficiency"])

@@ -3,8 +3,8 @@
 A crash, an exception or Ctrl-C in the middle never leaves a half-written
 output: either the old target (or none) or the complete new one exists.
 A writer killed outright (SIGKILL) cannot remove its temp file; its name carries the writer's process
-id, and the next writer of the same target removes those whose process is gone
-(:func:`remove_stale_temps`).  A target that exists but is not a regular file (a device such as
+id, and the next writer of the same target removes those whose process is gone and that are over an
+hour old (:func:`remove_stale_temps`).  A target that exists but is not a regular file (a device such as
 ``/dev/full``, a FIFO, a directory) is refused before anything is written
 (:func:`check_output`), and so is a target that is one of the run's inputs
 (same file, by device and inode), so an output can never replace an input.
@@ -85,37 +85,53 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except OSError:  # another user's process (PermissionError): alive
+    except (OSError, OverflowError, ValueError):  # another user's process (PermissionError), odd pid: alive
         return True
     return True
+
+
+STALE_AGE_S = 3600.0
+"""A killed writer's temp file is removed only when it is at least this old (a slow or paused writer
+on another host or in another PID namespace shares no process table with us)."""
 
 
 def remove_stale_temps(path: str | os.PathLike) -> int:
     """Remove the temp files that writers of ``path`` killed outright (SIGKILL, power loss) left behind.
 
-    A writer's temp file is ``NAME.<pid>.<random>.tmp`` next to the target; one whose process is gone
-    is stale and removed (a living process's, or one of another format, is never touched).  Returns how
-    many were removed (logged).
+    A writer's temp file is exactly ``NAME.<pid>.<8 random characters>.tmp`` next to the target (as
+    :class:`AtomicWriter` makes them); one whose process is gone and that is older than
+    :data:`STALE_AGE_S` is stale and removed.  Anything else -- a living process's, a young one, a file of
+    another name such as ``NAME.2024.tmp`` or the temp file of a target ``NAME.<digits>`` -- is never
+    touched.  Returns how many were removed (logged).
     """
+    import re
+    import time
+
     p = Path(path)
+    pattern = re.compile(rf"{re.escape(p.name)}\.([0-9]{{1,10}})\.[a-z0-9_]{{8}}\.tmp")
     removed = 0
     try:
         names = os.listdir(p.parent)
     except OSError:
         return 0
-    prefix = p.name + "."
+    now = time.time()
     for name in names:
-        if not (name.startswith(prefix) and name.endswith(".tmp")):
+        m = pattern.fullmatch(name)
+        if m is None:
             continue
-        pid = name[len(prefix) :].split(".", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+        pid = int(m.group(1))
+        if pid == os.getpid() or _alive(pid):
             continue
+        f = p.parent / name
         try:
-            os.unlink(p.parent / name)
+            st = os.lstat(f)
+            if not stat.S_ISREG(st.st_mode) or now - st.st_mtime < STALE_AGE_S:
+                continue
+            os.unlink(f)
         except OSError:
             continue
         removed += 1
-        logger.info("removed %s, left by a writer of %s that was killed", p.parent / name, p.name)
+        logger.info("removed %s, left by a writer of %s that was killed", f, p.name)
     return removed
 
 

@@ -5,13 +5,14 @@ seconds (13-17 s for Braunschweig); the arrays themselves load in a few
 milliseconds.  :func:`load_network` keeps the derived :class:`~.network.Network`
 as an ``.npz`` file in the user's cache (:mod:`gbe_filters.files.cache`),
 keyed by the SHA-256 of the net file's content, the options (vClass, grade
-limit, ``flat``) and the source of the modules that derive it -- so an edited
-net, another option or a new version of the code rebuilds the entry.
+limit, ``flat``), sumolib's version and the source of the modules that derive
+it -- so an edited net, another option, another sumolib or a new version of
+the code rebuilds the entry (a net rewritten while it is read is not cached).
 
 The entry holds plain arrays and one JSON text (``allow_pickle=False``: a
 cache file can never run code).  Loading it gives a network equal, array
 for array, to :meth:`Network.from_sumo <gbe_filters.router.network.Network.from_sumo>`
-(``tests/test_netcache.py``).
+(``tests/test_route_batch.py``).
 """
 
 from __future__ import annotations
@@ -109,11 +110,26 @@ def load_network(
             logger.debug("network %s from the cache (%.3f s)", path, time.perf_counter() - t0)
             return net
     net = Network.from_sumo(path, vclass=vclass, max_grade=max_grade, flat=flat)
+    if sha256_file(path, "network", NetworkError) != (size, digest):  # rewritten while we read it
+        logger.debug("%s changed while it was read: not cached", path)
+        return net
     try:
         write_atomic(entry, _encode(net))
     except Exception as exc:  # a full disk must not fail the command: the net was read
         logger.debug("could not write cache entry %s (%s)", entry, exc)
     return net
+
+
+def _sumolib_version() -> str:
+    """sumolib's version (its parser decides the arrays: internal lanes, connections)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    for dist in ("sumolib", "eclipse-sumo"):
+        try:
+            return f"{dist} {version(dist)}"
+        except PackageNotFoundError:
+            continue
+    return "sumolib unknown"
 
 
 def _encode(net: Network) -> bytes:

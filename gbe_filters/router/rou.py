@@ -23,6 +23,10 @@ client slows it.  The planned speeds therefore ride along as parameters
 passage, with ``gbe.energy_j``, ``gbe.time_s``, ``gbe.distance_m``), which a
 TraCI script applies with ``vehicle.setMaxSpeed`` on entering each edge -- as
 ``gbe route --closed-loop`` does (:mod:`gbe_filters.replay.closedloop`).
+All the file's vehicles depart at the plan's departure from the start of the same first edge: where
+their routes share edges SUMO inserts them one after another (a few seconds apart) and they follow
+each other.  A timed plan's arrivals at the lights are its own only for the first vehicle (the planned
+route is written first); to check the others, drive one route at a time (``--closed-loop``).
 The file loads in sumolib (``sumolib.xml.parse``) and in ``sumo -r``
 (``tests/test_route_batch.py`` drives it in libsumo: every planned edge
 followed, the driven length equal to the plan's distance).
@@ -35,6 +39,8 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
+from gbe_filters.errors import InputError
+
 if TYPE_CHECKING:  # pragma: no cover
     from gbe_filters.router.router import Route
 
@@ -43,6 +49,19 @@ VTYPE_ID = "gbe"
 
 def _num(x: float) -> str:
     return repr(round(float(x), 4))
+
+
+BAD_ID_CHARS = frozenset(" \t|\\'\";,<>&")
+"""Characters SUMO refuses in a vehicle or route id."""
+
+
+def _comment(text: str) -> str:
+    """``text`` safe inside an XML comment: printable ASCII (others escaped), no ``--``, no trailing ``-``."""
+    t = text.encode("ascii", "backslashreplace").decode("ascii")
+    t = "".join(c if c.isprintable() else " " for c in t)
+    while "--" in t:
+        t = t.replace("--", "-")
+    return t.rstrip("-")
 
 
 def routes_xml(
@@ -56,10 +75,13 @@ def routes_xml(
     ids = [vid for vid, _ in routes]
     if len(set(ids)) != len(ids):
         dup = next(v for v in ids if ids.count(v) > 1)
-        raise ValueError(f"vehicle id {dup!r} given twice")
+        raise InputError(f"vehicle id {dup!r} given twice")
+    for vid in ids:
+        if not vid or any(c in BAD_ID_CHARS or not c.isprintable() for c in vid):
+            raise InputError(f"{vid!r} is no SUMO vehicle id (no spaces, control characters or |\\'\";,<>&)")
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     if comment:
-        lines.append("<!-- " + comment.replace("--", "- -") + " -->")
+        lines.append("<!-- " + _comment(comment) + " -->")
     lines += [
         '<routes xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
         'xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/routes_file.xsd">',
