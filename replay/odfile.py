@@ -86,12 +86,11 @@ def _end(path: str, line: int, row: dict[str, str], which: str) -> tuple[str, ob
     return kind, (a, b)
 
 
-SUMO_BAD_ID_CHARS = frozenset(" \t|\\'\";,<>&")
-"""Characters SUMO refuses in a vehicle or route id (the id becomes ``<id>.<route>`` in ``--rou`` files)."""
-
-
 def _check_id(p: str, line: int, rid: str) -> str:
-    bad = sorted({c for c in rid if c in SUMO_BAD_ID_CHARS or not c.isprintable()})
+    """An id SUMO takes (it becomes ``<id>.<route>`` in ``--rou`` files), else InputError with the line."""
+    from gbe_filters.router.rou import bad_id_chars
+
+    bad = bad_id_chars(rid)
     if bad:
         raise InputError(
             f"{p}:{line}: id {rid[:40]!r} holds {', '.join(repr(c) for c in bad)} "

@@ -90,11 +90,18 @@ def test_the_cache_key_follows_the_content_and_the_options_and_a_damaged_entry_i
 
 
 def test_the_cache_can_be_turned_off(tmp_path, monkeypatch):
+    from gbe_filters.router import netcache
+
+    def no_write(*a, **k):
+        raise AssertionError("a cache entry was written")
+
+    monkeypatch.setattr(netcache, "write_atomic", no_write)
+    monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GBE_CACHE_DIR", "off")
-    load_network(TOWN)
+    _assert_same_network(Network.from_sumo(TOWN), load_network(TOWN))
     monkeypatch.setenv("GBE_CACHE_DIR", str(tmp_path / "c"))
     load_network(TOWN, use_cache=False)
-    assert not (tmp_path / "c" / "nets").exists() or not list((tmp_path / "c" / "nets").iterdir())
+    assert list(tmp_path.iterdir()) == []  # neither an "off" folder nor the cache folder
 
 
 # -- OD batches -------------------------------------------------------------------------------------

@@ -55,6 +55,12 @@ BAD_ID_CHARS = frozenset(" \t|\\'\";,<>&")
 """Characters SUMO refuses in a vehicle or route id."""
 
 
+def bad_id_chars(vid: str) -> list[str]:
+    """The characters of ``vid`` SUMO would refuse in a vehicle id (those of :data:`BAD_ID_CHARS`, control
+    characters), sorted; empty for a good id."""
+    return sorted({c for c in vid if c in BAD_ID_CHARS or not c.isprintable()})
+
+
 def _comment(text: str) -> str:
     """``text`` safe inside an XML comment: printable ASCII (others escaped), no ``--``, no trailing ``-``."""
     t = text.encode("ascii", "backslashreplace").decode("ascii")
@@ -77,7 +83,7 @@ def routes_xml(
         dup = next(v for v in ids if ids.count(v) > 1)
         raise InputError(f"vehicle id {dup!r} given twice")
     for vid in ids:
-        if not vid or any(c in BAD_ID_CHARS or not c.isprintable() for c in vid):
+        if not vid or bad_id_chars(vid):
             raise InputError(f"{vid!r} is no SUMO vehicle id (no spaces, control characters or |\\'\";,<>&)")
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     if comment:
