@@ -39,7 +39,7 @@ class OneLineParser(argparse.ArgumentParser):
     """ArgumentParser whose errors are a single line on stderr (exit 2)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
 def _version() -> str:

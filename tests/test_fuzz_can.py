@@ -233,3 +233,14 @@ def test_long_first_line_layout_does_not_read_past_the_buffer():
     first = b"(" + b"1" * 300 + b"." + b"5" * 8 + b") " + b"x" * 16 + b" 123#00"
     for tail in (b"", b"\n(1", b"\n(1.0) a 1#", b"\n" + first[:30], b"\n(1.0)\n(2.0) b"):
         _outcome(first + tail)
+
+
+@pytest.mark.parametrize("argv", [["replay", "replay", "-\n"], ["route", "--from\nx"], ["-\r"]])
+def test_an_argument_error_naming_a_newline_is_one_line(capsys, argv):
+    """Found by test_random_cli_arguments in CI: argparse echoed the unrecognized '-\\n' over two lines."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    _, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1 and err.endswith("--help)\n")
