@@ -34,7 +34,11 @@ VEHICLE_CASES = {
     "cd_1e300": ("cd = 0.28", "cd = 1e300", "aero.cd must be a finite number"),
     "heating_1e300": ("heating_w_per_k = 100.0", "heating_w_per_k = 1e300", "heating_w_per_k must be within"),
     "aux_1e300": ("base_w = 250.0", "base_w = 1e300", "aux_w must be <="),
-    "road_load_1_minus_c3_t_zero": ('model = "constant"\ncoefficient = 0.008', ROAD_LOAD, "1 - c3 T > 0"),
+    "road_load_1_minus_c3_t_zero": (
+        'model = "paper"\nc1 = 0.00961                 # 0.008 at 25 C / 0.8325\nc2 = 0.0\nc3 = 0.0067',
+        ROAD_LOAD,
+        "1 - c3 T > 0",
+    ),
 }
 
 

@@ -63,7 +63,9 @@ def stop_and_go(
 @pytest.fixture(scope="module")
 def leaf():
     veh = load_preset("leaf-2013-24").with_changes(eta_regen=0.7)
-    return veh, fit_model(TrainingConfig(vehicle=veh, n_sets=160, n_points=40))
+    # gbe fit's default 400 sets: with the preset's temperature-dependent rolling resistance a 160-set fit
+    # is itself 4.6 % off on one segment (the polynomial's fit error, not the trace's)
+    return veh, fit_model(TrainingConfig(vehicle=veh, n_sets=400, n_points=40))
 
 
 def _errors(segs, model):
