@@ -97,6 +97,8 @@ def make_inputs(d: Path) -> dict[str, str]:
         (d / f"{name}.json").write_text(text)
     leaf = (data / "vehicles" / "leaf-2013-24.toml").read_text()
     for name, (old, new) in BAD_VEHICLE_EDITS.items():
+        if old is not None and old not in leaf:  # an edit that matches nothing would test the valid preset
+            raise RuntimeError(f"{name}: {old!r} is not in leaf-2013-24.toml (the preset changed)")
         (d / f"{name}.toml").write_text(leaf + new if old is None else leaf.replace(old, new, 1))
     shutil.copy(data / "vehicles" / "leaf-2013-24.toml", d / "car.toml")
     shutil.copy(data / "gbe_town.net.xml.gz", d / "town.net.xml.gz")
@@ -153,7 +155,7 @@ BAD_VEHICLE_EDITS: dict[
     "veh_speed_56": ("speed_ms = [5.0, 40.0]", 'speed_ms = "56"'),
     "veh_heat_1e300": ("heating_w_per_k = 100.0", "heating_w_per_k = 1e300"),
     "veh_c3_zero": (
-        'model = "constant"\ncoefficient = 0.008',
+        'model = "paper"\nc1 = 0.00961                 # 0.008 at 25 C / 0.8325\nc2 = 0.0\nc3 = 0.0067',
         'model = "road-load"\na_n = 150.0\nb_n_per_ms = 1.0\nc_n_per_ms2 = 0.5\nc3 = 0.05\ntest_temperature_c = 20.0',
     ),
 }

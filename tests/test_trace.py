@@ -63,8 +63,9 @@ def stop_and_go(
 @pytest.fixture(scope="module")
 def leaf():
     veh = load_preset("leaf-2013-24").with_changes(eta_regen=0.7)
-    # gbe fit's default 400 sets: with the preset's temperature-dependent rolling resistance a 160-set fit
-    # is itself 4.6 % off on one segment (the polynomial's fit error, not the trace's)
+    # gbe fit's default 400 sets (seed 0). The worst segment's error below is the polynomial's fit error,
+    # not the trace's, and it depends on the training draw: 2.2-3.6 % over seeds 0-4 at 400 sets (2.3-4.4 %
+    # at 160 sets with the former constant rolling); with this seed 4.6 % at 160 sets, 2.2 % at 400.
     return veh, fit_model(TrainingConfig(vehicle=veh, n_sets=400, n_points=40))
 
 
