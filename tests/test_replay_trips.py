@@ -316,18 +316,36 @@ def test_each_trip_is_predicted_ahead_by_the_model_as_it_stood_before_it(capsys,
 
 
 def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys, trips):
-    """sigma_s^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the finished trips (0 before two), inflated as a
-    Student-t predictive of n trips: x n / (n - 2), x 3 while n <= 3 (here n = 2)."""
+    """sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n), s_hat^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the n
+    finished trips, inflated as a Student-t predictive of nu = nu0 + n degrees of freedom: x nu / (nu - 2), x 3
+    while nu <= 3.  Before any trip it is the prior s0 (x 3)."""
+    from gbe_filters.replay.tracker import STRUCTURE_PRIOR_REL as s0
+    from gbe_filters.replay.tracker import STRUCTURE_PRIOR_TRIPS as nu0
+
     code, out, err = run(capsys, *trips, *I3)
     assert code == 0, err
     t = json.loads(out)["trips"]
-    assert t[0]["predicted_ahead_structure_rel"] == 0.0 == t[1]["predicted_ahead_structure_rel"]
-    excess = sum(
-        max((x["predicted_ahead_j"] - x["measured_j"]) ** 2 - x["predicted_ahead_std_j"] ** 2, 0.0)
-        for x in t[:2]
+
+    def var_without_structure(x):  # what the trip's parameter, noise and sampling variance were
+        return (
+            x["predicted_ahead_std_j"] ** 2
+            - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_j"]) ** 2
+        )
+
+    assert t[0]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(3.0 * s0**2, rel=1e-12)
+    for n in (1, 2):
+        excess = sum(
+            max((x["predicted_ahead_j"] - x["measured_j"]) ** 2 - var_without_structure(x), 0.0)
+            for x in t[:n]
+        )
+        p2 = sum(x["predicted_ahead_j"] ** 2 for x in t[:n])
+        nu = nu0 + n
+        want = (nu0 * s0**2 + n * excess / p2) / nu * (nu / (nu - 2.0) if nu > 3 else 3.0)
+        assert t[n]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(want, rel=1e-9, abs=1e-15)
+    # the data move it: a structure term learnt from trips differs from the prior's
+    assert t[2]["predicted_ahead_structure_rel"] != pytest.approx(
+        t[1]["predicted_ahead_structure_rel"], rel=1e-3
     )
-    p2 = sum(x["predicted_ahead_j"] ** 2 for x in t[:2])
-    assert t[2]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(3.0 * excess / p2, rel=1e-9, abs=1e-15)
 
 
 def test_a_damaged_online_state_is_a_one_line_error_naming_the_file(capsys, trips, tmp_path):
