@@ -105,6 +105,8 @@ from gbe_filters.model.trace import (
     N_TRACE,
     REGEN_KNOWN,
     REGEN_REGRESSOR,
+    TAPER_J,
+    WARMUP_J,
     TraceModel,
 )
 
@@ -576,11 +578,13 @@ class Segmenter:
                 "regen_known_j": float(d2[REGEN_KNOWN]),
                 "gross_j": float(d2[GROSS]),
                 "device_s": float(d2[N_TRACE]),
+                "taper_j": float(d2[TAPER_J]),
             }
             if self.trace is not None and self.trace.device is not None:
                 trace["law_regressor"] = tuple(d2[LAW].tolist())
                 trace["law_measured_regressor"] = tuple(d2[LAW_MEASURED].tolist())
                 trace["law_measured_j"] = float(d2[LAW_MEASURED_J])
+                trace["warmup_j"] = float(d2[WARMUP_J])
         elif cfg.ke_correction:
             e -= kinetic_correction(mass, seg["v"], v_end, cfg.eta_drive, cfg.eta_regen)
         reason = None
@@ -691,12 +695,17 @@ class Segmenter:
 
 _LAW_ROWS = LAW_MEASURED_J + 1 - LAW.start
 """Trace integrals added for the device law (a checkpoint written before them has none: zeros)."""
+_LINK_ROWS = TAPER_J + 1 - WARMUP_J
+"""Trace integrals added for the warm-up and taper link groups (likewise)."""
 
 
 def _with_law_rows(cum2: np.ndarray, size: int) -> np.ndarray:
-    """Trace integrals of a checkpoint written before the device-law rows, with those rows (0) inserted."""
-    if size and cum2.size == size - _LAW_ROWS:
-        return np.concatenate([cum2[: LAW.start], np.zeros(_LAW_ROWS), cum2[LAW.start :]])
+    """Trace integrals of a checkpoint written before the device-law rows or the warm-up and taper rows, with those
+    rows (0) inserted."""
+    if size and cum2.size == size - _LAW_ROWS - _LINK_ROWS:
+        cum2 = np.concatenate([cum2[: LAW.start], np.zeros(_LAW_ROWS), cum2[LAW.start :]])
+    if size and cum2.size == size - _LINK_ROWS:
+        return np.concatenate([cum2[:WARMUP_J], np.zeros(_LINK_ROWS), cum2[WARMUP_J:]])
     return cum2
 
 

@@ -203,7 +203,7 @@ def saturation(text: str) -> float | None:
 
 
 def link_groups(text: str) -> tuple[str, ...]:
-    """``kinetic,regen,base`` (any subset, comma-separated) or ``none``: the ``imm`` estimator's link groups."""
+    """``kinetic,regen,base,warmup,taper`` (any subset, comma-separated) or ``none``: the ``imm`` estimator's link groups."""
     from gbe_filters.filters.imm import LINK_TERMS
 
     t = text.strip().lower()

@@ -24,9 +24,13 @@ from .argtypes import (
     segment_length,
 )
 
+LINK_DEFAULT = (
+    "kinetic,regen,base,warmup,taper; warmup and taper only for a vehicle with a cabin warm-up or a SOC taper"
+)
+
 
 def add_estimator_args(
-    p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1, link_default: str = "kinetic,regen,base"
+    p: argparse.ArgumentParser | Any, saturation_default: Any = 0.1, link_default: str = LINK_DEFAULT
 ) -> None:
     """``--model``, ``--estimator``, ``--forgetting``, ``--saturation``, ``--link-groups``."""
     from gbe_filters.filters.registry import describe_kinds
@@ -58,7 +62,7 @@ def add_estimator_args(
         type=link_groups,
         default=None,
         metavar="LIST|none",
-        help="imm: link groups learnt from trace-integrated segments, any of kinetic,regen,base or none "
+        help="imm: link groups learnt from trace-integrated segments, any of kinetic,regen,base,warmup,taper or none "
         f"(default {link_default})",
     )
 
@@ -93,7 +97,7 @@ def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
     )
 
 
-def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = "kinetic,regen,base") -> None:
+def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = LINK_DEFAULT) -> None:
     """Options of the decode -> segment -> estimate chain, checkpoints and output."""
     p.add_argument(
         "--profile",

@@ -319,3 +319,43 @@ def test_the_law_does_not_learn_from_a_cold_cabin_warming_up():
         b.law.g @ np.array([27.0, 27.0**2, 0.0, 0.0]), rel=0.02
     )
     assert sum(s.law_measured_j for s in cold) < sum(s.law_measured_j for s in steady)
+
+
+def test_the_warm_up_capacity_is_learnt_online_from_battery_energy():
+    """Issue 22: a cabin whose heater draws 1.5x its file's warm-up (energy and power: the same duration); the
+    imm's ``warmup`` link group learns the scale from the battery's cold-start segments, the learnt model carries
+    it, and the state continues.  A truth at 12 kW would warm up for longer than the file says, into a segment
+    the prior says is warm: the group scales the draw, not its duration."""
+    from gbe_filters.model.segment import Segment
+
+    model = law_model()
+    truth = model.with_vehicle(model.vehicle.with_changes(warmup=WarmUp(105e3, 18e3)))
+    t, v = drive(duration_s=900.0)
+    cold = telemetry(t, v, -5.0, cabin=np.full(t.size, -5.0))
+    seen, true_segs = segments(cold, model)[0], segments(cold, truth)[0]
+    assert seen[0].warmup_j == pytest.approx(70e3 * 27.0, rel=1e-9)  # drawn at 12 kW: in the first segment
+    assert all(s.warmup_j == 0.0 for s in seen[1:])
+    plant = OnlineModel(truth, estimator="none")
+    measured = [plant.predict(s)[0] for s in true_segs]  # what the battery of the true car measures
+    trip = [dataclasses.replace(s, energy_j=e) for s, e in zip(seen, measured)]
+    assert isinstance(trip[0], Segment) and measured[0] - trip[0].known_j > 0
+    online = OnlineModel(model, estimator="imm")
+    assert "warmup" in online.estimators["main"].link_terms
+    first = online.predict(trip[0])[0]
+    assert first - measured[0] == pytest.approx(-35e3 * 27.0, rel=0.02)  # half the warm-up missing
+    for _ in range(15):  # fifteen cold starts
+        for s in trip:
+            online.update(s)
+    scale = online.estimators["main"].link_corrections["warmup_scale"]
+    assert scale == pytest.approx(1.5, rel=0.05)
+    assert abs(online.predict(trip[0])[0] - measured[0]) < 0.1 * abs(first - measured[0])
+    learnt = online.current_model().vehicle.warmup
+    assert learnt.capacity_j_per_k == pytest.approx(70e3 * scale, rel=1e-12)
+    assert learnt.power_w == pytest.approx(12e3 * scale, rel=1e-12)
+    again = OnlineModel.from_state_dict(online.state_dict())
+    assert [again.predict(s)[0] for s in trip] == [online.predict(s)[0] for s in trip]
+
+
+def test_a_vehicle_without_a_warm_up_has_no_warmup_group():
+    plain = law_model().with_vehicle(law_vehicle(warmup=WarmUp()))
+    assert "warmup" not in OnlineModel(plain, estimator="imm").estimators["main"].link_terms

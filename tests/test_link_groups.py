@@ -28,6 +28,10 @@ def leaf():
     return veh, fit_model(TrainingConfig(vehicle=veh, n_sets=160, n_points=40))
 
 
+TAPER_CAR_LINKS = ("kinetic", "regen", "base", "taper")
+"""The default link groups of the Leaf preset: it tapers its regeneration near full charge, it has no warm-up."""
+
+
 def _segments(model, tel):
     return Segmenter(SegmenterConfig(), TraceModel.from_model(model)).push(tel)
 
@@ -70,7 +74,7 @@ def test_no_correction_predicts_as_without_link_terms(leaf):
     veh, model = leaf
     segs = _segments(model, stop_and_go(veh, seed=2))
     with_links, without = OnlineModel(model), OnlineModel(model, imm={"link_groups": []})
-    assert with_links.estimators["main"].link_terms == ("kinetic", "regen", "base")
+    assert with_links.estimators["main"].link_terms == TAPER_CAR_LINKS
     for s in segs:
         a, b = with_links.predict(s)[0], without.predict(s)[0]
         assert a == pytest.approx(b, rel=1e-12, abs=1e-6)
@@ -196,7 +200,7 @@ def test_state_round_trip_keeps_the_link_groups(leaf):
     for s in segs[:10]:
         om.step(s)
     back = OnlineModel.from_state_dict(om.state_dict())
-    assert back.estimators["main"].link_terms == ("kinetic", "regen", "base")
+    assert back.estimators["main"].link_terms == TAPER_CAR_LINKS
     for s in segs[10:]:
         a, b = om.step(s), back.step(s)
         assert a.predicted_j == b.predicted_j

@@ -282,3 +282,63 @@ def test_a_segmenter_state_from_before_the_soc_column_resumes(leaf):
     state["prev"] = state["prev"][:5]
     with pytest.raises(ValueError, match="5 sample columns"):
         Segmenter(SegmenterConfig(), tm).load_state_dict(state)
+
+
+def test_the_taper_is_learnt_online_and_the_learnt_model_carries_it(leaf):
+    """Issue 22: a battery that withholds half the regeneration the file's taper says (near full charge); the
+    imm's ``taper`` link group learns the scale from the battery's segments, the learnt model's taper withholds
+    as much at its end (fraction 1 - 0.5 (1 - 0)), and a vehicle without a taper has no such group."""
+    from gbe_filters.filters.online import OnlineModel
+
+    veh, model = leaf
+    tm = TraceModel.from_model(model)
+    full, half = (Segmenter(SegmenterConfig(), tm).push(downhill(veh, s)) for s in (99.0, 50.0))
+    assert all(s.taper_j > 10e3 for s in full) and all(s.taper_j == 0.0 for s in half)
+    # at the prior the taper row is what the taper withholds: the tapered less the untapered prediction
+    untapered = Segmenter(SegmenterConfig(), tm).push(downhill(veh, None))
+    withheld = predicted(full, model) - predicted(untapered, model)
+    assert np.allclose([s.taper_j for s in full], withheld, rtol=1e-9, atol=1e-6)
+    truth = {
+        id(s): float(np.dot(s.regressor, model.theta["main"]) + s.known_j - 0.5 * s.taper_j) for s in full
+    }
+    truth.update({id(s): float(np.dot(s.regressor, model.theta["main"]) + s.known_j) for s in half})
+    segs = [dataclasses.replace(s, energy_j=truth[id(s)]) for s in (full + half) * 10]
+    online = OnlineModel(model, estimator="imm")
+    assert "taper" in online.estimators["main"].link_terms
+    for s in segs:
+        online.update(s)
+    scale = online.estimators["main"].link_corrections["taper_scale"]
+    assert scale == pytest.approx(0.5, abs=0.03)
+    assert online.current_model().vehicle.regen_soc_taper_fraction == pytest.approx(1.0 - scale, rel=1e-12)
+    again = OnlineModel.from_state_dict(online.state_dict())
+    assert [again.predict(s)[0] for s in full] == [online.predict(s)[0] for s in full]
+    plain = model.with_vehicle(veh.with_changes(regen_soc_taper_pct=None))
+    assert "taper" not in OnlineModel(plain, estimator="imm").estimators["main"].link_terms
+
+
+def test_a_segmenter_state_from_before_the_warm_up_and_taper_rows_resumes(leaf):
+    """A checkpoint's trace integrals without the two link rows (warm-up, taper) resume with them at 0: the segment
+    in progress's taper counts from the checkpoint on, everything else is as in one run."""
+    from gbe_filters.model.trace import TAPER_J, WARMUP_J
+
+    veh, model = leaf
+    tm = TraceModel.from_model(model)
+    tel = downhill(veh, 99.0, duration_s=300.0)
+    whole = Segmenter(SegmenterConfig(), tm).push(tel)
+    seg = Segmenter(SegmenterConfig(), tm)
+    parts = seg.push(tel.slice(0, 101))
+    k = len(parts)  # the segment in progress at the checkpoint
+    state = json.loads(json.dumps(seg.state_dict()))
+    for cum in (state["cum2"], state["seg"]["cum2"]):
+        del cum[WARMUP_J : TAPER_J + 1]  # as a checkpoint written before the rows has it
+    seg = Segmenter(SegmenterConfig(), tm)
+    seg.load_state_dict(state)
+    parts += seg.push(tel.slice(101, len(tel)))
+    assert len(parts) == len(whole) >= 3
+    assert predicted(parts, model).tolist() == predicted(whole, model).tolist()
+    ends = [s.taper_j for s in parts[:k]] + [s.taper_j for s in parts[k + 1 :]]
+    # before and after it as in one run (to the rounding of a running sum begun at 0)
+    assert ends == pytest.approx(
+        [s.taper_j for s in whole[:k]] + [s.taper_j for s in whole[k + 1 :]], rel=1e-12
+    )
+    assert 0.0 < parts[k].taper_j < whole[k].taper_j  # the one in progress: from the checkpoint on

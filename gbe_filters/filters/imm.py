@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -94,6 +94,8 @@ LINK_TERMS: dict[str, tuple[float, str]] = {
     "kinetic": (1.0, "scale"),
     "regen": (1.0, "scale"),
     "base": (BASE_UNIT_W, "kW"),
+    "warmup": (1.0, "scale"),
+    "taper": (1.0, "scale"),
 }
 """Link groups (trace-integrated segments, :mod:`gbe_filters.model.trace`): name -> (regressor unit, what the
 correction is).  ``kinetic`` scales the traction intervals' kinetic energy
@@ -101,10 +103,21 @@ correction is).  ``kinetic`` scales the traction intervals' kinetic energy
 (regeneration efficiency, friction braking), ``base`` adds a constant power in kW (auxiliaries beyond
 the vehicle's nominal base power): a change of the constant device sub-parameter ``b_m1_1`` by
 ``1 kW * d_u`` per unit (its loading on theta), and over the time the device power was measured (where
-the model's device terms are out of the regressor) its own regressor entry."""
-DEFAULT_LINK_GROUPS = ("kinetic", "regen", "base")
-DEFAULT_GROUP_PRIOR_STD = {"base": 0.3}
-"""Prior standard deviations that differ from ``prior_std``: the base power's, in kW (300 W)."""
+the model's device terms are out of the regressor) its own regressor entry; ``warmup`` scales the cabin
+warm-up of a device-law vehicle (:class:`~gbe_filters.model.device.WarmUp`; issue 22): its energy and the power
+it is drawn at together, so that its duration stays the vehicle file's and the scale is linear in every segment's
+warm-up energy (a scale on the energy alone would move the draw's end into segments the prior says are warm).
+In the state only for a vehicle with a warm-up (:meth:`ImmEstimator.shared`).  ``taper`` scales the
+regeneration a state-of-charge taper withholds (:mod:`gbe_filters.model.regen`; issue 22): 1 + c of the
+vehicle's; the learnt model keeps the taper's SOC range and gives the fraction of the limit left at its end
+that withholds as much, ``1 - (1 + c)(1 - f)``, within [0, 1].  In the state only for a vehicle with a taper."""
+DEFAULT_LINK_GROUPS = ("kinetic", "regen", "base", "warmup", "taper")
+DEFAULT_GROUP_PRIOR_STD = {"base": 0.3, "warmup": 0.3, "taper": 0.3}
+"""Prior standard deviations that differ from ``prior_std``: the base power's, in kW (300 W), and the warm-up
+capacity's, relative (30 %: a cabin's heat capacity over its heater's efficiency is known from a plant's
+cabin model or a rough figure, 65-75 kJ/K in FASTSim's cars, not from the car at hand), and the taper's (30 %:
+a battery's chargeable power near full charge moves with its temperature and age, and a preset's taper is a
+service manual's description, not a measurement)."""
 
 DEFAULT_RESIDUAL_STD = 0.03
 """Prior relative s.d. of each sub-parameter's own deviation around the group-shaped correction."""
@@ -162,7 +175,9 @@ class ImmSettings:
         down-weighted per mode, and one outlier does not switch the mode (see
         :meth:`ImmCorrection.update`).
     link_groups : sequence of str
-        Link groups of :data:`LINK_TERMS` (default all three; ``()``: the
+        Link groups of :data:`LINK_TERMS` (default all five, ``warmup`` only
+        where the vehicle has a cabin warm-up, ``taper`` only where its
+        regeneration limit tapers with the state of charge; ``()``: the
         sub-parameter groups only).  They are learnt from trace-integrated
         segments (an extended regressor, :attr:`ImmEstimator.link_terms`) and
         stay at zero for mean-speed ones.
@@ -683,6 +698,9 @@ class ImmEstimator:
         from gbe_filters.model.greybox import PARAM_NAMES, REGIMES
 
         s = settings or ImmSettings()
+        idle = {"warmup": not _has_warmup(model), "taper": not _has_taper(model)}
+        if any(idle.get(x, False) for x in s.link_groups):  # nothing to learn: not in the state
+            s = replace(s, link_groups=tuple(x for x in s.link_groups if not idle.get(x, False)))
         regimes = tuple(regimes or REGIMES)
         for r in regimes:
             if r not in model.theta:
@@ -761,7 +779,9 @@ class ImmEstimator:
     def link_corrections(self) -> dict[str, float]:
         """The learnt link corrections, in the terms of :attr:`GreyBoxModel.link <gbe_filters.model.greybox.GreyBoxModel>`:
         ``kinetic_scale``, ``regen_scale`` (1 + c) and ``base_w`` (c_b in W; it is also in :attr:`theta`'s
-        ``b_m1_1``) for the link terms learnt."""
+        ``b_m1_1``) for the link terms learnt; ``warmup_scale`` and ``taper_scale`` (1 + c) are the cabin
+        warm-up's and the SOC taper's, which :meth:`~gbe_filters.filters.online.OnlineModel.current_model` puts
+        into the vehicle."""
         c = self._core.mean
         g0 = self._core.n_groups - len(self._links)
         out = {}
@@ -947,3 +967,16 @@ class ImmEstimator:
             f"ImmEstimator(regime={self.regime!r}, groups={len(self._names)}, updates={self.n_updates}, "
             f"p_change={mu[1]:.3g})"
         )
+
+
+def _has_warmup(model: Any) -> bool:
+    """Whether ``model``'s vehicle draws a cabin warm-up (a device law and a capacity above 0)."""
+    veh = getattr(model, "vehicle", None)
+    warm = getattr(veh, "warmup", None)
+    return getattr(veh, "device", None) is not None and float(getattr(warm, "capacity_j_per_k", 0.0)) > 0.0
+
+
+def _has_taper(model: Any) -> bool:
+    """Whether ``model``'s regeneration link tapers with the state of charge (a finite limit and a taper)."""
+    regen = getattr(model, "regen", None)
+    return getattr(regen, "soc_taper_pct", None) is not None and not getattr(regen, "lossless", True)

@@ -721,14 +721,18 @@ class OnlineModel:
         traction intervals' kinetic energy; ``regen``, the regeneration
         intervals' energy at the offline prior (linearised: the road-load
         groups still act on those intervals through ``phi``); ``base``, the
-        time with measured device power.  With no correction the prediction
+        time with measured device power; ``warmup``, the cabin warm-up energy
+        at the vehicle's capacity; ``taper``, the regeneration the SOC taper
+        withholds.  With no correction the prediction
         is the one without link terms.
         """
-        phi_r, kinetic, regen_known, device_s, _ = split
+        phi_r, kinetic, regen_known, device_s, _, warmup, taper = split
         values = {
             "kinetic": kinetic,
             "regen": float(phi_r @ self.model.theta[regime]) + regen_known,
             "base": device_s,
+            "warmup": warmup,
+            "taper": taper,
         }
         try:
             ext = [values[name] for name in links]
@@ -980,11 +984,22 @@ class OnlineModel:
         out = self.model.with_parameters(theta, cov, meta)
         learnt = getattr(self.estimators["main"], "link_corrections", None)
         if learnt:  # into the model: the trace's kinetic energy, the regeneration link, the base power
+            learnt = dict(learnt)
+            warm, taper = learnt.pop("warmup_scale", None), learnt.pop("taper_scale", None)
             link = dict(self.model.link)
             for k, v in learnt.items():
                 lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
                 link[k] = min(max(link[k] + v if k == "base_w" else link[k] * v, lo), hi)
             out = out.with_link(link)
+            if warm is not None:  # the learnt cabin warm-up into the model's vehicle: energy and power scaled
+                veh, (lo, hi) = out.vehicle, LINK_SCALE_RANGE
+                k, w = min(max(warm, lo), hi), veh.warmup
+                scaled = replace(w, capacity_j_per_k=w.capacity_j_per_k * k, power_w=min(w.power_w * k, 1e6))
+                out = out.with_vehicle(veh.with_changes(warmup=scaled))
+            if taper is not None:  # the withheld regeneration scaled: the limit left at the taper's end
+                veh = out.vehicle
+                f = min(max(1.0 - taper * (1.0 - veh.regen_soc_taper_fraction), 0.0), 1.0)
+                out = out.with_vehicle(veh.with_changes(regen_soc_taper_fraction=f))
         if self.law is not None and self.law.n_updates:  # the learnt device law into the model's vehicle
             veh = out.vehicle
             assert veh.device is not None  # the learner exists for a device-law vehicle only
@@ -1161,11 +1176,13 @@ def _split(seg: Segment, scale: float) -> tuple | None:
         phi_r = np.asarray(rr, dtype=float) / scale
         vals = tuple(
             float(getattr(seg, k)) / scale for k in ("kinetic_j", "regen_known_j", "device_s", "gross_j")
+        ) + tuple(  # a segment from before the warm-up and taper rows: none
+            float(getattr(seg, k, 0.0)) / scale for k in ("warmup_j", "taper_j")
         )
     except (TypeError, ValueError, AttributeError):
         return None
     if phi_r.shape != (N_PARAMS,) or not (
-        np.isfinite(phi_r).all() and all(math.isfinite(x) for x in vals[:3])
+        np.isfinite(phi_r).all() and all(math.isfinite(x) for x in (*vals[:3], *vals[4:]))
     ):
         return None
     return (phi_r, *vals)

@@ -67,6 +67,12 @@ class Segment:
     law_measured_j : float
         The measured HVAC energy over the measured part (J; device energy less the vehicle's auxiliary
         power): what the law is learnt from.
+    warmup_j : float
+        A device-law vehicle's cabin warm-up energy in the segment (J, at the vehicle's capacity; in ``known_j``
+        too): what the ``warmup`` link group scales.  0 without one, and where the HVAC power is measured.
+    taper_j : float
+        The regeneration a state-of-charge taper withholds in the segment (J, >= 0, at the prior; in ``known_j``
+        too): what the ``taper`` link group scales.  0 without a taper or a state of charge.
     sampling_var_j2 : float
         Variance (J^2) of ``energy_j`` as an estimate of the true energy from the power's samples alone: the
         trapezoid of instantaneous power samples misses what the power did between them
@@ -97,6 +103,8 @@ class Segment:
     law_measured_regressor: tuple[float, ...] | None = None
     law_measured_j: float = 0.0
     sampling_var_j2: float = 0.0
+    warmup_j: float = 0.0
+    taper_j: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)

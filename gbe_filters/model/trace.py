@@ -52,14 +52,17 @@ so ``b_-1i`` are a propulsion term and draw nothing while the car stands
 ``P_hvac(T, v)`` per sample, plus the vehicle's auxiliary base power, in the
 known energy ``c`` -- at standstill too; where the HVAC power is measured the
 measurement replaces the law (and ``b_-1i`` stay: they are not HVAC).  A
-cabin warm-up (``warmup_w``, the segmenter's) is added where the law applies.
+cabin warm-up (``warmup_w``, the segmenter's) is added where the law applies; its energy is also kept apart
+(``WARMUP_J``), so that an estimator with the ``warmup`` link group learns a scale on the cabin's capacity.
 
 *State of charge.*  Where the telemetry carries the battery's state of charge,
 the interval's mean SOC tapers the link's power limit (``P_max`` above) for a
 vehicle with a taper (:mod:`gbe_filters.model.regen`): near full charge the
 prior classifies more regeneration intervals as held at the limit, whose
 energy then enters ``c`` and leaves the regressor.  Unknown SOC (no column,
-NaN at either end of the interval) is no taper.
+NaN at either end of the interval) is no taper.  The energy the taper withholds
+is also kept apart, so that an estimator with the ``taper`` link group learns a
+scale on it.
 """
 
 from __future__ import annotations
@@ -82,7 +85,9 @@ GROSS = 2 * N_PARAMS + 4
 LAW = slice(2 * N_PARAMS + 5, 2 * N_PARAMS + 9)
 LAW_MEASURED = slice(2 * N_PARAMS + 9, 2 * N_PARAMS + 13)
 LAW_MEASURED_J = 2 * N_PARAMS + 13
-N_TRACE = 2 * N_PARAMS + 14
+WARMUP_J = 2 * N_PARAMS + 14
+TAPER_J = 2 * N_PARAMS + 15
+N_TRACE = 2 * N_PARAMS + 16
 """Integrated quantities per interval (columns of :meth:`TraceModel.interval_rates`): the 21 regressor
 entries, the known energy (``KNOWN``), the measured device energy (``DEVICE``) and the split by
 traction/regeneration that link-aware estimators use: the regressor part of the regeneration intervals
@@ -92,7 +97,11 @@ device-law vehicle's law, linear in its temperature coefficients ``g``
 (:meth:`~gbe_filters.model.device.DeviceLaw.basis`): ``U(v) [H, H^2, C, C^2]`` where the law applies
 (``LAW``, 4; its energy at the vehicle's ``g`` is in ``KNOWN``) and where the HVAC power is measured
 (``LAW_MEASURED``, 4), with the measured HVAC energy there (``LAW_MEASURED_J``: measured device power less
-the vehicle's auxiliary power): what the online model learns the law from.  0 without a law."""
+the vehicle's auxiliary power): what the online model learns the law from.  0 without a law.  The cabin
+warm-up energy the model draws (``WARMUP_J``: the segmenter's warm-up where the law applies, at the vehicle's
+capacity; in ``KNOWN`` too): what the ``warmup`` link group scales.  The regeneration the state-of-charge taper
+withholds (``TAPER_J``, >= 0: the link's bound at the interval's SOC less the bound without the taper, at the
+prior; in ``KNOWN`` too): what the ``taper`` link group scales."""
 
 
 def _rows_dot(theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -290,14 +299,18 @@ class TraceModel:
         regen = q < 0.0  # the prior's classification (the link acts there)
         if self.regen.lossless:
             c = k.copy()
+            out[TAPER_J] = 0.0
         else:
             one = np.ones_like(q)
             soc = None  # the interval's state of charge (NaN where either end is unknown): the limit's taper
             if soc_pct is not None and self.regen.soc_taper_pct is not None:
                 soc = 0.5 * (soc_pct[1:] + soc_pct[:-1])
             sl = self.regen.slope(q, one, vm, soc)  # a rate: the power limit over one second
-            c = self.regen.bound(q, one, vm, soc) - sl * (q - k)
+            bound = self.regen.bound(q, one, vm, soc)
+            c = bound - sl * (q - k)
             road *= sl
+            # what the taper withholds, at the prior (the interval's energy there is its bound)
+            out[TAPER_J] = 0.0 if soc is None else bound - self.regen.bound(q, one, vm, None)
         if self.kinetic_scale != 1.0:  # the learnt scale of the traction intervals' kinetic energy
             c = np.where(regen, c, c * self.kinetic_scale)
         rr = out[REGEN_REGRESSOR]
@@ -312,6 +325,9 @@ class TraceModel:
             law_rate = 0.5 * (law[1:] + law[:-1]) + self.aux_w
             if warmup_w is not None:
                 law_rate = law_rate + warmup_w
+                out[WARMUP_J] = np.where(measured, 0.0, warmup_w)
+            else:
+                out[WARMUP_J] = 0.0
             dev_rate = np.where(measured, 0.5 * (dev[1:] + dev[:-1]), 0.0)
             c = c + np.where(measured, dev_rate + self.base_w, law_rate)
             out[DEVICE] = np.where(measured, dev_rate, np.nan)
@@ -335,6 +351,7 @@ class TraceModel:
             out[LAW] = 0.0
             out[LAW_MEASURED] = 0.0
             out[LAW_MEASURED_J] = 0.0
+            out[WARMUP_J] = 0.0
         out[KNOWN] = c
         e0 = _rows_dot(th_m, rate)  # the interval's power at the prior
         if tail.any():
