@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from gbe_filters.errors import GbeError
+from gbe_filters.filters.noise import trip_structure_rel2
 from gbe_filters.filters.online import OnlineModel, SegmentUpdate
 from gbe_filters.model.greybox import PARAM_NAMES, GreyBoxModel
 from gbe_filters.model.segment import Segment
@@ -64,15 +65,6 @@ COVERAGE_OK = (0.80, 0.97)
 """A 90 % interval covering a fraction of segments outside this range is reported as inconsistent."""
 MEDIAN_TRIP_MIN_J = 3.6e6
 """The trips the median trip-ahead error is taken over: at least 1 kWh measured."""
-STRUCTURE_PRIOR_REL = 0.05
-"""Prior relative std of the trip-level structure term (:meth:`OnlineTracker._structure_rel2`): what no log
-carries but acts on a whole trip, root-sum-square of a budget made from physics, not from the shared drives --
-an unlogged passenger (+-75 kg on ~1,500 kg, on the ~60 % of traction energy that scales with mass: +-3 %),
-the along-track wind at car height (~1-1.5 m/s rms, turns averaging part of it: +-3 % of a mixed trip), tyre
-pressure (+-0.3 bar: +-5 % rolling, +-1.3 %) and a wet road (+10-20 % rolling: +-2 %): 4.9 %, rounded to 5 %."""
-STRUCTURE_PRIOR_TRIPS = 2
-"""Weight of :data:`STRUCTURE_PRIOR_REL` in trips: weakly informative, the trips' own estimate dominates after a
-few (its share is 2 / (2 + n))."""
 MIN_CONSISTENCY_SEGMENTS = 30
 """Fewest segments the coverage is judged on (binomial sd at 90 %: 5.5 points at 30 segments)."""
 
@@ -234,25 +226,11 @@ class OnlineTracker:
         return model
 
     def _structure_rel2(self) -> float:
-        """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far.
-
-        An error shared along a whole trip (wind, payload, tyres, a wet road, the driver) is neither parameter
-        uncertainty nor independent segment noise.  Over the ``n`` finished trips
-        ``s_hat^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (P a trip's ahead prediction, var its parameter,
-        noise and sampling variance, M measured): energy-weighted, so that a short trip whose net energy is
-        near 0 cannot dominate it.  It is pooled with a prior of :data:`STRUCTURE_PRIOR_TRIPS` pseudo-trips at
-        :data:`STRUCTURE_PRIOR_REL` (the conjugate scaled-inverse-chi^2 update):
-        ``sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n)``, so a model that has seen no trip does not claim that
-        nothing is shared along one.  The next trip's error is predicted from an estimate, not from the true
-        ``sigma_s``: its predictive distribution is a Student-t with ``nu = nu0 + n`` degrees of freedom, whose
-        variance is ``sigma_s^2 nu / (nu - 2)`` (3 ``sigma_s^2`` while ``nu <= 3``) -- the empirical-Bayes
-        inflation the segment noise uses (noise (N7)); it fades as trips accumulate (1.11 after 17).
-        """
-        n, p2 = self.structure["trips"], self.structure["sum_p2"]
-        s2 = self.structure["sum_excess"] / p2 if n > 0 and p2 > 0 else 0.0
-        nu = STRUCTURE_PRIOR_TRIPS + n
-        s2 = (STRUCTURE_PRIOR_TRIPS * STRUCTURE_PRIOR_REL**2 + n * s2) / nu
-        return s2 * (nu / (nu - 2.0) if nu > 3 else 3.0)
+        """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far
+        (:func:`~gbe_filters.filters.noise.trip_structure_rel2`: pooled with a prior, Student-t inflated)."""
+        return trip_structure_rel2(
+            self.structure["trips"], self.structure["sum_excess"], self.structure["sum_p2"]
+        )
 
     def _close_ahead(self) -> None:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""

@@ -319,8 +319,8 @@ def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys
     """sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n), s_hat^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the n
     finished trips, inflated as a Student-t predictive of nu = nu0 + n degrees of freedom: x nu / (nu - 2), x 3
     while nu <= 3.  Before any trip it is the prior s0 (x 3)."""
-    from gbe_filters.replay.tracker import STRUCTURE_PRIOR_REL as s0
-    from gbe_filters.replay.tracker import STRUCTURE_PRIOR_TRIPS as nu0
+    from gbe_filters.filters.noise import STRUCTURE_PRIOR_REL as s0
+    from gbe_filters.filters.noise import STRUCTURE_PRIOR_TRIPS as nu0
 
     code, out, err = run(capsys, *trips, *I3)
     assert code == 0, err

@@ -8,6 +8,7 @@ from router_helpers import physics_router, random_network, reference_energy, two
 
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
 from gbe_filters.errors import InputError
+from gbe_filters.filters.noise import trip_structure_rel2
 from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.router import Environment, NegativeCycleError, Network, Router
 from gbe_filters.router.defaults import physics_model
@@ -209,8 +210,9 @@ def test_energy_std_matches_monte_carlo_over_theta():
     for th in draws:
         r2 = Router(net, m.with_theta("main", th), r.environment)
         energies.append(r2.score(route.edges, route.speeds_ms).energy_j)
-    assert np.std(energies) == pytest.approx(route.energy_std_j, rel=0.12)
-    assert route.energy_std_j > 0
+    # the draws are over theta only: the parameter part (energy_std_j adds the structure term's prior to it)
+    assert np.std(energies) == pytest.approx(route.parameter_std_j, rel=0.12)
+    assert route.energy_std_j > route.parameter_std_j > 0
 
 
 @pytest.mark.parametrize("basis", ["cubic", "signed-square"])
@@ -264,7 +266,12 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
     m = physics_model(rel_std=0.02)
     env = Environment.make(10.0, 1100.0, 5.0, "W")
     plain = Router(net, m, env).route(od["from"], od["to"])
-    assert plain.energy_std_j == plain.parameter_std_j > 0  # a fitted prior: the parameter part only
+    # a fitted prior: the parameter part and the structure term's prior (a replay's first trip: sqrt(3) x 5 %)
+    s0 = np.sqrt(trip_structure_rel2(0, 0.0, 0.0))
+    assert s0 == pytest.approx(np.sqrt(3.0) * 0.05, rel=1e-12) and plain.parameter_std_j > 0
+    assert plain.energy_std_j**2 == pytest.approx(
+        plain.parameter_std_j**2 + (s0 * plain.energy_j) ** 2, rel=1e-9
+    )
     learnt = m.with_parameters(
         m.theta, m.cov, {"predictive": {"segment_noise_rel": 0.08, "segment_length_m": 500.0}}
     )
@@ -273,7 +280,9 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
     assert route.parameter_std_j == pytest.approx(plain.parameter_std_j, rel=1e-12)
     seg_e = np.concatenate([route.edge_energy_j, [route.internal_energy_j]])  # what the noise scales with
     assert np.abs(seg_e).sum() >= abs(route.energy_j) - 1e-6
-    noise2 = route.energy_std_j**2 - route.parameter_std_j**2
+    noise2 = (
+        route.energy_std_j**2 - route.parameter_std_j**2 - (s0 * route.energy_j) ** 2
+    )  # no learnt s: the prior
     # independent 500 m segments: (r G)^2 L / D with G at least the route's net energy
     assert noise2 >= (0.08 * abs(route.energy_j)) ** 2 * 500.0 / route.distance_m * (1 - 1e-9)
     both = Router(
@@ -292,9 +301,9 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
         env,
     ).score(plain.edges, plain.speeds_ms)
     assert both.energy_std_j**2 == pytest.approx(
-        route.energy_std_j**2 + (0.05 * route.energy_j) ** 2, rel=1e-9
+        route.energy_std_j**2 - (s0 * route.energy_j) ** 2 + (0.05 * route.energy_j) ** 2, rel=1e-9
     )
-    for bad in (
+    for bad in (  # a value that is not a number >= 0: as if not there
         {"segment_noise_rel": "x"},
         {"segment_noise_rel": -1.0},
         {"trip_structure_rel": float("nan")},

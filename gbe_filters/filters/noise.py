@@ -82,6 +82,16 @@ DEFAULT_NOISE_FLOOR_J = 20e3
 """Floor (J per unit distance) of the energy the relative noise applies to (near-zero energies downhill)."""
 STATE_VERSION = 1
 
+STRUCTURE_PRIOR_REL = 0.05
+"""Prior relative std of the trip-level structure term (:func:`trip_structure_rel2`): what no log carries but acts
+on a whole trip, root-sum-square of a budget made from physics, not from the shared drives -- an unlogged
+passenger (+-75 kg on ~1,500 kg, on the ~60 % of traction energy that scales with mass: +-3 %), the along-track
+wind at car height (~1-1.5 m/s rms, turns averaging part of it: +-3 % of a mixed trip), tyre pressure (+-0.3 bar:
++-5 % rolling, +-1.3 %) and a wet road (+10-20 % rolling: +-2 %): 4.9 %, rounded to 5 %."""
+STRUCTURE_PRIOR_TRIPS = 2
+"""Weight of :data:`STRUCTURE_PRIOR_REL` in trips: weakly informative, the trips' own estimate dominates after a
+few (its share is 2 / (2 + n))."""
+
 
 def _num(name: str, x: Any, lo: float, lo_open: bool = True, optional: bool = False) -> float | None:
     if x is None and optional:
@@ -148,6 +158,28 @@ class NoiseConfig:
     def build(self) -> SegmentNoise:
         """A fresh noise model of these settings."""
         return AdaptiveNoise(self) if self.model == "adaptive" else FixedNoise(self)
+
+
+def trip_structure_rel2(trips: int, sum_excess: float, sum_p2: float) -> float:
+    """The trip-level model-structure variance, relative (``sigma_s^2`` of a trip's energy), from ``trips`` trips.
+
+    An error shared along a whole trip (wind, payload, tyres, a wet road, the driver) is neither parameter
+    uncertainty nor independent segment noise.  Over the ``n`` finished trips predicted ahead
+    ``s_hat^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (``sum_excess`` and ``sum_p2``: P a trip's ahead
+    prediction, var its parameter, noise and sampling variance, M measured): energy-weighted, so that a short
+    trip whose net energy is near 0 cannot dominate it.  It is pooled with a prior of
+    :data:`STRUCTURE_PRIOR_TRIPS` pseudo-trips at :data:`STRUCTURE_PRIOR_REL` (the conjugate scaled-inverse-chi^2
+    update), ``sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n)``, so that a model that has seen no trip does not
+    claim that nothing is shared along one.  The next trip's error is predicted from an estimate, not from the
+    true ``sigma_s``: its predictive distribution is a Student-t with ``nu = nu0 + n`` degrees of freedom, whose
+    variance is ``sigma_s^2 nu / (nu - 2)`` (3 ``sigma_s^2`` while ``nu <= 3``) -- the inflation the segment
+    noise uses (N7); it fades as trips accumulate (1.11 after 17).  With no trip: ``3 s0^2``.
+    """
+    n = int(trips)
+    s2 = float(sum_excess) / float(sum_p2) if n > 0 and sum_p2 > 0 else 0.0
+    nu = STRUCTURE_PRIOR_TRIPS + n
+    s2 = (STRUCTURE_PRIOR_TRIPS * STRUCTURE_PRIOR_REL**2 + n * s2) / nu
+    return s2 * (nu / (nu - 2.0) if nu > 3 else 3.0)
 
 
 def consistency(dof: float | None) -> float:

@@ -9,7 +9,8 @@
   (Phi = sum over the route's edges of the regressor scaled by L / d_u,
   var = Phi^T P Phi per wind regime; exact for the linear-in-theta model,
   the edges' errors correlated through the shared theta), plus the segment
-  noise and the trip-level structure term an online model learnt;
+  noise and the trip-level structure term an online model learnt (the
+  structure term's prior for a model that learnt none);
 * :meth:`Router.simple_route` / :meth:`Router.compare` -- the paper's Table VIII
   comparison: the route of the "simple model" (eq 21, driven at the speed
   limits) against the grey-box route, both scored by the grey-box model;
@@ -23,6 +24,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -31,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
+from gbe_filters.filters.noise import trip_structure_rel2
 from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
 from gbe_filters.model.inputs import check_environment
 from gbe_filters.model.physics import G
@@ -114,13 +117,14 @@ class Route:
         }
 
 
-def _finite_nonneg(x: object) -> float:
-    """``x`` as a float when it is a finite number >= 0, else 0 (a hand-edited model file cannot break a route)."""
+def _finite_nonneg(x: object, default: float = 0.0) -> float:
+    """``x`` as a float when it is a finite number >= 0, else ``default`` (a hand-edited model file cannot break a
+    route)."""
     try:
         v = float(x)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        return 0.0
-    return v if np.isfinite(v) and v >= 0 else 0.0
+        return default
+    return v if np.isfinite(v) and v >= 0 else default
 
 
 DEPARTURE_SPREAD_S = 1.5
@@ -486,19 +490,21 @@ class Router:
         ``r`` the learnt relative noise of one segment of mean length ``L`` about its gross energy, the
         segments' noises independent over the distance ``D`` (G approximated by the sum of the segments'
         absolute energies), and ``s`` the trip-level structure term learnt from trips predicted ahead
-        (one error shared along a whole drive, E the route's energy).  A model without that metadata (a
-        fitted prior) gives the parameter part only.
+        (one error shared along a whole drive, E the route's energy).  A model without a learnt ``s`` (a
+        fitted prior, or a hand-edited file whose value is not a number >= 0) takes the structure term's
+        prior as a replay's first trip does (:func:`~gbe_filters.filters.noise.trip_structure_rel2` of no
+        trip: ``sqrt(3) x 5 %``); without a learnt segment noise there is no noise part.
         """
         pred = self.model.metadata.get("predictive")
+        pred = pred if isinstance(pred, dict) else {}
         var = parameter_std_j**2
-        if isinstance(pred, dict):
-            r = _finite_nonneg(pred.get("segment_noise_rel"))
-            length = _finite_nonneg(pred.get("segment_length_m"))
-            s = _finite_nonneg(pred.get("trip_structure_rel"))
-            gross = float(np.abs(segment_energy_j).sum())
-            if r > 0 and length > 0 and distance_m > 0:
-                var += (r * gross) ** 2 * min(length / distance_m, 1.0)
-            var += (s * float(np.sum(segment_energy_j))) ** 2
+        r = _finite_nonneg(pred.get("segment_noise_rel"))
+        length = _finite_nonneg(pred.get("segment_length_m"))
+        s = _finite_nonneg(pred.get("trip_structure_rel"), math.sqrt(trip_structure_rel2(0, 0.0, 0.0)))
+        gross = float(np.abs(segment_energy_j).sum())
+        if r > 0 and length > 0 and distance_m > 0:
+            var += (r * gross) ** 2 * min(length / distance_m, 1.0)
+        var += (s * float(np.sum(segment_energy_j))) ** 2
         return float(np.sqrt(var))
 
     def score(
