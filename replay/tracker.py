@@ -228,9 +228,8 @@ class OnlineTracker:
     def _structure_rel2(self) -> float:
         """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far
         (:func:`~gbe_filters.filters.noise.trip_structure_rel2`: pooled with a prior, Student-t inflated)."""
-        return trip_structure_rel2(
-            self.structure["trips"], self.structure["sum_excess"], self.structure["sum_p2"]
-        )
+        st = self.structure
+        return trip_structure_rel2(int(st["trips"]), st["sum_excess"], st["sum_p2"])
 
     def _close_ahead(self) -> None:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""
