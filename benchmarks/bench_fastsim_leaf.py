@@ -160,7 +160,46 @@ def vehicle_rows(name: str, quick: bool, fit_model, validate, TrainingConfig) ->
                             "goal": "within 3%",
                         }
                     )
+                if cyc == "udds":
+                    rows.append(warmup_learning_row(name, model, cold, temp, mass, 2 if quick else 3))
     return rows
+
+
+def warmup_learning_row(
+    name: str, model, cold: dict, temperature_c: float, mass_kg: float, trips: int
+) -> dict:
+    """The cabin warm-up learnt online (issue 22): a vehicle file with half the fitted warm-up (energy and power),
+    the cold-soaked cycle driven ``trips`` times in a row by the default ``imm``, each trip predicted before it
+    starts (its error) and then learnt from."""
+    import dataclasses
+
+    from gbe_filters.drivers.segmenter import Segmenter, SegmenterConfig
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.model.trace import TraceModel
+
+    w = model.vehicle.warmup
+    half = model.with_vehicle(
+        model.vehicle.with_changes(
+            warmup=dataclasses.replace(w, capacity_j_per_k=w.capacity_j_per_k / 2, power_w=w.power_w / 2)
+        )
+    )
+    tel = run_telemetry(cold, temperature_c, mass_kg, cabin=True)
+    segments = Segmenter(SegmenterConfig(), TraceModel.from_model(half)).push(tel)
+    online = OnlineModel(half, estimator="imm")
+    errors = []
+    for _ in range(trips):
+        pred = sum(online.predict(s)[0] for s in segments)
+        errors.append(100 * (pred / sum(s.energy_j for s in segments) - 1.0))
+        for s in segments:
+            online.update(s)
+    scale = online.estimators["main"].link_corrections["warmup_scale"]
+    return {
+        "name": f"{name}: UDDS x2 at {temperature_c:g} C, cold-soaked, file with half the warm-up, imm over {trips} trips",
+        **{f"trip{k + 1}_error_pct": e for k, e in enumerate(errors)},
+        "learnt_warmup_kj_per_k": w.capacity_j_per_k / 2 * scale / 1e3,
+        "fitted_warmup_kj_per_k": w.capacity_j_per_k / 1e3,
+        "goal": "from the 2nd trip within 3%",
+    }
 
 
 def run(quick: bool = False) -> dict:

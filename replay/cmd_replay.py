@@ -272,6 +272,8 @@ class _Run:
         if args.checkpoint:
             stack.enter_context(RunLock(args.checkpoint, "checkpoint"))
         self.pipe = build_pipeline(config)
+        if self.pipe.idle_link_groups:
+            warn(self.pipe.idle_link_groups)
         self.chunk_bytes = config.chunk_bytes
         self.pipe.tracker.keep_rows = args.out is not None  # rows are only needed for the CSV
         if args.plot:

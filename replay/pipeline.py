@@ -51,6 +51,7 @@ class CanPipeline:
         self.tracker = tracker
         self.csv_profile = csv_profile
         self.continued = False  # the online state of a model saved by a replay is continued (build_pipeline)
+        self.idle_link_groups: str | None = None  # link groups asked for by name that are not learnt (why)
 
     @property
     def kind(self) -> str:
@@ -123,6 +124,9 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
                 "%s: its online state has other estimator settings; starting from its learnt model",
                 config.model,
             )
+    idle = idle_link_groups(config, online)
+    if idle:
+        logger.warning("%s", idle)
     seg_cfg = config.segmenter
     decoder, csv_profile = None, None
     # the mass of rows without one: the log's column > --mass > the model's own vehicle (never the profile's)
@@ -139,7 +143,27 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
     segmenter = Segmenter(seg_cfg, TraceModel.from_model(model))
     pipe = CanPipeline(decoder, segmenter, OnlineTracker(online), csv_profile)
     pipe.continued = continued
+    pipe.idle_link_groups = idle
     return pipe
+
+
+def idle_link_groups(config: ReplayConfig, online: OnlineModel) -> str | None:
+    """Why link groups asked for by name (``--link-groups``) are not learnt, or None: the ``warmup`` and ``taper``
+    groups are in the state only for a vehicle with a cabin warm-up or a SOC taper."""
+    from gbe_filters.filters.imm import DEFAULT_LINK_GROUPS
+
+    imm = config.online.imm
+    asked = list(imm.get("link_groups", ())) if isinstance(imm, dict) else []
+    have = getattr(online.estimators.get("main"), "link_terms", None)
+    if not asked or tuple(asked) == DEFAULT_LINK_GROUPS or have is None:  # the default: each where it applies
+        return None
+    idle = [g for g in asked if g not in have]
+    if not idle:
+        return None
+    why = {"warmup": "no cabin warm-up", "taper": "no regeneration taper with the state of charge"}
+    return f"link group(s) {', '.join(idle)} not learnt: the vehicle has " + " and ".join(
+        why.get(g, "nothing for it") for g in idle
+    )
 
 
 def summarize(

@@ -418,3 +418,16 @@ def test_the_replay_plot_shows_the_learnt_consumption_trip_by_trip(trips):
     again = type(pipe.tracker)(pipe.online)
     again.load_state_dict(pipe.tracker.state_dict())  # a checkpoint keeps them (a resumed plot has them all)
     assert again.rows_for_plot()["corrections"] == corr
+
+
+def test_a_link_group_asked_for_that_the_vehicle_cannot_use_is_said_in_one_warning(capsys, trips):
+    """``--link-groups ...,warmup`` on a car without a cabin warm-up: one warning line, the rest learnt; the default
+    groups warn about nothing (each is in the state where the vehicle has its term)."""
+    code, out, err = run(capsys, trips[0], *I3, "--link-groups", "kinetic,warmup,taper")
+    assert code == 0, err
+    lines = [x for x in err.splitlines() if "link group" in x]
+    assert lines == ["gbe replay: warning: link group(s) warmup not learnt: the vehicle has no cabin warm-up"]
+    groups = json.loads(out)["correction_groups"]
+    assert "kinetic" in groups and "taper" in groups and "warmup" not in groups  # the i3 preset tapers
+    code, out, err = run(capsys, trips[0], *I3)
+    assert code == 0 and "link group" not in err, err
