@@ -359,3 +359,20 @@ def test_the_warm_up_capacity_is_learnt_online_from_battery_energy():
 def test_a_vehicle_without_a_warm_up_has_no_warmup_group():
     plain = law_model().with_vehicle(law_vehicle(warmup=WarmUp()))
     assert "warmup" not in OnlineModel(plain, estimator="imm").estimators["main"].link_terms
+
+
+def test_a_learnt_warm_up_beyond_its_bounds_is_kept_within_them_in_the_model():
+    """A scale that would put the warm-up above WarmUp's bounds gives the largest accepted one, not an error."""
+    from gbe_filters.model.device import WARMUP_MAX_J_PER_K, WARMUP_MAX_W
+
+    big = law_model().with_vehicle(law_vehicle(warmup=WarmUp(9e6, 9e5)))
+    online = OnlineModel(big, estimator="imm")
+    state = online.state_dict()
+    i = list(online.estimators["main"].group_names).index("warmup")
+    for regime in ("main", "tail"):  # one shared correction: both views carry it
+        for mode in state["estimators"][regime]["core"]["x"]:
+            mode[i] = 1.0  # warm-up x 2
+    learnt = OnlineModel.from_state_dict(state)
+    assert learnt.estimators["main"].link_corrections["warmup_scale"] == pytest.approx(2.0)
+    warm = learnt.current_model().vehicle.warmup
+    assert (warm.capacity_j_per_k, warm.power_w) == (WARMUP_MAX_J_PER_K, WARMUP_MAX_W)

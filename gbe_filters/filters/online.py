@@ -103,6 +103,7 @@ from gbe_filters.filters.settings import (
     DEFAULT_VAR_BOUND,
     EstimatorSettings,
 )
+from gbe_filters.model.device import WARMUP_MAX_J_PER_K, WARMUP_MAX_W
 from gbe_filters.model.greybox import LINK_BASE_RANGE_W, LINK_SCALE_RANGE, N_PARAMS, REGIMES, GreyBoxModel
 from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
 from gbe_filters.model.parameters import range_tol
@@ -994,7 +995,11 @@ class OnlineModel:
             if warm is not None:  # the learnt cabin warm-up into the model's vehicle: energy and power scaled
                 veh, (lo, hi) = out.vehicle, LINK_SCALE_RANGE
                 k, w = min(max(warm, lo), hi), veh.warmup
-                scaled = replace(w, capacity_j_per_k=w.capacity_j_per_k * k, power_w=min(w.power_w * k, 1e6))
+                scaled = replace(  # within the warm-up's own bounds
+                    w,
+                    capacity_j_per_k=min(w.capacity_j_per_k * k, WARMUP_MAX_J_PER_K),
+                    power_w=min(w.power_w * k, WARMUP_MAX_W),
+                )
                 out = out.with_vehicle(veh.with_changes(warmup=scaled))
             if taper is not None:  # the withheld regeneration scaled: the limit left at the taper's end
                 veh = out.vehicle

@@ -215,6 +215,12 @@ class DeviceLaw:
         return cls(**d)
 
 
+WARMUP_MAX_J_PER_K = 1e7
+"""Largest accepted warm-up capacity (J/K): 100 times a car cabin's (65-75 kJ/K in FASTSim's)."""
+WARMUP_MAX_W = 1e6
+"""Largest accepted warm-up power (W)."""
+
+
 @dataclass(frozen=True)
 class WarmUp:
     """Cabin warm-up: extra electrical energy per kelvin the cabin starts below its set-point.
@@ -235,8 +241,11 @@ class WarmUp:
             self, "capacity_j_per_k", _finite("warmup capacity_j_per_k", self.capacity_j_per_k)
         )
         object.__setattr__(self, "power_w", _finite("warmup power_w", self.power_w))
-        if not (0 <= self.capacity_j_per_k <= 1e7 and 0 < self.power_w <= 1e6):
-            raise VehicleError("warmup capacity_j_per_k must be in [0, 1e7] J/K and power_w in (0, 1e6] W")
+        if not (0 <= self.capacity_j_per_k <= WARMUP_MAX_J_PER_K and 0 < self.power_w <= WARMUP_MAX_W):
+            raise VehicleError(
+                f"warmup capacity_j_per_k must be in [0, {WARMUP_MAX_J_PER_K:g}] J/K and power_w in "
+                f"(0, {WARMUP_MAX_W:g}] W"
+            )
 
     def energy_j(self, cabin_start_c: float, setpoint_c: float) -> float:
         """Warm-up energy (J) of a cabin starting at ``cabin_start_c`` (0 at or above the set-point, or unknown)."""
