@@ -195,7 +195,9 @@ def warmup_learning_row(
     scale = online.estimators["main"].link_corrections["warmup_scale"]
     return {
         "name": f"{name}: UDDS x2 at {temperature_c:g} C, cold-soaked, file with half the warm-up, imm over {trips} trips",
-        **{f"trip{k + 1}_error_pct": e for k, e in enumerate(errors)},
+        "trip_errors_pct": [round(e, 3) for e in errors],
+        "first_trip_error_pct": errors[0],
+        "last_trip_error_pct": errors[-1],
         "learnt_warmup_kj_per_k": w.capacity_j_per_k / 2 * scale / 1e3,
         "fitted_warmup_kj_per_k": w.capacity_j_per_k / 1e3,
         "goal": "from the 2nd trip within 3%",

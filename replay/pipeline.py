@@ -114,6 +114,7 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
         online = OnlineModel.from_state_dict(state) if state is not None else None
     except EstimatorStateError as exc:
         raise ModelFileError(f"{config.model}: its online_state cannot be continued ({exc})") from None
+    learnt = model  # the saved model (its predictive metadata: the trip structure term's sums)
     continued = online is not None and online.config == config.online
     if online is not None and continued:  # a model saved by a replay: continue its online state exactly
         model = online.model  # the prior it started from (the segmenter's too)
@@ -124,9 +125,7 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
                 "%s: its online state has other estimator settings; starting from its learnt model",
                 config.model,
             )
-    idle = idle_link_groups(config, online)
-    if idle:
-        logger.warning("%s", idle)
+    idle = idle_link_groups(config, online)  # said by the command line (cmd_replay), kept on the pipeline
     seg_cfg = config.segmenter
     decoder, csv_profile = None, None
     # the mass of rows without one: the log's column > --mass > the model's own vehicle (never the profile's)
@@ -141,7 +140,9 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
     if config.max_gap_s is not None:
         seg_cfg = replace(seg_cfg, max_gap_s=config.max_gap_s)
     segmenter = Segmenter(seg_cfg, TraceModel.from_model(model))
-    pipe = CanPipeline(decoder, segmenter, OnlineTracker(online), csv_profile)
+    tracker = OnlineTracker(online)
+    tracker.resume_structure(learnt)
+    pipe = CanPipeline(decoder, segmenter, tracker, csv_profile)
     pipe.continued = continued
     pipe.idle_link_groups = idle
     return pipe
@@ -155,7 +156,9 @@ def idle_link_groups(config: ReplayConfig, online: OnlineModel) -> str | None:
     imm = config.online.imm
     asked = list(imm.get("link_groups", ())) if isinstance(imm, dict) else []
     have = getattr(online.estimators.get("main"), "link_terms", None)
-    if not asked or tuple(asked) == DEFAULT_LINK_GROUPS or have is None:  # the default: each where it applies
+    if (
+        not asked or set(asked) == set(DEFAULT_LINK_GROUPS) or have is None
+    ):  # the default: each where it applies
         return None
     idle = [g for g in asked if g not in have]
     if not idle:
@@ -164,6 +167,15 @@ def idle_link_groups(config: ReplayConfig, online: OnlineModel) -> str | None:
     return f"link group(s) {', '.join(idle)} not learnt: the vehicle has " + " and ".join(
         why.get(g, "nothing for it") for g in idle
     )
+
+
+def _group_text(name: str, g: dict[str, Any]) -> str:
+    """One learnt correction group for the text summary: a scale, an added power or an added fraction."""
+    if "scale" in g:
+        return f"{name} x{g['scale']:.3f}"
+    if "added_fraction" in g:
+        return f"{name} {g['added_fraction']:+.3f}"
+    return f"{name} {g['added_w']:+.0f} W"
 
 
 def summarize(
@@ -316,10 +328,7 @@ def text_summary(s: dict[str, Any]) -> str:
     if groups:
         lines.append(
             "correction "
-            + ", ".join(
-                f"{g} x{v['scale']:.3f}" if "scale" in v else f"{g} {v['added_w']:+.0f} W"
-                for g, v in groups.items()
-            )
+            + ", ".join(_group_text(g, v) for g, v in groups.items())
             + (
                 f"; not observable here (held at the prior): {', '.join(s['unobservable_groups'])}"
                 if s.get("unobservable_groups")

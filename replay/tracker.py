@@ -218,12 +218,41 @@ class OnlineTracker:
 
     def current_model(self) -> GreyBoxModel:
         """The online model's :meth:`~gbe_filters.filters.online.OnlineModel.current_model`, its ``predictive``
-        metadata with the trip-level structure term learnt so far (``trip_structure_rel``, relative std)."""
+        metadata with the trip-level structure term learnt so far, the trip in progress counted as if it ended now
+        (``trip_structure_rel``, relative std: what the next trip would be predicted with), and the sums it is learnt
+        from (``trip_structure``: trips, sum of excess, sum of P^2; a replay that starts from the saved model takes
+        them up, :meth:`resume_structure`)."""
         model = self.online.current_model()
         pred = dict(model.metadata.get("predictive", {}))
-        pred["trip_structure_rel"] = math.sqrt(self._structure_rel2())
+        sums = self._structure_so_far()
+        pred["trip_structure_rel"] = math.sqrt(
+            trip_structure_rel2(int(sums["trips"]), sums["sum_excess"], sums["sum_p2"])
+        )
+        pred["trip_structure"] = sums
         model.metadata["predictive"] = pred
         return model
+
+    def resume_structure(self, model: GreyBoxModel) -> bool:
+        """Take up the trip structure term's sums a saved model carries (``metadata.predictive.trip_structure``), so
+        that replaying one log a day learns it as one replay over all days does; False (nothing taken) for a model
+        without them or with values that are not counts and sums >= 0."""
+        pred = model.metadata.get("predictive") if isinstance(model.metadata, dict) else None
+        sums = pred.get("trip_structure") if isinstance(pred, dict) else None
+        if not isinstance(sums, dict):
+            return False
+        try:
+            n, ex, p2 = sums["trips"], float(sums["sum_excess"]), float(sums["sum_p2"])
+        except (KeyError, TypeError, ValueError):
+            return False
+        if (
+            isinstance(n, bool)
+            or not isinstance(n, int)
+            or n < 0
+            or not (0.0 <= ex < math.inf and 0.0 <= p2 < math.inf)
+        ):
+            return False
+        self.structure = {"trips": n, "sum_excess": ex, "sum_p2": p2}
+        return True
 
     def _structure_rel2(self) -> float:
         """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far
@@ -245,12 +274,31 @@ class OnlineTracker:
                 "segments": a["segments"],
                 "structure_rel2": s2,
             }
-            meas = self.trips[-1]["stats"].measured_j
-            if a["segments"] and mean != 0.0 and math.isfinite(meas):  # the trip teaches the structure term
-                self.structure["trips"] += 1
-                self.structure["sum_excess"] += max((mean - meas) ** 2 - var, 0.0)
-                self.structure["sum_p2"] += mean * mean
+            self.structure = self._taught(self.structure, a["segments"], mean, var)
         self.ahead = None
+
+    def _taught(self, sums: dict, segments: int, mean: float, var: float) -> dict:
+        """The structure term's sums with the last trip's ahead prediction (mean, var) in, where it teaches it."""
+        meas = self.trips[-1]["stats"].measured_j
+        if not (segments and mean != 0.0 and math.isfinite(meas)):
+            return sums
+        return {
+            "trips": sums["trips"] + 1,
+            "sum_excess": sums["sum_excess"] + max((mean - meas) ** 2 - var, 0.0),
+            "sum_p2": sums["sum_p2"] + mean * mean,
+        }
+
+    def _structure_so_far(self) -> dict:
+        """The structure term's sums with the trip in progress in as if it ended now (the state is not changed):
+        what a model saved at the end of a log carries, so that the next log's replay from it predicts its
+        trip as one replay over both does."""
+        a = self.trips[-1].get("ahead", {}) if self.trips else {}
+        if self.ahead is None or "regressors" not in a:
+            return dict(self.structure)
+        mean, var = self.ahead.predict_sum(
+            {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
+        )
+        return self._taught(dict(self.structure), a["segments"], mean, var)
 
     def _add_ahead(self, seg: Segment) -> None:
         """A segment of the trip in progress, predicted by the trip's frozen copy (its terms summed)."""

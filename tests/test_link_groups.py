@@ -1,4 +1,5 @@
-"""The imm estimator's link groups (kinetic, regen, base) on trace-integrated segments, the trace split they
+"""The imm estimator's link groups (kinetic, regen, base; warmup in tests/test_device.py, taper in tests/test_soc.py)
+on trace-integrated segments, the trace split they
 read, the gross-energy noise scale, and the updated model that carries what they learnt."""
 
 from __future__ import annotations

@@ -380,8 +380,24 @@ def test_the_saved_model_carries_the_predictive_terms_the_router_adds(capsys, tr
     rel = s["noise"]["rel"]
     assert rel <= pred["segment_noise_rel"] <= rel * np.sqrt(3.0)  # sigma with its small-sample inflation
     assert pred["segment_length_m"] == pytest.approx(s["distance_m"] / s["segments"], rel=0.05)
-    # the structure term as the last trip was predicted ahead with it (learnt from the trips finished before)
-    assert pred["trip_structure_rel"] == s["trips"][-1]["predicted_ahead_structure_rel"]
+    # the structure term learnt from every trip of the replay, the last one too: what the next trip is predicted with
+    from gbe_filters.filters.noise import trip_structure_rel2
+
+    t = s["trips"]
+    excess = sum(
+        max(
+            (x["predicted_ahead_j"] - x["measured_j"]) ** 2
+            - (
+                x["predicted_ahead_std_j"] ** 2
+                - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_j"]) ** 2
+            ),
+            0.0,
+        )
+        for x in t
+    )
+    p2 = sum(x["predicted_ahead_j"] ** 2 for x in t)
+    assert pred["trip_structure"]["trips"] == len(t)
+    assert pred["trip_structure_rel"] ** 2 == pytest.approx(trip_structure_rel2(len(t), excess, p2), rel=1e-9)
 
 
 def test_the_replay_plot_shows_the_learnt_consumption_trip_by_trip(trips):
@@ -431,3 +447,22 @@ def test_a_link_group_asked_for_that_the_vehicle_cannot_use_is_said_in_one_warni
     assert "kinetic" in groups and "taper" in groups and "warmup" not in groups  # the i3 preset tapers
     code, out, err = run(capsys, trips[0], *I3)
     assert code == 0 and "link group" not in err, err
+
+
+def test_the_trip_structure_term_continues_from_a_saved_model(capsys, trips, tmp_path):
+    """One log a day (--save-model, then --model) learns the trip structure term as one replay over the days: the
+    saved model carries its sums, and the next day's trip is predicted ahead with the same std."""
+    whole, day1, day2 = tmp_path / "whole.json", tmp_path / "d1.json", tmp_path / "d2.json"
+    code, out, err = run(capsys, trips[0], trips[1], *I3, "--save-model", whole)
+    assert code == 0, err
+    one = json.loads(out)["trips"]
+    code, out, err = run(capsys, trips[0], *I3, "--save-model", day1)
+    assert code == 0, err
+    code, out, err = run(capsys, trips[1], *I3, "--model", day1, "--save-model", day2)
+    assert code == 0, err
+    again = json.loads(out)["trips"]
+    assert again[0]["predicted_ahead_std_j"] == one[1]["predicted_ahead_std_j"]
+    assert again[0]["predicted_ahead_structure_rel"] == one[1]["predicted_ahead_structure_rel"]
+    a, b = (GreyBoxModel.load(p).metadata["predictive"] for p in (whole, day2))
+    assert a["trip_structure"] == b["trip_structure"] and a["trip_structure"]["trips"] == 2
+    assert a["trip_structure_rel"] == b["trip_structure_rel"]

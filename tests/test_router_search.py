@@ -303,10 +303,12 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
     assert both.energy_std_j**2 == pytest.approx(
         route.energy_std_j**2 - (s0 * route.energy_j) ** 2 + (0.05 * route.energy_j) ** 2, rel=1e-9
     )
-    for bad in (  # a value that is not a number >= 0: as if not there
+    for bad in (  # a value that is not a number >= 0: as if not there; a structure term of 0 (files written
+        # before it had a prior) is none learnt
         {"segment_noise_rel": "x"},
         {"segment_noise_rel": -1.0},
         {"trip_structure_rel": float("nan")},
+        {"trip_structure_rel": 0.0},
     ):
         odd = Router(net, m.with_parameters(m.theta, m.cov, {"predictive": bad}), env)
         assert odd.score(plain.edges, plain.speeds_ms).energy_std_j == pytest.approx(

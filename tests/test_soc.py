@@ -284,34 +284,61 @@ def test_a_segmenter_state_from_before_the_soc_column_resumes(leaf):
         Segmenter(SegmenterConfig(), tm).load_state_dict(state)
 
 
-def test_the_taper_is_learnt_online_and_the_learnt_model_carries_it(leaf):
-    """Issue 22: a battery that withholds half the regeneration the file's taper says (near full charge); the
-    imm's ``taper`` link group learns the scale from the battery's segments, the learnt model's taper withholds
-    as much at its end (fraction 1 - 0.5 (1 - 0)), and a vehicle without a taper has no such group."""
+def test_taper_fraction_slope_is_the_bounds_derivative_in_the_end_fraction():
+    e = np.array(
+        [-1e6, -1e6, -1e6, -1e4, 2e5, -1e6, -1e6]
+    )  # held, held, held, below the limit, traction, ...
+    soc = np.array([99.0, 94.0, 80.0, 99.0, 99.0, np.nan, 99.0])
+    t, v = np.full(7, 10.0), np.array([10.0] * 6 + [1.0])  # ... unknown SOC, below the cut-off
+    slope = TAPER.taper_fraction_slope(e, t, v, soc)
+    h = 1e-6
+    up = dataclasses.replace(TAPER, soc_taper_fraction=TAPER.soc_taper_fraction + h)
+    fd = (up.bound(e, t, v, soc) - TAPER.bound(e, t, v, soc)) / h
+    assert np.allclose(slope, fd, rtol=1e-6, atol=1e-3)
+    assert slope[0] == pytest.approx(-30e3 * 10.0) and slope[1] == pytest.approx(-30e3 * 10.0 * 0.5)
+    assert np.all(slope[2:] == 0.0)  # below the taper, below the limit, traction, unknown SOC, cut-off
+    assert np.all(TAPER.taper_fraction_slope(e, t, v, None) == 0.0)
+
+
+def test_the_taper_is_learnt_online_and_the_learnt_model_predicts_what_the_online_model_does(leaf):
+    """Issue 22: a battery that leaves 30 % of its regeneration limit at full charge where the file says 0; the
+    imm's ``taper`` link group learns the fraction from the battery's segments (where the tapered limit holds),
+    the learnt model's vehicle carries it, and that model predicts what the online model predicts."""
     from gbe_filters.filters.online import OnlineModel
 
     veh, model = leaf
+    truth = model.with_vehicle(veh.with_changes(regen_soc_taper_fraction=0.3))
     tm = TraceModel.from_model(model)
     full, half = (Segmenter(SegmenterConfig(), tm).push(downhill(veh, s)) for s in (99.0, 50.0))
-    assert all(s.taper_j > 10e3 for s in full) and all(s.taper_j == 0.0 for s in half)
-    # at the prior the taper row is what the taper withholds: the tapered less the untapered prediction
-    untapered = Segmenter(SegmenterConfig(), tm).push(downhill(veh, None))
-    withheld = predicted(full, model) - predicted(untapered, model)
-    assert np.allclose([s.taper_j for s in full], withheld, rtol=1e-9, atol=1e-6)
-    truth = {
-        id(s): float(np.dot(s.regressor, model.theta["main"]) + s.known_j - 0.5 * s.taper_j) for s in full
+    assert all(s.taper_j < -10e3 for s in full) and all(s.taper_j == 0.0 for s in half)
+    plant = OnlineModel(truth, estimator="none")
+    seen = {
+        id(s): plant.predict(t)[0]  # what the true battery measures: the same trace through the true taper
+        for segs, soc in ((full, 99.0), (half, 50.0))
+        for s, t in zip(
+            segs, Segmenter(SegmenterConfig(), TraceModel.from_model(truth)).push(downhill(veh, soc))
+        )
     }
-    truth.update({id(s): float(np.dot(s.regressor, model.theta["main"]) + s.known_j) for s in half})
-    segs = [dataclasses.replace(s, energy_j=truth[id(s)]) for s in (full + half) * 10]
+    segs = [dataclasses.replace(s, energy_j=seen[id(s)]) for s in (full + half) * 10]
     online = OnlineModel(model, estimator="imm")
     assert "taper" in online.estimators["main"].link_terms
+    before = [online.predict(s)[0] for s in full]
     for s in segs:
         online.update(s)
-    scale = online.estimators["main"].link_corrections["taper_scale"]
-    assert scale == pytest.approx(0.5, abs=0.03)
-    assert online.current_model().vehicle.regen_soc_taper_fraction == pytest.approx(1.0 - scale, rel=1e-12)
-    again = OnlineModel.from_state_dict(online.state_dict())
-    assert [again.predict(s)[0] for s in full] == [online.predict(s)[0] for s in full]
+    added = online.estimators["main"].link_corrections["taper_fraction"]
+    assert added == pytest.approx(0.3, abs=0.02)
+    learnt = online.current_model()
+    assert learnt.vehicle.regen_soc_taper_fraction == pytest.approx(added, rel=1e-12)
+    # the learnt model, as a frozen prior of its own segments, predicts what the online model predicts
+    again = Segmenter(SegmenterConfig(), TraceModel.from_model(learnt)).push(downhill(veh, 99.0))
+    frozen = [OnlineModel(learnt, estimator="none").predict(s)[0] for s in again]
+    after = [online.predict(s)[0] for s in full]
+    assert frozen == pytest.approx(after, rel=1e-9)  # exact: the same intervals held at the limit
+    assert np.mean(np.abs(np.array(after) - [seen[id(s)] for s in full])) < 0.05 * np.mean(
+        np.abs(np.array(before) - [seen[id(s)] for s in full])
+    )
+    restored = OnlineModel.from_state_dict(online.state_dict())
+    assert [restored.predict(s)[0] for s in full] == after
     plain = model.with_vehicle(veh.with_changes(regen_soc_taper_pct=None))
     assert "taper" not in OnlineModel(plain, estimator="imm").estimators["main"].link_terms
 
@@ -341,4 +368,4 @@ def test_a_segmenter_state_from_before_the_warm_up_and_taper_rows_resumes(leaf):
     assert ends == pytest.approx(
         [s.taper_j for s in whole[:k]] + [s.taper_j for s in whole[k + 1 :]], rel=1e-12
     )
-    assert 0.0 < parts[k].taper_j < whole[k].taper_j  # the one in progress: from the checkpoint on
+    assert whole[k].taper_j < parts[k].taper_j < 0.0  # the one in progress: from the checkpoint on

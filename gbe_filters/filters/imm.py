@@ -95,7 +95,7 @@ LINK_TERMS: dict[str, tuple[float, str]] = {
     "regen": (1.0, "scale"),
     "base": (BASE_UNIT_W, "kW"),
     "warmup": (1.0, "scale"),
-    "taper": (1.0, "scale"),
+    "taper": (1.0, "fraction"),
 }
 """Link groups (trace-integrated segments, :mod:`gbe_filters.model.trace`): name -> (regressor unit, what the
 correction is).  ``kinetic`` scales the traction intervals' kinetic energy
@@ -107,17 +107,17 @@ the model's device terms are out of the regressor) its own regressor entry; ``wa
 warm-up of a device-law vehicle (:class:`~gbe_filters.model.device.WarmUp`; issue 22): its energy and the power
 it is drawn at together, so that its duration stays the vehicle file's and the scale is linear in every segment's
 warm-up energy (a scale on the energy alone would move the draw's end into segments the prior says are warm).
-In the state only for a vehicle with a warm-up (:meth:`ImmEstimator.shared`).  ``taper`` scales the
-regeneration a state-of-charge taper withholds (:mod:`gbe_filters.model.regen`; issue 22): 1 + c of the
-vehicle's; the learnt model keeps the taper's SOC range and gives the fraction of the limit left at its end
-that withholds as much, ``1 - (1 + c)(1 - f)``, within [0, 1].  In the state only for a vehicle with a taper."""
+In the state only for a vehicle with a warm-up (:meth:`ImmEstimator.shared`).  ``taper`` adds ``c`` to the
+fraction of the regeneration limit a state-of-charge taper leaves at its end (:mod:`gbe_filters.model.regen`;
+issue 22; its regressor the energy's slope in that fraction where the tapered limit holds): the learnt model's
+vehicle takes ``f + c`` within [0, 1].  In the state only for a vehicle with a taper."""
 DEFAULT_LINK_GROUPS = ("kinetic", "regen", "base", "warmup", "taper")
 DEFAULT_GROUP_PRIOR_STD = {"base": 0.3, "warmup": 0.3, "taper": 0.3}
 """Prior standard deviations that differ from ``prior_std``: the base power's, in kW (300 W), and the warm-up
 capacity's, relative (30 %: a cabin's heat capacity over its heater's efficiency is known from a plant's
 cabin model or a rough figure, 65-75 kJ/K in FASTSim's cars, not from the car at hand), and the taper's (30 %:
-a battery's chargeable power near full charge moves with its temperature and age, and a preset's taper is a
-service manual's description, not a measurement)."""
+in fraction units: a battery's chargeable power near full charge moves with its temperature and age, and a
+preset's taper is an envelope of logged regeneration, not a law)."""
 
 DEFAULT_RESIDUAL_STD = 0.03
 """Prior relative s.d. of each sub-parameter's own deviation around the group-shaped correction."""
@@ -530,6 +530,8 @@ class ImmCorrection:
             sd = math.sqrt(max(float(var[i]), 0.0))
             if what == "scale":
                 groups[n] = {"scale": 1.0 + float(x[i]), "std": sd, "observable": bool(informed[i])}
+            elif what == "fraction":  # an added fraction (the taper's end fraction)
+                groups[n] = {"added_fraction": float(x[i]), "std": sd, "observable": bool(informed[i])}
             else:  # an added power (kW state): report it in W
                 groups[n] = {
                     "added_w": float(x[i]) * unit,
@@ -765,13 +767,15 @@ class ImmEstimator:
         protocol's) or of ``n_params + len(link_terms)``: the traction
         intervals' sub-parameter regressor followed by, per link term, the
         kinetic energy of the traction intervals (``kinetic``, J), the energy of
-        the regeneration intervals at the prior (``regen``, J) and the time the
-        device power was measured (``base``, s) -- what
+        the regeneration intervals at the prior (``regen``, J), the time the
+        device power was measured (``base``, s), the cabin warm-up energy
+        (``warmup``, J) and the energy's slope in the SOC taper's end fraction
+        (``taper``, J per unit fraction) -- what
         :class:`~gbe_filters.filters.online.OnlineModel` builds from a trace-integrated
         segment: ``E = phi^T theta + known + kinetic c_k + regen c_r +
-        t_measured * 1 kW * c_b`` (and ``theta``'s ``b_m1_1`` carries ``c_b``
-        where the device terms are in ``phi``; the kinetic and regeneration
-        energies are part of the known energy, the corrections scale them).
+        t_measured * 1 kW * c_b + warmup c_w + taper c_f`` (and ``theta``'s ``b_m1_1`` carries ``c_b``
+        where the device terms are in ``phi``; the kinetic, regeneration and warm-up
+        energies are part of the known energy, the corrections scale them; ``c_f`` is added to the fraction).
         """
         return self._links
 
@@ -779,15 +783,20 @@ class ImmEstimator:
     def link_corrections(self) -> dict[str, float]:
         """The learnt link corrections, in the terms of :attr:`GreyBoxModel.link <gbe_filters.model.greybox.GreyBoxModel>`:
         ``kinetic_scale``, ``regen_scale`` (1 + c) and ``base_w`` (c_b in W; it is also in :attr:`theta`'s
-        ``b_m1_1``) for the link terms learnt; ``warmup_scale`` and ``taper_scale`` (1 + c) are the cabin
-        warm-up's and the SOC taper's, which :meth:`~gbe_filters.filters.online.OnlineModel.current_model` puts
-        into the vehicle."""
+        ``b_m1_1``) for the link terms learnt; ``warmup_scale`` (1 + c, the cabin warm-up's) and
+        ``taper_fraction`` (c, added to the SOC taper's end fraction), which
+        :meth:`~gbe_filters.filters.online.OnlineModel.current_model` puts into the vehicle."""
         c = self._core.mean
         g0 = self._core.n_groups - len(self._links)
         out = {}
         for i, n in enumerate(self._links):
             x = float(c[g0 + i])
-            out["base_w" if n == "base" else f"{n}_scale"] = x * BASE_UNIT_W if n == "base" else 1.0 + x
+            if n == "base":
+                out["base_w"] = x * BASE_UNIT_W
+            elif LINK_TERMS[n][1] == "fraction":
+                out[f"{n}_fraction"] = x
+            else:
+                out[f"{n}_scale"] = 1.0 + x
         return out
 
     @property

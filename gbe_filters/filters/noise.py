@@ -173,7 +173,7 @@ def trip_structure_rel2(trips: int, sum_excess: float, sum_p2: float) -> float:
     claim that nothing is shared along one.  The next trip's error is predicted from an estimate, not from the
     true ``sigma_s``: its predictive distribution is a Student-t with ``nu = nu0 + n`` degrees of freedom, whose
     variance is ``sigma_s^2 nu / (nu - 2)`` (3 ``sigma_s^2`` while ``nu <= 3``) -- the inflation the segment
-    noise uses (N7); it fades as trips accumulate (1.11 after 17).  With no trip: ``3 s0^2``.
+    noise uses (N7); it fades as trips accumulate (19/17 = 1.12 after 17).  With no trip: ``3 s0^2``.
     """
     n = int(trips)
     s2 = float(sum_excess) / float(sum_p2) if n > 0 and sum_p2 > 0 else 0.0

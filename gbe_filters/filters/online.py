@@ -723,8 +723,8 @@ class OnlineModel:
         intervals' energy at the offline prior (linearised: the road-load
         groups still act on those intervals through ``phi``); ``base``, the
         time with measured device power; ``warmup``, the cabin warm-up energy
-        at the vehicle's capacity; ``taper``, the regeneration the SOC taper
-        withholds.  With no correction the prediction
+        at the vehicle's capacity; ``taper``, the energy's slope in the SOC
+        taper's end fraction.  With no correction the prediction
         is the one without link terms.
         """
         phi_r, kinetic, regen_known, device_s, _, warmup, taper = split
@@ -986,7 +986,7 @@ class OnlineModel:
         learnt = getattr(self.estimators["main"], "link_corrections", None)
         if learnt:  # into the model: the trace's kinetic energy, the regeneration link, the base power
             learnt = dict(learnt)
-            warm, taper = learnt.pop("warmup_scale", None), learnt.pop("taper_scale", None)
+            warm, taper = learnt.pop("warmup_scale", None), learnt.pop("taper_fraction", None)
             link = dict(self.model.link)
             for k, v in learnt.items():
                 lo, hi = LINK_BASE_RANGE_W if k == "base_w" else LINK_SCALE_RANGE
@@ -994,16 +994,14 @@ class OnlineModel:
             out = out.with_link(link)
             if warm is not None:  # the learnt cabin warm-up into the model's vehicle: energy and power scaled
                 veh, (lo, hi) = out.vehicle, LINK_SCALE_RANGE
-                k, w = min(max(warm, lo), hi), veh.warmup
-                scaled = replace(  # within the warm-up's own bounds
-                    w,
-                    capacity_j_per_k=min(w.capacity_j_per_k * k, WARMUP_MAX_J_PER_K),
-                    power_w=min(w.power_w * k, WARMUP_MAX_W),
-                )
+                w = veh.warmup
+                # one factor within the warm-up's own bounds: energy and power together (the duration kept)
+                k = min(max(warm, lo), hi, WARMUP_MAX_J_PER_K / w.capacity_j_per_k, WARMUP_MAX_W / w.power_w)
+                scaled = replace(w, capacity_j_per_k=w.capacity_j_per_k * k, power_w=w.power_w * k)
                 out = out.with_vehicle(veh.with_changes(warmup=scaled))
-            if taper is not None:  # the withheld regeneration scaled: the limit left at the taper's end
+            if taper is not None:  # the fraction of the limit the taper leaves at its end, within [0, 1]
                 veh = out.vehicle
-                f = min(max(1.0 - taper * (1.0 - veh.regen_soc_taper_fraction), 0.0), 1.0)
+                f = min(max(veh.regen_soc_taper_fraction + taper, 0.0), 1.0)
                 out = out.with_vehicle(veh.with_changes(regen_soc_taper_fraction=f))
         if self.law is not None and self.law.n_updates:  # the learnt device law into the model's vehicle
             veh = out.vehicle

@@ -152,6 +152,32 @@ class RegenLimits:
         )
         return np.where(e < 0.0, np.where(capped, 0.0, self.efficiency), 1.0)
 
+    def taper_fraction_slope(
+        self,
+        energy_j: np.ndarray,
+        time_s: np.ndarray,
+        speed_ms: np.ndarray,
+        soc_pct: np.ndarray | float | None,
+    ) -> np.ndarray:
+        """d(bounded energy) / d(``soc_taper_fraction``) (J per unit fraction, <= 0): ``-max_power_w x time_s`` where the
+        tapered limit holds (``x`` the state of charge's place in the taper, 0 at ``start``, 1 at ``end`` and above),
+        0 elsewhere, without a taper, and for None or NaN.  Raising the fraction left at the end lowers the limit's
+        hold by that much: what an online estimator learns the fraction from (linearised, issue 22)."""
+        e = np.asarray(energy_j, dtype=float)
+        if self.soc_taper_pct is None or soc_pct is None or self.lossless:
+            return np.zeros(np.broadcast(e, np.asarray(time_s)).shape)
+        lo, hi = self.soc_taper_pct
+        s = np.asarray(soc_pct, dtype=float)
+        with np.errstate(invalid="ignore"):
+            x = np.where(np.isnan(s), 0.0, np.clip((s - lo) / (hi - lo), 0.0, 1.0))
+        t = np.asarray(time_s, dtype=float)
+        held = (
+            (e < 0.0)
+            & (self.efficiency * e < self._cap(t, soc_pct))
+            & (np.asarray(speed_ms) >= self.cutoff_speed_ms)
+        )
+        return np.where(held, -self.max_power_w * x * t, 0.0)
+
     def taper(self, soc_pct: np.ndarray | float | None) -> np.ndarray | float:
         """The fraction of the power limit left at ``soc_pct`` (1 without a taper, for None and for NaN)."""
         if self.soc_taper_pct is None or soc_pct is None:

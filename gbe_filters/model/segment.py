@@ -71,8 +71,9 @@ class Segment:
         A device-law vehicle's cabin warm-up energy in the segment (J, at the vehicle's capacity; in ``known_j``
         too): what the ``warmup`` link group scales.  0 without one, and where the HVAC power is measured.
     taper_j : float
-        The regeneration a state-of-charge taper withholds in the segment (J, >= 0, at the prior; in ``known_j``
-        too): what the ``taper`` link group scales.  0 without a taper or a state of charge.
+        The segment energy's slope in the state-of-charge taper's end fraction (J per unit fraction, <= 0, at the
+        prior: where the tapered regeneration limit holds): what the ``taper`` link group learns the fraction
+        from.  0 without a taper or a state of charge.
     sampling_var_j2 : float
         Variance (J^2) of ``energy_j`` as an estimate of the true energy from the power's samples alone: the
         trapezoid of instantaneous power samples misses what the power did between them

@@ -33,8 +33,8 @@ learnt state, so every segment updates, steady or not.
 the intervals the prior classifies as regeneration (``q < 0``): their part of
 the regressor and of the known energy, and the traction intervals' kinetic
 energy ``k``.  An estimator with link terms (the ``imm`` kind's ``kinetic``,
-``regen`` and ``base`` groups) learns a scale on the traction kinetic energy
-(inertia and drivetrain losses in acceleration), a scale on the regenerated
+``regen`` and ``base`` groups, and ``warmup`` and ``taper`` below) learns a scale on the traction kinetic
+energy (inertia and drivetrain losses in acceleration), a scale on the regenerated
 energy (regeneration efficiency, friction braking) and a base power, with the
 road-load groups acting on the traction intervals only; the others see the
 sums as before.  The gross energy ``sum |E_interval| dt`` at the prior (energy
@@ -60,9 +60,9 @@ the interval's mean SOC tapers the link's power limit (``P_max`` above) for a
 vehicle with a taper (:mod:`gbe_filters.model.regen`): near full charge the
 prior classifies more regeneration intervals as held at the limit, whose
 energy then enters ``c`` and leaves the regressor.  Unknown SOC (no column,
-NaN at either end of the interval) is no taper.  The energy the taper withholds
-is also kept apart, so that an estimator with the ``taper`` link group learns a
-scale on it.
+NaN at either end of the interval) is no taper.  The energy's slope in the
+taper's end fraction (where the tapered limit holds) is also kept, so that an
+estimator with the ``taper`` link group learns the fraction.
 """
 
 from __future__ import annotations
@@ -99,9 +99,10 @@ device-law vehicle's law, linear in its temperature coefficients ``g``
 (``LAW_MEASURED``, 4), with the measured HVAC energy there (``LAW_MEASURED_J``: measured device power less
 the vehicle's auxiliary power): what the online model learns the law from.  0 without a law.  The cabin
 warm-up energy the model draws (``WARMUP_J``: the segmenter's warm-up where the law applies, at the vehicle's
-capacity; in ``KNOWN`` too): what the ``warmup`` link group scales.  The regeneration the state-of-charge taper
-withholds (``TAPER_J``, >= 0: the link's bound at the interval's SOC less the bound without the taper, at the
-prior; in ``KNOWN`` too): what the ``taper`` link group scales."""
+capacity; in ``KNOWN`` too): what the ``warmup`` link group scales.  The energy's slope in the state-of-charge
+taper's end fraction (``TAPER_J``, <= 0 per unit fraction: where the tapered limit holds at the prior,
+:meth:`~gbe_filters.model.regen.RegenLimits.taper_fraction_slope`): what the ``taper`` link group learns the
+fraction from."""
 
 
 def _rows_dot(theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -309,8 +310,8 @@ class TraceModel:
             bound = self.regen.bound(q, one, vm, soc)
             c = bound - sl * (q - k)
             road *= sl
-            # what the taper withholds, at the prior (the interval's energy there is its bound)
-            out[TAPER_J] = 0.0 if soc is None else bound - self.regen.bound(q, one, vm, None)
+            # the energy's slope in the taper's end fraction, at the prior
+            out[TAPER_J] = 0.0 if soc is None else self.regen.taper_fraction_slope(q, one, vm, soc)
         if self.kinetic_scale != 1.0:  # the learnt scale of the traction intervals' kinetic energy
             c = np.where(regen, c, c * self.kinetic_scale)
         rr = out[REGEN_REGRESSOR]

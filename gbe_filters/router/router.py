@@ -491,7 +491,8 @@ class Router:
         segments' noises independent over the distance ``D`` (G approximated by the sum of the segments'
         absolute energies), and ``s`` the trip-level structure term learnt from trips predicted ahead
         (one error shared along a whole drive, E the route's energy).  A model without a learnt ``s`` (a
-        fitted prior, or a hand-edited file whose value is not a number >= 0) takes the structure term's
+        fitted prior, a file written before the term had a prior, whose 0 it ignores, or a hand-edited file whose
+        value is not a number > 0) takes the structure term's
         prior as a replay's first trip does (:func:`~gbe_filters.filters.noise.trip_structure_rel2` of no
         trip: ``sqrt(3) x 5 %``); without a learnt segment noise there is no noise part.
         """
@@ -500,7 +501,9 @@ class Router:
         var = parameter_std_j**2
         r = _finite_nonneg(pred.get("segment_noise_rel"))
         length = _finite_nonneg(pred.get("segment_length_m"))
-        s = _finite_nonneg(pred.get("trip_structure_rel"), math.sqrt(trip_structure_rel2(0, 0.0, 0.0)))
+        s = _finite_nonneg(pred.get("trip_structure_rel"))
+        if s <= 0.0:  # none learnt (0 in files written before the term had a prior): the prior
+            s = math.sqrt(trip_structure_rel2(0, 0.0, 0.0))
         gross = float(np.abs(segment_energy_j).sum())
         if r > 0 and length > 0 and distance_m > 0:
             var += (r * gross) ** 2 * min(length / distance_m, 1.0)
