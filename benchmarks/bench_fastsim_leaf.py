@@ -23,6 +23,11 @@ thermal records):
    at -5 C from a cold-soaked cabin (FASTSim's cabin starts at ambient; the
    telemetry carries FASTSim's cabin temperature, whose first value starts
    the model's warm-up), with the law and with the HVAC power measured.
+4. The warm-up learnt online (issue 22): the cold-soaked UDDS x2 at -5 C
+   driven three times by the default ``imm`` from a vehicle file with half
+   the fitted warm-up (energy and power), each trip predicted before it
+   starts; the first and last trip's error and the learnt capacity (goal:
+   from the second trip within 3 %).  Not in ``--quick`` (23 C only).
 
 Skips cleanly (one row saying so) when FASTSim is not installed.
 
@@ -161,7 +166,7 @@ def vehicle_rows(name: str, quick: bool, fit_model, validate, TrainingConfig) ->
                         }
                     )
                 if cyc == "udds":
-                    rows.append(warmup_learning_row(name, model, cold, temp, mass, 2 if quick else 3))
+                    rows.append(warmup_learning_row(name, model, cold, temp, mass, 3))
     return rows
 
 
