@@ -141,7 +141,9 @@ def build_pipeline(config: ReplayConfig, *, estimator: EstimatorSpec | None = No
         seg_cfg = replace(seg_cfg, max_gap_s=config.max_gap_s)
     segmenter = Segmenter(seg_cfg, TraceModel.from_model(model))
     tracker = OnlineTracker(online)
-    tracker.resume_structure(learnt)
+    # the structure term's sums were learnt from this online model's own trips predicted ahead: continued, go on
+    if continued:
+        tracker.resume_structure(learnt)
     pipe = CanPipeline(decoder, segmenter, tracker, csv_profile)
     pipe.continued = continued
     pipe.idle_link_groups = idle

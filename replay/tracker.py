@@ -234,8 +234,9 @@ class OnlineTracker:
 
     def resume_structure(self, model: GreyBoxModel) -> bool:
         """Take up the trip structure term's sums a saved model carries (``metadata.predictive.trip_structure``), so
-        that replaying one log a day learns it as one replay over all days does; False (nothing taken) for a model
-        without them or with values that are not counts and sums >= 0."""
+        that replaying one log a day learns it as one replay over all days does (the pipeline does so when it
+        continues the model's online state: the sums are its predictions'); False (nothing taken) for a model
+        without them or with values that are not a count and sums >= 0 that give a finite term."""
         pred = model.metadata.get("predictive") if isinstance(model.metadata, dict) else None
         sums = pred.get("trip_structure") if isinstance(pred, dict) else None
         if not isinstance(sums, dict):
@@ -244,11 +245,10 @@ class OnlineTracker:
             n, ex, p2 = sums["trips"], float(sums["sum_excess"]), float(sums["sum_p2"])
         except (KeyError, TypeError, ValueError):
             return False
-        if (
-            isinstance(n, bool)
-            or not isinstance(n, int)
-            or n < 0
-            or not (0.0 <= ex < math.inf and 0.0 <= p2 < math.inf)
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 2**53:
+            return False
+        if not (
+            0.0 <= ex < math.inf and 0.0 <= p2 < math.inf and math.isfinite(trip_structure_rel2(n, ex, p2))
         ):
             return False
         self.structure = {"trips": n, "sum_excess": ex, "sum_p2": p2}

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import numpy as np
 import pytest
@@ -466,3 +467,31 @@ def test_the_trip_structure_term_continues_from_a_saved_model(capsys, trips, tmp
     a, b = (GreyBoxModel.load(p).metadata["predictive"] for p in (whole, day2))
     assert a["trip_structure"] == b["trip_structure"] and a["trip_structure"]["trips"] == 2
     assert a["trip_structure_rel"] == b["trip_structure_rel"]
+
+
+def test_the_structure_sums_are_taken_up_only_when_the_online_state_continues(capsys, trips, tmp_path):
+    """Another estimator from the saved model starts the term from its prior (the sums are the saved predictor's),
+    and sums that are not a count and finite sums are not taken (a hand-edited file cannot break a replay)."""
+    from gbe_filters.filters.noise import trip_structure_rel2
+
+    day1 = tmp_path / "d1.json"
+    code, out, err = run(capsys, trips[0], *I3, "--save-model", day1)
+    assert code == 0, err
+    prior = math.sqrt(trip_structure_rel2(0, 0.0, 0.0))
+    code, out, err = run(capsys, trips[1], *I3, "--model", day1, "--estimator", "none")
+    assert code == 0, err
+    s = json.loads(out)
+    assert s["continued_model_state"] is False and s["trips"][0]["predicted_ahead_structure_rel"] == prior
+    d = json.loads(day1.read_text())
+    for bad in (
+        {"trips": 10**400, "sum_excess": 1.0, "sum_p2": 1.0},
+        {"trips": 1, "sum_excess": 1e300, "sum_p2": 1e-300},
+        {"trips": True, "sum_excess": 1.0, "sum_p2": 1.0},
+        {"trips": 1, "sum_excess": "nan", "sum_p2": 1.0},
+    ):
+        d["metadata"]["predictive"]["trip_structure"] = bad
+        day1.write_text(json.dumps(d))
+        code, out, err = run(capsys, trips[1], *I3, "--model", day1)
+        assert code == 0, err
+        t = json.loads(out)["trips"][0]
+        assert t["predicted_ahead_structure_rel"] == prior, bad

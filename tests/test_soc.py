@@ -369,3 +369,20 @@ def test_a_segmenter_state_from_before_the_warm_up_and_taper_rows_resumes(leaf):
         [s.taper_j for s in whole[:k]] + [s.taper_j for s in whole[k + 1 :]], rel=1e-12
     )
     assert whole[k].taper_j < parts[k].taper_j < 0.0  # the one in progress: from the checkpoint on
+
+
+def test_an_imm_state_whose_taper_group_learnt_a_scale_is_refused(leaf):
+    """A version-2 state with a taper group comes from the development version that learnt a scale there: its
+    correction means something else now, so it is refused (a version-2 state without one still loads)."""
+    from gbe_filters.errors import EstimatorStateError
+    from gbe_filters.filters.imm import ImmEstimator
+
+    veh, model = leaf
+    est = ImmEstimator.shared(model)["main"]
+    d = est.state_dict()
+    assert d["version"] == 3 and "taper" in d["link_terms"]
+    ImmEstimator.from_state_dict(d)
+    with pytest.raises(EstimatorStateError, match="taper link group is from before"):
+        ImmEstimator.from_state_dict({**d, "version": 2})
+    plain = ImmEstimator.shared(model.with_vehicle(veh.with_changes(regen_soc_taper_pct=None)))["main"]
+    ImmEstimator.from_state_dict({**plain.state_dict(), "version": 2})

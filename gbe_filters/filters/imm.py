@@ -79,8 +79,9 @@ from gbe_filters.filters.protocol import REJECT_REASONS, UpdateResult, as_regres
 
 BASE_UNIT_W = 1000.0
 """The ``base`` link group's unit: its correction is in kW."""
-STATE_VERSION = 2
-"""2: link groups (version-1 states, without them, still load)."""
+STATE_VERSION = 3
+"""2: link groups (version-1 states, without them, still load); 3: the ``warmup`` and ``taper`` link groups (a
+version-2 state with a ``taper`` group, from a development version that learnt a scale there, is refused)."""
 MODES = ("drift", "change")
 DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
     "hvac": ("b_m1_1", "b_m1_2", "b_m1_3", "b_m1_4", "b_m1_5", "b_m1_6"),
@@ -513,7 +514,8 @@ class ImmCorrection:
 
     # -- reporting -----------------------------------------------------------------------
     def group_report(self, names: Sequence[str]) -> dict[str, Any]:
-        """Per group: scale ``1 + c``, standard deviation, whether the data informed it; mode probabilities."""
+        """Per group: scale ``1 + c`` (an added power ``c`` kW in W, an added fraction ``c``), standard deviation,
+        whether the data informed it; mode probabilities."""
         x, Pc = self.mean, self.cov
         var = np.diag(Pc)[: self._G]
         # conditional precision of each group given the others under prior + all data seen (the process noise
@@ -930,8 +932,10 @@ class ImmEstimator:
         """Restore a view saved by :meth:`state_dict` (on its own correction state, or on ``core``)."""
         if not isinstance(d, dict) or d.get("kind") != cls.kind:
             raise EstimatorStateError("not an imm estimator state")
-        if d.get("version") not in (1, STATE_VERSION):
+        if d.get("version") not in (1, 2, STATE_VERSION):
             raise EstimatorStateError(f"unknown imm estimator state version {d.get('version')!r}")
+        if d.get("version") != STATE_VERSION and "taper" in (d.get("link_terms") or ()):
+            raise EstimatorStateError("its taper link group is from before the group learnt a fraction")
         try:
             if core is None:
                 core = ImmCorrection.from_state_dict(d["core"])
