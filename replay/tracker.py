@@ -264,9 +264,7 @@ class OnlineTracker:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""
         if self.ahead is not None and self.trips and "regressors" in self.trips[-1].get("ahead", {}):
             a = self.trips[-1]["ahead"]
-            mean, var = self.ahead.predict_sum(
-                {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
-            )
+            mean, var = self._open_prediction(a)
             s2 = float(a.get("structure_rel2", 0.0))
             self.trips[-1]["ahead"] = {
                 "predicted_j": mean,
@@ -276,6 +274,14 @@ class OnlineTracker:
             }
             self.structure = self._taught(self.structure, a["segments"], mean, var)
         self.ahead = None
+
+    def _open_prediction(self, a: dict[str, Any]) -> tuple[float, float]:
+        """The trip in progress's ahead prediction (J) and its variance without the structure term (J^2), from its
+        summed terms ``a`` by the trip's frozen copy (which must exist)."""
+        assert self.ahead is not None
+        return self.ahead.predict_sum(
+            {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
+        )
 
     def _taught(self, sums: dict, segments: int, mean: float, var: float) -> dict:
         """The structure term's sums with the last trip's ahead prediction (mean, var) in, where it teaches it."""
@@ -295,9 +301,7 @@ class OnlineTracker:
         a = self.trips[-1].get("ahead", {}) if self.trips else {}
         if self.ahead is None or "regressors" not in a:
             return dict(self.structure)
-        mean, var = self.ahead.predict_sum(
-            {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
-        )
+        mean, var = self._open_prediction(a)
         return self._taught(dict(self.structure), a["segments"], mean, var)
 
     def _add_ahead(self, seg: Segment) -> None:
@@ -360,9 +364,7 @@ class OnlineTracker:
         if "regressors" in a:  # the trip in progress
             if self.ahead is None:
                 return None, None
-            mean, var = self.ahead.predict_sum(
-                {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
-            )
+            mean, var = self._open_prediction(a)
             return mean, var + float(a.get("structure_rel2", 0.0)) * mean * mean
         return float(a["predicted_j"]), float(a["var_j2"])
 

@@ -117,14 +117,13 @@ class Route:
         }
 
 
-def _finite_nonneg(x: object, default: float = 0.0) -> float:
-    """``x`` as a float when it is a finite number >= 0, else ``default`` (a hand-edited model file cannot break a
-    route)."""
+def _finite_nonneg(x: object) -> float:
+    """``x`` as a float when it is a finite number >= 0, else 0 (a hand-edited model file cannot break a route)."""
     try:
         v = float(x)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        return default
-    return v if np.isfinite(v) and v >= 0 else default
+        return 0.0
+    return v if np.isfinite(v) and v >= 0 else 0.0
 
 
 DEPARTURE_SPREAD_S = 1.5
