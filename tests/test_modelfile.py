@@ -40,8 +40,8 @@ def test_round_trip_exact(model, tmp_path):
         (lambda d: d["regimes"]["main"]["cov"][0].__setitem__(1, 5.0), "symmetric"),
         (lambda d: d.update(param_names=["a"]), "param_names"),
         (lambda d: d.update(unit_distance_m=-1), "unit_distance_m"),
-        (lambda d: d.update(wind_ms_max=20.0), "unknown key 'wind_ms_max' for schema 4"),
-        (lambda d: d.update(a=1, b=2), "unknown key 'a' for schema 4 \\(and 1 more\\)"),
+        (lambda d: d.update(wind_ms_max=20.0), "unknown key 'wind_ms_max' for schema 5"),
+        (lambda d: d.update(a=1, b=2), "unknown key 'a' for schema 5 \\(and 1 more\\)"),
         (lambda d: d["regimes"]["main"].update(mean=[0.0]), "regime 'main': unknown key 'mean'"),
         (lambda d: d.update(link={"kinetic_scale": 1.0, "drag": 1.0}), "link: unknown key 'drag'"),
         (lambda d: d["vehicle"].update(colour="red"), "unknown vehicle field"),
@@ -124,7 +124,7 @@ GOLDEN = Path(__file__).parent / "data"
 def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_shipped_fit():
     """Every schema version this release reads has a golden file, and each predicts as the shipped model.
 
-    ``model_schema1.json`` (0.1.0's shipped default), ``model_schema2.json``, ``model_schema3.json`` and ``model_schema4.json``
+    ``model_schema1.json`` (0.1.0's shipped default), ``model_schema2.json``, ``model_schema3.json``, ``model_schema4.json`` and ``model_schema5.json``
     are frozen copies of the default model as each version wrote it; a schema bump adds one.
     """
     from gbe_filters.model.modelfile import READABLE_VERSIONS, SCHEMA_VERSION
@@ -161,7 +161,7 @@ def test_a_schema_2_file_with_a_link_block_reads_it_as_schema_3(tmp_path):
     assert m.link == d["link"]
     m.save(tmp_path / "v3.json")
     back = json.loads((tmp_path / "v3.json").read_text())
-    assert back["schema_version"] == 4 and back["link"] == d["link"]
+    assert back["schema_version"] == 5 and back["link"] == d["link"]
 
 
 def test_schema_1_file_loads_as_the_paper_vehicle_and_predicts_as_the_shipped_fit():
@@ -189,7 +189,20 @@ def test_a_device_law_needs_schema_4(tmp_path):
     model = GreyBoxModel.default()
     model.vehicle = model.vehicle.with_changes(hvac=HvacLaw("none"), device=law)
     d = model.to_dict()
-    assert d["schema_version"] == 4 and GreyBoxModel.from_dict(d).vehicle.device == law
+    assert d["schema_version"] == 5 and GreyBoxModel.from_dict(d).vehicle.device == law
     d["schema_version"] = 3
     with pytest.raises(ModelFileError, match="vehicle.device needs schema 4 \\(the file says 3\\)"):
+        GreyBoxModel.from_dict(d)
+
+
+def test_an_air_density_law_needs_schema_5():
+    """A vehicle with the ideal-gas air in a schema-4 file is refused: its drag terms would be read at constant air."""
+    model = GreyBoxModel.default()
+    model.vehicle = model.vehicle.with_changes(air_density_law="ideal-gas")
+    d = model.to_dict()
+    assert d["schema_version"] == 5 and d["vehicle"]["air_density_law"] == "ideal-gas"
+    assert GreyBoxModel.from_dict(d).vehicle.air_density_law == "ideal-gas"
+    assert "air_density_law" not in GreyBoxModel.default().to_dict()["vehicle"]  # constant: as before
+    d["schema_version"] = 4
+    with pytest.raises(ModelFileError, match="vehicle.air_density_law needs schema 5 \\(the file says 4\\)"):
         GreyBoxModel.from_dict(d)

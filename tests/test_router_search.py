@@ -215,18 +215,27 @@ def test_energy_std_matches_monte_carlo_over_theta():
     assert route.energy_std_j > route.parameter_std_j > 0
 
 
+@pytest.mark.parametrize("law", ["constant", "ideal-gas"])
 @pytest.mark.parametrize("basis", ["cubic", "signed-square"])
-def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
-    """Router.energy_std builds phi column by column; the reference sums greybox.regressor per segment."""
+def test_energy_std_equals_the_regressor_form_in_both_regimes(basis, law):
+    """Router.energy_std builds phi column by column; the reference sums greybox.regressor per segment (with the
+    vehicle's air density law: at -3 C the ideal gas's drag columns are 5.6 % above the reference's)."""
     from gbe_filters.model.greybox import N_DEVICE, is_tail, regressor
     from gbe_filters.model.regen import RegenLimits
+    from gbe_filters.model.vehicle import PAPER
     from gbe_filters.router.cost import B03
 
     net = Network.from_sumo(bundled_net_path())
     rng = np.random.default_rng(3)
     m = physics_model(rel_std=0.03)
     m.tail_basis = basis
-    model = GreyBoxModel(m.theta, {k: np.eye(21) for k in m.cov}, metadata={}, tail_basis=basis)
+    model = GreyBoxModel(
+        m.theta,
+        {k: np.eye(21) for k in m.cov},
+        metadata={},
+        tail_basis=basis,
+        vehicle=PAPER.with_changes(air_density_law=law),
+    )
     mixed = 0
     od = bundled_routes()["od_pairs"]["diagonal"]
     lossy = RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0)
@@ -239,7 +248,7 @@ def test_energy_std_equals_the_regressor_form_in_both_regimes(basis):
         seg = np.concatenate([route.index, net.n_edges + route.arcs])
         v = np.concatenate([route.speeds_ms, route.internal_speeds_ms])
         w = c.seg_wind_ms[seg]
-        phi = regressor(v, c.seg_temperature_c[seg], c.mass_kg, 0.0, w, model.wind_switch_ms, basis)
+        phi = regressor(v, c.seg_temperature_c[seg], c.mass_kg, 0.0, w, model.wind_switch_ms, basis, law)
         phi[:, B03] = c.mass_kg * r._segments["grade_sine"][seg]
         phi *= c.scale[seg][:, None]
         phi[:, N_DEVICE:] *= c.link_slope(c.model_energy(v, seg), v, seg)[:, None]

@@ -262,6 +262,10 @@ def test_closed_form_speed_and_fast_coefficients_equal_the_reference():
     assert np.allclose(
         coefficients(m, t, 1300.0, w), m.coefficients(t, 1300.0, 0.0, w), rtol=1e-12, atol=1e-9
     )
+    m.vehicle = m.vehicle.with_changes(air_density_law="ideal-gas")  # the drag's terms at the air's density
+    assert np.allclose(
+        coefficients(m, t, 1300.0, w), m.coefficients(t, 1300.0, 0.0, w), rtol=1e-12, atol=1e-9
+    )
     d = rng.normal(size=(n, 2)) / rng.uniform(1, 2, (n, 1))
     env = Environment.make(10.0, 1000.0, 7.0, 123.0)
     assert np.allclose(headwind(d, env), headwind_reference(d, env), atol=1e-12)

@@ -206,12 +206,16 @@ def test_steep_trace_segments_update_mean_speed_ones_are_extrapolated(leaf):
     assert OnlineModel(model).step(hot).reason == "out_of_range"
 
 
-def test_power_basis_is_the_regressor_in_power_form_reversing_and_tail_included():
-    """psi = phi(max(v, 1e-9), env) v / d_u with the device rows T^i / d_u (the definition the rows implement)."""
+@pytest.mark.parametrize("law", ["constant", "ideal-gas"])
+def test_power_basis_is_the_regressor_in_power_form_reversing_and_tail_included(law):
+    """psi = phi(max(v, 1e-9), env) v / d_u with the device rows T^i / d_u (the definition the rows implement),
+    the drag's rows at the vehicle's air density."""
     from gbe_filters.model.greybox import regressor
 
     model = GreyBoxModel.default()
+    model.vehicle = model.vehicle.with_changes(air_density_law=law)
     tm = TraceModel.from_model(model)
+    assert tm.air_density_law == law
     rng = np.random.default_rng(4)
     n = 400
     v = np.concatenate([rng.uniform(-3.0, 40.0, n - 2), [0.0, -1.5]])  # reversing samples and a stop
@@ -219,7 +223,7 @@ def test_power_basis_is_the_regressor_in_power_form_reversing_and_tail_included(
     w = rng.uniform(-20, 20, n)  # both wind regimes
     psi = tm.power_basis(v, T, m, g, w)
     ref = (
-        regressor(np.maximum(v, 1e-9), T, m, g, w, model.wind_switch_ms, model.tail_basis)
+        regressor(np.maximum(v, 1e-9), T, m, g, w, model.wind_switch_ms, model.tail_basis, law)
         * (v / 500.0)[:, None]
     )
     ref[:, :N_DEVICE] = np.stack([T**i for i in range(N_DEVICE)], axis=1) / 500.0

@@ -168,6 +168,11 @@ def test_vehicle_file_fields(tmp_path):
         (("frontal_area_m2 = 2.2", "frontal_area_m2 = 2.2\ncda_m2 = 0.6"), "not both"),
         (('name = "my-car"', 'title = "my-car"'), "unknown key"),
         (("regen_max_kw = 40.0", "regen_max_kw = 0.0"), "regen_max_w must be > 0"),
+        (
+            ("cd = 0.3", 'cd = 0.3\nair_density_law = "ISA"'),
+            "aero.air_density_law must be one of 'constant', 'ideal-gas'",
+        ),
+        (("cd = 0.3", "cd = 0.3\nair_density_law = 1.2"), "aero.air_density_law must be one of"),
     ],
 )
 def test_bad_vehicle_files_one_line(tmp_path, edit, match):
@@ -403,3 +408,64 @@ def test_fastsim_missing_is_a_one_line_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "fastsim", None)  # import fastsim -> ImportError, as without the extra
     with pytest.raises(FastsimError, match=r'pip install "gbe-filters\[fastsim\]"'):
         resolve_vehicle("fastsim:2016 Nissan Leaf 30 kWh thrml")
+
+
+def test_the_ideal_gas_air_law_from_a_vehicle_file_to_the_fitted_model(tmp_path):
+    """``[aero] air_density_law = "ideal-gas"``: the drag follows rho(15 C) 288.15 / (273.15 + T) in the plant,
+    and a model fitted to that plant predicts the drag's change with temperature (a constant-air one cannot)."""
+    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.model.physics import air_density_ratio, drag_force
+
+    car = load_vehicle_file(
+        write(tmp_path, GOOD_TOML.replace("cd = 0.3", 'cd = 0.3\nair_density_law = "ideal-gas"'))
+    )
+    assert car.air_density_law == "ideal-gas" and load_vehicle_file(
+        write(tmp_path, GOOD_TOML)
+    ).air_density_law == ("constant")
+    assert float(
+        air_density_ratio(-5.0, "ideal-gas") / air_density_ratio(25.0, "ideal-gas")
+    ) == pytest.approx(298.15 / 268.15)
+    p = car.params
+    assert float(drag_force(30.0, 0.0, p, 15.0)) == pytest.approx(car.k_aero * 900.0, rel=1e-12)
+    assert float(drag_force(30.0, 0.0, p, -5.0)) == pytest.approx(
+        car.k_aero * 900.0 * 288.15 / 268.15, rel=1e-12
+    )
+    flat = (30.0, 1600.0, 0.0, 0.0)  # speed, mass, grade, wind
+
+    def rolling_and_drag(veh, t):  # the wheel force less the rolling resistance's (which has its own T law)
+        v, m, g, w = flat
+        return float(wheel_force(v, t, m, g, w, veh)) - m * G * veh.c1 * (1.0 - veh.c3 * t)
+
+    drag_cold, drag_warm = rolling_and_drag(car, -10.0), rolling_and_drag(car, 35.0)
+    assert drag_cold / drag_warm == pytest.approx(308.15 / 263.15, rel=1e-9)
+    cfg = dict(n_sets=120, n_points=30, seed=1)
+    for veh in (car, car.with_changes(air_density_law="constant")):
+        model = fit_model(TrainingConfig(vehicle=veh, **cfg))
+        assert model.vehicle.air_density_law == veh.air_density_law
+        for t in (-10.0, 35.0):
+            want = float(battery_energy(30.0, t, 1600.0, 0.0, 0.0, veh))
+            assert float(model.energy(30.0, t, 1600.0, 0.0, 0.0)) == pytest.approx(want, rel=0.01), (veh, t)
+        back = GreyBoxModel.from_dict(model.to_dict())  # the law survives a model file
+        assert back.vehicle.air_density_law == veh.air_density_law
+        assert float(back.energy(30.0, -10.0, 1600.0, 0.0, 0.0)) == float(
+            model.energy(30.0, -10.0, 1600.0, 0.0, 0.0)
+        )
+
+
+def test_a_coastdown_with_the_ideal_gas_law_is_the_test_airs():
+    """Road-load coefficients are measured at the test temperature: its drag is the air's there (20 C default)."""
+    import tomllib
+
+    from gbe_filters.model.vehicle_file import vehicle_from_toml_dict
+
+    d = tomllib.loads(
+        GOOD_TOML.replace(
+            'model = "constant"\ncoefficient = 0.009',
+            'model = "road-load"\na_n = 130.0\nb_n_per_ms = 1.0\nc_n_per_ms2 = 0.45\ntest_mass_kg = 1650.0',
+        ).replace("cd = 0.3", 'cd = 0.3\nair_density_law = "ideal-gas"')
+    )
+    car = vehicle_from_toml_dict(d)
+    v = np.linspace(5.0, 40.0, 8)
+    np.testing.assert_allclose(
+        wheel_force(v, 20.0, 1650.0, 0.0, 0.0, car), 130.0 + v + 0.45 * v * v, rtol=1e-9
+    )

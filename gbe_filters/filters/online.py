@@ -463,7 +463,13 @@ class OnlineModel:
         self.n_extrapolated = 0
         self.skipped: dict[str, int] = dict.fromkeys(SKIP_REASONS, 0)
         self._counts: dict[str, _RegimeCounts] = {r: {"accepted": 0, "rejected_by": {}} for r in REGIMES}
-        self._paper = PaperPath(cfg.paper_batch, cfg.paper_min_points, cfg.env_tol, model.tail_basis)
+        self._paper = PaperPath(
+            cfg.paper_batch,
+            cfg.paper_min_points,
+            cfg.env_tol,
+            model.tail_basis,
+            model.vehicle.air_density_law,
+        )
         device = getattr(getattr(model, "vehicle", None), "device", None)
         # a device law learns from measured HVAC power, in its own group (frozen with estimator "none")
         self.law: DeviceLawLearner | None = (

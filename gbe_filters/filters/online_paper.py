@@ -22,6 +22,7 @@ import numpy as np
 
 from gbe_filters.errors import GbeError
 from gbe_filters.model.greybox import PARAM_NAMES, beta_design, tail_term
+from gbe_filters.model.physics import air_density_ratio
 
 ENV_FIELDS = ("temperature_c", "mass_kg", "grade_deg", "wind_ms")
 """Environment fields of a collected row ``[v, y_unit, T, m, grade, w]``, after v and y."""
@@ -41,13 +42,22 @@ class PaperPath:
     min_points : the least a flushed set needs (4 coefficients + 2 hyper-parameters).
     env_tol : tolerances of "the same environment".
     tail_basis : the model's tail term g(v + w) (removed before Kriging, eq 17).
+    air_density_law : the model's vehicle's (:func:`~gbe_filters.model.greybox.beta_design`).
     """
 
-    def __init__(self, batch: int, min_points: int, env_tol: Mapping[str, float], tail_basis: str) -> None:
+    def __init__(
+        self,
+        batch: int,
+        min_points: int,
+        env_tol: Mapping[str, float],
+        tail_basis: str,
+        air_density_law: str = "constant",
+    ) -> None:
         self.batch = int(batch)
         self.min_points = int(min_points)
         self.env_tol = dict(env_tol)
         self.tail_basis = tail_basis
+        self.air_density_law = air_density_law
         self.buffer: list[list[float]] = []  # [v, y_unit, T, m, grade, w]
         self.skipped: dict[str, int] = dict.fromkeys(SKIP_KINDS, 0)
         self.n_refits = 0
@@ -100,7 +110,10 @@ class PaperPath:
         regime = regime_of(float(env[3]))
         est = estimators[regime]
         if regime == "tail":  # eq (17): remove the fixed tail term g(v + w) before Kriging
-            y = y - np.asarray(est.theta)[PARAM_NAMES.index("b3_1")] * tail_term(v + a[:, 5], self.tail_basis)
+            b31 = np.asarray(est.theta)[PARAM_NAMES.index("b3_1")]
+            y = y - b31 * tail_term(v + a[:, 5], self.tail_basis) * air_density_ratio(
+                a[:, 2], self.air_density_law
+            )
         try:
             fit = fit_kriging(v, y)
             L = np.linalg.cholesky(0.5 * (fit.beta_cov + fit.beta_cov.T))
@@ -110,7 +123,10 @@ class PaperPath:
         if not (np.all(np.isfinite(fit.beta)) and np.all(np.isfinite(L))):
             self.skipped["kriging_failed"] += 1
             return 0, False, 0
-        A = beta_design(*env)[:4]  # beta_k = A_k(env) theta, eq (12); beta_3 stays fixed
+        t_c, m_kg, g_deg, w_ms = (float(x) for x in env)
+        A = beta_design(t_c, m_kg, g_deg, w_ms, self.air_density_law)[
+            :4
+        ]  # beta_k = A_k(env) theta, eq (12); beta_3 fixed
         # Whiten: L^-1 beta = L^-1 A theta + unit-variance independent noise.
         Linv = np.linalg.inv(L)
         H = Linv @ A

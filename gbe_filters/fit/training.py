@@ -194,9 +194,9 @@ def fit_beta3(cfg: TrainingConfig, rng: np.random.Generator) -> tuple[float, flo
     return float(np.mean(a3)), max(var, (1e-6 * abs(np.mean(a3))) ** 2), a3
 
 
-def _env_design(env: dict[str, np.ndarray]) -> np.ndarray:
+def _env_design(env: dict[str, np.ndarray], air_density_law: str = "constant") -> np.ndarray:
     """A_j of eq (12) restricted to [b_-1, b_0, b_1, b_2] and the 20 S5 sub-parameters."""
-    a = beta_design(env["temperature_c"], env["mass_kg"], env["grade_deg"], env["wind_ms"])
+    a = beta_design(env["temperature_c"], env["mass_kg"], env["grade_deg"], env["wind_ms"], air_density_law)
     return a[:, :4, :N_SUB]
 
 
@@ -313,6 +313,7 @@ def fit_model(
                     e["mass_kg"][band, None],
                     e["grade_deg"][band, None],
                     np.maximum(ww[band], cfg.wind_switch_ms),
+                    air_density_law=cfg.vehicle.air_density_law,
                 )
                 phi[..., 20] = 0.0
                 e_main = phi @ theta["main"]
@@ -323,7 +324,7 @@ def fit_model(
                 yy[band] = (1.0 - alpha) * yy[band] + alpha * e_main
             yy = yy - b31 * tail_term(vv + ww, cfg.tail_basis)  # eq (17)
         betas, covs, kinfo = _kriging_sets(vv, yy, 64, tick)  # S4
-        a = _env_design(e)
+        a = _env_design(e, cfg.vehicle.air_density_law)
         if cfg.s5 == "weighted":  # S5
             th, c = s5_weighted(a, betas, covs)
         else:

@@ -39,6 +39,7 @@ from gbe_filters.errors import InputError
 from gbe_filters.model import modelfile
 from gbe_filters.model.inputs import check_environment
 from gbe_filters.model.parameters import (
+    AIR_COLUMNS,
     DEFAULT_LINK,
     LINK_BASE_RANGE_W,
     LINK_SCALE_RANGE,
@@ -51,7 +52,7 @@ from gbe_filters.model.parameters import (
     check_link,
     range_tol,
 )
-from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.physics import UNIT_DISTANCE_M, air_density_ratio
 from gbe_filters.model.regen import LOSSLESS, RegenLimits
 from gbe_filters.model.vehicle import PAPER, RANGE_KEYS, Vehicle
 
@@ -76,10 +77,18 @@ __all__ = [
 ]
 
 
-def beta_design(temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike) -> np.ndarray:
+def beta_design(
+    temperature: ArrayLike,
+    mass: ArrayLike,
+    grade_deg: ArrayLike,
+    wind: ArrayLike,
+    air_density_law: str = "constant",
+) -> np.ndarray:
     """Matrix A(env) with ``[b_-1, b_0, b_1, b_2, b_3] = A(env) @ theta``, eq (12).
 
-    Returns an array of shape ``env_shape + (5, 21)``.
+    Returns an array of shape ``env_shape + (5, 21)``.  ``air_density_law``: the vehicle's
+    (:attr:`~gbe_filters.model.vehicle.Vehicle.air_density_law`); ``"ideal-gas"`` multiplies the
+    aerodynamic columns (:data:`~gbe_filters.model.parameters.AIR_COLUMNS`) by rho(T) / rho(15 C).
     """
     t = np.asarray(temperature, dtype=float)
     m = np.asarray(mass, dtype=float)
@@ -95,6 +104,8 @@ def beta_design(temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, w
     a[..., 2, 12:15] = np.stack([one, w, w * w], axis=-1)  # b_1
     a[..., 3, 15:20] = np.stack([m, m * t, one, w, w * w], axis=-1)  # b_2
     a[..., 4, 20] = 1.0  # b_3
+    if air_density_law != "constant":  # our extension: the drag's sub-parameters at the reference air
+        a[..., list(AIR_COLUMNS)] *= air_density_ratio(t, air_density_law)[..., None, None]
     return a
 
 
@@ -137,16 +148,17 @@ def regressor(
     wind: ArrayLike,
     switch: float = WIND_SWITCH_MS,
     tail_basis: str = "cubic",
+    air_density_law: str = "constant",
 ) -> np.ndarray:
     """phi(v, env) with E_unit = phi^T theta (eq 10 with eq 12 substituted).
 
     No validation (see :meth:`GreyBoxModel.regressor` for the checked form).
     Shape ``broadcast_shape + (21,)``.  The last entry, (v+w)^3, is zero in the
-    main regime.
+    main regime.  ``air_density_law``: as :func:`beta_design`.
     """
     tail = is_tail(wind, switch)
     f = speed_basis(speed, wind, tail, tail_basis)  # (..., 5)
-    a = beta_design(temperature, mass, grade_deg, wind)  # (..., 5, 21)
+    a = beta_design(temperature, mass, grade_deg, wind, air_density_law)  # (..., 5, 21)
     return np.einsum("...k,...kp->...p", f, a)
 
 
@@ -266,7 +278,16 @@ class GreyBoxModel:
         self, speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
     ) -> np.ndarray:
         """Unchecked regressor (..., 21) with this model's wind switch and tail basis (hot paths)."""
-        return regressor(speed, temperature, mass, grade_deg, wind, self.wind_switch_ms, self.tail_basis)
+        return regressor(
+            speed,
+            temperature,
+            mass,
+            grade_deg,
+            wind,
+            self.wind_switch_ms,
+            self.tail_basis,
+            self.vehicle.air_density_law,
+        )
 
     def regime(self, wind: ArrayLike) -> np.ndarray:
         """Regime name per wind value (array of ``"main"``/``"tail"``), the rule of :func:`is_tail`."""
@@ -370,7 +391,7 @@ class GreyBoxModel:
         self, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
     ) -> np.ndarray:
         """``[b_-1, b_0, b_1, b_2, b_3]`` per environment (eq 12), shape (..., 5)."""
-        a = beta_design(temperature, mass, grade_deg, wind)
+        a = beta_design(temperature, mass, grade_deg, wind, self.vehicle.air_density_law)
         beta = np.einsum("...kp,...p->...k", a, self.theta_at(np.asarray(wind, dtype=float)))
         beta[..., 4] = np.where(is_tail(wind, self.wind_switch_ms), beta[..., 4], 0.0)
         return beta

@@ -1,10 +1,10 @@
 """Model file: JSON with a schema version, sub-parameters by name and covariances.
 
-Layout (schema 4)::
+Layout (schema 5)::
 
     {
       "format": "gbe-filters/greybox-model",
-      "schema_version": 4,
+      "schema_version": 5,
       "param_names": ["b_m1_1", ...],
       "unit_distance_m": 500.0,
       "wind_switch_ms": -10.0,
@@ -46,6 +46,10 @@ free-form).  The versions:
   (``vehicle.regen_soc_taper_pct``, ``vehicle.regen_soc_taper_fraction``).  A
   file of an older schema with any of them is refused
   (:data:`SCHEMA_4_VEHICLE_KEYS`).
+- **5**: the vehicle may carry ``air_density_law`` (``"ideal-gas"``: the aerodynamic sub-parameters
+  hold the drag at 15 C and their columns scale with the air's density, :data:`~gbe_filters.model.
+  parameters.AIR_COLUMNS`; absent = ``"constant"``, as before).  An older file carrying it is refused
+  (:data:`SCHEMA_5_VEHICLE_KEYS`).
 """
 
 from __future__ import annotations
@@ -70,8 +74,8 @@ if TYPE_CHECKING:  # pragma: no cover - the model module imports this one, not t
 logger = logging.getLogger(__name__)
 
 FORMAT = "gbe-filters/greybox-model"
-SCHEMA_VERSION = 4
-READABLE_VERSIONS = (1, 2, 3, 4)
+SCHEMA_VERSION = 5
+READABLE_VERSIONS = (1, 2, 3, 4, 5)
 
 _KEYS_V1 = frozenset(
     {
@@ -91,11 +95,14 @@ KNOWN_KEYS: dict[int, frozenset[str]] = {
     2: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
     3: _KEYS_V1 | {"vehicle", "ranges", "plant", "link"},
     4: _KEYS_V1 | {"vehicle", "ranges", "plant", "link", "online_state"},
+    5: _KEYS_V1 | {"vehicle", "ranges", "plant", "link", "online_state"},
 }
 """The top-level keys each schema version has (anything else is refused)."""
 DEFAULT_MODEL_RESOURCE = "default_model.json"
 SCHEMA_4_VEHICLE_KEYS = frozenset({"device", "warmup", "regen_soc_taper_pct", "regen_soc_taper_fraction"})
 """Vehicle fields that schema 4 added: each changes predictions, so an older file carrying one is refused."""
+SCHEMA_5_VEHICLE_KEYS = frozenset({"air_density_law"})
+"""Vehicle fields that schema 5 added (refused in an older file, as :data:`SCHEMA_4_VEHICLE_KEYS`)."""
 
 MAX_ABS_VALUE = 1e15
 """Largest magnitude of a theta or covariance entry on load (the trained model's are below 3e7).
@@ -209,6 +216,9 @@ def model_fields(d: object, src: str = "model") -> dict[str, Any]:
     if ver < 4 and isinstance(veh_d, dict) and (SCHEMA_4_VEHICLE_KEYS & set(veh_d)):
         key = sorted(SCHEMA_4_VEHICLE_KEYS & set(veh_d))[0]
         raise _fail(src, f"vehicle.{key} needs schema 4 (the file says {ver})")
+    if ver < 5 and isinstance(veh_d, dict) and (SCHEMA_5_VEHICLE_KEYS & set(veh_d)):
+        key = sorted(SCHEMA_5_VEHICLE_KEYS & set(veh_d))[0]
+        raise _fail(src, f"vehicle.{key} needs schema 5 (the file says {ver})")
     vehicle, ranges, plant = _vehicle_block(d, src) if ver >= 2 else (PAPER, PAPER.ranges, "physics")
     try:
         links = check_link(d.get("link"))

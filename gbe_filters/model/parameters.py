@@ -45,6 +45,14 @@ N_DEVICE = 6
 
 They are energy the battery spends on devices; the rest is road load, which
 passes the drivetrain (the regeneration link of :mod:`gbe_filters.model.regen`)."""
+AIR_COLUMNS: tuple[int, ...] = tuple(
+    PARAM_NAMES.index(n) for n in ("b0_5", "b0_6", "b1_2", "b1_3", "b2_3", "b2_4", "b2_5", "b3_1")
+)
+"""The aerodynamic sub-parameters: the drag's v^2 (``b2_3``), its wind terms and the tail's ``b3_1``.
+
+Under a vehicle's ``"ideal-gas"`` air density law their columns of eq (12) are multiplied by
+rho(T) / rho(15 C) (:func:`~gbe_filters.model.physics.air_density_ratio`), so these sub-parameters are the
+drag at the reference density (our extension; the paper's air is constant)."""
 REGIMES = ("main", "tail")
 WIND_SWITCH_MS = -10.0
 """Winds below this use the tail (cubic) surrogate, eq (10); others b_3 = 0."""

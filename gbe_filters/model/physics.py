@@ -53,6 +53,31 @@ G = 9.81
 
 HvacMethod = Literal["eq11", "table1"]
 
+AirDensityLaw = Literal["constant", "ideal-gas"]
+AIR_DENSITY_LAWS: tuple[str, ...] = ("constant", "ideal-gas")
+"""How the air density of eq (3) depends on the ambient temperature (see :func:`air_density_ratio`)."""
+
+AIR_REFERENCE_C = 15.0
+"""Temperature (deg C) at which a vehicle's ``rho`` holds under the ``"ideal-gas"`` law (the ISA's 15 C)."""
+
+ZERO_C_K = 273.15
+"""0 deg C in kelvin."""
+
+
+def air_density_ratio(temperature: ArrayLike, law: str = "constant") -> np.ndarray:
+    """rho(T) / rho at :data:`AIR_REFERENCE_C`: 1 for ``"constant"``, ``T_ref / T`` (kelvin) for ``"ideal-gas"``.
+
+    The ideal gas at a fixed pressure (``rho = p / (R_s T)``): 11 % denser at -5 C than at 25 C.  The
+    paper's eq (3) takes rho constant (and its car keeps it, Tables VI-VII); the pressure's change with
+    altitude and weather is not modelled (a constant offset the online estimator takes up).
+    """
+    t = np.asarray(temperature, dtype=float)
+    if law == "constant":
+        return np.ones_like(t)
+    if law == "ideal-gas":
+        return (ZERO_C_K + AIR_REFERENCE_C) / (ZERO_C_K + t)
+    raise InputError(f"unknown air density law {law!r} (use one of {', '.join(AIR_DENSITY_LAWS)})")
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -67,6 +92,8 @@ class VehicleParams:
         Drag coefficient, air density (kg/m^3) and frontal area (m^2) of eq (3).
     hvac : {"eq11", "table1"}
         Which HVAC power law the baseline uses (eq 11 by default).
+    air_density_law : {"constant", "ideal-gas"}
+        ``rho`` everywhere, or ``rho`` at 15 C scaled by :func:`air_density_ratio` (our extension).
     """
 
     c1: float = 0.015
@@ -76,6 +103,7 @@ class VehicleParams:
     rho: float = 1.225
     area: float = 0.7167678
     hvac: HvacMethod = "eq11"
+    air_density_law: AirDensityLaw = "constant"
 
     @property
     def k_aero(self) -> float:
@@ -83,7 +111,10 @@ class VehicleParams:
         return 0.5 * self.cd * self.rho * self.area
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if self.air_density_law == "constant":  # as before the law existed (model files, cache keys)
+            del d["air_density_law"]
+        return d
 
 
 PAPER_VEHICLE = VehicleParams()
@@ -117,13 +148,22 @@ def hvac_power(temperature: ArrayLike, method: HvacMethod = "eq11") -> np.ndarra
 HVAC_EQ11_COEFFS_W = 1000.0 * np.array([1.7, -0.07, -1e-4, 9.6e-5, 2.6e-7, -2.8e-8])
 
 
-def drag_force(speed: ArrayLike, wind: ArrayLike, params: VehicleParams = PAPER_VEHICLE) -> np.ndarray:
+def drag_force(
+    speed: ArrayLike,
+    wind: ArrayLike,
+    params: VehicleParams = PAPER_VEHICLE,
+    temperature: ArrayLike | None = None,
+) -> np.ndarray:
     """Aerodynamic force of eq (3) with the physical sign: ``0.5 C_D rho A v_r |v_r|``.
 
-    A tailwind faster than the car (v_r < 0) pushes it (negative force).
+    A tailwind faster than the car (v_r < 0) pushes it (negative force).  ``temperature`` (deg C):
+    the air's, for ``params.air_density_law``; None = the reference density ``rho``.
     """
     vr = np.asarray(speed, dtype=float) + np.asarray(wind, dtype=float)
-    return params.k_aero * vr * np.abs(vr)
+    force = params.k_aero * vr * np.abs(vr)
+    if temperature is None or params.air_density_law == "constant":
+        return force
+    return force * air_density_ratio(temperature, params.air_density_law)
 
 
 def baseline_energy(
@@ -161,7 +201,7 @@ def road_load_force(
     m = np.asarray(mass, dtype=float)
     th = np.deg2rad(np.asarray(grade_deg, dtype=float))
     f = (params.c1 + params.c2 * v**2) * (1.0 - params.c3 * t)  # eq (2)
-    return m * G * (f * np.cos(th) + np.sin(th)) + drag_force(v, wind, params)  # eq (1), (3)
+    return m * G * (f * np.cos(th) + np.sin(th)) + drag_force(v, wind, params, t)  # eq (1), (3)
 
 
 def simple_energy(

@@ -73,7 +73,8 @@ import numpy as np
 
 from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, is_tail, tail_term
-from gbe_filters.model.physics import UNIT_DISTANCE_M
+from gbe_filters.model.parameters import AIR_COLUMNS
+from gbe_filters.model.physics import UNIT_DISTANCE_M, air_density_ratio
 from gbe_filters.model.regen import RegenLimits
 
 KNOWN = N_PARAMS
@@ -132,6 +133,7 @@ class TraceModel:
     base_w : the model's learnt base power (W) beside a measured HVAC/aux power (``model.link``).
     device : the vehicle's device law, or None (the HVAC power is in ``b_-1i``).
     warmup : the vehicle's cabin warm-up (device-law vehicles; drawn by the segmenter's trips).
+    air_density_law : the vehicle's (:func:`~gbe_filters.model.greybox.beta_design`).
     """
 
     theta_main: tuple[float, ...]
@@ -147,6 +149,7 @@ class TraceModel:
     base_w: float = 0.0
     device: DeviceLaw | None = None
     warmup: WarmUp = WarmUp()
+    air_density_law: str = "constant"
 
     @classmethod
     def from_model(cls, model) -> TraceModel:
@@ -166,6 +169,7 @@ class TraceModel:
             float(model.link["base_w"]),
             veh.device,
             veh.warmup,
+            veh.air_density_law,
         )
 
     def power_basis(
@@ -226,6 +230,8 @@ class TraceModel:
             np.multiply(np.where(tail, tail_term(vf + w, self.tail_basis), 0.0), u0, out=out[20])
         else:
             out[20] = 0.0
+        if self.air_density_law != "constant":  # the drag's rows at the air's density (our extension)
+            out[list(AIR_COLUMNS)] *= air_density_ratio(t, self.air_density_law)
         return out
 
     def interval_rates(

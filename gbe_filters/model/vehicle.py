@@ -33,7 +33,7 @@ from gbe_filters.errors import VehicleError
 from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.hvac import HvacLaw
 from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
-from gbe_filters.model.physics import PAPER_VEHICLE, VehicleParams
+from gbe_filters.model.physics import AIR_DENSITY_LAWS, PAPER_VEHICLE, AirDensityLaw, VehicleParams
 
 PLANTS = ("physics", "fastsim")
 """Where a model's training data come from: the battery-side baseline or FASTSim."""
@@ -104,6 +104,10 @@ class Vehicle:
         Equivalent-mass factor of the rotating parts (>= 1).
     cd, area_m2, rho : float
         Drag coefficient, frontal area (m^2) and air density (kg/m^3) of eq (3).
+    air_density_law : {"constant", "ideal-gas"}
+        ``"constant"``: ``rho`` at every temperature (the paper's eq 3); ``"ideal-gas"``: ``rho`` is the
+        density at 15 C and the drag follows ``rho (273.15 + 15) / (273.15 + T)``
+        (:func:`~gbe_filters.model.physics.air_density_ratio`; our extension).
     c1, c2, c3 : float
         Rolling resistance of eq (2), c2 in s^2/m^2, c3 in 1/K.
     rolling_linear_n_per_ms : float
@@ -141,6 +145,7 @@ class Vehicle:
     cd: float = PAPER_VEHICLE.cd
     area_m2: float = PAPER_VEHICLE.area
     rho: float = PAPER_VEHICLE.rho
+    air_density_law: str = "constant"
     c1: float = PAPER_VEHICLE.c1
     c2: float = PAPER_VEHICLE.c2
     c3: float = PAPER_VEHICLE.c3
@@ -176,6 +181,10 @@ class Vehicle:
             )
         if not isinstance(self.warmup, WarmUp):
             raise VehicleError("warmup must be a WarmUp")
+        if self.air_density_law not in AIR_DENSITY_LAWS:
+            raise VehicleError(
+                f"air_density_law must be one of {', '.join(AIR_DENSITY_LAWS)} (got {self.air_density_law!r})"
+            )
         for fld in fields(self):  # not ``f``: that name is a str above
             if fld.type in ("float",):
                 object.__setattr__(self, fld.name, _num(fld.name, getattr(self, fld.name)))
@@ -290,7 +299,8 @@ class Vehicle:
     def params(self) -> VehicleParams:
         """The road-load constants as the wheel-side physics of :mod:`gbe_filters.model.physics` takes them."""
         hv = self.hvac.law if self.hvac.law in ("eq11", "table1") else "eq11"
-        return VehicleParams(self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv)
+        law: AirDensityLaw = "ideal-gas" if self.air_density_law == "ideal-gas" else "constant"
+        return VehicleParams(self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv, law)
 
     def differences(self, other: Vehicle, identified: bool = False) -> list[str]:
         """The fields in which ``other`` describes another car than this one (empty: the same car).
@@ -339,10 +349,13 @@ class Vehicle:
     def to_dict(self) -> dict:
         """Plain JSON-able dict (``regen_max_w`` = None for no limit); :meth:`from_dict` inverts it.
 
-        The SOC taper's two keys are written only for a vehicle that has one, so a model file of a
-        vehicle without it is what it was before the taper existed (and readable by older versions).
+        The SOC taper's two keys are written only for a vehicle that has one, and ``air_density_law``
+        only when it is not ``"constant"``, so a model file of a vehicle without them is what it was
+        before they existed (and readable by older versions).
         """
         d = asdict(self)
+        if self.air_density_law == "constant":
+            del d["air_density_law"]
         d["hvac"] = self.hvac.to_dict()
         if self.warmup == WarmUp():  # the default (no warm-up): files without it read back the same
             del d["warmup"]

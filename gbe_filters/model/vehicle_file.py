@@ -14,6 +14,8 @@ A vehicle file::
     cd = 0.28
     frontal_area_m2 = 2.3
     air_density = 1.2                # optional (default 1.225)
+    air_density_law = "ideal-gas"    # optional: "constant" (default) | "ideal-gas": air_density is
+                                     # then the density at 15 C, and the drag scales as 288.15 / (273.15 + T)
 
     [rolling]
     model = "constant"               # "paper" | "constant" | "road-load"
@@ -68,7 +70,8 @@ Road-load conversion (:func:`road_load_to_rolling`): a coast-down's
 ``c1 = A / (m_t g (1 - c3 T_t))`` (proportional to mass, eq 2), a
 mass-independent speed-linear force ``B`` (drivetrain and bearing drag; the
 grey-box's b_11 absorbs it exactly) and ``c2 = (C - 0.5 rho C_D A) / (m_t g (1 - c3 T_t))``:
-the part of C that the aerodynamic drag of the ``[aero]`` section does not explain.
+the part of C that the aerodynamic drag of the ``[aero]`` section does not explain (with
+``air_density_law = "ideal-gas"``, the drag of the test air at ``T_t``).
 """
 
 from __future__ import annotations
@@ -84,7 +87,7 @@ from gbe_filters.errors import VehicleError
 from gbe_filters.files.fileio import read_limited
 from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.hvac import HvacLaw
-from gbe_filters.model.physics import G
+from gbe_filters.model.physics import AIR_DENSITY_LAWS, G, air_density_ratio
 from gbe_filters.model.vehicle import PAPER, Vehicle
 
 LBF_N = 4.4482216152605
@@ -111,7 +114,7 @@ _ROLLING_MODELS: dict[str, tuple[set[str], set[str]]] = {
 _SECTIONS: dict[str, tuple[set[str], set[str]]] = {
     # section: (required keys, optional keys)
     "mass": ({"kerb_kg", "payload_kg"}, {"rotational_factor"}),
-    "aero": (set(), {"cd", "frontal_area_m2", "cda_m2", "air_density"}),
+    "aero": (set(), {"cd", "frontal_area_m2", "cda_m2", "air_density", "air_density_law"}),
     "rolling": ({"model"}, set().union(*(req | opt for req, opt in _ROLLING_MODELS.values()))),
     "drivetrain": (
         {"eta_traction", "eta_regen"},
@@ -143,6 +146,7 @@ class _AeroFields(TypedDict):
     cd: float
     area_m2: float
     rho: float
+    air_density_law: str
 
 
 def _number(src: str, key: str, x: Any) -> float:
@@ -208,6 +212,11 @@ def _check_keys(src: str, d: dict) -> None:
 
 def _aero(src: str, a: dict) -> _AeroFields:
     rho = _number(src, "aero.air_density", a.get("air_density", PAPER.rho))
+    law = a.get("air_density_law", "constant")
+    if law not in AIR_DENSITY_LAWS:
+        raise VehicleError(
+            f"{src}: aero.air_density_law must be one of {', '.join(map(repr, AIR_DENSITY_LAWS))} (got {law!r})"
+        )
     if "cda_m2" in a:
         if "frontal_area_m2" in a:
             raise VehicleError(f"{src}: give [aero] cd and frontal_area_m2, or cda_m2 -- not both")
@@ -215,7 +224,7 @@ def _aero(src: str, a: dict) -> _AeroFields:
         cd = _number(src, "aero.cd", a.get("cd", 0.3))
         if cd <= 0 or cda <= 0:
             raise VehicleError(f"{src}: aero cd and cda_m2 must be > 0")
-        return {"cd": cd, "area_m2": cda / cd, "rho": rho}
+        return {"cd": cd, "area_m2": cda / cd, "rho": rho, "air_density_law": law}
     for k in ("cd", "frontal_area_m2"):
         if k not in a:
             raise VehicleError(f"{src}: missing key(s) in [aero]: {k} (or give cda_m2)")
@@ -223,10 +232,13 @@ def _aero(src: str, a: dict) -> _AeroFields:
         "cd": _number(src, "aero.cd", a["cd"]),
         "area_m2": _number(src, "aero.frontal_area_m2", a["frontal_area_m2"]),
         "rho": rho,
+        "air_density_law": law,
     }
 
 
-def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> RollingFields:
+def _rolling(
+    src: str, r: dict, kerb_kg: float, k_aero: float, density_law: str = "constant"
+) -> RollingFields:
     model = r["model"]
     allowed = _ROLLING_MODELS
     if model not in allowed:
@@ -259,9 +271,10 @@ def _rolling(src: str, r: dict, kerb_kg: float, k_aero: float) -> RollingFields:
             "c_lbf_per_mph2 (one complete set)"
         )
     test_mass = num.get("test_mass_kg", kerb_kg + EPA_TEST_MASS_ADD_KG)
-    return road_load_to_rolling(
-        a, b, c, test_mass, k_aero, num.get("c3", 0.0), num.get("test_temperature_c", 20.0)
-    )
+    test_t = num.get("test_temperature_c", 20.0)
+    if -40.0 <= test_t <= 60.0:  # the drag in C is the test air's (road_load_to_rolling checks the range)
+        k_aero = k_aero * float(air_density_ratio(test_t, density_law))
+    return road_load_to_rolling(a, b, c, test_mass, k_aero, num.get("c3", 0.0), test_t)
 
 
 def _taper(src: str, dt: dict) -> tuple[float, float] | None:
@@ -294,7 +307,7 @@ def vehicle_from_toml_dict(d: Any, src: str = "vehicle") -> Vehicle:
         kerb = _number(src, "mass.kerb_kg", mass["kerb_kg"])
         aero = _aero(src, d["aero"])
         k_aero = 0.5 * aero["cd"] * aero["rho"] * aero["area_m2"]
-        rolling = _rolling(src, d["rolling"], kerb, k_aero)
+        rolling = _rolling(src, d["rolling"], kerb, k_aero, aero["air_density_law"])
         dt = d["drivetrain"]
         regen_kw = (
             _number(src, "drivetrain.regen_max_kw", dt["regen_max_kw"]) if "regen_max_kw" in dt else math.inf

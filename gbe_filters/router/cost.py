@@ -46,7 +46,14 @@ import numpy as np
 
 from gbe_filters.model.greybox import GreyBoxModel, is_tail
 from gbe_filters.model.inputs import SPEED_RANGE_MS
-from gbe_filters.model.physics import PAPER_VEHICLE, SIMPLE_ROLLING_COEFF, G, VehicleParams, simple_energy
+from gbe_filters.model.physics import (
+    PAPER_VEHICLE,
+    SIMPLE_ROLLING_COEFF,
+    G,
+    VehicleParams,
+    air_density_ratio,
+    simple_energy,
+)
 from gbe_filters.model.regen import RegenLimits
 from gbe_filters.router.environment import Environment, LocalField, edge_conditions
 from gbe_filters.router.kinetic import arc_kinetic_j, end_kinetic_j, junction_arrays, start_kinetic_j
@@ -78,10 +85,12 @@ def coefficients(model: GreyBoxModel, temperature: np.ndarray, mass: float, wind
     if th.ndim == 1:
         th = th[None, :]
     out[:, 0] = th[:, 0] + t * (th[:, 1] + t * (th[:, 2] + t * (th[:, 3] + t * (th[:, 4] + t * th[:, 5]))))
-    out[:, 1] = mass * (th[:, 6] + th[:, 7] * t) + th[:, 9] + th[:, 10] * wind + th[:, 11] * w2
-    out[:, 2] = th[:, 12] + th[:, 13] * wind + th[:, 14] * w2
-    out[:, 3] = mass * (th[:, 15] + th[:, 16] * t) + th[:, 17] + th[:, 18] * wind + th[:, 19] * w2
-    out[:, 4] = np.where(tail, th[:, 20], 0.0)
+    law = model.vehicle.air_density_law
+    r = 1.0 if law == "constant" else air_density_ratio(t, law)  # the aerodynamic columns' factor
+    out[:, 1] = mass * (th[:, 6] + th[:, 7] * t) + th[:, 9] + r * (th[:, 10] * wind + th[:, 11] * w2)
+    out[:, 2] = th[:, 12] + r * (th[:, 13] * wind + th[:, 14] * w2)
+    out[:, 3] = mass * (th[:, 15] + th[:, 16] * t) + r * (th[:, 17] + th[:, 18] * wind + th[:, 19] * w2)
+    out[:, 4] = np.where(tail, r * th[:, 20], 0.0)
     return out
 
 

@@ -36,7 +36,8 @@ from gbe_filters.errors import InputError
 from gbe_filters.filters.noise import trip_structure_rel2
 from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
 from gbe_filters.model.inputs import check_environment
-from gbe_filters.model.physics import G
+from gbe_filters.model.parameters import AIR_COLUMNS
+from gbe_filters.model.physics import G, air_density_ratio
 from gbe_filters.model.regen import RegenLimits
 from gbe_filters.router import budget as _budget
 from gbe_filters.router.cost import MODEL_MIN_SPEED_MS, EdgeCosts, edge_costs, segment_arrays, simple_costs
@@ -472,6 +473,9 @@ class Router:
         phi[:, 18] = phi[:, 17] * w
         phi[:, 19] = phi[:, 18] * w
         phi[:, 20] = np.where(tail, kr * tail_term(speeds + w, c.tail_basis), 0.0)
+        law = self.model.vehicle.air_density_law
+        if law != "constant":  # the drag's columns at the air's density, as beta_design
+            phi[:, list(AIR_COLUMNS)] *= air_density_ratio(t, law)[:, None]
         var = 0.0
         for r, sel in (("main", ~tail), ("tail", tail)):
             if sel.any():
