@@ -37,7 +37,11 @@ def figures(summary: dict) -> dict:
     """The trip-ahead and segment figures a comparison reports, flat (per trip too)."""
     out = {"wape": summary["wape"], "segments_updated": summary["segments_updated"]}
     out.update({f"ahead_{k}": v for k, v in summary["trip_ahead"].items()})
-    out.update({f"consistency_{k}": v for k, v in summary["consistency"].items() if not isinstance(v, str)})
+    for k, v in summary["consistency"].items():
+        if isinstance(v, list):  # the innovations' autocorrelation at lags 1..3
+            out.update({f"consistency_{k}{i + 1}": x for i, x in enumerate(v)})
+        elif not isinstance(v, str):
+            out[f"consistency_{k}"] = v
     for i, t in enumerate(summary["trips"]):
         out.update({f"trip{i}_{k}": t[k] for k in FIELDS})
     return out

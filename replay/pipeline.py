@@ -356,6 +356,13 @@ def text_summary(s: dict[str, Any]) -> str:
         lines.append(
             f"predictive std (parameters + segment noise), {c['over']}: the 90% interval covers "
             f"{100 * c['coverage_90']:.1f}% of {c['segments']} segments, mean NIS {c['nis_mean']:.2f} (nominal 1)"
+            + (
+                ", innovations' autocorrelation at lags 1-3 "
+                + ", ".join(f"{r:.2f}" for r in c["innovation_autocorrelation"])
+                + " (nominal 0; in the trips' variance)"
+                if any(c.get("innovation_autocorrelation") or ())
+                else ""
+            )
             + ("  -- WARNING: inconsistent (coverage outside 80-97%)" if c["consistent"] is False else "")
         )
     hv = s.get("hvac")

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from gbe_filters.errors import GbeError
-from gbe_filters.filters.noise import trip_structure_rel2
+from gbe_filters.filters.noise import SEGMENT_CORRELATION_LAGS, segment_correlation, trip_structure_rel2
 from gbe_filters.filters.online import OnlineModel, SegmentUpdate
 from gbe_filters.model.greybox import PARAM_NAMES, GreyBoxModel
 from gbe_filters.model.segment import Segment
@@ -160,6 +160,10 @@ class OnlineTracker:
             "sum_excess": 0.0,
             "sum_p2": 0.0,
         }  # the trip-level structure term so far
+        # the lag products of normalised innovations within trips (segment_correlation), and the trip in
+        # progress's last SEGMENT_CORRELATION_LAGS of them
+        self.correlation = _empty_correlation()
+        self.recent_z: list[float] = []
         self.consistency = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
         self.consistency_first = {"segments": 0, "nis_sum": 0.0, "inside_90": 0}
 
@@ -199,6 +203,7 @@ class OnlineTracker:
             change = consumption_change(self.online.current_model(), self.online.model)
             self.trip_corrections.append({"trip": str(name), **change})
         self.ahead = copy.deepcopy(self.online)  # (any estimator, also a plug-in without a saved state)
+        self.recent_z = []  # pairs are counted within a trip
         self.trips.append(
             {
                 "name": str(name),
@@ -212,6 +217,9 @@ class OnlineTracker:
                     "noise_var_j2": 0.0,
                     "segments": 0,
                     "structure_rel2": self._structure_rel2(),  # known before the trip: causal
+                    "noise_corr": self.segment_correlation(),  # so is the innovations' correlation
+                    "noise_cov_j2": 0.0,  # 2 sum_k rho_k sum_i sigma_i sigma_(i-k) over the trip's segments
+                    "noise_sd_recent": [],  # the last segments' noise std (J), newest last
                 },
             }
         )
@@ -229,8 +237,25 @@ class OnlineTracker:
             trip_structure_rel2(int(sums["trips"]), sums["sum_excess"], sums["sum_p2"])
         )
         pred["trip_structure"] = sums
+        pred["segment_correlation"] = self.segment_correlation()
+        pred["segment_correlation_sums"] = {k: list(v) for k, v in self.correlation.items()}
         model.metadata["predictive"] = pred
         return model
+
+    def segment_correlation(self) -> list[float]:
+        """The normalised innovations' autocorrelation within trips at lags 1 .. 3, learnt so far
+        (:func:`~gbe_filters.filters.noise.segment_correlation`): what a trip's noise variance adds."""
+        return segment_correlation(self.correlation["sums"], self.correlation["pairs"])
+
+    def _learn_correlation(self, z: float) -> None:
+        """One more normalised innovation of the trip in progress into the lag products."""
+        c = self.correlation
+        c["sums"][0] += z * z
+        c["pairs"][0] += 1
+        for k in range(1, min(len(self.recent_z), SEGMENT_CORRELATION_LAGS) + 1):
+            c["sums"][k] += z * self.recent_z[-k]
+            c["pairs"][k] += 1
+        self.recent_z = (self.recent_z + [z])[-SEGMENT_CORRELATION_LAGS:]
 
     def resume_structure(self, model: GreyBoxModel) -> bool:
         """Take up the trip structure term's sums a saved model carries (``metadata.predictive.trip_structure``), so
@@ -252,6 +277,9 @@ class OnlineTracker:
         ):
             return False
         self.structure = {"trips": n, "sum_excess": ex, "sum_p2": p2}
+        corr = _correlation_from(pred.get("segment_correlation_sums") if isinstance(pred, dict) else None)
+        if corr is not None:
+            self.correlation = corr
         return True
 
     def _structure_rel2(self) -> float:
@@ -279,8 +307,9 @@ class OnlineTracker:
         """The trip in progress's ahead prediction (J) and its variance without the structure term (J^2), from its
         summed terms ``a`` by the trip's frozen copy (which must exist)."""
         assert self.ahead is not None
+        noise = a["noise_var_j2"] + float(a.get("noise_cov_j2", 0.0))  # the segments' noises, correlated
         return self.ahead.predict_sum(
-            {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], a["noise_var_j2"]
+            {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], noise
         )
 
     def _taught(self, sums: dict, segments: int, mean: float, var: float) -> dict:
@@ -319,6 +348,12 @@ class OnlineTracker:
         a["regressors"][regime] = phi if acc is None else np.asarray(acc) + phi
         a["offset_j"] += offset
         a["noise_var_j2"] += nvar
+        sd = math.sqrt(max(nvar, 0.0))
+        recent = a.get("noise_sd_recent", [])
+        for k, rho in enumerate(a.get("noise_corr", ()), start=1):
+            if k <= len(recent):
+                a["noise_cov_j2"] += 2.0 * rho * sd * recent[-k]
+        a["noise_sd_recent"] = (recent + [sd])[-SEGMENT_CORRELATION_LAGS:]
         a["segments"] += 1
 
     def trip_summaries(self, totals: dict[str, float]) -> list[dict[str, Any]]:
@@ -446,6 +481,7 @@ class OnlineTracker:
             c["segments"] += 1
             c["nis_sum"] += z2
             c["inside_90"] += int(z2 <= Z90 * Z90)
+            self._learn_correlation((meas - pred) / math.sqrt(total_var))
         if self.trips:
             trip = self.trips[-1]
             trip["segments"] += 1
@@ -518,6 +554,8 @@ class OnlineTracker:
             "over": "trips after the first" if c is self.consistency else "all segments",
             "coverage_90": cov,
             "nis_mean": c["nis_sum"] / n if n else None,
+            # innovations within trips, lags 1..3, over all segments: 0 for a white (consistent) filter
+            "innovation_autocorrelation": self.segment_correlation(),
             # judged from MIN_CONSISTENCY_SEGMENTS on (one segment's "coverage" is 0 or 1)
             "consistent": None
             if cov is None or n < MIN_CONSISTENCY_SEGMENTS
@@ -550,6 +588,8 @@ class OnlineTracker:
             ],
             "ahead_state": None if self.ahead is None else self.ahead.state_dict(),
             "structure": dict(self.structure),
+            "correlation": {k: list(v) for k, v in self.correlation.items()},
+            "recent_z": list(self.recent_z),
             "plot_records": self.plot_records,
             "trip_corrections": self.trip_corrections,
             "hvac": dict(self.hvac),
@@ -581,6 +621,9 @@ class OnlineTracker:
             "sum_excess": float(sd["sum_excess"]),
             "sum_p2": float(sd["sum_p2"]),
         }
+        # absent in checkpoints written before the correlation was learnt: counted from here on
+        self.correlation = _correlation_from(d.get("correlation")) or _empty_correlation()
+        self.recent_z = [float(z) for z in d.get("recent_z", [])][-SEGMENT_CORRELATION_LAGS:]
         st = d.get("ahead_state")  # absent in checkpoints written before trip-ahead predictions
         self.ahead = (
             None if st is None else OnlineModel.from_state_dict(st, estimator=self.online.estimator_spec)
@@ -639,6 +682,10 @@ def _ahead_from(a: Any) -> dict[str, Any]:
             "noise_var_j2": float(a["noise_var_j2"]),
             "segments": int(a["segments"]),
             "structure_rel2": float(a.get("structure_rel2", 0.0)),
+            # absent in checkpoints written before the correlation: the segments' noises independent
+            "noise_corr": [float(r) for r in a.get("noise_corr", [])],
+            "noise_cov_j2": float(a.get("noise_cov_j2", 0.0)),
+            "noise_sd_recent": [float(x) for x in a.get("noise_sd_recent", [])],
         }
     return {
         "predicted_j": float(a["predicted_j"]),
@@ -646,6 +693,27 @@ def _ahead_from(a: Any) -> dict[str, Any]:
         "segments": int(a["segments"]),
         "structure_rel2": float(a.get("structure_rel2", 0.0)),
     }
+
+
+def _empty_correlation() -> dict[str, list]:
+    """No lag products yet (:meth:`OnlineTracker.segment_correlation` is 0)."""
+    return {"sums": [0.0] * (SEGMENT_CORRELATION_LAGS + 1), "pairs": [0] * (SEGMENT_CORRELATION_LAGS + 1)}
+
+
+def _correlation_from(d: Any) -> dict[str, list] | None:
+    """Lag products from a checkpoint or a saved model, or None where they are not ``SEGMENT_CORRELATION_LAGS + 1``
+    finite sums (the first >= 0) and counts >= 0 up to 2^53."""
+    if not isinstance(d, dict):
+        return None
+    sums, pairs = d.get("sums"), d.get("pairs")
+    n = SEGMENT_CORRELATION_LAGS + 1
+    if not (isinstance(sums, list) and isinstance(pairs, list) and len(sums) == n and len(pairs) == n):
+        return None
+    if not all(type(x) in (int, float) and math.isfinite(x) for x in sums) or sums[0] < 0:
+        return None
+    if not all(type(k) is int and 0 <= k <= 2**53 for k in pairs):
+        return None
+    return {"sums": [float(x) for x in sums], "pairs": list(pairs)}
 
 
 def _count(x: Any, name: str) -> int:

@@ -155,3 +155,39 @@ def test_a_first_trip_on_the_prior_costs_little(model):
     ]
     assert np.mean(d) < 0.015 and np.mean(d) < np.mean(fixed) / 3
     assert all(math.isfinite(x) for x in d)
+
+
+def test_segment_correlation_recovers_an_ma1_noise_and_the_sum_factor_its_variance():
+    """Segment errors e_i = u_i + a u_(i-1) (white u): rho_1 = a / (1 + a^2), rho_k>1 = 0; a trip's sum of n of
+    them has variance n (1 + 2 rho_1 (1 - 1/n)) times one's."""
+    from gbe_filters.filters.noise import correlated_sum_factor, segment_correlation
+
+    rng = np.random.default_rng(7)
+    a, n_trips, n = 0.8, 400, 30
+    u = rng.standard_normal((n_trips, n + 1))
+    e = u[:, 1:] + a * u[:, :-1]
+    sums = [float(np.sum(e[:, k:] * e[:, : n - k])) for k in range(4)]
+    pairs = [n_trips * (n - k) for k in range(4)]
+    rho = segment_correlation(sums, pairs)
+    assert rho[0] == pytest.approx(a / (1 + a * a), abs=0.02)
+    assert rho[1] == pytest.approx(0.0, abs=0.03) and rho[2] == pytest.approx(
+        0.0, abs=0.03
+    )  # 3 sd of 11,600 pairs
+    var_sum = float(np.var(e.sum(axis=1)) / np.var(e))
+    assert var_sum == pytest.approx(n * correlated_sum_factor(rho, n), rel=0.1)
+    assert var_sum > 1.8 * n  # independent segments would claim n: the correlation nearly doubles it
+    assert correlated_sum_factor([0.5, 0.2, 0.1], 1) == 1.0  # one segment: no pair
+    assert correlated_sum_factor([0.5, 0.2, 0.1], 2) == pytest.approx(1.5)
+    assert correlated_sum_factor([], 50) == 1.0
+
+
+def test_segment_correlation_only_grows_the_variance_and_needs_pairs():
+    from gbe_filters.filters.noise import segment_correlation
+
+    assert segment_correlation([0.0] * 4, [0] * 4) == [0.0, 0.0, 0.0]  # nothing learnt
+    assert segment_correlation([10.0, -6.0, 12.0, 3.0], [10, 9, 8, 0]) == [
+        0.0,
+        0.99,
+        0.0,
+    ]  # clipped, no lag-3 pair
+    assert segment_correlation([10.0, 4.5, 1.0, 0.5], [10, 9, 8, 7]) == pytest.approx([0.5, 0.125, 1 / 14])

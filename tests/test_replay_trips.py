@@ -495,3 +495,92 @@ def test_the_structure_sums_are_taken_up_only_when_the_online_state_continues(ca
         assert code == 0, err
         t = json.loads(out)["trips"][0]
         assert t["predicted_ahead_structure_rel"] == prior, bad
+
+
+def test_the_trip_ahead_noise_adds_the_innovations_correlation_within_a_trip(
+    capsys, trips, tmp_path, monkeypatch
+):
+    """Neighbouring segments' errors correlate (a filter's innovations are white only when its model is right): the
+    replay learns the lag-1..3 autocorrelation of normalised innovations within trips, reports it, and a trip
+    predicted ahead adds ``2 sum_k rho_k sum_i sigma_i sigma_(i-k)`` to its segments' noise variances, rho known
+    before the trip starts."""
+    from gbe_filters.filters.noise import segment_correlation
+
+    seg = tmp_path / "seg.csv"
+    code, out, err = run(capsys, *trips, *I3, "--out", seg)
+    assert code == 0, err
+    s = json.loads(out)
+    with open(seg, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["status"] in ("updated", "rejected", "buffered")]
+    sums, pairs = [0.0] * 4, [0] * 4
+    rho_before = []  # what each trip was predicted with: the products of the trips before it
+    for name in dict.fromkeys(r["log"] for r in rows):
+        rho_before.append(segment_correlation(sums, pairs))
+        z = [
+            (float(r["measured_j"]) - float(r["predicted_j"])) / float(r["predicted_std_j"])
+            for r in rows
+            if r["log"] == name
+        ]
+        for k in range(4):
+            sums[k] += sum(a * b for a, b in zip(z[k:], z[: len(z) - k]))
+            pairs[k] += max(len(z) - k, 0)
+    assert s["consistency"]["innovation_autocorrelation"] == pytest.approx(
+        segment_correlation(sums, pairs), rel=1e-9, abs=1e-12
+    )
+    assert rho_before[0] == [0.0, 0.0, 0.0] and any(r > 0 for r in rho_before[-1])
+    # the same trips with the correlation at 0: the ahead variance is the segments' alone
+    from gbe_filters.replay import tracker as tr
+
+    monkeypatch.setattr(tr, "segment_correlation", lambda sums, pairs: [0.0, 0.0, 0.0])
+    code, out, err = run(capsys, *trips, *I3)
+    assert code == 0, err
+    white = json.loads(out)["trips"]
+    assert white[0]["predicted_ahead_std_j"] == s["trips"][0]["predicted_ahead_std_j"]  # nothing learnt yet
+    grew = [
+        a["predicted_ahead_std_j"] > b["predicted_ahead_std_j"]
+        for a, b, rho in zip(s["trips"][1:], white[1:], rho_before[1:])
+        if any(r > 0 for r in rho)
+    ]
+    assert grew and all(grew)
+    # the means are the same predictions: the correlation is in the variance only
+    assert [t["predicted_ahead_j"] for t in s["trips"]] == [t["predicted_ahead_j"] for t in white]
+
+
+def test_the_innovations_correlation_continues_from_a_saved_model(capsys, trips, tmp_path):
+    """Day by day, the saved model carries the lag products: the next day's trip gets the std one replay gives it;
+    damaged products in a hand-edited file are not taken (the products start from none)."""
+    whole, day1, day2 = tmp_path / "whole.json", tmp_path / "d1.json", tmp_path / "d2.json"
+    code, out, err = run(capsys, trips[0], trips[1], *I3, "--save-model", whole)
+    assert code == 0, err
+    one = json.loads(out)
+    code, out, err = run(capsys, trips[0], *I3, "--save-model", day1)
+    assert code == 0, err
+    code, out, err = run(capsys, trips[1], *I3, "--model", day1, "--save-model", day2)
+    assert code == 0, err
+    again = json.loads(out)
+    assert again["trips"][0]["predicted_ahead_std_j"] == one["trips"][1]["predicted_ahead_std_j"]
+    a, b = (GreyBoxModel.load(p).metadata["predictive"] for p in (whole, day2))
+    assert a["segment_correlation_sums"] == b["segment_correlation_sums"]
+    assert (
+        a["segment_correlation"]
+        == b["segment_correlation"]
+        == one["consistency"]["innovation_autocorrelation"]
+    )
+    d = json.loads(day1.read_text())
+    del d["metadata"]["predictive"]["segment_correlation_sums"]
+    day1.write_text(json.dumps(d))
+    code, none, err = run(capsys, trips[1], *I3, "--model", day1)  # the products start from none
+    assert code == 0, err
+    assert json.loads(none)["trips"][0]["predicted_ahead_std_j"] < again["trips"][0]["predicted_ahead_std_j"]
+    for bad in (
+        {"sums": [1.0, 0.5], "pairs": [3, 2]},
+        {"sums": [-1.0, 0.5, 0.1, 0.0], "pairs": [3, 2, 1, 0]},
+        {"sums": [1.0, 0.5, 0.1, 0.0], "pairs": [3, 2, True, 0]},
+        {"sums": [1.0, "x", 0.1, 0.0], "pairs": [3, 2, 1, 0]},
+    ):
+        d["metadata"]["predictive"]["segment_correlation_sums"] = bad
+        day1.write_text(json.dumps(d))
+        code, out, err = run(capsys, trips[1], *I3, "--model", day1)
+        assert code == 0, err
+        got = json.loads(out)["consistency"]["innovation_autocorrelation"]
+        assert got == json.loads(none)["consistency"]["innovation_autocorrelation"], bad

@@ -323,3 +323,32 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
         assert odd.score(plain.edges, plain.speeds_ms).energy_std_j == pytest.approx(
             plain.energy_std_j, rel=1e-12
         )
+
+
+def test_predictive_std_adds_the_segments_correlation_a_replay_learnt():
+    """``segment_correlation`` in a model's predictive terms: a route's noise part grows by the factor of a sum of
+    correlated segments (correlated_sum_factor of D / L segments); values a hand edit broke count as 0."""
+    from gbe_filters.filters.noise import correlated_sum_factor
+
+    net = Network.from_sumo(bundled_net_path())
+    od = bundled_routes()["od_pairs"]["over_hill"]
+    m = physics_model(rel_std=0.02)
+    env = Environment.make(10.0, 1100.0, 5.0, "W")
+    plain = Router(net, m, env).route(od["from"], od["to"])
+    terms = {"segment_noise_rel": 0.08, "segment_length_m": 500.0, "trip_structure_rel": 0.05}
+
+    def noise2(extra):
+        model = m.with_parameters(m.theta, m.cov, {"predictive": {**terms, **extra}})
+        route = Router(net, model, env).score(plain.edges, plain.speeds_ms)
+        return route.energy_std_j**2 - route.parameter_std_j**2 - (0.05 * route.energy_j) ** 2
+
+    white = noise2({})
+    rho = [0.5, 0.2, 0.05]
+    f = correlated_sum_factor(rho, plain.distance_m / 500.0)
+    assert f > 1.5 and noise2({"segment_correlation": rho}) == pytest.approx(white * f, rel=1e-9)
+    for bad in (["x", 0.2], [-0.5], [float("nan")], "0.5", [0.1, 0.1, 0.1, 0.1]):
+        got = noise2({"segment_correlation": bad})
+        want = white * correlated_sum_factor(
+            [0.0, 0.2] if bad == ["x", 0.2] else [], plain.distance_m / 500.0
+        )
+        assert got == pytest.approx(want, rel=1e-9), bad

@@ -182,6 +182,46 @@ def trip_structure_rel2(trips: int, sum_excess: float, sum_p2: float) -> float:
     return s2 * (nu / (nu - 2.0) if nu > 3 else 3.0)
 
 
+SEGMENT_CORRELATION_LAGS = 3
+"""Lags (in segments) over which consecutive segments' errors are taken as correlated in a trip's or a route's
+variance (:func:`segment_correlation`): Newey & West's rule of thumb for the bandwidth of a sum's variance,
+``floor(4 (n / 100)^(2/9))``, is 3 for trips of 20-60 segments of 500 m."""
+
+
+def segment_correlation(sums: list[float], pairs: list[int]) -> list[float]:
+    """The autocorrelation ``rho_k`` (k = 1 .. :data:`SEGMENT_CORRELATION_LAGS`) of normalised innovations within trips.
+
+    ``sums[k]`` is the sum of ``z_i z_(i-k)`` over the ``pairs[k]`` pairs of segments k apart in one trip (``sums[0]``,
+    ``pairs[0]``: of ``z_i^2``), ``z`` the innovation over its predictive std.  A Kalman filter's innovations are
+    white when its model is right; an error that spans neighbouring segments (a grade estimate's drift, a queue, a
+    gust) correlates them, and then a trip's measured energy varies more than the sum of its segments' variances:
+    ``sum_i sigma_i^2 + 2 sum_k rho_k sum_i sigma_i sigma_(i-k)``.  ``rho_k = (sums[k] / pairs[k]) / (sums[0] /
+    pairs[0])``, clipped to [0, 0.99] (only the positive part is used: the variance can only grow, and stays > 0);
+    0 without pairs.
+    """
+    out = []
+    if len(sums) < 1 or len(pairs) < 1 or pairs[0] <= 0 or not sums[0] > 0:
+        return [0.0] * SEGMENT_CORRELATION_LAGS
+    var0 = sums[0] / pairs[0]
+    for k in range(1, SEGMENT_CORRELATION_LAGS + 1):
+        rho = (sums[k] / pairs[k]) / var0 if k < len(sums) and k < len(pairs) and pairs[k] > 0 else 0.0
+        out.append(min(max(float(rho), 0.0), 0.99) if math.isfinite(rho) else 0.0)
+    return out
+
+
+def correlated_sum_factor(rho: list[float], n_segments: float) -> float:
+    """Variance of a sum of ``n`` equal segment errors with lag correlations ``rho`` over ``n`` times one's.
+
+    ``1 + 2 sum_k rho_k (1 - k / n)`` for k < n (:func:`segment_correlation`); 1 for one segment or no correlation.
+    """
+    n = float(n_segments)
+    f = 1.0
+    for k, r in enumerate(rho, start=1):
+        if k < n:
+            f += 2.0 * float(r) * (1.0 - k / n)
+    return f
+
+
 def consistency(dof: float | None) -> float:
     """``kappa(nu) = E[min(1, (nu + 1) / (nu + z^2)) z^2]`` for standard Gaussian ``z`` (1 without weighting)."""
     if dof is None:

@@ -1022,9 +1022,12 @@ class OnlineModel:
 
         ``segment_noise_rel``: the relative std of one segment's measured energy about its prediction, as the
         noise model uses it (relative to the segment's gross energy, with the small-sample inflation);
-        ``segment_length_m``: the mean distance of the segments it was learnt on (0 before any).  Segments'
-        noises are independent, so over a drive of gross energy G and distance D they add up to
-        ``segment_noise_rel * G * sqrt(segment_length_m / D)``.
+        ``segment_length_m``: the mean distance of the segments it was learnt on (0 before any).  Independent
+        segments' noises add up over a drive of gross energy G and distance D to
+        ``segment_noise_rel * G * sqrt(segment_length_m / D)``; a replay's saved model adds how neighbouring
+        segments' innovations correlate (``segment_correlation``,
+        :meth:`gbe_filters.replay.tracker.OnlineTracker.segment_correlation`), which the router takes into a
+        route's sum.
         """
         n = self.n_segments
         scale = max(

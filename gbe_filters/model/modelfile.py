@@ -47,8 +47,8 @@ free-form).  The versions:
   file of an older schema with any of them is refused
   (:data:`SCHEMA_4_VEHICLE_KEYS`).
 - **5**: the vehicle may carry ``air_density_law`` (``"ideal-gas"``: the aerodynamic sub-parameters
-  hold the drag at 15 C and their columns scale with the air's density, :data:`~gbe_filters.model.
-  parameters.AIR_COLUMNS`; absent = ``"constant"``, as before).  An older file carrying it is refused
+  hold the drag at 15 C and their columns scale with the air's density,
+  :data:`~gbe_filters.model.parameters.AIR_COLUMNS`; absent = ``"constant"``, as before).  An older file carrying it is refused
   (:data:`SCHEMA_5_VEHICLE_KEYS`).
 """
 

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
-from gbe_filters.filters.noise import trip_structure_rel2
+from gbe_filters.filters.noise import SEGMENT_CORRELATION_LAGS, correlated_sum_factor, trip_structure_rel2
 from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
 from gbe_filters.model.inputs import check_environment
 from gbe_filters.model.parameters import AIR_COLUMNS
@@ -488,11 +488,13 @@ class Router:
     ) -> float:
         """Std (J) of the energy a drive of these segments will *measure*: parameters, segment noise, trip structure.
 
-        ``sqrt(parameter_std_j^2 + (r G)^2 L / D + (s E)^2)`` with the model's ``metadata["predictive"]``
+        ``sqrt(parameter_std_j^2 + (r G)^2 (L / D) f + (s E)^2)`` with the model's ``metadata["predictive"]``
         (written by an online model, :meth:`~gbe_filters.filters.online.OnlineModel.predictive_terms`):
-        ``r`` the learnt relative noise of one segment of mean length ``L`` about its gross energy, the
-        segments' noises independent over the distance ``D`` (G approximated by the sum of the segments'
-        absolute energies), and ``s`` the trip-level structure term learnt from trips predicted ahead
+        ``r`` the learnt relative noise of one segment of mean length ``L`` about its gross energy over the
+        distance ``D`` (G approximated by the sum of the segments' absolute energies), ``f`` the factor by which
+        neighbouring segments' noises, correlated as the replay learnt them (``segment_correlation``, lags 1..3;
+        :func:`~gbe_filters.filters.noise.correlated_sum_factor` of ``D / L`` segments), add more than independent
+        ones, and ``s`` the trip-level structure term learnt from trips predicted ahead
         (one error shared along a whole drive, E the route's energy).  A model without a learnt ``s`` (a
         fitted prior, a file written before the term had a prior, whose 0 it ignores, or a hand-edited file whose
         value is not a number > 0) takes the structure term's
@@ -509,7 +511,14 @@ class Router:
             s = math.sqrt(trip_structure_rel2(0, 0.0, 0.0))
         gross = float(np.abs(segment_energy_j).sum())
         if r > 0 and length > 0 and distance_m > 0:
-            var += (r * gross) ** 2 * min(length / distance_m, 1.0)
+            got = pred.get("segment_correlation")  # as learnt; a hand edit's values count as 0 .. 0.99
+            rho = (
+                [min(_finite_nonneg(x), 0.99) for x in got]
+                if isinstance(got, list) and len(got) <= SEGMENT_CORRELATION_LAGS
+                else []
+            )
+            f = correlated_sum_factor(rho, distance_m / length)
+            var += (r * gross) ** 2 * min(length / distance_m, 1.0) * f
         var += (s * float(np.sum(segment_energy_j))) ** 2
         return float(np.sqrt(var))
 
