@@ -438,13 +438,15 @@ def test_the_ideal_gas_air_law_from_a_vehicle_file_to_the_fitted_model(tmp_path)
 
     drag_cold, drag_warm = rolling_and_drag(car, -10.0), rolling_and_drag(car, 35.0)
     assert drag_cold / drag_warm == pytest.approx(308.15 / 263.15, rel=1e-9)
-    cfg = dict(n_sets=120, n_points=30, seed=1)
+    cfg = dict(n_sets=400, n_points=30, seed=1)  # the default sets: the tail regime gets ~70 of them
     for veh in (car, car.with_changes(air_density_law="constant")):
         model = fit_model(TrainingConfig(vehicle=veh, **cfg))
         assert model.vehicle.air_density_law == veh.air_density_law
         for t in (-10.0, 35.0):
-            want = float(battery_energy(30.0, t, 1600.0, 0.0, 0.0, veh))
-            assert float(model.energy(30.0, t, 1600.0, 0.0, 0.0)) == pytest.approx(want, rel=0.01), (veh, t)
+            for w in (0.0, -15.0):  # both wind regimes (the tail's b3_1 is removed at each set's air, eq 17)
+                want = float(battery_energy(30.0, t, 1600.0, 0.0, w, veh))
+                got = float(model.energy(30.0, t, 1600.0, 0.0, w))
+                assert got == pytest.approx(want, rel=0.01), (veh.air_density_law, t, w)
         back = GreyBoxModel.from_dict(model.to_dict())  # the law survives a model file
         assert back.vehicle.air_density_law == veh.air_density_law
         assert float(back.energy(30.0, -10.0, 1600.0, 0.0, 0.0)) == float(

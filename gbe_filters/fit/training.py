@@ -70,7 +70,7 @@ from gbe_filters.model.greybox import (
     tail_term,
 )
 from gbe_filters.model.hvac import HvacLaw
-from gbe_filters.model.physics import UNIT_DISTANCE_M, VehicleParams, drag_force
+from gbe_filters.model.physics import UNIT_DISTANCE_M, VehicleParams, air_density_ratio, drag_force
 from gbe_filters.model.vehicle import PAPER, PLANTS, Vehicle
 
 N_SUB = N_PARAMS - 1  # sub-parameters fitted in S5 (all but b_31)
@@ -322,7 +322,8 @@ def fit_model(
                 else:
                     alpha = np.clip((ww[band] - lo) / (hi - lo), 0.0, 1.0)
                 yy[band] = (1.0 - alpha) * yy[band] + alpha * e_main
-            yy = yy - b31 * tail_term(vv + ww, cfg.tail_basis)  # eq (17)
+            rho = air_density_ratio(e["temperature_c"][:, None], cfg.vehicle.air_density_law)
+            yy = yy - b31 * tail_term(vv + ww, cfg.tail_basis) * rho  # eq (17), at the set's air
         betas, covs, kinfo = _kriging_sets(vv, yy, 64, tick)  # S4
         a = _env_design(e, cfg.vehicle.air_density_law)
         if cfg.s5 == "weighted":  # S5
