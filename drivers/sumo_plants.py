@@ -41,7 +41,13 @@ from numpy.typing import ArrayLike
 
 from gbe_filters.model.battery import battery_force, device_power, wheel_force
 from gbe_filters.model.environment import Environment
-from gbe_filters.model.physics import PAPER_VEHICLE, VehicleParams, baseline_energy, hvac_power
+from gbe_filters.model.physics import (
+    PAPER_VEHICLE,
+    VehicleParams,
+    air_density_ratio,
+    baseline_energy,
+    hvac_power,
+)
 from gbe_filters.model.vehicle import Vehicle
 
 SUMO_AIR_DENSITY = 1.2041
@@ -146,7 +152,8 @@ def sumo_energy_params(
     ``spec`` (``gbe sumo --vehicle``): the vType of that vehicle file -- its frontal
     area, drag and rolling coefficients, its auxiliary plus climate power at the
     ambient temperature as SUMO's constant power intake (SUMO has no speed-dependent
-    consumer: a device law is taken at its moving shape 1), and, for a vehicle
+    consumer: a device law is taken at its moving shape 1; SUMO's air is constant, so a vehicle with the
+    ``"ideal-gas"`` air density law has its drag coefficient scaled by rho(T) / rho(15 C)), and, for a vehicle
     with a drivetrain, its traction and regeneration efficiencies as SUMO's
     ``propulsionEfficiency`` and ``recuperationEfficiency``.
     """
@@ -159,7 +166,7 @@ def sumo_energy_params(
         out = {
             "mass": env.mass_kg,
             "frontSurfaceArea": spec.area_m2,
-            "airDragCoefficient": spec.cd,
+            "airDragCoefficient": spec.cd * float(air_density_ratio(env.temperature_c, spec.air_density_law)),
             "rollDragCoefficient": spec.c1 * (1.0 - spec.c3 * env.temperature_c),
             "constantPowerIntake": aux,
         }

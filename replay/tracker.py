@@ -248,12 +248,16 @@ class OnlineTracker:
         return segment_correlation(self.correlation["sums"], self.correlation["pairs"])
 
     def _learn_correlation(self, z: float) -> None:
-        """One more normalised innovation of the trip in progress into the lag products."""
+        """One more normalised innovation of the trip in progress into the lag products (one whose products
+        overflow -- a std of 1e-200 -- is left out, as if not predicted)."""
         c = self.correlation
-        c["sums"][0] += z * z
-        c["pairs"][0] += 1
-        for k in range(1, min(len(self.recent_z), SEGMENT_CORRELATION_LAGS) + 1):
-            c["sums"][k] += z * self.recent_z[-k]
+        lags = range(1, min(len(self.recent_z), SEGMENT_CORRELATION_LAGS) + 1)
+        terms = [z * z] + [z * self.recent_z[-k] for k in lags]
+        sums = [s + x for s, x in zip(c["sums"], terms)]
+        if not all(math.isfinite(s) for s in sums):
+            return
+        for k, s in enumerate(sums):
+            c["sums"][k] = s
             c["pairs"][k] += 1
         self.recent_z = (self.recent_z + [z])[-SEGMENT_CORRELATION_LAGS:]
 
@@ -261,8 +265,12 @@ class OnlineTracker:
         """Take up the trip structure term's sums a saved model carries (``metadata.predictive.trip_structure``), so
         that replaying one log a day learns it as one replay over all days does (the pipeline does so when it
         continues the model's online state: the sums are its predictions'); False (nothing taken) for a model
-        without them or with values that are not a count and sums >= 0 that give a finite term."""
+        without them or with values that are not a count and sums >= 0 that give a finite term.  The innovations'
+        lag products (``segment_correlation_sums``) are taken up alike, on their own (where valid)."""
         pred = model.metadata.get("predictive") if isinstance(model.metadata, dict) else None
+        corr = _correlation_from(pred.get("segment_correlation_sums") if isinstance(pred, dict) else None)
+        if corr is not None:
+            self.correlation = corr
         sums = pred.get("trip_structure") if isinstance(pred, dict) else None
         if not isinstance(sums, dict):
             return False
@@ -277,9 +285,6 @@ class OnlineTracker:
         ):
             return False
         self.structure = {"trips": n, "sum_excess": ex, "sum_p2": p2}
-        corr = _correlation_from(pred.get("segment_correlation_sums") if isinstance(pred, dict) else None)
-        if corr is not None:
-            self.correlation = corr
         return True
 
     def _structure_rel2(self) -> float:
@@ -622,8 +627,12 @@ class OnlineTracker:
             "sum_p2": float(sd["sum_p2"]),
         }
         # absent in checkpoints written before the correlation was learnt: counted from here on
-        self.correlation = _correlation_from(d.get("correlation")) or _empty_correlation()
-        self.recent_z = [float(z) for z in d.get("recent_z", [])][-SEGMENT_CORRELATION_LAGS:]
+        raw = d.get("correlation")
+        corr = _empty_correlation() if raw is None else _correlation_from(raw)
+        if corr is None:
+            raise ValueError("correlation: sums and pairs must be 4 finite sums (the first >= 0) and counts")
+        self.correlation = corr
+        self.recent_z = _finite_list(d.get("recent_z", []), "recent_z")
         st = d.get("ahead_state")  # absent in checkpoints written before trip-ahead predictions
         self.ahead = (
             None if st is None else OnlineModel.from_state_dict(st, estimator=self.online.estimator_spec)
@@ -633,7 +642,9 @@ class OnlineTracker:
         self.hvac = {k: 0 if isinstance(v, int) else 0.0 for k, v in self.hvac.items()}
         if hv is not None:
             self.hvac = {
-                k: _count(hv.get(k, 0), k) if isinstance(v, int) else _amount(hv[k], k, k != "measured_j")
+                k: _count(hv.get(k, 0), k)
+                if isinstance(v, int)
+                else _amount(hv[k], f"hvac.{k}", k != "measured_j")
                 for k, v in self.hvac.items()
             }
         self.outside = {str(k): _count(v, k) for k, v in (d.get("outside") or {}).items()}
@@ -683,9 +694,9 @@ def _ahead_from(a: Any) -> dict[str, Any]:
             "segments": int(a["segments"]),
             "structure_rel2": float(a.get("structure_rel2", 0.0)),
             # absent in checkpoints written before the correlation: the segments' noises independent
-            "noise_corr": [float(r) for r in a.get("noise_corr", [])],
-            "noise_cov_j2": float(a.get("noise_cov_j2", 0.0)),
-            "noise_sd_recent": [float(x) for x in a.get("noise_sd_recent", [])],
+            "noise_corr": _finite_list(a.get("noise_corr", []), "ahead.noise_corr", 0.0, 0.99),
+            "noise_cov_j2": _amount(a.get("noise_cov_j2", 0.0), "ahead.noise_cov_j2"),
+            "noise_sd_recent": _finite_list(a.get("noise_sd_recent", []), "ahead.noise_sd_recent", 0.0),
         }
     return {
         "predicted_j": float(a["predicted_j"]),
@@ -716,6 +727,16 @@ def _correlation_from(d: Any) -> dict[str, list] | None:
     return {"sums": [float(x) for x in sums], "pairs": list(pairs)}
 
 
+def _finite_list(x: Any, name: str, lo: float = -math.inf, hi: float = math.inf) -> list[float]:
+    """A checkpoint's list of at most :data:`SEGMENT_CORRELATION_LAGS` finite numbers in [lo, hi] (ValueError else)."""
+    if not isinstance(x, list) or len(x) > SEGMENT_CORRELATION_LAGS:
+        raise ValueError(f"{name} must be a list of at most {SEGMENT_CORRELATION_LAGS} numbers")
+    out = [_amount(v, name, nonnegative=False) for v in x]
+    if not all(lo <= v <= hi for v in out):
+        raise ValueError(f"{name} must hold numbers in [{lo:g}, {hi:g}]")
+    return out
+
+
 def _count(x: Any, name: str) -> int:
     if type(x) is not int or x < 0:
         raise ValueError(f"hvac.{name} must be a count >= 0")
@@ -724,7 +745,7 @@ def _count(x: Any, name: str) -> int:
 
 def _amount(x: Any, name: str, nonnegative: bool = True) -> float:
     if type(x) not in (int, float) or not (math.isfinite(x) and (x >= 0 or not nonnegative)):
-        raise ValueError(f"hvac.{name} must be a finite number" + (" >= 0" if nonnegative else ""))
+        raise ValueError(f"{name} must be a finite number" + (" >= 0" if nonnegative else ""))
     return float(x)
 
 

@@ -159,6 +159,18 @@ def test_outlier_flagged_on_a_constructed_fleet():
     prior = fleet_prior(fleet, model)
     assert prior.fusions["tail"] is None and prior.vehicles_used["main"] == [p.vehicle for p in fleet]
     np.testing.assert_array_equal(prior.model.theta["tail"], model.theta["tail"])  # kept from the base model
+    # the prior describes the base model's car: a preset's drivetrain, ranges and air density law come along
+    from gbe_filters.model.vehicle_file import load_preset
+
+    i3 = load_preset("bmw-i3-60ah")
+    car = GreyBoxModel(model.theta, model.cov, vehicle=i3, ranges=i3.ranges, plant="physics")
+    got = fleet_prior(fleet, car).model
+    assert got.vehicle == i3 and got.ranges == car.ranges and got.vehicle.air_density_law == "ideal-gas"
+    env = (15.0, -10.0, 1400.0, 0.0, 0.0)  # speed, temperature, mass, grade, wind
+    with_main = car.with_parameters(got.theta, got.cov, got.metadata)  # the same theta in the base car
+    assert float(got.energy(*env, allow_extrapolation=True)) == float(
+        with_main.energy(*env, allow_extrapolation=True)
+    )
 
 
 def test_fleet_errors():

@@ -584,3 +584,59 @@ def test_the_innovations_correlation_continues_from_a_saved_model(capsys, trips,
         assert code == 0, err
         got = json.loads(out)["consistency"]["innovation_autocorrelation"]
         assert got == json.loads(none)["consistency"]["innovation_autocorrelation"], bad
+
+
+def test_the_correlation_in_a_checkpoint_is_checked():
+    """A checkpoint's lag products, last innovations and the open trip's correlation terms resume as saved; damaged
+    ones (NaN, a negative correlation, a std < 0, too many lags) are refused, never taken into a variance."""
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.replay.tracker import OnlineTracker
+
+    tr = OnlineTracker(OnlineModel(GreyBoxModel.default()))
+    tr.start_trip("a")
+    tr.correlation = {"sums": [10.0, 4.0, 1.0, 0.0], "pairs": [10, 9, 8, 7]}
+    tr.recent_z = [0.5, -1.0]
+    tr.trips[-1]["ahead"].update(noise_corr=[0.4, 0.1, 0.0], noise_cov_j2=2.5e6, noise_sd_recent=[1e3, 2e3])
+    state = json.loads(json.dumps(tr.state_dict()))
+    back = OnlineTracker(OnlineModel(GreyBoxModel.default()))
+    back.load_state_dict(state)
+    assert back.correlation == tr.correlation and back.recent_z == tr.recent_z
+    a = back.trips[-1]["ahead"]
+    assert (
+        a["noise_corr"] == [0.4, 0.1, 0.0]
+        and a["noise_cov_j2"] == 2.5e6
+        and a["noise_sd_recent"] == [1e3, 2e3]
+    )
+    old = {k: v for k, v in state.items() if k not in ("correlation", "recent_z")}  # before the correlation
+    back.load_state_dict(old)
+    assert back.segment_correlation() == [0.0, 0.0, 0.0] and back.recent_z == []
+
+    def ahead(**kw):
+        s = json.loads(json.dumps(state))
+        s["trips"][-1]["ahead"].update(kw)
+        return s
+
+    for bad in (
+        {**state, "correlation": {"sums": [float("nan"), 0.0, 0.0, 0.0], "pairs": [1, 0, 0, 0]}},
+        {**state, "correlation": {"sums": [1.0, 0.0], "pairs": [1, 0]}},
+        {**state, "recent_z": [float("inf")]},
+        {**state, "recent_z": [0.1, 0.2, 0.3, 0.4]},
+        ahead(noise_corr=[float("nan")]),
+        ahead(noise_corr=[-0.5]),
+        ahead(noise_sd_recent=[-1.0]),
+        ahead(noise_cov_j2=-3.0),
+    ):
+        with pytest.raises(ValueError):
+            OnlineTracker(OnlineModel(GreyBoxModel.default())).load_state_dict(bad)
+
+
+def test_an_overflowing_innovation_is_left_out_of_the_correlation():
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.replay.tracker import OnlineTracker
+
+    tr = OnlineTracker(OnlineModel(GreyBoxModel.default()))
+    tr.start_trip("a")
+    for z in (1.0, 0.5, 1e200, -0.5):
+        tr._learn_correlation(z)
+    assert tr.correlation["pairs"] == [3, 2, 1, 0] and all(np.isfinite(tr.correlation["sums"]))
+    assert tr.recent_z == [1.0, 0.5, -0.5]

@@ -101,7 +101,11 @@ def test_the_sumo_plant_vtype_comes_from_the_vehicle_file():
     cfg = build_config(args)
     xml = SumoCosim(cfg)._vtypes_xml()
     spec = cfg.vehicle
-    assert f'key="airDragCoefficient" value="{float(spec.cd)!r}"' in xml
+    from gbe_filters.model.physics import air_density_ratio
+
+    cd = float(spec.cd) * float(air_density_ratio(-5.0, spec.air_density_law))  # SUMO's air is constant
+    assert spec.air_density_law == "ideal-gas" and cd > spec.cd
+    assert f'key="airDragCoefficient" value="{cd!r}"' in xml
     assert f'key="frontSurfaceArea" value="{float(spec.area_m2)!r}"' in xml
     assert f'key="propulsionEfficiency" value="{float(spec.eta_traction)!r}"' in xml
     assert f'mass="{spec.driving_mass_kg!r}"' in xml

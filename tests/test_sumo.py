@@ -454,3 +454,24 @@ def test_gbe_sumo_sends_its_frames_onto_a_virtual_bus(capsys):
     assert code == 0 and got == json.loads(out)["can_frames"] > 400
     code, _, err = _gbe(capsys, "sumo", "--steps", "10", "--can-interface", "nosuch")
     assert code == 2 and "cannot open CAN bus" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_sumo_plant_drag_follows_the_vehicles_air_density_law():
+    """SUMO's air is constant: a vType of an ideal-gas vehicle carries C_D x rho(T) / rho(15 C), so its drag at
+    -10 C is 9.5 % above the 15 C one (and a constant-air vehicle's is the file's C_D)."""
+    from gbe_filters.model.physics import air_density_ratio
+    from gbe_filters.model.vehicle_file import load_preset
+
+    i3 = load_preset("bmw-i3-60ah")
+    assert i3.air_density_law == "ideal-gas"
+    cold, ref = (
+        sumo_energy_params(Environment(temperature_c=t, mass_kg=1400.0), spec=i3)["airDragCoefficient"]
+        for t in (-10.0, 15.0)
+    )
+    assert ref == pytest.approx(i3.cd, rel=1e-12)
+    assert cold == pytest.approx(i3.cd * float(air_density_ratio(-10.0, "ideal-gas")), rel=1e-12)
+    assert cold / ref == pytest.approx(288.15 / 263.15, rel=1e-12)
+    flat = i3.with_changes(air_density_law="constant")
+    assert sumo_energy_params(Environment(temperature_c=-10.0, mass_kg=1400.0), spec=flat)[
+        "airDragCoefficient"
+    ] == pytest.approx(i3.cd, rel=1e-12)

@@ -471,3 +471,12 @@ def test_a_coastdown_with_the_ideal_gas_law_is_the_test_airs():
     np.testing.assert_allclose(
         wheel_force(v, 20.0, 1650.0, 0.0, 0.0, car), 130.0 + v + 0.45 * v * v, rtol=1e-9
     )
+
+
+def test_the_params_path_of_a_training_config_keeps_the_air_density_law():
+    from gbe_filters.fit.training import TrainingConfig
+    from gbe_filters.model.physics import VehicleParams
+
+    cfg = TrainingConfig(params=VehicleParams(air_density_law="ideal-gas"))
+    assert cfg.vehicle.air_density_law == "ideal-gas" and cfg.params.air_density_law == "ideal-gas"
+    assert TrainingConfig(params=VehicleParams()).vehicle.air_density_law == "constant"

@@ -791,8 +791,8 @@ def fleet_prior(
     Parameters
     ----------
     posteriors : the vehicles' final states (:class:`VehiclePosterior`).
-    base_model : model whose settings (unit distance, wind switch, tail basis,
-        metadata) the result inherits and whose regime is kept where no vehicle
+    base_model : model whose settings (unit distance, wind switch, tail basis, vehicle, ranges,
+        plant, metadata) the result inherits and whose regime is kept where no vehicle
         updated it; default: a model of the vehicles' common prior.
     spread : between-vehicle spread, ``"dl"`` / ``"empirical"`` / ``"none"``.
     min_updates : a vehicle enters a regime's fusion if it accepted this many segments in it.
@@ -839,6 +839,10 @@ def fleet_prior(
             "wind_switch_ms": base_model.wind_switch_ms,
             "hysteresis_ms": base_model.hysteresis_ms,
             "tail_basis": base_model.tail_basis,
+            # the car the sub-parameters describe: its drivetrain, ranges, plant, air density law
+            "vehicle": base_model.vehicle,
+            "ranges": base_model.ranges,
+            "plant": base_model.plant,
         }
     return FleetPrior(GreyBoxModel(theta, cov, metadata=meta, **kw), fusions, used)
 

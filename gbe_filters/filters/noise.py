@@ -185,7 +185,8 @@ def trip_structure_rel2(trips: int, sum_excess: float, sum_p2: float) -> float:
 SEGMENT_CORRELATION_LAGS = 3
 """Lags (in segments) over which consecutive segments' errors are taken as correlated in a trip's or a route's
 variance (:func:`segment_correlation`): Newey & West's rule of thumb for the bandwidth of a sum's variance,
-``floor(4 (n / 100)^(2/9))``, is 3 for trips of 20-60 segments of 500 m."""
+``floor(4 (n / 100)^(2/9))``, is 3 for trips of 28-99 segments of 500 m (the BMW i3 drives' 37 on average; 2 for
+the Leaf's 23, whose lag-3 correlation is 0 anyway)."""
 
 
 def segment_correlation(sums: list[float], pairs: list[int]) -> list[float]:

@@ -102,8 +102,9 @@ class TrainingConfig:
     def __post_init__(self) -> None:
         if self.params is not None:  # the pre-vehicle API: road-load constants of a lossless paper-like car
             p = self.params
+            same = ("c1", "c2", "c3", "cd", "rho", "air_density_law")  # the vehicle's field names too
             veh = self.vehicle.with_changes(
-                c1=p.c1, c2=p.c2, c3=p.c3, cd=p.cd, rho=p.rho, area_m2=p.area, hvac=HvacLaw(p.hvac)
+                area_m2=p.area, hvac=HvacLaw(p.hvac), **{k: getattr(p, k) for k in same}
             )
             object.__setattr__(self, "vehicle", veh)
         object.__setattr__(self, "params", self.vehicle.params)

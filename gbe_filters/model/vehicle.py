@@ -350,8 +350,8 @@ class Vehicle:
         """Plain JSON-able dict (``regen_max_w`` = None for no limit); :meth:`from_dict` inverts it.
 
         The SOC taper's two keys are written only for a vehicle that has one, and ``air_density_law``
-        only when it is not ``"constant"``, so a model file of a vehicle without them is what it was
-        before they existed (and readable by older versions).
+        only when it is not ``"constant"``, so the vehicle of a model file without them holds what it held
+        before they existed.
         """
         d = asdict(self)
         if self.air_density_law == "constant":
