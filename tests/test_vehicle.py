@@ -480,3 +480,23 @@ def test_the_params_path_of_a_training_config_keeps_the_air_density_law():
     cfg = TrainingConfig(params=VehicleParams(air_density_law="ideal-gas"))
     assert cfg.vehicle.air_density_law == "ideal-gas" and cfg.params.air_density_law == "ideal-gas"
     assert TrainingConfig(params=VehicleParams()).vehicle.air_density_law == "constant"
+
+
+def test_a_saved_model_with_a_learnt_taper_or_warm_up_is_still_of_its_vehicle(tmp_path):
+    """The imm folds the learnt SOC-taper fraction and cabin warm-up into the saved model's vehicle; the next day's
+    ``--model m.json --vehicle P`` must take it (a regression: the Leaf's day 4 was refused after the taper learnt
+    0.006), while another taper band or drag is still another car."""
+    from gbe_filters.model.device import WarmUp
+    from gbe_filters.replay.config import check_model_vehicle
+
+    leaf = load_preset("leaf-2013-24")
+    assert leaf.regen_soc_taper_pct is not None
+    learnt = leaf.with_changes(regen_soc_taper_fraction=0.006, warmup=WarmUp(80e3, 5e3))
+    assert leaf.differences(learnt) == []
+    model = GreyBoxModel.default()
+    model.vehicle = learnt
+    check_model_vehicle(model, "leaf-2013-24", tmp_path / "m.json")  # taken
+    for other in (leaf.with_changes(regen_soc_taper_pct=(90.0, 99.0)), leaf.with_changes(cd=0.3)):
+        model.vehicle = other
+        with pytest.raises(InputError, match="is of another 'leaf-2013-24'"):
+            check_model_vehicle(model, "leaf-2013-24", tmp_path / "m.json")

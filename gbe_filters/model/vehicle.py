@@ -307,12 +307,14 @@ class Vehicle:
 
         Compared: every field of :meth:`to_dict` but ``source`` and ``description`` (where a description
         came from), and but what a model learns or identifies on purpose: the device law's
-        ``temperature_coeffs`` (learnt online from measured HVAC rows).  ``identified=True`` (a FASTSim
+        ``temperature_coeffs`` (learnt online from measured HVAC rows), the cabin ``warmup`` and the SOC taper's
+        ``regen_soc_taper_fraction`` (the ``imm``'s ``warmup`` and ``taper`` link groups fold them into a saved
+        model's vehicle, which the next day's replay must take with the same ``--vehicle``).  ``identified=True`` (a FASTSim
         record, whose drivetrain, HVAC law and warm-up :func:`~gbe_filters.fit.training.fit_model`
         identifies from the plant's runs) leaves out ``eta_traction``, ``eta_regen``,
         ``rotational_mass_factor``, ``hvac``, ``device`` and ``warmup`` too.
         """
-        skip = {"source", "description"}
+        skip = {"source", "description", "warmup", "regen_soc_taper_fraction"}
         if identified:
             skip |= {"eta_traction", "eta_regen", "rotational_mass_factor", "hvac", "device", "warmup"}
         a, b = self.to_dict(), other.to_dict()
