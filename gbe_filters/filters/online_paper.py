@@ -124,9 +124,8 @@ class PaperPath:
             self.skipped["kriging_failed"] += 1
             return 0, False, 0
         t_c, m_kg, g_deg, w_ms = (float(x) for x in env)
-        A = beta_design(t_c, m_kg, g_deg, w_ms, self.air_density_law)[
-            :4
-        ]  # beta_k = A_k(env) theta, eq (12); beta_3 fixed
+        # beta_k = A_k(env) theta, eq (12); beta_3 stays fixed
+        A = beta_design(t_c, m_kg, g_deg, w_ms, self.air_density_law)[:4]
         # Whiten: L^-1 beta = L^-1 A theta + unit-variance independent noise.
         Linv = np.linalg.inv(L)
         H = Linv @ A
