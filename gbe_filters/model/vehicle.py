@@ -145,7 +145,7 @@ class Vehicle:
     cd: float = PAPER_VEHICLE.cd
     area_m2: float = PAPER_VEHICLE.area
     rho: float = PAPER_VEHICLE.rho
-    air_density_law: str = "constant"
+    air_density_law: AirDensityLaw = "constant"
     c1: float = PAPER_VEHICLE.c1
     c2: float = PAPER_VEHICLE.c2
     c3: float = PAPER_VEHICLE.c3
@@ -299,8 +299,9 @@ class Vehicle:
     def params(self) -> VehicleParams:
         """The road-load constants as the wheel-side physics of :mod:`gbe_filters.model.physics` takes them."""
         hv = self.hvac.law if self.hvac.law in ("eq11", "table1") else "eq11"
-        law: AirDensityLaw = "ideal-gas" if self.air_density_law == "ideal-gas" else "constant"
-        return VehicleParams(self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv, law)
+        return VehicleParams(
+            self.c1, self.c2, self.c3, self.cd, self.rho, self.area_m2, hv, self.air_density_law
+        )
 
     def differences(self, other: Vehicle, identified: bool = False) -> list[str]:
         """The fields in which ``other`` describes another car than this one (empty: the same car).

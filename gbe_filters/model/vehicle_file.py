@@ -87,7 +87,7 @@ from gbe_filters.errors import VehicleError
 from gbe_filters.files.fileio import read_limited
 from gbe_filters.model.device import DeviceLaw, WarmUp
 from gbe_filters.model.hvac import HvacLaw
-from gbe_filters.model.physics import AIR_DENSITY_LAWS, G, air_density_ratio
+from gbe_filters.model.physics import AIR_DENSITY_LAWS, AirDensityLaw, G, air_density_ratio
 from gbe_filters.model.vehicle import PAPER, Vehicle
 
 LBF_N = 4.4482216152605
@@ -146,7 +146,7 @@ class _AeroFields(TypedDict):
     cd: float
     area_m2: float
     rho: float
-    air_density_law: str
+    air_density_law: AirDensityLaw
 
 
 def _number(src: str, key: str, x: Any) -> float:
