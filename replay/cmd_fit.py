@@ -16,10 +16,6 @@ from typing import Literal
 
 from .argtypes import count_between, noise_fraction, seed
 
-PHYSICS_SIZE = (400, 50)
-FASTSIM_SIZE = (120, 12)
-"""Default (sets, speeds per set): a FASTSim cruise takes ~50 ms, so its default is 1440 cruises (~1-2 min)."""
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit", help="train the grey-box model offline (Kriging S1-S5)", description=__doc__)
@@ -91,14 +87,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.fit.training import DEFAULT_SIZES, TrainingConfig, fit_model
     from gbe_filters.model.vehicle_file import resolve_vehicle
 
     vehicle = resolve_vehicle(args.vehicle)
     plant: Literal["physics", "fastsim"] = args.plant or (
         "fastsim" if args.vehicle.startswith("fastsim:") else "physics"
     )  # --plant has these choices
-    sets, points = FASTSIM_SIZE if plant == "fastsim" else PHYSICS_SIZE
+    sets, points = DEFAULT_SIZES[plant]
     cfg = TrainingConfig(
         n_sets=sets if args.sets is None else args.sets,
         n_points=points if args.points is None else args.points,

@@ -24,7 +24,7 @@ import functools
 import logging
 import os
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from gbe_filters.checks import optional_number
 from gbe_filters.drivers.can_decode import DecoderConfig
@@ -180,12 +180,14 @@ def fitted_vehicle_model(vehicle: str, use_cache: bool = True) -> Any:
     """
     import time
 
-    from gbe_filters.fit.training import TrainingConfig, fit_model
+    from gbe_filters.fit.training import DEFAULT_SIZES, TrainingConfig, fit_model
     from gbe_filters.model.greybox import GreyBoxModel
 
     veh = vehicle_model_spec(vehicle)
     t0 = time.perf_counter()
-    cfg = TrainingConfig(vehicle=veh, plant="fastsim" if vehicle.startswith("fastsim:") else "physics")
+    plant: Literal["physics", "fastsim"] = "fastsim" if vehicle.startswith("fastsim:") else "physics"
+    n_sets, n_points = DEFAULT_SIZES[plant]  # gbe fit's (a FASTSim cruise takes ~35 ms)
+    cfg = TrainingConfig(vehicle=veh, plant=plant, n_sets=n_sets, n_points=n_points)
     entry = _fit_cache_entry(cfg) if use_cache else None
     if entry is not None and entry.is_file():
         try:

@@ -147,3 +147,15 @@ def test_device_samples_see_the_standing_cabin_and_forced_convection():
     cold = dict(zip(v[t == -5.0], p[t == -5.0]))
     assert cold[0.0] > cold[28.0] > cold[8.0] > cold[3.0] > 500.0  # standing: its own, larger conductance
     assert np.all(p[t == 23.0] < 100.0)  # at the set-point the HVAC idles
+
+
+def test_cruise_whose_ramp_ends_inside_a_step_climbs_at_full_speed():
+    # Regression: v / accel = 54.98 s ends the ramp inside the step to t = 55 s.  The climb began in that
+    # step, which then needed the last acceleration and the 4-degree climb at once: at the heaviest mass and
+    # the strongest headwind FASTSim stopped with "set_ach_speed failed" (found by the 400 x 50 fit that
+    # `gbe replay --vehicle fastsim:...` ran).  28.0 m/s (a whole 56 s ramp) always worked.
+    m = fastsim_vehicle(LEAF).kerb_mass_kg + 300.0
+    args = dict(temperature=-5.0, mass=m, grade_deg=4.0, wind=10.0, config=CruiseConfig())
+    e = float(cruise_energy(fastsim_vehicle(LEAF), speed=27.49, **args))
+    e_whole = float(cruise_energy(fastsim_vehicle(LEAF), speed=28.0, **args))
+    assert 0.97 * e_whole < e < e_whole  # a cruise at 27.49 m/s, a little cheaper than at 28 m/s

@@ -303,7 +303,11 @@ def _cruise(
     n = int(math.ceil((ramp + cfg.warmup_s + cfg.window_s) / cfg.dt_s)) + 1
     t = np.arange(n) * cfg.dt_s
     speed = np.minimum(t * cfg.accel_ms2, v)
-    grade = np.where(t <= ramp, 0.0, g)  # accelerate on the flat: the climb at full speed is the power limit
+    # accelerate on the flat, climb from the first step at full speed: the climb at full speed is the power
+    # limit.  The ramp ends inside a step unless v / accel is a whole number of steps; a climb starting in
+    # that step would need the last acceleration and the climb at once (FASTSim's trace-miss error)
+    full = math.ceil(ramp / cfg.dt_s - 1e-9) * cfg.dt_s
+    grade = np.where(t <= full, 0.0, g)
     rel = 1.0 + w / v
     run = run_cycle(name, t, speed, t_c, grade, m, rel * abs(rel))
     if propulsion:  # battery power less the HVAC power and the auxiliary base power

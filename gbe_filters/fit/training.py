@@ -79,12 +79,17 @@ MIN_REGIME_SETS = 8
 TAIL_WIND = (-20.0, -10.0)
 
 
+DEFAULT_SIZES: dict[str, tuple[int, int]] = {"physics": (400, 50), "fastsim": (120, 12)}
+"""``gbe fit``'s default (environment sets, speeds per set) per plant: a FASTSim cruise takes ~35 ms, so
+its default is 1,440 cruises (about a minute); the physics plant's are :class:`TrainingConfig`'s."""
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """Settings of :func:`fit_model` (every field is recorded in the model file)."""
 
-    n_sets: int = 400
-    n_points: int = 50
+    n_sets: int = DEFAULT_SIZES["physics"][0]
+    n_points: int = DEFAULT_SIZES["physics"][1]
     n_drag_sets: int = 20
     noise_rel: float = 0.01
     seed: int = 0
