@@ -111,7 +111,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--vehicle",
         metavar="NAME|FILE.toml",
-        help="route for this vehicle (gbe vehicles lists presets): its model is fitted first (a few s) unless "
+        help="route for this vehicle (gbe vehicles lists presets): its model is fitted first (a few s, cached) unless "
         "--model is given, which must then be of this vehicle; the default mass is its driving mass",
     )
     p.add_argument("--temp", type=temperature_c, default=20.0, help="ambient temperature, deg C (default 20)")

@@ -117,8 +117,9 @@ def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = LINK_DEFAU
     p.add_argument(
         "--vehicle",
         default=None,
-        metavar="NAME|FILE.toml",
-        help="the vehicle (gbe vehicles lists presets); without --model its model is fitted first (a few s)",
+        metavar="NAME|FILE.toml|fastsim:NAME",
+        help="the vehicle (gbe vehicles lists presets); without --model its model is fitted first with "
+        "gbe fit's defaults (a few s; a FASTSim vehicle about a minute) and cached",
     )
     p.add_argument(
         "--mass",
