@@ -534,8 +534,14 @@ def run(args: argparse.Namespace) -> int:
             if r.csv is not None and not done:  # keep the partial CSV only for a resume
                 r.csv.close(commit=False) if args.checkpoint else r.csv.discard()
         elapsed = time.perf_counter() - t0
+        # a log with nothing usable makes the run an error (unless --skip-unusable): its results are not
+        # written, so that an earlier good --out / --save-model / --plot at the same paths stays as it was
+        failed = bool(r.unusable) and not args.skip_unusable
         if r.csv is not None:
-            r.csv.close(commit=True)
+            if not failed:
+                r.csv.close(commit=True)
+            else:  # kept beside a checkpoint (a resume ends in the same error), else removed
+                r.csv.close(commit=False) if args.checkpoint else r.csv.discard()
     if signals.signum is not None:  # arrived during the last chunk: the run is complete and saved
         print(
             f"gbe replay: interrupted ({signals.describe()}) after the last chunk; the replay is complete",
@@ -555,10 +561,10 @@ def run(args: argparse.Namespace) -> int:
     summary["continued_model_state"] = r.pipe.continued
     summary["profile"] = args.profile
     summary["profile_auto"] = r.profile_auto
-    if args.save_model:
+    if args.save_model and not failed:
         save_model_file(r.pipe.current_model(), args.save_model, r.logs, r.pipe.online.state_dict())
         summary["saved_model"] = args.save_model
-    if args.plot:
+    if args.plot and not failed:
         from .replay_plot import replay_figure
 
         summary["plot"] = os.fspath(
@@ -572,11 +578,21 @@ def run(args: argparse.Namespace) -> int:
     hint = range_hint(summary)
     if hint:
         warn(hint)
-    if r.unusable and not args.skip_unusable:
+    if failed:
         from .cli import one_line
 
-        for u in r.unusable:
-            print(f"gbe replay: error: {one_line(u)}", file=sys.stderr)
+        wanted = [
+            o for o, v in (("--out", args.out), ("--save-model", args.save_model), ("--plot", args.plot)) if v
+        ]
+        kept = (
+            f"; {', '.join(wanted)} not written (--skip-unusable writes the other logs' results)"
+            if wanted
+            else ""
+        )
+        for i, u in enumerate(r.unusable):
+            print(
+                f"gbe replay: error: {one_line(u)}{kept if i == len(r.unusable) - 1 else ''}", file=sys.stderr
+            )
         return 2
     return 0
 

@@ -69,6 +69,22 @@ def test_a_wrong_profile_is_an_error_naming_the_file_and_the_closest_profile(cap
     assert code == 2 and "empty file" in err
 
 
+def test_a_run_that_ends_in_the_unusable_error_leaves_earlier_outputs_as_they_were(capsys, files, tmp_path):
+    out, model, plot = tmp_path / "rows.csv", tmp_path / "model.json", tmp_path / "replay.png"
+    outputs = ("--out", out, "--save-model", model, "--plot", plot, "--profile", "leafspy", "--quiet")
+    code, _, err = run(capsys, "replay", files["leaf"], *outputs)
+    assert code == 0, err
+    before = [p.read_bytes() for p in (out, model, plot)]
+    empty = write(files["dir"] / "nothing.csv", "")
+    for logs in ((empty,), (files["bare"], empty)):  # alone, and after a good log
+        code, _, err = run(capsys, "replay", *logs, *outputs)
+        assert code == 2 and "nothing.csv" in err and "--out, --save-model, --plot not written" in err
+        assert [p.read_bytes() for p in (out, model, plot)] == before
+        assert not (tmp_path / "rows.csv.partial").exists()
+    code, _, err = run(capsys, "replay", files["bare"], empty, *outputs, "--skip-unusable")
+    assert code == 0 and "warning" in err and [p.read_bytes() for p in (out, model, plot)] != before
+
+
 def test_a_file_that_loses_rows_says_so(capsys, files):
     d = drive(300, seed=73)
     lines = leaf_text(d, 155).split("\r\n")
