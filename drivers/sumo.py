@@ -371,6 +371,16 @@ class SumoCosim:
                     out.add(ls.lane.getEdgeID(to_lane))
         return out
 
+    def _open_to_cars(self, edge: str) -> bool:
+        """Whether a passenger car may drive on one of ``edge``'s lanes."""
+        ls = self._ls
+        for i in range(ls.edge.getLaneNumber(edge)):
+            lane = f"{edge}_{i}"
+            allowed, disallowed = ls.lane.getAllowed(lane), ls.lane.getDisallowed(lane)
+            if (not allowed or "passenger" in allowed) and "passenger" not in disallowed:
+                return True
+        return False
+
     def _resolve_route(self) -> list[str]:
         cfg, ls = self.config, self._ls
         assert self.net_path is not None  # set by start(), the only caller
@@ -379,8 +389,10 @@ class SumoCosim:
             edges = list(cfg.route)
         elif cfg.from_edge is not None:
             for e in (cfg.from_edge, cfg.to_edge):
-                if e not in known:
+                if e not in known or e.startswith(":"):  # an internal (junction) edge is not a place to start
                     raise SumoNetError(f"unknown edge {e!r} in {self.net_path.name}")
+                if not self._open_to_cars(e):
+                    raise SumoNetError(f"edge {e!r} of {self.net_path.name} is not open to passenger cars")
             found = ls.simulation.findRoute(cfg.from_edge, cfg.to_edge, vType=EGO_TYPE)
             edges = list(found.edges)
             if not edges:
@@ -398,6 +410,8 @@ class SumoCosim:
         for e in edges:
             if e not in known or e.startswith(":"):
                 raise SumoNetError(f"unknown edge {e!r} in route (not in {self.net_path.name})")
+            if not self._open_to_cars(e):
+                raise SumoNetError(f"edge {e!r} of the route is not open to passenger cars")
         for a, b in zip(edges[:-1], edges[1:], strict=True):
             if b not in self._successors(a):
                 raise SumoNetError(

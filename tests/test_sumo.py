@@ -291,6 +291,23 @@ def test_bad_routes_are_one_line_errors(kwargs, match):
         pass
 
 
+def test_an_edge_no_car_may_use_is_a_one_line_error(tmp_path):
+    text = gzip.open(bundled_net_path(), "rt").read()
+    for lane in ("a0b0_0", "a0b0_1"):  # the ring road's first edge as a tram track
+        text = text.replace(f'<lane id="{lane}" index=', f'<lane id="{lane}" allow="tram" index=')
+    net = tmp_path / "tram.net.xml"
+    net.write_text(text)
+    for kwargs in (
+        {"from_edge": "a0b0", "to_edge": "d0e0"},
+        {"from_edge": "d0e0", "to_edge": "a0b0"},
+        {"route": EAST_ROUTE},
+    ):
+        with pytest.raises(SumoNetError, match="'a0b0' .*not open to passenger cars"):
+            SumoCosim(SumoConfig(net=net, **kwargs)).start()
+    with pytest.raises(SumoNetError, match="unknown edge ':b0_5'"):  # an internal (junction) edge
+        SumoCosim(SumoConfig(net=net, from_edge=":b0_5", to_edge="d0e0")).start()
+
+
 def test_bad_settings_are_one_line_errors():
     for kw in (
         {"plant": "magic"},
