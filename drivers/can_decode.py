@@ -247,6 +247,12 @@ class CanDecoder:
         self.seq = int(d["seq"])
         self.stats = DecodeStats.from_dict(d["stats"])
 
+    def new_log(self) -> None:
+        """The next frames come from another log: no value is held over from the previous one (a log's
+        samples are then those it decodes alone, so that one replay of several logs and one replay per log,
+        continued from the saved model, give the same segments).  Counts and the frame sequence go on."""
+        self.hold = {}
+
     # -- decoding ------------------------------------------------------------
     def _values(self, term: _Term, fr: _Rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(sequence, time, converted value) of the valid values of one term in frames of its id."""

@@ -352,6 +352,8 @@ def _replay_group(
                 pipes[n].tracker.start_trip(name, lead.segmenter.totals)
                 corr[n].append(consumption_change(pipes[n].online.current_model(), pipes[n].online.model))
             lead.segmenter.rebase()
+            if lead.decoder is not None:
+                lead.decoder.new_log()
             for chunk in frames:
                 tel = chunk if isinstance(chunk, Telemetry) else lead.decoder.decode(chunk)  # type: ignore[union-attr]
                 segs = lead.segmenter.push(tel)

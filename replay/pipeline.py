@@ -79,6 +79,8 @@ class CanPipeline:
         """The following segments form the trip ``name`` (e.g. the next log file) in the summary."""
         self.tracker.start_trip(name, self.segmenter.totals)
         self.segmenter.rebase()  # the log's segments as a fresh segmenter computes them
+        if self.decoder is not None:
+            self.decoder.new_log()  # from its own frames only
 
     def state_dict(self) -> dict:
         return {

@@ -640,3 +640,42 @@ def test_an_overflowing_innovation_is_left_out_of_the_correlation():
         tr._learn_correlation(z)
     assert tr.correlation["pairs"] == [3, 2, 1, 0] and all(np.isfinite(tr.correlation["sums"]))
     assert tr.recent_z == [1.0, 0.5, -0.5]
+
+
+def test_day_by_day_on_can_logs_holds_no_signal_over_from_the_previous_log(capsys, tmp_path):
+    """A CAN log's samples come from its own frames: in one replay of two logs the second log does not start
+    with the first log's last temperature and HVAC values, so day by day continues exactly (issue 23)."""
+    import gzip
+    from pathlib import Path
+
+    import gbe_filters.data
+
+    sample = Path(gbe_filters.data.__file__).with_name("sample_drive.log.gz")
+    lines = gzip.open(sample, "rt").read().splitlines()
+    half = len(lines) // 2
+    t0 = float(lines[half].split(")")[0][1:])
+    later = []
+    for line in lines[half:]:  # the drive's second half a day later, its slow frames (0x120, 0x130) late
+        stamp, rest = line.split(")", 1)
+        t = float(stamp[1:])
+        if t < t0 + 20 and (" 120#" in rest or " 130#" in rest):
+            continue
+        later.append(f"({t + 86400:.6f}){rest}")
+    day1, day2 = (
+        write(tmp_path / "day1.log", "\n".join(lines[:half]) + "\n"),
+        write(tmp_path / "day2.log", "\n".join(later) + "\n"),
+    )
+
+    def predicted(*argv):
+        out = tmp_path / "rows.csv"
+        code, _, err = run(capsys, *argv, "--profile", "gbe-sim", "--out", out, "--quiet")
+        assert code == 0, err
+        with open(out, newline="") as fh:
+            return [
+                (r["log"], r["distance_m"], r["measured_j"], r["predicted_j"]) for r in csv.DictReader(fh)
+            ]
+
+    one = predicted(day1, day2)
+    first = predicted(day1, "--save-model", tmp_path / "m1.json")
+    second = predicted(day2, "--model", tmp_path / "m1.json")
+    assert len(second) > 5 and first + second == one  # every row, to the last digit
