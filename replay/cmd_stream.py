@@ -14,15 +14,15 @@ the frames carry (``udp_multicast``: the sender's, so ``gbe play --speed X``
 at any X gives the log's distance and energy; ``socketcan``: the kernel's
 time on the bus); ``--time-source arrival`` over receive times (also the
 fallback, stated in the summary, when an interface gives no timestamps).
-Frames lost on the way (UDP, overflowing queues) are counted per frame id
-against its own period (``frames_lost``, ``loss_fraction`` in the summary; one
-line on stderr above ``--loss-warn``); a malformed datagram is counted and
-skipped (``datagrams_malformed``).
+Frames lost on the way (UDP, overflowing queues) are counted per periodic
+frame id against its own period (``frames_lost``, ``loss_fraction`` in the
+summary; one line on stderr above ``--loss-warn``); a malformed datagram is
+counted and skipped (``datagrams_malformed``).
 
 ``--self-test`` runs a producer thread playing a log (default: the bundled
 sample log) onto python-can's in-process ``virtual`` bus and this consumer on
 the same channel, then checks the counts: frames attempted = received +
-refused by the bus (counted drops).  The producer keeps the log timestamps
+refused by the bus (counted drops); these exact counts are the summary's loss.  The producer keeps the log timestamps
 (``preserve_timestamps``), so the estimates are those of a replay.
 """
 
@@ -210,17 +210,29 @@ def _pipeline(args: argparse.Namespace):
     return rcfg, settings, pipe
 
 
-def _summary(pipe: Any, result: Any, producer: _Producer | None) -> dict[str, Any]:
+def _summary(
+    pipe: Any, result: Any, producer: _Producer | None, max_frames: int | None = None
+) -> dict[str, Any]:
     summary = result.summary if result is not None else {**pipe.summary(), "frames_received": None}
     if producer is not None and result is not None:
         c = producer.counts
+        expected = (
+            c.attempted - c.dropped
+        )  # what reached the bus; --max-frames: what the consumer was to take
+        if max_frames is not None:
+            expected = min(expected, max_frames)
+        lost = max(expected - result.frames_received, 0)
         summary["self_test"] = {
             "frames_attempted": c.attempted,
             "frames_sent": c.sent,
             "frames_dropped_counted": c.dropped,
             "frames_received": result.frames_received,
-            "frames_lost": c.attempted - c.dropped - result.frames_received,
+            "frames_lost": lost,
         }
+        # the producer's own counts are exact: they, not an estimate from the frames' periods, are the loss
+        summary["frames_lost"] = lost
+        summary["loss_fraction"] = lost / max(expected, 1)
+        summary["loss_method"] = "self-test counts"
     return summary
 
 
@@ -297,16 +309,15 @@ def run(args: argparse.Namespace) -> int:
                 pass
     if producer is not None:
         producer.raise_error()
-    summary = _summary(pipe, result, producer)
+    summary = _summary(pipe, result, producer, args.max_frames)
     if args.json:
         print(dumps(summary))
     lost, frac = summary.get("frames_lost"), summary.get("loss_fraction")
     if lost and frac is not None and frac > args.loss_warn:
-        how = (
-            "from the sender's sequence frames"
-            if summary.get("loss_method") == "sequence"
-            else "per frame id against its period"
-        )
+        how = {
+            "sequence": "from the sender's sequence frames",
+            "self-test counts": "from the self-test's own counts",
+        }.get(summary.get("loss_method") or "", "per frame id against its period")
         print(
             f"gbe stream: {lost} frames lost on the way ({100 * frac:.1f}% of those sent, counted {how})",
             file=sys.stderr,

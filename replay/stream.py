@@ -68,6 +68,13 @@ UDP_RCVBUF = 32 << 20
 """Receive buffer asked for a UDP multicast socket (the kernel caps it at net.core.rmem_max)."""
 PERIOD_SAMPLES = 32
 """Intervals per frame id from which its period is estimated."""
+REGULAR_FRACTION = 0.75
+"""An id counts losses only if at least this share of its first intervals lie within 25 % of its period: a
+periodic broadcast.  Request/response and event frames (a diagnostic id's ISO-TP bursts, 1 ms apart, then
+pauses of seconds) have no period, and counting their pauses as losses reported half of the shared Leaf ZE1
+logs' frames lost on a loss-free bus."""
+MAX_PERIODS_LOST = 10
+"""An interval of more than this many periods is a pause of the source (or of the id), not lost frames."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,9 +152,11 @@ class LossCounter:
     intervals (the median of those within 1.5x the shortest, so losses among
     them do not bias it); after that an interval of ``k`` periods (rounded)
     means ``k - 1`` frames of that id were lost.  Intervals up to then are
-    kept and judged once the period is known.  Intervals longer than
-    ``gap_s`` are pauses of the source (not losses); non-increasing times are
-    ignored.  Meaningful only on the frames' own timestamps.
+    kept and judged once the period is known.  Only periodic ids count (at
+    least :data:`REGULAR_FRACTION` of those first intervals within 25 % of the
+    period); an interval of more than :data:`MAX_PERIODS_LOST` periods or longer
+    than ``gap_s`` is a pause (not losses); non-increasing times are ignored.
+    Meaningful only on the frames' own timestamps.
     """
 
     def __init__(self, gap_s: float = 5.0) -> None:
@@ -156,7 +165,8 @@ class LossCounter:
         self.gap_s = float(gap_s)
         self.lost = 0
         self.last: dict[int, float] = {}
-        self.period: dict[int, float] = {}
+        self.period: dict[int, float] = {}  # periodic ids (their losses are counted)
+        self.aperiodic: set[int] = set()
         self.early: dict[int, list[float]] = {}
         self._np = np
 
@@ -164,6 +174,7 @@ class LossCounter:
         np = self._np
         dt = dt[(dt > 0) & (dt <= self.gap_s)]
         k = np.rint(dt / period)
+        k = k[k <= MAX_PERIODS_LOST]  # longer: the id paused
         return int(np.sum(np.maximum(k - 1, 0)))
 
     def add(self, t, key) -> None:
@@ -181,13 +192,19 @@ class LossCounter:
             if k in self.period:
                 self.lost += self._count(dt, self.period[k])
                 continue
+            if k in self.aperiodic:
+                continue
             early = self.early.setdefault(k, [])
             early.extend(float(x) for x in dt if 0 < x <= self.gap_s)
             if len(early) >= PERIOD_SAMPLES:
                 e = np.array(early)
-                self.period[k] = float(np.median(e[e <= 1.5 * e.min()]))
-                self.lost += self._count(e, self.period[k])
+                period = float(np.median(e[e <= 1.5 * e.min()]))
                 del self.early[k]
+                if np.mean(np.abs(e / period - 1.0) <= 0.25) < REGULAR_FRACTION:
+                    self.aperiodic.add(k)
+                    continue
+                self.period[k] = period
+                self.lost += self._count(e, period)
 
 
 class _Batcher:

@@ -50,6 +50,60 @@ def test_self_test_counts_match_and_estimates_equal_replay(capsys, log):
         assert s[k] == r[k], k
 
 
+def _with_diagnostic_bursts(log, out):
+    """``log`` with a request/response id (0x7BB) as a diagnostic tool makes it: ISO-TP bursts of 6 frames 1 ms
+    apart, every 0.4-2.9 s -- no period, so its pauses are not lost frames."""
+    import gzip
+
+    import numpy as np
+
+    lines = gzip.open(log, "rt").read().splitlines()
+    t0, t1 = (float(x.split(")")[0][1:]) for x in (lines[0], lines[-1]))
+    rng = np.random.default_rng(12)
+    t, extra = t0 + 0.5, []
+    while t < t1:
+        extra += [(t + 0.001 * k, f"({t + 0.001 * k:.6f}) vcan0 7BB#2{k}FFFFFFFFFFFFFF") for k in range(6)]
+        t += rng.uniform(0.4, 2.9)
+    merged = sorted([(float(x.split(")")[0][1:]), x) for x in lines] + extra, key=lambda p: p[0])
+    out.write_text("\n".join(x for _, x in merged) + "\n")
+    return out
+
+
+def test_the_loss_count_skips_ids_without_a_period():
+    import numpy as np
+
+    from gbe_filters.replay.stream import LossCounter
+
+    rng = np.random.default_rng(5)
+    periodic = np.arange(0.0, 60.0, 0.01)
+    keep = rng.random(len(periodic)) > 0.02
+    keep[:40] = True
+    starts = np.cumsum(rng.uniform(0.4, 2.9, 40))
+    bursts = (starts[:, None] + 0.001 * np.arange(6)).ravel()  # a diagnostic id's ISO-TP bursts
+    t = np.concatenate([periodic[keep], bursts])
+    key = np.concatenate([np.full(keep.sum(), 0x1DB), np.full(len(bursts), 0x7BB)])
+    order = np.argsort(t, kind="stable")
+    lc = LossCounter()
+    for chunk in np.array_split(order, 9):
+        lc.add(t[chunk], key[chunk])
+    assert abs(lc.lost - int(np.count_nonzero(~keep[: np.flatnonzero(keep)[-1]]))) <= 1  # the bursts add none
+    jittery = LossCounter()  # an event-driven id: no period at all
+    ev = np.cumsum(rng.exponential(0.05, 400))
+    jittery.add(ev, np.full(len(ev), 0x79B))
+    assert jittery.lost == 0 and 0x79B in jittery.aperiodic
+
+
+def test_the_self_test_reports_its_own_exact_loss_counts(capsys, log, tmp_path):
+    bursty = _with_diagnostic_bursts(log, tmp_path / "bursty.log")
+    base = ("stream", "--self-test", "--log", bursty, "--profile", "gbe-sim", "--json", "--quiet")
+    code, s, err = run(capsys, *base)
+    assert code == 0 and "lost" not in err, err
+    assert s["self_test"]["frames_lost"] == s["frames_lost"] == 0 and s["loss_fraction"] == 0.0
+    assert s["loss_method"] == "self-test counts"
+    code, s, err = run(capsys, *base, "--max-frames", "5000")  # frames not taken are not lost
+    assert code == 0 and s["frames_received"] == 5000 and s["frames_lost"] == 0, err
+
+
 def test_burst_into_a_small_queue_counts_every_drop(capsys, log):
     code, s, err = run(
         capsys,
