@@ -9,8 +9,9 @@ integrates each signal on its *own* frame times with the trapezoid rule:
   EV-can_ZE1.dbc; the current is negative when discharging).
 
 ``gbe replay ... --profile leaf-ze1 --json`` must agree within 1% on both, and
-every Leaf log (and the Kona log, whose frames the Leaf profile does not know)
-must replay without a crash.  Not a test: the data live outside the
+every Leaf log must replay without a crash.  The Kona log, whose frames the Leaf
+profile does not know, must be the one-line "nothing usable read" error (exit 2)
+and, with ``--skip-unusable``, a warning (exit 0).  Not a test: the data live outside the
 repository (``../shared/realdata``, or ``$GBE_REALDATA``); without them the
 script says so and exits 0.
 
@@ -67,7 +68,7 @@ def independent(log: Path, ev_dbc: Path, car_dbc: Path) -> dict:
     }
 
 
-def gbe_replay(log: Path, ev_dbc: Path, car_dbc: Path) -> tuple[int, dict | None, str]:
+def gbe_replay(log: Path, ev_dbc: Path, car_dbc: Path, *extra: str) -> tuple[int, dict | None, str]:
     cmd = [
         sys.executable,
         "-m",
@@ -81,6 +82,7 @@ def gbe_replay(log: Path, ev_dbc: Path, car_dbc: Path) -> tuple[int, dict | None
         "--profile",
         "leaf-ze1",
         "--json",
+        *extra,
     ]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
@@ -102,7 +104,14 @@ def main() -> int:
             continue
         code, s, err = gbe_replay(log, ev, car)
         row = {"log": name, "exit": code, "crash": "Traceback" in err}
-        ok &= code == 0 and not row["crash"]
+        if name in OTHER_LOGS:  # another car's log: nothing for the Leaf profile, said in one line
+            row["error"] = err.strip()
+            ok &= code == 2 and "nothing usable" in err and len(err.strip().splitlines()) == 1
+            code, s, err = gbe_replay(log, ev, car, "--skip-unusable")
+            row["exit_skip_unusable"] = code
+            ok &= code == 0 and "Traceback" not in err
+        else:
+            ok &= code == 0 and not row["crash"]
         if s is not None:
             row.update(
                 {
@@ -135,6 +144,9 @@ def main() -> int:
             line = (
                 f"{r['log']}: exit {r['exit']}, frames {r.get('frames')} (decoded {r.get('frames_decoded')})"
             )
+            if "error" in r:
+                line += f" [{r['error']}; with --skip-unusable: exit {r['exit_skip_unusable']}]"
+
             if "independent" in r:
                 ind = r["independent"]
                 line += (

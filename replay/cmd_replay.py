@@ -288,6 +288,7 @@ class _Run:
         ]  # CSV rows kept with a corrected speed
         self.unusable: list[str] = []  # files from which nothing usable was read (this run)
         self._decoded = 0
+        self._read = 0  # frames read from the logs so far (the decoder's count at the last file's end)
         self.csv = None if args.out is None else _Csv(args.out)
         self.frames: LogFrames | None = None
         if args.resume:
@@ -343,10 +344,13 @@ class _Run:
                 self.file_rows, self.sample_flags = rows, flags
                 self.unusable = [str(u) for u in files["unusable"]]
                 self._decoded = int(files["decoded"])
+                if self.pipe.decoder is not None:  # absent before the count of frames read was kept
+                    self._read = int(files.get("read", self.pipe.decoder.stats.frames))
             elif (
                 self.pipe.decoder is not None
             ):  # an older checkpoint: the frames of this log are not split off
                 self._decoded = self.pipe.decoder.stats.frames_decoded
+                self._read = self.pipe.decoder.stats.frames
             if self.csv is not None:
                 self.csv.reopen(ck["csv"], a.checkpoint, self.finished)
 
@@ -371,6 +375,7 @@ class _Run:
                     "sample_flags": self.sample_flags,
                     "unusable": self.unusable,
                     "decoded": self._decoded,
+                    "read": self._read,
                 },
                 "finished": done,
             },
@@ -417,6 +422,7 @@ class _Run:
         from gbe_filters.drivers.csv_detect import closest_csv_profile
 
         assert self.frames is not None
+        read = self._read_since() if not self.frames.csv else None
         kept = self.frames.reader.rows if self.frames.csv else self._decoded_since(i)
         self.file_rows[i] = kept
         if self.frames.csv:
@@ -447,8 +453,20 @@ class _Run:
             )
             if self.args.skip_unusable:  # else it is the run's error, at its end
                 warn(self.unusable[-1])
+        elif read is not None:  # a CAN log: of its lines, the frames read and those skipped
+            if lost > 0.01 * (read + lost):
+                warn(
+                    f"{name}: {lost} of {read + lost} lines skipped ({100 * lost / (read + lost):.1f}%): {kinds}"
+                )
         elif lost > 0.01 * (kept + lost):
             warn(f"{name}: {lost} of {kept + lost} rows skipped ({100 * lost / (kept + lost):.1f}%): {kinds}")
+
+    def _read_since(self) -> int:
+        """Frames the decoder was given since the last call (this log's)."""
+        dec = self.pipe.decoder
+        n = dec.stats.frames if dec is not None else 0
+        before, self._read = self._read, n
+        return n - before
 
     def _decoded_since(self, i: int) -> int:
         dec = self.pipe.decoder

@@ -133,3 +133,22 @@ def test_an_undecodable_file_name_is_one_printable_error_line(capsys):
     """Found by test_fuzz_can's random arguments once --profile became optional: the name reached stderr."""
     code, _, err = run(capsys, "replay", "\udcff\udcfe")
     assert code == 2 and err == "gbe replay: error: \\udcff\\udcfe: cannot read log (no such file)\n"
+
+
+def test_a_can_log_that_loses_lines_says_how_many_of_its_lines(capsys, tmp_path):
+    import gzip
+    from pathlib import Path
+
+    import gbe_filters.data
+
+    lines = (
+        gzip.open(Path(gbe_filters.data.__file__).with_name("sample_drive.log.gz"), "rt").read().splitlines()
+    )
+    out = []
+    for k, x in enumerate(lines):  # 300 garbage lines, and 1,320 frames of an id the profile does not use
+        out.append(x if k % 44 else "(garbage) not a frame")
+        if k % 10 == 0:
+            out.append(x.split(" ")[0] + " vcan0 7DF#0201050000000000")
+    log = write(tmp_path / "lossy.log", "\n".join(out) + "\n")
+    code, _, err = run(capsys, "replay", log, "--profile", "gbe-sim", "--quiet")
+    assert code == 0 and f"300 of {len(out)} lines skipped (2.1%)" in err, err
