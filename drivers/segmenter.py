@@ -239,7 +239,7 @@ class SegmenterCounts:
     rejected: dict[str, int] = field(default_factory=lambda: {"unsteady": 0, "slow": 0, "nonfinite": 0})
     broken: int = 0  # partial segments discarded at a time gap
     gaps: int = 0
-    gap_s: float = 0.0
+    gap_s: float = 0.0  # their summed duration, forward steps only (s)
     samples_nonfinite: int = 0  # telemetry samples with a NaN/inf field (e.g. V*I overflowing), dropped
     samples_out_of_range: int = 0  # finite but outside SAMPLE_LIMITS (a corrupt value), dropped
 
@@ -378,7 +378,9 @@ class Segmenter:
                 self._run(x[lo:hi], out, pp if lo == 0 else None)
             if c is not None:  # interval c -> c+1 is a gap
                 self.counts.gaps += 1
-                self.counts.gap_s += float(dt[c]) if np.isfinite(dt[c]) else 0.0
+                # the time not integrated: a clock that steps back (the next log starts earlier) is a gap
+                # of no duration, not a negative one
+                self.counts.gap_s += float(dt[c]) if np.isfinite(dt[c]) and dt[c] > 0 else 0.0
                 if self._seg is not None and self._cum[0] > self._seg["cum"][0]:
                     self.counts.broken += 1
                 self._seg = None

@@ -679,3 +679,11 @@ def test_day_by_day_on_can_logs_holds_no_signal_over_from_the_previous_log(capsy
     first = predicted(day1, "--save-model", tmp_path / "m1.json")
     second = predicted(day2, "--model", tmp_path / "m1.json")
     assert len(second) > 5 and first + second == one  # every row, to the last digit
+
+
+def test_logs_whose_clocks_start_again_are_gaps_of_no_duration(capsys, trips):
+    """Each TUM log's clock starts at 0: the step back to the next log is a gap, but not a negative time."""
+    code, out, err = run(capsys, *trips, *I3)
+    assert code == 0, err
+    gaps = json.loads(out)["time_gaps"]
+    assert gaps["count"] == len(trips) - 1 and gaps["total_s"] == 0.0
