@@ -389,7 +389,9 @@ class SumoCosim:
             edges = list(cfg.route)
         elif cfg.from_edge is not None:
             for e in (cfg.from_edge, cfg.to_edge):
-                if e not in known or e.startswith(":"):  # an internal (junction) edge is not a place to start
+                if (
+                    e is None or e not in known or e.startswith(":")
+                ):  # an internal (junction) edge: not a place
                     raise SumoNetError(f"unknown edge {e!r} in {self.net_path.name}")
                 if not self._open_to_cars(e):
                     raise SumoNetError(f"edge {e!r} of {self.net_path.name} is not open to passenger cars")

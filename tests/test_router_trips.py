@@ -200,9 +200,13 @@ def test_regen_limits_bound_negative_edges_and_keep_the_search_exact():
     )
     r = half.route("0-1", "1-2")
     assert r.energy_j == pytest.approx(r.edge_energy_j.sum() + r.internal_energy_j)
-    assert r.edge_energy_j[1] == pytest.approx(half.costs.energy_j[net.index("1-2")])
+
+    def at(k, edge):  # an edge's battery energy at the route's speed on it
+        return float(half.costs.energy_at(r.speeds_ms[k : k + 1], np.array([net.index(edge)]))[0])
+
+    assert r.edge_energy_j[1] == pytest.approx(at(1, "1-2"))
     # the lossy link also loses on speed changes (router.kinetic): the start from rest costs (1 - 0.5) of 0.5 m v^2
-    start = r.edge_energy_j[0] - half.costs.energy_j[down]
+    start = r.edge_energy_j[0] - at(0, "0-1")
     assert start == pytest.approx(0.5 * 0.5 * half.costs.mass_kg * r.speeds_ms[0] ** 2)
     with pytest.raises(Exception, match="regen efficiency"):
         RegenLimits(efficiency=1.5)
@@ -302,3 +306,46 @@ def test_a_vehicle_models_router_takes_its_regeneration_link():
     assert r.regen.lossless
     r.set_regen(None)
     assert r.regen == leaf.regen
+
+
+def test_a_lossy_drivetrain_gets_the_path_speeds_that_cost_least_together():
+    """Per-segment v* ignores the speed changes between segments; the route's speeds are chosen together
+    (Router.chain_speeds): exactly the best of every combination of the grid's speeds, never more than v*."""
+    import itertools
+
+    net = two_way(
+        [(0, 0), (400, 0), (700, 0), (1500, 0)],
+        [(0, 1, 13.9), (1, 2, 8.3), (2, 3, 22.2)],
+        node_z=[0.0, -30.0, -30.0, -10.0],
+    )
+    lossy = Router(
+        net,
+        physics_model(),
+        Environment(),
+        regen=RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0),
+    )
+    path = np.array([net.index(e) for e in ("0-1", "1-2", "2-3")])
+    k = 3
+    ve, vl = lossy.chain_speeds(path, k=k)
+    chained = lossy.score(path, ve, internal_speeds=vl).energy_j
+    c = lossy.costs
+    arcs = net.arc_index(path[:-1], path[1:])
+
+    def grid(seg):
+        lo, hi = c.seg_lo_ms[seg], c.seg_hi_ms[seg]
+        return [list(np.linspace(lo, hi, k)) + [c.seg_speed_ms[seg]] for lo, hi, seg in zip(lo, hi, seg)]
+
+    ge, gl = grid(path), grid(net.n_edges + arcs)
+    brute = min(
+        lossy.score(path, np.array(e), internal_speeds=np.array(i)).energy_j
+        for e in itertools.product(*ge)
+        for i in itertools.product(*gl)
+    )
+    assert chained == pytest.approx(brute, rel=1e-12)
+    route = lossy.route("0-1", "2-3")
+    ve24, vl24 = lossy.chain_speeds(path)
+    along = lossy.score(path, ve24, internal_speeds=vl24).energy_j
+    assert along < lossy.score(path).energy_j  # here v* costs more than speeds chosen together
+    assert route.energy_j == pytest.approx(along, rel=1e-12)
+    lossless = physics_router(net)
+    assert lossless.chain_speeds(path) is None  # v* is then the optimum: nothing couples the segments

@@ -27,7 +27,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -46,6 +46,9 @@ from gbe_filters.router.network import Network
 from gbe_filters.router.places import DEFAULT_SNAP_RADIUS_M, Place, Snap, place_xy, snap, snap_ends
 from gbe_filters.router.search import dijkstra_path, reduced_arc_weights, shortest_path
 from gbe_filters.router.timing import MAX_DEPART_S, Drivetrain, TimedDrive, drive, kinetic_energy_j
+
+CHAIN_SPEEDS = 24
+"""Speeds per segment (over its [lo, hi], plus its v*) of :meth:`Router.chain_speeds`."""
 
 Edge = str | int
 Endpoint = str | int | Place
@@ -731,7 +734,76 @@ class Router:
         """
         s, t = self._ends(origin, destination)
         path = dijkstra_path(self.network, self.energy_weights(), s, t)
-        return self._at(self.score(path, label="greybox"), depart_s)
+        best = self.score(path, label="greybox")
+        chained = self.chain_speeds(path)
+        if chained is not None:  # a lossy drivetrain: the path's speeds chosen together, if that costs less
+            along = self.score(path, chained[0], label="greybox", internal_speeds=chained[1])
+            best = along if along.energy_j < best.energy_j else best
+        return self._at(best, depart_s)
+
+    def chain_speeds(self, path: np.ndarray, k: int = CHAIN_SPEEDS) -> tuple[np.ndarray, np.ndarray] | None:
+        """Edge and internal-lane speeds of ``path`` that minimise its energy with the speed changes counted.
+
+        The per-segment optimum v* ignores what changing speed between segments costs a lossy drivetrain
+        (:mod:`.kinetic`), so alternating speeds can cost more than holding one.  Here the speeds are chosen
+        together by dynamic programming along the path (Viterbi): on each segment one of ``k`` speeds over
+        its [lo, hi] or its v*; per arc the internal lane's speed is minimised for each pair of edge speeds
+        (its steady energy plus :func:`~gbe_filters.router.kinetic.arc_kinetic_j`), with the start from rest
+        and the stop at the end.  None for a lossless drivetrain (v* is then optimal) or a one-edge path.
+        """
+        from gbe_filters.router.kinetic import arc_kinetic_j, end_kinetic_j, start_kinetic_j
+
+        net, c = self.network, self.costs
+        idx = np.asarray(path, dtype=np.int64)
+        if c.train is None or idx.size < 2:
+            return None
+        n = net.n_edges
+        arcs = net.arc_index(idx[:-1], idx[1:])
+        lanes = n + arcs
+
+        def grid(seg: np.ndarray) -> np.ndarray:
+            lo, hi = c.seg_lo_ms[seg], c.seg_hi_ms[seg]
+            g = lo[:, None] + np.linspace(0.0, 1.0, k)[None, :] * (hi - lo)[:, None]
+            return np.concatenate([g, c.seg_speed_ms[seg][:, None]], axis=1)  # and v*
+
+        ve, vl = grid(idx), grid(lanes)
+        ce = c.energy_at(ve.ravel(), np.repeat(idx, ve.shape[1])).reshape(ve.shape)
+        cl = c.energy_at(vl.ravel(), np.repeat(lanes, vl.shape[1])).reshape(vl.shape)
+        j = cast(dict, c.junctions)
+        train, mass = c.train, c.mass_kg
+        cost = ce[0] + np.array([start_kinetic_j(train, mass, float(v)) for v in ve[0]])
+        back_edge, back_lane = [], []
+        for a in range(arcs.size):  # cost[va] -> over (va, vi, vb): + lane energy + speed changes
+            va, vi, vb = ve[a][:, None, None], vl[a][None, :, None], ve[a + 1][None, None, :]
+            kin = arc_kinetic_j(
+                train,
+                mass,
+                va,
+                vi,
+                vb,
+                j["p_stop"][arcs[a]],
+                j["slow_to"][arcs[a]],
+                net.length_m[idx[a]],
+                net.length_m[idx[a + 1]],
+            )
+            tot = cost[:, None, None] + cl[a][None, :, None] + kin  # (va, vi, vb)
+            best_i = np.argmin(tot, axis=1)  # the lane's best speed for each (va, vb)
+            via = np.take_along_axis(tot, best_i[:, None, :], axis=1)[:, 0, :]
+            best_a = np.argmin(via, axis=0)
+            cost = via[best_a, np.arange(via.shape[1])] + ce[a + 1]
+            back_edge.append(best_a)
+            back_lane.append(best_i[best_a, np.arange(via.shape[1])])
+        cost = cost + np.array([end_kinetic_j(train, mass, float(v)) for v in ve[-1]])
+        if not np.all(np.isfinite(cost)):
+            return None
+        b = int(np.argmin(cost))
+        ie, il = np.zeros(idx.size, dtype=np.int64), np.zeros(arcs.size, dtype=np.int64)
+        ie[-1] = b
+        for a in range(arcs.size - 1, -1, -1):
+            il[a] = back_lane[a][ie[a + 1]]
+            ie[a] = back_edge[a][ie[a + 1]]
+        r = np.arange(idx.size)
+        return ve[r, ie], vl[np.arange(arcs.size), il]
 
     def _at(self, route: Route, depart_s: float | None) -> Route:
         return route if depart_s is None else self.timed(route, depart_s)
