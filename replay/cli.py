@@ -128,7 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except GbeError as exc:
-        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+        text = one_line(exc)
+        if hasattr(args, "allow_extrapolation"):  # the library's keyword, said as this command's option
+            text = text.replace("pass allow_extrapolation=True", "pass --allow-extrapolation")
+        print(f"{prog}: error: {text}", file=sys.stderr)
         return 2
     except FileNotFoundError as exc:
         print(f"{prog}: error: no such file: {one_line(exc.filename)}", file=sys.stderr)

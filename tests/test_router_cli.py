@@ -79,6 +79,7 @@ def test_closed_loop_drives_both_routes_in_sumo(capsys):
         (("--time-budget", "5"), "below the fastest possible time"),
         (("--wind-from", "sideways", "--wind", "3"), "wind direction"),
         (("--temp", "70"), "Table IV"),
+        (("--temp", "70"), "pass --allow-extrapolation to evaluate anyway"),  # the option, not the keyword
         (("--net", "missing.net.xml", "--from", "a", "--to", "b"), "no such network file"),
         (("--model", "missing.json"), "cannot read model file"),
     ],

@@ -222,6 +222,11 @@ def test_router_timed_route_books_the_device_power_over_the_drive():
     )
     assert float(timed.edge_energy_j.sum()) + timed.internal_energy_j == pytest.approx(timed.energy_j)
     assert timed.internal_time_s < timed.time_s
+    # its std is that of the energy it prints (a prior: parameters and the trip term sqrt(3) x 5 % of it)
+    s = math.sqrt(3.0) * 0.05
+    for r in (route, timed):
+        assert r.energy_std_j == pytest.approx(math.hypot(r.parameter_std_j, s * r.energy_j), rel=1e-12)
+    assert timed.energy_std_j > route.energy_std_j
     again = router.timed(timed, 0.0)  # re-timing a timed route is the same as timing it once
     assert again.energy_j == pytest.approx(timed.energy_j) and again.time_s == timed.time_s
     assert router.route("a", "b", depart_s=24.5).time_s < timed.time_s

@@ -698,6 +698,7 @@ class Router:
             route,
             edge_energy_j=e[0::2],
             energy_j=float(e.sum()),
+            energy_std_j=self.predictive_std(route.parameter_std_j, e, route.distance_m),  # of this energy
             time_s=td.time_s,
             internal_energy_j=float(e[1::2].sum()),
             internal_time_s=float(td.segment_time_s[1::2].sum()),
