@@ -10,18 +10,33 @@ from __future__ import annotations
 
 import argparse
 
-from .argtypes import mass_kg
+from .argtypes import float_between, mass_kg, temperature_c
 from .jsonout import dumps
 
 
-def _numbers(text: str) -> list[float]:
+def _numbers(text: str, each=None) -> list[float]:
+    """A comma-separated list of numbers, each checked by ``each`` (an :mod:`.argtypes` type) if given."""
+    parts = [x.strip() for x in text.split(",") if x.strip()]
+    if not parts:
+        raise argparse.ArgumentTypeError("an empty list")
+    if each is not None:
+        return [each(x) for x in parts]
     try:
-        out = [float(x) for x in text.split(",") if x.strip()]
+        return [float(x) for x in parts]
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
-    if not out:
-        raise argparse.ArgumentTypeError("an empty list")
-    return out
+
+
+speed_kmh = float_between(1e-3, 540.0, "km/h")
+"""A steady speed in km/h (above 0: the model has a 1/v term; at most 150 m/s)."""
+
+
+def _temperatures(text: str) -> list[float]:
+    return _numbers(text, temperature_c)
+
+
+def _speeds_kmh(text: str) -> list[float]:
+    return _numbers(text, speed_kmh)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,14 +51,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("model", metavar="MODEL.json", help="model file (gbe fit --out, gbe replay --save-model)")
     c.add_argument(
         "--temperature",
-        type=_numbers,
+        type=_temperatures,
         default=None,
         metavar="C,C,...",
         help="ambient temperatures in C, e.g. --temperature=-10,20 (default -10,0,10,20,30)",
     )
     c.add_argument(
         "--speeds",
-        type=_numbers,
+        type=_speeds_kmh,
         default=None,
         metavar="KMH,...",
         help="steady speeds in km/h (default 20..130)",

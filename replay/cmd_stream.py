@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--channel", default=None, help="bus channel (vcan0, can0, ...; self-test: a private virtual channel)"
     )
-    add_pipeline_args(p)
+    add_pipeline_args(p, live=True)
     p.add_argument(
         "--self-test",
         action="store_true",

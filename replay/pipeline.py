@@ -334,7 +334,8 @@ def text_summary(s: dict[str, Any]) -> str:
             "correction "
             + ", ".join(_group_text(g, v) for g, v in groups.items())
             + (
-                f"; not observable here (held at the prior): {', '.join(s['unobservable_groups'])}"
+                f"; not observable here (the data told less than the prior; they move only with the others): "
+                f"{', '.join(s['unobservable_groups'])}"
                 if s.get("unobservable_groups")
                 else ""
             )

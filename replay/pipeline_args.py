@@ -97,15 +97,25 @@ def add_segmenter_args(p: argparse.ArgumentParser | Any) -> None:
     )
 
 
-def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = LINK_DEFAULT) -> None:
-    """Options of the decode -> segment -> estimate chain, checkpoints and output."""
-    p.add_argument(
-        "--profile",
-        default="auto",
-        help="signal profile: a CAN profile (bundled gbe-sim, leaf-ze1) or a CSV profile for time-series "
-        "logs (bundled leafspy, tum-i3), or a .toml path; auto (default): the CSV profile the logs' header "
-        "(or header-less LeafSpy rows) matches -- CAN logs need theirs named",
-    )
+def add_pipeline_args(
+    p: argparse.ArgumentParser, link_default: str = LINK_DEFAULT, *, live: bool = False
+) -> None:
+    """Options of the decode -> segment -> estimate chain, checkpoints and output (``live``: a bus's, whose
+    frames need a CAN profile: no CSV profile, no choosing from a log's header)."""
+    if live:
+        p.add_argument(
+            "--profile",
+            default="gbe-sim",
+            help="CAN signal profile: bundled gbe-sim (default) or leaf-ze1, or a .toml path",
+        )
+    else:
+        p.add_argument(
+            "--profile",
+            default="auto",
+            help="signal profile: a CAN profile (bundled gbe-sim, leaf-ze1) or a CSV profile for time-series "
+            "logs (bundled leafspy, tum-i3), or a .toml path; auto (default): the CSV profile the logs' header "
+            "(or header-less LeafSpy rows) matches -- CAN logs need theirs named",
+        )
     p.add_argument(
         "--dbc",
         action="append",
@@ -139,7 +149,8 @@ def add_pipeline_args(p: argparse.ArgumentParser, link_default: str = LINK_DEFAU
     p.add_argument(
         "--no-ke-correction",
         action="store_true",
-        help="do not correct segment energy for kinetic-energy change",
+        help="do not correct segment energy for kinetic-energy change (--regressor mean-speed; a "
+        "trace-integrated segment carries each interval's kinetic energy in its regressor)",
     )
     p.add_argument(
         "--checkpoint",
@@ -232,6 +243,13 @@ def replay_config_from_args(args: argparse.Namespace):
     from .config import ReplayConfig
 
     args.profile = resolve_profile(args.profile, getattr(args, "logs", None))
+    if args.no_ke_correction and args.regressor != "mean-speed":
+        from gbe_filters.errors import CommandError
+
+        raise CommandError(
+            "--no-ke-correction applies to --regressor mean-speed: a trace-integrated segment (the default) "
+            "carries each interval's kinetic energy in its regressor, there is no correction to leave out"
+        )
     return ReplayConfig(
         decoder=DecoderConfig(profile=args.profile, dbc=tuple(args.dbc or ())),
         segmenter=segmenter_config_from_args(args, ke_correction=not args.no_ke_correction),

@@ -64,6 +64,15 @@ def test_cli_curve_table_json_plot_and_errors(capsys, tmp_path):
     for argv in (
         ("model", "curve", "nope.json"),
         ("model", "curve", "gbe_filters/data/default_model.json", "--speeds", "x"),
+        (
+            "model",
+            "curve",
+            "gbe_filters/data/default_model.json",
+            "--temperature=-300",
+        ),  # below absolute zero
+        ("model", "curve", "gbe_filters/data/default_model.json", "--temperature=1e308"),
+        ("model", "curve", "gbe_filters/data/default_model.json", "--speeds", "20,1e308"),
+        ("model", "curve", "gbe_filters/data/default_model.json", "--speeds", "0"),  # the 1/v term
     ):
         code, _, err = gbe(capsys, *argv)
         assert code == 2 and len(err.strip().splitlines()) == 1

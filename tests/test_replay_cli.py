@@ -126,6 +126,10 @@ def test_user_errors_are_one_line_exit_2(capsys, drive, tmp_path):
     assert "model" in fail(capsys, log, "--profile", "gbe-sim", "--model", bad_model)
     assert "--segment-m" in fail(capsys, log, "--profile", "gbe-sim", "--segment-m", "-5")
     assert "--estimator" in fail(capsys, log, "--profile", "gbe-sim", "--estimator", "magic")
+    # an option that would change nothing is refused, not ignored
+    assert "applies to --regressor mean-speed" in fail(
+        capsys, log, "--profile", "gbe-sim", "--no-ke-correction"
+    )
 
 
 def _final_state(ck: Path) -> OnlineModel:

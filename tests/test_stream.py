@@ -344,3 +344,10 @@ def test_self_test_with_an_unreadable_log_is_a_one_line_error(capsys, tmp_path):
     code, _, err = run(capsys, "stream", "--self-test", "--log", bad, "--profile", "gbe-sim", "--quiet")
     assert code == 2 and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1 and "bad.blf" in err
+
+
+def test_stream_takes_a_can_profile_and_defaults_to_the_bundled_one(capsys):
+    code, s, err = run(capsys, "stream", "--self-test", "--json", "--quiet")  # the bundled log, its profile
+    assert code == 0 and s["segments"] > 5 and s["frames_lost"] == 0, err
+    code, _, err = run(capsys, "stream", "--self-test", "--profile", "tum-i3", "--quiet")
+    assert code == 2 and "time-series CSV logs" in err and len(err.strip().splitlines()) == 1
