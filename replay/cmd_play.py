@@ -11,6 +11,7 @@ the network lost.
 from __future__ import annotations
 
 import argparse
+import sys
 
 from .argtypes import nonneg_int, playback_speed
 from .jsonout import dumps
@@ -44,18 +45,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gbe_filters.drivers.bus import open_bus, why
+    from gbe_filters.drivers.frames import LineStats
     from gbe_filters.errors import BusError, LogError
     from gbe_filters.files.fileio import check_regular
 
+    from .cli import one_line
     from .playback import iter_messages, play
 
     check_regular(args.log, "log", LogError)
+    stats = LineStats()
     bus = open_bus(args.interface, args.channel)
     try:
         every = (
             args.sequence if args.sequence is not None else (1000 if args.interface == "udp_multicast" else 0)
         )
-        counts = play(bus, iter_messages(args.log), speed=args.speed, sequence_every=every)
+        counts = play(bus, iter_messages(args.log, stats), speed=args.speed, sequence_every=every)
     except OSError as exc:
         raise BusError(f"CAN bus {args.interface}:{args.channel} failed ({exc.strerror or exc})") from None
     finally:
@@ -63,14 +67,28 @@ def run(args: argparse.Namespace) -> int:
             bus.shutdown()
         except Exception as exc:  # noqa: BLE001 - a failed bus may fail to shut down too
             raise BusError(f"CAN bus {args.interface}:{args.channel}: shutdown failed ({why(exc)})") from None
+    kinds = ", ".join(
+        f"{k} {n} (first at line {stats.first.get(k, ['?'])[0]})" for k, n in stats.counts.items()
+    )
+    if counts.attempted == 0:  # nothing read: not a CAN log, or a damaged one
+        raise LogError(
+            f"{args.log}: nothing to play: no CAN frame read"
+            + (f" ({stats.total} lines skipped: {kinds})" if stats.total else "")
+        )
     out = {
         "frames_sent": counts.sent,
         "frames_dropped": counts.dropped,
         "elapsed_s": counts.elapsed_s,
         "speed": args.speed,
+        "bad_lines": stats.to_dict(),
     }
     if args.json:
         print(dumps(out))
     elif not args.quiet:
         print(f"sent {counts.sent} frames in {counts.elapsed_s:.2f} s ({counts.dropped} refused by the bus)")
+    if stats.total:  # loss is said out loud, as gbe replay does
+        print(
+            f"gbe play: warning: {one_line(f'{args.log}: {stats.total} lines skipped: {kinds}')}",
+            file=sys.stderr,
+        )
     return 0

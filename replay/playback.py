@@ -18,17 +18,22 @@ and can-utils interoperate directly: ``candump -l vcan0`` records what
 from __future__ import annotations
 
 import logging
+import math
 import os
 import threading
 import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 logger = logging.getLogger(__name__)
 
 
-def iter_messages(path: str | os.PathLike) -> Iterator:
-    """``can.Message`` objects of a log, lazily (in chunks of frames, bounded memory), any format."""
+def iter_messages(path: str | os.PathLike, stats=None) -> Iterator:
+    """``can.Message`` objects of a log, lazily (in chunks of frames, bounded memory), any format.
+
+    ``stats``: a :class:`~gbe_filters.drivers.frames.LineStats` that counts the lines skipped (else a private one).
+    """
     import can
 
     from .logreplay import LogFrames
@@ -47,7 +52,7 @@ def iter_messages(path: str | os.PathLike) -> Iterator:
 
     from gbe_filters.drivers.frames import LineStats
 
-    for chunk in LogFrames(os.fspath(path), 1 << 20, None, LineStats()):
+    for chunk in LogFrames(os.fspath(path), 1 << 20, None, LineStats() if stats is None else stats):
         yield from from_frames(chunk)
 
 
@@ -100,11 +105,20 @@ def play(
 
     counts = counts or SendCounts()
     t0 = time.perf_counter()
+    recorded: deque[float] = deque()  # the log's own timestamps, in order, of the messages being paced
     if speed > 0:
 
         def scaled():
+            # paced on a clock that never steps back: a log whose clock resets (a second recording appended)
+            # continues from where it was, keeping its spacing, instead of sending the rest as one burst
+            shift, last = 0.0, -math.inf
             for m in messages:
-                m.timestamp = m.timestamp / speed
+                recorded.append(m.timestamp)
+                t = m.timestamp / speed + shift
+                if t < last:
+                    shift += last - t
+                    t = last
+                m.timestamp = last = t
                 yield m
 
         source = can.MessageSync(scaled(), timestamps=True, skip=60.0 / speed)
@@ -116,7 +130,7 @@ def play(
         counts.attempted += 1
         try:
             if speed > 0:
-                msg.timestamp *= speed  # back to log time (kept by preserve_timestamps buses)
+                msg.timestamp = recorded.popleft()  # back to log time (kept by preserve_timestamps buses)
             bus.send(msg, timeout=send_timeout)
             counts.sent += 1
         except can.CanError:

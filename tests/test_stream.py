@@ -351,3 +351,45 @@ def test_stream_takes_a_can_profile_and_defaults_to_the_bundled_one(capsys):
     assert code == 0 and s["segments"] > 5 and s["frames_lost"] == 0, err
     code, _, err = run(capsys, "stream", "--self-test", "--profile", "tum-i3", "--quiet")
     assert code == 2 and "time-series CSV logs" in err and len(err.strip().splitlines()) == 1
+
+
+def test_paced_playback_goes_on_after_the_log_clock_steps_back(log):
+    """A second recording appended to a log starts its clock again: played at its own spacing, not as a burst."""
+    msgs = list(iter_messages(log))[:300]  # about 6 s of log
+    span = msgs[-1].timestamp - msgs[0].timestamp
+    again = [
+        can.Message(timestamp=m.timestamp - 100.0, arbitration_id=m.arbitration_id, data=m.data) for m in msgs
+    ]
+    stamps = [m.timestamp for m in msgs] + [m.timestamp for m in again]
+    rx = can.Bus(interface="virtual", channel="gbe-play-back", preserve_timestamps=True)
+    tx = can.Bus(interface="virtual", channel="gbe-play-back", preserve_timestamps=True)
+    got = []
+    try:
+        counts = play(tx, iter(msgs + again), speed=10.0)
+        while (m := rx.recv(timeout=0.01)) is not None:
+            got.append(m.timestamp)
+    finally:
+        rx.shutdown()
+        tx.shutdown()
+    assert counts.sent == 600 and got == stamps  # the log's own timestamps go out
+    assert counts.elapsed_s >= 2 * span / 10.0 * 0.9  # both parts paced (one burst took span / 10)
+
+
+def test_gbe_play_of_a_file_with_no_can_frame_is_a_one_line_error(capsys, tmp_path):
+    for name, raw in {"notes.toml": b"a = 1\n[x]\n", "noise.log": bytes(range(256)) * 8}.items():
+        (tmp_path / name).write_bytes(raw)
+        code, _, err = run(capsys, "play", tmp_path / name, "--interface", "virtual", "--channel", "gbe-none")
+        assert code == 2 and "nothing to play" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_gbe_play_says_how_many_lines_it_skipped(capsys, log, tmp_path):
+    import gzip
+
+    lines = gzip.open(log, "rt").read().splitlines()
+    bad = tmp_path / "bad.log"
+    bad.write_text("\n".join(x if k % 100 else "garbage" for k, x in enumerate(lines[:2000])) + "\n")
+    code, s, err = run(
+        capsys, "play", bad, "--interface", "virtual", "--channel", "gbe-bad", "--speed", "0", "--json"
+    )
+    assert code == 0 and s["frames_sent"] == 1980 and s["bad_lines"]["total"] == 20
+    assert "20 lines skipped" in err
