@@ -196,10 +196,13 @@ def summarize(
     """
     sc, tot, online = segmenter.counts, segmenter.totals, tracker.online
     traced = segmenter.trace is not None
-    # a trace-integrated segment updates whether steady or not: the segmenter's reasons are labels then
-    labels = {k: v for k, v in sc.rejected.items() if k != "nonfinite"} if traced else {}
+    # a trace-integrated segment updates whether steady or not: the segmenter's reasons are labels then;
+    # with --unsteady drop they are segments dropped before the estimator (no row, no prediction)
+    dropping = segmenter.config.unsteady == "drop"
+    dropped = {k: v for k, v in sc.rejected.items() if v} if dropping else {}
+    labels = {k: v for k, v in sc.rejected.items() if k != "nonfinite"} if traced and not dropping else {}
     rejected_by = {
-        **{k: v for k, v in sc.rejected.items() if k not in labels},
+        **{k: v for k, v in sc.rejected.items() if k not in labels and k not in dropped},
         **{f"estimator_{k}": v for k, v in online.skipped.items()},
     }
     rejected_by["estimator_rejected"] = tracker.status.get("rejected", 0)
@@ -241,6 +244,7 @@ def summarize(
         {
             "segments_rejected_by": rejected_by,
             "segments_flagged": labels,
+            "segments_dropped": dropped,
             "segments_broken_by_gaps": sc.broken,
             "samples_nonfinite": sc.samples_nonfinite,
             "samples_out_of_range": sc.samples_out_of_range,
@@ -304,9 +308,14 @@ def text_summary(s: dict[str, Any]) -> str:
     lines += [
         f"distance {s['distance_m'] / 1000:.3f} km, net battery energy {s['energy_out_j'] / 3.6e6:.4f} kWh "
         f"(regen {s['regen_j'] / 3.6e6:.4f} kWh)",
-        f"segments {s['segments']} (updated {s['segments_updated']}, rejected {s['segments_rejected']}"
+        (
+            f"segments {s['segments']} (predicted by the frozen prior (--estimator none), none updated"
+            if s.get("estimator") == "none"
+            else f"segments {s['segments']} (updated {s['segments_updated']}, rejected {s['segments_rejected']}"
+        )
         + (f", extrapolated {s['segments_extrapolated']}" if s.get("segments_extrapolated") else "")
         + "".join(f", {v} {k} (a label)" for k, v in (s.get("segments_flagged") or {}).items() if v)
+        + "".join(f", {v} {k} dropped" for k, v in (s.get("segments_dropped") or {}).items() if v)
         + ")",
         "mean |rel error| "
         + ("n/a" if err is None else f"{100 * err:.2f}%")

@@ -301,3 +301,26 @@ def test_python_can_formats_replay_like_candump(capsys, drive, tmp_path):
     assert a["distance_m"] == pytest.approx(b["distance_m"], rel=1e-6)  # ASC keeps fewer timestamp digits
     r = run_json(capsys, asc, "--profile", "gbe-sim", "--checkpoint", tmp_path / "a.ck", "--resume")
     assert r["segments"] == a["segments"]  # a finished checkpoint resumes to the same summary
+
+
+@pytest.mark.parametrize("regressor", ["trace", "mean-speed"])
+def test_dropped_segments_are_counted_as_dropped(capsys, drive, tmp_path, regressor):
+    out = tmp_path / "rows.csv"
+    argv = (drive[1], "--profile", "gbe-sim", "--unsteady", "drop", "--regressor", regressor, "--out", out)
+    s = run_json(capsys, *argv)
+    dropped = sum(s["segments_dropped"].values())
+    assert dropped > 0 and not any(s["segments_flagged"].values())
+    assert s["segments"] == s["segments_updated"] + s["segments_rejected"] + dropped
+    assert len(out.read_text().splitlines()) - 1 == s["segments"] - dropped  # no row for a dropped one
+    code = main(["replay", *map(str, argv[:-2]), "--quiet"])
+    assert code == 0 and f"{dropped} unsteady dropped" in capsys.readouterr().out
+
+
+def test_the_frozen_prior_is_not_said_to_reject_every_segment(capsys, drive):
+    code = main(["replay", str(drive[1]), "--profile", "gbe-sim", "--estimator", "none"])
+    out = capsys.readouterr().out
+    assert (
+        code == 0
+        and "predicted by the frozen prior" in out
+        and "rejected" not in out.split("segments ")[1][:80]
+    )
