@@ -126,7 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     prog = f"gbe {args.command}"
     _configure_logging(args.verbose)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # here, so that a reader that went away is seen below, not at exit
+        return code
+    except BrokenPipeError:  # the output's reader went away (gbe ... | head): nothing to say, as POSIX tools
+        _drop_stdout()
+        return 141
     except GbeError as exc:
         text = one_line(exc)
         if hasattr(args, "allow_extrapolation"):  # the library's keyword, said as this command's option
@@ -159,6 +164,17 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null: what is still buffered for a closed pipe is not flushed at exit (an error)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor (a test's captured stdout)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

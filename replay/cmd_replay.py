@@ -453,6 +453,9 @@ class _Run:
             )
             if self.args.skip_unusable:  # else it is the run's error, at its end
                 warn(self.unusable[-1])
+        elif "corrupt_file" in st.counts:  # a damaged file (a truncated gzip): whatever followed is lost
+            warn(f"{name}: the file is damaged (at line {st.first.get('corrupt_file', ['?'])[0]}): "
+                 f"replayed up to there, the rest is lost; {lost} lines skipped: {kinds}")  # fmt: skip
         elif read is not None:  # a CAN log: of its lines, the frames read and those skipped
             if lost > 0.01 * (read + lost):
                 warn(

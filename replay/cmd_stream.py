@@ -267,8 +267,12 @@ def run(args: argparse.Namespace) -> int:
     stack = ExitStack()
     if args.checkpoint:
         stack.enter_context(RunLock(args.checkpoint, "checkpoint"))
-    producer = _Producer(args, channel) if args.self_test else None
-    bus = open_bus(interface, channel, **({"rx_queue_size": args.rx_queue} if args.self_test else {}))
+    try:  # a bus that does not open (no vcan0) releases the checkpoint's lock: no stray .lock file
+        producer = _Producer(args, channel) if args.self_test else None
+        bus = open_bus(interface, channel, **({"rx_queue_size": args.rx_queue} if args.self_test else {}))
+    except BaseException:
+        stack.close()
+        raise
     since = [0]
 
     def save() -> None:

@@ -301,7 +301,11 @@ def text_summary(s: dict[str, Any]) -> str:
         lines.append(
             f"frames {s['frames']} (decoded {s['frames_decoded']}, unknown id {s['frames_unknown']}), "
             f"bad lines {bad['total']}"
-            + (f" { ({k: v['count'] for k, v in bad['kinds'].items()}) }" if bad["total"] else "")
+            + (
+                " (" + ", ".join(f"{k} {v['count']}" for k, v in bad["kinds"].items()) + ")"
+                if bad["total"]
+                else ""
+            )
         )
     if s.get("profile_auto"):
         lines.append(f"profile {s.get('profile')} (chosen from the logs' header: --profile auto)")

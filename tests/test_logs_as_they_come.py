@@ -152,3 +152,20 @@ def test_a_can_log_that_loses_lines_says_how_many_of_its_lines(capsys, tmp_path)
     log = write(tmp_path / "lossy.log", "\n".join(out) + "\n")
     code, _, err = run(capsys, "replay", log, "--profile", "gbe-sim", "--quiet")
     assert code == 0 and f"300 of {len(out)} lines skipped (2.1%)" in err, err
+
+
+def test_a_damaged_gzip_log_is_said_to_be_damaged(capsys, tmp_path):
+    from pathlib import Path
+
+    import gbe_filters.data
+
+    raw = Path(gbe_filters.data.__file__).with_name("sample_drive.log.gz").read_bytes()
+    cut = tmp_path / "cut.log.gz"
+    cut.write_bytes(raw[: len(raw) // 2])  # a download that stopped half way
+    code, out, err = run(capsys, "replay", cut, "--profile", "gbe-sim")
+    assert code == 0 and "the file is damaged" in err and "the rest is lost" in err
+    assert (
+        "bad lines" in out
+        and "corrupt_file 1" in out
+        and "{" not in out.split("bad lines")[1].splitlines()[0]
+    )

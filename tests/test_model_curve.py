@@ -118,3 +118,22 @@ def test_a_mean_on_a_range_bound_is_inside_it(model):
     assert OnlineModel(model).outside_ranges(seg) == []
     seg.mass_kg = lo - 0.5  # half a kilogram below: outside
     assert OnlineModel(model).outside_ranges(seg) == ["mass_kg"]
+
+
+def test_output_into_a_pipe_closed_early_is_silent(tmp_path):
+    """``gbe model curve ... | head -1``: the reader went away; no error line (exit 141, as POSIX tools)."""
+    import os
+    import subprocess
+    import sys
+
+    speeds = ",".join(str(1 + k / 10) for k in range(3000))  # a table larger than a pipe's buffer
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd(), os.environ.get("PYTHONPATH", "")]))
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gbe_filters.replay", "model", "curve", "gbe_filters/data/default_model.json",
+         "--speeds", speeds],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+    )  # fmt: skip
+    assert p.stdout is not None and p.stdout.readline()
+    p.stdout.close()
+    err = p.stderr.read() if p.stderr is not None else b""
+    assert p.wait(timeout=60) == 141 and err == b"", err

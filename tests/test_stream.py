@@ -393,3 +393,12 @@ def test_gbe_play_says_how_many_lines_it_skipped(capsys, log, tmp_path):
     )
     assert code == 0 and s["frames_sent"] == 1980 and s["bad_lines"]["total"] == 20
     assert "20 lines skipped" in err
+
+
+def test_a_bus_that_does_not_open_leaves_no_lock_file(capsys, tmp_path):
+    ck = tmp_path / "ck.json"
+    code, _, err = run(
+        capsys, "stream", "--interface", "no-such-interface", "--channel", "x", "--checkpoint", ck
+    )
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []  # neither the checkpoint nor its .lock
