@@ -432,7 +432,8 @@ def format_summary(s: dict[str, Any]) -> str:
             f"  ({e['segments_updated']} updates)"
         )
     lines += [
-        f"{'route, first plan':<34}{f['energy_j'] / 1e3:.1f} kJ, {f['time_s']:.0f} s, {f['distance_m'] / 1e3:.2f} km from {f['from_edge']}",
+        f"{'route, first plan':<34}{f['energy_j'] / 1e3:.1f} +- {f['energy_std_j'] / 1e3:.1f} kJ, {f['time_s']:.0f} s, "
+        f"{f['distance_m'] / 1e3:.2f} km from {f['from_edge']}",
         f"{'route, last plan':<34}{last['energy_j'] / 1e3:.1f} +- {last['energy_std_j'] / 1e3:.1f} kJ, {last['time_s']:.0f} s, "
         f"{last['distance_m'] / 1e3:.2f} km from {last['from_edge']} ({s['replans']} plans)",
         f"{'CAN frames':<34}{s['frames_received']} received of {s['frames_sent']} sent, lost {s['frames_lost']}, "
