@@ -389,9 +389,11 @@ class SumoCosim:
             edges = list(cfg.route)
         elif cfg.from_edge is not None:
             for e in (cfg.from_edge, cfg.to_edge):
-                if (
-                    e is None or e not in known or e.startswith(":")
-                ):  # an internal (junction) edge: not a place
+                if e is not None and e.startswith(":") and e in known:
+                    raise SumoNetError(
+                        f"edge {e!r} of {self.net_path.name} is a junction's internal edge: give a road edge"
+                    )
+                if e is None or e not in known:
                     raise SumoNetError(f"unknown edge {e!r} in {self.net_path.name}")
                 if not self._open_to_cars(e):
                     raise SumoNetError(f"edge {e!r} of {self.net_path.name} is not open to passenger cars")

@@ -27,8 +27,8 @@ def _numbers(text: str, each=None) -> list[float]:
         raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
 
 
-speed_kmh = float_between(1e-3, 540.0, "km/h")
-"""A steady speed in km/h (above 0: the model has a 1/v term; at most 150 m/s)."""
+speed_kmh = float_between(1.0, 540.0, "km/h")
+"""A steady speed in km/h (1 .. 540: the model has a 1/v term; at most 150 m/s)."""
 
 
 def _temperatures(text: str) -> list[float]:

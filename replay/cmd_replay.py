@@ -288,7 +288,9 @@ class _Run:
         ]  # CSV rows kept with a corrected speed
         self.unusable: list[str] = []  # files from which nothing usable was read (this run)
         self._decoded = 0
-        self._read = 0  # frames read from the logs so far (the decoder's count at the last file's end)
+        # frames read from the logs so far (the decoder's count at the last file's end); None: not known for
+        # the file in progress (a checkpoint written before the count was kept)
+        self._read: int | None = 0
         self.csv = None if args.out is None else _Csv(args.out)
         self.frames: LogFrames | None = None
         if args.resume:
@@ -345,12 +347,12 @@ class _Run:
                 self.unusable = [str(u) for u in files["unusable"]]
                 self._decoded = int(files["decoded"])
                 if self.pipe.decoder is not None:  # absent before the count of frames read was kept
-                    self._read = int(files.get("read", self.pipe.decoder.stats.frames))
+                    self._read = int(files["read"]) if files.get("read") is not None else None
             elif (
                 self.pipe.decoder is not None
             ):  # an older checkpoint: the frames of this log are not split off
                 self._decoded = self.pipe.decoder.stats.frames_decoded
-                self._read = self.pipe.decoder.stats.frames
+                self._read = None
             if self.csv is not None:
                 self.csv.reopen(ck["csv"], a.checkpoint, self.finished)
 
@@ -422,7 +424,8 @@ class _Run:
         from gbe_filters.drivers.csv_detect import closest_csv_profile
 
         assert self.frames is not None
-        read = self._read_since() if not self.frames.csv else None
+        can = not self.frames.csv
+        read = self._read_since() if can else None
         kept = self.frames.reader.rows if self.frames.csv else self._decoded_since(i)
         self.file_rows[i] = kept
         if self.frames.csv:
@@ -456,20 +459,23 @@ class _Run:
         elif "corrupt_file" in st.counts:  # a damaged file (a truncated gzip): whatever followed is lost
             warn(f"{name}: the file is damaged (at line {st.first.get('corrupt_file', ['?'])[0]}): "
                  f"replayed up to there, the rest is lost; {lost} lines skipped: {kinds}")  # fmt: skip
-        elif read is not None:  # a CAN log: of its lines, the frames read and those skipped
-            if lost > 0.01 * (read + lost):
+        elif can:  # a CAN log: of its lines, the frames read and those skipped
+            if read is None:  # resumed from an older checkpoint: its lines before the resume are not known
+                if lost:
+                    warn(f"{name}: {lost} lines skipped: {kinds}")
+            elif lost > 0.01 * (read + lost):
                 warn(
                     f"{name}: {lost} of {read + lost} lines skipped ({100 * lost / (read + lost):.1f}%): {kinds}"
                 )
         elif lost > 0.01 * (kept + lost):
             warn(f"{name}: {lost} of {kept + lost} rows skipped ({100 * lost / (kept + lost):.1f}%): {kinds}")
 
-    def _read_since(self) -> int:
-        """Frames the decoder was given since the last call (this log's)."""
+    def _read_since(self) -> int | None:
+        """Frames the decoder was given since the last call (this log's); None where that is not known."""
         dec = self.pipe.decoder
         n = dec.stats.frames if dec is not None else 0
         before, self._read = self._read, n
-        return n - before
+        return None if before is None else n - before
 
     def _decoded_since(self, i: int) -> int:
         dec = self.pipe.decoder

@@ -216,12 +216,10 @@ def _summary(
     summary = result.summary if result is not None else {**pipe.summary(), "frames_received": None}
     if producer is not None and result is not None:
         c = producer.counts
-        expected = (
-            c.attempted - c.dropped
-        )  # what reached the bus; --max-frames: what the consumer was to take
-        if max_frames is not None:
-            expected = min(expected, max_frames)
-        lost = max(expected - result.frames_received, 0)
+        expected = c.attempted - c.dropped  # what reached the bus
+        # a consumer that stopped at --max-frames left the rest unread: its loss cannot be counted then
+        cut = max_frames is not None and result.frames_received >= max_frames
+        lost = None if cut else expected - result.frames_received  # < 0: more received than sent, an error
         summary["self_test"] = {
             "frames_attempted": c.attempted,
             "frames_sent": c.sent,
@@ -231,8 +229,8 @@ def _summary(
         }
         # the producer's own counts are exact: they, not an estimate from the frames' periods, are the loss
         summary["frames_lost"] = lost
-        summary["loss_fraction"] = lost / max(expected, 1)
-        summary["loss_method"] = "self-test counts"
+        summary["loss_fraction"] = None if lost is None else lost / max(expected, 1)
+        summary["loss_method"] = "not counted (stopped at --max-frames)" if cut else "self-test counts"
     return summary
 
 
@@ -267,10 +265,13 @@ def run(args: argparse.Namespace) -> int:
     stack = ExitStack()
     if args.checkpoint:
         stack.enter_context(RunLock(args.checkpoint, "checkpoint"))
+    producer: _Producer | None = None
     try:  # a bus that does not open (no vcan0) releases the checkpoint's lock: no stray .lock file
         producer = _Producer(args, channel) if args.self_test else None
         bus = open_bus(interface, channel, **({"rx_queue_size": args.rx_queue} if args.self_test else {}))
     except BaseException:
+        if producer is not None:  # its bus is open, its thread not started
+            producer.tx.shutdown()
         stack.close()
         raise
     since = [0]
@@ -334,7 +335,9 @@ def run(args: argparse.Namespace) -> int:
     if result is not None and result.failure is not None:
         where = f"; state saved to {args.checkpoint}" if args.checkpoint else ""
         raise BusError(result.failure + where)
-    if "self_test" in summary and summary["self_test"]["frames_lost"] != 0:
-        print(f"gbe stream: self-test lost {summary['self_test']['frames_lost']} frames", file=sys.stderr)
+    lost_st = summary["self_test"]["frames_lost"] if "self_test" in summary else None
+    if lost_st is not None and lost_st != 0:
+        what = f"lost {lost_st}" if lost_st > 0 else f"received {-lost_st} more than were sent"
+        print(f"gbe stream: self-test {what} frames", file=sys.stderr)
         return 1
     return 0

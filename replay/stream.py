@@ -69,12 +69,14 @@ UDP_RCVBUF = 32 << 20
 PERIOD_SAMPLES = 32
 """Intervals per frame id from which its period is estimated."""
 REGULAR_FRACTION = 0.75
-"""An id counts losses only if at least this share of its first intervals lie within 25 % of its period: a
-periodic broadcast.  Request/response and event frames (a diagnostic id's ISO-TP bursts, 1 ms apart, then
-pauses of seconds) have no period, and counting their pauses as losses reported half of the shared Leaf ZE1
-logs' frames lost on a loss-free bus."""
+"""An id counts losses only if at least this share of its first intervals lie within a quarter period of a
+whole number of periods (one period, or several with frames lost between): a periodic broadcast.  Event
+frames, whose intervals are anything, have no period."""
 MAX_PERIODS_LOST = 10
-"""An interval of more than this many periods is a pause of the source (or of the id), not lost frames."""
+"""For an id whose first intervals already pause (one longer than this many periods: a diagnostic tool's
+request/response id, ISO-TP bursts 1 ms apart, then seconds of nothing), a longer interval is a pause, not
+lost frames.  Counting those pauses reported half of a loss-free replay of the shared Leaf ZE1 logs lost.
+For the other ids every interval up to ``gap_s`` counts, so a burst of loss is counted whole."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -149,13 +151,15 @@ class LossCounter:
     """Frames lost on the way, counted per frame id against that id's own period.
 
     Each id's period is estimated from its first :data:`PERIOD_SAMPLES`
-    intervals (the median of those within 1.5x the shortest, so losses among
-    them do not bias it); after that an interval of ``k`` periods (rounded)
+    intervals (the median of those within 1.5x their 10th percentile, so losses
+    among them do not bias it); after that an interval of ``k`` periods (rounded)
     means ``k - 1`` frames of that id were lost.  Intervals up to then are
     kept and judged once the period is known.  Only periodic ids count (at
     least :data:`REGULAR_FRACTION` of those first intervals within 25 % of the
-    period); an interval of more than :data:`MAX_PERIODS_LOST` periods or longer
-    than ``gap_s`` is a pause (not losses); non-increasing times are ignored.
+    period, or a whole number of periods); an interval longer than ``gap_s`` is
+    a pause (not losses), and so is one of more than :data:`MAX_PERIODS_LOST`
+    periods of an id that paused so among its first intervals; non-increasing
+    times are ignored.
     Meaningful only on the frames' own timestamps.
     """
 
@@ -166,15 +170,17 @@ class LossCounter:
         self.lost = 0
         self.last: dict[int, float] = {}
         self.period: dict[int, float] = {}  # periodic ids (their losses are counted)
+        self.pausing: set[int] = set()  # periodic ids that pause (a longer interval is no loss)
         self.aperiodic: set[int] = set()
         self.early: dict[int, list[float]] = {}
         self._np = np
 
-    def _count(self, dt, period: float) -> int:
+    def _count(self, dt, period: float, pausing: bool) -> int:
         np = self._np
         dt = dt[(dt > 0) & (dt <= self.gap_s)]
         k = np.rint(dt / period)
-        k = k[k <= MAX_PERIODS_LOST]  # longer: the id paused
+        if pausing:
+            k = k[k <= MAX_PERIODS_LOST]  # longer: the id paused, as it does
         return int(np.sum(np.maximum(k - 1, 0)))
 
     def add(self, t, key) -> None:
@@ -190,7 +196,7 @@ class LossCounter:
             dt = np.diff(tk) if prev is None else np.diff(np.concatenate([[prev], tk]))
             self.last[k] = float(tk[-1])
             if k in self.period:
-                self.lost += self._count(dt, self.period[k])
+                self.lost += self._count(dt, self.period[k], k in self.pausing)
                 continue
             if k in self.aperiodic:
                 continue
@@ -198,13 +204,18 @@ class LossCounter:
             early.extend(float(x) for x in dt if 0 < x <= self.gap_s)
             if len(early) >= PERIOD_SAMPLES:
                 e = np.array(early)
-                period = float(np.median(e[e <= 1.5 * e.min()]))
+                # the median of the intervals up to 1.5x a short one: a whole period even with most frames lost;
+                # the 10th percentile, not the shortest, so that one odd interval (a clock step) does not set it
+                period = float(np.median(e[e <= 1.5 * np.percentile(e, 10)]))
                 del self.early[k]
-                if np.mean(np.abs(e / period - 1.0) <= 0.25) < REGULAR_FRACTION:
+                n = e / period
+                if np.mean(np.abs(n - np.rint(n)) <= 0.25) < REGULAR_FRACTION:
                     self.aperiodic.add(k)
                     continue
                 self.period[k] = period
-                self.lost += self._count(e, period)
+                if np.any(n > MAX_PERIODS_LOST):
+                    self.pausing.add(k)
+                self.lost += self._count(e, period, k in self.pausing)
 
 
 class _Batcher:

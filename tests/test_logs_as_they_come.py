@@ -169,3 +169,30 @@ def test_a_damaged_gzip_log_is_said_to_be_damaged(capsys, tmp_path):
         and "corrupt_file 1" in out
         and "{" not in out.split("bad lines")[1].splitlines()[0]
     )
+
+
+def test_a_resume_from_a_checkpoint_without_the_line_count_does_not_guess_a_share(capsys, tmp_path):
+    """A checkpoint written before the count of lines read was kept: the log in progress's skipped lines are
+    said without a share of its lines (its lines before the resume are not known)."""
+    import gzip
+    from pathlib import Path
+
+    import gbe_filters.data
+    from gbe_filters.replay.checkpoint import load_checkpoint, save_checkpoint
+
+    lines = (
+        gzip.open(Path(gbe_filters.data.__file__).with_name("sample_drive.log.gz"), "rt").read().splitlines()
+    )
+    a = write(tmp_path / "a.log", "\n".join(lines[: len(lines) // 2]) + "\n")
+    b = write(tmp_path / "b.log", "\n".join(x if k % 44 else "garbage" for k, x in enumerate(lines)) + "\n")
+    ck = tmp_path / "ck.json"
+    argv = ("replay", a, b, "--profile", "gbe-sim", "--checkpoint", ck, "--checkpoint-every", "1", "--json")
+    code, whole, err = run(capsys, *argv)
+    assert code == 0 and "300 of 13200 lines skipped (2.3%)" in err
+    state = load_checkpoint(str(ck) + ".prev")  # the one before the last: inside b.log
+    assert state["position"]["file"] == 1 and state["position"]["reader"] is not None
+    state["files"].pop("read")
+    save_checkpoint(ck, state)
+    code, again, err = run(capsys, *argv, "--resume")
+    assert code == 0 and "300 lines skipped" in err and "%" not in err
+    assert json.loads(again)["theta"] == json.loads(whole)["theta"]

@@ -93,6 +93,31 @@ def test_the_loss_count_skips_ids_without_a_period():
     assert jittery.lost == 0 and 0x79B in jittery.aperiodic
 
 
+def test_the_loss_count_holds_for_heavy_loss_from_the_start_and_for_bursts():
+    import numpy as np
+
+    from gbe_filters.replay.stream import LossCounter
+
+    rng = np.random.default_rng(9)
+    ts = [np.arange(0.0, 60.0, p) + rng.uniform(0, p) for p in (0.01, 0.02, 0.05, 0.1)]
+    t = np.concatenate(ts)
+    key = np.concatenate([np.full(len(x), 0x100 + i) for i, x in enumerate(ts)])
+    order = np.argsort(t, kind="stable")
+    t, key = t[order], key[order]
+    for keep in (
+        rng.random(len(t)) > 0.3,  # 30 % lost, from the first frame on
+        ~((t >= 30.0) & (t < 31.0)),  # one second of nothing: 100 periods of the 10 ms id
+    ):
+        lc = LossCounter()
+        for chunk in np.array_split(np.flatnonzero(keep), 11):
+            lc.add(t[chunk], key[chunk])
+        true = int(np.count_nonzero(~keep))
+        assert abs(lc.lost - true) <= 0.01 * true + 4, (
+            lc.lost,
+            true,
+        )  # only the ids' very last frames unseen
+
+
 def test_the_self_test_reports_its_own_exact_loss_counts(capsys, log, tmp_path):
     bursty = _with_diagnostic_bursts(log, tmp_path / "bursty.log")
     base = ("stream", "--self-test", "--log", bursty, "--profile", "gbe-sim", "--json", "--quiet")
@@ -100,8 +125,9 @@ def test_the_self_test_reports_its_own_exact_loss_counts(capsys, log, tmp_path):
     assert code == 0 and "lost" not in err, err
     assert s["self_test"]["frames_lost"] == s["frames_lost"] == 0 and s["loss_fraction"] == 0.0
     assert s["loss_method"] == "self-test counts"
-    code, s, err = run(capsys, *base, "--max-frames", "5000")  # frames not taken are not lost
-    assert code == 0 and s["frames_received"] == 5000 and s["frames_lost"] == 0, err
+    code, s, err = run(capsys, *base, "--max-frames", "5000")  # frames not taken are not lost: not counted
+    assert code == 0 and s["frames_received"] == 5000 and s["frames_lost"] is None, err
+    assert s["self_test"]["frames_lost"] is None and s["loss_method"].startswith("not counted")
 
 
 def test_burst_into_a_small_queue_counts_every_drop(capsys, log):

@@ -304,7 +304,7 @@ def test_an_edge_no_car_may_use_is_a_one_line_error(tmp_path):
     ):
         with pytest.raises(SumoNetError, match="'a0b0' .*not open to passenger cars"):
             SumoCosim(SumoConfig(net=net, **kwargs)).start()
-    with pytest.raises(SumoNetError, match="unknown edge ':b0_5'"):  # an internal (junction) edge
+    with pytest.raises(SumoNetError, match="':b0_5' .*a junction's internal edge"):
         SumoCosim(SumoConfig(net=net, from_edge=":b0_5", to_edge="d0e0")).start()
 
 
