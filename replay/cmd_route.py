@@ -189,7 +189,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=count_between(0, 1000),
         default=0,
         metavar="N",
-        help="also report N energy-time trade-off points",
+        help="also report up to N energy-time trade-off points (a sweep of N time prices; dominated points and "
+        "repeats left out; listed in the text and in --json's pareto_front)",
     )
     p.add_argument("--closed-loop", action="store_true", help="drive both routes in SUMO (physics plant)")
     p.add_argument("--plot", metavar="FILE", help="write a PNG of the routes")
@@ -576,7 +577,15 @@ def _print(out: dict) -> None:
         b = out["budget"]
         print(
             f"budget   {b['budget_s']:.0f} s ({'binding' if b['budget_binding'] else 'not binding'}): "
-            f"at most {b['gap_upper_bound_j']:.1f} J ({b['gap_upper_bound_pct']:.3f} %) above the optimum"
+            + (
+                f"at most {b['gap_upper_bound_j']:.1f} J ({b['gap_upper_bound_pct']:.3f} %) above the optimum"
+                if b["gap_upper_bound_j"] is not None
+                else "no optimality bound (a lossy drivetrain's speed changes couple the segments)"
+            )
+        )
+    for i, p in enumerate(out.get("pareto_front", [])):
+        print(
+            f"pareto-{i + 1:<3}{p['energy_j'] / 1e3:9.1f} kJ  {p['time_s']:7.0f} s  (time price {p['mu_j_per_s']:.3g} J/s)"
         )
     for k, r in out.get("closed_loop", {}).items():
         print(

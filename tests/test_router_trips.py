@@ -349,3 +349,39 @@ def test_a_lossy_drivetrain_gets_the_path_speeds_that_cost_least_together():
     assert route.energy_j == pytest.approx(along, rel=1e-12)
     lossless = physics_router(net)
     assert lossless.chain_speeds(path) is None  # v* is then the optimum: nothing couples the segments
+
+
+def test_a_lossy_drivetrain_keeps_its_chosen_speeds_under_a_budget_and_on_the_front():
+    """The budget, the Pareto front and the comparison drive a route at speeds chosen together, as route() does;
+    no Lagrangian bound is claimed for them (it prices the speed changes per segment)."""
+    net = two_way(
+        [(0, 0), (400, 0), (700, 0), (1500, 0)],
+        [(0, 1, 13.9), (1, 2, 8.3), (2, 3, 22.2)],
+        node_z=[0.0, -30.0, -30.0, -10.0],
+    )
+    lossy = Router(
+        net,
+        physics_model(),
+        Environment(),
+        regen=RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0),
+    )
+    free = lossy.route("0-1", "2-3")
+    fastest = lossy.fastest_time("0-1", "2-3")
+    budget = 0.5 * (free.time_s + fastest)
+    res = lossy.route_with_budget("0-1", "2-3", budget)
+    assert res.route.time_s <= budget * (1 + 1e-9) and res.route.energy_j > free.energy_j
+    assert res.lower_bound_j is None and res.gap_j is None and res.to_dict()["gap_meaning"].startswith("none")
+    from gbe_filters.router.budget import route_speeds_for_budget
+
+    v, vi, mu = route_speeds_for_budget(lossy, res.route.index, budget)
+    assert lossy.score(res.route.index, v, internal_speeds=vi).energy_j == pytest.approx(res.route.energy_j)
+    v_own, vi_own, _ = lossy.priced_speeds(res.route.index, mu)  # the per-segment speeds at that price
+    own = lossy.score(res.route.index, v_own, internal_speeds=vi_own)
+    assert res.route.energy_j + mu * res.route.time_s <= own.energy_j + mu * own.time_s + 1e-6 * abs(
+        own.energy_j
+    )
+    front = lossy.pareto_front("0-1", "2-3", n_points=12)
+    assert front[-1].energy_j == pytest.approx(free.energy_j)  # the energy-optimal plan ends the front
+    cmp = lossy.compare("0-1", "2-3")
+    if cmp.simple.edges == cmp.greybox.edges:  # the same road at eco speeds is the eco plan
+        assert cmp.simple_at_eco_speeds.energy_j == pytest.approx(cmp.greybox.energy_j)

@@ -36,7 +36,12 @@ Lagrangian sweep on the simple model's energy + mu x time at the limits,
 else it is marked over budget.
 
 :func:`pareto_front` sweeps mu and returns the supported energy-time
-trade-off points.
+trade-off points (at most as many as prices swept: dominated points and the same plan met again
+are left out).
+
+With a lossy drivetrain the speeds of every candidate route are chosen together
+(:meth:`~gbe_filters.router.router.Router.path_speeds`), and no bound is reported: the search prices each
+arc's speed changes at its own segments' speeds, a relaxation of nothing the chained plan solves.
 """
 
 from __future__ import annotations
@@ -55,8 +60,12 @@ if TYPE_CHECKING:  # pragma: no cover
 
 GAP_MEANING = (
     "upper bound: the route's energy exceeds the optimum under the budget by at most this (energy - Lagrangian "
-    "lower bound); with a lossy drivetrain the arcs' speed-change energy is priced at the unbudgeted "
-    "speeds, which makes the bound approximate"
+    "lower bound)"
+)
+NO_GAP_MEANING = (
+    "none: with a lossy drivetrain the speed changes couple the segments (the route's speeds are chosen "
+    "together, Router.chain_speeds), so the search's Lagrangian relaxation, which prices them per segment, "
+    "bounds nothing"
 )
 BINDING_RTOL = 1e-6
 
@@ -68,9 +77,9 @@ class BudgetResult:
     route: Route
     budget_s: float
     mu_j_per_s: float
-    lower_bound_j: float
-    gap_j: float
-    gap_pct: float
+    lower_bound_j: float | None  # None: no bound (a lossy drivetrain)
+    gap_j: float | None
+    gap_pct: float | None
     fastest_time_s: float
     iterations: int
     candidates: int
@@ -89,7 +98,7 @@ class BudgetResult:
             "lower_bound_j": self.lower_bound_j,
             "gap_upper_bound_j": self.gap_j,
             "gap_upper_bound_pct": self.gap_pct,
-            "gap_meaning": GAP_MEANING,
+            "gap_meaning": GAP_MEANING if self.gap_j is not None else NO_GAP_MEANING,
             "fastest_time_s": self.fastest_time_s,
             "unconstrained_optimum_within_budget": self.unconstrained,
             "budget_binding": self.binding,
@@ -134,12 +143,12 @@ def route_speeds_for_budget(
     """
     if router.path_time(path, router.fastest_segment_times()) > budget_s * (1 + 1e-12):
         return None
-    v, vi, tt = router.priced_speeds(path, 0.0)
+    v, vi, tt = router.path_speeds(path, 0.0)
     if tt <= budget_s:
         return v, vi, 0.0
     lo, hi = 0.0, 1.0
     while True:
-        v, vi, tt = router.priced_speeds(path, hi)
+        v, vi, tt = router.path_speeds(path, hi)
         if tt <= budget_s or hi > 1e12:
             break
         lo, hi = hi, hi * 4.0
@@ -150,7 +159,7 @@ def route_speeds_for_budget(
     best = (v, vi)
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        v, vi, tt = router.priced_speeds(path, mid)
+        v, vi, tt = router.path_speeds(path, mid)
         if tt <= budget_s:
             hi, best = mid, (v, vi)
         else:
@@ -196,6 +205,8 @@ def solve_budget(
     t_min = _check_budget(router, s, t, budget_s)
     base = router.route(s, t)
     if base.time_s <= budget_s:
+        if router.costs.train is not None:  # a lossy drivetrain: the route's own plan, no certificate
+            return BudgetResult(base, budget_s, 0.0, None, None, None, t_min, 0, 1, True)
         return BudgetResult(base, budget_s, 0.0, base.energy_j, 0.0, 0.0, t_min, 0, 1, True)
     lower = base.energy_j  # g(0) = unconstrained optimum
     paths: dict[tuple[int, ...], np.ndarray] = {tuple(base.index): base.index}
@@ -205,7 +216,7 @@ def solve_budget(
         path, lag = router.priced_path(s, t, mu)
         lower = max(lower, lag - mu * budget_s)
         paths.setdefault(tuple(path), path)
-        return router.priced_speeds(path, mu)[2]
+        return router.path_speeds(path, mu)[2]
 
     mu, it = _bisect_price(probe, budget_s, max(1.0, abs(base.energy_j) / base.time_s), max_iter, rel_tol)
     fast = router.fastest_path(s, t)
@@ -219,15 +230,21 @@ def solve_budget(
         if best is None or cand.energy_j < best.energy_j:
             best = cand
     assert best is not None  # the fastest route at the upper bounds is always feasible
-    gap = max(best.energy_j - lower, 0.0)
-    basis = best.non_gravity_energy_j
+    if router.costs.train is not None:  # a lossy drivetrain: no certificate (NO_GAP_MEANING)
+        bound: float | None = None
+        gap: float | None = None
+        pct: float | None = None
+    else:
+        bound, gap = lower, max(best.energy_j - lower, 0.0)
+        basis = best.non_gravity_energy_j
+        pct = 100.0 * gap / basis if basis > 0 else 0.0
     return BudgetResult(
         best,
         budget_s,
         mu,
-        lower,
+        bound,
         gap,
-        100.0 * gap / basis if basis > 0 else 0.0,
+        pct,
         t_min,
         it,
         len(paths),
@@ -284,15 +301,23 @@ def pareto_front(router: Router, s: int, t: int, n_points: int = 25) -> list[Par
     base = router.route(s, t)
     mu0 = max(1.0, abs(base.energy_j) / base.time_s)
     mus = np.concatenate([[0.0], mu0 * np.geomspace(1e-3, 1e4, max(int(n_points) - 1, 1))])
-    pts = []
+    pts = [ParetoPoint(0.0, base.time_s, base.energy_j, base.edges, base)]  # the energy-optimal plan itself
     for mu in mus:
         path, _ = router.priced_path(s, t, float(mu))
-        v, vi, _ = router.priced_speeds(path, float(mu))
+        v, vi, _ = router.path_speeds(path, float(mu))
         r = router.score(path, v, internal_speeds=vi)
         pts.append(ParetoPoint(float(mu), r.time_s, r.energy_j, r.edges, r))
     pts.sort(key=lambda p: (p.time_s, p.energy_j))
     front: list[ParetoPoint] = []
-    for p in pts:
+    for p in pts:  # non-dominated
         if not front or p.energy_j < front[-1].energy_j - 1e-9 * abs(front[-1].energy_j):
             front.append(p)
-    return front
+    # the same plan met again (within 1 s or 0.1 % of time and 0.1 % of energy of the next point): the next,
+    # slower and thriftier, is kept, so the energy-optimal plan stays the front's end
+    return [
+        p
+        for p, q in zip(front, [*front[1:], None], strict=True)
+        if q is None
+        or q.time_s - p.time_s > max(1.0, 1e-3 * q.time_s)
+        or p.energy_j - q.energy_j > 1e-3 * abs(q.energy_j)
+    ]

@@ -735,22 +735,29 @@ class Router:
         """
         s, t = self._ends(origin, destination)
         path = dijkstra_path(self.network, self.energy_weights(), s, t)
-        best = self.score(path, label="greybox")
-        chained = self.chain_speeds(path)
-        if chained is not None:  # a lossy drivetrain: the path's speeds chosen together, if that costs less
-            along = self.score(path, chained[0], label="greybox", internal_speeds=chained[1])
-            best = along if along.energy_j < best.energy_j else best
-        return self._at(best, depart_s)
+        return self._at(self._eco(path, "greybox"), depart_s)
 
-    def chain_speeds(self, path: np.ndarray, k: int = CHAIN_SPEEDS) -> tuple[np.ndarray, np.ndarray] | None:
-        """Edge and internal-lane speeds of ``path`` that minimise its energy with the speed changes counted.
+    def _eco(self, path: np.ndarray, label: str) -> Route:
+        """``path`` at its least-energy speeds: v*, or with a lossy drivetrain :meth:`chain_speeds`."""
+        chained = self.chain_speeds(path)
+        if chained is None:
+            return self.score(path, label=label)
+        return self.score(path, chained[0], label=label, internal_speeds=chained[1])
+
+    def chain_speeds(
+        self, path: np.ndarray, k: int = CHAIN_SPEEDS, mu: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Edge and internal-lane speeds of ``path`` that minimise its energy (+ ``mu`` x its time, J/s) with the
+        speed changes counted.
 
         The per-segment optimum v* ignores what changing speed between segments costs a lossy drivetrain
         (:mod:`.kinetic`), so alternating speeds can cost more than holding one.  Here the speeds are chosen
         together by dynamic programming along the path (Viterbi): on each segment one of ``k`` speeds over
-        its [lo, hi] or its v*; per arc the internal lane's speed is minimised for each pair of edge speeds
-        (its steady energy plus :func:`~gbe_filters.router.kinetic.arc_kinetic_j`), with the start from rest
-        and the stop at the end.  None for a lossless drivetrain (v* is then optimal) or a one-edge path.
+        its [lo, hi] or its per-segment optimum at ``mu``; per arc the internal lane's speed is minimised for
+        each pair of edge speeds (its steady energy plus :func:`~gbe_filters.router.kinetic.arc_kinetic_j`),
+        with the start from rest and the stop at the end.  The per-segment speeds are among the candidates,
+        so the result never costs more than they do.  None for a lossless drivetrain (the per-segment speeds
+        are then optimal) or a one-edge path.
         """
         from gbe_filters.router.kinetic import arc_kinetic_j, end_kinetic_j, start_kinetic_j
 
@@ -762,14 +769,23 @@ class Router:
         arcs = net.arc_index(idx[:-1], idx[1:])
         lanes = n + arcs
 
-        def grid(seg: np.ndarray) -> np.ndarray:
+        mu = float(mu)
+        own = c.priced(mu, np.concatenate([idx, lanes]))[0]  # each segment's own optimum at this price
+
+        def grid(seg: np.ndarray, v_own: np.ndarray) -> np.ndarray:
             lo, hi = c.seg_lo_ms[seg], c.seg_hi_ms[seg]
             g = lo[:, None] + np.linspace(0.0, 1.0, k)[None, :] * (hi - lo)[:, None]
-            return np.concatenate([g, c.seg_speed_ms[seg][:, None]], axis=1)  # and v*
+            return np.concatenate([g, v_own[:, None]], axis=1)
 
-        ve, vl = grid(idx), grid(lanes)
-        ce = c.energy_at(ve.ravel(), np.repeat(idx, ve.shape[1])).reshape(ve.shape)
-        cl = c.energy_at(vl.ravel(), np.repeat(lanes, vl.shape[1])).reshape(vl.shape)
+        def objective(v: np.ndarray, seg: np.ndarray) -> np.ndarray:  # energy + mu x time per candidate
+            rows = np.repeat(seg, v.shape[1])
+            out = c.energy_at(v.ravel(), rows)
+            if mu:
+                out = out + mu * c.time_at(v.ravel(), rows)
+            return out.reshape(v.shape)
+
+        ve, vl = grid(idx, own[: idx.size]), grid(lanes, own[idx.size :])
+        ce, cl = objective(ve, idx), objective(vl, lanes)
         j = cast(dict, c.junctions)
         train, mass = c.train, c.mass_kg
         cost = ce[0] + np.array([start_kinetic_j(train, mass, float(v)) for v in ve[0]])
@@ -805,6 +821,17 @@ class Router:
             ie[a] = back_edge[a][ie[a + 1]]
         r = np.arange(idx.size)
         return ve[r, ie], vl[np.arange(arcs.size), il]
+
+    def path_speeds(self, path: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Edge speeds, internal-lane speeds and time of ``path`` at time price ``mu``: the per-segment optimum
+        (:meth:`priced_speeds`), or with a lossy drivetrain the speeds chosen together (:meth:`chain_speeds`)."""
+        chained = self.chain_speeds(path, mu=mu)
+        if chained is None:
+            return self.priced_speeds(path, mu)
+        n = self.network.n_edges
+        arcs = self.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
+        seg = np.concatenate([path, n + arcs])
+        return chained[0], chained[1], float(self.costs.time_at(np.concatenate(chained), seg).sum())
 
     def _at(self, route: Route, depart_s: float | None) -> Route:
         return route if depart_s is None else self.timed(route, depart_s)
@@ -881,7 +908,7 @@ class Router:
         """
         gb = self.route(origin, destination, depart_s)
         simple = self.simple_route(origin, destination, mode, depart_s)
-        eco = self._at(self.score(simple.index, label="simple-route-eco-speeds"), depart_s)
+        eco = self._at(self._eco(simple.index, "simple-route-eco-speeds"), depart_s)
         return Comparison(gb, simple, eco, saving_pct(simple, gb))
 
     def route_with_budget(
