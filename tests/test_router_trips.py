@@ -308,22 +308,23 @@ def test_a_vehicle_models_router_takes_its_regeneration_link():
     assert r.regen == leaf.regen
 
 
-def test_a_lossy_drivetrain_gets_the_path_speeds_that_cost_least_together():
-    """Per-segment v* ignores the speed changes between segments; the route's speeds are chosen together
-    (Router.chain_speeds): exactly the best of every combination of the grid's speeds, never more than v*."""
-    import itertools
-
+def _lossy_line() -> tuple[Network, Router]:
+    """Three streets (down, level, up; three speed limits) and a router with a lossy regeneration link."""
     net = two_way(
         [(0, 0), (400, 0), (700, 0), (1500, 0)],
         [(0, 1, 13.9), (1, 2, 8.3), (2, 3, 22.2)],
         node_z=[0.0, -30.0, -30.0, -10.0],
     )
-    lossy = Router(
-        net,
-        physics_model(),
-        Environment(),
-        regen=RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0),
-    )
+    regen = RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0)
+    return net, Router(net, physics_model(), Environment(), regen=regen)
+
+
+def test_a_lossy_drivetrain_gets_the_path_speeds_that_cost_least_together():
+    """Per-segment v* ignores the speed changes between segments; the route's speeds are chosen together
+    (Router.chain_speeds): exactly the best of every combination of the grid's speeds, never more than v*."""
+    import itertools
+
+    net, lossy = _lossy_line()
     path = np.array([net.index(e) for e in ("0-1", "1-2", "2-3")])
     k = 3
     ve, vl = lossy.chain_speeds(path, k=k)
@@ -354,17 +355,7 @@ def test_a_lossy_drivetrain_gets_the_path_speeds_that_cost_least_together():
 def test_a_lossy_drivetrain_keeps_its_chosen_speeds_under_a_budget_and_on_the_front():
     """The budget, the Pareto front and the comparison drive a route at speeds chosen together, as route() does;
     no Lagrangian bound is claimed for them (it prices the speed changes per segment)."""
-    net = two_way(
-        [(0, 0), (400, 0), (700, 0), (1500, 0)],
-        [(0, 1, 13.9), (1, 2, 8.3), (2, 3, 22.2)],
-        node_z=[0.0, -30.0, -30.0, -10.0],
-    )
-    lossy = Router(
-        net,
-        physics_model(),
-        Environment(),
-        regen=RegenLimits(efficiency=0.6, max_power_w=20e3, cutoff_speed_ms=2.0),
-    )
+    net, lossy = _lossy_line()
     free = lossy.route("0-1", "2-3")
     fastest = lossy.fastest_time("0-1", "2-3")
     budget = 0.5 * (free.time_s + fastest)
