@@ -157,6 +157,8 @@ def route_speeds_for_budget(
         arcs = router.network.arc_index(path[:-1], path[1:]) if path.size > 1 else np.zeros(0, dtype=np.int64)
         return router.costs.seg_hi_ms[path].copy(), router.costs.seg_hi_ms[n + arcs].copy(), hi
     best = (v, vi)
+    # speeds chosen together on a grid (a lossy drivetrain) move in steps: a price to 1e-4 is as good as any
+    tol = 1e-10 if router.costs.train is None else 1e-4
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
         v, vi, tt = router.path_speeds(path, mid)
@@ -164,7 +166,7 @@ def route_speeds_for_budget(
             hi, best = mid, (v, vi)
         else:
             lo = mid
-        if hi - lo <= 1e-10 * hi:
+        if hi - lo <= tol * hi:
             break
     return best[0], best[1], hi
 
