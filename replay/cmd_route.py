@@ -393,6 +393,12 @@ def _query(args, network, model, source, origin, destination, *, budget_s, depar
         if depart_s is not None:  # the budget was planned with expected waits; this departure's times
             out["budget"]["meets_budget_at_departure"] = bool(best.time_s <= budget_s)
             out["simple_route"]["meets_budget_at_departure"] = bool(simple.time_s <= budget_s)
+            # its binding, bound and gap are the expected-wait plan's (budget.route), not this drive's
+            out["budget"]["planned_time_s"] = budget.route.time_s
+            out["budget"]["planned_energy_j"] = budget.route.energy_j
+            out["budget"]["bound_of"] = (
+                "the plan with the lights' expected waits (planned_time_s, planned_energy_j)"
+            )
         routes = {"budget": best, "eco": cmp.greybox, **{k: v for k, v in routes.items() if k != "eco"}}
     if args.pareto > 0:
         front = router.pareto_front(o, d, args.pareto)
@@ -575,6 +581,14 @@ def _print(out: dict) -> None:
         print(f"note: {len(out['edges_below_model_speed'])} edges have limits below the model's 5 m/s floor")
     if "budget" in out:
         b = out["budget"]
+        timed = (
+            f"; planned with the lights' expected waits ({b['planned_time_s']:.0f} s, "
+            f"{b['planned_energy_j'] / 1e3:.1f} kJ), at the departure "
+            + ("within" if b["meets_budget_at_departure"] else "over")
+            + " the budget"
+            if "planned_time_s" in b
+            else ""
+        )
         print(
             f"budget   {b['budget_s']:.0f} s ({'binding' if b['budget_binding'] else 'not binding'}): "
             + (
@@ -582,6 +596,7 @@ def _print(out: dict) -> None:
                 if b["gap_upper_bound_j"] is not None
                 else "no optimality bound (a lossy drivetrain's speed changes couple the segments)"
             )
+            + timed
         )
     for i, p in enumerate(out.get("pareto_front", [])):
         print(

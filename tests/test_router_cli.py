@@ -89,3 +89,19 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
     assert rc == 2
     assert out == ""
     assert message in err and err.count("\n") == 1
+
+
+def test_a_budget_with_a_departure_says_its_bound_is_the_expected_wait_plans(capsys):
+    rc, out, _ = _run(capsys, "--from", "f0f1", "--to", "f3f4", "--json")
+    free = json.loads(out)
+    rc, out, _ = _run(capsys, "--from", "f0f1", "--to", "f3f4", "--time-budget", str(0.9 * free["time_s"]),
+                      "--depart", "0", "--json")  # fmt: skip
+    assert rc == 0
+    d = json.loads(out)
+    b = d["budget"]
+    assert b["planned_time_s"] <= 0.9 * free["time_s"] * (1 + 1e-9) and "expected waits" in b["bound_of"]
+    assert b["lower_bound_j"] <= b["planned_energy_j"] * (1 + 1e-9)  # a bound on the plan it was made for
+    assert b["meets_budget_at_departure"] == (d["time_s"] <= 0.9 * free["time_s"])
+    rc, out, _ = _run(capsys, "--from", "f0f1", "--to", "f3f4", "--time-budget", str(0.9 * free["time_s"]),
+                      "--depart", "0")  # fmt: skip
+    assert rc == 0 and "planned with the lights' expected waits" in out
