@@ -127,7 +127,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--local-radius",
-        type=distance_m,
+        type=float_between(1e-3, 1e7, "m"),
         metavar="M",
         help="apply temp/wind only within M metres of the origin edge (paper: 2000); defaults elsewhere",
     )
@@ -302,6 +302,9 @@ def _router(args: argparse.Namespace, network, model, origin):
     }
     given = {k: v for k, v in given.items() if v is not None}
     regen = dataclasses.replace(model.regen, **given) if given else None  # None: the model's own link
+    lo_f, hi_f = args.speed_range
+    if lo_f > hi_f:
+        raise CommandError(f"--speed-range LO HI: LO must not exceed HI, got {lo_f:g} {hi_f:g}")
     kw = {
         "speed_fraction": tuple(args.speed_range),
         "allow_extrapolation": args.allow_extrapolation,

@@ -80,6 +80,7 @@ def test_closed_loop_drives_both_routes_in_sumo(capsys):
         (("--wind-from", "sideways", "--wind", "3"), "wind direction"),
         (("--temp", "70"), "Table IV"),
         (("--temp", "70"), "pass --allow-extrapolation to evaluate anyway"),  # the option, not the keyword
+        (("--speed-range", "1", "0.5"), "--speed-range LO HI: LO must not exceed HI"),
         (("--net", "missing.net.xml", "--from", "a", "--to", "b"), "no such network file"),
         (("--model", "missing.json"), "cannot read model file"),
     ],
@@ -105,3 +106,9 @@ def test_a_budget_with_a_departure_says_its_bound_is_the_expected_wait_plans(cap
     rc, out, _ = _run(capsys, "--from", "f0f1", "--to", "f3f4", "--time-budget", str(0.9 * free["time_s"]),
                       "--depart", "0")  # fmt: skip
     assert rc == 0 and "planned with the lights' expected waits" in out
+
+
+def test_a_local_radius_of_nothing_is_refused_as_an_option(capsys):
+    with pytest.raises(SystemExit) as exc:
+        _run(capsys, "--local-radius", "0")
+    assert exc.value.code == 2 and "argument --local-radius: must be in" in capsys.readouterr().err

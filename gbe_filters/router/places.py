@@ -137,7 +137,8 @@ def _too_far(network: Network, place: Place, dist: np.ndarray, max_distance_m: f
     _, _, owner = _segments(network)
     k = int(np.argmin(dist))
     return PlaceError(
-        f"{place} is {dist[k]:.0f} m from the nearest edge open to vClass {network.report.vclass!r} "
+        f"{place} is {dist[k]:.{0 if dist[k] >= 10 else 2}f} m from the nearest edge open to vClass "
+        f"{network.report.vclass!r} "
         f"({network.edge_ids[int(owner[k])]}), more than the snap radius {max_distance_m:g} m"
     )
 
