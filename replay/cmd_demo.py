@@ -58,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--replan-every must be >= 1, got {args.replan_every}")
     if not (0.0 <= args.ageing < 0.1):
         raise CommandError(f"--ageing must be in [0, 0.1) per km, got {args.ageing}")
+    from gbe_filters.files.fileio import check_output_dir
+
+    check_output_dir(args.out_dir, "--out-dir")
     cfg = DemoConfig(
         out_dir=args.out_dir,
         plant=args.plant,

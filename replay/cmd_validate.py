@@ -34,6 +34,10 @@ def run(args: argparse.Namespace) -> int:
     from gbe_filters.fit.validation import format_report, validate
     from gbe_filters.model.greybox import GreyBoxModel
 
+    if args.plots:  # before the work: a directory that cannot be one is said at once
+        from gbe_filters.files.fileio import check_output_dir
+
+        check_output_dir(args.plots, "--plots")
     model = GreyBoxModel.load(args.model) if args.model else GreyBoxModel.default()
     if args.n_test is None:
         args.n_test = 400 if model.plant == "fastsim" else 5000

@@ -73,3 +73,18 @@ def test_malformed_model_file_one_line(tmp_path):
     p.write_text('{"format": "gbe-filters/greybox-model", "schema_version": 7}')
     rc, _, err = run_cli("validate", "--model", str(p))
     assert rc == 2 and "schema version" in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_output_directory_that_cannot_be_one_is_a_one_line_error(capsys, tmp_path):
+    from cli_run import gbe
+
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for argv, message in (
+        (("validate", "--plots", afile), "is a file, not a directory"),
+        (("validate", "--plots", tmp_path / "no" / "such" / "dir"), "does not exist"),
+        (("demo", "--out-dir", afile), "is a file, not a directory"),
+    ):
+        code, out, err = gbe(capsys, *argv)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "no").exists()  # nothing created on the way

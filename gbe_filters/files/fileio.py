@@ -55,6 +55,20 @@ def check_regular(
     return st
 
 
+def check_output_dir(path: str | os.PathLike, option: str, error: type[GbeError] = InputError) -> Path:
+    """An output directory given as ``option``: an existing directory, or a new one in an existing directory
+    (created by the caller); one-line ``error`` for an existing non-directory or a missing parent, as an
+    output file's missing directory is refused."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        what = "a file" if p.is_file() else kind_of(p.stat().st_mode)
+        raise error(f"{option} {os.fspath(path)}: is {what}, not a directory")
+    parent = p.absolute().parent
+    if not p.exists() and not parent.is_dir():
+        raise error(f"{option} {os.fspath(path)}: its directory {os.fspath(parent)} does not exist")
+    return p
+
+
 def open_regular(path: str | os.PathLike, what: str = "file", error: type[GbeError] = InputError):
     """Open a regular file for binary reading (non-blocking open, type checked on the descriptor)."""
     check_regular(path, what, error)
