@@ -155,8 +155,8 @@ class LossCounter:
     among them do not bias it); after that an interval of ``k`` periods (rounded)
     means ``k - 1`` frames of that id were lost.  Intervals up to then are
     kept and judged once the period is known.  Only periodic ids count (at
-    least :data:`REGULAR_FRACTION` of those first intervals within 25 % of the
-    period, or a whole number of periods); an interval longer than ``gap_s`` is
+    least :data:`REGULAR_FRACTION` of those first intervals within a quarter
+    period of a whole number of periods); an interval longer than ``gap_s`` is
     a pause (not losses), and so is one of more than :data:`MAX_PERIODS_LOST`
     periods of an id that paused so among its first intervals; non-increasing
     times are ignored.

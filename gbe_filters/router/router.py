@@ -48,7 +48,7 @@ from gbe_filters.router.search import dijkstra_path, reduced_arc_weights, shorte
 from gbe_filters.router.timing import MAX_DEPART_S, Drivetrain, TimedDrive, drive, kinetic_energy_j
 
 CHAIN_SPEEDS = 24
-"""Speeds per segment (over its [lo, hi], plus its v*) of :meth:`Router.chain_speeds`."""
+"""Speeds per segment over its [lo, hi] (besides its own optimum) of :meth:`Router.chain_speeds`."""
 
 Edge = str | int
 Endpoint = str | int | Place
