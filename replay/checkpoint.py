@@ -141,6 +141,22 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     return payload
 
 
+def settings_diff(new: dict, old: object) -> list[str]:
+    """The settings that differ between a run and its checkpoint, as ``key`` or ``key.subkey`` (one level into
+    a nested mapping: ``online.estimator``), for the one-line refusal of a resume with other options."""
+    saved = old if isinstance(old, dict) else {}
+    out = []
+    for k in sorted(new):
+        a, b = new[k], saved.get(k)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += [f"{k}.{s}" for s in sorted(set(a) | set(b)) if a.get(s) != b.get(s)]
+        else:
+            out.append(k)
+    return out
+
+
 @contextlib.contextmanager
 def restoring(path: str | os.PathLike) -> Iterator[None]:
     """Turn any error while restoring a checkpoint's fields into one :class:`~gbe_filters.errors.CheckpointError` line.

@@ -312,8 +312,9 @@ class _Run:
             ck.get("inputs"), cast(dict[str, Any], self.inputs), a.checkpoint
         )  # set with --checkpoint
         if ck.get("settings") != self.settings:
-            old = cast(dict, ck.get("settings")) if isinstance(ck.get("settings"), dict) else {}
-            diff = sorted(k for k in self.settings if self.settings[k] != old.get(k))
+            from .checkpoint import settings_diff
+
+            diff = settings_diff(self.settings, ck.get("settings"))
             raise CheckpointError(
                 f"checkpoint {a.checkpoint} was made with other options ({', '.join(diff)})"
             )

@@ -202,7 +202,12 @@ def _pipeline(args: argparse.Namespace):
         if ck.get("kind") != "stream":
             raise CheckpointError(f"checkpoint {args.checkpoint} is not from gbe stream")
         if ck.get("settings") != settings:
-            raise CheckpointError(f"checkpoint {args.checkpoint} was made with other options")
+            from .checkpoint import settings_diff
+
+            diff = settings_diff(settings, ck.get("settings"))
+            raise CheckpointError(
+                f"checkpoint {args.checkpoint} was made with other options ({', '.join(diff)})"
+            )
         with restoring(args.checkpoint):
             pipe.tracker.load_state_dict(
                 ck["state"]["tracker"]

@@ -428,3 +428,14 @@ def test_a_bus_that_does_not_open_leaves_no_lock_file(capsys, tmp_path):
     )
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []  # neither the checkpoint nor its .lock
+
+
+def test_a_stream_resumed_with_other_options_names_them(capsys, tmp_path):
+    ck = tmp_path / "ck.json"
+    base = ("stream", "--self-test", "--quiet", "--checkpoint", ck)
+    code, _, err = run(capsys, *base)
+    assert code == 0, err
+    code, _, err = run(capsys, *base, "--resume", "--estimator", "rls")
+    assert (
+        code == 2 and "other options (" in err and "estimator" in err and len(err.strip().splitlines()) == 1
+    )
