@@ -246,7 +246,7 @@ def task_key(vehicle: str, logs: list[str], config: ReplayConfig, keep_rows: boo
         try:
             st = os.stat(p)
             ident.append((p, st.st_size, st.st_mtime_ns))
-        except OSError:
+        except (OSError, ValueError):  # missing, or a path no file can have (a NUL byte)
             ident.append((p, None, None))
     return (
         f"{TASK_PREFIX}-{tokenize(vehicle, ident, json.dumps(config.settings(), sort_keys=True), keep_rows)}"

@@ -244,3 +244,29 @@ def test_an_argument_error_naming_a_newline_is_one_line(capsys, argv):
         code = exc.code
     _, err = capsys.readouterr()
     assert code == 2 and err.count("\n") == 1 and err.endswith("--help)\n")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["replay", "\x00"],  # found by test_random_cli_arguments: os.stat's ValueError was an internal error
+        ["replay", "gbe_filters/data/sample_drive.log.gz", "--profile", "gbe-sim", "--out", "a\x00b"],
+        ["play", "\x00", "--interface", "virtual", "--channel", "gbe-nul"],
+        ["demo", "--out-dir", "\x00"],
+        ["validate", "--plots", "\x00"],
+    ],
+)
+def test_a_path_with_a_nul_byte_is_a_one_line_error(capsys, argv):
+    import os
+
+    if argv[0] == "replay" and len(argv) > 2:
+        argv = [
+            os.path.join(os.path.dirname(__file__), "..", argv[1]) if i == 1 else a
+            for i, a in enumerate(argv)
+        ]
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "NUL byte" in err, err

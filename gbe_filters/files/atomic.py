@@ -59,6 +59,8 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
         st = None
     except OSError as exc:
         raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
+    except ValueError:  # a NUL byte in the path
+        raise OutputError(f"cannot write {os.fspath(p)!r}: a path with a NUL byte") from None
     if st is not None:
         if not stat.S_ISREG(st.st_mode):
             from gbe_filters.files.fileio import kind_of
@@ -69,7 +71,7 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
                 continue
             try:
                 qs = os.stat(q)
-            except OSError:
+            except (OSError, ValueError):
                 continue
             if (qs.st_dev, qs.st_ino) == (st.st_dev, st.st_ino):
                 raise OutputError(

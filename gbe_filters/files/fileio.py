@@ -50,6 +50,8 @@ def check_regular(
         raise error(f"{os.fspath(path)}: cannot read {what} (no such file)") from None
     except OSError as exc:
         raise error(f"{os.fspath(path)}: cannot read {what} ({exc.strerror or exc})") from None
+    except ValueError:  # a NUL byte in the path: no file can have that name
+        raise error(f"{os.fspath(path)!r}: cannot read {what} (a path with a NUL byte)") from None
     if not stat.S_ISREG(st.st_mode):
         raise error(f"{os.fspath(path)}: is {kind_of(st.st_mode)}, not a regular {what}")
     return st
@@ -60,6 +62,8 @@ def check_output_dir(path: str | os.PathLike, option: str, error: type[GbeError]
     (created by the caller); one-line ``error`` for an existing non-directory or a missing parent, as an
     output file's missing directory is refused."""
     p = Path(path)
+    if "\0" in os.fspath(path):  # no directory can have that name
+        raise error(f"{option} {os.fspath(path)!r}: a path with a NUL byte")
     if p.exists() and not p.is_dir():
         what = "a file" if p.is_file() else kind_of(p.stat().st_mode)
         raise error(f"{option} {os.fspath(path)}: is {what}, not a directory")
@@ -122,7 +126,7 @@ def check_distinct(paths: Sequence[str | os.PathLike], what: str = "log") -> Non
     for p in paths:
         try:
             st = os.stat(p)
-        except OSError:
+        except (OSError, ValueError):
             continue  # reported by the reader, in one line
         key = (st.st_dev, st.st_ino)
         if key in seen:
