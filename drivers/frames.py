@@ -69,6 +69,13 @@ class LineStats:
     def total(self) -> int:
         return int(sum(self.counts.values()))
 
+    def describe(self) -> str:
+        """The skipped lines in words, most frequent kind first: ``malformed 300 (first at line 1), ...``."""
+        return ", ".join(
+            f"{k} {n} (first at line {self.first.get(k, ['?'])[0]})"
+            for k, n in sorted(self.counts.items(), key=lambda x: -x[1])
+        )
+
     def to_dict(self) -> dict:
         """JSON form: ``{"total": n, "kinds": {kind: {"count", "first_lines"}}, "time_jumps": {...}}``."""
         kinds = {

@@ -67,9 +67,7 @@ def run(args: argparse.Namespace) -> int:
             bus.shutdown()
         except Exception as exc:  # noqa: BLE001 - a failed bus may fail to shut down too
             raise BusError(f"CAN bus {args.interface}:{args.channel}: shutdown failed ({why(exc)})") from None
-    kinds = ", ".join(
-        f"{k} {n} (first at line {stats.first.get(k, ['?'])[0]})" for k, n in stats.counts.items()
-    )
+    kinds = stats.describe()
     if counts.attempted == 0:  # nothing read: not a CAN log, or a damaged one
         raise LogError(
             f"{args.log}: nothing to play: no CAN frame read"

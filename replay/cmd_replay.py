@@ -440,10 +440,7 @@ class _Run:
         st = self.stats[i]
         lost = st.total
         name = self.logs[i]
-        kinds = ", ".join(
-            f"{k} {n} (first at line {st.first.get(k, ['?'])[0]})"
-            for k, n in sorted(st.counts.items(), key=lambda x: -x[1])
-        )
+        kinds = st.describe()
         what = "rows" if self.frames.csv else "frames decoded"
         if kept == 0:
             hint = ""

@@ -374,5 +374,5 @@ def test_a_lossy_drivetrain_keeps_its_chosen_speeds_under_a_budget_and_on_the_fr
     front = lossy.pareto_front("0-1", "2-3", n_points=12)
     assert front[-1].energy_j == pytest.approx(free.energy_j)  # the energy-optimal plan ends the front
     cmp = lossy.compare("0-1", "2-3")
-    if cmp.simple.edges == cmp.greybox.edges:  # the same road at eco speeds is the eco plan
-        assert cmp.simple_at_eco_speeds.energy_j == pytest.approx(cmp.greybox.energy_j)
+    assert cmp.simple.edges == cmp.greybox.edges  # one road here: at eco speeds it is the eco plan
+    assert cmp.simple_at_eco_speeds.energy_j == pytest.approx(cmp.greybox.energy_j)
