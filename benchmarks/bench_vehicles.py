@@ -1,6 +1,6 @@
-"""Every vehicle preset: ``gbe fit --vehicle P`` (400 sets, physics plant) then ``gbe validate`` (issue 12).
+"""Every vehicle preset: ``gbe fit --vehicle P`` (its defaults, physics plant) then ``gbe validate`` (issue 12).
 
-Per preset: the training time (goal <= 5 s for 400 sets) and the validation
+Per preset: the training time (goal <= 5 s at gbe fit's default sizes) and the validation
 figures against the preset's own battery-side baseline (5000 test points,
 seed 1): exact region (traction, w >= -10, v + w >= 0) max and mean, all
 points p99 and mean, the regeneration region and all points but it.  Goals
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 
-from gbe_filters.fit.training import TrainingConfig, fit_model
+from gbe_filters.fit.training import DEFAULT_SIZES, TrainingConfig, fit_model
 from gbe_filters.fit.validation import validate
 from gbe_filters.model.vehicle_file import preset_names, resolve_vehicle
 
@@ -21,9 +21,8 @@ from gbe_filters.model.vehicle_file import preset_names, resolve_vehicle
 def run(quick: bool = False) -> dict:
     rows = []
     for name in preset_names()[: 2 if quick else None]:
-        cfg = TrainingConfig(
-            vehicle=resolve_vehicle(name), n_sets=80 if quick else 400, n_points=20 if quick else 50
-        )
+        n_sets, n_points = (80, 20) if quick else DEFAULT_SIZES["physics"]  # gbe fit's own
+        cfg = TrainingConfig(vehicle=resolve_vehicle(name), n_sets=n_sets, n_points=n_points)
         t0 = time.perf_counter()
         model = fit_model(cfg)
         fit_s = time.perf_counter() - t0

@@ -1,5 +1,6 @@
 """Model file: exact round trip, malformed files, shipped default = gbe fit defaults."""
 
+import functools
 import json
 from pathlib import Path
 
@@ -121,11 +122,24 @@ def test_tail_basis_round_trip_and_validation(model, tmp_path):
 GOLDEN = Path(__file__).parent / "data"
 
 
-def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_shipped_fit():
-    """Every schema version this release reads has a golden file, and each predicts as the shipped model.
+@functools.lru_cache(maxsize=2)
+def _fit_at(n_sets: int, n_points: int, seed: int) -> GreyBoxModel:
+    return fit_model(TrainingConfig(n_sets=n_sets, n_points=n_points, seed=seed))
+
+
+def _recorded_fit(model: GreyBoxModel) -> GreyBoxModel:
+    """Today's fit at the sizes and seed a (golden) model file's metadata records."""
+    c = model.metadata["config"]
+    return _fit_at(c["n_sets"], c["n_points"], c["seed"])
+
+
+def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_fit_it_records():
+    """Every schema version this release reads has a golden file, and each predicts as the fit it records.
 
     ``model_schema1.json`` (0.1.0's shipped default), ``model_schema2.json``, ``model_schema3.json``, ``model_schema4.json`` and ``model_schema5.json``
-    are frozen copies of the default model as each version wrote it; a schema bump adds one.
+    are frozen copies of the default model as each version wrote it; a schema bump adds one.  They were
+    fitted at 400 sets x 50 speeds (the default then): each is compared with today's fit at the sizes and
+    seed its metadata records, so a changed default does not make an old file look wrong.
     """
     from gbe_filters.model.modelfile import READABLE_VERSIONS, SCHEMA_VERSION
 
@@ -145,9 +159,8 @@ def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_shipped
         assert json.loads(path.read_text())["schema_version"] == ver
         old = GreyBoxModel.load(path)
         assert old.vehicle.name == "paper" and old.plant == "physics" and old.ranges == shipped.ranges
-        dev = np.abs(old.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / shipped.energy_std(
-            v, t, m, g, w
-        )
+        ref = _recorded_fit(old)
+        dev = np.abs(old.energy(v, t, m, g, w) - ref.energy(v, t, m, g, w)) / ref.energy_std(v, t, m, g, w)
         assert dev.max() <= 0.01, ver  # the same fit, made on another build (see the test above)
 
 
@@ -164,19 +177,17 @@ def test_a_schema_2_file_with_a_link_block_reads_it_as_schema_3(tmp_path):
     assert back["schema_version"] == 5 and back["link"] == d["link"]
 
 
-def test_schema_1_file_loads_as_the_paper_vehicle_and_predicts_as_the_shipped_fit():
+def test_schema_1_file_loads_as_the_paper_vehicle_and_predicts_as_the_fit_it_records():
     """A model file from before vehicles (schema 1, the previously shipped default) still loads."""
     old = GreyBoxModel.load(Path(__file__).parent / "data" / "model_schema1.json")
     assert old.vehicle.name == "paper" and old.plant == "physics"
-    shipped = GreyBoxModel.default()
-    assert old.ranges == shipped.ranges
+    assert old.ranges == GreyBoxModel.default().ranges
+    ref = _recorded_fit(old)
     rng = np.random.default_rng(3)
     v, t, m, g, w = (
         rng.uniform(lo, hi, 200) for lo, hi in [(5, 44), (-20, 50), (1000, 1200), (-4, 4), (-20, 20)]
     )
-    dev = np.abs(old.energy(v, t, m, g, w) - shipped.energy(v, t, m, g, w)) / shipped.energy_std(
-        v, t, m, g, w
-    )
+    dev = np.abs(old.energy(v, t, m, g, w) - ref.energy(v, t, m, g, w)) / ref.energy_std(v, t, m, g, w)
     assert dev.max() <= 0.01  # the same fit, made on another build (see the test above)
 
 
