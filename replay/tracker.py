@@ -158,7 +158,7 @@ class OnlineTracker:
         self.structure = {
             "trips": 0,
             "sum_excess": 0.0,
-            "sum_p2": 0.0,
+            "sum_g2": 0.0,
         }  # the trip-level structure term so far
         # the lag products of normalised innovations within trips (segment_correlation), and the trip in
         # progress's last SEGMENT_CORRELATION_LAGS of them
@@ -228,13 +228,13 @@ class OnlineTracker:
         """The online model's :meth:`~gbe_filters.filters.online.OnlineModel.current_model`, its ``predictive``
         metadata with the trip-level structure term learnt so far, the trip in progress counted as if it ended now
         (``trip_structure_rel``, relative std: what the next trip would be predicted with), and the sums it is learnt
-        from (``trip_structure``: trips, sum of excess, sum of P^2; a replay that starts from the saved model takes
-        them up, :meth:`resume_structure`)."""
+        from (``trip_structure``: trips, sum of excess, sum of G^2, G a trip's gross energy; a replay that starts from
+        the saved model takes them up, :meth:`resume_structure`)."""
         model = self.online.current_model()
         pred = dict(model.metadata.get("predictive", {}))
         sums = self._structure_so_far()
         pred["trip_structure_rel"] = math.sqrt(
-            trip_structure_rel2(int(sums["trips"]), sums["sum_excess"], sums["sum_p2"])
+            trip_structure_rel2(int(sums["trips"]), sums["sum_excess"], sums["sum_g2"])
         )
         pred["trip_structure"] = sums
         pred["segment_correlation"] = self.segment_correlation()
@@ -266,7 +266,9 @@ class OnlineTracker:
         that replaying one log a day learns it as one replay over all days does (the pipeline does so when it
         continues the model's online state: the sums are its predictions'); False (nothing taken) for a model
         without them or with values that are not a count and sums >= 0 that give a finite term.  The innovations'
-        lag products (``segment_correlation_sums``) are taken up alike, on their own (where valid)."""
+        lag products (``segment_correlation_sums``) are taken up alike, on their own (where valid).  A model saved
+        before the term scaled with the gross energy carries ``sum_p2`` (the net energies' squares, each at most its
+        gross's): it is taken as ``sum_g2``, which errs towards a wider term."""
         pred = model.metadata.get("predictive") if isinstance(model.metadata, dict) else None
         corr = _correlation_from(pred.get("segment_correlation_sums") if isinstance(pred, dict) else None)
         if corr is not None:
@@ -275,7 +277,8 @@ class OnlineTracker:
         if not isinstance(sums, dict):
             return False
         try:
-            n, ex, p2 = sums["trips"], float(sums["sum_excess"]), float(sums["sum_p2"])
+            n, ex = sums["trips"], float(sums["sum_excess"])
+            p2 = float(sums["sum_g2"] if "sum_g2" in sums else sums["sum_p2"])
         except (KeyError, TypeError, ValueError):
             return False
         if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 2**53:
@@ -284,14 +287,14 @@ class OnlineTracker:
             0.0 <= ex < math.inf and 0.0 <= p2 < math.inf and math.isfinite(trip_structure_rel2(n, ex, p2))
         ):
             return False
-        self.structure = {"trips": n, "sum_excess": ex, "sum_p2": p2}
+        self.structure = {"trips": n, "sum_excess": ex, "sum_g2": p2}
         return True
 
     def _structure_rel2(self) -> float:
         """The trip-level model-structure variance, relative (sigma_s^2), learnt from the trips so far
         (:func:`~gbe_filters.filters.noise.trip_structure_rel2`: pooled with a prior, Student-t inflated)."""
         st = self.structure
-        return trip_structure_rel2(int(st["trips"]), st["sum_excess"], st["sum_p2"])
+        return trip_structure_rel2(int(st["trips"]), st["sum_excess"], st["sum_g2"])
 
     def _close_ahead(self) -> None:
         """The trip in progress's ahead prediction into plain numbers (its frozen copy is let go)."""
@@ -299,13 +302,15 @@ class OnlineTracker:
             a = self.trips[-1]["ahead"]
             mean, var = self._open_prediction(a)
             s2 = float(a.get("structure_rel2", 0.0))
+            g = _gross(a, mean)
             self.trips[-1]["ahead"] = {
                 "predicted_j": mean,
-                "var_j2": var + s2 * mean * mean,
+                "var_j2": var + s2 * g * g,
                 "segments": a["segments"],
                 "structure_rel2": s2,
+                "gross_j": g,
             }
-            self.structure = self._taught(self.structure, a["segments"], mean, var)
+            self.structure = self._taught(self.structure, a["segments"], mean, var, g)
         self.ahead = None
 
     def _open_prediction(self, a: dict[str, Any]) -> tuple[float, float]:
@@ -317,15 +322,16 @@ class OnlineTracker:
             {r: np.asarray(x) for r, x in a["regressors"].items()}, a["offset_j"], noise
         )
 
-    def _taught(self, sums: dict, segments: int, mean: float, var: float) -> dict:
-        """The structure term's sums with the last trip's ahead prediction (mean, var) in, where it teaches it."""
+    def _taught(self, sums: dict, segments: int, mean: float, var: float, gross: float) -> dict:
+        """The structure term's sums with the last trip's ahead prediction (mean, var; gross energy) in, where it
+        teaches it."""
         meas = self.trips[-1]["stats"].measured_j
-        if not (segments and mean != 0.0 and math.isfinite(meas)):
+        if not (segments and gross > 0.0 and math.isfinite(meas)):
             return sums
         return {
             "trips": sums["trips"] + 1,
             "sum_excess": sums["sum_excess"] + max((mean - meas) ** 2 - var, 0.0),
-            "sum_p2": sums["sum_p2"] + mean * mean,
+            "sum_g2": sums["sum_g2"] + gross * gross,
         }
 
     def _structure_so_far(self) -> dict:
@@ -336,7 +342,7 @@ class OnlineTracker:
         if self.ahead is None or "regressors" not in a:
             return dict(self.structure)
         mean, var = self._open_prediction(a)
-        return self._taught(dict(self.structure), a["segments"], mean, var)
+        return self._taught(dict(self.structure), a["segments"], mean, var, _gross(a, mean))
 
     def _add_ahead(self, seg: Segment) -> None:
         """A segment of the trip in progress, predicted by the trip's frozen copy (its terms summed)."""
@@ -349,6 +355,7 @@ class OnlineTracker:
         if terms is None:
             return
         regime, phi, offset, nvar = terms
+        a["gross_j"] = float(a.get("gross_j", 0.0)) + abs(self.ahead.predict_sum({regime: phi}, offset)[0])
         acc = a["regressors"].get(regime)
         a["regressors"][regime] = phi if acc is None else np.asarray(acc) + phi
         a["offset_j"] += offset
@@ -392,6 +399,7 @@ class OnlineTracker:
                     "predicted_ahead_structure_rel": math.sqrt(
                         float((t.get("ahead") or {}).get("structure_rel2", 0.0))
                     ),
+                    "predicted_ahead_gross_j": None if ahead_j is None else _gross(t["ahead"], ahead_j),
                 }
             )
         return out
@@ -405,7 +413,8 @@ class OnlineTracker:
             if self.ahead is None:
                 return None, None
             mean, var = self._open_prediction(a)
-            return mean, var + float(a.get("structure_rel2", 0.0)) * mean * mean
+            g = _gross(a, mean)
+            return mean, var + float(a.get("structure_rel2", 0.0)) * g * g
         return float(a["predicted_j"]), float(a["var_j2"])
 
     def trip_ahead_report(self, trips: list[dict[str, Any]]) -> dict[str, Any]:
@@ -620,11 +629,12 @@ class OnlineTracker:
             }
             for t in d["trips"]
         ]
-        sd = d.get("structure", {"trips": 0, "sum_excess": 0.0, "sum_p2": 0.0})
+        sd = d.get("structure", {"trips": 0, "sum_excess": 0.0, "sum_g2": 0.0})
         self.structure = {
             "trips": int(sd["trips"]),
             "sum_excess": float(sd["sum_excess"]),
-            "sum_p2": float(sd["sum_p2"]),
+            # sum_p2 in checkpoints written before the term scaled with the gross energy (see resume_structure)
+            "sum_g2": float(sd["sum_g2"] if "sum_g2" in sd else sd["sum_p2"]),
         }
         # absent in checkpoints written before the correlation was learnt: counted from here on
         raw = d.get("correlation")
@@ -693,6 +703,7 @@ def _ahead_from(a: Any) -> dict[str, Any]:
             "noise_var_j2": float(a["noise_var_j2"]),
             "segments": int(a["segments"]),
             "structure_rel2": float(a.get("structure_rel2", 0.0)),
+            **({"gross_j": _amount(a["gross_j"], "ahead.gross_j")} if "gross_j" in a else {}),
             # absent in checkpoints written before the correlation: the segments' noises independent
             "noise_corr": _finite_list(a.get("noise_corr", []), "ahead.noise_corr", 0.0, 0.99),
             "noise_cov_j2": _amount(a.get("noise_cov_j2", 0.0), "ahead.noise_cov_j2"),
@@ -703,7 +714,18 @@ def _ahead_from(a: Any) -> dict[str, Any]:
         "var_j2": float(a["var_j2"]),
         "segments": int(a["segments"]),
         "structure_rel2": float(a.get("structure_rel2", 0.0)),
+        **({"gross_j": _amount(a["gross_j"], "ahead.gross_j")} if "gross_j" in a else {}),
     }
+
+
+def _gross(a: dict[str, Any], mean: float) -> float:
+    """A trip's gross energy (J) for the structure term: the sum of its segments' absolute ahead predictions.
+
+    An error shared along a trip (payload, wind, tyres, a wet road) acts on the energy each stretch of road
+    takes or gives back; an uphill and a downhill half do not cancel it, so a trip of near-zero net energy
+    still carries it.  ``|mean|`` where the sum is unknown (accumulators from a checkpoint written before it
+    was kept); never less than ``|mean|`` (the sum of the parts' magnitudes)."""
+    return max(float(a.get("gross_j", 0.0)), abs(mean))
 
 
 def _empty_correlation() -> dict[str, list]:

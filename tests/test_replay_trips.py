@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from csv_fixtures import I3_SUMMER, I3_WITH_HEATER, drive, i3_bytes, write
+from csv_fixtures import I3_SUMMER, I3_WITH_HEATER, drive, i3_bytes, leaf_text, write
 
 from gbe_filters.filters.baselines import running_mean, scale_factor, trip_errors
 from gbe_filters.model.greybox import GreyBoxModel
@@ -317,8 +317,8 @@ def test_each_trip_is_predicted_ahead_by_the_model_as_it_stood_before_it(capsys,
 
 
 def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys, trips):
-    """sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n), s_hat^2 = sum max((P - M)^2 - var, 0) / sum P^2 over the n
-    finished trips, inflated as a Student-t predictive of nu = nu0 + n degrees of freedom: x nu / (nu - 2), x 3
+    """sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n), s_hat^2 = sum max((P - M)^2 - var, 0) / sum G^2 over the n
+    finished trips (G a trip's gross energy), inflated as a Student-t predictive of nu = nu0 + n degrees of freedom: x nu / (nu - 2), x 3
     while nu <= 3.  Before any trip it is the prior s0 (x 3)."""
     from gbe_filters.filters.noise import STRUCTURE_PRIOR_REL as s0
     from gbe_filters.filters.noise import STRUCTURE_PRIOR_TRIPS as nu0
@@ -330,7 +330,7 @@ def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys
     def var_without_structure(x):  # what the trip's parameter, noise and sampling variance were
         return (
             x["predicted_ahead_std_j"] ** 2
-            - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_j"]) ** 2
+            - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_gross_j"]) ** 2
         )
 
     assert t[0]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(3.0 * s0**2, rel=1e-12)
@@ -339,7 +339,7 @@ def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys
             max((x["predicted_ahead_j"] - x["measured_j"]) ** 2 - var_without_structure(x), 0.0)
             for x in t[:n]
         )
-        p2 = sum(x["predicted_ahead_j"] ** 2 for x in t[:n])
+        p2 = sum(x["predicted_ahead_gross_j"] ** 2 for x in t[:n])
         nu = nu0 + n
         want = (nu0 * s0**2 + n * excess / p2) / nu * (nu / (nu - 2.0) if nu > 3 else 3.0)
         assert t[n]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(want, rel=1e-9, abs=1e-15)
@@ -390,13 +390,13 @@ def test_the_saved_model_carries_the_predictive_terms_the_router_adds(capsys, tr
             (x["predicted_ahead_j"] - x["measured_j"]) ** 2
             - (
                 x["predicted_ahead_std_j"] ** 2
-                - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_j"]) ** 2
+                - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_gross_j"]) ** 2
             ),
             0.0,
         )
         for x in t
     )
-    p2 = sum(x["predicted_ahead_j"] ** 2 for x in t)
+    p2 = sum(x["predicted_ahead_gross_j"] ** 2 for x in t)
     assert pred["trip_structure"]["trips"] == len(t)
     assert pred["trip_structure_rel"] ** 2 == pytest.approx(trip_structure_rel2(len(t), excess, p2), rel=1e-9)
 
@@ -484,10 +484,13 @@ def test_the_structure_sums_are_taken_up_only_when_the_online_state_continues(ca
     assert s["continued_model_state"] is False and s["trips"][0]["predicted_ahead_structure_rel"] == prior
     d = json.loads(day1.read_text())
     for bad in (
-        {"trips": 10**400, "sum_excess": 1.0, "sum_p2": 1.0},
-        {"trips": 1, "sum_excess": 1e300, "sum_p2": 1e-300},
-        {"trips": True, "sum_excess": 1.0, "sum_p2": 1.0},
-        {"trips": 1, "sum_excess": "nan", "sum_p2": 1.0},
+        {"trips": 10**400, "sum_excess": 1.0, "sum_g2": 1.0},
+        {"trips": 1, "sum_excess": 1e300, "sum_g2": 1e-300},
+        {"trips": True, "sum_excess": 1.0, "sum_g2": 1.0},
+        {"trips": 1, "sum_excess": "nan", "sum_g2": 1.0},
+        {"trips": 1, "sum_excess": 1.0, "sum_g2": -1.0},
+        {"trips": 1, "sum_excess": 1.0, "sum_p2": "x"},  # a file from before the gross energy, broken
+        {"trips": 1, "sum_excess": 1.0},
     ):
         d["metadata"]["predictive"]["trip_structure"] = bad
         day1.write_text(json.dumps(d))
@@ -495,6 +498,27 @@ def test_the_structure_sums_are_taken_up_only_when_the_online_state_continues(ca
         assert code == 0, err
         t = json.loads(out)["trips"][0]
         assert t["predicted_ahead_structure_rel"] == prior, bad
+
+
+def test_a_model_saved_before_the_gross_energy_continues_its_structure_term(capsys, trips, tmp_path):
+    """A model saved when the term scaled with the net energy carries ``sum_p2``: it is taken up as the sum of
+    the trips' squared gross energies (each net at most its gross), so the next trip's term is learnt from it."""
+    from gbe_filters.filters.noise import trip_structure_rel2
+
+    day1 = tmp_path / "d1.json"
+    code, out, err = run(capsys, trips[0], *I3, "--save-model", day1)
+    assert code == 0, err
+    d = json.loads(day1.read_text())
+    sums = d["metadata"]["predictive"]["trip_structure"]
+    old = {"trips": 1, "sum_excess": 4.0 * sums["sum_g2"], "sum_p2": sums["sum_g2"]}  # an s_hat of 2
+    d["metadata"]["predictive"]["trip_structure"] = old
+    day1.write_text(json.dumps(d))
+    code, out, err = run(capsys, trips[1], *I3, "--model", day1)
+    assert code == 0, err
+    t = json.loads(out)["trips"][0]
+    assert t["predicted_ahead_structure_rel"] ** 2 == pytest.approx(
+        trip_structure_rel2(1, 4.0, 1.0), rel=1e-12
+    )
 
 
 def test_the_trip_ahead_noise_adds_the_innovations_correlation_within_a_trip(
@@ -687,3 +711,35 @@ def test_logs_whose_clocks_start_again_are_gaps_of_no_duration(capsys, trips):
     assert code == 0, err
     gaps = json.loads(out)["time_gaps"]
     assert gaps["count"] == len(trips) - 1 and gaps["total_s"] == 0.0
+
+
+def test_the_structure_term_of_a_trip_that_climbs_and_descends_is_on_its_gross_energy(capsys, tmp_path):
+    """A hilly trip whose descents regenerate: its segments' ahead predictions have both signs, the trip's gross
+    energy (``predicted_ahead_gross_j``) is their absolute sum, larger than the net, and the structure term's std
+    is sigma_s x gross (an error shared along the trip does not cancel between a climb and a descent).  With
+    ``--estimator none`` the ahead predictions are the segment CSV's own."""
+    import dataclasses
+
+    d = drive(400, dt=5.0, seed=7)  # LeafSpy rows, GPS elevation
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (d.speed_kmh[1:] + d.speed_kmh[:-1]) / 3.6 * np.diff(d.t))])
+    hill = 1000 + 0.08 * np.minimum(s, s[-1] - s)  # up at 8 %, then down at 8 %
+    log = write(tmp_path / "leaf.csv", leaf_text(dataclasses.replace(d, elevation_m=np.round(hill))))
+    segs = tmp_path / "segs.csv"
+    argv = ("--profile", "leafspy", "--vehicle", "leaf-2013-24", "--json", "--quiet", "--estimator", "none")
+    code, out, err = run(capsys, log, *argv, "--out", segs)
+    assert code == 0, err
+    trip = json.loads(out)["trips"][0]
+    rows = [r for r in csv.DictReader(segs.open()) if r["predicted_j"] not in ("", "nan")]
+    pred = np.array([float(r["predicted_j"]) for r in rows])
+    assert (pred < 0).any() and (pred > 0).any()  # climbs and regenerating descents
+    assert trip["predicted_ahead_j"] == pytest.approx(pred.sum(), rel=1e-9)
+    gross = trip["predicted_ahead_gross_j"]
+    assert gross == pytest.approx(np.abs(pred).sum(), rel=1e-9) and gross > 1.2 * abs(
+        trip["predicted_ahead_j"]
+    )
+    structure = trip["predicted_ahead_structure_rel"] * gross
+    assert (
+        trip["predicted_ahead_std_j"]
+        >= structure
+        > trip["predicted_ahead_structure_rel"] * abs(trip["predicted_ahead_j"])
+    )

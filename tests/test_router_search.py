@@ -278,9 +278,8 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
     # a fitted prior: the parameter part and the structure term's prior (a replay's first trip: sqrt(3) x 5 %)
     s0 = np.sqrt(trip_structure_rel2(0, 0.0, 0.0))
     assert s0 == pytest.approx(np.sqrt(3.0) * 0.05, rel=1e-12) and plain.parameter_std_j > 0
-    assert plain.energy_std_j**2 == pytest.approx(
-        plain.parameter_std_j**2 + (s0 * plain.energy_j) ** 2, rel=1e-9
-    )
+    gross = float(np.abs(np.concatenate([plain.edge_energy_j, [plain.internal_energy_j]])).sum())
+    assert plain.energy_std_j**2 == pytest.approx(plain.parameter_std_j**2 + (s0 * gross) ** 2, rel=1e-9)
     learnt = m.with_parameters(
         m.theta, m.cov, {"predictive": {"segment_noise_rel": 0.08, "segment_length_m": 500.0}}
     )
@@ -289,9 +288,8 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
     assert route.parameter_std_j == pytest.approx(plain.parameter_std_j, rel=1e-12)
     seg_e = np.concatenate([route.edge_energy_j, [route.internal_energy_j]])  # what the noise scales with
     assert np.abs(seg_e).sum() >= abs(route.energy_j) - 1e-6
-    noise2 = (
-        route.energy_std_j**2 - route.parameter_std_j**2 - (s0 * route.energy_j) ** 2
-    )  # no learnt s: the prior
+    assert np.abs(seg_e).sum() == pytest.approx(gross, rel=1e-12)
+    noise2 = route.energy_std_j**2 - route.parameter_std_j**2 - (s0 * gross) ** 2  # no learnt s: the prior
     # independent 500 m segments: (r G)^2 L / D with G at least the route's net energy
     assert noise2 >= (0.08 * abs(route.energy_j)) ** 2 * 500.0 / route.distance_m * (1 - 1e-9)
     both = Router(
@@ -310,7 +308,7 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
         env,
     ).score(plain.edges, plain.speeds_ms)
     assert both.energy_std_j**2 == pytest.approx(
-        route.energy_std_j**2 - (s0 * route.energy_j) ** 2 + (0.05 * route.energy_j) ** 2, rel=1e-9
+        route.energy_std_j**2 - (s0 * gross) ** 2 + (0.05 * gross) ** 2, rel=1e-9
     )
     for bad in (  # a value that is not a number >= 0: as if not there; a structure term of 0 (files written
         # before it had a prior) is none learnt
@@ -323,6 +321,22 @@ def test_predictive_std_adds_the_learnt_segment_noise_and_the_trip_structure_ter
         assert odd.score(plain.edges, plain.speeds_ms).energy_std_j == pytest.approx(
             plain.energy_std_j, rel=1e-12
         )
+
+
+def test_the_structure_term_scales_with_the_gross_energy_not_the_net():
+    """A drive that climbs and descends to near-zero net energy still carries the error shared along it (payload,
+    wind, tyres act on every stretch): the structure part is s x sum |segment energies|, not s x |net|."""
+    net = Network.from_sumo(bundled_net_path())
+    m = physics_model(rel_std=0.02)
+    r = Router(
+        net, m.with_parameters(m.theta, m.cov, {"predictive": {"trip_structure_rel": 0.05}}), Environment()
+    )
+    up_down = np.array([400e3, -390e3])  # 10 kJ net
+    assert r.predictive_std(0.0, up_down, 1000.0) == pytest.approx(0.05 * 790e3, rel=1e-12)
+    assert r.predictive_std(0.0, np.array([10e3]), 1000.0) == pytest.approx(
+        0.05 * 10e3, rel=1e-12
+    )  # flat: = net
+    assert r.predictive_std(3e3, up_down, 1000.0) == pytest.approx(np.hypot(3e3, 0.05 * 790e3), rel=1e-12)
 
 
 def test_predictive_std_adds_the_segments_correlation_a_replay_learnt():
@@ -340,7 +354,8 @@ def test_predictive_std_adds_the_segments_correlation_a_replay_learnt():
     def noise2(extra):
         model = m.with_parameters(m.theta, m.cov, {"predictive": {**terms, **extra}})
         route = Router(net, model, env).score(plain.edges, plain.speeds_ms)
-        return route.energy_std_j**2 - route.parameter_std_j**2 - (0.05 * route.energy_j) ** 2
+        gross = float(np.abs(np.concatenate([route.edge_energy_j, [route.internal_energy_j]])).sum())
+        return route.energy_std_j**2 - route.parameter_std_j**2 - (0.05 * gross) ** 2
 
     white = noise2({})
     rho = [0.5, 0.2, 0.05]

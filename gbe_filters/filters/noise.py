@@ -160,14 +160,17 @@ class NoiseConfig:
         return AdaptiveNoise(self) if self.model == "adaptive" else FixedNoise(self)
 
 
-def trip_structure_rel2(trips: int, sum_excess: float, sum_p2: float) -> float:
-    """The trip-level model-structure variance, relative (``sigma_s^2`` of a trip's energy), from ``trips`` trips.
+def trip_structure_rel2(trips: int, sum_excess: float, sum_g2: float) -> float:
+    """The trip-level model-structure variance, relative (``sigma_s^2`` of a trip's gross energy), from ``trips`` trips.
 
     An error shared along a whole trip (wind, payload, tyres, a wet road, the driver) is neither parameter
-    uncertainty nor independent segment noise.  Over the ``n`` finished trips predicted ahead
-    ``s_hat^2 = sum max((P - M)^2 - var, 0) / sum P^2`` (``sum_excess`` and ``sum_p2``: P a trip's ahead
+    uncertainty nor independent segment noise.  It acts on the energy each stretch of road takes or gives
+    back, so its std is ``sigma_s G`` with G the trip's gross energy (the sum of its segments' absolute
+    predictions; the net energy where the trip does not go up and down): a hilly trip of near-zero net energy
+    carries it too.  Over the ``n`` finished trips predicted ahead
+    ``s_hat^2 = sum max((P - M)^2 - var, 0) / sum G^2`` (``sum_excess`` and ``sum_g2``: P a trip's ahead
     prediction, var its parameter, noise and sampling variance, M measured): energy-weighted, so that a short
-    trip whose net energy is near 0 cannot dominate it.  It is pooled with a prior of
+    trip cannot dominate it.  It is pooled with a prior of
     :data:`STRUCTURE_PRIOR_TRIPS` pseudo-trips at :data:`STRUCTURE_PRIOR_REL` (the conjugate scaled-inverse-chi^2
     update), ``sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n)``, so that a model that has seen no trip does not
     claim that nothing is shared along one.  The next trip's error is predicted from an estimate, not from the
@@ -176,7 +179,7 @@ def trip_structure_rel2(trips: int, sum_excess: float, sum_p2: float) -> float:
     noise uses (N7); it fades as trips accumulate (19/17 = 1.12 after 17).  With no trip: ``3 s0^2``.
     """
     n = int(trips)
-    s2 = float(sum_excess) / float(sum_p2) if n > 0 and sum_p2 > 0 else 0.0
+    s2 = float(sum_excess) / float(sum_g2) if n > 0 and sum_g2 > 0 else 0.0
     nu = STRUCTURE_PRIOR_TRIPS + n
     s2 = (STRUCTURE_PRIOR_TRIPS * STRUCTURE_PRIOR_REL**2 + n * s2) / nu
     return s2 * (nu / (nu - 2.0) if nu > 3 else 3.0)

@@ -491,14 +491,15 @@ class Router:
     ) -> float:
         """Std (J) of the energy a drive of these segments will *measure*: parameters, segment noise, trip structure.
 
-        ``sqrt(parameter_std_j^2 + (r G)^2 (L / D) f + (s E)^2)`` with the model's ``metadata["predictive"]``
+        ``sqrt(parameter_std_j^2 + (r G)^2 (L / D) f + (s G)^2)`` with the model's ``metadata["predictive"]``
         (written by an online model, :meth:`~gbe_filters.filters.online.OnlineModel.predictive_terms`):
         ``r`` the learnt relative noise of one segment of mean length ``L`` about its gross energy over the
         distance ``D`` (G approximated by the sum of the segments' absolute energies), ``f`` the factor by which
         neighbouring segments' noises, correlated as the replay learnt them (``segment_correlation``, lags 1..3;
         :func:`~gbe_filters.filters.noise.correlated_sum_factor` of ``D / L`` segments), add more than independent
         ones, and ``s`` the trip-level structure term learnt from trips predicted ahead
-        (one error shared along a whole drive, E the route's energy).  A model without a learnt ``s`` (a
+        (one error shared along a whole drive, on the energy each stretch takes or gives back: E = G, not the
+        net energy, so a route that climbs and descends to near-zero net keeps it).  A model without a learnt ``s`` (a
         fitted prior, a file written before the term had a prior, whose 0 it ignores, or a hand-edited file whose
         value is not a number > 0) takes the structure term's
         prior as a replay's first trip does (:func:`~gbe_filters.filters.noise.trip_structure_rel2` of no
@@ -522,7 +523,7 @@ class Router:
             )
             f = correlated_sum_factor(rho, distance_m / length)
             var += (r * gross) ** 2 * min(length / distance_m, 1.0) * f
-        var += (s * float(np.sum(segment_energy_j))) ** 2
+        var += (s * gross) ** 2
         return float(np.sqrt(var))
 
     def score(
