@@ -220,6 +220,7 @@ class OnlineTracker:
                     "noise_corr": self.segment_correlation(),  # so is the innovations' correlation
                     "noise_cov_j2": 0.0,  # 2 sum_k rho_k sum_i sigma_i sigma_(i-k) over the trip's segments
                     "noise_sd_recent": [],  # the last segments' noise std (J), newest last
+                    "gross_j": 0.0,  # sum of the segments' |ahead prediction| (J): what the structure term scales
                 },
             }
         )
@@ -355,7 +356,7 @@ class OnlineTracker:
         if terms is None:
             return
         regime, phi, offset, nvar = terms
-        a["gross_j"] = float(a.get("gross_j", 0.0)) + abs(self.ahead.predict_sum({regime: phi}, offset)[0])
+        a["gross_j"] = a.get("gross_j", 0.0) + abs(self.ahead.predict_sum({regime: phi}, offset)[0])
         acc = a["regressors"].get(regime)
         a["regressors"][regime] = phi if acc is None else np.asarray(acc) + phi
         a["offset_j"] += offset
