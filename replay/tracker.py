@@ -356,7 +356,10 @@ class OnlineTracker:
         if terms is None:
             return
         regime, phi, offset, nvar = terms
-        a["gross_j"] = a.get("gross_j", 0.0) + abs(self.ahead.predict_sum({regime: phi}, offset)[0])
+        if (
+            a.get("gross_j") is not None
+        ):  # None: resumed from a checkpoint that did not keep it (|mean| is used)
+            a["gross_j"] += abs(self.ahead.predict_sum({regime: phi}, offset)[0])
         acc = a["regressors"].get(regime)
         a["regressors"][regime] = phi if acc is None else np.asarray(acc) + phi
         a["offset_j"] += offset
@@ -704,7 +707,8 @@ def _ahead_from(a: Any) -> dict[str, Any]:
             "noise_var_j2": float(a["noise_var_j2"]),
             "segments": int(a["segments"]),
             "structure_rel2": float(a.get("structure_rel2", 0.0)),
-            **({"gross_j": _amount(a["gross_j"], "ahead.gross_j")} if "gross_j" in a else {}),
+            # absent in checkpoints written before the term scaled with it: unknown, the trip's |mean| is used
+            "gross_j": None if a.get("gross_j") is None else _amount(a["gross_j"], "ahead.gross_j"),
             # absent in checkpoints written before the correlation: the segments' noises independent
             "noise_corr": _finite_list(a.get("noise_corr", []), "ahead.noise_corr", 0.0, 0.99),
             "noise_cov_j2": _amount(a.get("noise_cov_j2", 0.0), "ahead.noise_cov_j2"),
@@ -724,9 +728,11 @@ def _gross(a: dict[str, Any], mean: float) -> float:
 
     An error shared along a trip (payload, wind, tyres, a wet road) acts on the energy each stretch of road
     takes or gives back; an uphill and a downhill half do not cancel it, so a trip of near-zero net energy
-    still carries it.  ``|mean|`` where the sum is unknown (accumulators from a checkpoint written before it
-    was kept); never less than ``|mean|`` (the sum of the parts' magnitudes)."""
-    return max(float(a.get("gross_j", 0.0)), abs(mean))
+    still carries it.  ``|mean|`` where the sum is unknown (``None`` or absent: a trip resumed or read from a
+    checkpoint written before it was kept); never less than ``|mean|`` (the sum of the parts' magnitudes, equal up
+    to rounding)."""
+    g = a.get("gross_j")
+    return abs(mean) if g is None else max(float(g), abs(mean))
 
 
 def _empty_correlation() -> dict[str, list]:

@@ -123,23 +123,30 @@ GOLDEN = Path(__file__).parent / "data"
 
 
 @functools.lru_cache(maxsize=2)
-def _fit_at(n_sets: int, n_points: int, seed: int) -> GreyBoxModel:
-    return fit_model(TrainingConfig(n_sets=n_sets, n_points=n_points, seed=seed))
+def _fit_at(settings: tuple) -> GreyBoxModel:
+    return fit_model(TrainingConfig(**dict(settings)))
 
 
 def _recorded_fit(model: GreyBoxModel) -> GreyBoxModel:
-    """Today's fit at the sizes and seed a (golden) model file's metadata records."""
-    c = model.metadata["config"]
-    return _fit_at(c["n_sets"], c["n_points"], c["seed"])
+    """Today's fit at the training settings a (golden) model file's metadata records (each one TrainingConfig
+    takes, but the vehicle: these are the paper's car), so that a changed default does not make an old file
+    look wrong."""
+    from dataclasses import fields
+
+    known = {f.name for f in fields(TrainingConfig)} - {"params", "vehicle"}
+    rec = {
+        k: tuple(v) if isinstance(v, list) else v for k, v in model.metadata["config"].items() if k in known
+    }
+    return _fit_at(tuple(sorted(rec.items())))
 
 
 def test_a_golden_file_of_every_schema_version_loads_and_predicts_as_the_fit_it_records():
     """Every schema version this release reads has a golden file, and each predicts as the fit it records.
 
     ``model_schema1.json`` (0.1.0's shipped default), ``model_schema2.json``, ``model_schema3.json``, ``model_schema4.json`` and ``model_schema5.json``
-    are frozen copies of the default model as each version wrote it; a schema bump adds one.  They were
-    fitted at 400 sets x 50 speeds (the default then): each is compared with today's fit at the sizes and
-    seed its metadata records, so a changed default does not make an old file look wrong.
+    are frozen copies of the default model as each version wrote it; a schema bump adds one.  Each is
+    compared with today's fit at the training settings its metadata records, so that a changed default
+    does not make an old file look wrong.
     """
     from gbe_filters.model.modelfile import READABLE_VERSIONS, SCHEMA_VERSION
 

@@ -16,6 +16,32 @@ from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.replay.cli import main
 from gbe_filters.replay.config import fitted_vehicle_model
 
+
+def _var_without_structure(x: dict) -> float:
+    """What a trip's ahead prediction's parameter, noise and sampling variance were (its std less sigma_s G)."""
+    return (
+        x["predicted_ahead_std_j"] ** 2
+        - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_gross_j"]) ** 2
+    )
+
+
+def _assert_structure_learnt(t: list[dict]) -> None:
+    """Trips 1 and 2's sigma_s^2 = (nu0 s0^2 + n s_hat^2) / (nu0 + n), s_hat^2 = sum max((P - M)^2 - var, 0) / sum G^2
+    over the n trips before, x nu / (nu - 2) (x 3 while nu <= 3)."""
+    from gbe_filters.filters.noise import STRUCTURE_PRIOR_REL as s0
+    from gbe_filters.filters.noise import STRUCTURE_PRIOR_TRIPS as nu0
+
+    for n in (1, 2):
+        excess = sum(
+            max((x["predicted_ahead_j"] - x["measured_j"]) ** 2 - _var_without_structure(x), 0.0)
+            for x in t[:n]
+        )
+        g2 = sum(x["predicted_ahead_gross_j"] ** 2 for x in t[:n])
+        nu = nu0 + n
+        want = (nu0 * s0**2 + n * excess / g2) / nu * (nu / (nu - 2.0) if nu > 3 else 3.0)
+        assert t[n]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(want, rel=1e-9, abs=1e-15)
+
+
 TRIP_KEYS = ("log", "distance_m", "energy_out_j", "segments", "measured_j", "predicted_j")
 
 
@@ -321,28 +347,13 @@ def test_the_trip_ahead_std_learns_a_structure_term_from_the_trips_before(capsys
     finished trips (G a trip's gross energy), inflated as a Student-t predictive of nu = nu0 + n degrees of freedom: x nu / (nu - 2), x 3
     while nu <= 3.  Before any trip it is the prior s0 (x 3)."""
     from gbe_filters.filters.noise import STRUCTURE_PRIOR_REL as s0
-    from gbe_filters.filters.noise import STRUCTURE_PRIOR_TRIPS as nu0
 
     code, out, err = run(capsys, *trips, *I3)
     assert code == 0, err
     t = json.loads(out)["trips"]
 
-    def var_without_structure(x):  # what the trip's parameter, noise and sampling variance were
-        return (
-            x["predicted_ahead_std_j"] ** 2
-            - (x["predicted_ahead_structure_rel"] * x["predicted_ahead_gross_j"]) ** 2
-        )
-
     assert t[0]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(3.0 * s0**2, rel=1e-12)
-    for n in (1, 2):
-        excess = sum(
-            max((x["predicted_ahead_j"] - x["measured_j"]) ** 2 - var_without_structure(x), 0.0)
-            for x in t[:n]
-        )
-        p2 = sum(x["predicted_ahead_gross_j"] ** 2 for x in t[:n])
-        nu = nu0 + n
-        want = (nu0 * s0**2 + n * excess / p2) / nu * (nu / (nu - 2.0) if nu > 3 else 3.0)
-        assert t[n]["predicted_ahead_structure_rel"] ** 2 == pytest.approx(want, rel=1e-9, abs=1e-15)
+    _assert_structure_learnt(t)
     # the data move it: a structure term learnt from trips differs from the prior's
     assert t[2]["predicted_ahead_structure_rel"] != pytest.approx(
         t[1]["predicted_ahead_structure_rel"], rel=1e-3
@@ -743,3 +754,91 @@ def test_the_structure_term_of_a_trip_that_climbs_and_descends_is_on_its_gross_e
         >= structure
         > trip["predicted_ahead_structure_rel"] * abs(trip["predicted_ahead_j"])
     )
+
+
+LEAF = ("--profile", "leafspy", "--vehicle", "leaf-2013-24", "--json", "--quiet")
+AHEAD_KEYS = (
+    "predicted_ahead_j",
+    "predicted_ahead_std_j",
+    "predicted_ahead_gross_j",
+    "predicted_ahead_structure_rel",
+)
+
+
+@pytest.fixture(scope="module")
+def hilly(tmp_path_factory):
+    """Three LeafSpy logs that climb at 8 % and descend at 8 %: their segments' predictions have both signs."""
+    import dataclasses
+
+    d = tmp_path_factory.mktemp("hilly")
+    paths = []
+    for k in range(3):
+        dr = drive(800, dt=5.0, seed=7 + k)
+        s = np.concatenate(
+            [[0.0], np.cumsum(0.5 * (dr.speed_kmh[1:] + dr.speed_kmh[:-1]) / 3.6 * np.diff(dr.t))]
+        )
+        hill = np.round(1000 + 0.08 * np.minimum(s, s[-1] - s))
+        up = s < s[-1] / 2  # the battery pays the climb and gets 70 % of the descent back (1,600 kg)
+        grade_w = 1600 * 9.81 * dr.speed_kmh / 3.6 * 0.08 * np.where(up, 1.0, -0.7)
+        amps = np.round(dr.amps + grade_w / dr.volts, 3)
+        paths.append(
+            write(d / f"leaf{k}.csv", leaf_text(dataclasses.replace(dr, elevation_m=hill, amps=amps)))
+        )
+    return paths
+
+
+def test_the_structure_term_is_learnt_against_the_trips_gross_energies(capsys, hilly, tmp_path):
+    """On trips whose net is well below their gross, sigma_s^2 is pooled from sum max((P - M)^2 - var, 0) / sum G^2
+    and each trip's std carries (sigma_s G)^2: learning or predicting on the net energy fails this."""
+    from gbe_filters.filters.noise import trip_structure_rel2
+
+    m = tmp_path / "m.json"
+    code, out, err = run(capsys, *hilly, *LEAF, "--save-model", m)
+    assert code == 0, err
+    t = json.loads(out)["trips"]
+    assert all(x["predicted_ahead_gross_j"] > 1.1 * abs(x["predicted_ahead_j"]) for x in t)
+
+    assert all(_var_without_structure(x) > 0 for x in t)
+    _assert_structure_learnt(t)
+    sums = GreyBoxModel.load(m).metadata["predictive"]["trip_structure"]
+    assert sums["trips"] == 3
+    assert sums["sum_g2"] == pytest.approx(sum(x["predicted_ahead_gross_j"] ** 2 for x in t), rel=1e-12)
+    assert GreyBoxModel.load(m).metadata["predictive"]["trip_structure_rel"] ** 2 == pytest.approx(
+        trip_structure_rel2(3, sums["sum_excess"], sums["sum_g2"]), rel=1e-12
+    )
+
+
+def test_a_resume_mid_trip_continues_the_trips_gross_energy(capsys, hilly, tmp_path):
+    """A checkpoint taken inside a hilly trip keeps its gross energy: the resumed run's trips are predicted ahead
+    with the same energy, std and gross as an uninterrupted one.  A checkpoint from before the gross energy was
+    kept (no ``gross_j``, ``sum_p2``) still resumes; its open trip's gross is then its |net| (unknown)."""
+    from gbe_filters.replay.checkpoint import load_checkpoint, save_checkpoint
+
+    code, out, err = run(capsys, *hilly, *LEAF)
+    assert code == 0, err
+    ref = [{k: x[k] for k in AHEAD_KEYS} for x in json.loads(out)["trips"]]
+    ck = tmp_path / "p.ck"
+    args = [*hilly, *LEAF, "--checkpoint", ck, "--checkpoint-every", "5", "--chunk-bytes", "8000"]
+    code, out, err = run(capsys, *args)
+    assert code == 0, err
+    prev = load_checkpoint(tmp_path / "p.ck.prev")
+    tr = prev["state"]["tracker"]
+    open_ahead = tr["trips"][-1]["ahead"]
+    assert not prev["finished"] and "regressors" in open_ahead and open_ahead["gross_j"] > 0
+    save_checkpoint(ck, prev)
+    code, out, err = run(capsys, *args, "--resume")
+    assert code == 0, err
+    assert [{k: x[k] for k in AHEAD_KEYS} for x in json.loads(out)["trips"]] == ref
+    # the same checkpoint as an older version wrote it
+    for x in tr["trips"]:
+        x["ahead"].pop("gross_j", None)
+    tr["structure"]["sum_p2"] = tr["structure"].pop("sum_g2")
+    save_checkpoint(ck, prev)
+    code, out, err = run(capsys, *args, "--resume")
+    assert code == 0, err
+    got = json.loads(out)["trips"]
+    k = len(tr["trips"]) - 1  # the trip that was open
+    assert got[k]["predicted_ahead_gross_j"] == pytest.approx(abs(got[k]["predicted_ahead_j"]), rel=1e-12)
+    assert [x["predicted_ahead_j"] for x in got] == [
+        x["predicted_ahead_j"] for x in ref
+    ]  # the means are kept

@@ -337,6 +337,21 @@ def test_the_structure_term_scales_with_the_gross_energy_not_the_net():
         0.05 * 10e3, rel=1e-12
     )  # flat: = net
     assert r.predictive_std(3e3, up_down, 1000.0) == pytest.approx(np.hypot(3e3, 0.05 * 790e3), rel=1e-12)
+    # with the segments' lengths, by stretches of the unit distance (500 m here), as a replay learns s on its
+    # segments: a climb and a descent inside one stretch are that stretch's net
+    assert r.predictive_std(0.0, up_down, 1000.0, np.array([500.0, 500.0])) == pytest.approx(
+        0.05 * 790e3, rel=1e-12
+    )
+    assert r.predictive_std(0.0, up_down, 400.0, np.array([200.0, 200.0])) == pytest.approx(
+        0.05 * 10e3, rel=1e-9
+    )
+    learnt = m.with_parameters(
+        m.theta, m.cov, {"predictive": {"trip_structure_rel": 0.05, "segment_length_m": 100.0}}
+    )
+    finer = Router(net, learnt, Environment())  # stretches of the learnt segment length
+    assert finer.predictive_std(0.0, up_down, 400.0, np.array([200.0, 200.0])) == pytest.approx(
+        0.05 * 790e3, rel=1e-12
+    )
 
 
 def test_predictive_std_adds_the_segments_correlation_a_replay_learnt():

@@ -121,6 +121,18 @@ class Route:
         }
 
 
+def _stretch_gross(energy_j: np.ndarray, length_m: np.ndarray | None, stretch_m: float) -> float:
+    """Sum of the absolute energies of consecutive stretches of about ``stretch_m`` (J): each segment goes to the
+    stretch its middle lies in (``length_m`` in the order driven); without lengths, each segment is one."""
+    e = np.asarray(energy_j, dtype=float)
+    if length_m is None or e.size == 0 or not stretch_m > 0:
+        return float(np.abs(e).sum())
+    ln = np.asarray(length_m, dtype=float)
+    mid = np.cumsum(ln) - 0.5 * ln
+    k = np.floor(mid / stretch_m).astype(np.int64)
+    return float(np.abs(np.bincount(k - k.min(), weights=e)).sum())
+
+
 def _finite_nonneg(x: object) -> float:
     """``x`` as a float when it is a finite number >= 0, else 0 (a hand-edited model file cannot break a route)."""
     try:
@@ -487,7 +499,11 @@ class Router:
         return float(np.sqrt(max(var, 0.0)))
 
     def predictive_std(
-        self, parameter_std_j: float, segment_energy_j: np.ndarray, distance_m: float
+        self,
+        parameter_std_j: float,
+        segment_energy_j: np.ndarray,
+        distance_m: float,
+        segment_length_m: np.ndarray | None = None,
     ) -> float:
         """Std (J) of the energy a drive of these segments will *measure*: parameters, segment noise, trip structure.
 
@@ -498,8 +514,11 @@ class Router:
         neighbouring segments' noises, correlated as the replay learnt them (``segment_correlation``, lags 1..3;
         :func:`~gbe_filters.filters.noise.correlated_sum_factor` of ``D / L`` segments), add more than independent
         ones, and ``s`` the trip-level structure term learnt from trips predicted ahead
-        (one error shared along a whole drive, on the energy each stretch takes or gives back: E = G, not the
-        net energy, so a route that climbs and descends to near-zero net keeps it).  A model without a learnt ``s`` (a
+        (one error shared along a whole drive, on the energy each stretch takes or gives back: ``(s G_L)^2``, not
+        the net energy, so a route that climbs and descends to near-zero net keeps it; ``G_L`` the sum of the
+        absolute energies of consecutive stretches of the learnt segment length -- the model's unit distance where
+        none is learnt -- as the replay learnt ``s``: ``segment_length_m`` gives the segments' lengths in the order
+        driven, without it each segment is a stretch).  A model without a learnt ``s`` (a
         fitted prior, a file written before the term had a prior, whose 0 it ignores, or a hand-edited file whose
         value is not a number > 0) takes the structure term's
         prior as a replay's first trip does (:func:`~gbe_filters.filters.noise.trip_structure_rel2` of no
@@ -514,6 +533,7 @@ class Router:
         if s <= 0.0:  # none learnt (0 in files written before the term had a prior): the prior
             s = math.sqrt(trip_structure_rel2(0, 0.0, 0.0))
         gross = float(np.abs(segment_energy_j).sum())
+        stretches = _stretch_gross(segment_energy_j, segment_length_m, length or self.model.unit_distance_m)
         if r > 0 and length > 0 and distance_m > 0:
             got = pred.get("segment_correlation")  # as learnt; a hand edit's values count as 0 .. 0.99
             rho = (
@@ -523,7 +543,7 @@ class Router:
             )
             f = correlated_sum_factor(rho, distance_m / length)
             var += (r * gross) ** 2 * min(length / distance_m, 1.0) * f
-        var += (s * gross) ** 2
+        var += (s * stretches) ** 2
         return float(np.sqrt(var))
 
     def score(
@@ -553,6 +573,8 @@ class Router:
         length = c.seg_length_m[seg]
         tt = c.time_at(vs, seg)
         k = idx.size
+        driven = np.empty(seg.size, dtype=np.int64)  # the order driven: edge, internal lane, edge, ...
+        driven[0::2], driven[1::2] = np.arange(k), np.arange(k, seg.size)
         gravity = float((c.kappa[idx] * net.dz[idx]).sum())
         below = c.below_model_speed[seg] | (vs < MODEL_MIN_SPEED_MS * (1 - 1e-12))
         return Route(
@@ -561,7 +583,7 @@ class Router:
             speeds_ms=v,
             edge_energy_j=e[:k],
             energy_j=float(e.sum()),
-            energy_std_j=self.predictive_std(param_std, e, float(length.sum())),
+            energy_std_j=self.predictive_std(param_std, e[driven], float(length.sum()), length[driven]),
             parameter_std_j=param_std,
             time_s=float(tt.sum()),
             distance_m=float(length.sum()),
@@ -699,7 +721,9 @@ class Router:
             route,
             edge_energy_j=e[0::2],
             energy_j=float(e.sum()),
-            energy_std_j=self.predictive_std(route.parameter_std_j, e, route.distance_m),  # of this energy
+            energy_std_j=self.predictive_std(
+                route.parameter_std_j, e, route.distance_m, length
+            ),  # of this energy
             time_s=td.time_s,
             internal_energy_j=float(e[1::2].sum()),
             internal_time_s=float(td.segment_time_s[1::2].sum()),
