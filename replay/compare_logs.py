@@ -58,6 +58,7 @@ from gbe_filters.drivers.frames import LineStats
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError
 from gbe_filters.filters.online import EstimatorSpec
+from gbe_filters.filters.protocol import is_estimator
 from gbe_filters.filters.registry import estimator_kinds
 from gbe_filters.model.curve import REFERENCE_SPEEDS_KMH, consumption_change
 
@@ -485,6 +486,8 @@ def compare_logs(
     check_distinct(paths)
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise InputError(f"workers must be an integer >= 1, got {workers!r}")
+    if isinstance(estimators, str):  # one kind name, not its letters
+        estimators = (estimators,)
     items: list[tuple[str, EstimatorSpec]] = (
         list(estimators.items()) if isinstance(estimators, Mapping) else [(s, s) for s in estimators]  # type: ignore[misc]
     )
@@ -507,7 +510,8 @@ def compare_logs(
             named.append(name)
         else:  # an object or a factory: this process only, under the config's settings
             configs[name] = config
-            specs[name] = spec
+            # an estimator object is copied: the caller's is left as it was (a factory builds anew each time)
+            specs[name] = copy.deepcopy(spec) if is_estimator(spec) else spec
     config.load_model()  # a missing model or vehicle fails here, once; a vehicle's fit is cached for the workers
     tmp: tempfile.TemporaryDirectory | None = None
     try:
@@ -596,7 +600,7 @@ def compare_estimators_on_logs(
             model = path
         cfg = ReplayConfig(
             decoder=DecoderConfig(profile=profile),
-            online=OnlineConfig(**online_kwargs),
+            online=OnlineConfig.from_dict(online_kwargs),  # a misspelt setting: one InputError naming it
             model=model,
             vehicle=vehicle,
         )

@@ -127,3 +127,32 @@ def test_cli_compare_text_and_errors(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["compare", "--scenario", "nope"])
     assert exc.value.code == 2
+
+
+def test_the_objects_compared_are_left_as_they_were_and_a_call_repeats(model):
+    """An OnlineModel or an estimator given to compare_estimators runs as a copy: the caller's keeps its
+    coefficients, and the same call gives the same comparison (before, the second run started where the first
+    ended)."""
+    from gbe_filters.filters.rls import RLS
+
+    om = OnlineModel(model, estimator="rls")
+    est = RLS.from_model(model)
+    th_om, th_est = om.theta().copy(), est.theta.copy()
+    runs = [compare_estimators({"a": om, "b": est}, "ageing", model=model, n_segments=200) for _ in range(2)]
+    np.testing.assert_array_equal(om.theta(), th_om)
+    np.testing.assert_array_equal(est.theta, th_est)
+    for name in ("a", "b"):
+        assert runs[0].runs[name].final_rel_error == runs[1].runs[name].final_rel_error
+        assert runs[0].runs[name].final_rel_error < runs[0].frozen_errors[-1]  # it did learn, on its copy
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, "10", True, float("nan")])
+def test_counts_that_are_not_whole_numbers_of_at_least_one_are_refused(model, bad):
+    for kw in ("n_eval", "n_segments"):
+        with pytest.raises(InputError, match=kw):
+            compare_estimators(["rls"], "ageing", model=model, **{kw: bad})
+
+
+def test_one_kind_name_is_one_estimator_not_its_letters(model):
+    res = compare_estimators("rls", "fig6", model=model)
+    assert list(res.runs) == ["rls"]

@@ -196,3 +196,26 @@ def test_the_python_api_and_a_third_party_estimator_by_name(trips, five, own_reg
         compare_logs([], ["rls"], config=CONFIG)
     with pytest.raises(InputError, match="workers"):
         compare_logs(trips, ["rls"], config=CONFIG, workers=0)
+
+
+def test_one_log_and_one_kind_as_plain_strings_and_a_misspelt_setting(trips):
+    """``logs="trip.csv"`` is one log and ``"rls"`` one estimator, not their characters; a misspelt online setting
+    is one InputError naming it (it was a bare TypeError from OnlineConfig)."""
+    one = compare_estimators("rls", logs=str(trips[0]), profile="tum-i3", vehicle="bmw-i3-60ah", timing=False)
+    assert list(one.runs) == ["rls"] and one.logs == [str(trips[0])]
+    with pytest.raises(InputError, match="forgeting"):
+        compare_estimators(["rls"], logs=trips[:1], profile="tum-i3", vehicle="bmw-i3-60ah", forgeting=0.9)
+
+
+def test_an_estimator_object_compared_on_logs_is_left_as_it_was(trips):
+    """An estimator object runs as a copy: the caller's keeps its coefficients."""
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.replay.config import fitted_vehicle_model
+
+    est = textbook_factory(fitted_vehicle_model("bmw-i3-60ah"), "main", None)
+    before = json.dumps(OnlineModel(fitted_vehicle_model("bmw-i3-60ah"), estimator=est).theta().tolist())
+    res = compare_logs(trips[:2], {"mine": est}, config=CONFIG, timing=False)
+    assert res.runs["mine"].metrics()["updates_accepted"] > 0
+    assert (
+        json.dumps(OnlineModel(fitted_vehicle_model("bmw-i3-60ah"), estimator=est).theta().tolist()) == before
+    )

@@ -10,6 +10,8 @@ protocol (:mod:`gbe_filters.filters.protocol`) can be compared.
 
 from __future__ import annotations
 
+import copy
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, cast
@@ -40,15 +42,19 @@ def comparison_names() -> tuple[str, ...]:
 
 
 def _build(spec: EstimatorSpec, model: GreyBoxModel, online_kwargs: dict[str, Any]) -> OnlineModel:
+    """The estimator to run; an object given (an OnlineModel or an estimator) is copied, so that the caller's is
+    left as it was and the same call gives the same comparison."""
     if isinstance(spec, OnlineModel):
-        return spec
+        return copy.deepcopy(spec)
     if isinstance(spec, str):
         if spec == PAPER_ESTIMATOR:
             return OnlineModel(model, estimator="rls", update_path="paper", **online_kwargs)
         if spec in estimator_kinds():
             return OnlineModel(model, estimator=spec, **online_kwargs)
         raise InputError(f"unknown estimator {spec!r} (use {', '.join(comparison_names())})")
-    if is_estimator(spec) or callable(spec):  # an estimator, or a factory (model, regime, settings)
+    if is_estimator(spec):  # an estimator object (main regime): a copy of it
+        return OnlineModel(model, estimator=copy.deepcopy(spec), **online_kwargs)
+    if callable(spec):  # a factory (model, regime, settings)
         return OnlineModel(model, estimator=spec, **online_kwargs)
     raise InputError(
         f"cannot compare {spec!r}: give a kind name, an OnlineModel, an estimator or a factory "
@@ -120,7 +126,11 @@ def compare_estimators(
     -------
     ComparisonResult (LogComparison with ``logs``)
     """
+    if isinstance(estimators, str):  # one kind name, not its letters
+        estimators = (estimators,)
     if logs is not None:
+        if isinstance(logs, (str, os.PathLike)):  # one log, not its characters
+            logs = [logs]
         if (scenario, n_segments, seed, noise, n_eval) != ("fig6", None, 0, None, 200):
             raise InputError("scenario, n_segments, seed, noise and n_eval are for scenarios, not with logs=")
         return _log_runner()(logs, estimators, model=model, **online_kwargs)

@@ -137,6 +137,19 @@ def _random_grid(model: GreyBoxModel, mass: tuple[float, float] | None = None) -
     return cast(EnvArrays, tuple(a[keep] for a in grid))
 
 
+def _count(x: Any, name: str) -> int:
+    """A whole number >= 1 (an int, or a float with no fraction); InputError otherwise."""
+    if (
+        isinstance(x, bool)
+        or not isinstance(x, (int, float, np.integer, np.floating))
+        or not float(x).is_integer()
+    ):
+        raise InputError(f"{name} must be a whole number >= 1, got {x!r}")
+    if x < 1:
+        raise InputError(f"{name} must be >= 1, got {x!r}")
+    return int(x)
+
+
 def _eval_points(n: int, n_eval: int) -> np.ndarray:
     return np.unique(np.linspace(0, n, min(n, n_eval) + 1).round().astype(int))
 
@@ -154,9 +167,8 @@ def make_scenario(
     if name not in SCENARIOS:
         raise InputError(f"unknown scenario {name!r} (use one of {', '.join(SCENARIOS)})")
     dflt = _DEFAULTS[name]
-    n = int(dflt["n_segments"] if n_segments is None else n_segments)
-    if n < 1:
-        raise InputError(f"n_segments must be >= 1, got {n}")
+    n = _count(dflt["n_segments"] if n_segments is None else n_segments, "n_segments")
+    n_eval = _count(n_eval, "n_eval")
     noise = float(dflt["noise"] if noise is None else noise)
     if not (noise >= 0.0 and math.isfinite(noise)):
         raise InputError(f"noise must be >= 0, got {noise}")
