@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gbe_filters.errors import ModelFileError
+from gbe_filters.errors import InputError, ModelFileError
 from gbe_filters.fit.training import TrainingConfig, fit_model
 from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.model.modelfile import model_to_dict
@@ -224,3 +224,93 @@ def test_an_air_density_law_needs_schema_5():
     d["schema_version"] = 4
     with pytest.raises(ModelFileError, match="vehicle.air_density_law needs schema 5 \\(the file says 4\\)"):
         GreyBoxModel.from_dict(d)
+
+
+@pytest.mark.parametrize(
+    "theta, cov, words",
+    [
+        ({"main": np.full(21, np.nan)}, None, "missing 'tail'"),
+        ("nan", None, "NaN or inf"),
+        (np.zeros(3), None, "21 numbers"),
+        (None, -np.eye(21), "no negative variance"),
+        (None, np.full((21, 21), np.nan), "NaN or inf"),
+        (None, np.triu(np.ones((21, 21))), "symmetric"),
+        ("x", None, "must be numbers"),
+    ],
+)
+def test_parameters_given_in_python_are_checked_as_a_model_file_would_be(theta, cov, words):
+    """GreyBoxModel(...), with_theta and with_parameters refuse NaN, a wrong size, a negative or asymmetric
+    covariance with one InputError (they gave a NaN energy, a 0 std, a bare reshape ValueError or KeyError)."""
+    m = GreyBoxModel.default()
+    th = {r: m.theta[r].copy() for r in ("main", "tail")}
+    cv = {r: m.cov[r].copy() for r in ("main", "tail")}
+    if isinstance(theta, dict):
+        with pytest.raises(InputError, match=words):
+            GreyBoxModel(theta, {"main": np.eye(21)})
+        return
+    if isinstance(theta, str) and theta == "nan":
+        th["main"][0] = np.nan
+        theta = th["main"]
+    for call in (
+        lambda: m.with_theta("main", m.theta["main"] if theta is None else theta, cov),
+        lambda: GreyBoxModel(
+            {**th, "main": m.theta["main"] if theta is None else theta},
+            {**cv, **({} if cov is None else {"main": cov})},
+        ),
+    ):
+        with pytest.raises(InputError, match=words):
+            call()
+
+
+def test_a_router_refuses_a_covariance_that_is_not_one():
+    from gbe_filters.drivers.sumo_net import bundled_net_path
+    from gbe_filters.router import Network, Router
+
+    m = GreyBoxModel.default()
+    r = Router(Network.from_sumo(bundled_net_path()), m)
+    before = r.route("a0b0", "f5e5").energy_std_j
+    for bad in (np.full((21, 21), np.nan), -np.eye(21)):
+        with pytest.raises(InputError, match="cov"):
+            r.update_model(m.theta["main"], cov=bad)
+    assert r.route("a0b0", "f5e5").energy_std_j == before  # the router's model is as it was
+    with pytest.raises(InputError, match="unknown regime"):
+        m.theta_dict("foo")
+
+
+def test_a_distance_must_be_a_finite_positive_length():
+    """energy/energy_std(distance=...): NaN, 0, negative or text were a NaN, a negative energy and std, or a bare
+    ValueError; an array of distances goes with an array of speeds."""
+    m = GreyBoxModel.default()
+    for bad in (float("nan"), 0.0, -5.0, "1km", [500.0, -1.0]):
+        for f in (m.energy, m.energy_std):
+            with pytest.raises(InputError, match="distance"):
+                f(20.0, 15.0, 1100.0, 0.0, 0.0, distance=bad)
+    both = m.energy([20.0, 30.0], 15.0, 1100.0, 0.0, 0.0, distance=[500.0, 1000.0])
+    one = m.energy([20.0, 30.0], 15.0, 1100.0, 0.0, 0.0)
+    np.testing.assert_allclose(both, one * [1.0, 2.0], rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "env, words",
+    [
+        ((20, 15, -1100, 0, 0), "mass"),
+        ((20, 15, 0, 0, 0), "mass"),
+        ((20, 15, 1100, 90, 0), "grade"),
+        ((20, -300, 1100, 0, 0), "absolute zero"),
+    ],
+)
+def test_what_no_extrapolation_can_mean_is_refused_even_when_allowed(env, words):
+    """allow_extrapolation=True evaluates outside the training ranges, not a car of negative mass or a wall."""
+    with pytest.raises(InputError, match=words):
+        GreyBoxModel.default().energy(*env, allow_extrapolation=True)
+
+
+def test_training_settings_a_model_file_could_not_hold_are_refused():
+    """fit_model with a negative unit distance wrote a model it could not load; a text seed was a numpy error."""
+    for kw, words in (
+        ({"unit_distance_m": -1.0}, "unit_distance_m"),
+        ({"seed": "x"}, "seed"),
+        ({"seed": -1}, "seed"),
+    ):
+        with pytest.raises(InputError, match=words):
+            fit_model(TrainingConfig(n_sets=16, n_points=6, **kw))

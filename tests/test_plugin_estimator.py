@@ -191,3 +191,18 @@ def test_stream_runs_a_user_estimator_from_a_live_bus(log):
     assert res.online.estimators["main"].theta == pytest.approx(
         replay_logs([log], ReplayConfig(), estimator=factory).online.estimators["main"].theta, rel=1e-12
     )
+
+
+def test_check_estimator_takes_the_one_factory_signature_and_reports_a_factory_that_raises():
+    """``check_estimator(factory)`` with factory(model, regime, settings), as everywhere else (it was a bare
+    TypeError); a factory that raises is a failed check, not a traceback from inside it."""
+    assert check_estimator(factory).passed
+    assert check_estimator(lambda: factory(GreyBoxModel.default(), "main", None)).passed  # zero-argument form
+
+    def broken(model, regime, settings):
+        raise ZeroDivisionError("no table")
+
+    rep = check_estimator(broken, raise_on_failure=False)
+    assert not rep.passed and "factory raised ZeroDivisionError: no table" in rep.results["members"][1]
+    with pytest.raises(EstimatorCheckError, match="factory raised"):
+        check_estimator(broken)

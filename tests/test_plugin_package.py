@@ -241,3 +241,31 @@ def test_an_estimator_error_in_advance_surfaces():
     ):
         om.update_values(15.0, 15.0, 1100.0, 0.0, 2.0, float(model.energy(15.0, 15.0, 1100.0, 0.0, 2.0)))
     assert om.n_segments == 0 and np.isfinite(om.theta("main")).all()
+
+
+@pytest.mark.parametrize("method", ["predict", "update"])
+def test_an_estimator_error_in_predict_or_update_surfaces_as_one(method):
+    """A plug-in's bug in predict or update is an EstimatorError naming the estimator and the method (it was a
+    bare RuntimeError), as one in advance is; the model is left finite."""
+
+    class Broken(RLS):
+        def predict(self, phi):
+            if method == "predict":
+                raise RuntimeError("boom")
+            return super().predict(phi)
+
+        def update(self, phi, y, noise_var=None):
+            raise RuntimeError("boom")
+
+    model = GreyBoxModel.default()
+    om = OnlineModel(model, estimator=lambda m, r, s: Broken.from_model(m, r))
+    e = float(model.energy(15.0, 15.0, 1100.0, 0.0, 2.0))
+    with pytest.raises(EstimatorError, match=rf"Broken.{method} failed: RuntimeError: boom"):
+        om.update_values(15.0, 15.0, 1100.0, 0.0, 2.0, e)
+    assert np.isfinite(om.theta("main")).all()
+
+
+def test_a_registered_kind_whose_factory_builds_no_estimator_is_refused_when_built(own_registry):
+    registry.register_estimator("garbage", lambda model, regime, settings: object(), "not an estimator")
+    with pytest.raises(InputError, match="estimator kind 'garbage'.*does not follow the estimator protocol"):
+        OnlineModel(GreyBoxModel.default(), estimator="garbage")

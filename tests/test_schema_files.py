@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gbe_filters.errors import ModelFileError, VehicleError
-from gbe_filters.model.greybox import REGIMES, GreyBoxModel
+from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.model.modelfile import model_to_dict, parse_model_file
 from gbe_filters.model.vehicle_file import load_vehicle_file
 from gbe_filters.replay.cli import main
@@ -143,11 +143,10 @@ def test_a_model_with_non_finite_numbers_is_never_written(tmp_path, monkeypatch,
     """``gbe fit`` refuses (exit 2) to write a model with NaNs, e.g. from a fit that diverged."""
     import gbe_filters.fit.training as training
 
-    def nan_fit(cfg, progress=None):
+    def nan_fit(cfg, progress=None):  # the constructor refuses NaN: a fit that diverges in place after it
         model = GreyBoxModel.default()
-        theta = {r: model.theta[r].copy() for r in REGIMES}
-        theta["main"][2] = np.nan
-        return GreyBoxModel(theta, model.cov, vehicle=model.vehicle, ranges=model.ranges)
+        model.theta["main"][2] = np.nan
+        return model
 
     monkeypatch.setattr(training, "fit_model", nan_fit)
     out = tmp_path / "m.json"

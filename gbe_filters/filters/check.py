@@ -100,19 +100,28 @@ def _state(est: Any) -> tuple[np.ndarray, np.ndarray]:
 def check_estimator(
     estimator: Any | Callable[[], Any], *, learns: bool = True, seed: int = 0, raise_on_failure: bool = True
 ) -> CheckReport:
-    """Run the protocol checks (module docstring) on an estimator or a zero-argument factory.
+    """Run the protocol checks (module docstring) on an estimator or a factory.
 
-    Returns the :class:`CheckReport`; raises :class:`~gbe_filters.errors.EstimatorCheckError` if a
-    check fails (unless ``raise_on_failure=False``).
+    A factory is the one factory signature, ``factory(model, regime, settings) -> estimator`` (as
+    ``OnlineModel(estimator=...)`` and :func:`~gbe_filters.filters.registry.register_estimator` take it; called
+    with the shipped default model, ``"main"`` and no settings), or takes no argument.  Returns the
+    :class:`CheckReport`; raises :class:`~gbe_filters.errors.EstimatorCheckError` if a check fails (unless
+    ``raise_on_failure=False``), also when the factory itself raises.
     """
     is_factory = callable(estimator) and not all(hasattr(estimator, m) for m in PROTOCOL_MEMBERS)
+    build = _factory_call(estimator) if is_factory else None
 
     def fresh() -> Any:
-        return estimator() if is_factory else copy.deepcopy(estimator)
+        return build() if build is not None else copy.deepcopy(estimator)
 
     rep = CheckReport()
     res = rep.results
-    obj = fresh()
+    try:
+        obj = fresh()
+    except Exception as exc:  # noqa: BLE001 - a third party's code: report, do not crash
+        res["members"] = _fail(f"the factory raised {type(exc).__name__}: {exc}")
+    if "members" in res:  # outside the handler: the report's error does not chain the factory's
+        return _finish(rep, raise_on_failure)
     missing = [m for m in PROTOCOL_MEMBERS if not hasattr(obj, m)]
     not_callable = [
         m for m in ("update", "predict", "state_dict") if hasattr(obj, m) and not callable(getattr(obj, m))
@@ -154,6 +163,23 @@ def check_estimator(
         except Exception as exc:  # noqa: BLE001 - a third party's code: report, do not crash
             res[name] = _fail(f"raised {type(exc).__name__}: {exc}")
     return _finish(rep, raise_on_failure)
+
+
+def _factory_call(factory: Callable[..., Any]) -> Callable[[], Any]:
+    """How to call a factory: ``factory(model, regime, settings)`` where its signature takes three arguments
+    (the default model, ``"main"``, None), else ``factory()``."""
+    import inspect
+
+    try:
+        inspect.signature(factory).bind(None, "main", None)
+    except TypeError:
+        return factory  # a zero-argument factory (or one that fails when called: reported as such)
+    except ValueError:  # no signature to read (a builtin): called without arguments
+        return factory
+    from gbe_filters.model.greybox import GreyBoxModel
+
+    model = GreyBoxModel.default()
+    return lambda: factory(model, "main", None)
 
 
 def _finish(rep: CheckReport, raise_on_failure: bool) -> CheckReport:

@@ -398,6 +398,19 @@ class _RegimeCounts(TypedDict):
     rejected_by: dict[str, int]
 
 
+def _run(est: Any, method: str, *args: Any) -> Any:
+    """``est.method(*args)``; an exception that is not the project's is one :class:`EstimatorError` naming the
+    estimator and the method (a plug-in's bug: one line, never a traceback from deep inside)."""
+    try:
+        return getattr(est, method)(*args)
+    except GbeError:
+        raise
+    except Exception as exc:
+        raise EstimatorError(
+            f"estimator {type(est).__name__}.{method} failed: {type(exc).__name__}: {exc}"
+        ) from exc
+
+
 def _checked(est: Any, where: str) -> Any:
     if not is_estimator(est):
         missing = [m for m in PROTOCOL_MEMBERS if not hasattr(est, m)]
@@ -503,7 +516,9 @@ class OnlineModel:
     def _build(self, spec: EstimatorSpec | None) -> dict[str, Estimator]:
         model = self.model
         if spec is None:
-            return make_estimators(self.config.estimator, model, self.config.settings, REGIMES)
+            kind = self.config.estimator
+            built = make_estimators(kind, model, self.config.settings, REGIMES)
+            return {r: _checked(e, f"estimator kind {kind!r} (regime {r!r})") for r, e in built.items()}
         if isinstance(spec, Mapping):
             unknown = set(spec) - set(REGIMES)
             if unknown:
@@ -663,7 +678,7 @@ class OnlineModel:
         est = self.estimators[regime]
         phi, offset, _ = self._regressor(p, est, regime)
         offset += self._law_offset(seg, p.scale)
-        mean, var = est.predict(phi)
+        mean, var = _run(est, "predict", phi)
         return (float(mean) + offset) * p.scale, float(var) * p.scale * p.scale
 
     def segment_terms(self, seg: Segment) -> tuple[str, np.ndarray, float, float] | None:
@@ -685,7 +700,7 @@ class OnlineModel:
         est = self.estimators[regime]
         phi, offset, gross = self._regressor(p, est, regime)
         offset += self._law_offset(seg, p.scale)
-        mean, var = est.predict(phi)
+        mean, var = _run(est, "predict", phi)
         nvar = (
             float(self.noise.variance(float(mean) + offset, float(var), math.nan, gross)) * p.scale * p.scale
         )
@@ -698,7 +713,7 @@ class OnlineModel:
         """Energy (J) and variance (J^2) of summed :meth:`segment_terms` (a trip): mean, parameter + noise variance."""
         mean, var = float(offset_j), float(noise_var_j2)
         for regime, phi in regressors.items():
-            m, v = self.estimators[regime].predict(np.asarray(phi, dtype=float))
+            m, v = _run(self.estimators[regime], "predict", np.asarray(phi, dtype=float))
             mean, var = mean + float(m), var + float(v)
         return mean, var
 
@@ -838,7 +853,7 @@ class OnlineModel:
         est = self.estimators[regime]
         phi, offset, gross = self._regressor(prepared, est, regime)
         offset += self._law_offset(seg, scale)
-        mean, var = est.predict(phi)
+        mean, var = _run(est, "predict", phi)
         mean = float(mean) + offset
         pred, pvar = mean * scale, float(var) * scale * scale
         r_unit = self.noise.variance(mean, float(var), math.nan, gross) if noise_var is None else noise_var
@@ -897,7 +912,7 @@ class OnlineModel:
         part of ``r`` (module docstring, *Measurement noise*).
         """
         r = self.noise.variance(mean, var, y_unit + offset, gross) if noise_var is None else noise_var
-        res = est.update(phi, y_unit, r)
+        res = _run(est, "update", phi, y_unit, r)
         c = self._counts[regime]
         if res.accepted:
             c["accepted"] += 1
@@ -954,10 +969,13 @@ class OnlineModel:
         self.advance(self.model.unit_distance_m if distance_m is None else distance_m)
         est = self.estimators[regime]
         if noise_var is None:
-            mean, var = est.predict(phi)
+            mean, var = _run(est, "predict", phi)
         else:
             fast = getattr(est, "predict_mean", None)
-            mean, var = (fast(phi) if fast is not None else est.predict(phi)[0]), math.nan
+            mean, var = (
+                (_run(est, "predict_mean", phi) if fast is not None else _run(est, "predict", phi)[0]),
+                math.nan,
+            )
         res = self._update(regime, est, phi, y_unit, float(mean), float(var), noise_var)
         self.n_segments += 1
         self.n_updated += bool(res.accepted)

@@ -162,6 +162,37 @@ def regressor(
     return np.einsum("...k,...kp->...p", f, a)
 
 
+def _parameters(
+    theta: Mapping[str, ArrayLike], cov: Mapping[str, ArrayLike]
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """theta and covariance of both regimes, checked: 21 finite numbers, a finite symmetric 21 x 21 matrix with
+    no negative variance (raises InputError naming what is wrong; a model file's load checks more)."""
+    if not (isinstance(theta, Mapping) and isinstance(cov, Mapping)):
+        raise InputError("theta and cov must be mappings regime -> values (regimes main and tail)")
+    missing = [r for r in REGIMES if r not in theta or r not in cov]
+    if missing:
+        raise InputError(f"theta and cov need both regimes {REGIMES} (missing {missing[0]!r})")
+    th, cv = {}, {}
+    for r in REGIMES:
+        try:
+            t = np.array(theta[r], dtype=float)
+            c = np.array(cov[r], dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"regime {r!r}: theta and cov must be numbers") from None
+        if t.size != N_PARAMS or c.size != N_PARAMS * N_PARAMS:
+            raise InputError(
+                f"regime {r!r}: theta must be {N_PARAMS} numbers and cov {N_PARAMS}x{N_PARAMS} "
+                f"(got {t.size} and shape {c.shape})"
+            )
+        t, c = t.reshape(N_PARAMS), c.reshape(N_PARAMS, N_PARAMS)
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(c))):
+            raise InputError(f"regime {r!r}: NaN or inf in theta or cov")
+        if np.any(np.diag(c) < 0.0) or not np.allclose(c, c.T, rtol=1e-8, atol=1e-300):
+            raise InputError(f"regime {r!r}: cov must be symmetric with no negative variance")
+        th[r], cv[r] = t, c
+    return th, cv
+
+
 class GreyBoxModel:
     """A fitted grey-box model: theta and its covariance for each wind regime.
 
@@ -223,8 +254,7 @@ class GreyBoxModel:
         plant: str = "physics",
         link: dict[str, float] | None = None,
     ) -> None:
-        self.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
-        self.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
+        self.theta, self.cov = _parameters(theta, cov)
         self.unit_distance_m = float(unit_distance_m)
         self.wind_switch_ms = float(wind_switch_ms)
         self.hysteresis_ms = (float(hysteresis_ms[0]), float(hysteresis_ms[1]))
@@ -309,7 +339,7 @@ class GreyBoxModel:
         mass: ArrayLike,
         grade_deg: ArrayLike,
         wind: ArrayLike,
-        distance: float | None = None,
+        distance: ArrayLike | None = None,
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
         """Predicted steady-state battery energy (J) for ``distance`` (default d_u).
@@ -348,7 +378,7 @@ class GreyBoxModel:
         mass: ArrayLike,
         grade_deg: ArrayLike,
         wind: ArrayLike,
-        distance: float | None = None,
+        distance: ArrayLike | None = None,
         allow_extrapolation: bool = False,
     ) -> np.ndarray:
         """Standard deviation (J) of the predicted energy from the theta covariance (linearised link)."""
@@ -396,19 +426,28 @@ class GreyBoxModel:
         beta[..., 4] = np.where(is_tail(wind, self.wind_switch_ms), beta[..., 4], 0.0)
         return beta
 
-    def _scale(self, distance: float | None) -> float:
-        return 1.0 if distance is None else float(distance) / self.unit_distance_m
+    def _scale(self, distance: ArrayLike | None) -> float | np.ndarray:
+        """``distance`` in unit distances (1 without one); a distance that is not finite and > 0 is an InputError."""
+        if distance is None:
+            return 1.0
+        try:
+            d = np.asarray(distance, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"distance must be a number of metres, got {distance!r}") from None
+        if not np.all(np.isfinite(d) & (d > 0.0)):
+            raise InputError(f"distance must be finite and > 0 m, got {distance!r}")
+        return d / self.unit_distance_m if d.ndim else float(d) / self.unit_distance_m
 
     # -- construction ------------------------------------------------------
     def with_theta(self, regime: str, theta: ArrayLike, cov: ArrayLike | None = None) -> GreyBoxModel:
         """A copy with one regime's theta (and optionally covariance) replaced."""
         if regime not in REGIMES:
             raise InputError(f"unknown regime {regime!r} (use one of {REGIMES})")
-        th = dict(self.theta)
-        cv = dict(self.cov)
-        th[regime] = np.asarray(theta, dtype=float)
+        th: dict[str, ArrayLike] = dict(self.theta)
+        cv: dict[str, ArrayLike] = dict(self.cov)
+        th[regime] = theta
         if cov is not None:
-            cv[regime] = np.asarray(cov, dtype=float)
+            cv[regime] = cov
         return self.with_parameters(th, cv)
 
     def with_parameters(
@@ -420,8 +459,7 @@ class GreyBoxModel:
         plant are kept (what an online model's ``current_model()`` returns).
         """
         new = copy.copy(self)
-        new.theta = {r: np.array(theta[r], dtype=float).reshape(N_PARAMS) for r in REGIMES}
-        new.cov = {r: np.array(cov[r], dtype=float).reshape(N_PARAMS, N_PARAMS) for r in REGIMES}
+        new.theta, new.cov = _parameters(theta, cov)
         new.metadata = dict(self.metadata if metadata is None else metadata)
         return new
 
@@ -441,6 +479,8 @@ class GreyBoxModel:
 
     def theta_dict(self, regime: str = "main") -> dict[str, float]:
         """theta of one regime by sub-parameter name."""
+        if regime not in REGIMES:
+            raise InputError(f"unknown regime {regime!r} (use one of {REGIMES})")
         return {n: float(x) for n, x in zip(PARAM_NAMES, self.theta[regime])}
 
     def to_dict(self) -> dict[str, Any]:

@@ -69,7 +69,8 @@ def check_environment(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Validate (speed, environment) and return broadcast float arrays.
 
-    Speed must be > 0 (the 1/v term).  Environments outside ``ranges`` (name
+    Speed must be > 0 (the 1/v term), mass > 0, grade within +-90 degrees and the temperature above
+    absolute zero, with or without ``allow_extrapolation``.  Environments outside ``ranges`` (name
     -> (lo, hi) for ``temperature_c``, ``mass_kg``, ``grade_deg``,
     ``wind_ms``; default Table IV, a model's own are
     :attr:`GreyBoxModel.ranges <gbe_filters.model.greybox.GreyBoxModel.ranges>`)
@@ -82,6 +83,13 @@ def check_environment(
     )
     if np.any(a["speed"] <= 0.0):
         raise InputError("speed must be > 0 m/s (the model has a 1/v term)")
+    # what no extrapolation can mean: no car, a wall, below absolute zero
+    if np.any(a["mass_kg"] <= 0.0):
+        raise InputError("mass must be > 0 kg")
+    if np.any(np.abs(a["grade_deg"]) >= 90.0):
+        raise InputError("grade must lie between -90 and 90 degrees")
+    if np.any(a["temperature_c"] <= -273.15):
+        raise InputError("temperature must be above absolute zero (-273.15 degC)")
     rng = TABLE_IV_RANGES if ranges is None else ranges
     table_iv = all(tuple(map(float, rng[k])) == TABLE_IV_RANGES[k] for k in ENV_RANGE_KEYS if k in rng)
     what = "the Table IV range" if table_iv else "the model's range"

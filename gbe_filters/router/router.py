@@ -382,8 +382,7 @@ class Router:
         else:
             if regime not in REGIMES:
                 raise InputError(f"unknown regime {regime!r} (use one of {REGIMES})")
-            c = None if cov is None else np.asarray(cov, dtype=float).reshape(21, 21)
-            self.model = self.model.with_theta(regime, self._theta(model_or_theta), c)
+            self.model = self.model.with_theta(regime, self._theta(model_or_theta), cov)  # cov checked there
         self.reweight()
 
     @staticmethod
