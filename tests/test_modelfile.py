@@ -314,3 +314,20 @@ def test_training_settings_a_model_file_could_not_hold_are_refused():
     ):
         with pytest.raises(InputError, match=words):
             fit_model(TrainingConfig(n_sets=16, n_points=6, **kw))
+
+
+def test_the_api_entry_points_name_the_object_they_need():
+    """OnlineModel(None), OnlineModel("model.json"), OnlineModel(model, {...}) and Router("net.xml.gz", model)
+    were AttributeErrors from deep inside; each is one InputError saying what to pass."""
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.router import Router
+
+    m = GreyBoxModel.default()
+    for call, words in (
+        (lambda: OnlineModel(None), "GreyBoxModel.load"),
+        (lambda: OnlineModel("model.json"), "GreyBoxModel.load"),
+        (lambda: OnlineModel(m, {"estimator": "rls"}), "OnlineConfig"),
+        (lambda: Router("net.xml.gz", m), "Network.from_sumo"),
+    ):
+        with pytest.raises(InputError, match=words):
+            call()

@@ -445,6 +445,15 @@ class OnlineModel:
         estimator: EstimatorSpec | None = None,
         **settings: Any,
     ) -> None:
+        if not isinstance(model, GreyBoxModel):
+            raise InputError(
+                f"model must be a GreyBoxModel (GreyBoxModel.load(path) reads a model file), got {type(model).__name__}"
+            )
+        if config is not None and not isinstance(config, OnlineConfig):
+            raise InputError(
+                f"config must be an OnlineConfig (settings as keywords: OnlineModel(model, estimator=...)), "
+                f"got {type(config).__name__}"
+            )
         cfg = config or OnlineConfig()
         if isinstance(estimator, str):
             settings["estimator"] = estimator

@@ -293,6 +293,10 @@ class Router:
         if not snap_radius_m > 0:
             raise InputError(f"snap radius must be > 0 m, got {snap_radius_m}")
         _check_drift(timing_drift)
+        if not isinstance(network, Network):
+            raise InputError(
+                f"network must be a Network (Network.from_sumo(path) reads a SUMO net), got {type(network).__name__}"
+            )
         self.timing_drift = float(timing_drift)
         self.network = network
         self.speed_fraction = (lo, hi)
