@@ -31,6 +31,7 @@ The tree::
     |   |   +-- NoPassengerEdgesError
     |   +-- UnknownEdgeError
     |   +-- UnreachableError
+    |   +-- PlaceError         a place (x/y, lon/lat) that cannot be snapped to an edge
     |   +-- BudgetInfeasibleError
     |   +-- NegativeCycleError
     +-- DemoError              the end-to-end demo could not run
@@ -39,6 +40,38 @@ The tree::
 """
 
 from __future__ import annotations
+
+__all__ = [
+    "GbeError",
+    "InputError",
+    "ModelFileError",
+    "VehicleError",
+    "FastsimError",
+    "EstimatorStateError",
+    "EstimatorCheckError",
+    "EstimatorError",
+    "OutputError",
+    "FleetError",
+    "LogError",
+    "ProfileError",
+    "DbcError",
+    "CanEncodeError",
+    "BusError",
+    "CheckpointError",
+    "SumoError",
+    "SumoNetError",
+    "RouterError",
+    "NetworkError",
+    "NoPassengerEdgesError",
+    "UnknownEdgeError",
+    "UnreachableError",
+    "PlaceError",
+    "BudgetInfeasibleError",
+    "NegativeCycleError",
+    "DemoError",
+    "FleetInputError",
+    "CommandError",
+]
 
 
 class GbeError(ValueError):

@@ -156,3 +156,12 @@ def test_counts_that_are_not_whole_numbers_of_at_least_one_are_refused(model, ba
 def test_one_kind_name_is_one_estimator_not_its_letters(model):
     res = compare_estimators("rls", "fig6", model=model)
     assert list(res.runs) == ["rls"]
+
+
+def test_the_table_has_one_column_per_figure(model):
+    """A scenario whose target is 1 % (ageing) showed "to 1%" twice; fig6's 0.25 % keeps its own column."""
+    ageing = compare_estimators(["rls"], "ageing", model=model, n_segments=50).table().splitlines()
+    head = next(line for line in ageing if line.startswith("estimator"))
+    assert head.count("to 1") == 1 and "to 1.000%" not in head
+    fig6 = compare_estimators(["rls"], "fig6", model=model).table().splitlines()
+    assert "to 0.250%" in next(line for line in fig6 if line.startswith("estimator"))
