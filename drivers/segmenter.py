@@ -255,6 +255,11 @@ def kinetic_correction(
 class Segmenter:
     """Streaming segmenter: :meth:`push` telemetry chunks, get completed segments.
 
+    The trace regressor (``SegmenterConfig.regressor="trace"``, the default) needs the model's
+    :class:`~gbe_filters.model.trace.TraceModel`: ``Segmenter(config, TraceModel.from_model(model))``, as the
+    replay pipeline builds it.  Without one the segments carry only their mean speed and environment (the
+    paper's mean-speed regressor; :attr:`trace` is None) -- on a stop-and-go drive several times less accurate.
+
     Attributes
     ----------
     totals : dict
