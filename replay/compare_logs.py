@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gbe_filters.compare.run import own_copy
 from gbe_filters.drivers.frames import LineStats
 from gbe_filters.drivers.telemetry import Telemetry
 from gbe_filters.errors import InputError
@@ -510,8 +511,9 @@ def compare_logs(
             named.append(name)
         else:  # an object or a factory: this process only, under the config's settings
             configs[name] = config
-            # an estimator object is copied: the caller's is left as it was (a factory builds anew each time)
-            specs[name] = copy.deepcopy(spec) if is_estimator(spec) else spec
+            # an estimator object (or a mapping regime -> estimator) is copied: the caller's is left as it was
+            # (a factory builds anew each time)
+            specs[name] = own_copy(spec) if is_estimator(spec) or isinstance(spec, Mapping) else spec
     config.load_model()  # a missing model or vehicle fails here, once; a vehicle's fit is cached for the workers
     tmp: tempfile.TemporaryDirectory | None = None
     try:

@@ -165,3 +165,21 @@ def test_the_table_has_one_column_per_figure(model):
     assert head.count("to 1") == 1 and "to 1.000%" not in head
     fig6 = compare_estimators(["rls"], "fig6", model=model).table().splitlines()
     assert "to 0.250%" in next(line for line in fig6 if line.startswith("estimator"))
+
+
+def test_an_object_that_cannot_be_copied_runs_as_itself_with_a_warning(model):
+    """A plug-in holding a lock (or an open bus) cannot be deep-copied: it is compared as itself, and the
+    warning says that it will have learnt (it was a bare TypeError from copy)."""
+    import threading
+
+    from gbe_filters.filters.rls import RLS
+
+    class Locked(RLS):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            self.lock = threading.Lock()
+
+    est = Locked.from_model(model)
+    with pytest.warns(UserWarning, match="cannot copy Locked.*will have learnt"):
+        res = compare_estimators({"locked": est}, "fig6", model=model)
+    assert res.runs["locked"].final_rel_error < res.frozen_errors[-1]

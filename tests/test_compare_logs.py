@@ -219,3 +219,20 @@ def test_an_estimator_object_compared_on_logs_is_left_as_it_was(trips):
     assert (
         json.dumps(OnlineModel(fitted_vehicle_model("bmw-i3-60ah"), estimator=est).theta().tolist()) == before
     )
+
+
+def test_a_mapping_of_estimators_on_logs_is_copied_and_a_bad_speed_range_is_one_error(trips):
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.replay.config import fitted_vehicle_model
+
+    m = fitted_vehicle_model("bmw-i3-60ah")
+    ests = {r: textbook_factory(m, r, None) for r in ("main", "tail")}
+    before = OnlineModel(m, estimator=ests).theta().tolist()
+    res = compare_logs(trips[:2], {"mine": ests}, config=CONFIG, timing=False)
+    assert res.runs["mine"].metrics()["updates_accepted"] > 0
+    assert OnlineModel(m, estimator=ests).theta().tolist() == before
+    for bad in (5, "auto"):
+        with pytest.raises(InputError, match="speed_range"):
+            compare_estimators(
+                ["rls"], logs=trips[:1], profile="tum-i3", vehicle="bmw-i3-60ah", speed_range=bad
+            )

@@ -232,7 +232,7 @@ def test_an_air_density_law_needs_schema_5():
         ({"main": np.full(21, np.nan)}, None, "missing 'tail'"),
         ("nan", None, "NaN or inf"),
         (np.zeros(3), None, "21 numbers"),
-        (None, -np.eye(21), "no negative variance"),
+        (None, -np.eye(21), "negative variance"),
         (None, np.full((21, 21), np.nan), "NaN or inf"),
         (None, np.triu(np.ones((21, 21))), "symmetric"),
         ("x", None, "must be numbers"),
@@ -331,3 +331,23 @@ def test_the_api_entry_points_name_the_object_they_need():
     ):
         with pytest.raises(InputError, match=words):
             call()
+
+
+def test_distances_that_do_not_go_with_the_speeds_and_covariances_within_rounding():
+    m = GreyBoxModel.default()
+    for bad in (
+        [100.0, 200.0],
+        [[100.0], [200.0]],
+    ):  # 2 distances for 3 speeds; a (2, 1) that would broadcast
+        with pytest.raises(InputError, match="does not go with"):
+            m.energy([15.0, 20.0, 25.0], 15.0, 1100.0, 0.0, 0.0, distance=bad)
+    cov = m.cov["main"].copy()
+    cov[20, 20] = -1e-20  # a rounding's negative next to variances of order 1e4: accepted
+    assert m.with_theta("main", m.theta["main"], cov).cov["main"][20, 20] == -1e-20
+    cov[20, 20] = -1e-3 * np.abs(cov).max()
+    with pytest.raises(InputError, match="negative variance"):
+        m.with_theta("main", m.theta["main"], cov)
+    assert (
+        fit_model(TrainingConfig(n_sets=64, n_points=6, unit_distance_m=np.int64(500))).unit_distance_m
+        == 500.0
+    )

@@ -206,3 +206,19 @@ def test_check_estimator_takes_the_one_factory_signature_and_reports_a_factory_t
     assert not rep.passed and "factory raised ZeroDivisionError: no table" in rep.results["members"][1]
     with pytest.raises(EstimatorCheckError, match="factory raised"):
         check_estimator(broken)
+
+
+def test_check_estimator_passes_settings_as_onlinemodel_does_and_names_a_wrong_signature():
+    """A factory reading ``settings.forgetting`` works in OnlineModel: check_estimator gives it the default
+    EstimatorSettings, not None.  A two-argument factory is reported as a wrong signature."""
+
+    def reads_settings(model, regime, settings):
+        assert 0 < settings.forgetting <= 1
+        return factory(model, regime, settings)
+
+    assert check_estimator(reads_settings).passed
+    rep = check_estimator(lambda model, regime: factory(model, regime), raise_on_failure=False)
+    assert (
+        not rep.passed
+        and "takes neither (model, regime, settings) nor no argument" in rep.results["members"][1]
+    )

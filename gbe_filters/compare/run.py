@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import os
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, cast
 
@@ -45,7 +46,7 @@ def _build(spec: EstimatorSpec, model: GreyBoxModel, online_kwargs: dict[str, An
     """The estimator to run; an object given (an OnlineModel or an estimator) is copied, so that the caller's is
     left as it was and the same call gives the same comparison."""
     if isinstance(spec, OnlineModel):
-        return copy.deepcopy(spec)
+        return own_copy(spec)
     if isinstance(spec, str):
         if spec == PAPER_ESTIMATOR:
             return OnlineModel(model, estimator="rls", update_path="paper", **online_kwargs)
@@ -53,13 +54,27 @@ def _build(spec: EstimatorSpec, model: GreyBoxModel, online_kwargs: dict[str, An
             return OnlineModel(model, estimator=spec, **online_kwargs)
         raise InputError(f"unknown estimator {spec!r} (use {', '.join(comparison_names())})")
     if is_estimator(spec):  # an estimator object (main regime): a copy of it
-        return OnlineModel(model, estimator=copy.deepcopy(spec), **online_kwargs)
+        return OnlineModel(model, estimator=own_copy(spec), **online_kwargs)
     if callable(spec):  # a factory (model, regime, settings)
         return OnlineModel(model, estimator=spec, **online_kwargs)
     raise InputError(
         f"cannot compare {spec!r}: give a kind name, an OnlineModel, an estimator or a factory "
         "(model, regime, settings) -> estimator"
     )
+
+
+def own_copy(obj: Any) -> Any:
+    """A deep copy of an object given to a comparison, so that the caller's is left as it was; an object that
+    cannot be copied (a lock, an open bus) runs as itself, with a warning that it will have learnt."""
+    try:
+        return copy.deepcopy(obj)
+    except Exception as exc:  # noqa: BLE001 - a third party's object: any failure to copy
+        warnings.warn(
+            f"cannot copy {type(obj).__name__} ({type(exc).__name__}: {exc}): it runs as itself and will have "
+            "learnt after the comparison (give a factory (model, regime, settings) to build one per run)",
+            stacklevel=3,
+        )
+        return obj
 
 
 def _grid_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[float, float]:

@@ -104,18 +104,24 @@ def check_estimator(
 
     A factory is the one factory signature, ``factory(model, regime, settings) -> estimator`` (as
     ``OnlineModel(estimator=...)`` and :func:`~gbe_filters.filters.registry.register_estimator` take it; called
-    with the shipped default model, ``"main"`` and no settings), or takes no argument.  Returns the
+    with the shipped default model, ``"main"`` and default settings), or takes no argument.  Returns the
     :class:`CheckReport`; raises :class:`~gbe_filters.errors.EstimatorCheckError` if a check fails (unless
     ``raise_on_failure=False``), also when the factory itself raises.
     """
     is_factory = callable(estimator) and not all(hasattr(estimator, m) for m in PROTOCOL_MEMBERS)
-    build = _factory_call(estimator) if is_factory else None
+    rep = CheckReport()
+    res = rep.results
+    build: Callable[[], Any] | None = None
+    if is_factory:
+        try:
+            build = _factory_call(estimator)
+        except EstimatorCheckError as exc:
+            res["members"] = _fail(str(exc).removeprefix("not a conforming estimator (").removesuffix(")"))
+            return _finish(rep, raise_on_failure)
 
     def fresh() -> Any:
         return build() if build is not None else copy.deepcopy(estimator)
 
-    rep = CheckReport()
-    res = rep.results
     try:
         obj = fresh()
     except Exception as exc:  # noqa: BLE001 - a third party's code: report, do not crash
@@ -167,19 +173,32 @@ def check_estimator(
 
 def _factory_call(factory: Callable[..., Any]) -> Callable[[], Any]:
     """How to call a factory: ``factory(model, regime, settings)`` where its signature takes three arguments
-    (the default model, ``"main"``, None), else ``factory()``."""
+    (the shipped default model, ``"main"`` and default :class:`~gbe_filters.filters.settings.EstimatorSettings`,
+    as ``OnlineModel`` passes them), ``factory()`` where it takes none; any other signature is an
+    :class:`~gbe_filters.errors.EstimatorCheckError` saying so."""
     import inspect
 
     try:
-        inspect.signature(factory).bind(None, "main", None)
-    except TypeError:
-        return factory  # a zero-argument factory (or one that fails when called: reported as such)
-    except ValueError:  # no signature to read (a builtin): called without arguments
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):  # no signature to read (a builtin): called without arguments
         return factory
+    try:
+        sig.bind(None, "main", None)
+    except TypeError:
+        try:
+            sig.bind()
+        except TypeError:
+            name = getattr(factory, "__qualname__", type(factory).__name__)
+            raise EstimatorCheckError(
+                f"not a conforming estimator (the factory {name}{sig} takes neither (model, regime, settings) "
+                "nor no argument)"
+            ) from None
+        return factory
+    from gbe_filters.filters.settings import EstimatorSettings
     from gbe_filters.model.greybox import GreyBoxModel
 
-    model = GreyBoxModel.default()
-    return lambda: factory(model, "main", None)
+    model, settings = GreyBoxModel.default(), EstimatorSettings()
+    return lambda: factory(model, "main", settings)
 
 
 def _finish(rep: CheckReport, raise_on_failure: bool) -> CheckReport:

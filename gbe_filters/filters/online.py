@@ -300,7 +300,7 @@ class OnlineConfig:
         if complete and set(d) != known:
             raise InputError(f"online settings lack {', '.join(sorted(known - set(d)))}")
         kw = dict(d)
-        if kw.get("speed_range") not in (None, "model"):
+        if isinstance(kw.get("speed_range"), list):  # JSON's pair; anything else is checked as given
             kw["speed_range"] = tuple(kw["speed_range"])
         return cls(**kw)
 

@@ -128,7 +128,11 @@ class TrainingConfig:
         if not (np.isfinite(self.noise_rel) and self.noise_rel >= 0):
             raise InputError(f"noise_rel must be >= 0 (got {self.noise_rel})")
         ud = self.unit_distance_m
-        if isinstance(ud, bool) or not isinstance(ud, (int, float)) or not 1.0 <= ud <= 1e5:
+        if (
+            isinstance(ud, bool)
+            or not isinstance(ud, (int, float, np.integer, np.floating))
+            or not 1.0 <= ud <= 1e5
+        ):
             raise InputError(f"unit_distance_m must be in [1, 1e5] m, as a model file's (got {ud!r})")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0 (got {self.seed!r})")

@@ -167,16 +167,19 @@ def _parameters(
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """theta and covariance of both regimes, checked: 21 finite numbers, a finite symmetric 21 x 21 matrix with
     no negative variance (raises InputError naming what is wrong; a model file's load checks more)."""
-    if not (isinstance(theta, Mapping) and isinstance(cov, Mapping)):
-        raise InputError("theta and cov must be mappings regime -> values (regimes main and tail)")
-    missing = [r for r in REGIMES if r not in theta or r not in cov]
-    if missing:
-        raise InputError(f"theta and cov need both regimes {REGIMES} (missing {missing[0]!r})")
-    th, cv = {}, {}
+    raw = {}
     for r in REGIMES:
         try:
-            t = np.array(theta[r], dtype=float)
-            c = np.array(cov[r], dtype=float)
+            raw[r] = (theta[r], cov[r])
+        except (KeyError, IndexError, TypeError):
+            raise InputError(
+                f"theta and cov must map both regimes {REGIMES} to their values (missing {r!r})"
+            ) from None
+    th, cv = {}, {}
+    for r, (raw_t, raw_c) in raw.items():
+        try:
+            t = np.array(raw_t, dtype=float)
+            c = np.array(raw_c, dtype=float)
         except (TypeError, ValueError):
             raise InputError(f"regime {r!r}: theta and cov must be numbers") from None
         if t.size != N_PARAMS or c.size != N_PARAMS * N_PARAMS:
@@ -187,8 +190,11 @@ def _parameters(
         t, c = t.reshape(N_PARAMS), c.reshape(N_PARAMS, N_PARAMS)
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(c))):
             raise InputError(f"regime {r!r}: NaN or inf in theta or cov")
-        if np.any(np.diag(c) < 0.0) or not np.allclose(c, c.T, rtol=1e-8, atol=1e-300):
-            raise InputError(f"regime {r!r}: cov must be symmetric with no negative variance")
+        big = float(np.abs(c).max()) if c.size else 0.0
+        if not np.allclose(c, c.T, rtol=1e-8, atol=1e-12 * big):
+            raise InputError(f"regime {r!r}: cov is not symmetric")
+        if np.any(np.diag(c) < -1e-12 * big):  # a rounding's -1e-20 next to variances of 1 is none
+            raise InputError(f"regime {r!r}: cov has a negative variance")
         th[r], cv[r] = t, c
     return th, cv
 
@@ -357,7 +363,8 @@ class GreyBoxModel:
             dev = np.einsum("...p,...p->...", phi[..., :N_DEVICE], th[..., :N_DEVICE])
             road = np.einsum("...p,...p->...", phi[..., N_DEVICE:], th[..., N_DEVICE:])
             e = dev + self.regen.bound(road, self.unit_distance_m / v, v)
-        return (e + self.device_energy(v, t)) * self._scale(distance)
+        e = e + self.device_energy(v, t)
+        return e * self._scale(distance, np.shape(e))
 
     def device_energy(self, speed: ArrayLike, temperature: ArrayLike) -> np.ndarray:
         """Unit-distance energy (J) of a device law (HVAC law + auxiliary base power) at steady ``speed``; 0 without one.
@@ -394,7 +401,8 @@ class GreyBoxModel:
             np.einsum("...p,pq,...q->...", phi, self.cov["tail"], phi),
             np.einsum("...p,pq,...q->...", phi, self.cov["main"], phi),
         )
-        return np.sqrt(np.maximum(var, 0.0)) * self._scale(distance)
+        sd = np.sqrt(np.maximum(var, 0.0))
+        return sd * self._scale(distance, np.shape(sd))
 
     def linearise(self, phi: np.ndarray, theta: np.ndarray, speed: float) -> tuple[np.ndarray, float]:
         """One unit-distance regressor through the regeneration link, linearised at ``theta``.
@@ -426,8 +434,10 @@ class GreyBoxModel:
         beta[..., 4] = np.where(is_tail(wind, self.wind_switch_ms), beta[..., 4], 0.0)
         return beta
 
-    def _scale(self, distance: ArrayLike | None) -> float | np.ndarray:
-        """``distance`` in unit distances (1 without one); a distance that is not finite and > 0 is an InputError."""
+    def _scale(self, distance: ArrayLike | None, shape: tuple[int, ...] = ()) -> float | np.ndarray:
+        """``distance`` in unit distances (1 without one), for energies of ``shape``; a distance that is not finite
+        and > 0, or an array that does not go with the energies (one per energy, or one for all), is an
+        InputError."""
         if distance is None:
             return 1.0
         try:
@@ -436,7 +446,15 @@ class GreyBoxModel:
             raise InputError(f"distance must be a number of metres, got {distance!r}") from None
         if not np.all(np.isfinite(d) & (d > 0.0)):
             raise InputError(f"distance must be finite and > 0 m, got {distance!r}")
-        return d / self.unit_distance_m if d.ndim else float(d) / self.unit_distance_m
+        if d.ndim:
+            try:
+                fits = np.broadcast_shapes(shape, d.shape) == tuple(shape)
+            except ValueError:
+                fits = False
+            if not fits:
+                raise InputError(f"distance of shape {d.shape} does not go with {tuple(shape)} energies")
+            return d / self.unit_distance_m
+        return float(d) / self.unit_distance_m
 
     # -- construction ------------------------------------------------------
     def with_theta(self, regime: str, theta: ArrayLike, cov: ArrayLike | None = None) -> GreyBoxModel:
