@@ -351,3 +351,28 @@ def test_distances_that_do_not_go_with_the_speeds_and_covariances_within_roundin
         fit_model(TrainingConfig(n_sets=64, n_points=6, unit_distance_m=np.int64(500))).unit_distance_m
         == 500.0
     )
+
+
+def test_more_api_boundaries_are_one_error(tmp_path):
+    """A regime name, a speeds array of the wrong length and an online state JSON cannot hold were a KeyError,
+    a numpy broadcast error and a JSON TypeError; nothing is written for the last."""
+    from gbe_filters.drivers.sumo_net import bundled_net_path
+    from gbe_filters.errors import ModelFileError
+    from gbe_filters.filters.online import OnlineModel
+    from gbe_filters.router import Network, Router
+
+    m = GreyBoxModel.default()
+    om = OnlineModel(m, estimator="rls")
+    with pytest.raises(InputError, match="unknown regime"):
+        om.theta("foo")
+    with pytest.raises(InputError, match="unknown regime"):
+        om.update_regressor("foo", np.ones(21), 1.0)
+    assert om.n_segments == 0 and om.distance_km == 0.0  # nothing advanced or counted
+    r = Router(Network.from_sumo(bundled_net_path()), m)
+    route = r.route("a0b0", "f5e5")
+    with pytest.raises(InputError, match="one per edge"):
+        r.score(route.edges, speeds=np.ones(2))
+    out = tmp_path / "m.json"
+    with pytest.raises(ModelFileError, match="not written"):
+        m.save(out, online_state={"x": object()})
+    assert not out.exists() and list(tmp_path.iterdir()) == []

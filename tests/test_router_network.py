@@ -170,3 +170,14 @@ def test_bundled_network_loads_whole_with_hill_edges():
     assert np.abs(net.grade_sine).max() > 0.01  # the hill road goes up and down
     assert np.abs(net.grade_sine).max() < 0.05
     assert net.speed_limit_ms.min() == pytest.approx(30 / 3.6, abs=0.01)
+
+
+def test_an_unknown_vclass_is_named_as_such():
+    """``vclass="foo"`` said "no edge allows vClass 'foo'", as if the net lacked it; it is not one of SUMO's."""
+    from gbe_filters.drivers.sumo_net import bundled_net_path
+    from gbe_filters.errors import InputError
+    from gbe_filters.router import Network
+
+    with pytest.raises(InputError, match="unknown vClass 'foo'.*passenger"):
+        Network.from_sumo(bundled_net_path(), vclass="foo")
+    assert Network.from_sumo(bundled_net_path(), vclass="delivery").n_edges > 0  # a class SUMO knows

@@ -575,7 +575,13 @@ class OnlineModel:
 
     def theta(self, regime: str = "main") -> np.ndarray:
         """Current sub-parameters of one regime."""
-        return np.asarray(self.estimators[regime].theta, dtype=float)
+        return np.asarray(self.estimators[self._regime(regime)].theta, dtype=float)
+
+    def _regime(self, regime: str) -> str:
+        """``regime`` if it is one of :data:`REGIMES` (InputError otherwise)."""
+        if regime not in self.estimators:
+            raise InputError(f"unknown regime {regime!r} (use one of {REGIMES})")
+        return regime
 
     def noise_var(self, predicted_unit_j: float) -> float:
         """Measurement variance (J^2, unit distance) the noise model assumes at ``predicted_unit_j`` (no outlier weight)."""
@@ -975,8 +981,8 @@ class OnlineModel:
         ``distance_m`` (default: the unit distance; the estimators are advanced
         by it first); returns the estimator's result.  Counted like :meth:`step`.
         """
+        est = self.estimators[self._regime(regime)]
         self.advance(self.model.unit_distance_m if distance_m is None else distance_m)
-        est = self.estimators[regime]
         if noise_var is None:
             mean, var = _run(est, "predict", phi)
         else:

@@ -320,7 +320,11 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike, online_state: dict 
         raise ModelFileError(f"{path}: not written: the model has {bad} non-finite numbers (NaN or inf)")
     if online_state is not None:
         d["online_state"] = online_state
-    write_atomic(path, json.dumps(d, indent=1), compress=False)
+    try:
+        text = json.dumps(d, indent=1, allow_nan=False)
+    except (TypeError, ValueError) as exc:  # an online state (or metadata) JSON cannot hold: nothing written
+        raise ModelFileError(f"{path}: not written: {exc}") from None
+    write_atomic(path, text, compress=False)
     logger.info("wrote model file %s", path)
 
 

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from gbe_filters.errors import NetworkError, NoPassengerEdgesError, UnknownEdgeError
+from gbe_filters.errors import InputError, NetworkError, NoPassengerEdgesError, UnknownEdgeError
 from gbe_filters.router.elevation import (
     DEFAULT_MAX_GRADE,
     ElevationReport,
@@ -297,6 +297,10 @@ class Network:
         ``getAllowedOutgoing``) and their internal lanes.  ``flat=True``
         ignores elevations (grade 0 everywhere, as in the paper's case study).
         """
+        from sumolib.net.lane import SUMO_VEHICLE_CLASSES, is_vehicle_class
+
+        if not is_vehicle_class(vclass):
+            raise InputError(f"unknown vClass {vclass!r} (SUMO's: {', '.join(sorted(SUMO_VEHICLE_CLASSES))})")
         net = _read_sumolib(path)
         all_edges = [e for e in net.getEdges(withInternal=False) if e.getFunction() == ""]
         edges = [e for e in all_edges if e.allows(vclass)]

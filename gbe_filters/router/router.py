@@ -610,7 +610,12 @@ class Router:
     def _speeds(speeds: ArrayLike | None, shape: tuple[int, ...], default: np.ndarray) -> np.ndarray:
         if speeds is None:
             return default
-        v = np.broadcast_to(np.asarray(speeds, dtype=float), shape).copy()
+        try:
+            v = np.broadcast_to(np.asarray(speeds, dtype=float), shape).copy()
+        except (TypeError, ValueError):
+            raise InputError(
+                f"speeds must be one number or one per edge ({shape[0] if shape else 1}) in m/s"
+            ) from None
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise InputError("speeds must be finite and > 0")
         return v
