@@ -385,13 +385,13 @@ class _Run:
         )
 
     def loop(self, bar, signals) -> None:
-        from .logreplay import LogFrames
+        from .logreplay import LogFrames, log_labels
         from .tracker import format_rows
 
         since = 0
         while self.file < len(self.logs):
             if self.position is None:  # a new file: a new trip in the summary
-                self.pipe.start_trip(os.path.basename(self.logs[self.file]))
+                self.pipe.start_trip(log_labels(self.logs)[self.file])
             self.frames = LogFrames(
                 self.logs[self.file],
                 self.chunk_bytes,

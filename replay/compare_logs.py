@@ -64,7 +64,7 @@ from gbe_filters.filters.registry import estimator_kinds
 from gbe_filters.model.curve import REFERENCE_SPEEDS_KMH, consumption_change
 
 from .config import ReplayConfig
-from .logreplay import LogFrames
+from .logreplay import LogFrames, log_labels
 from .pipeline import build_pipeline, summarize
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -346,10 +346,9 @@ def _replay_group(
         lead = pipes[g[0]]
         corr: dict[str, list[dict[str, float]]] = {n: [] for n in g}
         total = LineStats()
-        for path in map(os.fspath, paths):
+        for path, name in zip(map(os.fspath, paths), log_labels(paths)):
             frames = LogFrames(path, configs[g[0]].chunk_bytes, None, LineStats(), lead.csv_profile)
             decoded = lead.decoder.stats.frames_decoded if lead.decoder is not None else 0
-            name = os.path.basename(path)
             for n in g:  # CanPipeline.start_trip, for every tracker on the one segmenter
                 pipes[n].tracker.start_trip(name, lead.segmenter.totals)
                 corr[n].append(consumption_change(pipes[n].online.current_model(), pipes[n].online.model))

@@ -98,6 +98,22 @@ class ReplayResult:
     rows: list[dict[str, Any]] = field(default_factory=list)
 
 
+def log_labels(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
+    """What each log is called in a replay's trips, rows and summaries: its file name, or, where other logs in
+    other folders have the same one, the fewest trailing path parts that tell it apart (``day1/TripA01.csv``)."""
+    full = [os.path.normpath(os.path.abspath(os.fspath(p))) for p in paths]
+    parts = {f: f.split(os.sep) for f in full}
+    labels = []
+    for f in full:
+        q = parts[f]
+        others = [parts[g] for g in set(full) if g != f and parts[g][-1] == q[-1]]
+        k = 1
+        while others and k < len(q) and any(o[-k:] == q[-k:] for o in others):
+            k += 1
+        labels.append("/".join(q[-k:]))
+    return labels
+
+
 def replay_logs(
     paths: Sequence[str | os.PathLike[str]],
     config: ReplayConfig | None = None,
@@ -119,10 +135,11 @@ def replay_logs(
     total = LineStats()
     logs: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []
-    for path in map(os.fspath, paths):  # type: ignore[arg-type]  # mypy cannot resolve the overload over a union
+    names = log_labels(paths)
+    for path, name in zip(map(os.fspath, paths), names):  # type: ignore[arg-type]  # mypy cannot resolve the overload over a union
         before = pipe.decoder.stats.frames if pipe.decoder is not None else 0
         frames = LogFrames(path, config.chunk_bytes, None, LineStats(), pipe.csv_profile)
-        pipe.start_trip(os.path.basename(path))
+        pipe.start_trip(name)
         for chunk in frames:
             out = pipe.feed(chunk)
             if keep_rows:  # the tracker built every row

@@ -842,3 +842,28 @@ def test_a_resume_mid_trip_continues_the_trips_gross_energy(capsys, hilly, tmp_p
     assert [x["predicted_ahead_j"] for x in got] == [
         x["predicted_ahead_j"] for x in ref
     ]  # the means are kept
+
+
+def test_logs_of_the_same_name_in_other_folders_are_told_apart(capsys, trips, tmp_path):
+    """Two days' TripA01.csv.gz from two folders were both "TripA01.csv.gz" in the trips, the CSV and compare:
+    a name other logs share gets the folder(s) that tell it apart; a unique one stays the file name."""
+    import shutil
+
+    from gbe_filters.replay.compare_logs import compare_logs
+    from gbe_filters.replay.config import ReplayConfig
+
+    (tmp_path / "day1").mkdir()
+    (tmp_path / "day2").mkdir()
+    a = shutil.copy(trips[0], tmp_path / "day1" / "TripA01.csv.gz")
+    b = shutil.copy(trips[1], tmp_path / "day2" / "TripA01.csv.gz")
+    segs = tmp_path / "s.csv"
+    code, out, err = run(capsys, a, b, trips[2], *I3, "--out", segs)
+    assert code == 0, err
+    names = [t["log"] for t in json.loads(out)["trips"]]
+    assert names == ["day1/TripA01.csv.gz", "day2/TripA01.csv.gz", "TripA03.csv.gz"]
+    assert {r["log"] for r in csv.DictReader(segs.open())} == set(names)
+    from gbe_filters.drivers.can_decode import DecoderConfig
+
+    cfg = ReplayConfig(decoder=DecoderConfig(profile="tum-i3"), vehicle="bmw-i3-60ah")
+    res = compare_logs([a, b], ["none"], config=cfg, timing=False)
+    assert [t["log"] for t in res.runs["none"].summary["trips"]] == names[:2]
