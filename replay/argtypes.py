@@ -5,9 +5,9 @@ Each function is an argparse ``type=``: it returns the parsed value or raises
 stderr and exit code 2.
 
 Values that start with ``-`` (SUMO edge ids): SUMO names the opposite
-direction of an OSM way by a leading minus (``-29718951#3``, 44 % of
+direction of an OSM way by a leading minus (``-7990940#3``, 44 % of
 Braunschweig's car edges).  argparse takes such a token for an option, so
-``--from -29718951#3`` failed with "expected one argument".  Options whose
+``--from -7990940#3`` failed with "expected one argument".  Options whose
 ``type`` is one of the types marked ``accepts_dash`` take such values in the
 space form as well as in the ``=`` form: :func:`accept_dash_values` makes a
 parser rewrite ``--from -X`` into ``--from=-X`` before parsing, for exactly

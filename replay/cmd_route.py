@@ -6,8 +6,8 @@ the speed limits), scores both with the grey-box model and reports the saving
 -- the Table VIII analogue::
 
     gbe route --temp -5 --mass 1000 --wind 10 --wind-from N --json
-    gbe route --net brunswick.net.xml.gz --from -29718951#3 --to 4611715#1
-    gbe route --net brunswick.net.xml.gz --from-lonlat 10.52,52.26 --to-lonlat 10.55,52.28 --geojson r.json
+    gbe route --net brunswick.net.xml.gz --from -7990940#3 --to 4747575#1
+    gbe route --net brunswick.net.xml.gz --from-lonlat 10.4722,52.3052 --to-lonlat 10.5168,52.3099 --geojson r.json
 
 Ends are edge ids (``--from``/``--to``; ids starting with ``-`` work after a
 space) or places snapped to the nearest edge open to cars: ``--from-xy X,Y``

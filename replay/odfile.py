@@ -4,8 +4,8 @@ A header names the columns (any order, case-insensitive); each trip end is
 given by exactly one of an edge id, network x/y (m) or WGS84 lon/lat::
 
     id,from,to,from_lon,from_lat,to_lon,to_lat,time_budget_s,depart_s
-    home-work,-29718951#3,4611715#1,,,,,,
-    shop,,,10.5201,52.2633,10.5512,52.2790,900,
+    home-work,-7990940#3,4747575#1,,,,,,
+    shop,,,10.4722,52.3052,10.5168,52.3099,900,
 
 Columns: ``id`` (optional; default the row number, unique), ``from`` / ``to``
 (edge ids), ``from_x``, ``from_y``, ``to_x``, ``to_y``, ``from_lon``,

@@ -9,6 +9,7 @@ commands -- is what ``.ci/run`` runs; the test checks that it runs them verbatim
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -86,3 +87,33 @@ def test_readme_block_runs_as_shown(block, workdir):
     )
     assert p.returncode == 0, f"README block at line {line} failed (exit {p.returncode}):\n{p.stderr[-3000:]}"
     assert "internal error" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-3000:]
+
+
+def _help_examples() -> list[str]:
+    """The ``gbe route`` examples of its help that name a real network (not the batch one, which needs a file)."""
+    from gbe_filters.replay import cmd_route
+
+    lines = [ln.strip() for ln in (cmd_route.__doc__ or "").splitlines()]
+    return [
+        ln for ln in lines if ln.startswith("gbe route --net brunswick") and "--od" not in ln
+    ]  # --od: a file
+
+
+@pytest.mark.parametrize("example", _help_examples())
+def test_the_route_help_examples_run_on_the_shared_braunschweig_net(example, capsys):
+    """``gbe route --help`` showed ``--from -29718951#3``, an edge the shared Braunschweig net does not have."""
+    from gbe_filters.replay.cli import main
+
+    net = SHARED / "realdata" / "nets" / "brunswick.net.xml.gz"
+    if not net.is_file():
+        pytest.skip("needs ../shared/realdata")
+    argv = example.split()[1:]
+    argv[argv.index("--net") + 1] = str(net)
+    argv = [a for a in argv if a != "--geojson" and not a.endswith(".json")] + ["--json"]
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert json.loads(out)["energy_j"] > 0
