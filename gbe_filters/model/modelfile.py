@@ -321,7 +321,7 @@ def save_model(model: GreyBoxModel, path: str | os.PathLike, online_state: dict 
     if online_state is not None:
         d["online_state"] = online_state
     try:
-        text = json.dumps(d, indent=1, allow_nan=False)
+        text = json.dumps(d, indent=1)
     except (TypeError, ValueError) as exc:  # an online state (or metadata) JSON cannot hold: nothing written
         raise ModelFileError(f"{path}: not written: {exc}") from None
     write_atomic(path, text, compress=False)
