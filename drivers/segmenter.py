@@ -90,6 +90,7 @@ from typing import cast
 
 import numpy as np
 
+from gbe_filters.errors import InputError
 from gbe_filters.model.device import WARMUP_LOOKAHEAD_S, WARMUP_PARK_S
 from gbe_filters.model.greybox import N_PARAMS
 from gbe_filters.model.physics import UNIT_DISTANCE_M
@@ -211,8 +212,6 @@ class SegmenterConfig:
     regressor: str = "trace"  # "trace" (with a TraceModel) or "mean-speed" (the paper's)
 
     def __post_init__(self) -> None:
-        from gbe_filters.errors import InputError
-
         if self.regressor not in REGRESSORS:
             raise InputError(f"regressor must be one of {', '.join(REGRESSORS)} (got {self.regressor!r})")
         lo, hi = SEGMENT_M_RANGE
@@ -324,6 +323,10 @@ class Segmenter:
 
     def push(self, tel: Telemetry) -> list[Segment]:
         """Integrate a chunk; return the segments completed in it (dropped ones excluded)."""
+        if not isinstance(tel, Telemetry):
+            raise InputError(
+                f"Segmenter.push takes Telemetry (a log reader's chunks, or Telemetry(...)), got {type(tel).__name__}"
+            )
         n = len(tel)
         if n == 0:
             return []

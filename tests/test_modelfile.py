@@ -376,3 +376,20 @@ def test_more_api_boundaries_are_one_error(tmp_path):
     with pytest.raises(ModelFileError, match="not written"):
         m.save(out, online_state={"x": object()})
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_a_segmenter_chunk_a_distance_and_a_model_path_of_the_wrong_kind_are_one_error():
+    """Segmenter().push(None), OnlineModel.advance("x") and GreyBoxModel.load(None) were an AttributeError, a
+    ValueError and a TypeError from inside."""
+    from gbe_filters.drivers.segmenter import Segmenter
+    from gbe_filters.errors import ModelFileError
+    from gbe_filters.filters.online import OnlineModel
+
+    with pytest.raises(InputError, match="takes Telemetry"):
+        Segmenter().push(None)
+    om = OnlineModel(GreyBoxModel.default(), estimator="rls")
+    with pytest.raises(InputError, match="distance must be a number"):
+        om.advance("x")
+    assert om.distance_km == 0.0
+    with pytest.raises(ModelFileError, match="named by a path"):
+        GreyBoxModel.load(None)

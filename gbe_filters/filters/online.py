@@ -593,7 +593,10 @@ class OnlineModel:
         :meth:`step` calls it for each segment; call it directly for distance
         driven without a segment.  Non-finite or non-positive distances are ignored.
         """
-        d = float(distance_m)
+        try:
+            d = float(distance_m)
+        except (TypeError, ValueError):
+            raise InputError(f"distance must be a number of metres, got {distance_m!r}") from None
         if not (d > 0.0 and math.isfinite(d)):
             return
         d_km = d / 1000.0
