@@ -349,7 +349,7 @@ def read_model_file(path: str | os.PathLike) -> dict[str, Any]:
     """The checked fields (:func:`model_fields`) of a model file written by :func:`save_model` or ``gbe fit``."""
     from gbe_filters.files.fileio import read_limited
 
-    if not isinstance(path, (str, os.PathLike)):
+    if not isinstance(path, (str, bytes, os.PathLike)):
         raise ModelFileError(f"a model file is named by a path, got {type(path).__name__}")
     src = str(path)
     return parse_model_file(read_limited(path, "model file", ModelFileError), src)
