@@ -52,6 +52,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from gbe_filters.checks import number
 from gbe_filters.errors import InputError, ModelFileError
 from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
@@ -138,16 +139,11 @@ def _random_grid(model: GreyBoxModel, mass: tuple[float, float] | None = None) -
 
 
 def _count(x: Any, name: str) -> int:
-    """A whole number >= 1 (an int, or a float with no fraction); InputError otherwise."""
-    if (
-        isinstance(x, bool)
-        or not isinstance(x, (int, float, np.integer, np.floating))
-        or not float(x).is_integer()
-    ):
+    """A whole number >= 1 (an int, or a float with no fraction); InputError otherwise (:func:`number`'s)."""
+    v = number(x, name, lo=1.0, must="a whole number >= 1")
+    if not v.is_integer():
         raise InputError(f"{name} must be a whole number >= 1, got {x!r}")
-    if x < 1:
-        raise InputError(f"{name} must be >= 1, got {x!r}")
-    return int(x)
+    return int(v)
 
 
 def _eval_points(n: int, n_eval: int) -> np.ndarray:

@@ -56,6 +56,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gbe_filters.checks import number
 from gbe_filters.errors import InputError
 from gbe_filters.fit.kriging import fit_kriging_batch
 from gbe_filters.fit.sampling import environment_sets, speed_sets
@@ -127,13 +128,7 @@ class TrainingConfig:
             raise InputError(f"n_drag_sets must be >= 1 (got {self.n_drag_sets})")
         if not (np.isfinite(self.noise_rel) and self.noise_rel >= 0):
             raise InputError(f"noise_rel must be >= 0 (got {self.noise_rel})")
-        ud = self.unit_distance_m
-        if (
-            isinstance(ud, bool)
-            or not isinstance(ud, (int, float, np.integer, np.floating))
-            or not 1.0 <= ud <= 1e5
-        ):
-            raise InputError(f"unit_distance_m must be in [1, 1e5] m, as a model file's (got {ud!r})")
+        number(self.unit_distance_m, "unit_distance_m", lo=1.0, hi=1e5)  # as a model file's
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0 (got {self.seed!r})")
         if self.s5 not in ("weighted", "paper"):
