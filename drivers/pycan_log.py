@@ -358,6 +358,8 @@ def _clear(stats: LineStats) -> None:
 
 def read_log(path: str | os.PathLike, max_jump_s: float = DEFAULT_MAX_JUMP_S) -> tuple[CanFrames, LineStats]:
     """Read any CAN log whole: candump through the fast reader, others through :class:`PycanReader`."""
+    if not isinstance(path, str | bytes | os.PathLike):
+        raise LogError(f"a CAN log is a file path, got {type(path).__name__}")
     if is_candump(path):
         from .candump import read_candump
 

@@ -244,3 +244,9 @@ def test_resume_after_each_chunk_around_a_huge_line_equals_the_whole_read(tmp_pa
         got = CanFrames.concat(first + list(rest))
         assert list(got.can_id) == [1, 2] and list(got.line) == [1, 3]
         assert rest.stats.counts == wstats.counts == {"malformed": 1}
+
+
+@pytest.mark.parametrize("bad", [None, 3, ["a.log"]])
+def test_read_log_names_a_path_that_is_not_one(bad):
+    with pytest.raises(LogError, match="a CAN log is a file path"):
+        read_log(bad)

@@ -348,3 +348,27 @@ def test_state_restores_the_class_that_declares_its_kind_not_a_subclass_inheriti
     assert type(restore_estimator(kf)) is KalmanEstimator
     with pytest.raises(EstimatorStateError, match="kind 'ukf'"):
         SquareRootEstimator.from_state_dict({**state, "kind": "ukf"})
+
+
+@pytest.mark.parametrize("kind", ["rls", "kf", "imm", "none"])
+def test_estimators_name_a_measurement_or_regressor_that_is_not_numbers(kind):
+    # a string y or phi was a bare ValueError from float() deep in the update
+    from gbe_filters.filters import make_estimator
+
+    est = make_estimator(kind, GreyBoxModel.default(), "main")
+    phi = np.ones(len(PARAM_NAMES))
+    with pytest.raises(InputError, match="y must be a number"):
+        est.update(phi, "abc")
+    with pytest.raises(InputError, match="phi must be"):
+        est.predict(["a"] * len(PARAM_NAMES))
+    if kind != "none":
+        with pytest.raises(InputError, match="phi must be"):
+            est.update(["a"] * len(PARAM_NAMES), 1.0)
+        with pytest.raises(InputError, match="noise_var must be"):
+            est.update(phi, 1.0, noise_var="x")
+        if hasattr(est, "update_batch"):
+            with pytest.raises(InputError, match="y must be numbers"):
+                est.update_batch(np.ones((2, len(PARAM_NAMES))), ["a", "b"])
+        theta = np.array(est.theta)
+        est.update(phi, float(phi @ theta) + 1.0)  # a number still updates
+        assert not np.array_equal(np.array(est.theta), theta)

@@ -393,3 +393,16 @@ def test_a_segmenter_chunk_a_distance_and_a_model_path_of_the_wrong_kind_are_one
     assert om.distance_km == 0.0
     with pytest.raises(ModelFileError, match="named by a path"):
         GreyBoxModel.load(None)
+
+
+def test_in_range_and_regime_of_refuse_what_is_not_a_number():
+    m = GreyBoxModel.default()
+    with pytest.raises(InputError, match="not numeric"):
+        m.in_range("x", 0.0, 1500.0, 0.0, 0.0)
+    with pytest.raises(InputError, match="do not broadcast"):
+        m.in_range(np.ones(2), np.zeros(3), 1500.0, 0.0, 0.0)
+    assert m.in_range([10.0, np.nan], 20.0, 1100.0, 0.0, 0.0).tolist() == [True, False]  # NaN is outside
+    for bad in ("x", float("nan"), None):  # NaN was "main"
+        with pytest.raises(InputError, match="wind must be a finite number"):
+            m.regime_of(bad)
+    assert m.regime_of(-15.0) == "tail" and m.regime_of(np.float64(0.0)) == "main"

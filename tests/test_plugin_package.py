@@ -198,8 +198,10 @@ def test_registering_an_existing_name_is_an_error_unless_replace(own_registry):
     registry.register_estimator("my-rls", _rls, "my RLS")
     with pytest.raises(InputError, match="already registered"):
         registry.register_estimator("my-rls", _rls, "again")
-    with pytest.raises(InputError, match="'rls' is already registered"):
-        registry.register_estimator("rls", _rls, "a silent replacement of the built-in")
+    for replace in (False, True):  # replace=True replaced the library's RLS for the whole process
+        with pytest.raises(InputError, match="'rls' is one of the library's own"):
+            registry.register_estimator("rls", _rls, "a silent replacement of the built-in", replace=replace)
+    assert isinstance(OnlineModel(GreyBoxModel.default(), estimator="rls").estimators["main"], RLS)
     registry.register_estimator("my-rls", _rls, "replaced", replace=True)
     assert registry.describe_kinds()["my-rls"] == "replaced"
     om = OnlineModel(GreyBoxModel.default(), estimator="my-rls")

@@ -8,6 +8,7 @@ from router_helpers import physics_router, random_network, simple_paths
 from scipy.optimize import minimize
 
 from gbe_filters.drivers.sumo_net import bundled_net_path, bundled_routes
+from gbe_filters.errors import InputError
 from gbe_filters.router import BudgetInfeasibleError, Network
 
 
@@ -88,3 +89,13 @@ def test_budget_below_fastest_time_is_a_specific_error():
     assert res.route.time_s <= t_min * (1 + 1e-9)
     with pytest.raises(BudgetInfeasibleError):
         r.route_with_budget(od["from"], od["to"], float("nan"))
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True, "5"])
+def test_pareto_front_needs_a_whole_number_of_points(bad):
+    # n_points=0 returned one point as if it were a front
+    net = Network.from_sumo(bundled_net_path())
+    od = bundled_routes()["od_pairs"]["diagonal"]
+    r = physics_router(net)
+    with pytest.raises(InputError, match="n_points must be a whole number >= 1"):
+        r.pareto_front(od["from"], od["to"], n_points=bad)

@@ -9,6 +9,7 @@ import pytest
 from router_helpers import physics_router, two_way
 
 from gbe_filters.drivers.sumo_net import bundled_net_path
+from gbe_filters.errors import InputError
 from gbe_filters.router import (
     Network,
     NetworkError,
@@ -181,3 +182,12 @@ def test_an_unknown_vclass_is_named_as_such():
     with pytest.raises(InputError, match="unknown vClass 'foo'.*passenger"):
         Network.from_sumo(bundled_net_path(), vclass="foo")
     assert Network.from_sumo(bundled_net_path(), vclass="delivery").n_edges > 0  # a class SUMO knows
+
+
+@pytest.mark.parametrize("bad", [-1, 0, 1.5, float("nan"), "x"])
+def test_a_max_grade_that_would_flatten_or_mean_nothing_is_refused(bad):
+    # max_grade=-1 flattened every edge's grade without a word
+    with pytest.raises(InputError, match="max_grade must be a grade"):
+        Network.from_sumo(bundled_net_path(), max_grade=bad)
+    with pytest.raises(InputError, match="max_grade must be a grade"):
+        Network.from_arrays(["a"], [0], [1], [100.0], [10.0], [(0.0, 0.0), (100.0, 0.0)], max_grade=bad)

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 
 from gbe_filters.errors import EstimatorStateError, InputError
 from gbe_filters.filters.priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from gbe_filters.filters.protocol import UpdateResult
+from gbe_filters.filters.protocol import UpdateResult, as_regressor, floats, measurement
 
 STATE_VERSION = 1
 
@@ -58,18 +58,15 @@ class FrozenPrior:
         return self._P.copy()
 
     def predict(self, phi: ArrayLike) -> tuple[float, float]:
-        ph = np.asarray(phi, dtype=float)
+        ph = floats(phi, "phi")
         return float(ph @ self._theta), float(ph @ self._P @ ph)
 
     def predict_mean(self, phi: np.ndarray) -> float:
         return float(np.dot(phi, self._theta))
 
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
+        e = measurement(y) - float(np.dot(as_regressor(phi, self._theta.shape), self._theta))
         self.n_frozen += 1
-        try:
-            e = float(y) - float(np.dot(np.asarray(phi, dtype=float), self._theta))
-        except (TypeError, ValueError):
-            e = math.nan
         return UpdateResult(False, e, math.nan, reason="frozen")
 
     def counters(self) -> dict[str, Any]:

@@ -75,7 +75,14 @@ from numpy.typing import ArrayLike
 from scipy.linalg import blas
 
 from gbe_filters.errors import EstimatorStateError, InputError
-from gbe_filters.filters.protocol import REJECT_REASONS, UpdateResult, as_regressor, measurement_variance
+from gbe_filters.filters.protocol import (
+    REJECT_REASONS,
+    UpdateResult,
+    as_regressor,
+    floats,
+    measurement,
+    measurement_variance,
+)
 
 BASE_UNIT_W = 1000.0
 """The ``base`` link group's unit: its correction is in kW."""
@@ -840,7 +847,7 @@ class ImmEstimator:
 
     def predict(self, phi: ArrayLike) -> tuple[Any, Any]:
         """Mean ``phi^T theta`` and variance ``psi^T P_c psi`` for one (n,) or many (..., n) regressors (or extended)."""
-        ph = np.asarray(phi, dtype=float)
+        ph = floats(phi, "phi")
         fa = ph @ self._matrix(ph.shape[-1] if ph.ndim else 0)
         G = self._G
         if ph.ndim == 1:
@@ -880,7 +887,7 @@ class ImmEstimator:
             return self._reject(r)
         fa = ph @ B  # [psi, phi^T theta0]
         G = self._G
-        yr = float(y) - float(fa[G])  # what the correction must explain: y - phi^T theta0
+        yr = measurement(y) - float(fa[G])  # what the correction must explain: y - phi^T theta0
         if not math.isfinite(yr):
             return self._reject("nonfinite_input")
         out = self._core.update(fa[:G], yr, r)

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
 from gbe_filters.filters.priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from gbe_filters.filters.protocol import BatchResult, UpdateResult
+from gbe_filters.filters.protocol import BatchResult, UpdateResult, measurement
 from gbe_filters.filters.square_root import (
     DEFAULT_VAR_BOUND,
     SquareRootEstimator,
@@ -162,7 +162,7 @@ class KalmanEstimator(SquareRootEstimator):
         if pred is None:
             return self._reject("not_spd")
         M, kappa, mub, bounded = pred
-        out = self._potter(M, kappa, mub, ps, float(y), r)
+        out = self._potter(M, kappa, mub, ps, measurement(y), r)
         if isinstance(out, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(out)
         M, e, D = out

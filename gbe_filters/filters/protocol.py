@@ -56,7 +56,7 @@ whose views share state restores them together with an optional classmethod
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, NoReturn, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -69,17 +69,47 @@ F64 = np.dtype(np.float64)
 
 def as_regressor(phi: ArrayLike, shape: tuple[int]) -> np.ndarray:
     """``phi`` as a float array of ``shape`` (raises :class:`~gbe_filters.errors.InputError`; NaN/inf are the update's)."""
-    ph = phi if type(phi) is np.ndarray and phi.dtype is F64 else np.asarray(phi, dtype=float)
+    if type(phi) is np.ndarray and phi.dtype is F64:
+        ph = phi
+    else:
+        try:
+            ph = np.asarray(phi, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"phi must be {shape[0]} numbers (got {type(phi).__name__})") from None
     if ph.shape != shape:
         raise InputError(f"phi must have shape ({shape[0]},), got {ph.shape}")
     return ph
+
+
+def floats(x: ArrayLike, what: str) -> np.ndarray:
+    """``x`` as a float array; anything that is not numbers is an :class:`~gbe_filters.errors.InputError` naming ``what``."""
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be numbers (got {type(x).__name__})") from None
+
+
+def not_a_number(name: str, x: Any) -> NoReturn:
+    """Raise the :class:`~gbe_filters.errors.InputError` of an update input that is not a number."""
+    raise InputError(f"{name} must be a number (got {type(x).__name__} {str(x)[:40]!r})")
+
+
+def measurement(y: float) -> float:
+    """The measured energy ``y`` of an update as a float (raises :class:`~gbe_filters.errors.InputError`; NaN/inf are the update's)."""
+    try:
+        return float(y)
+    except (TypeError, ValueError):
+        not_a_number("y", y)
 
 
 def measurement_variance(noise_var: float | None) -> float | str:
     """The ``noise_var`` of an update (None: 1), or why it is rejected (``"bad_noise_var"``, ``"nonfinite_input"``)."""
     if noise_var is None:
         return 1.0
-    r = float(noise_var)
+    try:
+        r = float(noise_var)
+    except (TypeError, ValueError):
+        not_a_number("noise_var", noise_var)
     if 0.0 < r < math.inf:
         return r
     return "bad_noise_var" if math.isfinite(r) else "nonfinite_input"

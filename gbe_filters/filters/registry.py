@@ -37,7 +37,8 @@ description; an optional ``noise_model`` class attribute), or a factory function
 attributes optional). Entry points are listed without importing them (``gbe --help``
 stays fast) and loaded when their kind is first used; one that fails to load, or
 that names a built-in kind, is refused with a one-line :class:`~gbe_filters.errors.EstimatorError`
-when chosen. Registering a name that exists is an error unless ``replace=True``.
+when chosen. Registering a name that exists is an error unless ``replace=True``; the library's own
+kinds cannot be replaced.
 """
 
 from __future__ import annotations
@@ -121,14 +122,19 @@ def register_estimator(
     noise_model : {"fixed", "adaptive"}
         The segment noise model ``OnlineConfig(noise_model="auto")`` picks for the kind.
     replace : bool
-        Replace an existing kind of that name (default: an existing name is an error).
+        Replace a registered kind of that name (default: an existing name is an error). The library's
+        own kinds (:data:`BUILTIN_KINDS`) are never replaced.
 
     Raises
     ------
     InputError
-        A bad name or noise model, a factory of another signature, or a name that exists.
+        A bad name or noise model, a factory of another signature, a name that exists, or a built-in name.
     """
     _load_builtin()
+    if name in BUILTIN_KINDS:  # as for a plug-in that names one: --estimator rls means the library's RLS
+        raise InputError(
+            f"estimator kind {name!r} is one of the library's own; register yours under another name"
+        )
     _add(name, factory, description, restore, build_all, restore_all, noise_model, replace)
 
 

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from gbe_filters.errors import InputError
 from gbe_filters.filters.priors import DEFAULT_PRIOR_REL_STD, prior_from_model
-from gbe_filters.filters.protocol import F64, UpdateResult
+from gbe_filters.filters.protocol import F64, UpdateResult, as_regressor, not_a_number
 from gbe_filters.filters.square_root import DEFAULT_VAR_BOUND, SquareRootEstimator
 
 
@@ -69,16 +69,23 @@ class RLS(SquareRootEstimator):
     def update(self, phi: ArrayLike, y: float, noise_var: float | None = None) -> UpdateResult:
         """One step of eq (14)-(16); see :class:`~gbe_filters.filters.protocol.UpdateResult`."""
         # The hot path is written out (no helper calls) -- it is what the 3x-filterpy goal measures.
-        ph = phi if type(phi) is np.ndarray and phi.dtype is F64 else np.asarray(phi, dtype=float)
+        ph = phi if type(phi) is np.ndarray and phi.dtype is F64 else as_regressor(phi, self._shape)
         if ph.shape != self._shape:
             raise InputError(f"phi must have shape ({self._n},), got {ph.shape}")
         if noise_var is None:
             r = 1.0
         else:
-            r = float(noise_var)
+            try:
+                r = float(noise_var)
+            except (TypeError, ValueError):
+                not_a_number("noise_var", noise_var)
             if not 0.0 < r < math.inf:
                 return self._reject("bad_noise_var" if math.isfinite(r) else "nonfinite_input")
-        out = self._potter(self._M, self._kappa, self._mub, ph, float(y), self._lam * r)  # eq (14), (15)
+        try:
+            yf = float(y)
+        except (TypeError, ValueError):
+            not_a_number("y", y)
+        out = self._potter(self._M, self._kappa, self._mub, ph, yf, self._lam * r)  # eq (14), (15)
         if isinstance(out, str):  # narrows (``type(x) is str`` does not for mypy)
             return self._reject(out)
         M, e, D = out

@@ -91,6 +91,7 @@ from gbe_filters.filters.protocol import (
     BatchResult,
     UpdateResult,
     as_regressor,
+    floats,
     measurement_variance,
 )
 from gbe_filters.filters.settings import DEFAULT_VAR_BOUND, check_saturation
@@ -319,7 +320,7 @@ class SquareRootEstimator:
         ``phi`` has shape (n,) or (..., n); the variance is that of the
         estimate (parameter uncertainty), without measurement noise.
         """
-        ph = np.asarray(phi, dtype=float)
+        ph = floats(phi, "phi")
         if ph.shape[-1:] != (self._n,):
             raise InputError(f"phi must have last dimension {self._n}, got shape {ph.shape}")
         fa = ph @ self._M
@@ -552,14 +553,14 @@ class SquareRootEstimator:
     def _batch_inputs(
         self, Phi: ArrayLike, y: ArrayLike, noise_var: ArrayLike | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        Phi = np.asarray(Phi, dtype=float)
-        yv = np.asarray(y, dtype=float).reshape(-1)
+        Phi = floats(Phi, "Phi")
+        yv = floats(y, "y").reshape(-1)
         if Phi.ndim != 2 or Phi.shape[1] != self._n or Phi.shape[0] != yv.shape[0]:
             raise InputError(f"Phi must have shape (N, {self._n}) and y (N,); got {Phi.shape} and {yv.shape}")
         r = (
             np.ones_like(yv)
             if noise_var is None
-            else np.broadcast_to(np.asarray(noise_var, dtype=float), yv.shape)
+            else np.broadcast_to(floats(noise_var, "noise_var"), yv.shape)
         )
         return Phi, yv, r
 

@@ -299,10 +299,24 @@ class GreyBoxModel:
     def in_range(
         self, speed: ArrayLike, temperature: ArrayLike, mass: ArrayLike, grade_deg: ArrayLike, wind: ArrayLike
     ) -> np.ndarray:
-        """True where (speed, environment) lies inside :attr:`ranges` (speed included); never raises for values."""
+        """True where (speed, environment) lies inside :attr:`ranges` (speed included).
+
+        Never raises for numbers (NaN is outside); inputs that are not numbers or whose shapes do not
+        broadcast are an :class:`~gbe_filters.errors.InputError`.
+        """
         vals = dict(zip(RANGE_KEYS, (temperature, mass, grade_deg, wind, speed)))
-        arrs = {k: np.asarray(x, dtype=float) for k, x in vals.items()}
-        shape = np.broadcast_shapes(*(a.shape for a in arrs.values()))
+        arrs = {}
+        for k, x in vals.items():
+            try:
+                arrs[k] = np.asarray(x, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(f"{k}: not numeric (got {type(x).__name__})") from None
+        try:
+            shape = np.broadcast_shapes(*(a.shape for a in arrs.values()))
+        except ValueError:
+            raise InputError(
+                "input shapes do not broadcast: " + ", ".join(f"{k}{a.shape}" for k, a in arrs.items())
+            ) from None
         ok = np.ones(shape, dtype=bool)
         for k, a in arrs.items():
             lo, hi = self.ranges[k]
@@ -330,8 +344,17 @@ class GreyBoxModel:
         return np.where(is_tail(wind, self.wind_switch_ms), "tail", "main")
 
     def regime_of(self, wind: float) -> str:
-        """Regime name of one mean headwind (``"tail"`` below the wind switch, else ``"main"``)."""
-        return "tail" if float(wind) < self.wind_switch_ms else "main"  # is_tail for one value
+        """Regime name of one mean headwind (``"tail"`` below the wind switch, else ``"main"``).
+
+        A wind that is not a finite number is an :class:`~gbe_filters.errors.InputError`.
+        """
+        try:
+            w = float(wind)
+        except (TypeError, ValueError):
+            w = np.nan
+        if not np.isfinite(w):
+            raise InputError(f"wind must be a finite number (m/s), got {wind!r}")
+        return "tail" if w < self.wind_switch_ms else "main"  # is_tail for one value
 
     def theta_at(self, wind: ArrayLike) -> np.ndarray:
         """theta of the regime each wind value falls into, shape (..., 21)."""

@@ -36,6 +36,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from gbe_filters.checks import number
 from gbe_filters.errors import InputError, NetworkError, NoPassengerEdgesError, UnknownEdgeError
 from gbe_filters.router.elevation import (
     DEFAULT_MAX_GRADE,
@@ -238,6 +239,7 @@ class Network:
         connection (one value for all, or one per connection in the order
         given); its speed limit is the smaller of the two edges' limits.
         """
+        max_grade = _max_grade(max_grade)
         ids = tuple(str(e) for e in edge_ids)
         if len(set(ids)) != len(ids):
             raise NetworkError("edge ids are not unique")
@@ -299,6 +301,7 @@ class Network:
         """
         from sumolib.net.lane import SUMO_VEHICLE_CLASSES, is_vehicle_class
 
+        max_grade = _max_grade(max_grade)
         if not is_vehicle_class(vclass):
             raise InputError(f"unknown vClass {vclass!r} (SUMO's: {', '.join(sorted(SUMO_VEHICLE_CLASSES))})")
         net = _read_sumolib(path)
@@ -455,6 +458,11 @@ def _arc_geometry(arcs: list[_Arc]) -> ArcGeometry:
         signal_link=np.array([a.link for a in arcs], dtype=np.int64),
         link_state=np.array([a.state for a in arcs], dtype="<U1"),
     )
+
+
+def _max_grade(x: float) -> float:
+    """The steepest grade kept (``|dz / L|``, a fraction in (0, 1]; 0 or less would flatten every edge)."""
+    return number(x, "max_grade", lo=0.0, hi=1.0, lo_open=True, must="a grade |dz/L| in (0, 1] (0.15 = 15 %)")
 
 
 def _assemble(

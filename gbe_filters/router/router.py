@@ -961,7 +961,11 @@ class Router:
     def pareto_front(
         self, origin: Endpoint, destination: Endpoint, n_points: int = 25
     ) -> list[_budget.ParetoPoint]:
-        """Energy-time trade-off (supported Pareto points), see :mod:`.budget`."""
+        """Energy-time trade-off (supported Pareto points), see :mod:`.budget`; ``n_points``: a whole number >= 1."""
+        if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer) or n_points < 1:
+            raise InputError(
+                f"n_points must be a whole number >= 1 (the sweep's time prices), got {n_points!r}"
+            )
         s, t = self._ends(origin, destination)
         return _budget.pareto_front(self, s, t, n_points)
 
