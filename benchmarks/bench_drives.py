@@ -10,8 +10,12 @@
    net battery energy of every file within 1 %.  Both follow the data set
    README: i3 ``P = -V*I`` (current negative = discharge), 0.1 s rows, no
    gaps; LeafSpy ``P = V*I``, ``epoch time``, rows with an implausible value
-   or the wrong field count dropped, steps over 30 s not integrated; speed
-   below 0 (reversing) counts as 0.
+   or the wrong field count dropped, steps over 30 s not integrated; and the
+   reader's documented row rules (``drivers/csv_log.py``,
+   ``drivers/plausibility.py``): a negative speed (LeafSpy's "no reading") drops
+   the row, as does speed 0 while the battery takes back > 3 kW and the GPS
+   height falls >= 2 m; an ambient without a reading keeps the row if a
+   reading came at most 15 min before.
 2. **Throughput**: rows/s of ``CsvLog`` alone against the reference (which
    reads with ``csv.reader`` and converts per row, as one would by hand).
 3. **Data facts** per set from the driver: distance, kWh/100 km, rows
@@ -57,8 +61,11 @@ LEAF_PLAUSIBLE = {
     "Speed": (-30, 200),
     "Pack Volts": (250, 420),
     "Pack Amps": (-300, 400),
-    "Ambient": (-40, 140),
 }
+LEAF_AMBIENT = (-40, 140)  # 203 = no reading: the row keeps the last reading of at most 15 min before
+LEAF_AMBIENT_HOLD_S = 900.0
+LEAF_REGEN_AT_REST_W = 3000.0  # speed 0 while the battery takes back more than this and the GPS height
+LEAF_FALLS_M = 2.0  # falls by at least this from the row before: the car moves (the row is dropped)
 LEAF_BARE_INDEX = {"Elv": 3, "Speed": 4, "Pack Volts": 8, "Pack Amps": 9, "Ambient": 130, "epoch time": 134}
 
 
@@ -108,6 +115,8 @@ def reference_leaf(path: Path) -> dict:
     t, v, p, z = [], [], [], []
     skipped = 0
     last_t = -math.inf
+    ambient_t = -math.inf  # time of the last plausible ambient reading
+    prev_z = math.nan  # the previous row's GPS height (0 = no fix)
     for r in body:
         n = len(r)
         if not (n in widths or n - 1 in widths):
@@ -121,11 +130,23 @@ def reference_leaf(path: Path) -> dict:
         if any(not (lo <= x[k] <= hi) for k, (lo, hi) in LEAF_PLAUSIBLE.items()) or x["epoch time"] <= last_t:
             skipped += 1
             continue
+        if LEAF_AMBIENT[0] <= x["Ambient"] <= LEAF_AMBIENT[1]:
+            ambient_t = x["epoch time"]
+        elif x["epoch time"] - ambient_t > LEAF_AMBIENT_HOLD_S:
+            skipped += 1
+            continue
         last_t = x["epoch time"]
+        height = x["Elv"] if x["Elv"] > 0 else math.nan
+        power = x["Pack Volts"] * x["Pack Amps"]
+        falls = prev_z - height >= LEAF_FALLS_M  # False with NaN
+        prev_z = height
+        if x["Speed"] < 0 or (x["Speed"] == 0 and power < -LEAF_REGEN_AT_REST_W and falls):
+            skipped += 1  # no forward speed read, or a standstill that regenerates and descends
+            continue
         t.append(x["epoch time"])
-        v.append(max(x["Speed"], 0.0) / 3.6)
-        p.append(x["Pack Volts"] * x["Pack Amps"])
-        z.append(x["Elv"] if x["Elv"] > 0 else math.nan)
+        v.append(x["Speed"] / 3.6)
+        p.append(power)
+        z.append(height)
     t, v, p = np.array(t), np.array(v), np.array(p)
     dist, energy = _integrate(t, v, p, LEAF_GAP_S)
     return {
