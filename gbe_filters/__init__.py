@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from gbe_filters._lazy import lazy_exports
 from gbe_filters._moved import install as _install_moved
+from gbe_filters._source import install as _install_source
 
 _EXPORTS: dict[str, str] = {
     # the model and its inputs
@@ -47,5 +48,6 @@ _EXPORTS: dict[str, str] = {
 }
 
 __all__ = sorted(_EXPORTS)
+_install_source()  # python started in a source checkout finds drivers/ and replay/ beside the core
 _install_moved()  # 0.1's module paths (gbe_filters.greybox, ...) still import, with a DeprecationWarning
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

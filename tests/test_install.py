@@ -258,3 +258,26 @@ def test_wheel_in_a_fresh_venv_imports_every_module_and_runs_compare_and_demo(fr
         timeout=120,
     )
     assert p.returncode == 0 and "demo" in p.stdout, p.stderr
+
+
+CHECKOUT_PROBE = """
+import json, sys
+# as after `pip install .` (no editable finder): the current directory, the checkout, comes first
+sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in str(getattr(f, "__module__", ""))]
+import gbe_filters.drivers.csv_log, gbe_filters.replay.cli
+from gbe_filters.replay import ReplayConfig
+print(json.dumps([gbe_filters.__file__, gbe_filters.drivers.__file__, gbe_filters.replay.cli.__file__]))
+"""
+
+
+def test_python_started_in_the_checkout_finds_drivers_and_replay():
+    """After `pip install .`, Python run from the repository root imports ./gbe_filters, which has no
+    drivers/ or replay/ inside: `import gbe_filters.replay` was a ModuleNotFoundError there."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.run(
+        [sys.executable, "-c", CHECKOUT_PROBE], cwd=ROOT, capture_output=True, text=True, timeout=120, env=env
+    )
+    assert p.returncode == 0, p.stderr
+    core, drivers, cli = (Path(x) for x in json.loads(p.stdout))
+    assert core == ROOT / "gbe_filters" / "__init__.py"
+    assert drivers == ROOT / "drivers" / "__init__.py" and cli == ROOT / "replay" / "cli.py"
