@@ -104,7 +104,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     path = Path(path)
     prev = prev_path(path)
     hint = (
-        f"; the previous good checkpoint is {prev} (resume with --checkpoint {prev})" if prev.exists() else ""
+        f"; the previous good checkpoint is {prev} (resume with --checkpoint {prev})"
+        if prev.exists()
+        else "; a run stopped before its first chunk writes none: run it again without --resume"
     )
     from gbe_filters.files.fileio import read_limited
 

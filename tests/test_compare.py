@@ -10,6 +10,7 @@ import pytest
 from gbe_filters.compare import SCENARIOS, compare_estimators, make_scenario, reference_model
 from gbe_filters.errors import InputError
 from gbe_filters.filters.online import OnlineModel
+from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.replay.cli import main
 
 
@@ -183,3 +184,13 @@ def test_an_object_that_cannot_be_copied_runs_as_itself_with_a_warning(model):
     with pytest.warns(UserWarning, match="cannot copy Locked.*will have learnt"):
         res = compare_estimators({"locked": est}, "fig6", model=model)
     assert res.runs["locked"].final_rel_error < res.frozen_errors[-1]
+
+
+def test_table_columns_stay_aligned_with_a_long_label():
+    # a label longer than 10 characters ("rls λ=0.999") pushed its row's columns one place right
+    model = GreyBoxModel.default()
+    labels = {"imm": "imm", "rls λ=0.999": OnlineModel(model, estimator="rls", forgetting=0.999)}
+    lines = compare_estimators(labels, "fig6", model=model, n_segments=3, seed=0).table().splitlines()
+    head = next(i for i, s in enumerate(lines) if s.startswith("estimator"))
+    ends = {line.index("%") + 1 for line in lines[head + 1 : head + 3]}  # where the final error ends
+    assert ends == {lines[head].index("final err") + len("final err")}

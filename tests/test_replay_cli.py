@@ -119,7 +119,7 @@ def test_user_errors_are_one_line_exit_2(capsys, drive, tmp_path):
     assert "cannot read DBC" in fail(capsys, log, "--profile", "gbe-sim", "--dbc", junk)
     assert "no such DBC" in fail(capsys, log, "--profile", "gbe-sim", "--dbc", tmp_path / "none.dbc")
     assert "--resume needs --checkpoint" in fail(capsys, log, "--profile", "gbe-sim", "--resume")
-    assert "no checkpoint" in fail(
+    assert "run it again without --resume" in fail(  # e.g. a Ctrl-C before the first chunk wrote none
         capsys, log, "--profile", "gbe-sim", "--resume", "--checkpoint", tmp_path / "ck"
     )
     bad_model = write_text(tmp_path / "m.json", "{}")

@@ -131,19 +131,20 @@ class ComparisonResult:
 
         own_target = abs(self.target - 0.01) > 1e-12  # a target of 1 % is the "to 1%" column itself
         target_head = f" {'to ' + pct(self.target):>9}" if own_target else ""
+        w = max(10, *(len(name) for name in self.runs))  # the name column fits the longest label
         lines = [
             f"scenario {self.scenario}: {self.description}",
             f"{self.n_segments} segments, noise {pct(self.noise)}, seed {self.seed}; "
             f"offline model without updating ends at {pct(self.frozen_errors[-1])}",
             "",
-            f"{'estimator':<10} {'final err':>10} {'max err':>9} {'mean err':>9} {'to 1%':>7}"
+            f"{'estimator':<{w}} {'final err':>10} {'max err':>9} {'mean err':>9} {'to 1%':>7}"
             f"{target_head} {'us/upd':>7} {'sat':>6} {'rej':>4}",
         ]
         for name, run in self.runs.items():
             m = run.metrics()
             to_target = f" {seg(m['segments_to_target']):>9}" if own_target else ""
             lines.append(
-                f"{name:<10} {pct(m['final_rel_error']):>10} {pct(m['final_max_rel_error']):>9} "
+                f"{name:<{w}} {pct(m['final_rel_error']):>10} {pct(m['final_max_rel_error']):>9} "
                 f"{pct(m['mean_rel_error']):>9} {seg(m['segments_to_1pct']):>7}{to_target} "
                 f"{m['update_us']:>7.1f} {m['n_saturated']:>6} {m['n_rejected']:>4}"
             )
