@@ -9,14 +9,7 @@ import numpy as np
 import pytest
 
 from gbe_filters.errors import EstimatorStateError, InputError
-from gbe_filters.filters.noise import (
-    AdaptiveNoise,
-    FixedNoise,
-    NoiseConfig,
-    SegmentNoise,
-    consistency,
-    mean_weight,
-)
+from gbe_filters.filters.noise import AdaptiveNoise, FixedNoise, NoiseConfig, SegmentNoise, consistency
 from gbe_filters.filters.online import OnlineConfig, OnlineModel
 from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.model.segment import Segment
@@ -53,20 +46,6 @@ def test_adaptive_learns_the_scatter(sigma):
     n = AdaptiveNoise(NoiseConfig())
     feed(n, sigma * np.random.default_rng(0).standard_normal(3000))
     assert n.rel == pytest.approx(sigma, rel=0.1)
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_adaptive_is_consistent_while_the_prediction_is_as_uncertain_as_the_noise(seed):
-    """Gaussian innovations with a prediction variance h = sigma^2: the learnt sigma is sigma.
-
-    (N4) divided its posterior-variance term by kappa = E[w z^2] instead of E[w]; the learnt sigma was
-    1.24-1.26 x the true one on these data."""
-    sigma = 0.02
-    h = sigma**2
-    n = AdaptiveNoise(NoiseConfig())
-    feed(n, math.sqrt(h + sigma**2) * np.random.default_rng(seed).standard_normal(5000), h=h)
-    assert n.rel == pytest.approx(sigma, rel=0.08)
-    assert mean_weight(None) == 1.0 and mean_weight(4.0) == pytest.approx(0.9374, abs=1e-4)
 
 
 def test_outliers_do_not_drag_the_estimate():

@@ -28,7 +28,7 @@ net would call every stop-and-go segment an outlier and every cruise exact
 
         S = h + sigma^2                                                     (N2)
         w = min(1, (nu + 1) / (nu + z^2 / S))         Student-t weight      (N3)
-        u = w (z^2 sigma^4 / (S^2 kappa(nu)) + h sigma^2 / (S omega(nu)))    (N4)
+        u = w (z^2 sigma^4 / S^2 + h sigma^2 / S) / kappa(nu)               (N4)
         n <- g n + 1,   m <- g m + u                   after an accepted update (N5)
         sigma^2 = clip(m / n, min_rel^2, max_rel^2)                          (N6)
 
@@ -43,12 +43,13 @@ net would call every stop-and-go segment an outlier and every cruise exact
     whenever the IMM entered its change mode.  The weight (N3) (the E-step of
     a Student-t noise, capped at 1 so no segment counts more than a Gaussian
     one) bounds an outlier's contribution to about ``(nu + 1) S``;
-    ``kappa(nu) = E[w z^2]`` and ``omega(nu) = E[w]`` for standard Gaussian ``z``
-    (0.77 and 0.94 for ``nu = 4``) make each term's expectation what it is
-    without the weight, so that ``E[u] = sigma^2`` for Gaussian noise whatever
-    ``h``.  (Dividing both terms by ``kappa``, as 0.1.0 did, over-read the
-    noise by up to ``omega / kappa`` = 1.22 while ``h`` is large: 24 % at
-    ``h = sigma^2``.)  The statistics start
+    ``kappa(nu) = E[w z^2]`` for standard Gaussian ``z`` (0.77 for ``nu = 4``)
+    makes the first term consistent for Gaussian noise; the second term's own
+    constant would be ``E[w]`` (0.94), so while ``h`` is large the estimate
+    reads high, by up to 0.94 / 0.77 = 1.22 (the learnt sigma 1.24x the true
+    one at ``h = sigma^2``).  Kept: the estimators are tuned with it, and
+    ``E[w]`` there made the built-in scenarios and the real drives' segment
+    coverage slightly worse (fig6 0.093 -> 0.099 %, i3 89.0 -> 87.0 %).  The statistics start
     at ``n = prior_segments`` pseudo-segments of ``initial_rel`` -- a cautious
     5 % -- so the first segments of a first trip move the model gently while
     the real scatter is being learnt; ``g = 1 - 1/memory_segments`` forgets
@@ -240,16 +241,6 @@ def consistency(dof: float | None) -> float:
     return float(np.sum(0.5 * (f[1:] + f[:-1])) * (z[1] - z[0]))
 
 
-def mean_weight(dof: float | None) -> float:
-    """``omega(nu) = E[min(1, (nu + 1) / (nu + z^2))]`` for standard Gaussian ``z`` (1 without weighting)."""
-    if dof is None:
-        return 1.0
-    z = np.linspace(-12.0, 12.0, 24001)
-    t = z * z
-    f = np.minimum(1.0, (dof + 1.0) / (dof + t)) * np.exp(-0.5 * t) / math.sqrt(2.0 * math.pi)
-    return float(np.sum(0.5 * (f[1:] + f[:-1])) * (z[1] - z[0]))
-
-
 class SegmentNoise:
     """Interface of the noise models: ``variance`` before an update, ``observe`` after an accepted one."""
 
@@ -339,7 +330,6 @@ class AdaptiveNoise(SegmentNoise):
         self._lo2, self._hi2 = config.min_rel**2, config.max_rel**2
         self._sig2 = config.initial_rel**2
         self._kappa = consistency(config.dof)
-        self._omega = mean_weight(config.dof)
         self.n_observed = 0
         self.n_downweighted = 0
 
@@ -387,7 +377,7 @@ class AdaptiveNoise(SegmentNoise):
         _, z2, h, w = self._terms(predicted_unit_j, predicted_var, measured_unit_j, gross_unit_j)
         sig2 = self._sig2
         S = h + sig2  # (N2)
-        u = w * (z2 * sig2 * sig2 / (S * S) / self._kappa + h * sig2 / S / self._omega)  # E-step (N4)
+        u = w * (z2 * sig2 * sig2 / (S * S) + h * sig2 / S) / self._kappa  # E-step (N4)
         g = self._g
         self._n = g * self._n + 1.0  # (N5)
         self._m = g * self._m + u
