@@ -85,3 +85,11 @@ def optional_number(x: Any, name: str, **bounds: Any) -> float | None:
         return None
     must = bounds.pop("must", None) or describe(**bounds)
     return number(x, name, must=f"{must} or None", **bounds)
+
+
+def count(x: Any, name: str) -> int:
+    """A whole number >= 1 (an int, or a float with no fraction); :class:`InputError` otherwise (:func:`number`'s)."""
+    v = number(x, name, lo=1.0, must="a whole number >= 1")
+    if not v.is_integer():
+        raise InputError(f"{name} must be a whole number >= 1, got {x!r}")
+    return int(v)

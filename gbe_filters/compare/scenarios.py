@@ -52,7 +52,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from gbe_filters.checks import number
+from gbe_filters.checks import count
 from gbe_filters.errors import InputError, ModelFileError
 from gbe_filters.model.greybox import GreyBoxModel
 from gbe_filters.model.inputs import SPEED_RANGE_MS, TABLE_IV_RANGES
@@ -138,14 +138,6 @@ def _random_grid(model: GreyBoxModel, mass: tuple[float, float] | None = None) -
     return cast(EnvArrays, tuple(a[keep] for a in grid))
 
 
-def _count(x: Any, name: str) -> int:
-    """A whole number >= 1 (an int, or a float with no fraction); InputError otherwise (:func:`number`'s)."""
-    v = number(x, name, lo=1.0, must="a whole number >= 1")
-    if not v.is_integer():
-        raise InputError(f"{name} must be a whole number >= 1, got {x!r}")
-    return int(v)
-
-
 def _eval_points(n: int, n_eval: int) -> np.ndarray:
     return np.unique(np.linspace(0, n, min(n, n_eval) + 1).round().astype(int))
 
@@ -163,8 +155,8 @@ def make_scenario(
     if name not in SCENARIOS:
         raise InputError(f"unknown scenario {name!r} (use one of {', '.join(SCENARIOS)})")
     dflt = _DEFAULTS[name]
-    n = _count(dflt["n_segments"] if n_segments is None else n_segments, "n_segments")
-    n_eval = _count(n_eval, "n_eval")
+    n = count(dflt["n_segments"] if n_segments is None else n_segments, "n_segments")
+    n_eval = count(n_eval, "n_eval")
     noise = float(dflt["noise"] if noise is None else noise)
     if not (noise >= 0.0 and math.isfinite(noise)):
         raise InputError(f"noise must be >= 0, got {noise}")

@@ -32,6 +32,7 @@ from typing import NamedTuple, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from gbe_filters.checks import count
 from gbe_filters.errors import InputError
 from gbe_filters.filters.noise import SEGMENT_CORRELATION_LAGS, correlated_sum_factor, trip_structure_rel2
 from gbe_filters.model.greybox import N_DEVICE, N_PARAMS, REGIMES, GreyBoxModel, is_tail, tail_term
@@ -962,12 +963,9 @@ class Router:
         self, origin: Endpoint, destination: Endpoint, n_points: int = 25
     ) -> list[_budget.ParetoPoint]:
         """Energy-time trade-off (supported Pareto points), see :mod:`.budget`; ``n_points``: a whole number >= 1."""
-        if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer) or n_points < 1:
-            raise InputError(
-                f"n_points must be a whole number >= 1 (the sweep's time prices), got {n_points!r}"
-            )
+        n = count(n_points, "n_points")  # the sweep's time prices
         s, t = self._ends(origin, destination)
-        return _budget.pareto_front(self, s, t, n_points)
+        return _budget.pareto_front(self, s, t, n)
 
     # -- used by .budget ------------------------------------------------------
     def priced_path(self, s: int, t: int, mu: float) -> tuple[np.ndarray, float]:
